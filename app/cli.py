@@ -1,0 +1,233 @@
+"""The ``traffic-job`` command line: thin wrappers that build the config, call a stage and print the result.
+
+Exit codes: 0 ok, 1 some videos failed, 2 usage or configuration error. A user mistake is one line on stderr,
+never a traceback.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from pathlib import Path
+from typing import Any, Callable
+
+import click
+
+from app import __version__
+from app.errors import TrafficJobError
+
+_PATH = click.Path(path_type=Path)
+_EXISTING = click.Path(exists=True, path_type=Path)
+
+
+def _reports_errors(command: Callable[..., Any]) -> Callable[..., Any]:
+    """Turn a TrafficJobError into one line on stderr and its exit code."""
+
+    @functools.wraps(command)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return command(*args, **kwargs)
+        except TrafficJobError as exc:
+            click.echo(f"error: {exc}", err=True)
+            sys.exit(exc.exit_code)
+        except KeyboardInterrupt:
+            click.echo("interrupted", err=True)
+            sys.exit(130)
+
+    return wrapper
+
+
+def _emit(as_json: bool, payload: Any, text: str) -> None:
+    click.echo(json.dumps(payload, indent=2, default=str) if as_json else text)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="traffic-job")
+def main() -> None:
+    """traffic-job: archived road videos in, vehicle trajectories and traffic counts in DuckDB out.
+
+    The nightly job is `traffic-job process`; `traffic-job COMMAND --help` explains each command.
+    """
+
+
+def _sample_fps(value: str | None) -> float | str | None:
+    if value is None or value == "native":
+        return value
+    try:
+        fps = float(value)
+    except ValueError:
+        raise click.BadParameter(f"{value!r} is not a number or 'native'") from None
+    if fps <= 0:
+        raise click.BadParameter(f"{value!r} must be > 0")
+    return fps
+
+
+@main.command()
+@click.argument("videos", nargs=-1, type=_PATH)
+@click.option("--job", "job_file", type=_PATH, help="Job file (TOML); default: built-in defaults.")
+@click.option("--db", "database", type=_PATH, help="DuckDB file to write (created and migrated if new).")
+@click.option("--zones", "zones_dir", type=_PATH, help="Folder of zones/<camera>.yaml camera files.")
+@click.option("--weights", type=_PATH, help="Detector weights (traffic-job checkpoint).")
+@click.option(
+    "--detections",
+    "detections_dir",
+    type=_PATH,
+    help="Folder of MOTChallenge det files, one per video named after it, used instead of a detector.",
+)
+@click.option("--reid", type=click.Choice(["none", "cnn", "resnet36"]), help="Appearance embedder of the tracker.")
+@click.option("--kf", type=click.Choice(["xywh", "xyah"]), help="Kalman state: width (paper) or aspect (original).")
+@click.option("--sample-fps", callback=lambda c, p, v: _sample_fps(v), help="Frames per second to process, or 'native'.")
+@click.option("--force", is_flag=True, default=None, help="Reprocess videos already done with the same model and config.")
+@click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
+@click.option("--quiet", is_flag=True, help="No progress bars.")
+@_reports_errors
+def process(
+    videos: tuple[Path, ...],
+    job_file: Path | None,
+    database: Path | None,
+    zones_dir: Path | None,
+    weights: Path | None,
+    detections_dir: Path | None,
+    reid: str | None,
+    kf: str | None,
+    sample_fps: float | str | None,
+    force: bool | None,
+    as_json: bool,
+    quiet: bool,
+) -> None:
+    """Detect, track and count every vehicle in VIDEOS (files or folders) into the DuckDB file.
+
+    Each video is one transaction: its rows appear together or not at all. A video already done with the
+    same model and configuration is skipped; a changed one (or --force) replaces its rows. A video that cannot
+    be read fails alone, with its error stored in the `videos` table, and the exit code is then 1.
+    """
+    from app.config import load_job
+    from app.pipeline import process_videos
+
+    overrides = {
+        "output": {"database": str(database) if database else None, "zones": str(zones_dir) if zones_dir else None},
+        "detector": {
+            "weights": str(weights) if weights else None,
+            "detections_dir": str(detections_dir) if detections_dir else None,
+        },
+        "tracker": {"reid": reid, "kf": kf},
+        "video": {"sample_fps": sample_fps},
+        "job": {"force": force},
+    }
+    config = load_job(job_file, overrides)
+    report = process_videos(config, list(videos), sys.argv, progress=not quiet)
+    rows = [
+        {
+            "video": str(o.path),
+            "status": o.status,
+            "tracks": o.tracks,
+            "frames": o.frames,
+            "wall_s": round(o.wall_s, 3),
+            "error": o.error,
+        }
+        for o in report.outcomes
+    ]
+    lines = [f"{'video':<48} {'status':<8} {'tracks':>6} {'frames':>7} {'wall_s':>8}"]
+    for r in rows:
+        lines.append(f"{Path(r['video']).name[:48]:<48} {r['status']:<8} {r['tracks']:>6} {r['frames']:>7} {r['wall_s']:>8.2f}")
+        if r["error"]:
+            lines.append(f"    {r['error']}")
+    lines.append(f"run {report.run_id}: {len(rows) - report.failed} ok/skipped, {report.failed} failed -> {config.database}")
+    _emit(as_json, {"run_id": report.run_id, "database": str(config.database), "videos": rows}, "\n".join(lines))
+    sys.exit(report.exit_code)
+
+
+@main.command()
+@click.option("--detections", required=True, type=_EXISTING, help="A MOTChallenge det file or a folder of them.")
+@click.option("--out", required=True, type=_PATH, help="Folder for the MOTChallenge track files.")
+@click.option("--fps", type=float, default=10.0, show_default=True, help="Frame rate of the sequences.")
+@click.option("--kf", type=click.Choice(["xywh", "xyah"]), default="xywh", show_default=True, help="Kalman state.")
+@click.option("--min-conf", type=float, help="Drop detections below this confidence (default: tracker's 0.5).")
+@click.option("--n-init", type=int, help="Hits before a track is confirmed (default 6, paper 5.1).")
+@click.option("--max-age", type=int, help="Missed frames before a track is deleted (default 30).")
+@click.option("--job", "job_file", type=_PATH, help="Take the tracker parameters from this job file.")
+@click.option("--json", "as_json", is_flag=True, help="Print results as JSON.")
+@_reports_errors
+def track(
+    detections: Path,
+    out: Path,
+    fps: float,
+    kf: str,
+    min_conf: float | None,
+    n_init: int | None,
+    max_age: int | None,
+    job_file: Path | None,
+    as_json: bool,
+) -> None:
+    """Track detections from MOTChallenge det files; write MOTChallenge track files (one per sequence).
+
+    Input lines are `frame,-1,x,y,w,h,score,class,...` (frames 1-based); output lines are
+    `frame,id,x,y,w,h,score,class,-1,-1`.
+    """
+    from app.config import load_job
+    from app.track.mot_tracking import track_path
+
+    config = load_job(job_file, {"tracker": {"kf": kf, "min_conf": min_conf, "n_init": n_init, "max_age": max_age}})
+    results = track_path(detections, out, config.tracker, fps)
+    payload = [r.to_dict() for r in results]
+    lines = [f"{'sequence':<32} {'frames':>7} {'tracks':>7} {'frames/s':>10}"]
+    for r in payload:
+        lines.append(f"{r['sequence']:<32} {r['frames']:>7} {r['tracks']:>7} {r['frames_per_s']:>10.0f}")
+    _emit(as_json, payload, "\n".join(lines))
+
+
+@main.group()
+def db() -> None:
+    """Create, migrate and inspect the DuckDB file."""
+
+
+@db.command("upgrade")
+@click.option("--db", "database", type=_PATH, default=Path("traffic.duckdb"), show_default=True)
+@_reports_errors
+def db_upgrade(database: Path) -> None:
+    """Create the schema or migrate it to the newest version (Alembic)."""
+    from app.store.database import Database
+
+    store = Database(database)
+    store.upgrade()
+    click.echo(f"{database}: schema at revision {store.current_revision()}")
+
+
+@db.command("status")
+@click.option("--db", "database", type=_EXISTING, default=Path("traffic.duckdb"), show_default=True)
+@click.option("--json", "as_json", is_flag=True)
+@_reports_errors
+def db_status(database: Path, as_json: bool) -> None:
+    """Videos by status (done, failed with reasons, processing) and the last runs."""
+    from app.store.database import Database
+
+    summary = Database(database).status_summary()
+    lines = [f"{database}: schema revision {summary['revision']}"]
+    lines += [f"  {status:<11} {count}" for status, count in summary["videos_by_status"].items()]
+    for failed in summary["failed"]:
+        lines.append(f"  failed: {failed['path']}: {failed['error']}")
+    for run in summary["runs"]:
+        lines.append(
+            f"  run {run['run_id']} {run['started_at']} {run['status']}: "
+            f"{run['videos_ok']} ok, {run['videos_failed']} failed, {run['videos_skipped']} skipped"
+        )
+    _emit(as_json, summary, "\n".join(lines))
+
+
+@main.group("eval")
+def eval_group() -> None:
+    """Score tracks and detections against ground truth."""
+
+
+@eval_group.command("mot")
+@click.option("--gt", required=True, type=_EXISTING, help="Ground truth: <seq>/gt/gt.txt, <seq>/gt.txt or <seq>.txt.")
+@click.option("--pred", required=True, type=_EXISTING, help="Tracks: <seq>.txt (MOTChallenge).")
+@click.option("--json", "as_json", is_flag=True)
+@_reports_errors
+def eval_mot(gt: Path, pred: Path, as_json: bool) -> None:
+    """MOTA, MOTP, IDF1, IDSW, Frag, MT, ML and HOTA per sequence and overall (IoU 0.5)."""
+    from app.evaluate.mot import evaluate_dirs, format_table
+
+    results = evaluate_dirs(gt, pred)
+    _emit(as_json, results, format_table(results))

@@ -1,0 +1,145 @@
+"""Values that cross stage boundaries: small frozen dataclasses of numpy arrays.
+
+Coordinates are pixels of the source frame, boxes are ``(x1, y1, x2, y2)`` with ``x2 > x1`` and ``y2 > y1``;
+times are seconds; class ids index :data:`app.CLASS_NAMES` (``-1`` when unknown).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One decoded (and possibly sampled) video frame.
+
+    index: 0-based index of the frame in the source video (not in the sampled stream).
+    t_seconds: time of the frame since the start of the video.
+    image: (H, W, 3) uint8 array, BGR channel order as OpenCV decodes it.
+    """
+
+    index: int
+    t_seconds: float
+    image: np.ndarray
+
+
+@dataclass(frozen=True)
+class Detections:
+    """Detections of one frame.
+
+    xyxy: (N, 4) float32 boxes in source pixels.
+    conf: (N,) float32 detector confidence in [0, 1].
+    cls: (N,) int64 class ids (``-1`` unknown).
+    """
+
+    xyxy: np.ndarray
+    conf: np.ndarray
+    cls: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = len(self.xyxy)
+        if self.xyxy.shape != (n, 4) or self.conf.shape != (n,) or self.cls.shape != (n,):
+            raise ValueError(
+                f"Detections arrays disagree: xyxy {self.xyxy.shape}, conf {self.conf.shape}, cls {self.cls.shape}"
+            )
+
+    @classmethod
+    def empty(cls) -> Detections:
+        return cls(np.zeros((0, 4), np.float32), np.zeros(0, np.float32), np.zeros(0, np.int64))
+
+    @classmethod
+    def from_arrays(cls, xyxy, conf, cls_ids) -> Detections:
+        """Build from array-likes, converting to the canonical dtypes."""
+        return cls(
+            np.asarray(xyxy, np.float32).reshape(-1, 4),
+            np.asarray(conf, np.float32).reshape(-1),
+            np.asarray(cls_ids, np.int64).reshape(-1),
+        )
+
+    def __len__(self) -> int:
+        return len(self.xyxy)
+
+    def select(self, mask_or_index: np.ndarray) -> Detections:
+        """The subset picked by a boolean mask or an index array."""
+        return Detections(self.xyxy[mask_or_index], self.conf[mask_or_index], self.cls[mask_or_index])
+
+
+@dataclass(frozen=True)
+class TrackPoints:
+    """Points of many tracks of one video, one row per (track, frame), sorted by track_id then frame.
+
+    track_id: (M,) int64 track ids, unique within a video.
+    frame: (M,) int64 0-based source frame index.
+    t_seconds: (M,) float64 seconds since the start of the video.
+    xyxy: (M, 4) float32 boxes in source pixels.
+    conf: (M,) float32 detection confidence of the matched detection.
+    cls: (M,) int64 class id of the matched detection.
+    """
+
+    track_id: np.ndarray
+    frame: np.ndarray
+    t_seconds: np.ndarray
+    xyxy: np.ndarray
+    conf: np.ndarray
+    cls: np.ndarray
+
+    def __post_init__(self) -> None:
+        m = len(self.track_id)
+        shapes = [a.shape for a in (self.frame, self.t_seconds, self.conf, self.cls)]
+        if any(s != (m,) for s in shapes) or self.xyxy.shape != (m, 4):
+            raise ValueError(f"TrackPoints arrays disagree: {m} track ids, shapes {shapes}, xyxy {self.xyxy.shape}")
+
+    @classmethod
+    def empty(cls) -> TrackPoints:
+        return cls(
+            np.zeros(0, np.int64),
+            np.zeros(0, np.int64),
+            np.zeros(0, np.float64),
+            np.zeros((0, 4), np.float32),
+            np.zeros(0, np.float32),
+            np.zeros(0, np.int64),
+        )
+
+    @classmethod
+    def concatenate(cls, parts: list[TrackPoints]) -> TrackPoints:
+        """Join parts and sort by (track_id, frame)."""
+        if not parts:
+            return cls.empty()
+        tid = np.concatenate([p.track_id for p in parts])
+        frame = np.concatenate([p.frame for p in parts])
+        order = np.lexsort((frame, tid))
+        return cls(
+            tid[order],
+            frame[order],
+            np.concatenate([p.t_seconds for p in parts])[order],
+            np.concatenate([p.xyxy for p in parts])[order],
+            np.concatenate([p.conf for p in parts])[order],
+            np.concatenate([p.cls for p in parts])[order],
+        )
+
+    def __len__(self) -> int:
+        return len(self.track_id)
+
+
+@dataclass(frozen=True)
+class TrackSummary:
+    """One row per track of a video (the ``tracks`` table).
+
+    track_id: (K,) int64; cls: (K,) int64 confidence-weighted vote over the track's detections;
+    first_frame/last_frame: (K,) int64; first_t/last_t: (K,) float64 seconds; n_points: (K,) int64;
+    mean_conf: (K,) float32.
+    """
+
+    track_id: np.ndarray
+    cls: np.ndarray
+    first_frame: np.ndarray
+    last_frame: np.ndarray
+    first_t: np.ndarray
+    last_t: np.ndarray
+    n_points: np.ndarray
+    mean_conf: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.track_id)
