@@ -1,0 +1,115 @@
+"""The job file loader: defaults, overrides, and one precise line for every malformed file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from app.config import JobConfig, check_paths, load_job
+from app.errors import ConfigError
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_shipped_nightly_job_loads():
+    config = load_job(REPO / "jobs" / "nightly.toml")
+    assert config.tracker.n_init == 6 and config.tracker.max_iou_distance == 0.5  # paper 5.1
+    assert config.detector.conf_threshold == 0.5
+    assert config.video.sample_fps == 10.0
+    assert config.zones_dir == (REPO / "zones").resolve()
+
+
+def test_command_line_overrides_the_file_and_none_keeps_it(tmp_path):
+    job = tmp_path / "job.toml"
+    job.write_text('[tracker]\nkf = "xyah"\nn_init = 3\n[video]\nsample_fps = 5\n')
+    config = load_job(job, {"tracker": {"kf": "xywh", "n_init": None}, "video": {"sample_fps": "native"}})
+    assert config.tracker.kf == "xywh"
+    assert config.tracker.n_init == 3
+    assert config.video.sample_fps is None
+
+
+def test_relative_paths_resolve_against_the_job_file(tmp_path):
+    (tmp_path / "zones").mkdir()
+    job = tmp_path / "sub" / "job.toml"
+    job.parent.mkdir()
+    job.write_text('[output]\ndatabase = "../t.duckdb"\nzones = "../zones"\n')
+    config = load_job(job)
+    assert config.database == (tmp_path / "t.duckdb").resolve()
+    assert config.zones_dir == (tmp_path / "zones").resolve()
+
+
+def test_processing_hash_ignores_paths_but_not_parameters():
+    base = JobConfig()
+    moved = load_job(None, {"output": {"database": "/elsewhere/x.duckdb"}, "detector": {"batch_size": 2}})
+    changed = load_job(None, {"tracker": {"n_init": 3}})
+    assert base.processing_hash() == moved.processing_hash()
+    assert base.processing_hash() != changed.processing_hash()
+    assert base.processing_hash("zones-a") != base.processing_hash("zones-b")
+
+
+BAD_JOBS = [
+    ("[tracker]\nn_init = 0\n", "tracker.n_init", "must be > 0"),
+    ("[tracker]\nn_init = 2.5\n", "tracker.n_init", "expected an integer"),
+    ('[tracker]\nn_init = "six"\n', "tracker.n_init", "expected an integer"),
+    ('[tracker]\nkf = "xyz"\n', "tracker.kf", "must be one of"),
+    ("[tracker]\nmax_age = -1\n", "tracker.max_age", "must be > 0"),
+    ("[tracker]\nmax_iou_distance = 1.5\n", "tracker.max_iou_distance", "between 0 and 1"),
+    ("[tracker]\nappearance_weight_z = -0.1\n", "tracker.appearance_weight_z", "between 0 and 1"),
+    ('[tracker]\nreid = "resnet50"\n', "tracker.reid", "must be none, cnn, resnet36"),
+    ("[tracker]\nmin_conf = true\n", "tracker.min_conf", "expected a number"),
+    ("[tracker]\nsurprise = 1\n", "tracker.surprise", "unknown key"),
+    ("[video]\nsample_fps = -5\n", "video.sample_fps", "must be > 0"),
+    ("[video]\nsample_fps = 0\n", "video.sample_fps", "must be > 0"),
+    ('[video]\nsample_fps = "fast"\n', "video.sample_fps", "expected a number"),
+    ('[video]\nkeep_partial = "yes"\n', "video.keep_partial", "expected true or false"),
+    ("[detector]\nconf_threshold = 2\n", "detector.conf_threshold", "between 0 and 1"),
+    ("[detector]\nimg_size = 650\n", "detector.img_size", "multiple of 32"),
+    ('[detector]\nbackend = "tensorrt"\n', "detector.backend", "must be one of"),
+    ("[detector]\nbatch_size = 0\n", "detector.batch_size", "must be > 0"),
+    ("[detector]\nweights = 5\n", "detector.weights", "expected a path"),
+    ("[analytics]\nflow_interval_min = 0\n", "analytics.flow_interval_min", "must be > 0"),
+    ("[analytics]\ndwell_dropout_s = -1\n", "analytics.dwell_dropout_s", "must be >= 0"),
+    ("[input]\nfolders = \"/videos\"\n", "input.folders", "expected a list"),
+    ("[input]\npatterns = []\n", "input.patterns", "at least one pattern"),
+    ("[input]\npatterns = [1]\n", "input.patterns[0]", "expected a string"),
+    ('[input]\ncamera_pattern = "(unclosed"\n', "input.camera_pattern", "not a valid regular expression"),
+    ('[input]\ncamera_pattern = "^cam"\n', "input.camera_pattern", "named group"),
+    ("[output]\nzones = \"/no/such/folder\"\n", "output.zones", "does not exist"),
+    ("[output]\nlock_timeout_s = -3\n", "output.lock_timeout_s", "must be >= 0"),
+    ("[output]\ndb = \"x.duckdb\"\n", "output.db", "unknown key"),
+    ("[outputs]\ndatabase = \"x.duckdb\"\n", "[outputs]", "unknown section"),
+    ("tracker = 5\n", "[tracker]", "expected a table"),
+    ("[tracker\nkf = 1\n", "not valid TOML", ""),
+]
+
+
+@pytest.mark.parametrize("text,field,message", BAD_JOBS, ids=[b[1] + ":" + b[2] for b in BAD_JOBS])
+def test_bad_job_file_gives_one_line_naming_file_and_field(tmp_path, text, field, message):
+    job = tmp_path / "bad.toml"
+    job.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_job(job)
+    line = str(info.value)
+    assert "\n" not in line
+    assert line.startswith(str(job))
+    assert field in line and message in line
+
+
+def test_missing_job_file(tmp_path):
+    with pytest.raises(ConfigError, match="job file not found"):
+        load_job(tmp_path / "nope.toml")
+
+
+def test_output_database_that_is_a_folder(tmp_path):
+    job = tmp_path / "job.toml"
+    job.write_text(f'[output]\ndatabase = "{tmp_path}"\n')
+    with pytest.raises(ConfigError, match="output.database: .* is a folder"):
+        load_job(job)
+
+
+def test_check_paths_names_missing_weights_and_missing_detector(tmp_path):
+    with pytest.raises(ConfigError, match="detector.weights: file .* not found"):
+        check_paths(load_job(None, {"detector": {"weights": str(tmp_path / "w.pt")}}))
+    with pytest.raises(ConfigError, match="neither weights nor detections_dir"):
+        check_paths(load_job(None))
