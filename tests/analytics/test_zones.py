@@ -1,0 +1,223 @@
+"""Camera files: loading, one test per validation error, rescaling, hash and table rows."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import pytest
+import yaml
+
+from app.analytics.zones import CameraZones, find_camera_zones, load_zones, parse_zones, zones_hash
+from app.errors import ConfigError
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "zones" / "example_c010.yaml"
+
+
+@pytest.fixture()
+def example() -> dict:
+    return yaml.safe_load(EXAMPLE.read_text())
+
+
+def write(tmp_path: Path, data, name: str = "c010.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(data if isinstance(data, str) else yaml.safe_dump(data))
+    return path
+
+
+def test_example_file_loads():
+    zones = load_zones(EXAMPLE)
+    assert zones.camera == "c010" and zones.frame_size == (1920, 1080) and zones.anchor == "bottom_center"
+    (line,) = zones.lines
+    assert line.id == "main_road" and line.directions == ("southbound", "northbound")
+    assert line.points == ((80.0, 620.0), (1250.0, 560.0), (1900.0, 600.0))
+    assert line.class_ids == (0, 1, 2, 3)
+    (park,) = zones.polygons
+    assert park.roles == ("dwell", "origin", "destination") and park.classes is None
+    assert zones.polygons_with_role("origin") == (park,)
+
+
+def test_defaults_and_closed_ring(tmp_path, example):
+    del example["anchor"], example["lines"]
+    example["polygons"][0]["points"].append([1200, 700])  # a closed ring written out
+    zones = load_zones(write(tmp_path, example))
+    assert zones.anchor == "bottom_center" and zones.lines == ()
+    assert len(zones.polygons[0].points) == 4
+
+
+def edit(path: str, value):
+    """An edit of the example: set the value at a dotted path (list indices as numbers); DELETE removes it."""
+
+    def apply(data: dict) -> dict:
+        data = copy.deepcopy(data)
+        *parents, leaf = [int(k) if k.isdigit() else k for k in path.split(".")]
+        node = data
+        for key in parents:
+            node = node[key]
+        if value is DELETE:
+            del node[leaf]
+        else:
+            node[leaf] = value
+        return data
+
+    return apply
+
+
+DELETE = object()
+
+CASES = {
+    "missing key": (edit("lines.0.points", DELETE), "lines[0].points", "missing"),
+    "missing camera": (edit("camera", DELETE), "camera", "missing"),
+    "unknown top-level key": (edit("colour", "red"), "colour", "unknown key"),
+    "unknown polygon key": (edit("polygons.0.kind", "dwell"), "polygons[0].kind", "unknown key"),
+    "frame size wrong type": (edit("frame_size", "1920x1080"), "frame_size", "must be [width, height]"),
+    "frame size float": (edit("frame_size", [1920.5, 1080]), "frame_size", "whole pixels"),
+    "frame size zero": (edit("frame_size", [0, 1080]), "frame_size", "must be positive"),
+    "frame size negative": (edit("frame_size", [1920, -1]), "frame_size", "must be positive"),
+    "lines not a list": (edit("lines", {"id": "x"}), "lines", "must be a list"),
+    "line not a mapping": (edit("lines.0", "main_road"), "lines[0]", "must be a mapping"),
+    "point wrong type": (edit("lines.0.points.1", "a"), "lines[0].points[1]", "two finite numbers"),
+    "point bool": (edit("lines.0.points.1", [True, 5]), "lines[0].points[1]", "two finite numbers"),
+    "points not a list": (edit("lines.0.points", 5), "lines[0].points", "must be a list"),
+    "id wrong type": (edit("lines.0.id", 7), "lines[0].id", "non-empty string"),
+    "self-intersecting polygon": (
+        edit("polygons.0.points", [[0, 0], [100, 100], [100, 0], [0, 100]]),
+        "polygons[0].points",
+        "Self-intersection",
+    ),
+    "zero-area polygon": (edit("polygons.0.points", [[0, 0], [50, 50], [100, 100]]), "polygons[0].points", "not valid"),
+    "polygon too few points": (edit("polygons.0.points", [[0, 0], [100, 100]]), "polygons[0].points", "at least 3"),
+    "polygon outside the frame": (
+        edit("polygons.0.points", [[0, 0], [100, 0], [100, 1081]]),
+        "polygons[0].points",
+        "point [100, 1081] is outside the frame 1920x1080",
+    ),
+    "line outside the frame": (
+        edit("lines.0.points", [[80, 620], [2000, 10]]),
+        "lines[0].points",
+        "point [2000, 10] is outside the frame 1920x1080",
+    ),
+    "line negative coordinate": (edit("lines.0.points", [[-1, 620], [200, 10]]), "lines[0].points", "outside"),
+    "zero-length line": (edit("lines.0.points", [[10, 10], [10, 10]]), "lines[0].points", "repeated"),
+    "repeated line point": (
+        edit("lines.0.points", [[10, 10], [500, 10], [500, 10], [900, 50]]),
+        "lines[0].points",
+        "point [500, 10] is repeated",
+    ),
+    "line of one point": (edit("lines.0.points", [[10, 10]]), "lines[0].points", "at least 2"),
+    "line crossing itself": (
+        edit("lines.0.points", [[0, 10], [100, 10], [50, 60], [50, 0]]),
+        "lines[0].points",
+        "crosses itself",
+    ),
+    "unknown class": (edit("lines.0.classes", ["car", "bicycle"]), "lines[0].classes[1]", "unknown class 'bicycle'"),
+    "empty class filter": (edit("polygons.0.classes", []), "polygons[0].classes", "non-empty list"),
+    "duplicate id": (edit("polygons.0.id", "main_road"), "polygons[0].id", "duplicate id 'main_road'"),
+    "unknown role": (edit("polygons.0.roles", ["dwell", "parking"]), "polygons[0].roles[1]", "unknown role 'parking'"),
+    "no roles": (edit("polygons.0.roles", []), "polygons[0].roles", "non-empty list"),
+    "roles not a list": (edit("polygons.0.roles", "dwell"), "polygons[0].roles", "non-empty list"),
+    "one direction": (edit("lines.0.directions", ["southbound"]), "lines[0].directions", "must be two names"),
+    "three directions": (edit("lines.0.directions", ["a", "b", "c"]), "lines[0].directions", "must be two names"),
+    "same direction twice": (edit("lines.0.directions", ["north", "north"]), "lines[0].directions[1]", "twice"),
+    "direction with spaces": (edit("lines.0.directions", ["north ", "s"]), "lines[0].directions[0]", "spaces"),
+    "bad anchor": (edit("anchor", "bottom"), "anchor", "unknown anchor 'bottom'"),
+}
+
+
+@pytest.mark.parametrize("case", CASES, ids=list(CASES))
+def test_validation_error_names_file_and_field(tmp_path, example, case):
+    change, field, phrase = CASES[case]
+    path = write(tmp_path, change(example))
+    with pytest.raises(ConfigError) as info:
+        load_zones(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: {field}: "), message
+    assert phrase in message
+    assert "\n" not in message
+
+
+def test_line_outside_frame_message_exactly(example):
+    example["lines"][0]["points"] = [[80, 620], [2000, 10]]
+    with pytest.raises(ConfigError, match=r"^zones/c010\.yaml: lines\[0\]\.points: point \[2000, 10\] is outside "
+                                          r"the frame 1920x1080$"):
+        parse_zones(example, "zones/c010.yaml")
+
+
+@pytest.mark.parametrize(
+    "text, phrase",
+    [("camera: [c010\n", "not valid YAML at line"), ("- camera\n", "<top level>: must be a mapping"), ("", "mapping")],
+)
+def test_file_level_errors(tmp_path, text, phrase):
+    path = write(tmp_path, text)
+    with pytest.raises(ConfigError, match=phrase) as info:
+        load_zones(path)
+    assert str(info.value).startswith(str(path))
+
+
+def test_missing_file_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_zones(tmp_path / "nope.yaml")
+
+
+def test_find_camera_zones(tmp_path, example):
+    assert find_camera_zones(tmp_path, "c010") is None
+    write(tmp_path, example, "c010.yaml")
+    assert find_camera_zones(tmp_path, "c010").camera == "c010"
+    write(tmp_path, example, "c011.yaml")
+    with pytest.raises(ConfigError, match=r"c011\.yaml: camera: is 'c010'"):
+        find_camera_zones(tmp_path, "c011")
+
+
+def test_rescaled_scales_every_coordinate():
+    zones = load_zones(EXAMPLE)
+    assert zones.rescaled(1920, 1080) is zones
+    half = zones.rescaled(960, 540)
+    assert half.frame_size == (960, 540)
+    assert half.lines[0].points == ((40.0, 310.0), (625.0, 280.0), (950.0, 300.0))
+    assert half.polygons[0].points[2] == (950.0, 540.0)
+    assert half.polygons[0].geometry.area == pytest.approx(zones.polygons[0].geometry.area / 4)
+    wide = zones.rescaled(3840, 1080)  # a different aspect ratio scales each axis on its own
+    assert wide.lines[0].points[0] == (160.0, 620.0)
+    assert half.lines[0].directions == zones.lines[0].directions and half.polygons[0].roles == zones.polygons[0].roles
+
+
+def test_zones_hash_is_stable_and_sees_changes(tmp_path, example):
+    base = zones_hash(load_zones(EXAMPLE))
+    assert base == zones_hash(load_zones(EXAMPLE)) and len(base) == 64
+    # The same content written differently: floats for ints, another order of zones, a display name, another path.
+    same = copy.deepcopy(example)
+    same["lines"][0]["points"] = [[80.0, 620.0], [1250, 560], [1900, 600]]
+    same["lines"].append({"id": "aaa", "points": [[0, 0], [10, 10]], "directions": ["in", "out"]})
+    same["name"] = "Junction 10"
+    reordered = copy.deepcopy(same)
+    reordered["lines"].reverse()
+    assert zones_hash(load_zones(write(tmp_path, same, "a.yaml"))) == zones_hash(
+        load_zones(write(tmp_path, reordered, "b.yaml"))
+    )
+    moved = copy.deepcopy(example)
+    moved["lines"][0]["points"][1] = [1250, 561]
+    assert zones_hash(load_zones(write(tmp_path, moved))) != base
+    renamed = copy.deepcopy(example)
+    renamed["lines"][0]["directions"] = ["down", "up"]
+    assert zones_hash(load_zones(write(tmp_path, renamed))) != base
+    assert zones_hash(load_zones(EXAMPLE).rescaled(960, 540)) != base
+
+
+def test_to_rows():
+    rows = load_zones(EXAMPLE).to_rows()
+    assert [(r["zone_id"], r["kind"]) for r in rows] == [("main_road", "line"), ("car_park", "polygon")]
+    line, park = rows
+    assert line["camera_id"] == "c010"
+    assert line["geometry_wkt"] == "LINESTRING (80 620, 1250 560, 1900 600)"
+    assert line["directions"] == ["southbound", "northbound"] and line["roles"] is None
+    assert line["classes"] == ["car", "bus", "truck", "van"]
+    assert park["geometry_wkt"] == "POLYGON ((1200 700, 1900 700, 1900 1080, 1200 1080, 1200 700))"
+    assert park["roles"] == ["dwell", "origin", "destination"]
+    assert park["directions"] is None and park["classes"] is None
+
+
+def test_camera_zones_are_frozen():
+    zones = load_zones(EXAMPLE)
+    assert isinstance(zones, CameraZones)
+    with pytest.raises(AttributeError):
+        zones.camera = "other"  # type: ignore[misc]
