@@ -1,0 +1,129 @@
+"""One track's lifecycle (tentative -> confirmed -> deleted), its observations and its class vote.
+
+The Kalman state of all tracks lives stacked in :class:`app.track.tracker.Tracker`, so prediction is one
+batched operation; a :class:`Track` holds what is per-track bookkeeping: counters, the matched detections (the
+track's points) and the appearance gallery.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+import numpy as np
+
+from app.track.nn_matching import add_to_gallery
+from app.types import TrackPoints, TrackSummary
+
+
+class TrackState(IntEnum):
+    TENTATIVE = 1
+    """Born from an unmatched detection; deleted at its first miss; confirmed after ``n_init`` hits."""
+    CONFIRMED = 2
+    """Enters the matching cascade; survives up to ``max_age`` consecutive missed frames."""
+    DELETED = 3
+
+
+class Track:
+    """Bookkeeping of one track.
+
+    serial: birth order within the video (internal). track_id: 0 until confirmed, then the public id (1, 2, ...
+    in order of confirmation). hits: matched frames. time_since_update: frames since the last match (0 right
+    after one). gallery: (G, D) float32 appearance features of the last G <= ``nn_budget`` matches, or None.
+    """
+
+    def __init__(self, serial: int) -> None:
+        self.serial = serial
+        self.track_id = 0
+        self.state = TrackState.TENTATIVE
+        self.hits = 0
+        self.time_since_update = 0
+        self.gallery: np.ndarray | None = None
+        self._frames: list[int] = []
+        self._t_seconds: list[float] = []
+        self._boxes: list[np.ndarray] = []
+        self._conf: list[float] = []
+        self._cls: list[int] = []
+        self._class_weight: dict[int, float] = {}
+
+    @property
+    def is_confirmed(self) -> bool:
+        return self.state == TrackState.CONFIRMED
+
+    def record_hit(
+        self,
+        frame_index: int,
+        t_seconds: float,
+        box: list[float],
+        conf: float,
+        cls: int,
+        n_init: int,
+        feature: np.ndarray | None = None,
+        nn_budget: int = 100,
+    ) -> bool:
+        """Store a matched detection (box: x1, y1, x2, y2 pixels); True when this hit confirms the track."""
+        self.hits += 1
+        self.time_since_update = 0
+        self._frames.append(frame_index)
+        self._t_seconds.append(t_seconds)
+        self._boxes.append(box)
+        self._conf.append(conf)
+        self._cls.append(cls)
+        self._class_weight[cls] = self._class_weight.get(cls, 0.0) + conf
+        if feature is not None:
+            self.gallery = add_to_gallery(self.gallery, feature, nn_budget)
+        if self.state == TrackState.TENTATIVE and self.hits >= n_init:
+            self.state = TrackState.CONFIRMED
+            return True
+        return False
+
+    def mark_missed(self, max_age: int) -> None:
+        """No detection this frame: a tentative track dies, a confirmed one after more than ``max_age`` misses."""
+        if self.state == TrackState.TENTATIVE or self.time_since_update > max_age:
+            self.state = TrackState.DELETED
+
+    def voted_class(self) -> int:
+        """The class with the largest summed detection confidence (ties: the smaller id); -1 before any hit."""
+        if not self._class_weight:
+            return -1
+        return max(self._class_weight.items(), key=lambda item: (item[1], -item[0]))[0]
+
+    def points(self) -> TrackPoints:
+        """The matched detections of this track, tentative phase included, as (M,) rows in frame order."""
+        m = len(self._frames)
+        return TrackPoints(
+            track_id=np.full(m, self.track_id, np.int64),
+            frame=np.asarray(self._frames, np.int64),
+            t_seconds=np.asarray(self._t_seconds, np.float64),
+            xyxy=np.asarray(self._boxes, np.float32).reshape(m, 4),
+            conf=np.asarray(self._conf, np.float32),
+            cls=np.asarray(self._cls, np.int64),
+        )
+
+    def summary_row(self) -> tuple[int, int, int, int, float, float, int, float]:
+        """``(track_id, cls, first_frame, last_frame, first_t, last_t, n_points, mean_conf)`` of this track."""
+        return (
+            self.track_id,
+            self.voted_class(),
+            self._frames[0],
+            self._frames[-1],
+            self._t_seconds[0],
+            self._t_seconds[-1],
+            len(self._frames),
+            float(np.mean(self._conf)),
+        )
+
+
+def summaries(rows: list[tuple[int, int, int, int, float, float, int, float]]) -> TrackSummary:
+    """A :class:`TrackSummary` (K rows, sorted by track_id) from :meth:`Track.summary_row` tuples."""
+    rows = sorted(rows)
+    cols = list(zip(*rows)) if rows else [()] * 8
+    return TrackSummary(
+        track_id=np.asarray(cols[0], np.int64),
+        cls=np.asarray(cols[1], np.int64),
+        first_frame=np.asarray(cols[2], np.int64),
+        last_frame=np.asarray(cols[3], np.int64),
+        first_t=np.asarray(cols[4], np.float64),
+        last_t=np.asarray(cols[5], np.float64),
+        n_points=np.asarray(cols[6], np.int64),
+        mean_conf=np.asarray(cols[7], np.float32),
+    )

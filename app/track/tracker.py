@@ -1,0 +1,251 @@
+"""DeepSORT multi-object tracker (paper section 4, Figure 8), motion only or with an appearance embedder.
+
+Each frame: predict every track one frame ahead, match confirmed tracks to detections in a cascade by age on
+the gated cost of eq. 16, match what is left by IoU, update the matched tracks, mark the rest missed, start a
+track for every unmatched detection, and retire deleted tracks to the finished list.
+
+>>> from app.config import TrackerConfig
+>>> from app.types import Detections
+>>> tracker = Tracker(TrackerConfig(n_init=2))
+>>> for frame in range(3):
+...     out = tracker.update(Detections.from_arrays([[10 + frame, 10, 50 + frame, 40]], [0.9], [0]), frame, frame / 10)
+>>> out.track_id.tolist()
+[1]
+>>> points, summary = tracker.finish()
+>>> points.frame.tolist(), summary.n_points.tolist()
+([0, 1, 2], [3])
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import chdtri
+
+from app.config import TrackerConfig
+from app.track.embedder import Embedder, check_features
+from app.track.iou_matching import iou_cost
+from app.track.kalman_filter import KalmanFilter, measurement_to_xyxy, xyxy_to_measurement
+from app.track.linear_assignment import complement, fused_cost, matching_cascade, min_cost_matching
+from app.track.nn_matching import gallery_cosine_distance, l2_normalise
+from app.track.track import Track, TrackState, summaries
+from app.types import Detections, TrackPoints, TrackSummary
+
+_NO_MATCHES = np.zeros((0, 2), np.int64)
+
+
+@dataclass(frozen=True)
+class FrameTracks:
+    """Confirmed tracks matched in one frame, sorted by track_id.
+
+    track_id: (K,) int64. xyxy: (K, 4) float32 the matched detection's box in source pixels. conf: (K,) float32
+    that detection's confidence. cls: (K,) int64 the track's confidence-weighted class vote so far.
+    """
+
+    track_id: np.ndarray
+    xyxy: np.ndarray
+    conf: np.ndarray
+    cls: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.track_id)
+
+
+class Tracker:
+    """DeepSORT over one video at a time; :meth:`finish` ends the video and resets the tracker.
+
+    With ``embedder`` None the association is motion only: the cascade cost is the gated Mahalanobis distance
+    divided by its gate. With an embedder, each frame's detections are embedded (crops of the ``image`` passed
+    to :meth:`update`) and the cascade uses the fused cost of eq. 16.
+    """
+
+    def __init__(self, config: TrackerConfig, embedder: Embedder | None = None) -> None:
+        self.config = config
+        self.embedder = embedder
+        self.kf = KalmanFilter(config.kf)
+        # eq. 12: the chi-square quantile for 4 dof (9.4877 at 0.95); chdtri inverts the upper tail
+        self.mahalanobis_gate = float(chdtri(4, 1.0 - config.gating_chi2_quantile))
+        self._reset()
+
+    def _reset(self) -> None:
+        self._tracks: list[Track] = []
+        self._mean = np.zeros((0, 8))  # (T, 8) Kalman means, aligned with self._tracks
+        self._cov = np.zeros((0, 8, 8))  # (T, 8, 8) Kalman covariances
+        self._next_serial = 1
+        self._next_id = 1
+        self._finished_points: list[TrackPoints] = []
+        self._finished_rows: list[tuple] = []
+
+    @property
+    def tracks(self) -> tuple[Track, ...]:
+        """The live tracks (tentative and confirmed), in birth order."""
+        return tuple(self._tracks)
+
+    def update(
+        self, detections: Detections, frame_index: int, t_seconds: float, image: np.ndarray | None = None
+    ) -> FrameTracks:
+        """Advance one frame with its detections; returns the confirmed tracks matched in this frame.
+
+        frame_index: 0-based source frame index; t_seconds: its time in the video; image: (H, W, 3) uint8, needed
+        only with an embedder. Detections below ``config.min_conf`` or with an empty box are ignored.
+        """
+        dets = self._admit(detections)
+        features = self._embed(dets, image)
+        self._predict()
+        measurements = xyxy_to_measurement(dets.xyxy, self.kf.kf)
+        matches, unmatched_tracks, unmatched_dets = self._match(dets, measurements, features)
+
+        if len(matches):
+            rows, cols = matches[:, 0], matches[:, 1]
+            self._mean[rows], self._cov[rows] = self.kf.update(self._mean[rows], self._cov[rows], measurements[cols])
+        self._record_hits(matches, dets, features, frame_index, t_seconds)
+        for row in unmatched_tracks:
+            self._tracks[row].mark_missed(self.config.max_age)
+        births = self._start_tracks(unmatched_dets, dets, measurements, features, frame_index, t_seconds)
+        out = self._frame_tracks(dets, np.concatenate([matches, births]))
+        self._retire_deleted()
+        return out
+
+    def finish(self) -> tuple[TrackPoints, TrackSummary]:
+        """All tracks ever confirmed in this video (points of their tentative phase included) and their summary.
+
+        Tentative-only tracks are dropped. Resets the tracker: the next update starts a new video at id 1.
+        """
+        for track in self._tracks:
+            track.state = TrackState.DELETED
+        self._retire_deleted()
+        result = TrackPoints.concatenate(self._finished_points), summaries(self._finished_rows)
+        self._reset()
+        return result
+
+    def _admit(self, detections: Detections) -> Detections:
+        """Detections at or above ``min_conf`` with a finite box of positive width and height."""
+        xyxy = detections.xyxy
+        keep = (detections.conf >= self.config.min_conf) & np.isfinite(xyxy).all(axis=1)
+        keep &= (xyxy[:, 2] > xyxy[:, 0]) & (xyxy[:, 3] > xyxy[:, 1])
+        return detections if keep.all() else detections.select(keep)
+
+    def _embed(self, dets: Detections, image: np.ndarray | None) -> np.ndarray | None:
+        """(N, D) L2-normalised features of the detections, or None without an embedder."""
+        if self.embedder is None:
+            return None
+        if len(dets) == 0:
+            return np.zeros((0, self.embedder.dim), np.float32)
+        if image is None:
+            raise ValueError("Tracker with an embedder needs the frame image in update()")
+        return l2_normalise(check_features(self.embedder.embed(image, dets.xyxy), len(dets), self.embedder.dim))
+
+    def _predict(self) -> None:
+        """Kalman prediction of every live track at once (eqs. 4 and 8)."""
+        if self._tracks:
+            self._mean, self._cov = self.kf.predict(self._mean, self._cov)
+        for track in self._tracks:
+            track.time_since_update += 1
+
+    def _match(
+        self, dets: Detections, measurements: np.ndarray, features: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Matches (M, 2) ``[track row, detection]``, unmatched track rows, unmatched detections (ascending)."""
+        age = np.fromiter((t.time_since_update for t in self._tracks), np.int64, len(self._tracks))
+        confirmed_mask = np.fromiter((t.is_confirmed for t in self._tracks), bool, len(self._tracks))
+        confirmed = np.flatnonzero(confirmed_mask)
+        free = np.arange(len(dets))
+
+        # Stage 1: matching cascade of confirmed tracks on the gated (fused) cost.
+        cascade = _NO_MATCHES
+        lost = confirmed
+        if confirmed.size and free.size:
+            mahalanobis_sq = self.kf.gating_distance(self._mean[confirmed], self._cov[confirmed], measurements)
+            cosine = None
+            if features is not None:
+                cosine = gallery_cosine_distance([self._tracks[i].gallery for i in confirmed], features)
+            cost = fused_cost(
+                mahalanobis_sq,
+                self.mahalanobis_gate,
+                cosine,
+                self.config.max_cosine_distance,
+                self.config.appearance_weight_z,
+            )
+            local, lost_local, free = matching_cascade(cost, age[confirmed], max_cost=1.0)
+            cascade = np.stack([confirmed[local[:, 0]], local[:, 1]], axis=1)
+            lost = confirmed[lost_local]
+
+        # Stage 2: IoU on tentative tracks and on confirmed tracks missed in this frame only.
+        candidates = np.sort(np.concatenate([np.flatnonzero(~confirmed_mask), lost[age[lost] == 1]]))
+        by_iou = _NO_MATCHES
+        if candidates.size and free.size:
+            cost = iou_cost(measurement_to_xyxy(self._mean[candidates], self.kf.kf), dets.xyxy[free])
+            local, _, free_local = min_cost_matching(cost, self.config.max_iou_distance)
+            by_iou = np.stack([candidates[local[:, 0]], free[local[:, 1]]], axis=1)
+            free = free[free_local]
+
+        matches = np.concatenate([cascade, by_iou])
+        matches = matches[np.argsort(matches[:, 0], kind="stable")]
+        unmatched_tracks = complement(matches[:, 0], len(self._tracks))
+        return matches, unmatched_tracks, np.sort(free)
+
+    def _record_hits(
+        self, matches: np.ndarray, dets: Detections, features: np.ndarray | None, frame_index: int, t: float
+    ) -> None:
+        """Store each match's detection on its track and number tracks as they are confirmed."""
+        cols = matches[:, 1]
+        boxes, confs, classes = dets.xyxy[cols].tolist(), dets.conf[cols].tolist(), dets.cls[cols].tolist()
+        for k, row in enumerate(matches[:, 0].tolist()):
+            feature = None if features is None else features[cols[k]]
+            track = self._tracks[row]
+            confirmed_now = track.record_hit(
+                frame_index, t, boxes[k], confs[k], classes[k], self.config.n_init, feature, self.config.nn_budget
+            )
+            if confirmed_now:
+                track.track_id = self._next_id
+                self._next_id += 1
+
+    def _start_tracks(
+        self,
+        new: np.ndarray,
+        dets: Detections,
+        measurements: np.ndarray,
+        features: np.ndarray | None,
+        frame_index: int,
+        t: float,
+    ) -> np.ndarray:
+        """A tentative track for each unmatched detection ``new`` (ascending); returns (B, 2) ``[row, detection]``."""
+        if new.size == 0:
+            return _NO_MATCHES
+        mean, cov = self.kf.initiate(measurements[new])
+        self._mean = np.concatenate([self._mean, mean])
+        self._cov = np.concatenate([self._cov, cov])
+        births = np.stack([np.arange(len(self._tracks), len(self._tracks) + new.size), new], axis=1)
+        self._tracks.extend(Track(self._next_serial + k) for k in range(new.size))
+        self._next_serial += new.size
+        self._record_hits(births, dets, features, frame_index, t)
+        return births
+
+    def _retire_deleted(self) -> None:
+        """Drop deleted tracks from the live set; keep the points of those that were ever confirmed."""
+        alive = [track.state != TrackState.DELETED for track in self._tracks]
+        if all(alive):
+            return
+        for track, keep in zip(self._tracks, alive):
+            if not keep and track.track_id > 0:
+                self._finished_points.append(track.points())
+                self._finished_rows.append(track.summary_row())
+        mask = np.asarray(alive, bool)
+        self._tracks = [track for track, keep in zip(self._tracks, alive) if keep]
+        self._mean, self._cov = self._mean[mask], self._cov[mask]
+
+    def _frame_tracks(self, dets: Detections, hits: np.ndarray) -> FrameTracks:
+        """The confirmed tracks among this frame's ``hits`` (H, 2) ``[track row, detection]``, by track_id."""
+        cols, ids, classes = [], [], []
+        for row, col in hits.tolist():
+            track = self._tracks[row]
+            if track.is_confirmed:
+                cols.append(col)
+                ids.append(track.track_id)
+                classes.append(track.voted_class())
+        order = np.argsort(ids)
+        cols = np.asarray(cols, np.int64)[order]
+        return FrameTracks(
+            np.asarray(ids, np.int64)[order], dets.xyxy[cols], dets.conf[cols], np.asarray(classes, np.int64)[order]
+        )
