@@ -1,0 +1,215 @@
+"""The run and video manifest: which runs happened, and each video's state (processing, done, failed).
+
+A video's id is derived from its content hash, so every run, on any host, in any order, gives a file the same
+id. A video is ``processing`` while a process owns it (``owner_pid``/``owner_host``), ``done`` once its rows are
+stored (:func:`app.store.results.write_video_result`), ``failed`` with an error and no rows otherwise.
+
+Times (``started_at``, ``processed_at``, ``recorded_at``) are naive UTC, like every timestamp of the store.
+Every function takes an open connection and runs inside the caller's transaction.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
+from datetime import datetime
+from typing import Any
+
+import sqlalchemy as sa
+from sqlalchemy.dialects.postgresql import insert
+from sqlalchemy.engine import Connection
+
+from app.store.cameras import ensure_camera
+from app.store.schema import PER_VIDEO_TABLES, runs, videos
+from app.store.times import naive_utc, utc_now
+
+
+def video_id_for(sha256: str) -> int:
+    """The video id of a file: its SHA-256's first 15 hex digits as an integer (< 2**60, fits BIGINT).
+
+    >>> video_id_for("00000000000000f" + "0" * 49)
+    15
+    """
+    if len(sha256) < 15:
+        raise ValueError(f"not a SHA-256 hex digest: {sha256!r}")
+    return int(sha256[:15], 16)
+
+
+@dataclass(frozen=True)
+class VideoRecord:
+    """What the ``videos`` table knows about a file, apart from its processing state.
+
+    ``recorded_at`` is the start of the recording (frame 0) in naive UTC; an aware value is converted.
+    ``start_source`` says where it came from (filename, sidecar, mtime). ``fps``, ``frame_count``, ``width`` and
+    ``height`` are known once the file was probed (:meth:`with_info`); ``owner_pid``/``owner_host`` default to
+    the calling process.
+    """
+
+    video_id: int
+    camera_id: str
+    path: str
+    sha256: str
+    size_bytes: int
+    recorded_at: datetime
+    start_source: str
+    model_sha256: str = ""
+    config_hash: str = ""
+    fps: float | None = None
+    frame_count: int | None = None
+    width: int | None = None
+    height: int | None = None
+    frames_decoded: int | None = None
+    owner_pid: int | None = None
+    owner_host: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "recorded_at", naive_utc(self.recorded_at))
+        object.__setattr__(self, "path", str(self.path))
+
+    def with_info(self, info: Any) -> VideoRecord:
+        """A copy with the probed stream facts of ``info`` (anything with fps, frame_count, width, height)."""
+        return replace(
+            self,
+            fps=float(info.fps),
+            frame_count=int(info.frame_count),
+            width=int(info.width),
+            height=int(info.height),
+        )
+
+    def with_frames_decoded(self, frames_decoded: int) -> VideoRecord:
+        """A copy recording how many frames were actually decoded."""
+        return replace(self, frames_decoded=int(frames_decoded))
+
+
+def upsert_video(connection: Connection, video: VideoRecord, **state: Any) -> None:
+    """Insert or update the videos row of ``video`` with the given state columns (status, error, ...)."""
+    values = asdict(video)
+    values.update(state)
+    statement = insert(videos).values(**values)
+    # video_id and sha256 identify the file: they never change.
+    changed = {name: statement.excluded[name] for name in values if name not in ("video_id", "sha256")}
+    connection.execute(statement.on_conflict_do_update(index_elements=["video_id"], set_=changed))
+    ensure_camera(connection, video.camera_id, video.width, video.height)
+
+
+def delete_video_rows(connection: Connection, video_id: int) -> None:
+    """Delete a video's rows from every per-video table (tracks, points, events); keeps its videos row."""
+    for table in PER_VIDEO_TABLES:
+        connection.execute(table.delete().where(table.c.video_id == video_id))
+
+
+def begin_run(connection: Connection, argv: list[str], config_json: str, version: str) -> int:
+    """Insert a ``running`` run and return its run_id (from the ``runs_run_id_seq`` sequence)."""
+    statement = (
+        runs.insert()
+        .values(
+            started_at=utc_now(),
+            argv=json.dumps(list(argv)),
+            config_json=config_json,
+            version=version,
+            status="running",
+        )
+        .returning(runs.c.run_id)
+    )
+    return int(connection.execute(statement).scalar_one())
+
+
+def finish_run(connection: Connection, run_id: int, status: str, ok: int, failed: int, skipped: int) -> None:
+    """Close a run: its final status and how many videos were done, failed and skipped."""
+    connection.execute(
+        runs.update()
+        .where(runs.c.run_id == run_id)
+        .values(finished_at=utc_now(), status=status, videos_ok=ok, videos_failed=failed, videos_skipped=skipped)
+    )
+
+
+def lookup_video(connection: Connection, sha256: str) -> dict[str, Any] | None:
+    """The state of the video with this content hash, or None when it was never seen."""
+    row = connection.execute(
+        sa.select(
+            videos.c.video_id,
+            videos.c.status,
+            videos.c.model_sha256,
+            videos.c.config_hash,
+            videos.c.error,
+            videos.c.processed_at,
+        ).where(videos.c.sha256 == sha256)
+    ).mappings().one_or_none()
+    return dict(row) if row is not None else None
+
+
+def mark_processing(connection: Connection, video: VideoRecord, run_id: int) -> bool:
+    """Claim ``video`` for its owner (default: this process) as ``processing``.
+
+    Returns False, changing nothing, when another owner holds it in ``processing``; run
+    :func:`cleanup_stale` first so that owners which died do not count. A ``done`` video keeps its rows until
+    the new result replaces them.
+    """
+    owner = (video.owner_pid or os.getpid(), video.owner_host or socket.gethostname())
+    current = connection.execute(
+        sa.select(videos.c.status, videos.c.owner_pid, videos.c.owner_host).where(
+            videos.c.video_id == video.video_id
+        )
+    ).one_or_none()
+    if current is not None and current.status == "processing" and (current.owner_pid, current.owner_host) != owner:
+        return False
+    upsert_video(
+        connection,
+        video,
+        status="processing",
+        error=None,
+        run_id=run_id,
+        processed_at=None,
+        owner_pid=owner[0],
+        owner_host=owner[1],
+    )
+    return True
+
+
+def mark_failed(connection: Connection, video_id: int, error: str, run_id: int) -> None:
+    """Mark a video failed with ``error`` and delete all its rows (nothing of a failed video stays visible)."""
+    delete_video_rows(connection, video_id)
+    connection.execute(
+        videos.update()
+        .where(videos.c.video_id == video_id)
+        .values(status="failed", error=error, run_id=run_id, processed_at=utc_now(), owner_pid=None, owner_host=None)
+    )
+
+
+def mark_failed_new(connection: Connection, video: VideoRecord, error: str, run_id: int) -> None:
+    """Like :func:`mark_failed` for a video that may have no row yet (it failed before being claimed)."""
+    delete_video_rows(connection, video.video_id)
+    upsert_video(
+        connection,
+        video,
+        status="failed",
+        error=error,
+        run_id=run_id,
+        processed_at=utc_now(),
+        owner_pid=None,
+        owner_host=None,
+    )
+
+
+def cleanup_stale(connection: Connection, alive: Callable[[int, str], bool]) -> list[int]:
+    """Turn ``processing`` videos whose owner is gone into ``failed`` and delete their rows.
+
+    ``alive(pid, host)`` says whether an owner still runs (it should answer True for hosts it cannot check).
+    A row without an owner counts as abandoned. Returns the cleaned video ids.
+    """
+    claimed = connection.execute(
+        sa.select(videos.c.video_id, videos.c.owner_pid, videos.c.owner_host, videos.c.run_id).where(
+            videos.c.status == "processing"
+        )
+    ).all()
+    cleaned: list[int] = []
+    for row in claimed:
+        if row.owner_pid is not None and alive(int(row.owner_pid), row.owner_host or ""):
+            continue
+        error = f"interrupted: process {row.owner_pid} on {row.owner_host} (run {row.run_id}) ended mid-video"
+        mark_failed(connection, row.video_id, error, row.run_id)
+        cleaned.append(int(row.video_id))
+    return cleaned

@@ -1,0 +1,94 @@
+"""Read-only queries for the command line: database status, and samples of the SQL users write.
+
+Each function takes an open connection and returns plain Python values (dicts of column name to value). Results
+are fetched completely before the next statement runs: a DuckDB connection has one cursor, so a new statement
+silently replaces the rows of an unread result, and DuckDB's own API refuses to run beside an unfinished one.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import sqlalchemy as sa
+from sqlalchemy.engine import Connection
+
+from app.store.migrate import current_revision
+from app.store.schema import runs, track_points, tracks, videos
+
+VIDEO_STATUSES: tuple[str, ...] = ("done", "processing", "failed")
+
+
+def status_summary(connection: Connection, last_runs: int = 5, max_failed: int = 20) -> dict[str, Any]:
+    """The state of a database, as ``traffic-job db status`` shows it.
+
+    Returns ``{"revision", "videos_by_status": {status: count}, "failed": [{video_id, path, error,
+    processed_at}], "runs": [{run_id, started_at, finished_at, status, version, videos_ok, videos_failed,
+    videos_skipped}], "tracks", "track_points"}``; newest failures and runs first.
+    """
+    counts = dict(connection.execute(sa.select(videos.c.status, sa.func.count()).group_by(videos.c.status)).all())
+    failed = connection.execute(
+        sa.select(videos.c.video_id, videos.c.path, videos.c.error, videos.c.processed_at)
+        .where(videos.c.status == "failed")
+        .order_by(videos.c.processed_at.desc().nulls_last(), videos.c.path)
+        .limit(max_failed)
+    ).mappings().all()
+    last = connection.execute(
+        sa.select(
+            runs.c.run_id,
+            runs.c.started_at,
+            runs.c.finished_at,
+            runs.c.status,
+            runs.c.version,
+            runs.c.videos_ok,
+            runs.c.videos_failed,
+            runs.c.videos_skipped,
+        )
+        .order_by(runs.c.run_id.desc())
+        .limit(last_runs)
+    ).mappings().all()
+    return {
+        "revision": current_revision(connection),
+        "videos_by_status": {status: int(counts.get(status, 0)) for status in VIDEO_STATUSES},
+        "failed": [dict(row) for row in failed],
+        "runs": [dict(row) for row in last],
+        "tracks": connection.execute(sa.select(sa.func.count()).select_from(tracks)).scalar_one(),
+        "track_points": connection.execute(sa.select(sa.func.count()).select_from(track_points)).scalar_one(),
+    }
+
+
+def tracks_per_class(connection: Connection) -> list[dict[str, Any]]:
+    """Tracks per class per video, as a user would ask it::
+
+        SELECT v.camera_id, v.video_id, v.path, t.class, count(*) AS tracks
+        FROM tracks t JOIN videos v USING (video_id) GROUP BY ALL ORDER BY ALL
+    """
+    statement = (
+        sa.select(
+            videos.c.camera_id,
+            videos.c.video_id,
+            videos.c.path,
+            tracks.c["class"],
+            sa.func.count().label("tracks"),
+        )
+        .join_from(tracks, videos, tracks.c.video_id == videos.c.video_id)
+        .group_by(videos.c.camera_id, videos.c.video_id, videos.c.path, tracks.c["class"])
+        .order_by(videos.c.camera_id, videos.c.video_id, tracks.c["class"])
+    )
+    return [dict(row) for row in connection.execute(statement).mappings()]
+
+
+def done_videos(connection: Connection, camera_id: str | None = None) -> list[dict[str, Any]]:
+    """Completely stored videos, oldest recording first (what ``traffic-job analyze`` recomputes)."""
+    statement = sa.select(
+        videos.c.video_id,
+        videos.c.camera_id,
+        videos.c.path,
+        videos.c.recorded_at,
+        videos.c.fps,
+        videos.c.width,
+        videos.c.height,
+    ).where(videos.c.status == "done")
+    if camera_id is not None:
+        statement = statement.where(videos.c.camera_id == camera_id)
+    statement = statement.order_by(videos.c.recorded_at, videos.c.video_id)
+    return [dict(row) for row in connection.execute(statement).mappings()]

@@ -1,0 +1,128 @@
+"""A video's results: tracks, track points and events, written as one unit through DuckDB's Arrow path.
+
+:func:`write_video_result` runs inside the caller's transaction: it deletes the video's old rows from every
+per-video table, marks the video ``done`` and bulk-loads the new rows, so readers see either the previous result
+or the new one, never a mixture and never a half-written video. Bulk loads register an Arrow table on the raw
+DuckDB connection under the caller's transaction and copy it with one ``INSERT ... SELECT``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from datetime import datetime
+
+import numpy as np
+import pyarrow as pa
+import sqlalchemy as sa
+from sqlalchemy.engine import Connection
+
+from app import CLASS_NAMES
+from app.errors import DatabaseError
+from app.store.arrow_tables import event_table, track_points_table, tracks_table
+from app.store.manifest import VideoRecord, delete_video_rows, upsert_video
+from app.store.schema import EVENT_TABLES, track_points, tracks, videos
+from app.store.times import utc_now
+from app.types import TrackPoints, TrackSummary
+
+
+def bulk_insert(connection: Connection, table: sa.Table, data: pa.Table) -> int:
+    """Append ``data`` (an Arrow table with ``table``'s columns) to ``table``; returns the number of rows.
+
+    The Arrow table is scanned by DuckDB in place (``register``), and each column is cast to the declared type.
+    """
+    if data.num_rows == 0:
+        return 0
+    raw = connection.connection.driver_connection
+    view = f"_traffic_job_load_{table.name}"
+    raw.register(view, data)
+    source = sa.table(view, *(sa.column(name) for name in data.column_names))
+    select = sa.select(*(sa.cast(source.c[column.name], column.type).label(column.name) for column in table.columns))
+    connection.execute(table.insert().from_select([column.name for column in table.columns], select))
+    # Not in a finally: after a failed statement DuckDB refuses even this until rollback, and the view dies
+    # with the connection, which every transaction of Database closes.
+    raw.unregister(view)
+    return data.num_rows
+
+
+def _event_tables(video_id: int, recorded_at: datetime, events: Mapping[str, pa.Table]) -> dict[str, pa.Table]:
+    unknown = sorted(set(events) - set(EVENT_TABLES))
+    if unknown:
+        raise ValueError(f"unknown event tables {unknown}; expected some of {sorted(EVENT_TABLES)}")
+    return {name: event_table(EVENT_TABLES[name], video_id, recorded_at, data) for name, data in events.items()}
+
+
+def write_video_result(
+    connection: Connection,
+    video: VideoRecord,
+    summary: TrackSummary,
+    points: TrackPoints,
+    events: Mapping[str, pa.Table],
+    run_id: int,
+) -> None:
+    """Replace everything stored for ``video`` with this result and mark it ``done`` (caller's transaction).
+
+    ``events`` maps event table names (line_crossings, zone_visits, movements) to Arrow tables, see
+    :func:`app.store.arrow_tables.event_table`; a table left out ends up empty for this video.
+    """
+    # Convert first: a malformed input fails before anything is touched.
+    tables = {
+        tracks: tracks_table(video.video_id, video.recorded_at, summary),
+        track_points: track_points_table(video.video_id, video.recorded_at, points),
+    }
+    for name, data in _event_tables(video.video_id, video.recorded_at, events).items():
+        tables[EVENT_TABLES[name]] = data
+    delete_video_rows(connection, video.video_id)
+    upsert_video(
+        connection,
+        video,
+        status="done",
+        error=None,
+        run_id=run_id,
+        processed_at=utc_now(),
+        owner_pid=None,
+        owner_host=None,
+    )
+    for table, data in tables.items():
+        bulk_insert(connection, table, data)
+
+
+def _recorded_at(connection: Connection, video_id: int) -> datetime:
+    row = connection.execute(sa.select(videos.c.recorded_at).where(videos.c.video_id == video_id)).one_or_none()
+    if row is None:
+        raise DatabaseError(f"video {video_id} is not in the database")
+    return row.recorded_at
+
+
+def write_events(connection: Connection, video_id: int, events: Mapping[str, pa.Table]) -> None:
+    """Replace a stored video's events (all three event tables) with ``events`` (caller's transaction)."""
+    tables = _event_tables(video_id, _recorded_at(connection, video_id), events)
+    for name, table in EVENT_TABLES.items():
+        connection.execute(table.delete().where(table.c.video_id == video_id))
+        if name in tables:
+            bulk_insert(connection, table, tables[name])
+
+
+def read_track_points(connection: Connection, video_id: int) -> TrackPoints:
+    """A stored video's points sorted by (track_id, frame); ``t_seconds`` counts from its ``recorded_at``."""
+    recorded_at = _recorded_at(connection, video_id)
+    class_id = sa.case({name: i for i, name in enumerate(CLASS_NAMES)}, value=track_points.c["class"], else_=-1)
+    c = track_points.c
+    statement = (
+        sa.select(c.track_id, c.frame, c.ts, c.x1, c.y1, c.x2, c.y2, c.conf, class_id.label("class_id"))
+        .where(c.video_id == video_id)
+        .order_by(c.track_id, c.frame)
+    )
+    # Fetch column-wise through Arrow; a million points as Python rows would take seconds.
+    sql = str(statement.compile(dialect=connection.dialect, compile_kwargs={"literal_binds": True}))
+    data = connection.connection.driver_connection.sql(sql).to_arrow_table()
+    column = {name: data[name].to_numpy() for name in data.column_names}
+    base = np.datetime64(recorded_at, "us").astype(np.int64)
+    micros = column["ts"].astype("datetime64[us]").astype(np.int64)
+    return TrackPoints(
+        track_id=column["track_id"].astype(np.int64),
+        frame=column["frame"].astype(np.int64),
+        t_seconds=(micros - base) / 1e6,
+        xyxy=np.stack([column[k] for k in ("x1", "y1", "x2", "y2")], axis=1).astype(np.float32),
+        conf=column["conf"].astype(np.float32),
+        cls=column["class_id"].astype(np.int64),
+    )

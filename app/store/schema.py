@@ -1,0 +1,156 @@
+"""SQLAlchemy Core tables mirroring the migrations, for building queries (never for creating the schema).
+
+The schema itself is created and changed only by ``migrations/versions``; ``tests/store/test_migrations.py``
+checks that these definitions and the migrated database agree column by column.
+
+Units: timestamps are UTC (``TIMESTAMP`` without time zone, the project's convention from ``app.video.start_time``),
+boxes are source pixels, ``dwell_s`` is seconds. ``class`` columns hold names from :data:`app.CLASS_NAMES`, or
+``'unknown'``.
+"""
+
+from __future__ import annotations
+
+import sqlalchemy as sa
+
+metadata = sa.MetaData()
+
+cameras = sa.Table(
+    "cameras",
+    metadata,
+    sa.Column("camera_id", sa.String(), primary_key=True),
+    sa.Column("name", sa.String()),
+    sa.Column("width", sa.Integer()),
+    sa.Column("height", sa.Integer()),
+    sa.Column("zones_hash", sa.String()),
+    sa.Column("updated_at", sa.DateTime()),
+)
+
+zones = sa.Table(
+    "zones",
+    metadata,
+    sa.Column("camera_id", sa.String(), primary_key=True),
+    sa.Column("zone_id", sa.String(), primary_key=True),
+    sa.Column("kind", sa.String(), nullable=False),  # 'line' | 'polygon'
+    sa.Column("geometry_wkt", sa.String(), nullable=False),
+    sa.Column("directions", sa.ARRAY(sa.String())),
+    sa.Column("roles", sa.ARRAY(sa.String())),
+    sa.Column("classes", sa.ARRAY(sa.String())),
+)
+
+runs = sa.Table(
+    "runs",
+    metadata,
+    sa.Column(
+        "run_id", sa.BigInteger(), server_default=sa.text("nextval('runs_run_id_seq')"), primary_key=True
+    ),
+    sa.Column("started_at", sa.DateTime(), nullable=False),
+    sa.Column("finished_at", sa.DateTime()),
+    sa.Column("argv", sa.String()),  # JSON array of the command line
+    sa.Column("config_json", sa.String()),
+    sa.Column("version", sa.String()),
+    sa.Column("status", sa.String(), nullable=False),  # running | ok | failed (as the job reports it)
+    sa.Column("videos_ok", sa.Integer()),
+    sa.Column("videos_failed", sa.Integer()),
+    sa.Column("videos_skipped", sa.Integer()),
+)
+
+videos = sa.Table(
+    "videos",
+    metadata,
+    sa.Column("video_id", sa.BigInteger(), primary_key=True, autoincrement=False),
+    sa.Column("camera_id", sa.String(), nullable=False),
+    sa.Column("path", sa.String(), nullable=False),
+    sa.Column("sha256", sa.String(64), nullable=False, unique=True),
+    sa.Column("size_bytes", sa.BigInteger()),
+    sa.Column("recorded_at", sa.DateTime()),
+    sa.Column("start_source", sa.String()),  # filename | sidecar | mtime | ...
+    sa.Column("fps", sa.Double()),
+    sa.Column("frame_count", sa.BigInteger()),
+    sa.Column("width", sa.Integer()),
+    sa.Column("height", sa.Integer()),
+    sa.Column("status", sa.String(), nullable=False),  # processing | done | failed
+    sa.Column("error", sa.String()),
+    sa.Column("processed_at", sa.DateTime()),
+    sa.Column("run_id", sa.BigInteger()),
+    sa.Column("model_sha256", sa.String()),
+    sa.Column("config_hash", sa.String()),
+    sa.Column("frames_decoded", sa.BigInteger()),
+    sa.Column("owner_pid", sa.Integer()),
+    sa.Column("owner_host", sa.String()),
+    sa.Index("ix_videos_camera_recorded", "camera_id", "recorded_at"),
+)
+
+tracks = sa.Table(
+    "tracks",
+    metadata,
+    sa.Column("video_id", sa.BigInteger(), primary_key=True, autoincrement=False),
+    sa.Column("track_id", sa.BigInteger(), primary_key=True, autoincrement=False),
+    sa.Column("class", sa.String()),
+    sa.Column("first_frame", sa.BigInteger()),
+    sa.Column("last_frame", sa.BigInteger()),
+    sa.Column("first_ts", sa.DateTime()),
+    sa.Column("last_ts", sa.DateTime()),
+    sa.Column("n_points", sa.Integer()),
+    sa.Column("mean_conf", sa.REAL()),
+)
+
+track_points = sa.Table(
+    "track_points",
+    metadata,
+    sa.Column("video_id", sa.BigInteger(), nullable=False),
+    sa.Column("track_id", sa.BigInteger(), nullable=False),
+    sa.Column("frame", sa.BigInteger(), nullable=False),
+    sa.Column("ts", sa.DateTime(), nullable=False),
+    sa.Column("x1", sa.REAL()),
+    sa.Column("y1", sa.REAL()),
+    sa.Column("x2", sa.REAL()),
+    sa.Column("y2", sa.REAL()),
+    sa.Column("conf", sa.REAL()),
+    sa.Column("class", sa.String()),
+)
+
+line_crossings = sa.Table(
+    "line_crossings",
+    metadata,
+    sa.Column("video_id", sa.BigInteger(), nullable=False),
+    sa.Column("track_id", sa.BigInteger(), nullable=False),
+    sa.Column("line_id", sa.String(), nullable=False),
+    sa.Column("direction", sa.String()),
+    sa.Column("frame", sa.BigInteger()),
+    sa.Column("ts", sa.DateTime(), nullable=False),
+    sa.Column("class", sa.String()),
+)
+
+zone_visits = sa.Table(
+    "zone_visits",
+    metadata,
+    sa.Column("video_id", sa.BigInteger(), nullable=False),
+    sa.Column("track_id", sa.BigInteger(), nullable=False),
+    sa.Column("zone_id", sa.String(), nullable=False),
+    sa.Column("enter_ts", sa.DateTime(), nullable=False),
+    sa.Column("exit_ts", sa.DateTime()),
+    sa.Column("dwell_s", sa.Double()),
+    sa.Column("truncated", sa.Boolean()),  # still inside when the video ended
+    sa.Column("class", sa.String()),
+)
+
+movements = sa.Table(
+    "movements",
+    metadata,
+    sa.Column("video_id", sa.BigInteger(), nullable=False),
+    sa.Column("track_id", sa.BigInteger(), nullable=False),
+    sa.Column("from_zone", sa.String()),
+    sa.Column("to_zone", sa.String()),
+    sa.Column("start_ts", sa.DateTime()),
+    sa.Column("end_ts", sa.DateTime()),
+    sa.Column("class", sa.String()),
+)
+
+PER_VIDEO_TABLES: tuple[sa.Table, ...] = (tracks, track_points, line_crossings, zone_visits, movements)
+"""Tables whose rows belong to one video and are replaced together."""
+
+EVENT_TABLES: dict[str, sa.Table] = {t.name: t for t in (line_crossings, zone_visits, movements)}
+"""The event tables ``analytics`` fills, by name."""
+
+VIEWS: tuple[str, ...] = ("flows_15min",)
+"""Views the migrations create (``flows(bucket)`` is a DuckDB table macro behind them)."""
