@@ -75,7 +75,8 @@ def _sample_fps(value: str | None) -> float | str | None:
     type=_PATH,
     help="Folder of MOTChallenge det files, one per video named after it, used instead of a detector.",
 )
-@click.option("--reid", type=click.Choice(["none", "cnn", "resnet36"]), help="Appearance embedder of the tracker.")
+@click.option("--reid", help="Appearance embedder of the tracker: none, cnn, resnet36 or onnx:PATH.")
+@click.option("--reid-weights", type=_PATH, help="Embedder checkpoint for --reid cnn|resnet36.")
 @click.option("--kf", type=click.Choice(["xywh", "xyah"]), help="Kalman state: width (paper) or aspect (original).")
 @click.option("--sample-fps", callback=lambda c, p, v: _sample_fps(v), help="Frames per second to process, or 'native'.")
 @click.option("--force", is_flag=True, default=None, help="Reprocess videos already done with the same model and config.")
@@ -90,6 +91,7 @@ def process(
     weights: Path | None,
     detections_dir: Path | None,
     reid: str | None,
+    reid_weights: Path | None,
     kf: str | None,
     sample_fps: float | str | None,
     force: bool | None,
@@ -111,7 +113,7 @@ def process(
             "weights": str(weights) if weights else None,
             "detections_dir": str(detections_dir) if detections_dir else None,
         },
-        "tracker": {"reid": reid, "kf": kf},
+        "tracker": {"reid": reid, "reid_weights": str(reid_weights) if reid_weights else None, "kf": kf},
         "video": {"sample_fps": sample_fps},
         "job": {"force": force},
     }

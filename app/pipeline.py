@@ -21,11 +21,12 @@ from tqdm import tqdm
 
 from app import __version__
 from app.analytics.events import VideoEvents, compute_events
-from app.analytics.zones import CameraZones, load_zones, zones_hash
+from app.analytics.zones import CameraZones, find_camera_zones, zones_hash
 from app.config import JobConfig, check_paths
 from app.detect.precomputed import PrecomputedDetections, find_detection_file
 from app.errors import ConfigError, InputFormatError, TrafficJobError, VideoError, WeightsError
 from app.store.database import Database, VideoRecord
+from app.track.embedder import Embedder
 from app.track.tracker import Tracker
 from app.types import Detections, Frame, TrackPoints, TrackSummary
 from app.video.reader import VideoInfo, probe, read_frames
@@ -117,10 +118,11 @@ def analyse_video(
     detector: FrameDetector,
     config: JobConfig,
     zones: CameraZones | None,
+    embedder: Embedder | None = None,
     progress: bool = False,
 ) -> VideoResult:
     """Decode, detect, track and derive events for one video. Raises VideoError when it cannot be read."""
-    tracker = Tracker(config.tracker)
+    tracker = Tracker(config.tracker, embedder)
     seconds = {"detect": 0.0, "track": 0.0, "decode": 0.0, "analytics": 0.0}
     frames = read_frames(
         record.path, sample_fps=config.video.sample_fps, keep_partial=config.video.keep_partial, prefetch=4
@@ -153,9 +155,7 @@ def analyse_video(
     tick = time.perf_counter()
     events = None
     if zones is not None:
-        scaled = zones.rescaled(info.width, info.height)
-        video_end_s = last_t
-        events = compute_events(points, summary, scaled, config.analytics, video_end_s)
+        events = compute_events(points, summary, zones, config.analytics, last_t, frame_size=(info.width, info.height))
     seconds["analytics"] = time.perf_counter() - tick
     return VideoResult(record, summary, points, events, n_frames, seconds)
 
@@ -188,6 +188,14 @@ class _ModelFrames:
         return self.detector.detect([f.image for f in frames])
 
 
+def _load_embedder(config: JobConfig) -> Embedder | None:
+    if config.tracker.reid == "none":
+        return None
+    from app.reid.embedder import load_embedder
+
+    return load_embedder(config.tracker.reid, config.tracker.reid_weights, device=config.detector.device)
+
+
 def _pid_alive(pid: int, host: str) -> bool:
     if host != socket.gethostname():
         return True  # another machine's run: not ours to judge
@@ -202,8 +210,7 @@ def _pid_alive(pid: int, host: str) -> bool:
 
 def _camera_zones(config: JobConfig, camera_id: str, cache: dict[str, CameraZones | None]) -> CameraZones | None:
     if camera_id not in cache:
-        path = config.zones_dir / f"{camera_id}.yaml" if config.zones_dir else None
-        cache[camera_id] = load_zones(path) if path is not None and path.is_file() else None
+        cache[camera_id] = find_camera_zones(config.zones_dir, camera_id) if config.zones_dir else None
     return cache[camera_id]
 
 
@@ -220,6 +227,7 @@ def process_videos(
     if not videos:
         raise ConfigError(f"no video matching {', '.join(config.inputs.patterns)} under {', '.join(map(str, paths))}")
     source = _DetectorSource(config)
+    embedder = _load_embedder(config)
     db = Database(config.database, lock_timeout_s=config.lock_timeout_s)
     db.ensure_schema()
     cleaned = db.cleanup_stale(_pid_alive)
@@ -231,7 +239,7 @@ def process_videos(
     for path in tqdm(videos, desc="videos", unit="video", disable=not progress or len(videos) < 2):
         started = time.perf_counter()
         try:
-            outcome = _process_one(path, config, source, db, run_id, zones_cache, progress)
+            outcome = _process_one(path, config, source, embedder, db, run_id, zones_cache, progress)
         except (VideoError, InputFormatError, WeightsError) as exc:
             outcome = VideoOutcome(path, "failed", error=str(exc))
         except TrafficJobError:
@@ -249,6 +257,7 @@ def _process_one(
     path: Path,
     config: JobConfig,
     source: _DetectorSource,
+    embedder: Embedder | None,
     db: Database,
     run_id: int,
     zones_cache: dict[str, CameraZones | None],
@@ -278,10 +287,12 @@ def _process_one(
     try:
         info = probe(path)
         record = record.with_info(info)
-        result = analyse_video(record, info, detector, config, zones, progress)
+        result = analyse_video(record, info, detector, config, zones, embedder, progress)
         record = record.with_frames_decoded(result.frames_processed)
         if zones is not None:
-            db.upsert_camera(origin.camera_id, info.width, info.height, zones_hash(zones), zones.to_rows())
+            db.upsert_camera(
+                origin.camera_id, info.width, info.height, zones_hash(zones), zones.to_rows(), name=zones.name
+            )
         db.write_video_result(
             record,
             result.summary,
