@@ -233,3 +233,31 @@ def eval_mot(gt: Path, pred: Path, as_json: bool) -> None:
 
     results = evaluate_dirs(gt, pred)
     _emit(as_json, results, format_table(results))
+
+
+@main.command()
+@click.option("--out", "out_dir", type=_PATH, default=Path("demo-out"), show_default=True, help="Output folder (replaced).")
+@click.option("--duration", type=float, default=60.0, show_default=True, help="Clip length in seconds.")
+@click.option("--seed", type=int, default=None, help="Scene seed (default: one the demo models never saw).")
+@click.option(
+    "--detector",
+    type=click.Choice(["model", "noisy-gt"]),
+    default="model",
+    show_default=True,
+    help="model: the bundled demo detector; noisy-gt: ground truth with dropped and jittered boxes.",
+)
+@click.option("--reid", type=click.Choice(["none", "resnet36"]), default="none", show_default=True)
+@click.option("--json", "as_json", is_flag=True)
+@click.option("--quiet", is_flag=True, help="No progress bars.")
+@_reports_errors
+def demo(out_dir: Path, duration: float, seed: int | None, detector: str, reid: str, as_json: bool, quiet: bool) -> None:
+    """Render a synthetic road clip with exact ground truth, run the full job on it, and score the result.
+
+    Prints MOTA/IDF1/HOTA of the tracks stored in the database and the line-count error against the ground
+    truth. The bundled demo models know only synthetic scenes: for real footage import official YOLOv5 weights
+    (`traffic-job detector import yolov5s.pt --out W`) or train your own (`traffic-job detector train`).
+    """
+    from app.demo import DEMO_SEED, format_demo, run_demo
+
+    result = run_demo(out_dir, duration, DEMO_SEED if seed is None else seed, detector, reid, progress=not quiet)
+    _emit(as_json, result.to_dict(), format_demo(result))

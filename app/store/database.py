@@ -287,6 +287,10 @@ class Database:
         """Tracks per class per video (a sample of the SQL users write on the tables)."""
         return self._run(queries.tracks_per_class)
 
+    def line_counts(self, video_id: int) -> dict[str, dict[str, dict[str, int]]]:
+        """Crossings of one video per line, direction and class."""
+        return self._run(lambda c: queries.line_counts(c, video_id))
+
     def done_videos(self, camera_id: str | None = None) -> list[dict[str, Any]]:
         """Videos stored completely (for recomputing events), oldest recording first."""
         return self._run(lambda c: queries.done_videos(c, camera_id))

@@ -13,7 +13,7 @@ import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
 from app.store.migrate import current_revision
-from app.store.schema import runs, track_points, tracks, videos
+from app.store.schema import line_crossings, runs, track_points, tracks, videos
 
 VIDEO_STATUSES: tuple[str, ...] = ("done", "processing", "failed")
 
@@ -92,3 +92,16 @@ def done_videos(connection: Connection, camera_id: str | None = None) -> list[di
         statement = statement.where(videos.c.camera_id == camera_id)
     statement = statement.order_by(videos.c.recorded_at, videos.c.video_id)
     return [dict(row) for row in connection.execute(statement).mappings()]
+
+
+def line_counts(connection: Connection, video_id: int) -> dict[str, dict[str, dict[str, int]]]:
+    """Crossings of one video as ``{line_id: {direction: {class: vehicles}}}``."""
+    rows = connection.execute(
+        sa.select(line_crossings.c.line_id, line_crossings.c.direction, line_crossings.c["class"], sa.func.count())
+        .where(line_crossings.c.video_id == video_id)
+        .group_by(line_crossings.c.line_id, line_crossings.c.direction, line_crossings.c["class"])
+    ).all()
+    counts: dict[str, dict[str, dict[str, int]]] = {}
+    for line_id, direction, cls, n in rows:
+        counts.setdefault(line_id, {}).setdefault(direction, {})[cls] = int(n)
+    return counts
