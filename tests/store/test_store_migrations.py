@@ -112,26 +112,27 @@ def test_ensure_schema_is_idempotent_and_keeps_data(db: Database) -> None:
     assert db.status_summary()["runs"][0]["run_id"] == run_id
 
 
-@pytest.fixture
 def newer_migrations(tmp_path: Path, monkeypatch) -> Path:
-    """A copy of the migrations with an (empty) revision 0002 written from script.py.mako, made current."""
+    """A copy of the migrations with an (empty) revision 9999 on top of head, written from script.py.mako."""
     folder = tmp_path / "migrations"
     shutil.copytree(migrate.migrations_dir(), folder, ignore=shutil.ignore_patterns("__pycache__"))
     monkeypatch.setattr(migrate, "migrations_dir", lambda: folder)
-    command.revision(migrate.alembic_config(), message="add nothing", rev_id="0002")
+    command.revision(migrate.alembic_config(), message="add nothing", rev_id="9999")
     return folder
 
 
-def test_ensure_schema_refuses_an_older_revision_unless_asked(db: Database, newer_migrations: Path) -> None:
-    (script,) = (newer_migrations / "versions").glob("0002_*.py")
-    assert "down_revision: str | Sequence[str] | None = '0001'" in script.read_text()
-    with pytest.raises(DatabaseError, match=r"revision 0001, this traffic-job needs 0002.*db upgrade"):
+def test_ensure_schema_refuses_an_older_revision_unless_asked(db: Database, tmp_path: Path, monkeypatch) -> None:
+    old_head = db.current_revision()
+    newer_migrations(tmp_path, monkeypatch)
+    (script,) = (tmp_path / "migrations" / "versions").glob("9999_*.py")
+    assert f"down_revision: str | Sequence[str] | None = '{old_head}'" in script.read_text()
+    with pytest.raises(DatabaseError, match=rf"revision {old_head}, this traffic-job needs 9999.*db upgrade"):
         db.ensure_schema()
-    assert db.current_revision() == "0001"
-    assert db.ensure_schema(auto_upgrade=True) == "0002"
-    assert db.current_revision() == "0002"
-    assert db.downgrade("0001") == "0001"
-    assert db.upgrade() == "0002"
+    assert db.current_revision() == old_head
+    assert db.ensure_schema(auto_upgrade=True) == "9999"
+    assert db.current_revision() == "9999"
+    assert db.downgrade(old_head) == old_head
+    assert db.upgrade() == "9999"
 
 
 def test_ensure_schema_refuses_a_newer_revision(db: Database) -> None:
