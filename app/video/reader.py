@@ -1,0 +1,186 @@
+"""Video files -> metadata and a stream of frames, decoded by OpenCV one at a time.
+
+The reader never holds a video in memory: ``read_frames`` yields one :class:`~app.types.Frame` at a time, and
+frames dropped by sampling are only grabbed (``VideoCapture.grab``: demuxed, and decoded only as far as the codec
+needs for the next frame), never converted into BGR images.
+
+Example::
+
+    info = probe(path)                       # VideoError if the file is not a usable video
+    for frame in read_frames(path, sample_fps=5.0, prefetch=8):
+        ...                                  # frame.index is the source index, frame.t_seconds = index / fps
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+
+from app.errors import VideoError
+from app.types import Frame
+from app.video.prefetch import prefetched
+
+FRAME_COUNT_TOLERANCE_FRACTION = 0.001
+"""Share of the container's frame count a decode may fall short by and still count as complete.
+
+OpenCV's ``CAP_PROP_FRAME_COUNT`` comes from the container header or from duration x fps, so it can be off by
+a frame or two (one of the shared test clips reports 1700 and decodes 1699). A decode that stops within
+``max(FRAME_COUNT_TOLERANCE_MIN, ceil(FRAME_COUNT_TOLERANCE_FRACTION * frame_count))`` frames of the end is
+taken as complete: 2 frames for clips up to 2000 frames, 0.1 % beyond (108 frames, 3.6 s, for an hour at
+30 fps). A truncated or corrupt file stops far earlier than that and is reported.
+"""
+FRAME_COUNT_TOLERANCE_MIN = 2
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    """What the container says about a video.
+
+    path: the file. fps: native frames per second (> 0). frame_count: frames according to the container
+    (> 0; may be off by a frame or two, see :data:`FRAME_COUNT_TOLERANCE_FRACTION`). width, height: frame size
+    in pixels. fourcc: the codec's four-character code (e.g. ``MJPG``, ``h264``). duration_s: frame_count / fps.
+    """
+
+    path: Path
+    fps: float
+    frame_count: int
+    width: int
+    height: int
+    fourcc: str
+    duration_s: float
+
+
+def frame_count_tolerance(frame_count: int) -> int:
+    """How many frames short of ``frame_count`` a decode may stop and still be complete."""
+    return max(FRAME_COUNT_TOLERANCE_MIN, math.ceil(FRAME_COUNT_TOLERANCE_FRACTION * frame_count))
+
+
+def _check_file(path: Path) -> None:
+    """Fail with one clear line for the cases OpenCV would only report as 'cannot open'."""
+    if not path.exists():
+        raise VideoError(f"{path}: no such file")
+    if not path.is_file():
+        raise VideoError(f"{path}: not a regular file")
+    try:
+        with path.open("rb") as handle:
+            handle.read(1)
+    except PermissionError as exc:
+        raise VideoError(f"{path}: cannot read: permission denied") from exc
+    except OSError as exc:
+        raise VideoError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+    if path.stat().st_size == 0:
+        raise VideoError(f"{path}: empty file (0 bytes)")
+
+
+def _open_capture(path: Path) -> cv2.VideoCapture:
+    # The FFmpeg backend explicitly: the default backend list also tries the image-sequence reader, which
+    # treats some file names as printf patterns.
+    capture = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
+    if not capture.isOpened():
+        capture.release()
+        raise VideoError(f"{path}: not a readable video (OpenCV/FFmpeg cannot open it)")
+    return capture
+
+
+def _fourcc_text(code: float) -> str:
+    value = int(code)
+    if value <= 0:
+        return ""
+    return value.to_bytes(4, "little").decode("latin-1").strip("\x00 ")
+
+
+def probe(path: Path | str) -> VideoInfo:
+    """Open ``path`` once and read its metadata; raises :class:`VideoError` for anything unusable.
+
+    Unusable: missing, not a file, unreadable, 0 bytes, not a video FFmpeg can open, 0 (or undefined) fps,
+    0 frames, or 0 x 0 frames. The message is one line naming the file.
+    """
+    path = Path(path)
+    _check_file(path)
+    capture = _open_capture(path)
+    try:
+        fps = float(capture.get(cv2.CAP_PROP_FPS))
+        frame_count = int(round(capture.get(cv2.CAP_PROP_FRAME_COUNT)))
+        width = int(capture.get(cv2.CAP_PROP_FRAME_WIDTH))
+        height = int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        fourcc = _fourcc_text(capture.get(cv2.CAP_PROP_FOURCC))
+    finally:
+        capture.release()
+    if not math.isfinite(fps) or fps <= 0:
+        raise VideoError(f"{path}: frame rate is {fps:g} fps (broken header or not a video)")
+    if frame_count <= 0:
+        raise VideoError(f"{path}: the container reports {frame_count} frames (empty or broken video)")
+    if width <= 0 or height <= 0:
+        raise VideoError(f"{path}: frame size is {width}x{height} (broken header)")
+    return VideoInfo(path, fps, frame_count, width, height, fourcc, frame_count / fps)
+
+
+def sample_index(j: int, fps: float, sample_fps: float | None) -> int:
+    """Source frame index kept for the ``j``-th sample: the frame nearest the target time ``j / sample_fps``.
+
+    Frame ``i`` is shown at ``i / fps``, so the nearest one is ``round(j * fps / sample_fps)`` (halves round up,
+    which keeps it deterministic). ``sample_fps`` None or >= ``fps`` keeps every frame (``j`` itself).
+    """
+    if sample_fps is None or sample_fps >= fps:
+        return j
+    return math.floor(j * fps / sample_fps + 0.5)
+
+
+def read_frames(
+    path: Path | str,
+    sample_fps: float | None = None,
+    *,
+    keep_partial: bool = False,
+    prefetch: int = 0,
+) -> Iterator[Frame]:
+    """Stream the frames of a video, optionally sampled to ``sample_fps``.
+
+    Yields :class:`Frame` objects with the 0-based source index, ``t_seconds = index / fps`` and the BGR image
+    (H, W, 3) uint8. With ``sample_fps`` below the native rate, the frame nearest each target time
+    ``j / sample_fps`` is kept (:func:`sample_index`); the others are grabbed but never retrieved as images.
+
+    The file is probed at call time, so a missing or unusable video raises :class:`VideoError` here, before
+    iteration. A decode that stops more than :func:`frame_count_tolerance` frames before the container's frame
+    count (a truncated or corrupt file) raises ``VideoError("<path>: decoding stopped at frame X of Y")`` once
+    the decodable frames have been yielded, unless ``keep_partial`` is true, in which case the stream just ends.
+
+    ``prefetch > 0`` decodes in a background thread, up to that many frames ahead, so decoding overlaps the
+    consumer's work; errors reach the consumer in order, and closing the iterator (or dropping it after a
+    ``break``) stops the thread.
+    """
+    if sample_fps is not None and not sample_fps > 0:
+        raise ValueError(f"sample_fps must be > 0 or None, got {sample_fps}")
+    if prefetch < 0:
+        raise ValueError(f"prefetch must be >= 0, got {prefetch}")
+    info = probe(path)
+    frames = _decode(info, sample_fps, keep_partial)
+    return prefetched(frames, prefetch, name=f"decode {info.path.name}") if prefetch else frames
+
+
+def _decode(info: VideoInfo, sample_fps: float | None, keep_partial: bool) -> Iterator[Frame]:
+    capture = _open_capture(info.path)
+    try:
+        index = 0  # source frames consumed so far
+        j = 0  # samples emitted so far
+        wanted = sample_index(0, info.fps, sample_fps)
+        while True:
+            if index == wanted:
+                ok, image = capture.read()
+                if not ok or image is None:
+                    break
+                yield Frame(index, index / info.fps, image)
+                j += 1
+                wanted = sample_index(j, info.fps, sample_fps)
+            elif not capture.grab():  # skipped frame: no retrieve, no BGR conversion
+                break
+            index += 1
+    finally:
+        capture.release()
+    shortfall = info.frame_count - index
+    if shortfall > frame_count_tolerance(info.frame_count) and not keep_partial:
+        raise VideoError(f"{info.path}: decoding stopped at frame {index} of {info.frame_count}")
+

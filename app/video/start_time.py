@@ -1,0 +1,139 @@
+"""Which camera recorded a video, and when the recording started (SPEC section 6, "Video start time").
+
+The start comes from the first of these that has one:
+
+1. ``filename``: ``InputConfig.camera_pattern`` searched on the file stem; its named group ``start`` is parsed
+   with ``InputConfig.start_format`` (e.g. ``c010_20240305T064500.mp4``);
+2. ``sidecar``: a JSON file beside the video, ``<video file name>.json`` (``clip.mp4.json``) or, failing that,
+   ``<stem>.json`` (``clip.json``), holding ``{"camera": "c010", "recorded_at": "2024-03-05T06:45:00Z"}``
+   (either key optional);
+3. ``mtime``: the file's modification time.
+
+The camera id comes from the pattern's ``camera`` group, else the sidecar's ``camera``, else
+``InputConfig.default_camera``. All times are naive UTC: a time with an offset is converted to UTC, a time
+without one (filename or sidecar) is taken as UTC already.
+
+Example::
+
+    origin = video_origin(Path("c010_20240305T064500.mp4"), InputConfig())
+    # VideoOrigin(camera_id='c010', recorded_at=datetime(2024, 3, 5, 6, 45), start_source='filename')
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Literal
+
+from app.config import InputConfig
+from app.errors import ConfigError, VideoError
+
+StartSource = Literal["filename", "sidecar", "mtime"]
+
+
+@dataclass(frozen=True)
+class VideoOrigin:
+    """camera_id: the camera the video belongs to. recorded_at: naive UTC start of the recording (frame 0).
+    start_source: where recorded_at came from, ``filename``, ``sidecar`` or ``mtime``."""
+
+    camera_id: str
+    recorded_at: datetime
+    start_source: StartSource
+
+
+@dataclass(frozen=True)
+class _Sidecar:
+    camera: str | None
+    recorded_at: datetime | None
+
+
+def sidecar_path(video: Path) -> Path | None:
+    """The sidecar JSON of ``video`` if one exists: ``clip.mp4.json`` first, then ``clip.json``."""
+    for candidate in (video.with_name(video.name + ".json"), video.with_suffix(".json")):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _to_naive_utc(moment: datetime) -> datetime:
+    if moment.tzinfo is None:
+        return moment
+    return moment.astimezone(timezone.utc).replace(tzinfo=None)
+
+
+def _read_sidecar(path: Path) -> _Sidecar:
+    try:
+        data = json.loads(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read sidecar: {exc.strerror or exc}") from exc
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: sidecar is not valid JSON: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: sidecar must be a JSON object with 'camera' and/or 'recorded_at'")
+    camera = data.get("camera")
+    if camera is not None and (not isinstance(camera, str) or not camera.strip()):
+        raise ConfigError(f"{path}: field 'camera' must be a non-empty string, got {camera!r}")
+    recorded_at = data.get("recorded_at")
+    if recorded_at is not None:
+        if not isinstance(recorded_at, str):
+            raise ConfigError(f"{path}: field 'recorded_at' must be an ISO-8601 string, got {recorded_at!r}")
+        # Python 3.10's fromisoformat does not take a trailing 'Z' (UTC), which most tools write.
+        text = recorded_at.strip()
+        text = text[:-1] + "+00:00" if text[-1:] in ("Z", "z") else text
+        try:
+            recorded_at = _to_naive_utc(datetime.fromisoformat(text))
+        except ValueError as exc:
+            raise ConfigError(f"{path}: field 'recorded_at' is not an ISO-8601 time: {recorded_at!r}") from exc
+    return _Sidecar(camera.strip() if camera else None, recorded_at)
+
+
+def _from_filename(path: Path, inputs: InputConfig) -> tuple[str | None, datetime | None]:
+    try:
+        pattern = re.compile(inputs.camera_pattern)
+    except re.error as exc:
+        raise ConfigError(f"inputs.camera_pattern: invalid regular expression {inputs.camera_pattern!r}: {exc}")
+    match = pattern.search(path.stem)
+    if match is None:
+        return None, None
+    groups = match.groupdict()
+    camera = groups.get("camera") or None
+    start_text = groups.get("start")
+    if not start_text:
+        return camera, None
+    try:
+        start = datetime.strptime(start_text, inputs.start_format)
+    except ValueError as exc:
+        # The pattern matched, so the name is meant to carry a time: a mismatch is a configuration mistake,
+        # and silently falling back to mtime would misdate every video of the run.
+        raise ConfigError(
+            f"{path}: start {start_text!r} from inputs.camera_pattern does not parse with "
+            f"inputs.start_format {inputs.start_format!r}"
+        ) from exc
+    return camera, _to_naive_utc(start)
+
+
+def video_origin(path: Path | str, inputs: InputConfig = InputConfig()) -> VideoOrigin:
+    """Camera id and recording start of the video at ``path`` (see the module docstring for the order).
+
+    Raises :class:`ConfigError` for a bad sidecar or a start that does not parse with ``start_format`` (the
+    message names the file and the field), :class:`VideoError` when the mtime is needed but the file is gone.
+    """
+    path = Path(path)
+    camera, start = _from_filename(path, inputs)
+    source: StartSource = "filename"
+    if camera is None or start is None:
+        sidecar_file = sidecar_path(path)
+        sidecar = _read_sidecar(sidecar_file) if sidecar_file else _Sidecar(None, None)
+        camera = camera or sidecar.camera
+        if start is None and sidecar.recorded_at is not None:
+            start, source = sidecar.recorded_at, "sidecar"
+    if start is None:
+        try:
+            mtime = path.stat().st_mtime
+        except OSError as exc:
+            raise VideoError(f"{path}: cannot stat for its modification time: {exc.strerror or exc}") from exc
+        start, source = datetime.fromtimestamp(mtime, tz=timezone.utc).replace(tzinfo=None), "mtime"
+    return VideoOrigin(camera or inputs.default_camera, start, source)
