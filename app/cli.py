@@ -173,9 +173,10 @@ def track(
     config = load_job(job_file, {"tracker": {"kf": kf, "min_conf": min_conf, "n_init": n_init, "max_age": max_age}})
     results = track_path(detections, out, config.tracker, fps)
     payload = [r.to_dict() for r in results]
-    lines = [f"{'sequence':<32} {'frames':>7} {'tracks':>7} {'frames/s':>10}"]
+    width = max([8, *(len(r["sequence"]) for r in payload)])
+    lines = [f"{'sequence':<{width}} {'frames':>7} {'tracks':>7} {'frames/s':>10}"]
     for r in payload:
-        lines.append(f"{r['sequence']:<32} {r['frames']:>7} {r['tracks']:>7} {r['frames_per_s']:>10.0f}")
+        lines.append(f"{r['sequence']:<{width}} {r['frames']:>7} {r['tracks']:>7} {r['frames_per_s']:>10.0f}")
     _emit(as_json, payload, "\n".join(lines))
 
 
