@@ -18,11 +18,10 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
 from app.config import load_job
 from app.evaluate.mot import evaluate_sequence
-from app.motfile import MotRows, read_mot
+from app.motfile import read_mot, rows_from_points
 from app.pipeline import file_sha256, process_videos
 from app.store.database import Database
 from app.video.scene import SceneSpec
@@ -70,19 +69,6 @@ def count_error(truth: dict, found: dict) -> float:
     return errors / total if total else 0.0
 
 
-def _tracks_as_rows(db: Database, video_id: int) -> MotRows:
-    points = db.read_track_points(video_id)
-    xyxy = points.xyxy.astype(np.float64)
-    return MotRows(
-        frame=points.frame + 1,
-        ids=points.track_id,
-        xywh=np.concatenate([xyxy[:, :2], xyxy[:, 2:] - xyxy[:, :2]], axis=1),
-        score=points.conf.astype(np.float64),
-        cls=points.cls,
-        visibility=np.full(len(points), -1.0),
-    )
-
-
 def run_demo(
     out_dir: Path,
     duration_s: float = 60.0,
@@ -126,7 +112,7 @@ def run_demo(
         raise RuntimeError(f"demo video failed: {report.outcomes[0].error}")
     db = Database(config.database)
     video_id = db.video_id_for(file_sha256(scene.video))
-    tracking = evaluate_sequence(read_mot(scene.gt), _tracks_as_rows(db, video_id))
+    tracking = evaluate_sequence(read_mot(scene.gt), rows_from_points(db.read_track_points(video_id)))
     truth = json.loads(scene.truth.read_text())["line_counts"]
     found = db.line_counts(video_id)
     return DemoResult(

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from app.errors import InputFormatError
+from app.types import TrackPoints
 
 
 @dataclass(frozen=True)
@@ -96,3 +97,16 @@ def write_mot(path: Path, frame, ids, xyxy, score, cls) -> None:
             out.write(
                 f"{frame[i]},{ids[i]},{x1:.2f},{y1:.2f},{x2 - x1:.2f},{y2 - y1:.2f},{score[i]:.4f},{cls[i]},-1,-1\n"
             )
+
+
+def rows_from_points(points: TrackPoints) -> MotRows:
+    """Stored track points (0-based frames) as MOTChallenge rows (1-based frames), e.g. to score them."""
+    xyxy = points.xyxy.astype(np.float64)
+    return MotRows(
+        frame=points.frame + 1,
+        ids=points.track_id.copy(),
+        xywh=np.concatenate([xyxy[:, :2], xyxy[:, 2:] - xyxy[:, :2]], axis=1),
+        score=points.conf.astype(np.float64),
+        cls=points.cls.copy(),
+        visibility=np.full(len(points), -1.0),
+    )
