@@ -22,7 +22,8 @@ from typing import Any
 from app.config import load_job
 from app.evaluate.mot import evaluate_sequence
 from app.motfile import read_mot, rows_from_points
-from app.pipeline import file_sha256, process_videos
+from app.files import file_sha256
+from app.pipeline import process_videos
 from app.store.database import Database
 from app.video.scene import SceneSpec
 from app.video.synthetic import noisy_detections, render_scene

@@ -7,15 +7,18 @@ at once or not at all, and a video that fails leaves none.
 
 from __future__ import annotations
 
-import hashlib
 import os
+import re
+import signal
 import socket
 import sys
 import time
+import traceback
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 from tqdm import tqdm
 
@@ -24,8 +27,10 @@ from app.analytics.events import VideoEvents, compute_events
 from app.analytics.zones import CameraZones, find_camera_zones, zones_hash
 from app.config import JobConfig, check_paths
 from app.detect.precomputed import PrecomputedDetections, find_detection_file
-from app.errors import ConfigError, InputFormatError, TrafficJobError, VideoError, WeightsError
-from app.store.database import Database, VideoRecord
+from app.files import file_sha256
+from app.errors import ConfigError, DatabaseError, InputFormatError, VideoError, WeightsError
+from app.interrupts import Interrupts, RunAborted
+from app.store.database import Database, VideoRecord, video_id_for
 from app.track.embedder import Embedder
 from app.track.tracker import Tracker
 from app.types import Detections, Frame, TrackPoints, TrackSummary
@@ -55,8 +60,10 @@ class VideoResult:
 
 @dataclass
 class VideoOutcome:
+    """What a run did with one video. ``error`` says why it failed, or who holds a busy one."""
+
     path: Path
-    status: str  # done | skipped | failed
+    status: str  # done | skipped (done before, same model and config) | busy (another run has it) | failed
     tracks: int = 0
     frames: int = 0
     wall_s: float = 0.0
@@ -65,15 +72,29 @@ class VideoOutcome:
 
 @dataclass
 class RunReport:
+    """A run's outcomes; ``interrupted_by`` is the signal that stopped it before every video was handled."""
+
     run_id: int
     outcomes: list[VideoOutcome]
+    interrupted_by: int | None = None
+
+    def count(self, *statuses: str) -> int:
+        return sum(o.status in statuses for o in self.outcomes)
 
     @property
     def failed(self) -> int:
-        return sum(o.status == "failed" for o in self.outcomes)
+        return self.count("failed")
+
+    @property
+    def status(self) -> str:
+        """The run's status in the ``runs`` table: ok, failed (some video failed) or interrupted."""
+        return "interrupted" if self.interrupted_by else "failed" if self.failed else "ok"
 
     @property
     def exit_code(self) -> int:
+        """0 ok, 1 some video failed, 128 + signal (130 SIGINT, 143 SIGTERM) when stopped early."""
+        if self.interrupted_by:
+            return 128 + int(self.interrupted_by)
         return 1 if self.failed else 0
 
 
@@ -91,14 +112,6 @@ def discover_videos(paths: Iterable[Path], patterns: tuple[str, ...], recursive:
             raise ConfigError(f"{path}: no such file or folder")
     unique = sorted({p.resolve() for p in found if p.is_file()})
     return unique
-
-
-def file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _batches(frames: Iterator[Frame], size: int) -> Iterator[list[Frame]]:
@@ -196,9 +209,12 @@ def _load_embedder(config: JobConfig) -> Embedder | None:
     return load_embedder(config.tracker.reid, config.tracker.reid_weights, device=config.detector.device)
 
 
-def _pid_alive(pid: int, host: str) -> bool:
+def _owner_alive(pid: int, host: str) -> bool:
+    """Whether the process that claimed a video may still run (used on claims of other processes only)."""
     if host != socket.gethostname():
         return True  # another machine's run: not ours to judge
+    if pid == os.getpid():
+        return False  # our pid on a claim we did not make: a dead run's pid, reused
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -208,10 +224,44 @@ def _pid_alive(pid: int, host: str) -> bool:
     return True
 
 
-def _camera_zones(config: JobConfig, camera_id: str, cache: dict[str, CameraZones | None]) -> CameraZones | None:
-    if camera_id not in cache:
-        cache[camera_id] = find_camera_zones(config.zones_dir, camera_id) if config.zones_dir else None
-    return cache[camera_id]
+_CAMERA_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,127}")
+"""Camera ids name files (``zones/<camera>.yaml``): no separators, no leading dot."""
+
+
+@dataclass(frozen=True)
+class _PlannedVideo:
+    """A discovered video with its camera and zones, or why it fails before it is opened."""
+
+    path: Path
+    origin: VideoOrigin | None
+    zones: CameraZones | None
+    problem: str = ""
+
+
+def _plan_videos(config: JobConfig, videos: list[Path]) -> list[_PlannedVideo]:
+    """Camera, start time and zones of every video, before anything is written.
+
+    A bad camera file is the job's configuration: it raises ConfigError, so the run stops before touching the
+    database. A bad sidecar or file name belongs to one video, which then fails alone.
+    """
+    zones_of: dict[str, CameraZones | None] = {}
+    planned = []
+    for path in videos:
+        try:
+            origin = video_origin(path, config.inputs)
+        except (ConfigError, VideoError) as exc:
+            planned.append(_PlannedVideo(path, None, None, str(exc)))
+            continue
+        if not _CAMERA_ID.fullmatch(origin.camera_id):
+            problem = f"{path}: camera id {origin.camera_id!r} is not a valid name (letters, digits, '_', '-', '.')"
+            planned.append(_PlannedVideo(path, None, None, problem))
+            continue
+        if origin.camera_id not in zones_of:
+            zones_of[origin.camera_id] = (
+                find_camera_zones(config.zones_dir, origin.camera_id) if config.zones_dir else None
+            )
+        planned.append(_PlannedVideo(path, origin, zones_of[origin.camera_id]))
+    return planned
 
 
 def process_videos(
@@ -220,109 +270,242 @@ def process_videos(
     argv: list[str],
     progress: bool = True,
     log: Callable[[str], None] = lambda msg: print(msg, file=sys.stderr),
+    on_outcome: Callable[[VideoOutcome], None] | None = None,
 ) -> RunReport:
-    """Process every video under ``paths`` into ``config.database``; one transaction per video."""
+    """Process every video under ``paths`` into ``config.database``; one transaction per video.
+
+    Everything the job file and camera files can get wrong is checked before the database is opened, so a
+    configuration error (ConfigError, WeightsError) leaves the file untouched. Each video then fails alone.
+    SIGINT or SIGTERM stops the run after the current video, a second one aborts it (:mod:`app.interrupts`);
+    the run is recorded as ``interrupted`` and :attr:`RunReport.exit_code` is 130 or 143.
+    ``on_outcome`` is called after each video (for progress reports and benchmarks).
+    """
     check_paths(config)
     videos = discover_videos(paths or list(config.inputs.folders), config.inputs.patterns, config.inputs.recursive)
     if not videos:
-        raise ConfigError(f"no video matching {', '.join(config.inputs.patterns)} under {', '.join(map(str, paths))}")
+        folders = ", ".join(map(str, paths or config.inputs.folders)) or "(no input folder)"
+        raise ConfigError(f"no video matching {', '.join(config.inputs.patterns)} under {folders}")
+    planned = _plan_videos(config, videos)
     source = _DetectorSource(config)
     embedder = _load_embedder(config)
     db = Database(config.database, lock_timeout_s=config.lock_timeout_s)
-    db.ensure_schema()
-    cleaned = db.cleanup_stale(_pid_alive)
+    with Interrupts(log) as interrupts:
+        with interrupts.shielded():
+            db.ensure_schema()
+            _clean_up_dead_runs(db, log)
+            run_id = db.begin_run(argv, config.to_json(), __version__)
+        job = _BatchRun(config, db, run_id, source, embedder, interrupts, progress, log)
+        outcomes: list[VideoOutcome] = []
+        try:
+            interrupts.check()
+            for item in tqdm(planned, desc="videos", unit="video", disable=not progress or len(planned) < 2):
+                if interrupts.stop_requested:
+                    break
+                outcome = job.process(item)
+                outcomes.append(outcome)
+                if on_outcome is not None:
+                    on_outcome(outcome)
+        except (RunAborted, KeyboardInterrupt) as exc:
+            interrupts.signum = interrupts.signum or getattr(exc, "signum", signal.SIGINT)
+        except BaseException:
+            _finish_quietly(db, run_id, outcomes, interrupts)
+            raise
+        stopped_early = len(outcomes) < len(planned)
+        report = RunReport(run_id, outcomes, interrupts.signum if stopped_early else None)
+        with interrupts.shielded():
+            db.finish_run(run_id, report.status, report.count("done"), report.failed, report.count("skipped", "busy"))
+    return report
+
+
+def _clean_up_dead_runs(db: Database, log: Callable[[str], None]) -> None:
+    """Fail the half-processed videos of runs whose process died (SIGKILL, power loss) and close those runs."""
+    cleaned = db.cleanup_dead_runs(_owner_alive)
     if cleaned:
         log(f"cleaned up {len(cleaned)} video(s) left half-processed by a dead run")
-    run_id = db.begin_run(argv, config.to_json(), __version__)
-    zones_cache: dict[str, CameraZones | None] = {}
-    outcomes: list[VideoOutcome] = []
-    for path in tqdm(videos, desc="videos", unit="video", disable=not progress or len(videos) < 2):
+
+
+def _finish_quietly(db: Database, run_id: int, outcomes: list[VideoOutcome], interrupts: Interrupts) -> None:
+    """Record a run that ends on an error as failed, if the database still lets us (the error is raised anyway)."""
+    report = RunReport(run_id, outcomes)
+    try:
+        with interrupts.shielded():
+            db.finish_run(run_id, "failed", report.count("done"), report.failed, report.count("skipped", "busy"))
+    except Exception:  # noqa: BLE001 - the original error is the one to report
+        pass
+
+
+class _BatchRun:
+    """One run's per-video work: hash, claim, analyse, store; every way a video can fail ends in its row."""
+
+    def __init__(
+        self,
+        config: JobConfig,
+        db: Database,
+        run_id: int,
+        source: _DetectorSource,
+        embedder: Embedder | None,
+        interrupts: Interrupts,
+        progress: bool,
+        log: Callable[[str], None],
+    ) -> None:
+        self.config = config
+        self.db = db
+        self.run_id = run_id
+        self.source = source
+        self.embedder = embedder
+        self.interrupts = interrupts
+        self.progress = progress
+        self.log = log
+        self._cameras_stored: set[tuple] = set()
+
+    def process(self, item: _PlannedVideo) -> VideoOutcome:
         started = time.perf_counter()
-        try:
-            outcome = _process_one(path, config, source, embedder, db, run_id, zones_cache, progress)
-        except (VideoError, InputFormatError, WeightsError) as exc:
-            outcome = VideoOutcome(path, "failed", error=str(exc))
-        except TrafficJobError:
-            raise
+        outcome = self._process(item)
         outcome.wall_s = time.perf_counter() - started
-        outcomes.append(outcome)
-    ok = sum(o.status == "done" for o in outcomes)
-    skipped = sum(o.status == "skipped" for o in outcomes)
-    failed = len(outcomes) - ok - skipped
-    db.finish_run(run_id, "failed" if failed else "ok", ok, failed, skipped)
-    return RunReport(run_id, outcomes)
+        return outcome
 
-
-def _process_one(
-    path: Path,
-    config: JobConfig,
-    source: _DetectorSource,
-    embedder: Embedder | None,
-    db: Database,
-    run_id: int,
-    zones_cache: dict[str, CameraZones | None],
-    progress: bool,
-) -> VideoOutcome:
-    sha256 = file_sha256(path)
-    origin: VideoOrigin = video_origin(path, config.inputs)
-    zones = _camera_zones(config, origin.camera_id, zones_cache)
-    config_hash = config.processing_hash(zones_hash(zones) if zones else "")
-    video_id = db.video_id_for(sha256)
-    try:
-        detector = source.for_video(path)
-    except InputFormatError as exc:
-        db.mark_failed_new(_bare_record(path, sha256, video_id, origin, config_hash), str(exc), run_id)
-        raise
-    previous = db.lookup_video(sha256)
-    if (
-        not config.force
-        and previous is not None
-        and previous["status"] == "done"
-        and previous["model_sha256"] == detector.model_sha256
-        and previous["config_hash"] == config_hash
-    ):
-        return VideoOutcome(path, "skipped")
-    record = _bare_record(path, sha256, video_id, origin, config_hash, detector.model_sha256)
-    db.mark_processing(record, run_id)
-    try:
-        info = probe(path)
-        record = record.with_info(info)
-        result = analyse_video(record, info, detector, config, zones, embedder, progress)
-        record = record.with_frames_decoded(result.frames_processed)
-        if zones is not None:
-            db.upsert_camera(
-                origin.camera_id, info.width, info.height, zones_hash(zones), zones.to_rows(), name=zones.name
+    def _process(self, item: _PlannedVideo) -> VideoOutcome:
+        path = item.path
+        try:
+            sha256 = file_sha256(path)
+        except FileNotFoundError:
+            return VideoOutcome(path, "failed", error=f"{path}: vanished before it could be read")
+        except OSError as exc:
+            # No content hash to key it by: keyed by its path instead, until it can be read.
+            return self._fail_unclaimed(item, _path_key(path), f"{path}: cannot read: {exc.strerror or exc}")
+        if item.problem:
+            return self._fail_unclaimed(item, sha256, item.problem)
+        try:
+            detector = self.source.for_video(path)
+        except InputFormatError as exc:
+            return self._fail_unclaimed(item, sha256, str(exc))
+        zones = item.zones
+        config_hash = self.config.processing_hash(zones_hash(zones) if zones else "")
+        record = _video_record(item, sha256, config_hash, detector.model_sha256)
+        with self.interrupts.shielded():
+            claim = self.db.claim_video(record, self.run_id, self.config.force, _owner_alive)
+        if claim.decision == "skip":
+            return VideoOutcome(path, "skipped")
+        if claim.decision == "busy":
+            held = claim.previous or {}
+            return VideoOutcome(
+                path,
+                "busy",
+                error=f"being processed by pid {held.get('owner_pid')} on {held.get('owner_host')} "
+                f"(run {held.get('run_id')})",
             )
-        db.write_video_result(
-            record,
-            result.summary,
-            result.points,
-            result.events.to_arrow(origin.recorded_at, video_id) if result.events else {},
-            run_id,
-        )
-    except (VideoError, InputFormatError) as exc:
-        db.mark_failed(video_id, str(exc), run_id)
-        raise
-    except BaseException as exc:
-        # Ctrl-C or a bug: no residue of this video stays behind.
-        db.mark_failed(video_id, f"aborted: {type(exc).__name__}: {exc}", run_id)
-        raise
-    return VideoOutcome(path, "done", tracks=len(result.summary), frames=result.frames_processed)
+        try:
+            self.interrupts.check()
+            result = self._analyse(record, item, detector)
+        except DatabaseError:
+            self._release(record, claim.previous, "interrupted: the database became unavailable mid-video")
+            raise
+        except (VideoError, InputFormatError, WeightsError) as exc:
+            return self._fail_claimed(record, str(exc))
+        except Exception as exc:  # noqa: BLE001 - a bug shown by one video fails that video, not the night
+            self.log(f"{path}: internal error, this video fails alone:\n{traceback.format_exc()}")
+            return self._fail_claimed(record, f"internal error: {type(exc).__name__}: {exc}")
+        except BaseException as exc:  # the second SIGINT/SIGTERM, or Ctrl-C outside the main thread
+            signum = getattr(exc, "signum", signal.SIGINT)
+            stopped = f"interrupted: {signal.Signals(signum).name} stopped run {self.run_id} before this video was stored"
+            self._release(record, claim.previous, stopped)
+            raise
+        return VideoOutcome(path, "done", tracks=len(result.summary), frames=result.frames_processed)
+
+    def _analyse(self, record: VideoRecord, item: _PlannedVideo, detector: FrameDetector) -> VideoResult:
+        info = probe(item.path)
+        record = record.with_info(info)
+        result = analyse_video(record, info, detector, self.config, item.zones, self.embedder, self.progress)
+        record = record.with_frames_decoded(result.frames_processed)
+        origin, zones = item.origin, item.zones
+        events = result.events.to_arrow(origin.recorded_at, record.video_id) if result.events else {}
+        with self.interrupts.shielded():
+            camera = (origin.camera_id, info.width, info.height, zones_hash(zones) if zones else None)
+            if zones is not None and camera not in self._cameras_stored:
+                self.db.upsert_camera(*camera, zones.to_rows(), name=zones.name)
+                self._cameras_stored.add(camera)
+            self.db.write_video_result(record, result.summary, result.points, events, self.run_id)
+        return result
+
+    def _fail_claimed(self, record: VideoRecord, error: str) -> VideoOutcome:
+        with self.interrupts.shielded():
+            self.db.mark_failed(record.video_id, error, self.run_id)
+        return VideoOutcome(Path(record.path), "failed", error=error)
+
+    def _fail_unclaimed(self, item: _PlannedVideo, sha256: str, error: str) -> VideoOutcome:
+        """Record a failure found before the video was claimed; a done result stays (the rerun may be wrong)."""
+        with self.interrupts.shielded():
+            known = self.db.lookup_video(sha256)
+            if known is None or known["status"] != "done":
+                self.db.mark_failed_new(_video_record(item, sha256, "", "", self.config), error, self.run_id)
+        return VideoOutcome(item.path, "failed", error=error)
+
+    def _release(self, record: VideoRecord, previous: dict | None, error: str) -> None:
+        try:
+            with self.interrupts.shielded():
+                self.db.release_video(record, previous, error, self.run_id)
+        except Exception as exc:  # noqa: BLE001 - the next run's cleanup_stale finishes the job
+            self.log(f"{record.path}: could not release the claim ({exc}); the next run will clean it up")
 
 
-def _bare_record(
-    path: Path, sha256: str, video_id: int, origin: VideoOrigin, config_hash: str, model_sha256: str = ""
+def _path_key(path: Path) -> str:
+    """Stand-in for the content hash of a file that cannot be read, stable across runs for the same path."""
+    return hashlib.sha256(b"unreadable file at " + str(path).encode()).hexdigest()
+
+
+def _video_record(
+    item: _PlannedVideo, sha256: str, config_hash: str, model_sha256: str, config: JobConfig | None = None
 ) -> VideoRecord:
+    """The videos row of ``item``; a video without an origin (it failed early) gets the default camera."""
+    try:
+        stat = item.path.stat()
+        size, mtime = stat.st_size, stat.st_mtime
+    except OSError:
+        size, mtime = None, 0.0
+    if item.origin is not None:
+        camera_id, recorded_at, start_source = item.origin.camera_id, item.origin.recorded_at, item.origin.start_source
+    else:
+        camera_id = config.inputs.default_camera if config else "default"
+        recorded_at = datetime.fromtimestamp(mtime, tz=timezone.utc).replace(tzinfo=None)
+        start_source = "unknown"
     return VideoRecord(
-        video_id=video_id,
-        camera_id=origin.camera_id,
-        path=str(path),
+        video_id=video_id_for(sha256),
+        camera_id=camera_id,
+        path=str(item.path),
         sha256=sha256,
-        size_bytes=path.stat().st_size,
-        recorded_at=origin.recorded_at,
-        start_source=origin.start_source,
+        size_bytes=size,
+        recorded_at=recorded_at,
+        start_source=start_source,
         model_sha256=model_sha256,
         config_hash=config_hash,
         owner_pid=os.getpid(),
         owner_host=socket.gethostname(),
     )
+
+
+def job_status(config: JobConfig, paths: list[Path], max_pending: int = 20) -> dict[str, Any]:
+    """What ``traffic-job db status`` shows: the database's summary and, when input folders are known (``paths``
+    or the job's ``input.folders``), the files there that are not in the database yet.
+
+    A file counts as known when a videos row has its path and size; a file moved after it was processed
+    shows as pending until a run hashes it and finds it done.
+    """
+    db = Database(config.database, lock_timeout_s=config.lock_timeout_s)
+    summary = db.status_summary()
+    folders = list(paths) or list(config.inputs.folders)
+    summary["pending"] = None
+    summary["pending_files"] = []
+    if folders:
+        found = discover_videos(folders, config.inputs.patterns, config.inputs.recursive)
+        known = {(row["path"], row["size_bytes"]) for row in db.video_files()}
+        pending = []
+        for path in found:
+            try:
+                size = path.stat().st_size
+            except OSError:
+                continue
+            if (str(path), size) not in known:
+                pending.append(str(path))
+        summary["pending"] = len(pending)
+        summary["pending_files"] = pending[:max_pending]
+    return summary

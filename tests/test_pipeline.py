@@ -15,7 +15,7 @@ from app.cli import main
 from app.demo import count_error
 from app.evaluate.mot import evaluate_sequence
 from app.motfile import read_mot, rows_from_points
-from app.pipeline import file_sha256
+from app.files import file_sha256
 from app.store.database import Database
 from app.video.scene import SceneSpec
 from app.video.synthetic import noisy_detections, render_scene

@@ -48,7 +48,7 @@ runs = sa.Table(
     sa.Column("argv", sa.String()),  # JSON array of the command line
     sa.Column("config_json", sa.String()),
     sa.Column("version", sa.String()),
-    sa.Column("status", sa.String(), nullable=False),  # running | ok | failed (as the job reports it)
+    sa.Column("status", sa.String(), nullable=False),  # running | ok | failed | interrupted (as the job reports it)
     sa.Column("videos_ok", sa.Integer()),
     sa.Column("videos_failed", sa.Integer()),
     sa.Column("videos_skipped", sa.Integer()),
@@ -152,5 +152,5 @@ PER_VIDEO_TABLES: tuple[sa.Table, ...] = (tracks, track_points, line_crossings, 
 EVENT_TABLES: dict[str, sa.Table] = {t.name: t for t in (line_crossings, zone_visits, movements)}
 """The event tables ``analytics`` fills, by name."""
 
-VIEWS: tuple[str, ...] = ("flows_15min",)
+VIEWS: tuple[str, ...] = ("flows_15min", "dwell_stats", "od_matrix")
 """Views the migrations create (``flows(bucket)`` is a DuckDB table macro behind them)."""

@@ -1,0 +1,211 @@
+"""The HTML report: one self-contained file (inline CSS, plots as base64 PNG, no external link) per period.
+
+For each camera: the summary (totals, peak hour, PHF), flows over time per class with the flows table, the O-D
+heat map and matrix, dwell histograms and statistics, and trajectories over a frame of the camera (the first
+frame of its first stored video that still exists on disk, else a blank canvas of the camera's size) with its
+zones. Every text that comes from the database or the command line is HTML-escaped.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import re
+from collections.abc import Sequence
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from app import __version__
+from app.report.dwell import dwell_report
+from app.report.flows import flows_report, video_span
+from app.report.frames import camera_backdrop
+from app.report.movements import movements_report
+from app.report.plots import dwell_figure, figure_png, flows_figure, od_figure
+from app.report.source import open_database, report_period
+from app.report.stored_zones import zones_from_rows
+from app.report.summary import summary_table
+from app.report.table import ReportTable
+from app.report.timerange import parse_interval
+from app.report.trajectories import trajectories_image
+from app.store import report_queries
+from app.store.database import Database
+from app.store.times import utc_now
+
+CSS = """
+body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; margin: 2em auto; max-width: 1100px;
+       color: #222; padding: 0 1em; }
+h1 { margin-bottom: 0.2em; } h2 { border-bottom: 2px solid #888; padding-bottom: 0.2em; margin-top: 2em; }
+.meta { color: #555; font-size: 0.9em; }
+table { border-collapse: collapse; margin: 0.5em 0 1em; font-size: 0.85em; }
+th, td { border: 1px solid #ccc; padding: 0.2em 0.5em; }
+th { background: #f0f0f0; position: sticky; top: 0; }
+td.num { text-align: right; font-variant-numeric: tabular-nums; }
+tr:nth-child(even) td { background: #fafafa; }
+img { max-width: 100%; border: 1px solid #ddd; margin: 0.5em 0; }
+details { margin: 0.5em 0 1em; } summary { cursor: pointer; color: #225; }
+.empty { color: #777; font-style: italic; }
+"""
+
+
+def _text(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, datetime):
+        return value.strftime("%Y-%m-%d %H:%M") if value.second == 0 else value.isoformat(sep=" ")
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
+def html_table(table: ReportTable) -> str:
+    """``table`` as an HTML table (numbers right-aligned), or a note when it has no rows."""
+    if not table.rows:
+        return '<p class="empty">no rows</p>'
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in table.columns)
+    body = []
+    for row in table.rows:
+        cells = "".join(
+            f'<td class="num">{html.escape(_text(v))}</td>' if isinstance(v, (int, float)) and not isinstance(v, bool)
+            else f"<td>{html.escape(_text(v))}</td>"
+            for v in row
+        )
+        body.append(f"<tr>{cells}</tr>")
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
+
+
+def _img(png: bytes, alt: str) -> str:
+    data = base64.b64encode(png).decode("ascii")
+    return f'<img src="data:image/png;base64,{data}" alt="{html.escape(alt)}">'
+
+
+def _bgr_png(image: np.ndarray) -> bytes:
+    ok, encoded = cv2.imencode(".png", image)
+    if not ok:
+        raise ValueError("could not encode the image as PNG")
+    return encoded.tobytes()
+
+
+def _of_camera(table: ReportTable, camera: str) -> ReportTable:
+    i = table.columns.index("camera_id")
+    rows = tuple(row for row in table.rows if row[i] == camera)
+    return ReportTable(table.kind, table.columns, rows, table.params)
+
+
+def _anchor(camera: str) -> str:
+    return "camera-" + re.sub(r"[^A-Za-z0-9_-]", "_", camera)
+
+
+def _period(params: dict[str, Any]) -> str:
+    start, end = params.get("start"), params.get("end")
+    if start is None and end is None:
+        return "all stored recordings"
+    return f"{_text(start) or 'first recording'} to {_text(end) or 'last recording'}"
+
+
+def _trajectories_section(db: Database, camera: str, videos: Sequence[dict[str, Any]],
+                          start: datetime | None, end: datetime | None, max_tracks: int) -> str:
+    with db.transaction() as connection:
+        camera_row, zone_rows = report_queries.camera_zones(connection, camera)
+        points = report_queries.trajectories(connection, camera, start, end, max_tracks)
+    def overlaps(video: dict[str, Any]) -> bool:
+        span = video_span(video)
+        return span is not None and (start is None or span[1] >= start) and (end is None or span[0] < end)
+
+    in_period = [v for v in videos if overlaps(v)] or list(videos)
+    size = None
+    if camera_row and camera_row["width"] and camera_row["height"]:
+        size = (camera_row["width"], camera_row["height"])
+    elif in_period and in_period[0]["width"]:
+        size = (in_period[0]["width"], in_period[0]["height"])
+    backdrop, source = camera_backdrop([v["path"] for v in in_period], size)
+    height, width = backdrop.shape[:2]
+    zones = zones_from_rows(camera, size or (width, height), zone_rows)
+    if zones is not None:
+        zones = zones.rescaled(width, height)
+    sizes = {v["video_id"]: (v["width"], v["height"]) for v in videos}
+    image = trajectories_image(backdrop, points, sizes, zones)
+    n_tracks = len({(p["video_id"], p["track_id"]) for p in points})
+    where = f"first frame of {source}" if source != "blank" else "blank canvas (no stored video file found)"
+    return (
+        _img(_bgr_png(image), f"trajectories of camera {camera}")
+        + f'<p class="meta">{n_tracks} tracks (a fixed sample of at most {max_tracks}) over the '
+        f"{html.escape(where)}.</p>"
+    )
+
+
+def write_html(
+    db_path: str | Path | Database,
+    out_path: str | Path,
+    camera: str | None = None,
+    start: str | datetime | None = None,
+    end: str | datetime | None = None,
+    interval_min: int | str = 15,
+    title: str | None = None,
+    max_tracks: int = 300,
+) -> Path:
+    """Write the HTML report of ``camera`` (or every camera) over a period; returns ``out_path``.
+
+    Arguments as for :func:`app.report.flows.flows_report`; ``max_tracks`` bounds the trajectories drawn per
+    camera. The file needs nothing else to display: CSS inline, images as ``data:`` URIs.
+    """
+    minutes = parse_interval(interval_min)
+    db = open_database(db_path)
+    flows = flows_report(db, camera, start, end, minutes)
+    summary = summary_table(flows)
+    movements = movements_report(db, camera, start, end)
+    dwell = dwell_report(db, camera, start, end)
+    t0, t1 = report_period(start, end)
+    with db.transaction() as connection:
+        dwell_times = report_queries.dwell_times(connection, camera, t0, t1)
+        videos = report_queries.camera_videos(connection, camera)
+    cameras = sorted(
+        set(flows.column("camera_id")) | set(movements.column("camera_id")) | set(dwell.column("camera_id"))
+        | {v["camera_id"] for v in videos}
+    )
+    heading = title or ("Traffic report" + (f", camera {camera}" if camera else ""))
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>{html.escape(heading)}</title><style>{CSS}</style></head><body>",
+        f"<h1>{html.escape(heading)}</h1>",
+        f'<p class="meta">Period: {html.escape(_period(flows.params))}; flows per {minutes} min; database '
+        f"{html.escape(str(db.path))}; generated {utc_now():%Y-%m-%d %H:%M} UTC by traffic-job {__version__}. "
+        "Times are UTC.</p>",
+    ]
+    if not cameras:
+        parts.append(f'<p class="empty">No data{" for camera " + html.escape(camera) if camera else ""}.</p>')
+    if len(cameras) > 1:
+        links = " | ".join(f'<a href="#{_anchor(c)}">{html.escape(c)}</a>' for c in cameras)
+        parts.append(f"<p>Cameras: {links}</p>")
+    for cam in cameras:
+        cam_flows = _of_camera(flows, cam)
+        cam_moves = _of_camera(movements, cam)
+        cam_times = [r for r in dwell_times if r["camera_id"] == cam]
+        parts += [
+            f'<section id="{_anchor(cam)}"><h2>Camera {html.escape(cam)}</h2>',
+            "<h3>Summary</h3>",
+            '<p class="meta">Totals per approach over the period; peak hour = busiest 60 minutes on interval '
+            "boundaries; PHF = peak-hour volume / (4 &times; highest 15-min volume in it).</p>",
+            html_table(_of_camera(summary, cam)),
+            "<h3>Flows</h3>",
+            _img(figure_png(flows_figure(cam_flows)), f"flows of camera {cam}"),
+            f"<details><summary>Flows table ({len(cam_flows)} rows)</summary>{html_table(cam_flows)}</details>",
+            "<h3>Turning movements</h3>",
+            _img(figure_png(od_figure(cam_moves)), f"O-D matrix of camera {cam}") if cam_moves.rows else "",
+            html_table(cam_moves),
+            "<h3>Dwell</h3>",
+            _img(figure_png(dwell_figure(cam_times, f"Dwell, camera {cam}")), f"dwell of camera {cam}"),
+            html_table(_of_camera(dwell, cam)),
+            "<h3>Trajectories</h3>",
+            _trajectories_section(db, cam, [v for v in videos if v["camera_id"] == cam], t0, t1, max_tracks),
+            "</section>",
+        ]
+    parts.append("</body></html>")
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(parts), encoding="utf-8")
+    return out

@@ -1,0 +1,49 @@
+"""The database a report reads and the period it covers, checked before any query runs."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from datetime import datetime
+from pathlib import Path
+from typing import Any, TypeVar
+
+from sqlalchemy.engine import Connection
+
+from app.errors import DatabaseError
+from app.report.timerange import check_period, parse_time
+from app.store.database import Database
+
+T = TypeVar("T")
+
+
+def open_database(db: str | Path | Database) -> Database:
+    """A :class:`Database` for reading reports from ``db`` (a path or an open one).
+
+    A missing file is an error (a report never creates a database); a file at an older schema revision is
+    refused with the ``traffic-job db upgrade`` hint of :meth:`Database.ensure_schema`.
+    """
+    database = db if isinstance(db, Database) else Database(Path(db))
+    if not database.path.is_file():
+        raise DatabaseError(f"{database.path}: no such database (create it with `traffic-job process` first)")
+    database.ensure_schema()
+    return database
+
+
+def report_period(
+    start: str | datetime | None, end: str | datetime | None
+) -> tuple[datetime | None, datetime | None]:
+    """``--from``/``--to`` as naive UTC datetimes (a bare ``--to`` date includes its day); ConfigError if bad."""
+    t0, t1 = parse_time(start, "--from"), parse_time(end, "--to", is_end=True)
+    check_period(t0, t1)
+    return t0, t1
+
+
+def read_report(
+    db: str | Path | Database, camera: str | None, start: datetime | None, end: datetime | None,
+    query: Callable[[Connection], T],
+) -> tuple[T, dict[str, Any]]:
+    """``query(connection)`` in one transaction on the report database, with the report's params for its title."""
+    database = open_database(db)
+    with database.transaction() as connection:
+        result = query(connection)
+    return result, {"camera": camera, "start": start, "end": end, "db": str(database.path)}

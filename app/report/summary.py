@@ -1,0 +1,119 @@
+"""Summary report: totals per approach and class, the peak hour and its peak-hour factor.
+
+Layout (one row per camera, line and direction, then a row ``line_id = direction = "(all)"`` per camera summing
+its approaches)::
+
+    camera_id, line_id, direction, car, bus, truck, van, unknown, total,
+    peak_hour_start, peak_hour_end, peak_hour_vehicles, peak_15min_vehicles, phf
+
+Peak hour: of all 60-minute windows that start on an interval boundary and lie inside the period, the one with
+the most vehicles (the earliest on a tie). Peak-hour factor (HCM)::
+
+    PHF = peak-hour volume / (4 x highest 15-minute volume within that hour)
+
+1.0 is perfectly even flow over the hour, 0.25 all of it in one quarter. The 15-minute volumes are sums of
+consecutive intervals from the start of the peak hour, so PHF needs an interval that divides 15 minutes (1, 3, 5,
+15); with 20 or 30 minutes the peak hour is still found but PHF is empty, and with intervals that do not divide
+an hour (or a period shorter than an hour) both are.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from pathlib import Path
+from typing import Any
+
+from app.report.flows import flows_report
+from app.report.table import CLASS_COLUMNS, ReportTable
+from app.store.database import Database
+
+ALL = "(all)"
+SUMMARY_COLUMNS: tuple[str, ...] = (
+    "camera_id", "line_id", "direction", *CLASS_COLUMNS, "total",
+    "peak_hour_start", "peak_hour_end", "peak_hour_vehicles", "peak_15min_vehicles", "phf",
+)
+
+
+@dataclass(frozen=True)
+class PeakHour:
+    """The busiest hour of a series of interval totals.
+
+    start_index: index of the window's first interval. vehicles: its volume. peak_15min: the highest 15-minute
+    volume inside it (None when the interval does not divide 15 minutes). phf: peak-hour factor (None without
+    ``peak_15min`` or when the hour is empty).
+    """
+
+    start_index: int
+    vehicles: int
+    peak_15min: int | None
+    phf: float | None
+
+
+def peak_hour(totals: Sequence[int], interval_min: int) -> PeakHour | None:
+    """The peak hour of consecutive interval totals ``totals`` (vehicles per ``interval_min`` interval).
+
+    None when an hour is not a whole number of intervals or the series is shorter than an hour.
+
+    >>> peak_hour([10, 20, 30, 40, 5], 15)
+    PeakHour(start_index=0, vehicles=100, peak_15min=40, phf=0.625)
+    """
+    if 60 % interval_min:
+        return None
+    width = 60 // interval_min
+    if len(totals) < width:
+        return None
+    window = sum(totals[:width])
+    best, best_start = window, 0
+    for i in range(1, len(totals) - width + 1):
+        window += totals[i + width - 1] - totals[i - 1]
+        if window > best:
+            best, best_start = window, i
+    peak_15min = phf = None
+    if 15 % interval_min == 0:
+        group = 15 // interval_min
+        hour = totals[best_start : best_start + width]
+        peak_15min = max(sum(hour[j : j + group]) for j in range(0, width, group))
+        phf = round(best / (4 * peak_15min), 3) if peak_15min else None
+    return PeakHour(best_start, int(best), peak_15min, phf)
+
+
+def summary_table(flows: ReportTable) -> ReportTable:
+    """The summary of a flows table (pure): see the module docstring."""
+    if flows.kind != "flows":
+        raise ValueError(f"a summary is made from a flows table, not from a {flows.kind} table")
+    minutes = int(flows.params["interval_min"])
+    class_index = [flows.columns.index(name) for name in (*CLASS_COLUMNS, "total")]
+    series: dict[tuple[str, str, str], dict[datetime, list[int]]] = defaultdict(dict)
+    for record in flows.rows:
+        row = dict(zip(flows.columns, record))
+        counts = [int(record[i]) for i in class_index]
+        for key in ((row["camera_id"], row["line_id"], row["direction"]), (row["camera_id"], ALL, ALL)):
+            cell = series[key].setdefault(row["interval_start"], [0] * len(counts))
+            series[key][row["interval_start"]] = [a + b for a, b in zip(cell, counts)]
+    rows: list[tuple[Any, ...]] = []
+    order = sorted(series, key=lambda k: (k[0], k[1] == ALL, k[1], k[2] or ""))
+    for key in order:
+        starts = sorted(series[key])
+        columns = [sum(values) for values in zip(*(series[key][s] for s in starts))]
+        peak = peak_hour([series[key][s][-1] for s in starts], minutes)
+        if peak is None:
+            peak_values: tuple[Any, ...] = (None, None, None, None, None)
+        else:
+            begin = starts[peak.start_index]
+            peak_values = (begin, begin + timedelta(hours=1), peak.vehicles, peak.peak_15min, peak.phf)
+        rows.append((*key, *columns, *peak_values))
+    return ReportTable("summary", SUMMARY_COLUMNS, tuple(rows), dict(flows.params))
+
+
+def summary_report(
+    db_path: str | Path | Database,
+    camera: str | None = None,
+    start: str | datetime | None = None,
+    end: str | datetime | None = None,
+    interval_min: int | str = 15,
+) -> ReportTable:
+    """Totals per approach and class with the peak hour and PHF, over the flows of :func:`flows_report`."""
+    return summary_table(flows_report(db_path, camera, start, end, interval_min))

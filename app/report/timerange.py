@@ -1,0 +1,93 @@
+"""Report periods: ``--from``/``--to`` values and ``--interval`` parsed once, and whole intervals on the clock.
+
+Intervals are aligned to midnight (00:00, 00:15, 00:30, ... for 15 minutes), as DuckDB's ``time_bucket`` aligns
+them, so the interval must divide a day into whole intervals. A report period is widened to whole intervals: its
+start is rounded down to an interval boundary and its end up, so every row of a report covers a full interval.
+
+Times are naive UTC like the store's timestamps; an aware value is converted to UTC. A date without a time means
+the start of that day for ``--from`` and the end of that day for ``--to`` (``--from 2024-05-06 --to 2024-05-06``
+is that whole day).
+"""
+
+from __future__ import annotations
+
+import re
+from datetime import date, datetime, timedelta
+
+from app.errors import ConfigError
+from app.store.times import naive_utc
+
+MINUTES_PER_DAY = 24 * 60
+_INTERVAL = re.compile(r"^\s*(\d+)\s*(m|min|mins|minute|minutes|h|hour|hours)?\s*$", re.IGNORECASE)
+
+
+def parse_interval(value: int | str, option: str = "--interval") -> int:
+    """Minutes of an interval given as ``15``, ``"15"``, ``"15min"`` or ``"1h"``; it must divide a day.
+
+    >>> parse_interval("1h")
+    60
+    """
+    if isinstance(value, bool):
+        raise ConfigError(f"{option}: {value!r} is not an interval")
+    if isinstance(value, int):
+        minutes = value
+    else:
+        match = _INTERVAL.match(str(value))
+        if match is None:
+            raise ConfigError(f"{option}: {value!r} is not an interval (write minutes, e.g. 15min, or hours, e.g. 1h)")
+        minutes = int(match.group(1)) * (60 if (match.group(2) or "m").lower().startswith("h") else 1)
+    if minutes <= 0 or MINUTES_PER_DAY % minutes:
+        raise ConfigError(
+            f"{option}: {value!r} must be a positive number of minutes that divides a day (5, 10, 15, 30, 60, ...)"
+        )
+    return minutes
+
+
+def parse_time(value: str | datetime | date | None, option: str, is_end: bool = False) -> datetime | None:
+    """``value`` as a naive UTC datetime (None stays None); an ISO 8601 string, a datetime or a date.
+
+    A bare date is the day's start, or for an end (``is_end``) the next day's start. Raises :class:`ConfigError`
+    naming ``option`` for anything else.
+    """
+    if value is None:
+        return None
+    if isinstance(value, datetime):
+        return naive_utc(value)
+    if isinstance(value, date):
+        day = datetime(value.year, value.month, value.day)
+        return day + timedelta(days=1) if is_end else day
+    text = str(value).strip()
+    try:
+        if re.fullmatch(r"\d{4}-\d{2}-\d{2}", text):
+            return parse_time(date.fromisoformat(text), option, is_end)
+        return naive_utc(datetime.fromisoformat(text.replace("Z", "+00:00")))
+    except ValueError:
+        raise ConfigError(
+            f"{option}: {value!r} is not a date or time (ISO 8601, e.g. 2024-05-06 or 2024-05-06T07:30)"
+        ) from None
+
+
+def check_period(start: datetime | None, end: datetime | None) -> None:
+    """Refuse an empty or reversed period."""
+    if start is not None and end is not None and not start < end:
+        raise ConfigError(f"--from ({start.isoformat(' ')}) must be before --to ({end.isoformat(' ')})")
+
+
+def floor_to_interval(moment: datetime, minutes: int) -> datetime:
+    """The interval boundary at or before ``moment``."""
+    midnight = moment.replace(hour=0, minute=0, second=0, microsecond=0)
+    step = timedelta(minutes=minutes)
+    return midnight + ((moment - midnight) // step) * step
+
+
+def ceil_to_interval(moment: datetime, minutes: int) -> datetime:
+    """The interval boundary at or after ``moment``."""
+    floor = floor_to_interval(moment, minutes)
+    return floor if floor == moment else floor + timedelta(minutes=minutes)
+
+
+def interval_starts(lo: datetime, hi: datetime, minutes: int) -> list[datetime]:
+    """Starts of the intervals covering [lo, hi), both on boundaries: lo, lo + interval, ... < hi."""
+    step = timedelta(minutes=minutes)
+    count = max(0, -(-(hi - lo) // step))
+    return [lo + i * step for i in range(count)]

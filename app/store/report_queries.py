@@ -1,0 +1,279 @@
+"""Read-only queries behind the traffic-engineering reports (``app.report``): flows, O-D, dwell, trajectories.
+
+Every value from the command line (camera id, time bounds, interval) reaches DuckDB as a bound parameter, never
+as SQL text, so a camera id like ``x' OR 1=1 --`` matches no camera. Each function takes an open connection (one
+transaction of :class:`app.store.database.Database`), fetches its result completely and returns plain Python
+values: lists of dicts keyed by column name.
+
+Time bounds are naive UTC datetimes (the store's convention), ``start`` inclusive and ``end`` exclusive; None is
+no bound. ``camera`` None means every camera.
+
+The aggregates come from the database's own macros so that reports and users' SQL agree: ``flows(bucket)``
+(revision 0001), ``dwell_stats_in(t_from, t_to)`` and ``od_matrix_in(t_from, t_to)`` (revision 0002).
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+import sqlalchemy as sa
+from sqlalchemy.engine import Connection
+
+from app.store.schema import cameras, line_crossings, track_points, tracks, videos, zone_visits, zones
+
+Rows = list[dict[str, Any]]
+
+_FLOWS_COLUMNS = ("camera_id", "line_id", "direction", "class", "interval_start", "vehicles")
+_DWELL_COLUMNS = (
+    "camera_id", "zone_id", "class", "visits", "truncated_visits",
+    "mean_dwell_s", "p50_dwell_s", "p85_dwell_s", "max_dwell_s",
+)
+_OD_COLUMNS = ("camera_id", "from_zone", "to_zone", "class", "vehicles")
+
+
+def _fetch(connection: Connection, statement: sa.Executable) -> Rows:
+    return [dict(row) for row in connection.execute(statement).mappings().all()]
+
+
+def _time(name: str, value: datetime | None) -> sa.BindParameter:
+    return sa.bindparam(name, value, type_=sa.DateTime())
+
+
+def _camera_filter(column: sa.ColumnElement, camera: str | None) -> sa.ColumnElement[bool]:
+    return sa.true() if camera is None else column == sa.bindparam("camera", camera, type_=sa.String())
+
+
+def flow_counts(
+    connection: Connection,
+    interval_min: int,
+    camera: str | None = None,
+    start: datetime | None = None,
+    end: datetime | None = None,
+) -> Rows:
+    """Vehicles per interval from the ``flows(bucket)`` macro, with a bound interval of ``interval_min`` minutes.
+
+    Rows ``{camera_id, line_id, direction, class, interval_start, vehicles}`` of intervals with at least one
+    crossing; ``start``/``end`` filter on ``interval_start`` (pass interval boundaries for whole intervals).
+    Sorted by camera, line, direction, interval, class.
+    """
+    bucket = sa.func.to_minutes(sa.bindparam("interval_min", int(interval_min), type_=sa.BigInteger()))
+    flows = sa.func.flows(bucket).table_valued(*_FLOWS_COLUMNS, name="f")
+    c = flows.c
+    statement = sa.select(*(c[name] for name in _FLOWS_COLUMNS)).where(_camera_filter(c.camera_id, camera))
+    if start is not None:
+        statement = statement.where(c.interval_start >= _time("start", start))
+    if end is not None:
+        statement = statement.where(c.interval_start < _time("end", end))
+    statement = statement.order_by(c.camera_id, c.line_id, c.direction, c.interval_start, c["class"])
+    return _fetch(connection, statement)
+
+
+def count_lines(connection: Connection, camera: str | None = None) -> Rows:
+    """The count lines of the zones table with their direction names: ``{camera_id, line_id, directions}``.
+
+    ``directions`` is the list ``[left_to_right, right_to_left]`` of the camera file (SPEC 6). Sorted by camera
+    and line id.
+    """
+    statement = (
+        sa.select(zones.c.camera_id, zones.c.zone_id.label("line_id"), zones.c.directions)
+        .where(zones.c.kind == "line", _camera_filter(zones.c.camera_id, camera))
+        .order_by(zones.c.camera_id, zones.c.zone_id)
+    )
+    return _fetch(connection, statement)
+
+
+def od_zones(connection: Connection, camera: str | None = None) -> Rows:
+    """Polygons with an origin or destination role: ``{camera_id, zone_id, roles}``, by camera and zone id."""
+    roles = zones.c.roles
+    statement = (
+        sa.select(zones.c.camera_id, zones.c.zone_id, roles)
+        .where(
+            zones.c.kind == "polygon",
+            _camera_filter(zones.c.camera_id, camera),
+            sa.or_(sa.func.list_contains(roles, "origin"), sa.func.list_contains(roles, "destination")),
+        )
+        .order_by(zones.c.camera_id, zones.c.zone_id)
+    )
+    return _fetch(connection, statement)
+
+
+def camera_zones(connection: Connection, camera: str) -> tuple[dict[str, Any] | None, Rows]:
+    """A camera's row ``{camera_id, name, width, height}`` (None when unknown) and all its zones rows.
+
+    Zone rows: ``{zone_id, kind, geometry_wkt, directions, roles, classes}`` in the pixels of the camera's
+    width x height, lines first, then by zone id.
+    """
+    row = connection.execute(
+        sa.select(cameras.c.camera_id, cameras.c.name, cameras.c.width, cameras.c.height).where(
+            cameras.c.camera_id == sa.bindparam("camera", camera, type_=sa.String())
+        )
+    ).mappings().one_or_none()
+    statement = (
+        sa.select(
+            zones.c.zone_id, zones.c.kind, zones.c.geometry_wkt, zones.c.directions, zones.c.roles, zones.c.classes
+        )
+        .where(zones.c.camera_id == sa.bindparam("camera", camera, type_=sa.String()))
+        .order_by(zones.c.kind, zones.c.zone_id)
+    )
+    return (dict(row) if row is not None else None), _fetch(connection, statement)
+
+
+def camera_videos(connection: Connection, camera: str | None = None) -> Rows:
+    """Completely stored videos: ``{camera_id, video_id, path, sha256, recorded_at, fps, frame_count, width,
+    height, last_track_ts}``, oldest recording first.
+
+    ``last_track_ts`` (the end of the video's last track) stands in for the video's end when ``fps`` or
+    ``frame_count`` is unknown (tracks imported from a MOT file).
+    """
+    last_ts = (
+        sa.select(sa.func.max(tracks.c.last_ts)).where(tracks.c.video_id == videos.c.video_id).scalar_subquery()
+    )
+    v = videos.c
+    statement = (
+        sa.select(
+            v.camera_id, v.video_id, v.path, v.sha256, v.recorded_at, v.fps, v.frame_count, v.width, v.height,
+            last_ts.label("last_track_ts"),
+        )
+        .where(v.status == "done", _camera_filter(v.camera_id, camera))
+        .order_by(v.camera_id, v.recorded_at, v.video_id)
+    )
+    return _fetch(connection, statement)
+
+
+def dwell_stats(
+    connection: Connection, camera: str | None = None, start: datetime | None = None, end: datetime | None = None
+) -> Rows:
+    """Dwell statistics per camera, zone and class from ``dwell_stats_in`` (visits entered in [start, end)).
+
+    Rows ``{camera_id, zone_id, class, visits, truncated_visits, mean_dwell_s, p50_dwell_s, p85_dwell_s,
+    max_dwell_s}``; statistics are over completed visits (truncated ones are only counted), NULL when none.
+    """
+    stats = sa.func.dwell_stats_in(_time("start", start), _time("end", end)).table_valued(*_DWELL_COLUMNS, name="d")
+    c = stats.c
+    statement = (
+        sa.select(*(c[name] for name in _DWELL_COLUMNS))
+        .where(_camera_filter(c.camera_id, camera))
+        .order_by(c.camera_id, c.zone_id, c["class"])
+    )
+    return _fetch(connection, statement)
+
+
+def dwell_times(
+    connection: Connection, camera: str | None = None, start: datetime | None = None, end: datetime | None = None
+) -> Rows:
+    """Every completed visit's ``{camera_id, zone_id, class, dwell_s}`` (visits entered in [start, end))."""
+    z = zone_visits.c
+    statement = (
+        sa.select(videos.c.camera_id, z.zone_id, z["class"], z.dwell_s)
+        .join_from(zone_visits, videos, z.video_id == videos.c.video_id)
+        .where(
+            _camera_filter(videos.c.camera_id, camera),
+            sa.func.coalesce(z.truncated, sa.false()) == sa.false(),
+            z.dwell_s.is_not(None),
+        )
+        .order_by(videos.c.camera_id, z.zone_id, z.dwell_s)
+    )
+    if start is not None:
+        statement = statement.where(z.enter_ts >= _time("start", start))
+    if end is not None:
+        statement = statement.where(z.enter_ts < _time("end", end))
+    return _fetch(connection, statement)
+
+
+def od_counts(
+    connection: Connection, camera: str | None = None, start: datetime | None = None, end: datetime | None = None
+) -> Rows:
+    """Vehicles per origin, destination and class from ``od_matrix_in`` (movements started in [start, end)).
+
+    Rows ``{camera_id, from_zone, to_zone, class, vehicles}``, sorted.
+    """
+    od = sa.func.od_matrix_in(_time("start", start), _time("end", end)).table_valued(*_OD_COLUMNS, name="m")
+    c = od.c
+    statement = (
+        sa.select(*(c[name] for name in _OD_COLUMNS))
+        .where(_camera_filter(c.camera_id, camera))
+        .order_by(c.camera_id, c.from_zone, c.to_zone, c["class"])
+    )
+    return _fetch(connection, statement)
+
+
+def trajectories(
+    connection: Connection,
+    camera: str,
+    start: datetime | None = None,
+    end: datetime | None = None,
+    max_tracks: int = 300,
+) -> Rows:
+    """Boxes of up to ``max_tracks`` tracks of a camera that overlap [start, end), for drawing trajectories.
+
+    Tracks are picked by a hash of (video_id, track_id), so the sample is the same every time and spread over
+    the period. Rows ``{video_id, track_id, class, frame, x1, y1, x2, y2}`` (class: the track's vote), sorted by
+    video, track and frame.
+    """
+    t = tracks.c
+    picked = (
+        sa.select(t.video_id, t.track_id, t["class"])
+        .join_from(tracks, videos, t.video_id == videos.c.video_id)
+        .where(videos.c.camera_id == sa.bindparam("camera", camera, type_=sa.String()))
+    )
+    if start is not None:
+        picked = picked.where(t.last_ts >= _time("start", start))
+    if end is not None:
+        picked = picked.where(t.first_ts < _time("end", end))
+    picked = (
+        picked.order_by(sa.func.hash(t.video_id, t.track_id), t.video_id, t.track_id)
+        .limit(sa.bindparam("max_tracks", int(max_tracks), type_=sa.BigInteger()))
+        .subquery("picked")
+    )
+    p = track_points.c
+    statement = (
+        sa.select(p.video_id, p.track_id, picked.c["class"], p.frame, p.x1, p.y1, p.x2, p.y2)
+        .join_from(
+            track_points, picked, sa.and_(p.video_id == picked.c.video_id, p.track_id == picked.c.track_id)
+        )
+        .order_by(p.video_id, p.track_id, p.frame)
+    )
+    return _fetch(connection, statement)
+
+
+def find_video(connection: Connection, path: str | None = None, sha256: str | None = None) -> dict[str, Any] | None:
+    """The stored video with this path (as recorded) or, failing that, this content hash; None when neither is known.
+
+    Returns ``{video_id, camera_id, path, sha256, status, recorded_at, fps, frame_count, width, height}``.
+    """
+    v = videos.c
+    columns = (v.video_id, v.camera_id, v.path, v.sha256, v.status, v.recorded_at, v.fps, v.frame_count, v.width,
+               v.height)
+    for column, value in ((v.path, path), (v.sha256, sha256)):
+        if value is None:
+            continue
+        statement = (
+            sa.select(*columns)
+            .where(column == sa.bindparam("key", value, type_=sa.String()))
+            .order_by(v.processed_at.desc().nulls_last())
+            .limit(1)
+        )
+        row = connection.execute(statement).mappings().one_or_none()
+        if row is not None:
+            return dict(row)
+    return None
+
+
+def video_crossings(connection: Connection, video_id: int) -> Rows:
+    """A video's line crossings ``{frame, line_id, direction, class}`` in frame order."""
+    c = line_crossings.c
+    statement = (
+        sa.select(c.frame, c.line_id, c.direction, c["class"])
+        .where(c.video_id == sa.bindparam("video_id", int(video_id), type_=sa.BigInteger()))
+        .order_by(c.frame, c.line_id, c.track_id)
+    )
+    return _fetch(connection, statement)
+
+
+def video_track_classes(connection: Connection, video_id: int) -> dict[int, str]:
+    """``{track_id: class}`` of a video's tracks (the confidence-weighted vote, SPEC 4)."""
+    statement = sa.select(tracks.c.track_id, tracks.c["class"]).where(
+        tracks.c.video_id == sa.bindparam("video_id", int(video_id), type_=sa.BigInteger())
+    )
+    return {int(row["track_id"]): row["class"] for row in connection.execute(statement).mappings().all()}

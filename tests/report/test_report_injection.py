@@ -1,0 +1,44 @@
+"""Command-line values reach SQL only as bound parameters: hostile camera ids match nothing and change nothing."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import sqlalchemy as sa
+
+from app.errors import ConfigError
+from app.report import dwell_report, flows_report, movements_report, summary_report, write_html
+from app.store import Database
+
+HOSTILE = ["x' OR 1=1 --", "c010' --", "'; DROP TABLE videos; --", 'c010" OR "1"="1', "c010; DELETE FROM zones"]
+
+
+def _row_counts(db: Database) -> dict[str, int]:
+    with db.transaction() as c:
+        return {t: c.execute(sa.text(f"SELECT count(*) FROM {t}")).scalar_one()
+                for t in ("videos", "zones", "line_crossings", "zone_visits", "movements")}
+
+
+@pytest.mark.parametrize("camera", HOSTILE)
+def test_hostile_camera_ids_return_nothing(report_db: Database, camera: str) -> None:
+    before = _row_counts(report_db)
+    for report in (flows_report, summary_report, movements_report, dwell_report):
+        assert len(report(report_db.path, camera=camera)) == 0, report.__name__
+    assert len(flows_report(report_db.path, camera=camera, start="2024-05-06", end="2024-05-06")) == 0
+    assert _row_counts(report_db) == before
+
+
+def test_hostile_camera_id_in_the_html_report_is_escaped(report_db: Database, tmp_path: Path) -> None:
+    camera = "<script>x' OR 1=1 --</script>"
+    text = write_html(report_db.path, tmp_path / "r.html", camera=camera).read_text()
+    assert "No data for camera &lt;script&gt;x&#x27; OR 1=1 --&lt;/script&gt;" in text
+    assert "<script>" not in text
+
+
+@pytest.mark.parametrize("value", ["2024-05-06' OR 1=1 --", "1; DROP TABLE videos"])
+def test_hostile_dates_are_refused_before_any_sql(report_db: Database, value: str) -> None:
+    with pytest.raises(ConfigError, match="--from"):
+        flows_report(report_db.path, start=value)
+    with pytest.raises(ConfigError, match="--to"):
+        dwell_report(report_db.path, end=value)

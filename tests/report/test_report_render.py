@@ -1,0 +1,82 @@
+"""Annotated video: a synthetic clip stored with its ground-truth tracks, rendered back and read again."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from app.errors import DatabaseError
+from app.report import render_video
+from app.store import Database
+from app.video.scene import SceneSpec
+from app.video.synthetic import render_scene
+
+from .report_builders import store_scene
+
+SPEC = SceneSpec(duration_s=3.0, fps=10.0, seed=5, arrivals_per_min=80)
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory: pytest.TempPathFactory):
+    return render_scene(SPEC, tmp_path_factory.mktemp("scene"))
+
+
+def _frames(path: Path) -> list[np.ndarray]:
+    capture = cv2.VideoCapture(str(path))
+    frames = []
+    while True:
+        ok, image = capture.read()
+        if not ok:
+            break
+        frames.append(image)
+    capture.release()
+    return frames
+
+
+def test_render_writes_every_frame_with_boxes(scene, tmp_path: Path) -> None:
+    db = Database(tmp_path / "t.duckdb")
+    db.ensure_schema()
+    store_scene(db, scene, SPEC)
+    result = render_video(scene.video, db.path, tmp_path / "annotated.mp4")
+    assert result.frames == SPEC.frame_count and result.tracks > 0
+    written = _frames(result.path)
+    source = _frames(scene.video)
+    assert len(written) == len(source) == SPEC.frame_count
+    assert written[0].shape == source[0].shape
+    # boxes, zones and the counts panel change the picture a lot more than mp4v's loss does
+    assert all(np.abs(w.astype(int) - s.astype(int)).mean() > 3 for w, s in zip(written, source))
+    panel = written[-1][8:40, 8:120].astype(int)
+    assert panel.mean() < source[-1][8:40, 8:120].astype(int).mean()  # darkened behind the text
+
+
+def test_render_finds_a_moved_video_by_its_content(scene, tmp_path: Path) -> None:
+    db = Database(tmp_path / "t.duckdb")
+    db.ensure_schema()
+    record = store_scene(db, scene, SPEC, path="/old/place/clip.avi")
+    result = render_video(scene.video, db, tmp_path / "moved.mp4")
+    assert result.video_id == record.video_id and result.frames == SPEC.frame_count
+
+
+def test_render_refuses_a_video_the_database_does_not_know(scene, tmp_path: Path) -> None:
+    db = Database(tmp_path / "t.duckdb")
+    db.ensure_schema()
+    with pytest.raises(DatabaseError, match="process it first"):
+        render_video(scene.video, db.path, tmp_path / "x.mp4")
+
+
+def test_boxes_are_held_over_the_frames_sampling_skipped() -> None:
+    from app.report.render import _FramePoints, _sampling_step
+    from app.types import TrackPoints
+
+    frames = np.array([0, 3, 6, 3, 6], np.int64)
+    points = TrackPoints(np.array([1, 1, 1, 2, 2], np.int64), frames, frames / 30.0,
+                         np.tile(np.array([[0, 0, 10, 10]], np.float32), (5, 1)), np.ones(5, np.float32),
+                         np.zeros(5, np.int64))
+    step = _sampling_step(points)
+    assert step == 3
+    held = _FramePoints(points, hold=step - 1)
+    assert [sorted(held.at(f).tolist()) for f in range(10)] == [
+        [0], [0], [0], [1, 3], [1, 3], [1, 3], [2, 4], [2, 4], [2, 4], []]
