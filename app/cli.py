@@ -262,3 +262,153 @@ def demo(out_dir: Path, duration: float, seed: int | None, detector: str, reid: 
 
     result = run_demo(out_dir, duration, DEMO_SEED if seed is None else seed, detector, reid, progress=not quiet)
     _emit(as_json, result.to_dict(), format_demo(result))
+
+
+@main.command()
+@click.option("--db", "database", type=_EXISTING, default=Path("traffic.duckdb"), show_default=True)
+@click.option("--zones", "zones_dir", type=click.Path(exists=True, file_okay=False, path_type=Path), required=True)
+@click.option("--camera", help="Only this camera's videos.")
+@click.option("--job", "job_file", type=_PATH, help="Take the analytics parameters from this job file.")
+@click.option("--json", "as_json", is_flag=True)
+@click.option("--quiet", is_flag=True)
+@_reports_errors
+def analyze(database: Path, zones_dir: Path, camera: str | None, job_file: Path | None, as_json: bool, quiet: bool) -> None:
+    """Recompute crossings, dwell visits and movements from stored tracks (after a zone change).
+
+    Detection and tracking are not rerun; each video's events are replaced in one transaction.
+    """
+    from app.analyze import analyze_stored
+    from app.config import load_job
+
+    config = load_job(job_file)
+    results = analyze_stored(database, zones_dir, config.analytics, camera, progress=not quiet)
+    payload = [r.__dict__ for r in results]
+    lines = [f"{'video':<48} {'camera':<12} {'crossings':>9} {'visits':>7} {'movements':>9}"]
+    for r in results:
+        counts = (r.crossings, r.visits, r.movements) if r.crossings >= 0 else ("-", "-", "-")
+        lines.append(f"{Path(r.path).name[:48]:<48} {r.camera_id:<12} {counts[0]:>9} {counts[1]:>7} {counts[2]:>9}")
+    lines.append(f"{len(results)} video(s) reanalysed")
+    _emit(as_json, payload, "\n".join(lines))
+
+
+@main.command()
+@click.argument("kind", type=click.Choice(["flows", "movements", "dwell", "summary"]))
+@click.option("--db", "database", type=_PATH, default=Path("traffic.duckdb"), show_default=True)
+@click.option("--camera", help="Only this camera.")
+@click.option("--from", "start", help="Start (ISO 8601 date or time, UTC).")
+@click.option("--to", "end", help="End (ISO 8601; a bare date includes that whole day).")
+@click.option("--interval", default="15min", show_default=True, help="Interval for flows and summary: 15, 15min, 1h.")
+@click.option("--format", "fmt", type=click.Choice(["csv", "html", "png"]), default="csv", show_default=True)
+@click.option("--out", type=_PATH, required=True, help="Output file.")
+@_reports_errors
+def report(
+    kind: str, database: Path, camera: str | None, start: str | None, end: str | None, interval: str, fmt: str, out: Path
+) -> None:
+    """Traffic-engineering reports: flows per interval and direction (a column per class and a total),
+    turning movements (O-D matrix), dwell statistics, and a summary with peak hour and peak-hour factor.
+
+    --format html writes one self-contained HTML file with plots (flows per class, O-D heat map, dwell
+    histogram, trajectories over a frame of the camera) and the tables.
+    """
+    from app import report as reports
+
+    if fmt == "html":
+        reports.write_html(database, out, camera=camera, start=start, end=end, interval_min=interval)
+        click.echo(f"wrote {out}")
+        return
+    kwargs = {"interval_min": interval} if kind in ("flows", "summary") else {}
+    table = reports.REPORTS[kind](database, camera=camera, start=start, end=end, **kwargs)
+    if fmt == "png":
+        reports.write_png(table, out)
+    else:
+        reports.write_csv(table, out)
+    click.echo(f"wrote {out} ({len(table)} rows)")
+
+
+@main.group()
+def zones() -> None:
+    """Check and preview camera files (zones/<camera>.yaml)."""
+
+
+@zones.command("validate")
+@click.argument("files", nargs=-1, required=True, type=_PATH)
+@_reports_errors
+def zones_validate(files: tuple[Path, ...]) -> None:
+    """Validate camera files; prints one line per file, the first problem of a bad one (exit 2)."""
+    from app.analytics.zones import load_zones
+    from app.errors import ConfigError
+
+    bad = 0
+    for path in files:
+        try:
+            z = load_zones(path)
+        except ConfigError as exc:
+            bad += 1
+            click.echo(f"error: {exc}", err=True)
+            continue
+        click.echo(f"{path}: ok ({len(z.lines)} lines, {len(z.polygons)} polygons, frame {z.frame_size[0]}x{z.frame_size[1]})")
+    if bad:
+        sys.exit(2)
+
+
+@zones.command("preview")
+@click.argument("camera_file", type=_EXISTING)
+@click.argument("video", required=False, type=_EXISTING)
+@click.option("--out", type=_PATH, default=Path("preview.png"), show_default=True)
+@click.option("--frame", "frame_index", type=int, default=0, show_default=True, help="Frame of VIDEO to draw on.")
+@_reports_errors
+def zones_preview(camera_file: Path, video: Path | None, out: Path, frame_index: int) -> None:
+    """Draw the lines (ids, direction arrows and names) and polygons over a frame of VIDEO (or a blank frame)."""
+    from app.analytics.zones import load_zones
+    from app.report import grab_frame, preview_zones
+
+    frame = grab_frame(video, frame_index) if video else None
+    preview_zones(load_zones(camera_file), frame, out)
+    click.echo(f"wrote {out}")
+
+
+@main.command()
+@click.argument("video", type=_EXISTING)
+@click.option("--db", "database", type=_EXISTING, default=Path("traffic.duckdb"), show_default=True)
+@click.option("--zones", "zones_file", type=_EXISTING, help="Camera file to draw (default: the stored zones).")
+@click.option("--out", type=_PATH, default=Path("annotated.mp4"), show_default=True)
+@_reports_errors
+def render(video: Path, database: Path, zones_file: Path | None, out: Path) -> None:
+    """Write VIDEO with its stored tracks drawn: boxes, ids, classes, zones and live counts per line."""
+    from app.analytics.zones import load_zones
+    from app.report import render_video
+
+    result = render_video(video, database, out, zones=load_zones(zones_file) if zones_file else None)
+    click.echo(f"wrote {result.path} ({result.frames} frames, {result.tracks} tracks)")
+
+
+@db.command("import-tracks")
+@click.argument("mot_file", type=_EXISTING)
+@click.option("--camera", required=True, help="Camera id the tracks belong to.")
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True), required=True, help="Frame rate of the tracks.")
+@click.option("--start", help="Recording start, ISO 8601 (UTC); default: the file's modification time.")
+@click.option("--db", "database", type=_PATH, default=Path("traffic.duckdb"), show_default=True)
+@click.option("--zones", "zones_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@_reports_errors
+def db_import_tracks(
+    mot_file: Path, camera: str, fps: float, start: str | None, database: Path, zones_dir: Path | None
+) -> None:
+    """Load tracks made elsewhere (MOTChallenge `frame,id,x,y,w,h,score,class,...`) so analytics run on them."""
+    from datetime import datetime, timezone
+
+    from app.config import AnalyticsConfig
+    from app.errors import ConfigError
+    from app.import_tracks import import_tracks
+
+    if start is None:
+        when = datetime.fromtimestamp(mot_file.stat().st_mtime, timezone.utc).replace(tzinfo=None)
+    else:
+        try:
+            when = datetime.fromisoformat(start)
+        except ValueError:
+            raise ConfigError(f"--start: {start!r} is not an ISO 8601 date/time") from None
+    result = import_tracks(database, mot_file, camera, fps, when, zones_dir, AnalyticsConfig())
+    click.echo(
+        f"{mot_file}: {result.tracks} tracks, {result.points} points, {result.crossings} crossings "
+        f"-> {database} (video_id {result.video_id})"
+    )

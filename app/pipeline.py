@@ -168,7 +168,11 @@ def analyse_video(
     tick = time.perf_counter()
     events = None
     if zones is not None:
-        events = compute_events(points, summary, zones, config.analytics, last_t, frame_size=(info.width, info.height))
+        # The video's end as its header gives it (frame_count / fps), so `analyze` can recompute the same events.
+        video_end_s = info.duration_s if not config.video.keep_partial else min(info.duration_s, last_t)
+        events = compute_events(
+            points, summary, zones, config.analytics, video_end_s, frame_size=(info.width, info.height)
+        )
     seconds["analytics"] = time.perf_counter() - tick
     return VideoResult(record, summary, points, events, n_frames, seconds)
 

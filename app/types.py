@@ -143,3 +143,25 @@ class TrackSummary:
 
     def __len__(self) -> int:
         return len(self.track_id)
+
+    @classmethod
+    def from_points(cls, points: TrackPoints) -> TrackSummary:
+        """One row per track of ``points``; the class is the confidence-weighted vote over its points."""
+        tid, start, n = np.unique(points.track_id, return_index=True, return_counts=True)
+        end = start + n - 1
+        known = points.cls >= 0
+        row = np.searchsorted(tid, points.track_id)
+        votes = np.zeros((len(tid), max(int(points.cls.max(initial=-1)) + 1, 1)), np.float64)
+        np.add.at(votes, (row[known], points.cls[known]), points.conf[known].astype(np.float64))
+        cls_vote = np.where(votes.sum(axis=1) > 0, votes.argmax(axis=1), -1)
+        mean_conf = np.bincount(row, weights=points.conf, minlength=len(tid)) / np.maximum(n, 1)
+        return cls(
+            track_id=tid.astype(np.int64),
+            cls=cls_vote.astype(np.int64),
+            first_frame=points.frame[start],
+            last_frame=points.frame[end],
+            first_t=points.t_seconds[start],
+            last_t=points.t_seconds[end],
+            n_points=n.astype(np.int64),
+            mean_conf=mean_conf.astype(np.float32),
+        )

@@ -79,7 +79,8 @@ class Database:
     def __init__(self, path: Path, lock_timeout_s: float = 60.0) -> None:
         self.path = Path(path)
         self.lock_timeout_s = float(lock_timeout_s)
-        self._engine = sa.create_engine(f"duckdb:///{self.path}", poolclass=NullPool)
+        # URL.create, not an f-string: a '?' or '#' in the path would be read as URL syntax and open another file.
+        self._engine = sa.create_engine(sa.engine.URL.create("duckdb", database=str(self.path)), poolclass=NullPool)
         self._lock = _process_lock(self.path)
 
     def __repr__(self) -> str:
@@ -232,6 +233,17 @@ class Database:
         """Claim a video for this process; False when another live owner is processing it."""
         return self._run(lambda c: manifest.mark_processing(c, video, run_id))
 
+    def claim_video(
+        self, video: VideoRecord, run_id: int, force: bool, alive: Callable[[int, str], bool]
+    ) -> manifest.Claim:
+        """Skip, report busy, or claim ``video`` for this process, decided in one transaction."""
+        return self._run(lambda c: manifest.claim_video(c, video, run_id, force, alive))
+
+    def release_video(self, video: VideoRecord, previous: dict[str, Any] | None, error: str, run_id: int) -> bool:
+        """Undo this process's claim after an interruption (previous done row back, else failed)."""
+        return self._run(lambda c: manifest.release_video(c, video, previous, error, run_id))
+
+
     def mark_failed(self, video_id: int, error: str, run_id: int) -> None:
         """Mark a known video failed and delete every row it has."""
         self._run(lambda c: manifest.mark_failed(c, video_id, error, run_id))
@@ -243,6 +255,16 @@ class Database:
     def cleanup_stale(self, alive: Callable[[int, str], bool]) -> list[int]:
         """Fail and clean every ``processing`` video whose owner ``alive(pid, host)`` says is gone."""
         return self._run(lambda c: manifest.cleanup_stale(c, alive))
+
+    def cleanup_dead_runs(self, alive: Callable[[int, str], bool]) -> list[int]:
+        """:meth:`cleanup_stale`, and mark the runs of the cleaned videos ``interrupted``, in one transaction."""
+
+        def work(connection: Connection) -> list[int]:
+            cleaned = manifest.cleanup_stale(connection, alive)
+            manifest.interrupt_runs_of(connection, cleaned)
+            return cleaned
+
+        return self._run(work)
 
     # -- results -----------------------------------------------------------------------------------------------
 
@@ -265,6 +287,10 @@ class Database:
         """A stored video's track points, with ``t_seconds`` relative to its ``recorded_at``."""
         return self._run(lambda c: results.read_track_points(c, video_id))
 
+    def read_track_summary(self, video_id: int) -> TrackSummary:
+        """A stored video's tracks (class vote, extent), with times relative to its ``recorded_at``."""
+        return self._run(lambda c: results.read_track_summary(c, video_id))
+
     def upsert_camera(
         self,
         camera_id: str,
@@ -282,6 +308,10 @@ class Database:
     def status_summary(self, last_runs: int = 5, max_failed: int = 20) -> dict[str, Any]:
         """What ``traffic-job db status`` prints: revision, videos by status, failed videos, last runs."""
         return self._run(lambda c: queries.status_summary(c, last_runs, max_failed))
+
+    def video_files(self) -> list[dict[str, Any]]:
+        """``{path, size_bytes, status}`` of every known video (to tell which files of a folder are pending)."""
+        return self._run(queries.video_files)
 
     def tracks_per_class(self) -> list[dict[str, Any]]:
         """Tracks per class per video (a sample of the SQL users write on the tables)."""

@@ -56,6 +56,12 @@ def status_summary(connection: Connection, last_runs: int = 5, max_failed: int =
     }
 
 
+def video_files(connection: Connection) -> list[dict[str, Any]]:
+    """Path, size and status of every known video, by path."""
+    statement = sa.select(videos.c.path, videos.c.size_bytes, videos.c.status).order_by(videos.c.path)
+    return [dict(row) for row in connection.execute(statement).mappings()]
+
+
 def tracks_per_class(connection: Connection) -> list[dict[str, Any]]:
     """Tracks per class per video, as a user would ask it::
 
@@ -85,6 +91,7 @@ def done_videos(connection: Connection, camera_id: str | None = None) -> list[di
         videos.c.path,
         videos.c.recorded_at,
         videos.c.fps,
+        videos.c.frame_count,
         videos.c.width,
         videos.c.height,
     ).where(videos.c.status == "done")

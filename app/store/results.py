@@ -19,7 +19,7 @@ from sqlalchemy.engine import Connection
 from app import CLASS_NAMES
 from app.errors import DatabaseError
 from app.store.arrow_tables import event_table, track_points_table, tracks_table
-from app.store.manifest import VideoRecord, delete_video_rows, upsert_video
+from app.store.manifest import VideoRecord, delete_superseded, delete_video_rows, upsert_video
 from app.store.schema import EVENT_TABLES, track_points, tracks, videos
 from app.store.times import utc_now
 from app.types import TrackPoints, TrackSummary
@@ -62,7 +62,8 @@ def write_video_result(
     """Replace everything stored for ``video`` with this result and mark it ``done`` (caller's transaction).
 
     ``events`` maps event table names (line_crossings, zone_visits, movements) to Arrow tables, see
-    :func:`app.store.arrow_tables.event_table`; a table left out ends up empty for this video.
+    :func:`app.store.arrow_tables.event_table`; a table left out ends up empty for this video. Rows stored for
+    older contents of the same path go in the same transaction (:func:`app.store.manifest.delete_superseded`).
     """
     # Convert first: a malformed input fails before anything is touched.
     tables = {
@@ -71,6 +72,7 @@ def write_video_result(
     }
     for name, data in _event_tables(video.video_id, video.recorded_at, events).items():
         tables[EVENT_TABLES[name]] = data
+    delete_superseded(connection, video)
     delete_video_rows(connection, video.video_id)
     upsert_video(
         connection,
@@ -112,9 +114,11 @@ def read_track_points(connection: Connection, video_id: int) -> TrackPoints:
         .where(c.video_id == video_id)
         .order_by(c.track_id, c.frame)
     )
-    # Fetch column-wise through Arrow; a million points as Python rows would take seconds.
-    sql = str(statement.compile(dialect=connection.dialect, compile_kwargs={"literal_binds": True}))
-    data = connection.connection.driver_connection.sql(sql).to_arrow_table()
+    # Fetch column-wise through Arrow; a million points as Python rows would take seconds. Values stay bound
+    # parameters, as everywhere in the store.
+    compiled = statement.compile(dialect=connection.dialect)
+    parameters = [compiled.params[name] for name in compiled.positiontup]
+    data = connection.connection.driver_connection.sql(str(compiled), params=parameters).to_arrow_table()
     column = {name: data[name].to_numpy() for name in data.column_names}
     base = np.datetime64(recorded_at, "us").astype(np.int64)
     micros = column["ts"].astype("datetime64[us]").astype(np.int64)
@@ -125,4 +129,31 @@ def read_track_points(connection: Connection, video_id: int) -> TrackPoints:
         xyxy=np.stack([column[k] for k in ("x1", "y1", "x2", "y2")], axis=1).astype(np.float32),
         conf=column["conf"].astype(np.float32),
         cls=column["class_id"].astype(np.int64),
+    )
+
+
+def read_track_summary(connection: Connection, video_id: int) -> TrackSummary:
+    """A stored video's ``tracks`` rows as a TrackSummary (times relative to its ``recorded_at``)."""
+    recorded_at = _recorded_at(connection, video_id)
+    class_id = sa.case({name: i for i, name in enumerate(CLASS_NAMES)}, value=tracks.c["class"], else_=-1)
+    c = tracks.c
+    rows = connection.execute(
+        sa.select(c.track_id, class_id, c.first_frame, c.last_frame, c.first_ts, c.last_ts, c.n_points, c.mean_conf)
+        .where(c.video_id == video_id)
+        .order_by(c.track_id)
+    ).all()
+    columns = list(zip(*rows)) if rows else [()] * 8
+
+    def seconds(values) -> np.ndarray:
+        return np.array([(v - recorded_at).total_seconds() for v in values], np.float64)
+
+    return TrackSummary(
+        track_id=np.array(columns[0], np.int64),
+        cls=np.array(columns[1], np.int64),
+        first_frame=np.array(columns[2], np.int64),
+        last_frame=np.array(columns[3], np.int64),
+        first_t=seconds(columns[4]),
+        last_t=seconds(columns[5]),
+        n_points=np.array(columns[6], np.int64),
+        mean_conf=np.array(columns[7], np.float32),
     )
