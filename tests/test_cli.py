@@ -1,0 +1,113 @@
+"""The command line as a user types it: analyze after a zone change, reports, zones, import, render."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from datetime import datetime
+from pathlib import Path
+
+import cv2
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from app.cli import main
+from app.video.scene import SceneSpec
+from app.video.synthetic import noisy_detections, render_scene
+
+
+@pytest.fixture(scope="module")
+def processed(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cli")
+    files = render_scene(SceneSpec(duration_s=15, seed=3), root / "videos", camera="cam2", start=datetime(2026, 5, 4, 7))
+    dets = root / "dets"
+    noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=0.0)
+    zones = root / "zones"
+    zones.mkdir()
+    shutil.copy(files.zones, zones / "cam2.yaml")
+    db = root / "t.duckdb"
+    args = ["process", str(files.video), "--db", str(db), "--zones", str(zones), "--detections", str(dets), "--quiet"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    return files, zones, db
+
+
+def _run(*args: str):
+    result = CliRunner().invoke(main, [str(a) for a in args])
+    return result
+
+
+def test_analyze_after_a_zone_change_recomputes_only_the_events(processed, tmp_path):
+    files, zones, db = processed
+    same = _run("analyze", "--db", db, "--zones", zones, "--json", "--quiet")
+    assert same.exit_code == 0, same.output
+    before = _run("report", "flows", "--db", db, "--out", tmp_path / "a.csv")
+    assert before.exit_code == 0
+    changed = tmp_path / "zones"
+    changed.mkdir()
+    camera = yaml.safe_load((zones / "cam2.yaml").read_text())
+    camera["lines"] = [line for line in camera["lines"] if line["id"] == "count_line"]
+    (changed / "cam2.yaml").write_text(yaml.safe_dump(camera))
+    assert _run("analyze", "--db", db, "--zones", changed, "--quiet").exit_code == 0
+    assert _run("report", "flows", "--db", db, "--out", tmp_path / "b.csv").exit_code == 0
+    lines_after = {row["line_id"] for row in csv.DictReader((tmp_path / "b.csv").open())}
+    assert lines_after == {"count_line"}
+    lines_before = {row["line_id"] for row in csv.DictReader((tmp_path / "a.csv").open())}
+    assert {"count_line", "north_exit", "south_exit"} <= lines_before
+    assert _run("analyze", "--db", db, "--zones", zones, "--quiet").exit_code == 0
+
+
+def test_flow_report_totals_equal_the_truth_on_perfect_detections(processed, tmp_path):
+    files, _, db = processed
+    out = tmp_path / "flows.csv"
+    assert _run("report", "flows", "--db", db, "--camera", "cam2", "--out", out).exit_code == 0
+    truth = json.loads(files.truth.read_text())["line_counts"]["count_line"]
+    rows = [r for r in csv.DictReader(out.open()) if r["line_id"] == "count_line"]
+    for direction, per_class in truth.items():
+        got = sum(int(r["total"]) for r in rows if r["direction"] == direction)
+        assert abs(got - sum(per_class.values())) <= 1, (direction, got, per_class)
+
+
+def test_report_formats_and_bad_options(processed, tmp_path):
+    _, _, db = processed
+    html = tmp_path / "r.html"
+    assert _run("report", "summary", "--db", db, "--format", "html", "--out", html).exit_code == 0
+    assert "data:image/png;base64," in html.read_text()
+    bad = _run("report", "flows", "--db", db, "--interval", "7min", "--out", tmp_path / "x.csv")
+    assert bad.exit_code == 2 and "--interval" in bad.output
+    missing = _run("report", "flows", "--db", tmp_path / "none.duckdb", "--out", tmp_path / "x.csv")
+    assert missing.exit_code == 2 and not (tmp_path / "none.duckdb").exists()
+
+
+def test_zones_validate_and_preview(processed, tmp_path):
+    files, zones, _ = processed
+    ok = _run("zones", "validate", zones / "cam2.yaml")
+    assert ok.exit_code == 0 and "ok" in ok.output
+    broken = tmp_path / "bad.yaml"
+    camera = yaml.safe_load((zones / "cam2.yaml").read_text())
+    camera["lines"][0]["points"] = [[10, 10], [10, 10]]
+    broken.write_text(yaml.safe_dump(camera))
+    bad = _run("zones", "validate", broken)
+    assert bad.exit_code == 2 and "lines[0].points" in bad.output
+    png = tmp_path / "p.png"
+    assert _run("zones", "preview", zones / "cam2.yaml", files.video, "--out", png).exit_code == 0
+    assert cv2.imread(str(png)).shape == (360, 640, 3)
+
+
+def test_import_tracks_then_render(processed, tmp_path):
+    files, zones, db = processed
+    imported = tmp_path / "i.duckdb"
+    result = _run(
+        "db", "import-tracks", files.gt, "--camera", "cam2", "--fps", "10", "--start", "2026-05-04T07:00:00",
+        "--db", imported, "--zones", zones,
+    )
+    assert result.exit_code == 0, result.output
+    assert "crossings" in result.output and " 0 crossings" not in result.output
+    out = tmp_path / "a.mp4"
+    rendered = _run("render", files.video, "--db", db, "--out", out)
+    assert rendered.exit_code == 0, rendered.output
+    capture = cv2.VideoCapture(str(out))
+    assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 150
+    capture.release()
