@@ -335,5 +335,10 @@ def check_paths(config: JobConfig) -> None:
     for i, folder in enumerate(config.inputs.folders):
         if not folder.exists():
             raise ConfigError(f"{config.source}: input.folders[{i}]: {folder} not found")
+    reid = config.tracker.reid
+    if reid.startswith("onnx:") and not Path(reid[len("onnx:"):]).expanduser().is_file():
+        raise ConfigError(f"{config.source}: tracker.reid: ONNX embedder {reid[len('onnx:'):]} not found")
+    if reid in ("cnn", "resnet36") and config.tracker.reid_weights is None:
+        raise ConfigError(f"{config.source}: tracker.reid_weights: --reid {reid} needs an embedder checkpoint")
     if config.tracker.reid_weights is not None and not config.tracker.reid_weights.is_file():
         raise ConfigError(f"{config.source}: tracker.reid_weights: file {config.tracker.reid_weights} not found")

@@ -113,3 +113,11 @@ def test_check_paths_names_missing_weights_and_missing_detector(tmp_path):
         check_paths(load_job(None, {"detector": {"weights": str(tmp_path / "w.pt")}}))
     with pytest.raises(ConfigError, match="neither weights nor detections_dir"):
         check_paths(load_job(None))
+
+
+def test_check_paths_names_missing_embedder_files(tmp_path):
+    dets = {"detections_dir": str(tmp_path)}
+    with pytest.raises(ConfigError, match="tracker.reid: ONNX embedder .* not found"):
+        check_paths(load_job(None, {"detector": dets, "tracker": {"reid": f"onnx:{tmp_path / 'x.onnx'}"}}))
+    with pytest.raises(ConfigError, match="tracker.reid_weights: --reid resnet36 needs"):
+        check_paths(load_job(None, {"detector": dets, "tracker": {"reid": "resnet36"}}))
