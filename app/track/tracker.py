@@ -1,8 +1,19 @@
 """DeepSORT multi-object tracker (paper section 4, Figure 8), motion only or with an appearance embedder.
 
 Each frame: predict every track one frame ahead, match confirmed tracks to detections in a cascade by age on
-the gated cost of eq. 16, match what is left by IoU, update the matched tracks, mark the rest missed, start a
-track for every unmatched detection, and retire deleted tracks to the finished list.
+the gated cost of eq. 16, match what is left by IoU, give tentative tracks still unmatched a gated Mahalanobis
+match on the detections still free, update the matched tracks, mark the rest missed, start a track for every
+unmatched detection, and retire deleted tracks to the finished list.
+
+The third stage is this project's addition (the cascade and the IoU stage are DeepSORT's, unchanged): at 10 fps
+a newborn track, which has no velocity yet, predicts its box where the vehicle *was*, and a fast vehicle (22 px
+a frame on a 66 px box) is already out of IoU range (IoU 0.49 < 1 - max_iou_distance) at the next frame. The
+tentative track then died at its first miss and a new one was born, every frame, so the vehicle never reached
+``n_init`` hits and was never output or counted. The Kalman filter knows how uncertain a newborn's motion is
+(:data:`app.track.kalman_filter._BIRTH_CENTRE_VELOCITY_WEIGHT`), so its gate admits such a detection where IoU
+cannot, and the update then learns the velocity, after which IoU works again. It runs after the IoU stage and
+only on what IoU left, so every match DeepSORT would make is still made; tentative tracks only gain a second
+chance on detections that would otherwise start a new track.
 
 >>> from app.config import TrackerConfig
 >>> from app.types import Detections
@@ -57,7 +68,8 @@ class Tracker:
 
     With ``embedder`` None the association is motion only: the cascade cost is the gated Mahalanobis distance
     divided by its gate. With an embedder, each frame's detections are embedded (crops of the ``image`` passed
-    to :meth:`update`) and the cascade uses the fused cost of eq. 16.
+    to :meth:`update`) and the cascade uses the fused cost of eq. 16. The IoU stage and the tentative tracks'
+    Mahalanobis stage are motion only either way (a tentative track's gallery holds a few crops at most).
     """
 
     def __init__(self, config: TrackerConfig, embedder: Embedder | None = None) -> None:
@@ -146,7 +158,11 @@ class Tracker:
     def _match(
         self, dets: Detections, measurements: np.ndarray, features: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Matches (M, 2) ``[track row, detection]``, unmatched track rows, unmatched detections (ascending)."""
+        """Matches (M, 2) ``[track row, detection]``, unmatched track rows, unmatched detections (ascending).
+
+        Stage 1, the cascade, and stage 2, IoU, are DeepSORT's; stage 3 gives tentative tracks a gated
+        Mahalanobis match on what stage 2 left (the module doc says why).
+        """
         age = np.fromiter((t.time_since_update for t in self._tracks), np.int64, len(self._tracks))
         confirmed_mask = np.fromiter((t.is_confirmed for t in self._tracks), bool, len(self._tracks))
         confirmed = np.flatnonzero(confirmed_mask)
@@ -172,7 +188,8 @@ class Tracker:
             lost = confirmed[lost_local]
 
         # Stage 2: IoU on tentative tracks and on confirmed tracks missed in this frame only.
-        candidates = np.sort(np.concatenate([np.flatnonzero(~confirmed_mask), lost[age[lost] == 1]]))
+        tentative = np.flatnonzero(~confirmed_mask)
+        candidates = np.sort(np.concatenate([tentative, lost[age[lost] == 1]]))
         by_iou = _NO_MATCHES
         if candidates.size and free.size:
             cost = iou_cost(measurement_to_xyxy(self._mean[candidates], self.kf.kf), dets.xyxy[free])
@@ -180,7 +197,17 @@ class Tracker:
             by_iou = np.stack([candidates[local[:, 0]], free[local[:, 1]]], axis=1)
             free = free[free_local]
 
-        matches = np.concatenate([cascade, by_iou])
+        # Stage 3: tentative tracks IoU left unmatched, on the gated Mahalanobis distance (see the module doc).
+        by_motion = _NO_MATCHES
+        tentative = tentative[~np.isin(tentative, by_iou[:, 0])]
+        if tentative.size and free.size:
+            mahalanobis_sq = self.kf.gating_distance(self._mean[tentative], self._cov[tentative], measurements[free])
+            cost = fused_cost(mahalanobis_sq, self.mahalanobis_gate)
+            local, _, free_local = min_cost_matching(cost, 1.0)
+            by_motion = np.stack([tentative[local[:, 0]], free[local[:, 1]]], axis=1)
+            free = free[free_local]
+
+        matches = np.concatenate([cascade, by_iou, by_motion])
         matches = matches[np.argsort(matches[:, 0], kind="stable")]
         unmatched_tracks = complement(matches[:, 0], len(self._tracks))
         return matches, unmatched_tracks, np.sort(free)

@@ -17,9 +17,14 @@ HOTA for both KF states, with the paper's defaults and with ``--max-age 3`` alik
 
 KITTI runs at 10 fps with a moving camera, and TrackerConfig keeps the paper's defaults (n_init 6, max IoU
 distance 0.5; max_age 30), so tune only through these options. Measured (combined, xywh, min-score 1):
-n_init 6 beats 3 at every max_age (it suppresses PointRCNN false positives; MOTA 67.6 vs 65.9 at max_age 30,
-71.1 vs 69.5 at 3); what costs on KITTI is max_age 30: three seconds of coasting with a growing covariance
-lets lost tracks take other cars' detections (IDSW 448 at 30, 60 at 3).
+n_init 6 beats 3 at every max_age (it suppresses PointRCNN false positives; MOTA 69.3 vs 67.0 at max_age 30,
+72.8 vs 71.3 at 3); what costs on KITTI is max_age 30: three seconds of coasting with a growing covariance
+lets lost tracks take other cars' detections (IDSW 489 at 30, 77 at 3).
+
+Combined at the defaults: xywh MOTA 69.3, IDF1 74.9, HOTA 62.4; xyah 69.8, 76.1, 63.7. Before the newborn
+fix (wide birth velocity prior plus the tentative tracks' Mahalanobis stage, see :mod:`app.track.tracker`)
+they were 67.6 / 74.3 / 61.7 and 67.9 / 75.4 / 62.7; sequence 0000 lost (MOTA 70.4 -> 60.1, xywh: a wider
+newborn gate lets a few PointRCNN false positives chain into a confirmed track), 0004 gained (42.1 -> 60.8).
 """
 
 from __future__ import annotations

@@ -78,7 +78,10 @@ def test_xywh_noise_scales_with_width_for_width_terms_and_height_for_height_term
     std = np.sqrt(np.diag(cov[0]))
     assert std[0] == pytest.approx(2 / 20 * 200) and std[2] == pytest.approx(2 / 20 * 200)  # u, w: width
     assert std[1] == pytest.approx(2 / 20 * 20) and std[3] == pytest.approx(2 / 20 * 20)  # v, h: height
-    assert std[4] == pytest.approx(10 / 160 * 200) and std[7] == pytest.approx(10 / 160 * 20)
+    # a newborn's centre velocity is unknown up to about a box per frame (std half a box), its size velocity
+    # keeps DeepSORT's ten times the per-frame process noise
+    assert std[4] == pytest.approx(200 / 2) and std[5] == pytest.approx(20 / 2)
+    assert std[6] == pytest.approx(10 / 160 * 200) and std[7] == pytest.approx(10 / 160 * 20)
 
 
 def test_xyah_aspect_terms_use_small_constants_and_the_rest_scales_with_height():
@@ -114,3 +117,18 @@ def test_measurement_round_trip(kf_state):
 def test_unknown_state_is_a_config_error_naming_the_field():
     with pytest.raises(ConfigError, match="tracker.kf"):
         KalmanFilter("xyxy")
+
+
+@pytest.mark.parametrize("kf_state", ["xywh", "xyah"])
+def test_a_newborn_gates_a_fast_second_detection_and_learns_most_of_its_velocity(kf_state):
+    # a 66 x 39 px car moving 22 px/frame at 10 fps: outside IoU range of its zero-velocity prediction
+    kf = KalmanFilter(kf_state)
+    first = np.array([[100.0, 200.0, 166.0, 239.0]])
+    mean, cov = kf.predict(*kf.initiate(xyxy_to_measurement(first, kf_state)))
+    second = xyxy_to_measurement(first + [22.0, 0.0, 22.0, 0.0], kf_state)
+    assert kf.gating_distance(mean, cov, second)[0, 0] < 9.4877  # inside the 0.95 gate
+    mean, cov = kf.update(mean, cov, second)
+    assert mean[0, 4] > 0.8 * 22.0  # close to two-point differencing
+    mean, _ = kf.predict(mean, cov)
+    third = first + [44.0, 0.0, 44.0, 0.0]
+    assert np.abs(measurement_to_xyxy(mean, kf_state) - third).max() < 5.0  # back within IoU range

@@ -20,6 +20,6 @@ def test_kitti_0003_is_tracked_well(shared_data, kf):
     config = TrackerConfig(kf=kf, min_conf=float(1 / (1 + np.exp(-1.0))))  # logit 1, as the benchmark
     points, summary, seconds = run_tracker(config, detections_per_frame(dets, n_frames), fps=10.0)
     metrics = evaluate_sequence(gt, points_to_rows(points), distractors=distractors)
-    # benchmark figures: MOTA 85.1 / 83.7, IDF1 92.3 / 87.7, IDSW 0 / 2 (xywh / xyah); margins for drift
+    # benchmark figures: MOTA 84.8 / 81.8, IDF1 92.2 / 87.6, IDSW 0 / 1 (xywh / xyah); margins for drift
     assert metrics["MOTA"] > 0.78 and metrics["IDF1"] > 0.82 and metrics["IDSW"] <= 4
     assert len(summary) < 3 * len(np.unique(gt.ids))

@@ -140,3 +140,34 @@ def test_live_state_stays_bounded_on_a_long_video():
     points, summary = tracker.finish()
     assert len(summary) == 30
     assert (summary.n_points[:-1] == 30).all() and summary.n_points[-1] == 20  # the last one is cut by the end
+
+
+@pytest.mark.parametrize("kf", ["xywh", "xyah"])
+def test_fast_vehicle_gets_one_confirmed_track_covering_all_its_frames(kf):
+    # 25 px/frame at 10 fps on a 60 px box: the newborn's zero-velocity prediction overlaps the next detection
+    # by IoU 35/85 = 0.41 < 1 - max_iou_distance, so only the tentative tracks' Mahalanobis stage can match it
+    tracker = Tracker(TrackerConfig(kf=kf))  # paper defaults: n_init 6, max IoU distance 0.5
+    outputs = [tracker.update(dets(box_at(f, x0=0.0, vx=25.0)), f, f / 10) for f in range(24)]
+    assert [o.track_id.tolist() for o in outputs] == [[]] * 5 + [[1]] * 19  # confirmed at its 6th hit
+    points, summary = tracker.finish()
+    assert summary.track_id.tolist() == [1]
+    assert points.frame.tolist() == list(range(24))  # the tentative phase included: no frame lost
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fast_vehicles_with_jitter_in_adjacent_lanes_keep_one_track_each(seed):
+    rng = np.random.default_rng(seed)
+    tracker = Tracker(TrackerConfig())
+    truth_of_point = {}
+    for f in range(30):
+        boxes = np.array([box_at(f, x0=0.0, y0=100.0, vx=25.0), box_at(f, x0=700.0, y0=140.0, vx=-22.0),
+                          box_at(f - 4, x0=0.0, y0=180.0, vx=20.0)])  # fmt: skip
+        boxes += rng.normal(0.0, 2.0, boxes.shape)
+        out = tracker.update(dets(*boxes), f, f / 10)
+        for tid, box in zip(out.track_id, out.xyxy):
+            truth_of_point.setdefault(int(tid), set()).add(int(np.argmin(np.abs(boxes - box).sum(axis=1))))
+    points, summary = tracker.finish()
+    assert summary.track_id.tolist() == [1, 2, 3]
+    assert sorted(next(iter(o)) for o in truth_of_point.values()) == [0, 1, 2]
+    assert all(len(o) == 1 for o in truth_of_point.values())  # no id switches
+    assert summary.n_points.tolist() == [30, 30, 30]
