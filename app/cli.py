@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import json
+import signal
 import sys
 from pathlib import Path
 from typing import Any, Callable
@@ -135,8 +136,22 @@ def process(
         lines.append(f"{Path(r['video']).name[:48]:<48} {r['status']:<8} {r['tracks']:>6} {r['frames']:>7} {r['wall_s']:>8.2f}")
         if r["error"]:
             lines.append(f"    {r['error']}")
-    lines.append(f"run {report.run_id}: {len(rows) - report.failed} ok/skipped, {report.failed} failed -> {config.database}")
-    _emit(as_json, {"run_id": report.run_id, "database": str(config.database), "videos": rows}, "\n".join(lines))
+    summary = (
+        f"run {report.run_id}: {report.count('done')} done, {report.count('skipped', 'busy')} skipped, "
+        f"{report.failed} failed -> {config.database}"
+    )
+    stopped_by = signal.Signals(report.interrupted_by).name if report.interrupted_by else None
+    if stopped_by:
+        summary += f"; stopped by {stopped_by}, {report.planned - len(rows)} video(s) left for the next run"
+    lines.append(summary)
+    payload = {
+        "run_id": report.run_id,
+        "database": str(config.database),
+        "status": report.status,
+        "interrupted_by": stopped_by,
+        "videos": rows,
+    }
+    _emit(as_json, payload, "\n".join(lines))
     sys.exit(report.exit_code)
 
 
@@ -198,18 +213,32 @@ def db_upgrade(database: Path) -> None:
 
 
 @db.command("status")
-@click.option("--db", "database", type=_EXISTING, default=Path("traffic.duckdb"), show_default=True)
+@click.argument("videos", nargs=-1, type=_PATH)
+@click.option("--job", "job_file", type=_PATH, help="Job file: its database, and its input folders for pending files.")
+@click.option("--db", "database", type=_PATH, help="DuckDB file (default: the job's, else traffic.duckdb).")
 @click.option("--json", "as_json", is_flag=True)
 @_reports_errors
-def db_status(database: Path, as_json: bool) -> None:
-    """Videos by status (done, failed with reasons, processing) and the last runs."""
-    from app.store.database import Database
+def db_status(videos: tuple[Path, ...], job_file: Path | None, database: Path | None, as_json: bool) -> None:
+    """Videos by status (pending, done, failed with reasons, processing) and the last runs.
 
-    summary = Database(database).status_summary()
-    lines = [f"{database}: schema revision {summary['revision']}"]
+    Pending: files under VIDEOS, or under the job's input folders, that the database does not know yet.
+    """
+    from app.config import load_job
+    from app.pipeline import job_status
+
+    config = load_job(job_file, {"output": {"database": str(database) if database else None}})
+    summary = job_status(config, list(videos))
+    lines = [f"{config.database}: schema revision {summary['revision']}"]
+    if summary["pending"] is not None:
+        lines.append(f"  {'pending':<11} {summary['pending']}")
     lines += [f"  {status:<11} {count}" for status, count in summary["videos_by_status"].items()]
+    lines += [f"  pending: {path}" for path in summary["pending_files"]]
     for failed in summary["failed"]:
         lines.append(f"  failed: {failed['path']}: {failed['error']}")
+    for held in summary["processing"]:
+        lines.append(
+            f"  processing: {held['path']}: pid {held['owner_pid']} on {held['owner_host']} (run {held['run_id']})"
+        )
     for run in summary["runs"]:
         lines.append(
             f"  run {run['run_id']} {run['started_at']} {run['status']}: "

@@ -1,12 +1,25 @@
-"""The job: wires the stages for one video (decode -> detect -> track -> events) and for a batch of videos.
+"""The job: wires the stages for a batch of videos.
 
-``analyse_video`` computes everything a video yields without touching the database; ``process_videos`` runs it
-for each discovered video and hands each result to ``store`` in one transaction, so a video's rows appear all
-at once or not at all, and a video that fails leaves none.
+:func:`app.video_analysis.analyse_video` computes everything a video yields without touching the database;
+``process_videos`` runs it for each discovered video and hands each result to ``store`` in one transaction, so
+a video's rows appear all at once or not at all, and a video that fails leaves none.
+
+A batch run never loses nor doubles data:
+
+- before anything is written, the job file, paths, camera files and weights are checked (exit 2, file untouched);
+- each video is keyed by its content hash and claimed in one transaction (``store.manifest.claim_video``): done
+  with the same model and config is skipped, one another live run is processing is left to it (``busy``), any
+  other is processed and replaces its previous rows at once; older contents of the same path are superseded;
+- a video fails alone (unreadable, truncated, corrupt, unsupported codec, bad sidecar, no detections, or a bug),
+  with its error stored and no rows; the run's exit code is then 1;
+- SIGINT/SIGTERM stop after the current video, a second one aborts it, giving back its claim (a reprocessed
+  video keeps its previous result); the run is recorded ``interrupted`` and exits 128 + signal;
+- SIGKILL or a crash leaves at most a claim, which the next run turns into a failed row (no rows) and redoes.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 import signal
@@ -14,48 +27,25 @@ import socket
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 from tqdm import tqdm
 
 from app import __version__
-from app.analytics.events import VideoEvents, compute_events
 from app.analytics.zones import CameraZones, find_camera_zones, zones_hash
 from app.config import JobConfig, check_paths
-from app.detect.precomputed import PrecomputedDetections, find_detection_file
-from app.files import file_sha256
 from app.errors import ConfigError, DatabaseError, InputFormatError, VideoError, WeightsError
+from app.files import file_sha256
 from app.interrupts import Interrupts, RunAborted
 from app.store.database import Database, VideoRecord, video_id_for
 from app.track.embedder import Embedder
-from app.track.tracker import Tracker
-from app.types import Detections, Frame, TrackPoints, TrackSummary
-from app.video.reader import VideoInfo, probe, read_frames
+from app.video.reader import probe
 from app.video.start_time import VideoOrigin, video_origin
-
-
-class FrameDetector(Protocol):
-    """What the job needs of a detector: detections for a batch of frames, and a hash of its weights."""
-
-    model_sha256: str
-
-    def detect_frames(self, frames: list[Frame]) -> list[Detections]: ...
-
-
-@dataclass(frozen=True)
-class VideoResult:
-    """Everything one video yields, ready for the database."""
-
-    record: VideoRecord
-    summary: TrackSummary
-    points: TrackPoints
-    events: VideoEvents | None
-    frames_processed: int
-    seconds: dict[str, float] = field(default_factory=dict)
+from app.video_analysis import DetectorSource, FrameDetector, VideoResult, analyse_video, load_embedder
 
 
 @dataclass
@@ -77,6 +67,8 @@ class RunReport:
     run_id: int
     outcomes: list[VideoOutcome]
     interrupted_by: int | None = None
+    planned: int = 0
+    """Videos the run found; ``planned - len(outcomes)`` were left for the next run when interrupted."""
 
     def count(self, *statuses: str) -> int:
         return sum(o.status in statuses for o in self.outcomes)
@@ -112,105 +104,6 @@ def discover_videos(paths: Iterable[Path], patterns: tuple[str, ...], recursive:
             raise ConfigError(f"{path}: no such file or folder")
     unique = sorted({p.resolve() for p in found if p.is_file()})
     return unique
-
-
-def _batches(frames: Iterator[Frame], size: int) -> Iterator[list[Frame]]:
-    batch: list[Frame] = []
-    for frame in frames:
-        batch.append(frame)
-        if len(batch) == size:
-            yield batch
-            batch = []
-    if batch:
-        yield batch
-
-
-def analyse_video(
-    record: VideoRecord,
-    info: VideoInfo,
-    detector: FrameDetector,
-    config: JobConfig,
-    zones: CameraZones | None,
-    embedder: Embedder | None = None,
-    progress: bool = False,
-) -> VideoResult:
-    """Decode, detect, track and derive events for one video. Raises VideoError when it cannot be read."""
-    tracker = Tracker(config.tracker, embedder)
-    seconds = {"detect": 0.0, "track": 0.0, "decode": 0.0, "analytics": 0.0}
-    frames = read_frames(
-        record.path, sample_fps=config.video.sample_fps, keep_partial=config.video.keep_partial, prefetch=4
-    )
-    expected = info.frame_count
-    if config.video.sample_fps and info.fps > config.video.sample_fps:
-        expected = int(info.frame_count * config.video.sample_fps / info.fps) + 1
-    bar = tqdm(total=expected, desc=Path(record.path).name, unit="frame", leave=False, disable=not progress)
-    n_frames = 0
-    last_t = 0.0
-    tick = time.perf_counter()
-    for batch in _batches(frames, config.detector.batch_size):
-        now = time.perf_counter()
-        seconds["decode"] += now - tick
-        detections = detector.detect_frames(batch)
-        tick = time.perf_counter()
-        seconds["detect"] += tick - now
-        for frame, dets in zip(batch, detections):
-            tracker.update(dets, frame.index, frame.t_seconds, frame.image)
-        now = time.perf_counter()
-        seconds["track"] += now - tick
-        tick = now
-        n_frames += len(batch)
-        last_t = batch[-1].t_seconds
-        bar.update(len(batch))
-    bar.close()
-    if n_frames == 0:
-        raise VideoError(f"{record.path}: no frame could be decoded")
-    points, summary = tracker.finish()
-    tick = time.perf_counter()
-    events = None
-    if zones is not None:
-        # The video's end as its header gives it (frame_count / fps), so `analyze` can recompute the same events.
-        video_end_s = info.duration_s if not config.video.keep_partial else min(info.duration_s, last_t)
-        events = compute_events(
-            points, summary, zones, config.analytics, video_end_s, frame_size=(info.width, info.height)
-        )
-    seconds["analytics"] = time.perf_counter() - tick
-    return VideoResult(record, summary, points, events, n_frames, seconds)
-
-
-class _DetectorSource:
-    """Gives each video its detector: the loaded model, or the video's own precomputed det file."""
-
-    def __init__(self, config: JobConfig) -> None:
-        self.config = config
-        self._model = None
-        if config.detector.detections_dir is None:
-            from app.detect.detector import load_detector
-
-            self._model = _ModelFrames(load_detector(config.detector.weights, config.detector))
-
-    def for_video(self, path: Path) -> FrameDetector:
-        if self._model is not None:
-            return self._model
-        return PrecomputedDetections(find_detection_file(self.config.detector.detections_dir, path))
-
-
-class _ModelFrames:
-    """Adapts a neural detector (images in) to the FrameDetector protocol (frames in)."""
-
-    def __init__(self, detector) -> None:
-        self.detector = detector
-        self.model_sha256 = detector.model_sha256
-
-    def detect_frames(self, frames: list[Frame]) -> list[Detections]:
-        return self.detector.detect([f.image for f in frames])
-
-
-def _load_embedder(config: JobConfig) -> Embedder | None:
-    if config.tracker.reid == "none":
-        return None
-    from app.reid.embedder import load_embedder
-
-    return load_embedder(config.tracker.reid, config.tracker.reid_weights, device=config.detector.device)
 
 
 def _owner_alive(pid: int, host: str) -> bool:
@@ -290,8 +183,14 @@ def process_videos(
         folders = ", ".join(map(str, paths or config.inputs.folders)) or "(no input folder)"
         raise ConfigError(f"no video matching {', '.join(config.inputs.patterns)} under {folders}")
     planned = _plan_videos(config, videos)
-    source = _DetectorSource(config)
-    embedder = _load_embedder(config)
+    try:
+        source = DetectorSource(config)
+    except WeightsError as exc:
+        raise WeightsError(f"{config.source}: detector.weights: {exc}") from exc
+    try:
+        embedder = load_embedder(config)
+    except WeightsError as exc:
+        raise WeightsError(f"{config.source}: tracker.reid_weights: {exc}") from exc
     db = Database(config.database, lock_timeout_s=config.lock_timeout_s)
     with Interrupts(log) as interrupts:
         with interrupts.shielded():
@@ -315,7 +214,7 @@ def process_videos(
             _finish_quietly(db, run_id, outcomes, interrupts)
             raise
         stopped_early = len(outcomes) < len(planned)
-        report = RunReport(run_id, outcomes, interrupts.signum if stopped_early else None)
+        report = RunReport(run_id, outcomes, interrupts.signum if stopped_early else None, len(planned))
         with interrupts.shielded():
             db.finish_run(run_id, report.status, report.count("done"), report.failed, report.count("skipped", "busy"))
     return report
@@ -346,7 +245,7 @@ class _BatchRun:
         config: JobConfig,
         db: Database,
         run_id: int,
-        source: _DetectorSource,
+        source: DetectorSource,
         embedder: Embedder | None,
         interrupts: Interrupts,
         progress: bool,
@@ -400,7 +299,7 @@ class _BatchRun:
             )
         try:
             self.interrupts.check()
-            result = self._analyse(record, item, detector)
+            result = self._analyse_and_store(record, item, detector)
         except DatabaseError:
             self._release(record, claim.previous, "interrupted: the database became unavailable mid-video")
             raise
@@ -416,7 +315,7 @@ class _BatchRun:
             raise
         return VideoOutcome(path, "done", tracks=len(result.summary), frames=result.frames_processed)
 
-    def _analyse(self, record: VideoRecord, item: _PlannedVideo, detector: FrameDetector) -> VideoResult:
+    def _analyse_and_store(self, record: VideoRecord, item: _PlannedVideo, detector: FrameDetector) -> VideoResult:
         info = probe(item.path)
         record = record.with_info(info)
         result = analyse_video(record, info, detector, self.config, item.zones, self.embedder, self.progress)
@@ -441,7 +340,8 @@ class _BatchRun:
         with self.interrupts.shielded():
             known = self.db.lookup_video(sha256)
             if known is None or known["status"] != "done":
-                self.db.mark_failed_new(_video_record(item, sha256, "", "", self.config), error, self.run_id)
+                record = _video_record(item, sha256, "", "", self.config.inputs.default_camera)
+                self.db.mark_failed_new(record, error, self.run_id)
         return VideoOutcome(item.path, "failed", error=error)
 
     def _release(self, record: VideoRecord, previous: dict | None, error: str) -> None:
@@ -458,9 +358,9 @@ def _path_key(path: Path) -> str:
 
 
 def _video_record(
-    item: _PlannedVideo, sha256: str, config_hash: str, model_sha256: str, config: JobConfig | None = None
+    item: _PlannedVideo, sha256: str, config_hash: str, model_sha256: str, default_camera: str = "default"
 ) -> VideoRecord:
-    """The videos row of ``item``; a video without an origin (it failed early) gets the default camera."""
+    """The videos row of ``item``; a video without an origin (it failed early) gets ``default_camera``."""
     try:
         stat = item.path.stat()
         size, mtime = stat.st_size, stat.st_mtime
@@ -469,7 +369,7 @@ def _video_record(
     if item.origin is not None:
         camera_id, recorded_at, start_source = item.origin.camera_id, item.origin.recorded_at, item.origin.start_source
     else:
-        camera_id = config.inputs.default_camera if config else "default"
+        camera_id = default_camera
         recorded_at = datetime.fromtimestamp(mtime, tz=timezone.utc).replace(tzinfo=None)
         start_source = "unknown"
     return VideoRecord(

@@ -3,6 +3,8 @@
 A video's id is derived from its content hash, so every run, on any host, in any order, gives a file the same
 id. A video is ``processing`` while a process owns it (``owner_pid``/``owner_host``), ``done`` once its rows are
 stored (:func:`app.store.results.write_video_result`), ``failed`` with an error and no rows otherwise.
+:func:`claim_video` decides and claims in one transaction (skip, busy, or claimed), :func:`release_video`
+undoes a claim after an interruption, and :func:`cleanup_stale` fails the claims of owners that died.
 
 Times (``started_at``, ``processed_at``, ``recorded_at``) are naive UTC, like every timestamp of the store.
 Every function takes an open connection and runs inside the caller's transaction.
@@ -148,7 +150,7 @@ def mark_processing(connection: Connection, video: VideoRecord, run_id: int) -> 
     :func:`cleanup_stale` first so that owners which died do not count. A ``done`` video keeps its rows until
     the new result replaces them.
     """
-    owner = (video.owner_pid or os.getpid(), video.owner_host or socket.gethostname())
+    owner = _owner(video)
     current = connection.execute(
         sa.select(videos.c.status, videos.c.owner_pid, videos.c.owner_host).where(
             videos.c.video_id == video.video_id
@@ -156,6 +158,16 @@ def mark_processing(connection: Connection, video: VideoRecord, run_id: int) -> 
     ).one_or_none()
     if current is not None and current.status == "processing" and (current.owner_pid, current.owner_host) != owner:
         return False
+    _take(connection, video, run_id, owner)
+    return True
+
+
+def _owner(video: VideoRecord) -> tuple[int, str]:
+    return (video.owner_pid or os.getpid(), video.owner_host or socket.gethostname())
+
+
+def _take(connection: Connection, video: VideoRecord, run_id: int, owner: tuple[int, str]) -> None:
+    """Make ``video`` ``processing`` for ``owner``; rows of an earlier result stay until the new one replaces them."""
     upsert_video(
         connection,
         video,
@@ -166,7 +178,6 @@ def mark_processing(connection: Connection, video: VideoRecord, run_id: int) -> 
         owner_pid=owner[0],
         owner_host=owner[1],
     )
-    return True
 
 
 def mark_failed(connection: Connection, video_id: int, error: str, run_id: int) -> None:
@@ -213,3 +224,104 @@ def cleanup_stale(connection: Connection, alive: Callable[[int, str], bool]) -> 
         mark_failed(connection, row.video_id, error, row.run_id)
         cleaned.append(int(row.video_id))
     return cleaned
+
+
+@dataclass(frozen=True)
+class Claim:
+    """What :func:`claim_video` decided for a video.
+
+    decision: ``claimed`` (this process now owns it as ``processing``), ``skip`` (done with the same model and
+    config) or ``busy`` (a live owner is processing it). previous: the video's whole row before the claim (None
+    for a new video), which :func:`release_video` puts back when the run is stopped mid-video.
+    """
+
+    decision: str
+    previous: dict[str, Any] | None
+
+
+def claim_video(
+    connection: Connection, video: VideoRecord, run_id: int, force: bool, alive: Callable[[int, str], bool]
+) -> Claim:
+    """Decide and claim in one transaction, so two runs never both process a video, nor skip it on stale news.
+
+    A ``done`` video with the same ``model_sha256`` and ``config_hash`` is skipped unless ``force``. A video
+    another owner holds in ``processing`` is ``busy`` while ``alive(pid, host)`` says that owner runs (``force``
+    takes it over anyway: writes replace a video's rows whole, so a duplicate run wastes work but doubles
+    nothing). Otherwise the video becomes ``processing`` for this owner, keeping any rows of a previous result
+    until the new one replaces them. First, ``failed`` rows of older contents of the same path are dropped:
+    they have no rows, and the file they describe is gone.
+    """
+    connection.execute(
+        videos.delete().where(
+            (videos.c.path == video.path) & (videos.c.video_id != video.video_id) & (videos.c.status == "failed")
+        )
+    )
+    row = connection.execute(sa.select(videos).where(videos.c.video_id == video.video_id)).mappings().one_or_none()
+    previous = dict(row) if row is not None else None
+    owner = _owner(video)
+    if previous is not None and not force:
+        if (
+            previous["status"] == "done"
+            and previous["model_sha256"] == video.model_sha256
+            and previous["config_hash"] == video.config_hash
+        ):
+            return Claim("skip", previous)
+        held_by = (previous["owner_pid"], previous["owner_host"])
+        if previous["status"] == "processing" and held_by != owner and held_by[0] is not None:
+            if alive(int(held_by[0]), held_by[1] or ""):
+                return Claim("busy", previous)
+    _take(connection, video, run_id, owner)
+    return Claim("claimed", previous)
+
+
+def release_video(
+    connection: Connection, video: VideoRecord, previous: dict[str, Any] | None, error: str, run_id: int
+) -> bool:
+    """Give up a claim after an interruption; True when something changed.
+
+    Only a video this owner still holds in ``processing`` is touched (a result written just before the
+    interruption stays). A video that was ``done`` before the claim gets its previous row back, its rows never
+    having been touched; any other becomes ``failed`` with ``error`` and no rows.
+    """
+    current = connection.execute(
+        sa.select(videos.c.status, videos.c.owner_pid, videos.c.owner_host).where(
+            videos.c.video_id == video.video_id
+        )
+    ).one_or_none()
+    if current is None or current.status != "processing" or (current.owner_pid, current.owner_host) != _owner(video):
+        return False
+    if previous is not None and previous["status"] == "done":
+        restored = {k: v for k, v in previous.items() if k not in ("video_id", "sha256")}
+        connection.execute(videos.update().where(videos.c.video_id == video.video_id).values(**restored))
+    else:
+        mark_failed(connection, video.video_id, error, run_id)
+    return True
+
+
+def delete_superseded(connection: Connection, video: VideoRecord) -> list[int]:
+    """Delete the rows and videos rows of older contents of ``video``'s path (not ``processing`` ones).
+
+    A path holds one recording: a file copied again after a truncated copy, or re-exported, replaces what was
+    stored for its earlier contents, instead of being counted beside it. Returns the deleted video ids.
+    """
+    stale = connection.execute(
+        sa.select(videos.c.video_id).where(
+            (videos.c.path == video.path) & (videos.c.video_id != video.video_id) & (videos.c.status != "processing")
+        )
+    ).scalars().all()
+    for video_id in stale:
+        delete_video_rows(connection, video_id)
+        connection.execute(videos.delete().where(videos.c.video_id == video_id))
+    return [int(v) for v in stale]
+
+
+def interrupt_runs_of(connection: Connection, video_ids: list[int]) -> None:
+    """Mark the runs that last touched these videos ``interrupted`` if they still say ``running``.
+
+    Called with the videos :func:`cleanup_stale` just cleaned: their runs' processes are gone.
+    """
+    if video_ids:
+        owners = sa.select(videos.c.run_id).where(videos.c.video_id.in_(video_ids)).scalar_subquery()
+        connection.execute(
+            runs.update().where(runs.c.run_id.in_(owners) & (runs.c.status == "running")).values(status="interrupted")
+        )

@@ -22,14 +22,21 @@ def status_summary(connection: Connection, last_runs: int = 5, max_failed: int =
     """The state of a database, as ``traffic-job db status`` shows it.
 
     Returns ``{"revision", "videos_by_status": {status: count}, "failed": [{video_id, path, error,
-    processed_at}], "runs": [{run_id, started_at, finished_at, status, version, videos_ok, videos_failed,
-    videos_skipped}], "tracks", "track_points"}``; newest failures and runs first.
+    processed_at}], "processing": [{video_id, path, owner_pid, owner_host, run_id}], "runs": [{run_id,
+    started_at, finished_at, status, version, videos_ok, videos_failed, videos_skipped}], "tracks",
+    "track_points"}``; newest failures and runs first.
     """
     counts = dict(connection.execute(sa.select(videos.c.status, sa.func.count()).group_by(videos.c.status)).all())
     failed = connection.execute(
         sa.select(videos.c.video_id, videos.c.path, videos.c.error, videos.c.processed_at)
         .where(videos.c.status == "failed")
         .order_by(videos.c.processed_at.desc().nulls_last(), videos.c.path)
+        .limit(max_failed)
+    ).mappings().all()
+    processing = connection.execute(
+        sa.select(videos.c.video_id, videos.c.path, videos.c.owner_pid, videos.c.owner_host, videos.c.run_id)
+        .where(videos.c.status == "processing")
+        .order_by(videos.c.path)
         .limit(max_failed)
     ).mappings().all()
     last = connection.execute(
@@ -50,6 +57,7 @@ def status_summary(connection: Connection, last_runs: int = 5, max_failed: int =
         "revision": current_revision(connection),
         "videos_by_status": {status: int(counts.get(status, 0)) for status in VIDEO_STATUSES},
         "failed": [dict(row) for row in failed],
+        "processing": [dict(row) for row in processing],
         "runs": [dict(row) for row in last],
         "tracks": connection.execute(sa.select(sa.func.count()).select_from(tracks)).scalar_one(),
         "track_points": connection.execute(sa.select(sa.func.count()).select_from(track_points)).scalar_one(),

@@ -76,13 +76,49 @@ def _check_file(path: Path) -> None:
         raise VideoError(f"{path}: empty file (0 bytes)")
 
 
+def _sniff_container(head: bytes) -> tuple[str | None, str | None]:
+    """(container, codec fourcc) from a file's first bytes, as far as the headers there tell; None when unknown."""
+
+    def fourcc_at(i: int) -> str | None:
+        code = head[i:i + 4]
+        text = code.decode("latin-1")
+        return text.strip() if len(code) == 4 and text.isprintable() and text.strip() else None
+
+    if head[:4] == b"RIFF" and head[8:12] == b"AVI ":
+        strh = head.find(b"strh")
+        vids = head.find(b"vids", strh) if strh >= 0 else -1
+        return "AVI", fourcc_at(vids + 4) if vids >= 0 else None
+    if head[4:8] == b"ftyp":
+        stsd = head.find(b"stsd")  # sample description: version/flags, count, entry size, then the codec
+        return "MP4/QuickTime", fourcc_at(stsd + 16) if stsd >= 0 else None
+    if head[:4] == b"\x1a\x45\xdf\xa3":
+        return "Matroska/WebM", None
+    return None, None
+
+
+def _cannot_open(path: Path) -> VideoError:
+    """Why FFmpeg refused ``path``: a known container whose codec this build cannot decode, or no video at all."""
+    try:
+        with path.open("rb") as handle:
+            container, codec = _sniff_container(handle.read(1 << 16))
+    except OSError:
+        container, codec = None, None
+    if container is None:
+        return VideoError(f"{path}: not a readable video (no known video container; OpenCV/FFmpeg cannot open it)")
+    what = f"codec {codec!r}" if codec else "its codec"
+    return VideoError(
+        f"{path}: not a readable video ({container} container, but {what} is not supported by this OpenCV/FFmpeg "
+        "build, or the headers are damaged)"
+    )
+
+
 def _open_capture(path: Path) -> cv2.VideoCapture:
     # The FFmpeg backend explicitly: the default backend list also tries the image-sequence reader, which
     # treats some file names as printf patterns.
     capture = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
     if not capture.isOpened():
         capture.release()
-        raise VideoError(f"{path}: not a readable video (OpenCV/FFmpeg cannot open it)")
+        raise _cannot_open(path)
     return capture
 
 
@@ -182,5 +218,6 @@ def _decode(info: VideoInfo, sample_fps: float | None, keep_partial: bool) -> It
         capture.release()
     shortfall = info.frame_count - index
     if shortfall > frame_count_tolerance(info.frame_count) and not keep_partial:
-        raise VideoError(f"{info.path}: decoding stopped at frame {index} of {info.frame_count}")
+        hint = f" (no frame decodes: corrupt data, or codec {info.fourcc!r} unsupported)" if index == 0 else ""
+        raise VideoError(f"{info.path}: decoding stopped at frame {index} of {info.frame_count}{hint}")
 
