@@ -1,0 +1,89 @@
+"""Inference backends: the fused torch model (CPU or CUDA) and ONNX Runtime on an exported graph.
+
+A backend maps a letterboxed batch ``(B, H, W, 3)`` uint8 BGR (numpy) to the raw Detect output
+``(B, N, 5 + nc)`` float32 torch tensor (see :class:`app.detect.head.Detect`); conversion to RGB in [0, 1]
+happens inside, where it is cheapest.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from app.detect.model import YoloV5
+from app.detect.onednn import use_onednn
+
+
+def bgr_batch_to_input(batch: np.ndarray, device: torch.device | str = "cpu") -> torch.Tensor:
+    """``(B, H, W, 3)`` uint8 BGR -> ``(B, 3, H, W)`` float32 RGB / 255, laid out channels-last in memory."""
+    x = torch.from_numpy(batch).to(device, non_blocking=True)
+    return x.flip(-1).permute(0, 3, 1, 2).float().div_(255.0)
+
+
+class TorchBackend:
+    """The model, BatchNorm folded, in eval mode on ``device``.
+
+    ``channels_last`` stores activations NHWC (no layout reorders around oneDNN convolutions on CPU);
+    ``onednn`` runs each Conv-SiLU as one oneDNN kernel with weights reordered once per input shape (CPU only,
+    :mod:`app.detect.onednn`).
+    """
+
+    name = "torch"
+
+    def __init__(self, model: YoloV5, device: torch.device, channels_last: bool = True, onednn: bool = True) -> None:
+        self.device = device
+        self.channels_last = channels_last
+        model = model.fuse().to(device)
+        self.model = model.to(memory_format=torch.channels_last) if channels_last else model
+        if onednn and device.type == "cpu":
+            use_onednn(self.model)
+
+    @torch.inference_mode()
+    def __call__(self, batch: np.ndarray) -> torch.Tensor:
+        x = bgr_batch_to_input(batch, self.device)
+        x = x.contiguous(memory_format=torch.channels_last if self.channels_last else torch.contiguous_format)
+        return self.model(x)
+
+    @torch.inference_mode()
+    def raw(self, inputs: np.ndarray) -> np.ndarray:
+        """``(B, 3, H, W)`` float32 network input -> ``(B, N, 5 + nc)`` numpy."""
+        x = torch.from_numpy(np.ascontiguousarray(inputs, np.float32)).to(self.device)
+        if self.channels_last:
+            x = x.contiguous(memory_format=torch.channels_last)
+        return self.model(x).float().cpu().numpy()
+
+
+class OnnxBackend:
+    """An ONNX Runtime session on an exported graph (:mod:`app.detect.onnx_export`)."""
+
+    name = "onnxruntime"
+
+    def __init__(self, graph: bytes | Path, device: torch.device, num_threads: int | None = None) -> None:
+        import onnxruntime as ort
+
+        options = ort.SessionOptions()
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        options.intra_op_num_threads = num_threads or torch.get_num_threads()
+        options.inter_op_num_threads = 1
+        providers = ["CPUExecutionProvider"]
+        if device.type == "cuda" and "CUDAExecutionProvider" in ort.get_available_providers():
+            providers.insert(0, "CUDAExecutionProvider")
+        source = str(graph) if isinstance(graph, Path) else graph
+        self.session = ort.InferenceSession(source, options, providers=providers)
+        self.input_name = self.session.get_inputs()[0].name
+        self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
+
+    @property
+    def class_names(self) -> tuple[str, ...]:
+        return tuple(json.loads(self.metadata["class_names"]))
+
+    def __call__(self, batch: np.ndarray) -> torch.Tensor:
+        x = np.ascontiguousarray(batch[..., ::-1].transpose(0, 3, 1, 2), dtype=np.float32)
+        x /= 255.0
+        return torch.from_numpy(self.raw(x))
+
+    def raw(self, inputs: np.ndarray) -> np.ndarray:
+        return self.session.run(None, {self.input_name: np.ascontiguousarray(inputs, np.float32)})[0]

@@ -1,0 +1,134 @@
+"""traffic-job's own detector checkpoint: a state dict plus architecture, class names, input size and metadata.
+
+Saved with ``torch.save`` as a plain dict of tensors, strings and numbers, and read back with
+``torch.load(weights_only=True)``, so loading never runs code from the file. :func:`read_weights` also accepts
+official YOLOv5 v6/v7 ``.pt`` files, through the restricted importer in :mod:`app.detect.yolov5_import`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import pickle
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from app import __version__
+from app.detect.architectures import ARCHITECTURES
+from app.detect.model import YoloV5
+from app.errors import WeightsError
+
+FORMAT = "traffic-job-detector"
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class DetectorCheckpoint:
+    """architecture: a name in :data:`ARCHITECTURES`; class_names: the model's classes in index order;
+    img_size: the long side of the input it was trained for; state_dict: unfused float tensors;
+    metadata: str/int/float values (where it came from, when, which version)."""
+
+    architecture: str
+    class_names: tuple[str, ...]
+    img_size: int
+    state_dict: dict[str, torch.Tensor]
+    metadata: dict[str, str | int | float] = field(default_factory=dict)
+
+
+def save_checkpoint(checkpoint: DetectorCheckpoint, path: Path) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "architecture": checkpoint.architecture,
+        "class_names": list(checkpoint.class_names),
+        "img_size": int(checkpoint.img_size),
+        "state_dict": {k: v.detach().cpu().contiguous() for k, v in checkpoint.state_dict.items()},
+        "metadata": {"traffic_job_version": __version__, **checkpoint.metadata},
+    }
+    tmp = path.with_name(path.name + ".partial")
+    torch.save(payload, tmp)
+    tmp.replace(path)
+
+
+def checkpoint_from_model(
+    model: YoloV5, class_names: tuple[str, ...], img_size: int = 640, **metadata
+) -> DetectorCheckpoint:
+    """Wrap a (not fused) model's weights, e.g. at the end of training."""
+    if len(class_names) != model.nc:
+        raise ValueError(f"{len(class_names)} class names for a model with {model.nc} classes")
+    return DetectorCheckpoint(model.name, tuple(class_names), img_size, dict(model.state_dict()), dict(metadata))
+
+
+def read_weights(path: Path) -> DetectorCheckpoint:
+    """Our checkpoint or an official YOLOv5 v6/v7 ``.pt``; WeightsError (one line, naming the file) otherwise."""
+    path = Path(path)
+    if not path.is_file():
+        raise WeightsError(f"{path}: weights file not found")
+    if not zipfile.is_zipfile(path):
+        raise WeightsError(f"{path}: not a PyTorch zip checkpoint (truncated, or not a weights file)")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError:
+        # Not plain data: an official YOLOv5 file pickles its module tree. Never unpickled by torch itself.
+        from app.detect.yolov5_import import import_yolov5
+
+        return import_yolov5(path)
+    except Exception as exc:  # zip entries missing or corrupt, CRC errors, short reads
+        raise WeightsError(f"{path}: unreadable checkpoint ({type(exc).__name__}: {exc})") from None
+    return _parse_own(payload, path)
+
+
+def convert_weights(source: Path, out: Path) -> DetectorCheckpoint:
+    """``traffic-job detector import``: any readable weights file (e.g. an official YOLOv5 ``.pt``) -> ours."""
+    checkpoint = read_weights(source)
+    build_model_from_checkpoint(checkpoint, Path(source))  # refuse to write weights that do not fit
+    save_checkpoint(checkpoint, out)
+    return checkpoint
+
+
+def _parse_own(payload, path: Path) -> DetectorCheckpoint:
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise WeightsError(f"{path}: not a traffic-job detector checkpoint (no '{FORMAT}' format tag)")
+    if payload.get("format_version", 0) > FORMAT_VERSION:
+        raise WeightsError(f"{path}: checkpoint format {payload['format_version']} is newer than this traffic-job")
+    arch = payload.get("architecture")
+    if arch not in ARCHITECTURES:
+        raise WeightsError(f"{path}: unknown architecture {arch!r} (known: {', '.join(ARCHITECTURES)})")
+    names = tuple(str(n) for n in payload.get("class_names", ()))
+    state = payload.get("state_dict")
+    if not names or not isinstance(state, dict):
+        raise WeightsError(f"{path}: checkpoint lacks class names or a state dict")
+    return DetectorCheckpoint(arch, names, int(payload.get("img_size", 640)), state, dict(payload.get("metadata", {})))
+
+
+def build_model_from_checkpoint(checkpoint: DetectorCheckpoint, path: Path) -> YoloV5:
+    """The model with the checkpoint's weights (eval mode, not fused). WeightsError when they do not fit."""
+    model = YoloV5(checkpoint.architecture, len(checkpoint.class_names))
+    expected = model.state_dict()
+    missing = sorted(set(expected) - set(checkpoint.state_dict))
+    unexpected = sorted(set(checkpoint.state_dict) - set(expected))
+    wrong = [k for k in expected if k in checkpoint.state_dict and checkpoint.state_dict[k].shape != expected[k].shape]
+    if missing or unexpected or wrong:
+        detail = (
+            f"missing {missing[:3]}"
+            if missing
+            else f"unexpected {unexpected[:3]}"
+            if unexpected
+            else f"shape of {wrong[0]} is {tuple(checkpoint.state_dict[wrong[0]].shape)}, "
+            f"{checkpoint.architecture} needs {tuple(expected[wrong[0]].shape)}"
+        )
+        raise WeightsError(f"{path}: weights do not fit {checkpoint.architecture}: {detail}")
+    model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in checkpoint.state_dict.items()})
+    return model.eval()
+
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with Path(path).open("rb") as handle:
+        for chunk in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()

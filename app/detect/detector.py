@@ -1,0 +1,154 @@
+"""The detector as the job sees it: BGR frames of any size in, vehicle :class:`Detections` in source pixels out.
+
+    detector = load_detector(Path("yolov5s-aifi.pt"), DetectorConfig(conf_threshold=0.5))
+    dets = detector.detect([frame_bgr])[0]   # Detections(xyxy (N, 4), conf (N,), cls (N,))
+
+Per batch: letterbox every image (rect, multiple of 32, pad 114), stack images of the same input shape, run the
+backend (torch or ONNX Runtime), keep rows above the confidence threshold whose best class maps to a vehicle,
+class-aware NMS, boxes back to source pixels.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from app.config import DetectorConfig
+from app.detect.backends import OnnxBackend, TorchBackend
+from app.detect.checkpoint import build_model_from_checkpoint, file_sha256, read_weights
+from app.detect.classmap import ClassMap
+from app.detect.letterbox import Letterbox
+from app.detect.nms import suppress
+from app.errors import ConfigError, WeightsError
+from app.types import Detections
+
+STRIDE = 32
+
+
+class Detector:
+    """A loaded detector. ``class_names``: names of the output class ids; ``model_sha256``: hash of the weights
+    file (the job's idempotence key); ``backend``: :class:`TorchBackend` or :class:`OnnxBackend`."""
+
+    def __init__(
+        self,
+        backend: TorchBackend | OnnxBackend,
+        class_map: ClassMap,
+        model_sha256: str,
+        config: DetectorConfig,
+        rect: bool = True,
+    ) -> None:
+        self.backend = backend
+        self.class_map = class_map
+        self.model_sha256 = model_sha256
+        self.config = config
+        self.rect = rect
+        self._kept = torch.from_numpy(class_map.kept)
+        self._to_output = class_map.to_output
+
+    @property
+    def class_names(self) -> tuple[str, ...]:
+        return self.class_map.names
+
+    def detect(self, images: list[np.ndarray]) -> list[Detections]:
+        """Detections of each ``(H, W, 3)`` uint8 BGR image (sizes may differ), class ids in ``class_names``."""
+        boxes = [Letterbox.fit(im.shape[:2], self.config.img_size, STRIDE, self.rect) for im in images]
+        groups: dict[tuple[int, int], list[int]] = defaultdict(list)
+        for i, box in enumerate(boxes):
+            groups[box.input_shape].append(i)
+        results: list[Detections | None] = [None] * len(images)
+        step = max(1, self.config.batch_size)
+        for indices in groups.values():
+            for start in range(0, len(indices), step):
+                chunk = indices[start : start + step]
+                batch = np.stack([boxes[i].apply(images[i]) for i in chunk])
+                prediction = self.backend(batch)
+                for row, i in enumerate(chunk):
+                    results[i] = self._postprocess(prediction[row], boxes[i])
+        return results  # type: ignore[return-value]
+
+    def _postprocess(self, prediction: torch.Tensor, box: Letterbox) -> Detections:
+        kept = self._kept.to(prediction.device)
+        found = suppress(prediction, self.config.conf_threshold, self.config.iou_threshold, kept)
+        xyxy = box.boxes_to_source(found.xyxy.float().cpu().numpy())
+        cls = self._to_output[found.cls.cpu().numpy()]
+        return Detections.from_arrays(xyxy, found.conf.float().cpu().numpy(), cls)
+
+    def raw(self, inputs: np.ndarray) -> np.ndarray:
+        """The raw Detect output ``(B, N, 5 + nc)`` for a ``(B, 3, H, W)`` float32 network input (RGB in [0, 1])."""
+        return self.backend.raw(inputs)
+
+
+def _device(config: DetectorConfig) -> torch.device:
+    try:
+        device = torch.device(config.device)
+    except RuntimeError:
+        raise ConfigError(f"detector.device: {config.device!r} is not a torch device (cpu, cuda, cuda:1)") from None
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"detector.device: {config.device!r} asked for, but CUDA is not available here")
+    return device
+
+
+def load_detector(
+    weights: Path,
+    config: DetectorConfig,
+    *,
+    raw_classes: bool = False,
+    van_from: str | None = None,
+    rect: bool = True,
+    channels_last: bool | None = None,
+) -> Detector:
+    """Load ``weights`` (our checkpoint, an official YOLOv5 ``.pt``, or an exported ``.onnx``) for inference.
+
+    config.backend ``torch`` or ``onnx``/``onnxruntime`` (a ``.pt`` is exported in memory for the latter; an
+    ``.onnx`` file always runs on ONNX Runtime). ``raw_classes`` keeps the model's own classes instead of
+    mapping them to vehicles; ``van_from`` names the model class counted as van; ``rect=False`` letterboxes to
+    the full square; ``channels_last`` defaults to True on CPU. Raises WeightsError naming the file.
+    """
+    if weights is None:
+        raise ConfigError("detector.weights: no weights file given")
+    weights = Path(weights)
+    device = _device(config)
+    if config.backend not in ("torch", "onnx", "onnxruntime"):
+        raise ConfigError(f"detector.backend: {config.backend!r} is not one of torch, onnx")
+    if config.backend != "torch" or weights.suffix == ".onnx":
+        try:
+            import onnx  # noqa: F401
+            import onnxruntime  # noqa: F401
+        except ImportError:
+            message = "detector.backend: ONNX Runtime is not installed (pip install 'traffic-job[onnx]')"
+            raise ConfigError(message) from None
+    if weights.suffix == ".onnx":
+        backend, names = _onnx_file_backend(weights, device)
+    else:
+        checkpoint = read_weights(weights)
+        model = build_model_from_checkpoint(checkpoint, weights)
+        names = checkpoint.class_names
+        if config.backend == "torch":
+            nhwc = device.type == "cpu" if channels_last is None else channels_last
+            backend = TorchBackend(model, device, nhwc)
+        else:
+            from app.detect.onnx_export import export_model_onnx, onnx_metadata
+
+            meta = onnx_metadata(checkpoint.architecture, names, config.img_size, "")
+            backend = OnnxBackend(export_model_onnx(model.fuse(), config.img_size, meta), device)
+    try:
+        class_map = ClassMap.identity(names) if raw_classes else ClassMap.vehicles(names, van_from)
+    except ValueError as exc:
+        raise WeightsError(f"{weights}: {exc}") from None
+    return Detector(backend, class_map, file_sha256(weights), config, rect)
+
+
+def _onnx_file_backend(path: Path, device: torch.device) -> tuple[OnnxBackend, tuple[str, ...]]:
+    if not path.is_file():
+        raise WeightsError(f"{path}: weights file not found")
+    try:
+        backend = OnnxBackend(path, device)
+        names = backend.class_names
+    except KeyError:
+        raise WeightsError(f"{path}: ONNX file lacks traffic-job metadata (export it with export-onnx)") from None
+    except Exception as exc:  # onnxruntime raises its own exception types for unreadable graphs
+        raise WeightsError(f"{path}: cannot load ONNX graph ({type(exc).__name__}: {str(exc)[:160]})") from None
+    return backend, names

@@ -1,0 +1,68 @@
+"""Export a detector to ONNX (fused, float32) with dynamic batch, height and width, for ONNX Runtime.
+
+The graph maps ``images`` ``(B, 3, H, W)`` float RGB in [0, 1] (H, W multiples of 32) to ``detections``
+``(B, N, 5 + nc)``, the raw Detect output. The model's architecture, class names, input size and the sha256
+of the weights it came from ride along as ONNX metadata, so an ``.onnx`` file is loadable on its own.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import warnings
+from pathlib import Path
+
+import torch
+
+from app.detect.checkpoint import build_model_from_checkpoint, file_sha256, read_weights
+from app.detect.model import YoloV5
+
+OPSET = 17
+INPUT_NAME = "images"
+OUTPUT_NAME = "detections"
+
+
+def export_model_onnx(model: YoloV5, img_size: int, metadata: dict[str, str]) -> bytes:
+    """The serialised ONNX graph of a fused model, with ``metadata`` as string metadata properties."""
+    import onnx
+
+    model = model.eval()
+    sample = torch.zeros(1, 3, img_size, img_size)
+    buffer = io.BytesIO()
+    model.head.cache_grids = False  # the grids must follow the traced shape, not be baked in as constants
+    try:
+        with warnings.catch_warnings(), torch.no_grad():
+            warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation and tracer warnings
+            torch.onnx.export(
+                model, (sample,), buffer, dynamo=False, opset_version=OPSET,
+                input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
+                dynamic_axes={INPUT_NAME: {0: "batch", 2: "height", 3: "width"}, OUTPUT_NAME: {0: "batch", 1: "rows"}},
+            )  # fmt: skip
+    finally:
+        model.head.cache_grids = True
+    graph = onnx.load_from_string(buffer.getvalue())
+    for key, value in metadata.items():
+        entry = graph.metadata_props.add()
+        entry.key, entry.value = key, value
+    return graph.SerializeToString()
+
+
+def onnx_metadata(architecture: str, class_names: tuple[str, ...], img_size: int, source_sha256: str) -> dict[str, str]:
+    return {
+        "format": "traffic-job-detector",
+        "architecture": architecture,
+        "class_names": json.dumps(list(class_names)),
+        "img_size": str(img_size),
+        "source_sha256": source_sha256,
+    }
+
+
+def export_onnx(weights: Path, out_path: Path, img_size: int = 640) -> Path:
+    """Export the weights file (our checkpoint or an official YOLOv5 ``.pt``) to ``out_path``; returns it."""
+    weights, out_path = Path(weights), Path(out_path)
+    checkpoint = read_weights(weights)
+    model = build_model_from_checkpoint(checkpoint, weights).fuse()
+    meta = onnx_metadata(checkpoint.architecture, checkpoint.class_names, img_size, file_sha256(weights))
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    out_path.write_bytes(export_model_onnx(model, img_size, meta))
+    return out_path

@@ -1,0 +1,263 @@
+"""Detector forward latency: ours (torch, ONNX Runtime) against the reference YOLOv5 on this CPU (SPEC section 8).
+
+    python tests/benchmarks/detector_speed.py            # full run (a few minutes on 2 cores)
+    python tests/benchmarks/detector_speed.py --quick    # fewer repeats, batch 1 only
+    python tests/benchmarks/detector_speed.py --threads 1 --clock cpu   # compute cost, robust to other load
+
+The reference is the ``yolov5`` PyPI package, which needs torchvision; torchvision does not import beside the
+project's torch, so the script builds its own virtual environment once (``--venv``, default
+``/tmp/traffic-job-bench-venv``) with ``torch==2.14.1 torchvision==0.29.1 yolov5`` plus traffic-job
+(``pip install -e . --no-deps``), and re-runs itself there, so both sides run on one torch in one process.
+
+Models: ``n`` uses the official yolov5n.pt from ../shared (imported by us, the same tensors loaded into the
+reference model); ``s`` and ``s-aifi`` use random weights, against the reference yolov5s built from yolov5s.yaml
+(the reference has no AIFI). Both sides fused and in eval mode, timed under ``torch.inference_mode`` on the same
+input: forward only, no pre- or post-processing. Each round times every contender once, back to back, so load
+from other processes on a shared machine hits all of them alike; the table gives the median time over rounds
+and the speedup as the median over rounds of (reference time / our time) in the same round.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+SHARED_WEIGHTS = ROOT.parent / "shared" / "data" / "weights" / "yolov5n-coco"
+REFERENCE_REQUIREMENTS = ["torch==2.14.1", "torchvision==0.29.1", "yolov5==7.0.14"]
+# setuptools < 81 still has pkg_resources, which the yolov5 package imports
+OUR_REQUIREMENTS = ["numpy", "opencv-python-headless", "onnx", "onnxruntime", "setuptools<81"]
+MIN_FREE_GB = 8.0
+INPUTS = [(640, 640), (384, 640)]  # (height, width)
+
+
+# --------------------------------------------------------------------------- environment
+
+
+def ensure_venv(venv: Path) -> Path:
+    """The benchmark's virtualenv, built on first use; returns its python."""
+    python = venv / "bin" / "python"
+    stamp = venv / ".traffic-job-bench-ready"
+    wanted = " ".join(REFERENCE_REQUIREMENTS + OUR_REQUIREMENTS)
+    if stamp.is_file() and stamp.read_text() == wanted and python.is_file():
+        return python
+    free_gb = shutil.disk_usage(venv.parent if venv.parent.exists() else "/").free / 1e9
+    if free_gb < MIN_FREE_GB:
+        sys.exit(f"{venv.parent}: {free_gb:.1f} GB free, the reference environment needs about {MIN_FREE_GB:.0f} GB")
+    print(f"building {venv} ({free_gb:.0f} GB free): {wanted}", flush=True)
+    base = getattr(sys, "_base_executable", sys.executable)
+    subprocess.run([base, "-m", "venv", str(venv)], check=True)
+    pip = [str(python), "-m", "pip", "install", "-qq"]
+    subprocess.run([*pip, *REFERENCE_REQUIREMENTS, *OUR_REQUIREMENTS], check=True)
+    subprocess.run([*pip, "--no-deps", "-e", str(ROOT)], check=True)
+    stamp.write_text(wanted)
+    return python
+
+
+# --------------------------------------------------------------------------- inside the venv
+
+
+def matmul_gflops(torch, n: int = 2048, repeats: int = 5) -> float:
+    a, b = torch.rand(n, n), torch.rand(n, n)
+    torch.mm(a, b)
+    best = min(_timed(lambda: torch.mm(a, b)) for _ in range(repeats))
+    return 2 * n**3 / best / 1e9
+
+
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+_clock = time.perf_counter
+
+
+def _timed(fn) -> float:
+    start = _clock()
+    fn()
+    return _clock() - start
+
+
+def gflops(torch, model, x) -> float:
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with torch.inference_mode(), FlopCounterMode(display=False) as counter:
+        model(x)
+    return counter.get_total_flops() / 1e9
+
+
+def reference_model(torch, size: str, our_state: dict | None):
+    """The reference YOLOv5 (pip package) from the shared yaml, with our imported tensors for ``n``."""
+    import contextlib
+    import io
+    import logging
+
+    from yolov5.models.yolo import Model
+
+    logging.getLogger("yolov5").setLevel(logging.WARNING)  # its model summary tables (set up by its import)
+
+    cfg = SHARED_WEIGHTS / f"yolov5{size}.yaml"
+    with contextlib.redirect_stdout(io.StringIO()):
+        model = Model(str(cfg), ch=3, nc=80)
+    if our_state is not None:
+        theirs = model.state_dict()
+        mapped = {}
+        for key, value in our_state.items():
+            ref_key = "model." + key[len("layers.") :]
+            if ref_key.endswith(".anchors"):  # the reference keeps anchors in grid units of each level's stride
+                value = value / model.stride.view(-1, 1, 1)
+            mapped[ref_key] = value
+        missing = set(theirs) - set(mapped)
+        if missing:
+            raise SystemExit(f"reference model has tensors we lack: {sorted(missing)[:5]}")
+        model.load_state_dict(mapped)
+    model.eval()
+    with contextlib.redirect_stdout(io.StringIO()):
+        model = model.fuse()
+    return model.eval()
+
+
+def our_models(torch, size: str):
+    """(name, our unfused checkpoint state or None, fused torch model) for a benchmark row."""
+    from app.detect.checkpoint import build_model_from_checkpoint, read_weights
+    from app.detect.model import build_model
+
+    if size == "n":
+        weights = SHARED_WEIGHTS / "yolov5n.pt"
+        checkpoint = read_weights(weights)
+        model = build_model_from_checkpoint(checkpoint, weights)
+        return {k: v.clone() for k, v in checkpoint.state_dict.items()}, model
+    torch.manual_seed(0)
+    return None, build_model(f"yolov5{size}", 80).eval()
+
+
+def run_benchmark(args) -> dict:
+    import numpy as np
+    import torch
+
+    global _clock
+    _clock = CLOCKS[args.clock]
+    torch.set_num_threads(args.threads)
+    from app.detect.backends import OnnxBackend, TorchBackend
+    from app.detect.onnx_export import export_model_onnx
+
+    batches = [1] if args.quick else [1, 8]
+    rounds = args.rounds or (3 if args.quick else 7)
+    results = {
+        "torch": torch.__version__, "threads": args.threads, "clock": args.clock, "cpu": _cpu_name(), "rounds": rounds,
+        "matmul_gflops": matmul_gflops(torch), "rows": [],
+    }  # fmt: skip
+    print(
+        f"torch {torch.__version__}, {args.threads} threads, {args.clock} clock, {results['cpu']}: "
+        f"float32 matmul {results['matmul_gflops']:.0f} GFLOP/s",
+        flush=True,
+    )
+    for size in args.models:
+        state, ours = our_models(torch, size)
+        ref_size = size.replace("-aifi", "")
+        reference = reference_model(torch, ref_size, state if size == "n" else None)
+        plain = copy.deepcopy(ours).fuse()  # BatchNorm folded, stock kernels: for FLOP counting and the ONNX export
+        torch_backend = TorchBackend(ours, torch.device("cpu"), channels_last=True, onednn=not args.no_onednn)
+        onnx_backend = OnnxBackend(export_model_onnx(plain, 640, {}), torch.device("cpu"), args.threads)
+        ours_params = sum(p.numel() for p in plain.parameters())
+        ref_params = sum(p.numel() for p in reference.parameters())
+        for h, w in INPUTS:
+            x1 = torch.rand(1, 3, h, w)
+            flops_ours, flops_ref = gflops(torch, plain, x1), gflops(torch, reference, x1)
+            if size == "n":  # same weights: the two must agree before their speed means anything
+                with torch.inference_mode():
+                    diff = (torch_backend.model(x1) - reference(x1)[0]).abs().max().item()
+                print(f"  yolov5n {h}x{w}: ours vs reference max |diff| {diff:.2e}", flush=True)
+            for batch in batches:
+                x = torch.rand(batch, 3, h, w)
+                x_nhwc = x.contiguous(memory_format=torch.channels_last)
+                x_np = x.numpy()
+                contenders = {
+                    "reference": lambda: reference(x),
+                    "ours_torch": lambda: torch_backend.model(x_nhwc),
+                    "ours_onnxruntime": lambda: onnx_backend.raw(x_np),
+                }
+                times = {name: [] for name in contenders}
+                with torch.inference_mode():
+                    for fn in contenders.values():  # warm-up: allocator, oneDNN primitive caches, ORT arenas
+                        fn()
+                        fn()
+                    for _ in range(rounds):
+                        for name, fn in contenders.items():
+                            times[name].append(_timed(fn))
+                row = {
+                    "model": f"yolov5{size}", "reference": f"yolov5{ref_size}", "input": f"{h}x{w}", "batch": batch,
+                    "params_ours": ours_params, "params_reference": ref_params,
+                    "gflops_ours": flops_ours * batch, "gflops_reference": flops_ref * batch,
+                    **{f"{name}_ms": 1000 * float(np.median(t)) for name, t in times.items()},
+                    **{f"{name}_min_ms": 1000 * float(np.min(t)) for name, t in times.items()},
+                }  # fmt: skip
+                ref = np.asarray(times["reference"])  # ratios within a round: load from others hits both alike
+                row["speedup_torch"] = float(np.median(ref / np.asarray(times["ours_torch"])))
+                row["speedup_onnxruntime"] = float(np.median(ref / np.asarray(times["ours_onnxruntime"])))
+                results["rows"].append(row)
+                print(_format_row(row), flush=True)
+    return results
+
+
+def _cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip() + f" ({os.cpu_count()} cores)"
+    except OSError:
+        pass
+    return f"{os.cpu_count()} cores"
+
+
+HEADER = (
+    "| model (vs reference) | input | batch | params ours / ref | GFLOPs ours / ref | reference ms | ours torch ms "
+    "| ours ORT ms | speedup torch | speedup ORT |\n|---|---|---|---|---|---|---|---|---|---|"
+)
+
+
+def _format_row(r: dict) -> str:
+    return (
+        f"| {r['model']} ({r['reference']}) | {r['input']} | {r['batch']} | {r['params_ours'] / 1e6:.2f}M / "
+        f"{r['params_reference'] / 1e6:.2f}M | {r['gflops_ours']:.1f} / {r['gflops_reference']:.1f} | "
+        f"{r['reference_ms']:.1f} | {r['ours_torch_ms']:.1f} | {r['ours_onnxruntime_ms']:.1f} | "
+        f"{r['speedup_torch']:.2f}x | {r['speedup_onnxruntime']:.2f}x |"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="batch 1 only, 3 rounds")
+    parser.add_argument("--models", nargs="+", default=["n", "s", "s-aifi"], choices=["n", "s", "s-aifi", "m"])
+    parser.add_argument("--threads", type=int, default=os.cpu_count() or 1)
+    parser.add_argument(
+        "--clock",
+        choices=sorted(CLOCKS),
+        default="wall",
+        help="wall: latency (the target); cpu: process CPU time, steadier on a loaded machine "
+        "with --threads 1 (with more threads it counts OpenMP spin-waiting)",
+    )
+    parser.add_argument("--rounds", type=int, default=0, help="timed rounds per case (default 7, quick 3)")
+    parser.add_argument("--no-onednn", action="store_true", help="our torch backend without the fused oneDNN kernels")
+    parser.add_argument("--venv", type=Path, default=Path("/tmp/traffic-job-bench-venv"))
+    parser.add_argument("--json", type=Path, help="also write the results here")
+    parser.add_argument("--inner", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if not (SHARED_WEIGHTS / "yolov5n.pt").is_file():
+        sys.exit(f"needs the shared weights at {SHARED_WEIGHTS}")
+    if not args.inner:
+        python = ensure_venv(args.venv)
+        os.execv(str(python), [str(python), __file__, "--inner", *sys.argv[1:]])
+    results = run_benchmark(args)
+    print("\n" + HEADER)
+    for row in results["rows"]:
+        print(_format_row(row))
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()

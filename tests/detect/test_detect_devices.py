@@ -1,0 +1,46 @@
+"""Device selection: CUDA when asked for and present, a one-line config error when it is not."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from app.config import DetectorConfig
+from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
+from app.detect.detector import load_detector
+from app.detect.model import build_model
+from app.errors import ConfigError
+
+
+@pytest.fixture()
+def weights(tmp_path):
+    torch.manual_seed(3)
+    path = tmp_path / "tiny.pt"
+    save_checkpoint(checkpoint_from_model(build_model("yolov5n", 4), ("car", "bus", "truck", "van")), path)
+    return path
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
+def test_cuda_asked_for_without_cuda_is_a_config_error(weights):
+    with pytest.raises(ConfigError, match=r"detector.device: 'cuda' asked for, but CUDA is not available"):
+        load_detector(weights, DetectorConfig(device="cuda"))
+
+
+def test_unknown_device_and_backend_are_config_errors(weights):
+    with pytest.raises(ConfigError, match="detector.device"):
+        load_detector(weights, DetectorConfig(device="abacus"))
+    with pytest.raises(ConfigError, match="detector.backend"):
+        load_detector(weights, DetectorConfig(backend="tensorrt"))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_cuda_backend_matches_cpu(weights):
+    x = np.random.default_rng(0).random((2, 3, 256, 320), dtype=np.float32)
+    cpu = load_detector(weights, DetectorConfig(device="cpu")).raw(x)
+    cuda = load_detector(weights, DetectorConfig(device="cuda")).raw(x)
+    np.testing.assert_allclose(cuda, cpu, atol=2e-2, rtol=1e-3)
+    frame = (np.random.default_rng(1).random((300, 500, 3)) * 255).astype(np.uint8)
+    on_cuda = load_detector(weights, DetectorConfig(device="cuda", conf_threshold=0.2)).detect([frame])[0]
+    on_cpu = load_detector(weights, DetectorConfig(device="cpu", conf_threshold=0.2)).detect([frame])[0]
+    assert abs(len(on_cuda) - len(on_cpu)) <= 2 and on_cuda.xyxy.dtype == np.float32
