@@ -441,3 +441,64 @@ def db_import_tracks(
         f"{mot_file}: {result.tracks} tracks, {result.points} points, {result.crossings} crossings "
         f"-> {database} (video_id {result.video_id})"
     )
+
+
+@main.command()
+@click.argument("source", type=_EXISTING)
+@click.option("--weights", required=True, type=_EXISTING, help="Detector weights (ours, official YOLOv5 .pt, or .onnx).")
+@click.option("--out", required=True, type=_PATH, help="Folder for the MOTChallenge det files.")
+@click.option("--conf", type=click.FloatRange(0, 1), default=0.5, show_default=True, help="Confidence threshold.")
+@click.option("--img-size", type=int, default=640, show_default=True, help="Letterbox size (multiple of 32).")
+@click.option("--backend", type=click.Choice(["torch", "onnx"]), default="torch", show_default=True)
+@click.option("--device", default="cpu", show_default=True, help="cpu or cuda[:N].")
+@click.option("--sample-fps", callback=lambda c, p, v: _sample_fps(v), help="Frames per second to detect, or 'native'.")
+@_reports_errors
+def detect(
+    source: Path, weights: Path, out: Path, conf: float, img_size: int, backend: str, device: str, sample_fps
+) -> None:
+    """Detect vehicles in a video, a folder of videos or a folder of images; write one det file each.
+
+    Lines are `frame,-1,x,y,w,h,score,class,-1,-1` (frames 1-based; classes car 0, bus 1, truck 2, van 3).
+    """
+    from app.config import load_job
+    from app.detect.detector import load_detector
+    from app.detect.source import detect_source
+
+    config = load_job(None, {"detector": {"conf_threshold": conf, "img_size": img_size, "backend": backend, "device": device}})
+    detector = load_detector(weights, config.detector)
+    fps = None if sample_fps in (None, "native") else sample_fps
+    for path in detect_source(source, detector, out, sample_fps=fps):
+        click.echo(f"wrote {path}")
+
+
+@main.group()
+def detector() -> None:
+    """Import, export, train and evaluate detector weights."""
+
+
+@detector.command("import")
+@click.argument("checkpoint", type=_EXISTING)
+@click.option("--out", required=True, type=_PATH, help="Where to write the traffic-job checkpoint.")
+@_reports_errors
+def detector_import(checkpoint: Path, out: Path) -> None:
+    """Convert an official YOLOv5 v6/v7 .pt checkpoint to a traffic-job checkpoint.
+
+    The file is read with a restricted unpickler: only an allow-list of classes is resolved (to inert
+    stand-ins) and nothing in the file is executed; anything else is refused.
+    """
+    from app.detect.checkpoint import convert_weights
+
+    converted = convert_weights(checkpoint, out)
+    click.echo(f"wrote {out}: {converted.architecture}, {len(converted.class_names)} classes")
+
+
+@detector.command("export-onnx")
+@click.argument("weights", type=_EXISTING)
+@click.option("--out", required=True, type=_PATH)
+@click.option("--img-size", type=int, default=640, show_default=True)
+@_reports_errors
+def detector_export_onnx(weights: Path, out: Path, img_size: int) -> None:
+    """Export weights to ONNX (dynamic batch and input size) for the ONNX Runtime backend."""
+    from app.detect.onnx_export import export_onnx
+
+    click.echo(f"wrote {export_onnx(weights, out, img_size)}")

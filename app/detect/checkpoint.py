@@ -7,7 +7,6 @@ official YOLOv5 v6/v7 ``.pt`` files, through the restricted importer in :mod:`ap
 
 from __future__ import annotations
 
-import hashlib
 import pickle
 import zipfile
 from dataclasses import dataclass, field
@@ -124,11 +123,3 @@ def build_model_from_checkpoint(checkpoint: DetectorCheckpoint, path: Path) -> Y
         raise WeightsError(f"{path}: weights do not fit {checkpoint.architecture}: {detail}")
     model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in checkpoint.state_dict.items()})
     return model.eval()
-
-
-def file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with Path(path).open("rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()

@@ -18,7 +18,8 @@ import torch
 
 from app.config import DetectorConfig
 from app.detect.backends import OnnxBackend, TorchBackend
-from app.detect.checkpoint import build_model_from_checkpoint, file_sha256, read_weights
+from app.files import file_sha256
+from app.detect.checkpoint import build_model_from_checkpoint, read_weights
 from app.detect.classmap import ClassMap
 from app.detect.letterbox import Letterbox
 from app.detect.nms import suppress

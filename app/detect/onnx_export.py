@@ -14,7 +14,8 @@ from pathlib import Path
 
 import torch
 
-from app.detect.checkpoint import build_model_from_checkpoint, file_sha256, read_weights
+from app.files import file_sha256
+from app.detect.checkpoint import build_model_from_checkpoint, read_weights
 from app.detect.model import YoloV5
 
 OPSET = 17
