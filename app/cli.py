@@ -81,6 +81,14 @@ def _sample_fps(value: str | None) -> float | str | None:
 @click.option("--kf", type=click.Choice(["xywh", "xyah"]), help="Kalman state: width (paper) or aspect (original).")
 @click.option("--sample-fps", callback=lambda c, p, v: _sample_fps(v), help="Frames per second to process, or 'native'.")
 @click.option("--force", is_flag=True, default=None, help="Reprocess videos already done with the same model and config.")
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    help="Videos computed at once: local worker processes (default 1: in this process), or Ray tasks in flight.",
+)
+@click.option("--executor", type=click.Choice(["local", "ray"]), help="This machine (default) or a Ray cluster.")
+@click.option("--address", help="Ray cluster for --executor ray: auto, HOST:PORT or ray://HOST:10001.")
+@click.option("--staging", help="Folder or pyarrow filesystem URI for result shards, seen by every worker.")
 @click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 @_reports_errors
@@ -96,6 +104,10 @@ def process(
     kf: str | None,
     sample_fps: float | str | None,
     force: bool | None,
+    workers: int | None,
+    executor: str | None,
+    address: str | None,
+    staging: str | None,
     as_json: bool,
     quiet: bool,
 ) -> None:
@@ -117,6 +129,7 @@ def process(
         "tracker": {"reid": reid, "reid_weights": str(reid_weights) if reid_weights else None, "kf": kf},
         "video": {"sample_fps": sample_fps},
         "job": {"force": force},
+        "scale": {"executor": executor, "workers": workers, "address": address, "staging": staging},
     }
     config = load_job(job_file, overrides)
     report = process_videos(config, list(videos), sys.argv, progress=not quiet)

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from app.errors import ConfigError
+from app.executors import ScaleConfig
 
 
 @dataclass(frozen=True)
@@ -98,6 +99,9 @@ class JobConfig:
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     analytics: AnalyticsConfig = field(default_factory=AnalyticsConfig)
     force: bool = False
+    scale: ScaleConfig = field(default_factory=ScaleConfig)
+    """Who computes the videos ([scale], --workers/--executor/--address/--staging); never changes their rows,
+    so it is left out of processing_hash."""
 
     def to_json(self) -> str:
         return json.dumps(_plain(self), sort_keys=True)
@@ -135,6 +139,7 @@ _SECTIONS: dict[str, tuple[str, type]] = {
     "detector": ("detector", DetectorConfig),
     "tracker": ("tracker", TrackerConfig),
     "analytics": ("analytics", AnalyticsConfig),
+    "scale": ("scale", ScaleConfig),
 }
 _OUTPUT_FIELDS = {"database": Path, "zones": Path | None, "lock_timeout_s": float}
 
@@ -190,6 +195,8 @@ _CHECKS: dict[str, Callable[[Any], str | None]] = {
     "input.camera_pattern": _regex,
     "input.patterns": lambda v: None if v else "must list at least one pattern",
     "output.lock_timeout_s": lambda v: None if v >= 0 else "must be >= 0",
+    "scale.executor": lambda v: None if v in ("local", "ray") else "must be local or ray",
+    "scale.workers": lambda v: None if v is None or v >= 1 else "must be >= 1",
 }
 
 

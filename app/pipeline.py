@@ -1,8 +1,11 @@
 """The job: wires the stages for a batch of videos.
 
 :func:`app.video_analysis.analyse_video` computes everything a video yields without touching the database;
-``process_videos`` runs it for each discovered video and hands each result to ``store`` in one transaction, so
-a video's rows appear all at once or not at all, and a video that fails leaves none.
+``process_videos`` claims each discovered video and hands it to an executor (:mod:`app.executors`: this
+process, local worker processes, or Ray), which turns it into an immutable result shard in staging
+(:mod:`app.store.shards`); this process alone ingests each shard into ``store`` in one transaction, so a
+video's rows appear all at once or not at all, are the same whoever computed them, and a video that fails
+leaves none. Shards a killed run left finished in staging are ingested by the next run without recomputing.
 
 A batch run never loses nor doubles data:
 
@@ -26,7 +29,7 @@ import signal
 import socket
 import sys
 import time
-import traceback
+from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -41,11 +44,12 @@ from app.config import JobConfig, check_paths
 from app.errors import ConfigError, DatabaseError, InputFormatError, VideoError, WeightsError
 from app.files import file_sha256
 from app.interrupts import Interrupts, RunAborted
+from app.executors import ScaleConfig, make_executor
+from app.executors.task import TaskOutcome, VideoTask, prime_worker_cache, stream_info
 from app.store.database import Database, VideoRecord, video_id_for
-from app.track.embedder import Embedder
-from app.video.reader import probe
+from app.store.shards import Shard, ShardKey, delete_shard, read_shard, remove_stale_temporaries
 from app.video.start_time import VideoOrigin, video_origin
-from app.video_analysis import DetectorSource, FrameDetector, VideoResult, analyse_video, load_embedder
+from app.video_analysis import DetectorSource, load_embedder
 
 
 @dataclass
@@ -58,6 +62,8 @@ class VideoOutcome:
     frames: int = 0
     wall_s: float = 0.0
     error: str = ""
+    resumed: bool = False
+    """Done from a result shard an earlier, killed run had finished in staging (not recomputed)."""
 
 
 @dataclass
@@ -168,15 +174,20 @@ def process_videos(
     progress: bool = True,
     log: Callable[[str], None] = lambda msg: print(msg, file=sys.stderr),
     on_outcome: Callable[[VideoOutcome], None] | None = None,
+    scale: ScaleConfig | None = None,
 ) -> RunReport:
     """Process every video under ``paths`` into ``config.database``; one transaction per video.
 
     Everything the job file and camera files can get wrong is checked before the database is opened, so a
     configuration error (ConfigError, WeightsError) leaves the file untouched. Each video then fails alone.
-    SIGINT or SIGTERM stops the run after the current video, a second one aborts it (:mod:`app.interrupts`);
+    SIGINT or SIGTERM stops the run after the videos in flight, a second one aborts them (:mod:`app.interrupts`);
     the run is recorded as ``interrupted`` and :attr:`RunReport.exit_code` is 130 or 143.
+    ``scale`` says who computes the videos (:mod:`app.executors`): whoever does, each video becomes a result
+    shard in staging that this process alone ingests, so the rows are the same. A shard an earlier run finished
+    but did not ingest (it was killed) is ingested without recomputing.
     ``on_outcome`` is called after each video (for progress reports and benchmarks).
     """
+    scale = scale or getattr(config, "scale", None) or ScaleConfig()
     check_paths(config)
     videos = discover_videos(paths or list(config.inputs.folders), config.inputs.patterns, config.inputs.recursive)
     if not videos:
@@ -191,33 +202,56 @@ def process_videos(
         embedder = load_embedder(config)
     except WeightsError as exc:
         raise WeightsError(f"{config.source}: tracker.reid_weights: {exc}") from exc
+    staging = scale.staging or f"{Path(config.database).resolve()}.staging"
+    uses_gpu = config.detector.detections_dir is None and str(config.detector.device).startswith("cuda")
+    executor = make_executor(scale, uses_gpu)
+    prime_worker_cache(config, source, embedder, source.model_sha256)
     db = Database(config.database, lock_timeout_s=config.lock_timeout_s)
-    with Interrupts(log) as interrupts:
-        with interrupts.shielded():
-            db.ensure_schema()
-            _clean_up_dead_runs(db, log)
-            run_id = db.begin_run(argv, config.to_json(), __version__)
-        job = _BatchRun(config, db, run_id, source, embedder, interrupts, progress, log)
-        outcomes: list[VideoOutcome] = []
-        try:
-            interrupts.check()
-            for item in tqdm(planned, desc="videos", unit="video", disable=not progress or len(planned) < 2):
-                if interrupts.stop_requested:
-                    break
-                outcome = job.process(item)
+    try:
+        with Interrupts(log) as interrupts:
+            with interrupts.shielded():
+                db.ensure_schema()
+                _clean_up_dead_runs(db, log)
+                remove_stale_temporaries(staging, _owner_alive)
+                run_id = db.begin_run(argv, config.to_json(), __version__)
+            job = _BatchRun(config, db, run_id, source, staging, interrupts, progress, log)
+            outcomes: list[VideoOutcome] = []
+
+            def handled(outcome: VideoOutcome) -> None:
                 outcomes.append(outcome)
+                bar.update(1)
                 if on_outcome is not None:
                     on_outcome(outcome)
-        except (RunAborted, KeyboardInterrupt) as exc:
-            interrupts.signum = interrupts.signum or getattr(exc, "signum", signal.SIGINT)
-        except BaseException:
-            _finish_quietly(db, run_id, outcomes, interrupts)
-            raise
-        stopped_early = len(outcomes) < len(planned)
-        report = RunReport(run_id, outcomes, interrupts.signum if stopped_early else None, len(planned))
-        with interrupts.shielded():
-            db.finish_run(run_id, report.status, report.count("done"), report.failed, report.count("skipped", "busy"))
+
+            bar = tqdm(total=len(planned), desc="videos", unit="video", disable=not progress or len(planned) < 2)
+            try:
+                interrupts.check()
+                job.run(planned, executor, handled)
+            except (RunAborted, KeyboardInterrupt) as exc:
+                interrupts.signum = interrupts.signum or getattr(exc, "signum", signal.SIGINT)
+            except BaseException:
+                _finish_quietly(db, run_id, outcomes, interrupts)
+                raise
+            finally:
+                bar.close()
+            stopped_early = len(outcomes) < len(planned)
+            report = RunReport(run_id, outcomes, interrupts.signum if stopped_early else None, len(planned))
+            with interrupts.shielded():
+                db.finish_run(
+                    run_id, report.status, report.count("done"), report.failed, report.count("skipped", "busy")
+                )
+    finally:
+        executor.close(cancel=True)
+    _remove_if_empty(staging)
     return report
+
+
+def _remove_if_empty(staging: str) -> None:
+    if "://" not in staging:
+        try:
+            os.rmdir(staging)
+        except OSError:
+            pass
 
 
 def _clean_up_dead_runs(db: Database, log: Callable[[str], None]) -> None:
@@ -237,8 +271,23 @@ def _finish_quietly(db: Database, run_id: int, outcomes: list[VideoOutcome], int
         pass
 
 
+@dataclass
+class _Claimed:
+    """A video this run claimed and hands to the executor."""
+
+    item: _PlannedVideo
+    record: VideoRecord
+    previous: dict | None
+    started: float
+
+    @property
+    def key(self) -> ShardKey:
+        return ShardKey(self.record.sha256, self.record.config_hash, self.record.model_sha256)
+
+
 class _BatchRun:
-    """One run's per-video work: hash, claim, analyse, store; every way a video can fail ends in its row."""
+    """One run's per-video work: hash and claim, hand to the executor, ingest the shard it writes; every way a
+    video can fail ends in its row."""
 
     def __init__(
         self,
@@ -246,7 +295,7 @@ class _BatchRun:
         db: Database,
         run_id: int,
         source: DetectorSource,
-        embedder: Embedder | None,
+        staging: str,
         interrupts: Interrupts,
         progress: bool,
         log: Callable[[str], None],
@@ -255,20 +304,58 @@ class _BatchRun:
         self.db = db
         self.run_id = run_id
         self.source = source
-        self.embedder = embedder
+        self.staging = staging
         self.interrupts = interrupts
         self.progress = progress
         self.log = log
         self._cameras_stored: set[tuple] = set()
 
-    def process(self, item: _PlannedVideo) -> VideoOutcome:
-        started = time.perf_counter()
-        outcome = self._process(item)
-        outcome.wall_s = time.perf_counter() - started
-        return outcome
+    def run(self, planned: list[_PlannedVideo], executor, handled: Callable[[VideoOutcome], None]) -> None:
+        """Claim videos while the executor has room, ingest each shard as it lands, until all are handled.
 
-    def _process(self, item: _PlannedVideo) -> VideoOutcome:
+        A stop request lets the videos in flight finish; an abort (or any error) gives back their claims.
+        """
+        pending = deque(planned)
+        in_flight: dict[int, _Claimed] = {}
+        try:
+            while True:
+                while pending and len(in_flight) < executor.capacity and not self.interrupts.stop_requested:
+                    started = time.perf_counter()
+                    claimed = self._claim(pending.popleft())
+                    if isinstance(claimed, VideoOutcome):
+                        handled(_timed(claimed, started))
+                        continue
+                    shard = read_shard(self.staging, claimed.key)
+                    if shard is not None:  # finished by a run that died before ingesting it
+                        in_flight[claimed.record.video_id] = claimed
+                        outcome = self._ingest(claimed, shard, resumed=True)
+                        del in_flight[claimed.record.video_id]
+                        handled(_timed(outcome, started))
+                        continue
+                    in_flight[claimed.record.video_id] = claimed
+                    self.interrupts.check()
+                    executor.submit(VideoTask(claimed.record, self.config, claimed.item.zones, self.staging, self.progress))
+                if not in_flight:
+                    return
+                for result in executor.wait_any():
+                    claimed = in_flight[result.video_id]
+                    outcome = self._finish(claimed, result)
+                    del in_flight[result.video_id]
+                    handled(_timed(outcome, claimed.started))
+        except DatabaseError:
+            self._release_all(in_flight, "interrupted: the database became unavailable mid-video")
+            raise
+        except BaseException as exc:  # the second SIGINT/SIGTERM, Ctrl-C, or a bug of the driver
+            signum = getattr(exc, "signum", signal.SIGINT)
+            self._release_all(
+                in_flight,
+                f"interrupted: {signal.Signals(signum).name} stopped run {self.run_id} before this video was stored",
+            )
+            raise
+
+    def _claim(self, item: _PlannedVideo) -> _Claimed | VideoOutcome:
         path = item.path
+        started = time.perf_counter()
         try:
             sha256 = file_sha256(path)
         except FileNotFoundError:
@@ -297,38 +384,36 @@ class _BatchRun:
                 error=f"being processed by pid {held.get('owner_pid')} on {held.get('owner_host')} "
                 f"(run {held.get('run_id')})",
             )
-        try:
-            self.interrupts.check()
-            result = self._analyse_and_store(record, item, detector)
-        except DatabaseError:
-            self._release(record, claim.previous, "interrupted: the database became unavailable mid-video")
-            raise
-        except (VideoError, InputFormatError, WeightsError) as exc:
-            return self._fail_claimed(record, str(exc))
-        except Exception as exc:  # noqa: BLE001 - a bug shown by one video fails that video, not the night
-            self.log(f"{path}: internal error, this video fails alone:\n{traceback.format_exc()}")
-            return self._fail_claimed(record, f"internal error: {type(exc).__name__}: {exc}")
-        except BaseException as exc:  # the second SIGINT/SIGTERM, or Ctrl-C outside the main thread
-            signum = getattr(exc, "signum", signal.SIGINT)
-            stopped = f"interrupted: {signal.Signals(signum).name} stopped run {self.run_id} before this video was stored"
-            self._release(record, claim.previous, stopped)
-            raise
-        return VideoOutcome(path, "done", tracks=len(result.summary), frames=result.frames_processed)
+        return _Claimed(item, record, claim.previous, started)
 
-    def _analyse_and_store(self, record: VideoRecord, item: _PlannedVideo, detector: FrameDetector) -> VideoResult:
-        info = probe(item.path)
-        record = record.with_info(info)
-        result = analyse_video(record, info, detector, self.config, item.zones, self.embedder, self.progress)
-        record = record.with_frames_decoded(result.frames_processed)
-        origin, zones = item.origin, item.zones
-        events = result.events.to_arrow(origin.recorded_at, record.video_id) if result.events else {}
-        with self.interrupts.shielded():
-            camera = (origin.camera_id, info.width, info.height, zones_hash(zones) if zones else None)
-            if zones is not None and camera not in self._cameras_stored:
-                self.db.upsert_camera(*camera, zones.to_rows(), name=zones.name)
-                self._cameras_stored.add(camera)
-            self.db.write_video_result(record, result.summary, result.points, events, self.run_id)
-        return result
+    def _finish(self, claimed: _Claimed, result: TaskOutcome) -> VideoOutcome:
+        if result.error:
+            if result.trace:
+                self.log(f"{claimed.record.path}: internal error, this video fails alone:\n{result.trace}")
+            return self._fail_claimed(claimed.record, result.error)
+        shard = read_shard(self.staging, claimed.key)
+        if shard is None:
+            return self._fail_claimed(claimed.record, f"{claimed.record.path}: its result shard vanished from staging")
+        return self._ingest(claimed, shard)
+
+    def _ingest(self, claimed: _Claimed, shard: Shard, resumed: bool = False) -> VideoOutcome:
+        """Store a shard's rows in one transaction, then drop the shard."""
+        info = stream_info(shard.manifest)
+        record = claimed.record.with_info(info).with_frames_decoded(shard.manifest["frames_decoded"])
+        origin, zones = claimed.item.origin, claimed.item.zones
+        try:
+            with self.interrupts.shielded():
+                camera = (origin.camera_id, record.width, record.height, zones_hash(zones) if zones else None)
+                if zones is not None and camera not in self._cameras_stored:
+                    self.db.upsert_camera(*camera, zones.to_rows(), name=zones.name)
+                    self._cameras_stored.add(camera)
+                self.db.write_video_tables(record, shard.tables, self.run_id)
+        except ValueError as exc:  # a shard that does not fit the schema: recompute it next time
+            delete_shard(shard.location, self.staging)
+            return self._fail_claimed(record, f"internal error: unusable result shard: {exc}")
+        delete_shard(shard.location, self.staging)
+        tracks = shard.tables["tracks"].num_rows if "tracks" in shard.tables else 0
+        return VideoOutcome(Path(record.path), "done", tracks=tracks, frames=record.frames_decoded or 0, resumed=resumed)
 
     def _fail_claimed(self, record: VideoRecord, error: str) -> VideoOutcome:
         with self.interrupts.shielded():
@@ -344,12 +429,21 @@ class _BatchRun:
                 self.db.mark_failed_new(record, error, self.run_id)
         return VideoOutcome(item.path, "failed", error=error)
 
+    def _release_all(self, in_flight: dict[int, _Claimed], error: str) -> None:
+        for claimed in in_flight.values():
+            self._release(claimed.record, claimed.previous, error)
+
     def _release(self, record: VideoRecord, previous: dict | None, error: str) -> None:
         try:
             with self.interrupts.shielded():
                 self.db.release_video(record, previous, error, self.run_id)
         except Exception as exc:  # noqa: BLE001 - the next run's cleanup_stale finishes the job
             self.log(f"{record.path}: could not release the claim ({exc}); the next run will clean it up")
+
+
+def _timed(outcome: VideoOutcome, started: float) -> VideoOutcome:
+    outcome.wall_s = time.perf_counter() - started
+    return outcome
 
 
 def _path_key(path: Path) -> str:

@@ -120,6 +120,11 @@ class DetectorSource:
 
             self._model = _ModelFrames(load_detector(config.detector.weights, config.detector))
 
+    @property
+    def model_sha256(self) -> str:
+        """The loaded model's weights hash; "" with precomputed detections (each det file has its own)."""
+        return self._model.model_sha256 if self._model is not None else ""
+
     def for_video(self, path: Path) -> FrameDetector:
         if self._model is not None:
             return self._model

@@ -279,6 +279,10 @@ class Database:
         """Replace everything stored for ``video`` with this result in one transaction; the video becomes done."""
         self._run(lambda c: results.write_video_result(c, video, tracks, points, events, run_id))
 
+    def write_video_tables(self, video: VideoRecord, tables: Mapping[str, pa.Table], run_id: int) -> None:
+        """Replace everything stored for ``video`` with ready tables (a result shard's) in one transaction."""
+        self._run(lambda c: results.write_video_tables(c, video, tables, run_id))
+
     def write_events(self, video_id: int, events: Mapping[str, pa.Table]) -> None:
         """Replace a video's event rows (``traffic-job analyze`` after a zone change) in one transaction."""
         self._run(lambda c: results.write_events(c, video_id, events))

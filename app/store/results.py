@@ -13,6 +13,7 @@ from datetime import datetime
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
@@ -66,12 +67,36 @@ def write_video_result(
     older contents of the same path go in the same transaction (:func:`app.store.manifest.delete_superseded`).
     """
     # Convert first: a malformed input fails before anything is touched.
+    write_video_tables(connection, video, result_tables(video, summary, points, events), run_id)
+
+
+def result_tables(
+    video: VideoRecord, summary: TrackSummary, points: TrackPoints, events: Mapping[str, pa.Table]
+) -> dict[str, pa.Table]:
+    """A video's rows as Arrow tables shaped like the store's, by table name (what a result shard holds)."""
     tables = {
-        tracks: tracks_table(video.video_id, video.recorded_at, summary),
-        track_points: track_points_table(video.video_id, video.recorded_at, points),
+        "tracks": tracks_table(video.video_id, video.recorded_at, summary),
+        "track_points": track_points_table(video.video_id, video.recorded_at, points),
     }
-    for name, data in _event_tables(video.video_id, video.recorded_at, events).items():
-        tables[EVENT_TABLES[name]] = data
+    tables.update(_event_tables(video.video_id, video.recorded_at, events))
+    return tables
+
+
+_TABLES_BY_NAME = {"tracks": tracks, "track_points": track_points, **EVENT_TABLES}
+
+
+def write_video_tables(
+    connection: Connection, video: VideoRecord, data: Mapping[str, pa.Table], run_id: int
+) -> None:
+    """Replace everything stored for ``video`` with ``data`` (table name -> Arrow table of :func:`result_tables`,
+    e.g. read back from a result shard) and mark it ``done``, in the caller's transaction."""
+    unknown = sorted(set(data) - set(_TABLES_BY_NAME))
+    if unknown:
+        raise ValueError(f"unknown result tables {unknown}")
+    for name, table in data.items():
+        if table.num_rows and pc.any(pc.not_equal(table["video_id"], video.video_id)).as_py():
+            raise ValueError(f"{name} rows belong to another video than {video.video_id}")
+    tables = {_TABLES_BY_NAME[name]: table for name, table in data.items()}
     delete_superseded(connection, video)
     delete_video_rows(connection, video.video_id)
     upsert_video(

@@ -1,0 +1,143 @@
+"""A Ray session for the scale tests, run inside its own network namespace (only loopback exists there).
+
+Ray 2.61 binds its gRPC servers to every interface and turns ``--node-ip-address 127.0.0.1`` into the machine's
+address, so the tests give it a network namespace with nothing but ``lo``: whatever Ray binds, it is reachable
+on loopback only. This script starts a head there (``ray start --head --node-ip-address 127.0.0.1 --num-cpus 2
+--include-dashboard false``, token authentication with a token of its own, not ~/.ray's), runs each requested
+scenario through :func:`app.pipeline.process_videos` with ``--executor ray``, stops the head it started (its
+own process group, never ``ray stop``, which would stop every Ray on the machine) and writes a JSON report.
+
+    unshare --net -- sh -c 'ip link set lo up && exec python scale_ray_session.py SPEC.json REPORT.json'
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+RAY = Path(sys.executable).with_name("ray")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _parents(pid: int) -> list[int]:
+    chain = []
+    while pid > 1:
+        try:
+            stat = Path(f"/proc/{pid}/stat").read_text()
+        except OSError:
+            break
+        pid = int(stat.rsplit(")", 1)[1].split()[1])
+        chain.append(pid)
+    return chain
+
+
+def _task_workers(head_pid: int) -> list[int]:
+    """Pids of this cluster's worker processes that are running a video task right now."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            title = (entry / "cmdline").read_bytes().split(b"\0")[0]
+        except OSError:
+            continue
+        if title.startswith(b"ray::run_video_task") and head_pid in _parents(int(entry.name)):
+            found.append(int(entry.name))
+    return found
+
+
+def _killer(head_pid: int, killed: list[int], stop: threading.Event, after_s: float) -> None:
+    """SIGKILL the first worker seen running a task once it has run ``after_s`` seconds."""
+    seen: dict[int, float] = {}
+    while not stop.is_set() and not killed:
+        now = time.monotonic()
+        for pid in _task_workers(head_pid):
+            if now - seen.setdefault(pid, now) >= after_s:
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
+                break
+        time.sleep(0.005)
+
+
+def main(spec_path: str, report_path: str) -> None:
+    spec = json.loads(Path(spec_path).read_text())
+    temp = Path(tempfile.mkdtemp(prefix="tjray", dir="/tmp"))  # short: Ray's socket paths must fit 107 bytes
+    token = temp / "token"
+    token.write_text(secrets.token_hex(32))
+    token.chmod(0o600)
+    os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
+    os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
+    port = _free_port()
+    head = subprocess.Popen(
+        [str(RAY), "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(port), "--num-cpus", "2",
+         "--include-dashboard", "false", "--disable-usage-stats", "--temp-dir", str(temp / "r"), "--block"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
+    )
+    report: dict = {"scenarios": {}}
+    try:
+        import ray
+
+        from app.config import load_job
+        from app.executors import ScaleConfig
+        from app.pipeline import process_videos
+
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                ray.init(address=f"127.0.0.1:{port}", log_to_driver=False)
+                break
+            except Exception:  # noqa: BLE001 - the head is still starting
+                if time.monotonic() > deadline or head.poll() is not None:
+                    raise
+                time.sleep(0.5)
+        report["listening"] = subprocess.run(["ss", "-ltnH"], capture_output=True, text=True).stdout
+        for name, scenario in spec["scenarios"].items():
+            overrides = dict(spec.get("overrides") or {})
+            overrides["output"] = {"database": scenario["db"], "zones": spec["zones"]}
+            overrides["detector"] = {"detections_dir": spec["detections"]}
+            config = load_job(None, overrides)
+            scale = ScaleConfig(executor="ray", address=f"127.0.0.1:{port}", staging=scenario["staging"])
+            killed: list[int] = []
+            stop = threading.Event()
+            if scenario.get("kill_worker_after_s") is not None:
+                threading.Thread(
+                    target=_killer, args=(head.pid, killed, stop, scenario["kill_worker_after_s"]), daemon=True
+                ).start()
+            started = time.perf_counter()
+            result = process_videos(config, [Path(spec["videos"])], ["test"], progress=False, scale=scale)
+            wall_s = time.perf_counter() - started
+            stop.set()
+            report["scenarios"][name] = {
+                "exit_code": result.exit_code,
+                "outcomes": [[str(o.path), o.status, o.error] for o in result.outcomes],
+                "killed": killed,
+                "wall_s": wall_s,
+            }
+        ray.shutdown()
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)
+        try:
+            head.wait(30)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+        Path(report_path).write_text(json.dumps(report))
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2])

@@ -1,0 +1,176 @@
+"""Every executor gives the serial run's database, table by table; killed workers and drivers lose nothing."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import pyarrow as pa
+import pytest
+
+import app.executors.local as local_executors
+from app.config import load_job
+from app.errors import ConfigError
+from app.executors import ScaleConfig
+from app.executors.task import VideoTask, run_video_task
+from app.files import file_sha256
+from app.pipeline import process_videos
+from app.store.database import video_id_for
+from app.store.shards import ShardKey, read_shard, remove_stale_temporaries, write_shard
+from rel_support import Archive, assert_no_half_written_video, snapshot
+
+SESSION_SCRIPT = Path(__file__).with_name("scale_ray_session.py")
+
+
+def _config(archive: Archive, db: Path):
+    overrides = {
+        "output": {"database": str(db), "zones": str(archive.zones)},
+        "detector": {"detections_dir": str(archive.detections)},
+    }
+    return load_job(None, overrides)
+
+
+def _run(archive: Archive, db: Path, scale: ScaleConfig | None = None):
+    return process_videos(_config(archive, db), [archive.videos], ["test"], progress=False, scale=scale)
+
+
+@pytest.fixture(scope="module")
+def serial(scale_archive: Archive, tmp_path_factory) -> dict:
+    db = tmp_path_factory.mktemp("serial") / "serial.duckdb"
+    report = _run(scale_archive, db)
+    assert report.exit_code == 0 and report.count("done") == 4
+    return snapshot(db)
+
+
+def test_two_local_workers_store_what_a_serial_run_stores(scale_archive, serial, tmp_path):
+    db = tmp_path / "w2.duckdb"
+    report = _run(scale_archive, db, ScaleConfig(workers=2))
+    assert report.exit_code == 0 and report.count("done") == 4
+    assert snapshot(db) == serial
+    assert not Path(f"{db.resolve()}.staging").exists()  # every shard ingested and removed
+
+
+def test_driver_killed_after_shards_landed_resumes_from_them_without_recomputing(
+    scale_archive, serial, tmp_path, monkeypatch
+):
+    """Shards a dead driver's workers finished are ingested by the next run; only the rest is computed."""
+    db = tmp_path / "resume.duckdb"
+    staging = tmp_path / "staging"
+    config = _config(scale_archive, db)
+    # What the killed run left: two finished shards (computed with this config, for these files).
+    from app.analytics.zones import find_camera_zones, zones_hash
+    from app.pipeline import _plan_videos, _video_record, discover_videos
+
+    planned = _plan_videos(config, discover_videos([scale_archive.videos], config.inputs.patterns, False))
+    for item in planned[:2]:
+        sha = file_sha256(item.path)
+        model = file_sha256(scale_archive.detections / f"{item.path.stem}.txt")
+        zones = find_camera_zones(config.zones_dir, item.origin.camera_id)
+        record = _video_record(item, sha, config.processing_hash(zones_hash(zones)), model)
+        assert run_video_task(VideoTask(record, config, zones, str(staging))).location
+    landed = sorted(p.name for p in staging.iterdir())
+    assert len(landed) == 2
+
+    computed = []
+
+    def counting(task):
+        computed.append(Path(task.record.path).name)
+        return run_video_task(task)
+
+    monkeypatch.setattr(local_executors, "run_video_task", counting)
+    report = _run(scale_archive, db, ScaleConfig(staging=str(staging)))
+    assert report.exit_code == 0 and report.count("done") == 4
+    assert sorted(o.path.name for o in report.outcomes if o.resumed) == sorted(p.path.name for p in planned[:2])
+    assert sorted(computed) == sorted(p.path.name for p in planned[2:])  # the landed two were not recomputed
+    assert snapshot(db) == serial
+    assert not staging.exists() or not any(staging.iterdir())
+
+
+def test_a_shard_of_another_config_or_a_torn_one_is_not_used(tmp_path):
+    key = ShardKey("a" * 64, "b" * 64, "c" * 64)
+    table = pa.table({"video_id": [video_id_for("a" * 64)], "track_id": [1]})
+    write_shard(str(tmp_path), key, {"frames_decoded": 1}, {"tracks": table})
+    assert read_shard(str(tmp_path), key).tables["tracks"].num_rows == 1
+    assert read_shard(str(tmp_path), replace(key, config_hash="d" * 64)) is None
+    (tmp_path / key.name / "tracks.parquet").write_bytes(b"torn")
+    assert read_shard(str(tmp_path), key) is None and not (tmp_path / key.name).exists()
+    dead = tmp_path / f".tmp-{key.name}-node-7-4242-abcd1234"
+    live = tmp_path / f".tmp-{key.name}-node-7-4343-abcd1234"
+    dead.mkdir(), live.mkdir()
+    assert remove_stale_temporaries(str(tmp_path), lambda pid, host: host != "node-7" or pid != 4242) == 1
+    assert not dead.exists() and live.exists()
+
+
+def test_ray_executor_without_ray_is_a_one_line_install_hint(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    from app.executors.ray_executor import RayExecutor
+
+    with pytest.raises(ConfigError, match=r"pip install 'traffic-job\[ray\]'"):
+        RayExecutor(None, None, False)
+
+
+def test_bad_scale_settings_name_the_field():
+    with pytest.raises(ConfigError, match="workers"):
+        ScaleConfig(workers=0)
+    with pytest.raises(ConfigError, match="executor"):
+        ScaleConfig(executor="dask")
+
+
+# -- a real Ray cluster on loopback ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def ray_runs(scale_archive: Archive, tmp_path_factory) -> dict:
+    """One Ray head (in a network namespace of its own: loopback only) and two runs on it: a plain one, and
+    one during which a worker process is SIGKILLed in the middle of a video."""
+    pytest.importorskip("ray")
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        pytest.skip("needs unshare and ip to give Ray a loopback-only network namespace")
+    probe = subprocess.run(["unshare", "--net", "true"], capture_output=True)
+    if probe.returncode != 0:
+        pytest.skip(f"cannot create a network namespace here: {probe.stderr.decode().strip()}")
+    root = tmp_path_factory.mktemp("ray")
+    spec = {
+        "videos": str(scale_archive.videos),
+        "zones": str(scale_archive.zones),
+        "detections": str(scale_archive.detections),
+        "scenarios": {
+            "plain": {"db": str(root / "ray.duckdb"), "staging": str(root / "staging-plain")},
+            "killed": {"db": str(root / "killed.duckdb"), "staging": str(root / "staging-killed"),
+                       "kill_worker_after_s": 0.05},
+        },
+    }
+    (root / "spec.json").write_text(json.dumps(spec))
+    report_path = root / "report.json"
+    command = f"ip link set lo up && exec {sys.executable} {SESSION_SCRIPT} {root / 'spec.json'} {report_path}"
+    done = subprocess.run(["unshare", "--net", "--", "sh", "-c", command], capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stderr[-3000:]
+    report = json.loads(report_path.read_text())
+    report["root"] = root
+    return report
+
+
+def test_ray_cluster_listens_on_loopback_only(ray_runs):
+    addresses = [line.split()[3] for line in ray_runs["listening"].splitlines() if line.strip()]
+    assert addresses
+    hosts = {a.rsplit(":", 1)[0] for a in addresses}
+    assert hosts <= {"127.0.0.1", "0.0.0.0", "*", "[::]", "[::1]", "[::ffff:127.0.0.1]"}, hosts
+
+
+def test_ray_executor_stores_what_a_serial_run_stores(ray_runs, serial):
+    plain = ray_runs["scenarios"]["plain"]
+    assert plain["exit_code"] == 0 and [o[1] for o in plain["outcomes"]] == ["done"] * 4
+    assert snapshot(ray_runs["root"] / "ray.duckdb") == serial
+
+
+def test_ray_worker_killed_mid_video_is_retried_and_nothing_is_lost(ray_runs, serial):
+    killed = ray_runs["scenarios"]["killed"]
+    assert killed["killed"], "no worker was caught running a video"
+    assert killed["exit_code"] == 0 and [o[1] for o in killed["outcomes"]] == ["done"] * 4, killed["outcomes"]
+    db = ray_runs["root"] / "killed.duckdb"
+    assert_no_half_written_video(db)
+    assert snapshot(db) == serial
