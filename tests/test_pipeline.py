@@ -9,6 +9,7 @@ from pathlib import Path
 
 import duckdb
 import pytest
+import yaml
 from click.testing import CliRunner
 
 from app.cli import main
@@ -132,3 +133,33 @@ def test_usage_errors_exit_2_and_write_nothing(tmp_path, scene):
     bad_fps = CliRunner().invoke(main, ["process", str(files.video), "--db", str(db), "--sample-fps", "-3"])
     assert bad_fps.exit_code == 2
     assert not db.exists()
+
+
+def test_perfect_detections_give_the_exact_ground_truth_counts_movements_and_dwell(tmp_path):
+    """Ground-truth boxes through the whole job: line counts and the O-D matrix equal the generator's truth,
+    and every dwell visit is found with its times (within the tracker's n_init start-up, one frame)."""
+    files = render_scene(SceneSpec(duration_s=30, seed=1), tmp_path / "videos", camera="cam3", start=datetime(2026, 3, 2))
+    dets = tmp_path / "dets"
+    noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=0.0)
+    zones = tmp_path / "zones"
+    zones.mkdir()
+    shutil.copy(files.zones, zones / "cam3.yaml")
+    db = tmp_path / "t.duckdb"
+    assert _process(db, (files, dets, zones)).exit_code == 0
+    truth = json.loads(files.truth.read_text())
+    store = Database(db)
+    assert count_error(truth["line_counts"], store.line_counts(store.video_id_for(file_sha256(files.video)))) == 0.0
+    with duckdb.connect(str(db), read_only=True) as con:
+        od = con.execute("SELECT from_zone, to_zone, count(*) FROM movements GROUP BY ALL").fetchall()
+        dwell = con.execute(
+            "SELECT epoch(enter_ts - TIMESTAMP '2026-03-02'), dwell_s, truncated FROM zone_visits ORDER BY 1"
+        ).fetchall()
+    assert {(a, b): n for a, b, n in od} == {
+        (a, b): n for a, row in truth["od_matrix"].items() for b, n in row.items() if n
+    }
+    dwell_zones = {p["id"] for p in yaml.safe_load(files.zones.read_text())["polygons"] if "dwell" in p["roles"]}
+    expected = sorted((v["enter_s"], v["dwell_s"], v["truncated"]) for v in truth["zone_visits"] if v["zone"] in dwell_zones)
+    assert len(dwell) == len(expected)
+    for (enter, dwell_s, truncated), (t_enter, t_dwell, t_truncated) in zip(dwell, expected):
+        assert abs(enter - t_enter) <= 0.1 + 1e-6 and abs(dwell_s - t_dwell) <= 0.1 + 1e-6
+        assert truncated == t_truncated
