@@ -6,8 +6,6 @@ never a traceback.
 
 from __future__ import annotations
 
-import functools
-import json
 import signal
 import sys
 from pathlib import Path
@@ -16,31 +14,12 @@ from typing import Any, Callable
 import click
 
 from app import __version__
-from app.errors import TrafficJobError
+from app.cli_common import emit as _emit
+from app.cli_common import reports_errors as _reports_errors
+from app.cli_reid import eval_ablation, reid
 
 _PATH = click.Path(path_type=Path)
 _EXISTING = click.Path(exists=True, path_type=Path)
-
-
-def _reports_errors(command: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn a TrafficJobError into one line on stderr and its exit code."""
-
-    @functools.wraps(command)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        try:
-            return command(*args, **kwargs)
-        except TrafficJobError as exc:
-            click.echo(f"error: {exc}", err=True)
-            sys.exit(exc.exit_code)
-        except KeyboardInterrupt:
-            click.echo("interrupted", err=True)
-            sys.exit(130)
-
-    return wrapper
-
-
-def _emit(as_json: bool, payload: Any, text: str) -> None:
-    click.echo(json.dumps(payload, indent=2, default=str) if as_json else text)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -515,3 +494,7 @@ def detector_export_onnx(weights: Path, out: Path, img_size: int) -> None:
     from app.detect.onnx_export import export_onnx
 
     click.echo(f"wrote {export_onnx(weights, out, img_size)}")
+
+
+main.add_command(reid)
+eval_group.add_command(eval_ablation)

@@ -74,6 +74,16 @@ class TrackerConfig:
     nn_budget: int = 100
     reid: str = "none"
     reid_weights: Path | None = None
+    reid_gating_chi2_quantile: float = 0.9999
+    """Chi-square quantile gating the motion term of eq. 16 when an embedder is used (motion only keeps
+    gating_chi2_quantile): a vehicle re-found after an occlusion is far from its prediction but looks the same."""
+    reid_skip_iou: float = 0.0
+    """Crop skipping (app.track.crop_skipping): IoU of a lone pair with a just-matched confirmed track that skips
+    its crop; 0 = off."""
+    reid_skip_other_iou: float = 0.1
+    """Crop skipping: any other overlap above this makes the pair ambiguous."""
+    reid_refresh_frames: int = 5
+    """Crop skipping: embed a track's detection at least this often (frames)."""
 
 
 @dataclass(frozen=True)
@@ -189,6 +199,10 @@ _CHECKS: dict[str, Callable[[Any], str | None]] = {
     "tracker.max_cosine_distance": lambda v: None if 0 < v <= 2 else "must be in (0, 2]",
     "tracker.nn_budget": _positive,
     "tracker.reid": _reid,
+    "tracker.reid_gating_chi2_quantile": lambda v: None if 0 < v < 1 else "must be between 0 and 1 (exclusive)",
+    "tracker.reid_skip_iou": _unit,
+    "tracker.reid_skip_other_iou": _unit,
+    "tracker.reid_refresh_frames": _positive,
     "analytics.min_crossing_distance_px": lambda v: None if v >= 0 else "must be >= 0",
     "analytics.dwell_dropout_s": lambda v: None if v >= 0 else "must be >= 0",
     "analytics.flow_interval_min": _positive,

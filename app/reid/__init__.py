@@ -6,7 +6,8 @@
 - :mod:`app.reid.embedder`: :class:`TorchEmbedder`, :class:`OnnxEmbedder` and :func:`load_embedder`, the
   :class:`app.track.embedder.Embedder` implementations; :mod:`app.reid.crops`: the shared crop batching.
 - :mod:`app.reid.dataset`, :mod:`app.reid.losses`, :mod:`app.reid.train`, :mod:`app.reid.evaluate`: training
-  on crops grouped by identity and rank-1 / mAP evaluation; :mod:`app.reid.demo`: the demo embedder.
+  on crops grouped by identity and rank-1 / mAP evaluation; :mod:`app.reid.demo`: the demo embedders (Table 2
+  and Table 3 nets, width 8, ``DEMO_WEIGHTS``).
 """
 
 from app.reid.embedder import OnnxEmbedder, TorchEmbedder, load_embedder

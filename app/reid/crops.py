@@ -50,10 +50,14 @@ def crops_to_tensor(
     crops: np.ndarray | torch.Tensor,
     mean: tuple[float, float, float] = IMAGENET_MEAN,
     std: tuple[float, float, float] = IMAGENET_STD,
+    memory_format: torch.memory_format = torch.contiguous_format,
 ) -> torch.Tensor:
-    """(N, h, w, 3) uint8 BGR crops -> (N, 3, h, w) float32 RGB, ``(x / 255 - mean) / std``."""
+    """(N, h, w, 3) uint8 BGR crops -> (N, 3, h, w) float32 RGB, ``(x / 255 - mean) / std``.
+
+    memory_format: ``torch.channels_last`` keeps the crops' own pixel-interleaved layout (one copy fewer).
+    """
     batch = torch.as_tensor(crops)
     rgb = batch.flip(-1).permute(0, 3, 1, 2).float()
     mean_t = torch.tensor(mean, dtype=torch.float32).view(1, 3, 1, 1) * 255.0
     std_t = torch.tensor(std, dtype=torch.float32).view(1, 3, 1, 1) * 255.0
-    return ((rgb - mean_t) / std_t).contiguous()
+    return ((rgb - mean_t) / std_t).contiguous(memory_format=memory_format)

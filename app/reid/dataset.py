@@ -29,7 +29,7 @@ import numpy as np
 from app.errors import InputFormatError
 from app.motfile import read_mot
 from app.reid.crops import cut_crops
-from app.types import TrackPoints
+from app.types import TrackPoints, TrackSummary
 from app.video.reader import probe, read_frames
 
 INPUT_HW: tuple[int, int] = (64, 128)
@@ -230,6 +230,35 @@ def crops_from_track_points(
     points_kept = np.flatnonzero((size >= min_size_px).all(axis=1))
     rows = points_kept[_spread_per_identity(points.track_id[points_kept], max_per_id)]
     return crops_from_boxes(video_path, points.frame[rows], points.track_id[rows], points.xyxy[rows], input_hw, source)
+
+
+def confident_tracks(
+    points: TrackPoints, summary: TrackSummary, min_points: int = 30, min_conf: float = 0.7
+) -> TrackPoints:
+    """The points of the tracks of ``summary`` with at least ``min_points`` points and a mean detection
+    confidence of at least ``min_conf``: long, confident tracks are the ones most likely to follow one vehicle
+    from start to end, so each can serve as one training identity."""
+    keep = summary.track_id[(summary.n_points >= min_points) & (summary.mean_conf >= min_conf)]
+    rows = np.isin(points.track_id, keep)
+    return TrackPoints(
+        points.track_id[rows], points.frame[rows], points.t_seconds[rows], points.xyxy[rows], points.conf[rows],
+        points.cls[rows],
+    )  # fmt: skip
+
+
+def crops_from_stored_tracks(
+    videos: Sequence[tuple[Path, TrackPoints]], max_per_id: int | None = 50, input_hw: tuple[int, int] = INPUT_HW
+) -> CropSet:
+    """Crops of this project's processed tracks (source (c) of ``traffic-job reid train --db``): one
+    ``(video path, track points)`` pair per stored video, each video its own source and identity namespace.
+
+    A vehicle that the tracker split into two tracks becomes two identities (label noise the long-track filter
+    of :func:`confident_tracks` keeps rare); identities never span videos.
+    """
+    parts = [
+        crops_from_track_points(path, points, max_per_id, input_hw) for path, points in videos if len(points)
+    ]
+    return CropSet.concatenate(parts) if parts else CropSet.empty(input_hw)
 
 
 _VERI_NAME = re.compile(r"^(?P<vehicle>\d+)_c?(?P<camera>\d+)_")

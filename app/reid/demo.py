@@ -1,8 +1,9 @@
-"""The demo embedder: a narrow ResNet36 (Table 3 rows, width 8) trained on crops of rendered synthetic clips.
+"""The demo embedders: width-8 ResNet36 (Table 3) and DeepSORT CNN (Table 2) nets trained on synthetic clips.
 
-Reproduce ``app/reid/weights/demo_resnet36.pt`` (about three CPU minutes, one thread)::
+Reproduce ``app/reid/weights/demo_resnet36.pt`` and ``demo_cnn.pt`` (a few CPU minutes each, one thread)::
 
-    .venv/bin/python -m app.reid.demo --out app/reid/weights/demo_resnet36.pt
+    .venv/bin/python -m app.reid.demo --arch resnet36 --out app/reid/weights/demo_resnet36.pt
+    .venv/bin/python -m app.reid.demo --arch cnn --out app/reid/weights/demo_cnn.pt
 
 It renders ``--clips`` 60 s clips (:func:`app.video.synthetic.render_scene`, seeds 101, 102, ...), cuts up to
 ``--per-id`` crops per vehicle from the ground truth (:func:`~app.reid.dataset.crops_from_mot`, visibility >= 0.6,
@@ -20,16 +21,21 @@ from pathlib import Path
 
 import torch
 
+from app.reid.checkpoint import ARCHITECTURES
 from app.reid.dataset import CropSet, crops_from_mot, query_gallery_split, split_identities
 from app.reid.embedder import OnnxEmbedder, TorchEmbedder
 from app.reid.evaluate import evaluate_reid
-from app.reid.resnet36 import ResNet36
 from app.reid.train import TrainConfig, train_reid
 from app.video.scene import SceneSpec
 from app.video.synthetic import render_scene
 
 OSNET = Path(__file__).resolve().parents[3] / "shared/data/weights/osnet-x0_25-msmt17/osnet_x0_25_msmt17.onnx"
 MIN_FRAME_GAP = 10
+DEMO_WEIGHTS: dict[str, Path] = {
+    "cnn": Path(__file__).parent / "weights" / "demo_cnn.pt",
+    "resnet36": Path(__file__).parent / "weights" / "demo_resnet36.pt",
+}
+"""The bundled demo embedders by architecture (``tracker.reid``)."""
 
 
 def synthetic_crops(work: Path, clips: int, per_id: int, seed0: int = 101, duration_s: float = 60.0) -> CropSet:
@@ -43,7 +49,8 @@ def synthetic_crops(work: Path, clips: int, per_id: int, seed0: int = 101, durat
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("app/reid/weights/demo_resnet36.pt"))
+    parser.add_argument("--arch", choices=sorted(ARCHITECTURES), default="resnet36")
+    parser.add_argument("--out", type=Path, default=None, help="default: the bundled file, DEMO_WEIGHTS[arch]")
     parser.add_argument("--clips", type=int, default=3)
     parser.add_argument("--per-id", type=int, default=24)
     parser.add_argument("--epochs", type=int, default=8)
@@ -51,6 +58,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--width", type=int, default=8)
     parser.add_argument("--work", type=Path, default=None, help="folder for the rendered clips (default: temporary)")
     args = parser.parse_args(argv)
+    out = args.out or DEMO_WEIGHTS[args.arch]
     torch.set_num_threads(1)
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -61,15 +69,16 @@ def main(argv: list[str] | None = None) -> dict:
           f"vehicles: {len(query)} queries, {len(gallery)} gallery crops")  # fmt: skip
 
     torch.manual_seed(0)
-    report = {"untrained": evaluate_reid(TorchEmbedder(ResNet36(width=args.width)), query, gallery, MIN_FRAME_GAP)}
+    untrained = TorchEmbedder(ARCHITECTURES[args.arch](width=args.width))
+    report = {"untrained": evaluate_reid(untrained, query, gallery, MIN_FRAME_GAP)}
     if OSNET.is_file():
         report["osnet_x0_25_onnx"] = evaluate_reid(OnnxEmbedder(OSNET), query, gallery, MIN_FRAME_GAP)
     config = TrainConfig(
-        arch="resnet36", width=args.width, epochs=args.epochs, batches_per_epoch=args.batches_per_epoch,
+        arch=args.arch, width=args.width, epochs=args.epochs, batches_per_epoch=args.batches_per_epoch,
         p=16, k=4, lr=2e-3, min_frame_gap=MIN_FRAME_GAP,
     )  # fmt: skip
     source = f"synthetic clips seeds 101..{100 + args.clips}, 60 s, per_id {args.per_id}; held-out 25 % seed 0"
-    result = train_reid(train, config, args.out, validation=(query, gallery), data=source)
+    result = train_reid(train, config, out, validation=(query, gallery), data=source)
     report["trained"] = {k: result.history[-1][k] for k in ("rank1", "mAP")}
     report["history"] = result.history
     print(json.dumps(report, indent=1))

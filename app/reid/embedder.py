@@ -12,6 +12,8 @@ Example::
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -32,11 +34,35 @@ def _l2_rows(features: np.ndarray) -> np.ndarray:
     return (features / np.maximum(norms, 1e-12)).astype(np.float32)
 
 
+@contextmanager
+def torch_threads(threads: int | None) -> Iterator[None]:
+    """Run the block with ``threads`` intra-op torch threads (None: leave the setting), then restore it."""
+    before = torch.get_num_threads()
+    if threads is None or threads == before:
+        yield
+        return
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 class TorchEmbedder:
     """A :class:`~app.reid.network.ReidNet` as an Embedder.
 
     model: the net (put in eval mode here). input_hw: (h, w) crop size, (64, 128) for vehicles (paper 5.1).
     mean/std: RGB normalisation the net was trained with. max_batch: crops per forward pass.
+    threads: intra-op torch threads of the forward pass on the CPU (None: whatever torch is set to).
+    channels_last: feed the net channels-last batches (None: on the CPU), the crops' own layout, which makes the
+    CPU convolutions of these nets about 1.5x faster (``tests/benchmarks/reid_cost.py``).
+
+    Why one thread by default: a frame's batch is a handful of small crops, so the forward is about a hundred
+    small ops, and with two OpenMP threads each op ends in a barrier that waits for the slower thread. On a
+    busy machine that thread is often descheduled, and the barrier waits out a scheduler slice: measured on the
+    shared 2-core runner under load (load average 7), 8 crops through the demo ResNet36 took 99 ms (median)
+    with 2 threads against 30 ms with one, and `traffic-job demo --reid resnet36` ran 15x slower than without
+    ReID. The detector, whose convolutions are large, keeps its own thread setting.
     """
 
     def __init__(
@@ -47,6 +73,8 @@ class TorchEmbedder:
         mean: tuple[float, float, float] = IMAGENET_MEAN,
         std: tuple[float, float, float] = IMAGENET_STD,
         max_batch: int = 128,
+        threads: int | None = 1,
+        channels_last: bool | None = None,
     ) -> None:
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
@@ -54,6 +82,9 @@ class TorchEmbedder:
         self.input_hw = (int(input_hw[0]), int(input_hw[1]))
         self.mean, self.std = tuple(mean), tuple(std)
         self.max_batch = max_batch
+        self.threads = threads if self.device.type == "cpu" else None
+        nhwc = self.device.type == "cpu" if channels_last is None else channels_last
+        self._memory_format = torch.channels_last if nhwc else torch.contiguous_format
 
     def embed(self, image: np.ndarray, xyxy: np.ndarray) -> np.ndarray:
         """(N, dim) float32 unit features of boxes ``xyxy`` (N, 4) cut from ``image`` (H, W, 3) uint8 BGR."""
@@ -65,9 +96,10 @@ class TorchEmbedder:
     def embed_crops(self, crops: np.ndarray) -> np.ndarray:
         """(N, dim) float32 unit features of crops (N, h, w, 3) uint8 BGR already at ``input_hw``."""
         out = []
-        with torch.inference_mode():
+        with torch.inference_mode(), torch_threads(self.threads):
             for start in range(0, len(crops), self.max_batch):
-                batch = crops_to_tensor(crops[start : start + self.max_batch], self.mean, self.std).to(self.device)
+                part = crops[start : start + self.max_batch]
+                batch = crops_to_tensor(part, self.mean, self.std, self._memory_format).to(self.device)
                 out.append(F.normalize(self.model(batch).float(), dim=1).cpu().numpy())
         return np.concatenate(out) if out else np.zeros((0, self.dim), np.float32)
 
@@ -78,10 +110,12 @@ class OnnxEmbedder:
     The input name, crop size (h, w) and batch size come from the model's first input ``(B, 3, h, w)``; a fixed
     B (OSNet's file has B = 1) is served by running chunks of B crops, the last one padded. A file written by
     :func:`export_onnx` carries its normalisation as metadata; any other file (OSNet) gets ImageNet RGB
-    normalisation. dim: the output's second axis. Outputs are L2-normalised here.
+    normalisation. dim: the output's second axis. Outputs are L2-normalised here. threads: ONNX Runtime intra-op
+    threads (None: its default, all cores); one by default for the reason :class:`TorchEmbedder` gives (on the
+    loaded runner, 8 crops through the exported demo ResNet36: 41 ms best wall with one thread, 193 ms with two).
     """
 
-    def __init__(self, path: Path, threads: int | None = None) -> None:
+    def __init__(self, path: Path, threads: int | None = 1) -> None:
         import onnxruntime as ort
 
         self.path = Path(path)

@@ -157,7 +157,7 @@ def train_reid(
             "seconds": round(time.perf_counter() - started, 2),
         }
         if validation is not None:
-            embedder = TorchEmbedder(model, train.input_hw, config.device)
+            embedder = TorchEmbedder(model, train.input_hw, config.device, threads=None)
             scores = evaluate_reid(embedder, *validation, min_frame_gap=config.min_frame_gap)
             record |= {"rank1": scores["rank1"], "mAP": scores["mAP"]}
         result.history.append(record)

@@ -29,6 +29,7 @@ class Track:
     serial: birth order within the video (internal). track_id: 0 until confirmed, then the public id (1, 2, ...
     in order of confirmation). hits: matched frames. time_since_update: frames since the last match (0 right
     after one). gallery: (G, D) float32 appearance features of the last G <= ``nn_budget`` matches, or None.
+    feature_frame: frame of the newest gallery feature (a large negative number before the first).
     """
 
     def __init__(self, serial: int) -> None:
@@ -38,6 +39,7 @@ class Track:
         self.hits = 0
         self.time_since_update = 0
         self.gallery: np.ndarray | None = None
+        self.feature_frame = -(2**62)
         self._frames: list[int] = []
         self._t_seconds: list[float] = []
         self._boxes: list[np.ndarray] = []
@@ -71,6 +73,7 @@ class Track:
         self._class_weight[cls] = self._class_weight.get(cls, 0.0) + conf
         if feature is not None:
             self.gallery = add_to_gallery(self.gallery, feature, nn_budget)
+            self.feature_frame = frame_index
         if self.state == TrackState.TENTATIVE and self.hits >= n_init:
             self.state = TrackState.CONFIRMED
             return True

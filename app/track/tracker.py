@@ -35,6 +35,7 @@ import numpy as np
 from scipy.special import chdtri
 
 from app.config import TrackerConfig
+from app.track.crop_skipping import CropSkipping, unambiguous_partners
 from app.track.embedder import Embedder, check_features
 from app.track.iou_matching import iou_cost
 from app.track.kalman_filter import KalmanFilter, measurement_to_xyxy, xyxy_to_measurement
@@ -68,8 +69,10 @@ class Tracker:
 
     With ``embedder`` None the association is motion only: the cascade cost is the gated Mahalanobis distance
     divided by its gate. With an embedder, each frame's detections are embedded (crops of the ``image`` passed
-    to :meth:`update`) and the cascade uses the fused cost of eq. 16. The IoU stage and the tentative tracks'
-    Mahalanobis stage are motion only either way (a tentative track's gallery holds a few crops at most).
+    to :meth:`update`) and the cascade uses the fused cost of eq. 16, its motion term gated at
+    ``reid_gating_chi2_quantile``. The IoU stage and the tentative tracks' Mahalanobis stage are motion only
+    either way (a tentative track's gallery holds a few crops at most). With crop skipping
+    (:mod:`app.track.crop_skipping`, ``reid_skip_iou`` > 0) detections matched beyond doubt are not embedded.
     """
 
     def __init__(self, config: TrackerConfig, embedder: Embedder | None = None) -> None:
@@ -78,6 +81,13 @@ class Tracker:
         self.kf = KalmanFilter(config.kf)
         # eq. 12: the chi-square quantile for 4 dof (9.4877 at 0.95); chdtri inverts the upper tail
         self.mahalanobis_gate = float(chdtri(4, 1.0 - config.gating_chi2_quantile))
+        appearance_quantile = config.reid_gating_chi2_quantile
+        self.appearance_gate = float(chdtri(4, 1.0 - appearance_quantile))
+        self.skipping = CropSkipping(
+            config.reid_skip_iou,
+            config.reid_skip_other_iou,
+            config.reid_refresh_frames,
+        )
         self._reset()
 
     def _reset(self) -> None:
@@ -103,18 +113,19 @@ class Tracker:
         only with an embedder. Detections below ``config.min_conf`` or with an empty box are ignored.
         """
         dets = self._admit(detections)
-        features = self._embed(dets, image)
         self._predict()
+        features, partners = self._embed(dets, image, frame_index)
         measurements = xyxy_to_measurement(dets.xyxy, self.kf.kf)
-        matches, unmatched_tracks, unmatched_dets = self._match(dets, measurements, features)
+        matches, unmatched_tracks, unmatched_dets = self._match(dets, measurements, features, partners)
 
         if len(matches):
             rows, cols = matches[:, 0], matches[:, 1]
             self._mean[rows], self._cov[rows] = self.kf.update(self._mean[rows], self._cov[rows], measurements[cols])
-        self._record_hits(matches, dets, features, frame_index, t_seconds)
+        embedded = partners < 0
+        self._record_hits(matches, dets, features, embedded, frame_index, t_seconds)
         for row in unmatched_tracks:
             self._tracks[row].mark_missed(self.config.max_age)
-        births = self._start_tracks(unmatched_dets, dets, measurements, features, frame_index, t_seconds)
+        births = self._start_tracks(unmatched_dets, dets, measurements, features, embedded, frame_index, t_seconds)
         out = self._frame_tracks(dets, np.concatenate([matches, births]))
         self._retire_deleted()
         return out
@@ -138,15 +149,34 @@ class Tracker:
         keep &= (xyxy[:, 2] > xyxy[:, 0]) & (xyxy[:, 3] > xyxy[:, 1])
         return detections if keep.all() else detections.select(keep)
 
-    def _embed(self, dets: Detections, image: np.ndarray | None) -> np.ndarray | None:
-        """(N, D) L2-normalised features of the detections, or None without an embedder."""
+    def _embed(
+        self, dets: Detections, image: np.ndarray | None, frame_index: int
+    ) -> tuple[np.ndarray | None, np.ndarray]:
+        """Features (N, D) of the detections, L2-normalised (None without an embedder), and partners (N,): for
+        a detection crop skipping left unembedded (its feature row is zero) the row of the one track it
+        belongs to, -1 for the others. Needs the predicted track states (call after :meth:`_predict`)."""
+        partners = np.full(len(dets), -1, np.int64)
         if self.embedder is None:
-            return None
-        if len(dets) == 0:
-            return np.zeros((0, self.embedder.dim), np.float32)
-        if image is None:
-            raise ValueError("Tracker with an embedder needs the frame image in update()")
-        return l2_normalise(check_features(self.embedder.embed(image, dets.xyxy), len(dets), self.embedder.dim))
+            return None, partners
+        features = np.zeros((len(dets), self.embedder.dim), np.float32)
+        if self.skipping.enabled and self._tracks and len(dets):
+            predicted = measurement_to_xyxy(self._mean, self.kf.kf)
+            partners = unambiguous_partners(predicted, dets.xyxy, self.skipping.min_iou, self.skipping.max_other_iou)
+            # only a confirmed track matched in the previous frame: it picks first in the cascade, so no lost
+            # track could have claimed the detection by appearance (see app.track.crop_skipping)
+            followed = np.fromiter(
+                (t.is_confirmed and t.time_since_update == 1 for t in self._tracks), bool, len(self._tracks)
+            )
+            last = np.fromiter((t.feature_frame for t in self._tracks), np.int64, len(self._tracks))
+            row = np.maximum(partners, 0)
+            partners[~followed[row] | (frame_index - last[row] >= self.skipping.refresh_frames)] = -1
+        wanted = np.flatnonzero(partners < 0)
+        if wanted.size:
+            if image is None:
+                raise ValueError("Tracker with an embedder needs the frame image in update()")
+            raw = self.embedder.embed(image, dets.xyxy[wanted])
+            features[wanted] = l2_normalise(check_features(raw, wanted.size, self.embedder.dim))
+        return features, partners
 
     def _predict(self) -> None:
         """Kalman prediction of every live track at once (eqs. 4 and 8)."""
@@ -156,12 +186,12 @@ class Tracker:
             track.time_since_update += 1
 
     def _match(
-        self, dets: Detections, measurements: np.ndarray, features: np.ndarray | None
+        self, dets: Detections, measurements: np.ndarray, features: np.ndarray | None, partners: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Matches (M, 2) ``[track row, detection]``, unmatched track rows, unmatched detections (ascending).
 
         Stage 1, the cascade, and stage 2, IoU, are DeepSORT's; stage 3 gives tentative tracks a gated
-        Mahalanobis match on what stage 2 left (the module doc says why).
+        Mahalanobis match on what stage 2 left (the module doc says why). partners: see :meth:`_embed`.
         """
         age = np.fromiter((t.time_since_update for t in self._tracks), np.int64, len(self._tracks))
         confirmed_mask = np.fromiter((t.is_confirmed for t in self._tracks), bool, len(self._tracks))
@@ -176,9 +206,10 @@ class Tracker:
             cosine = None
             if features is not None:
                 cosine = gallery_cosine_distance([self._tracks[i].gallery for i in confirmed], features)
+                _skipped_as_matches(cosine, confirmed, partners)
             cost = fused_cost(
                 mahalanobis_sq,
-                self.mahalanobis_gate,
+                self.mahalanobis_gate if features is None else self.appearance_gate,
                 cosine,
                 self.config.max_cosine_distance,
                 self.config.appearance_weight_z,
@@ -213,13 +244,23 @@ class Tracker:
         return matches, unmatched_tracks, np.sort(free)
 
     def _record_hits(
-        self, matches: np.ndarray, dets: Detections, features: np.ndarray | None, frame_index: int, t: float
+        self,
+        matches: np.ndarray,
+        dets: Detections,
+        features: np.ndarray | None,
+        embedded: np.ndarray,
+        frame_index: int,
+        t: float,
     ) -> None:
-        """Store each match's detection on its track and number tracks as they are confirmed."""
+        """Store each match's detection on its track and number tracks as they are confirmed.
+
+        features: (N, D) or None; embedded: (N,) bool, False where crop skipping left a detection unembedded
+        (its track's gallery is then not updated).
+        """
         cols = matches[:, 1]
         boxes, confs, classes = dets.xyxy[cols].tolist(), dets.conf[cols].tolist(), dets.cls[cols].tolist()
         for k, row in enumerate(matches[:, 0].tolist()):
-            feature = None if features is None else features[cols[k]]
+            feature = features[cols[k]] if features is not None and embedded[cols[k]] else None
             track = self._tracks[row]
             confirmed_now = track.record_hit(
                 frame_index, t, boxes[k], confs[k], classes[k], self.config.n_init, feature, self.config.nn_budget
@@ -234,6 +275,7 @@ class Tracker:
         dets: Detections,
         measurements: np.ndarray,
         features: np.ndarray | None,
+        embedded: np.ndarray,
         frame_index: int,
         t: float,
     ) -> np.ndarray:
@@ -246,7 +288,7 @@ class Tracker:
         births = np.stack([np.arange(len(self._tracks), len(self._tracks) + new.size), new], axis=1)
         self._tracks.extend(Track(self._next_serial + k) for k in range(new.size))
         self._next_serial += new.size
-        self._record_hits(births, dets, features, frame_index, t)
+        self._record_hits(births, dets, features, embedded, frame_index, t)
         return births
 
     def _retire_deleted(self) -> None:
@@ -276,3 +318,15 @@ class Tracker:
         return FrameTracks(
             np.asarray(ids, np.int64)[order], dets.xyxy[cols], dets.conf[cols], np.asarray(classes, np.int64)[order]
         )
+
+
+def _skipped_as_matches(cosine: np.ndarray, confirmed: np.ndarray, partners: np.ndarray) -> None:
+    """In place on ``cosine`` (C, N), C = the ``confirmed`` track rows (ascending): a detection crop skipping
+    left unembedded is at distance 0 from its partner track and 1 (beyond any gate) from every other track."""
+    skipped = np.flatnonzero(partners >= 0)
+    if skipped.size == 0:
+        return
+    cosine[:, skipped] = 1.0
+    pos = np.minimum(np.searchsorted(confirmed, partners[skipped]), len(confirmed) - 1)
+    in_cascade = confirmed[pos] == partners[skipped]
+    cosine[pos[in_cascade], skipped[in_cascade]] = 0.0

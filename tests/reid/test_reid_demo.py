@@ -1,4 +1,4 @@
-"""The shipped demo embedder on a synthetic clip it never saw, cut with crops_from_mot from render_scene."""
+"""The shipped demo embedders on a synthetic clip they never saw, cut with crops_from_mot from render_scene."""
 
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from app.reid.dataset import crops_from_mot, query_gallery_split
+from app.reid.demo import DEMO_WEIGHTS
 from app.reid.embedder import load_embedder
 from app.reid.evaluate import evaluate_reid
 from app.video.scene import SceneSpec
 from app.video.synthetic import render_scene
 
-DEMO = Path(__file__).resolve().parents[2] / "app/reid/weights/demo_resnet36.pt"
 
 
 @pytest.fixture(scope="module")
@@ -32,11 +32,12 @@ def test_crops_from_rendered_scene(unseen_clip):
     assert crops.crops.std() > 20  # real picture content, not blank crops
 
 
-def test_demo_embedder_reidentifies_unseen_vehicles(unseen_clip):
+@pytest.mark.parametrize("arch, dim", [("resnet36", 512), ("cnn", 128)])
+def test_demo_embedder_reidentifies_unseen_vehicles(unseen_clip, arch, dim):
     video, gt = unseen_clip
     query, gallery = query_gallery_split(crops_from_mot(video, gt, max_per_id=12), queries_per_id=2)
-    embedder = load_embedder("resnet36", DEMO)
-    assert embedder.dim == 512 and embedder.input_hw == (64, 128)
+    embedder = load_embedder(arch, DEMO_WEIGHTS[arch])
+    assert embedder.dim == dim and embedder.input_hw == (64, 128)
     scores = evaluate_reid(embedder, query, gallery, min_frame_gap=10)
     assert scores["queries"] >= 20
     assert scores["rank1"] >= 0.9 and scores["mAP"] >= 0.85
