@@ -8,7 +8,6 @@ official YOLOv5 v6/v7 ``.pt`` files, through the restricted importer in :mod:`ap
 from __future__ import annotations
 
 import pickle
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import torch
 from app import __version__
 from app.detect.architectures import ARCHITECTURES
 from app.detect.model import YoloV5
+from app.checkpoint_io import load_plain_checkpoint
 from app.errors import WeightsError
 
 FORMAT = "traffic-job-detector"
@@ -65,19 +65,13 @@ def checkpoint_from_model(
 def read_weights(path: Path) -> DetectorCheckpoint:
     """Our checkpoint or an official YOLOv5 v6/v7 ``.pt``; WeightsError (one line, naming the file) otherwise."""
     path = Path(path)
-    if not path.is_file():
-        raise WeightsError(f"{path}: weights file not found")
-    if not zipfile.is_zipfile(path):
-        raise WeightsError(f"{path}: not a PyTorch zip checkpoint (truncated, or not a weights file)")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
+        payload = load_plain_checkpoint(path)
     except pickle.UnpicklingError:
         # Not plain data: an official YOLOv5 file pickles its module tree. Never unpickled by torch itself.
         from app.detect.yolov5_import import import_yolov5
 
         return import_yolov5(path)
-    except Exception as exc:  # zip entries missing or corrupt, CRC errors, short reads
-        raise WeightsError(f"{path}: unreadable checkpoint ({type(exc).__name__}: {exc})") from None
     return _parse_own(payload, path)
 
 

@@ -11,13 +11,13 @@ line naming the file.
 from __future__ import annotations
 
 import pickle
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
 
 from app import __version__
+from app.checkpoint_io import load_plain_checkpoint
 from app.errors import WeightsError
 from app.reid.crops import IMAGENET_MEAN, IMAGENET_STD
 from app.reid.deepsort_cnn import DeepSortCNN
@@ -84,16 +84,10 @@ def save_checkpoint(checkpoint: EmbedderCheckpoint, path: Path) -> Path:
 def read_checkpoint(path: Path) -> EmbedderCheckpoint:
     """Our embedder checkpoint from ``path``; WeightsError (one line, naming the file) for anything else."""
     path = Path(path)
-    if not path.is_file():
-        raise WeightsError(f"{path}: ReID weights file not found")
-    if not zipfile.is_zipfile(path):
-        raise WeightsError(f"{path}: not a PyTorch zip checkpoint (truncated, or not a weights file)")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
+        payload = load_plain_checkpoint(path, "ReID weights")
     except pickle.UnpicklingError:
         raise WeightsError(f"{path}: holds pickled code, not a plain traffic-job embedder checkpoint") from None
-    except Exception as exc:  # zip entries missing or corrupt, CRC errors, short reads
-        raise WeightsError(f"{path}: unreadable checkpoint ({type(exc).__name__}: {exc})") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise WeightsError(f"{path}: not a traffic-job embedder checkpoint (no format '{FORMAT}')")
     if payload.get("format_version") != FORMAT_VERSION:
