@@ -117,8 +117,9 @@ def evaluate_detections(
         curves[name] = {"recall": RECALL_POINTS.tolist(), "precision": sampled[0].tolist()}
     scored = [c for c in range(nc) if n_gt[c] > 0]
     grid = CONFIDENCE_GRID if conf_threshold is None else np.array([float(conf_threshold)])
-    p_grid = np.array([_pr_at(grid, *curve)[0] for curve in pr_curves]).reshape(nc, len(grid))
-    r_grid = np.array([_pr_at(grid, *curve)[1] for curve in pr_curves]).reshape(nc, len(grid))
+    at_grid = [_pr_at(grid, *curve) for curve in pr_curves]
+    p_grid = np.array([p for p, _ in at_grid]).reshape(nc, len(grid))
+    r_grid = np.array([r for _, r in at_grid]).reshape(nc, len(grid))
     best = 0
     if conf_threshold is None and scored:
         f1 = 2 * p_grid * r_grid / np.maximum(p_grid + r_grid, EPS)
@@ -166,12 +167,14 @@ def plot_pr_curves(result: dict, out_dir: Path) -> list[Path]:
             ax.plot(curve["recall"], curve["precision"], label=f"{name} {result['classes'][name]['ap50']:.3f}")
         if with_mean and names:
             mean = np.mean([result["curves"][n]["precision"] for n in names], axis=0)
-            ax.plot(RECALL_POINTS, mean, color="black", linewidth=2.5, label=f"all classes {result['mean']['ap50']:.3f} AP50")
+            ax.plot(RECALL_POINTS, mean, color="black", linewidth=2.5,
+                    label=f"all classes {result['mean']['ap50']:.3f} AP50")
         ax.set(xlim=(0, 1), ylim=(0, 1.02), xlabel="Recall", ylabel="Precision")
         ax.grid(alpha=0.3)
         ax.legend(loc="lower left")
 
-    for names, file_name, with_mean in [([n], f"pr_{n}.png", False) for n in scored] + [(scored, "pr_curves.png", True)]:
+    figures = [([n], f"pr_{n}.png", False) for n in scored] + [(scored, "pr_curves.png", True)]
+    for names, file_name, with_mean in figures:
         fig, ax = plt.subplots(figsize=(6, 5), dpi=100)
         draw(ax, names, with_mean)
         ax.set_title("Precision-recall (IoU 0.5)" if with_mean else f"{names[0]}: precision-recall (IoU 0.5)")

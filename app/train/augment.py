@@ -119,7 +119,8 @@ def box_candidates(before: np.ndarray, after: np.ndarray, min_area_kept: float =
     w0, h0 = before[:, 2] - before[:, 0], before[:, 3] - before[:, 1]
     w1, h1 = after[:, 2] - after[:, 0], after[:, 3] - after[:, 1]
     aspect = np.maximum(w1 / (h1 + 1e-9), h1 / (w1 + 1e-9))
-    return (w1 > min_side_px) & (h1 > min_side_px) & (w1 * h1 / (w0 * h0 + 1e-9) > min_area_kept) & (aspect < max_aspect)
+    kept_area = w1 * h1 / (w0 * h0 + 1e-9)
+    return (w1 > min_side_px) & (h1 > min_side_px) & (kept_area > min_area_kept) & (aspect < max_aspect)
 
 
 def letterbox_sample(sample: Sample, size: int) -> Sample:

@@ -94,7 +94,8 @@ def _random_split(items: list, val_fraction: float, seed: int) -> dict[str, list
     order = np.random.default_rng(seed).permutation(len(items))
     n_val = max(1, int(round(val_fraction * len(items))))
     val = set(order[:n_val].tolist())
-    return {"train": [x for i, x in enumerate(items) if i not in val], "val": [x for i, x in enumerate(items) if i in val]}
+    return {"train": [x for i, x in enumerate(items) if i not in val],
+            "val": [x for i, x in enumerate(items) if i in val]}
 
 
 def _find_image(folder: Path, stem: str, filename: str = "") -> Path:

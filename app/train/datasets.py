@@ -166,7 +166,9 @@ def read_yolo_labels(path: Path, nc: int) -> Labels:
         if cls != int(cls) or not 0 <= cls < nc:
             raise InputFormatError(f"{path}:{lineno}: class {fields[0]} is not an id in 0..{nc - 1}")
         if not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in (cx, cy, w, h)):
-            raise InputFormatError(f"{path}:{lineno}: box values must be fractions in [0, 1], got {' '.join(fields[1:])}")
+            raise InputFormatError(
+                f"{path}:{lineno}: box values must be fractions in [0, 1], got {' '.join(fields[1:])}"
+            )
         if w <= 0 or h <= 0:
             raise InputFormatError(f"{path}:{lineno}: box has zero width or height")
         rows.append(values)
@@ -204,11 +206,15 @@ class YoloDataset:
         self.split = split
         self.images = split_images(self.data, split)
         if not self.images:
-            raise ConfigError(f"{self.data.source}: {split}: no images found in {', '.join(map(str, self.data.splits[split]))}")
+            where = ", ".join(map(str, self.data.splits[split]))
+            raise ConfigError(f"{self.data.source}: {split}: no images found in {where}")
         self.labels = [self._labels(image) for image in self.images]
 
     def _labels(self, image: Path) -> Labels:
-        path = label_path(image)
+        try:
+            path = label_path(image)
+        except ValueError as exc:
+            raise ConfigError(f"{self.data.source}: {self.split}: {exc}") from None
         if not path.is_file():  # a background image
             return Labels(np.zeros(0, np.int64), np.zeros((0, 4), np.float32))
         return read_yolo_labels(path, self.data.nc)

@@ -2,7 +2,8 @@
 
 Per epoch: augmented square batches (:mod:`app.train.augment`: mosaic, scale/translate, HSV, flip), the YOLOv5
 loss (:mod:`app.train.loss`), SGD with Nesterov momentum (or AdamW) on three parameter groups (weights with
-weight decay; norm weights and biases without), gradient clipping at norm 10, an EMA of the weights
+weight decay; norm weights and biases without; a step per batch, where YOLOv5 accumulates 64 images, so weight
+decay is scaled by batch / 64 to decay as much per image), gradient clipping at norm 10, an EMA of the weights
 (:mod:`app.train.ema`), warm-up then cosine learning rate (:mod:`app.train.schedule`), AMP on CUDA. After
 every epoch the EMA model is scored on the val split (AP50, AP50:95 at confidence 0.001, NMS IoU 0.6) and
 written to ``out_dir``:
@@ -27,6 +28,7 @@ import csv
 import math
 import time
 from dataclasses import asdict, dataclass, field
+from itertools import islice
 from pathlib import Path
 
 import torch
@@ -37,8 +39,7 @@ from app.config import DetectorConfig
 from app.detect.backends import TorchBackend
 from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
 from app.detect.classmap import ClassMap
-from app.detect.detector import Detector
-from app.detect.detector import _device as resolve_device
+from app.detect.detector import Detector, _device as resolve_device  # one device check for the project
 from app.detect.model import YoloV5, build_model
 from app.errors import ConfigError, WeightsError
 from app.evaluate.detection import evaluate_detector
@@ -171,15 +172,17 @@ def train_detector(
     torch.manual_seed(seed)
     net = build_model(model, len(names))
     state = _load_state(out_dir, model, names) if resume else None
-    trained_from = "scratch"
+    trained_from, init = "scratch", "head bias priors"
     if state is not None:
         net.load_state_dict(state["model"])
-        trained_from = str(state.get("trained_from", "scratch"))
+        trained_from, init = str(state["trained_from"]), str(state["init"])
     elif weights is not None:
         report = load_matching_weights(net, Path(weights))
-        trained_from = Path(weights).name
+        if report.loaded == 0:
+            raise WeightsError(f"{weights}: no tensor fits {model} (is it another architecture?)")
+        trained_from, init = Path(weights).name, report.summary()
         if progress:
-            tqdm.write(f"init {report.summary()}")
+            tqdm.write(f"init {init}")
     else:
         initialise_head_biases(net.head)
     if hyper.bn_momentum is not None:
@@ -189,8 +192,7 @@ def train_detector(
     net = net.to(dev).train()
     ema = ModelEMA(net, hyper.ema_decay, hyper.ema_tau)
     optimizer = make_optimizer(net, hyper, batch)
-    amp = dev.type == "cuda"
-    scaler = torch.amp.GradScaler("cuda", enabled=amp)
+    scaler = torch.amp.GradScaler("cuda", enabled=dev.type == "cuda")
     history: list[dict] = []
     start_epoch, best_fitness = 0, -1.0
     if state is not None:
@@ -198,16 +200,20 @@ def train_detector(
         ema.updates = int(state["ema_updates"])
         optimizer.load_state_dict(state["optimizer"])
         scaler.load_state_dict(state["scaler"])
-        start_epoch, best_fitness, history = int(state["epoch"]) + 1, float(state["best_fitness"]), list(state["history"])
+        start_epoch, best_fitness = int(state["epoch"]) + 1, float(state["best_fitness"])
+        history = list(state["history"])
 
     images = TrainingImages(train_set, img_size, augment, seed)
-    batches_per_epoch = math.ceil(len(train_set) / batch) if max_batches is None else min(max_batches, math.ceil(len(train_set) / batch))
-    warmup = max(round(hyper.warmup_epochs * batches_per_epoch), min(hyper.min_warmup_iters, epochs * batches_per_epoch // 4))
+    batches_per_epoch = math.ceil(len(train_set) / batch)
+    if max_batches is not None:
+        batches_per_epoch = min(max_batches, batches_per_epoch)
+    warmup = max(round(hyper.warmup_epochs * batches_per_epoch),
+                 min(hyper.min_warmup_iters, epochs * batches_per_epoch // 4))
     schedule = Schedule(hyper.base_lr, hyper.lrf, epochs, warmup, hyper.momentum, hyper.warmup_momentum,
                         hyper.warmup_bias_lr)
     loss_fn = YoloLoss(net.head, img_size, gains)
     best_path, last_path = out_dir / "best.pt", out_dir / "last.pt"
-    metadata = {"data": str(data.source), "trained_from": trained_from, "epochs": epochs}
+    metadata = {"data": str(data.source), "trained_from": trained_from, "init": init, "epochs": epochs}
 
     for epoch in range(start_epoch, epochs):
         started = time.time()
@@ -219,36 +225,12 @@ def train_detector(
             images, batch_size=batch, shuffle=True, num_workers=workers, collate_fn=collate, drop_last=False,
             generator=torch.Generator().manual_seed(seed * 100003 + epoch),
         )
-        sums = torch.zeros(3)
-        bar = tqdm(loader, total=batches_per_epoch, desc=f"epoch {epoch + 1}/{epochs}", disable=not progress)
-        lr = 0.0
-        seen = 0
-        for i, (batch_images, targets) in enumerate(bar):
-            if i >= batches_per_epoch:
-                break
-            lr = schedule.apply(optimizer, epoch, epoch * batches_per_epoch + i)
-            x = batch_images.to(dev, non_blocking=True).float().div_(255.0)
-            with torch.autocast(dev.type, enabled=amp):
-                outputs = net(x)
-                loss, parts = loss_fn(outputs, targets.to(dev))
-            scaler.scale(loss).backward()
-            scaler.unscale_(optimizer)
-            nn.utils.clip_grad_norm_(net.parameters(), GRAD_CLIP_NORM)
-            scaler.step(optimizer)
-            scaler.update()
-            optimizer.zero_grad(set_to_none=True)
-            ema.update(net)
-            sums += parts.cpu()
-            seen += 1
-            mean = sums / seen
-            bar.set_postfix(box=f"{mean[0]:.4f}", obj=f"{mean[1]:.4f}", cls=f"{mean[2]:.4f}",
-                            inst=len(targets), lr=f"{lr:.2e}")
-        bar.close()
+        mean, lr = _train_epoch(net, ema, optimizer, scaler, loss_fn, schedule, islice(loader, batches_per_epoch),
+                                epoch, batches_per_epoch, dev, f"epoch {epoch + 1}/{epochs}", progress)
         result = evaluate_detector(validation_detector(ema.model, names, img_size, dev, batch), data, "val",
                                    batch, progress)
         m = result["mean"]
         fitness = 0.1 * m["ap50"] + 0.9 * m["ap50_95"]
-        mean = sums / max(seen, 1)
         record = EpochRecord(epoch + 1, *(float(v) for v in mean), lr, m["precision"], m["recall"], m["ap50"],
                              m["ap50_95"], round(time.time() - started, 2),
                              {n: c["ap50"] for n, c in result["classes"].items() if c["ap50"] is not None})
@@ -262,22 +244,51 @@ def train_detector(
         if fitness > best_fitness:
             best_fitness = fitness
             save_checkpoint(checkpoint_from_model(ema.model, names, img_size, **metadata, **scores), best_path)
-        _save_state(out_dir, net, ema, optimizer, scaler, epoch, best_fitness, history, model, names, trained_from)
+        _save_state(out_dir, net, ema, optimizer, scaler, epoch, best_fitness, history, model, names, metadata)
         _write_results(out_dir / "results.csv", history)
     if not best_path.is_file():
         raise WeightsError(f"{out_dir}: no epoch finished, so there is no best.pt")
     return best_path
 
 
+def _train_epoch(net: YoloV5, ema: ModelEMA, optimizer: torch.optim.Optimizer, scaler: torch.amp.GradScaler,
+                 loss_fn: YoloLoss, schedule: Schedule, batches, epoch: int, batches_per_epoch: int,
+                 device: torch.device, title: str, progress: bool) -> tuple[torch.Tensor, float]:
+    """One epoch over ``batches``: forward (autocast on CUDA), loss, backward, clip, step, EMA update.
+    Returns the mean ``[box, obj, cls]`` losses and the last learning rate of the weights."""
+    amp = device.type == "cuda"
+    sums, seen, lr = torch.zeros(3), 0, 0.0
+    bar = tqdm(batches, total=batches_per_epoch, desc=title, disable=not progress)
+    for i, (images, targets) in enumerate(bar):
+        lr = schedule.apply(optimizer, epoch, epoch * batches_per_epoch + i)
+        x = images.to(device, non_blocking=True).float().div_(255.0)
+        with torch.autocast(device.type, enabled=amp):
+            loss, parts = loss_fn(net(x), targets.to(device))
+        scaler.scale(loss).backward()
+        scaler.unscale_(optimizer)
+        nn.utils.clip_grad_norm_(net.parameters(), GRAD_CLIP_NORM)
+        scaler.step(optimizer)
+        scaler.update()
+        optimizer.zero_grad(set_to_none=True)
+        ema.update(net)
+        sums += parts.cpu()
+        seen += 1
+        mean = sums / seen
+        bar.set_postfix(box=f"{mean[0]:.4f}", obj=f"{mean[1]:.4f}", cls=f"{mean[2]:.4f}", inst=len(targets),
+                        lr=f"{lr:.2e}")
+    bar.close()
+    return sums / max(seen, 1), lr
+
+
 def _save_state(out_dir: Path, net: YoloV5, ema: ModelEMA, optimizer: torch.optim.Optimizer,
                 scaler: torch.amp.GradScaler, epoch: int, best_fitness: float, history: list[dict],
-                architecture: str, names: tuple[str, ...], trained_from: str) -> None:
+                architecture: str, names: tuple[str, ...], metadata: dict) -> None:
     state = {
         "architecture": architecture, "class_names": list(names), "epoch": epoch, "best_fitness": best_fitness,
         "model": {k: v.detach().cpu() for k, v in net.state_dict().items()},
         "ema": {k: v.detach().cpu() for k, v in ema.model.state_dict().items()}, "ema_updates": ema.updates,
         "optimizer": optimizer.state_dict(), "scaler": scaler.state_dict(), "history": history,
-        "trained_from": trained_from,
+        "trained_from": metadata["trained_from"], "init": metadata["init"],
     }
     tmp = out_dir / (STATE_FILE + ".partial")
     torch.save(state, tmp)

@@ -88,7 +88,9 @@ def _number(path: Path, parent: _Element, tag: str, what: str) -> float:
     try:
         return float(element.text.strip())
     except ValueError:
-        raise InputFormatError(f"{path}:{element.line}: {what} <{tag}> is not a number: {element.text.strip()!r}") from None
+        raise InputFormatError(
+            f"{path}:{element.line}: {what} <{tag}> is not a number: {element.text.strip()!r}"
+        ) from None
 
 
 def read_voc_xml(path: Path) -> VocAnnotation:

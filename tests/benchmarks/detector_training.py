@@ -23,23 +23,19 @@ sys.path.insert(0, str(ROOT))
 
 import torch  # noqa: E402
 
-from app.train.make_demo_model import make_demo_model  # noqa: E402
-
-DEMO_RECIPE = dict(clips=16, test_clips=2, seed=0, epochs=15, batch=8, img_size=256, lr0=2e-3, scale=0.3,
-                   duration_s=20.0, frame_step=5, close_mosaic=3)
-"""The defaults of app.train.make_demo_model, i.e. the command in app/detect/weights/README.md."""
+from app.train.make_demo_model import DemoRecipe, make_demo_model  # noqa: E402
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--epochs", type=int, default=DEMO_RECIPE["epochs"])
+    parser.add_argument("--epochs", type=int, default=DemoRecipe.epochs)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    recipe = {**DEMO_RECIPE, "epochs": args.epochs}
+    recipe = DemoRecipe(epochs=args.epochs)  # the defaults are the recipe of app/detect/weights/README.md
     with tempfile.TemporaryDirectory() as tmp:
-        report = make_demo_model(Path(tmp) / "model.pt", Path(tmp), progress=False, **recipe)
+        report = make_demo_model(Path(tmp) / "model.pt", Path(tmp), recipe, progress=False)
     test = report["test"]
     print(f"trained {report['architecture']} at {report['img_size']} px: dataset {report['dataset_s']} s, "
           f"training {report['train_s']} s wall, {report['cpu_s']} s CPU ({report['threads']} threads)")

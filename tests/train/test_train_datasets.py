@@ -32,7 +32,9 @@ def make_yolo_dataset(root: Path) -> Path:
     (root / "labels" / "val").mkdir(parents=True)
     (root / "labels" / "train" / "a.txt").write_text("0 0.5 0.5 0.2 0.4\n\n3 0.1 0.1 0.2 0.2\n")
     (root / "labels" / "val" / "c.txt").write_text("1 0.25 0.5 0.5 1.0\n")
-    (root / "DATA.yaml").write_text("path: .\ntrain: images/train\nval: images/val\nnames: {0: car, 1: bus, 2: truck, 3: van}\n")
+    (root / "DATA.yaml").write_text(
+        "path: .\ntrain: images/train\nval: images/val\nnames: {0: car, 1: bus, 2: truck, 3: van}\n"
+    )
     return root / "DATA.yaml"
 
 

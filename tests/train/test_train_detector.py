@@ -99,7 +99,8 @@ def test_train_from_weights_runs(tiny_dataset, tmp_path):
     path = tmp_path / "start.pt"
     save_checkpoint(checkpoint_from_model(source, ("car", "bus", "truck", "van"), 640), path)
     best = train_detector(tiny_dataset, weights=path, epochs=1, out_dir=tmp_path / "run", **QUICK)
-    assert read_weights(best).metadata["trained_from"] == "start.pt"
+    metadata = read_weights(best).metadata
+    assert metadata["trained_from"] == "start.pt" and "loaded" in metadata["init"]
 
 
 def test_init_from_official_yolov5n(shared_data):

@@ -1,8 +1,8 @@
 """Training from scratch works end to end: a small detector learns synthetic traffic to AP50 >= 0.9 on held-out clips.
 
-Minutes of CPU (see the report of issue 4 for the measured time), so marked slow. Cars and buses only, so that
-a few hundred iterations suffice; the four-class recipe of the demo model is measured by
-tests/benchmarks/detector_training.py.
+About 5 minutes (300 s wall, 285 s CPU, one thread, on the shared 2-core development machine), so marked slow;
+seeded, so it scores the same every run (held-out AP50 0.995). Cars and buses only, so that 480 iterations
+suffice; the four-class recipe of the demo model (16 minutes) is measured by tests/benchmarks/detector_training.py.
 """
 
 from __future__ import annotations
