@@ -496,5 +496,106 @@ def detector_export_onnx(weights: Path, out: Path, img_size: int) -> None:
     click.echo(f"wrote {export_onnx(weights, out, img_size)}")
 
 
+@detector.command("convert")
+@click.argument("kind", type=click.Choice(["voc", "visdrone"]))
+@click.argument("src", type=_EXISTING)
+@click.argument("dst", type=_PATH)
+@click.option("--val-fraction", type=click.FloatRange(0, 1), default=0.1, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@_reports_errors
+def detector_convert(kind: str, src: Path, dst: Path, val_fraction: float, seed: int) -> None:
+    """Convert a Pascal VOC XML or VisDrone-DET dataset to YOLO txt (classes car, bus, truck, van) + DATA.yaml.
+
+    A bad or partial annotation line is an error naming the file and line; nothing is silently dropped.
+    """
+    from app.train.convert import convert
+
+    report = convert(kind, src, dst, val_fraction=val_fraction, seed=seed)
+    click.echo(f"wrote {report.data_yaml}: images {report.images}, boxes {dict(report.boxes)}")
+    if report.dropped:
+        click.echo(f"  dropped non-vehicle objects per source class: {dict(report.dropped)}")
+
+
+@detector.command("train")
+@click.option("--data", "data_yaml", required=True, type=_EXISTING, help="DATA.yaml of a YOLO-txt dataset.")
+@click.option("--model", default="yolov5s-aifi", show_default=True, help="yolov5n|s|m[-aifi].")
+@click.option("--weights", type=_EXISTING, help="Initial weights (ours or official YOLOv5; AIFI starts fresh).")
+@click.option("--epochs", type=click.IntRange(min=1), default=100, show_default=True)
+@click.option("--batch", type=click.IntRange(min=1), default=16, show_default=True)
+@click.option("--img-size", type=int, default=640, show_default=True)
+@click.option("--device", default="cpu", show_default=True)
+@click.option("--out", "out_dir", type=_PATH, default=Path("runs/detector"), show_default=True)
+@click.option("--resume", is_flag=True, help="Continue from OUT/last_state.pt.")
+@click.option("--optimizer", type=click.Choice(["SGD", "AdamW"]), default="SGD", show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@_reports_errors
+def detector_train(
+    data_yaml: Path,
+    model: str,
+    weights: Path | None,
+    epochs: int,
+    batch: int,
+    img_size: int,
+    device: str,
+    out_dir: Path,
+    resume: bool,
+    optimizer: str,
+    seed: int,
+) -> None:
+    """Train a detector: mosaic/HSV/flip augmentation, YOLOv5 anchor matching, CIoU + BCE losses, EMA, cosine
+    schedule with warm-up, per-epoch AP50 validation; writes OUT/best.pt and OUT/last.pt (resumable)."""
+    from app.train.detector import Hyper, train_detector
+
+    best = train_detector(
+        data_yaml,
+        model=model,
+        weights=weights,
+        epochs=epochs,
+        batch=batch,
+        img_size=img_size,
+        device=device,
+        out_dir=out_dir,
+        resume=resume,
+        hyper=Hyper(optimizer=optimizer),
+        seed=seed,
+    )
+    click.echo(f"wrote {best}")
+
+
+@detector.command("eval")
+@click.option("--weights", required=True, type=_EXISTING)
+@click.option("--data", "data_yaml", required=True, type=_EXISTING, help="DATA.yaml of a YOLO-txt dataset.")
+@click.option("--split", default="val", show_default=True)
+@click.option("--img-size", type=int, default=640, show_default=True)
+@click.option("--conf", type=click.FloatRange(0, 1), default=0.001, show_default=True)
+@click.option("--iou", type=click.FloatRange(0, 1), default=0.6, show_default=True)
+@click.option("--plots", type=_PATH, help="Folder for a PR-curve PNG per class.")
+@click.option("--json", "as_json", is_flag=True)
+@_reports_errors
+def detector_eval(
+    weights: Path, data_yaml: Path, split: str, img_size: int, conf: float, iou: float, plots: Path | None, as_json: bool
+) -> None:
+    """Precision, recall, AP50 and AP50:95 per class and mean (COCO 101-point), as in the paper's Table 6."""
+    from app.config import load_job
+    from app.detect.detector import load_detector
+    from app.evaluate.detection import evaluate_detector, plot_pr_curves
+
+    config = load_job(None, {"detector": {"conf_threshold": conf, "iou_threshold": iou, "img_size": img_size}})
+    result = evaluate_detector(load_detector(weights, config.detector), data_yaml, split=split)
+    if plots is not None:
+        plot_pr_curves(result, plots)
+    summary = {k: v for k, v in result.items() if k != "curves"}
+
+    def cell(value: float | None, width: int) -> str:
+        return f"{value:>{width}.3f}" if value is not None else f"{'-':>{width}}"
+
+    lines = [f"{'class':<8} {'P':>6} {'R':>6} {'AP50':>6} {'AP50:95':>8}"]
+    for name, row in [*summary["classes"].items(), ("all", summary["mean"])]:
+        lines.append(
+            f"{name:<8} {cell(row['precision'], 6)} {cell(row['recall'], 6)} {cell(row['ap50'], 6)} "
+            f"{cell(row['ap50_95'], 8)}"
+        )
+    _emit(as_json, summary, "\n".join(lines))
+
 main.add_command(reid)
 eval_group.add_command(eval_ablation)

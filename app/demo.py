@@ -30,6 +30,7 @@ from app.video.synthetic import noisy_detections, render_scene
 
 DEMO_DETECTOR = Path(__file__).parent / "detect" / "weights" / "demo_yolov5n_aifi.pt"
 DEMO_EMBEDDER = Path(__file__).parent / "reid" / "weights" / "demo_resnet36.pt"
+DEMO_DETECTOR_IMG_SIZE = 256
 DEMO_SEED = 2026
 """Seed of the demo clip; the bundled demo models were trained on other seeds."""
 
@@ -45,6 +46,8 @@ class DemoResult:
     count_error: float
     """Sum over lines, directions and classes of |found - true|, divided by the true total."""
     wall_s: float
+    detection_ap50: float | None = None
+    """Mean AP50 of the demo detector on every 5th frame of the clip (None when the tracker was fed noisy-gt)."""
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -56,6 +59,7 @@ class DemoResult:
             "counts_found": self.counts_found,
             "count_error": self.count_error,
             "wall_s": self.wall_s,
+            "detection_ap50": self.detection_ap50,
         }
 
 
@@ -100,7 +104,8 @@ def run_demo(
         "tracker": {"reid": reid, "reid_weights": str(DEMO_EMBEDDER) if reid != "none" else None},
     }
     if detector == "model":
-        overrides["detector"] = {"weights": str(DEMO_DETECTOR)}
+        # The demo detector was trained at 256 px (app/detect/weights/README.md).
+        overrides["detector"] = {"weights": str(DEMO_DETECTOR), "img_size": DEMO_DETECTOR_IMG_SIZE}
     elif detector == "noisy-gt":
         detections = out_dir / "detections"
         noisy_detections(scene.gt, detections / f"{scene.video.stem}.txt", seed=seed)
@@ -117,6 +122,7 @@ def run_demo(
     truth = json.loads(scene.truth.read_text())["line_counts"]
     found = db.line_counts(video_id)
     return DemoResult(
+        detection_ap50=_detection_ap50(scene.video, scene.gt) if detector == "model" else None,
         out_dir=out_dir,
         database=config.database,
         detector=detector,
@@ -128,6 +134,31 @@ def run_demo(
     )
 
 
+def _detection_ap50(video: Path, gt_path: Path, step: int = 5, min_visibility: float = 0.3) -> float:
+    """Mean AP50 of the demo detector against the clip's ground truth, on every ``step``-th frame.
+
+    Vehicles less than ``min_visibility`` visible are left out of the ground truth, as in the demo model's
+    training labels (app.train.synthetic).
+    """
+    from app.config import DetectorConfig
+    from app.detect.detector import load_detector
+    from app.evaluate.detection import GroundTruthBoxes, evaluate_detections
+    from app.video.reader import read_frames
+    from app import CLASS_NAMES
+
+    detector = load_detector(DEMO_DETECTOR, DetectorConfig(conf_threshold=0.001, img_size=DEMO_DETECTOR_IMG_SIZE))
+    gt = read_mot(gt_path)
+    gt = gt.select(gt.visibility >= min_visibility)
+    predictions, truth = [], []
+    for frame in read_frames(video):
+        if frame.index % step:
+            continue
+        predictions.extend(detector.detect([frame.image]))
+        mine = gt.frame == frame.index + 1
+        truth.append(GroundTruthBoxes.from_arrays(gt.xyxy[mine], gt.cls[mine]))
+    return evaluate_detections(predictions, truth, CLASS_NAMES)["mean"]["ap50"]
+
+
 def _stderr(message: str) -> None:
     print(message, file=sys.stderr)
 
@@ -136,6 +167,7 @@ def format_demo(result: DemoResult) -> str:
     t = result.tracking
     lines = [
         f"demo clip processed into {result.database} ({result.wall_s:.1f} s, detector: {result.detector})",
+        *([f"detection AP50 vs ground truth: {result.detection_ap50:.3f}"] if result.detection_ap50 is not None else []),
         f"tracking vs ground truth: MOTA {t['MOTA']:.3f}  IDF1 {t['IDF1']:.3f}  HOTA {t['HOTA']:.3f}  "
         f"IDSW {t['IDSW']}  Frag {t['Frag']}",
         f"{'line':<12} {'direction':<11} {'class':<6} {'true':>5} {'found':>6}",
