@@ -59,7 +59,5 @@ def test_db_status_prints_failures_with_their_reasons(half_done):
 def test_db_status_with_the_job_shows_pending_files(half_done):
     _, db, job, _ = half_done
     shown = run_cli(["db", "status", "--job", str(job)])
-    if shown.returncode == 2 and "No such option" in shown.stderr and "--job" in shown.stderr:
-        pytest.skip("needs `db status --job` (the cli.py change requested in issue 7)")
     assert shown.returncode == 0, shown.stderr
     assert "pending     2" in shown.stdout
