@@ -440,13 +440,13 @@ def db_import_tracks(
 @click.option("--weights", required=True, type=_EXISTING, help="Detector weights (ours, official YOLOv5 .pt, or .onnx).")
 @click.option("--out", required=True, type=_PATH, help="Folder for the MOTChallenge det files.")
 @click.option("--conf", type=click.FloatRange(0, 1), default=0.5, show_default=True, help="Confidence threshold.")
-@click.option("--img-size", type=int, default=640, show_default=True, help="Letterbox size (multiple of 32).")
+@click.option("--img-size", type=int, help="Letterbox size (multiple of 32); default: the weights' own.")
 @click.option("--backend", type=click.Choice(["torch", "onnx"]), default="torch", show_default=True)
 @click.option("--device", default="cpu", show_default=True, help="cpu or cuda[:N].")
 @click.option("--sample-fps", callback=lambda c, p, v: _sample_fps(v), help="Frames per second to detect, or 'native'.")
 @_reports_errors
 def detect(
-    source: Path, weights: Path, out: Path, conf: float, img_size: int, backend: str, device: str, sample_fps
+    source: Path, weights: Path, out: Path, conf: float, img_size: int | None, backend: str, device: str, sample_fps
 ) -> None:
     """Detect vehicles in a video, a folder of videos or a folder of images; write one det file each.
 
@@ -566,14 +566,14 @@ def detector_train(
 @click.option("--weights", required=True, type=_EXISTING)
 @click.option("--data", "data_yaml", required=True, type=_EXISTING, help="DATA.yaml of a YOLO-txt dataset.")
 @click.option("--split", default="val", show_default=True)
-@click.option("--img-size", type=int, default=640, show_default=True)
+@click.option("--img-size", type=int, help="Letterbox size (multiple of 32); default: the weights' own.")
 @click.option("--conf", type=click.FloatRange(0, 1), default=0.001, show_default=True)
 @click.option("--iou", type=click.FloatRange(0, 1), default=0.6, show_default=True)
 @click.option("--plots", type=_PATH, help="Folder for a PR-curve PNG per class.")
 @click.option("--json", "as_json", is_flag=True)
 @_reports_errors
 def detector_eval(
-    weights: Path, data_yaml: Path, split: str, img_size: int, conf: float, iou: float, plots: Path | None, as_json: bool
+    weights: Path, data_yaml: Path, split: str, img_size: int | None, conf: float, iou: float, plots: Path | None, as_json: bool
 ) -> None:
     """Precision, recall, AP50 and AP50:95 per class and mean (COCO 101-point), as in the paper's Table 6."""
     from app.config import load_job

@@ -51,7 +51,8 @@ class DetectorConfig:
     """MOTChallenge det files, one per video named after it, used instead of running a detector."""
     conf_threshold: float = 0.5  # paper 5.1
     iou_threshold: float = 0.45
-    img_size: int = 640
+    img_size: int | None = None
+    """Letterbox size (a multiple of 32); None uses the size the weights were trained or exported at."""
     batch_size: int = 8
     device: str = "cpu"
     backend: str = "torch"
@@ -186,7 +187,7 @@ _CHECKS: dict[str, Callable[[Any], str | None]] = {
     "video.sample_fps": lambda v: None if v is None else _positive(v),
     "detector.conf_threshold": _unit,
     "detector.iou_threshold": _unit,
-    "detector.img_size": lambda v: None if v >= 32 and v % 32 == 0 else "must be a positive multiple of 32",
+    "detector.img_size": lambda v: None if v is None or (v >= 32 and v % 32 == 0) else "must be a positive multiple of 32",
     "detector.batch_size": _positive,
     "detector.backend": _one_of("torch", "onnx"),
     "tracker.kf": _one_of("xywh", "xyah"),

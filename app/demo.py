@@ -30,7 +30,6 @@ from app.video.synthetic import noisy_detections, render_scene
 
 DEMO_DETECTOR = Path(__file__).parent / "detect" / "weights" / "demo_yolov5n_aifi.pt"
 DEMO_EMBEDDER = Path(__file__).parent / "reid" / "weights" / "demo_resnet36.pt"
-DEMO_DETECTOR_IMG_SIZE = 256
 DEMO_SEED = 2026
 """Seed of the demo clip; the bundled demo models were trained on other seeds."""
 
@@ -104,8 +103,7 @@ def run_demo(
         "tracker": {"reid": reid, "reid_weights": str(DEMO_EMBEDDER) if reid != "none" else None},
     }
     if detector == "model":
-        # The demo detector was trained at 256 px (app/detect/weights/README.md).
-        overrides["detector"] = {"weights": str(DEMO_DETECTOR), "img_size": DEMO_DETECTOR_IMG_SIZE}
+        overrides["detector"] = {"weights": str(DEMO_DETECTOR)}  # runs at its own 256 px
     elif detector == "noisy-gt":
         detections = out_dir / "detections"
         noisy_detections(scene.gt, detections / f"{scene.video.stem}.txt", seed=seed)
@@ -146,7 +144,7 @@ def _detection_ap50(video: Path, gt_path: Path, step: int = 5, min_visibility: f
     from app.video.reader import read_frames
     from app import CLASS_NAMES
 
-    detector = load_detector(DEMO_DETECTOR, DetectorConfig(conf_threshold=0.001, img_size=DEMO_DETECTOR_IMG_SIZE))
+    detector = load_detector(DEMO_DETECTOR, DetectorConfig(conf_threshold=0.001))
     gt = read_mot(gt_path)
     gt = gt.select(gt.visibility >= min_visibility)
     predictions, truth = [], []

@@ -10,6 +10,7 @@ class-aware NMS, boxes back to source pixels.
 
 from __future__ import annotations
 
+import dataclasses
 from collections import defaultdict
 from pathlib import Path
 
@@ -123,10 +124,12 @@ def load_detector(
             raise ConfigError(message) from None
     if weights.suffix == ".onnx":
         backend, names = _onnx_file_backend(weights, device)
+        config = _at_trained_size(config, int(backend.metadata.get("img_size", 640)))
     else:
         checkpoint = read_weights(weights)
         model = build_model_from_checkpoint(checkpoint, weights)
         names = checkpoint.class_names
+        config = _at_trained_size(config, int(checkpoint.img_size))
         if config.backend == "torch":
             nhwc = device.type == "cpu" if channels_last is None else channels_last
             backend = TorchBackend(model, device, nhwc)
@@ -140,6 +143,12 @@ def load_detector(
     except ValueError as exc:
         raise WeightsError(f"{weights}: {exc}") from None
     return Detector(backend, class_map, file_sha256(weights), config, rect)
+
+
+def _at_trained_size(config: DetectorConfig, trained_size: int) -> DetectorConfig:
+    """``config`` with the weights' own input size when the job set none: a model letterboxed far from its
+    training size finds little (the 256 px demo model at 640: AP50 0.05)."""
+    return config if config.img_size is not None else dataclasses.replace(config, img_size=trained_size)
 
 
 def _onnx_file_backend(path: Path, device: torch.device) -> tuple[OnnxBackend, tuple[str, ...]]:

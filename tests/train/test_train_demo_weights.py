@@ -43,3 +43,8 @@ def test_demo_weights_detect_an_unseen_clip(tmp_path):
     at_half = evaluate_detections(found, truth, detector.class_names, conf_threshold=0.5)
     assert at_half["mean"]["recall"] >= 0.7 and at_half["mean"]["precision"] >= 0.7, at_half["mean"]
     assert all(np.all(d.conf >= 0.001) for d in found)
+
+
+def test_detector_letterboxes_at_the_weights_own_size_unless_told():
+    assert load_detector(DEMO, DetectorConfig()).config.img_size == 256
+    assert load_detector(DEMO, DetectorConfig(img_size=320)).config.img_size == 320
