@@ -1,4 +1,4 @@
-"""Reading torch checkpoint files safely: the checks the detector and the embedder checkpoints share."""
+"""Torch checkpoint files, written atomically and read safely: what detector and embedder checkpoints share."""
 
 from __future__ import annotations
 
@@ -29,3 +29,14 @@ def load_plain_checkpoint(path: Path, what: str = "weights") -> Any:
         raise
     except Exception as exc:  # zip entries missing or corrupt, CRC errors, short reads
         raise WeightsError(f"{path}: unreadable checkpoint ({type(exc).__name__}: {exc})") from None
+
+
+def save_plain_checkpoint(payload: dict[str, Any], path: Path) -> Path:
+    """``torch.save`` a plain-data ``payload`` to ``path`` through a ``.partial`` file, so a crash never leaves
+    a truncated checkpoint under the real name; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(path.name + ".partial")
+    torch.save(payload, partial)
+    partial.replace(path)
+    return path

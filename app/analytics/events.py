@@ -8,7 +8,7 @@ from datetime import datetime
 import numpy as np
 import pyarrow as pa
 
-from app import CLASS_NAMES
+from app.columns import class_names
 from app.analytics.crossings import LineCrossings, line_crossings
 from app.analytics.dwell import ZoneVisits, zone_visits
 from app.analytics.movements import Movements, movements
@@ -111,14 +111,6 @@ def absolute_timestamps(recorded_at: datetime, seconds: np.ndarray) -> pa.Array:
     base = np.datetime64(recorded_at.replace(tzinfo=None), "us")
     offsets = np.rint(np.asarray(seconds, np.float64) * 1e6).astype("timedelta64[us]")
     return pa.array(base + offsets, pa.timestamp("us"))
-
-
-def class_names(cls: np.ndarray) -> pa.Array:
-    """Class ids -> names from :data:`app.CLASS_NAMES`, ``'unknown'`` for -1 (or any id outside the list)."""
-    names = np.asarray([*CLASS_NAMES, "unknown"], object)
-    cls = np.asarray(cls, np.int64)
-    idx = np.where((cls >= 0) & (cls < len(CLASS_NAMES)), cls, len(CLASS_NAMES))
-    return pa.array(names[idx].tolist(), pa.string())
 
 
 def _video_ids(video_id: int, n: int) -> pa.Array:

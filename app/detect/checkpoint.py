@@ -16,7 +16,7 @@ import torch
 from app import __version__
 from app.detect.architectures import ARCHITECTURES
 from app.detect.model import YoloV5
-from app.checkpoint_io import load_plain_checkpoint
+from app.checkpoint_io import load_plain_checkpoint, save_plain_checkpoint
 from app.errors import WeightsError
 
 FORMAT = "traffic-job-detector"
@@ -37,8 +37,6 @@ class DetectorCheckpoint:
 
 
 def save_checkpoint(checkpoint: DetectorCheckpoint, path: Path) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -48,9 +46,7 @@ def save_checkpoint(checkpoint: DetectorCheckpoint, path: Path) -> None:
         "state_dict": {k: v.detach().cpu().contiguous() for k, v in checkpoint.state_dict.items()},
         "metadata": {"traffic_job_version": __version__, **checkpoint.metadata},
     }
-    tmp = path.with_name(path.name + ".partial")
-    torch.save(payload, tmp)
-    tmp.replace(path)
+    save_plain_checkpoint(payload, path)
 
 
 def checkpoint_from_model(

@@ -17,7 +17,7 @@ from pathlib import Path
 import torch
 
 from app import __version__
-from app.checkpoint_io import load_plain_checkpoint
+from app.checkpoint_io import load_plain_checkpoint, save_plain_checkpoint
 from app.errors import WeightsError
 from app.reid.crops import IMAGENET_MEAN, IMAGENET_STD
 from app.reid.deepsort_cnn import DeepSortCNN
@@ -61,8 +61,6 @@ def checkpoint_from_model(
 
 def save_checkpoint(checkpoint: EmbedderCheckpoint, path: Path) -> Path:
     """Write ``checkpoint`` to ``path`` atomically; returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -75,10 +73,7 @@ def save_checkpoint(checkpoint: EmbedderCheckpoint, path: Path) -> Path:
         "state_dict": {k: v.detach().cpu().contiguous() for k, v in checkpoint.state_dict.items()},
         "metadata": {"traffic_job_version": __version__, **checkpoint.metadata},
     }
-    partial = path.with_name(path.name + ".partial")
-    torch.save(payload, partial)
-    partial.replace(path)
-    return path
+    return save_plain_checkpoint(payload, path)
 
 
 def read_checkpoint(path: Path) -> EmbedderCheckpoint:

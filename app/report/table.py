@@ -6,9 +6,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
-from app import CLASS_NAMES
+from app import CLASS_NAMES, UNKNOWN_CLASS
 
-UNKNOWN_CLASS = "unknown"
 CLASS_COLUMNS: tuple[str, ...] = (*CLASS_NAMES, UNKNOWN_CLASS)
 """A count column per class (car, bus, truck, van) and one for tracks of unknown class, before ``total``."""
 

@@ -17,20 +17,10 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import sqlalchemy as sa
 
-from app import CLASS_NAMES
+from app.columns import class_names
 from app.store.times import naive_utc
 from app.types import TrackPoints, TrackSummary
 
-UNKNOWN_CLASS = "unknown"
-_CLASS_DICTIONARY = pa.array([*CLASS_NAMES, UNKNOWN_CLASS], pa.string())
-
-
-def class_names(cls: np.ndarray) -> pa.Array:
-    """(N,) class ids -> (N,) class names, ``'unknown'`` where the id is not a known class."""
-    ids = np.asarray(cls, np.int64)
-    known = (ids >= 0) & (ids < len(CLASS_NAMES))
-    indices = pa.array(np.where(known, ids, len(CLASS_NAMES)).astype(np.int32))
-    return pa.DictionaryArray.from_arrays(indices, _CLASS_DICTIONARY).cast(pa.string())
 
 
 def timestamps(recorded_at: datetime, seconds: np.ndarray) -> pa.Array:

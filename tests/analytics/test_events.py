@@ -10,7 +10,8 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from app.analytics.events import VideoEvents, absolute_timestamps, class_names, compute_events
+from app.analytics.events import VideoEvents, absolute_timestamps, compute_events
+from app.columns import class_names
 from app.analytics.zones import load_zones
 from app.config import AnalyticsConfig
 from app.types import TrackPoints
