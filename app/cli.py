@@ -120,6 +120,7 @@ def process(
             "frames": o.frames,
             "wall_s": round(o.wall_s, 3),
             "error": o.error,
+            "seconds": {stage: round(v, 4) for stage, v in o.seconds.items()},
         }
         for o in report.outcomes
     ]
@@ -136,15 +137,29 @@ def process(
     if stopped_by:
         summary += f"; stopped by {stopped_by}, {report.planned - len(rows)} video(s) left for the next run"
     lines.append(summary)
+    stages = report.stage_seconds()
+    if stages.get("wall"):
+        lines.append("time: " + _stage_split(stages))
     payload = {
         "run_id": report.run_id,
         "database": str(config.database),
         "status": report.status,
         "interrupted_by": stopped_by,
         "videos": rows,
+        "stage_seconds": {stage: round(v, 4) for stage, v in stages.items()},
     }
     _emit(as_json, payload, "\n".join(lines))
     sys.exit(report.exit_code)
+
+
+_STAGES = ("decode", "preprocess", "detector", "postprocess", "reid", "tracker", "analytics", "tables", "database")
+
+
+def _stage_split(stages: dict[str, float]) -> str:
+    """``decode 4% · detector 71% · ...`` of the videos' wall time (worker task plus storing its results)."""
+    whole = stages["wall"] + stages.get("database", 0.0)
+    parts = [f"{name} {100 * stages[name] / whole:.0f}%" for name in _STAGES if stages.get(name, 0.0) > 0]
+    return f"{whole:.1f} s in videos: " + " · ".join(parts)
 
 
 @main.command()

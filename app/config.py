@@ -56,6 +56,8 @@ class DetectorConfig:
     batch_size: int = 8
     device: str = "cpu"
     backend: str = "torch"
+    half: bool | None = None
+    """float16 inference on CUDA (torch backend); None: on whenever the device is CUDA. Not on the CPU."""
 
 
 @dataclass(frozen=True)
@@ -125,7 +127,7 @@ class JobConfig:
         """
         relevant = {
             "video": _plain(self.video),
-            "detector": {k: v for k, v in _plain(self.detector).items() if k not in ("device", "batch_size")},
+            "detector": {k: v for k, v in _plain(self.detector).items() if k not in ("device", "batch_size", "half")},
             "tracker": _plain(self.tracker),
             "analytics": _plain(self.analytics),
             "zones": zones_hash,

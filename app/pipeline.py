@@ -31,7 +31,7 @@ import sys
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -64,6 +64,9 @@ class VideoOutcome:
     error: str = ""
     resumed: bool = False
     """Done from a result shard an earlier, killed run had finished in staging (not recomputed)."""
+    seconds: dict[str, float] = field(default_factory=dict)
+    """Wall seconds per stage of a done video: the worker's (:class:`app.video_analysis.VideoResult`, plus
+    ``tables``: building its Arrow tables, and ``wall``: the whole task) and ``database``: storing them."""
 
 
 @dataclass
@@ -78,6 +81,14 @@ class RunReport:
 
     def count(self, *statuses: str) -> int:
         return sum(o.status in statuses for o in self.outcomes)
+
+    def stage_seconds(self) -> dict[str, float]:
+        """Seconds per stage summed over the videos done (see :attr:`VideoOutcome.seconds`)."""
+        total: dict[str, float] = {}
+        for outcome in self.outcomes:
+            for stage, seconds in outcome.seconds.items():
+                total[stage] = total.get(stage, 0.0) + seconds
+        return total
 
     @property
     def failed(self) -> int:
@@ -407,13 +418,16 @@ class _BatchRun:
                 if zones is not None and camera not in self._cameras_stored:
                     self.db.upsert_camera(*camera, zones.to_rows(), name=zones.name)
                     self._cameras_stored.add(camera)
+                stored = time.perf_counter()
                 self.db.write_video_tables(record, shard.tables, self.run_id)
+                seconds = {**shard.manifest.get("seconds", {}), "database": time.perf_counter() - stored}
         except ValueError as exc:  # a shard that does not fit the schema: recompute it next time
             delete_shard(shard.location, self.staging)
             return self._fail_claimed(record, f"internal error: unusable result shard: {exc}")
         delete_shard(shard.location, self.staging)
         tracks = shard.tables["tracks"].num_rows if "tracks" in shard.tables else 0
-        return VideoOutcome(Path(record.path), "done", tracks=tracks, frames=record.frames_decoded or 0, resumed=resumed)
+        frames = record.frames_decoded or 0
+        return VideoOutcome(Path(record.path), "done", tracks=tracks, frames=frames, resumed=resumed, seconds=seconds)
 
     def _fail_claimed(self, record: VideoRecord, error: str) -> VideoOutcome:
         with self.interrupts.shielded():

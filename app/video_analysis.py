@@ -44,6 +44,8 @@ class VideoResult:
     events: VideoEvents | None
     frames_processed: int
     seconds: dict[str, float] = field(default_factory=dict)
+    """Wall seconds per stage: decode (waiting for frames), detect (= preprocess + detector + postprocess with a
+    neural detector), track (= reid + tracker), analytics."""
 
 
 def _batches(frames: Iterator[Frame], size: int) -> Iterator[list[Frame]]:
@@ -68,7 +70,9 @@ def analyse_video(
 ) -> VideoResult:
     """Decode, detect, track and derive events for one video. Raises VideoError when it cannot be read."""
     tracker = Tracker(config.tracker, embedder)
-    seconds = {"detect": 0.0, "track": 0.0, "decode": 0.0, "analytics": 0.0}
+    detector_clock = getattr(detector, "clock", None)
+    detector_before = detector_clock.snapshot() if detector_clock is not None else {}
+    seconds = {"decode": 0.0, "detect": 0.0, "track": 0.0, "analytics": 0.0}
     frames = read_frames(
         record.path, sample_fps=config.video.sample_fps, keep_partial=config.video.keep_partial, prefetch=4
     )
@@ -96,7 +100,9 @@ def analyse_video(
     bar.close()
     if n_frames == 0:
         raise VideoError(f"{record.path}: no frame could be decoded")
+    tick = time.perf_counter()
     points, summary = tracker.finish()
+    seconds["track"] += time.perf_counter() - tick
     tick = time.perf_counter()
     events = None
     if zones is not None:
@@ -106,6 +112,10 @@ def analyse_video(
             points, summary, zones, config.analytics, video_end_s, frame_size=(info.width, info.height)
         )
     seconds["analytics"] = time.perf_counter() - tick
+    if detector_clock is not None:
+        seconds.update(detector_clock.since(detector_before))
+    seconds["reid"] = tracker.clock.seconds.get("reid", 0.0)
+    seconds["tracker"] = seconds["track"] - seconds["reid"]
     return VideoResult(record, summary, points, events, n_frames, seconds)
 
 
@@ -137,6 +147,7 @@ class _ModelFrames:
     def __init__(self, detector) -> None:
         self.detector = detector
         self.model_sha256 = detector.model_sha256
+        self.clock = detector.clock
 
     def detect_frames(self, frames: list[Frame]) -> list[Detections]:
         return self.detector.detect([f.image for f in frames])

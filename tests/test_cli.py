@@ -29,9 +29,20 @@ def processed(tmp_path_factory):
     shutil.copy(files.zones, zones / "cam2.yaml")
     db = root / "t.duckdb"
     args = ["process", str(files.video), "--db", str(db), "--zones", str(zones), "--detections", str(dets), "--quiet"]
-    result = CliRunner().invoke(main, args)
+    result = CliRunner().invoke(main, [*args, "--json"])
     assert result.exit_code == 0, result.output
-    return files, zones, db
+    return files, zones, db, json.loads(result.output)
+
+
+def test_process_reports_where_its_time_went(processed):
+    stages = processed[3]["stage_seconds"]
+    (video,) = processed[3]["videos"]
+    assert video["seconds"] == stages  # one video: its split is the run's
+    for stage in ("decode", "detect", "tracker", "analytics", "tables", "database", "wall"):
+        assert stages[stage] > 0, stage
+    assert "detector" not in stages  # precomputed detections: no network ran
+    inside = sum(stages[s] for s in ("decode", "detect", "track", "analytics", "tables"))
+    assert inside <= stages["wall"] and stages["track"] == pytest.approx(stages["tracker"] + stages["reid"], abs=1e-3)
 
 
 def _run(*args: str):
@@ -40,7 +51,7 @@ def _run(*args: str):
 
 
 def test_analyze_after_a_zone_change_recomputes_only_the_events(processed, tmp_path):
-    files, zones, db = processed
+    files, zones, db, _ = processed
     same = _run("analyze", "--db", db, "--zones", zones, "--json", "--quiet")
     assert same.exit_code == 0, same.output
     before = _run("report", "flows", "--db", db, "--out", tmp_path / "a.csv")
@@ -60,7 +71,7 @@ def test_analyze_after_a_zone_change_recomputes_only_the_events(processed, tmp_p
 
 
 def test_flow_report_totals_equal_the_truth_on_perfect_detections(processed, tmp_path):
-    files, _, db = processed
+    files, _, db, _ = processed
     out = tmp_path / "flows.csv"
     assert _run("report", "flows", "--db", db, "--camera", "cam2", "--out", out).exit_code == 0
     truth = json.loads(files.truth.read_text())["line_counts"]["count_line"]
@@ -71,7 +82,7 @@ def test_flow_report_totals_equal_the_truth_on_perfect_detections(processed, tmp
 
 
 def test_report_formats_and_bad_options(processed, tmp_path):
-    _, _, db = processed
+    _, _, db, _ = processed
     html = tmp_path / "r.html"
     assert _run("report", "summary", "--db", db, "--format", "html", "--out", html).exit_code == 0
     assert "data:image/png;base64," in html.read_text()
@@ -82,7 +93,7 @@ def test_report_formats_and_bad_options(processed, tmp_path):
 
 
 def test_zones_validate_and_preview(processed, tmp_path):
-    files, zones, _ = processed
+    files, zones, _, _ = processed
     ok = _run("zones", "validate", zones / "cam2.yaml")
     assert ok.exit_code == 0 and "ok" in ok.output
     broken = tmp_path / "bad.yaml"
@@ -97,7 +108,7 @@ def test_zones_validate_and_preview(processed, tmp_path):
 
 
 def test_import_tracks_then_render(processed, tmp_path):
-    files, zones, db = processed
+    files, zones, db, _ = processed
     imported = tmp_path / "i.duckdb"
     result = _run(
         "db", "import-tracks", files.gt, "--camera", "cam2", "--fps", "10", "--start", "2026-05-04T07:00:00",

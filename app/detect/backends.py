@@ -28,29 +28,34 @@ class TorchBackend:
 
     ``channels_last`` stores activations NHWC (no layout reorders around oneDNN convolutions on CPU);
     ``onednn`` runs each Conv-SiLU as one oneDNN kernel with weights reordered once per input shape (CPU only,
-    :mod:`app.detect.onednn`).
+    :mod:`app.detect.onednn`); ``half`` runs weights and activations in float16 (CUDA only).
     """
 
     name = "torch"
 
-    def __init__(self, model: YoloV5, device: torch.device, channels_last: bool = True, onednn: bool = True) -> None:
+    def __init__(
+        self, model: YoloV5, device: torch.device, channels_last: bool = True, onednn: bool = True, half: bool = False
+    ) -> None:
+        if half and device.type != "cuda":
+            raise ValueError("float16 inference needs a CUDA device")
         self.device = device
         self.channels_last = channels_last
-        model = model.fuse().to(device)
+        self.dtype = torch.float16 if half else torch.float32
+        model = model.fuse().to(device, self.dtype)
         self.model = model.to(memory_format=torch.channels_last) if channels_last else model
         if onednn and device.type == "cpu":
             use_onednn(self.model)
 
     @torch.inference_mode()
     def __call__(self, batch: np.ndarray) -> torch.Tensor:
-        x = bgr_batch_to_input(batch, self.device)
+        x = bgr_batch_to_input(batch, self.device).to(self.dtype)
         x = x.contiguous(memory_format=torch.channels_last if self.channels_last else torch.contiguous_format)
         return self.model(x)
 
     @torch.inference_mode()
     def raw(self, inputs: np.ndarray) -> np.ndarray:
         """``(B, 3, H, W)`` float32 network input -> ``(B, N, 5 + nc)`` numpy."""
-        x = torch.from_numpy(np.ascontiguousarray(inputs, np.float32)).to(self.device)
+        x = torch.from_numpy(np.ascontiguousarray(inputs, np.float32)).to(self.device, self.dtype)
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last)
         return self.model(x).float().cpu().numpy()

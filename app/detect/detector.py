@@ -23,8 +23,9 @@ from app.files import file_sha256
 from app.detect.checkpoint import build_model_from_checkpoint, read_weights
 from app.detect.classmap import ClassMap
 from app.detect.letterbox import Letterbox
-from app.detect.nms import suppress
+from app.detect.nms import objectness_candidates, suppress
 from app.errors import ConfigError, WeightsError
+from app.stage_clock import StageClock
 from app.types import Detections
 
 STRIDE = 32
@@ -32,7 +33,8 @@ STRIDE = 32
 
 class Detector:
     """A loaded detector. ``class_names``: names of the output class ids; ``model_sha256``: hash of the weights
-    file (the job's idempotence key); ``backend``: :class:`TorchBackend` or :class:`OnnxBackend`."""
+    file (the job's idempotence key); ``backend``: :class:`TorchBackend` or :class:`OnnxBackend`; ``clock``: seconds
+    spent in preprocess (letterbox), detector (the network) and postprocess (NMS, boxes back to source pixels)."""
 
     def __init__(
         self,
@@ -47,8 +49,8 @@ class Detector:
         self.model_sha256 = model_sha256
         self.config = config
         self.rect = rect
-        self._kept = torch.from_numpy(class_map.kept)
         self._to_output = class_map.to_output
+        self.clock = StageClock()
 
     @property
     def class_names(self) -> tuple[str, ...]:
@@ -65,18 +67,20 @@ class Detector:
         for indices in groups.values():
             for start in range(0, len(indices), step):
                 chunk = indices[start : start + step]
-                batch = np.stack([boxes[i].apply(images[i]) for i in chunk])
-                prediction = self.backend(batch)
-                for row, i in enumerate(chunk):
-                    results[i] = self._postprocess(prediction[row], boxes[i])
+                with self.clock("preprocess"):
+                    batch = np.stack([boxes[i].apply(images[i]) for i in chunk])
+                with self.clock("detector"):
+                    prediction = self.backend(batch)
+                with self.clock("postprocess"):
+                    rows = objectness_candidates(prediction, self.config.conf_threshold)
+                    for candidates, i in zip(rows, chunk):
+                        results[i] = self._postprocess(candidates, boxes[i])
         return results  # type: ignore[return-value]
 
-    def _postprocess(self, prediction: torch.Tensor, box: Letterbox) -> Detections:
-        kept = self._kept.to(prediction.device)
-        found = suppress(prediction, self.config.conf_threshold, self.config.iou_threshold, kept)
-        xyxy = box.boxes_to_source(found.xyxy.float().cpu().numpy())
-        cls = self._to_output[found.cls.cpu().numpy()]
-        return Detections.from_arrays(xyxy, found.conf.float().cpu().numpy(), cls)
+    def _postprocess(self, candidates: np.ndarray, box: Letterbox) -> Detections:
+        found = suppress(candidates, self.config.conf_threshold, self.config.iou_threshold, self.class_map.kept)
+        xyxy = box.boxes_to_source(found.xyxy)
+        return Detections.from_arrays(xyxy, found.conf, self._to_output[found.cls])
 
     def raw(self, inputs: np.ndarray) -> np.ndarray:
         """The raw Detect output ``(B, N, 5 + nc)`` for a ``(B, 3, H, W)`` float32 network input (RGB in [0, 1])."""
@@ -113,6 +117,7 @@ def load_detector(
         raise ConfigError("detector.weights: no weights file given")
     weights = Path(weights)
     device = _device(config)
+    half = _half(config, device)
     if config.backend not in ("torch", "onnx", "onnxruntime"):
         raise ConfigError(f"detector.backend: {config.backend!r} is not one of torch, onnx")
     if config.backend != "torch" or weights.suffix == ".onnx":
@@ -132,7 +137,7 @@ def load_detector(
         config = _at_trained_size(config, int(checkpoint.img_size))
         if config.backend == "torch":
             nhwc = device.type == "cpu" if channels_last is None else channels_last
-            backend = TorchBackend(model, device, nhwc)
+            backend = TorchBackend(model, device, nhwc, half=half)
         else:
             from app.detect.onnx_export import export_model_onnx, onnx_metadata
 
@@ -143,6 +148,13 @@ def load_detector(
     except ValueError as exc:
         raise WeightsError(f"{weights}: {exc}") from None
     return Detector(backend, class_map, file_sha256(weights), config, rect)
+
+
+def _half(config: DetectorConfig, device: torch.device) -> bool:
+    """float16 on CUDA unless the job says otherwise; asking for it elsewhere is a config error."""
+    if config.half and device.type != "cuda":
+        raise ConfigError(f"detector.half: float16 inference needs a CUDA device, detector.device is {config.device!r}")
+    return device.type == "cuda" if config.half is None else config.half
 
 
 def _at_trained_size(config: DetectorConfig, trained_size: int) -> DetectorConfig:

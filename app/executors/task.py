@@ -109,13 +109,15 @@ def run_video_task(task: VideoTask) -> TaskOutcome:
         started = time.perf_counter()
         info = probe(record.path)
         result = analyse_video(record.with_info(info), info, detector, task.config, task.zones, embedder, task.progress)
+        tick = time.perf_counter()
         events = result.events.to_arrow(record.recorded_at, record.video_id) if result.events else {}
         tables = result_tables(record, result.summary, result.points, events)
+        tables_s = time.perf_counter() - tick
         manifest = {
             "video": {"video_id": record.video_id, "path": record.path, "camera_id": record.camera_id},
             "info": {"fps": info.fps, "frame_count": info.frame_count, "width": info.width, "height": info.height},
             "frames_decoded": result.frames_processed,
-            "seconds": {**result.seconds, "wall": time.perf_counter() - started},
+            "seconds": {**result.seconds, "tables": tables_s, "wall": time.perf_counter() - started},
             "worker": worker,
         }
         location = write_shard(task.staging, task.key, manifest, tables)

@@ -35,6 +35,7 @@ import numpy as np
 from scipy.special import chdtri
 
 from app.config import TrackerConfig
+from app.stage_clock import StageClock
 from app.track.crop_skipping import CropSkipping, unambiguous_partners
 from app.track.embedder import Embedder, check_features
 from app.track.iou_matching import iou_cost
@@ -73,11 +74,13 @@ class Tracker:
     ``reid_gating_chi2_quantile``. The IoU stage and the tentative tracks' Mahalanobis stage are motion only
     either way (a tentative track's gallery holds a few crops at most). With crop skipping
     (:mod:`app.track.crop_skipping`, ``reid_skip_iou`` > 0) detections matched beyond doubt are not embedded.
+    ``clock.seconds["reid"]``: the time spent embedding crops.
     """
 
     def __init__(self, config: TrackerConfig, embedder: Embedder | None = None) -> None:
         self.config = config
         self.embedder = embedder
+        self.clock = StageClock()
         self.kf = KalmanFilter(config.kf)
         # eq. 12: the chi-square quantile for 4 dof (9.4877 at 0.95); chdtri inverts the upper tail
         self.mahalanobis_gate = float(chdtri(4, 1.0 - config.gating_chi2_quantile))
@@ -174,7 +177,8 @@ class Tracker:
         if wanted.size:
             if image is None:
                 raise ValueError("Tracker with an embedder needs the frame image in update()")
-            raw = self.embedder.embed(image, dets.xyxy[wanted])
+            with self.clock("reid"):
+                raw = self.embedder.embed(image, dets.xyxy[wanted])
             features[wanted] = l2_normalise(check_features(raw, wanted.size, self.embedder.dim))
         return features, partners
 

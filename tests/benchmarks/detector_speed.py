@@ -5,9 +5,8 @@
     python tests/benchmarks/detector_speed.py --threads 1 --clock cpu   # compute cost, robust to other load
 
 The reference is the ``yolov5`` PyPI package, which needs torchvision; torchvision does not import beside the
-project's torch, so the script builds its own virtual environment once (``--venv``, default
-``/tmp/traffic-job-bench-venv``) with ``torch==2.14.1 torchvision==0.29.1 yolov5`` plus traffic-job
-(``pip install -e . --no-deps``), and re-runs itself there, so both sides run on one torch in one process.
+project's torch, so the script re-runs itself in the benchmarks' own virtual environment (``bench_env.py``,
+``$TRAFFIC_JOB_BENCH_VENV``, default ``/tmp/traffic-job-bench-venv``), so both sides run on one torch in one process.
 
 Models: ``n`` uses the official yolov5n.pt from ../shared (imported by us, the same tensors loaded into the
 reference model); ``s`` and ``s-aifi`` use random weights, against the reference yolov5s built from yolov5s.yaml
@@ -23,42 +22,15 @@ import argparse
 import copy
 import json
 import os
-import shutil
-import subprocess
 import sys
 import time
 from pathlib import Path
 
+from bench_env import reexec_inside
+
 ROOT = Path(__file__).resolve().parents[2]
 SHARED_WEIGHTS = ROOT.parent / "shared" / "data" / "weights" / "yolov5n-coco"
-REFERENCE_REQUIREMENTS = ["torch==2.14.1", "torchvision==0.29.1", "yolov5==7.0.14"]
-# setuptools < 81 still has pkg_resources, which the yolov5 package imports
-OUR_REQUIREMENTS = ["numpy", "opencv-python-headless", "onnx", "onnxruntime", "setuptools<81"]
-MIN_FREE_GB = 8.0
 INPUTS = [(640, 640), (384, 640)]  # (height, width)
-
-
-# --------------------------------------------------------------------------- environment
-
-
-def ensure_venv(venv: Path) -> Path:
-    """The benchmark's virtualenv, built on first use; returns its python."""
-    python = venv / "bin" / "python"
-    stamp = venv / ".traffic-job-bench-ready"
-    wanted = " ".join(REFERENCE_REQUIREMENTS + OUR_REQUIREMENTS)
-    if stamp.is_file() and stamp.read_text() == wanted and python.is_file():
-        return python
-    free_gb = shutil.disk_usage(venv.parent if venv.parent.exists() else "/").free / 1e9
-    if free_gb < MIN_FREE_GB:
-        sys.exit(f"{venv.parent}: {free_gb:.1f} GB free, the reference environment needs about {MIN_FREE_GB:.0f} GB")
-    print(f"building {venv} ({free_gb:.0f} GB free): {wanted}", flush=True)
-    base = getattr(sys, "_base_executable", sys.executable)
-    subprocess.run([base, "-m", "venv", str(venv)], check=True)
-    pip = [str(python), "-m", "pip", "install", "-qq"]
-    subprocess.run([*pip, *REFERENCE_REQUIREMENTS, *OUR_REQUIREMENTS], check=True)
-    subprocess.run([*pip, "--no-deps", "-e", str(ROOT)], check=True)
-    stamp.write_text(wanted)
-    return python
 
 
 # --------------------------------------------------------------------------- inside the venv
@@ -199,7 +171,7 @@ def run_benchmark(args) -> dict:
                 row["speedup_torch"] = float(np.median(ref / np.asarray(times["ours_torch"])))
                 row["speedup_onnxruntime"] = float(np.median(ref / np.asarray(times["ours_onnxruntime"])))
                 results["rows"].append(row)
-                print(_format_row(row), flush=True)
+                print(format_row(row), flush=True)
     return results
 
 
@@ -219,7 +191,7 @@ HEADER = (
 )
 
 
-def _format_row(r: dict) -> str:
+def format_row(r: dict) -> str:
     return (
         f"| {r['model']} ({r['reference']}) | {r['input']} | {r['batch']} | {r['params_ours'] / 1e6:.2f}M / "
         f"{r['params_reference'] / 1e6:.2f}M | {r['gflops_ours']:.1f} / {r['gflops_reference']:.1f} | "
@@ -242,19 +214,15 @@ def main() -> None:
     )
     parser.add_argument("--rounds", type=int, default=0, help="timed rounds per case (default 7, quick 3)")
     parser.add_argument("--no-onednn", action="store_true", help="our torch backend without the fused oneDNN kernels")
-    parser.add_argument("--venv", type=Path, default=Path("/tmp/traffic-job-bench-venv"))
     parser.add_argument("--json", type=Path, help="also write the results here")
-    parser.add_argument("--inner", action="store_true", help=argparse.SUPPRESS)
+    reexec_inside(__file__)
     args = parser.parse_args()
     if not (SHARED_WEIGHTS / "yolov5n.pt").is_file():
         sys.exit(f"needs the shared weights at {SHARED_WEIGHTS}")
-    if not args.inner:
-        python = ensure_venv(args.venv)
-        os.execv(str(python), [str(python), __file__, "--inner", *sys.argv[1:]])
     results = run_benchmark(args)
     print("\n" + HEADER)
     for row in results["rows"]:
-        print(_format_row(row))
+        print(format_row(row))
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
 

@@ -1,4 +1,5 @@
-"""Device selection: CUDA when asked for and present, a one-line config error when it is not."""
+"""Device selection (CUDA when asked for and present, a one-line config error when it is not), float16 on
+CUDA, and the detector's stage clock."""
 
 from __future__ import annotations
 
@@ -27,6 +28,22 @@ def test_cuda_asked_for_without_cuda_is_a_config_error(weights):
         load_detector(weights, DetectorConfig(device="cuda"))
 
 
+def test_half_precision_on_the_cpu_is_a_config_error(weights):
+    with pytest.raises(ConfigError, match="detector.half: float16 inference needs a CUDA device"):
+        load_detector(weights, DetectorConfig(device="cpu", half=True))
+    assert load_detector(weights, DetectorConfig(half=None)).backend.dtype == torch.float32
+
+
+def test_detect_times_preprocess_network_and_postprocess(weights):
+    detector = load_detector(weights, DetectorConfig(batch_size=2))
+    frames = [np.zeros((240, 320, 3), np.uint8)] * 3
+    detector.detect(frames)
+    first = detector.clock.snapshot()
+    assert set(first) == {"preprocess", "detector", "postprocess"} and min(first.values()) > 0
+    detector.detect(frames[:1])
+    assert all(0 < v < first[k] + 10 for k, v in detector.clock.since(first).items())
+
+
 def test_unknown_device_and_backend_are_config_errors(weights):
     with pytest.raises(ConfigError, match="detector.device"):
         load_detector(weights, DetectorConfig(device="abacus"))
@@ -44,3 +61,12 @@ def test_cuda_backend_matches_cpu(weights):
     on_cuda = load_detector(weights, DetectorConfig(device="cuda", conf_threshold=0.2)).detect([frame])[0]
     on_cpu = load_detector(weights, DetectorConfig(device="cpu", conf_threshold=0.2)).detect([frame])[0]
     assert abs(len(on_cuda) - len(on_cpu)) <= 2 and on_cuda.xyxy.dtype == np.float32
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_cuda_half_precision_is_the_default_and_agrees_with_float32(weights):
+    x = np.random.default_rng(0).random((8, 3, 256, 320), dtype=np.float32)
+    half = load_detector(weights, DetectorConfig(device="cuda"))
+    single = load_detector(weights, DetectorConfig(device="cuda", half=False))
+    assert half.backend.dtype == torch.float16 and single.backend.dtype == torch.float32
+    np.testing.assert_allclose(half.raw(x), single.raw(x), atol=0.25, rtol=2e-2)

@@ -8,7 +8,7 @@ import torch
 
 from app.detect.classmap import COCO_NAMES, ClassMap
 from app.detect.letterbox import Letterbox
-from app.detect.nms import nms, suppress
+from app.detect.nms import nms, objectness_candidates, suppress
 
 
 def _brute_force_nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> list[int]:
@@ -37,12 +37,12 @@ def test_nms_matches_brute_force_on_random_boxes():
         xy = rng.uniform(0, 100, (n, 2))
         boxes = np.concatenate([xy, xy + rng.uniform(5, 40, (n, 2))], 1).astype(np.float32)
         scores = rng.permutation(n).astype(np.float32) / n + 0.01  # distinct scores: one right answer
-        got = nms(torch.from_numpy(boxes), torch.from_numpy(scores), 0.45).tolist()
+        got = nms(boxes, scores, 0.45).tolist()
         assert got == _brute_force_nms(boxes.astype(np.float64), scores, 0.45)
 
 
-def _rows(boxes_xywh, obj, class_probs) -> torch.Tensor:
-    return torch.tensor([[*b, o, *p] for b, o, p in zip(boxes_xywh, obj, class_probs)], dtype=torch.float32)
+def _rows(boxes_xywh, obj, class_probs) -> np.ndarray:
+    return np.array([[*b, o, *p] for b, o, p in zip(boxes_xywh, obj, class_probs)], np.float32)
 
 
 def test_suppress_is_class_aware_and_uses_objectness_times_class():
@@ -59,13 +59,27 @@ def test_suppress_is_class_aware_and_uses_objectness_times_class():
 
 def test_suppress_drops_rows_whose_best_class_is_not_kept():
     rows = _rows([(50, 50, 20, 20), (150, 50, 20, 20)], [0.9, 0.9], [(0.8, 0.6), (0.1, 0.9)])
-    found = suppress(rows, 0.25, 0.45, kept_classes=torch.tensor([False, True]))
-    assert found.cls.tolist() == [1] and found.xyxy[0, 0].item() == 140  # no fallback to the second class
+    found = suppress(rows, 0.25, 0.45, kept_classes=np.array([False, True]))
+    assert found.cls.tolist() == [1] and found.xyxy[0, 0] == 140  # no fallback to the second class
+
+
+def test_objectness_candidates_change_nothing_but_the_work():
+    rng = np.random.default_rng(1)
+    batch = rng.uniform(0, 1, (3, 500, 9)).astype(np.float32)
+    batch[..., :2] *= 300
+    batch[..., 2:4] = batch[..., 2:4] * 40 + 5
+    rows = objectness_candidates(torch.from_numpy(batch), 0.6)
+    assert [len(r) for r in rows] == [int((b[:, 4] > 0.6).sum()) for b in batch]
+    for full, picked in zip(batch, rows):
+        a, b = suppress(full, 0.6, 0.45), suppress(picked, 0.6, 0.45)
+        assert len(a.conf) > 0
+        np.testing.assert_array_equal(a.xyxy, b.xyxy)
+        np.testing.assert_array_equal(a.cls, b.cls)
 
 
 def test_suppress_keeps_at_most_max_det():
-    xy = torch.arange(50, dtype=torch.float32)[:, None] * 30
-    rows = torch.cat([xy, xy, torch.full((50, 2), 10.0), torch.full((50, 1), 0.9), torch.full((50, 1), 0.9)], 1)
+    xy = np.arange(50, dtype=np.float32)[:, None] * 30
+    rows = np.concatenate([xy, xy, np.full((50, 2), 10.0), np.full((50, 1), 0.9), np.full((50, 1), 0.9)], 1)
     assert len(suppress(rows, 0.5, 0.45, max_det=7).conf) == 7
 
 

@@ -1,0 +1,384 @@
+"""The whole ``process`` against a reference pipeline on the real clips: frames per second, side by side.
+
+    python tests/benchmarks/pipeline_speed.py                 # all 7 clips, native and 10 fps (about 30 min)
+    python tests/benchmarks/pipeline_speed.py --quick         # 3 clips at 10 fps (about 5 min)
+    python tests/benchmarks/pipeline_speed.py --json out.json --backend onnx
+
+Ours is the job itself, :func:`app.pipeline.process_videos`, in this process, with the official YOLOv5n
+weights from ../shared (imported), on the clips of ../shared/data/videos: decode, detect, track, line
+crossings, and the DuckDB writes, everything a nightly run does, timed from the call to its return (model
+loading and database setup included). Each clip is copied under a camera name with a zones file holding one
+horizontal counting line at 55 % of the frame height.
+
+The reference is what one assembles from the usual parts, as a plain loop in this same process and torch:
+OpenCV decoding, the ``yolov5`` package (fused yolov5n with the same tensors, its letterbox, its
+``non_max_suppression`` and ``scale_boxes``), a BoxMOT tracker, and a line counter on the same line and box
+anchor (bottom centre). Its clock starts after the model is built (so it is timed warm, we are not).
+
+Two pairings, each at the same sampling (every frame, and 10 fps: the frame nearest each 0.1 s, the others
+grabbed but not decoded, on both sides):
+
+- motion only: ours (``--reid none``) against BoxMOT ByteTrack;
+- with appearance: ours with the ResNet36 embedder (the demo weights) against BoxMOT StrongSORT with the
+  OSNet-x0.25 ONNX from ../shared.
+
+Both sides detect at confidence 0.25 and NMS IoU 0.45 (YOLOv5's defaults), vehicle classes only (COCO car,
+bus, truck); the trackers then apply their own thresholds (ours keeps 0.5, paper section 5.1). Every run of
+each side sees the same frames; runs of the two sides alternate clip by clip, so load from other processes
+hits both alike. Speed-up = reference wall time / our wall time over the same frames.
+
+Our time split comes from the job's own stage clocks (``process --json`` prints it as ``stage_seconds``).
+
+``--before REV`` adds a before/after comparison of our own side: the tree of git revision REV (``git
+archive``, nothing checked out) and the working tree each run ``traffic-job process`` as a fresh process on
+every clip, back to back, so both pay the same start-up (python and torch imports) and neither is warm.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import logging
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from bench_env import ROOT, SHARED, reexec_inside
+
+VIDEOS = SHARED / "videos"
+YOLOV5N = SHARED / "weights" / "yolov5n-coco" / "yolov5n.pt"
+OSNET = SHARED / "weights" / "osnet-x0_25-msmt17" / "osnet_x0_25_msmt17.onnx"
+RESNET36 = ROOT / "app" / "reid" / "weights" / "demo_resnet36.pt"
+QUICK_CLIPS = ("saoyan_vehiclecounting/test.mp4", "intel_sample_videos/car-detection.mp4", "vehicle_detection_haarcascades/video2.avi")
+LINE_AT = 0.55  # the counting line's height, as a fraction of the frame height
+COCO_VEHICLES = [2, 5, 7]  # car, bus, truck
+CONF, IOU = 0.25, 0.45
+PAIRINGS = {"motion": ("none", "bytetrack"), "appearance": ("resnet36", "strongsort")}
+
+
+@dataclass(frozen=True)
+class Clip:
+    source: Path
+    camera: str
+    width: int
+    height: int
+    fps: float
+    frames: int
+
+
+def find_clips(quick: bool) -> list[Clip]:
+    from app.video.reader import probe
+
+    paths = [VIDEOS / name for name in QUICK_CLIPS] if quick else sorted(VIDEOS.glob("*/*.avi")) + sorted(VIDEOS.glob("*/*.mp4"))
+    clips = []
+    for path in paths:
+        info = probe(path)
+        camera = f"{path.parent.name}-{path.stem}".replace("_", "-")
+        clips.append(Clip(path, camera, info.width, info.height, info.fps, info.frame_count))
+    return clips
+
+
+def stage_clip(clip: Clip, folder: Path) -> tuple[Path, Path]:
+    """A folder holding only a copy of the clip, named for its camera, and a zones folder with its line."""
+    videos, zones = folder / "videos", folder / "zones"
+    videos.mkdir(parents=True)
+    zones.mkdir()
+    shutil.copyfile(clip.source, videos / f"{clip.camera}_20260101T000000{clip.source.suffix}")
+    y = round(LINE_AT * clip.height)
+    (zones / f"{clip.camera}.yaml").write_text(
+        f"camera: {clip.camera}\nframe_size: [{clip.width}, {clip.height}]\nanchor: bottom_center\n"
+        f"lines:\n  - id: count\n    points: [[0, {y}], [{clip.width}, {y}]]\n    directions: [down, up]\n"
+    )
+    return videos, zones
+
+
+# --------------------------------------------------------------------------- ours
+
+
+def run_ours(clip: Clip, folder: Path, sample_fps: float | None, reid: str, backend: str) -> dict:
+    import duckdb
+
+    from app.config import load_job
+    from app.pipeline import process_videos
+
+    videos, zones = stage_clip(clip, folder)
+    database = folder / "traffic.duckdb"
+    overrides = {
+        "output": {"database": str(database), "zones": str(zones)},
+        "detector": {"weights": str(YOLOV5N), "conf_threshold": CONF, "iou_threshold": IOU, "backend": backend},
+        "tracker": {"reid": reid, "reid_weights": str(RESNET36) if reid != "none" else None},
+        "video": {"sample_fps": sample_fps},
+    }
+    started = time.perf_counter()
+    report = process_videos(load_job(None, overrides), [videos], ["pipeline_speed"], progress=False, log=lambda m: None)
+    wall = time.perf_counter() - started
+    (outcome,) = report.outcomes
+    if outcome.status != "done":
+        raise SystemExit(f"{clip.source}: our run failed: {outcome.error}")
+    with contextlib.closing(duckdb.connect(str(database), read_only=True)) as con:
+        crossings = con.execute("SELECT count(*) FROM line_crossings").fetchone()[0]
+    return {"wall_s": wall, "frames": outcome.frames, "tracks": outcome.tracks, "crossings": int(crossings),
+            "seconds": outcome.seconds}  # fmt: skip
+
+
+def run_ours_cli(tree: Path, clip: Clip, folder: Path, sample_fps: float | None, reid: str) -> dict:
+    """Our side as a user runs it: ``traffic-job process`` in a new process, with the code of ``tree``."""
+    videos, zones = stage_clip(clip, folder)
+    job = folder / "job.toml"
+    job.write_text(f"[detector]\nconf_threshold = {CONF}\niou_threshold = {IOU}\n")
+    args = ["process", str(videos), "--db", str(folder / "traffic.duckdb"), "--zones", str(zones), "--job", str(job),
+            "--weights", str(YOLOV5N), "--reid", reid, "--sample-fps", str(sample_fps or "native"), "--json", "--quiet"]  # fmt: skip
+    if reid != "none":
+        args += ["--reid-weights", str(RESNET36)]
+    code = "import sys; from app.cli import main; sys.argv[0] = 'traffic-job'; main()"
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    started = time.perf_counter()
+    done = subprocess.run([sys.executable, "-c", code, *args], env=env, cwd=tree, capture_output=True, text=True)
+    wall = time.perf_counter() - started
+    if done.returncode != 0:
+        raise SystemExit(f"{tree}: process failed ({done.returncode}):\n{done.stderr[-2000:]}")
+    (video,) = json.loads(done.stdout)["videos"]
+    return {"wall_s": wall, "frames": video["frames"], "tracks": video["tracks"]}
+
+
+def export_tree(revision: str, folder: Path) -> Path:
+    """The files of git ``revision`` under ``folder`` (git archive: the repository's state is not touched)."""
+    folder.mkdir(parents=True)
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", revision], capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(folder)], input=archive, check=True)
+    return folder
+
+
+def run_before_after(revision: str, clips: list[Clip], samplings: tuple, tmp: Path) -> list[dict]:
+    before = export_tree(revision, tmp / "before-tree")
+    rows = []
+    for pairing, (reid, _) in PAIRINGS.items():
+        for sample_fps in samplings:
+            totals = {"before": [0.0, 0], "after": [0.0, 0]}
+            for n, clip in enumerate(clips):
+                for side, tree in (("before", before), ("after", ROOT)):
+                    got = run_ours_cli(tree, clip, tmp / f"{side}-{pairing}-{sample_fps}-{n}", sample_fps, reid)
+                    totals[side][0] += got["wall_s"]
+                    totals[side][1] += got["frames"]
+            row = {"pairing": pairing, "sampling": sample_fps or "native", "revision": revision,
+                   "before_fps": totals["before"][1] / totals["before"][0],
+                   "after_fps": totals["after"][1] / totals["after"][0],
+                   "speedup": totals["before"][0] / totals["after"][0]}  # fmt: skip
+            print(f"  before/after {pairing:<10} {str(row['sampling']):>6}: {row['before_fps']:.1f} -> "
+                  f"{row['after_fps']:.1f} fps ({row['speedup']:.2f}x)", flush=True)  # fmt: skip
+            rows.append(row)
+    return rows
+
+
+# --------------------------------------------------------------------------- reference
+
+
+class Reference:
+    """YOLOv5 (pip package) + a BoxMOT tracker + a line counter, the way such a pipeline is usually written."""
+
+    def __init__(self, tracker: str) -> None:
+        import torch
+
+        from detector_speed import our_models, reference_model
+
+        logging.getLogger("yolov5").setLevel(logging.WARNING)
+        state, _ = our_models(torch, "n")
+        self.model = reference_model(torch, "n", state)
+        self.tracker_kind = tracker
+
+    def new_tracker(self, fps: float):
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            if self.tracker_kind == "bytetrack":
+                from boxmot import ByteTrack
+
+                return ByteTrack(frame_rate=round(fps))
+            from boxmot import StrongSort
+
+            return StrongSort(reid_weights=OSNET, device="cpu", half=False)
+
+    def run(self, clip: Clip, sample_fps: float | None) -> dict:
+        import cv2
+        import numpy as np
+        import torch
+        from yolov5.utils.augmentations import letterbox
+        from yolov5.utils.general import non_max_suppression, scale_boxes
+
+        fps = sample_fps if sample_fps and sample_fps < clip.fps else clip.fps
+        tracker = self.new_tracker(fps)
+        line_y = LINE_AT * clip.height
+        last_y: dict[int, float] = {}
+        crossings = 0
+        seconds = dict.fromkeys(("decode", "preprocess", "detector", "postprocess", "tracker", "counting"), 0.0)
+        frames = 0
+        started = time.perf_counter()
+        capture = cv2.VideoCapture(str(clip.source))
+        index, next_t = -1, 0.0
+        while True:
+            tick = time.perf_counter()
+            if not capture.grab():
+                break
+            index += 1
+            t = index / clip.fps
+            if sample_fps and sample_fps < clip.fps and t + 0.5 / clip.fps < next_t:
+                seconds["decode"] += time.perf_counter() - tick
+                continue
+            next_t += 1.0 / fps
+            ok, image = capture.retrieve()
+            if not ok:
+                break
+            now = time.perf_counter()
+            seconds["decode"] += now - tick
+            tick = now
+            padded = letterbox(image, 640, stride=32, auto=True)[0]
+            x = torch.from_numpy(np.ascontiguousarray(padded[:, :, ::-1].transpose(2, 0, 1))).float()[None] / 255
+            now = time.perf_counter()
+            seconds["preprocess"] += now - tick
+            tick = now
+            with torch.inference_mode():
+                prediction = self.model(x)[0]
+            now = time.perf_counter()
+            seconds["detector"] += now - tick
+            tick = now
+            det = non_max_suppression(prediction, CONF, IOU, classes=COCO_VEHICLES)[0]
+            det[:, :4] = scale_boxes(x.shape[2:], det[:, :4], image.shape).round()
+            dets = det.numpy()
+            now = time.perf_counter()
+            seconds["postprocess"] += now - tick
+            tick = now
+            tracks = tracker.update(dets, image)
+            now = time.perf_counter()
+            seconds["tracker"] += now - tick
+            tick = now
+            for x1, y1, x2, y2, track_id in tracks[:, :5]:
+                before = last_y.get(int(track_id))
+                if before is not None and (before < line_y) != (y2 < line_y):
+                    crossings += 1
+                last_y[int(track_id)] = y2
+            seconds["counting"] += time.perf_counter() - tick
+            frames += 1
+        capture.release()
+        return {"wall_s": time.perf_counter() - started, "frames": frames, "tracks": len(last_y),
+                "crossings": crossings, "seconds": seconds}  # fmt: skip
+
+
+# --------------------------------------------------------------------------- the run
+
+
+def run(quick: bool, backend: str = "torch", samplings: tuple | None = None, before: str | None = None) -> dict:
+    """Every clip through both sides of each pairing, at each sampling; per-clip rows and totals."""
+    import torch
+
+    for path in (YOLOV5N, OSNET):
+        if not path.is_file():
+            raise SystemExit(f"needs {path} (../shared)")
+    clips = find_clips(quick)
+    samplings = samplings or ((10.0,) if quick else (None, 10.0))
+    results = {"torch": torch.__version__, "threads": torch.get_num_threads(), "backend": backend,
+               "clips": [str(c.source.relative_to(VIDEOS)) for c in clips], "rows": [], "totals": []}  # fmt: skip
+    references = {name: Reference(tracker) for name, (_, tracker) in PAIRINGS.items()}
+    with tempfile.TemporaryDirectory(prefix="pipeline-speed-") as tmp:
+        for pairing, (reid, _) in PAIRINGS.items():
+            for sample_fps in samplings:
+                for n, clip in enumerate(clips):
+                    ours = run_ours(clip, Path(tmp) / f"{pairing}-{sample_fps}-{n}", sample_fps, reid, backend)
+                    reference = references[pairing].run(clip, sample_fps)
+                    row = {"pairing": pairing, "sampling": sample_fps or "native", "clip": results["clips"][n],
+                           "ours": ours, "reference": reference,
+                           "speedup": reference["wall_s"] / ours["wall_s"]}  # fmt: skip
+                    results["rows"].append(row)
+                    print(_clip_line(row), flush=True)
+                rows = [r for r in results["rows"] if r["pairing"] == pairing and r["sampling"] == (sample_fps or "native")]
+                results["totals"].append(_total(pairing, sample_fps, rows))
+        if before:
+            results["before_after"] = run_before_after(before, clips, samplings, Path(tmp))
+    return results
+
+
+def _total(pairing: str, sample_fps: float | None, rows: list[dict]) -> dict:
+    def side(name: str) -> dict:
+        wall = sum(r[name]["wall_s"] for r in rows)
+        frames = sum(r[name]["frames"] for r in rows)
+        seconds: dict[str, float] = {}
+        for r in rows:
+            for stage, s in r[name]["seconds"].items():
+                seconds[stage] = seconds.get(stage, 0.0) + s
+        crossings = sum(r[name]["crossings"] for r in rows)
+        return {"wall_s": wall, "frames": frames, "fps": frames / wall, "crossings": crossings, "seconds": seconds}
+
+    ours, reference = side("ours"), side("reference")
+    return {"pairing": pairing, "sampling": sample_fps or "native", "ours": ours, "reference": reference,
+            "speedup": reference["wall_s"] / ours["wall_s"]}  # fmt: skip
+
+
+def _clip_line(row: dict) -> str:
+    o, r = row["ours"], row["reference"]
+    return (
+        f"  {row['pairing']:<10} {str(row['sampling']):>6} {row['clip']:<48} ours {o['frames']:>5} fr "
+        f"{o['frames'] / o['wall_s']:6.1f} fps {o['crossings']:>3} crossings | reference {r['frames']:>5} fr "
+        f"{r['frames'] / r['wall_s']:6.1f} fps {r['crossings']:>3} crossings | {row['speedup']:.2f}x"
+    )
+
+
+OUR_STAGES = ("decode", "preprocess", "detector", "postprocess", "reid", "tracker", "analytics", "tables", "database")
+REFERENCE_STAGES = ("decode", "preprocess", "detector", "postprocess", "tracker", "counting")
+
+
+def format_tables(results: dict) -> str:
+    names = {"motion": ("ours, no ReID", "YOLOv5 + ByteTrack"), "appearance": ("ours, ResNet36", "YOLOv5 + StrongSORT (OSNet)")}
+    lines = [
+        f"End to end on {len(results['clips'])} clips (torch {results['torch']}, {results['threads']} threads, "
+        f"our detector backend {results['backend']}):",
+        "",
+        "| pairing | sampling | frames | ours fps | reference fps | speed-up | crossings ours / ref |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for t in results["totals"]:
+        ours_name, ref_name = names[t["pairing"]]
+        lines.append(
+            f"| {ours_name} vs {ref_name} | {t['sampling']} | {t['ours']['frames']} | {t['ours']['fps']:.1f} | "
+            f"{t['reference']['fps']:.1f} | {t['speedup']:.2f}x | {t['ours']['crossings']} / {t['reference']['crossings']} |"
+        )
+    if results.get("before_after"):
+        lines += ["", f"Ours before ({results['before_after'][0]['revision']}) and after, each `traffic-job process` "
+                  "as a new process:", "", "| pairing | sampling | before fps | after fps | speed-up |", "|---|---|---|---|---|"]  # fmt: skip
+        for r in results["before_after"]:
+            lines.append(f"| {r['pairing']} | {r['sampling']} | {r['before_fps']:.1f} | {r['after_fps']:.1f} | {r['speedup']:.2f}x |")
+    lines += ["", "Where the time goes (% of each side's wall time):", ""]
+    lines.append("| pairing | sampling | side | " + " | ".join(OUR_STAGES) + " |")
+    lines.append("|---|---|---|" + "---|" * len(OUR_STAGES))
+    for t in results["totals"]:
+        for side, stages in (("ours", OUR_STAGES), ("reference", REFERENCE_STAGES)):
+            wall = t[side]["wall_s"]
+            seconds = dict(t[side]["seconds"])
+            if side == "reference":
+                seconds["analytics"] = seconds.pop("counting")
+            cells = [f"{100 * seconds[s] / wall:.1f}" if s in seconds else "-" for s in OUR_STAGES]
+            lines.append(f"| {t['pairing']} | {t['sampling']} | {side} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    reexec_inside(__file__)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="3 clips at 10 fps only")
+    parser.add_argument("--backend", choices=["torch", "onnx"], default="torch", help="our detector backend")
+    parser.add_argument("--before", metavar="REV", help="also compare our side with git revision REV")
+    parser.add_argument("--json", type=Path, help="also write the results here")
+    args = parser.parse_args()
+    if not VIDEOS.is_dir():
+        sys.exit(f"needs the clips in {VIDEOS} (../shared)")
+    results = run(args.quick, args.backend, before=args.before)
+    print("\n" + format_tables(results))
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()
