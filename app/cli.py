@@ -284,10 +284,19 @@ def eval_mot(gt: Path, pred: Path, as_json: bool) -> None:
     help="model: the bundled demo detector; noisy-gt: ground truth with dropped and jittered boxes.",
 )
 @click.option("--reid", type=click.Choice(["none", "resnet36"]), default="none", show_default=True)
+@click.option(
+    "--precision",
+    type=click.Choice(["auto", "float32", "bfloat16"]),
+    default="auto",
+    show_default=True,
+    help="The detector network's arithmetic (auto: bfloat16 where the CPU has it).",
+)
 @click.option("--json", "as_json", is_flag=True)
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 @_reports_errors
-def demo(out_dir: Path, duration: float, seed: int | None, detector: str, reid: str, as_json: bool, quiet: bool) -> None:
+def demo(
+    out_dir: Path, duration: float, seed: int | None, detector: str, reid: str, precision: str, as_json: bool, quiet: bool
+) -> None:
     """Render a synthetic road clip with exact ground truth, run the full job on it, and score the result.
 
     Prints MOTA/IDF1/HOTA of the tracks stored in the database and the line-count error against the ground
@@ -296,7 +305,8 @@ def demo(out_dir: Path, duration: float, seed: int | None, detector: str, reid: 
     """
     from app.demo import DEMO_SEED, format_demo, run_demo
 
-    result = run_demo(out_dir, duration, DEMO_SEED if seed is None else seed, detector, reid, progress=not quiet)
+    seed = DEMO_SEED if seed is None else seed
+    result = run_demo(out_dir, duration, seed, detector, reid, progress=not quiet, precision=precision)
     _emit(as_json, result.to_dict(), format_demo(result))
 
 
@@ -614,3 +624,6 @@ def detector_eval(
 
 main.add_command(reid)
 eval_group.add_command(eval_ablation)
+
+if __name__ == "__main__":
+    main(prog_name="traffic-job")

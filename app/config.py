@@ -56,8 +56,10 @@ class DetectorConfig:
     batch_size: int = 8
     device: str = "cpu"
     backend: str = "torch"
-    half: bool | None = None
-    """float16 inference on CUDA (torch backend); None: on whenever the device is CUDA. Not on the CPU."""
+    precision: str = "auto"
+    """Arithmetic of the torch backend's network (the Detect head's outputs stay float32): ``float32``,
+    ``bfloat16`` (CPUs with AVX-512 BF16 or AMX, and CUDA), ``float16`` (CUDA only), or ``auto``: float16 on
+    CUDA, bfloat16 on a CPU with bf16 instructions, else float32. ONNX Runtime always runs float32."""
 
 
 @dataclass(frozen=True)
@@ -127,7 +129,7 @@ class JobConfig:
         """
         relevant = {
             "video": _plain(self.video),
-            "detector": {k: v for k, v in _plain(self.detector).items() if k not in ("device", "batch_size", "half")},
+            "detector": {k: v for k, v in _plain(self.detector).items() if k not in ("device", "batch_size", "precision")},
             "tracker": _plain(self.tracker),
             "analytics": _plain(self.analytics),
             "zones": zones_hash,
@@ -192,6 +194,7 @@ _CHECKS: dict[str, Callable[[Any], str | None]] = {
     "detector.img_size": lambda v: None if v is None or (v >= 32 and v % 32 == 0) else "must be a positive multiple of 32",
     "detector.batch_size": _positive,
     "detector.backend": _one_of("torch", "onnx"),
+    "detector.precision": _one_of("auto", "float32", "bfloat16", "float16"),
     "tracker.kf": _one_of("xywh", "xyah"),
     "tracker.min_conf": _unit,
     "tracker.max_iou_distance": _unit,

@@ -80,12 +80,13 @@ def run_demo(
     detector: str = "model",
     reid: str = "none",
     progress: bool = True,
+    precision: str = "auto",
 ) -> DemoResult:
     """Render, process and score one synthetic clip under ``out_dir`` (replaced if it exists).
 
     detector: ``model`` runs the bundled demo detector; ``noisy-gt`` feeds the tracker the ground truth with
     10 % of boxes dropped and 2 px jitter (no neural network, for checking the tracker and analytics alone).
-    reid: ``none`` or ``resnet36`` (the bundled demo embedder).
+    reid: ``none`` or ``resnet36`` (the bundled demo embedder). precision: the detector's (DetectorConfig).
     """
     started = time.perf_counter()
     out_dir = Path(out_dir)
@@ -103,7 +104,7 @@ def run_demo(
         "tracker": {"reid": reid, "reid_weights": str(DEMO_EMBEDDER) if reid != "none" else None},
     }
     if detector == "model":
-        overrides["detector"] = {"weights": str(DEMO_DETECTOR)}  # runs at its own 256 px
+        overrides["detector"] = {"weights": str(DEMO_DETECTOR), "precision": precision}  # at its own 256 px
     elif detector == "noisy-gt":
         detections = out_dir / "detections"
         noisy_detections(scene.gt, detections / f"{scene.video.stem}.txt", seed=seed)
@@ -120,7 +121,7 @@ def run_demo(
     truth = json.loads(scene.truth.read_text())["line_counts"]
     found = db.line_counts(video_id)
     return DemoResult(
-        detection_ap50=_detection_ap50(scene.video, scene.gt) if detector == "model" else None,
+        detection_ap50=_detection_ap50(scene.video, scene.gt, precision) if detector == "model" else None,
         out_dir=out_dir,
         database=config.database,
         detector=detector,
@@ -132,7 +133,9 @@ def run_demo(
     )
 
 
-def _detection_ap50(video: Path, gt_path: Path, step: int = 5, min_visibility: float = 0.3) -> float:
+def _detection_ap50(
+    video: Path, gt_path: Path, precision: str = "auto", step: int = 5, min_visibility: float = 0.3
+) -> float:
     """Mean AP50 of the demo detector against the clip's ground truth, on every ``step``-th frame.
 
     Vehicles less than ``min_visibility`` visible are left out of the ground truth, as in the demo model's
@@ -144,7 +147,7 @@ def _detection_ap50(video: Path, gt_path: Path, step: int = 5, min_visibility: f
     from app.video.reader import read_frames
     from app import CLASS_NAMES
 
-    detector = load_detector(DEMO_DETECTOR, DetectorConfig(conf_threshold=0.001))
+    detector = load_detector(DEMO_DETECTOR, DetectorConfig(conf_threshold=0.001, precision=precision))
     gt = read_mot(gt_path)
     gt = gt.select(gt.visibility >= min_visibility)
     predictions, truth = [], []

@@ -28,22 +28,30 @@ class TorchBackend:
 
     ``channels_last`` stores activations NHWC (no layout reorders around oneDNN convolutions on CPU);
     ``onednn`` runs each Conv-SiLU as one oneDNN kernel with weights reordered once per input shape (CPU only,
-    :mod:`app.detect.onednn`); ``half`` runs weights and activations in float16 (CUDA only).
+    :mod:`app.detect.onednn`; float32 only). ``dtype`` bfloat16 or float16 runs the network in that type but the
+    Detect head's 1x1 convolutions and box decoding in float32, so box coordinates keep float32 resolution
+    (bfloat16 alone would round a 600 px coordinate to 4 px).
     """
 
     name = "torch"
 
     def __init__(
-        self, model: YoloV5, device: torch.device, channels_last: bool = True, onednn: bool = True, half: bool = False
+        self,
+        model: YoloV5,
+        device: torch.device,
+        channels_last: bool = True,
+        onednn: bool = True,
+        dtype: torch.dtype = torch.float32,
     ) -> None:
-        if half and device.type != "cuda":
+        if dtype == torch.float16 and device.type != "cuda":
             raise ValueError("float16 inference needs a CUDA device")
         self.device = device
         self.channels_last = channels_last
-        self.dtype = torch.float16 if half else torch.float32
-        model = model.fuse().to(device, self.dtype)
+        self.dtype = dtype
+        model = model.fuse().to(device, dtype)
+        model.layers[-1].float()  # the Detect head
         self.model = model.to(memory_format=torch.channels_last) if channels_last else model
-        if onednn and device.type == "cpu":
+        if onednn and device.type == "cpu" and dtype == torch.float32:
             use_onednn(self.model)
 
     @torch.inference_mode()

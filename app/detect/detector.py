@@ -117,7 +117,7 @@ def load_detector(
         raise ConfigError("detector.weights: no weights file given")
     weights = Path(weights)
     device = _device(config)
-    half = _half(config, device)
+    dtype = _dtype(config, device)
     if config.backend not in ("torch", "onnx", "onnxruntime"):
         raise ConfigError(f"detector.backend: {config.backend!r} is not one of torch, onnx")
     if config.backend != "torch" or weights.suffix == ".onnx":
@@ -137,7 +137,7 @@ def load_detector(
         config = _at_trained_size(config, int(checkpoint.img_size))
         if config.backend == "torch":
             nhwc = device.type == "cpu" if channels_last is None else channels_last
-            backend = TorchBackend(model, device, nhwc, half=half)
+            backend = TorchBackend(model, device, nhwc, dtype=dtype)
         else:
             from app.detect.onnx_export import export_model_onnx, onnx_metadata
 
@@ -150,11 +150,26 @@ def load_detector(
     return Detector(backend, class_map, file_sha256(weights), config, rect)
 
 
-def _half(config: DetectorConfig, device: torch.device) -> bool:
-    """float16 on CUDA unless the job says otherwise; asking for it elsewhere is a config error."""
-    if config.half and device.type != "cuda":
-        raise ConfigError(f"detector.half: float16 inference needs a CUDA device, detector.device is {config.device!r}")
-    return device.type == "cuda" if config.half is None else config.half
+_DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16, "float16": torch.float16}
+
+
+def cpu_has_bf16() -> bool:
+    """Whether this CPU computes bfloat16 natively (AVX-512 BF16 or AMX tiles), so it is faster, not emulated."""
+    probes = ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
+    return any(getattr(torch.cpu, name, lambda: False)() for name in probes)
+
+
+def _dtype(config: DetectorConfig, device: torch.device) -> torch.dtype:
+    """The network's arithmetic for ``config.precision`` on ``device`` (see DetectorConfig.precision)."""
+    if config.precision == "auto":
+        if device.type == "cuda":
+            return torch.float16
+        return torch.bfloat16 if config.backend == "torch" and cpu_has_bf16() else torch.float32
+    if config.precision not in _DTYPES:
+        raise ConfigError(f"detector.precision: {config.precision!r} is not one of auto, float32, bfloat16, float16")
+    if config.precision == "float16" and device.type != "cuda":
+        raise ConfigError(f"detector.precision: float16 needs a CUDA device, detector.device is {config.device!r}")
+    return _DTYPES[config.precision]
 
 
 def _at_trained_size(config: DetectorConfig, trained_size: int) -> DetectorConfig:

@@ -38,6 +38,7 @@ class Detect(nn.Module):
         outputs = []
         for i, x in enumerate(xs):
             b, _, ny, nx = x.shape
+            x = x.to(self.m[i].weight.dtype)  # a bfloat16/float16 network feeds a float32 head
             fast = self.fast_convs is not None and x.device.type == "cpu" and not torch.jit.is_tracing()
             y = (self.fast_convs[i] if fast else self.m[i])(x)
             y = y.view(b, self.na, self.no, ny, nx).permute(0, 1, 3, 4, 2)

@@ -14,6 +14,9 @@ reference model); ``s`` and ``s-aifi`` use random weights, against the reference
 input: forward only, no pre- or post-processing. Each round times every contender once, back to back, so load
 from other processes on a shared machine hits all of them alike; the table gives the median time over rounds
 and the speedup as the median over rounds of (reference time / our time) in the same round.
+Where the CPU has bfloat16 instructions (AVX-512 BF16 or AMX), a third contender is our torch backend with a
+bfloat16 network and a float32 Detect head (``detector.precision``, the job's default there). Each timed call
+starts after a 50 ms pause, so ONNX Runtime's spinning threads from the call before do not slow the next one.
 """
 
 from __future__ import annotations
@@ -114,6 +117,9 @@ def run_benchmark(args) -> dict:
     _clock = CLOCKS[args.clock]
     torch.set_num_threads(args.threads)
     from app.detect.backends import OnnxBackend, TorchBackend
+    from app.detect.detector import cpu_has_bf16
+
+    bf16 = cpu_has_bf16()
     from app.detect.onnx_export import export_model_onnx
 
     batches = [1] if args.quick else [1, 8]
@@ -132,7 +138,8 @@ def run_benchmark(args) -> dict:
         ref_size = size.replace("-aifi", "")
         reference = reference_model(torch, ref_size, state if size == "n" else None)
         plain = copy.deepcopy(ours).fuse()  # BatchNorm folded, stock kernels: for FLOP counting and the ONNX export
-        torch_backend = TorchBackend(ours, torch.device("cpu"), channels_last=True, onednn=not args.no_onednn)
+        torch_backend = TorchBackend(copy.deepcopy(ours), torch.device("cpu"), channels_last=True, onednn=not args.no_onednn)
+        bf16_backend = TorchBackend(ours, torch.device("cpu"), channels_last=True, dtype=torch.bfloat16) if bf16 else None
         onnx_backend = OnnxBackend(export_model_onnx(plain, 640, {}), torch.device("cpu"), args.threads)
         ours_params = sum(p.numel() for p in plain.parameters())
         ref_params = sum(p.numel() for p in reference.parameters())
@@ -152,6 +159,9 @@ def run_benchmark(args) -> dict:
                     "ours_torch": lambda: torch_backend.model(x_nhwc),
                     "ours_onnxruntime": lambda: onnx_backend.raw(x_np),
                 }
+                if bf16_backend is not None:
+                    x_bf16 = x_nhwc.to(torch.bfloat16)
+                    contenders["ours_torch_bf16"] = lambda: bf16_backend.model(x_bf16)
                 times = {name: [] for name in contenders}
                 with torch.inference_mode():
                     for fn in contenders.values():  # warm-up: allocator, oneDNN primitive caches, ORT arenas
@@ -159,6 +169,7 @@ def run_benchmark(args) -> dict:
                         fn()
                     for _ in range(rounds):
                         for name, fn in contenders.items():
+                            time.sleep(0.05)  # ONNX Runtime's threads spin a while after a run: let them stop
                             times[name].append(_timed(fn))
                 row = {
                     "model": f"yolov5{size}", "reference": f"yolov5{ref_size}", "input": f"{h}x{w}", "batch": batch,
@@ -170,6 +181,8 @@ def run_benchmark(args) -> dict:
                 ref = np.asarray(times["reference"])  # ratios within a round: load from others hits both alike
                 row["speedup_torch"] = float(np.median(ref / np.asarray(times["ours_torch"])))
                 row["speedup_onnxruntime"] = float(np.median(ref / np.asarray(times["ours_onnxruntime"])))
+                if bf16_backend is not None:
+                    row["speedup_torch_bf16"] = float(np.median(ref / np.asarray(times["ours_torch_bf16"])))
                 results["rows"].append(row)
                 print(format_row(row), flush=True)
     return results
@@ -187,16 +200,19 @@ def _cpu_name() -> str:
 
 HEADER = (
     "| model (vs reference) | input | batch | params ours / ref | GFLOPs ours / ref | reference ms | ours torch ms "
-    "| ours ORT ms | speedup torch | speedup ORT |\n|---|---|---|---|---|---|---|---|---|---|"
+    "| ours ORT ms | ours torch bf16 ms | speedup torch | speedup ORT | speedup bf16 |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 
 def format_row(r: dict) -> str:
+    bf16_ms = f"{r['ours_torch_bf16_ms']:.1f}" if "ours_torch_bf16_ms" in r else "-"
+    bf16_x = f"{r['speedup_torch_bf16']:.2f}x" if "speedup_torch_bf16" in r else "-"
     return (
         f"| {r['model']} ({r['reference']}) | {r['input']} | {r['batch']} | {r['params_ours'] / 1e6:.2f}M / "
         f"{r['params_reference'] / 1e6:.2f}M | {r['gflops_ours']:.1f} / {r['gflops_reference']:.1f} | "
-        f"{r['reference_ms']:.1f} | {r['ours_torch_ms']:.1f} | {r['ours_onnxruntime_ms']:.1f} | "
-        f"{r['speedup_torch']:.2f}x | {r['speedup_onnxruntime']:.2f}x |"
+        f"{r['reference_ms']:.1f} | {r['ours_torch_ms']:.1f} | {r['ours_onnxruntime_ms']:.1f} | {bf16_ms} | "
+        f"{r['speedup_torch']:.2f}x | {r['speedup_onnxruntime']:.2f}x | {bf16_x} |"
     )
 
 

@@ -1,19 +1,22 @@
 """The whole ``process`` against a reference pipeline on the real clips: frames per second, side by side.
 
-    python tests/benchmarks/pipeline_speed.py                 # all 7 clips, native and 10 fps (about 30 min)
-    python tests/benchmarks/pipeline_speed.py --quick         # 3 clips at 10 fps (about 5 min)
+    python tests/benchmarks/pipeline_speed.py                 # all 7 clips, native and 10 fps (about 40 min)
+    python tests/benchmarks/pipeline_speed.py --quick         # 3 clips at 10 fps (about 8 min)
     python tests/benchmarks/pipeline_speed.py --json out.json --backend onnx
 
 Ours is the job itself, :func:`app.pipeline.process_videos`, in this process, with the official YOLOv5n
-weights from ../shared (imported), on the clips of ../shared/data/videos: decode, detect, track, line
-crossings, and the DuckDB writes, everything a nightly run does, timed from the call to its return (model
-loading and database setup included). Each clip is copied under a camera name with a zones file holding one
-horizontal counting line at 55 % of the frame height.
+weights from ../shared (imported), over one night's folder holding a copy of each clip of
+../shared/data/videos (named for its camera, with a zones file holding one horizontal counting line at 55 %
+of the frame height): decode, detect, track, line crossings and the DuckDB writes, everything a nightly run
+does, timed from the call to its return (model loading and database setup included). It runs twice: in the
+driver (the default), and with ``--workers 2`` (two worker processes of one torch thread each: frames of
+two videos in flight, no OpenMP pool shared with the decoding thread).
 
-The reference is what one assembles from the usual parts, as a plain loop in this same process and torch:
-OpenCV decoding, the ``yolov5`` package (fused yolov5n with the same tensors, its letterbox, its
-``non_max_suppression`` and ``scale_boxes``), a BoxMOT tracker, and a line counter on the same line and box
-anchor (bottom centre). Its clock starts after the model is built (so it is timed warm, we are not).
+The reference is what one assembles from the usual parts, as a plain loop over the same clips in this same
+process and torch: OpenCV decoding, the ``yolov5`` package (fused yolov5n with the same tensors, its
+letterbox, its ``non_max_suppression`` and ``scale_boxes``), a BoxMOT tracker, and a line counter on the same
+line and box anchor (bottom centre). Its clock starts after the model is built (so it is timed warm, we are
+not).
 
 Two pairings, each at the same sampling (every frame, and 10 fps: the frame nearest each 0.1 s, the others
 grabbed but not decoded, on both sides):
@@ -23,15 +26,16 @@ grabbed but not decoded, on both sides):
   OSNet-x0.25 ONNX from ../shared.
 
 Both sides detect at confidence 0.25 and NMS IoU 0.45 (YOLOv5's defaults), vehicle classes only (COCO car,
-bus, truck); the trackers then apply their own thresholds (ours keeps 0.5, paper section 5.1). Every run of
-each side sees the same frames; runs of the two sides alternate clip by clip, so load from other processes
-hits both alike. Speed-up = reference wall time / our wall time over the same frames.
+bus, truck); the trackers then apply their own thresholds (ours keeps 0.5, paper section 5.1). Both sides
+see the same frames. Speed-up = reference wall time / our wall time over the night. The machine must be
+otherwise idle: with torch's two threads on two cores, any other process costs the side it overlaps far
+more than its share (OpenMP threads spin-waiting for a descheduled partner).
 
 Our time split comes from the job's own stage clocks (``process --json`` prints it as ``stage_seconds``).
 
 ``--before REV`` adds a before/after comparison of our own side: the tree of git revision REV (``git
-archive``, nothing checked out) and the working tree each run ``traffic-job process`` as a fresh process on
-every clip, back to back, so both pay the same start-up (python and torch imports) and neither is warm.
+archive``, nothing checked out) and the working tree each run ``traffic-job process`` over the night as a
+fresh process, back to back, so both pay the same start-up (python and torch imports).
 """
 
 from __future__ import annotations
@@ -85,30 +89,34 @@ def find_clips(quick: bool) -> list[Clip]:
     return clips
 
 
-def stage_clip(clip: Clip, folder: Path) -> tuple[Path, Path]:
-    """A folder holding only a copy of the clip, named for its camera, and a zones folder with its line."""
+def stage_night(clips: list[Clip], folder: Path) -> tuple[Path, Path]:
+    """One night's folder: a copy of each clip named for its camera, and a zones folder with each one's line."""
     videos, zones = folder / "videos", folder / "zones"
     videos.mkdir(parents=True)
     zones.mkdir()
-    shutil.copyfile(clip.source, videos / f"{clip.camera}_20260101T000000{clip.source.suffix}")
-    y = round(LINE_AT * clip.height)
-    (zones / f"{clip.camera}.yaml").write_text(
-        f"camera: {clip.camera}\nframe_size: [{clip.width}, {clip.height}]\nanchor: bottom_center\n"
-        f"lines:\n  - id: count\n    points: [[0, {y}], [{clip.width}, {y}]]\n    directions: [down, up]\n"
-    )
+    for clip in clips:
+        shutil.copyfile(clip.source, videos / f"{clip.camera}_20260101T000000{clip.source.suffix}")
+        y = round(LINE_AT * clip.height)
+        (zones / f"{clip.camera}.yaml").write_text(
+            f"camera: {clip.camera}\nframe_size: [{clip.width}, {clip.height}]\nanchor: bottom_center\n"
+            f"lines:\n  - id: count\n    points: [[0, {y}], [{clip.width}, {y}]]\n    directions: [down, up]\n"
+        )
     return videos, zones
 
 
 # --------------------------------------------------------------------------- ours
 
 
-def run_ours(clip: Clip, folder: Path, sample_fps: float | None, reid: str, backend: str) -> dict:
+def run_ours(clips: list[Clip], folder: Path, sample_fps: float | None, reid: str, backend: str, workers: int) -> dict:
+    """The night through :func:`app.pipeline.process_videos` in this process (``workers`` > 1: that many
+    worker processes, each with cores / workers torch threads, as ``process --workers``)."""
     import duckdb
 
     from app.config import load_job
+    from app.executors import ScaleConfig
     from app.pipeline import process_videos
 
-    videos, zones = stage_clip(clip, folder)
+    videos, zones = stage_night(clips, folder)
     database = folder / "traffic.duckdb"
     overrides = {
         "output": {"database": str(database), "zones": str(zones)},
@@ -116,21 +124,23 @@ def run_ours(clip: Clip, folder: Path, sample_fps: float | None, reid: str, back
         "tracker": {"reid": reid, "reid_weights": str(RESNET36) if reid != "none" else None},
         "video": {"sample_fps": sample_fps},
     }
+    config = load_job(None, overrides)
     started = time.perf_counter()
-    report = process_videos(load_job(None, overrides), [videos], ["pipeline_speed"], progress=False, log=lambda m: None)
+    report = process_videos(config, [videos], ["pipeline_speed"], progress=False, log=lambda m: None,
+                            scale=ScaleConfig(workers=workers))  # fmt: skip
     wall = time.perf_counter() - started
-    (outcome,) = report.outcomes
-    if outcome.status != "done":
-        raise SystemExit(f"{clip.source}: our run failed: {outcome.error}")
+    failed = [o for o in report.outcomes if o.status != "done"]
+    if failed:
+        raise SystemExit(f"our run failed: {failed[0].path}: {failed[0].error}")
     with contextlib.closing(duckdb.connect(str(database), read_only=True)) as con:
         crossings = con.execute("SELECT count(*) FROM line_crossings").fetchone()[0]
-    return {"wall_s": wall, "frames": outcome.frames, "tracks": outcome.tracks, "crossings": int(crossings),
-            "seconds": outcome.seconds}  # fmt: skip
+    return {"wall_s": wall, "frames": sum(o.frames for o in report.outcomes), "crossings": int(crossings),
+            "seconds": report.stage_seconds()}  # fmt: skip
 
 
-def run_ours_cli(tree: Path, clip: Clip, folder: Path, sample_fps: float | None, reid: str) -> dict:
+def run_ours_cli(tree: Path, clips: list[Clip], folder: Path, sample_fps: float | None, reid: str) -> dict:
     """Our side as a user runs it: ``traffic-job process`` in a new process, with the code of ``tree``."""
-    videos, zones = stage_clip(clip, folder)
+    videos, zones = stage_night(clips, folder)
     job = folder / "job.toml"
     job.write_text(f"[detector]\nconf_threshold = {CONF}\niou_threshold = {IOU}\n")
     args = ["process", str(videos), "--db", str(folder / "traffic.duckdb"), "--zones", str(zones), "--job", str(job),
@@ -144,8 +154,8 @@ def run_ours_cli(tree: Path, clip: Clip, folder: Path, sample_fps: float | None,
     wall = time.perf_counter() - started
     if done.returncode != 0:
         raise SystemExit(f"{tree}: process failed ({done.returncode}):\n{done.stderr[-2000:]}")
-    (video,) = json.loads(done.stdout)["videos"]
-    return {"wall_s": wall, "frames": video["frames"], "tracks": video["tracks"]}
+    frames = sum(v["frames"] for v in json.loads(done.stdout)["videos"])
+    return {"wall_s": wall, "frames": frames}
 
 
 def export_tree(revision: str, folder: Path) -> Path:
@@ -161,16 +171,12 @@ def run_before_after(revision: str, clips: list[Clip], samplings: tuple, tmp: Pa
     rows = []
     for pairing, (reid, _) in PAIRINGS.items():
         for sample_fps in samplings:
-            totals = {"before": [0.0, 0], "after": [0.0, 0]}
-            for n, clip in enumerate(clips):
-                for side, tree in (("before", before), ("after", ROOT)):
-                    got = run_ours_cli(tree, clip, tmp / f"{side}-{pairing}-{sample_fps}-{n}", sample_fps, reid)
-                    totals[side][0] += got["wall_s"]
-                    totals[side][1] += got["frames"]
+            got = {side: run_ours_cli(tree, clips, tmp / f"{side}-{pairing}-{sample_fps}", sample_fps, reid)
+                   for side, tree in (("before", before), ("after", ROOT))}  # fmt: skip
             row = {"pairing": pairing, "sampling": sample_fps or "native", "revision": revision,
-                   "before_fps": totals["before"][1] / totals["before"][0],
-                   "after_fps": totals["after"][1] / totals["after"][0],
-                   "speedup": totals["before"][0] / totals["after"][0]}  # fmt: skip
+                   "before_fps": got["before"]["frames"] / got["before"]["wall_s"],
+                   "after_fps": got["after"]["frames"] / got["after"]["wall_s"],
+                   "speedup": got["before"]["wall_s"] / got["after"]["wall_s"]}  # fmt: skip
             print(f"  before/after {pairing:<10} {str(row['sampling']):>6}: {row['before_fps']:.1f} -> "
                   f"{row['after_fps']:.1f} fps ({row['speedup']:.2f}x)", flush=True)  # fmt: skip
             rows.append(row)
@@ -202,6 +208,16 @@ class Reference:
             from boxmot import StrongSort
 
             return StrongSort(reid_weights=OSNET, device="cpu", half=False)
+
+    def run_night(self, clips: list[Clip], sample_fps: float | None) -> dict:
+        night = {"wall_s": 0.0, "frames": 0, "crossings": 0, "seconds": {}}
+        for clip in clips:
+            got = self.run(clip, sample_fps)
+            for key in ("wall_s", "frames", "crossings"):
+                night[key] += got[key]
+            for stage, seconds in got["seconds"].items():
+                night["seconds"][stage] = night["seconds"].get(stage, 0.0) + seconds
+        return night
 
     def run(self, clip: Clip, sample_fps: float | None) -> dict:
         import cv2
@@ -264,15 +280,14 @@ class Reference:
             seconds["counting"] += time.perf_counter() - tick
             frames += 1
         capture.release()
-        return {"wall_s": time.perf_counter() - started, "frames": frames, "tracks": len(last_y),
-                "crossings": crossings, "seconds": seconds}  # fmt: skip
+        return {"wall_s": time.perf_counter() - started, "frames": frames, "crossings": crossings, "seconds": seconds}
 
 
 # --------------------------------------------------------------------------- the run
 
 
 def run(quick: bool, backend: str = "torch", samplings: tuple | None = None, before: str | None = None) -> dict:
-    """Every clip through both sides of each pairing, at each sampling; per-clip rows and totals."""
+    """The night (every clip) through ours, serial and with 2 workers, and the reference, at each sampling."""
     import torch
 
     for path in (YOLOV5N, OSNET):
@@ -281,48 +296,33 @@ def run(quick: bool, backend: str = "torch", samplings: tuple | None = None, bef
     clips = find_clips(quick)
     samplings = samplings or ((10.0,) if quick else (None, 10.0))
     results = {"torch": torch.__version__, "threads": torch.get_num_threads(), "backend": backend,
-               "clips": [str(c.source.relative_to(VIDEOS)) for c in clips], "rows": [], "totals": []}  # fmt: skip
+               "clips": [str(c.source.relative_to(VIDEOS)) for c in clips], "rows": []}  # fmt: skip
     references = {name: Reference(tracker) for name, (_, tracker) in PAIRINGS.items()}
     with tempfile.TemporaryDirectory(prefix="pipeline-speed-") as tmp:
         for pairing, (reid, _) in PAIRINGS.items():
             for sample_fps in samplings:
-                for n, clip in enumerate(clips):
-                    ours = run_ours(clip, Path(tmp) / f"{pairing}-{sample_fps}-{n}", sample_fps, reid, backend)
-                    reference = references[pairing].run(clip, sample_fps)
-                    row = {"pairing": pairing, "sampling": sample_fps or "native", "clip": results["clips"][n],
-                           "ours": ours, "reference": reference,
-                           "speedup": reference["wall_s"] / ours["wall_s"]}  # fmt: skip
-                    results["rows"].append(row)
-                    print(_clip_line(row), flush=True)
-                rows = [r for r in results["rows"] if r["pairing"] == pairing and r["sampling"] == (sample_fps or "native")]
-                results["totals"].append(_total(pairing, sample_fps, rows))
+                where = Path(tmp) / f"{pairing}-{sample_fps}"
+                row = {"pairing": pairing, "sampling": sample_fps or "native",
+                       "ours": run_ours(clips, where / "serial", sample_fps, reid, backend, workers=1),
+                       "ours_workers2": run_ours(clips, where / "workers2", sample_fps, reid, backend, workers=2),
+                       "reference": references[pairing].run_night(clips, sample_fps)}  # fmt: skip
+                for side in ("ours", "ours_workers2", "reference"):
+                    row[side]["fps"] = row[side]["frames"] / row[side]["wall_s"]
+                row["speedup"] = row["reference"]["wall_s"] / row["ours"]["wall_s"]
+                row["speedup_workers2"] = row["reference"]["wall_s"] / row["ours_workers2"]["wall_s"]
+                results["rows"].append(row)
+                print(_row_line(row), flush=True)
         if before:
             results["before_after"] = run_before_after(before, clips, samplings, Path(tmp))
     return results
 
 
-def _total(pairing: str, sample_fps: float | None, rows: list[dict]) -> dict:
-    def side(name: str) -> dict:
-        wall = sum(r[name]["wall_s"] for r in rows)
-        frames = sum(r[name]["frames"] for r in rows)
-        seconds: dict[str, float] = {}
-        for r in rows:
-            for stage, s in r[name]["seconds"].items():
-                seconds[stage] = seconds.get(stage, 0.0) + s
-        crossings = sum(r[name]["crossings"] for r in rows)
-        return {"wall_s": wall, "frames": frames, "fps": frames / wall, "crossings": crossings, "seconds": seconds}
-
-    ours, reference = side("ours"), side("reference")
-    return {"pairing": pairing, "sampling": sample_fps or "native", "ours": ours, "reference": reference,
-            "speedup": reference["wall_s"] / ours["wall_s"]}  # fmt: skip
-
-
-def _clip_line(row: dict) -> str:
-    o, r = row["ours"], row["reference"]
+def _row_line(row: dict) -> str:
+    o, w, r = row["ours"], row["ours_workers2"], row["reference"]
     return (
-        f"  {row['pairing']:<10} {str(row['sampling']):>6} {row['clip']:<48} ours {o['frames']:>5} fr "
-        f"{o['frames'] / o['wall_s']:6.1f} fps {o['crossings']:>3} crossings | reference {r['frames']:>5} fr "
-        f"{r['frames'] / r['wall_s']:6.1f} fps {r['crossings']:>3} crossings | {row['speedup']:.2f}x"
+        f"  {row['pairing']:<10} {str(row['sampling']):>6}: ours {o['frames']} frames {o['fps']:.1f} fps "
+        f"({o['crossings']} crossings), 2 workers {w['fps']:.1f} fps, reference {r['frames']} frames {r['fps']:.1f} "
+        f"fps ({r['crossings']} crossings): {row['speedup']:.2f}x, 2 workers {row['speedup_workers2']:.2f}x"
     )
 
 
@@ -333,17 +333,19 @@ REFERENCE_STAGES = ("decode", "preprocess", "detector", "postprocess", "tracker"
 def format_tables(results: dict) -> str:
     names = {"motion": ("ours, no ReID", "YOLOv5 + ByteTrack"), "appearance": ("ours, ResNet36", "YOLOv5 + StrongSORT (OSNet)")}
     lines = [
-        f"End to end on {len(results['clips'])} clips (torch {results['torch']}, {results['threads']} threads, "
-        f"our detector backend {results['backend']}):",
+        f"End to end, one night of {len(results['clips'])} clips (torch {results['torch']}, {results['threads']} "
+        f"threads, our detector backend {results['backend']}):",
         "",
-        "| pairing | sampling | frames | ours fps | reference fps | speed-up | crossings ours / ref |",
-        "|---|---|---|---|---|---|---|",
+        "| pairing | sampling | frames | reference fps | ours fps | speed-up | ours `--workers 2` fps | speed-up "
+        "| crossings ours / ref |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for t in results["totals"]:
+    for t in results["rows"]:
         ours_name, ref_name = names[t["pairing"]]
+        o, w, r = t["ours"], t["ours_workers2"], t["reference"]
         lines.append(
-            f"| {ours_name} vs {ref_name} | {t['sampling']} | {t['ours']['frames']} | {t['ours']['fps']:.1f} | "
-            f"{t['reference']['fps']:.1f} | {t['speedup']:.2f}x | {t['ours']['crossings']} / {t['reference']['crossings']} |"
+            f"| {ours_name} vs {ref_name} | {t['sampling']} | {o['frames']} | {r['fps']:.1f} | {o['fps']:.1f} | "
+            f"{t['speedup']:.2f}x | {w['fps']:.1f} | {t['speedup_workers2']:.2f}x | {o['crossings']} / {r['crossings']} |"
         )
     if results.get("before_after"):
         lines += ["", f"Ours before ({results['before_after'][0]['revision']}) and after, each `traffic-job process` "
@@ -353,7 +355,7 @@ def format_tables(results: dict) -> str:
     lines += ["", "Where the time goes (% of each side's wall time):", ""]
     lines.append("| pairing | sampling | side | " + " | ".join(OUR_STAGES) + " |")
     lines.append("|---|---|---|" + "---|" * len(OUR_STAGES))
-    for t in results["totals"]:
+    for t in results["rows"]:
         for side, stages in (("ours", OUR_STAGES), ("reference", REFERENCE_STAGES)):
             wall = t[side]["wall_s"]
             seconds = dict(t[side]["seconds"])

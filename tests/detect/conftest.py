@@ -37,7 +37,7 @@ def vehicle_detector(yolov5n_pt: Path):
     from app.config import DetectorConfig
     from app.detect.detector import load_detector
 
-    return load_detector(yolov5n_pt, DetectorConfig(conf_threshold=0.25, batch_size=2))
+    return load_detector(yolov5n_pt, DetectorConfig(conf_threshold=0.25, batch_size=2, precision="float32"))
 
 
 @pytest.fixture(scope="session")

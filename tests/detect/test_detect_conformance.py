@@ -1,7 +1,8 @@
 """Imported official YOLOv5n gives the reference implementation's outputs (../shared/.../reference/).
 
 (a) the full raw Detect output on the reference's own letterboxed inputs; (b) boxes after our letterbox and NMS
-from the original images, all six cases; (c) the same through ONNX Runtime.
+from the original images, all six cases; (c) the same through ONNX Runtime; (d) nearly the same with a
+bfloat16 network, where the CPU has it.
 """
 
 from __future__ import annotations
@@ -13,13 +14,14 @@ import numpy as np
 import pytest
 
 from app.config import DetectorConfig
-from app.detect.detector import Detector, load_detector
+from app.detect.detector import Detector, cpu_has_bf16, load_detector
 from app.detect.letterbox import Letterbox
 from app.detect.onnx_export import export_onnx
+from app.evaluate.iou import box_iou
 
 BOX_PX_RAW, SCORE_RAW = 0.02, 1e-4
 BOX_PX_NMS, SCORE_NMS = 0.5, 1e-3
-CONFORMANCE = DetectorConfig(conf_threshold=0.25, iou_threshold=0.45, img_size=640)
+CONFORMANCE = DetectorConfig(conf_threshold=0.25, iou_threshold=0.45, img_size=640, precision="float32")
 
 
 def _input_png(yolov5n_dir: Path, case: str) -> np.ndarray:
@@ -78,6 +80,24 @@ def test_boxes_after_nms_match_reference_on_all_cases(detectors, yolov5n_dir, ex
         np.testing.assert_array_equal(found.cls, reference[:, 5].astype(np.int64), err_msg=case)
         assert np.abs(found.xyxy - reference[:, :4]).max() < BOX_PX_NMS, case
         assert np.abs(found.conf - reference[:, 4]).max() < SCORE_NMS, case
+
+
+@pytest.mark.skipif(not cpu_has_bf16(), reason="this CPU has no bfloat16 instructions")
+def test_bfloat16_boxes_after_nms_stay_close_to_the_reference(yolov5n_pt, yolov5n_dir, expected, cases):
+    config = DetectorConfig(conf_threshold=0.25, iou_threshold=0.45, img_size=640, precision="bfloat16")
+    detectors = {rect: load_detector(yolov5n_pt, config, raw_classes=True, rect=rect) for rect in (True, False)}
+    for case in cases:
+        record = expected[case]
+        image = cv2.imread(str(yolov5n_dir / record["image"]))
+        found = detectors[case.endswith("rect640")].detect([image])[0]
+        reference = np.asarray(record["boxes_xyxy_conf_cls"], np.float64).reshape(-1, 6)
+        assert abs(len(found) - len(reference)) <= 1, case  # a box scored at the threshold may cross it
+        iou = box_iou(reference[:, :4], found.xyxy.astype(np.float64))
+        best = iou.argmax(1)
+        strong = reference[:, 4] > 0.35
+        assert (iou.max(1)[strong] > 0.9).all(), case
+        assert (found.cls[best][strong] == reference[strong, 5]).all(), case
+        assert np.abs(found.conf[best][strong] - reference[strong, 4]).max() < 0.03, case
 
 
 def test_onnx_runtime_matches_torch(detectors, yolov5n_dir):

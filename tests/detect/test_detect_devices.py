@@ -1,5 +1,5 @@
-"""Device selection (CUDA when asked for and present, a one-line config error when it is not), float16 on
-CUDA, and the detector's stage clock."""
+"""Device selection (CUDA when asked for and present, a one-line config error when it is not), reduced
+precision (bfloat16 on CPUs that have it, float16 on CUDA), and the detector's stage clock."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import torch
 
 from app.config import DetectorConfig
 from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
-from app.detect.detector import load_detector
+from app.detect.detector import cpu_has_bf16, load_detector
 from app.detect.model import build_model
 from app.errors import ConfigError
 
@@ -28,10 +28,24 @@ def test_cuda_asked_for_without_cuda_is_a_config_error(weights):
         load_detector(weights, DetectorConfig(device="cuda"))
 
 
-def test_half_precision_on_the_cpu_is_a_config_error(weights):
-    with pytest.raises(ConfigError, match="detector.half: float16 inference needs a CUDA device"):
-        load_detector(weights, DetectorConfig(device="cpu", half=True))
-    assert load_detector(weights, DetectorConfig(half=None)).backend.dtype == torch.float32
+def test_float16_on_the_cpu_is_a_config_error(weights):
+    with pytest.raises(ConfigError, match="detector.precision: float16 needs a CUDA device"):
+        load_detector(weights, DetectorConfig(device="cpu", precision="float16"))
+    assert load_detector(weights, DetectorConfig(precision="float32")).backend.dtype == torch.float32
+    expected = torch.bfloat16 if cpu_has_bf16() else torch.float32
+    assert load_detector(weights, DetectorConfig(precision="auto")).backend.dtype == expected
+
+
+@pytest.mark.skipif(not cpu_has_bf16(), reason="this CPU has no bfloat16 instructions")
+def test_bfloat16_network_keeps_a_float32_head_and_agrees_with_float32(weights):
+    x = np.random.default_rng(0).random((2, 3, 256, 320), dtype=np.float32)
+    bf16 = load_detector(weights, DetectorConfig(precision="bfloat16"))
+    single = load_detector(weights, DetectorConfig(precision="float32"))
+    assert bf16.backend.model.layers[-1].m[0].weight.dtype == torch.float32
+    got, want = bf16.raw(x), single.raw(x)
+    assert got.dtype == np.float32
+    np.testing.assert_allclose(got[..., :4], want[..., :4], atol=1.5, rtol=2e-2)  # pixels
+    np.testing.assert_allclose(got[..., 4:], want[..., 4:], atol=3e-2)  # probabilities
 
 
 def test_detect_times_preprocess_network_and_postprocess(weights):
@@ -64,9 +78,9 @@ def test_cuda_backend_matches_cpu(weights):
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
-def test_cuda_half_precision_is_the_default_and_agrees_with_float32(weights):
+def test_cuda_float16_is_the_default_and_agrees_with_float32(weights):
     x = np.random.default_rng(0).random((8, 3, 256, 320), dtype=np.float32)
     half = load_detector(weights, DetectorConfig(device="cuda"))
-    single = load_detector(weights, DetectorConfig(device="cuda", half=False))
+    single = load_detector(weights, DetectorConfig(device="cuda", precision="float32"))
     assert half.backend.dtype == torch.float16 and single.backend.dtype == torch.float32
     np.testing.assert_allclose(half.raw(x), single.raw(x), atol=0.25, rtol=2e-2)

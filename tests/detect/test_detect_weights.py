@@ -44,7 +44,7 @@ def test_own_checkpoint_round_trip_gives_identical_outputs(tmp_path):
     for key, tensor in model.state_dict().items():
         assert torch.equal(payload["state_dict"][key], tensor), key
 
-    detector = load_detector(path, DetectorConfig())
+    detector = load_detector(path, DetectorConfig(precision="float32"))
     in_memory = TorchBackend(copy.deepcopy(model), torch.device("cpu"), channels_last=True)
     x = np.random.default_rng(0).random((2, 3, 192, 256), dtype=np.float32)
     np.testing.assert_array_equal(detector.raw(x), in_memory.raw(x))
