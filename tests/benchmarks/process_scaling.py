@@ -9,9 +9,10 @@ Runs with any python that can import ``app`` (the project venv or the benchmark 
 1. Length. Synthetic clips (:func:`app.video.synthetic.render_scene`, 320 x 180 at 10 fps) of 5 s (the fixed
    start-up cost, processed 3 times, median kept), 1, 5 and 30 minutes (quick: no 30). Each is rendered in a
    child process and processed by the real job in another: ``traffic-job process CLIP --db D --weights
-   demo_yolov5n_aifi.pt --zones Z --json --quiet`` (the console script beside this python; ``python -m
-   app.cli`` would run nothing). The parent waits with ``os.wait4``, so the child's own rusage gives its peak
-   RSS (``ru_maxrss``) and CPU time; its RSS is also sampled from ``/proc/PID/statm`` while it runs, to tell
+   demo_yolov5n_aifi.pt --zones Z --json --quiet`` (the console script beside this python). The parent
+   waits with ``os.wait4``, so the child's own rusage gives its CPU time; its peak RSS is the last ``VmHWM``
+   read from ``/proc/PID/status`` (``ru_maxrss`` would report the forking parent's size when that is
+   larger, as under perf_suite.py). Its RSS is also sampled from ``/proc/PID/statm`` while it runs, to tell
    growth while frames stream from the spike when the results are stored. Seconds per video-minute =
    (wall(L) - wall(5 s)) / (L - 5 s) in minutes: the marginal cost, start-up (imports, model load, database)
    taken out. Linear when the longest clip's figure is within 15 % of the 1-minute one; memory flat when its
@@ -113,10 +114,25 @@ def _rss_mib(pid: int) -> float | None:
         return None
 
 
+def _hiwater_mib(pid: int) -> float | None:
+    """The process's peak RSS so far (VmHWM) in MiB: that of its current program only, unlike ``ru_maxrss``,
+    which keeps the size of the parent it was forked from (a big benchmark parent would hide the job's own)."""
+    try:
+        with open(f"/proc/{pid}/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except (OSError, IndexError, ValueError):
+        return None
+    return None
+
+
 def run_child(command: list[str], stdout_path: Path, stderr_path: Path, env: dict[str, str] | None = None) -> dict:
-    """Run ``command`` to its end; wall seconds, exit code, the child's own peak RSS and CPU seconds (from
-    ``wait4``) and its RSS sampled every RSS_POLL_S as (seconds since start, MiB) pairs."""
+    """Run ``command`` to its end; wall seconds, exit code, the child's own peak RSS (its last VmHWM reading;
+    ``wait4``'s ``ru_maxrss`` when none was read) and CPU seconds (from ``wait4``) and its RSS sampled every
+    RSS_POLL_S as (seconds since start, MiB) pairs."""
     samples: list[tuple[float, float]] = []
+    hiwater = None
     with stdout_path.open("wb") as out, stderr_path.open("wb") as err:
         start = time.perf_counter()
         child = subprocess.Popen(command, stdout=out, stderr=err, cwd=ROOT, env=env)
@@ -127,25 +143,23 @@ def run_child(command: list[str], stdout_path: Path, stderr_path: Path, env: dic
             rss = _rss_mib(child.pid)
             if rss is not None:
                 samples.append((time.perf_counter() - start, rss))
+            hiwater = _hiwater_mib(child.pid) or hiwater
             time.sleep(RSS_POLL_S)
         wall = time.perf_counter() - start
     child.returncode = os.waitstatus_to_exitcode(status)  # reaped here, so Popen must not wait for it again
     return {
         "wall_s": wall,
         "exit_code": child.returncode,
-        "peak_rss_mib": usage.ru_maxrss / 1024,  # KiB on Linux
+        "peak_rss_mib": hiwater if hiwater is not None else usage.ru_maxrss / 1024,  # ru_maxrss: KiB on Linux
         "cpu_s": usage.ru_utime + usage.ru_stime,
         "rss_samples": samples,
     }
 
 
 def traffic_job_command() -> list[str]:
-    """The console script beside this python, else its entry point through ``-c`` (``python -m app.cli`` would
-    run nothing: app/cli.py has no ``__main__`` block)."""
+    """The console script beside this python, else ``python -m app``."""
     script = Path(sys.executable).with_name("traffic-job")
-    if script.is_file():
-        return [str(script)]
-    return [sys.executable, "-c", "import sys; from app.cli import main; sys.argv[0] = 'traffic-job'; main()"]
+    return [str(script)] if script.is_file() else [sys.executable, "-m", "app"]
 
 
 def render_clip(work: Path, name: str, duration_s: float, seed: int) -> dict:
