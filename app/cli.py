@@ -17,6 +17,7 @@ from app import __version__
 from app.cli_common import emit as _emit
 from app.cli_common import reports_errors as _reports_errors
 from app.cli_reid import eval_ablation, reid
+from app.stage_clock import STAGES
 
 _PATH = click.Path(path_type=Path)
 _EXISTING = click.Path(exists=True, path_type=Path)
@@ -152,13 +153,10 @@ def process(
     sys.exit(report.exit_code)
 
 
-_STAGES = ("decode", "preprocess", "detector", "postprocess", "reid", "tracker", "analytics", "tables", "database")
-
-
 def _stage_split(stages: dict[str, float]) -> str:
     """``decode 4% · detector 71% · ...`` of the videos' wall time (worker task plus storing its results)."""
     whole = stages["wall"] + stages.get("database", 0.0)
-    parts = [f"{name} {100 * stages[name] / whole:.0f}%" for name in _STAGES if stages.get(name, 0.0) > 0]
+    parts = [f"{name} {100 * stages[name] / whole:.0f}%" for name in STAGES if stages.get(name, 0.0) > 0]
     return f"{whole:.1f} s in videos: " + " · ".join(parts)
 
 

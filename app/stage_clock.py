@@ -16,6 +16,10 @@ from collections import defaultdict
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+STAGES = ("decode", "preprocess", "detector", "postprocess", "reid", "tracker", "analytics", "tables", "database")
+"""The stages of a video in the order they run, as ``process`` reports them (``detect`` and ``track`` are
+their sums: preprocess + detector + postprocess, and reid + tracker)."""
+
 
 class StageClock:
     """Wall seconds per stage name, accumulated over every ``with clock(stage):`` block."""

@@ -7,7 +7,6 @@ tracker's appearance model.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +18,8 @@ from app.analytics.events import VideoEvents, compute_events
 from app.analytics.zones import CameraZones
 from app.config import JobConfig
 from app.detect.precomputed import PrecomputedDetections, find_detection_file
+from app.errors import VideoError
+from app.stage_clock import StageClock
 from app.store.database import VideoRecord
 from app.track.embedder import Embedder
 from app.track.tracker import Tracker
@@ -72,7 +73,7 @@ def analyse_video(
     tracker = Tracker(config.tracker, embedder)
     detector_clock = getattr(detector, "clock", None)
     detector_before = detector_clock.snapshot() if detector_clock is not None else {}
-    seconds = {"decode": 0.0, "detect": 0.0, "track": 0.0, "analytics": 0.0}
+    clock = StageClock()
     frames = read_frames(
         record.path, sample_fps=config.video.sample_fps, keep_partial=config.video.keep_partial, prefetch=4
     )
@@ -82,36 +83,34 @@ def analyse_video(
     bar = tqdm(total=expected, desc=Path(record.path).name, unit="frame", leave=False, disable=not progress)
     n_frames = 0
     last_t = 0.0
-    tick = time.perf_counter()
-    for batch in _batches(frames, config.detector.batch_size):
-        now = time.perf_counter()
-        seconds["decode"] += now - tick
-        detections = detector.detect_frames(batch)
-        tick = time.perf_counter()
-        seconds["detect"] += tick - now
-        for frame, dets in zip(batch, detections):
-            tracker.update(dets, frame.index, frame.t_seconds, frame.image)
-        now = time.perf_counter()
-        seconds["track"] += now - tick
-        tick = now
+    batches = _batches(frames, config.detector.batch_size)
+    while True:
+        with clock("decode"):  # waiting for the prefetch thread
+            batch = next(batches, None)
+        if batch is None:
+            break
+        with clock("detect"):
+            detections = detector.detect_frames(batch)
+        with clock("track"):
+            for frame, dets in zip(batch, detections):
+                tracker.update(dets, frame.index, frame.t_seconds, frame.image)
         n_frames += len(batch)
         last_t = batch[-1].t_seconds
         bar.update(len(batch))
     bar.close()
     if n_frames == 0:
         raise VideoError(f"{record.path}: no frame could be decoded")
-    tick = time.perf_counter()
-    points, summary = tracker.finish()
-    seconds["track"] += time.perf_counter() - tick
-    tick = time.perf_counter()
-    events = None
-    if zones is not None:
-        # The video's end as its header gives it (frame_count / fps), so `analyze` can recompute the same events.
-        video_end_s = info.duration_s if not config.video.keep_partial else min(info.duration_s, last_t)
-        events = compute_events(
-            points, summary, zones, config.analytics, video_end_s, frame_size=(info.width, info.height)
-        )
-    seconds["analytics"] = time.perf_counter() - tick
+    with clock("track"):
+        points, summary = tracker.finish()
+    with clock("analytics"):
+        events = None
+        if zones is not None:
+            # The video's end as its header gives it (frame_count / fps), so `analyze` can recompute the same events.
+            video_end_s = info.duration_s if not config.video.keep_partial else min(info.duration_s, last_t)
+            events = compute_events(
+                points, summary, zones, config.analytics, video_end_s, frame_size=(info.width, info.height)
+            )
+    seconds = clock.snapshot()
     if detector_clock is not None:
         seconds.update(detector_clock.since(detector_before))
     seconds["reid"] = tracker.clock.seconds.get("reid", 0.0)

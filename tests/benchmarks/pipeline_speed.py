@@ -326,11 +326,12 @@ def _row_line(row: dict) -> str:
     )
 
 
-OUR_STAGES = ("decode", "preprocess", "detector", "postprocess", "reid", "tracker", "analytics", "tables", "database")
 REFERENCE_STAGES = ("decode", "preprocess", "detector", "postprocess", "tracker", "counting")
 
 
 def format_tables(results: dict) -> str:
+    from app.stage_clock import STAGES
+
     names = {"motion": ("ours, no ReID", "YOLOv5 + ByteTrack"), "appearance": ("ours, ResNet36", "YOLOv5 + StrongSORT (OSNet)")}
     lines = [
         f"End to end, one night of {len(results['clips'])} clips (torch {results['torch']}, {results['threads']} "
@@ -353,15 +354,15 @@ def format_tables(results: dict) -> str:
         for r in results["before_after"]:
             lines.append(f"| {r['pairing']} | {r['sampling']} | {r['before_fps']:.1f} | {r['after_fps']:.1f} | {r['speedup']:.2f}x |")
     lines += ["", "Where the time goes (% of each side's wall time):", ""]
-    lines.append("| pairing | sampling | side | " + " | ".join(OUR_STAGES) + " |")
-    lines.append("|---|---|---|" + "---|" * len(OUR_STAGES))
+    lines.append("| pairing | sampling | side | " + " | ".join(STAGES) + " |")
+    lines.append("|---|---|---|" + "---|" * len(STAGES))
     for t in results["rows"]:
-        for side, stages in (("ours", OUR_STAGES), ("reference", REFERENCE_STAGES)):
+        for side, stages in (("ours", STAGES), ("reference", REFERENCE_STAGES)):
             wall = t[side]["wall_s"]
             seconds = dict(t[side]["seconds"])
             if side == "reference":
                 seconds["analytics"] = seconds.pop("counting")
-            cells = [f"{100 * seconds[s] / wall:.1f}" if s in seconds else "-" for s in OUR_STAGES]
+            cells = [f"{100 * seconds[s] / wall:.1f}" if s in seconds else "-" for s in STAGES]
             lines.append(f"| {t['pairing']} | {t['sampling']} | {side} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
