@@ -15,9 +15,11 @@ import click
 
 from app import __version__
 from app.cli_common import emit as _emit
+from app.cli_common import check_output_file as _check_output_file
 from app.cli_common import reports_errors as _reports_errors
+from app.cli_classify import classify, ui
 from app.cli_reid import eval_ablation, reid
-from app.stage_clock import STAGES
+from app.common.stage_clock import STAGES
 
 _PATH = click.Path(path_type=Path)
 _EXISTING = click.Path(exists=True, path_type=Path)
@@ -56,9 +58,17 @@ def _sample_fps(value: str | None) -> float | str | None:
     type=_PATH,
     help="Folder of MOTChallenge det files, one per video named after it, used instead of a detector.",
 )
+@click.option("--van-from", help="A class of the model to count as van (COCO has none), e.g. truck.")
 @click.option("--reid", help="Appearance embedder of the tracker: none, cnn, resnet36 or onnx:PATH.")
 @click.option("--reid-weights", type=_PATH, help="Embedder checkpoint for --reid cnn|resnet36.")
+@click.option("--type-classifier", type=_PATH, help="Vehicle-type classifier (classify train) to re-class tracks.")
 @click.option("--kf", type=click.Choice(["xywh", "xyah"]), help="Kalman state: width (paper) or aspect (original).")
+@click.option(
+    "--preset",
+    type=click.Choice(["counting", "paper"]),
+    help="Tracker preset: counting (default: built for batch counting at any rate) or paper (DeepSORT, paper 5.1).",
+)
+@click.option("--conf", type=float, help="Tracker: detections at or above this start and confirm tracks (0.5).")
 @click.option("--sample-fps", callback=lambda c, p, v: _sample_fps(v), help="Frames per second to process, or 'native'.")
 @click.option("--force", is_flag=True, default=None, help="Reprocess videos already done with the same model and config.")
 @click.option(
@@ -71,6 +81,7 @@ def _sample_fps(value: str | None) -> float | str | None:
 @click.option("--staging", help="Folder or pyarrow filesystem URI for result shards, seen by every worker.")
 @click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
+@click.option("--create-dirs", is_flag=True, help="Create the folder of --db if it does not exist.")
 @_reports_errors
 def process(
     videos: tuple[Path, ...],
@@ -79,9 +90,13 @@ def process(
     zones_dir: Path | None,
     weights: Path | None,
     detections_dir: Path | None,
+    van_from: str | None,
     reid: str | None,
     reid_weights: Path | None,
+    type_classifier: Path | None,
     kf: str | None,
+    preset: str | None,
+    conf: float | None,
     sample_fps: float | str | None,
     force: bool | None,
     workers: int | None,
@@ -90,28 +105,41 @@ def process(
     staging: str | None,
     as_json: bool,
     quiet: bool,
+    create_dirs: bool,
 ) -> None:
     """Detect, track and count every vehicle in VIDEOS (files or folders) into the DuckDB file.
 
     Each video is one transaction: its rows appear together or not at all. A video already done with the
-    same model and configuration is skipped; a changed one (or --force) replaces its rows. A video that cannot
-    be read fails alone, with its error stored in the `videos` table, and the exit code is then 1.
+    same model and configuration is skipped; a changed detector, tracker or sampling setting (or --force)
+    re-detects it and replaces its rows; a changed camera file or analytics setting only recomputes its events
+    from the stored tracks ("re-analysed"). A video that cannot be read fails alone, with its error stored in
+    the `videos` table, and the exit code is then 1.
     """
     from app.config import load_job
-    from app.pipeline import process_videos
+    from app.job.driver import process_videos
 
     overrides = {
         "output": {"database": str(database) if database else None, "zones": str(zones_dir) if zones_dir else None},
         "detector": {
             "weights": str(weights) if weights else None,
             "detections_dir": str(detections_dir) if detections_dir else None,
+            "van_from": van_from,
         },
-        "tracker": {"reid": reid, "reid_weights": str(reid_weights) if reid_weights else None, "kf": kf},
+        "tracker": {
+            "preset": preset,
+            "reid": reid,
+            "reid_weights": str(reid_weights) if reid_weights else None,
+            "kf": kf,
+            "min_conf": conf,
+        },
+        "classifier": {"type_classifier": str(type_classifier) if type_classifier else None},
         "video": {"sample_fps": sample_fps},
         "job": {"force": force},
         "scale": {"executor": executor, "workers": workers, "address": address, "staging": staging},
     }
     config = load_job(job_file, overrides)
+    if database is not None:
+        _check_output_file(config.database, "--db", create_dirs)
     report = process_videos(config, list(videos), sys.argv, progress=not quiet)
     rows = [
         {
@@ -125,13 +153,14 @@ def process(
         }
         for o in report.outcomes
     ]
-    lines = [f"{'video':<48} {'status':<8} {'tracks':>6} {'frames':>7} {'wall_s':>8}"]
+    lines = [f"{'video':<48} {'status':<11} {'tracks':>6} {'frames':>7} {'wall_s':>8}"]
     for r in rows:
-        lines.append(f"{Path(r['video']).name[:48]:<48} {r['status']:<8} {r['tracks']:>6} {r['frames']:>7} {r['wall_s']:>8.2f}")
+        lines.append(f"{Path(r['video']).name[:48]:<48} {r['status']:<11} {r['tracks']:>6} {r['frames']:>7} {r['wall_s']:>8.2f}")
         if r["error"]:
             lines.append(f"    {r['error']}")
     summary = (
-        f"run {report.run_id}: {report.count('done')} done, {report.count('skipped', 'busy')} skipped, "
+        f"run {report.run_id}: {report.count('done')} done, {report.count('re-analysed')} re-analysed "
+        f"(events from stored tracks), {report.count('skipped', 'busy')} skipped, "
         f"{report.failed} failed -> {config.database}"
     )
     stopped_by = signal.Signals(report.interrupted_by).name if report.interrupted_by else None
@@ -164,10 +193,24 @@ def _stage_split(stages: dict[str, float]) -> str:
 @click.option("--detections", required=True, type=_EXISTING, help="A MOTChallenge det file or a folder of them.")
 @click.option("--out", required=True, type=_PATH, help="Folder for the MOTChallenge track files.")
 @click.option("--fps", type=float, default=10.0, show_default=True, help="Frame rate of the sequences.")
-@click.option("--kf", type=click.Choice(["xywh", "xyah"]), default="xywh", show_default=True, help="Kalman state.")
-@click.option("--min-conf", type=float, help="Drop detections below this confidence (default: tracker's 0.5).")
-@click.option("--n-init", type=int, help="Hits before a track is confirmed (default 6, paper 5.1).")
-@click.option("--max-age", type=int, help="Missed frames before a track is deleted (default 30).")
+@click.option("--kf", type=click.Choice(["xywh", "xyah"]), help="Kalman state (default xywh, the paper's).")
+@click.option(
+    "--preset",
+    type=click.Choice(["counting", "paper"]),
+    help="Tracker preset, as process: counting (default) or paper (DeepSORT exactly as in paper 5.1).",
+)
+@click.option(
+    "--conf",
+    "--min-conf",
+    "min_conf",
+    type=float,
+    help="Detections at or above this start and confirm tracks (0.5); counting also uses boxes down to --low-conf.",
+)
+@click.option("--low-conf", type=float, help="counting: floor of the low-confidence pass (0.1).")
+@click.option("--n-init", type=int, help="Hits before a track is confirmed (counting 3 and 0.6 s of them, paper 6).")
+@click.option("--max-age", type=int, help="paper: missed frames before a track is deleted (30).")
+@click.option("--max-age-s", type=float, help="counting: seconds a track lives unseen (1.5; parked vehicles 300).")
+@click.option("--refine/--no-refine", default=None, help="counting: batch linking of fragments (default on).")
 @click.option("--job", "job_file", type=_PATH, help="Take the tracker parameters from this job file.")
 @click.option("--json", "as_json", is_flag=True, help="Print results as JSON.")
 @_reports_errors
@@ -175,22 +218,32 @@ def track(
     detections: Path,
     out: Path,
     fps: float,
-    kf: str,
+    kf: str | None,
+    preset: str | None,
     min_conf: float | None,
+    low_conf: float | None,
     n_init: int | None,
     max_age: int | None,
+    max_age_s: float | None,
+    refine: bool | None,
     job_file: Path | None,
     as_json: bool,
 ) -> None:
     """Track detections from MOTChallenge det files; write MOTChallenge track files (one per sequence).
 
-    Input lines are `frame,-1,x,y,w,h,score,class,...` (frames 1-based); output lines are
-    `frame,id,x,y,w,h,score,class,-1,-1`.
+    Runs the same tracker as `process` (same presets and job-file [tracker] settings, batch refinement
+    included), so scores of these files measure what the nightly job stores. Input lines are
+    `frame,-1,x,y,w,h,score,class,...` (frames 1-based); output lines are `frame,id,x,y,w,h,score,class,-1,-1`,
+    points the refinement interpolated included (score 0).
     """
     from app.config import load_job
     from app.track.mot_tracking import track_path
 
-    config = load_job(job_file, {"tracker": {"kf": kf, "min_conf": min_conf, "n_init": n_init, "max_age": max_age}})
+    tracker = {
+        "preset": preset, "kf": kf, "min_conf": min_conf, "low_conf": low_conf, "n_init": n_init,
+        "max_age": max_age, "max_age_s": max_age_s, "refine": refine,
+    }
+    config = load_job(job_file, {"tracker": tracker})
     results = track_path(detections, out, config.tracker, fps)
     payload = [r.to_dict() for r in results]
     width = max([8, *(len(r["sequence"]) for r in payload)])
@@ -229,7 +282,7 @@ def db_status(videos: tuple[Path, ...], job_file: Path | None, database: Path | 
     Pending: files under VIDEOS, or under the job's input folders, that the database does not know yet.
     """
     from app.config import load_job
-    from app.pipeline import job_status
+    from app.job.status import job_status
 
     config = load_job(job_file, {"output": {"database": str(database) if database else None}})
     summary = job_status(config, list(videos))
@@ -301,7 +354,7 @@ def demo(
     truth. The bundled demo models know only synthetic scenes: for real footage import official YOLOv5 weights
     (`traffic-job detector import yolov5s.pt --out W`) or train your own (`traffic-job detector train`).
     """
-    from app.demo import DEMO_SEED, format_demo, run_demo
+    from app.job.demo import DEMO_SEED, format_demo, run_demo
 
     seed = DEMO_SEED if seed is None else seed
     result = run_demo(out_dir, duration, seed, detector, reid, progress=not quiet, precision=precision)
@@ -321,7 +374,7 @@ def analyze(database: Path, zones_dir: Path, camera: str | None, job_file: Path 
 
     Detection and tracking are not rerun; each video's events are replaced in one transaction.
     """
-    from app.analyze import analyze_stored
+    from app.job.analyze import analyze_stored
     from app.config import load_job
 
     config = load_job(job_file)
@@ -335,35 +388,58 @@ def analyze(database: Path, zones_dir: Path, camera: str | None, job_file: Path 
     _emit(as_json, payload, "\n".join(lines))
 
 
+_REPORT_FORMATS = {".csv": "csv", ".html": "html", ".png": "png"}
+
+
 @main.command()
-@click.argument("kind", type=click.Choice(["flows", "movements", "dwell", "summary"]))
+@click.argument("kind", type=click.Choice(["flows", "movements", "dwell", "speeds", "summary"]))
 @click.option("--db", "database", type=_PATH, default=Path("traffic.duckdb"), show_default=True)
 @click.option("--camera", help="Only this camera.")
 @click.option("--from", "start", help="Start (ISO 8601 date or time, UTC).")
 @click.option("--to", "end", help="End (ISO 8601; a bare date includes that whole day).")
 @click.option("--interval", default="15min", show_default=True, help="Interval for flows and summary: 15, 15min, 1h.")
-@click.option("--format", "fmt", type=click.Choice(["csv", "html", "png"]), default="csv", show_default=True)
-@click.option("--out", type=_PATH, required=True, help="Output file.")
+@click.option("--format", "fmt", type=click.Choice(["csv", "html", "png"]), help="Default: from the --out suffix.")
+@click.option("--per", type=click.Choice(["hour", "interval"]), default="hour", show_default=True,
+              help="Flow plots: vehicles per hour of recorded video, or per interval as counted.")
+@click.option("--only-recorded", is_flag=True, help="Flows: leave out intervals without any video.")
+@click.option("--out", type=_PATH, required=True, help="Output file: .csv, .html or .png.")
+@click.option("--create-dirs", is_flag=True, help="Create the folder of --out if it does not exist.")
 @_reports_errors
 def report(
-    kind: str, database: Path, camera: str | None, start: str | None, end: str | None, interval: str, fmt: str, out: Path
+    kind: str, database: Path, camera: str | None, start: str | None, end: str | None, interval: str,
+    fmt: str | None, per: str, only_recorded: bool, out: Path, create_dirs: bool,
 ) -> None:
     """Traffic-engineering reports: flows per interval and direction (a column per class and a total),
-    turning movements (O-D matrix), dwell statistics, and a summary with peak hour and peak-hour factor.
+    turning movements (O-D matrix), dwell statistics, speeds (mean, p15, p50, p85, max per direction and class)
+    and a summary with peak hour and peak-hour factor.
 
-    --format html writes one self-contained HTML file with plots (flows per class, O-D heat map, dwell
-    histogram, trajectories over a frame of the camera) and the tables.
+    --format html writes the KIND report as one self-contained HTML file with its plots (flows per line and
+    direction with video coverage, O-D heat map, dwell or speed histograms, or for the summary the trajectories
+    over a frame of the camera) and its table. --format png plots flows or movements.
     """
     from app import report as reports
+    from app.errors import ConfigError
 
+    suffix = out.suffix.lower()
+    if suffix not in _REPORT_FORMATS:
+        raise ConfigError(f"--out: {out} must end in .csv, .html or .png")
+    fmt = fmt or _REPORT_FORMATS[suffix]
+    if _REPORT_FORMATS[suffix] != fmt:
+        raise ConfigError(f"--out: {out} does not end in .{fmt} as --format {fmt} writes")
+    if fmt == "png" and kind not in ("flows", "movements"):
+        raise ConfigError(f"--format png: no plot for a {kind} report (flows and movements have one; try .html)")
+    _check_output_file(out, "--out", create_dirs)
     if fmt == "html":
-        reports.write_html(database, out, camera=camera, start=start, end=end, interval_min=interval)
+        reports.write_html(database, out, kind, camera=camera, start=start, end=end, interval_min=interval,
+                           per=per, only_recorded=only_recorded)
         click.echo(f"wrote {out}")
         return
-    kwargs = {"interval_min": interval} if kind in ("flows", "summary") else {}
+    kwargs: dict[str, Any] = {"interval_min": interval} if kind in ("flows", "summary") else {}
+    if kind == "flows":
+        kwargs["only_recorded"] = only_recorded
     table = reports.REPORTS[kind](database, camera=camera, start=start, end=end, **kwargs)
     if fmt == "png":
-        reports.write_png(table, out)
+        reports.write_png(table, out, per)
     else:
         reports.write_csv(table, out)
     click.echo(f"wrote {out} ({len(table)} rows)")
@@ -378,7 +454,11 @@ def zones() -> None:
 @click.argument("files", nargs=-1, required=True, type=_PATH)
 @_reports_errors
 def zones_validate(files: tuple[Path, ...]) -> None:
-    """Validate camera files; prints one line per file, the first problem of a bad one (exit 2)."""
+    """Validate camera files; prints one line per file, the first problem of a bad one (exit 2).
+
+    A calibrated camera also gets the calibration's reprojection error on the ground, in metres.
+    """
+    from app.analytics.calibration import calibration_summary
     from app.analytics.zones import load_zones
     from app.errors import ConfigError
 
@@ -391,6 +471,8 @@ def zones_validate(files: tuple[Path, ...]) -> None:
             click.echo(f"error: {exc}", err=True)
             continue
         click.echo(f"{path}: ok ({len(z.lines)} lines, {len(z.polygons)} polygons, frame {z.frame_size[0]}x{z.frame_size[1]})")
+        if z.calibration is not None:
+            click.echo(f"  {calibration_summary(z.calibration)}")
     if bad:
         sys.exit(2)
 
@@ -402,7 +484,8 @@ def zones_validate(files: tuple[Path, ...]) -> None:
 @click.option("--frame", "frame_index", type=int, default=0, show_default=True, help="Frame of VIDEO to draw on.")
 @_reports_errors
 def zones_preview(camera_file: Path, video: Path | None, out: Path, frame_index: int) -> None:
-    """Draw the lines (ids, direction arrows and names) and polygons over a frame of VIDEO (or a blank frame)."""
+    """Draw the lines (ids, direction arrows and names) and polygons over a frame of VIDEO (or a blank frame);
+    for a calibrated camera also its calibration points and a 10 m grid on the ground."""
     from app.analytics.zones import load_zones
     from app.report import grab_frame, preview_zones
 
@@ -442,7 +525,7 @@ def db_import_tracks(
 
     from app.config import AnalyticsConfig
     from app.errors import ConfigError
-    from app.import_tracks import import_tracks
+    from app.job.import_tracks import import_tracks
 
     if start is None:
         when = datetime.fromtimestamp(mot_file.stat().st_mtime, timezone.utc).replace(tzinfo=None)
@@ -501,7 +584,7 @@ def detector_import(checkpoint: Path, out: Path) -> None:
     The file is read with a restricted unpickler: only an allow-list of classes is resolved (to inert
     stand-ins) and nothing in the file is executed; anything else is refused.
     """
-    from app.detect.checkpoint import convert_weights
+    from app.detect.weights_file import convert_weights
 
     converted = convert_weights(checkpoint, out)
     click.echo(f"wrote {out}: {converted.architecture}, {len(converted.class_names)} classes")
@@ -601,7 +684,8 @@ def detector_eval(
     """Precision, recall, AP50 and AP50:95 per class and mean (COCO 101-point), as in the paper's Table 6."""
     from app.config import load_job
     from app.detect.detector import load_detector
-    from app.evaluate.detection import evaluate_detector, plot_pr_curves
+    from app.evaluate.detection import plot_pr_curves
+    from app.train.validate import evaluate_detector
 
     config = load_job(None, {"detector": {"conf_threshold": conf, "iou_threshold": iou, "img_size": img_size}})
     result = evaluate_detector(load_detector(weights, config.detector), data_yaml, split=split)
@@ -621,6 +705,8 @@ def detector_eval(
     _emit(as_json, summary, "\n".join(lines))
 
 main.add_command(reid)
+main.add_command(ui)
+main.add_command(classify)
 eval_group.add_command(eval_ablation)
 
 if __name__ == "__main__":

@@ -31,18 +31,19 @@ def _db_crops(database: Path, min_points: int, min_conf: float, per_id: int | No
     Videos whose file is no longer at ``videos.path`` are skipped with a warning.
     """
     from app.reid.dataset import confident_tracks, crops_from_stored_tracks
+    from app.store import queries, results
     from app.store.database import Database
 
     store = Database(database)
     store.ensure_schema()
     videos = []
-    for row in store.done_videos():
+    for row in store.run(queries.done_videos):
         path = Path(row["path"])
         if not path.is_file():
             click.echo(f"warning: {database}: video {row['video_id']} is no longer at {path}; skipped", err=True)
             continue
-        points = store.read_track_points(row["video_id"])
-        summary = store.read_track_summary(row["video_id"])
+        points = store.run(results.read_track_points, row["video_id"])
+        summary = store.run(results.read_track_summary, row["video_id"])
         videos.append((path, confident_tracks(points, summary, min_points, min_conf)))
     if not videos:
         raise ConfigError(f"--db: {database} has no processed video whose file is still there")

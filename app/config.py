@@ -3,6 +3,14 @@
 Stages receive the section they need (``TrackerConfig`` for the tracker, ...) and never read files or the
 environment themselves. :func:`load_job` is the only reader of job files; every problem it finds is a
 :class:`~app.errors.ConfigError` of one line naming the file, the field and what was wrong.
+
+A setting is one field: its type, default and rule live together, ``field(default=..., metadata={"check": rule})``
+where ``rule(value)`` returns None or what is wrong (``"must be > 0"``). ``metadata={"rows": False}`` marks a
+setting that never changes a video's rows (a device, a batch size, a setting nothing reads): it is left out of
+the hashes that decide re-detection (:meth:`JobConfig.tracking_hash`) and re-analysis
+(:meth:`AnalyticsConfig.rows_hash`). A section is a field of :class:`JobConfig`
+with ``metadata={"section": "<name in the job file>"}``; ``[output]`` keys are JobConfig's own fields with
+``metadata={"output": "<key>"}``. This module imports nothing of the project but its errors.
 """
 
 from __future__ import annotations
@@ -10,161 +18,37 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import re
 import tomllib
 import types
 import typing
 from dataclasses import dataclass, field
+from datetime import datetime
 from pathlib import Path
 from typing import Any, Callable
 
 from app.errors import ConfigError
-from app.executors import ScaleConfig
-
-
-@dataclass(frozen=True)
-class InputConfig:
-    """Where the nightly videos are and how their names are read."""
-
-    folders: tuple[Path, ...] = ()
-    patterns: tuple[str, ...] = ("*.mp4", "*.avi", "*.mkv", "*.mov")
-    recursive: bool = True
-    camera_pattern: str = r"^(?P<camera>[A-Za-z0-9-]+(?:_[A-Za-z0-9-]+)*?)_(?P<start>\d{8}T\d{6})"
-    """Regex on the file stem; group ``camera`` gives the camera id, group ``start`` the recording start."""
-    start_format: str = "%Y%m%dT%H%M%S"
-    """strptime format of the ``start`` group."""
-    default_camera: str = "default"
-
-
-@dataclass(frozen=True)
-class VideoConfig:
-    sample_fps: float | None = None
-    """Target frames per second; None keeps the native rate."""
-    keep_partial: bool = False
-    """Keep what decoded when a video stops early (default: fail the video)."""
-
-
-@dataclass(frozen=True)
-class DetectorConfig:
-    weights: Path | None = None
-    detections_dir: Path | None = None
-    """MOTChallenge det files, one per video named after it, used instead of running a detector."""
-    conf_threshold: float = 0.5  # paper 5.1
-    iou_threshold: float = 0.45
-    img_size: int | None = None
-    """Letterbox size (a multiple of 32); None uses the size the weights were trained or exported at."""
-    batch_size: int = 8
-    device: str = "cpu"
-    backend: str = "torch"
-    precision: str = "auto"
-    """Arithmetic of the torch backend's network (the Detect head's outputs stay float32): ``float32``,
-    ``bfloat16`` (CPUs with AVX-512 BF16 or AMX, and CUDA), ``float16`` (CUDA only), or ``auto``: float16 on
-    CUDA, bfloat16 on a CPU with bf16 instructions, else float32. ONNX Runtime always runs float32."""
-
-
-@dataclass(frozen=True)
-class TrackerConfig:
-    """DeepSORT parameters (paper section 4, defaults from 5.1)."""
-
-    kf: str = "xywh"
-    """Kalman state: ``xywh`` (width, the paper's change) or ``xyah`` (aspect ratio, original DeepSORT)."""
-    min_conf: float = 0.5
-    max_iou_distance: float = 0.5
-    max_age: int = 30
-    n_init: int = 6
-    gating_chi2_quantile: float = 0.95
-    appearance_weight_z: float = 0.5
-    """``z`` of eq. 16: weight of the Mahalanobis term in the fused cost (1.0 = motion only)."""
-    max_cosine_distance: float = 0.2
-    nn_budget: int = 100
-    reid: str = "none"
-    reid_weights: Path | None = None
-    reid_gating_chi2_quantile: float = 0.9999
-    """Chi-square quantile gating the motion term of eq. 16 when an embedder is used (motion only keeps
-    gating_chi2_quantile): a vehicle re-found after an occlusion is far from its prediction but looks the same."""
-    reid_skip_iou: float = 0.0
-    """Crop skipping (app.track.crop_skipping): IoU of a lone pair with a just-matched confirmed track that skips
-    its crop; 0 = off."""
-    reid_skip_other_iou: float = 0.1
-    """Crop skipping: any other overlap above this makes the pair ambiguous."""
-    reid_refresh_frames: int = 5
-    """Crop skipping: embed a track's detection at least this often (frames)."""
-
-
-@dataclass(frozen=True)
-class AnalyticsConfig:
-    min_crossing_distance_px: float = 3.0
-    dwell_dropout_s: float = 2.0
-    flow_interval_min: int = 15
-
-
-@dataclass(frozen=True)
-class JobConfig:
-    """Everything one ``process`` run needs."""
-
-    source: str = "<defaults>"
-    """The job file this came from (for messages and the run record)."""
-    database: Path = Path("traffic.duckdb")
-    zones_dir: Path | None = None
-    lock_timeout_s: float = 60.0
-    """How long a run waits for another process that holds the database."""
-    inputs: InputConfig = field(default_factory=InputConfig)
-    video: VideoConfig = field(default_factory=VideoConfig)
-    detector: DetectorConfig = field(default_factory=DetectorConfig)
-    tracker: TrackerConfig = field(default_factory=TrackerConfig)
-    analytics: AnalyticsConfig = field(default_factory=AnalyticsConfig)
-    force: bool = False
-    scale: ScaleConfig = field(default_factory=ScaleConfig)
-    """Who computes the videos ([scale], --workers/--executor/--address/--staging); never changes their rows,
-    so it is left out of processing_hash."""
-
-    def to_json(self) -> str:
-        return json.dumps(_plain(self), sort_keys=True)
-
-    def processing_hash(self, zones_hash: str = "") -> str:
-        """Hash of everything that changes a video's rows: sampling, detector, tracker, analytics, zones.
-
-        Input discovery, the database path and ``force`` are left out, so moving the archive or the database
-        does not make a processed video look changed.
-        """
-        relevant = {
-            "video": _plain(self.video),
-            "detector": {k: v for k, v in _plain(self.detector).items() if k not in ("device", "batch_size", "precision")},
-            "tracker": _plain(self.tracker),
-            "analytics": _plain(self.analytics),
-            "zones": zones_hash,
-        }
-        return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()
-
-
-def _plain(obj: Any) -> Any:
-    if dataclasses.is_dataclass(obj):
-        return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, (tuple, list)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
-
-
-# Job-file section name -> (JobConfig attribute, dataclass). [output] holds JobConfig's own scalar fields.
-_SECTIONS: dict[str, tuple[str, type]] = {
-    "input": ("inputs", InputConfig),
-    "video": ("video", VideoConfig),
-    "detector": ("detector", DetectorConfig),
-    "tracker": ("tracker", TrackerConfig),
-    "analytics": ("analytics", AnalyticsConfig),
-    "scale": ("scale", ScaleConfig),
-}
-_OUTPUT_FIELDS = {"database": Path, "zones": Path | None, "lock_timeout_s": float}
 
 
 def _positive(v: float) -> str | None:
-    return None if v > 0 else "must be > 0"
+    return None if 0 < v < math.inf else "must be > 0" if not v > 0 else "must be finite"
+
+
+def _positive_or_none(v: float | None) -> str | None:
+    return None if v is None else _positive(v)
+
+
+def _non_negative(v: float) -> str | None:
+    return None if 0 <= v < math.inf else "must be >= 0" if not v >= 0 else "must be finite"
 
 
 def _unit(v: float) -> str | None:
     return None if 0.0 <= v <= 1.0 else "must be between 0 and 1"
+
+
+def _open_unit(v: float) -> str | None:
+    return None if 0 < v < 1 else "must be between 0 and 1 (exclusive)"
 
 
 def _one_of(*allowed: str) -> Callable[[str], str | None]:
@@ -187,37 +71,360 @@ def _reid(v: str) -> str | None:
     )
 
 
-_CHECKS: dict[str, Callable[[Any], str | None]] = {
-    "video.sample_fps": lambda v: None if v is None else _positive(v),
-    "detector.conf_threshold": _unit,
-    "detector.iou_threshold": _unit,
-    "detector.img_size": lambda v: None if v is None or (v >= 32 and v % 32 == 0) else "must be a positive multiple of 32",
-    "detector.batch_size": _positive,
-    "detector.backend": _one_of("torch", "onnx"),
-    "detector.precision": _one_of("auto", "float32", "bfloat16", "float16"),
-    "tracker.kf": _one_of("xywh", "xyah"),
-    "tracker.min_conf": _unit,
-    "tracker.max_iou_distance": _unit,
-    "tracker.max_age": _positive,
-    "tracker.n_init": _positive,
-    "tracker.gating_chi2_quantile": lambda v: None if 0 < v < 1 else "must be between 0 and 1 (exclusive)",
-    "tracker.appearance_weight_z": _unit,
-    "tracker.max_cosine_distance": lambda v: None if 0 < v <= 2 else "must be in (0, 2]",
-    "tracker.nn_budget": _positive,
-    "tracker.reid": _reid,
-    "tracker.reid_gating_chi2_quantile": lambda v: None if 0 < v < 1 else "must be between 0 and 1 (exclusive)",
-    "tracker.reid_skip_iou": _unit,
-    "tracker.reid_skip_other_iou": _unit,
-    "tracker.reid_refresh_frames": _positive,
-    "analytics.min_crossing_distance_px": lambda v: None if v >= 0 else "must be >= 0",
-    "analytics.dwell_dropout_s": lambda v: None if v >= 0 else "must be >= 0",
-    "analytics.flow_interval_min": _positive,
-    "input.camera_pattern": _regex,
-    "input.patterns": lambda v: None if v else "must list at least one pattern",
-    "output.lock_timeout_s": lambda v: None if v >= 0 else "must be >= 0",
-    "scale.executor": lambda v: None if v in ("local", "ray") else "must be local or ray",
-    "scale.workers": lambda v: None if v is None or v >= 1 else "must be >= 1",
+CAMERA_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,127}")
+"""Camera ids name files (``zones/<camera>.yaml``): no separators, no leading dot."""
+
+
+def camera_id_problem(v: str) -> str | None:
+    """Why ``v`` cannot be a camera id, or None."""
+    return None if CAMERA_ID.fullmatch(v) else (
+        "is not a valid camera id (letters, digits, '_', '-', '.'; not starting with '.', '-' or '_')"
+    )
+
+
+def _patterns(v: tuple[str, ...]) -> str | None:
+    if not v:
+        return "must list at least one pattern"
+    if not all(v):
+        return "must not hold an empty pattern"
+    if any(p.startswith(("/", "~")) or "\0" in p for p in v):
+        return "must hold file-name patterns relative to the input folders (like *.mp4), not absolute paths"
+    return None
+
+
+def _start_format(v: str) -> str | None:
+    if "%" not in v:
+        return "must hold strptime directives such as %Y%m%dT%H%M%S"
+    try:
+        datetime.strptime(datetime(2024, 3, 5, 6, 45, 30).strftime(v), v)
+    except ValueError as exc:
+        return f"is not a strptime format ({exc})"
+    return None
+
+
+MIN_SAMPLE_FPS = 0.001
+"""One frame every 1000 s: below this, a sampled clip has no frames to track."""
+
+MAX_FPS = 1000.0
+"""Frame rates above this (and sampling rates) are not plausible for a road camera."""
+
+
+def _sample_fps(v: float | None) -> str | None:
+    if v is None:
+        return None
+    return _positive(v) or (None if MIN_SAMPLE_FPS <= v <= MAX_FPS else (
+        f"must be between {MIN_SAMPLE_FPS} and {MAX_FPS:g} frames per second"))
+
+
+def _img_size(v: int | None) -> str | None:
+    return None if v is None or (v >= 32 and v % 32 == 0) else "must be a positive multiple of 32"
+
+
+@dataclass(frozen=True)
+class InputConfig:
+    """Where the nightly videos are and how their names are read."""
+
+    folders: tuple[Path, ...] = ()
+    patterns: tuple[str, ...] = field(default=("*.mp4", "*.avi", "*.mkv", "*.mov"), metadata={"check": _patterns})
+    recursive: bool = True
+    camera_pattern: str = field(
+        default=r"^(?P<camera>[A-Za-z0-9-]+(?:_[A-Za-z0-9-]+)*?)_(?P<start>\d{8}T\d{6})", metadata={"check": _regex}
+    )
+    """Regex on the file stem; group ``camera`` gives the camera id, group ``start`` the recording start."""
+    start_format: str = field(default="%Y%m%dT%H%M%S", metadata={"check": _start_format})
+    """strptime format of the ``start`` group."""
+    default_camera: str = field(default="default", metadata={"check": camera_id_problem})
+
+
+@dataclass(frozen=True)
+class VideoConfig:
+    sample_fps: float | None = field(default=None, metadata={"check": _sample_fps})
+    """Target frames per second; None keeps the native rate."""
+    keep_partial: bool = False
+    """Keep what decoded when a video stops early (default: fail the video)."""
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    weights: Path | None = None
+    detections_dir: Path | None = None
+    """MOTChallenge det files, one per video named after it, used instead of running a detector."""
+    conf_threshold: float = field(default=0.5, metadata={"check": _unit})  # paper 5.1
+    iou_threshold: float = field(default=0.45, metadata={"check": _unit})
+    img_size: int | None = field(default=None, metadata={"check": _img_size})
+    """Letterbox size (a multiple of 32); None uses the size the weights were trained or exported at."""
+    batch_size: int = field(default=8, metadata={"check": _positive, "rows": False})
+    device: str = field(default="cpu", metadata={"rows": False})
+    backend: str = field(default="auto", metadata={"check": _one_of("auto", "torch", "onnx"), "rows": False})
+    """What runs the network: ``torch``, ``onnx`` (ONNX Runtime, float32), or ``auto``: torch where the
+    precision needs it (bfloat16 on a CPU that has it, CUDA), else ONNX Runtime when installed
+    (app.detect.runtime). ``process`` prints which ran. Out of the tracking hash, like device and precision:
+    backends differ only in float rounding."""
+    precision: str = field(
+        default="auto", metadata={"check": _one_of("auto", "float32", "bfloat16", "float16"), "rows": False}
+    )
+    """Arithmetic of the torch backend's network (the Detect head's outputs stay float32): ``float32``,
+    ``bfloat16`` (CPUs with AVX-512 BF16 or AMX, and CUDA), ``float16`` (CUDA only), or ``auto``: float16 on
+    CUDA, bfloat16 on a CPU with bf16 instructions, else float32. ONNX Runtime always runs float32. Left out of
+    the tracking hash, as the device is, so upgrading does not reprocess the archive."""
+    roi: str = field(default="full", metadata={"check": _one_of("zones", "full"), "rows": False})
+    """``full``: detect on the whole frame; ``zones``: where the camera has a zones file, only inside the bounding
+    box of its lines and polygons plus ``roi_margin`` (fewer pixels through the network). Off by default: on the
+    shared real clips a region around a mid-frame line (margin 0.25) found 92 % of the whole-frame boxes near
+    the line at IoU 0.5, as big vehicles are cut at its edge (README, performance). The region a video was
+    detected in is part of its tracking hash (:meth:`JobConfig.tracking_hash`), so a camera file that moves it
+    re-detects instead of re-analysing (``traffic-job analyze`` does not know it: re-run ``process``)."""
+    roi_margin: float = field(default=0.25, metadata={"check": _non_negative, "rows": False})
+    """Margin around the zones' bounding box, as a fraction of the frame's shorter side, on every side: room
+    for a vehicle's box above its anchor and for its track to form before it reaches a line."""
+    van_from: str | None = None
+    """A class of the model that counts as van (``--van-from``; COCO has no van: e.g. ``truck`` splits nothing, so
+    most users leave it unset and get zero vans, which ``process`` then says once)."""
+    extra_classes: tuple[str, ...] = field(
+        default=(), metadata={"check": lambda v: None if set(v) <= {"motorcycle", "bicycle"} else (
+            "may list only motorcycle and bicycle")}
+    )
+    """Two-wheelers to keep as their own classes (stored as ``motorcycle`` / ``bicycle``) instead of dropping
+    them like the model's other non-vehicle classes."""
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """DeepSORT parameters (paper section 4, defaults from 5.1)."""
+
+    kf: str = field(default="xywh", metadata={"check": _one_of("xywh", "xyah")})
+    """Kalman state: ``xywh`` (width, the paper's change) or ``xyah`` (aspect ratio, original DeepSORT)."""
+    min_conf: float = field(default=0.5, metadata={"check": _unit})
+    max_iou_distance: float = field(default=0.5, metadata={"check": _unit})
+    max_age: int = field(default=30, metadata={"check": _positive})
+    n_init: int = field(default=6, metadata={"check": _positive})
+    gating_chi2_quantile: float = field(default=0.95, metadata={"check": _open_unit})
+    appearance_weight_z: float = field(default=0.5, metadata={"check": _unit})
+    """``z`` of eq. 16: weight of the Mahalanobis term in the fused cost (1.0 = motion only)."""
+    max_cosine_distance: float = field(
+        default=0.2, metadata={"check": lambda v: None if 0 < v <= 2 else "must be in (0, 2]"}
+    )
+    nn_budget: int = field(default=100, metadata={"check": _positive})
+    reid: str = field(default="none", metadata={"check": _reid})
+    reid_weights: Path | None = None
+    reid_gating_chi2_quantile: float = field(default=0.9999, metadata={"check": _open_unit})
+    """Chi-square quantile gating the motion term of eq. 16 when an embedder is used (motion only keeps
+    gating_chi2_quantile): a vehicle re-found after an occlusion is far from its prediction but looks the same."""
+    reid_skip_iou: float = field(default=0.0, metadata={"check": _unit})
+    """Crop skipping (app.track.crop_skipping): IoU of a lone pair with a just-matched confirmed track that skips
+    its crop; 0 = off."""
+    reid_skip_other_iou: float = field(default=0.1, metadata={"check": _unit})
+    """Crop skipping: any other overlap above this makes the pair ambiguous."""
+    reid_refresh_frames: int = field(default=5, metadata={"check": _positive})
+    """Crop skipping: embed a track's detection at least this often (frames)."""
+    preset: str = field(
+        default="paper", metadata={"check": _one_of("paper", "counting"), "preset": lambda name: tracker_preset(name)}
+    )
+    """Which preset the other fields started from (:func:`tracker_preset`); ``[tracker] preset = ...`` in a job
+    file (``--preset``) starts from that preset, and the section's other keys then override it."""
+    association: str = field(default="cascade", metadata={"check": _one_of("cascade", "observation")})
+    """``cascade``: DeepSORT's matching cascade on the gated cost of eq. 16, then IoU (the paper). ``observation``:
+    IoU against the predicted boxes (fused with appearance when ReID is on), ByteTrack's second pass over
+    low-confidence boxes, then recovery of lost tracks against their last observed box (OC-SORT), see
+    :mod:`app.track.observation_matching`."""
+    low_conf: float = field(default=1.0, metadata={"check": _unit})
+    """Detections from ``low_conf`` up to ``min_conf`` only continue existing tracks (ByteTrack's second pass;
+    ``observation`` association); at or above ``min_conf`` turns the pass off."""
+    low_max_iou_distance: float = field(default=0.5, metadata={"check": _unit})
+    """1 - the IoU a low-confidence box needs with a track's predicted box."""
+    confirm_s: float | None = field(default=None, metadata={"check": _positive_or_none})
+    """Seconds of hits that confirm a track (at least ``n_init`` hits); None: ``n_init`` hits in a row (paper)."""
+    fast_confirm_conf: float = field(default=1.0, metadata={"check": _unit})
+    """A tentative track whose detections average at least this confidence is confirmed after ``n_init`` hits
+    whatever ``confirm_s`` asks."""
+    tentative_max_gap_s: float = field(default=0.0, metadata={"check": _non_negative})
+    """How long a tentative track survives without a hit; 0: it dies at its first miss (paper)."""
+    max_age_s: float | None = field(default=None, metadata={"check": _positive_or_none})
+    """Seconds a confirmed track lives unseen; None: ``max_age`` frames (paper)."""
+    parked_max_age_s: float = field(default=0.0, metadata={"check": _non_negative})
+    """Seconds a confirmed track that was standing still when last seen lives unseen (a parked vehicle behind a
+    passing bus keeps its id), when longer than the moving tracks' ``max_age_s``."""
+    parked_speed: float = field(default=0.2, metadata={"check": _non_negative})
+    """Below this speed, in box heights per second over its last second of hits, a track is standing still."""
+    max_coast_s: float | None = field(default=None, metadata={"check": _positive_or_none})
+    """Seconds a lost track's Kalman state is extrapolated; then it stays where it was predicted last (a
+    constant-velocity guess is worth little after that); None: no limit (paper)."""
+    birth_reach: float = field(default=8.0, metadata={"check": _non_negative})
+    """``observation``: how far a tentative track may reach for its next detection when IoU finds none, in box
+    heights per second between frames (1.6 boxes at 5 fps, 0.27 at 30 fps)."""
+    recovery_iou: float = field(default=0.0, metadata={"check": _unit})
+    """``observation``: IoU with a lost track's last observed box that recovers it; 0 turns recovery off."""
+    refine: bool = False
+    """Batch refinement after the online pass (:mod:`app.track.refine`): link fragments of one vehicle and fill
+    gaps by interpolation."""
+    link_max_gap_s: float = field(default=2.0, metadata={"check": _non_negative})
+    """Refinement: longest gap between the end of one fragment and the start of the next that may be linked."""
+    link_max_distance: float = field(default=1.0, metadata={"check": _positive})
+    """Refinement: how far apart (in box heights) the two fragments' extrapolations across the gap may be."""
+    interpolate_max_gap_s: float = field(default=1.0, metadata={"check": _non_negative})
+    """Refinement: gaps inside a track up to this long are filled (linked gaps always are)."""
+
+
+def tracker_preset(name: str) -> TrackerConfig:
+    """The tracker settings of a preset.
+
+    ``paper``: DeepSORT exactly as in paper 5.1 (detection confidence 0.5, max IoU distance 0.5, ``n_init`` 6,
+    matching cascade, ``max_age`` 30 frames); ``TrackerConfig()`` is this preset. ``counting``: the tracker
+    built for batch counting at any sampling rate (lifecycle in seconds, observation-centric association with a
+    low-confidence pass, batch refinement); its values were chosen by ``tests/benchmarks/count_accuracy.py``.
+    """
+    if name == "paper":
+        return TrackerConfig()
+    if name == "counting":
+        return TrackerConfig(
+            preset="counting",
+            association="observation",
+            min_conf=0.5,
+            low_conf=0.1,
+            max_iou_distance=0.7,
+            low_max_iou_distance=0.5,
+            n_init=3,
+            confirm_s=0.6,
+            tentative_max_gap_s=0.15,
+            max_age_s=1.5,
+            parked_max_age_s=300.0,
+            max_coast_s=1.0,
+            refine=True,
+            interpolate_max_gap_s=0.0,
+        )
+    raise ValueError(f"unknown tracker preset {name!r}")
+
+
+@dataclass(frozen=True)
+class AnalyticsConfig:
+    min_crossing_distance_px: float = field(default=3.0, metadata={"check": _non_negative})
+    entry_lookback_s: float = field(default=0.4, metadata={"check": _non_negative})
+    """A track first seen just past a count line counts when its start, carried back this many seconds along its
+    initial velocity, lies across the line (:mod:`app.analytics.crossings`); 0 turns it off (before 0.2)."""
+    dwell_dropout_s: float = field(default=2.0, metadata={"check": _non_negative})
+    speed_window_s: float = field(default=1.0, metadata={"check": _positive})
+    """Seconds of track a speed is smoothed over (app.analytics.speeds), calibrated cameras only."""
+    flow_interval_min: int = field(default=15, metadata={"check": _positive, "rows": False})
+    """Not read by the job (reports take ``--interval``): accepted so that job files naming it stay valid."""
+
+    def rows_hash(self, zones_hash: str = "") -> str:
+        """Hash of what a video's events depend on besides its tracks: the camera file (``zones_hash``, its
+        calibration included) and the analytics settings events are computed with. A change re-analyses stored
+        tracks, it never re-detects."""
+        relevant = {"analytics": _row_settings(self), "zones": zones_hash}
+        return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class ClassifierConfig:
+    """The vehicle-type classifier of :mod:`app.classify` (``[classifier]``, ``process --type-classifier``)."""
+
+    type_classifier: Path | None = None
+    """Checkpoint of ``classify train``; None keeps the detector's classes."""
+    min_confidence: float = field(default=0.7, metadata={"check": _unit})
+    """Vote of the track's crops below which the detector's class is kept."""
+
+
+@dataclass(frozen=True)
+class ScaleConfig:
+    """How a run spreads its videos; none of it changes a video's rows (in neither hash)."""
+
+    executor: str = field(default="local", metadata={"check": _one_of("local", "ray")})
+    """``local`` (the driver, or ``workers`` local processes) or ``ray``."""
+    workers: int | None = field(default=None, metadata={"check": lambda v: None if v is None or v >= 1 else "must be >= 1"})
+    """local: worker processes (None or 1: in the driver); ray: videos in flight (None: twice the cluster's CPUs)."""
+    address: str | None = field(default=None, metadata={"requires": ("executor", "ray")})
+    """Ray cluster address (``auto``, ``HOST:PORT``, ``ray://HOST:10001``); None starts a local one."""
+    staging: str | None = None
+    """Folder or pyarrow filesystem URI for result shards, seen by every node; None: ``<database>.staging``."""
+
+
+@dataclass(frozen=True)
+class JobConfig:
+    """Everything one ``process`` run needs."""
+
+    source: str = "<defaults>"
+    """The job file this came from (for messages and the run record)."""
+    database: Path = field(default=Path("traffic.duckdb"), metadata={"output": "database"})
+    zones_dir: Path | None = field(default=None, metadata={"output": "zones"})
+    lock_timeout_s: float = field(default=60.0, metadata={"output": "lock_timeout_s", "check": _non_negative})
+    """How long a run waits for another process that holds the database."""
+    inputs: InputConfig = field(default_factory=InputConfig, metadata={"section": "input"})
+    video: VideoConfig = field(default_factory=VideoConfig, metadata={"section": "video"})
+    detector: DetectorConfig = field(default_factory=DetectorConfig, metadata={"section": "detector"})
+    tracker: TrackerConfig = field(default_factory=lambda: tracker_preset("counting"), metadata={"section": "tracker"})
+    """The job's tracker starts from the ``counting`` preset; ``[tracker] preset = "paper"`` gives the paper's."""
+    analytics: AnalyticsConfig = field(default_factory=AnalyticsConfig, metadata={"section": "analytics"})
+    force: bool = False
+    classifier: ClassifierConfig = field(default_factory=ClassifierConfig, metadata={"section": "classifier"})
+    """Re-classes tracks after tracking; in the tracking hash only when a classifier is set, so enabling it
+    re-classes by reprocessing (or ``classify apply`` without reprocessing)."""
+    scale: ScaleConfig = field(default_factory=ScaleConfig, metadata={"section": "scale"})
+    """Who computes the videos ([scale], --workers/--executor/--address/--staging); never changes their rows,
+    so it is left out of both hashes."""
+
+    def to_json(self) -> str:
+        return json.dumps(_plain(self), sort_keys=True)
+
+    def detector_for_tracker(self) -> DetectorConfig:
+        """The detector settings the job runs: ``detector.conf_threshold`` lowered to ``tracker.low_conf`` when the
+        tracker has a low-confidence pass (``observation`` association), so the detector hands it those boxes."""
+        tracker = self.tracker
+        if tracker.association == "observation" and tracker.low_conf < min(tracker.min_conf, self.detector.conf_threshold):
+            return dataclasses.replace(self.detector, conf_threshold=tracker.low_conf)
+        return self.detector
+
+    def tracking_hash(self, detection_region: tuple[float, float, float, float] | None = None) -> str:
+        """Hash of everything a video's tracks depend on: sampling, detector and tracker (``videos.config_hash``).
+
+        A change re-detects. Camera files and analytics settings are not in it (they only re-analyse, see
+        :meth:`AnalyticsConfig.rows_hash`), nor are input discovery, the database path, ``force``, or settings
+        marked ``rows: False``, so moving the archive or the database does not make a video look changed.
+        ``detection_region``: the part of the frame the detector ran on (x0, y0, x1, y1 fractions), when not
+        the whole frame (``detector.roi``); the one way a camera file reaches this hash.
+        """
+        relevant = {
+            "video": _row_settings(self.video),
+            "detector": _row_settings(self.detector),
+            "tracker": _row_settings(self.tracker),
+        }
+        if detection_region is not None:
+            relevant["detection_region"] = [round(v, 6) for v in detection_region]
+        if self.classifier.type_classifier is not None:
+            relevant["classifier"] = _row_settings(self.classifier)
+        return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()
+
+
+def _row_settings(section: Any) -> dict[str, Any]:
+    """A section's settings that can change a video's rows (fields not marked ``metadata={"rows": False}``)."""
+    return {f.name: _plain(getattr(section, f.name)) for f in dataclasses.fields(section) if f.metadata.get("rows", True)}
+
+
+def _plain(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (tuple, list)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+# Job-file section name -> (JobConfig attribute, dataclass); output key -> JobConfig field. Both from metadata.
+_SECTIONS: dict[str, tuple[str, type]] = {
+    f.metadata["section"]: (f.name, typing.get_type_hints(JobConfig)[f.name])
+    for f in dataclasses.fields(JobConfig)
+    if "section" in f.metadata
 }
+_OUTPUT_FIELDS: dict[str, dataclasses.Field] = {
+    f.metadata["output"]: f for f in dataclasses.fields(JobConfig) if "output" in f.metadata
+}
+
+
+def _problem(spec: dataclasses.Field, value: Any) -> str | None:
+    """What the field's own rule (``metadata["check"]``) finds wrong with ``value``, or None."""
+    check = spec.metadata.get("check")
+    return check(value) if check is not None else None
 
 
 def _coerce(value: Any, annotation: Any, where: str, base_dir: Path) -> Any:
@@ -258,26 +465,39 @@ def _coerce(value: Any, annotation: Any, where: str, base_dir: Path) -> Any:
     raise TypeError(f"unsupported config field type {annotation!r} at {where}")
 
 
-def _field_types(cls: type) -> dict[str, Any]:
-    hints = typing.get_type_hints(cls)
-    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
-
-
 def _build_section(cls: type, table: Any, section: str, source: str, base_dir: Path, base: Any) -> Any:
     if not isinstance(table, dict):
         raise ConfigError(f"{source}: [{section}]: expected a table, got {table!r}")
-    types_ = _field_types(cls)
+    hints = typing.get_type_hints(cls)
+    specs = {f.name: f for f in dataclasses.fields(cls)}
     values = {}
-    for key, raw in table.items():
+    # A preset key (``metadata["preset"]``) replaces the base first, whatever its place in the table.
+    for key, raw in sorted(table.items(), key=lambda item: "preset" not in getattr(specs.get(item[0]), "metadata", {})):
         where = f"{source}: {section}.{key}"
-        if key not in types_:
-            raise ConfigError(f"{where}: unknown key (known: {', '.join(sorted(types_))})")
-        values[key] = _coerce(raw, types_[key], where, base_dir)
-        check = _CHECKS.get(f"{section}.{key}")
-        problem = check(values[key]) if check else None
+        if key not in specs:
+            raise ConfigError(f"{where}: unknown key (known: {', '.join(sorted(specs))})")
+        values[key] = _coerce(raw, hints[key], where, base_dir)
+        problem = _problem(specs[key], values[key])
         if problem:
             raise ConfigError(f"{where}: {raw!r} {problem}")
+        if "preset" in specs[key].metadata:
+            base = specs[key].metadata["preset"](values[key])
     return dataclasses.replace(base, **values)
+
+
+def _check_requirements(config: JobConfig, set_by: dict[str, str]) -> None:
+    """Fields that only mean something next to another setting (``metadata["requires"] = (field, value)``)."""
+    for section, (attr, cls) in _SECTIONS.items():
+        values = getattr(config, attr)
+        for spec in dataclasses.fields(cls):
+            if "requires" not in spec.metadata or getattr(values, spec.name) is None:
+                continue
+            other, wanted = spec.metadata["requires"]
+            if getattr(values, other) != wanted:
+                where = f"{section}.{spec.name}"
+                raise ConfigError(
+                    f"{set_by.get(where, config.source)}: {where}: only used with {section}.{other} = {wanted!r}"
+                )
 
 
 def load_job(path: Path | None, overrides: dict[str, dict[str, Any]] | None = None) -> JobConfig:
@@ -289,6 +509,7 @@ def load_job(path: Path | None, overrides: dict[str, dict[str, Any]] | None = No
     the file's folder, those from the command line against the working directory.
     """
     config = JobConfig()
+    set_by: dict[str, str] = {}  # section.key -> who set it last, for messages about combinations of settings
     if path is not None:
         path = Path(path)
         source = str(path)
@@ -302,12 +523,22 @@ def load_job(path: Path | None, overrides: dict[str, dict[str, Any]] | None = No
             raise ConfigError(f"{path}: not valid TOML: {exc}") from None
         except UnicodeDecodeError:
             raise ConfigError(f"{path}: not a text file") from None
+        except RecursionError:
+            raise ConfigError(f"{path}: not valid TOML: nested too deeply") from None
         config = _apply(config, document, source, path.resolve().parent)
         config = dataclasses.replace(config, source=source)
+        set_by.update(_keys_of(document, source))
     if overrides:
         cleaned = {s: {k: v for k, v in f.items() if v is not None} for s, f in overrides.items()}
-        config = _apply(config, {s: f for s, f in cleaned.items() if f}, "command line", Path.cwd())
+        cleaned = {s: f for s, f in cleaned.items() if f}
+        config = _apply(config, cleaned, "command line", Path.cwd())
+        set_by.update(_keys_of(cleaned, "command line"))
+    _check_requirements(config, set_by)
     return config
+
+
+def _keys_of(document: dict[str, Any], source: str) -> dict[str, str]:
+    return {f"{s}.{k}": source for s, table in document.items() if isinstance(table, dict) for k in table}
 
 
 def _apply(config: JobConfig, document: dict[str, Any], source: str, base_dir: Path) -> JobConfig:
@@ -330,16 +561,18 @@ def _apply(config: JobConfig, document: dict[str, Any], source: str, base_dir: P
 def _apply_output(config: JobConfig, table: Any, source: str, base_dir: Path) -> JobConfig:
     if not isinstance(table, dict):
         raise ConfigError(f"{source}: [output]: expected a table, got {table!r}")
+    hints = typing.get_type_hints(JobConfig)
     values = {}
     for key, raw in table.items():
         where = f"{source}: output.{key}"
         if key not in _OUTPUT_FIELDS:
             raise ConfigError(f"{where}: unknown key (known: {', '.join(sorted(_OUTPUT_FIELDS))})")
-        value = _coerce(raw, _OUTPUT_FIELDS[key], where, base_dir)
-        problem = _CHECKS.get(f"output.{key}", lambda v: None)(value)
+        spec = _OUTPUT_FIELDS[key]
+        value = _coerce(raw, hints[spec.name], where, base_dir)
+        problem = _problem(spec, value)
         if problem:
             raise ConfigError(f"{where}: {raw!r} {problem}")
-        values["zones_dir" if key == "zones" else key] = value
+        values[spec.name] = value
     if "database" in values and values["database"].is_dir():
         raise ConfigError(f"{source}: output.database: {values['database']} is a folder, expected a file path")
     if values.get("zones_dir") is not None and not values["zones_dir"].is_dir():
@@ -359,6 +592,9 @@ def check_paths(config: JobConfig) -> None:
             f"{config.source}: detector: neither weights nor detections_dir is set "
             "(give --weights W or --detections DIR)"
         )
+    classifier = config.classifier.type_classifier
+    if classifier is not None and not classifier.is_file():
+        raise ConfigError(f"{config.source}: classifier.type_classifier: file {classifier} not found")
     for i, folder in enumerate(config.inputs.folders):
         if not folder.exists():
             raise ConfigError(f"{config.source}: input.folders[{i}]: {folder} not found")

@@ -76,6 +76,8 @@ class TrackPoints:
     xyxy: (M, 4) float32 boxes in source pixels.
     conf: (M,) float32 detection confidence of the matched detection.
     cls: (M,) int64 class id of the matched detection.
+    interpolated: (M,) bool True for a point the batch refinement filled into a gap (no detection matched
+    there; conf and cls are those of the detection before the gap). None at construction means all False.
     """
 
     track_id: np.ndarray
@@ -84,10 +86,13 @@ class TrackPoints:
     xyxy: np.ndarray
     conf: np.ndarray
     cls: np.ndarray
+    interpolated: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         m = len(self.track_id)
-        shapes = [a.shape for a in (self.frame, self.t_seconds, self.conf, self.cls)]
+        if self.interpolated is None:
+            object.__setattr__(self, "interpolated", np.zeros(m, bool))
+        shapes = [a.shape for a in (self.frame, self.t_seconds, self.conf, self.cls, self.interpolated)]
         if any(s != (m,) for s in shapes) or self.xyxy.shape != (m, 4):
             raise ValueError(f"TrackPoints arrays disagree: {m} track ids, shapes {shapes}, xyxy {self.xyxy.shape}")
 
@@ -117,6 +122,7 @@ class TrackPoints:
             np.concatenate([p.xyxy for p in parts])[order],
             np.concatenate([p.conf for p in parts])[order],
             np.concatenate([p.cls for p in parts])[order],
+            np.concatenate([p.interpolated for p in parts])[order],
         )
 
     def __len__(self) -> int:
@@ -145,8 +151,26 @@ class TrackSummary:
         return len(self.track_id)
 
     @classmethod
+    def from_rows(cls, rows: list[tuple[int, int, int, int, float, float, int, float]]) -> TrackSummary:
+        """K rows, sorted by track_id, from ``(track_id, cls, first_frame, last_frame, first_t, last_t, n_points,
+        mean_conf)`` tuples (a finished track's, or a stored ``tracks`` row's)."""
+        rows = sorted(rows)
+        columns = list(zip(*rows)) if rows else [()] * 8
+        return cls(
+            track_id=np.asarray(columns[0], np.int64),
+            cls=np.asarray(columns[1], np.int64),
+            first_frame=np.asarray(columns[2], np.int64),
+            last_frame=np.asarray(columns[3], np.int64),
+            first_t=np.asarray(columns[4], np.float64),
+            last_t=np.asarray(columns[5], np.float64),
+            n_points=np.asarray(columns[6], np.int64),
+            mean_conf=np.asarray(columns[7], np.float32),
+        )
+
+    @classmethod
     def from_points(cls, points: TrackPoints) -> TrackSummary:
-        """One row per track of ``points``; the class is the confidence-weighted vote over its points."""
+        """One row per track of ``points``; the class is the confidence-weighted vote over its points, and the
+        mean confidence that of its detected (not interpolated) points."""
         tid, start, n = np.unique(points.track_id, return_index=True, return_counts=True)
         end = start + n - 1
         known = points.cls >= 0
@@ -154,7 +178,9 @@ class TrackSummary:
         votes = np.zeros((len(tid), max(int(points.cls.max(initial=-1)) + 1, 1)), np.float64)
         np.add.at(votes, (row[known], points.cls[known]), points.conf[known].astype(np.float64))
         cls_vote = np.where(votes.sum(axis=1) > 0, votes.argmax(axis=1), -1)
-        mean_conf = np.bincount(row, weights=points.conf, minlength=len(tid)) / np.maximum(n, 1)
+        real = ~points.interpolated  # interpolated points have no detection: they count as points only
+        n_real = np.bincount(row[real], minlength=len(tid))
+        mean_conf = np.bincount(row[real], weights=points.conf[real], minlength=len(tid)) / np.maximum(n_real, 1)
         return cls(
             track_id=tid.astype(np.int64),
             cls=cls_vote.astype(np.int64),

@@ -27,11 +27,15 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 EX_TEMPFAIL = 75
 """sysexits.h: another run holds the lock; try again later."""
+
+DRAIN_S = 2.0
+"""Seconds the wrapper keeps reading the job's output after the job exited."""
 
 
 def _parse(argv: list[str]) -> argparse.Namespace:
@@ -68,6 +72,11 @@ def _executable(choice: str | None) -> str | None:
     return str(beside) if beside.is_file() else shutil.which("traffic-job")
 
 
+def _log_lines(stream, log: logging.Logger) -> None:
+    for line in stream:
+        log.info("job: %s", line.rstrip("\n"))
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parse(sys.argv[1:] if argv is None else argv)
     log = _logger(args.log, args.max_bytes, args.backups)
@@ -99,9 +108,14 @@ def main(argv: list[str] | None = None) -> int:
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, forward)
     assert child.stdout is not None
-    for line in child.stdout:
-        log.info("job: %s", line.rstrip("\n"))
+    reader = threading.Thread(target=_log_lines, args=(child.stdout, log), daemon=True)
+    reader.start()
     returncode = child.wait()
+    # Anything the job started and left behind (a killed job's worker processes) may hold its output open:
+    # take what is already written, then stop listening instead of waiting for them.
+    reader.join(timeout=DRAIN_S)
+    if reader.is_alive():
+        log.warning("processes left by the job still hold its output; not waiting for them")
     code = 128 - returncode if returncode < 0 else returncode  # killed by signal N: 128 + N, as a shell says
     log.log(
         logging.INFO if code == 0 else logging.WARNING, "exit %d after %.1f s", code, time.monotonic() - started

@@ -89,7 +89,7 @@ def test_export_onnx_then_eval_the_onnx_file(trained, clip, tmp_path):
 
 def test_train_on_tracks_stored_in_duckdb(clip, tmp_path):
     from app.config import load_job
-    from app.pipeline import process_videos
+    from app.job.driver import process_videos
 
     videos = tmp_path / "videos"
     videos.mkdir()

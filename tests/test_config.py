@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from app.config import JobConfig, check_paths, load_job
+from app.config import JobConfig, check_paths, load_job, tracker_preset
 from app.errors import ConfigError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -14,7 +14,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 def test_shipped_nightly_job_loads():
     config = load_job(REPO / "jobs" / "nightly.toml")
-    assert config.tracker.n_init == 6 and config.tracker.max_iou_distance == 0.5  # paper 5.1
+    assert config.tracker == tracker_preset("counting")  # the file spells out the counting preset
+    paper = tracker_preset("paper")
+    assert paper.n_init == 6 and paper.max_iou_distance == 0.5 and paper.min_conf == 0.5  # paper 5.1
     assert config.detector.conf_threshold == 0.5
     assert config.video.sample_fps == 10.0
     assert config.zones_dir == (REPO / "zones").resolve()
@@ -39,13 +41,31 @@ def test_relative_paths_resolve_against_the_job_file(tmp_path):
     assert config.zones_dir == (tmp_path / "zones").resolve()
 
 
-def test_processing_hash_ignores_paths_but_not_parameters():
+def test_tracking_hash_ignores_paths_but_not_parameters():
     base = JobConfig()
     moved = load_job(None, {"output": {"database": "/elsewhere/x.duckdb"}, "detector": {"batch_size": 2}})
-    changed = load_job(None, {"tracker": {"n_init": 3}})
-    assert base.processing_hash() == moved.processing_hash()
-    assert base.processing_hash() != changed.processing_hash()
-    assert base.processing_hash("zones-a") != base.processing_hash("zones-b")
+    changed = load_job(None, {"tracker": {"n_init": 4}})
+    assert base.tracking_hash() == moved.tracking_hash()
+    assert base.tracking_hash() != changed.tracking_hash()
+
+
+def test_analytics_settings_and_zones_change_only_the_analytics_hash():
+    base = JobConfig()
+    analytics = load_job(None, {"analytics": {"min_crossing_distance_px": 5.0}})
+    unread = load_job(None, {"analytics": {"flow_interval_min": 60}, "detector": {"device": "cuda", "precision": "float32"}})
+    assert base.tracking_hash() == analytics.tracking_hash() == unread.tracking_hash()
+    assert base.analytics.rows_hash("z") != analytics.analytics.rows_hash("z")
+    assert base.analytics.rows_hash("z") == unread.analytics.rows_hash("z")  # nothing reads flow_interval_min
+    assert base.analytics.rows_hash("zones-a") != base.analytics.rows_hash("zones-b")
+
+
+def test_van_from_and_extra_classes_are_tracking_settings():
+    base = JobConfig()
+    van = load_job(None, {"detector": {"van_from": "truck"}})
+    extra = load_job(None, {"detector": {"extra_classes": ["motorcycle"]}})
+    assert len({base.tracking_hash(), van.tracking_hash(), extra.tracking_hash()}) == 3
+    with pytest.raises(ConfigError, match="detector.extra_classes: .* may list only motorcycle and bicycle"):
+        load_job(None, {"detector": {"extra_classes": ["person"]}})
 
 
 BAD_JOBS = [
@@ -81,6 +101,16 @@ BAD_JOBS = [
     ("[outputs]\ndatabase = \"x.duckdb\"\n", "[outputs]", "unknown section"),
     ("tracker = 5\n", "[tracker]", "expected a table"),
     ("[tracker\nkf = 1\n", "not valid TOML", ""),
+    ("[output]\nlock_timeout_s = inf\n", "output.lock_timeout_s", "must be finite"),
+    ("[tracker]\nlink_max_distance = inf\n", "tracker.link_max_distance", "must be finite"),
+    ('[input]\npatterns = ["/etc/*"]\n', "input.patterns", "not absolute paths"),
+    ('[input]\npatterns = ["*.mp4", ""]\n', "input.patterns", "empty pattern"),
+    ('[input]\nstart_format = "%Q%Q"\n', "input.start_format", "not a strptime format"),
+    ('[input]\nstart_format = "20240101"\n', "input.start_format", "strptime directives"),
+    ('[input]\ndefault_camera = "../evil"\n', "input.default_camera", "not a valid camera id"),
+    ("[video]\nsample_fps = 1e-320\n", "video.sample_fps", "between 0.001 and 1000"),
+    ("[video]\nsample_fps = 1e9\n", "video.sample_fps", "between 0.001 and 1000"),
+    ("[tracker]\nn_init = " + "[" * 20000 + "]" * 20000 + "\n", "nested too deeply", ""),
 ]
 
 

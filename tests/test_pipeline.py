@@ -13,10 +13,11 @@ import yaml
 from click.testing import CliRunner
 
 from app.cli import main
-from app.demo import count_error
+from app.job.demo import count_error
 from app.evaluate.mot import evaluate_sequence
-from app.motfile import read_mot, rows_from_points
-from app.files import file_sha256
+from app.common.motfile import read_mot, rows_from_points
+from app.common.files import file_sha256
+from app.store import queries, results, video_id_for
 from app.store.database import Database
 from app.video.scene import SceneSpec
 from app.video.synthetic import noisy_detections, render_scene
@@ -56,15 +57,15 @@ def test_process_stores_tracks_that_score_well_and_rerun_changes_nothing(tmp_pat
     assert len(first["videos"]) == 1 and len(first["tracks"]) > 10
 
     store = Database(db)
-    video_id = store.video_id_for(file_sha256(files.video))
-    points = store.read_track_points(video_id)
+    video_id = video_id_for(file_sha256(files.video))
+    points = store.run(results.read_track_points, video_id)
     pred = rows_from_points(points)
     scores = evaluate_sequence(read_mot(files.gt), pred)
     assert len(points) == len(pred)
     assert scores["MOTA"] > 0.7, scores
 
     truth = json.loads(files.truth.read_text())["line_counts"]
-    assert count_error(truth, store.line_counts(video_id)) < 0.25
+    assert count_error(truth, store.run(queries.line_counts, video_id)) < 0.25
 
     again = _process(db, scene)
     assert again.exit_code == 0 and "skipped" in again.output
@@ -148,7 +149,8 @@ def test_perfect_detections_give_the_exact_ground_truth_counts_movements_and_dwe
     assert _process(db, (files, dets, zones)).exit_code == 0
     truth = json.loads(files.truth.read_text())
     store = Database(db)
-    assert count_error(truth["line_counts"], store.line_counts(store.video_id_for(file_sha256(files.video)))) == 0.0
+    found = store.run(queries.line_counts, video_id_for(file_sha256(files.video)))
+    assert count_error(truth["line_counts"], found) == 0.0
     with duckdb.connect(str(db), read_only=True) as con:
         od = con.execute("SELECT from_zone, to_zone, count(*) FROM movements GROUP BY ALL").fetchall()
         dwell = con.execute(

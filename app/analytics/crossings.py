@@ -14,6 +14,16 @@ run which made it change. So a track must have been clearly on one side and then
 the line count nothing, a crossing followed by wiggles counts once at the last intersection, a U-turn counts once
 each way. A track counts at most once per line and direction (its first such crossing).
 
+Entering at the line (``entry_lookback_s`` > 0). A vehicle first seen on or just past a line crossed it unseen:
+at 5 fps a car near the camera moves more than its own length between two frames, and vehicles come out from
+under a bridge or a sign right at the line. Each track that starts at least ``entry_lookback_s`` into the video
+gets a virtual first point, its first anchor carried back along its initial velocity (fitted over its first
+second) by ``entry_lookback_s``; if that step crosses the line and the track then moves clearly away (the rule
+above), it counts once. So that one vehicle never counts twice on one line, such an entry crossing is dropped when
+another track crossed the same line in the same direction within ``entry_lookback_s`` + 1 s and two box heights
+of where it appeared, and had ended by then (the vehicle was tracked up to the line by a track that then lost
+it; a track still going when this one appears is another vehicle).
+
 Sides use the image's own axes (y down): walking from a segment's first point to its last, a point is on the left
 when ``cross(b - a, p - a) < 0``. Points exactly on a segment count as its right side, and a step through a vertex
 is counted on one of the two segments only (half-open tests), so no crossing is counted twice or missed.
@@ -68,17 +78,23 @@ def line_crossings(
     lines: list[CountLine] | tuple[CountLine, ...],
     anchor: str = "bottom_center",
     min_distance_px: float = 3.0,
+    entry_lookback_s: float = 0.0,
 ) -> LineCrossings:
     """Crossings of every track over every line (see the module docstring for the rules).
 
     points: the video's track points (only confirmed tracks should be passed). track_cls: each track's class, the
     class a line's ``classes`` filter is applied to. anchor: which point of the box crosses. min_distance_px: how far
-    past the line (pixels, from the polyline) a track must get for a side to count.
+    past the line (pixels, from the polyline) a track must get for a side to count. entry_lookback_s: how far back
+    (seconds) a track's start is carried to count a vehicle first seen just past a line; 0 turns it off.
     """
+    virtual = np.zeros(len(points), bool)
+    if entry_lookback_s > 0 and len(points):
+        points, virtual = _with_entry_points(points, anchor, entry_lookback_s)
     xy = anchor_points(points.xyxy, anchor)
     cls = point_track_classes(points, track_cls)
     steps = np.flatnonzero(points.track_id[1:] == points.track_id[:-1])  # step k: point k -> point k + 1
-    parts = []
+    first, last = track_first_index(points.track_id), track_last_index(points.track_id)
+    parts, entry_parts = [], []
     for line in lines:
         keep = class_mask(cls[steps], line.class_ids)
         step, u, to_right = _line_crossings(points, xy, steps[keep], line.coords, min_distance_px)
@@ -95,11 +111,72 @@ def line_crossings(
                 cls[step],
             )
         )
+        entry_parts.append((virtual[step], first[step], last[step]))
     if not parts:
         return LineCrossings.empty()
     columns = [np.concatenate(c) for c in zip(*parts)]
+    if virtual.any():
+        entry, first_point, last_point = (np.concatenate(c) for c in zip(*entry_parts))
+        columns = _drop_repeated_entries(columns, entry, first_point, last_point, points, xy, entry_lookback_s)
     order = np.lexsort((columns[0], columns[4]))
     return LineCrossings(*(c[order] for c in columns))
+
+
+def _with_entry_points(points: TrackPoints, anchor: str, lookback_s: float) -> tuple[TrackPoints, np.ndarray]:
+    """``points`` with a virtual first point before each track that starts ``lookback_s`` or more into the video
+    and has a second point within its first second: its first box moved back along its initial velocity by
+    ``lookback_s`` (same frame, time ``t0 - lookback_s``). Returns the points and (M',) bool marking the virtual."""
+    starts = track_first_index(points.track_id)[np.r_[True, points.track_id[1:] != points.track_id[:-1]]]
+    ends = track_last_index(points.track_id)[starts]
+    t = points.t_seconds
+    row = np.repeat(np.arange(len(starts)), ends - starts + 1)
+    key = row * (float(t.max() - t.min()) + 3.0) + (t - t.min())  # ascending within and across tracks
+    later = np.minimum(np.searchsorted(key, key[starts] + 1.0, side="right") - 1, ends)
+    dt = t[later] - t[starts]
+    chosen = (later > starts) & (t[starts] >= lookback_s) & (dt > 0)
+    s, k = starts[chosen], later[chosen]
+    xy = anchor_points(points.xyxy, anchor)
+    shift = np.tile(-(xy[k] - xy[s]) / dt[chosen][:, None] * lookback_s, 2).astype(np.float32)
+    extra = TrackPoints(
+        track_id=points.track_id[s],
+        frame=points.frame[s],
+        t_seconds=t[s] - lookback_s,
+        xyxy=points.xyxy[s] + shift,
+        conf=points.conf[s],
+        cls=points.cls[s],
+    )
+    # concatenate sorts stably by (track_id, frame), so a virtual point stays before the real one of its frame
+    is_virtual = np.r_[np.ones(len(extra), bool), np.zeros(len(points), bool)]
+    order = np.lexsort((np.r_[extra.frame, points.frame], np.r_[extra.track_id, points.track_id]))
+    return TrackPoints.concatenate([extra, points]), is_virtual[order]
+
+
+def _drop_repeated_entries(
+    columns: list[np.ndarray],
+    entry: np.ndarray,
+    first: np.ndarray,
+    last: np.ndarray,
+    points: TrackPoints,
+    xy: np.ndarray,
+    lookback_s: float,
+) -> list[np.ndarray]:
+    """Drop the entry crossings that continue another track's crossing (the module doc says when).
+
+    columns: the LineCrossings columns, (C,) each. entry: (C,) bool, crossings opened by a virtual point.
+    first/last: (C,) index of the first/last point of each crossing's track. xy: (M, 2) anchors of ``points``.
+    """
+    track, line, direction = columns[0], columns[1], columns[2]
+    t = points.t_seconds
+    height = points.xyxy[:, 3] - points.xyxy[:, 1]
+    drop = np.zeros(len(track), bool)
+    for e in np.flatnonzero(entry).tolist():
+        start = first[e] + 1  # the track's first real point, after its virtual one
+        other = (~entry) & (track != track[e]) & (line == line[e]) & (direction == direction[e])
+        ended = t[last] <= t[start] + 1e-9  # the other track was gone when this one appeared
+        recent = t[start] - t[last] <= lookback_s + 1.0
+        near = np.linalg.norm(xy[last] - xy[start], axis=1) <= 2.0 * max(float(height[start]), 1.0)
+        drop[e] = (other & ended & recent & near).any()
+    return [c[~drop] for c in columns]
 
 
 def _line_crossings(

@@ -1,17 +1,15 @@
-"""All events of one video from its tracks and its camera's zones, and their rows for the database (SPEC 5, 6)."""
+"""All events of one video from its tracks and its camera's zones (SPEC 6); :mod:`app.store.arrow_tables` makes their rows."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from datetime import datetime
 
 import numpy as np
-import pyarrow as pa
 
-from app.columns import class_names
 from app.analytics.crossings import LineCrossings, line_crossings
 from app.analytics.dwell import ZoneVisits, zone_visits
 from app.analytics.movements import Movements, movements
+from app.analytics.speeds import TrackSpeeds, crossing_speeds, speed_series, track_speeds
 from app.analytics.zones import CameraZones
 from app.config import AnalyticsConfig
 from app.types import TrackPoints, TrackSummary
@@ -19,61 +17,30 @@ from app.types import TrackPoints, TrackSummary
 
 @dataclass(frozen=True)
 class VideoEvents:
-    """Line crossings, dwell-zone visits and turning movements of one video (times in seconds of the video)."""
+    """Line crossings, dwell-zone visits, turning movements and speeds of one video (times in seconds of the video).
+
+    crossing_speed_kmh: (C,) float64 speed of each crossing of ``crossings`` (NaN when unknown, all NaN for a
+    camera without calibration). speeds: the mean speed of each track with a known one (empty without
+    calibration).
+    """
 
     crossings: LineCrossings
     visits: ZoneVisits
     movements: Movements
+    crossing_speed_kmh: np.ndarray | None = None
+    speeds: TrackSpeeds | None = None
+
+    def __post_init__(self) -> None:
+        if self.crossing_speed_kmh is None:
+            object.__setattr__(self, "crossing_speed_kmh", np.full(len(self.crossings), np.nan))
+        if self.speeds is None:
+            object.__setattr__(self, "speeds", TrackSpeeds.empty())
+        if len(self.crossing_speed_kmh) != len(self.crossings):
+            raise ValueError(f"{len(self.crossing_speed_kmh)} crossing speeds for {len(self.crossings)} crossings")
 
     @classmethod
     def empty(cls) -> VideoEvents:
         return cls(LineCrossings.empty(), ZoneVisits.empty(), Movements.empty())
-
-    def to_arrow(self, recorded_at: datetime, video_id: int) -> dict[str, pa.Table]:
-        """Tables ``line_crossings``, ``zone_visits`` and ``movements`` with the columns of the database tables.
-
-        recorded_at: the camera's wall clock at the video's first frame; ``*_ts`` columns are ``recorded_at`` plus
-        the event's seconds, as ``timestamp('us')`` without a zone (an aware ``recorded_at`` keeps its wall-clock
-        reading, as in the ``videos`` table). ``class`` holds names from :data:`app.CLASS_NAMES`, ``'unknown'``
-        for ``-1``.
-        """
-        c, v, m = self.crossings, self.visits, self.movements
-        return {
-            "line_crossings": pa.table(
-                {
-                    "video_id": _video_ids(video_id, len(c)),
-                    "track_id": pa.array(c.track_id, pa.int64()),
-                    "line_id": pa.array(c.line_id.tolist(), pa.string()),
-                    "direction": pa.array(c.direction.tolist(), pa.string()),
-                    "frame": pa.array(c.frame, pa.int64()),
-                    "ts": absolute_timestamps(recorded_at, c.t_seconds),
-                    "class": class_names(c.cls),
-                }
-            ),
-            "zone_visits": pa.table(
-                {
-                    "video_id": _video_ids(video_id, len(v)),
-                    "track_id": pa.array(v.track_id, pa.int64()),
-                    "zone_id": pa.array(v.zone_id.tolist(), pa.string()),
-                    "enter_ts": absolute_timestamps(recorded_at, v.enter_t),
-                    "exit_ts": absolute_timestamps(recorded_at, v.exit_t),
-                    "dwell_s": pa.array(v.dwell_s, pa.float64()),
-                    "truncated": pa.array(v.truncated, pa.bool_()),
-                    "class": class_names(v.cls),
-                }
-            ),
-            "movements": pa.table(
-                {
-                    "video_id": _video_ids(video_id, len(m)),
-                    "track_id": pa.array(m.track_id, pa.int64()),
-                    "from_zone": pa.array(m.from_zone.tolist(), pa.string()),
-                    "to_zone": pa.array(m.to_zone.tolist(), pa.string()),
-                    "start_ts": absolute_timestamps(recorded_at, m.start_t),
-                    "end_ts": absolute_timestamps(recorded_at, m.end_t),
-                    "class": class_names(m.cls),
-                }
-            ),
-        }
 
 
 def compute_events(
@@ -88,7 +55,8 @@ def compute_events(
 
     points: the video's track points; only tracks listed in ``summary`` (the confirmed, stored tracks) count.
     summary: gives each track's class (the confidence-weighted vote) for the zones' class filters and the events.
-    zones: the camera's zones, rescaled to ``frame_size`` (width, height of the video) when that is given.
+    zones: the camera's zones, rescaled to ``frame_size`` (width, height of the video) when that is given (else
+    the video is taken to have the camera file's ``frame_size``); a calibrated camera also gets speeds.
     video_end_s: seconds from the start to the end of the video (truncates visits still open then).
     """
     if frame_size is not None:
@@ -99,19 +67,13 @@ def compute_events(
             points.track_id[keep], points.frame[keep], points.t_seconds[keep],
             points.xyxy[keep], points.conf[keep], points.cls[keep],
         )
-    return VideoEvents(
-        line_crossings(points, summary, zones.lines, zones.anchor, config.min_crossing_distance_px),
-        zone_visits(points, summary, zones.polygons, zones.anchor, config.dwell_dropout_s, video_end_s),
-        movements(points, summary, zones.polygons, zones.anchor),
+    crossings = line_crossings(
+        points, summary, zones.lines, zones.anchor, config.min_crossing_distance_px, config.entry_lookback_s
     )
-
-
-def absolute_timestamps(recorded_at: datetime, seconds: np.ndarray) -> pa.Array:
-    """``recorded_at + seconds`` as a pyarrow ``timestamp('us')`` array, wall clock (an aware time drops its zone)."""
-    base = np.datetime64(recorded_at.replace(tzinfo=None), "us")
-    offsets = np.rint(np.asarray(seconds, np.float64) * 1e6).astype("timedelta64[us]")
-    return pa.array(base + offsets, pa.timestamp("us"))
-
-
-def _video_ids(video_id: int, n: int) -> pa.Array:
-    return pa.array(np.full(n, video_id, np.int64), pa.int64())
+    visits = zone_visits(points, summary, zones.polygons, zones.anchor, config.dwell_dropout_s, video_end_s)
+    moves = movements(points, summary, zones.polygons, zones.anchor)
+    if zones.calibration is None:
+        return VideoEvents(crossings, visits, moves)
+    series = speed_series(points, zones.calibration, zones.frame_size, zones.anchor, config.speed_window_s)
+    return VideoEvents(crossings, visits, moves, crossing_speeds(crossings, points, series),
+                       track_speeds(points, series, summary))

@@ -14,6 +14,10 @@
       - id: car_park
         points: [[1200, 700], [1900, 700], [1900, 1080], [1200, 1080]]
         roles: [dwell, origin, destination]
+    calibration:                        # optional: image points and where they lie on the road
+      points:
+        - {image: [412, 630], ground: [0.0, 0.0]}   # metres in a local plane, or latlon: [lat, lon] (WGS84)
+        - ...                                        # at least 4, see app.analytics.calibration
 
 Direction convention: walk along a line from its first point to its last; "left" is the left-hand side as seen on
 the image (whose y axis points down). ``directions[0]`` names a crossing from the left side to the right side,
@@ -36,22 +40,29 @@ from typing import Any, NoReturn
 
 import numpy as np
 import shapely
-import yaml
 
-from app import CLASS_NAMES
+from app import STORED_CLASS_NAMES
+from app.analytics.calibration import Calibration, CalibrationError, check_points, latlon_to_local
 from app.analytics.points import ANCHORS
+from app.common.strict_yaml import MAX_BYTES, StrictYamlError, load_strict_yaml
+from app.config import camera_id_problem
 from app.errors import ConfigError
 
 ROLES: tuple[str, ...] = ("dwell", "origin", "destination")
 
-_TOP_KEYS = {"camera": True, "frame_size": True, "anchor": False, "name": False, "lines": False, "polygons": False}
+_TOP_KEYS = {
+    "camera": True, "frame_size": True, "anchor": False, "name": False, "lines": False, "polygons": False,
+    "calibration": False,
+}
+_CALIBRATION_KEYS = {"points": True, "origin": False}
+_CALIBRATION_POINT_KEYS = {"image": True, "ground": False, "latlon": False}
 _LINE_KEYS = {"id": True, "points": True, "directions": True, "classes": False}
 _POLYGON_KEYS = {"id": True, "points": True, "roles": True, "classes": False}
 """Allowed keys of each mapping -> whether it is required."""
 
 
 def _class_ids(classes: tuple[str, ...] | None) -> tuple[int, ...] | None:
-    return None if classes is None else tuple(CLASS_NAMES.index(c) for c in classes)
+    return None if classes is None else tuple(STORED_CLASS_NAMES.index(c) for c in classes)
 
 
 @dataclass(frozen=True)
@@ -123,6 +134,8 @@ class CameraZones:
     name: str | None = None
     source: str = field(default="<memory>", compare=False)
     """The file it came from, for messages."""
+    calibration: Calibration | None = None
+    """Image -> ground mapping in the pixels of ``frame_size``; None when the camera is not calibrated."""
 
     def rescaled(self, width: int, height: int) -> CameraZones:
         """The same zones in the pixels of a ``width`` x ``height`` video (self when the size already matches)."""
@@ -140,6 +153,7 @@ class CameraZones:
             frame_size=(width, height),
             lines=tuple(replace(line, points=scale(line.points)) for line in self.lines),
             polygons=tuple(replace(p, points=scale(p.points)) for p in self.polygons),
+            calibration=None if self.calibration is None else self.calibration.rescaled(sx, sy),
         )
 
     def polygons_with_role(self, role: str) -> tuple[Polygon, ...]:
@@ -180,6 +194,31 @@ class CameraZones:
         return rows
 
 
+def calibration_row(camera_zones: CameraZones) -> dict[str, Any] | None:
+    """The ``calibrations`` row of a calibrated camera (None without calibration), in the pixels of its
+    ``frame_size``: frame_width, frame_height, anchor_fx, anchor_fy (the anchor as fractions of the box),
+    homography (9 floats row by row, pixels -> metres), n_points, rms_error_m, max_error_m, origin_lat,
+    origin_lon (None unless the points were WGS84)."""
+    calibration = camera_zones.calibration
+    if calibration is None:
+        return None
+    residuals = calibration.residuals_m()
+    fx, fy = ANCHORS[camera_zones.anchor]
+    origin = calibration.origin_latlon or (None, None)
+    return {
+        "frame_width": int(camera_zones.frame_size[0]),
+        "frame_height": int(camera_zones.frame_size[1]),
+        "anchor_fx": fx,
+        "anchor_fy": fy,
+        "homography": [float(v) for v in calibration.homography.ravel()],
+        "n_points": len(residuals),
+        "rms_error_m": float(np.sqrt(np.mean(residuals**2))),
+        "max_error_m": float(residuals.max()),
+        "origin_lat": origin[0],
+        "origin_lon": origin[1],
+    }
+
+
 def zones_hash(camera_zones: CameraZones) -> str:
     """sha256 hex of the normalised content: what changes events changes the hash, nothing else does.
 
@@ -202,6 +241,11 @@ def zones_hash(camera_zones: CameraZones) -> str:
             for p in sorted(camera_zones.polygons, key=lambda z: z.id)
         ],
     }
+    calibration = camera_zones.calibration
+    if calibration is not None:  # left out when absent, so an uncalibrated camera keeps its earlier hash
+        content["calibration"] = {
+            "image": points(calibration.image_points), "ground": points(calibration.ground_points),
+        }
     text = json.dumps(content, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -210,24 +254,26 @@ def load_zones(path: str | Path) -> CameraZones:
     """Read and validate one camera file. Raises :class:`ConfigError` naming the file and the field."""
     source = str(path)
     try:
-        text = Path(path).read_text()
+        with open(path, "rb") as file:
+            content = file.read(MAX_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{source}: cannot read: {exc.strerror or exc}") from exc
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or type(exc).__name__
-        raise ConfigError(f"{source}: not valid YAML{where}: {problem}") from exc
+        data = load_strict_yaml(content)
+    except StrictYamlError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
     return parse_zones(data, source)
 
 
 def find_camera_zones(zones_dir: str | Path, camera_id: str) -> CameraZones | None:
     """The zones of ``zones_dir/<camera_id>.yaml``, None when the camera has no file.
 
-    The file's ``camera`` must be ``camera_id``: a copied file left with another camera's id is an error.
+    The file's ``camera`` must be ``camera_id``: a copied file left with another camera's id is an error, and so
+    is an id that is no file name (``../other``).
     """
+    problem = camera_id_problem(camera_id)
+    if problem:
+        raise ConfigError(f"{zones_dir}: camera {camera_id[:60]!r} {problem}")
     path = Path(zones_dir) / f"{camera_id}.yaml"
     if not path.is_file():
         return None
@@ -293,7 +339,7 @@ class _Parser:
         pts: list[tuple[float, float]] = []
         for i, p in enumerate(value):
             if not (isinstance(p, list) and len(p) == 2 and all(_is_number(v) for v in p)):
-                self.fail(f"{where}[{i}]", f"must be [x, y] with two finite numbers, got {p!r}")
+                self.fail(f"{where}[{i}]", f"must be [x, y] with two finite numbers, got {_kind(p)}")
             if not (0 <= p[0] <= width and 0 <= p[1] <= height):
                 self.fail(where, f"point [{p[0]}, {p[1]}] is outside the frame {width}x{height}")
             if pts and (float(p[0]), float(p[1])) == pts[-1]:
@@ -308,7 +354,7 @@ class _Parser:
     def classes(self, entry: dict[str, Any], where: str) -> tuple[str, ...] | None:
         if entry.get("classes") is None:  # left out (or null): every class
             return None
-        return self.names(entry["classes"], f"{where}.classes", CLASS_NAMES, "class")
+        return self.names(entry["classes"], f"{where}.classes", STORED_CLASS_NAMES, "class")
 
     def line(self, value: Any, where: str) -> CountLine:
         entry = self.mapping(value, where, _LINE_KEYS)
@@ -318,7 +364,7 @@ class _Parser:
             self.fail(f"{where}.points", "the polyline crosses itself")
         directions = entry["directions"]
         if not (isinstance(directions, list) and len(directions) == 2):
-            self.fail(f"{where}.directions", f"must be two names [left_to_right, right_to_left], got {directions!r}")
+            self.fail(f"{where}.directions", f"must be two names [left_to_right, right_to_left], got {_kind(directions)}")
         directions = self.names(directions, f"{where}.directions")
         return CountLine(line_id, pts, (directions[0], directions[1]), self.classes(entry, where))
 
@@ -341,13 +387,15 @@ class _Parser:
         camera = self.name(top["camera"], "camera")
         size = top["frame_size"]
         if not (isinstance(size, list) and len(size) == 2 and all(_is_int(v) for v in size)):
-            self.fail("frame_size", f"must be [width, height] in whole pixels, got {size!r}")
+            self.fail("frame_size", f"must be [width, height] in whole pixels, got {_kind(size)}")
         if size[0] <= 0 or size[1] <= 0:
             self.fail("frame_size", f"width and height must be positive, got {size!r}")
+        if max(size) > MAX_FRAME_SIDE:
+            self.fail("frame_size", f"width and height must be at most {MAX_FRAME_SIDE} pixels, got {_kind(size)}")
         self.frame = (int(size[0]), int(size[1]))
         anchor = top.get("anchor", "bottom_center")
         if not isinstance(anchor, str) or anchor not in ANCHORS:
-            self.fail("anchor", f"unknown anchor {anchor!r} (expected one of {', '.join(ANCHORS)})")
+            self.fail("anchor", f"unknown anchor {str(anchor)[:60]!r} (expected one of {', '.join(ANCHORS)})")
         name = None if top.get("name") is None else self.name(top["name"], "name")
         lines = tuple(self.line(v, f"lines[{i}]") for i, v in enumerate(self.entries(top, "lines")))
         polygons = tuple(self.polygon(v, f"polygons[{i}]") for i, v in enumerate(self.entries(top, "polygons")))
@@ -357,7 +405,45 @@ class _Parser:
                 if zone.id in seen:
                     self.fail(f"{kind}[{i}].id", f"duplicate id {zone.id!r} (already used by {seen[zone.id]})")
                 seen[zone.id] = f"{kind}[{i}]"
-        return CameraZones(camera, self.frame, anchor, lines, polygons, name, self.source)
+        calibration = None if top.get("calibration") is None else self.calibration(top["calibration"])
+        return CameraZones(camera, self.frame, anchor, lines, polygons, name, self.source, calibration)
+
+    def calibration(self, value: Any) -> Calibration:
+        block = self.mapping(value, "calibration", _CALIBRATION_KEYS)
+        entries = block["points"]
+        if not isinstance(entries, list):
+            self.fail("calibration.points", f"must be a list of {{image, ground}} points, got {_kind(entries)}")
+        image, ground, kinds = [], [], set()
+        for i, entry in enumerate(entries):
+            where = f"calibration.points[{i}]"
+            entry = self.mapping(entry, where, _CALIBRATION_POINT_KEYS)
+            given = [k for k in ("ground", "latlon") if k in entry]
+            if len(given) != 1:
+                self.fail(where, "needs exactly one of ground: [x, y] (metres) or latlon: [lat, lon] (WGS84)")
+            kinds.add(given[0])
+            image.append(self.points([entry["image"]], f"{where}.image", 1, "calibration point")[0])
+            ground.append(self.pair(entry[given[0]], f"{where}.{given[0]}", given[0] == "latlon"))
+        if len(kinds) > 1:
+            self.fail("calibration.points", "mixes ground and latlon points: give every point the same way")
+        origin = None
+        if kinds == {"latlon"}:
+            origin = self.pair(block["origin"], "calibration.origin", True) if block.get("origin") is not None \
+                else tuple(float(v) for v in np.mean(ground, axis=0))
+            ground = [tuple(p) for p in latlon_to_local(np.asarray(ground), origin).tolist()]
+        elif block.get("origin") is not None:
+            self.fail("calibration.origin", "only means something for latlon points")
+        try:
+            check_points(np.asarray(image, np.float64).reshape(-1, 2), np.asarray(ground, np.float64).reshape(-1, 2))
+        except CalibrationError as exc:
+            self.fail("calibration.points", str(exc))
+        return Calibration(tuple(image), tuple(ground), origin)
+
+    def pair(self, value: Any, where: str, latlon: bool) -> tuple[float, float]:
+        if not (isinstance(value, list) and len(value) == 2 and all(_is_number(v) for v in value)):
+            self.fail(where, f"must be [{'lat, lon' if latlon else 'x, y'}] with two finite numbers, got {value!r}")
+        if latlon and not (-90 <= value[0] <= 90 and -180 <= value[1] <= 180):
+            self.fail(where, f"[{value[0]}, {value[1]}] is not a WGS84 [lat, lon] in degrees")
+        return float(value[0]), float(value[1])
 
     def entries(self, top: dict[str, Any], key: str) -> list[Any]:
         value = top.get(key)
@@ -366,6 +452,10 @@ class _Parser:
         if not isinstance(value, list):
             self.fail(key, f"must be a list, got {_kind(value)}")
         return value
+
+
+MAX_FRAME_SIDE = 16384
+"""Largest frame width or height a camera file may give (pixels): beyond 16K video."""
 
 
 def _is_number(value: Any) -> bool:

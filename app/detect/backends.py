@@ -73,6 +73,8 @@ class OnnxBackend:
     """An ONNX Runtime session on an exported graph (:mod:`app.detect.onnx_export`)."""
 
     name = "onnxruntime"
+    dtype = torch.float32
+    """The graph's arithmetic (exported float32)."""
 
     def __init__(self, graph: bytes | Path, device: torch.device, num_threads: int | None = None) -> None:
         import onnxruntime as ort

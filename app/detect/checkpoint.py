@@ -1,13 +1,12 @@
 """traffic-job's own detector checkpoint: a state dict plus architecture, class names, input size and metadata.
 
 Saved with ``torch.save`` as a plain dict of tensors, strings and numbers, and read back with
-``torch.load(weights_only=True)``, so loading never runs code from the file. :func:`read_weights` also accepts
-official YOLOv5 v6/v7 ``.pt`` files, through the restricted importer in :mod:`app.detect.yolov5_import`.
+``torch.load(weights_only=True)``, so loading never runs code from the file. :func:`app.detect.weights_file.read_weights`
+also accepts official YOLOv5 v6/v7 ``.pt`` files, through the restricted importer in :mod:`app.detect.yolov5_import`.
 """
 
 from __future__ import annotations
 
-import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,7 +15,7 @@ import torch
 from app import __version__
 from app.detect.architectures import ARCHITECTURES
 from app.detect.model import YoloV5
-from app.checkpoint_io import load_plain_checkpoint, save_plain_checkpoint
+from app.common.checkpoint_io import save_plain_checkpoint
 from app.errors import WeightsError
 
 FORMAT = "traffic-job-detector"
@@ -58,28 +57,7 @@ def checkpoint_from_model(
     return DetectorCheckpoint(model.name, tuple(class_names), img_size, dict(model.state_dict()), dict(metadata))
 
 
-def read_weights(path: Path) -> DetectorCheckpoint:
-    """Our checkpoint or an official YOLOv5 v6/v7 ``.pt``; WeightsError (one line, naming the file) otherwise."""
-    path = Path(path)
-    try:
-        payload = load_plain_checkpoint(path)
-    except pickle.UnpicklingError:
-        # Not plain data: an official YOLOv5 file pickles its module tree. Never unpickled by torch itself.
-        from app.detect.yolov5_import import import_yolov5
-
-        return import_yolov5(path)
-    return _parse_own(payload, path)
-
-
-def convert_weights(source: Path, out: Path) -> DetectorCheckpoint:
-    """``traffic-job detector import``: any readable weights file (e.g. an official YOLOv5 ``.pt``) -> ours."""
-    checkpoint = read_weights(source)
-    build_model_from_checkpoint(checkpoint, Path(source))  # refuse to write weights that do not fit
-    save_checkpoint(checkpoint, out)
-    return checkpoint
-
-
-def _parse_own(payload, path: Path) -> DetectorCheckpoint:
+def parse_checkpoint(payload, path: Path) -> DetectorCheckpoint:
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise WeightsError(f"{path}: not a traffic-job detector checkpoint (no '{FORMAT}' format tag)")
     if payload.get("format_version", 0) > FORMAT_VERSION:

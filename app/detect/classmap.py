@@ -3,7 +3,8 @@
 Classes map by name (case-insensitive), so a COCO model gives car(2) -> car(0), bus(5) -> bus(1),
 truck(7) -> truck(2) and drops the other 77 classes; a VisDrone model also gives van; a model trained here has
 exactly :data:`app.CLASS_NAMES`. COCO has no van class: ``van_from`` names a model class that should count as
-van (none by default).
+van (none by default). ``extra`` keeps motorcycle and/or bicycle as their own classes (ids 4 and 5 of
+:data:`app.STORED_CLASS_NAMES`) instead of dropping them.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app import CLASS_NAMES
+from app import CLASS_NAMES, EXTRA_CLASS_NAMES, STORED_CLASS_NAMES
 
 COCO_NAMES: tuple[str, ...] = (
     "person", "bicycle", "car", "motorcycle", "airplane", "bus", "train", "truck", "boat", "traffic light",
@@ -37,9 +38,15 @@ class ClassMap:
     to_output: np.ndarray
 
     @classmethod
-    def vehicles(cls, model_names: tuple[str, ...], van_from: str | None = None) -> ClassMap:
-        """Map model classes onto :data:`app.CLASS_NAMES` by name; ValueError when none of them is a vehicle."""
-        wanted = {name: i for i, name in enumerate(CLASS_NAMES)}
+    def vehicles(
+        cls, model_names: tuple[str, ...], van_from: str | None = None, extra: tuple[str, ...] = ()
+    ) -> ClassMap:
+        """Map model classes onto :data:`app.CLASS_NAMES` (and the ``extra`` two-wheelers) by name; ValueError
+        when none of them is a vehicle."""
+        unknown = sorted(set(extra) - set(EXTRA_CLASS_NAMES))
+        if unknown:
+            raise ValueError(f"extra classes {unknown} are not among {', '.join(EXTRA_CLASS_NAMES)}")
+        wanted = {name: i for i, name in enumerate(STORED_CLASS_NAMES) if i < len(CLASS_NAMES) or name in extra}
         lowered = [name.strip().lower() for name in model_names]
         to_output = np.array([wanted.get(name, -1) for name in lowered], np.int64)
         if van_from is not None:
@@ -49,7 +56,12 @@ class ClassMap:
         if (to_output < 0).all():
             shown = ", ".join(model_names[:8]) + (", ..." if len(model_names) > 8 else "")
             raise ValueError(f"none of the model's classes ({shown}) maps to {', '.join(CLASS_NAMES)}")
-        return cls(tuple(model_names), CLASS_NAMES, to_output)
+        return cls(tuple(model_names), STORED_CLASS_NAMES if extra else CLASS_NAMES, to_output)
+
+    @property
+    def maps_van(self) -> bool:
+        """Whether some model class becomes van (False for COCO without ``van_from``: van counts stay 0)."""
+        return bool((self.to_output == CLASS_NAMES.index("van")).any())
 
     @classmethod
     def identity(cls, model_names: tuple[str, ...]) -> ClassMap:

@@ -19,13 +19,15 @@ import torch
 
 from app.config import DetectorConfig
 from app.detect.backends import OnnxBackend, TorchBackend
-from app.files import file_sha256
-from app.detect.checkpoint import build_model_from_checkpoint, read_weights
+from app.common.files import file_sha256
+from app.detect.checkpoint import build_model_from_checkpoint
+from app.detect.weights_file import read_weights
 from app.detect.classmap import ClassMap
-from app.detect.letterbox import Letterbox
+from app.detect.letterbox import InputWindow, Letterbox, Region
 from app.detect.nms import objectness_candidates, suppress
+from app.detect.runtime import Runtime, choose_runtime, cpu_has_bf16
 from app.errors import ConfigError, WeightsError
-from app.stage_clock import StageClock
+from app.common.stage_clock import StageClock
 from app.types import Detections
 
 STRIDE = 32
@@ -33,8 +35,9 @@ STRIDE = 32
 
 class Detector:
     """A loaded detector. ``class_names``: names of the output class ids; ``model_sha256``: hash of the weights
-    file (the job's idempotence key); ``backend``: :class:`TorchBackend` or :class:`OnnxBackend`; ``clock``: seconds
-    spent in preprocess (letterbox), detector (the network) and postprocess (NMS, boxes back to source pixels)."""
+    file (the job's idempotence key); ``backend``: :class:`TorchBackend` or :class:`OnnxBackend`; ``runtime``:
+    which backend and arithmetic were chosen, and why; ``clock``: seconds spent in preprocess (letterbox),
+    detector (the network) and postprocess (NMS, boxes back to source pixels)."""
 
     def __init__(
         self,
@@ -43,12 +46,14 @@ class Detector:
         model_sha256: str,
         config: DetectorConfig,
         rect: bool = True,
+        runtime: Runtime | None = None,
     ) -> None:
         self.backend = backend
         self.class_map = class_map
         self.model_sha256 = model_sha256
         self.config = config
         self.rect = rect
+        self.runtime = runtime
         self._to_output = class_map.to_output
         self.clock = StageClock()
 
@@ -56,30 +61,36 @@ class Detector:
     def class_names(self) -> tuple[str, ...]:
         return self.class_map.names
 
-    def detect(self, images: list[np.ndarray]) -> list[Detections]:
-        """Detections of each ``(H, W, 3)`` uint8 BGR image (sizes may differ), class ids in ``class_names``."""
+    def detect(self, images: list[np.ndarray], region: Region | None = None) -> list[Detections]:
+        """Detections of each ``(H, W, 3)`` uint8 BGR image (sizes may differ), class ids in ``class_names``.
+
+        ``region`` (fractions of each image, :class:`app.detect.letterbox.Region`): run the network on that part
+        of the letterboxed input only, widened to the stride grid (:meth:`Letterbox.window`), so an object inside
+        it meets the same pixels at the same scale as in the whole input; boxes come back in source pixels.
+        """
         boxes = [Letterbox.fit(im.shape[:2], self.config.img_size, STRIDE, self.rect) for im in images]
-        groups: dict[tuple[int, int], list[int]] = defaultdict(list)
-        for i, box in enumerate(boxes):
-            groups[box.input_shape].append(i)
+        windows = [box.window(region, STRIDE) for box in boxes]
+        groups: dict[tuple, list[int]] = defaultdict(list)
+        for i, window in enumerate(windows):
+            groups[window].append(i)
         results: list[Detections | None] = [None] * len(images)
         step = max(1, self.config.batch_size)
-        for indices in groups.values():
+        for window, indices in groups.items():
             for start in range(0, len(indices), step):
                 chunk = indices[start : start + step]
                 with self.clock("preprocess"):
-                    batch = np.stack([boxes[i].apply(images[i]) for i in chunk])
+                    batch = np.stack([window.crop(boxes[i].apply(images[i])) for i in chunk])
                 with self.clock("detector"):
                     prediction = self.backend(batch)
                 with self.clock("postprocess"):
                     rows = objectness_candidates(prediction, self.config.conf_threshold)
                     for candidates, i in zip(rows, chunk):
-                        results[i] = self._postprocess(candidates, boxes[i])
+                        results[i] = self._postprocess(candidates, boxes[i], window)
         return results  # type: ignore[return-value]
 
-    def _postprocess(self, candidates: np.ndarray, box: Letterbox) -> Detections:
+    def _postprocess(self, candidates: np.ndarray, box: Letterbox, window: InputWindow) -> Detections:
         found = suppress(candidates, self.config.conf_threshold, self.config.iou_threshold, self.class_map.kept)
-        xyxy = box.boxes_to_source(found.xyxy)
+        xyxy = box.boxes_to_source(window.to_input(found.xyxy))
         return Detections.from_arrays(xyxy, found.conf, self._to_output[found.cls])
 
     def raw(self, inputs: np.ndarray) -> np.ndarray:
@@ -87,7 +98,8 @@ class Detector:
         return self.backend.raw(inputs)
 
 
-def _device(config: DetectorConfig) -> torch.device:
+def resolve_device(config: DetectorConfig) -> torch.device:
+    """The torch device ``config.device`` names; ConfigError when it is not one, or is CUDA where there is none."""
     try:
         device = torch.device(config.device)
     except RuntimeError:
@@ -108,25 +120,19 @@ def load_detector(
 ) -> Detector:
     """Load ``weights`` (our checkpoint, an official YOLOv5 ``.pt``, or an exported ``.onnx``) for inference.
 
-    config.backend ``torch`` or ``onnx``/``onnxruntime`` (a ``.pt`` is exported in memory for the latter; an
-    ``.onnx`` file always runs on ONNX Runtime). ``raw_classes`` keeps the model's own classes instead of
-    mapping them to vehicles; ``van_from`` names the model class counted as van; ``rect=False`` letterboxes to
+    config.backend and config.precision pick what runs the network (:func:`app.detect.runtime.choose_runtime`;
+    ``auto``: bfloat16 torch on a CPU that has it, else float32 ONNX Runtime where installed); a ``.pt`` is
+    exported in memory for ONNX Runtime (once per weights file and size in a process), an ``.onnx`` file always
+    runs on it. ``raw_classes`` keeps the model's own classes instead of
+    mapping them to vehicles; ``van_from`` names the model class counted as van (default ``config.van_from``,
+    and ``config.extra_classes`` keeps two-wheelers); ``rect=False`` letterboxes to
     the full square; ``channels_last`` defaults to True on CPU. Raises WeightsError naming the file.
     """
     if weights is None:
         raise ConfigError("detector.weights: no weights file given")
     weights = Path(weights)
-    device = _device(config)
-    dtype = _dtype(config, device)
-    if config.backend not in ("torch", "onnx", "onnxruntime"):
-        raise ConfigError(f"detector.backend: {config.backend!r} is not one of torch, onnx")
-    if config.backend != "torch" or weights.suffix == ".onnx":
-        try:
-            import onnx  # noqa: F401
-            import onnxruntime  # noqa: F401
-        except ImportError:
-            message = "detector.backend: ONNX Runtime is not installed (pip install 'traffic-job[onnx]')"
-            raise ConfigError(message) from None
+    device = resolve_device(config)
+    runtime = choose_runtime(config, device, onnx_file=weights.suffix == ".onnx")
     if weights.suffix == ".onnx":
         backend, names = _onnx_file_backend(weights, device)
         config = _at_trained_size(config, int(backend.metadata.get("img_size", 640)))
@@ -135,41 +141,35 @@ def load_detector(
         model = build_model_from_checkpoint(checkpoint, weights)
         names = checkpoint.class_names
         config = _at_trained_size(config, int(checkpoint.img_size))
-        if config.backend == "torch":
+        if runtime.backend == "torch":
             nhwc = device.type == "cpu" if channels_last is None else channels_last
-            backend = TorchBackend(model, device, nhwc, dtype=dtype)
+            backend = TorchBackend(model, device, nhwc, dtype=runtime.dtype)
         else:
-            from app.detect.onnx_export import export_model_onnx, onnx_metadata
-
-            meta = onnx_metadata(checkpoint.architecture, names, config.img_size, "")
-            backend = OnnxBackend(export_model_onnx(model.fuse(), config.img_size, meta), device)
+            backend = OnnxBackend(_exported(model, checkpoint, weights, config.img_size), device)
     try:
-        class_map = ClassMap.identity(names) if raw_classes else ClassMap.vehicles(names, van_from)
+        class_map = ClassMap.identity(names) if raw_classes else ClassMap.vehicles(
+            names, van_from if van_from is not None else config.van_from, tuple(config.extra_classes)
+        )
     except ValueError as exc:
         raise WeightsError(f"{weights}: {exc}") from None
-    return Detector(backend, class_map, file_sha256(weights), config, rect)
+    return Detector(backend, class_map, file_sha256(weights), config, rect, runtime)
 
 
-_DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16, "float16": torch.float16}
+_EXPORTS: dict[tuple[str, int], bytes] = {}
+"""This process's exported graphs by (weights sha256, input size): an export takes seconds, and tests and
+benchmarks load the same weights many times."""
 
 
-def cpu_has_bf16() -> bool:
-    """Whether this CPU computes bfloat16 natively (AVX-512 BF16 or AMX tiles), so it is faster, not emulated."""
-    probes = ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
-    return any(getattr(torch.cpu, name, lambda: False)() for name in probes)
+def _exported(model, checkpoint, weights: Path, img_size: int) -> bytes:
+    from app.detect.onnx_export import export_model_onnx, onnx_metadata
 
-
-def _dtype(config: DetectorConfig, device: torch.device) -> torch.dtype:
-    """The network's arithmetic for ``config.precision`` on ``device`` (see DetectorConfig.precision)."""
-    if config.precision == "auto":
-        if device.type == "cuda":
-            return torch.float16
-        return torch.bfloat16 if config.backend == "torch" and cpu_has_bf16() else torch.float32
-    if config.precision not in _DTYPES:
-        raise ConfigError(f"detector.precision: {config.precision!r} is not one of auto, float32, bfloat16, float16")
-    if config.precision == "float16" and device.type != "cuda":
-        raise ConfigError(f"detector.precision: float16 needs a CUDA device, detector.device is {config.device!r}")
-    return _DTYPES[config.precision]
+    key = (file_sha256(weights), img_size)
+    if key not in _EXPORTS:
+        if len(_EXPORTS) >= 4:
+            _EXPORTS.pop(next(iter(_EXPORTS)))
+        meta = onnx_metadata(checkpoint.architecture, checkpoint.class_names, img_size, key[0])
+        _EXPORTS[key] = export_model_onnx(model.fuse(), img_size, meta)
+    return _EXPORTS[key]
 
 
 def _at_trained_size(config: DetectorConfig, trained_size: int) -> DetectorConfig:

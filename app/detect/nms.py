@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from app.common.boxes import box_iou
+
 MAX_WH = 7680
 """Class offset (pixels) that separates the classes' boxes so one NMS pass never suppresses across classes."""
 
@@ -26,16 +28,6 @@ class Boxes:
     cls: np.ndarray
 
 
-def box_iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """IoU of one ``(4,)`` xyxy box with ``(N, 4)`` boxes -> ``(N,)``."""
-    iw = np.clip(np.minimum(box[2], boxes[:, 2]) - np.maximum(box[0], boxes[:, 0]), 0, None)
-    ih = np.clip(np.minimum(box[3], boxes[:, 3]) - np.maximum(box[1], boxes[:, 1]), 0, None)
-    inter = iw * ih
-    area = (box[2] - box[0]) * (box[3] - box[1])
-    areas = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
-    return inter / (area + areas - inter)
-
-
 def nms(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float, max_keep: int | None = None) -> np.ndarray:
     """Greedy NMS: indices of kept boxes, best score first; a box goes when its IoU with a kept one exceeds the
     threshold. ``boxes`` (N, 4) xyxy, ``scores`` (N,). One vectorised step per kept box, at most ``max_keep``."""
@@ -45,7 +37,7 @@ def nms(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float, max_keep: i
         best = order[0]
         keep.append(best)
         rest = order[1:]
-        order = rest[box_iou(boxes[best], boxes[rest]) <= iou_threshold]
+        order = rest[box_iou(boxes[best], boxes[rest])[0] <= iou_threshold]
     return np.asarray(keep, np.int64)
 
 

@@ -14,8 +14,9 @@ from pathlib import Path
 
 import torch
 
-from app.files import file_sha256
-from app.detect.checkpoint import build_model_from_checkpoint, read_weights
+from app.common.files import file_sha256
+from app.detect.checkpoint import build_model_from_checkpoint
+from app.detect.weights_file import read_weights
 from app.detect.model import YoloV5
 
 OPSET = 17

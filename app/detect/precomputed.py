@@ -1,31 +1,63 @@
 """Detections read from MOTChallenge det files instead of running a detector (``process --detections``).
 
-The file for a video is found in the detections folder by the video's stem: ``<stem>.txt``, ``<stem>.det.txt``
-or ``<stem>.<anything>.det.txt`` (as the reference files ``video.yolov5n.det.txt`` are named).
+The file for a video is found in the detections folder by the video's stem, matched literally (a name like
+``x [2]`` is no pattern): ``<stem>.txt``, ``<stem>.det.txt`` or ``<stem>.<tag>.det.txt`` (as the reference files
+``video.yolov5n.det.txt`` are named). A ``<stem>.<tag>.det.txt`` whose ``<stem>.<tag>`` is the stem of another
+video beside this one is that video's file, never this one's. None found, or more than one, fails the video.
 """
 
 from __future__ import annotations
 
+import bisect
+import functools
 import hashlib
+import os
 from pathlib import Path
 
 import numpy as np
 
 from app.errors import InputFormatError
-from app.motfile import read_mot
+from app.common.motfile import read_mot
 from app.types import Detections, Frame
 
 
+@functools.lru_cache(maxsize=8)
+def _listing(folder: str, mtime_ns: int) -> tuple[str, ...]:
+    """Sorted names in ``folder``; keyed by its mtime, so a run over thousands of videos lists it once."""
+    return tuple(sorted(os.listdir(folder)))
+
+
+def _names_starting(folder: Path, prefix: str) -> list[str]:
+    names = _listing(str(folder), folder.stat().st_mtime_ns)
+    start = bisect.bisect_left(names, prefix)
+    end = start
+    while end < len(names) and names[end].startswith(prefix):
+        end += 1
+    return list(names[start:end])
+
+
 def find_detection_file(folder: Path, video: Path) -> Path:
-    """The det file of ``video`` in ``folder`` (or ``folder`` itself when it is a file)."""
+    """The det file of ``video`` in ``folder`` (or ``folder`` itself when it is a file).
+
+    Raises :class:`InputFormatError` when there is none, or when several could be it (the message lists them).
+    """
     if folder.is_file():
         return folder
     stem = video.stem
-    candidates = [folder / f"{stem}.txt", folder / f"{stem}.det.txt", *sorted(folder.glob(f"{stem}.*.det.txt"))]
-    for candidate in candidates:
-        if candidate.is_file():
-            return candidate
-    raise InputFormatError(f"{video}: no detections file {stem}.txt or {stem}[.*].det.txt in {folder}")
+    try:
+        tagged = [n for n in _names_starting(folder, f"{stem}.") if n.endswith(".det.txt")
+                  and len(n) > len(stem) + len("..det.txt") and (folder / n).is_file()]
+        # x.v2.det.txt belongs to a video x.v2.avi beside x.avi
+        others = {Path(n).stem for n in _names_starting(video.parent, f"{stem}.") if n != video.name} if tagged else set()
+    except OSError as exc:
+        raise InputFormatError(f"{video}: cannot list {folder}: {exc.strerror or exc}") from exc
+    mine = [n for n in (f"{stem}.txt", f"{stem}.det.txt") if (folder / n).is_file()]
+    mine += [n for n in tagged if n not in mine and n[: -len(".det.txt")] not in others]
+    if len(mine) > 1:
+        raise InputFormatError(f"{video}: more than one detections file could be its own in {folder}: {', '.join(mine)}")
+    if not mine:
+        raise InputFormatError(f"{video}: no detections file {stem}.txt or {stem}[.*].det.txt in {folder}")
+    return folder / mine[0]
 
 
 class PrecomputedDetections:

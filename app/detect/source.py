@@ -14,7 +14,7 @@ import numpy as np
 
 from app.detect.detector import Detector
 from app.errors import VideoError
-from app.motfile import write_mot
+from app.common.motfile import write_mot
 from app.types import Detections
 from app.video.reader import read_frames
 

@@ -34,7 +34,7 @@ from tqdm import tqdm
 
 from app.config import TrackerConfig
 from app.evaluate.mot import evaluate_sequence
-from app.motfile import MotRows, read_mot, rows_from_points
+from app.common.motfile import MotRows, read_mot, rows_from_points
 from app.track.embedder import Embedder
 from app.track.mot_tracking import detections_per_frame
 from app.track.tracker import Tracker

@@ -24,7 +24,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from app.evaluate.frames import FramePairs
-from app.evaluate.iou import EPS
+from app.common.boxes import EPS
 
 CONTINUITY_BONUS = 1000.0
 """Added to a pair matched in the previous frame; exceeds any sum of IoUs it could be traded against."""

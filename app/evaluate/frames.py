@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.errors import InputFormatError
-from app.evaluate.iou import box_iou
-from app.motfile import MotRows
+from app.common.boxes import box_iou
+from app.common.motfile import MotRows
 
 
 @dataclass(frozen=True)

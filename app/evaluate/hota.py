@@ -21,7 +21,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from app.evaluate.frames import FramePairs
-from app.evaluate.iou import EPS
+from app.common.boxes import EPS
 
 ALPHAS = np.arange(0.05, 0.99, 0.05)
 """(19,) localisation thresholds 0.05..0.95."""

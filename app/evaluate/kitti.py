@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from app.errors import InputFormatError
-from app.motfile import MotRows
+from app.common.motfile import MotRows
 
 KITTI_CAR = "Car"
 KITTI_CAR_DISTRACTORS = ("Van", "DontCare")

@@ -5,7 +5,7 @@ devkit on the MOTA/IDF1 family); ``tests/evaluate`` checks them against TrackEva
 
 Example::
 
-    from app.motfile import read_mot
+    from app.common.motfile import read_mot
     from app.evaluate.mot import evaluate_sequence, score_sequence, combine
 
     evaluate_sequence(read_mot("gt.txt"), read_mot("tracks.txt"))["IDF1"]
@@ -26,7 +26,7 @@ from app.evaluate.hota import HotaCounts, hota_counts
 from app.evaluate.identity import IdentityCounts, identity_counts
 from app.evaluate.layout import gt_sequences, pred_sequences
 from app.evaluate.preprocess import concat_rows, remove_distractor_matches, split_considered
-from app.motfile import MotRows, read_mot
+from app.common.motfile import MotRows, read_mot
 
 METRIC_KEYS: tuple[str, ...] = (
     "MOTA", "MOTP", "CLR_TP", "CLR_FN", "CLR_FP", "IDSW", "MT", "PT", "ML", "Frag",

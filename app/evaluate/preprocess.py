@@ -18,8 +18,8 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from app.evaluate.frames import frame_slices, sort_by_frame
-from app.evaluate.iou import EPS, box_iou
-from app.motfile import MotRows
+from app.common.boxes import EPS, box_iou
+from app.common.motfile import MotRows
 
 DISTRACTOR_IOU = 0.5
 """IoU at which a prediction counts as sitting on a distractor (fixed, as TrackEval, whatever the metric IoU)."""

@@ -10,14 +10,13 @@ line naming the file.
 
 from __future__ import annotations
 
-import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
 
 from app import __version__
-from app.checkpoint_io import load_plain_checkpoint, save_plain_checkpoint
+from app.common.checkpoint_io import load_format_checkpoint, save_plain_checkpoint
 from app.errors import WeightsError
 from app.reid.crops import IMAGENET_MEAN, IMAGENET_STD
 from app.reid.deepsort_cnn import DeepSortCNN
@@ -79,15 +78,7 @@ def save_checkpoint(checkpoint: EmbedderCheckpoint, path: Path) -> Path:
 def read_checkpoint(path: Path) -> EmbedderCheckpoint:
     """Our embedder checkpoint from ``path``; WeightsError (one line, naming the file) for anything else."""
     path = Path(path)
-    try:
-        payload = load_plain_checkpoint(path, "ReID weights")
-    except pickle.UnpicklingError:
-        raise WeightsError(f"{path}: holds pickled code, not a plain traffic-job embedder checkpoint") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise WeightsError(f"{path}: not a traffic-job embedder checkpoint (no format '{FORMAT}')")
-    if payload.get("format_version") != FORMAT_VERSION:
-        version = payload.get("format_version")
-        raise WeightsError(f"{path}: embedder checkpoint version {version}, expected {FORMAT_VERSION}")
+    payload = load_format_checkpoint(path, FORMAT, FORMAT_VERSION, "embedder checkpoint")
     try:
         checkpoint = EmbedderCheckpoint(
             arch=str(payload["arch"]),

@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from app.errors import InputFormatError
-from app.motfile import read_mot
+from app.common.motfile import read_mot
 from app.reid.crops import cut_crops
 from app.types import TrackPoints, TrackSummary
 from app.video.reader import probe, read_frames

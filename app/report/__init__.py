@@ -3,6 +3,7 @@
 - :mod:`~app.report.flows`: vehicles per interval, approach and class, a continuous series
 - :mod:`~app.report.movements`: the origin-destination matrix per class
 - :mod:`~app.report.dwell`: dwell statistics per zone and class
+- :mod:`~app.report.speeds`: speed statistics (mean, p15, p50, p85, max) per approach and class
 - :mod:`~app.report.summary`: totals per approach, peak hour and peak-hour factor
 - :mod:`~app.report.csv_writer`, :mod:`~app.report.plots`, :mod:`~app.report.html_report`: the writers
 - :mod:`~app.report.zones_preview`: a camera file drawn over a frame
@@ -23,6 +24,7 @@ from app.report.flows import flows_report
 from app.report.frames import grab_frame
 from app.report.movements import movements_report
 from app.report.render import RenderResult, render_video
+from app.report.speeds import speeds_report
 from app.report.summary import summary_report
 from app.report.table import ReportTable
 from app.report.timerange import parse_interval, parse_time
@@ -36,9 +38,11 @@ REPORTS = {
     "flows": flows_report,
     "movements": movements_report,
     "dwell": dwell_report,
+    "speeds": speeds_report,
     "summary": summary_report,
 }
-"""Report name (``traffic-job report NAME``) -> function; flows and summary also take ``interval_min``."""
+"""Report name (``traffic-job report NAME``) -> function; flows and summary also take ``interval_min``, flows
+``only_recorded``."""
 
 __all__ = [
     "REPORTS",
@@ -52,6 +56,7 @@ __all__ = [
     "parse_time",
     "preview_zones",
     "render_video",
+    "speeds_report",
     "summary_report",
     "write_csv",
     "write_html",

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from app.report.source import read_report, report_period
-from app.report.table import CLASS_COLUMNS, ReportTable
+from app.report.table import ReportTable, class_order
 from app.store import report_queries
 from app.store.database import Database
 
@@ -27,13 +27,9 @@ DWELL_COLUMNS: tuple[str, ...] = (
 _STATS = ("mean_dwell_s", "p50_dwell_s", "p85_dwell_s", "max_dwell_s")
 
 
-def _class_order(name: str | None) -> int:
-    return CLASS_COLUMNS.index(name) if name in CLASS_COLUMNS else len(CLASS_COLUMNS)
-
-
 def dwell_table(stats: list[dict[str, Any]], params: dict[str, Any] | None = None) -> ReportTable:
     """The dwell table from :func:`report_queries.dwell_stats` rows (pure): classes in the report's order."""
-    ordered = sorted(stats, key=lambda r: (r["camera_id"], r["zone_id"], _class_order(r["class"]), r["class"] or ""))
+    ordered = sorted(stats, key=lambda r: (r["camera_id"], r["zone_id"], class_order(r["class"]), r["class"] or ""))
     rows = tuple(
         tuple(
             (round(float(r[name]), 2) if r[name] is not None else None) if name in _STATS else r[name]

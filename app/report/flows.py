@@ -9,7 +9,8 @@ Every interval of the period appears, with zeros where no vehicle crossed, for b
 the camera's zones file defines (plus any other line or direction found in the crossings). The period is the one
 asked for (``start``/``end``, widened to whole intervals) or else the one observed: from the first to the last
 stored video of the camera (or crossing). ``video_min`` is how many minutes of processed video of the camera the
-interval holds, so a zero count over ``video_min == 0`` reads as "no recording", not "no traffic".
+interval holds, so a zero count over ``video_min == 0`` reads as "no recording", not "no traffic";
+``only_recorded`` leaves those intervals out.
 """
 
 from __future__ import annotations
@@ -92,12 +93,13 @@ def flow_table(
     start: datetime | None = None,
     end: datetime | None = None,
     params: dict[str, Any] | None = None,
+    only_recorded: bool = False,
 ) -> ReportTable:
     """The flows table from query rows (pure: no database).
 
     counts: :func:`report_queries.flow_counts` rows at ``minutes`` intervals. lines: :func:`report_queries.
     count_lines` rows. spans: :func:`video_spans`. start, end: interval boundaries, or None for the observed
-    period of each camera.
+    period of each camera. only_recorded: drop the intervals without any video.
     """
     step = timedelta(minutes=minutes)
     per_interval: dict[str, dict[tuple[str, str, datetime], dict[str, int]]] = defaultdict(lambda: defaultdict(dict))
@@ -122,12 +124,16 @@ def flow_table(
         covered = _coverage(spans.get(camera, ()), lo, hi, minutes)
         for line_id, direction in _approaches(lines_of.get(camera, ()), {(k[0], k[1]) for k in cells}):
             for bucket in buckets:
+                if only_recorded and not covered.get(bucket, 0.0):
+                    continue
                 per_class = cells.get((line_id, direction, bucket), {})
                 rows.append(
                     (camera, line_id, direction, bucket, bucket + step, *class_counts(per_class),
                      round(covered.get(bucket, 0.0), 2))
                 )
-    return ReportTable("flows", FLOWS_COLUMNS, tuple(rows), dict(params or {}, interval_min=minutes))
+    return ReportTable(
+        "flows", FLOWS_COLUMNS, tuple(rows), dict(params or {}, interval_min=minutes, only_recorded=only_recorded)
+    )
 
 
 def flows_report(
@@ -136,12 +142,13 @@ def flows_report(
     start: str | datetime | None = None,
     end: str | datetime | None = None,
     interval_min: int | str = 15,
+    only_recorded: bool = False,
 ) -> ReportTable:
     """Vehicles per interval, approach and class (see the module docstring for the layout).
 
     camera: one camera id, or None for all. start, end: ISO 8601 strings or datetimes (naive UTC; a bare date
     for ``end`` includes that day), widened to whole intervals; None for the observed period. interval_min:
-    minutes (or ``"15min"``, ``"1h"``) dividing a day. Raises :class:`app.errors.ConfigError` for a bad value,
+    minutes (or ``"15min"``, ``"1h"``) dividing a day. only_recorded: leave out intervals without video. Raises :class:`app.errors.ConfigError` for a bad value,
     :class:`app.errors.DatabaseError` for a missing or outdated database.
     """
     minutes = parse_interval(interval_min)
@@ -157,4 +164,4 @@ def flows_report(
         )
 
     (counts, lines, videos), params = read_report(db_path, camera, lo, hi, query)
-    return flow_table(counts, lines, video_spans(videos), minutes, lo, hi, params)
+    return flow_table(counts, lines, video_spans(videos), minutes, lo, hi, params, only_recorded)

@@ -1,9 +1,16 @@
-"""The HTML report: one self-contained file (inline CSS, plots as base64 PNG, no external link) per period.
+"""HTML reports: one self-contained file (inline CSS, plots as base64 PNG, no external link) per report kind.
 
-For each camera: the summary (totals, peak hour, PHF), flows over time per class with the flows table, the O-D
-heat map and matrix, dwell histograms and statistics, and trajectories over a frame of the camera (the first
-frame of its first stored video that still exists on disk, else a blank canvas of the camera's size) with its
-zones. Every text that comes from the database or the command line is HTML-escaped.
+Each kind has its own report, with a section per camera:
+
+- ``summary``: totals per approach, peak hour and PHF (with why a cell is empty), and the trajectories over a
+  frame of the camera (the first frame of its first stored video that still exists on disk, else a blank canvas
+  of the camera's size) with its zones;
+- ``flows``: flows over time per line and direction with the video coverage of each interval, and the table;
+- ``movements``: the O-D heat map and matrix;
+- ``dwell``: dwell histograms and statistics;
+- ``speeds``: speed histograms per line and direction with the 85th percentile marked, and the statistics.
+
+Every text that comes from the database or the command line is HTML-escaped.
 """
 
 from __future__ import annotations
@@ -24,11 +31,12 @@ from app.report.dwell import dwell_report
 from app.report.flows import flows_report, video_span
 from app.report.frames import camera_backdrop
 from app.report.movements import movements_report
-from app.report.plots import dwell_figure, figure_png, flows_figure, od_figure
-from app.report.source import open_database, report_period
+from app.report.plots import dwell_figure, figure_png, flows_figure, od_figure, speeds_figure
+from app.report.source import check_camera, open_database, report_period
+from app.report.speeds import speeds_report
 from app.report.stored_zones import zones_from_rows
 from app.report.summary import summary_table
-from app.report.table import ReportTable
+from app.report.table import REPORT_KINDS, ReportTable
 from app.report.timerange import parse_interval
 from app.report.trajectories import trajectories_image
 from app.store import report_queries
@@ -137,44 +145,77 @@ def _trajectories_section(db: Database, camera: str, videos: Sequence[dict[str, 
     )
 
 
+TITLES = {
+    "summary": "Traffic summary", "flows": "Traffic flows", "movements": "Turning movements",
+    "dwell": "Dwell times", "speeds": "Speeds",
+}
+
+
+def _notes(kind: str, minutes: int, per: str) -> str:
+    text = {
+        "summary": "Totals per approach over the period; peak hour = busiest 60 minutes on interval boundaries; "
+                   "PHF = peak-hour volume / (4 &times; highest 15-min volume in it); <em>note</em> says why a "
+                   "peak-hour cell is empty.",
+        "flows": (f"Vehicles per hour of recorded video in each {minutes}-min interval (count &times; 60 / "
+                  "video minutes)" if per == "hour" else f"Vehicles counted per {minutes}-min interval")
+                 + "; grey steps: share of the interval with video; hatched: no video (not: no traffic).",
+        "movements": "Vehicles per origin and destination zone.",
+        "dwell": "Completed visits of dwell zones; visits still going on at the end of a video are counted apart.",
+        "speeds": "Speed of each vehicle at the count line (km/h, calibrated cameras only); red line: the 85th "
+                  "percentile (v85), dashed: the median.",
+    }[kind]
+    return f'<p class="meta">{text}</p>'
+
+
 def write_html(
     db_path: str | Path | Database,
     out_path: str | Path,
+    kind: str = "summary",
     camera: str | None = None,
     start: str | datetime | None = None,
     end: str | datetime | None = None,
     interval_min: int | str = 15,
     title: str | None = None,
     max_tracks: int = 300,
+    per: str = "hour",
+    only_recorded: bool = False,
 ) -> Path:
-    """Write the HTML report of ``camera`` (or every camera) over a period; returns ``out_path``.
+    """Write the ``kind`` HTML report (see the module docstring) of ``camera`` (or every camera); returns
+    ``out_path``.
 
-    Arguments as for :func:`app.report.flows.flows_report`; ``max_tracks`` bounds the trajectories drawn per
-    camera. The file needs nothing else to display: CSS inline, images as ``data:`` URIs.
+    Other arguments as for :func:`app.report.flows.flows_report`; ``per`` as for
+    :func:`app.report.plots.plot_flows`; ``max_tracks`` bounds the trajectories drawn per camera. The file needs
+    nothing else to display: CSS inline, images as ``data:`` URIs.
     """
+    if kind not in REPORT_KINDS:
+        raise ValueError(f"unknown report kind {kind!r} (expected one of {', '.join(REPORT_KINDS)})")
     minutes = parse_interval(interval_min)
     db = open_database(db_path)
-    flows = flows_report(db, camera, start, end, minutes)
-    summary = summary_table(flows)
-    movements = movements_report(db, camera, start, end)
-    dwell = dwell_report(db, camera, start, end)
     t0, t1 = report_period(start, end)
     with db.transaction() as connection:
-        dwell_times = report_queries.dwell_times(connection, camera, t0, t1)
+        check_camera(connection, camera)
         videos = report_queries.camera_videos(connection, camera)
-    cameras = sorted(
-        set(flows.column("camera_id")) | set(movements.column("camera_id")) | set(dwell.column("camera_id"))
-        | {v["camera_id"] for v in videos}
-    )
-    heading = title or ("Traffic report" + (f", camera {camera}" if camera else ""))
+        dwell_times = report_queries.dwell_times(connection, camera, t0, t1) if kind == "dwell" else []
+        speeds = report_queries.crossing_speeds(connection, camera, t0, t1) if kind == "speeds" else []
+    flows = flows_report(db, camera, start, end, minutes, only_recorded=only_recorded)
+    table = {
+        "summary": lambda: summary_table(flows_report(db, camera, start, end, minutes)),
+        "flows": lambda: flows,
+        "movements": lambda: movements_report(db, camera, start, end),
+        "dwell": lambda: dwell_report(db, camera, start, end),
+        "speeds": lambda: speeds_report(db, camera, start, end),
+    }[kind]()
+    cameras = sorted(set(table.column("camera_id")) | {v["camera_id"] for v in videos})
+    heading = title or (TITLES[kind] + (f", camera {camera}" if camera else ""))
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
         f"<title>{html.escape(heading)}</title><style>{CSS}</style></head><body>",
         f"<h1>{html.escape(heading)}</h1>",
-        f'<p class="meta">Period: {html.escape(_period(flows.params))}; flows per {minutes} min; database '
+        f'<p class="meta">Period: {html.escape(_period(flows.params))}; intervals of {minutes} min; database '
         f"{html.escape(str(db.path))}; generated {utc_now():%Y-%m-%d %H:%M} UTC by traffic-job {__version__}. "
         "Times are UTC.</p>",
+        _notes(kind, minutes, per),
     ]
     if not cameras:
         parts.append(f'<p class="empty">No data{" for camera " + html.escape(camera) if camera else ""}.</p>')
@@ -182,28 +223,41 @@ def write_html(
         links = " | ".join(f'<a href="#{_anchor(c)}">{html.escape(c)}</a>' for c in cameras)
         parts.append(f"<p>Cameras: {links}</p>")
     for cam in cameras:
-        cam_flows = _of_camera(flows, cam)
-        cam_moves = _of_camera(movements, cam)
-        cam_times = [r for r in dwell_times if r["camera_id"] == cam]
-        parts += [
-            f'<section id="{_anchor(cam)}"><h2>Camera {html.escape(cam)}</h2>',
-            "<h3>Summary</h3>",
-            '<p class="meta">Totals per approach over the period; peak hour = busiest 60 minutes on interval '
-            "boundaries; PHF = peak-hour volume / (4 &times; highest 15-min volume in it).</p>",
-            html_table(_of_camera(summary, cam)),
-            "<h3>Flows</h3>",
-            _img(figure_png(flows_figure(cam_flows)), f"flows of camera {cam}"),
-            f"<details><summary>Flows table ({len(cam_flows)} rows)</summary>{html_table(cam_flows)}</details>",
-            "<h3>Turning movements</h3>",
-            _img(figure_png(od_figure(cam_moves)), f"O-D matrix of camera {cam}") if cam_moves.rows else "",
-            html_table(cam_moves),
-            "<h3>Dwell</h3>",
-            _img(figure_png(dwell_figure(cam_times, f"Dwell, camera {cam}")), f"dwell of camera {cam}"),
-            html_table(_of_camera(dwell, cam)),
-            "<h3>Trajectories</h3>",
-            _trajectories_section(db, cam, [v for v in videos if v["camera_id"] == cam], t0, t1, max_tracks),
-            "</section>",
-        ]
+        cam_table = _of_camera(table, cam)
+        parts.append(f'<section id="{_anchor(cam)}"><h2>Camera {html.escape(cam)}</h2>')
+        if kind == "summary":
+            parts += [
+                "<h3>Summary</h3>", html_table(cam_table),
+                "<h3>Trajectories</h3>",
+                _trajectories_section(db, cam, [v for v in videos if v["camera_id"] == cam], t0, t1, max_tracks),
+            ]
+        elif kind == "flows":
+            parts += [
+                "<h3>Flows</h3>",
+                _img(figure_png(flows_figure(cam_table, per)), f"flows of camera {cam}"),
+                f"<details><summary>Flows table ({len(cam_table)} rows)</summary>{html_table(cam_table)}</details>",
+            ]
+        elif kind == "movements":
+            parts += [
+                "<h3>Turning movements</h3>",
+                _img(figure_png(od_figure(cam_table)), f"O-D matrix of camera {cam}") if cam_table.rows else "",
+                html_table(cam_table),
+            ]
+        elif kind == "dwell":
+            cam_times = [r for r in dwell_times if r["camera_id"] == cam]
+            parts += [
+                "<h3>Dwell</h3>",
+                _img(figure_png(dwell_figure(cam_times, f"Dwell, camera {cam}")), f"dwell of camera {cam}"),
+                html_table(cam_table),
+            ]
+        else:
+            cam_speeds = [r for r in speeds if r["camera_id"] == cam]
+            parts += [
+                "<h3>Speeds</h3>",
+                _img(figure_png(speeds_figure(cam_speeds, f"Speeds, camera {cam}")), f"speeds of camera {cam}"),
+                html_table(cam_table),
+            ]
+        parts.append("</section>")
     parts.append("</body></html>")
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -21,13 +21,13 @@ import numpy as np
 
 from app.analytics.points import anchor_points
 from app.analytics.zones import CameraZones
-from app.files import file_sha256
+from app.common.files import file_sha256
 from app.errors import DatabaseError, VideoError
 from app.report.colors import class_bgr
 from app.report.drawing import draw_box, draw_panel, draw_zones, image_scale
 from app.report.source import open_database
 from app.report.stored_zones import zones_from_rows
-from app.store import report_queries
+from app.store import report_queries, results
 from app.store.database import Database
 from app.types import TrackPoints
 from app.video.reader import probe, read_frames
@@ -103,7 +103,7 @@ def render_video(
     db = open_database(db_path)
     video = _find_video(db, path)
     video_id = int(video["video_id"])
-    points = db.read_track_points(video_id)
+    points = db.run(results.read_track_points, video_id)
     with db.transaction() as connection:
         crossings = report_queries.video_crossings(connection, video_id)
         classes = report_queries.video_track_classes(connection, video_id)

@@ -9,8 +9,9 @@ from typing import Any, TypeVar
 
 from sqlalchemy.engine import Connection
 
-from app.errors import DatabaseError
+from app.errors import ConfigError, DatabaseError
 from app.report.timerange import check_period, parse_time
+from app.store import report_queries
 from app.store.database import Database
 
 T = TypeVar("T")
@@ -38,12 +39,27 @@ def report_period(
     return t0, t1
 
 
+def check_camera(connection: Connection, camera: str | None) -> None:
+    """Refuse a camera id that no camera or video row of the database has (None: every camera, always fine)."""
+    if camera is None:
+        return
+    known = report_queries.camera_ids(connection)
+    if camera not in known:
+        listed = ", ".join(known[:10]) + (", ..." if len(known) > 10 else "")
+        raise ConfigError(f"--camera: unknown camera {camera!r} (the database has {listed or 'no cameras'})")
+
+
 def read_report(
     db: str | Path | Database, camera: str | None, start: datetime | None, end: datetime | None,
     query: Callable[[Connection], T],
 ) -> tuple[T, dict[str, Any]]:
-    """``query(connection)`` in one transaction on the report database, with the report's params for its title."""
+    """``query(connection)`` in one transaction on the report database, with the report's params for its title.
+
+    A ``camera`` the database does not know is a :class:`ConfigError` (a typo would otherwise give an empty
+    report that reads as "no traffic").
+    """
     database = open_database(db)
     with database.transaction() as connection:
+        check_camera(connection, camera)
         result = query(connection)
     return result, {"camera": camera, "start": start, "end": end, "db": str(database.path)}

@@ -4,7 +4,7 @@ Layout (one row per camera, line and direction, then a row ``line_id = direction
 its approaches)::
 
     camera_id, line_id, direction, car, bus, truck, van, unknown, total,
-    peak_hour_start, peak_hour_end, peak_hour_vehicles, peak_15min_vehicles, phf
+    peak_hour_start, peak_hour_end, peak_hour_vehicles, peak_15min_vehicles, phf, note
 
 Peak hour: of all 60-minute windows that start on an interval boundary and lie inside the period, the one with
 the most vehicles (the earliest on a tie). Peak-hour factor (HCM)::
@@ -14,7 +14,8 @@ the most vehicles (the earliest on a tie). Peak-hour factor (HCM)::
 1.0 is perfectly even flow over the hour, 0.25 all of it in one quarter. The 15-minute volumes are sums of
 consecutive intervals from the start of the peak hour, so PHF needs an interval that divides 15 minutes (1, 3, 5,
 15); with 20 or 30 minutes the peak hour is still found but PHF is empty, and with intervals that do not divide
-an hour (or a period shorter than an hour) both are.
+an hour (or a period shorter than an hour) both are. ``note`` says in words why a peak-hour cell is empty, or
+that the peak hour had less than an hour of video (a short clip's count is not an hourly volume).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from app.store.database import Database
 ALL = "(all)"
 SUMMARY_COLUMNS: tuple[str, ...] = (
     "camera_id", "line_id", "direction", *CLASS_COLUMNS, "total",
-    "peak_hour_start", "peak_hour_end", "peak_hour_vehicles", "peak_15min_vehicles", "phf",
+    "peak_hour_start", "peak_hour_end", "peak_hour_vehicles", "peak_15min_vehicles", "phf", "note",
 )
 
 
@@ -80,6 +81,26 @@ def peak_hour(totals: Sequence[int], interval_min: int) -> PeakHour | None:
     return PeakHour(best_start, int(best), peak_15min, phf)
 
 
+def peak_note(peak: PeakHour | None, interval_min: int, n_intervals: int, video_min: float) -> str | None:
+    """Why the peak-hour cells of a summary row are empty, or that its peak hour had under an hour of video.
+
+    video_min: minutes of video in the peak hour (in the whole period when there is none). None: nothing to say.
+    """
+    if 60 % interval_min:
+        return f"no peak hour: {interval_min}-min intervals do not divide an hour"
+    if peak is None:
+        return (f"no peak hour: the period has {n_intervals * interval_min} min ({video_min:.1f} min of video), "
+                "a peak hour needs 60")
+    notes = []
+    if video_min < 60.0 - 1e-6:
+        notes.append(f"the peak hour has only {video_min:.1f} min of video: its volume is not an hourly count")
+    if peak.peak_15min is None:
+        notes.append(f"no PHF: {interval_min}-min intervals do not divide 15 min")
+    elif peak.phf is None:
+        notes.append("no PHF: no vehicle in the peak hour")
+    return "; ".join(notes) or None
+
+
 def summary_table(flows: ReportTable) -> ReportTable:
     """The summary of a flows table (pure): see the module docstring."""
     if flows.kind != "flows":
@@ -87,9 +108,11 @@ def summary_table(flows: ReportTable) -> ReportTable:
     minutes = int(flows.params["interval_min"])
     class_index = [flows.columns.index(name) for name in (*CLASS_COLUMNS, "total")]
     series: dict[tuple[str, str, str], dict[datetime, list[int]]] = defaultdict(dict)
+    video_min: dict[str, dict[datetime, float]] = defaultdict(dict)
     for record in flows.rows:
         row = dict(zip(flows.columns, record))
         counts = [int(record[i]) for i in class_index]
+        video_min[row["camera_id"]][row["interval_start"]] = float(row["video_min"] or 0.0)
         for key in ((row["camera_id"], row["line_id"], row["direction"]), (row["camera_id"], ALL, ALL)):
             cell = series[key].setdefault(row["interval_start"], [0] * len(counts))
             series[key][row["interval_start"]] = [a + b for a, b in zip(cell, counts)]
@@ -99,12 +122,15 @@ def summary_table(flows: ReportTable) -> ReportTable:
         starts = sorted(series[key])
         columns = [sum(values) for values in zip(*(series[key][s] for s in starts))]
         peak = peak_hour([series[key][s][-1] for s in starts], minutes)
+        coverage = video_min[key[0]]
         if peak is None:
             peak_values: tuple[Any, ...] = (None, None, None, None, None)
+            in_peak = sum(coverage.get(s, 0.0) for s in starts)
         else:
             begin = starts[peak.start_index]
             peak_values = (begin, begin + timedelta(hours=1), peak.vehicles, peak.peak_15min, peak.phf)
-        rows.append((*key, *columns, *peak_values))
+            in_peak = sum(coverage.get(s, 0.0) for s in starts[peak.start_index:peak.start_index + 60 // minutes])
+        rows.append((*key, *columns, *peak_values, peak_note(peak, minutes, len(starts), in_peak)))
     return ReportTable("summary", SUMMARY_COLUMNS, tuple(rows), dict(flows.params))
 
 

@@ -11,7 +11,7 @@ from app import CLASS_NAMES, UNKNOWN_CLASS
 CLASS_COLUMNS: tuple[str, ...] = (*CLASS_NAMES, UNKNOWN_CLASS)
 """A count column per class (car, bus, truck, van) and one for tracks of unknown class, before ``total``."""
 
-REPORT_KINDS: tuple[str, ...] = ("flows", "movements", "dwell", "summary")
+REPORT_KINDS: tuple[str, ...] = ("flows", "movements", "dwell", "speeds", "summary")
 
 
 @dataclass(frozen=True)
@@ -55,6 +55,11 @@ class ReportTable:
         """All values of one column."""
         i = self.columns.index(name)
         return [row[i] for row in self.rows]
+
+
+def class_order(name: str | None) -> int:
+    """Sort key of a class name: :data:`CLASS_COLUMNS` order, any other name (or None) after them."""
+    return CLASS_COLUMNS.index(name) if name in CLASS_COLUMNS else len(CLASS_COLUMNS)
 
 
 def class_counts(per_class: dict[str, int]) -> tuple[int, ...]:

@@ -13,7 +13,7 @@ from typing import Any
 from sqlalchemy.dialects.postgresql import insert
 from sqlalchemy.engine import Connection
 
-from app.store.schema import cameras, zones
+from app.store.schema import calibrations, cameras, zones
 from app.store.times import utc_now
 
 _ZONE_FIELDS = ("zone_id", "kind", "geometry_wkt", "directions", "roles", "classes")
@@ -41,8 +41,11 @@ def upsert_camera(
     zones_hash: str,
     zone_rows: Sequence[Mapping[str, Any]],
     name: str | None = None,
+    calibration: Mapping[str, Any] | None = None,
 ) -> None:
-    """Create or update a camera and replace all its zones with ``zone_rows``.
+    """Create or update a camera and replace all its zones with ``zone_rows``, and its calibration with
+    ``calibration`` (a ``calibrations`` row without camera_id, as ``app.analytics.zones.calibration_row`` gives
+    it; None: the camera has none).
 
     Each row has ``zone_id``, ``kind`` ('line' or 'polygon'), ``geometry_wkt`` and optionally ``directions``,
     ``roles`` and ``classes`` (lists of strings, or comma-separated strings as
@@ -69,3 +72,6 @@ def upsert_camera(
     connection.execute(zones.delete().where(zones.c.camera_id == camera_id))
     if rows:
         connection.execute(zones.insert(), rows)
+    connection.execute(calibrations.delete().where(calibrations.c.camera_id == camera_id))
+    if calibration is not None:
+        connection.execute(calibrations.insert().values(camera_id=camera_id, updated_at=utc_now(), **calibration))

@@ -12,6 +12,10 @@ concurrency control, where two threads inserting the same key (say, a new camera
 instead of waiting. So transactions on a file are also serialized per process (a re-entrant lock per path); they
 are short, and DuckDB would only let one process write at a time anyway.
 
+Everything else the store does is a function of an open connection in its modules (``manifest``, ``results``,
+``cameras``, ``queries``, ``report_queries``), called through :meth:`Database.run` (one transaction) or inside
+:meth:`Database.transaction`; the class declares no operation twice.
+
 Schema policy (:meth:`Database.ensure_schema`): a new or empty file is migrated to the newest revision
 automatically (what ``process`` needs on its first night); a file at an older revision is only migrated by an
 explicit ``traffic-job db upgrade`` (or ``ensure_schema(auto_upgrade=True)``), because migrating a shared database
@@ -21,31 +25,34 @@ version does not know, or with foreign tables and no revision, is refused.
 
 from __future__ import annotations
 
+import errno
 import random
 import re
 import threading
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
 
 import duckdb
-import pyarrow as pa
 import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 from sqlalchemy.pool import NullPool
 
 from app.errors import DatabaseError
-from app.store import cameras, manifest, migrate, queries, results
-from app.store.manifest import VideoRecord, video_id_for
-from app.types import TrackPoints, TrackSummary
-
-__all__ = ["Database", "VideoRecord", "video_id_for"]
+from app.store import migrate
 
 T = TypeVar("T")
 
 _LOCK_PID = re.compile(r"PID (\d+)")
+
+
+def _is_disk_full(exc: BaseException) -> bool:
+    """Whether a DuckDB or OS error says the disk (or quota) is full."""
+    if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return True
+    return "no space left on device" in str(getattr(exc, "orig", exc)).lower()
 
 
 def _is_lock_error(exc: BaseException) -> bool:
@@ -73,7 +80,7 @@ class Database:
 
         db = Database(Path("traffic.duckdb"))
         db.ensure_schema()
-        run_id = db.begin_run(sys.argv, config_json, __version__)
+        run_id = db.run(manifest.begin_run, sys.argv, config_json, __version__)
     """
 
     def __init__(self, path: Path, lock_timeout_s: float = 60.0) -> None:
@@ -129,13 +136,27 @@ class Database:
             try:
                 with connection.begin():
                     yield connection
+            except (sa.exc.DBAPIError, OSError) as exc:
+                if not _is_disk_full(exc):
+                    raise
+                raise DatabaseError(
+                    f"{self.path}: no space left on device; this transaction was rolled back, the file is as it "
+                    "was before it (free some space, then run again)"
+                ) from None
             finally:
                 connection.close()
         finally:
             self._lock.release()
 
+    def run(self, work: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+        """``work(connection, *args, **kwargs)`` in one transaction: how the app and the reports call the store's
+        functions (:mod:`app.store.manifest`, :mod:`~app.store.results`, :mod:`~app.store.queries`, ...), e.g.
+        ``db.run(manifest.claim_video, record, run_id, force, alive)``; ``with db.transaction() as c`` when several
+        go in one transaction."""
+        with self.transaction() as connection:
+            return work(connection, *args, **kwargs)
+
     def _run(self, work: Callable[[Connection], T], create: bool = False) -> T:
-        """``work(connection)`` in one transaction."""
         with self.transaction(create) as connection:
             return work(connection)
 
@@ -209,122 +230,3 @@ class Database:
             f"{self.path} has schema revision {current}, newer than this traffic-job knows "
             f"(head {migrate.head_revision()}): upgrade traffic-job"
         )
-
-    # -- runs and the video manifest ---------------------------------------------------------------------------
-
-    @staticmethod
-    def video_id_for(sha256: str) -> int:
-        """The deterministic video id of a file's SHA-256 (see :func:`app.store.manifest.video_id_for`)."""
-        return video_id_for(sha256)
-
-    def begin_run(self, argv: list[str], config_json: str, version: str) -> int:
-        """Record a new run as ``running``; returns its run_id."""
-        return self._run(lambda c: manifest.begin_run(c, argv, config_json, version))
-
-    def finish_run(self, run_id: int, status: str, ok: int, failed: int, skipped: int) -> None:
-        """Close a run with its final status (``ok`` or ``failed``) and video counts."""
-        self._run(lambda c: manifest.finish_run(c, run_id, status, ok, failed, skipped))
-
-    def lookup_video(self, sha256: str) -> dict[str, Any] | None:
-        """``{video_id, status, model_sha256, config_hash, error, processed_at}`` of a file, or None if unknown."""
-        return self._run(lambda c: manifest.lookup_video(c, sha256))
-
-    def mark_processing(self, video: VideoRecord, run_id: int) -> bool:
-        """Claim a video for this process; False when another live owner is processing it."""
-        return self._run(lambda c: manifest.mark_processing(c, video, run_id))
-
-    def claim_video(
-        self, video: VideoRecord, run_id: int, force: bool, alive: Callable[[int, str], bool]
-    ) -> manifest.Claim:
-        """Skip, report busy, or claim ``video`` for this process, decided in one transaction."""
-        return self._run(lambda c: manifest.claim_video(c, video, run_id, force, alive))
-
-    def release_video(self, video: VideoRecord, previous: dict[str, Any] | None, error: str, run_id: int) -> bool:
-        """Undo this process's claim after an interruption (previous done row back, else failed)."""
-        return self._run(lambda c: manifest.release_video(c, video, previous, error, run_id))
-
-
-    def mark_failed(self, video_id: int, error: str, run_id: int) -> None:
-        """Mark a known video failed and delete every row it has."""
-        self._run(lambda c: manifest.mark_failed(c, video_id, error, run_id))
-
-    def mark_failed_new(self, video: VideoRecord, error: str, run_id: int) -> None:
-        """Record a video that failed before it was claimed (its row may not exist yet); deletes its rows."""
-        self._run(lambda c: manifest.mark_failed_new(c, video, error, run_id))
-
-    def cleanup_stale(self, alive: Callable[[int, str], bool]) -> list[int]:
-        """Fail and clean every ``processing`` video whose owner ``alive(pid, host)`` says is gone."""
-        return self._run(lambda c: manifest.cleanup_stale(c, alive))
-
-    def cleanup_dead_runs(self, alive: Callable[[int, str], bool]) -> list[int]:
-        """:meth:`cleanup_stale`, and mark the runs of the cleaned videos ``interrupted``, in one transaction."""
-
-        def work(connection: Connection) -> list[int]:
-            cleaned = manifest.cleanup_stale(connection, alive)
-            manifest.interrupt_runs_of(connection, cleaned)
-            return cleaned
-
-        return self._run(work)
-
-    # -- results -----------------------------------------------------------------------------------------------
-
-    def write_video_result(
-        self,
-        video: VideoRecord,
-        tracks: TrackSummary,
-        points: TrackPoints,
-        events: Mapping[str, pa.Table],
-        run_id: int,
-    ) -> None:
-        """Replace everything stored for ``video`` with this result in one transaction; the video becomes done."""
-        self._run(lambda c: results.write_video_result(c, video, tracks, points, events, run_id))
-
-    def write_video_tables(self, video: VideoRecord, tables: Mapping[str, pa.Table], run_id: int) -> None:
-        """Replace everything stored for ``video`` with ready tables (a result shard's) in one transaction."""
-        self._run(lambda c: results.write_video_tables(c, video, tables, run_id))
-
-    def write_events(self, video_id: int, events: Mapping[str, pa.Table]) -> None:
-        """Replace a video's event rows (``traffic-job analyze`` after a zone change) in one transaction."""
-        self._run(lambda c: results.write_events(c, video_id, events))
-
-    def read_track_points(self, video_id: int) -> TrackPoints:
-        """A stored video's track points, with ``t_seconds`` relative to its ``recorded_at``."""
-        return self._run(lambda c: results.read_track_points(c, video_id))
-
-    def read_track_summary(self, video_id: int) -> TrackSummary:
-        """A stored video's tracks (class vote, extent), with times relative to its ``recorded_at``."""
-        return self._run(lambda c: results.read_track_summary(c, video_id))
-
-    def upsert_camera(
-        self,
-        camera_id: str,
-        width: int,
-        height: int,
-        zones_hash: str,
-        zones: Sequence[Mapping[str, Any]],
-        name: str | None = None,
-    ) -> None:
-        """Create or update a camera and replace its zones (rows: zone_id, kind, geometry_wkt, ...)."""
-        self._run(lambda c: cameras.upsert_camera(c, camera_id, width, height, zones_hash, zones, name))
-
-    # -- queries -----------------------------------------------------------------------------------------------
-
-    def status_summary(self, last_runs: int = 5, max_failed: int = 20) -> dict[str, Any]:
-        """What ``traffic-job db status`` prints: revision, videos by status, failed videos, last runs."""
-        return self._run(lambda c: queries.status_summary(c, last_runs, max_failed))
-
-    def video_files(self) -> list[dict[str, Any]]:
-        """``{path, size_bytes, status}`` of every known video (to tell which files of a folder are pending)."""
-        return self._run(queries.video_files)
-
-    def tracks_per_class(self) -> list[dict[str, Any]]:
-        """Tracks per class per video (a sample of the SQL users write on the tables)."""
-        return self._run(queries.tracks_per_class)
-
-    def line_counts(self, video_id: int) -> dict[str, dict[str, dict[str, int]]]:
-        """Crossings of one video per line, direction and class."""
-        return self._run(lambda c: queries.line_counts(c, video_id))
-
-    def done_videos(self, camera_id: str | None = None) -> list[dict[str, Any]]:
-        """Videos stored completely (for recomputing events), oldest recording first."""
-        return self._run(lambda c: queries.done_videos(c, camera_id))

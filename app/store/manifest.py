@@ -46,7 +46,7 @@ class VideoRecord:
 
     ``recorded_at`` is the start of the recording (frame 0) in naive UTC; an aware value is converted.
     ``start_source`` says where it came from (filename, sidecar, mtime). ``fps``, ``frame_count``, ``width`` and
-    ``height`` are known once the file was probed (:meth:`with_info`); ``owner_pid``/``owner_host`` default to
+    ``height`` are known once the file was probed (:meth:`with_stream`); ``owner_pid``/``owner_host`` default to
     the calling process.
     """
 
@@ -66,24 +66,24 @@ class VideoRecord:
     frames_decoded: int | None = None
     owner_pid: int | None = None
     owner_host: str | None = None
+    analytics_hash: str = ""
+    """What the events depend on besides the tracks (camera file, analytics settings); ``config_hash`` is what
+    the tracks depend on."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "recorded_at", naive_utc(self.recorded_at))
         object.__setattr__(self, "path", str(self.path))
 
-    def with_info(self, info: Any) -> VideoRecord:
-        """A copy with the probed stream facts of ``info`` (anything with fps, frame_count, width, height)."""
+    def with_stream(self, fps: float, frame_count: int, width: int, height: int, frames_decoded: int) -> VideoRecord:
+        """A copy with the probed stream facts and how many frames were actually decoded."""
         return replace(
             self,
-            fps=float(info.fps),
-            frame_count=int(info.frame_count),
-            width=int(info.width),
-            height=int(info.height),
+            fps=float(fps),
+            frame_count=int(frame_count),
+            width=int(width),
+            height=int(height),
+            frames_decoded=int(frames_decoded),
         )
-
-    def with_frames_decoded(self, frames_decoded: int) -> VideoRecord:
-        """A copy recording how many frames were actually decoded."""
-        return replace(self, frames_decoded=int(frames_decoded))
 
 
 def upsert_video(connection: Connection, video: VideoRecord, **state: Any) -> None:
@@ -103,8 +103,15 @@ def delete_video_rows(connection: Connection, video_id: int) -> None:
         connection.execute(table.delete().where(table.c.video_id == video_id))
 
 
-def begin_run(connection: Connection, argv: list[str], config_json: str, version: str) -> int:
-    """Insert a ``running`` run and return its run_id (from the ``runs_run_id_seq`` sequence)."""
+def begin_run(
+    connection: Connection, argv: list[str], config_json: str, version: str,
+    owner: tuple[int, str, str | None] | None = None,
+) -> int:
+    """Insert a ``running`` run and return its run_id (from the ``runs_run_id_seq`` sequence).
+
+    ``owner`` (pid, host, process token) is the process running it, by which :func:`close_dead_runs` knows it died.
+    """
+    pid, host, token = owner or (None, None, None)
     statement = (
         runs.insert()
         .values(
@@ -113,6 +120,9 @@ def begin_run(connection: Connection, argv: list[str], config_json: str, version
             config_json=config_json,
             version=version,
             status="running",
+            owner_pid=pid,
+            owner_host=host,
+            owner_started=token,
         )
         .returning(runs.c.run_id)
     )
@@ -136,6 +146,7 @@ def lookup_video(connection: Connection, sha256: str) -> dict[str, Any] | None:
             videos.c.status,
             videos.c.model_sha256,
             videos.c.config_hash,
+            videos.c.analytics_hash,
             videos.c.error,
             videos.c.processed_at,
         ).where(videos.c.sha256 == sha256)
@@ -143,27 +154,28 @@ def lookup_video(connection: Connection, sha256: str) -> dict[str, Any] | None:
     return dict(row) if row is not None else None
 
 
-def mark_processing(connection: Connection, video: VideoRecord, run_id: int) -> bool:
-    """Claim ``video`` for its owner (default: this process) as ``processing``.
-
-    Returns False, changing nothing, when another owner holds it in ``processing``; run
-    :func:`cleanup_stale` first so that owners which died do not count. A ``done`` video keeps its rows until
-    the new result replaces them.
-    """
-    owner = _owner(video)
-    current = connection.execute(
-        sa.select(videos.c.status, videos.c.owner_pid, videos.c.owner_host).where(
-            videos.c.video_id == video.video_id
-        )
-    ).one_or_none()
-    if current is not None and current.status == "processing" and (current.owner_pid, current.owner_host) != owner:
-        return False
-    _take(connection, video, run_id, owner)
-    return True
+def set_analytics_hash(connection: Connection, video_id: int, analytics_hash: str) -> None:
+    """Record that a video's events now follow the camera file and settings of ``analytics_hash``."""
+    connection.execute(videos.update().where(videos.c.video_id == video_id).values(analytics_hash=analytics_hash))
 
 
 def _owner(video: VideoRecord) -> tuple[int, str]:
     return (video.owner_pid or os.getpid(), video.owner_host or socket.gethostname())
+
+
+def _alive(alive: Callable[..., bool], pid: int, host: str | None, token: str | None) -> bool:
+    """``alive(pid, host)``, or ``alive(pid, host, token)`` when the owner recorded its process token."""
+    return alive(pid, host or "") if token is None else alive(pid, host or "", token)
+
+
+def _claim_token(connection: Connection, run_id: int | None, pid: int, host: str | None) -> str | None:
+    """The process token of a claim's owner: its run's, when that run was recorded by the same pid and host."""
+    if run_id is None:
+        return None
+    row = connection.execute(
+        sa.select(runs.c.owner_pid, runs.c.owner_host, runs.c.owner_started).where(runs.c.run_id == run_id)
+    ).one_or_none()
+    return row.owner_started if row is not None and (row.owner_pid, row.owner_host) == (pid, host) else None
 
 
 def _take(connection: Connection, video: VideoRecord, run_id: int, owner: tuple[int, str]) -> None:
@@ -186,7 +198,9 @@ def mark_failed(connection: Connection, video_id: int, error: str, run_id: int) 
     connection.execute(
         videos.update()
         .where(videos.c.video_id == video_id)
-        .values(status="failed", error=error, run_id=run_id, processed_at=utc_now(), owner_pid=None, owner_host=None)
+        .values(
+            status="failed", error=error, run_id=run_id, processed_at=utc_now(), owner_pid=None, owner_host=None,
+        )
     )
 
 
@@ -205,10 +219,11 @@ def mark_failed_new(connection: Connection, video: VideoRecord, error: str, run_
     )
 
 
-def cleanup_stale(connection: Connection, alive: Callable[[int, str], bool]) -> list[int]:
+def cleanup_stale(connection: Connection, alive: Callable[..., bool]) -> list[int]:
     """Turn ``processing`` videos whose owner is gone into ``failed`` and delete their rows.
 
-    ``alive(pid, host)`` says whether an owner still runs (it should answer True for hosts it cannot check).
+    ``alive(pid, host)`` says whether an owner still runs (it should answer True for hosts it cannot check); it is
+    called as ``alive(pid, host, token)`` for an owner that recorded its process token.
     A row without an owner counts as abandoned. Returns the cleaned video ids.
     """
     claimed = connection.execute(
@@ -218,12 +233,40 @@ def cleanup_stale(connection: Connection, alive: Callable[[int, str], bool]) -> 
     ).all()
     cleaned: list[int] = []
     for row in claimed:
-        if row.owner_pid is not None and alive(int(row.owner_pid), row.owner_host or ""):
+        if row.owner_pid is not None and _alive(
+            alive, int(row.owner_pid), row.owner_host, _claim_token(connection, row.run_id, row.owner_pid, row.owner_host)
+        ):
             continue
         error = f"interrupted: process {row.owner_pid} on {row.owner_host} (run {row.run_id}) ended mid-video"
         mark_failed(connection, row.video_id, error, row.run_id)
         cleaned.append(int(row.video_id))
     return cleaned
+
+
+def cleanup_dead_runs(connection: Connection, alive: Callable[..., bool]) -> list[int]:
+    """:func:`cleanup_stale`, mark the runs of the cleaned videos ``interrupted``, and close every other run
+    whose process died while it said ``running`` (:func:`close_dead_runs`); returns the cleaned video ids."""
+    cleaned = cleanup_stale(connection, alive)
+    interrupt_runs_of(connection, cleaned)
+    close_dead_runs(connection, alive)
+    return cleaned
+
+
+def close_dead_runs(connection: Connection, alive: Callable[..., bool]) -> list[int]:
+    """Mark ``running`` runs whose recorded process is gone ``interrupted`` (killed before their first claim or
+    between videos, or stopped by a full disk or a held lock before they could say so). Runs recorded before
+    owners were (no ``owner_pid``) are left as they are. Returns the closed run ids."""
+    running = connection.execute(
+        sa.select(runs.c.run_id, runs.c.owner_pid, runs.c.owner_host, runs.c.owner_started).where(
+            (runs.c.status == "running") & runs.c.owner_pid.is_not(None)
+        )
+    ).all()
+    dead = [int(r.run_id) for r in running if not _alive(alive, int(r.owner_pid), r.owner_host, r.owner_started)]
+    if dead:
+        connection.execute(
+            runs.update().where(runs.c.run_id.in_(dead)).values(status="interrupted", finished_at=utc_now())
+        )
+    return dead
 
 
 @dataclass(frozen=True)
@@ -240,7 +283,7 @@ class Claim:
 
 
 def claim_video(
-    connection: Connection, video: VideoRecord, run_id: int, force: bool, alive: Callable[[int, str], bool]
+    connection: Connection, video: VideoRecord, run_id: int, force: bool, alive: Callable[..., bool]
 ) -> Claim:
     """Decide and claim in one transaction, so two runs never both process a video, nor skip it on stale news.
 
@@ -268,7 +311,8 @@ def claim_video(
             return Claim("skip", previous)
         held_by = (previous["owner_pid"], previous["owner_host"])
         if previous["status"] == "processing" and held_by != owner and held_by[0] is not None:
-            if alive(int(held_by[0]), held_by[1] or ""):
+            token = _claim_token(connection, previous["run_id"], *held_by)
+            if _alive(alive, int(held_by[0]), held_by[1], token):
                 return Claim("busy", previous)
     _take(connection, video, run_id, owner)
     return Claim("claimed", previous)

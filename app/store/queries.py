@@ -70,27 +70,6 @@ def video_files(connection: Connection) -> list[dict[str, Any]]:
     return [dict(row) for row in connection.execute(statement).mappings()]
 
 
-def tracks_per_class(connection: Connection) -> list[dict[str, Any]]:
-    """Tracks per class per video, as a user would ask it::
-
-        SELECT v.camera_id, v.video_id, v.path, t.class, count(*) AS tracks
-        FROM tracks t JOIN videos v USING (video_id) GROUP BY ALL ORDER BY ALL
-    """
-    statement = (
-        sa.select(
-            videos.c.camera_id,
-            videos.c.video_id,
-            videos.c.path,
-            tracks.c["class"],
-            sa.func.count().label("tracks"),
-        )
-        .join_from(tracks, videos, tracks.c.video_id == videos.c.video_id)
-        .group_by(videos.c.camera_id, videos.c.video_id, videos.c.path, tracks.c["class"])
-        .order_by(videos.c.camera_id, videos.c.video_id, tracks.c["class"])
-    )
-    return [dict(row) for row in connection.execute(statement).mappings()]
-
-
 def done_videos(connection: Connection, camera_id: str | None = None) -> list[dict[str, Any]]:
     """Completely stored videos, oldest recording first (what ``traffic-job analyze`` recomputes)."""
     statement = sa.select(
@@ -107,6 +86,17 @@ def done_videos(connection: Connection, camera_id: str | None = None) -> list[di
         statement = statement.where(videos.c.camera_id == camera_id)
     statement = statement.order_by(videos.c.recorded_at, videos.c.video_id)
     return [dict(row) for row in connection.execute(statement).mappings()]
+
+
+def stored_video(connection: Connection, video_id: int) -> dict[str, Any] | None:
+    """A video's ``{video_id, camera_id, path, recorded_at, fps, frame_count, width, height, status, model_sha256,
+    config_hash, analytics_hash}``, None when unknown (what a re-analysis reads inside its transaction)."""
+    v = videos.c
+    row = connection.execute(
+        sa.select(v.video_id, v.camera_id, v.path, v.recorded_at, v.fps, v.frame_count, v.width, v.height, v.status,
+                  v.model_sha256, v.config_hash, v.analytics_hash).where(v.video_id == video_id)
+    ).mappings().one_or_none()
+    return dict(row) if row is not None else None
 
 
 def line_counts(connection: Connection, video_id: int) -> dict[str, dict[str, dict[str, int]]]:

@@ -9,7 +9,8 @@ Time bounds are naive UTC datetimes (the store's convention), ``start`` inclusiv
 no bound. ``camera`` None means every camera.
 
 The aggregates come from the database's own macros so that reports and users' SQL agree: ``flows(bucket)``
-(revision 0001), ``dwell_stats_in(t_from, t_to)`` and ``od_matrix_in(t_from, t_to)`` (revision 0002).
+(revision 0001), ``dwell_stats_in(t_from, t_to)`` and ``od_matrix_in(t_from, t_to)`` (revision 0002),
+``speed_stats_in(t_from, t_to)`` (revision 0004).
 """
 
 from __future__ import annotations
@@ -30,6 +31,10 @@ _DWELL_COLUMNS = (
     "mean_dwell_s", "p50_dwell_s", "p85_dwell_s", "max_dwell_s",
 )
 _OD_COLUMNS = ("camera_id", "from_zone", "to_zone", "class", "vehicles")
+_SPEED_COLUMNS = (
+    "camera_id", "line_id", "direction", "class", "vehicles",
+    "mean_speed_kmh", "p15_speed_kmh", "p50_speed_kmh", "p85_speed_kmh", "max_speed_kmh",
+)
 
 
 def _fetch(connection: Connection, statement: sa.Executable) -> Rows:
@@ -195,6 +200,49 @@ def od_counts(
         .where(_camera_filter(c.camera_id, camera))
         .order_by(c.camera_id, c.from_zone, c.to_zone, c["class"])
     )
+    return _fetch(connection, statement)
+
+
+def camera_ids(connection: Connection) -> list[str]:
+    """Every camera the database knows (from ``cameras`` and ``videos``), sorted."""
+    statement = sa.union(sa.select(cameras.c.camera_id), sa.select(videos.c.camera_id))
+    return sorted(row[0] for row in connection.execute(statement).all())
+
+
+def speed_stats(
+    connection: Connection, camera: str | None = None, start: datetime | None = None, end: datetime | None = None
+) -> Rows:
+    """Speed statistics per camera, line, direction and class from ``speed_stats_in`` (crossings in [start, end)).
+
+    Rows ``{camera_id, line_id, direction, class, vehicles, mean_speed_kmh, p15_speed_kmh, p50_speed_kmh,
+    p85_speed_kmh, max_speed_kmh}`` over crossings with a speed, sorted.
+    """
+    stats = sa.func.speed_stats_in(_time("start", start), _time("end", end)).table_valued(*_SPEED_COLUMNS, name="s")
+    c = stats.c
+    statement = (
+        sa.select(*(c[name] for name in _SPEED_COLUMNS))
+        .where(_camera_filter(c.camera_id, camera))
+        .order_by(c.camera_id, c.line_id, c.direction, c["class"])
+    )
+    return _fetch(connection, statement)
+
+
+def crossing_speeds(
+    connection: Connection, camera: str | None = None, start: datetime | None = None, end: datetime | None = None
+) -> Rows:
+    """Every crossing with a speed: ``{camera_id, line_id, direction, class, speed_kmh}`` (crossings in [start,
+    end)), sorted by camera, line, direction and speed."""
+    c = line_crossings.c
+    statement = (
+        sa.select(videos.c.camera_id, c.line_id, c.direction, c["class"], c.speed_kmh)
+        .join_from(line_crossings, videos, c.video_id == videos.c.video_id)
+        .where(_camera_filter(videos.c.camera_id, camera), c.speed_kmh.is_not(None))
+        .order_by(videos.c.camera_id, c.line_id, c.direction, c.speed_kmh)
+    )
+    if start is not None:
+        statement = statement.where(c.ts >= _time("start", start))
+    if end is not None:
+        statement = statement.where(c.ts < _time("end", end))
     return _fetch(connection, statement)
 
 

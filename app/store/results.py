@@ -17,7 +17,7 @@ import pyarrow.compute as pc
 import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
-from app import CLASS_NAMES
+from app import STORED_CLASS_NAMES
 from app.errors import DatabaseError
 from app.store.arrow_tables import event_table, track_points_table, tracks_table
 from app.store.manifest import VideoRecord, delete_superseded, delete_video_rows, upsert_video
@@ -132,10 +132,10 @@ def write_events(connection: Connection, video_id: int, events: Mapping[str, pa.
 def read_track_points(connection: Connection, video_id: int) -> TrackPoints:
     """A stored video's points sorted by (track_id, frame); ``t_seconds`` counts from its ``recorded_at``."""
     recorded_at = _recorded_at(connection, video_id)
-    class_id = sa.case({name: i for i, name in enumerate(CLASS_NAMES)}, value=track_points.c["class"], else_=-1)
+    class_id = sa.case({name: i for i, name in enumerate(STORED_CLASS_NAMES)}, value=track_points.c["class"], else_=-1)
     c = track_points.c
     statement = (
-        sa.select(c.track_id, c.frame, c.ts, c.x1, c.y1, c.x2, c.y2, c.conf, class_id.label("class_id"))
+        sa.select(c.track_id, c.frame, c.ts, c.x1, c.y1, c.x2, c.y2, c.conf, class_id.label("class_id"), c.interpolated)
         .where(c.video_id == video_id)
         .order_by(c.track_id, c.frame)
     )
@@ -154,31 +154,24 @@ def read_track_points(connection: Connection, video_id: int) -> TrackPoints:
         xyxy=np.stack([column[k] for k in ("x1", "y1", "x2", "y2")], axis=1).astype(np.float32),
         conf=column["conf"].astype(np.float32),
         cls=column["class_id"].astype(np.int64),
+        interpolated=column["interpolated"].astype(bool),
     )
 
 
 def read_track_summary(connection: Connection, video_id: int) -> TrackSummary:
     """A stored video's ``tracks`` rows as a TrackSummary (times relative to its ``recorded_at``)."""
     recorded_at = _recorded_at(connection, video_id)
-    class_id = sa.case({name: i for i, name in enumerate(CLASS_NAMES)}, value=tracks.c["class"], else_=-1)
+    class_id = sa.case({name: i for i, name in enumerate(STORED_CLASS_NAMES)}, value=tracks.c["class"], else_=-1)
     c = tracks.c
     rows = connection.execute(
         sa.select(c.track_id, class_id, c.first_frame, c.last_frame, c.first_ts, c.last_ts, c.n_points, c.mean_conf)
         .where(c.video_id == video_id)
         .order_by(c.track_id)
     ).all()
-    columns = list(zip(*rows)) if rows else [()] * 8
 
-    def seconds(values) -> np.ndarray:
-        return np.array([(v - recorded_at).total_seconds() for v in values], np.float64)
+    def seconds(moment) -> float:
+        return (moment - recorded_at).total_seconds()
 
-    return TrackSummary(
-        track_id=np.array(columns[0], np.int64),
-        cls=np.array(columns[1], np.int64),
-        first_frame=np.array(columns[2], np.int64),
-        last_frame=np.array(columns[3], np.int64),
-        first_t=seconds(columns[4]),
-        last_t=seconds(columns[5]),
-        n_points=np.array(columns[6], np.int64),
-        mean_conf=np.array(columns[7], np.float32),
+    return TrackSummary.from_rows(
+        [(tid, cls, first, last, seconds(t0), seconds(t1), n, conf) for tid, cls, first, last, t0, t1, n, conf in rows]
     )

@@ -52,6 +52,9 @@ runs = sa.Table(
     sa.Column("videos_ok", sa.Integer()),
     sa.Column("videos_failed", sa.Integer()),
     sa.Column("videos_skipped", sa.Integer()),
+    sa.Column("owner_pid", sa.Integer()),  # the process of the run (0006), to close runs whose process died
+    sa.Column("owner_host", sa.String()),
+    sa.Column("owner_started", sa.String()),  # app.common.processes.process_token of that process
 )
 
 videos = sa.Table(
@@ -73,10 +76,11 @@ videos = sa.Table(
     sa.Column("processed_at", sa.DateTime()),
     sa.Column("run_id", sa.BigInteger()),
     sa.Column("model_sha256", sa.String()),
-    sa.Column("config_hash", sa.String()),
+    sa.Column("config_hash", sa.String()),  # what the tracks depend on (JobConfig.tracking_hash)
     sa.Column("frames_decoded", sa.BigInteger()),
     sa.Column("owner_pid", sa.Integer()),
     sa.Column("owner_host", sa.String()),
+    sa.Column("analytics_hash", sa.String()),  # what the events depend on besides tracks (AnalyticsConfig.rows_hash)
     sa.Index("ix_videos_camera_recorded", "camera_id", "recorded_at"),
 )
 
@@ -107,6 +111,7 @@ track_points = sa.Table(
     sa.Column("y2", sa.REAL()),
     sa.Column("conf", sa.REAL()),
     sa.Column("class", sa.String()),
+    sa.Column("interpolated", sa.Boolean(), nullable=False, server_default=sa.false()),
 )
 
 line_crossings = sa.Table(
@@ -119,6 +124,7 @@ line_crossings = sa.Table(
     sa.Column("frame", sa.BigInteger()),
     sa.Column("ts", sa.DateTime(), nullable=False),
     sa.Column("class", sa.String()),
+    sa.Column("speed_kmh", sa.Double()),  # NULL: camera not calibrated, or no usable points around the crossing
 )
 
 zone_visits = sa.Table(
@@ -146,11 +152,54 @@ movements = sa.Table(
     sa.Column("class", sa.String()),
 )
 
-PER_VIDEO_TABLES: tuple[sa.Table, ...] = (tracks, track_points, line_crossings, zone_visits, movements)
+track_speeds = sa.Table(
+    "track_speeds",
+    metadata,
+    sa.Column("video_id", sa.BigInteger(), nullable=False),
+    sa.Column("track_id", sa.BigInteger(), nullable=False),
+    sa.Column("class", sa.String()),
+    sa.Column("mean_speed_kmh", sa.Double()),
+    sa.Column("distance_m", sa.Double()),
+    sa.Column("duration_s", sa.Double()),
+)
+"""One row per track of a calibrated camera with a known speed (migration 0004)."""
+
+calibrations = sa.Table(
+    "calibrations",
+    metadata,
+    sa.Column("camera_id", sa.String(), primary_key=True),
+    sa.Column("frame_width", sa.Integer(), nullable=False),  # the pixels the homography maps from
+    sa.Column("frame_height", sa.Integer(), nullable=False),
+    sa.Column("anchor_fx", sa.Double(), nullable=False),  # the box point mapped: fraction of width, of height
+    sa.Column("anchor_fy", sa.Double(), nullable=False),
+    sa.Column("homography", sa.ARRAY(sa.Double()), nullable=False),  # 9 values, row by row, pixels -> metres
+    sa.Column("n_points", sa.Integer()),
+    sa.Column("rms_error_m", sa.Double()),
+    sa.Column("max_error_m", sa.Double()),
+    sa.Column("origin_lat", sa.Double()),
+    sa.Column("origin_lon", sa.Double()),
+    sa.Column("updated_at", sa.DateTime()),
+)
+"""A camera's image-to-ground mapping from its camera file's ``calibration:`` block (migration 0004)."""
+
+track_labels = sa.Table(
+    "track_labels",
+    metadata,
+    sa.Column("video_id", sa.BigInteger(), primary_key=True, autoincrement=False),
+    sa.Column("track_id", sa.BigInteger(), primary_key=True, autoincrement=False),
+    sa.Column("first_frame", sa.BigInteger(), nullable=False),  # the track's extent when it was labelled
+    sa.Column("last_frame", sa.BigInteger(), nullable=False),
+    sa.Column("label", sa.String(), nullable=False),  # car | van | truck | bus | other | skip
+    sa.Column("labelled_by", sa.String(), nullable=False),
+    sa.Column("labelled_at", sa.DateTime(), nullable=False),
+)
+"""A person's vehicle-type labels (``traffic-job ui``); kept across reruns, see migration 0005."""
+
+PER_VIDEO_TABLES: tuple[sa.Table, ...] = (tracks, track_points, line_crossings, zone_visits, movements, track_speeds)
 """Tables whose rows belong to one video and are replaced together."""
 
-EVENT_TABLES: dict[str, sa.Table] = {t.name: t for t in (line_crossings, zone_visits, movements)}
+EVENT_TABLES: dict[str, sa.Table] = {t.name: t for t in (line_crossings, zone_visits, movements, track_speeds)}
 """The event tables ``analytics`` fills, by name."""
 
-VIEWS: tuple[str, ...] = ("flows_15min", "dwell_stats", "od_matrix")
+VIEWS: tuple[str, ...] = ("flows_15min", "dwell_stats", "od_matrix", "speed_stats", "track_ground_points")
 """Views the migrations create (``flows(bucket)`` is a DuckDB table macro behind them)."""

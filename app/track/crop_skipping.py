@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.track.iou_matching import iou
+from app.common.boxes import box_iou as iou
 
 
 @dataclass(frozen=True)

@@ -78,13 +78,14 @@ class KalmanFilter:
     def __init__(self, kf: str = "xywh") -> None:
         if kf not in KF_STATES:
             raise ConfigError(f"tracker.kf: must be one of {', '.join(KF_STATES)}, got {kf!r}")
-        self.kf = kf
+        self.state_layout = kf
+        """``xywh`` or ``xyah``: what the four measured state terms are."""
         self._motion = np.eye(8)
         self._motion[:4, 4:] = np.eye(4)  # x_k = A x_{k-1}, dt = 1 frame (eq. 4)
 
     def _size_scales(self, z: np.ndarray) -> np.ndarray:
         """(T, 4) pixel scale of each of the four measured terms, from states or measurements (T, >=4)."""
-        if self.kf == "xywh":
+        if self.state_layout == "xywh":
             w, h = np.abs(z[:, 2]), np.abs(z[:, 3])
             scales = np.stack([w, h, w, h], axis=1)
         else:
@@ -102,7 +103,7 @@ class KalmanFilter:
         std = position_weight * scales
         if velocity_weight is not None:
             std = np.concatenate([std, velocity_weight * scales], axis=1)
-        if self.kf == "xyah":
+        if self.state_layout == "xyah":
             std[:, 2] = aspect
             if velocity_weight is not None:
                 std[:, 6] = _ASPECT_VELOCITY_STD

@@ -16,7 +16,7 @@ import numpy as np
 
 from app.config import TrackerConfig
 from app.errors import ConfigError
-from app.motfile import MotRows, read_mot, write_mot
+from app.common.motfile import MotRows, read_mot, write_mot
 from app.track.tracker import Tracker
 from app.types import Detections, TrackPoints, TrackSummary
 

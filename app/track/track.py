@@ -12,12 +12,13 @@ from enum import IntEnum
 import numpy as np
 
 from app.track.nn_matching import add_to_gallery
-from app.types import TrackPoints, TrackSummary
+from app.types import TrackPoints
 
 
 class TrackState(IntEnum):
     TENTATIVE = 1
-    """Born from an unmatched detection; deleted at its first miss; confirmed after ``n_init`` hits."""
+    """Born from an unmatched detection; deleted at its first miss (or, with a lifecycle in seconds, once unseen
+    for ``tentative_max_gap_s``); confirmed after ``n_init`` hits (or ``confirm_s`` worth of them)."""
     CONFIRMED = 2
     """Enters the matching cascade; survives up to ``max_age`` consecutive missed frames."""
     DELETED = 3
@@ -62,7 +63,9 @@ class Track:
         feature: np.ndarray | None = None,
         nn_budget: int = 100,
     ) -> bool:
-        """Store a matched detection (box: x1, y1, x2, y2 pixels); True when this hit confirms the track."""
+        """Store a matched detection (box: x1, y1, x2, y2 pixels); True when this hit confirms the track.
+
+        n_init: the hits that confirm a tentative track now (the tracker's lifecycle rule decides it)."""
         self.hits += 1
         self.time_since_update = 0
         self._frames.append(frame_index)
@@ -83,6 +86,33 @@ class Track:
         """No detection this frame: a tentative track dies, a confirmed one after more than ``max_age`` misses."""
         if self.state == TrackState.TENTATIVE or self.time_since_update > max_age:
             self.state = TrackState.DELETED
+
+    def expire(self, t_seconds: float, tentative_max_gap_s: float, max_age_s: float) -> None:
+        """No detection this frame (lifecycle in seconds): a tentative track dies once unseen for more than
+        ``tentative_max_gap_s``, a confirmed one for more than ``max_age_s``."""
+        limit = tentative_max_gap_s if self.state == TrackState.TENTATIVE else max_age_s
+        if t_seconds - self._t_seconds[-1] > limit + 1e-9:
+            self.state = TrackState.DELETED
+
+    @property
+    def last_seen_s(self) -> float:
+        """Time of the track's newest hit, seconds."""
+        return self._t_seconds[-1]
+
+    def mean_conf(self) -> float:
+        return float(np.mean(self._conf))
+
+    def speed(self, window_s: float) -> float:
+        """Speed of the box's centre over its hits in the last ``window_s`` seconds, in box heights per second
+        (inf with a single hit there: unknown)."""
+        t = np.asarray(self._t_seconds)
+        first = int(np.searchsorted(t, t[-1] - window_s, side="left"))
+        if first >= len(t) - 1:
+            return float("inf")
+        a, b = np.asarray(self._boxes[first]), np.asarray(self._boxes[-1])
+        shift = np.hypot(*((b[:2] + b[2:]) - (a[:2] + a[2:])) / 2.0)
+        height = max(float(b[3] - b[1]), 1.0)
+        return float(shift / height / (t[-1] - t[first]))
 
     def voted_class(self) -> int:
         """The class with the largest summed detection confidence (ties: the smaller id); -1 before any hit."""
@@ -114,19 +144,3 @@ class Track:
             len(self._frames),
             float(np.mean(self._conf)),
         )
-
-
-def summaries(rows: list[tuple[int, int, int, int, float, float, int, float]]) -> TrackSummary:
-    """A :class:`TrackSummary` (K rows, sorted by track_id) from :meth:`Track.summary_row` tuples."""
-    rows = sorted(rows)
-    cols = list(zip(*rows)) if rows else [()] * 8
-    return TrackSummary(
-        track_id=np.asarray(cols[0], np.int64),
-        cls=np.asarray(cols[1], np.int64),
-        first_frame=np.asarray(cols[2], np.int64),
-        last_frame=np.asarray(cols[3], np.int64),
-        first_t=np.asarray(cols[4], np.float64),
-        last_t=np.asarray(cols[5], np.float64),
-        n_points=np.asarray(cols[6], np.int64),
-        mean_conf=np.asarray(cols[7], np.float32),
-    )

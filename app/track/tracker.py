@@ -35,14 +35,16 @@ import numpy as np
 from scipy.special import chdtri
 
 from app.config import TrackerConfig
-from app.stage_clock import StageClock
+from app.common.stage_clock import StageClock
 from app.track.crop_skipping import CropSkipping, unambiguous_partners
 from app.track.embedder import Embedder, check_features
 from app.track.iou_matching import iou_cost
 from app.track.kalman_filter import KalmanFilter, measurement_to_xyxy, xyxy_to_measurement
 from app.track.linear_assignment import complement, fused_cost, matching_cascade, min_cost_matching
 from app.track.nn_matching import gallery_cosine_distance, l2_normalise
-from app.track.track import Track, TrackState, summaries
+from app.track.observation_matching import match_by_observation, reach_cost
+from app.track.refine import refine_tracks
+from app.track.track import Track, TrackState
 from app.types import Detections, TrackPoints, TrackSummary
 
 _NO_MATCHES = np.zeros((0, 2), np.int64)
@@ -99,8 +101,15 @@ class Tracker:
         self._cov = np.zeros((0, 8, 8))  # (T, 8, 8) Kalman covariances
         self._next_serial = 1
         self._next_id = 1
+        self._obs_mean = np.zeros((0, 8))  # (T, 8) each track's state right after its newest hit
+        self._obs_cov = np.zeros((0, 8, 8))
+        self._obs_z = np.zeros((0, 4))  # (T, 4) its newest hit's measurement
         self._finished_points: list[TrackPoints] = []
         self._finished_rows: list[tuple] = []
+        self._finished_features: dict[int, np.ndarray] = {}
+        self._processed_frames: list[int] = []
+        self._processed_t: list[float] = []
+        self._frame_interval_s: float | None = None
 
     @property
     def tracks(self) -> tuple[Track, ...]:
@@ -116,18 +125,25 @@ class Tracker:
         only with an embedder. Detections below ``config.min_conf`` or with an empty box are ignored.
         """
         dets = self._admit(detections)
-        self._predict()
+        self._note_frame(frame_index, t_seconds)
+        self._predict(t_seconds)
         features, partners = self._embed(dets, image, frame_index)
-        measurements = xyxy_to_measurement(dets.xyxy, self.kf.kf)
-        matches, unmatched_tracks, unmatched_dets = self._match(dets, measurements, features, partners)
+        measurements = xyxy_to_measurement(dets.xyxy, self.kf.state_layout)
+        if self.config.association == "observation":
+            matches, unmatched_tracks, unmatched_dets = self._match_by_observation(dets, measurements, features)
+            self._reupdate_returning(matches, measurements)
+        else:
+            matches, unmatched_tracks, unmatched_dets = self._match(dets, measurements, features, partners)
 
         if len(matches):
             rows, cols = matches[:, 0], matches[:, 1]
             self._mean[rows], self._cov[rows] = self.kf.update(self._mean[rows], self._cov[rows], measurements[cols])
+            self._obs_mean[rows], self._obs_cov[rows] = self._mean[rows], self._cov[rows]
+            self._obs_z[rows] = measurements[cols]
         embedded = partners < 0
         self._record_hits(matches, dets, features, embedded, frame_index, t_seconds)
-        for row in unmatched_tracks:
-            self._tracks[row].mark_missed(self.config.max_age)
+        self._mark_missed(unmatched_tracks, t_seconds)
+        unmatched_dets = unmatched_dets[dets.conf[unmatched_dets] >= self.config.min_conf]  # only high ones start
         births = self._start_tracks(unmatched_dets, dets, measurements, features, embedded, frame_index, t_seconds)
         out = self._frame_tracks(dets, np.concatenate([matches, births]))
         self._retire_deleted()
@@ -141,14 +157,30 @@ class Tracker:
         for track in self._tracks:
             track.state = TrackState.DELETED
         self._retire_deleted()
-        result = TrackPoints.concatenate(self._finished_points), summaries(self._finished_rows)
+        points, summary = TrackPoints.concatenate(self._finished_points), TrackSummary.from_rows(self._finished_rows)
+        if self.config.refine:
+            points = refine_tracks(
+                points,
+                np.asarray(self._processed_frames, np.int64),
+                np.asarray(self._processed_t, np.float64),
+                self.config.link_max_gap_s,
+                self.config.link_max_distance,
+                self.config.interpolate_max_gap_s,
+                self._finished_features if self.embedder is not None else None,
+                self.config.max_cosine_distance,
+            )
+            summary = TrackSummary.from_points(points)
         self._reset()
-        return result
+        return points, summary
 
     def _admit(self, detections: Detections) -> Detections:
-        """Detections at or above ``min_conf`` with a finite box of positive width and height."""
+        """Detections at or above ``min_conf`` (or ``low_conf``, for the second pass) with a finite box of
+        positive width and height."""
         xyxy = detections.xyxy
-        keep = (detections.conf >= self.config.min_conf) & np.isfinite(xyxy).all(axis=1)
+        floor = self.config.min_conf
+        if self.config.association == "observation":
+            floor = min(floor, self.config.low_conf)
+        keep = (detections.conf >= floor) & np.isfinite(xyxy).all(axis=1)
         keep &= (xyxy[:, 2] > xyxy[:, 0]) & (xyxy[:, 3] > xyxy[:, 1])
         return detections if keep.all() else detections.select(keep)
 
@@ -163,7 +195,7 @@ class Tracker:
             return None, partners
         features = np.zeros((len(dets), self.embedder.dim), np.float32)
         if self.skipping.enabled and self._tracks and len(dets):
-            predicted = measurement_to_xyxy(self._mean, self.kf.kf)
+            predicted = measurement_to_xyxy(self._mean, self.kf.state_layout)
             partners = unambiguous_partners(predicted, dets.xyxy, self.skipping.min_iou, self.skipping.max_other_iou)
             # only a confirmed track matched in the previous frame: it picks first in the cascade, so no lost
             # track could have claimed the detection by appearance (see app.track.crop_skipping)
@@ -182,12 +214,108 @@ class Tracker:
             features[wanted] = l2_normalise(check_features(raw, wanted.size, self.embedder.dim))
         return features, partners
 
-    def _predict(self) -> None:
-        """Kalman prediction of every live track at once (eqs. 4 and 8)."""
+    def _note_frame(self, frame_index: int, t_seconds: float) -> None:
+        """Remember a processed frame (for the batch refinement) and the stream's frame interval."""
+        if self._processed_t and t_seconds > self._processed_t[-1]:
+            self._frame_interval_s = t_seconds - self._processed_t[-1]
+        self._processed_frames.append(frame_index)
+        self._processed_t.append(t_seconds)
+
+    def _predict(self, t_seconds: float) -> None:
+        """Kalman prediction of every live track at once (eqs. 4 and 8).
+
+        With ``max_coast_s``, a track unseen for longer keeps its last predicted state.
+        """
         if self._tracks:
-            self._mean, self._cov = self.kf.predict(self._mean, self._cov)
+            mean, cov = self.kf.predict(self._mean, self._cov)
+            if self.config.max_coast_s is not None:
+                unseen = t_seconds - np.fromiter((t.last_seen_s for t in self._tracks), float, len(self._tracks))
+                coasting = unseen <= self.config.max_coast_s + 1e-9
+                mean = np.where(coasting[:, None], mean, self._mean)
+                cov = np.where(coasting[:, None, None], cov, self._cov)
+            self._mean, self._cov = mean, cov
         for track in self._tracks:
             track.time_since_update += 1
+
+    def _match_by_observation(
+        self, dets: Detections, measurements: np.ndarray, features: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Matches, unmatched track rows and unmatched detections of the ``observation`` association
+        (:mod:`app.track.observation_matching`), then a last stage for tentative tracks: a young track knows
+        nothing of its speed yet, and at 5 fps a vehicle near the camera moves more than its own length (and
+        shrinks or grows by a third) between two frames, out of reach of IoU and of the Kalman gate; it may take
+        the nearest detection within ``birth_reach`` box heights per second (:func:`reach_cost`)."""
+        confirmed = np.fromiter((t.is_confirmed for t in self._tracks), bool, len(self._tracks))
+        cosine = None
+        if features is not None and len(self._tracks) and len(dets):
+            cosine = gallery_cosine_distance([t.gallery for t in self._tracks], features)
+        matches, unmatched_tracks, free = match_by_observation(
+            measurement_to_xyxy(self._mean, self.kf.state_layout),
+            measurement_to_xyxy(self._obs_z, self.kf.state_layout),
+            confirmed,
+            dets.xyxy,
+            dets.conf >= self.config.min_conf,
+            self.config.max_iou_distance,
+            self.config.low_max_iou_distance,
+            self.config.recovery_iou,
+            cosine,
+            self.config.max_cosine_distance,
+            self.config.appearance_weight_z,
+        )
+        recent = np.fromiter((t.time_since_update <= 2 for t in self._tracks), bool, len(self._tracks))
+        reaching = unmatched_tracks[~confirmed[unmatched_tracks] | recent[unmatched_tracks]]
+        high = free[dets.conf[free] >= self.config.min_conf]
+        if reaching.size and high.size:
+            reach = self.config.birth_reach * (self._frame_interval_s or 0.0)
+            cost = reach_cost(measurement_to_xyxy(self._mean[reaching], self.kf.state_layout), dets.xyxy[high], reach)
+            local, _, _ = min_cost_matching(cost, 1.0)
+            by_motion = np.stack([reaching[local[:, 0]], high[local[:, 1]]], axis=1)
+            matches = np.concatenate([matches, by_motion])
+            matches = matches[np.argsort(matches[:, 0], kind="stable")]
+            unmatched_tracks = complement(matches[:, 0], len(self._tracks))
+            free = free[~np.isin(free, by_motion[:, 1])]
+        return matches, unmatched_tracks, free
+
+    def _reupdate_returning(self, matches: np.ndarray, measurements: np.ndarray) -> None:
+        """Observation-centric re-update (OC-SORT): a track matched after missing frames is re-run from its
+        state at its last hit through a virtual trajectory, linear between that hit's measurement and the new
+        one, instead of keeping the drift its unobserved predictions accumulated. Leaves it predicted to this
+        frame, ready for the update with the new measurement."""
+        for row, col in matches.tolist():
+            gap = self._tracks[row].time_since_update
+            if gap < 2 or not self._tracks[row].is_confirmed:
+                continue
+            mean, cov = self._obs_mean[row : row + 1], self._obs_cov[row : row + 1]
+            start, end = self._obs_z[row], measurements[col]
+            for k in range(1, gap):
+                mean, cov = self.kf.predict(mean, cov)
+                mean, cov = self.kf.update(mean, cov, start + (end - start) * (k / gap))
+            self._mean[row : row + 1], self._cov[row : row + 1] = self.kf.predict(mean, cov)
+
+    def _mark_missed(self, rows: np.ndarray, t_seconds: float) -> None:
+        """Age the unmatched tracks: in frames (``max_age``, paper) or in seconds (``max_age_s``), a track that
+        stood still when last seen living up to ``parked_max_age_s``."""
+        config = self.config
+        for row in rows.tolist():
+            track = self._tracks[row]
+            if config.max_age_s is None:
+                track.mark_missed(config.max_age)
+                continue
+            memory = config.max_age_s
+            if config.parked_max_age_s > memory and track.is_confirmed:
+                if track.speed(1.0) <= config.parked_speed:
+                    memory = config.parked_max_age_s
+            track.expire(t_seconds, config.tentative_max_gap_s, memory)
+
+    def _hits_to_confirm(self, track: Track) -> int:
+        """Hits that confirm ``track`` now: ``n_init``, or ``confirm_s`` worth of frames at the stream's rate
+        (at least ``n_init``) unless its detections are confident enough for ``n_init`` alone."""
+        config = self.config
+        if config.confirm_s is None or self._frame_interval_s is None or track.hits == 0:
+            return config.n_init
+        if track.mean_conf() >= config.fast_confirm_conf:
+            return config.n_init
+        return max(config.n_init, int(np.ceil(config.confirm_s / self._frame_interval_s - 1e-9)))
 
     def _match(
         self, dets: Detections, measurements: np.ndarray, features: np.ndarray | None, partners: np.ndarray
@@ -227,7 +355,7 @@ class Tracker:
         candidates = np.sort(np.concatenate([tentative, lost[age[lost] == 1]]))
         by_iou = _NO_MATCHES
         if candidates.size and free.size:
-            cost = iou_cost(measurement_to_xyxy(self._mean[candidates], self.kf.kf), dets.xyxy[free])
+            cost = iou_cost(measurement_to_xyxy(self._mean[candidates], self.kf.state_layout), dets.xyxy[free])
             local, _, free_local = min_cost_matching(cost, self.config.max_iou_distance)
             by_iou = np.stack([candidates[local[:, 0]], free[local[:, 1]]], axis=1)
             free = free[free_local]
@@ -267,7 +395,8 @@ class Tracker:
             feature = features[cols[k]] if features is not None and embedded[cols[k]] else None
             track = self._tracks[row]
             confirmed_now = track.record_hit(
-                frame_index, t, boxes[k], confs[k], classes[k], self.config.n_init, feature, self.config.nn_budget
+                frame_index, t, boxes[k], confs[k], classes[k], self._hits_to_confirm(track), feature,
+                self.config.nn_budget,
             )
             if confirmed_now:
                 track.track_id = self._next_id
@@ -289,6 +418,9 @@ class Tracker:
         mean, cov = self.kf.initiate(measurements[new])
         self._mean = np.concatenate([self._mean, mean])
         self._cov = np.concatenate([self._cov, cov])
+        self._obs_mean = np.concatenate([self._obs_mean, mean])
+        self._obs_cov = np.concatenate([self._obs_cov, cov])
+        self._obs_z = np.concatenate([self._obs_z, measurements[new]])
         births = np.stack([np.arange(len(self._tracks), len(self._tracks) + new.size), new], axis=1)
         self._tracks.extend(Track(self._next_serial + k) for k in range(new.size))
         self._next_serial += new.size
@@ -304,9 +436,12 @@ class Tracker:
             if not keep and track.track_id > 0:
                 self._finished_points.append(track.points())
                 self._finished_rows.append(track.summary_row())
+                if track.gallery is not None:
+                    self._finished_features[track.track_id] = l2_normalise(track.gallery.mean(axis=0, keepdims=True))[0]
         mask = np.asarray(alive, bool)
         self._tracks = [track for track, keep in zip(self._tracks, alive) if keep]
         self._mean, self._cov = self._mean[mask], self._cov[mask]
+        self._obs_mean, self._obs_cov, self._obs_z = self._obs_mean[mask], self._obs_cov[mask], self._obs_z[mask]
 
     def _frame_tracks(self, dets: Detections, hits: np.ndarray) -> FrameTracks:
         """The confirmed tracks among this frame's ``hits`` (H, 2) ``[track row, detection]``, by track_id."""

@@ -26,6 +26,7 @@ from __future__ import annotations
 import copy
 import csv
 import math
+import pickle
 import time
 from dataclasses import asdict, dataclass, field
 from itertools import islice
@@ -39,10 +40,10 @@ from app.config import DetectorConfig
 from app.detect.backends import TorchBackend
 from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
 from app.detect.classmap import ClassMap
-from app.detect.detector import Detector, _device as resolve_device  # one device check for the project
+from app.detect.detector import Detector, resolve_device  # one device check for the project
 from app.detect.model import YoloV5, build_model
 from app.errors import ConfigError, WeightsError
-from app.evaluate.detection import evaluate_detector
+from app.train.validate import evaluate_detector
 from app.train.augment import AugmentConfig, TrainingImages, collate
 from app.train.datasets import YoloDataset, read_data_yaml
 from app.train.ema import ModelEMA
@@ -301,8 +302,14 @@ def _load_state(out_dir: Path, architecture: str, names: tuple[str, ...]) -> dic
         raise WeightsError(f"{path}: nothing to resume (no {STATE_FILE} in {out_dir})")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError:  # torch's message is six lines of advice on trusting the file
+        raise WeightsError(f"{path}: refused: it pickles Python objects, not only tensors and numbers "
+                           "(a training state this project writes never does)") from None
     except Exception as exc:  # truncated or foreign file
-        raise WeightsError(f"{path}: unreadable training state ({type(exc).__name__}: {exc})") from None
+        first_line = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else ""
+        raise WeightsError(f"{path}: unreadable training state ({type(exc).__name__}: {first_line})") from None
+    if not isinstance(state, dict):
+        raise WeightsError(f"{path}: not a training state (a {type(state).__name__}, expected a dict)")
     if state.get("architecture") != architecture or tuple(state.get("class_names", ())) != tuple(names):
         raise WeightsError(f"{path}: run was {state.get('architecture')} with classes {state.get('class_names')}, "
                            f"asked to resume as {architecture} with {list(names)}")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import torch
 
-from app.detect.checkpoint import read_weights
+from app.detect.weights_file import read_weights
 from app.detect.head import Detect
 from app.detect.model import YoloV5
 

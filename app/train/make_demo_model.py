@@ -25,9 +25,10 @@ from pathlib import Path
 import torch
 
 from app.config import DetectorConfig
-from app.detect.checkpoint import read_weights, save_checkpoint
+from app.detect.checkpoint import save_checkpoint
+from app.detect.weights_file import read_weights
 from app.detect.detector import load_detector
-from app.evaluate.detection import evaluate_detector
+from app.train.validate import evaluate_detector
 from app.train.augment import AugmentConfig
 from app.train.detector import Hyper, train_detector
 from app.train.synthetic import synthetic_dataset

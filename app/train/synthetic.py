@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from app import CLASS_NAMES
-from app.motfile import read_mot
+from app.common.motfile import read_mot
 from app.train.datasets import DATA_YAML, write_data_yaml, write_yolo_labels
 from app.video.reader import read_frames
 from app.video.scene import SceneSpec

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import cv2
 
+from app.config import MAX_FPS
 from app.errors import VideoError
 from app.types import Frame
 from app.video.prefetch import prefetched
@@ -129,11 +130,16 @@ def _fourcc_text(code: float) -> str:
     return value.to_bytes(4, "little").decode("latin-1").strip("\x00 ")
 
 
+MIN_NATIVE_FPS = 0.01
+"""Slowest native frame rate taken (one frame per 100 s, a time-lapse camera); a header giving less is broken."""
+
+
 def probe(path: Path | str) -> VideoInfo:
     """Open ``path`` once and read its metadata; raises :class:`VideoError` for anything unusable.
 
-    Unusable: missing, not a file, unreadable, 0 bytes, not a video FFmpeg can open, 0 (or undefined) fps,
-    0 frames, or 0 x 0 frames. The message is one line naming the file.
+    Unusable: missing, not a file, unreadable, 0 bytes, not a video FFmpeg can open, a frame rate that is 0,
+    undefined or implausible (outside [MIN_NATIVE_FPS, MAX_FPS]), 0 frames, or 0 x 0 frames. The message is one
+    line naming the file.
     """
     path = Path(path)
     _check_file(path)
@@ -148,6 +154,10 @@ def probe(path: Path | str) -> VideoInfo:
         capture.release()
     if not math.isfinite(fps) or fps <= 0:
         raise VideoError(f"{path}: frame rate is {fps:g} fps (broken header or not a video)")
+    if not MIN_NATIVE_FPS <= fps <= MAX_FPS:
+        raise VideoError(
+            f"{path}: frame rate is {fps:g} fps, not between {MIN_NATIVE_FPS:g} and {MAX_FPS:g} (broken header)"
+        )
     if frame_count <= 0:
         raise VideoError(f"{path}: the container reports {frame_count} frames (empty or broken video)")
     if width <= 0 or height <= 0:
@@ -172,6 +182,7 @@ def read_frames(
     *,
     keep_partial: bool = False,
     prefetch: int = 0,
+    info: VideoInfo | None = None,
 ) -> Iterator[Frame]:
     """Stream the frames of a video, optionally sampled to ``sample_fps``.
 
@@ -179,8 +190,9 @@ def read_frames(
     (H, W, 3) uint8. With ``sample_fps`` below the native rate, the frame nearest each target time
     ``j / sample_fps`` is kept (:func:`sample_index`); the others are grabbed but never retrieved as images.
 
-    The file is probed at call time, so a missing or unusable video raises :class:`VideoError` here, before
-    iteration. A decode that stops more than :func:`frame_count_tolerance` frames before the container's frame
+    The file is probed at call time (unless the caller passes its :func:`probe` result as ``info``), so a missing
+    or unusable video raises :class:`VideoError` here, before iteration. A decode that stops more than
+    :func:`frame_count_tolerance` frames before the container's frame
     count (a truncated or corrupt file) raises ``VideoError("<path>: decoding stopped at frame X of Y")`` once
     the decodable frames have been yielded, unless ``keep_partial`` is true, in which case the stream just ends.
 
@@ -192,7 +204,7 @@ def read_frames(
         raise ValueError(f"sample_fps must be > 0 or None, got {sample_fps}")
     if prefetch < 0:
         raise ValueError(f"prefetch must be >= 0, got {prefetch}")
-    info = probe(path)
+    info = info if info is not None else probe(path)
     frames = _decode(info, sample_fps, keep_partial)
     return prefetched(frames, prefetch, name=f"decode {info.path.name}") if prefetch else frames
 

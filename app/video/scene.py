@@ -18,6 +18,13 @@ Right-hand traffic: westbound vehicles turn right, up into the north road at x=1
 right, down into the south road at x=495; some eastbound curb-lane vehicles stop at the bus stop (x=250).
 
 All geometry is defined on a 640 x 360 reference image and scaled to ``SceneSpec.width x height``.
+
+Ground plane. The rendering is a pinhole view of a flat road: apparent sizes and speeds scale with
+:func:`depth_scale`, which is linear in the image row, as ``1 / distance`` is for a plane seen by a camera without
+roll. So a reference pixel at row ``y`` spans ``1 / (PX_PER_M * depth_scale(y))`` metres across the image, and
+the row lies ``FOCAL_PX / (PX_PER_M * depth_scale(y))`` metres from the camera (:func:`ground_from_image`). A
+vehicle's desired speed ``v`` px/s is then ``v / PX_PER_M`` m/s in every lane (80-240 px/s: 18-54 km/h), a car
+is 4.0-4.75 m long and the lanes 2.8 m (near) to 5.3 m (far) wide.
 """
 
 from __future__ import annotations
@@ -46,6 +53,14 @@ OFFSCREEN_PX = 260.0
 """Paths start and end this far outside the image, so queued vehicles wait unseen and leave completely."""
 
 CURB_LANE_WEST, CURB_LANE_EAST = 0, 3
+PX_PER_M = 16.0
+"""Reference pixels per metre across the image at depth scale 1 (lane 3)."""
+FOCAL_PX = 440.0
+"""Focal length of the scene's camera in reference pixels: with :data:`PX_PER_M` it sets the distances along
+the view, so lane 3 is 27.5 m from the camera and lane 0 38.0 m."""
+CALIBRATION_REF_POINTS = ((80.0, 112.0), (560.0, 112.0), (80.0, 282.0), (560.0, 282.0), (320.0, 196.0),
+                          (200.0, 238.0))
+"""Reference pixels of the camera file's calibration points: kerb ends, the median and a lane line."""
 
 
 def depth_scale(y_ref: np.ndarray | float) -> np.ndarray | float:
@@ -208,8 +223,21 @@ def bus_stop_s(spec: SceneSpec) -> float:
     return (BUS_STOP_X + OFFSCREEN_PX) * spec.width / REF_W
 
 
+def ground_from_image(spec: SceneSpec, xy: np.ndarray) -> np.ndarray:
+    """The scene's exact ground plane: image pixels (N, 2) of a ``spec`` frame -> metres (N, 2).
+
+    x: metres to the right of the image's centre column; y: metres from the camera along the view (see the
+    module docstring).
+    """
+    xy = np.asarray(xy, np.float64).reshape(-1, 2)
+    xr, yr = xy[:, 0] * REF_W / spec.width, xy[:, 1] * REF_H / spec.height
+    scale = PX_PER_M * depth_scale(yr)
+    return np.stack([(xr - REF_W / 2) / scale, FOCAL_PX / scale], axis=1)
+
+
 def zones_config(spec: SceneSpec, camera: str) -> dict:
-    """The camera file (SPEC section 6 format) for the scene, in image pixels.
+    """The camera file (SPEC section 6 format) for the scene, in image pixels, calibrated from
+    :func:`ground_from_image` at :data:`CALIBRATION_REF_POINTS` (ground rounded to centimetres, as a survey is).
 
     Direction names follow the SPEC rule: the first name is a crossing from the line's left side to its right
     side, "left" as seen on the image walking from the first point to the last. ``count_line`` is drawn from
@@ -245,4 +273,8 @@ def zones_config(spec: SceneSpec, camera: str) -> dict:
             {"id": "north_road", "points": rect(115.0, 0.0, 185.0, 50.0), "roles": ["destination"]},
             {"id": "south_road", "points": rect(450.0, 318.0, 540.0, bottom), "roles": ["destination"]},
         ],
+        "calibration": {"points": [
+            {"image": image, "ground": [round(float(v), 2) for v in ground_from_image(spec, np.array(image))[0]]}
+            for image in pts(*CALIBRATION_REF_POINTS)
+        ]},
     }

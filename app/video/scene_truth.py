@@ -13,7 +13,12 @@ Conventions (also written into ``truth.json``):
   times of the first and last frame inside, ``dwell_s = exit_s - enter_s``; ``truncated`` when the anchor is
   still inside on the last frame of the video, ``starts_inside`` when it is inside on frame 0;
 - movement: the first visit to an origin zone -> the last later visit to a destination zone (a different
-  visit), for tracks that have both.
+  visit), for tracks that have both;
+- speed (when the scene's ground positions of the anchors are given): a row's ground speed is the central
+  difference of the ground positions of its neighbouring rows (one-sided at a track's ends); a crossing's
+  ``speed_kmh`` is that speed interpolated at the crossing point along its step; a track's ``mean_speed_kmh``
+  is its ground path length over the time between its first and last row whose unclipped box keeps
+  ``EDGE_MARGIN_PX`` from every border of the frame (a clipped box's anchor does not move with the vehicle).
 Frames are 0-based source indices (``Frame.index``); times are ``frame / fps`` seconds from the video start.
 """
 
@@ -27,6 +32,7 @@ from app import CLASS_NAMES
 
 BOUNDARY_EPS = 1e-6
 NUDGE_PX = 0.01
+EDGE_MARGIN_PX = 2.0
 
 
 def _cross(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -86,9 +92,37 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
 
 
+def ground_speeds(track_id: np.ndarray, frame: np.ndarray, ground: np.ndarray, fps: float) -> np.ndarray:
+    """(M,) m/s: central differences of ground positions (M, 2) metres within each track (rows sorted by track,
+    then frame), one-sided at a track's first and last row, 0 for a track of one row."""
+    prev_same = np.r_[False, track_id[1:] == track_id[:-1]]
+    next_same = np.r_[track_id[1:] == track_id[:-1], False]
+    i = np.arange(len(track_id))
+    lo, hi = np.where(prev_same, i - 1, i), np.where(next_same, i + 1, i)
+    dt = (frame[hi] - frame[lo]) / fps
+    distance = np.hypot(*(ground[hi] - ground[lo]).T)
+    return np.where(dt > 0, distance / np.where(dt > 0, dt, 1.0), 0.0)
+
+
+def mean_track_speeds(track_id: np.ndarray, frame: np.ndarray, ground: np.ndarray, inside: np.ndarray,
+                      fps: float) -> dict[int, float]:
+    """``{track_id: km/h}``: path length over time between the first and last row with ``inside`` true, for
+    tracks with at least two such rows."""
+    out = {}
+    for start, end in zip(_track_starts(track_id), np.append(_track_starts(track_id)[1:], len(track_id))):
+        rows = start + np.flatnonzero(inside[start:end])
+        if len(rows) < 2:
+            continue
+        a, b = rows[0], rows[-1]
+        path = np.hypot(*np.diff(ground[a:b + 1], axis=0).T).sum()
+        out[int(track_id[start])] = round(float(path / ((frame[b] - frame[a]) / fps) * 3.6), 4)
+    return out
+
+
 def line_crossings(track_id: np.ndarray, frame: np.ndarray, anchor: np.ndarray, cls: np.ndarray,
-                   line: dict, fps: float) -> list[dict]:
-    """Crossing events of one line: dicts with track_id, line, direction, frame, t_seconds, class."""
+                   line: dict, fps: float, speed: np.ndarray | None = None) -> list[dict]:
+    """Crossing events of one line: dicts with track_id, line, direction, frame, t_seconds, class, and
+    speed_kmh when ``speed`` (M,) m/s per row is given."""
     vertices = np.asarray(line["points"], np.float64)
     same_track = track_id[1:] == track_id[:-1]
     p, q = anchor[:-1], anchor[1:]
@@ -107,9 +141,12 @@ def line_crossings(track_id: np.ndarray, frame: np.ndarray, anchor: np.ndarray, 
             if key in seen:  # once per track, line and direction
                 continue
             seen.add(key)
-            events.append({"track_id": key[0], "line": line["id"], "direction": direction,
-                           "frame": int(frame[k + 1]), "t_seconds": round(frame[k + 1] / fps, 6),
-                           "class": CLASS_NAMES[cls[k + 1]]})
+            event = {"track_id": key[0], "line": line["id"], "direction": direction,
+                     "frame": int(frame[k + 1]), "t_seconds": round(frame[k + 1] / fps, 6),
+                     "class": CLASS_NAMES[cls[k + 1]]}
+            if speed is not None:
+                event["speed_kmh"] = round(float(speed[k] + t[k] * (speed[k + 1] - speed[k])) * 3.6, 4)
+            events.append(event)
     return sorted(events, key=lambda e: (e["frame"], e["track_id"]))
 
 
@@ -156,13 +193,17 @@ def movements(visits: list[dict], zones: dict) -> list[dict]:
 
 
 def scene_truth(track_id: np.ndarray, frame: np.ndarray, xyxy: np.ndarray, cls: np.ndarray, zones: dict,
-                fps: float, frame_count: int) -> dict:
-    """Counts, crossings, visits and movements of tracks given as rows sorted by track, then frame.
+                fps: float, frame_count: int, ground: np.ndarray | None = None) -> dict:
+    """Counts, crossings, visits, movements (and, with ``ground``, speeds) of tracks given as rows sorted by
+    track, then frame.
 
     track_id, frame, cls: (M,) int. xyxy: (M, 4) unclipped boxes in pixels. zones: the camera-file dict.
+    ground: (M, 2) metres, the scene's ground position of each row's anchor, or None for no speeds.
     """
     anchor = np.stack([(xyxy[:, 0] + xyxy[:, 2]) / 2, xyxy[:, 3]], axis=1)
-    crossings = [e for line in zones["lines"] for e in line_crossings(track_id, frame, anchor, cls, line, fps)]
+    speed = None if ground is None else ground_speeds(track_id, frame, ground, fps)
+    crossings = [e for line in zones["lines"]
+                 for e in line_crossings(track_id, frame, anchor, cls, line, fps, speed)]
     visits = [v for poly in zones["polygons"]
               for v in zone_visits(track_id, frame, anchor, cls, poly, fps, frame_count)]
     line_counts = {
@@ -178,6 +219,13 @@ def scene_truth(track_id: np.ndarray, frame: np.ndarray, xyxy: np.ndarray, cls: 
     dwell_zones = {z["id"] for z in zones["polygons"] if "dwell" in z.get("roles", ())}
     first_rows = _track_starts(track_id)
     per_class = Counter(CLASS_NAMES[c] for c in cls[first_rows])
+    speeds = {}
+    if ground is not None:
+        width, height = zones["frame_size"]
+        m = EDGE_MARGIN_PX
+        inside = (xyxy[:, 0] > m) & (xyxy[:, 1] > m) & (xyxy[:, 2] < width - m) & (xyxy[:, 3] < height - m)
+        speeds = {"mean_speed_kmh": {str(k): v for k, v in mean_track_speeds(track_id, frame, ground, inside,
+                                                                             fps).items()}}
     return {
         "vehicles": {"total": len(first_rows), "per_class": {n: per_class.get(n, 0) for n in CLASS_NAMES}},
         "line_counts": line_counts,
@@ -186,4 +234,5 @@ def scene_truth(track_id: np.ndarray, frame: np.ndarray, xyxy: np.ndarray, cls: 
         "dwell": [v for v in visits if v["zone"] in dwell_zones],
         "movements": moves,
         "od_matrix": od,
+        **speeds,
     }

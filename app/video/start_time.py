@@ -58,10 +58,28 @@ def sidecar_path(video: Path) -> Path | None:
     return None
 
 
+EARLIEST = datetime(1970, 1, 1)
+LATEST = datetime(2100, 1, 1)
+"""Recordings start and end in [EARLIEST, LATEST) (naive UTC): anything else is a typo or a broken clock, and
+timestamps near year 9999 overflow what reports compute from them."""
+
+
 def _to_naive_utc(moment: datetime) -> datetime:
     if moment.tzinfo is None:
         return moment
-    return moment.astimezone(timezone.utc).replace(tzinfo=None)
+    try:
+        return moment.astimezone(timezone.utc).replace(tzinfo=None)
+    except OverflowError:  # 9999-12-31T23:59:59-05:00 is in year 10000 in UTC: out of range like any other
+        return datetime.max if moment.year > 1 else datetime.min
+
+
+def check_recording_end(path: Path, start: datetime, duration_s: float) -> None:
+    """Raise :class:`VideoError` when a recording from ``start`` (naive UTC, within range) lasting ``duration_s``
+    seconds would end after :data:`LATEST` (a broken frame rate or frame count)."""
+    if not duration_s < (LATEST - start).total_seconds():
+        raise VideoError(
+            f"{path}: a recording of {duration_s:.6g} s from {start.isoformat()} ends after {LATEST.year}"
+        )
 
 
 def _read_sidecar(path: Path) -> _Sidecar:
@@ -71,22 +89,24 @@ def _read_sidecar(path: Path) -> _Sidecar:
         raise ConfigError(f"{path}: cannot read sidecar: {exc.strerror or exc}") from exc
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: sidecar is not valid JSON: {exc}") from exc
+    except RecursionError:
+        raise ConfigError(f"{path}: sidecar is not valid JSON: nested too deeply") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: sidecar must be a JSON object with 'camera' and/or 'recorded_at'")
     camera = data.get("camera")
     if camera is not None and (not isinstance(camera, str) or not camera.strip()):
-        raise ConfigError(f"{path}: field 'camera' must be a non-empty string, got {camera!r}")
+        raise ConfigError(f"{path}: field 'camera' must be a non-empty string, got {str(camera)[:40]!r}")
     recorded_at = data.get("recorded_at")
     if recorded_at is not None:
         if not isinstance(recorded_at, str):
-            raise ConfigError(f"{path}: field 'recorded_at' must be an ISO-8601 string, got {recorded_at!r}")
+            raise ConfigError(f"{path}: field 'recorded_at' must be an ISO-8601 string, got {str(recorded_at)[:40]!r}")
         # Python 3.10's fromisoformat does not take a trailing 'Z' (UTC), which most tools write.
         text = recorded_at.strip()
         text = text[:-1] + "+00:00" if text[-1:] in ("Z", "z") else text
         try:
             recorded_at = _to_naive_utc(datetime.fromisoformat(text))
         except ValueError as exc:
-            raise ConfigError(f"{path}: field 'recorded_at' is not an ISO-8601 time: {recorded_at!r}") from exc
+            raise ConfigError(f"{path}: field 'recorded_at' is not an ISO-8601 time: {recorded_at[:40]!r}") from exc
     return _Sidecar(camera.strip() if camera else None, recorded_at)
 
 
@@ -135,5 +155,16 @@ def video_origin(path: Path | str, inputs: InputConfig = InputConfig()) -> Video
             mtime = path.stat().st_mtime
         except OSError as exc:
             raise VideoError(f"{path}: cannot stat for its modification time: {exc.strerror or exc}") from exc
-        start, source = datetime.fromtimestamp(mtime, tz=timezone.utc).replace(tzinfo=None), "mtime"
+        try:
+            start = datetime.fromtimestamp(mtime, tz=timezone.utc).replace(tzinfo=None)
+        except (OverflowError, OSError, ValueError):
+            start = datetime.max
+        source = "mtime"
+    if not EARLIEST <= start < LATEST:
+        where = {"filename": "file name", "sidecar": "sidecar's field 'recorded_at'",
+                 "mtime": "file's modification time"}[source]
+        raise VideoError(
+            f"{path}: recording start {start.isoformat()} from the {where} is not between {EARLIEST.year} and "
+            f"{LATEST.year}"
+        )
     return VideoOrigin(camera or inputs.default_camera, start, source)

@@ -10,8 +10,9 @@ into ``out_dir``:
   frame not hidden by nearer vehicles, 1.0 when unoccluded), one row per frame a vehicle is at least partly in;
 - ``zones.yaml``: the camera file (SPEC section 6) with count lines, the bus-stop dwell zone and the
   origin/destination zones;
-- ``truth.json``: counts, crossings, zone visits and dwell, movements and the O-D matrix computed from the
-  generator's trajectories by :mod:`app.video.scene_truth` (conventions inside the file).
+- ``truth.json``: counts, crossings (with their speed), zone visits and dwell, movements, the O-D matrix and
+  each track's mean speed, computed from the generator's trajectories and the scene's ground plane
+  (:func:`app.video.scene.ground_from_image`) by :mod:`app.video.scene_truth` (conventions inside the file).
 
 Example::
 
@@ -33,9 +34,9 @@ import yaml
 
 from app import CLASS_NAMES
 from app.errors import VideoError
-from app.motfile import read_mot, write_mot
+from app.common.motfile import read_mot, write_mot
 from app.video.background import road_background
-from app.video.scene import REF_H, RoadPath, SceneSpec, depth_scale, zones_config
+from app.video.scene import REF_H, RoadPath, SceneSpec, depth_scale, ground_from_image, zones_config
 from app.video.scene_truth import __doc__ as TRUTH_CONVENTIONS
 from app.video.scene_truth import nudge_off_boundaries, scene_truth
 from app.video.sprites import VehicleSprites, vehicle_sprites
@@ -260,8 +261,9 @@ def render_scene(spec: SceneSpec, out_dir: Path, camera: str = "synth", start: d
 
     # Truth wants rows sorted by track, then frame; Motion rows are sorted by vehicle, then frame.
     order = np.lexsort((frame, boxes.track_id))
+    anchors = np.stack([(boxes.xyxy[:, 0] + boxes.xyxy[:, 2]) / 2, boxes.xyxy[:, 3]], axis=1)[order]
     truth = scene_truth(boxes.track_id[order], frame[order], boxes.xyxy[order], cls[order], zones,
-                        spec.fps, spec.frame_count)
+                        spec.fps, spec.frame_count, ground_from_image(spec, anchors))
     tracks = _track_summaries(spec, vehicles, paths, motion, boxes, visibility)
     document = {
         "camera": camera, "video": files.video.name, "recorded_at": start.isoformat(),

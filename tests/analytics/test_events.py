@@ -1,4 +1,4 @@
-"""compute_events on the example camera, and the Arrow tables that match the database tables (SPEC 5)."""
+"""compute_events on the example camera, and the store's Arrow tables of its events (SPEC 5)."""
 
 from __future__ import annotations
 
@@ -10,10 +10,11 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from app.analytics.events import VideoEvents, absolute_timestamps, compute_events
-from app.columns import class_names
+from app.analytics.events import VideoEvents, compute_events
+from app.common.columns import class_names
 from app.analytics.zones import load_zones
 from app.config import AnalyticsConfig
+from app.store.arrow_tables import event_tables, timestamps
 from app.types import TrackPoints
 
 from .helpers import line_path, summary, track_points
@@ -67,9 +68,9 @@ def test_zones_are_rescaled_to_the_video():
     assert found.crossings.track_id.tolist() == [1] and found.crossings.direction.tolist() == ["southbound"]
 
 
-def test_to_arrow_tables_match_the_database_columns():
-    tables = events().to_arrow(START, video_id=42)
-    assert set(tables) == {"line_crossings", "zone_visits", "movements"}
+def test_event_tables_match_the_database_columns():
+    tables = event_tables(42, START, events())
+    assert set(tables) == {"line_crossings", "zone_visits", "movements", "track_speeds"}
     crossings = tables["line_crossings"]
     assert crossings.schema == pa.schema(
         [
@@ -80,9 +81,11 @@ def test_to_arrow_tables_match_the_database_columns():
             ("frame", pa.int64()),
             ("ts", pa.timestamp("us")),
             ("class", pa.string()),
+            ("speed_kmh", pa.float64()),
         ]
     )
     row = crossings.to_pylist()[0]
+    assert row["speed_kmh"] is None and tables["track_speeds"].num_rows == 0  # the camera is not calibrated
     assert row["video_id"] == 42 and row["class"] == "car" and row["direction"] == "southbound"
     t = events().crossings.t_seconds[0]
     assert row["ts"] == START + timedelta(microseconds=round(t * 1e6))
@@ -98,7 +101,7 @@ def test_to_arrow_tables_match_the_database_columns():
 
 
 def test_empty_events_give_empty_tables():
-    tables = VideoEvents.empty().to_arrow(START, 1)
+    tables = event_tables(1, START, VideoEvents.empty())
     assert all(t.num_rows == 0 for t in tables.values())
     assert tables["zone_visits"].schema.field("dwell_s").type == pa.float64()
 
@@ -107,4 +110,5 @@ def test_class_names_and_timestamps():
     names = class_names(np.array([0, 1, 2, 3, -1, 9])).to_pylist()
     assert names == ["car", "bus", "truck", "van", "unknown", "unknown"]
     aware = datetime(2024, 5, 1, 8, 30, tzinfo=timezone(timedelta(hours=2)))
-    assert absolute_timestamps(aware, np.array([1.5])).to_pylist() == [datetime(2024, 5, 1, 8, 30, 1, 500000)]
+    # One rule for every timestamp of the store (as VideoRecord.recorded_at): an aware time is converted to UTC.
+    assert timestamps(aware, np.array([1.5])).to_pylist() == [datetime(2024, 5, 1, 6, 30, 1, 500000)]

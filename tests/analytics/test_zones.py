@@ -154,6 +154,67 @@ def test_file_level_errors(tmp_path, text, phrase):
     assert str(info.value).startswith(str(path))
 
 
+def _alias_bomb(levels: int) -> str:
+    """``levels`` nested anchors of 9 aliases each: 9**levels items once expanded."""
+    nested = ["&a0 [x, x, x, x, x, x, x, x, x]"] + [
+        f"&a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, levels)
+    ]
+    return f"[{', '.join(nested)}]"
+
+
+@pytest.mark.parametrize("key", ["name", "camera", "frame_size", "lines", "points"])
+def test_an_alias_bomb_is_refused_at_its_first_alias(tmp_path, example, key):
+    text = yaml.safe_dump(example)
+    bomb = _alias_bomb(9)
+    if key == "points":
+        text = text.replace("points:", f"points: {bomb}\n  unused:", 1)
+    else:
+        text = f"{key}: {bomb}\n" + "\n".join(line for line in text.splitlines() if not line.startswith(f"{key}:"))
+    assert len(text.encode()) < 2000
+    with pytest.raises(ConfigError, match=r"aliases \(\*a0\) are not allowed") as info:
+        load_zones(write(tmp_path, text))
+    assert len(str(info.value)) < 200
+
+
+@pytest.mark.parametrize(
+    "content, phrase",
+    [
+        (b"camera: c010\ncamera: c011\n", "line 2: key 'camera' is given twice"),
+        (b"\x89PNG\r\n\x1a\n\x00\x00", "not a UTF-8 text file"),
+        ("camera: caméra\n".encode("latin-1"), "not a UTF-8 text file"),
+        (b"camera: c010\nname: " + b"[" * 100_000 + b"]" * 100_000, "line 2: nested more than 32 levels"),
+        (b"camera: c010\n#" + b"x" * (1 << 20), "more than the 1,048,576 bytes"),
+    ],
+    ids=["duplicate-key", "binary", "latin-1", "deeply-nested", "too-big"],
+)
+def test_refused_files_are_one_line_naming_the_file(tmp_path, content, phrase):
+    path = tmp_path / "c010.yaml"
+    path.write_bytes(content)
+    with pytest.raises(ConfigError, match=phrase) as info:
+        load_zones(path)
+    assert str(info.value).startswith(f"{path}: ") and "\n" not in str(info.value)
+
+
+def test_a_duplicate_key_in_a_line_is_refused(tmp_path, example):
+    text = yaml.safe_dump(example).replace("  id: main_road\n", "  id: main_road\n  id: other_road\n", 1)
+    with pytest.raises(ConfigError, match="key 'id' is given twice"):
+        load_zones(write(tmp_path, text))
+
+
+def test_a_frame_size_beyond_16k_is_refused(tmp_path, example):
+    example["frame_size"] = [10**20, 360]
+    with pytest.raises(ConfigError, match=r"frame_size: width and height must be at most 16384 pixels"):
+        load_zones(write(tmp_path, example))
+
+
+def test_a_camera_id_that_is_a_path_reads_no_file(tmp_path, example):
+    write(tmp_path, example, "c010.yaml")
+    inner = tmp_path / "zones"
+    inner.mkdir()
+    with pytest.raises(ConfigError, match=r"camera '\.\./c010' is not a valid camera id"):
+        find_camera_zones(inner, "../c010")
+
+
 def test_missing_file_is_a_config_error(tmp_path):
     with pytest.raises(ConfigError, match="cannot read"):
         load_zones(tmp_path / "nope.yaml")

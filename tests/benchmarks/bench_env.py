@@ -56,6 +56,38 @@ def ensure_venv(venv: Path = DEFAULT_VENV) -> Path:
     return python
 
 
+AVX2_CAP = {"ONEDNN_MAX_CPU_ISA": "AVX2", "MKL_ENABLE_INSTRUCTIONS": "AVX2", "ATEN_CPU_CAPABILITY": "avx2"}
+"""Caps oneDNN (convolutions), MKL (matmuls) and ATen's own vector kernels to AVX2: a CPU without AVX-512 or
+bfloat16. ONNX Runtime's MLAS kernels pick their instruction set from cpuid and have no such switch."""
+FLAGS_OF_INTEREST = ("avx2", "fma", "avx512f", "avx512bw", "avx512_vnni", "avx_vnni", "avx512_bf16", "amx_tile")
+
+
+def cpu_facts() -> dict:
+    """This CPU and what runs on it: model (lscpu), its vector flags, torch's kernel capability, the ISA caps set
+    in the environment, and the load average (other processes skew every timing on a 2-core machine)."""
+    import torch
+
+    model, flags = "", set()
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name") and not model:
+            model = line.split(":", 1)[1].strip()
+        elif line.startswith("flags") and not flags:
+            flags = set(line.split(":", 1)[1].split())
+    return {
+        "cpu": model, "cores": os.cpu_count(), "flags": [f for f in FLAGS_OF_INTEREST if f in flags],
+        "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "isa_caps": {k: os.environ[k] for k in AVX2_CAP if k in os.environ},
+        "loadavg": Path("/proc/loadavg").read_text().split()[:3],
+    }  # fmt: skip
+
+
+def cpu_banner(facts: dict | None = None) -> str:
+    facts = facts or cpu_facts()
+    caps = " ".join(f"{k}={v}" for k, v in facts["isa_caps"].items()) or "none"
+    return (f"CPU: {facts['cpu']} ({facts['cores']} cores), flags {' '.join(facts['flags'])}; torch kernels "
+            f"{facts['torch_cpu_capability']}; ISA caps: {caps}; load average {' '.join(facts['loadavg'])}")  # fmt: skip
+
+
 def reexec_inside(script: str, venv: Path = DEFAULT_VENV) -> None:
     """Re-run ``script`` with the current arguments in the benchmark venv, unless this already is that run."""
     if INNER_FLAG in sys.argv:

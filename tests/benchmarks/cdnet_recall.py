@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from app.config import DetectorConfig  # noqa: E402
-from app.detect.checkpoint import convert_weights  # noqa: E402
+from app.detect.weights_file import convert_weights  # noqa: E402
 from app.detect.detector import load_detector  # noqa: E402
 
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cdnet-highway" / "highway"

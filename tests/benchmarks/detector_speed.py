@@ -29,7 +29,7 @@ import sys
 import time
 from pathlib import Path
 
-from bench_env import reexec_inside
+from bench_env import cpu_banner, cpu_facts, reexec_inside
 
 ROOT = Path(__file__).resolve().parents[2]
 SHARED_WEIGHTS = ROOT.parent / "shared" / "data" / "weights" / "yolov5n-coco"
@@ -97,7 +97,8 @@ def reference_model(torch, size: str, our_state: dict | None):
 
 def our_models(torch, size: str):
     """(name, our unfused checkpoint state or None, fused torch model) for a benchmark row."""
-    from app.detect.checkpoint import build_model_from_checkpoint, read_weights
+    from app.detect.checkpoint import build_model_from_checkpoint
+    from app.detect.weights_file import read_weights
     from app.detect.model import build_model
 
     if size == "n":
@@ -119,15 +120,16 @@ def run_benchmark(args) -> dict:
     from app.detect.backends import OnnxBackend, TorchBackend
     from app.detect.detector import cpu_has_bf16
 
-    bf16 = cpu_has_bf16()
+    bf16 = cpu_has_bf16() and "ONEDNN_MAX_CPU_ISA" not in os.environ  # capped: no bfloat16 contender
     from app.detect.onnx_export import export_model_onnx
 
     batches = [1] if args.quick else [1, 8]
     rounds = args.rounds or (3 if args.quick else 7)
     results = {
         "torch": torch.__version__, "threads": args.threads, "clock": args.clock, "cpu": _cpu_name(), "rounds": rounds,
-        "matmul_gflops": matmul_gflops(torch), "rows": [],
+        "matmul_gflops": matmul_gflops(torch), "rows": [], "cpu_facts": cpu_facts(),
     }  # fmt: skip
+    print(cpu_banner(results["cpu_facts"]), flush=True)
     print(
         f"torch {torch.__version__}, {args.threads} threads, {args.clock} clock, {results['cpu']}: "
         f"float32 matmul {results['matmul_gflops']:.0f} GFLOP/s",

@@ -4,7 +4,7 @@
     python tests/benchmarks/pipeline_speed.py --quick         # 3 clips at 10 fps (about 8 min)
     python tests/benchmarks/pipeline_speed.py --json out.json --backend onnx
 
-Ours is the job itself, :func:`app.pipeline.process_videos`, in this process, with the official YOLOv5n
+Ours is the job itself, :func:`app.job.driver.process_videos`, in this process, with the official YOLOv5n
 weights from ../shared (imported), over one night's folder holding a copy of each clip of
 ../shared/data/videos (named for its camera, with a zones file holding one horizontal counting line at 55 %
 of the frame height): decode, detect, track, line crossings and the DuckDB writes, everything a nightly run
@@ -51,10 +51,10 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
-from bench_env import ROOT, SHARED, reexec_inside
+from bench_env import ROOT, SHARED, cpu_banner, cpu_facts, reexec_inside
 
 VIDEOS = SHARED / "videos"
 YOLOV5N = SHARED / "weights" / "yolov5n-coco" / "yolov5n.pt"
@@ -107,35 +107,39 @@ def stage_night(clips: list[Clip], folder: Path) -> tuple[Path, Path]:
 # --------------------------------------------------------------------------- ours
 
 
-def run_ours(clips: list[Clip], folder: Path, sample_fps: float | None, reid: str, backend: str, workers: int) -> dict:
-    """The night through :func:`app.pipeline.process_videos` in this process (``workers`` > 1: that many
+def run_ours(
+    clips: list[Clip], folder: Path, sample_fps: float | None, reid: str, backend: str, workers: int,
+    precision: str = "auto",
+) -> dict:  # fmt: skip
+    """The night through :func:`app.job.driver.process_videos` in this process (``workers`` > 1: that many
     worker processes, each with cores / workers torch threads, as ``process --workers``)."""
     import duckdb
 
-    from app.config import load_job
-    from app.executors import ScaleConfig
-    from app.pipeline import process_videos
+    from app.config import ScaleConfig, load_job
+    from app.job.driver import process_videos
 
     videos, zones = stage_night(clips, folder)
     database = folder / "traffic.duckdb"
     overrides = {
         "output": {"database": str(database), "zones": str(zones)},
-        "detector": {"weights": str(YOLOV5N), "conf_threshold": CONF, "iou_threshold": IOU, "backend": backend},
+        "detector": {"weights": str(YOLOV5N), "conf_threshold": CONF, "iou_threshold": IOU, "backend": backend,
+                     "precision": precision},
         "tracker": {"reid": reid, "reid_weights": str(RESNET36) if reid != "none" else None},
         "video": {"sample_fps": sample_fps},
-    }
-    config = load_job(None, overrides)
+    }  # fmt: skip
+    config = replace(load_job(None, overrides), scale=ScaleConfig(workers=workers))
+    messages: list[str] = []
     started = time.perf_counter()
-    report = process_videos(config, [videos], ["pipeline_speed"], progress=False, log=lambda m: None,
-                            scale=ScaleConfig(workers=workers))  # fmt: skip
+    report = process_videos(config, [videos], ["pipeline_speed"], progress=False, log=messages.append)
     wall = time.perf_counter() - started
+    ran = next((m.removeprefix("detector: ") for m in messages if m.startswith("detector: ")), "?")
     failed = [o for o in report.outcomes if o.status != "done"]
     if failed:
         raise SystemExit(f"our run failed: {failed[0].path}: {failed[0].error}")
     with contextlib.closing(duckdb.connect(str(database), read_only=True)) as con:
         crossings = con.execute("SELECT count(*) FROM line_crossings").fetchone()[0]
     return {"wall_s": wall, "frames": sum(o.frames for o in report.outcomes), "crossings": int(crossings),
-            "seconds": report.stage_seconds()}  # fmt: skip
+            "seconds": report.stage_seconds(), "detector": ran}  # fmt: skip
 
 
 def run_ours_cli(tree: Path, clips: list[Clip], folder: Path, sample_fps: float | None, reid: str) -> dict:
@@ -286,30 +290,51 @@ class Reference:
 # --------------------------------------------------------------------------- the run
 
 
-def run(quick: bool, backend: str = "torch", samplings: tuple | None = None, before: str | None = None) -> dict:
-    """The night (every clip) through ours, serial and with 2 workers, and the reference, at each sampling."""
+def run(
+    quick: bool, backend: str = "auto", samplings: tuple | None = None, before: str | None = None,
+    clips: list[str] | None = None, repeats: int = 1, pairings: list[str] | None = None, precision: str = "auto",
+    workers2: bool = True,
+) -> dict:  # fmt: skip
+    """The night (every clip, or ``clips``) through ours, serial and with 2 workers, and the reference, at each
+    sampling; ``repeats`` times each, alternating ours and the reference, ratios taken within each repeat."""
+    import numpy as np
     import torch
 
     for path in (YOLOV5N, OSNET):
         if not path.is_file():
             raise SystemExit(f"needs {path} (../shared)")
-    clips = find_clips(quick)
+    found = find_named_clips(clips) if clips else find_clips(quick)
     samplings = samplings or ((10.0,) if quick else (None, 10.0))
     results = {"torch": torch.__version__, "threads": torch.get_num_threads(), "backend": backend,
-               "clips": [str(c.source.relative_to(VIDEOS)) for c in clips], "rows": []}  # fmt: skip
-    references = {name: Reference(tracker) for name, (_, tracker) in PAIRINGS.items()}
+               "precision": precision, "repeats": repeats, "cpu_facts": cpu_facts(),
+               "clips": [str(c.source.relative_to(VIDEOS)) for c in found], "rows": []}  # fmt: skip
+    print(cpu_banner(results["cpu_facts"]), flush=True)
+    chosen = {name: PAIRINGS[name] for name in (pairings or PAIRINGS)}
+    references = {name: Reference(tracker) for name, (_, tracker) in chosen.items()}
+    sides = ("ours", "ours_workers2", "reference") if workers2 else ("ours", "reference")
     with tempfile.TemporaryDirectory(prefix="pipeline-speed-") as tmp:
-        for pairing, (reid, _) in PAIRINGS.items():
+        for pairing, (reid, _) in chosen.items():
             for sample_fps in samplings:
-                where = Path(tmp) / f"{pairing}-{sample_fps}"
-                row = {"pairing": pairing, "sampling": sample_fps or "native",
-                       "ours": run_ours(clips, where / "serial", sample_fps, reid, backend, workers=1),
-                       "ours_workers2": run_ours(clips, where / "workers2", sample_fps, reid, backend, workers=2),
-                       "reference": references[pairing].run_night(clips, sample_fps)}  # fmt: skip
-                for side in ("ours", "ours_workers2", "reference"):
+                runs: dict[str, list[dict]] = {side: [] for side in sides}
+                loads = [Path("/proc/loadavg").read_text().split()[0]]
+                for repeat in range(repeats):
+                    where = Path(tmp) / f"{pairing}-{sample_fps}-{repeat}"
+                    runs["ours"].append(run_ours(found, where / "serial", sample_fps, reid, backend, 1, precision))
+                    if workers2:
+                        runs["ours_workers2"].append(
+                            run_ours(found, where / "workers2", sample_fps, reid, backend, 2, precision))
+                    runs["reference"].append(references[pairing].run_night(found, sample_fps))
+                    loads.append(Path("/proc/loadavg").read_text().split()[0])
+                row = {"pairing": pairing, "sampling": sample_fps or "native", "loadavg_1min": loads}
+                for side in sides:
+                    walls = [r["wall_s"] for r in runs[side]]
+                    row[side] = dict(runs[side][int(np.argsort(walls)[len(walls) // 2])], walls=walls)
                     row[side]["fps"] = row[side]["frames"] / row[side]["wall_s"]
-                row["speedup"] = row["reference"]["wall_s"] / row["ours"]["wall_s"]
-                row["speedup_workers2"] = row["reference"]["wall_s"] / row["ours_workers2"]["wall_s"]
+                ref_walls = np.array(row["reference"]["walls"])
+                row["speedups"] = (ref_walls / np.array(row["ours"]["walls"])).tolist()
+                row["speedup"] = float(np.median(row["speedups"]))
+                if workers2:
+                    row["speedup_workers2"] = float(np.median(ref_walls / np.array(row["ours_workers2"]["walls"])))
                 results["rows"].append(row)
                 print(_row_line(row), flush=True)
         if before:
@@ -317,12 +342,29 @@ def run(quick: bool, backend: str = "torch", samplings: tuple | None = None, bef
     return results
 
 
+def find_named_clips(names: list[str]) -> list[Clip]:
+    from app.video.reader import probe
+
+    clips = []
+    for name in names:
+        path = VIDEOS / name
+        if not path.is_file():
+            raise SystemExit(f"no clip {path}")
+        info = probe(path)
+        camera = f"{path.parent.name}-{path.stem}".replace("_", "-")
+        clips.append(Clip(path, camera, info.width, info.height, info.fps, info.frame_count))
+    return clips
+
+
 def _row_line(row: dict) -> str:
-    o, w, r = row["ours"], row["ours_workers2"], row["reference"]
+    o, w, r = row["ours"], row.get("ours_workers2"), row["reference"]
+    workers = f", 2 workers {w['fps']:.1f} fps" if w else ""
+    ratios = " ".join(f"{s:.2f}" for s in row["speedups"])
     return (
-        f"  {row['pairing']:<10} {str(row['sampling']):>6}: ours {o['frames']} frames {o['fps']:.1f} fps "
-        f"({o['crossings']} crossings), 2 workers {w['fps']:.1f} fps, reference {r['frames']} frames {r['fps']:.1f} "
-        f"fps ({r['crossings']} crossings): {row['speedup']:.2f}x, 2 workers {row['speedup_workers2']:.2f}x"
+        f"  {row['pairing']:<10} {str(row['sampling']):>6}: ours [{o['detector']}] {o['frames']} frames "
+        f"{o['fps']:.1f} fps ({o['crossings']} crossings){workers}, reference {r['frames']} frames {r['fps']:.1f} "
+        f"fps ({r['crossings']} crossings): {row['speedup']:.2f}x (each repeat {ratios}; load average "
+        f"{' -> '.join(row['loadavg_1min'])})"
     )
 
 
@@ -330,23 +372,26 @@ REFERENCE_STAGES = ("decode", "preprocess", "detector", "postprocess", "tracker"
 
 
 def format_tables(results: dict) -> str:
-    from app.stage_clock import STAGES
+    from app.common.stage_clock import STAGES
 
     names = {"motion": ("ours, no ReID", "YOLOv5 + ByteTrack"), "appearance": ("ours, ResNet36", "YOLOv5 + StrongSORT (OSNet)")}
     lines = [
-        f"End to end, one night of {len(results['clips'])} clips (torch {results['torch']}, {results['threads']} "
-        f"threads, our detector backend {results['backend']}):",
+        f"End to end, {len(results['clips'])} clip(s) (torch {results['torch']}, {results['threads']} threads, our "
+        f"detector backend {results['backend']}, precision {results['precision']}; {results['repeats']} repeat(s), "
+        "ours and the reference alternating, speed-up = median of the per-repeat ratios):",
         "",
-        "| pairing | sampling | frames | reference fps | ours fps | speed-up | ours `--workers 2` fps | speed-up "
-        "| crossings ours / ref |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| pairing | sampling | ours ran | frames | reference fps | ours fps | speed-up | ours `--workers 2` fps "
+        "| speed-up | crossings ours / ref | load average |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for t in results["rows"]:
         ours_name, ref_name = names[t["pairing"]]
-        o, w, r = t["ours"], t["ours_workers2"], t["reference"]
+        o, w, r = t["ours"], t.get("ours_workers2"), t["reference"]
+        two = f"{w['fps']:.1f} | {t['speedup_workers2']:.2f}x" if w else "- | -"
         lines.append(
-            f"| {ours_name} vs {ref_name} | {t['sampling']} | {o['frames']} | {r['fps']:.1f} | {o['fps']:.1f} | "
-            f"{t['speedup']:.2f}x | {w['fps']:.1f} | {t['speedup_workers2']:.2f}x | {o['crossings']} / {r['crossings']} |"
+            f"| {ours_name} vs {ref_name} | {t['sampling']} | {o['detector']} | {o['frames']} | {r['fps']:.1f} | "
+            f"{o['fps']:.1f} | {t['speedup']:.2f}x | {two} | {o['crossings']} / {r['crossings']} | "
+            f"{' -> '.join(t['loadavg_1min'])} |"
         )
     if results.get("before_after"):
         lines += ["", f"Ours before ({results['before_after'][0]['revision']}) and after, each `traffic-job process` "
@@ -371,13 +416,20 @@ def main() -> None:
     reexec_inside(__file__)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="3 clips at 10 fps only")
-    parser.add_argument("--backend", choices=["torch", "onnx"], default="torch", help="our detector backend")
+    parser.add_argument("--backend", choices=["auto", "torch", "onnx"], default="auto", help="our detector backend")
+    parser.add_argument("--precision", choices=["auto", "float32", "bfloat16"], default="auto", help="ours")
+    parser.add_argument("--clips", nargs="+", metavar="DIR/FILE", help="these clips of ../shared/data/videos only")
+    parser.add_argument("--native-only", action="store_true", help="only at the native rate")
+    parser.add_argument("--pairings", nargs="+", choices=sorted(PAIRINGS), help="default: both")
+    parser.add_argument("--repeats", type=int, default=1, help="alternating runs of each side")
+    parser.add_argument("--no-workers2", action="store_true", help="skip our --workers 2 runs")
     parser.add_argument("--before", metavar="REV", help="also compare our side with git revision REV")
     parser.add_argument("--json", type=Path, help="also write the results here")
     args = parser.parse_args()
     if not VIDEOS.is_dir():
         sys.exit(f"needs the clips in {VIDEOS} (../shared)")
-    results = run(args.quick, args.backend, before=args.before)
+    results = run(args.quick, args.backend, (None,) if args.native_only else None, args.before, args.clips,
+                  args.repeats, args.pairings, args.precision, not args.no_workers2)  # fmt: skip
     print("\n" + format_tables(results))
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))

@@ -37,7 +37,7 @@ sys.path[:0] = [str(ROOT), str(Path(__file__).parent)]
 
 from app.config import DetectorConfig, TrackerConfig  # noqa: E402
 from app.evaluate.mot import evaluate_sequence  # noqa: E402
-from app.motfile import read_mot, rows_from_points  # noqa: E402
+from app.common.motfile import read_mot, rows_from_points  # noqa: E402
 from app.reid.crops import cut_crops  # noqa: E402
 from app.reid.deepsort_cnn import DeepSortCNN  # noqa: E402
 from app.reid.demo import DEMO_WEIGHTS  # noqa: E402
@@ -238,7 +238,7 @@ def clips(args) -> dict:
             detectors = []
             demo_detector = args.detector or (DEMO_DETECTOR if DEMO_DETECTOR.is_file() else None)
             if "synthetic" in label and demo_detector is not None and Path(demo_detector).is_file():
-                from app.detect.checkpoint import read_weights
+                from app.detect.weights_file import read_weights
 
                 detectors.append(detector_cost(Path(demo_detector), read_weights(Path(demo_detector)).img_size, video))
             if "synthetic" not in label and YOLOV5N.is_file():
@@ -250,7 +250,7 @@ def clips(args) -> dict:
 def demo(args) -> dict:
     """`traffic-job demo --detector noisy-gt` on a 30 s clip: without ReID, with the demo ResNet36, and with the
     embedder's previous settings (torch's two threads, NCHW input) for comparison."""
-    from app.demo import run_demo
+    from app.job.demo import run_demo
 
     rows = []
     for label, reid, legacy in (("none", "none", False), ("resnet36", "resnet36", False),

@@ -20,6 +20,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -28,12 +29,11 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests" / "reliability"))
 
-from app.config import load_job  # noqa: E402
-from app.executors import ScaleConfig  # noqa: E402
-from app.pipeline import process_videos  # noqa: E402
-from app.store.database import Database, VideoRecord, video_id_for  # noqa: E402
+from app.config import ScaleConfig, load_job  # noqa: E402
+from app.job.driver import process_videos  # noqa: E402
+from app.job.shards import ShardKey, read_shard, write_shard  # noqa: E402
+from app.store import Database, VideoRecord, manifest, results, video_id_for  # noqa: E402
 from app.store.results import result_tables  # noqa: E402
-from app.store.shards import ShardKey, read_shard, write_shard  # noqa: E402
 from app.types import TrackPoints, TrackSummary  # noqa: E402
 from rel_support import make_archive, snapshot  # noqa: E402
 
@@ -54,7 +54,8 @@ def _overrides(archive, db: Path, reid: str) -> dict:
 def _local_run(archive, db: Path, scale: ScaleConfig, reid: str) -> float:
     overrides = _overrides(archive, db, reid)
     started = time.perf_counter()
-    report = process_videos(load_job(None, overrides), [archive.videos], ["bench"], progress=False, scale=scale)
+    config = replace(load_job(None, overrides), scale=scale)
+    report = process_videos(config, [archive.videos], ["bench"], progress=False)
     wall = time.perf_counter() - started
     assert report.exit_code == 0, [o.error for o in report.outcomes if o.error]
     return wall
@@ -99,11 +100,11 @@ def ingest_rate(root: Path, n_points: int, n_tracks: int = 2000) -> dict:
     write_s = time.perf_counter() - started
     db = Database(root / "ingest.duckdb")
     db.ensure_schema()
-    run_id = db.begin_run(["bench"], "{}", "bench")
+    run_id = db.run(manifest.begin_run, ["bench"], "{}", "bench")
     started = time.perf_counter()
     shard = read_shard(str(root / "ingest-staging"), key)
     read_s = time.perf_counter() - started
-    db.write_video_tables(record, shard.tables, run_id)
+    db.run(results.write_video_tables, record, shard.tables, run_id)
     total_s = time.perf_counter() - started
     rows = shard.rows
     return {"rows": rows, "shard_write_s": write_s, "read_s": read_s, "ingest_s": total_s, "rows_per_s": rows / total_s}

@@ -7,7 +7,7 @@ flat as the database grows (no leak across videos, no slowdown from a growing fi
 A few base clips are rendered (:func:`app.video.synthetic.render_scene`, 320 x 180, 2 s at 10 fps) and copied
 N times with a unique tail of bytes after the AVI's RIFF chunk (decoders ignore it), so every copy has its own
 content hash, hence its own video id, and is really processed, with precomputed detections (``--detections``)
-instead of a neural detector. The run is the job's own :func:`app.pipeline.process_videos`, in this process,
+instead of a neural detector. The run is the job's own :func:`app.job.driver.process_videos`, in this process,
 which samples after each video: wall time of the video, resident memory now (``/proc/self/statm``) and its
 peak so far (``ru_maxrss``). The report compares the first and the last ``--window`` videos and fits a line
 through all of them.
@@ -32,7 +32,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from app.config import load_job  # noqa: E402
-from app.pipeline import VideoOutcome, process_videos  # noqa: E402
+from app.job.driver import VideoOutcome, process_videos  # noqa: E402
 from app.video.scene import SceneSpec  # noqa: E402
 from app.video.synthetic import noisy_detections, render_scene  # noqa: E402
 

@@ -80,7 +80,7 @@ from bench_env import SHARED, reexec_inside  # noqa: E402
 from app.config import TrackerConfig  # noqa: E402
 from app.evaluate.kitti import read_kitti_labels, read_pointrcnn_detections  # noqa: E402
 from app.evaluate.mot import MotCounts, score_sequence  # noqa: E402
-from app.motfile import MotRows  # noqa: E402
+from app.common.motfile import MotRows  # noqa: E402
 from app.track.mot_tracking import detections_per_frame, points_to_rows  # noqa: E402
 from app.track.tracker import Tracker  # noqa: E402
 from app.types import Detections  # noqa: E402

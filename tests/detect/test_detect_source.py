@@ -8,7 +8,7 @@ import pytest
 
 from app.detect.source import detect_source
 from app.errors import VideoError
-from app.motfile import read_mot
+from app.common.motfile import read_mot
 
 
 @pytest.fixture(scope="module")

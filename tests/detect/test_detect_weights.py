@@ -17,7 +17,8 @@ from app import CLASS_NAMES
 from app.config import DetectorConfig
 from app.detect.backends import TorchBackend
 from app.detect.blocks import Conv
-from app.detect.checkpoint import checkpoint_from_model, convert_weights, read_weights, save_checkpoint
+from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
+from app.detect.weights_file import convert_weights, read_weights
 from app.detect.detector import load_detector
 from app.detect.model import build_model
 from app.detect.onednn import onednn_available
@@ -44,7 +45,7 @@ def test_own_checkpoint_round_trip_gives_identical_outputs(tmp_path):
     for key, tensor in model.state_dict().items():
         assert torch.equal(payload["state_dict"][key], tensor), key
 
-    detector = load_detector(path, DetectorConfig(precision="float32"))
+    detector = load_detector(path, DetectorConfig(precision="float32", backend="torch"))
     in_memory = TorchBackend(copy.deepcopy(model), torch.device("cpu"), channels_last=True)
     x = np.random.default_rng(0).random((2, 3, 192, 256), dtype=np.float32)
     np.testing.assert_array_equal(detector.raw(x), in_memory.raw(x))

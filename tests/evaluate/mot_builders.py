@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from app.motfile import MotRows
+from app.common.motfile import MotRows
 
 
 def mot_rows(boxes: Sequence[tuple[float, ...]], score: float | Sequence[float] = 1.0) -> MotRows:

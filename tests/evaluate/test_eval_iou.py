@@ -1,6 +1,6 @@
 import numpy as np
 
-from app.evaluate.iou import box_iou
+from app.common.boxes import box_iou
 
 
 def test_iou_values_by_hand() -> None:

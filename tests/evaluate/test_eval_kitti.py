@@ -10,7 +10,7 @@ import pytest
 from app.errors import InputFormatError
 from app.evaluate.kitti import read_kitti_labels, read_pointrcnn_detections
 from app.evaluate.mot import evaluate_sequence
-from app.motfile import MotRows
+from app.common.motfile import MotRows
 
 
 @pytest.fixture(scope="module")

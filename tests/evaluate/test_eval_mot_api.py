@@ -17,7 +17,7 @@ from app.evaluate.mot import (
     format_table,
     score_sequence,
 )
-from app.motfile import MotRows, write_mot
+from app.common.motfile import MotRows, write_mot
 from mot_builders import mot_rows as rows
 
 BOX = (0, 0, 10, 10)

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from app.evaluate.mot import COMBINED, METRIC_KEYS, combine, evaluate_dirs, evaluate_sequence, score_sequence
-from app.motfile import read_mot
+from app.common.motfile import read_mot
 
 SEQUENCES = ("TUD-Campus", "TUD-Stadtmitte")
 JSON_KEY = {"HOTA": "HOTA(mean over alphas)"}

@@ -296,7 +296,7 @@ class ForkedCli:
         import multiprocessing
 
         self._context = multiprocessing.get_context("forkserver")
-        self._context.set_forkserver_preload(["app.cli", "app.pipeline", "app.analytics.zones"])
+        self._context.set_forkserver_preload(["app.cli", "app.job.driver", "app.analytics.zones"])
 
     def run(self, args: list[str], cwd: Path, scratch: Path) -> Result:
         started = time.monotonic()

@@ -103,7 +103,22 @@ def _zone_cases(good: dict) -> list[tuple[str, object, str, str]]:
         ("duplicate-id", changed(lambda d: d["polygons"][1].update(id=d["polygons"][0]["id"])), "polygons[1].id",
          "duplicate id"),
         ("lines-not-list", changed(lambda d: d.update(lines="count_line")), "lines", "must be a list"),
+        ("alias-bomb", _alias_bomb(good), "line 2", "aliases"),
+        ("duplicate-key", yaml.safe_dump(good) + "camera: other\n", "line", "is given twice"),
+        ("frame-size-huge", changed(lambda d: d.update(frame_size=[10**20, 360])), "frame_size", "at most"),
+        ("binary", b"\x00\x01\x02camera\xff\xfe", "", "not a UTF-8 text file"),
+        ("latin-1", "camera: caméra\n".encode("latin-1"), "", "not a UTF-8 text file"),
+        ("deeply-nested", "camera: cam1\nname: " + "[" * 5000 + "]" * 5000 + "\n", "line 2", "nested more than"),
     ]
+
+
+def _alias_bomb(good: dict) -> str:
+    """The kind of 449-byte file whose ``name`` expands to 9**9 items (it hung ``process`` before)."""
+    levels = ["&a0 [x, x, x, x, x, x, x, x, x]"] + [
+        f"&a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 9)
+    ]
+    rest = yaml.safe_dump({k: v for k, v in good.items() if k not in ("camera", "name")})
+    return f"camera: {good['camera']}\nname: [{', '.join(levels)}]\n{rest}"
 
 
 @pytest.fixture(scope="module")
@@ -191,7 +206,10 @@ def test_every_zone_case_is_one_line_naming_the_field(archive, good_zones, forke
     for name, content, field, words in cases:
         root = _workspace(archive, tmp_path / name)
         zones_file = root / "zones" / "cam1.yaml"
-        zones_file.write_text(content if isinstance(content, str) else yaml.safe_dump(content))
+        if isinstance(content, bytes):
+            zones_file.write_bytes(content)
+        else:
+            zones_file.write_text(content if isinstance(content, str) else yaml.safe_dump(content))
         job = root / "job.toml"
         job.write_text(_job_text())
         result = forked_cli.run(["process", "--job", str(job), "--quiet"], cwd=root, scratch=root)
@@ -234,11 +252,13 @@ def test_bad_command_line_values_exit_2_before_anything_is_written(archive, fork
         (["--detections", "nope"], "detector.detections_dir"),
         (["--zones", "nope"], "output.zones"),
         (["--db", "videos"], "output.database"),
+        (["--db", "out/t.duckdb"], "out does not exist (check the path, or give --create-dirs)"),  # no folders made
+        (["--sample-fps", "1e-320"], "video.sample_fps"),
     ]:
         result = forked_cli.run(
-            ["process", "videos", "--detections", "det", "--db", "out/t.duckdb", *args, "--quiet"],
+            ["process", "videos", "--detections", "det", "--db", "t.duckdb", *args, "--quiet"],
             cwd=root, scratch=tmp_path,
         )
         assert result.returncode == 2, (args, result.stderr)
         assert words in result.stderr, (args, result.stderr)
-        assert not (root / "out").exists()
+        assert not (root / "out").exists() and not (root / "t.duckdb").exists()

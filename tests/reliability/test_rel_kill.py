@@ -43,30 +43,48 @@ def _done(db: Path) -> int:
     return query(db, "SELECT count(*) FROM videos WHERE status = 'done'")[0][0] if _has_schema(db) else 0
 
 
+def _runs(db: Path) -> int:
+    return query(db, "SELECT count(*) FROM runs")[0][0] if _has_schema(db) else 0
+
+
+def _kill_point(rng: random.Random, db: Path, left: int):
+    """A random moment of a run, as something it visibly does (not a delay, which a loaded machine stretches):
+    its run recorded (before any claim), a video claimed (inside it), or 1..left-1 more videos stored (between
+    them, with work still to do)."""
+    runs, done = _runs(db), _done(db)
+    kind = rng.choice(["run recorded", "video claimed", "videos stored"] if left > 1 else ["run recorded",
+                                                                                          "video claimed"])
+    if kind == "run recorded":
+        return kind, lambda: _runs(db) > runs
+    if kind == "video claimed":
+        return kind, lambda: processing_rows(db) > 0
+    stored = rng.randrange(1, left)
+    return f"{stored} videos stored", lambda: _done(db) >= done + stored
+
+
 def test_sigkill_at_random_points_then_a_rerun_equals_a_clean_run(archive, clean, tmp_path):
     db = tmp_path / "traffic.duckdb"
     rng = random.Random(SEED)
-    killed = 0
+    killed = []
     total = len(archive.clips())
     for _ in range(KILLS):
-        # From just before the first write to just after the work left: startup, migrations, claims, bulk loads.
         left = total - _done(db)
-        work_s = (clean.wall_s - clean.first_write_s) * left / total
-        delay = rng.uniform(0.8 * clean.first_write_s, clean.first_write_s + work_s + 0.2)
+        point, reached = _kill_point(rng, db, left)
         process = start_cli(archive.process_args(db))
-        time.sleep(delay)
+        assert wait_for(lambda: reached() or process.poll() is not None, timeout=120)
         if process.poll() is None:
             process.send_signal(signal.SIGKILL)
-            killed += 1
+            killed.append(point)
         process.communicate()
         if _has_schema(db):
             assert_no_half_written_video(db)
             _assert_done_videos_match(db, clean.per_video)
-    assert killed >= 3, f"only {killed} of {KILLS} runs were still going when the kill came"
+    assert len(killed) >= KILLS - 1, f"only {killed} of {KILLS} runs were still going when the kill came"
     final = run_cli(archive.process_args(db))
     assert final.returncode == 0, final.stderr
     assert snapshot(db) == clean.snapshot
     assert query(db, "SELECT status FROM runs ORDER BY run_id DESC LIMIT 1") == [("ok",)]
+    assert query(db, "SELECT count(*) FROM runs WHERE status = 'running'") == [(0,)]  # killed runs are closed
 
 
 def test_sigkill_inside_a_video_is_cleaned_up_by_the_next_run(archive, clean, tmp_path):

@@ -9,7 +9,7 @@ from datetime import datetime
 import numpy as np
 import pytest
 
-from app.store import Database, VideoRecord, video_id_for
+from app.store import Database, VideoRecord, manifest, results, video_id_for
 from app.types import TrackPoints, TrackSummary
 
 
@@ -51,55 +51,55 @@ def always_alive(pid: int, host: str) -> bool:
 
 def test_done_with_same_model_and_config_is_skipped_and_a_change_is_claimed(db):
     video = _video("a")
-    assert db.claim_video(video, 1, False, always_alive).decision == "claimed"
-    db.write_video_result(video, *_result(5), {}, 1)
-    assert db.claim_video(video, 2, False, always_alive).decision == "skip"
-    assert db.claim_video(video, 2, True, always_alive).decision == "claimed"  # --force
+    assert db.run(manifest.claim_video, video, 1, False, always_alive).decision == "claimed"
+    db.run(results.write_video_result, video, *_result(5), {}, 1)
+    assert db.run(manifest.claim_video, video, 2, False, always_alive).decision == "skip"
+    assert db.run(manifest.claim_video, video, 2, True, always_alive).decision == "claimed"  # --force
     changed = VideoRecord(**{**video.__dict__, "config_hash": "c2"})
-    db.write_video_result(video, *_result(5), {}, 1)
-    claim = db.claim_video(changed, 3, False, always_alive)
+    db.run(results.write_video_result, video, *_result(5), {}, 1)
+    claim = db.run(manifest.claim_video, changed, 3, False, always_alive)
     assert claim.decision == "claimed" and claim.previous["config_hash"] == "c"
     assert _rows(db, video) == 5  # the old result stays until the new one replaces it
 
 
 def test_another_live_owner_makes_it_busy_and_a_dead_one_is_taken_over(db):
     video = _video("a")
-    db.claim_video(video, 1, False, always_alive)
+    db.run(manifest.claim_video, video, 1, False, always_alive)
     other = VideoRecord(**{**video.__dict__, "owner_pid": 200})
-    assert db.claim_video(other, 2, False, always_alive).decision == "busy"
-    assert db.claim_video(other, 2, False, never_alive).decision == "claimed"
-    assert db.lookup_video(video.sha256)["status"] == "processing"
+    assert db.run(manifest.claim_video, other, 2, False, always_alive).decision == "busy"
+    assert db.run(manifest.claim_video, other, 2, False, never_alive).decision == "claimed"
+    assert db.run(manifest.lookup_video, video.sha256)["status"] == "processing"
 
 
 def test_release_puts_a_done_row_back_and_fails_a_new_one(db):
     done, new = _video("a"), _video("b", path="/videos/other.mp4")
-    db.write_video_result(done, *_result(4), {}, 1)
-    claim = db.claim_video(VideoRecord(**{**done.__dict__, "config_hash": "c2"}), 2, False, always_alive)
-    assert db.release_video(done, claim.previous, "interrupted", 2)
-    restored = db.lookup_video(done.sha256)
+    db.run(results.write_video_result, done, *_result(4), {}, 1)
+    claim = db.run(manifest.claim_video, VideoRecord(**{**done.__dict__, "config_hash": "c2"}), 2, False, always_alive)
+    assert db.run(manifest.release_video, done, claim.previous, "interrupted", 2)
+    restored = db.run(manifest.lookup_video, done.sha256)
     assert (restored["status"], restored["config_hash"]) == ("done", "c") and _rows(db, done) == 4
-    claim = db.claim_video(new, 2, False, always_alive)
-    assert db.release_video(new, claim.previous, "interrupted: SIGTERM", 2)
-    assert db.lookup_video(new.sha256)["status"] == "failed"
-    assert not db.release_video(new, None, "twice", 2)  # not claimed any more: nothing to undo
+    claim = db.run(manifest.claim_video, new, 2, False, always_alive)
+    assert db.run(manifest.release_video, new, claim.previous, "interrupted: SIGTERM", 2)
+    assert db.run(manifest.lookup_video, new.sha256)["status"] == "failed"
+    assert not db.run(manifest.release_video, new, None, "twice", 2)  # not claimed any more: nothing to undo
 
 
 def test_release_after_the_write_changes_nothing(db):
     video = _video("a")
-    claim = db.claim_video(video, 1, False, always_alive)
-    db.write_video_result(video, *_result(3), {}, 1)
-    assert not db.release_video(video, claim.previous, "interrupted", 1)
-    assert db.lookup_video(video.sha256)["status"] == "done" and _rows(db, video) == 3
+    claim = db.run(manifest.claim_video, video, 1, False, always_alive)
+    db.run(results.write_video_result, video, *_result(3), {}, 1)
+    assert not db.run(manifest.release_video, video, claim.previous, "interrupted", 1)
+    assert db.run(manifest.lookup_video, video.sha256)["status"] == "done" and _rows(db, video) == 3
 
 
 def test_new_contents_of_a_path_supersede_the_old(db):
     truncated, complete = _video("half"), _video("whole")
-    db.write_video_result(truncated, *_result(2), {}, 1)  # kept partially (keep_partial)
-    db.claim_video(complete, 2, False, always_alive)
+    db.run(results.write_video_result, truncated, *_result(2), {}, 1)  # kept partially (keep_partial)
+    db.run(manifest.claim_video, complete, 2, False, always_alive)
     assert _rows(db, truncated) == 2  # still there while the new contents are processed
-    db.write_video_result(complete, *_result(6), {}, 2)
-    assert db.lookup_video(truncated.sha256) is None and _rows(db, truncated) == 0
+    db.run(results.write_video_result, complete, *_result(6), {}, 2)
+    assert db.run(manifest.lookup_video, truncated.sha256) is None and _rows(db, truncated) == 0
     failed = _video("broken")
-    db.mark_failed_new(failed, "decoding stopped", 3)
-    db.claim_video(complete, 4, True, always_alive)
-    assert db.lookup_video(failed.sha256) is None  # a failure of older contents is dropped at the claim
+    db.run(manifest.mark_failed_new, failed, "decoding stopped", 3)
+    db.run(manifest.claim_video, complete, 4, True, always_alive)
+    assert db.run(manifest.lookup_video, failed.sha256) is None  # a failure of older contents is dropped at the claim

@@ -9,7 +9,7 @@ import shutil
 import pytest
 
 from app.config import load_job
-from app.pipeline import job_status
+from app.job.status import job_status
 from rel_support import Archive, run_cli
 
 

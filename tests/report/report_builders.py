@@ -15,7 +15,8 @@ import numpy as np
 import pyarrow as pa
 
 from app.analytics.zones import CameraZones, parse_zones, zones_hash
-from app.store import Database, VideoRecord, video_id_for
+from app.store import Database, VideoRecord, cameras, manifest, results, video_id_for
+from app.store.arrow_tables import event_tables
 from app.types import TrackPoints, TrackSummary
 
 DAY = datetime(2024, 5, 6)
@@ -47,6 +48,10 @@ CROSSINGS: list[tuple[str, int, str]] = [
     ("southbound", 91, "car"), ("southbound", 95, "unknown"),                       # 08:30  2
     # 08:45 none
     ("northbound", 40, "car"), ("northbound", 80, "bus"),
+]
+CROSSING_SPEEDS: list[float | None] = [
+    # km/h of each crossing above, in order; the car crossing at 07:40 has no speed (no usable points)
+    30.0, 40.0, 50.0, 45.0, 35.0, 55.0, 60.0, 52.0, 48.0, 44.0, 58.0, 62.0, 41.0, 39.0, None, 33.0,
 ]
 SOUTHBOUND_15MIN = [3, 1, 0, 2, 4, 2, 2, 0]
 """Southbound totals per quarter hour from 07:00 to 08:45."""
@@ -109,6 +114,7 @@ def hand_events() -> dict[str, pa.Table]:
         "frame": pa.array([m * 600 for _, m, _ in CROSSINGS], pa.int64()),
         "ts": _ts([m for _, m, _ in CROSSINGS]),
         "class": [c for _, _, c in CROSSINGS],
+        "speed_kmh": pa.array(CROSSING_SPEEDS, pa.float64()),
     })
     enter = [10.0 + 3 * i for i in range(len(DWELL))]
     visits = pa.table({
@@ -136,25 +142,26 @@ def build_database(path: Path) -> Database:
     """The database of the module docstring."""
     db = Database(path, lock_timeout_s=10)
     db.ensure_schema()
-    run_id = db.begin_run(["test"], "{}", "0")
+    run_id = db.run(manifest.begin_run, ["test"], "{}", "0")
     zones = camera_zones()
-    db.upsert_camera("c010", 640, 360, zones_hash(zones), zones.to_rows())
+    db.run(cameras.upsert_camera, "c010", 640, 360, zones_hash(zones), zones.to_rows())
     summary, points = tracks_moving_down(3)
-    db.write_video_result(video_record("c010_a.mp4", "c010", START, 7200.0), summary, points, hand_events(), run_id)
+    db.run(results.write_video_result, video_record("c010_a.mp4", "c010", START, 7200.0), summary, points, hand_events(), run_id)
     other = {
         "line_crossings": pa.table({
             "track_id": pa.array([1], pa.int64()), "line_id": ["bridge"], "direction": ["east"],
             "frame": pa.array([10], pa.int64()), "ts": _ts([30.0]), "class": ["truck"],
+            "speed_kmh": pa.array([None], pa.float64()),
         }),
     }
-    db.write_video_result(video_record("c020_a.mp4", "c020", START, 3600.0), *tracks_moving_down(1), other, run_id)
-    db.finish_run(run_id, "ok", 2, 0, 0)
+    db.run(results.write_video_result, video_record("c020_a.mp4", "c020", START, 3600.0), *tracks_moving_down(1), other, run_id)
+    db.run(manifest.finish_run, run_id, "ok", 2, 0, 0)
     return db
 
 
 def scene_result(files, fps: float) -> tuple[TrackSummary, TrackPoints]:
     """The ground truth of a synthetic scene (``render_scene``) as stored tracks: ids and boxes exactly."""
-    from app.motfile import read_mot
+    from app.common.motfile import read_mot
 
     gt = read_mot(files.gt)
     order = np.lexsort((gt.frame, gt.ids))
@@ -187,7 +194,7 @@ def store_scene(db: Database, files, spec, path: str | None = None) -> VideoReco
     zones = load_zones(files.zones)
     summary, points = scene_result(files, spec.fps)
     events = compute_events(points, summary, zones, AnalyticsConfig(), spec.duration_s)
-    db.upsert_camera(zones.camera, spec.width, spec.height, zones_hash(zones), zones.to_rows())
-    run_id = db.begin_run(["test"], "{}", "0")
-    db.write_video_result(record, summary, points, events.to_arrow(origin.recorded_at, record.video_id), run_id)
+    db.run(cameras.upsert_camera, zones.camera, spec.width, spec.height, zones_hash(zones), zones.to_rows())
+    run_id = db.run(manifest.begin_run, ["test"], "{}", "0")
+    db.run(results.write_video_result, record, summary, points, event_tables(record.video_id, origin.recorded_at, events), run_id)
     return record

@@ -10,7 +10,7 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import ConfigError, DatabaseError
-from app.report import flows_report, write_csv
+from app.report import dwell_report, flows_report, write_csv
 from app.report.table import CLASS_COLUMNS
 from app.store import Database
 
@@ -53,8 +53,8 @@ def test_csv_has_the_header_every_row_and_the_totals(report_db: Database, tmp_pa
 
 
 def test_csv_of_an_empty_report_still_has_its_header(report_db: Database, tmp_path: Path) -> None:
-    path = write_csv(flows_report(report_db.path, camera="nobody"), tmp_path / "empty.csv")
-    assert path.read_text().splitlines() == [",".join(flows_report(report_db.path).columns)]
+    path = write_csv(dwell_report(report_db.path, start="2030-01-01"), tmp_path / "empty.csv")
+    assert path.read_text().splitlines() == [",".join(dwell_report(report_db.path).columns)]
 
 
 @pytest.mark.parametrize(

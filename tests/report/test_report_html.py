@@ -16,23 +16,37 @@ from app.store import Database
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
-def test_html_report_is_self_contained(report_db: Database, tmp_path: Path) -> None:
-    path = write_html(report_db.path, tmp_path / "out" / "report.html", camera="c010", interval_min=15)
-    text = path.read_text(encoding="utf-8")
-    assert text.startswith("<!DOCTYPE html>") and text.rstrip().endswith("</html>")
-    assert "http://" not in text and "https://" not in text
-    assert not re.search(r"<(link|script|iframe|object)\b", text) and "url(" not in text and "@import" not in text
-    assert all(src.startswith("data:image/png;base64,") for src in re.findall(r'src="([^"]*)"', text))
-    assert all(href.startswith("#") for href in re.findall(r'href="([^"]*)"', text))
-    images = re.findall(r'<img src="data:image/png;base64,([A-Za-z0-9+/=]+)"', text)
-    assert len(images) == 4  # flows, O-D, dwell, trajectories
+@pytest.mark.parametrize(
+    ("kind", "headings", "n_images", "text"),
+    [
+        ("summary", ["Summary", "Trajectories"], 1, "0.625"),  # southbound PHF
+        ("flows", ["Flows"], 1, "per hour of recorded video"),
+        ("movements", ["Turning movements"], 1, "car_park"),
+        ("dwell", ["Dwell"], 1, "truncated_visits"),
+        ("speeds", ["Speeds"], 1, "p85_speed_kmh"),
+    ],
+)
+def test_each_html_kind_is_its_own_self_contained_report(
+    report_db: Database, tmp_path: Path, kind: str, headings: list[str], n_images: int, text: str
+) -> None:
+    path = write_html(report_db.path, tmp_path / "out" / f"{kind}.html", kind, camera="c010", interval_min=15)
+    html = path.read_text(encoding="utf-8")
+    assert html.startswith("<!DOCTYPE html>") and html.rstrip().endswith("</html>")
+    assert "http://" not in html and "https://" not in html
+    assert not re.search(r"<(link|script|iframe|object)\b", html) and "url(" not in html and "@import" not in html
+    assert all(src.startswith("data:image/png;base64,") for src in re.findall(r'src="([^"]*)"', html))
+    assert all(href.startswith("#") for href in re.findall(r'href="([^"]*)"', html))
+    images = re.findall(r'<img src="data:image/png;base64,([A-Za-z0-9+/=]+)"', html)
+    assert len(images) == n_images
     for data in images:
         picture = cv2.imdecode(np.frombuffer(base64.b64decode(data), np.uint8), cv2.IMREAD_COLOR)
         assert picture is not None and picture.shape[0] > 100
-    for heading in ("Summary", "Flows", "Turning movements", "Dwell", "Trajectories"):
-        assert f"<h3>{heading}</h3>" in text
-    assert "blank canvas" in text  # the video file of the test database does not exist
-    assert "0.625" in text  # southbound PHF in the summary table
+    all_headings = {"Summary", "Flows", "Turning movements", "Dwell", "Speeds", "Trajectories"}
+    for heading in all_headings:
+        assert (f"<h3>{heading}</h3>" in html) == (heading in headings), heading
+    assert text in html
+    if kind == "summary":
+        assert "blank canvas" in html  # the video file of the test database does not exist
 
 
 def test_html_report_of_every_camera_links_their_sections(report_db: Database, tmp_path: Path) -> None:
@@ -41,7 +55,7 @@ def test_html_report_of_every_camera_links_their_sections(report_db: Database, t
 
 
 def test_trajectories_are_drawn_over_the_blank_canvas(report_db: Database, tmp_path: Path) -> None:
-    text = write_html(report_db.path, tmp_path / "r.html", camera="c010").read_text()
+    text = write_html(report_db.path, tmp_path / "r.html", "summary", camera="c010").read_text()
     last = re.findall(r'data:image/png;base64,([A-Za-z0-9+/=]+)"', text)[-1]
     image = cv2.imdecode(np.frombuffer(base64.b64decode(last), np.uint8), cv2.IMREAD_COLOR)
     assert image.shape[:2] == (360, 640)  # the camera's size

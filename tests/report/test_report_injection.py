@@ -8,7 +8,7 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import ConfigError
-from app.report import dwell_report, flows_report, movements_report, summary_report, write_html
+from app.report import dwell_report, flows_report, movements_report, speeds_report, summary_report, write_html
 from app.store import Database
 
 HOSTILE = ["x' OR 1=1 --", "c010' --", "'; DROP TABLE videos; --", 'c010" OR "1"="1', "c010; DELETE FROM zones"]
@@ -21,19 +21,21 @@ def _row_counts(db: Database) -> dict[str, int]:
 
 
 @pytest.mark.parametrize("camera", HOSTILE)
-def test_hostile_camera_ids_return_nothing(report_db: Database, camera: str) -> None:
+def test_hostile_camera_ids_are_unknown_cameras_and_change_nothing(report_db: Database, camera: str) -> None:
     before = _row_counts(report_db)
-    for report in (flows_report, summary_report, movements_report, dwell_report):
-        assert len(report(report_db.path, camera=camera)) == 0, report.__name__
-    assert len(flows_report(report_db.path, camera=camera, start="2024-05-06", end="2024-05-06")) == 0
+    for report in (flows_report, summary_report, movements_report, dwell_report, speeds_report):
+        with pytest.raises(ConfigError, match="--camera: unknown camera"):
+            report(report_db.path, camera=camera)
     assert _row_counts(report_db) == before
 
 
-def test_hostile_camera_id_in_the_html_report_is_escaped(report_db: Database, tmp_path: Path) -> None:
-    camera = "<script>x' OR 1=1 --</script>"
-    text = write_html(report_db.path, tmp_path / "r.html", camera=camera).read_text()
-    assert "No data for camera &lt;script&gt;x&#x27; OR 1=1 --&lt;/script&gt;" in text
+def test_hostile_text_in_the_html_report_is_escaped(report_db: Database, tmp_path: Path) -> None:
+    hostile = "<script>x' OR 1=1 --</script>"
+    text = write_html(report_db.path, tmp_path / "r.html", camera="c010", title=hostile).read_text()
+    assert "<h1>&lt;script&gt;x&#x27; OR 1=1 --&lt;/script&gt;</h1>" in text
     assert "<script>" not in text
+    with pytest.raises(ConfigError, match="unknown camera"):
+        write_html(report_db.path, tmp_path / "r.html", camera=hostile)
 
 
 @pytest.mark.parametrize("value", ["2024-05-06' OR 1=1 --", "1; DROP TABLE videos"])

@@ -4,7 +4,7 @@ Ray 2.61 binds its gRPC servers to every interface and turns ``--node-ip-address
 address, so the tests give it a network namespace with nothing but ``lo``: whatever Ray binds, it is reachable
 on loopback only. This script starts a head there (``ray start --head --node-ip-address 127.0.0.1 --num-cpus 2
 --include-dashboard false``, token authentication with a token of its own, not ~/.ray's), runs each requested
-scenario through :func:`app.pipeline.process_videos` with ``--executor ray``, stops the head it started (its
+scenario through :func:`app.job.driver.process_videos` with ``--executor ray``, stops the head it started (its
 own process group, never ``ray stop``, which would stop every Ray on the machine) and writes a JSON report.
 
     unshare --net -- sh -c 'ip link set lo up && exec python scale_ray_session.py SPEC.json REPORT.json'
@@ -23,6 +23,7 @@ import sys
 import tempfile
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 RAY = Path(sys.executable).with_name("ray")
@@ -93,8 +94,8 @@ def main(spec_path: str, report_path: str) -> None:
         import ray
 
         from app.config import load_job
-        from app.executors import ScaleConfig
-        from app.pipeline import process_videos
+        from app.config import ScaleConfig
+        from app.job.driver import process_videos
 
         deadline = time.monotonic() + 60
         while True:
@@ -110,8 +111,8 @@ def main(spec_path: str, report_path: str) -> None:
             overrides = dict(spec.get("overrides") or {})
             overrides["output"] = {"database": scenario["db"], "zones": spec["zones"]}
             overrides["detector"] = {"detections_dir": spec["detections"]}
-            config = load_job(None, overrides)
             scale = ScaleConfig(executor="ray", address=f"127.0.0.1:{port}", staging=scenario["staging"])
+            config = replace(load_job(None, overrides), scale=scale)
             killed: list[int] = []
             stop = threading.Event()
             if scenario.get("kill_worker_after_s") is not None:
@@ -119,7 +120,7 @@ def main(spec_path: str, report_path: str) -> None:
                     target=_killer, args=(head.pid, killed, stop, scenario["kill_worker_after_s"]), daemon=True
                 ).start()
             started = time.perf_counter()
-            result = process_videos(config, [Path(spec["videos"])], ["test"], progress=False, scale=scale)
+            result = process_videos(config, [Path(spec["videos"])], ["test"], progress=False)
             wall_s = time.perf_counter() - started
             stop.set()
             report["scenarios"][name] = {

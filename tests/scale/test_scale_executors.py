@@ -12,15 +12,14 @@ from pathlib import Path
 import pyarrow as pa
 import pytest
 
-import app.executors.local as local_executors
-from app.config import load_job
+import app.job.executors.local as local_executors
+from app.common.files import file_sha256
+from app.config import ScaleConfig, load_job
 from app.errors import ConfigError
-from app.executors import ScaleConfig
-from app.executors.task import VideoTask, run_video_task
-from app.files import file_sha256
-from app.pipeline import process_videos
-from app.store.database import video_id_for
-from app.store.shards import ShardKey, read_shard, remove_stale_temporaries, write_shard
+from app.job.driver import process_videos
+from app.job.shards import ShardKey, read_shard, remove_stale_temporaries, write_shard
+from app.job.worker import VideoTask, run_video_task
+from app.store import video_id_for
 from rel_support import Archive, assert_no_half_written_video, snapshot
 
 SESSION_SCRIPT = Path(__file__).with_name("scale_ray_session.py")
@@ -35,7 +34,8 @@ def _config(archive: Archive, db: Path):
 
 
 def _run(archive: Archive, db: Path, scale: ScaleConfig | None = None):
-    return process_videos(_config(archive, db), [archive.videos], ["test"], progress=False, scale=scale)
+    config = replace(_config(archive, db), scale=scale or ScaleConfig())
+    return process_videos(config, [archive.videos], ["test"], progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -63,14 +63,15 @@ def test_driver_killed_after_shards_landed_resumes_from_them_without_recomputing
     config = _config(scale_archive, db)
     # What the killed run left: two finished shards (computed with this config, for these files).
     from app.analytics.zones import find_camera_zones, zones_hash
-    from app.pipeline import _plan_videos, _video_record, discover_videos
+    from app.job.plan import discover_videos, plan_videos, video_record
 
-    planned = _plan_videos(config, discover_videos([scale_archive.videos], config.inputs.patterns, False))
+    planned = plan_videos(config, discover_videos([scale_archive.videos], config.inputs.patterns, False))
     for item in planned[:2]:
         sha = file_sha256(item.path)
         model = file_sha256(scale_archive.detections / f"{item.path.stem}.txt")
         zones = find_camera_zones(config.zones_dir, item.origin.camera_id)
-        record = _video_record(item, sha, config.processing_hash(zones_hash(zones)), model)
+        record = video_record(item, sha, config.tracking_hash(), model,
+                              analytics_hash=config.analytics.rows_hash(zones_hash(zones)))
         assert run_video_task(VideoTask(record, config, zones, str(staging))).location
     landed = sorted(p.name for p in staging.iterdir())
     assert len(landed) == 2
@@ -107,17 +108,22 @@ def test_a_shard_of_another_config_or_a_torn_one_is_not_used(tmp_path):
 
 def test_ray_executor_without_ray_is_a_one_line_install_hint(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
-    from app.executors.ray_executor import RayExecutor
+    from app.job.executors.ray_executor import RayExecutor
 
     with pytest.raises(ConfigError, match=r"pip install 'traffic-job\[ray\]'"):
         RayExecutor(None, None, False)
 
 
-def test_bad_scale_settings_name_the_field():
+def test_bad_scale_settings_name_the_field(tmp_path):
     with pytest.raises(ConfigError, match="workers"):
-        ScaleConfig(workers=0)
+        load_job(None, {"scale": {"workers": 0}})
     with pytest.raises(ConfigError, match="executor"):
-        ScaleConfig(executor="dask")
+        load_job(None, {"scale": {"executor": "dask"}})
+    job = tmp_path / "job.toml"
+    job.write_text('[scale]\naddress = "auto"\n')
+    with pytest.raises(ConfigError, match=rf"^{job}: scale.address: only used with scale.executor = 'ray'$"):
+        load_job(job)
+    assert load_job(job, {"scale": {"executor": "ray"}}).scale.address == "auto"
 
 
 # -- a real Ray cluster on loopback ---------------------------------------------------------------------------

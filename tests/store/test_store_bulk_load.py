@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from app.store import Database
+from app.store import Database, results
 from store_builders import count, make_result, make_video
 
 
@@ -13,10 +13,10 @@ def test_a_million_points_load_in_one_transaction(db: Database, capsys) -> None:
     assert len(points) == 1_000_000
     video = make_video()
     started = time.perf_counter()
-    db.write_video_result(video, summary, points, {}, run_id=1)
+    db.run(results.write_video_result, video, summary, points, {}, run_id=1)
     first = time.perf_counter() - started
     started = time.perf_counter()
-    db.write_video_result(video, summary, points, {}, run_id=2)  # replace: delete 1M rows, load 1M rows
+    db.run(results.write_video_result, video, summary, points, {}, run_id=2)  # replace: delete 1M rows, load 1M rows
     again = time.perf_counter() - started
     assert count(db, "SELECT count(*) FROM track_points") == 1_000_000
     assert count(db, "SELECT count(DISTINCT track_id) FROM tracks") == 2_000

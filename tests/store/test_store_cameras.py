@@ -6,6 +6,7 @@ import pytest
 import sqlalchemy as sa
 
 from app.store import Database
+from app.store.cameras import upsert_camera
 from app.store.schema import cameras, zones
 from store_builders import count
 
@@ -28,10 +29,10 @@ PARK = {  # as app.analytics.zones.CameraZones.to_rows writes it: comma-separate
 
 
 def test_upsert_camera_creates_then_replaces_zones(db: Database) -> None:
-    db.upsert_camera("c010", 1920, 1080, "hash1", [LINE, PARK], name="Main St")
+    db.run(upsert_camera, "c010", 1920, 1080, "hash1", [LINE, PARK], name="Main St")
     assert count(db, "SELECT count(*) FROM zones WHERE list_contains(roles, 'dwell')") == 1
     assert count(db, "SELECT count(*) FROM zones WHERE directions[1] = 'southbound'") == 1
-    db.upsert_camera("c010", 1280, 720, "hash2", [PARK])
+    db.run(upsert_camera, "c010", 1280, 720, "hash2", [PARK])
     with db.transaction() as c:
         camera = c.execute(sa.select(cameras)).mappings().one()
         rows = c.execute(sa.select(zones)).mappings().all()
@@ -43,9 +44,9 @@ def test_upsert_camera_creates_then_replaces_zones(db: Database) -> None:
 
 def test_zone_rows_are_checked(db: Database) -> None:
     with pytest.raises(ValueError, match="unknown fields"):
-        db.upsert_camera("c010", 1920, 1080, "h", [{**LINE, "colour": "red"}])
+        db.run(upsert_camera, "c010", 1920, 1080, "h", [{**LINE, "colour": "red"}])
     with pytest.raises(ValueError, match="belongs to camera c011"):
-        db.upsert_camera("c010", 1920, 1080, "h", [{**LINE, "camera_id": "c011"}])
+        db.run(upsert_camera, "c010", 1920, 1080, "h", [{**LINE, "camera_id": "c011"}])
     with pytest.raises(sa.exc.IntegrityError):
-        db.upsert_camera("c010", 1920, 1080, "h", [LINE, LINE])
+        db.run(upsert_camera, "c010", 1920, 1080, "h", [LINE, LINE])
     assert count(db, "SELECT count(*) FROM cameras") == 0

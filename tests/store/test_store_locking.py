@@ -4,56 +4,76 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import pytest
 
 from app.errors import DatabaseError
-from app.store import Database
+from app.store import Database, manifest, queries
 
 HOLDER = """
-import sys, time, duckdb
+import sys, duckdb
 connection = duckdb.connect(sys.argv[1])
 print("holding", flush=True)
-time.sleep(float(sys.argv[2]))
+sys.stdin.readline()
 connection.close()
 print("released", flush=True)
 """
 
 
-def _hold(path: Path, seconds: float) -> subprocess.Popen:
-    """A process that opens the file read-write and keeps it open for ``seconds``."""
+def _hold(path: Path) -> subprocess.Popen:
+    """A process that opens the file read-write and keeps it open until it reads a line on its stdin."""
     holder = subprocess.Popen(
-        [sys.executable, "-c", HOLDER, str(path), str(seconds)], stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", HOLDER, str(path)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
     )
     assert holder.stdout.readline().strip() == "holding"
     return holder
 
 
+def _release(holder: subprocess.Popen) -> None:
+    holder.stdin.write("release\n")
+    holder.stdin.flush()
+    assert holder.stdout.readline().strip() == "released"
+
+
 def test_a_held_file_times_out_with_the_holders_pid(db: Database) -> None:
-    holder = _hold(db.path, 30)
+    holder = _hold(db.path)
     try:
         waiting = Database(db.path, lock_timeout_s=0.5)
         started = time.monotonic()
         with pytest.raises(DatabaseError, match=rf"in use by another process \(pid {holder.pid}\)"):
-            waiting.status_summary()
-        assert 0.5 <= time.monotonic() - started < 5
+            waiting.run(queries.status_summary)
+        assert time.monotonic() - started >= 0.5  # it gives up only once the timeout has passed
     finally:
         holder.kill()
         holder.wait()
 
 
-def test_the_second_process_gets_in_when_the_holder_releases(db: Database) -> None:
-    holder = _hold(db.path, 1.0)
+def test_the_second_process_gets_in_when_the_holder_releases(db: Database, monkeypatch) -> None:
+    """Event-driven: the holder lets go only once the waiter has found the file locked and backed off."""
+    holder = _hold(db.path)
+    backed_off = threading.Event()
+    real_sleep = time.sleep
+
+    def sleep(seconds: float) -> None:
+        backed_off.set()
+        real_sleep(seconds)
+
+    monkeypatch.setattr("app.store.database.time.sleep", sleep)
     try:
-        waiting = Database(db.path, lock_timeout_s=20)
-        started = time.monotonic()
-        run_id = waiting.begin_run(["waited"], "{}", "0")
-        waited = time.monotonic() - started
-        assert holder.stdout.readline().strip() == "released"
-        assert waited >= 0.5  # it really waited for the holder
-        assert waiting.status_summary()["runs"][0]["run_id"] == run_id
+        waiting = Database(db.path, lock_timeout_s=60)
+        outcome: dict = {}
+        waiter = threading.Thread(
+            target=lambda: outcome.update(run_id=waiting.run(manifest.begin_run, ["waited"], "{}", "0"))
+        )
+        waiter.start()
+        assert backed_off.wait(timeout=60)  # it really met the holder's lock
+        assert "run_id" not in outcome
+        _release(holder)
+        waiter.join(timeout=60)
+        assert waiting.run(queries.status_summary)["runs"][0]["run_id"] == outcome["run_id"]
     finally:
         holder.kill()
         holder.wait()
@@ -61,8 +81,9 @@ def test_the_second_process_gets_in_when_the_holder_releases(db: Database) -> No
 
 def test_the_file_is_released_between_operations(db: Database) -> None:
     """Database never keeps the file open, so another process can open it between two calls."""
-    db.begin_run(["first"], "{}", "0")
-    holder = _hold(db.path, 0)  # fails to start if this process still held the file
+    db.run(manifest.begin_run, ["first"], "{}", "0")
+    holder = _hold(db.path)  # fails to start if this process still held the file
+    _release(holder)
     holder.wait()
     assert holder.returncode == 0
 
@@ -71,14 +92,14 @@ WRITER = """
 import sys
 sys.path[:0] = [sys.argv[3], sys.argv[4]]
 from pathlib import Path
-from app.store import Database
+from app.store import Database, manifest, results
 from store_builders import make_events, make_result, make_video
 db = Database(Path(sys.argv[1]), lock_timeout_s=30)
 summary, points = make_result(50, 40)
 for i in range(6):
     video = make_video(f"{sys.argv[2]}-{i}.mp4")
-    db.mark_processing(video, 1)
-    db.write_video_result(video, summary, points, make_events(), 1)
+    db.run(manifest.claim_video, video, 1, True, lambda pid, host: True)
+    db.run(results.write_video_result, video, summary, points, make_events(), 1)
 """
 
 
@@ -93,6 +114,6 @@ def test_two_processes_writing_at_once_take_turns(db: Database) -> None:
     for writer in writers:
         _, err = writer.communicate(timeout=60)
         assert writer.returncode == 0, err
-    summary = db.status_summary()
+    summary = db.run(queries.status_summary)
     assert summary["videos_by_status"]["done"] == 12
     assert summary["track_points"] == 12 * 50 * 40

@@ -11,7 +11,7 @@ import sqlalchemy as sa
 from alembic import command
 
 from app.errors import DatabaseError
-from app.store import Database, migrate, schema
+from app.store import Database, manifest, migrate, queries, schema
 
 # SPEC section 5 plus the columns the brief adds: what users' SQL may rely on.
 SPEC_COLUMNS = {
@@ -37,8 +37,14 @@ SPEC_COLUMNS = {
 # How SQLAlchemy types of app.store.schema appear in DuckDB's information_schema.
 DUCKDB_TYPE = {
     sa.BigInteger: "BIGINT", sa.Integer: "INTEGER", sa.String: "VARCHAR", sa.DateTime: "TIMESTAMP",
-    sa.Double: "DOUBLE", sa.REAL: "FLOAT", sa.Boolean: "BOOLEAN", sa.ARRAY: "VARCHAR[]",
+    sa.Double: "DOUBLE", sa.REAL: "FLOAT", sa.Boolean: "BOOLEAN",
 }
+
+
+def duckdb_type(column_type: sa.types.TypeEngine) -> str:
+    if isinstance(column_type, sa.ARRAY):
+        return duckdb_type(column_type.item_type) + "[]"
+    return DUCKDB_TYPE[next(t for t in DUCKDB_TYPE if isinstance(column_type, t))]
 
 
 def _columns(path: Path) -> dict[str, dict[str, str]]:
@@ -80,7 +86,7 @@ def test_new_file_gets_every_spec_table_and_column(db: Database) -> None:
 def test_schema_module_mirrors_the_migration(db: Database) -> None:
     tables = _columns(db.path)
     for table in schema.metadata.sorted_tables:
-        declared = {c.name: DUCKDB_TYPE[next(t for t in DUCKDB_TYPE if isinstance(c.type, t))] for c in table.columns}
+        declared = {c.name: duckdb_type(c.type) for c in table.columns}
         assert declared == tables[table.name], table.name
 
 
@@ -103,13 +109,13 @@ def test_up_down_up(tmp_path: Path) -> None:
     assert _objects(db.path) & (set(SPEC_COLUMNS) | {"flows_15min", "flows", "runs_run_id_seq"}) == set()
     assert db.upgrade() == migrate.head_revision()
     assert set(SPEC_COLUMNS) <= set(_columns(db.path))
-    assert db.begin_run(["x"], "{}", "0") == 1  # the sequence was recreated from 1
+    assert db.run(manifest.begin_run, ["x"], "{}", "0") == 1  # the sequence was recreated from 1
 
 
 def test_ensure_schema_is_idempotent_and_keeps_data(db: Database) -> None:
-    run_id = db.begin_run(["traffic-job", "process"], "{}", "0.1.0")
+    run_id = db.run(manifest.begin_run, ["traffic-job", "process"], "{}", "0.1.0")
     assert db.ensure_schema() == migrate.head_revision()
-    assert db.status_summary()["runs"][0]["run_id"] == run_id
+    assert db.run(queries.status_summary)["runs"][0]["run_id"] == run_id
 
 
 def newer_migrations(tmp_path: Path, monkeypatch) -> Path:
@@ -156,7 +162,7 @@ def test_ensure_schema_refuses_a_foreign_database(tmp_path: Path) -> None:
 def test_missing_file_is_reported_not_created(tmp_path: Path) -> None:
     db = Database(tmp_path / "typo.duckdb")
     with pytest.raises(DatabaseError, match="no such database"):
-        db.status_summary()
+        db.run(queries.status_summary)
     assert not db.path.exists()
 
 

@@ -9,7 +9,7 @@ import pyarrow as pa
 import pytest
 import sqlalchemy as sa
 
-from app.store import Database, results
+from app.store import Database, manifest, results
 from app.store.schema import line_crossings, track_points, tracks, zone_visits
 from store_builders import RECORDED_AT, count, make_events, make_result, make_video
 
@@ -23,7 +23,7 @@ def _counts(db: Database, video_id: int) -> dict[str, int]:
 def test_rows_land_with_absolute_times_and_class_names(db: Database) -> None:
     video = make_video()
     summary, points = make_result(n_tracks=5, points_per_track=4)
-    db.write_video_result(video, summary, points, make_events(), run_id=1)
+    db.run(results.write_video_result, video, summary, points, make_events(), run_id=1)
     assert _counts(db, video.video_id) == {
         "tracks": 5, "track_points": 20, "line_crossings": 2, "zone_visits": 1, "movements": 1,
     }
@@ -46,27 +46,27 @@ def test_rows_land_with_absolute_times_and_class_names(db: Database) -> None:
 def test_rewrite_replaces_rows_without_duplicates(db: Database) -> None:
     video, neighbour = make_video("a.mp4"), make_video("b.mp4")
     summary, points = make_result(6, 5)
-    db.write_video_result(neighbour, summary, points, make_events(), 1)
-    db.write_video_result(video, summary, points, make_events(), 1)
-    db.write_video_result(video, summary, points, make_events(), 1)  # a rerun with the same result
+    db.run(results.write_video_result, neighbour, summary, points, make_events(), 1)
+    db.run(results.write_video_result, video, summary, points, make_events(), 1)
+    db.run(results.write_video_result, video, summary, points, make_events(), 1)  # a rerun with the same result
     assert _counts(db, video.video_id) == {
         "tracks": 6, "track_points": 30, "line_crossings": 2, "zone_visits": 1, "movements": 1,
     }
     smaller_summary, smaller_points = make_result(2, 3)
     crossings_only = {"line_crossings": make_events()["line_crossings"]}
-    db.write_video_result(video, smaller_summary, smaller_points, crossings_only, 2)
+    db.run(results.write_video_result, video, smaller_summary, smaller_points, crossings_only, 2)
     assert _counts(db, video.video_id) == {
         "tracks": 2, "track_points": 6, "line_crossings": 2, "zone_visits": 0, "movements": 0,
     }
     assert _counts(db, neighbour.video_id)["track_points"] == 30
     assert count(db, "SELECT count(*) FROM videos") == 2
-    assert db.lookup_video(video.sha256)["status"] == "done"
+    assert db.run(manifest.lookup_video, video.sha256)["status"] == "done"
 
 
 def test_failure_mid_write_leaves_the_previous_result_intact(db: Database, monkeypatch) -> None:
     video = make_video()
     summary, points = make_result(4, 5)
-    db.write_video_result(video, summary, points, make_events(), 1)
+    db.run(results.write_video_result, video, summary, points, make_events(), 1)
     before = _counts(db, video.video_id)
     real = results.bulk_insert
 
@@ -82,7 +82,7 @@ def test_failure_mid_write_leaves_the_previous_result_intact(db: Database, monke
     new_summary, new_points = make_result(9, 9, seed=1)
     monkeypatch.setattr(results, "bulk_insert", failing)
     with pytest.raises(RuntimeError, match="disk full"):
-        db.write_video_result(video, new_summary, new_points, make_events(), 2)
+        db.run(results.write_video_result, video, new_summary, new_points, make_events(), 2)
     assert _counts(db, video.video_id) == before
     with db.transaction() as c:
         assert c.execute(sa.text("SELECT run_id FROM videos")).scalar() == 1
@@ -94,13 +94,13 @@ def test_failure_on_a_new_video_leaves_nothing(db: Database) -> None:
     events = make_events()
     bad = events["line_crossings"].append_column("speed", pa.array([1.0, 2.0]))
     with pytest.raises(ValueError, match="unexpected columns \\['speed'\\]"):
-        db.write_video_result(video, summary, points, {**events, "line_crossings": bad}, 1)
+        db.run(results.write_video_result, video, summary, points, {**events, "line_crossings": bad}, 1)
     # a type error inside the database, after the tracks were loaded
     wrong_type = events["zone_visits"].set_column(4, "dwell_s", pa.array(["long"]))
     with pytest.raises(sa.exc.DBAPIError):
-        db.write_video_result(video, summary, points, {**events, "zone_visits": wrong_type}, 1)
+        db.run(results.write_video_result, video, summary, points, {**events, "zone_visits": wrong_type}, 1)
     assert _counts(db, video.video_id) == dict.fromkeys(PER_VIDEO, 0)
-    assert db.lookup_video(video.sha256) is None
+    assert db.run(manifest.lookup_video, video.sha256) is None
 
 
 def test_events_may_carry_seconds_and_class_ids(db: Database) -> None:
@@ -117,31 +117,31 @@ def test_events_may_carry_seconds_and_class_ids(db: Database) -> None:
             "class": pa.array([2], pa.int64()),
         }
     )
-    db.write_video_result(video, summary, points, {"line_crossings": crossings}, 1)
+    db.run(results.write_video_result, video, summary, points, {"line_crossings": crossings}, 1)
     with db.transaction() as c:
         row = c.execute(sa.select(line_crossings)).mappings().one()
     assert row["ts"] == RECORDED_AT + timedelta(seconds=1.5)
     assert row["class"] == "truck"
     other = crossings.set_column(0, "video_id", pa.array([1], pa.int64()))
     with pytest.raises(ValueError, match="another video"):
-        db.write_video_result(video, summary, points, {"line_crossings": other}, 1)
+        db.run(results.write_video_result, video, summary, points, {"line_crossings": other}, 1)
     with pytest.raises(ValueError, match="unknown event tables"):
-        db.write_video_result(video, summary, points, {"crossings": crossings}, 1)
+        db.run(results.write_video_result, video, summary, points, {"crossings": crossings}, 1)
 
 
 def test_empty_result_is_a_done_video_without_rows(db: Database) -> None:
     video = make_video()
     summary, points = make_result(0, 0)
-    db.write_video_result(video, summary, points, {}, 1)
-    assert db.lookup_video(video.sha256)["status"] == "done"
+    db.run(results.write_video_result, video, summary, points, {}, 1)
+    assert db.run(manifest.lookup_video, video.sha256)["status"] == "done"
     assert _counts(db, video.video_id) == dict.fromkeys(PER_VIDEO, 0)
 
 
 def test_track_points_read_back_as_written(db: Database) -> None:
     video = make_video()
     summary, points = make_result(7, 6)
-    db.write_video_result(video, summary, points, {}, 1)
-    back = db.read_track_points(video.video_id)
+    db.run(results.write_video_result, video, summary, points, {}, 1)
+    back = db.run(results.read_track_points, video.video_id)
     np.testing.assert_array_equal(back.track_id, points.track_id)
     np.testing.assert_array_equal(back.frame, points.frame)
     np.testing.assert_allclose(back.t_seconds, points.t_seconds, atol=1e-6)
@@ -153,8 +153,8 @@ def test_track_points_read_back_as_written(db: Database) -> None:
 def test_write_events_replaces_only_events(db: Database) -> None:
     video = make_video()
     summary, points = make_result(3, 3)
-    db.write_video_result(video, summary, points, make_events(), 1)
-    db.write_events(video.video_id, {"line_crossings": make_events(seconds=(1.0, 2.0, 3.0))["line_crossings"]})
+    db.run(results.write_video_result, video, summary, points, make_events(), 1)
+    db.run(results.write_events, video.video_id, {"line_crossings": make_events(seconds=(1.0, 2.0, 3.0))["line_crossings"]})
     assert _counts(db, video.video_id) == {
         "tracks": 3, "track_points": 9, "line_crossings": 3, "zone_visits": 0, "movements": 0,
     }
@@ -162,9 +162,15 @@ def test_write_events_replaces_only_events(db: Database) -> None:
 
 def test_tracks_per_class_sample_and_user_sql(db: Database) -> None:
     a, b = make_video("a.mp4"), make_video("b.mp4", camera_id="c011")
-    db.write_video_result(a, *make_result(10, 2), {}, 1)
-    db.write_video_result(b, *make_result(3, 2), {}, 1)
-    rows = db.tracks_per_class()
+    db.run(results.write_video_result, a, *make_result(10, 2), {}, 1)
+    db.run(results.write_video_result, b, *make_result(3, 2), {}, 1)
+    with db.transaction() as c:
+        rows = c.execute(
+            sa.text(
+                "SELECT v.camera_id, v.video_id, v.path, t.class, count(*) AS tracks "
+                "FROM tracks t JOIN videos v USING (video_id) GROUP BY ALL ORDER BY ALL"
+            )
+        ).mappings().all()
     per_video = {(r["camera_id"], r["class"]): r["tracks"] for r in rows}
     # classes k % 5 - 1 for k in 0..9: two of each, unknown included
     assert per_video == {
@@ -200,13 +206,13 @@ def test_flows_15min_groups_crossings_by_camera_line_direction_class_and_quarter
         )
 
     # 07:10:00 and 07:14:59 fall in 07:00-07:15, 07:15:00 and 07:29:00 in 07:15-07:30
-    db.write_video_result(
+    db.run(results.write_video_result, 
         a, summary, points,
         {"line_crossings": crossings([(0, "south", "car"), (299, "south", "car"), (300, "south", "car"),
                                       (1140, "south", "bus"), (60, "north", "car")])},
         1,
     )
-    db.write_video_result(b, summary, points, {"line_crossings": crossings([(0, "south", "car")])}, 1)
+    db.run(results.write_video_result, b, summary, points, {"line_crossings": crossings([(0, "south", "car")])}, 1)
     with db.transaction() as c:
         rows = c.execute(sa.text("SELECT * FROM flows_15min ORDER BY ALL")).all()
         hourly = c.execute(

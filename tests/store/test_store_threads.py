@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
 
-from app.store import Database
+from app.store import Database, manifest, results
 from store_builders import count, make_events, make_result, make_video
 
 
@@ -13,8 +13,8 @@ def test_parallel_writers_in_one_process(db: Database) -> None:
     records = [make_video(f"v{i}.mp4") for i in range(8)]
 
     def write(video):
-        db.mark_processing(video, 1)
-        db.write_video_result(video, summary, points, make_events(), 1)
+        db.run(manifest.claim_video, video, 1, True, lambda pid, host: True)
+        db.run(results.write_video_result, video, summary, points, make_events(), 1)
 
     with ThreadPoolExecutor(4) as pool:
         list(pool.map(write, records))

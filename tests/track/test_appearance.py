@@ -7,25 +7,12 @@ import pytest
 
 from app.config import TrackerConfig
 from app.track.embedder import Embedder
-from app.track.iou_matching import iou
+from app.common.boxes import box_iou
 from app.track.tracker import Tracker
 from app.types import Detections
+from tests.fake_embedders import TruthEmbedder, WrongWidthEmbedder
 
 IMAGE = np.zeros((8, 8, 3), np.uint8)
-
-
-class OneHotEmbedder:
-    """Fake ReID: the one-hot feature of the true object each box overlaps most (set ``truth`` every frame)."""
-
-    dim = 4
-
-    def __init__(self) -> None:
-        self.truth = np.zeros((0, 4))
-        self.calls = 0
-
-    def embed(self, image: np.ndarray, xyxy: np.ndarray) -> np.ndarray:
-        self.calls += 1
-        return np.eye(self.dim, dtype=np.float32)[iou(xyxy, self.truth).argmax(axis=1)]
 
 
 def meet_and_turn_back(n_frames: int = 60, meet: int = 30, speed: float = 4.0) -> list[np.ndarray]:
@@ -39,7 +26,7 @@ def meet_and_turn_back(n_frames: int = 60, meet: int = 30, speed: float = 4.0) -
     return frames
 
 
-def ids_on_each_object(embedder: OneHotEmbedder | None, z: float = 0.5) -> tuple[list[int], list[int]]:
+def ids_on_each_object(embedder: TruthEmbedder | None, z: float = 0.5) -> tuple[list[int], list[int]]:
     """The track id on object A and on object B in every frame where both are output."""
     tracker = Tracker(TrackerConfig(n_init=3, appearance_weight_z=z), embedder)
     on_a, on_b = [], []
@@ -48,14 +35,14 @@ def ids_on_each_object(embedder: OneHotEmbedder | None, z: float = 0.5) -> tuple
             embedder.truth = truth
         out = tracker.update(Detections.from_arrays(truth, [0.9, 0.9], [0, 0]), f, f / 25, IMAGE)
         if len(out) == 2:
-            obj = iou(out.xyxy, truth).argmax(axis=1)
+            obj = box_iou(out.xyxy, truth).argmax(axis=1)
             on_a.append(int(out.track_id[obj == 0][0]))
             on_b.append(int(out.track_id[obj == 1][0]))
     return on_a, on_b
 
 
 def test_fake_embedder_satisfies_the_protocol():
-    assert isinstance(OneHotEmbedder(), Embedder)
+    assert isinstance(TruthEmbedder(), Embedder)
 
 
 def test_motion_only_swaps_identities_when_the_objects_turn_back():
@@ -65,7 +52,7 @@ def test_motion_only_swaps_identities_when_the_objects_turn_back():
 
 
 def test_appearance_keeps_identities_through_the_same_scene():
-    embedder = OneHotEmbedder()
+    embedder = TruthEmbedder()
     on_a, on_b = ids_on_each_object(embedder)
     assert set(on_a) == {1} and set(on_b) == {2}
     assert len(on_a) >= 55  # no frames lost either
@@ -74,7 +61,7 @@ def test_appearance_keeps_identities_through_the_same_scene():
 
 @pytest.mark.parametrize("with_appearance", [False, True])
 def test_appearance_picks_the_right_detection_among_two_inside_the_motion_gate(with_appearance):
-    embedder = OneHotEmbedder()
+    embedder = TruthEmbedder()
     tracker = Tracker(TrackerConfig(n_init=2), embedder if with_appearance else None)
     box = np.array([[100, 100, 160, 130]], np.float32)
     for f in range(4):
@@ -89,20 +76,15 @@ def test_appearance_picks_the_right_detection_among_two_inside_the_motion_gate(w
     assert len(tracker.tracks) == 2  # the other detection started a tentative track
 
 
-class WrongWidthEmbedder(OneHotEmbedder):
-    def embed(self, image: np.ndarray, xyxy: np.ndarray) -> np.ndarray:
-        return np.ones((len(xyxy), self.dim - 1), np.float32)
-
-
 def test_embedder_needs_the_image_and_the_right_shape():
     detections = Detections.from_arrays([[0, 0, 10, 10]], [0.9], [0])
     with pytest.raises(ValueError, match="image"):
-        Tracker(TrackerConfig(), OneHotEmbedder()).update(detections, 0, 0.0)
+        Tracker(TrackerConfig(), TruthEmbedder()).update(detections, 0, 0.0)
     with pytest.raises(ValueError, match="shape"):
         Tracker(TrackerConfig(), WrongWidthEmbedder()).update(detections, 0, 0.0, IMAGE)
 
 
 def test_with_z_one_the_cost_is_motion_but_the_appearance_gate_still_holds():
     # eq. 16 with z = 1 drops d_cos from the cost; eq. 15 still needs both gates, so no switch either
-    on_a, on_b = ids_on_each_object(OneHotEmbedder(), z=1.0)
+    on_a, on_b = ids_on_each_object(TruthEmbedder(), z=1.0)
     assert set(on_a) == {1} and set(on_b) == {2}

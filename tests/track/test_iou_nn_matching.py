@@ -5,18 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.track.iou_matching import iou, iou_cost
+from app.common.boxes import box_iou
+from app.track.iou_matching import iou_cost
 from app.track.nn_matching import add_to_gallery, gallery_cosine_distance, l2_normalise
 
 
 def test_iou_values_and_degenerate_boxes():
     a = np.array([[0, 0, 10, 10], [0, 0, -5, 10]], float)  # the second has negative width
     b = np.array([[5, 0, 15, 10], [0, 0, 10, 10], [20, 20, 30, 30]], float)
-    got = iou(a, b)
+    got = box_iou(a, b)
     np.testing.assert_allclose(got[0], [50 / 150, 1.0, 0.0])
     np.testing.assert_allclose(got[1], [0.0, 0.0, 0.0])
     np.testing.assert_allclose(iou_cost(a[:1], b[:1]), [[1 - 1 / 3]])
-    assert iou(np.zeros((0, 4)), b).shape == (0, 3)
+    assert box_iou(np.zeros((0, 4)), b).shape == (0, 3)
 
 
 def test_gallery_keeps_the_newest_budget_features():

@@ -10,7 +10,7 @@ import pytest
 
 from app.config import TrackerConfig
 from app.errors import ConfigError
-from app.motfile import read_mot, write_mot
+from app.common.motfile import read_mot, write_mot
 from app.track.mot_tracking import sequence_name, track_file, track_path
 
 

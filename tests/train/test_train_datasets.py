@@ -10,7 +10,7 @@ import pytest
 
 from app import CLASS_NAMES
 from app.errors import ConfigError, InputFormatError
-from app.motfile import read_mot
+from app.common.motfile import read_mot
 from app.train.datasets import (
     YoloDataset,
     label_path,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+
 import csv
 from pathlib import Path
 
@@ -10,7 +12,8 @@ import torch
 
 import app.train.detector as training
 from app.config import DetectorConfig
-from app.detect.checkpoint import checkpoint_from_model, read_weights, save_checkpoint
+from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
+from app.detect.weights_file import read_weights
 from app.detect.classmap import COCO_NAMES
 from app.detect.detector import load_detector
 from app.detect.model import build_model
@@ -68,6 +71,14 @@ def test_resume_refuses_another_architecture_or_nothing(tiny_dataset, tmp_path):
     train_detector(tiny_dataset, epochs=1, out_dir=tmp_path, **QUICK)
     with pytest.raises(WeightsError, match="asked to resume as yolov5n with"):
         train_detector(tiny_dataset, epochs=2, out_dir=tmp_path, resume=True, **{**QUICK, "model": "yolov5n"})
+
+
+def test_resume_refuses_a_pickled_state_in_one_line(tiny_dataset, tmp_path):
+    torch.save({"architecture": "yolov5n", "args": argparse.Namespace(epochs=3)}, tmp_path / "last_state.pt")
+    with pytest.raises(WeightsError) as info:
+        train_detector(tiny_dataset, epochs=1, out_dir=tmp_path, resume=True, **QUICK)
+    message = str(info.value)
+    assert "refused: it pickles Python objects" in message and "\n" not in message
 
 
 def test_init_from_checkpoint_keeps_backbone_starts_aifi_fresh_and_skips_head(tmp_path):

@@ -13,7 +13,7 @@ import yaml
 
 from app import CLASS_NAMES
 from app.config import InputConfig
-from app.motfile import read_mot
+from app.common.motfile import read_mot
 from app.video.reader import probe, read_frames
 from app.video.scene import LANE_ANCHOR_Y, SceneSpec, depth_scale
 from app.video.sprites import random_look

@@ -1,0 +1,208 @@
+"""Train and evaluate the type classifier on a person's labelled tracks.
+
+The unit of data is a track, not a crop: tracks are split into training and held-out sets per class (stratified,
+seeded), so no held-out vehicle has a crop in training, and evaluation is per track, on the vote of its crops
+(:func:`app.classify.classifier.confidence_weighted_vote`). Training is class-balanced: every epoch draws the
+same number of crops from each class (with replacement for the small ones), so 30 vans among 300 cars are not
+drowned out. Crops are augmented as the ReID crops are (flip, shift, brightness/contrast).
+
+Example::
+
+    result = train_type_classifier(crops, labels, ("car", "van"), TypeTrainConfig(epochs=20))
+    print(format_confusion(result.evaluation))
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from app.classify.checkpoint import TypeClassifierCheckpoint
+from app.classify.classifier import TrackCrops, TypeClassifier
+from app.classify.network import TypeNet
+from app.reid.crops import crops_to_tensor
+from app.reid.embedder import torch_threads
+from app.reid.train import augment
+
+INPUT_SIZE = 32
+"""Side of the letterboxed crops, pixels."""
+
+
+@dataclass(frozen=True)
+class TypeTrainConfig:
+    """epochs: passes of ``crops_per_class x classes`` crops; crops_per_class: None for the largest class's crop
+    count; held_out: share of each class's tracks kept out of training (at least one track of a class with two or
+    more); width: the net's first-block channels; lr, weight_decay: AdamW; batch: crops per step; threads: torch
+    CPU threads (one: on a shared 2-core runner under load, a batch of 64 took 0.15 s with one thread and 1.9 s
+    with two, for the reason :class:`app.reid.embedder.TorchEmbedder` gives)."""
+
+    epochs: int = 20
+    crops_per_class: int | None = None
+    held_out: float = 0.25
+    width: int = 16
+    lr: float = 3e-3
+    weight_decay: float = 1e-4
+    batch: int = 64
+    seed: int = 0
+    threads: int | None = 1
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Per-track results: classes (C names); confusion (C, C) int64 rows true, columns predicted; precision and
+    recall (C,) float (NaN where undefined); tracks: number evaluated."""
+
+    classes: tuple[str, ...]
+    confusion: np.ndarray
+    precision: np.ndarray
+    recall: np.ndarray
+
+    @property
+    def tracks(self) -> int:
+        return int(self.confusion.sum())
+
+    @property
+    def accuracy(self) -> float:
+        return float(np.trace(self.confusion) / max(self.tracks, 1))
+
+    def to_json(self) -> dict[str, Any]:
+        def number(v: float) -> float | None:
+            return None if np.isnan(v) else round(float(v), 4)
+
+        return {
+            "classes": list(self.classes),
+            "confusion": self.confusion.tolist(),
+            "precision": {c: number(p) for c, p in zip(self.classes, self.precision)},
+            "recall": {c: number(r) for c, r in zip(self.classes, self.recall)},
+            "accuracy": round(self.accuracy, 4),
+            "tracks": self.tracks,
+        }
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    checkpoint: TypeClassifierCheckpoint
+    held_out: tuple[tuple[int, int], ...]
+    evaluation: Evaluation | None
+    """On the held-out tracks; None when nothing was held out."""
+    losses: tuple[float, ...]
+
+
+def split_tracks(labels: np.ndarray, held_out: float, seed: int = 0) -> np.ndarray:
+    """(T,) class index per track -> (T,) bool, True for held-out tracks: ``round(held_out * n)`` of each class's
+    n tracks, at least one when n >= 2 and ``held_out`` > 0, never all of them."""
+    rng = np.random.default_rng(seed)
+    out = np.zeros(len(labels), bool)
+    for value in np.unique(labels):
+        rows = rng.permutation(np.flatnonzero(labels == value))
+        n = len(rows)
+        k = int(round(held_out * n))
+        if held_out > 0 and n >= 2:
+            k = min(max(k, 1), n - 1)
+        out[rows[:k]] = True
+    return out
+
+
+def evaluate_tracks(true: np.ndarray, predicted: np.ndarray, classes: tuple[str, ...]) -> Evaluation:
+    """(T,) true and predicted class indices -> :class:`Evaluation`."""
+    c = len(classes)
+    confusion = np.zeros((c, c), np.int64)
+    np.add.at(confusion, (np.asarray(true, np.int64), np.asarray(predicted, np.int64)), 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        precision = np.diag(confusion) / confusion.sum(axis=0)
+        recall = np.diag(confusion) / confusion.sum(axis=1)
+    return Evaluation(tuple(classes), confusion, precision.astype(np.float64), recall.astype(np.float64))
+
+
+def evaluate_classifier(classifier: TypeClassifier, crops: TrackCrops, labels: list[str]) -> Evaluation:
+    """Per-track evaluation of ``classifier`` on labelled tracks (``labels[i]`` for ``crops.keys[i]``); tracks
+    labelled with a class the classifier does not know are left out."""
+    known = np.array([label in classifier.classes for label in labels], bool)
+    probabilities = classifier.track_probabilities(crops)
+    true = np.array([classifier.classes.index(label) for label in np.asarray(labels)[known]], np.int64)
+    return evaluate_tracks(true, probabilities[known].argmax(axis=1), classifier.classes)
+
+
+def format_confusion(evaluation: Evaluation) -> str:
+    """The confusion matrix (rows: label, columns: predicted) and per-class precision and recall, as text."""
+    names = evaluation.classes
+    width = max(8, *(len(n) + 2 for n in names))
+    lines = ["label \\ predicted".ljust(18) + "".join(n.rjust(width) for n in names) + "   precision  recall"]
+    for i, name in enumerate(names):
+        cells = "".join(str(v).rjust(width) for v in evaluation.confusion[i])
+        p, r = evaluation.precision[i], evaluation.recall[i]
+        lines.append(name.ljust(18) + cells + f"   {p:9.3f}  {r:6.3f}".replace("nan", "  -"))
+    lines.append(f"{evaluation.tracks} tracks, accuracy {evaluation.accuracy:.3f}")
+    return "\n".join(lines)
+
+
+def train_type_classifier(
+    crops: TrackCrops, labels: list[str], classes: tuple[str, ...], config: TypeTrainConfig = TypeTrainConfig()
+) -> TrainResult:
+    """Train a fresh :class:`TypeNet` on the labelled tracks' crops, holding ``config.held_out`` of each class's
+    tracks out; ``labels[i]`` is the label of ``crops.keys[i]``, one of ``classes``."""
+    if len(labels) != len(crops.keys):
+        raise ValueError(f"{len(labels)} labels for {len(crops.keys)} tracks")
+    track_class = np.array([classes.index(label) for label in labels], np.int64)
+    held = split_tracks(track_class, config.held_out, config.seed)
+    train_rows = np.flatnonzero(~held[crops.track])
+    crop_class = track_class[crops.track]
+    torch.manual_seed(config.seed)
+    generator = torch.Generator().manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    model = TypeNet(len(classes), config.width)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    by_class = [train_rows[crop_class[train_rows] == k] for k in range(len(classes))]
+    per_class = config.crops_per_class or max(len(rows) for rows in by_class)
+    steps_per_epoch = max(1, -(-per_class * len(classes) // config.batch))
+    schedule = torch.optim.lr_scheduler.OneCycleLR(optimizer, config.lr, total_steps=config.epochs * steps_per_epoch)
+    images = crops_to_tensor(crops.crops)
+    losses = []
+    with torch_threads(config.threads):
+        for _ in range(config.epochs):
+            drawn = np.concatenate(
+                [rng.choice(rows, per_class, replace=len(rows) < per_class) for rows in by_class if len(rows)]
+            )
+            drawn = rng.permutation(drawn)
+            model.train()
+            total = 0.0
+            for start in range(0, len(drawn), config.batch):
+                rows = torch.as_tensor(drawn[start : start + config.batch])
+                batch = augment(images[rows], generator)
+                loss = F.cross_entropy(model(batch), torch.as_tensor(crop_class[rows.numpy()]))
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
+                schedule.step()
+                total += float(loss.detach()) * len(rows)
+            losses.append(total / max(len(drawn), 1))
+    model.eval()
+    held_keys = tuple(k for k, h in zip(crops.keys, held) if h)
+    metadata: dict[str, Any] = {
+        "labelled_tracks": {c: int((track_class == i).sum()) for i, c in enumerate(classes)},
+        "held_out_tracks": [f"{v}:{t}" for v, t in held_keys],
+        "epochs": config.epochs,
+        "seed": config.seed,
+    }
+    state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+    evaluation = None
+    if held.any():
+        classifier = TypeClassifier(model, classes, INPUT_SIZE, config.threads)
+        subset = select_tracks(crops, np.flatnonzero(held))
+        evaluation = evaluate_classifier(classifier, subset, [labels[i] for i in np.flatnonzero(held)])
+        metadata["held_out_evaluation"] = evaluation.to_json()
+    checkpoint = TypeClassifierCheckpoint(tuple(classes), INPUT_SIZE, config.width, state, metadata)
+    return TrainResult(checkpoint, held_keys, evaluation, tuple(losses))
+
+
+def select_tracks(crops: TrackCrops, tracks: np.ndarray) -> TrackCrops:
+    """The crops of some tracks (indices into ``crops.keys``), renumbered in that order."""
+    tracks = np.asarray(tracks, np.int64)
+    new_index = np.full(len(crops.keys), -1, np.int64)
+    new_index[tracks] = np.arange(len(tracks))
+    rows = np.flatnonzero(new_index[crops.track] >= 0)
+    return TrackCrops(crops.crops[rows], new_index[crops.track[rows]], tuple(crops.keys[i] for i in tracks))

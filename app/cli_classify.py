@@ -1,0 +1,191 @@
+"""``traffic-job ui`` and ``traffic-job classify train|eval|apply``: labelling tracks and the vehicle-type classifier.
+
+Thin wrappers like the rest of the command line; ``app.cli`` registers them (``main.add_command(ui)``,
+``main.add_command(classify)``). A user mistake is one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import getpass
+import ipaddress
+from pathlib import Path
+
+import click
+
+from app.cli_common import emit, reports_errors
+from app.errors import ConfigError
+
+_FILE = click.Path(exists=True, dir_okay=False, path_type=Path)
+_FOLDER = click.Path(exists=True, file_okay=False, path_type=Path)
+_PATH = click.Path(path_type=Path)
+_LOOPBACK = ("127.0.0.1", "localhost", "::1")
+
+
+def _videos_option(command):
+    return click.option(
+        "--videos", "videos_dir", type=_FOLDER,
+        help="Folder the videos are in now, if moved since processing (default: their stored paths).",
+    )(command)  # fmt: skip
+
+
+@click.command()
+@click.option("--db", "database", type=_FILE, required=True, help="DuckDB file of processed videos.")
+@click.option("--zones", "zones_dir", type=_FOLDER, required=True, help="Folder of camera files (the only one written).")
+@_videos_option
+@click.option("--host", default="127.0.0.1", show_default=True, help="Address to serve on; anything but loopback exposes the page.")
+@click.option("--port", type=click.IntRange(0, 65535), default=8765, show_default=True, help="0: any free port.")
+@click.option("--user", help="Name stored with each label (default: the login name).")
+@reports_errors
+def ui(database: Path, zones_dir: Path, videos_dir: Path | None, host: str, port: int, user: str | None) -> None:
+    """Serve the labelling and zone-editing page for DB and the camera files in ZONES."""
+    from werkzeug.serving import make_server
+
+    from app.ui.server import UiConfig, create_app
+
+    hosts = (*_LOOPBACK, "[::1]")
+    if host not in _LOOPBACK:
+        try:
+            ipaddress.ip_address(host)
+        except ValueError:
+            raise ConfigError(f"--host: {host!r} is not an IP address") from None
+        click.echo(
+            f"warning: serving on {host}: anyone who can reach this address can see your videos' crops; the page "
+            "has no login, only a per-run token in the page itself",
+            err=True,
+        )
+        hosts = (*hosts, host, f"[{host}]")
+    config = UiConfig(database, zones_dir, videos_dir, user or getpass.getuser(), hosts)
+    server = make_server(host, port, create_app(config), threaded=True)
+    shown = f"[{host}]" if ":" in host else host
+    click.echo(f"traffic-job ui on http://{shown}:{server.server_port}/ (Ctrl+C to stop)")
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        click.echo("stopped")
+    finally:
+        server.server_close()
+
+
+@click.group()
+def classify() -> None:
+    """Vehicle-type classifier learnt from tracks labelled in `traffic-job ui`."""
+
+
+@classify.command("train")
+@click.option("--db", "database", type=_FILE, required=True)
+@click.option("--out", type=_PATH, required=True, help="Checkpoint to write (e.g. types.pt).")
+@_videos_option
+@click.option("--epochs", type=click.IntRange(min=1), default=20, show_default=True)
+@click.option("--held-out", type=click.FloatRange(0, 0.9), default=0.25, show_default=True,
+              help="Share of each class's labelled tracks kept out of training and evaluated.")
+@click.option("--min-tracks", type=click.IntRange(min=1), default=5, show_default=True,
+              help="Labels with fewer tracks than this are left out of the classifier.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--json", "as_json", is_flag=True)
+@reports_errors
+def classify_train(
+    database: Path, out: Path, videos_dir: Path | None, epochs: int, held_out: float, min_tracks: int, seed: int,
+    as_json: bool,
+) -> None:
+    """Train the type classifier on the labelled tracks' crops and print the held-out confusion matrix."""
+    from app.classify.checkpoint import save_type_checkpoint
+    from app.classify.labelled import labelled_crops
+    from app.classify.train import INPUT_SIZE, TypeTrainConfig, format_confusion, select_tracks, train_type_classifier
+    from app.store.labels import TRAINABLE_LABELS
+
+    crops, labels = labelled_crops(database, videos_dir, INPUT_SIZE, warn=lambda m: click.echo(f"warning: {m}", err=True))
+    counts = {c: labels.count(c) for c in TRAINABLE_LABELS}
+    classes = tuple(c for c in TRAINABLE_LABELS if counts[c] >= min_tracks)
+    if len(classes) < 2:
+        raise ConfigError(
+            f"--db: labelled tracks per label {counts}: need at least two labels with {min_tracks} tracks or more "
+            "(label more in `traffic-job ui`, or lower --min-tracks)"
+        )
+    keep = [i for i, label in enumerate(labels) if label in classes]
+    crops = select_tracks(crops, keep)
+    labels = [labels[i] for i in keep]
+    config = TypeTrainConfig(epochs=epochs, held_out=held_out, seed=seed)
+    result = train_type_classifier(crops, labels, classes, config)
+    save_type_checkpoint(result.checkpoint, out)
+    payload = {
+        "out": str(out), "classes": list(classes), "tracks": {c: labels.count(c) for c in classes},
+        "crops": len(crops.crops), "final_loss": round(result.losses[-1], 4),
+        "held_out": None if result.evaluation is None else result.evaluation.to_json(),
+    }  # fmt: skip
+    text = [f"trained on {len(labels) - len(result.held_out)} tracks ({len(crops.crops)} crops in all), "
+            f"classes {', '.join(classes)} -> {out}"]  # fmt: skip
+    if result.evaluation is not None:
+        text += [f"held-out tracks ({len(result.held_out)}):", format_confusion(result.evaluation)]
+    emit(as_json, payload, "\n".join(text))
+
+
+@classify.command("eval")
+@click.option("--db", "database", type=_FILE, required=True, help="DuckDB file whose labelled tracks are the truth.")
+@click.option("--model", type=_FILE, required=True, help="Type classifier checkpoint.")
+@_videos_option
+@click.option("--all-labelled", is_flag=True, help="Every labelled track, not only those held out in training.")
+@click.option("--json", "as_json", is_flag=True)
+@reports_errors
+def classify_eval(database: Path, model: Path, videos_dir: Path | None, all_labelled: bool, as_json: bool) -> None:
+    """Per-track confusion matrix, precision and recall of the classifier on labelled tracks.
+
+    By default the tracks held out when the checkpoint was trained on this database; with --all-labelled (or a
+    database the classifier never saw) every labelled track.
+    """
+    from app.classify.checkpoint import read_type_checkpoint
+    from app.classify.classifier import TypeClassifier
+    from app.classify.labelled import labelled_crops
+    from app.classify.train import evaluate_classifier, format_confusion, select_tracks
+
+    checkpoint = read_type_checkpoint(model)
+    classifier = TypeClassifier.from_checkpoint(checkpoint, model)
+    warn = lambda m: click.echo(f"warning: {m}", err=True)  # noqa: E731
+    crops, labels = labelled_crops(database, videos_dir, checkpoint.input_size, classifier.classes, warn=warn)
+    held = set(checkpoint.metadata.get("held_out_tracks", []))
+    if not all_labelled and held:
+        rows = [i for i, (v, t) in enumerate(crops.keys) if f"{v}:{t}" in held]
+        if rows:
+            crops, labels = select_tracks(crops, rows), [labels[i] for i in rows]
+    if not labels:
+        raise ConfigError(f"--db: {database} has no labelled tracks of the classes {', '.join(classifier.classes)}")
+    evaluation = evaluate_classifier(classifier, crops, labels)
+    emit(as_json, evaluation.to_json(), format_confusion(evaluation))
+
+
+@classify.command("apply")
+@click.option("--db", "database", type=_FILE, required=True)
+@click.option("--model", type=_FILE, required=True, help="Type classifier checkpoint (classify train --out).")
+@_videos_option
+@click.option("--zones", "zones_dir", type=_FOLDER, default=Path("zones"), show_default=True,
+              help="Camera files, to recompute the events with the new classes.")
+@click.option("--min-confidence", type=click.FloatRange(0, 1), default=None,
+              help="Vote below which the stored class is kept (default: the job file's, else 0.7).")
+@click.option("--camera", help="Only this camera's videos.")
+@click.option("--job", "job_file", type=_PATH, help="Take analytics and classifier settings from this job file.")
+@click.option("--json", "as_json", is_flag=True)
+@reports_errors
+def classify_apply(
+    database: Path, model: Path, videos_dir: Path | None, zones_dir: Path, min_confidence: float | None,
+    camera: str | None, job_file: Path | None, as_json: bool,
+) -> None:
+    """Re-class every stored track by the classifier's vote over its crops, and recompute its video's events.
+
+    No detection or tracking is rerun. A video whose file or camera file is missing is skipped unchanged.
+    """
+    from app.classify.classifier import TypeClassifier
+    from app.job.reclassify import apply_classifier
+    from app.config import load_job
+
+    config = load_job(job_file)
+    if min_confidence is None:
+        min_confidence = config.classifier.min_confidence
+    classifier = TypeClassifier.load(model)
+    results = apply_classifier(database, classifier, videos_dir, zones_dir, config.analytics, min_confidence, camera)
+    lines = [f"{'video':<40} {'status':<8} {'changed':>7}  tracks per class after"]
+    for r in results:
+        after = ", ".join(f"{c} {n}" for c, n in sorted(r.after.items()))
+        lines.append(f"{Path(r.path).name[:40]:<40} {r.status:<8} {r.changed:>7}  {after}{'  (' + r.reason + ')' if r.reason else ''}")
+    done = sum(r.status == "done" for r in results)
+    lines.append(f"{done} of {len(results)} video(s) re-classed")
+    payload = [r.__dict__ for r in results]
+    emit(as_json, payload, "\n".join(lines))

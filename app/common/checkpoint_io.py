@@ -1,0 +1,58 @@
+"""Torch checkpoint files, written atomically and read safely: what detector and embedder checkpoints share."""
+
+from __future__ import annotations
+
+import pickle
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from app.errors import WeightsError
+
+
+def load_plain_checkpoint(path: Path, what: str = "weights") -> Any:
+    """``torch.load(weights_only=True)`` of ``path`` after checking it is a readable torch zip.
+
+    Raises WeightsError (one line naming the file) for a missing, truncated or corrupt file. A file that pickles
+    more than plain data raises ``pickle.UnpicklingError`` for the caller to refuse or route to a safe importer.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise WeightsError(f"{path}: {what} file not found")
+    if not zipfile.is_zipfile(path):
+        raise WeightsError(f"{path}: not a PyTorch zip checkpoint (truncated, or not a weights file)")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError:
+        raise
+    except Exception as exc:  # zip entries missing or corrupt, CRC errors, short reads
+        raise WeightsError(f"{path}: unreadable checkpoint ({type(exc).__name__}: {exc})") from None
+
+
+def save_plain_checkpoint(payload: dict[str, Any], path: Path) -> Path:
+    """``torch.save`` a plain-data ``payload`` to ``path`` through a ``.partial`` file, so a crash never leaves
+    a truncated checkpoint under the real name; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(path.name + ".partial")
+    torch.save(payload, partial)
+    partial.replace(path)
+    return path
+
+
+def load_format_checkpoint(path: Path, fmt: str, version: int, what: str) -> dict[str, Any]:
+    """The plain-data payload of one of this project's checkpoint formats: ``payload["format"] == fmt`` and
+    ``payload["format_version"] == version``; a WeightsError naming ``path`` and ``what`` (e.g. "embedder
+    checkpoint") for pickled code, another format or another version."""
+    path = Path(path)
+    try:
+        payload = load_plain_checkpoint(path, what)
+    except pickle.UnpicklingError:
+        raise WeightsError(f"{path}: holds pickled code, not a plain traffic-job {what}") from None
+    if not isinstance(payload, dict) or payload.get("format") != fmt:
+        raise WeightsError(f"{path}: not a traffic-job {what} (no format '{fmt}')")
+    if payload.get("format_version") != version:
+        raise WeightsError(f"{path}: {what} version {payload.get('format_version')}, expected {version}")
+    return payload

@@ -1,0 +1,221 @@
+"""One video through the stages: decode -> detect -> track -> events, without touching the database.
+
+:func:`analyse_video` is pure in the sense of the job: a path, its probed stream facts, a detector and the
+configs in, a :class:`VideoResult` of arrays and events out; it knows nothing of the store. The worker
+(:mod:`app.job.worker`) runs it for each claimed video; :class:`DetectorSource` gives each video its detector
+(the loaded model, or the video's precomputed det file) and :func:`load_embedder` the tracker's appearance model.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+from tqdm import tqdm
+
+from app.analytics.events import VideoEvents, compute_events
+from app.analytics.zones import CameraZones
+from app.config import JobConfig
+from app.detect.letterbox import Region
+from app.detect.precomputed import PrecomputedDetections, find_detection_file
+from app.errors import VideoError
+from app.common.files import file_sha256
+from app.common.stage_clock import StageClock
+from app.track.embedder import Embedder
+from app.track.tracker import Tracker
+from app.types import Detections, Frame, TrackPoints, TrackSummary
+from app.video.reader import VideoInfo, read_frames
+
+if TYPE_CHECKING:  # torch is imported only when a classifier is used
+    from app.classify.classifier import TypeClassifier
+
+
+class FrameDetector(Protocol):
+    """What the job needs of a detector: detections for a batch of frames, and a hash of its weights."""
+
+    model_sha256: str
+
+    def detect_frames(self, frames: list[Frame]) -> list[Detections]: ...
+
+
+@dataclass(frozen=True)
+class VideoResult:
+    """Everything one video yields: its tracks, their points and the events over the camera's zones."""
+
+    summary: TrackSummary
+    points: TrackPoints
+    events: VideoEvents | None
+    frames_processed: int
+    seconds: dict[str, float] = field(default_factory=dict)
+    """Wall seconds per stage: decode (waiting for frames), detect (= preprocess + detector + postprocess with a
+    neural detector), track (= reid + tracker), analytics."""
+
+
+def _batches(frames: Iterator[Frame], size: int) -> Iterator[list[Frame]]:
+    batch: list[Frame] = []
+    for frame in frames:
+        batch.append(frame)
+        if len(batch) == size:
+            yield batch
+            batch = []
+    if batch:
+        yield batch
+
+
+def analyse_video(
+    path: Path,
+    info: VideoInfo,
+    detector: FrameDetector,
+    config: JobConfig,
+    zones: CameraZones | None,
+    embedder: Embedder | None = None,
+    progress: bool = False,
+    classifier: TypeClassifier | None = None,
+) -> VideoResult:
+    """Decode, detect, track and derive events for the video at ``path`` (probed as ``info``); with a type
+    ``classifier``, each track's class is then its crops' vote where that is sure (``config.classifier``).
+
+    Raises VideoError when it cannot be read."""
+    tracker = Tracker(config.tracker, embedder)
+    region = detection_region(config, zones)
+    if region is not None and isinstance(detector, _ModelFrames):
+        detector = _ModelFrames(detector.detector, region)
+    detector_clock = getattr(detector, "clock", None)
+    detector_before = detector_clock.snapshot() if detector_clock is not None else {}
+    clock = StageClock()
+    frames = read_frames(
+        path, sample_fps=config.video.sample_fps, keep_partial=config.video.keep_partial, prefetch=4, info=info
+    )
+    expected = info.frame_count
+    if config.video.sample_fps and info.fps > config.video.sample_fps:
+        expected = int(info.frame_count * config.video.sample_fps / info.fps) + 1
+    bar = tqdm(total=expected, desc=Path(path).name, unit="frame", leave=False, disable=not progress)
+    n_frames = 0
+    last_t = 0.0
+    batches = _batches(frames, config.detector.batch_size)
+    while True:
+        with clock("decode"):  # waiting for the prefetch thread
+            batch = next(batches, None)
+        if batch is None:
+            break
+        with clock("detect"):
+            detections = detector.detect_frames(batch)
+        with clock("track"):
+            for frame, dets in zip(batch, detections):
+                tracker.update(dets, frame.index, frame.t_seconds, frame.image)
+        n_frames += len(batch)
+        last_t = batch[-1].t_seconds
+        bar.update(len(batch))
+    bar.close()
+    if n_frames == 0:
+        raise VideoError(f"{path}: no frame could be decoded")
+    with clock("track"):
+        points, summary = tracker.finish()
+    if classifier is not None:
+        with clock("classify"):
+            cls = classifier.classify_video(
+                path, 0, points, summary, (info.width, info.height), config.classifier.min_confidence
+            )
+            summary = replace(summary, cls=cls)
+    with clock("analytics"):
+        events = None
+        if zones is not None:
+            # The video's end as its header gives it (frame_count / fps), so `analyze` can recompute the same events.
+            video_end_s = info.duration_s if not config.video.keep_partial else min(info.duration_s, last_t)
+            events = compute_events(
+                points, summary, zones, config.analytics, video_end_s, frame_size=(info.width, info.height)
+            )
+    seconds = clock.snapshot()
+    if detector_clock is not None:
+        seconds.update(detector_clock.since(detector_before))
+    seconds["reid"] = tracker.clock.seconds.get("reid", 0.0)
+    seconds["tracker"] = seconds["track"] - seconds["reid"]
+    return VideoResult(summary, points, events, n_frames, seconds)
+
+
+def detector_sha256(config: JobConfig, video: Path) -> str:
+    """The hash a video's detections depend on, without loading anything: the weights file's sha256, or that of
+    the video's det file (InputFormatError when it has none). Equal to the loaded detector's ``model_sha256``."""
+    if config.detector.detections_dir is not None:
+        return file_sha256(find_detection_file(config.detector.detections_dir, video))
+    return file_sha256(config.detector.weights)
+
+
+class DetectorSource:
+    """Gives each video its detector: the loaded model, or the video's own precomputed det file."""
+
+    def __init__(self, config: JobConfig) -> None:
+        self.config = config
+        self._model = None
+        if config.detector.detections_dir is None:
+            from app.detect.detector import load_detector
+
+            self._model = _ModelFrames(load_detector(config.detector.weights, config.detector_for_tracker()))
+
+    @property
+    def maps_van(self) -> bool | None:
+        """Whether the loaded model gives vans (None with precomputed detections: their files say)."""
+        return None if self._model is None else self._model.detector.class_map.maps_van
+
+    @property
+    def model_sha256(self) -> str:
+        """The loaded model's weights hash; "" with precomputed detections (each det file has its own)."""
+        return self._model.model_sha256 if self._model is not None else ""
+
+    @property
+    def description(self) -> str:
+        """What runs the network and why (``onnxruntime float32 (auto: ...)``); "" with precomputed detections."""
+        runtime = None if self._model is None else self._model.detector.runtime
+        return "" if runtime is None else runtime.describe()
+
+    def for_video(self, path: Path) -> FrameDetector:
+        if self._model is not None:
+            return self._model
+        return PrecomputedDetections(find_detection_file(self.config.detector.detections_dir, path))
+
+
+def detection_region(config: JobConfig, zones: CameraZones | None) -> Region | None:
+    """The part of the frame the detector runs on (``detector.roi``): the bounding box of the camera's lines and
+    polygons plus ``detector.roi_margin``; None for the whole frame (roi ``full``, no zones, precomputed
+    detections, or zones that leave little of the frame out). Fractions of the frame, so any video size."""
+    if zones is None or config.detector.roi != "zones" or config.detector.detections_dir is not None:
+        return None
+    shapes = [line.coords for line in zones.lines] + [np.asarray(p.points, np.float64) for p in zones.polygons]
+    if not shapes:
+        return None
+    return Region.around(np.concatenate(shapes), tuple(zones.frame_size), config.detector.roi_margin)
+
+
+class _ModelFrames:
+    """Adapts a neural detector (images in) to the FrameDetector protocol (frames in), on ``region`` of each frame
+    (None: all of it)."""
+
+    def __init__(self, detector, region: Region | None = None) -> None:
+        self.detector = detector
+        self.region = region
+        self.model_sha256 = detector.model_sha256
+        self.clock = detector.clock
+
+    def detect_frames(self, frames: list[Frame]) -> list[Detections]:
+        return self.detector.detect([f.image for f in frames], self.region)
+
+
+def load_type_classifier(config: JobConfig) -> TypeClassifier | None:
+    """The ``[classifier]`` type classifier, None when none is set."""
+    path = config.classifier.type_classifier
+    if path is None:
+        return None
+    from app.classify.classifier import TypeClassifier
+
+    return TypeClassifier.load(path)
+
+
+def load_embedder(config: JobConfig) -> Embedder | None:
+    if config.tracker.reid == "none":
+        return None
+    from app.reid.embedder import load_embedder
+
+    return load_embedder(config.tracker.reid, config.tracker.reid_weights, device=config.detector.device)

@@ -1,0 +1,110 @@
+"""``traffic-job analyze``: recompute every video's events from its stored tracks, after a zone change.
+
+Detection and tracking are not rerun: the stored track points and track classes are read back, the camera's
+current zones are applied, and each video's event rows are replaced in one transaction (its tracks are kept).
+``process`` does the same (:func:`reanalyse_video`) for a video whose tracks are current but whose camera file or
+analytics settings changed. A video whose frame size is unknown (tracks imported without ``--zones``) is taken
+to have the camera file's ``frame_size``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from app.analytics.events import VideoEvents, compute_events
+from app.analytics.zones import CameraZones, find_camera_zones, zones_hash
+from app.config import AnalyticsConfig
+from app.job.cameras import store_camera
+from app.store import manifest, queries, results
+from app.store.arrow_tables import event_tables
+from app.store.database import Database
+
+
+@dataclass(frozen=True)
+class AnalyzedVideo:
+    video_id: int
+    camera_id: str
+    path: str
+    crossings: int
+    visits: int
+    movements: int
+    """-1 in each count when the camera has no zones file (its events were cleared)."""
+
+
+def video_frame_size(video: dict, zones: CameraZones) -> tuple[int, int]:
+    """The size the video's boxes are in: its own, or when that is unknown (tracks imported without a video) the
+    camera file's ``frame_size``."""
+    if video.get("width") and video.get("height"):
+        return int(video["width"]), int(video["height"])
+    return tuple(zones.frame_size)
+
+
+def reanalyse_video(
+    db: Database,
+    video_id: int,
+    zones: CameraZones | None,
+    config: AnalyticsConfig,
+    expect: tuple[str, str] | None = None,
+) -> VideoEvents | None:
+    """Replace one stored video's events with those of ``zones`` (None: no zones, the events are cleared) and
+    record their analytics hash, all in one transaction; returns the new events.
+
+    expect: ``(model_sha256, config_hash)`` the stored tracks must still have (another run may have re-detected
+    the video meanwhile); when they do not, or the video is not ``done``, nothing is written and None is returned.
+    """
+
+    def work(connection) -> VideoEvents | None:
+        video = queries.stored_video(connection, video_id)
+        if video is None or video["status"] != "done":
+            return None
+        if expect is not None and (video["model_sha256"], video["config_hash"]) != expect:
+            return None
+        events = None
+        if zones is not None:
+            end_s = video["frame_count"] / video["fps"] if video["fps"] and video["frame_count"] else float("inf")
+            events = compute_events(
+                results.read_track_points(connection, video_id),
+                results.read_track_summary(connection, video_id),
+                zones,
+                config,
+                end_s,
+                frame_size=video_frame_size(video, zones),
+            )
+        rows = event_tables(video_id, video["recorded_at"], events) if events is not None else {}
+        results.write_events(connection, video_id, rows)
+        manifest.set_analytics_hash(connection, video_id, config.rows_hash(zones_hash(zones) if zones else ""))
+        return events if events is not None else VideoEvents.empty()
+
+    return db.run(work)
+
+
+def analyze_stored(
+    database: Path,
+    zones_dir: Path,
+    config: AnalyticsConfig,
+    camera: str | None = None,
+    progress: bool = True,
+) -> list[AnalyzedVideo]:
+    """Replace the events of every done video (of ``camera``, or all) with those of the current zones."""
+    db = Database(database)
+    db.ensure_schema()
+    videos = db.run(queries.done_videos, camera)
+    zones_by_camera = {}
+    done: list[AnalyzedVideo] = []
+    for video in tqdm(videos, desc="analyze", unit="video", disable=not progress):
+        camera_id = video["camera_id"]
+        if camera_id not in zones_by_camera:
+            zones = find_camera_zones(zones_dir, camera_id)
+            zones_by_camera[camera_id] = zones
+            if zones is not None:
+                width, height = video_frame_size(video, zones)
+                store_camera(db, camera_id, width, height, zones)
+        zones = zones_by_camera[camera_id]
+        events = reanalyse_video(db, video["video_id"], zones, config)
+        counts = (-1, -1, -1) if zones is None or events is None else (
+            len(events.crossings), len(events.visits), len(events.movements))
+        done.append(AnalyzedVideo(video["video_id"], camera_id, video["path"], *counts))
+    return done

@@ -1,0 +1,140 @@
+"""Executors on this machine: inline in the driver, or a pool of worker processes."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import select
+import signal
+import threading
+import time
+from collections import deque
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import replace
+
+from app.job.worker import TaskOutcome, VideoTask, run_video_task
+
+MAX_ATTEMPTS = 3
+"""Tries of a video whose worker process died (killed, out of memory) before it fails."""
+
+
+class InlineExecutor:
+    """Runs each task in the driver, one at a time (signals and progress bars act on it directly)."""
+
+    capacity = 1
+
+    def __init__(self) -> None:
+        self._queue: deque[VideoTask] = deque()
+
+    def submit(self, task: VideoTask) -> None:
+        self._queue.append(task)
+
+    def wait_any(self) -> list[TaskOutcome]:
+        return [run_video_task(self._queue.popleft())]
+
+    def close(self, cancel: bool = False) -> None:
+        self._queue.clear()
+
+
+def threads_per_worker(workers: int) -> int:
+    """Torch threads for each of ``workers`` processes on this machine: workers x threads <= cores."""
+    return max(1, (os.cpu_count() or 1) // max(1, workers))
+
+
+def _init_worker(threads: int, driver_pid: int) -> None:
+    # Ctrl-C reaches the whole process group: the driver decides what stops, workers just die with the pool.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Before torch is imported (by the first task that needs a model), so its OpenMP pool starts this size.
+    os.environ["OMP_NUM_THREADS"] = str(threads)
+    _exit_with(driver_pid)
+
+
+def _exit_with(driver_pid: int) -> None:
+    """End this worker as soon as the driver process ends, however it ends (SIGKILL, out of memory).
+
+    A worker's parent is the forkserver, not the driver, and it holds the forkserver's and the resource
+    tracker's pipes open: without this, a killed driver leaves them all running, holding its stdout. A pidfd
+    becomes readable when the driver exits (Linux 5.3+); elsewhere the driver's pid is polled once a second.
+    A shard half-written when this fires stays under its ``.tmp-`` name, which the next run removes.
+    """
+    try:
+        watch = os.pidfd_open(driver_pid)
+    except ProcessLookupError:
+        os._exit(1)  # the driver died before this worker started
+    except (AttributeError, OSError):
+        watch = None
+
+    def wait_for_driver() -> None:
+        if watch is not None:
+            select.select([watch], [], [])
+        else:
+            while _alive(driver_pid):
+                time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=wait_for_driver, name="driver-watch", daemon=True).start()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+class ProcessExecutor:
+    """``workers`` local processes (forkserver: no inherited locks or DuckDB handles), each with
+    ``cores // workers`` torch threads. A worker that dies breaks the pool; it is rebuilt and the videos it held
+    are run again, up to :data:`MAX_ATTEMPTS` tries each."""
+
+    def __init__(self, workers: int) -> None:
+        self.capacity = workers
+        self.threads = threads_per_worker(workers)
+        self._futures: dict[Future, VideoTask] = {}
+        self._attempts: dict[int, int] = {}
+        self._pool = self._new_pool()
+
+    def _new_pool(self) -> ProcessPoolExecutor:
+        context = multiprocessing.get_context("forkserver")
+        return ProcessPoolExecutor(self.capacity, mp_context=context, initializer=_init_worker,
+                                   initargs=(self.threads, os.getpid()))
+
+    def submit(self, task: VideoTask) -> None:
+        task = replace(task, torch_threads=self.threads, progress=False)
+        self._attempts[task.record.video_id] = self._attempts.get(task.record.video_id, 0) + 1
+        self._futures[self._pool.submit(run_video_task, task)] = task
+
+    def wait_any(self) -> list[TaskOutcome]:
+        while True:
+            done, _ = wait(list(self._futures), return_when=FIRST_COMPLETED)
+            outcomes, lost = [], []
+            for future in done:
+                task = self._futures.pop(future)
+                try:
+                    outcomes.append(future.result())
+                except BrokenProcessPool:
+                    lost.append(task)
+            if lost:
+                # A dead worker fails every future of its pool: run them all again on a new pool.
+                lost.extend(self._futures.values())
+                self._futures.clear()
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = self._new_pool()
+                for task in lost:
+                    if self._attempts[task.record.video_id] >= MAX_ATTEMPTS:
+                        error = f"{task.record.path}: its worker process died {MAX_ATTEMPTS} times"
+                        outcomes.append(TaskOutcome(task.record.video_id, error=error))
+                    else:
+                        self.submit(task)
+            if outcomes:
+                return outcomes
+
+    def close(self, cancel: bool = False) -> None:
+        if cancel:
+            for process in list(getattr(self._pool, "_processes", {}).values()):
+                process.terminate()
+        self._pool.shutdown(wait=not cancel, cancel_futures=True)

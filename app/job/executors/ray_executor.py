@@ -1,0 +1,78 @@
+"""The Ray executor: one Ray task per video on a cluster, shards landing in a staging location every node sees.
+
+Ray is imported here only, so traffic-job runs without it. A task reserves one CPU (and one GPU when the
+detector runs on CUDA); Ray retries it up to :data:`MAX_RETRIES` times when its worker process or node dies,
+and since a shard appears only once complete (written under a temporary name, then renamed), a retry never
+meets half a result. Models stay loaded in each worker process between tasks (:mod:`app.job.worker`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from app.errors import ConfigError
+from app.job.worker import TaskOutcome, VideoTask, run_video_task
+
+MAX_RETRIES = 3
+
+
+def import_ray():
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--executor ray needs Ray: pip install 'traffic-job[ray]'") from None
+    return ray
+
+
+class RayExecutor:
+    """Videos as Ray tasks; ``workers`` bounds the tasks in flight (None: twice the cluster's CPUs, so each
+    CPU has its next video queued while the driver ingests)."""
+
+    def __init__(self, address: str | None, workers: int | None, uses_gpu: bool) -> None:
+        ray = import_ray()
+        self._ray = ray
+        self._own_cluster = False
+        if not ray.is_initialized():
+            if address is None:
+                # A one-machine cluster of our own, reachable on loopback only.
+                ray.init(include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False)
+                self._own_cluster = True
+            else:
+                try:
+                    ray.init(address=address, log_to_driver=False)
+                except (ConnectionError, RuntimeError, ValueError) as exc:
+                    raise ConfigError(f"--address {address}: cannot connect to the Ray cluster: {exc}") from None
+        cpus = int(ray.cluster_resources().get("CPU", 1))
+        self.capacity = workers or 2 * cpus
+        self._remote = ray.remote(run_video_task).options(
+            num_cpus=1, num_gpus=1 if uses_gpu else 0, max_retries=MAX_RETRIES, retry_exceptions=False
+        )
+        self._refs: dict = {}
+
+    def submit(self, task: VideoTask) -> None:
+        ref = self._remote.remote(replace(task, torch_threads=1, progress=False))
+        self._refs[ref] = task
+
+    def wait_any(self) -> list[TaskOutcome]:
+        ray = self._ray
+        done, _ = ray.wait(list(self._refs), num_returns=1)
+        rest = [r for r in self._refs if r not in done]
+        more = ray.wait(rest, num_returns=len(rest), timeout=0)[0] if rest else []
+        outcomes = []
+        for ref in [*done, *more]:
+            task = self._refs.pop(ref)
+            try:
+                outcomes.append(ray.get(ref))
+            except ray.exceptions.RayError as exc:
+                # Retries used up (the worker kept dying), or the cluster lost the task.
+                first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+                outcomes.append(TaskOutcome(task.record.video_id, error=f"{task.record.path}: Ray task failed: {first_line}"))
+        return outcomes
+
+    def close(self, cancel: bool = False) -> None:
+        if cancel:
+            for ref in self._refs:
+                self._ray.cancel(ref, force=True)
+        self._refs.clear()
+        if self._own_cluster:
+            self._ray.shutdown()

@@ -1,0 +1,109 @@
+"""Discovery and planning: which video files a run handles, and each one's camera, start time and zones.
+
+Nothing here opens the database or a video's frames; a bad camera file stops the run (ConfigError) before
+anything is written, a bad file name or sidecar makes only its video fail.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import socket
+from collections.abc import Iterable
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+from app.analytics.zones import CameraZones, find_camera_zones
+from app.config import JobConfig, camera_id_problem
+from app.errors import ConfigError, VideoError
+from app.store.manifest import VideoRecord, video_id_for
+from app.video.start_time import VideoOrigin, video_origin
+
+
+def discover_videos(paths: Iterable[Path], patterns: tuple[str, ...], recursive: bool) -> list[Path]:
+    """Video files named on the command line, and those matching ``patterns`` under named folders."""
+    found: list[Path] = []
+    for path in paths:
+        path = Path(path)
+        if path.is_dir():
+            for pattern in patterns:
+                found.extend(path.rglob(pattern) if recursive else path.glob(pattern))
+        elif path.exists():
+            found.append(path)
+        else:
+            raise ConfigError(f"{path}: no such file or folder")
+    return sorted({p.resolve() for p in found if p.is_file()})
+
+
+@dataclass(frozen=True)
+class PlannedVideo:
+    """A discovered video with its camera and zones, or why it fails before it is opened."""
+
+    path: Path
+    origin: VideoOrigin | None
+    zones: CameraZones | None
+    problem: str = ""
+
+
+def plan_videos(config: JobConfig, videos: list[Path]) -> list[PlannedVideo]:
+    """Camera, start time and zones of every video, before anything is written.
+
+    A bad camera file is the job's configuration: it raises ConfigError, so the run stops before touching the
+    database. A bad sidecar or file name belongs to one video, which then fails alone.
+    """
+    zones_of: dict[str, CameraZones | None] = {}
+    planned = []
+    for path in videos:
+        try:
+            origin = video_origin(path, config.inputs)
+        except (ConfigError, VideoError) as exc:
+            planned.append(PlannedVideo(path, None, None, str(exc)))
+            continue
+        if camera_id_problem(origin.camera_id):
+            problem = f"{path}: camera {origin.camera_id[:60]!r} {camera_id_problem(origin.camera_id)}"
+            planned.append(PlannedVideo(path, None, None, problem))
+            continue
+        if origin.camera_id not in zones_of:
+            zones_of[origin.camera_id] = (
+                find_camera_zones(config.zones_dir, origin.camera_id) if config.zones_dir else None
+            )
+        planned.append(PlannedVideo(path, origin, zones_of[origin.camera_id]))
+    return planned
+
+
+def path_key(path: Path) -> str:
+    """Stand-in for the content hash of a file that cannot be read, stable across runs for the same path."""
+    return hashlib.sha256(b"unreadable file at " + str(path).encode()).hexdigest()
+
+
+def video_record(
+    item: PlannedVideo, sha256: str, config_hash: str, model_sha256: str, default_camera: str = "default",
+    analytics_hash: str = "",
+) -> VideoRecord:
+    """The videos row of ``item``; a video without an origin (it failed early) gets ``default_camera``."""
+    try:
+        stat = item.path.stat()
+        size, mtime = stat.st_size, stat.st_mtime
+    except OSError:
+        size, mtime = None, 0.0
+    if item.origin is not None:
+        camera_id, recorded_at, start_source = item.origin.camera_id, item.origin.recorded_at, item.origin.start_source
+    else:
+        camera_id = default_camera
+        recorded_at = datetime.fromtimestamp(mtime, tz=timezone.utc).replace(tzinfo=None)
+        start_source = "unknown"
+    return VideoRecord(
+        video_id=video_id_for(sha256),
+        camera_id=camera_id,
+        path=str(item.path),
+        sha256=sha256,
+        size_bytes=size,
+        recorded_at=recorded_at,
+        start_source=start_source,
+        model_sha256=model_sha256,
+        config_hash=config_hash,
+        analytics_hash=analytics_hash,
+        owner_pid=os.getpid(),
+        owner_host=socket.gethostname(),
+    )

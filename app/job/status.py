@@ -1,0 +1,39 @@
+"""``traffic-job db status``: what a database holds, and which files of the job's folders it does not know yet."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from app.config import JobConfig
+from app.job.plan import discover_videos
+from app.store import queries
+from app.store.database import Database
+
+
+def job_status(config: JobConfig, paths: list[Path], max_pending: int = 20) -> dict[str, Any]:
+    """What ``traffic-job db status`` shows: the database's summary and, when input folders are known (``paths``
+    or the job's ``input.folders``), the files there that are not in the database yet.
+
+    A file counts as known when a videos row has its path and size; a file moved after it was processed
+    shows as pending until a run hashes it and finds it done.
+    """
+    db = Database(config.database, lock_timeout_s=config.lock_timeout_s)
+    summary = db.run(queries.status_summary)
+    folders = list(paths) or list(config.inputs.folders)
+    summary["pending"] = None
+    summary["pending_files"] = []
+    if folders:
+        found = discover_videos(folders, config.inputs.patterns, config.inputs.recursive)
+        known = {(row["path"], row["size_bytes"]) for row in db.run(queries.video_files)}
+        pending = []
+        for path in found:
+            try:
+                size = path.stat().st_size
+            except OSError:
+                continue
+            if (str(path), size) not in known:
+                pending.append(str(path))
+        summary["pending"] = len(pending)
+        summary["pending_files"] = pending[:max_pending]
+    return summary

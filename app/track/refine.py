@@ -1,0 +1,239 @@
+"""Batch refinement of a whole video's tracks: link fragments of one vehicle, then fill gaps by interpolation.
+
+The nightly job knows the whole video before it stores anything, so it can correct what an online tracker had
+to decide frame by frame. A vehicle hidden for a second, or whose box changed shape (a pickup whose box shrank to
+its cab), ends one track and starts another; counted on a line, that is one vehicle twice or a crossing lost.
+
+Linking. Fragment A can continue as fragment B when B starts after A ends, within ``link_max_gap_s``, and the
+two agree across the gap: A's last box carried forward at A's final velocity and B's first box carried back at
+B's initial velocity each land within ``link_max_distance`` box heights of the other's box (the cost is the
+mean of the two misses, in box heights), their heights differ by at most a factor of 2, and, when appearance
+features are given, their cosine distance is at most ``max_cosine_distance``. A class disagreement adds 0.5 to
+the cost. Pairs are taken cheapest first, each end and each start at most once, so chains A -> B -> C form; a
+chain keeps the id of its first fragment. Candidates are found by a binary search over fragment start times, so
+the work is linear in the number of fragments times the fragments starting within one gap.
+
+Interpolation. Between two consecutive points of a track, every processed frame in between is filled with a
+box interpolated linearly in time, when the gap is a linked one or at most ``interpolate_max_gap_s`` long.
+Filled points are flagged ``interpolated`` and carry conf 0 and the class of the point before the gap, so
+class votes and mean confidences see only real detections.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.types import TrackPoints
+
+_VELOCITY_WINDOW_S = 1.0
+"""Velocity at a fragment's end (start): fitted over its points within this many seconds of it."""
+_CLASS_PENALTY = 0.5
+_MAX_HEIGHT_RATIO = 2.0
+
+
+@dataclass(frozen=True)
+class Fragments:
+    """One row per track of a video (F tracks), as refinement needs them.
+
+    track_id: (F,) int64. first/last: (F,) int64 index of the track's first/last point in the points arrays.
+    start_t/end_t: (F,) float64 seconds. start_xy/end_xy: (F, 2) box centres, pixels. start_v/end_v: (F, 2)
+    centre velocity in pixels per second near the start/end (0 for a single point). start_h/end_h: (F,) box
+    heights. cls: (F,) int64 class of the last point. start_cls: (F,) class of the first point.
+    """
+
+    track_id: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    start_t: np.ndarray
+    end_t: np.ndarray
+    start_xy: np.ndarray
+    end_xy: np.ndarray
+    start_v: np.ndarray
+    end_v: np.ndarray
+    start_h: np.ndarray
+    end_h: np.ndarray
+    start_cls: np.ndarray
+    end_cls: np.ndarray
+
+    @classmethod
+    def of(cls, points: TrackPoints) -> Fragments:
+        tid, first, n = np.unique(points.track_id, return_index=True, return_counts=True)
+        last = first + n - 1
+        centre = (points.xyxy[:, :2] + points.xyxy[:, 2:]) / 2.0
+        height = points.xyxy[:, 3] - points.xyxy[:, 1]
+        t = points.t_seconds
+        return cls(
+            track_id=tid,
+            first=first,
+            last=last,
+            start_t=t[first],
+            end_t=t[last],
+            start_xy=centre[first].astype(np.float64),
+            end_xy=centre[last].astype(np.float64),
+            start_v=_end_velocity(points, centre, first, last, at_start=True),
+            end_v=_end_velocity(points, centre, first, last, at_start=False),
+            start_h=height[first].astype(np.float64),
+            end_h=height[last].astype(np.float64),
+            start_cls=points.cls[first],
+            end_cls=points.cls[last],
+        )
+
+
+def refine_tracks(
+    points: TrackPoints,
+    processed_frames: np.ndarray,
+    processed_t: np.ndarray,
+    link_max_gap_s: float,
+    link_max_distance: float,
+    interpolate_max_gap_s: float,
+    features: dict[int, np.ndarray] | None = None,
+    max_cosine_distance: float = 0.2,
+) -> TrackPoints:
+    """Linked and gap-filled points (sorted by track_id, frame) of one video's ``points``.
+
+    processed_frames: (P,) ascending 0-based frame indices the tracker saw; processed_t: (P,) their seconds.
+    features: optional track_id -> (D,) L2-normalised mean appearance of the track.
+    """
+    if len(points) == 0:
+        return points
+    fragments = Fragments.of(points)
+    successor = link_fragments(fragments, link_max_gap_s, link_max_distance, features, max_cosine_distance)
+    new_id = _chain_roots(fragments.track_id, successor)[np.searchsorted(fragments.track_id, points.track_id)]
+    order = np.lexsort((points.frame, new_id))
+    linked = TrackPoints(
+        new_id[order],
+        points.frame[order],
+        points.t_seconds[order],
+        points.xyxy[order],
+        points.conf[order],
+        points.cls[order],
+        points.interpolated[order],
+    )
+    origin = points.track_id[order]
+    joins = origin[1:] != origin[:-1]
+    return interpolate_gaps(linked, processed_frames, processed_t, interpolate_max_gap_s, link_max_gap_s, joins)
+
+
+def link_fragments(
+    fragments: Fragments,
+    max_gap_s: float,
+    max_distance: float,
+    features: dict[int, np.ndarray] | None = None,
+    max_cosine_distance: float = 0.2,
+) -> dict[int, int]:
+    """Which fragment continues which: ``{track_id of A: track_id of B}`` (see the module doc)."""
+    order = np.argsort(fragments.start_t, kind="stable")
+    starts = fragments.start_t[order]
+    lo = np.searchsorted(starts, fragments.end_t, side="right")
+    hi = np.searchsorted(starts, fragments.end_t + max_gap_s, side="right")
+    a = np.repeat(np.arange(len(lo)), hi - lo)
+    if a.size == 0:
+        return {}
+    b = order[np.concatenate([np.arange(i, j) for i, j in zip(lo, hi)])]
+    gap = fragments.start_t[b] - fragments.end_t[a]
+    height = (fragments.end_h[a] + fragments.start_h[b]) / 2.0
+    forward = fragments.end_xy[a] + fragments.end_v[a] * gap[:, None]
+    backward = fragments.start_xy[b] - fragments.start_v[b] * gap[:, None]
+    miss = (
+        np.linalg.norm(forward - fragments.start_xy[b], axis=1) + np.linalg.norm(backward - fragments.end_xy[a], axis=1)
+    ) / (2.0 * np.maximum(height, 1.0))
+    ratio = np.maximum(fragments.end_h[a], fragments.start_h[b]) / np.maximum(
+        np.minimum(fragments.end_h[a], fragments.start_h[b]), 1.0
+    )
+    ok = (miss <= max_distance) & (ratio <= _MAX_HEIGHT_RATIO)
+    if features is not None:
+        ok &= _appearance_distance(fragments, a, b, features) <= max_cosine_distance
+    cost = miss + _CLASS_PENALTY * (fragments.end_cls[a] != fragments.start_cls[b])
+    successor: dict[int, int] = {}
+    taken: set[int] = set()
+    for k in np.flatnonzero(ok)[np.argsort(cost[ok], kind="stable")].tolist():
+        ta, tb = int(fragments.track_id[a[k]]), int(fragments.track_id[b[k]])
+        if ta not in successor and tb not in taken:
+            successor[ta] = tb
+            taken.add(tb)
+    return successor
+
+
+def interpolate_gaps(
+    points: TrackPoints,
+    processed_frames: np.ndarray,
+    processed_t: np.ndarray,
+    max_gap_s: float,
+    linked_max_gap_s: float = 0.0,
+    joins: np.ndarray | None = None,
+) -> TrackPoints:
+    """``points`` with every processed frame inside a gap filled (see the module doc).
+
+    joins: (M - 1,) bool, True where step k -> k + 1 joins two linked fragments (None: no step does); such gaps
+    are filled up to ``linked_max_gap_s``, the others up to ``max_gap_s``.
+    """
+    same = points.track_id[1:] == points.track_id[:-1]
+    gap_s = points.t_seconds[1:] - points.t_seconds[:-1]
+    lo = np.searchsorted(processed_frames, points.frame[:-1], side="right")
+    hi = np.searchsorted(processed_frames, points.frame[1:], side="left")
+    limit = np.full(len(gap_s), max_gap_s) if joins is None else np.where(joins, linked_max_gap_s, max_gap_s)
+    fill = np.flatnonzero(same & (hi > lo) & (gap_s <= limit + 1e-9))
+    if fill.size == 0:
+        return points
+    step = np.repeat(fill, hi[fill] - lo[fill])
+    idx = np.concatenate([np.arange(i, j) for i, j in zip(lo[fill], hi[fill])])
+    t = processed_t[idx]
+    span = np.maximum(points.t_seconds[step + 1] - points.t_seconds[step], 1e-12)
+    w = ((t - points.t_seconds[step]) / span)[:, None]
+    xyxy = (1.0 - w) * points.xyxy[step] + w * points.xyxy[step + 1]
+    filled = TrackPoints(
+        track_id=points.track_id[step],
+        frame=processed_frames[idx].astype(np.int64),
+        t_seconds=t.astype(np.float64),
+        xyxy=xyxy.astype(np.float32),
+        conf=np.zeros(len(step), np.float32),
+        cls=points.cls[step],
+        interpolated=np.ones(len(step), bool),
+    )
+    return TrackPoints.concatenate([points, filled])
+
+
+def _chain_roots(track_id: np.ndarray, successor: dict[int, int]) -> np.ndarray:
+    """(F,) the id of the first fragment of each fragment's chain (its own id when it continues nothing)."""
+    predecessor = {b: a for a, b in successor.items()}
+    out = np.empty(len(track_id), np.int64)
+    for i, t in enumerate(track_id.tolist()):
+        while t in predecessor:
+            t = predecessor[t]
+        out[i] = t
+    return out
+
+
+def _end_velocity(
+    points: TrackPoints, centre: np.ndarray, first: np.ndarray, last: np.ndarray, at_start: bool
+) -> np.ndarray:
+    """(F, 2) centre velocity (pixels/s) between a fragment's end point and its point farthest from it in time
+    within ``_VELOCITY_WINDOW_S`` (0 when the fragment has one point there)."""
+    t = points.t_seconds
+    row = np.repeat(np.arange(len(first)), last - first + 1)
+    span = float(t.max() - t.min()) + 2.0 * _VELOCITY_WINDOW_S + 1.0
+    key = row * span + (t - t.min())  # ascending: points are sorted by track, then time
+    if at_start:
+        end = first
+        other = np.minimum(np.searchsorted(key, key[first] + _VELOCITY_WINDOW_S, side="right") - 1, last)
+    else:
+        end = last
+        other = np.maximum(np.searchsorted(key, key[last] - _VELOCITY_WINDOW_S, side="left"), first)
+    dt = t[end] - t[other]
+    v = (centre[end] - centre[other]).astype(np.float64)
+    safe = np.where(dt == 0, 1.0, dt)[:, None]
+    return np.where(dt[:, None] != 0, v / safe, 0.0)
+
+
+def _appearance_distance(
+    fragments: Fragments, a: np.ndarray, b: np.ndarray, features: dict[int, np.ndarray]
+) -> np.ndarray:
+    """(K,) cosine distance between the mean features of fragments a[k] and b[k] (0 where either has none)."""
+    out = np.zeros(len(a))
+    for k, (i, j) in enumerate(zip(fragments.track_id[a].tolist(), fragments.track_id[b].tolist())):
+        fa, fb = features.get(i), features.get(j)
+        if fa is not None and fb is not None:
+            out[k] = 1.0 - float(np.dot(fa, fb))
+    return out

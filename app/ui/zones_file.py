@@ -1,0 +1,174 @@
+"""Camera files as the zone editor reads and writes them: only the nodes it changed, comments and the rest kept.
+
+The page sends the whole editable content (frame size, anchor, lines, polygons); :func:`edit_camera_text` applies
+it to a ruamel.yaml round-trip tree of the file, touching a node only where its value differs, and dumps it with
+the file's own indentation. So a save with no edit gives back the file byte for byte, and blocks the page does not
+edit (``calibration``, ``name``, comments) stay as they were. The result is checked with the very validation
+``traffic-job zones validate`` runs (:func:`app.analytics.zones.parse_zones` of the YAML text) before it is
+written, atomically, inside the zones folder.
+
+Example::
+
+    text = edit_camera_text(path.read_text(), {"frame_size": [640, 360], "lines": [...], "polygons": [...]})
+    zones = check_camera_text(text, "zones/synth.yaml")      # ConfigError with the same message as the CLI
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import re
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import yaml
+from ruamel.yaml import YAML
+from ruamel.yaml.comments import CommentedMap, CommentedSeq
+from ruamel.yaml.util import load_yaml_guess_indent
+
+from app.analytics.zones import CameraZones, parse_zones
+from app.errors import ConfigError
+
+CAMERA_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
+"""File names (without ``.yaml``) the editor opens or creates: no separators, no leading dot."""
+
+_LINE_FIELDS = ("id", "points", "directions", "classes")
+_POLYGON_FIELDS = ("id", "points", "roles", "classes")
+
+
+def _round_trip(text: str) -> tuple[YAML, Any]:
+    """A round-trip YAML instance set to the indentation ``text`` uses, and the tree of ``text``."""
+    _, indent, block_seq_indent = load_yaml_guess_indent(text) if text.strip() else (None, 2, 0)
+    indent, block_seq_indent = indent or 2, block_seq_indent or 0
+    handler = YAML()
+    handler.preserve_quotes = True
+    handler.width = 4096
+    handler.indent(mapping=max(2, indent - block_seq_indent), sequence=indent, offset=block_seq_indent)
+    tree = handler.load(text) if text.strip() else None
+    return handler, tree
+
+
+def _number(value: Any) -> int | float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"expected a finite number, got {value!r}")
+    return int(value) if float(value).is_integer() else float(value)
+
+
+def _flow(items: list[Any]) -> CommentedSeq:
+    seq = CommentedSeq(items)
+    seq.fa.set_flow_style()
+    return seq
+
+
+def _points_node(points: list[Any]) -> CommentedSeq:
+    return _flow([_flow([_number(x), _number(y)]) for x, y in points])
+
+
+def _same(node: Any, value: Any) -> bool:
+    """Whether a YAML node holds ``value`` (numbers compared as numbers: 80 equals 80.0)."""
+    if isinstance(value, list):
+        return isinstance(node, list) and len(node) == len(value) and all(_same(n, v) for n, v in zip(node, value))
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return isinstance(node, (int, float)) and not isinstance(node, bool) and float(node) == float(value)
+    return node == value
+
+
+def _set(mapping: CommentedMap, key: str, value: Any, as_node) -> None:
+    """Set ``mapping[key]`` unless it already holds ``value``; None removes the key."""
+    if value is None:
+        if key in mapping:
+            del mapping[key]
+        return
+    if key in mapping and _same(mapping[key], value):
+        return
+    mapping[key] = as_node(value)
+
+
+def _entries(tree: CommentedMap, key: str, wanted: list[dict[str, Any]], fields: tuple[str, ...]) -> None:
+    """Make ``tree[key]`` the list ``wanted``, reusing (and so keeping the comments of) entries with the same id."""
+    if not wanted:
+        if key in tree and tree[key]:
+            del tree[key]
+        return
+    existing = tree.get(key) if isinstance(tree.get(key), list) else []
+    by_id = {e.get("id"): e for e in existing if isinstance(e, dict)}
+    entries = []
+    for item in wanted:
+        entry = by_id.pop(item["id"], None)  # pop: a repeated id gets a new entry, which validation then names
+        if entry is None:
+            entry = CommentedMap()
+        for field_name in fields:
+            value = item.get(field_name)
+            if field_name == "points":
+                _set(entry, field_name, value, _points_node)
+            elif field_name == "id":
+                _set(entry, field_name, value, str)
+            else:
+                _set(entry, field_name, value, lambda names: _flow([str(n) for n in names]))
+        entries.append(entry)
+    if len(existing) == len(entries) and all(a is b for a, b in zip(existing, entries)):
+        return
+    if isinstance(tree.get(key), CommentedSeq):
+        seq = tree[key]
+        del seq[:]
+        seq.extend(entries)
+    else:
+        tree[key] = CommentedSeq(entries)
+
+
+def edit_camera_text(text: str, content: dict[str, Any], camera: str | None = None) -> str:
+    """``text`` (a camera file, or "" for a new one named ``camera``) with the editable ``content`` applied.
+
+    content: ``frame_size`` [w, h], ``anchor`` (optional), ``lines`` [{id, points, directions, classes}],
+    ``polygons`` [{id, points, roles, classes}] (``classes`` None: every class). Keys the page does not send
+    and nodes whose value is unchanged are left exactly as they were.
+    """
+    handler, tree = _round_trip(text)
+    if tree is None:
+        tree = CommentedMap()
+        tree["camera"] = camera or "camera"
+    if not isinstance(tree, CommentedMap):
+        raise ConfigError("the camera file is not a mapping at its top level; fix it by hand first")
+    _set(tree, "frame_size", content.get("frame_size"), lambda v: _flow([_number(x) for x in v]))
+    anchor = content.get("anchor")
+    if anchor is not None and ("anchor" in tree or anchor != "bottom_center"):
+        _set(tree, "anchor", anchor, str)
+    _entries(tree, "lines", content.get("lines") or [], _LINE_FIELDS)
+    _entries(tree, "polygons", content.get("polygons") or [], _POLYGON_FIELDS)
+    out = io.StringIO()
+    handler.dump(tree, out)
+    return out.getvalue()
+
+
+def check_camera_text(text: str, source: str) -> CameraZones:
+    """Validate camera-file text as ``traffic-job zones validate`` does; ConfigError naming ``source``."""
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{source}: not valid YAML: {getattr(exc, 'problem', None) or type(exc).__name__}") from exc
+    return parse_zones(data, source)
+
+
+def camera_path(zones_dir: Path, name: str) -> Path:
+    """``zones_dir/<name>.yaml`` for a valid ``name``; ConfigError for anything that could leave the folder."""
+    if not isinstance(name, str) or not CAMERA_NAME.match(name) or ".." in name:
+        raise ConfigError(f"camera file name {name!r} must be letters, digits, '_', '-' or '.' (no leading dot)")
+    root = Path(zones_dir).resolve()
+    path = (root / f"{name}.yaml").resolve()
+    if path.parent != root:
+        raise ConfigError(f"camera file name {name!r} leaves the zones folder")
+    return path
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """Replace ``path`` with ``text`` through a temporary file in the same folder."""
+    handle, partial = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+    try:
+        with os.fdopen(handle, "w") as out:
+            out.write(text)
+        os.replace(partial, path)
+    except BaseException:
+        Path(partial).unlink(missing_ok=True)
+        raise

@@ -1,0 +1,113 @@
+"""One clip end to end, several of our detector settings against YOLOv5 + ByteTrack, alternating, side by side.
+
+    python tests/benchmarks/clip_speed.py                                 # saoyan, native, 3 repeats
+    ONEDNN_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2 ATEN_CPU_CAPABILITY=avx2 \
+        python tests/benchmarks/clip_speed.py --precision float32         # as on an AVX2-only CPU
+
+Issue 17's measurement: ``process`` at the native rate on ``saoyan_vehiclecounting/test.mp4`` with the imported
+yolov5n against the reference YOLOv5 + ByteTrack loop of ``pipeline_speed.py`` (same weights, letterbox 640
+rect, confidence 0.25, NMS IoU 0.45, the same one-line camera file). Each repeat runs every one of our variants
+(default: ``backend = "torch"`` and ``backend = "auto"``) and then the reference, so load from other processes
+hits all of them alike; the speed-up of a variant is the median over repeats of (reference wall / its wall)
+within the repeat. Ours is timed from the call to ``process_videos`` to its return (model loading, the ONNX
+export of ``auto`` and the database included); the reference is timed warm, after its model is built.
+ONNX Runtime does not obey the ISA caps (its MLAS kernels choose from cpuid), so a capped run says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from bench_env import AVX2_CAP, cpu_banner, cpu_facts, reexec_inside
+
+CLIP = "saoyan_vehiclecounting/test.mp4"
+VARIANTS = ("torch", "auto")
+
+
+def run(clip: str = CLIP, repeats: int = 3, precision: str = "auto", variants: tuple[str, ...] = VARIANTS) -> dict:
+    import numpy as np
+    import torch
+
+    from pipeline_speed import Reference, find_named_clips, run_ours
+
+    facts = cpu_facts()
+    print(cpu_banner(facts), flush=True)
+    clips = find_named_clips([clip])
+    reference = Reference("bytetrack")
+    walls: dict[str, list[float]] = {name: [] for name in (*variants, "reference")}
+    last: dict[str, dict] = {}
+    loads = [Path("/proc/loadavg").read_text().split()[0]]
+    with tempfile.TemporaryDirectory(prefix="clip-speed-") as tmp:
+        for repeat in range(repeats):
+            for backend in variants:
+                got = run_ours(clips, Path(tmp) / f"{backend}-{repeat}", None, "none", backend, 1, precision)
+                walls[backend].append(got["wall_s"])
+                last[backend] = got
+            got = reference.run_night(clips, None)
+            walls["reference"].append(got["wall_s"])
+            last["reference"] = got
+            loads.append(Path("/proc/loadavg").read_text().split()[0])
+            print(f"  repeat {repeat + 1}: " + ", ".join(f"{k} {v[-1]:.1f} s" for k, v in walls.items())
+                  + f" (load average {loads[-1]})", flush=True)  # fmt: skip
+    capped = bool(facts["isa_caps"])
+    ref = np.asarray(walls["reference"])
+    rows = []
+    for backend in variants:
+        ran = last[backend]["detector"]
+        row = {
+            "variant": f"backend {backend}, precision {precision}", "ran": ran, "frames": last[backend]["frames"],
+            "fps": last[backend]["frames"] / float(np.median(walls[backend])), "walls": walls[backend],
+            "reference_walls": walls["reference"], "reference_fps": last["reference"]["frames"] / float(np.median(ref)),
+            "speedups": (ref / np.asarray(walls[backend])).tolist(),
+            "crossings": last[backend]["crossings"], "reference_crossings": last["reference"]["crossings"],
+            "isa_capped_for_it": capped and not ran.startswith("onnxruntime"),
+        }  # fmt: skip
+        row["speedup"] = float(np.median(row["speedups"]))
+        rows.append(row)
+    return {"clip": clip, "repeats": repeats, "torch": torch.__version__, "threads": torch.get_num_threads(),
+            "cpu_facts": facts, "loadavg_1min": loads, "rows": rows}  # fmt: skip
+
+
+def format_table(results: dict) -> str:
+    facts = results["cpu_facts"]
+    caps = "capped to AVX2" if facts["isa_caps"] else f"full ISA ({facts['torch_cpu_capability']})"
+    lines = [
+        f"{results['clip']}, native rate, {caps}, {results['repeats']} alternating repeats, load average "
+        f"{' -> '.join(results['loadavg_1min'])}:",
+        "",
+        "| ours | ran | frames | reference fps | ours fps | speed-up (median) | each repeat | crossings ours / ref |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results["rows"]:
+        ran = r["ran"] + ("" if r["isa_capped_for_it"] or not facts["isa_caps"] else ", NOT capped: MLAS uses cpuid")
+        each = " ".join(f"{s:.2f}" for s in r["speedups"])
+        lines.append(
+            f"| {r['variant']} | {ran} | {r['frames']} | {r['reference_fps']:.1f} | {r['fps']:.1f} | "
+            f"{r['speedup']:.2f}x | {each} | {r['crossings']} / {r['reference_crossings']} |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    reexec_inside(__file__)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--clip", default=CLIP, help="a clip under ../shared/data/videos")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--precision", choices=["auto", "float32", "bfloat16"], default="auto")
+    parser.add_argument("--variants", nargs="+", choices=["torch", "onnx", "auto"], default=list(VARIANTS))
+    parser.add_argument("--json", type=Path, help="also write the results here")
+    args = parser.parse_args()
+    if any(k in os.environ for k in AVX2_CAP) and args.precision == "auto":
+        print("note: ISA capped but precision auto; AVX2 rows use --precision float32", flush=True)
+    results = run(args.clip, args.repeats, args.precision, tuple(args.variants))
+    print("\n" + format_table(results))
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()

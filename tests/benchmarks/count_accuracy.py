@@ -1,0 +1,344 @@
+"""Counting accuracy: our tracker presets against BoxMOT's ByteTrack, OC-SORT and BoT-SORT on the same inputs.
+
+    python tests/benchmarks/count_accuracy.py [--only kitti saoyan synthetic] [--quick] [--json out.json]
+
+(It re-runs itself in the benchmarks' virtualenv, see ``bench_env.py``, where BoxMOT is installed.) Prints the
+CPU model and torch's CPU capability first. Sections:
+
+1. ``kitti``: the 10 KITTI tracking sequences in ``../shared/data/kitti-tracking`` with their PointRCNN 2-D car
+   detections (no images, so motion only), at 10 fps and subsampled to 5 fps (every other frame, ground truth
+   too). Every tracker gets the same detections, all with probability >= 0.1, and the same confidence split:
+   0.731 (PointRCNN logit 1, what ``kitti_tracking.py`` found best) is the high threshold that starts tracks
+   (ours ``min_conf``; ByteTrack ``track_thresh``; OC-SORT ``det_thresh``; BoT-SORT ``track_high_thresh`` and
+   ``new_track_thresh``), 0.1 the floor of the low-confidence pass (ours ``low_conf``, BoxMOT ``min_conf`` /
+   ``track_low_thresh``; the paper preset has no such pass and sees only >= 0.731). BoxMOT gets its
+   ``frame_rate`` where it has one, no ReID and no camera-motion compensation (there are no images).
+   Scores: HOTA, MOTA, IDF1, IDSW from :mod:`app.evaluate.mot` (Van and DontCare as distractors), ours from
+   ``Tracker.finish()`` (the batch output the job stores), BoxMOT's from what its ``update`` returned.
+   Line counts: two vertical count lines per sequence at 1/3 and 2/3 of the image width; the truth is the
+   number of ground-truth tracks whose anchor (bottom centre) crosses each line per direction, counted by
+   :func:`app.analytics.crossings.line_crossings` on the ground truth; each tracker's output is counted the same
+   way (with the analytics defaults); the error is the sum of |count - truth| over lines and directions.
+2. ``saoyan``: ``traffic-job process`` over the shared saoyan clip with the shared YOLOv5n det file
+   (``--detections``) and the camera file in ``../shared/data/counts``, at native, 10 and 5 fps, against the
+   hand counts there, for both presets.
+3. ``synthetic``: synthetic scenes (``app.video.synthetic``) at 5, 10 and 25 fps with a weak detector made from
+   their ground truth: recall 0.5 (each box kept with probability 0.5), scores uniform in [0.3, 0.95] (a box
+   below 0.5 is only usable by a low-confidence pass), 2 px jitter, and 0.5 false boxes a frame; counted on
+   the scene's count lines against the scene's exact truth, ours and BoxMOT ByteTrack.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+from bench_env import ROOT, SHARED, reexec_inside  # noqa: E402
+
+HIGH, LOW = 1.0 / (1.0 + math.exp(-1.0)), 0.1
+KITTI_FPS = 10
+KITTI_IMAGE_HW = (375, 1242)
+SEQUENCES = ("0000", "0002", "0003", "0004", "0005", "0007", "0009", "0011", "0017", "0020")
+QUICK_SEQUENCES = ("0000", "0002", "0003", "0004", "0017")
+BOXMOT = ("bytetrack", "ocsort", "botsort")
+
+
+def machine() -> str:
+    import torch
+
+    model = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                  if line.startswith("model name")), platform.processor())
+    return f"CPU {model}, torch {torch.__version__} capability {torch.backends.cpu.get_cpu_capability()}"
+
+
+def ours_configs() -> dict:
+    from app.config import tracker_preset
+
+    paper = dataclasses.replace(tracker_preset("paper"), min_conf=HIGH)
+    counting = dataclasses.replace(tracker_preset("counting"), min_conf=HIGH, low_conf=LOW)
+    return {
+        "ours paper (xywh)": paper,
+        "ours paper (xyah)": dataclasses.replace(paper, kf="xyah"),
+        "ours counting (xywh)": counting,
+        "ours counting (xyah)": dataclasses.replace(counting, kf="xyah"),
+    }
+
+
+def boxmot_tracker(name: str, fps: int):
+    import logging
+
+    import boxmot
+
+    if name == "bytetrack":
+        tracker = boxmot.ByteTrack(min_conf=LOW, track_thresh=HIGH, frame_rate=fps)
+    elif name == "ocsort":
+        tracker = boxmot.OcSort(min_conf=LOW, det_thresh=HIGH)
+    else:
+        tracker = boxmot.BotSort(track_high_thresh=HIGH, track_low_thresh=LOW, new_track_thresh=HIGH, frame_rate=fps,
+                                 use_cmc=False, use_embeddings=False, reid_weights=None, det_thresh=HIGH)
+    boxmot.utils.logger.setLevel(logging.WARNING)  # boxmot.utils exists once a tracker class was used
+    return tracker
+
+
+def run_ours(config, frames, fps: float):
+    """(points, tracker seconds) of our tracker over per-frame Detections."""
+    from app.track.tracker import Tracker
+
+    tracker = Tracker(config)
+    start = time.perf_counter()
+    for i, dets in enumerate(frames):
+        tracker.update(dets, i, i / fps)
+    points, _ = tracker.finish()
+    return points, time.perf_counter() - start
+
+
+def run_boxmot(name: str, frames, fps: int, image: np.ndarray):
+    """BoxMOT's per-frame output as TrackPoints (ids shifted to start at 1), and its seconds."""
+    from app.types import TrackPoints
+
+    tracker = boxmot_tracker(name, fps)
+    parts = []
+    start = time.perf_counter()
+    for i, dets in enumerate(frames):
+        rows = np.concatenate([dets.xyxy, dets.conf[:, None], np.maximum(dets.cls, 0)[:, None]], axis=1)
+        out = tracker.update(rows.astype(np.float32), image)
+        if len(out):
+            parts.append(TrackPoints(out[:, 4].astype(np.int64) + 1, np.full(len(out), i, np.int64),
+                                     np.full(len(out), i / fps), out[:, :4].astype(np.float32),
+                                     out[:, 5].astype(np.float32), out[:, 6].astype(np.int64)))
+    seconds = time.perf_counter() - start
+    return TrackPoints.concatenate(parts), seconds
+
+
+def subsample(rows, step: int):
+    """MotRows of every ``step``-th frame (1-based frames 1, 1 + step, ...), renumbered 1, 2, ..."""
+    from app.common.motfile import MotRows
+
+    keep = (rows.frame - 1) % step == 0
+    picked = MotRows(*(getattr(rows, f)[keep] for f in ("frame", "ids", "xywh", "score", "cls", "visibility")))
+    return dataclasses.replace(picked, frame=(picked.frame - 1) // step + 1)
+
+
+def count_lines(points, width: int, height: int) -> dict[tuple[str, str], int]:
+    """Crossings per (line, direction) of two vertical lines at 1/3 and 2/3 of the width."""
+    from app.analytics.crossings import line_crossings
+    from app.analytics.zones import parse_zones
+    from app.config import AnalyticsConfig
+    from app.types import TrackSummary
+
+    zones = parse_zones({
+        "camera": "kitti", "frame_size": [width, height],
+        "lines": [{"id": f"x{k}", "points": [[width * k / 3, 0], [width * k / 3, height]],
+                   "directions": ["leftward", "rightward"]} for k in (1, 2)],
+    })
+    summary = TrackSummary.from_points(points)
+    analytics = AnalyticsConfig()
+    crossings = line_crossings(points, summary, zones.lines, zones.anchor, analytics.min_crossing_distance_px,
+                               analytics.entry_lookback_s)
+    counts: dict[tuple[str, str], int] = {}
+    for line, direction in zip(crossings.line_id, crossings.direction):
+        counts[(line, direction)] = counts.get((line, direction), 0) + 1
+    return counts
+
+
+def count_error(counts: dict, truth: dict) -> int:
+    return sum(abs(counts.get(k, 0) - truth.get(k, 0)) for k in set(counts) | set(truth))
+
+
+def kitti(quick: bool) -> dict:
+    from app.evaluate.kitti import read_kitti_labels, read_pointrcnn_detections
+    from app.evaluate.mot import MotCounts, score_sequence
+    from app.track.mot_tracking import detections_per_frame, points_to_rows
+    from app.types import TrackPoints
+
+    data = SHARED / "kitti-tracking"
+    image = np.zeros((*KITTI_IMAGE_HW, 3), np.uint8)
+    trackers = [*ours_configs(), *BOXMOT]
+    results = {}
+    for fps, step in ((10, 1), (5, 2)):
+        counts = {name: [] for name in trackers}
+        errors, seconds = dict.fromkeys(trackers, 0), dict.fromkeys(trackers, 0.0)
+        truth_total, n_frames = 0, 0
+        for seq in QUICK_SEQUENCES if quick else SEQUENCES:
+            gt, distractors = read_kitti_labels(data / "label_02" / f"{seq}.txt")
+            dets = read_pointrcnn_detections(data / "det_pointrcnn_car" / f"{seq}.txt")
+            gt, distractors, dets = subsample(gt, step), subsample(distractors, step), subsample(dets, step)
+            n = int(max(gt.frame.max(initial=0), dets.frame.max(initial=0)))
+            n_frames += n
+            frames = detections_per_frame(dets, n)
+            frames = [d.select((d.conf >= LOW) & (d.xyxy[:, 2] > d.xyxy[:, 0]) & (d.xyxy[:, 3] > d.xyxy[:, 1]))
+                      for d in frames]
+            gt_points = TrackPoints(gt.ids, gt.frame - 1, (gt.frame - 1) / fps,
+                                    np.concatenate([gt.xywh[:, :2], gt.xywh[:, :2] + gt.xywh[:, 2:]], 1).astype(np.float32),
+                                    np.ones(len(gt), np.float32), np.zeros(len(gt), np.int64))
+            order = np.lexsort((gt_points.frame, gt_points.track_id))
+            gt_points = TrackPoints(*(a[order] for a in (gt_points.track_id, gt_points.frame, gt_points.t_seconds,
+                                                         gt_points.xyxy, gt_points.conf, gt_points.cls)))
+            truth = count_lines(gt_points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0])
+            truth_total += sum(truth.values())
+            for name in trackers:
+                if name in BOXMOT:
+                    points, secs = run_boxmot(name, frames, fps, image)
+                else:
+                    points, secs = run_ours(ours_configs()[name], frames, fps)
+                seconds[name] += secs
+                counts[name].append(score_sequence(gt, points_to_rows(points), distractors=distractors))
+                errors[name] += count_error(count_lines(points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0]), truth)
+        table = {}
+        for name in trackers:
+            summary = MotCounts.combine(counts[name]).summary()
+            table[name] = {k: float(summary[k]) for k in ("HOTA", "MOTA", "IDF1", "IDSW")}
+            table[name].update(count_error=errors[name], truth=truth_total, frames_per_s=n_frames / seconds[name])
+        results[f"{fps} fps"] = table
+        print(format_kitti(f"KITTI at {fps} fps ({n_frames} frames)", table), flush=True)
+    return results
+
+
+def format_kitti(title: str, table: dict) -> str:
+    lines = [title, f"{'tracker':<24}{'HOTA':>7}{'MOTA':>7}{'IDF1':>7}{'IDSW':>6}{'count err':>11}{'frames/s':>10}"]
+    for name, row in table.items():
+        lines.append(f"{name:<24}{100 * row['HOTA']:7.1f}{100 * row['MOTA']:7.1f}{100 * row['IDF1']:7.1f}"
+                     f"{int(row['IDSW']):6d}{row['count_error']:>6d}/{row['truth']:<4d}{row['frames_per_s']:10.0f}")
+    return "\n".join(lines)
+
+
+def saoyan(quick: bool) -> dict:
+    import duckdb
+
+    counts_dir = SHARED / "counts"
+    truth = json.loads((counts_dir / "counts.json").read_text())["vehicles_per_line"]
+    clip = SHARED / "videos" / "saoyan_vehiclecounting"
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        videos, zones = Path(tmp) / "videos", Path(tmp) / "zones"
+        videos.mkdir()
+        zones.mkdir()
+        (videos / "saoyan_20261212T060000.mp4").symlink_to(clip / "test.mp4")
+        (videos / "saoyan_20261212T060000.yolov5n.det.txt").symlink_to(clip / "test.yolov5n.det.txt")
+        (zones / "saoyan.yaml").write_text((counts_dir / "saoyan.yaml").read_text())
+        for preset in ("paper", "counting"):
+            row = {}
+            for rate in ("native", "10", "5"):
+                run = Path(tmp) / f"{preset}-{rate}"
+                run.mkdir()
+                job = run / "job.toml"
+                value = '"native"' if rate == "native" else rate
+                job.write_text(f'[video]\nsample_fps = {value}\n[tracker]\npreset = "{preset}"\n')
+                subprocess.run([sys.executable, "-m", "app", "process", str(videos), "--job", str(job), "--db",
+                                str(run / "t.duckdb"), "--zones", str(zones), "--detections", str(videos), "--quiet"],
+                               check=True, cwd=ROOT)
+                con = duckdb.connect(str(run / "t.duckdb"), read_only=True)
+                found = dict(con.sql("SELECT line_id, count(DISTINCT track_id) FROM line_crossings GROUP BY 1").fetchall())
+                con.close()
+                row[rate] = {line: int(found.get(line, 0)) for line in truth}
+            results[preset] = row
+    lines = ["saoyan (hand counts " + ", ".join(f"{k} {v}" for k, v in truth.items()) + ")"]
+    for preset, row in results.items():
+        lines.append(f"  {preset:<9}" + "  ".join(f"{rate}: " + "/".join(str(v) for v in c.values())
+                                                for rate, c in row.items()))
+    print("\n".join(lines), flush=True)
+    return {"truth": truth, **results}
+
+
+def synthetic(quick: bool) -> dict:
+    from app.analytics.crossings import line_crossings
+    from app.analytics.zones import load_zones
+    from app.common.motfile import read_mot
+    from app.config import AnalyticsConfig
+    from app.track.mot_tracking import detections_per_frame
+    from app.types import TrackSummary
+    from app.video.scene import SceneSpec
+    from app.video.synthetic import render_scene
+
+    analytics = AnalyticsConfig()
+    configs = ours_configs()
+    trackers = {"ours paper (xywh)": configs["ours paper (xywh)"], "ours counting (xywh)": configs["ours counting (xywh)"]}
+    results = {}
+    seeds = (1,) if quick else (1, 2)
+    for fps in (5, 10, 25):
+        totals = {name: [0, 0] for name in [*trackers, "bytetrack"]}
+        for seed in seeds:
+            with tempfile.TemporaryDirectory() as tmp:
+                files = render_scene(SceneSpec(fps=fps, duration_s=30.0 if quick else 60.0, seed=seed,
+                                               width=320, height=180), Path(tmp))
+                truth = json.loads(files.truth.read_text())
+                zones = load_zones(files.zones)
+                gt = read_mot(files.gt)
+                frames = weak_detections(detections_per_frame(gt, int(truth["frame_count"])),
+                                         np.random.default_rng(seed), (320, 180))
+                true_count = len(truth["crossings"])
+                image = np.zeros((180, 320, 3), np.uint8)
+                for name in totals:
+                    if name == "bytetrack":
+                        points, _ = run_boxmot("bytetrack", frames, fps, image)
+                    else:
+                        points, _ = run_ours(trackers[name], frames, fps)
+                    summary = TrackSummary.from_points(points)
+                    found = line_crossings(points, summary, zones.lines, zones.anchor,
+                                           analytics.min_crossing_distance_px, analytics.entry_lookback_s)
+                    totals[name][0] += len(found)
+                    totals[name][1] += true_count
+        results[f"{fps} fps"] = {name: {"counted": c, "truth": t, "error": (c - t) / max(t, 1)}
+                                 for name, (c, t) in totals.items()}
+        print(f"synthetic weak detector at {fps} fps: " + ", ".join(
+            f"{name} {c}/{t} ({100 * (c - t) / max(t, 1):+.1f}%)" for name, (c, t) in totals.items()), flush=True)
+    return results
+
+
+def weak_detections(frames, rng: np.random.Generator, size: tuple[int, int]):
+    """Ground-truth boxes through a weak detector: recall 0.5, scores U[0.3, 0.95], 2 px jitter, 0.5 false
+    boxes a frame (20-40 px, scores U[0.3, 0.7])."""
+    from app.types import Detections
+
+    out = []
+    for dets in frames:
+        keep = rng.random(len(dets)) < 0.5
+        xyxy = dets.xyxy[keep] + rng.normal(0.0, 2.0, (int(keep.sum()), 4)).astype(np.float32)
+        conf = rng.uniform(0.3, 0.95, len(xyxy)).astype(np.float32)
+        n_false = rng.poisson(0.5)
+        wh = rng.uniform(20, 40, (n_false, 2))
+        xy = rng.uniform(0, 1, (n_false, 2)) * (np.array(size) - wh)
+        false = np.concatenate([xy, xy + wh], axis=1).astype(np.float32)
+        out.append(Detections(np.concatenate([xyxy, false]), np.concatenate([conf, rng.uniform(0.3, 0.7, n_false)
+                                                                          .astype(np.float32)]),
+                              np.concatenate([dets.cls[keep], np.zeros(n_false, np.int64)])))
+    return out
+
+
+SECTIONS = {"kitti": kitti, "saoyan": saoyan, "synthetic": synthetic}
+
+
+def main() -> int:
+    reexec_inside(__file__)
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--only", nargs="+", choices=list(SECTIONS), default=list(SECTIONS))
+    parser.add_argument("--quick", action="store_true", help="5 KITTI sequences, one 30 s synthetic scene per rate")
+    parser.add_argument("--json", type=Path, help="write the results here")
+    args = parser.parse_args()
+    if not (SHARED / "kitti-tracking").is_dir():
+        print(f"needs the shared data at {SHARED}", file=sys.stderr)
+        return 2
+    print(machine(), flush=True)
+    results = {"machine": machine()}
+    for name in args.only:
+        results[name] = SECTIONS[name](args.quick)
+        if args.json:
+            args.json.write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,40 @@
+"""A full disk stops the run with one line naming the path (exit 2), leaves the database consistent, and the
+next run on a disk with room finishes the job and closes the stopped run."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from rel_support import per_video_snapshot, query, run_cli
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A 1 MiB tmpfs: room for the schema and a claim, not for a video's result."""
+    mount = tmp_path / "tiny"
+    mount.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mount)], capture_output=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here (needs root): {done.stderr.decode().strip()[:80]}")
+    yield mount
+    subprocess.run(["umount", str(mount)], check=True)
+
+
+def test_a_full_disk_is_one_line_exit_2_and_the_next_run_finishes(archive, clean, tiny_disk, tmp_path):
+    full = run_cli(archive.process_args(tiny_disk / "traffic.duckdb"))
+    assert full.returncode == 2, full.stderr
+    lines = full.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "no space left on device" in lines[0], lines
+    assert str(tiny_disk) in lines[0]
+
+    db = tmp_path / "traffic.duckdb"
+    shutil.copy(tiny_disk / "traffic.duckdb", db)
+    rerun = run_cli(archive.process_args(db))
+    assert rerun.returncode == 0, rerun.stderr
+    assert per_video_snapshot(db) == clean.per_video
+    statuses = query(db, "SELECT status FROM runs ORDER BY run_id")
+    assert statuses[-1] == ("ok",) and ("running",) not in statuses, statuses

@@ -1,0 +1,151 @@
+"""Two hashes: a changed camera file or analytics setting re-analyses stored tracks (never detects), a changed
+tracker setting re-detects; speeds reach the tables; analyze falls back to the camera file's frame size; the
+van note and two-wheeler classes."""
+
+from __future__ import annotations
+
+import shutil
+from datetime import datetime
+from pathlib import Path
+
+import duckdb
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+
+import app.job.analysis
+import app.job.worker
+from app.cli import main
+from app.detect.classmap import COCO_NAMES, ClassMap
+from app.video.scene import SceneSpec
+from app.video.synthetic import noisy_detections, render_scene
+
+EVENTS = ("line_crossings", "zone_visits", "movements", "track_speeds")
+TRACKING = ("tracks", "track_points")
+
+
+@pytest.fixture(scope="module")
+def archive(tmp_path_factory):
+    """Three 8 s clips of one calibrated camera, their detections, and its camera file."""
+    root = tmp_path_factory.mktemp("archive")
+    dets = root / "dets"
+    for hour, seed in ((8, 11), (9, 12), (10, 13)):
+        files = render_scene(SceneSpec(duration_s=8, seed=seed, arrivals_per_min=90), root / f"render{seed}",
+                             camera="cam1", start=datetime(2026, 3, 2, hour))
+        (root / "videos").mkdir(exist_ok=True)
+        shutil.copy(files.video, root / "videos" / files.video.name)
+        noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=1.0, seed=seed)
+    zones = root / "zones"
+    zones.mkdir()
+    shutil.copy(files.zones, zones / "cam1.yaml")
+    return root / "videos", dets, zones
+
+
+def run(db: Path, archive, zones: Path | None = None, *extra: str):
+    videos, dets, default_zones = archive
+    args = ["process", str(videos), "--db", str(db), "--zones", str(zones or default_zones), "--detections", str(dets)]
+    return CliRunner().invoke(main, [*args, "--quiet", *extra])
+
+
+def snapshot(db: Path, tables: tuple[str, ...]) -> dict[str, list[tuple]]:
+    with duckdb.connect(str(db), read_only=True) as con:
+        return {t: con.sql(f"SELECT * FROM {t} ORDER BY ALL").fetchall() for t in tables}
+
+
+def moved_line(zones: Path, tmp_path: Path, dx: float) -> Path:
+    camera = yaml.safe_load((zones / "cam1.yaml").read_text())
+    for point in camera["lines"][0]["points"]:
+        point[0] += dx
+    out = tmp_path / f"zones{dx:+g}"
+    out.mkdir()
+    (out / "cam1.yaml").write_text(yaml.safe_dump(camera))
+    return out
+
+
+def test_changed_count_line_reanalyses_from_stored_tracks(tmp_path, archive, monkeypatch):
+    db = tmp_path / "t.duckdb"
+    first = run(db, archive)
+    assert first.exit_code == 0 and first.output.count(" done ") == 3, first.output
+    tracks_before = snapshot(db, TRACKING)
+    speeds = snapshot(db, ("line_crossings",))["line_crossings"]
+    assert speeds and all(row[-1] is not None and 5 < row[-1] < 60 for row in speeds)  # km/h at the line
+
+    def no_detection(*args, **kwargs):
+        raise AssertionError("the detector ran for a re-analysed video")
+
+    monkeypatch.setattr(app.job.analysis, "analyse_video", no_detection)
+    monkeypatch.setattr(app.job.worker, "analyse_video", no_detection)
+    new_zones = moved_line(archive[2], tmp_path, 40.0)
+    second = run(db, archive, new_zones)
+    assert second.exit_code == 0, second.output
+    assert second.output.count("re-analysed") == 4 and "3 re-analysed" in second.output  # 3 rows + the summary
+    assert snapshot(db, TRACKING) == tracks_before
+    third = run(db, archive, new_zones)
+    assert third.output.count(" skipped ") == 3, third.output
+    monkeypatch.undo()
+
+    fresh = tmp_path / "fresh.duckdb"
+    assert run(fresh, archive, new_zones).exit_code == 0
+    assert snapshot(db, EVENTS) == snapshot(fresh, EVENTS)
+    with duckdb.connect(str(db), read_only=True) as con:
+        hashes = con.sql("SELECT DISTINCT analytics_hash FROM videos").fetchall()
+        calibrated = con.sql("SELECT n_points, max_error_m < 0.02 FROM calibrations").fetchall()
+        ground = con.execute("SELECT count(*), count(ground_x_m) FROM track_ground_points").fetchone()
+        stats = con.execute(
+            "SELECT sum(vehicles), min(p15_speed_kmh) <= max(p85_speed_kmh) FROM speed_stats"
+        ).fetchone()
+    assert len(hashes) == 1 and calibrated == [(6, True)]
+    assert ground[0] == len(tracks_before["track_points"]) == ground[1]
+    assert stats[0] == len(snapshot(db, ("line_crossings",))["line_crossings"]) and stats[1]
+
+
+def test_tracker_change_redetects_and_unread_settings_change_nothing(tmp_path, archive):
+    db = tmp_path / "t.duckdb"
+    assert run(db, archive).exit_code == 0
+    job = tmp_path / "job.toml"
+    job.write_text("[analytics]\nflow_interval_min = 60\n")
+    unread = run(db, archive, None, "--job", str(job))
+    assert unread.output.count(" skipped ") == 3, unread.output
+    job.write_text("[analytics]\nmin_crossing_distance_px = 6.0\n")
+    analytics = run(db, archive, None, "--job", str(job))
+    assert analytics.output.count("re-analysed") == 4, analytics.output
+    redetect = run(db, archive, None, "--kf", "xyah")
+    assert redetect.exit_code == 0 and redetect.output.count(" done ") == 3, redetect.output
+
+
+def test_analyze_uses_the_camera_files_frame_size_for_imported_tracks(tmp_path, archive):
+    videos, dets, zones = archive
+    tracks = tmp_path / "tracks.txt"
+    # A track moving right across the count line (x = 320 of 640) at 10 fps, 1 m per frame near lane 2.
+    rows = [f"{f},1,{200 + 12 * f},200,40,34,1,0,-1,-1" for f in range(1, 25)]
+    tracks.write_text("\n".join(rows) + "\n")
+    db = tmp_path / "t.duckdb"
+    imported = CliRunner().invoke(main, ["db", "import-tracks", str(tracks), "--camera", "cam1", "--fps", "10",
+                                         "--start", "2026-03-02T08:00", "--db", str(db)])
+    assert imported.exit_code == 0, imported.output
+    with duckdb.connect(str(db), read_only=True) as con:
+        assert con.sql("SELECT width, height FROM videos").fetchall() == [(None, None)]
+    analyzed = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(zones), "--quiet"])
+    assert analyzed.exit_code == 0, analyzed.output
+    with duckdb.connect(str(db), read_only=True) as con:
+        crossings = con.sql("SELECT line_id, direction, speed_kmh FROM line_crossings").fetchall()
+    assert [(c[0], c[1]) for c in crossings] == [("count_line", "eastbound")]
+    assert crossings[0][2] > 0
+
+
+def test_coco_without_van_mapping_gives_no_van_and_two_wheelers_are_kept_on_request():
+    plain = ClassMap.vehicles(COCO_NAMES)
+    assert not plain.maps_van and plain.to_output[COCO_NAMES.index("motorcycle")] == -1
+    assert ClassMap.vehicles(COCO_NAMES, van_from="truck").maps_van
+    both = ClassMap.vehicles(COCO_NAMES, extra=("motorcycle", "bicycle"))
+    assert both.names[both.to_output[COCO_NAMES.index("motorcycle")]] == "motorcycle"
+    assert both.names[both.to_output[COCO_NAMES.index("bicycle")]] == "bicycle"
+    assert np.count_nonzero(both.kept) == 5
+
+
+def test_process_says_once_that_van_counts_will_be_zero(tmp_path, archive, monkeypatch):
+    monkeypatch.setattr(app.job.analysis.DetectorSource, "maps_van", property(lambda self: False))
+    result = run(tmp_path / "t.duckdb", archive)
+    assert result.exit_code == 0
+    assert result.output.count("van counts will be zero") == 1

@@ -1,0 +1,203 @@
+"""The counting preset: a lifecycle in seconds, association that survives gaps, batch refinement (issue 14)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from app.config import TrackerConfig, load_job, tracker_preset
+from app.track.observation_matching import match_by_observation, reach_cost
+from app.track.refine import Fragments, interpolate_gaps, link_fragments, refine_tracks
+from app.track.tracker import Tracker
+from app.types import Detections, TrackPoints
+
+COUNTING = tracker_preset("counting")
+
+
+def _box(cx: float, bottom: float, w: float = 40.0, h: float = 30.0) -> list[float]:
+    return [cx - w / 2, bottom - h, cx + w / 2, bottom]
+
+
+def _run(config: TrackerConfig, frames: list[list[list[float]]], fps: float, conf: float = 0.9):
+    """Track per-frame box lists (frame i at i / fps seconds); returns the finished points and summary."""
+    tracker = Tracker(config)
+    for i, boxes in enumerate(frames):
+        tracker.update(Detections.from_arrays(np.reshape(boxes, (-1, 4)), [conf] * len(boxes), [0] * len(boxes)), i, i / fps)
+    return tracker.finish()
+
+
+def _moving(fps: float, seconds: float, speed_px_s: float, missing: set[int] = frozenset()) -> list[list[list[float]]]:
+    frames = []
+    for i in range(int(seconds * fps)):
+        frames.append([] if i in missing else [_box(50 + speed_px_s * i / fps, 200)])
+    return frames
+
+
+def test_paper_preset_is_the_default_tracker_config_and_the_job_default_is_counting():
+    assert tracker_preset("paper") == TrackerConfig()
+    assert load_job(None).tracker == COUNTING
+
+
+def test_a_job_file_preset_starts_from_that_preset_and_its_keys_override_it(tmp_path):
+    job = tmp_path / "job.toml"
+    job.write_text('[tracker]\nn_init = 4\npreset = "paper"\n')
+    assert load_job(job).tracker == dataclasses.replace(TrackerConfig(), n_init=4)
+
+
+@pytest.mark.parametrize("fps", [5.0, 10.0, 30.0])
+def test_confirmation_takes_the_same_time_at_every_sampling_rate(fps):
+    points, summary = _run(COUNTING, _moving(fps, 3.0, 60.0), fps)
+    assert summary.track_id.tolist() == [1]
+    # confirmed after confirm_s worth of hits, at least n_init: its points start at the first frame anyway
+    tracker = Tracker(COUNTING)
+    confirmed_at = None
+    for i, boxes in enumerate(_moving(fps, 3.0, 60.0)):
+        out = tracker.update(Detections.from_arrays(boxes, [0.9], [0]), i, i / fps)
+        if len(out) and confirmed_at is None:
+            confirmed_at = i / fps
+    assert confirmed_at == pytest.approx(max(COUNTING.confirm_s, (COUNTING.n_init - 1) / fps), abs=1.01 / fps)
+
+
+def test_a_two_frame_miss_does_not_split_a_track_at_5_fps():
+    frames = _moving(5.0, 4.0, 150.0, missing={8, 9})
+    points, summary = _run(dataclasses.replace(COUNTING, refine=False), frames, 5.0)
+    assert summary.track_id.tolist() == [1]
+    assert len(points) == len(frames) - 2
+
+
+def _receding(n: int) -> list[list[list[float]]]:
+    """A vehicle driving away at 5 fps seen from above: 80 px up the image in its first step, each frame 15 %
+    smaller and slower (no IoU between consecutive boxes at first)."""
+    return [[_box(300, 350 - sum(80 * 0.85**k for k in range(i)), w=60 * 0.85**i, h=70 * 0.85**i)] for i in range(n)]
+
+
+def test_a_fast_vehicle_at_5_fps_is_followed_from_its_first_detection():
+    points, summary = _run(COUNTING, _moving(5.0, 3.0, 300.0), 5.0)
+    assert summary.track_id.tolist() == [1] and len(points) == 15
+    _, summary = _run(COUNTING, _receding(10), 5.0)
+    assert summary.n_points.tolist() == [10]
+
+
+def test_the_paper_preset_loses_a_receding_vehicle_at_5_fps():
+    _, summary = _run(TrackerConfig(), _receding(10), 5.0)
+    assert len(summary) == 0
+
+
+def test_a_parked_vehicle_keeps_its_id_across_a_20_s_occlusion_while_a_bus_passes():
+    fps, parked = 10.0, _box(300, 200)
+    frames = []
+    for i in range(int(30 * fps)):
+        t = i / fps
+        boxes = [] if 5.0 <= t < 25.0 else [parked]
+        bus_x = -100 + 40 * (t - 5.0)  # a bus 160 px long drives past in front of it meanwhile
+        if 5.0 <= t < 25.0 and -80 < bus_x < 700:
+            boxes.append(_box(bus_x, 215, w=160, h=90))
+        frames.append(boxes)
+    points, summary = _run(COUNTING, frames, fps)
+    car = np.all(np.abs(points.xyxy - np.float32(parked)) < 1, axis=1)
+    parked_ids = np.unique(points.track_id[car])
+    assert len(parked_ids) == 1
+    assert points.t_seconds[points.track_id == parked_ids[0]].max() == pytest.approx(29.9)
+
+
+def test_a_lost_moving_vehicle_is_forgotten_and_does_not_take_a_later_one():
+    # a car leaves view at t=2 s; another appears at the same place 5 s later: two tracks
+    fps = 10.0
+    frames = [[_box(100 + 20 * i / fps, 200)] if i < 20 else [] for i in range(100)]
+    frames += [[_box(100 + 20 * i / fps, 200)] for i in range(40)]
+    _, summary = _run(COUNTING, frames, fps)
+    assert len(summary) == 2
+
+
+def test_low_confidence_boxes_continue_a_track_but_never_start_one():
+    fps = 10.0
+    tracker = Tracker(COUNTING)
+    for i in range(40):
+        conf = 0.9 if i < 10 else 0.3  # the vehicle is partly hidden from frame 10 on
+        tracker.update(Detections.from_arrays([_box(50 + 3 * i, 200)], [conf], [0]), i, i / fps)
+    tracker.update(Detections.from_arrays([_box(500, 100)], [0.3], [0]), 40, 4.0)
+    points, summary = tracker.finish()
+    assert summary.track_id.tolist() == [1]
+    assert points.frame.max() == 39
+
+
+def test_the_detector_hands_low_confidence_boxes_to_a_tracker_that_uses_them():
+    config = load_job(None)
+    assert config.detector.conf_threshold == 0.5
+    assert config.detector_for_tracker().conf_threshold == COUNTING.low_conf
+    paper = dataclasses.replace(config, tracker=TrackerConfig())
+    assert paper.detector_for_tracker().conf_threshold == 0.5
+
+
+def test_observation_stages_low_pass_and_recovery_against_the_last_observed_box():
+    predicted = np.array([[0, 0, 10, 10], [100, 0, 110, 10]], np.float32)
+    observed = np.array([[0, 0, 10, 10], [50, 0, 60, 10]], np.float32)  # track 1 drifted while coasting
+    detections = np.array([[1, 0, 11, 10], [51, 0, 61, 10]], np.float32)
+    high = np.array([False, True])
+    matches, unmatched, free = match_by_observation(
+        predicted, observed, np.array([True, True]), detections, high, 0.7, 0.5, recovery_iou=0.3
+    )
+    assert matches.tolist() == [[0, 0], [1, 1]] and unmatched.size == 0 and free.size == 0
+    matches, _, free = match_by_observation(
+        predicted, observed, np.array([True, True]), detections, high, 0.7, 0.5, recovery_iou=0.0
+    )
+    assert matches.tolist() == [[0, 0]] and free.tolist() == [1]
+
+
+def test_reach_cost_scales_with_box_size_and_refuses_a_very_different_height():
+    boxes = np.array([[0, 0, 40, 30]], np.float32)
+    dets = np.array([[50, 0, 90, 30], [200, 0, 240, 30], [50, 0, 90, 90]], np.float32)
+    cost = reach_cost(boxes, dets, reach=1.6)
+    assert cost[0, 0] == pytest.approx(50 / (1.6 * 40))
+    assert cost[0, 1] > 1 and cost[0, 2] > 1
+    assert (reach_cost(boxes, dets, reach=0.0) > 1).all()
+
+
+def _points(rows: list[tuple[int, int, list[float]]], fps: float = 10.0) -> TrackPoints:
+    rows = sorted(rows, key=lambda r: (r[0], r[1]))
+    return TrackPoints(
+        np.array([r[0] for r in rows], np.int64),
+        np.array([r[1] for r in rows], np.int64),
+        np.array([r[1] / fps for r in rows]),
+        np.array([r[2] for r in rows], np.float32),
+        np.full(len(rows), 0.8, np.float32),
+        np.zeros(len(rows), np.int64),
+    )
+
+
+def test_refinement_links_two_fragments_of_one_vehicle_and_fills_the_gap():
+    # vehicle at 10 px/frame: frames 0-9 as track 1, unseen 10-14, frames 15-24 as track 2; track 3 elsewhere
+    rows = [(1, f, _box(10 * f, 200)) for f in range(10)] + [(2, f, _box(10 * f, 200)) for f in range(15, 25)]
+    rows += [(3, f, _box(400, 100 + 0 * f)) for f in range(12, 20)]
+    points = _points(rows)
+    frames = np.arange(25)
+    refined = refine_tracks(points, frames, frames / 10.0, 2.0, 1.0, 0.0)
+    assert sorted(np.unique(refined.track_id).tolist()) == [1, 3]
+    one = refined.track_id == 1
+    assert refined.frame[one].tolist() == list(range(25))
+    assert refined.interpolated[one].tolist() == [False] * 10 + [True] * 5 + [False] * 10
+    filled = refined.xyxy[one][refined.frame[one] == 12][0]
+    np.testing.assert_allclose(filled, _box(120, 200), atol=1e-4)
+    assert refined.conf[refined.interpolated].max() == 0.0
+
+
+def test_refinement_does_not_link_fragments_that_disagree():
+    # second fragment moves the other way, or starts far away, or after the gap limit
+    base = [(1, f, _box(10 * f, 200)) for f in range(10)]
+    for second in (
+        [(2, f, _box(200 - 10 * (f - 15), 200)) for f in range(15, 25)],
+        [(2, f, _box(600 + 10 * f, 200)) for f in range(15, 25)],
+        [(2, f, _box(10 * f, 200)) for f in range(40, 50)],
+    ):
+        fragments = Fragments.of(_points(base + second))
+        assert link_fragments(fragments, max_gap_s=2.0, max_distance=1.0) == {}
+
+
+def test_interpolation_inside_a_track_only_up_to_its_limit():
+    points = _points([(1, 0, _box(0, 100)), (1, 3, _box(30, 100)), (1, 20, _box(200, 100))])
+    frames = np.arange(21)
+    filled = interpolate_gaps(points, frames, frames / 10.0, max_gap_s=0.5)
+    assert filled.frame.tolist() == [0, 1, 2, 3, 20]
+    assert filled.interpolated.tolist() == [False, True, True, False, False]
