@@ -116,6 +116,7 @@ def process(
     the `videos` table, and the exit code is then 1.
     """
     from app.config import load_job
+    from app.errors import ConfigError
     from app.job.driver import process_videos
 
     overrides = {
@@ -140,6 +141,8 @@ def process(
     config = load_job(job_file, overrides)
     if database is not None:
         _check_output_file(config.database, "--db", create_dirs)
+    if weights is not None and not weights.is_file():  # the option wins over the job file: name the option
+        raise ConfigError(f"--weights: file {weights} not found")
     report = process_videos(config, list(videos), sys.argv, progress=not quiet)
     rows = [
         {
@@ -155,7 +158,8 @@ def process(
     ]
     lines = [f"{'video':<48} {'status':<11} {'tracks':>6} {'frames':>7} {'wall_s':>8}"]
     for r in rows:
-        lines.append(f"{Path(r['video']).name[:48]:<48} {r['status']:<11} {r['tracks']:>6} {r['frames']:>7} {r['wall_s']:>8.2f}")
+        counts = (r["tracks"], r["frames"]) if r["status"] == "done" else ("-", "-")  # nothing computed this run
+        lines.append(f"{Path(r['video']).name[:48]:<48} {r['status']:<11} {counts[0]:>6} {counts[1]:>7} {r['wall_s']:>8.2f}")
         if r["error"]:
             lines.append(f"    {r['error']}")
     summary = (
@@ -209,7 +213,7 @@ def _stage_split(stages: dict[str, float]) -> str:
 @click.option("--low-conf", type=float, help="counting: floor of the low-confidence pass (0.1).")
 @click.option("--n-init", type=int, help="Hits before a track is confirmed (counting 3 and 0.6 s of them, paper 6).")
 @click.option("--max-age", type=int, help="paper: missed frames before a track is deleted (30).")
-@click.option("--max-age-s", type=float, help="counting: seconds a track lives unseen (1.5; parked vehicles 300).")
+@click.option("--max-age-s", type=float, help="counting: seconds a track lives unseen (0.8; parked vehicles 300).")
 @click.option("--refine/--no-refine", default=None, help="counting: batch linking of fragments (default on).")
 @click.option("--job", "job_file", type=_PATH, help="Take the tracker parameters from this job file.")
 @click.option("--json", "as_json", is_flag=True, help="Print results as JSON.")
@@ -292,7 +296,9 @@ def db_status(videos: tuple[Path, ...], job_file: Path | None, database: Path | 
     lines += [f"  {status:<11} {count}" for status, count in summary["videos_by_status"].items()]
     lines += [f"  pending: {path}" for path in summary["pending_files"]]
     for failed in summary["failed"]:
-        lines.append(f"  failed: {failed['path']}: {failed['error']}")
+        error = failed["error"] or ""
+        reason = error[len(failed["path"]) + 2:] if error.startswith(f"{failed['path']}: ") else error
+        lines.append(f"  failed: {failed['path']}: {reason}")  # errors name their file already
     for held in summary["processing"]:
         lines.append(
             f"  processing: {held['path']}: pid {held['owner_pid']} on {held['owner_host']} (run {held['run_id']})"
@@ -342,11 +348,22 @@ def eval_mot(gt: Path, pred: Path, as_json: bool) -> None:
     show_default=True,
     help="The detector network's arithmetic (auto: bfloat16 where the CPU has it).",
 )
+@click.option(
+    "--preset", type=click.Choice(["counting", "paper"]), default="counting", show_default=True, help="Tracker preset."
+)
 @click.option("--json", "as_json", is_flag=True)
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 @_reports_errors
 def demo(
-    out_dir: Path, duration: float, seed: int | None, detector: str, reid: str, precision: str, as_json: bool, quiet: bool
+    out_dir: Path,
+    duration: float,
+    seed: int | None,
+    detector: str,
+    reid: str,
+    precision: str,
+    preset: str,
+    as_json: bool,
+    quiet: bool,
 ) -> None:
     """Render a synthetic road clip with exact ground truth, run the full job on it, and score the result.
 
@@ -357,7 +374,7 @@ def demo(
     from app.job.demo import DEMO_SEED, format_demo, run_demo
 
     seed = DEMO_SEED if seed is None else seed
-    result = run_demo(out_dir, duration, seed, detector, reid, progress=not quiet, precision=precision)
+    result = run_demo(out_dir, duration, seed, detector, reid, progress=not quiet, precision=precision, preset=preset)
     _emit(as_json, result.to_dict(), format_demo(result))
 
 
@@ -489,8 +506,13 @@ def zones_preview(camera_file: Path, video: Path | None, out: Path, frame_index:
     from app.analytics.zones import load_zones
     from app.report import grab_frame, preview_zones
 
+    from app.errors import ConfigError
+
+    zones = load_zones(camera_file)
     frame = grab_frame(video, frame_index) if video else None
-    preview_zones(load_zones(camera_file), frame, out)
+    if video and frame is None:
+        raise ConfigError(f"{video}: no frame {frame_index} to draw on (not a video, or it has fewer frames)")
+    preview_zones(zones, frame, out)
     click.echo(f"wrote {out}")
 
 
@@ -503,8 +525,11 @@ def zones_preview(camera_file: Path, video: Path | None, out: Path, frame_index:
 def render(video: Path, database: Path, zones_file: Path | None, out: Path) -> None:
     """Write VIDEO with its stored tracks drawn: boxes, ids, classes, zones and live counts per line."""
     from app.analytics.zones import load_zones
+    from app.errors import ConfigError
     from app.report import render_video
 
+    if out.suffix.lower() not in (".mp4", ".avi"):
+        raise ConfigError(f"--out: {out} must end in .mp4 or .avi (the video formats render writes)")
     result = render_video(video, database, out, zones=load_zones(zones_file) if zones_file else None)
     click.echo(f"wrote {result.path} ({result.frames} frames, {result.tracks} tracks)")
 

@@ -24,7 +24,7 @@ import tomllib
 import types
 import typing
 from dataclasses import dataclass, field
-from datetime import datetime
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
 
@@ -96,7 +96,7 @@ def _start_format(v: str) -> str | None:
     if "%" not in v:
         return "must hold strptime directives such as %Y%m%dT%H%M%S"
     try:
-        datetime.strptime(datetime(2024, 3, 5, 6, 45, 30).strftime(v), v)
+        datetime.strptime(datetime(2024, 3, 5, 6, 45, 30, tzinfo=timezone.utc).strftime(v), v)
     except ValueError as exc:
         return f"is not a strptime format ({exc})"
     return None
@@ -250,8 +250,11 @@ class TrackerConfig:
     """Seconds a lost track's Kalman state is extrapolated; then it stays where it was predicted last (a
     constant-velocity guess is worth little after that); None: no limit (paper)."""
     birth_reach: float = field(default=8.0, metadata={"check": _non_negative})
-    """``observation``: how far a tentative track may reach for its next detection when IoU finds none, in box
-    heights per second between frames (1.6 boxes at 5 fps, 0.27 at 30 fps)."""
+    """``observation``: how far a track born in the previous frame may reach for its next detection when IoU finds
+    none, in box sizes per second between frames (1.6 boxes at 5 fps, 0.27 at 30 fps)."""
+    track_reach: float = field(default=8.0, metadata={"check": _non_negative})
+    """``observation``: the same reach for older tracks (seen in one of the last two frames): their velocity is
+    known, so a smaller reach around their prediction does."""
     recovery_iou: float = field(default=0.0, metadata={"check": _unit})
     """``observation``: IoU with a lost track's last observed box that recovers it; 0 turns recovery off."""
     refine: bool = False
@@ -286,9 +289,11 @@ def tracker_preset(name: str) -> TrackerConfig:
             n_init=3,
             confirm_s=0.6,
             tentative_max_gap_s=0.15,
-            max_age_s=1.5,
+            max_age_s=0.8,
             parked_max_age_s=300.0,
             max_coast_s=1.0,
+            birth_reach=6.0,
+            track_reach=4.0,
             refine=True,
             interpolate_max_gap_s=0.0,
         )
@@ -575,6 +580,8 @@ def _apply_output(config: JobConfig, table: Any, source: str, base_dir: Path) ->
         values[spec.name] = value
     if "database" in values and values["database"].is_dir():
         raise ConfigError(f"{source}: output.database: {values['database']} is a folder, expected a file path")
+    if values.get("zones_dir") is not None and values["zones_dir"].is_file():
+        raise ConfigError(f"{source}: output.zones: {values['zones_dir']} is a file; give the folder of camera files")
     if values.get("zones_dir") is not None and not values["zones_dir"].is_dir():
         raise ConfigError(f"{source}: output.zones: folder {values['zones_dir']} does not exist")
     return dataclasses.replace(config, **values)

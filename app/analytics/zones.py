@@ -41,7 +41,7 @@ from typing import Any, NoReturn
 import numpy as np
 import shapely
 
-from app import STORED_CLASS_NAMES
+from app import CLASS_NAMES
 from app.analytics.calibration import Calibration, CalibrationError, check_points, latlon_to_local
 from app.analytics.points import ANCHORS
 from app.common.strict_yaml import MAX_BYTES, StrictYamlError, load_strict_yaml
@@ -62,7 +62,7 @@ _POLYGON_KEYS = {"id": True, "points": True, "roles": True, "classes": False}
 
 
 def _class_ids(classes: tuple[str, ...] | None) -> tuple[int, ...] | None:
-    return None if classes is None else tuple(STORED_CLASS_NAMES.index(c) for c in classes)
+    return None if classes is None else tuple(CLASS_NAMES.index(c) for c in classes)
 
 
 @dataclass(frozen=True)
@@ -354,7 +354,7 @@ class _Parser:
     def classes(self, entry: dict[str, Any], where: str) -> tuple[str, ...] | None:
         if entry.get("classes") is None:  # left out (or null): every class
             return None
-        return self.names(entry["classes"], f"{where}.classes", STORED_CLASS_NAMES, "class")
+        return self.names(entry["classes"], f"{where}.classes", CLASS_NAMES, "class")
 
     def line(self, value: Any, where: str) -> CountLine:
         entry = self.mapping(value, where, _LINE_KEYS)

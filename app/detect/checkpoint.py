@@ -57,11 +57,18 @@ def checkpoint_from_model(
     return DetectorCheckpoint(model.name, tuple(class_names), img_size, dict(model.state_dict()), dict(metadata))
 
 
+MAX_IMG_SIZE = 8192
+"""Largest letterbox side a checkpoint may ask for (pixels)."""
+
+
 def parse_checkpoint(payload, path: Path) -> DetectorCheckpoint:
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise WeightsError(f"{path}: not a traffic-job detector checkpoint (no '{FORMAT}' format tag)")
-    if payload.get("format_version", 0) > FORMAT_VERSION:
-        raise WeightsError(f"{path}: checkpoint format {payload['format_version']} is newer than this traffic-job")
+    version = payload.get("format_version", 0)
+    if not isinstance(version, int) or isinstance(version, bool):
+        raise WeightsError(f"{path}: format_version is {str(version)[:20]!r}, expected a whole number")
+    if version > FORMAT_VERSION:
+        raise WeightsError(f"{path}: checkpoint format {version} is newer than this traffic-job")
     arch = payload.get("architecture")
     if arch not in ARCHITECTURES:
         raise WeightsError(f"{path}: unknown architecture {arch!r} (known: {', '.join(ARCHITECTURES)})")
@@ -69,7 +76,14 @@ def parse_checkpoint(payload, path: Path) -> DetectorCheckpoint:
     state = payload.get("state_dict")
     if not names or not isinstance(state, dict):
         raise WeightsError(f"{path}: checkpoint lacks class names or a state dict")
-    return DetectorCheckpoint(arch, names, int(payload.get("img_size", 640)), state, dict(payload.get("metadata", {})))
+    img_size = payload.get("img_size", 640)
+    if not isinstance(img_size, int) or isinstance(img_size, bool) or not 32 <= img_size <= MAX_IMG_SIZE:
+        raise WeightsError(f"{path}: img_size is {str(img_size)[:20]!r}, expected a whole number of pixels "
+                           f"from 32 to {MAX_IMG_SIZE}")
+    metadata = payload.get("metadata", {})
+    if not isinstance(metadata, dict):
+        raise WeightsError(f"{path}: metadata is a {type(metadata).__name__}, expected a mapping")
+    return DetectorCheckpoint(arch, names, img_size, state, dict(metadata))
 
 
 def build_model_from_checkpoint(checkpoint: DetectorCheckpoint, path: Path) -> YoloV5:

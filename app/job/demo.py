@@ -102,6 +102,7 @@ def run_demo(
     reid: str = "none",
     progress: bool = True,
     precision: str = "auto",
+    preset: str = "counting",
 ) -> DemoResult:
     """Render, process and score one synthetic clip under ``out_dir`` (new or empty, or an earlier demo's,
     which it replaces; any other folder is refused with ConfigError).
@@ -109,6 +110,7 @@ def run_demo(
     detector: ``model`` runs the bundled demo detector; ``noisy-gt`` feeds the tracker the ground truth with
     10 % of boxes dropped and 2 px jitter (no neural network, for checking the tracker and analytics alone).
     reid: ``none`` or ``resnet36`` (the bundled demo embedder). precision: the detector's (DetectorConfig).
+    preset: the tracker preset (``counting``, the job's default, or ``paper``).
     With ``progress``, each step says on stderr when it starts (scoring and counting take a while on a busy
     machine, with no bar of their own).
     """
@@ -126,7 +128,7 @@ def run_demo(
     overrides: dict[str, dict[str, Any]] = {
         "output": {"database": str(out_dir / "traffic.duckdb"), "zones": str(zones_dir)},
         "video": {"sample_fps": "native"},
-        "tracker": {"reid": reid, "reid_weights": str(DEMO_EMBEDDER) if reid != "none" else None},
+        "tracker": {"preset": preset, "reid": reid, "reid_weights": str(DEMO_EMBEDDER) if reid != "none" else None},
     }
     if detector == "model":
         overrides["detector"] = {"weights": str(DEMO_DETECTOR), "precision": precision}  # at its own 256 px

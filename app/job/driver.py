@@ -45,7 +45,7 @@ from app.job.analyze import reanalyse_video, video_frame_size
 from app.job.cameras import store_camera
 from app.job.executors import Executor, make_executor
 from app.job.interrupts import Interrupts, RunAborted
-from app.job.plan import PlannedVideo, discover_videos, path_key, plan_videos, video_record
+from app.job.plan import PlannedVideo, discover_videos, distinct_files, path_key, plan_videos, video_record
 from app.job.shards import Shard, delete_shard, read_shard, remove_stale_temporaries
 from app.job.worker import TaskOutcome, VideoTask, prime_worker_cache
 from app.store import manifest, queries, results
@@ -136,11 +136,20 @@ def process_videos(
     """
     scale = config.scale
     check_paths(config)
-    videos = discover_videos(paths or list(config.inputs.folders), config.inputs.patterns, config.inputs.recursive)
+    skipped: list[str] = []
+    videos = discover_videos(
+        paths or list(config.inputs.folders), config.inputs.patterns, config.inputs.recursive,
+        on_skip=lambda path, reason: skipped.append(f"{path} ({reason})"),
+    )
+    if skipped:
+        log(f"skipped {len(skipped)} path(s) that are no video file: {'; '.join(skipped)}")
     if not videos:
         folders = ", ".join(map(str, paths or config.inputs.folders)) or "(no input folder)"
         raise ConfigError(f"no video matching {', '.join(config.inputs.patterns)} under {folders}")
-    planned = plan_videos(config, videos)
+    planned, same_files = distinct_files(plan_videos(config, videos))
+    for item, kept in same_files:
+        log(f"{item.path}: the same file as {kept}, processed once under that name")
+    _note_videos_without_camera(config, planned, log)
     # Loaded once here, before the database is touched, so bad weights are a configuration error (exit 2);
     # the inline executor's tasks then use these very models (prime_worker_cache), other workers load their own.
     try:
@@ -207,6 +216,19 @@ def process_videos(
 def _this_process() -> tuple[int, str, str | None]:
     """(pid, host, process token) of this run: what its claims and its runs row record as their owner."""
     return os.getpid(), socket.gethostname(), process_token(os.getpid())
+
+
+def _note_videos_without_camera(config: JobConfig, planned: list[PlannedVideo], log: Callable[[str], None]) -> None:
+    """Say once which videos nothing will be counted in: no camera from their name or a sidecar, so they go to
+    ``input.default_camera``, which has no camera file."""
+    default = config.inputs.default_camera
+    lost = [item.path.name for item in planned if item.origin is not None and item.origin.camera_id == default
+            and item.zones is None]
+    if lost:
+        shown = ", ".join(lost[:5]) + (f" and {len(lost) - 5} more" if len(lost) > 5 else "")
+        log(f"note: {len(lost)} video(s) name no camera ({shown}): they are stored under camera {default!r}, which "
+            f"has no camera file, so nothing is counted in them. Name them like c010_20261212T060000.mp4 "
+            f"(input.camera_pattern), or put a sidecar <video>.json with {{\"camera\": \"c010\"}} beside each")
 
 
 def _remove_if_empty(staging: str) -> None:

@@ -6,10 +6,11 @@ anything is written, a bad file name or sidecar makes only its video fail.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import os
 import socket
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -21,8 +22,16 @@ from app.store.manifest import VideoRecord, video_id_for
 from app.video.start_time import VideoOrigin, video_origin
 
 
-def discover_videos(paths: Iterable[Path], patterns: tuple[str, ...], recursive: bool) -> list[Path]:
-    """Video files named on the command line, and those matching ``patterns`` under named folders."""
+def discover_videos(
+    paths: Iterable[Path], patterns: tuple[str, ...], recursive: bool,
+    on_skip: Callable[[Path, str], None] | None = None,
+) -> list[Path]:
+    """Video files named on the command line, and those matching ``patterns`` under named folders.
+
+    Paths are kept as found (absolute, links not resolved), because a link's own name carries the camera and
+    start time (``c010_20261212T060000.mp4 -> clip.mp4``). What matches a pattern but is no file to read (a
+    dangling link, a link loop, a folder named ``x.mp4``) is left out and reported to ``on_skip(path, reason)``.
+    """
     found: list[Path] = []
     for path in paths:
         path = Path(path)
@@ -31,9 +40,55 @@ def discover_videos(paths: Iterable[Path], patterns: tuple[str, ...], recursive:
                 found.extend(path.rglob(pattern) if recursive else path.glob(pattern))
         elif path.exists():
             found.append(path)
+        elif path.is_symlink():
+            found.append(path)  # named on the command line: reported below as dangling
         else:
             raise ConfigError(f"{path}: no such file or folder")
-    return sorted({p.resolve() for p in found if p.is_file()})
+    videos = []
+    for path in sorted({Path(os.path.abspath(p)) for p in found}):
+        reason = _not_a_file(path)
+        if reason is None:
+            videos.append(path)
+        elif on_skip is not None:
+            on_skip(path, reason)
+    return videos
+
+
+def _not_a_file(path: Path) -> str | None:
+    """Why ``path`` is no video file to read, or None when it is one."""
+    try:
+        if path.is_file():
+            return None
+    except OSError as exc:  # a link loop, on some Pythons
+        return f"cannot be followed ({exc.strerror or exc})"
+    if path.is_symlink():
+        try:
+            path.resolve(strict=True)
+        except RuntimeError:
+            return "symbolic link loop"
+        except OSError as exc:
+            return "symbolic link loop" if exc.errno == errno.ELOOP else f"dangling symbolic link to {os.readlink(path)}"
+    if path.is_dir():
+        return "a folder, not a video file"
+    return "not a regular file"
+
+
+def distinct_files(planned: list[PlannedVideo]) -> tuple[list[PlannedVideo], list[tuple[PlannedVideo, Path]]]:
+    """Planned videos with one path per file: of the paths that lead to the same file (a link and its target),
+    the one whose name gives the start time is kept, else the first. Returns (kept, [(dropped, kept path)])."""
+    chosen: dict[Path, PlannedVideo] = {}
+    for item in planned:
+        target = item.path.resolve()
+        held = chosen.get(target)
+        if held is None or (_named(item) and not _named(held)):
+            chosen[target] = item
+    kept = [item for item in planned if chosen[item.path.resolve()] is item]
+    dropped = [(item, chosen[item.path.resolve()].path) for item in planned if chosen[item.path.resolve()] is not item]
+    return kept, dropped
+
+
+def _named(item: PlannedVideo) -> bool:
+    return item.origin is not None and item.origin.start_source == "filename"
 
 
 @dataclass(frozen=True)

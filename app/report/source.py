@@ -35,7 +35,7 @@ def report_period(
 ) -> tuple[datetime | None, datetime | None]:
     """``--from``/``--to`` as naive UTC datetimes (a bare ``--to`` date includes its day); ConfigError if bad."""
     t0, t1 = parse_time(start, "--from"), parse_time(end, "--to", is_end=True)
-    check_period(t0, t1)
+    check_period(t0, t1, (start, end))
     return t0, t1
 
 

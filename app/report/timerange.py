@@ -67,10 +67,15 @@ def parse_time(value: str | datetime | date | None, option: str, is_end: bool = 
         ) from None
 
 
-def check_period(start: datetime | None, end: datetime | None) -> None:
-    """Refuse an empty or reversed period."""
+def check_period(start: datetime | None, end: datetime | None, given: tuple[object, object] | None = None) -> None:
+    """Refuse an empty or reversed period; ``given`` are the ``--from``/``--to`` values as typed, for the message."""
     if start is not None and end is not None and not start < end:
-        raise ConfigError(f"--from ({start.isoformat(' ')}) must be before --to ({end.isoformat(' ')})")
+        typed_from, typed_to = given or (start, end)
+        whole_day = re.fullmatch(r"\d{4}-\d{2}-\d{2}", str(typed_to).strip())
+        until = f"the end of that day, {end.isoformat(' ')}" if whole_day else end.isoformat(" ")
+        raise ConfigError(
+            f"--from {typed_from} ({start.isoformat(' ')}) is not before --to {typed_to} ({until}): the period is empty"
+        )
 
 
 def floor_to_interval(moment: datetime, minutes: int) -> datetime:

@@ -82,12 +82,15 @@ def event_table(table: sa.Table, video_id: int, recorded_at: datetime, events: p
     """An event table from ``analytics`` checked and completed to the columns of ``table``.
 
     ``events`` has the table's columns by name (extra or missing columns are an error), except that
-    ``video_id`` may be left out (it is filled in; if present it must equal ``video_id``); ``class`` may hold
-    ids instead of names; a timestamp column may hold float seconds since the start of the video instead.
+    ``video_id`` may be left out (it is filled in; if present it must equal ``video_id``), and so may a column
+    the schema marks ``info={"optional": True}`` (it is NULL: ``line_crossings.speed_kmh`` of an uncalibrated
+    camera, or of a shard written before speeds); ``class`` may hold ids instead of names; a timestamp column
+    may hold float seconds since the start of the video instead.
     """
     names = [column.name for column in table.columns]
+    optional = {column.name for column in table.columns if column.info.get("optional")}
     extra = sorted(set(events.column_names) - set(names))
-    missing = sorted(set(names) - set(events.column_names) - {"video_id"})
+    missing = sorted(set(names) - set(events.column_names) - {"video_id"} - optional)
     if extra or missing:
         raise ValueError(f"{table.name} events: unexpected columns {extra}, missing columns {missing}")
     n = events.num_rows
@@ -97,6 +100,9 @@ def event_table(table: sa.Table, video_id: int, recorded_at: datetime, events: p
             if "video_id" in events.column_names and n and pc.any(pc.not_equal(events["video_id"], video_id)).as_py():
                 raise ValueError(f"{table.name} events belong to another video than {video_id}")
             arrays["video_id"] = _constant(video_id, n)
+            continue
+        if column.name not in events.column_names:  # an optional column left out
+            arrays[column.name] = pa.nulls(n, pa.float64())
             continue
         values = events[column.name]
         if column.name == "class" and pa.types.is_integer(values.type):

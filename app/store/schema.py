@@ -124,7 +124,8 @@ line_crossings = sa.Table(
     sa.Column("frame", sa.BigInteger()),
     sa.Column("ts", sa.DateTime(), nullable=False),
     sa.Column("class", sa.String()),
-    sa.Column("speed_kmh", sa.Double()),  # NULL: camera not calibrated, or no usable points around the crossing
+    # NULL: camera not calibrated, or no usable points around the crossing; event rows may leave it out
+    sa.Column("speed_kmh", sa.Double(), info={"optional": True}),
 )
 
 zone_visits = sa.Table(

@@ -76,19 +76,24 @@ def match_by_observation(
     return matches, complement(matches[:, 0], n_tracks), unmatched_dets
 
 
-def reach_cost(boxes: np.ndarray, detections: np.ndarray, reach: float, max_height_ratio: float = 1.6) -> np.ndarray:
-    """(T, N) centre distance between ``boxes`` (T, 4) and ``detections`` (N, 4), in units of ``reach`` times
-    the larger of the two box heights (feasible at <= 1); pairs whose heights differ by more than
-    ``max_height_ratio``, or any pair when ``reach`` is 0, are INFEASIBLE."""
-    if reach <= 0 or len(boxes) == 0 or len(detections) == 0:
+def reach_cost(
+    boxes: np.ndarray, detections: np.ndarray, reach: float | np.ndarray, max_height_ratio: float = 1.6
+) -> np.ndarray:
+    """(T, N) centre distance between ``boxes`` (T, 4) and ``detections`` (N, 4), in units of ``reach`` (a
+    number, or (T,) one per box) times the larger side of the larger box (feasible at <= 1); pairs whose heights
+    differ by more than ``max_height_ratio``, and every pair of a box whose reach is 0, are INFEASIBLE."""
+    reach = np.broadcast_to(np.asarray(reach, np.float64), (len(boxes),))[:, None]
+    if len(boxes) == 0 or len(detections) == 0:
         return np.full((len(boxes), len(detections)), INFEASIBLE)
     centre_a = (boxes[:, None, :2] + boxes[:, None, 2:]) / 2.0
     centre_b = (detections[None, :, :2] + detections[None, :, 2:]) / 2.0
     ha = np.maximum(boxes[:, 3] - boxes[:, 1], 1.0)[:, None]
     hb = np.maximum(detections[:, 3] - detections[:, 1], 1.0)[None, :]
-    size = np.maximum(np.maximum(boxes[:, 2] - boxes[:, 0], ha[:, 0])[:, None], np.maximum(detections[:, 2] - detections[:, 0], hb[0])[None, :])
-    cost = np.linalg.norm(centre_a - centre_b, axis=2) / (reach * size)
-    ok = (cost <= 1.0) & (np.maximum(ha, hb) <= max_height_ratio * np.minimum(ha, hb))
+    wa = np.maximum(boxes[:, 2] - boxes[:, 0], ha[:, 0])[:, None]
+    wb = np.maximum(detections[:, 2] - detections[:, 0], hb[0])[None, :]
+    size = np.maximum(wa, wb)
+    cost = np.linalg.norm(centre_a - centre_b, axis=2) / np.maximum(reach * size, 1e-9)
+    ok = (cost <= 1.0) & (reach > 0) & (np.maximum(ha, hb) <= max_height_ratio * np.minimum(ha, hb))
     return np.where(ok, cost, INFEASIBLE)
 
 

@@ -130,7 +130,9 @@ class Tracker:
         features, partners = self._embed(dets, image, frame_index)
         measurements = xyxy_to_measurement(dets.xyxy, self.kf.state_layout)
         if self.config.association == "observation":
-            matches, unmatched_tracks, unmatched_dets = self._match_by_observation(dets, measurements, features)
+            matches, unmatched_tracks, unmatched_dets = self._match_by_observation(
+                dets, measurements, features, t_seconds
+            )
             self._reupdate_returning(matches, measurements)
         else:
             matches, unmatched_tracks, unmatched_dets = self._match(dets, measurements, features, partners)
@@ -238,7 +240,7 @@ class Tracker:
             track.time_since_update += 1
 
     def _match_by_observation(
-        self, dets: Detections, measurements: np.ndarray, features: np.ndarray | None
+        self, dets: Detections, measurements: np.ndarray, features: np.ndarray | None, t_seconds: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Matches, unmatched track rows and unmatched detections of the ``observation`` association
         (:mod:`app.track.observation_matching`), then a last stage for tentative tracks: a young track knows
@@ -266,7 +268,10 @@ class Tracker:
         reaching = unmatched_tracks[~confirmed[unmatched_tracks] | recent[unmatched_tracks]]
         high = free[dets.conf[free] >= self.config.min_conf]
         if reaching.size and high.size:
-            reach = self.config.birth_reach * (self._frame_interval_s or 0.0)
+            newborn = np.fromiter((self._tracks[r].hits == 1 for r in reaching), bool, len(reaching))
+            per_s = np.where(newborn, self.config.birth_reach, self.config.track_reach)
+            elapsed = t_seconds - np.fromiter((self._tracks[r].last_seen_s for r in reaching), float, len(reaching))
+            reach = per_s * elapsed
             cost = reach_cost(measurement_to_xyxy(self._mean[reaching], self.kf.state_layout), dets.xyxy[high], reach)
             local, _, _ = min_cost_matching(cost, 1.0)
             by_motion = np.stack([reaching[local[:, 0]], high[local[:, 1]]], axis=1)

@@ -14,6 +14,7 @@ Example::
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -113,9 +114,18 @@ def _cannot_open(path: Path) -> VideoError:
     )
 
 
+def quiet_decoder_logs() -> None:
+    """Silence OpenCV's and FFmpeg's own log lines ("moov atom not found", "overread 8", "[ WARN:0] ...") on
+    stderr: every problem they describe reaches the user as this module's one-line VideoError instead.
+    FFmpeg's level is read when OpenCV first opens a file with it, so this runs before every open."""
+    os.environ["OPENCV_FFMPEG_LOGLEVEL"] = "-8"  # AV_LOG_QUIET
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+
+
 def _open_capture(path: Path) -> cv2.VideoCapture:
     # The FFmpeg backend explicitly: the default backend list also tries the image-sequence reader, which
     # treats some file names as printf patterns.
+    quiet_decoder_logs()
     capture = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
     if not capture.isOpened():
         capture.release()

@@ -3,7 +3,7 @@
     python tests/benchmarks/count_accuracy.py [--only kitti saoyan synthetic] [--quick] [--json out.json]
 
 (It re-runs itself in the benchmarks' virtualenv, see ``bench_env.py``, where BoxMOT is installed.) Prints the
-CPU model and torch's CPU capability first. Sections:
+CPU model, flags, torch kernel capability and load average first. Sections:
 
 1. ``kitti``: the 10 KITTI tracking sequences in ``../shared/data/kitti-tracking`` with their PointRCNN 2-D car
    detections (no images, so motion only), at 10 fps and subsampled to 5 fps (every other frame, ground truth
@@ -17,8 +17,9 @@ CPU model and torch's CPU capability first. Sections:
    ``Tracker.finish()`` (the batch output the job stores), BoxMOT's from what its ``update`` returned.
    Line counts: two vertical count lines per sequence at 1/3 and 2/3 of the image width; the truth is the
    number of ground-truth tracks whose anchor (bottom centre) crosses each line per direction, counted by
-   :func:`app.analytics.crossings.line_crossings` on the ground truth; each tracker's output is counted the same
-   way (with the analytics defaults); the error is the sum of |count - truth| over lines and directions.
+   :func:`app.analytics.crossings.line_crossings` on the ground truth (plain crossings: no entry rule, the
+   tracks are complete); each tracker's output is counted by the same function with the job's analytics
+   defaults; the error is the sum of |count - truth| over lines and directions.
 2. ``saoyan``: ``traffic-job process`` over the shared saoyan clip with the shared YOLOv5n det file
    (``--detections``) and the camera file in ``../shared/data/counts``, at native, 10 and 5 fps, against the
    hand counts there, for both presets.
@@ -26,6 +27,9 @@ CPU model and torch's CPU capability first. Sections:
    their ground truth: recall 0.5 (each box kept with probability 0.5), scores uniform in [0.3, 0.95] (a box
    below 0.5 is only usable by a low-confidence pass), 2 px jitter, and 0.5 false boxes a frame; counted on
    the scene's count lines against the scene's exact truth, ours and BoxMOT ByteTrack.
+
+Tracker speed is given in frames per CPU-second of the update calls (ours: and the batch refinement), the
+calling thread's CPU time, which moves far less than wall time when the shared 2-core machine is busy.
 """
 
 from __future__ import annotations
@@ -34,7 +38,6 @@ import argparse
 import dataclasses
 import json
 import math
-import platform
 import subprocess
 import sys
 import tempfile
@@ -46,7 +49,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from bench_env import ROOT, SHARED, reexec_inside  # noqa: E402
+from bench_env import ROOT, SHARED, cpu_banner, cpu_facts, reexec_inside  # noqa: E402
 
 HIGH, LOW = 1.0 / (1.0 + math.exp(-1.0)), 0.1
 KITTI_FPS = 10
@@ -54,14 +57,6 @@ KITTI_IMAGE_HW = (375, 1242)
 SEQUENCES = ("0000", "0002", "0003", "0004", "0005", "0007", "0009", "0011", "0017", "0020")
 QUICK_SEQUENCES = ("0000", "0002", "0003", "0004", "0017")
 BOXMOT = ("bytetrack", "ocsort", "botsort")
-
-
-def machine() -> str:
-    import torch
-
-    model = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                  if line.startswith("model name")), platform.processor())
-    return f"CPU {model}, torch {torch.__version__} capability {torch.backends.cpu.get_cpu_capability()}"
 
 
 def ours_configs() -> dict:
@@ -94,15 +89,17 @@ def boxmot_tracker(name: str, fps: int):
 
 
 def run_ours(config, frames, fps: float):
-    """(points, tracker seconds) of our tracker over per-frame Detections."""
+    """(points, CPU seconds of the update calls and the batch refinement) of our tracker over per-frame
+    Detections. CPU time of this thread, not wall time: the 2-core machine is often shared, and CPU time moves
+    far less with the load."""
     from app.track.tracker import Tracker
 
     tracker = Tracker(config)
-    start = time.perf_counter()
+    start = time.thread_time()
     for i, dets in enumerate(frames):
         tracker.update(dets, i, i / fps)
     points, _ = tracker.finish()
-    return points, time.perf_counter() - start
+    return points, time.thread_time() - start
 
 
 def run_boxmot(name: str, frames, fps: int, image: np.ndarray):
@@ -111,7 +108,7 @@ def run_boxmot(name: str, frames, fps: int, image: np.ndarray):
 
     tracker = boxmot_tracker(name, fps)
     parts = []
-    start = time.perf_counter()
+    start = time.thread_time()
     for i, dets in enumerate(frames):
         rows = np.concatenate([dets.xyxy, dets.conf[:, None], np.maximum(dets.cls, 0)[:, None]], axis=1)
         out = tracker.update(rows.astype(np.float32), image)
@@ -119,7 +116,7 @@ def run_boxmot(name: str, frames, fps: int, image: np.ndarray):
             parts.append(TrackPoints(out[:, 4].astype(np.int64) + 1, np.full(len(out), i, np.int64),
                                      np.full(len(out), i / fps), out[:, :4].astype(np.float32),
                                      out[:, 5].astype(np.float32), out[:, 6].astype(np.int64)))
-    seconds = time.perf_counter() - start
+    seconds = time.thread_time() - start
     return TrackPoints.concatenate(parts), seconds
 
 
@@ -132,7 +129,7 @@ def subsample(rows, step: int):
     return dataclasses.replace(picked, frame=(picked.frame - 1) // step + 1)
 
 
-def count_lines(points, width: int, height: int) -> dict[tuple[str, str], int]:
+def count_lines(points, width: int, height: int, entry_lookback_s: float) -> dict[tuple[str, str], int]:
     """Crossings per (line, direction) of two vertical lines at 1/3 and 2/3 of the width."""
     from app.analytics.crossings import line_crossings
     from app.analytics.zones import parse_zones
@@ -147,7 +144,7 @@ def count_lines(points, width: int, height: int) -> dict[tuple[str, str], int]:
     summary = TrackSummary.from_points(points)
     analytics = AnalyticsConfig()
     crossings = line_crossings(points, summary, zones.lines, zones.anchor, analytics.min_crossing_distance_px,
-                               analytics.entry_lookback_s)
+                               entry_lookback_s)
     counts: dict[tuple[str, str], int] = {}
     for line, direction in zip(crossings.line_id, crossings.direction):
         counts[(line, direction)] = counts.get((line, direction), 0) + 1
@@ -158,15 +155,16 @@ def count_error(counts: dict, truth: dict) -> int:
     return sum(abs(counts.get(k, 0) - truth.get(k, 0)) for k in set(counts) | set(truth))
 
 
-def kitti(quick: bool) -> dict:
+def kitti(quick: bool, which: str = "all") -> dict:
     from app.evaluate.kitti import read_kitti_labels, read_pointrcnn_detections
+    from app.config import AnalyticsConfig
     from app.evaluate.mot import MotCounts, score_sequence
     from app.track.mot_tracking import detections_per_frame, points_to_rows
     from app.types import TrackPoints
 
     data = SHARED / "kitti-tracking"
     image = np.zeros((*KITTI_IMAGE_HW, 3), np.uint8)
-    trackers = [*ours_configs(), *BOXMOT]
+    trackers = [*(ours_configs() if which != "boxmot" else ()), *(BOXMOT if which != "ours" else ())]
     results = {}
     for fps, step in ((10, 1), (5, 2)):
         counts = {name: [] for name in trackers}
@@ -187,7 +185,7 @@ def kitti(quick: bool) -> dict:
             order = np.lexsort((gt_points.frame, gt_points.track_id))
             gt_points = TrackPoints(*(a[order] for a in (gt_points.track_id, gt_points.frame, gt_points.t_seconds,
                                                          gt_points.xyxy, gt_points.conf, gt_points.cls)))
-            truth = count_lines(gt_points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0])
+            truth = count_lines(gt_points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], 0.0)  # complete tracks: plain rule
             truth_total += sum(truth.values())
             for name in trackers:
                 if name in BOXMOT:
@@ -196,7 +194,8 @@ def kitti(quick: bool) -> dict:
                     points, secs = run_ours(ours_configs()[name], frames, fps)
                 seconds[name] += secs
                 counts[name].append(score_sequence(gt, points_to_rows(points), distractors=distractors))
-                errors[name] += count_error(count_lines(points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0]), truth)
+                found = count_lines(points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], AnalyticsConfig().entry_lookback_s)
+                errors[name] += count_error(found, truth)
         table = {}
         for name in trackers:
             summary = MotCounts.combine(counts[name]).summary()
@@ -208,10 +207,10 @@ def kitti(quick: bool) -> dict:
 
 
 def format_kitti(title: str, table: dict) -> str:
-    lines = [title, f"{'tracker':<24}{'HOTA':>7}{'MOTA':>7}{'IDF1':>7}{'IDSW':>6}{'count err':>11}{'frames/s':>10}"]
+    lines = [title, f"{'tracker':<24}{'HOTA':>7}{'MOTA':>7}{'IDF1':>7}{'IDSW':>6}{'count err':>11}{'frames/CPU-s':>13}"]
     for name, row in table.items():
         lines.append(f"{name:<24}{100 * row['HOTA']:7.1f}{100 * row['MOTA']:7.1f}{100 * row['IDF1']:7.1f}"
-                     f"{int(row['IDSW']):6d}{row['count_error']:>6d}/{row['truth']:<4d}{row['frames_per_s']:10.0f}")
+                     f"{int(row['IDSW']):6d}{row['count_error']:>6d}/{row['truth']:<4d}{row['frames_per_s']:13.0f}")
     return "\n".join(lines)
 
 
@@ -279,7 +278,7 @@ def synthetic(quick: bool) -> dict:
                 gt = read_mot(files.gt)
                 frames = weak_detections(detections_per_frame(gt, int(truth["frame_count"])),
                                          np.random.default_rng(seed), (320, 180))
-                true_count = len(truth["crossings"])
+                true_count = len(truth["line_crossings"])
                 image = np.zeros((180, 320, 3), np.uint8)
                 for name in totals:
                     if name == "bytetrack":
@@ -312,9 +311,10 @@ def weak_detections(frames, rng: np.random.Generator, size: tuple[int, int]):
         wh = rng.uniform(20, 40, (n_false, 2))
         xy = rng.uniform(0, 1, (n_false, 2)) * (np.array(size) - wh)
         false = np.concatenate([xy, xy + wh], axis=1).astype(np.float32)
-        out.append(Detections(np.concatenate([xyxy, false]), np.concatenate([conf, rng.uniform(0.3, 0.7, n_false)
-                                                                          .astype(np.float32)]),
-                              np.concatenate([dets.cls[keep], np.zeros(n_false, np.int64)])))
+        frame = Detections(np.concatenate([xyxy, false]),
+                           np.concatenate([conf, rng.uniform(0.3, 0.7, n_false).astype(np.float32)]),
+                           np.concatenate([dets.cls[keep], np.zeros(n_false, np.int64)]))
+        out.append(frame.select((frame.xyxy[:, 2] > frame.xyxy[:, 0] + 1) & (frame.xyxy[:, 3] > frame.xyxy[:, 1] + 1)))
     return out
 
 
@@ -327,14 +327,19 @@ def main() -> int:
     parser.add_argument("--only", nargs="+", choices=list(SECTIONS), default=list(SECTIONS))
     parser.add_argument("--quick", action="store_true", help="5 KITTI sequences, one 30 s synthetic scene per rate")
     parser.add_argument("--json", type=Path, help="write the results here")
+    parser.add_argument("--trackers", choices=("all", "ours", "boxmot"), default="all", help="KITTI rows to run")
     args = parser.parse_args()
     if not (SHARED / "kitti-tracking").is_dir():
         print(f"needs the shared data at {SHARED}", file=sys.stderr)
         return 2
-    print(machine(), flush=True)
-    results = {"machine": machine()}
+    facts = cpu_facts()
+    print(cpu_banner(facts), flush=True)
+    results = {"machine": facts}
     for name in args.only:
-        results[name] = SECTIONS[name](args.quick)
+        if name == "kitti":
+            results[name] = kitti(args.quick, args.trackers)
+        else:
+            results[name] = SECTIONS[name](args.quick)
         if args.json:
             args.json.write_text(json.dumps(results, indent=1))
     return 0

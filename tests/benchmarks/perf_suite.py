@@ -47,11 +47,11 @@ DEFAULT = ("detector", "clip", "pipeline", "demo")
 ISAS = {"full": {}, "avx2": AVX2_CAP}
 
 
-def run_detector(quick: bool) -> tuple[dict, str]:
+def run_detector(quick: bool, rounds: int = 0) -> tuple[dict, str]:
     import detector_speed
 
     args = argparse.Namespace(quick=quick, models=["n"] if quick else ["n", "s-aifi"], threads=os.cpu_count() or 1,
-                              clock="wall", rounds=0, no_onednn=False)  # fmt: skip
+                              clock="wall", rounds=rounds, no_onednn=False)  # fmt: skip
     results = detector_speed.run_benchmark(args)
     table = "\n".join([detector_speed.HEADER, *map(detector_speed.format_row, results["rows"])])
     if results["cpu_facts"]["isa_caps"]:
@@ -74,24 +74,28 @@ def run_demo(precision: str) -> tuple[dict, str]:
                "detection_ap50": result["detection_ap50"], "count_error": result["count_error"],
                "ran": next((line for line in done.stderr.splitlines() if line.startswith("detector: ")), "")}  # fmt: skip
     t = result["tracking"]
+    ran = results["ran"].removeprefix("detector: ")
+    if os.environ.get("ONEDNN_MAX_CPU_ISA") and ran.startswith("onnxruntime"):
+        ran += ", NOT capped: MLAS uses cpuid"
     table = (
         "| demo | wall (new process) | inside run_demo | ran | MOTA / IDF1 / HOTA | count error |\n|---|---|---|---|---|---|\n"
         f"| `traffic-job demo` (60 s clip) | {wall:.1f} s | {result['wall_s']:.1f} s | "
-        f"{results['ran'].removeprefix('detector: ')} | {t['MOTA']:.3f} / {t['IDF1']:.3f} / {t['HOTA']:.3f} | "
+        f"{ran} | {t['MOTA']:.3f} / {t['IDF1']:.3f} / {t['HOTA']:.3f} | "
         f"{100 * result['count_error']:.1f} % |"
     )
     return results, table
 
 
-def run_section(name: str, quick: bool, before: str | None, precision: str) -> tuple[dict, str]:
+def run_section(name: str, quick: bool, before: str | None, precision: str, repeats: int = 0) -> tuple[dict, str]:
+    """One section; ``repeats``: the clip section's (0: 3, quick 1)."""
     if name == "detector":
-        return run_detector(quick)
+        return run_detector(quick, rounds=7)  # batch 1 rounds are cheap: quick keeps the full run's 7
     if name == "demo":
         return run_demo(precision)
     if name == "clip":
         import clip_speed
 
-        results = clip_speed.run(repeats=1 if quick else 3, precision=precision)
+        results = clip_speed.run(repeats=repeats or (1 if quick else 3), precision=precision)
         return results, clip_speed.format_table(results)
     if name == "pipeline":
         import pipeline_speed
@@ -103,7 +107,9 @@ def run_section(name: str, quick: bool, before: str | None, precision: str) -> t
     return results, section.format_tables(results)
 
 
-def run_isa(isa: str, sections: list[str], quick: bool, before: str | None, json_path: Path | None) -> dict:
+def run_isa(
+    isa: str, sections: list[str], quick: bool, before: str | None, json_path: Path | None, repeats: int = 0
+) -> dict:
     """The sections in this process (started with ISA ``isa``'s environment); prints and writes as it goes."""
     precision = "float32" if ISAS[isa] else "auto"
     results = {"isa": isa, "quick": quick, "cpu_facts": cpu_facts(), "sections": {}, "tables": {}}
@@ -111,7 +117,7 @@ def run_isa(isa: str, sections: list[str], quick: bool, before: str | None, json
     for name in sections:
         print(f"== {name} ({isa})", flush=True)
         started = time.perf_counter()
-        section, table = run_section(name, quick, before, precision)
+        section, table = run_section(name, quick, before, precision, repeats)
         section["suite_wall_s"] = time.perf_counter() - started
         section["loadavg_after"] = Path("/proc/loadavg").read_text().split()[:3]
         results["sections"][name] = section
@@ -129,12 +135,13 @@ def main() -> None:
     parser.add_argument("--only", nargs="+", choices=SECTIONS, default=list(DEFAULT), help="run these sections")
     parser.add_argument("--isa", nargs="+", choices=sorted(ISAS), default=["full", "avx2"], help="default: both")
     parser.add_argument("--before", metavar="REV", help="pipeline: also compare our side with git revision REV")
+    parser.add_argument("--repeats", type=int, default=0, help="clip section: alternating repeats (default 3)")
     parser.add_argument("--json", type=Path, help="write all results here")
     parser.add_argument("--markdown", type=Path, help="write all tables here")
     parser.add_argument("--as-isa", choices=sorted(ISAS), help=argparse.SUPPRESS)  # the per-ISA child process
     args = parser.parse_args()
     if args.as_isa:
-        run_isa(args.as_isa, args.only, args.quick, args.before, args.json)
+        run_isa(args.as_isa, args.only, args.quick, args.before, args.json, args.repeats)
         return
     merged: dict = {"quick": args.quick, "isas": {}}
     for isa in args.isa:
@@ -142,6 +149,7 @@ def main() -> None:
             child_json = Path(out.name)
         command = [sys.executable, __file__, INNER_FLAG, "--as-isa", isa, "--only", *args.only, "--json", str(child_json)]
         command += ["--quick"] * args.quick + (["--before", args.before] if args.before else [])
+        command += ["--repeats", str(args.repeats)]
         done = subprocess.run(command, env={**os.environ, **ISAS[isa]})
         if child_json.stat().st_size:
             merged["isas"][isa] = json.loads(child_json.read_text())

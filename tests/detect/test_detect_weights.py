@@ -152,6 +152,21 @@ def test_wrong_architecture_is_refused(tmp_path):
         load_detector(path, DetectorConfig())
 
 
+@pytest.mark.parametrize(
+    "field, value, words",
+    [("img_size", "abc", "img_size is 'abc'"), ("img_size", 10**9, "img_size is '1000000000'"),
+     ("format_version", "9", "format_version is '9'"), ("metadata", [1, 2], "metadata is a list")],
+)
+def test_malformed_checkpoint_fields_are_one_line_errors(tmp_path, field, value, words):
+    path = tmp_path / "odd.pt"
+    save_checkpoint(checkpoint_from_model(build_model("yolov5n", 4), CLASS_NAMES), path)
+    payload = torch.load(path, weights_only=True)
+    payload[field] = value
+    torch.save(payload, path)
+    with pytest.raises(WeightsError, match=rf"odd\.pt: {words}"):
+        read_weights(path)
+
+
 def test_truncated_official_checkpoint_is_refused(yolov5n_pt, tmp_path):
     data = yolov5n_pt.read_bytes()
     for cut in (len(data) // 3, len(data) - 100):

@@ -30,6 +30,7 @@ RUN_SPECIFIC: dict[str, set[str] | None] = {
     "runs": None,  # the whole table: a killed or interrupted run is still a run, so the counts differ
     "videos": {"run_id", "processed_at", "owner_pid", "owner_host"},
     "cameras": {"updated_at"},
+    "calibrations": {"updated_at"},
 }
 """Columns left out when two databases are compared (None: the whole table). Everything else, in every table
 and view, must be equal row for row."""

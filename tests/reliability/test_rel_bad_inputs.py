@@ -67,3 +67,44 @@ def test_each_hostile_input_fails_alone_and_the_reports_still_work(hostile, tmp_
     for kind in ("flows", "summary"):
         report = run_cli(["report", kind, "--db", str(db), "--out", str(tmp_path / f"{kind}.csv")])
         assert report.returncode == 0, report.stderr
+
+
+def test_links_keep_their_names_and_what_is_no_video_is_listed_once(archive: Archive, tmp_path):
+    """A link's own name gives camera and start; the file it points to is processed once; dangling links, link
+    loops and folders named like videos are listed as skipped; videos that name no camera are pointed out."""
+    folder = Archive(tmp_path / "input")
+    for sub in (folder.videos, folder.detections, folder.zones):
+        sub.mkdir(parents=True)
+    shutil.copy(archive.zones / "cam1.yaml", folder.zones)
+    clip, det = archive.clips()[0], archive.detections / f"{archive.clips()[0].stem}.txt"
+    shutil.copy(clip, folder.videos / "clip.avi")
+    link = folder.videos / "cam1_20240101T090000.avi"
+    link.symlink_to("clip.avi")
+    (folder.videos / "nameless.avi").write_bytes(clip.read_bytes() + b"\0")
+    (folder.videos / "gone.avi").symlink_to("missing.avi")
+    (folder.videos / "loop.avi").symlink_to("loop.avi")
+    (folder.videos / "folder.avi").mkdir()
+    for stem in ("clip", link.stem, "nameless"):
+        shutil.copy(det, folder.detections / f"{stem}.txt")
+    db = tmp_path / "traffic.duckdb"
+
+    result = run_cli(folder.process_args(db))
+    assert result.returncode == 0, result.stderr
+    skipped = [line for line in result.stderr.splitlines() if line.startswith("skipped ")]
+    assert len(skipped) == 1 and skipped[0].startswith("skipped 3 path(s)"), result.stderr
+    for name, reason in (("gone.avi", "dangling symbolic link to missing.avi"), ("loop.avi", "symbolic link loop"),
+                         ("folder.avi", "a folder, not a video file")):
+        assert f"{folder.videos / name} ({reason})" in skipped[0]
+    assert f"{folder.videos / 'clip.avi'}: the same file as {link}" in result.stderr
+    notes = [line for line in result.stderr.splitlines() if line.startswith("note: ")]
+    assert len(notes) == 1 and "1 video(s) name no camera (nameless.avi)" in notes[0], result.stderr
+    rows = query(db, "SELECT regexp_extract(path, '[^/]+$'), camera_id, recorded_at, start_source FROM videos "
+                     "ORDER BY 1")
+    assert rows[0][:2] == (link.name, "cam1") and rows[0][3] == "filename"
+    assert rows[0][2].isoformat() == "2024-01-01T09:00:00"
+    assert [r[:2] for r in rows[1:]] == [("nameless.avi", "default")]
+
+    again = run_cli(folder.process_args(db))
+    assert again.returncode == 0, again.stderr
+    row = next(line for line in again.stdout.splitlines() if line.startswith(link.name))
+    assert row.split()[1:4] == ["skipped", "-", "-"], row  # not "0 tracks, 0 frames"

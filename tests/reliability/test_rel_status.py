@@ -52,6 +52,8 @@ def test_db_status_prints_failures_with_their_reasons(half_done):
     assert shown.returncode == 0, shown.stderr
     assert "done        1" in shown.stdout and "failed      1" in shown.stdout
     assert "broken.avi: " in shown.stdout and "not a readable video" in shown.stdout
+    (failed_line,) = [line for line in shown.stdout.splitlines() if line.startswith("  failed: ")]
+    assert failed_line.count("broken.avi") == 1, failed_line  # the path once, not again from the error
     as_json = json.loads(run_cli(["db", "status", "--db", str(db), "--json"]).stdout)
     assert as_json["videos_by_status"]["failed"] == 1
 

@@ -121,7 +121,9 @@ def test_camera_filter_and_all_cameras(report_db: Database) -> None:
         ({"interval_min": 0}, "--interval"),
         ({"start": "2024-13-01"}, "--from"),
         ({"end": "yesterday"}, "--to"),
-        ({"start": "2024-05-06T09:00", "end": "2024-05-06T08:00"}, "must be before"),
+        ({"start": "2024-05-06T09:00", "end": "2024-05-06T08:00"}, "is not before --to 2024-05-06T08:00"),
+        ({"start": "2024-05-07", "end": "2024-05-06"},
+         r"--from 2024-05-07 \(2024-05-07 00:00:00\) is not before --to 2024-05-06 \(the end of that day"),
     ],
 )
 def test_bad_values_are_config_errors(report_db: Database, kwargs, message) -> None:

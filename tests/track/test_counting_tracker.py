@@ -74,7 +74,8 @@ def _receding(n: int) -> list[list[list[float]]]:
 
 
 def test_a_fast_vehicle_at_5_fps_is_followed_from_its_first_detection():
-    points, summary = _run(COUNTING, _moving(5.0, 3.0, 300.0), 5.0)
+    # 1.1 box widths a frame: no IoU between consecutive boxes, nor with a newborn's prediction
+    points, summary = _run(COUNTING, _moving(5.0, 3.0, 220.0), 5.0)
     assert summary.track_id.tolist() == [1] and len(points) == 15
     _, summary = _run(COUNTING, _receding(10), 5.0)
     assert summary.n_points.tolist() == [10]

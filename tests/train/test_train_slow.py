@@ -1,7 +1,8 @@
 """Training from scratch works end to end: the loss falls and the detector finds held-out synthetic traffic far
 better than chance.
 
-Six epochs over three short clips, one thread; marked slow (CI runs it, `pytest -m "not slow"` leaves it out).
+Six epochs over three short clips, one thread: about 205 s of CPU (the previous recipe, 16 epochs over six
+clips: 285 s); marked slow (CI runs it, `pytest -m "not slow"` leaves it out).
 Seeded, so it scores the same every run: loss 0.19 -> 0.11, held-out AP50 0.55 (a detector that guesses boxes
 scores about 0). The four-class recipe of the demo model (16 minutes, AP50 0.96) is measured by
 tests/benchmarks/detector_training.py.

@@ -12,10 +12,11 @@ import shutil
 import threading
 from pathlib import Path
 
-import duckdb
 import pytest
+import sqlalchemy as sa
 
 from app.analytics.zones import load_zones
+from app.store.database import Database
 from app.ui.server import UiConfig, create_app
 
 CHROMIUM, CHROMEDRIVER = shutil.which("chromium"), shutil.which("chromedriver")
@@ -96,11 +97,10 @@ def test_label_three_tracks_with_the_keyboard(served, browser, tmp_path):
     _wait(browser, lambda d: "focused" in d.find_elements("css selector", ".card")[3].get_attribute("class"),
           "focus on the fourth card")  # fmt: skip
     _screenshot(browser, tmp_path, "ui-labels.png")
-    connection = duckdb.connect(str(database), read_only=True)
-    try:
-        rows = connection.execute("SELECT track_id, label, labelled_by FROM track_labels ORDER BY labelled_at").fetchall()
-    finally:
-        connection.close()
+    # Through the app's own Database: the server thread, in this process, may still be reading crops, and DuckDB
+    # refuses a read-only connection beside a read-write one of the same process.
+    query = sa.text("SELECT track_id, label, labelled_by FROM track_labels ORDER BY labelled_at")
+    rows = [tuple(row) for row in Database(database).run(lambda c: c.execute(query).all())]
     assert rows == [(tracks[0], "van", "browser"), (tracks[1], "car", "browser"), (tracks[2], "truck", "browser")]
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -239,3 +241,26 @@ def test_a_header_one_frame_long_is_within_tolerance(shared_data: Path) -> None:
     path = shared_data / "videos" / "bgslibrary" / "video03.avi"
     assert probe(path).frame_count == 1700
     assert sum(1 for _ in read_frames(path, sample_fps=1.0)) == 29  # 0 .. 28 s of a 28.3 s clip
+
+
+QUIET_PROBE = """
+import sys
+from app.errors import VideoError
+from app.video.reader import probe, read_frames
+for path in sys.argv[1:]:
+    try:
+        list(read_frames(probe(path).path))
+    except VideoError as exc:
+        print(exc)
+"""
+
+
+def test_decoder_problems_reach_stderr_only_as_our_errors(short_clip: Path, tmp_path: Path) -> None:
+    """FFmpeg's and OpenCV's own lines ("moov atom not found", "[ WARN:0] ...", "overread") stay out."""
+    not_video, truncated = tmp_path / "notes.mp4", tmp_path / "cut.avi"
+    not_video.write_text("a shopping list\n" * 50)
+    truncated.write_bytes(short_clip.read_bytes()[:30_000])
+    done = subprocess.run([sys.executable, "-c", QUIET_PROBE, str(not_video), str(truncated)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.stderr == ""
+    assert "notes.mp4: not a readable video" in done.stdout and "cut.avi: decoding stopped" in done.stdout

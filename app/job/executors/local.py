@@ -13,6 +13,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 
+from app.common.processes import pid_exists
 from app.job.worker import TaskOutcome, VideoTask, run_video_task
 
 MAX_ATTEMPTS = 3
@@ -69,21 +70,11 @@ def _exit_with(driver_pid: int) -> None:
         if watch is not None:
             select.select([watch], [], [])
         else:
-            while _alive(driver_pid):
+            while pid_exists(driver_pid):
                 time.sleep(1.0)
         os._exit(1)
 
     threading.Thread(target=wait_for_driver, name="driver-watch", daemon=True).start()
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 class ProcessExecutor:

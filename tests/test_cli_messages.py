@@ -1,0 +1,56 @@
+"""One-line messages that name what the user typed (issue 15, item 22)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from click.testing import CliRunner
+
+from app.cli import main
+
+
+def _run(*args) -> tuple[int, str]:
+    result = CliRunner().invoke(main, [str(a) for a in args])
+    return result.exit_code, result.output
+
+
+def test_a_missing_weights_file_names_the_option(tmp_path: Path) -> None:
+    code, out = _run("process", tmp_path, "--weights", tmp_path / "nope.pt", "--db", tmp_path / "t.duckdb")
+    assert code == 2 and out.strip() == f"error: --weights: file {tmp_path / 'nope.pt'} not found"
+    assert "<defaults>" not in out
+
+
+def test_zones_naming_a_file_says_so(tmp_path: Path) -> None:
+    camera = tmp_path / "c010.yaml"
+    camera.write_text("camera: c010\n")
+    code, out = _run("process", tmp_path, "--zones", camera, "--detections", tmp_path)
+    assert code == 2 and "output.zones:" in out and "is a file; give the folder of camera files" in out
+
+
+def test_render_refuses_an_output_it_cannot_write(tmp_path: Path) -> None:
+    video, db = tmp_path / "v.avi", tmp_path / "t.duckdb"
+    video.write_bytes(b"x")
+    db.write_bytes(b"x")
+    code, out = _run("render", video, "--db", db, "--out", tmp_path / "x.gif")
+    assert code == 2 and "--out:" in out and "must end in .mp4 or .avi" in out and len(out.splitlines()) == 1
+
+
+def test_zones_preview_of_a_frame_the_video_lacks_is_an_error(tmp_path: Path) -> None:
+    camera = Path(__file__).resolve().parents[1] / "zones" / "example_c010.yaml"
+    not_video = tmp_path / "notes.mp4"
+    not_video.write_text("not a video")
+    code, out = _run("zones", "preview", camera, not_video, "--out", tmp_path / "p.png")
+    assert code == 2 and "no frame 0 to draw on" in out
+    assert not (tmp_path / "p.png").exists()
+
+
+def test_import_tracks_refuses_a_camera_id_that_is_a_path(tmp_path: Path) -> None:
+    zones = tmp_path / "zones"
+    zones.mkdir()
+    (tmp_path / "evilcam.yaml").write_text("camera: evilcam\n")  # outside --zones: must never be read
+    tracks = tmp_path / "tracks.txt"
+    tracks.write_text("1,1,10,10,20,20,1,0,-1,-1\n")
+    code, out = _run("db", "import-tracks", tracks, "--camera", "../evilcam", "--fps", "10",
+                     "--db", tmp_path / "t.duckdb", "--zones", zones)
+    assert code == 2 and "--camera: '../evilcam' is not a valid camera id" in out and len(out.splitlines()) == 1
+    assert not (tmp_path / "t.duckdb").exists()
