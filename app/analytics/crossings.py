@@ -44,6 +44,7 @@ from app.analytics.points import (
     track_last_index,
 )
 from app.analytics.zones import CountLine
+from app.common.trajectories import end_velocities
 from app.types import TrackPoints
 
 
@@ -126,21 +127,17 @@ def _with_entry_points(points: TrackPoints, anchor: str, lookback_s: float) -> t
     """``points`` with a virtual first point before each track that starts ``lookback_s`` or more into the video
     and has a second point within its first second: its first box moved back along its initial velocity by
     ``lookback_s`` (same frame, time ``t0 - lookback_s``). Returns the points and (M',) bool marking the virtual."""
-    starts = track_first_index(points.track_id)[np.r_[True, points.track_id[1:] != points.track_id[:-1]]]
+    starts = np.flatnonzero(np.r_[True, points.track_id[1:] != points.track_id[:-1]])
     ends = track_last_index(points.track_id)[starts]
-    t = points.t_seconds
-    row = np.repeat(np.arange(len(starts)), ends - starts + 1)
-    key = row * (float(t.max() - t.min()) + 3.0) + (t - t.min())  # ascending within and across tracks
-    later = np.minimum(np.searchsorted(key, key[starts] + 1.0, side="right") - 1, ends)
-    dt = t[later] - t[starts]
-    chosen = (later > starts) & (t[starts] >= lookback_s) & (dt > 0)
-    s, k = starts[chosen], later[chosen]
     xy = anchor_points(points.xyxy, anchor)
-    shift = np.tile(-(xy[k] - xy[s]) / dt[chosen][:, None] * lookback_s, 2).astype(np.float32)
+    velocity, measured = end_velocities(points.t_seconds, xy, starts, ends, 1.0, at_start=True)
+    chosen = measured & (points.t_seconds[starts] >= lookback_s)
+    s = starts[chosen]
+    shift = np.tile(-velocity[chosen] * lookback_s, 2).astype(np.float32)
     extra = TrackPoints(
         track_id=points.track_id[s],
         frame=points.frame[s],
-        t_seconds=t[s] - lookback_s,
+        t_seconds=points.t_seconds[s] - lookback_s,
         xyxy=points.xyxy[s] + shift,
         conf=points.conf[s],
         cls=points.cls[s],

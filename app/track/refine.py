@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.common.trajectories import end_velocities
 from app.types import TrackPoints
 
 _VELOCITY_WINDOW_S = 1.0
@@ -72,8 +73,8 @@ class Fragments:
             end_t=t[last],
             start_xy=centre[first].astype(np.float64),
             end_xy=centre[last].astype(np.float64),
-            start_v=_end_velocity(points, centre, first, last, at_start=True),
-            end_v=_end_velocity(points, centre, first, last, at_start=False),
+            start_v=end_velocities(t, centre, first, last, _VELOCITY_WINDOW_S, at_start=True)[0],
+            end_v=end_velocities(t, centre, first, last, _VELOCITY_WINDOW_S, at_start=False)[0],
             start_h=height[first].astype(np.float64),
             end_h=height[last].astype(np.float64),
             start_cls=points.cls[first],
@@ -204,27 +205,6 @@ def _chain_roots(track_id: np.ndarray, successor: dict[int, int]) -> np.ndarray:
             t = predecessor[t]
         out[i] = t
     return out
-
-
-def _end_velocity(
-    points: TrackPoints, centre: np.ndarray, first: np.ndarray, last: np.ndarray, at_start: bool
-) -> np.ndarray:
-    """(F, 2) centre velocity (pixels/s) between a fragment's end point and its point farthest from it in time
-    within ``_VELOCITY_WINDOW_S`` (0 when the fragment has one point there)."""
-    t = points.t_seconds
-    row = np.repeat(np.arange(len(first)), last - first + 1)
-    span = float(t.max() - t.min()) + 2.0 * _VELOCITY_WINDOW_S + 1.0
-    key = row * span + (t - t.min())  # ascending: points are sorted by track, then time
-    if at_start:
-        end = first
-        other = np.minimum(np.searchsorted(key, key[first] + _VELOCITY_WINDOW_S, side="right") - 1, last)
-    else:
-        end = last
-        other = np.maximum(np.searchsorted(key, key[last] - _VELOCITY_WINDOW_S, side="left"), first)
-    dt = t[end] - t[other]
-    v = (centre[end] - centre[other]).astype(np.float64)
-    safe = np.where(dt == 0, 1.0, dt)[:, None]
-    return np.where(dt[:, None] != 0, v / safe, 0.0)
 
 
 def _appearance_distance(

@@ -246,7 +246,7 @@ class Tracker:
         (:mod:`app.track.observation_matching`), then a last stage for tentative tracks: a young track knows
         nothing of its speed yet, and at 5 fps a vehicle near the camera moves more than its own length (and
         shrinks or grows by a third) between two frames, out of reach of IoU and of the Kalman gate; it may take
-        the nearest detection within ``birth_reach`` box heights per second (:func:`reach_cost`)."""
+        the nearest detection within ``birth_reach`` box sizes per second (:func:`reach_cost`)."""
         confirmed = np.fromiter((t.is_confirmed for t in self._tracks), bool, len(self._tracks))
         cosine = None
         if features is not None and len(self._tracks) and len(dets):
