@@ -498,7 +498,8 @@ def zones_validate(files: tuple[Path, ...]) -> None:
 @click.argument("camera_file", type=_EXISTING)
 @click.argument("video", required=False, type=_EXISTING)
 @click.option("--out", type=_PATH, default=Path("preview.png"), show_default=True)
-@click.option("--frame", "frame_index", type=int, default=0, show_default=True, help="Frame of VIDEO to draw on.")
+@click.option("--frame", "frame_index", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Frame of VIDEO to draw on (0 is the first).")
 @_reports_errors
 def zones_preview(camera_file: Path, video: Path | None, out: Path, frame_index: int) -> None:
     """Draw the lines (ids, direction arrows and names) and polygons over a frame of VIDEO (or a blank frame);

@@ -255,6 +255,15 @@ class TrackerConfig:
     track_reach: float = field(default=8.0, metadata={"check": _non_negative})
     """``observation``: the same reach for older tracks (seen in one of the last two frames): their velocity is
     known, so a smaller reach around their prediction does."""
+    direction_weight: float = field(default=0.0, metadata={"check": _non_negative})
+    """``observation``: weight of the heading term in the first stage's cost (OC-SORT's velocity direction
+    consistency): the angle, over 180 degrees, between a track's heading over its last hits and the step to a
+    detection; 0 = off."""
+    reach_max_angle_deg: float = field(
+        default=180.0, metadata={"check": lambda v: None if 0 <= v <= 180 else "must be in [0, 180]"}
+    )
+    """``observation``: an older track reaches (``track_reach``) only for detections within this angle of its
+    heading; 180 = in any direction."""
     recovery_iou: float = field(default=0.0, metadata={"check": _unit})
     """``observation``: IoU with a lost track's last observed box that recovers it; 0 turns recovery off."""
     refine: bool = False
@@ -266,6 +275,13 @@ class TrackerConfig:
     """Refinement: how far apart (in box heights) the two fragments' extrapolations across the gap may be."""
     interpolate_max_gap_s: float = field(default=1.0, metadata={"check": _non_negative})
     """Refinement: gaps inside a track up to this long are filled (linked gaps always are)."""
+    rescue_min_hits: int = field(default=0, metadata={"check": _non_negative})
+    """Refinement, batch birth: tentative tracks that die unconfirmed are kept as candidate fragments, and a chain
+    of them that the linking joins into one path becomes a track when it has at least this many hits (a weak
+    detector finds a vehicle in scattered frames, never often enough in a row); 0 drops them (online rule)."""
+    rescue_min_s: float = field(default=0.0, metadata={"check": _non_negative})
+    """Batch birth: and when its points span at least this many seconds (a false box seldom persists that long on
+    a consistent path, a vehicle crossing the picture does)."""
 
 
 def tracker_preset(name: str) -> TrackerConfig:
@@ -285,15 +301,17 @@ def tracker_preset(name: str) -> TrackerConfig:
             min_conf=0.5,
             low_conf=0.1,
             max_iou_distance=0.7,
-            low_max_iou_distance=0.5,
+            low_max_iou_distance=0.4,
             n_init=3,
             confirm_s=0.6,
             tentative_max_gap_s=0.15,
-            max_age_s=0.8,
+            max_age_s=0.5,
             parked_max_age_s=300.0,
             max_coast_s=1.0,
             birth_reach=6.0,
             track_reach=4.0,
+            reach_max_angle_deg=45.0,
+            direction_weight=0.3,
             refine=True,
             interpolate_max_gap_s=0.0,
         )

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
+import numpy as np
 from click.testing import CliRunner
 
 from app.cli import main
@@ -42,6 +44,20 @@ def test_zones_preview_of_a_frame_the_video_lacks_is_an_error(tmp_path: Path) ->
     code, out = _run("zones", "preview", camera, not_video, "--out", tmp_path / "p.png")
     assert code == 2 and "no frame 0 to draw on" in out
     assert not (tmp_path / "p.png").exists()
+
+
+def test_zones_preview_of_a_frame_past_the_end_of_a_video_is_an_error(tmp_path: Path) -> None:
+    camera = Path(__file__).resolve().parents[1] / "zones" / "example_c010.yaml"
+    video = tmp_path / "short.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
+    for i in range(5):
+        writer.write(np.full((48, 64, 3), 40 * i, np.uint8))
+    writer.release()
+    code, out = _run("zones", "preview", camera, video, "--frame", 99999, "--out", tmp_path / "p.png")
+    assert code == 2 and "no frame 99999 to draw on" in out and len(out.splitlines()) == 1
+    assert not (tmp_path / "p.png").exists()
+    code, out = _run("zones", "preview", camera, video, "--frame", 4, "--out", tmp_path / "p.png")
+    assert code == 0 and (tmp_path / "p.png").exists()  # the last frame is there to draw on
 
 
 def test_import_tracks_refuses_a_camera_id_that_is_a_path(tmp_path: Path) -> None:

@@ -8,7 +8,9 @@ crosses the line towards the right side and its name stands at the arrow head, o
 the other way round. So each name stands on the side a vehicle counted under it ends up on.
 
 Sizes (line widths, fonts, arrow lengths) scale with the image so that a preview of a 4K frame reads like one of a
-640 x 360 frame.
+640 x 360 frame. On moving pictures (the annotated video, the trajectories picture) the road must stay visible: there
+the arrows carry short tags ("1", "2") that the panel spells out, and the panel goes to the corner that the vehicles'
+paths cross least (:func:`quietest_corner`).
 """
 
 from __future__ import annotations
@@ -31,9 +33,10 @@ def blank_canvas(width: int, height: int) -> np.ndarray:
     return np.full((int(height), int(width), 3), 48, np.uint8)
 
 
-def image_scale(image: np.ndarray) -> float:
-    """Drawing scale of an image: 1.0 for 640 pixels on the long side, at least 0.5."""
-    return max(0.5, max(image.shape[:2]) / 640.0)
+def image_scale(image: np.ndarray | Sequence[int]) -> float:
+    """Drawing scale of an image (or of its shape): 1.0 for 640 pixels on the long side, at least 0.5."""
+    shape = image.shape if isinstance(image, np.ndarray) else image
+    return max(0.5, max(int(v) for v in shape[:2]) / 640.0)
 
 
 def _px(point: Sequence[float]) -> tuple[int, int]:
@@ -113,14 +116,21 @@ def direction_arrows(line: CountLine, scale: float = 1.0) -> list[tuple[str, np.
     ]
 
 
-def draw_count_line(image: np.ndarray, line: CountLine, color: tuple[int, int, int]) -> None:
-    """The polyline, its id before its first point, and per direction an arrow with the name at its head."""
+def direction_tag(k: int) -> str:
+    """The short tag of ``directions[k]`` drawn at its arrow when names would cover the road: "1", "2"."""
+    return str(k + 1)
+
+
+def draw_count_line(image: np.ndarray, line: CountLine, color: tuple[int, int, int], tags: bool = False) -> None:
+    """The polyline, its id before its first point, and per direction an arrow with the name at its head (with
+    ``tags``, :func:`direction_tag` instead of the name)."""
     s = image_scale(image)
     coords = line.coords
     cv2.polylines(image, [np.round(coords).astype(np.int32)], False, color, max(2, int(round(2.5 * s))), cv2.LINE_AA)
     for vertex in coords:
         cv2.circle(image, _px(vertex), max(2, int(round(3 * s))), color, -1, cv2.LINE_AA)
-    for name, tail, head in direction_arrows(line, s):
+    for k, (name, tail, head) in enumerate(direction_arrows(line, s)):
+        name = direction_tag(k) if tags else name
         cv2.arrowedLine(image, _px(tail), _px(head), color, max(1, int(round(2 * s))), cv2.LINE_AA, tipLength=0.3)
         beyond = (head - tail) / np.linalg.norm(head - tail)
         w, h = label_size(image, name, s)
@@ -131,8 +141,11 @@ def draw_count_line(image: np.ndarray, line: CountLine, color: tuple[int, int, i
     put_label(image, line.id, coords[0] + before * (abs(before[0]) * w / 2 + abs(before[1]) * h / 2 + 4.0 * s), color)
 
 
-def draw_polygon(image: np.ndarray, polygon: Polygon, color: tuple[int, int, int], alpha: float = 0.3) -> None:
-    """The polygon filled with ``alpha`` opacity, its outline, and ``id (roles)`` at its centroid."""
+def draw_polygon(
+    image: np.ndarray, polygon: Polygon, color: tuple[int, int, int], alpha: float = 0.3, roles: bool = True
+) -> None:
+    """The polygon filled with ``alpha`` opacity, its outline, and ``id (roles)`` (or the id alone) at its
+    centroid."""
     s = image_scale(image)
     ring = np.round(np.asarray(polygon.points, np.float64)).astype(np.int32)
     overlay = image.copy()
@@ -140,15 +153,18 @@ def draw_polygon(image: np.ndarray, polygon: Polygon, color: tuple[int, int, int
     cv2.addWeighted(overlay, alpha, image, 1.0 - alpha, 0.0, dst=image)
     cv2.polylines(image, [ring], True, color, max(1, int(round(1.5 * s))), cv2.LINE_AA)
     centroid = polygon.geometry.centroid
-    put_label(image, f"{polygon.id} ({', '.join(polygon.roles)})", (centroid.x, centroid.y), WHITE)
+    label = f"{polygon.id} ({', '.join(polygon.roles)})" if roles else polygon.id
+    put_label(image, label, (centroid.x, centroid.y), WHITE)
 
 
-def draw_zones(image: np.ndarray, zones: CameraZones, alpha: float = 0.3) -> np.ndarray:
-    """Draw every polygon, then every count line (on top), in place; ``zones`` must be in the image's pixels."""
+def draw_zones(image: np.ndarray, zones: CameraZones, alpha: float = 0.3, tags: bool = False) -> np.ndarray:
+    """Draw every polygon, then every count line (on top), in place; ``zones`` must be in the image's pixels.
+    tags: short direction tags at the arrows instead of the names (see :func:`draw_count_line`), and polygons
+    labelled by id alone."""
     for i, polygon in enumerate(zones.polygons):
-        draw_polygon(image, polygon, zone_bgr(len(zones.lines) + i), alpha)
+        draw_polygon(image, polygon, zone_bgr(len(zones.lines) + i), alpha, roles=not tags)
     for i, line in enumerate(zones.lines):
-        draw_count_line(image, line, zone_bgr(i))
+        draw_count_line(image, line, zone_bgr(i), tags)
     return image
 
 
@@ -164,21 +180,57 @@ def draw_box(image: np.ndarray, xyxy: Sequence[float], label: str, color: tuple[
     cv2.putText(image, label, (p1[0] + 2, top + h + 1), FONT, font_scale, WHITE, thickness, cv2.LINE_AA)
 
 
+PANEL_MARGIN = 8
+
+
+def _panel_font(image: np.ndarray | Sequence[int]) -> tuple[float, int]:
+    s = image_scale(image)
+    return 0.45 * s, max(1, int(round(1.2 * s)))
+
+
+def panel_size(image: np.ndarray | Sequence[int], lines: Sequence[str]) -> tuple[int, int]:
+    """(width, height) in pixels of the panel :func:`draw_panel` draws for ``lines`` on ``image`` (or its shape)."""
+    font_scale, thickness = _panel_font(image)
+    sizes = [cv2.getTextSize(text, FONT, font_scale, thickness)[0] for text in lines] or [(0, 0)]
+    step = int(max(h for _, h in sizes) * 1.7)
+    return max(w for w, _ in sizes) + 12, step * len(lines) + 8
+
+
+def quietest_corner(image_shape: Sequence[int], size: tuple[int, int], points: np.ndarray) -> tuple[int, int]:
+    """Top-left pixel of a ``size`` (width, height) panel in the image corner that covers the fewest ``points``.
+
+    points: (N, 2) pixel positions the panel should leave visible (the vehicles' anchor points over the video).
+    Corners are tried top-left, top-right, bottom-left, bottom-right; a tie keeps the earlier one.
+
+    >>> quietest_corner((100, 200), (50, 20), np.array([[10.0, 10.0], [20.0, 15.0]]))   # busy top-left
+    (142, 8)
+    """
+    height, width = int(image_shape[0]), int(image_shape[1])
+    w, h = size
+    right, bottom = max(0, width - w - PANEL_MARGIN), max(0, height - h - PANEL_MARGIN)
+    corners = [(PANEL_MARGIN, PANEL_MARGIN), (right, PANEL_MARGIN), (PANEL_MARGIN, bottom), (right, bottom)]
+    xy = np.asarray(points, np.float64).reshape(-1, 2)
+
+    def covered(corner: tuple[int, int]) -> int:
+        x0, y0 = corner
+        inside = (xy[:, 0] >= x0) & (xy[:, 0] < x0 + w) & (xy[:, 1] >= y0) & (xy[:, 1] < y0 + h)
+        return int(inside.sum())
+
+    return min(corners, key=covered)
+
+
 def draw_panel(
     image: np.ndarray,
     lines: Sequence[str],
     colors: Sequence[tuple[int, int, int]] | None = None,
-    corner: tuple[int, int] = (8, 8),
+    corner: tuple[int, int] = (PANEL_MARGIN, PANEL_MARGIN),
 ) -> None:
     """Lines of text (each in its colour of ``colors``, default white) on a darkened panel at ``corner``."""
     if not lines:
         return
-    s = image_scale(image)
-    font_scale, thickness = 0.45 * s, max(1, int(round(1.2 * s)))
-    sizes = [cv2.getTextSize(text, FONT, font_scale, thickness)[0] for text in lines]
-    step = int(max(h for _, h in sizes) * 1.7)
-    width = max(w for w, _ in sizes) + 12
-    height = step * len(lines) + 8
+    font_scale, thickness = _panel_font(image)
+    width, height = panel_size(image, lines)
+    step = (height - 8) // len(lines)
     x0, y0 = corner
     x1, y1 = min(image.shape[1], x0 + width), min(image.shape[0], y0 + height)
     region = image[y0:y1, x0:x1]

@@ -2,9 +2,10 @@
 
 The video is found in the database by its path as recorded, else by its content hash (a file that moved). Each
 source frame is written, so the output has the source's frame count and rate. Boxes come from ``track_points``;
-when the video was processed at a lower sampling rate, a box is held until the next sampled frame. The panel at
-the top left counts, per count line and direction, the ``line_crossings`` up to the current frame; a short trail
-of anchor points shows where each vehicle came from.
+when the video was processed at a lower sampling rate, a box is held until the next sampled frame. The panel counts,
+per count line and direction, the ``line_crossings`` up to the current frame; it stands in the corner the vehicles'
+paths cross least, and the arrows on the road carry the short tags ("1", "2") it spells out, so that neither hides
+the traffic. A short trail of anchor points shows where each vehicle came from.
 
 Example::
 
@@ -13,6 +14,8 @@ Example::
 
 from __future__ import annotations
 
+from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +27,7 @@ from app.analytics.zones import CameraZones
 from app.common.files import file_sha256
 from app.errors import DatabaseError, VideoError
 from app.report.colors import class_bgr
-from app.report.drawing import draw_box, draw_panel, draw_zones, image_scale
+from app.report.drawing import direction_tag, draw_box, draw_panel, draw_zones, image_scale, panel_size, quietest_corner
 from app.report.source import open_database
 from app.report.stored_zones import zones_from_rows
 from app.store import report_queries, results
@@ -84,6 +87,20 @@ def _sampling_step(points: TrackPoints) -> int:
     return max(1, int(np.median(steps))) if len(steps) else 1
 
 
+def _frame_row(index: int, t_seconds: float) -> str:
+    return f"frame {index}  t={t_seconds:.1f}s"
+
+
+def _panel(lines: list[str], directions: dict[str, list[str]], tagged: dict[str, tuple[str, ...]],
+           counts: Mapping[tuple[str, str], int]) -> list[str]:
+    """Panel rows under the frame row: per line, each direction's tag (when its arrow is drawn), name and count."""
+    def item(line: str, direction: str) -> str:
+        tag = f"{direction_tag(tagged[line].index(direction))} " if direction in tagged.get(line, ()) else ""
+        return f"{tag}{direction} {counts.get((line, direction), 0)}"
+
+    return [f"{line}: " + "  ".join(item(line, d) for d in directions[line]) for line in lines]
+
+
 def render_video(
     video_path: str | Path,
     db_path: str | Path | Database,
@@ -129,6 +146,12 @@ def render_video(
         if c["direction"] not in directions[c["line_id"]]:
             directions[c["line_id"]].append(c["direction"])
     counts = {(line, d): 0 for line in lines for d in directions[line]}
+    tagged = {line.id: line.directions for line in zones.lines} if zones is not None else {}
+    final = Counter((c["line_id"], c["direction"]) for c in crossings)
+    shape = (info.height, info.width)
+    rows = [_frame_row(info.frame_count + 1, info.duration_s + 1.0), *_panel(lines, directions, tagged, final)]
+    centres = (points.xyxy[:, :2] + points.xyxy[:, 2:]) / 2
+    corner = quietest_corner(shape, panel_size(shape, rows), np.vstack([anchors, centres]))  # as wide as any frame's
     crossing_frames = np.array([c["frame"] if c["frame"] is not None else -1 for c in crossings], np.int64)
 
     out = Path(out_mp4)
@@ -141,7 +164,7 @@ def render_video(
         for frame in read_frames(path, keep_partial=True):
             image = frame.image
             if zones is not None:
-                draw_zones(image, zones, alpha=0.2)
+                draw_zones(image, zones, alpha=0.2, tags=True)
             while next_crossing < len(crossings) and crossing_frames[next_crossing] <= frame.index:
                 c = crossings[next_crossing]
                 counts[(c["line_id"], c["direction"])] += 1
@@ -156,10 +179,8 @@ def render_video(
                 trail = np.round(anchors[j : i + 1]).astype(np.int32)
                 cv2.polylines(image, [trail], False, color, thickness, cv2.LINE_AA)
                 draw_box(image, points.xyxy[i], f"#{track} {name}", color)
-            panel = [
-                f"{line}: " + "  ".join(f"{d} {counts[(line, d)]}" for d in directions[line]) for line in lines
-            ]
-            draw_panel(image, [f"frame {frame.index}  t={frame.t_seconds:.1f}s", *panel])
+            draw_panel(image, [_frame_row(frame.index, frame.t_seconds), *_panel(lines, directions, tagged, counts)],
+                       corner=corner)
             writer.write(image)
             written += 1
     finally:

@@ -11,7 +11,7 @@ import numpy as np
 from app.analytics.points import anchor_points
 from app.analytics.zones import CameraZones
 from app.report.colors import class_bgr
-from app.report.drawing import WHITE, draw_panel, draw_zones, image_scale
+from app.report.drawing import WHITE, draw_panel, draw_zones, image_scale, panel_size, quietest_corner
 from app.report.table import CLASS_COLUMNS
 
 
@@ -26,7 +26,8 @@ def trajectories_image(
 
     points: :func:`app.store.report_queries.trajectories` rows (boxes in their video's pixels). video_sizes:
     ``{video_id: (width, height)}`` to rescale boxes of videos whose size differs from the backdrop (unknown:
-    no rescaling). zones: in the backdrop's pixels, or None. A legend gives the tracks drawn per class.
+    no rescaling). zones: in the backdrop's pixels, or None. A legend gives the tracks drawn per class, in the corner
+    the paths cross least.
     """
     image = backdrop.copy()
     height, width = image.shape[:2]
@@ -53,5 +54,7 @@ def trajectories_image(
         cv2.polylines(image, [path], False, class_bgr(name), thickness, cv2.LINE_AA)
         cv2.circle(image, tuple(int(v) for v in path[-1]), thickness + 1, class_bgr(name), -1, cv2.LINE_AA)
     legend = [(f"{name}: {n} tracks", class_bgr(name)) for name, n in drawn.items() if n] or [("no tracks", WHITE)]
-    draw_panel(image, [text for text, _ in legend], [color for _, color in legend])
+    texts = [text for text, _ in legend]
+    corner = quietest_corner(image.shape, panel_size(image, texts), xy if points else np.zeros((0, 2)))
+    draw_panel(image, texts, [color for _, color in legend], corner)
     return image

@@ -30,7 +30,7 @@ _NO_MATCHES = np.zeros((0, 2), np.int64)
 
 def match_by_observation(
     predicted: np.ndarray,
-    observed: np.ndarray,
+    observed: np.ndarray | None,
     confirmed: np.ndarray,
     detections: np.ndarray,
     high: np.ndarray,
@@ -40,11 +40,12 @@ def match_by_observation(
     cosine: np.ndarray | None = None,
     max_cosine_distance: float = 1.0,
     z: float = 1.0,
+    direction: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Matches (M, 2) ``[track row, detection]`` by track row, unmatched track rows, unmatched detections.
 
     predicted: (T, 4) each track's predicted box, xyxy pixels. observed: (T, 4) its last matched detection's
-    box. confirmed: (T,) bool. detections: (N, 4) xyxy. high: (N,) bool, confidence at or above ``min_conf``.
+    box (None when ``recovery_iou`` is 0). confirmed: (T,) bool. detections: (N, 4) xyxy. high: (N,) bool, confidence at or above ``min_conf``.
     cosine: (T, N) smallest cosine distances to the tracks' galleries, or None for motion only (stage 1 only
     uses it; a tentative track's gallery holds a few crops at most). recovery_iou: 0 turns stage 3 off.
     """
@@ -52,22 +53,26 @@ def match_by_observation(
     stages = []
     free_tracks = np.flatnonzero(confirmed)
     free_high, free_low = np.flatnonzero(high), np.flatnonzero(~high)
+    to_predicted = iou_cost(predicted, detections) if n_tracks and len(detections) else None  # once, for 3 stages
 
-    cost = _iou_stage_cost(predicted, detections, free_tracks, free_high, max_iou_distance)
+    cost = _iou_stage_cost(to_predicted, free_tracks, free_high, max_iou_distance)
     if cosine is not None and cost.size:
         appearance = cosine[np.ix_(free_tracks, free_high)] / max_cosine_distance
         cost = np.where((cost <= 1.0) & (appearance <= 1.0), z * cost + (1.0 - z) * appearance, INFEASIBLE)
+    if direction is not None and cost.size:
+        cost = np.where(cost <= 1.0, np.minimum(cost + direction[np.ix_(free_tracks, free_high)], 1.0), INFEASIBLE)
     free_tracks, free_high = _solve(cost, free_tracks, free_high, stages)
 
-    cost = _iou_stage_cost(predicted, detections, free_tracks, free_low, low_max_iou_distance)
+    cost = _iou_stage_cost(to_predicted, free_tracks, free_low, low_max_iou_distance)
     free_tracks, free_low = _solve(cost, free_tracks, free_low, stages)
 
     if recovery_iou > 0:
-        cost = _iou_stage_cost(observed, detections, free_tracks, free_high, 1.0 - recovery_iou)
+        to_observed = iou_cost(observed, detections) if n_tracks and len(detections) else None
+        cost = _iou_stage_cost(to_observed, free_tracks, free_high, 1.0 - recovery_iou)
         free_tracks, free_high = _solve(cost, free_tracks, free_high, stages)
 
     tentative = np.flatnonzero(~confirmed)
-    cost = _iou_stage_cost(predicted, detections, tentative, free_high, max_iou_distance)
+    cost = _iou_stage_cost(to_predicted, tentative, free_high, max_iou_distance)
     _, free_high = _solve(cost, tentative, free_high, stages)
 
     matches = np.concatenate(stages) if stages else _NO_MATCHES
@@ -97,13 +102,13 @@ def reach_cost(
     return np.where(ok, cost, INFEASIBLE)
 
 
-def _iou_stage_cost(
-    boxes: np.ndarray, detections: np.ndarray, rows: np.ndarray, cols: np.ndarray, max_distance: float
-) -> np.ndarray:
-    """(len(rows), len(cols)) ``(1 - IoU) / max_distance`` (feasible at <= 1), INFEASIBLE beyond the gate."""
+def _iou_stage_cost(iou_distance: np.ndarray | None, rows: np.ndarray, cols: np.ndarray, max_distance: float) -> np.ndarray:
+    """(len(rows), len(cols)) ``(1 - IoU) / max_distance`` (feasible at <= 1), INFEASIBLE beyond the gate.
+
+    iou_distance: (T, N) ``1 - IoU`` of every track box with every detection (None when either is empty)."""
     if rows.size == 0 or cols.size == 0:
         return np.zeros((rows.size, cols.size))
-    cost = iou_cost(boxes[rows], detections[cols]) / max(max_distance, 1e-9)
+    cost = iou_distance[np.ix_(rows, cols)] / max(max_distance, 1e-9)
     return np.where(cost <= 1.0, cost, INFEASIBLE)
 
 

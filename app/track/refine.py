@@ -13,10 +13,17 @@ the cost. Pairs are taken cheapest first, each end and each start at most once, 
 chain keeps the id of its first fragment. Candidates are found by a binary search over fragment start times, so
 the work is linear in the number of fragments times the fragments starting within one gap.
 
+Batch birth (``rescue_min_hits`` > 0). A weak detector finds a vehicle in scattered frames, never often enough
+in a row to confirm a track online, so the tracker hands its unconfirmed tracks over as candidate fragments
+(negative ids). A candidate that overlaps a confirmed track's box in the same frame is a duplicate and goes; the
+others are linked like any fragment. A chain holding a confirmed track keeps its id; a chain of candidates alone
+becomes a new track when it has ``rescue_min_hits`` points spanning ``rescue_min_s`` seconds; the rest are dropped.
+
 Interpolation. Between two consecutive points of a track, every processed frame in between is filled with a
-box interpolated linearly in time, when the gap is a linked one or at most ``interpolate_max_gap_s`` long.
-Filled points are flagged ``interpolated`` and carry conf 0 and the class of the point before the gap, so
-class votes and mean confidences see only real detections.
+box interpolated linearly in time, when the gap is one linked between two confirmed fragments or at most
+``interpolate_max_gap_s`` long (a candidate's hits are too sparse to fill between: on KITTI that cost 12 MOTA
+points). Filled points are flagged ``interpolated`` and carry conf 0 and the class of the point before the gap,
+so class votes and mean confidences see only real detections.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.common.boxes import box_iou
 from app.common.trajectories import end_velocities
 from app.types import TrackPoints
 
@@ -91,17 +99,28 @@ def refine_tracks(
     interpolate_max_gap_s: float,
     features: dict[int, np.ndarray] | None = None,
     max_cosine_distance: float = 0.2,
+    rescue_min_hits: int = 0,
+    rescue_min_s: float = 0.0,
 ) -> TrackPoints:
     """Linked and gap-filled points (sorted by track_id, frame) of one video's ``points``.
 
     processed_frames: (P,) ascending 0-based frame indices the tracker saw; processed_t: (P,) their seconds.
-    features: optional track_id -> (D,) L2-normalised mean appearance of the track.
+    features: optional track_id -> (D,) L2-normalised mean appearance of the track. Points with a negative
+    track_id are candidates (tracks the online pass never confirmed): linked into a chain with a track they
+    continue it; a chain of candidates alone is kept, under a new id, when it has ``rescue_min_hits`` points
+    (at least 1) spanning ``rescue_min_s`` seconds; other candidates are dropped.
     """
     if len(points) == 0:
         return points
+    points = _without_duplicates(points)
     fragments = Fragments.of(points)
     successor = link_fragments(fragments, link_max_gap_s, link_max_distance, features, max_cosine_distance)
-    new_id = _chain_roots(fragments.track_id, successor)[np.searchsorted(fragments.track_id, points.track_id)]
+    chain_id = _supported_chain_ids(
+        fragments, _chain_roots(fragments.track_id, successor), max(rescue_min_hits, 1), rescue_min_s
+    )
+    new_id = chain_id[np.searchsorted(fragments.track_id, points.track_id)]
+    if not (new_id > 0).all():
+        points, new_id = _select(points, new_id > 0), new_id[new_id > 0]
     order = np.lexsort((points.frame, new_id))
     linked = TrackPoints(
         new_id[order],
@@ -113,7 +132,7 @@ def refine_tracks(
         points.interpolated[order],
     )
     origin = points.track_id[order]
-    joins = origin[1:] != origin[:-1]
+    joins = (origin[1:] != origin[:-1]) & (origin[1:] > 0) & (origin[:-1] > 0)  # a candidate's sparse hits: no fill
     return interpolate_gaps(linked, processed_frames, processed_t, interpolate_max_gap_s, link_max_gap_s, joins)
 
 
@@ -194,6 +213,49 @@ def interpolate_gaps(
         interpolated=np.ones(len(step), bool),
     )
     return TrackPoints.concatenate([points, filled])
+
+
+def _without_duplicates(points: TrackPoints, max_iou: float = 0.3) -> TrackPoints:
+    """``points`` less the candidate points (track_id < 0) that overlap a confirmed track's box in the same frame
+    by more than ``max_iou``: a second, never confirmed track on a vehicle already followed is no vehicle."""
+    candidate = points.track_id < 0
+    if not candidate.any():
+        return points
+    known = np.flatnonzero(~candidate)
+    known = known[np.argsort(points.frame[known], kind="stable")]
+    frames = points.frame[known]
+    duplicate = np.zeros(len(points), bool)
+    for i in np.flatnonzero(candidate).tolist():
+        lo, hi = np.searchsorted(frames, points.frame[i], "left"), np.searchsorted(frames, points.frame[i], "right")
+        if hi > lo:
+            duplicate[i] = box_iou(points.xyxy[i : i + 1], points.xyxy[known[lo:hi]]).max() > max_iou
+    return _select(points, ~duplicate) if duplicate.any() else points
+
+
+def _select(points: TrackPoints, keep: np.ndarray) -> TrackPoints:
+    return TrackPoints(*(field[keep] for field in (points.track_id, points.frame, points.t_seconds, points.xyxy,
+                                                   points.conf, points.cls, points.interpolated)))
+
+
+def _supported_chain_ids(fragments: Fragments, roots: np.ndarray, min_hits: int, min_s: float) -> np.ndarray:
+    """(F,) the id each fragment ends up with, 0 for a dropped one: a chain with a confirmed track (id > 0) takes
+    its smallest id (the first fragment's, when all are confirmed); a chain of candidates alone with ``min_hits``
+    points over ``min_s`` seconds takes a new id after every confirmed one, in order of its start; the other
+    chains are dropped."""
+    chains, chain = np.unique(roots, return_inverse=True)
+    none = np.iinfo(np.int64).max
+    smallest = np.full(len(chains), none, np.int64)
+    np.minimum.at(smallest, chain, np.where(fragments.track_id > 0, fragments.track_id, none))
+    start = np.full(len(chains), np.inf)
+    np.minimum.at(start, chain, fragments.start_t)
+    end = np.full(len(chains), -np.inf)
+    np.maximum.at(end, chain, fragments.end_t)
+    hits = np.bincount(chain, weights=fragments.last - fragments.first + 1, minlength=len(chains))
+    ids = np.where(smallest < none, smallest, 0)
+    born = np.flatnonzero((smallest == none) & (hits >= min_hits) & (end - start >= min_s - 1e-9))
+    born = born[np.argsort(start[born], kind="stable")]
+    ids[born] = int(fragments.track_id.max(initial=0)) + 1 + np.arange(len(born))
+    return ids[chain]
 
 
 def _chain_roots(track_id: np.ndarray, successor: dict[int, int]) -> np.ndarray:

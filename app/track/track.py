@@ -45,6 +45,8 @@ class Track:
         self._t_seconds: list[float] = []
         self._boxes: list[np.ndarray] = []
         self._conf: list[float] = []
+        self._conf_sum = 0.0
+        self._centres: list[tuple[float, float]] = []
         self._cls: list[int] = []
         self._class_weight: dict[int, float] = {}
 
@@ -72,6 +74,8 @@ class Track:
         self._t_seconds.append(t_seconds)
         self._boxes.append(box)
         self._conf.append(conf)
+        self._conf_sum += conf
+        self._centres.append(((box[0] + box[2]) / 2.0, (box[1] + box[3]) / 2.0))
         self._cls.append(cls)
         self._class_weight[cls] = self._class_weight.get(cls, 0.0) + conf
         if feature is not None:
@@ -100,7 +104,7 @@ class Track:
         return self._t_seconds[-1]
 
     def mean_conf(self) -> float:
-        return float(np.mean(self._conf))
+        return self._conf_sum / len(self._conf)
 
     def speed(self, window_s: float) -> float:
         """Speed of the box's centre over its hits in the last ``window_s`` seconds, in box heights per second
@@ -113,6 +117,11 @@ class Track:
         shift = np.hypot(*((b[:2] + b[2:]) - (a[:2] + a[2:])) / 2.0)
         height = max(float(b[3] - b[1]), 1.0)
         return float(shift / height / (t[-1] - t[first]))
+
+    def heading(self, hits: int = 3) -> tuple[float, float, float, float]:
+        """``(x0, y0, x1, y1)``: the box centre ``hits`` hits before the newest (or at the first hit), then at the
+        newest; the track's recent heading runs from the first to the second."""
+        return (*self._centres[max(0, len(self._centres) - 1 - hits)], *self._centres[-1])
 
     def voted_class(self) -> int:
         """The class with the largest summed detection confidence (ties: the smaller id); -1 before any hit."""

@@ -40,7 +40,7 @@ from app.track.crop_skipping import CropSkipping, unambiguous_partners
 from app.track.embedder import Embedder, check_features
 from app.track.iou_matching import iou_cost
 from app.track.kalman_filter import KalmanFilter, measurement_to_xyxy, xyxy_to_measurement
-from app.track.linear_assignment import complement, fused_cost, matching_cascade, min_cost_matching
+from app.track.linear_assignment import INFEASIBLE, complement, fused_cost, matching_cascade, min_cost_matching
 from app.track.nn_matching import gallery_cosine_distance, l2_normalise
 from app.track.observation_matching import match_by_observation, reach_cost
 from app.track.refine import refine_tracks
@@ -107,6 +107,7 @@ class Tracker:
         self._finished_points: list[TrackPoints] = []
         self._finished_rows: list[tuple] = []
         self._finished_features: dict[int, np.ndarray] = {}
+        self._candidate_points: list[TrackPoints] = []  # unconfirmed tracks kept for the batch birth (id -serial)
         self._processed_frames: list[int] = []
         self._processed_t: list[float] = []
         self._frame_interval_s: float | None = None
@@ -154,7 +155,8 @@ class Tracker:
     def finish(self) -> tuple[TrackPoints, TrackSummary]:
         """All tracks ever confirmed in this video (points of their tentative phase included) and their summary.
 
-        Tentative-only tracks are dropped. Resets the tracker: the next update starts a new video at id 1.
+        Tentative-only tracks are dropped, except with the batch birth (``rescue_min_hits``), where the refinement
+        decides on them. Resets the tracker: the next update starts a new video at id 1.
         """
         for track in self._tracks:
             track.state = TrackState.DELETED
@@ -162,7 +164,7 @@ class Tracker:
         points, summary = TrackPoints.concatenate(self._finished_points), TrackSummary.from_rows(self._finished_rows)
         if self.config.refine:
             points = refine_tracks(
-                points,
+                TrackPoints.concatenate([points, *self._candidate_points]),
                 np.asarray(self._processed_frames, np.int64),
                 np.asarray(self._processed_t, np.float64),
                 self.config.link_max_gap_s,
@@ -170,6 +172,8 @@ class Tracker:
                 self.config.interpolate_max_gap_s,
                 self._finished_features if self.embedder is not None else None,
                 self.config.max_cosine_distance,
+                self.config.rescue_min_hits,
+                self.config.rescue_min_s,
             )
             summary = TrackSummary.from_points(points)
         self._reset()
@@ -246,14 +250,20 @@ class Tracker:
         (:mod:`app.track.observation_matching`), then a last stage for tentative tracks: a young track knows
         nothing of its speed yet, and at 5 fps a vehicle near the camera moves more than its own length (and
         shrinks or grows by a third) between two frames, out of reach of IoU and of the Kalman gate; it may take
-        the nearest detection within ``birth_reach`` box sizes per second (:func:`reach_cost`)."""
+        the nearest detection within ``birth_reach`` box sizes per second (:func:`reach_cost`). An older track
+        reaches ``track_reach`` box sizes per second, and only ahead: within ``reach_max_angle_deg`` of its heading
+        (:meth:`_heading_angle`), so that it does not jump onto a neighbour beside it."""
         confirmed = np.fromiter((t.is_confirmed for t in self._tracks), bool, len(self._tracks))
+        headed = self.config.direction_weight > 0 or self.config.reach_max_angle_deg < 180.0
+        angle = self._heading_angle(dets) if headed and len(dets) else None
         cosine = None
         if features is not None and len(self._tracks) and len(dets):
             cosine = gallery_cosine_distance([t.gallery for t in self._tracks], features)
+        predicted = measurement_to_xyxy(self._mean, self.kf.state_layout)
+        observed = measurement_to_xyxy(self._obs_z, self.kf.state_layout) if self.config.recovery_iou > 0 else None
         matches, unmatched_tracks, free = match_by_observation(
-            measurement_to_xyxy(self._mean, self.kf.state_layout),
-            measurement_to_xyxy(self._obs_z, self.kf.state_layout),
+            predicted,
+            observed,
             confirmed,
             dets.xyxy,
             dets.conf >= self.config.min_conf,
@@ -263,6 +273,7 @@ class Tracker:
             cosine,
             self.config.max_cosine_distance,
             self.config.appearance_weight_z,
+            self.config.direction_weight * angle if angle is not None and self.config.direction_weight > 0 else None,
         )
         recent = np.fromiter((t.time_since_update <= 2 for t in self._tracks), bool, len(self._tracks))
         reaching = unmatched_tracks[~confirmed[unmatched_tracks] | recent[unmatched_tracks]]
@@ -272,7 +283,10 @@ class Tracker:
             per_s = np.where(newborn, self.config.birth_reach, self.config.track_reach)
             elapsed = t_seconds - np.fromiter((self._tracks[r].last_seen_s for r in reaching), float, len(reaching))
             reach = per_s * elapsed
-            cost = reach_cost(measurement_to_xyxy(self._mean[reaching], self.kf.state_layout), dets.xyxy[high], reach)
+            cost = reach_cost(predicted[reaching], dets.xyxy[high], reach)
+            if self.config.reach_max_angle_deg < 180.0:
+                ahead = angle[np.ix_(reaching, high)] <= self.config.reach_max_angle_deg / 180.0 + 1e-12
+                cost = np.where(ahead, cost, INFEASIBLE)
             local, _, _ = min_cost_matching(cost, 1.0)
             by_motion = np.stack([reaching[local[:, 0]], high[local[:, 1]]], axis=1)
             matches = np.concatenate([matches, by_motion])
@@ -280,6 +294,18 @@ class Tracker:
             unmatched_tracks = complement(matches[:, 0], len(self._tracks))
             free = free[~np.isin(free, by_motion[:, 1])]
         return matches, unmatched_tracks, free
+
+    def _heading_angle(self, dets: Detections) -> np.ndarray:
+        """(T, N) the angle, over pi, between each track's heading over its last few hits (:meth:`Track.heading`)
+        and the step from its last hit to each detection; 0 for a track with one hit or a detection where it was."""
+        ends = np.array([track.heading() for track in self._tracks], np.float64).reshape(-1, 4)
+        last, heading = ends[:, 2:], ends[:, 2:] - ends[:, :2]
+        step = (dets.xyxy[None, :, :2] + dets.xyxy[None, :, 2:]) / 2.0 - last[:, None, :]
+        hn = np.linalg.norm(heading, axis=1)[:, None]
+        sn = np.linalg.norm(step, axis=2)
+        cos = (heading[:, None, :] * step).sum(axis=2) / np.maximum(hn * sn, 1e-9)
+        angle = np.arccos(np.clip(cos, -1.0, 1.0)) / np.pi
+        return np.where((hn > 1e-6) & (sn > 1e-6), angle, 0.0)
 
     def _reupdate_returning(self, matches: np.ndarray, measurements: np.ndarray) -> None:
         """Observation-centric re-update (OC-SORT): a track matched after missing frames is re-run from its
@@ -433,11 +459,17 @@ class Tracker:
         return births
 
     def _retire_deleted(self) -> None:
-        """Drop deleted tracks from the live set; keep the points of those that were ever confirmed."""
+        """Drop deleted tracks from the live set; keep the points of those that were ever confirmed (and, for the
+        batch birth, of the others as candidates)."""
         alive = [track.state != TrackState.DELETED for track in self._tracks]
         if all(alive):
             return
+        rescue = self.config.refine and self.config.rescue_min_hits > 0
         for track, keep in zip(self._tracks, alive):
+            if not keep and track.track_id == 0 and rescue and track.hits:
+                candidate = track.points()
+                candidate.track_id[:] = -track.serial
+                self._candidate_points.append(candidate)
             if not keep and track.track_id > 0:
                 self._finished_points.append(track.points())
                 self._finished_rows.append(track.summary_row())

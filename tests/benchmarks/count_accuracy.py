@@ -26,7 +26,10 @@ CPU model, flags, torch kernel capability and load average first. Sections:
 3. ``synthetic``: synthetic scenes (``app.video.synthetic``) at 5, 10 and 25 fps with a weak detector made from
    their ground truth: recall 0.5 (each box kept with probability 0.5), scores uniform in [0.3, 0.95] (a box
    below 0.5 is only usable by a low-confidence pass), 2 px jitter, and 0.5 false boxes a frame; counted on
-   the scene's count lines against the scene's exact truth, ours and BoxMOT ByteTrack.
+   the scene's count lines against the scene's exact truth, ours and BoxMOT ByteTrack, each with the job's own
+   confidence split (0.5 high, 0.1 low; the KITTI threshold would leave a third of these boxes usable). The row
+   ``ours counting+weak`` is the counting preset with the README's weak-detector recipe (:data:`WEAK_DETECTOR`,
+   the batch birth of :mod:`app.track.refine`); it runs on KITTI too, to show what it costs there.
 
 Tracker speed is given in frames per CPU-second of the update calls (ours: and the batch refinement), the
 calling thread's CPU time, which moves far less than wall time when the shared 2-core machine is busy.
@@ -52,6 +55,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from bench_env import ROOT, SHARED, cpu_banner, cpu_facts, reexec_inside  # noqa: E402
 
 HIGH, LOW = 1.0 / (1.0 + math.exp(-1.0)), 0.1
+SYNTHETIC_HIGH = 0.5
+"""The synthetic scenes use the job's own threshold (``tracker.min_conf``) for every tracker's high split."""
 KITTI_FPS = 10
 KITTI_IMAGE_HW = (375, 1242)
 SEQUENCES = ("0000", "0002", "0003", "0004", "0005", "0007", "0009", "0011", "0017", "0020")
@@ -59,31 +64,36 @@ QUICK_SEQUENCES = ("0000", "0002", "0003", "0004", "0017")
 BOXMOT = ("bytetrack", "ocsort", "botsort")
 
 
-def ours_configs() -> dict:
+WEAK_DETECTOR = {"rescue_min_hits": 3, "rescue_min_s": 1.0, "tentative_max_gap_s": 0.45, "link_max_distance": 2.0}
+"""The README's recipe for a weak detector: the counting preset plus the batch birth (app.track.refine)."""
+
+
+def ours_configs(high: float = HIGH) -> dict:
     from app.config import tracker_preset
 
-    paper = dataclasses.replace(tracker_preset("paper"), min_conf=HIGH)
-    counting = dataclasses.replace(tracker_preset("counting"), min_conf=HIGH, low_conf=LOW)
+    paper = dataclasses.replace(tracker_preset("paper"), min_conf=high)
+    counting = dataclasses.replace(tracker_preset("counting"), min_conf=high, low_conf=LOW)
     return {
         "ours paper (xywh)": paper,
         "ours paper (xyah)": dataclasses.replace(paper, kf="xyah"),
         "ours counting (xywh)": counting,
         "ours counting (xyah)": dataclasses.replace(counting, kf="xyah"),
+        "ours counting+weak": dataclasses.replace(counting, **WEAK_DETECTOR),
     }
 
 
-def boxmot_tracker(name: str, fps: int):
+def boxmot_tracker(name: str, fps: int, high: float = HIGH):
     import logging
 
     import boxmot
 
     if name == "bytetrack":
-        tracker = boxmot.ByteTrack(min_conf=LOW, track_thresh=HIGH, frame_rate=fps)
+        tracker = boxmot.ByteTrack(min_conf=LOW, track_thresh=high, frame_rate=fps)
     elif name == "ocsort":
-        tracker = boxmot.OcSort(min_conf=LOW, det_thresh=HIGH)
+        tracker = boxmot.OcSort(min_conf=LOW, det_thresh=high)
     else:
-        tracker = boxmot.BotSort(track_high_thresh=HIGH, track_low_thresh=LOW, new_track_thresh=HIGH, frame_rate=fps,
-                                 use_cmc=False, use_embeddings=False, reid_weights=None, det_thresh=HIGH)
+        tracker = boxmot.BotSort(track_high_thresh=high, track_low_thresh=LOW, new_track_thresh=high, frame_rate=fps,
+                                 use_cmc=False, use_embeddings=False, reid_weights=None, det_thresh=high)
     boxmot.utils.logger.setLevel(logging.WARNING)  # boxmot.utils exists once a tracker class was used
     return tracker
 
@@ -102,11 +112,11 @@ def run_ours(config, frames, fps: float):
     return points, time.thread_time() - start
 
 
-def run_boxmot(name: str, frames, fps: int, image: np.ndarray):
+def run_boxmot(name: str, frames, fps: int, image: np.ndarray, high: float = HIGH):
     """BoxMOT's per-frame output as TrackPoints (ids shifted to start at 1), and its seconds."""
     from app.types import TrackPoints
 
-    tracker = boxmot_tracker(name, fps)
+    tracker = boxmot_tracker(name, fps, high)
     parts = []
     start = time.thread_time()
     for i, dets in enumerate(frames):
@@ -263,8 +273,8 @@ def synthetic(quick: bool) -> dict:
     from app.video.synthetic import render_scene
 
     analytics = AnalyticsConfig()
-    configs = ours_configs()
-    trackers = {"ours paper (xywh)": configs["ours paper (xywh)"], "ours counting (xywh)": configs["ours counting (xywh)"]}
+    configs = ours_configs(SYNTHETIC_HIGH)
+    trackers = {name: configs[name] for name in ("ours paper (xywh)", "ours counting (xywh)", "ours counting+weak")}
     results = {}
     seeds = (1,) if quick else (1, 2)
     for fps in (5, 10, 25):
@@ -282,7 +292,7 @@ def synthetic(quick: bool) -> dict:
                 image = np.zeros((180, 320, 3), np.uint8)
                 for name in totals:
                     if name == "bytetrack":
-                        points, _ = run_boxmot("bytetrack", frames, fps, image)
+                        points, _ = run_boxmot("bytetrack", frames, fps, image, SYNTHETIC_HIGH)
                     else:
                         points, _ = run_ours(trackers[name], frames, fps)
                     summary = TrackSummary.from_points(points)

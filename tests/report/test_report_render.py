@@ -80,3 +80,31 @@ def test_boxes_are_held_over_the_frames_sampling_skipped() -> None:
     held = _FramePoints(points, hold=step - 1)
     assert [sorted(held.at(f).tolist()) for f in range(10)] == [
         [0], [0], [0], [1, 3], [1, 3], [1, 3], [2, 4], [2, 4], [2, 4], []]
+
+
+def test_the_panel_goes_to_the_corner_the_paths_cross_least() -> None:
+    from app.report.drawing import quietest_corner
+
+    shape, size = (360, 640), (200, 60)
+    busy = {"top-left": (50, 30), "top-right": (590, 30), "bottom-left": (50, 330), "bottom-right": (590, 330)}
+    for quiet, expected in [("bottom-right", (432, 292)), ("top-left", (8, 8)), ("bottom-left", (8, 292))]:
+        paths = np.array([xy for corner, xy in busy.items() if corner != quiet for _ in range(5)], np.float64)
+        assert quietest_corner(shape, size, paths) == expected, quiet
+    assert quietest_corner(shape, size, np.zeros((0, 2))) == (8, 8)  # nothing to avoid: the top left
+
+
+def test_arrows_carry_short_tags_that_the_panel_spells_out() -> None:
+    from app.analytics.zones import CameraZones, CountLine, Polygon
+    from app.report.drawing import blank_canvas, draw_zones
+    from app.report.render import _panel
+
+    line = CountLine("near", ((100.0, 200.0), (540.0, 200.0)), ("southbound", "northbound"))
+    zone = Polygon("stop", ((200.0, 250.0), (440.0, 250.0), (440.0, 330.0), (200.0, 330.0)), ("dwell",))
+    zones = CameraZones("c1", (640, 360), lines=(line,), polygons=(zone,))
+    background = blank_canvas(640, 360)
+    named, tagged = (draw_zones(background.copy(), zones, alpha=0.0, tags=tags) for tags in (False, True))
+    changed = [int((np.abs(image.astype(int) - background).sum(axis=2) > 0).sum()) for image in (named, tagged)]
+    assert changed[1] < 0.9 * changed[0], changed  # the names and roles covered more of the picture
+    rows = _panel(["near"], {"near": ["southbound", "northbound"]}, {"near": line.directions},
+                  {("near", "southbound"): 4})
+    assert rows == ["near: 1 southbound 4  2 northbound 0"]

@@ -202,3 +202,73 @@ def test_interpolation_inside_a_track_only_up_to_its_limit():
     filled = interpolate_gaps(points, frames, frames / 10.0, max_gap_s=0.5)
     assert filled.frame.tolist() == [0, 1, 2, 3, 20]
     assert filled.interpolated.tolist() == [False, True, True, False, False]
+
+
+WEAK = dataclasses.replace(COUNTING, rescue_min_hits=3, rescue_min_s=1.0, tentative_max_gap_s=0.45,
+                           link_max_distance=2.0)
+
+
+def _scattered(fps: float, seconds: float, speed_px_s: float, every: int) -> list[list[list[float]]]:
+    """One vehicle moving right, detected only in every ``every``-th frame: never two hits in a row."""
+    return [[_box(50 + speed_px_s * i / fps, 200)] if i % every == 0 else [] for i in range(int(seconds * fps))]
+
+
+def test_the_batch_birth_makes_one_track_of_a_vehicle_seen_in_scattered_frames():
+    frames = _scattered(10.0, 4.0, 60.0, every=3)  # 14 hits, each alone: no online confirmation
+    points, summary = _run(COUNTING, frames, 10.0)
+    assert len(summary) == 0  # the online rule never confirms it
+    points, summary = _run(WEAK, frames, 10.0)
+    assert summary.track_id.tolist() == [1] and summary.n_points.tolist() == [14]
+    assert not points.interpolated.any()  # sparse hits are linked, not filled in
+
+
+def test_the_batch_birth_drops_short_candidates_and_duplicates_of_a_confirmed_track():
+    fps = 10.0
+    blip = [[[300.0, 50.0, 330.0, 80.0]] if i in (5, 8, 11) else [] for i in range(40)]  # 3 hits within 0.6 s
+    steady = _moving(fps, 4.0, 30.0)
+    frames = [a + b for a, b in zip(steady, blip)]
+    for i in (20, 23, 26, 29, 32):  # a second box on the followed vehicle, never matched to it
+        frames[i].append([v + 3 for v in frames[i][0]])
+    points, summary = _run(WEAK, frames, fps)
+    assert summary.track_id.tolist() == [1] and summary.n_points.tolist() == [40]
+    assert (points.xyxy[:, 0] < 250).all()  # neither the blip nor the duplicate became a track
+
+
+def test_the_batch_birth_is_off_in_both_presets_and_leaves_their_tracks_unchanged():
+    assert COUNTING.rescue_min_hits == 0 and TrackerConfig().rescue_min_hits == 0
+    frames = [a + b for a, b in zip(_moving(10.0, 3.0, 60.0), _scattered(10.0, 3.0, 40.0, every=3))]
+    kept, _ = _run(COUNTING, frames, 10.0)
+    again, _ = _run(dataclasses.replace(COUNTING, rescue_min_s=5.0), frames, 10.0)  # inert while min_hits is 0
+    assert kept.track_id.tolist() == again.track_id.tolist() and np.array_equal(kept.xyxy, again.xyxy)
+
+
+def _lane_change_scene() -> list[list[list[float]]]:
+    """A slow vehicle A (80 x 60 px) moving right along y = 200; at frame 6 it is missed and a box B appears
+    60 px below where A is headed (reachable, but beside A, not ahead); then both are seen again."""
+    frames = []
+    for i in range(14):
+        a = _box(100 + 10 * i, 200, 80, 60)
+        b = _box(100 + 10 * 6, 260, 80, 60)
+        frames.append([b] if i == 6 else [a, b] if i > 6 else [a])
+    return frames
+
+
+def test_a_lost_track_reaches_only_ahead_not_onto_a_neighbour_beside_it():
+    fps = 5.0  # B is within reach (4 box sizes/s x 0.2 s x 80 px) of A's prediction but beyond IoU's
+    points, _ = _run(COUNTING, _lane_change_scene(), fps)
+    first = points.track_id[(points.frame == 0)][0]
+    own = points.xyxy[points.track_id == first]
+    assert (own[:, 3] == 200).all()  # A's track never took B's box
+    anywhere = dataclasses.replace(COUNTING, reach_max_angle_deg=180.0)
+    points, _ = _run(anywhere, _lane_change_scene(), fps)
+    first = points.track_id[(points.frame == 0)][0]
+    assert (points.xyxy[points.track_id == first][:, 3] == 260).any()  # without the heading gate it jumps
+
+
+def test_the_heading_angle_is_0_ahead_half_beside_and_1_behind():
+    tracker = Tracker(COUNTING)
+    for i in range(4):
+        tracker.update(Detections.from_arrays([_box(100 + 10 * i, 200)], [0.9], [0]), i, i / 10)
+    ahead, beside, behind = _box(160, 200), _box(130, 260), _box(60, 200)
+    angle = tracker._heading_angle(Detections.from_arrays([ahead, beside, behind], [0.9] * 3, [0] * 3))
+    assert angle.round(3).tolist() == [[0.0, 0.5, 1.0]]
