@@ -6,8 +6,9 @@ its cab), ends one track and starts another; counted on a line, that is one vehi
 
 Linking. Fragment A can continue as fragment B when B starts after A ends, within ``link_max_gap_s``, and the
 two agree across the gap: A's last box carried forward at A's final velocity and B's first box carried back at
-B's initial velocity each land within ``link_max_distance`` box heights of the other's box (the cost is the
-mean of the two misses, in box heights), their heights differ by at most a factor of 2, and, when appearance
+B's initial velocity (a fragment of one point, which has none, borrows the other's) each land within
+``link_max_distance`` box heights of the other's box (the cost is the mean of the two misses, in box heights),
+their heights differ by at most a factor of 2, and, when appearance
 features are given, their cosine distance is at most ``max_cosine_distance``. A class disagreement adds 0.5 to
 the cost. Pairs are taken cheapest first, each end and each start at most once, so chains A -> B -> C form; a
 chain keeps the id of its first fragment. Candidates are found by a binary search over fragment start times, so
@@ -154,8 +155,12 @@ def link_fragments(
     b = order[np.concatenate([np.arange(i, j) for i, j in zip(lo, hi)])]
     gap = fragments.start_t[b] - fragments.end_t[a]
     height = (fragments.end_h[a] + fragments.start_h[b]) / 2.0
-    forward = fragments.end_xy[a] + fragments.end_v[a] * gap[:, None]
-    backward = fragments.start_xy[b] - fragments.start_v[b] * gap[:, None]
+    end_v, start_v = fragments.end_v[a], fragments.start_v[b]
+    single_a = (fragments.last[a] == fragments.first[a])[:, None]  # a lone hit has no velocity: borrow the other's
+    single_b = (fragments.last[b] == fragments.first[b])[:, None]
+    end_v, start_v = np.where(single_a, start_v, end_v), np.where(single_b, end_v, start_v)
+    forward = fragments.end_xy[a] + end_v * gap[:, None]
+    backward = fragments.start_xy[b] - start_v * gap[:, None]
     miss = (
         np.linalg.norm(forward - fragments.start_xy[b], axis=1) + np.linalg.norm(backward - fragments.end_xy[a], axis=1)
     ) / (2.0 * np.maximum(height, 1.0))

@@ -196,6 +196,15 @@ def test_refinement_does_not_link_fragments_that_disagree():
         assert link_fragments(fragments, max_gap_s=2.0, max_distance=1.0) == {}
 
 
+def test_a_lone_hit_borrows_the_velocity_of_the_fragment_it_may_continue():
+    # 40 px/frame on a 30 px high box: after a 5-frame gap the lone hit is 6.7 box heights from where A was seen
+    fast = [(1, f, _box(40 * f, 200)) for f in range(5)]
+    lone = [(2, 9, _box(40 * 9, 200))]
+    assert link_fragments(Fragments.of(_points(fast + lone)), max_gap_s=2.0, max_distance=1.0) == {1: 2}
+    elsewhere = [(2, 9, _box(40 * 4, 200))]  # where A stopped: A's own velocity says it is 5.3 heights off
+    assert link_fragments(Fragments.of(_points(fast + elsewhere)), max_gap_s=2.0, max_distance=1.0) == {}
+
+
 def test_interpolation_inside_a_track_only_up_to_its_limit():
     points = _points([(1, 0, _box(0, 100)), (1, 3, _box(30, 100)), (1, 20, _box(200, 100))])
     frames = np.arange(21)
