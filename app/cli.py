@@ -213,7 +213,7 @@ def _stage_split(stages: dict[str, float]) -> str:
 @click.option("--low-conf", type=float, help="counting: floor of the low-confidence pass (0.1).")
 @click.option("--n-init", type=int, help="Hits before a track is confirmed (counting 3 and 0.6 s of them, paper 6).")
 @click.option("--max-age", type=int, help="paper: missed frames before a track is deleted (30).")
-@click.option("--max-age-s", type=float, help="counting: seconds a track lives unseen (0.8; parked vehicles 300).")
+@click.option("--max-age-s", type=float, help="counting: seconds a track lives unseen (0.5; parked vehicles 300).")
 @click.option("--refine/--no-refine", default=None, help="counting: batch linking of fragments (default on).")
 @click.option("--job", "job_file", type=_PATH, help="Take the tracker parameters from this job file.")
 @click.option("--json", "as_json", is_flag=True, help="Print results as JSON.")

@@ -128,6 +128,18 @@ class TrackPoints:
     def __len__(self) -> int:
         return len(self.track_id)
 
+    def select(self, mask_or_index: np.ndarray) -> TrackPoints:
+        """The rows picked by a boolean mask or an index array (in the index's order), every column kept."""
+        return TrackPoints(
+            self.track_id[mask_or_index],
+            self.frame[mask_or_index],
+            self.t_seconds[mask_or_index],
+            self.xyxy[mask_or_index],
+            self.conf[mask_or_index],
+            self.cls[mask_or_index],
+            self.interpolated[mask_or_index],
+        )
+
 
 @dataclass(frozen=True)
 class TrackSummary:

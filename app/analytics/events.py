@@ -63,10 +63,7 @@ def compute_events(
         zones = zones.rescaled(*frame_size)
     keep = np.isin(points.track_id, summary.track_id)
     if not keep.all():
-        points = TrackPoints(
-            points.track_id[keep], points.frame[keep], points.t_seconds[keep],
-            points.xyxy[keep], points.conf[keep], points.cls[keep],
-        )
+        points = points.select(keep)
     crossings = line_crossings(
         points, summary, zones.lines, zones.anchor, config.min_crossing_distance_px, config.entry_lookback_s
     )

@@ -76,14 +76,14 @@ def _not_a_file(path: Path) -> str | None:
 def distinct_files(planned: list[PlannedVideo]) -> tuple[list[PlannedVideo], list[tuple[PlannedVideo, Path]]]:
     """Planned videos with one path per file: of the paths that lead to the same file (a link and its target),
     the one whose name gives the start time is kept, else the first. Returns (kept, [(dropped, kept path)])."""
+    targets = [item.path.resolve() for item in planned]
     chosen: dict[Path, PlannedVideo] = {}
-    for item in planned:
-        target = item.path.resolve()
+    for item, target in zip(planned, targets):
         held = chosen.get(target)
         if held is None or (_named(item) and not _named(held)):
             chosen[target] = item
-    kept = [item for item in planned if chosen[item.path.resolve()] is item]
-    dropped = [(item, chosen[item.path.resolve()].path) for item in planned if chosen[item.path.resolve()] is not item]
+    kept = [item for item, target in zip(planned, targets) if chosen[target] is item]
+    dropped = [(item, chosen[target].path) for item, target in zip(planned, targets) if chosen[target] is not item]
     return kept, dropped
 
 

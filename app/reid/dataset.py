@@ -239,11 +239,7 @@ def confident_tracks(
     confidence of at least ``min_conf``: long, confident tracks are the ones most likely to follow one vehicle
     from start to end, so each can serve as one training identity."""
     keep = summary.track_id[(summary.n_points >= min_points) & (summary.mean_conf >= min_conf)]
-    rows = np.isin(points.track_id, keep)
-    return TrackPoints(
-        points.track_id[rows], points.frame[rows], points.t_seconds[rows], points.xyxy[rows], points.conf[rows],
-        points.cls[rows],
-    )  # fmt: skip
+    return points.select(np.isin(points.track_id, keep))
 
 
 def crops_from_stored_tracks(

@@ -45,7 +45,8 @@ def match_by_observation(
     """Matches (M, 2) ``[track row, detection]`` by track row, unmatched track rows, unmatched detections.
 
     predicted: (T, 4) each track's predicted box, xyxy pixels. observed: (T, 4) its last matched detection's
-    box (None when ``recovery_iou`` is 0). confirmed: (T,) bool. detections: (N, 4) xyxy. high: (N,) bool, confidence at or above ``min_conf``.
+    box (None when ``recovery_iou`` is 0). confirmed: (T,) bool. detections: (N, 4) xyxy. high: (N,) bool,
+    confidence at or above ``min_conf``. direction: (T, N) cost added in stage 1 (the heading term), or None.
     cosine: (T, N) smallest cosine distances to the tracks' galleries, or None for motion only (stage 1 only
     uses it; a tentative track's gallery holds a few crops at most). recovery_iou: 0 turns stage 3 off.
     """
@@ -102,7 +103,9 @@ def reach_cost(
     return np.where(ok, cost, INFEASIBLE)
 
 
-def _iou_stage_cost(iou_distance: np.ndarray | None, rows: np.ndarray, cols: np.ndarray, max_distance: float) -> np.ndarray:
+def _iou_stage_cost(
+    iou_distance: np.ndarray | None, rows: np.ndarray, cols: np.ndarray, max_distance: float
+) -> np.ndarray:
     """(len(rows), len(cols)) ``(1 - IoU) / max_distance`` (feasible at <= 1), INFEASIBLE beyond the gate.
 
     iou_distance: (T, N) ``1 - IoU`` of every track box with every detection (None when either is empty)."""

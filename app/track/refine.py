@@ -29,7 +29,7 @@ so class votes and mean confidences see only real detections.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -121,18 +121,10 @@ def refine_tracks(
     )
     new_id = chain_id[np.searchsorted(fragments.track_id, points.track_id)]
     if not (new_id > 0).all():
-        points, new_id = _select(points, new_id > 0), new_id[new_id > 0]
+        points, new_id = points.select(new_id > 0), new_id[new_id > 0]
     order = np.lexsort((points.frame, new_id))
-    linked = TrackPoints(
-        new_id[order],
-        points.frame[order],
-        points.t_seconds[order],
-        points.xyxy[order],
-        points.conf[order],
-        points.cls[order],
-        points.interpolated[order],
-    )
     origin = points.track_id[order]
+    linked = replace(points.select(order), track_id=new_id[order])
     joins = (origin[1:] != origin[:-1]) & (origin[1:] > 0) & (origin[:-1] > 0)  # a candidate's sparse hits: no fill
     return interpolate_gaps(linked, processed_frames, processed_t, interpolate_max_gap_s, link_max_gap_s, joins)
 
@@ -234,12 +226,7 @@ def _without_duplicates(points: TrackPoints, max_iou: float = 0.3) -> TrackPoint
         lo, hi = np.searchsorted(frames, points.frame[i], "left"), np.searchsorted(frames, points.frame[i], "right")
         if hi > lo:
             duplicate[i] = box_iou(points.xyxy[i : i + 1], points.xyxy[known[lo:hi]]).max() > max_iou
-    return _select(points, ~duplicate) if duplicate.any() else points
-
-
-def _select(points: TrackPoints, keep: np.ndarray) -> TrackPoints:
-    return TrackPoints(*(field[keep] for field in (points.track_id, points.frame, points.t_seconds, points.xyxy,
-                                                   points.conf, points.cls, points.interpolated)))
+    return points.select(~duplicate) if duplicate.any() else points
 
 
 def _supported_chain_ids(fragments: Fragments, roots: np.ndarray, min_hits: int, min_s: float) -> np.ndarray:

@@ -113,9 +113,9 @@ class Track:
         first = int(np.searchsorted(t, t[-1] - window_s, side="left"))
         if first >= len(t) - 1:
             return float("inf")
-        a, b = np.asarray(self._boxes[first]), np.asarray(self._boxes[-1])
-        shift = np.hypot(*((b[:2] + b[2:]) - (a[:2] + a[2:])) / 2.0)
-        height = max(float(b[3] - b[1]), 1.0)
+        (ax, ay), (bx, by) = self._centres[first], self._centres[-1]
+        shift = np.hypot(bx - ax, by - ay)
+        height = max(float(self._boxes[-1][3] - self._boxes[-1][1]), 1.0)
         return float(shift / height / (t[-1] - t[first]))
 
     def heading(self, hits: int = 3) -> tuple[float, float, float, float]:

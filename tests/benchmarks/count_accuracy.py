@@ -174,7 +174,8 @@ def kitti(quick: bool, which: str = "all") -> dict:
 
     data = SHARED / "kitti-tracking"
     image = np.zeros((*KITTI_IMAGE_HW, 3), np.uint8)
-    trackers = [*(ours_configs() if which != "boxmot" else ()), *(BOXMOT if which != "ours" else ())]
+    configs = ours_configs()
+    trackers = [*(configs if which != "boxmot" else ()), *(BOXMOT if which != "ours" else ())]
     results = {}
     for fps, step in ((10, 1), (5, 2)):
         counts = {name: [] for name in trackers}
@@ -193,15 +194,14 @@ def kitti(quick: bool, which: str = "all") -> dict:
                                     np.concatenate([gt.xywh[:, :2], gt.xywh[:, :2] + gt.xywh[:, 2:]], 1).astype(np.float32),
                                     np.ones(len(gt), np.float32), np.zeros(len(gt), np.int64))
             order = np.lexsort((gt_points.frame, gt_points.track_id))
-            gt_points = TrackPoints(*(a[order] for a in (gt_points.track_id, gt_points.frame, gt_points.t_seconds,
-                                                         gt_points.xyxy, gt_points.conf, gt_points.cls)))
+            gt_points = gt_points.select(order)
             truth = count_lines(gt_points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], 0.0)  # complete tracks: plain rule
             truth_total += sum(truth.values())
             for name in trackers:
                 if name in BOXMOT:
                     points, secs = run_boxmot(name, frames, fps, image)
                 else:
-                    points, secs = run_ours(ours_configs()[name], frames, fps)
+                    points, secs = run_ours(configs[name], frames, fps)
                 seconds[name] += secs
                 counts[name].append(score_sequence(gt, points_to_rows(points), distractors=distractors))
                 found = count_lines(points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], AnalyticsConfig().entry_lookback_s)
