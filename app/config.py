@@ -282,6 +282,11 @@ class TrackerConfig:
     rescue_min_s: float = field(default=0.0, metadata={"check": _non_negative})
     """Batch birth: and when its points span at least this many seconds (a false box seldom persists that long on
     a consistent path, a vehicle crossing the picture does)."""
+    rescue_min_density: float = field(default=0.0, metadata={"check": _unit})
+    """Batch birth: and when at least this fraction of the frames processed over its span hold one of its points.
+    A weak detector still finds a vehicle in a steady share of frames (a third at recall 0.5 with a third of its
+    boxes under ``min_conf``); the linking can also string a few false boxes seconds apart into a path, which
+    then has one point in ten frames or fewer. 0: no such rule."""
 
 
 def tracker_preset(name: str) -> TrackerConfig:

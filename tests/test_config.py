@@ -103,6 +103,7 @@ BAD_JOBS = [
     ("[tracker\nkf = 1\n", "not valid TOML", ""),
     ("[output]\nlock_timeout_s = inf\n", "output.lock_timeout_s", "must be finite"),
     ("[tracker]\nlink_max_distance = inf\n", "tracker.link_max_distance", "must be finite"),
+    ("[tracker]\nrescue_min_density = 1.5\n", "tracker.rescue_min_density", "must be between 0 and 1"),
     ('[input]\npatterns = ["/etc/*"]\n', "input.patterns", "not absolute paths"),
     ('[input]\npatterns = ["*.mp4", ""]\n', "input.patterns", "empty pattern"),
     ('[input]\nstart_format = "%Q%Q"\n', "input.start_format", "not a strptime format"),

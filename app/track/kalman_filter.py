@@ -48,6 +48,8 @@ _ASPECT_MEASUREMENT_STD = 1e-1
 """xyah only: std of a measured aspect ratio."""
 _MIN_SIZE = 1.0
 """Noise never scales with less than one pixel, so degenerate boxes keep a positive-definite covariance."""
+_SCALE_TERMS = {"xywh": [2, 3, 2, 3], "xyah": [3, 3, 3, 3]}
+"""Which measured term gives each of the four terms its pixel scale: w, h, w, h (xywh); h for all four (xyah)."""
 
 
 def xyxy_to_measurement(xyxy: np.ndarray, kf: str) -> np.ndarray:
@@ -85,13 +87,7 @@ class KalmanFilter:
 
     def _size_scales(self, z: np.ndarray) -> np.ndarray:
         """(T, 4) pixel scale of each of the four measured terms, from states or measurements (T, >=4)."""
-        if self.state_layout == "xywh":
-            w, h = np.abs(z[:, 2]), np.abs(z[:, 3])
-            scales = np.stack([w, h, w, h], axis=1)
-        else:
-            h = np.abs(z[:, 3])
-            scales = np.stack([h, h, h, h], axis=1)
-        return np.maximum(scales, _MIN_SIZE)
+        return np.maximum(np.abs(z[:, _SCALE_TERMS[self.state_layout]]), _MIN_SIZE)
 
     def _std(self, z: np.ndarray, position_weight: float, velocity_weight: float | None, aspect: float) -> np.ndarray:
         """Stds (T, 4), or (T, 8) with velocity terms, proportional to box size.
@@ -166,5 +162,5 @@ def _diag(values: np.ndarray) -> np.ndarray:
     """(T, D) -> (T, D, D) diagonal matrices."""
     t, d = values.shape
     out = np.zeros((t, d, d))
-    out[:, np.arange(d), np.arange(d)] = values
+    out.reshape(t, d * d)[:, :: d + 1] = values  # every (d + 1)-th element of a flattened matrix is diagonal
     return out

@@ -46,12 +46,12 @@ def min_cost_matching(cost: np.ndarray, max_cost: float) -> tuple[np.ndarray, np
     ascending. Entries above ``max_cost`` are clipped just above it before solving, so an infeasible pair never
     pulls the assignment away from feasible ones by its size.
     """
-    if cost.size == 0:
+    feasible = cost <= max_cost
+    if not feasible.any():
         return np.zeros((0, 2), np.int64), np.arange(cost.shape[0]), np.arange(cost.shape[1])
-    clipped = np.minimum(cost, max_cost + 1e-5)
-    rows, cols = linear_sum_assignment(clipped)
-    keep = cost[rows, cols] <= max_cost
-    matches = np.stack([rows[keep], cols[keep]], axis=1).astype(np.int64)
+    rows, cols = linear_sum_assignment(np.minimum(cost, max_cost + 1e-5))
+    keep = feasible[rows, cols]
+    matches = pairs(rows[keep], cols[keep])
     return matches, complement(matches[:, 0], cost.shape[0]), complement(matches[:, 1], cost.shape[1])
 
 
@@ -73,8 +73,8 @@ def matching_cascade(
         if free_cols.size == 0:
             break
         rows = np.flatnonzero(candidate & (time_since_update == age))
-        level, _, free_idx = min_cost_matching(cost[np.ix_(rows, free_cols)], max_cost)
-        matched.append(np.stack([rows[level[:, 0]], free_cols[level[:, 1]]], axis=1))
+        level, _, free_idx = min_cost_matching(cost[rows][:, free_cols], max_cost)
+        matched.append(pairs(rows[level[:, 0]], free_cols[level[:, 1]]))
         free_cols = free_cols[free_idx]
     matches = np.concatenate(matched) if matched else np.zeros((0, 2), np.int64)
     return matches.astype(np.int64), complement(matches[:, 0], cost.shape[0]), free_cols
@@ -84,4 +84,13 @@ def complement(indices: np.ndarray, n: int) -> np.ndarray:
     """The ascending indices in ``0 .. n-1`` that are not in ``indices``."""
     mask = np.ones(n, bool)
     mask[indices] = False
-    return np.flatnonzero(mask)
+    return mask.nonzero()[0]
+
+
+def pairs(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """(M, 2) int64 ``[row, col]`` from two (M,) index arrays. (``np.stack`` does the same at three times the
+    cost, which counts here: the tracker builds a few of these per frame.)"""
+    out = np.empty((len(rows), 2), np.int64)
+    out[:, 0] = rows
+    out[:, 1] = cols
+    return out

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from app.track.iou_matching import iou_cost
-from app.track.linear_assignment import INFEASIBLE, complement, min_cost_matching
+from app.track.linear_assignment import INFEASIBLE, complement, min_cost_matching, pairs
 
 _NO_MATCHES = np.zeros((0, 2), np.int64)
 
@@ -58,10 +58,10 @@ def match_by_observation(
 
     cost = _iou_stage_cost(to_predicted, free_tracks, free_high, max_iou_distance)
     if cosine is not None and cost.size:
-        appearance = cosine[np.ix_(free_tracks, free_high)] / max_cosine_distance
+        appearance = cosine[free_tracks][:, free_high] / max_cosine_distance
         cost = np.where((cost <= 1.0) & (appearance <= 1.0), z * cost + (1.0 - z) * appearance, INFEASIBLE)
     if direction is not None and cost.size:
-        cost = np.where(cost <= 1.0, np.minimum(cost + direction[np.ix_(free_tracks, free_high)], 1.0), INFEASIBLE)
+        cost = np.where(cost <= 1.0, np.minimum(cost + direction[free_tracks][:, free_high], 1.0), INFEASIBLE)
     free_tracks, free_high = _solve(cost, free_tracks, free_high, stages)
 
     cost = _iou_stage_cost(to_predicted, free_tracks, free_low, low_max_iou_distance)
@@ -111,7 +111,7 @@ def _iou_stage_cost(
     iou_distance: (T, N) ``1 - IoU`` of every track box with every detection (None when either is empty)."""
     if rows.size == 0 or cols.size == 0:
         return np.zeros((rows.size, cols.size))
-    cost = iou_distance[np.ix_(rows, cols)] / max(max_distance, 1e-9)
+    cost = iou_distance[rows][:, cols] / max(max_distance, 1e-9)
     return np.where(cost <= 1.0, cost, INFEASIBLE)
 
 
@@ -122,5 +122,5 @@ def _solve(
     if cost.size == 0:
         return rows, cols
     local, free_rows, free_cols = min_cost_matching(cost, 1.0)
-    stages.append(np.stack([rows[local[:, 0]], cols[local[:, 1]]], axis=1))
+    stages.append(pairs(rows[local[:, 0]], cols[local[:, 1]]))
     return rows[free_rows], cols[free_cols]

@@ -18,7 +18,8 @@ Batch birth (``rescue_min_hits`` > 0). A weak detector finds a vehicle in scatte
 in a row to confirm a track online, so the tracker hands its unconfirmed tracks over as candidate fragments
 (negative ids). A candidate that overlaps a confirmed track's box in the same frame is a duplicate and goes; the
 others are linked like any fragment. A chain holding a confirmed track keeps its id; a chain of candidates alone
-becomes a new track when it has ``rescue_min_hits`` points spanning ``rescue_min_s`` seconds; the rest are dropped.
+becomes a new track when it has ``rescue_min_hits`` points spanning ``rescue_min_s`` seconds, in at least
+``rescue_min_density`` of the frames processed over that span; the rest are dropped.
 
 Interpolation. Between two consecutive points of a track, every processed frame in between is filled with a
 box interpolated linearly in time, when the gap is one linked between two confirmed fragments or at most
@@ -102,6 +103,7 @@ def refine_tracks(
     max_cosine_distance: float = 0.2,
     rescue_min_hits: int = 0,
     rescue_min_s: float = 0.0,
+    rescue_min_density: float = 0.0,
 ) -> TrackPoints:
     """Linked and gap-filled points (sorted by track_id, frame) of one video's ``points``.
 
@@ -109,7 +111,8 @@ def refine_tracks(
     features: optional track_id -> (D,) L2-normalised mean appearance of the track. Points with a negative
     track_id are candidates (tracks the online pass never confirmed): linked into a chain with a track they
     continue it; a chain of candidates alone is kept, under a new id, when it has ``rescue_min_hits`` points
-    (at least 1) spanning ``rescue_min_s`` seconds; other candidates are dropped.
+    (at least 1) spanning ``rescue_min_s`` seconds, in at least ``rescue_min_density`` of the processed frames
+    over that span; other candidates are dropped.
     """
     if len(points) == 0:
         return points
@@ -117,7 +120,12 @@ def refine_tracks(
     fragments = Fragments.of(points)
     successor = link_fragments(fragments, link_max_gap_s, link_max_distance, features, max_cosine_distance)
     chain_id = _supported_chain_ids(
-        fragments, _chain_roots(fragments.track_id, successor), max(rescue_min_hits, 1), rescue_min_s
+        fragments,
+        _chain_roots(fragments.track_id, successor),
+        max(rescue_min_hits, 1),
+        rescue_min_s,
+        rescue_min_density,
+        processed_t,
     )
     new_id = chain_id[np.searchsorted(fragments.track_id, points.track_id)]
     if not (new_id > 0).all():
@@ -229,11 +237,18 @@ def _without_duplicates(points: TrackPoints, max_iou: float = 0.3) -> TrackPoint
     return points.select(~duplicate) if duplicate.any() else points
 
 
-def _supported_chain_ids(fragments: Fragments, roots: np.ndarray, min_hits: int, min_s: float) -> np.ndarray:
+def _supported_chain_ids(
+    fragments: Fragments,
+    roots: np.ndarray,
+    min_hits: int,
+    min_s: float,
+    min_density: float,
+    processed_t: np.ndarray,
+) -> np.ndarray:
     """(F,) the id each fragment ends up with, 0 for a dropped one: a chain with a confirmed track (id > 0) takes
     its smallest id (the first fragment's, when all are confirmed); a chain of candidates alone with ``min_hits``
-    points over ``min_s`` seconds takes a new id after every confirmed one, in order of its start; the other
-    chains are dropped."""
+    points over ``min_s`` seconds, in at least ``min_density`` of the ``processed_t`` frames from its start to
+    its end, takes a new id after every confirmed one, in order of its start; the other chains are dropped."""
     chains, chain = np.unique(roots, return_inverse=True)
     none = np.iinfo(np.int64).max
     smallest = np.full(len(chains), none, np.int64)
@@ -244,7 +259,9 @@ def _supported_chain_ids(fragments: Fragments, roots: np.ndarray, min_hits: int,
     np.maximum.at(end, chain, fragments.end_t)
     hits = np.bincount(chain, weights=fragments.last - fragments.first + 1, minlength=len(chains))
     ids = np.where(smallest < none, smallest, 0)
-    born = np.flatnonzero((smallest == none) & (hits >= min_hits) & (end - start >= min_s - 1e-9))
+    frames = np.searchsorted(processed_t, end, "right") - np.searchsorted(processed_t, start, "left")
+    dense = hits >= min_density * np.maximum(frames, 1) - 1e-9
+    born = np.flatnonzero((smallest == none) & (hits >= min_hits) & (end - start >= min_s - 1e-9) & dense)
     born = born[np.argsort(start[born], kind="stable")]
     ids[born] = int(fragments.track_id.max(initial=0)) + 1 + np.arange(len(born))
     return ids[chain]

@@ -7,6 +7,7 @@ track's points) and the appearance gallery.
 
 from __future__ import annotations
 
+import bisect
 from enum import IntEnum
 
 import numpy as np
@@ -109,8 +110,8 @@ class Track:
     def speed(self, window_s: float) -> float:
         """Speed of the box's centre over its hits in the last ``window_s`` seconds, in box heights per second
         (inf with a single hit there: unknown)."""
-        t = np.asarray(self._t_seconds)
-        first = int(np.searchsorted(t, t[-1] - window_s, side="left"))
+        t = self._t_seconds
+        first = bisect.bisect_left(t, t[-1] - window_s)  # a long parked track has many hits: no array of them
         if first >= len(t) - 1:
             return float("inf")
         (ax, ay), (bx, by) = self._centres[first], self._centres[-1]

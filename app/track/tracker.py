@@ -40,7 +40,14 @@ from app.track.crop_skipping import CropSkipping, unambiguous_partners
 from app.track.embedder import Embedder, check_features
 from app.track.iou_matching import iou_cost
 from app.track.kalman_filter import KalmanFilter, measurement_to_xyxy, xyxy_to_measurement
-from app.track.linear_assignment import INFEASIBLE, complement, fused_cost, matching_cascade, min_cost_matching
+from app.track.linear_assignment import (
+    INFEASIBLE,
+    complement,
+    fused_cost,
+    matching_cascade,
+    min_cost_matching,
+    pairs,
+)
 from app.track.nn_matching import gallery_cosine_distance, l2_normalise
 from app.track.observation_matching import match_by_observation, reach_cost
 from app.track.refine import refine_tracks
@@ -174,6 +181,7 @@ class Tracker:
                 self.config.max_cosine_distance,
                 self.config.rescue_min_hits,
                 self.config.rescue_min_s,
+                self.config.rescue_min_density,
             )
             summary = TrackSummary.from_points(points)
         self._reset()
@@ -285,10 +293,10 @@ class Tracker:
             reach = per_s * elapsed
             cost = reach_cost(predicted[reaching], dets.xyxy[high], reach)
             if self.config.reach_max_angle_deg < 180.0:
-                ahead = angle[np.ix_(reaching, high)] <= self.config.reach_max_angle_deg / 180.0 + 1e-12
+                ahead = angle[reaching][:, high] <= self.config.reach_max_angle_deg / 180.0 + 1e-12
                 cost = np.where(ahead, cost, INFEASIBLE)
             local, _, _ = min_cost_matching(cost, 1.0)
-            by_motion = np.stack([reaching[local[:, 0]], high[local[:, 1]]], axis=1)
+            by_motion = pairs(reaching[local[:, 0]], high[local[:, 1]])
             matches = np.concatenate([matches, by_motion])
             matches = matches[np.argsort(matches[:, 0], kind="stable")]
             unmatched_tracks = complement(matches[:, 0], len(self._tracks))
@@ -301,8 +309,8 @@ class Tracker:
         ends = np.array([track.heading() for track in self._tracks], np.float64).reshape(-1, 4)
         last, heading = ends[:, 2:], ends[:, 2:] - ends[:, :2]
         step = (dets.xyxy[None, :, :2] + dets.xyxy[None, :, 2:]) / 2.0 - last[:, None, :]
-        hn = np.linalg.norm(heading, axis=1)[:, None]
-        sn = np.linalg.norm(step, axis=2)
+        hn = np.sqrt((heading * heading).sum(axis=1))[:, None]
+        sn = np.sqrt((step * step).sum(axis=2))
         cos = (heading[:, None, :] * step).sum(axis=2) / np.maximum(hn * sn, 1e-9)
         angle = np.arccos(np.clip(cos, -1.0, 1.0)) / np.pi
         return np.where((hn > 1e-6) & (sn > 1e-6), angle, 0.0)
@@ -339,10 +347,11 @@ class Tracker:
             track.expire(t_seconds, config.tentative_max_gap_s, memory)
 
     def _hits_to_confirm(self, track: Track) -> int:
-        """Hits that confirm ``track`` now: ``n_init``, or ``confirm_s`` worth of frames at the stream's rate
-        (at least ``n_init``) unless its detections are confident enough for ``n_init`` alone."""
+        """Hits that confirm ``track`` now: ``n_init``, or ``confirm_s`` worth of frames at the stream's rate (at
+        least ``n_init``) unless its detections are confident enough for ``n_init`` alone. ``n_init`` for a track
+        already confirmed, where nothing reads it."""
         config = self.config
-        if config.confirm_s is None or self._frame_interval_s is None or track.hits == 0:
+        if track.is_confirmed or config.confirm_s is None or self._frame_interval_s is None or track.hits == 0:
             return config.n_init
         if track.mean_conf() >= config.fast_confirm_conf:
             return config.n_init
@@ -378,7 +387,7 @@ class Tracker:
                 self.config.appearance_weight_z,
             )
             local, lost_local, free = matching_cascade(cost, age[confirmed], max_cost=1.0)
-            cascade = np.stack([confirmed[local[:, 0]], local[:, 1]], axis=1)
+            cascade = pairs(confirmed[local[:, 0]], local[:, 1])
             lost = confirmed[lost_local]
 
         # Stage 2: IoU on tentative tracks and on confirmed tracks missed in this frame only.
@@ -388,7 +397,7 @@ class Tracker:
         if candidates.size and free.size:
             cost = iou_cost(measurement_to_xyxy(self._mean[candidates], self.kf.state_layout), dets.xyxy[free])
             local, _, free_local = min_cost_matching(cost, self.config.max_iou_distance)
-            by_iou = np.stack([candidates[local[:, 0]], free[local[:, 1]]], axis=1)
+            by_iou = pairs(candidates[local[:, 0]], free[local[:, 1]])
             free = free[free_local]
 
         # Stage 3: tentative tracks IoU left unmatched, on the gated Mahalanobis distance (see the module doc).
@@ -398,7 +407,7 @@ class Tracker:
             mahalanobis_sq = self.kf.gating_distance(self._mean[tentative], self._cov[tentative], measurements[free])
             cost = fused_cost(mahalanobis_sq, self.mahalanobis_gate)
             local, _, free_local = min_cost_matching(cost, 1.0)
-            by_motion = np.stack([tentative[local[:, 0]], free[local[:, 1]]], axis=1)
+            by_motion = pairs(tentative[local[:, 0]], free[local[:, 1]])
             free = free[free_local]
 
         matches = np.concatenate([cascade, by_iou, by_motion])
@@ -452,7 +461,7 @@ class Tracker:
         self._obs_mean = np.concatenate([self._obs_mean, mean])
         self._obs_cov = np.concatenate([self._obs_cov, cov])
         self._obs_z = np.concatenate([self._obs_z, measurements[new]])
-        births = np.stack([np.arange(len(self._tracks), len(self._tracks) + new.size), new], axis=1)
+        births = pairs(np.arange(len(self._tracks), len(self._tracks) + new.size), new)
         self._tracks.extend(Track(self._next_serial + k) for k in range(new.size))
         self._next_serial += new.size
         self._record_hits(births, dets, features, embedded, frame_index, t)

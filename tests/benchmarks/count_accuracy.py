@@ -64,7 +64,8 @@ QUICK_SEQUENCES = ("0000", "0002", "0003", "0004", "0017")
 BOXMOT = ("bytetrack", "ocsort", "botsort")
 
 
-WEAK_DETECTOR = {"rescue_min_hits": 3, "rescue_min_s": 1.0, "tentative_max_gap_s": 0.45, "link_max_distance": 2.0}
+WEAK_DETECTOR = {"rescue_min_hits": 3, "rescue_min_s": 1.0, "rescue_min_density": 0.2, "tentative_max_gap_s": 0.45,
+                 "link_max_distance": 2.0}
 """The README's recipe for a weak detector: the counting preset plus the batch birth (app.track.refine)."""
 
 

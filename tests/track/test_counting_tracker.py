@@ -214,7 +214,7 @@ def test_interpolation_inside_a_track_only_up_to_its_limit():
 
 
 WEAK = dataclasses.replace(COUNTING, rescue_min_hits=3, rescue_min_s=1.0, tentative_max_gap_s=0.45,
-                           link_max_distance=2.0)
+                           link_max_distance=2.0, rescue_min_density=0.2)
 
 
 def _scattered(fps: float, seconds: float, speed_px_s: float, every: int) -> list[list[list[float]]]:
@@ -241,6 +241,16 @@ def test_the_batch_birth_drops_short_candidates_and_duplicates_of_a_confirmed_tr
     points, summary = _run(WEAK, frames, fps)
     assert summary.track_id.tolist() == [1] and summary.n_points.tolist() == [40]
     assert (points.xyxy[:, 0] < 250).all()  # neither the blip nor the duplicate became a track
+
+
+def test_the_batch_birth_drops_a_chain_too_sparse_to_be_a_vehicle():
+    frames = _scattered(10.0, 4.0, 40.0, every=7)  # 6 hits on one path over 3.5 s: one frame in six
+    points, summary = _run(dataclasses.replace(WEAK, rescue_min_density=0.0), frames, 10.0)
+    assert summary.n_points.tolist() == [6]  # linked into one path, long and with hits enough
+    points, summary = _run(WEAK, frames, 10.0)
+    assert len(summary) == 0 and len(points) == 0  # but 6 of the 36 frames it spans: under 0.2
+    points, summary = _run(dataclasses.replace(WEAK, rescue_min_density=0.16), frames, 10.0)
+    assert summary.n_points.tolist() == [6]
 
 
 def test_the_batch_birth_is_off_in_both_presets_and_leaves_their_tracks_unchanged():
