@@ -188,12 +188,17 @@ def _panel_font(image: np.ndarray | Sequence[int]) -> tuple[float, int]:
     return 0.45 * s, max(1, int(round(1.2 * s)))
 
 
-def panel_size(image: np.ndarray | Sequence[int], lines: Sequence[str]) -> tuple[int, int]:
-    """(width, height) in pixels of the panel :func:`draw_panel` draws for ``lines`` on ``image`` (or its shape)."""
+def _panel_layout(image: np.ndarray | Sequence[int], lines: Sequence[str]) -> tuple[int, int, int]:
+    """(width, height, line step) in pixels of the panel for ``lines`` on ``image`` (or its shape)."""
     font_scale, thickness = _panel_font(image)
     sizes = [cv2.getTextSize(text, FONT, font_scale, thickness)[0] for text in lines] or [(0, 0)]
     step = int(max(h for _, h in sizes) * 1.7)
-    return max(w for w, _ in sizes) + 12, step * len(lines) + 8
+    return max(w for w, _ in sizes) + 12, step * len(lines) + 8, step
+
+
+def panel_size(image: np.ndarray | Sequence[int], lines: Sequence[str]) -> tuple[int, int]:
+    """(width, height) in pixels of the panel :func:`draw_panel` draws for ``lines`` on ``image`` (or its shape)."""
+    return _panel_layout(image, lines)[:2]
 
 
 def quietest_corner(image_shape: Sequence[int], size: tuple[int, int], points: np.ndarray) -> tuple[int, int]:
@@ -229,8 +234,7 @@ def draw_panel(
     if not lines:
         return
     font_scale, thickness = _panel_font(image)
-    width, height = panel_size(image, lines)
-    step = (height - 8) // len(lines)
+    width, height, step = _panel_layout(image, lines)
     x0, y0 = corner
     x1, y1 = min(image.shape[1], x0 + width), min(image.shape[0], y0 + height)
     region = image[y0:y1, x0:x1]
