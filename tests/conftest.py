@@ -21,10 +21,20 @@ browser: about 7 of the suite's 14 serial minutes. They are marked ``slow`` with
 (``pytest -m "not slow"``) does not."""
 
 
+FIRST = "train/test_train_slow.py"
+"""The longest test (about two minutes of one worker) runs first, so that under ``-n 2 --dist worksteal`` the
+other worker has the rest of the suite to work through meanwhile instead of waiting for it at the end."""
+
+
+def _relative(item: pytest.Item) -> str:
+    return item.path.relative_to(TESTS).as_posix() if item.path.is_relative_to(TESTS) else ""
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
-        if item.path.is_relative_to(TESTS) and item.path.relative_to(TESTS).as_posix() in WHOLE_RUNS:
+        if _relative(item) in WHOLE_RUNS:
             item.add_marker(pytest.mark.slow)
+    items.sort(key=lambda item: _relative(item) != FIRST)
 
 
 @pytest.fixture(scope="session")

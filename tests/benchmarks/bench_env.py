@@ -58,34 +58,76 @@ def ensure_venv(venv: Path = DEFAULT_VENV) -> Path:
 
 AVX2_CAP = {"ONEDNN_MAX_CPU_ISA": "AVX2", "MKL_ENABLE_INSTRUCTIONS": "AVX2", "ATEN_CPU_CAPABILITY": "avx2"}
 """Caps oneDNN (convolutions), MKL (matmuls) and ATen's own vector kernels to AVX2: a CPU without AVX-512 or
-bfloat16. ONNX Runtime's MLAS kernels pick their instruction set from cpuid and have no such switch."""
+bfloat16. ONNX Runtime's MLAS kernels pick their instruction set from cpuid and have no such switch: for them
+:func:`avx2_environment` adds ``avx2_cpuid.so``, which hides AVX-512 from cpuid itself."""
+CPUID_SOURCE = Path(__file__).with_name("avx2_cpuid.c")
 FLAGS_OF_INTEREST = ("avx2", "fma", "avx512f", "avx512bw", "avx512_vnni", "avx_vnni", "avx512_bf16", "amx_tile")
 
 
-def cpu_facts() -> dict:
-    """This CPU and what runs on it: model (lscpu), its vector flags, torch's kernel capability, the ISA caps set
-    in the environment, and the load average (other processes skew every timing on a 2-core machine)."""
-    import torch
-
+def _cpuinfo() -> tuple[str, set[str]]:
+    """The CPU's model name and its flags, from /proc/cpuinfo (what the CPU has, whatever cpuid is made to say)."""
     model, flags = "", set()
     for line in Path("/proc/cpuinfo").read_text().splitlines():
         if line.startswith("model name") and not model:
             model = line.split(":", 1)[1].strip()
         elif line.startswith("flags") and not flags:
             flags = set(line.split(":", 1)[1].split())
+    return model, flags
+
+
+def avx2_cpuid_library(directory: Path | None = None) -> Path | None:
+    """``avx2_cpuid.so`` (built from avx2_cpuid.c with gcc on first use, in ``directory``, default this Python's
+    prefix) where the CPU and kernel offer CPUID faulting; None where they do not, or there is no gcc."""
+    if "cpuid_fault" not in _cpuinfo()[1] or shutil.which("gcc") is None:
+        return None
+    library = Path(directory or sys.prefix) / "avx2_cpuid.so"
+    if not library.is_file() or library.stat().st_mtime < CPUID_SOURCE.stat().st_mtime:
+        subprocess.run(["gcc", "-O2", "-shared", "-fPIC", "-o", str(library), str(CPUID_SOURCE)], check=True)
+    return library
+
+
+def avx2_environment() -> dict[str, str]:
+    """The environment of an AVX2-only CPU: :data:`AVX2_CAP`, and ``LD_PRELOAD`` of :func:`avx2_cpuid_library`
+    where it can be had, so that ONNX Runtime (and numpy, and anything else that reads cpuid) is capped too."""
+    library = avx2_cpuid_library()
+    if library is None:
+        return dict(AVX2_CAP)
+    return {**AVX2_CAP, "LD_PRELOAD": " ".join(filter(None, [str(library), os.environ.get("LD_PRELOAD")]))}
+
+
+def _cpuid_reports_avx512() -> bool:
+    import numpy
+
+    return bool(numpy._core._multiarray_umath.__cpu_features__["AVX512F"])
+
+
+def cpu_facts() -> dict:
+    """This CPU and what runs on it: model (lscpu), its vector flags, torch's kernel capability, the ISA caps set
+    in the environment, whether cpuid hides AVX-512 (avx2_cpuid.so), and the load average (other processes skew
+    every timing on a 2-core machine)."""
+    import torch
+
+    model, flags = _cpuinfo()
     return {
         "cpu": model, "cores": os.cpu_count(), "flags": [f for f in FLAGS_OF_INTEREST if f in flags],
         "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "isa_caps": {k: os.environ[k] for k in AVX2_CAP if k in os.environ},
+        "cpuid_hides_avx512": "avx512f" in flags and not _cpuid_reports_avx512(),
         "loadavg": Path("/proc/loadavg").read_text().split()[:3],
     }  # fmt: skip
+
+
+def mlas_uncapped(facts: dict) -> bool:
+    """True where the ISA is capped but ONNX Runtime's MLAS kernels still see AVX-512 (no avx2_cpuid.so)."""
+    return bool(facts["isa_caps"]) and "avx512f" in facts["flags"] and not facts.get("cpuid_hides_avx512")
 
 
 def cpu_banner(facts: dict | None = None) -> str:
     facts = facts or cpu_facts()
     caps = " ".join(f"{k}={v}" for k, v in facts["isa_caps"].items()) or "none"
+    cpuid = "; cpuid hides AVX-512 (avx2_cpuid.so)" if facts.get("cpuid_hides_avx512") else ""
     return (f"CPU: {facts['cpu']} ({facts['cores']} cores), flags {' '.join(facts['flags'])}; torch kernels "
-            f"{facts['torch_cpu_capability']}; ISA caps: {caps}; load average {' '.join(facts['loadavg'])}")  # fmt: skip
+            f"{facts['torch_cpu_capability']}; ISA caps: {caps}{cpuid}; load average {' '.join(facts['loadavg'])}")  # fmt: skip
 
 
 def reexec_inside(script: str, venv: Path = DEFAULT_VENV) -> None:

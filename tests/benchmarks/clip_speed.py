@@ -1,7 +1,7 @@
 """One clip end to end, several of our detector settings against YOLOv5 + ByteTrack, alternating, side by side.
 
     python tests/benchmarks/clip_speed.py                                 # saoyan, native, 3 repeats
-    ONEDNN_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2 ATEN_CPU_CAPABILITY=avx2 \
+    ONEDNN_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2 ATEN_CPU_CAPABILITY=avx2 LD_PRELOAD=avx2_cpuid.so \
         python tests/benchmarks/clip_speed.py --precision float32         # as on an AVX2-only CPU
 
 Issue 17's measurement: ``process`` at the native rate on ``saoyan_vehiclecounting/test.mp4`` with the imported
@@ -11,7 +11,9 @@ rect, confidence 0.25, NMS IoU 0.45, the same one-line camera file). Each repeat
 hits all of them alike; the speed-up of a variant is the median over repeats of (reference wall / its wall)
 within the repeat. Ours is timed from the call to ``process_videos`` to its return (model loading, the ONNX
 export of ``auto`` and the database included); the reference is timed warm, after its model is built.
-ONNX Runtime does not obey the ISA caps (its MLAS kernels choose from cpuid), so a capped run says so.
+ONNX Runtime does not obey the ISA caps (its MLAS kernels choose from cpuid): only ``avx2_cpuid.so`` (built from
+avx2_cpuid.c, see there; ``perf_suite.py --isa avx2`` builds and preloads it) caps it, and a capped run without
+it says that its ONNX Runtime rows are not capped.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from bench_env import AVX2_CAP, cpu_banner, cpu_facts, reexec_inside
+from bench_env import AVX2_CAP, cpu_banner, cpu_facts, mlas_uncapped, reexec_inside
 
 CLIP = "saoyan_vehiclecounting/test.mp4"
 VARIANTS = ("torch", "auto")
@@ -64,7 +66,7 @@ def run(clip: str = CLIP, repeats: int = 3, precision: str = "auto", variants: t
             "reference_walls": walls["reference"], "reference_fps": last["reference"]["frames"] / float(np.median(ref)),
             "speedups": (ref / np.asarray(walls[backend])).tolist(),
             "crossings": last[backend]["crossings"], "reference_crossings": last["reference"]["crossings"],
-            "isa_capped_for_it": capped and not ran.startswith("onnxruntime"),
+            "isa_capped_for_it": capped and not (ran.startswith("onnxruntime") and mlas_uncapped(facts)),
         }  # fmt: skip
         row["speedup"] = float(np.median(row["speedups"]))
         rows.append(row)
@@ -75,6 +77,7 @@ def run(clip: str = CLIP, repeats: int = 3, precision: str = "auto", variants: t
 def format_table(results: dict) -> str:
     facts = results["cpu_facts"]
     caps = "capped to AVX2" if facts["isa_caps"] else f"full ISA ({facts['torch_cpu_capability']})"
+    caps += ", cpuid hides AVX-512" if facts.get("cpuid_hides_avx512") else ""
     lines = [
         f"{results['clip']}, native rate, {caps}, {results['repeats']} alternating repeats, load average "
         f"{' -> '.join(results['loadavg_1min'])}:",

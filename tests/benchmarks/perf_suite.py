@@ -1,7 +1,7 @@
 """The performance suite: every speed comparison of traffic-job against its references, in one run, under the
 CPU's full instruction set and again capped to AVX2.
 
-    python tests/benchmarks/perf_suite.py --quick --json perf.json     # about 15 minutes on 2 cores
+    python tests/benchmarks/perf_suite.py --quick --json perf.json     # both ISAs, about 45 minutes on 2 cores
     python tests/benchmarks/perf_suite.py --json perf.json             # the full run (about two hours)
     python tests/benchmarks/perf_suite.py --isa avx2 --only detector clip demo
     python tests/benchmarks/perf_suite.py --before 676ca96             # and our pipeline before/after a revision
@@ -9,8 +9,10 @@ CPU's full instruction set and again capped to AVX2.
 Each ISA runs in a process of its own (the caps are read when the libraries start): ``full`` as the CPU is,
 ``avx2`` with ``ONEDNN_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2 ATEN_CPU_CAPABILITY=avx2`` (bench_env.AVX2_CAP)
 and ``detector.precision = "float32"``: the position of a CPU without AVX-512 or bfloat16. ONNX Runtime's
-kernels ignore the caps (they pick from cpuid), which every table that holds them says. Every section prints
-the CPU model, its vector flags, torch's kernel capability and the load average.
+kernels ignore those caps (they pick from cpuid), so where the CPU offers CPUID faulting the avx2 process also
+preloads ``avx2_cpuid.so`` (built from avx2_cpuid.c with gcc), under which cpuid itself reports no AVX-512;
+where it cannot, every table with an ONNX Runtime row says that row is not capped. Every section prints the CPU
+model, its vector flags, torch's kernel capability, whether cpuid hides AVX-512, and the load average.
 
 Sections, each also a script of its own:
 
@@ -40,11 +42,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench_env import AVX2_CAP, INNER_FLAG, ROOT, cpu_banner, cpu_facts, reexec_inside
+from bench_env import INNER_FLAG, ROOT, avx2_environment, cpu_banner, cpu_facts, mlas_uncapped, reexec_inside
 
 SECTIONS = ("detector", "clip", "pipeline", "demo", "tracker", "scaling")
 DEFAULT = ("detector", "clip", "pipeline", "demo")
-ISAS = {"full": {}, "avx2": AVX2_CAP}
+ISAS = ("full", "avx2")
 
 
 def run_detector(quick: bool, rounds: int = 0) -> tuple[dict, str]:
@@ -54,7 +56,7 @@ def run_detector(quick: bool, rounds: int = 0) -> tuple[dict, str]:
                               clock="wall", rounds=rounds, no_onednn=False)  # fmt: skip
     results = detector_speed.run_benchmark(args)
     table = "\n".join([detector_speed.HEADER, *map(detector_speed.format_row, results["rows"])])
-    if results["cpu_facts"]["isa_caps"]:
+    if mlas_uncapped(results["cpu_facts"]):
         table += "\n\n(ours ORT: ONNX Runtime ignores the ISA caps; its MLAS kernels pick from cpuid.)"
     return results, table
 
@@ -75,7 +77,7 @@ def run_demo(precision: str) -> tuple[dict, str]:
                "ran": next((line for line in done.stderr.splitlines() if line.startswith("detector: ")), "")}  # fmt: skip
     t = result["tracking"]
     ran = results["ran"].removeprefix("detector: ")
-    if os.environ.get("ONEDNN_MAX_CPU_ISA") and ran.startswith("onnxruntime"):
+    if mlas_uncapped(cpu_facts()) and ran.startswith("onnxruntime"):
         ran += ", NOT capped: MLAS uses cpuid"
     table = (
         "| demo | wall (new process) | inside run_demo | ran | MOTA / IDF1 / HOTA | count error |\n|---|---|---|---|---|---|\n"
@@ -111,7 +113,7 @@ def run_isa(
     isa: str, sections: list[str], quick: bool, before: str | None, json_path: Path | None, repeats: int = 0
 ) -> dict:
     """The sections in this process (started with ISA ``isa``'s environment); prints and writes as it goes."""
-    precision = "float32" if ISAS[isa] else "auto"
+    precision = "float32" if isa == "avx2" else "auto"
     results = {"isa": isa, "quick": quick, "cpu_facts": cpu_facts(), "sections": {}, "tables": {}}
     print(f"=== ISA {isa}: {cpu_banner(results['cpu_facts'])}", flush=True)
     for name in sections:
@@ -133,12 +135,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="each section's quick mode")
     parser.add_argument("--only", nargs="+", choices=SECTIONS, default=list(DEFAULT), help="run these sections")
-    parser.add_argument("--isa", nargs="+", choices=sorted(ISAS), default=["full", "avx2"], help="default: both")
+    parser.add_argument("--isa", nargs="+", choices=ISAS, default=list(ISAS), help="default: both")
     parser.add_argument("--before", metavar="REV", help="pipeline: also compare our side with git revision REV")
     parser.add_argument("--repeats", type=int, default=0, help="clip section: alternating repeats (default 3)")
     parser.add_argument("--json", type=Path, help="write all results here")
     parser.add_argument("--markdown", type=Path, help="write all tables here")
-    parser.add_argument("--as-isa", choices=sorted(ISAS), help=argparse.SUPPRESS)  # the per-ISA child process
+    parser.add_argument("--as-isa", choices=ISAS, help=argparse.SUPPRESS)  # the per-ISA child process
     args = parser.parse_args()
     if args.as_isa:
         run_isa(args.as_isa, args.only, args.quick, args.before, args.json, args.repeats)
@@ -150,7 +152,7 @@ def main() -> None:
         command = [sys.executable, __file__, INNER_FLAG, "--as-isa", isa, "--only", *args.only, "--json", str(child_json)]
         command += ["--quick"] * args.quick + (["--before", args.before] if args.before else [])
         command += ["--repeats", str(args.repeats)]
-        done = subprocess.run(command, env={**os.environ, **ISAS[isa]})
+        done = subprocess.run(command, env={**os.environ, **(avx2_environment() if isa == "avx2" else {})})
         if child_json.stat().st_size:
             merged["isas"][isa] = json.loads(child_json.read_text())
         child_json.unlink()

@@ -131,11 +131,17 @@ def main(spec_path: str, report_path: str) -> None:
             }
         ray.shutdown()
     finally:
-        os.killpg(head.pid, signal.SIGTERM)
+        # SIGTERM to `ray start --block` alone: it stops its own processes in about two seconds. Sent to the whole
+        # group at once, the children ignore it and the head waits for them for longer than any test should.
+        head.terminate()
         try:
             head.wait(30)
         except subprocess.TimeoutExpired:
-            os.killpg(head.pid, signal.SIGKILL)
+            pass
+        try:
+            os.killpg(head.pid, signal.SIGKILL)  # whatever outlived the head
+        except ProcessLookupError:
+            pass
         Path(report_path).write_text(json.dumps(report))
         shutil.rmtree(temp, ignore_errors=True)
 
