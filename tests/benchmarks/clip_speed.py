@@ -1,7 +1,8 @@
 """One clip end to end, several of our detector settings against YOLOv5 + ByteTrack, alternating, side by side.
 
     python tests/benchmarks/clip_speed.py                                 # saoyan, native, 3 repeats
-    ONEDNN_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2 ATEN_CPU_CAPABILITY=avx2 LD_PRELOAD=avx2_cpuid.so \
+    gcc -O2 -shared -fPIC -o /tmp/avx2_cpuid.so tests/benchmarks/avx2_cpuid.c
+    ONEDNN_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2 ATEN_CPU_CAPABILITY=avx2 LD_PRELOAD=/tmp/avx2_cpuid.so \
         python tests/benchmarks/clip_speed.py --precision float32         # as on an AVX2-only CPU
 
 Issue 17's measurement: ``process`` at the native rate on ``saoyan_vehiclecounting/test.mp4`` with the imported
