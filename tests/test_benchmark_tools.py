@@ -1,5 +1,6 @@
-"""The benchmarks' AVX2 position: ``tests/benchmarks/avx2_cpuid.so`` hides AVX-512 from cpuid, in the process,
-its threads and the programs it starts, so that ONNX Runtime's kernels are capped like oneDNN's."""
+"""The benchmarks' AVX2 position: ``avx2_cpuid.so`` (built from tests/benchmarks/avx2_cpuid.c) hides AVX-512 from
+cpuid, in the process, its threads and the programs it starts, so that ONNX Runtime's kernels are capped like
+oneDNN's."""
 
 from __future__ import annotations
 
