@@ -237,6 +237,16 @@ class TrackerConfig:
     fast_confirm_conf: float = field(default=1.0, metadata={"check": _unit})
     """A tentative track whose detections average at least this confidence is confirmed after ``n_init`` hits
     whatever ``confirm_s`` asks."""
+    crowded_n_init: int = field(default=0, metadata={"check": _non_negative})
+    """Hits a tentative track needs (at least, whatever the other rules ask) once one of its detections was
+    crowded: another detection at or above ``min_conf`` had its centre within ``crowd_radius`` of that
+    detection's height. In a row of parked cars passing a moving camera at 5 fps, a young track, which knows
+    nothing of its speed yet, takes its neighbour's box as often as its own; more consistent hits in a row
+    before it counts keep those hops out. Counted in hits, not seconds: it is a number of association
+    decisions. 0 turns it off."""
+    crowd_radius: float = field(default=1.0, metadata={"check": _positive})
+    """Box heights between the centres of two detections within which each crowds the other
+    (``crowded_n_init``)."""
     tentative_max_gap_s: float = field(default=0.0, metadata={"check": _non_negative})
     """How long a tentative track survives without a hit; 0: it dies at its first miss (paper)."""
     max_age_s: float | None = field(default=None, metadata={"check": _positive_or_none})
@@ -309,6 +319,7 @@ def tracker_preset(name: str) -> TrackerConfig:
             low_max_iou_distance=0.4,
             n_init=3,
             confirm_s=0.6,
+            crowded_n_init=5,
             tentative_max_gap_s=0.15,
             max_age_s=0.5,
             parked_max_age_s=300.0,

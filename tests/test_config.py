@@ -104,6 +104,8 @@ BAD_JOBS = [
     ("[output]\nlock_timeout_s = inf\n", "output.lock_timeout_s", "must be finite"),
     ("[tracker]\nlink_max_distance = inf\n", "tracker.link_max_distance", "must be finite"),
     ("[tracker]\nrescue_min_density = 1.5\n", "tracker.rescue_min_density", "must be between 0 and 1"),
+    ("[tracker]\ncrowded_n_init = -1\n", "tracker.crowded_n_init", "must be >= 0"),
+    ("[tracker]\ncrowd_radius = 0\n", "tracker.crowd_radius", "must be > 0"),
     ('[input]\npatterns = ["/etc/*"]\n', "input.patterns", "not absolute paths"),
     ('[input]\npatterns = ["*.mp4", ""]\n', "input.patterns", "empty pattern"),
     ('[input]\nstart_format = "%Q%Q"\n', "input.start_format", "not a strptime format"),

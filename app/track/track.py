@@ -31,7 +31,8 @@ class Track:
     serial: birth order within the video (internal). track_id: 0 until confirmed, then the public id (1, 2, ...
     in order of confirmation). hits: matched frames. time_since_update: frames since the last match (0 right
     after one). gallery: (G, D) float32 appearance features of the last G <= ``nn_budget`` matches, or None.
-    feature_frame: frame of the newest gallery feature (a large negative number before the first).
+    feature_frame: frame of the newest gallery feature (a large negative number before the first). crowded: one
+    of its tentative hits had another detection close by (``TrackerConfig.crowded_n_init``).
     """
 
     def __init__(self, serial: int) -> None:
@@ -42,6 +43,7 @@ class Track:
         self.time_since_update = 0
         self.gallery: np.ndarray | None = None
         self.feature_frame = -(2**62)
+        self.crowded = False
         self._frames: list[int] = []
         self._t_seconds: list[float] = []
         self._boxes: list[np.ndarray] = []

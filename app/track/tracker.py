@@ -348,14 +348,18 @@ class Tracker:
 
     def _hits_to_confirm(self, track: Track) -> int:
         """Hits that confirm ``track`` now: ``n_init``, or ``confirm_s`` worth of frames at the stream's rate (at
-        least ``n_init``) unless its detections are confident enough for ``n_init`` alone. ``n_init`` for a track
-        already confirmed, where nothing reads it."""
+        least ``n_init``) unless its detections are confident enough for ``n_init`` alone, and never fewer than
+        ``crowded_n_init`` once the track was crowded. ``n_init`` for a track already confirmed, where nothing
+        reads it."""
         config = self.config
-        if track.is_confirmed or config.confirm_s is None or self._frame_interval_s is None or track.hits == 0:
+        if track.is_confirmed:
             return config.n_init
+        floor = config.crowded_n_init if track.crowded else 0
+        if config.confirm_s is None or self._frame_interval_s is None or track.hits == 0:
+            return max(config.n_init, floor)
         if track.mean_conf() >= config.fast_confirm_conf:
-            return config.n_init
-        return max(config.n_init, int(np.ceil(config.confirm_s / self._frame_interval_s - 1e-9)))
+            return max(config.n_init, floor)
+        return max(config.n_init, floor, int(np.ceil(config.confirm_s / self._frame_interval_s - 1e-9)))
 
     def _match(
         self, dets: Detections, measurements: np.ndarray, features: np.ndarray | None, partners: np.ndarray
@@ -431,9 +435,11 @@ class Tracker:
         """
         cols = matches[:, 1]
         boxes, confs, classes = dets.xyxy[cols].tolist(), dets.conf[cols].tolist(), dets.cls[cols].tolist()
+        crowded = self._crowded(matches, dets)
         for k, row in enumerate(matches[:, 0].tolist()):
             feature = features[cols[k]] if features is not None and embedded[cols[k]] else None
             track = self._tracks[row]
+            track.crowded |= crowded[k]
             confirmed_now = track.record_hit(
                 frame_index, t, boxes[k], confs[k], classes[k], self._hits_to_confirm(track), feature,
                 self.config.nn_budget,
@@ -441,6 +447,28 @@ class Tracker:
             if confirmed_now:
                 track.track_id = self._next_id
                 self._next_id += 1
+
+    def _crowded(self, matches: np.ndarray, dets: Detections) -> list[bool]:
+        """Per match (M, 2) ``[track row, detection]``: whether it gives a tentative track a crowded detection
+        (``crowded_n_init``): another detection at or above ``min_conf`` whose centre lies within
+        ``crowd_radius`` of its box height. All False with the rule off, and for confirmed tracks."""
+        config = self.config
+        crowded = [False] * len(matches)
+        if config.crowded_n_init == 0 or len(matches) == 0:
+            return crowded
+        tentative = [k for k, row in enumerate(matches[:, 0].tolist()) if not self._tracks[row].is_confirmed]
+        if not tentative:
+            return crowded
+        centre = (dets.xyxy[:, :2] + dets.xyxy[:, 2:]) / 2.0
+        others = (dets.conf >= config.min_conf).nonzero()[0]
+        cols = matches[tentative, 1]
+        step = centre[cols][:, None, :] - centre[others][None, :, :]
+        distance = np.sqrt((step * step).sum(axis=2))
+        height = np.maximum(dets.xyxy[cols, 3] - dets.xyxy[cols, 1], 1.0)
+        near = (distance < config.crowd_radius * height[:, None]) & (others[None, :] != cols[:, None])
+        for k, flag in zip(tentative, near.any(axis=1).tolist()):
+            crowded[k] = flag
+        return crowded
 
     def _start_tracks(
         self,

@@ -60,6 +60,32 @@ def test_confirmation_takes_the_same_time_at_every_sampling_rate(fps):
     assert confirmed_at == pytest.approx(max(COUNTING.confirm_s, (COUNTING.n_init - 1) / fps), abs=1.01 / fps)
 
 
+def _first_output_frames(config: TrackerConfig, neighbour_dx: float, neighbour_conf: float) -> dict[int, int]:
+    """At 5 fps: a vehicle moving right and a second one ``neighbour_dx`` px ahead of it (20 x 30 px boxes, apart),
+    detected at confidence 0.9 and ``neighbour_conf``; the frame each track id is first output in."""
+    tracker, first = Tracker(config), {}
+    for i in range(12):
+        x = 50 + 4 * i
+        boxes = [_box(x, 200, w=20.0), _box(x + neighbour_dx, 200, w=20.0)]
+        dets = Detections.from_arrays(boxes, [0.9, neighbour_conf], [0, 0])
+        for track_id in tracker.update(dets, i, i / 5.0).track_id.tolist():
+            first.setdefault(track_id, i)
+    return first
+
+
+def test_a_young_track_in_a_crowd_needs_more_hits_before_it_is_confirmed():
+    assert COUNTING.crowded_n_init > COUNTING.n_init
+    # 25 px apart with 30 px high boxes: each detection crowds the other, so both wait for crowded_n_init hits
+    assert sorted(_first_output_frames(COUNTING, 25.0, 0.9).values()) == [COUNTING.crowded_n_init - 1] * 2
+    # 60 px apart (2 heights): not crowded, confirmed after n_init hits as before
+    assert sorted(_first_output_frames(COUNTING, 60.0, 0.9).values()) == [COUNTING.n_init - 1] * 2
+    # a neighbour below min_conf could start no track: it crowds nobody (it only continues tracks itself)
+    assert list(_first_output_frames(COUNTING, 25.0, 0.3).values()) == [COUNTING.n_init - 1]
+    # off: the crowd changes nothing
+    off = dataclasses.replace(COUNTING, crowded_n_init=0)
+    assert sorted(_first_output_frames(off, 25.0, 0.9).values()) == [COUNTING.n_init - 1] * 2
+
+
 def test_a_two_frame_miss_does_not_split_a_track_at_5_fps():
     frames = _moving(5.0, 4.0, 150.0, missing={8, 9})
     points, summary = _run(dataclasses.replace(COUNTING, refine=False), frames, 5.0)
