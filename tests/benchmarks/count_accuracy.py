@@ -29,7 +29,8 @@ CPU model, flags, torch kernel capability and load average first. Sections:
    the scene's count lines against the scene's exact truth, ours and BoxMOT ByteTrack, each with the job's own
    confidence split (0.5 high, 0.1 low; the KITTI threshold would leave a third of these boxes usable). The row
    ``ours counting+weak`` is the counting preset with the README's weak-detector recipe (:data:`WEAK_DETECTOR`,
-   the batch birth of :mod:`app.track.refine`); it runs on KITTI too, to show what it costs there.
+   the batch birth of :mod:`app.track.refine`, and here :data:`WEAK_MIN_CONF`); it runs on KITTI too, to show
+   what it costs there.
 
 Tracker speed is given in frames per CPU-second of the update calls (ours: and the batch refinement), the
 calling thread's CPU time, which moves far less than wall time when the shared 2-core machine is busy.
@@ -64,9 +65,13 @@ QUICK_SEQUENCES = ("0000", "0002", "0003", "0004", "0017")
 BOXMOT = ("bytetrack", "ocsort", "botsort")
 
 
-WEAK_DETECTOR = {"rescue_min_hits": 3, "rescue_min_s": 1.0, "rescue_min_density": 0.2, "tentative_max_gap_s": 0.45,
+WEAK_DETECTOR = {"rescue_min_hits": 3, "rescue_min_s": 1.0, "rescue_min_density": 0.3, "tentative_max_gap_s": 0.45,
                  "link_max_distance": 2.0}
 """The README's recipe for a weak detector: the counting preset plus the batch birth (app.track.refine)."""
+WEAK_MIN_CONF = 0.4
+"""The recipe also starts tracks from boxes at 0.4 instead of the job's 0.5 (``min_conf``). That is a choice of
+the camera's operating point, so it applies where the job's own split does (the synthetic scenes); on KITTI the
+recipe row keeps the common 0.731 split of every tracker there."""
 
 
 def ours_configs(high: float = HIGH) -> dict:
@@ -276,6 +281,7 @@ def synthetic(quick: bool) -> dict:
     analytics = AnalyticsConfig()
     configs = ours_configs(SYNTHETIC_HIGH)
     trackers = {name: configs[name] for name in ("ours paper (xywh)", "ours counting (xywh)", "ours counting+weak")}
+    trackers["ours counting+weak"] = dataclasses.replace(trackers["ours counting+weak"], min_conf=WEAK_MIN_CONF)
     results = {}
     seeds = (1,) if quick else (1, 2)
     for fps in (5, 10, 25):
