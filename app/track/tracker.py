@@ -151,7 +151,7 @@ class Tracker:
             self._obs_mean[rows], self._obs_cov[rows] = self._mean[rows], self._cov[rows]
             self._obs_z[rows] = measurements[cols]
         embedded = partners < 0
-        self._record_hits(matches, dets, features, embedded, frame_index, t_seconds)
+        self._record_hits(matches, dets, measurements, features, embedded, frame_index, t_seconds)
         self._mark_missed(unmatched_tracks, t_seconds)
         unmatched_dets = unmatched_dets[dets.conf[unmatched_dets] >= self.config.min_conf]  # only high ones start
         births = self._start_tracks(unmatched_dets, dets, measurements, features, embedded, frame_index, t_seconds)
@@ -354,12 +354,12 @@ class Tracker:
         config = self.config
         if track.is_confirmed:
             return config.n_init
-        floor = config.crowded_n_init if track.crowded else 0
+        least = max(config.n_init, config.crowded_n_init if track.crowded else 0)
         if config.confirm_s is None or self._frame_interval_s is None or track.hits == 0:
-            return max(config.n_init, floor)
+            return least
         if track.mean_conf() >= config.fast_confirm_conf:
-            return max(config.n_init, floor)
-        return max(config.n_init, floor, int(np.ceil(config.confirm_s / self._frame_interval_s - 1e-9)))
+            return least
+        return max(least, int(np.ceil(config.confirm_s / self._frame_interval_s - 1e-9)))
 
     def _match(
         self, dets: Detections, measurements: np.ndarray, features: np.ndarray | None, partners: np.ndarray
@@ -423,6 +423,7 @@ class Tracker:
         self,
         matches: np.ndarray,
         dets: Detections,
+        measurements: np.ndarray,
         features: np.ndarray | None,
         embedded: np.ndarray,
         frame_index: int,
@@ -430,12 +431,12 @@ class Tracker:
     ) -> None:
         """Store each match's detection on its track and number tracks as they are confirmed.
 
-        features: (N, D) or None; embedded: (N,) bool, False where crop skipping left a detection unembedded
+        measurements: (N, 4) the detections' Kalman measurements; features: (N, D) or None; embedded: (N,) bool, False where crop skipping left a detection unembedded
         (its track's gallery is then not updated).
         """
         cols = matches[:, 1]
         boxes, confs, classes = dets.xyxy[cols].tolist(), dets.conf[cols].tolist(), dets.cls[cols].tolist()
-        crowded = self._crowded(matches, dets)
+        crowded = self._crowded(matches, dets, measurements).tolist()
         for k, row in enumerate(matches[:, 0].tolist()):
             feature = features[cols[k]] if features is not None and embedded[cols[k]] else None
             track = self._tracks[row]
@@ -448,26 +449,26 @@ class Tracker:
                 track.track_id = self._next_id
                 self._next_id += 1
 
-    def _crowded(self, matches: np.ndarray, dets: Detections) -> list[bool]:
-        """Per match (M, 2) ``[track row, detection]``: whether it gives a tentative track a crowded detection
-        (``crowded_n_init``): another detection at or above ``min_conf`` whose centre lies within
-        ``crowd_radius`` of its box height. All False with the rule off, and for confirmed tracks."""
+    def _crowded(self, matches: np.ndarray, dets: Detections, measurements: np.ndarray) -> np.ndarray:
+        """(M,) bool per match (M, 2) ``[track row, detection]``: whether it gives a tentative track a crowded
+        detection (``crowded_n_init``): another detection at or above ``min_conf`` whose centre lies within
+        ``crowd_radius`` of its box height. All False with the rule off, and for confirmed tracks.
+        measurements: (N, 4) the detections' ``u, v, w|a, h``, whose centre and height it reads."""
         config = self.config
-        crowded = [False] * len(matches)
+        crowded = np.zeros(len(matches), bool)
         if config.crowded_n_init == 0 or len(matches) == 0:
             return crowded
-        tentative = [k for k, row in enumerate(matches[:, 0].tolist()) if not self._tracks[row].is_confirmed]
-        if not tentative:
+        rows = matches[:, 0].tolist()
+        tentative = np.fromiter((not self._tracks[row].is_confirmed for row in rows), bool, len(rows))
+        if not tentative.any():
             return crowded
-        centre = (dets.xyxy[:, :2] + dets.xyxy[:, 2:]) / 2.0
         others = (dets.conf >= config.min_conf).nonzero()[0]
         cols = matches[tentative, 1]
-        step = centre[cols][:, None, :] - centre[others][None, :, :]
+        step = measurements[cols, None, :2] - measurements[None, others, :2]
         distance = np.sqrt((step * step).sum(axis=2))
-        height = np.maximum(dets.xyxy[cols, 3] - dets.xyxy[cols, 1], 1.0)
+        height = np.maximum(measurements[cols, 3], 1.0)
         near = (distance < config.crowd_radius * height[:, None]) & (others[None, :] != cols[:, None])
-        for k, flag in zip(tentative, near.any(axis=1).tolist()):
-            crowded[k] = flag
+        crowded[tentative] = near.any(axis=1)
         return crowded
 
     def _start_tracks(
@@ -492,7 +493,7 @@ class Tracker:
         births = pairs(np.arange(len(self._tracks), len(self._tracks) + new.size), new)
         self._tracks.extend(Track(self._next_serial + k) for k in range(new.size))
         self._next_serial += new.size
-        self._record_hits(births, dets, features, embedded, frame_index, t)
+        self._record_hits(births, dets, measurements, features, embedded, frame_index, t)
         return births
 
     def _retire_deleted(self) -> None:
