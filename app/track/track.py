@@ -32,7 +32,7 @@ class Track:
     in order of confirmation). hits: matched frames. time_since_update: frames since the last match (0 right
     after one). gallery: (G, D) float32 appearance features of the last G <= ``nn_budget`` matches, or None.
     feature_frame: frame of the newest gallery feature (a large negative number before the first). crowded: one
-    of its tentative hits had another detection close by (``TrackerConfig.crowded_n_init``).
+    of its hits had another detection close by (``TrackerConfig.crowded_n_init``; read while it is tentative).
     """
 
     def __init__(self, serial: int) -> None:

@@ -137,6 +137,7 @@ class Tracker:
         self._predict(t_seconds)
         features, partners = self._embed(dets, image, frame_index)
         measurements = xyxy_to_measurement(dets.xyxy, self.kf.state_layout)
+        crowded = self._crowded(dets, measurements)
         if self.config.association == "observation":
             matches, unmatched_tracks, unmatched_dets = self._match_by_observation(
                 dets, measurements, features, t_seconds
@@ -151,10 +152,12 @@ class Tracker:
             self._obs_mean[rows], self._obs_cov[rows] = self._mean[rows], self._cov[rows]
             self._obs_z[rows] = measurements[cols]
         embedded = partners < 0
-        self._record_hits(matches, dets, measurements, features, embedded, frame_index, t_seconds)
+        self._record_hits(matches, dets, crowded, features, embedded, frame_index, t_seconds)
         self._mark_missed(unmatched_tracks, t_seconds)
         unmatched_dets = unmatched_dets[dets.conf[unmatched_dets] >= self.config.min_conf]  # only high ones start
-        births = self._start_tracks(unmatched_dets, dets, measurements, features, embedded, frame_index, t_seconds)
+        births = self._start_tracks(
+            unmatched_dets, dets, measurements, crowded, features, embedded, frame_index, t_seconds
+        )
         out = self._frame_tracks(dets, np.concatenate([matches, births]))
         self._retire_deleted()
         return out
@@ -423,7 +426,7 @@ class Tracker:
         self,
         matches: np.ndarray,
         dets: Detections,
-        measurements: np.ndarray,
+        crowded: np.ndarray,
         features: np.ndarray | None,
         embedded: np.ndarray,
         frame_index: int,
@@ -431,12 +434,12 @@ class Tracker:
     ) -> None:
         """Store each match's detection on its track and number tracks as they are confirmed.
 
-        measurements: (N, 4) the detections' Kalman measurements; features: (N, D) or None; embedded: (N,) bool, False where crop skipping left a detection unembedded
-        (its track's gallery is then not updated).
+        crowded: (N,) bool, see :meth:`_crowded`; features: (N, D) or None; embedded: (N,) bool, False where crop
+        skipping left a detection unembedded (its track's gallery is then not updated).
         """
         cols = matches[:, 1]
         boxes, confs, classes = dets.xyxy[cols].tolist(), dets.conf[cols].tolist(), dets.cls[cols].tolist()
-        crowded = self._crowded(matches, dets, measurements).tolist()
+        crowded = crowded[cols].tolist()
         for k, row in enumerate(matches[:, 0].tolist()):
             feature = features[cols[k]] if features is not None and embedded[cols[k]] else None
             track = self._tracks[row]
@@ -449,33 +452,27 @@ class Tracker:
                 track.track_id = self._next_id
                 self._next_id += 1
 
-    def _crowded(self, matches: np.ndarray, dets: Detections, measurements: np.ndarray) -> np.ndarray:
-        """(M,) bool per match (M, 2) ``[track row, detection]``: whether it gives a tentative track a crowded
-        detection (``crowded_n_init``): another detection at or above ``min_conf`` whose centre lies within
-        ``crowd_radius`` of its box height. All False with the rule off, and for confirmed tracks.
-        measurements: (N, 4) the detections' ``u, v, w|a, h``, whose centre and height it reads."""
+    def _crowded(self, dets: Detections, measurements: np.ndarray) -> np.ndarray:
+        """(N,) bool: whether another detection at or above ``min_conf`` has its centre within ``crowd_radius`` of
+        each detection's box height (``crowded_n_init``); all False with the rule off. measurements: (N, 4) the
+        detections' ``u, v, w|a, h``, whose centre and height it reads. A confirmed track may be marked too:
+        nothing reads the mark once a track is confirmed."""
         config = self.config
-        crowded = np.zeros(len(matches), bool)
-        if config.crowded_n_init == 0 or len(matches) == 0:
-            return crowded
-        rows = matches[:, 0].tolist()
-        tentative = np.fromiter((not self._tracks[row].is_confirmed for row in rows), bool, len(rows))
-        if not tentative.any():
-            return crowded
+        if config.crowded_n_init == 0 or len(dets) < 2:
+            return np.zeros(len(dets), bool)
         others = (dets.conf >= config.min_conf).nonzero()[0]
-        cols = matches[tentative, 1]
-        step = measurements[cols, None, :2] - measurements[None, others, :2]
+        step = measurements[:, None, :2] - measurements[None, others, :2]
         distance = np.sqrt((step * step).sum(axis=2))
-        height = np.maximum(measurements[cols, 3], 1.0)
-        near = (distance < config.crowd_radius * height[:, None]) & (others[None, :] != cols[:, None])
-        crowded[tentative] = near.any(axis=1)
-        return crowded
+        height = np.maximum(measurements[:, 3], 1.0)
+        near = (distance < config.crowd_radius * height[:, None]) & (others[None, :] != np.arange(len(dets))[:, None])
+        return near.any(axis=1)
 
     def _start_tracks(
         self,
         new: np.ndarray,
         dets: Detections,
         measurements: np.ndarray,
+        crowded: np.ndarray,
         features: np.ndarray | None,
         embedded: np.ndarray,
         frame_index: int,
@@ -493,7 +490,7 @@ class Tracker:
         births = pairs(np.arange(len(self._tracks), len(self._tracks) + new.size), new)
         self._tracks.extend(Track(self._next_serial + k) for k in range(new.size))
         self._next_serial += new.size
-        self._record_hits(births, dets, measurements, features, embedded, frame_index, t)
+        self._record_hits(births, dets, crowded, features, embedded, frame_index, t)
         return births
 
     def _retire_deleted(self) -> None:
