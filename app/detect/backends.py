@@ -1,8 +1,9 @@
 """Inference backends: the fused torch model (CPU or CUDA) and ONNX Runtime on an exported graph.
 
-A backend maps a letterboxed batch ``(B, H, W, 3)`` uint8 BGR (numpy) to the raw Detect output
-``(B, N, 5 + nc)`` float32 torch tensor (see :class:`app.detect.head.Detect`); conversion to RGB in [0, 1]
-happens inside, where it is cheapest.
+A backend maps a letterboxed batch ``(B, H, W, 3)`` uint8 BGR (numpy) to the Detect head's raw map of each
+level, ``(B, na * (5 + nc), ny, nx)`` float32 numpy (see :class:`app.detect.head.Detect`), which
+:mod:`app.detect.decode` turns into boxes with the backend's ``geometry``; conversion to RGB in [0, 1] happens
+inside, where it is cheapest. ``raw`` gives the whole decoded Detect output, for comparisons.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from app.detect.decode import HeadGeometry, decode_all
 from app.detect.model import YoloV5
 from app.detect.onednn import use_onednn
 
@@ -51,22 +53,27 @@ class TorchBackend:
         model = model.fuse().to(device, dtype)
         model.layers[-1].float()  # the Detect head
         self.model = model.to(memory_format=torch.channels_last) if channels_last else model
+        self.geometry = HeadGeometry.of(model.head)
         if onednn and device.type == "cpu" and dtype == torch.float32:
             use_onednn(self.model)
 
-    @torch.inference_mode()
-    def __call__(self, batch: np.ndarray) -> torch.Tensor:
-        x = bgr_batch_to_input(batch, self.device).to(self.dtype)
-        x = x.contiguous(memory_format=torch.channels_last if self.channels_last else torch.contiguous_format)
-        return self.model(x)
+    def __call__(self, batch: np.ndarray) -> list[np.ndarray]:
+        return self._run(bgr_batch_to_input(batch, self.device))
 
-    @torch.inference_mode()
+    def maps(self, inputs: np.ndarray) -> list[np.ndarray]:
+        """``(B, 3, H, W)`` float32 network input (RGB in [0, 1]) -> the head's raw maps."""
+        return self._run(torch.from_numpy(np.ascontiguousarray(inputs, np.float32)).to(self.device))
+
     def raw(self, inputs: np.ndarray) -> np.ndarray:
         """``(B, 3, H, W)`` float32 network input -> ``(B, N, 5 + nc)`` numpy."""
-        x = torch.from_numpy(np.ascontiguousarray(inputs, np.float32)).to(self.device, self.dtype)
-        if self.channels_last:
-            x = x.contiguous(memory_format=torch.channels_last)
-        return self.model(x).float().cpu().numpy()
+        return decode_all(self.maps(inputs), self.geometry)
+
+    @torch.inference_mode()
+    def _run(self, x: torch.Tensor) -> list[np.ndarray]:
+        x = x.to(self.dtype).contiguous(
+            memory_format=torch.channels_last if self.channels_last else torch.contiguous_format
+        )
+        return [m.float().cpu().numpy() for m in self.model(x, decode=False)]
 
 
 class OnnxBackend:
@@ -90,15 +97,22 @@ class OnnxBackend:
         self.session = ort.InferenceSession(source, options, providers=providers)
         self.input_name = self.session.get_inputs()[0].name
         self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
+        self.geometry = HeadGeometry.from_metadata(self.metadata) if "anchors" in self.metadata else None
+        """None for a graph without the head's geometry: not ours, or exported when the graph decoded the boxes."""
 
     @property
     def class_names(self) -> tuple[str, ...]:
         return tuple(json.loads(self.metadata["class_names"]))
 
-    def __call__(self, batch: np.ndarray) -> torch.Tensor:
+    def __call__(self, batch: np.ndarray) -> list[np.ndarray]:
         x = np.ascontiguousarray(batch[..., ::-1].transpose(0, 3, 1, 2), dtype=np.float32)
         x /= 255.0
-        return torch.from_numpy(self.raw(x))
+        return self.maps(x)
+
+    def maps(self, inputs: np.ndarray) -> list[np.ndarray]:
+        """``(B, 3, H, W)`` float32 network input (RGB in [0, 1]) -> the head's raw maps."""
+        return self.session.run(None, {self.input_name: np.ascontiguousarray(inputs, np.float32)})
 
     def raw(self, inputs: np.ndarray) -> np.ndarray:
-        return self.session.run(None, {self.input_name: np.ascontiguousarray(inputs, np.float32)})[0]
+        """``(B, 3, H, W)`` float32 network input -> ``(B, N, 5 + nc)`` numpy."""
+        return decode_all(self.maps(inputs), self.geometry)

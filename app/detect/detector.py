@@ -4,8 +4,9 @@
     dets = detector.detect([frame_bgr])[0]   # Detections(xyxy (N, 4), conf (N,), cls (N,))
 
 Per batch: letterbox every image (rect, multiple of 32, pad 114), stack images of the same input shape, run the
-backend (torch or ONNX Runtime), keep rows above the confidence threshold whose best class maps to a vehicle,
-class-aware NMS, boxes back to source pixels.
+backend (torch or ONNX Runtime) to the head's raw maps, decode the rows whose objectness is above the
+confidence threshold (:mod:`app.detect.decode`), keep those whose best class maps to a vehicle, class-aware
+NMS, boxes back to source pixels.
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ from app.detect.checkpoint import build_model_from_checkpoint
 from app.detect.weights_file import read_weights
 from app.detect.classmap import ClassMap
 from app.detect.letterbox import InputWindow, Letterbox, Region
-from app.detect.nms import objectness_candidates, suppress
+from app.detect.decode import candidate_rows
+from app.detect.nms import suppress
 from app.detect.runtime import Runtime, choose_runtime, cpu_has_bf16
 from app.errors import ConfigError, WeightsError
 from app.common.stage_clock import StageClock
@@ -81,9 +83,9 @@ class Detector:
                 with self.clock("preprocess"):
                     batch = np.stack([window.crop(boxes[i].apply(images[i])) for i in chunk])
                 with self.clock("detector"):
-                    prediction = self.backend(batch)
+                    maps = self.backend(batch)
                 with self.clock("postprocess"):
-                    rows = objectness_candidates(prediction, self.config.conf_threshold)
+                    rows = candidate_rows(maps, self.backend.geometry, self.config.conf_threshold)
                     for candidates, i in zip(rows, chunk):
                         results[i] = self._postprocess(candidates, boxes[i], window)
         return results  # type: ignore[return-value]
@@ -188,4 +190,7 @@ def _onnx_file_backend(path: Path, device: torch.device) -> tuple[OnnxBackend, t
         raise WeightsError(f"{path}: ONNX file lacks traffic-job metadata (export it with export-onnx)") from None
     except Exception as exc:  # onnxruntime raises its own exception types for unreadable graphs
         raise WeightsError(f"{path}: cannot load ONNX graph ({type(exc).__name__}: {str(exc)[:160]})") from None
+    if backend.geometry is None:
+        raise WeightsError(f"{path}: exported by an earlier traffic-job, whose graph decoded the boxes; export it "
+                           "again with `traffic-job export-onnx`")  # fmt: skip
     return backend, names

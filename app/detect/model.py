@@ -85,7 +85,8 @@ class YoloV5(nn.Module):
     """YOLOv5 (any size, optionally with AIFI) built from ``architecture.layers``.
 
     ``forward(images)``: ``(B, 3, H, W)`` float RGB in [0, 1], H and W multiples of 32 ->
-    ``(B, N, 5 + nc)`` raw Detect output (see :class:`Detect`) in eval mode.
+    ``(B, N, 5 + nc)`` raw Detect output (see :class:`Detect`) in eval mode; ``forward(images, decode=False)``:
+    the head's raw map of each level instead (what the inference backends run).
     """
 
     def __init__(self, architecture: Architecture | str, nc: int) -> None:
@@ -123,17 +124,17 @@ class YoloV5(nn.Module):
     def name(self) -> str:
         return self.architecture.name
 
-    def forward(self, images: torch.Tensor) -> torch.Tensor | list[torch.Tensor]:
+    def forward(self, images: torch.Tensor, decode: bool = True) -> torch.Tensor | list[torch.Tensor]:
         outputs: list[torch.Tensor | None] = []
         x = images
-        for i, (layer, source) in enumerate(zip(self.layers, self.sources)):
+        for i, (layer, source) in enumerate(zip(self.layers[:-1], self.sources)):
             if not isinstance(source, int):
                 x = [x if s == -1 else outputs[s] for s in source]
             elif source != -1:
                 x = outputs[source]
             x = layer(x)
             outputs.append(x if i in self.save else None)
-        return x
+        return self.head([x if s == -1 else outputs[s] for s in self.sources[-1]], decode)
 
     def fuse(self) -> YoloV5:
         """Fold every BatchNorm into its convolution (for inference; the model stays in eval mode)."""

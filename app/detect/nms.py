@@ -1,9 +1,8 @@
-"""Confidence filtering and class-aware non-maximum suppression of raw Detect output.
+"""Confidence filtering and class-aware non-maximum suppression of decoded Detect rows.
 
-The rows above the objectness threshold are picked on the model's device (:func:`objectness_candidates`), a
-few hundred per image at most; everything after that is numpy on the CPU. Small torch reductions there would
-each start the intra-op thread pool, which on a busy 2-core machine cost milliseconds apiece (``max`` over
-130 x 80 scores: 3.3 ms with 2 threads, 0.12 ms with 1).
+The rows come from :func:`app.detect.decode.candidate_rows`, a few hundred per image at most, and everything
+here is numpy. Small torch reductions would each start the intra-op thread pool, which on a busy 2-core machine
+cost milliseconds apiece (``max`` over 130 x 80 scores: 3.3 ms with 2 threads, 0.12 ms with 1).
 """
 
 from __future__ import annotations
@@ -11,7 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
 from app.common.boxes import box_iou
 
@@ -47,16 +45,6 @@ def xywh_to_xyxy(xywh: np.ndarray) -> np.ndarray:
     return np.concatenate((xywh[:, :2] - half, xywh[:, :2] + half), 1)
 
 
-def objectness_candidates(prediction: torch.Tensor, conf_threshold: float) -> list[np.ndarray]:
-    """Rows of each image of a ``(B, N, 5 + nc)`` Detect output whose objectness exceeds ``conf_threshold``,
-    as float32 numpy ``(K_i, 5 + nc)`` (a row at or below it can never pass: confidence = objectness x class)."""
-    prediction = prediction.float()
-    above = prediction[..., 4] > conf_threshold
-    return [
-        prediction[i].index_select(0, above[i].nonzero().squeeze(1)).cpu().numpy() for i in range(len(prediction))
-    ]
-
-
 def suppress(
     prediction: np.ndarray,
     conf_threshold: float,
@@ -68,7 +56,7 @@ def suppress(
     """Detections of one image from its raw Detect rows, as the reference YOLOv5 computes them.
 
     prediction: ``(N, 5 + nc)`` rows ``[x, y, w, h, objectness, class probabilities...]`` in input pixels
-    (all of an image's rows, or its :func:`objectness_candidates`). A row's confidence is objectness times its
+    (all of an image's rows, or its :func:`app.detect.decode.candidate_rows`). A row's confidence is objectness times its
     best class probability over all ``nc`` classes; rows at or below ``conf_threshold`` go, then rows whose
     best class is not in ``kept_classes`` (``(nc,)`` bool; None keeps all), then NMS within each class at
     ``iou_threshold``, keeping at most ``max_det``.

@@ -1,8 +1,10 @@
 """Export a detector to ONNX (fused, float32) with dynamic batch, height and width, for ONNX Runtime.
 
-The graph maps ``images`` ``(B, 3, H, W)`` float RGB in [0, 1] (H, W multiples of 32) to ``detections``
-``(B, N, 5 + nc)``, the raw Detect output. The model's architecture, class names, input size and the sha256
-of the weights it came from ride along as ONNX metadata, so an ``.onnx`` file is loadable on its own.
+The graph maps ``images`` ``(B, 3, H, W)`` float RGB in [0, 1] (H, W multiples of 32) to the Detect head's raw
+map of each level, ``level0``, ``level1``, ... ``(B, na * (5 + nc), H / stride, W / stride)``; the boxes are
+decoded outside the graph (:mod:`app.detect.decode`), for the rows above the confidence threshold only. The
+model's architecture, class names, input size, head geometry (anchors, strides) and the sha256 of the weights
+it came from ride along as ONNX metadata, so an ``.onnx`` file is loadable on its own.
 """
 
 from __future__ import annotations
@@ -16,34 +18,33 @@ import torch
 
 from app.common.files import file_sha256
 from app.detect.checkpoint import build_model_from_checkpoint
+from app.detect.decode import HeadGeometry
 from app.detect.weights_file import read_weights
 from app.detect.model import YoloV5
 
 OPSET = 17
 INPUT_NAME = "images"
-OUTPUT_NAME = "detections"
 
 
 def export_model_onnx(model: YoloV5, img_size: int, metadata: dict[str, str]) -> bytes:
-    """The serialised ONNX graph of a fused model, with ``metadata`` as string metadata properties."""
+    """The serialised ONNX graph of a fused model, with ``metadata`` and the head's geometry as string metadata
+    properties."""
     import onnx
 
     model = model.eval()
     sample = torch.zeros(1, 3, img_size, img_size)
     buffer = io.BytesIO()
-    model.head.cache_grids = False  # the grids must follow the traced shape, not be baked in as constants
-    try:
-        with warnings.catch_warnings(), torch.no_grad():
-            warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation and tracer warnings
-            torch.onnx.export(
-                model, (sample,), buffer, dynamo=False, opset_version=OPSET,
-                input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
-                dynamic_axes={INPUT_NAME: {0: "batch", 2: "height", 3: "width"}, OUTPUT_NAME: {0: "batch", 1: "rows"}},
-            )  # fmt: skip
-    finally:
-        model.head.cache_grids = True
+    outputs = [f"level{i}" for i in range(model.head.nl)]
+    axes = {INPUT_NAME: {0: "batch", 2: "height", 3: "width"}}
+    axes.update({name: {0: "batch", 2: f"{name}_height", 3: f"{name}_width"} for name in outputs})
+    with warnings.catch_warnings(), torch.no_grad():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation and tracer warnings
+        torch.onnx.export(
+            model, (sample,), buffer, kwargs={"decode": False}, dynamo=False, opset_version=OPSET,
+            input_names=[INPUT_NAME], output_names=outputs, dynamic_axes=axes,
+        )  # fmt: skip
     graph = onnx.load_from_string(buffer.getvalue())
-    for key, value in metadata.items():
+    for key, value in {**metadata, **HeadGeometry.of(model.head).to_metadata()}.items():
         entry = graph.metadata_props.add()
         entry.key, entry.value = key, value
     return graph.SerializeToString()

@@ -21,9 +21,11 @@ DEFAULT_VENV = Path(os.environ.get("TRAFFIC_JOB_BENCH_VENV", "/tmp/traffic-job-b
 TORCH_PIN = ["torch==2.14.1", "torchvision==0.29.1"]
 # setuptools < 81 still has pkg_resources, which the yolov5 package imports
 REFERENCE_REQUIREMENTS = [*TORCH_PIN, "yolov5==7.0.14", "setuptools<81"]
-# boxmot wants a huggingface-hub newer than yolov5 declares (yolov5 imports and runs with it): a second pip call;
-# and it pip-installs exactly this onnxruntime the first time its ONNX ReID backend loads unless it is there
-TRACKER_REQUIREMENTS = ["boxmot==25.0.0", "onnxruntime==1.24.3"]
+# boxmot wants a huggingface-hub newer than yolov5 declares (yolov5 imports and runs with it): a second pip call.
+# onnxruntime: the release the project's own install resolves to (uv takes the newest; 1.32.0 since this pin was
+# set), so our rows run what a user runs; boxmot's pin of 1.24.3 for its ONNX ReID is relaxed where that loads
+# (pipeline_speed.Reference): 1.24.3 ran our float32 detector 5-10 % slower on an AVX2 EPYC
+TRACKER_REQUIREMENTS = ["boxmot==25.0.0", "onnxruntime==1.32.0"]
 OUR_EXTRAS = ".[onnx]"
 MIN_FREE_GB = 8.0
 INNER_FLAG = "--inside-bench-venv"

@@ -11,7 +11,10 @@ project's torch, so the script re-runs itself in the benchmarks' own virtual env
 Models: ``n`` uses the official yolov5n.pt from ../shared (imported by us, the same tensors loaded into the
 reference model); ``s`` and ``s-aifi`` use random weights, against the reference yolov5s built from yolov5s.yaml
 (the reference has no AIFI). Both sides fused and in eval mode, timed under ``torch.inference_mode`` on the same
-input: forward only, no pre- or post-processing. Each round times every contender once, back to back, so load
+input, without letterbox or NMS: the reference's forward, whose Detect head decodes every row, against ours as
+the job runs it, the network to the head's raw maps and then the decoding of the rows above confidence 0.25
+(:func:`app.detect.decode.candidate_rows`), on a real frame (saoyan frame 300, as the reference letterboxed it),
+so that there are as many such rows as in the job (the random-weight models give whatever they give). Each round times every contender once, back to back, so load
 from other processes on a shared machine hits all of them alike; the table gives the median time over rounds
 and the speedup as the median over rounds of (reference time / our time) in the same round.
 Where the CPU has bfloat16 instructions (AVX-512 BF16 or AMX), a third contender is our torch backend with a
@@ -118,6 +121,7 @@ def run_benchmark(args) -> dict:
     _clock = CLOCKS[args.clock]
     torch.set_num_threads(args.threads)
     from app.detect.backends import OnnxBackend, TorchBackend
+    from app.detect.decode import candidate_rows
     from app.detect.detector import cpu_has_bf16
 
     bf16 = cpu_has_bf16() and "ONEDNN_MAX_CPU_ISA" not in os.environ  # capped: no bfloat16 contender
@@ -146,24 +150,20 @@ def run_benchmark(args) -> dict:
         ours_params = sum(p.numel() for p in plain.parameters())
         ref_params = sum(p.numel() for p in reference.parameters())
         for h, w in INPUTS:
-            x1 = torch.rand(1, 3, h, w)
+            x1 = _frame(torch, h, w)
             flops_ours, flops_ref = gflops(torch, plain, x1), gflops(torch, reference, x1)
             if size == "n":  # same weights: the two must agree before their speed means anything
                 with torch.inference_mode():
-                    diff = (torch_backend.model(x1) - reference(x1)[0]).abs().max().item()
+                    diff = np.abs(torch_backend.raw(x1.numpy()) - reference(x1)[0].numpy()).max()
                 print(f"  yolov5n {h}x{w}: ours vs reference max |diff| {diff:.2e}", flush=True)
             for batch in batches:
-                x = torch.rand(batch, 3, h, w)
-                x_nhwc = x.contiguous(memory_format=torch.channels_last)
+                x = x1.repeat(batch, 1, 1, 1)
                 x_np = x.numpy()
-                contenders = {
-                    "reference": lambda: reference(x),
-                    "ours_torch": lambda: torch_backend.model(x_nhwc),
-                    "ours_onnxruntime": lambda: onnx_backend.raw(x_np),
-                }
-                if bf16_backend is not None:
-                    x_bf16 = x_nhwc.to(torch.bfloat16)
-                    contenders["ours_torch_bf16"] = lambda: bf16_backend.model(x_bf16)
+                ours = {"ours_torch": torch_backend, "ours_onnxruntime": onnx_backend, "ours_torch_bf16": bf16_backend}
+                contenders = {"reference": lambda: reference(x)}
+                for name, backend in ours.items():
+                    if backend is not None:
+                        contenders[name] = lambda b=backend: candidate_rows(b.maps(x_np), b.geometry, 0.25)
                 times = {name: [] for name in contenders}
                 with torch.inference_mode():
                     for fn in contenders.values():  # warm-up: allocator, oneDNN primitive caches, ORT arenas
@@ -188,6 +188,16 @@ def run_benchmark(args) -> dict:
                 results["rows"].append(row)
                 print(format_row(row), flush=True)
     return results
+
+
+def _frame(torch, h: int, w: int):
+    """The saoyan frame 300 as the reference letterboxed it, ``(1, 3, h, w)`` RGB in [0, 1]: a real road scene,
+    so our decoding handles as many rows above the threshold as in the job (about 140)."""
+    import cv2
+
+    case = {(384, 640): "rect640", (640, 640): "square640"}[(h, w)]
+    bgr = cv2.imread(str(SHARED_WEIGHTS / "reference" / f"saoyan_test_frame300_{case}_input.png"))
+    return torch.from_numpy(bgr[:, :, ::-1].transpose(2, 0, 1).copy()).float().div(255).unsqueeze(0)
 
 
 def _cpu_name() -> str:

@@ -210,7 +210,12 @@ class Reference:
 
                 return ByteTrack(frame_rate=round(fps))
             from boxmot import StrongSort
+            from boxmot.reid.backends import dependencies
 
+            # boxmot pins onnxruntime==1.24.3 for its ONNX ReID and pip-installs it at run time when another
+            # release is there; both sides run on the one onnxruntime of the benchmarks' environment (bench_env),
+            # so any release from boxmot's own minimum on will do
+            dependencies.REID_BACKEND_REQUIREMENTS["onnx"] = (f"onnxruntime{dependencies.ONNX_RUNTIME_MIN_VERSION}",)
             return StrongSort(reid_weights=OSNET, device="cpu", half=False)
 
     def run_night(self, clips: list[Clip], sample_fps: float | None) -> dict:

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from app.detect.classmap import COCO_NAMES, ClassMap
 from app.detect.letterbox import Letterbox
-from app.detect.nms import nms, objectness_candidates, suppress
+from app.detect.nms import nms, suppress
 
 
 def _brute_force_nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> list[int]:
@@ -61,20 +60,6 @@ def test_suppress_drops_rows_whose_best_class_is_not_kept():
     rows = _rows([(50, 50, 20, 20), (150, 50, 20, 20)], [0.9, 0.9], [(0.8, 0.6), (0.1, 0.9)])
     found = suppress(rows, 0.25, 0.45, kept_classes=np.array([False, True]))
     assert found.cls.tolist() == [1] and found.xyxy[0, 0] == 140  # no fallback to the second class
-
-
-def test_objectness_candidates_change_nothing_but_the_work():
-    rng = np.random.default_rng(1)
-    batch = rng.uniform(0, 1, (3, 500, 9)).astype(np.float32)
-    batch[..., :2] *= 300
-    batch[..., 2:4] = batch[..., 2:4] * 40 + 5
-    rows = objectness_candidates(torch.from_numpy(batch), 0.6)
-    assert [len(r) for r in rows] == [int((b[:, 4] > 0.6).sum()) for b in batch]
-    for full, picked in zip(batch, rows):
-        a, b = suppress(full, 0.6, 0.45), suppress(picked, 0.6, 0.45)
-        assert len(a.conf) > 0
-        np.testing.assert_array_equal(a.xyxy, b.xyxy)
-        np.testing.assert_array_equal(a.cls, b.cls)
 
 
 def test_suppress_keeps_at_most_max_det():

@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
+from scipy.special import logit
 
 from app.analytics.zones import CameraZones, CountLine, Polygon
 from app.config import DetectorConfig, load_job
 from app.detect.classmap import ClassMap
+from app.detect.decode import HeadGeometry
 from app.detect.detector import Detector
 from app.detect.letterbox import InputWindow, Letterbox, Region
 from app.job.analysis import detection_region
@@ -37,17 +38,20 @@ def test_window_covers_the_region_on_the_stride_grid():
 
 
 class _OneBox:
-    """A backend that remembers its input and reports one car at a fixed place of that input (window pixels)."""
+    """A backend that remembers its input and reports one car at a fixed place of that input (window pixels):
+    one level of stride 20 with one 20x10 anchor, box logits 0 at cell (1, 1): centre (30, 30), 20x10 px."""
 
     name = "stub"
+    geometry = HeadGeometry(np.array([[[20.0, 10.0]]], np.float32), (20,), 2)
 
     def __init__(self) -> None:
         self.inputs: list[np.ndarray] = []
 
-    def __call__(self, batch: np.ndarray) -> torch.Tensor:
+    def __call__(self, batch: np.ndarray) -> list[np.ndarray]:
         self.inputs.append(batch.copy())
-        row = torch.tensor([40.0, 30.0, 20.0, 10.0, 0.9, 0.95, 0.01])  # cx, cy, w, h, objectness, car, bus
-        return row.repeat(len(batch), 1, 1)
+        logits = np.full((len(batch), 7, 3, 3), -20.0, np.float32)  # nothing anywhere else
+        logits[:, :, 1, 1] = [0.0, 0.0, 0.0, 0.0, logit(0.9), logit(0.95), logit(0.01)]  # box, objectness, car, bus
+        return [logits]
 
 
 def test_detector_runs_on_the_window_and_returns_full_frame_boxes():
@@ -60,8 +64,8 @@ def test_detector_runs_on_the_window_and_returns_full_frame_boxes():
     assert backend.inputs[0].shape == (2, window.bottom - window.top, window.right - window.left, 3)
     whole = Letterbox.fit((360, 640), 640, 32).apply(frame)
     np.testing.assert_array_equal(backend.inputs[0][0], window.crop(whole))  # the same pixels as the whole input
-    # (40, 30) in the window is (168, 158) in the input, (168, 146) in the frame (12 px top padding)
-    np.testing.assert_allclose(found[0].xyxy, [[158.0, 141.0, 178.0, 151.0]])
+    # (30, 30) in the window is (158, 158) in the input, (158, 146) in the frame (12 px top padding)
+    np.testing.assert_allclose(found[0].xyxy, [[148.0, 141.0, 168.0, 151.0]])
     assert found[0].cls.tolist() == [0]
     detector.detect([frame])
     assert backend.inputs[1].shape == (1, 384, 640, 3)  # no region: the whole input

@@ -144,6 +144,28 @@ def test_missing_truncated_and_foreign_files_are_one_line_errors(tmp_path):
         assert message.startswith(str(path)) and words in message and "\n" not in message
 
 
+def test_onnx_exports_without_our_head_geometry_are_one_line_errors(tmp_path):
+    """A graph from an earlier traffic-job (boxes decoded inside, no anchors in its metadata) or from elsewhere."""
+    onnx = pytest.importorskip("onnx")
+    from app.detect.onnx_export import export_onnx
+
+    own, _ = _vehicle_checkpoint(tmp_path, "yolov5n")
+    graph = onnx.load(export_onnx(own, tmp_path / "ours.onnx", img_size=64))
+    kept = [p for p in graph.metadata_props if p.key not in ("anchors", "strides", "nc")]
+    del graph.metadata_props[:]
+    graph.metadata_props.extend(kept)
+    onnx.save(graph, tmp_path / "earlier.onnx")
+    del graph.metadata_props[:]
+    onnx.save(graph, tmp_path / "foreign.onnx")
+    for name, words in (("earlier.onnx", "export it again with `traffic-job export-onnx`"),
+                        ("foreign.onnx", "lacks traffic-job metadata")):  # fmt: skip
+        with pytest.raises(WeightsError) as info:
+            load_detector(tmp_path / name, DetectorConfig())
+        message = str(info.value)
+        assert message.startswith(str(tmp_path / name)) and words in message and "\n" not in message
+    assert load_detector(tmp_path / "ours.onnx", DetectorConfig()).backend.geometry.strides == (8, 16, 32)
+
+
 def test_wrong_architecture_is_refused(tmp_path):
     model = build_model("yolov5n", 4)
     path = tmp_path / "mislabelled.pt"
