@@ -622,7 +622,9 @@ def detector_import(checkpoint: Path, out: Path) -> None:
 @click.option("--img-size", type=int, default=640, show_default=True)
 @_reports_errors
 def detector_export_onnx(weights: Path, out: Path, img_size: int) -> None:
-    """Export weights to ONNX (dynamic batch and input size) for the ONNX Runtime backend."""
+    """Export weights to ONNX (dynamic batch and input size) for the ONNX Runtime backend.
+
+    The graph ends at the head's raw map of each pyramid level; traffic-job decodes the boxes from them."""
     from app.detect.onnx_export import export_onnx
 
     click.echo(f"wrote {export_onnx(weights, out, img_size)}")

@@ -14,9 +14,9 @@ class Detect(nn.Module):
     Inputs: one map ``(B, ch[i], H / stride[i], W / stride[i])`` per level. In eval mode returns
     ``(B, N, 5 + nc)`` with ``N = sum_i na * H_i * W_i`` rows ordered level, anchor, row, column:
     ``[x_center, y_center, w, h]`` in input pixels, then sigmoid objectness and sigmoid class probabilities.
-    In training mode returns the raw logits per level, ``(B, na, H_i, W_i, 5 + nc)``. With ``decode=False``
-    (inference backends, the ONNX export) returns each level's convolution output ``(B, na * (5 + nc), H_i,
-    W_i)`` as it is, for :mod:`app.detect.decode` to decode the rows it needs.
+    In training mode returns the raw logits per level, ``(B, na, H_i, W_i, 5 + nc)``. With ``decode=False`` in
+    eval mode (inference backends, the ONNX export) returns each level's convolution output
+    ``(B, na * (5 + nc), H_i, W_i)`` as it is, for :mod:`app.detect.decode` to decode the rows it needs.
 
     anchors: ``(nl, na, 2)`` buffer of anchor (w, h) in input pixels.
     """

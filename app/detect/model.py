@@ -127,7 +127,7 @@ class YoloV5(nn.Module):
     def forward(self, images: torch.Tensor, decode: bool = True) -> torch.Tensor | list[torch.Tensor]:
         outputs: list[torch.Tensor | None] = []
         x = images
-        for i, (layer, source) in enumerate(zip(self.layers[:-1], self.sources)):
+        for i, (layer, source) in enumerate(zip(self.layers, self.sources[:-1])):  # every layer but the head
             if not isinstance(source, int):
                 x = [x if s == -1 else outputs[s] for s in source]
             elif source != -1:

@@ -56,9 +56,9 @@ def suppress(
     """Detections of one image from its raw Detect rows, as the reference YOLOv5 computes them.
 
     prediction: ``(N, 5 + nc)`` rows ``[x, y, w, h, objectness, class probabilities...]`` in input pixels
-    (all of an image's rows, or its :func:`app.detect.decode.candidate_rows`). A row's confidence is objectness times its
-    best class probability over all ``nc`` classes; rows at or below ``conf_threshold`` go, then rows whose
-    best class is not in ``kept_classes`` (``(nc,)`` bool; None keeps all), then NMS within each class at
+    (all of an image's rows, or its :func:`app.detect.decode.candidate_rows`). A row's confidence is objectness
+    times its best class probability over all ``nc`` classes; rows at or below ``conf_threshold`` go, then rows
+    whose best class is not in ``kept_classes`` (``(nc,)`` bool; None keeps all), then NMS within each class at
     ``iou_threshold``, keeping at most ``max_det``.
     """
     candidates = prediction[prediction[:, 4] > conf_threshold]

@@ -14,9 +14,10 @@ reference model); ``s`` and ``s-aifi`` use random weights, against the reference
 input, without letterbox or NMS: the reference's forward, whose Detect head decodes every row, against ours as
 the job runs it, the network to the head's raw maps and then the decoding of the rows above confidence 0.25
 (:func:`app.detect.decode.candidate_rows`), on a real frame (saoyan frame 300, as the reference letterboxed it),
-so that there are as many such rows as in the job (the random-weight models give whatever they give). Each round times every contender once, back to back, so load
-from other processes on a shared machine hits all of them alike; the table gives the median time over rounds
-and the speedup as the median over rounds of (reference time / our time) in the same round.
+so that there are as many such rows as in the job (the random-weight models give whatever they give). Each
+round times every contender once, back to back, so load from other processes on a shared machine hits all of
+them alike; the table gives the median time over rounds and the speedup as the median over rounds of
+(reference time / our time) in the same round.
 Where the CPU has bfloat16 instructions (AVX-512 BF16 or AMX), a third contender is our torch backend with a
 bfloat16 network and a float32 Detect head (``detector.precision``, the job's default there). Each timed call
 starts after a 50 ms pause, so ONNX Runtime's spinning threads from the call before do not slow the next one.

@@ -1,7 +1,7 @@
 """The performance suite: every speed comparison of traffic-job against its references, in one run, under the
 CPU's full instruction set and again capped to AVX2.
 
-    python tests/benchmarks/perf_suite.py --quick --json perf.json     # both ISAs, about 45 minutes on 2 cores
+    python tests/benchmarks/perf_suite.py --quick --json perf.json     # both ISAs, 20-45 minutes on 2 cores
     python tests/benchmarks/perf_suite.py --json perf.json             # the full run (about two hours)
     python tests/benchmarks/perf_suite.py --isa avx2 --only detector clip demo
     python tests/benchmarks/perf_suite.py --before 676ca96             # and our pipeline before/after a revision
