@@ -4,9 +4,9 @@
 
 - CUDA: torch in float16;
 - a CPU with bfloat16 instructions (AVX-512 BF16 or AMX): torch in bfloat16 with a float32 Detect head;
-- any other CPU (AVX2, or AVX-512 without BF16): float32 on ONNX Runtime when it is installed (the ``onnx``
-  extra), whose graph optimisations and MLAS kernels beat eager torch at float32 (README, detector forward
-  table), else torch in float32.
+- any other CPU (AVX2, or AVX-512 without BF16): float32 on ONNX Runtime (a dependency; an environment without
+  it falls back to torch in float32), whose graph optimisations and MLAS kernels beat eager torch at float32
+  (README, issue 17 tables).
 
 An explicit backend or precision is honoured (a combination that cannot run is a ConfigError). The chosen
 :class:`Runtime` carries a one-line reason, which ``process`` prints.
@@ -64,7 +64,7 @@ def choose_runtime(config: DetectorConfig, device: torch.device, onnx_file: bool
         raise ConfigError(f"detector.precision: {config.precision} runs on the torch backend only; ONNX Runtime "
                           "runs float32 (set detector.backend = \"torch\" or precision = \"float32\")")  # fmt: skip
     if wants_onnx and not onnxruntime_installed():
-        raise ConfigError("detector.backend: ONNX Runtime is not installed (pip install 'traffic-job[onnx]')")
+        raise ConfigError("detector.backend: ONNX Runtime is not installed (pip install onnx onnxruntime)")
     if wants_onnx:
         return Runtime("onnx", torch.float32, "an exported graph" if onnx_file else "detector.backend")
     if config.precision != "auto":
