@@ -73,7 +73,7 @@ class TorchBackend:
         x = x.to(self.dtype).contiguous(
             memory_format=torch.channels_last if self.channels_last else torch.contiguous_format
         )
-        return [m.float().cpu().numpy() for m in self.model(x, decode=False)]
+        return [m.float().cpu().numpy() for m in self.model(x)]
 
 
 class OnnxBackend:

@@ -1,18 +1,18 @@
 """Boxes from the Detect head's raw maps, in numpy: the rows a detection can come from, or every row.
 
     geometry = HeadGeometry.of(model.head)
-    rows = candidate_rows(maps, geometry, 0.25)   # per image (K_i, 5 + nc), as Detect.forward decodes them
+    rows = candidate_rows(maps, geometry, 0.25)   # per image (K_i, 5 + nc): boxes in input pixels, probabilities
 
 A backend returns each pyramid level's raw 1x1-convolution output ``(B, na * (5 + nc), ny, nx)``, in any memory
-layout (torch's channels-last maps are strided views). Decoding all 15,120 rows of a 384x640 input (sigmoid
-over 85 channels, the box equations, the permute to rows) cost ONNX Runtime about 3 ms of its 24 ms per frame on
-a 2-core AVX2 CPU; :func:`candidate_rows` takes the sigmoid of the objectness channel alone and decodes the few
-hundred cells above the confidence threshold, the only rows that can become detections (confidence =
-objectness x class probability). :func:`decode_all` gives the whole ``(B, N, 5 + nc)`` output of
-:class:`app.detect.head.Detect` in eval mode, for the raw-output comparisons with the reference YOLOv5.
+layout (torch's channels-last maps are strided views). Decoding all 15,120 rows of a 384x640 input inside the
+graph (sigmoid over 85 channels, the box equations, the permute to rows) took ONNX Runtime 24.9 ms per frame
+where the graph without it takes 22.4 ms (its profile, 2-core AVX2 CPU, batches of 8). :func:`candidate_rows`
+takes the sigmoid of the objectness channel alone and decodes the few hundred cells above the confidence
+threshold, the only rows that can become detections (confidence = objectness x class probability). :func:`decode_all` gives every row, ``(B, N, 5 + nc)``, as the reference
+YOLOv5's eval output does, for the raw-output comparisons with it.
 
-Rows are ordered level, anchor, row, column within each image, as in the Detect output, so NMS sees the same
-order either way; the arithmetic is float32 with the same operations as ``Detect.forward``.
+Rows are ordered level, anchor, row, column within each image, as in YOLOv5's output, so NMS sees the same order
+either way; the arithmetic is float32, in YOLOv5's order of operations.
 """
 
 from __future__ import annotations
@@ -74,7 +74,7 @@ def candidate_rows(maps: list[np.ndarray], geometry: HeadGeometry, conf_threshol
 
 
 def decode_all(maps: list[np.ndarray], geometry: HeadGeometry) -> np.ndarray:
-    """Every row, ``(B, N, 5 + nc)`` float32 with ``N = sum na * ny * nx``: the eval output of ``Detect``."""
+    """Every row, ``(B, N, 5 + nc)`` float32 with ``N = sum na * ny * nx``: YOLOv5's eval output."""
     levels = []
     for level, logits in enumerate(_per_anchor(maps, geometry)):
         batch, na, no, ny, nx = logits.shape
@@ -94,7 +94,7 @@ def _per_anchor(maps: list[np.ndarray], geometry: HeadGeometry) -> list[np.ndarr
 
 def _decode(logits: np.ndarray, geometry: HeadGeometry, level: int, anchor, y, x) -> np.ndarray:
     """Rows ``(K, 5 + nc)`` of logits at cells (``anchor``, ``y``, ``x``) of ``level`` -> boxes in input pixels
-    and probabilities, as ``Detect.forward``: cell offset in (-0.5, 1.5), size up to 4x the anchor."""
+    and probabilities, by YOLOv5's equations: cell offset in (-0.5, 1.5), size up to 4x the anchor."""
     rows = expit(logits.astype(np.float32, copy=False))
     stride = geometry.strides[level]
     rows[:, 0] = (rows[:, 0] * 2 + (x - 0.5).astype(np.float32)) * stride

@@ -84,9 +84,8 @@ def _stride_factor(row: Layer) -> float:
 class YoloV5(nn.Module):
     """YOLOv5 (any size, optionally with AIFI) built from ``architecture.layers``.
 
-    ``forward(images)``: ``(B, 3, H, W)`` float RGB in [0, 1], H and W multiples of 32 ->
-    ``(B, N, 5 + nc)`` raw Detect output (see :class:`Detect`) in eval mode; ``forward(images, decode=False)``:
-    the head's raw map of each level instead (what the inference backends run).
+    ``forward(images)``: ``(B, 3, H, W)`` float RGB in [0, 1], H and W multiples of 32 -> the Detect head's raw
+    map of each level (see :class:`Detect`) in eval mode.
     """
 
     def __init__(self, architecture: Architecture | str, nc: int) -> None:
@@ -124,17 +123,17 @@ class YoloV5(nn.Module):
     def name(self) -> str:
         return self.architecture.name
 
-    def forward(self, images: torch.Tensor, decode: bool = True) -> torch.Tensor | list[torch.Tensor]:
+    def forward(self, images: torch.Tensor) -> list[torch.Tensor]:
         outputs: list[torch.Tensor | None] = []
         x = images
-        for i, (layer, source) in enumerate(zip(self.layers, self.sources[:-1])):  # every layer but the head
+        for i, (layer, source) in enumerate(zip(self.layers, self.sources)):
             if not isinstance(source, int):
                 x = [x if s == -1 else outputs[s] for s in source]
             elif source != -1:
                 x = outputs[source]
             x = layer(x)
             outputs.append(x if i in self.save else None)
-        return self.head([x if s == -1 else outputs[s] for s in self.sources[-1]], decode)
+        return x
 
     def fuse(self) -> YoloV5:
         """Fold every BatchNorm into its convolution (for inference; the model stays in eval mode)."""

@@ -40,7 +40,7 @@ def export_model_onnx(model: YoloV5, img_size: int, metadata: dict[str, str]) ->
     with warnings.catch_warnings(), torch.no_grad():
         warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation and tracer warnings
         torch.onnx.export(
-            model, (sample,), buffer, kwargs={"decode": False}, dynamo=False, opset_version=OPSET,
+            model, (sample,), buffer, dynamo=False, opset_version=OPSET,
             input_names=[INPUT_NAME], output_names=outputs, dynamic_axes=axes,
         )  # fmt: skip
     graph = onnx.load_from_string(buffer.getvalue())

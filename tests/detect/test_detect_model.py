@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from app.detect.architectures import AIFI_ROW, ARCHITECTURES, YOLOV5_AIFI_LAYERS, YOLOV5_LAYERS
+from app.detect.decode import HeadGeometry, decode_all
 from app.detect.model import build_model
 
 YOLOV5S_PARAMS = 7_235_389  # official YOLOv5s v7.0, 80 classes, unfused ("214 layers, 7235389 parameters")
@@ -32,7 +33,7 @@ def test_aifi_variant_is_a_one_row_change():
 def test_rectangular_input_gives_rows_for_every_anchor_and_cell(arch):
     model = build_model(arch, 4).eval()
     with torch.inference_mode():
-        out = model(torch.rand(2, 3, 384, 640))
+        out = decode_all([m.numpy() for m in model(torch.rand(2, 3, 384, 640))], HeadGeometry.of(model.head))
     cells = sum((384 // s) * (640 // s) for s in (8, 16, 32))
     assert out.shape == (2, 3 * cells, 9)
     assert ((out[..., 4:] >= 0) & (out[..., 4:] <= 1)).all()  # objectness and class probabilities
@@ -73,4 +74,6 @@ def test_folding_batchnorm_keeps_outputs(arch):
         before = model(x)
         after = model.fuse()(x)
     assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in model.modules())
+    geometry = HeadGeometry.of(model.head)
+    after, before = (torch.from_numpy(decode_all([m.numpy() for m in maps], geometry)) for maps in (after, before))
     torch.testing.assert_close(after, before, atol=1e-3, rtol=1e-4)

@@ -10,6 +10,7 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import onnx
 import pytest
 import torch
 
@@ -18,10 +19,12 @@ from app.config import DetectorConfig
 from app.detect.backends import TorchBackend
 from app.detect.blocks import Conv
 from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
+from app.detect.decode import HeadGeometry, decode_all
 from app.detect.weights_file import convert_weights, read_weights
 from app.detect.detector import load_detector
 from app.detect.model import build_model
 from app.detect.onednn import onednn_available
+from app.detect.onnx_export import export_onnx
 from app.detect.yolov5_import import import_yolov5
 from app.errors import WeightsError
 
@@ -58,7 +61,7 @@ def test_fast_paths_give_the_same_outputs(tmp_path, channels_last, onednn):
     _, model = _vehicle_checkpoint(tmp_path, "yolov5n")
     x = torch.rand(1, 3, 160, 224)
     with torch.inference_mode():
-        plain = copy.deepcopy(model).fuse()(x).numpy()
+        plain = decode_all([m.numpy() for m in copy.deepcopy(model).fuse()(x)], HeadGeometry.of(model.head))
     backend = TorchBackend(model, torch.device("cpu"), channels_last, onednn)
     switched = [m.fast_forward is not None for m in backend.model.modules() if isinstance(m, Conv)]
     assert all(switched) if onednn and onednn_available() else not any(switched)
@@ -146,9 +149,6 @@ def test_missing_truncated_and_foreign_files_are_one_line_errors(tmp_path):
 
 def test_onnx_exports_without_our_head_geometry_are_one_line_errors(tmp_path):
     """A graph from an earlier traffic-job (boxes decoded inside, no anchors in its metadata) or from elsewhere."""
-    onnx = pytest.importorskip("onnx")
-    from app.detect.onnx_export import export_onnx
-
     own, _ = _vehicle_checkpoint(tmp_path, "yolov5n")
     graph = onnx.load(export_onnx(own, tmp_path / "ours.onnx", img_size=64))
     kept = [p for p in graph.metadata_props if p.key not in ("anchors", "strides", "nc")]
