@@ -196,6 +196,37 @@ track_labels = sa.Table(
 )
 """A person's vehicle-type labels (``traffic-job ui``); kept across reruns, see migration 0005."""
 
+crossing_reviews = sa.Table(
+    "crossing_reviews",
+    metadata,
+    sa.Column("video_id", sa.BigInteger(), primary_key=True, autoincrement=False),
+    sa.Column("track_id", sa.BigInteger(), primary_key=True, autoincrement=False),
+    sa.Column("line_id", sa.String(), primary_key=True),
+    sa.Column("frame", sa.BigInteger(), primary_key=True, autoincrement=False),
+    sa.Column("first_frame", sa.BigInteger(), nullable=False),  # the track's extent when it was reviewed
+    sa.Column("last_frame", sa.BigInteger(), nullable=False),
+    sa.Column("decision", sa.String(), nullable=False),  # confirm | reclass | not_vehicle | duplicate
+    sa.Column("class", sa.String()),  # the class the person saw
+    sa.Column("reviewed_by", sa.String(), nullable=False),
+    sa.Column("reviewed_at", sa.DateTime(), nullable=False),
+)
+"""A person's decisions on counted crossings (``traffic-job ui``); kept across reruns, see migration 0007."""
+
+manual_counts = sa.Table(
+    "manual_counts",
+    metadata,
+    sa.Column("camera_id", sa.String(), primary_key=True),
+    sa.Column("line_id", sa.String(), primary_key=True),
+    sa.Column("direction", sa.String(), primary_key=True),  # a direction of the line, or 'all'
+    sa.Column("class", sa.String(), primary_key=True),  # a class name, or 'all'
+    sa.Column("start_ts", sa.DateTime(), primary_key=True),
+    sa.Column("end_ts", sa.DateTime(), primary_key=True),
+    sa.Column("count", sa.Integer(), nullable=False),
+    sa.Column("source", sa.String(), nullable=False),  # the CSV file's name, or 'tally'
+    sa.Column("imported_at", sa.DateTime(), nullable=False),
+)
+"""Counts made by a person, to audit the tool's counts against (migration 0007)."""
+
 PER_VIDEO_TABLES: tuple[sa.Table, ...] = (tracks, track_points, line_crossings, zone_visits, movements, track_speeds)
 """Tables whose rows belong to one video and are replaced together."""
 
