@@ -233,5 +233,12 @@ PER_VIDEO_TABLES: tuple[sa.Table, ...] = (tracks, track_points, line_crossings, 
 EVENT_TABLES: dict[str, sa.Table] = {t.name: t for t in (line_crossings, zone_visits, movements, track_speeds)}
 """The event tables ``analytics`` fills, by name."""
 
-VIEWS: tuple[str, ...] = ("flows_15min", "dwell_stats", "od_matrix", "speed_stats", "track_ground_points")
+VIEWS: tuple[str, ...] = (
+    "flows_15min",
+    "dwell_stats",
+    "od_matrix",
+    "speed_stats",
+    "track_ground_points",
+    "counted_crossings",
+)
 """Views the migrations create (``flows(bucket)`` is a DuckDB table macro behind them)."""

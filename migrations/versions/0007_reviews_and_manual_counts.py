@@ -16,6 +16,11 @@ frames; ``reviewed_by`` and ``reviewed_at`` (UTC) say who decided and when.
 camera, line, direction, class and interval ``[start_ts, end_ts)``; ``direction`` and ``class`` may be ``all`` for a
 total over them. ``source`` names where the row came from (the CSV file's name, or ``tally``), ``imported_at``
 when (UTC). Importing the same interval, line, direction and class again replaces the row.
+
+The view ``counted_crossings`` is ``line_crossings`` as a person's review leaves it: a crossing whose matching
+review says ``not_vehicle`` or ``duplicate`` is left out, one that says ``confirm`` or ``reclass`` takes the
+review's class, and ``reviewed`` / ``decision`` tell which rows a person has seen. Without reviews it holds the same
+rows as ``line_crossings``. The ``flows(bucket)`` macro (0001) now counts from it, so flows reflect reviews at once.
 """
 
 from __future__ import annotations
@@ -29,6 +34,52 @@ revision: str = "0007"
 down_revision: str | Sequence[str] | None = "0006"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
+
+COUNTED_CROSSINGS_VIEW = """
+CREATE VIEW counted_crossings AS
+WITH current_reviews AS (
+    SELECT r.video_id, r.track_id, r.line_id, r.frame, r.decision, r.class
+    FROM crossing_reviews AS r
+    JOIN tracks AS t
+      ON t.video_id = r.video_id AND t.track_id = r.track_id
+     AND t.first_frame = r.first_frame AND t.last_frame = r.last_frame
+)
+SELECT c.video_id,
+       c.track_id,
+       c.line_id,
+       c.direction,
+       c.frame,
+       c.ts,
+       CASE WHEN r.decision IN ('confirm', 'reclass') AND r.class IS NOT NULL THEN r.class ELSE c.class END
+           AS class,
+       c.speed_kmh,
+       r.decision IS NOT NULL AS reviewed,
+       r.decision
+FROM line_crossings AS c
+LEFT JOIN current_reviews AS r
+  ON r.video_id = c.video_id AND r.track_id = c.track_id AND r.line_id = c.line_id AND r.frame = c.frame
+WHERE r.decision IS NULL OR r.decision NOT IN ('not_vehicle', 'duplicate')
+"""
+
+FLOWS_MACRO = """
+CREATE MACRO flows(bucket) AS TABLE
+SELECT v.camera_id,
+       c.line_id,
+       c.direction,
+       c.class,
+       time_bucket(bucket, c.ts) AS interval_start,
+       count(*) AS vehicles
+FROM {source} AS c
+JOIN videos AS v ON v.video_id = c.video_id
+GROUP BY v.camera_id, c.line_id, c.direction, c.class, interval_start
+"""
+
+
+def _replace_flows(source: str) -> None:
+    op.execute("DROP VIEW IF EXISTS flows_15min")
+    op.execute("DROP MACRO TABLE IF EXISTS flows")
+    op.execute(FLOWS_MACRO.format(source=source))
+    op.execute("CREATE VIEW flows_15min AS SELECT * FROM flows(INTERVAL 15 MINUTE)")
 
 
 def upgrade() -> None:
@@ -57,8 +108,12 @@ def upgrade() -> None:
         sa.Column("source", sa.String(), nullable=False),
         sa.Column("imported_at", sa.DateTime(), nullable=False),
     )
+    op.execute(COUNTED_CROSSINGS_VIEW)
+    _replace_flows("counted_crossings")
 
 
 def downgrade() -> None:
+    _replace_flows("line_crossings")
+    op.execute("DROP VIEW IF EXISTS counted_crossings")
     op.drop_table("manual_counts")
     op.drop_table("crossing_reviews")
