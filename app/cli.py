@@ -17,6 +17,7 @@ from app import __version__
 from app.cli_common import emit as _emit
 from app.cli_common import check_output_file as _check_output_file
 from app.cli_common import reports_errors as _reports_errors
+from app.cli_audit import audit, labels, report_accuracy
 from app.cli_classify import classify, ui
 from app.cli_reid import eval_ablation, reid
 from app.common.stage_clock import STAGES
@@ -409,7 +410,7 @@ _REPORT_FORMATS = {".csv": "csv", ".html": "html", ".png": "png"}
 
 
 @main.command()
-@click.argument("kind", type=click.Choice(["flows", "movements", "dwell", "speeds", "summary"]))
+@click.argument("kind", type=click.Choice(["flows", "movements", "dwell", "speeds", "summary", "accuracy"]))
 @click.option("--db", "database", type=_PATH, default=Path("traffic.duckdb"), show_default=True)
 @click.option("--camera", help="Only this camera.")
 @click.option("--from", "start", help="Start (ISO 8601 date or time, UTC).")
@@ -421,10 +422,11 @@ _REPORT_FORMATS = {".csv": "csv", ".html": "html", ".png": "png"}
 @click.option("--only-recorded", is_flag=True, help="Flows: leave out intervals without any video.")
 @click.option("--out", type=_PATH, required=True, help="Output file: .csv, .html or .png.")
 @click.option("--create-dirs", is_flag=True, help="Create the folder of --out if it does not exist.")
+@click.option("--json", "as_json", is_flag=True, help="accuracy: print its tables as JSON.")
 @_reports_errors
 def report(
     kind: str, database: Path, camera: str | None, start: str | None, end: str | None, interval: str,
-    fmt: str | None, per: str, only_recorded: bool, out: Path, create_dirs: bool,
+    fmt: str | None, per: str, only_recorded: bool, out: Path, create_dirs: bool, as_json: bool,
 ) -> None:
     """Traffic-engineering reports: flows per interval and direction (a column per class and a total),
     turning movements (O-D matrix), dwell statistics, speeds (mean, p15, p50, p85, max per direction and class)
@@ -433,9 +435,18 @@ def report(
     --format html writes the KIND report as one self-contained HTML file with its plots (flows per line and
     direction with video coverage, O-D heat map, dwell or speed histograms, or for the summary the trajectories
     over a frame of the camera) and its table. --format png plots flows or movements.
+
+    accuracy: manual counts (`traffic-job audit import`) against the tool's counts per window, line, direction
+    and class, with error, error % and an exact 95 % Poisson interval of counted / manual, and the class confusion
+    of reviewed crossings (docs/verified-counts.md). The HTML flows report shows each camera's audited accuracy.
     """
     from app import report as reports
     from app.errors import ConfigError
+
+    if kind == "accuracy":
+        return report_accuracy(database, camera, start, end, out, as_json, create_dirs)
+    if as_json:
+        raise ConfigError(f"--json: report {kind} writes its figures to --out only (report accuracy prints them)")
 
     suffix = out.suffix.lower()
     if suffix not in _REPORT_FORMATS:
@@ -735,6 +746,8 @@ def detector_eval(
 main.add_command(reid)
 main.add_command(ui)
 main.add_command(classify)
+main.add_command(audit)
+main.add_command(labels)
 eval_group.add_command(eval_ablation)
 
 if __name__ == "__main__":

@@ -8,7 +8,11 @@ Each kind has its own report, with a section per camera:
 - ``flows``: flows over time per line and direction with the video coverage of each interval, and the table;
 - ``movements``: the O-D heat map and matrix;
 - ``dwell``: dwell histograms and statistics;
-- ``speeds``: speed histograms per line and direction with the 85th percentile marked, and the statistics.
+- ``speeds``: speed histograms per line and direction with the 85th percentile marked, and the statistics;
+- ``accuracy``: the manual counts against the tool's, totals and windows, and the confusion of reviewed crossings.
+
+The flows report also shows, beside each camera's flows, the accuracy audited for that camera (or says that none
+was).
 
 Every text that comes from the database or the command line is HTML-escaped.
 """
@@ -27,6 +31,7 @@ import cv2
 import numpy as np
 
 from app import __version__
+from app.report.accuracy import AccuracyReport, accuracy_report
 from app.report.dwell import dwell_report
 from app.report.flows import flows_report, video_span
 from app.report.frames import camera_backdrop
@@ -145,9 +150,32 @@ def _trajectories_section(db: Database, camera: str, videos: Sequence[dict[str, 
     )
 
 
+def _accuracy_section(report: AccuracyReport, camera: str, windows: bool) -> str:
+    """A camera's audited accuracy: totals per line, direction and class (and with ``windows`` each window and the
+    confusion of reviewed crossings), or a note that it has none."""
+    totals = _of_camera(report.totals, camera)
+    if not totals.rows:
+        audits = ('<p class="empty">No manual counts audited for this camera in this period (import them with '
+                  "<code>traffic-job audit import</code>, or tally them in <code>traffic-job ui</code>).</p>")
+    else:
+        audits = html_table(totals)
+        if windows:
+            per_window = _of_camera(report.windows, camera)
+            audits += (f"<details><summary>Audited windows ({len(per_window)})</summary>"
+                       f"{html_table(per_window)}</details>")
+    confusion = _of_camera(report.confusion, camera)
+    if windows:
+        audits += "<h3>Reviewed crossings</h3>" + (
+            html_table(confusion) if confusion.rows else '<p class="empty">No reviewed crossings in this period.</p>'
+        )
+    elif confusion.rows:
+        audits += f'<p class="meta">{sum(confusion.column("crossings"))} counted crossings reviewed by a person.</p>'
+    return audits
+
+
 TITLES = {
     "summary": "Traffic summary", "flows": "Traffic flows", "movements": "Turning movements",
-    "dwell": "Dwell times", "speeds": "Speeds",
+    "dwell": "Dwell times", "speeds": "Speeds", "accuracy": "Audited accuracy",
 }
 
 
@@ -163,6 +191,9 @@ def _notes(kind: str, minutes: int, per: str) -> str:
         "dwell": "Completed visits of dwell zones; visits still going on at the end of a video are counted apart.",
         "speeds": "Speed of each vehicle at the count line (km/h, calibrated cameras only); red line: the 85th "
                   "percentile (v85), dashed: the median.",
+        "accuracy": "Manual counts against the tool's counts over the same windows (reviews applied); error = "
+                    "counted &minus; manual; ratio = counted / manual with its exact 95 % Poisson interval; "
+                    "video_min: minutes of processed video in the window.",
     }[kind]
     return f'<p class="meta">{text}</p>'
 
@@ -198,12 +229,14 @@ def write_html(
         dwell_times = report_queries.dwell_times(connection, camera, t0, t1) if kind == "dwell" else []
         speeds = report_queries.crossing_speeds(connection, camera, t0, t1) if kind == "speeds" else []
     flows = flows_report(db, camera, start, end, minutes, only_recorded=only_recorded)
+    accuracy = accuracy_report(db, camera, start, end) if kind in ("flows", "accuracy") else None
     table = {
         "summary": lambda: summary_table(flows_report(db, camera, start, end, minutes)),
         "flows": lambda: flows,
         "movements": lambda: movements_report(db, camera, start, end),
         "dwell": lambda: dwell_report(db, camera, start, end),
         "speeds": lambda: speeds_report(db, camera, start, end),
+        "accuracy": lambda: accuracy.windows,
     }[kind]()
     cameras = sorted(set(table.column("camera_id")) | {v["camera_id"] for v in videos})
     heading = title or (TITLES[kind] + (f", camera {camera}" if camera else ""))
@@ -236,7 +269,10 @@ def write_html(
                 "<h3>Flows</h3>",
                 _img(figure_png(flows_figure(cam_table, per)), f"flows of camera {cam}"),
                 f"<details><summary>Flows table ({len(cam_table)} rows)</summary>{html_table(cam_table)}</details>",
+                "<h3>Audited accuracy</h3>", _accuracy_section(accuracy, cam, windows=False),
             ]
+        elif kind == "accuracy":
+            parts += ["<h3>Audited accuracy</h3>", _accuracy_section(accuracy, cam, windows=True)]
         elif kind == "movements":
             parts += [
                 "<h3>Turning movements</h3>",

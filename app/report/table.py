@@ -11,7 +11,7 @@ from app import CLASS_NAMES, UNKNOWN_CLASS
 CLASS_COLUMNS: tuple[str, ...] = (*CLASS_NAMES, UNKNOWN_CLASS)
 """A count column per class (car, bus, truck, van) and one for tracks of unknown class, before ``total``."""
 
-REPORT_KINDS: tuple[str, ...] = ("flows", "movements", "dwell", "speeds", "summary")
+REPORT_KINDS: tuple[str, ...] = ("flows", "movements", "dwell", "speeds", "summary", "accuracy")
 
 
 @dataclass(frozen=True)

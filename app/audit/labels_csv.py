@@ -1,0 +1,125 @@
+"""Track labels as CSV (``traffic-job labels import|export``): the labels the labelling page writes, in and out.
+
+Columns ``video,track_id,class``: ``video`` is a processed video's stored path (``videos.path``) or its file name
+(when no other processed video has that name), ``track_id`` the stored track's id, ``class`` one of
+:data:`app.store.labels.TRACK_LABELS` (car, van, truck, bus, other, skip). A label is stored with the track's
+extent, as the page stores it (:func:`app.store.labels.set_label`), so it stops counting if a rerun gives the id
+to another vehicle. Export writes the labels that still belong to their track, with the stored path.
+
+Example::
+
+    export_labels(Path("traffic.duckdb"), Path("labels.csv"))
+    import_labels(Path("other.duckdb"), Path("labels.csv"), labelled_by="ana")
+"""
+
+from __future__ import annotations
+
+import csv
+from collections import defaultdict
+from pathlib import Path, PurePath
+
+from app.errors import DatabaseError, InputFormatError
+from app.report.source import open_database
+from app.store import labels as label_store
+from app.store.database import Database
+from app.store.times import utc_now
+
+LABEL_COLUMNS: tuple[str, ...] = ("video", "track_id", "class")
+
+
+def _fail(path: Path, row: int, column: str, message: str) -> InputFormatError:
+    return InputFormatError(f"{path} row {row}, column {column}: {message}")
+
+
+def read_labels(path: Path) -> list[tuple[int, str, int, str]]:
+    """The rows of a labels CSV: ``(row number, video, track_id, class)``, header checked, values not yet
+    matched to the database. Raises :class:`InputFormatError` naming the row and column of the first bad cell."""
+    path = Path(path)
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as handle:
+            rows = list(csv.reader(handle))
+    except UnicodeDecodeError:
+        raise InputFormatError(f"{path}: not a UTF-8 text file") from None
+    if not rows:
+        raise InputFormatError(f"{path}: empty file (expected the header {','.join(LABEL_COLUMNS)})")
+    header = [cell.strip().lower() for cell in rows[0]]
+    for name in LABEL_COLUMNS:
+        if header.count(name) != 1:
+            problem = "missing from" if name not in header else "repeated in"
+            raise _fail(path, 1, name, f"{problem} the header {','.join(rows[0])!r} (expected {','.join(LABEL_COLUMNS)})")
+    where = {name: header.index(name) for name in LABEL_COLUMNS}
+    labels = []
+    for number, cells in enumerate(rows[1:], start=2):
+        if not any(cell.strip() for cell in cells):
+            continue
+        values = {name: cells[i].strip() if i < len(cells) else "" for name, i in where.items()}
+        for name, value in values.items():
+            if not value:
+                raise _fail(path, number, name, "empty")
+        if not values["track_id"].isdigit():
+            raise _fail(path, number, "track_id", f"{values['track_id']!r} is not a track id (a whole number)")
+        label = values["class"].lower()
+        if label not in label_store.TRACK_LABELS:
+            raise _fail(path, number, "class",
+                        f"unknown class {values['class']!r} (expected {', '.join(label_store.TRACK_LABELS)})")
+        labels.append((number, values["video"], int(values["track_id"]), label))
+    return labels
+
+
+def import_labels(db_path: Path, csv_path: Path, labelled_by: str) -> int:
+    """Store the labels of ``csv_path`` in one transaction (each replaces the track's label); returns how many.
+
+    A video no processed video matches (by stored path, else by file name), a file name two processed videos
+    share, a track the video does not have, or a track labelled twice in the file is an :class:`InputFormatError`
+    naming the row and column, and nothing is stored.
+    """
+    csv_path = Path(csv_path)
+    labels = read_labels(csv_path)
+    db = Database(Path(db_path))
+    if not db.path.is_file():
+        raise DatabaseError(f"{db.path}: no such database (process the videos first)")
+    db.ensure_schema()
+    when = utc_now()
+    with db.transaction() as connection:
+        by_path: dict[str, int] = {}
+        by_name: dict[str, list[int]] = defaultdict(list)
+        for video in label_store.video_rows(connection):
+            by_path[video["path"]] = video["video_id"]
+            by_name[PurePath(video["path"]).name].append(video["video_id"])
+        seen: dict[tuple[int, int], int] = {}
+        for number, video, track_id, label in labels:
+            video_id = by_path.get(video)
+            if video_id is None:
+                named = by_name.get(PurePath(video).name, [])
+                if len(named) > 1:
+                    raise _fail(csv_path, number, "video",
+                                f"{len(named)} processed videos are named {PurePath(video).name!r}: give the stored "
+                                "path (as `labels export` writes it)")
+                if not named:
+                    raise _fail(csv_path, number, "video", f"no processed video has the path or name {video!r}")
+                video_id = named[0]
+            if (video_id, track_id) in seen:
+                raise _fail(csv_path, number, "track_id", f"track {track_id} of {video!r} is labelled in row "
+                                                          f"{seen[(video_id, track_id)]} already")
+            seen[(video_id, track_id)] = number
+            if not label_store.set_label(connection, video_id, track_id, label, labelled_by, when):
+                raise _fail(csv_path, number, "track_id", f"video {video!r} has no track {track_id}")
+    return len(labels)
+
+
+def export_labels(db_path: Path, csv_path: Path) -> int:
+    """Write every label that still belongs to its stored track to ``csv_path`` (header ``video,track_id,class``,
+    the video as its stored path), sorted by video and track; returns how many."""
+    db = open_database(db_path)
+    with db.transaction() as connection:
+        paths = {v["video_id"]: v["path"] for v in label_store.video_rows(connection)}
+        rows = sorted(
+            (paths[r["video_id"]], int(r["track_id"]), r["label"])
+            for r in label_store.labelled_tracks(connection, label_store.TRACK_LABELS)
+        )
+    csv_path = Path(csv_path)
+    with csv_path.open("w", newline="", encoding="utf-8") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(LABEL_COLUMNS)
+        writer.writerows(rows)
+    return len(rows)

@@ -1,0 +1,123 @@
+"""``traffic-job audit import``, ``traffic-job labels import|export`` and ``traffic-job report accuracy``: what a
+person counted or labelled, in and out, and the tool's counts audited against it.
+
+Thin wrappers like the rest of the command line; ``app.cli`` registers the groups (``main.add_command(audit)``,
+``main.add_command(labels)``) and hands ``report accuracy`` to :func:`report_accuracy`. A user mistake, a bad CSV
+row included, is one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import getpass
+from pathlib import Path
+
+import click
+
+from app.cli_common import check_output_file, emit, reports_errors
+from app.errors import ConfigError
+
+_FILE = click.Path(exists=True, dir_okay=False, path_type=Path)
+_PATH = click.Path(path_type=Path)
+
+
+@click.group()
+def audit() -> None:
+    """Manual counts to audit the tool's counts against (see `traffic-job report accuracy`)."""
+
+
+@audit.command("import")
+@click.argument("csv_file", type=_FILE)
+@click.option("--db", "database", type=_PATH, default=Path("traffic.duckdb"), show_default=True)
+@click.option("--camera", required=True, help="Camera the counts were made at (a camera of the database).")
+@click.option("--line", help="Count line of every row, for a file without a line column.")
+@reports_errors
+def audit_import(csv_file: Path, database: Path, camera: str, line: str | None) -> None:
+    """Import the manual counts of CSV_FILE (a tally board's or count app's export) for CAMERA.
+
+    \b
+    A header row, then one row per interval. Columns (by header name, any order, case-insensitive):
+      start       interval start, ISO 8601 (2024-05-06T07:00; no offset = UTC); also interval_start, from
+      end         interval end, ISO 8601; or instead
+      minutes     interval length in minutes (e.g. 15); also interval_min
+      line        count line id of the camera file; or --line for every row
+      direction   a direction name of that line, or all (optional: all)
+      class       car, bus, truck, van, motorcycle, bicycle or all   } one row per class
+      count       vehicles, a whole number >= 0; also vehicles       }
+      car,bus,... one count column per class, total for all classes   (instead of class and count)
+    Comma, semicolon or tab separated. Example rows:
+      start,end,line,direction,class,count
+      2024-05-06T07:00,2024-05-06T07:15,main_road,southbound,car,41
+
+    A row with the same camera, line, direction, class and interval as a stored one replaces it. A bad row
+    (time, count, line, direction or class, an end not after its start, a missing column) is one error naming
+    the row (the header is row 1) and the column, and nothing from the file is imported.
+    """
+    from app.audit.manual_counts import import_manual_counts
+
+    result = import_manual_counts(database, csv_file, camera, line)
+    click.echo(
+        f"{csv_file}: {result.rows} manual counts for camera {camera}, {result.first_start:%Y-%m-%d %H:%M} to "
+        f"{result.last_end:%Y-%m-%d %H:%M} -> {database}"
+    )
+
+
+@click.group()
+def labels() -> None:
+    """Track labels (vehicle types) as CSV `video,track_id,class`: the labels the labelling page writes."""
+
+
+@labels.command("import")
+@click.argument("csv_file", type=_FILE)
+@click.option("--db", "database", type=_PATH, default=Path("traffic.duckdb"), show_default=True)
+@click.option("--user", help="Name stored with each label (default: the login name).")
+@reports_errors
+def labels_import(csv_file: Path, database: Path, user: str | None) -> None:
+    """Store the labels of CSV_FILE, columns video,track_id,class, as the labelling page would.
+
+    \b
+    video     the video's stored path (as `labels export` writes it) or its file name
+    track_id  the stored track's id
+    class     car, van, truck, bus, other or skip
+
+    Each replaces the track's label. A bad row (unknown video or track, unknown class, a track twice) is one error
+    naming the row and the column, and nothing from the file is stored. `classify train` learns from them.
+    """
+    from app.audit.labels_csv import import_labels
+
+    n = import_labels(database, csv_file, user or getpass.getuser())
+    click.echo(f"{csv_file}: {n} labels -> {database}")
+
+
+@labels.command("export")
+@click.option("--db", "database", type=_PATH, default=Path("traffic.duckdb"), show_default=True)
+@click.option("--out", type=_PATH, required=True, help="CSV file to write (video,track_id,class).")
+@reports_errors
+def labels_export(database: Path, out: Path) -> None:
+    """Write the labels that still belong to their stored track, the video as its stored path."""
+    from app.audit.labels_csv import export_labels
+
+    check_output_file(out, "--out")
+    n = export_labels(database, out)
+    click.echo(f"wrote {out} ({n} labels)")
+
+
+def report_accuracy(
+    database: Path, camera: str | None, start: str | None, end: str | None, out: Path, as_json: bool,
+    create_dirs: bool,
+) -> None:
+    """``traffic-job report accuracy``: the windows table to ``out`` (.csv) or the whole report (.html), and the
+    totals and confusion on stdout (``--json``: all three tables)."""
+    from app.report.accuracy import accuracy_report, format_accuracy
+    from app.report.csv_writer import write_csv
+    from app.report.html_report import write_html
+
+    suffix = out.suffix.lower()
+    if suffix not in (".csv", ".html"):
+        raise ConfigError(f"--out: {out} must end in .csv or .html (report accuracy writes no plot)")
+    check_output_file(out, "--out", create_dirs)
+    report = accuracy_report(database, camera, start, end)
+    if suffix == ".html":
+        write_html(database, out, "accuracy", camera=camera, start=start, end=end)
+    else:
+        write_csv(report.windows, out)
+    emit(as_json, report.to_json(), f"{format_accuracy(report)}\nwrote {out} ({len(report.windows)} windows)")

@@ -1,0 +1,195 @@
+"""Accuracy report: the tool's counts against a person's manual counts, window by window, and the class confusion
+of the crossings a person reviewed (``traffic-job report accuracy``).
+
+Windows (one row per manual count: camera, line, direction, class and interval)::
+
+    camera_id, line_id, direction, class, interval_start, interval_end, manual, counted, error, error_pct,
+    ratio, ratio_low, ratio_high, reviewed, video_min, source
+
+``counted`` is the tool's count over the same interval, line, direction and class, from the ``counted_crossings``
+view (reviews applied; ``all`` sums over directions or classes); ``error = counted - manual`` in vehicles,
+``error_pct = 100 * error / manual``; ``ratio = counted / manual`` with ``[ratio_low, ratio_high]`` its exact
+95 % Poisson interval (:func:`ratio_interval`); ``reviewed`` how many of the counted crossings a person has
+reviewed; ``video_min`` the minutes of processed video in the interval (0: nothing was recorded, so ``counted``
+says nothing); ``source`` where the manual count came from (file name or ``tally``).
+
+Totals (one row per camera, line, direction and class, over its windows) have the same figures after ``windows``,
+``first_start`` and ``last_end``. Confusion (one row per camera, class the tool counted and what the person saw:
+a class, ``not a vehicle`` or ``counted twice``): ``crossings`` and ``share`` of the reviewed crossings of that
+counted class.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from scipy.special import gammaincinv
+from sqlalchemy.engine import Connection
+
+from app.report.flows import Span, video_spans
+from app.report.source import read_report, report_period
+from app.report.table import ReportTable, class_order
+from app.store import audits, report_queries
+from app.store.database import Database
+
+CONFIDENCE = 0.95
+
+_FIGURES = ("manual", "counted", "error", "error_pct", "ratio", "ratio_low", "ratio_high", "reviewed", "video_min")
+WINDOW_COLUMNS: tuple[str, ...] = (
+    "camera_id", "line_id", "direction", "class", "interval_start", "interval_end", *_FIGURES, "source",
+)
+TOTAL_COLUMNS: tuple[str, ...] = (
+    "camera_id", "line_id", "direction", "class", "windows", "first_start", "last_end", *_FIGURES,
+)
+CONFUSION_COLUMNS: tuple[str, ...] = ("camera_id", "counted_class", "reviewed_as", "crossings", "share")
+
+NOT_A_VEHICLE = "not a vehicle"
+COUNTED_TWICE = "counted twice"
+
+
+def ratio_interval(counted: int, manual: int, level: float = CONFIDENCE) -> tuple[float | None, float | None]:
+    """Exact (Garwood) Poisson interval of the ratio counted / manual, the manual count taken as the truth.
+
+    ``counted`` is read as a Poisson count with mean ``ratio * manual``; the bounds are the gamma quantiles
+    ``G(k, a/2) / manual`` and ``G(k + 1, 1 - a/2) / manual`` (``k = counted``, ``a = 1 - level``; the lower
+    bound is 0 when nothing was counted). It is exact for small counts and never narrower than a binomial
+    interval of misses would be, so a handful of vehicles gives a wide interval. (None, None) when
+    ``manual`` is 0.
+    """
+    if manual <= 0:
+        return None, None
+    alpha = 1.0 - level
+    low = 0.0 if counted == 0 else float(gammaincinv(counted, alpha / 2))
+    high = float(gammaincinv(counted + 1, 1.0 - alpha / 2))
+    return round(low / manual, 3), round(high / manual, 3)
+
+
+def _figures(manual: int, counted: int, reviewed: int, video_min: float) -> tuple[Any, ...]:
+    error = counted - manual
+    low, high = ratio_interval(counted, manual)
+    share = (lambda n: round(n / manual, 3)) if manual else (lambda n: None)
+    return (manual, counted, error, round(100.0 * error / manual, 1) if manual else None, share(counted), low,
+            high, reviewed, round(video_min, 2))  # fmt: skip
+
+
+def _video_minutes(spans: Sequence[Span], start: datetime, end: datetime) -> float:
+    """Minutes of [start, end) that the spans of a camera's videos cover."""
+    seconds = sum(max(0.0, (min(end, s1) - max(start, s0)).total_seconds()) for s0, s1 in spans)
+    return min(seconds, (end - start).total_seconds()) / 60.0
+
+
+def _reviewed_as(row: Mapping[str, Any]) -> str:
+    if row["decision"] == "not_vehicle":
+        return NOT_A_VEHICLE
+    if row["decision"] == "duplicate":
+        return COUNTED_TWICE
+    return row["seen_class"] or row["counted_class"]
+
+
+@dataclass(frozen=True)
+class AccuracyReport:
+    """The three tables of the accuracy report (see the module docstring), each a ``ReportTable`` of kind
+    ``accuracy``."""
+
+    windows: ReportTable
+    totals: ReportTable
+    confusion: ReportTable
+
+    def to_json(self) -> dict[str, Any]:
+        return {"params": self.windows.params, "windows": self.windows.records(), "totals": self.totals.records(),
+                "confusion": self.confusion.records()}  # fmt: skip
+
+
+def accuracy_tables(
+    windows: Sequence[Mapping[str, Any]], confusion: Sequence[Mapping[str, Any]],
+    spans: Mapping[str, Sequence[Span]], params: dict[str, Any] | None = None,
+) -> AccuracyReport:
+    """The report from query rows (pure: no database).
+
+    windows: :func:`app.store.audits.audited_windows` rows. confusion: :func:`app.store.audits.review_confusion`
+    rows. spans: :func:`app.report.flows.video_spans`.
+    """
+    params = dict(params or {}, confidence=CONFIDENCE)
+    rows, sums = [], defaultdict(lambda: [0, None, None, 0, 0, 0, 0.0])
+    for w in windows:
+        video_min = _video_minutes(spans.get(w["camera_id"], ()), w["start_ts"], w["end_ts"])
+        figures = _figures(int(w["manual"]), int(w["counted"]), int(w["reviewed"]), video_min)
+        rows.append((w["camera_id"], w["line_id"], w["direction"], w["class"], w["start_ts"], w["end_ts"], *figures,
+                     w["source"]))
+        total = sums[(w["camera_id"], w["line_id"], w["direction"], w["class"])]
+        total[0] += 1
+        total[1] = w["start_ts"] if total[1] is None else min(total[1], w["start_ts"])
+        total[2] = w["end_ts"] if total[2] is None else max(total[2], w["end_ts"])
+        for i, value in enumerate((w["manual"], w["counted"], w["reviewed"], video_min), start=3):
+            total[i] += value
+    order = lambda key: (key[0], key[1], key[2], class_order(key[3]), key[3])  # noqa: E731
+    totals = [(*key, n, first, last, *_figures(int(m), int(c), int(r), v))
+              for key, (n, first, last, m, c, r, v) in sorted(sums.items(), key=lambda item: order(item[0]))]
+    seen: dict[tuple[str, str, str], int] = defaultdict(int)
+    for row in confusion:
+        seen[(row["camera_id"], row["counted_class"], _reviewed_as(row))] += int(row["crossings"])
+    per_class: dict[tuple[str, str], int] = defaultdict(int)
+    for (camera, counted, _), n in seen.items():
+        per_class[(camera, counted)] += n
+    confusion_rows = [
+        (camera, counted, reviewed_as, n, round(n / per_class[(camera, counted)], 3))
+        for (camera, counted, reviewed_as), n in sorted(
+            seen.items(), key=lambda item: (item[0][0], class_order(item[0][1]), item[0][1], class_order(item[0][2]),
+                                            item[0][2]))
+    ]  # fmt: skip
+    return AccuracyReport(
+        ReportTable("accuracy", WINDOW_COLUMNS, tuple(rows), params),
+        ReportTable("accuracy", TOTAL_COLUMNS, tuple(totals), params),
+        ReportTable("accuracy", CONFUSION_COLUMNS, tuple(confusion_rows), params),
+    )
+
+
+def accuracy_report(
+    db_path: str | Path | Database,
+    camera: str | None = None,
+    start: str | datetime | None = None,
+    end: str | datetime | None = None,
+) -> AccuracyReport:
+    """Manual counts against the tool's counts, and the confusion of reviewed crossings (module docstring).
+
+    camera: one camera id, or None for all. start, end: ISO 8601 strings or datetimes (naive UTC; a bare date for
+    ``end`` includes that day): windows that start in [start, end), reviewed crossings in it. Raises
+    :class:`app.errors.ConfigError` for a bad value, :class:`app.errors.DatabaseError` for a missing or outdated
+    database.
+    """
+    t0, t1 = report_period(start, end)
+
+    def query(connection: Connection) -> tuple[list, list, list]:
+        return (
+            audits.audited_windows(connection, camera, t0, t1),
+            audits.review_confusion(connection, camera, t0, t1),
+            report_queries.camera_videos(connection, camera),
+        )
+
+    (windows, confusion, videos), params = read_report(db_path, camera, t0, t1, query)
+    return accuracy_tables(windows, confusion, video_spans(videos), params)
+
+
+def format_accuracy(report: AccuracyReport) -> str:
+    """The totals and the confusion as text, for the terminal."""
+    lines = [f"{'camera':<10} {'line':<16} {'direction':<12} {'class':<8} {'windows':>7} {'manual':>7} "
+             f"{'counted':>7} {'error':>6} {'error%':>7}  ratio (95% interval)"]  # fmt: skip
+    for r in report.totals.records():
+        pct = "-" if r["error_pct"] is None else f"{r['error_pct']:+.1f}"
+        ratio = "-" if r["ratio"] is None else f"{r['ratio']:.3f} ({r['ratio_low']:.3f}-{r['ratio_high']:.3f})"
+        lines.append(f"{r['camera_id']:<10} {r['line_id']:<16} {r['direction']:<12} {r['class']:<8} "
+                     f"{r['windows']:>7} {r['manual']:>7} {r['counted']:>7} {r['error']:>+6} {pct:>7}  {ratio}")
+    if not report.totals.rows:
+        lines.append("no manual counts in this period (import some with `traffic-job audit import`)")
+    if report.confusion.rows:
+        lines.append("reviewed crossings: counted as -> reviewed as")
+        lines += [f"  {r['camera_id']}: {r['counted_class']} -> {r['reviewed_as']}: {r['crossings']} "
+                  f"({100 * r['share']:.0f}%)" for r in report.confusion.records()]  # fmt: skip
+    else:
+        lines.append("no reviewed crossings in this period (review them in `traffic-job ui`)")
+    return "\n".join(lines)

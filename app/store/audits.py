@@ -1,0 +1,165 @@
+"""Manual counts and the tool's counts over the same windows: the queries behind ``audit import`` and
+``report accuracy``.
+
+Each function takes an open connection (one transaction of :class:`app.store.database.Database`) and returns
+plain Python values. Time bounds are naive UTC, ``start`` inclusive and ``end`` exclusive, None for no bound; a
+window belongs to a period when it starts inside it. Every value from the command line reaches DuckDB as a bound
+parameter.
+
+The tool's count of a window comes from the ``counted_crossings`` view (migration 0007: crossings as a person's
+review leaves them), so a crossing marked "not a vehicle" or "counted twice" no longer counts and a re-classed one
+counts in its new class.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime
+from typing import Any
+
+import sqlalchemy as sa
+from sqlalchemy.engine import Connection
+
+from app.store.schema import crossing_reviews, line_crossings, manual_counts, tracks, videos
+
+ALL = "all"
+"""``direction`` or ``class`` of a manual count that totals over them."""
+
+counted_crossings = sa.table(
+    "counted_crossings",
+    sa.column("video_id"), sa.column("track_id"), sa.column("line_id"), sa.column("direction"),
+    sa.column("frame"), sa.column("ts"), sa.column("class"), sa.column("reviewed"), sa.column("decision"),
+)  # fmt: skip
+"""The view of migration 0007 (not a table of :mod:`app.store.schema`, which mirrors tables only)."""
+
+
+@dataclass(frozen=True)
+class ManualCount:
+    """One manual count: ``count`` vehicles crossed ``line_id`` in ``direction`` (or ``'all'``) of class ``cls``
+    (or ``'all'``) during ``[start_ts, end_ts)`` (naive UTC)."""
+
+    camera_id: str
+    line_id: str
+    direction: str
+    cls: str
+    start_ts: datetime
+    end_ts: datetime
+    count: int
+
+
+def replace_manual_counts(
+    connection: Connection, counts: Sequence[ManualCount], source: str, imported_at: datetime
+) -> int:
+    """Store ``counts``, each replacing any stored row with the same camera, line, direction, class and window;
+    returns how many were stored."""
+    m = manual_counts.c
+    for row in counts:
+        connection.execute(
+            manual_counts.delete().where(
+                m.camera_id == row.camera_id, m.line_id == row.line_id, m.direction == row.direction,
+                m["class"] == row.cls, m.start_ts == row.start_ts, m.end_ts == row.end_ts,
+            )
+        )  # fmt: skip
+    if counts:
+        connection.execute(
+            manual_counts.insert(),
+            [
+                {"camera_id": r.camera_id, "line_id": r.line_id, "direction": r.direction, "class": r.cls,
+                 "start_ts": r.start_ts, "end_ts": r.end_ts, "count": r.count, "source": source,
+                 "imported_at": imported_at}
+                for r in counts
+            ],
+        )  # fmt: skip
+    return len(counts)
+
+
+def _period(column: sa.ColumnElement, start: datetime | None, end: datetime | None) -> list[sa.ColumnElement[bool]]:
+    where = []
+    if start is not None:
+        where.append(column >= sa.bindparam("start", start, type_=sa.DateTime()))
+    if end is not None:
+        where.append(column < sa.bindparam("end", end, type_=sa.DateTime()))
+    return where
+
+
+def audited_windows(
+    connection: Connection, camera: str | None = None, start: datetime | None = None, end: datetime | None = None
+) -> list[dict[str, Any]]:
+    """Every manual count whose window starts in [start, end), with the tool's count over the same window.
+
+    Rows ``{camera_id, line_id, direction, class, start_ts, end_ts, manual, source, counted, reviewed}``:
+    ``counted`` is the number of ``counted_crossings`` of the camera's videos on that line with ``ts`` in the
+    window, in that direction and class (every direction, every class, ``unknown`` included, where the manual
+    row says ``all``); ``reviewed`` how many of those a person has reviewed. Sorted by camera, line, window,
+    direction and class.
+    """
+    m, c = manual_counts.c, counted_crossings.c
+    crossings = sa.select(videos.c.camera_id, c.line_id, c.direction, c["class"], c.ts, c.reviewed).join_from(
+        counted_crossings, videos, videos.c.video_id == c.video_id
+    ).subquery("c")  # fmt: skip
+    k = crossings.c
+    matches = sa.and_(
+        k.camera_id == m.camera_id,
+        k.line_id == m.line_id,
+        k.ts >= m.start_ts,
+        k.ts < m.end_ts,
+        sa.or_(m.direction == ALL, k.direction == m.direction),
+        sa.or_(m["class"] == ALL, k["class"] == m["class"]),
+    )
+    where = _period(m.start_ts, start, end)
+    if camera is not None:
+        where.append(m.camera_id == sa.bindparam("camera", camera, type_=sa.String()))
+    key = (m.camera_id, m.line_id, m.direction, m["class"], m.start_ts, m.end_ts, m.count, m.source)
+    statement = (
+        sa.select(
+            *key[:6], m.count.label("manual"), m.source,
+            sa.func.count(k.ts).label("counted"),
+            sa.func.count(k.ts).filter(k.reviewed).label("reviewed"),
+        )
+        .select_from(manual_counts.outerjoin(crossings, matches))
+        .where(*where)
+        .group_by(*key)
+        .order_by(m.camera_id, m.line_id, m.start_ts, m.end_ts, m.direction, m["class"])
+    )  # fmt: skip
+    return [dict(row) for row in connection.execute(statement).mappings().all()]
+
+
+def review_confusion(
+    connection: Connection, camera: str | None = None, start: datetime | None = None, end: datetime | None = None
+) -> list[dict[str, Any]]:
+    """What the tool said against what a person saw, over the reviewed crossings with ``ts`` in [start, end).
+
+    Only reviews that still apply count (their track still spans the frames it spanned when reviewed, as the
+    ``counted_crossings`` view requires). Rows ``{camera_id, counted_class, decision, seen_class, crossings}``:
+    ``counted_class`` is the crossing's class as the tool stored it, ``decision`` one of confirm, reclass,
+    not_vehicle, duplicate, ``seen_class`` the review's class (None where the review has none). Sorted.
+    """
+    r, c, t = crossing_reviews.c, line_crossings.c, tracks.c
+    joined = (
+        crossing_reviews.join(
+            tracks,
+            sa.and_(t.video_id == r.video_id, t.track_id == r.track_id, t.first_frame == r.first_frame,
+                    t.last_frame == r.last_frame),
+        )
+        .join(
+            line_crossings,
+            sa.and_(c.video_id == r.video_id, c.track_id == r.track_id, c.line_id == r.line_id, c.frame == r.frame),
+        )
+        .join(videos, videos.c.video_id == r.video_id)
+    )  # fmt: skip
+    where = _period(c.ts, start, end)
+    if camera is not None:
+        where.append(videos.c.camera_id == sa.bindparam("camera", camera, type_=sa.String()))
+    key = (videos.c.camera_id, c["class"], r.decision, r["class"])
+    statement = (
+        sa.select(
+            videos.c.camera_id, c["class"].label("counted_class"), r.decision, r["class"].label("seen_class"),
+            sa.func.count().label("crossings"),
+        )
+        .select_from(joined)
+        .where(*where)
+        .group_by(*key)
+        .order_by(*key)
+    )  # fmt: skip
+    return [dict(row) for row in connection.execute(statement).mappings().all()]

@@ -1,0 +1,156 @@
+"""audit import: manual counts in every documented layout land as the same rows; a bad file is refused in one line
+naming the row and the column, and stores nothing."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from pathlib import Path
+
+import pytest
+import sqlalchemy as sa
+
+from app.audit.manual_counts import import_manual_counts, read_manual_counts
+from app.errors import ConfigError, InputFormatError
+from app.store import Database
+from app.store.audits import ManualCount
+from app.store.schema import manual_counts
+
+LINES = {"main_road": ["southbound", "northbound"]}
+T0, T1, T2 = datetime(2024, 5, 6, 7, 0), datetime(2024, 5, 6, 7, 15), datetime(2024, 5, 6, 7, 30)
+
+EXPECTED = {
+    ManualCount("c010", "main_road", "southbound", "car", T0, T1, 2),
+    ManualCount("c010", "main_road", "southbound", "bus", T0, T1, 1),
+    ManualCount("c010", "main_road", "southbound", "car", T1, T2, 0),
+    ManualCount("c010", "main_road", "southbound", "bus", T1, T2, 0),
+}
+
+CANONICAL = """start,end,line,direction,class,count
+2024-05-06T07:00,2024-05-06T07:15,main_road,southbound,car,2
+2024-05-06T07:00,2024-05-06T07:15,main_road,southbound,bus,1
+2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,0
+2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,bus,0
+"""
+
+LAYOUTS = {
+    "canonical": (CANONICAL, None),
+    "start and minutes, other header names, semicolons, offset times": (
+        "Interval_Start;Minutes;Line_ID;Dir;Vehicle_Class;Vehicles\n"
+        "2024-05-06T09:00+02:00;15;main_road;Southbound;Car;2\n"
+        "2024-05-06T09:00+02:00;15;main_road;southbound;BUS;1\n"
+        "2024-05-06 07:15:00Z;15;main_road;southbound;car;0\n"
+        "2024-05-06 07:15:00;15.0;main_road;southbound;bus;0\n",
+        None,
+    ),
+    "wide: a column per class": (
+        "start,end,line,direction,car,bus\n"
+        "2024-05-06T07:00,2024-05-06T07:15,main_road,southbound,2,1\n"
+        "\n"
+        "2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,0,0\n",
+        None,
+    ),
+    "wide, no line column (--line), tabs": (
+        "start\tminutes\tdirection\tcar\tbus\n"
+        "2024-05-06T07:00\t15\tsouthbound\t2\t1\n"
+        "2024-05-06T07:15\t15\tsouthbound\t0\t0\n",
+        "main_road",
+    ),
+}
+
+
+def _write(tmp_path: Path, text: str, name: str = "counts.csv") -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize("layout", list(LAYOUTS))
+def test_every_layout_reads_as_the_same_rows(tmp_path: Path, layout: str) -> None:
+    text, line = LAYOUTS[layout]
+    assert set(read_manual_counts(_write(tmp_path, text), "c010", LINES, line)) == EXPECTED
+
+
+def test_all_directions_and_classes_and_a_total_column(tmp_path: Path) -> None:
+    text = "start,minutes,line,car,total\n2024-05-06T07:00,15,main_road,3,5\n"
+    rows = read_manual_counts(_write(tmp_path, text), "c010", LINES)
+    assert {(r.direction, r.cls, r.count) for r in rows} == {("all", "car", 3), ("all", "all", 5)}
+
+
+def _stored(db: Database) -> list[tuple]:
+    m = manual_counts.c
+    with db.transaction() as c:
+        return [tuple(r) for r in c.execute(
+            sa.select(m.camera_id, m.line_id, m.direction, m["class"], m.start_ts, m.end_ts, m.count, m.source)
+            .order_by(m.start_ts, m["class"])
+        )]  # fmt: skip
+
+
+def test_import_stores_the_rows_and_a_reimport_replaces_them(audit_db: Database, tmp_path: Path) -> None:
+    path = _write(tmp_path, CANONICAL)
+    result = import_manual_counts(audit_db.path, path, "c010")
+    assert (result.rows, result.first_start, result.last_end) == (4, T0, T2)
+    assert {ManualCount(*row[:7]) for row in _stored(audit_db)} == EXPECTED
+    fixed = _write(tmp_path, CANONICAL.replace("southbound,bus,1", "southbound,bus,3"), "fixed.csv")
+    import_manual_counts(audit_db.path, fixed, "c010")
+    stored = _stored(audit_db)
+    assert len(stored) == 4
+    assert [(r[3], r[6], r[7]) for r in stored if r[4] == T0] == [("bus", 3, "fixed.csv"), ("car", 2, "fixed.csv")]
+
+
+GOOD_ROW = "2024-05-06T07:00,2024-05-06T07:15,main_road,southbound,car,2"
+MALFORMED = {
+    # the bad cell's row: the header is row 1, GOOD_ROW row 2
+    "bad time": ("2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,1\n"
+                 "07:30,2024-05-06T07:45,main_road,southbound,car,1", "row 4, column start"),
+    "negative count": ("2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,-3", "row 3, column count"),
+    "fractional count": ("2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,2.5", "row 3, column count"),
+    "unknown class": ("2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,lorry,1", "row 3, column class"),
+    "unknown line": ("2024-05-06T07:15,2024-05-06T07:30,side_road,southbound,car,1", "row 3, column line"),
+    "unknown direction": ("2024-05-06T07:15,2024-05-06T07:30,main_road,eastbound,car,1", "row 3, column direction"),
+    "end before start": ("2024-05-06T07:15,2024-05-06T07:00,main_road,southbound,car,1", "row 3, column end"),
+    "empty cell": ("2024-05-06T07:15,2024-05-06T07:30,main_road,,car,1", "row 3, column direction"),
+    "repeated row": (GOOD_ROW.rpartition(",")[0] + ",5", "row 3, column class"),
+}
+
+
+@pytest.mark.parametrize("case", list(MALFORMED))
+def test_a_malformed_row_is_refused_naming_row_and_column_and_nothing_is_stored(
+    audit_db: Database, tmp_path: Path, case: str
+) -> None:
+    rows, where = MALFORMED[case]
+    path = _write(tmp_path, f"start,end,line,direction,class,count\n{GOOD_ROW}\n{rows}\n")
+    with pytest.raises(InputFormatError) as caught:
+        import_manual_counts(audit_db.path, path, "c010")
+    message = str(caught.value)
+    assert message.startswith(f"{path} {where}: ") and "\n" not in message
+    assert _stored(audit_db) == []
+
+
+@pytest.mark.parametrize(
+    ("header", "row", "where"),
+    [
+        ("start,end,line,direction,class", GOOD_ROW.rpartition(",")[0], "row 1, column count"),
+        ("start,line,direction,class,count", "2024-05-06T07:00,main_road,southbound,car,2", "row 1, column end"),
+        ("start,end,direction,class,count", "2024-05-06T07:00,2024-05-06T07:15,southbound,car,2", "row 1, column line"),
+        ("start,end,minutes,line,class,count", "2024-05-06T07:00,2024-05-06T07:15,15,main_road,car,2",
+         "row 1, column minutes"),
+        ("start,end,line,class,count,car", "2024-05-06T07:00,2024-05-06T07:15,main_road,car,2,2", "row 1, column class"),
+    ],
+)
+def test_a_bad_header_is_refused_naming_the_column(tmp_path: Path, header: str, row: str, where: str) -> None:
+    path = _write(tmp_path, f"{header}\n{row}\n")
+    with pytest.raises(InputFormatError) as caught:
+        read_manual_counts(path, "c010", LINES)
+    assert str(caught.value).startswith(f"{path} {where}")
+
+
+def test_unknown_camera_or_line_option_is_a_config_error(audit_db: Database, tmp_path: Path) -> None:
+    path = _write(tmp_path, CANONICAL)
+    with pytest.raises(ConfigError, match="--camera: unknown camera 'c999'"):
+        import_manual_counts(audit_db.path, path, "c999")
+    with pytest.raises(ConfigError, match="--camera: camera 'c020' has no count lines"):
+        import_manual_counts(audit_db.path, path, "c020")
+    wide = _write(tmp_path, "start,minutes,car\n2024-05-06T07:00,15,2\n", "wide.csv")
+    with pytest.raises(ConfigError, match="--line: camera 'c010' has no count line 'side'"):
+        import_manual_counts(audit_db.path, wide, "c010", "side")
+    assert _stored(audit_db) == []
