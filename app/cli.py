@@ -444,7 +444,7 @@ def report(
     from app.errors import ConfigError
 
     if kind == "accuracy":
-        return report_accuracy(database, camera, start, end, out, as_json, create_dirs)
+        return report_accuracy(database, camera, start, end, out, fmt, as_json, create_dirs)
     if as_json:
         raise ConfigError(f"--json: report {kind} writes its figures to --out only (report accuracy prints them)")
 

@@ -35,18 +35,21 @@ def audit_import(csv_file: Path, database: Path, camera: str, line: str | None) 
     """Import the manual counts of CSV_FILE (a tally board's or count app's export) for CAMERA.
 
     \b
-    A header row, then one row per interval. Columns (by header name, any order, case-insensitive):
-      start       interval start, ISO 8601 (2024-05-06T07:00; no offset = UTC); also interval_start, from
-      end         interval end, ISO 8601; or instead
-      minutes     interval length in minutes (e.g. 15); also interval_min
-      line        count line id of the camera file; or --line for every row
-      direction   a direction name of that line, or all (optional: all)
-      class       car, bus, truck, van, motorcycle, bicycle or all   } one row per class
-      count       vehicles, a whole number >= 0; also vehicles       }
-      car,bus,... one count column per class, total for all classes   (instead of class and count)
-    Comma, semicolon or tab separated. Example rows:
+    A header row, then one row per interval. Columns, by header name (any order, any case):
+      start       interval start, ISO 8601: 2024-05-06T07:00 (no offset: UTC) also interval_start, from
+      end         interval end, ISO 8601, after start                        also interval_end, to
+      minutes     instead of end: the interval's length in minutes, e.g. 15  also interval_min
+      line        a count line of the camera file (or --line for every row)  also line_id
+      direction   a direction name of that line, or all (no column: all)     also dir
+      class       car, bus, truck, van, motorcycle, bicycle, or all          also vehicle_class, type
+      count       vehicles counted, a whole number >= 0                      also vehicles, volume
+      car,van,... (wide) a count column per class, and total for all classes, instead of class and count
+    Comma, semicolon or tab separated. Examples:
       start,end,line,direction,class,count
       2024-05-06T07:00,2024-05-06T07:15,main_road,southbound,car,41
+    \b
+      start,minutes,line,direction,car,van,truck,bus
+      2024-05-06T07:00,15,main_road,southbound,41,3,1,0
 
     A row with the same camera, line, direction, class and interval as a stored one replaces it. A bad row
     (time, count, line, direction or class, an end not after its start, a missing column) is one error naming
@@ -102,8 +105,8 @@ def labels_export(database: Path, out: Path) -> None:
 
 
 def report_accuracy(
-    database: Path, camera: str | None, start: str | None, end: str | None, out: Path, as_json: bool,
-    create_dirs: bool,
+    database: Path, camera: str | None, start: str | None, end: str | None, out: Path, fmt: str | None,
+    as_json: bool, create_dirs: bool,
 ) -> None:
     """``traffic-job report accuracy``: the windows table to ``out`` (.csv) or the whole report (.html), and the
     totals and confusion on stdout (``--json``: all three tables)."""
@@ -114,6 +117,8 @@ def report_accuracy(
     suffix = out.suffix.lower()
     if suffix not in (".csv", ".html"):
         raise ConfigError(f"--out: {out} must end in .csv or .html (report accuracy writes no plot)")
+    if fmt is not None and f".{fmt}" != suffix:
+        raise ConfigError(f"--format {fmt}: report accuracy writes what --out ends in ({out})")
     check_output_file(out, "--out", create_dirs)
     report = accuracy_report(database, camera, start, end)
     if suffix == ".html":

@@ -46,7 +46,8 @@ def read_labels(path: Path) -> list[tuple[int, str, int, str]]:
     for name in LABEL_COLUMNS:
         if header.count(name) != 1:
             problem = "missing from" if name not in header else "repeated in"
-            raise _fail(path, 1, name, f"{problem} the header {','.join(rows[0])!r} (expected {','.join(LABEL_COLUMNS)})")
+            raise _fail(path, 1, name,
+                        f"{problem} the header {','.join(rows[0])!r} (expected {','.join(LABEL_COLUMNS)})")
     where = {name: header.index(name) for name in LABEL_COLUMNS}
     labels = []
     for number, cells in enumerate(rows[1:], start=2):

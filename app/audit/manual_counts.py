@@ -172,7 +172,8 @@ def read_manual_counts(
         if "end" in columns.index:
             end = _time(path, row, *cell("end"))
             if end <= start:
-                raise _fail(path, row, cell("end")[0], f"{end.isoformat(' ')} is not after start {start.isoformat(' ')}")
+                raise _fail(path, row, cell("end")[0],
+                            f"{end.isoformat(' ')} is not after start {start.isoformat(' ')}")
         else:
             column, value = cell("minutes")
             try:

@@ -134,7 +134,8 @@ def test_a_malformed_row_is_refused_naming_row_and_column_and_nothing_is_stored(
         ("start,end,direction,class,count", "2024-05-06T07:00,2024-05-06T07:15,southbound,car,2", "row 1, column line"),
         ("start,end,minutes,line,class,count", "2024-05-06T07:00,2024-05-06T07:15,15,main_road,car,2",
          "row 1, column minutes"),
-        ("start,end,line,class,count,car", "2024-05-06T07:00,2024-05-06T07:15,main_road,car,2,2", "row 1, column class"),
+        ("start,end,line,class,count,car", "2024-05-06T07:00,2024-05-06T07:15,main_road,car,2,2",
+         "row 1, column class"),
     ],
 )
 def test_a_bad_header_is_refused_naming_the_column(tmp_path: Path, header: str, row: str, where: str) -> None:

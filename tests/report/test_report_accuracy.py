@@ -1,0 +1,134 @@
+"""report accuracy: manual counts against the tool's counts of the hand-built database, reviews applied, with an
+exact Poisson interval, the confusion of reviewed crossings, and the audited accuracy beside the flows in HTML."""
+
+from __future__ import annotations
+
+import shutil
+from datetime import datetime, timedelta
+from pathlib import Path
+
+import pytest
+
+from app.report import write_html
+from app.report.accuracy import accuracy_report, ratio_interval
+from app.store import Database
+from app.store.audits import ManualCount, replace_manual_counts
+from app.store.schema import crossing_reviews
+
+from .report_builders import START
+
+C010 = 379997678894529555
+"""video_id of camera c010's video in the builder's database (its tracks 1-3 cross main_road southbound at 07:02
+as car, 07:05 as car and 07:10 as bus, frames 1200, 3000 and 6000)."""
+
+
+@pytest.fixture
+def db(report_db: Database, tmp_path: Path) -> Database:
+    path = tmp_path / "traffic.duckdb"
+    shutil.copyfile(report_db.path, path)
+    return Database(path, lock_timeout_s=10)
+
+
+def _at(minutes: float) -> datetime:
+    return START + timedelta(minutes=minutes)
+
+
+def _manual(db: Database, *rows: tuple[str, str, str, float, float, int], camera: str = "c010") -> None:
+    counts = [ManualCount(camera, line, d, cls, _at(a), _at(b), n) for line, d, cls, a, b, n in rows]
+    db.run(replace_manual_counts, counts, "hand.csv", datetime(2024, 6, 1))
+
+
+def _review(db: Database, track_id: int, frame: int, decision: str, cls: str | None, extent: tuple[int, int]) -> None:
+    db.run(lambda c: c.execute(crossing_reviews.insert().values(
+        video_id=C010, track_id=track_id, line_id="main_road", frame=frame, first_frame=extent[0],
+        last_frame=extent[1], decision=decision, **{"class": cls}, reviewed_by="ana", reviewed_at=datetime(2024, 6, 1),
+    )))  # fmt: skip
+
+
+def _by_key(table) -> dict[tuple, dict]:
+    return {(r["direction"], r["class"], r["interval_start"]): r for r in table.records()}
+
+
+def test_ratio_interval_is_the_exact_poisson_one() -> None:
+    # Garwood's 95 % limits for 0 and 10 events (0, 3.689) and (4.795, 18.390), as tabulated
+    assert ratio_interval(0, 5) == (0.0, round(3.6889 / 5, 3))
+    assert ratio_interval(10, 10) == (round(4.7954 / 10, 3), round(18.3904 / 10, 3))
+    assert ratio_interval(3, 0) == (None, None)
+    low, high = ratio_interval(400, 400)
+    assert 0.9 < low < 1.0 < high < 1.11  # narrows as the sample grows
+
+
+def test_windows_compare_manual_and_counted_per_line_direction_and_class(db: Database) -> None:
+    _manual(
+        db,
+        ("main_road", "southbound", "car", 0, 15, 3),     # counted: cars at 07:02 and 07:05
+        ("main_road", "southbound", "all", 0, 60, 10),    # 3 + 1 + 0 + 2
+        ("main_road", "all", "all", 45, 60, 2),           # 07:50 van, 07:55 car; no northbound in it
+        ("main_road", "northbound", "bus", 75, 90, 0),    # the bus at 08:20
+        ("main_road", "southbound", "car", 110, 130, 4),  # video ends at 09:00: 10 of the 20 minutes recorded
+    )
+    report = accuracy_report(db)
+    rows = _by_key(report.windows)
+    car = rows[("southbound", "car", _at(0))]
+    assert (car["manual"], car["counted"], car["error"], car["error_pct"]) == (3, 2, -1, -33.3)
+    assert (car["ratio"], car["ratio_low"], car["ratio_high"]) == (0.667, *ratio_interval(2, 3))
+    assert (car["interval_end"], car["video_min"], car["reviewed"], car["source"]) == (_at(15), 15.0, 0, "hand.csv")
+    assert rows[("southbound", "all", _at(0))]["counted"] == 6
+    assert rows[("all", "all", _at(45))]["counted"] == 2
+    bus = rows[("northbound", "bus", _at(75))]
+    assert (bus["counted"], bus["error"], bus["error_pct"], bus["ratio"], bus["ratio_low"]) == (1, 1, None, None, None)
+    late = rows[("southbound", "car", _at(110))]
+    assert (late["counted"], late["video_min"]) == (0, 10.0)
+    totals = {(r["direction"], r["class"]): r for r in report.totals.records()}
+    car_total = totals[("southbound", "car")]
+    assert (car_total["windows"], car_total["first_start"], car_total["last_end"]) == (2, _at(0), _at(130))
+    assert (car_total["manual"], car_total["counted"], car_total["error"], car_total["video_min"]) == (7, 2, -5, 25.0)
+    assert report.confusion.rows == ()
+
+
+def test_camera_and_period_select_the_windows(db: Database) -> None:
+    _manual(db, ("main_road", "southbound", "car", 0, 15, 2), ("main_road", "southbound", "car", 60, 75, 4))
+    _manual(db, ("bridge", "east", "truck", 15, 45, 1), camera="c020")
+    assert len(accuracy_report(db).windows) == 3
+    only = accuracy_report(db, camera="c020").windows.records()
+    assert [(r["camera_id"], r["counted"]) for r in only] == [("c020", 1)]
+    later = accuracy_report(db, start="2024-05-06T07:30", end="2024-05-06T09:00").windows.records()
+    assert [(r["interval_start"], r["counted"]) for r in later] == [(_at(60), 4)]  # 08:01, 08:03, 08:07, 08:14
+
+
+def test_reviews_change_counted_and_give_the_confusion(db: Database) -> None:
+    _manual(
+        db,
+        ("main_road", "southbound", "car", 0, 15, 1),
+        ("main_road", "southbound", "bus", 0, 15, 0),
+        ("main_road", "southbound", "van", 0, 15, 1),
+    )
+    before = {r["class"]: r["counted"] for r in accuracy_report(db).windows.records()}
+    assert before == {"car": 2, "bus": 1, "van": 0}
+    _review(db, 1, 1200, "confirm", "car", (0, 19))
+    _review(db, 2, 3000, "duplicate", None, (5, 24))
+    _review(db, 3, 6000, "reclass", "van", (10, 29))
+    report = accuracy_report(db)
+    after = {r["class"]: (r["counted"], r["reviewed"], r["error"]) for r in report.windows.records()}
+    assert after == {"car": (1, 1, 0), "bus": (0, 0, 0), "van": (1, 1, 0)}
+    assert [(r["counted_class"], r["reviewed_as"], r["crossings"], r["share"]) for r in report.confusion.records()] == [
+        ("car", "car", 1, 0.5), ("car", "counted twice", 1, 0.5), ("bus", "van", 1, 1.0),
+    ]
+
+
+def test_a_review_of_a_track_a_rerun_replaced_changes_nothing(db: Database) -> None:
+    _manual(db, ("main_road", "southbound", "bus", 0, 15, 0))
+    _review(db, 3, 6000, "not_vehicle", None, (10, 30))  # the track spans frames 10-29 now
+    report = accuracy_report(db)
+    assert report.windows.records()[0]["counted"] == 1 and report.confusion.rows == ()
+
+
+def test_flows_html_shows_each_cameras_audited_accuracy_or_that_none_was(db: Database, tmp_path: Path) -> None:
+    _manual(db, ("main_road", "southbound", "car", 0, 15, 3))
+    _review(db, 2, 3000, "duplicate", None, (5, 24))
+    html = write_html(db, tmp_path / "flows.html", "flows").read_text()
+    c010, c020 = html.split('id="camera-c010"')[1].split('id="camera-c020"')
+    assert "<h3>Audited accuracy</h3>" in c010 and "-66.7" in c010 and "1 counted crossings reviewed" in c010
+    assert "No manual counts audited for this camera" in c020
+    report = write_html(db, tmp_path / "accuracy.html", "accuracy").read_text()
+    assert "Audited windows (1)" in report and "counted twice" in report and "hand.csv" in report
