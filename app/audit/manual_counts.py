@@ -4,8 +4,8 @@ A file has a header row, then one row per interval (and line, direction, class).
 (case-insensitive; the alternatives in :data:`HEADER_NAMES` are accepted too)::
 
     start       interval start, ISO 8601 (2024-05-06T07:00 or 2024-05-06 07:00:00; no offset = UTC)
-    end         interval end, ISO 8601, after start        } one of the two
-    minutes     interval length in minutes, > 0            }
+    end         interval end, ISO 8601, after start           } one of the two
+    minutes     interval length in minutes, > 0, a day at most }
     line        count line id of the camera file (or --line for a file without this column)
     direction   a direction name of that line, or ``all``
     class       car, bus, truck, van, motorcycle, bicycle, or ``all``   } long: one row per class
@@ -51,6 +51,8 @@ HEADER_NAMES: dict[str, tuple[str, ...]] = {
     "count": ("count", "vehicles", "volume"),
 }
 """Accepted header names of each column; the first is the canonical one."""
+
+MINUTES_PER_DAY = 24 * 60
 
 TOTAL_NAMES: tuple[str, ...] = ("all", "total")
 """A class column (wide) or class value (long) that counts every class."""
@@ -118,6 +120,16 @@ def _count(path: Path, row: int, column: str, text: str) -> int:
     return int(text)
 
 
+def _minutes(path: Path, row: int, column: str, text: str) -> float:
+    try:
+        minutes = float(text)
+    except ValueError:
+        minutes = math.nan
+    if not 0 < minutes <= MINUTES_PER_DAY:
+        raise _fail(path, row, column, f"{text!r} is not a number of minutes > 0 and at most {MINUTES_PER_DAY}")
+    return minutes
+
+
 def _choice(path: Path, row: int, column: str, text: str, allowed: Sequence[str], what: str) -> str:
     for value in allowed:
         if text.lower() == value.lower():
@@ -160,13 +172,14 @@ def read_manual_counts(
         row = reader.line_num
         if not any(cell.strip() for cell in cells):
             continue
+        values = [cells[i].strip() if i < len(cells) else "" for i in range(len(names))]
 
         def cell(field: str) -> tuple[str, str]:
+            """(header name, value) of a field of this row; an empty value is an error."""
             i = columns.index[field]
-            value = cells[i].strip() if i < len(cells) else ""
-            if not value:
+            if not values[i]:
                 raise _fail(path, row, names[i], "empty")
-            return names[i], value
+            return names[i], values[i]
 
         start = _time(path, row, *cell("start"))
         if "end" in columns.index:
@@ -175,24 +188,13 @@ def read_manual_counts(
                 raise _fail(path, row, cell("end")[0],
                             f"{end.isoformat(' ')} is not after start {start.isoformat(' ')}")
         else:
-            column, value = cell("minutes")
-            try:
-                minutes = float(value)
-            except ValueError:
-                minutes = math.nan
-            if not minutes > 0 or math.isinf(minutes):
-                raise _fail(path, row, column, f"{value!r} is not a number of minutes > 0")
-            end = start + timedelta(minutes=minutes)
+            end = start + timedelta(minutes=_minutes(path, row, *cell("minutes")))
         line_id = line if line is not None else _choice(path, row, *cell("line"), list(lines), "line")
         direction = ALL
         if "direction" in columns.index:
             direction = _choice(path, row, *cell("direction"), [*lines[line_id], ALL], f"direction of {line_id}")
         if columns.wide:
-            per_class = [(cls, names[i], cells[i].strip() if i < len(cells) else "") for cls, i in columns.wide.items()]
-            for cls, column, value in per_class:
-                if not value:
-                    raise _fail(path, row, column, "empty (write 0 for none)")
-            found = [(cls, _count(path, row, column, value)) for cls, column, value in per_class]
+            found = [(cls, _count(path, row, names[i], values[i])) for cls, i in columns.wide.items()]
         else:
             cls = _choice(path, row, *cell("class"), [*COUNT_CLASSES, *TOTAL_NAMES], "class")
             found = [(ALL if cls in TOTAL_NAMES else cls, _count(path, row, *cell("count")))]

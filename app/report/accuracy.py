@@ -116,7 +116,9 @@ def accuracy_tables(
     """
     params = dict(params or {}, confidence=CONFIDENCE)
     rows, sums = [], defaultdict(lambda: [0, None, None, 0, 0, 0, 0.0])
-    for w in windows:
+    in_order = sorted(windows, key=lambda w: (w["camera_id"], w["line_id"], w["start_ts"], w["end_ts"],
+                                              w["direction"], class_order(w["class"]), w["class"]))
+    for w in in_order:
         video_min = _video_minutes(spans.get(w["camera_id"], ()), w["start_ts"], w["end_ts"])
         figures = _figures(int(w["manual"]), int(w["counted"]), int(w["reviewed"]), video_min)
         rows.append((w["camera_id"], w["line_id"], w["direction"], w["class"], w["start_ts"], w["end_ts"], *figures,

@@ -245,7 +245,8 @@ def write_html(
         '<html lang="en"><head><meta charset="utf-8">',
         f"<title>{html.escape(heading)}</title><style>{CSS}</style></head><body>",
         f"<h1>{html.escape(heading)}</h1>",
-        f'<p class="meta">Period: {html.escape(_period(flows.params))}; intervals of {minutes} min; database '
+        f'<p class="meta">Period: {html.escape(_period(flows.params))}; '
+        + (f"intervals of {minutes} min; " if kind != "accuracy" else "") + "database "
         f"{html.escape(str(db.path))}; generated {utc_now():%Y-%m-%d %H:%M} UTC by traffic-job {__version__}. "
         "Times are UTC.</p>",
         _notes(kind, minutes, per),

@@ -127,6 +127,23 @@ def test_a_malformed_row_is_refused_naming_row_and_column_and_nothing_is_stored(
 
 
 @pytest.mark.parametrize(
+    ("text", "where"),
+    [
+        ("start,minutes,line,car\n2024-05-06T07:00,0,main_road,1\n", "row 2, column minutes"),
+        ("start,minutes,line,car\n2024-05-06T07:00,quarter,main_road,1\n", "row 2, column minutes"),
+        ("start,minutes,line,car\n2024-05-06T07:00,1e9,main_road,1\n", "row 2, column minutes"),
+        ("start,minutes,line,car,van\n2024-05-06T07:00,15,main_road,1,\n", "row 2, column van"),
+        ("start,minutes,line,car,van\n2024-05-06T07:00,15,main_road,1\n", "row 2, column van"),
+    ],
+)
+def test_bad_minutes_and_empty_class_cells_are_refused(tmp_path: Path, text: str, where: str) -> None:
+    path = _write(tmp_path, text)
+    with pytest.raises(InputFormatError) as caught:
+        read_manual_counts(path, "c010", LINES)
+    assert str(caught.value).startswith(f"{path} {where}: ")
+
+
+@pytest.mark.parametrize(
     ("header", "row", "where"),
     [
         ("start,end,line,direction,class", GOOD_ROW.rpartition(",")[0], "row 1, column count"),
