@@ -30,13 +30,15 @@ def audit() -> None:
 @click.option("--db", "database", type=_PATH, default=Path("traffic.duckdb"), show_default=True)
 @click.option("--camera", required=True, help="Camera the counts were made at (a camera of the database).")
 @click.option("--line", help="Count line of every row, for a file without a line column.")
+@click.option("--timezone", "zone", help="Time zone of times without an offset: Europe/Rome, +02:00 (default UTC, "
+                                         "as the store keeps times).")
 @reports_errors
-def audit_import(csv_file: Path, database: Path, camera: str, line: str | None) -> None:
+def audit_import(csv_file: Path, database: Path, camera: str, line: str | None, zone: str | None) -> None:
     """Import the manual counts of CSV_FILE (a tally board's or count app's export) for CAMERA.
 
     \b
     A header row, then one row per interval. Columns, by header name (any order, any case):
-      start       interval start, ISO 8601: 2024-05-06T07:00 (no offset: UTC) also interval_start, from
+      start       interval start, ISO 8601 (no offset: UTC, or --timezone)   also interval_start, from
       end         interval end, ISO 8601, after start                        also interval_end, to
       minutes     instead of end: the interval's length in minutes, e.g. 15  also interval_min
       line        a count line of the camera file (or --line for every row)  also line_id
@@ -55,9 +57,12 @@ def audit_import(csv_file: Path, database: Path, camera: str, line: str | None) 
     (time, count, line, direction or class, an end not after its start, a missing column) is one error naming
     the row (the header is row 1) and the column, and nothing from the file is imported.
     """
-    from app.audit.manual_counts import import_manual_counts
+    from datetime import timezone
 
-    result = import_manual_counts(database, csv_file, camera, line)
+    from app.audit.manual_counts import import_manual_counts, parse_timezone
+
+    tz = parse_timezone(zone) if zone is not None else timezone.utc
+    result = import_manual_counts(database, csv_file, camera, line, tz)
     click.echo(
         f"{csv_file}: {result.rows} manual counts for camera {camera}, {result.first_start:%Y-%m-%d %H:%M} to "
         f"{result.last_end:%Y-%m-%d %H:%M} -> {database}"

@@ -3,7 +3,8 @@
 A file has a header row, then one row per interval (and line, direction, class). Columns, by header name
 (case-insensitive; the alternatives in :data:`HEADER_NAMES` are accepted too)::
 
-    start       interval start, ISO 8601 (2024-05-06T07:00 or 2024-05-06 07:00:00; no offset = UTC)
+    start       interval start, ISO 8601 (2024-05-06T07:00 or 2024-05-06 07:00:00; no offset: UTC, or the
+                time zone given)
     end         interval end, ISO 8601, after start           } one of the two
     minutes     interval length in minutes, > 0, a day at most }
     line        count line id of the camera file (or --line for a file without this column)
@@ -26,10 +27,12 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from datetime import datetime, timedelta
+from datetime import datetime, timedelta, timezone, tzinfo
 from pathlib import Path
+from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
 from app import CLASS_NAMES, EXTRA_CLASS_NAMES
 from app.errors import ConfigError, DatabaseError, InputFormatError
@@ -107,10 +110,27 @@ def _header(path: Path, header: list[str], has_line: bool) -> _Columns:
     return _Columns(index, wide)
 
 
-def _time(path: Path, row: int, column: str, text: str) -> datetime:
+def parse_timezone(text: str, option: str = "--timezone") -> tzinfo:
+    """A time zone given as an IANA name (``Europe/Rome``) or a UTC offset (``+02:00``, ``-0500``, ``UTC``);
+    :class:`ConfigError` naming ``option`` for anything else."""
+    offset = re.fullmatch(r"([+-])(\d{2}):?(\d{2})", text.strip())
+    if offset:
+        sign = 1 if offset.group(1) == "+" else -1
+        hours, minutes = int(offset.group(2)), int(offset.group(3))
+        if hours < 24 and minutes < 60:
+            return timezone(sign * timedelta(hours=hours, minutes=minutes))
     try:
-        return naive_utc(datetime.fromisoformat(text.replace("Z", "+00:00")))
-    except ValueError:
+        return ZoneInfo(text.strip())
+    except (ZoneInfoNotFoundError, ValueError):
+        raise ConfigError(f"{option}: {text!r} is not a time zone (a name like Europe/Rome, or an offset like "
+                          "+02:00)") from None
+
+
+def _time(path: Path, row: int, column: str, text: str, zone: tzinfo) -> datetime:
+    try:
+        moment = datetime.fromisoformat(text.replace("Z", "+00:00"))
+        return naive_utc(moment if moment.tzinfo is not None else moment.replace(tzinfo=zone))
+    except (ValueError, OverflowError):
         raise _fail(path, row, column, f"{text!r} is not an ISO 8601 date and time (e.g. 2024-05-06T07:00)") from None
 
 
@@ -143,12 +163,14 @@ def _delimiter(first_line: str) -> str:
 
 
 def read_manual_counts(
-    path: Path, camera: str, lines: Mapping[str, Sequence[str]], line: str | None = None
+    path: Path, camera: str, lines: Mapping[str, Sequence[str]], line: str | None = None,
+    zone: tzinfo = timezone.utc,
 ) -> list[ManualCount]:
     """The manual counts of a CSV file (layouts in the module docstring), checked against the camera's lines.
 
     lines: the camera's count lines, ``{line_id: [direction names]}`` (from its camera file). line: the line of
-    every row, for a file without a line column. Raises :class:`InputFormatError` naming the first bad row and
+    every row, for a file without a line column. zone: the time zone of times without an offset (stored as
+    UTC). Raises :class:`InputFormatError` naming the first bad row and
     column: a bad time, count, line, direction or class, an end not after its start, a missing column, or a row
     repeating an earlier row's window, line, direction and class.
     """
@@ -181,9 +203,9 @@ def read_manual_counts(
                 raise _fail(path, row, names[i], "empty")
             return names[i], values[i]
 
-        start = _time(path, row, *cell("start"))
+        start = _time(path, row, *cell("start"), zone)
         if "end" in columns.index:
-            end = _time(path, row, *cell("end"))
+            end = _time(path, row, *cell("end"), zone)
             if end <= start:
                 raise _fail(path, row, cell("end")[0],
                             f"{end.isoformat(' ')} is not after start {start.isoformat(' ')}")
@@ -221,7 +243,9 @@ class ImportResult:
     source: str
 
 
-def import_manual_counts(db_path: Path, csv_path: Path, camera: str, line: str | None = None) -> ImportResult:
+def import_manual_counts(
+    db_path: Path, csv_path: Path, camera: str, line: str | None = None, zone: tzinfo = timezone.utc
+) -> ImportResult:
     """Read ``csv_path`` (:func:`read_manual_counts`) and store its rows for ``camera`` in one transaction.
 
     A row with the same camera, line, direction, class and window as a stored one replaces it. A camera the
@@ -240,7 +264,7 @@ def import_manual_counts(db_path: Path, csv_path: Path, camera: str, line: str |
         if not lines:
             raise ConfigError(f"--camera: camera {camera!r} has no count lines in {db.path} (process it with its "
                               "camera file, or run `traffic-job analyze`)")
-        counts = read_manual_counts(Path(csv_path), camera, lines, line)
+        counts = read_manual_counts(Path(csv_path), camera, lines, line, zone)
         replace_manual_counts(connection, counts, Path(csv_path).name, utc_now())
     return ImportResult(
         len(counts),

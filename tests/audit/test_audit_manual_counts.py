@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import sqlalchemy as sa
 
-from app.audit.manual_counts import import_manual_counts, read_manual_counts
+from app.audit.manual_counts import import_manual_counts, parse_timezone, read_manual_counts
 from app.errors import ConfigError, InputFormatError
 from app.store import Database
 from app.store.audits import ManualCount
@@ -68,6 +68,16 @@ def _write(tmp_path: Path, text: str, name: str = "counts.csv") -> Path:
 def test_every_layout_reads_as_the_same_rows(tmp_path: Path, layout: str) -> None:
     text, line = LAYOUTS[layout]
     assert set(read_manual_counts(_write(tmp_path, text), "c010", LINES, line)) == EXPECTED
+
+
+def test_times_without_an_offset_are_in_the_time_zone_given(tmp_path: Path) -> None:
+    local = "start,minutes,line,car\n2024-05-06T09:00,15,main_road,2\n2024-05-06T08:15+01:00,15,main_road,0\n"
+    path = _write(tmp_path, local)
+    for zone in ("Europe/Rome", "+02:00", "+0200"):
+        rows = read_manual_counts(path, "c010", LINES, zone=parse_timezone(zone))
+        assert [(r.start_ts, r.end_ts) for r in rows] == [(T0, T1), (T1, T2)]  # CEST is UTC+2 in May
+    with pytest.raises(ConfigError, match="--timezone: 'Mars/Olympus' is not a time zone"):
+        parse_timezone("Mars/Olympus")
 
 
 def test_all_directions_and_classes_and_a_total_column(tmp_path: Path) -> None:
