@@ -188,6 +188,11 @@ def format_accuracy(report: AccuracyReport) -> str:
                      f"{r['windows']:>7} {r['manual']:>7} {r['counted']:>7} {r['error']:>+6} {pct:>7}  {ratio}")
     if not report.totals.rows:
         lines.append("no manual counts in this period (import some with `traffic-job audit import`)")
+    short = [w for w in report.windows.records()
+             if w["video_min"] < (w["interval_end"] - w["interval_start"]).total_seconds() / 60 - 0.01]
+    if short:
+        lines.append(f"note: {len(short)} of {len(report.windows)} windows are not wholly covered by processed video "
+                     "(see video_min): the tool cannot count what was not recorded")
     if report.confusion.rows:
         lines.append("reviewed crossings: counted as -> reviewed as")
         lines += [f"  {r['camera_id']}: {r['counted_class']} -> {r['reviewed_as']}: {r['crossings']} "

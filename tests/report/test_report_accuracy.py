@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from app.report import write_html
-from app.report.accuracy import accuracy_report, ratio_interval
+from app.report.accuracy import accuracy_report, format_accuracy, ratio_interval
 from app.store import Database
 from app.store.audits import ManualCount, replace_manual_counts
 from app.store.schema import crossing_reviews
@@ -84,6 +84,7 @@ def test_windows_compare_manual_and_counted_per_line_direction_and_class(db: Dat
     assert (car_total["windows"], car_total["first_start"], car_total["last_end"]) == (2, _at(0), _at(130))
     assert (car_total["manual"], car_total["counted"], car_total["error"], car_total["video_min"]) == (7, 2, -5, 25.0)
     assert report.confusion.rows == ()
+    assert "note: 1 of 5 windows are not wholly covered by processed video" in format_accuracy(report)
 
 
 def test_camera_and_period_select_the_windows(db: Database) -> None:
