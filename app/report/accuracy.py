@@ -70,11 +70,11 @@ def ratio_interval(counted: int, manual: int, level: float = CONFIDENCE) -> tupl
 
 
 def _figures(manual: int, counted: int, reviewed: int, video_min: float) -> tuple[Any, ...]:
+    """The values of the :data:`_FIGURES` columns."""
     error = counted - manual
-    low, high = ratio_interval(counted, manual)
-    share = (lambda n: round(n / manual, 3)) if manual else (lambda n: None)
-    return (manual, counted, error, round(100.0 * error / manual, 1) if manual else None, share(counted), low,
-            high, reviewed, round(video_min, 2))  # fmt: skip
+    error_pct = round(100.0 * error / manual, 1) if manual else None
+    ratio = round(counted / manual, 3) if manual else None
+    return (manual, counted, error, error_pct, ratio, *ratio_interval(counted, manual), reviewed, round(video_min, 2))
 
 
 def _video_minutes(spans: Sequence[Span], start: datetime, end: datetime) -> float:
@@ -115,23 +115,21 @@ def accuracy_tables(
     rows. spans: :func:`app.report.flows.video_spans`.
     """
     params = dict(params or {}, confidence=CONFIDENCE)
-    rows, sums = [], defaultdict(lambda: [0, None, None, 0, 0, 0, 0.0])
-    in_order = sorted(windows, key=lambda w: (w["camera_id"], w["line_id"], w["start_ts"], w["end_ts"],
-                                              w["direction"], class_order(w["class"]), w["class"]))
-    for w in in_order:
+    rows = []
+    groups: dict[tuple[str, str, str, str], list[tuple[Mapping[str, Any], float]]] = defaultdict(list)
+    for w in sorted(windows, key=lambda w: (w["camera_id"], w["line_id"], w["start_ts"], w["end_ts"],
+                                            w["direction"], class_order(w["class"]), w["class"])):
         video_min = _video_minutes(spans.get(w["camera_id"], ()), w["start_ts"], w["end_ts"])
         figures = _figures(int(w["manual"]), int(w["counted"]), int(w["reviewed"]), video_min)
         rows.append((w["camera_id"], w["line_id"], w["direction"], w["class"], w["start_ts"], w["end_ts"], *figures,
                      w["source"]))
-        total = sums[(w["camera_id"], w["line_id"], w["direction"], w["class"])]
-        total[0] += 1
-        total[1] = w["start_ts"] if total[1] is None else min(total[1], w["start_ts"])
-        total[2] = w["end_ts"] if total[2] is None else max(total[2], w["end_ts"])
-        for i, value in enumerate((w["manual"], w["counted"], w["reviewed"], video_min), start=3):
-            total[i] += value
-    order = lambda key: (key[0], key[1], key[2], class_order(key[3]), key[3])  # noqa: E731
-    totals = [(*key, n, first, last, *_figures(int(m), int(c), int(r), v))
-              for key, (n, first, last, m, c, r, v) in sorted(sums.items(), key=lambda item: order(item[0]))]
+        groups[(w["camera_id"], w["line_id"], w["direction"], w["class"])].append((w, video_min))
+    totals = []
+    for key in sorted(groups, key=lambda k: (k[0], k[1], k[2], class_order(k[3]), k[3])):
+        members = groups[key]
+        summed = [sum(int(w[name]) for w, _ in members) for name in ("manual", "counted", "reviewed")]
+        totals.append((*key, len(members), min(w["start_ts"] for w, _ in members),
+                       max(w["end_ts"] for w, _ in members), *_figures(*summed, sum(v for _, v in members))))
     seen: dict[tuple[str, str, str], int] = defaultdict(int)
     for row in confusion:
         seen[(row["camera_id"], row["counted_class"], _reviewed_as(row))] += int(row["crossings"])
