@@ -5,6 +5,7 @@
 - :mod:`~app.report.dwell`: dwell statistics per zone and class
 - :mod:`~app.report.speeds`: speed statistics (mean, p15, p50, p85, max) per approach and class
 - :mod:`~app.report.summary`: totals per approach, peak hour and peak-hour factor
+- :mod:`~app.report.accuracy`: the tool's counts against manual counts, and the confusion of reviewed crossings
 - :mod:`~app.report.csv_writer`, :mod:`~app.report.plots`, :mod:`~app.report.html_report`: the writers
 - :mod:`~app.report.zones_preview`: a camera file drawn over a frame
 - :mod:`~app.report.render`: a stored video redrawn with its tracks, zones and live counts

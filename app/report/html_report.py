@@ -150,8 +150,8 @@ def _trajectories_section(db: Database, camera: str, videos: Sequence[dict[str, 
     )
 
 
-def _accuracy_section(report: AccuracyReport, camera: str, windows: bool) -> str:
-    """A camera's audited accuracy: totals per line, direction and class (and with ``windows`` each window and the
+def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool) -> str:
+    """A camera's audited accuracy: totals per line, direction and class (and with ``detailed`` each window and the
     confusion of reviewed crossings), or a note that it has none."""
     totals = _of_camera(report.totals, camera)
     if not totals.rows:
@@ -159,12 +159,12 @@ def _accuracy_section(report: AccuracyReport, camera: str, windows: bool) -> str
                   "<code>traffic-job audit import</code>, or tally them in <code>traffic-job ui</code>).</p>")
     else:
         audits = html_table(totals)
-        if windows:
+        if detailed:
             per_window = _of_camera(report.windows, camera)
             audits += (f"<details><summary>Audited windows ({len(per_window)})</summary>"
                        f"{html_table(per_window)}</details>")
     confusion = _of_camera(report.confusion, camera)
-    if windows:
+    if detailed:
         audits += "<h3>Reviewed crossings</h3>" + (
             html_table(confusion) if confusion.rows else '<p class="empty">No reviewed crossings in this period.</p>'
         )
@@ -270,10 +270,10 @@ def write_html(
                 "<h3>Flows</h3>",
                 _img(figure_png(flows_figure(cam_table, per)), f"flows of camera {cam}"),
                 f"<details><summary>Flows table ({len(cam_table)} rows)</summary>{html_table(cam_table)}</details>",
-                "<h3>Audited accuracy</h3>", _accuracy_section(accuracy, cam, windows=False),
+                "<h3>Audited accuracy</h3>", _accuracy_section(accuracy, cam, detailed=False),
             ]
         elif kind == "accuracy":
-            parts += ["<h3>Audited accuracy</h3>", _accuracy_section(accuracy, cam, windows=True)]
+            parts += ["<h3>Audited accuracy</h3>", _accuracy_section(accuracy, cam, detailed=True)]
         elif kind == "movements":
             parts += [
                 "<h3>Turning movements</h3>",
