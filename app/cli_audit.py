@@ -38,7 +38,8 @@ def audit_import(csv_file: Path, database: Path, camera: str, line: str | None, 
 
     \b
     A header row, then one row per interval. Columns, by header name (any order, any case):
-      start       interval start, ISO 8601 (no offset: UTC, or --timezone)   also interval_start, from
+      start       interval start, ISO 8601 (no offset: UTC, or --timezone)   also interval_start, from, time
+      date        optional: the day, when start and end are times of day (07:00; 24:00 is midnight)
       end         interval end, ISO 8601, after start                        also interval_end, to
       minutes     instead of end: the interval's length in minutes, e.g. 15  also interval_min
       line        a count line of the camera file (or --line for every row)  also line_id

@@ -5,6 +5,8 @@ A file has a header row, then one row per interval (and line, direction, class).
 
     start       interval start, ISO 8601 (2024-05-06T07:00 or 2024-05-06 07:00:00; no offset: UTC, or the
                 time zone given)
+    date        optional: the day (2024-05-06), when start and end hold only the time of day (07:00; end 24:00
+                is midnight after)
     end         interval end, ISO 8601, after start           } one of the two
     minutes     interval length in minutes, > 0, a day at most }
     line        count line id of the camera file (or --line for a file without this column)
@@ -30,7 +32,7 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from datetime import datetime, timedelta, timezone, tzinfo
+from datetime import date, datetime, time, timedelta, timezone, tzinfo
 from pathlib import Path
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
@@ -45,7 +47,8 @@ COUNT_CLASSES: tuple[str, ...] = (*CLASS_NAMES, *EXTRA_CLASS_NAMES)
 """Classes a manual count can name besides ``all``."""
 
 HEADER_NAMES: dict[str, tuple[str, ...]] = {
-    "start": ("start", "interval_start", "start_time", "from"),
+    "date": ("date", "day"),
+    "start": ("start", "interval_start", "start_time", "from", "time"),
     "end": ("end", "interval_end", "end_time", "to"),
     "minutes": ("minutes", "interval_min", "length_min", "duration_min"),
     "line": ("line", "line_id"),
@@ -126,12 +129,29 @@ def parse_timezone(text: str, option: str = "--timezone") -> tzinfo:
                           "+02:00)") from None
 
 
-def _time(path: Path, row: int, column: str, text: str, zone: tzinfo) -> datetime:
+def _time(path: Path, row: int, column: str, text: str, zone: tzinfo, day: date | None = None) -> datetime:
+    """A cell's time as naive UTC: an ISO 8601 date and time, or with ``day`` (a date column) also a time of day
+    (``24:00`` being the midnight after ``day``)."""
     try:
-        moment = datetime.fromisoformat(text.replace("Z", "+00:00"))
+        if day is not None and re.fullmatch(r"\d{1,2}:\d{2}(:\d{2}(\.\d+)?)?", text):
+            hours, _, rest = text.partition(":")
+            midnight = int(hours) == 24 and time.fromisoformat(f"00:{rest}") == time(0)
+            of_day = time(0) if midnight else time.fromisoformat(f"{int(hours):02d}:{rest}")
+            moment = datetime.combine(day, of_day) + timedelta(days=int(midnight))
+        else:
+            moment = datetime.fromisoformat(text.replace("Z", "+00:00"))
         return naive_utc(moment if moment.tzinfo is not None else moment.replace(tzinfo=zone))
     except (ValueError, OverflowError):
-        raise _fail(path, row, column, f"{text!r} is not an ISO 8601 date and time (e.g. 2024-05-06T07:00)") from None
+        example = "07:00 or 2024-05-06T07:00" if day is not None else "2024-05-06T07:00"
+        raise _fail(path, row, column, f"{text!r} is not an ISO 8601 {'time or ' if day else ''}date and time "
+                                       f"(e.g. {example})") from None
+
+
+def _day(path: Path, row: int, column: str, text: str) -> date:
+    try:
+        return date.fromisoformat(text)
+    except ValueError:
+        raise _fail(path, row, column, f"{text!r} is not an ISO 8601 date (e.g. 2024-05-06)") from None
 
 
 def _count(path: Path, row: int, column: str, text: str) -> int:
@@ -203,9 +223,10 @@ def read_manual_counts(
                 raise _fail(path, row, names[i], "empty")
             return names[i], values[i]
 
-        start = _time(path, row, *cell("start"), zone)
+        day = _day(path, row, *cell("date")) if "date" in columns.index else None
+        start = _time(path, row, *cell("start"), zone, day)
         if "end" in columns.index:
-            end = _time(path, row, *cell("end"), zone)
+            end = _time(path, row, *cell("end"), zone, day)
             if end <= start:
                 raise _fail(path, row, cell("end")[0],
                             f"{end.isoformat(' ')} is not after start {start.isoformat(' ')}")

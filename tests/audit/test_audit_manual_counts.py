@@ -49,6 +49,12 @@ LAYOUTS = {
         "2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,0,0\n",
         None,
     ),
+    "a date column and times of day": (
+        "Date,Time,End,Line,Direction,Car,Bus\n"
+        "2024-05-06,7:00,07:15,main_road,southbound,2,1\n"
+        "2024-05-06,07:15,07:30:00,main_road,southbound,0,0\n",
+        None,
+    ),
     "wide, no line column (--line), tabs": (
         "start\tminutes\tdirection\tcar\tbus\n"
         "2024-05-06T07:00\t15\tsouthbound\t2\t1\n"
@@ -78,6 +84,16 @@ def test_times_without_an_offset_are_in_the_time_zone_given(tmp_path: Path) -> N
         assert [(r.start_ts, r.end_ts) for r in rows] == [(T0, T1), (T1, T2)]  # CEST is UTC+2 in May
     with pytest.raises(ConfigError, match="--timezone: 'Mars/Olympus' is not a time zone"):
         parse_timezone("Mars/Olympus")
+
+
+def test_a_date_column_takes_24_00_as_the_midnight_after(tmp_path: Path) -> None:
+    path = _write(tmp_path, "date,start,end,line,total\n2024-05-06,23:45,24:00,main_road,4\n")
+    (row,) = read_manual_counts(path, "c010", LINES)
+    assert (row.start_ts, row.end_ts) == (datetime(2024, 5, 6, 23, 45), datetime(2024, 5, 7))
+    assert (row.cls, row.count) == ("all", 4)
+    path = _write(tmp_path, "date,start,end,line,total\n06/05/2024,23:45,24:00,main_road,4\n")
+    with pytest.raises(InputFormatError, match="row 2, column date: '06/05/2024' is not an ISO 8601 date"):
+        read_manual_counts(path, "c010", LINES)
 
 
 def test_all_directions_and_classes_and_a_total_column(tmp_path: Path) -> None:
