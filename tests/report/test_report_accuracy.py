@@ -12,7 +12,7 @@ import pytest
 from app.report import write_html
 from app.report.accuracy import accuracy_report, format_accuracy, ratio_interval
 from app.store import Database
-from app.store.audits import ManualCount, replace_manual_counts
+from app.store.audits import ManualCount, audited_windows, replace_manual_counts
 from app.store.schema import crossing_reviews
 
 from .report_builders import START
@@ -66,6 +66,7 @@ def test_windows_compare_manual_and_counted_per_line_direction_and_class(db: Dat
         ("main_road", "all", "all", 45, 60, 2),           # 07:50 van, 07:55 car; no northbound in it
         ("main_road", "northbound", "bus", 75, 90, 0),    # the bus at 08:20
         ("main_road", "southbound", "car", 110, 130, 4),  # video ends at 09:00: 10 of the 20 minutes recorded
+        ("main_road", "southbound", "all", 90, 105, 2),   # 08:31 car, 08:35 of unknown class
     )
     report = accuracy_report(db)
     rows = _by_key(report.windows)
@@ -75,6 +76,7 @@ def test_windows_compare_manual_and_counted_per_line_direction_and_class(db: Dat
     assert (car["interval_end"], car["video_min"], car["reviewed"], car["source"]) == (_at(15), 15.0, 0, "hand.csv")
     assert rows[("southbound", "all", _at(0))]["counted"] == 6
     assert rows[("all", "all", _at(45))]["counted"] == 2
+    assert rows[("southbound", "all", _at(90))]["counted"] == 2
     bus = rows[("northbound", "bus", _at(75))]
     assert (bus["counted"], bus["error"], bus["error_pct"], bus["ratio"], bus["ratio_low"]) == (1, 1, None, None, None)
     late = rows[("southbound", "car", _at(110))]
@@ -84,7 +86,7 @@ def test_windows_compare_manual_and_counted_per_line_direction_and_class(db: Dat
     assert (car_total["windows"], car_total["first_start"], car_total["last_end"]) == (2, _at(0), _at(130))
     assert (car_total["manual"], car_total["counted"], car_total["error"], car_total["video_min"]) == (7, 2, -5, 25.0)
     assert report.confusion.rows == ()
-    assert "note: 1 of 5 windows are not wholly covered by processed video" in format_accuracy(report)
+    assert "note: 1 of 6 windows are not wholly covered by processed video" in format_accuracy(report)
 
 
 def test_camera_and_period_select_the_windows(db: Database) -> None:
@@ -133,3 +135,9 @@ def test_flows_html_shows_each_cameras_audited_accuracy_or_that_none_was(db: Dat
     assert "No manual counts audited for this camera" in c020
     report = write_html(db, tmp_path / "accuracy.html", "accuracy").read_text()
     assert "Audited windows (1)" in report and "counted twice" in report and "hand.csv" in report
+
+
+def test_a_window_holds_its_start_and_not_its_end(db: Database) -> None:
+    _manual(db, ("main_road", "southbound", "all", 5, 10, 1), ("main_road", "southbound", "all", 10, 20, 2))
+    rows = db.run(audited_windows, "c010")
+    assert [(r["start_ts"], r["counted"]) for r in rows] == [(_at(5), 1), (_at(10), 2)]  # 07:05 | 07:10, 07:20
