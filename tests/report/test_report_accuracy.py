@@ -140,4 +140,5 @@ def test_flows_html_shows_each_cameras_audited_accuracy_or_that_none_was(db: Dat
 def test_a_window_holds_its_start_and_not_its_end(db: Database) -> None:
     _manual(db, ("main_road", "southbound", "all", 5, 10, 1), ("main_road", "southbound", "all", 10, 20, 2))
     rows = db.run(audited_windows, "c010")
-    assert [(r["start_ts"], r["counted"]) for r in rows] == [(_at(5), 1), (_at(10), 2)]  # 07:05 | 07:10, 07:20
+    # 07:05 counts in the first, 07:10 in the second, 07:20 in neither
+    assert [(r["start_ts"], r["counted"]) for r in rows] == [(_at(5), 1), (_at(10), 1)]
