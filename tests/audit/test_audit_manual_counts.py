@@ -71,9 +71,12 @@ def _write(tmp_path: Path, text: str, name: str = "counts.csv") -> Path:
 
 
 @pytest.mark.parametrize("layout", list(LAYOUTS))
-def test_every_layout_reads_as_the_same_rows(tmp_path: Path, layout: str) -> None:
+def test_every_layout_imports_the_same_rows(audit_db: Database, tmp_path: Path, layout: str) -> None:
     text, line = LAYOUTS[layout]
-    assert set(read_manual_counts(_write(tmp_path, text), "c010", LINES, line)) == EXPECTED
+    path = _write(tmp_path, text)
+    assert set(read_manual_counts(path, "c010", LINES, line)) == EXPECTED
+    assert import_manual_counts(audit_db.path, path, "c010", line).rows == 4
+    assert {ManualCount(*row[:7]) for row in _stored(audit_db)} == EXPECTED
 
 
 def test_times_without_an_offset_are_in_the_time_zone_given(tmp_path: Path) -> None:
