@@ -34,12 +34,12 @@ CANONICAL = """start,end,line,direction,class,count
 
 LAYOUTS = {
     "canonical": (CANONICAL, None),
-    "start and minutes, other header names, semicolons, offset times": (
-        "Interval_Start;Minutes;Line_ID;Dir;Vehicle_Class;Vehicles\n"
-        "2024-05-06T09:00+02:00;15;main_road;Southbound;Car;2\n"
-        "2024-05-06T09:00+02:00;15;main_road;southbound;BUS;1\n"
-        "2024-05-06 07:15:00Z;15;main_road;southbound;car;0\n"
-        "2024-05-06 07:15:00;15.0;main_road;southbound;bus;0\n",
+    "start and minutes, other header names, semicolons, offset times, a spreadsheet's BOM and line ends": (
+        "\ufeffInterval_Start;Minutes;Line_ID;Dir;Vehicle_Class;Vehicles\r\n"
+        "2024-05-06T09:00+02:00;15;main_road;Southbound;Car;2\r\n"
+        "2024-05-06T09:00+02:00;15;main_road;southbound;BUS;1\r\n"
+        "2024-05-06 07:15:00Z;15;main_road;southbound;car;0\r\n"
+        "2024-05-06 07:15:00;15.0;main_road;southbound;bus;0\r\n",
         None,
     ),
     "wide: a column per class": (
