@@ -39,7 +39,7 @@ from app.report.summary import summary_table
 from app.report.table import REPORT_KINDS, ReportTable
 from app.report.timerange import parse_interval
 from app.report.trajectories import trajectories_image
-from app.store import report_queries
+from app.store import report_queries, reviews
 from app.store.database import Database
 from app.store.times import utc_now
 
@@ -167,6 +167,13 @@ def _notes(kind: str, minutes: int, per: str) -> str:
     return f'<p class="meta">{text}</p>'
 
 
+def _reviewed_note(seen: int, counted: int) -> str:
+    """How many of a camera's counted crossings of the period a person has reviewed (``traffic-job ui``)."""
+    return (f'<p class="meta reviewed">Reviewed by a person: {seen} of the {counted} counted crossings '
+            f"({100 * seen / counted:.0f} %); crossings a person marked as not a vehicle or counted twice are "
+            "left out of the counts, re-classed ones count in the class the person saw.</p>") if counted else ""
+
+
 def write_html(
     db_path: str | Path | Database,
     out_path: str | Path,
@@ -197,6 +204,7 @@ def write_html(
         videos = report_queries.camera_videos(connection, camera)
         dwell_times = report_queries.dwell_times(connection, camera, t0, t1) if kind == "dwell" else []
         speeds = report_queries.crossing_speeds(connection, camera, t0, t1) if kind == "speeds" else []
+        reviewed = reviews.reviewed_share(connection, camera, t0, t1) if kind == "flows" else {}
     flows = flows_report(db, camera, start, end, minutes, only_recorded=only_recorded)
     table = {
         "summary": lambda: summary_table(flows_report(db, camera, start, end, minutes)),
@@ -235,6 +243,7 @@ def write_html(
             parts += [
                 "<h3>Flows</h3>",
                 _img(figure_png(flows_figure(cam_table, per)), f"flows of camera {cam}"),
+                _reviewed_note(*reviewed.get(cam, (0, 0))),
                 f"<details><summary>Flows table ({len(cam_table)} rows)</summary>{html_table(cam_table)}</details>",
             ]
         elif kind == "movements":

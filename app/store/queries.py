@@ -13,7 +13,8 @@ import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
 from app.store.migrate import current_revision
-from app.store.schema import line_crossings, runs, track_points, tracks, videos
+from app.store.reviews import counted_crossings
+from app.store.schema import runs, track_points, tracks, videos
 
 VIDEO_STATUSES: tuple[str, ...] = ("done", "processing", "failed")
 
@@ -100,11 +101,13 @@ def stored_video(connection: Connection, video_id: int) -> dict[str, Any] | None
 
 
 def line_counts(connection: Connection, video_id: int) -> dict[str, dict[str, dict[str, int]]]:
-    """Crossings of one video as ``{line_id: {direction: {class: vehicles}}}``."""
+    """Counted crossings of one video (``counted_crossings``: as reviews leave them) as ``{line_id: {direction:
+    {class: vehicles}}}``."""
+    c = counted_crossings.c
     rows = connection.execute(
-        sa.select(line_crossings.c.line_id, line_crossings.c.direction, line_crossings.c["class"], sa.func.count())
-        .where(line_crossings.c.video_id == video_id)
-        .group_by(line_crossings.c.line_id, line_crossings.c.direction, line_crossings.c["class"])
+        sa.select(c.line_id, c.direction, c["class"], sa.func.count())
+        .where(c.video_id == video_id)
+        .group_by(c.line_id, c.direction, c["class"])
     ).all()
     counts: dict[str, dict[str, dict[str, int]]] = {}
     for line_id, direction, cls, n in rows:

@@ -9,8 +9,10 @@ Time bounds are naive UTC datetimes (the store's convention), ``start`` inclusiv
 no bound. ``camera`` None means every camera.
 
 The aggregates come from the database's own macros so that reports and users' SQL agree: ``flows(bucket)``
-(revision 0001), ``dwell_stats_in(t_from, t_to)`` and ``od_matrix_in(t_from, t_to)`` (revision 0002),
-``speed_stats_in(t_from, t_to)`` (revision 0004).
+(revision 0001), ``dwell_stats_in(t_from, t_to)`` and ``od_matrix_in(t_from, t_to)`` (revision 0002). Whatever counts
+crossings reads the view ``counted_crossings`` (0007, behind ``flows`` too), so a person's review of a crossing is in
+every report at once; without reviews it holds the rows of ``line_crossings``. Speed statistics are the aggregates
+of ``speed_stats_in`` (0004), computed here over that view (the macro reads ``line_crossings``).
 """
 
 from __future__ import annotations
@@ -21,7 +23,8 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
-from app.store.schema import cameras, line_crossings, track_points, tracks, videos, zone_visits, zones
+from app.store.reviews import counted_crossings
+from app.store.schema import cameras, track_points, tracks, videos, zone_visits, zones
 
 Rows = list[dict[str, Any]]
 
@@ -31,10 +34,6 @@ _DWELL_COLUMNS = (
     "mean_dwell_s", "p50_dwell_s", "p85_dwell_s", "max_dwell_s",
 )
 _OD_COLUMNS = ("camera_id", "from_zone", "to_zone", "class", "vehicles")
-_SPEED_COLUMNS = (
-    "camera_id", "line_id", "direction", "class", "vehicles",
-    "mean_speed_kmh", "p15_speed_kmh", "p50_speed_kmh", "p85_speed_kmh", "max_speed_kmh",
-)
 
 
 def _fetch(connection: Connection, statement: sa.Executable) -> Rows:
@@ -212,30 +211,45 @@ def camera_ids(connection: Connection) -> list[str]:
 def speed_stats(
     connection: Connection, camera: str | None = None, start: datetime | None = None, end: datetime | None = None
 ) -> Rows:
-    """Speed statistics per camera, line, direction and class from ``speed_stats_in`` (crossings in [start, end)).
+    """Speed statistics per camera, line, direction and class of the counted crossings (crossings in [start, end)).
 
     Rows ``{camera_id, line_id, direction, class, vehicles, mean_speed_kmh, p15_speed_kmh, p50_speed_kmh,
-    p85_speed_kmh, max_speed_kmh}`` over crossings with a speed, sorted.
+    p85_speed_kmh, max_speed_kmh}`` over crossings with a speed, sorted. The aggregates are those of the
+    ``speed_stats_in`` macro, over ``counted_crossings`` (0007) instead of ``line_crossings``, so a person's review
+    counts; without reviews the rows are the macro's.
     """
-    stats = sa.func.speed_stats_in(_time("start", start), _time("end", end)).table_valued(*_SPEED_COLUMNS, name="s")
-    c = stats.c
+    c = counted_crossings.c
+    speed = c.speed_kmh
+    group = (videos.c.camera_id, c.line_id, c.direction, c["class"])
     statement = (
-        sa.select(*(c[name] for name in _SPEED_COLUMNS))
-        .where(_camera_filter(c.camera_id, camera))
-        .order_by(c.camera_id, c.line_id, c.direction, c["class"])
+        sa.select(
+            *group,
+            sa.func.count().label("vehicles"),
+            sa.func.avg(speed).label("mean_speed_kmh"),
+            *(sa.func.quantile_cont(speed, q).label(f"p{round(q * 100)}_speed_kmh") for q in (0.15, 0.5, 0.85)),
+            sa.func.max(speed).label("max_speed_kmh"),
+        )
+        .join_from(counted_crossings, videos, c.video_id == videos.c.video_id)
+        .where(_camera_filter(videos.c.camera_id, camera), speed.is_not(None))
+        .group_by(*group)
+        .order_by(*group)
     )
+    if start is not None:
+        statement = statement.where(c.ts >= _time("start", start))
+    if end is not None:
+        statement = statement.where(c.ts < _time("end", end))
     return _fetch(connection, statement)
 
 
 def crossing_speeds(
     connection: Connection, camera: str | None = None, start: datetime | None = None, end: datetime | None = None
 ) -> Rows:
-    """Every crossing with a speed: ``{camera_id, line_id, direction, class, speed_kmh}`` (crossings in [start,
+    """Every counted crossing (``counted_crossings``) with a speed: ``{camera_id, line_id, direction, class, speed_kmh}`` (crossings in [start,
     end)), sorted by camera, line, direction and speed."""
-    c = line_crossings.c
+    c = counted_crossings.c
     statement = (
         sa.select(videos.c.camera_id, c.line_id, c.direction, c["class"], c.speed_kmh)
-        .join_from(line_crossings, videos, c.video_id == videos.c.video_id)
+        .join_from(counted_crossings, videos, c.video_id == videos.c.video_id)
         .where(_camera_filter(videos.c.camera_id, camera), c.speed_kmh.is_not(None))
         .order_by(videos.c.camera_id, c.line_id, c.direction, c.speed_kmh)
     )
@@ -309,8 +323,8 @@ def find_video(connection: Connection, path: str | None = None, sha256: str | No
 
 
 def video_crossings(connection: Connection, video_id: int) -> Rows:
-    """A video's line crossings ``{frame, line_id, direction, class}`` in frame order."""
-    c = line_crossings.c
+    """A video's counted line crossings (``counted_crossings``: as a person's review leaves them) ``{frame, line_id, direction, class}`` in frame order."""
+    c = counted_crossings.c
     statement = (
         sa.select(c.frame, c.line_id, c.direction, c["class"])
         .where(c.video_id == sa.bindparam("video_id", int(video_id), type_=sa.BigInteger()))

@@ -42,6 +42,8 @@ from app.classify.crops import frames_at, letterbox, pick_points, resolve_video
 from app.errors import ConfigError, TrafficJobError
 from app.store import labels as label_store
 from app.store.database import Database
+from app.ui.review import review_blueprint
+from app.ui.tally import tally_blueprint
 from app.ui.zones_file import camera_path, check_camera_text, edit_camera_text, write_atomically
 
 TOKEN_HEADER = "X-Traffic-Job-Token"
@@ -183,6 +185,8 @@ def create_app(config: UiConfig) -> Flask:
     db.ensure_schema()
     zones_dir = Path(config.zones_dir)
     crops = _CropCache()
+    for blueprint in (review_blueprint, tally_blueprint):
+        app.register_blueprint(blueprint(db, config.user, config.videos_dir, config.token))
 
     @app.before_request
     def guard() -> tuple[Response, int] | None:
