@@ -37,7 +37,8 @@ def _videos_option(command):
 @click.option("--user", help="Name stored with each label (default: the login name).")
 @reports_errors
 def ui(database: Path, zones_dir: Path, videos_dir: Path | None, host: str, port: int, user: str | None) -> None:
-    """Serve the labelling and zone-editing page for DB and the camera files in ZONES."""
+    """Serve the page for DB and the camera files in ZONES: label tracks, edit zones, review counted crossings and
+    tally manual counts (docs/review-page.md)."""
     from werkzeug.serving import make_server
 
     from app.ui.server import UiConfig, create_app
