@@ -4,7 +4,8 @@ Routes (registered by :func:`app.ui.server.create_app`, behind its host check an
 
 - ``GET /tally``: the page;
 - ``GET /api/tally/videos``: done videos with their camera's count lines and directions;
-- ``GET /api/tally/frame/<video_id>/<frame>.jpg``: one frame of a stored video (no path comes from the browser);
+- ``GET /api/tally/frame/<video_id>/<frame>.jpg?line=<line_id>``: one frame of a stored video with the count line
+  drawn on it (no path comes from the browser);
 - ``POST /api/tally`` ``{video_id, line_id, start_frame, end_frame, directions, counts: {direction: {class: n}}}``:
   store the tally as ``manual_counts`` rows (source ``tally``), one per direction tallied and class of
   :data:`app.STORED_CLASS_NAMES` (a class not pressed is a count of 0), over ``[start_ts, end_ts)``: the video's
@@ -26,6 +27,7 @@ from app import STORED_CLASS_NAMES
 from app.analytics.zones import ROLES
 from app.classify.crops import SEEK_GAP, resolve_video
 from app.errors import VideoError
+from app.report.stored_zones import zones_from_rows
 from app.store import labels as label_store
 from app.store import report_queries
 from app.store import reviews as review_store
@@ -33,6 +35,8 @@ from app.store.database import Database
 from app.ui.api import bad, id_value, jpeg
 
 FRAME_MAX_WIDTH = 960
+LINE_BGR = (0, 215, 255)
+"""Colour the tallied count line is drawn in on the frames (amber)."""
 MAX_COUNT = 100_000
 TALLY_KEYS: dict[str, str] = {"car": "c", "bus": "b", "truck": "t", "van": "v", "motorcycle": "m", "bicycle": "i"}
 """Keyboard shortcut of each class in tally mode (with Shift: the second direction when both are tallied)."""
@@ -93,6 +97,8 @@ def tally_blueprint(db: Database, user: str, videos_dir: Path | None, token: str
     """The tally page and its API over ``db``."""
     blueprint = Blueprint("tally", __name__, static_folder=None)
     player = _Player()
+    files: dict[int, Path] = {}  # video_id -> its file: a frame request then needs no database transaction
+    drawn: dict[tuple[int, str, tuple[int, int]], np.ndarray] = {}  # (video_id, line_id, frame size) -> points
 
     def stored_video(video_id: int) -> dict[str, Any] | None:
         with db.transaction() as connection:
@@ -101,6 +107,23 @@ def tally_blueprint(db: Database, user: str, videos_dir: Path | None, token: str
                 return None
             lines = report_queries.count_lines(connection, found[0]["camera_id"])
         return {**found[0], "lines": {row["line_id"]: list(row["directions"] or []) for row in lines}}
+
+    def line_points(video_id: int, line_id: str, size: tuple[int, int]) -> np.ndarray:
+        """(K, 2) int32 points of a count line of the video's camera in the pixels of ``size`` (width, height)."""
+        key = (video_id, line_id, size)
+        if key not in drawn:
+            video = stored_video(video_id)
+            if video is None or line_id not in video["lines"]:
+                abort(404)
+            with db.transaction() as connection:
+                camera, rows = report_queries.camera_zones(connection, video["camera_id"])
+            zones = zones_from_rows(video["camera_id"], (camera["width"], camera["height"]), rows) if camera else None
+            line = next((z for z in zones.lines if z.id == line_id), None) if zones else None
+            if line is None:
+                abort(404)
+            scaled = zones.rescaled(*size).lines[zones.lines.index(line)]
+            drawn[key] = np.round(np.asarray(scaled.points)).astype(np.int32)
+        return drawn[key]
 
     @blueprint.get("/tally")
     def tally_page() -> str:
@@ -125,15 +148,22 @@ def tally_blueprint(db: Database, user: str, videos_dir: Path | None, token: str
 
     @blueprint.get("/api/tally/frame/<int:video_id>/<int:frame>.jpg")
     def frame(video_id: int, frame: int) -> Response:
-        video = stored_video(video_id)
-        if video is None:
-            abort(404)
-        path = resolve_video(video["path"], video["size_bytes"], videos_dir)
+        path = files.get(video_id)
         if path is None:
-            abort(404)
+            video = stored_video(video_id)
+            if video is None:
+                abort(404)
+            path = resolve_video(video["path"], video["size_bytes"], videos_dir)
+            if path is None:
+                abort(404)
+            files[video_id] = path
         image = player.frame(path, frame)
         if image is None:
             abort(404)
+        line_id = request.args.get("line")
+        if line_id:
+            points = line_points(video_id, line_id, (image.shape[1], image.shape[0]))
+            cv2.polylines(image, [points], False, LINE_BGR, max(2, image.shape[1] // 320), cv2.LINE_AA)
         return Response(jpeg(image, FRAME_MAX_WIDTH), mimetype="image/jpeg")
 
     @blueprint.post("/api/tally")

@@ -14,40 +14,17 @@ import urllib.request
 from datetime import datetime, timedelta
 from pathlib import Path
 
-import duckdb
+import cv2
+import numpy as np
 import pytest
 
 from app.report.html_report import write_html
 from app.store import queries, report_queries
 from app.store.database import Database
 from app.ui.server import UiConfig, create_app
-from tests.ui.conftest import TOKEN
+from tests.ui.conftest import TOKEN, sql as _sql
 
 AUTH = {"X-Traffic-Job-Token": TOKEN}
-HEAVY = {5: "van", 7: "bus", 11: "truck"}
-"""Crossings (by time order, 0-based) re-classed in the copied database, standing in for a detector's heavy calls."""
-
-
-def _sql(database: Path, statement: str, *args) -> list[tuple]:
-    connection = duckdb.connect(str(database))
-    try:
-        return connection.execute(statement, list(args)).fetchall()
-    finally:
-        connection.close()
-
-
-@pytest.fixture()
-def review_db(ui_dirs) -> Path:
-    """The scene's database with three crossings made heavy (see :data:`HEAVY`) and a speed on every crossing."""
-    database = ui_dirs[0]
-    keys = _sql(database, "SELECT video_id, track_id, line_id, frame FROM line_crossings ORDER BY ts, track_id")
-    for index, cls in HEAVY.items():
-        _sql(database, "UPDATE line_crossings SET class = ? WHERE video_id = ? AND track_id = ? AND line_id = ? "
-             "AND frame = ?", cls, *keys[index])  # fmt: skip
-    _sql(database, "UPDATE line_crossings SET speed_kmh = 30 + frame % 17")
-    return database
-
-
 @pytest.fixture()
 def review_client(review_db, ui_dirs):
     return create_app(UiConfig(review_db, ui_dirs[1], None, "tester", token=TOKEN)).test_client()
@@ -269,6 +246,12 @@ def test_a_tally_is_stored_as_manual_counts_with_zeros(review_client, review_db)
     frame = review_client.get(f"/api/tally/frame/{video['video_id']}/37.jpg")
     assert frame.status_code == 200 and frame.data[:2] == b"\xff\xd8"
     assert review_client.get(f"/api/tally/frame/{video['video_id']}/5.jpg").status_code == 200  # backwards
+    plain, lined = (cv2.imdecode(np.frombuffer(review_client.get(f"/api/tally/frame/{video['video_id']}/37.jpg"
+                                                                 f"{q}").data, np.uint8), cv2.IMREAD_COLOR)
+                    for q in ("", "?line=count_line"))  # fmt: skip
+    changed = np.abs(plain.astype(int) - lined.astype(int)).max(axis=2) > 60
+    assert 500 < changed.sum() < 0.05 * changed.size  # the line is drawn, and only the line
+    assert review_client.get(f"/api/tally/frame/{video['video_id']}/37.jpg?line=nowhere").status_code == 404
     assert review_client.get(f"/api/tally/frame/{video['video_id']}/200.jpg").status_code == 404
     assert review_client.get("/api/tally/frame/1/0.jpg").status_code == 404
     assert review_client.post("/api/tally", json=_tally_body(video)).status_code == 403

@@ -35,8 +35,8 @@ function renderTile(card, index) {
     element("span", { class: card.decision ? `verdict set ${card.decision}` : "verdict" }, verdict(card)),
   );
   const actions = element("div", { class: "actions" });
-  for (const [action, key] of Object.entries(PAGE_DATA.labels)) {
-    const button = element("button", { type: "button", "data-action": action, title: `key ${key}` },
+  for (const action of ["confirm", ...PAGE_DATA.classes, "not_vehicle", "duplicate"]) {
+    const button = element("button", { type: "button", "data-action": action, title: `key ${PAGE_DATA.labels[action]}` },
       ACTION_TEXT[action] || action);
     button.addEventListener("click", (event) => { event.stopPropagation(); setFocus(index); decide(action); });
     actions.append(button);

@@ -68,7 +68,7 @@ function show(frame) {
   return new Promise((resolve) => {
     image.onload = () => { state.shown = frame; updateClock(); resolve(true); };
     image.onerror = () => resolve(false);
-    image.src = `/api/tally/frame/${state.video.video_id}/${frame}.jpg`;
+    image.src = `/api/tally/frame/${state.video.video_id}/${frame}.jpg?line=${encodeURIComponent($("t-line").value)}`;
   });
 }
 

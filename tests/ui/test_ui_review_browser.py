@@ -1,0 +1,114 @@
+"""The review and tally pages in headless Chromium (as tests/ui/test_ui_browser.py starts it): review three
+crossings (confirm one, re-class a van as a bus, mark one counted twice) and the flows show it; tally a window and
+the manual_counts rows are stored.
+
+Screenshots go to the test's folder, and also to ``$UI_SCREENSHOTS`` when that is set (how docs/ui-review.png and
+docs/ui-tally.png were made: ``UI_SCREENSHOTS=docs .venv/bin/pytest tests/ui/test_ui_review_browser.py``).
+"""
+
+from __future__ import annotations
+
+import threading
+from datetime import datetime
+
+import pytest
+import sqlalchemy as sa
+
+from app.report.html_report import write_html
+from app.store import report_queries
+from app.store.database import Database
+from app.ui.server import UiConfig, create_app
+from tests.ui.test_ui_browser import CHROMEDRIVER, CHROMIUM, _screenshot, _status, _wait, browser
+
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None or CHROMEDRIVER is None,
+    reason="needs Debian's chromium and chromium-driver (apt-get install chromium chromium-driver; .ci/run does)",
+)
+__all__ = ["browser"]  # the fixture, imported to be used here
+
+
+@pytest.fixture()
+def served_review(review_db, ui_dirs):
+    """The UI over the review database on a free loopback port, in a thread; yields (base URL, database)."""
+    from werkzeug.serving import make_server
+
+    app = create_app(UiConfig(review_db, ui_dirs[1], None, "browser"))
+    server = make_server("127.0.0.1", 0, app, threaded=True)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield f"http://127.0.0.1:{server.server_port}", review_db
+    finally:
+        server.shutdown()
+        thread.join(10)
+
+
+def _totals(db: Database) -> dict[str, int]:
+    totals: dict[str, int] = {}
+    for row in db.run(report_queries.flow_counts, 60):
+        totals[row["class"]] = totals.get(row["class"], 0) + row["vehicles"]
+    return totals
+
+
+def test_review_three_crossings_and_the_flows_change(served_review, browser, tmp_path):
+    url, database = served_review
+    db = Database(database)
+    assert _totals(db) == {"car": 14, "van": 1, "bus": 1, "truck": 1}
+    browser.get(url + "/review")
+    _wait(browser, lambda d: len(d.find_elements("css selector", ".tile")) >= 12, "the crossing tiles")
+    _wait(browser, lambda d: d.execute_script(
+        "return [...document.querySelectorAll('.tile img')].slice(0, 12).every(i => i.complete && i.naturalWidth > 0)"
+    ), "the crops")  # fmt: skip
+    tiles = browser.find_elements("css selector", ".tile")
+    shown = [t.find_element("css selector", ".class").text for t in tiles[:4]]
+    assert shown == ["van", "bus", "truck", "car"]  # heavy classes first
+    body = browser.find_element("tag name", "body")
+    body.send_keys("b")  # the van is a bus
+    _wait(browser, lambda d: _status(d).endswith("re-classed: bus"), "the re-class")
+    body.send_keys("y")  # the bus is right
+    _wait(browser, lambda d: _status(d).endswith("confirmed: bus"), "the confirmation")
+    third = browser.find_elements("css selector", ".tile")[2]
+    third.find_element("css selector", 'button[data-action="duplicate"]').click()  # the truck was counted twice
+    _wait(browser, lambda d: _status(d).endswith("counted twice"), "the duplicate")
+    verdicts = [t.find_element("css selector", ".verdict").text for t in browser.find_elements("css selector", ".tile")]
+    assert verdicts[:4] == ["re-classed: bus", "confirmed: bus", "counted twice", "not reviewed"]
+    _screenshot(browser, tmp_path, "ui-review.png")
+    assert _totals(db) == {"car": 14, "bus": 2}
+    query = sa.text("SELECT decision, class, reviewed_by FROM crossing_reviews ORDER BY reviewed_at")
+    rows = [tuple(r) for r in db.run(lambda c: c.execute(query).all())]
+    assert rows == [("reclass", "bus", "browser"), ("confirm", "bus", "browser"), ("duplicate", None, "browser")]
+    html = write_html(db, tmp_path / "flows.html", kind="flows").read_text()
+    assert "Reviewed by a person: 2 of the 16 counted crossings" in html
+
+
+def test_tally_a_window_and_the_manual_counts_are_stored(served_review, browser, tmp_path):
+    from selenium.webdriver.common.action_chains import ActionChains
+    from selenium.webdriver.common.keys import Keys
+
+    url, database = served_review
+    browser.get(url + "/tally")
+    _wait(browser, lambda d: "ready" in _status(d), "the first video")
+    browser.execute_script("""
+        const set = (id, value) => { const e = document.getElementById(id); e.value = value;
+                                     e.dispatchEvent(new Event('change')); };
+        set('t-line', 'count_line'); set('t-start', '1'); set('t-end', '7'); set('t-speed', '4');""")
+    _wait(browser, lambda d: "window 1.0–7.0 s" in _status(d), "the window")
+    _wait(browser, lambda d: d.execute_script("return document.getElementById('tally-frame').naturalWidth") == 640,
+          "the first frame")  # fmt: skip
+    body = browser.find_element("tag name", "body")
+    body.send_keys(" ")
+    for key in ("c", "c", "v"):
+        body.send_keys(key)
+    ActionChains(browser).key_down(Keys.SHIFT).send_keys("c").key_up(Keys.SHIFT).perform()
+    body.send_keys("t")
+    body.send_keys("z")  # the truck was a mistake
+    _wait(browser, lambda d: "window played" in _status(d), "the end of the window")
+    _screenshot(browser, tmp_path, "ui-tally.png")
+    browser.find_element("id", "t-save").click()
+    _wait(browser, lambda d: _status(d).startswith("saved 4 vehicles of count_line"), "the save")
+    query = sa.text("SELECT direction, class, count, start_ts, end_ts, source FROM manual_counts")
+    rows = [tuple(r) for r in Database(database).run(lambda c: c.execute(query).all())]
+    assert len(rows) == 12
+    assert {r[3:] for r in rows} == {(datetime(2024, 1, 1, 8, 0, 1), datetime(2024, 1, 1, 8, 0, 7), "tally")}
+    counts = {(r[0], r[1]): r[2] for r in rows if r[2]}
+    assert counts == {("eastbound", "car"): 2, ("eastbound", "van"): 1, ("westbound", "car"): 1}
