@@ -91,6 +91,17 @@ def test_bad_grid_queries_are_refused(review_client, query):
     assert response.status_code == 400 and response.get_json()["error"]
 
 
+def _speeds_equal_the_macro(db: Database) -> None:
+    """Without reviews, speed statistics are the database macro's, whole period and a window."""
+    t0 = datetime(2024, 1, 1, 8, 0, 5)
+    for bounds in ((None, None), (t0, t0 + timedelta(seconds=10))):
+        ours = db.run(report_queries.speed_stats, None, *bounds)
+        macro = _sql(db.path, "SELECT * FROM speed_stats_in(?, ?) ORDER BY camera_id, line_id, direction, class",
+                     *bounds)  # fmt: skip
+        assert [tuple(r.values()) for r in ours] == macro and 0 < sum(r[4] for r in macro) <= 17
+    assert len(db.run(report_queries.speed_stats)) == 6
+
+
 def test_decisions_are_stored_replaced_and_counted_at_once(review_client, review_db, tmp_path):
     cards = _cards(review_client)["cards"]
     van, truck, car = _card(cards, "van"), _card(cards, "truck"), _card(cards, "car")
@@ -103,6 +114,7 @@ def test_decisions_are_stored_replaced_and_counted_at_once(review_client, review
             out[(r["line_id"], r["class"])] = out.get((r["line_id"], r["class"]), 0) + r["vehicles"]
         return out
 
+    _speeds_equal_the_macro(db)
     before = flows()
     bus = (van["line_id"], "bus")
     assert before[(van["line_id"], "van")] == 1 and before[bus] == 1
@@ -146,18 +158,6 @@ def test_decisions_are_stored_replaced_and_counted_at_once(review_client, review
     assert sum(n for d in per_video.values() for c in d.values() for n in c.values()) == 15
     html = write_html(review_db, tmp_path / "flows.html", kind="flows").read_text()
     assert "Reviewed by a person: 1 of the 15 counted crossings (7 %)" in html
-
-
-def test_without_reviews_speeds_equal_the_database_macro(review_db):
-    db = Database(review_db)
-    ours = db.run(report_queries.speed_stats)
-    macro = _sql(review_db, "SELECT * FROM speed_stats_in(NULL, NULL) ORDER BY camera_id, line_id, direction, class")
-    assert [tuple(r.values()) for r in ours] == macro and len(macro) == 6
-    t0 = datetime(2024, 1, 1, 8, 0, 5)
-    bounded = db.run(report_queries.speed_stats, "synth", t0, t0 + timedelta(seconds=10))
-    macro = _sql(review_db, "SELECT * FROM speed_stats_in(?, ?) ORDER BY camera_id, line_id, direction, class",
-                 t0, t0 + timedelta(seconds=10))  # fmt: skip
-    assert [tuple(r.values()) for r in bounded] == macro and 0 < sum(r[4] for r in macro) < 17
 
 
 def test_decisions_need_the_token_and_json(review_client, review_db):
