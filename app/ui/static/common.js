@@ -1,5 +1,5 @@
 "use strict";
-// Shared by both pages: the per-run token, JSON requests, and the status line.
+// Shared by the pages: the per-run token, JSON requests, the status line, and the paged grid of cards.
 const TOKEN = document.querySelector('meta[name="traffic-job-token"]').content;
 const PAGE_DATA = {
   labels: JSON.parse(document.body.dataset.labels),
@@ -43,4 +43,65 @@ function fillSelect(select, values, firstLabel) {
   select.replaceChildren(element("option", { value: "" }, firstLabel));
   for (const value of values) select.append(element("option", { value }, value));
   if (values.includes(keep)) select.value = keep;
+}
+
+// A paged grid of focusable items (the labelling and review pages): one page of `pageSize` items fetched from
+// url(offset, limit) as { total, cards }, each drawn by render(card, index) into the element `containerId`; the
+// item focused, and the keys that move the focus and turn the page.
+class PagedGrid {
+  constructor({ containerId, itemSelector, pageSize, url, render, empty }) {
+    Object.assign(this, { containerId, itemSelector, pageSize, url, render, empty });
+    Object.assign(this, { offset: 0, total: 0, cards: [], focused: 0 });
+  }
+
+  items() { return document.querySelectorAll(this.itemSelector); }
+
+  focus(index) {
+    const nodes = this.items();
+    if (!nodes.length) return;
+    this.focused = Math.max(0, Math.min(index, nodes.length - 1));
+    nodes.forEach((node, i) => node.classList.toggle("focused", i === this.focused));
+    nodes[this.focused].focus({ preventScroll: true });
+    nodes[this.focused].scrollIntoView({ block: "nearest" });
+  }
+
+  async load() {
+    try {
+      const page = await getJSON(this.url(this.offset, this.pageSize));
+      this.total = page.total;
+      this.cards = page.cards;
+      document.getElementById(this.containerId).replaceChildren(...page.cards.map((card, i) => this.render(card, i)));
+      const last = Math.min(this.offset + page.cards.length, this.total);
+      document.getElementById("page-info").textContent =
+        this.total ? `${this.offset + 1}–${last} of ${this.total}` : this.empty;
+      this.focus(0);
+    } catch (error) {
+      showStatus(error.message, true);
+    }
+  }
+
+  turn(step) {
+    const next = this.offset + step * this.pageSize;
+    if (next < 0 || next >= this.total) return;
+    this.offset = next;
+    this.load();
+  }
+
+  // Wires the filters (each reloads from the first page), the page buttons, and the keys: arrows or j/k move, n/p
+  // turn the page, and any other key goes to onKey(key), which says whether it used it.
+  wire(filters, onKey) {
+    for (const input of filters) input.addEventListener("change", () => { this.offset = 0; this.load(); input.blur(); });
+    document.getElementById("prev").addEventListener("click", () => this.turn(-1));
+    document.getElementById("next").addEventListener("click", () => this.turn(1));
+    document.addEventListener("keydown", (event) => {
+      if (event.ctrlKey || event.metaKey || event.altKey || ["SELECT", "INPUT"].includes(event.target.tagName)) return;
+      const key = event.key.toLowerCase();
+      if (key === "arrowright" || key === "j") this.focus(this.focused + 1);
+      else if (key === "arrowleft" || key === "k") this.focus(this.focused - 1);
+      else if (key === "n") this.turn(1);
+      else if (key === "p") this.turn(-1);
+      else if (!onKey(key)) return;
+      event.preventDefault();
+    });
+  }
 }
