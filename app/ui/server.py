@@ -10,7 +10,8 @@ Safe by construction:
 - no path ever comes from the browser: crops are addressed by ``(video_id, track_id)`` and read from the video the
   database names (:func:`app.classify.crops.resolve_video`); camera files by a name matching
   :data:`app.ui.zones_file.CAMERA_NAME`, inside ``--zones`` only;
-- writes go only to the database (``track_labels``) and to ``--zones/<name>.yaml``;
+- writes go only to the database (``track_labels``; ``crossing_reviews`` and ``manual_counts`` from the review and
+  tally pages, :mod:`app.ui.review`, :mod:`app.ui.tally`) and to ``--zones/<name>.yaml``;
 - every state-changing request is a JSON ``POST`` carrying the per-run token (header ``X-Traffic-Job-Token``),
   which is only in the pages this server renders; requests whose ``Host`` is not the one served are refused (DNS
   rebinding); inputs are validated and a bad one gets a 400 with a one-line reason.

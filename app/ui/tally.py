@@ -192,7 +192,8 @@ def tally_blueprint(db: Database, user: str, videos_dir: Path | None, token: str
         counts = _checked_counts(body, directions)
         if isinstance(counts, str):
             return bad(counts)
-        start, end = (video["recorded_at"] + timedelta(seconds=ids[k] / video["fps"]) for k in ("start_frame", "end_frame"))
+        start, end = (video["recorded_at"] + timedelta(seconds=ids[k] / video["fps"])
+                      for k in ("start_frame", "end_frame"))  # fmt: skip
         now = datetime.now(timezone.utc).replace(tzinfo=None)
         with db.transaction() as connection:
             rows = review_store.save_tally(connection, video["camera_id"], line_id, start, end, counts, now)

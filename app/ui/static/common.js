@@ -47,11 +47,12 @@ function fillSelect(select, values, firstLabel) {
 
 // A paged grid of focusable items (the labelling and review pages): one page of `pageSize` items fetched from
 // url(offset, limit) as { total, cards }, each drawn by render(card, index) into the element `containerId`; the
-// item focused, and the keys that move the focus and turn the page.
+// item focused, and the keys that move the focus and turn the page. `gone` counts the items of this page that no
+// longer match the filters (reviewed under "not reviewed"): the next page starts that much earlier.
 class PagedGrid {
   constructor({ containerId, itemSelector, pageSize, url, render, empty }) {
     Object.assign(this, { containerId, itemSelector, pageSize, url, render, empty });
-    Object.assign(this, { offset: 0, total: 0, cards: [], focused: 0 });
+    Object.assign(this, { offset: 0, total: 0, cards: [], focused: 0, gone: 0 });
   }
 
   items() { return document.querySelectorAll(this.itemSelector); }
@@ -70,6 +71,7 @@ class PagedGrid {
       const page = await getJSON(this.url(this.offset, this.pageSize));
       this.total = page.total;
       this.cards = page.cards;
+      this.gone = 0;
       document.getElementById(this.containerId).replaceChildren(...page.cards.map((card, i) => this.render(card, i)));
       const last = Math.min(this.offset + page.cards.length, this.total);
       document.getElementById("page-info").textContent =
@@ -81,8 +83,8 @@ class PagedGrid {
   }
 
   turn(step) {
-    const next = this.offset + step * this.pageSize;
-    if (next < 0 || next >= this.total) return;
+    const next = this.offset + step * this.pageSize - (step > 0 ? this.gone : 0);
+    if (next < 0 || next >= this.total - this.gone) return;
     this.offset = next;
     this.load();
   }
@@ -90,7 +92,9 @@ class PagedGrid {
   // Wires the filters (each reloads from the first page), the page buttons, and the keys: arrows or j/k move, n/p
   // turn the page, and any other key goes to onKey(key), which says whether it used it.
   wire(filters, onKey) {
-    for (const input of filters) input.addEventListener("change", () => { this.offset = 0; this.load(); input.blur(); });
+    for (const input of filters) {
+      input.addEventListener("change", () => { this.offset = 0; this.load(); input.blur(); });
+    }
     document.getElementById("prev").addEventListener("click", () => this.turn(-1));
     document.getElementById("next").addEventListener("click", () => this.turn(1));
     document.addEventListener("keydown", (event) => {

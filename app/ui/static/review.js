@@ -36,8 +36,8 @@ function renderTile(card, index) {
   );
   const actions = element("div", { class: "actions" });
   for (const action of ["confirm", ...PAGE_DATA.classes, "not_vehicle", "duplicate"]) {
-    const button = element("button", { type: "button", "data-action": action, title: `key ${PAGE_DATA.labels[action]}` },
-      ACTION_TEXT[action] || action);
+    const title = `key ${PAGE_DATA.labels[action]}`;
+    const button = element("button", { type: "button", "data-action": action, title }, ACTION_TEXT[action] || action);
     button.addEventListener("click", (event) => { event.stopPropagation(); grid.focus(index); decide(action); });
     actions.append(button);
   }
@@ -58,6 +58,7 @@ async function decide(action) {
   tile.classList.add("saving");
   try {
     const saved = await postJSON("/api/review", payload);
+    if (!card.decision && filters[5].value === "unreviewed") grid.gone += 1;
     card.decision = saved.decision;
     card.class = saved.class || card.class;
     tile.replaceWith(renderTile(card, index));

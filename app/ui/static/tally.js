@@ -14,7 +14,8 @@ function directions() {
 }
 
 function resetCounts() {
-  state.counts = Object.fromEntries(directions().map((d) => [d, Object.fromEntries(PAGE_DATA.classes.map((c) => [c, 0]))]));
+  const zeros = () => Object.fromEntries(PAGE_DATA.classes.map((c) => [c, 0]));
+  state.counts = Object.fromEntries(directions().map((d) => [d, zeros()]));
   state.presses = [];
   renderCounts();
 }
@@ -53,7 +54,10 @@ function restart() {
   if (!video) { showStatus("no stored video has a count line to tally", true); return; }
   const start = Math.max(0, Math.floor(Number($("t-start").value) * video.fps));
   const end = Math.min(video.frame_count, Math.floor(Number($("t-end").value) * video.fps));
-  if (!(start < end)) { showStatus(`the window must lie in 0–${(video.frame_count / video.fps).toFixed(1)} s`, true); return; }
+  if (!(start < end)) {
+    showStatus(`the window must lie in 0–${(video.frame_count / video.fps).toFixed(1)} s`, true);
+    return;
+  }
   state.startFrame = start;
   state.endFrame = end;
   state.shown = -1;
@@ -146,7 +150,9 @@ document.addEventListener("keydown", (event) => {
 });
 $("t-video").addEventListener("change", () => { fillLines(); $("t-video").blur(); });
 $("t-line").addEventListener("change", () => { fillDirections(); $("t-line").blur(); });
-for (const id of ["t-directions", "t-start", "t-end"]) $(id).addEventListener("change", () => { restart(); $(id).blur(); });
+for (const id of ["t-directions", "t-start", "t-end"]) {
+  $(id).addEventListener("change", () => { restart(); $(id).blur(); });
+}
 $("t-speed").addEventListener("change", () => $("t-speed").blur());
 $("t-play").addEventListener("click", () => (state.playing ? pause() : play()));
 $("t-restart").addEventListener("click", restart);
