@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from app.report.html_report import write_html
+from app.store import labels as label_store
 from app.store import queries, report_queries
 from app.store.database import Database
 from app.ui.server import UiConfig, create_app
@@ -137,6 +138,8 @@ def test_decisions_are_stored_replaced_and_counted_at_once(review_client, review
     labels = dict(_sql(review_db, "SELECT track_id, label FROM track_labels"))
     assert labels[van["track_id"]] == "bus" and labels[car["track_id"]] == "car"
     assert truck["track_id"] not in labels  # counted twice: the vehicle is real, its class not judged
+    trained_on = {r["track_id"]: r["label"] for r in db.run(label_store.labelled_tracks)}  # what classify train reads
+    assert trained_on == {van["track_id"]: "bus", car["track_id"]: "car"}
     shown = {(c["track_id"], c["line_id"]): c for c in _cards(review_client)["cards"]}
     assert shown[(van["track_id"], van["line_id"])]["class"] == "bus"
     assert shown[(truck["track_id"], truck["line_id"])]["decision"] == "duplicate"  # still on the grid
