@@ -10,7 +10,8 @@ Safe by construction:
 - no path ever comes from the browser: crops are addressed by ``(video_id, track_id)`` and read from the video the
   database names (:func:`app.classify.crops.resolve_video`); camera files by a name matching
   :data:`app.ui.zones_file.CAMERA_NAME`, inside ``--zones`` only;
-- writes go only to the database (``track_labels``) and to ``--zones/<name>.yaml``;
+- writes go only to the database (``track_labels``; ``crossing_reviews`` and ``manual_counts`` from the review and
+  tally pages, :mod:`app.ui.review`, :mod:`app.ui.tally`) and to ``--zones/<name>.yaml``;
 - every state-changing request is a JSON ``POST`` carrying the per-run token (header ``X-Traffic-Job-Token``),
   which is only in the pages this server renders; requests whose ``Host`` is not the one served are refused (DNS
   rebinding); inputs are validated and a bad one gets a 400 with a one-line reason.
@@ -42,6 +43,8 @@ from app.classify.crops import frames_at, letterbox, pick_points, resolve_video
 from app.errors import ConfigError, TrafficJobError
 from app.store import labels as label_store
 from app.store.database import Database
+from app.ui.review import review_blueprint
+from app.ui.tally import tally_blueprint
 from app.ui.zones_file import camera_path, check_camera_text, edit_camera_text, write_atomically
 
 TOKEN_HEADER = "X-Traffic-Job-Token"
@@ -183,6 +186,8 @@ def create_app(config: UiConfig) -> Flask:
     db.ensure_schema()
     zones_dir = Path(config.zones_dir)
     crops = _CropCache()
+    for blueprint in (review_blueprint, tally_blueprint):
+        app.register_blueprint(blueprint(db, config.user, config.videos_dir, config.token))
 
     @app.before_request
     def guard() -> tuple[Response, int] | None:
