@@ -20,7 +20,8 @@ from sqlalchemy.engine import Connection
 
 from app import STORED_CLASS_NAMES
 from app.store import labels as label_store
-from app.store.schema import crossing_reviews, line_crossings, manual_counts, tracks, videos
+from app.store.audits import ManualCount, replace_manual_counts
+from app.store.schema import crossing_reviews, line_crossings, tracks, videos
 
 DECISIONS: tuple[str, ...] = ("confirm", "reclass", "not_vehicle", "duplicate")
 """What a person can say about a counted crossing (migration 0007)."""
@@ -227,18 +228,8 @@ def save_tally(
     """
     if not start < end:
         raise ValueError(f"the tally window must end after it starts ({start} .. {end})")
-    m = manual_counts.c
-    for (direction, cls), vehicles in sorted(counts.items()):
-        key = sa.and_(
-            m.camera_id == camera, m.line_id == line_id, m.direction == direction, m["class"] == cls,
-            m.start_ts == start, m.end_ts == end,
-        )  # fmt: skip
-        connection.execute(manual_counts.delete().where(key))
-        connection.execute(
-            manual_counts.insert().values({
-                "camera_id": camera, "line_id": line_id, "direction": direction, "class": cls,
-                "start_ts": start, "end_ts": end, "count": int(vehicles), "source": TALLY_SOURCE,
-                "imported_at": imported_at,
-            })
-        )  # fmt: skip
-    return len(counts)
+    rows = [
+        ManualCount(camera, line_id, direction, cls, start, end, int(vehicles))
+        for (direction, cls), vehicles in sorted(counts.items())
+    ]
+    return replace_manual_counts(connection, rows, TALLY_SOURCE, imported_at)

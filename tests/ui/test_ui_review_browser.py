@@ -1,6 +1,6 @@
 """The review and tally pages in headless Chromium (as tests/ui/test_ui_browser.py starts it): review three
-crossings (confirm one, re-class a van as a bus, mark one counted twice) and the flows show it; tally a window and
-the manual_counts rows are stored.
+crossings (confirm one, re-class a van as a bus, mark one counted twice) and the flows show it; tally a window, and
+the manual_counts rows are stored and ``report accuracy`` shows them.
 
 Screenshots go to the test's folder, and also to ``$UI_SCREENSHOTS`` when that is set (how docs/ui-review.png and
 docs/ui-tally.png were made: ``UI_SCREENSHOTS=docs .venv/bin/pytest tests/ui/test_ui_review_browser.py``).
@@ -14,6 +14,7 @@ from datetime import datetime
 import pytest
 import sqlalchemy as sa
 
+from app.report.accuracy import accuracy_report
 from app.report.html_report import write_html
 from app.store import report_queries
 from app.store.database import Database
@@ -112,3 +113,6 @@ def test_tally_a_window_and_the_manual_counts_are_stored(served_review, browser,
     assert {r[3:] for r in rows} == {(datetime(2024, 1, 1, 8, 0, 1), datetime(2024, 1, 1, 8, 0, 7), "tally")}
     counts = {(r[0], r[1]): r[2] for r in rows if r[2]}
     assert counts == {("eastbound", "car"): 2, ("eastbound", "van"): 1, ("westbound", "car"): 1}
+    audited = {(w["direction"], w["class"]): w for w in accuracy_report(database).windows.records()}
+    assert {key: w["manual"] for key, w in audited.items() if w["manual"]} == counts
+    assert len(audited) == 12 and {w["source"] for w in audited.values()} == {"tally"}
