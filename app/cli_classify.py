@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import getpass
 import ipaddress
+import socket
 from pathlib import Path
 
 import click
@@ -32,7 +33,9 @@ def _videos_option(command):
 @click.option("--db", "database", type=_FILE, required=True, help="DuckDB file of processed videos.")
 @click.option("--zones", "zones_dir", type=_FOLDER, required=True, help="Folder of camera files (the only one written).")
 @_videos_option
-@click.option("--host", default="127.0.0.1", show_default=True, help="Address to serve on; anything but loopback exposes the page.")
+@click.option("--host", default="127.0.0.1", show_default=True,
+              help="Address to serve on; anything but loopback exposes the page (0.0.0.0 or ::: every interface, "
+                   "reached by the machine's own addresses).")
 @click.option("--port", type=click.IntRange(0, 65535), default=8765, show_default=True, help="0: any free port.")
 @click.option("--user", help="Name stored with each label (default: the login name).")
 @reports_errors
@@ -42,10 +45,10 @@ def ui(database: Path, zones_dir: Path, videos_dir: Path | None, host: str, port
 
     from app.ui.server import UiConfig, create_app
 
-    hosts = (*_LOOPBACK, "[::1]")
+    hosts, every_interface = (*_LOOPBACK, "[::1]"), False
     if host not in _LOOPBACK:
         try:
-            ipaddress.ip_address(host)
+            every_interface = ipaddress.ip_address(host).is_unspecified
         except ValueError:
             raise ConfigError(f"--host: {host!r} is not an IP address") from None
         click.echo(
@@ -54,10 +57,16 @@ def ui(database: Path, zones_dir: Path, videos_dir: Path | None, host: str, port
             err=True,
         )
         hosts = (*hosts, host, f"[{host}]")
-    config = UiConfig(database, zones_dir, videos_dir, user or getpass.getuser(), hosts)
-    server = make_server(host, port, create_app(config), threaded=True)
+    config = UiConfig(database, zones_dir, videos_dir, user or getpass.getuser(), hosts, own_addresses=every_interface)
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    try:  # bound here, not by Werkzeug, whose own failure is exit 1 after two lines of advice
+        listener = socket.create_server((host, port), family=family)
+    except OSError as exc:
+        raise ConfigError(f"--host/--port: cannot serve on {host} port {port}: {exc.strerror or exc}") from None
+    with listener:
+        server = make_server(host, port, create_app(config), threaded=True, fd=listener.fileno())
     shown = f"[{host}]" if ":" in host else host
-    click.echo(f"traffic-job ui on http://{shown}:{server.server_port}/ (Ctrl+C to stop)")
+    click.echo(f"traffic-job ui on http://{shown}:{server.port}/ (Ctrl+C to stop)")
     try:
         server.serve_forever()
     except KeyboardInterrupt:

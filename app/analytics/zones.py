@@ -258,6 +258,12 @@ def load_zones(path: str | Path) -> CameraZones:
             content = file.read(MAX_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{source}: cannot read: {exc.strerror or exc}") from exc
+    return parse_camera_bytes(content, source)
+
+
+def parse_camera_bytes(content: bytes, source: str = "<memory>") -> CameraZones:
+    """Validate the bytes of a camera file as ``traffic-job zones validate`` does: the strict YAML reader (UTF-8,
+    at most :data:`MAX_BYTES`, no aliases or repeated keys), then :func:`parse_zones`. ConfigError naming ``source``."""
     try:
         data = load_strict_yaml(content)
     except StrictYamlError as exc:
@@ -315,6 +321,10 @@ class _Parser:
             self.fail(where, f"must be a non-empty string, got {_kind(value)}")
         if value != value.strip():
             self.fail(where, f"{value!r} must not start or end with spaces")
+        if not value.isprintable():
+            bad = next(c for c in value if not c.isprintable())
+            self.fail(where, f"{value[:60]!r} holds the unprintable character U+{ord(bad):04X} (control characters, "
+                             "NUL and lone surrogates are refused)")
         return value
 
     def names(

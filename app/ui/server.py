@@ -13,7 +13,10 @@ Safe by construction:
 - writes go only to the database (``track_labels``) and to ``--zones/<name>.yaml``;
 - every state-changing request is a JSON ``POST`` carrying the per-run token (header ``X-Traffic-Job-Token``),
   which is only in the pages this server renders; requests whose ``Host`` is not the one served are refused (DNS
-  rebinding); inputs are validated and a bad one gets a 400 with a one-line reason.
+  rebinding: a name the attacker's DNS points here is never accepted; served on every interface, the address the
+  request arrived at is); inputs are validated and a bad one gets a 400 with a one-line reason;
+- camera files are read only through the strict YAML reader and written only after the validation of
+  ``traffic-job zones validate`` accepts the very bytes written (:mod:`app.ui.zones_file`).
 
 Example::
 
@@ -24,6 +27,7 @@ Example::
 from __future__ import annotations
 
 import hmac
+import ipaddress
 import secrets
 import threading
 from collections import OrderedDict
@@ -42,7 +46,9 @@ from app.classify.crops import frames_at, letterbox, pick_points, resolve_video
 from app.errors import ConfigError, TrafficJobError
 from app.store import labels as label_store
 from app.store.database import Database
-from app.ui.zones_file import camera_path, check_camera_text, edit_camera_text, write_atomically
+from app.ui.zones_file import (
+    camera_path, camera_text, check_camera_bytes, edit_camera_text, read_camera_bytes, write_atomically,
+)
 
 TOKEN_HEADER = "X-Traffic-Job-Token"
 CROPS_PER_CARD = 3
@@ -56,7 +62,9 @@ LABEL_KEYS = {"car": "c", "van": "v", "truck": "t", "bus": "b", "other": "o", "s
 class UiConfig:
     """database: the DuckDB file; zones_dir: folder of camera files (the only folder written); videos_dir: where
     the videos are now, if moved since processing (None: the stored paths); user: ``labelled_by`` of labels;
-    allowed_hosts: host names a request may address (DNS-rebinding guard); token: the per-run secret."""
+    allowed_hosts: host names a request may address (DNS-rebinding guard); own_addresses: also accept a ``Host``
+    that is the IP address the request arrived at (for a server bound to every interface, 0.0.0.0 or ::);
+    token: the per-run secret."""
 
     database: Path
     zones_dir: Path
@@ -64,6 +72,7 @@ class UiConfig:
     user: str = "unknown"
     allowed_hosts: tuple[str, ...] = ("127.0.0.1", "localhost", "[::1]", "::1")
     token: str = field(default_factory=lambda: secrets.token_urlsafe(32))
+    own_addresses: bool = False
 
 
 class _CropCache:
@@ -117,9 +126,23 @@ def _int_arg(name: str, default: int, low: int, high: int) -> int:
     return int(raw)
 
 
-def _zones_content(text: str, source: str) -> dict[str, Any]:
+def _arrival_address(host: str) -> bool:
+    """Whether ``host`` (the request's Host without its port) is the IP address of the local end of the
+    connection the request came on: the machine's own address, which no DNS name the page is tricked into
+    opening can be (the Host of such a request is that name)."""
+    sock = request.environ.get("werkzeug.socket")
+    try:
+        wanted = ipaddress.ip_address(host[1:-1] if host.startswith("[") and host.endswith("]") else host)
+        local = ipaddress.ip_address(str(sock.getsockname()[0]).split("%", 1)[0])
+    except (AttributeError, OSError, ValueError):
+        return False
+    mapped = getattr(local, "ipv4_mapped", None)
+    return wanted in (local, mapped)
+
+
+def _zones_content(content: bytes, source: str) -> dict[str, Any]:
     """What the editor shows of a camera file: its validated zones (or, for an invalid file, the error)."""
-    zones = check_camera_text(text, source)
+    zones = check_camera_bytes(content, source)
     return {
         "camera": zones.camera,
         "frame_size": list(zones.frame_size),
@@ -187,7 +210,7 @@ def create_app(config: UiConfig) -> Flask:
     @app.before_request
     def guard() -> tuple[Response, int] | None:
         host = request.host.rsplit(":", 1)[0] if not request.host.endswith("]") else request.host
-        if host not in config.allowed_hosts:
+        if host not in config.allowed_hosts and not (config.own_addresses and _arrival_address(host)):
             return _bad(f"host {request.host!r} is not served here", 403)
         if request.method not in ("GET", "HEAD"):
             sent = request.headers.get(TOKEN_HEADER, "")
@@ -195,6 +218,10 @@ def create_app(config: UiConfig) -> Flask:
                 return _bad("missing or wrong token: reload the page", 403)
             if not request.is_json:
                 return _bad("the request body must be JSON (Content-Type: application/json)", 415)
+            try:
+                request.get_json(silent=True)  # parsed once here (Flask keeps it), so no route meets a RecursionError
+            except RecursionError:
+                return _bad("the request body is nested too deeply")
         return None
 
     @app.errorhandler(TrafficJobError)
@@ -311,9 +338,8 @@ def create_app(config: UiConfig) -> Flask:
         path = camera_path(zones_dir, name)
         if not path.is_file():
             return jsonify({"name": name, "exists": False, "camera": name})
-        text = path.read_text()
         try:
-            content = _zones_content(text, str(path))
+            content = _zones_content(read_camera_bytes(path), str(path))
         except ConfigError as exc:
             return jsonify({"name": name, "exists": True, "invalid": str(exc)})
         return jsonify({"name": name, "exists": True, **content})
@@ -322,11 +348,12 @@ def create_app(config: UiConfig) -> Flask:
     def save_zones(name: str) -> Response | tuple[Response, int]:
         path = camera_path(zones_dir, name)
         content = _checked_content(request.get_json(silent=True))
-        old = path.read_text() if path.is_file() else ""
+        old = camera_text(read_camera_bytes(path), str(path)) if path.is_file() else ""
         text = edit_camera_text(old, content, camera=name)
-        zones = check_camera_text(text, str(path))
+        data = text.encode("utf-8")  # ruamel writes any unprintable character as an escape: always encodable
+        zones = check_camera_bytes(data, str(path))
         if text != old:
-            write_atomically(path, text)
+            write_atomically(path, data)
         return jsonify({"name": name, "saved": text != old, "lines": len(zones.lines), "polygons": len(zones.polygons)})
 
     @app.get("/api/frame/<name>.jpg")
@@ -335,7 +362,7 @@ def create_app(config: UiConfig) -> Flask:
         camera = name
         if path.is_file():
             try:
-                camera = check_camera_text(path.read_text(), str(path)).camera
+                camera = check_camera_bytes(read_camera_bytes(path), str(path)).camera
             except ConfigError:
                 pass
         with db.transaction() as connection:

@@ -3,14 +3,17 @@
 The page sends the whole editable content (frame size, anchor, lines, polygons); :func:`edit_camera_text` applies
 it to a ruamel.yaml round-trip tree of the file, touching a node only where its value differs, and dumps it with
 the file's own indentation. So a save with no edit gives back the file byte for byte, and blocks the page does not
-edit (``calibration``, ``name``, comments) stay as they were. The result is checked with the very validation
-``traffic-job zones validate`` runs (:func:`app.analytics.zones.parse_zones` of the YAML text) before it is
-written, atomically, inside the zones folder.
+edit (``calibration``, ``name``, comments) stay as they were. The file is read through the one strict YAML reader
+first (:func:`camera_text`: no aliases, no repeated keys, UTF-8, bounded), so the round trip never parses what
+``traffic-job zones validate`` refuses, and the bytes to write are checked with the very validation that command
+runs (:func:`app.analytics.zones.parse_camera_bytes`) before they are written, atomically, inside the zones
+folder, keeping the file's mode and owner.
 
 Example::
 
-    text = edit_camera_text(path.read_text(), {"frame_size": [640, 360], "lines": [...], "polygons": [...]})
-    zones = check_camera_text(text, "zones/synth.yaml")      # ConfigError with the same message as the CLI
+    old = camera_text(read_camera_bytes(path), str(path))
+    text = edit_camera_text(old, {"frame_size": [640, 360], "lines": [...], "polygons": [...]})
+    zones = check_camera_bytes(text.encode(), "zones/synth.yaml")      # ConfigError with the same message as the CLI
 """
 
 from __future__ import annotations
@@ -19,16 +22,16 @@ import io
 import math
 import os
 import re
-import tempfile
+import secrets
 from pathlib import Path
 from typing import Any
 
-import yaml
 from ruamel.yaml import YAML
 from ruamel.yaml.comments import CommentedMap, CommentedSeq
 from ruamel.yaml.util import load_yaml_guess_indent
 
-from app.analytics.zones import CameraZones, parse_zones
+from app.analytics.zones import CameraZones, parse_camera_bytes
+from app.common.strict_yaml import MAX_BYTES, StrictYamlError, load_strict_yaml
 from app.errors import ConfigError
 
 CAMERA_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
@@ -142,33 +145,76 @@ def edit_camera_text(text: str, content: dict[str, Any], camera: str | None = No
     return out.getvalue()
 
 
-def check_camera_text(text: str, source: str) -> CameraZones:
-    """Validate camera-file text as ``traffic-job zones validate`` does; ConfigError naming ``source``."""
+def read_camera_bytes(path: Path) -> bytes:
+    """The bytes of an existing camera file, at most one past :data:`MAX_BYTES` (so an oversized file is refused
+    by the validation without being read whole); ConfigError when it cannot be read."""
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{source}: not valid YAML: {getattr(exc, 'problem', None) or type(exc).__name__}") from exc
-    return parse_zones(data, source)
+        with open(path, "rb") as file:
+            return file.read(MAX_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
+
+
+def camera_text(content: bytes, source: str) -> str:
+    """The text of camera-file bytes the strict YAML reader accepts (the round trip then parses only plain,
+    bounded YAML); ConfigError naming ``source`` with that reader's message."""
+    try:
+        load_strict_yaml(content)
+    except StrictYamlError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+    return content.decode("utf-8")
+
+
+def check_camera_bytes(content: bytes, source: str) -> CameraZones:
+    """Validate camera-file bytes exactly as ``traffic-job zones validate`` does; ConfigError naming ``source``."""
+    return parse_camera_bytes(content, source)
 
 
 def camera_path(zones_dir: Path, name: str) -> Path:
-    """``zones_dir/<name>.yaml`` for a valid ``name``; ConfigError for anything that could leave the folder."""
-    if not isinstance(name, str) or not CAMERA_NAME.match(name) or ".." in name:
+    """``zones_dir/<name>.yaml`` for a valid ``name``; ConfigError for anything that could leave the folder, and
+    for a name taken by something that is not a file (a folder ``x.yaml``)."""
+    if not isinstance(name, str) or not CAMERA_NAME.fullmatch(name) or ".." in name:
         raise ConfigError(f"camera file name {name!r} must be letters, digits, '_', '-' or '.' (no leading dot)")
     root = Path(zones_dir).resolve()
     path = (root / f"{name}.yaml").resolve()
     if path.parent != root:
         raise ConfigError(f"camera file name {name!r} leaves the zones folder")
+    if path.exists() and not path.is_file():
+        raise ConfigError(f"{path} is not a file: a camera file cannot be read or written there")
     return path
 
 
-def write_atomically(path: Path, text: str) -> None:
-    """Replace ``path`` with ``text`` through a temporary file in the same folder."""
-    handle, partial = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+def write_atomically(path: Path, content: bytes) -> None:
+    """Replace ``path`` with ``content`` through a temporary file in the same folder.
+
+    An existing file keeps its permission bits and, where this user may set them, its owner and group (the
+    nightly may run as another user that reads it); a new file gets the mode the umask gives (0666 less umask).
+    """
     try:
-        with os.fdopen(handle, "w") as out:
-            out.write(text)
+        old = path.stat()
+    except FileNotFoundError:
+        old = None
+    partial = path.with_name(f".{path.name}.{secrets.token_hex(6)}.partial")
+    handle = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    try:
+        with os.fdopen(handle, "wb") as out:
+            if old is not None:
+                if (old.st_uid, old.st_gid) != (os.getuid(), os.getgid()):
+                    _keep_owner(out.fileno(), old.st_uid, old.st_gid)
+                os.fchmod(out.fileno(), old.st_mode & 0o7777)  # after the owner: chown clears set-id bits
+            out.write(content)
         os.replace(partial, path)
     except BaseException:
-        Path(partial).unlink(missing_ok=True)
+        partial.unlink(missing_ok=True)
         raise
+
+
+def _keep_owner(fd: int, uid: int, gid: int) -> None:
+    """Give the open file ``fd`` the owner and group ``uid``, ``gid``, or the group alone where only root could
+    give it away; neither when this user may set neither (the file is then this user's, with the old mode)."""
+    for owner in (uid, -1):
+        try:
+            os.fchown(fd, owner, gid)
+            return
+        except PermissionError:
+            continue
