@@ -460,6 +460,9 @@ def report(
     else:
         reports.write_csv(table, out)
     click.echo(f"wrote {out} ({len(table)} rows)")
+    if table.params.get("dropped_speeds"):
+        click.echo(f"note: {table.params['dropped_speeds']} crossings have no speed in it: measured faster than "
+                   "[analytics] max_speed_kmh (see line_crossings.dropped_speed_kmh)", err=True)
 
 
 @main.group()
@@ -473,9 +476,11 @@ def zones() -> None:
 def zones_validate(files: tuple[Path, ...]) -> None:
     """Validate camera files; prints one line per file, the first problem of a bad one (exit 2).
 
-    A calibrated camera also gets the calibration's reprojection error on the ground, in metres.
+    A calibrated camera also gets the calibration's reprojection error on the ground, in metres, and a warning
+    (exit 0) for a horizon inside the frame and for each count line mostly outside the calibration points' area,
+    beyond the horizon, or where a pixel is over a metre of road (speeds there are unreliable).
     """
-    from app.analytics.calibration import calibration_summary
+    from app.analytics.calibration import calibration_summary, calibration_warnings
     from app.analytics.zones import load_zones
     from app.errors import ConfigError
 
@@ -490,6 +495,8 @@ def zones_validate(files: tuple[Path, ...]) -> None:
         click.echo(f"{path}: ok ({len(z.lines)} lines, {len(z.polygons)} polygons, frame {z.frame_size[0]}x{z.frame_size[1]})")
         if z.calibration is not None:
             click.echo(f"  {calibration_summary(z.calibration)}")
+        for warning in calibration_warnings(z):
+            click.echo(f"warning: {path}: {warning}", err=True)
     if bad:
         sys.exit(2)
 

@@ -343,6 +343,10 @@ class AnalyticsConfig:
     dwell_dropout_s: float = field(default=2.0, metadata={"check": _non_negative})
     speed_window_s: float = field(default=1.0, metadata={"check": _positive})
     """Seconds of track a speed is smoothed over (app.analytics.speeds), calibrated cameras only."""
+    max_speed_kmh: float = field(default=300.0, metadata={"check": _positive})
+    """Physical bound on a measured speed: a crossing measured faster is stored with ``speed_kmh`` NULL and the
+    measurement in ``dropped_speed_kmh`` (a calibration or a track gone wrong), a track faster on average has no
+    ``track_speeds`` row; ``report speeds`` says how many crossings were dropped."""
     flow_interval_min: int = field(default=15, metadata={"check": _positive, "rows": False})
     """Not read by the job (reports take ``--interval``): accepted so that job files naming it stay valid."""
 

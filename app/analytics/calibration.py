@@ -20,6 +20,11 @@ fifth or sixth point is what makes the error meaningful.
 
 WGS84 points are converted to east/north metres in the tangent plane at the origin with the ellipsoid's radii of
 curvature there (an equirectangular projection): within 300 m of the origin the distortion is below 2 cm.
+Longitude differences are taken the short way round, so a survey across the antimeridian (179.9999 and -179.9999)
+is a few metres wide, not the width of the Earth.
+
+:func:`calibration_warnings` says where a valid calibration gives poor speeds: count lines outside the area the
+points cover, near or beyond the horizon (where a pixel is metres of road), and a horizon inside the frame.
 """
 
 from __future__ import annotations
@@ -28,9 +33,14 @@ import itertools
 import math
 from dataclasses import dataclass, replace
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
+import shapely
+
+if TYPE_CHECKING:
+    from app.analytics.zones import CameraZones
 
 WGS84_A = 6378137.0
 WGS84_E2 = 6.69437999014e-3
@@ -42,6 +52,14 @@ their largest separation."""
 MAX_GENERAL_POSITION_CHECK = 20
 """Up to this many points every 4-subset is checked for general position; beyond, the fitted homography's
 conditioning decides (so many points of a real survey are never all on two lines)."""
+MAX_GROUND_M = 1e8
+"""Largest ground coordinate (metres, either axis) a calibration point may have: UTM northings reach 1e7 m, and
+beyond 1e8 the fit's arithmetic overflows long before it could mean anything."""
+MAX_METRES_PER_PX = 1.0
+"""A count line where one pixel is more than this on the ground is "near the horizon": box jitter of a pixel or
+two there is metres of apparent motion, so its speeds are unreliable."""
+OUTSIDE_SHARE = 0.5
+"""A count line with more than this share of its length outside the calibration points' hull is warned about."""
 
 
 class CalibrationError(ValueError):
@@ -54,8 +72,19 @@ def latlon_to_local(latlon: np.ndarray, origin: tuple[float, float]) -> np.ndarr
     s2 = math.sin(lat0) ** 2
     meridian = WGS84_A * (1 - WGS84_E2) / (1 - WGS84_E2 * s2) ** 1.5  # north-south radius of curvature
     normal = WGS84_A / math.sqrt(1 - WGS84_E2 * s2)  # east-west radius of curvature
-    d = np.radians(np.asarray(latlon, np.float64).reshape(-1, 2) - np.asarray(origin, np.float64))
+    delta = np.asarray(latlon, np.float64).reshape(-1, 2) - np.asarray(origin, np.float64)
+    delta[:, 1] = (delta[:, 1] + 180.0) % 360.0 - 180.0  # the short way round, across the antimeridian too
+    d = np.radians(delta)
     return np.stack([d[:, 1] * normal * math.cos(lat0), d[:, 0] * meridian], axis=1)
+
+
+def latlon_centre(latlon: np.ndarray) -> tuple[float, float]:
+    """The mean (lat, lon) degrees of WGS84 points (N, 2), longitudes averaged the short way round (the centre of
+    points at 179.9999 and -179.9999 is 180, not 0)."""
+    latlon = np.asarray(latlon, np.float64).reshape(-1, 2)
+    first = latlon[0, 1]
+    lon = first + float(np.mean((latlon[:, 1] - first + 180.0) % 360.0 - 180.0))
+    return float(np.mean(latlon[:, 0])), (lon + 180.0) % 360.0 - 180.0
 
 
 def apply_homography(h: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -195,3 +224,47 @@ def calibration_summary(calibration: Calibration) -> str:
         return "calibration: 4 points fit exactly (add a fifth point to measure the reprojection error)"
     rms = float(np.sqrt(np.mean(residuals**2)))
     return f"calibration: {n} points, reprojection error rms {rms:.2f} m, max {residuals.max():.2f} m"
+
+
+def _metres_per_pixel(calibration: Calibration, xy: np.ndarray) -> np.ndarray:
+    """(N,) metres on the ground of a one-pixel step (the longer of a step right and a step down) at image points
+    (N, 2); inf where the point or a step from it is beyond the horizon."""
+    ground = calibration.to_ground(xy)
+    steps = [np.hypot(*(calibration.to_ground(xy + step) - ground).T) for step in ((1.0, 0.0), (0.0, 1.0))]
+    return np.nan_to_num(np.maximum(*steps), nan=np.inf)
+
+
+def calibration_warnings(zones: CameraZones, samples_per_px: float = 0.5) -> list[str]:
+    """One line per place a calibrated camera's speeds are unreliable or missing (empty when none, or when the
+    camera has no calibration): a horizon inside the frame, and per count line, the share of it outside the
+    calibration points' convex hull (extrapolated speeds), points beyond the horizon (no speed) or where a pixel is
+    more than :data:`MAX_METRES_PER_PX` on the ground. Lines are sampled every ``1 / samples_per_px`` pixels."""
+    calibration = zones.calibration
+    if calibration is None:
+        return []
+    width, height = zones.frame_size
+    out = []
+    corners = np.array([[0.0, 0.0], [width, 0.0], [0.0, height], [width, height]])
+    side = horizon_side(calibration.homography, corners) * calibration.ground_side
+    if (side <= 0).any():
+        out.append(
+            "the calibrated plane's horizon crosses the frame: track points above it have no ground position, so "
+            "no speed (check the points if the road goes on above it)"
+        )
+    hull = shapely.convex_hull(shapely.MultiPoint(calibration.image_points))
+    for i, line in enumerate(zones.lines):
+        path = shapely.LineString(line.points)
+        n = max(2, int(math.ceil(path.length * samples_per_px)) + 1)
+        xy = shapely.get_coordinates(shapely.line_interpolate_point(path, np.linspace(0.0, path.length, n)))
+        where = f"lines[{i}] ({line.id})"
+        outside = 1.0 - shapely.intersection(path, hull).length / path.length
+        if outside > OUTSIDE_SHARE:
+            out.append(f"{where}: {outside:.0%} of it lies outside the calibrated area (the hull of the calibration "
+                       "points), so its speeds are extrapolated")
+        scale = _metres_per_pixel(calibration, xy)
+        if np.isinf(scale).any():
+            out.append(f"{where}: part of it is on or beyond the calibrated plane's horizon: crossings there get no speed")
+        elif scale.max() > MAX_METRES_PER_PX:
+            out.append(f"{where}: near the horizon, one pixel is {scale.max():.1f} m on the ground there: its speeds "
+                       f"are unreliable (a line nearer the camera measures better)")
+    return out

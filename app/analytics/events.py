@@ -21,7 +21,8 @@ class VideoEvents:
 
     crossing_speed_kmh: (C,) float64 speed of each crossing of ``crossings`` (NaN when unknown, all NaN for a
     camera without calibration). speeds: the mean speed of each track with a known one (empty without
-    calibration).
+    calibration). dropped_speed_kmh: (C,) float64 the measured speed of a crossing whose ``crossing_speed_kmh``
+    is NaN because it exceeded ``AnalyticsConfig.max_speed_kmh``, NaN for every other crossing.
     """
 
     crossings: LineCrossings
@@ -29,14 +30,19 @@ class VideoEvents:
     movements: Movements
     crossing_speed_kmh: np.ndarray | None = None
     speeds: TrackSpeeds | None = None
+    dropped_speed_kmh: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.crossing_speed_kmh is None:
             object.__setattr__(self, "crossing_speed_kmh", np.full(len(self.crossings), np.nan))
         if self.speeds is None:
             object.__setattr__(self, "speeds", TrackSpeeds.empty())
+        if self.dropped_speed_kmh is None:
+            object.__setattr__(self, "dropped_speed_kmh", np.full(len(self.crossings), np.nan))
         if len(self.crossing_speed_kmh) != len(self.crossings):
             raise ValueError(f"{len(self.crossing_speed_kmh)} crossing speeds for {len(self.crossings)} crossings")
+        if len(self.dropped_speed_kmh) != len(self.crossings):
+            raise ValueError(f"{len(self.dropped_speed_kmh)} dropped speeds for {len(self.crossings)} crossings")
 
     @classmethod
     def empty(cls) -> VideoEvents:
@@ -56,7 +62,8 @@ def compute_events(
     points: the video's track points; only tracks listed in ``summary`` (the confirmed, stored tracks) count.
     summary: gives each track's class (the confidence-weighted vote) for the zones' class filters and the events.
     zones: the camera's zones, rescaled to ``frame_size`` (width, height of the video) when that is given (else
-    the video is taken to have the camera file's ``frame_size``); a calibrated camera also gets speeds.
+    the video is taken to have the camera file's ``frame_size``); a calibrated camera also gets speeds, those over
+    ``config.max_speed_kmh`` dropped (see :class:`VideoEvents`).
     video_end_s: seconds from the start to the end of the video (truncates visits still open then).
     """
     if frame_size is not None:
@@ -72,5 +79,11 @@ def compute_events(
     if zones.calibration is None:
         return VideoEvents(crossings, visits, moves)
     series = speed_series(points, zones.calibration, zones.frame_size, zones.anchor, config.speed_window_s)
-    return VideoEvents(crossings, visits, moves, crossing_speeds(crossings, points, series),
-                       track_speeds(points, series, summary))
+    measured = crossing_speeds(crossings, points, series)
+    impossible = measured > config.max_speed_kmh  # NaN compares False
+    per_track = track_speeds(points, series, summary)
+    plausible = per_track.mean_speed_kmh <= config.max_speed_kmh
+    per_track = TrackSpeeds(*(np.asarray(column)[plausible] for column in (
+        per_track.track_id, per_track.mean_speed_kmh, per_track.distance_m, per_track.duration_s, per_track.cls)))
+    return VideoEvents(crossings, visits, moves, np.where(impossible, np.nan, measured), per_track,
+                       np.where(impossible, measured, np.nan))

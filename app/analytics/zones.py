@@ -42,7 +42,9 @@ import numpy as np
 import shapely
 
 from app import CLASS_NAMES
-from app.analytics.calibration import Calibration, CalibrationError, check_points, latlon_to_local
+from app.analytics.calibration import (
+    MAX_GROUND_M, Calibration, CalibrationError, check_points, latlon_centre, latlon_to_local,
+)
 from app.analytics.points import ANCHORS
 from app.common.strict_yaml import MAX_BYTES, StrictYamlError, load_strict_yaml
 from app.config import camera_id_problem
@@ -438,7 +440,7 @@ class _Parser:
         origin = None
         if kinds == {"latlon"}:
             origin = self.pair(block["origin"], "calibration.origin", True) if block.get("origin") is not None \
-                else tuple(float(v) for v in np.mean(ground, axis=0))
+                else latlon_centre(np.asarray(ground))
             ground = [tuple(p) for p in latlon_to_local(np.asarray(ground), origin).tolist()]
         elif block.get("origin") is not None:
             self.fail("calibration.origin", "only means something for latlon points")
@@ -453,6 +455,8 @@ class _Parser:
             self.fail(where, f"must be [{'lat, lon' if latlon else 'x, y'}] with two finite numbers, got {value!r}")
         if latlon and not (-90 <= value[0] <= 90 and -180 <= value[1] <= 180):
             self.fail(where, f"[{value[0]}, {value[1]}] is not a WGS84 [lat, lon] in degrees")
+        if not latlon and max(abs(value[0]), abs(value[1])) > MAX_GROUND_M:
+            self.fail(where, f"[{value[0]:g}, {value[1]:g}] is beyond {MAX_GROUND_M:g} m from the plane's origin")
         return float(value[0]), float(value[1])
 
     def entries(self, top: dict[str, Any], key: str) -> list[Any]:

@@ -10,7 +10,9 @@ Speeds are km/h with one decimal; percentiles are interpolated between the order
 ``quantile_cont``, numpy's ``linear`` method), so the class rows equal the database's ``speed_stats`` view and
 the ``(all)`` rows are computed the same way from the crossings. The 85th percentile is the usual basis for
 setting and checking speed limits. Only crossings with a speed count (a camera without a ``calibration:`` block
-has none), in the period when they happened.
+has none), in the period when they happened. Crossings whose measured speed exceeded ``[analytics]
+max_speed_kmh`` have none either; the table's ``params["dropped_speeds"]`` says how many of them the period holds
+(``traffic-job report speeds`` prints it).
 """
 
 from __future__ import annotations
@@ -73,7 +75,8 @@ def speeds_report(
 
     def query(connection):
         return (report_queries.speed_stats(connection, camera, t0, t1),
-                report_queries.crossing_speeds(connection, camera, t0, t1))
+                report_queries.crossing_speeds(connection, camera, t0, t1),
+                report_queries.dropped_speeds(connection, camera, t0, t1))
 
-    (stats, speeds), params = read_report(db_path, camera, t0, t1, query)
-    return speed_table(stats, speeds, params)
+    (stats, speeds, dropped), params = read_report(db_path, camera, t0, t1, query)
+    return speed_table(stats, speeds, {**params, "dropped_speeds": dropped})

@@ -8,6 +8,8 @@ rescales them; without a frame they are drawn on a blank canvas of ``frame_size`
 A calibrated camera also gets its calibration points (numbered circles, with a cross where the fitted plane puts
 their surveyed ground position) and a 10 m grid on the ground, so a wrong calibration shows at a glance: the
 grid must lie flat on the road, its squares match lane widths and dash lengths, and every cross sit on its circle.
+A calibration spanning more ground than :data:`MAX_GRID_LINES` squares of 10 m gets a coarser grid (100 m, 1 km,
+...), as the note under the image says, so the preview stays quick whatever the span.
 
 Example::
 
@@ -30,6 +32,8 @@ GRID_M = 10.0
 GRID_REACH_M = 150.0
 """The grid covers the ground the image shows, but at most this far beyond the calibration points (towards
 the horizon the ground per pixel grows without bound)."""
+MAX_GRID_LINES = 200
+"""Most grid lines drawn along either axis: the spacing grows tenfold until the ground shown needs no more."""
 GRID_BGR = (80, 220, 255)
 POINT_BGR = (255, 0, 255)
 
@@ -47,13 +51,17 @@ def _ground_extent(calibration: Calibration, width: int, height: int) -> tuple[n
     return low, high
 
 
-def draw_ground_grid(image: np.ndarray, calibration: Calibration, spacing_m: float = GRID_M) -> None:
-    """Lines every ``spacing_m`` metres of the ground plane, in place (``calibration`` in the image's pixels)."""
+def draw_ground_grid(image: np.ndarray, calibration: Calibration, spacing_m: float = GRID_M) -> float:
+    """Lines every ``spacing_m`` metres of the ground plane, in place (``calibration`` in the image's pixels), or
+    every 10, 100, ... times that where the ground shown would need more than :data:`MAX_GRID_LINES` lines along
+    an axis. Returns the spacing drawn, metres."""
     height, width = image.shape[:2]
     extent = _ground_extent(calibration, width, height)
     if extent is None:
-        return
+        return spacing_m
     low, high = extent
+    while float(np.max(high - low)) / spacing_m > MAX_GRID_LINES:
+        spacing_m *= 10.0
     thickness = max(1, int(round(image_scale(image))))
     along = np.linspace(0.0, 1.0, 400)
     for axis in (0, 1):
@@ -68,6 +76,7 @@ def draw_ground_grid(image: np.ndarray, calibration: Calibration, spacing_m: flo
                 if len(run) > 1 and np.isfinite(run).all():
                     coords = np.round(np.clip(run, -4 * width, 5 * width)).astype(np.int32)
                     cv2.polylines(image, [coords], False, GRID_BGR, thickness + (value == 0), cv2.LINE_8)
+    return spacing_m
 
 
 def draw_calibration_points(image: np.ndarray, calibration: Calibration) -> None:
@@ -97,9 +106,9 @@ def preview_zones(zones: CameraZones, frame: np.ndarray | None = None, out_png: 
         note = f"{zones.camera}: zones {zones.frame_size[0]}x{zones.frame_size[1]} on a {width}x{height} frame"
         zones = zones.rescaled(width, height)
     if zones.calibration is not None:
-        draw_ground_grid(image, zones.calibration)
+        spacing = draw_ground_grid(image, zones.calibration)
         draw_calibration_points(image, zones.calibration)
-        note += f"; {GRID_M:g} m ground grid"
+        note += f"; {spacing:g} m ground grid"
     draw_zones(image, zones)
     put_label(image, note, (6, image.shape[0] - 6), centered=False)
     if out_png is not None:

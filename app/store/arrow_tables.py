@@ -122,6 +122,7 @@ def event_tables(video_id: int, recorded_at: datetime, events: VideoEvents) -> d
     """
     c, v, m, s = events.crossings, events.visits, events.movements, events.speeds
     speed = np.asarray(events.crossing_speed_kmh, np.float64)
+    dropped = np.asarray(events.dropped_speed_kmh, np.float64)
     columns = {
         "line_crossings": {
             "track_id": pa.array(np.asarray(c.track_id, np.int64)),
@@ -131,6 +132,7 @@ def event_tables(video_id: int, recorded_at: datetime, events: VideoEvents) -> d
             "ts": pa.array(np.asarray(c.t_seconds, np.float64)),
             "class": pa.array(np.asarray(c.cls, np.int64)),
             "speed_kmh": pa.array(speed, pa.float64(), mask=np.isnan(speed)),
+            "dropped_speed_kmh": pa.array(dropped, pa.float64(), mask=np.isnan(dropped)),
         },
         "zone_visits": {
             "track_id": pa.array(np.asarray(v.track_id, np.int64)),

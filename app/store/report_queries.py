@@ -246,6 +246,24 @@ def crossing_speeds(
     return _fetch(connection, statement)
 
 
+def dropped_speeds(
+    connection: Connection, camera: str | None = None, start: datetime | None = None, end: datetime | None = None
+) -> int:
+    """How many crossings in [start, end) had their speed dropped as beyond ``[analytics] max_speed_kmh``
+    (``dropped_speed_kmh`` set, ``speed_kmh`` NULL)."""
+    c = line_crossings.c
+    statement = (
+        sa.select(sa.func.count())
+        .select_from(line_crossings.join(videos, c.video_id == videos.c.video_id))
+        .where(_camera_filter(videos.c.camera_id, camera), c.dropped_speed_kmh.is_not(None))
+    )
+    if start is not None:
+        statement = statement.where(c.ts >= _time("start", start))
+    if end is not None:
+        statement = statement.where(c.ts < _time("end", end))
+    return int(connection.execute(statement).scalar_one())
+
+
 def trajectories(
     connection: Connection,
     camera: str,

@@ -126,6 +126,8 @@ line_crossings = sa.Table(
     sa.Column("class", sa.String()),
     # NULL: camera not calibrated, or no usable points around the crossing; event rows may leave it out
     sa.Column("speed_kmh", sa.Double(), info={"optional": True}),
+    # the measured speed when it exceeded [analytics] max_speed_kmh and speed_kmh was left NULL (migration 0010)
+    sa.Column("dropped_speed_kmh", sa.Double(), info={"optional": True}),
 )
 
 zone_visits = sa.Table(

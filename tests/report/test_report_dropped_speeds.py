@@ -1,0 +1,50 @@
+"""Impossible speeds in the speeds report, and the zones preview of a calibration spanning a huge ground area
+(issue 30)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import sqlalchemy as sa
+from click.testing import CliRunner
+
+from app.analytics.zones import parse_zones
+from app.cli import main
+from app.report import speeds_report
+from app.report.zones_preview import MAX_GRID_LINES, draw_ground_grid
+
+from .report_builders import build_database
+
+
+def test_speeds_report_says_how_many_impossible_speeds_were_dropped(tmp_path: Path) -> None:
+    db = build_database(tmp_path / "traffic.duckdb")
+    before = {(r["direction"], r["class"]): r["vehicles"] for r in speeds_report(db.path, camera="c010").records()}
+    with db.transaction() as connection:  # two crossings as a max_speed_kmh of their analysis leaves them
+        connection.execute(sa.text(
+            "UPDATE line_crossings SET dropped_speed_kmh = 9000 + speed_kmh, speed_kmh = NULL WHERE rowid IN "
+            "(SELECT rowid FROM line_crossings WHERE speed_kmh IS NOT NULL AND direction = 'southbound' "
+            "ORDER BY ts LIMIT 2)"
+        ))
+    table = speeds_report(db.path, camera="c010")
+    assert table.params["dropped_speeds"] == 2
+    after = {(r["direction"], r["class"]): r["vehicles"] for r in table.records()}
+    assert after[("southbound", "(all)")] == before[("southbound", "(all)")] - 2
+    assert max(r["max_speed_kmh"] for r in table.records()) < 1000
+    result = CliRunner().invoke(main, ["report", "speeds", "--db", str(db.path), "--out", str(tmp_path / "s.csv")])
+    assert result.exit_code == 0, result.output
+    assert "note: 2 crossings have no speed in it: measured faster than [analytics] max_speed_kmh" in result.output
+    flows = CliRunner().invoke(main, ["report", "flows", "--db", str(db.path), "--out", str(tmp_path / "f.csv")])
+    assert flows.exit_code == 0 and "note:" not in flows.output
+
+
+def test_preview_of_a_calibration_spanning_100_km_draws_a_coarser_grid() -> None:
+    span = 100_000.0
+    zones = parse_zones({"camera": "wide", "frame_size": [1280, 720], "calibration": {"points": [
+        {"image": [100, 700], "ground": [0, 0]}, {"image": [1200, 700], "ground": [span, 0]},
+        {"image": [1100, 300], "ground": [span, span]}, {"image": [200, 300], "ground": [0, span]},
+    ]}})  # fmt: skip
+    image = np.zeros((720, 1280, 3), np.uint8)
+    spacing = draw_ground_grid(image, zones.calibration)
+    assert spacing == 1000.0 and span / spacing <= MAX_GRID_LINES
+    assert image.any()
