@@ -217,6 +217,9 @@ def write_html(
         "Times are UTC.</p>",
         _notes(kind, minutes, per),
     ]
+    if table.params.get("dropped_speeds"):
+        parts.append(f'<p class="meta">{table.params["dropped_speeds"]} crossings have no speed: measured faster than '
+                     "[analytics] max_speed_kmh (line_crossings.dropped_speed_kmh holds what was measured).</p>")
     if not cameras:
         parts.append(f'<p class="empty">No data{" for camera " + html.escape(camera) if camera else ""}.</p>')
     if len(cameras) > 1:

@@ -34,6 +34,9 @@ def test_speeds_report_says_how_many_impossible_speeds_were_dropped(tmp_path: Pa
     result = CliRunner().invoke(main, ["report", "speeds", "--db", str(db.path), "--out", str(tmp_path / "s.csv")])
     assert result.exit_code == 0, result.output
     assert "note: 2 crossings have no speed in it: measured faster than [analytics] max_speed_kmh" in result.output
+    html = CliRunner().invoke(main, ["report", "speeds", "--db", str(db.path), "--out", str(tmp_path / "s.html")])
+    assert html.exit_code == 0, html.output
+    assert "2 crossings have no speed: measured faster than" in (tmp_path / "s.html").read_text()
     flows = CliRunner().invoke(main, ["report", "flows", "--db", str(db.path), "--out", str(tmp_path / "f.csv")])
     assert flows.exit_code == 0 and "note:" not in flows.output
 
