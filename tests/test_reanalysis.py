@@ -53,6 +53,12 @@ def snapshot(db: Path, tables: tuple[str, ...]) -> dict[str, list[tuple]]:
         return {t: con.sql(f"SELECT * FROM {t} ORDER BY ALL").fetchall() for t in tables}
 
 
+def row_index(db: Path, table: str, column: str) -> int:
+    """Where ``column`` is in the rows of :func:`snapshot` (``SELECT *``) of ``table``."""
+    with duckdb.connect(str(db), read_only=True) as con:
+        return con.sql(f"SELECT * FROM {table} LIMIT 0").columns.index(column)
+
+
 def moved_line(zones: Path, tmp_path: Path, dx: float) -> Path:
     camera = yaml.safe_load((zones / "cam1.yaml").read_text())
     for point in camera["lines"][0]["points"]:
@@ -69,7 +75,9 @@ def test_changed_count_line_reanalyses_from_stored_tracks(tmp_path, archive, mon
     assert first.exit_code == 0 and first.output.count(" done ") == 3, first.output
     tracks_before = snapshot(db, TRACKING)
     speeds = snapshot(db, ("line_crossings",))["line_crossings"]
-    assert speeds and all(row[-1] is not None and 5 < row[-1] < 60 for row in speeds)  # km/h at the line
+    speed, dropped = row_index(db, "line_crossings", "speed_kmh"), row_index(db, "line_crossings", "dropped_speed_kmh")
+    assert speeds and all(row[speed] is not None and 5 < row[speed] < 60 for row in speeds)  # km/h at the line
+    assert all(row[dropped] is None for row in speeds)
 
     def no_detection(*args, **kwargs):
         raise AssertionError("the detector ran for a re-analysed video")

@@ -263,7 +263,8 @@ def calibration_warnings(zones: CameraZones, samples_per_px: float = 0.5) -> lis
                        "points), so its speeds are extrapolated")
         scale = _metres_per_pixel(calibration, xy)
         if np.isinf(scale).any():
-            out.append(f"{where}: part of it is on or beyond the calibrated plane's horizon: crossings there get no speed")
+            out.append(f"{where}: part of it is on or beyond the calibrated plane's horizon: crossings there get "
+                       "no speed")
         elif scale.max() > MAX_METRES_PER_PX:
             out.append(f"{where}: near the horizon, one pixel is {scale.max():.1f} m on the ground there: its speeds "
                        f"are unreliable (a line nearer the camera measures better)")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -83,7 +83,6 @@ def compute_events(
     impossible = measured > config.max_speed_kmh  # NaN compares False
     per_track = track_speeds(points, series, summary)
     plausible = per_track.mean_speed_kmh <= config.max_speed_kmh
-    per_track = TrackSpeeds(*(np.asarray(column)[plausible] for column in (
-        per_track.track_id, per_track.mean_speed_kmh, per_track.distance_m, per_track.duration_s, per_track.cls)))
+    per_track = TrackSpeeds(**{f.name: getattr(per_track, f.name)[plausible] for f in fields(TrackSpeeds)})
     return VideoEvents(crossings, visits, moves, np.where(impossible, np.nan, measured), per_track,
                        np.where(impossible, measured, np.nan))

@@ -41,14 +41,12 @@ import numpy as np
 from flask import Flask, Response, abort, jsonify, render_template, request
 
 from app import CLASS_NAMES
-from app.analytics.zones import ROLES
+from app.analytics.zones import ROLES, parse_camera_bytes
 from app.classify.crops import frames_at, letterbox, pick_points, resolve_video
 from app.errors import ConfigError, TrafficJobError
 from app.store import labels as label_store
 from app.store.database import Database
-from app.ui.zones_file import (
-    camera_path, camera_text, check_camera_bytes, edit_camera_text, read_camera_bytes, write_atomically,
-)
+from app.ui.zones_file import camera_path, camera_text, edit_camera_text, read_camera_bytes, write_atomically
 
 TOKEN_HEADER = "X-Traffic-Job-Token"
 CROPS_PER_CARD = 3
@@ -142,7 +140,7 @@ def _arrival_address(host: str) -> bool:
 
 def _zones_content(content: bytes, source: str) -> dict[str, Any]:
     """What the editor shows of a camera file: its validated zones (or, for an invalid file, the error)."""
-    zones = check_camera_bytes(content, source)
+    zones = parse_camera_bytes(content, source)
     return {
         "camera": zones.camera,
         "frame_size": list(zones.frame_size),
@@ -351,7 +349,7 @@ def create_app(config: UiConfig) -> Flask:
         old = camera_text(read_camera_bytes(path), str(path)) if path.is_file() else ""
         text = edit_camera_text(old, content, camera=name)
         data = text.encode("utf-8")  # ruamel writes any unprintable character as an escape: always encodable
-        zones = check_camera_bytes(data, str(path))
+        zones = parse_camera_bytes(data, str(path))
         if text != old:
             write_atomically(path, data)
         return jsonify({"name": name, "saved": text != old, "lines": len(zones.lines), "polygons": len(zones.polygons)})
@@ -362,7 +360,7 @@ def create_app(config: UiConfig) -> Flask:
         camera = name
         if path.is_file():
             try:
-                camera = check_camera_bytes(read_camera_bytes(path), str(path)).camera
+                camera = parse_camera_bytes(read_camera_bytes(path), str(path)).camera
             except ConfigError:
                 pass
         with db.transaction() as connection:

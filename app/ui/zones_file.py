@@ -13,7 +13,7 @@ Example::
 
     old = camera_text(read_camera_bytes(path), str(path))
     text = edit_camera_text(old, {"frame_size": [640, 360], "lines": [...], "polygons": [...]})
-    zones = check_camera_bytes(text.encode(), "zones/synth.yaml")      # ConfigError with the same message as the CLI
+    zones = parse_camera_bytes(text.encode(), "zones/synth.yaml")      # ConfigError with the same message as the CLI
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ from ruamel.yaml import YAML
 from ruamel.yaml.comments import CommentedMap, CommentedSeq
 from ruamel.yaml.util import load_yaml_guess_indent
 
-from app.analytics.zones import CameraZones, parse_camera_bytes
 from app.common.strict_yaml import MAX_BYTES, StrictYamlError, load_strict_yaml
 from app.errors import ConfigError
 
@@ -163,11 +162,6 @@ def camera_text(content: bytes, source: str) -> str:
     except StrictYamlError as exc:
         raise ConfigError(f"{source}: {exc}") from None
     return content.decode("utf-8")
-
-
-def check_camera_bytes(content: bytes, source: str) -> CameraZones:
-    """Validate camera-file bytes exactly as ``traffic-job zones validate`` does; ConfigError naming ``source``."""
-    return parse_camera_bytes(content, source)
 
 
 def camera_path(zones_dir: Path, name: str) -> Path:

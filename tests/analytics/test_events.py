@@ -86,7 +86,8 @@ def test_event_tables_match_the_database_columns():
         ]
     )
     row = crossings.to_pylist()[0]
-    assert row["speed_kmh"] is None and row["dropped_speed_kmh"] is None and tables["track_speeds"].num_rows == 0  # the camera is not calibrated
+    assert row["speed_kmh"] is None and tables["track_speeds"].num_rows == 0  # the camera is not calibrated
+    assert row["dropped_speed_kmh"] is None
     assert row["video_id"] == 42 and row["class"] == "car" and row["direction"] == "southbound"
     t = events().crossings.t_seconds[0]
     assert row["ts"] == START + timedelta(microseconds=round(t * 1e6))
