@@ -60,7 +60,9 @@ def ui(database: Path, zones_dir: Path, videos_dir: Path | None, host: str, port
     config = UiConfig(database, zones_dir, videos_dir, user or getpass.getuser(), hosts, own_addresses=every_interface)
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     try:  # bound here, not by Werkzeug, whose own failure is exit 1 after two lines of advice
-        listener = socket.create_server((host, port), family=family)
+        listener = socket.create_server(
+            (host, port), family=family, dualstack_ipv6=family == socket.AF_INET6 and socket.has_dualstack_ipv6()
+        )  # an IPv6 address also takes IPv4 where the system can, as the OS default Werkzeug binds with does
     except OSError as exc:
         raise ConfigError(f"--host/--port: cannot serve on {host} port {port}: {exc.strerror or exc}") from None
     with listener:

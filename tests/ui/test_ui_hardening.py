@@ -164,17 +164,22 @@ def _get(url: str, host: str | None = None) -> int:
         return exc.code
 
 
-def test_serving_on_every_interface_answers_the_machines_own_addresses_but_not_other_names(database, zones_dir):
-    """127.0.0.2 stands for the machine's real address: a local address that is not in the loopback list."""
+@pytest.mark.parametrize("every", ["0.0.0.0", "::"])
+def test_serving_on_every_interface_answers_the_machines_own_addresses_but_not_other_names(database, zones_dir, every):
+    """127.0.0.2 stands for the machine's real address: a local address that is not in the loopback list (on
+    ``::`` it arrives as ``::ffff:127.0.0.2``)."""
+    if every == "::" and not socket.has_dualstack_ipv6():
+        pytest.skip("no dual-stack IPv6 here")
     server = subprocess.Popen(
-        [sys.executable, "-m", "app", "ui", "--db", str(database), "--zones", str(zones_dir), "--host", "0.0.0.0",
+        [sys.executable, "-m", "app", "ui", "--db", str(database), "--zones", str(zones_dir), "--host", every,
          "--port", "0"],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
     )  # fmt: skip
     try:
         line = server.stdout.readline()
-        assert "traffic-job ui on http://0.0.0.0:" in line, line
-        port = int(line.split("0.0.0.0:", 1)[1].split("/", 1)[0])
+        shown = f"[{every}]" if ":" in every else every
+        assert f"traffic-job ui on http://{shown}:" in line, line
+        port = int(line.split(f"{shown}:", 1)[1].split("/", 1)[0])
         assert _get(f"http://127.0.0.2:{port}/zones") == 200
         assert _get(f"http://127.0.0.1:{port}/zones") == 200
         assert _get(f"http://127.0.0.2:{port}/zones", host=f"rebound.example:{port}") == 403
