@@ -16,7 +16,6 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from app.analytics.zones import load_zones
 from app.cli import main
 from app.common.strict_yaml import MAX_BYTES
 from app.store.database import Database
