@@ -24,7 +24,7 @@ import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
 from app.store.reviews import counted_crossings
-from app.store.schema import cameras, track_points, tracks, videos, zone_visits, zones
+from app.store.schema import cameras, line_crossings, track_points, tracks, videos, zone_visits, zones
 
 Rows = list[dict[str, Any]]
 
@@ -244,8 +244,8 @@ def speed_stats(
 def crossing_speeds(
     connection: Connection, camera: str | None = None, start: datetime | None = None, end: datetime | None = None
 ) -> Rows:
-    """Every counted crossing (``counted_crossings``) with a speed: ``{camera_id, line_id, direction, class, speed_kmh}`` (crossings in [start,
-    end)), sorted by camera, line, direction and speed."""
+    """Every counted crossing (``counted_crossings``) with a speed: ``{camera_id, line_id, direction, class,
+    speed_kmh}`` (crossings in [start, end)), sorted by camera, line, direction and speed."""
     c = counted_crossings.c
     statement = (
         sa.select(videos.c.camera_id, c.line_id, c.direction, c["class"], c.speed_kmh)
@@ -341,7 +341,8 @@ def find_video(connection: Connection, path: str | None = None, sha256: str | No
 
 
 def video_crossings(connection: Connection, video_id: int) -> Rows:
-    """A video's counted line crossings (``counted_crossings``: as a person's review leaves them) ``{frame, line_id, direction, class}`` in frame order."""
+    """A video's counted line crossings (``counted_crossings``: as a person's review leaves them)
+    ``{frame, line_id, direction, class}`` in frame order."""
     c = counted_crossings.c
     statement = (
         sa.select(c.frame, c.line_id, c.direction, c["class"])
