@@ -18,6 +18,7 @@ from app.cli_common import emit as _emit
 from app.cli_common import check_output_file as _check_output_file
 from app.cli_common import reports_errors as _reports_errors
 from app.cli_classify import classify, ui
+from app.cli_prune import db_prune
 from app.cli_reid import eval_ablation, reid
 from app.common.stage_clock import STAGES
 
@@ -401,7 +402,9 @@ def analyze(database: Path, zones_dir: Path, camera: str | None, job_file: Path 
     for r in results:
         counts = (r.crossings, r.visits, r.movements) if r.crossings >= 0 else ("-", "-", "-")
         lines.append(f"{Path(r.path).name[:48]:<48} {r.camera_id:<12} {counts[0]:>9} {counts[1]:>7} {counts[2]:>9}")
-    lines.append(f"{len(results)} video(s) reanalysed")
+        lines += [f"    skipped: {r.skipped}"] if r.skipped else []
+    skipped = sum(1 for r in results if r.skipped)
+    lines.append(f"{len(results) - skipped} video(s) reanalysed" + (f", {skipped} skipped" if skipped else ""))
     _emit(as_json, payload, "\n".join(lines))
 
 
@@ -735,6 +738,7 @@ def detector_eval(
 main.add_command(reid)
 main.add_command(ui)
 main.add_command(classify)
+db.add_command(db_prune)
 eval_group.add_command(eval_ablation)
 
 if __name__ == "__main__":

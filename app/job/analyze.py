@@ -17,6 +17,7 @@ from tqdm import tqdm
 from app.analytics.events import VideoEvents, compute_events
 from app.analytics.zones import CameraZones, find_camera_zones, zones_hash
 from app.config import AnalyticsConfig
+from app.errors import TrafficJobError
 from app.job.cameras import store_camera
 from app.store import manifest, queries, results
 from app.store.arrow_tables import event_tables
@@ -31,7 +32,21 @@ class AnalyzedVideo:
     crossings: int
     visits: int
     movements: int
-    """-1 in each count when the camera has no zones file (its events were cleared)."""
+    """-1 in each count when the camera has no zones file (its events were cleared) or the video was skipped."""
+    skipped: str = ""
+    """Why the video was left as it was (its track points were pruned); "" when analysed."""
+
+
+class PointsPrunedError(TrafficJobError):
+    """A video's track points were deleted by ``traffic-job db prune``: its events cannot be recomputed."""
+
+
+def pruned_message(video: dict) -> str:
+    """The one line saying why a pruned video (a :func:`app.store.queries.stored_video` row) is not re-analysed."""
+    return (
+        f"{video['path']}: its track points were deleted by `db prune` on {video['points_pruned_at']:%Y-%m-%d}, so "
+        "its events cannot be recomputed and stay as they were (`process --force` re-detects it)"
+    )
 
 
 def video_frame_size(video: dict, zones: CameraZones) -> tuple[int, int]:
@@ -54,6 +69,7 @@ def reanalyse_video(
 
     expect: ``(model_sha256, config_hash)`` the stored tracks must still have (another run may have re-detected
     the video meanwhile); when they do not, or the video is not ``done``, nothing is written and None is returned.
+    Raises :class:`PointsPrunedError` when the video's track points were pruned (nothing is written).
     """
 
     def work(connection) -> VideoEvents | None:
@@ -62,6 +78,8 @@ def reanalyse_video(
             return None
         if expect is not None and (video["model_sha256"], video["config_hash"]) != expect:
             return None
+        if video["points_pruned_at"] is not None:
+            raise PointsPrunedError(pruned_message(video))
         events = None
         if zones is not None:
             end_s = video["frame_count"] / video["fps"] if video["fps"] and video["frame_count"] else float("inf")
@@ -103,7 +121,11 @@ def analyze_stored(
                 width, height = video_frame_size(video, zones)
                 store_camera(db, camera_id, width, height, zones)
         zones = zones_by_camera[camera_id]
-        events = reanalyse_video(db, video["video_id"], zones, config)
+        try:
+            events = reanalyse_video(db, video["video_id"], zones, config)
+        except PointsPrunedError as exc:
+            done.append(AnalyzedVideo(video["video_id"], camera_id, video["path"], -1, -1, -1, str(exc)))
+            continue
         counts = (-1, -1, -1) if zones is None or events is None else (
             len(events.crossings), len(events.visits), len(events.movements))
         done.append(AnalyzedVideo(video["video_id"], camera_id, video["path"], *counts))

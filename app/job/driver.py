@@ -41,7 +41,7 @@ from app.common.processes import owner_alive, process_token
 from app.config import JobConfig, check_paths
 from app.errors import ConfigError, DatabaseError, InputFormatError, WeightsError
 from app.job.analysis import DetectorSource, detection_region, detector_sha256, load_embedder
-from app.job.analyze import reanalyse_video, video_frame_size
+from app.job.analyze import PointsPrunedError, reanalyse_video, video_frame_size
 from app.job.cameras import store_camera
 from app.job.executors import Executor, make_executor
 from app.job.interrupts import Interrupts, RunAborted
@@ -396,9 +396,12 @@ class _BatchRun:
                 video = self.db.run(queries.stored_video, record.video_id)
                 store_camera(self.db, record.camera_id, *video_frame_size(video, zones), zones)
                 self._cameras_stored.add((record.camera_id, zones_hash(zones)))
-            events = reanalyse_video(
-                self.db, record.video_id, zones, self.config.analytics, (record.model_sha256, record.config_hash)
-            )
+            try:
+                events = reanalyse_video(
+                    self.db, record.video_id, zones, self.config.analytics, (record.model_sha256, record.config_hash)
+                )
+            except PointsPrunedError as exc:
+                return VideoOutcome(item.path, "skipped", error=str(exc))
         if events is None:  # re-detected by another run meanwhile: claim it the usual way
             return None
         return VideoOutcome(item.path, "re-analysed", crossings=len(events.crossings))

@@ -22,7 +22,7 @@ from app.classify.crops import resolve_video
 from app.config import AnalyticsConfig
 from app.job.analyze import reanalyse_video
 from app.store import labels as label_store
-from app.store import results
+from app.store import queries, results
 from app.store.database import Database
 
 
@@ -72,6 +72,8 @@ def apply_classifier(
         stored = db.run(results.read_track_summary, video_id)
         before = Counter(_class_name(int(c)) for c in stored.cls)
         reason = "video file not found" if path is None else "" if zones is not None else "camera has no zones file"
+        if not reason and db.run(queries.stored_video, video_id)["points_pruned_at"] is not None:
+            reason = "its track points were deleted by `db prune`"
         if reason:
             applied = AppliedVideo(video_id, video["path"], "skipped", dict(before), dict(before), 0, reason)
         else:

@@ -9,7 +9,7 @@ Time bounds are naive UTC datetimes (the store's convention), ``start`` inclusiv
 no bound. ``camera`` None means every camera.
 
 The aggregates come from the database's own macros so that reports and users' SQL agree: ``flows(bucket)``
-(revision 0001), ``dwell_stats_in(t_from, t_to)`` and ``od_matrix_in(t_from, t_to)`` (revision 0002),
+(revision 0001) through ``flows_in(bucket, t_from, t_to)`` (0009), ``dwell_stats_in(t_from, t_to)`` and ``od_matrix_in(t_from, t_to)`` (revision 0002),
 ``speed_stats_in(t_from, t_to)`` (revision 0004).
 """
 
@@ -56,20 +56,17 @@ def flow_counts(
     start: datetime | None = None,
     end: datetime | None = None,
 ) -> Rows:
-    """Vehicles per interval from the ``flows(bucket)`` macro, with a bound interval of ``interval_min`` minutes.
+    """Vehicles per interval from the ``flows_in(bucket, t_from, t_to)`` macro (``flows(bucket)`` read only over
+    its period), with a bound interval of ``interval_min`` minutes.
 
     Rows ``{camera_id, line_id, direction, class, interval_start, vehicles}`` of intervals with at least one
     crossing; ``start``/``end`` filter on ``interval_start`` (pass interval boundaries for whole intervals).
     Sorted by camera, line, direction, interval, class.
     """
     bucket = sa.func.to_minutes(sa.bindparam("interval_min", int(interval_min), type_=sa.BigInteger()))
-    flows = sa.func.flows(bucket).table_valued(*_FLOWS_COLUMNS, name="f")
+    flows = sa.func.flows_in(bucket, _time("start", start), _time("end", end)).table_valued(*_FLOWS_COLUMNS, name="f")
     c = flows.c
     statement = sa.select(*(c[name] for name in _FLOWS_COLUMNS)).where(_camera_filter(c.camera_id, camera))
-    if start is not None:
-        statement = statement.where(c.interval_start >= _time("start", start))
-    if end is not None:
-        statement = statement.where(c.interval_start < _time("end", end))
     statement = statement.order_by(c.camera_id, c.line_id, c.direction, c.interval_start, c["class"])
     return _fetch(connection, statement)
 

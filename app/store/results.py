@@ -108,6 +108,7 @@ def write_video_tables(
         processed_at=utc_now(),
         owner_pid=None,
         owner_host=None,
+        points_pruned_at=None,
     )
     for table, data in tables.items():
         bulk_insert(connection, table, data)

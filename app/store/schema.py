@@ -81,6 +81,7 @@ videos = sa.Table(
     sa.Column("owner_pid", sa.Integer()),
     sa.Column("owner_host", sa.String()),
     sa.Column("analytics_hash", sa.String()),  # what the events depend on besides tracks (AnalyticsConfig.rows_hash)
+    sa.Column("points_pruned_at", sa.DateTime()),  # when `db prune` deleted its track points (0009); NULL: all there
     sa.Index("ix_videos_camera_recorded", "camera_id", "recorded_at"),
 )
 
