@@ -221,31 +221,30 @@ def file_bytes(path: Path) -> int:
     return path.stat().st_size + (wal.stat().st_size if wal.exists() else 0)
 
 
-def timed(work, repeats: int) -> tuple[float, float]:
-    """(first, median) wall seconds of ``work()`` over ``repeats`` runs."""
-    times = []
-    for _ in range(repeats):
-        started = time.perf_counter()
-        work()
-        times.append(time.perf_counter() - started)
-    return times[0], statistics.median(times)
-
-
-def measure_queries(db: Database, camera: str, day: datetime, out: Path, repeats: int) -> dict[str, tuple]:
+def measure_queries(db: Database, camera: str, day: datetime, out: Path, repeats: int) -> dict[str, dict]:
+    """Each query's first and median wall seconds and median CPU seconds (all threads) over ``repeats`` rounds;
+    the queries alternate within each round, so load from other processes falls on all of them alike."""
     from app.report import write_html
 
     next_day = day + timedelta(days=1)
     month = next_day - timedelta(days=30)
-    return {
-        "flows 15 min, 1 camera-day": timed(
-            lambda: db.run(report_queries.flow_counts, 15, camera, day, next_day), repeats),
-        "same, flows(bucket) filtered": timed(lambda: db.run(flows_filtered, camera, day, next_day), repeats),
-        "speed percentiles, 30 days": timed(
-            lambda: db.run(report_queries.speed_stats, camera, month, next_day), repeats),
-        "HTML flows report, 1 day": timed(
-            lambda: write_html(db, out, kind="flows", camera=camera, start=day.isoformat(),
-                               end=(next_day - timedelta(microseconds=1)).isoformat()), repeats),
+    queries = {
+        "flows 15 min, 1 camera-day": lambda: db.run(report_queries.flow_counts, 15, camera, day, next_day),
+        "same, flows(bucket) filtered": lambda: db.run(flows_filtered, camera, day, next_day),
+        "speed percentiles, 30 days": lambda: db.run(report_queries.speed_stats, camera, month, next_day),
+        "HTML flows report, 1 day": lambda: write_html(db, out, kind="flows", camera=camera, start=day.isoformat(),
+                                                       end=(next_day - timedelta(microseconds=1)).isoformat()),
     }  # fmt: skip
+    wall: dict[str, list[float]] = {name: [] for name in queries}
+    cpu: dict[str, list[float]] = {name: [] for name in queries}
+    for _ in range(repeats):
+        for name, work in queries.items():
+            started, cpu_started = time.perf_counter(), time.process_time()
+            work()
+            wall[name].append(time.perf_counter() - started)
+            cpu[name].append(time.process_time() - cpu_started)
+    return {name: {"first_s": wall[name][0], "median_s": statistics.median(wall[name]),
+                   "cpu_median_s": statistics.median(cpu[name])} for name in queries}  # fmt: skip
 
 
 FLOWS_FILTERED = """SELECT * FROM flows(to_minutes(15)) AS f
@@ -305,12 +304,17 @@ def main() -> None:
     parser.add_argument("--explain", action="store_true", help="EXPLAIN ANALYZE the flows query at the largest size.")
     parser.add_argument("--prune-half", action="store_true", help="End with `db prune` of the older half of the days.")
     parser.add_argument("--json", type=Path, help="Also write the figures to this JSON file.")
+    parser.add_argument("--queries-on", type=Path, metavar="DB",
+                        help="Only time the queries (and --explain) on an archive a --keep run left.")
     args = parser.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     if sizes != sorted(sizes) or sizes[0] < 1:
         parser.error("--sizes must be ascending positive camera-day counts")
 
     print(cpu_banner(), flush=True)
+    if args.queries_on is not None:
+        queries_on(Database(args.queries_on), args)
+        return
     print(f"{args.vehicles_per_day:,.0f} vehicles per camera-day, {args.cameras} cameras, {FPS:g} fps, "
           f"sizes {sizes} camera-days", flush=True)  # fmt: skip
     root = Path(tempfile.mkdtemp(prefix="archive-scaling-", dir=args.workdir))
@@ -344,7 +348,7 @@ def main() -> None:
                 "camera_days": size, **n, "db_bytes": file_bytes(db.path),
                 "bytes_per_million_points": file_bytes(db.path) / (n["track_points"] / 1e6),
                 "landing_points_per_s": (n["track_points"] - points_before) / land_s,
-                "queries": {name: {"first_s": a, "median_s": b} for name, (a, b) in queries.items()},
+                "queries": queries,
                 "max_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
             }  # fmt: skip
             rows.append(row)
@@ -353,8 +357,7 @@ def main() -> None:
                   f"= {row['bytes_per_million_points'] / 2**20:.1f} MiB per million points; landing "
                   f"{row['landing_points_per_s'] / 1e6:.2f} M points/s; "
                   f"peak RSS {row['max_rss_mib']:.0f} MiB", flush=True)  # fmt: skip
-            for name, (first, median) in queries.items():
-                print(f"  {name:<30} first {first:7.3f} s   median {median:7.3f} s", flush=True)
+            print_queries(queries)
         if args.explain:
             camera, day = camera_day(sizes[-1] - 1, args.cameras)
             print("\nEXPLAIN ANALYZE flows(15 min), one camera-day, largest size:\n" + explain_flows(db, camera, day))
@@ -368,6 +371,24 @@ def main() -> None:
             print(f"kept {root}")
         else:
             shutil.rmtree(root, ignore_errors=True)
+
+
+def queries_on(db: Database, args: argparse.Namespace) -> None:
+    """The queries of the newest camera-day of an existing archive, with its counts and size."""
+    db.ensure_schema()
+    with db.transaction() as connection:
+        camera, recorded = connection.execute(
+            sa.text("SELECT camera_id, recorded_at FROM videos ORDER BY recorded_at DESC, camera_id DESC LIMIT 1")
+        ).one()
+    day = datetime(recorded.year, recorded.month, recorded.day)
+    n = counts(db)
+    print(f"{db.path}: {n['videos']:,} videos ({n['videos'] / 24:.0f} camera-days), {n['track_points']:,} points, "
+          f"{n['line_crossings']:,} crossings, {file_bytes(db.path) / 2**20:,.0f} MiB; camera {camera}, {day:%Y-%m-%d}",
+          flush=True)  # fmt: skip
+    with tempfile.TemporaryDirectory(prefix="archive-queries-") as out:
+        print_queries(measure_queries(db, camera, day, Path(out) / "flows.html", args.repeats))
+    if args.explain:
+        print("\nEXPLAIN ANALYZE flows(15 min), one camera-day:\n" + explain_flows(db, camera, day))
 
 
 def prune_half(db: Database, size: int, cameras: int, rows: list[dict]) -> None:
@@ -386,16 +407,22 @@ def prune_half(db: Database, size: int, cameras: int, rows: list[dict]) -> None:
           f"file {before / 2**20:,.0f} -> {file_bytes(db.path) / 2**20:,.0f} MiB", flush=True)  # fmt: skip
 
 
+def print_queries(queries: dict[str, dict]) -> None:
+    for name, q in queries.items():
+        print(f"  {name:<30} first {q['first_s']:7.3f} s   median {q['median_s']:7.3f} s   "
+              f"CPU {q['cpu_median_s']:7.3f} s", flush=True)  # fmt: skip
+
+
 def table(rows: list[dict]) -> str:
     names = list(rows[0]["queries"])
     head = "| camera-days | track points | file MiB | MiB / M points | landing M points/s | " + " | ".join(
-        f"{name} (median s)" for name in names) + " |"  # fmt: skip
+        f"{name}: wall (CPU) s" for name in names) + " |"  # fmt: skip
     lines = [head, "|" + "---|" * (5 + len(names))]
     for r in rows:
         lines.append(
             f"| {r['camera_days']} | {r['track_points'] / 1e6:,.1f} M | {r['db_bytes'] / 2**20:,.0f} | "
             f"{r['bytes_per_million_points'] / 2**20:.1f} | {r['landing_points_per_s'] / 1e6:.2f} | "
-            + " | ".join(f"{r['queries'][n]['median_s']:.3f}" for n in names) + " |"
+            + " | ".join(f"{r['queries'][n]['median_s']:.2f} ({r['queries'][n]['cpu_median_s']:.2f})" for n in names) + " |"
         )  # fmt: skip
     return "\n".join(lines)
 
