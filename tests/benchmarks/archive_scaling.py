@@ -304,6 +304,8 @@ def main() -> None:
     parser.add_argument("--explain", action="store_true", help="EXPLAIN ANALYZE the flows query at the largest size.")
     parser.add_argument("--prune-half", action="store_true", help="End with `db prune` of the older half of the days.")
     parser.add_argument("--json", type=Path, help="Also write the figures to this JSON file.")
+    parser.add_argument("--parquet", action="store_true",
+                        help="With --queries-on: also export the archive to Parquet shards and time flows on them.")
     parser.add_argument("--queries-on", type=Path, metavar="DB",
                         help="Only time the queries (and --explain) on an archive a --keep run left.")
     args = parser.parse_args()
@@ -389,6 +391,40 @@ def queries_on(db: Database, args: argparse.Namespace) -> None:
         print_queries(measure_queries(db, camera, day, Path(out) / "flows.html", args.repeats))
     if args.explain:
         print("\nEXPLAIN ANALYZE flows(15 min), one camera-day:\n" + explain_flows(db, camera, day))
+    if args.parquet:
+        parquet_comparison(db, camera, day, args.repeats)
+
+
+def parquet_comparison(db: Database, camera: str, day: datetime, repeats: int) -> None:
+    """The archive as Parquet shards (zstd) partitioned by camera and day, as DuckDB would read them past one
+    file: bytes per million points (of one camera-day), and the 15-minute flows of one camera-day read from the
+    shards of every day's crossings (reviews are not applied here)."""
+    with tempfile.TemporaryDirectory(prefix="archive-parquet-", dir=db.path.parent) as out, \
+            db.transaction() as connection:  # fmt: skip
+        raw = connection.connection.driver_connection
+        # the points of one camera-day (their bytes per row are the archive's), the crossings of all of them
+        for table, where in (("track_points", f"v.camera_id = '{camera}' AND CAST(v.recorded_at AS DATE) = ?"),
+                             ("line_crossings", "? IS NOT NULL")):  # fmt: skip
+            started = time.perf_counter()
+            rows = raw.execute(f"""COPY (SELECT t.*, v.camera_id, CAST(v.recorded_at AS DATE) AS day
+                                   FROM {table} AS t JOIN videos AS v USING (video_id) WHERE {where})
+                                   TO '{out}/{table}' (FORMAT parquet, COMPRESSION zstd,
+                                                       PARTITION_BY (camera_id, day))""", [day.date()]).fetchone()[0]
+            seconds = time.perf_counter() - started
+            size = sum(f.stat().st_size for f in Path(out, table).rglob("*.parquet"))
+            files = len(list(Path(out, table).rglob("*.parquet")))
+            print(f"parquet {table}: {files} files, {size / 2**20:,.0f} MiB = {size / (rows / 1e6) / 2**20:.1f} MiB "
+                  f"per million rows (export {seconds:.0f} s)", flush=True)  # fmt: skip
+        sql = f"""SELECT camera_id, line_id, direction, class, time_bucket(INTERVAL 15 MINUTE, ts) AS interval_start,
+                         count(*) AS vehicles
+                  FROM read_parquet('{out}/line_crossings/*/*/*.parquet', hive_partitioning = true)
+                  WHERE camera_id = ? AND day = ? GROUP BY ALL ORDER BY ALL"""
+        times = []
+        for _ in range(repeats):
+            started = time.perf_counter()
+            raw.execute(sql, [camera, day.date()]).fetchall()
+            times.append(time.perf_counter() - started)
+        print(f"flows 15 min, 1 camera-day, from the Parquet shards: median {statistics.median(times):.3f} s", flush=True)
 
 
 def prune_half(db: Database, size: int, cameras: int, rows: list[dict]) -> None:
