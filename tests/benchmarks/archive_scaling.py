@@ -19,14 +19,17 @@ The archive grows in one file: it is landed up to each size in turn (camera-days
 ``--cameras`` cameras, as a nightly run lands them), and at each size the file is checkpointed and measured:
 
 - bytes per million points: the whole file (tracks and events included) / track points in millions;
-- landing: track points per second of the size's last camera-day, landed exactly as ``process`` lands videos
-  (claim, then write: two transactions, two connections per hourly video; generation not counted). The
-  camera-days before it are filled through the same ``write_video_tables``, one transaction per camera-day;
+- landing: track points per wall second, and per CPU second of this process (DuckDB's threads included: the
+  figure other processes on a shared machine move least), of the size's last camera-day, landed exactly as
+  ``process`` lands videos (claim, then write: two transactions, two connections per hourly video; generation
+  not counted). The camera-days before it are filled through the same ``write_video_tables``, one transaction
+  per camera-day;
 - queries through :class:`app.store.database.Database` (a fresh connection each, as the CLI): the 15-minute
   flows of one camera for its latest day (``report_queries.flow_counts``, read through ``counted_crossings``),
-  a month's speed percentiles of that camera (``speed_stats``: 30 days ending with that day), and the HTML flows
-  report of that camera-day (``app.report.write_html(kind="flows")``, plot and table included). Each is run
-  ``--repeats`` times; first run and median are printed.
+  the same rows as ``flow_counts`` asked for them before migration 0009 (``flows(bucket)`` filtered on
+  ``interval_start``), a month's speed percentiles of that camera (``speed_stats``: 30 days ending with that
+  day), and the HTML flows report of that camera-day (``app.report.write_html(kind="flows")``, plot and table
+  included). They alternate within ``--repeats`` rounds; first and median wall and median CPU are printed.
 
 ``--explain`` prints DuckDB's EXPLAIN ANALYZE of the flows query at the largest size. ``--prune-half`` ends by
 timing ``db prune`` of the older half of the days and the file size after it. Databases go under ``--workdir``
@@ -336,11 +339,12 @@ def main() -> None:
                 landed += 1
             checkpoint(db)
             points_before = counts(db)["track_points"]
-            land_s = 0.0
+            land_s = land_cpu_s = 0.0
             for video in camera_day_videos(landed, args):  # the last camera-day exactly as `process` lands it
-                started = time.perf_counter()
+                started, cpu_started = time.perf_counter(), time.process_time()
                 land(db, run_id, video)
                 land_s += time.perf_counter() - started
+                land_cpu_s += time.process_time() - cpu_started
             landed += 1
             checkpoint(db)
             n = counts(db)
@@ -350,6 +354,7 @@ def main() -> None:
                 "camera_days": size, **n, "db_bytes": file_bytes(db.path),
                 "bytes_per_million_points": file_bytes(db.path) / (n["track_points"] / 1e6),
                 "landing_points_per_s": (n["track_points"] - points_before) / land_s,
+                "landing_points_per_cpu_s": (n["track_points"] - points_before) / land_cpu_s,
                 "queries": queries,
                 "max_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
             }  # fmt: skip
@@ -357,7 +362,8 @@ def main() -> None:
             print(f"\n{size} camera-days: {n['videos']:,} videos, {n['tracks']:,} tracks, "
                   f"{n['track_points']:,} points, {n['line_crossings']:,} crossings; file {row['db_bytes'] / 2**20:,.0f} MiB "
                   f"= {row['bytes_per_million_points'] / 2**20:.1f} MiB per million points; landing "
-                  f"{row['landing_points_per_s'] / 1e6:.2f} M points/s; "
+                  f"{row['landing_points_per_s'] / 1e6:.2f} M points/s ({row['landing_points_per_cpu_s'] / 1e6:.2f} "
+                  "per CPU-s); "
                   f"peak RSS {row['max_rss_mib']:.0f} MiB", flush=True)  # fmt: skip
             print_queries(queries)
         if args.explain:
@@ -430,7 +436,7 @@ def parquet_comparison(db: Database, camera: str, day: datetime, repeats: int) -
 def prune_half(db: Database, size: int, cameras: int, rows: list[dict]) -> None:
     from app.store.prune import prune_points
 
-    _, cutoff = camera_day(size // 2, cameras)
+    cutoff = FIRST_DAY + timedelta(days=max(1, size // cameras // 2))
     before = file_bytes(db.path)
     started = time.perf_counter()
     with db.transaction() as connection:
@@ -451,13 +457,14 @@ def print_queries(queries: dict[str, dict]) -> None:
 
 def table(rows: list[dict]) -> str:
     names = list(rows[0]["queries"])
-    head = "| camera-days | track points | file MiB | MiB / M points | landing M points/s | " + " | ".join(
+    head = "| camera-days | track points | file MiB | MiB / M points | landing M points/s (per CPU-s) | " + " | ".join(
         f"{name}: wall (CPU) s" for name in names) + " |"  # fmt: skip
     lines = [head, "|" + "---|" * (5 + len(names))]
     for r in rows:
         lines.append(
             f"| {r['camera_days']} | {r['track_points'] / 1e6:,.1f} M | {r['db_bytes'] / 2**20:,.0f} | "
-            f"{r['bytes_per_million_points'] / 2**20:.1f} | {r['landing_points_per_s'] / 1e6:.2f} | "
+            f"{r['bytes_per_million_points'] / 2**20:.1f} | {r['landing_points_per_s'] / 1e6:.2f} "
+            f"({r['landing_points_per_cpu_s'] / 1e6:.2f}) | "
             + " | ".join(f"{r['queries'][n]['median_s']:.2f} ({r['queries'][n]['cpu_median_s']:.2f})" for n in names) + " |"
         )  # fmt: skip
     return "\n".join(lines)
