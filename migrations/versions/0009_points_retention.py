@@ -13,7 +13,8 @@ re-detects it) sets the column back to NULL.
 (NULL: no bound), with the same columns and rows as filtering ``flows(bucket)`` on ``interval_start``. It adds
 the bounds on ``ts`` those intervals imply (``ts >= t_from`` and ``ts < t_to + bucket``) before the grouping,
 so DuckDB skips the row groups of other days by their min/max of ``ts`` instead of grouping the whole archive
-first: the 15-minute flows of one camera-day at 100 camera-days read 1 row group of the 25 (see docs/archive.md).
+first: the 15-minute flows of one camera-day at 100 camera-days read 3 of the 26 row groups of ``line_crossings``
+(0.06 instead of 0.11 CPU-s, docs/archive.md).
 """
 
 from __future__ import annotations
