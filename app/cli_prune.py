@@ -52,8 +52,10 @@ def db_prune(before: str, database: Path, dry_run: bool, as_json: bool) -> None:
     verb = "would delete" if dry_run else "deleted"
     text = f"{database}: {verb} {pruned.points:,} track points of {pruned.videos} video(s)"
     if pruned.videos:
-        text += (f" recorded {pruned.first_recorded:%Y-%m-%d %H:%M} to {pruned.last_recorded:%Y-%m-%d %H:%M} UTC "
-                 f"(every track ended before {cutoff:%Y-%m-%d %H:%M}); their tracks and events stay.\n{LOST}")  # fmt: skip
+        text += (
+            f" recorded {pruned.first_recorded:%Y-%m-%d %H:%M} to {pruned.last_recorded:%Y-%m-%d %H:%M} UTC "
+            f"(every track ended before {cutoff:%Y-%m-%d %H:%M}); their tracks and events stay.\n{LOST}"
+        )
     payload = {"database": str(database), "before": cutoff, "dry_run": dry_run, **pruned.__dict__,
                "consequence": LOST if pruned.videos else ""}  # fmt: skip
     emit(as_json, payload, text)

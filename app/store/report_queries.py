@@ -9,8 +9,8 @@ Time bounds are naive UTC datetimes (the store's convention), ``start`` inclusiv
 no bound. ``camera`` None means every camera.
 
 The aggregates come from the database's own macros so that reports and users' SQL agree: ``flows(bucket)``
-(revision 0001) through ``flows_in(bucket, t_from, t_to)`` (0009), ``dwell_stats_in(t_from, t_to)`` and ``od_matrix_in(t_from, t_to)`` (revision 0002),
-``speed_stats_in(t_from, t_to)`` (revision 0004).
+(revision 0001) through ``flows_in(bucket, t_from, t_to)`` (0009), ``dwell_stats_in(t_from, t_to)`` and
+``od_matrix_in(t_from, t_to)`` (revision 0002), ``speed_stats_in(t_from, t_to)`` (revision 0004).
 """
 
 from __future__ import annotations

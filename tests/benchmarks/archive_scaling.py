@@ -87,7 +87,8 @@ def camera_zones(camera: str) -> CameraZones:
             {"id": "side_road", "points": [[1500, 300], [1500, 1080]], "directions": ["eastbound", "westbound"]},
         ],
         "polygons": [
-            {"id": "west", "points": [[0, 300], [300, 300], [300, 1080], [0, 1080]], "roles": ["origin", "destination"]},
+            {"id": "west", "points": [[0, 300], [300, 300], [300, 1080], [0, 1080]],
+             "roles": ["origin", "destination"]},
             {"id": "east", "points": [[1620, 300], [1920, 300], [1920, 1080], [1620, 1080]],
              "roles": ["origin", "destination"]},
         ],
@@ -124,7 +125,8 @@ def synthetic_video(camera: str, start: datetime, vehicles_per_day: float, seed:
     cls = rng.choice(list(CLASS_P), size=k, p=list(CLASS_P.values())).astype(np.int64)
     eastbound = rng.random(k) < 0.5
     lane_y = np.where(eastbound, 760.0, 560.0) + rng.normal(0, 25, k)
-    x_start = np.where(eastbound, -80.0, WIDTH + 80.0) + np.where(vehicle, 0.0, rng.uniform(0, WIDTH, k) * (1 - 2 * eastbound))
+    inside = rng.uniform(0, WIDTH, k) * (1 - 2 * eastbound)  # spurious tracks start anywhere on their lane
+    x_start = np.where(eastbound, -80.0, WIDTH + 80.0) + np.where(vehicle, 0.0, inside)
     span = np.where(vehicle, WIDTH + 160.0, rng.uniform(60, 240, k)) * np.where(eastbound, 1.0, -1.0)
     track_id = np.arange(1, k + 1, dtype=np.int64)
 
@@ -296,8 +298,10 @@ def checkpoint(db: Database) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
-                                     epilog="\n\n".join(__doc__.split("\n\n")[1:]))  # fmt: skip
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], epilog="\n\n".join(__doc__.split("\n\n")[1:]),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--sizes", default="1,3", help="Camera-days to measure at, ascending (default 1,3).")
     parser.add_argument("--cameras", type=int, default=3, help="Cameras the camera-days are spread over.")
     parser.add_argument("--vehicles-per-day", type=float, default=20_000.0, help="Vehicles per camera per day.")
@@ -360,7 +364,8 @@ def main() -> None:
             }  # fmt: skip
             rows.append(row)
             print(f"\n{size} camera-days: {n['videos']:,} videos, {n['tracks']:,} tracks, "
-                  f"{n['track_points']:,} points, {n['line_crossings']:,} crossings; file {row['db_bytes'] / 2**20:,.0f} MiB "
+                  f"{n['track_points']:,} points, {n['line_crossings']:,} crossings; "
+                  f"file {row['db_bytes'] / 2**20:,.0f} MiB "
                   f"= {row['bytes_per_million_points'] / 2**20:.1f} MiB per million points; landing "
                   f"{row['landing_points_per_s'] / 1e6:.2f} M points/s ({row['landing_points_per_cpu_s'] / 1e6:.2f} "
                   "per CPU-s); "
@@ -430,7 +435,8 @@ def parquet_comparison(db: Database, camera: str, day: datetime, repeats: int) -
             started = time.perf_counter()
             raw.execute(sql, [camera, day.date()]).fetchall()
             times.append(time.perf_counter() - started)
-        print(f"flows 15 min, 1 camera-day, from the Parquet shards: median {statistics.median(times):.3f} s", flush=True)
+        median = statistics.median(times)
+        print(f"flows 15 min, 1 camera-day, from the Parquet shards: median {median:.3f} s", flush=True)
 
 
 def prune_half(db: Database, size: int, cameras: int, rows: list[dict]) -> None:
@@ -465,7 +471,8 @@ def table(rows: list[dict]) -> str:
             f"| {r['camera_days']} | {r['track_points'] / 1e6:,.1f} M | {r['db_bytes'] / 2**20:,.0f} | "
             f"{r['bytes_per_million_points'] / 2**20:.1f} | {r['landing_points_per_s'] / 1e6:.2f} "
             f"({r['landing_points_per_cpu_s'] / 1e6:.2f}) | "
-            + " | ".join(f"{r['queries'][n]['median_s']:.2f} ({r['queries'][n]['cpu_median_s']:.2f})" for n in names) + " |"
+            + " | ".join(f"{r['queries'][q]['median_s']:.2f} ({r['queries'][q]['cpu_median_s']:.2f})" for q in names)
+            + " |"
         )  # fmt: skip
     return "\n".join(lines)
 

@@ -3,7 +3,7 @@ starts in ``[t_from, t_to)``, reviews applied, for any bounds (on interval bound
 
 from __future__ import annotations
 
-from datetime import datetime, timedelta
+from datetime import timedelta
 
 import numpy as np
 import pyarrow as pa
