@@ -19,6 +19,7 @@ from app.cli_common import check_output_file as _check_output_file
 from app.cli_common import reports_errors as _reports_errors
 from app.cli_audit import audit, labels, report_accuracy
 from app.cli_classify import classify, ui
+from app.cli_prune import db_prune
 from app.cli_reid import eval_ablation, reid
 from app.common.stage_clock import STAGES
 
@@ -402,7 +403,9 @@ def analyze(database: Path, zones_dir: Path, camera: str | None, job_file: Path 
     for r in results:
         counts = (r.crossings, r.visits, r.movements) if r.crossings >= 0 else ("-", "-", "-")
         lines.append(f"{Path(r.path).name[:48]:<48} {r.camera_id:<12} {counts[0]:>9} {counts[1]:>7} {counts[2]:>9}")
-    lines.append(f"{len(results)} video(s) reanalysed")
+        lines += [f"    skipped: {r.skipped}"] if r.skipped else []
+    skipped = sum(1 for r in results if r.skipped)
+    lines.append(f"{len(results) - skipped} video(s) reanalysed" + (f", {skipped} skipped" if skipped else ""))
     _emit(as_json, payload, "\n".join(lines))
 
 
@@ -506,7 +509,8 @@ def zones_validate(files: tuple[Path, ...]) -> None:
         click.echo(f"{path}: ok ({len(z.lines)} lines, {len(z.polygons)} polygons, frame {z.frame_size[0]}x{z.frame_size[1]})")
         if z.calibration is not None:
             click.echo(f"  {calibration_summary(z.calibration)}")
-        for warning in calibration_warnings(z):
+        lines = [(line.id, line.points) for line in z.lines]
+        for warning in calibration_warnings(z.calibration, z.frame_size, lines):
             click.echo(f"warning: {path}: {warning}", err=True)
     if bad:
         sys.exit(2)
@@ -755,6 +759,7 @@ main.add_command(ui)
 main.add_command(classify)
 main.add_command(audit)
 main.add_command(labels)
+db.add_command(db_prune)
 eval_group.add_command(eval_ablation)
 
 if __name__ == "__main__":

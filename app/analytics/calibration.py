@@ -31,16 +31,13 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
-from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 import shapely
-
-if TYPE_CHECKING:
-    from app.analytics.zones import CameraZones
 
 WGS84_A = 6378137.0
 WGS84_E2 = 6.69437999014e-3
@@ -234,15 +231,21 @@ def _metres_per_pixel(calibration: Calibration, xy: np.ndarray) -> np.ndarray:
     return np.nan_to_num(np.maximum(*steps), nan=np.inf)
 
 
-def calibration_warnings(zones: CameraZones, samples_per_px: float = 0.5) -> list[str]:
+def calibration_warnings(
+    calibration: Calibration | None,
+    frame_size: tuple[int, int],
+    lines: Sequence[tuple[str, Sequence[tuple[float, float]]]],
+    samples_per_px: float = 0.5,
+) -> list[str]:
     """One line per place a calibrated camera's speeds are unreliable or missing (empty when none, or when the
     camera has no calibration): a horizon inside the frame, and per count line, the share of it outside the
     calibration points' convex hull (extrapolated speeds), points beyond the horizon (no speed) or where a pixel is
-    more than :data:`MAX_METRES_PER_PX` on the ground. Lines are sampled every ``1 / samples_per_px`` pixels."""
-    calibration = zones.calibration
+    more than :data:`MAX_METRES_PER_PX` on the ground. frame_size: ``(width, height)`` in pixels; lines: the
+    camera file's count lines in order, ``(id, points)`` each. Lines are sampled every ``1 / samples_per_px``
+    pixels. (Its caller passes the parts of :class:`app.analytics.zones.CameraZones`, which imports this module.)"""
     if calibration is None:
         return []
-    width, height = zones.frame_size
+    width, height = frame_size
     out = []
     corners = np.array([[0.0, 0.0], [width, 0.0], [0.0, height], [width, height]])
     side = horizon_side(calibration.homography, corners) * calibration.ground_side
@@ -252,11 +255,11 @@ def calibration_warnings(zones: CameraZones, samples_per_px: float = 0.5) -> lis
             "no speed (check the points if the road goes on above it)"
         )
     hull = shapely.convex_hull(shapely.MultiPoint(calibration.image_points))
-    for i, line in enumerate(zones.lines):
-        path = shapely.LineString(line.points)
+    for i, (line_id, points) in enumerate(lines):
+        path = shapely.LineString(points)
         n = max(2, int(math.ceil(path.length * samples_per_px)) + 1)
         xy = shapely.get_coordinates(shapely.line_interpolate_point(path, np.linspace(0.0, path.length, n)))
-        where = f"lines[{i}] ({line.id})"
+        where = f"lines[{i}] ({line_id})"
         outside = 1.0 - shapely.intersection(path, hull).length / path.length
         if outside > OUTSIDE_SHARE:
             out.append(f"{where}: {outside:.0%} of it lies outside the calibrated area (the hull of the calibration "

@@ -75,10 +75,14 @@ def test_max_speed_is_a_positive_setting_and_part_of_the_rows_hash():
     assert AnalyticsConfig(max_speed_kmh=200.0).rows_hash() != AnalyticsConfig().rows_hash()
 
 
+def _warnings(zones: CameraZones) -> list[str]:
+    return calibration_warnings(zones.calibration, zones.frame_size, [(line.id, line.points) for line in zones.lines])
+
+
 def test_validate_warns_about_lines_near_the_horizon_and_outside_the_calibrated_area(tmp_path):
     path = tmp_path / "hz.yaml"
     path.write_text(yaml.safe_dump(_horizon_camera([_line("far", 110.0), _line("near", 640.0, 450.0, 750.0)])))
-    warnings = calibration_warnings(load_zones(path))
+    warnings = _warnings(load_zones(path))
     assert any("horizon crosses the frame" in w for w in warnings)
     far = [w for w in warnings if w.startswith("lines[0] (far)")]
     assert any("outside the calibrated area" in w for w in far)
@@ -92,12 +96,12 @@ def test_validate_warns_about_lines_near_the_horizon_and_outside_the_calibrated_
 def test_validate_warns_about_a_line_beyond_the_horizon():
     zones = parse_zones(_horizon_camera([_line("sky", 50.0)]))
     assert any("lines[0] (sky): part of it is on or beyond the calibrated plane's horizon" in w
-               for w in calibration_warnings(zones))
+               for w in _warnings(zones))
 
 
 def test_a_well_placed_calibration_gets_no_warning():
     line = CountLine("gate", ((400.0, 10.0), (400.0, 490.0)), ("east", "west"))
-    assert calibration_warnings(CameraZones("c1", FRAME, lines=(line,), calibration=FLAT)) == []
+    assert _warnings(CameraZones("c1", FRAME, lines=(line,), calibration=FLAT)) == []
 
 
 def test_huge_ground_coordinates_are_one_line_without_numpy_warnings(tmp_path, recwarn):
