@@ -34,8 +34,8 @@ def _db_crops(database: Path, min_points: int, min_conf: float, per_id: int | No
     from app.store import queries, results
     from app.store.database import Database
 
-    store = Database(database)
-    store.ensure_schema()
+    store = Database(database, read_only=True)
+    store.check_schema()
     videos = []
     for row in store.run(queries.done_videos):
         path = Path(row["path"])

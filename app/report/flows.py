@@ -11,6 +11,10 @@ asked for (``start``/``end``, widened to whole intervals) or else the one observ
 stored video of the camera (or crossing). ``video_min`` is how many minutes of processed video of the camera the
 interval holds, so a zero count over ``video_min == 0`` reads as "no recording", not "no traffic";
 ``only_recorded`` leaves those intervals out.
+
+A period asked for may reach at most :data:`MAX_DAYS_BEYOND_DATA` days before the first stored video or after the
+end of the last (without any video, be at most that long): a typo such as ``--to 9999-12-30`` would otherwise ask
+for millions of empty rows.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from typing import Any
 
 from sqlalchemy.engine import Connection
 
+from app.errors import ConfigError
 from app.report.source import read_report, report_period
 from app.report.table import CLASS_COLUMNS, ReportTable, class_counts
 from app.report.timerange import ceil_to_interval, floor_to_interval, interval_starts, parse_interval
@@ -35,6 +40,9 @@ FLOWS_COLUMNS: tuple[str, ...] = (
 )
 
 Span = tuple[datetime, datetime]
+
+MAX_DAYS_BEYOND_DATA = 366
+"""How far (days) a report period may reach beyond the stored videos, on either side."""
 
 
 def video_span(video: Mapping[str, Any]) -> Span | None:
@@ -83,6 +91,32 @@ def _coverage(spans: Sequence[Span], lo: datetime, hi: datetime, minutes: int) -
             overlap = min(end, bucket + step) - max(start, bucket)
             covered[bucket] = min(float(minutes), covered[bucket] + overlap.total_seconds() / 60.0)
     return covered
+
+
+def check_period_near_data(
+    lo: datetime | None, hi: datetime | None, spans: Sequence[Span], given: tuple[object, object]
+) -> None:
+    """Refuse (ConfigError) a period reaching more than :data:`MAX_DAYS_BEYOND_DATA` days beyond ``spans`` (the
+    stored videos), or one longer than that when there are none; ``given`` are ``--from``/``--to`` as typed."""
+    limit = timedelta(days=MAX_DAYS_BEYOND_DATA)
+    if not spans:
+        if lo is not None and hi is not None and hi - lo > limit:
+            raise ConfigError(
+                f"--from {given[0]} --to {given[1]}: {(hi - lo).days} days and no stored video; without videos a "
+                f"report period may be at most {MAX_DAYS_BEYOND_DATA} days"
+            )
+        return
+    first, last = min(s for s, _ in spans), max(e for _, e in spans)
+    if lo is not None and first - lo > limit:
+        raise ConfigError(
+            f"--from {given[0]}: {(first - lo).days} days before the first stored video ({first:%Y-%m-%d}); a report "
+            f"period may reach at most {MAX_DAYS_BEYOND_DATA} days beyond the data (ask for a shorter period)"
+        )
+    if hi is not None and hi - last > limit:
+        raise ConfigError(
+            f"--to {given[1]}: {(hi - last).days} days after the last stored video ({last:%Y-%m-%d}); a report period "
+            f"may reach at most {MAX_DAYS_BEYOND_DATA} days beyond the data (ask for a shorter period)"
+        )
 
 
 def flow_table(
@@ -164,4 +198,5 @@ def flows_report(
         )
 
     (counts, lines, videos), params = read_report(db_path, camera, lo, hi, query)
+    check_period_near_data(lo, hi, [span for spans in video_spans(videos).values() for span in spans], (start, end))
     return flow_table(counts, lines, video_spans(videos), minutes, lo, hi, params, only_recorded)

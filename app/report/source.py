@@ -20,13 +20,14 @@ T = TypeVar("T")
 def open_database(db: str | Path | Database) -> Database:
     """A :class:`Database` for reading reports from ``db`` (a path or an open one).
 
-    A missing file is an error (a report never creates a database); a file at an older schema revision is
-    refused with the ``traffic-job db upgrade`` hint of :meth:`Database.ensure_schema`.
+    The file is opened read-only (a report needs no write permission and takes no write lock). A missing file is
+    an error (a report never creates a database); a file at another schema revision is refused with the
+    ``traffic-job db upgrade`` hint of :meth:`Database.check_schema`.
     """
-    database = db if isinstance(db, Database) else Database(Path(db))
+    database = db if isinstance(db, Database) else Database(Path(db), read_only=True)
     if not database.path.is_file():
         raise DatabaseError(f"{database.path}: no such database (create it with `traffic-job process` first)")
-    database.ensure_schema()
+    database.check_schema()
     return database
 
 

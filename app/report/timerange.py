@@ -18,6 +18,8 @@ from app.errors import ConfigError
 from app.store.times import naive_utc
 
 MINUTES_PER_DAY = 24 * 60
+LATEST = datetime(9999, 12, 31)
+"""The latest time a report period may name: a later one leaves no room to round up to whole intervals."""
 _INTERVAL = re.compile(r"^\s*(\d+)\s*(m|min|mins|minute|minutes|h|hour|hours)?\s*$", re.IGNORECASE)
 
 
@@ -47,7 +49,7 @@ def parse_time(value: str | datetime | date | None, option: str, is_end: bool = 
     """``value`` as a naive UTC datetime (None stays None); an ISO 8601 string, a datetime or a date.
 
     A bare date is the day's start, or for an end (``is_end``) the next day's start. Raises :class:`ConfigError`
-    naming ``option`` for anything else.
+    naming ``option`` for anything else, and for a time after :data:`LATEST`.
     """
     if value is None:
         return None
@@ -55,16 +57,23 @@ def parse_time(value: str | datetime | date | None, option: str, is_end: bool = 
         return naive_utc(value)
     if isinstance(value, date):
         day = datetime(value.year, value.month, value.day)
-        return day + timedelta(days=1) if is_end else day
+        if not is_end:
+            return day
+        if day >= LATEST:
+            raise ConfigError(f"{option}: {value} is out of range (a report period cannot reach past {LATEST:%Y-%m-%d %H:%M})")
+        return day + timedelta(days=1)
     text = str(value).strip()
     try:
         if re.fullmatch(r"\d{4}-\d{2}-\d{2}", text):
             return parse_time(date.fromisoformat(text), option, is_end)
-        return naive_utc(datetime.fromisoformat(text.replace("Z", "+00:00")))
-    except ValueError:
+        moment = naive_utc(datetime.fromisoformat(text.replace("Z", "+00:00")))
+    except (ValueError, OverflowError):
         raise ConfigError(
             f"{option}: {value!r} is not a date or time (ISO 8601, e.g. 2024-05-06 or 2024-05-06T07:30)"
         ) from None
+    if moment > LATEST:
+        raise ConfigError(f"{option}: {value!r} is out of range (a report period cannot reach past {LATEST:%Y-%m-%d %H:%M})")
+    return moment
 
 
 def check_period(start: datetime | None, end: datetime | None, given: tuple[object, object] | None = None) -> None:

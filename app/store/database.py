@@ -7,6 +7,9 @@ So :class:`Database` never keeps the file open: every operation connects, runs o
 ``lock_timeout_s``, then reported as :class:`app.errors.DatabaseError` naming the holder's pid. Several runs, and
 ``traffic-job db status`` while a run is going, therefore share one file by taking turns.
 
+Readers (reports, ``db status``, ``render``) open the file read-only (``Database(path, read_only=True)``): they
+need no write permission on it (a read-only file or file system), and several of them may read it at once.
+
 Inside one process, connections to a file share one DuckDB instance and run concurrently under optimistic
 concurrency control, where two threads inserting the same key (say, a new camera) fail with a constraint error
 instead of waiting. So transactions on a file are also serialized per process (a re-entrant lock per path); they
@@ -83,11 +86,15 @@ class Database:
         run_id = db.run(manifest.begin_run, sys.argv, config_json, __version__)
     """
 
-    def __init__(self, path: Path, lock_timeout_s: float = 60.0) -> None:
+    def __init__(self, path: Path, lock_timeout_s: float = 60.0, read_only: bool = False) -> None:
         self.path = Path(path)
         self.lock_timeout_s = float(lock_timeout_s)
+        self.read_only = bool(read_only)
         # URL.create, not an f-string: a '?' or '#' in the path would be read as URL syntax and open another file.
-        self._engine = sa.create_engine(sa.engine.URL.create("duckdb", database=str(self.path)), poolclass=NullPool)
+        self._engine = sa.create_engine(
+            sa.engine.URL.create("duckdb", database=str(self.path)), poolclass=NullPool,
+            connect_args={"read_only": True} if self.read_only else {},
+        )
         self._lock = _process_lock(self.path)
 
     def __repr__(self) -> str:
@@ -96,6 +103,8 @@ class Database:
     # -- connections -------------------------------------------------------------------------------------------
 
     def _connect(self, create: bool, deadline: float) -> Connection:
+        if create and self.read_only:
+            raise DatabaseError(f"{self.path}: opened read-only, cannot create or migrate it")
         if not create and not self.path.is_file():
             raise DatabaseError(f"{self.path}: no such database (create it with `traffic-job db upgrade --db PATH`)")
         if create:
@@ -216,6 +225,22 @@ class Database:
             return head
 
         return self._run(work, create=True)
+
+    def check_schema(self) -> str:
+        """What :meth:`ensure_schema` checks, without writing anything (a reader's check, fine on a read-only
+        file): DatabaseError unless the file is at the head revision. Returns the head revision."""
+        head = migrate.head_revision()
+        current = self._run(migrate.current_revision)
+        if current == head:
+            return head
+        if current is None:
+            raise DatabaseError(f"{self.path} has no traffic-job schema (create it with `traffic-job process` first)")
+        if current not in migrate.known_revisions():
+            raise self._newer_schema(current)
+        raise DatabaseError(
+            f"{self.path} has schema revision {current}, this traffic-job needs {head}: back the file up, "
+            f"then run `traffic-job db upgrade --db {self.path}`"
+        )
 
     def _refuse_foreign_tables(self, connection: Connection) -> None:
         names = set(sa.inspect(connection).get_table_names()) - {"alembic_version"}
