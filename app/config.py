@@ -43,6 +43,19 @@ def _non_negative(v: float) -> str | None:
     return None if 0 <= v < math.inf else "must be >= 0" if not v >= 0 else "must be finite"
 
 
+def _at_most(
+    limit: float, unit: str, base: Callable[[float], str | None] = _positive
+) -> Callable[[float], str | None]:
+    """``base`` (> 0) and at most ``limit`` (a bound past which no track could ever be confirmed)."""
+    return lambda v: base(v) or (None if v is None or v <= limit else f"must be at most {limit:g} {unit}")
+
+
+MAX_CONFIRM_HITS = 1000
+"""The most hits ``n_init`` may ask for before a track is confirmed (over a minute of frames at 15 fps)."""
+MAX_CONFIRM_S = 60.0
+"""The most seconds of hits ``confirm_s`` may ask for: a vehicle seldom stays longer in view while moving."""
+
+
 def _unit(v: float) -> str | None:
     return None if 0.0 <= v <= 1.0 else "must be between 0 and 1"
 
@@ -89,6 +102,8 @@ def _patterns(v: tuple[str, ...]) -> str | None:
         return "must not hold an empty pattern"
     if any(p.startswith(("/", "~")) or "\0" in p for p in v):
         return "must hold file-name patterns relative to the input folders (like *.mp4), not absolute paths"
+    if any(".." in re.split(r"[/\\]", p) for p in v):
+        return "must match files inside the input folders (no '..' in a pattern)"
     return None
 
 
@@ -197,7 +212,7 @@ class TrackerConfig:
     min_conf: float = field(default=0.5, metadata={"check": _unit})
     max_iou_distance: float = field(default=0.5, metadata={"check": _unit})
     max_age: int = field(default=30, metadata={"check": _positive})
-    n_init: int = field(default=6, metadata={"check": _positive})
+    n_init: int = field(default=6, metadata={"check": _at_most(MAX_CONFIRM_HITS, "hits")})
     gating_chi2_quantile: float = field(default=0.95, metadata={"check": _open_unit})
     appearance_weight_z: float = field(default=0.5, metadata={"check": _unit})
     """``z`` of eq. 16: weight of the Mahalanobis term in the fused cost (1.0 = motion only)."""
@@ -232,12 +247,14 @@ class TrackerConfig:
     ``observation`` association); at or above ``min_conf`` turns the pass off."""
     low_max_iou_distance: float = field(default=0.5, metadata={"check": _unit})
     """1 - the IoU a low-confidence box needs with a track's predicted box."""
-    confirm_s: float | None = field(default=None, metadata={"check": _positive_or_none})
+    confirm_s: float | None = field(
+        default=None, metadata={"check": _at_most(MAX_CONFIRM_S, "seconds", _positive_or_none)}
+    )
     """Seconds of hits that confirm a track (at least ``n_init`` hits); None: ``n_init`` hits in a row (paper)."""
     fast_confirm_conf: float = field(default=1.0, metadata={"check": _unit})
     """A tentative track whose detections average at least this confidence is confirmed after ``n_init`` hits
     whatever ``confirm_s`` asks."""
-    crowded_n_init: int = field(default=0, metadata={"check": _non_negative})
+    crowded_n_init: int = field(default=0, metadata={"check": _at_most(MAX_CONFIRM_HITS, "hits", _non_negative)})
     """Hits a tentative track needs (at least, whatever the other rules ask) once one of its detections was
     crowded: another detection at or above ``min_conf`` had its centre within ``crowd_radius`` of that
     detection's height. In a row of parked cars passing a moving camera at 5 fps, a young track, which knows
@@ -525,7 +542,17 @@ def _build_section(cls: type, table: Any, section: str, source: str, base_dir: P
 
 
 def _check_requirements(config: JobConfig, set_by: dict[str, str]) -> None:
-    """Fields that only mean something next to another setting (``metadata["requires"] = (field, value)``)."""
+    """Fields that only mean something next to another setting (``metadata["requires"] = (field, value)``), and
+    ``tracker.min_conf`` below ``tracker.low_conf`` (the low-confidence pass would silently be off; 1 turns it off)."""
+    tracker = config.tracker
+    if tracker.min_conf < tracker.low_conf < 1.0:
+        which = "tracker.low_conf" if "tracker.low_conf" in set_by and "tracker.min_conf" not in set_by else (
+            "tracker.min_conf"
+        )
+        raise ConfigError(
+            f"{set_by.get(which, config.source)}: {which}: min_conf {tracker.min_conf:g} is below low_conf "
+            f"{tracker.low_conf:g}: low_conf must be at most min_conf (or 1 to turn the low-confidence pass off)"
+        )
     for section, (attr, cls) in _SECTIONS.items():
         values = getattr(config, attr)
         for spec in dataclasses.fields(cls):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -154,3 +155,39 @@ def test_check_paths_names_missing_embedder_files(tmp_path):
         check_paths(load_job(None, {"detector": dets, "tracker": {"reid": f"onnx:{tmp_path / 'x.onnx'}"}}))
     with pytest.raises(ConfigError, match="tracker.reid_weights: --reid resnet36 needs"):
         check_paths(load_job(None, {"detector": dets, "tracker": {"reid": "resnet36"}}))
+
+
+@pytest.mark.parametrize("pattern", ["../../*", "../*.mp4", "night/../../*.avi", "..\\\\*.mp4"])
+def test_a_pattern_reaching_outside_the_input_folders_is_refused(tmp_path, pattern):
+    job = tmp_path / "job.toml"
+    job.write_text(f"[input]\nfolders = [\".\"]\npatterns = [{json.dumps(pattern)}]\n")
+    with pytest.raises(ConfigError, match=r"input\.patterns: .* must match files inside the input folders"):
+        load_job(job)
+
+
+@pytest.mark.parametrize(
+    "setting, field, message",
+    [
+        ("n_init = 1000000000000", "tracker.n_init", "must be at most 1000 hits"),
+        ("confirm_s = 1e9", "tracker.confirm_s", "must be at most 60 seconds"),
+        ("crowded_n_init = 100000", "tracker.crowded_n_init", "must be at most 1000 hits"),
+    ],
+)
+def test_a_confirmation_no_track_could_ever_reach_is_refused(tmp_path, setting, field, message):
+    job = tmp_path / "job.toml"
+    job.write_text(f"[tracker]\npreset = \"counting\"\n{setting}\n")
+    with pytest.raises(ConfigError) as info:
+        load_job(job)
+    assert f"{job}: {field}: " in str(info.value) and message in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "setting, field", [("min_conf = 0.05", "tracker.min_conf"), ("low_conf = 0.6", "tracker.low_conf")]
+)
+def test_min_conf_below_low_conf_is_refused_naming_the_key(tmp_path, setting, field):
+    job = tmp_path / "job.toml"
+    job.write_text(f"[tracker]\npreset = \"counting\"\n{setting}\n")
+    with pytest.raises(ConfigError) as info:
+        load_job(job)
+    assert str(info.value).startswith(f"{job}: {field}: ") and "low_conf must be at most min_conf" in str(info.value)
+    assert load_job(None, {"tracker": {"low_conf": 1.0, "min_conf": 0.3}}).tracker.low_conf == 1.0  # 1: pass off

@@ -142,7 +142,7 @@ def process_videos(
         on_skip=lambda path, reason: skipped.append(f"{path} ({reason})"),
     )
     if skipped:
-        log(f"skipped {len(skipped)} path(s) that are no video file: {'; '.join(skipped)}")
+        log(f"skipped {len(skipped)} path(s) that cannot be processed: {'; '.join(skipped)}")
     if not videos:
         folders = ", ".join(map(str, paths or config.inputs.folders)) or "(no input folder)"
         raise ConfigError(f"no video matching {', '.join(config.inputs.patterns)} under {folders}")

@@ -30,7 +30,8 @@ def discover_videos(
 
     Paths are kept as found (absolute, links not resolved), because a link's own name carries the camera and
     start time (``c010_20261212T060000.mp4 -> clip.mp4``). What matches a pattern but is no file to read (a
-    dangling link, a link loop, a folder named ``x.mp4``) is left out and reported to ``on_skip(path, reason)``.
+    dangling link, a link loop, a folder named ``x.mp4``), and a path that is not valid UTF-8 (the database stores
+    paths as text), is left out and reported to ``on_skip(path, reason)``.
     """
     found: list[Path] = []
     for path in paths:
@@ -56,6 +57,10 @@ def discover_videos(
 
 def _not_a_file(path: Path) -> str | None:
     """Why ``path`` is no video file to read, or None when it is one."""
+    try:
+        str(path).encode("utf-8")
+    except UnicodeEncodeError:
+        return "its name is not valid UTF-8, which the database cannot store: rename it"
     try:
         if path.is_file():
             return None

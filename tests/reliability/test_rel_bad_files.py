@@ -4,6 +4,7 @@ code 1; the good ones are stored as if the broken ones were not there."""
 from __future__ import annotations
 
 import json
+import os
 import random
 import shutil
 from pathlib import Path
@@ -143,3 +144,33 @@ def test_a_file_copied_again_complete_replaces_its_truncated_copy(archive, clean
         assert per_video_snapshot(db)[rows[0][0]] == clean.per_video[rows[0][0]]
     tracks = query(db, "SELECT count(*), count(DISTINCT video_id) FROM tracks")[0]
     assert tracks[1] == 1  # the partial result is gone, not counted beside the complete one
+
+
+def test_a_name_that_is_not_utf8_is_skipped_alone_and_the_others_processed(archive, clean, tmp_path):
+    """A byte that is no UTF-8 in a file or folder name (Python sees a surrogate) cannot go in the database: that
+    file is listed as skipped with the reason, and every other video is processed as in a clean run."""
+    named = Archive(tmp_path / "archive")
+    for folder in (named.videos, named.detections, named.zones):
+        folder.mkdir(parents=True)
+    clips = archive.clips()[:3]
+    for clip in clips[:2]:
+        shutil.copy(clip, named.videos / clip.name)
+        shutil.copy(archive.detections / f"{clip.stem}.txt", named.detections / f"{clip.stem}.txt")
+    bad_stem = os.fsdecode(b"cam1_\xff") + clips[2].stem[len("cam1"):]
+    shutil.copy(clips[2], named.videos / f"{bad_stem}.avi")
+    shutil.copy(archive.detections / f"{clips[2].stem}.txt", named.detections / f"{bad_stem}.txt")
+    bad_folder = named.videos / os.fsdecode(b"night\xff")
+    bad_folder.mkdir()
+    shutil.copy(clips[2], bad_folder / clips[2].name)
+    shutil.copy(archive.zones / "cam1.yaml", named.zones / "cam1.yaml")
+    db = tmp_path / "traffic.duckdb"
+    result = run_cli([*named.process_args(db, "--json"), str(bad_folder / clips[2].name)])
+    assert result.returncode == 0, result.stderr
+    assert "Traceback" not in result.stderr
+    skipped = [line for line in result.stderr.splitlines() if line.startswith("skipped 2 path(s)")]
+    assert len(skipped) == 1 and skipped[0].count("not valid UTF-8") == 2, result.stderr
+    outcomes = {Path(v["video"]).name: v["status"] for v in json.loads(result.stdout)["videos"]}
+    assert outcomes == {clip.name: "done" for clip in clips[:2]}
+    per_video = per_video_snapshot(db)
+    for video_id, in query(db, "SELECT video_id FROM videos"):
+        assert per_video[video_id] == clean.per_video[video_id]

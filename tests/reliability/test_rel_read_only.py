@@ -1,0 +1,53 @@
+"""Readers open the database read-only: reports and ``db status`` work on a file the user cannot write, and
+take no write lock (they run while another reader holds the file)."""
+
+from __future__ import annotations
+
+import shutil
+
+import duckdb
+import pytest
+
+from rel_support import run_cli, unprivileged
+
+READERS = [
+    ["report", "flows"], ["report", "summary"], ["report", "speeds"], ["report", "dwell"], ["report", "movements"],
+]
+
+
+def test_reports_and_db_status_read_a_database_the_user_cannot_write(clean, tmp_path):
+    try:
+        privileges = unprivileged(tmp_path)
+    except RuntimeError as exc:
+        pytest.skip(f"running as root, where a chmod 444 file stays writable, and {exc}")
+    folder = tmp_path / "nightly"
+    folder.mkdir()
+    db = folder / "traffic.duckdb"
+    shutil.copy(clean.db, db)
+    db.chmod(0o444)
+    folder.chmod(0o555)
+    out = tmp_path / "out"
+    out.mkdir()
+    try:
+        for command in READERS:
+            result = run_cli([*command, "--db", str(db), "--out", str(out / f"{command[1]}.csv")], **privileges)
+            assert result.returncode == 0, (command, result.stderr)
+        result = run_cli(["report", "flows", "--db", str(db), "--out", str(out / "flows.html")], **privileges)
+        assert result.returncode == 0, result.stderr
+        status = run_cli(["db", "status", "--db", str(db)], **privileges)
+        assert status.returncode == 0 and "done" in status.stdout, status.stderr
+    finally:
+        folder.chmod(0o755)
+
+
+def test_a_report_runs_while_another_reader_holds_the_database(clean, tmp_path):
+    db = tmp_path / "traffic.duckdb"
+    shutil.copy(clean.db, db)
+    reader = duckdb.connect(str(db), read_only=True)  # as another report or a notebook would hold it
+    try:
+        result = run_cli(["report", "flows", "--db", str(db), "--out", str(tmp_path / "flows.csv")], timeout=300)
+        status = run_cli(["db", "status", "--db", str(db)], timeout=300)
+    finally:
+        reader.close()
+    assert result.returncode == 0 and result.wall_s < 30, result.stderr
+    assert status.returncode == 0, status.stderr
