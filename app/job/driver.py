@@ -40,7 +40,7 @@ from app.common.files import file_sha256
 from app.common.processes import owner_alive, process_token
 from app.config import JobConfig, check_paths
 from app.errors import ConfigError, DatabaseError, InputFormatError, WeightsError
-from app.job.analysis import DetectorSource, detection_region, detector_sha256, load_embedder
+from app.job.analysis import DetectorSource, detection_region, detector_sha256, load_embedder, load_type_classifier
 from app.job.analyze import reanalyse_video, video_frame_size
 from app.job.cameras import store_camera
 from app.job.executors import Executor, make_executor
@@ -165,10 +165,14 @@ def process_videos(
         embedder = load_embedder(config)
     except WeightsError as exc:
         raise WeightsError(f"{config.source}: tracker.reid_weights: {exc}") from exc
+    try:
+        classifier = load_type_classifier(config)
+    except WeightsError as exc:
+        raise WeightsError(f"{config.source}: classifier.type_classifier: {exc}") from exc
     staging = scale.staging or f"{Path(config.database).resolve()}.staging"
     uses_gpu = config.detector.detections_dir is None and str(config.detector.device).startswith("cuda")
     executor = make_executor(scale, uses_gpu)
-    prime_worker_cache(config, source, embedder)
+    prime_worker_cache(config, source, embedder, classifier)
     db = Database(config.database, lock_timeout_s=config.lock_timeout_s)
     finished = False
     try:

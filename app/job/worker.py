@@ -81,10 +81,13 @@ def _embedder_key(config: JobConfig) -> tuple:
     return (config.tracker.reid, str(config.tracker.reid_weights), config.detector.device)
 
 
-def prime_worker_cache(config: JobConfig, source: DetectorSource, embedder: Embedder | None) -> None:
+def prime_worker_cache(
+    config: JobConfig, source: DetectorSource, embedder: Embedder | None, classifier: TypeClassifier | None
+) -> None:
     """Let tasks run in this process (the inline executor) reuse the models the driver already loaded."""
     _SOURCES[_source_key(config, source.model_sha256)] = source
     _EMBEDDERS[_embedder_key(config)] = embedder
+    _CLASSIFIERS[str(config.classifier.type_classifier)] = classifier
 
 
 def _models(task: VideoTask) -> tuple[DetectorSource, Embedder | None]:

@@ -42,6 +42,12 @@ JOB_CASES = [
     ("weights-number", "detector", "weights", "5", "detector.weights", "expected a path"),
     ("weights-missing", "detector", "weights", '"missing.pt"', "detector.weights", "not found"),
     ("weights-garbage", "detector", "weights", '"garbage.pt"', "detector.weights", "garbage.pt"),  # see _job_text
+    ("classifier-garbage", "classifier", "type_classifier", '"garbage.pt"', "classifier.type_classifier", "garbage.pt"),
+    ("classifier-text", "classifier", "type_classifier", '"zones/cam1.yaml"', "classifier.type_classifier", "cam1.yaml"),
+    ("patterns-outside", "input", "patterns", '["../../*"]', "input.patterns", "inside the input folders"),
+    ("n_init-huge", "tracker", "n_init", "1000000000000", "tracker.n_init", "at most 1000 hits"),
+    ("confirm-huge", "tracker", "confirm_s", "1e9", "tracker.confirm_s", "at most 60 seconds"),
+    ("min-below-low", "tracker", "min_conf", "0.05", "tracker.min_conf", "low_conf must be at most min_conf"),
     ("detections-missing", "detector", "detections_dir", '"nope"', "detector.detections_dir", "not found"),
     ("no-detector", "detector", "detections_dir", None, "detector", "neither weights nor detections_dir"),
     ("interval-zero", "analytics", "flow_interval_min", "0", "analytics.flow_interval_min", "must be > 0"),
