@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from sqlalchemy.engine import Connection
 from tqdm import tqdm
 
 from app.analytics.events import VideoEvents, compute_events
@@ -42,6 +43,37 @@ def video_frame_size(video: dict, zones: CameraZones) -> tuple[int, int]:
     return tuple(zones.frame_size)
 
 
+def reanalyse_in(
+    connection: Connection,
+    video_id: int,
+    zones: CameraZones | None,
+    config: AnalyticsConfig,
+    expect: tuple[str, str] | None = None,
+) -> VideoEvents | None:
+    """:func:`reanalyse_video` inside the caller's transaction (``classify apply`` writes a video's classes and
+    its events in one)."""
+    video = queries.stored_video(connection, video_id)
+    if video is None or video["status"] != "done":
+        return None
+    if expect is not None and (video["model_sha256"], video["config_hash"]) != expect:
+        return None
+    events = None
+    if zones is not None:
+        end_s = video["frame_count"] / video["fps"] if video["fps"] and video["frame_count"] else float("inf")
+        events = compute_events(
+            results.read_track_points(connection, video_id),
+            results.read_track_summary(connection, video_id),
+            zones,
+            config,
+            end_s,
+            frame_size=video_frame_size(video, zones),
+        )
+    rows = event_tables(video_id, video["recorded_at"], events) if events is not None else {}
+    results.write_events(connection, video_id, rows)
+    manifest.set_analytics_hash(connection, video_id, config.rows_hash(zones_hash(zones) if zones else ""))
+    return events if events is not None else VideoEvents.empty()
+
+
 def reanalyse_video(
     db: Database,
     video_id: int,
@@ -55,30 +87,7 @@ def reanalyse_video(
     expect: ``(model_sha256, config_hash)`` the stored tracks must still have (another run may have re-detected
     the video meanwhile); when they do not, or the video is not ``done``, nothing is written and None is returned.
     """
-
-    def work(connection) -> VideoEvents | None:
-        video = queries.stored_video(connection, video_id)
-        if video is None or video["status"] != "done":
-            return None
-        if expect is not None and (video["model_sha256"], video["config_hash"]) != expect:
-            return None
-        events = None
-        if zones is not None:
-            end_s = video["frame_count"] / video["fps"] if video["fps"] and video["frame_count"] else float("inf")
-            events = compute_events(
-                results.read_track_points(connection, video_id),
-                results.read_track_summary(connection, video_id),
-                zones,
-                config,
-                end_s,
-                frame_size=video_frame_size(video, zones),
-            )
-        rows = event_tables(video_id, video["recorded_at"], events) if events is not None else {}
-        results.write_events(connection, video_id, rows)
-        manifest.set_analytics_hash(connection, video_id, config.rows_hash(zones_hash(zones) if zones else ""))
-        return events if events is not None else VideoEvents.empty()
-
-    return db.run(work)
+    return db.run(reanalyse_in, video_id, zones, config, expect)
 
 
 def analyze_stored(

@@ -2,10 +2,15 @@
 
 For each done video it cuts crops of every stored track from its video, sets ``tracks.class`` where the
 classifier's vote is sure (:meth:`app.classify.classifier.TypeClassifier.decide`), and recomputes the video's
-events from the stored points with the camera's zones (:func:`app.job.analyze.reanalyse_video`), so line
-crossings, zone visits and movements (and the flow views over them) carry the new classes. A video's classes are
-written in one transaction and its events in the next; if the run is cut off between the two, ``traffic-job
-analyze`` (or applying again) brings the events in line.
+events from the stored points with the camera's zones (:func:`app.job.analyze.reanalyse_in`), so line
+crossings, zone visits and movements (and the flow views over them) carry the new classes. A video's classes and
+its events are written in one transaction: a reader, or a kill, never sees one without the other.
+
+The crops are classified outside any transaction (seconds per video), so another run may re-detect the video
+meanwhile; its tracks are then new ones, which may reuse the old track ids. The write therefore checks, in its
+transaction, that the video's tracks are still those that were classified (same ``run_id`` and ``processed_at``,
+still ``done``); when they are not, the video is classified again from its new tracks, up to
+:data:`ATTEMPTS` times, and is otherwise skipped unchanged with the reason.
 """
 
 from __future__ import annotations
@@ -20,10 +25,20 @@ from app.analytics.zones import find_camera_zones
 from app.classify.classifier import TypeClassifier
 from app.classify.crops import resolve_video
 from app.config import AnalyticsConfig
-from app.job.analyze import reanalyse_video
+from app.job.analyze import reanalyse_in
 from app.store import labels as label_store
-from app.store import results
+from app.store import queries, results
 from app.store.database import Database
+
+ATTEMPTS = 3
+"""Times a video is classified when its tracks keep changing under ``classify apply`` before it is skipped."""
+
+
+def _tracks_stamp(video: dict | None) -> tuple | None:
+    """What changes whenever a video's tracks are stored anew (None: the video is gone or not done)."""
+    if video is None or video["status"] != "done":
+        return None
+    return video["model_sha256"], video["config_hash"], video["run_id"], video["processed_at"]
 
 
 def _class_name(cls: int) -> str:
@@ -66,25 +81,48 @@ def apply_classifier(
         videos = [v for v in label_store.video_rows(connection) if camera is None or v["camera_id"] == camera]
     out = []
     for video in videos:
-        video_id = video["video_id"]
-        path = resolve_video(video["path"], video["size_bytes"], videos_dir)
-        zones = find_camera_zones(zones_dir, video["camera_id"])
-        stored = db.run(results.read_track_summary, video_id)
-        before = Counter(_class_name(int(c)) for c in stored.cls)
-        reason = "video file not found" if path is None else "" if zones is not None else "camera has no zones file"
-        if reason:
-            applied = AppliedVideo(video_id, video["path"], "skipped", dict(before), dict(before), 0, reason)
-        else:
-            points = db.run(results.read_track_points, video_id)
-            frame_size = (video["width"], video["height"])
-            cls = classifier.classify_video(path, video_id, points, stored, frame_size, min_confidence)
-            changed = cls != stored.cls
-            new_classes = {int(t): _class_name(int(c)) for t, c in zip(stored.track_id[changed], cls[changed])}
-            with db.transaction() as connection:
-                label_store.set_track_classes(connection, video_id, new_classes)
-            reanalyse_video(db, video_id, zones, analytics)
-            after = Counter(_class_name(int(c)) for c in cls)
-            applied = AppliedVideo(video_id, video["path"], "done", dict(before), dict(after), int(changed.sum()))
+        applied = _apply_video(db, video, classifier, videos_dir, zones_dir, analytics, min_confidence)
         on_video(applied)
         out.append(applied)
     return out
+
+
+def _apply_video(
+    db: Database,
+    video: dict,
+    classifier: TypeClassifier,
+    videos_dir: Path | None,
+    zones_dir: Path,
+    analytics: AnalyticsConfig,
+    min_confidence: float,
+) -> AppliedVideo:
+    """Classify one video's stored tracks and write their classes and its events in one transaction, checking
+    there that the tracks classified are still the stored ones (else classify again, see the module docstring)."""
+    video_id = video["video_id"]
+    path = resolve_video(video["path"], video["size_bytes"], videos_dir)
+    zones = find_camera_zones(zones_dir, video["camera_id"])
+    for _ in range(ATTEMPTS):
+        with db.transaction() as connection:
+            stamp = _tracks_stamp(queries.stored_video(connection, video_id))
+            stored = results.read_track_summary(connection, video_id)
+            points = results.read_track_points(connection, video_id) if path is not None and zones is not None else None
+        before = Counter(_class_name(int(c)) for c in stored.cls)
+        if stamp is None:
+            return AppliedVideo(video_id, video["path"], "skipped", dict(before), dict(before), 0,
+                                "no longer done (being processed again)")  # fmt: skip
+        reason = "video file not found" if path is None else "" if zones is not None else "camera has no zones file"
+        if reason:
+            return AppliedVideo(video_id, video["path"], "skipped", dict(before), dict(before), 0, reason)
+        frame_size = (video["width"], video["height"])
+        cls = classifier.classify_video(path, video_id, points, stored, frame_size, min_confidence)
+        changed = cls != stored.cls
+        new_classes = {int(t): _class_name(int(c)) for t, c in zip(stored.track_id[changed], cls[changed])}
+        with db.transaction() as connection:
+            if _tracks_stamp(queries.stored_video(connection, video_id)) != stamp:
+                continue  # re-detected meanwhile: these classes belong to tracks that are gone
+            label_store.set_track_classes(connection, video_id, new_classes)
+            reanalyse_in(connection, video_id, zones, analytics)
+        after = Counter(_class_name(int(c)) for c in cls)
+        return AppliedVideo(video_id, video["path"], "done", dict(before), dict(after), int(changed.sum()))
+    return AppliedVideo(video_id, video["path"], "skipped", dict(before), dict(before), 0,
+                        f"its tracks changed while it was classified, {ATTEMPTS} times (re-detected by another run)")

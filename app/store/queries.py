@@ -90,11 +90,12 @@ def done_videos(connection: Connection, camera_id: str | None = None) -> list[di
 
 def stored_video(connection: Connection, video_id: int) -> dict[str, Any] | None:
     """A video's ``{video_id, camera_id, path, recorded_at, fps, frame_count, width, height, status, model_sha256,
-    config_hash, analytics_hash}``, None when unknown (what a re-analysis reads inside its transaction)."""
+    config_hash, analytics_hash, run_id, processed_at}``, None when unknown (what a re-analysis reads inside its
+    transaction). ``run_id`` and ``processed_at`` change whenever its tracks are stored anew."""
     v = videos.c
     row = connection.execute(
         sa.select(v.video_id, v.camera_id, v.path, v.recorded_at, v.fps, v.frame_count, v.width, v.height, v.status,
-                  v.model_sha256, v.config_hash, v.analytics_hash).where(v.video_id == video_id)
+                  v.model_sha256, v.config_hash, v.analytics_hash, v.run_id, v.processed_at).where(v.video_id == video_id)
     ).mappings().one_or_none()
     return dict(row) if row is not None else None
 
