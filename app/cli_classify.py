@@ -12,7 +12,7 @@ from pathlib import Path
 
 import click
 
-from app.cli_common import emit, reports_errors
+from app.cli_common import check_output_file, emit, reports_errors
 from app.errors import ConfigError
 
 _FILE = click.Path(exists=True, dir_okay=False, path_type=Path)
@@ -81,18 +81,23 @@ def classify() -> None:
 @click.option("--min-tracks", type=click.IntRange(min=1), default=5, show_default=True,
               help="Labels with fewer tracks than this are left out of the classifier.")
 @click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--create-dirs", is_flag=True, help="Create the folder of --out if it does not exist.")
 @click.option("--json", "as_json", is_flag=True)
 @reports_errors
 def classify_train(
     database: Path, out: Path, videos_dir: Path | None, epochs: int, held_out: float, min_tracks: int, seed: int,
-    as_json: bool,
+    create_dirs: bool, as_json: bool,
 ) -> None:
-    """Train the type classifier on the labelled tracks' crops and print the held-out confusion matrix."""
+    """Train the type classifier on the labelled tracks' crops and print the held-out confusion matrix.
+
+    --out is checked before training (a folder, an unwritable file or a missing folder is refused at once).
+    """
     from app.classify.checkpoint import save_type_checkpoint
     from app.classify.labelled import labelled_crops
     from app.classify.train import INPUT_SIZE, TypeTrainConfig, format_confusion, select_tracks, train_type_classifier
     from app.store.labels import TRAINABLE_LABELS
 
+    check_output_file(out, "--out", create_dirs)
     crops, labels = labelled_crops(database, videos_dir, INPUT_SIZE, warn=lambda m: click.echo(f"warning: {m}", err=True))
     counts = {c: labels.count(c) for c in TRAINABLE_LABELS}
     classes = tuple(c for c in TRAINABLE_LABELS if counts[c] >= min_tracks)

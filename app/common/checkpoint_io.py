@@ -33,12 +33,16 @@ def load_plain_checkpoint(path: Path, what: str = "weights") -> Any:
 
 def save_plain_checkpoint(payload: dict[str, Any], path: Path) -> Path:
     """``torch.save`` a plain-data ``payload`` to ``path`` through a ``.partial`` file, so a crash never leaves
-    a truncated checkpoint under the real name; returns the path."""
+    a truncated checkpoint under the real name (nor a ``.partial`` one when saving fails); returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(path.name + ".partial")
-    torch.save(payload, partial)
-    partial.replace(path)
+    try:
+        torch.save(payload, partial)
+        partial.replace(path)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
     return path
 
 
