@@ -149,3 +149,26 @@ def test_process_says_once_that_van_counts_will_be_zero(tmp_path, archive, monke
     result = run(tmp_path / "t.duckdb", archive)
     assert result.exit_code == 0
     assert result.output.count("van counts will be zero") == 1
+
+
+def test_reanalysed_rows_equal_a_fresh_run_at_a_frame_rate_of_no_whole_microseconds(tmp_path):
+    """At 29.97 fps a frame time (18 / 29.97 s) is no whole microsecond; the store keeps microseconds, so a fresh
+    run computes its events from the times the store keeps, as a re-analysis does: the same rows to the bit."""
+    files = render_scene(SceneSpec(duration_s=5, seed=21, fps=29.97, arrivals_per_min=120), tmp_path / "render",
+                         camera="cam1", start=datetime(2026, 3, 2, 8))
+    videos, dets, zones = tmp_path / "videos", tmp_path / "dets", tmp_path / "zones"
+    videos.mkdir()
+    zones.mkdir()
+    shutil.copy(files.video, videos / files.video.name)
+    shutil.copy(files.zones, zones / "cam1.yaml")
+    noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=1.0, seed=21)
+    archive = (videos, dets, zones)
+    db, fresh = tmp_path / "t.duckdb", tmp_path / "fresh.duckdb"
+    assert run(db, archive).exit_code == 0
+    new_zones = moved_line(zones, tmp_path, 30.0)
+    second = run(db, archive, new_zones)
+    assert "1 re-analysed" in second.output, second.output
+    assert run(fresh, archive, new_zones).exit_code == 0
+    reanalysed, computed = snapshot(db, EVENTS), snapshot(fresh, EVENTS)
+    assert reanalysed["line_crossings"] and reanalysed["zone_visits"]
+    assert reanalysed == computed

@@ -22,6 +22,7 @@ from app.config import JobConfig
 from app.detect.letterbox import Region
 from app.detect.precomputed import PrecomputedDetections, find_detection_file
 from app.errors import VideoError
+from app.store.arrow_tables import stored_times
 from app.common.files import file_sha256
 from app.common.stage_clock import StageClock
 from app.track.embedder import Embedder
@@ -113,7 +114,7 @@ def analyse_video(
     if n_frames == 0:
         raise VideoError(f"{path}: no frame could be decoded")
     with clock("track"):
-        points, summary = tracker.finish()
+        points, summary = stored_times(*tracker.finish())  # the times the store keeps, so a re-analysis agrees
     if classifier is not None:
         with clock("classify"):
             cls = classifier.classify_video(

@@ -11,6 +11,7 @@ of numpy arrays, :func:`event_tables` makes their rows). Conversions: class ids 
 
 from __future__ import annotations
 
+from dataclasses import replace
 from datetime import datetime
 
 import numpy as np
@@ -33,6 +34,20 @@ def timestamps(recorded_at: datetime, seconds: np.ndarray) -> pa.Array:
     missing = np.isnan(seconds)
     micros = base + np.rint(np.where(missing, 0.0, seconds) * 1e6).astype(np.int64)
     return pa.array(micros, pa.timestamp("us"), mask=missing if missing.any() else None)
+
+
+def stored_times(points: TrackPoints, summary: TrackSummary) -> tuple[TrackPoints, TrackSummary]:
+    """``points`` and ``summary`` with their times in whole microseconds, as :func:`timestamps` stores them and
+    :func:`app.store.results.read_track_points` reads them back: events computed from these are the very rows a
+    re-analysis computes from the stored tracks (a frame time such as 18 / 29.97 s is no whole microsecond)."""
+
+    def whole_us(seconds: np.ndarray) -> np.ndarray:
+        return np.rint(np.asarray(seconds, np.float64) * 1e6) / 1e6
+
+    return (
+        replace(points, t_seconds=whole_us(points.t_seconds)),
+        replace(summary, first_t=whole_us(summary.first_t), last_t=whole_us(summary.last_t)),
+    )
 
 
 def _constant(value: int, n: int) -> pa.Array:
