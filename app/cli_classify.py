@@ -81,19 +81,34 @@ def classify() -> None:
 @click.option("--min-tracks", type=click.IntRange(min=1), default=5, show_default=True,
               help="Labels with fewer tracks than this are left out of the classifier.")
 @click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--features", "features_weights", type=_FILE,
+              help="Detector weights (e.g. the imported yolov5n) whose class scores, with each box's size against "
+                   "the camera's perspective, feed a linear classifier: the way for real footage and a few labels. "
+                   "Without it, a small CNN is trained from scratch (--epochs).")
 @click.option("--json", "as_json", is_flag=True)
 @reports_errors
 def classify_train(
     database: Path, out: Path, videos_dir: Path | None, epochs: int, held_out: float, min_tracks: int, seed: int,
-    as_json: bool,
+    features_weights: Path | None, as_json: bool,
 ) -> None:
-    """Train the type classifier on the labelled tracks' crops and print the held-out confusion matrix."""
+    """Train the type classifier on the labelled tracks' crops and print the held-out confusion matrix.
+
+    Classes with fewer than --min-tracks labelled tracks are left out; a track whose detector class the
+    classifier does not know keeps it when the classifier is applied.
+    """
     from app.classify.checkpoint import save_type_checkpoint
+    from app.classify.features import FEATURE_INPUT_SIZE, FEATURE_MARGIN
     from app.classify.labelled import labelled_crops
-    from app.classify.train import INPUT_SIZE, TypeTrainConfig, format_confusion, select_tracks, train_type_classifier
+    from app.classify.train import (
+        INPUT_SIZE, TypeTrainConfig, format_confusion, select_tracks, train_feature_classifier, train_type_classifier,
+    )  # fmt: skip
+    from app.detect.weights_file import read_weights
     from app.store.labels import TRAINABLE_LABELS
 
-    crops, labels = labelled_crops(database, videos_dir, INPUT_SIZE, warn=lambda m: click.echo(f"warning: {m}", err=True))
+    detector = None if features_weights is None else read_weights(features_weights)
+    size, margin = (INPUT_SIZE, 0.0) if detector is None else (FEATURE_INPUT_SIZE, FEATURE_MARGIN)
+    warn = lambda m: click.echo(f"warning: {m}", err=True)  # noqa: E731
+    crops, labels = labelled_crops(database, videos_dir, size, warn=warn, margin=margin)
     counts = {c: labels.count(c) for c in TRAINABLE_LABELS}
     classes = tuple(c for c in TRAINABLE_LABELS if counts[c] >= min_tracks)
     if len(classes) < 2:
@@ -104,12 +119,15 @@ def classify_train(
     keep = [i for i, label in enumerate(labels) if label in classes]
     crops = select_tracks(crops, keep)
     labels = [labels[i] for i in keep]
-    config = TypeTrainConfig(epochs=epochs, held_out=held_out, seed=seed)
-    result = train_type_classifier(crops, labels, classes, config)
+    if detector is None:
+        result = train_type_classifier(crops, labels, classes, TypeTrainConfig(epochs=epochs, held_out=held_out, seed=seed))
+    else:
+        result = train_feature_classifier(crops, labels, classes, detector, held_out, seed)
     save_type_checkpoint(result.checkpoint, out)
     payload = {
         "out": str(out), "classes": list(classes), "tracks": {c: labels.count(c) for c in classes},
-        "crops": len(crops.crops), "final_loss": round(result.losses[-1], 4),
+        "crops": len(crops.crops), "kind": result.checkpoint.kind,
+        "final_loss": round(result.losses[-1], 4) if result.losses else None,
         "held_out": None if result.evaluation is None else result.evaluation.to_json(),
     }  # fmt: skip
     text = [f"trained on {len(labels) - len(result.held_out)} tracks ({len(crops.crops)} crops in all), "
@@ -140,7 +158,9 @@ def classify_eval(database: Path, model: Path, videos_dir: Path | None, all_labe
     checkpoint = read_type_checkpoint(model)
     classifier = TypeClassifier.from_checkpoint(checkpoint, model)
     warn = lambda m: click.echo(f"warning: {m}", err=True)  # noqa: E731
-    crops, labels = labelled_crops(database, videos_dir, checkpoint.input_size, classifier.classes, warn=warn)
+    crops, labels = labelled_crops(
+        database, videos_dir, checkpoint.input_size, classifier.classes, warn=warn, margin=checkpoint.margin
+    )
     held = set(checkpoint.metadata.get("held_out_tracks", []))
     if not all_labelled and held:
         rows = [i for i, (v, t) in enumerate(crops.keys) if f"{v}:{t}" in held]

@@ -1,5 +1,10 @@
 """The type classifier's checkpoint (``classify train --out types.pt``): weights, classes, input size, metadata.
 
+Two kinds, both format version 2 (version 1, the CNN alone, is still read): ``cnn``, the small network trained
+from scratch on the crops (:mod:`app.classify.network`); ``detector-features``, a detector's weights (the
+COCO-trained yolov5n a user imported) with a linear head on its features (:mod:`app.classify.features`). The
+detector travels inside the file, so applying it needs nothing else.
+
 A plain dict of tensors, strings, numbers and lists, written atomically and read with ``torch.load(weights_only
 =True)`` through :mod:`app.common.checkpoint_io`, as the detector and embedder checkpoints are, so loading never
 runs code from the file. Anything else is a one-line :class:`WeightsError` naming the file.
@@ -7,33 +12,46 @@ runs code from the file. Anything else is a one-line :class:`WeightsError` namin
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from app import __version__
+from app.classify.features import SIZE_FEATURES, DetectorFeatures, LinearHead
 from app.classify.network import TypeNet
-from app.common.checkpoint_io import load_format_checkpoint, save_plain_checkpoint
+from app.common.checkpoint_io import load_plain_checkpoint, save_plain_checkpoint
+from app.detect.checkpoint import FORMAT as DETECTOR_FORMAT
+from app.detect.checkpoint import DetectorCheckpoint, parse_checkpoint
 from app.errors import WeightsError
 from app.store.labels import TRAINABLE_LABELS
 
 FORMAT = "traffic-job-type-classifier"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+KINDS = ("cnn", "detector-features")
+_HEAD_FIELDS = ("mean", "scale", "weight", "bias")
 
 
 @dataclass(frozen=True)
 class TypeClassifierCheckpoint:
     """classes: output names in logit order (a subset of the trainable labels); input_size: crop side in pixels;
-    width: the net's width argument; state_dict: its tensors; metadata: plain values (label counts, held-out
-    tracks as ``"video_id:track_id"`` strings, held-out confusion matrix, version)."""
+    width: the net's width argument; state_dict: its tensors (``cnn``; empty for ``detector-features``);
+    metadata: plain values (label counts, held-out tracks as ``"video_id:track_id"`` strings, held-out confusion
+    matrix, version); kind: one of :data:`KINDS`; margin: context cut around each box (share of its size);
+    detector and head: the feature extractor's weights and the linear head (``detector-features`` only)."""
 
     classes: tuple[str, ...]
     input_size: int
     width: int
     state_dict: dict[str, torch.Tensor]
     metadata: dict[str, Any] = field(default_factory=dict)
+    kind: str = "cnn"
+    margin: float = 0.0
+    detector: DetectorCheckpoint | None = None
+    head: LinearHead | None = None
 
 
 def save_type_checkpoint(checkpoint: TypeClassifierCheckpoint, path: Path) -> Path:
@@ -45,32 +63,74 @@ def save_type_checkpoint(checkpoint: TypeClassifierCheckpoint, path: Path) -> Pa
         "width": int(checkpoint.width),
         "state_dict": {k: v.detach().cpu().contiguous() for k, v in checkpoint.state_dict.items()},
         "metadata": {"traffic_job_version": __version__, **checkpoint.metadata},
+        "kind": checkpoint.kind,
+        "margin": float(checkpoint.margin),
     }
+    if checkpoint.kind == "detector-features":
+        detector, head = checkpoint.detector, checkpoint.head
+        payload["detector"] = {
+            "format": DETECTOR_FORMAT, "architecture": detector.architecture, "class_names": list(detector.class_names),
+            "img_size": int(detector.img_size), "state_dict": {k: v.detach().cpu() for k, v in detector.state_dict.items()},
+        }  # fmt: skip
+        payload["head"] = {name: torch.as_tensor(getattr(head, name)) for name in _HEAD_FIELDS}
     return save_plain_checkpoint(payload, path)
 
 
-def read_type_checkpoint(path: Path) -> TypeClassifierCheckpoint:
-    """Our type-classifier checkpoint from ``path``; WeightsError (one line, naming the file) for anything else."""
-    path = Path(path)
-    payload = load_format_checkpoint(path, FORMAT, FORMAT_VERSION, "type classifier")
+def _payload(path: Path) -> dict[str, Any]:
     try:
+        payload = load_plain_checkpoint(path, "type classifier")
+    except pickle.UnpicklingError:
+        raise WeightsError(f"{path}: holds pickled code, not a plain traffic-job type classifier") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise WeightsError(f"{path}: not a traffic-job type classifier (no format '{FORMAT}')")
+    if payload.get("format_version") not in (1, FORMAT_VERSION):
+        raise WeightsError(f"{path}: type classifier version {payload.get('format_version')}, expected 1 or {FORMAT_VERSION}")
+    return payload
+
+
+def read_type_checkpoint(path: Path) -> TypeClassifierCheckpoint:
+    """Our type-classifier checkpoint from ``path``, either kind, every part checked (the one way such a file is
+    read); WeightsError (one line, naming the file) for anything else."""
+    path = Path(path)
+    payload = _payload(path)
+    try:
+        kind = str(payload.get("kind", "cnn"))
+        if kind not in KINDS:
+            raise ValueError(f"kind {kind!r} is none of {', '.join(KINDS)}")
+        detector = head = None
+        if kind == "detector-features":
+            detector = parse_checkpoint(payload["detector"], path)
+            head = LinearHead(*(np.asarray(payload["head"][name].numpy(), np.float32) for name in _HEAD_FIELDS))
         checkpoint = TypeClassifierCheckpoint(
             classes=tuple(str(c) for c in payload["classes"]),
             input_size=int(payload["input_size"]),
             width=int(payload["width"]),
             state_dict=dict(payload["state_dict"]),
             metadata=dict(payload.get("metadata", {})),
+            kind=kind,
+            margin=float(payload.get("margin", 0.0)),
+            detector=detector,
+            head=head,
         )
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise WeightsError(f"{path}: type classifier lacks or mangles a field ({type(exc).__name__}: {exc})") from None
     unknown = [c for c in checkpoint.classes if c not in TRAINABLE_LABELS]
     if len(checkpoint.classes) < 2 or unknown:
         raise WeightsError(f"{path}: classes {list(checkpoint.classes)} must be two or more of {', '.join(TRAINABLE_LABELS)}")
+    if head is not None:
+        d = len(detector.class_names) + SIZE_FEATURES
+        shapes = [a.shape for a in (head.mean, head.scale, head.weight, head.bias)]
+        if shapes != [(d,), (d,), (d, len(checkpoint.classes)), (len(checkpoint.classes),)]:
+            raise WeightsError(f"{path}: type classifier head shapes {shapes} do not fit {d} features and "
+                               f"{len(checkpoint.classes)} classes")  # fmt: skip
     return checkpoint
 
 
-def build_type_model(checkpoint: TypeClassifierCheckpoint, path: Path | str = "<checkpoint>") -> TypeNet:
-    """The network of ``checkpoint`` with its weights, in eval mode; WeightsError when they do not fit."""
+def build_type_model(checkpoint: TypeClassifierCheckpoint, path: Path | str = "<checkpoint>") -> TypeNet | DetectorFeatures:
+    """The network of ``checkpoint`` with its weights (the CNN, or the feature detector), in eval mode;
+    WeightsError when they do not fit."""
+    if checkpoint.kind == "detector-features":
+        return DetectorFeatures.from_checkpoint(checkpoint.detector, path)
     model = TypeNet(len(checkpoint.classes), checkpoint.width)
     try:
         model.load_state_dict(checkpoint.state_dict, strict=True)

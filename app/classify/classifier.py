@@ -1,10 +1,12 @@
 """Running the type classifier: crops of a video's tracks, a confidence-weighted vote per track, and the class
 each track ends up with.
 
-A track's class is decided by all of its crops together: each crop's class probabilities count with a weight
-equal to its own top probability (a blurred or half-hidden crop, unsure of itself, counts less), the weighted mean
-is the track's probability vector, and its top class wins. Where that top probability is below
-``min_confidence``, or the top class is ``other`` (none of the vehicle types), the detector's class is kept.
+A track's class is decided by all of its crops together: the track's probability of each class is the median
+of its crops' probabilities of that class (renormalised to sum to one), and its top class wins. A median, so that
+one odd crop (half hidden, two vehicles in one box, a mislabelled frame) cannot flip a track: with three crops or
+more, one crop moves each class's median only as far as the next crop's value. Where that top probability is below
+``min_confidence``, or the top class is ``other`` (none of the vehicle types), or the detector's class is one the
+classifier never learnt (a classifier of car and van knows nothing of buses), the detector's class is kept.
 
 Example::
 
@@ -23,6 +25,7 @@ import torch
 from app import CLASS_NAMES
 from app.classify.checkpoint import TypeClassifierCheckpoint, build_type_model, read_type_checkpoint
 from app.classify.crops import pick_points, track_crops
+from app.classify.features import DetectorFeatures, LinearHead, crop_features, size_residuals
 from app.classify.network import TypeNet
 from app.reid.crops import crops_to_tensor
 from app.reid.embedder import torch_threads
@@ -35,21 +38,25 @@ CROPS_PER_TRACK = 8
 @dataclass(frozen=True)
 class TrackCrops:
     """Crops of many tracks: crops (N, S, S, 3) uint8 BGR letterboxes, track (N,) int64 index into ``keys``,
-    keys: ((video_id, track_id), ...) of the tracks, in order."""
+    keys: ((video_id, track_id), ...) of the tracks, in order; size: (N, 2) float32 log width and height of each
+    crop's box against its video's perspective (:func:`app.classify.features.size_residuals`), None if unknown."""
 
     crops: np.ndarray
     track: np.ndarray
     keys: tuple[tuple[int, int], ...]
+    size: np.ndarray | None = None
 
     @classmethod
     def concatenate(cls, parts: list[TrackCrops], size: int) -> TrackCrops:
         if not parts:
-            return cls(np.zeros((0, size, size, 3), np.uint8), np.zeros(0, np.int64), ())
+            return cls(np.zeros((0, size, size, 3), np.uint8), np.zeros(0, np.int64), (), np.zeros((0, 2), np.float32))
         offsets = np.cumsum([0] + [len(p.keys) for p in parts[:-1]])
+        sizes = None if any(p.size is None for p in parts) else np.concatenate([p.size for p in parts])
         return cls(
             np.concatenate([p.crops for p in parts]),
             np.concatenate([p.track + o for p, o in zip(parts, offsets)]),
             tuple(k for p in parts for k in p.keys),
+            sizes,
         )
 
 
@@ -61,14 +68,17 @@ def video_track_crops(
     size: int,
     per_track: int = CROPS_PER_TRACK,
     track_ids: np.ndarray | None = None,
+    margin: float = 0.0,
 ) -> TrackCrops:
     """Up to ``per_track`` crops of each track of one video (or of ``track_ids`` only), in one decoding pass.
 
-    points: the video's track points (sorted by track, then frame); frame_size: (width, height) of the video.
-    Interpolated points (no detection behind them) are never cut. Tracks keep their order in ``points``; a track
-    none of whose crops could be read is left out.
+    points: the video's track points (sorted by track, then frame); frame_size: (width, height) of the video;
+    margin: context around each box (share of its size, each side). Interpolated points (no detection behind
+    them) are never cut. Tracks keep their order in ``points``; a track none of whose crops could be read is
+    left out. The size residuals are fitted to every detected point of the video.
     """
-    usable = ~points.interpolated
+    detected = ~points.interpolated
+    usable = detected.copy()
     if track_ids is not None:
         usable &= np.isin(points.track_id, np.asarray(track_ids, np.int64))
     ids, starts = np.unique(points.track_id[usable], return_index=True)
@@ -83,34 +93,47 @@ def video_track_crops(
     if not chosen:
         return TrackCrops.concatenate([], size)
     rows = np.concatenate(chosen)
-    crops, kept = track_crops(path, points.frame[rows], points.xyxy[rows], size)
+    crops, kept = track_crops(path, points.frame[rows], points.xyxy[rows], size, margin)
     owner_kept = np.concatenate(owner)[kept]
     present, track = np.unique(owner_kept, return_inverse=True)
     keys = tuple((int(video_id), int(ids[i])) for i in present)
-    return TrackCrops(crops, track.astype(np.int64), keys)
+    sizes = size_residuals(points.xyxy[detected], points.xyxy[rows[kept]], frame_size)
+    return TrackCrops(crops, track.astype(np.int64), keys, sizes)
 
 
-def confidence_weighted_vote(probabilities: np.ndarray, track: np.ndarray, n_tracks: int) -> np.ndarray:
-    """(N, C) crop probabilities and (N,) track index -> (n_tracks, C) track probabilities.
-
-    Each crop counts with the weight of its own top probability; a track without crops gets zeros.
-    """
-    weight = probabilities.max(axis=1)
+def median_vote(probabilities: np.ndarray, track: np.ndarray, n_tracks: int) -> np.ndarray:
+    """(N, C) crop probabilities and (N,) track index -> (n_tracks, C) track probabilities: per class the
+    median over the track's crops, renormalised to sum to one; a track without crops gets zeros."""
     votes = np.zeros((n_tracks, probabilities.shape[1]), np.float64)
-    np.add.at(votes, track, probabilities * weight[:, None])
-    total = np.zeros(n_tracks, np.float64)
-    np.add.at(total, track, weight)
-    return votes / np.maximum(total, 1e-12)[:, None]
+    order = np.argsort(track, kind="stable")
+    present, starts = np.unique(track[order], return_index=True)
+    for t, rows in zip(present, np.split(order, starts[1:])):
+        median = np.median(probabilities[rows], axis=0)
+        votes[t] = median / max(float(median.sum()), 1e-12)
+    return votes
 
 
 class TypeClassifier:
-    """A trained :class:`TypeNet` with its class names and crop size."""
+    """A trained :class:`TypeNet`, or a detector's features with a linear ``head``, with its class names, crop
+    size and crop margin."""
 
-    def __init__(self, model: TypeNet, classes: tuple[str, ...], input_size: int, threads: int | None = 1) -> None:
+    def __init__(
+        self,
+        model: TypeNet | DetectorFeatures,
+        classes: tuple[str, ...],
+        input_size: int,
+        threads: int | None = 1,
+        head: LinearHead | None = None,
+        margin: float = 0.0,
+    ) -> None:
+        if (head is None) != isinstance(model, TypeNet):
+            raise ValueError("a TypeNet takes no head; detector features need one")
         self.model = model.eval()
         self.classes = tuple(classes)
         self.input_size = int(input_size)
         self.threads = threads
+        self.head = head
+        self.margin = float(margin)
 
     @classmethod
     def load(cls, path: Path) -> TypeClassifier:
@@ -119,10 +142,19 @@ class TypeClassifier:
 
     @classmethod
     def from_checkpoint(cls, checkpoint: TypeClassifierCheckpoint, path: Path | str = "<checkpoint>") -> TypeClassifier:
-        return cls(build_type_model(checkpoint, path), checkpoint.classes, checkpoint.input_size)
+        model = build_type_model(checkpoint, path)
+        return cls(model, checkpoint.classes, checkpoint.input_size, head=checkpoint.head, margin=checkpoint.margin)
 
-    def crop_probabilities(self, crops: np.ndarray, batch: int = 256) -> np.ndarray:
-        """(N, S, S, 3) uint8 BGR letterboxes -> (N, C) softmax probabilities in ``classes`` order."""
+    def crop_probabilities(self, crops: np.ndarray, size: np.ndarray | None = None, batch: int = 256) -> np.ndarray:
+        """(N, S, S, 3) uint8 BGR letterboxes -> (N, C) softmax probabilities in ``classes`` order.
+
+        size: (N, 2) size residuals of the crops' boxes (:class:`TrackCrops`), used by a feature classifier
+        (zeros, the typical vehicle's size, where None)."""
+        if self.head is not None:
+            with torch_threads(self.threads):
+                features = crop_features(self.model, crops)
+            size = np.zeros((len(crops), 2), np.float32) if size is None else np.asarray(size, np.float32)
+            return self.head.probabilities(np.concatenate([features, size], axis=1)).astype(np.float32)
         out = [np.zeros((0, len(self.classes)), np.float32)]
         with torch.inference_mode(), torch_threads(self.threads):
             for start in range(0, len(crops), batch):
@@ -132,16 +164,19 @@ class TypeClassifier:
 
     def track_probabilities(self, crops: TrackCrops) -> np.ndarray:
         """(len(crops.keys), C) vote of each track's crops."""
-        return confidence_weighted_vote(self.crop_probabilities(crops.crops), crops.track, len(crops.keys))
+        return median_vote(self.crop_probabilities(crops.crops, crops.size), crops.track, len(crops.keys))
 
     def decide(self, probabilities: np.ndarray, detector_cls: np.ndarray, min_confidence: float) -> np.ndarray:
         """(K, C) track probabilities and (K,) detector class ids -> (K,) class ids: the vote's class where it is a
-        vehicle type and at least ``min_confidence`` sure, else the detector's."""
+        vehicle type, at least ``min_confidence`` sure, and the detector's class is one of ``classes``; else the
+        detector's."""
         top = probabilities.argmax(axis=1)
         sure = probabilities.max(axis=1) >= min_confidence
         ids = np.array([CLASS_NAMES.index(c) if c in CLASS_NAMES else -1 for c in self.classes], np.int64)
+        detector_cls = np.asarray(detector_cls, np.int64)
+        covered = np.isin(detector_cls, ids[ids >= 0])
         voted = ids[top]
-        return np.where(sure & (voted >= 0), voted, np.asarray(detector_cls, np.int64))
+        return np.where(sure & (voted >= 0) & covered, voted, detector_cls)
 
     def classify_video(
         self,
@@ -154,7 +189,7 @@ class TypeClassifier:
     ) -> np.ndarray:
         """(K,) class ids for the tracks of ``summary`` (in its order), from crops of ``path``; below
         ``min_confidence`` (``classifier.min_confidence``, 0.7 by default) a track keeps its class in ``summary``."""
-        crops = video_track_crops(path, video_id, points, frame_size, self.input_size)
+        crops = video_track_crops(path, video_id, points, frame_size, self.input_size, margin=self.margin)
         probabilities = np.zeros((len(summary), len(self.classes)), np.float64)
         if crops.keys:
             row = np.searchsorted(summary.track_id, [track_id for _, track_id in crops.keys])

@@ -23,8 +23,10 @@ def labelled_crops(
     classes: tuple[str, ...] | None = None,
     per_track: int = CROPS_PER_TRACK,
     warn: Warn = lambda message: None,
+    margin: float = 0.0,
 ) -> tuple[TrackCrops, list[str]]:
-    """Crops of every labelled track (labels ``classes``, default every trainable label) and their labels.
+    """Crops of every labelled track (labels ``classes``, default every trainable label) and their labels;
+    margin: context around each box (share of its size, each side).
 
     Videos whose file cannot be found (see :func:`resolve_video`) are left out with a ``warn``.
     """
@@ -44,7 +46,7 @@ def labelled_crops(
         points = db.run(results.read_track_points, video["video_id"])
         parts.append(
             video_track_crops(
-                path, video["video_id"], points, (video["width"], video["height"]), size, per_track, wanted
+                path, video["video_id"], points, (video["width"], video["height"]), size, per_track, wanted, margin
             )
         )
     crops = TrackCrops.concatenate(parts, size)

@@ -2,9 +2,11 @@
 
 The unit of data is a track, not a crop: tracks are split into training and held-out sets per class (stratified,
 seeded), so no held-out vehicle has a crop in training, and evaluation is per track, on the vote of its crops
-(:func:`app.classify.classifier.confidence_weighted_vote`). Training is class-balanced: every epoch draws the
-same number of crops from each class (with replacement for the small ones), so 30 vans among 300 cars are not
-drowned out. Crops are augmented as the ReID crops are (flip, shift, brightness/contrast).
+(:func:`app.classify.classifier.median_vote`). Training is class-balanced, so 5 vans among 150 cars are not
+drowned out: the CNN (:func:`train_type_classifier`) draws the same number of crops from each class every epoch,
+augmented as the ReID crops are (flip, shift, brightness/contrast); the feature classifier
+(:func:`train_feature_classifier`, the detector's class scores and the box's size, :mod:`app.classify.features`)
+weighs each class equally in its logistic regression.
 
 Example::
 
@@ -23,6 +25,8 @@ from torch.nn import functional as F
 
 from app.classify.checkpoint import TypeClassifierCheckpoint
 from app.classify.classifier import TrackCrops, TypeClassifier
+from app.classify.features import FEATURE_INPUT_SIZE, FEATURE_MARGIN, DetectorFeatures, crop_features, fit_linear_head
+from app.detect.checkpoint import DetectorCheckpoint
 from app.classify.network import TypeNet
 from app.reid.crops import crops_to_tensor
 from app.reid.embedder import torch_threads
@@ -205,4 +209,49 @@ def select_tracks(crops: TrackCrops, tracks: np.ndarray) -> TrackCrops:
     new_index = np.full(len(crops.keys), -1, np.int64)
     new_index[tracks] = np.arange(len(tracks))
     rows = np.flatnonzero(new_index[crops.track] >= 0)
-    return TrackCrops(crops.crops[rows], new_index[crops.track[rows]], tuple(crops.keys[i] for i in tracks))
+    size = None if crops.size is None else crops.size[rows]
+    return TrackCrops(crops.crops[rows], new_index[crops.track[rows]], tuple(crops.keys[i] for i in tracks), size)
+
+
+def train_feature_classifier(
+    crops: TrackCrops,
+    labels: list[str],
+    classes: tuple[str, ...],
+    detector: DetectorCheckpoint,
+    held_out: float = 0.25,
+    seed: int = 0,
+    l2: float = 1.0,
+    threads: int | None = 1,
+) -> TrainResult:
+    """Fit a linear head on ``detector``'s features of the labelled tracks' crops (cut at
+    :data:`FEATURE_INPUT_SIZE` with :data:`FEATURE_MARGIN`, with their size residuals), holding ``held_out`` of
+    each class's tracks out; ``labels[i]`` is the label of ``crops.keys[i]``, one of ``classes``."""
+    if len(labels) != len(crops.keys):
+        raise ValueError(f"{len(labels)} labels for {len(crops.keys)} tracks")
+    extractor = DetectorFeatures.from_checkpoint(detector)
+    with torch_threads(threads):
+        features = crop_features(extractor, crops.crops)
+    size = np.zeros((len(crops.crops), 2), np.float32) if crops.size is None else crops.size
+    features = np.concatenate([features, size], axis=1)
+    track_class = np.array([classes.index(label) for label in labels], np.int64)
+    held = split_tracks(track_class, held_out, seed)
+    train_rows = np.flatnonzero(~held[crops.track])
+    head = fit_linear_head(features[train_rows], track_class[crops.track[train_rows]], len(classes), l2)
+    held_keys = tuple(k for k, h in zip(crops.keys, held) if h)
+    metadata: dict[str, Any] = {
+        "labelled_tracks": {c: int((track_class == i).sum()) for i, c in enumerate(classes)},
+        "held_out_tracks": [f"{v}:{t}" for v, t in held_keys],
+        "features": f"{detector.architecture} class scores + size residuals",
+        "l2": l2,
+        "seed": seed,
+    }
+    evaluation = None
+    if held.any():
+        classifier = TypeClassifier(extractor, classes, FEATURE_INPUT_SIZE, threads, head, FEATURE_MARGIN)
+        subset = select_tracks(crops, np.flatnonzero(held))
+        evaluation = evaluate_classifier(classifier, subset, [labels[i] for i in np.flatnonzero(held)])
+        metadata["held_out_evaluation"] = evaluation.to_json()
+    checkpoint = TypeClassifierCheckpoint(
+        tuple(classes), FEATURE_INPUT_SIZE, 0, {}, metadata, "detector-features", FEATURE_MARGIN, detector, head
+    )
+    return TrainResult(checkpoint, held_keys, evaluation, ())

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 import torch
 
+from app import CLASS_NAMES
 from app.classify.checkpoint import TypeClassifierCheckpoint, read_type_checkpoint, save_type_checkpoint
-from app.classify.classifier import TypeClassifier, confidence_weighted_vote
+from app.classify.classifier import TypeClassifier, median_vote
 from app.classify.crops import PAD_GREY, SEEK_GAP, frames_at, letterbox, pick_points, resolve_video
 from app.classify.network import TypeNet
 from app.classify.train import evaluate_tracks, split_tracks
@@ -65,13 +66,22 @@ def test_resolve_video_takes_the_name_from_the_database_and_checks_the_size(tmp_
     assert resolve_video("/old/place/missing.avi", None, video.parent) is None
 
 
-def test_vote_weights_each_crop_by_its_own_confidence():
-    probabilities = np.array([[0.9, 0.1], [0.4, 0.6], [0.2, 0.8]])
-    track = np.array([0, 0, 1])
-    vote = confidence_weighted_vote(probabilities, track, 3)
-    assert vote[0] == pytest.approx([(0.9 * 0.9 + 0.4 * 0.6) / 1.5, (0.1 * 0.9 + 0.6 * 0.6) / 1.5])
-    assert vote[1] == pytest.approx([0.2, 0.8])
+def test_one_odd_crop_cannot_flip_a_track():
+    # seven crops mildly sure of "car", one crop (a mislabelled frame, two vehicles in one box) certain of "van":
+    # a confidence-weighted mean would give the track to "van" (2.68 against 2.52)
+    probabilities = np.array([[0.6, 0.4]] * 7 + [[0.0, 1.0]] + [[0.2, 0.8], [0.3, 0.7]])
+    track = np.array([0] * 8 + [1, 1])
+    vote = median_vote(probabilities, track, 3)
+    assert vote[0] == pytest.approx([0.6, 0.4])
+    assert vote[1] == pytest.approx([0.25, 0.75])  # two crops: their mean
     assert vote[2].tolist() == [0.0, 0.0]  # no crop: no vote
+
+
+def test_a_class_the_classifier_never_learnt_keeps_the_detector_answer():
+    classifier = TypeClassifier(TypeNet(2), ("car", "van"), 32)
+    probabilities = np.array([[0.02, 0.98]] * 3)
+    detector = np.array([CLASS_NAMES.index("car"), CLASS_NAMES.index("bus"), CLASS_NAMES.index("truck")])
+    assert classifier.decide(probabilities, detector, 0.7).tolist() == [CLASS_NAMES.index("van"), *detector[1:]]
 
 
 def test_decide_keeps_the_detector_class_where_unsure_or_other():

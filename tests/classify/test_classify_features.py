@@ -1,0 +1,139 @@
+"""The feature classifier: the detector's class scores pooled over a crop, size residuals against the camera's
+perspective, the linear head, its checkpoint, and `classify train --features` / `classify apply` end to end."""
+
+from __future__ import annotations
+
+import json
+
+import duckdb
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+
+from app.classify.checkpoint import TypeClassifierCheckpoint, read_type_checkpoint, save_type_checkpoint
+from app.classify.classifier import TypeClassifier
+from app.classify.features import DetectorFeatures, crop_features, fit_linear_head, size_residuals
+from app.cli import main
+from app.common.checkpoint_io import save_plain_checkpoint
+from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
+from app.detect.decode import HeadGeometry, decode_all
+from app.detect.model import build_model
+from app.errors import WeightsError
+from app.reid.crops import crops_to_tensor
+from tests.classify.conftest import label_truth
+from tests.classify.scene_db import scene_database
+
+
+@pytest.fixture(scope="module")
+def tiny_detector():
+    torch.manual_seed(0)
+    model = build_model("yolov5n", 3).eval()
+    return checkpoint_from_model(model, ("car", "bus", "truck"), 640)
+
+
+def test_features_are_the_objectness_weighted_class_scores_of_every_anchor(tiny_detector):
+    extractor = DetectorFeatures.from_checkpoint(tiny_detector)
+    crops = np.random.default_rng(1).integers(0, 255, (2, 64, 96, 3), dtype=np.uint8)
+    features = crop_features(extractor, crops)
+    with torch.inference_mode():
+        maps = [m.numpy() for m in extractor.model(crops_to_tensor(crops, (0, 0, 0), (1, 1, 1)))]
+    head = extractor.model.head
+    rows = decode_all(maps, HeadGeometry.of(head))  # (B, N, 5 + nc), probabilities
+    expected = np.log(np.clip((rows[:, :, 5:] * rows[:, :, 4:5]).sum(1) / rows[:, :, 4:5].sum(1), 1e-4, 1))
+    assert features.shape == (2, 3) and np.allclose(features, expected, atol=1e-5)
+
+
+def test_size_residuals_find_the_tall_vehicles_whatever_the_perspective():
+    rng = np.random.default_rng(2)
+    y = rng.uniform(40, 400, 300)  # bottom of each box; the scale grows with y as a camera's perspective does
+    x = rng.uniform(50, 550, 300)
+    scale = 0.5 + y / 300
+    tall = np.arange(300) < 20
+    w, h = 40 * scale, 30 * scale * np.where(tall, 1.5, 1.0)
+    boxes = np.stack([x - w / 2, y - h, x + w / 2, y], axis=1)
+    residual = size_residuals(boxes, boxes, (600, 420))
+    assert np.allclose(residual[~tall], 0, atol=0.05)  # log of the scale is near-quadratic in y
+    assert np.allclose(residual[tall, 1], np.log(1.5), atol=0.05) and np.allclose(residual[tall, 0], 0, atol=0.05)
+    assert size_residuals(boxes[:5], boxes[:5], (600, 420)).tolist() == [[0.0, 0.0]] * 5  # too few to fit
+
+
+def test_feature_checkpoint_round_trip_and_refusals(tiny_detector, tmp_path):
+    rng = np.random.default_rng(3)
+    features = rng.normal(size=(40, 5))
+    labels = (features[:, 0] > 0).astype(np.int64)
+    head = fit_linear_head(features, labels, 2)
+    assert (head.probabilities(features).argmax(1) == labels).mean() >= 0.95
+    checkpoint = TypeClassifierCheckpoint(("car", "van"), 128, 0, {}, {"note": "x"}, "detector-features", 0.1,
+                                          tiny_detector, head)  # fmt: skip
+    path = save_type_checkpoint(checkpoint, tmp_path / "f.pt")
+    loaded = TypeClassifier.load(path)
+    assert loaded.classes == ("car", "van") and loaded.input_size == 128 and loaded.margin == 0.1
+    crops = rng.integers(0, 255, (3, 128, 128, 3), dtype=np.uint8)
+    size = rng.normal(size=(3, 2)).astype(np.float32)
+    extractor = DetectorFeatures.from_checkpoint(tiny_detector)
+    expected = head.probabilities(np.concatenate([crop_features(extractor, crops), size], axis=1))
+    assert np.allclose(loaded.crop_probabilities(crops, size), expected, atol=1e-5)
+
+    payload = torch.load(path, weights_only=True)
+    payload["head"]["weight"] = payload["head"]["weight"][:3]
+    save_plain_checkpoint(payload, tmp_path / "bad.pt")
+    with pytest.raises(WeightsError, match="head shapes"):
+        read_type_checkpoint(tmp_path / "bad.pt")
+    payload = torch.load(path, weights_only=True)
+    payload["kind"] = "magic"
+    save_plain_checkpoint(payload, tmp_path / "kind.pt")
+    with pytest.raises(WeightsError, match="kind 'magic'"):
+        read_type_checkpoint(tmp_path / "kind.pt")
+    payload = torch.load(path, weights_only=True)
+    payload["format_version"] = 3
+    save_plain_checkpoint(payload, tmp_path / "new.pt")
+    with pytest.raises(WeightsError, match="version 3"):
+        read_type_checkpoint(tmp_path / "new.pt")
+
+
+def test_a_version_1_cnn_checkpoint_is_still_read(tmp_path):
+    from app.classify.network import TypeNet
+
+    state = TypeNet(2, 4).state_dict()
+    payload = {"format": "traffic-job-type-classifier", "format_version": 1, "classes": ["car", "van"],
+               "input_size": 32, "width": 4, "state_dict": state, "metadata": {}}  # fmt: skip
+    save_plain_checkpoint(payload, tmp_path / "v1.pt")
+    loaded = read_type_checkpoint(tmp_path / "v1.pt")
+    assert loaded.kind == "cnn" and loaded.head is None and TypeClassifier.load(tmp_path / "v1.pt").head is None
+
+
+def test_train_from_a_handful_of_labels_with_features_then_apply(tiny_detector, tmp_path):
+    """Five labelled tracks per class, `classify train --features`, then `classify apply`: the synthetic vans
+    (taller than the cars at the same place) come out as vans; the detector's weights are random, so what is
+    learnt is the size cue and the pooling path."""
+    scene = scene_database(tmp_path / "scene", duration_s=24.0, seed=5)
+    label_truth(scene)
+    database = scene.database
+    keep = [(v, t) for v, tracks in scene.truth.items() for name in ("car", "van")
+            for t in [t for t, n in tracks.items() if n == name][:5]]  # fmt: skip
+    connection = duckdb.connect(str(database))
+    connection.execute(f"DELETE FROM track_labels WHERE (video_id, track_id) NOT IN ({', '.join(map(str, keep))})")
+    connection.close()
+    weights = tmp_path / "detector.pt"
+    save_checkpoint(tiny_detector, weights)
+    model = tmp_path / "types.pt"
+    result = CliRunner().invoke(main, ["classify", "train", "--db", str(database), "--out", str(model), "--features",
+                                       str(weights), "--held-out", "0", "--min-tracks", "3", "--json"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.output)
+    assert report["kind"] == "detector-features" and report["tracks"] == {"car": 5, "van": 5}
+    label_truth(scene)  # every track labelled again: the truth to score the handful against
+    result = CliRunner().invoke(main, ["classify", "eval", "--db", str(database), "--model", str(model),
+                                       "--all-labelled", "--json"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    evaluation = json.loads(result.output)
+    assert evaluation["recall"]["van"] >= 0.8 and evaluation["recall"]["car"] >= 0.8
+    result = CliRunner().invoke(main, ["classify", "apply", "--db", str(database), "--model", str(model), "--zones",
+                                       str(scene.zones_dir)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    connection = duckdb.connect(str(database), read_only=True)
+    vans = {t for (t,) in connection.execute("SELECT track_id FROM tracks WHERE class = 'van'").fetchall()}
+    connection.close()
+    true_vans = {t for tracks in scene.truth.values() for t, name in tracks.items() if name == "van"}
+    assert len(vans & true_vans) >= 0.8 * len(true_vans) and len(vans - true_vans) <= 2
