@@ -113,6 +113,21 @@ def median_vote(probabilities: np.ndarray, track: np.ndarray, n_tracks: int) -> 
     return votes
 
 
+def decide_classes(
+    classes: tuple[str, ...], probabilities: np.ndarray, detector_cls: np.ndarray, min_confidence: float
+) -> np.ndarray:
+    """(K, C) track probabilities over ``classes`` and (K,) detector class ids -> (K,) class ids: the vote's class
+    where it is a vehicle type, at least ``min_confidence`` sure, and the detector's class is one of ``classes``;
+    else the detector's."""
+    top = probabilities.argmax(axis=1)
+    sure = probabilities.max(axis=1) >= min_confidence
+    ids = np.array([CLASS_NAMES.index(c) if c in CLASS_NAMES else -1 for c in classes], np.int64)
+    detector_cls = np.asarray(detector_cls, np.int64)
+    covered = np.isin(detector_cls, ids[ids >= 0])
+    voted = ids[top]
+    return np.where(sure & (voted >= 0) & covered, voted, detector_cls)
+
+
 class TypeClassifier:
     """A trained :class:`TypeNet`, or a detector's features with a linear ``head``, with its class names, crop
     size and crop margin."""
@@ -167,16 +182,8 @@ class TypeClassifier:
         return median_vote(self.crop_probabilities(crops.crops, crops.size), crops.track, len(crops.keys))
 
     def decide(self, probabilities: np.ndarray, detector_cls: np.ndarray, min_confidence: float) -> np.ndarray:
-        """(K, C) track probabilities and (K,) detector class ids -> (K,) class ids: the vote's class where it is a
-        vehicle type, at least ``min_confidence`` sure, and the detector's class is one of ``classes``; else the
-        detector's."""
-        top = probabilities.argmax(axis=1)
-        sure = probabilities.max(axis=1) >= min_confidence
-        ids = np.array([CLASS_NAMES.index(c) if c in CLASS_NAMES else -1 for c in self.classes], np.int64)
-        detector_cls = np.asarray(detector_cls, np.int64)
-        covered = np.isin(detector_cls, ids[ids >= 0])
-        voted = ids[top]
-        return np.where(sure & (voted >= 0) & covered, voted, detector_cls)
+        """:func:`decide_classes` with this classifier's classes."""
+        return decide_classes(self.classes, probabilities, detector_cls, min_confidence)
 
     def classify_video(
         self,
