@@ -120,7 +120,8 @@ def classify_train(
     crops = select_tracks(crops, keep)
     labels = [labels[i] for i in keep]
     if detector is None:
-        result = train_type_classifier(crops, labels, classes, TypeTrainConfig(epochs=epochs, held_out=held_out, seed=seed))
+        config = TypeTrainConfig(epochs=epochs, held_out=held_out, seed=seed)
+        result = train_type_classifier(crops, labels, classes, config)
     else:
         result = train_feature_classifier(crops, labels, classes, detector, held_out, seed)
     save_type_checkpoint(result.checkpoint, out)

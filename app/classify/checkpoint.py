@@ -70,7 +70,8 @@ def save_type_checkpoint(checkpoint: TypeClassifierCheckpoint, path: Path) -> Pa
         detector, head = checkpoint.detector, checkpoint.head
         payload["detector"] = {
             "format": DETECTOR_FORMAT, "architecture": detector.architecture, "class_names": list(detector.class_names),
-            "img_size": int(detector.img_size), "state_dict": {k: v.detach().cpu() for k, v in detector.state_dict.items()},
+            "img_size": int(detector.img_size),
+            "state_dict": {k: v.detach().cpu() for k, v in detector.state_dict.items()},
         }  # fmt: skip
         payload["head"] = {name: torch.as_tensor(getattr(head, name)) for name in _HEAD_FIELDS}
     return save_plain_checkpoint(payload, path)
@@ -84,7 +85,8 @@ def _payload(path: Path) -> dict[str, Any]:
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise WeightsError(f"{path}: not a traffic-job type classifier (no format '{FORMAT}')")
     if payload.get("format_version") not in (1, FORMAT_VERSION):
-        raise WeightsError(f"{path}: type classifier version {payload.get('format_version')}, expected 1 or {FORMAT_VERSION}")
+        version = payload.get("format_version")
+        raise WeightsError(f"{path}: type classifier version {version}, expected 1 or {FORMAT_VERSION}")
     return payload
 
 

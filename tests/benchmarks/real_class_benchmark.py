@@ -21,7 +21,8 @@ leave-one-clip-out.
    van) that is not their own. Issue 27's bars: van recall >= 0.7, car recall >= 0.97, heavy_false <= 1.
 5. The learning curve: the classifier fitted on at most 5, 10, 20 or all labelled tracks of each class of the
    other clips (a review shows the few heavy vehicles first, so a reviewer's first labels cover every class),
-   ``--draws`` random draws each, mean scores.
+   ``--draws`` random draws each, mean scores; and the classifier at a few other ``--min-tracks`` and
+   ``--min-confidence`` settings, to show how much the result hangs on them.
 """
 
 from __future__ import annotations
@@ -80,7 +81,8 @@ def process(out: Path) -> Path:
                 link.symlink_to(target)
     database = out / "real.duckdb"
     database.unlink(missing_ok=True)
-    result = CliRunner().invoke(main, ["process", str(videos), "--db", str(database), "--detections", str(dets), "--quiet"])
+    args = ["process", str(videos), "--db", str(database), "--detections", str(dets), "--quiet"]
+    result = CliRunner().invoke(main, args)
     if result.exit_code != 0:
         raise SystemExit(f"process failed:\n{result.output}")
     return database
@@ -165,6 +167,10 @@ def run(out: Path, weights: Path, min_tracks: int, min_confidence: float, draws:
     coco = [CLASS_NAMES[c] for c in detector]
     van_from_truck = ["van" if c == "truck" else c for c in coco]
     trained = loco(features, crops, labels, clips, detector, min_tracks, min_confidence)
+    sensitivity = {
+        f"min_tracks {t}, min_confidence {c}": scores(labels, loco(features, crops, labels, clips, detector, t, c))
+        for t, c in ((2, 0.5), (2, 0.7), (3, 0.5), (3, 0.7), (3, 0.9))
+    }
     curve = {}
     for per_class in (5, 10, 20, None):
         runs = [scores(labels, loco(features, crops, labels, clips, detector, min_tracks, min_confidence, per_class,
@@ -183,6 +189,7 @@ def run(out: Path, weights: Path, min_tracks: int, min_confidence: float, draws:
         "van_from_truck": scores(labels, van_from_truck),
         "features": scores(labels, trained),
         "learning_curve": curve,
+        "sensitivity": sensitivity,
         "settings": {"min_tracks": min_tracks, "min_confidence": min_confidence, "draws": draws},
     }
 
@@ -210,9 +217,13 @@ def main_(argv: list[str] | None = None) -> None:
         print(f"{method:<16}{cells}{r['heavy_false']:>13}")
     for method in ("coco", "van_from_truck", "features"):
         print(f"{method} confusion (label->counted): {result[method]['confusion']}")
+    print("the feature classifier at other settings (van recall, car recall, heavy false):")
+    for name, r in result["sensitivity"].items():
+        print(f"  {name}: {r['recall']['van']}, {r['recall']['car']}, {r['heavy_false']}   {r['confusion']}")
     print("learning curve (at most N labelled tracks per class from the other clips; mean of draws):")
     for n, r in result["learning_curve"].items():
-        print(f"  {n:>4}: van recall {r['van_recall']:.3f}  car recall {r['car_recall']:.3f}  heavy false {r['heavy_false']}")
+        print(f"  {n:>4}: van recall {r['van_recall']:.3f}  car recall {r['car_recall']:.3f}  "
+              f"heavy false {r['heavy_false']}")
 
 
 def _pr(p: float | None, r: float | None) -> str:
