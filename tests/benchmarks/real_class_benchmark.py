@@ -198,7 +198,7 @@ def main_(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--weights", type=Path, default=SHARED / "weights" / "yolov5n-coco" / "yolov5n.pt")
-    parser.add_argument("--min-tracks", type=int, default=2)
+    parser.add_argument("--min-tracks", type=int, default=3)
     parser.add_argument("--min-confidence", type=float, default=0.7)
     parser.add_argument("--draws", type=int, default=5)
     parser.add_argument("--json", action="store_true")
