@@ -2,16 +2,16 @@
 over each crop, and the box's size against the camera's perspective.
 
 Measured on the four labelled real clips, leave-one-clip-out (``tests/benchmarks/real_class_benchmark.py``,
-``docs/classifier.md``): a logistic regression on these 82 numbers per crop finds the vans that a CNN trained
-from scratch on a few crops, or the detector's backbone/neck maps pooled over the box (64 to 896 channels), do
-not; with a handful of vans the pooled maps learn the labelled clips' cameras rather than the vehicles.
+``docs/classifier.md``): a logistic regression on these 82 numbers per crop found more of the vans than the
+detector's backbone/neck maps pooled over the box (64 to 896 channels) did; with a handful of vans the pooled
+maps learn the labelled clips' cameras rather than the vehicles.
 
 - **Class scores** (80 for a COCO model): the detector run on the letterboxed crop (128 px, 10 % context), each
   class's sigmoid probability averaged over every anchor of the three levels weighted by its objectness, as a
   log. A van scores as "car", "truck" and "bus" in a proportion of its own, which no car has.
 - **Size residuals** (2): log width and log height of the box minus what the camera's perspective predicts at
-  that place in the picture, from a robust quadratic fit over all the video's boxes (most of which are cars). A
-  van is some 20-50 % taller than a car at the same spot, on any camera, without calibration.
+  that place in the picture, from a robust quadratic fit over all the video's boxes (most of which are cars). On
+  the labelled clips the vans came out 16-77 % taller than the fit, the cars at most 15-32 %, with no calibration.
 
 Example::
 
