@@ -30,8 +30,8 @@ def labelled_crops(
 
     Videos whose file cannot be found (see :func:`resolve_video`) are left out with a ``warn``.
     """
-    db = Database(database)
-    db.ensure_schema()
+    db = Database(database, read_only=True)
+    db.check_schema()
     with db.transaction() as connection:
         rows = label_store.labelled_tracks(connection, classes or label_store.TRAINABLE_LABELS)
         videos = label_store.video_rows(connection, sorted({r["video_id"] for r in rows}))

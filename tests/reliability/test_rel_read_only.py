@@ -12,6 +12,7 @@ from rel_support import run_cli, unprivileged
 
 READERS = [
     ["report", "flows"], ["report", "summary"], ["report", "speeds"], ["report", "dwell"], ["report", "movements"],
+    ["report", "accuracy"], ["labels", "export"],
 ]
 
 
@@ -36,6 +37,8 @@ def test_reports_and_db_status_read_a_database_the_user_cannot_write(clean, tmp_
         assert result.returncode == 0, result.stderr
         status = run_cli(["db", "status", "--db", str(db)], **privileges)
         assert status.returncode == 0 and "done" in status.stdout, status.stderr
+        train = run_cli(["classify", "train", "--db", str(db), "--out", str(out / "types.pt")], **privileges)
+        assert train.returncode == 2 and "labelled tracks per label" in train.stderr, train.stderr  # read, not refused
     finally:
         folder.chmod(0o755)
 
