@@ -80,7 +80,10 @@ def _sample_fps(value: str | None) -> float | str | None:
 @click.option("--address", help="Ray cluster for --executor ray: auto, HOST:PORT or ray://HOST:10001.")
 @click.option("--staging", help="Folder or pyarrow filesystem URI for result shards, seen by every worker.")
 @click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
-@click.option("--quiet", is_flag=True, help="No progress bars.")
+@click.option(
+    "--quiet", is_flag=True,
+    help="No progress: no bars on a terminal; elsewhere (cron, a log file) no line as each video starts and ends.",
+)
 @click.option("--create-dirs", is_flag=True, help="Create the folder of --db if it does not exist.")
 @_reports_errors
 def process(

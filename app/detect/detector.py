@@ -124,8 +124,8 @@ def load_detector(
 
     config.backend and config.precision pick what runs the network (:func:`app.detect.runtime.choose_runtime`;
     ``auto``: bfloat16 torch on a CPU that has it, else float32 ONNX Runtime where installed); a ``.pt`` is
-    exported in memory for ONNX Runtime (once per weights file and size in a process), an ``.onnx`` file always
-    runs on it. ``raw_classes`` keeps the model's own classes instead of
+    exported for ONNX Runtime once and then taken from the disk cache (:mod:`app.detect.onnx_cache`), an
+    ``.onnx`` file always runs on it. ``raw_classes`` keeps the model's own classes instead of
     mapping them to vehicles; ``van_from`` names the model class counted as van (default ``config.van_from``,
     and ``config.extra_classes`` keeps two-wheelers); ``rect=False`` letterboxes to
     the full square; ``channels_last`` defaults to True on CPU. Raises WeightsError naming the file.
@@ -135,42 +135,53 @@ def load_detector(
     weights = Path(weights)
     device = resolve_device(config)
     runtime = choose_runtime(config, device, onnx_file=weights.suffix == ".onnx")
+    model_sha256 = file_sha256(weights)
     if weights.suffix == ".onnx":
         backend, names = _onnx_file_backend(weights, device)
         config = _at_trained_size(config, int(backend.metadata.get("img_size", 640)))
+    elif runtime.backend == "onnx":
+        backend = OnnxBackend(_exported(weights, model_sha256, config.img_size), device)
+        names = backend.class_names
+        config = _at_trained_size(config, int(backend.metadata["img_size"]))
     else:
         checkpoint = read_weights(weights)
         model = build_model_from_checkpoint(checkpoint, weights)
         names = checkpoint.class_names
         config = _at_trained_size(config, int(checkpoint.img_size))
-        if runtime.backend == "torch":
-            nhwc = device.type == "cpu" if channels_last is None else channels_last
-            backend = TorchBackend(model, device, nhwc, dtype=runtime.dtype)
-        else:
-            backend = OnnxBackend(_exported(model, checkpoint, weights, config.img_size), device)
+        nhwc = device.type == "cpu" if channels_last is None else channels_last
+        backend = TorchBackend(model, device, nhwc, dtype=runtime.dtype)
     try:
         class_map = ClassMap.identity(names) if raw_classes else ClassMap.vehicles(
             names, van_from if van_from is not None else config.van_from, tuple(config.extra_classes)
         )
     except ValueError as exc:
         raise WeightsError(f"{weights}: {exc}") from None
-    return Detector(backend, class_map, file_sha256(weights), config, rect, runtime)
+    return Detector(backend, class_map, model_sha256, config, rect, runtime)
 
 
-_EXPORTS: dict[tuple[str, int], bytes] = {}
-"""This process's exported graphs by (weights sha256, input size): an export takes seconds, and tests and
-benchmarks load the same weights many times."""
+_EXPORTS: dict[tuple[str, int | None], bytes] = {}
+"""This process's exported graphs by (weights sha256, input size asked for), before the disk cache
+(:mod:`app.detect.onnx_cache`): tests and benchmarks load the same weights many times."""
 
 
-def _exported(model, checkpoint, weights: Path, img_size: int) -> bytes:
-    from app.detect.onnx_export import export_model_onnx, onnx_metadata
+def _exported(weights: Path, weights_sha256: str, img_size: int | None) -> bytes:
+    """The ONNX graph of ``weights`` at ``img_size`` (None: the size they were trained at), from the disk cache
+    when an earlier run exported it; otherwise read, built and exported here (seconds), and stored."""
+    from app.detect.onnx_cache import cached_graph, export_key
+    from app.detect.onnx_export import OPSET, export_model_onnx, onnx_metadata
 
-    key = (file_sha256(weights), img_size)
+    def export() -> bytes:
+        checkpoint = read_weights(weights)
+        model = build_model_from_checkpoint(checkpoint, weights)
+        size = img_size if img_size is not None else int(checkpoint.img_size)
+        meta = onnx_metadata(checkpoint.architecture, checkpoint.class_names, size, weights_sha256)
+        return export_model_onnx(model.fuse(), size, meta)
+
+    key = (weights_sha256, img_size)
     if key not in _EXPORTS:
         if len(_EXPORTS) >= 4:
             _EXPORTS.pop(next(iter(_EXPORTS)))
-        meta = onnx_metadata(checkpoint.architecture, checkpoint.class_names, img_size, key[0])
-        _EXPORTS[key] = export_model_onnx(model.fuse(), img_size, meta)
+        _EXPORTS[key] = cached_graph(export_key(weights_sha256, img_size, OPSET), export)
     return _EXPORTS[key]
 
 

@@ -8,13 +8,12 @@ configs in, a :class:`VideoResult` of arrays and events out; it knows nothing of
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
-from tqdm import tqdm
 
 from app.analytics.events import VideoEvents, compute_events
 from app.analytics.zones import CameraZones
@@ -23,14 +22,14 @@ from app.detect.letterbox import Region
 from app.detect.precomputed import PrecomputedDetections, find_detection_file
 from app.errors import VideoError
 from app.common.files import file_sha256
+from app.common.progress import progress as progress_bar
 from app.common.stage_clock import StageClock
-from app.track.embedder import Embedder
-from app.track.tracker import Tracker
 from app.types import Detections, Frame, TrackPoints, TrackSummary
 from app.video.reader import VideoInfo, read_frames
 
-if TYPE_CHECKING:  # torch is imported only when a classifier is used
+if TYPE_CHECKING:  # torch is imported only when a classifier is used; the tracker (scipy) only to track
     from app.classify.classifier import TypeClassifier
+    from app.track.embedder import Embedder
 
 
 class FrameDetector(Protocol):
@@ -79,6 +78,8 @@ def analyse_video(
     ``classifier``, each track's class is then its crops' vote where that is sure (``config.classifier``).
 
     Raises VideoError when it cannot be read."""
+    from app.track.tracker import Tracker
+
     tracker = Tracker(config.tracker, embedder)
     region = detection_region(config, zones)
     if region is not None and isinstance(detector, _ModelFrames):
@@ -92,7 +93,7 @@ def analyse_video(
     expected = info.frame_count
     if config.video.sample_fps and info.fps > config.video.sample_fps:
         expected = int(info.frame_count * config.video.sample_fps / info.fps) + 1
-    bar = tqdm(total=expected, desc=Path(path).name, unit="frame", leave=False, disable=not progress)
+    bar = progress_bar(expected, Path(path).name, "frame", progress, leave=False)
     n_frames = 0
     last_t = 0.0
     batches = _batches(frames, config.detector.batch_size)
@@ -136,12 +137,13 @@ def analyse_video(
     return VideoResult(summary, points, events, n_frames, seconds)
 
 
-def detector_sha256(config: JobConfig, video: Path) -> str:
+def detector_sha256(config: JobConfig, video: Path, sha256: Callable[[Path], str] = file_sha256) -> str:
     """The hash a video's detections depend on, without loading anything: the weights file's sha256, or that of
-    the video's det file (InputFormatError when it has none). Equal to the loaded detector's ``model_sha256``."""
+    the video's det file (InputFormatError when it has none). Equal to the loaded detector's ``model_sha256``.
+    ``sha256`` hashes a file (:meth:`app.common.files.FileHashes.sha256` to hash each file once per run)."""
     if config.detector.detections_dir is not None:
-        return file_sha256(find_detection_file(config.detector.detections_dir, video))
-    return file_sha256(config.detector.weights)
+        return sha256(find_detection_file(config.detector.detections_dir, video))
+    return sha256(config.detector.weights)
 
 
 class DetectorSource:

@@ -12,10 +12,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from tqdm import tqdm
 
 from app.analytics.events import VideoEvents, compute_events
 from app.analytics.zones import CameraZones, find_camera_zones, zones_hash
+from app.common.progress import progress as progress_bar
 from app.config import AnalyticsConfig
 from app.job.cameras import store_camera
 from app.store import manifest, queries, results
@@ -94,7 +94,8 @@ def analyze_stored(
     videos = db.run(queries.done_videos, camera)
     zones_by_camera = {}
     done: list[AnalyzedVideo] = []
-    for video in tqdm(videos, desc="analyze", unit="video", disable=not progress):
+    bar = progress_bar(len(videos), "analyze", "video", progress)
+    for video in videos:
         camera_id = video["camera_id"]
         if camera_id not in zones_by_camera:
             zones = find_camera_zones(zones_dir, camera_id)
@@ -107,4 +108,6 @@ def analyze_stored(
         counts = (-1, -1, -1) if zones is None or events is None else (
             len(events.crossings), len(events.visits), len(events.movements))
         done.append(AnalyzedVideo(video["video_id"], camera_id, video["path"], *counts))
+        bar.update(1)
+    bar.close()
     return done

@@ -32,13 +32,15 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from tqdm import tqdm
 
 from app import __version__
 from app.analytics.zones import zones_hash
-from app.common.files import file_sha256
+from app.common.files import FileHashes
+from app.common.progress import progress as progress_bar
+from app.common.progress import stderr_is_terminal
 from app.common.processes import owner_alive, process_token
 from app.config import JobConfig, check_paths
+from app.detect.weights_check import check_weights_file
 from app.errors import ConfigError, DatabaseError, InputFormatError, WeightsError
 from app.job.analysis import DetectorSource, detection_region, detector_sha256, load_embedder
 from app.job.analyze import reanalyse_video, video_frame_size
@@ -48,7 +50,7 @@ from app.job.interrupts import Interrupts, RunAborted
 from app.job.plan import PlannedVideo, discover_videos, distinct_files, path_key, plan_videos, video_record
 from app.job.shards import Shard, delete_shard, read_shard, remove_stale_temporaries
 from app.job.worker import TaskOutcome, VideoTask, prime_worker_cache
-from app.store import manifest, queries, results
+from app.store import manifest, migrate, queries, results
 from app.store.database import Database
 from app.store.manifest import VideoRecord
 
@@ -150,26 +152,18 @@ def process_videos(
     for item, kept in same_files:
         log(f"{item.path}: the same file as {kept}, processed once under that name")
     _note_videos_without_camera(config, planned, log)
-    # Loaded once here, before the database is touched, so bad weights are a configuration error (exit 2);
-    # the inline executor's tasks then use these very models (prime_worker_cache), other workers load their own.
-    try:
-        source = DetectorSource(config)
-    except WeightsError as exc:
-        raise WeightsError(f"{config.source}: detector.weights: {exc}") from exc
-    if source.description:
-        log(f"detector: {source.description}")
-    if source.maps_van is False:
-        log("note: the detector has no van class and detector.van_from is not set: van counts will be zero "
-            "(vans count as whatever class the model gives them; --van-from names a model class to count as van)")
-    try:
-        embedder = load_embedder(config)
-    except WeightsError as exc:
-        raise WeightsError(f"{config.source}: tracker.reid_weights: {exc}") from exc
+    if config.detector.detections_dir is None:
+        try:
+            check_weights_file(config.detector.weights)
+        except WeightsError as exc:
+            raise WeightsError(f"{config.source}: detector.weights: {exc}") from exc
+    db = Database(config.database, lock_timeout_s=config.lock_timeout_s)
+    hashes = FileHashes()
+    if _needs_models(config, planned, hashes, db):
+        _load_models(config, log)
     staging = scale.staging or f"{Path(config.database).resolve()}.staging"
     uses_gpu = config.detector.detections_dir is None and str(config.detector.device).startswith("cuda")
     executor = make_executor(scale, uses_gpu)
-    prime_worker_cache(config, source, embedder)
-    db = Database(config.database, lock_timeout_s=config.lock_timeout_s)
     finished = False
     try:
         with Interrupts(log) as interrupts:
@@ -178,16 +172,18 @@ def process_videos(
                 _clean_up_dead_runs(db, log)
                 remove_stale_temporaries(staging, owner_alive)
                 run_id = db.run(manifest.begin_run, argv, config.to_json(), __version__, _this_process())
-            job = _BatchRun(config, db, run_id, staging, interrupts, progress, log)
+            job = _BatchRun(config, db, run_id, staging, interrupts, progress, log, hashes)
             outcomes: list[VideoOutcome] = []
 
             def handled(outcome: VideoOutcome) -> None:
                 outcomes.append(outcome)
                 bar.update(1)
+                if job.lines:
+                    log(f"[{len(outcomes)}/{len(planned)}] {outcome_line(outcome)}")
                 if on_outcome is not None:
                     on_outcome(outcome)
 
-            bar = tqdm(total=len(planned), desc="videos", unit="video", disable=not progress or len(planned) < 2)
+            bar = progress_bar(len(planned), "videos", "video", progress and not job.lines and len(planned) > 1)
             try:
                 interrupts.check()
                 job.run(planned, executor, handled)
@@ -211,6 +207,72 @@ def process_videos(
         executor.close(cancel=not finished)
     _remove_if_empty(staging)
     return report
+
+
+def _needs_models(config: JobConfig, planned: list[PlannedVideo], hashes: FileHashes, db: Database) -> bool:
+    """Whether some planned video may have to be detected and tracked: one the database does not hold done with
+    the same model and tracking settings (every one, with ``force``). Only reads: a rerun whose videos are all
+    done, or only re-analysed, never loads a model (nor imports torch). The claims decide again, per video."""
+    candidates: list[tuple[str, str, str]] = []
+    for item in planned:
+        if item.problem:
+            continue  # it fails before it is claimed
+        try:
+            sha256 = hashes.sha256(item.path)
+            model_sha256 = detector_sha256(config, item.path, hashes.sha256)
+        except (OSError, InputFormatError):
+            continue  # fails alone when claimed
+        region = detection_region(config, item.zones)
+        candidates.append((sha256, model_sha256, config.tracking_hash(region.as_tuple() if region else None)))
+    if not candidates:
+        return False
+    if config.force or not db.path.is_file():
+        return True
+    head = migrate.head_revision()
+    with db.transaction() as connection:
+        if migrate.current_revision(connection) != head:
+            return True  # a new or not yet migrated database: nothing in it is done
+        for sha256, model_sha256, config_hash in candidates:
+            known = manifest.lookup_video(connection, sha256)
+            done = known is not None and known["status"] == "done"
+            if not (done and (known["model_sha256"], known["config_hash"]) == (model_sha256, config_hash)):
+                return True
+    return False
+
+
+def _load_models(config: JobConfig, log: Callable[[str], None]) -> None:
+    """Load the detector and embedder once, before the database is touched, so bad weights are a configuration
+    error (exit 2); the inline executor's tasks then use these very models (prime_worker_cache), other workers
+    load their own."""
+    try:
+        source = DetectorSource(config)
+    except WeightsError as exc:
+        raise WeightsError(f"{config.source}: detector.weights: {exc}") from exc
+    if source.description:
+        log(f"detector: {source.description}")
+    if source.maps_van is False:
+        log("note: the detector has no van class and detector.van_from is not set: van counts will be zero "
+            "(vans count as whatever class the model gives them; --van-from names a model class to count as van)")
+    try:
+        embedder = load_embedder(config)
+    except WeightsError as exc:
+        raise WeightsError(f"{config.source}: tracker.reid_weights: {exc}") from exc
+    prime_worker_cache(config, source, embedder)
+
+
+def outcome_line(outcome: VideoOutcome) -> str:
+    """How one video ended, as the one line a log without a terminal gets for it: its path, status, then frames,
+    tracks and seconds (done), crossings (re-analysed) or the error (failed, busy)."""
+    seconds = f"{outcome.wall_s:.1f} s" if outcome.wall_s >= 10 else f"{outcome.wall_s:.2f} s"
+    if outcome.status == "done":
+        resumed = ", from the shard a killed run left" if outcome.resumed else ""
+        return f"{outcome.path}: done, {outcome.frames} frames, {outcome.tracks} tracks, {seconds}{resumed}"
+    if outcome.status == "re-analysed":
+        return f"{outcome.path}: re-analysed (events from stored tracks), {outcome.crossings} crossings, {seconds}"
+    if outcome.status == "skipped":
+        return f"{outcome.path}: skipped (done before with the same model and config), {seconds}"
+    reason = outcome.error.removeprefix(f"{outcome.path}: ")  # errors name their file already
+    return f"{outcome.path}: {outcome.status} after {seconds}: {reason}"
 
 
 def _this_process() -> tuple[int, str, str | None]:
@@ -282,13 +344,17 @@ class _BatchRun:
         interrupts: Interrupts,
         progress: bool,
         log: Callable[[str], None],
+        hashes: FileHashes | None = None,
     ) -> None:
         self.config = config
+        self.hashes = hashes or FileHashes()
         self.db = db
         self.run_id = run_id
         self.staging = staging
         self.interrupts = interrupts
         self.progress = progress
+        self.lines = progress and not stderr_is_terminal()
+        """Progress as whole lines (stderr is no terminal): a line as each video starts and as it ends."""
         self.log = log
         self._cameras_stored: set[tuple] = set()
 
@@ -317,6 +383,8 @@ class _BatchRun:
                         continue
                     in_flight[video_id] = claimed
                     self.interrupts.check()
+                    if self.lines:
+                        self.log(f"{claimed.task.record.path}: started (detect and track)")
                     executor.submit(claimed.task)
                 if not in_flight:
                     return
@@ -340,7 +408,7 @@ class _BatchRun:
         path = item.path
         started = time.perf_counter()
         try:
-            sha256 = file_sha256(path)
+            sha256 = self.hashes.sha256(path)
         except FileNotFoundError:
             return VideoOutcome(path, "failed", error=f"{path}: vanished before it could be read")
         except OSError as exc:
@@ -349,7 +417,7 @@ class _BatchRun:
         if item.problem:
             return self._fail_unclaimed(item, sha256, item.problem)
         try:
-            model_sha256 = detector_sha256(self.config, path)
+            model_sha256 = detector_sha256(self.config, path, self.hashes.sha256)
         except InputFormatError as exc:
             return self._fail_unclaimed(item, sha256, str(exc))
         zones = item.zones

@@ -26,12 +26,12 @@ from app.job.analysis import DetectorSource, analyse_video, load_embedder, load_
 from app.job.shards import ShardKey, write_shard
 from app.store.arrow_tables import event_tables
 from app.store.results import result_tables
-from app.track.embedder import Embedder
 from app.video.reader import probe
 from app.video.start_time import check_recording_end
 
 if TYPE_CHECKING:
     from app.classify.classifier import TypeClassifier
+    from app.track.embedder import Embedder
 
 
 @dataclass(frozen=True)
