@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Nightly wrapper: run ``traffic-job process --job JOB`` with its output in a size-capped, rotating log file,
-and exit with the job's own exit code.
+and exit with the job's own exit code. Its output is no terminal, so the job logs plain lines (no progress bars):
+a line as each video starts, one as it ends (status, frames, tracks, seconds), one a minute on a long video.
 
 Used by jobs/traffic-job.service (systemd) and jobs/traffic-job.cron. Standard library only, so it runs with the
 job's virtual environment or any Python 3.10+.
@@ -92,7 +93,8 @@ def main(argv: list[str] | None = None) -> int:
         log.error("traffic-job not found beside %s nor on PATH", sys.executable)
         print(f"traffic-job not found; see {args.log}", file=sys.stderr)
         return 2
-    command = [executable, "process", "--job", str(args.job), "--quiet", *args.extra]
+    # Not --quiet: without a terminal the job writes whole lines, one as each video starts and one as it ends.
+    command = [executable, "process", "--job", str(args.job), *args.extra]
     log.info("start: %s", " ".join(command))
     started = time.monotonic()
     child = subprocess.Popen(

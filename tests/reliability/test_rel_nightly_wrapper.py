@@ -51,6 +51,20 @@ def test_the_wrapper_logs_to_a_rotating_file_and_returns_the_jobs_exit_code(arch
     assert "tracker.n_init" in text and "exit 2 after" in text
 
 
+def test_the_nightly_log_has_no_carriage_return_and_a_few_lines_per_video(archive, tmp_path):
+    db, log = tmp_path / "traffic.duckdb", tmp_path / "nightly.log"
+    ok = subprocess.run(_wrapper("--job", str(_job(tmp_path, archive, db)), "--log", str(log)), capture_output=True,
+                        text=True, timeout=300)
+    assert ok.returncode == 0, ok.stderr
+    text = log.read_text()
+    assert "\r" not in text
+    for video in archive.clips():
+        lines = [line for line in text.splitlines() if str(video) in line]
+        assert 2 <= len(lines) <= 3, text
+        assert lines[0].endswith(f"job: {video}: started (detect and track)"), lines[0]
+        assert re.search(rf"job: \[\d/\d\] {re.escape(str(video))}: done, \d+ frames, \d+ tracks, [\d.]+ s$", lines[-1])
+
+
 def test_sigterm_to_the_wrapper_reaches_the_job_once(slow_archive, tmp_path):
     """Once: the job finishes the video it is in (a second signal would abort it) and exits 143."""
     db, log = tmp_path / "traffic.duckdb", tmp_path / "nightly.log"
