@@ -1,5 +1,6 @@
 """Start-up paid only by the work that needs it: a rerun that skips or re-analyses every video never imports torch
-(nor loads or exports the detector), bad weights are still refused before anything is written, and without a
+(nor loads or exports the detector), one that detects on ONNX Runtime takes the cached graph and needs no torch
+either, bad weights are still refused before anything is written, and without a
 terminal the progress is whole lines (no carriage return): one as a video starts, one as it ends."""
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from click.testing import CliRunner
 
 from app.cli import main
 from app.common.progress import LineProgress
+from app.detect.runtime import cpu_has_bf16
 from app.video.scene import SceneSpec
 from app.video.synthetic import noisy_detections, render_scene
 
@@ -73,7 +75,9 @@ def test_a_rerun_that_skips_or_reanalyses_never_imports_torch(clip, tmp_path):
     assert reanalysed == {"exit": 0, "torch": False, "onnx": False}, output
     assert '"status": "re-analysed"' in output
     redetected, output = probe(*args, "--zones", str(tmp_path / "zones"), "--conf", "0.4")
-    assert redetected["exit"] == 0 and redetected["torch"], output  # a changed tracker setting does need the model
+    assert redetected["exit"] == 0 and '"status": "done"' in output, output  # a tracker setting: detected again
+    if not cpu_has_bf16():  # on ONNX Runtime, from the graph the first run left in the cache: torch still unloaded
+        assert not redetected["torch"] and not redetected["onnx"], output
 
 
 def test_truncated_weights_are_refused_up_front_without_torch(clip, tmp_path):

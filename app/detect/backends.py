@@ -1,4 +1,5 @@
-"""Inference backends: the fused torch model (CPU or CUDA) and ONNX Runtime on an exported graph.
+"""Inference backends: the fused torch model (CPU or CUDA) here, ONNX Runtime on an exported graph in
+:mod:`app.detect.onnx_backend` (which needs no torch).
 
 A backend maps a letterboxed batch ``(B, H, W, 3)`` uint8 BGR (numpy) to the Detect head's raw map of each
 level, ``(B, na * (5 + nc), ny, nx)`` float32 numpy (see :class:`app.detect.head.Detect`), which
@@ -7,9 +8,6 @@ inside, where it is cheapest. ``raw`` gives the whole decoded Detect output, for
 """
 
 from __future__ import annotations
-
-import json
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -74,45 +72,3 @@ class TorchBackend:
             memory_format=torch.channels_last if self.channels_last else torch.contiguous_format
         )
         return [m.float().cpu().numpy() for m in self.model(x)]
-
-
-class OnnxBackend:
-    """An ONNX Runtime session on an exported graph (:mod:`app.detect.onnx_export`)."""
-
-    name = "onnxruntime"
-    dtype = torch.float32
-    """The graph's arithmetic (exported float32)."""
-
-    def __init__(self, graph: bytes | Path, device: torch.device, num_threads: int | None = None) -> None:
-        import onnxruntime as ort
-
-        options = ort.SessionOptions()
-        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        options.intra_op_num_threads = num_threads or torch.get_num_threads()
-        options.inter_op_num_threads = 1
-        providers = ["CPUExecutionProvider"]
-        if device.type == "cuda" and "CUDAExecutionProvider" in ort.get_available_providers():
-            providers.insert(0, "CUDAExecutionProvider")
-        source = str(graph) if isinstance(graph, Path) else graph
-        self.session = ort.InferenceSession(source, options, providers=providers)
-        self.input_name = self.session.get_inputs()[0].name
-        self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
-        self.geometry = HeadGeometry.from_metadata(self.metadata) if "anchors" in self.metadata else None
-        """None for a graph without the head's geometry: not ours, or exported when the graph decoded the boxes."""
-
-    @property
-    def class_names(self) -> tuple[str, ...]:
-        return tuple(json.loads(self.metadata["class_names"]))
-
-    def __call__(self, batch: np.ndarray) -> list[np.ndarray]:
-        x = np.ascontiguousarray(batch[..., ::-1].transpose(0, 3, 1, 2), dtype=np.float32)
-        x /= 255.0
-        return self.maps(x)
-
-    def maps(self, inputs: np.ndarray) -> list[np.ndarray]:
-        """``(B, 3, H, W)`` float32 network input (RGB in [0, 1]) -> the head's raw maps."""
-        return self.session.run(None, {self.input_name: np.ascontiguousarray(inputs, np.float32)})
-
-    def raw(self, inputs: np.ndarray) -> np.ndarray:
-        """``(B, 3, H, W)`` float32 network input -> ``(B, N, 5 + nc)`` numpy."""
-        return decode_all(self.maps(inputs), self.geometry)

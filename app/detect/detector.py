@@ -14,15 +14,14 @@ from __future__ import annotations
 import dataclasses
 from collections import defaultdict
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 from app.config import DetectorConfig
-from app.detect.backends import OnnxBackend, TorchBackend
+from app.detect.onnx_backend import OnnxBackend
+from app.detect.weights_check import check_weights_file
 from app.common.files import file_sha256
-from app.detect.checkpoint import build_model_from_checkpoint
-from app.detect.weights_file import read_weights
 from app.detect.classmap import ClassMap
 from app.detect.letterbox import InputWindow, Letterbox, Region
 from app.detect.decode import candidate_rows
@@ -31,6 +30,11 @@ from app.detect.runtime import Runtime, choose_runtime, cpu_has_bf16
 from app.errors import ConfigError, WeightsError
 from app.common.stage_clock import StageClock
 from app.types import Detections
+
+if TYPE_CHECKING:  # torch is imported only where it runs the network or builds the model to export
+    import torch
+
+    from app.detect.backends import TorchBackend
 
 STRIDE = 32
 
@@ -102,6 +106,8 @@ class Detector:
 
 def resolve_device(config: DetectorConfig) -> torch.device:
     """The torch device ``config.device`` names; ConfigError when it is not one, or is CUDA where there is none."""
+    import torch
+
     try:
         device = torch.device(config.device)
     except RuntimeError:
@@ -133,8 +139,9 @@ def load_detector(
     if weights is None:
         raise ConfigError("detector.weights: no weights file given")
     weights = Path(weights)
-    device = resolve_device(config)
+    device = _CPU if config.device == "cpu" else resolve_device(config)
     runtime = choose_runtime(config, device, onnx_file=weights.suffix == ".onnx")
+    check_weights_file(weights)
     model_sha256 = file_sha256(weights)
     if weights.suffix == ".onnx":
         backend, names = _onnx_file_backend(weights, device)
@@ -144,12 +151,16 @@ def load_detector(
         names = backend.class_names
         config = _at_trained_size(config, int(backend.metadata["img_size"]))
     else:
+        from app.detect.backends import TorchBackend
+        from app.detect.checkpoint import build_model_from_checkpoint
+        from app.detect.weights_file import read_weights
+
         checkpoint = read_weights(weights)
         model = build_model_from_checkpoint(checkpoint, weights)
         names = checkpoint.class_names
         config = _at_trained_size(config, int(checkpoint.img_size))
         nhwc = device.type == "cpu" if channels_last is None else channels_last
-        backend = TorchBackend(model, device, nhwc, dtype=runtime.dtype)
+        backend = TorchBackend(model, resolve_device(config), nhwc, dtype=runtime.dtype)
     try:
         class_map = ClassMap.identity(names) if raw_classes else ClassMap.vehicles(
             names, van_from if van_from is not None else config.van_from, tuple(config.extra_classes)
@@ -168,9 +179,12 @@ def _exported(weights: Path, weights_sha256: str, img_size: int | None) -> bytes
     """The ONNX graph of ``weights`` at ``img_size`` (None: the size they were trained at), from the disk cache
     when an earlier run exported it; otherwise read, built and exported here (seconds), and stored."""
     from app.detect.onnx_cache import cached_graph, export_key
-    from app.detect.onnx_export import OPSET, export_model_onnx, onnx_metadata
 
-    def export() -> bytes:
+    def export() -> bytes:  # torch and onnx are imported only here, on a cache miss
+        from app.detect.checkpoint import build_model_from_checkpoint
+        from app.detect.onnx_export import export_model_onnx, onnx_metadata
+        from app.detect.weights_file import read_weights
+
         checkpoint = read_weights(weights)
         model = build_model_from_checkpoint(checkpoint, weights)
         size = img_size if img_size is not None else int(checkpoint.img_size)
@@ -181,7 +195,7 @@ def _exported(weights: Path, weights_sha256: str, img_size: int | None) -> bytes
     if key not in _EXPORTS:
         if len(_EXPORTS) >= 4:
             _EXPORTS.pop(next(iter(_EXPORTS)))
-        _EXPORTS[key] = cached_graph(export_key(weights_sha256, img_size, OPSET), export)
+        _EXPORTS[key] = cached_graph(export_key(weights_sha256, img_size), export)
     return _EXPORTS[key]
 
 
@@ -191,7 +205,17 @@ def _at_trained_size(config: DetectorConfig, trained_size: int) -> DetectorConfi
     return config if config.img_size is not None else dataclasses.replace(config, img_size=trained_size)
 
 
-def _onnx_file_backend(path: Path, device: torch.device) -> tuple[OnnxBackend, tuple[str, ...]]:
+class _Cpu:
+    """``torch.device("cpu")`` as far as choosing a runtime and ONNX Runtime look at it (its ``type``), so that a
+    detector on ONNX Runtime is loaded without importing torch; the torch backend resolves the real device."""
+
+    type = "cpu"
+
+
+_CPU = _Cpu()
+
+
+def _onnx_file_backend(path: Path, device) -> tuple[OnnxBackend, tuple[str, ...]]:
     if not path.is_file():
         raise WeightsError(f"{path}: weights file not found")
     try:

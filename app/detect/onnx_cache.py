@@ -3,8 +3,8 @@
 Exporting a model to ONNX takes seconds (torch's exporter, then ``onnx`` to add the metadata); ``process`` on a
 CPU without bfloat16 runs every video on ONNX Runtime, so each run used to pay that before its first frame. Here
 an export is stored under a key of everything the graph depends on (:func:`export_key`: the weights file's
-sha256, the letterbox size asked for, the opset, the exporter's format, the torch and onnx versions, and the
-source of the modules that define the network), so a changed file or setting exports anew and an unchanged one
+sha256, the letterbox size asked for, the graph's format, the torch and onnx versions, and the source of the
+modules that build and export the network, where the opset and the other export settings are written), so a changed file or setting exports anew and an unchanged one
 loads the stored graph.
 
 Where (:func:`cache_dir`): ``$TRAFFIC_JOB_CACHE_DIR`` when set, else ``$XDG_CACHE_HOME/traffic-job``, else
@@ -57,15 +57,16 @@ def _version(package: str) -> str:
         return "none"
 
 
-def export_key(weights_sha256: str, img_size: int | None, opset: int) -> str:
+def export_key(weights_sha256: str, img_size: int | None) -> str:
     """The cache key of the graph of the weights with this sha256, exported for ``img_size`` (None: the weights'
-    own size) at ``opset``: hex sha256 of those, :data:`FORMAT`, the torch and onnx versions and the network's
-    source. Reads no weights and imports neither torch nor onnx."""
+    own size): hex sha256 of those, :data:`FORMAT`, the torch and onnx versions, and the source of the modules
+    that build and export the network (the opset and every export setting are written there). Reads no weights
+    and imports neither torch nor onnx."""
     here = Path(__file__).resolve().parent
     source = hashlib.sha256(b"".join((here / name).read_bytes() for name in _GRAPH_SOURCES)).hexdigest()
     fields = {
-        "weights": weights_sha256, "img_size": img_size, "opset": opset, "format": FORMAT,
-        "torch": _version("torch"), "onnx": _version("onnx"), "source": source,
+        "weights": weights_sha256, "img_size": img_size, "format": FORMAT, "torch": _version("torch"),
+        "onnx": _version("onnx"), "source": source,
     }  # fmt: skip
     return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()
 

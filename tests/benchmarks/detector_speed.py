@@ -121,7 +121,8 @@ def run_benchmark(args) -> dict:
     global _clock
     _clock = CLOCKS[args.clock]
     torch.set_num_threads(args.threads)
-    from app.detect.backends import OnnxBackend, TorchBackend
+    from app.detect.backends import TorchBackend
+    from app.detect.onnx_backend import OnnxBackend
     from app.detect.decode import candidate_rows
     from app.detect.detector import cpu_has_bf16
 

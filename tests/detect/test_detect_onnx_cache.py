@@ -20,7 +20,6 @@ from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
 from app.detect.detector import load_detector
 from app.detect.model import build_model
 from app.detect.onnx_cache import cached_graph, export_key
-from app.detect.onnx_export import OPSET
 
 ONNX = DetectorConfig(backend="onnx")
 
@@ -68,9 +67,8 @@ def test_other_weights_or_settings_are_other_graphs(cache, tmp_path):
     load_detector(second, ONNX)
     load_detector(first, DetectorConfig(backend="onnx", img_size=320))
     assert len(graphs(cache)) == 3
-    keys = {export_key("a" * 64, None, OPSET), export_key("b" * 64, None, OPSET), export_key("a" * 64, 320, OPSET),
-            export_key("a" * 64, None, OPSET + 1)}  # fmt: skip
-    assert len(keys) == 4 and export_key("a" * 64, None, OPSET) == export_key("a" * 64, None, OPSET)
+    keys = {export_key("a" * 64, None), export_key("b" * 64, None), export_key("a" * 64, 320)}
+    assert len(keys) == 3 and export_key("a" * 64, None) == export_key("a" * 64, None)
 
 
 def _slow_export(folder: str, log: str) -> bytes:
