@@ -8,8 +8,10 @@ from __future__ import annotations
 
 from alembic import context
 
-import app.store.migrate  # noqa: F401  (registers Alembic's DDL implementation for the "duckdb" dialect)
+from app.store.migrate import register_duckdb
 from app.store.schema import metadata
+
+register_duckdb()  # Alembic's DDL implementation for the "duckdb" dialect
 
 config = context.config
 

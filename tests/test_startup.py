@@ -32,9 +32,10 @@ try:
     main(sys.argv[1:], prog_name="traffic-job")
 except SystemExit as exc:
     code = exc.code
-print(json.dumps({"exit": code, "torch": "torch" in sys.modules, "onnx": "onnx" in sys.modules}), file=sys.stderr)
+loaded = {name: name in sys.modules for name in ("torch", "onnx", "alembic")}
+print(json.dumps({"exit": code, **loaded}), file=sys.stderr)
 """
-"""``traffic-job ARGS`` in a new process; its last stderr line says whether torch and onnx were imported."""
+"""``traffic-job ARGS`` in a new process; its last stderr line says whether torch, onnx and alembic were imported."""
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +65,7 @@ def test_a_rerun_that_skips_or_reanalyses_never_imports_torch(clip, tmp_path):
     first = CliRunner().invoke(main, [*args, "--zones", str(zones)])
     assert first.exit_code == 0 and '"status": "done"' in first.output, first.output
     skipped, output = probe(*args, "--zones", str(zones))
-    assert skipped == {"exit": 0, "torch": False, "onnx": False}, output
+    assert skipped == {"exit": 0, "torch": False, "onnx": False, "alembic": False}, output
     assert '"status": "skipped"' in output
     moved = yaml.safe_load((zones / "cam1.yaml").read_text())
     for point in moved["lines"][0]["points"]:
@@ -72,7 +73,7 @@ def test_a_rerun_that_skips_or_reanalyses_never_imports_torch(clip, tmp_path):
     (tmp_path / "zones").mkdir()
     (tmp_path / "zones" / "cam1.yaml").write_text(yaml.safe_dump(moved))
     reanalysed, output = probe(*args, "--zones", str(tmp_path / "zones"))
-    assert reanalysed == {"exit": 0, "torch": False, "onnx": False}, output
+    assert reanalysed == {"exit": 0, "torch": False, "onnx": False, "alembic": False}, output
     assert '"status": "re-analysed"' in output
     redetected, output = probe(*args, "--zones", str(tmp_path / "zones"), "--conf", "0.4")
     assert redetected["exit"] == 0 and '"status": "done"' in output, output  # a tracker setting: detected again
@@ -90,7 +91,7 @@ def test_truncated_weights_are_refused_up_front_without_torch(clip, tmp_path):
     truncated = tmp_path / "truncated.pt"
     truncated.write_bytes(DEMO_WEIGHTS.read_bytes()[:100_000])
     refused, output = probe(*args, "--weights", str(truncated))
-    assert refused == {"exit": 2, "torch": False, "onnx": False}, output
+    assert refused == {"exit": 2, "torch": False, "onnx": False, "alembic": False}, output
     (line,) = output.strip().splitlines()
     assert line.startswith("error: ") and "detector.weights" in line and "truncated" in line, line
     assert db.read_bytes() == before
@@ -124,3 +125,13 @@ def test_line_progress_says_where_a_long_video_is_once_a_minute(capsys):
     lines = capsys.readouterr().err.splitlines()
     assert len(lines) == 8  # 500 s: a line at 60, 120, ... 480 s
     assert lines[0] == "c010.mp4: 10% (96/1000 frames) after 60 s, 1.6 frames/s"
+
+
+def test_the_revisions_read_from_the_version_files_are_alembics():
+    from alembic.script import ScriptDirectory
+
+    from app.store import migrate
+
+    scripts = ScriptDirectory.from_config(migrate.alembic_config())
+    assert migrate.head_revision() == scripts.get_current_head()
+    assert migrate.known_revisions() == {script.revision for script in scripts.walk_revisions()}

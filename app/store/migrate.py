@@ -3,7 +3,9 @@
 The schema changes only through the versions in the repository's ``migrations/`` folder (SPEC section 2). There is
 no ``alembic.ini``: :func:`alembic_config` builds the configuration and hands Alembic the caller's open connection
 (``config.attributes["connection"]``), so a migration runs inside the caller's transaction and under the same
-file lock as everything else :class:`app.store.database.Database` does.
+file lock as everything else :class:`app.store.database.Database` does. The revision graph and a database's
+revision are read without Alembic (:func:`head_revision`, :func:`current_revision`), so a run whose database is
+at head never imports it.
 
 A new revision is written with Alembic's API on the same configuration::
 
@@ -14,28 +16,34 @@ A new revision is written with Alembic's API on the same configuration::
 
 from __future__ import annotations
 
+import re
+from functools import cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from alembic import command
-from alembic.config import Config
-from alembic.ddl.impl import DefaultImpl
-from alembic.runtime.migration import MigrationContext
-from alembic.script import ScriptDirectory
+import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
 import app
 from app.errors import DatabaseError
 
+if TYPE_CHECKING:  # Alembic (half a second to import) only where a migration runs: a run at head needs none
+    from alembic.config import Config
 
-class DuckDBImpl(DefaultImpl):
-    """Alembic's DDL implementation for duckdb-engine's dialect, which Alembic does not know by name.
+_REVISION = re.compile(r"^(down_revision|revision)\s*(?::[^=]*)?=\s*(.*)$", re.MULTILINE)
+_QUOTED = re.compile(r"[\"']([^\"']+)[\"']")
 
-    Defining the class registers it for ``__dialect__``. DuckDB runs DDL inside transactions, so a migration
-    either applies completely or not at all.
-    """
 
-    __dialect__ = "duckdb"
-    transactional_ddl = True
+@cache
+def register_duckdb() -> None:
+    """Give Alembic a DDL implementation for duckdb-engine's dialect, which it does not know by name (defining
+    the class registers it for ``__dialect__``). DuckDB runs DDL inside transactions, so a migration either
+    applies completely or not at all. Once per process, before Alembic runs."""
+    from alembic.ddl.impl import DefaultImpl
+
+    class DuckDBImpl(DefaultImpl):
+        __dialect__ = "duckdb"
+        transactional_ddl = True
 
 
 def migrations_dir() -> Path:
@@ -58,6 +66,9 @@ def migrations_dir() -> Path:
 
 def alembic_config(connection: Connection | None = None) -> Config:
     """An Alembic configuration for this project's migrations, bound to ``connection`` when given."""
+    from alembic.config import Config
+
+    register_duckdb()
     config = Config()
     config.set_main_option("script_location", str(migrations_dir()))
     config.set_main_option("path_separator", "os")
@@ -66,29 +77,52 @@ def alembic_config(connection: Connection | None = None) -> Config:
     return config
 
 
+def _revision_graph() -> dict[str, tuple[str, ...]]:
+    """Each revision of the migrations folder with the revisions it revises, read from the version files'
+    ``revision`` and ``down_revision`` lines (as Alembic's ``ScriptDirectory`` finds them, without importing it)."""
+    graph = {}
+    for path in sorted((migrations_dir() / "versions").glob("*.py")):
+        fields = {name: _QUOTED.findall(value) for name, value in _REVISION.findall(path.read_text())}
+        if fields.get("revision"):
+            graph[fields["revision"][0]] = tuple(fields.get("down_revision", ()))
+    return graph
+
+
 def head_revision() -> str:
     """The newest revision this version of traffic-job knows."""
-    head = ScriptDirectory.from_config(alembic_config()).get_current_head()
-    if head is None:
-        raise DatabaseError(f"no migration found in {migrations_dir()}")
-    return head
+    graph = _revision_graph()
+    heads = set(graph) - {down for downs in graph.values() for down in downs}
+    if len(heads) != 1:
+        raise DatabaseError(f"{len(heads)} newest revisions in {migrations_dir()} ({', '.join(sorted(heads))}): "
+                            "expected one")  # fmt: skip
+    return heads.pop()
 
 
 def known_revisions() -> set[str]:
     """Every revision id in the migrations folder."""
-    return {script.revision for script in ScriptDirectory.from_config(alembic_config()).walk_revisions()}
+    return set(_revision_graph())
 
 
 def current_revision(connection: Connection) -> str | None:
-    """The revision the database is at, or None when it has never been migrated."""
-    return MigrationContext.configure(connection).get_current_revision()
+    """The revision the database is at (Alembic's ``alembic_version`` table), or None when it was never migrated."""
+    tables = sa.text("SELECT count(*) FROM information_schema.tables WHERE table_name = 'alembic_version'")
+    if not connection.execute(tables).scalar():
+        return None
+    versions = connection.execute(sa.text("SELECT version_num FROM alembic_version")).scalars().all()
+    if len(versions) > 1:
+        raise DatabaseError(f"the database is at {len(versions)} revisions at once ({', '.join(versions)})")
+    return versions[0] if versions else None
 
 
 def upgrade(connection: Connection, revision: str = "head") -> None:
     """Migrate up to ``revision`` inside the connection's current transaction."""
+    from alembic import command
+
     command.upgrade(alembic_config(connection), revision)
 
 
 def downgrade(connection: Connection, revision: str) -> None:
     """Migrate down to ``revision`` (``"base"`` drops everything) inside the connection's current transaction."""
+    from alembic import command
+
     command.downgrade(alembic_config(connection), revision)
