@@ -4,8 +4,8 @@ Exporting a model to ONNX takes seconds (torch's exporter, then ``onnx`` to add 
 CPU without bfloat16 runs every video on ONNX Runtime, so each run used to pay that before its first frame. Here
 an export is stored under a key of everything the graph depends on (:func:`export_key`: the weights file's
 sha256, the letterbox size asked for, the graph's format, the torch and onnx versions, and the source of the
-modules that build and export the network, where the opset and the other export settings are written), so a changed file or setting exports anew and an unchanged one
-loads the stored graph.
+modules that build and export the network, where the opset and the other export settings are written), so a
+changed file or setting exports anew and an unchanged one loads the stored graph.
 
 Where (:func:`cache_dir`): ``$TRAFFIC_JOB_CACHE_DIR`` when set, else ``$XDG_CACHE_HOME/traffic-job``, else
 ``~/.cache/traffic-job``; graphs are ``onnx/<key>.<digest>.onnx``, where ``digest`` begins the sha256 of the

@@ -32,7 +32,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-
 from app import __version__
 from app.analytics.zones import zones_hash
 from app.common.files import FileHashes
@@ -223,7 +222,8 @@ def _needs_models(config: JobConfig, planned: list[PlannedVideo], hashes: FileHa
         except (OSError, InputFormatError):
             continue  # fails alone when claimed
         region = detection_region(config, item.zones)
-        candidates.append((sha256, model_sha256, config.tracking_hash(region.as_tuple() if region else None)))
+        fractions = region.as_tuple() if region is not None else None
+        candidates.append((sha256, model_sha256, config.tracking_hash(fractions)))
     if not candidates:
         return False
     if config.force or not db.path.is_file():

@@ -8,8 +8,9 @@ database (at 2 fps, to be quick), then every repeat times, as a new ``python -m 
 from outside: a rerun that skips the video (nothing changed), and one that re-analyses it (the count line moved:
 events from the stored tracks). ``--native N`` also times N alternating whole runs at the native rate (``--force``,
 so each detects again) and checks both sides store the same tracks. Each side has its own ONNX cache folder, kept
-across its repeats as a user's would be. Medians; prints the CPU and torch's kernel capability, and the load
-average, since other processes skew every timing on a small machine.
+across its repeats as a user's would be. Medians of the wall and of the CPU seconds (user + system) of each
+process; prints the CPU and torch's kernel capability, and the load average, since other processes skew every
+timing on a small machine.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -45,16 +47,21 @@ def tree_of(revision: str | None, folder: Path) -> Path:
     return folder
 
 
-def timed(tree: Path, cache: Path, *args: str) -> tuple[float, dict]:
-    """Seconds of ``python -m app process ARGS --json`` as a new process run from ``tree``, and its summary."""
+def timed(tree: Path, cache: Path, *args: str) -> tuple[tuple[float, float], dict]:
+    """(wall seconds, CPU seconds: user + system) of ``python -m app process ARGS --json`` as a new process run
+    from ``tree``, and its summary. On a loaded machine the CPU seconds of this single-threaded start-up are
+    closer to what it takes on a quiet one than the wall seconds."""
     env = {**os.environ, "PYTHONPATH": str(tree), "TRAFFIC_JOB_CACHE_DIR": str(cache)}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "app", "process", *args, "--json"], cwd=tree, env=env,
                           capture_output=True, text=True)  # fmt: skip
     wall = time.perf_counter() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode != 0:
         raise SystemExit(f"process failed ({done.returncode}) in {tree}:\n{done.stderr[-2000:]}")
-    return wall, json.loads(done.stdout)
+    cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+    return (wall, cpu), json.loads(done.stdout)
 
 
 def tracks(db: Path) -> list[tuple]:
@@ -77,7 +84,9 @@ def run(before: str, repeats: int = 5, native: int = 0) -> dict:
             point[1] += 20.0
         (moved / "saoyan.yaml").write_text(yaml.safe_dump(camera))
         sides = {"before": tree_of(before, work / "before"), "after": ROOT}
-        walls: dict[str, dict[str, list[float]]] = {side: {"skip": [], "re-analyse": [], "native": []} for side in sides}
+        kinds = ("skip", "re-analyse", "native")
+        walls: dict[str, dict[str, list[float]]] = {side: {kind: [] for kind in kinds} for side in sides}
+        cpus: dict[str, dict[str, list[float]]] = {side: {kind: [] for kind in kinds} for side in sides}
         base = [str(videos), "--weights", str(WEIGHTS), "--quiet"]
         for side, tree in sides.items():
             timed(tree, work / f"cache-{side}", *base, "--db", str(work / f"{side}.duckdb"), "--zones", str(zones),
@@ -86,13 +95,12 @@ def run(before: str, repeats: int = 5, native: int = 0) -> dict:
         for repeat in range(repeats):
             for side, tree in sides.items():
                 args = [*base, "--db", str(work / f"{side}.duckdb"), "--sample-fps", "2"]
-                wall, got = timed(tree, work / f"cache-{side}", *args, "--zones", str(zones))
-                walls[side]["skip"].append(wall)
-                statuses[side] |= {("skip", v["status"]) for v in got["videos"]}
-                folder = moved if repeat % 2 == 0 else zones  # each rerun sees a changed camera file
-                wall, got = timed(tree, work / f"cache-{side}", *args, "--zones", str(folder))
-                walls[side]["re-analyse"].append(wall)
-                statuses[side] |= {("re-analyse", v["status"]) for v in got["videos"]}
+                folder = moved if repeat % 2 == 0 else zones  # each re-analysing rerun sees a changed camera file
+                for kind, camera_files in (("skip", zones if repeat % 2 == 0 else moved), ("re-analyse", folder)):
+                    (wall, cpu), got = timed(tree, work / f"cache-{side}", *args, "--zones", str(camera_files))
+                    walls[side][kind].append(wall)
+                    cpus[side][kind].append(cpu)
+                    statuses[side] |= {(kind, v["status"]) for v in got["videos"]}
             print(f"  repeat {repeat + 1}: " + ", ".join(
                 f"{side} skip {w['skip'][-1]:.2f} s re-analyse {w['re-analyse'][-1]:.2f} s" for side, w in walls.items())
                 + f" (load average {Path('/proc/loadavg').read_text().split()[0]})", flush=True)  # fmt: skip
@@ -100,16 +108,20 @@ def run(before: str, repeats: int = 5, native: int = 0) -> dict:
         for repeat in range(native):
             for side, tree in sides.items():
                 db = work / f"native-{side}.duckdb"
-                wall, _ = timed(tree, work / f"cache-{side}", *base, "--db", str(db), "--zones", str(zones), "--force")
+                (wall, cpu), _ = timed(tree, work / f"cache-{side}", *base, "--db", str(db), "--zones", str(zones),
+                                       "--force")  # fmt: skip
                 walls[side]["native"].append(wall)
+                cpus[side]["native"].append(cpu)
             same_tracks = tracks(work / "native-before.duckdb") == tracks(work / "native-after.duckdb")
             print(f"  native {repeat + 1}: " + ", ".join(f"{s} {w['native'][-1]:.1f} s" for s, w in walls.items())
                   + f" (load average {Path('/proc/loadavg').read_text().split()[0]})", flush=True)  # fmt: skip
     finally:
         shutil.rmtree(work, ignore_errors=True)
     medians = {side: {k: statistics.median(v) for k, v in w.items() if v} for side, w in walls.items()}
+    cpu_medians = {side: {k: statistics.median(v) for k, v in c.items() if v} for side, c in cpus.items()}
     return {"cpu": facts_line, "before": before, "repeats": repeats, "walls": walls, "medians": medians,
-            "statuses": {side: sorted(s) for side, s in statuses.items()}, "same_tracks": same_tracks}  # fmt: skip
+            "cpu_seconds": cpus, "cpu_medians": cpu_medians, "same_tracks": same_tracks,
+            "statuses": {side: sorted(s) for side, s in statuses.items()}}  # fmt: skip
 
 
 def format_tables(results: dict) -> str:
@@ -118,13 +130,15 @@ def format_tables(results: dict) -> str:
         f"saoyan clip, yolov5n, whole `python -m app process` processes, {results['repeats']} alternating repeats "
         f"(medians; {results['before']} = before):",
         "",
-        "| rerun | before | after | after / before |",
-        "|---|---|---|---|",
+        "| run | wall before | wall after | after / before | CPU before | CPU after |",
+        "|---|---|---|---|---|---|",
     ]
     before, after = results["medians"]["before"], results["medians"]["after"]
+    cpu_before, cpu_after = results["cpu_medians"]["before"], results["cpu_medians"]["after"]
     for kind in ("skip", "re-analyse", "native"):
         if kind in after:
-            lines.append(f"| {kind} | {before[kind]:.2f} s | {after[kind]:.2f} s | {after[kind] / before[kind]:.2f} |")
+            lines.append(f"| {kind} | {before[kind]:.2f} s | {after[kind]:.2f} s | {after[kind] / before[kind]:.2f} | "
+                         f"{cpu_before[kind]:.2f} s | {cpu_after[kind]:.2f} s |")  # fmt: skip
     lines.append(f"\nstatuses: {results['statuses']}")
     if results["same_tracks"] is not None:
         lines.append(f"native runs store the same track points before and after: {results['same_tracks']}")
