@@ -11,7 +11,9 @@ rect, confidence 0.25, NMS IoU 0.45, the same one-line camera file). Each repeat
 (default: ``backend = "torch"`` and ``backend = "auto"``) and then the reference, so load from other processes
 hits all of them alike; the speed-up of a variant is the median over repeats of (reference wall / its wall)
 within the repeat. Ours is timed from the call to ``process_videos`` to its return (model loading, the ONNX
-export of ``auto`` and the database included); the reference is timed warm, after its model is built.
+graph of ``auto`` and the database included), or with ``--variants process`` as a whole new process (imports and
+start-up too: issue 29's measure, ``>= 2x`` the reference's frame loop); the reference is timed warm, after its
+model is built.
 ONNX Runtime does not obey the ISA caps (its MLAS kernels choose from cpuid): only ``avx2_cpuid.so`` (built from
 avx2_cpuid.c, see there; ``perf_suite.py --isa avx2`` builds and preloads it) caps it, and a capped run without
 it says that its ONNX Runtime rows are not capped.
@@ -25,7 +27,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from bench_env import AVX2_CAP, cpu_banner, cpu_facts, mlas_uncapped, reexec_inside
+from bench_env import AVX2_CAP, ROOT, cpu_banner, cpu_facts, mlas_uncapped, reexec_inside
 
 CLIP = "saoyan_vehiclecounting/test.mp4"
 VARIANTS = ("torch", "auto")
@@ -35,7 +37,7 @@ def run(clip: str = CLIP, repeats: int = 3, precision: str = "auto", variants: t
     import numpy as np
     import torch
 
-    from pipeline_speed import Reference, find_named_clips, run_ours
+    from pipeline_speed import Reference, find_named_clips, run_ours, run_ours_cli
 
     facts = cpu_facts()
     print(cpu_banner(facts), flush=True)
@@ -47,7 +49,13 @@ def run(clip: str = CLIP, repeats: int = 3, precision: str = "auto", variants: t
     with tempfile.TemporaryDirectory(prefix="clip-speed-") as tmp:
         for repeat in range(repeats):
             for backend in variants:
-                got = run_ours(clips, Path(tmp) / f"{backend}-{repeat}", None, "none", backend, 1, precision)
+                if backend == "process":  # as a user runs it: a new process, start-up included
+                    folder = Path(tmp) / f"process-{repeat}"
+                    got = run_ours_cli(ROOT, clips, folder, None, "none")
+                    got["detector"] = "backend auto, a new process (start-up included)"
+                    got["crossings"] = _crossings(folder / "traffic.duckdb")
+                else:
+                    got = run_ours(clips, Path(tmp) / f"{backend}-{repeat}", None, "none", backend, 1, precision)
                 walls[backend].append(got["wall_s"])
                 last[backend] = got
             got = reference.run_night(clips, None)
@@ -73,6 +81,13 @@ def run(clip: str = CLIP, repeats: int = 3, precision: str = "auto", variants: t
         rows.append(row)
     return {"clip": clip, "repeats": repeats, "torch": torch.__version__, "threads": torch.get_num_threads(),
             "cpu_facts": facts, "loadavg_1min": loads, "rows": rows}  # fmt: skip
+
+
+def _crossings(database: Path) -> int:
+    import duckdb
+
+    with duckdb.connect(str(database), read_only=True) as con:
+        return int(con.execute("SELECT count(*) FROM line_crossings").fetchone()[0])
 
 
 def format_table(results: dict) -> str:
@@ -102,7 +117,10 @@ def main() -> None:
     parser.add_argument("--clip", default=CLIP, help="a clip under ../shared/data/videos")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--precision", choices=["auto", "float32", "bfloat16"], default="auto")
-    parser.add_argument("--variants", nargs="+", choices=["torch", "onnx", "auto"], default=list(VARIANTS))
+    parser.add_argument("--variants", nargs="+", choices=["torch", "onnx", "auto", "process"], default=list(VARIANTS),
+                        help="process: ours as a new `traffic-job process`, its start-up (imports, model, the "
+                        "ONNX graph from the cache after the first repeat) timed too, against the reference's "
+                        "warm frame loop")  # fmt: skip
     parser.add_argument("--json", type=Path, help="also write the results here")
     args = parser.parse_args()
     if any(k in os.environ for k in AVX2_CAP) and args.precision == "auto":
