@@ -26,7 +26,10 @@ An extra output crossing (track ``p``, frame ``f``) is laid to the vehicle that 
 - ``fragment``: the vehicle's crossing of this line and direction was counted by another track (two fragments
   both counted; for an entry crossing, one the dedupe should have dropped).
 - ``off_time``: the vehicle's crossing this way is missed, and this one is more than ``frame_tolerance`` off.
-- ``wrong_direction``: the vehicle crossed this line the other way only.
+- ``recrossed``: the vehicle crossed this line the other way only, and this very track counted that crossing
+  too: the box went back over the line (a U-turn the vehicle did not make).
+- ``wrong_direction``: the vehicle crossed this line the other way only (and no other crossing of it by this
+  track was matched).
 - ``entry_extra``: an entry crossing of a vehicle that did not cross this line (it appeared past it).
 - ``not_in_truth``: a plain crossing of a vehicle that did not cross this line in the truth (an identity switch
   carried the track over, or the box wandered across the line).
@@ -47,8 +50,8 @@ from app.types import TrackPoints, TrackSummary
 
 MISSED_CAUSES = ("untracked", "wrong_direction", "entry_dropped", "off_time", "ended_before_line", "born_past_line",
                  "tracked_not_counted")
-EXTRA_CAUSES = ("false_track", "ignored_vehicle", "fragment", "off_time", "wrong_direction", "entry_extra",
-                "not_in_truth")
+EXTRA_CAUSES = ("false_track", "ignored_vehicle", "fragment", "off_time", "recrossed", "wrong_direction",
+                "entry_extra", "not_in_truth")
 
 
 @dataclass(frozen=True)
@@ -123,6 +126,7 @@ def classify_count_errors(
         vehicles_of.setdefault(p, []).append(g)
 
     matched_truth, matched_out = set(), set()
+    matched_pairs = set()  # (truth track, line, direction, output track)
     for line in lines:
         for direction in line.directions:
             t_idx = np.flatnonzero((truth.line_id == line.id) & (truth.direction == direction))
@@ -139,6 +143,8 @@ def classify_count_errors(
             good = score[rows, cols] > 0
             matched_truth.update(t_idx[rows[good]].tolist())
             matched_out.update(o_idx[cols[good]].tolist())
+            matched_pairs.update((int(truth.track_id[t]), line.id, direction, int(counted.track_id[o]))
+                                 for t, o in zip(t_idx[rows[good]].tolist(), o_idx[cols[good]].tolist()))
 
     truth_keys = set(zip(truth.track_id.tolist(), truth.line_id.tolist(), truth.direction.tolist()))
     matched_truth_keys = {(int(truth.track_id[t]), truth.line_id[t], truth.direction[t]) for t in matched_truth}
@@ -195,7 +201,7 @@ def classify_count_errors(
             elif (g, line_id, direction) in truth_keys:
                 cause = "off_time"
             elif (g, line_id, other) in truth_keys:
-                cause = "wrong_direction"
+                cause = "recrossed" if (g, line_id, other, p) in matched_pairs else "wrong_direction"
             elif (p, line_id, direction) not in plain:
                 cause = "entry_extra"
             else:

@@ -63,6 +63,8 @@ KITTI_IMAGE_HW = (375, 1242)
 SEQUENCES = ("0000", "0002", "0003", "0004", "0005", "0007", "0009", "0011", "0017", "0020")
 QUICK_SEQUENCES = ("0000", "0002", "0003", "0004", "0017")
 BOXMOT = ("bytetrack", "ocsort", "botsort")
+FRAME_TOLERANCE = 3
+"""How many frames apart a truth and an output crossing may be and still match, at every rate."""
 
 
 WEAK_DETECTOR = {"rescue_min_hits": 3, "rescue_min_s": 1.0, "rescue_min_density": 0.3, "tentative_max_gap_s": 0.45,
@@ -145,26 +147,64 @@ def subsample(rows, step: int):
     return dataclasses.replace(picked, frame=(picked.frame - 1) // step + 1)
 
 
-def count_lines(points, width: int, height: int, entry_lookback_s: float) -> dict[tuple[str, str], int]:
-    """Crossings per (line, direction) of two vertical lines at 1/3 and 2/3 of the width."""
-    from app.analytics.crossings import line_crossings
+def kitti_lines(width: int, height: int):
+    """The zones of two vertical count lines at 1/3 and 2/3 of the width."""
     from app.analytics.zones import parse_zones
-    from app.config import AnalyticsConfig
-    from app.types import TrackSummary
 
-    zones = parse_zones({
+    return parse_zones({
         "camera": "kitti", "frame_size": [width, height],
         "lines": [{"id": f"x{k}", "points": [[width * k / 3, 0], [width * k / 3, height]],
                    "directions": ["leftward", "rightward"]} for k in (1, 2)],
     })
-    summary = TrackSummary.from_points(points)
-    analytics = AnalyticsConfig()
-    crossings = line_crossings(points, summary, zones.lines, zones.anchor, analytics.min_crossing_distance_px,
-                               entry_lookback_s)
+
+
+def count_lines(points, width: int, height: int, entry_lookback_s: float):
+    """Crossings (LineCrossings) of two vertical lines at 1/3 and 2/3 of the width."""
+    from app.analytics.crossings import line_crossings
+    from app.config import AnalyticsConfig
+    from app.types import TrackSummary
+
+    zones = kitti_lines(width, height)
+    return line_crossings(points, TrackSummary.from_points(points), zones.lines, zones.anchor,
+                          AnalyticsConfig().min_crossing_distance_px, entry_lookback_s)
+
+
+def per_line(crossings) -> dict[tuple[str, str], int]:
+    """Crossings per (line, direction)."""
     counts: dict[tuple[str, str], int] = {}
     for line, direction in zip(crossings.line_id, crossings.direction):
         counts[(line, direction)] = counts.get((line, direction), 0) + 1
     return counts
+
+
+def error_causes(truth_points, truth, points, zones, ignored_points=None) -> dict[str, int]:
+    """Missed and extra crossings by cause (:func:`app.evaluate.count_errors.classify_count_errors`, the job's
+    analytics defaults, a tolerance of :data:`FRAME_TOLERANCE` frames)."""
+    from app.config import AnalyticsConfig
+    from app.evaluate.count_errors import classify_count_errors, tally
+
+    analytics = AnalyticsConfig()
+    return tally(classify_count_errors(truth_points, truth, points, zones.lines, zones.anchor,
+                                       analytics.min_crossing_distance_px, analytics.entry_lookback_s,
+                                       FRAME_TOLERANCE, ignored_points=ignored_points))
+
+
+def add_causes(total: dict[str, int], part: dict[str, int]) -> None:
+    for k, v in part.items():
+        total[k] = total.get(k, 0) + v
+
+
+def format_causes(title: str, causes: dict[str, dict[str, int]]) -> str:
+    """One row per cause with a nonzero count, one column per tracker."""
+    names = list(causes)
+    keys = [k for k in next(iter(causes.values()), {}) if any(causes[n][k] for n in names)]
+    width = max([24, *(len(k) + 2 for k in keys)])
+    lines = [title, f"{'cause':<{width}}" + "".join(f"{n.replace('ours ', ''):>{max(9, len(n) - 3)}}" for n in names)]
+    for k in keys:
+        lines.append(f"{k:<{width}}" + "".join(f"{causes[n][k]:>{max(9, len(n) - 3)}d}" for n in names))
+    lines.append(f"{'missed + extra':<{width}}" + "".join(f"{sum(causes[n].values()):>{max(9, len(n) - 3)}d}"
+                                                         for n in names))
+    return "\n".join(lines)
 
 
 def count_error(counts: dict, truth: dict) -> int:
@@ -180,12 +220,14 @@ def kitti(quick: bool, which: str = "all") -> dict:
 
     data = SHARED / "kitti-tracking"
     image = np.zeros((*KITTI_IMAGE_HW, 3), np.uint8)
+    zones = kitti_lines(KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0])
     configs = ours_configs()
     trackers = [*(configs if which != "boxmot" else ()), *(BOXMOT if which != "ours" else ())]
     results = {}
     for fps, step in ((10, 1), (5, 2)):
         counts = {name: [] for name in trackers}
         errors, seconds = dict.fromkeys(trackers, 0), dict.fromkeys(trackers, 0.0)
+        causes: dict[str, dict[str, int]] = {name: {} for name in trackers}
         truth_total, n_frames = 0, 0
         for seq in QUICK_SEQUENCES if quick else SEQUENCES:
             gt, distractors = read_kitti_labels(data / "label_02" / f"{seq}.txt")
@@ -201,8 +243,13 @@ def kitti(quick: bool, which: str = "all") -> dict:
                                     np.ones(len(gt), np.float32), np.zeros(len(gt), np.int64))
             order = np.lexsort((gt_points.frame, gt_points.track_id))
             gt_points = gt_points.select(order)
-            truth = count_lines(gt_points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], 0.0)  # complete tracks: plain rule
+            truth_crossings = count_lines(gt_points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], 0.0)  # complete: plain
+            truth = per_line(truth_crossings)
             truth_total += sum(truth.values())
+            ignored = TrackPoints(distractors.ids, distractors.frame - 1, (distractors.frame - 1) / fps,
+                                  np.concatenate([distractors.xywh[:, :2], distractors.xywh[:, :2]
+                                                  + distractors.xywh[:, 2:]], 1).astype(np.float32),
+                                  np.ones(len(distractors), np.float32), np.zeros(len(distractors), np.int64))
             for name in trackers:
                 if name in BOXMOT:
                     points, secs = run_boxmot(name, frames, fps, image)
@@ -211,14 +258,17 @@ def kitti(quick: bool, which: str = "all") -> dict:
                 seconds[name] += secs
                 counts[name].append(score_sequence(gt, points_to_rows(points), distractors=distractors))
                 found = count_lines(points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], AnalyticsConfig().entry_lookback_s)
-                errors[name] += count_error(found, truth)
+                errors[name] += count_error(per_line(found), truth)
+                add_causes(causes[name], error_causes(gt_points, truth_crossings, points, zones, ignored))
         table = {}
         for name in trackers:
             summary = MotCounts.combine(counts[name]).summary()
             table[name] = {k: float(summary[k]) for k in ("HOTA", "MOTA", "IDF1", "IDSW")}
-            table[name].update(count_error=errors[name], truth=truth_total, frames_per_s=n_frames / seconds[name])
+            table[name].update(count_error=errors[name], truth=truth_total, frames_per_s=n_frames / seconds[name],
+                               causes=causes[name])
         results[f"{fps} fps"] = table
         print(format_kitti(f"KITTI at {fps} fps ({n_frames} frames)", table), flush=True)
+        print(format_causes(f"KITTI at {fps} fps: count errors by cause", causes), flush=True)
     return results
 
 
@@ -285,7 +335,8 @@ def synthetic(quick: bool) -> dict:
     results = {}
     seeds = (1,) if quick else (1, 2)
     for fps in (5, 10, 25):
-        totals = {name: [0, 0] for name in [*trackers, "bytetrack"]}
+        totals = {name: [0, 0] for name in [*trackers, *BOXMOT]}
+        causes: dict[str, dict[str, int]] = {name: {} for name in totals}
         for seed in seeds:
             with tempfile.TemporaryDirectory() as tmp:
                 files = render_scene(SceneSpec(fps=fps, duration_s=30.0 if quick else 60.0, seed=seed,
@@ -297,9 +348,10 @@ def synthetic(quick: bool) -> dict:
                                          np.random.default_rng(seed), (320, 180))
                 true_count = len(truth["line_crossings"])
                 image = np.zeros((180, 320, 3), np.uint8)
+                gt_points, truth_crossings = synthetic_truth(gt, truth, fps)
                 for name in totals:
-                    if name == "bytetrack":
-                        points, _ = run_boxmot("bytetrack", frames, fps, image, SYNTHETIC_HIGH)
+                    if name in BOXMOT:
+                        points, _ = run_boxmot(name, frames, fps, image, SYNTHETIC_HIGH)
                     else:
                         points, _ = run_ours(trackers[name], frames, fps)
                     summary = TrackSummary.from_points(points)
@@ -307,11 +359,32 @@ def synthetic(quick: bool) -> dict:
                                            analytics.min_crossing_distance_px, analytics.entry_lookback_s)
                     totals[name][0] += len(found)
                     totals[name][1] += true_count
-        results[f"{fps} fps"] = {name: {"counted": c, "truth": t, "error": (c - t) / max(t, 1)}
+                    add_causes(causes[name], error_causes(gt_points, truth_crossings, points, zones))
+        results[f"{fps} fps"] = {name: {"counted": c, "truth": t, "error": (c - t) / max(t, 1), "causes": causes[name]}
                                  for name, (c, t) in totals.items()}
         print(f"synthetic weak detector at {fps} fps: " + ", ".join(
             f"{name} {c}/{t} ({100 * (c - t) / max(t, 1):+.1f}%)" for name, (c, t) in totals.items()), flush=True)
+        print(format_causes(f"synthetic at {fps} fps: count errors by cause", causes), flush=True)
     return results
+
+
+def synthetic_truth(gt, truth: dict, fps: float):
+    """The scene's vehicles as TrackPoints (0-based frames, as the trackers are run) and its exact crossings as
+    LineCrossings, for :func:`error_causes`."""
+    from app.analytics.crossings import LineCrossings
+    from app.types import TrackPoints
+
+    order = np.lexsort((gt.frame, gt.ids))
+    points = TrackPoints(gt.ids[order], gt.frame[order] - 1, (gt.frame[order] - 1) / fps,
+                         gt.xyxy[order].astype(np.float32), np.ones(len(gt), np.float32), gt.cls[order])
+    events = truth["line_crossings"]
+    crossings = LineCrossings(np.array([e["track_id"] for e in events], np.int64),
+                              np.array([e["line"] for e in events], object),
+                              np.array([e["direction"] for e in events], object),
+                              np.array([e["frame"] for e in events], np.int64),
+                              np.array([e["t_seconds"] for e in events], np.float64),
+                              np.zeros(len(events), np.int64))
+    return points, crossings
 
 
 def weak_detections(frames, rng: np.random.Generator, size: tuple[int, int]):
