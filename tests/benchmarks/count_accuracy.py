@@ -32,6 +32,13 @@ CPU model, flags, torch kernel capability and load average first. Sections:
    the batch birth of :mod:`app.track.refine`, and here :data:`WEAK_MIN_CONF`); it runs on KITTI too, to show
    what it costs there.
 
+Count errors by cause (KITTI and synthetic, every tracker): :func:`app.evaluate.count_errors.classify_count_errors`
+matches each truth crossing to an output crossing of the same line and direction within :data:`FRAME_TOLERANCE`
+frames whose track overlaps the truth vehicle's (IoU >= 0.5 in a shared frame), and names the cause of each one
+left over, missed or extra (KITTI's vans and DontCare regions are the ignored vehicles); the table lists the
+nonzero causes. The count error above nets misses against extras per line and direction, so it is at most the
+table's ``missed + extra``. The saoyan truth is a count per line, with no vehicles to match, so it has no table.
+
 Tracker speed is given in frames per CPU-second of the update calls (ours: and the batch refinement), the
 calling thread's CPU time, which moves far less than wall time when the shared 2-core machine is busy.
 """
@@ -197,13 +204,14 @@ def add_causes(total: dict[str, int], part: dict[str, int]) -> None:
 def format_causes(title: str, causes: dict[str, dict[str, int]]) -> str:
     """One row per cause with a nonzero count, one column per tracker."""
     names = list(causes)
+    shown = {n: n.removeprefix("ours ") for n in names}
+    widths = {n: max(9, len(shown[n]) + 2) for n in names}
     keys = [k for k in next(iter(causes.values()), {}) if any(causes[n][k] for n in names)]
     width = max([24, *(len(k) + 2 for k in keys)])
-    lines = [title, f"{'cause':<{width}}" + "".join(f"{n.replace('ours ', ''):>{max(9, len(n) - 3)}}" for n in names)]
+    lines = [title, f"{'cause':<{width}}" + "".join(f"{shown[n]:>{widths[n]}}" for n in names)]
     for k in keys:
-        lines.append(f"{k:<{width}}" + "".join(f"{causes[n][k]:>{max(9, len(n) - 3)}d}" for n in names))
-    lines.append(f"{'missed + extra':<{width}}" + "".join(f"{sum(causes[n].values()):>{max(9, len(n) - 3)}d}"
-                                                         for n in names))
+        lines.append(f"{k:<{width}}" + "".join(f"{causes[n][k]:>{widths[n]}d}" for n in names))
+    lines.append(f"{'missed + extra':<{width}}" + "".join(f"{sum(causes[n].values()):>{widths[n]}d}" for n in names))
     return "\n".join(lines)
 
 
