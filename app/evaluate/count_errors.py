@@ -188,7 +188,8 @@ def classify_count_errors(
         errors.append(CountError(line_id, direction, "missed", cause, g, -1, f))
 
     for o in unmatched_out:
-        p, line_id, direction, f = int(counted.track_id[o]), counted.line_id[o], counted.direction[o], int(counted.frame[o])
+        p, line_id, direction = int(counted.track_id[o]), counted.line_id[o], counted.direction[o]
+        f = int(counted.frame[o])
         vehicles = vehicles_of.get(p, [])
         g = -1
         if not vehicles:

@@ -368,8 +368,8 @@ def synthetic(quick: bool) -> dict:
                     totals[name][0] += len(found)
                     totals[name][1] += true_count
                     add_causes(causes[name], error_causes(gt_points, truth_crossings, points, zones))
-        results[f"{fps} fps"] = {name: {"counted": c, "truth": t, "error": (c - t) / max(t, 1), "causes": causes[name]}
-                                 for name, (c, t) in totals.items()}
+        results[f"{fps} fps"] = {name: {"counted": c, "truth": t, "error": (c - t) / max(t, 1),
+                                        "causes": causes[name]} for name, (c, t) in totals.items()}
         print(f"synthetic weak detector at {fps} fps: " + ", ".join(
             f"{name} {c}/{t} ({100 * (c - t) / max(t, 1):+.1f}%)" for name, (c, t) in totals.items()), flush=True)
         print(format_causes(f"synthetic at {fps} fps: count errors by cause", causes), flush=True)
