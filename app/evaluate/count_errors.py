@@ -8,11 +8,12 @@ among those, the assignment maximises the overlap frames of the matched pairs. W
 A missed truth crossing (vehicle ``g``, frame ``f``) gets the first cause that applies:
 
 - ``untracked``: no output track overlaps the vehicle at all.
-- ``wrong_direction``: a track of the vehicle counted the line the other way (an unmatched crossing), and the truth
-  has no crossing of the vehicle that way.
+- ``wrong_direction``: a track of the vehicle counted the line the other way (an unmatched crossing, the track on
+  the vehicle within ``frame_tolerance`` frames of it), and the truth has no crossing of the vehicle that way.
 - ``entry_dropped``: a track of the vehicle has an entry crossing of the line (see :mod:`app.analytics.crossings`)
   when counted alone, which the dedupe against other tracks dropped.
-- ``off_time``: a track of the vehicle counted the line this way, but more than ``frame_tolerance`` frames off.
+- ``off_time``: a track of the vehicle counted the line this way (on the vehicle, as above), but more than
+  ``frame_tolerance`` frames off.
 - ``ended_before_line``: the vehicle's tracks last overlap it before ``f``, or one ended before ``f`` and the next
   began after it (a fragment break at the line, and the later fragment's entry was not counted).
 - ``born_past_line``: the vehicle's tracks first overlap it after ``f`` and no entry crossing counted it.
@@ -23,6 +24,8 @@ An extra output crossing (track ``p``, frame ``f``) is laid to the vehicle that 
 
 - ``false_track``: ``p`` overlaps no vehicle of the truth (nor an ignored one).
 - ``ignored_vehicle``: ``p`` overlaps only vehicles the truth does not count (``ignored_points``: KITTI's vans).
+- ``left_vehicle``: ``p`` overlaps no vehicle within ``frame_tolerance`` frames of ``f``: its box had left the
+  vehicle it followed (a coasting box, or an identity switch across the line).
 - ``fragment``: the vehicle's crossing of this line and direction was counted by another track (two fragments
   both counted; for an entry crossing, one the dedupe should have dropped).
 - ``off_time``: the vehicle's crossing this way is missed, and this one is more than ``frame_tolerance`` off.
@@ -50,8 +53,8 @@ from app.types import TrackPoints, TrackSummary
 
 MISSED_CAUSES = ("untracked", "wrong_direction", "entry_dropped", "off_time", "ended_before_line", "born_past_line",
                  "tracked_not_counted")
-EXTRA_CAUSES = ("false_track", "ignored_vehicle", "fragment", "off_time", "recrossed", "wrong_direction",
-                "entry_extra", "not_in_truth")
+EXTRA_CAUSES = ("false_track", "ignored_vehicle", "left_vehicle", "fragment", "off_time", "recrossed",
+                "wrong_direction", "entry_extra", "not_in_truth")
 
 
 @dataclass(frozen=True)
@@ -159,6 +162,20 @@ def classify_count_errors(
                                             entry_lookback_s)) if entry_lookback_s > 0 else set()
         return alone[p]
 
+    vehicle_at: dict[int, tuple[int, int]] = {}  # unmatched output -> (its vehicle, frames from the crossing)
+    for o in unmatched_out:
+        p, f = int(counted.track_id[o]), int(counted.frame[o])
+        gaps = {v: int(np.abs(overlap[(v, p)] - f).min()) for v in vehicles_of.get(p, [])}
+        if gaps:
+            g = min(gaps, key=lambda v: (gaps[v], -len(overlap[(v, p)])))
+            vehicle_at[o] = (g, gaps[g])
+
+    def counted_by(g: int, line_id: str, direction: str) -> bool:
+        """Whether an unmatched crossing of this line and direction was counted on vehicle ``g`` (its track
+        overlapped ``g`` within ``frame_tolerance`` frames of it)."""
+        return any(counted.line_id[o] == line_id and counted.direction[o] == direction and o in vehicle_at
+                   and vehicle_at[o][0] == g and vehicle_at[o][1] <= frame_tolerance for o in unmatched_out)
+
     errors = []
     for t in range(len(truth)):
         if t in matched_truth:
@@ -168,14 +185,11 @@ def classify_count_errors(
         other = next(d for ln in lines if ln.id == line_id for d in ln.directions if d != direction)
         if not tracks:
             cause = "untracked"
-        elif (g, line_id, other) not in truth_keys and any(
-                counted.track_id[o] in tracks and counted.line_id[o] == line_id and counted.direction[o] == other
-                for o in unmatched_out):
+        elif (g, line_id, other) not in truth_keys and counted_by(g, line_id, other):
             cause = "wrong_direction"
         elif any((p, line_id, direction) in entry_alone(p) - counted_keys for p in tracks):
             cause = "entry_dropped"
-        elif any(counted.track_id[o] in tracks and counted.line_id[o] == line_id and counted.direction[o] == direction
-                 for o in unmatched_out):
+        elif counted_by(g, line_id, direction):
             cause = "off_time"
         else:
             spans = [(int(overlap[(g, p)][0]), int(overlap[(g, p)][-1])) for p in tracks]
@@ -190,22 +204,21 @@ def classify_count_errors(
     for o in unmatched_out:
         p, line_id, direction = int(counted.track_id[o]), counted.line_id[o], counted.direction[o]
         f = int(counted.frame[o])
-        vehicles = vehicles_of.get(p, [])
-        g = -1
-        if not vehicles:
+        g, gap = vehicle_at.get(o, (-1, 0))
+        other = next(d for ln in lines if ln.id == line_id for d in ln.directions if d != direction)
+        if g < 0:
             cause = "ignored_vehicle" if p in ignored else "false_track"
+        elif gap > frame_tolerance:
+            cause = "left_vehicle"
+        elif (g, line_id, direction) in matched_truth_keys:
+            cause = "fragment"
+        elif (g, line_id, direction) in truth_keys:
+            cause = "off_time"
+        elif (g, line_id, other) in truth_keys:
+            cause = "recrossed" if (g, line_id, other, p) in matched_pairs else "wrong_direction"
+        elif (p, line_id, direction) not in plain:
+            cause = "entry_extra"
         else:
-            g = min(vehicles, key=lambda v: (int(np.abs(overlap[(v, p)] - f).min()), -len(overlap[(v, p)])))
-            other = next(d for ln in lines if ln.id == line_id for d in ln.directions if d != direction)
-            if (g, line_id, direction) in matched_truth_keys:
-                cause = "fragment"
-            elif (g, line_id, direction) in truth_keys:
-                cause = "off_time"
-            elif (g, line_id, other) in truth_keys:
-                cause = "recrossed" if (g, line_id, other, p) in matched_pairs else "wrong_direction"
-            elif (p, line_id, direction) not in plain:
-                cause = "entry_extra"
-            else:
-                cause = "not_in_truth"
+            cause = "not_in_truth"
         errors.append(CountError(line_id, direction, "extra", cause, g, p, f))
     return sorted(errors, key=lambda e: (e.line_id, e.direction, e.kind, e.frame))

@@ -27,7 +27,8 @@ def scene():
     slow = line_path((1600, 480), (1600, 530), 26)  # 2 px a frame, crosses at step 10
     truth_tracks = {1: down(200), 2: down(300), 3: down(400), 4: down(500), 5: down(600), 6: down(640),
                     7: down(900), 8: down(1000), 9: line_path((1100, 510), (1100, 700), 20),
-                    11: line_path((1400, 300), (1400, 490), 20), 13: slow, 14: down(1700), 15: down(1800)}
+                    11: line_path((1400, 300), (1400, 490), 20), 13: slow, 14: down(1700), 15: down(1800),
+                    16: down(1900, 0, 14)}
     truth_t0 = starts({g: 0 for g in truth_tracks} | {9: 21})
     truth_points = track_points(truth_tracks, FPS, truth_t0)
     truth = line_crossings(truth_points, summary(truth_points), [ACROSS], "bottom_center", 3.0, 0.0)
@@ -48,10 +49,11 @@ def scene():
         112: down(1500),                      # a vehicle the truth ignores
         113: slow + [0.0, 10.0],              # 10 px ahead of vehicle 13 (IoU 0.5): crosses 5 frames early
         114: clipped,                         # overlaps vehicle 14 on both sides of the line, never crosses
-        115: np.concatenate([down(1800, 0, 26), line_path((1800, 560), (1800, 480), 9)[1:]]),  # and back up
+        115: np.concatenate([down(1800, 0, 23), [[1800, 515], [1800, 495], [1800, 480]]]),  # and back up at once
+        116: down(1900),                      # vehicle 16 is gone after y = 440; its box goes on over the line
     }
     output_t0 = starts({101: 0, 103: 0, 104: 30, 106: 0, 105: 24, 107: 0, 118: 0, 108: 14, 109: 21, 110: 0,
-                        111: 0, 112: 0, 113: 0, 114: 0, 115: 0})
+                        111: 0, 112: 0, 113: 0, 114: 0, 115: 0, 116: 0})
     return truth_points, truth, ignored, track_points(output_tracks, FPS, output_t0)
 
 
@@ -67,7 +69,7 @@ def test_each_cause_of_a_count_error_is_named_once():
     assert extra["fragment"] in (108, 118)
     assert {k: v for k, v in extra.items() if k != "fragment"} == {
         "wrong_direction": 107, "entry_extra": 109, "false_track": 110, "not_in_truth": 111, "ignored_vehicle": 112,
-        "off_time": 113, "recrossed": 115}
+        "off_time": 113, "recrossed": 115, "left_vehicle": 116}
 
 
 def test_a_perfect_output_has_no_count_errors():
