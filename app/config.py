@@ -285,6 +285,10 @@ class TrackerConfig:
     """Refinement: how far apart (in box heights) the two fragments' extrapolations across the gap may be."""
     interpolate_max_gap_s: float = field(default=1.0, metadata={"check": _non_negative})
     """Refinement: gaps inside a track up to this long are filled (linked gaps always are)."""
+    refine_window_s: float = field(default=300.0, metadata={"check": _positive, "rows": False})
+    """Refinement: seconds of video between two windows of the batch refinement. At each window's end the
+    tracks nothing still to come can change are refined and handed on, the others wait (:mod:`app.track.refine`):
+    the same points as one pass over the whole video, in memory bounded by the window, not the video."""
     rescue_min_hits: int = field(default=0, metadata={"check": _non_negative})
     """Refinement, batch birth: tentative tracks that die unconfirmed are kept as candidate fragments, and a chain
     of them that the linking joins into one path becomes a track when it has at least this many hits (a weak

@@ -7,6 +7,7 @@ and the line, never silently dropped.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,30 +48,79 @@ class MotRows:
 
 def read_mot(path: Path) -> MotRows:
     """Parse a MOTChallenge file (comma or whitespace separated, 6 to 10 columns)."""
+    parts = list(iter_mot(path))
+    return _concatenate(parts) if parts else _rows(np.zeros((0, 10)))
+
+
+def iter_mot(path: Path, chunk_lines: int = 100_000) -> Iterator[MotRows]:
+    """The rows of a MOTChallenge file in file order, ``chunk_lines`` lines at a time (as :func:`read_mot`
+    parses them, without holding the whole file)."""
     path = Path(path)
     try:
-        text = path.read_text()
+        source = path.open()
     except OSError as exc:
         raise InputFormatError(f"{path}: cannot read: {exc.strerror or exc}") from exc
-    rows: list[list[float]] = []
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        line = line.strip()
-        if not line or line.startswith("#"):
-            continue
-        fields = line.replace(",", " ").split()
-        if len(fields) < 6:
-            raise InputFormatError(f"{path}:{lineno}: expected at least 6 columns, got {len(fields)}")
+    with source:
+        rows: list[list[float]] = []
         try:
-            values = [float(v) for v in fields[:10]]
-        except ValueError as exc:
-            raise InputFormatError(f"{path}:{lineno}: not a number: {exc}") from exc
-        values += [-1.0] * (10 - len(values))
-        if values[0] < 1 or values[0] != int(values[0]):
-            raise InputFormatError(f"{path}:{lineno}: frame must be an integer >= 1, got {fields[0]}")
-        if values[4] < 0 or values[5] < 0:
-            raise InputFormatError(f"{path}:{lineno}: negative box width or height")
-        rows.append(values)
-    data = np.asarray(rows, np.float64).reshape(-1, 10)
+            for lineno, line in enumerate(source, start=1):
+                values = _parse_line(path, lineno, line)
+                if values is not None:
+                    rows.append(values)
+                if len(rows) == chunk_lines:
+                    yield _rows(np.asarray(rows, np.float64))
+                    rows = []
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputFormatError(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from exc
+        if rows:
+            yield _rows(np.asarray(rows, np.float64))
+
+
+def frames_ascending(path: Path) -> bool:
+    """Whether the frame numbers of a MOTChallenge file never decrease from one row to the next (a cheap scan of
+    the first column; the rows are not checked here)."""
+    last = -1.0
+    try:
+        with Path(path).open() as source:
+            for line in source:
+                line = line.lstrip()
+                if not line or line.startswith("#"):
+                    continue
+                head = line.split(",", 1)[0].split(None, 1)[0]
+                try:
+                    frame = float(head)
+                except ValueError:
+                    return False
+                if frame < last:
+                    return False
+                last = frame
+    except (OSError, UnicodeDecodeError):
+        return False
+    return True
+
+
+def _parse_line(path: Path, lineno: int, line: str) -> list[float] | None:
+    """The 10 values of one line (missing columns -1), None for a blank or comment line."""
+    line = line.strip()
+    if not line or line.startswith("#"):
+        return None
+    fields = line.replace(",", " ").split()
+    if len(fields) < 6:
+        raise InputFormatError(f"{path}:{lineno}: expected at least 6 columns, got {len(fields)}")
+    try:
+        values = [float(v) for v in fields[:10]]
+    except ValueError as exc:
+        raise InputFormatError(f"{path}:{lineno}: not a number: {exc}") from exc
+    values += [-1.0] * (10 - len(values))
+    if values[0] < 1 or values[0] != int(values[0]):
+        raise InputFormatError(f"{path}:{lineno}: frame must be an integer >= 1, got {fields[0]}")
+    if values[4] < 0 or values[5] < 0:
+        raise InputFormatError(f"{path}:{lineno}: negative box width or height")
+    return values
+
+
+def _rows(data: np.ndarray) -> MotRows:
+    data = data.reshape(-1, 10)
     return MotRows(
         frame=data[:, 0].astype(np.int64),
         ids=data[:, 1].astype(np.int64),
@@ -79,6 +129,13 @@ def read_mot(path: Path) -> MotRows:
         cls=data[:, 7].astype(np.int64),
         visibility=data[:, 8].copy(),
     )
+
+
+def _concatenate(parts: list[MotRows]) -> MotRows:
+    if len(parts) == 1:
+        return parts[0]
+    return MotRows(*(np.concatenate([getattr(p, f) for p in parts]) for f in
+                     ("frame", "ids", "xywh", "score", "cls", "visibility")))
 
 
 def write_mot(path: Path, frame, ids, xyxy, score, cls) -> None:

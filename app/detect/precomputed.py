@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import bisect
 import functools
-import hashlib
 import os
 from pathlib import Path
 
 import numpy as np
 
 from app.errors import InputFormatError
-from app.common.motfile import read_mot
+from app.common.files import file_sha256
+from app.common.motfile import MotRows, frames_ascending, iter_mot, read_mot
 from app.types import Detections, Frame
 
 
@@ -61,22 +61,49 @@ def find_detection_file(folder: Path, video: Path) -> Path:
 
 
 class PrecomputedDetections:
-    """Detections of one video from its det file, served per frame (frames in the file are 1-based)."""
+    """Detections of one video from its det file, served per frame (frames in the file are 1-based).
+
+    A file whose frames never go back (as detectors write them, and the reference files are) is read as the
+    video goes, a chunk of lines at a time, so memory does not grow with the video; any other file is read and
+    sorted whole first."""
 
     def __init__(self, path: Path) -> None:
-        rows = read_mot(path)
         self.path = path
-        self.model_sha256 = hashlib.sha256(path.read_bytes()).hexdigest()
-        order = np.argsort(rows.frame, kind="stable")
-        self._frame = rows.frame[order]
-        self._xyxy = rows.xyxy[order].astype(np.float32)
-        self._conf = rows.score[order].astype(np.float32)
-        self._cls = rows.cls[order]
+        self.model_sha256 = file_sha256(path)
+        self._chunks = iter_mot(path) if frames_ascending(path) else iter([_sorted(read_mot(path))])
+        self._frame = np.zeros(0, np.int64)
+        self._xyxy = np.zeros((0, 4), np.float32)
+        self._conf = np.zeros(0, np.float32)
+        self._cls = np.zeros(0, np.int64)
+        self._exhausted = False
 
     def detect_frames(self, frames: list[Frame]) -> list[Detections]:
-        """Detections of each frame (by its 0-based source index)."""
+        """Detections of each frame (by its 0-based source index), frames asked for in ascending order."""
         out = []
         for frame in frames:
-            lo, hi = np.searchsorted(self._frame, [frame.index + 1, frame.index + 2])
+            wanted = frame.index + 1
+            while not self._exhausted and (len(self._frame) == 0 or self._frame[-1] <= wanted):
+                self._read_chunk()
+            lo, hi = np.searchsorted(self._frame, [wanted, wanted + 1])
             out.append(Detections(self._xyxy[lo:hi], self._conf[lo:hi], self._cls[lo:hi]))
+            self._drop(hi)
         return out
+
+    def _read_chunk(self) -> None:
+        rows = next(self._chunks, None)
+        if rows is None:
+            self._exhausted = True
+            return
+        self._frame = np.concatenate([self._frame, rows.frame])
+        self._xyxy = np.concatenate([self._xyxy, rows.xyxy.astype(np.float32)])
+        self._conf = np.concatenate([self._conf, rows.score.astype(np.float32)])
+        self._cls = np.concatenate([self._cls, rows.cls])
+
+    def _drop(self, k: int) -> None:
+        """Forget the first ``k`` rows (frames already served)."""
+        if k:
+            self._frame, self._xyxy, self._conf, self._cls = self._frame[k:], self._xyxy[k:], self._conf[k:], self._cls[k:]
+
+
+def _sorted(rows: MotRows) -> MotRows:
+    return rows.select(np.argsort(rows.frame, kind="stable"))

@@ -8,7 +8,7 @@ configs in, a :class:`VideoResult` of arrays and events out; it knows nothing of
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
@@ -41,9 +41,14 @@ class FrameDetector(Protocol):
     def detect_frames(self, frames: list[Frame]) -> list[Detections]: ...
 
 
+TrackSink = Callable[[TrackPoints, TrackSummary, "VideoEvents | None"], None]
+"""Takes a part of a video's result as it becomes final: tracks (their points and summary rows) and their events."""
+
+
 @dataclass(frozen=True)
 class VideoResult:
-    """Everything one video yields: its tracks, their points and the events over the camera's zones."""
+    """Everything one video yields: its tracks, their points and the events over the camera's zones (empty when
+    a sink took them as they came, see :func:`analyse_video`)."""
 
     summary: TrackSummary
     points: TrackPoints
@@ -74,11 +79,15 @@ def analyse_video(
     embedder: Embedder | None = None,
     progress: bool = False,
     classifier: TypeClassifier | None = None,
+    sink: TrackSink | None = None,
 ) -> VideoResult:
     """Decode, detect, track and derive events for the video at ``path`` (probed as ``info``); with a type
     ``classifier``, each track's class is then its crops' vote where that is sure (``config.classifier``).
 
-    Raises VideoError when it cannot be read."""
+    With a ``sink``, the tracks go to it as the tracker hands them on (:meth:`Tracker.drain`, every
+    ``tracker.refine_window_s`` of video) with their events, and the result holds none: a long video is never
+    held whole. A classifier (which reads the whole video's crops) and ``keep_partial`` (whose end is known only
+    at the end) make that one call at the end. Raises VideoError when it cannot be read."""
     tracker = Tracker(config.tracker, embedder)
     region = detection_region(config, zones)
     if region is not None and isinstance(detector, _ModelFrames):
@@ -95,6 +104,13 @@ def analyse_video(
     bar = tqdm(total=expected, desc=Path(path).name, unit="frame", leave=False, disable=not progress)
     n_frames = 0
     last_t = 0.0
+    streaming = sink is not None and classifier is None and not config.video.keep_partial
+
+    def hand_on(points: TrackPoints, summary: TrackSummary) -> None:
+        with clock("analytics"):
+            events = _events(points, summary, zones, config, info, info.duration_s)
+        sink(points, summary, events)
+
     batches = _batches(frames, config.detector.batch_size)
     while True:
         with clock("decode"):  # waiting for the prefetch thread
@@ -106,6 +122,10 @@ def analyse_video(
         with clock("track"):
             for frame, dets in zip(batch, detections):
                 tracker.update(dets, frame.index, frame.t_seconds, frame.image)
+            if streaming:
+                points, summary = tracker.drain()
+        if streaming and len(summary):
+            hand_on(points, summary)
         n_frames += len(batch)
         last_t = batch[-1].t_seconds
         bar.update(len(batch))
@@ -121,19 +141,33 @@ def analyse_video(
             )
             summary = replace(summary, cls=cls)
     with clock("analytics"):
-        events = None
-        if zones is not None:
-            # The video's end as its header gives it (frame_count / fps), so `analyze` can recompute the same events.
-            video_end_s = info.duration_s if not config.video.keep_partial else min(info.duration_s, last_t)
-            events = compute_events(
-                points, summary, zones, config.analytics, video_end_s, frame_size=(info.width, info.height)
-            )
+        # The video's end as its header gives it (frame_count / fps), so `analyze` can recompute the same events.
+        video_end_s = info.duration_s if not config.video.keep_partial else min(info.duration_s, last_t)
+        events = _events(points, summary, zones, config, info, video_end_s)
+    if sink is not None:
+        sink(points, summary, events)
+        points, summary, events = TrackPoints.empty(), TrackSummary.from_rows([]), None
+    return VideoResult(summary, points, events, n_frames, _seconds(clock, tracker, detector_clock, detector_before))
+
+
+def _events(
+    points: TrackPoints, summary: TrackSummary, zones: CameraZones | None, config: JobConfig, info: VideoInfo,
+    video_end_s: float,
+) -> VideoEvents | None:
+    """The events of these tracks over the camera's zones (None without a camera file)."""
+    if zones is None:
+        return None
+    return compute_events(points, summary, zones, config.analytics, video_end_s, frame_size=(info.width, info.height))
+
+
+def _seconds(clock: StageClock, tracker: Tracker, detector_clock, detector_before: dict) -> dict[str, float]:
+    """Wall seconds per stage of one video (see :attr:`VideoResult.seconds`)."""
     seconds = clock.snapshot()
     if detector_clock is not None:
         seconds.update(detector_clock.since(detector_before))
     seconds["reid"] = tracker.clock.seconds.get("reid", 0.0)
     seconds["tracker"] = seconds["track"] - seconds["reid"]
-    return VideoResult(summary, points, events, n_frames, seconds)
+    return seconds
 
 
 def detector_sha256(config: JobConfig, video: Path) -> str:

@@ -8,6 +8,10 @@ shard that exists is whole; a worker killed mid-write leaves only a ``.tmp-`` fo
 :func:`remove_stale_temporaries` clears. Shards never open the database: the driver alone ingests them
 (:func:`app.store.results.write_video_tables`), each in one transaction.
 
+Neither side holds a long video whole: a :class:`ShardWriter` appends the rows of each window of tracks as a
+Parquet row group, and a shard read back gives each table as a :class:`ShardTable`, whose row groups are read
+one at a time as they are ingested.
+
 ``staging`` is a local folder or a pyarrow filesystem URI (``s3://bucket/prefix``, ``gs://...``,
 ``hdfs://...``); every node that runs workers must see the same location.
 """
@@ -18,7 +22,7 @@ import json
 import os
 import socket
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -47,12 +51,32 @@ class ShardKey:
 
 
 @dataclass(frozen=True)
+class ShardTable:
+    """One table of a finished shard, read a row group at a time: iterate for Arrow tables of at most one row
+    group each (one window of tracks), in the order they were written."""
+
+    path: str
+    filesystem: pafs.FileSystem
+    num_rows: int
+
+    def __iter__(self) -> Iterator[pa.Table]:
+        with self.filesystem.open_input_file(self.path) as source:
+            parquet = pq.ParquetFile(source)
+            for group in range(parquet.num_row_groups):
+                yield parquet.read_row_group(group)
+
+    def read(self) -> pa.Table:
+        """The whole table at once."""
+        return pq.read_table(self.path, filesystem=self.filesystem)
+
+
+@dataclass(frozen=True)
 class Shard:
-    """A finished shard as read back: its manifest and its tables (name -> Arrow table)."""
+    """A finished shard as read back: its manifest and its tables (name -> :class:`ShardTable`)."""
 
     location: str
     manifest: dict[str, Any]
-    tables: dict[str, pa.Table]
+    tables: dict[str, ShardTable]
 
     @property
     def rows(self) -> int:
@@ -65,45 +89,83 @@ def _filesystem(staging: str) -> tuple[pafs.FileSystem, str]:
     return pafs.LocalFileSystem(), os.path.abspath(os.fspath(staging))
 
 
-def write_shard(staging: str, key: ShardKey, manifest: dict[str, Any], tables: dict[str, pa.Table]) -> str:
-    """Write one video's tables and manifest as a shard under ``staging``; returns its location.
+class ShardWriter:
+    """One video's shard, written as its rows come: :meth:`append` the tables of each window of tracks, then
+    :meth:`close` with the manifest (or :meth:`abort`).
 
     Written under a unique temporary name, then renamed at once: readers see a whole shard or none. A shard
     already there (a retried task) is replaced by the new, identical one.
     """
-    fs, root = _filesystem(staging)
-    fs.create_dir(root, recursive=True)
-    final = f"{root}/{key.name}"
-    temp = f"{root}/{_TEMP_PREFIX}{key.name}-{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
-    fs.create_dir(temp, recursive=True)
-    counts = {}
-    for name in TABLE_NAMES:
-        table = tables.get(name)
-        if table is None:
-            continue
-        pq.write_table(table, f"{temp}/{name}.parquet", filesystem=fs)
-        counts[name] = table.num_rows
-    document = {
-        "format": SHARD_FORMAT,
-        "sha256": key.sha256,
-        "config_hash": key.config_hash,
-        "model_sha256": key.model_sha256,
-        "rows": counts,
-        **manifest,
-    }
-    with fs.open_output_stream(f"{temp}/manifest.json") as out:
-        out.write(json.dumps(document, sort_keys=True, default=str).encode())
-    if fs.get_file_info(final).type != pafs.FileType.NotFound:
-        fs.delete_dir(final)
-    fs.move(temp, final)
-    return final
+
+    def __init__(self, staging: str, key: ShardKey) -> None:
+        self.key = key
+        self._fs, root = _filesystem(staging)
+        self._fs.create_dir(root, recursive=True)
+        self._final = f"{root}/{key.name}"
+        self._temp = f"{root}/{_TEMP_PREFIX}{key.name}-{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+        self._fs.create_dir(self._temp, recursive=True)
+        self._writers: dict[str, pq.ParquetWriter] = {}
+        self._counts: dict[str, int] = {}
+
+    def append(self, tables: dict[str, pa.Table]) -> None:
+        """Add rows to the shard's tables (name -> Arrow table; a table's first rows fix its schema)."""
+        for name in TABLE_NAMES:
+            table = tables.get(name)
+            if table is None:
+                continue
+            if name not in self._writers:
+                path = f"{self._temp}/{name}.parquet"
+                self._writers[name] = pq.ParquetWriter(path, table.schema, filesystem=self._fs)
+                self._counts[name] = 0
+            writer = self._writers[name]
+            writer.write_table(table.cast(writer.schema))
+            self._counts[name] += table.num_rows
+
+    def close(self, manifest: dict[str, Any]) -> str:
+        """Finish the files, write the manifest and move the shard into place; returns its location."""
+        for writer in self._writers.values():
+            writer.close()
+        document = {
+            "format": SHARD_FORMAT,
+            "sha256": self.key.sha256,
+            "config_hash": self.key.config_hash,
+            "model_sha256": self.key.model_sha256,
+            "rows": self._counts,
+            **manifest,
+        }
+        with self._fs.open_output_stream(f"{self._temp}/manifest.json") as out:
+            out.write(json.dumps(document, sort_keys=True, default=str).encode())
+        if self._fs.get_file_info(self._final).type != pafs.FileType.NotFound:
+            self._fs.delete_dir(self._final)
+        self._fs.move(self._temp, self._final)
+        return self._final
+
+    def abort(self) -> None:
+        """Drop the half-written shard."""
+        for writer in self._writers.values():
+            try:
+                writer.close()
+            except (OSError, pa.ArrowException):
+                pass
+        try:
+            self._fs.delete_dir(self._temp)
+        except (OSError, FileNotFoundError):
+            pass
+
+
+def write_shard(staging: str, key: ShardKey, manifest: dict[str, Any], tables: dict[str, pa.Table]) -> str:
+    """Write one video's tables and manifest as a shard under ``staging`` at once; returns its location."""
+    writer = ShardWriter(staging, key)
+    writer.append(tables)
+    return writer.close(manifest)
 
 
 def read_shard(staging: str, key: ShardKey) -> Shard | None:
     """The finished shard of ``key`` under ``staging``, or None when there is none or it does not match.
 
     A shard is only used when its manifest names the same video, config and model and every Parquet file
-    holds the rows the manifest lists; anything else is deleted, to be recomputed.
+    holds the rows the manifest lists (by its footer: the rows themselves are read as they are ingested);
+    anything else is deleted, to be recomputed.
     """
     fs, root = _filesystem(staging)
     location = f"{root}/{key.name}"
@@ -120,9 +182,12 @@ def read_shard(staging: str, key: ShardKey) -> Shard | None:
             raise ValueError("the shard is of another video, config or model")
         tables = {}
         for name, rows in manifest["rows"].items():
-            tables[name] = pq.read_table(f"{location}/{name}.parquet", filesystem=fs)
-            if tables[name].num_rows != rows:
-                raise ValueError(f"{name}: {tables[name].num_rows} rows, manifest says {rows}")
+            path = f"{location}/{name}.parquet"
+            with fs.open_input_file(path) as source:
+                stored = pq.ParquetFile(source).metadata.num_rows
+            if stored != rows:
+                raise ValueError(f"{name}: {stored} rows, manifest says {rows}")
+            tables[name] = ShardTable(path, fs, rows)
     except (OSError, ValueError, KeyError, pa.ArrowException):
         delete_shard(location, staging)
         return None

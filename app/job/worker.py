@@ -18,15 +18,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from app.analytics.events import VideoEvents
 from app.analytics.zones import CameraZones
 from app.config import JobConfig
 from app.errors import InputFormatError, VideoError, WeightsError
 from app.store.manifest import VideoRecord
 from app.job.analysis import DetectorSource, analyse_video, load_embedder, load_type_classifier
-from app.job.shards import ShardKey, write_shard
+from app.job.shards import ShardKey, ShardWriter
 from app.store.arrow_tables import event_tables
 from app.store.results import result_tables
 from app.track.embedder import Embedder
+from app.types import TrackPoints, TrackSummary
 from app.video.reader import probe
 from app.video.start_time import check_recording_end
 
@@ -124,22 +126,32 @@ def run_video_task(task: VideoTask) -> TaskOutcome:
         classifier_key = str(task.config.classifier.type_classifier)
         if classifier_key not in _CLASSIFIERS:
             _CLASSIFIERS[classifier_key] = load_type_classifier(task.config)
-        result = analyse_video(
-            Path(record.path), info, detector, task.config, task.zones, embedder, task.progress,
-            _CLASSIFIERS[classifier_key],
-        )
-        tick = time.perf_counter()
-        events = event_tables(record.video_id, record.recorded_at, result.events) if result.events else {}
-        tables = result_tables(record, result.summary, result.points, events)
-        tables_s = time.perf_counter() - tick
-        manifest = {
-            "video": {"video_id": record.video_id, "path": record.path, "camera_id": record.camera_id},
-            "info": {"fps": info.fps, "frame_count": info.frame_count, "width": info.width, "height": info.height},
-            "frames_decoded": result.frames_processed,
-            "seconds": {**result.seconds, "tables": tables_s, "wall": time.perf_counter() - started},
-            "worker": worker,
-        }
-        location = write_shard(task.staging, task.key, manifest, tables)
+        shard = ShardWriter(task.staging, task.key)
+        tables_s = 0.0
+
+        def store(points: TrackPoints, summary: TrackSummary, events: VideoEvents | None) -> None:
+            nonlocal tables_s
+            tick = time.perf_counter()
+            rows = event_tables(record.video_id, record.recorded_at, events) if events else {}
+            shard.append(result_tables(record, summary, points, rows))
+            tables_s += time.perf_counter() - tick
+
+        try:
+            result = analyse_video(
+                Path(record.path), info, detector, task.config, task.zones, embedder, task.progress,
+                _CLASSIFIERS[classifier_key], sink=store,
+            )
+            manifest = {
+                "video": {"video_id": record.video_id, "path": record.path, "camera_id": record.camera_id},
+                "info": {"fps": info.fps, "frame_count": info.frame_count, "width": info.width, "height": info.height},
+                "frames_decoded": result.frames_processed,
+                "seconds": {**result.seconds, "tables": tables_s, "wall": time.perf_counter() - started},
+                "worker": worker,
+            }
+            location = shard.close(manifest)
+        except BaseException:
+            shard.abort()
+            raise
     except OSError as exc:
         if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
             return _internal_error(record.video_id, exc, worker)

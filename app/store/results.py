@@ -8,7 +8,7 @@ DuckDB connection under the caller's transaction and copy it with one ``INSERT .
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from datetime import datetime
 
 import numpy as np
@@ -86,16 +86,18 @@ _TABLES_BY_NAME = {"tracks": tracks, "track_points": track_points, **EVENT_TABLE
 
 
 def write_video_tables(
-    connection: Connection, video: VideoRecord, data: Mapping[str, pa.Table], run_id: int
+    connection: Connection, video: VideoRecord, data: Mapping[str, pa.Table | Iterable[pa.Table]], run_id: int
 ) -> None:
     """Replace everything stored for ``video`` with ``data`` (table name -> Arrow table of :func:`result_tables`,
-    e.g. read back from a result shard) and mark it ``done``, in the caller's transaction."""
+    or an iterable of such tables, e.g. the row groups of a result shard, loaded one at a time) and mark it
+    ``done``, in the caller's transaction. Rows of another video raise ValueError (before anything is touched
+    for whole tables; for parts, when they come, and the caller's transaction then undoes the rest)."""
     unknown = sorted(set(data) - set(_TABLES_BY_NAME))
     if unknown:
         raise ValueError(f"unknown result tables {unknown}")
     for name, table in data.items():
-        if table.num_rows and pc.any(pc.not_equal(table["video_id"], video.video_id)).as_py():
-            raise ValueError(f"{name} rows belong to another video than {video.video_id}")
+        if isinstance(table, pa.Table):
+            _check_video_id(name, table, video.video_id)
     tables = {_TABLES_BY_NAME[name]: table for name, table in data.items()}
     delete_superseded(connection, video)
     delete_video_rows(connection, video.video_id)
@@ -110,7 +112,14 @@ def write_video_tables(
         owner_host=None,
     )
     for table, data in tables.items():
-        bulk_insert(connection, table, data)
+        for part in [data] if isinstance(data, pa.Table) else data:
+            _check_video_id(table.name, part, video.video_id)
+            bulk_insert(connection, table, part)
+
+
+def _check_video_id(name: str, table: pa.Table, video_id: int) -> None:
+    if table.num_rows and pc.any(pc.not_equal(table["video_id"], video_id)).as_py():
+        raise ValueError(f"{name} rows belong to another video than {video_id}")
 
 
 def _recorded_at(connection: Connection, video_id: int) -> datetime:

@@ -26,6 +26,17 @@ box interpolated linearly in time, when the gap is one linked between two confir
 ``interpolate_max_gap_s`` long (a candidate's hits are too sparse to fill between: on KITTI that cost 12 MOTA
 points). Filled points are flagged ``interpolated`` and carry conf 0 and the class of the point before the gap,
 so class votes and mean confidences see only real detections.
+
+Windows. A day-long video need not be held whole: the tracker refines in windows (``refine_window_s`` of
+video). At each window's end, :func:`closed_fragments` picks the finished fragments that nothing still to come
+can touch: none can be linked to a track still alive or to one starting later, none is a candidate whose
+duplicates are not all known, and the same holds for every fragment the linking could join them to. Those are
+refined now (:func:`refine_tracks` with ``number_born=False``) and handed on; the rest carry over into the next
+window. Linking is a greedy choice over the gated pairs, and a pair's fate depends only on the pairs of its own
+connected group of fragments, taken in the same order; so the windows give the very points of one pass over the
+whole video. The one thing that needs the whole video is the id of a chain born in batch (after every confirmed
+id, in order of start): such chains keep their first candidate's negative id until the video ends, when
+:func:`number_born_chains` numbers them.
 """
 
 from __future__ import annotations
@@ -33,6 +44,8 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from app.common.boxes import box_iou
 from app.common.trajectories import end_velocities
@@ -104,6 +117,7 @@ def refine_tracks(
     rescue_min_hits: int = 0,
     rescue_min_s: float = 0.0,
     rescue_min_density: float = 0.0,
+    number_born: bool = True,
 ) -> TrackPoints:
     """Linked and gap-filled points (sorted by track_id, frame) of one video's ``points``.
 
@@ -112,11 +126,14 @@ def refine_tracks(
     track_id are candidates (tracks the online pass never confirmed): linked into a chain with a track they
     continue it; a chain of candidates alone is kept, under a new id, when it has ``rescue_min_hits`` points
     (at least 1) spanning ``rescue_min_s`` seconds, in at least ``rescue_min_density`` of the processed frames
-    over that span; other candidates are dropped.
+    over that span; other candidates are dropped. With ``number_born`` False (a window of the video, see the
+    module doc), a chain born in batch keeps the negative id of its first candidate, for
+    :func:`number_born_chains` to number when the video ends.
     """
     if len(points) == 0:
         return points
-    points = _without_duplicates(points)
+    first_born_id = max(int(points.track_id.max()), 0) + 1
+    points = without_duplicates(points)
     fragments = Fragments.of(points)
     successor = link_fragments(fragments, link_max_gap_s, link_max_distance, features, max_cosine_distance)
     chain_id = _supported_chain_ids(
@@ -128,13 +145,73 @@ def refine_tracks(
         processed_t,
     )
     new_id = chain_id[np.searchsorted(fragments.track_id, points.track_id)]
-    if not (new_id > 0).all():
-        points, new_id = points.select(new_id > 0), new_id[new_id > 0]
+    if not (new_id != 0).all():
+        points, new_id = points.select(new_id != 0), new_id[new_id != 0]
     order = np.lexsort((points.frame, new_id))
     origin = points.track_id[order]
     linked = replace(points.select(order), track_id=new_id[order])
     joins = (origin[1:] != origin[:-1]) & (origin[1:] > 0) & (origin[:-1] > 0)  # a candidate's sparse hits: no fill
-    return interpolate_gaps(linked, processed_frames, processed_t, interpolate_max_gap_s, link_max_gap_s, joins)
+    refined = interpolate_gaps(linked, processed_frames, processed_t, interpolate_max_gap_s, link_max_gap_s, joins)
+    return number_born_chains(refined, first_born_id) if number_born else refined
+
+
+def number_born_chains(points: TrackPoints, first_id: int) -> TrackPoints:
+    """``points`` (sorted by track_id, frame) with each chain born in batch (a negative id) numbered from
+    ``first_id`` on in order of its first point (ties: in order of id), sorted again by (track_id, frame)."""
+    born = points.track_id < 0
+    if not born.any():
+        return points
+    ids, first = np.unique(points.track_id[born], return_index=True)
+    start = points.t_seconds[born][first]
+    rank = np.empty(len(ids), np.int64)
+    rank[np.argsort(start, kind="stable")] = np.arange(len(ids))
+    track_id = points.track_id.copy()
+    track_id[born] = first_id + rank[np.searchsorted(ids, points.track_id[born])]
+    return TrackPoints.concatenate([replace(points, track_id=track_id)])
+
+
+def closed_fragments(
+    points: TrackPoints,
+    now_t: float,
+    live_start: np.ndarray,
+    live_last: np.ndarray,
+    tentative_start: np.ndarray,
+    link_max_gap_s: float,
+    link_max_distance: float,
+    features: dict[int, np.ndarray] | None = None,
+    max_cosine_distance: float = 0.2,
+) -> np.ndarray:
+    """The track ids among finished ``points`` (sorted by track_id, frame) that can be refined now: nothing
+    after ``now_t`` (the last frame the tracker saw) can change what the refinement does with them.
+
+    live_start/live_last: (L,) seconds of the first/last point of each track still alive; tentative_start: those
+    of the live tracks not yet confirmed (they may still become candidates, or tracks). A fragment stays open
+    when it ends within ``link_max_gap_s`` of ``now_t`` or of a live track's start, when it starts within that
+    of a live track's last point, or when it ends after a tentative track started (a candidate's duplicates
+    may still come, a track may still be a candidate's duplicate); and so does every fragment the gated pairs
+    of :func:`link_fragments` join it to.
+    """
+    if len(points) == 0:
+        return np.zeros(0, np.int64)
+    fragments = Fragments.of(points)
+    gap, eps = link_max_gap_s, 1e-6
+    live_start, live_last = np.sort(live_start), np.sort(live_last)
+    open_ = fragments.end_t + gap >= now_t - eps
+    open_ |= np.searchsorted(live_start, fragments.end_t - eps) < np.searchsorted(
+        live_start, fragments.end_t + gap + eps, side="right"
+    )
+    open_ |= np.searchsorted(live_last, fragments.start_t - gap - eps) < np.searchsorted(
+        live_last, fragments.start_t + eps, side="right"
+    )
+    if len(tentative_start):
+        open_ |= fragments.end_t >= tentative_start.min() - eps
+    a, b, ok, _ = _gated_pairs(fragments, gap, link_max_distance, features, max_cosine_distance)
+    n = len(fragments.track_id)
+    graph = coo_matrix((np.ones(int(ok.sum())), (a[ok], b[ok])), shape=(n, n))
+    _, group = connected_components(graph, directed=False)
+    open_groups = np.zeros(group.max() + 1, bool)
+    open_groups[group[open_]] = True
+    return fragments.track_id[~open_groups[group]]
 
 
 def link_fragments(
@@ -145,13 +222,34 @@ def link_fragments(
     max_cosine_distance: float = 0.2,
 ) -> dict[int, int]:
     """Which fragment continues which: ``{track_id of A: track_id of B}`` (see the module doc)."""
+    a, b, ok, cost = _gated_pairs(fragments, max_gap_s, max_distance, features, max_cosine_distance)
+    successor: dict[int, int] = {}
+    taken: set[int] = set()
+    for k in np.flatnonzero(ok)[np.argsort(cost[ok], kind="stable")].tolist():
+        ta, tb = int(fragments.track_id[a[k]]), int(fragments.track_id[b[k]])
+        if ta not in successor and tb not in taken:
+            successor[ta] = tb
+            taken.add(tb)
+    return successor
+
+
+def _gated_pairs(
+    fragments: Fragments,
+    max_gap_s: float,
+    max_distance: float,
+    features: dict[int, np.ndarray] | None,
+    max_cosine_distance: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(K,) fragment rows ``a`` and ``b`` of every pair where B starts within ``max_gap_s`` after A ends (by A,
+    then by B's start), whether the pair passes the gates (``ok``), and its cost (see the module doc)."""
     order = np.argsort(fragments.start_t, kind="stable")
     starts = fragments.start_t[order]
     lo = np.searchsorted(starts, fragments.end_t, side="right")
     hi = np.searchsorted(starts, fragments.end_t + max_gap_s, side="right")
     a = np.repeat(np.arange(len(lo)), hi - lo)
     if a.size == 0:
-        return {}
+        empty = np.zeros(0, np.int64)
+        return empty, empty, np.zeros(0, bool), np.zeros(0)
     b = order[np.concatenate([np.arange(i, j) for i, j in zip(lo, hi)])]
     gap = fragments.start_t[b] - fragments.end_t[a]
     height = (fragments.end_h[a] + fragments.start_h[b]) / 2.0
@@ -171,14 +269,7 @@ def link_fragments(
     if features is not None:
         ok &= _appearance_distance(fragments, a, b, features) <= max_cosine_distance
     cost = miss + _CLASS_PENALTY * (fragments.end_cls[a] != fragments.start_cls[b])
-    successor: dict[int, int] = {}
-    taken: set[int] = set()
-    for k in np.flatnonzero(ok)[np.argsort(cost[ok], kind="stable")].tolist():
-        ta, tb = int(fragments.track_id[a[k]]), int(fragments.track_id[b[k]])
-        if ta not in successor and tb not in taken:
-            successor[ta] = tb
-            taken.add(tb)
-    return successor
+    return a, b, ok, cost
 
 
 def interpolate_gaps(
@@ -220,20 +311,23 @@ def interpolate_gaps(
     return TrackPoints.concatenate([points, filled])
 
 
-def _without_duplicates(points: TrackPoints, max_iou: float = 0.3) -> TrackPoints:
+def without_duplicates(points: TrackPoints, also: TrackPoints | None = None, max_iou: float = 0.3) -> TrackPoints:
     """``points`` less the candidate points (track_id < 0) that overlap a confirmed track's box in the same frame
-    by more than ``max_iou``: a second, never confirmed track on a vehicle already followed is no vehicle."""
+    by more than ``max_iou``: a second, never confirmed track on a vehicle already followed is no vehicle.
+    ``also``: confirmed points of further tracks to check against (the live ones, in a window), not returned."""
     candidate = points.track_id < 0
     if not candidate.any():
         return points
-    known = np.flatnonzero(~candidate)
-    known = known[np.argsort(points.frame[known], kind="stable")]
-    frames = points.frame[known]
+    known_frame, known_xyxy = points.frame[~candidate], points.xyxy[~candidate]
+    if also is not None:
+        known_frame, known_xyxy = np.concatenate([known_frame, also.frame]), np.concatenate([known_xyxy, also.xyxy])
+    known = np.argsort(known_frame, kind="stable")
+    frames = known_frame[known]
     duplicate = np.zeros(len(points), bool)
     for i in np.flatnonzero(candidate).tolist():
         lo, hi = np.searchsorted(frames, points.frame[i], "left"), np.searchsorted(frames, points.frame[i], "right")
         if hi > lo:
-            duplicate[i] = box_iou(points.xyxy[i : i + 1], points.xyxy[known[lo:hi]]).max() > max_iou
+            duplicate[i] = box_iou(points.xyxy[i : i + 1], known_xyxy[known[lo:hi]]).max() > max_iou
     return points.select(~duplicate) if duplicate.any() else points
 
 
@@ -248,7 +342,8 @@ def _supported_chain_ids(
     """(F,) the id each fragment ends up with, 0 for a dropped one: a chain with a confirmed track (id > 0) takes
     its smallest id (the first fragment's, when all are confirmed); a chain of candidates alone with ``min_hits``
     points over ``min_s`` seconds, in at least ``min_density`` of the ``processed_t`` frames from its start to
-    its end, takes a new id after every confirmed one, in order of its start; the other chains are dropped."""
+    its end, keeps its first candidate's (negative) id, for :func:`number_born_chains`; the other chains are
+    dropped."""
     chains, chain = np.unique(roots, return_inverse=True)
     none = np.iinfo(np.int64).max
     smallest = np.full(len(chains), none, np.int64)
@@ -262,8 +357,7 @@ def _supported_chain_ids(
     frames = np.searchsorted(processed_t, end, "right") - np.searchsorted(processed_t, start, "left")
     dense = hits >= min_density * np.maximum(frames, 1) - 1e-9
     born = np.flatnonzero((smallest == none) & (hits >= min_hits) & (end - start >= min_s - 1e-9) & dense)
-    born = born[np.argsort(start[born], kind="stable")]
-    ids[born] = int(fragments.track_id.max(initial=0)) + 1 + np.arange(len(born))
+    ids[born] = chains[born]
     return ids[chain]
 
 

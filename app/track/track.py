@@ -102,6 +102,11 @@ class Track:
             self.state = TrackState.DELETED
 
     @property
+    def first_seen_s(self) -> float:
+        """Time of the track's first hit, seconds."""
+        return self._t_seconds[0]
+
+    @property
     def last_seen_s(self) -> float:
         """Time of the track's newest hit, seconds."""
         return self._t_seconds[-1]

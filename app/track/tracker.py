@@ -50,7 +50,7 @@ from app.track.linear_assignment import (
 )
 from app.track.nn_matching import gallery_cosine_distance, l2_normalise
 from app.track.observation_matching import match_by_observation, reach_cost
-from app.track.refine import refine_tracks
+from app.track.refine import closed_fragments, number_born_chains, refine_tracks, without_duplicates
 from app.track.track import Track, TrackState
 from app.types import Detections, TrackPoints, TrackSummary
 
@@ -111,10 +111,12 @@ class Tracker:
         self._obs_mean = np.zeros((0, 8))  # (T, 8) each track's state right after its newest hit
         self._obs_cov = np.zeros((0, 8, 8))
         self._obs_z = np.zeros((0, 4))  # (T, 4) its newest hit's measurement
-        self._finished_points: list[TrackPoints] = []
+        self._finished_points: list[TrackPoints] = []  # retired, not yet refined (candidates: id -serial)
         self._finished_rows: list[tuple] = []
         self._finished_features: dict[int, np.ndarray] = {}
-        self._candidate_points: list[TrackPoints] = []  # unconfirmed tracks kept for the batch birth (id -serial)
+        self._ready: list[TrackPoints] = []  # final points, for drain()
+        self._born: list[TrackPoints] = []  # chains born in batch, numbered when the video ends
+        self._window_start_s: float | None = None
         self._processed_frames: list[int] = []
         self._processed_t: list[float] = []
         self._frame_interval_s: float | None = None
@@ -160,10 +162,26 @@ class Tracker:
         )
         out = self._frame_tracks(dets, np.concatenate([matches, births]))
         self._retire_deleted()
+        if self._window_start_s is None:
+            self._window_start_s = t_seconds
+        elif t_seconds - self._window_start_s >= self.config.refine_window_s:
+            self._end_window(t_seconds)
+            self._window_start_s = t_seconds
         return out
 
+    def drain(self) -> tuple[TrackPoints, TrackSummary]:
+        """The tracks that became final since the last call (sorted by track_id, frame) and their summary:
+        nothing later in the video can change them. A caller that stores a long video as it goes calls this
+        now and then and :meth:`finish` at the end; together they give the tracks :meth:`finish` alone would."""
+        if not self._ready:
+            return TrackPoints.empty(), TrackSummary.from_rows([])
+        points = TrackPoints.concatenate(self._ready)
+        self._ready = []
+        return points, self._summary_of(points)
+
     def finish(self) -> tuple[TrackPoints, TrackSummary]:
-        """All tracks ever confirmed in this video (points of their tentative phase included) and their summary.
+        """All tracks ever confirmed in this video (points of their tentative phase included) and their summary,
+        less those :meth:`drain` already handed out.
 
         Tentative-only tracks are dropped, except with the batch birth (``rescue_min_hits``), where the refinement
         decides on them. Resets the tracker: the next update starts a new video at id 1.
@@ -171,24 +189,89 @@ class Tracker:
         for track in self._tracks:
             track.state = TrackState.DELETED
         self._retire_deleted()
-        points, summary = TrackPoints.concatenate(self._finished_points), TrackSummary.from_rows(self._finished_rows)
-        if self.config.refine:
-            points = refine_tracks(
-                TrackPoints.concatenate([points, *self._candidate_points]),
-                np.asarray(self._processed_frames, np.int64),
-                np.asarray(self._processed_t, np.float64),
-                self.config.link_max_gap_s,
-                self.config.link_max_distance,
-                self.config.interpolate_max_gap_s,
-                self._finished_features if self.embedder is not None else None,
-                self.config.max_cosine_distance,
-                self.config.rescue_min_hits,
-                self.config.rescue_min_s,
-                self.config.rescue_min_density,
-            )
-            summary = TrackSummary.from_points(points)
+        self._end_window(None)
+        if self._born:
+            self._ready.append(number_born_chains(TrackPoints.concatenate(self._born), self._next_id))
+        points, summary = self.drain()
         self._reset()
         return points, summary
+
+    @property
+    def held_points(self) -> int:
+        """Points the tracker holds for tracks it has not handed out: finished but not final, final but not
+        drained, and those of the live tracks."""
+        parts = [*self._finished_points, *self._ready, *self._born]
+        return sum(len(p) for p in parts) + sum(track.hits for track in self._tracks)
+
+    def _summary_of(self, points: TrackPoints) -> TrackSummary:
+        """The summary of final ``points``: from the refined points, or (no refinement) the tracks' own rows."""
+        if self.config.refine:
+            return TrackSummary.from_points(points)
+        ids = set(points.track_id.tolist())
+        rows = [row for row in self._finished_rows if row[0] in ids]
+        self._finished_rows = [row for row in self._finished_rows if row[0] not in ids]
+        return TrackSummary.from_rows(rows)
+
+    def _end_window(self, now_t: float | None) -> None:
+        """Refine the finished tracks nothing after ``now_t`` can change (all of them when None, the video's
+        end) and move them to the final points; see the windows of :mod:`app.track.refine`."""
+        if not self._finished_points:
+            return
+        finished = TrackPoints.concatenate(self._finished_points)
+        if not self.config.refine:
+            self._ready.append(finished)
+            self._finished_points = []
+            return
+        config = self.config
+        features = self._finished_features if self.embedder is not None else None
+        if now_t is None:
+            closed = np.ones(len(finished), bool)
+        else:
+            live = [track for track in self._tracks if track.hits]
+            start = np.array([track.first_seen_s for track in live], np.float64)
+            last = np.array([track.last_seen_s for track in live], np.float64)
+            tentative = np.array([not track.is_confirmed for track in live], bool)
+            if config.rescue_min_hits > 0:  # drop what is already known to be a duplicate: less to carry
+                confirmed = [track.points() for track in live if track.is_confirmed]
+                finished = without_duplicates(finished, TrackPoints.concatenate(confirmed))
+            if config.rescue_min_hits == 0:  # a tentative track that dies is dropped: it is no one's duplicate
+                tentative[:] = False
+            ids = closed_fragments(
+                finished, now_t, start, last, start[tentative], config.link_max_gap_s, config.link_max_distance,
+                features, config.max_cosine_distance,
+            )
+            closed = np.isin(finished.track_id, ids)
+        self._finished_points = [finished.select(~closed)] if not closed.all() else []
+        refined = refine_tracks(
+            finished.select(closed) if not closed.all() else finished,
+            np.asarray(self._processed_frames, np.int64),
+            np.asarray(self._processed_t, np.float64),
+            config.link_max_gap_s,
+            config.link_max_distance,
+            config.interpolate_max_gap_s,
+            features,
+            config.max_cosine_distance,
+            config.rescue_min_hits,
+            config.rescue_min_s,
+            config.rescue_min_density,
+            number_born=False,
+        )
+        born = refined.track_id < 0
+        if born.any():
+            self._born.append(refined.select(born))
+            refined = refined.select(~born)
+        self._ready.append(refined)
+        for track_id in finished.track_id[closed].tolist():
+            self._finished_features.pop(track_id, None)
+        self._forget_processed_frames()
+
+    def _forget_processed_frames(self) -> None:
+        """Drop the processed frames before every point still to be refined (they fill no gap any more)."""
+        starts = [track.first_seen_s for track in self._tracks if track.hits]
+        starts += [float(p.t_seconds.min()) for p in self._finished_points if len(p)]
+        keep_from = min(starts, default=self._processed_t[-1] if self._processed_t else 0.0)
+        k = int(np.searchsorted(np.asarray(self._processed_t), keep_from, side="left"))
+        del self._processed_frames[:k], self._processed_t[:k]
 
     def _admit(self, detections: Detections) -> Detections:
         """Detections at or above ``min_conf`` (or ``low_conf``, for the second pass) with a finite box of
@@ -504,10 +587,11 @@ class Tracker:
             if not keep and track.track_id == 0 and rescue and track.hits:
                 candidate = track.points()
                 candidate.track_id[:] = -track.serial
-                self._candidate_points.append(candidate)
+                self._finished_points.append(candidate)
             if not keep and track.track_id > 0:
                 self._finished_points.append(track.points())
-                self._finished_rows.append(track.summary_row())
+                if not self.config.refine:  # the refinement's summary comes from its points
+                    self._finished_rows.append(track.summary_row())
                 if track.gallery is not None:
                     self._finished_features[track.track_id] = l2_normalise(track.gallery.mean(axis=0, keepdims=True))[0]
         mask = np.asarray(alive, bool)
