@@ -95,7 +95,8 @@ def smoothed_speed(
 
     track_id, t_seconds: (M,) sorted by track then time. ground: (M, 2) metres. usable: (M,) bool, the points
     that may enter a fit (and get a speed). The window of a point is ``[t - window_s / 2, t + window_s / 2]``
-    within its track; its slope comes from prefix sums, so the whole series costs O(M log M).
+    within its track; its slope comes from the sums over each window, so the whole series costs O(M log M + M W),
+    W the points in a window.
     """
     m = len(track_id)
     speed = np.full(m, np.nan)
@@ -116,8 +117,10 @@ def smoothed_speed(
     hi = np.searchsorted(key, key + half, side="right")
 
     def window_sum(values: np.ndarray) -> np.ndarray:
-        prefix = np.concatenate([np.zeros((1,) + values.shape[1:]), np.cumsum(values, axis=0)])
-        return prefix[hi] - prefix[lo]
+        # each window summed on its own (not as a difference of prefix sums over the video), so a track's speed
+        # does not depend on the tracks before it: a video stored in windows gets the same speeds as in one piece
+        padded = np.concatenate([values, np.zeros((1,) + values.shape[1:])])
+        return np.add.reduceat(padded, np.stack([lo, hi], axis=1).ravel(), axis=0)[::2]
 
     n = (hi - lo).astype(np.float64)
     st, stt = window_sum(t), window_sum(t * t)

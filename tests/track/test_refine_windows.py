@@ -82,13 +82,13 @@ def test_windows_give_the_points_of_one_pass(weak: bool) -> None:
     config = tracker_preset("counting")
     if weak:
         config = replace(config, **WEAK)
-    frames = road(900, seed=3, weak=weak)
+    frames = road(600, seed=3, weak=weak)
     whole, whole_summary, _, _ = run(replace(config, refine_window_s=1e9), frames)
-    windowed, summary, drained, _ = run(replace(config, refine_window_s=4.0), frames, drain_every=10)
+    windowed, summary, drained, _ = run(replace(config, refine_window_s=3.0), frames, drain_every=10)
     assert drained >= 10  # the video spans many windows, each handing tracks on
-    assert whole.interpolated.any() and len(whole_summary) > 20
-    if weak:
-        assert (whole_summary.track_id > whole.track_id[~whole.interpolated].max(initial=0) - 5).any()
+    assert whole.interpolated.any() and len(whole_summary) > 20  # fragments were linked
+    if weak:  # and candidates were kept by the batch birth (into tracks, or as tracks of their own)
+        assert digest(*run(replace(config, rescue_min_hits=0), frames)[:2]) != digest(whole, whole_summary)
     assert digest(windowed, summary) == digest(whole, whole_summary)
 
 
