@@ -67,10 +67,16 @@ class PrecomputedDetections:
     video goes, a chunk of lines at a time, so memory does not grow with the video; any other file is read and
     sorted whole first."""
 
+    CHUNK_LINES = 100_000
+    """Lines read at a time from a file in frame order."""
+
     def __init__(self, path: Path) -> None:
         self.path = path
         self.model_sha256 = file_sha256(path)
-        self._chunks = iter_mot(path) if frames_ascending(path) else iter([_sorted(read_mot(path))])
+        if frames_ascending(path):
+            self._chunks = iter_mot(path, self.CHUNK_LINES)
+        else:
+            self._chunks = iter([_sorted(read_mot(path))])
         self._frame = np.zeros(0, np.int64)
         self._xyxy = np.zeros((0, 4), np.float32)
         self._conf = np.zeros(0, np.float32)
@@ -88,6 +94,11 @@ class PrecomputedDetections:
             out.append(Detections(self._xyxy[lo:hi], self._conf[lo:hi], self._cls[lo:hi]))
             self._drop(hi)
         return out
+
+    @property
+    def held_rows(self) -> int:
+        """Rows of the file read and not yet served."""
+        return len(self._frame)
 
     def _read_chunk(self) -> None:
         rows = next(self._chunks, None)

@@ -5,10 +5,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from app.detect.precomputed import find_detection_file
+from app.common.motfile import read_mot
+from app.detect.precomputed import PrecomputedDetections, find_detection_file
 from app.errors import InputFormatError
+from app.types import Frame
 
 
 @pytest.fixture()
@@ -43,3 +46,31 @@ def test_two_files_that_could_be_a_videos_fail_it(folders):
     videos, dets = folders
     with pytest.raises(InputFormatError, match=r"z\.avi: more than one .*: z\.txt, z\.yolov5n\.det\.txt"):
         find_detection_file(dets, videos / "z.avi")
+
+
+def _det_lines(n_frames: int, seed: int) -> list[str]:
+    rng = np.random.default_rng(seed)
+    return [f"{f},-1,{rng.uniform(0, 600):.2f},{rng.uniform(0, 300):.2f},40,30,{rng.uniform(0.3, 1):.3f},{k % 3},-1,-1"
+            for f in range(1, n_frames + 1) for k in range(int(rng.integers(0, 4)))]
+
+
+@pytest.mark.parametrize("shuffled", [False, True], ids=["in-frame-order", "shuffled"])
+def test_a_det_file_is_served_frame_by_frame_as_read_whole(tmp_path, monkeypatch, shuffled):
+    lines = _det_lines(600, seed=1)
+    if shuffled:
+        lines = [lines[i] for i in np.random.default_rng(2).permutation(len(lines))]
+    path = tmp_path / "v.txt"
+    path.write_text("\n".join(lines) + "\n")
+    whole = read_mot(path)  # a frame's rows in file order, as the whole-file reader served them
+    monkeypatch.setattr(PrecomputedDetections, "CHUNK_LINES", 50)
+    reader = PrecomputedDetections(path)
+    held = 0
+    for start in range(0, 600, 7):  # in batches, every other frame (sampling), as the job asks
+        frames = [Frame(i, i / 10, np.zeros((1, 1, 3), np.uint8)) for i in range(start, min(start + 7, 600), 2)]
+        for frame, dets in zip(frames, reader.detect_frames(frames)):
+            mine = whole.frame == frame.index + 1
+            assert np.array_equal(dets.xyxy, whole.xyxy[mine].astype(np.float32))
+            assert np.array_equal(dets.conf, whole.score[mine].astype(np.float32))
+            assert np.array_equal(dets.cls, whole.cls[mine])
+        held = max(held, reader.held_rows)
+    assert held <= (len(lines) if shuffled else 50 + 8)  # a file in frame order: one chunk, never the file
