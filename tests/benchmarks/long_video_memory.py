@@ -10,8 +10,10 @@ random (``--rate`` a second on average) on two lanes, in both directions, cross 
 1 px of box jitter, 8 % of the detections missed at random, and one vehicle in 25 hidden for 0.4 to 1.5 s (so
 the online tracker fragments it and the batch refinement links it). Then one ``traffic-job process`` child
 runs per length, with the counting preset at 10 fps, and the report gives its peak resident memory
-(``ru_maxrss`` of that child, from ``os.wait4``), its wall time, and the rows it stored. A length whose files
-are already in ``--work`` is not generated again.
+(``ru_maxrss`` of that child, from ``os.wait4``), the most it held while analysing (its ``VmRSS`` sampled every
+0.25 s until the video's result shard is complete), the seconds from then to its exit (landing the shard in
+DuckDB), its wall time, and the rows it stored. A length whose files are already in ``--work`` is not generated
+again.
 """
 
 from __future__ import annotations
@@ -131,10 +133,21 @@ def run_process(work: Path, hours: float, videos: Path, det: Path, zones: Path) 
         "--db", str(db), "--sample-fps", str(FPS), "--quiet", "--json",
     ]
     log = db.with_suffix(".log")
+    staging = Path(f"{db}.staging")
     tick = time.perf_counter()
+    analysis_kib, landing_s = 0, None
     with log.open("wb") as sink:
         child = subprocess.Popen(command, stdout=sink, stderr=sink, cwd=Path(__file__).resolve().parents[2])
-        _, status, usage = os.wait4(child.pid, 0)
+        while True:
+            pid, status, usage = os.wait4(child.pid, os.WNOHANG)
+            if pid:
+                break
+            if landing_s is None:
+                if _shard_finished(staging):  # the analysis is over, the landing in DuckDB begins
+                    landing_s = time.perf_counter() - tick
+                else:
+                    analysis_kib = max(analysis_kib, _rss_kib(child.pid))
+            time.sleep(0.25)
     wall_s = time.perf_counter() - tick
     if os.waitstatus_to_exitcode(status) != 0:
         raise SystemExit(f"long_video_memory: process failed: {log.read_text()[-2000:]}")
@@ -143,7 +156,25 @@ def run_process(work: Path, hours: float, videos: Path, det: Path, zones: Path) 
         tracks = connection.execute("select count(*) from tracks").fetchone()[0]
         crossings = connection.execute("select count(*) from line_crossings").fetchone()[0]
     return {"hours": hours, "wall_s": round(wall_s, 1), "tracks": tracks, "points": points, "crossings": crossings,
+            "analysis_rss_mib": round(analysis_kib / 1024, 1), "landing_s": round(wall_s - (landing_s or wall_s), 1),
             "peak_rss_mib": round(usage.ru_maxrss / 1024, 1)}  # Linux reports KiB
+
+
+def _rss_kib(pid: int) -> int:
+    """Resident memory of a process now, KiB (0 once it is gone)."""
+    try:
+        with open(f"/proc/{pid}/status") as status:
+            return next((int(line.split()[1]) for line in status if line.startswith("VmRSS:")), 0)
+    except OSError:
+        return 0
+
+
+def _shard_finished(staging: Path) -> bool:
+    """Whether the video's result shard is complete (renamed into place: the job is landing it)."""
+    try:
+        return any(not p.name.startswith(".tmp-") for p in staging.iterdir())
+    except OSError:
+        return False
 
 
 def main() -> None:
@@ -162,10 +193,11 @@ def main() -> None:
         result = {**run_process(work, hours, videos, det, zones), "detections": detections, "made_s": round(made_s, 1)}
         rows.append(result)
         print(json.dumps(result), flush=True)
-    print(f"{'hours':>6} {'detections':>11} {'points':>10} {'tracks':>8} {'wall s':>8} {'peak RSS MiB':>13}")
+    print(f"{'hours':>6} {'detections':>11} {'points':>10} {'tracks':>8} {'wall s':>8} {'landing s':>10} "
+          f"{'RSS analysing MiB':>18} {'peak RSS MiB':>13}")
     for r in rows:
         print(f"{r['hours']:>6g} {r['detections']:>11} {r['points']:>10} {r['tracks']:>8} {r['wall_s']:>8} "
-              f"{r['peak_rss_mib']:>13}")
+              f"{r['landing_s']:>10} {r['analysis_rss_mib']:>18} {r['peak_rss_mib']:>13}")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
 
