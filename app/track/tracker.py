@@ -234,7 +234,7 @@ class Tracker:
             if config.rescue_min_hits > 0:  # drop what is already known to be a duplicate: less to carry
                 confirmed = [track.points() for track in live if track.is_confirmed]
                 finished = without_duplicates(finished, TrackPoints.concatenate(confirmed))
-            if config.rescue_min_hits == 0:  # a tentative track that dies is dropped: it is no one's duplicate
+            else:  # a tentative track that dies is dropped: it is no one's duplicate
                 tentative[:] = False
             ids = closed_fragments(
                 finished, now_t, start, last, start[tentative], config.link_max_gap_s, config.link_max_distance,
@@ -260,7 +260,8 @@ class Tracker:
         if born.any():
             self._born.append(refined.select(born))
             refined = refined.select(~born)
-        self._ready.append(refined)
+        if len(refined):
+            self._ready.append(refined)
         for track_id in finished.track_id[closed].tolist():
             self._finished_features.pop(track_id, None)
         self._forget_processed_frames()
