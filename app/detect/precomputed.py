@@ -67,7 +67,7 @@ class PrecomputedDetections:
     video goes, a chunk of lines at a time, so memory does not grow with the video; any other file is read and
     sorted whole first."""
 
-    CHUNK_LINES = 100_000
+    CHUNK_LINES = 10_000
     """Lines read at a time from a file in frame order."""
 
     def __init__(self, path: Path) -> None:
