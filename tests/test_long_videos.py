@@ -20,7 +20,8 @@ TABLES = ("tracks", "track_points", "line_crossings", "zone_visits", "movements"
 
 
 def _scene(root: Path):
-    files = render_scene(SceneSpec(duration_s=20, seed=11), root / "videos", camera="cam1", start=datetime(2026, 3, 2, 8))
+    start = datetime(2026, 3, 2, 8)
+    files = render_scene(SceneSpec(duration_s=20, seed=11), root / "videos", camera="cam1", start=start)
     dets = root / "dets"
     noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.15, jitter_px=2.0, seed=2)
     zones = root / "zones"

@@ -113,7 +113,8 @@ class PrecomputedDetections:
     def _drop(self, k: int) -> None:
         """Forget the first ``k`` rows (frames already served)."""
         if k:
-            self._frame, self._xyxy, self._conf, self._cls = self._frame[k:], self._xyxy[k:], self._conf[k:], self._cls[k:]
+            self._frame, self._xyxy = self._frame[k:], self._xyxy[k:]
+            self._conf, self._cls = self._conf[k:], self._cls[k:]
 
 
 def _sorted(rows: MotRows) -> MotRows:

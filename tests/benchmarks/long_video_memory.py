@@ -6,7 +6,7 @@
 For each length, a synthetic recording is made in ``--work``: a tiny video (160 x 90, 10 fps, grey MJPG frames,
 only there so that the job decodes the right number of frames at the right times), its det file and a camera
 file with one count line across the road and one dwell zone. The det file is a road scene: vehicles arrive at
-random (``--rate`` a second on average) on two lanes, in both directions, cross the frame in 4 to 9 s, with
+random (``--rate`` a second on average) on four lanes, two each way, cross the frame in 4 to 9 s, with
 1 px of box jitter, 8 % of the detections missed at random, and one vehicle in 25 hidden for 0.4 to 1.5 s (so
 the online tracker fragments it and the batch refinement links it). Then one ``traffic-job process`` child
 runs per length, with the counting preset at 10 fps, and the report gives its peak resident memory
@@ -25,7 +25,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from datetime import datetime, timedelta
+from datetime import datetime
 from pathlib import Path
 
 import cv2
