@@ -12,8 +12,8 @@ The aggregates come from the database's own macros so that reports and users' SQ
 (revision 0001) through ``flows_in(bucket, t_from, t_to)`` (0009), ``dwell_stats_in(t_from, t_to)`` and
 ``od_matrix_in(t_from, t_to)`` (revision 0002). Whatever counts crossings reads the view ``counted_crossings`` (0007,
 behind ``flows`` and ``flows_in`` too), so a person's review of a crossing is in every report at once; without
-reviews it holds the rows of ``line_crossings``. Speed statistics are the aggregates of ``speed_stats_in`` (0004),
-computed here over that view (the macro reads ``line_crossings``).
+reviews it holds the rows of ``line_crossings``. Speed statistics come from ``speed_stats_in`` (0004, reading that
+view since 0010).
 """
 
 from __future__ import annotations
@@ -30,6 +30,10 @@ from app.store.schema import cameras, line_crossings, track_points, tracks, vide
 Rows = list[dict[str, Any]]
 
 _FLOWS_COLUMNS = ("camera_id", "line_id", "direction", "class", "interval_start", "vehicles")
+_SPEED_COLUMNS = (
+    "camera_id", "line_id", "direction", "class", "vehicles",
+    "mean_speed_kmh", "p15_speed_kmh", "p50_speed_kmh", "p85_speed_kmh", "max_speed_kmh",
+)
 _DWELL_COLUMNS = (
     "camera_id", "zone_id", "class", "visits", "truncated_visits",
     "mean_dwell_s", "p50_dwell_s", "p85_dwell_s", "max_dwell_s",
@@ -209,33 +213,19 @@ def camera_ids(connection: Connection) -> list[str]:
 def speed_stats(
     connection: Connection, camera: str | None = None, start: datetime | None = None, end: datetime | None = None
 ) -> Rows:
-    """Speed statistics per camera, line, direction and class of the counted crossings (crossings in [start, end)).
+    """Speed statistics per camera, line, direction and class from ``speed_stats_in`` (counted crossings in
+    [start, end): reviews applied, revision 0010).
 
     Rows ``{camera_id, line_id, direction, class, vehicles, mean_speed_kmh, p15_speed_kmh, p50_speed_kmh,
-    p85_speed_kmh, max_speed_kmh}`` over crossings with a speed, sorted. The aggregates are those of the
-    ``speed_stats_in`` macro, over ``counted_crossings`` (0007) instead of ``line_crossings``, so a person's review
-    counts; without reviews the rows are the macro's.
+    p85_speed_kmh, max_speed_kmh}`` over crossings with a speed, sorted.
     """
-    c = counted_crossings.c
-    speed = c.speed_kmh
-    group = (videos.c.camera_id, c.line_id, c.direction, c["class"])
+    stats = sa.func.speed_stats_in(_time("start", start), _time("end", end)).table_valued(*_SPEED_COLUMNS, name="s")
+    c = stats.c
     statement = (
-        sa.select(
-            *group,
-            sa.func.count().label("vehicles"),
-            sa.func.avg(speed).label("mean_speed_kmh"),
-            *(sa.func.quantile_cont(speed, q).label(f"p{round(q * 100)}_speed_kmh") for q in (0.15, 0.5, 0.85)),
-            sa.func.max(speed).label("max_speed_kmh"),
-        )
-        .join_from(counted_crossings, videos, c.video_id == videos.c.video_id)
-        .where(_camera_filter(videos.c.camera_id, camera), speed.is_not(None))
-        .group_by(*group)
-        .order_by(*group)
+        sa.select(*(c[name] for name in _SPEED_COLUMNS))
+        .where(_camera_filter(c.camera_id, camera))
+        .order_by(c.camera_id, c.line_id, c.direction, c["class"])
     )
-    if start is not None:
-        statement = statement.where(c.ts >= _time("start", start))
-    if end is not None:
-        statement = statement.where(c.ts < _time("end", end))
     return _fetch(connection, statement)
 
 

@@ -37,7 +37,6 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 from flask import Flask, Response, abort, jsonify, render_template, request
 
@@ -47,6 +46,7 @@ from app.classify.crops import frames_at, letterbox, pick_points, resolve_video
 from app.errors import ConfigError, TrafficJobError
 from app.store import labels as label_store
 from app.store.database import Database
+from app.ui.api import bad, id_value, jpeg
 from app.ui.review import review_blueprint
 from app.ui.tally import tally_blueprint
 from app.ui.zones_file import camera_path, camera_text, edit_camera_text, read_camera_bytes, write_atomically
@@ -96,26 +96,6 @@ class _CropCache:
             self.items.move_to_end(key)
             while len(self.items) > self.capacity:
                 self.items.popitem(last=False)
-
-
-def _jpeg(image: np.ndarray) -> bytes:
-    ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 88])
-    if not ok:
-        raise RuntimeError("JPEG encoding failed")
-    return data.tobytes()
-
-
-def _bad(message: str, status: int = 400) -> tuple[Response, int]:
-    return jsonify({"error": message}), status
-
-
-def _track_key(value: Any) -> int | None:
-    """A video or track id from JSON: an integer, or a string of digits (video ids exceed 2**53), below 2**63."""
-    if isinstance(value, str) and value.isdigit() and len(value) <= 19:
-        value = int(value)
-    if isinstance(value, int) and not isinstance(value, bool) and 0 <= value < 2**63:
-        return value
-    return None
 
 
 def _int_arg(name: str, default: int, low: int, high: int) -> int:
@@ -214,22 +194,22 @@ def create_app(config: UiConfig) -> Flask:
     def guard() -> tuple[Response, int] | None:
         host = request.host.rsplit(":", 1)[0] if not request.host.endswith("]") else request.host
         if host not in config.allowed_hosts and not (config.own_addresses and _arrival_address(host)):
-            return _bad(f"host {request.host!r} is not served here", 403)
+            return bad(f"host {request.host!r} is not served here", 403)
         if request.method not in ("GET", "HEAD"):
             sent = request.headers.get(TOKEN_HEADER, "")
             if not hmac.compare_digest(sent.encode(), config.token.encode()):
-                return _bad("missing or wrong token: reload the page", 403)
+                return bad("missing or wrong token: reload the page", 403)
             if not request.is_json:
-                return _bad("the request body must be JSON (Content-Type: application/json)", 415)
+                return bad("the request body must be JSON (Content-Type: application/json)", 415)
             try:
                 request.get_json(silent=True)  # parsed once here (Flask keeps it), so no route meets a RecursionError
             except RecursionError:
-                return _bad("the request body is nested too deeply")
+                return bad("the request body is nested too deeply")
         return None
 
     @app.errorhandler(TrafficJobError)
     def user_error(exc: TrafficJobError) -> tuple[Response, int]:
-        return _bad(str(exc))
+        return bad(str(exc))
 
     @app.after_request
     def headers(response: Response) -> Response:
@@ -293,7 +273,7 @@ def create_app(config: UiConfig) -> Flask:
         frame_size = (video[0]["width"], video[0]["height"])
         rows = pick_points(boxes.xyxy, boxes.conf, CROPS_PER_CARD, frame_size)
         images = dict(frames_at(path, boxes.frame[rows]))
-        jpegs = [_jpeg(letterbox(images[f], boxes.xyxy[r], CROP_PX, 0.15)) for r, f in zip(rows, boxes.frame[rows])
+        jpegs = [jpeg(letterbox(images[f], boxes.xyxy[r], CROP_PX, 0.15)) for r, f in zip(rows, boxes.frame[rows])
                  if f in images]  # fmt: skip
         crops.put(key, jpegs)
         return jpegs
@@ -309,17 +289,17 @@ def create_app(config: UiConfig) -> Flask:
     def set_label() -> Response | tuple[Response, int]:
         body = request.get_json(silent=True)
         if not isinstance(body, dict):
-            return _bad("the request body must be a JSON object")
-        video_id, track_id, label = _track_key(body.get("video_id")), _track_key(body.get("track_id")), body.get("label")
+            return bad("the request body must be a JSON object")
+        video_id, track_id, label = id_value(body.get("video_id")), id_value(body.get("track_id")), body.get("label")
         if video_id is None or track_id is None:
-            return _bad("video_id and track_id must be non-negative integers (or strings of digits)")
+            return bad("video_id and track_id must be non-negative integers (or strings of digits)")
         if label not in label_store.TRACK_LABELS:
-            return _bad(f"label must be one of {', '.join(label_store.TRACK_LABELS)}")
+            return bad(f"label must be one of {', '.join(label_store.TRACK_LABELS)}")
         now = datetime.now(timezone.utc).replace(tzinfo=None)
         with db.transaction() as connection:
             found = label_store.set_label(connection, video_id, track_id, label, config.user, now)
         if not found:
-            return _bad(f"no stored track {track_id} in video {video_id}", 404)
+            return bad(f"no stored track {track_id} in video {video_id}", 404)
         return jsonify({"video_id": video_id, "track_id": track_id, "label": label})
 
     @app.get("/api/cameras")
@@ -375,7 +355,7 @@ def create_app(config: UiConfig) -> Flask:
             if file is None:
                 continue
             for _, image in frames_at(file, np.array([video["frame_count"] // 2])):
-                return Response(_jpeg(image), mimetype="image/jpeg")
+                return Response(jpeg(image), mimetype="image/jpeg")
         abort(404)
 
     return app

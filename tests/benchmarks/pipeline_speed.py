@@ -65,6 +65,10 @@ LINE_AT = 0.55  # the counting line's height, as a fraction of the frame height
 COCO_VEHICLES = [2, 5, 7]  # car, bus, truck
 CONF, IOU = 0.25, 0.45
 PAIRINGS = {"motion": ("none", "bytetrack"), "appearance": ("resnet36", "strongsort")}
+LAUNCH_ENV = dict(os.environ)
+"""The environment as the benchmark started: importing the reference's ``yolov5`` sets ``OMP_NUM_THREADS`` (to
+cores - 1, so 1 on a 2-core machine) in ``os.environ``, which a new ``traffic-job process`` would inherit and obey
+(ONNX Runtime's threads, :func:`app.detect.onnx_backend.default_threads`): our new processes get this instead."""
 
 
 @dataclass(frozen=True)
@@ -152,7 +156,7 @@ def run_ours_cli(tree: Path, clips: list[Clip], folder: Path, sample_fps: float 
     if reid != "none":
         args += ["--reid-weights", str(RESNET36)]
     code = "import sys; from app.cli import main; sys.argv[0] = 'traffic-job'; main()"
-    env = {**os.environ, "PYTHONPATH": str(tree)}
+    env = {**LAUNCH_ENV, "PYTHONPATH": str(tree)}
     started = time.perf_counter()
     done = subprocess.run([sys.executable, "-c", code, *args], env=env, cwd=tree, capture_output=True, text=True)
     wall = time.perf_counter() - started

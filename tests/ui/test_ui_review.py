@@ -92,14 +92,23 @@ def test_bad_grid_queries_are_refused(review_client, query):
     assert response.status_code == 400 and response.get_json()["error"]
 
 
+LINE_CROSSING_SPEEDS = """
+SELECT v.camera_id, c.line_id, c.direction, c.class, count(*), avg(c.speed_kmh), quantile_cont(c.speed_kmh, 0.15),
+       quantile_cont(c.speed_kmh, 0.5), quantile_cont(c.speed_kmh, 0.85), max(c.speed_kmh)
+FROM line_crossings AS c JOIN videos AS v ON v.video_id = c.video_id
+WHERE c.speed_kmh IS NOT NULL AND (?::TIMESTAMP IS NULL OR c.ts >= ?) AND (?::TIMESTAMP IS NULL OR c.ts < ?)
+GROUP BY ALL ORDER BY ALL
+"""
+
+
 def _speeds_equal_the_macro(db: Database) -> None:
-    """Without reviews, speed statistics are the database macro's, whole period and a window."""
+    """Without reviews, speed statistics (the ``speed_stats_in`` macro, over ``counted_crossings`` since 0010) are
+    those of every stored crossing, whole period and a window."""
     t0 = datetime(2024, 1, 1, 8, 0, 5)
-    for bounds in ((None, None), (t0, t0 + timedelta(seconds=10))):
-        ours = db.run(report_queries.speed_stats, None, *bounds)
-        macro = _sql(db.path, "SELECT * FROM speed_stats_in(?, ?) ORDER BY camera_id, line_id, direction, class",
-                     *bounds)  # fmt: skip
-        assert [tuple(r.values()) for r in ours] == macro and 0 < sum(r[4] for r in macro) <= 17
+    for start, end in ((None, None), (t0, t0 + timedelta(seconds=10))):
+        ours = db.run(report_queries.speed_stats, None, start, end)
+        stored = _sql(db.path, LINE_CROSSING_SPEEDS, start, start, end, end)
+        assert [tuple(r.values()) for r in ours] == stored and 0 < sum(r[4] for r in stored) <= 17
     assert len(db.run(report_queries.speed_stats)) == 6
 
 
@@ -154,6 +163,7 @@ def test_decisions_are_stored_replaced_and_counted_at_once(review_client, review
     # speeds, per-video counts and the HTML flow report read the reviewed crossings too
     speeds = db.run(report_queries.speed_stats)
     assert sum(r["vehicles"] for r in speeds) == 15 and not any(r["class"] in ("van", "truck") for r in speeds)
+    assert _sql(review_db, "SELECT sum(vehicles) FROM speed_stats") == [(15,)]  # users' SQL sees the reviews too
     assert len(db.run(report_queries.crossing_speeds)) == 15
     video_id = int(van["video_id"])
     assert len(db.run(report_queries.video_crossings, video_id)) == 15
