@@ -50,8 +50,9 @@ def clean(archive: Archive, tmp_path_factory) -> CleanRun:
 
 @pytest.fixture(scope="session")
 def slow_archive(tmp_path_factory) -> Archive:
-    """Two 10-second clips: long enough to signal a run while it is inside a video."""
-    return make_archive(tmp_path_factory.mktemp("slow_archive"), {"cam3": 2}, duration_s=10.0, seed=50)
+    """Two 20-second clips: long enough to signal a run twice while it is inside a video (10 s clips, a few
+    seconds of processing each, left too little time between the two signals on a busy machine)."""
+    return make_archive(tmp_path_factory.mktemp("slow_archive"), {"cam3": 2}, duration_s=20.0, seed=50)
 
 
 @pytest.fixture(scope="session")
