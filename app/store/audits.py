@@ -21,17 +21,14 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
+from app.store.reviews import counted_crossings, current_reviews
 from app.store.schema import crossing_reviews, line_crossings, manual_counts, tracks, videos
 
 ALL = "all"
 """``direction`` or ``class`` of a manual count that totals over them."""
 
-counted_crossings = sa.table(
-    "counted_crossings",
-    sa.column("video_id"), sa.column("track_id"), sa.column("line_id"), sa.column("direction"),
-    sa.column("frame"), sa.column("ts"), sa.column("class"), sa.column("reviewed"), sa.column("decision"),
-)  # fmt: skip
-"""The view of migration 0007 (not a table of :mod:`app.store.schema`, which mirrors tables only)."""
+TALLY_SOURCE = "tally"
+"""``manual_counts.source`` of counts made with the page's tally mode."""
 
 
 @dataclass(frozen=True)
@@ -46,6 +43,31 @@ class ManualCount:
     start_ts: datetime
     end_ts: datetime
     count: int
+
+
+def save_tally(
+    connection: Connection,
+    camera: str,
+    line_id: str,
+    start: datetime,
+    end: datetime,
+    counts: dict[tuple[str, str], int],
+    imported_at: datetime,
+) -> int:
+    """Store a tally of one line over ``[start, end)`` (the page's tally mode) as ``manual_counts`` rows (source
+    :data:`TALLY_SOURCE`).
+
+    counts: ``{(direction, class): vehicles}``, one entry per direction and class tallied, zeros included (a
+    class tallied as none is a count of 0, not a missing count). A row of the same camera, line, direction,
+    class and interval is replaced. Returns the number of rows written.
+    """
+    if not start < end:
+        raise ValueError(f"the tally window must end after it starts ({start} .. {end})")
+    rows = [
+        ManualCount(camera, line_id, direction, cls, start, end, int(vehicles))
+        for (direction, cls), vehicles in sorted(counts.items())
+    ]
+    return replace_manual_counts(connection, rows, TALLY_SOURCE, imported_at)
 
 
 def replace_manual_counts(
@@ -135,19 +157,12 @@ def review_confusion(
     ``counted_class`` is the crossing's class as the tool stored it, ``decision`` one of confirm, reclass,
     not_vehicle, duplicate, ``seen_class`` the review's class (None where the review has none). Sorted.
     """
-    r, c, t = crossing_reviews.c, line_crossings.c, tracks.c
+    r, c = crossing_reviews.c, line_crossings.c
     joined = (
-        crossing_reviews.join(
-            tracks,
-            sa.and_(t.video_id == r.video_id, t.track_id == r.track_id, t.first_frame == r.first_frame,
-                    t.last_frame == r.last_frame),
-        )
-        .join(
-            line_crossings,
-            sa.and_(c.video_id == r.video_id, c.track_id == r.track_id, c.line_id == r.line_id, c.frame == r.frame),
-        )
-        .join(videos, videos.c.video_id == r.video_id)
-    )  # fmt: skip
+        line_crossings.join(tracks, sa.and_(tracks.c.video_id == c.video_id, tracks.c.track_id == c.track_id))
+        .join(crossing_reviews, current_reviews())
+        .join(videos, videos.c.video_id == c.video_id)
+    )
     where = _period(c.ts, start, end)
     if camera is not None:
         where.append(videos.c.camera_id == sa.bindparam("camera", camera, type_=sa.String()))

@@ -1,4 +1,5 @@
-"""A person's review of counted crossings and their tallies: the queries of the page's review grid and tally mode.
+"""A person's review of counted crossings: the queries of the page's review grid (its tallies are manual counts,
+:func:`app.store.audits.save_tally`).
 
 A review row (``crossing_reviews``, migration 0007) is keyed like its crossing by ``video_id, track_id, line_id,
 frame`` and keeps the extent its track had; it counts only while the stored track still spans those frames, so a
@@ -20,7 +21,6 @@ from sqlalchemy.engine import Connection
 
 from app import STORED_CLASS_NAMES
 from app.store import labels as label_store
-from app.store.audits import ManualCount, replace_manual_counts
 from app.store.schema import crossing_reviews, line_crossings, tracks, videos
 
 DECISIONS: tuple[str, ...] = ("confirm", "reclass", "not_vehicle", "duplicate")
@@ -31,8 +31,6 @@ HEAVY_CLASSES: tuple[str, ...] = ("bus", "truck", "van")
 
 REVIEW_FILTERS: tuple[str, ...] = ("all", "unreviewed", "reviewed")
 
-TALLY_SOURCE = "tally"
-"""``manual_counts.source`` of counts made with the page's tally mode."""
 
 counted_crossings = sa.table(
     "counted_crossings",
@@ -42,7 +40,7 @@ counted_crossings = sa.table(
 """The view ``counted_crossings`` (migration 0007): ``line_crossings`` as the reviews leave them."""
 
 
-def _current_reviews() -> sa.ColumnElement[bool]:
+def current_reviews() -> sa.ColumnElement[bool]:
     """Join condition: a review, the crossing it is about, and the stored track it still belongs to."""
     r, c = crossing_reviews.c, line_crossings.c
     return sa.and_(
@@ -95,7 +93,7 @@ def crossing_cards(
     joined = (
         line_crossings.join(videos, videos.c.video_id == c.video_id)
         .join(tracks, sa.and_(tracks.c.video_id == c.video_id, tracks.c.track_id == c.track_id))
-        .outerjoin(crossing_reviews, _current_reviews())
+        .outerjoin(crossing_reviews, current_reviews())
     )
     where = [videos.c.status == "done"]
     if camera is not None:
@@ -165,7 +163,7 @@ def set_review(
         sa.select(c["class"], tracks.c.first_frame, tracks.c.last_frame, r.decision, r["class"].label("reviewed"))
         .select_from(
             line_crossings.join(tracks, sa.and_(tracks.c.video_id == c.video_id, tracks.c.track_id == c.track_id))
-            .outerjoin(crossing_reviews, _current_reviews())
+            .outerjoin(crossing_reviews, current_reviews())
         )
         .where(c.video_id == video_id, c.track_id == track_id, c.line_id == line_id, c.frame == frame)
         .limit(1)
@@ -209,27 +207,3 @@ def reviewed_share(
     if end is not None:
         statement = statement.where(k.ts < sa.bindparam("end", end, type_=sa.DateTime()))
     return {row[0]: (int(row[2]), int(row[1])) for row in connection.execute(statement).all()}
-
-
-def save_tally(
-    connection: Connection,
-    camera: str,
-    line_id: str,
-    start: datetime,
-    end: datetime,
-    counts: dict[tuple[str, str], int],
-    imported_at: datetime,
-) -> int:
-    """Store a tally of one line over ``[start, end)`` as ``manual_counts`` rows (source :data:`TALLY_SOURCE`).
-
-    counts: ``{(direction, class): vehicles}``, one entry per direction and class tallied, zeros included (a
-    class tallied as none is a count of 0, not a missing count). A row of the same camera, line, direction,
-    class and interval is replaced. Returns the number of rows written.
-    """
-    if not start < end:
-        raise ValueError(f"the tally window must end after it starts ({start} .. {end})")
-    rows = [
-        ManualCount(camera, line_id, direction, cls, start, end, int(vehicles))
-        for (direction, cls), vehicles in sorted(counts.items())
-    ]
-    return replace_manual_counts(connection, rows, TALLY_SOURCE, imported_at)

@@ -28,9 +28,9 @@ from app.analytics.zones import ROLES
 from app.classify.crops import SEEK_GAP, resolve_video
 from app.errors import VideoError
 from app.report.stored_zones import zones_from_rows
+from app.store import audits
 from app.store import labels as label_store
 from app.store import report_queries
-from app.store import reviews as review_store
 from app.store.database import Database
 from app.ui.api import bad, id_value, jpeg
 
@@ -196,7 +196,7 @@ def tally_blueprint(db: Database, user: str, videos_dir: Path | None, token: str
                       for k in ("start_frame", "end_frame"))  # fmt: skip
         now = datetime.now(timezone.utc).replace(tzinfo=None)
         with db.transaction() as connection:
-            rows = review_store.save_tally(connection, video["camera_id"], line_id, start, end, counts, now)
+            rows = audits.save_tally(connection, video["camera_id"], line_id, start, end, counts, now)
         return jsonify({"saved": rows, "camera_id": video["camera_id"], "line_id": line_id,
                         "start_ts": start.isoformat(sep=" "), "end_ts": end.isoformat(sep=" "),
                         "vehicles": sum(counts.values())})  # fmt: skip
