@@ -8,17 +8,18 @@ from __future__ import annotations
 
 import signal
 import sys
+from datetime import UTC
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import click
 
 from app import __version__
-from app.cli_common import emit as _emit
-from app.cli_common import check_output_file as _check_output_file
-from app.cli_common import reports_errors as _reports_errors
 from app.cli_audit import audit, labels, report_accuracy
 from app.cli_classify import classify, ui
+from app.cli_common import check_output_file as _check_output_file
+from app.cli_common import emit as _emit
+from app.cli_common import reports_errors as _reports_errors
 from app.cli_prune import db_prune
 from app.cli_reid import eval_ablation, reid
 from app.common.stage_clock import STAGES
@@ -71,8 +72,12 @@ def _sample_fps(value: str | None) -> float | str | None:
     help="Tracker preset: counting (default: built for batch counting at any rate) or paper (DeepSORT, paper 5.1).",
 )
 @click.option("--conf", type=float, help="Tracker: detections at or above this start and confirm tracks (0.5).")
-@click.option("--sample-fps", callback=lambda c, p, v: _sample_fps(v), help="Frames per second to process, or 'native'.")
-@click.option("--force", is_flag=True, default=None, help="Reprocess videos already done with the same model and config.")
+@click.option(
+    "--sample-fps", callback=lambda c, p, v: _sample_fps(v), help="Frames per second to process, or 'native'."
+)
+@click.option(
+    "--force", is_flag=True, default=None, help="Reprocess videos already done with the same model and config."
+)
 @click.option(
     "--workers",
     type=click.IntRange(min=1),
@@ -83,7 +88,8 @@ def _sample_fps(value: str | None) -> float | str | None:
 @click.option("--staging", help="Folder or pyarrow filesystem URI for result shards, seen by every worker.")
 @click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
 @click.option(
-    "--quiet", is_flag=True,
+    "--quiet",
+    is_flag=True,
     help="No progress: no bars on a terminal; elsewhere (cron, a log file) no line as each video starts and ends.",
 )
 @click.option("--create-dirs", is_flag=True, help="Create the folder of --db if it does not exist.")
@@ -164,7 +170,9 @@ def process(
     lines = [f"{'video':<48} {'status':<11} {'tracks':>6} {'frames':>7} {'wall_s':>8}"]
     for r in rows:
         counts = (r["tracks"], r["frames"]) if r["status"] == "done" else ("-", "-")  # nothing computed this run
-        lines.append(f"{Path(r['video']).name[:48]:<48} {r['status']:<11} {counts[0]:>6} {counts[1]:>7} {r['wall_s']:>8.2f}")
+        lines.append(
+            f"{Path(r['video']).name[:48]:<48} {r['status']:<11} {counts[0]:>6} {counts[1]:>7} {r['wall_s']:>8.2f}"
+        )
         if r["error"]:
             lines.append(f"    {r['error']}")
     summary = (
@@ -249,8 +257,14 @@ def track(
     from app.track.mot_tracking import track_path
 
     tracker = {
-        "preset": preset, "kf": kf, "min_conf": min_conf, "low_conf": low_conf, "n_init": n_init,
-        "max_age": max_age, "max_age_s": max_age_s, "refine": refine,
+        "preset": preset,
+        "kf": kf,
+        "min_conf": min_conf,
+        "low_conf": low_conf,
+        "n_init": n_init,
+        "max_age": max_age,
+        "max_age_s": max_age_s,
+        "refine": refine,
     }
     config = load_job(job_file, {"tracker": tracker})
     results = track_path(detections, out, config.tracker, fps)
@@ -302,7 +316,7 @@ def db_status(videos: tuple[Path, ...], job_file: Path | None, database: Path | 
     lines += [f"  pending: {path}" for path in summary["pending_files"]]
     for failed in summary["failed"]:
         error = failed["error"] or ""
-        reason = error[len(failed["path"]) + 2:] if error.startswith(f"{failed['path']}: ") else error
+        reason = error[len(failed["path"]) + 2 :] if error.startswith(f"{failed['path']}: ") else error
         lines.append(f"  failed: {failed['path']}: {reason}")  # errors name their file already
     for held in summary["processing"]:
         lines.append(
@@ -335,7 +349,9 @@ def eval_mot(gt: Path, pred: Path, as_json: bool) -> None:
 
 
 @main.command()
-@click.option("--out", "out_dir", type=_PATH, default=Path("demo-out"), show_default=True, help="Output folder (replaced).")
+@click.option(
+    "--out", "out_dir", type=_PATH, default=Path("demo-out"), show_default=True, help="Output folder (replaced)."
+)
 @click.option("--duration", type=float, default=60.0, show_default=True, help="Clip length in seconds.")
 @click.option("--seed", type=int, default=None, help="Scene seed (default: one the demo models never saw).")
 @click.option(
@@ -391,13 +407,15 @@ def demo(
 @click.option("--json", "as_json", is_flag=True)
 @click.option("--quiet", is_flag=True)
 @_reports_errors
-def analyze(database: Path, zones_dir: Path, camera: str | None, job_file: Path | None, as_json: bool, quiet: bool) -> None:
+def analyze(
+    database: Path, zones_dir: Path, camera: str | None, job_file: Path | None, as_json: bool, quiet: bool
+) -> None:
     """Recompute crossings, dwell visits and movements from stored tracks (after a zone change).
 
     Detection and tracking are not rerun; each video's events are replaced in one transaction.
     """
-    from app.job.analyze import analyze_stored
     from app.config import load_job
+    from app.job.reanalysis import analyze_stored
 
     config = load_job(job_file)
     results = analyze_stored(database, zones_dir, config.analytics, camera, progress=not quiet)
@@ -423,16 +441,31 @@ _REPORT_FORMATS = {".csv": "csv", ".html": "html", ".png": "png"}
 @click.option("--to", "end", help="End (ISO 8601; a bare date includes that whole day).")
 @click.option("--interval", default="15min", show_default=True, help="Interval for flows and summary: 15, 15min, 1h.")
 @click.option("--format", "fmt", type=click.Choice(["csv", "html", "png"]), help="Default: from the --out suffix.")
-@click.option("--per", type=click.Choice(["hour", "interval"]), default="hour", show_default=True,
-              help="Flow plots: vehicles per hour of recorded video, or per interval as counted.")
+@click.option(
+    "--per",
+    type=click.Choice(["hour", "interval"]),
+    default="hour",
+    show_default=True,
+    help="Flow plots: vehicles per hour of recorded video, or per interval as counted.",
+)
 @click.option("--only-recorded", is_flag=True, help="Flows: leave out intervals without any video.")
 @click.option("--out", type=_PATH, required=True, help="Output file: .csv, .html or .png.")
 @click.option("--create-dirs", is_flag=True, help="Create the folder of --out if it does not exist.")
 @click.option("--json", "as_json", is_flag=True, help="accuracy: print its tables as JSON.")
 @_reports_errors
 def report(
-    kind: str, database: Path, camera: str | None, start: str | None, end: str | None, interval: str,
-    fmt: str | None, per: str, only_recorded: bool, out: Path, create_dirs: bool, as_json: bool,
+    kind: str,
+    database: Path,
+    camera: str | None,
+    start: str | None,
+    end: str | None,
+    interval: str,
+    fmt: str | None,
+    per: str,
+    only_recorded: bool,
+    out: Path,
+    create_dirs: bool,
+    as_json: bool,
 ) -> None:
     """Traffic-engineering reports: flows per interval and direction (a column per class and a total),
     turning movements (O-D matrix), dwell statistics, speeds (mean, p15, p50, p85, max per direction and class)
@@ -464,8 +497,17 @@ def report(
         raise ConfigError(f"--format png: no plot for a {kind} report (flows and movements have one; try .html)")
     _check_output_file(out, "--out", create_dirs)
     if fmt == "html":
-        reports.write_html(database, out, kind, camera=camera, start=start, end=end, interval_min=interval,
-                           per=per, only_recorded=only_recorded)
+        reports.write_html(
+            database,
+            out,
+            kind,
+            camera=camera,
+            start=start,
+            end=end,
+            interval_min=interval,
+            per=per,
+            only_recorded=only_recorded,
+        )
         click.echo(f"wrote {out}")
         return
     kwargs: dict[str, Any] = {"interval_min": interval} if kind in ("flows", "summary") else {}
@@ -478,8 +520,11 @@ def report(
         reports.write_csv(table, out)
     click.echo(f"wrote {out} ({len(table)} rows)")
     if table.params.get("dropped_speeds"):
-        click.echo(f"note: {table.params['dropped_speeds']} crossings have no speed in it: measured faster than "
-                   "[analytics] max_speed_kmh (see line_crossings.dropped_speed_kmh)", err=True)
+        click.echo(
+            f"note: {table.params['dropped_speeds']} crossings have no speed in it: measured faster than "
+            "[analytics] max_speed_kmh (see line_crossings.dropped_speed_kmh)",
+            err=True,
+        )
 
 
 @main.group()
@@ -509,7 +554,9 @@ def zones_validate(files: tuple[Path, ...]) -> None:
             bad += 1
             click.echo(f"error: {exc}", err=True)
             continue
-        click.echo(f"{path}: ok ({len(z.lines)} lines, {len(z.polygons)} polygons, frame {z.frame_size[0]}x{z.frame_size[1]})")
+        click.echo(
+            f"{path}: ok ({len(z.lines)} lines, {len(z.polygons)} polygons, frame {z.frame_size[0]}x{z.frame_size[1]})"
+        )
         if z.calibration is not None:
             click.echo(f"  {calibration_summary(z.calibration)}")
         lines = [(line.id, line.points) for line in z.lines]
@@ -523,16 +570,21 @@ def zones_validate(files: tuple[Path, ...]) -> None:
 @click.argument("camera_file", type=_EXISTING)
 @click.argument("video", required=False, type=_EXISTING)
 @click.option("--out", type=_PATH, default=Path("preview.png"), show_default=True)
-@click.option("--frame", "frame_index", type=click.IntRange(min=0), default=0, show_default=True,
-              help="Frame of VIDEO to draw on (0 is the first).")
+@click.option(
+    "--frame",
+    "frame_index",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Frame of VIDEO to draw on (0 is the first).",
+)
 @_reports_errors
 def zones_preview(camera_file: Path, video: Path | None, out: Path, frame_index: int) -> None:
     """Draw the lines (ids, direction arrows and names) and polygons over a frame of VIDEO (or a blank frame);
     for a calibrated camera also its calibration points and a 10 m grid on the ground."""
     from app.analytics.zones import load_zones
-    from app.report import grab_frame, preview_zones
-
     from app.errors import ConfigError
+    from app.report import grab_frame, preview_zones
 
     zones = load_zones(camera_file)
     frame = grab_frame(video, frame_index) if video else None
@@ -572,14 +624,14 @@ def db_import_tracks(
     mot_file: Path, camera: str, fps: float, start: str | None, database: Path, zones_dir: Path | None
 ) -> None:
     """Load tracks made elsewhere (MOTChallenge `frame,id,x,y,w,h,score,class,...`) so analytics run on them."""
-    from datetime import datetime, timezone
+    from datetime import datetime
 
     from app.config import AnalyticsConfig
     from app.errors import ConfigError
     from app.job.import_tracks import import_tracks
 
     if start is None:
-        when = datetime.fromtimestamp(mot_file.stat().st_mtime, timezone.utc).replace(tzinfo=None)
+        when = datetime.fromtimestamp(mot_file.stat().st_mtime, UTC).replace(tzinfo=None)
     else:
         try:
             when = datetime.fromisoformat(start)
@@ -594,7 +646,9 @@ def db_import_tracks(
 
 @main.command()
 @click.argument("source", type=_EXISTING)
-@click.option("--weights", required=True, type=_EXISTING, help="Detector weights (ours, official YOLOv5 .pt, or .onnx).")
+@click.option(
+    "--weights", required=True, type=_EXISTING, help="Detector weights (ours, official YOLOv5 .pt, or .onnx)."
+)
 @click.option("--out", required=True, type=_PATH, help="Folder for the MOTChallenge det files.")
 @click.option("--conf", type=click.FloatRange(0, 1), default=0.5, show_default=True, help="Confidence threshold.")
 @click.option("--img-size", type=int, help="Letterbox size (multiple of 32); default: the weights' own.")
@@ -613,7 +667,9 @@ def detect(
     from app.detect.detector import load_detector
     from app.detect.source import detect_source
 
-    config = load_job(None, {"detector": {"conf_threshold": conf, "img_size": img_size, "backend": backend, "device": device}})
+    config = load_job(
+        None, {"detector": {"conf_threshold": conf, "img_size": img_size, "backend": backend, "device": device}}
+    )
     detector = load_detector(weights, config.detector)
     fps = None if sample_fps in (None, "native") else sample_fps
     for path in detect_source(source, detector, out, sample_fps=fps):
@@ -732,7 +788,14 @@ def detector_train(
 @click.option("--json", "as_json", is_flag=True)
 @_reports_errors
 def detector_eval(
-    weights: Path, data_yaml: Path, split: str, img_size: int | None, conf: float, iou: float, plots: Path | None, as_json: bool
+    weights: Path,
+    data_yaml: Path,
+    split: str,
+    img_size: int | None,
+    conf: float,
+    iou: float,
+    plots: Path | None,
+    as_json: bool,
 ) -> None:
     """Precision, recall, AP50 and AP50:95 per class and mean (COCO 101-point), as in the paper's Table 6."""
     from app.config import load_job
@@ -756,6 +819,7 @@ def detector_eval(
             f"{cell(row['ap50_95'], 8)}"
         )
     _emit(as_json, summary, "\n".join(lines))
+
 
 main.add_command(reid)
 main.add_command(ui)

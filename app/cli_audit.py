@@ -9,6 +9,7 @@ row included, is one line on stderr and exit code 2.
 from __future__ import annotations
 
 import getpass
+from datetime import UTC
 from pathlib import Path
 
 import click
@@ -30,8 +31,11 @@ def audit() -> None:
 @click.option("--db", "database", type=_PATH, default=Path("traffic.duckdb"), show_default=True)
 @click.option("--camera", required=True, help="Camera the counts were made at (a camera of the database).")
 @click.option("--line", help="Count line of every row, for a file without a line column.")
-@click.option("--timezone", "zone", help="Time zone of times without an offset: Europe/Rome, +02:00 (default UTC, "
-                                         "as the store keeps times).")
+@click.option(
+    "--timezone",
+    "zone",
+    help="Time zone of times without an offset: Europe/Rome, +02:00 (default UTC, as the store keeps times).",
+)
 @reports_errors
 def audit_import(csv_file: Path, database: Path, camera: str, line: str | None, zone: str | None) -> None:
     """Import the manual counts of CSV_FILE (a tally board's or count app's export) for CAMERA.
@@ -58,11 +62,10 @@ def audit_import(csv_file: Path, database: Path, camera: str, line: str | None, 
     (time, count, line, direction or class, an end not after its start, a missing column) is one error naming
     the row (the header is row 1) and the column, and nothing from the file is imported.
     """
-    from datetime import timezone
 
     from app.audit.manual_counts import import_manual_counts, parse_timezone
 
-    tz = parse_timezone(zone) if zone is not None else timezone.utc
+    tz = parse_timezone(zone) if zone is not None else UTC
     result = import_manual_counts(database, csv_file, camera, line, tz)
     click.echo(
         f"{csv_file}: {result.rows} manual counts for camera {camera}, {result.first_start:%Y-%m-%d %H:%M} to "
@@ -111,8 +114,14 @@ def labels_export(database: Path, out: Path) -> None:
 
 
 def report_accuracy(
-    database: Path, camera: str | None, start: str | None, end: str | None, out: Path, fmt: str | None,
-    as_json: bool, create_dirs: bool,
+    database: Path,
+    camera: str | None,
+    start: str | None,
+    end: str | None,
+    out: Path,
+    fmt: str | None,
+    as_json: bool,
+    create_dirs: bool,
 ) -> None:
     """``traffic-job report accuracy``: the windows table to ``out`` (.csv) or the whole report (.html), and the
     totals and confusion on stdout (``--json``: all three tables)."""

@@ -31,11 +31,17 @@ def _videos_option(command):
 
 @click.command()
 @click.option("--db", "database", type=_FILE, required=True, help="DuckDB file of processed videos.")
-@click.option("--zones", "zones_dir", type=_FOLDER, required=True, help="Folder of camera files (the only one written).")
+@click.option(
+    "--zones", "zones_dir", type=_FOLDER, required=True, help="Folder of camera files (the only one written)."
+)
 @_videos_option
-@click.option("--host", default="127.0.0.1", show_default=True,
-              help="Address to serve on; anything but loopback exposes the page (0.0.0.0 or ::: every interface, "
-                   "reached by the machine's own addresses).")
+@click.option(
+    "--host",
+    default="127.0.0.1",
+    show_default=True,
+    help="Address to serve on; anything but loopback exposes the page (0.0.0.0 or ::: every interface, "
+    "reached by the machine's own addresses).",
+)
 @click.option("--port", type=click.IntRange(0, 65535), default=8765, show_default=True, help="0: any free port.")
 @click.option("--user", help="Name stored with each label (default: the login name).")
 @reports_errors
@@ -88,21 +94,43 @@ def classify() -> None:
 @click.option("--out", type=_PATH, required=True, help="Checkpoint to write (e.g. types.pt).")
 @_videos_option
 @click.option("--epochs", type=click.IntRange(min=1), default=20, show_default=True)
-@click.option("--held-out", type=click.FloatRange(0, 0.9), default=0.25, show_default=True,
-              help="Share of each class's labelled tracks kept out of training and evaluated.")
-@click.option("--min-tracks", type=click.IntRange(min=1), default=5, show_default=True,
-              help="Labels with fewer tracks than this are left out of the classifier.")
+@click.option(
+    "--held-out",
+    type=click.FloatRange(0, 0.9),
+    default=0.25,
+    show_default=True,
+    help="Share of each class's labelled tracks kept out of training and evaluated.",
+)
+@click.option(
+    "--min-tracks",
+    type=click.IntRange(min=1),
+    default=5,
+    show_default=True,
+    help="Labels with fewer tracks than this are left out of the classifier.",
+)
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--create-dirs", is_flag=True, help="Create the folder of --out if it does not exist.")
-@click.option("--features", "features_weights", type=_FILE,
-              help="Detector weights (e.g. the imported yolov5n) whose class scores, with each box's size against "
-                   "the camera's perspective, feed a linear classifier: the way for real footage and a few labels. "
-                   "Without it, a small CNN is trained from scratch (--epochs).")
+@click.option(
+    "--features",
+    "features_weights",
+    type=_FILE,
+    help="Detector weights (e.g. the imported yolov5n) whose class scores, with each box's size against "
+    "the camera's perspective, feed a linear classifier: the way for real footage and a few labels. "
+    "Without it, a small CNN is trained from scratch (--epochs).",
+)
 @click.option("--json", "as_json", is_flag=True)
 @reports_errors
 def classify_train(
-    database: Path, out: Path, videos_dir: Path | None, epochs: int, held_out: float, min_tracks: int, seed: int,
-    create_dirs: bool, features_weights: Path | None, as_json: bool,
+    database: Path,
+    out: Path,
+    videos_dir: Path | None,
+    epochs: int,
+    held_out: float,
+    min_tracks: int,
+    seed: int,
+    create_dirs: bool,
+    features_weights: Path | None,
+    as_json: bool,
 ) -> None:
     """Train the type classifier on the labelled tracks' crops and print the held-out confusion matrix.
 
@@ -114,7 +142,12 @@ def classify_train(
     from app.classify.features import FEATURE_INPUT_SIZE, FEATURE_MARGIN
     from app.classify.labelled import labelled_crops
     from app.classify.train import (
-        INPUT_SIZE, TypeTrainConfig, format_confusion, select_tracks, train_feature_classifier, train_type_classifier,
+        INPUT_SIZE,
+        TypeTrainConfig,
+        format_confusion,
+        select_tracks,
+        train_feature_classifier,
+        train_type_classifier,
     )  # fmt: skip
     from app.detect.weights_file import read_weights
     from app.store.labels import TRAINABLE_LABELS
@@ -192,25 +225,41 @@ def classify_eval(database: Path, model: Path, videos_dir: Path | None, all_labe
 @click.option("--db", "database", type=_FILE, required=True)
 @click.option("--model", type=_FILE, required=True, help="Type classifier checkpoint (classify train --out).")
 @_videos_option
-@click.option("--zones", "zones_dir", type=_FOLDER, default=Path("zones"), show_default=True,
-              help="Camera files, to recompute the events with the new classes.")
-@click.option("--min-confidence", type=click.FloatRange(0, 1), default=None,
-              help="Vote below which the stored class is kept (default: the job file's, else 0.7).")
+@click.option(
+    "--zones",
+    "zones_dir",
+    type=_FOLDER,
+    default=Path("zones"),
+    show_default=True,
+    help="Camera files, to recompute the events with the new classes.",
+)
+@click.option(
+    "--min-confidence",
+    type=click.FloatRange(0, 1),
+    default=None,
+    help="Vote below which the stored class is kept (default: the job file's, else 0.7).",
+)
 @click.option("--camera", help="Only this camera's videos.")
 @click.option("--job", "job_file", type=_PATH, help="Take analytics and classifier settings from this job file.")
 @click.option("--json", "as_json", is_flag=True)
 @reports_errors
 def classify_apply(
-    database: Path, model: Path, videos_dir: Path | None, zones_dir: Path, min_confidence: float | None,
-    camera: str | None, job_file: Path | None, as_json: bool,
+    database: Path,
+    model: Path,
+    videos_dir: Path | None,
+    zones_dir: Path,
+    min_confidence: float | None,
+    camera: str | None,
+    job_file: Path | None,
+    as_json: bool,
 ) -> None:
     """Re-class every stored track by the classifier's vote over its crops, and recompute its video's events.
 
     No detection or tracking is rerun. A video whose file or camera file is missing is skipped unchanged.
     """
     from app.classify.classifier import TypeClassifier
-    from app.job.reclassify import apply_classifier
     from app.config import load_job
+    from app.job.reclassify import apply_classifier
 
     config = load_job(job_file)
     if min_confidence is None:
@@ -220,7 +269,9 @@ def classify_apply(
     lines = [f"{'video':<40} {'status':<8} {'changed':>7}  tracks per class after"]
     for r in results:
         after = ", ".join(f"{c} {n}" for c, n in sorted(r.after.items()))
-        lines.append(f"{Path(r.path).name[:40]:<40} {r.status:<8} {r.changed:>7}  {after}{'  (' + r.reason + ')' if r.reason else ''}")
+        lines.append(
+            f"{Path(r.path).name[:40]:<40} {r.status:<8} {r.changed:>7}  {after}{'  (' + r.reason + ')' if r.reason else ''}"
+        )
     done = sum(r.status == "done" for r in results)
     lines.append(f"{done} of {len(results)} video(s) re-classed")
     payload = [r.__dict__ for r in results]

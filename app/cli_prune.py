@@ -30,10 +30,16 @@ def _cutoff(value: str) -> datetime:
 
 
 @click.command("prune")
-@click.option("--points-before", "before", required=True, metavar="DATE",
-              help="Delete the track points of videos whose tracks all ended before DATE (ISO 8601, UTC).")
-@click.option("--db", "database", type=click.Path(exists=True, path_type=Path), default=Path("traffic.duckdb"),
-              show_default=True)
+@click.option(
+    "--points-before",
+    "before",
+    required=True,
+    metavar="DATE",
+    help="Delete the track points of videos whose tracks all ended before DATE (ISO 8601, UTC).",
+)
+@click.option(
+    "--db", "database", type=click.Path(exists=True, path_type=Path), default=Path("traffic.duckdb"), show_default=True
+)
 @click.option("--dry-run", is_flag=True, help="Only say what would be deleted.")
 @click.option("--json", "as_json", is_flag=True)
 @reports_errors

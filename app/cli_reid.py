@@ -106,16 +106,31 @@ def reid() -> None:
 
 @reid.command("train")
 @click.option("--out", required=True, type=_PATH, help="Embedder checkpoint to write (after every epoch).")
-@click.option("--arch", type=click.Choice(["resnet36", "cnn"]), default="resnet36", show_default=True,
-              help="resnet36: the improved net of Table 3 (512-d); cnn: original DeepSORT, Table 2 (128-d).")
-@click.option("--width", type=click.IntRange(min=1), default=32, show_default=True,
-              help="Channels of the first row (32 = the paper's tables; every row scales with it).")
+@click.option(
+    "--arch",
+    type=click.Choice(["resnet36", "cnn"]),
+    default="resnet36",
+    show_default=True,
+    help="resnet36: the improved net of Table 3 (512-d); cnn: original DeepSORT, Table 2 (128-d).",
+)
+@click.option(
+    "--width",
+    type=click.IntRange(min=1),
+    default=32,
+    show_default=True,
+    help="Channels of the first row (32 = the paper's tables; every row scales with it).",
+)
 @click.option("--epochs", type=click.IntRange(min=1), default=10, show_default=True)
 @click.option("--batches-per-epoch", type=click.IntRange(min=1), help="PK batches per epoch (default: one pass).")
 @click.option("--lr", type=click.FloatRange(min=0, min_open=True), default=1e-3, show_default=True)
 @_crop_source_options
-@click.option("--held-out", type=click.FloatRange(0, 1, max_open=True), default=0.0, show_default=True,
-              help="Share of identities kept out of training and scored (rank-1, mAP) after every epoch.")
+@click.option(
+    "--held-out",
+    type=click.FloatRange(0, 1, max_open=True),
+    default=0.0,
+    show_default=True,
+    help="Share of identities kept out of training and scored (rank-1, mAP) after every epoch.",
+)
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--device", default="cpu", show_default=True, help="cpu or cuda.")
 @click.option("--json", "as_json", is_flag=True, help="Print the per-epoch history as JSON.")
@@ -182,8 +197,13 @@ def _parse_reid(kind: str, weights: Path | None):
 @click.option("--weights", type=_PATH, help="Embedder checkpoint for --reid resnet36|cnn.")
 @_crop_source_options
 @click.option("--queries-per-id", type=click.IntRange(min=1), default=2, show_default=True)
-@click.option("--min-frame-gap", type=click.IntRange(min=1), default=10, show_default=True,
-              help="Gallery crops of a query's own track within this many frames of it are ignored.")
+@click.option(
+    "--min-frame-gap",
+    type=click.IntRange(min=1),
+    default=10,
+    show_default=True,
+    help="Gallery crops of a query's own track within this many frames of it are ignored.",
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the query draw.")
 @click.option("--json", "as_json", is_flag=True)
 @reports_errors
@@ -232,8 +252,13 @@ def reid_export_onnx(weights: Path, out: Path) -> None:
 
 
 @click.command("ablation")
-@click.option("--duration", type=click.FloatRange(min=1), default=60.0, show_default=True,
-              help="Length of the synthetic clip in seconds.")
+@click.option(
+    "--duration",
+    type=click.FloatRange(min=1),
+    default=60.0,
+    show_default=True,
+    help="Length of the synthetic clip in seconds.",
+)
 @click.option("--seed", type=int, default=None, help="Scene seed (default: one the demo embedders never saw).")
 @_mot_option("Also run on this MOTChallenge ground truth and its video (repeatable); detections are the gt plus noise.")
 @click.option("--no-synthetic", is_flag=True, help="Only the --mot sequences.")

@@ -23,10 +23,11 @@ import re
 import tomllib
 import types
 import typing
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from app.errors import ConfigError
 
@@ -43,9 +44,7 @@ def _non_negative(v: float) -> str | None:
     return None if 0 <= v < math.inf else "must be >= 0" if not v >= 0 else "must be finite"
 
 
-def _at_most(
-    limit: float, unit: str, base: Callable[[float], str | None] = _positive
-) -> Callable[[float], str | None]:
+def _at_most(limit: float, unit: str, base: Callable[[float], str | None] = _positive) -> Callable[[float], str | None]:
     """``base`` (> 0) and at most ``limit`` (a bound past which no track could ever be confirmed)."""
     return lambda v: base(v) or (None if v is None or v <= limit else f"must be at most {limit:g} {unit}")
 
@@ -73,14 +72,18 @@ def _regex(v: str) -> str | None:
         pattern = re.compile(v)
     except re.error as exc:
         return f"is not a valid regular expression ({exc})"
-    return None if "camera" in pattern.groupindex or "start" in pattern.groupindex else (
-        "needs a named group (?P<camera>...) or (?P<start>...)"
+    return (
+        None
+        if "camera" in pattern.groupindex or "start" in pattern.groupindex
+        else ("needs a named group (?P<camera>...) or (?P<start>...)")
     )
 
 
 def _reid(v: str) -> str | None:
-    return None if v in ("none", "cnn", "resnet36") or v.startswith("onnx:") else (
-        "must be none, cnn, resnet36 or onnx:PATH"
+    return (
+        None
+        if v in ("none", "cnn", "resnet36") or v.startswith("onnx:")
+        else ("must be none, cnn, resnet36 or onnx:PATH")
     )
 
 
@@ -90,8 +93,10 @@ CAMERA_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,127}")
 
 def camera_id_problem(v: str) -> str | None:
     """Why ``v`` cannot be a camera id, or None."""
-    return None if CAMERA_ID.fullmatch(v) else (
-        "is not a valid camera id (letters, digits, '_', '-', '.'; not starting with '.', '-' or '_')"
+    return (
+        None
+        if CAMERA_ID.fullmatch(v)
+        else ("is not a valid camera id (letters, digits, '_', '-', '.'; not starting with '.', '-' or '_')")
     )
 
 
@@ -111,7 +116,7 @@ def _start_format(v: str) -> str | None:
     if "%" not in v:
         return "must hold strptime directives such as %Y%m%dT%H%M%S"
     try:
-        datetime.strptime(datetime(2024, 3, 5, 6, 45, 30, tzinfo=timezone.utc).strftime(v), v)
+        datetime.strptime(datetime(2024, 3, 5, 6, 45, 30, tzinfo=UTC).strftime(v), v)
     except ValueError as exc:
         return f"is not a strptime format ({exc})"
     return None
@@ -127,8 +132,11 @@ MAX_FPS = 1000.0
 def _sample_fps(v: float | None) -> str | None:
     if v is None:
         return None
-    return _positive(v) or (None if MIN_SAMPLE_FPS <= v <= MAX_FPS else (
-        f"must be between {MIN_SAMPLE_FPS} and {MAX_FPS:g} frames per second"))
+    return _positive(v) or (
+        None
+        if MIN_SAMPLE_FPS <= v <= MAX_FPS
+        else (f"must be between {MIN_SAMPLE_FPS} and {MAX_FPS:g} frames per second")
+    )
 
 
 def _img_size(v: int | None) -> str | None:
@@ -196,8 +204,10 @@ class DetectorConfig:
     """A class of the model that counts as van (``--van-from``; COCO has no van: e.g. ``truck`` splits nothing, so
     most users leave it unset and get zero vans, which ``process`` then says once)."""
     extra_classes: tuple[str, ...] = field(
-        default=(), metadata={"check": lambda v: None if set(v) <= {"motorcycle", "bicycle"} else (
-            "may list only motorcycle and bicycle")}
+        default=(),
+        metadata={
+            "check": lambda v: None if set(v) <= {"motorcycle", "bicycle"} else ("may list only motorcycle and bicycle")
+        },
     )
     """Two-wheelers to keep as their own classes (stored as ``motorcycle`` / ``bicycle``) instead of dropping
     them like the model's other non-vehicle classes."""
@@ -395,7 +405,9 @@ class ScaleConfig:
 
     executor: str = field(default="local", metadata={"check": _one_of("local", "ray")})
     """``local`` (the driver, or ``workers`` local processes) or ``ray``."""
-    workers: int | None = field(default=None, metadata={"check": lambda v: None if v is None or v >= 1 else "must be >= 1"})
+    workers: int | None = field(
+        default=None, metadata={"check": lambda v: None if v is None or v >= 1 else "must be >= 1"}
+    )
     """local: worker processes (None or 1: in the driver); ray: videos in flight (None: twice the cluster's CPUs)."""
     address: str | None = field(default=None, metadata={"requires": ("executor", "ray")})
     """Ray cluster address (``auto``, ``HOST:PORT``, ``ray://HOST:10001``); None starts a local one."""
@@ -434,7 +446,9 @@ class JobConfig:
         """The detector settings the job runs: ``detector.conf_threshold`` lowered to ``tracker.low_conf`` when the
         tracker has a low-confidence pass (``observation`` association), so the detector hands it those boxes."""
         tracker = self.tracker
-        if tracker.association == "observation" and tracker.low_conf < min(tracker.min_conf, self.detector.conf_threshold):
+        if tracker.association == "observation" and tracker.low_conf < min(
+            tracker.min_conf, self.detector.conf_threshold
+        ):
             return dataclasses.replace(self.detector, conf_threshold=tracker.low_conf)
         return self.detector
 
@@ -461,7 +475,9 @@ class JobConfig:
 
 def _row_settings(section: Any) -> dict[str, Any]:
     """A section's settings that can change a video's rows (fields not marked ``metadata={"rows": False}``)."""
-    return {f.name: _plain(getattr(section, f.name)) for f in dataclasses.fields(section) if f.metadata.get("rows", True)}
+    return {
+        f.name: _plain(getattr(section, f.name)) for f in dataclasses.fields(section) if f.metadata.get("rows", True)
+    }
 
 
 def _plain(obj: Any) -> Any:
@@ -554,8 +570,10 @@ def _check_requirements(config: JobConfig, set_by: dict[str, str]) -> None:
     ``tracker.min_conf`` below ``tracker.low_conf`` (the low-confidence pass would silently be off; 1 turns it off)."""
     tracker = config.tracker
     if tracker.min_conf < tracker.low_conf < 1.0:
-        which = "tracker.low_conf" if "tracker.low_conf" in set_by and "tracker.min_conf" not in set_by else (
-            "tracker.min_conf"
+        which = (
+            "tracker.low_conf"
+            if "tracker.low_conf" in set_by and "tracker.min_conf" not in set_by
+            else ("tracker.min_conf")
         )
         raise ConfigError(
             f"{set_by.get(which, config.source)}: {which}: min_conf {tracker.min_conf:g} is below low_conf "
@@ -675,8 +693,8 @@ def check_paths(config: JobConfig) -> None:
         if not folder.exists():
             raise ConfigError(f"{config.source}: input.folders[{i}]: {folder} not found")
     reid = config.tracker.reid
-    if reid.startswith("onnx:") and not Path(reid[len("onnx:"):]).expanduser().is_file():
-        raise ConfigError(f"{config.source}: tracker.reid: ONNX embedder {reid[len('onnx:'):]} not found")
+    if reid.startswith("onnx:") and not Path(reid[len("onnx:") :]).expanduser().is_file():
+        raise ConfigError(f"{config.source}: tracker.reid: ONNX embedder {reid[len('onnx:') :]} not found")
     if reid in ("cnn", "resnet36") and config.tracker.reid_weights is None:
         raise ConfigError(f"{config.source}: tracker.reid_weights: --reid {reid} needs an embedder checkpoint")
     if config.tracker.reid_weights is not None and not config.tracker.reid_weights.is_file():

@@ -32,9 +32,7 @@ def run_online() -> None:
     """Run the migrations on the connection the application opened."""
     connection = config.attributes.get("connection")
     if connection is None:
-        raise RuntimeError(
-            "traffic-job migrations run through the application: `traffic-job db upgrade --db FILE`"
-        )
+        raise RuntimeError("traffic-job migrations run through the application: `traffic-job db upgrade --db FILE`")
     context.configure(connection=connection, target_metadata=metadata, transactional_ddl=True)
     with context.begin_transaction():
         context.run_migrations()

@@ -10,11 +10,20 @@ SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 TESTS = Path(__file__).resolve().parent
 
 WHOLE_RUNS = (
-    "reliability/test_rel_bad_config.py", "reliability/test_rel_bad_files.py", "reliability/test_rel_bad_inputs.py",
-    "reliability/test_rel_concurrency.py", "reliability/test_rel_disk_full.py", "reliability/test_rel_kill.py",
-    "reliability/test_rel_nightly_wrapper.py", "reliability/test_rel_signals.py", "reliability/test_rel_status.py",
-    "reliability/test_rel_workers.py", "scale/test_scale_executors.py", "classify/test_classify_flow.py",
-    "test_reanalysis.py", "ui/test_ui_browser.py",
+    "reliability/test_rel_bad_config.py",
+    "reliability/test_rel_bad_files.py",
+    "reliability/test_rel_bad_inputs.py",
+    "reliability/test_rel_concurrency.py",
+    "reliability/test_rel_disk_full.py",
+    "reliability/test_rel_kill.py",
+    "reliability/test_rel_nightly_wrapper.py",
+    "reliability/test_rel_signals.py",
+    "reliability/test_rel_status.py",
+    "reliability/test_rel_workers.py",
+    "scale/test_scale_executors.py",
+    "classify/test_classify_flow.py",
+    "test_reanalysis.py",
+    "ui/test_ui_browser.py",
 )
 """Modules whose tests run whole jobs in subprocesses (kills, signals, a Ray cluster, re-analysis) or drive a
 browser: about 7 of the suite's 14 serial minutes. They are marked ``slow`` with the detector training: CI runs them, the development loop

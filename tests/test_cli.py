@@ -8,7 +8,6 @@ import shutil
 import subprocess
 import sys
 from datetime import datetime
-from pathlib import Path
 
 import cv2
 import pytest
@@ -23,7 +22,9 @@ from app.video.synthetic import noisy_detections, render_scene
 @pytest.fixture(scope="module")
 def processed(tmp_path_factory):
     root = tmp_path_factory.mktemp("cli")
-    files = render_scene(SceneSpec(duration_s=15, seed=3), root / "videos", camera="cam2", start=datetime(2026, 5, 4, 7))
+    files = render_scene(
+        SceneSpec(duration_s=15, seed=3), root / "videos", camera="cam2", start=datetime(2026, 5, 4, 7)
+    )
     dets = root / "dets"
     noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=0.0)
     zones = root / "zones"
@@ -113,8 +114,19 @@ def test_import_tracks_then_render(processed, tmp_path):
     files, zones, db, _ = processed
     imported = tmp_path / "i.duckdb"
     result = _run(
-        "db", "import-tracks", files.gt, "--camera", "cam2", "--fps", "10", "--start", "2026-05-04T07:00:00",
-        "--db", imported, "--zones", zones,
+        "db",
+        "import-tracks",
+        files.gt,
+        "--camera",
+        "cam2",
+        "--fps",
+        "10",
+        "--start",
+        "2026-05-04T07:00:00",
+        "--db",
+        imported,
+        "--zones",
+        zones,
     )
     assert result.exit_code == 0, result.output
     assert "crossings" in result.output and " 0 crossings" not in result.output

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from report.report_builders import build_database
 
 from app.cli import main
-from report.report_builders import build_database
 
 CSV = """start,end,line,direction,class,count
 2024-05-06T07:00,2024-05-06T07:15,main_road,southbound,car,3
@@ -39,8 +39,14 @@ def test_audit_import_then_report_accuracy(db: Path, tmp_path: Path) -> None:
     assert windows == {("southbound", "car"): (3, 2, -1), ("all", "all"): (3, 3, 0)}
     assert payload["confusion"] == [] and len(payload["totals"]) == 2
     lines = (tmp_path / "a.csv").read_text().splitlines()
-    assert lines[0] == ("camera_id,line_id,direction,class,interval_start,interval_end,manual,counted,error,"
-                        "error_pct,ratio,ratio_low,ratio_high,reviewed,video_min,source") and len(lines) == 3
+    assert (
+        lines[0]
+        == (
+            "camera_id,line_id,direction,class,interval_start,interval_end,manual,counted,error,"
+            "error_pct,ratio,ratio_low,ratio_high,reviewed,video_min,source"
+        )
+        and len(lines) == 3
+    )
     code, out = _run("report", "accuracy", "--db", db, "--camera", "c010", "--out", tmp_path / "a.html")
     assert code == 0 and "southbound" in out and (tmp_path / "a.html").read_text().startswith("<!DOCTYPE html>")
 

@@ -66,7 +66,18 @@ def test_import_tracks_refuses_a_camera_id_that_is_a_path(tmp_path: Path) -> Non
     (tmp_path / "evilcam.yaml").write_text("camera: evilcam\n")  # outside --zones: must never be read
     tracks = tmp_path / "tracks.txt"
     tracks.write_text("1,1,10,10,20,20,1,0,-1,-1\n")
-    code, out = _run("db", "import-tracks", tracks, "--camera", "../evilcam", "--fps", "10",
-                     "--db", tmp_path / "t.duckdb", "--zones", zones)
+    code, out = _run(
+        "db",
+        "import-tracks",
+        tracks,
+        "--camera",
+        "../evilcam",
+        "--fps",
+        "10",
+        "--db",
+        tmp_path / "t.duckdb",
+        "--zones",
+        zones,
+    )
     assert code == 2 and "--camera: '../evilcam' is not a valid camera id" in out and len(out.splitlines()) == 1
     assert not (tmp_path / "t.duckdb").exists()

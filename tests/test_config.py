@@ -53,7 +53,9 @@ def test_tracking_hash_ignores_paths_but_not_parameters():
 def test_analytics_settings_and_zones_change_only_the_analytics_hash():
     base = JobConfig()
     analytics = load_job(None, {"analytics": {"min_crossing_distance_px": 5.0}})
-    unread = load_job(None, {"analytics": {"flow_interval_min": 60}, "detector": {"device": "cuda", "precision": "float32"}})
+    unread = load_job(
+        None, {"analytics": {"flow_interval_min": 60}, "detector": {"device": "cuda", "precision": "float32"}}
+    )
     assert base.tracking_hash() == analytics.tracking_hash() == unread.tracking_hash()
     assert base.analytics.rows_hash("z") != analytics.analytics.rows_hash("z")
     assert base.analytics.rows_hash("z") == unread.analytics.rows_hash("z")  # nothing reads flow_interval_min
@@ -91,15 +93,15 @@ BAD_JOBS = [
     ("[detector]\nweights = 5\n", "detector.weights", "expected a path"),
     ("[analytics]\nflow_interval_min = 0\n", "analytics.flow_interval_min", "must be > 0"),
     ("[analytics]\ndwell_dropout_s = -1\n", "analytics.dwell_dropout_s", "must be >= 0"),
-    ("[input]\nfolders = \"/videos\"\n", "input.folders", "expected a list"),
+    ('[input]\nfolders = "/videos"\n', "input.folders", "expected a list"),
     ("[input]\npatterns = []\n", "input.patterns", "at least one pattern"),
     ("[input]\npatterns = [1]\n", "input.patterns[0]", "expected a string"),
     ('[input]\ncamera_pattern = "(unclosed"\n', "input.camera_pattern", "not a valid regular expression"),
     ('[input]\ncamera_pattern = "^cam"\n', "input.camera_pattern", "named group"),
-    ("[output]\nzones = \"/no/such/folder\"\n", "output.zones", "does not exist"),
+    ('[output]\nzones = "/no/such/folder"\n', "output.zones", "does not exist"),
     ("[output]\nlock_timeout_s = -3\n", "output.lock_timeout_s", "must be >= 0"),
-    ("[output]\ndb = \"x.duckdb\"\n", "output.db", "unknown key"),
-    ("[outputs]\ndatabase = \"x.duckdb\"\n", "[outputs]", "unknown section"),
+    ('[output]\ndb = "x.duckdb"\n', "output.db", "unknown key"),
+    ('[outputs]\ndatabase = "x.duckdb"\n', "[outputs]", "unknown section"),
     ("tracker = 5\n", "[tracker]", "expected a table"),
     ("[tracker\nkf = 1\n", "not valid TOML", ""),
     ("[output]\nlock_timeout_s = inf\n", "output.lock_timeout_s", "must be finite"),
@@ -160,7 +162,7 @@ def test_check_paths_names_missing_embedder_files(tmp_path):
 @pytest.mark.parametrize("pattern", ["../../*", "../*.mp4", "night/../../*.avi", "..\\\\*.mp4"])
 def test_a_pattern_reaching_outside_the_input_folders_is_refused(tmp_path, pattern):
     job = tmp_path / "job.toml"
-    job.write_text(f"[input]\nfolders = [\".\"]\npatterns = [{json.dumps(pattern)}]\n")
+    job.write_text(f'[input]\nfolders = ["."]\npatterns = [{json.dumps(pattern)}]\n')
     with pytest.raises(ConfigError, match=r"input\.patterns: .* must match files inside the input folders"):
         load_job(job)
 
@@ -175,7 +177,7 @@ def test_a_pattern_reaching_outside_the_input_folders_is_refused(tmp_path, patte
 )
 def test_a_confirmation_no_track_could_ever_reach_is_refused(tmp_path, setting, field, message):
     job = tmp_path / "job.toml"
-    job.write_text(f"[tracker]\npreset = \"counting\"\n{setting}\n")
+    job.write_text(f'[tracker]\npreset = "counting"\n{setting}\n')
     with pytest.raises(ConfigError) as info:
         load_job(job)
     assert f"{job}: {field}: " in str(info.value) and message in str(info.value)
@@ -186,7 +188,7 @@ def test_a_confirmation_no_track_could_ever_reach_is_refused(tmp_path, setting, 
 )
 def test_min_conf_below_low_conf_is_refused_naming_the_key(tmp_path, setting, field):
     job = tmp_path / "job.toml"
-    job.write_text(f"[tracker]\npreset = \"counting\"\n{setting}\n")
+    job.write_text(f'[tracker]\npreset = "counting"\n{setting}\n')
     with pytest.raises(ConfigError) as info:
         load_job(job)
     assert str(info.value).startswith(f"{job}: {field}: ") and "low_conf must be at most min_conf" in str(info.value)

@@ -16,7 +16,7 @@ JOB = ("app.job", "app.__main__")
 
 STAGES = ("video", "detect", "track", "reid", "analytics", "store", "report", "audit", "evaluate", "train")
 """Stage packages in the order data flows; each imports only from those before it (and app.common, app.config,
-app.types, app.errors). A package not listed here is not checked against the order."""
+app.values, app.errors). A package not listed here is not checked against the order."""
 
 
 def _modules() -> dict[str, Path]:
@@ -92,7 +92,9 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 def _above_the_stages(module: str) -> bool:
     top = module.split(".")[1] if "." in module else module
-    return top == "cli" or top.startswith("cli_") or any(module == root or module.startswith(root + ".") for root in JOB)
+    return (
+        top == "cli" or top.startswith("cli_") or any(module == root or module.startswith(root + ".") for root in JOB)
+    )
 
 
 def _stage(module: str) -> str | None:
@@ -104,7 +106,12 @@ def test_the_walker_sees_lazy_and_relative_imports(tmp_path):
     (tmp_path / "pkg").mkdir()
     source = "from . import b\n\ndef f():\n    from app.pkg.c import thing\n"
     (tmp_path / "pkg" / "a.py").write_text(source)
-    modules = {"app.pkg.a": tmp_path / "pkg" / "a.py", "app.pkg.b": tmp_path, "app.pkg.c": tmp_path, "app.pkg": tmp_path}
+    modules = {
+        "app.pkg.a": tmp_path / "pkg" / "a.py",
+        "app.pkg.b": tmp_path,
+        "app.pkg.c": tmp_path,
+        "app.pkg": tmp_path,
+    }
     assert _imports("app.pkg.a", tmp_path / "pkg" / "a.py", modules) == {"app.pkg.b", "app.pkg.c"}
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
@@ -135,9 +142,9 @@ def test_stages_import_only_stages_before_them():
     assert against_the_flow == []
 
 
-def test_app_top_level_holds_only_the_cli_config_shared_types_and_errors():
+def test_app_top_level_holds_only_the_cli_config_shared_values_and_errors():
     loose = {p.stem for p in APP.glob("*.py") if p.stem != "cli" and not p.stem.startswith("cli_")}
-    assert loose == {"__init__", "__main__", "config", "errors", "types"}
+    assert loose == {"__init__", "__main__", "config", "errors", "values"}
 
 
 def test_config_is_a_leaf():

@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from app.cli import main
 from app.config import load_job
-from app.job.analysis import DetectorSource, analyse_video
+from app.job.video_pipeline import DetectorSource, analyse_video
 from app.video.reader import probe
 from app.video.scene import SceneSpec
 from app.video.synthetic import noisy_detections, render_scene
@@ -36,8 +36,14 @@ def test_a_video_in_windows_stores_the_rows_of_one_piece(tmp_path) -> None:
     job.write_text("[tracker]\nrefine_window_s = 1.5\n")
     config = load_job(job, {"detector": {"detections_dir": str(dets)}})
     parts = []
-    analyse_video(files.video, probe(files.video), DetectorSource(config).for_video(files.video), config, None,
-                  sink=lambda points, summary, events: parts.append(len(summary)))
+    analyse_video(
+        files.video,
+        probe(files.video),
+        DetectorSource(config).for_video(files.video),
+        config,
+        None,
+        sink=lambda points, summary, events: parts.append(len(summary)),
+    )
     assert len(parts) >= 3 and sum(parts) > 10  # tracks went to the shard in several windows
 
     snapshots = []

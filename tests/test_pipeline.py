@@ -13,10 +13,10 @@ import yaml
 from click.testing import CliRunner
 
 from app.cli import main
-from app.job.demo import count_error
-from app.evaluate.mot import evaluate_sequence
-from app.common.motfile import read_mot, rows_from_points
 from app.common.files import file_sha256
+from app.common.motfile import read_mot, rows_from_points
+from app.evaluate.mot import evaluate_sequence
+from app.job.demo import count_error
 from app.store import queries, results, video_id_for
 from app.store.database import Database
 from app.video.scene import SceneSpec
@@ -28,7 +28,9 @@ TABLES = ("cameras", "videos", "tracks", "track_points", "zones", "line_crossing
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory):
     root = tmp_path_factory.mktemp("scene")
-    files = render_scene(SceneSpec(duration_s=20, seed=7), root / "videos", camera="cam1", start=datetime(2026, 3, 2, 8))
+    files = render_scene(
+        SceneSpec(duration_s=20, seed=7), root / "videos", camera="cam1", start=datetime(2026, 3, 2, 8)
+    )
     dets = root / "dets"
     noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.1, jitter_px=2.0, seed=1)
     zones = root / "zones"
@@ -139,7 +141,9 @@ def test_usage_errors_exit_2_and_write_nothing(tmp_path, scene):
 def test_perfect_detections_give_the_exact_ground_truth_counts_movements_and_dwell(tmp_path):
     """Ground-truth boxes through the whole job: line counts and the O-D matrix equal the generator's truth,
     and every dwell visit is found with its times (within the tracker's n_init start-up, one frame)."""
-    files = render_scene(SceneSpec(duration_s=30, seed=1), tmp_path / "videos", camera="cam3", start=datetime(2026, 3, 2))
+    files = render_scene(
+        SceneSpec(duration_s=30, seed=1), tmp_path / "videos", camera="cam3", start=datetime(2026, 3, 2)
+    )
     dets = tmp_path / "dets"
     noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=0.0)
     zones = tmp_path / "zones"
@@ -160,7 +164,9 @@ def test_perfect_detections_give_the_exact_ground_truth_counts_movements_and_dwe
         (a, b): n for a, row in truth["od_matrix"].items() for b, n in row.items() if n
     }
     dwell_zones = {p["id"] for p in yaml.safe_load(files.zones.read_text())["polygons"] if "dwell" in p["roles"]}
-    expected = sorted((v["enter_s"], v["dwell_s"], v["truncated"]) for v in truth["zone_visits"] if v["zone"] in dwell_zones)
+    expected = sorted(
+        (v["enter_s"], v["dwell_s"], v["truncated"]) for v in truth["zone_visits"] if v["zone"] in dwell_zones
+    )
     assert len(dwell) == len(expected)
     for (enter, dwell_s, truncated), (t_enter, t_dwell, t_truncated) in zip(dwell, expected):
         assert abs(enter - t_enter) <= 0.1 + 1e-6 and abs(dwell_s - t_dwell) <= 0.1 + 1e-6

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import duckdb
 from click.testing import CliRunner
+from test_reanalysis import archive, moved_line, run  # noqa: F401 - archive is the module's fixture
 
 from app.cli import main
-from test_reanalysis import archive, moved_line, run  # noqa: F401 - archive is the module's fixture
 
 
 def _events_by_video(db) -> dict[int, list[tuple]]:

@@ -14,7 +14,7 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
-import app.job.analysis
+import app.job.video_pipeline
 import app.job.worker
 from app.cli import main
 from app.detect.classmap import COCO_NAMES, ClassMap
@@ -31,8 +31,12 @@ def archive(tmp_path_factory):
     root = tmp_path_factory.mktemp("archive")
     dets = root / "dets"
     for hour, seed in ((8, 11), (9, 12), (10, 13)):
-        files = render_scene(SceneSpec(duration_s=8, seed=seed, arrivals_per_min=90), root / f"render{seed}",
-                             camera="cam1", start=datetime(2026, 3, 2, hour))
+        files = render_scene(
+            SceneSpec(duration_s=8, seed=seed, arrivals_per_min=90),
+            root / f"render{seed}",
+            camera="cam1",
+            start=datetime(2026, 3, 2, hour),
+        )
         (root / "videos").mkdir(exist_ok=True)
         shutil.copy(files.video, root / "videos" / files.video.name)
         noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=1.0, seed=seed)
@@ -82,7 +86,7 @@ def test_changed_count_line_reanalyses_from_stored_tracks(tmp_path, archive, mon
     def no_detection(*args, **kwargs):
         raise AssertionError("the detector ran for a re-analysed video")
 
-    monkeypatch.setattr(app.job.analysis, "analyse_video", no_detection)
+    monkeypatch.setattr(app.job.video_pipeline, "analyse_video", no_detection)
     monkeypatch.setattr(app.job.worker, "analyse_video", no_detection)
     new_zones = moved_line(archive[2], tmp_path, 40.0)
     second = run(db, archive, new_zones)
@@ -129,8 +133,22 @@ def test_analyze_uses_the_camera_files_frame_size_for_imported_tracks(tmp_path, 
     rows = [f"{f},1,{200 + 12 * f},200,40,34,1,0,-1,-1" for f in range(1, 25)]
     tracks.write_text("\n".join(rows) + "\n")
     db = tmp_path / "t.duckdb"
-    imported = CliRunner().invoke(main, ["db", "import-tracks", str(tracks), "--camera", "cam1", "--fps", "10",
-                                         "--start", "2026-03-02T08:00", "--db", str(db)])
+    imported = CliRunner().invoke(
+        main,
+        [
+            "db",
+            "import-tracks",
+            str(tracks),
+            "--camera",
+            "cam1",
+            "--fps",
+            "10",
+            "--start",
+            "2026-03-02T08:00",
+            "--db",
+            str(db),
+        ],
+    )
     assert imported.exit_code == 0, imported.output
     with duckdb.connect(str(db), read_only=True) as con:
         assert con.sql("SELECT width, height FROM videos").fetchall() == [(None, None)]
@@ -153,7 +171,7 @@ def test_coco_without_van_mapping_gives_no_van_and_two_wheelers_are_kept_on_requ
 
 
 def test_process_says_once_that_van_counts_will_be_zero(tmp_path, archive, monkeypatch):
-    monkeypatch.setattr(app.job.analysis.DetectorSource, "maps_van", property(lambda self: False))
+    monkeypatch.setattr(app.job.video_pipeline.DetectorSource, "maps_van", property(lambda self: False))
     result = run(tmp_path / "t.duckdb", archive)
     assert result.exit_code == 0
     assert result.output.count("van counts will be zero") == 1
@@ -162,8 +180,12 @@ def test_process_says_once_that_van_counts_will_be_zero(tmp_path, archive, monke
 def test_reanalysed_rows_equal_a_fresh_run_at_a_frame_rate_of_no_whole_microseconds(tmp_path):
     """At 29.97 fps a frame time (18 / 29.97 s) is no whole microsecond; the store keeps microseconds, so a fresh
     run computes its events from the times the store keeps, as a re-analysis does: the same rows to the bit."""
-    files = render_scene(SceneSpec(duration_s=5, seed=21, fps=29.97, arrivals_per_min=120), tmp_path / "render",
-                         camera="cam1", start=datetime(2026, 3, 2, 8))
+    files = render_scene(
+        SceneSpec(duration_s=5, seed=21, fps=29.97, arrivals_per_min=120),
+        tmp_path / "render",
+        camera="cam1",
+        start=datetime(2026, 3, 2, 8),
+    )
     videos, dets, zones = tmp_path / "videos", tmp_path / "dets", tmp_path / "zones"
     videos.mkdir()
     zones.mkdir()

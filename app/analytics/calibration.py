@@ -262,13 +262,18 @@ def calibration_warnings(
         where = f"lines[{i}] ({line_id})"
         outside = 1.0 - shapely.intersection(path, hull).length / path.length
         if outside > OUTSIDE_SHARE:
-            out.append(f"{where}: {outside:.0%} of it lies outside the calibrated area (the hull of the calibration "
-                       "points), so its speeds are extrapolated")
+            out.append(
+                f"{where}: {outside:.0%} of it lies outside the calibrated area (the hull of the calibration "
+                "points), so its speeds are extrapolated"
+            )
         scale = _metres_per_pixel(calibration, xy)
         if np.isinf(scale).any():
-            out.append(f"{where}: part of it is on or beyond the calibrated plane's horizon: crossings there get "
-                       "no speed")
+            out.append(
+                f"{where}: part of it is on or beyond the calibrated plane's horizon: crossings there get no speed"
+            )
         elif scale.max() > MAX_METRES_PER_PX:
-            out.append(f"{where}: near the horizon, one pixel is {scale.max():.1f} m on the ground there: its speeds "
-                       f"are unreliable (a line nearer the camera measures better)")
+            out.append(
+                f"{where}: near the horizon, one pixel is {scale.max():.1f} m on the ground there: its speeds "
+                f"are unreliable (a line nearer the camera measures better)"
+            )
     return out

@@ -45,7 +45,7 @@ from app.analytics.points import (
 )
 from app.analytics.zones import CountLine
 from app.common.trajectories import end_velocities
-from app.types import TrackPoints
+from app.values import TrackPoints
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ import numpy as np
 
 from app.analytics.points import TrackClasses, anchor_points, class_mask, point_track_classes, track_last_index
 from app.analytics.zones import Polygon
-from app.types import TrackPoints
+from app.values import TrackPoints
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from app.analytics.movements import Movements, movements
 from app.analytics.speeds import TrackSpeeds, crossing_speeds, speed_series, track_speeds
 from app.analytics.zones import CameraZones
 from app.config import AnalyticsConfig
-from app.types import TrackPoints, TrackSummary
+from app.values import TrackPoints, TrackSummary
 
 
 @dataclass(frozen=True)
@@ -84,5 +84,11 @@ def compute_events(
     per_track = track_speeds(points, series, summary)
     plausible = per_track.mean_speed_kmh <= config.max_speed_kmh
     per_track = TrackSpeeds(**{f.name: getattr(per_track, f.name)[plausible] for f in fields(TrackSpeeds)})
-    return VideoEvents(crossings, visits, moves, np.where(impossible, np.nan, measured), per_track,
-                       np.where(impossible, measured, np.nan))
+    return VideoEvents(
+        crossings,
+        visits,
+        moves,
+        np.where(impossible, np.nan, measured),
+        per_track,
+        np.where(impossible, measured, np.nan),
+    )

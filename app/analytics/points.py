@@ -1,7 +1,7 @@
-"""Per-point views of :class:`~app.types.TrackPoints` that every event function needs.
+"""Per-point views of :class:`~app.values.TrackPoints` that every event function needs.
 
 The anchor is the point of a box that crosses lines and enters zones (SPEC 6: the bottom centre by default); the
-track class is the track-level vote from :class:`~app.types.TrackSummary`, spread over the track's points, so a
+track class is the track-level vote from :class:`~app.values.TrackSummary`, spread over the track's points, so a
 class filter keeps or drops whole tracks, never single points.
 """
 
@@ -11,7 +11,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from app.types import TrackPoints, TrackSummary
+from app.values import TrackPoints, TrackSummary
 
 ANCHORS: dict[str, tuple[float, float]] = {
     "top_left": (0.0, 0.0),

@@ -23,7 +23,7 @@ import numpy as np
 from app.analytics.calibration import Calibration
 from app.analytics.crossings import LineCrossings
 from app.analytics.points import TrackClasses, anchor_points, point_track_classes
-from app.types import TrackPoints
+from app.values import TrackPoints
 
 MS_TO_KMH = 3.6
 DEFAULT_WINDOW_S = 1.0

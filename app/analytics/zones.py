@@ -43,7 +43,12 @@ import shapely
 
 from app import CLASS_NAMES
 from app.analytics.calibration import (
-    MAX_GROUND_M, Calibration, CalibrationError, check_points, latlon_centre, latlon_to_local,
+    MAX_GROUND_M,
+    Calibration,
+    CalibrationError,
+    check_points,
+    latlon_centre,
+    latlon_to_local,
 )
 from app.analytics.points import ANCHORS
 from app.common.strict_yaml import MAX_BYTES, StrictYamlError, load_strict_yaml
@@ -53,7 +58,12 @@ from app.errors import ConfigError
 ROLES: tuple[str, ...] = ("dwell", "origin", "destination")
 
 _TOP_KEYS = {
-    "camera": True, "frame_size": True, "anchor": False, "name": False, "lines": False, "polygons": False,
+    "camera": True,
+    "frame_size": True,
+    "anchor": False,
+    "name": False,
+    "lines": False,
+    "polygons": False,
     "calibration": False,
 }
 _CALIBRATION_KEYS = {"points": True, "origin": False}
@@ -246,7 +256,8 @@ def zones_hash(camera_zones: CameraZones) -> str:
     calibration = camera_zones.calibration
     if calibration is not None:  # left out when absent, so an uncalibrated camera keeps its earlier hash
         content["calibration"] = {
-            "image": points(calibration.image_points), "ground": points(calibration.ground_points),
+            "image": points(calibration.image_points),
+            "ground": points(calibration.ground_points),
         }
     text = json.dumps(content, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
@@ -325,8 +336,11 @@ class _Parser:
             self.fail(where, f"{value!r} must not start or end with spaces")
         if not value.isprintable():
             bad = next(c for c in value if not c.isprintable())
-            self.fail(where, f"{value[:60]!r} holds the unprintable character U+{ord(bad):04X} (control characters, "
-                             "NUL and lone surrogates are refused)")
+            self.fail(
+                where,
+                f"{value[:60]!r} holds the unprintable character U+{ord(bad):04X} (control characters, "
+                "NUL and lone surrogates are refused)",
+            )
         return value
 
     def names(
@@ -376,7 +390,9 @@ class _Parser:
             self.fail(f"{where}.points", "the polyline crosses itself")
         directions = entry["directions"]
         if not (isinstance(directions, list) and len(directions) == 2):
-            self.fail(f"{where}.directions", f"must be two names [left_to_right, right_to_left], got {_kind(directions)}")
+            self.fail(
+                f"{where}.directions", f"must be two names [left_to_right, right_to_left], got {_kind(directions)}"
+            )
         directions = self.names(directions, f"{where}.directions")
         return CountLine(line_id, pts, (directions[0], directions[1]), self.classes(entry, where))
 
@@ -439,8 +455,11 @@ class _Parser:
             self.fail("calibration.points", "mixes ground and latlon points: give every point the same way")
         origin = None
         if kinds == {"latlon"}:
-            origin = self.pair(block["origin"], "calibration.origin", True) if block.get("origin") is not None \
+            origin = (
+                self.pair(block["origin"], "calibration.origin", True)
+                if block.get("origin") is not None
                 else latlon_centre(np.asarray(ground))
+            )
             ground = [tuple(p) for p in latlon_to_local(np.asarray(ground), origin).tolist()]
         elif block.get("origin") is not None:
             self.fail("calibration.origin", "only means something for latlon points")

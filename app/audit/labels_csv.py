@@ -46,8 +46,9 @@ def read_labels(path: Path) -> list[tuple[int, str, int, str]]:
     for name in LABEL_COLUMNS:
         if header.count(name) != 1:
             problem = "missing from" if name not in header else "repeated in"
-            raise _fail(path, 1, name,
-                        f"{problem} the header {','.join(rows[0])!r} (expected {','.join(LABEL_COLUMNS)})")
+            raise _fail(
+                path, 1, name, f"{problem} the header {','.join(rows[0])!r} (expected {','.join(LABEL_COLUMNS)})"
+            )
     where = {name: header.index(name) for name in LABEL_COLUMNS}
     labels = []
     for number, cells in enumerate(rows[1:], start=2):
@@ -61,8 +62,12 @@ def read_labels(path: Path) -> list[tuple[int, str, int, str]]:
             raise _fail(path, number, "track_id", f"{values['track_id']!r} is not a track id (a whole number)")
         label = values["class"].lower()
         if label not in label_store.TRACK_LABELS:
-            raise _fail(path, number, "class",
-                        f"unknown class {values['class']!r} (expected {', '.join(label_store.TRACK_LABELS)})")
+            raise _fail(
+                path,
+                number,
+                "class",
+                f"unknown class {values['class']!r} (expected {', '.join(label_store.TRACK_LABELS)})",
+            )
         labels.append((number, values["video"], int(values["track_id"]), label))
     return labels
 
@@ -93,15 +98,23 @@ def import_labels(db_path: Path, csv_path: Path, labelled_by: str) -> int:
             if video_id is None:
                 named = by_name.get(PurePath(video).name, [])
                 if len(named) > 1:
-                    raise _fail(csv_path, number, "video",
-                                f"{len(named)} processed videos are named {PurePath(video).name!r}: give the stored "
-                                "path (as `labels export` writes it)")
+                    raise _fail(
+                        csv_path,
+                        number,
+                        "video",
+                        f"{len(named)} processed videos are named {PurePath(video).name!r}: give the stored "
+                        "path (as `labels export` writes it)",
+                    )
                 if not named:
                     raise _fail(csv_path, number, "video", f"no processed video has the path or name {video!r}")
                 video_id = named[0]
             if (video_id, track_id) in seen:
-                raise _fail(csv_path, number, "track_id", f"track {track_id} of {video!r} is labelled in row "
-                                                          f"{seen[(video_id, track_id)]} already")
+                raise _fail(
+                    csv_path,
+                    number,
+                    "track_id",
+                    f"track {track_id} of {video!r} is labelled in row {seen[(video_id, track_id)]} already",
+                )
             seen[(video_id, track_id)] = number
             if not label_store.set_label(connection, video_id, track_id, label, labelled_by, when):
                 raise _fail(csv_path, number, "track_id", f"video {video!r} has no track {track_id}")

@@ -32,7 +32,7 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from datetime import date, datetime, time, timedelta, timezone, tzinfo
+from datetime import UTC, date, datetime, time, timedelta, timezone, tzinfo
 from pathlib import Path
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
@@ -97,19 +97,30 @@ def _header(path: Path, header: list[str], has_line: bool) -> _Columns:
     if "line" not in index and not has_line:
         missing.append("line (or give --line)")
     if not wide and ("class" not in index or "count" not in index):
-        missing += [f"{f} (or a count column per class: {', '.join(COUNT_CLASSES)}, total)"
-                    for f in ("class", "count") if f not in index]
+        missing += [
+            f"{f} (or a count column per class: {', '.join(COUNT_CLASSES)}, total)"
+            for f in ("class", "count")
+            if f not in index
+        ]
     if missing:
-        raise _fail(path, 1, missing[0], f"missing from the header {','.join(h.strip() for h in header)!r} "
-                                         "(see `traffic-job audit import --help`)")
+        raise _fail(
+            path,
+            1,
+            missing[0],
+            f"missing from the header {','.join(h.strip() for h in header)!r} (see `traffic-job audit import --help`)",
+        )
     if "end" in index and "minutes" in index:
         raise _fail(path, 1, header[index["minutes"]].strip(), "the header has both end and minutes: keep one")
     if "line" in index and has_line:
         raise _fail(path, 1, header[index["line"]].strip(), "the file has a line column, so --line cannot be given")
     if wide and ("class" in index or "count" in index):
         field = "class" if "class" in index else "count"
-        raise _fail(path, 1, header[index[field]].strip(),
-                    f"the header has per-class count columns ({', '.join(wide)}) and a {field} column: use one layout")
+        raise _fail(
+            path,
+            1,
+            header[index[field]].strip(),
+            f"the header has per-class count columns ({', '.join(wide)}) and a {field} column: use one layout",
+        )
     return _Columns(index, wide)
 
 
@@ -125,8 +136,9 @@ def parse_timezone(text: str, option: str = "--timezone") -> tzinfo:
     try:
         return ZoneInfo(text.strip())
     except (ZoneInfoNotFoundError, ValueError):
-        raise ConfigError(f"{option}: {text!r} is not a time zone (a name like Europe/Rome, or an offset like "
-                          "+02:00)") from None
+        raise ConfigError(
+            f"{option}: {text!r} is not a time zone (a name like Europe/Rome, or an offset like +02:00)"
+        ) from None
 
 
 def _time(path: Path, row: int, column: str, text: str, zone: tzinfo, day: date | None = None) -> datetime:
@@ -143,8 +155,9 @@ def _time(path: Path, row: int, column: str, text: str, zone: tzinfo, day: date 
         return naive_utc(moment if moment.tzinfo is not None else moment.replace(tzinfo=zone))
     except (ValueError, OverflowError):
         example = "07:00 or 2024-05-06T07:00" if day is not None else "2024-05-06T07:00"
-        raise _fail(path, row, column, f"{text!r} is not an ISO 8601 {'time or ' if day else ''}date and time "
-                                       f"(e.g. {example})") from None
+        raise _fail(
+            path, row, column, f"{text!r} is not an ISO 8601 {'time or ' if day else ''}date and time (e.g. {example})"
+        ) from None
 
 
 def _day(path: Path, row: int, column: str, text: str) -> date:
@@ -183,8 +196,11 @@ def _delimiter(first_line: str) -> str:
 
 
 def read_manual_counts(
-    path: Path, camera: str, lines: Mapping[str, Sequence[str]], line: str | None = None,
-    zone: tzinfo = timezone.utc,
+    path: Path,
+    camera: str,
+    lines: Mapping[str, Sequence[str]],
+    line: str | None = None,
+    zone: tzinfo = UTC,
 ) -> list[ManualCount]:
     """The manual counts of a CSV file (layouts in the module docstring), checked against the camera's lines.
 
@@ -206,8 +222,9 @@ def read_manual_counts(
     columns = _header(path, header, line is not None)
     names = [cell.strip() for cell in header]
     if line is not None and line not in lines:
-        raise ConfigError(f"--line: camera {camera!r} has no count line {line!r} "
-                          f"(its lines: {', '.join(lines) or 'none'})")
+        raise ConfigError(
+            f"--line: camera {camera!r} has no count line {line!r} (its lines: {', '.join(lines) or 'none'})"
+        )
     counts: list[ManualCount] = []
     seen: dict[tuple, int] = {}
     for cells in reader:
@@ -228,8 +245,9 @@ def read_manual_counts(
         if "end" in columns.index:
             end = _time(path, row, *cell("end"), zone, day)
             if end <= start:
-                raise _fail(path, row, cell("end")[0],
-                            f"{end.isoformat(' ')} is not after start {start.isoformat(' ')}")
+                raise _fail(
+                    path, row, cell("end")[0], f"{end.isoformat(' ')} is not after start {start.isoformat(' ')}"
+                )
         else:
             end = start + timedelta(minutes=_minutes(path, row, *cell("minutes")))
         line_id = line if line is not None else _choice(path, row, *cell("line"), list(lines), "line")
@@ -245,8 +263,7 @@ def read_manual_counts(
             key = (line_id, direction, cls, start, end)
             if key in seen:
                 column = names[columns.wide[cls]] if columns.wide else names[columns.index["class"]]
-                raise _fail(path, row, column,
-                            f"repeats row {seen[key]} (same window, line, direction and class)")
+                raise _fail(path, row, column, f"repeats row {seen[key]} (same window, line, direction and class)")
             seen[key] = row
             counts.append(ManualCount(camera, line_id, direction, cls, start, end, n))
     if not counts:
@@ -265,7 +282,7 @@ class ImportResult:
 
 
 def import_manual_counts(
-    db_path: Path, csv_path: Path, camera: str, line: str | None = None, zone: tzinfo = timezone.utc
+    db_path: Path, csv_path: Path, camera: str, line: str | None = None, zone: tzinfo = UTC
 ) -> ImportResult:
     """Read ``csv_path`` (:func:`read_manual_counts`) and store its rows for ``camera`` in one transaction.
 
@@ -283,8 +300,10 @@ def import_manual_counts(
             raise ConfigError(f"--camera: unknown camera {camera!r} (the database has {', '.join(known) or 'none'})")
         lines = {r["line_id"]: list(r["directions"] or ()) for r in report_queries.count_lines(connection, camera)}
         if not lines:
-            raise ConfigError(f"--camera: camera {camera!r} has no count lines in {db.path} (process it with its "
-                              "camera file, or run `traffic-job analyze`)")
+            raise ConfigError(
+                f"--camera: camera {camera!r} has no count lines in {db.path} (process it with its "
+                "camera file, or run `traffic-job analyze`)"
+            )
         counts = read_manual_counts(Path(csv_path), camera, lines, line, zone)
         replace_manual_counts(connection, counts, Path(csv_path).name, utc_now())
     return ImportResult(

@@ -118,7 +118,9 @@ def read_type_checkpoint(path: Path) -> TypeClassifierCheckpoint:
         raise WeightsError(f"{path}: type classifier lacks or mangles a field ({type(exc).__name__}: {exc})") from None
     unknown = [c for c in checkpoint.classes if c not in TRAINABLE_LABELS]
     if len(checkpoint.classes) < 2 or unknown:
-        raise WeightsError(f"{path}: classes {list(checkpoint.classes)} must be two or more of {', '.join(TRAINABLE_LABELS)}")
+        raise WeightsError(
+            f"{path}: classes {list(checkpoint.classes)} must be two or more of {', '.join(TRAINABLE_LABELS)}"
+        )
     if head is not None:
         d = len(detector.class_names) + SIZE_FEATURES
         shapes = [a.shape for a in (head.mean, head.scale, head.weight, head.bias)]
@@ -128,7 +130,9 @@ def read_type_checkpoint(path: Path) -> TypeClassifierCheckpoint:
     return checkpoint
 
 
-def build_type_model(checkpoint: TypeClassifierCheckpoint, path: Path | str = "<checkpoint>") -> TypeNet | DetectorFeatures:
+def build_type_model(
+    checkpoint: TypeClassifierCheckpoint, path: Path | str = "<checkpoint>"
+) -> TypeNet | DetectorFeatures:
     """The network of ``checkpoint`` with its weights (the CNN, or the feature detector), in eval mode;
     WeightsError when they do not fit."""
     if checkpoint.kind == "detector-features":

@@ -29,7 +29,7 @@ from app.classify.features import DetectorFeatures, LinearHead, crop_features, s
 from app.classify.network import TypeNet
 from app.reid.crops import crops_to_tensor
 from app.reid.embedder import torch_threads
-from app.types import TrackPoints, TrackSummary
+from app.values import TrackPoints, TrackSummary
 
 CROPS_PER_TRACK = 8
 """Crops cut per track, for training and for the vote."""

@@ -41,7 +41,9 @@ def labelled_crops(
         path = resolve_video(video["path"], video["size_bytes"], videos_dir)
         wanted = np.array([t for v, t in label_of if v == video["video_id"]], np.int64)
         if path is None:
-            warn(f"video {video['video_id']} ({video['path']}) not found; its {len(wanted)} labelled tracks are left out")
+            warn(
+                f"video {video['video_id']} ({video['path']}) not found; its {len(wanted)} labelled tracks are left out"
+            )
             continue
         points = db.run(results.read_track_points, video["video_id"])
         parts.append(

@@ -26,8 +26,8 @@ from torch.nn import functional as F
 from app.classify.checkpoint import TypeClassifierCheckpoint
 from app.classify.classifier import TrackCrops, TypeClassifier
 from app.classify.features import FEATURE_INPUT_SIZE, FEATURE_MARGIN, DetectorFeatures, crop_features, fit_linear_head
-from app.detect.checkpoint import DetectorCheckpoint
 from app.classify.network import TypeNet
+from app.detect.checkpoint import DetectorCheckpoint
 from app.reid.crops import crops_to_tensor
 from app.reid.embedder import torch_threads
 from app.reid.train import augment

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from app.errors import InputFormatError
-from app.types import TrackPoints
+from app.values import TrackPoints
 
 
 @dataclass(frozen=True)
@@ -134,8 +134,12 @@ def _rows(data: np.ndarray) -> MotRows:
 def _concatenate(parts: list[MotRows]) -> MotRows:
     if len(parts) == 1:
         return parts[0]
-    return MotRows(*(np.concatenate([getattr(p, f) for p in parts]) for f in
-                     ("frame", "ids", "xywh", "score", "cls", "visibility")))
+    return MotRows(
+        *(
+            np.concatenate([getattr(p, f) for p in parts])
+            for f in ("frame", "ids", "xywh", "score", "cls", "visibility")
+        )
+    )
 
 
 def write_mot(path: Path, frame, ids, xyxy, score, cls) -> None:

@@ -34,7 +34,7 @@ def process_token(pid: int) -> str | None:
         return None
     if boot is None:
         return None
-    fields = stat[stat.rindex(")") + 2:].split()  # after "pid (comm) ": field 3 (state) onwards
+    fields = stat[stat.rindex(")") + 2 :].split()  # after "pid (comm) ": field 3 (state) onwards
     return f"{boot}:{fields[19]}"  # field 22, starttime
 
 

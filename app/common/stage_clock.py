@@ -5,7 +5,7 @@
         prediction = backend(batch)
     clock.seconds   # {"detector": 0.031}
 
-The detector and the tracker each keep one; :func:`app.job.analysis.analyse_video` reads them per video, and
+The detector and the tracker each keep one; :func:`app.job.video_pipeline.analyse_video` reads them per video, and
 ``process --json`` reports the sum, so a run shows where its time went.
 """
 
@@ -17,7 +17,16 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 STAGES = (
-    "decode", "preprocess", "detector", "postprocess", "reid", "tracker", "classify", "analytics", "tables", "database"
+    "decode",
+    "preprocess",
+    "detector",
+    "postprocess",
+    "reid",
+    "tracker",
+    "classify",
+    "analytics",
+    "tables",
+    "database",
 )
 """The stages of a video in the order they run, as ``process`` reports them (``detect`` and ``track`` are
 their sums: preprocess + detector + postprocess, and reid + tracker)."""

@@ -13,9 +13,9 @@ from pathlib import Path
 import torch
 
 from app import __version__
+from app.common.checkpoint_io import save_plain_checkpoint
 from app.detect.architectures import ARCHITECTURES
 from app.detect.model import YoloV5
-from app.common.checkpoint_io import save_plain_checkpoint
 from app.errors import WeightsError
 
 FORMAT = "traffic-job-detector"
@@ -78,8 +78,9 @@ def parse_checkpoint(payload, path: Path) -> DetectorCheckpoint:
         raise WeightsError(f"{path}: checkpoint lacks class names or a state dict")
     img_size = payload.get("img_size", 640)
     if not isinstance(img_size, int) or isinstance(img_size, bool) or not 32 <= img_size <= MAX_IMG_SIZE:
-        raise WeightsError(f"{path}: img_size is {str(img_size)[:20]!r}, expected a whole number of pixels "
-                           f"from 32 to {MAX_IMG_SIZE}")
+        raise WeightsError(
+            f"{path}: img_size is {str(img_size)[:20]!r}, expected a whole number of pixels from 32 to {MAX_IMG_SIZE}"
+        )
     metadata = payload.get("metadata", {})
     if not isinstance(metadata, dict):
         raise WeightsError(f"{path}: metadata is a {type(metadata).__name__}, expected a mapping")

@@ -18,18 +18,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from app.config import DetectorConfig
-from app.detect.onnx_backend import OnnxBackend
-from app.detect.weights_check import check_weights_file
 from app.common.files import file_sha256
-from app.detect.classmap import ClassMap
-from app.detect.letterbox import InputWindow, Letterbox, Region
-from app.detect.decode import candidate_rows
-from app.detect.nms import suppress
-from app.detect.runtime import Runtime, choose_runtime, cpu_has_bf16
-from app.errors import ConfigError, WeightsError
 from app.common.stage_clock import StageClock
-from app.types import Detections
+from app.config import DetectorConfig
+from app.detect.classmap import ClassMap
+from app.detect.decode import candidate_rows
+from app.detect.letterbox import InputWindow, Letterbox, Region
+from app.detect.nms import suppress
+from app.detect.onnx_backend import OnnxBackend
+from app.detect.runtime import Runtime, choose_runtime
+from app.detect.weights_check import check_weights_file
+from app.errors import ConfigError, WeightsError
+from app.values import Detections
 
 if TYPE_CHECKING:  # torch is imported only where it runs the network or builds the model to export
     import torch
@@ -162,8 +162,12 @@ def load_detector(
         nhwc = device.type == "cpu" if channels_last is None else channels_last
         backend = TorchBackend(model, resolve_device(config), nhwc, dtype=runtime.dtype)
     try:
-        class_map = ClassMap.identity(names) if raw_classes else ClassMap.vehicles(
-            names, van_from if van_from is not None else config.van_from, tuple(config.extra_classes)
+        class_map = (
+            ClassMap.identity(names)
+            if raw_classes
+            else ClassMap.vehicles(
+                names, van_from if van_from is not None else config.van_from, tuple(config.extra_classes)
+            )
         )
     except ValueError as exc:
         raise WeightsError(f"{weights}: {exc}") from None

@@ -35,7 +35,13 @@ FORMAT = "raw-maps-1"
 """The graph's contract with :mod:`app.detect.decode` (it ends at the head's raw maps); bumped when that changes."""
 DIGEST_CHARS = 16
 _GRAPH_SOURCES = (
-    "architectures.py", "aifi.py", "blocks.py", "checkpoint.py", "head.py", "model.py", "onnx_export.py",
+    "architectures.py",
+    "aifi.py",
+    "blocks.py",
+    "checkpoint.py",
+    "head.py",
+    "model.py",
+    "onnx_export.py",
     "yolov5_import.py",
 )
 """The modules of this package whose code decides what an exported graph computes."""

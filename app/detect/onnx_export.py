@@ -19,8 +19,8 @@ import torch
 from app.common.files import file_sha256
 from app.detect.checkpoint import build_model_from_checkpoint
 from app.detect.decode import HeadGeometry
-from app.detect.weights_file import read_weights
 from app.detect.model import YoloV5
+from app.detect.weights_file import read_weights
 
 OPSET = 17
 INPUT_NAME = "images"

@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from app.errors import InputFormatError
 from app.common.files import file_sha256
 from app.common.motfile import MotRows, frames_ascending, iter_mot, read_mot
-from app.types import Detections, Frame
+from app.errors import InputFormatError
+from app.values import Detections, Frame
 
 
 @functools.lru_cache(maxsize=8)
@@ -45,16 +45,23 @@ def find_detection_file(folder: Path, video: Path) -> Path:
         return folder
     stem = video.stem
     try:
-        tagged = [n for n in _names_starting(folder, f"{stem}.") if n.endswith(".det.txt")
-                  and len(n) > len(stem) + len("..det.txt") and (folder / n).is_file()]
+        tagged = [
+            n
+            for n in _names_starting(folder, f"{stem}.")
+            if n.endswith(".det.txt") and len(n) > len(stem) + len("..det.txt") and (folder / n).is_file()
+        ]
         # x.v2.det.txt belongs to a video x.v2.avi beside x.avi
-        others = {Path(n).stem for n in _names_starting(video.parent, f"{stem}.") if n != video.name} if tagged else set()
+        others = (
+            {Path(n).stem for n in _names_starting(video.parent, f"{stem}.") if n != video.name} if tagged else set()
+        )
     except OSError as exc:
         raise InputFormatError(f"{video}: cannot list {folder}: {exc.strerror or exc}") from exc
     mine = [n for n in (f"{stem}.txt", f"{stem}.det.txt") if (folder / n).is_file()]
     mine += [n for n in tagged if n not in mine and n[: -len(".det.txt")] not in others]
     if len(mine) > 1:
-        raise InputFormatError(f"{video}: more than one detections file could be its own in {folder}: {', '.join(mine)}")
+        raise InputFormatError(
+            f"{video}: more than one detections file could be its own in {folder}: {', '.join(mine)}"
+        )
     if not mine:
         raise InputFormatError(f"{video}: no detections file {stem}.txt or {stem}[.*].det.txt in {folder}")
     return folder / mine[0]

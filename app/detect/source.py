@@ -12,10 +12,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from app.common.motfile import write_mot
 from app.detect.detector import Detector
 from app.errors import VideoError
-from app.common.motfile import write_mot
-from app.types import Detections
+from app.values import Detections
 from app.video.reader import read_frames
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")

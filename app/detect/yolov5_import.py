@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from app.common.files import file_sha256
 from app.detect.architectures import SIZES, YOLOV5_LAYERS, Layer
 from app.detect.blocks import BN_EPS
-from app.common.files import file_sha256
 from app.detect.checkpoint import DetectorCheckpoint, build_model_from_checkpoint
 from app.errors import WeightsError
 

@@ -32,13 +32,13 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from app.common.motfile import MotRows, read_mot, rows_from_points
 from app.config import TrackerConfig
 from app.evaluate.mot import evaluate_sequence
-from app.common.motfile import MotRows, read_mot, rows_from_points
 from app.track.embedder import Embedder
 from app.track.mot_tracking import detections_per_frame
 from app.track.tracker import Tracker
-from app.types import Detections
+from app.values import Detections
 from app.video.reader import probe, read_frames
 from app.video.scene import SceneSpec
 from app.video.synthetic import noisy_detections, render_scene

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from app.evaluate.frames import FramePairs
 from app.common.boxes import EPS
+from app.evaluate.frames import FramePairs
 
 CONTINUITY_BONUS = 1000.0
 """Added to a pair matched in the previous frame; exceeds any sum of IoUs it could be traded against."""

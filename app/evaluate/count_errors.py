@@ -49,12 +49,28 @@ from scipy.optimize import linear_sum_assignment
 from app.analytics.crossings import LineCrossings, line_crossings
 from app.analytics.zones import CountLine
 from app.common.boxes import box_iou
-from app.types import TrackPoints, TrackSummary
+from app.values import TrackPoints, TrackSummary
 
-MISSED_CAUSES = ("untracked", "wrong_direction", "entry_dropped", "off_time", "ended_before_line", "born_past_line",
-                 "tracked_not_counted")
-EXTRA_CAUSES = ("false_track", "ignored_vehicle", "left_vehicle", "fragment", "off_time", "recrossed",
-                "wrong_direction", "entry_extra", "not_in_truth")
+MISSED_CAUSES = (
+    "untracked",
+    "wrong_direction",
+    "entry_dropped",
+    "off_time",
+    "ended_before_line",
+    "born_past_line",
+    "tracked_not_counted",
+)
+EXTRA_CAUSES = (
+    "false_track",
+    "ignored_vehicle",
+    "left_vehicle",
+    "fragment",
+    "off_time",
+    "recrossed",
+    "wrong_direction",
+    "entry_extra",
+    "not_in_truth",
+)
 
 
 @dataclass(frozen=True)
@@ -116,12 +132,12 @@ def classify_count_errors(
     :func:`app.analytics.crossings.line_crossings` and the given rule) against ``truth`` (crossings of the vehicles
     in ``truth_points``, same frame numbering), with its cause (the module docstring says which). Sorted by line,
     direction, kind, frame. ignored_points: vehicles the truth neither counts nor misses (None: none)."""
-    counted = line_crossings(points, TrackSummary.from_points(points), lines, anchor, min_distance_px,
-                             entry_lookback_s)
+    counted = line_crossings(points, TrackSummary.from_points(points), lines, anchor, min_distance_px, entry_lookback_s)
     plain = _keys(line_crossings(points, TrackSummary.from_points(points), lines, anchor, min_distance_px, 0.0))
     overlap = _overlap_frames(truth_points, points, iou_threshold)
-    ignored = set() if ignored_points is None else {p for _, p in _overlap_frames(ignored_points, points,
-                                                                                    iou_threshold)}
+    ignored = (
+        set() if ignored_points is None else {p for _, p in _overlap_frames(ignored_points, points, iou_threshold)}
+    )
     tracks_of: dict[int, list[int]] = {}
     vehicles_of: dict[int, list[int]] = {}
     for g, p in overlap:
@@ -146,8 +162,10 @@ def classify_count_errors(
             good = score[rows, cols] > 0
             matched_truth.update(t_idx[rows[good]].tolist())
             matched_out.update(o_idx[cols[good]].tolist())
-            matched_pairs.update((int(truth.track_id[t]), line.id, direction, int(counted.track_id[o]))
-                                 for t, o in zip(t_idx[rows[good]].tolist(), o_idx[cols[good]].tolist()))
+            matched_pairs.update(
+                (int(truth.track_id[t]), line.id, direction, int(counted.track_id[o]))
+                for t, o in zip(t_idx[rows[good]].tolist(), o_idx[cols[good]].tolist())
+            )
 
     truth_keys = set(zip(truth.track_id.tolist(), truth.line_id.tolist(), truth.direction.tolist()))
     matched_truth_keys = {(int(truth.track_id[t]), truth.line_id[t], truth.direction[t]) for t in matched_truth}
@@ -158,8 +176,15 @@ def classify_count_errors(
     def entry_alone(p: int) -> set[tuple[int, str, str]]:
         if p not in alone:
             mine = points.select(points.track_id == p)
-            alone[p] = _keys(line_crossings(mine, TrackSummary.from_points(mine), lines, anchor, min_distance_px,
-                                            entry_lookback_s)) if entry_lookback_s > 0 else set()
+            alone[p] = (
+                _keys(
+                    line_crossings(
+                        mine, TrackSummary.from_points(mine), lines, anchor, min_distance_px, entry_lookback_s
+                    )
+                )
+                if entry_lookback_s > 0
+                else set()
+            )
         return alone[p]
 
     vehicle_at: dict[int, tuple[int, int]] = {}  # unmatched output -> (its vehicle, frames from the crossing)
@@ -173,8 +198,14 @@ def classify_count_errors(
     def counted_by(g: int, line_id: str, direction: str) -> bool:
         """Whether an unmatched crossing of this line and direction was counted on vehicle ``g`` (its track
         overlapped ``g`` within ``frame_tolerance`` frames of it)."""
-        return any(counted.line_id[o] == line_id and counted.direction[o] == direction and o in vehicle_at
-                   and vehicle_at[o][0] == g and vehicle_at[o][1] <= frame_tolerance for o in unmatched_out)
+        return any(
+            counted.line_id[o] == line_id
+            and counted.direction[o] == direction
+            and o in vehicle_at
+            and vehicle_at[o][0] == g
+            and vehicle_at[o][1] <= frame_tolerance
+            for o in unmatched_out
+        )
 
     errors = []
     for t in range(len(truth)):

@@ -16,14 +16,14 @@ Example::
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
 from app.common.boxes import EPS, box_iou
-from app.types import Detections
+from app.values import Detections
 
 IOU_THRESHOLDS = np.linspace(0.5, 0.95, 10)
 RECALL_POINTS = np.linspace(0.0, 1.0, 101)
@@ -93,10 +93,12 @@ def evaluate_detections(
     nc = len(class_names)
     conf = np.concatenate([p.conf for p in predictions] + [np.zeros(0)]).astype(np.float64)
     pred_cls = np.concatenate([p.cls for p in predictions] + [np.zeros(0, np.int64)]).astype(np.int64)
-    tp = np.concatenate([match_image(p, g) for p, g in zip(predictions, ground_truth)]
-                        + [np.zeros((0, len(IOU_THRESHOLDS)), bool)])
-    n_gt = np.bincount(np.concatenate([g.cls for g in ground_truth] + [np.zeros(0, np.int64)]).astype(np.int64),
-                       minlength=nc)[:nc]
+    tp = np.concatenate(
+        [match_image(p, g) for p, g in zip(predictions, ground_truth)] + [np.zeros((0, len(IOU_THRESHOLDS)), bool)]
+    )
+    n_gt = np.bincount(
+        np.concatenate([g.cls for g in ground_truth] + [np.zeros(0, np.int64)]).astype(np.int64), minlength=nc
+    )[:nc]
     per_class, curves, pr_curves = {}, {}, []
     for c, name in enumerate(class_names):
         mine = np.flatnonzero(pred_cls == c)
@@ -108,8 +110,12 @@ def evaluate_detections(
         aps, sampled = zip(*(average_precision(recall[:, t], precision[:, t]) for t in range(len(IOU_THRESHOLDS))))
         pr_curves.append((conf[mine], recall[:, 0], precision[:, 0]))
         has_gt = n_gt[c] > 0
-        per_class[name] = {"ap50": aps[0] if has_gt else None, "ap50_95": float(np.mean(aps)) if has_gt else None,
-                           "n_gt": int(n_gt[c]), "n_pred": int(len(mine))}
+        per_class[name] = {
+            "ap50": aps[0] if has_gt else None,
+            "ap50_95": float(np.mean(aps)) if has_gt else None,
+            "n_gt": int(n_gt[c]),
+            "n_pred": int(len(mine)),
+        }
         curves[name] = {"recall": RECALL_POINTS.tolist(), "precision": sampled[0].tolist()}
     scored = [c for c in range(nc) if n_gt[c] > 0]
     grid = CONFIDENCE_GRID if conf_threshold is None else np.array([float(conf_threshold)])
@@ -125,15 +131,23 @@ def evaluate_detections(
         has_gt = n_gt[c] > 0
         per_class[name]["precision"] = float(p_grid[c, best]) if has_gt else None
         per_class[name]["recall"] = float(r_grid[c, best]) if has_gt else None
-    mean = {key: float(np.mean([per_class[class_names[c]][key] for c in scored])) if scored else 0.0
-            for key in ("precision", "recall", "ap50", "ap50_95")}
+    mean = {
+        key: float(np.mean([per_class[class_names[c]][key] for c in scored])) if scored else 0.0
+        for key in ("precision", "recall", "ap50", "ap50_95")
+    }
     operating = float(grid[best])
-    return {"classes": per_class, "mean": mean, "conf_threshold": operating, "n_images": len(predictions),
-            "curves": curves}
+    return {
+        "classes": per_class,
+        "mean": mean,
+        "conf_threshold": operating,
+        "n_images": len(predictions),
+        "curves": curves,
+    }
 
 
-def _pr_at(thresholds: np.ndarray, conf: np.ndarray, recall: np.ndarray,
-           precision: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _pr_at(
+    thresholds: np.ndarray, conf: np.ndarray, recall: np.ndarray, precision: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Precision and recall (each like ``thresholds``) of the predictions with confidence >= each threshold;
     ``conf`` descending with its cumulative ``recall`` and ``precision``. Nothing kept: precision 0, recall 0."""
     kept = np.searchsorted(-conf, -thresholds, side="right")  # how many have conf >= threshold
@@ -163,8 +177,13 @@ def plot_pr_curves(result: dict, out_dir: Path) -> list[Path]:
             ax.plot(curve["recall"], curve["precision"], label=f"{name} {result['classes'][name]['ap50']:.3f}")
         if with_mean and names:
             mean = np.mean([result["curves"][n]["precision"] for n in names], axis=0)
-            ax.plot(RECALL_POINTS, mean, color="black", linewidth=2.5,
-                    label=f"all classes {result['mean']['ap50']:.3f} AP50")
+            ax.plot(
+                RECALL_POINTS,
+                mean,
+                color="black",
+                linewidth=2.5,
+                label=f"all classes {result['mean']['ap50']:.3f} AP50",
+            )
         ax.set(xlim=(0, 1), ylim=(0, 1.02), xlabel="Recall", ylabel="Precision")
         ax.grid(alpha=0.3)
         ax.legend(loc="lower left")

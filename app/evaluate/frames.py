@@ -10,9 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.errors import InputFormatError
 from app.common.boxes import box_iou
 from app.common.motfile import MotRows
+from app.errors import InputFormatError
 
 
 @dataclass(frozen=True)
@@ -78,8 +78,9 @@ def _check_unique_ids(rows: MotRows, what: str) -> None:
     dup = np.flatnonzero((frame[1:] == frame[:-1]) & (ids[1:] == ids[:-1]))
     if len(dup):
         i = dup[0]
-        raise InputFormatError(f"{what}: id {ids[i]} appears {np.sum((frame == frame[i]) & (ids == ids[i]))} "
-                               f"times in frame {frame[i]}")
+        raise InputFormatError(
+            f"{what}: id {ids[i]} appears {np.sum((frame == frame[i]) & (ids == ids[i]))} times in frame {frame[i]}"
+        )
 
 
 def pair_frames(gt: MotRows, pred: MotRows) -> FramePairs:

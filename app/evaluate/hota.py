@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from app.evaluate.frames import FramePairs
 from app.common.boxes import EPS
+from app.evaluate.frames import FramePairs
 
 ALPHAS = np.arange(0.05, 0.99, 0.05)
 """(19,) localisation thresholds 0.05..0.95."""
@@ -104,8 +104,10 @@ def track_lengths(seq: FramePairs) -> tuple[np.ndarray, np.ndarray]:
     """((G,), (P,)) number of frames each gt and each predicted track has a box in."""
     gt = np.concatenate(seq.gt_ids or (np.zeros(0, np.int64),))
     pred = np.concatenate(seq.pred_ids or (np.zeros(0, np.int64),))
-    return (np.bincount(gt, minlength=seq.num_gt_ids).astype(np.float64),
-            np.bincount(pred, minlength=seq.num_pred_ids).astype(np.float64))
+    return (
+        np.bincount(gt, minlength=seq.num_gt_ids).astype(np.float64),
+        np.bincount(pred, minlength=seq.num_pred_ids).astype(np.float64),
+    )
 
 
 def hota_counts(seq: FramePairs) -> HotaCounts:

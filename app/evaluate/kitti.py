@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from app.errors import InputFormatError
 from app.common.motfile import MotRows
+from app.errors import InputFormatError
 
 KITTI_CAR = "Car"
 KITTI_CAR_DISTRACTORS = ("Van", "DontCare")
@@ -93,8 +93,9 @@ def read_kitti_labels(
     is_target = types == target
     is_distractor = np.isin(types, distractor_types)
     gt = _mot_rows(values[is_target, 0], values[is_target, 1], values[is_target, 2:], np.ones(is_target.sum()))
-    distractors = _mot_rows(values[is_distractor, 0], values[is_distractor, 1], values[is_distractor, 2:],
-                            np.zeros(is_distractor.sum()))
+    distractors = _mot_rows(
+        values[is_distractor, 0], values[is_distractor, 1], values[is_distractor, 2:], np.zeros(is_distractor.sum())
+    )
     return gt, distractors
 
 

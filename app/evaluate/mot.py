@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from app.common.motfile import MotRows, read_mot
 from app.errors import InputFormatError
 from app.evaluate.clear import ClearCounts, clear_counts
 from app.evaluate.frames import pair_frames
@@ -26,7 +27,6 @@ from app.evaluate.hota import HotaCounts, hota_counts
 from app.evaluate.identity import IdentityCounts, identity_counts
 from app.evaluate.layout import gt_sequences, pred_sequences
 from app.evaluate.preprocess import concat_rows, remove_distractor_matches, split_considered
-from app.common.motfile import MotRows, read_mot
 
 METRIC_KEYS: tuple[str, ...] = (
     "MOTA", "MOTP", "CLR_TP", "CLR_FN", "CLR_FP", "IDSW", "MT", "PT", "ML", "Frag",
@@ -103,8 +103,9 @@ def combine(per_sequence: list[MotCounts]) -> dict[str, float | int]:
 
 def empty_rows() -> MotRows:
     """A file with no rows (a sequence the tracker found nothing in)."""
-    return MotRows(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 4)), np.zeros(0), np.zeros(0, np.int64),
-                   np.zeros(0))
+    return MotRows(
+        np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 4)), np.zeros(0), np.zeros(0, np.int64), np.zeros(0)
+    )
 
 
 def evaluate_dirs(gt_dir: Path, pred_dir: Path, iou_threshold: float = 0.5) -> dict[str, dict[str, float | int]]:

@@ -17,9 +17,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from app.evaluate.frames import frame_slices, sort_by_frame
 from app.common.boxes import EPS, box_iou
 from app.common.motfile import MotRows
+from app.evaluate.frames import frame_slices, sort_by_frame
 
 DISTRACTOR_IOU = 0.5
 """IoU at which a prediction counts as sitting on a distractor (fixed, as TrackEval, whatever the metric IoU)."""
@@ -33,8 +33,12 @@ def split_considered(gt: MotRows) -> tuple[MotRows, MotRows]:
 
 def concat_rows(parts: list[MotRows]) -> MotRows:
     """Rows of several MotRows one after the other."""
-    return MotRows(*(np.concatenate([getattr(p, f) for p in parts]) for f in
-                     ("frame", "ids", "xywh", "score", "cls", "visibility")))
+    return MotRows(
+        *(
+            np.concatenate([getattr(p, f) for p in parts])
+            for f in ("frame", "ids", "xywh", "score", "cls", "visibility")
+        )
+    )
 
 
 def remove_distractor_matches(pred: MotRows, gt: MotRows, ignored: MotRows) -> MotRows:

@@ -11,6 +11,12 @@ def store_camera(db: Database, camera_id: str, width: int | None, height: int | 
     """Create or update ``camera_id`` with its frame size, and replace its zones and calibration with those of
     ``zones``."""
     db.run(
-        cameras.upsert_camera, camera_id, width, height, zones_hash(zones), zones.to_rows(), name=zones.name,
+        cameras.upsert_camera,
+        camera_id,
+        width,
+        height,
+        zones_hash(zones),
+        zones.to_rows(),
+        name=zones.name,
         calibration=calibration_row(zones),
     )

@@ -18,12 +18,11 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-
+from app.common.files import file_sha256
+from app.common.motfile import read_mot, rows_from_points
 from app.config import load_job
 from app.errors import ConfigError
 from app.evaluate.mot import evaluate_sequence
-from app.common.motfile import read_mot, rows_from_points
-from app.common.files import file_sha256
 from app.job.driver import process_videos
 from app.store import queries, results, video_id_for
 from app.store.database import Database
@@ -86,9 +85,7 @@ def _replace_own_folder(out_dir: Path) -> None:
         raise ConfigError(f"--out: {out_dir} is a file, expected a folder for the demo")
     if out_dir.is_dir() and any(out_dir.iterdir()):
         if not (out_dir / MARKER).is_file():
-            raise ConfigError(
-                f"--out: {out_dir} is not empty and was not made by the demo; give a new or empty folder"
-            )
+            raise ConfigError(f"--out: {out_dir} is not empty and was not made by the demo; give a new or empty folder")
         shutil.rmtree(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / MARKER).write_text("made by traffic-job demo; the next demo with this --out replaces this folder\n")
@@ -120,7 +117,10 @@ def run_demo(
     step = _Steps(progress, started)
     step(f"rendering a {duration_s:.0f} s synthetic clip (seed {seed})")
     scene = render_scene(
-        SceneSpec(duration_s=duration_s, seed=seed), out_dir / "scene", camera="demo", start=datetime(2026, 12, 1, 7, 45)
+        SceneSpec(duration_s=duration_s, seed=seed),
+        out_dir / "scene",
+        camera="demo",
+        start=datetime(2026, 12, 1, 7, 45),
     )
     zones_dir = out_dir / "zones"
     zones_dir.mkdir()
@@ -176,11 +176,11 @@ def _detection_ap50(
     Vehicles less than ``min_visibility`` visible are left out of the ground truth, as in the demo model's
     training labels (app.train.synthetic).
     """
+    from app import CLASS_NAMES
     from app.config import DetectorConfig
     from app.detect.detector import load_detector
     from app.evaluate.detection import GroundTruthBoxes, evaluate_detections
     from app.video.reader import read_frames
-    from app import CLASS_NAMES
 
     detector = load_detector(DEMO_DETECTOR, DetectorConfig(conf_threshold=0.001, precision=precision))
     gt = read_mot(gt_path)
@@ -215,7 +215,11 @@ def format_demo(result: DemoResult) -> str:
     t = result.tracking
     lines = [
         f"demo clip processed into {result.database} ({result.wall_s:.1f} s, detector: {result.detector})",
-        *([f"detection AP50 vs ground truth: {result.detection_ap50:.3f}"] if result.detection_ap50 is not None else []),
+        *(
+            [f"detection AP50 vs ground truth: {result.detection_ap50:.3f}"]
+            if result.detection_ap50 is not None
+            else []
+        ),
         f"tracking vs ground truth: MOTA {t['MOTA']:.3f}  IDF1 {t['IDF1']:.3f}  HOTA {t['HOTA']:.3f}  "
         f"IDSW {t['IDSW']}  Frag {t['Frag']}",
         f"{'line':<12} {'direction':<11} {'class':<6} {'true':>5} {'found':>6}",

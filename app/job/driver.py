@@ -1,6 +1,6 @@
 """The driver of a batch run: claim -> compute -> ingest, for every video the plan found.
 
-:func:`app.job.analysis.analyse_video` computes everything a video yields without touching the database;
+:func:`app.job.video_pipeline.analyse_video` computes everything a video yields without touching the database;
 ``process_videos`` claims each planned video (:mod:`app.job.plan`) and hands it to an executor
 (:mod:`app.job.executors`: this process, local worker processes, or Ray), which turns it into an immutable result
 shard in staging (:mod:`app.job.shards`); this process alone ingests each shard into ``store`` in one transaction, so a
@@ -35,19 +35,25 @@ from pathlib import Path
 from app import __version__
 from app.analytics.zones import zones_hash
 from app.common.files import FileHashes
+from app.common.processes import owner_alive, process_token
 from app.common.progress import progress as progress_bar
 from app.common.progress import stderr_is_terminal
-from app.common.processes import owner_alive, process_token
 from app.config import JobConfig, check_paths
 from app.detect.weights_check import check_weights_file
 from app.errors import ConfigError, DatabaseError, InputFormatError, WeightsError
-from app.job.analysis import DetectorSource, detection_region, detector_sha256, load_embedder, load_type_classifier
-from app.job.analyze import PointsPrunedError, reanalyse_video, video_frame_size
 from app.job.cameras import store_camera
 from app.job.executors import Executor, make_executor
 from app.job.interrupts import Interrupts, RunAborted
 from app.job.plan import PlannedVideo, discover_videos, distinct_files, path_key, plan_videos, video_record
+from app.job.reanalysis import PointsPrunedError, reanalyse_video, video_frame_size
 from app.job.shards import Shard, delete_shard, read_shard, remove_stale_temporaries
+from app.job.video_pipeline import (
+    DetectorSource,
+    detection_region,
+    detector_sha256,
+    load_embedder,
+    load_type_classifier,
+)
 from app.job.worker import TaskOutcome, VideoTask, prime_worker_cache
 from app.store import manifest, migrate, queries, results
 from app.store.database import Database
@@ -70,7 +76,7 @@ class VideoOutcome:
     resumed: bool = False
     """Done from a result shard an earlier, killed run had finished in staging (not recomputed)."""
     seconds: dict[str, float] = field(default_factory=dict)
-    """Wall seconds per stage of a done video: the worker's (:class:`app.job.analysis.VideoResult`, plus
+    """Wall seconds per stage of a done video: the worker's (:class:`app.job.video_pipeline.VideoResult`, plus
     ``tables``: building its Arrow tables, and ``wall``: the whole task) and ``database``: storing them."""
 
 
@@ -139,7 +145,9 @@ def process_videos(
     check_paths(config)
     skipped: list[str] = []
     videos = discover_videos(
-        paths or list(config.inputs.folders), config.inputs.patterns, config.inputs.recursive,
+        paths or list(config.inputs.folders),
+        config.inputs.patterns,
+        config.inputs.recursive,
         on_skip=lambda path, reason: skipped.append(f"{path} ({reason})"),
     )
     if skipped:
@@ -201,8 +209,13 @@ def process_videos(
             stopped_early = len(outcomes) < len(planned)
             report = RunReport(run_id, outcomes, interrupts.signum if stopped_early else None, len(planned))
             with interrupts.shielded():
-                db.run(manifest.finish_run,
-                    run_id, report.status, report.count(*DONE), report.failed, report.count("skipped", "busy")
+                db.run(
+                    manifest.finish_run,
+                    run_id,
+                    report.status,
+                    report.count(*DONE),
+                    report.failed,
+                    report.count("skipped", "busy"),
                 )
             finished = not stopped_early
     finally:
@@ -256,8 +269,10 @@ def _load_models(config: JobConfig, log: Callable[[str], None]) -> None:
     if source.description:
         log(f"detector: {source.description}")
     if source.maps_van is False:
-        log("note: the detector has no van class and detector.van_from is not set: van counts will be zero "
-            "(vans count as whatever class the model gives them; --van-from names a model class to count as van)")
+        log(
+            "note: the detector has no van class and detector.van_from is not set: van counts will be zero "
+            "(vans count as whatever class the model gives them; --van-from names a model class to count as van)"
+        )
     try:
         embedder = load_embedder(config)
     except WeightsError as exc:
@@ -293,13 +308,18 @@ def _note_videos_without_camera(config: JobConfig, planned: list[PlannedVideo], 
     """Say once which videos nothing will be counted in: no camera from their name or a sidecar, so they go to
     ``input.default_camera``, which has no camera file."""
     default = config.inputs.default_camera
-    lost = [item.path.name for item in planned if item.origin is not None and item.origin.camera_id == default
-            and item.zones is None]
+    lost = [
+        item.path.name
+        for item in planned
+        if item.origin is not None and item.origin.camera_id == default and item.zones is None
+    ]
     if lost:
         shown = ", ".join(lost[:5]) + (f" and {len(lost) - 5} more" if len(lost) > 5 else "")
-        log(f"note: {len(lost)} video(s) name no camera ({shown}): they are stored under camera {default!r}, which "
+        log(
+            f"note: {len(lost)} video(s) name no camera ({shown}): they are stored under camera {default!r}, which "
             f"has no camera file, so nothing is counted in them. Name them like c010_20261212T060000.mp4 "
-            f"(input.camera_pattern), or put a sidecar <video>.json with {{\"camera\": \"c010\"}} beside each")
+            f'(input.camera_pattern), or put a sidecar <video>.json with {{"camera": "c010"}} beside each'
+        )
 
 
 def _remove_if_empty(staging: str) -> None:
@@ -323,7 +343,11 @@ def _finish_quietly(db: Database, run_id: int, outcomes: list[VideoOutcome], int
     try:
         with interrupts.shielded():
             db.run(
-                manifest.finish_run, run_id, "failed", report.count(*DONE), report.failed,
+                manifest.finish_run,
+                run_id,
+                "failed",
+                report.count(*DONE),
+                report.failed,
                 report.count("skipped", "busy"),
             )
     except Exception:  # noqa: BLE001 - the original error is the one to report
@@ -498,7 +522,9 @@ class _BatchRun:
 
     def _ingest(self, claimed: _Claimed, shard: Shard, resumed: bool = False) -> VideoOutcome:
         """Store a shard's rows in one transaction, then drop the shard."""
-        record = claimed.task.record.with_stream(**shard.manifest["info"], frames_decoded=shard.manifest["frames_decoded"])
+        record = claimed.task.record.with_stream(
+            **shard.manifest["info"], frames_decoded=shard.manifest["frames_decoded"]
+        )
         zones = claimed.task.zones
         try:
             with self.interrupts.shielded():

@@ -17,16 +17,16 @@ import numpy as np
 
 from app.analytics.events import compute_events
 from app.analytics.zones import find_camera_zones
-from app.config import AnalyticsConfig, camera_id_problem
-from app.errors import ConfigError, InputFormatError
 from app.common.files import file_sha256
 from app.common.motfile import read_mot
+from app.config import AnalyticsConfig, camera_id_problem
+from app.errors import ConfigError, InputFormatError
 from app.job.cameras import store_camera
 from app.store import manifest, results
 from app.store.arrow_tables import event_tables
 from app.store.database import Database
 from app.store.manifest import VideoRecord, video_id_for
-from app.types import TrackPoints, TrackSummary
+from app.values import TrackPoints, TrackSummary
 
 
 @dataclass(frozen=True)

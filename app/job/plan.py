@@ -12,7 +12,7 @@ import os
 import socket
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 from app.analytics.zones import CameraZones, find_camera_zones
@@ -23,7 +23,9 @@ from app.video.start_time import VideoOrigin, video_origin
 
 
 def discover_videos(
-    paths: Iterable[Path], patterns: tuple[str, ...], recursive: bool,
+    paths: Iterable[Path],
+    patterns: tuple[str, ...],
+    recursive: bool,
     on_skip: Callable[[Path, str], None] | None = None,
 ) -> list[Path]:
     """Video files named on the command line, and those matching ``patterns`` under named folders.
@@ -72,7 +74,9 @@ def _not_a_file(path: Path) -> str | None:
         except RuntimeError:
             return "symbolic link loop"
         except OSError as exc:
-            return "symbolic link loop" if exc.errno == errno.ELOOP else f"dangling symbolic link to {os.readlink(path)}"
+            return (
+                "symbolic link loop" if exc.errno == errno.ELOOP else f"dangling symbolic link to {os.readlink(path)}"
+            )
     if path.is_dir():
         return "a folder, not a video file"
     return "not a regular file"
@@ -138,7 +142,11 @@ def path_key(path: Path) -> str:
 
 
 def video_record(
-    item: PlannedVideo, sha256: str, config_hash: str, model_sha256: str, default_camera: str = "default",
+    item: PlannedVideo,
+    sha256: str,
+    config_hash: str,
+    model_sha256: str,
+    default_camera: str = "default",
     analytics_hash: str = "",
 ) -> VideoRecord:
     """The videos row of ``item``; a video without an origin (it failed early) gets ``default_camera``."""
@@ -151,7 +159,7 @@ def video_record(
         camera_id, recorded_at, start_source = item.origin.camera_id, item.origin.recorded_at, item.origin.start_source
     else:
         camera_id = default_camera
-        recorded_at = datetime.fromtimestamp(mtime, tz=timezone.utc).replace(tzinfo=None)
+        recorded_at = datetime.fromtimestamp(mtime, tz=UTC).replace(tzinfo=None)
         start_source = "unknown"
     return VideoRecord(
         video_id=video_id_for(sha256),

@@ -2,7 +2,7 @@
 
 For each done video it cuts crops of every stored track from its video, sets ``tracks.class`` where the
 classifier's vote is sure (:meth:`app.classify.classifier.TypeClassifier.decide`), and recomputes the video's
-events from the stored points with the camera's zones (:func:`app.job.analyze.reanalyse_in`), so line
+events from the stored points with the camera's zones (:func:`app.job.reanalysis.reanalyse_in`), so line
 crossings, zone visits and movements (and the flow views over them) carry the new classes. A video's classes and
 its events are written in one transaction: a reader, or a kill, never sees one without the other.
 
@@ -25,7 +25,7 @@ from app.analytics.zones import find_camera_zones
 from app.classify.classifier import TypeClassifier
 from app.classify.crops import resolve_video
 from app.config import AnalyticsConfig
-from app.job.analyze import reanalyse_in
+from app.job.reanalysis import reanalyse_in
 from app.store import labels as label_store
 from app.store import queries, results
 from app.store.database import Database
@@ -127,5 +127,12 @@ def _apply_video(
             reanalyse_in(connection, video_id, zones, analytics)
         after = Counter(_class_name(int(c)) for c in cls)
         return AppliedVideo(video_id, video["path"], "done", dict(before), dict(after), int(changed.sum()))
-    return AppliedVideo(video_id, video["path"], "skipped", dict(before), dict(before), 0,
-                        f"its tracks changed while it was classified, {ATTEMPTS} times (re-detected by another run)")
+    return AppliedVideo(
+        video_id,
+        video["path"],
+        "skipped",
+        dict(before),
+        dict(before),
+        0,
+        f"its tracks changed while it was classified, {ATTEMPTS} times (re-detected by another run)",
+    )

@@ -213,7 +213,7 @@ def remove_stale_temporaries(staging: str, owner_alive: Callable[[int, str], boo
         if not info.base_name.startswith(_TEMP_PREFIX):
             continue
         # .tmp-<shard name>-<host>-<pid>-<random>; the shard name has exactly two dashes, hosts may have more.
-        parts = info.base_name[len(_TEMP_PREFIX):].split("-")
+        parts = info.base_name[len(_TEMP_PREFIX) :].split("-")
         host, pid = "-".join(parts[3:-2]), parts[-2]
         if len(parts) < 6 or not pid.isdigit() or owner_alive(int(pid), host):
             continue

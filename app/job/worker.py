@@ -22,12 +22,12 @@ from app.analytics.events import VideoEvents
 from app.analytics.zones import CameraZones
 from app.config import JobConfig
 from app.errors import InputFormatError, VideoError, WeightsError
-from app.store.manifest import VideoRecord
-from app.job.analysis import DetectorSource, analyse_video, load_embedder, load_type_classifier
 from app.job.shards import ShardKey, ShardWriter
+from app.job.video_pipeline import DetectorSource, analyse_video, load_embedder, load_type_classifier
 from app.store.arrow_tables import event_tables
+from app.store.manifest import VideoRecord
 from app.store.results import result_tables
-from app.types import TrackPoints, TrackSummary
+from app.values import TrackPoints, TrackSummary
 from app.video.reader import probe
 from app.video.start_time import check_recording_end
 
@@ -122,7 +122,9 @@ def run_video_task(task: VideoTask) -> TaskOutcome:
         set_torch_threads(task.torch_threads)
         detector = source.for_video(Path(record.path))
         if detector.model_sha256 != record.model_sha256:
-            raise WeightsError(f"{record.path}: the detector changed while the run was going ({detector.model_sha256[:12]})")
+            raise WeightsError(
+                f"{record.path}: the detector changed while the run was going ({detector.model_sha256[:12]})"
+            )
         started = time.perf_counter()
         info = probe(record.path)
         check_recording_end(Path(record.path), record.recorded_at, info.duration_s)
@@ -141,8 +143,15 @@ def run_video_task(task: VideoTask) -> TaskOutcome:
 
         try:
             result = analyse_video(
-                Path(record.path), info, detector, task.config, task.zones, embedder, task.progress,
-                _CLASSIFIERS[classifier_key], sink=store,
+                Path(record.path),
+                info,
+                detector,
+                task.config,
+                task.zones,
+                embedder,
+                task.progress,
+                _CLASSIFIERS[classifier_key],
+                sink=store,
             )
             manifest = {
                 "video": {"video_id": record.video_id, "path": record.path, "camera_id": record.camera_id},

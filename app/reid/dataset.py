@@ -26,10 +26,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from app.errors import InputFormatError
 from app.common.motfile import read_mot
+from app.errors import InputFormatError
 from app.reid.crops import cut_crops
-from app.types import TrackPoints, TrackSummary
+from app.values import TrackPoints, TrackSummary
 from app.video.reader import probe, read_frames
 
 INPUT_HW: tuple[int, int] = (64, 128)
@@ -251,9 +251,7 @@ def crops_from_stored_tracks(
     A vehicle that the tracker split into two tracks becomes two identities (label noise the long-track filter
     of :func:`confident_tracks` keeps rare); identities never span videos.
     """
-    parts = [
-        crops_from_track_points(path, points, max_per_id, input_hw) for path, points in videos if len(points)
-    ]
+    parts = [crops_from_track_points(path, points, max_per_id, input_hw) for path, points in videos if len(points)]
     return CropSet.concatenate(parts) if parts else CropSet.empty(input_hw)
 
 

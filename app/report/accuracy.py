@@ -41,10 +41,24 @@ CONFIDENCE = 0.95
 
 _FIGURES = ("manual", "counted", "error", "error_pct", "ratio", "ratio_low", "ratio_high", "reviewed", "video_min")
 WINDOW_COLUMNS: tuple[str, ...] = (
-    "camera_id", "line_id", "direction", "class", "interval_start", "interval_end", *_FIGURES, "source",
+    "camera_id",
+    "line_id",
+    "direction",
+    "class",
+    "interval_start",
+    "interval_end",
+    *_FIGURES,
+    "source",
 )
 TOTAL_COLUMNS: tuple[str, ...] = (
-    "camera_id", "line_id", "direction", "class", "windows", "first_start", "last_end", *_FIGURES,
+    "camera_id",
+    "line_id",
+    "direction",
+    "class",
+    "windows",
+    "first_start",
+    "last_end",
+    *_FIGURES,
 )
 CONFUSION_COLUMNS: tuple[str, ...] = ("camera_id", "counted_class", "reviewed_as", "crossings", "share")
 
@@ -106,8 +120,10 @@ class AccuracyReport:
 
 
 def accuracy_tables(
-    windows: Sequence[Mapping[str, Any]], confusion: Sequence[Mapping[str, Any]],
-    spans: Mapping[str, Sequence[Span]], params: dict[str, Any] | None = None,
+    windows: Sequence[Mapping[str, Any]],
+    confusion: Sequence[Mapping[str, Any]],
+    spans: Mapping[str, Sequence[Span]],
+    params: dict[str, Any] | None = None,
 ) -> AccuracyReport:
     """The report from query rows (pure: no database).
 
@@ -117,19 +133,46 @@ def accuracy_tables(
     params = dict(params or {}, confidence=CONFIDENCE)
     rows = []
     groups: dict[tuple[str, str, str, str], list[tuple[Mapping[str, Any], float]]] = defaultdict(list)
-    for w in sorted(windows, key=lambda w: (w["camera_id"], w["line_id"], w["start_ts"], w["end_ts"],
-                                            w["direction"], class_order(w["class"]), w["class"])):
+    for w in sorted(
+        windows,
+        key=lambda w: (
+            w["camera_id"],
+            w["line_id"],
+            w["start_ts"],
+            w["end_ts"],
+            w["direction"],
+            class_order(w["class"]),
+            w["class"],
+        ),
+    ):
         video_min = _video_minutes(spans.get(w["camera_id"], ()), w["start_ts"], w["end_ts"])
         figures = _figures(int(w["manual"]), int(w["counted"]), int(w["reviewed"]), video_min)
-        rows.append((w["camera_id"], w["line_id"], w["direction"], w["class"], w["start_ts"], w["end_ts"], *figures,
-                     w["source"]))
+        rows.append(
+            (
+                w["camera_id"],
+                w["line_id"],
+                w["direction"],
+                w["class"],
+                w["start_ts"],
+                w["end_ts"],
+                *figures,
+                w["source"],
+            )
+        )
         groups[(w["camera_id"], w["line_id"], w["direction"], w["class"])].append((w, video_min))
     totals = []
     for key in sorted(groups, key=lambda k: (k[0], k[1], k[2], class_order(k[3]), k[3])):
         members = groups[key]
         summed = [sum(int(w[name]) for w, _ in members) for name in ("manual", "counted", "reviewed")]
-        totals.append((*key, len(members), min(w["start_ts"] for w, _ in members),
-                       max(w["end_ts"] for w, _ in members), *_figures(*summed, sum(v for _, v in members))))
+        totals.append(
+            (
+                *key,
+                len(members),
+                min(w["start_ts"] for w, _ in members),
+                max(w["end_ts"] for w, _ in members),
+                *_figures(*summed, sum(v for _, v in members)),
+            )
+        )
     seen: dict[tuple[str, str, str], int] = defaultdict(int)
     for row in confusion:
         seen[(row["camera_id"], row["counted_class"], _reviewed_as(row))] += int(row["crossings"])
@@ -182,15 +225,22 @@ def format_accuracy(report: AccuracyReport) -> str:
     for r in report.totals.records():
         pct = "-" if r["error_pct"] is None else f"{r['error_pct']:+.1f}"
         ratio = "-" if r["ratio"] is None else f"{r['ratio']:.3f} ({r['ratio_low']:.3f}-{r['ratio_high']:.3f})"
-        lines.append(f"{r['camera_id']:<10} {r['line_id']:<16} {r['direction']:<12} {r['class']:<8} "
-                     f"{r['windows']:>7} {r['manual']:>7} {r['counted']:>7} {r['error']:>+6} {pct:>7}  {ratio}")
+        lines.append(
+            f"{r['camera_id']:<10} {r['line_id']:<16} {r['direction']:<12} {r['class']:<8} "
+            f"{r['windows']:>7} {r['manual']:>7} {r['counted']:>7} {r['error']:>+6} {pct:>7}  {ratio}"
+        )
     if not report.totals.rows:
         lines.append("no manual counts in this period (import some with `traffic-job audit import`)")
-    short = [w for w in report.windows.records()
-             if w["video_min"] < (w["interval_end"] - w["interval_start"]).total_seconds() / 60 - 0.01]
+    short = [
+        w
+        for w in report.windows.records()
+        if w["video_min"] < (w["interval_end"] - w["interval_start"]).total_seconds() / 60 - 0.01
+    ]
     if short:
-        lines.append(f"note: {len(short)} of {len(report.windows)} windows are not wholly covered by processed video "
-                     "(see video_min): the tool cannot count what was not recorded")
+        lines.append(
+            f"note: {len(short)} of {len(report.windows)} windows are not wholly covered by processed video "
+            "(see video_min): the tool cannot count what was not recorded"
+        )
     if report.confusion.rows:
         lines.append("reviewed crossings: counted as -> reviewed as")
         lines += [f"  {r['camera_id']}: {r['counted_class']} -> {r['reviewed_as']}: {r['crossings']} "

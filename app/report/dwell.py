@@ -21,8 +21,15 @@ from app.store import report_queries
 from app.store.database import Database
 
 DWELL_COLUMNS: tuple[str, ...] = (
-    "camera_id", "zone_id", "class", "visits", "truncated_visits",
-    "mean_dwell_s", "p50_dwell_s", "p85_dwell_s", "max_dwell_s",
+    "camera_id",
+    "zone_id",
+    "class",
+    "visits",
+    "truncated_visits",
+    "mean_dwell_s",
+    "p50_dwell_s",
+    "p85_dwell_s",
+    "max_dwell_s",
 )
 _STATS = ("mean_dwell_s", "p50_dwell_s", "p85_dwell_s", "max_dwell_s")
 

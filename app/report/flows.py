@@ -32,11 +32,18 @@ from app.report.source import read_report, report_period
 from app.report.table import CLASS_COLUMNS, ReportTable, class_counts
 from app.report.timerange import ceil_to_interval, floor_to_interval, interval_starts, parse_interval
 from app.store import report_queries
-from app.store.report_queries import Rows
 from app.store.database import Database
+from app.store.report_queries import Rows
 
 FLOWS_COLUMNS: tuple[str, ...] = (
-    "camera_id", "line_id", "direction", "interval_start", "interval_end", *CLASS_COLUMNS, "total", "video_min",
+    "camera_id",
+    "line_id",
+    "direction",
+    "interval_start",
+    "interval_end",
+    *CLASS_COLUMNS,
+    "total",
+    "video_min",
 )
 
 Span = tuple[datetime, datetime]
@@ -162,8 +169,15 @@ def flow_table(
                     continue
                 per_class = cells.get((line_id, direction, bucket), {})
                 rows.append(
-                    (camera, line_id, direction, bucket, bucket + step, *class_counts(per_class),
-                     round(covered.get(bucket, 0.0), 2))
+                    (
+                        camera,
+                        line_id,
+                        direction,
+                        bucket,
+                        bucket + step,
+                        *class_counts(per_class),
+                        round(covered.get(bucket, 0.0), 2),
+                    )
                 )
     return ReportTable(
         "flows", FLOWS_COLUMNS, tuple(rows), dict(params or {}, interval_min=minutes, only_recorded=only_recorded)

@@ -82,7 +82,8 @@ def html_table(table: ReportTable) -> str:
     body = []
     for row in table.rows:
         cells = "".join(
-            f'<td class="num">{html.escape(_text(v))}</td>' if isinstance(v, (int, float)) and not isinstance(v, bool)
+            f'<td class="num">{html.escape(_text(v))}</td>'
+            if isinstance(v, (int, float)) and not isinstance(v, bool)
             else f"<td>{html.escape(_text(v))}</td>"
             for v in row
         )
@@ -119,11 +120,18 @@ def _period(params: dict[str, Any]) -> str:
     return f"{_text(start) or 'first recording'} to {_text(end) or 'last recording'}"
 
 
-def _trajectories_section(db: Database, camera: str, videos: Sequence[dict[str, Any]],
-                          start: datetime | None, end: datetime | None, max_tracks: int) -> str:
+def _trajectories_section(
+    db: Database,
+    camera: str,
+    videos: Sequence[dict[str, Any]],
+    start: datetime | None,
+    end: datetime | None,
+    max_tracks: int,
+) -> str:
     with db.transaction() as connection:
         camera_row, zone_rows = report_queries.camera_zones(connection, camera)
         points = report_queries.trajectories(connection, camera, start, end, max_tracks)
+
     def overlaps(video: dict[str, Any]) -> bool:
         span = video_span(video)
         return span is not None and (start is None or span[1] >= start) and (end is None or span[0] < end)
@@ -155,14 +163,17 @@ def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool) -> st
     confusion of reviewed crossings), or a note that it has none."""
     totals = _of_camera(report.totals, camera)
     if not totals.rows:
-        audits = ('<p class="empty">No manual counts audited for this camera in this period (import them with '
-                  "<code>traffic-job audit import</code>, or tally them in <code>traffic-job ui</code>).</p>")
+        audits = (
+            '<p class="empty">No manual counts audited for this camera in this period (import them with '
+            "<code>traffic-job audit import</code>, or tally them in <code>traffic-job ui</code>).</p>"
+        )
     else:
         audits = html_table(totals)
         if detailed:
             per_window = _of_camera(report.windows, camera)
-            audits += (f"<details><summary>Audited windows ({len(per_window)})</summary>"
-                       f"{html_table(per_window)}</details>")
+            audits += (
+                f"<details><summary>Audited windows ({len(per_window)})</summary>{html_table(per_window)}</details>"
+            )
     confusion = _of_camera(report.confusion, camera)
     if detailed:
         audits += "<h3>Reviewed crossings</h3>" + (
@@ -174,35 +185,48 @@ def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool) -> st
 
 
 TITLES = {
-    "summary": "Traffic summary", "flows": "Traffic flows", "movements": "Turning movements",
-    "dwell": "Dwell times", "speeds": "Speeds", "accuracy": "Audited accuracy",
+    "summary": "Traffic summary",
+    "flows": "Traffic flows",
+    "movements": "Turning movements",
+    "dwell": "Dwell times",
+    "speeds": "Speeds",
+    "accuracy": "Audited accuracy",
 }
 
 
 def _notes(kind: str, minutes: int, per: str) -> str:
     text = {
         "summary": "Totals per approach over the period; peak hour = busiest 60 minutes on interval boundaries; "
-                   "PHF = peak-hour volume / (4 &times; highest 15-min volume in it); <em>note</em> says why a "
-                   "peak-hour cell is empty.",
-        "flows": (f"Vehicles per hour of recorded video in each {minutes}-min interval (count &times; 60 / "
-                  "video minutes)" if per == "hour" else f"Vehicles counted per {minutes}-min interval")
-                 + "; grey steps: share of the interval with video; hatched: no video (not: no traffic).",
+        "PHF = peak-hour volume / (4 &times; highest 15-min volume in it); <em>note</em> says why a "
+        "peak-hour cell is empty.",
+        "flows": (
+            f"Vehicles per hour of recorded video in each {minutes}-min interval (count &times; 60 / video minutes)"
+            if per == "hour"
+            else f"Vehicles counted per {minutes}-min interval"
+        )
+        + "; grey steps: share of the interval with video; hatched: no video (not: no traffic).",
         "movements": "Vehicles per origin and destination zone.",
         "dwell": "Completed visits of dwell zones; visits still going on at the end of a video are counted apart.",
         "speeds": "Speed of each vehicle at the count line (km/h, calibrated cameras only); red line: the 85th "
-                  "percentile (v85), dashed: the median.",
+        "percentile (v85), dashed: the median.",
         "accuracy": "Manual counts against the tool's counts over the same windows (reviews applied); error = "
-                    "counted &minus; manual; ratio = counted / manual with its exact 95 % Poisson interval; "
-                    "video_min: minutes of processed video in the window.",
+        "counted &minus; manual; ratio = counted / manual with its exact 95 % Poisson interval; "
+        "video_min: minutes of processed video in the window.",
     }[kind]
     return f'<p class="meta">{text}</p>'
 
 
 def _reviewed_note(seen: int, counted: int) -> str:
     """How many of a camera's counted crossings of the period a person has reviewed (``traffic-job ui``)."""
-    return (f'<p class="meta reviewed">Reviewed by a person: {seen} of the {counted} counted crossings '
+    return (
+        (
+            f'<p class="meta reviewed">Reviewed by a person: {seen} of the {counted} counted crossings '
             f"({100 * seen / counted:.0f} %); crossings a person marked as not a vehicle or counted twice are "
-            "left out of the counts, re-classed ones count in the class the person saw.</p>") if counted else ""
+            "left out of the counts, re-classed ones count in the class the person saw.</p>"
+        )
+        if counted
+        else ""
+    )
 
 
 def write_html(
@@ -254,14 +278,17 @@ def write_html(
         f"<title>{html.escape(heading)}</title><style>{CSS}</style></head><body>",
         f"<h1>{html.escape(heading)}</h1>",
         f'<p class="meta">Period: {html.escape(_period(flows.params))}; '
-        + (f"intervals of {minutes} min; " if kind != "accuracy" else "") + "database "
+        + (f"intervals of {minutes} min; " if kind != "accuracy" else "")
+        + "database "
         f"{html.escape(str(db.path))}; generated {utc_now():%Y-%m-%d %H:%M} UTC by traffic-job {__version__}. "
         "Times are UTC.</p>",
         _notes(kind, minutes, per),
     ]
     if table.params.get("dropped_speeds"):
-        parts.append(f'<p class="meta">{table.params["dropped_speeds"]} crossings have no speed: measured faster than '
-                     "[analytics] max_speed_kmh (line_crossings.dropped_speed_kmh holds what was measured).</p>")
+        parts.append(
+            f'<p class="meta">{table.params["dropped_speeds"]} crossings have no speed: measured faster than '
+            "[analytics] max_speed_kmh (line_crossings.dropped_speed_kmh holds what was measured).</p>"
+        )
     if not cameras:
         parts.append(f'<p class="empty">No data{" for camera " + html.escape(camera) if camera else ""}.</p>')
     if len(cameras) > 1:
@@ -272,7 +299,8 @@ def write_html(
         parts.append(f'<section id="{_anchor(cam)}"><h2>Camera {html.escape(cam)}</h2>')
         if kind == "summary":
             parts += [
-                "<h3>Summary</h3>", html_table(cam_table),
+                "<h3>Summary</h3>",
+                html_table(cam_table),
                 "<h3>Trajectories</h3>",
                 _trajectories_section(db, cam, [v for v in videos if v["camera_id"] == cam], t0, t1, max_tracks),
             ]
@@ -282,7 +310,8 @@ def write_html(
                 _img(figure_png(flows_figure(cam_table, per)), f"flows of camera {cam}"),
                 _reviewed_note(*reviewed.get(cam, (0, 0))),
                 f"<details><summary>Flows table ({len(cam_table)} rows)</summary>{html_table(cam_table)}</details>",
-                "<h3>Audited accuracy</h3>", _accuracy_section(accuracy, cam, detailed=False),
+                "<h3>Audited accuracy</h3>",
+                _accuracy_section(accuracy, cam, detailed=False),
             ]
         elif kind == "accuracy":
             parts += ["<h3>Audited accuracy</h3>", _accuracy_section(accuracy, cam, detailed=True)]

@@ -57,7 +57,10 @@ def movements_report(
     """The O-D matrix rows per class (see the module docstring); arguments as for :func:`flows_report`."""
     t0, t1 = report_period(start, end)
     (counts, zones), params = read_report(
-        db_path, camera, t0, t1,
+        db_path,
+        camera,
+        t0,
+        t1,
         lambda c: (report_queries.od_counts(c, camera, t0, t1), report_queries.od_zones(c, camera)),
     )
     return movement_table(counts, zones, params)

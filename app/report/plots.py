@@ -146,11 +146,18 @@ def speeds_figure(speeds: Sequence[dict[str, Any]], title: str) -> Figure:
 
 def _class_histogram(ax: Axes, rows: Sequence[dict[str, Any]], value: str, bins: np.ndarray) -> None:
     """A histogram of ``row[value]`` stacked by class (report order; other class names count as unknown)."""
-    groups = [(name, [r[value] for r in rows if (r["class"] if r["class"] in CLASS_COLUMNS else "unknown") == name])
-              for name in CLASS_COLUMNS]
+    groups = [
+        (name, [r[value] for r in rows if (r["class"] if r["class"] in CLASS_COLUMNS else "unknown") == name])
+        for name in CLASS_COLUMNS
+    ]
     groups = [(name, values) for name, values in groups if values]
-    ax.hist([v for _, v in groups], bins=bins, stacked=True, label=[n for n, _ in groups],
-            color=[class_hex(n) for n, _ in groups])
+    ax.hist(
+        [v for _, v in groups],
+        bins=bins,
+        stacked=True,
+        label=[n for n, _ in groups],
+        color=[class_hex(n) for n, _ in groups],
+    )
 
 
 def plot_od(ax: Axes, records: Sequence[dict[str, Any]], title: str) -> None:

@@ -32,7 +32,7 @@ from app.report.source import open_database
 from app.report.stored_zones import zones_from_rows
 from app.store import report_queries, results
 from app.store.database import Database
-from app.types import TrackPoints
+from app.values import TrackPoints
 from app.video.reader import probe, read_frames
 
 
@@ -91,9 +91,14 @@ def _frame_row(index: int, t_seconds: float) -> str:
     return f"frame {index}  t={t_seconds:.1f}s"
 
 
-def _panel(lines: list[str], directions: dict[str, list[str]], tagged: dict[str, tuple[str, ...]],
-           counts: Mapping[tuple[str, str], int]) -> list[str]:
+def _panel(
+    lines: list[str],
+    directions: dict[str, list[str]],
+    tagged: dict[str, tuple[str, ...]],
+    counts: Mapping[tuple[str, str], int],
+) -> list[str]:
     """Panel rows under the frame row: per line, each direction's tag (when its arrow is drawn), name and count."""
+
     def item(line: str, direction: str) -> str:
         tag = f"{direction_tag(tagged[line].index(direction))} " if direction in tagged.get(line, ()) else ""
         return f"{tag}{direction} {counts.get((line, direction), 0)}"
@@ -179,8 +184,11 @@ def render_video(
                 trail = np.round(anchors[j : i + 1]).astype(np.int32)
                 cv2.polylines(image, [trail], False, color, thickness, cv2.LINE_AA)
                 draw_box(image, points.xyxy[i], f"#{track} {name}", color)
-            draw_panel(image, [_frame_row(frame.index, frame.t_seconds), *_panel(lines, directions, tagged, counts)],
-                       corner=corner)
+            draw_panel(
+                image,
+                [_frame_row(frame.index, frame.t_seconds), *_panel(lines, directions, tagged, counts)],
+                corner=corner,
+            )
             writer.write(image)
             written += 1
     finally:

@@ -31,9 +31,7 @@ def open_database(db: str | Path | Database) -> Database:
     return database
 
 
-def report_period(
-    start: str | datetime | None, end: str | datetime | None
-) -> tuple[datetime | None, datetime | None]:
+def report_period(start: str | datetime | None, end: str | datetime | None) -> tuple[datetime | None, datetime | None]:
     """``--from``/``--to`` as naive UTC datetimes (a bare ``--to`` date includes its day); ConfigError if bad."""
     t0, t1 = parse_time(start, "--from"), parse_time(end, "--to", is_end=True)
     check_period(t0, t1, (start, end))
@@ -51,7 +49,10 @@ def check_camera(connection: Connection, camera: str | None) -> None:
 
 
 def read_report(
-    db: str | Path | Database, camera: str | None, start: datetime | None, end: datetime | None,
+    db: str | Path | Database,
+    camera: str | None,
+    start: datetime | None,
+    end: datetime | None,
     query: Callable[[Connection], T],
 ) -> tuple[T, dict[str, Any]]:
     """``query(connection)`` in one transaction on the report database, with the report's params for its title.

@@ -32,8 +32,16 @@ from app.store.database import Database
 
 ALL_CLASSES = "(all)"
 SPEED_COLUMNS: tuple[str, ...] = (
-    "camera_id", "line_id", "direction", "class", "vehicles",
-    "mean_speed_kmh", "p15_speed_kmh", "p50_speed_kmh", "p85_speed_kmh", "max_speed_kmh",
+    "camera_id",
+    "line_id",
+    "direction",
+    "class",
+    "vehicles",
+    "mean_speed_kmh",
+    "p15_speed_kmh",
+    "p50_speed_kmh",
+    "p85_speed_kmh",
+    "max_speed_kmh",
 )
 _STATS = SPEED_COLUMNS[5:]
 
@@ -74,9 +82,11 @@ def speeds_report(
     t0, t1 = report_period(start, end)
 
     def query(connection):
-        return (report_queries.speed_stats(connection, camera, t0, t1),
-                report_queries.crossing_speeds(connection, camera, t0, t1),
-                report_queries.dropped_speeds(connection, camera, t0, t1))
+        return (
+            report_queries.speed_stats(connection, camera, t0, t1),
+            report_queries.crossing_speeds(connection, camera, t0, t1),
+            report_queries.dropped_speeds(connection, camera, t0, t1),
+        )
 
     (stats, speeds, dropped), params = read_report(db_path, camera, t0, t1, query)
     return speed_table(stats, speeds, {**params, "dropped_speeds": dropped})

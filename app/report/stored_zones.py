@@ -32,5 +32,10 @@ def zones_from_rows(
             polygons.append(Polygon(row["zone_id"], points, tuple(row.get("roles") or ()), classes))
     if not lines and not polygons:
         return None
-    return CameraZones(camera_id, (int(frame_size[0]), int(frame_size[1])), lines=tuple(lines),
-                       polygons=tuple(polygons), source="database")
+    return CameraZones(
+        camera_id,
+        (int(frame_size[0]), int(frame_size[1])),
+        lines=tuple(lines),
+        polygons=tuple(polygons),
+        source="database",
+    )

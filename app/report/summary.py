@@ -33,8 +33,17 @@ from app.store.database import Database
 
 ALL = "(all)"
 SUMMARY_COLUMNS: tuple[str, ...] = (
-    "camera_id", "line_id", "direction", *CLASS_COLUMNS, "total",
-    "peak_hour_start", "peak_hour_end", "peak_hour_vehicles", "peak_15min_vehicles", "phf", "note",
+    "camera_id",
+    "line_id",
+    "direction",
+    *CLASS_COLUMNS,
+    "total",
+    "peak_hour_start",
+    "peak_hour_end",
+    "peak_hour_vehicles",
+    "peak_15min_vehicles",
+    "phf",
+    "note",
 )
 
 
@@ -89,8 +98,10 @@ def peak_note(peak: PeakHour | None, interval_min: int, n_intervals: int, video_
     if 60 % interval_min:
         return f"no peak hour: {interval_min}-min intervals do not divide an hour"
     if peak is None:
-        return (f"no peak hour: the period has {n_intervals * interval_min} min ({video_min:.1f} min of video), "
-                "a peak hour needs 60")
+        return (
+            f"no peak hour: the period has {n_intervals * interval_min} min ({video_min:.1f} min of video), "
+            "a peak hour needs 60"
+        )
     notes = []
     if video_min < 60.0 - 1e-6:
         notes.append(f"the peak hour has only {video_min:.1f} min of video: its volume is not an hourly count")
@@ -129,7 +140,7 @@ def summary_table(flows: ReportTable) -> ReportTable:
         else:
             begin = starts[peak.start_index]
             peak_values = (begin, begin + timedelta(hours=1), peak.vehicles, peak.peak_15min, peak.phf)
-            in_peak = sum(coverage.get(s, 0.0) for s in starts[peak.start_index:peak.start_index + 60 // minutes])
+            in_peak = sum(coverage.get(s, 0.0) for s in starts[peak.start_index : peak.start_index + 60 // minutes])
         rows.append((*key, *columns, *peak_values, peak_note(peak, minutes, len(starts), in_peak)))
     return ReportTable("summary", SUMMARY_COLUMNS, tuple(rows), dict(flows.params))
 

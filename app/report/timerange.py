@@ -60,7 +60,9 @@ def parse_time(value: str | datetime | date | None, option: str, is_end: bool = 
         if not is_end:
             return day
         if day >= LATEST:
-            raise ConfigError(f"{option}: {value} is out of range (a report period cannot reach past {LATEST:%Y-%m-%d %H:%M})")
+            raise ConfigError(
+                f"{option}: {value} is out of range (a report period cannot reach past {LATEST:%Y-%m-%d %H:%M})"
+            )
         return day + timedelta(days=1)
     text = str(value).strip()
     try:
@@ -72,7 +74,9 @@ def parse_time(value: str | datetime | date | None, option: str, is_end: bool = 
             f"{option}: {value!r} is not a date or time (ISO 8601, e.g. 2024-05-06 or 2024-05-06T07:30)"
         ) from None
     if moment > LATEST:
-        raise ConfigError(f"{option}: {value!r} is out of range (a report period cannot reach past {LATEST:%Y-%m-%d %H:%M})")
+        raise ConfigError(
+            f"{option}: {value!r} is out of range (a report period cannot reach past {LATEST:%Y-%m-%d %H:%M})"
+        )
     return moment
 
 

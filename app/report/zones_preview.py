@@ -87,8 +87,15 @@ def draw_calibration_points(image: np.ndarray, calibration: Calibration) -> None
         centre = (int(round(point[0])), int(round(point[1])))
         cv2.circle(image, centre, max(4, int(round(6 * s))), POINT_BGR, max(1, int(round(2 * s))), cv2.LINE_AA)
         if np.isfinite(projected).all():
-            cv2.drawMarker(image, (int(round(projected[0])), int(round(projected[1]))), POINT_BGR,
-                           cv2.MARKER_CROSS, max(6, int(round(10 * s))), max(1, int(round(s))), cv2.LINE_AA)
+            cv2.drawMarker(
+                image,
+                (int(round(projected[0])), int(round(projected[1]))),
+                POINT_BGR,
+                cv2.MARKER_CROSS,
+                max(6, int(round(10 * s))),
+                max(1, int(round(s))),
+                cv2.LINE_AA,
+            )
         put_label(image, str(i), (point[0] + 14 * s, point[1] - 14 * s), POINT_BGR)
 
 

@@ -23,8 +23,7 @@ from app.analytics.events import VideoEvents
 from app.common.columns import class_names
 from app.store.schema import EVENT_TABLES
 from app.store.times import naive_utc
-from app.types import TrackPoints, TrackSummary
-
+from app.values import TrackPoints, TrackSummary
 
 
 def timestamps(recorded_at: datetime, seconds: np.ndarray) -> pa.Array:

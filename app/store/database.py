@@ -92,7 +92,8 @@ class Database:
         self.read_only = bool(read_only)
         # URL.create, not an f-string: a '?' or '#' in the path would be read as URL syntax and open another file.
         self._engine = sa.create_engine(
-            sa.engine.URL.create("duckdb", database=str(self.path)), poolclass=NullPool,
+            sa.engine.URL.create("duckdb", database=str(self.path)),
+            poolclass=NullPool,
             connect_args={"read_only": True} if self.read_only else {},
         )
         self._lock = _process_lock(self.path)

@@ -130,24 +130,28 @@ def track_cards(
     elif labelled == "labelled":
         where.append(track_labels.c.label.is_not(None))
     total = connection.execute(sa.select(sa.func.count()).select_from(joined).where(*where)).scalar_one()
-    rows = connection.execute(
-        sa.select(
-            tracks.c.video_id,
-            tracks.c.track_id,
-            videos.c.camera_id,
-            tracks.c["class"],
-            tracks.c.first_ts,
-            tracks.c.last_ts,
-            tracks.c.n_points,
-            tracks.c.mean_conf,
-            track_labels.c.label,
+    rows = (
+        connection.execute(
+            sa.select(
+                tracks.c.video_id,
+                tracks.c.track_id,
+                videos.c.camera_id,
+                tracks.c["class"],
+                tracks.c.first_ts,
+                tracks.c.last_ts,
+                tracks.c.n_points,
+                tracks.c.mean_conf,
+                track_labels.c.label,
+            )
+            .select_from(joined)
+            .where(*where)
+            .order_by(tracks.c.first_ts, tracks.c.video_id, tracks.c.track_id)
+            .offset(offset)
+            .limit(limit)
         )
-        .select_from(joined)
-        .where(*where)
-        .order_by(tracks.c.first_ts, tracks.c.video_id, tracks.c.track_id)
-        .offset(offset)
-        .limit(limit)
-    ).mappings().all()
+        .mappings()
+        .all()
+    )
     cards = [dict(row) for row in rows]
     keys = {(c["video_id"], c["track_id"]) for c in cards}
     crossed_lines: dict[tuple[int, int], set[str]] = {}
@@ -212,9 +216,7 @@ def set_track_classes(connection: Connection, video_id: int, classes: dict[int, 
     for name in sorted(set(classes.values())):
         ids = sorted(int(t) for t, c in classes.items() if c == name)
         connection.execute(
-            tracks.update()
-            .where(tracks.c.video_id == video_id, tracks.c.track_id.in_(ids))
-            .values({"class": name})
+            tracks.update().where(tracks.c.video_id == video_id, tracks.c.track_id.in_(ids)).values({"class": name})
         )
 
 

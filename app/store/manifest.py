@@ -104,7 +104,10 @@ def delete_video_rows(connection: Connection, video_id: int) -> None:
 
 
 def begin_run(
-    connection: Connection, argv: list[str], config_json: str, version: str,
+    connection: Connection,
+    argv: list[str],
+    config_json: str,
+    version: str,
     owner: tuple[int, str, str | None] | None = None,
 ) -> int:
     """Insert a ``running`` run and return its run_id (from the ``runs_run_id_seq`` sequence).
@@ -140,17 +143,21 @@ def finish_run(connection: Connection, run_id: int, status: str, ok: int, failed
 
 def lookup_video(connection: Connection, sha256: str) -> dict[str, Any] | None:
     """The state of the video with this content hash, or None when it was never seen."""
-    row = connection.execute(
-        sa.select(
-            videos.c.video_id,
-            videos.c.status,
-            videos.c.model_sha256,
-            videos.c.config_hash,
-            videos.c.analytics_hash,
-            videos.c.error,
-            videos.c.processed_at,
-        ).where(videos.c.sha256 == sha256)
-    ).mappings().one_or_none()
+    row = (
+        connection.execute(
+            sa.select(
+                videos.c.video_id,
+                videos.c.status,
+                videos.c.model_sha256,
+                videos.c.config_hash,
+                videos.c.analytics_hash,
+                videos.c.error,
+                videos.c.processed_at,
+            ).where(videos.c.sha256 == sha256)
+        )
+        .mappings()
+        .one_or_none()
+    )
     return dict(row) if row is not None else None
 
 
@@ -199,7 +206,12 @@ def mark_failed(connection: Connection, video_id: int, error: str, run_id: int) 
         videos.update()
         .where(videos.c.video_id == video_id)
         .values(
-            status="failed", error=error, run_id=run_id, processed_at=utc_now(), owner_pid=None, owner_host=None,
+            status="failed",
+            error=error,
+            run_id=run_id,
+            processed_at=utc_now(),
+            owner_pid=None,
+            owner_host=None,
         )
     )
 
@@ -234,7 +246,10 @@ def cleanup_stale(connection: Connection, alive: Callable[..., bool]) -> list[in
     cleaned: list[int] = []
     for row in claimed:
         if row.owner_pid is not None and _alive(
-            alive, int(row.owner_pid), row.owner_host, _claim_token(connection, row.run_id, row.owner_pid, row.owner_host)
+            alive,
+            int(row.owner_pid),
+            row.owner_host,
+            _claim_token(connection, row.run_id, row.owner_pid, row.owner_host),
         ):
             continue
         error = f"interrupted: process {row.owner_pid} on {row.owner_host} (run {row.run_id}) ended mid-video"
@@ -328,9 +343,7 @@ def release_video(
     having been touched; any other becomes ``failed`` with ``error`` and no rows.
     """
     current = connection.execute(
-        sa.select(videos.c.status, videos.c.owner_pid, videos.c.owner_host).where(
-            videos.c.video_id == video.video_id
-        )
+        sa.select(videos.c.status, videos.c.owner_pid, videos.c.owner_host).where(videos.c.video_id == video.video_id)
     ).one_or_none()
     if current is None or current.status != "processing" or (current.owner_pid, current.owner_host) != _owner(video):
         return False
@@ -348,11 +361,17 @@ def delete_superseded(connection: Connection, video: VideoRecord) -> list[int]:
     A path holds one recording: a file copied again after a truncated copy, or re-exported, replaces what was
     stored for its earlier contents, instead of being counted beside it. Returns the deleted video ids.
     """
-    stale = connection.execute(
-        sa.select(videos.c.video_id).where(
-            (videos.c.path == video.path) & (videos.c.video_id != video.video_id) & (videos.c.status != "processing")
+    stale = (
+        connection.execute(
+            sa.select(videos.c.video_id).where(
+                (videos.c.path == video.path)
+                & (videos.c.video_id != video.video_id)
+                & (videos.c.status != "processing")
+            )
         )
-    ).scalars().all()
+        .scalars()
+        .all()
+    )
     for video_id in stale:
         delete_video_rows(connection, video_id)
         connection.execute(videos.delete().where(videos.c.video_id == video_id))

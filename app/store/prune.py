@@ -53,8 +53,9 @@ def prune_points(connection: Connection, before: datetime, dry_run: bool = False
         return Pruned(int(n_videos), int(points), first, last)
     # Mark first: the marked set is the chosen one, and the delete then reads the marks, not the tracks again.
     now = utc_now()
-    connection.execute(videos.update().where(videos.c.video_id.in_(sa.select(chosen.c.video_id))).values(
-        points_pruned_at=now))
+    connection.execute(
+        videos.update().where(videos.c.video_id.in_(sa.select(chosen.c.video_id))).values(points_pruned_at=now)
+    )
     marked = sa.select(videos.c.video_id).where(videos.c.points_pruned_at == now)
     points = connection.execute(track_points.delete().where(track_points.c.video_id.in_(marked))).rowcount
     return Pruned(int(n_videos), int(points), first, last)

@@ -28,32 +28,44 @@ def status_summary(connection: Connection, last_runs: int = 5, max_failed: int =
     "track_points"}``; newest failures and runs first.
     """
     counts = dict(connection.execute(sa.select(videos.c.status, sa.func.count()).group_by(videos.c.status)).all())
-    failed = connection.execute(
-        sa.select(videos.c.video_id, videos.c.path, videos.c.error, videos.c.processed_at)
-        .where(videos.c.status == "failed")
-        .order_by(videos.c.processed_at.desc().nulls_last(), videos.c.path)
-        .limit(max_failed)
-    ).mappings().all()
-    processing = connection.execute(
-        sa.select(videos.c.video_id, videos.c.path, videos.c.owner_pid, videos.c.owner_host, videos.c.run_id)
-        .where(videos.c.status == "processing")
-        .order_by(videos.c.path)
-        .limit(max_failed)
-    ).mappings().all()
-    last = connection.execute(
-        sa.select(
-            runs.c.run_id,
-            runs.c.started_at,
-            runs.c.finished_at,
-            runs.c.status,
-            runs.c.version,
-            runs.c.videos_ok,
-            runs.c.videos_failed,
-            runs.c.videos_skipped,
+    failed = (
+        connection.execute(
+            sa.select(videos.c.video_id, videos.c.path, videos.c.error, videos.c.processed_at)
+            .where(videos.c.status == "failed")
+            .order_by(videos.c.processed_at.desc().nulls_last(), videos.c.path)
+            .limit(max_failed)
         )
-        .order_by(runs.c.run_id.desc())
-        .limit(last_runs)
-    ).mappings().all()
+        .mappings()
+        .all()
+    )
+    processing = (
+        connection.execute(
+            sa.select(videos.c.video_id, videos.c.path, videos.c.owner_pid, videos.c.owner_host, videos.c.run_id)
+            .where(videos.c.status == "processing")
+            .order_by(videos.c.path)
+            .limit(max_failed)
+        )
+        .mappings()
+        .all()
+    )
+    last = (
+        connection.execute(
+            sa.select(
+                runs.c.run_id,
+                runs.c.started_at,
+                runs.c.finished_at,
+                runs.c.status,
+                runs.c.version,
+                runs.c.videos_ok,
+                runs.c.videos_failed,
+                runs.c.videos_skipped,
+            )
+            .order_by(runs.c.run_id.desc())
+            .limit(last_runs)
+        )
+        .mappings()
+        .all()
+    )
     return {
         "revision": current_revision(connection),
         "videos_by_status": {status: int(counts.get(status, 0)) for status in VIDEO_STATUSES},
@@ -94,11 +106,29 @@ def stored_video(connection: Connection, video_id: int) -> dict[str, Any] | None
     config_hash, analytics_hash, points_pruned_at, run_id, processed_at}``, None when unknown (what a re-analysis
     reads inside its transaction). ``run_id`` and ``processed_at`` change whenever its tracks are stored anew."""
     v = videos.c
-    row = connection.execute(
-        sa.select(v.video_id, v.camera_id, v.path, v.recorded_at, v.fps, v.frame_count, v.width, v.height, v.status,
-                  v.model_sha256, v.config_hash, v.analytics_hash, v.points_pruned_at, v.run_id,
-                  v.processed_at).where(v.video_id == video_id)
-    ).mappings().one_or_none()
+    row = (
+        connection.execute(
+            sa.select(
+                v.video_id,
+                v.camera_id,
+                v.path,
+                v.recorded_at,
+                v.fps,
+                v.frame_count,
+                v.width,
+                v.height,
+                v.status,
+                v.model_sha256,
+                v.config_hash,
+                v.analytics_hash,
+                v.points_pruned_at,
+                v.run_id,
+                v.processed_at,
+            ).where(v.video_id == video_id)
+        )
+        .mappings()
+        .one_or_none()
+    )
     return dict(row) if row is not None else None
 
 

@@ -31,12 +31,27 @@ Rows = list[dict[str, Any]]
 
 _FLOWS_COLUMNS = ("camera_id", "line_id", "direction", "class", "interval_start", "vehicles")
 _SPEED_COLUMNS = (
-    "camera_id", "line_id", "direction", "class", "vehicles",
-    "mean_speed_kmh", "p15_speed_kmh", "p50_speed_kmh", "p85_speed_kmh", "max_speed_kmh",
+    "camera_id",
+    "line_id",
+    "direction",
+    "class",
+    "vehicles",
+    "mean_speed_kmh",
+    "p15_speed_kmh",
+    "p50_speed_kmh",
+    "p85_speed_kmh",
+    "max_speed_kmh",
 )
 _DWELL_COLUMNS = (
-    "camera_id", "zone_id", "class", "visits", "truncated_visits",
-    "mean_dwell_s", "p50_dwell_s", "p85_dwell_s", "max_dwell_s",
+    "camera_id",
+    "zone_id",
+    "class",
+    "visits",
+    "truncated_visits",
+    "mean_dwell_s",
+    "p50_dwell_s",
+    "p85_dwell_s",
+    "max_dwell_s",
 )
 _OD_COLUMNS = ("camera_id", "from_zone", "to_zone", "class", "vehicles")
 
@@ -110,11 +125,15 @@ def camera_zones(connection: Connection, camera: str) -> tuple[dict[str, Any] | 
     Zone rows: ``{zone_id, kind, geometry_wkt, directions, roles, classes}`` in the pixels of the camera's
     width x height, lines first, then by zone id.
     """
-    row = connection.execute(
-        sa.select(cameras.c.camera_id, cameras.c.name, cameras.c.width, cameras.c.height).where(
-            cameras.c.camera_id == sa.bindparam("camera", camera, type_=sa.String())
+    row = (
+        connection.execute(
+            sa.select(cameras.c.camera_id, cameras.c.name, cameras.c.width, cameras.c.height).where(
+                cameras.c.camera_id == sa.bindparam("camera", camera, type_=sa.String())
+            )
         )
-    ).mappings().one_or_none()
+        .mappings()
+        .one_or_none()
+    )
     statement = (
         sa.select(
             zones.c.zone_id, zones.c.kind, zones.c.geometry_wkt, zones.c.directions, zones.c.roles, zones.c.classes
@@ -132,13 +151,19 @@ def camera_videos(connection: Connection, camera: str | None = None) -> Rows:
     ``last_track_ts`` (the end of the video's last track) stands in for the video's end when ``fps`` or
     ``frame_count`` is unknown (tracks imported from a MOT file).
     """
-    last_ts = (
-        sa.select(sa.func.max(tracks.c.last_ts)).where(tracks.c.video_id == videos.c.video_id).scalar_subquery()
-    )
+    last_ts = sa.select(sa.func.max(tracks.c.last_ts)).where(tracks.c.video_id == videos.c.video_id).scalar_subquery()
     v = videos.c
     statement = (
         sa.select(
-            v.camera_id, v.video_id, v.path, v.sha256, v.recorded_at, v.fps, v.frame_count, v.width, v.height,
+            v.camera_id,
+            v.video_id,
+            v.path,
+            v.sha256,
+            v.recorded_at,
+            v.fps,
+            v.frame_count,
+            v.width,
+            v.height,
             last_ts.label("last_track_ts"),
         )
         .where(v.status == "done", _camera_filter(v.camera_id, camera))
@@ -297,9 +322,7 @@ def trajectories(
     p = track_points.c
     statement = (
         sa.select(p.video_id, p.track_id, picked.c["class"], p.frame, p.x1, p.y1, p.x2, p.y2)
-        .join_from(
-            track_points, picked, sa.and_(p.video_id == picked.c.video_id, p.track_id == picked.c.track_id)
-        )
+        .join_from(track_points, picked, sa.and_(p.video_id == picked.c.video_id, p.track_id == picked.c.track_id))
         .order_by(p.video_id, p.track_id, p.frame)
     )
     return _fetch(connection, statement)
@@ -311,8 +334,18 @@ def find_video(connection: Connection, path: str | None = None, sha256: str | No
     Returns ``{video_id, camera_id, path, sha256, status, recorded_at, fps, frame_count, width, height}``.
     """
     v = videos.c
-    columns = (v.video_id, v.camera_id, v.path, v.sha256, v.status, v.recorded_at, v.fps, v.frame_count, v.width,
-               v.height)
+    columns = (
+        v.video_id,
+        v.camera_id,
+        v.path,
+        v.sha256,
+        v.status,
+        v.recorded_at,
+        v.fps,
+        v.frame_count,
+        v.width,
+        v.height,
+    )
     for column, value in ((v.path, path), (v.sha256, sha256)):
         if value is None:
             continue

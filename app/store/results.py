@@ -23,7 +23,7 @@ from app.store.arrow_tables import event_table, track_points_table, tracks_table
 from app.store.manifest import VideoRecord, delete_superseded, delete_video_rows, upsert_video
 from app.store.schema import EVENT_TABLES, track_points, tracks, videos
 from app.store.times import utc_now
-from app.types import TrackPoints, TrackSummary
+from app.values import TrackPoints, TrackSummary
 
 
 def bulk_insert(connection: Connection, table: sa.Table, data: pa.Table) -> int:

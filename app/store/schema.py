@@ -40,9 +40,7 @@ zones = sa.Table(
 runs = sa.Table(
     "runs",
     metadata,
-    sa.Column(
-        "run_id", sa.BigInteger(), server_default=sa.text("nextval('runs_run_id_seq')"), primary_key=True
-    ),
+    sa.Column("run_id", sa.BigInteger(), server_default=sa.text("nextval('runs_run_id_seq')"), primary_key=True),
     sa.Column("started_at", sa.DateTime(), nullable=False),
     sa.Column("finished_at", sa.DateTime()),
     sa.Column("argv", sa.String()),  # JSON array of the command line

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from app.common.motfile import MotRows, read_mot, write_mot
 from app.config import TrackerConfig
 from app.errors import ConfigError
-from app.common.motfile import MotRows, read_mot, write_mot
 from app.track.tracker import Tracker
-from app.types import Detections, TrackPoints, TrackSummary
+from app.values import Detections, TrackPoints, TrackSummary
 
 
 @dataclass(frozen=True)
@@ -66,9 +66,7 @@ def detections_per_frame(rows: MotRows, n_frames: int) -> list[Detections]:
     return [Detections(xyxy[a:b], conf[a:b], cls[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
 
 
-def run_tracker(
-    config: TrackerConfig, frames: list[Detections], fps: float
-) -> tuple[TrackPoints, TrackSummary, float]:
+def run_tracker(config: TrackerConfig, frames: list[Detections], fps: float) -> tuple[TrackPoints, TrackSummary, float]:
     """Track a whole sequence of per-frame detections (item i is 0-based frame i, at ``i / fps`` seconds).
 
     Returns the tracker's points and summary and the seconds it took.

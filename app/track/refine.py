@@ -49,7 +49,7 @@ from scipy.sparse.csgraph import connected_components
 
 from app.common.boxes import box_iou
 from app.common.trajectories import end_velocities
-from app.types import TrackPoints
+from app.values import TrackPoints
 
 _VELOCITY_WINDOW_S = 1.0
 """Velocity at a fragment's end (start): fitted over its points within this many seconds of it."""

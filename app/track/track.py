@@ -13,7 +13,7 @@ from enum import IntEnum
 import numpy as np
 
 from app.track.nn_matching import add_to_gallery
-from app.types import TrackPoints
+from app.values import TrackPoints
 
 
 class TrackState(IntEnum):

@@ -16,7 +16,7 @@ only on what IoU left, so every match DeepSORT would make is still made; tentati
 chance on detections that would otherwise start a new track.
 
 >>> from app.config import TrackerConfig
->>> from app.types import Detections
+>>> from app.values import Detections
 >>> tracker = Tracker(TrackerConfig(n_init=2))
 >>> for frame in range(3):
 ...     out = tracker.update(Detections.from_arrays([[10 + frame, 10, 50 + frame, 40]], [0.9], [0]), frame, frame / 10)
@@ -34,8 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import chdtri
 
-from app.config import TrackerConfig
 from app.common.stage_clock import StageClock
+from app.config import TrackerConfig
 from app.track.crop_skipping import CropSkipping, unambiguous_partners
 from app.track.embedder import Embedder, check_features
 from app.track.iou_matching import iou_cost
@@ -52,7 +52,7 @@ from app.track.nn_matching import gallery_cosine_distance, l2_normalise
 from app.track.observation_matching import match_by_observation, reach_cost
 from app.track.refine import closed_fragments, number_born_chains, refine_tracks, without_duplicates
 from app.track.track import Track, TrackState
-from app.types import Detections, TrackPoints, TrackSummary
+from app.values import Detections, TrackPoints, TrackSummary
 
 _NO_MATCHES = np.zeros((0, 2), np.int64)
 
@@ -237,8 +237,15 @@ class Tracker:
             else:  # a tentative track that dies is dropped: it is no one's duplicate
                 tentative[:] = False
             ids = closed_fragments(
-                finished, now_t, start, last, start[tentative], config.link_max_gap_s, config.link_max_distance,
-                features, config.max_cosine_distance,
+                finished,
+                now_t,
+                start,
+                last,
+                start[tentative],
+                config.link_max_gap_s,
+                config.link_max_distance,
+                features,
+                config.max_cosine_distance,
             )
             closed = np.isin(finished.track_id, ids)
         self._finished_points = [finished.select(~closed)] if not closed.all() else []
@@ -529,7 +536,13 @@ class Tracker:
             track = self._tracks[row]
             track.crowded |= crowded[k]
             confirmed_now = track.record_hit(
-                frame_index, t, boxes[k], confs[k], classes[k], self._hits_to_confirm(track), feature,
+                frame_index,
+                t,
+                boxes[k],
+                confs[k],
+                classes[k],
+                self._hits_to_confirm(track),
+                feature,
                 self.config.nn_budget,
             )
             if confirmed_now:

@@ -85,7 +85,7 @@ def mosaic(samples: list[Sample], size: int, rng: np.random.Generator) -> Sample
         y0 = yc - h if k in (0, 1) else yc
         cx0, cy0 = max(x0, 0), max(y0, 0)
         cx1, cy1 = min(x0 + w, 2 * size), min(y0 + h, 2 * size)
-        canvas[cy0:cy1, cx0:cx1] = image[cy0 - y0:cy1 - y0, cx0 - x0:cx1 - x0]
+        canvas[cy0:cy1, cx0:cx1] = image[cy0 - y0 : cy1 - y0, cx0 - x0 : cx1 - x0]
         boxes.append(sample.xyxy + np.array([x0, y0, x0, y0], np.float32))
         classes.append(sample.cls)
     xyxy = np.clip(np.concatenate(boxes), 0, 2 * size).astype(np.float32)
@@ -93,8 +93,14 @@ def mosaic(samples: list[Sample], size: int, rng: np.random.Generator) -> Sample
     return Sample(canvas, xyxy[inside], np.concatenate(classes)[inside])
 
 
-def random_scale_translate(sample: Sample, out_size: tuple[int, int], scale: float, translate: float,
-                           rng: np.random.Generator, min_area_kept: float = 0.1) -> Sample:
+def random_scale_translate(
+    sample: Sample,
+    out_size: tuple[int, int],
+    scale: float,
+    translate: float,
+    rng: np.random.Generator,
+    min_area_kept: float = 0.1,
+) -> Sample:
     """Zoom about the image centre by ``1 +- scale``, move the centre to ``(0.5 +- translate) * out_size``, cut
     to ``out_size`` (height, width) with grey fill. Boxes that lose more than ``1 - min_area_kept`` of their
     (zoomed) area, or end up under 2 px, are dropped."""
@@ -104,16 +110,20 @@ def random_scale_translate(sample: Sample, out_size: tuple[int, int], scale: flo
     tx = rng.uniform(0.5 - translate, 0.5 + translate) * out_w
     ty = rng.uniform(0.5 - translate, 0.5 + translate) * out_h
     matrix = np.array([[zoom, 0.0, tx - zoom * w / 2], [0.0, zoom, ty - zoom * h / 2]])
-    image = cv2.warpAffine(sample.image, matrix, (out_w, out_h), flags=cv2.INTER_LINEAR,
-                           borderValue=(PAD_VALUE,) * 3)
+    image = cv2.warpAffine(sample.image, matrix, (out_w, out_h), flags=cv2.INTER_LINEAR, borderValue=(PAD_VALUE,) * 3)
     moved = sample.xyxy * zoom + np.array([matrix[0, 2], matrix[1, 2]] * 2, np.float32)
     clipped = np.clip(moved, 0, [out_w, out_h, out_w, out_h]).astype(np.float32)
     keep = box_candidates(moved, clipped, min_area_kept)
     return Sample(image, clipped[keep], sample.cls[keep])
 
 
-def box_candidates(before: np.ndarray, after: np.ndarray, min_area_kept: float = 0.1,
-                   min_side_px: float = 2.0, max_aspect: float = 100.0) -> np.ndarray:
+def box_candidates(
+    before: np.ndarray,
+    after: np.ndarray,
+    min_area_kept: float = 0.1,
+    min_side_px: float = 2.0,
+    max_aspect: float = 100.0,
+) -> np.ndarray:
     """(N,) bool: boxes that keep at least ``min_area_kept`` of their area after cutting, stay at least
     ``min_side_px`` wide and high, and are not thinner than ``1 : max_aspect``."""
     w0, h0 = before[:, 2] - before[:, 0], before[:, 3] - before[:, 1]

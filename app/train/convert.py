@@ -62,8 +62,9 @@ class ConversionReport:
     masked: int = 0
 
 
-def convert(kind: str, src: Path, dst: Path, val_fraction: float = 0.1, seed: int = 0,
-            class_map: dict[str, str] | None = None) -> ConversionReport:
+def convert(
+    kind: str, src: Path, dst: Path, val_fraction: float = 0.1, seed: int = 0, class_map: dict[str, str] | None = None
+) -> ConversionReport:
     """Convert the dataset at ``src`` into a YOLO-txt dataset at ``dst`` (see the module docstring)."""
     src, dst = Path(src), Path(dst)
     if kind not in KINDS:
@@ -94,8 +95,10 @@ def _random_split(items: list, val_fraction: float, seed: int) -> dict[str, list
     order = np.random.default_rng(seed).permutation(len(items))
     n_val = max(1, int(round(val_fraction * len(items))))
     val = set(order[:n_val].tolist())
-    return {"train": [x for i, x in enumerate(items) if i not in val],
-            "val": [x for i, x in enumerate(items) if i in val]}
+    return {
+        "train": [x for i, x in enumerate(items) if i not in val],
+        "val": [x for i, x in enumerate(items) if i in val],
+    }
 
 
 def _find_image(folder: Path, stem: str, filename: str = "") -> Path:
@@ -113,13 +116,16 @@ def _voc_root(src: Path) -> Path:
         return src
     found = sorted({p.parent for p in src.glob("*/Annotations")} | {p.parent for p in src.glob("*/*/Annotations")})
     if len(found) != 1:
-        raise ConfigError(f"convert: {src}: expected one VOC folder with Annotations/ and JPEGImages/, "
-                          f"found {len(found)}{': ' + ', '.join(map(str, found)) if found else ''}")
+        raise ConfigError(
+            f"convert: {src}: expected one VOC folder with Annotations/ and JPEGImages/, "
+            f"found {len(found)}{': ' + ', '.join(map(str, found)) if found else ''}"
+        )
     return found[0]
 
 
-def _voc_splits(src: Path, class_map: dict[str, str], val_fraction: float, seed: int,
-                report: ConversionReport) -> dict[str, list[AnnotatedImage]]:
+def _voc_splits(
+    src: Path, class_map: dict[str, str], val_fraction: float, seed: int, report: ConversionReport
+) -> dict[str, list[AnnotatedImage]]:
     root = _voc_root(src)
     ids = {name.lower(): i for i, name in enumerate(CLASS_NAMES)}
     rename = {k.strip().lower(): v.strip().lower() for k, v in class_map.items()}
@@ -133,8 +139,9 @@ def _voc_splits(src: Path, class_map: dict[str, str], val_fraction: float, seed:
         cls = np.asarray(mapped, np.int64)
         report.dropped.update(n for n, c in zip(ann.names, mapped) if c < 0)
         image = _find_image(root / "JPEGImages", xml.stem, ann.filename)
-        items[xml.stem] = AnnotatedImage(image, ann.xyxy[cls >= 0], cls[cls >= 0], np.zeros((0, 4), np.float32),
-                                         (ann.width, ann.height))
+        items[xml.stem] = AnnotatedImage(
+            image, ann.xyxy[cls >= 0], cls[cls >= 0], np.zeros((0, 4), np.float32), (ann.width, ann.height)
+        )
     if not items:
         raise ConfigError(f"convert: {root / 'Annotations'} holds no .xml files")
     listed = voc_split_ids(root)
@@ -163,8 +170,9 @@ def _visdrone_items(folder: Path, report: ConversionReport) -> list[AnnotatedIma
     return items
 
 
-def _visdrone_splits(src: Path, val_fraction: float, seed: int,
-                     report: ConversionReport) -> dict[str, list[AnnotatedImage]]:
+def _visdrone_splits(
+    src: Path, val_fraction: float, seed: int, report: ConversionReport
+) -> dict[str, list[AnnotatedImage]]:
     if (src / "annotations").is_dir():
         return _random_split(_visdrone_items(src, report), val_fraction, seed)
     splits: dict[str, list[AnnotatedImage]] = {}
@@ -186,7 +194,7 @@ def _write_item(item: AnnotatedImage, dst: Path, split: str, report: ConversionR
         image = read_image(item.image)
         height, width = image.shape[:2]
         for x1, y1, x2, y2 in np.round(item.masked).astype(int):
-            image[max(y1, 0):max(y2, 0), max(x1, 0):max(x2, 0)] = PAD_VALUE
+            image[max(y1, 0) : max(y2, 0), max(x1, 0) : max(x2, 0)] = PAD_VALUE
         report.masked += len(item.masked)
     if len(item.masked):
         cv2.imwrite(str(out_image), image, [cv2.IMWRITE_JPEG_QUALITY, 95])

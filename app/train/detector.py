@@ -43,13 +43,13 @@ from app.detect.classmap import ClassMap
 from app.detect.detector import Detector, resolve_device  # one device check for the project
 from app.detect.model import YoloV5, build_model
 from app.errors import ConfigError, WeightsError
-from app.train.validate import evaluate_detector
 from app.train.augment import AugmentConfig, TrainingImages, collate
 from app.train.datasets import YoloDataset, read_data_yaml
 from app.train.ema import ModelEMA
 from app.train.init import initialise_head_biases, load_matching_weights
 from app.train.loss import LossGains, YoloLoss
 from app.train.schedule import Schedule
+from app.train.validate import evaluate_detector
 
 STATE_FILE = "last_state.pt"
 NOMINAL_BATCH = 64
@@ -120,17 +120,20 @@ def make_optimizer(model: nn.Module, hyper: Hyper, batch: int) -> torch.optim.Op
     else:
         raise ConfigError(f"train: optimizer {hyper.optimizer!r} is not one of SGD, AdamW")
     optimizer.param_groups[0]["kind"] = "bias"
-    optimizer.add_param_group({"params": decayed, "weight_decay": hyper.weight_decay * batch / NOMINAL_BATCH,
-                               "kind": "weight"})
+    optimizer.add_param_group(
+        {"params": decayed, "weight_decay": hyper.weight_decay * batch / NOMINAL_BATCH, "kind": "weight"}
+    )
     optimizer.add_param_group({"params": norms, "weight_decay": 0.0, "kind": "norm"})
     return optimizer
 
 
-def validation_detector(model: YoloV5, class_names: tuple[str, ...], img_size: int, device: torch.device,
-                        batch: int) -> Detector:
+def validation_detector(
+    model: YoloV5, class_names: tuple[str, ...], img_size: int, device: torch.device, batch: int
+) -> Detector:
     """A :class:`Detector` on a fused copy of ``model`` with YOLOv5's validation thresholds."""
-    config = DetectorConfig(conf_threshold=VAL_CONF, iou_threshold=VAL_IOU, img_size=img_size, batch_size=batch,
-                            device=str(device))
+    config = DetectorConfig(
+        conf_threshold=VAL_CONF, iou_threshold=VAL_IOU, img_size=img_size, batch_size=batch, device=str(device)
+    )
     backend = TorchBackend(copy.deepcopy(model).float().eval(), device, channels_last=device.type == "cpu")
     return Detector(backend, ClassMap.identity(class_names), "", config)
 
@@ -208,10 +211,12 @@ def train_detector(
     batches_per_epoch = math.ceil(len(train_set) / batch)
     if max_batches is not None:
         batches_per_epoch = min(max_batches, batches_per_epoch)
-    warmup = max(round(hyper.warmup_epochs * batches_per_epoch),
-                 min(hyper.min_warmup_iters, epochs * batches_per_epoch // 4))
-    schedule = Schedule(hyper.base_lr, hyper.lrf, epochs, warmup, hyper.momentum, hyper.warmup_momentum,
-                        hyper.warmup_bias_lr)
+    warmup = max(
+        round(hyper.warmup_epochs * batches_per_epoch), min(hyper.min_warmup_iters, epochs * batches_per_epoch // 4)
+    )
+    schedule = Schedule(
+        hyper.base_lr, hyper.lrf, epochs, warmup, hyper.momentum, hyper.warmup_momentum, hyper.warmup_bias_lr
+    )
     loss_fn = YoloLoss(net.head, img_size, gains)
     best_path, last_path = out_dir / "best.pt", out_dir / "last.pt"
     metadata = {"data": str(data.source), "trained_from": trained_from, "init": init, "epochs": epochs}
@@ -223,24 +228,57 @@ def train_detector(
             images.config = AugmentConfig(**{**asdict(augment), "mosaic": 0.0})
         images.set_epoch(epoch)
         loader = torch.utils.data.DataLoader(
-            images, batch_size=batch, shuffle=True, num_workers=workers, collate_fn=collate, drop_last=False,
+            images,
+            batch_size=batch,
+            shuffle=True,
+            num_workers=workers,
+            collate_fn=collate,
+            drop_last=False,
             generator=torch.Generator().manual_seed(seed * 100003 + epoch),
         )
-        mean, lr = _train_epoch(net, ema, optimizer, scaler, loss_fn, schedule, islice(loader, batches_per_epoch),
-                                epoch, batches_per_epoch, dev, f"epoch {epoch + 1}/{epochs}", progress)
-        result = evaluate_detector(validation_detector(ema.model, names, img_size, dev, batch), data, "val",
-                                   batch, progress)
+        mean, lr = _train_epoch(
+            net,
+            ema,
+            optimizer,
+            scaler,
+            loss_fn,
+            schedule,
+            islice(loader, batches_per_epoch),
+            epoch,
+            batches_per_epoch,
+            dev,
+            f"epoch {epoch + 1}/{epochs}",
+            progress,
+        )
+        result = evaluate_detector(
+            validation_detector(ema.model, names, img_size, dev, batch), data, "val", batch, progress
+        )
         m = result["mean"]
         fitness = 0.1 * m["ap50"] + 0.9 * m["ap50_95"]
-        record = EpochRecord(epoch + 1, *(float(v) for v in mean), lr, m["precision"], m["recall"], m["ap50"],
-                             m["ap50_95"], round(time.time() - started, 2),
-                             {n: c["ap50"] for n, c in result["classes"].items() if c["ap50"] is not None})
+        record = EpochRecord(
+            epoch + 1,
+            *(float(v) for v in mean),
+            lr,
+            m["precision"],
+            m["recall"],
+            m["ap50"],
+            m["ap50_95"],
+            round(time.time() - started, 2),
+            {n: c["ap50"] for n, c in result["classes"].items() if c["ap50"] is not None},
+        )
         history.append(asdict(record))
         if progress:
-            tqdm.write(f"epoch {epoch + 1}: P {m['precision']:.3f} R {m['recall']:.3f} AP50 {m['ap50']:.3f} "
-                       f"AP50:95 {m['ap50_95']:.3f}")
-        scores = {"epoch": epoch + 1, "ap50": round(m["ap50"], 5), "ap50_95": round(m["ap50_95"], 5),
-                  "precision": round(m["precision"], 5), "recall": round(m["recall"], 5)}
+            tqdm.write(
+                f"epoch {epoch + 1}: P {m['precision']:.3f} R {m['recall']:.3f} AP50 {m['ap50']:.3f} "
+                f"AP50:95 {m['ap50_95']:.3f}"
+            )
+        scores = {
+            "epoch": epoch + 1,
+            "ap50": round(m["ap50"], 5),
+            "ap50_95": round(m["ap50_95"], 5),
+            "precision": round(m["precision"], 5),
+            "recall": round(m["recall"], 5),
+        }
         save_checkpoint(checkpoint_from_model(ema.model, names, img_size, **metadata, **scores), last_path)
         if fitness > best_fitness:
             best_fitness = fitness
@@ -252,9 +290,20 @@ def train_detector(
     return best_path
 
 
-def _train_epoch(net: YoloV5, ema: ModelEMA, optimizer: torch.optim.Optimizer, scaler: torch.amp.GradScaler,
-                 loss_fn: YoloLoss, schedule: Schedule, batches, epoch: int, batches_per_epoch: int,
-                 device: torch.device, title: str, progress: bool) -> tuple[torch.Tensor, float]:
+def _train_epoch(
+    net: YoloV5,
+    ema: ModelEMA,
+    optimizer: torch.optim.Optimizer,
+    scaler: torch.amp.GradScaler,
+    loss_fn: YoloLoss,
+    schedule: Schedule,
+    batches,
+    epoch: int,
+    batches_per_epoch: int,
+    device: torch.device,
+    title: str,
+    progress: bool,
+) -> tuple[torch.Tensor, float]:
     """One epoch over ``batches``: forward (autocast on CUDA), loss, backward, clip, step, EMA update.
     Returns the mean ``[box, obj, cls]`` losses and the last learning rate of the weights."""
     amp = device.type == "cuda"
@@ -275,21 +324,39 @@ def _train_epoch(net: YoloV5, ema: ModelEMA, optimizer: torch.optim.Optimizer, s
         sums += parts.cpu()
         seen += 1
         mean = sums / seen
-        bar.set_postfix(box=f"{mean[0]:.4f}", obj=f"{mean[1]:.4f}", cls=f"{mean[2]:.4f}", inst=len(targets),
-                        lr=f"{lr:.2e}")
+        bar.set_postfix(
+            box=f"{mean[0]:.4f}", obj=f"{mean[1]:.4f}", cls=f"{mean[2]:.4f}", inst=len(targets), lr=f"{lr:.2e}"
+        )
     bar.close()
     return sums / max(seen, 1), lr
 
 
-def _save_state(out_dir: Path, net: YoloV5, ema: ModelEMA, optimizer: torch.optim.Optimizer,
-                scaler: torch.amp.GradScaler, epoch: int, best_fitness: float, history: list[dict],
-                architecture: str, names: tuple[str, ...], metadata: dict) -> None:
+def _save_state(
+    out_dir: Path,
+    net: YoloV5,
+    ema: ModelEMA,
+    optimizer: torch.optim.Optimizer,
+    scaler: torch.amp.GradScaler,
+    epoch: int,
+    best_fitness: float,
+    history: list[dict],
+    architecture: str,
+    names: tuple[str, ...],
+    metadata: dict,
+) -> None:
     state = {
-        "architecture": architecture, "class_names": list(names), "epoch": epoch, "best_fitness": best_fitness,
+        "architecture": architecture,
+        "class_names": list(names),
+        "epoch": epoch,
+        "best_fitness": best_fitness,
         "model": {k: v.detach().cpu() for k, v in net.state_dict().items()},
-        "ema": {k: v.detach().cpu() for k, v in ema.model.state_dict().items()}, "ema_updates": ema.updates,
-        "optimizer": optimizer.state_dict(), "scaler": scaler.state_dict(), "history": history,
-        "trained_from": metadata["trained_from"], "init": metadata["init"],
+        "ema": {k: v.detach().cpu() for k, v in ema.model.state_dict().items()},
+        "ema_updates": ema.updates,
+        "optimizer": optimizer.state_dict(),
+        "scaler": scaler.state_dict(),
+        "history": history,
+        "trained_from": metadata["trained_from"],
+        "init": metadata["init"],
     }
     tmp = out_dir / (STATE_FILE + ".partial")
     torch.save(state, tmp)
@@ -303,16 +370,20 @@ def _load_state(out_dir: Path, architecture: str, names: tuple[str, ...]) -> dic
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError:  # torch's message is six lines of advice on trusting the file
-        raise WeightsError(f"{path}: refused: it pickles Python objects, not only tensors and numbers "
-                           "(a training state this project writes never does)") from None
+        raise WeightsError(
+            f"{path}: refused: it pickles Python objects, not only tensors and numbers "
+            "(a training state this project writes never does)"
+        ) from None
     except Exception as exc:  # truncated or foreign file
         first_line = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else ""
         raise WeightsError(f"{path}: unreadable training state ({type(exc).__name__}: {first_line})") from None
     if not isinstance(state, dict):
         raise WeightsError(f"{path}: not a training state (a {type(state).__name__}, expected a dict)")
     if state.get("architecture") != architecture or tuple(state.get("class_names", ())) != tuple(names):
-        raise WeightsError(f"{path}: run was {state.get('architecture')} with classes {state.get('class_names')}, "
-                           f"asked to resume as {architecture} with {list(names)}")
+        raise WeightsError(
+            f"{path}: run was {state.get('architecture')} with classes {state.get('class_names')}, "
+            f"asked to resume as {architecture} with {list(names)}"
+        )
     return state
 
 
@@ -324,4 +395,3 @@ def _write_results(path: Path, history: list[dict]) -> None:
         writer.writerow(columns + [f"ap50_{c}" for c in classes])
         for row in history:
             writer.writerow([row[k] for k in columns] + [row["per_class_ap50"].get(c, "") for c in classes])
-

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import torch
 
-from app.detect.weights_file import read_weights
 from app.detect.head import Detect
 from app.detect.model import YoloV5
+from app.detect.weights_file import read_weights
 
 PRIOR_OBJECTS_PER_640 = 8
 """YOLOv5's objectness prior: about 8 objects in a 640 x 640 image."""
@@ -39,8 +39,10 @@ class InitReport:
         def layers(names: tuple[str, ...]) -> str:
             return ", ".join(sorted({".".join(n.split(".")[:2]) for n in names})) or "none"
 
-        return (f"{self.source.name}: loaded {self.loaded} tensors; fresh: {layers(self.fresh)}; "
-                f"shape mismatch skipped: {layers(self.shape_mismatch)}; unused: {layers(self.unused)}")
+        return (
+            f"{self.source.name}: loaded {self.loaded} tensors; fresh: {layers(self.fresh)}; "
+            f"shape mismatch skipped: {layers(self.shape_mismatch)}; unused: {layers(self.unused)}"
+        )
 
 
 @torch.no_grad()
@@ -62,10 +64,13 @@ def load_matching_weights(model: YoloV5, weights: Path) -> InitReport:
     mismatch = tuple(sorted(k for k in source if k in target and source[k].shape != target[k].shape))
     model.load_state_dict({**target, **{k: v.to(target[k].dtype) for k, v in fits.items()}})
     head_prefix = f"layers.{len(model.layers) - 1}.m."
-    refit = tuple(sorted({int(k[len(head_prefix):].split(".")[0]) for k in mismatch if k.startswith(head_prefix)}))
+    refit = tuple(sorted({int(k[len(head_prefix) :].split(".")[0]) for k in mismatch if k.startswith(head_prefix)}))
     if refit:
         initialise_head_biases(model.head, refit)
     return InitReport(
-        weights, len(fits), tuple(sorted(set(target) - set(source))), mismatch,
+        weights,
+        len(fits),
+        tuple(sorted(set(target) - set(source))),
+        mismatch,
         tuple(sorted(set(source) - set(target))),
     )

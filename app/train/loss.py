@@ -39,8 +39,11 @@ class LossGains:
     def scaled(self, nc: int, nl: int, img_size: int) -> LossGains:
         """YOLOv5's train.py scaling: box by 3 / layers, cls by classes / 80, obj by (img_size / 640)^2."""
         return LossGains(
-            self.box * 3 / nl, self.obj * (img_size / 640) ** 2 * 3 / nl, self.cls * nc / 80 * 3 / nl,
-            self.anchor_t, self.balance,
+            self.box * 3 / nl,
+            self.obj * (img_size / 640) ** 2 * 3 / nl,
+            self.cls * nc / 80 * 3 / nl,
+            self.anchor_t,
+            self.balance,
         )
 
 
@@ -59,8 +62,13 @@ class LevelTargets:
     cls: torch.Tensor
 
 
-def match_anchors(targets: torch.Tensor, anchors_px: torch.Tensor, strides: tuple[int, ...],
-                  grid_shapes: list[tuple[int, int]], anchor_t: float = 4.0) -> list[LevelTargets]:
+def match_anchors(
+    targets: torch.Tensor,
+    anchors_px: torch.Tensor,
+    strides: tuple[int, ...],
+    grid_shapes: list[tuple[int, int]],
+    anchor_t: float = 4.0,
+) -> list[LevelTargets]:
     """Assign targets to (level, anchor, cell) predictions, as YOLOv5 does.
 
     targets: (M, 6) ``[image index, cls, cx, cy, w, h]`` in input pixels. anchors_px: (nl, na, 2) anchor sizes
@@ -80,16 +88,18 @@ def match_anchors(targets: torch.Tensor, anchors_px: torch.Tensor, strides: tupl
         flipped = torch.tensor([nx, ny], device=device) - xy
         left_up = (xy % 1 < 0.5) & (xy > 1)  # neighbour on the left (x) / above (y)
         right_down = (flipped % 1 < 0.5) & (flipped > 1)
-        use = torch.stack([torch.ones_like(left_up[:, 0]), left_up[:, 0], left_up[:, 1],
-                           right_down[:, 0], right_down[:, 1]])  # (5, K0)
+        use = torch.stack(
+            [torch.ones_like(left_up[:, 0]), left_up[:, 0], left_up[:, 1], right_down[:, 0], right_down[:, 1]]
+        )  # (5, K0)
         which, k = use.nonzero(as_tuple=True)
         centre = xy[k]
         cell = (centre - offsets[which]).long()
         gx, gy = cell[:, 0].clamp(0, nx - 1), cell[:, 1].clamp(0, ny - 1)
         t = target_idx[k]
         box = torch.cat([centre - torch.stack([gx, gy], 1), xywh[t, 2:4]], 1)
-        levels.append(LevelTargets(targets[t, 0].long(), anchor_idx[k], gy, gx, box, anchors[anchor_idx[k]],
-                                   targets[t, 1].long()))
+        levels.append(
+            LevelTargets(targets[t, 0].long(), anchor_idx[k], gy, gx, box, anchors[anchor_idx[k]], targets[t, 1].long())
+        )
     return levels
 
 
@@ -130,8 +140,9 @@ class YoloLoss:
     def __call__(self, outputs: list[torch.Tensor], targets: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         device = outputs[0].device
         grid_shapes = [tuple(p.shape[2:4]) for p in outputs]
-        matched = match_anchors(targets.to(device), self.head.anchors, self.head.strides, grid_shapes,
-                                self.gains.anchor_t)
+        matched = match_anchors(
+            targets.to(device), self.head.anchors, self.head.strides, grid_shapes, self.gains.anchor_t
+        )
         box_loss = torch.zeros((), device=device)
         obj_loss = torch.zeros((), device=device)
         cls_loss = torch.zeros((), device=device)

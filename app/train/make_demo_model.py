@@ -26,12 +26,12 @@ import torch
 
 from app.config import DetectorConfig
 from app.detect.checkpoint import save_checkpoint
-from app.detect.weights_file import read_weights
 from app.detect.detector import load_detector
-from app.train.validate import evaluate_detector
+from app.detect.weights_file import read_weights
 from app.train.augment import AugmentConfig
 from app.train.detector import Hyper, train_detector
 from app.train.synthetic import synthetic_dataset
+from app.train.validate import evaluate_detector
 
 ARCHITECTURE = "yolov5n-aifi"
 BN_MOMENTUM = 0.1
@@ -59,12 +59,19 @@ class DemoRecipe:
 
 def held_out_scores(weights: Path, data_yaml: Path, img_size: int, split: str = "test") -> dict:
     """AP50, AP50:95, P and R of a checkpoint on a split, YOLOv5-val style (confidence 0.001, NMS IoU 0.6)."""
-    detector = load_detector(weights, DetectorConfig(conf_threshold=0.001, iou_threshold=0.6, img_size=img_size),
-                             raw_classes=True)
+    detector = load_detector(
+        weights, DetectorConfig(conf_threshold=0.001, iou_threshold=0.6, img_size=img_size), raw_classes=True
+    )
     result = evaluate_detector(detector, data_yaml, split)
-    return {"mean": result["mean"], "conf_threshold": result["conf_threshold"], "n_images": result["n_images"],
-            "classes": {n: {k: c[k] for k in ("ap50", "ap50_95", "precision", "recall", "n_gt")}
-                        for n, c in result["classes"].items()}}
+    return {
+        "mean": result["mean"],
+        "conf_threshold": result["conf_threshold"],
+        "n_images": result["n_images"],
+        "classes": {
+            n: {k: c[k] for k in ("ap50", "ap50_95", "precision", "recall", "n_gt")}
+            for n, c in result["classes"].items()
+        },
+    }
 
 
 def make_demo_model(out: Path, work: Path, recipe: DemoRecipe = DemoRecipe(), progress: bool = True) -> dict:
@@ -72,22 +79,45 @@ def make_demo_model(out: Path, work: Path, recipe: DemoRecipe = DemoRecipe(), pr
     in its metadata; returns the report (scores, timings)."""
     r = recipe
     started, cpu_started = time.time(), time.process_time()
-    data_yaml = synthetic_dataset(work / "data", n_clips=r.clips, seed=r.seed, val_clips=1, test_clips=r.test_clips,
-                                  duration_s=r.duration_s, frame_step=r.frame_step)
+    data_yaml = synthetic_dataset(
+        work / "data",
+        n_clips=r.clips,
+        seed=r.seed,
+        val_clips=1,
+        test_clips=r.test_clips,
+        duration_s=r.duration_s,
+        frame_step=r.frame_step,
+    )
     built = time.time()
     best = train_detector(
-        data_yaml, ARCHITECTURE, None, r.epochs, r.batch, r.img_size, "cpu", work / "run", progress=progress,
+        data_yaml,
+        ARCHITECTURE,
+        None,
+        r.epochs,
+        r.batch,
+        r.img_size,
+        "cpu",
+        work / "run",
+        progress=progress,
         hyper=Hyper(optimizer="AdamW", lr0=r.lr0, warmup_epochs=1.0, bn_momentum=BN_MOMENTUM),
-        augment=AugmentConfig(scale=r.scale), seed=r.seed, close_mosaic=r.close_mosaic,
+        augment=AugmentConfig(scale=r.scale),
+        seed=r.seed,
+        close_mosaic=r.close_mosaic,
     )
     trained = time.time()
     scores = held_out_scores(best, data_yaml, r.img_size)
     write_demo_checkpoint(best, out, recipe, scores)
     return {
-        "weights": str(out), "size_bytes": out.stat().st_size, "architecture": ARCHITECTURE, "img_size": r.img_size,
-        "test": scores, "recipe": asdict(recipe),
-        "dataset_s": round(built - started, 1), "train_s": round(trained - built, 1),
-        "cpu_s": round(time.process_time() - cpu_started, 1), "threads": torch.get_num_threads(),
+        "weights": str(out),
+        "size_bytes": out.stat().st_size,
+        "architecture": ARCHITECTURE,
+        "img_size": r.img_size,
+        "test": scores,
+        "recipe": asdict(recipe),
+        "dataset_s": round(built - started, 1),
+        "train_s": round(trained - built, 1),
+        "cpu_s": round(time.process_time() - cpu_started, 1),
+        "threads": torch.get_num_threads(),
     }
 
 
@@ -99,9 +129,10 @@ def write_demo_checkpoint(best: Path, out: Path, recipe: DemoRecipe, scores: dic
     metadata = {
         **checkpoint.metadata,
         "data": f"synthetic clips (app.train.synthetic), seeds {recipe.seed}..{last_seed}: "
-                f"{recipe.clips} train, 1 val, {recipe.test_clips} test",
+        f"{recipe.clips} train, 1 val, {recipe.test_clips} test",
         "recipe": "app.train.make_demo_model " + " ".join(f"{k}={v}" for k, v in asdict(recipe).items()),
-        "test_ap50": round(scores["mean"]["ap50"], 5), "test_ap50_95": round(scores["mean"]["ap50_95"], 5),
+        "test_ap50": round(scores["mean"]["ap50"], 5),
+        "test_ap50_95": round(scores["mean"]["ap50_95"], 5),
     }
     save_checkpoint(replace(checkpoint, metadata=metadata), out)
 
@@ -112,8 +143,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--work", type=Path, default=None, help="folder for dataset and run (default: temporary)")
     for f in fields(DemoRecipe):
         parser.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default)
-    parser.add_argument("--threads", type=int, default=1,
-                        help="torch threads (1: on a shared 2-core machine a second thread mostly spins)")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch threads (1: on a shared 2-core machine a second thread mostly spins)",
+    )
     parser.add_argument("--json", type=Path, default=None, help="also write the report here")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)

@@ -59,18 +59,33 @@ def synthetic_dataset(
         for split, count in plan:
             for _ in range(count):
                 rng = np.random.default_rng(clip_seed)
-                spec = SceneSpec(width=size[0], height=size[1], duration_s=duration_s, seed=clip_seed,
-                                 arrivals_per_min=float(rng.uniform(40.0, 90.0)), class_mix=class_mix)
+                spec = SceneSpec(
+                    width=size[0],
+                    height=size[1],
+                    duration_s=duration_s,
+                    seed=clip_seed,
+                    arrivals_per_min=float(rng.uniform(40.0, 90.0)),
+                    class_mix=class_mix,
+                )
                 files = render_scene(spec, Path(tmp) / f"clip{clip_seed}")
-                _write_frames(files.video, files.gt, out_dir, split, f"s{clip_seed:04d}", frame_step,
-                              min_visibility, min_box_px)
+                _write_frames(
+                    files.video, files.gt, out_dir, split, f"s{clip_seed:04d}", frame_step, min_visibility, min_box_px
+                )
                 clip_seed += 1
     splits = {split: f"images/{split}" for split, count in plan if count}
     return write_data_yaml(out_dir / DATA_YAML, CLASS_NAMES, splits)
 
 
-def _write_frames(video: Path, gt: Path, out_dir: Path, split: str, prefix: str, frame_step: int,
-                  min_visibility: float, min_box_px: float) -> None:
+def _write_frames(
+    video: Path,
+    gt: Path,
+    out_dir: Path,
+    split: str,
+    prefix: str,
+    frame_step: int,
+    min_visibility: float,
+    min_box_px: float,
+) -> None:
     rows = read_mot(gt)
     xyxy = rows.xyxy
     keep = (rows.visibility >= min_visibility) & (rows.xywh[:, 2] >= min_box_px) & (rows.xywh[:, 3] >= min_box_px)

@@ -13,11 +13,12 @@ from tqdm import tqdm
 from app.detect.detector import Detector
 from app.evaluate.detection import GroundTruthBoxes, evaluate_detections
 from app.train.datasets import DataConfig, YoloDataset, read_image
-from app.types import Detections
+from app.values import Detections
 
 
-def evaluate_detector(detector: Detector, data_yaml: Path | DataConfig, split: str = "val", batch_size: int = 8,
-                      progress: bool = False) -> dict:
+def evaluate_detector(
+    detector: Detector, data_yaml: Path | DataConfig, split: str = "val", batch_size: int = 8, progress: bool = False
+) -> dict:
     """Run a loaded detector over a split of a YOLO-txt dataset and score it (:func:`evaluate_detections`).
 
     Detector classes are matched to the dataset's by name; classes the dataset lacks are dropped. For AP like

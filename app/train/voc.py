@@ -99,7 +99,7 @@ def read_voc_xml(path: Path) -> VocAnnotation:
     root = _parse_xml(path)
     if root.tag != "annotation":
         raise InputFormatError(f"{path}:{root.line}: root element is <{root.tag}>, VOC has <annotation>")
-    filename = (root.find("filename").text.strip() if root.find("filename") is not None else "")
+    filename = root.find("filename").text.strip() if root.find("filename") is not None else ""
     size = root.find("size")
     width = height = 0
     if size is not None:
@@ -123,8 +123,14 @@ def read_voc_xml(path: Path) -> VocAnnotation:
         difficult.append(hard is not None and hard.text.strip() not in ("", "0"))
         lines.append(obj.line)
     return VocAnnotation(
-        path, filename, width, height, tuple(names), np.asarray(boxes, np.float32).reshape(-1, 4),
-        np.asarray(difficult, bool), tuple(lines),
+        path,
+        filename,
+        width,
+        height,
+        tuple(names),
+        np.asarray(boxes, np.float32).reshape(-1, 4),
+        np.asarray(difficult, bool),
+        tuple(lines),
     )
 
 

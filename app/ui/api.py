@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from typing import Any
 
 import cv2
@@ -47,5 +47,5 @@ def time_arg(name: str, raw: str | None) -> datetime | None:
     except ValueError:
         raise ConfigError(f"{name} must be an ISO date-time like 2024-05-01T08:00, got {raw!r}") from None
     if value.tzinfo is not None:
-        value = value.astimezone(timezone.utc).replace(tzinfo=None)
+        value = value.astimezone(UTC).replace(tzinfo=None)
     return value

@@ -15,7 +15,7 @@ Routes (registered by :func:`app.ui.server.create_app`, behind its host check an
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -116,7 +116,7 @@ def review_blueprint(db: Database, user: str, videos_dir: Path | None, token: st
         if decision == "reclass" and cls not in STORED_CLASS_NAMES:
             return bad(f"class must be one of {', '.join(STORED_CLASS_NAMES)}")
         crossing = (ids["video_id"], ids["track_id"], line_id, ids["frame"])
-        now = datetime.now(timezone.utc).replace(tzinfo=None)
+        now = datetime.now(UTC).replace(tzinfo=None)
         with db.transaction() as connection:
             stored = review_store.set_review(
                 connection, crossing, (ids["first_frame"], ids["last_frame"]), decision, cls, user, now

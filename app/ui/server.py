@@ -33,7 +33,7 @@ import secrets
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -162,8 +162,10 @@ def _checked_content(payload: Any) -> dict[str, Any]:
             if not isinstance(entry, dict) or any(f not in entry for f in fields):
                 raise ConfigError(f"{key}[{i}] must be an object with {', '.join(fields)}")
             points = entry["points"]
-            if not isinstance(points, list) or len(points) > 500 or not all(
-                isinstance(p, list) and len(p) == 2 for p in points
+            if (
+                not isinstance(points, list)
+                or len(points) > 500
+                or not all(isinstance(p, list) and len(p) == 2 for p in points)
             ):
                 raise ConfigError(f"{key}[{i}].points must be a list of at most 500 [x, y] points")
             if not isinstance(entry["id"], str):
@@ -295,7 +297,7 @@ def create_app(config: UiConfig) -> Flask:
             return bad("video_id and track_id must be non-negative integers (or strings of digits)")
         if label not in label_store.TRACK_LABELS:
             return bad(f"label must be one of {', '.join(label_store.TRACK_LABELS)}")
-        now = datetime.now(timezone.utc).replace(tzinfo=None)
+        now = datetime.now(UTC).replace(tzinfo=None)
         with db.transaction() as connection:
             found = label_store.set_label(connection, video_id, track_id, label, config.user, now)
         if not found:

@@ -15,7 +15,7 @@ Routes (registered by :func:`app.ui.server.create_app`, behind its host check an
 from __future__ import annotations
 
 import threading
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -28,9 +28,8 @@ from app.analytics.zones import ROLES
 from app.classify.crops import SEEK_GAP, resolve_video
 from app.errors import VideoError
 from app.report.stored_zones import zones_from_rows
-from app.store import audits
+from app.store import audits, report_queries
 from app.store import labels as label_store
-from app.store import report_queries
 from app.store.database import Database
 from app.ui.api import bad, id_value, jpeg
 
@@ -194,7 +193,7 @@ def tally_blueprint(db: Database, user: str, videos_dir: Path | None, token: str
             return bad(counts)
         start, end = (video["recorded_at"] + timedelta(seconds=ids[k] / video["fps"])
                       for k in ("start_frame", "end_frame"))  # fmt: skip
-        now = datetime.now(timezone.utc).replace(tzinfo=None)
+        now = datetime.now(UTC).replace(tzinfo=None)
         with db.transaction() as connection:
             rows = audits.save_tally(connection, video["camera_id"], line_id, start, end, counts, now)
         return jsonify({"saved": rows, "camera_id": video["camera_id"], "line_id": line_id,

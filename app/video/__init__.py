@@ -1,9 +1,9 @@
 """Stage 1: video files -> frames (decoding, sampling, metadata, start time) and synthetic scenes."""
 
 from app.video.reader import VideoInfo, probe, read_frames
+from app.video.scene import SceneSpec
 from app.video.start_time import VideoOrigin, video_origin
 from app.video.synthetic import SceneFiles, noisy_detections, render_scene
-from app.video.scene import SceneSpec
 
 __all__ = [
     "SceneFiles",

@@ -1,6 +1,6 @@
 """Video files -> metadata and a stream of frames, decoded by OpenCV one at a time.
 
-The reader never holds a video in memory: ``read_frames`` yields one :class:`~app.types.Frame` at a time, and
+The reader never holds a video in memory: ``read_frames`` yields one :class:`~app.values.Frame` at a time, and
 frames dropped by sampling are only grabbed (``VideoCapture.grab``: demuxed, and decoded only as far as the codec
 needs for the next frame), never converted into BGR images.
 
@@ -23,7 +23,7 @@ import cv2
 
 from app.config import MAX_FPS
 from app.errors import VideoError
-from app.types import Frame
+from app.values import Frame
 from app.video.prefetch import prefetched
 
 FRAME_COUNT_TOLERANCE_FRACTION = 0.001
@@ -82,7 +82,7 @@ def _sniff_container(head: bytes) -> tuple[str | None, str | None]:
     """(container, codec fourcc) from a file's first bytes, as far as the headers there tell; None when unknown."""
 
     def fourcc_at(i: int) -> str | None:
-        code = head[i:i + 4]
+        code = head[i : i + 4]
         text = code.decode("latin-1")
         return text.strip() if len(code) == 4 and text.isprintable() and text.strip() else None
 
@@ -242,4 +242,3 @@ def _decode(info: VideoInfo, sample_fps: float | None, keep_partial: bool) -> It
     if shortfall > frame_count_tolerance(info.frame_count) and not keep_partial:
         hint = f" (no frame decodes: corrupt data, or codec {info.fourcc!r} unsupported)" if index == 0 else ""
         raise VideoError(f"{info.path}: decoding stopped at frame {index} of {info.frame_count}{hint}")
-

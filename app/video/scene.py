@@ -58,8 +58,7 @@ PX_PER_M = 16.0
 FOCAL_PX = 440.0
 """Focal length of the scene's camera in reference pixels: with :data:`PX_PER_M` it sets the distances along
 the view, so lane 3 is 27.5 m from the camera and lane 0 38.0 m."""
-CALIBRATION_REF_POINTS = ((80.0, 112.0), (560.0, 112.0), (80.0, 282.0), (560.0, 282.0), (320.0, 196.0),
-                          (200.0, 238.0))
+CALIBRATION_REF_POINTS = ((80.0, 112.0), (560.0, 112.0), (80.0, 282.0), (560.0, 282.0), (320.0, 196.0), (200.0, 238.0))
 """Reference pixels of the camera file's calibration points: kerb ends, the median and a lane line."""
 
 
@@ -163,8 +162,9 @@ class RoadPath:
         )
 
 
-def _build_path(name: str, lane: int, exit: str, pieces: list[np.ndarray], branch_index: int | None,
-                sx: float, sy: float) -> RoadPath:
+def _build_path(
+    name: str, lane: int, exit: str, pieces: list[np.ndarray], branch_index: int | None, sx: float, sy: float
+) -> RoadPath:
     """Join reference-coordinate polyline pieces, scale them to the image and measure arc length."""
     points = np.concatenate(pieces) * (sx, sy)
     seg = np.hypot(*np.diff(points, axis=0).T)
@@ -202,19 +202,39 @@ def road_paths(spec: SceneSpec) -> dict[str, RoadPath]:
     # Westbound right turn: leave lane 0 with a quarter circle up into the north road.
     r = NORTH_TURN_R
     into_arc = _line((east, y0), (NORTH_ROAD_X + r, y0))
-    paths.append(_build_path("lane0_north", 0, "north", [
-        into_arc,
-        _arc((NORTH_ROAD_X + r, y0 - r), r, math.pi / 2, math.pi),
-        _line((NORTH_ROAD_X, y0 - r), (NORTH_ROAD_X, -30.0)),
-    ], len(into_arc) - 1, sx, sy))
+    paths.append(
+        _build_path(
+            "lane0_north",
+            0,
+            "north",
+            [
+                into_arc,
+                _arc((NORTH_ROAD_X + r, y0 - r), r, math.pi / 2, math.pi),
+                _line((NORTH_ROAD_X, y0 - r), (NORTH_ROAD_X, -30.0)),
+            ],
+            len(into_arc) - 1,
+            sx,
+            sy,
+        )
+    )
     # Eastbound right turn: leave lane 3 with a quarter circle down into the south road.
     r = SOUTH_TURN_R
     into_arc = _line((west, y3), (SOUTH_ROAD_X - r, y3))
-    paths.append(_build_path("lane3_south", 3, "south", [
-        into_arc,
-        _arc((SOUTH_ROAD_X - r, y3 + r), r, -math.pi / 2, 0.0),
-        _line((SOUTH_ROAD_X, y3 + r), (SOUTH_ROAD_X, REF_H + 110.0)),
-    ], len(into_arc) - 1, sx, sy))
+    paths.append(
+        _build_path(
+            "lane3_south",
+            3,
+            "south",
+            [
+                into_arc,
+                _arc((SOUTH_ROAD_X - r, y3 + r), r, -math.pi / 2, 0.0),
+                _line((SOUTH_ROAD_X, y3 + r), (SOUTH_ROAD_X, REF_H + 110.0)),
+            ],
+            len(into_arc) - 1,
+            sx,
+            sy,
+        )
+    )
     return {p.name: p for p in paths}
 
 
@@ -258,23 +278,37 @@ def zones_config(spec: SceneSpec, camera: str) -> dict:
         "frame_size": [spec.width, spec.height],
         "anchor": "bottom_center",
         "lines": [
-            {"id": "count_line", "points": pts((320.0, 300.0), (320.0, 100.0)),
-             "directions": ["eastbound", "westbound"]},
-            {"id": "north_exit", "points": pts((112.0, 70.0), (188.0, 70.0)),
-             "directions": ["southbound", "northbound"]},
-            {"id": "south_exit", "points": pts((447.0, 330.0), (543.0, 330.0)),
-             "directions": ["southbound", "northbound"]},
+            {
+                "id": "count_line",
+                "points": pts((320.0, 300.0), (320.0, 100.0)),
+                "directions": ["eastbound", "westbound"],
+            },
+            {
+                "id": "north_exit",
+                "points": pts((112.0, 70.0), (188.0, 70.0)),
+                "directions": ["southbound", "northbound"],
+            },
+            {
+                "id": "south_exit",
+                "points": pts((447.0, 330.0), (543.0, 330.0)),
+                "directions": ["southbound", "northbound"],
+            },
         ],
         "polygons": [
             {"id": "bus_stop", "points": rect(170.0, 258.0, 310.0, 292.0), "roles": ["dwell"]},
             {"id": "west_end", "points": rect(0.0, ROAD_TOP, 50.0, ROAD_BOTTOM), "roles": ["origin", "destination"]},
-            {"id": "east_end", "points": rect(right - 50.0, ROAD_TOP, right, ROAD_BOTTOM),
-             "roles": ["origin", "destination"]},
+            {
+                "id": "east_end",
+                "points": rect(right - 50.0, ROAD_TOP, right, ROAD_BOTTOM),
+                "roles": ["origin", "destination"],
+            },
             {"id": "north_road", "points": rect(115.0, 0.0, 185.0, 50.0), "roles": ["destination"]},
             {"id": "south_road", "points": rect(450.0, 318.0, 540.0, bottom), "roles": ["destination"]},
         ],
-        "calibration": {"points": [
-            {"image": image, "ground": [round(float(v), 2) for v in ground_from_image(spec, np.array(image))[0]]}
-            for image in pts(*CALIBRATION_REF_POINTS)
-        ]},
+        "calibration": {
+            "points": [
+                {"image": image, "ground": [round(float(v), 2) for v in ground_from_image(spec, np.array(image))[0]]}
+                for image in pts(*CALIBRATION_REF_POINTS)
+            ]
+        },
     }

@@ -104,8 +104,9 @@ def ground_speeds(track_id: np.ndarray, frame: np.ndarray, ground: np.ndarray, f
     return np.where(dt > 0, distance / np.where(dt > 0, dt, 1.0), 0.0)
 
 
-def mean_track_speeds(track_id: np.ndarray, frame: np.ndarray, ground: np.ndarray, inside: np.ndarray,
-                      fps: float) -> dict[int, float]:
+def mean_track_speeds(
+    track_id: np.ndarray, frame: np.ndarray, ground: np.ndarray, inside: np.ndarray, fps: float
+) -> dict[int, float]:
     """``{track_id: km/h}``: path length over time between the first and last row with ``inside`` true, for
     tracks with at least two such rows."""
     out = {}
@@ -114,13 +115,20 @@ def mean_track_speeds(track_id: np.ndarray, frame: np.ndarray, ground: np.ndarra
         if len(rows) < 2:
             continue
         a, b = rows[0], rows[-1]
-        path = np.hypot(*np.diff(ground[a:b + 1], axis=0).T).sum()
+        path = np.hypot(*np.diff(ground[a : b + 1], axis=0).T).sum()
         out[int(track_id[start])] = round(float(path / ((frame[b] - frame[a]) / fps) * 3.6), 4)
     return out
 
 
-def line_crossings(track_id: np.ndarray, frame: np.ndarray, anchor: np.ndarray, cls: np.ndarray,
-                   line: dict, fps: float, speed: np.ndarray | None = None) -> list[dict]:
+def line_crossings(
+    track_id: np.ndarray,
+    frame: np.ndarray,
+    anchor: np.ndarray,
+    cls: np.ndarray,
+    line: dict,
+    fps: float,
+    speed: np.ndarray | None = None,
+) -> list[dict]:
     """Crossing events of one line: dicts with track_id, line, direction, frame, t_seconds, class, and
     speed_kmh when ``speed`` (M,) m/s per row is given."""
     vertices = np.asarray(line["points"], np.float64)
@@ -141,17 +149,29 @@ def line_crossings(track_id: np.ndarray, frame: np.ndarray, anchor: np.ndarray, 
             if key in seen:  # once per track, line and direction
                 continue
             seen.add(key)
-            event = {"track_id": key[0], "line": line["id"], "direction": direction,
-                     "frame": int(frame[k + 1]), "t_seconds": round(frame[k + 1] / fps, 6),
-                     "class": CLASS_NAMES[cls[k + 1]]}
+            event = {
+                "track_id": key[0],
+                "line": line["id"],
+                "direction": direction,
+                "frame": int(frame[k + 1]),
+                "t_seconds": round(frame[k + 1] / fps, 6),
+                "class": CLASS_NAMES[cls[k + 1]],
+            }
             if speed is not None:
                 event["speed_kmh"] = round(float(speed[k] + t[k] * (speed[k + 1] - speed[k])) * 3.6, 4)
             events.append(event)
     return sorted(events, key=lambda e: (e["frame"], e["track_id"]))
 
 
-def zone_visits(track_id: np.ndarray, frame: np.ndarray, anchor: np.ndarray, cls: np.ndarray,
-                polygon: dict, fps: float, frame_count: int) -> list[dict]:
+def zone_visits(
+    track_id: np.ndarray,
+    frame: np.ndarray,
+    anchor: np.ndarray,
+    cls: np.ndarray,
+    polygon: dict,
+    fps: float,
+    frame_count: int,
+) -> list[dict]:
     """Visits of one polygon (see the module conventions)."""
     inside = inside_polygon(anchor, np.asarray(polygon["points"], np.float64))
     # A run must not span two tracks: look for runs within each track's rows.
@@ -161,12 +181,20 @@ def zone_visits(track_id: np.ndarray, frame: np.ndarray, anchor: np.ndarray, cls
     for start_row, end_row in zip(starts, ends):
         for i, j in _runs(inside[start_row:end_row]):
             f0, f1 = int(frame[start_row + i]), int(frame[start_row + j])
-            visits.append({"track_id": int(track_id[start_row]), "zone": polygon["id"],
-                           "class": CLASS_NAMES[cls[start_row]],
-                           "enter_frame": f0, "exit_frame": f1,
-                           "enter_s": round(f0 / fps, 6), "exit_s": round(f1 / fps, 6),
-                           "dwell_s": round((f1 - f0) / fps, 6),
-                           "truncated": f1 == frame_count - 1, "starts_inside": f0 == 0})
+            visits.append(
+                {
+                    "track_id": int(track_id[start_row]),
+                    "zone": polygon["id"],
+                    "class": CLASS_NAMES[cls[start_row]],
+                    "enter_frame": f0,
+                    "exit_frame": f1,
+                    "enter_s": round(f0 / fps, 6),
+                    "exit_s": round(f1 / fps, 6),
+                    "dwell_s": round((f1 - f0) / fps, 6),
+                    "truncated": f1 == frame_count - 1,
+                    "starts_inside": f0 == 0,
+                }
+            )
     return visits
 
 
@@ -182,18 +210,37 @@ def movements(visits: list[dict], zones: dict) -> list[dict]:
         if not origins:
             continue
         origin = origins[0]
-        later = [v for v in track_visits if "destination" in roles[v["zone"]] and v is not origin
-                 and v["enter_frame"] >= origin["enter_frame"]]
+        later = [
+            v
+            for v in track_visits
+            if "destination" in roles[v["zone"]] and v is not origin and v["enter_frame"] >= origin["enter_frame"]
+        ]
         if not later:
             continue
         dest = max(later, key=lambda v: (v["exit_frame"], v["enter_frame"]))
-        result.append({"track_id": tid, "from": origin["zone"], "to": dest["zone"], "class": origin["class"],
-                       "start_s": origin["enter_s"], "end_s": dest["exit_s"]})
+        result.append(
+            {
+                "track_id": tid,
+                "from": origin["zone"],
+                "to": dest["zone"],
+                "class": origin["class"],
+                "start_s": origin["enter_s"],
+                "end_s": dest["exit_s"],
+            }
+        )
     return result
 
 
-def scene_truth(track_id: np.ndarray, frame: np.ndarray, xyxy: np.ndarray, cls: np.ndarray, zones: dict,
-                fps: float, frame_count: int, ground: np.ndarray | None = None) -> dict:
+def scene_truth(
+    track_id: np.ndarray,
+    frame: np.ndarray,
+    xyxy: np.ndarray,
+    cls: np.ndarray,
+    zones: dict,
+    fps: float,
+    frame_count: int,
+    ground: np.ndarray | None = None,
+) -> dict:
     """Counts, crossings, visits, movements (and, with ``ground``, speeds) of tracks given as rows sorted by
     track, then frame.
 
@@ -202,10 +249,10 @@ def scene_truth(track_id: np.ndarray, frame: np.ndarray, xyxy: np.ndarray, cls: 
     """
     anchor = np.stack([(xyxy[:, 0] + xyxy[:, 2]) / 2, xyxy[:, 3]], axis=1)
     speed = None if ground is None else ground_speeds(track_id, frame, ground, fps)
-    crossings = [e for line in zones["lines"]
-                 for e in line_crossings(track_id, frame, anchor, cls, line, fps, speed)]
-    visits = [v for poly in zones["polygons"]
-              for v in zone_visits(track_id, frame, anchor, cls, poly, fps, frame_count)]
+    crossings = [e for line in zones["lines"] for e in line_crossings(track_id, frame, anchor, cls, line, fps, speed)]
+    visits = [
+        v for poly in zones["polygons"] for v in zone_visits(track_id, frame, anchor, cls, poly, fps, frame_count)
+    ]
     line_counts = {
         line["id"]: {d: {name: 0 for name in CLASS_NAMES} for d in line["directions"]} for line in zones["lines"]
     }
@@ -224,8 +271,9 @@ def scene_truth(track_id: np.ndarray, frame: np.ndarray, xyxy: np.ndarray, cls: 
         width, height = zones["frame_size"]
         m = EDGE_MARGIN_PX
         inside = (xyxy[:, 0] > m) & (xyxy[:, 1] > m) & (xyxy[:, 2] < width - m) & (xyxy[:, 3] < height - m)
-        speeds = {"mean_speed_kmh": {str(k): v for k, v in mean_track_speeds(track_id, frame, ground, inside,
-                                                                             fps).items()}}
+        speeds = {
+            "mean_speed_kmh": {str(k): v for k, v in mean_track_speeds(track_id, frame, ground, inside, fps).items()}
+        }
     return {
         "vehicles": {"total": len(first_rows), "per_class": {n: per_class.get(n, 0) for n in CLASS_NAMES}},
         "line_counts": line_counts,

@@ -100,87 +100,87 @@ HEADLIGHT, TAILLIGHT = (200, 240, 255), (30, 30, 210)
 
 
 def _car_side(c: _Canvas, look: VehicleLook) -> None:
-    c.poly([(0, .50), (.05, .42), (.93, .44), (1, .54), (1, .80), (0, .80)], look.body)
-    rear_top = .14 if look.variant else .32  # hatchback: the roof runs to the back
-    c.poly([(rear_top - .12, .44), (rear_top, 0), (.68, 0), (.84, .44)], look.body)
-    c.poly([(rear_top - .06, .42), (rear_top + .03, .08), (.49, .08), (.49, .42)], look.window, solid=False)
-    c.poly([(.52, .42), (.52, .08), (.66, .08), (.78, .42)], look.window, solid=False)
-    c.rect(.51, .44, .515, .76, _darker(look.body))
+    c.poly([(0, 0.50), (0.05, 0.42), (0.93, 0.44), (1, 0.54), (1, 0.80), (0, 0.80)], look.body)
+    rear_top = 0.14 if look.variant else 0.32  # hatchback: the roof runs to the back
+    c.poly([(rear_top - 0.12, 0.44), (rear_top, 0), (0.68, 0), (0.84, 0.44)], look.body)
+    c.poly([(rear_top - 0.06, 0.42), (rear_top + 0.03, 0.08), (0.49, 0.08), (0.49, 0.42)], look.window, solid=False)
+    c.poly([(0.52, 0.42), (0.52, 0.08), (0.66, 0.08), (0.78, 0.42)], look.window, solid=False)
+    c.rect(0.51, 0.44, 0.515, 0.76, _darker(look.body))
     if look.stripe:
-        c.rect(0.02, .60, .98, .65, look.accent)
-    c.rect(0, .72, 1, .80, (40, 40, 40))
-    c.rect(.95, .52, 1, .60, HEADLIGHT)
-    c.rect(0, .52, .03, .62, TAILLIGHT)
-    c.wheel(.20, .24)
-    c.wheel(.80, .24)
+        c.rect(0.02, 0.60, 0.98, 0.65, look.accent)
+    c.rect(0, 0.72, 1, 0.80, (40, 40, 40))
+    c.rect(0.95, 0.52, 1, 0.60, HEADLIGHT)
+    c.rect(0, 0.52, 0.03, 0.62, TAILLIGHT)
+    c.wheel(0.20, 0.24)
+    c.wheel(0.80, 0.24)
 
 
 def _van_side(c: _Canvas, look: VehicleLook) -> None:
-    c.poly([(0, .03), (.02, 0), (.72, 0), (.86, .32), (1, .46), (1, .84), (0, .84)], look.body)
-    c.poly([(.62, .08), (.71, .08), (.83, .34), (.62, .36)], look.window, solid=False)
+    c.poly([(0, 0.03), (0.02, 0), (0.72, 0), (0.86, 0.32), (1, 0.46), (1, 0.84), (0, 0.84)], look.body)
+    c.poly([(0.62, 0.08), (0.71, 0.08), (0.83, 0.34), (0.62, 0.36)], look.window, solid=False)
     if look.variant:  # windowed passenger van
-        for x in (.06, .24, .42):
-            c.rect(x, .08, x + .15, .34, look.window)
+        for x in (0.06, 0.24, 0.42):
+            c.rect(x, 0.08, x + 0.15, 0.34, look.window)
     else:
-        c.rect(.10, .30, .50, .50, look.accent)  # a company logo panel
+        c.rect(0.10, 0.30, 0.50, 0.50, look.accent)  # a company logo panel
     if look.stripe:
-        c.rect(0, .62, 1, .68, look.accent)
-    c.rect(.58, .38, .585, .80, _darker(look.body))
-    c.rect(0, .78, 1, .84, (40, 40, 40))
-    c.rect(.96, .50, 1, .58, HEADLIGHT)
-    c.rect(0, .50, .025, .62, TAILLIGHT)
-    c.wheel(.17, .19)
-    c.wheel(.83, .19)
+        c.rect(0, 0.62, 1, 0.68, look.accent)
+    c.rect(0.58, 0.38, 0.585, 0.80, _darker(look.body))
+    c.rect(0, 0.78, 1, 0.84, (40, 40, 40))
+    c.rect(0.96, 0.50, 1, 0.58, HEADLIGHT)
+    c.rect(0, 0.50, 0.025, 0.62, TAILLIGHT)
+    c.wheel(0.17, 0.19)
+    c.wheel(0.83, 0.19)
 
 
 def _truck_side(c: _Canvas, look: VehicleLook) -> None:
-    c.rect(0, 0, .74, .80, look.accent, solid=True)  # cargo box
-    for x in np.linspace(.06, .68, 6):
-        c.rect(x, .04, x + .006, .76, _darker(look.accent, 0.8))
+    c.rect(0, 0, 0.74, 0.80, look.accent, solid=True)  # cargo box
+    for x in np.linspace(0.06, 0.68, 6):
+        c.rect(x, 0.04, x + 0.006, 0.76, _darker(look.accent, 0.8))
     if look.variant:
-        c.rect(.20, .25, .54, .50, look.body)
-    c.poly([(.76, .18), (.92, .18), (1, .40), (1, .84), (.76, .84)], look.body)  # cab
-    c.poly([(.80, .24), (.91, .24), (.97, .42), (.80, .42)], look.window, solid=False)
-    c.rect(.02, .80, .98, .86, (45, 45, 45), solid=True)  # chassis
-    c.rect(.97, .56, 1, .64, HEADLIGHT)
-    c.rect(0, .62, .02, .72, TAILLIGHT)
-    c.wheel(.11, .15)
-    c.wheel(.24, .15)
-    c.wheel(.87, .15)
+        c.rect(0.20, 0.25, 0.54, 0.50, look.body)
+    c.poly([(0.76, 0.18), (0.92, 0.18), (1, 0.40), (1, 0.84), (0.76, 0.84)], look.body)  # cab
+    c.poly([(0.80, 0.24), (0.91, 0.24), (0.97, 0.42), (0.80, 0.42)], look.window, solid=False)
+    c.rect(0.02, 0.80, 0.98, 0.86, (45, 45, 45), solid=True)  # chassis
+    c.rect(0.97, 0.56, 1, 0.64, HEADLIGHT)
+    c.rect(0, 0.62, 0.02, 0.72, TAILLIGHT)
+    c.wheel(0.11, 0.15)
+    c.wheel(0.24, 0.15)
+    c.wheel(0.87, 0.15)
 
 
 def _bus_side(c: _Canvas, look: VehicleLook) -> None:
-    c.poly([(0, .04), (.02, 0), (.98, 0), (1, .05), (1, .88), (0, .88)], look.body)
-    c.rect(.03, .12, .78, .48, look.window)
-    for x in np.linspace(.12, .70, 6):  # window pillars
-        c.rect(x, .12, x + .012, .48, look.body)
-    c.rect(.80, .10, .89, .84, _darker(look.body, 0.5))  # door
-    c.rect(.81, .13, .88, .46, look.window)
-    c.rect(.91, .10, 1, .56, look.window)  # windscreen
-    c.rect(.88, .02, .99, .08, (40, 170, 240))  # destination sign
-    c.rect(0, .56, 1, .64 if look.stripe else .60, look.accent)
-    c.rect(.97, .68, 1, .76, HEADLIGHT)
-    c.rect(0, .66, .015, .78, TAILLIGHT)
-    c.wheel(.16, .15)
-    c.wheel(.83, .15)
+    c.poly([(0, 0.04), (0.02, 0), (0.98, 0), (1, 0.05), (1, 0.88), (0, 0.88)], look.body)
+    c.rect(0.03, 0.12, 0.78, 0.48, look.window)
+    for x in np.linspace(0.12, 0.70, 6):  # window pillars
+        c.rect(x, 0.12, x + 0.012, 0.48, look.body)
+    c.rect(0.80, 0.10, 0.89, 0.84, _darker(look.body, 0.5))  # door
+    c.rect(0.81, 0.13, 0.88, 0.46, look.window)
+    c.rect(0.91, 0.10, 1, 0.56, look.window)  # windscreen
+    c.rect(0.88, 0.02, 0.99, 0.08, (40, 170, 240))  # destination sign
+    c.rect(0, 0.56, 1, 0.64 if look.stripe else 0.60, look.accent)
+    c.rect(0.97, 0.68, 1, 0.76, HEADLIGHT)
+    c.rect(0, 0.66, 0.015, 0.78, TAILLIGHT)
+    c.wheel(0.16, 0.15)
+    c.wheel(0.83, 0.15)
 
 
 def _end_view(c: _Canvas, cls: int, look: VehicleLook, front: bool) -> None:
     """A vehicle seen from behind (moving away) or from the front (coming closer)."""
     back_box = cls == TRUCK and not front
     panel = look.accent if back_box else look.body
-    c.poly([(.08, .12), (.16, 0), (.84, 0), (.92, .12)], panel)  # roof
-    c.rect(0, .12, 1, .86, panel, solid=True)
+    c.poly([(0.08, 0.12), (0.16, 0), (0.84, 0), (0.92, 0.12)], panel)  # roof
+    c.rect(0, 0.12, 1, 0.86, panel, solid=True)
     if back_box:
-        c.rect(.495, .14, .505, .84, _darker(panel))  # cargo doors
+        c.rect(0.495, 0.14, 0.505, 0.84, _darker(panel))  # cargo doors
     else:
-        c.rect(.10, .16, .90, .46 if cls != BUS else .52, look.window)
+        c.rect(0.10, 0.16, 0.90, 0.46 if cls != BUS else 0.52, look.window)
     light = HEADLIGHT if front else TAILLIGHT
-    c.rect(.04, .56, .20, .66, light)
-    c.rect(.80, .56, .96, .66, light)
-    c.rect(.38, .66, .62, .74, (230, 230, 230))  # number plate
-    c.rect(.06, .80, .26, 1, (25, 25, 25), solid=True)
-    c.rect(.74, .80, .94, 1, (25, 25, 25), solid=True)
+    c.rect(0.04, 0.56, 0.20, 0.66, light)
+    c.rect(0.80, 0.56, 0.96, 0.66, light)
+    c.rect(0.38, 0.66, 0.62, 0.74, (230, 230, 230))  # number plate
+    c.rect(0.06, 0.80, 0.26, 1, (25, 25, 25), solid=True)
+    c.rect(0.74, 0.80, 0.94, 1, (25, 25, 25), solid=True)
 
 
 _SIDE = {CAR: _car_side, VAN: _van_side, TRUCK: _truck_side, BUS: _bus_side}

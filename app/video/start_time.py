@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import re
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Literal
 
@@ -68,7 +68,7 @@ def _to_naive_utc(moment: datetime) -> datetime:
     if moment.tzinfo is None:
         return moment
     try:
-        return moment.astimezone(timezone.utc).replace(tzinfo=None)
+        return moment.astimezone(UTC).replace(tzinfo=None)
     except OverflowError:  # 9999-12-31T23:59:59-05:00 is in year 10000 in UTC: out of range like any other
         return datetime.max if moment.year > 1 else datetime.min
 
@@ -77,9 +77,7 @@ def check_recording_end(path: Path, start: datetime, duration_s: float) -> None:
     """Raise :class:`VideoError` when a recording from ``start`` (naive UTC, within range) lasting ``duration_s``
     seconds would end after :data:`LATEST` (a broken frame rate or frame count)."""
     if not duration_s < (LATEST - start).total_seconds():
-        raise VideoError(
-            f"{path}: a recording of {duration_s:.6g} s from {start.isoformat()} ends after {LATEST.year}"
-        )
+        raise VideoError(f"{path}: a recording of {duration_s:.6g} s from {start.isoformat()} ends after {LATEST.year}")
 
 
 def _read_sidecar(path: Path) -> _Sidecar:
@@ -156,13 +154,16 @@ def video_origin(path: Path | str, inputs: InputConfig = InputConfig()) -> Video
         except OSError as exc:
             raise VideoError(f"{path}: cannot stat for its modification time: {exc.strerror or exc}") from exc
         try:
-            start = datetime.fromtimestamp(mtime, tz=timezone.utc).replace(tzinfo=None)
+            start = datetime.fromtimestamp(mtime, tz=UTC).replace(tzinfo=None)
         except (OverflowError, OSError, ValueError):
             start = datetime.max
         source = "mtime"
     if not EARLIEST <= start < LATEST:
-        where = {"filename": "file name", "sidecar": "sidecar's field 'recorded_at'",
-                 "mtime": "file's modification time"}[source]
+        where = {
+            "filename": "file name",
+            "sidecar": "sidecar's field 'recorded_at'",
+            "mtime": "file's modification time",
+        }[source]
         raise VideoError(
             f"{path}: recording start {start.isoformat()} from the {where} is not between {EARLIEST.year} and "
             f"{LATEST.year}"

@@ -25,7 +25,7 @@ from __future__ import annotations
 import json
 import re
 from dataclasses import asdict, dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import cv2
@@ -33,8 +33,8 @@ import numpy as np
 import yaml
 
 from app import CLASS_NAMES
-from app.errors import VideoError
 from app.common.motfile import read_mot, write_mot
+from app.errors import VideoError
 from app.video.background import road_background
 from app.video.scene import REF_H, RoadPath, SceneSpec, depth_scale, ground_from_image, zones_config
 from app.video.scene_truth import __doc__ as TRUTH_CONVENTIONS
@@ -114,8 +114,9 @@ class _Placed:
     y0: int
 
 
-def _place(sprite: tuple[np.ndarray, np.ndarray], box: np.ndarray,
-           cache: dict[int, tuple[tuple, _Placed]], vehicle: int) -> _Placed:
+def _place(
+    sprite: tuple[np.ndarray, np.ndarray], box: np.ndarray, cache: dict[int, tuple[tuple, _Placed]], vehicle: int
+) -> _Placed:
     """Resize a sprite to a box (rounded to whole pixels), reusing the last resize of the same vehicle: on a
     straight lane its size does not change, and resizing dominates the cost of drawing."""
     x0, y0, x1, y1 = (int(np.floor(c + 0.5)) for c in box)
@@ -149,8 +150,9 @@ def _paste(image: np.ndarray, label: np.ndarray, placed: _Placed, value: int) ->
     return frame_part
 
 
-def _render_video(spec: SceneSpec, path: Path, vehicles: list[Vehicle], motion: Motion, boxes: _Boxes,
-                  rng: np.random.Generator) -> np.ndarray:
+def _render_video(
+    spec: SceneSpec, path: Path, vehicles: list[Vehicle], motion: Motion, boxes: _Boxes, rng: np.random.Generator
+) -> np.ndarray:
     """Write the video; returns the visibility (M,) of every shown row."""
     background = road_background(spec, rng)
     noise = _noise_patterns(spec, rng)
@@ -169,7 +171,7 @@ def _render_video(spec: SceneSpec, path: Path, vehicles: list[Vehicle], motion: 
     try:
         for f in range(spec.frame_count):
             image = background.copy()
-            members = order[bounds[f]:bounds[f + 1]]
+            members = order[bounds[f] : bounds[f + 1]]
             for m in members:  # shadows lie on the road, under every vehicle
                 x0, y0, x1, y1 = boxes.xyxy[m]
                 axes = (max(1, int((x1 - x0) * 0.5)), max(2, int((y1 - y0) * 0.07)))
@@ -197,19 +199,34 @@ def _render_video(spec: SceneSpec, path: Path, vehicles: list[Vehicle], motion: 
     return visibility
 
 
-def _write_gt(path: Path, spec: SceneSpec, frame: np.ndarray, track_id: np.ndarray, xyxy: np.ndarray,
-              cls: np.ndarray, visibility: np.ndarray) -> None:
+def _write_gt(
+    path: Path,
+    spec: SceneSpec,
+    frame: np.ndarray,
+    track_id: np.ndarray,
+    xyxy: np.ndarray,
+    cls: np.ndarray,
+    visibility: np.ndarray,
+) -> None:
     clipped = np.clip(xyxy, 0, [spec.width, spec.height, spec.width, spec.height])
     order = np.lexsort((track_id, frame))
     with path.open("w") as out:
         for i in order:
             x1, y1, x2, y2 = clipped[i]
-            out.write(f"{frame[i] + 1},{track_id[i]},{x1:.2f},{y1:.2f},{x2 - x1:.2f},{y2 - y1:.2f},1,"
-                      f"{cls[i]},{visibility[i]:.4f},-1\n")
+            out.write(
+                f"{frame[i] + 1},{track_id[i]},{x1:.2f},{y1:.2f},{x2 - x1:.2f},{y2 - y1:.2f},1,"
+                f"{cls[i]},{visibility[i]:.4f},-1\n"
+            )
 
 
-def _track_summaries(spec: SceneSpec, vehicles: list[Vehicle], paths: dict[str, RoadPath], motion: Motion,
-                     boxes: _Boxes, visibility: np.ndarray) -> list[dict]:
+def _track_summaries(
+    spec: SceneSpec,
+    vehicles: list[Vehicle],
+    paths: dict[str, RoadPath],
+    motion: Motion,
+    boxes: _Boxes,
+    visibility: np.ndarray,
+) -> list[dict]:
     """One dict per MOT id: class, route, where it entered and left, its rows, stop, fastest step."""
     rows = boxes.motion_rows
     veh, frame = motion.vehicle[rows], motion.frame[rows]
@@ -220,14 +237,22 @@ def _track_summaries(spec: SceneSpec, vehicles: list[Vehicle], paths: dict[str, 
         sel = np.flatnonzero(boxes.track_id == tid)
         vehicle = vehicles[int(veh[sel[0]])]
         path = paths[vehicle.path]
-        tracks.append({
-            "id": int(tid), "class": CLASS_NAMES[vehicle.cls], "route": vehicle.path,
-            "entry": "east" if path.points[0, 0] > path.points[-1, 0] else "west", "exit": path.exit,
-            "first_frame": int(frame[sel].min()), "last_frame": int(frame[sel].max()), "n_rows": int(len(sel)),
-            "stops": vehicle.stop_frames > 0, "stop_s": round(vehicle.stop_frames / spec.fps, 3),
-            "max_step_px": round(float(step[sel].max()), 2),
-            "mean_visibility": round(float(visibility[sel].mean()), 4),
-        })
+        tracks.append(
+            {
+                "id": int(tid),
+                "class": CLASS_NAMES[vehicle.cls],
+                "route": vehicle.path,
+                "entry": "east" if path.points[0, 0] > path.points[-1, 0] else "west",
+                "exit": path.exit,
+                "first_frame": int(frame[sel].min()),
+                "last_frame": int(frame[sel].max()),
+                "n_rows": int(len(sel)),
+                "stops": vehicle.stop_frames > 0,
+                "stop_s": round(vehicle.stop_frames / spec.fps, 3),
+                "max_step_px": round(float(step[sel].max()), 2),
+                "mean_visibility": round(float(visibility[sel].mean()), 4),
+            }
+        )
     return tracks
 
 
@@ -239,7 +264,7 @@ def render_scene(spec: SceneSpec, out_dir: Path, camera: str = "synth", start: d
     files.
     """
     if start.tzinfo is not None:
-        start = start.astimezone(timezone.utc).replace(tzinfo=None)
+        start = start.astimezone(UTC).replace(tzinfo=None)
     if not re.fullmatch(r"[A-Za-z0-9_-]+", camera):
         raise ValueError(f"camera id {camera!r}: use letters, digits, '_' and '-' only")
     out_dir = Path(out_dir)
@@ -248,8 +273,13 @@ def render_scene(spec: SceneSpec, out_dir: Path, camera: str = "synth", start: d
     vehicles, paths, motion = simulate(spec, np.random.default_rng(traffic_seed))
     zones = zones_config(spec, camera)
     boxes = _boxes(spec, vehicles, motion, zones)
-    files = SceneFiles(out_dir, out_dir / f"{camera}_{start:%Y%m%dT%H%M%S}.avi", out_dir / "gt.txt",
-                       out_dir / "zones.yaml", out_dir / "truth.json")
+    files = SceneFiles(
+        out_dir,
+        out_dir / f"{camera}_{start:%Y%m%dT%H%M%S}.avi",
+        out_dir / "gt.txt",
+        out_dir / "zones.yaml",
+        out_dir / "truth.json",
+    )
     visibility = _render_video(spec, files.video, vehicles, motion, boxes, np.random.default_rng(look_seed))
 
     rows = boxes.motion_rows
@@ -262,21 +292,37 @@ def render_scene(spec: SceneSpec, out_dir: Path, camera: str = "synth", start: d
     # Truth wants rows sorted by track, then frame; Motion rows are sorted by vehicle, then frame.
     order = np.lexsort((frame, boxes.track_id))
     anchors = np.stack([(boxes.xyxy[:, 0] + boxes.xyxy[:, 2]) / 2, boxes.xyxy[:, 3]], axis=1)[order]
-    truth = scene_truth(boxes.track_id[order], frame[order], boxes.xyxy[order], cls[order], zones,
-                        spec.fps, spec.frame_count, ground_from_image(spec, anchors))
+    truth = scene_truth(
+        boxes.track_id[order],
+        frame[order],
+        boxes.xyxy[order],
+        cls[order],
+        zones,
+        spec.fps,
+        spec.frame_count,
+        ground_from_image(spec, anchors),
+    )
     tracks = _track_summaries(spec, vehicles, paths, motion, boxes, visibility)
     document = {
-        "camera": camera, "video": files.video.name, "recorded_at": start.isoformat(),
-        "fps": spec.fps, "frame_count": spec.frame_count, "frame_size": [spec.width, spec.height],
-        "spec": asdict(spec), "conventions": " ".join(TRUTH_CONVENTIONS.split()),
-        "gt_rows": int(len(rows)), "tracks": tracks, **truth,
+        "camera": camera,
+        "video": files.video.name,
+        "recorded_at": start.isoformat(),
+        "fps": spec.fps,
+        "frame_count": spec.frame_count,
+        "frame_size": [spec.width, spec.height],
+        "spec": asdict(spec),
+        "conventions": " ".join(TRUTH_CONVENTIONS.split()),
+        "gt_rows": int(len(rows)),
+        "tracks": tracks,
+        **truth,
     }
     files.truth.write_text(json.dumps(document, indent=1))
     return files
 
 
-def noisy_detections(gt_path: Path, out_path: Path, drop: float = 0.1, jitter_px: float = 2.0, seed: int = 0,
-                     min_visibility: float = 0.0) -> Path:
+def noisy_detections(
+    gt_path: Path, out_path: Path, drop: float = 0.1, jitter_px: float = 2.0, seed: int = 0, min_visibility: float = 0.0
+) -> Path:
     """A MOTChallenge detections file ``frame,-1,x,y,w,h,score,class,-1,-1`` made from ground truth.
 
     Each gt box is dropped with probability ``drop`` (and always when its visibility is below

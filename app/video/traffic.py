@@ -105,8 +105,12 @@ def sample_vehicles(spec: SceneSpec, rng: np.random.Generator) -> list[Vehicle]:
     for index, (t, lane) in enumerate(arrivals):
         cls = int(rng.choice(4, p=mix))
         turns = lane in (CURB_LANE_WEST, CURB_LANE_EAST) and rng.random() < spec.turn_fraction
-        path = {0: "lane0_north" if turns else "lane0_west", 1: "lane1_west", 2: "lane2_east",
-                3: "lane3_south" if turns else "lane3_east"}[lane]
+        path = {
+            0: "lane0_north" if turns else "lane0_west",
+            1: "lane1_west",
+            2: "lane2_east",
+            3: "lane3_south" if turns else "lane3_east",
+        }[lane]
         stop_p = min(1.0, spec.stop_fraction * (3.0 if cls == BUS else 1.0))
         stops = lane == CURB_LANE_EAST and rng.random() < stop_p
         stop_frames = int(round(rng.uniform(*spec.stop_s) * spec.fps)) if stops else 0
@@ -114,23 +118,26 @@ def sample_vehicles(spec: SceneSpec, rng: np.random.Generator) -> list[Vehicle]:
         if cls in (BUS, TRUCK):
             hi = lo + HEAVY_SPEED_SHARE * (hi - lo)
         (l_lo, l_hi), (h_lo, h_hi), (w_lo, w_hi) = BODY_SIZE[cls]
-        vehicles.append(Vehicle(
-            index=index,
-            cls=cls,
-            path=path,
-            arrival_frame=max(-warmup_frames, math.ceil(t * spec.fps)),
-            speed=rng.uniform(lo, hi) * sx,
-            stop_frames=stop_frames,
-            length=rng.uniform(l_lo, l_hi) * sx,
-            height=rng.uniform(h_lo, h_hi) * sy,
-            end_width=rng.uniform(w_lo, w_hi) * sx,
-            look_seed=int(rng.integers(2**31)),
-        ))
+        vehicles.append(
+            Vehicle(
+                index=index,
+                cls=cls,
+                path=path,
+                arrival_frame=max(-warmup_frames, math.ceil(t * spec.fps)),
+                speed=rng.uniform(lo, hi) * sx,
+                stop_frames=stop_frames,
+                length=rng.uniform(l_lo, l_hi) * sx,
+                height=rng.uniform(h_lo, h_hi) * sy,
+                end_width=rng.uniform(w_lo, w_hi) * sx,
+                look_seed=int(rng.integers(2**31)),
+            )
+        )
     return vehicles
 
 
-def _drive(vehicle: Vehicle, path: RoadPath, limit: np.ndarray, stop_at: float, fps: float,
-           sx: float, sy: float) -> np.ndarray:
+def _drive(
+    vehicle: Vehicle, path: RoadPath, limit: np.ndarray, stop_at: float, fps: float, sx: float, sy: float
+) -> np.ndarray:
     """Arc length per frame from arrival until the path ends (or the grid does).
 
     ``limit``: (G,) furthest arc length allowed by leaders on each grid frame, from arrival on.

@@ -24,9 +24,7 @@ depends_on: str | Sequence[str] | None = None
 
 
 def upgrade() -> None:
-    op.add_column(
-        "track_points", sa.Column("interpolated", sa.Boolean(), nullable=False, server_default=sa.false())
-    )
+    op.add_column("track_points", sa.Column("interpolated", sa.Boolean(), nullable=False, server_default=sa.false()))
 
 
 def downgrade() -> None:

@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.types import TrackPoints, TrackSummary
+from app.values import TrackPoints, TrackSummary
 
 BOX_W, BOX_H = 20.0, 30.0
 
 
-def track_points(tracks: dict[int, list | np.ndarray], fps: float = 10.0, t0: dict[int, float] | None = None,
-                 times: dict[int, list | np.ndarray] | None = None, cls: dict[int, list] | None = None) -> TrackPoints:
+def track_points(
+    tracks: dict[int, list | np.ndarray],
+    fps: float = 10.0,
+    t0: dict[int, float] | None = None,
+    times: dict[int, list | np.ndarray] | None = None,
+    cls: dict[int, list] | None = None,
+) -> TrackPoints:
     """Points whose bottom-centre anchors follow ``tracks[track_id]`` (K, 2), one frame apart at ``fps``.
 
     t0: start time per track (default 0). times: explicit times per track (overrides fps/t0; frames follow them).
@@ -28,8 +33,12 @@ def track_points(tracks: dict[int, list | np.ndarray], fps: float = 10.0, t0: di
         point_cls = np.asarray((cls or {}).get(tid, [0] * len(xy)), np.int64)
         parts.append(
             TrackPoints(
-                np.full(len(xy), tid, np.int64), frame, t, boxes.astype(np.float32),
-                np.full(len(xy), 0.9, np.float32), point_cls,
+                np.full(len(xy), tid, np.int64),
+                frame,
+                t,
+                boxes.astype(np.float32),
+                np.full(len(xy), 0.9, np.float32),
+                point_cls,
             )
         )
     return TrackPoints.concatenate(parts)
@@ -45,8 +54,14 @@ def summary(points: TrackPoints, classes: dict[int, int] | None = None, only: li
     last = first + counts - 1
     cls = np.array([(classes or {}).get(int(i), 0) for i in ids], np.int64)
     return TrackSummary(
-        ids, cls, points.frame[first], points.frame[last], points.t_seconds[first], points.t_seconds[last],
-        counts.astype(np.int64), np.full(len(ids), 0.9, np.float32),
+        ids,
+        cls,
+        points.frame[first],
+        points.frame[last],
+        points.t_seconds[first],
+        points.t_seconds[last],
+        counts.astype(np.int64),
+        np.full(len(ids), 0.9, np.float32),
     )
 
 

@@ -24,8 +24,9 @@ GROUND = np.array([[-3.5, 0.0], [3.5, 0.0], [3.5, 30.0], [-3.5, 30.0], [0.0, 12.
 
 
 def block(image: np.ndarray, ground: np.ndarray, key: str = "ground") -> dict:
-    return {"points": [{"image": [float(u), float(v)], key: [float(x), float(y)]} for (u, v), (x, y) in
-                       zip(image, ground)]}
+    return {
+        "points": [{"image": [float(u), float(v)], key: [float(x), float(y)]} for (u, v), (x, y) in zip(image, ground)]
+    }
 
 
 def camera_file(calibration: dict) -> dict:

@@ -19,8 +19,9 @@ from app.store.arrow_tables import event_tables
 from tests.analytics.helpers import summary, track_points
 
 # 10 px per metre, no perspective (as in test_speeds).
-FLAT = Calibration(((0.0, 0.0), (1000.0, 0.0), (1000.0, 500.0), (0.0, 500.0)),
-                   ((0.0, 0.0), (100.0, 0.0), (100.0, 50.0), (0.0, 50.0)))
+FLAT = Calibration(
+    ((0.0, 0.0), (1000.0, 0.0), (1000.0, 500.0), (0.0, 500.0)), ((0.0, 0.0), (100.0, 0.0), (100.0, 50.0), (0.0, 50.0))
+)
 FRAME = (1000, 500)
 
 # A plane whose horizon is the image row 100 of a 1280x720 frame: ground (x, y) metres -> image (u, v) pixels.
@@ -60,8 +61,9 @@ def test_speeds_beyond_the_physical_bound_are_dropped_with_the_measurement_kept(
     assert np.isnan(by_track[2][0]) and by_track[2][1] == pytest.approx(540.0)
     assert events.speeds.track_id.tolist() == [1]  # no mean speed stored for the impossible track
     rows = event_tables(5, np.datetime64("2026-12-12T06:00:00").astype(object), events)["line_crossings"]
-    stored = dict(zip(rows["track_id"].to_pylist(), zip(rows["speed_kmh"].to_pylist(),
-                                                        rows["dropped_speed_kmh"].to_pylist())))
+    stored = dict(
+        zip(rows["track_id"].to_pylist(), zip(rows["speed_kmh"].to_pylist(), rows["dropped_speed_kmh"].to_pylist()))
+    )
     assert stored[1][0] == pytest.approx(54.0) and stored[1][1] is None
     assert stored[2][0] is None and stored[2][1] == pytest.approx(540.0)
     lenient = compute_events(points, summary(points), zones, AnalyticsConfig(max_speed_kmh=1000.0), 3.0)
@@ -95,8 +97,9 @@ def test_validate_warns_about_lines_near_the_horizon_and_outside_the_calibrated_
 
 def test_validate_warns_about_a_line_beyond_the_horizon():
     zones = parse_zones(_horizon_camera([_line("sky", 50.0)]))
-    assert any("lines[0] (sky): part of it is on or beyond the calibrated plane's horizon" in w
-               for w in _warnings(zones))
+    assert any(
+        "lines[0] (sky): part of it is on or beyond the calibrated plane's horizon" in w for w in _warnings(zones)
+    )
 
 
 def test_a_well_placed_calibration_gets_no_warning():
@@ -115,8 +118,11 @@ def test_huge_ground_coordinates_are_one_line_without_numpy_warnings(tmp_path, r
 def test_a_survey_across_the_antimeridian_is_a_few_metres_wide():
     image = [[100, 700], [1200, 700], [1100, 300], [200, 300], [650, 500]]
     latlon = [[-16.0, 179.9999], [-16.0, -179.9999], [-15.9995, -179.9999], [-15.9995, 179.9999], [-15.99975, 180.0]]
-    data = {"camera": "fiji", "frame_size": [1280, 720],
-            "calibration": {"points": [{"image": i, "latlon": p} for i, p in zip(image, latlon)]}}
+    data = {
+        "camera": "fiji",
+        "frame_size": [1280, 720],
+        "calibration": {"points": [{"image": i, "latlon": p} for i, p in zip(image, latlon)]},
+    }
     calibration = parse_zones(data).calibration
     ground = np.asarray(calibration.ground_points)
     assert calibration.origin_latlon[1] == pytest.approx(180.0) or calibration.origin_latlon[1] == pytest.approx(-180.0)

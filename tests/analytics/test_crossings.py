@@ -156,7 +156,7 @@ def test_several_lines_sorted_by_time():
 
 
 def test_empty_inputs():
-    from app.types import TrackPoints
+    from app.values import TrackPoints
 
     assert len(line_crossings(TrackPoints.empty(), {}, [ACROSS], "bottom_center", 3.0)) == 0
     points = track_points({1: line_path((900, 300), (900, 700), 11)})

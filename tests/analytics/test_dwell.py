@@ -7,7 +7,7 @@ import pytest
 
 from app.analytics.dwell import zone_visits
 from app.analytics.zones import Polygon
-from app.types import TrackPoints
+from app.values import TrackPoints
 
 from .helpers import track_points
 

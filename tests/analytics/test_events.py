@@ -11,11 +11,11 @@ import pyarrow as pa
 import pytest
 
 from app.analytics.events import VideoEvents, compute_events
-from app.common.columns import class_names
 from app.analytics.zones import load_zones
+from app.common.columns import class_names
 from app.config import AnalyticsConfig
 from app.store.arrow_tables import event_tables, timestamps
-from app.types import TrackPoints
+from app.values import TrackPoints
 
 from .helpers import line_path, summary, track_points
 
@@ -93,7 +93,14 @@ def test_event_tables_match_the_database_columns():
     assert row["ts"] == START + timedelta(microseconds=round(t * 1e6))
     visits = tables["zone_visits"]
     assert visits.column_names == [
-        "video_id", "track_id", "zone_id", "enter_ts", "exit_ts", "dwell_s", "truncated", "class",
+        "video_id",
+        "track_id",
+        "zone_id",
+        "enter_ts",
+        "exit_ts",
+        "dwell_s",
+        "truncated",
+        "class",
     ]
     assert visits.schema.field("truncated").type == pa.bool_()
     assert visits.to_pylist()[0]["exit_ts"] == START + timedelta(seconds=7.9)

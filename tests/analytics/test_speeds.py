@@ -13,15 +13,16 @@ from app.analytics.points import anchor_points
 from app.analytics.speeds import crossing_speeds, inside_frame, smoothed_speed, speed_series, track_speeds
 from app.analytics.zones import CountLine, load_zones
 from app.common.motfile import read_mot
-from app.types import TrackPoints, TrackSummary
+from app.values import TrackPoints, TrackSummary
 from app.video.scene import SceneSpec, ground_from_image
 from app.video.scene_truth import ground_speeds
 from app.video.synthetic import render_scene
 from tests.analytics.helpers import track_points
 
 # 10 px per metre, no perspective: the simplest plane, so expected speeds are plain arithmetic.
-FLAT = Calibration(((0.0, 0.0), (100.0, 0.0), (100.0, 100.0), (0.0, 100.0)),
-                   ((0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0)))
+FLAT = Calibration(
+    ((0.0, 0.0), (100.0, 0.0), (100.0, 100.0), (0.0, 100.0)), ((0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0))
+)
 FRAME = (1000, 500)
 
 
@@ -79,8 +80,14 @@ def gt_points(path, jitter_px: float = 0.0) -> TrackPoints:
     xyxy = np.c_[gt.xywh[:, :2], gt.xywh[:, :2] + gt.xywh[:, 2:]][order]
     xyxy = xyxy + np.random.default_rng(0).normal(0.0, jitter_px, xyxy.shape)
     frame = gt.frame[order] - 1
-    return TrackPoints(gt.ids[order], frame, frame / 10.0, xyxy.astype(np.float32),
-                       np.ones(len(order), np.float32), gt.cls[order].astype(np.int64))
+    return TrackPoints(
+        gt.ids[order],
+        frame,
+        frame / 10.0,
+        xyxy.astype(np.float32),
+        np.ones(len(order), np.float32),
+        gt.cls[order].astype(np.int64),
+    )
 
 
 def truth_speed_range(points: TrackPoints, track_id: int, t: float) -> tuple[float, float]:
@@ -122,6 +129,9 @@ def test_speeds_on_a_synthetic_scene_are_within_3_percent_of_truth(straight_scen
     means = track_speeds(points, series)
     truth_means = truth["mean_speed_kmh"]
     # Over a short track the one-sided windows at its ends weigh in; over 3 s they do not.
-    ratio = [v / truth_means[str(k)] for k, v, d in zip(means.track_id, means.mean_speed_kmh, means.duration_s)
-             if str(k) in truth_means and d >= 3.0]
+    ratio = [
+        v / truth_means[str(k)]
+        for k, v, d in zip(means.track_id, means.mean_speed_kmh, means.duration_s)
+        if str(k) in truth_means and d >= 3.0
+    ]
     assert len(ratio) >= 10 and np.abs(np.array(ratio) - 1).max() < 0.03

@@ -43,4 +43,3 @@ def test_zones_validate_refuses_unprintable_names(tmp_path, field, value, where)
     names[field] = {"line": "Hauptstraße_Nord", "polygon": "parking", "direction": "vers_l'est"}[field]
     path.write_text(CAMERA.format(**names))  # printable text, any script, stays valid
     assert CliRunner().invoke(main, ["zones", "validate", str(path)]).exit_code == 0
-

@@ -138,8 +138,11 @@ def test_validation_error_names_file_and_field(tmp_path, example, case):
 
 def test_line_outside_frame_message_exactly(example):
     example["lines"][0]["points"] = [[80, 620], [2000, 10]]
-    with pytest.raises(ConfigError, match=r"^zones/c010\.yaml: lines\[0\]\.points: point \[2000, 10\] is outside "
-                                          r"the frame 1920x1080$"):
+    with pytest.raises(
+        ConfigError,
+        match=r"^zones/c010\.yaml: lines\[0\]\.points: point \[2000, 10\] is outside "
+        r"the frame 1920x1080$",
+    ):
         parse_zones(example, "zones/c010.yaml")
 
 

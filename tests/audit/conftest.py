@@ -6,9 +6,9 @@ import shutil
 from pathlib import Path
 
 import pytest
+from report.report_builders import build_database
 
 from app.store import Database
-from report.report_builders import build_database
 
 
 @pytest.fixture(scope="session")

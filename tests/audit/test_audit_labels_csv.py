@@ -7,13 +7,13 @@ from datetime import datetime
 from pathlib import Path
 
 import pytest
+from report.report_builders import START, tracks_moving_down, video_record
 
 from app.audit.labels_csv import export_labels, import_labels
 from app.errors import InputFormatError
 from app.store import Database, manifest, results
 from app.store import labels as label_store
 from app.store.schema import track_labels
-from report.report_builders import START, tracks_moving_down, video_record
 
 C010, C020 = 379997678894529555, 746700511252709428
 WHEN = datetime(2024, 6, 1)
@@ -22,8 +22,9 @@ WHEN = datetime(2024, 6, 1)
 def _labels(db: Database) -> dict[tuple[int, int], tuple[str, str, int, int]]:
     with db.transaction() as c:
         rows = c.execute(track_labels.select()).mappings().all()
-    return {(r["video_id"], r["track_id"]): (r["label"], r["labelled_by"], r["first_frame"], r["last_frame"])
-            for r in rows}
+    return {
+        (r["video_id"], r["track_id"]): (r["label"], r["labelled_by"], r["first_frame"], r["last_frame"]) for r in rows
+    }
 
 
 def test_export_then_import_gives_the_same_labels(audit_db: Database, tmp_path: Path) -> None:
@@ -33,7 +34,10 @@ def test_export_then_import_gives_the_same_labels(audit_db: Database, tmp_path: 
     out = tmp_path / "labels.csv"
     assert export_labels(audit_db.path, out) == 3
     assert out.read_text().splitlines() == [
-        "video,track_id,class", "/videos/c010_a.mp4,1,car", "/videos/c010_a.mp4,3,van", "/videos/c020_a.mp4,1,skip",
+        "video,track_id,class",
+        "/videos/c010_a.mp4,1,car",
+        "/videos/c010_a.mp4,3,van",
+        "/videos/c020_a.mp4,1,skip",
     ]
     before = _labels(audit_db)
     audit_db.run(lambda c: c.execute(track_labels.delete()))

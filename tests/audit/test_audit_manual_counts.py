@@ -129,8 +129,11 @@ def test_import_stores_the_rows_and_a_reimport_replaces_them(audit_db: Database,
 GOOD_ROW = "2024-05-06T07:00,2024-05-06T07:15,main_road,southbound,car,2"
 MALFORMED = {
     # the bad cell's row: the header is row 1, GOOD_ROW row 2
-    "bad time": ("2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,1\n"
-                 "07:30,2024-05-06T07:45,main_road,southbound,car,1", "row 4, column start"),
+    "bad time": (
+        "2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,1\n"
+        "07:30,2024-05-06T07:45,main_road,southbound,car,1",
+        "row 4, column start",
+    ),
     "negative count": ("2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,-3", "row 3, column count"),
     "fractional count": ("2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,2.5", "row 3, column count"),
     "unknown class": ("2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,lorry,1", "row 3, column class"),
@@ -178,10 +181,16 @@ def test_bad_minutes_and_empty_class_cells_are_refused(tmp_path: Path, text: str
         ("start,end,line,direction,class", GOOD_ROW.rpartition(",")[0], "row 1, column count"),
         ("start,line,direction,class,count", "2024-05-06T07:00,main_road,southbound,car,2", "row 1, column end"),
         ("start,end,direction,class,count", "2024-05-06T07:00,2024-05-06T07:15,southbound,car,2", "row 1, column line"),
-        ("start,end,minutes,line,class,count", "2024-05-06T07:00,2024-05-06T07:15,15,main_road,car,2",
-         "row 1, column minutes"),
-        ("start,end,line,class,count,car", "2024-05-06T07:00,2024-05-06T07:15,main_road,car,2,2",
-         "row 1, column class"),
+        (
+            "start,end,minutes,line,class,count",
+            "2024-05-06T07:00,2024-05-06T07:15,15,main_road,car,2",
+            "row 1, column minutes",
+        ),
+        (
+            "start,end,line,class,count,car",
+            "2024-05-06T07:00,2024-05-06T07:15,main_road,car,2,2",
+            "row 1, column class",
+        ),
     ],
 )
 def test_a_bad_header_is_refused_naming_the_column(tmp_path: Path, header: str, row: str, where: str) -> None:

@@ -67,7 +67,7 @@ from app.job.cameras import store_camera  # noqa: E402
 from app.store import manifest, report_queries, results  # noqa: E402
 from app.store.database import Database  # noqa: E402
 from app.store.manifest import VideoRecord, video_id_for  # noqa: E402
-from app.types import TrackPoints, TrackSummary  # noqa: E402
+from app.values import TrackPoints, TrackSummary  # noqa: E402
 
 FPS = 10.0
 WIDTH, HEIGHT = 1920, 1080
@@ -299,7 +299,8 @@ def checkpoint(db: Database) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(
-        description=__doc__.split("\n\n")[0], epilog="\n\n".join(__doc__.split("\n\n")[1:]),
+        description=__doc__.split("\n\n")[0],
+        epilog="\n\n".join(__doc__.split("\n\n")[1:]),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--sizes", default="1,3", help="Camera-days to measure at, ascending (default 1,3).")
@@ -311,10 +312,17 @@ def main() -> None:
     parser.add_argument("--explain", action="store_true", help="EXPLAIN ANALYZE the flows query at the largest size.")
     parser.add_argument("--prune-half", action="store_true", help="End with `db prune` of the older half of the days.")
     parser.add_argument("--json", type=Path, help="Also write the figures to this JSON file.")
-    parser.add_argument("--parquet", action="store_true",
-                        help="With --queries-on: also export the archive to Parquet shards and time flows on them.")
-    parser.add_argument("--queries-on", type=Path, metavar="DB",
-                        help="Only time the queries (and --explain) on an archive a --keep run left.")
+    parser.add_argument(
+        "--parquet",
+        action="store_true",
+        help="With --queries-on: also export the archive to Parquet shards and time flows on them.",
+    )
+    parser.add_argument(
+        "--queries-on",
+        type=Path,
+        metavar="DB",
+        help="Only time the queries (and --explain) on an archive a --keep run left.",
+    )
     args = parser.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     if sizes != sorted(sizes) or sizes[0] < 1:
@@ -417,10 +425,13 @@ def parquet_comparison(db: Database, camera: str, day: datetime, repeats: int) -
         for table, where in (("track_points", f"v.camera_id = '{camera}' AND CAST(v.recorded_at AS DATE) = ?"),
                              ("line_crossings", "? IS NOT NULL")):  # fmt: skip
             started = time.perf_counter()
-            rows = raw.execute(f"""COPY (SELECT t.*, v.camera_id, CAST(v.recorded_at AS DATE) AS day
+            rows = raw.execute(
+                f"""COPY (SELECT t.*, v.camera_id, CAST(v.recorded_at AS DATE) AS day
                                    FROM {table} AS t JOIN videos AS v USING (video_id) WHERE {where})
                                    TO '{out}/{table}' (FORMAT parquet, COMPRESSION zstd,
-                                                       PARTITION_BY (camera_id, day))""", [day.date()]).fetchone()[0]
+                                                       PARTITION_BY (camera_id, day))""",
+                [day.date()],
+            ).fetchone()[0]
             seconds = time.perf_counter() - started
             size = sum(f.stat().st_size for f in Path(out, table).rglob("*.parquet"))
             files = len(list(Path(out, table).rglob("*.parquet")))

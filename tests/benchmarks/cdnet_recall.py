@@ -40,8 +40,8 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from app.config import DetectorConfig  # noqa: E402
-from app.detect.weights_file import convert_weights  # noqa: E402
 from app.detect.detector import load_detector  # noqa: E402
+from app.detect.weights_file import convert_weights  # noqa: E402
 
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cdnet-highway" / "highway"
 DEFAULT_WEIGHTS = ROOT.parent / "shared" / "data" / "weights" / "yolov5n-coco" / "yolov5n.pt"
@@ -207,14 +207,13 @@ def main(argv: list[str] | None = None) -> int:
         r = result["by_iou"][str(t)]
         rec = f"{r['recall']:.3f}" if r["recall"] is not None else "-"
         prec = f"{r['precision_ish']:.3f}" if r["precision_ish"] is not None else "-"
-        print(
-            f"{t:>5} {rec:>8} {f'{found[t]}/{n_gt}':>12} {prec:>9} "
-            f"{f'{det_matched[t]}/{det_scored[t]}':>15}"
-        )
+        print(f"{t:>5} {rec:>8} {f'{found[t]}/{n_gt}':>12} {prec:>9} {f'{det_matched[t]}/{det_scored[t]}':>15}")
     on_motion = result["on_motion"]
     print(
         f"detections matched or >= {args.motion_frac:.0%} moving pixels (on_motion): "
-        f"{n_on_motion}/{n_det_total} = {on_motion:.3f}" if on_motion is not None else "on_motion: -"
+        f"{n_on_motion}/{n_det_total} = {on_motion:.3f}"
+        if on_motion is not None
+        else "on_motion: -"
     )
     print(f"median best IoU per GT box: {result['median_best_iou_per_gt']}")
     if args.json:

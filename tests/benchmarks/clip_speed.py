@@ -36,7 +36,6 @@ VARIANTS = ("torch", "auto")
 def run(clip: str = CLIP, repeats: int = 3, precision: str = "auto", variants: tuple[str, ...] = VARIANTS) -> dict:
     import numpy as np
     import torch
-
     from pipeline_speed import Reference, find_named_clips, run_ours, run_ours_cli
 
     facts = cpu_facts()

@@ -74,8 +74,13 @@ FRAME_TOLERANCE = 3
 """How many frames apart a truth and an output crossing may be and still match, at every rate."""
 
 
-WEAK_DETECTOR = {"rescue_min_hits": 3, "rescue_min_s": 1.0, "rescue_min_density": 0.3, "tentative_max_gap_s": 0.45,
-                 "link_max_distance": 2.0}
+WEAK_DETECTOR = {
+    "rescue_min_hits": 3,
+    "rescue_min_s": 1.0,
+    "rescue_min_density": 0.3,
+    "tentative_max_gap_s": 0.45,
+    "link_max_distance": 2.0,
+}
 """The README's recipe for a weak detector: the counting preset plus the batch birth (app.track.refine)."""
 WEAK_MIN_CONF = 0.4
 """The recipe also starts tracks from boxes at 0.4 instead of the job's 0.5 (``min_conf``). That is a choice of
@@ -107,8 +112,16 @@ def boxmot_tracker(name: str, fps: int, high: float = HIGH):
     elif name == "ocsort":
         tracker = boxmot.OcSort(min_conf=LOW, det_thresh=high)
     else:
-        tracker = boxmot.BotSort(track_high_thresh=high, track_low_thresh=LOW, new_track_thresh=high, frame_rate=fps,
-                                 use_cmc=False, use_embeddings=False, reid_weights=None, det_thresh=high)
+        tracker = boxmot.BotSort(
+            track_high_thresh=high,
+            track_low_thresh=LOW,
+            new_track_thresh=high,
+            frame_rate=fps,
+            use_cmc=False,
+            use_embeddings=False,
+            reid_weights=None,
+            det_thresh=high,
+        )
     boxmot.utils.logger.setLevel(logging.WARNING)  # boxmot.utils exists once a tracker class was used
     return tracker
 
@@ -129,7 +142,7 @@ def run_ours(config, frames, fps: float):
 
 def run_boxmot(name: str, frames, fps: int, image: np.ndarray, high: float = HIGH):
     """BoxMOT's per-frame output as TrackPoints (ids shifted to start at 1), and its seconds."""
-    from app.types import TrackPoints
+    from app.values import TrackPoints
 
     tracker = boxmot_tracker(name, fps, high)
     parts = []
@@ -138,9 +151,16 @@ def run_boxmot(name: str, frames, fps: int, image: np.ndarray, high: float = HIG
         rows = np.concatenate([dets.xyxy, dets.conf[:, None], np.maximum(dets.cls, 0)[:, None]], axis=1)
         out = tracker.update(rows.astype(np.float32), image)
         if len(out):
-            parts.append(TrackPoints(out[:, 4].astype(np.int64) + 1, np.full(len(out), i, np.int64),
-                                     np.full(len(out), i / fps), out[:, :4].astype(np.float32),
-                                     out[:, 5].astype(np.float32), out[:, 6].astype(np.int64)))
+            parts.append(
+                TrackPoints(
+                    out[:, 4].astype(np.int64) + 1,
+                    np.full(len(out), i, np.int64),
+                    np.full(len(out), i / fps),
+                    out[:, :4].astype(np.float32),
+                    out[:, 5].astype(np.float32),
+                    out[:, 6].astype(np.int64),
+                )
+            )
     seconds = time.thread_time() - start
     return TrackPoints.concatenate(parts), seconds
 
@@ -158,22 +178,37 @@ def kitti_lines(width: int, height: int):
     """The zones of two vertical count lines at 1/3 and 2/3 of the width."""
     from app.analytics.zones import parse_zones
 
-    return parse_zones({
-        "camera": "kitti", "frame_size": [width, height],
-        "lines": [{"id": f"x{k}", "points": [[width * k / 3, 0], [width * k / 3, height]],
-                   "directions": ["leftward", "rightward"]} for k in (1, 2)],
-    })
+    return parse_zones(
+        {
+            "camera": "kitti",
+            "frame_size": [width, height],
+            "lines": [
+                {
+                    "id": f"x{k}",
+                    "points": [[width * k / 3, 0], [width * k / 3, height]],
+                    "directions": ["leftward", "rightward"],
+                }
+                for k in (1, 2)
+            ],
+        }
+    )
 
 
 def count_lines(points, width: int, height: int, entry_lookback_s: float):
     """Crossings (LineCrossings) of two vertical lines at 1/3 and 2/3 of the width."""
     from app.analytics.crossings import line_crossings
     from app.config import AnalyticsConfig
-    from app.types import TrackSummary
+    from app.values import TrackSummary
 
     zones = kitti_lines(width, height)
-    return line_crossings(points, TrackSummary.from_points(points), zones.lines, zones.anchor,
-                          AnalyticsConfig().min_crossing_distance_px, entry_lookback_s)
+    return line_crossings(
+        points,
+        TrackSummary.from_points(points),
+        zones.lines,
+        zones.anchor,
+        AnalyticsConfig().min_crossing_distance_px,
+        entry_lookback_s,
+    )
 
 
 def per_line(crossings) -> dict[tuple[str, str], int]:
@@ -191,9 +226,19 @@ def error_causes(truth_points, truth, points, zones, ignored_points=None) -> dic
     from app.evaluate.count_errors import classify_count_errors, tally
 
     analytics = AnalyticsConfig()
-    return tally(classify_count_errors(truth_points, truth, points, zones.lines, zones.anchor,
-                                       analytics.min_crossing_distance_px, analytics.entry_lookback_s,
-                                       FRAME_TOLERANCE, ignored_points=ignored_points))
+    return tally(
+        classify_count_errors(
+            truth_points,
+            truth,
+            points,
+            zones.lines,
+            zones.anchor,
+            analytics.min_crossing_distance_px,
+            analytics.entry_lookback_s,
+            FRAME_TOLERANCE,
+            ignored_points=ignored_points,
+        )
+    )
 
 
 def add_causes(total: dict[str, int], part: dict[str, int]) -> None:
@@ -220,11 +265,11 @@ def count_error(counts: dict, truth: dict) -> int:
 
 
 def kitti(quick: bool, which: str = "all") -> dict:
-    from app.evaluate.kitti import read_kitti_labels, read_pointrcnn_detections
     from app.config import AnalyticsConfig
+    from app.evaluate.kitti import read_kitti_labels, read_pointrcnn_detections
     from app.evaluate.mot import MotCounts, score_sequence
     from app.track.mot_tracking import detections_per_frame, points_to_rows
-    from app.types import TrackPoints
+    from app.values import TrackPoints
 
     data = SHARED / "kitti-tracking"
     image = np.zeros((*KITTI_IMAGE_HW, 3), np.uint8)
@@ -244,20 +289,33 @@ def kitti(quick: bool, which: str = "all") -> dict:
             n = int(max(gt.frame.max(initial=0), dets.frame.max(initial=0)))
             n_frames += n
             frames = detections_per_frame(dets, n)
-            frames = [d.select((d.conf >= LOW) & (d.xyxy[:, 2] > d.xyxy[:, 0]) & (d.xyxy[:, 3] > d.xyxy[:, 1]))
-                      for d in frames]
-            gt_points = TrackPoints(gt.ids, gt.frame - 1, (gt.frame - 1) / fps,
-                                    np.concatenate([gt.xywh[:, :2], gt.xywh[:, :2] + gt.xywh[:, 2:]], 1).astype(np.float32),
-                                    np.ones(len(gt), np.float32), np.zeros(len(gt), np.int64))
+            frames = [
+                d.select((d.conf >= LOW) & (d.xyxy[:, 2] > d.xyxy[:, 0]) & (d.xyxy[:, 3] > d.xyxy[:, 1]))
+                for d in frames
+            ]
+            gt_points = TrackPoints(
+                gt.ids,
+                gt.frame - 1,
+                (gt.frame - 1) / fps,
+                np.concatenate([gt.xywh[:, :2], gt.xywh[:, :2] + gt.xywh[:, 2:]], 1).astype(np.float32),
+                np.ones(len(gt), np.float32),
+                np.zeros(len(gt), np.int64),
+            )
             order = np.lexsort((gt_points.frame, gt_points.track_id))
             gt_points = gt_points.select(order)
             truth_crossings = count_lines(gt_points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], 0.0)  # complete: plain
             truth = per_line(truth_crossings)
             truth_total += sum(truth.values())
-            ignored = TrackPoints(distractors.ids, distractors.frame - 1, (distractors.frame - 1) / fps,
-                                  np.concatenate([distractors.xywh[:, :2], distractors.xywh[:, :2]
-                                                  + distractors.xywh[:, 2:]], 1).astype(np.float32),
-                                  np.ones(len(distractors), np.float32), np.zeros(len(distractors), np.int64))
+            ignored = TrackPoints(
+                distractors.ids,
+                distractors.frame - 1,
+                (distractors.frame - 1) / fps,
+                np.concatenate([distractors.xywh[:, :2], distractors.xywh[:, :2] + distractors.xywh[:, 2:]], 1).astype(
+                    np.float32
+                ),
+                np.ones(len(distractors), np.float32),
+                np.zeros(len(distractors), np.int64),
+            )
             for name in trackers:
                 if name in BOXMOT:
                     points, secs = run_boxmot(name, frames, fps, image)
@@ -272,8 +330,9 @@ def kitti(quick: bool, which: str = "all") -> dict:
         for name in trackers:
             summary = MotCounts.combine(counts[name]).summary()
             table[name] = {k: float(summary[k]) for k in ("HOTA", "MOTA", "IDF1", "IDSW")}
-            table[name].update(count_error=errors[name], truth=truth_total, frames_per_s=n_frames / seconds[name],
-                               causes=causes[name])
+            table[name].update(
+                count_error=errors[name], truth=truth_total, frames_per_s=n_frames / seconds[name], causes=causes[name]
+            )
         results[f"{fps} fps"] = table
         print(format_kitti(f"KITTI at {fps} fps ({n_frames} frames)", table), flush=True)
         print(format_causes(f"KITTI at {fps} fps: count errors by cause", causes), flush=True)
@@ -283,8 +342,10 @@ def kitti(quick: bool, which: str = "all") -> dict:
 def format_kitti(title: str, table: dict) -> str:
     lines = [title, f"{'tracker':<24}{'HOTA':>7}{'MOTA':>7}{'IDF1':>7}{'IDSW':>6}{'count err':>11}{'frames/CPU-s':>13}"]
     for name, row in table.items():
-        lines.append(f"{name:<24}{100 * row['HOTA']:7.1f}{100 * row['MOTA']:7.1f}{100 * row['IDF1']:7.1f}"
-                     f"{int(row['IDSW']):6d}{row['count_error']:>6d}/{row['truth']:<4d}{row['frames_per_s']:13.0f}")
+        lines.append(
+            f"{name:<24}{100 * row['HOTA']:7.1f}{100 * row['MOTA']:7.1f}{100 * row['IDF1']:7.1f}"
+            f"{int(row['IDSW']):6d}{row['count_error']:>6d}/{row['truth']:<4d}{row['frames_per_s']:13.0f}"
+        )
     return "\n".join(lines)
 
 
@@ -310,18 +371,38 @@ def saoyan(quick: bool) -> dict:
                 job = run / "job.toml"
                 value = '"native"' if rate == "native" else rate
                 job.write_text(f'[video]\nsample_fps = {value}\n[tracker]\npreset = "{preset}"\n')
-                subprocess.run([sys.executable, "-m", "app", "process", str(videos), "--job", str(job), "--db",
-                                str(run / "t.duckdb"), "--zones", str(zones), "--detections", str(videos), "--quiet"],
-                               check=True, cwd=ROOT)
+                subprocess.run(
+                    [
+                        sys.executable,
+                        "-m",
+                        "app",
+                        "process",
+                        str(videos),
+                        "--job",
+                        str(job),
+                        "--db",
+                        str(run / "t.duckdb"),
+                        "--zones",
+                        str(zones),
+                        "--detections",
+                        str(videos),
+                        "--quiet",
+                    ],
+                    check=True,
+                    cwd=ROOT,
+                )
                 con = duckdb.connect(str(run / "t.duckdb"), read_only=True)
-                found = dict(con.sql("SELECT line_id, count(DISTINCT track_id) FROM line_crossings GROUP BY 1").fetchall())
+                found = dict(
+                    con.sql("SELECT line_id, count(DISTINCT track_id) FROM line_crossings GROUP BY 1").fetchall()
+                )
                 con.close()
                 row[rate] = {line: int(found.get(line, 0)) for line in truth}
             results[preset] = row
     lines = ["saoyan (hand counts " + ", ".join(f"{k} {v}" for k, v in truth.items()) + ")"]
     for preset, row in results.items():
-        lines.append(f"  {preset:<9}" + "  ".join(f"{rate}: " + "/".join(str(v) for v in c.values())
-                                                for rate, c in row.items()))
+        lines.append(
+            f"  {preset:<9}" + "  ".join(f"{rate}: " + "/".join(str(v) for v in c.values()) for rate, c in row.items())
+        )
     print("\n".join(lines), flush=True)
     return {"truth": truth, **results}
 
@@ -332,7 +413,7 @@ def synthetic(quick: bool) -> dict:
     from app.common.motfile import read_mot
     from app.config import AnalyticsConfig
     from app.track.mot_tracking import detections_per_frame
-    from app.types import TrackSummary
+    from app.values import TrackSummary
     from app.video.scene import SceneSpec
     from app.video.synthetic import render_scene
 
@@ -347,13 +428,15 @@ def synthetic(quick: bool) -> dict:
         causes: dict[str, dict[str, int]] = {name: {} for name in totals}
         for seed in seeds:
             with tempfile.TemporaryDirectory() as tmp:
-                files = render_scene(SceneSpec(fps=fps, duration_s=30.0 if quick else 60.0, seed=seed,
-                                               width=320, height=180), Path(tmp))
+                files = render_scene(
+                    SceneSpec(fps=fps, duration_s=30.0 if quick else 60.0, seed=seed, width=320, height=180), Path(tmp)
+                )
                 truth = json.loads(files.truth.read_text())
                 zones = load_zones(files.zones)
                 gt = read_mot(files.gt)
-                frames = weak_detections(detections_per_frame(gt, int(truth["frame_count"])),
-                                         np.random.default_rng(seed), (320, 180))
+                frames = weak_detections(
+                    detections_per_frame(gt, int(truth["frame_count"])), np.random.default_rng(seed), (320, 180)
+                )
                 true_count = len(truth["line_crossings"])
                 image = np.zeros((180, 320, 3), np.uint8)
                 gt_points, truth_crossings = synthetic_truth(gt, truth, fps)
@@ -363,15 +446,26 @@ def synthetic(quick: bool) -> dict:
                     else:
                         points, _ = run_ours(trackers[name], frames, fps)
                     summary = TrackSummary.from_points(points)
-                    found = line_crossings(points, summary, zones.lines, zones.anchor,
-                                           analytics.min_crossing_distance_px, analytics.entry_lookback_s)
+                    found = line_crossings(
+                        points,
+                        summary,
+                        zones.lines,
+                        zones.anchor,
+                        analytics.min_crossing_distance_px,
+                        analytics.entry_lookback_s,
+                    )
                     totals[name][0] += len(found)
                     totals[name][1] += true_count
                     add_causes(causes[name], error_causes(gt_points, truth_crossings, points, zones))
-        results[f"{fps} fps"] = {name: {"counted": c, "truth": t, "error": (c - t) / max(t, 1),
-                                        "causes": causes[name]} for name, (c, t) in totals.items()}
-        print(f"synthetic weak detector at {fps} fps: " + ", ".join(
-            f"{name} {c}/{t} ({100 * (c - t) / max(t, 1):+.1f}%)" for name, (c, t) in totals.items()), flush=True)
+        results[f"{fps} fps"] = {
+            name: {"counted": c, "truth": t, "error": (c - t) / max(t, 1), "causes": causes[name]}
+            for name, (c, t) in totals.items()
+        }
+        print(
+            f"synthetic weak detector at {fps} fps: "
+            + ", ".join(f"{name} {c}/{t} ({100 * (c - t) / max(t, 1):+.1f}%)" for name, (c, t) in totals.items()),
+            flush=True,
+        )
         print(format_causes(f"synthetic at {fps} fps: count errors by cause", causes), flush=True)
     return results
 
@@ -380,25 +474,33 @@ def synthetic_truth(gt, truth: dict, fps: float):
     """The scene's vehicles as TrackPoints (0-based frames, as the trackers are run) and its exact crossings as
     LineCrossings, for :func:`error_causes`."""
     from app.analytics.crossings import LineCrossings
-    from app.types import TrackPoints
+    from app.values import TrackPoints
 
     order = np.lexsort((gt.frame, gt.ids))
-    points = TrackPoints(gt.ids[order], gt.frame[order] - 1, (gt.frame[order] - 1) / fps,
-                         gt.xyxy[order].astype(np.float32), np.ones(len(gt), np.float32), gt.cls[order])
+    points = TrackPoints(
+        gt.ids[order],
+        gt.frame[order] - 1,
+        (gt.frame[order] - 1) / fps,
+        gt.xyxy[order].astype(np.float32),
+        np.ones(len(gt), np.float32),
+        gt.cls[order],
+    )
     events = truth["line_crossings"]
-    crossings = LineCrossings(np.array([e["track_id"] for e in events], np.int64),
-                              np.array([e["line"] for e in events], object),
-                              np.array([e["direction"] for e in events], object),
-                              np.array([e["frame"] for e in events], np.int64),
-                              np.array([e["t_seconds"] for e in events], np.float64),
-                              np.zeros(len(events), np.int64))
+    crossings = LineCrossings(
+        np.array([e["track_id"] for e in events], np.int64),
+        np.array([e["line"] for e in events], object),
+        np.array([e["direction"] for e in events], object),
+        np.array([e["frame"] for e in events], np.int64),
+        np.array([e["t_seconds"] for e in events], np.float64),
+        np.zeros(len(events), np.int64),
+    )
     return points, crossings
 
 
 def weak_detections(frames, rng: np.random.Generator, size: tuple[int, int]):
     """Ground-truth boxes through a weak detector: recall 0.5, scores U[0.3, 0.95], 2 px jitter, 0.5 false
     boxes a frame (20-40 px, scores U[0.3, 0.7])."""
-    from app.types import Detections
+    from app.values import Detections
 
     out = []
     for dets in frames:
@@ -409,9 +511,11 @@ def weak_detections(frames, rng: np.random.Generator, size: tuple[int, int]):
         wh = rng.uniform(20, 40, (n_false, 2))
         xy = rng.uniform(0, 1, (n_false, 2)) * (np.array(size) - wh)
         false = np.concatenate([xy, xy + wh], axis=1).astype(np.float32)
-        frame = Detections(np.concatenate([xyxy, false]),
-                           np.concatenate([conf, rng.uniform(0.3, 0.7, n_false).astype(np.float32)]),
-                           np.concatenate([dets.cls[keep], np.zeros(n_false, np.int64)]))
+        frame = Detections(
+            np.concatenate([xyxy, false]),
+            np.concatenate([conf, rng.uniform(0.3, 0.7, n_false).astype(np.float32)]),
+            np.concatenate([dets.cls[keep], np.zeros(n_false, np.int64)]),
+        )
         out.append(frame.select((frame.xyxy[:, 2] > frame.xyxy[:, 0] + 1) & (frame.xyxy[:, 3] > frame.xyxy[:, 1] + 1)))
     return out
 

@@ -102,8 +102,8 @@ def reference_model(torch, size: str, our_state: dict | None):
 def our_models(torch, size: str):
     """(name, our unfused checkpoint state or None, fused torch model) for a benchmark row."""
     from app.detect.checkpoint import build_model_from_checkpoint
-    from app.detect.weights_file import read_weights
     from app.detect.model import build_model
+    from app.detect.weights_file import read_weights
 
     if size == "n":
         weights = SHARED_WEIGHTS / "yolov5n.pt"
@@ -122,9 +122,9 @@ def run_benchmark(args) -> dict:
     _clock = CLOCKS[args.clock]
     torch.set_num_threads(args.threads)
     from app.detect.backends import TorchBackend
-    from app.detect.onnx_backend import OnnxBackend
     from app.detect.decode import candidate_rows
     from app.detect.detector import cpu_has_bf16
+    from app.detect.onnx_backend import OnnxBackend
 
     bf16 = cpu_has_bf16() and "ONEDNN_MAX_CPU_ISA" not in os.environ  # capped: no bfloat16 contender
     from app.detect.onnx_export import export_model_onnx
@@ -146,8 +146,12 @@ def run_benchmark(args) -> dict:
         ref_size = size.replace("-aifi", "")
         reference = reference_model(torch, ref_size, state if size == "n" else None)
         plain = copy.deepcopy(ours).fuse()  # BatchNorm folded, stock kernels: for FLOP counting and the ONNX export
-        torch_backend = TorchBackend(copy.deepcopy(ours), torch.device("cpu"), channels_last=True, onednn=not args.no_onednn)
-        bf16_backend = TorchBackend(ours, torch.device("cpu"), channels_last=True, dtype=torch.bfloat16) if bf16 else None
+        torch_backend = TorchBackend(
+            copy.deepcopy(ours), torch.device("cpu"), channels_last=True, onednn=not args.no_onednn
+        )
+        bf16_backend = (
+            TorchBackend(ours, torch.device("cpu"), channels_last=True, dtype=torch.bfloat16) if bf16 else None
+        )
         onnx_backend = OnnxBackend(export_model_onnx(plain, 640, {}), torch.device("cpu"), args.threads)
         ours_params = sum(p.numel() for p in plain.parameters())
         ref_params = sum(p.numel() for p in reference.parameters())

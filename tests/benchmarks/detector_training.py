@@ -37,10 +37,14 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         report = make_demo_model(Path(tmp) / "model.pt", Path(tmp), recipe, progress=False)
     test = report["test"]
-    print(f"trained {report['architecture']} at {report['img_size']} px: dataset {report['dataset_s']} s, "
-          f"training {report['train_s']} s wall, {report['cpu_s']} s CPU ({report['threads']} threads)")
-    print(f"held-out AP50 {test['mean']['ap50']:.3f}  AP50:95 {test['mean']['ap50_95']:.3f}  "
-          f"P {test['mean']['precision']:.3f}  R {test['mean']['recall']:.3f}  ({test['n_images']} images)")
+    print(
+        f"trained {report['architecture']} at {report['img_size']} px: dataset {report['dataset_s']} s, "
+        f"training {report['train_s']} s wall, {report['cpu_s']} s CPU ({report['threads']} threads)"
+    )
+    print(
+        f"held-out AP50 {test['mean']['ap50']:.3f}  AP50:95 {test['mean']['ap50_95']:.3f}  "
+        f"P {test['mean']['precision']:.3f}  R {test['mean']['recall']:.3f}  ({test['n_images']} images)"
+    )
     for name, c in test["classes"].items():
         print(f"  {name:6s} AP50 {c['ap50']:.3f}  AP50:95 {c['ap50_95']:.3f}  n_gt {c['n_gt']}")
     if args.json:

@@ -74,8 +74,15 @@ def vehicle_rows(rng: np.random.Generator, start_frame: int, lane: int) -> np.nd
         keep[gap_start : gap_start + gap] = False
     cls = 0 if rng.random() < 0.85 else int(rng.choice([1, 2]))
     rows = np.stack(
-        [start_frame + 1 + k, x, y + rng.normal(0, 1, n), np.full(n, w) + rng.normal(0, 0.5, n),
-         np.full(n, h) + rng.normal(0, 0.5, n), rng.uniform(0.55, 0.95, n), np.full(n, cls)],
+        [
+            start_frame + 1 + k,
+            x,
+            y + rng.normal(0, 1, n),
+            np.full(n, w) + rng.normal(0, 0.5, n),
+            np.full(n, h) + rng.normal(0, 0.5, n),
+            rng.uniform(0.55, 0.95, n),
+            np.full(n, cls),
+        ],
         axis=1,
     )
     return rows[keep]
@@ -129,8 +136,21 @@ def run_process(work: Path, hours: float, videos: Path, det: Path, zones: Path) 
     db = work / f"{hours:g}h" / "run.duckdb"
     db.unlink(missing_ok=True)
     command = [
-        sys.executable, "-m", "app", "process", str(videos), "--detections", str(det), "--zones", str(zones),
-        "--db", str(db), "--sample-fps", str(FPS), "--quiet", "--json",
+        sys.executable,
+        "-m",
+        "app",
+        "process",
+        str(videos),
+        "--detections",
+        str(det),
+        "--zones",
+        str(zones),
+        "--db",
+        str(db),
+        "--sample-fps",
+        str(FPS),
+        "--quiet",
+        "--json",
     ]
     log = db.with_suffix(".log")
     staging = Path(f"{db}.staging")
@@ -155,9 +175,16 @@ def run_process(work: Path, hours: float, videos: Path, det: Path, zones: Path) 
         points = connection.execute("select count(*) from track_points").fetchone()[0]
         tracks = connection.execute("select count(*) from tracks").fetchone()[0]
         crossings = connection.execute("select count(*) from line_crossings").fetchone()[0]
-    return {"hours": hours, "wall_s": round(wall_s, 1), "tracks": tracks, "points": points, "crossings": crossings,
-            "analysis_rss_mib": round(analysis_kib / 1024, 1), "landing_s": round(wall_s - (landing_s or wall_s), 1),
-            "peak_rss_mib": round(usage.ru_maxrss / 1024, 1)}  # Linux reports KiB
+    return {
+        "hours": hours,
+        "wall_s": round(wall_s, 1),
+        "tracks": tracks,
+        "points": points,
+        "crossings": crossings,
+        "analysis_rss_mib": round(analysis_kib / 1024, 1),
+        "landing_s": round(wall_s - (landing_s or wall_s), 1),
+        "peak_rss_mib": round(usage.ru_maxrss / 1024, 1),
+    }  # Linux reports KiB
 
 
 def _rss_kib(pid: int) -> int:
@@ -193,11 +220,15 @@ def main() -> None:
         result = {**run_process(work, hours, videos, det, zones), "detections": detections, "made_s": round(made_s, 1)}
         rows.append(result)
         print(json.dumps(result), flush=True)
-    print(f"{'hours':>6} {'detections':>11} {'points':>10} {'tracks':>8} {'wall s':>8} {'landing s':>10} "
-          f"{'RSS analysing MiB':>18} {'peak RSS MiB':>13}")
+    print(
+        f"{'hours':>6} {'detections':>11} {'points':>10} {'tracks':>8} {'wall s':>8} {'landing s':>10} "
+        f"{'RSS analysing MiB':>18} {'peak RSS MiB':>13}"
+    )
     for r in rows:
-        print(f"{r['hours']:>6g} {r['detections']:>11} {r['points']:>10} {r['tracks']:>8} {r['wall_s']:>8} "
-              f"{r['landing_s']:>10} {r['analysis_rss_mib']:>18} {r['peak_rss_mib']:>13}")
+        print(
+            f"{r['hours']:>6g} {r['detections']:>11} {r['points']:>10} {r['tracks']:>8} {r['wall_s']:>8} "
+            f"{r['landing_s']:>10} {r['analysis_rss_mib']:>18} {r['peak_rss_mib']:>13}"
+        )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
 

@@ -149,7 +149,17 @@ def main() -> None:
     for isa in args.isa:
         with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as out:
             child_json = Path(out.name)
-        command = [sys.executable, __file__, INNER_FLAG, "--as-isa", isa, "--only", *args.only, "--json", str(child_json)]
+        command = [
+            sys.executable,
+            __file__,
+            INNER_FLAG,
+            "--as-isa",
+            isa,
+            "--only",
+            *args.only,
+            "--json",
+            str(child_json),
+        ]
         command += ["--quick"] * args.quick + (["--before", args.before] if args.before else [])
         command += ["--repeats", str(args.repeats)]
         done = subprocess.run(command, env={**os.environ, **(avx2_environment() if isa == "avx2" else {})})

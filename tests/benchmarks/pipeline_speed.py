@@ -60,7 +60,11 @@ VIDEOS = SHARED / "videos"
 YOLOV5N = SHARED / "weights" / "yolov5n-coco" / "yolov5n.pt"
 OSNET = SHARED / "weights" / "osnet-x0_25-msmt17" / "osnet_x0_25_msmt17.onnx"
 RESNET36 = ROOT / "app" / "reid" / "weights" / "demo_resnet36.pt"
-QUICK_CLIPS = ("saoyan_vehiclecounting/test.mp4", "intel_sample_videos/car-detection.mp4", "vehicle_detection_haarcascades/video2.avi")
+QUICK_CLIPS = (
+    "saoyan_vehiclecounting/test.mp4",
+    "intel_sample_videos/car-detection.mp4",
+    "vehicle_detection_haarcascades/video2.avi",
+)
 LINE_AT = 0.55  # the counting line's height, as a fraction of the frame height
 COCO_VEHICLES = [2, 5, 7]  # car, bus, truck
 CONF, IOU = 0.25, 0.45
@@ -84,7 +88,11 @@ class Clip:
 def find_clips(quick: bool) -> list[Clip]:
     from app.video.reader import probe
 
-    paths = [VIDEOS / name for name in QUICK_CLIPS] if quick else sorted(VIDEOS.glob("*/*.avi")) + sorted(VIDEOS.glob("*/*.mp4"))
+    paths = (
+        [VIDEOS / name for name in QUICK_CLIPS]
+        if quick
+        else sorted(VIDEOS.glob("*/*.avi")) + sorted(VIDEOS.glob("*/*.mp4"))
+    )
     clips = []
     for path in paths:
         info = probe(path)
@@ -199,7 +207,6 @@ class Reference:
 
     def __init__(self, tracker: str) -> None:
         import torch
-
         from detector_speed import our_models, reference_model
 
         logging.getLogger("yolov5").setLevel(logging.WARNING)
@@ -331,7 +338,8 @@ def run(
                     runs["ours"].append(run_ours(found, where / "serial", sample_fps, reid, backend, 1, precision))
                     if workers2:
                         runs["ours_workers2"].append(
-                            run_ours(found, where / "workers2", sample_fps, reid, backend, 2, precision))
+                            run_ours(found, where / "workers2", sample_fps, reid, backend, 2, precision)
+                        )
                     runs["reference"].append(references[pairing].run_night(found, sample_fps))
                     loads.append(Path("/proc/loadavg").read_text().split()[0])
                 row = {"pairing": pairing, "sampling": sample_fps or "native", "loadavg_1min": loads}
@@ -383,7 +391,10 @@ REFERENCE_STAGES = ("decode", "preprocess", "detector", "postprocess", "tracker"
 def format_tables(results: dict) -> str:
     from app.common.stage_clock import STAGES
 
-    names = {"motion": ("ours, no ReID", "YOLOv5 + ByteTrack"), "appearance": ("ours, ResNet36", "YOLOv5 + StrongSORT (OSNet)")}
+    names = {
+        "motion": ("ours, no ReID", "YOLOv5 + ByteTrack"),
+        "appearance": ("ours, ResNet36", "YOLOv5 + StrongSORT (OSNet)"),
+    }
     lines = [
         f"End to end, {len(results['clips'])} clip(s) (torch {results['torch']}, {results['threads']} threads, our "
         f"detector backend {results['backend']}, precision {results['precision']}; {results['repeats']} repeat(s), "
@@ -406,7 +417,9 @@ def format_tables(results: dict) -> str:
         lines += ["", f"Ours before ({results['before_after'][0]['revision']}) and after, each `traffic-job process` "
                   "as a new process:", "", "| pairing | sampling | before fps | after fps | speed-up |", "|---|---|---|---|---|"]  # fmt: skip
         for r in results["before_after"]:
-            lines.append(f"| {r['pairing']} | {r['sampling']} | {r['before_fps']:.1f} | {r['after_fps']:.1f} | {r['speedup']:.2f}x |")
+            lines.append(
+                f"| {r['pairing']} | {r['sampling']} | {r['before_fps']:.1f} | {r['after_fps']:.1f} | {r['speedup']:.2f}x |"
+            )
     lines += ["", "Where the time goes (% of each side's wall time):", ""]
     lines.append("| pairing | sampling | side | " + " | ".join(STAGES) + " |")
     lines.append("|---|---|---|" + "---|" * len(STAGES))

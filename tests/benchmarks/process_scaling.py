@@ -165,8 +165,19 @@ def traffic_job_command() -> list[str]:
 def render_clip(work: Path, name: str, duration_s: float, seed: int) -> dict:
     """Render one clip in a child process into work/clips/name, its camera file into work/zones/name."""
     out_dir, zones = work / "clips" / name, work / "zones" / name
-    command = [sys.executable, "-c", RENDER_CHILD, str(ROOT), str(out_dir), str(duration_s), str(FRAME_SIZE[0]),
-               str(FRAME_SIZE[1]), str(FPS), str(seed), CAMERA]
+    command = [
+        sys.executable,
+        "-c",
+        RENDER_CHILD,
+        str(ROOT),
+        str(out_dir),
+        str(duration_s),
+        str(FRAME_SIZE[0]),
+        str(FRAME_SIZE[1]),
+        str(FPS),
+        str(seed),
+        CAMERA,
+    ]
     usage = run_child(command, work / f"render-{name}.out", work / f"render-{name}.err")
     if usage["exit_code"] != 0:
         tail = (work / f"render-{name}.err").read_text()[-2000:]
@@ -174,8 +185,13 @@ def render_clip(work: Path, name: str, duration_s: float, seed: int) -> dict:
     zones.mkdir(parents=True, exist_ok=True)
     shutil.copy(out_dir / "zones.yaml", zones / f"{CAMERA}.yaml")
     video = next(out_dir.glob(f"{CAMERA}_*.avi"))
-    return {"clip": out_dir, "zones": zones, "video_mib": video.stat().st_size / 2**20,
-            "render_s": usage["wall_s"], "render_peak_rss_mib": usage["peak_rss_mib"]}
+    return {
+        "clip": out_dir,
+        "zones": zones,
+        "video_mib": video.stat().st_size / 2**20,
+        "render_s": usage["wall_s"],
+        "render_peak_rss_mib": usage["peak_rss_mib"],
+    }
 
 
 def _child_env(threads: int | None) -> dict[str, str] | None:
@@ -186,8 +202,19 @@ def _child_env(threads: int | None) -> dict[str, str] | None:
 def process_clip(work: Path, name: str, clip: Path, zones: Path, threads: int | None = None) -> dict:
     """``traffic-job process`` on one clip in a child process, into a fresh database."""
     database = work / f"{name}.duckdb"
-    command = [*traffic_job_command(), "process", str(clip), "--db", str(database), "--weights", str(DEMO_WEIGHTS),
-               "--zones", str(zones), "--json", "--quiet"]
+    command = [
+        *traffic_job_command(),
+        "process",
+        str(clip),
+        "--db",
+        str(database),
+        "--weights",
+        str(DEMO_WEIGHTS),
+        "--zones",
+        str(zones),
+        "--json",
+        "--quiet",
+    ]
     stdout, stderr = work / f"process-{name}.json", work / f"process-{name}.err"
     usage = run_child(command, stdout, stderr, _child_env(threads))
     try:
@@ -199,9 +226,14 @@ def process_clip(work: Path, name: str, clip: Path, zones: Path, threads: int | 
     if usage["exit_code"] != 0 or video.get("status") != "done":
         error = video.get("error") or stderr.read_text()[-1500:]
         raise RuntimeError(f"process {name} failed (exit {usage['exit_code']}): {error}")
-    return {**usage, "frames": int(video["frames"]), "tracks": int(video["tracks"]),
-            "job_wall_s": float(video["wall_s"]), "stage_s": video.get("seconds", {}),
-            "db_mib": database.stat().st_size / 2**20}
+    return {
+        **usage,
+        "frames": int(video["frames"]),
+        "tracks": int(video["tracks"]),
+        "job_wall_s": float(video["wall_s"]),
+        "stage_s": video.get("seconds", {}),
+        "db_mib": database.stat().st_size / 2**20,
+    }
 
 
 def _streaming_rss(samples: list[tuple[float, float]], start: float, end: float) -> float | None:
@@ -220,33 +252,44 @@ def length_scaling(work: Path, quick: bool, threads: int | None = None) -> dict:
     for seed, (name, duration_s) in enumerate(lengths):
         _progress(f"rendering {name} ({duration_s:.0f} s at {FPS:.0f} fps, {FRAME_SIZE[0]}x{FRAME_SIZE[1]})")
         clip = render_clip(work, name, duration_s, seed)
-        _progress(f"  rendered in {clip['render_s']:.1f} s (peak RSS {clip['render_peak_rss_mib']:.0f} MiB); "
-                  "processing")
+        _progress(
+            f"  rendered in {clip['render_s']:.1f} s (peak RSS {clip['render_peak_rss_mib']:.0f} MiB); processing"
+        )
         repeats = []
         for k in range(STARTUP_REPEATS if name == "startup" else 1):
             repeats.append(process_clip(work, f"{name}-{k}", clip["clip"], clip["zones"], threads))
-            _progress(f"  {repeats[-1]['frames']} frames in {repeats[-1]['wall_s']:.1f} s wall, "
-                      f"{repeats[-1]['cpu_s']:.1f} s CPU, peak RSS {repeats[-1]['peak_rss_mib']:.0f} MiB")
+            _progress(
+                f"  {repeats[-1]['frames']} frames in {repeats[-1]['wall_s']:.1f} s wall, "
+                f"{repeats[-1]['cpu_s']:.1f} s CPU, peak RSS {repeats[-1]['peak_rss_mib']:.0f} MiB"
+            )
         usage = sorted(repeats, key=lambda u: u["wall_s"])[len(repeats) // 2]  # the median run
         shutil.rmtree(clip["clip"])  # a 30-minute clip is a few hundred MB; keep only what is measured
         samples = usage.pop("rss_samples")
-        runs.append({
-            "clip": name, "duration_s": duration_s, "video_mib": round(clip["video_mib"], 1),
-            "render_s": round(clip["render_s"], 2), "render_peak_rss_mib": round(clip["render_peak_rss_mib"], 1),
-            "wall_s": round(usage["wall_s"], 2), "cpu_s": round(usage["cpu_s"], 2),
-            "job_wall_s": round(usage["job_wall_s"], 2), "frames": usage["frames"], "tracks": usage["tracks"],
-            "fps": round(usage["frames"] / usage["wall_s"], 1),
-            "job_fps": round(usage["frames"] / usage["job_wall_s"], 1) if usage["job_wall_s"] else None,
-            "peak_rss_mib": round(usage["peak_rss_mib"], 1),
-            # the start-up clip is all loading: no streaming phase to read
-            "rss_mid_mib": None if name == "startup" else _round(_streaming_rss(samples, 0.25, 0.5), 1),
-            "rss_late_mib": None if name == "startup" else _round(_streaming_rss(samples, 0.75, 0.95), 1),
-            "peak_at_s": round(max(samples, key=lambda s: s[1])[0], 1) if samples else None,
-            "rss_samples": [(round(t, 2), round(r, 1)) for t, r in samples[:: max(1, len(samples) // 200)]],
-            "stage_s": {k: round(v, 2) for k, v in usage["stage_s"].items()},
-            "db_mib": round(usage["db_mib"], 2),
-            "repeat_wall_s": [round(u["wall_s"], 2) for u in repeats],
-        })
+        runs.append(
+            {
+                "clip": name,
+                "duration_s": duration_s,
+                "video_mib": round(clip["video_mib"], 1),
+                "render_s": round(clip["render_s"], 2),
+                "render_peak_rss_mib": round(clip["render_peak_rss_mib"], 1),
+                "wall_s": round(usage["wall_s"], 2),
+                "cpu_s": round(usage["cpu_s"], 2),
+                "job_wall_s": round(usage["job_wall_s"], 2),
+                "frames": usage["frames"],
+                "tracks": usage["tracks"],
+                "fps": round(usage["frames"] / usage["wall_s"], 1),
+                "job_fps": round(usage["frames"] / usage["job_wall_s"], 1) if usage["job_wall_s"] else None,
+                "peak_rss_mib": round(usage["peak_rss_mib"], 1),
+                # the start-up clip is all loading: no streaming phase to read
+                "rss_mid_mib": None if name == "startup" else _round(_streaming_rss(samples, 0.25, 0.5), 1),
+                "rss_late_mib": None if name == "startup" else _round(_streaming_rss(samples, 0.75, 0.95), 1),
+                "peak_at_s": round(max(samples, key=lambda s: s[1])[0], 1) if samples else None,
+                "rss_samples": [(round(t, 2), round(r, 1)) for t, r in samples[:: max(1, len(samples) // 200)]],
+                "stage_s": {k: round(v, 2) for k, v in usage["stage_s"].items()},
+                "db_mib": round(usage["db_mib"], 2),
+                "repeat_wall_s": [round(u["wall_s"], 2) for u in repeats],
+            }
+        )
     startup = runs[0]
     for run in runs[1:]:
         minutes = (run["duration_s"] - startup["duration_s"]) / 60.0
@@ -326,20 +369,36 @@ def detector_scaling(quick: bool, threads: int | None = None) -> dict:
                 wall.append(time.perf_counter() - wall_start)
             megapixels = input_h * input_w / 1e6
             median_ms, cpu_ms = 1e3 * statistics.median(wall), 1e3 * statistics.median(cpu)
-            rows.append({
-                "backend": backend, "img_size": img_size, "input": f"{input_w}x{input_h}",
-                "input_mpix": round(megapixels, 4), "median_ms": round(median_ms, 2),
-                "min_ms": round(1e3 * min(wall), 2), "cpu_ms": round(cpu_ms, 2),
-                "ms_per_mpix": round(median_ms / megapixels, 1), "cpu_ms_per_mpix": round(cpu_ms / megapixels, 1),
-                "detections": len(found.conf), "load_s": round(load_s, 2),
-            })
-            _progress(f"detector {backend} {img_size}: input {input_w}x{input_h}, median {median_ms:.1f} ms "
-                      f"({median_ms / megapixels:.0f} ms/MP), CPU {cpu_ms:.1f} ms")
+            rows.append(
+                {
+                    "backend": backend,
+                    "img_size": img_size,
+                    "input": f"{input_w}x{input_h}",
+                    "input_mpix": round(megapixels, 4),
+                    "median_ms": round(median_ms, 2),
+                    "min_ms": round(1e3 * min(wall), 2),
+                    "cpu_ms": round(cpu_ms, 2),
+                    "ms_per_mpix": round(median_ms / megapixels, 1),
+                    "cpu_ms_per_mpix": round(cpu_ms / megapixels, 1),
+                    "detections": len(found.conf),
+                    "load_s": round(load_s, 2),
+                }
+            )
+            _progress(
+                f"detector {backend} {img_size}: input {input_w}x{input_h}, median {median_ms:.1f} ms "
+                f"({median_ms / megapixels:.0f} ms/MP), CPU {cpu_ms:.1f} ms"
+            )
             del detector
     return {
         "pixel_fit": pixel_fit(rows),
-        "weights": str(YOLOV5N), "frame": frame_source, "source_shape": list(SOURCE_SHAPE), "batch_size": 1,
-        "repeats": repeats, "warmup": warmup, "torch_threads": torch.get_num_threads(), "rows": rows,
+        "weights": str(YOLOV5N),
+        "frame": frame_source,
+        "source_shape": list(SOURCE_SHAPE),
+        "batch_size": 1,
+        "repeats": repeats,
+        "warmup": warmup,
+        "torch_threads": torch.get_num_threads(),
+        "rows": rows,
     }
 
 
@@ -376,9 +435,14 @@ def run(quick: bool, keep: bool = False, threads: int | None = DEFAULT_THREADS) 
         if not keep:
             shutil.rmtree(work, ignore_errors=True)
     return {
-        "quick": quick, "python": sys.executable, "cpus": os.cpu_count(), "load_avg_at_end": list(os.getloadavg()),
-        "work_dir": str(work) if keep else None, "total_s": round(time.perf_counter() - started, 1),
-        "length": lengths, "detector": detector,
+        "quick": quick,
+        "python": sys.executable,
+        "cpus": os.cpu_count(),
+        "load_avg_at_end": list(os.getloadavg()),
+        "work_dir": str(work) if keep else None,
+        "total_s": round(time.perf_counter() - started, 1),
+        "length": lengths,
+        "detector": detector,
     }
 
 
@@ -435,13 +499,17 @@ def format_tables(results: dict) -> str:
         "|---|---:|---|---:|---:|---:|---:|---:|",
     ]
     for r in detector["rows"]:
-        lines.append(f"| {r['backend']} | {r['img_size']} | {r['input']} | {r['input_mpix']:.3f} "
-                     f"| {r['median_ms']:.1f} "
-                     f"| {r['cpu_ms']:.1f} | {r['ms_per_mpix']:.0f} | {r['cpu_ms_per_mpix']:.0f} |")
+        lines.append(
+            f"| {r['backend']} | {r['img_size']} | {r['input']} | {r['input_mpix']:.3f} "
+            f"| {r['median_ms']:.1f} "
+            f"| {r['cpu_ms']:.1f} | {r['ms_per_mpix']:.0f} | {r['cpu_ms_per_mpix']:.0f} |"
+        )
     lines.append("")
     for backend, fit in pixel_fit(detector["rows"]).items():
-        lines.append(f"- {backend}: median ms ≈ {fit['fixed_ms']:.1f} + {fit['ms_per_mpix']:.0f} × input MP "
-                     "(least squares over the sizes)")
+        lines.append(
+            f"- {backend}: median ms ≈ {fit['fixed_ms']:.1f} + {fit['ms_per_mpix']:.0f} × input MP "
+            "(least squares over the sizes)"
+        )
     return "\n".join(lines)
 
 
@@ -454,9 +522,12 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="1- and 5-minute clips only, fewer detector repeats")
     parser.add_argument("--json", type=Path, help="also write the figures here")
     parser.add_argument("--keep", action="store_true", help="keep the temporary working folder")
-    parser.add_argument("--threads", type=int, default=DEFAULT_THREADS,
-                        help=f"torch threads in the job and the detector part ({DEFAULT_THREADS}; 0: torch's "
-                        "default, one per core)")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=DEFAULT_THREADS,
+        help=f"torch threads in the job and the detector part ({DEFAULT_THREADS}; 0: torch's default, one per core)",
+    )
     args = parser.parse_args()
     results = run(args.quick, keep=args.keep, threads=args.threads or None)
     print(format_tables(results))

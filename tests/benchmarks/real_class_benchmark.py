@@ -42,7 +42,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from app import CLASS_NAMES  # noqa: E402
 from app.classify.classifier import TrackCrops, decide_classes, median_vote, video_track_crops  # noqa: E402
 from app.classify.features import (  # noqa: E402
-    FEATURE_INPUT_SIZE, FEATURE_MARGIN, DetectorFeatures, crop_features, fit_linear_head,
+    FEATURE_INPUT_SIZE,
+    FEATURE_MARGIN,
+    DetectorFeatures,
+    crop_features,
+    fit_linear_head,
 )  # fmt: skip
 from app.cli import main  # noqa: E402
 from app.detect.weights_file import read_weights  # noqa: E402
@@ -75,8 +79,10 @@ def process(out: Path) -> Path:
         folder.mkdir(parents=True, exist_ok=True)
     for clip in CLIPS:
         source = SHARED / "videos" / clip
-        for link, target in ((videos / source.name, source), (dets / f"{source.stem}.det.txt",
-                                                              source.with_name(f"{source.stem}.yolov5n.det.txt"))):
+        for link, target in (
+            (videos / source.name, source),
+            (dets / f"{source.stem}.det.txt", source.with_name(f"{source.stem}.yolov5n.det.txt")),
+        ):
             if not link.exists():
                 link.symlink_to(target)
     database = out / "real.duckdb"
@@ -131,8 +137,15 @@ def scores(labels: list[str], predicted: list[str]) -> dict:
 
 
 def loco(
-    features: np.ndarray, crops: TrackCrops, labels: list[str], clips: list[str], detector: np.ndarray,
-    min_tracks: int, min_confidence: float, per_class: int | None = None, rng: np.random.Generator | None = None,
+    features: np.ndarray,
+    crops: TrackCrops,
+    labels: list[str],
+    clips: list[str],
+    detector: np.ndarray,
+    min_tracks: int,
+    min_confidence: float,
+    per_class: int | None = None,
+    rng: np.random.Generator | None = None,
 ) -> list[str]:
     """Leave-one-clip-out decisions for every labelled track; ``per_class``: at most that many training tracks of
     each class, drawn with ``rng``."""
@@ -222,8 +235,10 @@ def main_(argv: list[str] | None = None) -> None:
         print(f"  {name}: {r['recall']['van']}, {r['recall']['car']}, {r['heavy_false']}   {r['confusion']}")
     print("learning curve (at most N labelled tracks per class from the other clips; mean of draws):")
     for n, r in result["learning_curve"].items():
-        print(f"  {n:>4}: van recall {r['van_recall']:.3f}  car recall {r['car_recall']:.3f}  "
-              f"heavy false {r['heavy_false']}")
+        print(
+            f"  {n:>4}: van recall {r['van_recall']:.3f}  car recall {r['car_recall']:.3f}  "
+            f"heavy false {r['heavy_false']}"
+        )
 
 
 def _pr(p: float | None, r: float | None) -> str:

@@ -33,8 +33,12 @@ EVENTS = ("line_crossings", "zone_visits", "movements", "track_speeds")
 def build_archive(root: Path, n: int, duration: float) -> tuple[Path, Path, Path]:
     videos, dets, zones = root / "videos", root / "dets", root / "zones"
     for k in range(n):
-        files = render_scene(SceneSpec(duration_s=duration, seed=100 + k), root / f"render{k}", camera="cam1",
-                             start=datetime(2026, 3, 2, 6 + k))
+        files = render_scene(
+            SceneSpec(duration_s=duration, seed=100 + k),
+            root / f"render{k}",
+            camera="cam1",
+            start=datetime(2026, 3, 2, 6 + k),
+        )
         videos.mkdir(exist_ok=True)
         shutil.copy(files.video, videos / files.video.name)
         noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.05, jitter_px=1.0, seed=k)
@@ -45,12 +49,13 @@ def build_archive(root: Path, n: int, duration: float) -> tuple[Path, Path, Path
 
 def timed_process(db: Path, videos: Path, zones: Path, detector: list[str], *extra: str) -> tuple[float, dict]:
     started = time.perf_counter()
-    result = CliRunner().invoke(main, ["process", str(videos), "--db", str(db), "--zones", str(zones), *detector,
-                                       "--quiet", "--json", *extra])
+    result = CliRunner().invoke(
+        main, ["process", str(videos), "--db", str(db), "--zones", str(zones), *detector, "--quiet", "--json", *extra]
+    )
     wall = time.perf_counter() - started
     if result.exit_code != 0:
         raise SystemExit(f"process failed ({result.exit_code}): {result.output}")
-    payload = json.loads(result.output[result.output.index("{"):])
+    payload = json.loads(result.output[result.output.index("{") :])
     return wall, {v["status"] for v in payload["videos"]}
 
 
@@ -84,8 +89,10 @@ def main_benchmark() -> None:
         third, third_status = timed_process(db, videos, new_zones, detector, "--kf", "xyah")
         print(f"{args.videos} videos x {args.duration:g} s, {'detections' if args.detections else 'demo detector'}")
         print(f"first run: {first:.2f} s ({', '.join(sorted(first_status))})")
-        print(f"count line moved: {second:.2f} s ({', '.join(sorted(second_status))}), "
-              f"{100 * second / first:.1f} % of the first run; events identical to a fresh run: {identical}")
+        print(
+            f"count line moved: {second:.2f} s ({', '.join(sorted(second_status))}), "
+            f"{100 * second / first:.1f} % of the first run; events identical to a fresh run: {identical}"
+        )
         print(f"tracker changed (--kf xyah): {third:.2f} s ({', '.join(sorted(third_status))})")
     finally:
         shutil.rmtree(root, ignore_errors=True)

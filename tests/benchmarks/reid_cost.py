@@ -35,9 +35,11 @@ import torch
 ROOT = Path(__file__).resolve().parents[2]
 sys.path[:0] = [str(ROOT), str(Path(__file__).parent)]
 
+from ablation import ReidConfig  # noqa: E402  (tests/benchmarks/ablation.py)
+
+from app.common.motfile import read_mot, rows_from_points  # noqa: E402
 from app.config import DetectorConfig, TrackerConfig  # noqa: E402
 from app.evaluate.mot import evaluate_sequence  # noqa: E402
-from app.common.motfile import read_mot, rows_from_points  # noqa: E402
 from app.reid.crops import cut_crops  # noqa: E402
 from app.reid.deepsort_cnn import DeepSortCNN  # noqa: E402
 from app.reid.demo import DEMO_WEIGHTS  # noqa: E402
@@ -45,11 +47,10 @@ from app.reid.embedder import OnnxEmbedder, TorchEmbedder, load_embedder  # noqa
 from app.reid.resnet36 import ResNet36  # noqa: E402
 from app.track.mot_tracking import detections_per_frame  # noqa: E402
 from app.track.tracker import Tracker  # noqa: E402
-from app.types import Detections  # noqa: E402
+from app.values import Detections  # noqa: E402
 from app.video.reader import read_frames  # noqa: E402
 from app.video.scene import SceneSpec  # noqa: E402
 from app.video.synthetic import noisy_detections, render_scene  # noqa: E402
-from ablation import ReidConfig  # noqa: E402  (tests/benchmarks/ablation.py)
 
 SHARED = ROOT.parent / "shared/data"
 OSNET = SHARED / "weights/osnet-x0_25-msmt17/osnet_x0_25_msmt17.onnx"

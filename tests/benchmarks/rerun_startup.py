@@ -29,7 +29,6 @@ from pathlib import Path
 
 import duckdb
 import yaml
-
 from bench_env import ROOT, SHARED, cpu_banner
 
 CLIP = SHARED / "videos" / "saoyan_vehiclecounting" / "test.mp4"

@@ -29,13 +29,14 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests" / "reliability"))
 
+from rel_support import make_archive, snapshot  # noqa: E402
+
 from app.config import ScaleConfig, load_job  # noqa: E402
 from app.job.driver import process_videos  # noqa: E402
 from app.job.shards import ShardKey, read_shard, write_shard  # noqa: E402
 from app.store import Database, VideoRecord, manifest, results, video_id_for  # noqa: E402
 from app.store.results import result_tables  # noqa: E402
-from app.types import TrackPoints, TrackSummary  # noqa: E402
-from rel_support import make_archive, snapshot  # noqa: E402
+from app.values import TrackPoints, TrackSummary  # noqa: E402
 
 SESSION = ROOT / "tests" / "scale" / "scale_ray_session.py"
 
@@ -44,8 +45,10 @@ DEMO_EMBEDDER = ROOT / "app" / "reid" / "weights" / "demo_resnet36.pt"
 
 
 def _overrides(archive, db: Path, reid: str) -> dict:
-    overrides = {"output": {"database": str(db), "zones": str(archive.zones)},
-                 "detector": {"detections_dir": str(archive.detections)}}
+    overrides = {
+        "output": {"database": str(db), "zones": str(archive.zones)},
+        "detector": {"detections_dir": str(archive.detections)},
+    }
     if reid != "none":
         overrides["tracker"] = {"reid": reid, "reid_weights": str(DEMO_EMBEDDER)}
     return overrides
@@ -62,9 +65,13 @@ def _local_run(archive, db: Path, scale: ScaleConfig, reid: str) -> float:
 
 
 def _ray_run(archive, root: Path, reid: str) -> float:
-    spec = {"videos": str(archive.videos), "zones": str(archive.zones), "detections": str(archive.detections),
-            "overrides": _overrides(archive, root / "ray.duckdb", reid),
-            "scenarios": {"ray": {"db": str(root / "ray.duckdb"), "staging": str(root / "staging")}}}
+    spec = {
+        "videos": str(archive.videos),
+        "zones": str(archive.zones),
+        "detections": str(archive.detections),
+        "overrides": _overrides(archive, root / "ray.duckdb", reid),
+        "scenarios": {"ray": {"db": str(root / "ray.duckdb"), "staging": str(root / "staging")}},
+    }
     (root / "spec.json").write_text(json.dumps(spec))
     command = f"ip link set lo up && exec {sys.executable} {SESSION} {root / 'spec.json'} {root / 'ray.json'}"
     subprocess.run(["unshare", "--net", "--", "sh", "-c", command], check=True, capture_output=True, timeout=1800)
@@ -83,16 +90,42 @@ def ingest_rate(root: Path, n_points: int, n_tracks: int = 2000) -> dict:
     """Rows per second of the driver's shard ingest: read the Parquet shard, store it in one transaction."""
     rng = np.random.default_rng(0)
     sha = "ab" * 32
-    record = VideoRecord(video_id_for(sha), "bench", "/bench.mp4", sha, 1, __import__("datetime").datetime(2026, 1, 1),
-                         "filename", "m" * 64, "c" * 64, 10.0, n_points, 1920, 1080, n_points)
+    record = VideoRecord(
+        video_id_for(sha),
+        "bench",
+        "/bench.mp4",
+        sha,
+        1,
+        __import__("datetime").datetime(2026, 1, 1),
+        "filename",
+        "m" * 64,
+        "c" * 64,
+        10.0,
+        n_points,
+        1920,
+        1080,
+        n_points,
+    )
     track_id = np.sort(rng.integers(0, n_tracks, n_points))
-    points = TrackPoints(track_id=track_id, frame=np.arange(n_points), t_seconds=np.arange(n_points) / 10.0,
-                         xyxy=rng.uniform(0, 1000, (n_points, 4)).astype(np.float32),
-                         conf=rng.uniform(0.5, 1, n_points).astype(np.float32), cls=rng.integers(0, 4, n_points))
+    points = TrackPoints(
+        track_id=track_id,
+        frame=np.arange(n_points),
+        t_seconds=np.arange(n_points) / 10.0,
+        xyxy=rng.uniform(0, 1000, (n_points, 4)).astype(np.float32),
+        conf=rng.uniform(0.5, 1, n_points).astype(np.float32),
+        cls=rng.integers(0, 4, n_points),
+    )
     ids = np.unique(track_id)
-    summary = TrackSummary(track_id=ids, cls=np.zeros(len(ids), np.int64), first_frame=ids, last_frame=ids + 1,
-                           first_t=ids / 10.0, last_t=ids / 10.0 + 0.1, n_points=np.ones(len(ids), np.int64),
-                           mean_conf=np.ones(len(ids), np.float32))
+    summary = TrackSummary(
+        track_id=ids,
+        cls=np.zeros(len(ids), np.int64),
+        first_frame=ids,
+        last_frame=ids + 1,
+        first_t=ids / 10.0,
+        last_t=ids / 10.0 + 0.1,
+        n_points=np.ones(len(ids), np.int64),
+        mean_conf=np.ones(len(ids), np.float32),
+    )
     tables = result_tables(record, summary, points, {})
     key = ShardKey(sha, record.config_hash, record.model_sha256)
     started = time.perf_counter()
@@ -116,8 +149,12 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--ingest-points", type=int, default=1_000_000)
     parser.add_argument("--no-ray", action="store_true")
-    parser.add_argument("--reid", choices=["none", "resnet36"], default="none",
-                        help="resnet36: the demo appearance model in the tracker (torch work in every worker)")
+    parser.add_argument(
+        "--reid",
+        choices=["none", "resnet36"],
+        default="none",
+        help="resnet36: the demo appearance model in the tracker (torch work in every worker)",
+    )
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--keep", action="store_true", help="Keep the scratch folder (printed) for inspection.")
     args = parser.parse_args()
@@ -136,8 +173,10 @@ def main() -> None:
         result = {
             "clips": args.clips,
             "clip_s": args.duration,
-            "modes": {m: {"wall_s": w, "videos_per_hour": args.clips * 3600 / w, "speed_up": walls["serial"] / w}
-                      for m, w in walls.items()},
+            "modes": {
+                m: {"wall_s": w, "videos_per_hour": args.clips * 3600 / w, "speed_up": walls["serial"] / w}
+                for m, w in walls.items()
+            },
             "ingest": ingest,
         }
         if args.json:
@@ -146,9 +185,11 @@ def main() -> None:
         print(f"{args.clips} clips of {args.duration:g} s, --detections, --reid {args.reid}, on this machine")
         for mode, r in result["modes"].items():
             print(f"  {mode:<9} {r['wall_s']:7.1f} s  {r['videos_per_hour']:8.0f} videos/h  x{r['speed_up']:.2f}")
-        print(f"  shard ingest: {ingest['rows']:,} rows in {ingest['ingest_s']:.2f} s "
-              f"({ingest['rows_per_s']:,.0f} rows/s; Parquet read {ingest['read_s']:.2f} s, "
-              f"shard write by the worker {ingest['shard_write_s']:.2f} s)")
+        print(
+            f"  shard ingest: {ingest['rows']:,} rows in {ingest['ingest_s']:.2f} s "
+            f"({ingest['rows_per_s']:,.0f} rows/s; Parquet read {ingest['read_s']:.2f} s, "
+            f"shard write by the worker {ingest['shard_write_s']:.2f} s)"
+        )
     finally:
         if args.keep:
             print(f"scratch folder kept: {root}", file=sys.stderr)

@@ -109,17 +109,21 @@ def main() -> None:
         tick = time.perf_counter()
         videos, det, zones = make_videos(work, args.n, args.base_clips, args.cameras)
         generate_s = time.perf_counter() - tick
-        config = load_job(None, {
-            "output": {"database": str(work / "soak.duckdb"), "zones": str(zones)},
-            "detector": {"detections_dir": str(det)},
-        })
+        config = load_job(
+            None,
+            {
+                "output": {"database": str(work / "soak.duckdb"), "zones": str(zones)},
+                "detector": {"detections_dir": str(det)},
+            },
+        )
         samples: list[dict] = []
 
         def sample(outcome: VideoOutcome) -> None:
             if outcome.status != "done":
                 raise SystemExit(f"soak: {outcome.path} ended {outcome.status}: {outcome.error}")
-            samples.append({"i": len(samples), "wall_s": outcome.wall_s, "rss_mib": rss_mib(),
-                            "peak_rss_mib": peak_rss_mib()})
+            samples.append(
+                {"i": len(samples), "wall_s": outcome.wall_s, "rss_mib": rss_mib(), "peak_rss_mib": peak_rss_mib()}
+            )
 
         rss_before = rss_mib()
         tick = time.perf_counter()

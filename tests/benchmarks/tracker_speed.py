@@ -66,9 +66,9 @@ import logging
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -77,13 +77,13 @@ sys.path[:0] = [str(ROOT), str(Path(__file__).parent)]
 
 from bench_env import SHARED, reexec_inside  # noqa: E402
 
+from app.common.motfile import MotRows  # noqa: E402
 from app.config import TrackerConfig  # noqa: E402
 from app.evaluate.kitti import read_kitti_labels, read_pointrcnn_detections  # noqa: E402
 from app.evaluate.mot import MotCounts, score_sequence  # noqa: E402
-from app.common.motfile import MotRows  # noqa: E402
 from app.track.mot_tracking import detections_per_frame, points_to_rows  # noqa: E402
 from app.track.tracker import Tracker  # noqa: E402
-from app.types import Detections  # noqa: E402
+from app.values import Detections  # noqa: E402
 
 DATA = SHARED / "kitti-tracking"
 SEQUENCES = ("0000", "0002", "0003", "0004", "0005", "0007", "0009", "0011", "0017", "0020")

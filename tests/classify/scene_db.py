@@ -63,8 +63,14 @@ def track_truth(points, gt_path: Path) -> dict[int, str]:
 
 
 def scene_database(
-    out: Path, duration_s: float, seed: int, class_mix=(0.5, 0.0, 0.0, 0.5), arrivals_per_min: float = 50.0,
-    database: Path | None = None, camera: str = "synth", start: datetime = DEFAULT_START,
+    out: Path,
+    duration_s: float,
+    seed: int,
+    class_mix=(0.5, 0.0, 0.0, 0.5),
+    arrivals_per_min: float = 50.0,
+    database: Path | None = None,
+    camera: str = "synth",
+    start: datetime = DEFAULT_START,
 ) -> SceneDatabase:
     """Render a scene into ``out``, process it from COCO-like detections into ``database`` (default
     ``out/traffic.duckdb``), and match its stored tracks to the ground truth."""

@@ -10,7 +10,7 @@ import pytest
 
 from app import STORED_CLASS_NAMES
 from app.config import AnalyticsConfig
-from app.job import analyze
+from app.job import reanalysis
 from app.job.reclassify import apply_classifier
 from app.store.database import Database
 from tests.classify.scene_db import SceneDatabase, scene_database
@@ -57,7 +57,7 @@ def test_apply_leaves_classes_untouched_when_its_events_cannot_be_written(short_
     def killed(*args, **kwargs):
         raise RuntimeError("killed between the classes and the events")
 
-    monkeypatch.setattr(analyze, "compute_events", killed)
+    monkeypatch.setattr(reanalysis, "compute_events", killed)
     with pytest.raises(RuntimeError, match="killed"):
         apply_classifier(db.path, AllVans(), None, short_scene.zones_dir, AnalyticsConfig(), 0.7)
     assert _classes(db) == before  # neither the classes nor the events: the video is as it was

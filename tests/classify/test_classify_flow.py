@@ -31,7 +31,9 @@ def test_train_prints_the_held_out_confusion_matrix(trained):
 
 
 def test_eval_on_every_labelled_track(trained):
-    result = _cli("classify", "eval", "--db", trained.scene.database, "--model", trained.model, "--all-labelled", "--json")
+    result = _cli(
+        "classify", "eval", "--db", trained.scene.database, "--model", trained.model, "--all-labelled", "--json"
+    )
     assert result.exit_code == 0, result.output
     report = json.loads(result.output)
     truth = [name for tracks in trained.scene.truth.values() for name in tracks.values()]
@@ -53,9 +55,14 @@ def test_apply_reclasses_tracks_and_flows_without_redetection(trained, scene_cop
     assert len(vans & true_vans) >= 0.8 * len(true_vans) and len(vans - true_vans) <= 1
     crossing_vans = _query(database, "SELECT count(*) FROM line_crossings WHERE class = 'van'")[0][0]
     assert crossing_vans > 0
-    assert _query(database, "SELECT count(*) FROM line_crossings WHERE class <> (SELECT class FROM tracks t WHERE "
-                            "t.video_id = line_crossings.video_id AND t.track_id = line_crossings.track_id)") == [(0,)]
-    assert _query(database, "SELECT count(*), sum(x1 + y2), string_agg(DISTINCT class) FROM track_points") == points_before
+    assert _query(
+        database,
+        "SELECT count(*) FROM line_crossings WHERE class <> (SELECT class FROM tracks t WHERE "
+        "t.video_id = line_crossings.video_id AND t.track_id = line_crossings.track_id)",
+    ) == [(0,)]
+    assert (
+        _query(database, "SELECT count(*), sum(x1 + y2), string_agg(DISTINCT class) FROM track_points") == points_before
+    )
     assert _query(database, "SELECT video_id, processed_at, run_id, config_hash FROM videos") == videos_before
     report = tmp_path / "flows.csv"
     result = _cli("report", "flows", "--db", database, "--out", report)

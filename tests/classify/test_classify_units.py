@@ -104,7 +104,9 @@ def test_split_holds_out_part_of_every_class():
 def test_checkpoint_round_trip_and_refusals(tmp_path):
     model = TypeNet(2, width=4)
     state = {k: v.clone() for k, v in model.state_dict().items()}
-    path = save_type_checkpoint(TypeClassifierCheckpoint(("car", "van"), 32, 4, state, {"note": "x"}), tmp_path / "t.pt")
+    path = save_type_checkpoint(
+        TypeClassifierCheckpoint(("car", "van"), 32, 4, state, {"note": "x"}), tmp_path / "t.pt"
+    )
     loaded = TypeClassifier.load(path)
     assert loaded.classes == ("car", "van") and loaded.input_size == 32
     crops = np.random.default_rng(0).integers(0, 255, (3, 32, 32, 3), dtype=np.uint8)

@@ -11,7 +11,7 @@ import pytest
 from app.common.motfile import read_mot
 from app.detect.precomputed import PrecomputedDetections, find_detection_file
 from app.errors import InputFormatError
-from app.types import Frame
+from app.values import Frame
 
 
 @pytest.fixture()
@@ -21,8 +21,14 @@ def folders(tmp_path: Path) -> tuple[Path, Path]:
     dets.mkdir()
     for name in ("x [2].avi", "x.avi", "x.v2.avi", "y.avi", "z.avi", "w.avi"):
         (videos / name).write_bytes(b"")
-    for name in ("x [2].yolov5n.det.txt", "x2.yolov5n.det.txt", "x.v2.det.txt", "z.txt", "z.yolov5n.det.txt",
-                 "w.yolov5n.det.txt"):
+    for name in (
+        "x [2].yolov5n.det.txt",
+        "x2.yolov5n.det.txt",
+        "x.v2.det.txt",
+        "z.txt",
+        "z.yolov5n.det.txt",
+        "w.yolov5n.det.txt",
+    ):
         (dets / name).write_text("")
     return videos, dets
 
@@ -50,8 +56,11 @@ def test_two_files_that_could_be_a_videos_fail_it(folders):
 
 def _det_lines(n_frames: int, seed: int) -> list[str]:
     rng = np.random.default_rng(seed)
-    return [f"{f},-1,{rng.uniform(0, 600):.2f},{rng.uniform(0, 300):.2f},40,30,{rng.uniform(0.3, 1):.3f},{k % 3},-1,-1"
-            for f in range(1, n_frames + 1) for k in range(int(rng.integers(0, 4)))]
+    return [
+        f"{f},-1,{rng.uniform(0, 600):.2f},{rng.uniform(0, 300):.2f},40,30,{rng.uniform(0.3, 1):.3f},{k % 3},-1,-1"
+        for f in range(1, n_frames + 1)
+        for k in range(int(rng.integers(0, 4)))
+    ]
 
 
 @pytest.mark.parametrize("shuffled", [False, True], ids=["in-frame-order", "shuffled"])

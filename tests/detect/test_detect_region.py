@@ -13,7 +13,7 @@ from app.detect.classmap import ClassMap
 from app.detect.decode import HeadGeometry
 from app.detect.detector import Detector
 from app.detect.letterbox import InputWindow, Letterbox, Region
-from app.job.analysis import detection_region
+from app.job.video_pipeline import detection_region
 
 
 def test_region_around_points_grows_by_the_margin_and_stays_in_the_frame():
@@ -56,7 +56,9 @@ class _OneBox:
 
 def test_detector_runs_on_the_window_and_returns_full_frame_boxes():
     backend = _OneBox()
-    detector = Detector(backend, ClassMap.identity(("car", "bus")), "sha", DetectorConfig(img_size=640, conf_threshold=0.5))
+    detector = Detector(
+        backend, ClassMap.identity(("car", "bus")), "sha", DetectorConfig(img_size=640, conf_threshold=0.5)
+    )
     frame = np.random.default_rng(0).integers(0, 255, (360, 640, 3), np.uint8)
     region = Region(0.2, 0.4, 0.7, 0.6)
     found = detector.detect([frame, frame], region)

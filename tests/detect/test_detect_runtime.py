@@ -15,7 +15,7 @@ from app.detect.detector import load_detector
 from app.detect.model import build_model
 from app.detect.runtime import choose_runtime
 from app.errors import ConfigError
-from app.job.analysis import DetectorSource
+from app.job.video_pipeline import DetectorSource
 
 CPU, CUDA = torch.device("cpu"), torch.device("cuda")
 

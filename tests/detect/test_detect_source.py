@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
+from app.common.motfile import read_mot
 from app.detect.source import detect_source
 from app.errors import VideoError
-from app.common.motfile import read_mot
 
 
 @pytest.fixture(scope="module")

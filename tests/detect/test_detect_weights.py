@@ -20,11 +20,11 @@ from app.detect.backends import TorchBackend
 from app.detect.blocks import Conv
 from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
 from app.detect.decode import HeadGeometry, decode_all
-from app.detect.weights_file import convert_weights, read_weights
 from app.detect.detector import load_detector
 from app.detect.model import build_model
 from app.detect.onednn import onednn_available
 from app.detect.onnx_export import export_onnx
+from app.detect.weights_file import convert_weights, read_weights
 from app.detect.yolov5_import import import_yolov5
 from app.errors import WeightsError
 
@@ -176,8 +176,12 @@ def test_wrong_architecture_is_refused(tmp_path):
 
 @pytest.mark.parametrize(
     "field, value, words",
-    [("img_size", "abc", "img_size is 'abc'"), ("img_size", 10**9, "img_size is '1000000000'"),
-     ("format_version", "9", "format_version is '9'"), ("metadata", [1, 2], "metadata is a list")],
+    [
+        ("img_size", "abc", "img_size is 'abc'"),
+        ("img_size", 10**9, "img_size is '1000000000'"),
+        ("format_version", "9", "format_version is '9'"),
+        ("metadata", [1, 2], "metadata is a list"),
+    ],
 )
 def test_malformed_checkpoint_fields_are_one_line_errors(tmp_path, field, value, words):
     path = tmp_path / "odd.pt"

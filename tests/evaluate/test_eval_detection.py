@@ -12,7 +12,7 @@ from app.evaluate.detection import (
     match_image,
     plot_pr_curves,
 )
-from app.types import Detections
+from app.values import Detections
 
 NAMES = ("car", "bus")
 
@@ -67,11 +67,15 @@ def test_iou_072_counts_at_five_of_ten_thresholds():
 
 def test_duplicate_and_wrong_class_are_false_positives():
     gt = [truth([[0, 0, 10, 10, 0], [40, 0, 50, 10, 1]])]
-    pred = [dets([
-        [0, 0, 10, 10, 0.9, 0],  # car TP
-        [0, 0, 10, 10, 0.8, 0],  # duplicate: FP
-        [40, 0, 50, 10, 0.95, 0],  # right place, wrong class: car FP; the bus stays unfound
-    ])]
+    pred = [
+        dets(
+            [
+                [0, 0, 10, 10, 0.9, 0],  # car TP
+                [0, 0, 10, 10, 0.8, 0],  # duplicate: FP
+                [40, 0, 50, 10, 0.95, 0],  # right place, wrong class: car FP; the bus stays unfound
+            ]
+        )
+    ]
     tp = match_image(pred[0], gt[0])
     assert tp[:, 0].tolist() == [True, False, False]
     result = evaluate_detections(pred, gt, NAMES)

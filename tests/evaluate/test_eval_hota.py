@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from mot_builders import mot_rows as rows
 
 from app.evaluate.hota import ALPHA_05, ALPHAS, HotaCounts
 from app.evaluate.mot import evaluate_sequence, score_sequence
-from mot_builders import mot_rows as rows
 
 BOX = (0, 0, 10, 10)
 

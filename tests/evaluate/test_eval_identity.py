@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
+from mot_builders import mot_rows as rows
 
 from app.evaluate.mot import evaluate_sequence
-from mot_builders import mot_rows as rows
 
 BOX = (0, 0, 10, 10)
 

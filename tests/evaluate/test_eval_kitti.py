@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.common.motfile import MotRows
 from app.errors import InputFormatError
 from app.evaluate.kitti import read_kitti_labels, read_pointrcnn_detections
 from app.evaluate.mot import evaluate_sequence
-from app.common.motfile import MotRows
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mot_builders import mot_rows as rows
 
+from app.common.motfile import MotRows, write_mot
 from app.errors import InputFormatError
 from app.evaluate.mot import (
     COMBINED,
@@ -17,8 +19,6 @@ from app.evaluate.mot import (
     format_table,
     score_sequence,
 )
-from app.common.motfile import MotRows, write_mot
-from mot_builders import mot_rows as rows
 
 BOX = (0, 0, 10, 10)
 

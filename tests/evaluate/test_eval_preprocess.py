@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import pytest
+from mot_builders import mot_rows as rows
 
 from app.errors import InputFormatError
 from app.evaluate.mot import evaluate_sequence
-from mot_builders import mot_rows as rows
 
 A, B = (0, 0, 10, 10), (50, 0, 60, 10)
 

@@ -7,11 +7,11 @@ import itertools
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from mot_builders import mot_rows
 
 from app.evaluate.frames import pair_frames
 from app.evaluate.identity import identity_counts, overlap_counts
 from app.evaluate.mot import evaluate_sequence
-from mot_builders import mot_rows
 
 
 @st.composite
@@ -62,8 +62,10 @@ def test_idtp_is_the_best_one_to_one_assignment(gt_rows, pred_rows) -> None:
     n_gt, n_pred = overlap.shape
     # Try every injective map of the smaller side into the larger one.
     if n_gt <= n_pred:
-        best = max((sum(overlap[i, j] for i, j in enumerate(p)) for p in itertools.permutations(range(n_pred), n_gt)),
-                   default=0)
+        best = max(
+            (sum(overlap[i, j] for i, j in enumerate(p)) for p in itertools.permutations(range(n_pred), n_gt)),
+            default=0,
+        )
     else:
         best = max(sum(overlap[i, j] for j, i in enumerate(p)) for p in itertools.permutations(range(n_gt), n_pred))
     assert identity_counts(seq).idtp == best

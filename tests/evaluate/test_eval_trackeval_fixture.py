@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from app.evaluate.mot import COMBINED, METRIC_KEYS, combine, evaluate_dirs, evaluate_sequence, score_sequence
 from app.common.motfile import read_mot
+from app.evaluate.mot import COMBINED, METRIC_KEYS, combine, evaluate_dirs, evaluate_sequence, score_sequence
 
 SEQUENCES = ("TUD-Campus", "TUD-Stadtmitte")
 JSON_KEY = {"HOTA": "HOTA(mean over alphas)"}
@@ -40,8 +40,9 @@ def test_sequence_matches_trackeval(fixture_dir: Path, expected: dict, sequence:
 
 
 def test_combined_matches_trackeval(fixture_dir: Path, expected: dict) -> None:
-    parts = [score_sequence(read_mot(fixture_dir / s / "gt.txt"), read_mot(fixture_dir / s / "test.txt"))
-             for s in SEQUENCES]
+    parts = [
+        score_sequence(read_mot(fixture_dir / s / "gt.txt"), read_mot(fixture_dir / s / "test.txt")) for s in SEQUENCES
+    ]
     assert_matches(combine(parts), expected["COMBINED"])
 
 

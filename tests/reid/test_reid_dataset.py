@@ -18,7 +18,7 @@ from app.reid.dataset import (
     query_gallery_split,
     split_identities,
 )
-from app.types import TrackPoints
+from app.values import TrackPoints
 
 
 def mean_bgr(crops: np.ndarray) -> np.ndarray:

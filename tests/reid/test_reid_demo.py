@@ -15,7 +15,6 @@ from app.video.scene import SceneSpec
 from app.video.synthetic import render_scene
 
 
-
 @pytest.fixture(scope="module")
 def unseen_clip(tmp_path_factory) -> tuple[Path, Path]:
     files = render_scene(SceneSpec(duration_s=30, seed=7), tmp_path_factory.mktemp("clip"))  # training used 101-103

@@ -14,7 +14,7 @@ from app.reid.onnx_export import export_onnx
 from app.reid.resnet36 import ResNet36
 from app.track.embedder import Embedder
 from app.track.tracker import Tracker
-from app.types import Detections
+from app.values import Detections
 
 OSNET = "weights/osnet-x0_25-msmt17/osnet_x0_25_msmt17.onnx"
 

@@ -7,7 +7,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-
 from rel_support import Archive, make_archive, per_video_snapshot, snapshot, start_cli
 
 

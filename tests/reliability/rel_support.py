@@ -57,8 +57,18 @@ class Archive:
         return self.root / "zones"
 
     def process_args(self, db: Path, *extra: str) -> list[str]:
-        return ["process", str(self.videos), "--db", str(db), "--zones", str(self.zones),
-                "--detections", str(self.detections), "--quiet", *extra]
+        return [
+            "process",
+            str(self.videos),
+            "--db",
+            str(db),
+            "--zones",
+            str(self.zones),
+            "--detections",
+            str(self.detections),
+            "--quiet",
+            *extra,
+        ]
 
     def clips(self) -> list[Path]:
         return sorted(self.videos.glob("*.avi"))
@@ -74,7 +84,9 @@ def make_archive(root: Path, cameras: dict[str, int], duration_s: float = 3.0, s
         for i in range(n):
             scratch = root / "scratch"
             files = render_scene(
-                SceneSpec(duration_s=duration_s, seed=k), scratch, camera=camera,
+                SceneSpec(duration_s=duration_s, seed=k),
+                scratch,
+                camera=camera,
                 start=datetime(2024, 1, 1, 8) + timedelta(minutes=5 * i),
             )
             shutil.move(str(files.video), archive.videos / files.video.name)
@@ -125,17 +137,27 @@ def query(db: Path, sql: str, params: list | None = None, timeout: float = 30.0)
 
 
 def _relations(connection: duckdb.DuckDBPyConnection) -> list[str]:
-    tables = [r[0] for r in connection.execute(
-        "SELECT table_name FROM duckdb_tables() WHERE schema_name = 'main' ORDER BY 1").fetchall()]
-    views = [r[0] for r in connection.execute(
-        "SELECT view_name FROM duckdb_views() WHERE schema_name = 'main' AND NOT internal ORDER BY 1").fetchall()]
+    tables = [
+        r[0]
+        for r in connection.execute(
+            "SELECT table_name FROM duckdb_tables() WHERE schema_name = 'main' ORDER BY 1"
+        ).fetchall()
+    ]
+    views = [
+        r[0]
+        for r in connection.execute(
+            "SELECT view_name FROM duckdb_views() WHERE schema_name = 'main' AND NOT internal ORDER BY 1"
+        ).fetchall()
+    ]
     return tables + views
 
 
 def _columns(connection: duckdb.DuckDBPyConnection, relation: str) -> list[str]:
     rows = connection.execute(
         "SELECT column_name FROM information_schema.columns WHERE table_schema = 'main' AND table_name = ? "
-        "ORDER BY ordinal_position", [relation]).fetchall()
+        "ORDER BY ordinal_position",
+        [relation],
+    ).fetchall()
     return [r[0] for r in rows]
 
 
@@ -169,7 +191,9 @@ def per_video_snapshot(db: Path) -> dict[int, dict[str, str]]:
         out: dict[int, dict[str, str]] = {v: {} for v in ids}
         for table in PER_VIDEO_TABLES:
             for video_id in ids:
-                rows = connection.execute(f"SELECT * FROM {table} WHERE video_id = ? ORDER BY ALL", [video_id]).fetchall()
+                rows = connection.execute(
+                    f"SELECT * FROM {table} WHERE video_id = ? ORDER BY ALL", [video_id]
+                ).fetchall()
                 out[video_id][table] = _checksum(rows)
         return out
     finally:
@@ -194,7 +218,8 @@ def assert_no_half_written_video(db: Path) -> None:
         for table in PER_VIDEO_TABLES:
             orphans = connection.execute(
                 f"SELECT DISTINCT t.video_id, v.status FROM {table} t LEFT JOIN videos v USING (video_id) "
-                "WHERE v.status IS DISTINCT FROM 'done'").fetchall()
+                "WHERE v.status IS DISTINCT FROM 'done'"
+            ).fetchall()
             assert not orphans, f"{table} has rows of videos that are not done: {orphans}"
     finally:
         connection.close()
@@ -217,7 +242,6 @@ def processing_rows(db: Path) -> int:
         return query(db, "SELECT count(*) FROM videos WHERE status = 'processing'", timeout=5.0)[0][0]
     except duckdb.CatalogException:
         return 0
-
 
 
 _PR_CAPBSET_DROP = 24
@@ -249,7 +273,10 @@ def unprivileged(probe_dir: Path) -> dict:
     try:
         probe = subprocess.run(
             [sys.executable, "-c", f"open({str(locked)!r}).read()"],
-            preexec_fn=_drop_file_override, capture_output=True, text=True, timeout=60,
+            preexec_fn=_drop_file_override,
+            capture_output=True,
+            text=True,
+            timeout=60,
         )
     except (OSError, subprocess.SubprocessError) as exc:
         raise RuntimeError(f"cannot drop CAP_DAC_OVERRIDE for the CLI: {exc}") from exc
@@ -271,8 +298,10 @@ def _cli_child(args: list[str], cwd: str, out_path: str, err_path: str) -> None:
     err = open(err_path, "w")
     os.dup2(out.fileno(), 1)
     os.dup2(err.fileno(), 2)
-    sys.stdout, sys.stderr = io.TextIOWrapper(os.fdopen(1, "wb", closefd=False)), io.TextIOWrapper(
-        os.fdopen(2, "wb", closefd=False))
+    sys.stdout, sys.stderr = (
+        io.TextIOWrapper(os.fdopen(1, "wb", closefd=False)),
+        io.TextIOWrapper(os.fdopen(2, "wb", closefd=False)),
+    )
     sys.argv = ["traffic-job", *args]
     code = 1
     try:

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from rel_support import ForkedCli, run_cli
 
 BASE_JOB = {
@@ -43,7 +42,14 @@ JOB_CASES = [
     ("weights-missing", "detector", "weights", '"missing.pt"', "detector.weights", "not found"),
     ("weights-garbage", "detector", "weights", '"garbage.pt"', "detector.weights", "garbage.pt"),  # see _job_text
     ("classifier-garbage", "classifier", "type_classifier", '"garbage.pt"', "classifier.type_classifier", "garbage.pt"),
-    ("classifier-text", "classifier", "type_classifier", '"zones/cam1.yaml"', "classifier.type_classifier", "cam1.yaml"),
+    (
+        "classifier-text",
+        "classifier",
+        "type_classifier",
+        '"zones/cam1.yaml"',
+        "classifier.type_classifier",
+        "cam1.yaml",
+    ),
     ("patterns-outside", "input", "patterns", '["../../*"]', "input.patterns", "inside the input folders"),
     ("n_init-huge", "tracker", "n_init", "1000000000000", "tracker.n_init", "at most 1000 hits"),
     ("confirm-huge", "tracker", "confirm_s", "1e9", "tracker.confirm_s", "at most 60 seconds"),
@@ -92,22 +98,49 @@ def _zone_cases(good: dict) -> list[tuple[str, object, str, str]]:
         ("anchor-unknown", changed(lambda d: d.update(anchor="roof")), "anchor", "unknown anchor"),
         ("unknown-key", changed(lambda d: d.update(colour="red")), "colour", "unknown key"),
         ("camera-mismatch", changed(lambda d: d.update(camera="other")), "camera", "named for camera"),
-        ("line-one-point", changed(lambda d: d["lines"][0].update(points=[[10, 10]])), "lines[0].points",
-         "at least"),
-        ("line-outside", changed(lambda d: d["lines"][0].update(points=[[10, 10], [5000, 10]])), "lines[0].points",
-         "outside the frame"),
-        ("line-point-text", changed(lambda d: d["lines"][0].update(points=[["a", 1], [10, 10]])),
-         "lines[0].points[0]", "two finite numbers"),
-        ("directions-one", changed(lambda d: d["lines"][0].update(directions=["east"])), "lines[0].directions",
-         "two names"),
-        ("class-unknown", changed(lambda d: d["lines"][0].update(classes=["car", "tank"])), "lines[0].classes[1]",
-         "unknown"),
-        ("polygon-bowtie", changed(lambda d: d["polygons"][0].update(points=bowtie)), "polygons[0].points",
-         "self-intersecting"),
-        ("polygon-two-points", changed(lambda d: d["polygons"][0].update(points=[[1, 1], [50, 50]])),
-         "polygons[0].points", "at least"),
-        ("duplicate-id", changed(lambda d: d["polygons"][1].update(id=d["polygons"][0]["id"])), "polygons[1].id",
-         "duplicate id"),
+        ("line-one-point", changed(lambda d: d["lines"][0].update(points=[[10, 10]])), "lines[0].points", "at least"),
+        (
+            "line-outside",
+            changed(lambda d: d["lines"][0].update(points=[[10, 10], [5000, 10]])),
+            "lines[0].points",
+            "outside the frame",
+        ),
+        (
+            "line-point-text",
+            changed(lambda d: d["lines"][0].update(points=[["a", 1], [10, 10]])),
+            "lines[0].points[0]",
+            "two finite numbers",
+        ),
+        (
+            "directions-one",
+            changed(lambda d: d["lines"][0].update(directions=["east"])),
+            "lines[0].directions",
+            "two names",
+        ),
+        (
+            "class-unknown",
+            changed(lambda d: d["lines"][0].update(classes=["car", "tank"])),
+            "lines[0].classes[1]",
+            "unknown",
+        ),
+        (
+            "polygon-bowtie",
+            changed(lambda d: d["polygons"][0].update(points=bowtie)),
+            "polygons[0].points",
+            "self-intersecting",
+        ),
+        (
+            "polygon-two-points",
+            changed(lambda d: d["polygons"][0].update(points=[[1, 1], [50, 50]])),
+            "polygons[0].points",
+            "at least",
+        ),
+        (
+            "duplicate-id",
+            changed(lambda d: d["polygons"][1].update(id=d["polygons"][0]["id"])),
+            "polygons[1].id",
+            "duplicate id",
+        ),
         ("lines-not-list", changed(lambda d: d.update(lines="count_line")), "lines", "must be a list"),
         ("alias-bomb", _alias_bomb(good), "line 2", "aliases"),
         ("duplicate-key", yaml.safe_dump(good) + "camera: other\n", "line", "is given twice"),
@@ -263,7 +296,8 @@ def test_bad_command_line_values_exit_2_before_anything_is_written(archive, fork
     ]:
         result = forked_cli.run(
             ["process", "videos", "--detections", "det", "--db", "t.duckdb", *args, "--quiet"],
-            cwd=root, scratch=tmp_path,
+            cwd=root,
+            scratch=tmp_path,
         )
         assert result.returncode == 2, (args, result.stderr)
         assert words in result.stderr, (args, result.stderr)

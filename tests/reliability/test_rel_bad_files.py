@@ -10,7 +10,6 @@ import shutil
 from pathlib import Path
 
 import pytest
-
 from rel_support import (
     Archive,
     assert_no_half_written_video,
@@ -77,7 +76,9 @@ def test_each_broken_file_fails_alone_with_its_error_stored(archive, clean, tmp_
     assert result.returncode == 1, result.stderr
     outcomes = {Path(v["video"]).name: v for v in json.loads(result.stdout)["videos"]}
     assert {name for name, v in outcomes.items() if v["status"] == "done"} == {clip.name for clip in good}
-    stored = {Path(path).name: (status, error) for path, status, error in query(db, "SELECT path, status, error FROM videos")}
+    stored = {
+        Path(path).name: (status, error) for path, status, error in query(db, "SELECT path, status, error FROM videos")
+    }
     for name, expected in EXPECTED_ERRORS.items():
         assert outcomes[name]["status"] == "failed", name
         assert expected in outcomes[name]["error"], (name, outcomes[name]["error"])
@@ -86,7 +87,7 @@ def test_each_broken_file_fails_alone_with_its_error_stored(archive, clean, tmp_
         assert str(broken.videos / name) in error  # the message names the file
     assert_no_half_written_video(db)
     per_video = per_video_snapshot(db)
-    for video_id, in query(db, "SELECT video_id FROM videos WHERE status = 'done'"):
+    for (video_id,) in query(db, "SELECT video_id FROM videos WHERE status = 'done'"):
         assert per_video[video_id] == clean.per_video[video_id]  # as if the broken files were not there
     assert query(db, "SELECT status, videos_ok, videos_failed FROM runs") == [("failed", 2, len(EXPECTED_ERRORS))]
 
@@ -156,7 +157,7 @@ def test_a_name_that_is_not_utf8_is_skipped_alone_and_the_others_processed(archi
     for clip in clips[:2]:
         shutil.copy(clip, named.videos / clip.name)
         shutil.copy(archive.detections / f"{clip.stem}.txt", named.detections / f"{clip.stem}.txt")
-    bad_stem = os.fsdecode(b"cam1_\xff") + clips[2].stem[len("cam1"):]
+    bad_stem = os.fsdecode(b"cam1_\xff") + clips[2].stem[len("cam1") :]
     shutil.copy(clips[2], named.videos / f"{bad_stem}.avi")
     shutil.copy(archive.detections / f"{clips[2].stem}.txt", named.detections / f"{bad_stem}.txt")
     bad_folder = named.videos / os.fsdecode(b"night\xff")
@@ -172,5 +173,5 @@ def test_a_name_that_is_not_utf8_is_skipped_alone_and_the_others_processed(archi
     outcomes = {Path(v["video"]).name: v["status"] for v in json.loads(result.stdout)["videos"]}
     assert outcomes == {clip.name: "done" for clip in clips[:2]}
     per_video = per_video_snapshot(db)
-    for video_id, in query(db, "SELECT video_id FROM videos"):
+    for (video_id,) in query(db, "SELECT video_id FROM videos"):
         assert per_video[video_id] == clean.per_video[video_id]

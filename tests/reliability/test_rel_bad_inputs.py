@@ -8,7 +8,6 @@ import struct
 from pathlib import Path
 
 import pytest
-
 from rel_support import Archive, assert_no_half_written_video, query, run_cli
 
 SIDECARS = {
@@ -24,7 +23,7 @@ def _with_fps(data: bytes, scale: int, rate: int) -> bytes:
     """An AVI whose stream header says ``rate / scale`` frames per second (``strh`` dwScale, dwRate)."""
     out = bytearray(data)
     at = out.index(b"strh") + 28  # 'strh', size, fccType, fccHandler, dwFlags, wPriority+wLanguage, dwInitialFrames
-    out[at:at + 8] = struct.pack("<II", scale, rate)
+    out[at : at + 8] = struct.pack("<II", scale, rate)
     return bytes(out)
 
 
@@ -92,14 +91,18 @@ def test_links_keep_their_names_and_what_is_no_video_is_listed_once(archive: Arc
     assert result.returncode == 0, result.stderr
     skipped = [line for line in result.stderr.splitlines() if line.startswith("skipped ")]
     assert len(skipped) == 1 and skipped[0].startswith("skipped 3 path(s)"), result.stderr
-    for name, reason in (("gone.avi", "dangling symbolic link to missing.avi"), ("loop.avi", "symbolic link loop"),
-                         ("folder.avi", "a folder, not a video file")):
+    for name, reason in (
+        ("gone.avi", "dangling symbolic link to missing.avi"),
+        ("loop.avi", "symbolic link loop"),
+        ("folder.avi", "a folder, not a video file"),
+    ):
         assert f"{folder.videos / name} ({reason})" in skipped[0]
     assert f"{folder.videos / 'clip.avi'}: the same file as {link}" in result.stderr
     notes = [line for line in result.stderr.splitlines() if line.startswith("note: ")]
     assert len(notes) == 1 and "1 video(s) name no camera (nameless.avi)" in notes[0], result.stderr
-    rows = query(db, "SELECT regexp_extract(path, '[^/]+$'), camera_id, recorded_at, start_source FROM videos "
-                     "ORDER BY 1")
+    rows = query(
+        db, "SELECT regexp_extract(path, '[^/]+$'), camera_id, recorded_at, start_source FROM videos ORDER BY 1"
+    )
     assert rows[0][:2] == (link.name, "cam1") and rows[0][3] == "filename"
     assert rows[0][2].isoformat() == "2024-01-01T09:00:00"
     assert [r[:2] for r in rows[1:]] == [("nameless.avi", "default")]

@@ -15,7 +15,6 @@ import time
 from collections import Counter
 
 import duckdb
-
 from rel_support import (
     PER_VIDEO_TABLES,
     assert_no_half_written_video,
@@ -62,8 +61,7 @@ def test_a_reader_between_the_writers_transactions_sees_only_whole_videos(archiv
             time.sleep(0.01)
             continue
         try:
-            if not connection.execute(
-                "SELECT count(*) FROM duckdb_tables() WHERE table_name = 'videos'").fetchone()[0]:
+            if not connection.execute("SELECT count(*) FROM duckdb_tables() WHERE table_name = 'videos'").fetchone()[0]:
                 continue
             for table in PER_VIDEO_TABLES:
                 partial = connection.execute(
@@ -91,10 +89,14 @@ def test_a_run_that_cannot_get_the_file_gives_up_with_a_clear_line_and_changes_n
     shutil.copy(clean.db, db)
     before = snapshot(db)
     holder = subprocess.Popen(
-        [sys.executable, "-c",
-         "import duckdb, sys, time; c = duckdb.connect(sys.argv[1]); print('held', flush=True); time.sleep(120)",
-         str(db)],
-        stdout=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-c",
+            "import duckdb, sys, time; c = duckdb.connect(sys.argv[1]); print('held', flush=True); time.sleep(120)",
+            str(db),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
     )
     try:
         assert holder.stdout.readline().strip() == "held"

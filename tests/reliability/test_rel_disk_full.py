@@ -5,10 +5,8 @@ from __future__ import annotations
 
 import shutil
 import subprocess
-from pathlib import Path
 
 import pytest
-
 from rel_support import per_video_snapshot, query, run_cli
 
 

@@ -52,8 +52,9 @@ def _kill_point(rng: random.Random, db: Path, left: int):
     its run recorded (before any claim), a video claimed (inside it), or 1..left-1 more videos stored (between
     them, with work still to do)."""
     runs, done = _runs(db), _done(db)
-    kind = rng.choice(["run recorded", "video claimed", "videos stored"] if left > 1 else ["run recorded",
-                                                                                          "video claimed"])
+    kind = rng.choice(
+        ["run recorded", "video claimed", "videos stored"] if left > 1 else ["run recorded", "video claimed"]
+    )
     if kind == "run recorded":
         return kind, lambda: _runs(db) > runs
     if kind == "video claimed":

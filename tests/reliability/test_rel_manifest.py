@@ -10,22 +10,37 @@ import numpy as np
 import pytest
 
 from app.store import Database, VideoRecord, manifest, results, video_id_for
-from app.types import TrackPoints, TrackSummary
+from app.values import TrackPoints, TrackSummary
 
 
 def _video(content: str, path: str = "/videos/c1_20240101T000000.mp4", **fields) -> VideoRecord:
     sha = hashlib.sha256(content.encode()).hexdigest()
-    values = dict(video_id=video_id_for(sha), camera_id="c1", path=path, sha256=sha, size_bytes=10,
-                  recorded_at=datetime(2024, 1, 1), start_source="filename", model_sha256="m", config_hash="c",
-                  owner_pid=100, owner_host="here")
+    values = dict(
+        video_id=video_id_for(sha),
+        camera_id="c1",
+        path=path,
+        sha256=sha,
+        size_bytes=10,
+        recorded_at=datetime(2024, 1, 1),
+        start_source="filename",
+        model_sha256="m",
+        config_hash="c",
+        owner_pid=100,
+        owner_host="here",
+    )
     values.update(fields)
     return VideoRecord(**values)
 
 
 def _result(n: int) -> tuple[TrackSummary, TrackPoints]:
-    points = TrackPoints(track_id=np.ones(n, np.int64), frame=np.arange(n), t_seconds=np.arange(n) / 10.0,
-                         xyxy=np.tile(np.float32([1, 2, 3, 4]), (n, 1)), conf=np.full(n, 0.9, np.float32),
-                         cls=np.zeros(n, np.int64))
+    points = TrackPoints(
+        track_id=np.ones(n, np.int64),
+        frame=np.arange(n),
+        t_seconds=np.arange(n) / 10.0,
+        xyxy=np.tile(np.float32([1, 2, 3, 4]), (n, 1)),
+        conf=np.full(n, 0.9, np.float32),
+        cls=np.zeros(n, np.int64),
+    )
     return TrackSummary.from_points(points), points
 
 

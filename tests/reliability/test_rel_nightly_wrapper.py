@@ -32,8 +32,12 @@ def _wrapper(*args: str) -> list[str]:
 
 def test_the_wrapper_logs_to_a_rotating_file_and_returns_the_jobs_exit_code(archive, clean, tmp_path):
     db, log = tmp_path / "traffic.duckdb", tmp_path / "logs" / "nightly.log"
-    ok = subprocess.run(_wrapper("--job", str(_job(tmp_path, archive, db)), "--log", str(log), "--max-bytes", "400",
-                                 "--backups", "2"), capture_output=True, text=True, timeout=300)
+    ok = subprocess.run(
+        _wrapper("--job", str(_job(tmp_path, archive, db)), "--log", str(log), "--max-bytes", "400", "--backups", "2"),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert ok.returncode == 0, ok.stderr
     assert ok.stderr == ""  # quiet on success: cron mails nothing
     logs = sorted(p.name for p in log.parent.iterdir())
@@ -43,8 +47,9 @@ def test_the_wrapper_logs_to_a_rotating_file_and_returns_the_jobs_exit_code(arch
     assert query(db, "SELECT status FROM runs") == [("ok",)]
 
     bad = _job(tmp_path, archive, db, extra="[tracker]\nn_init = 0\n")
-    refused = subprocess.run(_wrapper("--job", str(bad), "--log", str(log)), capture_output=True, text=True,
-                             timeout=300)
+    refused = subprocess.run(
+        _wrapper("--job", str(bad), "--log", str(log)), capture_output=True, text=True, timeout=300
+    )
     assert refused.returncode == 2
     assert refused.stderr.strip() == f"traffic-job process exited 2; see {log}"
     text = log.read_text()
@@ -53,8 +58,12 @@ def test_the_wrapper_logs_to_a_rotating_file_and_returns_the_jobs_exit_code(arch
 
 def test_the_nightly_log_has_no_carriage_return_and_a_few_lines_per_video(archive, tmp_path):
     db, log = tmp_path / "traffic.duckdb", tmp_path / "nightly.log"
-    ok = subprocess.run(_wrapper("--job", str(_job(tmp_path, archive, db)), "--log", str(log)), capture_output=True,
-                        text=True, timeout=300)
+    ok = subprocess.run(
+        _wrapper("--job", str(_job(tmp_path, archive, db)), "--log", str(log)),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert ok.returncode == 0, ok.stderr
     text = log.read_text()
     assert "\r" not in text
@@ -68,8 +77,12 @@ def test_the_nightly_log_has_no_carriage_return_and_a_few_lines_per_video(archiv
 def test_sigterm_to_the_wrapper_reaches_the_job_once(slow_archive, tmp_path):
     """Once: the job finishes the video it is in (a second signal would abort it) and exits 143."""
     db, log = tmp_path / "traffic.duckdb", tmp_path / "nightly.log"
-    wrapper = subprocess.Popen(_wrapper("--job", str(_job(tmp_path, slow_archive, db)), "--log", str(log)),
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wrapper = subprocess.Popen(
+        _wrapper("--job", str(_job(tmp_path, slow_archive, db)), "--log", str(log)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     assert wait_for(lambda: processing_rows(db) > 0 or wrapper.poll() is not None, timeout=60)
     wrapper.send_signal(signal.SIGTERM)
     _, err = wrapper.communicate(timeout=120)
@@ -86,7 +99,9 @@ def test_a_held_lock_skips_the_night_with_exit_75(tmp_path):
         fcntl.flock(held, fcntl.LOCK_EX)
         skipped = subprocess.run(
             _wrapper("--job", str(tmp_path / "unused.toml"), "--log", str(tmp_path / "n.log"), "--lock", str(lock)),
-            capture_output=True, text=True, timeout=60,
+            capture_output=True,
+            text=True,
+            timeout=60,
         )
     assert skipped.returncode == 75
     assert "another nightly run holds" in (tmp_path / "n.log").read_text()
@@ -103,8 +118,11 @@ def test_systemd_units_and_cron_line_run_the_wrapper_nightly():
     timer.read(REPO / "jobs" / "traffic-job.timer")
     assert timer["Timer"]["OnCalendar"] == "*-*-* 01:30:00"
     assert timer["Timer"]["Unit"] == "traffic-job.service"
-    cron = [line for line in (REPO / "jobs" / "traffic-job.cron").read_text().splitlines()
-            if line and not line.startswith("#") and "=" not in line.split()[0]]
+    cron = [
+        line
+        for line in (REPO / "jobs" / "traffic-job.cron").read_text().splitlines()
+        if line and not line.startswith("#") and "=" not in line.split()[0]
+    ]
     assert len(cron) == 1
     minute, hour, dom, month, dow, user, *command = cron[0].split()
     assert (minute, hour, dom, month, dow) == ("30", "1", "*", "*", "*")

@@ -11,17 +11,27 @@ import sys
 from datetime import datetime
 
 import pytest
+from rel_support import query
 
 from app.common.processes import owner_alive, process_token
 from app.store import Database, VideoRecord, manifest, video_id_for
-from rel_support import query
 
 
 def _video(owner_pid: int) -> VideoRecord:
     sha = hashlib.sha256(b"clip").hexdigest()
-    return VideoRecord(video_id=video_id_for(sha), camera_id="c1", path="/videos/c1.mp4", sha256=sha, size_bytes=1,
-                       recorded_at=datetime(2024, 1, 1), start_source="filename", model_sha256="m", config_hash="c",
-                       owner_pid=owner_pid, owner_host=socket.gethostname())
+    return VideoRecord(
+        video_id=video_id_for(sha),
+        camera_id="c1",
+        path="/videos/c1.mp4",
+        sha256=sha,
+        size_bytes=1,
+        recorded_at=datetime(2024, 1, 1),
+        start_source="filename",
+        model_sha256="m",
+        config_hash="c",
+        owner_pid=owner_pid,
+        owner_host=socket.gethostname(),
+    )
 
 
 @pytest.fixture

@@ -7,12 +7,16 @@ import shutil
 
 import duckdb
 import pytest
-
 from rel_support import run_cli, unprivileged
 
 READERS = [
-    ["report", "flows"], ["report", "summary"], ["report", "speeds"], ["report", "dwell"], ["report", "movements"],
-    ["report", "accuracy"], ["labels", "export"],
+    ["report", "flows"],
+    ["report", "summary"],
+    ["report", "speeds"],
+    ["report", "dwell"],
+    ["report", "movements"],
+    ["report", "accuracy"],
+    ["labels", "export"],
 ]
 
 

@@ -9,7 +9,6 @@ import subprocess
 import threading
 
 import pytest
-
 from rel_support import (
     assert_no_half_written_video,
     per_video_snapshot,

@@ -7,10 +7,10 @@ import json
 import shutil
 
 import pytest
+from rel_support import Archive, run_cli
 
 from app.config import load_job
 from app.job.status import job_status
-from rel_support import Archive, run_cli
 
 
 @pytest.fixture

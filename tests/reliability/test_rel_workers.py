@@ -24,7 +24,7 @@ def _session(sid: int) -> list[int]:
             stat = (entry / "stat").read_text()
         except OSError:
             continue
-        fields = stat[stat.rindex(")") + 2:].split()  # after "pid (comm) ": state ppid pgrp session ...
+        fields = stat[stat.rindex(")") + 2 :].split()  # after "pid (comm) ": state ppid pgrp session ...
         if fields[0] != "Z" and int(fields[3]) == sid:
             members.append(int(entry.name))
     return members
@@ -65,9 +65,19 @@ def test_the_wrapper_returns_when_the_job_exits_though_an_orphan_holds_its_outpu
     log = tmp_path / "nightly.log"
     try:
         done = subprocess.run(
-            [sys.executable, str(WRAPPER), "--job", str(tmp_path / "job.toml"), "--log", str(log),
-             "--traffic-job", str(fake_job)],
-            capture_output=True, text=True, timeout=30,
+            [
+                sys.executable,
+                str(WRAPPER),
+                "--job",
+                str(tmp_path / "job.toml"),
+                "--log",
+                str(log),
+                "--traffic-job",
+                str(fake_job),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=30,
         )
         assert done.returncode == 1
         text = log.read_text()

@@ -61,12 +61,12 @@ def test_ratio_interval_is_the_exact_poisson_one() -> None:
 def test_windows_compare_manual_and_counted_per_line_direction_and_class(db: Database) -> None:
     _manual(
         db,
-        ("main_road", "southbound", "car", 0, 15, 3),     # counted: cars at 07:02 and 07:05
-        ("main_road", "southbound", "all", 0, 60, 10),    # 3 + 1 + 0 + 2
-        ("main_road", "all", "all", 45, 60, 2),           # 07:50 van, 07:55 car; no northbound in it
-        ("main_road", "northbound", "bus", 75, 90, 0),    # the bus at 08:20
+        ("main_road", "southbound", "car", 0, 15, 3),  # counted: cars at 07:02 and 07:05
+        ("main_road", "southbound", "all", 0, 60, 10),  # 3 + 1 + 0 + 2
+        ("main_road", "all", "all", 45, 60, 2),  # 07:50 van, 07:55 car; no northbound in it
+        ("main_road", "northbound", "bus", 75, 90, 0),  # the bus at 08:20
         ("main_road", "southbound", "car", 110, 130, 4),  # video ends at 09:00: 10 of the 20 minutes recorded
-        ("main_road", "southbound", "all", 90, 105, 2),   # 08:31 car, 08:35 of unknown class
+        ("main_road", "southbound", "all", 90, 105, 2),  # 08:31 car, 08:35 of unknown class
     )
     report = accuracy_report(db)
     rows = _by_key(report.windows)
@@ -115,7 +115,9 @@ def test_reviews_change_counted_and_give_the_confusion(db: Database) -> None:
     after = {r["class"]: (r["counted"], r["reviewed"], r["error"]) for r in report.windows.records()}
     assert after == {"car": (1, 1, 0), "bus": (0, 0, 0), "van": (1, 1, 0)}
     assert [(r["counted_class"], r["reviewed_as"], r["crossings"], r["share"]) for r in report.confusion.records()] == [
-        ("car", "car", 1, 0.5), ("car", "counted twice", 1, 0.5), ("bus", "van", 1, 1.0),
+        ("car", "car", 1, 0.5),
+        ("car", "counted twice", 1, 0.5),
+        ("bus", "van", 1, 1.0),
     ]
 
 

@@ -30,7 +30,7 @@ def test_preview_draws_points_and_a_ten_metre_grid() -> None:
     image = preview_zones(zones)
     assert not colour_mask(plain, GRID_BGR).any() and not colour_mask(plain, POINT_BGR).any()
     for u, v in zones.calibration.image_points:  # a ring round every calibration point
-        ring = colour_mask(image, POINT_BGR)[int(v) - 8:int(v) + 9, int(u) - 8:int(u) + 9]
+        ring = colour_mask(image, POINT_BGR)[int(v) - 8 : int(v) + 9, int(u) - 8 : int(u) + 9]
         assert ring.sum() > 10
     # Lines across the road lie at ground x = 0, +-10 m, ...: on the near kerb (row 281) that is every 161 px,
     # on row 100, far away, every 99 px (x = 320 itself is under the count line).

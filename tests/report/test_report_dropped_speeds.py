@@ -21,11 +21,13 @@ def test_speeds_report_says_how_many_impossible_speeds_were_dropped(tmp_path: Pa
     db = build_database(tmp_path / "traffic.duckdb")
     before = {(r["direction"], r["class"]): r["vehicles"] for r in speeds_report(db.path, camera="c010").records()}
     with db.transaction() as connection:  # two crossings as a max_speed_kmh of their analysis leaves them
-        connection.execute(sa.text(
-            "UPDATE line_crossings SET dropped_speed_kmh = 9000 + speed_kmh, speed_kmh = NULL WHERE rowid IN "
-            "(SELECT rowid FROM line_crossings WHERE speed_kmh IS NOT NULL AND direction = 'southbound' "
-            "ORDER BY ts LIMIT 2)"
-        ))
+        connection.execute(
+            sa.text(
+                "UPDATE line_crossings SET dropped_speed_kmh = 9000 + speed_kmh, speed_kmh = NULL WHERE rowid IN "
+                "(SELECT rowid FROM line_crossings WHERE speed_kmh IS NOT NULL AND direction = 'southbound' "
+                "ORDER BY ts LIMIT 2)"
+            )
+        )
     table = speeds_report(db.path, camera="c010")
     assert table.params["dropped_speeds"] == 2
     after = {(r["direction"], r["class"]): r["vehicles"] for r in table.records()}

@@ -11,8 +11,17 @@ from app.store import Database
 
 def test_dwell_statistics_leave_truncated_visits_out(report_db: Database) -> None:
     table = dwell_report(report_db.path, camera="c010")
-    assert table.columns == ("camera_id", "zone_id", "class", "visits", "truncated_visits",
-                             "mean_dwell_s", "p50_dwell_s", "p85_dwell_s", "max_dwell_s")
+    assert table.columns == (
+        "camera_id",
+        "zone_id",
+        "class",
+        "visits",
+        "truncated_visits",
+        "mean_dwell_s",
+        "p50_dwell_s",
+        "p85_dwell_s",
+        "max_dwell_s",
+    )
     rows = {r["class"]: r for r in table.records()}
     assert list(rows) == ["car", "bus"]  # report class order
     car = rows["car"]
@@ -45,8 +54,11 @@ def test_od_matrix_has_every_origin_destination_pair(report_db: Database) -> Non
     # origins: car_park, north; destinations: car_park, south
     assert set(cells) == {("car_park", "car_park"), ("car_park", "south"), ("north", "car_park"), ("north", "south")}
     assert (cells[("north", "car_park")]["car"], cells[("north", "car_park")]["total"]) == (3, 3)
-    assert (cells[("north", "south")]["car"], cells[("north", "south")]["bus"], cells[("north", "south")]["total"]) \
-        == (2, 1, 3)
+    assert (cells[("north", "south")]["car"], cells[("north", "south")]["bus"], cells[("north", "south")]["total"]) == (
+        2,
+        1,
+        3,
+    )
     assert cells[("car_park", "south")]["total"] == 0 and cells[("car_park", "car_park")]["total"] == 0
 
 

@@ -18,14 +18,29 @@ from .report_builders import CROSSINGS, DAY, SOUTHBOUND_15MIN, START
 
 
 def _series(table, camera="c010", line="main_road", direction="southbound", column="total") -> list:
-    return [r[column] for r in table.records()
-            if (r["camera_id"], r["line_id"], r["direction"]) == (camera, line, direction)]
+    return [
+        r[column]
+        for r in table.records()
+        if (r["camera_id"], r["line_id"], r["direction"]) == (camera, line, direction)
+    ]
 
 
 def test_fifteen_minute_rows_cover_the_video_with_zero_intervals(report_db: Database) -> None:
     table = flows_report(report_db.path, camera="c010")
-    assert table.columns == ("camera_id", "line_id", "direction", "interval_start", "interval_end",
-                             "car", "bus", "truck", "van", "unknown", "total", "video_min")
+    assert table.columns == (
+        "camera_id",
+        "line_id",
+        "direction",
+        "interval_start",
+        "interval_end",
+        "car",
+        "bus",
+        "truck",
+        "van",
+        "unknown",
+        "total",
+        "video_min",
+    )
     assert len(table) == 2 * 8  # two directions x 07:00 .. 08:45
     assert _series(table) == SOUTHBOUND_15MIN
     assert _series(table, direction="northbound") == [0, 0, 1, 0, 0, 1, 0, 0]
@@ -122,8 +137,10 @@ def test_camera_filter_and_all_cameras(report_db: Database) -> None:
         ({"start": "2024-13-01"}, "--from"),
         ({"end": "yesterday"}, "--to"),
         ({"start": "2024-05-06T09:00", "end": "2024-05-06T08:00"}, "is not before --to 2024-05-06T08:00"),
-        ({"start": "2024-05-07", "end": "2024-05-06"},
-         r"--from 2024-05-07 \(2024-05-07 00:00:00\) is not before --to 2024-05-06 \(the end of that day"),
+        (
+            {"start": "2024-05-07", "end": "2024-05-06"},
+            r"--from 2024-05-07 \(2024-05-07 00:00:00\) is not before --to 2024-05-06 \(the end of that day",
+        ),
     ],
 )
 def test_bad_values_are_config_errors(report_db: Database, kwargs, message) -> None:

@@ -16,8 +16,10 @@ HOSTILE = ["x' OR 1=1 --", "c010' --", "'; DROP TABLE videos; --", 'c010" OR "1"
 
 def _row_counts(db: Database) -> dict[str, int]:
     with db.transaction() as c:
-        return {t: c.execute(sa.text(f"SELECT count(*) FROM {t}")).scalar_one()
-                for t in ("videos", "zones", "line_crossings", "zone_visits", "movements")}
+        return {
+            t: c.execute(sa.text(f"SELECT count(*) FROM {t}")).scalar_one()
+            for t in ("videos", "zones", "line_crossings", "zone_visits", "movements")
+        }
 
 
 @pytest.mark.parametrize("camera", HOSTILE)

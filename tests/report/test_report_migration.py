@@ -13,8 +13,10 @@ def _objects(path: Path) -> set[str]:
     connection = duckdb.connect(str(path), read_only=True)
     try:
         names = {r[0] for r in connection.execute("SELECT table_name FROM information_schema.tables").fetchall()}
-        names |= {r[0] for r in connection.execute(
-            "SELECT function_name FROM duckdb_functions() WHERE NOT internal").fetchall()}
+        names |= {
+            r[0]
+            for r in connection.execute("SELECT function_name FROM duckdb_functions() WHERE NOT internal").fetchall()
+        }
     finally:
         connection.close()
     return names
@@ -42,6 +44,15 @@ def test_view_columns(tmp_path: Path) -> None:
         od = [d[0] for d in connection.execute("SELECT * FROM od_matrix").description]
     finally:
         connection.close()
-    assert dwell == ["camera_id", "zone_id", "class", "visits", "truncated_visits", "mean_dwell_s", "p50_dwell_s",
-                     "p85_dwell_s", "max_dwell_s"]
+    assert dwell == [
+        "camera_id",
+        "zone_id",
+        "class",
+        "visits",
+        "truncated_visits",
+        "mean_dwell_s",
+        "p50_dwell_s",
+        "p85_dwell_s",
+        "max_dwell_s",
+    ]
     assert od == ["camera_id", "from_zone", "to_zone", "class", "vehicles"]

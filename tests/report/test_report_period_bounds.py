@@ -35,7 +35,9 @@ def test_a_to_date_at_the_end_of_the_calendar_is_one_line_and_exit_2(report_db: 
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_a_time_past_the_last_reportable_moment_is_one_line_and_exit_2(report_db: Database, tmp_path: Path, kind) -> None:
+def test_a_time_past_the_last_reportable_moment_is_one_line_and_exit_2(
+    report_db: Database, tmp_path: Path, kind
+) -> None:
     _one_line_exit_2(_report(report_db, kind, tmp_path / "r.csv", "--to", "9999-12-31T23:59"), "--to", "out of range")
 
 

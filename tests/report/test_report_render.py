@@ -69,17 +69,32 @@ def test_render_refuses_a_video_the_database_does_not_know(scene, tmp_path: Path
 
 def test_boxes_are_held_over_the_frames_sampling_skipped() -> None:
     from app.report.render import _FramePoints, _sampling_step
-    from app.types import TrackPoints
+    from app.values import TrackPoints
 
     frames = np.array([0, 3, 6, 3, 6], np.int64)
-    points = TrackPoints(np.array([1, 1, 1, 2, 2], np.int64), frames, frames / 30.0,
-                         np.tile(np.array([[0, 0, 10, 10]], np.float32), (5, 1)), np.ones(5, np.float32),
-                         np.zeros(5, np.int64))
+    points = TrackPoints(
+        np.array([1, 1, 1, 2, 2], np.int64),
+        frames,
+        frames / 30.0,
+        np.tile(np.array([[0, 0, 10, 10]], np.float32), (5, 1)),
+        np.ones(5, np.float32),
+        np.zeros(5, np.int64),
+    )
     step = _sampling_step(points)
     assert step == 3
     held = _FramePoints(points, hold=step - 1)
     assert [sorted(held.at(f).tolist()) for f in range(10)] == [
-        [0], [0], [0], [1, 3], [1, 3], [1, 3], [2, 4], [2, 4], [2, 4], []]
+        [0],
+        [0],
+        [0],
+        [1, 3],
+        [1, 3],
+        [1, 3],
+        [2, 4],
+        [2, 4],
+        [2, 4],
+        [],
+    ]
 
 
 def test_the_panel_goes_to_the_corner_the_paths_cross_least() -> None:
@@ -105,6 +120,7 @@ def test_arrows_carry_short_tags_that_the_panel_spells_out() -> None:
     named, tagged = (draw_zones(background.copy(), zones, alpha=0.0, tags=tags) for tags in (False, True))
     changed = [int((np.abs(image.astype(int) - background).sum(axis=2) > 0).sum()) for image in (named, tagged)]
     assert changed[1] < 0.9 * changed[0], changed  # the names and roles covered more of the picture
-    rows = _panel(["near"], {"near": ["southbound", "northbound"]}, {"near": line.directions},
-                  {("near", "southbound"): 4})
+    rows = _panel(
+        ["near"], {"near": ["southbound", "northbound"]}, {"near": line.directions}, {("near", "southbound"): 4}
+    )
     assert rows == ["near: 1 southbound 4  2 northbound 0"]

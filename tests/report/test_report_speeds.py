@@ -20,7 +20,7 @@ from app.report.speeds import ALL_CLASSES
 from app.report.summary import summary_table
 from app.store import Database, report_queries
 
-from .report_builders import CROSSING_SPEEDS, CROSSINGS, START
+from .report_builders import CROSSING_SPEEDS, CROSSINGS
 
 
 def test_speeds_report_matches_the_view_and_adds_all_classes(report_db: Database) -> None:
@@ -48,8 +48,10 @@ def test_speed_histograms_mark_the_85th_percentile(report_db: Database) -> None:
         speeds = report_queries.crossing_speeds(connection, "c010")
     figure = speeds_figure(speeds, "Speeds")
     axes = [ax for ax in figure.axes if ax.get_title()]
-    assert [ax.get_title().split(": ")[1] for ax in axes] == ["main_road northbound (1 vehicles)",
-                                                              "main_road southbound (14 vehicles)"]
+    assert [ax.get_title().split(": ")[1] for ax in axes] == [
+        "main_road northbound (1 vehicles)",
+        "main_road southbound (14 vehicles)",
+    ]
     south = [s for (d, _, _), s in zip(CROSSINGS, CROSSING_SPEEDS) if d == "southbound" and s is not None]
     v85 = [line for line in axes[1].get_lines() if line.get_label().startswith("v85")]
     assert len(v85) == 1 and v85[0].get_xdata()[0] == pytest.approx(np.percentile(south, 85))
@@ -59,8 +61,10 @@ def test_flow_plots_have_a_panel_per_approach_with_coverage(report_db: Database)
     flows = flows_report(report_db.path, camera="c010", start="2024-05-06T06:00", end="2024-05-06T10:00")
     figure: Figure = flows_figure(flows, per="hour")
     titled = [ax for ax in figure.axes if ax.get_title()]
-    assert [ax.get_title() for ax in titled] == ["Flows, camera c010, main_road southbound",
-                                                 "Flows, camera c010, main_road northbound"]
+    assert [ax.get_title() for ax in titled] == [
+        "Flows, camera c010, main_road southbound",
+        "Flows, camera c010, main_road northbound",
+    ]
     south = titled[0]
     total = next(p for p in south.patches if p.get_label() == "total")
     heights = np.asarray(total.get_data().values)
@@ -82,8 +86,9 @@ def test_only_recorded_drops_intervals_without_video(report_db: Database) -> Non
 
 def test_summary_explains_empty_peak_hour_cells_on_a_short_clip() -> None:
     start = datetime(2024, 5, 6, 7, 0)
-    counts = [{"camera_id": "c", "line_id": "l", "direction": "east", "class": "car", "interval_start": start,
-               "vehicles": 95}]
+    counts = [
+        {"camera_id": "c", "line_id": "l", "direction": "east", "class": "car", "interval_start": start, "vehicles": 95}
+    ]
     lines = [{"camera_id": "c", "line_id": "l", "directions": ["east", "west"]}]
     short = flow_table(counts, lines, {"c": [(start, start + timedelta(seconds=33))]}, 15)
     notes = {(r["line_id"], r["direction"]): r["note"] for r in summary_table(short).records()}
@@ -104,8 +109,9 @@ def test_summary_of_the_database_has_no_note_on_two_full_hours(report_db: Databa
 def test_unknown_camera_is_a_one_line_error(report_db: Database, tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"--camera: unknown camera 'c999' \(the database has c010, c020\)"):
         flows_report(report_db.path, camera="c999")
-    result = CliRunner().invoke(main, ["report", "flows", "--db", str(report_db.path), "--camera", "c999",
-                                       "--out", str(tmp_path / "f.csv")])
+    result = CliRunner().invoke(
+        main, ["report", "flows", "--db", str(report_db.path), "--camera", "c999", "--out", str(tmp_path / "f.csv")]
+    )
     assert result.exit_code == 2 and len(result.output.strip().splitlines()) == 1
     assert not (tmp_path / "f.csv").exists()
 

@@ -11,12 +11,14 @@ from app.analytics.zones import CountLine, parse_zones
 from app.report import preview_zones
 from app.report.drawing import direction_arrows
 
-ZONES = parse_zones({
-    "camera": "c1",
-    "frame_size": [640, 360],
-    "lines": [{"id": "road", "points": [[100, 300], [540, 300]], "directions": ["southbound", "northbound"]}],
-    "polygons": [{"id": "park", "points": [[40, 40], [200, 40], [200, 140], [40, 140]], "roles": ["dwell"]}],
-})
+ZONES = parse_zones(
+    {
+        "camera": "c1",
+        "frame_size": [640, 360],
+        "lines": [{"id": "road", "points": [[100, 300], [540, 300]], "directions": ["southbound", "northbound"]}],
+        "polygons": [{"id": "park", "points": [[40, 40], [200, 40], [200, 140], [40, 140]], "roles": ["dwell"]}],
+    }
+)
 BACKGROUND = 48
 
 
@@ -60,6 +62,6 @@ def test_direction_arrows_follow_the_spec_convention() -> None:
 
 def test_direction_names_stand_on_their_side(tmp_path: Path) -> None:
     image = preview_zones(ZONES, None)
-    yellow = (np.abs(image.astype(int) - (0, 221, 255)).sum(axis=2) < 60)  # the first line's colour (BGR)
+    yellow = np.abs(image.astype(int) - (0, 221, 255)).sum(axis=2) < 60  # the first line's colour (BGR)
     rows = np.flatnonzero(yellow[:, 300:340].any(axis=1))  # the arrows and names stand around the middle
     assert rows.min() < 270 and rows.max() > 330  # text above and below the line

@@ -85,16 +85,32 @@ def main(spec_path: str, report_path: str) -> None:
     os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
     port = _free_port()
     head = subprocess.Popen(
-        [str(RAY), "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(port), "--num-cpus", "2",
-         "--include-dashboard", "false", "--disable-usage-stats", "--temp-dir", str(temp / "r"), "--block"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
+        [
+            str(RAY),
+            "start",
+            "--head",
+            "--node-ip-address",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--num-cpus",
+            "2",
+            "--include-dashboard",
+            "false",
+            "--disable-usage-stats",
+            "--temp-dir",
+            str(temp / "r"),
+            "--block",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
     )
     report: dict = {"scenarios": {}}
     try:
         import ray
 
-        from app.config import load_job
-        from app.config import ScaleConfig
+        from app.config import ScaleConfig, load_job
         from app.job.driver import process_videos
 
         deadline = time.monotonic() + 60

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pyarrow as pa
 import pytest
+from rel_support import Archive, assert_no_half_written_video, snapshot
 
 import app.job.executors.local as local_executors
 from app.common.files import file_sha256
@@ -20,7 +21,6 @@ from app.job.driver import process_videos
 from app.job.shards import ShardKey, read_shard, remove_stale_temporaries, write_shard
 from app.job.worker import VideoTask, run_video_task
 from app.store import video_id_for
-from rel_support import Archive, assert_no_half_written_video, snapshot
 
 SESSION_SCRIPT = Path(__file__).with_name("scale_ray_session.py")
 
@@ -70,8 +70,9 @@ def test_driver_killed_after_shards_landed_resumes_from_them_without_recomputing
         sha = file_sha256(item.path)
         model = file_sha256(scale_archive.detections / f"{item.path.stem}.txt")
         zones = find_camera_zones(config.zones_dir, item.origin.camera_id)
-        record = video_record(item, sha, config.tracking_hash(), model,
-                              analytics_hash=config.analytics.rows_hash(zones_hash(zones)))
+        record = video_record(
+            item, sha, config.tracking_hash(), model, analytics_hash=config.analytics.rows_hash(zones_hash(zones))
+        )
         assert run_video_task(VideoTask(record, config, zones, str(staging))).location
     landed = sorted(p.name for p in staging.iterdir())
     assert len(landed) == 2
@@ -146,8 +147,11 @@ def ray_runs(scale_archive: Archive, tmp_path_factory) -> dict:
         "detections": str(scale_archive.detections),
         "scenarios": {
             "plain": {"db": str(root / "ray.duckdb"), "staging": str(root / "staging-plain")},
-            "killed": {"db": str(root / "killed.duckdb"), "staging": str(root / "staging-killed"),
-                       "kill_worker_after_s": 0.05},
+            "killed": {
+                "db": str(root / "killed.duckdb"),
+                "staging": str(root / "staging-killed"),
+                "kill_worker_after_s": 0.05,
+            },
         },
     }
     (root / "spec.json").write_text(json.dumps(spec))

@@ -9,7 +9,7 @@ import numpy as np
 import sqlalchemy as sa
 
 from app.store import Database, VideoRecord, video_id_for
-from app.types import TrackPoints, TrackSummary
+from app.values import TrackPoints, TrackSummary
 
 RECORDED_AT = datetime(2024, 5, 6, 7, 0, 0)
 

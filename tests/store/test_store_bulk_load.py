@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import time
 
-from app.store import Database, results
 from store_builders import count, make_result, make_video
+
+from app.store import Database, results
 
 
 def test_a_million_points_load_in_one_transaction(db: Database, capsys) -> None:

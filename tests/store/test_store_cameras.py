@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import pytest
 import sqlalchemy as sa
+from store_builders import count
 
 from app.store import Database
 from app.store.cameras import upsert_camera
 from app.store.schema import cameras, zones
-from store_builders import count
 
 LINE = {
     "zone_id": "main_road",

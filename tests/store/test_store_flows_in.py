@@ -9,10 +9,10 @@ import numpy as np
 import pyarrow as pa
 import pytest
 import sqlalchemy as sa
+from store_builders import RECORDED_AT, make_result, make_video
 
 from app.store import Database, results
 from app.store.times import utc_now
-from store_builders import RECORDED_AT, make_result, make_video
 
 T0 = RECORDED_AT
 

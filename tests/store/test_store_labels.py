@@ -5,10 +5,10 @@ from __future__ import annotations
 from datetime import datetime
 
 import pytest
+from store_builders import make_result, make_video
 
 from app.store import Database, results
 from app.store import labels as label_store
-from store_builders import make_result, make_video
 
 WHEN = datetime(2024, 5, 7, 9, 30)
 

@@ -7,10 +7,10 @@ from datetime import datetime, timedelta, timezone
 
 import pytest
 import sqlalchemy as sa
+from store_builders import count, make_events, make_result, make_video
 
 from app.store import Database, VideoRecord, manifest, queries, results, video_id_for
 from app.store.schema import runs, videos
-from store_builders import count, make_events, make_result, make_video
 
 
 def _video_row(db: Database, video_id: int) -> dict:
@@ -55,7 +55,10 @@ def test_lookup_follows_the_video_through_its_states(db: Database) -> None:
     db.run(results.write_video_result, video, summary, points, {}, run_id)
     found = db.run(manifest.lookup_video, video.sha256)
     assert (found["video_id"], found["status"], found["model_sha256"], found["config_hash"]) == (
-        video.video_id, "done", "m1", "c1",
+        video.video_id,
+        "done",
+        "m1",
+        "c1",
     )
     row = _video_row(db, video.video_id)
     assert row["owner_pid"] is None and row["error"] is None and row["run_id"] == run_id

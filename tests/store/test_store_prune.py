@@ -13,14 +13,14 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from store_builders import count, make_events, make_result, make_video
 
-from app.cli import main
-from app.job.analyze import PointsPrunedError, reanalyse_video
 from app.analytics.zones import parse_zones
+from app.cli import main
 from app.config import AnalyticsConfig
+from app.job.reanalysis import PointsPrunedError, reanalyse_video
 from app.store import Database, queries, results
 from app.store.prune import prune_points
-from store_builders import count, make_events, make_result, make_video
 
 OLD, NEW = datetime(2024, 5, 6, 7), datetime(2024, 6, 6, 7)
 CUTOFF = datetime(2024, 6, 1)
@@ -72,8 +72,13 @@ def test_a_video_whose_tracks_end_after_the_date_keeps_its_points(db: Database) 
 def test_pruned_video_refuses_reanalysis_and_a_new_result_clears_the_mark(db: Database) -> None:
     old, _ = _archive(db)
     db.run(prune_points, CUTOFF)
-    zones = parse_zones({"camera": "c010", "frame_size": [1920, 1080],
-                         "lines": [{"id": "l", "points": [[0, 500], [1920, 500]], "directions": ["a", "b"]}]})
+    zones = parse_zones(
+        {
+            "camera": "c010",
+            "frame_size": [1920, 1080],
+            "lines": [{"id": "l", "points": [[0, 500], [1920, 500]], "directions": ["a", "b"]}],
+        }
+    )
     crossings = count(db, "SELECT count(*) FROM line_crossings WHERE video_id = :v", v=old)
     with pytest.raises(PointsPrunedError, match="db prune"):
         reanalyse_video(db, old, zones, AnalyticsConfig())

@@ -8,10 +8,10 @@ import numpy as np
 import pyarrow as pa
 import pytest
 import sqlalchemy as sa
+from store_builders import RECORDED_AT, count, make_events, make_result, make_video
 
 from app.store import Database, manifest, results
 from app.store.schema import line_crossings, track_points, tracks, zone_visits
-from store_builders import RECORDED_AT, count, make_events, make_result, make_video
 
 PER_VIDEO = ("tracks", "track_points", "line_crossings", "zone_visits", "movements")
 
@@ -25,13 +25,19 @@ def test_rows_land_with_absolute_times_and_class_names(db: Database) -> None:
     summary, points = make_result(n_tracks=5, points_per_track=4)
     db.run(results.write_video_result, video, summary, points, make_events(), run_id=1)
     assert _counts(db, video.video_id) == {
-        "tracks": 5, "track_points": 20, "line_crossings": 2, "zone_visits": 1, "movements": 1,
+        "tracks": 5,
+        "track_points": 20,
+        "line_crossings": 2,
+        "zone_visits": 1,
+        "movements": 1,
     }
     with db.transaction() as c:
         rows = c.execute(sa.select(tracks).order_by(tracks.c.track_id)).mappings().all()
-        point = c.execute(
-            sa.select(track_points).where(track_points.c.track_id == 3, track_points.c.frame == 4)
-        ).mappings().one()
+        point = (
+            c.execute(sa.select(track_points).where(track_points.c.track_id == 3, track_points.c.frame == 4))
+            .mappings()
+            .one()
+        )
         visit = c.execute(sa.select(zone_visits)).mappings().one()
     # classes k % 5 - 1: -1 is 'unknown', then car, bus, truck, van
     assert [r["class"] for r in rows] == ["unknown", "car", "bus", "truck", "van"]
@@ -50,13 +56,21 @@ def test_rewrite_replaces_rows_without_duplicates(db: Database) -> None:
     db.run(results.write_video_result, video, summary, points, make_events(), 1)
     db.run(results.write_video_result, video, summary, points, make_events(), 1)  # a rerun with the same result
     assert _counts(db, video.video_id) == {
-        "tracks": 6, "track_points": 30, "line_crossings": 2, "zone_visits": 1, "movements": 1,
+        "tracks": 6,
+        "track_points": 30,
+        "line_crossings": 2,
+        "zone_visits": 1,
+        "movements": 1,
     }
     smaller_summary, smaller_points = make_result(2, 3)
     crossings_only = {"line_crossings": make_events()["line_crossings"]}
     db.run(results.write_video_result, video, smaller_summary, smaller_points, crossings_only, 2)
     assert _counts(db, video.video_id) == {
-        "tracks": 2, "track_points": 6, "line_crossings": 2, "zone_visits": 0, "movements": 0,
+        "tracks": 2,
+        "track_points": 6,
+        "line_crossings": 2,
+        "zone_visits": 0,
+        "movements": 0,
     }
     assert _counts(db, neighbour.video_id)["track_points"] == 30
     assert count(db, "SELECT count(*) FROM videos") == 2
@@ -154,9 +168,15 @@ def test_write_events_replaces_only_events(db: Database) -> None:
     video = make_video()
     summary, points = make_result(3, 3)
     db.run(results.write_video_result, video, summary, points, make_events(), 1)
-    db.run(results.write_events, video.video_id, {"line_crossings": make_events(seconds=(1.0, 2.0, 3.0))["line_crossings"]})
+    db.run(
+        results.write_events, video.video_id, {"line_crossings": make_events(seconds=(1.0, 2.0, 3.0))["line_crossings"]}
+    )
     assert _counts(db, video.video_id) == {
-        "tracks": 3, "track_points": 9, "line_crossings": 3, "zone_visits": 0, "movements": 0,
+        "tracks": 3,
+        "track_points": 9,
+        "line_crossings": 3,
+        "zone_visits": 0,
+        "movements": 0,
     }
 
 
@@ -165,17 +185,27 @@ def test_tracks_per_class_sample_and_user_sql(db: Database) -> None:
     db.run(results.write_video_result, a, *make_result(10, 2), {}, 1)
     db.run(results.write_video_result, b, *make_result(3, 2), {}, 1)
     with db.transaction() as c:
-        rows = c.execute(
-            sa.text(
-                "SELECT v.camera_id, v.video_id, v.path, t.class, count(*) AS tracks "
-                "FROM tracks t JOIN videos v USING (video_id) GROUP BY ALL ORDER BY ALL"
+        rows = (
+            c.execute(
+                sa.text(
+                    "SELECT v.camera_id, v.video_id, v.path, t.class, count(*) AS tracks "
+                    "FROM tracks t JOIN videos v USING (video_id) GROUP BY ALL ORDER BY ALL"
+                )
             )
-        ).mappings().all()
+            .mappings()
+            .all()
+        )
     per_video = {(r["camera_id"], r["class"]): r["tracks"] for r in rows}
     # classes k % 5 - 1 for k in 0..9: two of each, unknown included
     assert per_video == {
-        ("c010", "car"): 2, ("c010", "bus"): 2, ("c010", "truck"): 2, ("c010", "van"): 2, ("c010", "unknown"): 2,
-        ("c011", "car"): 1, ("c011", "bus"): 1, ("c011", "unknown"): 1,
+        ("c010", "car"): 2,
+        ("c010", "bus"): 2,
+        ("c010", "truck"): 2,
+        ("c010", "van"): 2,
+        ("c010", "unknown"): 2,
+        ("c011", "car"): 1,
+        ("c011", "bus"): 1,
+        ("c011", "unknown"): 1,
     }
     # the same question the way an engineer types it
     with db.transaction() as c:
@@ -206,10 +236,22 @@ def test_flows_15min_groups_crossings_by_camera_line_direction_class_and_quarter
         )
 
     # 07:10:00 and 07:14:59 fall in 07:00-07:15, 07:15:00 and 07:29:00 in 07:15-07:30
-    db.run(results.write_video_result, 
-        a, summary, points,
-        {"line_crossings": crossings([(0, "south", "car"), (299, "south", "car"), (300, "south", "car"),
-                                      (1140, "south", "bus"), (60, "north", "car")])},
+    db.run(
+        results.write_video_result,
+        a,
+        summary,
+        points,
+        {
+            "line_crossings": crossings(
+                [
+                    (0, "south", "car"),
+                    (299, "south", "car"),
+                    (300, "south", "car"),
+                    (1140, "south", "bus"),
+                    (60, "north", "car"),
+                ]
+            )
+        },
         1,
     )
     db.run(results.write_video_result, b, summary, points, {"line_crossings": crossings([(0, "south", "car")])}, 1)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
 
-from app.store import Database, manifest, results
 from store_builders import count, make_events, make_result, make_video
+
+from app.store import Database, manifest, results
 
 
 def test_parallel_writers_in_one_process(db: Database) -> None:

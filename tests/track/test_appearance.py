@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from app.common.boxes import box_iou
 from app.config import TrackerConfig
 from app.track.embedder import Embedder
-from app.common.boxes import box_iou
 from app.track.tracker import Tracker
-from app.types import Detections
+from app.values import Detections
 from tests.fake_embedders import TruthEmbedder, WrongWidthEmbedder
 
 IMAGE = np.zeros((8, 8, 3), np.uint8)

@@ -11,7 +11,7 @@ from app.config import TrackerConfig, load_job, tracker_preset
 from app.track.observation_matching import match_by_observation, reach_cost
 from app.track.refine import Fragments, interpolate_gaps, link_fragments, refine_tracks
 from app.track.tracker import Tracker
-from app.types import Detections, TrackPoints
+from app.values import Detections, TrackPoints
 
 COUNTING = tracker_preset("counting")
 
@@ -24,7 +24,9 @@ def _run(config: TrackerConfig, frames: list[list[list[float]]], fps: float, con
     """Track per-frame box lists (frame i at i / fps seconds); returns the finished points and summary."""
     tracker = Tracker(config)
     for i, boxes in enumerate(frames):
-        tracker.update(Detections.from_arrays(np.reshape(boxes, (-1, 4)), [conf] * len(boxes), [0] * len(boxes)), i, i / fps)
+        tracker.update(
+            Detections.from_arrays(np.reshape(boxes, (-1, 4)), [conf] * len(boxes), [0] * len(boxes)), i, i / fps
+        )
     return tracker.finish()
 
 
@@ -239,8 +241,14 @@ def test_interpolation_inside_a_track_only_up_to_its_limit():
     assert filled.interpolated.tolist() == [False, True, True, False, False]
 
 
-WEAK = dataclasses.replace(COUNTING, rescue_min_hits=3, rescue_min_s=1.0, tentative_max_gap_s=0.45,
-                           link_max_distance=2.0, rescue_min_density=0.2)
+WEAK = dataclasses.replace(
+    COUNTING,
+    rescue_min_hits=3,
+    rescue_min_s=1.0,
+    tentative_max_gap_s=0.45,
+    link_max_distance=2.0,
+    rescue_min_density=0.2,
+)
 
 
 def _scattered(fps: float, seconds: float, speed_px_s: float, every: int) -> list[list[list[float]]]:

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.common.motfile import read_mot, write_mot
 from app.config import TrackerConfig
 from app.errors import ConfigError
-from app.common.motfile import read_mot, write_mot
 from app.track.mot_tracking import sequence_name, track_file, track_path
 
 

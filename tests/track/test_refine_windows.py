@@ -11,11 +11,17 @@ import pytest
 
 from app.config import tracker_preset
 from app.track.tracker import Tracker
-from app.types import Detections, TrackPoints, TrackSummary
+from app.values import Detections, TrackPoints, TrackSummary
 
 FPS = 10.0
-WEAK = {"rescue_min_hits": 3, "rescue_min_s": 1.0, "rescue_min_density": 0.3, "tentative_max_gap_s": 0.45,
-        "link_max_distance": 2.0, "interpolate_max_gap_s": 1.0}
+WEAK = {
+    "rescue_min_hits": 3,
+    "rescue_min_s": 1.0,
+    "rescue_min_density": 0.3,
+    "tentative_max_gap_s": 0.45,
+    "link_max_distance": 2.0,
+    "interpolate_max_gap_s": 1.0,
+}
 
 
 def road(n_frames: int, seed: int, weak: bool = False) -> list[Detections]:
@@ -71,8 +77,19 @@ def run(config, frames: list[Detections], drain_every: int = 0) -> tuple[TrackPo
 
 def digest(points: TrackPoints, summary: TrackSummary) -> str:
     h = hashlib.sha256()
-    for column in (points.track_id, points.frame, points.t_seconds, points.xyxy, points.conf, points.cls,
-                   points.interpolated, summary.track_id, summary.cls, summary.n_points, summary.mean_conf):
+    for column in (
+        points.track_id,
+        points.frame,
+        points.t_seconds,
+        points.xyxy,
+        points.conf,
+        points.cls,
+        points.interpolated,
+        summary.track_id,
+        summary.cls,
+        summary.n_points,
+        summary.mean_conf,
+    ):
         h.update(np.ascontiguousarray(column).tobytes())
     return h.hexdigest()
 

@@ -7,7 +7,7 @@ import pytest
 
 from app.config import TrackerConfig
 from app.track.tracker import Tracker
-from app.types import Detections
+from app.values import Detections
 
 
 def dets(*boxes, conf=0.9, cls=0) -> Detections:

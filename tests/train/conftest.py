@@ -23,5 +23,6 @@ def _few_threads():
 def tiny_dataset(tmp_path_factory) -> Path:
     """DATA.yaml of 2 train clips and 1 val clip, 2 s each at 320 x 180, every 5th frame (12 images)."""
     root = tmp_path_factory.mktemp("tiny_synthetic")
-    return synthetic_dataset(root, n_clips=2, seed=7, val_clips=1, duration_s=2.0, frame_step=5, size=(320, 180),
-                             min_box_px=4.0)
+    return synthetic_dataset(
+        root, n_clips=2, seed=7, val_clips=1, duration_s=2.0, frame_step=5, size=(320, 180), min_box_px=4.0
+    )

@@ -27,7 +27,7 @@ def painted(seed: int, size=(90, 160)) -> Sample:
     for k, (x0, x1) in enumerate([(10, 60), (90, 150)]):
         y0 = int(rng.integers(5, 40))
         c = int(rng.integers(0, 4))
-        image[y0:y0 + 40, x0:x1] = COLOURS[c]
+        image[y0 : y0 + 40, x0:x1] = COLOURS[c]
         boxes.append([x0, y0, x1, y0 + 40])
         classes.append(c)
     return Sample(image, np.array(boxes, np.float32), np.array(classes, np.int64))

@@ -83,13 +83,25 @@ def test_voc_class_map_renames(tmp_path):
     ("xml", "line", "message"),
     [
         ("<annotation>\n<object><name>car</name>\n<bndbox><xmin>1</xmin></bndbox>\n</annotation>", 4, "malformed XML"),
-        ("<annotation>\n<object><name>car</name>\n<bndbox><xmin>1</xmin><ymin>1</ymin><xmax>5</xmax></bndbox>"
-         "</object>\n</annotation>", 3, "lacks <ymax>"),
-        ("<annotation>\n<object>\n<name>car</name>\n<bndbox><xmin>1</xmin><ymin>1</ymin>\n<xmax>five</xmax>"
-         "<ymax>5</ymax></bndbox></object>\n</annotation>", 5, "not a number"),
+        (
+            "<annotation>\n<object><name>car</name>\n<bndbox><xmin>1</xmin><ymin>1</ymin><xmax>5</xmax></bndbox>"
+            "</object>\n</annotation>",
+            3,
+            "lacks <ymax>",
+        ),
+        (
+            "<annotation>\n<object>\n<name>car</name>\n<bndbox><xmin>1</xmin><ymin>1</ymin>\n<xmax>five</xmax>"
+            "<ymax>5</ymax></bndbox></object>\n</annotation>",
+            5,
+            "not a number",
+        ),
         ("<annotation>\n<object><bndbox/></object>\n</annotation>", 2, "has no <name>"),
-        ("<annotation>\n<object><name>car</name>\n<bndbox><xmin>9</xmin><ymin>1</ymin><xmax>5</xmax><ymax>5</ymax>"
-         "</bndbox></object>\n</annotation>", 3, "xmax < xmin"),
+        (
+            "<annotation>\n<object><name>car</name>\n<bndbox><xmin>9</xmin><ymin>1</ymin><xmax>5</xmax><ymax>5</ymax>"
+            "</bndbox></object>\n</annotation>",
+            3,
+            "xmax < xmin",
+        ),
     ],
 )
 def test_bad_voc_xml_names_file_and_line(tmp_path, xml, line, message):

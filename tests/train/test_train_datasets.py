@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from app import CLASS_NAMES
-from app.errors import ConfigError, InputFormatError
 from app.common.motfile import read_mot
+from app.errors import ConfigError, InputFormatError
 from app.train.datasets import (
     YoloDataset,
     label_path,
@@ -117,8 +117,17 @@ def test_synthetic_dataset_labels_follow_gt_without_occluded_boxes(tmp_path, mon
         return real(video, gt, *args)
 
     monkeypatch.setattr(synthetic, "_write_frames", spy)
-    data_yaml = synthetic_dataset(tmp_path, n_clips=1, seed=3, val_clips=1, duration_s=3.0, frame_step=10,
-                                  size=(320, 180), min_visibility=0.3, min_box_px=4.0)
+    data_yaml = synthetic_dataset(
+        tmp_path,
+        n_clips=1,
+        seed=3,
+        val_clips=1,
+        duration_s=3.0,
+        frame_step=10,
+        size=(320, 180),
+        min_visibility=0.3,
+        min_box_px=4.0,
+    )
     data = read_data_yaml(data_yaml)
     train = YoloDataset(data, "train")
     assert len(train) == 3 and [p.name for p in train.images][0] == "s0003_f00000.png"

@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 
-from app.config import DetectorConfig
-from app.detect.weights_file import read_weights
-from app.detect.detector import load_detector
-from app.evaluate.detection import GroundTruthBoxes, evaluate_detections
 from app.common.motfile import read_mot
+from app.config import DetectorConfig
+from app.detect.detector import load_detector
+from app.detect.weights_file import read_weights
+from app.evaluate.detection import GroundTruthBoxes, evaluate_detections
 from app.video.reader import read_frames
 from app.video.scene import SceneSpec
 from app.video.synthetic import render_scene

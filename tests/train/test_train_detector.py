@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-
 import csv
 from pathlib import Path
 
@@ -13,10 +12,10 @@ import torch
 import app.train.detector as training
 from app.config import DetectorConfig
 from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
-from app.detect.weights_file import read_weights
 from app.detect.classmap import COCO_NAMES
 from app.detect.detector import load_detector
 from app.detect.model import build_model
+from app.detect.weights_file import read_weights
 from app.errors import WeightsError
 from app.train.detector import STATE_FILE, train_detector
 from app.train.init import PRIOR_OBJECTS_PER_640, load_matching_weights
@@ -97,8 +96,12 @@ def test_init_from_checkpoint_keeps_backbone_starts_aifi_fresh_and_skips_head(tm
     assert set(report.shape_mismatch) == {f"layers.24.m.{i}.{p}" for i in range(3) for p in ("weight", "bias")}
     assert "AIFI" not in report.summary() and "layers.24" in report.summary()
     ours, theirs = model.state_dict(), source.state_dict()
-    for key in ("layers.0.conv.weight", "layers.8.m.0.cv2.bn.running_var", "layers.23.cv3.conv.weight",
-                "layers.24.anchors"):
+    for key in (
+        "layers.0.conv.weight",
+        "layers.8.m.0.cv2.bn.running_var",
+        "layers.23.cv3.conv.weight",
+        "layers.24.anchors",
+    ):
         assert torch.equal(ours[key], theirs[key])
     # the refitted head starts from the objectness prior, not from the checkpoint
     obj_bias = model.head.m[0].bias.view(3, -1)[:, 4]

@@ -23,12 +23,14 @@ def rows(level) -> set[tuple]:
 
 
 def test_anchor_matching_hand_case():
-    targets = torch.tensor([
-        # image, cls, cx, cy, w, h (px). At stride 8: centre (2.6, 3.375) cells, size 1.5 x 1.75 cells.
-        [0, 1, 20.8, 27.0, 12.0, 14.0],
-        # centre (0.25, 7.5): next to the left edge and exactly mid-cell vertically, so no neighbour cells.
-        [1, 0, 2.0, 60.0, 10.0, 13.0],
-    ])
+    targets = torch.tensor(
+        [
+            # image, cls, cx, cy, w, h (px). At stride 8: centre (2.6, 3.375) cells, size 1.5 x 1.75 cells.
+            [0, 1, 20.8, 27.0, 12.0, 14.0],
+            # centre (0.25, 7.5): next to the left edge and exactly mid-cell vertically, so no neighbour cells.
+            [1, 0, 2.0, 60.0, 10.0, 13.0],
+        ]
+    )
     p3, p4, p5 = match_anchors(targets, ANCHORS, STRIDES, GRIDS, anchor_t=4.0)
     # All three P3 anchors are within 4x of both targets in width and height; the P4/P5 anchors are not.
     assert len(p4.image) == 0 and len(p5.image) == 0

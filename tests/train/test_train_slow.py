@@ -24,12 +24,28 @@ LOSSES = ("box_loss", "obj_loss", "cls_loss")
 
 @pytest.mark.slow
 def test_training_from_scratch_lowers_the_loss_and_beats_chance_on_a_held_out_clip(tmp_path):
-    data_yaml = synthetic_dataset(tmp_path / "data", n_clips=4, seed=200, val_clips=1, test_clips=1,
-                                  duration_s=12.0, frame_step=4, class_mix=(0.5, 0.5, 0.0, 0.0))
+    data_yaml = synthetic_dataset(
+        tmp_path / "data",
+        n_clips=4,
+        seed=200,
+        val_clips=1,
+        test_clips=1,
+        duration_s=12.0,
+        frame_step=4,
+        class_mix=(0.5, 0.5, 0.0, 0.0),
+    )
     best = train_detector(
-        data_yaml, "yolov5n-aifi", epochs=4, batch=8, img_size=IMG_SIZE, out_dir=tmp_path / "run", progress=False,
+        data_yaml,
+        "yolov5n-aifi",
+        epochs=4,
+        batch=8,
+        img_size=IMG_SIZE,
+        out_dir=tmp_path / "run",
+        progress=False,
         hyper=Hyper(optimizer="AdamW", lr0=2e-3, warmup_epochs=1.0, bn_momentum=0.1),
-        augment=AugmentConfig(scale=0.3), close_mosaic=2, seed=200,
+        augment=AugmentConfig(scale=0.3),
+        close_mosaic=2,
+        seed=200,
     )
     with (tmp_path / "run" / "results.csv").open() as handle:
         epochs = list(csv.DictReader(handle))

@@ -24,9 +24,11 @@ from app.ui.server import UiConfig, create_app
 TOKEN = "hardening-token"
 AUTH = {"X-Traffic-Job-Token": TOKEN}
 SAOYAN = Path(__file__).resolve().parents[2] / "zones" / "saoyan.yaml"
-ALIAS_BOMB = "camera: bomb\nframe_size: [640, 360]\na0: &a0 [x, x, x, x, x, x, x, x, x]\n" + "".join(
-    f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]\n" for i in range(1, 7)
-) + "name: *a6\n"
+ALIAS_BOMB = (
+    "camera: bomb\nframe_size: [640, 360]\na0: &a0 [x, x, x, x, x, x, x, x, x]\n"
+    + "".join(f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]\n" for i in range(1, 7))
+    + "name: *a6\n"
+)
 """Under 1 KB whose ``name`` is 9**7 (4.8 million) strings to a plain YAML loader: printing it in the error
 message took seconds and hundreds of MB (one level more: nine times that)."""
 
@@ -111,9 +113,7 @@ def test_unprintable_line_ids_are_refused_on_save(client, zones_dir, bad_id):
     body = _edited_saoyan(client)
     body["lines"][0]["id"] = bad_id
     before = (zones_dir / "saoyan.yaml").read_bytes()
-    response = client.post(
-        "/api/zones/saoyan", data=json.dumps(body), content_type="application/json", headers=AUTH
-    )
+    response = client.post("/api/zones/saoyan", data=json.dumps(body), content_type="application/json", headers=AUTH)
     assert response.status_code == 400
     error = response.get_json()["error"]
     assert "lines[0].id" in error and "unprintable character" in error and "\n" not in error
@@ -200,4 +200,3 @@ def test_a_port_already_in_use_is_a_one_line_error_with_exit_2(database, zones_d
     assert result.exit_code == 2, result.output
     assert f"cannot serve on 127.0.0.1 port {port}" in result.output
     assert "Traceback" not in result.output
-

@@ -23,9 +23,12 @@ from app.store import labels as label_store
 from app.store import queries, report_queries
 from app.store.database import Database
 from app.ui.server import UiConfig, create_app
-from tests.ui.conftest import TOKEN, sql as _sql
+from tests.ui.conftest import TOKEN
+from tests.ui.conftest import sql as _sql
 
 AUTH = {"X-Traffic-Job-Token": TOKEN}
+
+
 @pytest.fixture()
 def review_client(review_db, ui_dirs):
     return create_app(UiConfig(review_db, ui_dirs[1], None, "tester", token=TOKEN)).test_client()

@@ -260,7 +260,8 @@ def test_decoder_problems_reach_stderr_only_as_our_errors(short_clip: Path, tmp_
     not_video, truncated = tmp_path / "notes.mp4", tmp_path / "cut.avi"
     not_video.write_text("a shopping list\n" * 50)
     truncated.write_bytes(short_clip.read_bytes()[:30_000])
-    done = subprocess.run([sys.executable, "-c", QUIET_PROBE, str(not_video), str(truncated)],
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-c", QUIET_PROBE, str(not_video), str(truncated)], capture_output=True, text=True, timeout=120
+    )
     assert done.stderr == ""
     assert "notes.mp4: not a readable video" in done.stdout and "cut.avi: decoding stopped" in done.stdout

@@ -41,8 +41,9 @@ def test_an_eastbound_track_crosses_once_and_moves_west_to_east() -> None:
     mid = [v for v in truth["zone_visits"] if v["zone"] == "mid"]
     assert len(mid) == 1 and (mid[0]["enter_frame"], mid[0]["exit_frame"], mid[0]["dwell_s"]) == (3, 7, 0.4)
     assert truth["dwell"] == mid
-    assert truth["movements"] == [{"track_id": 1, "from": "west", "to": "east", "class": "truck",
-                                   "start_s": 0.0, "end_s": 1.0}]
+    assert truth["movements"] == [
+        {"track_id": 1, "from": "west", "to": "east", "class": "truck", "start_s": 0.0, "end_s": 1.0}
+    ]
     assert truth["od_matrix"] == {"west": {"east": 1}}
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import pytest
@@ -20,7 +20,7 @@ MTIME = datetime(2023, 11, 2, 21, 15, 30)
 def _video(folder: Path, name: str) -> Path:
     path = folder / name
     path.write_bytes(b"\x00" * 16)  # the content does not matter here
-    stamp = MTIME.replace(tzinfo=timezone.utc).timestamp()
+    stamp = MTIME.replace(tzinfo=UTC).timestamp()
     os.utime(path, (stamp, stamp))
     return path
 
@@ -75,8 +75,9 @@ def test_camera_from_the_name_and_start_from_the_sidecar(tmp_path: Path) -> None
 
 
 def test_custom_pattern_and_format(tmp_path: Path) -> None:
-    inputs = InputConfig(camera_pattern=r"(?P<start>\d{4}-\d{2}-\d{2}_\d{2}h\d{2})_(?P<camera>\w+)$",
-                         start_format="%Y-%m-%d_%Hh%M")
+    inputs = InputConfig(
+        camera_pattern=r"(?P<start>\d{4}-\d{2}-\d{2}_\d{2}h\d{2})_(?P<camera>\w+)$", start_format="%Y-%m-%d_%Hh%M"
+    )
     path = _video(tmp_path, "2024-03-05_06h45_bridge.mp4")
     assert video_origin(path, inputs) == VideoOrigin("bridge", datetime(2024, 3, 5, 6, 45), "filename")
 

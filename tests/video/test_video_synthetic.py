@@ -12,8 +12,8 @@ import pytest
 import yaml
 
 from app import CLASS_NAMES
-from app.config import InputConfig
 from app.common.motfile import read_mot
+from app.config import InputConfig
 from app.video.reader import probe, read_frames
 from app.video.scene import LANE_ANCHOR_Y, SceneSpec, depth_scale
 from app.video.sprites import random_look
@@ -173,15 +173,20 @@ def test_direction_names_follow_the_spec_rule(gt, truth) -> None:
     for event in truth["line_crossings"]:
         rows = rows_of[event["track_id"]]
         step = anchors[rows[-1]] - anchors[rows[0]]
-        expected = {"eastbound": step[0] > 0, "westbound": step[0] < 0, "southbound": step[1] > 0,
-                    "northbound": step[1] < 0}[event["direction"]]
+        expected = {
+            "eastbound": step[0] > 0,
+            "westbound": step[0] < 0,
+            "southbound": step[1] > 0,
+            "northbound": step[1] < 0,
+        }[event["direction"]]
         assert expected, event
 
 
 def test_every_vehicle_that_passes_the_count_line_is_counted_once(gt, truth) -> None:
     anchors = _anchors(gt)
-    passed = {tid for tid, rows in _tracks(gt).items()
-              if (anchors[rows[0], 0] - 320) * (anchors[rows[-1], 0] - 320) < 0}
+    passed = {
+        tid for tid, rows in _tracks(gt).items() if (anchors[rows[0], 0] - 320) * (anchors[rows[-1], 0] - 320) < 0
+    }
     counted = Counter(e["track_id"] for e in truth["line_crossings"] if e["line"] == "count_line")
     assert set(counted) == passed
     assert set(counted.values()) == {1}
@@ -272,8 +277,13 @@ def test_boxes_are_tight_around_the_drawn_vehicles(busy_scene: SceneFiles, gt) -
 
         def in_band(g: int) -> np.ndarray:
             """Rows of frame g whose box (or shadow, just below it) reaches into the band."""
-            return ((gt.frame == g + 1) & (xyxy[:, 0] < band[2]) & (xyxy[:, 2] > band[0])
-                    & (xyxy[:, 1] < band[3]) & (xyxy[:, 3] + 8 > band[1]))
+            return (
+                (gt.frame == g + 1)
+                & (xyxy[:, 0] < band[2])
+                & (xyxy[:, 2] > band[0])
+                & (xyxy[:, 1] < band[3])
+                & (xyxy[:, 3] + 8 > band[1])
+            )
 
         if np.count_nonzero(in_band(f)) != 1:  # only this vehicle near its box
             continue
@@ -281,8 +291,10 @@ def test_boxes_are_tight_around_the_drawn_vehicles(busy_scene: SceneFiles, gt) -
         if empty is None:
             continue
         diff = np.abs(frames[f] - frames[empty]).mean(axis=2)
-        inside = diff[y0 + 2:y1 - 2, x0 + 2:x1 - 2].mean()
-        beside = np.concatenate([diff[y0:y1 - 6, x0 - 6:x0 - 2].ravel(), diff[y0:y1 - 6, x1 + 2:x1 + 6].ravel()])
+        inside = diff[y0 + 2 : y1 - 2, x0 + 2 : x1 - 2].mean()
+        beside = np.concatenate(
+            [diff[y0 : y1 - 6, x0 - 6 : x0 - 2].ravel(), diff[y0 : y1 - 6, x1 + 2 : x1 + 6].ravel()]
+        )
         assert inside > 20 and beside.mean() < 6, (r, inside, beside.mean())
         checked += 1
         if checked == 12:

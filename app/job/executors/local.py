@@ -91,8 +91,9 @@ class ProcessExecutor:
 
     def _new_pool(self) -> ProcessPoolExecutor:
         context = multiprocessing.get_context("forkserver")
-        return ProcessPoolExecutor(self.capacity, mp_context=context, initializer=_init_worker,
-                                   initargs=(self.threads, os.getpid()))
+        return ProcessPoolExecutor(
+            self.capacity, mp_context=context, initializer=_init_worker, initargs=(self.threads, os.getpid())
+        )
 
     def submit(self, task: VideoTask) -> None:
         task = replace(task, torch_threads=self.threads, progress=False)

@@ -66,7 +66,9 @@ class RayExecutor:
             except ray.exceptions.RayError as exc:
                 # Retries used up (the worker kept dying), or the cluster lost the task.
                 first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-                outcomes.append(TaskOutcome(task.record.video_id, error=f"{task.record.path}: Ray task failed: {first_line}"))
+                outcomes.append(
+                    TaskOutcome(task.record.video_id, error=f"{task.record.path}: Ray task failed: {first_line}")
+                )
         return outcomes
 
     def close(self, cancel: bool = False) -> None:

@@ -17,15 +17,15 @@ import numpy as np
 
 from app.analytics.events import VideoEvents, compute_events
 from app.analytics.zones import CameraZones
+from app.common.files import file_sha256
+from app.common.progress import progress as progress_bar
+from app.common.stage_clock import StageClock
 from app.config import JobConfig
 from app.detect.letterbox import Region
 from app.detect.precomputed import PrecomputedDetections, find_detection_file
 from app.errors import VideoError
 from app.store.arrow_tables import stored_times
-from app.common.files import file_sha256
-from app.common.progress import progress as progress_bar
-from app.common.stage_clock import StageClock
-from app.types import Detections, Frame, TrackPoints, TrackSummary
+from app.values import Detections, Frame, TrackPoints, TrackSummary
 from app.video.reader import VideoInfo, read_frames
 
 if TYPE_CHECKING:  # torch is imported only when a classifier is used; the tracker (scipy) only to track
@@ -153,7 +153,11 @@ def analyse_video(
 
 
 def _events(
-    points: TrackPoints, summary: TrackSummary, zones: CameraZones | None, config: JobConfig, info: VideoInfo,
+    points: TrackPoints,
+    summary: TrackSummary,
+    zones: CameraZones | None,
+    config: JobConfig,
+    info: VideoInfo,
     video_end_s: float,
 ) -> VideoEvents | None:
     """The events of these tracks over the camera's zones (None without a camera file)."""

@@ -136,8 +136,11 @@ def analyze_stored(
         except PointsPrunedError as exc:
             done.append(AnalyzedVideo(video["video_id"], camera_id, video["path"], -1, -1, -1, str(exc)))
             continue
-        counts = (-1, -1, -1) if zones is None or events is None else (
-            len(events.crossings), len(events.visits), len(events.movements))
+        counts = (
+            (-1, -1, -1)
+            if zones is None or events is None
+            else (len(events.crossings), len(events.visits), len(events.movements))
+        )
         done.append(AnalyzedVideo(video["video_id"], camera_id, video["path"], *counts))
         bar.update(1)
     bar.close()
