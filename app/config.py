@@ -214,49 +214,13 @@ class DetectorConfig:
 
 
 @dataclass(frozen=True)
-class TrackerConfig:
-    """DeepSORT parameters (paper section 4, defaults from 5.1)."""
+class LifecycleConfig:
+    """When a track is confirmed and when it dies (:mod:`app.track.lifecycle`)."""
 
-    kf: str = field(default="xywh", metadata={"check": _one_of("xywh", "xyah")})
-    """Kalman state: ``xywh`` (width, the paper's change) or ``xyah`` (aspect ratio, original DeepSORT)."""
-    min_conf: float = field(default=0.5, metadata={"check": _unit})
-    max_iou_distance: float = field(default=0.5, metadata={"check": _unit})
     max_age: int = field(default=30, metadata={"check": _positive})
+    """Missed frames a confirmed track survives (paper), when ``max_age_s`` is None."""
     n_init: int = field(default=6, metadata={"check": _at_most(MAX_CONFIRM_HITS, "hits")})
-    gating_chi2_quantile: float = field(default=0.95, metadata={"check": _open_unit})
-    appearance_weight_z: float = field(default=0.5, metadata={"check": _unit})
-    """``z`` of eq. 16: weight of the Mahalanobis term in the fused cost (1.0 = motion only)."""
-    max_cosine_distance: float = field(
-        default=0.2, metadata={"check": lambda v: None if 0 < v <= 2 else "must be in (0, 2]"}
-    )
-    nn_budget: int = field(default=100, metadata={"check": _positive})
-    reid: str = field(default="none", metadata={"check": _reid})
-    reid_weights: Path | None = None
-    reid_gating_chi2_quantile: float = field(default=0.9999, metadata={"check": _open_unit})
-    """Chi-square quantile gating the motion term of eq. 16 when an embedder is used (motion only keeps
-    gating_chi2_quantile): a vehicle re-found after an occlusion is far from its prediction but looks the same."""
-    reid_skip_iou: float = field(default=0.0, metadata={"check": _unit})
-    """Crop skipping (app.track.crop_skipping): IoU of a lone pair with a just-matched confirmed track that skips
-    its crop; 0 = off."""
-    reid_skip_other_iou: float = field(default=0.1, metadata={"check": _unit})
-    """Crop skipping: any other overlap above this makes the pair ambiguous."""
-    reid_refresh_frames: int = field(default=5, metadata={"check": _positive})
-    """Crop skipping: embed a track's detection at least this often (frames)."""
-    preset: str = field(
-        default="paper", metadata={"check": _one_of("paper", "counting"), "preset": lambda name: tracker_preset(name)}
-    )
-    """Which preset the other fields started from (:func:`tracker_preset`); ``[tracker] preset = ...`` in a job
-    file (``--preset``) starts from that preset, and the section's other keys then override it."""
-    association: str = field(default="cascade", metadata={"check": _one_of("cascade", "observation")})
-    """``cascade``: DeepSORT's matching cascade on the gated cost of eq. 16, then IoU (the paper). ``observation``:
-    IoU against the predicted boxes (fused with appearance when ReID is on), ByteTrack's second pass over
-    low-confidence boxes, then recovery of lost tracks against their last observed box (OC-SORT), see
-    :mod:`app.track.observation_matching`."""
-    low_conf: float = field(default=1.0, metadata={"check": _unit})
-    """Detections from ``low_conf`` up to ``min_conf`` only continue existing tracks (ByteTrack's second pass;
-    ``observation`` association); at or above ``min_conf`` turns the pass off."""
-    low_max_iou_distance: float = field(default=0.5, metadata={"check": _unit})
-    """1 - the IoU a low-confidence box needs with a track's predicted box."""
+    """Hits in a row that confirm a tentative track (paper)."""
     confirm_s: float | None = field(
         default=None, metadata={"check": _at_most(MAX_CONFIRM_S, "seconds", _positive_or_none)}
     )
@@ -286,6 +250,29 @@ class TrackerConfig:
     max_coast_s: float | None = field(default=None, metadata={"check": _positive_or_none})
     """Seconds a lost track's Kalman state is extrapolated; then it stays where it was predicted last (a
     constant-velocity guess is worth little after that); None: no limit (paper)."""
+
+
+@dataclass(frozen=True)
+class AssociationConfig:
+    """Which detections take part and how they are matched to tracks (:mod:`app.track.association`)."""
+
+    strategy: str = field(
+        default="cascade", metadata={"key": "association", "check": _one_of("cascade", "observation")}
+    )
+    """``[tracker] association``. ``cascade``: DeepSORT's matching cascade on the gated cost of eq. 16, then IoU
+    (the paper). ``observation``: IoU against the predicted boxes (fused with appearance when ReID is on),
+    ByteTrack's second pass over low-confidence boxes, then recovery of lost tracks against their last observed
+    box (OC-SORT), see :mod:`app.track.observation_matching`."""
+    min_conf: float = field(default=0.5, metadata={"check": _unit})
+    """Detections at or above this start tracks and take part in every stage (paper 5.1)."""
+    low_conf: float = field(default=1.0, metadata={"check": _unit})
+    """Detections from ``low_conf`` up to ``min_conf`` only continue existing tracks (ByteTrack's second pass;
+    ``observation`` association); at or above ``min_conf`` turns the pass off."""
+    max_iou_distance: float = field(default=0.5, metadata={"check": _unit})
+    low_max_iou_distance: float = field(default=0.5, metadata={"check": _unit})
+    """1 - the IoU a low-confidence box needs with a track's predicted box."""
+    gating_chi2_quantile: float = field(default=0.95, metadata={"check": _open_unit})
+    """Chi-square quantile gating the Mahalanobis distance (eq. 12), motion only."""
     birth_reach: float = field(default=8.0, metadata={"check": _non_negative})
     """``observation``: how far a track born in the previous frame may reach for its next detection when IoU finds
     none, in box sizes per second between frames (1.6 boxes at 5 fps, 0.27 at 30 fps)."""
@@ -303,23 +290,57 @@ class TrackerConfig:
     heading; 180 = in any direction."""
     recovery_iou: float = field(default=0.0, metadata={"check": _unit})
     """``observation``: IoU with a lost track's last observed box that recovers it; 0 turns recovery off."""
-    refine: bool = False
+
+
+@dataclass(frozen=True)
+class AppearanceConfig:
+    """The appearance embedder, its galleries and its part in the cost (:mod:`app.track.appearance`)."""
+
+    reid: str = field(default="none", metadata={"check": _reid})
+    """The embedder (:func:`app.reid.embedder.load_embedder`): ``none`` (motion only), ``cnn``, ``resnet36`` or
+    ``onnx:PATH``."""
+    reid_weights: Path | None = None
+    appearance_weight_z: float = field(default=0.5, metadata={"check": _unit})
+    """``z`` of eq. 16: weight of the Mahalanobis term in the fused cost (1.0 = motion only)."""
+    max_cosine_distance: float = field(
+        default=0.2, metadata={"check": lambda v: None if 0 < v <= 2 else "must be in (0, 2]"}
+    )
+    nn_budget: int = field(default=100, metadata={"check": _positive})
+    """Features a track's gallery keeps (its newest)."""
+    reid_gating_chi2_quantile: float = field(default=0.9999, metadata={"check": _open_unit})
+    """Chi-square quantile gating the motion term of eq. 16 when an embedder is used (motion only keeps
+    gating_chi2_quantile): a vehicle re-found after an occlusion is far from its prediction but looks the same."""
+    reid_skip_iou: float = field(default=0.0, metadata={"check": _unit})
+    """Crop skipping (app.track.crop_skipping): IoU of a lone pair with a just-matched confirmed track that skips
+    its crop; 0 = off."""
+    reid_skip_other_iou: float = field(default=0.1, metadata={"check": _unit})
+    """Crop skipping: any other overlap above this makes the pair ambiguous."""
+    reid_refresh_frames: int = field(default=5, metadata={"check": _positive})
+    """Crop skipping: embed a track's detection at least this often (frames)."""
+
+
+@dataclass(frozen=True)
+class RefinementConfig:
     """Batch refinement after the online pass (:mod:`app.track.refine`): link fragments of one vehicle and fill
     gaps by interpolation."""
+
+    enabled: bool = field(default=False, metadata={"key": "refine"})
+    """``[tracker] refine``: whether the online pass's tracks are refined at all."""
     link_max_gap_s: float = field(default=2.0, metadata={"check": _non_negative})
-    """Refinement: longest gap between the end of one fragment and the start of the next that may be linked."""
+    """Longest gap between the end of one fragment and the start of the next that may be linked."""
     link_max_distance: float = field(default=1.0, metadata={"check": _positive})
-    """Refinement: how far apart (in box heights) the two fragments' extrapolations across the gap may be."""
+    """How far apart (in box heights) the two fragments' extrapolations across the gap may be."""
     interpolate_max_gap_s: float = field(default=1.0, metadata={"check": _non_negative})
-    """Refinement: gaps inside a track up to this long are filled (linked gaps always are)."""
-    refine_window_s: float = field(default=300.0, metadata={"check": _positive, "rows": False})
-    """Refinement: seconds of video between two windows of the batch refinement. At each window's end the
-    tracks nothing still to come can change are refined and handed on, the others wait (:mod:`app.track.refine`):
-    the same points as one pass over the whole video, in memory bounded by the window, not the video."""
+    """Gaps inside a track up to this long are filled (linked gaps always are)."""
+    window_s: float = field(default=300.0, metadata={"key": "refine_window_s", "check": _positive, "rows": False})
+    """``[tracker] refine_window_s``: seconds of video between two windows of the batch refinement. At each
+    window's end the tracks nothing still to come can change are refined and handed on, the others wait
+    (:mod:`app.track.refine`): the same points as one pass over the whole video, in memory bounded by the
+    window, not the video."""
     rescue_min_hits: int = field(default=0, metadata={"check": _non_negative})
-    """Refinement, batch birth: tentative tracks that die unconfirmed are kept as candidate fragments, and a chain
-    of them that the linking joins into one path becomes a track when it has at least this many hits (a weak
-    detector finds a vehicle in scattered frames, never often enough in a row); 0 drops them (online rule)."""
+    """Batch birth: tentative tracks that die unconfirmed are kept as candidate fragments, and a chain of them
+    that the linking joins into one path becomes a track when it has at least this many hits (a weak detector
+    finds a vehicle in scattered frames, never often enough in a row); 0 drops them (online rule)."""
     rescue_min_s: float = field(default=0.0, metadata={"check": _non_negative})
     """Batch birth: and when its points span at least this many seconds (a false box seldom persists that long on
     a consistent path, a vehicle crossing the picture does)."""
@@ -328,6 +349,33 @@ class TrackerConfig:
     A weak detector still finds a vehicle in a steady share of frames (a third at recall 0.5 with a third of its
     boxes under ``min_conf``); the linking can also string a few false boxes seconds apart into a path, which
     then has one point in ten frames or fewer. 0: no such rule."""
+
+    @property
+    def rescues(self) -> bool:
+        """Whether tracks that die unconfirmed are kept as candidates for the batch birth."""
+        return self.enabled and self.rescue_min_hits > 0
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """DeepSORT parameters (paper section 4, defaults from 5.1), one section per concern of the tracker.
+
+    The job file's ``[tracker]`` table holds the keys of every part flat (``n_init``, ``association``,
+    ``refine``, ...): a part is a field marked ``metadata={"part": True}``, and a field's key is its name unless
+    its ``metadata["key"]`` says otherwise.
+    """
+
+    preset: str = field(
+        default="paper", metadata={"check": _one_of("paper", "counting"), "preset": lambda name: tracker_preset(name)}
+    )
+    """Which preset the other fields started from (:func:`tracker_preset`); ``[tracker] preset = ...`` in a job
+    file (``--preset``) starts from that preset, and the section's other keys then override it."""
+    kf: str = field(default="xywh", metadata={"check": _one_of("xywh", "xyah")})
+    """Kalman state: ``xywh`` (width, the paper's change) or ``xyah`` (aspect ratio, original DeepSORT)."""
+    lifecycle: LifecycleConfig = field(default_factory=LifecycleConfig, metadata={"part": True})
+    association: AssociationConfig = field(default_factory=AssociationConfig, metadata={"part": True})
+    appearance: AppearanceConfig = field(default_factory=AppearanceConfig, metadata={"part": True})
+    refinement: RefinementConfig = field(default_factory=RefinementConfig, metadata={"part": True})
 
 
 def tracker_preset(name: str) -> TrackerConfig:
@@ -343,24 +391,27 @@ def tracker_preset(name: str) -> TrackerConfig:
     if name == "counting":
         return TrackerConfig(
             preset="counting",
-            association="observation",
-            min_conf=0.5,
-            low_conf=0.1,
-            max_iou_distance=0.7,
-            low_max_iou_distance=0.4,
-            n_init=3,
-            confirm_s=0.6,
-            crowded_n_init=5,
-            tentative_max_gap_s=0.15,
-            max_age_s=0.5,
-            parked_max_age_s=300.0,
-            max_coast_s=1.0,
-            birth_reach=6.0,
-            track_reach=4.0,
-            reach_max_angle_deg=45.0,
-            direction_weight=0.3,
-            refine=True,
-            interpolate_max_gap_s=0.0,
+            lifecycle=LifecycleConfig(
+                n_init=3,
+                confirm_s=0.6,
+                crowded_n_init=5,
+                tentative_max_gap_s=0.15,
+                max_age_s=0.5,
+                parked_max_age_s=300.0,
+                max_coast_s=1.0,
+            ),
+            association=AssociationConfig(
+                strategy="observation",
+                min_conf=0.5,
+                low_conf=0.1,
+                max_iou_distance=0.7,
+                low_max_iou_distance=0.4,
+                birth_reach=6.0,
+                track_reach=4.0,
+                reach_max_angle_deg=45.0,
+                direction_weight=0.3,
+            ),
+            refinement=RefinementConfig(enabled=True, interpolate_max_gap_s=0.0),
         )
     raise ValueError(f"unknown tracker preset {name!r}")
 
@@ -445,10 +496,8 @@ class JobConfig:
     def detector_for_tracker(self) -> DetectorConfig:
         """The detector settings the job runs: ``detector.conf_threshold`` lowered to ``tracker.low_conf`` when the
         tracker has a low-confidence pass (``observation`` association), so the detector hands it those boxes."""
-        tracker = self.tracker
-        if tracker.association == "observation" and tracker.low_conf < min(
-            tracker.min_conf, self.detector.conf_threshold
-        ):
+        tracker = self.tracker.association
+        if tracker.strategy == "observation" and tracker.low_conf < min(tracker.min_conf, self.detector.conf_threshold):
             return dataclasses.replace(self.detector, conf_threshold=tracker.low_conf)
         return self.detector
 
@@ -476,12 +525,48 @@ class JobConfig:
 def _row_settings(section: Any) -> dict[str, Any]:
     """A section's settings that can change a video's rows (fields not marked ``metadata={"rows": False}``)."""
     return {
-        f.name: _plain(getattr(section, f.name)) for f in dataclasses.fields(section) if f.metadata.get("rows", True)
+        key: _plain(_value_at(section, path))
+        for key, (path, spec, _) in _section_keys(type(section)).items()
+        if spec.metadata.get("rows", True)
     }
 
 
+def _section_keys(cls: type) -> dict[str, tuple[tuple[str, ...], dataclasses.Field, Any]]:
+    """A section's job-file keys -> (attribute path, field, type): its own fields by name (or
+    ``metadata["key"]``), and in their place the keys of its parts, fields marked ``metadata={"part": True}``
+    whose dataclass's keys the section's table holds flat (``[tracker] n_init`` is ``tracker.lifecycle.n_init``)."""
+    hints = typing.get_type_hints(cls)
+    keys: dict[str, tuple[tuple[str, ...], dataclasses.Field, Any]] = {}
+    for spec in dataclasses.fields(cls):
+        if spec.metadata.get("part"):
+            for key, (path, inner, hint) in _section_keys(hints[spec.name]).items():
+                keys[key] = ((spec.name, *path), inner, hint)
+        else:
+            keys[spec.metadata.get("key", spec.name)] = ((spec.name,), spec, hints[spec.name])
+    return keys
+
+
+def _value_at(section: Any, path: tuple[str, ...]) -> Any:
+    for name in path:
+        section = getattr(section, name)
+    return section
+
+
+def _replaced(section: Any, values: dict[tuple[str, ...], Any]) -> Any:
+    """``section`` with the values at the given attribute paths replaced (parts rebuilt as needed)."""
+    own = {path[0]: value for path, value in values.items() if len(path) == 1}
+    parts: dict[str, dict[tuple[str, ...], Any]] = {}
+    for path, value in values.items():
+        if len(path) > 1:
+            parts.setdefault(path[0], {})[path[1:]] = value
+    own.update({name: _replaced(getattr(section, name), inner) for name, inner in parts.items()})
+    return dataclasses.replace(section, **own)
+
+
 def _plain(obj: Any) -> Any:
-    if dataclasses.is_dataclass(obj):
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        if any(f.metadata.get("part") for f in dataclasses.fields(obj)):  # a section of parts: its keys, flat
+            return {key: _plain(_value_at(obj, path)) for key, (path, _, _) in _section_keys(type(obj)).items()}
         return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
     if isinstance(obj, (tuple, list)):
         return [_plain(v) for v in obj]
@@ -548,27 +633,29 @@ def _coerce(value: Any, annotation: Any, where: str, base_dir: Path) -> Any:
 def _build_section(cls: type, table: Any, section: str, source: str, base_dir: Path, base: Any) -> Any:
     if not isinstance(table, dict):
         raise ConfigError(f"{source}: [{section}]: expected a table, got {table!r}")
-    hints = typing.get_type_hints(cls)
-    specs = {f.name: f for f in dataclasses.fields(cls)}
-    values = {}
+    keys = _section_keys(cls)
+    values: dict[tuple[str, ...], Any] = {}
     # A preset key (``metadata["preset"]``) replaces the base first, whatever its place in the table.
-    for key, raw in sorted(table.items(), key=lambda item: "preset" not in getattr(specs.get(item[0]), "metadata", {})):
+    for key, raw in sorted(
+        table.items(), key=lambda item: item[0] not in keys or "preset" not in keys[item[0]][1].metadata
+    ):
         where = f"{source}: {section}.{key}"
-        if key not in specs:
-            raise ConfigError(f"{where}: unknown key (known: {', '.join(sorted(specs))})")
-        values[key] = _coerce(raw, hints[key], where, base_dir)
-        problem = _problem(specs[key], values[key])
+        if key not in keys:
+            raise ConfigError(f"{where}: unknown key (known: {', '.join(sorted(keys))})")
+        path, spec, hint = keys[key]
+        values[path] = _coerce(raw, hint, where, base_dir)
+        problem = _problem(spec, values[path])
         if problem:
             raise ConfigError(f"{where}: {raw!r} {problem}")
-        if "preset" in specs[key].metadata:
-            base = specs[key].metadata["preset"](values[key])
-    return dataclasses.replace(base, **values)
+        if "preset" in spec.metadata:
+            base = spec.metadata["preset"](values[path])
+    return _replaced(base, values)
 
 
 def _check_requirements(config: JobConfig, set_by: dict[str, str]) -> None:
     """Fields that only mean something next to another setting (``metadata["requires"] = (field, value)``), and
     ``tracker.min_conf`` below ``tracker.low_conf`` (the low-confidence pass would silently be off; 1 turns it off)."""
-    tracker = config.tracker
+    tracker = config.tracker.association
     if tracker.min_conf < tracker.low_conf < 1.0:
         which = (
             "tracker.low_conf"
@@ -692,10 +779,11 @@ def check_paths(config: JobConfig) -> None:
     for i, folder in enumerate(config.inputs.folders):
         if not folder.exists():
             raise ConfigError(f"{config.source}: input.folders[{i}]: {folder} not found")
-    reid = config.tracker.reid
+    appearance = config.tracker.appearance
+    reid = appearance.reid
     if reid.startswith("onnx:") and not Path(reid[len("onnx:") :]).expanduser().is_file():
         raise ConfigError(f"{config.source}: tracker.reid: ONNX embedder {reid[len('onnx:') :]} not found")
-    if reid in ("cnn", "resnet36") and config.tracker.reid_weights is None:
+    if reid in ("cnn", "resnet36") and appearance.reid_weights is None:
         raise ConfigError(f"{config.source}: tracker.reid_weights: --reid {reid} needs an embedder checkpoint")
-    if config.tracker.reid_weights is not None and not config.tracker.reid_weights.is_file():
-        raise ConfigError(f"{config.source}: tracker.reid_weights: file {config.tracker.reid_weights} not found")
+    if appearance.reid_weights is not None and not appearance.reid_weights.is_file():
+        raise ConfigError(f"{config.source}: tracker.reid_weights: file {appearance.reid_weights} not found")

@@ -17,7 +17,8 @@ def test_shipped_nightly_job_loads():
     config = load_job(REPO / "jobs" / "nightly.toml")
     assert config.tracker == tracker_preset("counting")  # the file spells out the counting preset
     paper = tracker_preset("paper")
-    assert paper.n_init == 6 and paper.max_iou_distance == 0.5 and paper.min_conf == 0.5  # paper 5.1
+    assert paper.lifecycle.n_init == 6 and paper.association.max_iou_distance == 0.5  # paper 5.1
+    assert paper.association.min_conf == 0.5
     assert config.detector.conf_threshold == 0.5
     assert config.video.sample_fps == 10.0
     assert config.zones_dir == (REPO / "zones").resolve()
@@ -28,7 +29,7 @@ def test_command_line_overrides_the_file_and_none_keeps_it(tmp_path):
     job.write_text('[tracker]\nkf = "xyah"\nn_init = 3\n[video]\nsample_fps = 5\n')
     config = load_job(job, {"tracker": {"kf": "xywh", "n_init": None}, "video": {"sample_fps": "native"}})
     assert config.tracker.kf == "xywh"
-    assert config.tracker.n_init == 3
+    assert config.tracker.lifecycle.n_init == 3
     assert config.video.sample_fps is None
 
 
@@ -192,4 +193,5 @@ def test_min_conf_below_low_conf_is_refused_naming_the_key(tmp_path, setting, fi
     with pytest.raises(ConfigError) as info:
         load_job(job)
     assert str(info.value).startswith(f"{job}: {field}: ") and "low_conf must be at most min_conf" in str(info.value)
-    assert load_job(None, {"tracker": {"low_conf": 1.0, "min_conf": 0.3}}).tracker.low_conf == 1.0  # 1: pass off
+    overridden = load_job(None, {"tracker": {"low_conf": 1.0, "min_conf": 0.3}})
+    assert overridden.tracker.association.low_conf == 1.0  # 1: pass off

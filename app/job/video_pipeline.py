@@ -255,8 +255,9 @@ def load_type_classifier(config: JobConfig) -> TypeClassifier | None:
 
 
 def load_embedder(config: JobConfig) -> Embedder | None:
-    if config.tracker.reid == "none":
+    appearance = config.tracker.appearance
+    if appearance.reid == "none":
         return None
     from app.reid.embedder import load_embedder
 
-    return load_embedder(config.tracker.reid, config.tracker.reid_weights, device=config.detector.device)
+    return load_embedder(appearance.reid, appearance.reid_weights, device=config.detector.device)

@@ -80,7 +80,7 @@ def _source_key(config: JobConfig, model_sha256: str) -> tuple:
 
 
 def _embedder_key(config: JobConfig) -> tuple:
-    return (config.tracker.reid, str(config.tracker.reid_weights), config.detector.device)
+    return (config.tracker.appearance.reid, str(config.tracker.appearance.reid_weights), config.detector.device)
 
 
 def prime_worker_cache(

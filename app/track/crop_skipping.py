@@ -4,43 +4,26 @@ Embedding is most of the tracker's cost with a ReID net, and most detections of 
 one vehicle, one predicted box on top of it, nothing else near. For such a pair the appearance term of eq. 16
 cannot change the assignment, so the crop need not be embedded. A detection is *unambiguous* when
 
-- exactly one live track's predicted box overlaps it with IoU above ``max_other_iou`` and that IoU is at least
-  ``min_iou``, and
+- exactly one live track's predicted box overlaps it with IoU above ``max_other_iou`` (``reid_skip_other_iou``)
+  and that IoU is at least ``min_iou`` (``reid_skip_iou``), and
 - that track overlaps no other detection above ``max_other_iou``.
 
-and the tracker skips it only when that track is confirmed and was matched in the previous frame. Such a track
-chooses first in the matching cascade (tracks seen most recently go first), so no lost track could take the
-detection from it by appearance; a detection on a tentative or a lost track is embedded, because there a lost
-track's appearance match is exactly what recovers an identity after an occlusion (skipping those raised the
-id switches on the synthetic clips from 7 to 34, ``tests/benchmarks/reid_cost.py``). It also embeds the
-detection when the track has had no new feature for ``refresh_frames`` frames, so galleries follow a vehicle's
-changing look. In the cascade an unembedded detection counts as an appearance match (cosine distance 0) for its
-track and as no match (distance 1, beyond the gate) for every other confirmed track; the IoU and Mahalanobis
+and :class:`app.track.appearance.Appearance` skips it only when that track is confirmed and was matched in the
+previous frame. Such a track chooses first in the matching cascade (tracks seen most recently go first), so no lost
+track could take the detection from it by appearance; a detection on a tentative or a lost track is embedded,
+because there a lost track's appearance match is exactly what recovers an identity after an occlusion (skipping
+those raised the id switches on the synthetic clips from 7 to 34, ``tests/benchmarks/reid_cost.py``). It also embeds
+the detection when the track has had no new feature for ``reid_refresh_frames`` frames, so galleries follow a
+vehicle's changing look. In the cascade an unembedded detection counts as an appearance match (cosine distance 0)
+for its track and as no match (distance 1, beyond the gate) for every other confirmed track; the IoU and Mahalanobis
 stages are motion only anyway.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from app.common.boxes import box_iou as iou
-
-
-@dataclass(frozen=True)
-class CropSkipping:
-    """min_iou: IoU a lone track-detection pair needs to skip the crop (0 disables skipping). max_other_iou:
-    overlap above which another track or detection makes the pair ambiguous. refresh_frames: embed a track's
-    detection at least this often (frames) whatever the overlaps."""
-
-    min_iou: float = 0.0
-    max_other_iou: float = 0.1
-    refresh_frames: int = 5
-
-    @property
-    def enabled(self) -> bool:
-        return self.min_iou > 0.0
 
 
 def unambiguous_partners(

@@ -3,7 +3,7 @@
 A det file holds ``frame,-1,x,y,w,h,score,class,...`` rows (frames 1-based); the tracks file gets
 ``frame,id,x,y,w,h,score,class,-1,-1`` rows, one per confirmed track and matched frame, with the matched
 detection's box, score and class. There are no images here, so tracking is motion only whatever
-``config.reid`` says.
+``config.appearance.reid`` says.
 """
 
 from __future__ import annotations

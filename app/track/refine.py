@@ -27,15 +27,15 @@ box interpolated linearly in time, when the gap is one linked between two confir
 points). Filled points are flagged ``interpolated`` and carry conf 0 and the class of the point before the gap,
 so class votes and mean confidences see only real detections.
 
-Windows. A day-long video need not be held whole: the tracker refines in windows (``refine_window_s`` of
-video). At each window's end, :func:`closed_fragments` picks the finished fragments that nothing still to come
-can touch: none can be linked to a track still alive or to one starting later, none is a candidate whose
-duplicates are not all known, and the same holds for every fragment the linking could join them to. Those are
-refined now (:func:`refine_tracks` with ``number_born=False``) and handed on; the rest carry over into the next
-window. Linking is a greedy choice over the gated pairs, and a pair's fate depends only on the pairs of its own
-connected group of fragments, taken in the same order; so the windows give the very points of one pass over the
-whole video. The one thing that needs the whole video is the id of a chain born in batch (after every confirmed
-id, in order of start): such chains keep their first candidate's negative id until the video ends, when
+Windows. A day-long video need not be held whole: the tracker refines in windows (``refine_window_s`` of video,
+:class:`app.track.finished.FinishedTracks`). At each window's end, :func:`closed_fragments` picks the finished
+fragments that nothing still to come can touch: none can be linked to a track still alive or to one starting later,
+none is a candidate whose duplicates are not all known, and the same holds for every fragment the linking could join
+them to. Those are refined now (:func:`refine_tracks` with ``number_born=False``) and handed on; the rest carry over
+into the next window. Linking is a greedy choice over the gated pairs, and a pair's fate depends only on the pairs
+of its own connected group of fragments, taken in the same order; so the windows give the very points of one pass
+over the whole video. The one thing that needs the whole video is the id of a chain born in batch (after every
+confirmed id, in order of start): such chains keep their first candidate's negative id until the video ends, when
 :func:`number_born_chains` numbers them.
 """
 
@@ -49,6 +49,7 @@ from scipy.sparse.csgraph import connected_components
 
 from app.common.boxes import box_iou
 from app.common.trajectories import end_velocities
+from app.config import RefinementConfig
 from app.values import TrackPoints
 
 _VELOCITY_WINDOW_S = 1.0
@@ -105,43 +106,48 @@ class Fragments:
         )
 
 
+@dataclass(frozen=True)
+class FragmentFeatures:
+    """What the linking knows of the fragments' appearance: ``by_track`` maps a track_id to its (D,)
+    L2-normalised mean appearance; two fragments link only within ``max_cosine_distance`` of each other (a
+    fragment without a feature agrees with every other)."""
+
+    by_track: dict[int, np.ndarray]
+    max_cosine_distance: float
+
+
 def refine_tracks(
     points: TrackPoints,
     processed_frames: np.ndarray,
     processed_t: np.ndarray,
-    link_max_gap_s: float,
-    link_max_distance: float,
-    interpolate_max_gap_s: float,
-    features: dict[int, np.ndarray] | None = None,
-    max_cosine_distance: float = 0.2,
-    rescue_min_hits: int = 0,
-    rescue_min_s: float = 0.0,
-    rescue_min_density: float = 0.0,
+    config: RefinementConfig,
+    features: FragmentFeatures | None = None,
     number_born: bool = True,
 ) -> TrackPoints:
     """Linked and gap-filled points (sorted by track_id, frame) of one video's ``points``.
 
     processed_frames: (P,) ascending 0-based frame indices the tracker saw; processed_t: (P,) their seconds.
-    features: optional track_id -> (D,) L2-normalised mean appearance of the track. Points with a negative
-    track_id are candidates (tracks the online pass never confirmed): linked into a chain with a track they
-    continue it; a chain of candidates alone is kept, under a new id, when it has ``rescue_min_hits`` points
-    (at least 1) spanning ``rescue_min_s`` seconds, in at least ``rescue_min_density`` of the processed frames
-    over that span; other candidates are dropped. With ``number_born`` False (a window of the video, see the
-    module doc), a chain born in batch keeps the negative id of its first candidate, for
-    :func:`number_born_chains` to number when the video ends.
+    config: the linking, interpolation and batch-birth settings (``enabled`` and ``window_s`` are the
+    tracker's). features: the fragments' appearance, or None (motion only). Points with a negative track_id are
+    candidates (tracks the online pass never confirmed): linked into a chain with a track they continue it; a
+    chain of candidates alone is kept, under a new id, when it has ``rescue_min_hits`` points (at least 1)
+    spanning ``rescue_min_s`` seconds, in at least ``rescue_min_density`` of the processed frames over that
+    span; other candidates are dropped. With ``number_born`` False (a window of the video, see the module doc),
+    a chain born in batch keeps the negative id of its first candidate, for :func:`number_born_chains` to
+    number when the video ends.
     """
     if len(points) == 0:
         return points
     first_born_id = max(int(points.track_id.max()), 0) + 1
     points = without_duplicates(points)
     fragments = Fragments.of(points)
-    successor = link_fragments(fragments, link_max_gap_s, link_max_distance, features, max_cosine_distance)
+    successor = link_fragments(fragments, config.link_max_gap_s, config.link_max_distance, features)
     chain_id = _supported_chain_ids(
         fragments,
         _chain_roots(fragments.track_id, successor),
-        max(rescue_min_hits, 1),
-        rescue_min_s,
-        rescue_min_density,
+        max(config.rescue_min_hits, 1),
+        config.rescue_min_s,
+        config.rescue_min_density,
         processed_t,
     )
     new_id = chain_id[np.searchsorted(fragments.track_id, points.track_id)]
@@ -151,7 +157,9 @@ def refine_tracks(
     origin = points.track_id[order]
     linked = replace(points.select(order), track_id=new_id[order])
     joins = (origin[1:] != origin[:-1]) & (origin[1:] > 0) & (origin[:-1] > 0)  # a candidate's sparse hits: no fill
-    refined = interpolate_gaps(linked, processed_frames, processed_t, interpolate_max_gap_s, link_max_gap_s, joins)
+    refined = interpolate_gaps(
+        linked, processed_frames, processed_t, config.interpolate_max_gap_s, config.link_max_gap_s, joins
+    )
     return number_born_chains(refined, first_born_id) if number_born else refined
 
 
@@ -176,10 +184,8 @@ def closed_fragments(
     live_start: np.ndarray,
     live_last: np.ndarray,
     tentative_start: np.ndarray,
-    link_max_gap_s: float,
-    link_max_distance: float,
-    features: dict[int, np.ndarray] | None = None,
-    max_cosine_distance: float = 0.2,
+    config: RefinementConfig,
+    features: FragmentFeatures | None = None,
 ) -> np.ndarray:
     """The track ids among finished ``points`` (sorted by track_id, frame) that can be refined now: nothing
     after ``now_t`` (the last frame the tracker saw) can change what the refinement does with them.
@@ -194,7 +200,7 @@ def closed_fragments(
     if len(points) == 0:
         return np.zeros(0, np.int64)
     fragments = Fragments.of(points)
-    gap, eps = link_max_gap_s, 1e-6
+    gap, eps = config.link_max_gap_s, 1e-6
     live_start, live_last = np.sort(live_start), np.sort(live_last)
     open_ = fragments.end_t + gap >= now_t - eps
     open_ |= np.searchsorted(live_start, fragments.end_t - eps) < np.searchsorted(
@@ -205,7 +211,7 @@ def closed_fragments(
     )
     if len(tentative_start):
         open_ |= fragments.end_t >= tentative_start.min() - eps
-    a, b, ok, _ = _gated_pairs(fragments, gap, link_max_distance, features, max_cosine_distance)
+    a, b, ok, _ = _gated_pairs(fragments, gap, config.link_max_distance, features)
     n = len(fragments.track_id)
     graph = coo_matrix((np.ones(int(ok.sum())), (a[ok], b[ok])), shape=(n, n))
     _, group = connected_components(graph, directed=False)
@@ -218,11 +224,10 @@ def link_fragments(
     fragments: Fragments,
     max_gap_s: float,
     max_distance: float,
-    features: dict[int, np.ndarray] | None = None,
-    max_cosine_distance: float = 0.2,
+    features: FragmentFeatures | None = None,
 ) -> dict[int, int]:
     """Which fragment continues which: ``{track_id of A: track_id of B}`` (see the module doc)."""
-    a, b, ok, cost = _gated_pairs(fragments, max_gap_s, max_distance, features, max_cosine_distance)
+    a, b, ok, cost = _gated_pairs(fragments, max_gap_s, max_distance, features)
     successor: dict[int, int] = {}
     taken: set[int] = set()
     for k in np.flatnonzero(ok)[np.argsort(cost[ok], kind="stable")].tolist():
@@ -237,8 +242,7 @@ def _gated_pairs(
     fragments: Fragments,
     max_gap_s: float,
     max_distance: float,
-    features: dict[int, np.ndarray] | None,
-    max_cosine_distance: float,
+    features: FragmentFeatures | None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(K,) fragment rows ``a`` and ``b`` of every pair where B starts within ``max_gap_s`` after A ends (by A,
     then by B's start), whether the pair passes the gates (``ok``), and its cost (see the module doc)."""
@@ -267,7 +271,7 @@ def _gated_pairs(
     )
     ok = (miss <= max_distance) & (ratio <= _MAX_HEIGHT_RATIO)
     if features is not None:
-        ok &= _appearance_distance(fragments, a, b, features) <= max_cosine_distance
+        ok &= _appearance_distance(fragments, a, b, features.by_track) <= features.max_cosine_distance
     cost = miss + _CLASS_PENALTY * (fragments.end_cls[a] != fragments.start_cls[b])
     return a, b, ok, cost
 

@@ -1,13 +1,16 @@
-"""One track's lifecycle (tentative -> confirmed -> deleted), its observations and its class vote.
+"""One track's state (tentative -> confirmed -> deleted), its observations and its class vote, and the live
+tracks of a video.
 
-The Kalman state of all tracks lives stacked in :class:`app.track.tracker.Tracker`, so prediction is one
-batched operation; a :class:`Track` holds what is per-track bookkeeping: counters, the matched detections (the
-track's points) and the appearance gallery.
+The Kalman states of all live tracks are stacked in :class:`LiveTracks`, so prediction is one batched
+operation; a :class:`Track` holds what is per-track bookkeeping: counters, the matched detections (the track's
+points) and the appearance gallery. When a state changes is the lifecycle's decision
+(:mod:`app.track.lifecycle`).
 """
 
 from __future__ import annotations
 
 import bisect
+from collections.abc import Sequence
 from enum import IntEnum
 
 import numpy as np
@@ -32,7 +35,7 @@ class Track:
     in order of confirmation). hits: matched frames. time_since_update: frames since the last match (0 right
     after one). gallery: (G, D) float32 appearance features of the last G <= ``nn_budget`` matches, or None.
     feature_frame: frame of the newest gallery feature (a large negative number before the first). crowded: one
-    of its hits had another detection close by (``TrackerConfig.crowded_n_init``; read while it is tentative).
+    of its hits had another detection close by (``LifecycleConfig.crowded_n_init``; read while it is tentative).
     """
 
     def __init__(self, serial: int) -> None:
@@ -46,7 +49,7 @@ class Track:
         self.crowded = False
         self._frames: list[int] = []
         self._t_seconds: list[float] = []
-        self._boxes: list[np.ndarray] = []
+        self._boxes: list[Sequence[float]] = []
         self._conf: list[float] = []
         self._conf_sum = 0.0
         self._centres: list[tuple[float, float]] = []
@@ -61,7 +64,7 @@ class Track:
         self,
         frame_index: int,
         t_seconds: float,
-        box: list[float],
+        box: Sequence[float],
         conf: float,
         cls: int,
         n_init: int,
@@ -161,3 +164,47 @@ class Track:
             len(self._frames),
             float(np.mean(self._conf)),
         )
+
+
+class LiveTracks:
+    """The live tracks of one video (tentative and confirmed, in birth order) with their Kalman states stacked.
+
+    tracks: the T tracks. mean: (T, 8) Kalman means, cov: (T, 8, 8) covariances, aligned with ``tracks``.
+    obs_mean, obs_cov: each track's state right after its newest hit; obs_z: (T, 4) that hit's measurement.
+    """
+
+    def __init__(self) -> None:
+        self.tracks: list[Track] = []
+        self.mean = np.zeros((0, 8))
+        self.cov = np.zeros((0, 8, 8))
+        self.obs_mean = np.zeros((0, 8))
+        self.obs_cov = np.zeros((0, 8, 8))
+        self.obs_z = np.zeros((0, 4))
+
+    def __len__(self) -> int:
+        return len(self.tracks)
+
+    def confirmed(self) -> np.ndarray:
+        """(T,) bool: which tracks are confirmed."""
+        return np.fromiter((t.is_confirmed for t in self.tracks), bool, len(self.tracks))
+
+    def add(self, tracks: list[Track], mean: np.ndarray, cov: np.ndarray, z: np.ndarray) -> None:
+        """Append newborn ``tracks`` with their initial states (B, 8), (B, 8, 8) and measurements (B, 4)."""
+        self.tracks.extend(tracks)
+        self.mean = np.concatenate([self.mean, mean])
+        self.cov = np.concatenate([self.cov, cov])
+        self.obs_mean = np.concatenate([self.obs_mean, mean])
+        self.obs_cov = np.concatenate([self.obs_cov, cov])
+        self.obs_z = np.concatenate([self.obs_z, z])
+
+    def observe(self, rows: np.ndarray, mean: np.ndarray, cov: np.ndarray, z: np.ndarray) -> None:
+        """The tracks at ``rows`` (M,) were updated with measurements ``z`` (M, 4) to ``mean``, ``cov``."""
+        self.mean[rows], self.cov[rows] = mean, cov
+        self.obs_mean[rows], self.obs_cov[rows] = mean, cov
+        self.obs_z[rows] = z
+
+    def keep(self, mask: np.ndarray) -> None:
+        """Keep only the tracks where ``mask`` (T,) is True."""
+        self.tracks = [track for track, keep in zip(self.tracks, mask.tolist()) if keep]
+        self.mean, self.cov = self.mean[mask], self.cov[mask]
+        self.obs_mean, self.obs_cov, self.obs_z = self.obs_mean[mask], self.obs_cov[mask], self.obs_z[mask]

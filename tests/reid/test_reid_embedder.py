@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from app.config import TrackerConfig
+from app.config import AppearanceConfig, LifecycleConfig, TrackerConfig
 from app.errors import WeightsError
 from app.reid.checkpoint import checkpoint_from_model, save_checkpoint
 from app.reid.embedder import OnnxEmbedder, TorchEmbedder, load_embedder
@@ -56,7 +56,10 @@ def test_batch_equals_one_by_one(torch_embedder, frame):
 
 
 def test_tracker_accepts_torch_embedder(torch_embedder, frame):
-    tracker = Tracker(TrackerConfig(n_init=1, appearance_weight_z=0.5), embedder=torch_embedder)
+    tracker = Tracker(
+        TrackerConfig(lifecycle=LifecycleConfig(n_init=1), appearance=AppearanceConfig(appearance_weight_z=0.5)),
+        embedder=torch_embedder,
+    )
     dets = Detections.from_arrays(BOXES, np.full(3, 0.9), np.zeros(3))
     for f in range(3):
         tracker.update(dets, f, f / 10.0, frame)

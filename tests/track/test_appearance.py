@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from app.common.boxes import box_iou
-from app.config import TrackerConfig
+from app.config import AppearanceConfig, LifecycleConfig, TrackerConfig
 from app.track.embedder import Embedder
 from app.track.tracker import Tracker
 from app.values import Detections
@@ -28,7 +28,9 @@ def meet_and_turn_back(n_frames: int = 60, meet: int = 30, speed: float = 4.0) -
 
 def ids_on_each_object(embedder: TruthEmbedder | None, z: float = 0.5) -> tuple[list[int], list[int]]:
     """The track id on object A and on object B in every frame where both are output."""
-    tracker = Tracker(TrackerConfig(n_init=3, appearance_weight_z=z), embedder)
+    tracker = Tracker(
+        TrackerConfig(lifecycle=LifecycleConfig(n_init=3), appearance=AppearanceConfig(appearance_weight_z=z)), embedder
+    )
     on_a, on_b = [], []
     for f, truth in enumerate(meet_and_turn_back()):
         if embedder is not None:
@@ -62,7 +64,7 @@ def test_appearance_keeps_identities_through_the_same_scene():
 @pytest.mark.parametrize("with_appearance", [False, True])
 def test_appearance_picks_the_right_detection_among_two_inside_the_motion_gate(with_appearance):
     embedder = TruthEmbedder()
-    tracker = Tracker(TrackerConfig(n_init=2), embedder if with_appearance else None)
+    tracker = Tracker(TrackerConfig(lifecycle=LifecycleConfig(n_init=2)), embedder if with_appearance else None)
     box = np.array([[100, 100, 160, 130]], np.float32)
     for f in range(4):
         embedder.truth = box + [4 * f, 0, 4 * f, 0]

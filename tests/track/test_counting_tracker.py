@@ -7,7 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from app.config import TrackerConfig, load_job, tracker_preset
+from app.config import LifecycleConfig, RefinementConfig, TrackerConfig, load_job, tracker_preset
+from app.track.association import ObservationCentric
 from app.track.observation_matching import match_by_observation, reach_cost
 from app.track.refine import Fragments, interpolate_gaps, link_fragments, refine_tracks
 from app.track.tracker import Tracker
@@ -45,7 +46,7 @@ def test_paper_preset_is_the_default_tracker_config_and_the_job_default_is_count
 def test_a_job_file_preset_starts_from_that_preset_and_its_keys_override_it(tmp_path):
     job = tmp_path / "job.toml"
     job.write_text('[tracker]\nn_init = 4\npreset = "paper"\n')
-    assert load_job(job).tracker == dataclasses.replace(TrackerConfig(), n_init=4)
+    assert load_job(job).tracker == TrackerConfig(lifecycle=LifecycleConfig(n_init=4))
 
 
 @pytest.mark.parametrize("fps", [5.0, 10.0, 30.0])
@@ -59,7 +60,9 @@ def test_confirmation_takes_the_same_time_at_every_sampling_rate(fps):
         out = tracker.update(Detections.from_arrays(boxes, [0.9], [0]), i, i / fps)
         if len(out) and confirmed_at is None:
             confirmed_at = i / fps
-    assert confirmed_at == pytest.approx(max(COUNTING.confirm_s, (COUNTING.n_init - 1) / fps), abs=1.01 / fps)
+    lifecycle = COUNTING.lifecycle
+    assert lifecycle.confirm_s is not None
+    assert confirmed_at == pytest.approx(max(lifecycle.confirm_s, (lifecycle.n_init - 1) / fps), abs=1.01 / fps)
 
 
 def _first_output_frames(config: TrackerConfig, neighbour_dx: float, neighbour_conf: float) -> dict[int, int]:
@@ -76,21 +79,23 @@ def _first_output_frames(config: TrackerConfig, neighbour_dx: float, neighbour_c
 
 
 def test_a_young_track_in_a_crowd_needs_more_hits_before_it_is_confirmed():
-    assert COUNTING.crowded_n_init > COUNTING.n_init
+    lifecycle = COUNTING.lifecycle
+    assert lifecycle.crowded_n_init > lifecycle.n_init
     # 25 px apart with 30 px high boxes: each detection crowds the other, so both wait for crowded_n_init hits
-    assert sorted(_first_output_frames(COUNTING, 25.0, 0.9).values()) == [COUNTING.crowded_n_init - 1] * 2
+    assert sorted(_first_output_frames(COUNTING, 25.0, 0.9).values()) == [lifecycle.crowded_n_init - 1] * 2
     # 60 px apart (2 heights): not crowded, confirmed after n_init hits as before
-    assert sorted(_first_output_frames(COUNTING, 60.0, 0.9).values()) == [COUNTING.n_init - 1] * 2
+    assert sorted(_first_output_frames(COUNTING, 60.0, 0.9).values()) == [lifecycle.n_init - 1] * 2
     # a neighbour below min_conf could start no track: it crowds nobody (it only continues tracks itself)
-    assert list(_first_output_frames(COUNTING, 25.0, 0.3).values()) == [COUNTING.n_init - 1]
+    assert list(_first_output_frames(COUNTING, 25.0, 0.3).values()) == [lifecycle.n_init - 1]
     # off: the crowd changes nothing
-    off = dataclasses.replace(COUNTING, crowded_n_init=0)
-    assert sorted(_first_output_frames(off, 25.0, 0.9).values()) == [COUNTING.n_init - 1] * 2
+    off = dataclasses.replace(COUNTING, lifecycle=dataclasses.replace(lifecycle, crowded_n_init=0))
+    assert sorted(_first_output_frames(off, 25.0, 0.9).values()) == [lifecycle.n_init - 1] * 2
 
 
 def test_a_two_frame_miss_does_not_split_a_track_at_5_fps():
     frames = _moving(5.0, 4.0, 150.0, missing={8, 9})
-    points, summary = _run(dataclasses.replace(COUNTING, refine=False), frames, 5.0)
+    unrefined = dataclasses.replace(COUNTING, refinement=dataclasses.replace(COUNTING.refinement, enabled=False))
+    points, summary = _run(unrefined, frames, 5.0)
     assert summary.track_id.tolist() == [1]
     assert len(points) == len(frames) - 2
 
@@ -155,7 +160,7 @@ def test_low_confidence_boxes_continue_a_track_but_never_start_one():
 def test_the_detector_hands_low_confidence_boxes_to_a_tracker_that_uses_them():
     config = load_job(None)
     assert config.detector.conf_threshold == 0.5
-    assert config.detector_for_tracker().conf_threshold == COUNTING.low_conf
+    assert config.detector_for_tracker().conf_threshold == COUNTING.association.low_conf
     paper = dataclasses.replace(config, tracker=TrackerConfig())
     assert paper.detector_for_tracker().conf_threshold == 0.5
 
@@ -202,7 +207,8 @@ def test_refinement_links_two_fragments_of_one_vehicle_and_fills_the_gap():
     rows += [(3, f, _box(400, 100 + 0 * f)) for f in range(12, 20)]
     points = _points(rows)
     frames = np.arange(25)
-    refined = refine_tracks(points, frames, frames / 10.0, 2.0, 1.0, 0.0)
+    config = RefinementConfig(link_max_gap_s=2.0, link_max_distance=1.0, interpolate_max_gap_s=0.0)
+    refined = refine_tracks(points, frames, frames / 10.0, config)
     assert sorted(np.unique(refined.track_id).tolist()) == [1, 3]
     one = refined.track_id == 1
     assert refined.frame[one].tolist() == list(range(25))
@@ -243,12 +249,16 @@ def test_interpolation_inside_a_track_only_up_to_its_limit():
 
 WEAK = dataclasses.replace(
     COUNTING,
-    rescue_min_hits=3,
-    rescue_min_s=1.0,
-    tentative_max_gap_s=0.45,
-    link_max_distance=2.0,
-    rescue_min_density=0.2,
+    lifecycle=dataclasses.replace(COUNTING.lifecycle, tentative_max_gap_s=0.45),
+    refinement=dataclasses.replace(
+        COUNTING.refinement, rescue_min_hits=3, rescue_min_s=1.0, link_max_distance=2.0, rescue_min_density=0.2
+    ),
 )
+
+
+def _refined(config: TrackerConfig, **settings: float) -> TrackerConfig:
+    """``config`` with these refinement settings."""
+    return dataclasses.replace(config, refinement=dataclasses.replace(config.refinement, **settings))
 
 
 def _scattered(fps: float, seconds: float, speed_px_s: float, every: int) -> list[list[list[float]]]:
@@ -279,19 +289,19 @@ def test_the_batch_birth_drops_short_candidates_and_duplicates_of_a_confirmed_tr
 
 def test_the_batch_birth_drops_a_chain_too_sparse_to_be_a_vehicle():
     frames = _scattered(10.0, 4.0, 40.0, every=7)  # 6 hits on one path over 3.5 s: one frame in six
-    points, summary = _run(dataclasses.replace(WEAK, rescue_min_density=0.0), frames, 10.0)
+    points, summary = _run(_refined(WEAK, rescue_min_density=0.0), frames, 10.0)
     assert summary.n_points.tolist() == [6]  # linked into one path, long and with hits enough
     points, summary = _run(WEAK, frames, 10.0)
     assert len(summary) == 0 and len(points) == 0  # but 6 of the 36 frames it spans: under 0.2
-    points, summary = _run(dataclasses.replace(WEAK, rescue_min_density=0.16), frames, 10.0)
+    points, summary = _run(_refined(WEAK, rescue_min_density=0.16), frames, 10.0)
     assert summary.n_points.tolist() == [6]
 
 
 def test_the_batch_birth_is_off_in_both_presets_and_leaves_their_tracks_unchanged():
-    assert COUNTING.rescue_min_hits == 0 and TrackerConfig().rescue_min_hits == 0
+    assert COUNTING.refinement.rescue_min_hits == 0 and TrackerConfig().refinement.rescue_min_hits == 0
     frames = [a + b for a, b in zip(_moving(10.0, 3.0, 60.0), _scattered(10.0, 3.0, 40.0, every=3))]
     kept, _ = _run(COUNTING, frames, 10.0)
-    again, _ = _run(dataclasses.replace(COUNTING, rescue_min_s=5.0), frames, 10.0)  # inert while min_hits is 0
+    again, _ = _run(_refined(COUNTING, rescue_min_s=5.0), frames, 10.0)  # inert while min_hits is 0
     assert kept.track_id.tolist() == again.track_id.tolist() and np.array_equal(kept.xyxy, again.xyxy)
 
 
@@ -312,7 +322,9 @@ def test_a_lost_track_reaches_only_ahead_not_onto_a_neighbour_beside_it():
     first = points.track_id[(points.frame == 0)][0]
     own = points.xyxy[points.track_id == first]
     assert (own[:, 3] == 200).all()  # A's track never took B's box
-    anywhere = dataclasses.replace(COUNTING, reach_max_angle_deg=180.0)
+    anywhere = dataclasses.replace(
+        COUNTING, association=dataclasses.replace(COUNTING.association, reach_max_angle_deg=180.0)
+    )
     points, _ = _run(anywhere, _lane_change_scene(), fps)
     first = points.track_id[(points.frame == 0)][0]
     assert (points.xyxy[points.track_id == first][:, 3] == 260).any()  # without the heading gate it jumps
@@ -323,5 +335,7 @@ def test_the_heading_angle_is_0_ahead_half_beside_and_1_behind():
     for i in range(4):
         tracker.update(Detections.from_arrays([_box(100 + 10 * i, 200)], [0.9], [0]), i, i / 10)
     ahead, beside, behind = _box(160, 200), _box(130, 260), _box(60, 200)
-    angle = tracker._heading_angle(Detections.from_arrays([ahead, beside, behind], [0.9] * 3, [0] * 3))
+    angle = ObservationCentric.heading_angle(
+        tracker.tracks, Detections.from_arrays([ahead, beside, behind], [0.9] * 3, [0] * 3)
+    )
     assert angle.round(3).tolist() == [[0.0, 0.5, 1.0]]

@@ -6,14 +6,18 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from app.config import TrackerConfig
+from app.config import AppearanceConfig, AssociationConfig
+from app.track.association import Cascade
+from app.track.kalman_filter import KalmanFilter
 from app.track.linear_assignment import INFEASIBLE, fused_cost, matching_cascade, min_cost_matching
-from app.track.tracker import Tracker
 
 
 def test_gate_is_the_chi_square_095_quantile_for_4_dof():
-    assert Tracker(TrackerConfig()).mahalanobis_gate == pytest.approx(9.4877, abs=1e-4)
-    assert Tracker(TrackerConfig(gating_chi2_quantile=0.99)).mahalanobis_gate == pytest.approx(chi2.ppf(0.99, 4))
+    def gate(config: AssociationConfig) -> float:
+        return Cascade(config, AppearanceConfig(), KalmanFilter()).mahalanobis_gate
+
+    assert gate(AssociationConfig()) == pytest.approx(9.4877, abs=1e-4)
+    assert gate(AssociationConfig(gating_chi2_quantile=0.99)) == pytest.approx(chi2.ppf(0.99, 4))
 
 
 def test_motion_only_cost_is_the_mahalanobis_distance_over_its_gate():

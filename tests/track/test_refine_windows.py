@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from app.config import tracker_preset
+from app.config import TrackerConfig, tracker_preset
 from app.track.tracker import Tracker
 from app.values import Detections, TrackPoints, TrackSummary
 
@@ -18,10 +18,24 @@ WEAK = {
     "rescue_min_hits": 3,
     "rescue_min_s": 1.0,
     "rescue_min_density": 0.3,
-    "tentative_max_gap_s": 0.45,
     "link_max_distance": 2.0,
     "interpolate_max_gap_s": 1.0,
 }
+"""Refinement settings of a weak detector (with ``tentative_max_gap_s`` 0.45, :func:`for_weak_detector`)."""
+
+
+def for_weak_detector(config: TrackerConfig) -> TrackerConfig:
+    """``config`` for a weak detector: the batch birth on (:data:`WEAK`), tentative tracks surviving 0.45 s."""
+    return replace(
+        config,
+        lifecycle=replace(config.lifecycle, tentative_max_gap_s=0.45),
+        refinement=replace(config.refinement, **WEAK),
+    )
+
+
+def refined(config: TrackerConfig, **settings: float) -> TrackerConfig:
+    """``config`` with these refinement settings."""
+    return replace(config, refinement=replace(config.refinement, **settings))
 
 
 def road(n_frames: int, seed: int, weak: bool = False) -> list[Detections]:
@@ -98,25 +112,25 @@ def digest(points: TrackPoints, summary: TrackSummary) -> str:
 def test_windows_give_the_points_of_one_pass(weak: bool) -> None:
     config = tracker_preset("counting")
     if weak:
-        config = replace(config, **WEAK)
+        config = for_weak_detector(config)
     frames = road(600, seed=3, weak=weak)
-    whole, whole_summary, _, _ = run(replace(config, refine_window_s=1e9), frames)
-    windowed, summary, drained, _ = run(replace(config, refine_window_s=3.0), frames, drain_every=10)
+    whole, whole_summary, _, _ = run(refined(config, window_s=1e9), frames)
+    windowed, summary, drained, _ = run(refined(config, window_s=3.0), frames, drain_every=10)
     assert drained >= 10  # the video spans many windows, each handing tracks on
     assert whole.interpolated.any() and len(whole_summary) > 20  # fragments were linked
     if weak:  # and candidates were kept by the batch birth (into tracks, or as tracks of their own)
-        assert digest(*run(replace(config, rescue_min_hits=0), frames)[:2]) != digest(whole, whole_summary)
+        assert digest(*run(refined(config, rescue_min_hits=0), frames)[:2]) != digest(whole, whole_summary)
     assert digest(windowed, summary) == digest(whole, whole_summary)
 
 
 def test_finish_alone_gives_the_same_points_whatever_the_window() -> None:
-    config = replace(tracker_preset("counting"), **WEAK)
+    config = for_weak_detector(tracker_preset("counting"))
     frames = road(600, seed=5, weak=True)
-    tracker = Tracker(replace(config, refine_window_s=1e9))
+    tracker = Tracker(refined(config, window_s=1e9))
     for index, detections in enumerate(frames):
         tracker.update(detections, index, index / FPS)
     one_pass = tracker.finish()
-    tracker = Tracker(replace(config, refine_window_s=2.5))
+    tracker = Tracker(refined(config, window_s=2.5))
     for index, detections in enumerate(frames):
         tracker.update(detections, index, index / FPS)
     windows = tracker.finish()
@@ -124,7 +138,7 @@ def test_finish_alone_gives_the_same_points_whatever_the_window() -> None:
 
 
 def test_memory_held_is_bounded_by_the_window_not_the_video() -> None:
-    config = replace(tracker_preset("counting"), refine_window_s=5.0)
+    config = refined(tracker_preset("counting"), window_s=5.0)
     short, long = road(1000, seed=7), road(3000, seed=7)
     _, _, _, held_short = run(config, short, drain_every=10)
     points, _, _, held_long = run(config, long, drain_every=10)

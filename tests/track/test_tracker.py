@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.config import TrackerConfig
+from app.config import AssociationConfig, LifecycleConfig, TrackerConfig
 from app.track.tracker import Tracker
 from app.values import Detections
 
@@ -35,12 +35,12 @@ def test_track_is_confirmed_after_n_init_hits_and_keeps_its_tentative_points():
 
 
 def test_n_init_one_confirms_at_birth():
-    out = Tracker(TrackerConfig(n_init=1)).update(dets(box_at(0)), 0, 0.0)
+    out = Tracker(TrackerConfig(lifecycle=LifecycleConfig(n_init=1))).update(dets(box_at(0)), 0, 0.0)
     assert out.track_id.tolist() == [1]
 
 
 def test_tentative_track_dies_at_its_first_miss_and_never_takes_an_id():
-    tracker = Tracker(TrackerConfig(n_init=3))
+    tracker = Tracker(TrackerConfig(lifecycle=LifecycleConfig(n_init=3)))
     for f in (0, 1):
         tracker.update(dets(box_at(f)), f, f / 10)
     tracker.update(Detections.empty(), 2, 0.2)
@@ -53,7 +53,7 @@ def test_tentative_track_dies_at_its_first_miss_and_never_takes_an_id():
 
 
 def test_confirmed_track_survives_max_age_misses_and_is_deleted_after():
-    config = TrackerConfig(n_init=2, max_age=3)
+    config = TrackerConfig(lifecycle=LifecycleConfig(n_init=2, max_age=3))
     tracker = Tracker(config)
     for f in range(4):
         tracker.update(dets(box_at(f)), f, f / 10)
@@ -76,7 +76,7 @@ def test_confirmed_track_survives_max_age_misses_and_is_deleted_after():
 
 
 def test_detections_below_min_conf_are_dropped_at_the_input():
-    tracker = Tracker(TrackerConfig(n_init=1, min_conf=0.5))
+    tracker = Tracker(TrackerConfig(lifecycle=LifecycleConfig(n_init=1), association=AssociationConfig(min_conf=0.5)))
     out = tracker.update(dets(box_at(0), box_at(0, y0=300), conf=[0.49, 0.5]), 0, 0.0)
     assert len(out) == 1 and out.conf.tolist() == [0.5]
     assert len(tracker.tracks) == 1
@@ -85,7 +85,7 @@ def test_detections_below_min_conf_are_dropped_at_the_input():
 def test_class_is_the_confidence_weighted_vote_not_the_last_detection():
     classes = [0, 2, 2, 0, 2, 2, 0, 2]
     confs = [0.95, 0.55, 0.55, 0.95, 0.55, 0.55, 0.95, 0.55]  # class 0: 2.85, class 2: 2.75
-    tracker = Tracker(TrackerConfig(n_init=2))
+    tracker = Tracker(TrackerConfig(lifecycle=LifecycleConfig(n_init=2)))
     for f, (c, p) in enumerate(zip(classes, confs)):
         out = tracker.update(dets(box_at(f), conf=p, cls=c), f, f / 10)
     assert out.cls.tolist() == [0]  # last detection was class 2
@@ -99,7 +99,9 @@ def test_several_objects_with_noise_and_dropouts_keep_one_id_each():
     rng = np.random.default_rng(3)
     starts = np.array([[50, 50], [50, 150], [600, 250], [700, 350], [300, 450]], float)  # one lane each
     velocity = np.array([[5, 0], [4, 0.5], [-3, 0.2], [-6, -0.3], [2, 0]], float)
-    tracker = Tracker(TrackerConfig(n_init=3))  # with 6, 15 % dropouts keep killing tentative tracks for a while
+    tracker = Tracker(
+        TrackerConfig(lifecycle=LifecycleConfig(n_init=3))
+    )  # with 6, 15 % dropouts keep killing tentative tracks for a while
     truth_of_point = {}
     for f in range(80):
         centres = starts + f * velocity
@@ -117,7 +119,7 @@ def test_several_objects_with_noise_and_dropouts_keep_one_id_each():
 
 
 def test_finish_resets_the_tracker_for_the_next_video():
-    tracker = Tracker(TrackerConfig(n_init=1))
+    tracker = Tracker(TrackerConfig(lifecycle=LifecycleConfig(n_init=1)))
     tracker.update(dets(box_at(0)), 0, 0.0)
     tracker.finish()
     assert tracker.tracks == ()
@@ -132,7 +134,7 @@ def test_empty_video_gives_empty_results():
 
 
 def test_live_state_stays_bounded_on_a_long_video():
-    tracker = Tracker(TrackerConfig(n_init=2, max_age=5))
+    tracker = Tracker(TrackerConfig(lifecycle=LifecycleConfig(n_init=2, max_age=5)))
     for f in range(600):  # a new object every 20 frames, each visible for 30 frames
         boxes = [box_at(f - start, y0=10.0 * (start // 20)) for start in range(0, f + 1, 20) if f - start < 30]
         tracker.update(dets(*boxes), f, f / 10)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from app.common.boxes import box_iou
-from app.config import TrackerConfig
+from app.config import AppearanceConfig, LifecycleConfig, TrackerConfig
 from app.track.crop_skipping import unambiguous_partners
 from app.track.tracker import Tracker
 from app.values import Detections
@@ -46,10 +46,12 @@ def stop_behind_an_occluder(embedder: TruthEmbedder | None, config: TrackerConfi
 
 
 def test_the_appearance_gate_recovers_a_vehicle_the_motion_gate_loses():
-    config = TrackerConfig(n_init=3)
+    config = TrackerConfig(lifecycle=LifecycleConfig(n_init=3))
     assert len(set(stop_behind_an_occluder(None, config))) == 2  # motion only: a new id after the stop
     assert set(stop_behind_an_occluder(TruthEmbedder(), config)) == {1}
-    narrow = TrackerConfig(n_init=3, reid_gating_chi2_quantile=0.95)  # the motion-only gate for appearance too
+    narrow = TrackerConfig(
+        lifecycle=LifecycleConfig(n_init=3), appearance=AppearanceConfig(reid_gating_chi2_quantile=0.95)
+    )  # the motion-only gate for appearance too
     assert len(set(stop_behind_an_occluder(TruthEmbedder(), narrow))) == 2
 
 
@@ -64,9 +66,14 @@ def lone_vehicle(embedder: TruthEmbedder, config: TrackerConfig, n_frames: int =
 
 def test_skipping_embeds_a_lone_vehicle_while_tentative_then_every_refresh_frames():
     full = TruthEmbedder()
-    points_full, _ = lone_vehicle(full, TrackerConfig(n_init=3))
+    points_full, _ = lone_vehicle(full, TrackerConfig(lifecycle=LifecycleConfig(n_init=3)))
     skipping = TruthEmbedder()
-    points_skip, summary = lone_vehicle(skipping, TrackerConfig(n_init=3, reid_skip_iou=0.5, reid_refresh_frames=5))
+    points_skip, summary = lone_vehicle(
+        skipping,
+        TrackerConfig(
+            lifecycle=LifecycleConfig(n_init=3), appearance=AppearanceConfig(reid_skip_iou=0.5, reid_refresh_frames=5)
+        ),
+    )
     assert full.crops == 40
     # frames 0-2 (tentative; confirmed at the third hit), then every 5th frame after the last feature: 7, ..., 37
     assert skipping.crops == 3 + 7
@@ -78,7 +85,9 @@ def test_skipping_embeds_a_lone_vehicle_while_tentative_then_every_refresh_frame
 def test_skipping_still_embeds_and_keeps_identities_where_vehicles_overlap():
     """A drives right and B left on nearly the same line; they meet, overlap and both turn back."""
     embedder = TruthEmbedder()
-    tracker = Tracker(TrackerConfig(n_init=3, reid_skip_iou=0.5), embedder)
+    tracker = Tracker(
+        TrackerConfig(lifecycle=LifecycleConfig(n_init=3), appearance=AppearanceConfig(reid_skip_iou=0.5)), embedder
+    )
     on_a, on_b, crops_while_apart, crops_while_overlapping = [], [], 0, 0
     for f in range(60):
         s = f if f <= 30 else 60 - f
@@ -102,5 +111,8 @@ def test_skipping_still_embeds_and_keeps_identities_where_vehicles_overlap():
 
 @pytest.mark.parametrize("skip_iou", [0.0, 0.5])
 def test_motion_only_ignores_the_appearance_options(skip_iou):
-    config = TrackerConfig(n_init=3, reid_skip_iou=skip_iou, reid_gating_chi2_quantile=0.9999)
+    config = TrackerConfig(
+        lifecycle=LifecycleConfig(n_init=3),
+        appearance=AppearanceConfig(reid_skip_iou=skip_iou, reid_gating_chi2_quantile=0.9999),
+    )
     assert len(set(stop_behind_an_occluder(None, config))) == 2  # the motion-only gate stays 0.95
