@@ -377,6 +377,22 @@ class TrackerConfig:
     appearance: AppearanceConfig = field(default_factory=AppearanceConfig, metadata={"part": True})
     refinement: RefinementConfig = field(default_factory=RefinementConfig, metadata={"part": True})
 
+    def with_keys(self, **keys: Any) -> TrackerConfig:
+        """A copy with these ``[tracker]`` keys (by their job-file names, ``n_init=4``) replaced, each in its
+        section, and checked by the key's rule; for sweeps over settings by name. A ValueError names an unknown
+        key or a value its rule refuses."""
+        known = _section_keys(TrackerConfig)
+        values = {}
+        for key, value in keys.items():
+            if key not in known:
+                raise ValueError(f"tracker.{key}: unknown key (known: {', '.join(sorted(known))})")
+            path, spec, _ = known[key]
+            problem = _problem(spec, value)
+            if problem:
+                raise ValueError(f"tracker.{key}: {value!r} {problem}")
+            values[path] = value
+        return _replaced(self, values)
+
 
 def tracker_preset(name: str) -> TrackerConfig:
     """The tracker settings of a preset.

@@ -50,6 +50,8 @@ METRICS: tuple[str, ...] = ("MOTA", "MOTP", "IDF1", "HOTA", "IDSW", "Frag")
 ABLATION_SEED = 2026
 """Default scene seed: the demo embedders were trained on seeds 101-103 (and the tracker tuned on 11-13)."""
 PAPER_ROWS = {("xyah", "cnn"): "DeepSORT (Table 8 row 1)", ("xywh", "resnet36"): "improved DeepSORT (row 2)"}
+_PAPER = TrackerConfig()
+"""The tracker the ablation starts from: the paper's (5.1)."""
 
 
 @dataclass(frozen=True)
@@ -216,15 +218,11 @@ def track_in_lockstep(
 def ablate_sequence(
     sequence: AblationSequence,
     embedders: dict[str, Embedder],
-    config: TrackerConfig = TrackerConfig(),
+    config: TrackerConfig = _PAPER,
     progress: bool = False,
 ) -> tuple[list[AblationRow], list[EmbedderCost]]:
     """Track ``sequence`` with every combination of :data:`KF_STATES` and ``none`` + ``embedders``, decoding it once."""
-    runs = {
-        (kf, reid): (dataclasses.replace(config, kf=kf, reid=reid), reid)
-        for kf in KF_STATES
-        for reid in ("none", *embedders)
-    }
+    runs = {(kf, reid): (config.with_keys(kf=kf, reid=reid), reid) for kf in KF_STATES for reid in ("none", *embedders)}
     scores, _, costs = track_in_lockstep(sequence, runs, embedders, progress)
     rows = [AblationRow(sequence.name, kf, reid, {k: scores[kf, reid][k] for k in METRICS}) for kf, reid in runs]
     return rows, costs
@@ -236,7 +234,7 @@ def run_ablation(
     mot: Sequence[tuple[Path, Path]] = (),
     work_dir: Path | None = None,
     embedders: dict[str, Embedder] | None = None,
-    config: TrackerConfig = TrackerConfig(),
+    config: TrackerConfig = _PAPER,
     progress: bool = False,
 ) -> AblationResult:
     """The ablation on a synthetic clip of ``duration_s`` seconds (None: none) and on each ``(video, gt)``.

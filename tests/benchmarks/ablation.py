@@ -35,7 +35,6 @@ Findings (``--seeds 11 12 13 --sweep``, xywh, demo ResNet36; three 60 s clips, 1
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import tempfile
@@ -65,15 +64,15 @@ def sweep_runs() -> dict[str, tuple[TrackerConfig, str]]:
     base = TrackerConfig()
     runs: dict[str, tuple[TrackerConfig, str]] = {"none (motion gate 0.95)": (base, "none")}
     for q in (0.999, 0.9999):
-        runs[f"none, motion gate {q}"] = (dataclasses.replace(base, gating_chi2_quantile=q), "none")
+        runs[f"none, motion gate {q}"] = (base.with_keys(gating_chi2_quantile=q), "none")
     for q in (0.95, 0.99, 0.999, 0.9999, 0.999999):
-        runs[f"resnet36, appearance gate {q}"] = (dataclasses.replace(base, reid_gating_chi2_quantile=q), "resnet36")
+        runs[f"resnet36, appearance gate {q}"] = (base.with_keys(reid_gating_chi2_quantile=q), "resnet36")
     for name, values in (("max_cosine_distance", (0.1, 0.3, 0.4)), ("appearance_weight_z", (0.2, 0.8)),
                          ("nn_budget", (10, 30, 300))):  # fmt: skip
         for v in values:
-            runs[f"resnet36, {name} {v}"] = (dataclasses.replace(base, **{name: v}), "resnet36")
+            runs[f"resnet36, {name} {v}"] = (base.with_keys(**{name: v}), "resnet36")
     for iou, refresh in ((0.5, 5), (0.6, 5), (0.6, 10), (0.7, 5), (0.8, 5)):
-        config = dataclasses.replace(base, reid_skip_iou=iou, reid_refresh_frames=refresh)
+        config = base.with_keys(reid_skip_iou=iou, reid_refresh_frames=refresh)
         runs[f"resnet36, skip iou {iou} refresh {refresh}"] = (config, "resnet36")
     runs["cnn"] = (base, "cnn")
     return runs

@@ -91,14 +91,14 @@ recipe row keeps the common 0.731 split of every tracker there."""
 def ours_configs(high: float = HIGH) -> dict:
     from app.config import tracker_preset
 
-    paper = dataclasses.replace(tracker_preset("paper"), min_conf=high)
-    counting = dataclasses.replace(tracker_preset("counting"), min_conf=high, low_conf=LOW)
+    paper = tracker_preset("paper").with_keys(min_conf=high)
+    counting = tracker_preset("counting").with_keys(min_conf=high, low_conf=LOW)
     return {
         "ours paper (xywh)": paper,
-        "ours paper (xyah)": dataclasses.replace(paper, kf="xyah"),
+        "ours paper (xyah)": paper.with_keys(kf="xyah"),
         "ours counting (xywh)": counting,
-        "ours counting (xyah)": dataclasses.replace(counting, kf="xyah"),
-        "ours counting+weak": dataclasses.replace(counting, **WEAK_DETECTOR),
+        "ours counting (xyah)": counting.with_keys(kf="xyah"),
+        "ours counting+weak": counting.with_keys(**WEAK_DETECTOR),
     }
 
 
@@ -420,7 +420,7 @@ def synthetic(quick: bool) -> dict:
     analytics = AnalyticsConfig()
     configs = ours_configs(SYNTHETIC_HIGH)
     trackers = {name: configs[name] for name in ("ours paper (xywh)", "ours counting (xywh)", "ours counting+weak")}
-    trackers["ours counting+weak"] = dataclasses.replace(trackers["ours counting+weak"], min_conf=WEAK_MIN_CONF)
+    trackers["ours counting+weak"] = trackers["ours counting+weak"].with_keys(min_conf=WEAK_MIN_CONF)
     results = {}
     seeds = (1,) if quick else (1, 2)
     for fps in (5, 10, 25):

@@ -22,7 +22,7 @@ n_init 6 beats 3 at every max_age (it suppresses PointRCNN false positives; MOTA
 lets lost tracks take other cars' detections (IDSW 489 at 30, 77 at 3).
 
 Combined at the defaults: xywh MOTA 69.3, IDF1 74.9, HOTA 62.4; xyah 69.8, 76.1, 63.7. Before the newborn
-fix (wide birth velocity prior plus the tentative tracks' Mahalanobis stage, see :mod:`app.track.tracker`)
+fix (wide birth velocity prior plus the tentative tracks' Mahalanobis stage, see :class:`app.track.association.Cascade`)
 they were 67.6 / 74.3 / 61.7 and 67.9 / 75.4 / 62.7; sequence 0000 lost (MOTA 70.4 -> 60.1, xywh: a wider
 newborn gate lets a few PointRCNN false positives chain into a confirmed track), 0004 gained (42.1 -> 60.8).
 """
@@ -32,14 +32,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from app.config import TrackerConfig  # noqa: E402
+from app.config import AssociationConfig, LifecycleConfig, TrackerConfig  # noqa: E402
 from app.evaluate.kitti import read_kitti_labels, read_pointrcnn_detections  # noqa: E402
 from app.evaluate.mot import MotCounts, score_sequence  # noqa: E402
 from app.track.mot_tracking import detections_per_frame, points_to_rows, run_tracker  # noqa: E402
@@ -96,9 +95,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--kf", choices=("xywh", "xyah", "both"), default="both")
     parser.add_argument("--min-score", type=float, default=DEFAULT_MIN_SCORE, help="PointRCNN logit threshold")
-    parser.add_argument("--n-init", type=int, default=TrackerConfig.n_init)
-    parser.add_argument("--max-age", type=int, default=TrackerConfig.max_age)
-    parser.add_argument("--max-iou-distance", type=float, default=TrackerConfig.max_iou_distance)
+    parser.add_argument("--n-init", type=int, default=LifecycleConfig.n_init)
+    parser.add_argument("--max-age", type=int, default=LifecycleConfig.max_age)
+    parser.add_argument("--max-iou-distance", type=float, default=AssociationConfig.max_iou_distance)
     parser.add_argument("--sweep", action="store_true", help="combined scores over score thresholds instead")
     parser.add_argument("--json", action="store_true", help="machine-readable output")
     parser.add_argument("--data", type=Path, default=DATA)
@@ -108,16 +107,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     states = ("xywh", "xyah") if args.kf == "both" else (args.kf,)
-    base = TrackerConfig(n_init=args.n_init, max_age=args.max_age, max_iou_distance=args.max_iou_distance)
+    base = TrackerConfig().with_keys(n_init=args.n_init, max_age=args.max_age, max_iou_distance=args.max_iou_distance)
     results: dict[str, dict] = {}
     for kf in states:
         if args.sweep:
             results[kf] = {
-                str(s): run_benchmark(replace(base, kf=kf, min_conf=sigmoid(s)), args.data)["COMBINED"]
+                str(s): run_benchmark(base.with_keys(kf=kf, min_conf=sigmoid(s)), args.data)["COMBINED"]
                 for s in SWEEP_SCORES
             }
         else:
-            results[kf] = run_benchmark(replace(base, kf=kf, min_conf=sigmoid(args.min_score)), args.data)
+            results[kf] = run_benchmark(base.with_keys(kf=kf, min_conf=sigmoid(args.min_score)), args.data)
 
     settings = {"min_score": args.min_score, "min_conf": sigmoid(args.min_score), "n_init": args.n_init,
                 "max_age": args.max_age, "max_iou_distance": args.max_iou_distance}  # fmt: skip

@@ -35,7 +35,6 @@ import torch
 ROOT = Path(__file__).resolve().parents[2]
 sys.path[:0] = [str(ROOT), str(Path(__file__).parent)]
 
-from ablation import ReidConfig  # noqa: E402  (tests/benchmarks/ablation.py)
 
 from app.common.motfile import read_mot, rows_from_points  # noqa: E402
 from app.config import DetectorConfig, TrackerConfig  # noqa: E402
@@ -229,10 +228,10 @@ def clips(args) -> dict:
         for label, video, det_file, gt in sequences:
             rows = read_mot(det_file)
             dets = detections_per_frame(rows, int(rows.frame.max()))
-            table = [{"reid": "none", **track_clip(video, dets, None, ReidConfig(), args.frames, gt)}]
+            table = [{"reid": "none", **track_clip(video, dets, None, TrackerConfig(), args.frames, gt)}]
             for name, embedder in nets.items():
                 for skip in (False, True):
-                    config = ReidConfig(**SKIP) if skip else ReidConfig()
+                    config = TrackerConfig().with_keys(**SKIP) if skip else TrackerConfig()
                     row = track_clip(video, dets, embedder, config, args.frames, gt)
                     table.append({"reid": name, "skipping": skip, **row})
                     print(label, table[-1], file=sys.stderr, flush=True)

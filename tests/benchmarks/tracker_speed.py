@@ -303,7 +303,7 @@ def run(quick: bool) -> dict:
     import boxmot
 
     min_conf = sigmoid(MIN_SCORE_LOGIT)
-    config = TrackerConfig(min_conf=min_conf)
+    config = TrackerConfig().with_keys(min_conf=min_conf)
     print(f"tracker_speed: loading KITTI ({'quick' if quick else 'full'})", file=sys.stderr, flush=True)
     sequences = [kitti_sequence(name, DATA, min_conf) for name in (QUICK_SEQUENCES if quick else SEQUENCES)]
     kitti = kitti_benchmark(sequences, config, repeats=1 if quick else 3)
