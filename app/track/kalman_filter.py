@@ -29,16 +29,16 @@ _VELOCITY_WEIGHT = 1.0 / 160.0
 _BIRTH_CENTRE_VELOCITY_WEIGHT = 1.0 / 2.0
 """Std of a newborn track's centre velocity (``u'``, ``v'``) per pixel of box size: half a box per frame.
 
-A track born from one detection knows nothing about its speed, and at 10 fps a vehicle moves a large part of
-its length per frame (up to 0.4 on the demo road; KITTI's moving camera adds its own motion). Original
-DeepSORT (30 fps pedestrians) uses ``10 * _VELOCITY_WEIGHT`` = 1/16 of the box, which makes 22 px/frame on a
-66 px box a 5-sigma velocity: the newborn's second detection fell outside its gate, and the update turned only
-20 % of the displacement into velocity, so the track lagged out of IoU range before ``n_init`` hits. With
-this prior the second frame's update is close to two-point differencing (94 % of the displacement becomes
-velocity, xywh), and the 0.95 gate reaches about 1.5 box sizes along one axis, for that second detection
-only: from then on the covariance is the usual one (see ``Tracker._match``, stage 3). Tried 1/8 to 1: scores
-on KITTI and the demo clips stop changing from 1/2 on, where the prior is uninformative next to the
-measurement. Size velocities keep the DeepSORT prior (boxes grow slowly).
+A track born from one detection knows nothing about its speed, and at 10 fps a vehicle moves a large part of its
+length per frame (up to 0.4 on the demo road; KITTI's moving camera adds its own motion). Original DeepSORT (30 fps
+pedestrians) uses ``10 * _VELOCITY_WEIGHT`` = 1/16 of the box, which makes 22 px/frame on a 66 px box a 5-sigma
+velocity: the newborn's second detection fell outside its gate, and the update turned only 20 % of the displacement
+into velocity, so the track lagged out of IoU range before ``n_init`` hits. With this prior the second frame's
+update is close to two-point differencing (94 % of the displacement becomes velocity, xywh), and the 0.95 gate
+reaches about 1.5 box sizes along one axis, for that second detection only: from then on the covariance is the usual
+one (see :class:`app.track.association.Cascade`, stage 3). Tried 1/8 to 1: scores on KITTI and the demo clips stop
+changing from 1/2 on, where the prior is uninformative next to the measurement. Size velocities keep the DeepSORT
+prior (boxes grow slowly).
 """
 _ASPECT_STD = 1e-2
 """xyah only: std of the aspect ratio at birth and per frame of process noise."""

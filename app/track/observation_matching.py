@@ -1,4 +1,4 @@
-"""Observation-centric association for batch counting (``TrackerConfig.association = "observation"``).
+"""Observation-centric association for batch counting (``[tracker] association = "observation"``).
 
 DeepSORT's cascade lets a confirmed track that has been lost for many frames come back only through a
 Mahalanobis gate around a constant-velocity guess that widens every frame; on real vehicle data most identity
@@ -14,7 +14,7 @@ instead, in four Hungarian stages on what the previous stages left:
    vehicle that reappears after a bus passed is found where it was;
 4. tentative tracks x high-confidence detections on IoU with the predicted box.
 
-The tracker then gives tentative tracks still free their Mahalanobis stage (see :mod:`app.track.tracker`) and
+:class:`app.track.association.ObservationCentric` then gives tracks still free a reach stage, and the tracker
 starts tracks from the high-confidence detections left; low-confidence ones never start a track.
 """
 
@@ -51,7 +51,7 @@ def match_by_observation(
     uses it; a tentative track's gallery holds a few crops at most). recovery_iou: 0 turns stage 3 off.
     """
     n_tracks = len(predicted)
-    stages = []
+    stages: list[np.ndarray] = []
     free_tracks = np.flatnonzero(confirmed)
     free_high, free_low = np.flatnonzero(high), np.flatnonzero(~high)
     to_predicted = iou_cost(predicted, detections) if n_tracks and len(detections) else None  # once, for 3 stages
@@ -68,6 +68,8 @@ def match_by_observation(
     free_tracks, free_low = _solve(cost, free_tracks, free_low, stages)
 
     if recovery_iou > 0:
+        if observed is None:
+            raise ValueError("recovery (recovery_iou > 0) needs the tracks' observed boxes")
         to_observed = iou_cost(observed, detections) if n_tracks and len(detections) else None
         cost = _iou_stage_cost(to_observed, free_tracks, free_high, 1.0 - recovery_iou)
         free_tracks, free_high = _solve(cost, free_tracks, free_high, stages)
@@ -109,7 +111,7 @@ def _iou_stage_cost(
     """(len(rows), len(cols)) ``(1 - IoU) / max_distance`` (feasible at <= 1), INFEASIBLE beyond the gate.
 
     iou_distance: (T, N) ``1 - IoU`` of every track box with every detection (None when either is empty)."""
-    if rows.size == 0 or cols.size == 0:
+    if rows.size == 0 or cols.size == 0 or iou_distance is None:
         return np.zeros((rows.size, cols.size))
     cost = iou_distance[rows][:, cols] / max(max_distance, 1e-9)
     return np.where(cost <= 1.0, cost, INFEASIBLE)
