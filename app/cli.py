@@ -543,7 +543,7 @@ def zones_validate(files: tuple[Path, ...]) -> None:
     beyond the horizon, or where a pixel is over a metre of road (speeds there are unreliable).
     """
     from app.analytics.calibration import calibration_summary, calibration_warnings
-    from app.analytics.zones import load_zones
+    from app.camera_file import load_zones
     from app.errors import ConfigError
 
     bad = 0
@@ -582,7 +582,7 @@ def zones_validate(files: tuple[Path, ...]) -> None:
 def zones_preview(camera_file: Path, video: Path | None, out: Path, frame_index: int) -> None:
     """Draw the lines (ids, direction arrows and names) and polygons over a frame of VIDEO (or a blank frame);
     for a calibrated camera also its calibration points and a 10 m grid on the ground."""
-    from app.analytics.zones import load_zones
+    from app.camera_file import load_zones
     from app.errors import ConfigError
     from app.report import grab_frame, preview_zones
 
@@ -602,7 +602,7 @@ def zones_preview(camera_file: Path, video: Path | None, out: Path, frame_index:
 @_reports_errors
 def render(video: Path, database: Path, zones_file: Path | None, out: Path) -> None:
     """Write VIDEO with its stored tracks drawn: boxes, ids, classes, zones and live counts per line."""
-    from app.analytics.zones import load_zones
+    from app.camera_file import load_zones
     from app.errors import ConfigError
     from app.report import render_video
 

@@ -14,7 +14,7 @@ APP = Path(__file__).resolve().parents[1] / "app"
 JOB = ("app.job", "app.__main__")
 """What wires the stages together, with the command line (app.cli and every app.cli_*): no stage imports these."""
 
-STAGES = ("video", "detect", "track", "reid", "analytics", "store", "report", "audit", "evaluate", "train")
+STAGES = ("video", "detect", "track", "reid", "analytics", "store", "camera_file", "report", "audit", "evaluate", "train")
 """Stage packages in the order data flows; each imports only from those before it (and app.common, app.config,
 app.values, app.errors). A package not listed here is not checked against the order."""
 

@@ -1,8 +1,10 @@
-"""A camera's row and zones in the store, from its camera file (the one place that turns zones into rows)."""
+"""A camera's row and zones in the store, from its camera file (the rows themselves come from
+:mod:`app.camera_file.rows`)."""
 
 from __future__ import annotations
 
-from app.analytics.zones import CameraZones, calibration_row, zones_hash
+from app.analytics.zones import CameraZones
+from app.camera_file import calibration_row, zone_rows, zones_hash
 from app.store import cameras
 from app.store.database import Database
 
@@ -16,7 +18,7 @@ def store_camera(db: Database, camera_id: str, width: int | None, height: int | 
         width,
         height,
         zones_hash(zones),
-        zones.to_rows(),
+        zone_rows(zones),
         name=zones.name,
         calibration=calibration_row(zones),
     )

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from app import __version__
-from app.analytics.zones import zones_hash
+from app.camera_file import zones_hash
 from app.common.files import FileHashes
 from app.common.processes import owner_alive, process_token
 from app.common.progress import progress as progress_bar

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from app.analytics.events import compute_events
-from app.analytics.zones import find_camera_zones
+from app.camera_file import find_camera_zones
 from app.common.files import file_sha256
 from app.common.motfile import read_mot
 from app.config import AnalyticsConfig, camera_id_problem

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
-from app.analytics.zones import CameraZones, find_camera_zones
+from app.analytics.zones import CameraZones
+from app.camera_file import find_camera_zones
 from app.config import JobConfig, camera_id_problem
 from app.errors import ConfigError, VideoError
 from app.store.manifest import VideoRecord, video_id_for

@@ -15,7 +15,8 @@ from pathlib import Path
 from sqlalchemy.engine import Connection
 
 from app.analytics.events import VideoEvents, compute_events
-from app.analytics.zones import CameraZones, find_camera_zones, zones_hash
+from app.analytics.zones import CameraZones
+from app.camera_file import find_camera_zones, zones_hash
 from app.common.progress import progress as progress_bar
 from app.config import AnalyticsConfig
 from app.errors import TrafficJobError

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from app import STORED_CLASS_NAMES, UNKNOWN_CLASS
-from app.analytics.zones import find_camera_zones
+from app.camera_file import find_camera_zones
 from app.classify.classifier import TypeClassifier
 from app.classify.crops import resolve_video
 from app.config import AnalyticsConfig

@@ -31,6 +31,7 @@ import cv2
 import numpy as np
 
 from app import __version__
+from app.camera_file import zones_from_rows
 from app.report.accuracy import AccuracyReport, accuracy_report
 from app.report.dwell import dwell_report
 from app.report.flows import flows_report, video_span
@@ -39,7 +40,6 @@ from app.report.movements import movements_report
 from app.report.plots import dwell_figure, figure_png, flows_figure, od_figure, speeds_figure
 from app.report.source import check_camera, open_database, report_period
 from app.report.speeds import speeds_report
-from app.report.stored_zones import zones_from_rows
 from app.report.summary import summary_table
 from app.report.table import REPORT_KINDS, ReportTable
 from app.report.timerange import parse_interval

@@ -24,12 +24,12 @@ import numpy as np
 
 from app.analytics.points import anchor_points
 from app.analytics.zones import CameraZones
+from app.camera_file import zones_from_rows
 from app.common.files import file_sha256
 from app.errors import DatabaseError, VideoError
 from app.report.colors import class_bgr
 from app.report.drawing import direction_tag, draw_box, draw_panel, draw_zones, image_scale, panel_size, quietest_corner
 from app.report.source import open_database
-from app.report.stored_zones import zones_from_rows
 from app.store import report_queries, results
 from app.store.database import Database
 from app.values import TrackPoints

@@ -44,12 +44,12 @@ def upsert_camera(
     calibration: Mapping[str, Any] | None = None,
 ) -> None:
     """Create or update a camera and replace all its zones with ``zone_rows``, and its calibration with
-    ``calibration`` (a ``calibrations`` row without camera_id, as ``app.analytics.zones.calibration_row`` gives
+    ``calibration`` (a ``calibrations`` row without camera_id, as ``app.camera_file.rows.calibration_row`` gives
     it; None: the camera has none).
 
     Each row has ``zone_id``, ``kind`` ('line' or 'polygon'), ``geometry_wkt`` and optionally ``directions``,
-    ``roles`` and ``classes`` (lists of strings, or comma-separated strings as
-    ``app.analytics.zones.CameraZones.to_rows`` gives them); a ``camera_id`` key, if present, must match.
+    ``roles`` and ``classes`` (lists of strings as ``app.camera_file.rows.zone_rows`` gives them, or
+    comma-separated strings); a ``camera_id`` key, if present, must match.
     """
     rows = []
     for row in zone_rows:

@@ -9,7 +9,7 @@ Safe by construction:
 
 - no path ever comes from the browser: crops are addressed by ``(video_id, track_id)`` and read from the video the
   database names (:func:`app.classify.crops.resolve_video`); camera files by a name matching
-  :data:`app.ui.zones_file.CAMERA_NAME`, inside ``--zones`` only;
+  :data:`app.camera_file.folder.CAMERA_NAME`, inside ``--zones`` only;
 - writes go only to the database (``track_labels``; ``crossing_reviews`` and ``manual_counts`` from the review and
   tally pages, :mod:`app.ui.review`, :mod:`app.ui.tally`) and to ``--zones/<name>.yaml``;
 - every state-changing request is a JSON ``POST`` carrying the per-run token (header ``X-Traffic-Job-Token``),
@@ -17,7 +17,7 @@ Safe by construction:
   rebinding: a name the attacker's DNS points here is never accepted; served on every interface, the address the
   request arrived at is); inputs are validated and a bad one gets a 400 with a one-line reason;
 - camera files are read only through the strict YAML reader and written only after the validation of
-  ``traffic-job zones validate`` accepts the very bytes written (:mod:`app.ui.zones_file`).
+  ``traffic-job zones validate`` accepts the very bytes written (:mod:`app.camera_file.round_trip`).
 
 Example::
 
@@ -41,7 +41,9 @@ import numpy as np
 from flask import Flask, Response, abort, jsonify, render_template, request
 
 from app import CLASS_NAMES
-from app.analytics.zones import ROLES, parse_camera_bytes
+from app.analytics.zones import ROLES
+from app.camera_file import camera_path, load_zones, parse_camera_bytes, read_camera_bytes
+from app.camera_file.round_trip import save_edit
 from app.classify.crops import frames_at, letterbox, pick_points, resolve_video
 from app.errors import ConfigError, TrafficJobError
 from app.store import labels as label_store
@@ -49,7 +51,6 @@ from app.store.database import Database
 from app.ui.api import bad, id_value, jpeg
 from app.ui.review import review_blueprint
 from app.ui.tally import tally_blueprint
-from app.ui.zones_file import camera_path, camera_text, edit_camera_text, read_camera_bytes, write_atomically
 
 TOKEN_HEADER = "X-Traffic-Job-Token"
 CROPS_PER_CARD = 3
@@ -333,13 +334,8 @@ def create_app(config: UiConfig) -> Flask:
     def save_zones(name: str) -> Response | tuple[Response, int]:
         path = camera_path(zones_dir, name)
         content = _checked_content(request.get_json(silent=True))
-        old = camera_text(read_camera_bytes(path), str(path)) if path.is_file() else ""
-        text = edit_camera_text(old, content, camera=name)
-        data = text.encode("utf-8")  # ruamel writes any unprintable character as an escape: always encodable
-        zones = parse_camera_bytes(data, str(path))
-        if text != old:
-            write_atomically(path, data)
-        return jsonify({"name": name, "saved": text != old, "lines": len(zones.lines), "polygons": len(zones.polygons)})
+        zones, saved = save_edit(path, content, camera=name)
+        return jsonify({"name": name, "saved": saved, "lines": len(zones.lines), "polygons": len(zones.polygons)})
 
     @app.get("/api/frame/<name>.jpg")
     def camera_frame(name: str) -> Response:
@@ -347,7 +343,7 @@ def create_app(config: UiConfig) -> Flask:
         camera = name
         if path.is_file():
             try:
-                camera = parse_camera_bytes(read_camera_bytes(path), str(path)).camera
+                camera = load_zones(path).camera
             except ConfigError:
                 pass
         with db.transaction() as connection:

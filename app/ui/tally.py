@@ -25,9 +25,9 @@ from flask import Blueprint, Response, abort, jsonify, render_template, request
 
 from app import STORED_CLASS_NAMES
 from app.analytics.zones import ROLES
+from app.camera_file import zones_from_rows
 from app.classify.crops import SEEK_GAP, resolve_video
 from app.errors import VideoError
-from app.report.stored_zones import zones_from_rows
 from app.store import audits, report_queries
 from app.store import labels as label_store
 from app.store.database import Database

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from app.analytics.calibration import Calibration, CalibrationError, check_points, latlon_to_local
-from app.analytics.zones import parse_zones, zones_hash
+from app.camera_file import parse_zones, zones_hash
 from app.errors import ConfigError
 
 # A plane seen in perspective: ground (x, y) metres -> image (u, v) pixels through this homography.
@@ -120,7 +120,7 @@ def test_rescaling_keeps_the_ground_and_the_hash_follows_the_calibration():
 def test_the_saoyan_camera_file_is_calibrated_from_its_lane_markings():
     from pathlib import Path
 
-    from app.analytics.zones import load_zones
+    from app.camera_file import load_zones
 
     zones = load_zones(Path(__file__).resolve().parents[2] / "zones" / "saoyan.yaml")
     residuals = zones.calibration.residuals_m()

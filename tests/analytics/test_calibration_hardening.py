@@ -11,7 +11,8 @@ from click.testing import CliRunner
 
 from app.analytics.calibration import Calibration, calibration_warnings
 from app.analytics.events import compute_events
-from app.analytics.zones import CameraZones, CountLine, load_zones, parse_zones
+from app.analytics.zones import CameraZones, CountLine
+from app.camera_file import load_zones, parse_zones
 from app.cli import main
 from app.config import AnalyticsConfig, load_job
 from app.errors import ConfigError

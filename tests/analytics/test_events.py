@@ -11,7 +11,7 @@ import pyarrow as pa
 import pytest
 
 from app.analytics.events import VideoEvents, compute_events
-from app.analytics.zones import load_zones
+from app.camera_file import load_zones
 from app.common.columns import class_names
 from app.config import AnalyticsConfig
 from app.store.arrow_tables import event_tables, timestamps

@@ -11,7 +11,8 @@ from app.analytics import line_crossings
 from app.analytics.calibration import Calibration
 from app.analytics.points import anchor_points
 from app.analytics.speeds import crossing_speeds, inside_frame, smoothed_speed, speed_series, track_speeds
-from app.analytics.zones import CountLine, load_zones
+from app.analytics.zones import CountLine
+from app.camera_file import load_zones
 from app.common.motfile import read_mot
 from app.values import TrackPoints, TrackSummary
 from app.video.scene import SceneSpec, ground_from_image

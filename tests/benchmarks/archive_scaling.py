@@ -62,7 +62,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from bench_env import cpu_banner  # noqa: E402
 
-from app.analytics.zones import CameraZones, parse_zones  # noqa: E402
+from app.analytics.zones import CameraZones  # noqa: E402
+from app.camera_file import parse_zones  # noqa: E402
 from app.job.cameras import store_camera  # noqa: E402
 from app.store import manifest, report_queries, results  # noqa: E402
 from app.store.database import Database  # noqa: E402

@@ -176,7 +176,7 @@ def subsample(rows, step: int):
 
 def kitti_lines(width: int, height: int):
     """The zones of two vertical count lines at 1/3 and 2/3 of the width."""
-    from app.analytics.zones import parse_zones
+    from app.camera_file import parse_zones
 
     return parse_zones(
         {
@@ -409,7 +409,7 @@ def saoyan(quick: bool) -> dict:
 
 def synthetic(quick: bool) -> dict:
     from app.analytics.crossings import line_crossings
-    from app.analytics.zones import load_zones
+    from app.camera_file import load_zones
     from app.common.motfile import read_mot
     from app.config import AnalyticsConfig
     from app.track.mot_tracking import detections_per_frame

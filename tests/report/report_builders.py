@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from app.analytics.zones import CameraZones, parse_zones, zones_hash
+from app.analytics.zones import CameraZones
+from app.camera_file import parse_zones, zone_rows, zones_hash
 from app.store import Database, VideoRecord, cameras, manifest, results, video_id_for
 from app.store.arrow_tables import event_tables
 from app.values import TrackPoints, TrackSummary
@@ -218,7 +219,7 @@ def build_database(path: Path) -> Database:
     db.ensure_schema()
     run_id = db.run(manifest.begin_run, ["test"], "{}", "0")
     zones = camera_zones()
-    db.run(cameras.upsert_camera, "c010", 640, 360, zones_hash(zones), zones.to_rows())
+    db.run(cameras.upsert_camera, "c010", 640, 360, zones_hash(zones), zone_rows(zones))
     summary, points = tracks_moving_down(3)
     db.run(
         results.write_video_result,
@@ -289,7 +290,7 @@ def store_scene(db: Database, files, spec, path: str | None = None) -> VideoReco
     ``path`` records the video under another path (the file moved since), to exercise the content-hash match.
     """
     from app.analytics.events import compute_events
-    from app.analytics.zones import load_zones
+    from app.camera_file import load_zones
     from app.config import AnalyticsConfig
     from app.video.start_time import video_origin
 
@@ -309,7 +310,7 @@ def store_scene(db: Database, files, spec, path: str | None = None) -> VideoReco
     zones = load_zones(files.zones)
     summary, points = scene_result(files, spec.fps)
     events = compute_events(points, summary, zones, AnalyticsConfig(), spec.duration_s)
-    db.run(cameras.upsert_camera, zones.camera, spec.width, spec.height, zones_hash(zones), zones.to_rows())
+    db.run(cameras.upsert_camera, zones.camera, spec.width, spec.height, zones_hash(zones), zone_rows(zones))
     run_id = db.run(manifest.begin_run, ["test"], "{}", "0")
     db.run(
         results.write_video_result,

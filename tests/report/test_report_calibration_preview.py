@@ -9,7 +9,7 @@ import numpy as np
 import yaml
 from click.testing import CliRunner
 
-from app.analytics.zones import parse_zones
+from app.camera_file import parse_zones
 from app.cli import main
 from app.report import preview_zones
 from app.report.zones_preview import GRID_BGR, POINT_BGR

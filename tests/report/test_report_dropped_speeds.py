@@ -9,7 +9,7 @@ import numpy as np
 import sqlalchemy as sa
 from click.testing import CliRunner
 
-from app.analytics.zones import parse_zones
+from app.camera_file import parse_zones
 from app.cli import main
 from app.report import speeds_report
 from app.report.zones_preview import MAX_GRID_LINES, draw_ground_grid

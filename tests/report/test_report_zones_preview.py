@@ -7,7 +7,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from app.analytics.zones import CountLine, parse_zones
+from app.analytics.zones import CountLine
+from app.camera_file import parse_zones
 from app.report import preview_zones
 from app.report.drawing import direction_arrows
 

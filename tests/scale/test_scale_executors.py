@@ -62,7 +62,7 @@ def test_driver_killed_after_shards_landed_resumes_from_them_without_recomputing
     staging = tmp_path / "staging"
     config = _config(scale_archive, db)
     # What the killed run left: two finished shards (computed with this config, for these files).
-    from app.analytics.zones import find_camera_zones, zones_hash
+    from app.camera_file import find_camera_zones, zones_hash
     from app.job.plan import discover_videos, plan_videos, video_record
 
     planned = plan_videos(config, discover_videos([scale_archive.videos], config.inputs.patterns, False))

@@ -17,7 +17,7 @@ LINE = {
     "directions": ["southbound", "northbound"],
     "classes": ["car", "bus", "truck", "van"],
 }
-PARK = {  # as app.analytics.zones.CameraZones.to_rows writes it: comma-separated lists
+PARK = {  # comma-separated lists, which upsert_camera also accepts (app.camera_file.rows.zone_rows writes lists)
     "camera_id": "c010",
     "zone_id": "car_park",
     "kind": "polygon",

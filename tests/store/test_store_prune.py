@@ -15,7 +15,7 @@ import pytest
 from click.testing import CliRunner
 from store_builders import count, make_events, make_result, make_video
 
-from app.analytics.zones import parse_zones
+from app.camera_file import parse_zones
 from app.cli import main
 from app.config import AnalyticsConfig
 from app.job.reanalysis import PointsPrunedError, reanalyse_video

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 import sqlalchemy as sa
 
-from app.analytics.zones import load_zones
+from app.camera_file import load_zones
 from app.store.database import Database
 from app.ui.server import UiConfig, create_app
 

@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
+from app.camera_file.strict_yaml import MAX_BYTES
 from app.cli import main
-from app.common.strict_yaml import MAX_BYTES
 from app.store.database import Database
 from app.ui.server import UiConfig, create_app
 

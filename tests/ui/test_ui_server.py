@@ -7,7 +7,7 @@ from pathlib import Path
 import duckdb
 import pytest
 
-from app.analytics.zones import load_zones
+from app.camera_file import load_zones
 from tests.ui.conftest import TOKEN
 
 AUTH = {"X-Traffic-Job-Token": TOKEN}

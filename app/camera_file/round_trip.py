@@ -5,24 +5,23 @@ it to a ruamel.yaml round-trip tree of the file, touching a node only where its 
 the file's own indentation. So a save with no edit gives back the file byte for byte, and blocks the page does not
 edit (``calibration``, ``name``, comments) stay as they were. The file is read through the one strict YAML reader
 first (:func:`camera_text`: no aliases, no repeated keys, UTF-8, bounded), so the round trip never parses what
-``traffic-job zones validate`` refuses, and the bytes to write are checked with the very validation that command
-runs (:func:`app.analytics.zones.parse_camera_bytes`) before they are written, atomically, inside the zones
-folder, keeping the file's mode and owner.
+``traffic-job zones validate`` refuses, and :func:`save_edit` checks the bytes to write with the very validation
+that command runs (:func:`app.camera_file.parse.parse_camera_bytes`) before it writes them, atomically, inside
+the zones folder, keeping the file's mode and owner (:func:`app.camera_file.folder.write_atomically`).
 
 Example::
 
     old = camera_text(read_camera_bytes(path), str(path))
     text = edit_camera_text(old, {"frame_size": [640, 360], "lines": [...], "polygons": [...]})
     zones = parse_camera_bytes(text.encode(), "zones/synth.yaml")      # ConfigError with the same message as the CLI
+    zones, changed = save_edit(camera_path(zones_dir, "synth"), content, "synth")     # all of the above, written
 """
 
 from __future__ import annotations
 
 import io
 import math
-import os
-import re
-import secrets
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -30,11 +29,10 @@ from ruamel.yaml import YAML
 from ruamel.yaml.comments import CommentedMap, CommentedSeq
 from ruamel.yaml.util import load_yaml_guess_indent
 
-from app.common.strict_yaml import MAX_BYTES, StrictYamlError, load_strict_yaml
+from app.analytics.zones import CameraZones
+from app.camera_file.folder import write_atomically
+from app.camera_file.parse import parse_camera_bytes, read_camera_bytes, strict_data
 from app.errors import ConfigError
-
-CAMERA_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
-"""File names (without ``.yaml``) the editor opens or creates: no separators, no leading dot."""
 
 _LINE_FIELDS = ("id", "points", "directions", "classes")
 _POLYGON_FIELDS = ("id", "points", "roles", "classes")
@@ -77,7 +75,7 @@ def _same(node: Any, value: Any) -> bool:
     return node == value
 
 
-def _set(mapping: CommentedMap, key: str, value: Any, as_node) -> None:
+def _set(mapping: CommentedMap, key: str, value: Any, as_node: Callable[[Any], Any]) -> None:
     """Set ``mapping[key]`` unless it already holds ``value``; None removes the key."""
     if value is None:
         if key in mapping:
@@ -95,7 +93,7 @@ def _entries(tree: CommentedMap, key: str, wanted: list[dict[str, Any]], fields:
             del tree[key]
         return
     existing = tree.get(key) if isinstance(tree.get(key), list) else []
-    by_id = {e.get("id"): e for e in existing if isinstance(e, dict)}
+    by_id = {e.get("id"): e for e in existing if isinstance(e, CommentedMap)}  # the round trip's mappings
     entries = []
     for item in wanted:
         entry = by_id.pop(item["id"], None)  # pop: a repeated id gets a new entry, which validation then names
@@ -144,71 +142,22 @@ def edit_camera_text(text: str, content: dict[str, Any], camera: str | None = No
     return out.getvalue()
 
 
-def read_camera_bytes(path: Path) -> bytes:
-    """The bytes of an existing camera file, at most one past :data:`MAX_BYTES` (so an oversized file is refused
-    by the validation without being read whole); ConfigError when it cannot be read."""
-    try:
-        with open(path, "rb") as file:
-            return file.read(MAX_BYTES + 1)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
-
-
 def camera_text(content: bytes, source: str) -> str:
     """The text of camera-file bytes the strict YAML reader accepts (the round trip then parses only plain,
     bounded YAML); ConfigError naming ``source`` with that reader's message."""
-    try:
-        load_strict_yaml(content)
-    except StrictYamlError as exc:
-        raise ConfigError(f"{source}: {exc}") from None
+    strict_data(content, source)
     return content.decode("utf-8")
 
 
-def camera_path(zones_dir: Path, name: str) -> Path:
-    """``zones_dir/<name>.yaml`` for a valid ``name``; ConfigError for anything that could leave the folder, and
-    for a name taken by something that is not a file (a folder ``x.yaml``)."""
-    if not isinstance(name, str) or not CAMERA_NAME.fullmatch(name) or ".." in name:
-        raise ConfigError(f"camera file name {name!r} must be letters, digits, '_', '-' or '.' (no leading dot)")
-    root = Path(zones_dir).resolve()
-    path = (root / f"{name}.yaml").resolve()
-    if path.parent != root:
-        raise ConfigError(f"camera file name {name!r} leaves the zones folder")
-    if path.exists() and not path.is_file():
-        raise ConfigError(f"{path} is not a file: a camera file cannot be read or written there")
-    return path
-
-
-def write_atomically(path: Path, content: bytes) -> None:
-    """Replace ``path`` with ``content`` through a temporary file in the same folder.
-
-    An existing file keeps its permission bits and, where this user may set them, its owner and group (the
-    nightly may run as another user that reads it); a new file gets the mode the umask gives (0666 less umask).
-    """
-    try:
-        old = path.stat()
-    except FileNotFoundError:
-        old = None
-    partial = path.with_name(f".{path.name}.{secrets.token_hex(6)}.partial")
-    handle = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    try:
-        with os.fdopen(handle, "wb") as out:
-            if old is not None:
-                if (old.st_uid, old.st_gid) != (os.getuid(), os.getgid()):
-                    _keep_owner(out.fileno(), old.st_uid, old.st_gid)
-                os.fchmod(out.fileno(), old.st_mode & 0o7777)  # after the owner: chown clears set-id bits
-            out.write(content)
-        os.replace(partial, path)
-    except BaseException:
-        partial.unlink(missing_ok=True)
-        raise
-
-
-def _keep_owner(fd: int, uid: int, gid: int) -> None:
-    """Give the open file ``fd`` the owner and group ``uid``, ``gid``, or the group alone where only root could
-    give it away; neither when this user may set neither (the file is then this user's, with the old mode)."""
-    for owner in (uid, -1):
-        try:
-            os.fchown(fd, owner, gid)
-            return
-        except PermissionError:
-            continue
+def save_edit(path: Path, content: dict[str, Any], camera: str) -> tuple[CameraZones, bool]:
+    """Apply the page's ``content`` to the camera file ``path`` (a new file for ``camera`` when there is none),
+    and write it when the validation of ``traffic-job zones validate`` accepts the very bytes to write and they
+    differ from the file's. Returns the zones saved and whether the file changed; ConfigError, with nothing
+    written, for content the validation refuses."""
+    old = camera_text(read_camera_bytes(path), str(path)) if path.is_file() else ""
+    text = edit_camera_text(old, content, camera=camera)
+    data = text.encode("utf-8")  # ruamel writes any unprintable character as an escape: always encodable
+    zones = parse_camera_bytes(data, str(path))
+    if text != old:
+        write_atomically(path, data)
+    return zones, text != old
