@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import copy
+from dataclasses import replace
 
-from app.camera_file import load_zones, zone_rows, zones_hash
+from app.camera_file import load_zones, zone_rows, zones_from_rows, zones_hash
 from tests.camera_file.helpers import EXAMPLE, write
 
 
@@ -41,3 +42,11 @@ def test_zone_rows():
     assert park["geometry_wkt"] == "POLYGON ((1200 700, 1900 700, 1900 1080, 1200 1080, 1200 700))"
     assert park["roles"] == ["dwell", "origin", "destination"]
     assert park["directions"] is None and park["classes"] is None
+
+
+def test_zones_back_from_their_rows_are_the_zones_without_the_file_only_parts():
+    zones = load_zones(EXAMPLE)
+    back = zones_from_rows("c010", (1920, 1080), zone_rows(zones))
+    assert back is not None and back.source == "database"
+    assert back == replace(zones, name=None, calibration=None)
+    assert zones_from_rows("c010", (1920, 1080), []) is None
