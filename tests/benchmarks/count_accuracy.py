@@ -46,6 +46,7 @@ calling thread's CPU time, which moves far less than wall time when the shared 2
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
 import json
 import math
@@ -72,6 +73,15 @@ QUICK_SEQUENCES = ("0000", "0002", "0003", "0004", "0017")
 BOXMOT = ("bytetrack", "ocsort", "botsort")
 FRAME_TOLERANCE = 3
 """How many frames apart a truth and an output crossing may be and still match, at every rate."""
+
+
+VIDEO2_CLIP = SHARED / "videos" / "vehicle_detection_haarcascades" / "video2.avi"
+VIDEO2_ZONES = ROOT / "tests" / "data" / "video2.yaml"
+VIDEO2_TRUTH = ROOT / "tests" / "data" / "video2_crossings.csv"
+VIDEO2_FPS, VIDEO2_FRAMES = 25, 750
+VIDEO2_RATES = ("native", "10", "5")
+VIDEO2_TOLERANCE_S = 0.4
+"""How far apart (seconds) a labelled and a counted crossing of video2 may be and still match, at every rate."""
 
 
 WEAK_DETECTOR = {
@@ -349,6 +359,37 @@ def format_kitti(title: str, table: dict) -> str:
     return "\n".join(lines)
 
 
+def process_clip(videos: Path, zones: Path, run: Path, preset: str, rate: str) -> Path:
+    """Run ``traffic-job process`` over ``videos`` with their det files (``--detections``) and the camera files in
+    ``zones``, at ``rate`` ("native" or fps) with tracker ``preset``, into a new database under ``run``."""
+    run.mkdir()
+    job = run / "job.toml"
+    value = '"native"' if rate == "native" else rate
+    job.write_text(f'[video]\nsample_fps = {value}\n[tracker]\npreset = "{preset}"\n')
+    db = run / "t.duckdb"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "app",
+            "process",
+            str(videos),
+            "--job",
+            str(job),
+            "--db",
+            str(db),
+            "--zones",
+            str(zones),
+            "--detections",
+            str(videos),
+            "--quiet",
+        ],
+        check=True,
+        cwd=ROOT,
+    )
+    return db
+
+
 def saoyan(quick: bool) -> dict:
     import duckdb
 
@@ -366,32 +407,8 @@ def saoyan(quick: bool) -> dict:
         for preset in ("paper", "counting"):
             row = {}
             for rate in ("native", "10", "5"):
-                run = Path(tmp) / f"{preset}-{rate}"
-                run.mkdir()
-                job = run / "job.toml"
-                value = '"native"' if rate == "native" else rate
-                job.write_text(f'[video]\nsample_fps = {value}\n[tracker]\npreset = "{preset}"\n')
-                subprocess.run(
-                    [
-                        sys.executable,
-                        "-m",
-                        "app",
-                        "process",
-                        str(videos),
-                        "--job",
-                        str(job),
-                        "--db",
-                        str(run / "t.duckdb"),
-                        "--zones",
-                        str(zones),
-                        "--detections",
-                        str(videos),
-                        "--quiet",
-                    ],
-                    check=True,
-                    cwd=ROOT,
-                )
-                con = duckdb.connect(str(run / "t.duckdb"), read_only=True)
+                db = process_clip(videos, zones, Path(tmp) / f"{preset}-{rate}", preset, rate)
+                con = duckdb.connect(str(db), read_only=True)
                 found = dict(
                     con.sql("SELECT line_id, count(DISTINCT track_id) FROM line_crossings GROUP BY 1").fetchall()
                 )
@@ -405,6 +422,144 @@ def saoyan(quick: bool) -> dict:
         )
     print("\n".join(lines), flush=True)
     return {"truth": truth, **results}
+
+
+def read_video2_truth() -> dict[tuple[str, str], list[int]]:
+    """The crossings of video2 labelled by eye (:data:`VIDEO2_TRUTH`): their source frames per (line, direction)."""
+    truth: dict[tuple[str, str], list[int]] = {}
+    with VIDEO2_TRUTH.open(newline="") as file:
+        for row in csv.DictReader(file):
+            truth.setdefault((row["line"], row["direction"]), []).append(int(row["frame"]))
+    return {key: sorted(frames) for key, frames in truth.items()}
+
+
+def match_frames(truth: list[int], found: list[int], tolerance: float) -> tuple[list[int], list[int]]:
+    """(missed truth frames, extra found frames) of one line and direction: in time order, each truth crossing takes
+    the earliest found crossing at most ``tolerance`` frames from it (both lists sorted)."""
+    missed, extra = [], []
+    i = j = 0
+    while i < len(truth) and j < len(found):
+        if found[j] < truth[i] - tolerance:
+            extra.append(found[j])
+            j += 1
+        elif found[j] > truth[i] + tolerance:
+            missed.append(truth[i])
+            i += 1
+        else:
+            i, j = i + 1, j + 1
+    return missed + truth[i:], extra + found[j:]
+
+
+def video2_boxmot(name: str, rate: str, zones) -> dict[tuple[str, str], list[int]]:
+    """Source frames of the crossings that BoxMOT tracker ``name`` gives on video2's det file sampled at ``rate``
+    as the job samples it (:func:`app.video.reader.sample_index`), counted with the job's analytics defaults."""
+    from app.analytics.crossings import line_crossings
+    from app.common.motfile import read_mot
+    from app.config import AnalyticsConfig
+    from app.track.mot_tracking import detections_per_frame
+    from app.values import TrackSummary
+    from app.video.reader import sample_index
+
+    sample_fps = None if rate == "native" else float(rate)
+    frames = detections_per_frame(read_mot(VIDEO2_CLIP.with_suffix(".yolov5n.det.txt")), VIDEO2_FRAMES)
+    kept = []
+    while (index := sample_index(len(kept), VIDEO2_FPS, sample_fps)) < VIDEO2_FRAMES:
+        kept.append(index)
+    sampled = [frames[i].select(frames[i].conf >= LOW) for i in kept]
+    fps = VIDEO2_FPS if sample_fps is None else int(sample_fps)
+    points, _ = run_boxmot(name, sampled, fps, np.zeros((240, 320, 3), np.uint8), SYNTHETIC_HIGH)
+    analytics = AnalyticsConfig()
+    crossings = line_crossings(
+        points,
+        TrackSummary.from_points(points),
+        zones.lines,
+        zones.anchor,
+        analytics.min_crossing_distance_px,
+        analytics.entry_lookback_s,
+    )
+    found: dict[tuple[str, str], list[int]] = {}
+    for line, direction, frame in zip(crossings.line_id, crossings.direction, crossings.frame):
+        found.setdefault((line, direction), []).append(kept[min(int(frame), len(kept) - 1)])
+    return {key: sorted(frames) for key, frames in found.items()}
+
+
+def video2(quick: bool) -> dict:
+    """Ours (``traffic-job process``, both presets) and each BoxMOT tracker on video2's det file at native, 10 and
+    5 fps, against the crossings labelled by eye, per line and direction."""
+    import duckdb
+
+    from app.analytics.zones import load_zones
+
+    truth = read_video2_truth()
+    zones = load_zones(VIDEO2_ZONES)
+    found: dict[str, dict[str, dict[tuple[str, str], list[int]]]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        videos, zones_dir = Path(tmp) / "videos", Path(tmp) / "zones"
+        videos.mkdir()
+        zones_dir.mkdir()
+        (videos / "video2_20070917T120411.avi").symlink_to(VIDEO2_CLIP)
+        (videos / "video2_20070917T120411.yolov5n.det.txt").symlink_to(VIDEO2_CLIP.with_suffix(".yolov5n.det.txt"))
+        (zones_dir / "video2.yaml").write_text(VIDEO2_ZONES.read_text())
+        for preset in ("paper", "counting"):
+            found[f"ours {preset}"] = {}
+            for rate in VIDEO2_RATES:
+                db = process_clip(videos, zones_dir, Path(tmp) / f"{preset}-{rate}", preset, rate)
+                con = duckdb.connect(str(db), read_only=True)
+                rows = con.sql("SELECT line_id, direction, frame FROM line_crossings ORDER BY frame").fetchall()
+                con.close()
+                per_key: dict[tuple[str, str], list[int]] = {}
+                for line, direction, frame in rows:
+                    per_key.setdefault((line, direction), []).append(int(frame))
+                found[f"ours {preset}"][rate] = per_key
+    for name in BOXMOT:
+        found[name] = {rate: video2_boxmot(name, rate, zones) for rate in VIDEO2_RATES}
+    results: dict = {"truth": {f"{line} {direction}": len(f) for (line, direction), f in truth.items()}}
+    for name, rates in found.items():
+        results[name] = {}
+        for rate, per_key in rates.items():
+            tolerance = VIDEO2_TOLERANCE_S * VIDEO2_FPS
+            row = {}
+            for key in sorted(set(truth) | set(per_key)):
+                true, counted = truth.get(key, []), per_key.get(key, [])
+                missed, extra = match_frames(true, counted, tolerance)
+                row[" ".join(key)] = {
+                    "counted": len(counted),
+                    "truth": len(true),
+                    "error": (len(counted) - len(true)) / len(true) if true else None,
+                    "missed_frames": missed,
+                    "extra_frames": extra,
+                }
+            results[name][rate] = row
+    print(format_video2(results), flush=True)
+    return results
+
+
+def format_video2(results: dict) -> str:
+    """Counted / truth and the error in % per line and direction, one row per tracker and rate; then the frames
+    of the crossings left unmatched (missed, extra)."""
+    keys = list(results["truth"])
+    lines = [
+        "video2 (labelled by eye: " + ", ".join(f"{k} {v}" for k, v in results["truth"].items()) + ")",
+        f"{'tracker':<22}{'rate':>7}" + "".join(f"{k:>36}" for k in keys),
+    ]
+    unmatched = []
+    for name, rates in results.items():
+        if name == "truth":
+            continue
+        for rate, row in rates.items():
+            cells = []
+            for key in keys:
+                cell = row.get(key, {"counted": 0, "truth": results["truth"][key], "error": -1.0})
+                cells.append(f"{cell['counted']:>3d}/{cell['truth']:<3d}{100 * cell['error']:+7.1f}%")
+            lines.append(f"{name.removeprefix('ours '):<22}{rate:>7}" + "".join(f"{c:>36}" for c in cells))
+            for key, cell in row.items():
+                if cell["missed_frames"] or cell["extra_frames"]:
+                    unmatched.append(
+                        f"  {name.removeprefix('ours ')} {rate} {key}: missed {cell['missed_frames']}"
+                        f" extra {cell['extra_frames']}"
+                    )
+    tolerance = f"{VIDEO2_TOLERANCE_S:g} s"
+    return "\n".join([*lines, f"video2 crossings unmatched within {tolerance} (source frames):", *unmatched])
 
 
 def synthetic(quick: bool) -> dict:
@@ -520,7 +675,7 @@ def weak_detections(frames, rng: np.random.Generator, size: tuple[int, int]):
     return out
 
 
-SECTIONS = {"kitti": kitti, "saoyan": saoyan, "synthetic": synthetic}
+SECTIONS = {"kitti": kitti, "saoyan": saoyan, "video2": video2, "synthetic": synthetic}
 
 
 def main() -> int:
