@@ -55,6 +55,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -84,7 +85,7 @@ VIDEO2_TOLERANCE_S = 0.4
 """How far apart (seconds) a labelled and a counted crossing of video2 may be and still match, at every rate."""
 
 
-WEAK_DETECTOR = {
+WEAK_DETECTOR: dict[str, Any] = {
     "rescue_min_hits": 3,
     "rescue_min_s": 1.0,
     "rescue_min_density": 0.3,
@@ -115,7 +116,7 @@ def ours_configs(high: float = HIGH) -> dict:
 def boxmot_tracker(name: str, fps: int, high: float = HIGH):
     import logging
 
-    import boxmot
+    import boxmot  # type: ignore[import-not-found]  # only in the bench venv, and it ships no type hints
 
     if name == "bytetrack":
         tracker = boxmot.ByteTrack(min_conf=LOW, track_thresh=high, frame_rate=fps)
@@ -288,7 +289,7 @@ def kitti(quick: bool, which: str = "all") -> dict:
     trackers = [*(configs if which != "boxmot" else ()), *(BOXMOT if which != "ours" else ())]
     results = {}
     for fps, step in ((10, 1), (5, 2)):
-        counts = {name: [] for name in trackers}
+        counts: dict[str, list[MotCounts]] = {name: [] for name in trackers}
         errors, seconds = dict.fromkeys(trackers, 0), dict.fromkeys(trackers, 0.0)
         causes: dict[str, dict[str, int]] = {name: {} for name in trackers}
         truth_total, n_frames = 0, 0
@@ -336,7 +337,7 @@ def kitti(quick: bool, which: str = "all") -> dict:
                 found = count_lines(points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], AnalyticsConfig().entry_lookback_s)
                 errors[name] += count_error(per_line(found), truth)
                 add_causes(causes[name], error_causes(gt_points, truth_crossings, points, zones, ignored))
-        table = {}
+        table: dict[str, dict[str, Any]] = {}
         for name in trackers:
             summary = MotCounts.combine(counts[name]).summary()
             table[name] = {k: float(summary[k]) for k in ("HOTA", "MOTA", "IDF1", "IDSW")}
@@ -462,7 +463,7 @@ def video2_boxmot(name: str, rate: str, zones) -> dict[tuple[str, str], list[int
 
     sample_fps = None if rate == "native" else float(rate)
     frames = detections_per_frame(read_mot(VIDEO2_CLIP.with_suffix(".yolov5n.det.txt")), VIDEO2_FRAMES)
-    kept = []
+    kept: list[int] = []
     while (index := sample_index(len(kept), VIDEO2_FPS, sample_fps)) < VIDEO2_FRAMES:
         kept.append(index)
     sampled = [frames[i].select(frames[i].conf >= LOW) for i in kept]
