@@ -1,6 +1,6 @@
 """Counting accuracy: our tracker presets against BoxMOT's ByteTrack, OC-SORT and BoT-SORT on the same inputs.
 
-    python tests/benchmarks/count_accuracy.py [--only kitti saoyan synthetic] [--quick] [--json out.json]
+    python tests/benchmarks/count_accuracy.py [--only kitti saoyan video2 synthetic] [--quick] [--json out.json]
 
 (It re-runs itself in the benchmarks' virtualenv, see ``bench_env.py``, where BoxMOT is installed.) Prints the
 CPU model, flags, torch kernel capability and load average first. Sections:
@@ -23,7 +23,14 @@ CPU model, flags, torch kernel capability and load average first. Sections:
 2. ``saoyan``: ``traffic-job process`` over the shared saoyan clip with the shared YOLOv5n det file
    (``--detections``) and the camera file in ``../shared/data/counts``, at native, 10 and 5 fps, against the
    hand counts there, for both presets.
-3. ``synthetic``: synthetic scenes (``app.video.synthetic``) at 5, 10 and 25 fps with a weak detector made from
+3. ``video2``: the same over the shared ``vehicle_detection_haarcascades/video2.avi`` (a fixed camera over a
+   divided motorway) with its YOLOv5n det file and the camera file ``tests/data/video2.yaml``, against every
+   crossing of its two lines labelled by eye (``tests/data/video2_crossings.csv``, see ``tests/data/README.md``),
+   per line and direction, with the error in %; and each BoxMOT tracker on the same det file sampled as the job
+   samples it (the job's 0.5 / 0.1 split, as for the synthetic scenes), counted by the job's rule. The rows
+   ``start 0.3`` start tracks from boxes >= 0.3 (:data:`VIDEO2_LOW_START`). Then the frames of the labelled
+   crossings no counted crossing matched within :data:`VIDEO2_TOLERANCE_S`, and of the counted ones left over.
+4. ``synthetic``: synthetic scenes (``app.video.synthetic``) at 5, 10 and 25 fps with a weak detector made from
    their ground truth: recall 0.5 (each box kept with probability 0.5), scores uniform in [0.3, 0.95] (a box
    below 0.5 is only usable by a low-confidence pass), 2 px jitter, and 0.5 false boxes a frame; counted on
    the scene's count lines against the scene's exact truth, ours and BoxMOT ByteTrack, each with the job's own
@@ -37,7 +44,8 @@ matches each truth crossing to an output crossing of the same line and direction
 frames whose track overlaps the truth vehicle's (IoU >= 0.5 in a shared frame), and names the cause of each one
 left over, missed or extra (KITTI's vans and DontCare regions are the ignored vehicles); the table lists the
 nonzero causes. The count error above nets misses against extras per line and direction, so it is at most the
-table's ``missed + extra``. The saoyan truth is a count per line, with no vehicles to match, so it has no table.
+table's ``missed + extra``. The saoyan truth is a count per line, and video2's a frame per crossing, with no
+vehicles' boxes to match, so they have no table.
 
 Tracker speed is given in frames per CPU-second of the update calls (ours: and the batch refinement), the
 calling thread's CPU time, which moves far less than wall time when the shared 2-core machine is busy.
@@ -83,6 +91,9 @@ VIDEO2_FPS, VIDEO2_FRAMES = 25, 750
 VIDEO2_RATES = ("native", "10", "5")
 VIDEO2_TOLERANCE_S = 0.4
 """How far apart (seconds) a labelled and a counted crossing of video2 may be and still match, at every rate."""
+VIDEO2_LOW_START = 0.3
+"""video2's det file scores many vehicles near the right line 0.25-0.5, below the job's 0.5 that starts a track:
+the rows ``start 0.3`` start tracks from boxes >= 0.3 (ours ``min_conf``, BoxMOT's high threshold)."""
 
 
 WEAK_DETECTOR: dict[str, Any] = {
@@ -360,13 +371,15 @@ def format_kitti(title: str, table: dict) -> str:
     return "\n".join(lines)
 
 
-def process_clip(videos: Path, zones: Path, run: Path, preset: str, rate: str) -> Path:
+def process_clip(videos: Path, zones: Path, run: Path, preset: str, rate: str, min_conf: float | None = None) -> Path:
     """Run ``traffic-job process`` over ``videos`` with their det files (``--detections``) and the camera files in
-    ``zones``, at ``rate`` ("native" or fps) with tracker ``preset``, into a new database under ``run``."""
+    ``zones``, at ``rate`` ("native" or fps) with tracker ``preset`` (and its ``min_conf`` where given), into a new
+    database under ``run``."""
     run.mkdir()
     job = run / "job.toml"
     value = '"native"' if rate == "native" else rate
-    job.write_text(f'[video]\nsample_fps = {value}\n[tracker]\npreset = "{preset}"\n')
+    start = "" if min_conf is None else f"min_conf = {min_conf}\n"
+    job.write_text(f'[video]\nsample_fps = {value}\n[tracker]\npreset = "{preset}"\n{start}')
     db = run / "t.duckdb"
     subprocess.run(
         [
@@ -451,9 +464,10 @@ def match_frames(truth: list[int], found: list[int], tolerance: float) -> tuple[
     return missed + truth[i:], extra + found[j:]
 
 
-def video2_boxmot(name: str, rate: str, zones) -> dict[tuple[str, str], list[int]]:
-    """Source frames of the crossings that BoxMOT tracker ``name`` gives on video2's det file sampled at ``rate``
-    as the job samples it (:func:`app.video.reader.sample_index`), counted with the job's analytics defaults."""
+def video2_boxmot(name: str, rate: str, zones, high: float) -> dict[tuple[str, str], list[int]]:
+    """Source frames of the crossings that BoxMOT tracker ``name`` (tracks started from boxes >= ``high``) gives on
+    video2's det file sampled at ``rate`` as the job samples it (:func:`app.video.reader.sample_index`), counted
+    with the job's analytics defaults."""
     from app.analytics.crossings import line_crossings
     from app.common.motfile import read_mot
     from app.config import AnalyticsConfig
@@ -468,7 +482,7 @@ def video2_boxmot(name: str, rate: str, zones) -> dict[tuple[str, str], list[int
         kept.append(index)
     sampled = [frames[i].select(frames[i].conf >= LOW) for i in kept]
     fps = VIDEO2_FPS if sample_fps is None else int(sample_fps)
-    points, _ = run_boxmot(name, sampled, fps, np.zeros((240, 320, 3), np.uint8), SYNTHETIC_HIGH)
+    points, _ = run_boxmot(name, sampled, fps, np.zeros((240, 320, 3), np.uint8), high)
     analytics = AnalyticsConfig()
     crossings = line_crossings(
         points,
@@ -501,19 +515,22 @@ def video2(quick: bool) -> dict:
         (videos / "video2_20070917T120411.avi").symlink_to(VIDEO2_CLIP)
         (videos / "video2_20070917T120411.yolov5n.det.txt").symlink_to(VIDEO2_CLIP.with_suffix(".yolov5n.det.txt"))
         (zones_dir / "video2.yaml").write_text(VIDEO2_ZONES.read_text())
-        for preset in ("paper", "counting"):
-            found[f"ours {preset}"] = {}
+        for preset, start in (("paper", None), ("counting", None), ("counting", VIDEO2_LOW_START)):
+            name = f"ours {preset}" + ("" if start is None else f" start {start}")
+            found[name] = {}
             for rate in VIDEO2_RATES:
-                db = process_clip(videos, zones_dir, Path(tmp) / f"{preset}-{rate}", preset, rate)
+                db = process_clip(videos, zones_dir, Path(tmp) / f"{preset}-{start}-{rate}", preset, rate, start)
                 con = duckdb.connect(str(db), read_only=True)
                 rows = con.sql("SELECT line_id, direction, frame FROM line_crossings ORDER BY frame").fetchall()
                 con.close()
                 per_key: dict[tuple[str, str], list[int]] = {}
                 for line, direction, frame in rows:
                     per_key.setdefault((line, direction), []).append(int(frame))
-                found[f"ours {preset}"][rate] = per_key
-    for name in BOXMOT:
-        found[name] = {rate: video2_boxmot(name, rate, zones) for rate in VIDEO2_RATES}
+                found[name][rate] = per_key
+    for high in (SYNTHETIC_HIGH, VIDEO2_LOW_START):
+        for tracker in BOXMOT:
+            name = tracker + ("" if high == SYNTHETIC_HIGH else f" start {high}")
+            found[name] = {rate: video2_boxmot(tracker, rate, zones, high) for rate in VIDEO2_RATES}
     results: dict = {"truth": {f"{line} {direction}": len(f) for (line, direction), f in truth.items()}}
     for name, rates in found.items():
         results[name] = {}
