@@ -519,7 +519,8 @@ def video2(quick: bool) -> dict:
             name = f"ours {preset}" + ("" if start is None else f" start {start}")
             found[name] = {}
             for rate in VIDEO2_RATES:
-                db = process_clip(videos, zones_dir, Path(tmp) / f"{preset}-{start}-{rate}", preset, rate, start)
+                run = Path(tmp) / f"{name.replace(' ', '-')}-{rate}"
+                db = process_clip(videos, zones_dir, run, preset, rate, start)
                 con = duckdb.connect(str(db), read_only=True)
                 rows = con.sql("SELECT line_id, direction, frame FROM line_crossings ORDER BY frame").fetchall()
                 con.close()
@@ -566,8 +567,8 @@ def format_video2(results: dict) -> str:
             continue
         for rate, row in rates.items():
             cells = []
-            for key in keys:
-                cell = row.get(key, {"counted": 0, "truth": results["truth"][key], "error": -1.0})
+            for key in keys:  # a row has every line and direction of the truth
+                cell = row[key]
                 cells.append(f"{cell['counted']:>3d}/{cell['truth']:<3d}{100 * cell['error']:+7.1f}%")
             lines.append(f"{name.removeprefix('ours '):<22}{rate:>7}" + "".join(f"{c:>36}" for c in cells))
             for key, cell in row.items():
