@@ -499,8 +499,9 @@ def video2_boxmot(name: str, rate: str, zones, high: float) -> dict[tuple[str, s
 
 
 def video2(quick: bool) -> dict:
-    """Ours (``traffic-job process``, both presets) and each BoxMOT tracker on video2's det file at native, 10 and
-    5 fps, against the crossings labelled by eye, per line and direction."""
+    """Ours (``traffic-job process``: both presets, and the counting preset starting tracks at
+    :data:`VIDEO2_LOW_START`) and each BoxMOT tracker (the job's split, and starting at :data:`VIDEO2_LOW_START`)
+    on video2's det file at native, 10 and 5 fps, against the crossings labelled by eye, per line and direction."""
     import duckdb
 
     from app.analytics.zones import load_zones
