@@ -1,6 +1,6 @@
 """Counting accuracy: our tracker presets against BoxMOT's ByteTrack, OC-SORT and BoT-SORT on the same inputs.
 
-    python tests/benchmarks/count_accuracy.py [--only kitti saoyan synthetic] [--quick] [--json out.json]
+    python tests/benchmarks/count_accuracy.py [--only kitti saoyan video2 synthetic] [--quick] [--json out.json]
 
 (It re-runs itself in the benchmarks' virtualenv, see ``bench_env.py``, where BoxMOT is installed.) Prints the
 CPU model, flags, torch kernel capability and load average first. Sections:
@@ -23,7 +23,14 @@ CPU model, flags, torch kernel capability and load average first. Sections:
 2. ``saoyan``: ``traffic-job process`` over the shared saoyan clip with the shared YOLOv5n det file
    (``--detections``) and the camera file in ``../shared/data/counts``, at native, 10 and 5 fps, against the
    hand counts there, for both presets.
-3. ``synthetic``: synthetic scenes (``app.video.synthetic``) at 5, 10 and 25 fps with a weak detector made from
+3. ``video2``: the same over the shared ``vehicle_detection_haarcascades/video2.avi`` (a fixed camera over a
+   divided motorway) with its YOLOv5n det file and the camera file ``tests/data/video2.yaml``, against every
+   crossing of its two lines labelled by eye (``tests/data/video2_crossings.csv``, see ``tests/data/README.md``),
+   per line and direction, with the error in %; and each BoxMOT tracker on the same det file sampled as the job
+   samples it (the job's 0.5 / 0.1 split, as for the synthetic scenes), counted by the job's rule. The rows
+   ``start 0.3`` start tracks from boxes >= 0.3 (:data:`VIDEO2_LOW_START`). Then the frames of the labelled
+   crossings no counted crossing matched within :data:`VIDEO2_TOLERANCE_S`, and of the counted ones left over.
+4. ``synthetic``: synthetic scenes (``app.video.synthetic``) at 5, 10 and 25 fps with a weak detector made from
    their ground truth: recall 0.5 (each box kept with probability 0.5), scores uniform in [0.3, 0.95] (a box
    below 0.5 is only usable by a low-confidence pass), 2 px jitter, and 0.5 false boxes a frame; counted on
    the scene's count lines against the scene's exact truth, ours and BoxMOT ByteTrack, each with the job's own
@@ -37,7 +44,8 @@ matches each truth crossing to an output crossing of the same line and direction
 frames whose track overlaps the truth vehicle's (IoU >= 0.5 in a shared frame), and names the cause of each one
 left over, missed or extra (KITTI's vans and DontCare regions are the ignored vehicles); the table lists the
 nonzero causes. The count error above nets misses against extras per line and direction, so it is at most the
-table's ``missed + extra``. The saoyan truth is a count per line, with no vehicles to match, so it has no table.
+table's ``missed + extra``. The saoyan truth is a count per line, and video2's a frame per crossing, with no
+vehicles' boxes to match, so they have no table.
 
 Tracker speed is given in frames per CPU-second of the update calls (ours: and the batch refinement), the
 calling thread's CPU time, which moves far less than wall time when the shared 2-core machine is busy.
@@ -46,6 +54,7 @@ calling thread's CPU time, which moves far less than wall time when the shared 2
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
 import json
 import math
@@ -54,6 +63,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -74,7 +84,19 @@ FRAME_TOLERANCE = 3
 """How many frames apart a truth and an output crossing may be and still match, at every rate."""
 
 
-WEAK_DETECTOR = {
+VIDEO2_CLIP = SHARED / "videos" / "vehicle_detection_haarcascades" / "video2.avi"
+VIDEO2_ZONES = ROOT / "tests" / "data" / "video2.yaml"
+VIDEO2_TRUTH = ROOT / "tests" / "data" / "video2_crossings.csv"
+VIDEO2_FPS, VIDEO2_FRAMES = 25, 750
+VIDEO2_RATES = ("native", "10", "5")
+VIDEO2_TOLERANCE_S = 0.4
+"""How far apart (seconds) a labelled and a counted crossing of video2 may be and still match, at every rate."""
+VIDEO2_LOW_START = 0.3
+"""video2's det file scores many vehicles near the right line 0.25-0.5, below the job's 0.5 that starts a track:
+the rows ``start 0.3`` start tracks from boxes >= 0.3 (ours ``min_conf``, BoxMOT's high threshold)."""
+
+
+WEAK_DETECTOR: dict[str, Any] = {
     "rescue_min_hits": 3,
     "rescue_min_s": 1.0,
     "rescue_min_density": 0.3,
@@ -105,7 +127,7 @@ def ours_configs(high: float = HIGH) -> dict:
 def boxmot_tracker(name: str, fps: int, high: float = HIGH):
     import logging
 
-    import boxmot
+    import boxmot  # type: ignore[import-not-found]  # only in the bench venv, and it ships no type hints
 
     if name == "bytetrack":
         tracker = boxmot.ByteTrack(min_conf=LOW, track_thresh=high, frame_rate=fps)
@@ -278,7 +300,7 @@ def kitti(quick: bool, which: str = "all") -> dict:
     trackers = [*(configs if which != "boxmot" else ()), *(BOXMOT if which != "ours" else ())]
     results = {}
     for fps, step in ((10, 1), (5, 2)):
-        counts = {name: [] for name in trackers}
+        counts: dict[str, list[MotCounts]] = {name: [] for name in trackers}
         errors, seconds = dict.fromkeys(trackers, 0), dict.fromkeys(trackers, 0.0)
         causes: dict[str, dict[str, int]] = {name: {} for name in trackers}
         truth_total, n_frames = 0, 0
@@ -326,7 +348,7 @@ def kitti(quick: bool, which: str = "all") -> dict:
                 found = count_lines(points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], AnalyticsConfig().entry_lookback_s)
                 errors[name] += count_error(per_line(found), truth)
                 add_causes(causes[name], error_causes(gt_points, truth_crossings, points, zones, ignored))
-        table = {}
+        table: dict[str, dict[str, Any]] = {}
         for name in trackers:
             summary = MotCounts.combine(counts[name]).summary()
             table[name] = {k: float(summary[k]) for k in ("HOTA", "MOTA", "IDF1", "IDSW")}
@@ -349,6 +371,39 @@ def format_kitti(title: str, table: dict) -> str:
     return "\n".join(lines)
 
 
+def process_clip(videos: Path, zones: Path, run: Path, preset: str, rate: str, min_conf: float | None = None) -> Path:
+    """Run ``traffic-job process`` over ``videos`` with their det files (``--detections``) and the camera files in
+    ``zones``, at ``rate`` ("native" or fps) with tracker ``preset`` (and its ``min_conf`` where given), into a new
+    database under ``run``."""
+    run.mkdir()
+    job = run / "job.toml"
+    value = '"native"' if rate == "native" else rate
+    start = "" if min_conf is None else f"min_conf = {min_conf}\n"
+    job.write_text(f'[video]\nsample_fps = {value}\n[tracker]\npreset = "{preset}"\n{start}')
+    db = run / "t.duckdb"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "app",
+            "process",
+            str(videos),
+            "--job",
+            str(job),
+            "--db",
+            str(db),
+            "--zones",
+            str(zones),
+            "--detections",
+            str(videos),
+            "--quiet",
+        ],
+        check=True,
+        cwd=ROOT,
+    )
+    return db
+
+
 def saoyan(quick: bool) -> dict:
     import duckdb
 
@@ -366,32 +421,8 @@ def saoyan(quick: bool) -> dict:
         for preset in ("paper", "counting"):
             row = {}
             for rate in ("native", "10", "5"):
-                run = Path(tmp) / f"{preset}-{rate}"
-                run.mkdir()
-                job = run / "job.toml"
-                value = '"native"' if rate == "native" else rate
-                job.write_text(f'[video]\nsample_fps = {value}\n[tracker]\npreset = "{preset}"\n')
-                subprocess.run(
-                    [
-                        sys.executable,
-                        "-m",
-                        "app",
-                        "process",
-                        str(videos),
-                        "--job",
-                        str(job),
-                        "--db",
-                        str(run / "t.duckdb"),
-                        "--zones",
-                        str(zones),
-                        "--detections",
-                        str(videos),
-                        "--quiet",
-                    ],
-                    check=True,
-                    cwd=ROOT,
-                )
-                con = duckdb.connect(str(run / "t.duckdb"), read_only=True)
+                db = process_clip(videos, zones, Path(tmp) / f"{preset}-{rate}", preset, rate)
+                con = duckdb.connect(str(db), read_only=True)
                 found = dict(
                     con.sql("SELECT line_id, count(DISTINCT track_id) FROM line_crossings GROUP BY 1").fetchall()
                 )
@@ -405,6 +436,150 @@ def saoyan(quick: bool) -> dict:
         )
     print("\n".join(lines), flush=True)
     return {"truth": truth, **results}
+
+
+def read_video2_truth() -> dict[tuple[str, str], list[int]]:
+    """The crossings of video2 labelled by eye (:data:`VIDEO2_TRUTH`): their source frames per (line, direction)."""
+    truth: dict[tuple[str, str], list[int]] = {}
+    with VIDEO2_TRUTH.open(newline="") as file:
+        for row in csv.DictReader(file):
+            truth.setdefault((row["line"], row["direction"]), []).append(int(row["frame"]))
+    return {key: sorted(frames) for key, frames in truth.items()}
+
+
+def match_frames(truth: list[int], found: list[int], tolerance: float) -> tuple[list[int], list[int]]:
+    """(missed truth frames, extra found frames) of one line and direction: in time order, each truth crossing takes
+    the earliest found crossing at most ``tolerance`` frames from it (both lists sorted)."""
+    missed, extra = [], []
+    i = j = 0
+    while i < len(truth) and j < len(found):
+        if found[j] < truth[i] - tolerance:
+            extra.append(found[j])
+            j += 1
+        elif found[j] > truth[i] + tolerance:
+            missed.append(truth[i])
+            i += 1
+        else:
+            i, j = i + 1, j + 1
+    return missed + truth[i:], extra + found[j:]
+
+
+def video2_boxmot(name: str, rate: str, zones, high: float) -> dict[tuple[str, str], list[int]]:
+    """Source frames of the crossings that BoxMOT tracker ``name`` (tracks started from boxes >= ``high``) gives on
+    video2's det file sampled at ``rate`` as the job samples it (:func:`app.video.reader.sample_index`), counted
+    with the job's analytics defaults."""
+    from app.analytics.crossings import line_crossings
+    from app.common.motfile import read_mot
+    from app.config import AnalyticsConfig
+    from app.track.mot_tracking import detections_per_frame
+    from app.values import TrackSummary
+    from app.video.reader import sample_index
+
+    sample_fps = None if rate == "native" else float(rate)
+    frames = detections_per_frame(read_mot(VIDEO2_CLIP.with_suffix(".yolov5n.det.txt")), VIDEO2_FRAMES)
+    kept: list[int] = []
+    while (index := sample_index(len(kept), VIDEO2_FPS, sample_fps)) < VIDEO2_FRAMES:
+        kept.append(index)
+    sampled = [frames[i].select(frames[i].conf >= LOW) for i in kept]
+    fps = VIDEO2_FPS if sample_fps is None else int(sample_fps)
+    points, _ = run_boxmot(name, sampled, fps, np.zeros((240, 320, 3), np.uint8), high)
+    analytics = AnalyticsConfig()
+    crossings = line_crossings(
+        points,
+        TrackSummary.from_points(points),
+        zones.lines,
+        zones.anchor,
+        analytics.min_crossing_distance_px,
+        analytics.entry_lookback_s,
+    )
+    found: dict[tuple[str, str], list[int]] = {}
+    for line, direction, frame in zip(crossings.line_id, crossings.direction, crossings.frame):
+        found.setdefault((line, direction), []).append(kept[min(int(frame), len(kept) - 1)])
+    return {key: sorted(frames) for key, frames in found.items()}
+
+
+def video2(quick: bool) -> dict:
+    """Ours (``traffic-job process``: both presets, and the counting preset starting tracks at
+    :data:`VIDEO2_LOW_START`) and each BoxMOT tracker (the job's split, and starting at :data:`VIDEO2_LOW_START`)
+    on video2's det file at native, 10 and 5 fps, against the crossings labelled by eye, per line and direction."""
+    import duckdb
+
+    from app.analytics.zones import load_zones
+
+    truth = read_video2_truth()
+    zones = load_zones(VIDEO2_ZONES)
+    found: dict[str, dict[str, dict[tuple[str, str], list[int]]]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        videos, zones_dir = Path(tmp) / "videos", Path(tmp) / "zones"
+        videos.mkdir()
+        zones_dir.mkdir()
+        (videos / "video2_20070917T120411.avi").symlink_to(VIDEO2_CLIP)
+        (videos / "video2_20070917T120411.yolov5n.det.txt").symlink_to(VIDEO2_CLIP.with_suffix(".yolov5n.det.txt"))
+        (zones_dir / "video2.yaml").write_text(VIDEO2_ZONES.read_text())
+        for preset, start in (("paper", None), ("counting", None), ("counting", VIDEO2_LOW_START)):
+            name = f"ours {preset}" + ("" if start is None else f" start {start}")
+            found[name] = {}
+            for rate in VIDEO2_RATES:
+                run = Path(tmp) / f"{name.replace(' ', '-')}-{rate}"
+                db = process_clip(videos, zones_dir, run, preset, rate, start)
+                con = duckdb.connect(str(db), read_only=True)
+                rows = con.sql("SELECT line_id, direction, frame FROM line_crossings ORDER BY frame").fetchall()
+                con.close()
+                per_key: dict[tuple[str, str], list[int]] = {}
+                for line, direction, frame in rows:
+                    per_key.setdefault((line, direction), []).append(int(frame))
+                found[name][rate] = per_key
+    for high in (SYNTHETIC_HIGH, VIDEO2_LOW_START):
+        for tracker in BOXMOT:
+            name = tracker + ("" if high == SYNTHETIC_HIGH else f" start {high}")
+            found[name] = {rate: video2_boxmot(tracker, rate, zones, high) for rate in VIDEO2_RATES}
+    results: dict = {"truth": {f"{line} {direction}": len(f) for (line, direction), f in truth.items()}}
+    for name, rates in found.items():
+        results[name] = {}
+        for rate, per_key in rates.items():
+            tolerance = VIDEO2_TOLERANCE_S * VIDEO2_FPS
+            row = {}
+            for key in sorted(set(truth) | set(per_key)):
+                true, counted = truth.get(key, []), per_key.get(key, [])
+                missed, extra = match_frames(true, counted, tolerance)
+                row[" ".join(key)] = {
+                    "counted": len(counted),
+                    "truth": len(true),
+                    "error": (len(counted) - len(true)) / len(true) if true else None,
+                    "missed_frames": missed,
+                    "extra_frames": extra,
+                }
+            results[name][rate] = row
+    print(format_video2(results), flush=True)
+    return results
+
+
+def format_video2(results: dict) -> str:
+    """Counted / truth and the error in % per line and direction, one row per tracker and rate; then the frames
+    of the crossings left unmatched (missed, extra)."""
+    keys = list(results["truth"])
+    lines = [
+        "video2 (labelled by eye: " + ", ".join(f"{k} {v}" for k, v in results["truth"].items()) + ")",
+        f"{'tracker':<22}{'rate':>7}" + "".join(f"{k:>36}" for k in keys),
+    ]
+    unmatched = []
+    for name, rates in results.items():
+        if name == "truth":
+            continue
+        for rate, row in rates.items():
+            cells = []
+            for key in keys:  # a row has every line and direction of the truth
+                cell = row[key]
+                cells.append(f"{cell['counted']:>3d}/{cell['truth']:<3d}{100 * cell['error']:+7.1f}%")
+            lines.append(f"{name.removeprefix('ours '):<22}{rate:>7}" + "".join(f"{c:>36}" for c in cells))
+            for key, cell in row.items():
+                if cell["missed_frames"] or cell["extra_frames"]:
+                    unmatched.append(
+                        f"  {name.removeprefix('ours ')} {rate} {key}: missed {cell['missed_frames']}"
+                        f" extra {cell['extra_frames']}"
+                    )
+    tolerance = f"{VIDEO2_TOLERANCE_S:g} s"
+    return "\n".join([*lines, f"video2 crossings unmatched within {tolerance} (source frames):", *unmatched])
 
 
 def synthetic(quick: bool) -> dict:
@@ -520,7 +695,7 @@ def weak_detections(frames, rng: np.random.Generator, size: tuple[int, int]):
     return out
 
 
-SECTIONS = {"kitti": kitti, "saoyan": saoyan, "synthetic": synthetic}
+SECTIONS = {"kitti": kitti, "saoyan": saoyan, "video2": video2, "synthetic": synthetic}
 
 
 def main() -> int:
