@@ -504,7 +504,7 @@ def video2(quick: bool) -> dict:
     on video2's det file at native, 10 and 5 fps, against the crossings labelled by eye, per line and direction."""
     import duckdb
 
-    from app.analytics.zones import load_zones
+    from app.camera_file import load_zones
 
     truth = read_video2_truth()
     zones = load_zones(VIDEO2_ZONES)

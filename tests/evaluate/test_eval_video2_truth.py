@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import pytest
 
-from app.analytics.zones import load_zones
+from app.camera_file import load_zones
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 CLASSES = {"car", "van", "truck", "bus", "motorcycle"}
