@@ -17,6 +17,7 @@ import click
 from app import __version__
 from app.cli_audit import audit, labels, report_accuracy
 from app.cli_classify import classify, ui
+from app.cli_common import SAMPLE_RATE, job_config, setting
 from app.cli_common import check_output_file as _check_output_file
 from app.cli_common import emit as _emit
 from app.cli_common import reports_errors as _reports_errors
@@ -37,55 +38,73 @@ def main() -> None:
     """
 
 
-def _sample_fps(value: str | None) -> float | str | None:
-    if value is None or value == "native":
-        return value
-    try:
-        fps = float(value)
-    except ValueError:
-        raise click.BadParameter(f"{value!r} is not a number or 'native'") from None
-    if fps <= 0:
-        raise click.BadParameter(f"{value!r} must be > 0")
-    return fps
-
-
 @main.command()
 @click.argument("videos", nargs=-1, type=_PATH)
 @click.option("--job", "job_file", type=_PATH, help="Job file (TOML); default: built-in defaults.")
-@click.option("--db", "database", type=_PATH, help="DuckDB file to write (created and migrated if new).")
-@click.option("--zones", "zones_dir", type=_PATH, help="Folder of zones/<camera>.yaml camera files.")
-@click.option("--weights", type=_PATH, help="Detector weights (traffic-job checkpoint).")
-@click.option(
+@setting(
+    "output.database",
+    "--db",
+    "database",
+    type=_PATH,
+    expose_value=True,
+    help="DuckDB file to write (created and migrated if new).",
+)
+@setting("output.zones", "--zones", "zones_dir", type=_PATH, help="Folder of zones/<camera>.yaml camera files.")
+@setting(
+    "detector.weights", "--weights", type=_PATH, expose_value=True, help="Detector weights (traffic-job checkpoint)."
+)
+@setting(
+    "detector.detections_dir",
     "--detections",
     "detections_dir",
     type=_PATH,
     help="Folder of MOTChallenge det files, one per video named after it, used instead of a detector.",
 )
-@click.option("--van-from", help="A class of the model to count as van (COCO has none), e.g. truck.")
-@click.option("--reid", help="Appearance embedder of the tracker: none, cnn, resnet36 or onnx:PATH.")
-@click.option("--reid-weights", type=_PATH, help="Embedder checkpoint for --reid cnn|resnet36.")
-@click.option("--type-classifier", type=_PATH, help="Vehicle-type classifier (classify train) to re-class tracks.")
-@click.option("--kf", type=click.Choice(["xywh", "xyah"]), help="Kalman state: width (paper) or aspect (original).")
-@click.option(
+@setting("detector.van_from", "--van-from", help="A class of the model to count as van (COCO has none), e.g. truck.")
+@setting("tracker.reid", "--reid", help="Appearance embedder of the tracker: none, cnn, resnet36 or onnx:PATH.")
+@setting("tracker.reid_weights", "--reid-weights", type=_PATH, help="Embedder checkpoint for --reid cnn|resnet36.")
+@setting(
+    "classifier.type_classifier",
+    "--type-classifier",
+    type=_PATH,
+    help="Vehicle-type classifier (classify train) to re-class tracks.",
+)
+@setting(
+    "tracker.kf",
+    "--kf",
+    type=click.Choice(["xywh", "xyah"]),
+    help="Kalman state: width (paper) or aspect (original).",
+)
+@setting(
+    "tracker.preset",
     "--preset",
     type=click.Choice(["counting", "paper"]),
     help="Tracker preset: counting (default: built for batch counting at any rate) or paper (DeepSORT, paper 5.1).",
 )
-@click.option("--conf", type=float, help="Tracker: detections at or above this start and confirm tracks (0.5).")
-@click.option(
-    "--sample-fps", callback=lambda c, p, v: _sample_fps(v), help="Frames per second to process, or 'native'."
+@setting(
+    "tracker.min_conf",
+    "--conf",
+    type=float,
+    help="Tracker: detections at or above this start and confirm tracks (0.5).",
 )
+@setting("video.sample_fps", "--sample-fps", type=SAMPLE_RATE, help="Frames per second to process, or 'native'.")
 @click.option(
     "--force", is_flag=True, default=None, help="Reprocess videos already done with the same model and config."
 )
-@click.option(
+@setting(
+    "scale.workers",
     "--workers",
     type=click.IntRange(min=1),
     help="Videos computed at once: local worker processes (default 1: in this process), or Ray tasks in flight.",
 )
-@click.option("--executor", type=click.Choice(["local", "ray"]), help="This machine (default) or a Ray cluster.")
-@click.option("--address", help="Ray cluster for --executor ray: auto, HOST:PORT or ray://HOST:10001.")
-@click.option("--staging", help="Folder or pyarrow filesystem URI for result shards, seen by every worker.")
+@setting(
+    "scale.executor",
+    "--executor",
+    type=click.Choice(["local", "ray"]),
+    help="This machine (default) or a Ray cluster.",
+)
+@setting("scale.address", "--address", help="Ray cluster for --executor ray: auto, HOST:PORT or ray://HOST:10001.")
+@setting("scale.staging", "--staging", help="Folder or pyarrow filesystem URI for result shards, seen by every worker.")
 @click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
 @click.option(
     "--quiet",
@@ -98,22 +117,8 @@ def process(
     videos: tuple[Path, ...],
     job_file: Path | None,
     database: Path | None,
-    zones_dir: Path | None,
     weights: Path | None,
-    detections_dir: Path | None,
-    van_from: str | None,
-    reid: str | None,
-    reid_weights: Path | None,
-    type_classifier: Path | None,
-    kf: str | None,
-    preset: str | None,
-    conf: float | None,
-    sample_fps: float | str | None,
     force: bool | None,
-    workers: int | None,
-    executor: str | None,
-    address: str | None,
-    staging: str | None,
     as_json: bool,
     quiet: bool,
     create_dirs: bool,
@@ -126,30 +131,14 @@ def process(
     from the stored tracks ("re-analysed"). A video that cannot be read fails alone, with its error stored in
     the `videos` table, and the exit code is then 1.
     """
-    from app.config import load_job
+    from dataclasses import replace
+
     from app.errors import ConfigError
     from app.job.driver import process_videos
 
-    overrides = {
-        "output": {"database": str(database) if database else None, "zones": str(zones_dir) if zones_dir else None},
-        "detector": {
-            "weights": str(weights) if weights else None,
-            "detections_dir": str(detections_dir) if detections_dir else None,
-            "van_from": van_from,
-        },
-        "tracker": {
-            "preset": preset,
-            "reid": reid,
-            "reid_weights": str(reid_weights) if reid_weights else None,
-            "kf": kf,
-            "min_conf": conf,
-        },
-        "classifier": {"type_classifier": str(type_classifier) if type_classifier else None},
-        "video": {"sample_fps": sample_fps},
-        "job": {"force": force},
-        "scale": {"executor": executor, "workers": workers, "address": address, "staging": staging},
-    }
-    config = load_job(job_file, overrides)
+    config = job_config(job_file)
+    if force:
+        config = replace(config, force=True)
     if database is not None:
         _check_output_file(config.database, "--db", create_dirs)
     if weights is not None and not weights.is_file():  # the option wins over the job file: name the option
@@ -210,24 +199,41 @@ def _stage_split(stages: dict[str, float]) -> str:
 @click.option("--detections", required=True, type=_EXISTING, help="A MOTChallenge det file or a folder of them.")
 @click.option("--out", required=True, type=_PATH, help="Folder for the MOTChallenge track files.")
 @click.option("--fps", type=float, default=10.0, show_default=True, help="Frame rate of the sequences.")
-@click.option("--kf", type=click.Choice(["xywh", "xyah"]), help="Kalman state (default xywh, the paper's).")
-@click.option(
+@setting("tracker.kf", "--kf", type=click.Choice(["xywh", "xyah"]), help="Kalman state (default xywh, the paper's).")
+@setting(
+    "tracker.preset",
     "--preset",
     type=click.Choice(["counting", "paper"]),
     help="Tracker preset, as process: counting (default) or paper (DeepSORT exactly as in paper 5.1).",
 )
-@click.option(
+@setting(
+    "tracker.min_conf",
     "--conf",
     "--min-conf",
     "min_conf",
     type=float,
     help="Detections at or above this start and confirm tracks (0.5); counting also uses boxes down to --low-conf.",
 )
-@click.option("--low-conf", type=float, help="counting: floor of the low-confidence pass (0.1).")
-@click.option("--n-init", type=int, help="Hits before a track is confirmed (counting 3 and 0.6 s of them, paper 6).")
-@click.option("--max-age", type=int, help="paper: missed frames before a track is deleted (30).")
-@click.option("--max-age-s", type=float, help="counting: seconds a track lives unseen (0.5; parked vehicles 300).")
-@click.option("--refine/--no-refine", default=None, help="counting: batch linking of fragments (default on).")
+@setting("tracker.low_conf", "--low-conf", type=float, help="counting: floor of the low-confidence pass (0.1).")
+@setting(
+    "tracker.n_init",
+    "--n-init",
+    type=int,
+    help="Hits before a track is confirmed (counting 3 and 0.6 s of them, paper 6).",
+)
+@setting("tracker.max_age", "--max-age", type=int, help="paper: missed frames before a track is deleted (30).")
+@setting(
+    "tracker.max_age_s",
+    "--max-age-s",
+    type=float,
+    help="counting: seconds a track lives unseen (0.5; parked vehicles 300).",
+)
+@setting(
+    "tracker.refine",
+    "--refine/--no-refine",
+    default=None,
+    help="counting: batch linking of fragments (default on).",
+)
 @click.option("--job", "job_file", type=_PATH, help="Take the tracker parameters from this job file.")
 @click.option("--json", "as_json", is_flag=True, help="Print results as JSON.")
 @_reports_errors
@@ -235,14 +241,6 @@ def track(
     detections: Path,
     out: Path,
     fps: float,
-    kf: str | None,
-    preset: str | None,
-    min_conf: float | None,
-    low_conf: float | None,
-    n_init: int | None,
-    max_age: int | None,
-    max_age_s: float | None,
-    refine: bool | None,
     job_file: Path | None,
     as_json: bool,
 ) -> None:
@@ -253,20 +251,9 @@ def track(
     `frame,-1,x,y,w,h,score,class,...` (frames 1-based); output lines are `frame,id,x,y,w,h,score,class,-1,-1`,
     points the refinement interpolated included (score 0).
     """
-    from app.config import load_job
     from app.track.mot_tracking import track_path
 
-    tracker = {
-        "preset": preset,
-        "kf": kf,
-        "min_conf": min_conf,
-        "low_conf": low_conf,
-        "n_init": n_init,
-        "max_age": max_age,
-        "max_age_s": max_age_s,
-        "refine": refine,
-    }
-    config = load_job(job_file, {"tracker": tracker})
+    config = job_config(job_file)
     results = track_path(detections, out, config.tracker, fps)
     payload = [r.to_dict() for r in results]
     width = max([8, *(len(r["sequence"]) for r in payload)])
@@ -296,18 +283,17 @@ def db_upgrade(database: Path) -> None:
 @db.command("status")
 @click.argument("videos", nargs=-1, type=_PATH)
 @click.option("--job", "job_file", type=_PATH, help="Job file: its database, and its input folders for pending files.")
-@click.option("--db", "database", type=_PATH, help="DuckDB file (default: the job's, else traffic.duckdb).")
+@setting("output.database", "--db", "database", type=_PATH, help="DuckDB file (default: the job's, else traffic.duckdb).")
 @click.option("--json", "as_json", is_flag=True)
 @_reports_errors
-def db_status(videos: tuple[Path, ...], job_file: Path | None, database: Path | None, as_json: bool) -> None:
+def db_status(videos: tuple[Path, ...], job_file: Path | None, as_json: bool) -> None:
     """Videos by status (pending, done, failed with reasons, processing) and the last runs.
 
     Pending: files under VIDEOS, or under the job's input folders, that the database does not know yet.
     """
-    from app.config import load_job
     from app.job.status import job_status
 
-    config = load_job(job_file, {"output": {"database": str(database) if database else None}})
+    config = job_config(job_file)
     summary = job_status(config, list(videos))
     lines = [f"{config.database}: schema revision {summary['revision']}"]
     if summary["pending"] is not None:
@@ -414,10 +400,9 @@ def analyze(
 
     Detection and tracking are not rerun; each video's events are replaced in one transaction.
     """
-    from app.config import load_job
     from app.job.reanalysis import analyze_stored
 
-    config = load_job(job_file)
+    config = job_config(job_file)
     results = analyze_stored(database, zones_dir, config.analytics, camera, progress=not quiet)
     payload = [r.__dict__ for r in results]
     lines = [f"{'video':<48} {'camera':<12} {'crossings':>9} {'visits':>7} {'movements':>9}"]
@@ -617,16 +602,29 @@ def render(video: Path, database: Path, zones_file: Path | None, out: Path) -> N
 @click.option("--camera", required=True, help="Camera id the tracks belong to.")
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), required=True, help="Frame rate of the tracks.")
 @click.option("--start", help="Recording start, ISO 8601 (UTC); default: the file's modification time.")
-@click.option("--db", "database", type=_PATH, default=Path("traffic.duckdb"), show_default=True)
-@click.option("--zones", "zones_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@setting(
+    "output.database",
+    "--db",
+    "database",
+    type=_PATH,
+    expose_value=True,
+    help="DuckDB file to write (default: the job's, else traffic.duckdb).",
+)
+@setting(
+    "output.zones",
+    "--zones",
+    "zones_dir",
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    help="Folder of camera files (default: the job's).",
+)
+@click.option("--job", "job_file", type=_PATH, help="Job file: its analytics settings, database and camera files.")
 @_reports_errors
 def db_import_tracks(
-    mot_file: Path, camera: str, fps: float, start: str | None, database: Path, zones_dir: Path | None
+    mot_file: Path, camera: str, fps: float, start: str | None, database: Path | None, job_file: Path | None
 ) -> None:
     """Load tracks made elsewhere (MOTChallenge `frame,id,x,y,w,h,score,class,...`) so analytics run on them."""
     from datetime import datetime
 
-    from app.config import AnalyticsConfig
     from app.errors import ConfigError
     from app.job.import_tracks import import_tracks
 
@@ -637,10 +635,11 @@ def db_import_tracks(
             when = datetime.fromisoformat(start)
         except ValueError:
             raise ConfigError(f"--start: {start!r} is not an ISO 8601 date/time") from None
-    result = import_tracks(database, mot_file, camera, fps, when, zones_dir, AnalyticsConfig())
+    config = job_config(job_file)
+    result = import_tracks(config.database, mot_file, camera, fps, when, config.zones_dir, config.analytics)
     click.echo(
         f"{mot_file}: {result.tracks} tracks, {result.points} points, {result.crossings} crossings "
-        f"-> {database} (video_id {result.video_id})"
+        f"-> {database or config.database} (video_id {result.video_id})"
     )
 
 
@@ -650,29 +649,33 @@ def db_import_tracks(
     "--weights", required=True, type=_EXISTING, help="Detector weights (ours, official YOLOv5 .pt, or .onnx)."
 )
 @click.option("--out", required=True, type=_PATH, help="Folder for the MOTChallenge det files.")
-@click.option("--conf", type=click.FloatRange(0, 1), default=0.5, show_default=True, help="Confidence threshold.")
-@click.option("--img-size", type=int, help="Letterbox size (multiple of 32); default: the weights' own.")
-@click.option("--backend", type=click.Choice(["torch", "onnx"]), default="torch", show_default=True)
-@click.option("--device", default="cpu", show_default=True, help="cpu or cuda[:N].")
-@click.option("--sample-fps", callback=lambda c, p, v: _sample_fps(v), help="Frames per second to detect, or 'native'.")
+@setting(
+    "detector.conf_threshold",
+    "--conf",
+    type=click.FloatRange(0, 1),
+    default=0.5,
+    show_default=True,
+    help="Confidence threshold.",
+)
+@setting("detector.img_size", "--img-size", type=int, help="Letterbox size (multiple of 32); default: the weights' own.")
+@setting("detector.backend", "--backend", type=click.Choice(["torch", "onnx"]), default="torch", show_default=True)
+@setting("detector.device", "--device", default="cpu", show_default=True, help="cpu or cuda[:N].")
+@setting("video.sample_fps", "--sample-fps", type=SAMPLE_RATE, help="Frames per second to detect, or 'native'.")
+@click.option("--job", "job_file", type=_PATH, help="Take the detector settings and sampling rate from this job file.")
 @_reports_errors
-def detect(
-    source: Path, weights: Path, out: Path, conf: float, img_size: int | None, backend: str, device: str, sample_fps
-) -> None:
+def detect(source: Path, weights: Path, out: Path, job_file: Path | None) -> None:
     """Detect vehicles in a video, a folder of videos or a folder of images; write one det file each.
 
     Lines are `frame,-1,x,y,w,h,score,class,-1,-1` (frames 1-based; classes car 0, bus 1, truck 2, van 3).
+    With --job, the job file's [detector] and [video] sample_fps settings replace the defaults shown here;
+    the options given still win.
     """
-    from app.config import load_job
     from app.detect.detector import load_detector
     from app.detect.source import detect_source
 
-    config = load_job(
-        None, {"detector": {"conf_threshold": conf, "img_size": img_size, "backend": backend, "device": device}}
-    )
+    config = job_config(job_file)
     detector = load_detector(weights, config.detector)
-    fps = None if sample_fps in (None, "native") else sample_fps
-    for path in detect_source(source, detector, out, sample_fps=fps):
+    for path in detect_source(source, detector, out, sample_fps=config.video.sample_fps):
         click.echo(f"wrote {path}")
 
 
@@ -781,29 +784,25 @@ def detector_train(
 @click.option("--weights", required=True, type=_EXISTING)
 @click.option("--data", "data_yaml", required=True, type=_EXISTING, help="DATA.yaml of a YOLO-txt dataset.")
 @click.option("--split", default="val", show_default=True)
-@click.option("--img-size", type=int, help="Letterbox size (multiple of 32); default: the weights' own.")
-@click.option("--conf", type=click.FloatRange(0, 1), default=0.001, show_default=True)
-@click.option("--iou", type=click.FloatRange(0, 1), default=0.6, show_default=True)
+@setting("detector.img_size", "--img-size", type=int, help="Letterbox size (multiple of 32); default: the weights' own.")
+@setting("detector.conf_threshold", "--conf", type=click.FloatRange(0, 1), default=0.001, show_default=True)
+@setting("detector.iou_threshold", "--iou", type=click.FloatRange(0, 1), default=0.6, show_default=True)
 @click.option("--plots", type=_PATH, help="Folder for a PR-curve PNG per class.")
+@click.option("--job", "job_file", type=_PATH, help="Take the detector settings from this job file.")
 @click.option("--json", "as_json", is_flag=True)
 @_reports_errors
 def detector_eval(
-    weights: Path,
-    data_yaml: Path,
-    split: str,
-    img_size: int | None,
-    conf: float,
-    iou: float,
-    plots: Path | None,
-    as_json: bool,
+    weights: Path, data_yaml: Path, split: str, plots: Path | None, job_file: Path | None, as_json: bool
 ) -> None:
-    """Precision, recall, AP50 and AP50:95 per class and mean (COCO 101-point), as in the paper's Table 6."""
-    from app.config import load_job
+    """Precision, recall, AP50 and AP50:95 per class and mean (COCO 101-point), as in the paper's Table 6.
+
+    With --job, the job file's [detector] settings replace the defaults shown here; the options given still win.
+    """
     from app.detect.detector import load_detector
     from app.evaluate.detection import plot_pr_curves
     from app.train.validate import evaluate_detector
 
-    config = load_job(None, {"detector": {"conf_threshold": conf, "iou_threshold": iou, "img_size": img_size}})
+    config = job_config(job_file)
     result = evaluate_detector(load_detector(weights, config.detector), data_yaml, split=split)
     if plots is not None:
         plot_pr_curves(result, plots)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import click
 
-from app.cli_common import check_output_file, emit, reports_errors
+from app.cli_common import check_output_file, emit, job_config, reports_errors, setting
 from app.errors import ConfigError
 
 _FILE = click.Path(exists=True, dir_okay=False, path_type=Path)
@@ -233,10 +233,10 @@ def classify_eval(database: Path, model: Path, videos_dir: Path | None, all_labe
     show_default=True,
     help="Camera files, to recompute the events with the new classes.",
 )
-@click.option(
+@setting(
+    "classifier.min_confidence",
     "--min-confidence",
     type=click.FloatRange(0, 1),
-    default=None,
     help="Vote below which the stored class is kept (default: the job file's, else 0.7).",
 )
 @click.option("--camera", help="Only this camera's videos.")
@@ -248,7 +248,6 @@ def classify_apply(
     model: Path,
     videos_dir: Path | None,
     zones_dir: Path,
-    min_confidence: float | None,
     camera: str | None,
     job_file: Path | None,
     as_json: bool,
@@ -258,14 +257,13 @@ def classify_apply(
     No detection or tracking is rerun. A video whose file or camera file is missing is skipped unchanged.
     """
     from app.classify.classifier import TypeClassifier
-    from app.config import load_job
     from app.job.reclassify import apply_classifier
 
-    config = load_job(job_file)
-    if min_confidence is None:
-        min_confidence = config.classifier.min_confidence
+    config = job_config(job_file)
     classifier = TypeClassifier.load(model)
-    results = apply_classifier(database, classifier, videos_dir, zones_dir, config.analytics, min_confidence, camera)
+    results = apply_classifier(
+        database, classifier, videos_dir, zones_dir, config.analytics, config.classifier.min_confidence, camera
+    )
     lines = [f"{'video':<40} {'status':<8} {'changed':>7}  tracks per class after"]
     for r in results:
         after = ", ".join(f"{c} {n}" for c, n in sorted(r.after.items()))

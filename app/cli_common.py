@@ -1,4 +1,10 @@
-"""What every ``traffic-job`` command module shares: the error-to-exit-code wrapper and the text/JSON printer.
+"""What every ``traffic-job`` command module shares: the error-to-exit-code wrapper, the text/JSON printer, and the
+options that are job settings.
+
+An option that is a job setting is declared with :func:`setting` and the job-file key it sets
+(``@setting("video.sample_fps", "--sample-fps", type=SAMPLE_RATE)``); the command then builds its configuration
+with :func:`job_config`, which hands the typed values to :func:`app.config.load_job` with the ``--job`` file, so
+an option and a job-file key are one setting, checked by the same rules.
 
 ``app.cli`` and the command modules it registers (``app.cli_reid``) both import these, so no command module
 imports ``app.cli`` (which imports them to register their groups).
@@ -12,11 +18,19 @@ import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
+from click.core import ParameterSource
 
 from app.errors import ConfigError, TrafficJobError
+
+if TYPE_CHECKING:
+    from app.config import JobConfig
+
+_SETTINGS = "traffic_job.settings"
+"""Key in ``click.Context.meta`` of the settings the options of the running command hold: (given, defaults)."""
+_GIVEN = (ParameterSource.COMMANDLINE, ParameterSource.ENVIRONMENT, ParameterSource.PROMPT)
 
 
 def reports_errors(command: Callable[..., Any]) -> Callable[..., Any]:
@@ -55,3 +69,51 @@ def check_output_file(path: Path, option: str, create_dirs: bool = False) -> Non
         raise ConfigError(f"{option}: {parent} is not a folder")
     if path.exists() and not os.access(path, os.W_OK) or not path.exists() and not os.access(parent, os.W_OK):
         raise ConfigError(f"{option}: {path} cannot be written (permission denied)")
+
+
+class SampleRate(click.ParamType):
+    """``--sample-fps``: frames per second, or ``native`` (None: every frame), the job file's ``video.sample_fps``."""
+
+    name = "text"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> float | None:
+        if value is None or isinstance(value, float):
+            return value
+        if value == "native":
+            return None
+        try:
+            fps = float(value)
+        except ValueError:
+            self.fail(f"{value!r} is not a number or 'native'", param, ctx)
+        if fps <= 0:
+            self.fail(f"{value!r} must be > 0", param, ctx)
+        return fps
+
+
+SAMPLE_RATE = SampleRate()
+
+
+def setting(key: str, *param_decls: str, **attrs: Any) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """A click option that sets the job setting ``key`` (``"section.name"`` as a job file spells it, e.g.
+    ``"tracker.min_conf"``) to its typed value. Given on the command line, it wins over the ``--job`` file; its
+    default (when not None) is the command's own, below the job file's. The command receives the value only with
+    ``expose_value=True``: it reads its settings from :func:`job_config`."""
+    section, name = key.split(".")
+
+    def remember(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
+        given = ctx.get_parameter_source(param.name or "") in _GIVEN
+        if given or value is not None:
+            layers = ctx.meta.setdefault(_SETTINGS, ({}, {}))
+            layers[0 if given else 1].setdefault(section, {})[name] = value
+        return value
+
+    return click.option(*param_decls, callback=remember, **{"expose_value": False, **attrs})
+
+
+def job_config(job_file: Path | None) -> JobConfig:
+    """The running command's configuration: its defaults, then ``job_file``, then the options given (see
+    :func:`setting`)."""
+    from app.config import load_job
+
+    given, defaults = click.get_current_context().meta.get(_SETTINGS, ({}, {}))
+    return load_job(job_file, given, defaults)

@@ -23,7 +23,7 @@ import re
 import tomllib
 import types
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -507,18 +507,27 @@ def _problem(spec: dataclasses.Field, value: Any) -> str | None:
     return check(value) if check is not None else None
 
 
+NONE_SPELLINGS = ("native", "none", "")
+"""How a job file writes None (TOML has no null): ``"native"`` for the sampling rate, ``"none"`` or ``""`` for
+any other setting that may be unset. Read here only; everywhere else an unset setting is None."""
+
+
 def _coerce(value: Any, annotation: Any, where: str, base_dir: Path) -> Any:
-    """Check ``value`` from TOML against a field's type; resolve relative paths against ``base_dir``."""
+    """Check ``value`` against a field's type; resolve relative paths against ``base_dir``.
+
+    ``value`` is what a job file's table holds or what the command line typed (:data:`Settings`): a TOML list
+    stands for a tuple, a TOML string for a path, and :data:`NONE_SPELLINGS` for None.
+    """
     origin = typing.get_origin(annotation)
     args = typing.get_args(annotation)
     if origin in (typing.Union, types.UnionType):
-        if value is None or (isinstance(value, str) and value in ("native", "none", "")):
+        if value is None or (isinstance(value, str) and value in NONE_SPELLINGS):
             if type(None) in args:
                 return None
         inner = next(a for a in args if a is not type(None))
         return _coerce(value, inner, where, base_dir)
     if origin is tuple:
-        if not isinstance(value, list):
+        if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{where}: expected a list, got {type(value).__name__} {value!r}")
         return tuple(_coerce(v, args[0], f"{where}[{i}]", base_dir) for i, v in enumerate(value))
     if annotation is bool:
@@ -538,7 +547,7 @@ def _coerce(value: Any, annotation: Any, where: str, base_dir: Path) -> Any:
             raise ConfigError(f"{where}: expected a string, got {value!r}")
         return value
     if annotation is Path:
-        if not isinstance(value, str) or not value:
+        if not isinstance(value, (str, Path)) or not str(value):
             raise ConfigError(f"{where}: expected a path string, got {value!r}")
         path = Path(value).expanduser()
         return (path if path.is_absolute() else base_dir / path).resolve()
@@ -592,16 +601,25 @@ def _check_requirements(config: JobConfig, set_by: dict[str, str]) -> None:
                 )
 
 
-def load_job(path: Path | None, overrides: dict[str, dict[str, Any]] | None = None) -> JobConfig:
-    """Build the job configuration from a TOML job file (or the defaults) and command-line overrides.
+Settings = Mapping[str, Mapping[str, Any]]
+"""Settings by job-file section and key, as a job file's tables hold them once read: ``{"video": {"sample_fps":
+None}, "output": {"database": Path("t.duckdb")}}`` (``[output]`` keys are JobConfig's own fields). A key that is
+there sets its field, to None too (None is the native sampling rate); a key that is not keeps the value below."""
 
-    ``overrides`` maps a section name (``input``, ``output``, ``video``, ``detector``, ``tracker``,
-    ``analytics``, or ``job`` for ``force``) to fields whose values came from the command line; ``None``
-    values are ignored so unset options keep the file's value. Relative paths in the file are resolved against
-    the file's folder, those from the command line against the working directory.
+
+def load_job(path: Path | None, overrides: Settings | None = None, defaults: Settings | None = None) -> JobConfig:
+    """Build the job configuration from the defaults, a TOML job file and command-line settings, in that order.
+
+    ``overrides``: the settings the command line gave (:data:`Settings`), applied last, by the same function
+    that applies the job file's tables; ``defaults``: a command's own defaults (``detect --backend torch``),
+    applied before the job file, so that the file's settings win over them. Relative paths in the file are
+    resolved against the file's folder, those from the command line against the working directory.
     """
     config = JobConfig()
     set_by: dict[str, str] = {}  # section.key -> who set it last, for messages about combinations of settings
+    if defaults:
+        config = _apply(config, defaults, "command line", Path.cwd())
+        set_by.update(_keys_of(defaults, "command line"))
     if path is not None:
         path = Path(path)
         source = str(path)
@@ -621,19 +639,18 @@ def load_job(path: Path | None, overrides: dict[str, dict[str, Any]] | None = No
         config = dataclasses.replace(config, source=source)
         set_by.update(_keys_of(document, source))
     if overrides:
-        cleaned = {s: {k: v for k, v in f.items() if v is not None} for s, f in overrides.items()}
-        cleaned = {s: f for s, f in cleaned.items() if f}
-        config = _apply(config, cleaned, "command line", Path.cwd())
-        set_by.update(_keys_of(cleaned, "command line"))
+        config = _apply(config, overrides, "command line", Path.cwd())
+        set_by.update(_keys_of(overrides, "command line"))
     _check_requirements(config, set_by)
     return config
 
 
-def _keys_of(document: dict[str, Any], source: str) -> dict[str, str]:
+def _keys_of(document: Settings, source: str) -> dict[str, str]:
     return {f"{s}.{k}": source for s, table in document.items() if isinstance(table, dict) for k in table}
 
 
-def _apply(config: JobConfig, document: dict[str, Any], source: str, base_dir: Path) -> JobConfig:
+def _apply(config: JobConfig, document: Settings, source: str, base_dir: Path) -> JobConfig:
+    """``config`` with the tables of ``document`` (a job file's, or :data:`Settings` from the command line)."""
     for section, table in document.items():
         if section in _SECTIONS:
             attr, cls = _SECTIONS[section]
@@ -642,8 +659,6 @@ def _apply(config: JobConfig, document: dict[str, Any], source: str, base_dir: P
             )
         elif section == "output":
             config = _apply_output(config, table, source, base_dir)
-        elif section == "job" and source == "command line":
-            config = dataclasses.replace(config, **table)
         else:
             known = ", ".join(sorted([*_SECTIONS, "output"]))
             raise ConfigError(f"{source}: [{section}]: unknown section (known: {known})")

@@ -23,13 +23,14 @@ def test_shipped_nightly_job_loads():
     assert config.zones_dir == (REPO / "zones").resolve()
 
 
-def test_command_line_overrides_the_file_and_none_keeps_it(tmp_path):
+def test_command_line_overrides_the_file_and_a_key_not_given_keeps_it(tmp_path):
     job = tmp_path / "job.toml"
     job.write_text('[tracker]\nkf = "xyah"\nn_init = 3\n[video]\nsample_fps = 5\n')
-    config = load_job(job, {"tracker": {"kf": "xywh", "n_init": None}, "video": {"sample_fps": "native"}})
+    config = load_job(job, {"tracker": {"kf": "xywh"}, "video": {"sample_fps": None}})
     assert config.tracker.kf == "xywh"
     assert config.tracker.n_init == 3
-    assert config.video.sample_fps is None
+    assert config.video.sample_fps is None  # None is the native rate, given on the command line
+    assert load_job(job).video.sample_fps == 5.0
 
 
 def test_relative_paths_resolve_against_the_job_file(tmp_path):

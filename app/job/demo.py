@@ -127,7 +127,7 @@ def run_demo(
     shutil.copy(scene.zones, zones_dir / "demo.yaml")
     overrides: dict[str, dict[str, Any]] = {
         "output": {"database": str(out_dir / "traffic.duckdb"), "zones": str(zones_dir)},
-        "video": {"sample_fps": "native"},
+        "video": {"sample_fps": None},
         "tracker": {"preset": preset, "reid": reid, "reid_weights": str(DEMO_EMBEDDER) if reid != "none" else None},
     }
     if detector == "model":
