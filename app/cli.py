@@ -144,7 +144,7 @@ def process(
     if weights is not None and not weights.is_file():  # the option wins over the job file: name the option
         raise ConfigError(f"--weights: file {weights} not found")
     report = process_videos(config, list(videos), sys.argv, progress=not quiet)
-    rows = [
+    rows: list[dict[str, Any]] = [
         {
             "video": str(o.path),
             "status": o.status,
@@ -255,12 +255,11 @@ def track(
 
     config = job_config(job_file)
     results = track_path(detections, out, config.tracker, fps)
-    payload = [r.to_dict() for r in results]
-    width = max([8, *(len(r["sequence"]) for r in payload)])
+    width = max([8, *(len(r.sequence) for r in results)])
     lines = [f"{'sequence':<{width}} {'frames':>7} {'tracks':>7} {'frames/s':>10}"]
-    for r in payload:
-        lines.append(f"{r['sequence']:<{width}} {r['frames']:>7} {r['tracks']:>7} {r['frames_per_s']:>10.0f}")
-    _emit(as_json, payload, "\n".join(lines))
+    for r in results:
+        lines.append(f"{r.sequence:<{width}} {r.frames:>7} {r.tracks:>7} {r.frames_per_s:>10.0f}")
+    _emit(as_json, [r.to_dict() for r in results], "\n".join(lines))
 
 
 @main.group()
@@ -283,7 +282,9 @@ def db_upgrade(database: Path) -> None:
 @db.command("status")
 @click.argument("videos", nargs=-1, type=_PATH)
 @click.option("--job", "job_file", type=_PATH, help="Job file: its database, and its input folders for pending files.")
-@setting("output.database", "--db", "database", type=_PATH, help="DuckDB file (default: the job's, else traffic.duckdb).")
+@setting(
+    "output.database", "--db", "database", type=_PATH, help="DuckDB file (default: the job's, else traffic.duckdb)."
+)
 @click.option("--json", "as_json", is_flag=True)
 @_reports_errors
 def db_status(videos: tuple[Path, ...], job_file: Path | None, as_json: bool) -> None:
@@ -478,7 +479,7 @@ def report(
     fmt = fmt or _REPORT_FORMATS[suffix]
     if _REPORT_FORMATS[suffix] != fmt:
         raise ConfigError(f"--out: {out} does not end in .{fmt} as --format {fmt} writes")
-    if fmt == "png" and kind not in ("flows", "movements"):
+    if fmt == "png" and not reports.REPORTS[kind].plot:
         raise ConfigError(f"--format png: no plot for a {kind} report (flows and movements have one; try .html)")
     _check_output_file(out, "--out", create_dirs)
     if fmt == "html":
@@ -495,10 +496,9 @@ def report(
         )
         click.echo(f"wrote {out}")
         return
-    kwargs: dict[str, Any] = {"interval_min": interval} if kind in ("flows", "summary") else {}
-    if kind == "flows":
-        kwargs["only_recorded"] = only_recorded
-    table = reports.REPORTS[kind](database, camera=camera, start=start, end=end, **kwargs)
+    table = reports.REPORTS[kind].table(
+        database, camera=camera, start=start, end=end, interval_min=interval, only_recorded=only_recorded
+    )
     if fmt == "png":
         reports.write_png(table, out, per)
     else:
@@ -657,7 +657,9 @@ def db_import_tracks(
     show_default=True,
     help="Confidence threshold.",
 )
-@setting("detector.img_size", "--img-size", type=int, help="Letterbox size (multiple of 32); default: the weights' own.")
+@setting(
+    "detector.img_size", "--img-size", type=int, help="Letterbox size (multiple of 32); default: the weights' own."
+)
 @setting("detector.backend", "--backend", type=click.Choice(["torch", "onnx"]), default="torch", show_default=True)
 @setting("detector.device", "--device", default="cpu", show_default=True, help="cpu or cuda[:N].")
 @setting("video.sample_fps", "--sample-fps", type=SAMPLE_RATE, help="Frames per second to detect, or 'native'.")
@@ -762,7 +764,8 @@ def detector_train(
 ) -> None:
     """Train a detector: mosaic/HSV/flip augmentation, YOLOv5 anchor matching, CIoU + BCE losses, EMA, cosine
     schedule with warm-up, per-epoch AP50 validation; writes OUT/best.pt and OUT/last.pt (resumable)."""
-    from app.train.detector import Hyper, train_detector
+    from app.config import Hyper
+    from app.train.detector import train_detector
 
     best = train_detector(
         data_yaml,
@@ -784,7 +787,9 @@ def detector_train(
 @click.option("--weights", required=True, type=_EXISTING)
 @click.option("--data", "data_yaml", required=True, type=_EXISTING, help="DATA.yaml of a YOLO-txt dataset.")
 @click.option("--split", default="val", show_default=True)
-@setting("detector.img_size", "--img-size", type=int, help="Letterbox size (multiple of 32); default: the weights' own.")
+@setting(
+    "detector.img_size", "--img-size", type=int, help="Letterbox size (multiple of 32); default: the weights' own."
+)
 @setting("detector.conf_threshold", "--conf", type=click.FloatRange(0, 1), default=0.001, show_default=True)
 @setting("detector.iou_threshold", "--iou", type=click.FloatRange(0, 1), default=0.6, show_default=True)
 @click.option("--plots", type=_PATH, help="Folder for a PR-curve PNG per class.")

@@ -50,7 +50,8 @@ def ui(database: Path, zones_dir: Path, videos_dir: Path | None, host: str, port
     tally manual counts (docs/review-page.md)."""
     from werkzeug.serving import make_server
 
-    from app.ui.server import UiConfig, create_app
+    from app.config import UiConfig
+    from app.ui.server import create_app
 
     hosts, every_interface = (*_LOOPBACK, "[::1]"), False
     if host not in _LOOPBACK:
@@ -143,12 +144,12 @@ def classify_train(
     from app.classify.labelled import labelled_crops
     from app.classify.train import (
         INPUT_SIZE,
-        TypeTrainConfig,
         format_confusion,
         select_tracks,
         train_feature_classifier,
         train_type_classifier,
     )  # fmt: skip
+    from app.config import TypeTrainConfig
     from app.detect.weights_file import read_weights
     from app.store.labels import TRAINABLE_LABELS
 

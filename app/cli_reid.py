@@ -148,8 +148,9 @@ def reid_train(
     and the long, confident tracks this project stored in a DuckDB file (--db; each track one identity, crops
     cut from the video at videos.path). Sources combine; identities never merge across clips or videos.
     """
+    from app.config import ReidTrainConfig
     from app.reid.dataset import query_gallery_split, split_identities
-    from app.reid.train import TrainConfig, train_reid
+    from app.reid.train import train_reid
 
     crops = _gather_crops(mot, veri, database, min_points, min_conf, per_id, min_visibility)
     validation = None
@@ -162,7 +163,7 @@ def reid_train(
         validation = query_gallery_split(kept_out, queries_per_id=2, seed=seed)
     if len(train.identities) < 2:
         raise ConfigError(f"--held-out {held_out} leaves {len(train.identities)} training identity; need 2")
-    config = TrainConfig(
+    config = ReidTrainConfig(
         arch=arch, width=width, epochs=epochs, batches_per_epoch=batches_per_epoch, lr=lr, seed=seed,
         device=device, progress=not quiet,
     )  # fmt: skip

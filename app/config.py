@@ -20,6 +20,7 @@ import hashlib
 import json
 import math
 import re
+import secrets
 import tomllib
 import types
 import typing
@@ -415,6 +416,166 @@ class ScaleConfig:
     """Folder or pyarrow filesystem URI for result shards, seen by every node; None: ``<database>.staging``."""
 
 
+# -- The settings of the commands around the job: the page, training. Built from their options, not the job file. --
+
+
+@dataclass(frozen=True)
+class UiConfig:
+    """The labelling and review page (:func:`app.ui.server.create_app`, ``traffic-job ui``).
+
+    database: the DuckDB file; zones_dir: folder of camera files (the only folder written); videos_dir: where
+    the videos are now, if moved since processing (None: the stored paths); user: ``labelled_by`` of labels;
+    allowed_hosts: host names a request may address (DNS-rebinding guard); own_addresses: also accept a ``Host``
+    that is the IP address the request arrived at (for a server bound to every interface, 0.0.0.0 or ::);
+    token: the per-run secret."""
+
+    database: Path
+    zones_dir: Path
+    videos_dir: Path | None = None
+    user: str = "unknown"
+    allowed_hosts: tuple[str, ...] = ("127.0.0.1", "localhost", "[::1]", "::1")
+    token: str = field(default_factory=lambda: secrets.token_urlsafe(32))
+    own_addresses: bool = False
+
+
+@dataclass(frozen=True)
+class TypeTrainConfig:
+    """Training of the vehicle-type classifier (:func:`app.classify.train.train_type_classifier`).
+
+    epochs: passes of ``crops_per_class x classes`` crops; crops_per_class: None for the largest class's crop
+    count; held_out: share of each class's tracks kept out of training (at least one track of a class with two or
+    more); width: the net's first-block channels; lr, weight_decay: AdamW; batch: crops per step; threads: torch
+    CPU threads (one: on a shared 2-core runner under load, a batch of 64 took 0.15 s with one thread and 1.9 s
+    with two, for the reason :class:`app.reid.embedder.TorchEmbedder` gives)."""
+
+    epochs: int = 20
+    crops_per_class: int | None = None
+    held_out: float = 0.25
+    width: int = 16
+    lr: float = 3e-3
+    weight_decay: float = 1e-4
+    batch: int = 64
+    seed: int = 0
+    threads: int | None = 1
+
+
+@dataclass(frozen=True)
+class ReidTrainConfig:
+    """Training of an appearance embedder (:func:`app.reid.train.train_reid`, ``reid train``).
+
+    arch: ``resnet36`` or ``cnn``. width: channels of the first row (32 = the paper's tables).
+    dim: feature length (None: the architecture's, 512 / 128). epochs: passes; batches_per_epoch: PK batches
+    per epoch (None: ``len(train) // (p * k)``). p, k: identities per batch and crops per identity.
+    lr, weight_decay: Adam. margin: triplet margin on unit-feature Euclidean distances. ce_weight,
+    triplet_weight: loss mix. min_frame_gap: evaluation junk window (see :mod:`app.reid.evaluate`).
+    threads: torch CPU threads during training (None: leave torch's setting)."""
+
+    arch: str = "resnet36"
+    width: int = 32
+    dim: int | None = None
+    epochs: int = 10
+    batches_per_epoch: int | None = None
+    p: int = 8
+    k: int = 4
+    lr: float = 1e-3
+    weight_decay: float = 5e-4
+    margin: float = 0.3
+    ce_weight: float = 1.0
+    triplet_weight: float = 1.0
+    min_frame_gap: int = 1
+    seed: int = 0
+    device: str = "cpu"
+    threads: int | None = None
+    progress: bool = True
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """A YOLO-txt dataset's DATA.yaml, as :func:`app.train.datasets.read_data_yaml` read it.
+
+    source: the file; root: the folder paths are relative to; splits: split name -> entries (image folders or
+    list files, absolute); names: class names in id order."""
+
+    source: Path
+    root: Path
+    splits: dict[str, tuple[Path, ...]]
+    names: tuple[str, ...]
+
+    @property
+    def nc(self) -> int:
+        return len(self.names)
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """Detector training augmentation (:mod:`app.train.augment`).
+
+    Strengths: hsv_* gains of hue, saturation, value; translate: fraction of the output size; scale:
+    zoom range ``1 +- scale``; fliplr: probability of a left-right flip; mosaic: probability of a mosaic."""
+
+    hsv_h: float = 0.015
+    hsv_s: float = 0.7
+    hsv_v: float = 0.4
+    translate: float = 0.1
+    scale: float = 0.5
+    fliplr: float = 0.5
+    mosaic: float = 1.0
+
+    @classmethod
+    def off(cls) -> AugmentConfig:
+        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Hyper:
+    """Detector training's optimiser settings (:func:`app.train.detector.train_detector`).
+
+    YOLOv5 hyp.scratch-low: lr0 0.01 for SGD (AdamW: 0.001), lrf 0.01, momentum 0.937, weight_decay 5e-4,
+    warmup_epochs 3 (at least ``min_warmup_iters`` iterations, or a quarter of the run when that is shorter),
+    EMA decay 0.9999 with ramp tau 2000 updates."""
+
+    optimizer: str = "SGD"
+    lr0: float | None = None
+    lrf: float = 0.01
+    momentum: float = 0.937
+    weight_decay: float = 5e-4
+    warmup_epochs: float = 3.0
+    min_warmup_iters: int = 100
+    warmup_momentum: float = 0.8
+    warmup_bias_lr: float = 0.1
+    ema_decay: float = 0.9999
+    ema_tau: float = 2000.0
+    bn_momentum: float | None = None
+    """BatchNorm momentum during training; None keeps YOLOv5's 0.03, which needs a few hundred iterations
+    before the running statistics (used at validation) match the batches. Short runs want 0.1 or more."""
+
+    @property
+    def base_lr(self) -> float:
+        return self.lr0 if self.lr0 is not None else (0.01 if self.optimizer == "SGD" else 0.001)
+
+
+@dataclass(frozen=True)
+class LossGains:
+    """Detector training's loss gains (:class:`app.train.loss.YoloLoss`): YOLOv5 hyp.scratch-low (before
+    :meth:`scaled`): box 0.05, obj 1.0, cls 0.5, anchor_t 4.0."""
+
+    box: float = 0.05
+    obj: float = 1.0
+    cls: float = 0.5
+    anchor_t: float = 4.0
+    balance: tuple[float, ...] = (4.0, 1.0, 0.4)
+
+    def scaled(self, nc: int, nl: int, img_size: int) -> LossGains:
+        """YOLOv5's train.py scaling: box by 3 / layers, cls by classes / 80, obj by (img_size / 640)^2."""
+        return LossGains(
+            self.box * 3 / nl,
+            self.obj * (img_size / 640) ** 2 * 3 / nl,
+            self.cls * nc / 80 * 3 / nl,
+            self.anchor_t,
+            self.balance,
+        )
+
+
 @dataclass(frozen=True)
 class JobConfig:
     """Everything one ``process`` run needs."""
@@ -461,7 +622,7 @@ class JobConfig:
         ``detection_region``: the part of the frame the detector ran on (x0, y0, x1, y1 fractions), when not
         the whole frame (``detector.roi``); the one way a camera file reaches this hash.
         """
-        relevant = {
+        relevant: dict[str, Any] = {
             "video": _row_settings(self.video),
             "detector": _row_settings(self.detector),
             "tracker": _row_settings(self.tracker),

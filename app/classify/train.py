@@ -27,6 +27,7 @@ from app.classify.checkpoint import TypeClassifierCheckpoint
 from app.classify.classifier import TrackCrops, TypeClassifier
 from app.classify.features import FEATURE_INPUT_SIZE, FEATURE_MARGIN, DetectorFeatures, crop_features, fit_linear_head
 from app.classify.network import TypeNet
+from app.config import TypeTrainConfig
 from app.detect.checkpoint import DetectorCheckpoint
 from app.reid.crops import crops_to_tensor
 from app.reid.embedder import torch_threads
@@ -34,25 +35,6 @@ from app.reid.train import augment
 
 INPUT_SIZE = 32
 """Side of the letterboxed crops, pixels."""
-
-
-@dataclass(frozen=True)
-class TypeTrainConfig:
-    """epochs: passes of ``crops_per_class x classes`` crops; crops_per_class: None for the largest class's crop
-    count; held_out: share of each class's tracks kept out of training (at least one track of a class with two or
-    more); width: the net's first-block channels; lr, weight_decay: AdamW; batch: crops per step; threads: torch
-    CPU threads (one: on a shared 2-core runner under load, a batch of 64 took 0.15 s with one thread and 1.9 s
-    with two, for the reason :class:`app.reid.embedder.TorchEmbedder` gives)."""
-
-    epochs: int = 20
-    crops_per_class: int | None = None
-    held_out: float = 0.25
-    width: int = 16
-    lr: float = 3e-3
-    weight_decay: float = 1e-4
-    batch: int = 64
-    seed: int = 0
-    threads: int | None = 1
 
 
 @dataclass(frozen=True)

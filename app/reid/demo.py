@@ -21,11 +21,12 @@ from pathlib import Path
 
 import torch
 
+from app.config import ReidTrainConfig
 from app.reid.checkpoint import ARCHITECTURES
 from app.reid.dataset import CropSet, crops_from_mot, query_gallery_split, split_identities
 from app.reid.embedder import OnnxEmbedder, TorchEmbedder
 from app.reid.evaluate import evaluate_reid
-from app.reid.train import TrainConfig, train_reid
+from app.reid.train import train_reid
 from app.video.scene import SceneSpec
 from app.video.synthetic import render_scene
 
@@ -73,7 +74,7 @@ def main(argv: list[str] | None = None) -> dict:
     report = {"untrained": evaluate_reid(untrained, query, gallery, MIN_FRAME_GAP)}
     if OSNET.is_file():
         report["osnet_x0_25_onnx"] = evaluate_reid(OnnxEmbedder(OSNET), query, gallery, MIN_FRAME_GAP)
-    config = TrainConfig(
+    config = ReidTrainConfig(
         arch=args.arch, width=args.width, epochs=args.epochs, batches_per_epoch=args.batches_per_epoch,
         p=16, k=4, lr=2e-3, min_frame_gap=MIN_FRAME_GAP,
     )  # fmt: skip

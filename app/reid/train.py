@@ -8,7 +8,7 @@ rank-1 / mAP in the metadata.
 
 Example::
 
-    result = train_reid(train_set, TrainConfig(arch="resnet36", epochs=10), Path("reid.pt"),
+    result = train_reid(train_set, ReidTrainConfig(arch="resnet36", epochs=10), Path("reid.pt"),
                         validation=query_gallery_split(held_out))
     result.history[-1]    # {"epoch": 10, "ce": ..., "triplet": ..., "rank1": ..., "mAP": ...}
 """
@@ -25,6 +25,7 @@ import torch
 from torch.nn import functional as F
 from tqdm import tqdm
 
+from app.config import ReidTrainConfig
 from app.reid.checkpoint import ARCHITECTURES, checkpoint_from_model, save_checkpoint
 from app.reid.crops import IMAGENET_MEAN, IMAGENET_STD, crops_to_tensor
 from app.reid.dataset import CropSet, pk_batches
@@ -32,34 +33,6 @@ from app.reid.embedder import TorchEmbedder
 from app.reid.evaluate import evaluate_reid
 from app.reid.losses import batch_hard_triplet_loss
 from app.reid.network import CosineClassifier, ReidNet
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """arch: ``resnet36`` or ``cnn``. width: channels of the first row (32 = the paper's tables).
-    dim: feature length (None: the architecture's, 512 / 128). epochs: passes; batches_per_epoch: PK batches
-    per epoch (None: ``len(train) // (p * k)``). p, k: identities per batch and crops per identity.
-    lr, weight_decay: Adam. margin: triplet margin on unit-feature Euclidean distances. ce_weight,
-    triplet_weight: loss mix. min_frame_gap: evaluation junk window (see :mod:`app.reid.evaluate`).
-    threads: torch CPU threads during training (None: leave torch's setting)."""
-
-    arch: str = "resnet36"
-    width: int = 32
-    dim: int | None = None
-    epochs: int = 10
-    batches_per_epoch: int | None = None
-    p: int = 8
-    k: int = 4
-    lr: float = 1e-3
-    weight_decay: float = 5e-4
-    margin: float = 0.3
-    ce_weight: float = 1.0
-    triplet_weight: float = 1.0
-    min_frame_gap: int = 1
-    seed: int = 0
-    device: str = "cpu"
-    threads: int | None = None
-    progress: bool = True
 
 
 @dataclass
@@ -91,7 +64,7 @@ def augment(batch: torch.Tensor, generator: torch.Generator, max_shift: int = 4)
 
 def train_reid(
     train: CropSet,
-    config: TrainConfig,
+    config: ReidTrainConfig,
     out: Path,
     validation: tuple[CropSet, CropSet] | None = None,
     **metadata: str | int | float,

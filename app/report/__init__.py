@@ -17,6 +17,8 @@ Every report returns a :class:`~app.report.table.ReportTable`; command-line valu
 ``--interval``) are validated here (:class:`app.errors.ConfigError`) and reach SQL only as bound parameters.
 """
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from app.report.csv_writer import write_csv
@@ -35,19 +37,37 @@ if TYPE_CHECKING:
     from app.report.html_report import write_html
     from app.report.plots import write_png
 
+
+@dataclass(frozen=True)
+class Report:
+    """One report of ``traffic-job report NAME``: the function that builds its table, the keywords it takes
+    besides the database, camera and period (its options), and whether :func:`write_png` plots it."""
+
+    build: Callable[..., ReportTable]
+    options: tuple[str, ...] = ()
+    plot: bool = False
+
+    def table(
+        self, db: Any, camera: str | None = None, start: Any = None, end: Any = None, **options: Any
+    ) -> ReportTable:
+        """The report's table; of ``options`` (what the command line offers every report) it takes its own."""
+        own = {name: value for name, value in options.items() if name in self.options}
+        return self.build(db, camera=camera, start=start, end=end, **own)
+
+
 REPORTS = {
-    "flows": flows_report,
-    "movements": movements_report,
-    "dwell": dwell_report,
-    "speeds": speeds_report,
-    "summary": summary_report,
+    "flows": Report(flows_report, ("interval_min", "only_recorded"), plot=True),
+    "movements": Report(movements_report, plot=True),
+    "dwell": Report(dwell_report),
+    "speeds": Report(speeds_report),
+    "summary": Report(summary_report, ("interval_min",)),
 }
-"""Report name (``traffic-job report NAME``) -> function; flows and summary also take ``interval_min``, flows
-``only_recorded``."""
+"""Report name (``traffic-job report NAME``) -> :class:`Report`."""
 
 __all__ = [
     "REPORTS",
     "RenderResult",
+    "Report",
     "ReportTable",
     "dwell_report",
     "flows_report",

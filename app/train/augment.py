@@ -10,32 +10,13 @@ targets; its randomness is a function of (seed, epoch, index), so a resumed run 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import cv2
 import numpy as np
 import torch
 
+from app.config import AugmentConfig
 from app.detect.letterbox import PAD_VALUE, Letterbox
 from app.train.datasets import Sample, YoloDataset
-
-
-@dataclass(frozen=True)
-class AugmentConfig:
-    """Strengths: hsv_* gains of hue, saturation, value; translate: fraction of the output size; scale:
-    zoom range ``1 +- scale``; fliplr: probability of a left-right flip; mosaic: probability of a mosaic."""
-
-    hsv_h: float = 0.015
-    hsv_s: float = 0.7
-    hsv_v: float = 0.4
-    translate: float = 0.1
-    scale: float = 0.5
-    fliplr: float = 0.5
-    mosaic: float = 1.0
-
-    @classmethod
-    def off(cls) -> AugmentConfig:
-        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 def augment_hsv(image: np.ndarray, gains: tuple[float, float, float], rng: np.random.Generator) -> np.ndarray:

@@ -30,25 +30,11 @@ import cv2
 import numpy as np
 import yaml
 
+from app.config import DataConfig
 from app.detect.source import IMAGE_SUFFIXES
 from app.errors import ConfigError, InputFormatError
 
 DATA_YAML = "DATA.yaml"
-
-
-@dataclass(frozen=True)
-class DataConfig:
-    """A parsed DATA.yaml. source: the file; root: the folder paths are relative to; splits: split name ->
-    entries (image folders or list files, absolute); names: class names in id order."""
-
-    source: Path
-    root: Path
-    splits: dict[str, tuple[Path, ...]]
-    names: tuple[str, ...]
-
-    @property
-    def nc(self) -> int:
-        return len(self.names)
 
 
 @dataclass(frozen=True)

@@ -36,18 +36,18 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from app.config import DetectorConfig
+from app.config import AugmentConfig, DetectorConfig, Hyper, LossGains
 from app.detect.backends import TorchBackend
 from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
 from app.detect.classmap import ClassMap
 from app.detect.detector import Detector, resolve_device  # one device check for the project
 from app.detect.model import YoloV5, build_model
 from app.errors import ConfigError, WeightsError
-from app.train.augment import AugmentConfig, TrainingImages, collate
+from app.train.augment import TrainingImages, collate
 from app.train.datasets import YoloDataset, read_data_yaml
 from app.train.ema import ModelEMA
 from app.train.init import initialise_head_biases, load_matching_weights
-from app.train.loss import LossGains, YoloLoss
+from app.train.loss import YoloLoss
 from app.train.schedule import Schedule
 from app.train.validate import evaluate_detector
 
@@ -56,32 +56,6 @@ NOMINAL_BATCH = 64
 """YOLOv5 tunes weight decay for 64 images per optimizer step; it is scaled by batch / 64 here."""
 GRAD_CLIP_NORM = 10.0
 VAL_CONF, VAL_IOU = 0.001, 0.6
-
-
-@dataclass(frozen=True)
-class Hyper:
-    """Optimiser settings (YOLOv5 hyp.scratch-low): lr0 0.01 for SGD (AdamW: 0.001), lrf 0.01, momentum
-    0.937, weight_decay 5e-4, warmup_epochs 3 (at least ``min_warmup_iters`` iterations, or a quarter of the
-    run when that is shorter), EMA decay 0.9999 with ramp tau 2000 updates."""
-
-    optimizer: str = "SGD"
-    lr0: float | None = None
-    lrf: float = 0.01
-    momentum: float = 0.937
-    weight_decay: float = 5e-4
-    warmup_epochs: float = 3.0
-    min_warmup_iters: int = 100
-    warmup_momentum: float = 0.8
-    warmup_bias_lr: float = 0.1
-    ema_decay: float = 0.9999
-    ema_tau: float = 2000.0
-    bn_momentum: float | None = None
-    """BatchNorm momentum during training; None keeps YOLOv5's 0.03, which needs a few hundred iterations
-    before the running statistics (used at validation) match the batches. Short runs want 0.1 or more."""
-
-    @property
-    def base_lr(self) -> float:
-        return self.lr0 if self.lr0 is not None else (0.01 if self.optimizer == "SGD" else 0.001)
 
 
 @dataclass

@@ -19,32 +19,12 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from app.config import LossGains
 from app.detect.head import Detect
 
 NEIGHBOUR_OFFSETS = torch.tensor([[0, 0], [1, 0], [0, 1], [-1, 0], [0, -1]], dtype=torch.float32)
 """Cell offsets tried for each target, as (dx, dy) subtracted from its centre times 0.5: own cell, left, up,
 right, down."""
-
-
-@dataclass(frozen=True)
-class LossGains:
-    """YOLOv5 hyp.scratch-low gains (before :meth:`scaled`): box 0.05, obj 1.0, cls 0.5, anchor_t 4.0."""
-
-    box: float = 0.05
-    obj: float = 1.0
-    cls: float = 0.5
-    anchor_t: float = 4.0
-    balance: tuple[float, ...] = (4.0, 1.0, 0.4)
-
-    def scaled(self, nc: int, nl: int, img_size: int) -> LossGains:
-        """YOLOv5's train.py scaling: box by 3 / layers, cls by classes / 80, obj by (img_size / 640)^2."""
-        return LossGains(
-            self.box * 3 / nl,
-            self.obj * (img_size / 640) ** 2 * 3 / nl,
-            self.cls * nc / 80 * 3 / nl,
-            self.anchor_t,
-            self.balance,
-        )
 
 
 @dataclass(frozen=True)

@@ -24,12 +24,11 @@ from pathlib import Path
 
 import torch
 
-from app.config import DetectorConfig
+from app.config import AugmentConfig, DetectorConfig, Hyper
 from app.detect.checkpoint import save_checkpoint
 from app.detect.detector import load_detector
 from app.detect.weights_file import read_weights
-from app.train.augment import AugmentConfig
-from app.train.detector import Hyper, train_detector
+from app.train.detector import train_detector
 from app.train.synthetic import synthetic_dataset
 from app.train.validate import evaluate_detector
 

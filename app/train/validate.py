@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from app.config import DataConfig
 from app.detect.detector import Detector
 from app.evaluate.detection import GroundTruthBoxes, evaluate_detections
-from app.train.datasets import DataConfig, YoloDataset, read_image
+from app.train.datasets import YoloDataset, read_image
 from app.values import Detections
 
 

@@ -29,10 +29,8 @@ from __future__ import annotations
 
 import hmac
 import ipaddress
-import secrets
 import threading
 from collections import OrderedDict
-from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -43,6 +41,7 @@ from flask import Flask, Response, abort, jsonify, render_template, request
 from app import CLASS_NAMES
 from app.analytics.zones import ROLES, parse_camera_bytes
 from app.classify.crops import frames_at, letterbox, pick_points, resolve_video
+from app.config import UiConfig
 from app.errors import ConfigError, TrafficJobError
 from app.store import labels as label_store
 from app.store.database import Database
@@ -57,23 +56,6 @@ CROP_PX = 160
 PAGE_SIZE_MAX = 200
 LABEL_KEYS = {"car": "c", "van": "v", "truck": "t", "bus": "b", "other": "o", "skip": "s"}
 """Keyboard shortcut of each label on the labelling page."""
-
-
-@dataclass(frozen=True)
-class UiConfig:
-    """database: the DuckDB file; zones_dir: folder of camera files (the only folder written); videos_dir: where
-    the videos are now, if moved since processing (None: the stored paths); user: ``labelled_by`` of labels;
-    allowed_hosts: host names a request may address (DNS-rebinding guard); own_addresses: also accept a ``Host``
-    that is the IP address the request arrived at (for a server bound to every interface, 0.0.0.0 or ::);
-    token: the per-run secret."""
-
-    database: Path
-    zones_dir: Path
-    videos_dir: Path | None = None
-    user: str = "unknown"
-    allowed_hosts: tuple[str, ...] = ("127.0.0.1", "localhost", "[::1]", "::1")
-    token: str = field(default_factory=lambda: secrets.token_urlsafe(32))
-    own_addresses: bool = False
 
 
 class _CropCache:

@@ -31,7 +31,8 @@ from click.testing import CliRunner
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from app.cli import main  # noqa: E402
-from app.ui.server import TOKEN_HEADER, UiConfig, create_app  # noqa: E402
+from app.config import UiConfig  # noqa: E402
+from app.ui.server import TOKEN_HEADER, create_app  # noqa: E402
 from tests.classify.scene_db import scene_database  # noqa: E402
 
 MIX = (0.4, 0.1, 0.1, 0.4)

@@ -6,13 +6,14 @@ import pytest
 import torch
 from reid_builders import rectangle_identities
 
+from app.config import ReidTrainConfig
 from app.reid.checkpoint import read_checkpoint
 from app.reid.dataset import query_gallery_split
 from app.reid.embedder import TorchEmbedder, load_embedder
 from app.reid.evaluate import evaluate_reid
 from app.reid.losses import batch_hard_triplet_loss
 from app.reid.resnet36 import ResNet36
-from app.reid.train import TrainConfig, augment, train_reid
+from app.reid.train import augment, train_reid
 
 
 def test_batch_hard_triplet_loss_values():
@@ -47,7 +48,7 @@ def test_tiny_training_beats_chance_and_untrained(tmp_path, one_thread):
     torch.manual_seed(0)
     untrained = evaluate_reid(TorchEmbedder(ResNet36(width=4, dim=32), (32, 64)), query, gallery)
 
-    config = TrainConfig(width=4, dim=32, epochs=6, p=8, k=4, lr=3e-3, progress=False)
+    config = ReidTrainConfig(width=4, dim=32, epochs=6, p=8, k=4, lr=3e-3, progress=False)
     result = train_reid(train, config, tmp_path / "tiny.pt", validation=(query, gallery), data="rectangles")
 
     assert len(result.history) == 6

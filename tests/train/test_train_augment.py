@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from app.config import AugmentConfig
 from app.train.augment import (
-    AugmentConfig,
     TrainingImages,
     augment_hsv,
     collate,

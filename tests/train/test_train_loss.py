@@ -7,9 +7,10 @@ import math
 import pytest
 import torch
 
+from app.config import Hyper
 from app.detect.architectures import COCO_ANCHORS
 from app.detect.model import build_model
-from app.train.detector import Hyper, make_optimizer
+from app.train.detector import make_optimizer
 from app.train.init import initialise_head_biases
 from app.train.loss import YoloLoss, bbox_ciou, match_anchors
 

@@ -13,8 +13,8 @@ import csv
 
 import pytest
 
-from app.train.augment import AugmentConfig
-from app.train.detector import Hyper, train_detector
+from app.config import AugmentConfig, Hyper
+from app.train.detector import train_detector
 from app.train.make_demo_model import held_out_scores
 from app.train.synthetic import synthetic_dataset
 

@@ -9,7 +9,8 @@ from pathlib import Path
 import duckdb
 import pytest
 
-from app.ui.server import UiConfig, create_app
+from app.config import UiConfig
+from app.ui.server import create_app
 from tests.classify.scene_db import SceneDatabase, scene_database
 
 TOKEN = "test-token"

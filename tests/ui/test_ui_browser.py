@@ -16,8 +16,9 @@ import pytest
 import sqlalchemy as sa
 
 from app.analytics.zones import load_zones
+from app.config import UiConfig
 from app.store.database import Database
-from app.ui.server import UiConfig, create_app
+from app.ui.server import create_app
 
 CHROMIUM, CHROMEDRIVER = shutil.which("chromium"), shutil.which("chromedriver")
 pytestmark = pytest.mark.skipif(

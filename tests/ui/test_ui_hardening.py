@@ -18,8 +18,9 @@ from click.testing import CliRunner
 
 from app.cli import main
 from app.common.strict_yaml import MAX_BYTES
+from app.config import UiConfig
 from app.store.database import Database
-from app.ui.server import UiConfig, create_app
+from app.ui.server import create_app
 
 TOKEN = "hardening-token"
 AUTH = {"X-Traffic-Job-Token": TOKEN}

@@ -18,11 +18,12 @@ import cv2
 import numpy as np
 import pytest
 
+from app.config import UiConfig
 from app.report.html_report import write_html
 from app.store import labels as label_store
 from app.store import queries, report_queries
 from app.store.database import Database
-from app.ui.server import UiConfig, create_app
+from app.ui.server import create_app
 from tests.ui.conftest import TOKEN
 from tests.ui.conftest import sql as _sql
 

@@ -14,11 +14,12 @@ from datetime import datetime
 import pytest
 import sqlalchemy as sa
 
+from app.config import UiConfig
 from app.report.accuracy import accuracy_report
 from app.report.html_report import write_html
 from app.store import report_queries
 from app.store.database import Database
-from app.ui.server import UiConfig, create_app
+from app.ui.server import create_app
 from tests.ui.test_ui_browser import CHROMEDRIVER, CHROMIUM, _screenshot, _status, _wait, browser
 
 pytestmark = pytest.mark.skipif(
