@@ -2,7 +2,11 @@
 
 Stages receive the section they need (``TrackerConfig`` for the tracker, ...) and never read files or the
 environment themselves. :func:`load_job` is the only reader of job files; every problem it finds is a
-:class:`~app.errors.ConfigError` of one line naming the file, the field and what was wrong.
+:class:`~app.errors.ConfigError` of one line naming the file, the field and what was wrong. The command line
+hands it the same shape, typed (:data:`Settings`: Path, float, None for the native sampling rate), which one
+function applies after the job file's tables, so an option and a job-file key are one setting with one rule.
+Text becomes a value only where it enters: the job file here (``"native"``, :data:`NONE_SPELLINGS`), options in
+:mod:`app.cli_common`.
 
 A setting is one field: its type, default and rule live together, ``field(default=..., metadata={"check": rule})``
 where ``rule(value)`` returns None or what is wrong (``"must be > 0"``). ``metadata={"rows": False}`` marks a
@@ -10,7 +14,9 @@ setting that never changes a video's rows (a device, a batch size, a setting not
 the hashes that decide re-detection (:meth:`JobConfig.tracking_hash`) and re-analysis
 (:meth:`AnalyticsConfig.rows_hash`). A section is a field of :class:`JobConfig`
 with ``metadata={"section": "<name in the job file>"}``; ``[output]`` keys are JobConfig's own fields with
-``metadata={"output": "<key>"}``. This module imports nothing of the project but its errors.
+``metadata={"output": "<key>"}``. The settings of the commands around the job (the page, the training
+commands) are dataclasses here too, built from their options. This module imports nothing of the project but its
+errors.
 """
 
 from __future__ import annotations

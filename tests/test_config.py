@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import json
 from pathlib import Path
 
@@ -194,3 +195,43 @@ def test_min_conf_below_low_conf_is_refused_naming_the_key(tmp_path, setting, fi
         load_job(job)
     assert str(info.value).startswith(f"{job}: {field}: ") and "low_conf must be at most min_conf" in str(info.value)
     assert load_job(None, {"tracker": {"low_conf": 1.0, "min_conf": 0.3}}).tracker.low_conf == 1.0  # 1: pass off
+
+
+def test_command_line_settings_are_typed_values_checked_by_the_job_files_rules(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    config = load_job(None, {"output": {"database": Path("t.duckdb")}, "input": {"patterns": ("*.avi",)}})
+    assert config.database == tmp_path / "t.duckdb" and config.inputs.patterns == ("*.avi",)
+    with pytest.raises(ConfigError, match=r"^command line: video.sample_fps: -2.0 must be > 0$"):
+        load_job(None, {"video": {"sample_fps": -2.0}})
+    with pytest.raises(ConfigError, match=r"^command line: tracker.n_init: expected an integer, got 2.5$"):
+        load_job(None, {"tracker": {"n_init": 2.5}})
+
+
+def test_a_commands_defaults_sit_below_the_job_file_and_the_options_given_above_it(tmp_path):
+    job = tmp_path / "job.toml"
+    job.write_text("[detector]\nconf_threshold = 0.6\n")
+    defaults = {"detector": {"conf_threshold": 0.001, "backend": "torch"}}
+    assert load_job(None, defaults=defaults).detector.conf_threshold == 0.001
+    from_job = load_job(job, defaults=defaults)
+    assert from_job.detector.conf_threshold == 0.6 and from_job.detector.backend == "torch"
+    assert load_job(job, {"detector": {"conf_threshold": 0.3}}, defaults).detector.conf_threshold == 0.3
+
+
+@pytest.mark.parametrize("spelling", ['"native"', '"none"', '""'])
+def test_the_job_file_spells_the_native_rate_native(tmp_path, spelling):
+    job = tmp_path / "job.toml"
+    job.write_text(f"[video]\nsample_fps = {spelling}\n")
+    assert load_job(job).video.sample_fps is None
+    assert json.loads(load_job(job).to_json())["video"]["sample_fps"] is None
+
+
+def test_every_settings_dataclass_lives_in_config():
+    """A ``*Config`` dataclass anywhere in app/ but app/config.py is a setting that moved out of the one shape."""
+    elsewhere = []
+    for path in sorted((REPO / "app").rglob("*.py")):
+        if path == REPO / "app" / "config.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef) and node.name.endswith("Config") and node.decorator_list:
+                elsewhere.append(f"{path.relative_to(REPO)}:{node.name}")
+    assert elsewhere == []
