@@ -7,10 +7,12 @@ import json
 from datetime import datetime
 from pathlib import Path
 
+import click
 import pytest
 from click.testing import CliRunner
 
 from app.cli import main
+from app.cli_common import SAMPLE_RATE, job_config, setting
 from app.train.synthetic import synthetic_dataset
 from app.video.scene import SceneSpec
 from app.video.synthetic import render_scene
@@ -94,3 +96,25 @@ def test_a_bad_job_setting_is_one_line_naming_the_job_file(scene, tmp_path):
     args = ["detect", files.video, "--weights", WEIGHTS, "--out", tmp_path / "x", "--job", job]
     result = CliRunner().invoke(main, [str(a) for a in args])
     assert result.exit_code == 2 and result.output.strip().startswith(f"error: {job}: detector.img_size: 650")
+
+
+def test_an_option_given_as_native_overrides_the_job_files_rate(tmp_path):
+    """``--sample-fps native`` is None, set on the command line: it wins over the job file's rate, as an option
+    not given does not; the same option of a command with a default puts that default below the job file."""
+    seen = []
+
+    @click.command()
+    @setting("video.sample_fps", "--sample-fps", type=SAMPLE_RATE)
+    @setting("detector.backend", "--backend", default="torch")
+    @click.option("--job", "job_file", type=click.Path(path_type=Path))
+    def command(job_file):
+        config = job_config(job_file)
+        seen.append((config.video.sample_fps, config.detector.backend))
+
+    job = _job(tmp_path / "job.toml", '[video]\nsample_fps = 5\n[detector]\nbackend = "onnx"\n')
+    for args in ([], ["--job", job], ["--job", job, "--sample-fps", "native", "--backend", "torch"]):
+        result = CliRunner().invoke(command, [str(a) for a in args])
+        assert result.exit_code == 0, result.output
+    assert seen == [(None, "torch"), (5.0, "onnx"), (None, "torch")]
+    bad = CliRunner().invoke(command, ["--sample-fps", "fast"])
+    assert bad.exit_code == 2 and "'fast' is not a number or 'native'" in bad.output
