@@ -2,7 +2,11 @@
 
 Stages receive the section they need (``TrackerConfig`` for the tracker, ...) and never read files or the
 environment themselves. :func:`load_job` is the only reader of job files; every problem it finds is a
-:class:`~app.errors.ConfigError` of one line naming the file, the field and what was wrong.
+:class:`~app.errors.ConfigError` of one line naming the file, the field and what was wrong. The command line
+hands it the same shape, typed (:data:`Settings`: Path, float, None for the native sampling rate), which one
+function applies after the job file's tables, so an option and a job-file key are one setting with one rule.
+Text becomes a value only where it enters: the job file here (``"native"``, :data:`NONE_SPELLINGS`), options in
+:mod:`app.cli_common`.
 
 A setting is one field: its type, default and rule live together, ``field(default=..., metadata={"check": rule})``
 where ``rule(value)`` returns None or what is wrong (``"must be > 0"``). ``metadata={"rows": False}`` marks a
@@ -10,7 +14,9 @@ setting that never changes a video's rows (a device, a batch size, a setting not
 the hashes that decide re-detection (:meth:`JobConfig.tracking_hash`) and re-analysis
 (:meth:`AnalyticsConfig.rows_hash`). A section is a field of :class:`JobConfig`
 with ``metadata={"section": "<name in the job file>"}``; ``[output]`` keys are JobConfig's own fields with
-``metadata={"output": "<key>"}``. This module imports nothing of the project but its errors.
+``metadata={"output": "<key>"}``. The settings of the commands around the job (the page, the training
+commands) are dataclasses here too, built from their options. This module imports nothing of the project but its
+errors.
 """
 
 from __future__ import annotations
@@ -20,10 +26,11 @@ import hashlib
 import json
 import math
 import re
+import secrets
 import tomllib
 import types
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -482,6 +489,166 @@ class ScaleConfig:
     """Folder or pyarrow filesystem URI for result shards, seen by every node; None: ``<database>.staging``."""
 
 
+# -- The settings of the commands around the job: the page, training. Built from their options, not the job file. --
+
+
+@dataclass(frozen=True)
+class UiConfig:
+    """The labelling and review page (:func:`app.ui.server.create_app`, ``traffic-job ui``).
+
+    database: the DuckDB file; zones_dir: folder of camera files (the only folder written); videos_dir: where
+    the videos are now, if moved since processing (None: the stored paths); user: ``labelled_by`` of labels;
+    allowed_hosts: host names a request may address (DNS-rebinding guard); own_addresses: also accept a ``Host``
+    that is the IP address the request arrived at (for a server bound to every interface, 0.0.0.0 or ::);
+    token: the per-run secret."""
+
+    database: Path
+    zones_dir: Path
+    videos_dir: Path | None = None
+    user: str = "unknown"
+    allowed_hosts: tuple[str, ...] = ("127.0.0.1", "localhost", "[::1]", "::1")
+    token: str = field(default_factory=lambda: secrets.token_urlsafe(32))
+    own_addresses: bool = False
+
+
+@dataclass(frozen=True)
+class TypeTrainConfig:
+    """Training of the vehicle-type classifier (:func:`app.classify.train.train_type_classifier`).
+
+    epochs: passes of ``crops_per_class x classes`` crops; crops_per_class: None for the largest class's crop
+    count; held_out: share of each class's tracks kept out of training (at least one track of a class with two or
+    more); width: the net's first-block channels; lr, weight_decay: AdamW; batch: crops per step; threads: torch
+    CPU threads (one: on a shared 2-core runner under load, a batch of 64 took 0.15 s with one thread and 1.9 s
+    with two, for the reason :class:`app.reid.embedder.TorchEmbedder` gives)."""
+
+    epochs: int = 20
+    crops_per_class: int | None = None
+    held_out: float = 0.25
+    width: int = 16
+    lr: float = 3e-3
+    weight_decay: float = 1e-4
+    batch: int = 64
+    seed: int = 0
+    threads: int | None = 1
+
+
+@dataclass(frozen=True)
+class ReidTrainConfig:
+    """Training of an appearance embedder (:func:`app.reid.train.train_reid`, ``reid train``).
+
+    arch: ``resnet36`` or ``cnn``. width: channels of the first row (32 = the paper's tables).
+    dim: feature length (None: the architecture's, 512 / 128). epochs: passes; batches_per_epoch: PK batches
+    per epoch (None: ``len(train) // (p * k)``). p, k: identities per batch and crops per identity.
+    lr, weight_decay: Adam. margin: triplet margin on unit-feature Euclidean distances. ce_weight,
+    triplet_weight: loss mix. min_frame_gap: evaluation junk window (see :mod:`app.reid.evaluate`).
+    threads: torch CPU threads during training (None: leave torch's setting)."""
+
+    arch: str = "resnet36"
+    width: int = 32
+    dim: int | None = None
+    epochs: int = 10
+    batches_per_epoch: int | None = None
+    p: int = 8
+    k: int = 4
+    lr: float = 1e-3
+    weight_decay: float = 5e-4
+    margin: float = 0.3
+    ce_weight: float = 1.0
+    triplet_weight: float = 1.0
+    min_frame_gap: int = 1
+    seed: int = 0
+    device: str = "cpu"
+    threads: int | None = None
+    progress: bool = True
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """A YOLO-txt dataset's DATA.yaml, as :func:`app.train.datasets.read_data_yaml` read it.
+
+    source: the file; root: the folder paths are relative to; splits: split name -> entries (image folders or
+    list files, absolute); names: class names in id order."""
+
+    source: Path
+    root: Path
+    splits: dict[str, tuple[Path, ...]]
+    names: tuple[str, ...]
+
+    @property
+    def nc(self) -> int:
+        return len(self.names)
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """Detector training augmentation (:mod:`app.train.augment`).
+
+    Strengths: hsv_* gains of hue, saturation, value; translate: fraction of the output size; scale:
+    zoom range ``1 +- scale``; fliplr: probability of a left-right flip; mosaic: probability of a mosaic."""
+
+    hsv_h: float = 0.015
+    hsv_s: float = 0.7
+    hsv_v: float = 0.4
+    translate: float = 0.1
+    scale: float = 0.5
+    fliplr: float = 0.5
+    mosaic: float = 1.0
+
+    @classmethod
+    def off(cls) -> AugmentConfig:
+        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Hyper:
+    """Detector training's optimiser settings (:func:`app.train.detector.train_detector`).
+
+    YOLOv5 hyp.scratch-low: lr0 0.01 for SGD (AdamW: 0.001), lrf 0.01, momentum 0.937, weight_decay 5e-4,
+    warmup_epochs 3 (at least ``min_warmup_iters`` iterations, or a quarter of the run when that is shorter),
+    EMA decay 0.9999 with ramp tau 2000 updates."""
+
+    optimizer: str = "SGD"
+    lr0: float | None = None
+    lrf: float = 0.01
+    momentum: float = 0.937
+    weight_decay: float = 5e-4
+    warmup_epochs: float = 3.0
+    min_warmup_iters: int = 100
+    warmup_momentum: float = 0.8
+    warmup_bias_lr: float = 0.1
+    ema_decay: float = 0.9999
+    ema_tau: float = 2000.0
+    bn_momentum: float | None = None
+    """BatchNorm momentum during training; None keeps YOLOv5's 0.03, which needs a few hundred iterations
+    before the running statistics (used at validation) match the batches. Short runs want 0.1 or more."""
+
+    @property
+    def base_lr(self) -> float:
+        return self.lr0 if self.lr0 is not None else (0.01 if self.optimizer == "SGD" else 0.001)
+
+
+@dataclass(frozen=True)
+class LossGains:
+    """Detector training's loss gains (:class:`app.train.loss.YoloLoss`): YOLOv5 hyp.scratch-low (before
+    :meth:`scaled`): box 0.05, obj 1.0, cls 0.5, anchor_t 4.0."""
+
+    box: float = 0.05
+    obj: float = 1.0
+    cls: float = 0.5
+    anchor_t: float = 4.0
+    balance: tuple[float, ...] = (4.0, 1.0, 0.4)
+
+    def scaled(self, nc: int, nl: int, img_size: int) -> LossGains:
+        """YOLOv5's train.py scaling: box by 3 / layers, cls by classes / 80, obj by (img_size / 640)^2."""
+        return LossGains(
+            self.box * 3 / nl,
+            self.obj * (img_size / 640) ** 2 * 3 / nl,
+            self.cls * nc / 80 * 3 / nl,
+            self.anchor_t,
+            self.balance,
+        )
+
+
 @dataclass(frozen=True)
 class JobConfig:
     """Everything one ``process`` run needs."""
@@ -526,7 +693,7 @@ class JobConfig:
         ``detection_region``: the part of the frame the detector ran on (x0, y0, x1, y1 fractions), when not
         the whole frame (``detector.roi``); the one way a camera file reaches this hash.
         """
-        relevant = {
+        relevant: dict[str, Any] = {
             "video": _row_settings(self.video),
             "detector": _row_settings(self.detector),
             "tracker": _row_settings(self.tracker),
@@ -608,18 +775,27 @@ def _problem(spec: dataclasses.Field, value: Any) -> str | None:
     return check(value) if check is not None else None
 
 
+NONE_SPELLINGS = ("native", "none", "")
+"""How a job file writes None (TOML has no null): ``"native"`` for the sampling rate, ``"none"`` or ``""`` for
+any other setting that may be unset. Read here only; everywhere else an unset setting is None."""
+
+
 def _coerce(value: Any, annotation: Any, where: str, base_dir: Path) -> Any:
-    """Check ``value`` from TOML against a field's type; resolve relative paths against ``base_dir``."""
+    """Check ``value`` against a field's type; resolve relative paths against ``base_dir``.
+
+    ``value`` is what a job file's table holds or what the command line typed (:data:`Settings`): a TOML list
+    stands for a tuple, a TOML string for a path, and :data:`NONE_SPELLINGS` for None.
+    """
     origin = typing.get_origin(annotation)
     args = typing.get_args(annotation)
     if origin in (typing.Union, types.UnionType):
-        if value is None or (isinstance(value, str) and value in ("native", "none", "")):
+        if value is None or (isinstance(value, str) and value in NONE_SPELLINGS):
             if type(None) in args:
                 return None
         inner = next(a for a in args if a is not type(None))
         return _coerce(value, inner, where, base_dir)
     if origin is tuple:
-        if not isinstance(value, list):
+        if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{where}: expected a list, got {type(value).__name__} {value!r}")
         return tuple(_coerce(v, args[0], f"{where}[{i}]", base_dir) for i, v in enumerate(value))
     if annotation is bool:
@@ -639,7 +815,7 @@ def _coerce(value: Any, annotation: Any, where: str, base_dir: Path) -> Any:
             raise ConfigError(f"{where}: expected a string, got {value!r}")
         return value
     if annotation is Path:
-        if not isinstance(value, str) or not value:
+        if not isinstance(value, (str, Path)) or not str(value):
             raise ConfigError(f"{where}: expected a path string, got {value!r}")
         path = Path(value).expanduser()
         return (path if path.is_absolute() else base_dir / path).resolve()
@@ -695,16 +871,25 @@ def _check_requirements(config: JobConfig, set_by: dict[str, str]) -> None:
                 )
 
 
-def load_job(path: Path | None, overrides: dict[str, dict[str, Any]] | None = None) -> JobConfig:
-    """Build the job configuration from a TOML job file (or the defaults) and command-line overrides.
+Settings = Mapping[str, Mapping[str, Any]]
+"""Settings by job-file section and key, as a job file's tables hold them once read: ``{"video": {"sample_fps":
+None}, "output": {"database": Path("t.duckdb")}}`` (``[output]`` keys are JobConfig's own fields). A key that is
+there sets its field, to None too (None is the native sampling rate); a key that is not keeps the value below."""
 
-    ``overrides`` maps a section name (``input``, ``output``, ``video``, ``detector``, ``tracker``,
-    ``analytics``, or ``job`` for ``force``) to fields whose values came from the command line; ``None``
-    values are ignored so unset options keep the file's value. Relative paths in the file are resolved against
-    the file's folder, those from the command line against the working directory.
+
+def load_job(path: Path | None, overrides: Settings | None = None, defaults: Settings | None = None) -> JobConfig:
+    """Build the job configuration from the defaults, a TOML job file and command-line settings, in that order.
+
+    ``overrides``: the settings the command line gave (:data:`Settings`), applied last, by the same function
+    that applies the job file's tables; ``defaults``: a command's own defaults (``detect --backend torch``),
+    applied before the job file, so that the file's settings win over them. Relative paths in the file are
+    resolved against the file's folder, those from the command line against the working directory.
     """
     config = JobConfig()
     set_by: dict[str, str] = {}  # section.key -> who set it last, for messages about combinations of settings
+    if defaults:
+        config = _apply(config, defaults, "command line", Path.cwd())
+        set_by.update(_keys_of(defaults, "command line"))
     if path is not None:
         path = Path(path)
         source = str(path)
@@ -724,19 +909,18 @@ def load_job(path: Path | None, overrides: dict[str, dict[str, Any]] | None = No
         config = dataclasses.replace(config, source=source)
         set_by.update(_keys_of(document, source))
     if overrides:
-        cleaned = {s: {k: v for k, v in f.items() if v is not None} for s, f in overrides.items()}
-        cleaned = {s: f for s, f in cleaned.items() if f}
-        config = _apply(config, cleaned, "command line", Path.cwd())
-        set_by.update(_keys_of(cleaned, "command line"))
+        config = _apply(config, overrides, "command line", Path.cwd())
+        set_by.update(_keys_of(overrides, "command line"))
     _check_requirements(config, set_by)
     return config
 
 
-def _keys_of(document: dict[str, Any], source: str) -> dict[str, str]:
+def _keys_of(document: Settings, source: str) -> dict[str, str]:
     return {f"{s}.{k}": source for s, table in document.items() if isinstance(table, dict) for k in table}
 
 
-def _apply(config: JobConfig, document: dict[str, Any], source: str, base_dir: Path) -> JobConfig:
+def _apply(config: JobConfig, document: Settings, source: str, base_dir: Path) -> JobConfig:
+    """``config`` with the tables of ``document`` (a job file's, or :data:`Settings` from the command line)."""
     for section, table in document.items():
         if section in _SECTIONS:
             attr, cls = _SECTIONS[section]
@@ -745,8 +929,6 @@ def _apply(config: JobConfig, document: dict[str, Any], source: str, base_dir: P
             )
         elif section == "output":
             config = _apply_output(config, table, source, base_dir)
-        elif section == "job" and source == "command line":
-            config = dataclasses.replace(config, **table)
         else:
             known = ", ".join(sorted([*_SECTIONS, "output"]))
             raise ConfigError(f"{source}: [{section}]: unknown section (known: {known})")
