@@ -22,7 +22,7 @@ WHOLE_RUNS = (
     "reliability/test_rel_workers.py",
     "scale/test_scale_executors.py",
     "classify/test_classify_flow.py",
-    "test_reanalysis.py",
+    "job/test_reanalysis.py",
     "ui/test_ui_browser.py",
 )
 """Modules whose tests run whole jobs in subprocesses (kills, signals, a Ray cluster, re-analysis) or drive a

@@ -22,7 +22,7 @@ from app.detect.runtime import cpu_has_bf16
 from app.video.scene import SceneSpec
 from app.video.synthetic import noisy_detections, render_scene
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DEMO_WEIGHTS = ROOT / "app" / "detect" / "weights" / "demo_yolov5n_aifi.pt"
 
 PROBE = """
