@@ -14,3 +14,10 @@ STORED_CLASS_NAMES: tuple[str, ...] = (*CLASS_NAMES, *EXTRA_CLASS_NAMES)
 
 UNKNOWN_CLASS = "unknown"
 """Name stored for class id -1 (or any id outside CLASS_NAMES)."""
+
+TRACK_LABELS: tuple[str, ...] = ("car", "van", "truck", "bus", "other", "skip")
+"""What a person can say about a track in ``traffic-job ui``: a vehicle type, ``other`` (none of these types, or not
+a vehicle) or ``skip`` (looked at, undecided). ``skip`` never reaches training."""
+
+TRAINABLE_LABELS: tuple[str, ...] = TRACK_LABELS[:-1]
+"""The labels the type classifier learns (every track label but ``skip``)."""

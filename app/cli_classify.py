@@ -11,10 +11,16 @@ import ipaddress
 import socket
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 import click
 
+from app import TRAINABLE_LABELS
 from app.cli_common import check_output_file, emit, reports_errors
 from app.errors import ConfigError
+
+if TYPE_CHECKING:
+    from app.classify.classifier import TrackCrops
 
 _FILE = click.Path(exists=True, dir_okay=False, path_type=Path)
 _FOLDER = click.Path(exists=True, file_okay=False, path_type=Path)
@@ -27,6 +33,34 @@ def _videos_option(command):
         "--videos", "videos_dir", type=_FOLDER,
         help="Folder the videos are in now, if moved since processing (default: their stored paths).",
     )(command)  # fmt: skip
+
+
+def _labelled_crops(
+    database: Path, videos_dir: Path | None, size: int, classes: tuple[str, ...], margin: float
+) -> tuple[TrackCrops, list[str]]:
+    """The crops of the tracks of DATABASE labelled ``classes`` and their labels (:mod:`app.classify.labelled`),
+    from the labels, video rows and track points read here through the store; a video whose file is missing is a
+    warning on stderr."""
+    from app.classify.labelled import labelled_crops
+    from app.store import labels as label_store
+    from app.store import results
+    from app.store.database import Database
+
+    db = Database(database, read_only=True)
+    db.check_schema()
+    with db.transaction() as connection:
+        rows = label_store.labelled_tracks(connection, classes)
+        videos = label_store.video_rows(connection, sorted({r["video_id"] for r in rows}))
+    labels = {(r["video_id"], r["track_id"]): r["label"] for r in rows}
+    return labelled_crops(
+        labels,
+        videos,
+        lambda video_id: db.run(results.read_track_points, video_id),
+        videos_dir,
+        size,
+        warn=lambda message: click.echo(f"warning: {message}", err=True),
+        margin=margin,
+    )
 
 
 @click.command()
@@ -140,7 +174,6 @@ def classify_train(
     """
     from app.classify.checkpoint import save_type_checkpoint
     from app.classify.features import FEATURE_INPUT_SIZE, FEATURE_MARGIN
-    from app.classify.labelled import labelled_crops
     from app.classify.train import (
         INPUT_SIZE,
         TypeTrainConfig,
@@ -150,13 +183,11 @@ def classify_train(
         train_type_classifier,
     )  # fmt: skip
     from app.detect.weights_file import read_weights
-    from app.store.labels import TRAINABLE_LABELS
 
     check_output_file(out, "--out", create_dirs)
     detector = None if features_weights is None else read_weights(features_weights)
     size, margin = (INPUT_SIZE, 0.0) if detector is None else (FEATURE_INPUT_SIZE, FEATURE_MARGIN)
-    warn = lambda m: click.echo(f"warning: {m}", err=True)  # noqa: E731
-    crops, labels = labelled_crops(database, videos_dir, size, warn=warn, margin=margin)
+    crops, labels = _labelled_crops(database, videos_dir, size, TRAINABLE_LABELS, margin)
     counts = {c: labels.count(c) for c in TRAINABLE_LABELS}
     classes = tuple(c for c in TRAINABLE_LABELS if counts[c] >= min_tracks)
     if len(classes) < 2:
@@ -201,15 +232,11 @@ def classify_eval(database: Path, model: Path, videos_dir: Path | None, all_labe
     """
     from app.classify.checkpoint import read_type_checkpoint
     from app.classify.classifier import TypeClassifier
-    from app.classify.labelled import labelled_crops
     from app.classify.train import evaluate_classifier, format_confusion, select_tracks
 
     checkpoint = read_type_checkpoint(model)
     classifier = TypeClassifier.from_checkpoint(checkpoint, model)
-    warn = lambda m: click.echo(f"warning: {m}", err=True)  # noqa: E731
-    crops, labels = labelled_crops(
-        database, videos_dir, checkpoint.input_size, classifier.classes, warn=warn, margin=checkpoint.margin
-    )
+    crops, labels = _labelled_crops(database, videos_dir, checkpoint.input_size, classifier.classes, checkpoint.margin)
     held = set(checkpoint.metadata.get("held_out_tracks", []))
     if not all_labelled and held:
         rows = [i for i, (v, t) in enumerate(crops.keys) if f"{v}:{t}" in held]

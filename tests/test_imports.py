@@ -11,12 +11,31 @@ from pathlib import Path
 
 APP = Path(__file__).resolve().parents[1] / "app"
 
-JOB = ("app.job", "app.__main__")
-"""What wires the stages together, with the command line (app.cli and every app.cli_*): no stage imports these."""
+STAGES = (
+    "video",
+    "detect",
+    "track",
+    "reid",
+    "classify",
+    "store",
+    "analytics",
+    # the camera-file package (issue 26 item 2) goes here: it reads analytics' types, the store never needs it
+    "report",
+    "audit",
+    "evaluate",
+    "train",
+)
+"""Stage packages in the order data flows (SPEC section 2); each imports only from those before it and from
+:data:`SHARED`. ``classify`` sits before ``store``: it takes its rows from the caller, as the stages before the store
+do, and the store keeps plain rows, so it imports neither ``classify`` nor ``analytics``."""
 
-STAGES = ("video", "detect", "track", "reid", "analytics", "store", "report", "audit", "evaluate", "train")
-"""Stage packages in the order data flows; each imports only from those before it (and app.common, app.config,
-app.values, app.errors). A package not listed here is not checked against the order."""
+WIRING = ("job", "ui")
+"""What wires the stages together, with the command line (app.cli, every app.cli_* and app.__main__): these may
+import any stage; no stage imports them."""
+
+SHARED = ("common",)
+"""Small shared pieces (with the top-level app, app.config, app.values and app.errors): any package imports them;
+they import no stage and nothing that wires the stages."""
 
 
 def _modules() -> dict[str, Path]:
@@ -90,16 +109,38 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return components
 
 
+def _top(module: str) -> str:
+    """The package (or top-level module) of app/ that ``module`` is in: ``app.store.labels`` -> ``store``."""
+    return module.split(".")[1] if "." in module else module
+
+
 def _above_the_stages(module: str) -> bool:
-    top = module.split(".")[1] if "." in module else module
-    return (
-        top == "cli" or top.startswith("cli_") or any(module == root or module.startswith(root + ".") for root in JOB)
-    )
+    top = _top(module)
+    return top in WIRING or top in ("cli", "__main__") or top.startswith("cli_")
 
 
 def _stage(module: str) -> str | None:
-    parts = module.split(".")
-    return parts[1] if len(parts) > 1 and parts[1] in STAGES else None
+    top = _top(module)
+    return top if "." in module and top in STAGES else None
+
+
+def _packages() -> set[str]:
+    """Every package of app/ (a folder of Python files, with or without ``__init__.py``), by name."""
+    return {path.relative_to(APP).parts[0] for path in APP.glob("*/**/*.py")}
+
+
+def _unplaced(packages: set[str]) -> list[str]:
+    return sorted(packages - set(STAGES) - set(WIRING) - set(SHARED))
+
+
+def _against_the_flow(graph: dict[str, set[str]]) -> list[str]:
+    return sorted(
+        f"{module} -> {target}"
+        for module, targets in graph.items()
+        if (stage := _stage(module))
+        for target in targets
+        if (after := _stage(target)) and STAGES.index(after) > STAGES.index(stage)
+    )
 
 
 def test_the_walker_sees_lazy_and_relative_imports(tmp_path):
@@ -132,14 +173,33 @@ def test_no_stage_imports_the_job_or_the_command_line():
 
 
 def test_stages_import_only_stages_before_them():
-    against_the_flow = sorted(
+    assert _against_the_flow(_graph()) == []
+
+
+def test_an_arrow_against_the_flow_is_seen():
+    graph = {"app.classify.labelled": {"app.store.labels"}, "app.store.arrow_tables": {"app.analytics.events"}}
+    assert _against_the_flow(graph) == [
+        "app.classify.labelled -> app.store.labels",
+        "app.store.arrow_tables -> app.analytics.events",
+    ]
+    assert _against_the_flow({"app.analytics.events": {"app.store.schema", "app.common.columns"}}) == []
+
+
+def test_every_package_has_its_place():
+    assert _unplaced(_packages()) == []
+    assert _unplaced({"video", "job", "common", "newstage"}) == ["newstage"]
+
+
+def test_the_shared_pieces_import_no_stage_and_no_wiring():
+    shared = ("app", "app.config", "app.values", "app.errors", *(f"app.{name}" for name in SHARED))
+    reaching = sorted(
         f"{module} -> {target}"
         for module, targets in _graph().items()
-        if _stage(module)
+        if module in shared or _top(module) in SHARED
         for target in targets
-        if _stage(target) and STAGES.index(_stage(target)) > STAGES.index(_stage(module))
+        if _stage(target) or _above_the_stages(target)
     )
-    assert against_the_flow == []
+    assert reaching == []
 
 
 def test_app_top_level_holds_only_the_cli_config_shared_values_and_errors():

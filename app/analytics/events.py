@@ -1,4 +1,5 @@
-"""All events of one video from its tracks and its camera's zones (SPEC 6); :mod:`app.store.arrow_tables` makes their rows."""
+"""All events of one video from its tracks and its camera's zones (SPEC 6); :mod:`app.job.event_rows` lays out
+their rows."""
 
 from __future__ import annotations
 

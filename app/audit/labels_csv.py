@@ -2,7 +2,7 @@
 
 Columns ``video,track_id,class``: ``video`` is a processed video's stored path (``videos.path``) or its file name
 (when no other processed video has that name), ``track_id`` the stored track's id, ``class`` one of
-:data:`app.store.labels.TRACK_LABELS` (car, van, truck, bus, other, skip). A label is stored with the track's
+:data:`app.TRACK_LABELS` (car, van, truck, bus, other, skip). A label is stored with the track's
 extent, as the page stores it (:func:`app.store.labels.set_label`), so it stops counting if a rerun gives the id
 to another vehicle. Export writes the labels that still belong to their track, with the stored path.
 
@@ -18,6 +18,7 @@ import csv
 from collections import defaultdict
 from pathlib import Path, PurePath
 
+from app import TRACK_LABELS
 from app.errors import DatabaseError, InputFormatError
 from app.report.source import open_database
 from app.store import labels as label_store
@@ -61,12 +62,12 @@ def read_labels(path: Path) -> list[tuple[int, str, int, str]]:
         if not values["track_id"].isdigit():
             raise _fail(path, number, "track_id", f"{values['track_id']!r} is not a track id (a whole number)")
         label = values["class"].lower()
-        if label not in label_store.TRACK_LABELS:
+        if label not in TRACK_LABELS:
             raise _fail(
                 path,
                 number,
                 "class",
-                f"unknown class {values['class']!r} (expected {', '.join(label_store.TRACK_LABELS)})",
+                f"unknown class {values['class']!r} (expected {', '.join(TRACK_LABELS)})",
             )
         labels.append((number, values["video"], int(values["track_id"]), label))
     return labels
@@ -129,7 +130,7 @@ def export_labels(db_path: Path, csv_path: Path) -> int:
         paths = {v["video_id"]: v["path"] for v in label_store.video_rows(connection)}
         rows = sorted(
             (paths[r["video_id"]], int(r["track_id"]), r["label"])
-            for r in label_store.labelled_tracks(connection, label_store.TRACK_LABELS)
+            for r in label_store.labelled_tracks(connection, TRACK_LABELS)
         )
     csv_path = Path(csv_path)
     with csv_path.open("w", newline="", encoding="utf-8") as handle:

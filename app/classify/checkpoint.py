@@ -20,14 +20,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from app import __version__
+from app import TRAINABLE_LABELS, __version__
 from app.classify.features import SIZE_FEATURES, DetectorFeatures, LinearHead
 from app.classify.network import TypeNet
 from app.common.checkpoint_io import load_plain_checkpoint, save_plain_checkpoint
 from app.detect.checkpoint import FORMAT as DETECTOR_FORMAT
 from app.detect.checkpoint import DetectorCheckpoint, parse_checkpoint
 from app.errors import WeightsError
-from app.store.labels import TRAINABLE_LABELS
 
 FORMAT = "traffic-job-type-classifier"
 FORMAT_VERSION = 2

@@ -22,8 +22,8 @@ from app.common.motfile import read_mot
 from app.config import AnalyticsConfig, camera_id_problem
 from app.errors import ConfigError, InputFormatError
 from app.job.cameras import store_camera
+from app.job.event_rows import event_tables
 from app.store import manifest, results
-from app.store.arrow_tables import event_tables
 from app.store.database import Database
 from app.store.manifest import VideoRecord, video_id_for
 from app.values import TrackPoints, TrackSummary

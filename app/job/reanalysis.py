@@ -20,8 +20,8 @@ from app.common.progress import progress as progress_bar
 from app.config import AnalyticsConfig
 from app.errors import TrafficJobError
 from app.job.cameras import store_camera
+from app.job.event_rows import event_tables
 from app.store import manifest, queries, results
-from app.store.arrow_tables import event_tables
 from app.store.database import Database
 
 

@@ -22,9 +22,9 @@ from app.analytics.events import VideoEvents
 from app.analytics.zones import CameraZones
 from app.config import JobConfig
 from app.errors import InputFormatError, VideoError, WeightsError
+from app.job.event_rows import event_tables
 from app.job.shards import ShardKey, ShardWriter
 from app.job.video_pipeline import DetectorSource, analyse_video, load_embedder, load_type_classifier
-from app.store.arrow_tables import event_tables
 from app.store.manifest import VideoRecord
 from app.store.results import result_tables
 from app.values import TrackPoints, TrackSummary

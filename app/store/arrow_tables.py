@@ -1,10 +1,10 @@
-"""Stage values (numpy arrays) and event tables turned into Arrow tables shaped exactly like the store's tables.
+"""Track values (numpy arrays) and event tables turned into Arrow tables shaped exactly like the store's tables.
 
 Arrow is the bulk path into DuckDB (SPEC section 5): these tables are registered on the DuckDB connection and
 copied with one ``INSERT ... SELECT``, column-wise, without a Python loop over rows.
 
-This is the one place that turns stage values into rows (analytics returns :class:`~app.analytics.events.VideoEvents`
-of numpy arrays, :func:`event_tables` makes their rows). Conversions: class ids become names from
+The store knows rows, not stages: analytics' events reach :func:`event_table` as columns named like the table's
+(:func:`app.job.event_rows.event_tables` lays them out). Conversions: class ids become names from
 :data:`app.CLASS_NAMES` (``'unknown'`` for -1 or any id outside it); seconds since the start of the video become
 ``TIMESTAMP`` (microseconds, naive UTC: an aware ``recorded_at`` is converted to UTC) by adding ``recorded_at``.
 """
@@ -19,9 +19,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import sqlalchemy as sa
 
-from app.analytics.events import VideoEvents
 from app.common.columns import class_names
-from app.store.schema import EVENT_TABLES
 from app.store.times import naive_utc
 from app.values import TrackPoints, TrackSummary
 
@@ -93,7 +91,7 @@ def tracks_table(video_id: int, recorded_at: datetime, summary: TrackSummary) ->
 
 
 def event_table(table: sa.Table, video_id: int, recorded_at: datetime, events: pa.Table) -> pa.Table:
-    """An event table from ``analytics`` checked and completed to the columns of ``table``.
+    """An event table (one video's events, column by column) checked and completed to the columns of ``table``.
 
     ``events`` has the table's columns by name (extra or missing columns are an error), except that
     ``video_id`` may be left out (it is filled in; if present it must equal ``video_id``), and so may a column
@@ -125,54 +123,3 @@ def event_table(table: sa.Table, video_id: int, recorded_at: datetime, events: p
             values = timestamps(recorded_at, values.to_numpy(zero_copy_only=False))
         arrays[column.name] = values
     return pa.table(arrays)
-
-
-def event_tables(video_id: int, recorded_at: datetime, events: VideoEvents) -> dict[str, pa.Table]:
-    """The ``line_crossings``, ``zone_visits``, ``movements`` and ``track_speeds`` rows of one video's events, by
-    table name (unknown speeds, NaN, become NULL).
-
-    Each value is a column of the table (``video_id`` filled in, class ids and seconds converted by
-    :func:`event_table`), so the column set and order are the schema's (:data:`app.store.schema.EVENT_TABLES`).
-    """
-    c, v, m, s = events.crossings, events.visits, events.movements, events.speeds
-    speed = np.asarray(events.crossing_speed_kmh, np.float64)
-    dropped = np.asarray(events.dropped_speed_kmh, np.float64)
-    columns = {
-        "line_crossings": {
-            "track_id": pa.array(np.asarray(c.track_id, np.int64)),
-            "line_id": pa.array(c.line_id.tolist(), pa.string()),
-            "direction": pa.array(c.direction.tolist(), pa.string()),
-            "frame": pa.array(np.asarray(c.frame, np.int64)),
-            "ts": pa.array(np.asarray(c.t_seconds, np.float64)),
-            "class": pa.array(np.asarray(c.cls, np.int64)),
-            "speed_kmh": pa.array(speed, pa.float64(), mask=np.isnan(speed)),
-            "dropped_speed_kmh": pa.array(dropped, pa.float64(), mask=np.isnan(dropped)),
-        },
-        "zone_visits": {
-            "track_id": pa.array(np.asarray(v.track_id, np.int64)),
-            "zone_id": pa.array(v.zone_id.tolist(), pa.string()),
-            "enter_ts": pa.array(np.asarray(v.enter_t, np.float64)),
-            "exit_ts": pa.array(np.asarray(v.exit_t, np.float64)),
-            "dwell_s": pa.array(np.asarray(v.dwell_s, np.float64)),
-            "truncated": pa.array(np.asarray(v.truncated, bool)),
-            "class": pa.array(np.asarray(v.cls, np.int64)),
-        },
-        "movements": {
-            "track_id": pa.array(np.asarray(m.track_id, np.int64)),
-            "from_zone": pa.array(m.from_zone.tolist(), pa.string()),
-            "to_zone": pa.array(m.to_zone.tolist(), pa.string()),
-            "start_ts": pa.array(np.asarray(m.start_t, np.float64)),
-            "end_ts": pa.array(np.asarray(m.end_t, np.float64)),
-            "class": pa.array(np.asarray(m.cls, np.int64)),
-        },
-        "track_speeds": {
-            "track_id": pa.array(np.asarray(s.track_id, np.int64)),
-            "class": pa.array(np.asarray(s.cls, np.int64)),
-            "mean_speed_kmh": pa.array(np.asarray(s.mean_speed_kmh, np.float64)),
-            "distance_m": pa.array(np.asarray(s.distance_m, np.float64)),
-            "duration_s": pa.array(np.asarray(s.duration_s, np.float64)),
-        },
-    }
-    return {
-        name: event_table(EVENT_TABLES[name], video_id, recorded_at, pa.table(data)) for name, data in columns.items()
-    }

@@ -15,13 +15,8 @@ import numpy as np
 import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
+from app import TRACK_LABELS, TRAINABLE_LABELS
 from app.store.schema import line_crossings, track_labels, track_points, tracks, videos
-
-TRACK_LABELS: tuple[str, ...] = ("car", "van", "truck", "bus", "other", "skip")
-"""What a person can say about a track: a vehicle type, ``other`` (none of these types, or not a vehicle) or
-``skip`` (looked at, undecided). ``skip`` never reaches training."""
-
-TRAINABLE_LABELS: tuple[str, ...] = TRACK_LABELS[:-1]
 
 LABEL_FILTERS: tuple[str, ...] = ("all", "unlabelled", "labelled")
 

@@ -19,7 +19,7 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
-from app import STORED_CLASS_NAMES
+from app import STORED_CLASS_NAMES, TRAINABLE_LABELS
 from app.store import labels as label_store
 from app.store.schema import crossing_reviews, line_crossings, tracks, videos
 
@@ -184,7 +184,7 @@ def set_review(
         })
     )  # fmt: skip
     if decision != "duplicate":
-        label = cls if cls in label_store.TRAINABLE_LABELS else "other"
+        label = cls if cls in TRAINABLE_LABELS else "other"
         label_store.set_label(connection, video_id, track_id, label, reviewed_by, reviewed_at)
     return {"decision": decision, "class": cls}
 

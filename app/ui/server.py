@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 from flask import Flask, Response, abort, jsonify, render_template, request
 
-from app import CLASS_NAMES
+from app import CLASS_NAMES, TRACK_LABELS
 from app.analytics.zones import ROLES, parse_camera_bytes
 from app.classify.crops import frames_at, letterbox, pick_points, resolve_video
 from app.errors import ConfigError, TrafficJobError
@@ -295,8 +295,8 @@ def create_app(config: UiConfig) -> Flask:
         video_id, track_id, label = id_value(body.get("video_id")), id_value(body.get("track_id")), body.get("label")
         if video_id is None or track_id is None:
             return bad("video_id and track_id must be non-negative integers (or strings of digits)")
-        if label not in label_store.TRACK_LABELS:
-            return bad(f"label must be one of {', '.join(label_store.TRACK_LABELS)}")
+        if label not in TRACK_LABELS:
+            return bad(f"label must be one of {', '.join(TRACK_LABELS)}")
         now = datetime.now(UTC).replace(tzinfo=None)
         with db.transaction() as connection:
             found = label_store.set_label(connection, video_id, track_id, label, config.user, now)

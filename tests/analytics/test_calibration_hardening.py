@@ -15,7 +15,7 @@ from app.analytics.zones import CameraZones, CountLine, load_zones, parse_zones
 from app.cli import main
 from app.config import AnalyticsConfig, load_job
 from app.errors import ConfigError
-from app.store.arrow_tables import event_tables
+from app.job.event_rows import event_tables
 from tests.analytics.helpers import summary, track_points
 
 # 10 px per metre, no perspective (as in test_speeds).

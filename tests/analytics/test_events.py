@@ -14,7 +14,8 @@ from app.analytics.events import VideoEvents, compute_events
 from app.analytics.zones import load_zones
 from app.common.columns import class_names
 from app.config import AnalyticsConfig
-from app.store.arrow_tables import event_tables, timestamps
+from app.job.event_rows import event_tables
+from app.store.arrow_tables import timestamps
 from app.values import TrackPoints
 
 from .helpers import line_path, summary, track_points

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from app.classify import labelled
 from app.cli import main
+from app.store import labels as label_store
 
 
 @pytest.fixture()
@@ -20,7 +20,7 @@ def empty_db(tmp_path: Path, monkeypatch) -> Path:
     def not_yet(*args, **kwargs):
         raise AssertionError("the labelled tracks were read before --out was checked")
 
-    monkeypatch.setattr(labelled, "labelled_crops", not_yet)
+    monkeypatch.setattr(label_store, "labelled_tracks", not_yet)
     return database
 
 

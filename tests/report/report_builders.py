@@ -15,8 +15,8 @@ import numpy as np
 import pyarrow as pa
 
 from app.analytics.zones import CameraZones, parse_zones, zones_hash
+from app.job.event_rows import event_tables
 from app.store import Database, VideoRecord, cameras, manifest, results, video_id_for
-from app.store.arrow_tables import event_tables
 from app.values import TrackPoints, TrackSummary
 
 DAY = datetime(2024, 5, 6)
