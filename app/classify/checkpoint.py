@@ -12,7 +12,6 @@ runs code from the file. Anything else is a one-line :class:`WeightsError` namin
 
 from __future__ import annotations
 
-import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,12 +19,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from app import TRAINABLE_LABELS, __version__
+from app import TRAINABLE_LABELS
 from app.classify.features import SIZE_FEATURES, DetectorFeatures, LinearHead
 from app.classify.network import TypeNet
-from app.common.checkpoint_io import load_plain_checkpoint, save_plain_checkpoint
-from app.detect.checkpoint import FORMAT as DETECTOR_FORMAT
-from app.detect.checkpoint import DetectorCheckpoint, parse_checkpoint
+from app.common.checkpoint_io import format_payload, load_format_checkpoint, save_plain_checkpoint
+from app.detect.checkpoint import DetectorCheckpoint, checkpoint_payload, parse_checkpoint
 from app.errors import WeightsError
 
 FORMAT = "traffic-job-type-classifier"
@@ -54,46 +52,28 @@ class TypeClassifierCheckpoint:
 
 
 def save_type_checkpoint(checkpoint: TypeClassifierCheckpoint, path: Path) -> Path:
-    payload = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
+    fields = {
         "classes": list(checkpoint.classes),
         "input_size": int(checkpoint.input_size),
         "width": int(checkpoint.width),
-        "state_dict": {k: v.detach().cpu().contiguous() for k, v in checkpoint.state_dict.items()},
-        "metadata": {"traffic_job_version": __version__, **checkpoint.metadata},
         "kind": checkpoint.kind,
         "margin": float(checkpoint.margin),
     }
+    payload = format_payload(FORMAT, FORMAT_VERSION, fields, checkpoint.state_dict, checkpoint.metadata)
     if checkpoint.kind == "detector-features":
         detector, head = checkpoint.detector, checkpoint.head
-        payload["detector"] = {
-            "format": DETECTOR_FORMAT, "architecture": detector.architecture, "class_names": list(detector.class_names),
-            "img_size": int(detector.img_size),
-            "state_dict": {k: v.detach().cpu() for k, v in detector.state_dict.items()},
-        }  # fmt: skip
+        if detector is None or head is None:
+            raise ValueError("a detector-features type classifier needs its detector and its head")
+        payload["detector"] = checkpoint_payload(detector)
         payload["head"] = {name: torch.as_tensor(getattr(head, name)) for name in _HEAD_FIELDS}
     return save_plain_checkpoint(payload, path)
-
-
-def _payload(path: Path) -> dict[str, Any]:
-    try:
-        payload = load_plain_checkpoint(path, "type classifier")
-    except pickle.UnpicklingError:
-        raise WeightsError(f"{path}: holds pickled code, not a plain traffic-job type classifier") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise WeightsError(f"{path}: not a traffic-job type classifier (no format '{FORMAT}')")
-    if payload.get("format_version") not in (1, FORMAT_VERSION):
-        version = payload.get("format_version")
-        raise WeightsError(f"{path}: type classifier version {version}, expected 1 or {FORMAT_VERSION}")
-    return payload
 
 
 def read_type_checkpoint(path: Path) -> TypeClassifierCheckpoint:
     """Our type-classifier checkpoint from ``path``, either kind, every part checked (the one way such a file is
     read); WeightsError (one line, naming the file) for anything else."""
     path = Path(path)
-    payload = _payload(path)
+    payload = load_format_checkpoint(path, FORMAT, (1, FORMAT_VERSION), "type classifier")
     try:
         kind = str(payload.get("kind", "cnn"))
         if kind not in KINDS:

@@ -1,4 +1,5 @@
-"""Torch checkpoint files, written atomically and read safely: what detector and embedder checkpoints share."""
+"""Torch checkpoint files, written atomically and read safely: what the detector, embedder and type-classifier
+checkpoints share (their payload's frame: format tag, version, tensors, metadata; the atomic write; the safe read)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from typing import Any
 
 import torch
 
+from app import __version__
 from app.errors import WeightsError
 
 
@@ -46,9 +48,24 @@ def save_plain_checkpoint(payload: dict[str, Any], path: Path) -> Path:
     return path
 
 
-def load_format_checkpoint(path: Path, fmt: str, version: int, what: str) -> dict[str, Any]:
+def format_payload(
+    fmt: str, version: int, fields: dict[str, Any], state_dict: dict[str, torch.Tensor], metadata: dict[str, Any]
+) -> dict[str, Any]:
+    """The plain-data payload of one of this project's checkpoint formats: the format tag ``fmt`` and its
+    ``version``, the format's own ``fields``, ``state_dict`` as contiguous CPU tensors and ``metadata`` headed by
+    the traffic-job version that wrote it."""
+    return {
+        "format": fmt,
+        "format_version": version,
+        **fields,
+        "state_dict": {k: v.detach().cpu().contiguous() for k, v in state_dict.items()},
+        "metadata": {"traffic_job_version": __version__, **metadata},
+    }
+
+
+def load_format_checkpoint(path: Path, fmt: str, versions: tuple[int, ...], what: str) -> dict[str, Any]:
     """The plain-data payload of one of this project's checkpoint formats: ``payload["format"] == fmt`` and
-    ``payload["format_version"] == version``; a WeightsError naming ``path`` and ``what`` (e.g. "embedder
+    ``payload["format_version"]`` one of ``versions``; a WeightsError naming ``path`` and ``what`` (e.g. "embedder
     checkpoint") for pickled code, another format or another version."""
     path = Path(path)
     try:
@@ -57,6 +74,7 @@ def load_format_checkpoint(path: Path, fmt: str, version: int, what: str) -> dic
         raise WeightsError(f"{path}: holds pickled code, not a plain traffic-job {what}") from None
     if not isinstance(payload, dict) or payload.get("format") != fmt:
         raise WeightsError(f"{path}: not a traffic-job {what} (no format '{fmt}')")
-    if payload.get("format_version") != version:
-        raise WeightsError(f"{path}: {what} version {payload.get('format_version')}, expected {version}")
+    if payload.get("format_version") not in versions:
+        expected = " or ".join(str(v) for v in versions)
+        raise WeightsError(f"{path}: {what} version {payload.get('format_version')}, expected {expected}")
     return payload

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from app.common.text_lines import text_lines
 from app.errors import InputFormatError
 from app.values import TrackPoints
 
@@ -56,24 +57,14 @@ def iter_mot(path: Path, chunk_lines: int = 100_000) -> Iterator[MotRows]:
     """The rows of a MOTChallenge file in file order, ``chunk_lines`` lines at a time (as :func:`read_mot`
     parses them, without holding the whole file)."""
     path = Path(path)
-    try:
-        source = path.open()
-    except OSError as exc:
-        raise InputFormatError(f"{path}: cannot read: {exc.strerror or exc}") from exc
-    with source:
-        rows: list[list[float]] = []
-        try:
-            for lineno, line in enumerate(source, start=1):
-                values = _parse_line(path, lineno, line)
-                if values is not None:
-                    rows.append(values)
-                if len(rows) == chunk_lines:
-                    yield _rows(np.asarray(rows, np.float64))
-                    rows = []
-        except (OSError, UnicodeDecodeError) as exc:
-            raise InputFormatError(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from exc
-        if rows:
+    rows: list[list[float]] = []
+    for lineno, line in text_lines(path, comment="#"):
+        rows.append(_parse_line(path, lineno, line))
+        if len(rows) == chunk_lines:
             yield _rows(np.asarray(rows, np.float64))
+            rows = []
+    if rows:
+        yield _rows(np.asarray(rows, np.float64))
 
 
 def frames_ascending(path: Path) -> bool:
@@ -99,11 +90,8 @@ def frames_ascending(path: Path) -> bool:
     return True
 
 
-def _parse_line(path: Path, lineno: int, line: str) -> list[float] | None:
-    """The 10 values of one line (missing columns -1), None for a blank or comment line."""
-    line = line.strip()
-    if not line or line.startswith("#"):
-        return None
+def _parse_line(path: Path, lineno: int, line: str) -> list[float]:
+    """The 10 values of one line (missing columns -1)."""
     fields = line.replace(",", " ").split()
     if len(fields) < 6:
         raise InputFormatError(f"{path}:{lineno}: expected at least 6 columns, got {len(fields)}")

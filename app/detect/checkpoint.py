@@ -1,8 +1,10 @@
 """traffic-job's own detector checkpoint: a state dict plus architecture, class names, input size and metadata.
 
-Saved with ``torch.save`` as a plain dict of tensors, strings and numbers, and read back with
-``torch.load(weights_only=True)``, so loading never runs code from the file. :func:`app.detect.weights_file.read_weights`
-also accepts official YOLOv5 v6/v7 ``.pt`` files, through the restricted importer in :mod:`app.detect.yolov5_import`.
+Saved with ``torch.save`` as a plain dict of tensors, strings and numbers (through
+:mod:`app.common.checkpoint_io`, as the embedder and type-classifier checkpoints are), and read back with
+``torch.load(weights_only=True)``, so loading never runs code from the file.
+:func:`app.detect.weights_file.read_weights` also accepts official YOLOv5 v6/v7 ``.pt`` files, through the
+restricted importer in :mod:`app.detect.yolov5_import`.
 """
 
 from __future__ import annotations
@@ -12,8 +14,7 @@ from pathlib import Path
 
 import torch
 
-from app import __version__
-from app.common.checkpoint_io import save_plain_checkpoint
+from app.common.checkpoint_io import format_payload, save_plain_checkpoint
 from app.detect.architectures import ARCHITECTURES
 from app.detect.model import YoloV5
 from app.errors import WeightsError
@@ -35,17 +36,19 @@ class DetectorCheckpoint:
     metadata: dict[str, str | int | float] = field(default_factory=dict)
 
 
-def save_checkpoint(checkpoint: DetectorCheckpoint, path: Path) -> None:
-    payload = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
+def checkpoint_payload(checkpoint: DetectorCheckpoint) -> dict:
+    """The plain-data payload of ``checkpoint``, as :func:`save_checkpoint` writes it and :func:`parse_checkpoint`
+    reads it (also inside a type classifier of kind ``detector-features``)."""
+    fields = {
         "architecture": checkpoint.architecture,
         "class_names": list(checkpoint.class_names),
         "img_size": int(checkpoint.img_size),
-        "state_dict": {k: v.detach().cpu().contiguous() for k, v in checkpoint.state_dict.items()},
-        "metadata": {"traffic_job_version": __version__, **checkpoint.metadata},
     }
-    save_plain_checkpoint(payload, path)
+    return format_payload(FORMAT, FORMAT_VERSION, fields, checkpoint.state_dict, checkpoint.metadata)
+
+
+def save_checkpoint(checkpoint: DetectorCheckpoint, path: Path) -> None:
+    save_plain_checkpoint(checkpoint_payload(checkpoint), path)
 
 
 def checkpoint_from_model(

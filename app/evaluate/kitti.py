@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from app.common.motfile import MotRows
+from app.common.text_lines import text_lines
 from app.errors import InputFormatError
 
 KITTI_CAR = "Car"
@@ -33,16 +34,9 @@ POINTRCNN_CAR = 2
 
 def _read_table(path: Path, separator: str | None, min_columns: int) -> list[list[str]]:
     """Non-empty lines of ``path`` split into fields, with at least ``min_columns`` each."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise InputFormatError(f"{path}: cannot read: {exc.strerror or exc}") from exc
     rows = []
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        fields = line.split(separator) if line.strip() else []
-        if not fields:
-            continue
+    for lineno, line in text_lines(path):
+        fields = line.split(separator)
         if len(fields) < min_columns:
             raise InputFormatError(f"{path}:{lineno}: expected at least {min_columns} columns, got {len(fields)}")
         rows.append(fields)
@@ -59,7 +53,7 @@ def _numbers(path: Path, rows: list[list[str]], columns: list[int]) -> np.ndarra
                 try:
                     float(r[c])
                 except ValueError:
-                    raise InputFormatError(f"{path}: row {lineno}: column {c + 1} is not a number: {r[c]!r}")
+                    raise InputFormatError(f"{path}: row {lineno}: column {c + 1} is not a number: {r[c]!r}") from None
         raise
 
 

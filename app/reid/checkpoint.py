@@ -15,8 +15,7 @@ from pathlib import Path
 
 import torch
 
-from app import __version__
-from app.common.checkpoint_io import load_format_checkpoint, save_plain_checkpoint
+from app.common.checkpoint_io import format_payload, load_format_checkpoint, save_plain_checkpoint
 from app.errors import WeightsError
 from app.reid.crops import IMAGENET_MEAN, IMAGENET_STD
 from app.reid.deepsort_cnn import DeepSortCNN
@@ -60,25 +59,22 @@ def checkpoint_from_model(
 
 def save_checkpoint(checkpoint: EmbedderCheckpoint, path: Path) -> Path:
     """Write ``checkpoint`` to ``path`` atomically; returns the path."""
-    payload = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
+    fields = {
         "arch": checkpoint.arch,
         "width": int(checkpoint.width),
         "dim": int(checkpoint.dim),
         "input_hw": [int(v) for v in checkpoint.input_hw],
         "mean": [float(v) for v in checkpoint.mean],
         "std": [float(v) for v in checkpoint.std],
-        "state_dict": {k: v.detach().cpu().contiguous() for k, v in checkpoint.state_dict.items()},
-        "metadata": {"traffic_job_version": __version__, **checkpoint.metadata},
     }
+    payload = format_payload(FORMAT, FORMAT_VERSION, fields, checkpoint.state_dict, checkpoint.metadata)
     return save_plain_checkpoint(payload, path)
 
 
 def read_checkpoint(path: Path) -> EmbedderCheckpoint:
     """Our embedder checkpoint from ``path``; WeightsError (one line, naming the file) for anything else."""
     path = Path(path)
-    payload = load_format_checkpoint(path, FORMAT, FORMAT_VERSION, "embedder checkpoint")
+    payload = load_format_checkpoint(path, FORMAT, (FORMAT_VERSION,), "embedder checkpoint")
     try:
         checkpoint = EmbedderCheckpoint(
             arch=str(payload["arch"]),

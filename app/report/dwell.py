@@ -15,22 +15,11 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from app.report.source import read_report, report_period
+from app.report.source import read_period_report
 from app.report.table import ReportTable, class_order
 from app.store import report_queries
 from app.store.database import Database
 
-DWELL_COLUMNS: tuple[str, ...] = (
-    "camera_id",
-    "zone_id",
-    "class",
-    "visits",
-    "truncated_visits",
-    "mean_dwell_s",
-    "p50_dwell_s",
-    "p85_dwell_s",
-    "max_dwell_s",
-)
 _STATS = ("mean_dwell_s", "p50_dwell_s", "p85_dwell_s", "max_dwell_s")
 
 
@@ -40,11 +29,11 @@ def dwell_table(stats: list[dict[str, Any]], params: dict[str, Any] | None = Non
     rows = tuple(
         tuple(
             (round(float(r[name]), 2) if r[name] is not None else None) if name in _STATS else r[name]
-            for name in DWELL_COLUMNS
+            for name in report_queries.DWELL_COLUMNS
         )
         for r in ordered
     )
-    return ReportTable("dwell", DWELL_COLUMNS, rows, dict(params or {}))
+    return ReportTable("dwell", report_queries.DWELL_COLUMNS, rows, dict(params or {}))
 
 
 def dwell_report(
@@ -54,6 +43,5 @@ def dwell_report(
     end: str | datetime | None = None,
 ) -> ReportTable:
     """Dwell statistics per zone and class (see the module docstring); arguments as for :func:`flows_report`."""
-    t0, t1 = report_period(start, end)
-    stats, params = read_report(db_path, camera, t0, t1, lambda c: report_queries.dwell_stats(c, camera, t0, t1))
+    stats, params = read_period_report(db_path, camera, start, end, report_queries.dwell_stats)
     return dwell_table(stats, params)

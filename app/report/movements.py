@@ -17,7 +17,9 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from app.report.source import read_report, report_period
+from sqlalchemy.engine import Connection
+
+from app.report.source import read_period_report
 from app.report.table import CLASS_COLUMNS, ReportTable, class_counts
 from app.store import report_queries
 from app.store.database import Database
@@ -48,6 +50,13 @@ def movement_table(
     return ReportTable("movements", MOVEMENTS_COLUMNS, rows, dict(params or {}))
 
 
+def _movement_rows(
+    connection: Connection, camera: str | None, start: datetime | None, end: datetime | None
+) -> tuple[report_queries.Rows, report_queries.Rows]:
+    """What the movements report reads, in one transaction: the O-D counts and the origin/destination zones."""
+    return report_queries.od_counts(connection, camera, start, end), report_queries.od_zones(connection, camera)
+
+
 def movements_report(
     db_path: str | Path | Database,
     camera: str | None = None,
@@ -55,12 +64,5 @@ def movements_report(
     end: str | datetime | None = None,
 ) -> ReportTable:
     """The O-D matrix rows per class (see the module docstring); arguments as for :func:`flows_report`."""
-    t0, t1 = report_period(start, end)
-    (counts, zones), params = read_report(
-        db_path,
-        camera,
-        t0,
-        t1,
-        lambda c: (report_queries.od_counts(c, camera, t0, t1), report_queries.od_zones(c, camera)),
-    )
+    (counts, zones), params = read_period_report(db_path, camera, start, end, _movement_rows)
     return movement_table(counts, zones, params)

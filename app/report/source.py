@@ -65,3 +65,17 @@ def read_report(
         check_camera(connection, camera)
         result = query(connection)
     return result, {"camera": camera, "start": start, "end": end, "db": str(database.path)}
+
+
+def read_period_report(
+    db: str | Path | Database,
+    camera: str | None,
+    start: str | datetime | None,
+    end: str | datetime | None,
+    query: Callable[[Connection, str | None, datetime | None, datetime | None], T],
+) -> tuple[T, dict[str, Any]]:
+    """:func:`read_report` of a report over ``--from``/``--to`` as given (:func:`report_period` checks them before
+    the database is opened): ``query(connection, camera, start, end)`` with the period's naive UTC bounds, e.g. a
+    function of :mod:`app.store.report_queries`."""
+    t0, t1 = report_period(start, end)
+    return read_report(db, camera, t0, t1, lambda connection: query(connection, camera, t0, t1))

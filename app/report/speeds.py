@@ -24,26 +24,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from sqlalchemy.engine import Connection
 
-from app.report.source import read_report, report_period
+from app.report.source import read_period_report
 from app.report.table import ReportTable, class_order
 from app.store import report_queries
 from app.store.database import Database
 
 ALL_CLASSES = "(all)"
-SPEED_COLUMNS: tuple[str, ...] = (
-    "camera_id",
-    "line_id",
-    "direction",
-    "class",
-    "vehicles",
-    "mean_speed_kmh",
-    "p15_speed_kmh",
-    "p50_speed_kmh",
-    "p85_speed_kmh",
-    "max_speed_kmh",
-)
-_STATS = SPEED_COLUMNS[5:]
+_STATS = report_queries.SPEED_COLUMNS[5:]
 
 
 def speed_statistics(speeds: Sequence[float]) -> tuple[float, float, float, float, float]:
@@ -69,7 +58,19 @@ def speed_table(
         stats_all = tuple(round(v, 1) for v in speed_statistics(values))
         records.append((camera, line, direction, ALL_CLASSES, len(values), *stats_all))
     records.sort(key=lambda r: (r[0], r[1], r[2] or "", r[3] == ALL_CLASSES, class_order(r[3]), r[3] or ""))
-    return ReportTable("speeds", SPEED_COLUMNS, tuple(records), dict(params or {}))
+    return ReportTable("speeds", report_queries.SPEED_COLUMNS, tuple(records), dict(params or {}))
+
+
+def _speed_rows(
+    connection: Connection, camera: str | None, start: datetime | None, end: datetime | None
+) -> tuple[report_queries.Rows, report_queries.Rows, int]:
+    """What the speeds report reads, in one transaction: the class rows, every crossing's speed (for the
+    ``(all)`` rows) and how many speeds were dropped."""
+    return (
+        report_queries.speed_stats(connection, camera, start, end),
+        report_queries.crossing_speeds(connection, camera, start, end),
+        report_queries.dropped_speeds(connection, camera, start, end),
+    )
 
 
 def speeds_report(
@@ -79,14 +80,5 @@ def speeds_report(
     end: str | datetime | None = None,
 ) -> ReportTable:
     """Speed statistics per approach and class (see the module docstring); arguments as for :func:`flows_report`."""
-    t0, t1 = report_period(start, end)
-
-    def query(connection):
-        return (
-            report_queries.speed_stats(connection, camera, t0, t1),
-            report_queries.crossing_speeds(connection, camera, t0, t1),
-            report_queries.dropped_speeds(connection, camera, t0, t1),
-        )
-
-    (stats, speeds, dropped), params = read_report(db_path, camera, t0, t1, query)
+    (stats, speeds, dropped), params = read_period_report(db_path, camera, start, end, _speed_rows)
     return speed_table(stats, speeds, {**params, "dropped_speeds": dropped})

@@ -30,7 +30,7 @@ from app.store.schema import cameras, line_crossings, track_points, tracks, vide
 Rows = list[dict[str, Any]]
 
 _FLOWS_COLUMNS = ("camera_id", "line_id", "direction", "class", "interval_start", "vehicles")
-_SPEED_COLUMNS = (
+SPEED_COLUMNS = (
     "camera_id",
     "line_id",
     "direction",
@@ -42,7 +42,7 @@ _SPEED_COLUMNS = (
     "p85_speed_kmh",
     "max_speed_kmh",
 )
-_DWELL_COLUMNS = (
+DWELL_COLUMNS = (
     "camera_id",
     "zone_id",
     "class",
@@ -68,6 +68,40 @@ def _camera_filter(column: sa.ColumnElement, camera: str | None) -> sa.ColumnEle
     return sa.true() if camera is None else column == sa.bindparam("camera", camera, type_=sa.String())
 
 
+def _period_filter(
+    start: datetime | None, end: datetime | None, column: sa.ColumnElement, last: sa.ColumnElement | None = None
+) -> sa.ColumnElement[bool]:
+    """Rows in [start, end) by ``column`` (a bound that is None is no bound); with ``last``, rows whose
+    [column, last] overlaps the period (``last >= start`` and ``column < end``)."""
+    bounds = []
+    if start is not None:
+        bounds.append((column if last is None else last) >= _time("start", start))
+    if end is not None:
+        bounds.append(column < _time("end", end))
+    return sa.and_(sa.true(), *bounds)
+
+
+def _period_macro(
+    connection: Connection,
+    macro: str,
+    columns: tuple[str, ...],
+    order: tuple[str, ...],
+    camera: str | None,
+    start: datetime | None,
+    end: datetime | None,
+    *leading: sa.ColumnElement,
+) -> Rows:
+    """The rows of the table macro ``macro(*leading, t_from, t_to)`` over [start, end), of ``camera`` (None: every
+    camera), with its ``columns`` and sorted by the columns ``order``."""
+    table = getattr(sa.func, macro)(*leading, _time("start", start), _time("end", end)).table_valued(*columns)
+    statement = (
+        sa.select(*(table.c[name] for name in columns))
+        .where(_camera_filter(table.c.camera_id, camera))
+        .order_by(*(table.c[name] for name in order))
+    )
+    return _fetch(connection, statement)
+
+
 def flow_counts(
     connection: Connection,
     interval_min: int,
@@ -83,11 +117,8 @@ def flow_counts(
     Sorted by camera, line, direction, interval, class.
     """
     bucket = sa.func.to_minutes(sa.bindparam("interval_min", int(interval_min), type_=sa.BigInteger()))
-    flows = sa.func.flows_in(bucket, _time("start", start), _time("end", end)).table_valued(*_FLOWS_COLUMNS, name="f")
-    c = flows.c
-    statement = sa.select(*(c[name] for name in _FLOWS_COLUMNS)).where(_camera_filter(c.camera_id, camera))
-    statement = statement.order_by(c.camera_id, c.line_id, c.direction, c.interval_start, c["class"])
-    return _fetch(connection, statement)
+    order = ("camera_id", "line_id", "direction", "interval_start", "class")
+    return _period_macro(connection, "flows_in", _FLOWS_COLUMNS, order, camera, start, end, bucket)
 
 
 def count_lines(connection: Connection, camera: str | None = None) -> Rows:
@@ -180,14 +211,8 @@ def dwell_stats(
     Rows ``{camera_id, zone_id, class, visits, truncated_visits, mean_dwell_s, p50_dwell_s, p85_dwell_s,
     max_dwell_s}``; statistics are over completed visits (truncated ones are only counted), NULL when none.
     """
-    stats = sa.func.dwell_stats_in(_time("start", start), _time("end", end)).table_valued(*_DWELL_COLUMNS, name="d")
-    c = stats.c
-    statement = (
-        sa.select(*(c[name] for name in _DWELL_COLUMNS))
-        .where(_camera_filter(c.camera_id, camera))
-        .order_by(c.camera_id, c.zone_id, c["class"])
-    )
-    return _fetch(connection, statement)
+    order = ("camera_id", "zone_id", "class")
+    return _period_macro(connection, "dwell_stats_in", DWELL_COLUMNS, order, camera, start, end)
 
 
 def dwell_times(
@@ -202,13 +227,10 @@ def dwell_times(
             _camera_filter(videos.c.camera_id, camera),
             sa.func.coalesce(z.truncated, sa.false()) == sa.false(),
             z.dwell_s.is_not(None),
+            _period_filter(start, end, z.enter_ts),
         )
         .order_by(videos.c.camera_id, z.zone_id, z.dwell_s)
     )
-    if start is not None:
-        statement = statement.where(z.enter_ts >= _time("start", start))
-    if end is not None:
-        statement = statement.where(z.enter_ts < _time("end", end))
     return _fetch(connection, statement)
 
 
@@ -219,14 +241,8 @@ def od_counts(
 
     Rows ``{camera_id, from_zone, to_zone, class, vehicles}``, sorted.
     """
-    od = sa.func.od_matrix_in(_time("start", start), _time("end", end)).table_valued(*_OD_COLUMNS, name="m")
-    c = od.c
-    statement = (
-        sa.select(*(c[name] for name in _OD_COLUMNS))
-        .where(_camera_filter(c.camera_id, camera))
-        .order_by(c.camera_id, c.from_zone, c.to_zone, c["class"])
-    )
-    return _fetch(connection, statement)
+    order = ("camera_id", "from_zone", "to_zone", "class")
+    return _period_macro(connection, "od_matrix_in", _OD_COLUMNS, order, camera, start, end)
 
 
 def camera_ids(connection: Connection) -> list[str]:
@@ -244,14 +260,8 @@ def speed_stats(
     Rows ``{camera_id, line_id, direction, class, vehicles, mean_speed_kmh, p15_speed_kmh, p50_speed_kmh,
     p85_speed_kmh, max_speed_kmh}`` over crossings with a speed, sorted.
     """
-    stats = sa.func.speed_stats_in(_time("start", start), _time("end", end)).table_valued(*_SPEED_COLUMNS, name="s")
-    c = stats.c
-    statement = (
-        sa.select(*(c[name] for name in _SPEED_COLUMNS))
-        .where(_camera_filter(c.camera_id, camera))
-        .order_by(c.camera_id, c.line_id, c.direction, c["class"])
-    )
-    return _fetch(connection, statement)
+    order = ("camera_id", "line_id", "direction", "class")
+    return _period_macro(connection, "speed_stats_in", SPEED_COLUMNS, order, camera, start, end)
 
 
 def crossing_speeds(
@@ -263,13 +273,9 @@ def crossing_speeds(
     statement = (
         sa.select(videos.c.camera_id, c.line_id, c.direction, c["class"], c.speed_kmh)
         .join_from(counted_crossings, videos, c.video_id == videos.c.video_id)
-        .where(_camera_filter(videos.c.camera_id, camera), c.speed_kmh.is_not(None))
+        .where(_camera_filter(videos.c.camera_id, camera), c.speed_kmh.is_not(None), _period_filter(start, end, c.ts))
         .order_by(videos.c.camera_id, c.line_id, c.direction, c.speed_kmh)
     )
-    if start is not None:
-        statement = statement.where(c.ts >= _time("start", start))
-    if end is not None:
-        statement = statement.where(c.ts < _time("end", end))
     return _fetch(connection, statement)
 
 
@@ -282,12 +288,12 @@ def dropped_speeds(
     statement = (
         sa.select(sa.func.count())
         .select_from(line_crossings.join(videos, c.video_id == videos.c.video_id))
-        .where(_camera_filter(videos.c.camera_id, camera), c.dropped_speed_kmh.is_not(None))
+        .where(
+            _camera_filter(videos.c.camera_id, camera),
+            c.dropped_speed_kmh.is_not(None),
+            _period_filter(start, end, c.ts),
+        )
     )
-    if start is not None:
-        statement = statement.where(c.ts >= _time("start", start))
-    if end is not None:
-        statement = statement.where(c.ts < _time("end", end))
     return int(connection.execute(statement).scalar_one())
 
 
@@ -308,14 +314,11 @@ def trajectories(
     picked = (
         sa.select(t.video_id, t.track_id, t["class"])
         .join_from(tracks, videos, t.video_id == videos.c.video_id)
-        .where(videos.c.camera_id == sa.bindparam("camera", camera, type_=sa.String()))
-    )
-    if start is not None:
-        picked = picked.where(t.last_ts >= _time("start", start))
-    if end is not None:
-        picked = picked.where(t.first_ts < _time("end", end))
-    picked = (
-        picked.order_by(sa.func.hash(t.video_id, t.track_id), t.video_id, t.track_id)
+        .where(
+            videos.c.camera_id == sa.bindparam("camera", camera, type_=sa.String()),
+            _period_filter(start, end, t.first_ts, last=t.last_ts),
+        )
+        .order_by(sa.func.hash(t.video_id, t.track_id), t.video_id, t.track_id)
         .limit(sa.bindparam("max_tracks", int(max_tracks), type_=sa.BigInteger()))
         .subquery("picked")
     )

@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 import yaml
 
+from app.common.text_lines import text_lines
 from app.detect.source import IMAGE_SUFFIXES
 from app.errors import ConfigError, InputFormatError
 
@@ -152,10 +153,8 @@ def read_yolo_labels(path: Path, nc: int) -> Labels:
     """Parse one label file of ``cls cx cy w h`` lines (blank lines allowed); InputFormatError ``file:line``."""
     path = Path(path)
     rows: list[list[float]] = []
-    for lineno, line in enumerate(path.read_text().splitlines(), start=1):
+    for lineno, line in text_lines(path):
         fields = line.split()
-        if not fields:
-            continue
         if len(fields) != 5:
             raise InputFormatError(f"{path}:{lineno}: expected 5 values 'cls cx cy w h', got {len(fields)}")
         try:

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from app.common.text_lines import text_lines
 from app.errors import InputFormatError
 
 VISDRONE_CATEGORIES: tuple[str, ...] = (
@@ -46,13 +47,9 @@ class VisDroneBoxes:
 def read_visdrone_annotations(path: Path) -> VisDroneBoxes:
     """Parse one VisDrone-DET annotation file (see the module docstring)."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise InputFormatError(f"{path}: cannot read: {exc.strerror or exc}") from None
     rows = []
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        line = line.strip().rstrip(",")  # some files end every line with a comma
+    for lineno, line in text_lines(path):
+        line = line.rstrip(",")  # some files end every line with a comma
         if not line:
             continue
         fields = [f.strip() for f in line.split(",")]
