@@ -10,7 +10,6 @@ import getpass
 import ipaddress
 import socket
 from pathlib import Path
-
 from typing import TYPE_CHECKING
 
 import click
@@ -86,7 +85,8 @@ def ui(database: Path, zones_dir: Path, videos_dir: Path | None, host: str, port
 
     from app.ui.server import UiConfig, create_app
 
-    hosts, every_interface = (*_LOOPBACK, "[::1]"), False
+    hosts: tuple[str, ...] = (*_LOOPBACK, "[::1]")
+    every_interface = False
     if host not in _LOOPBACK:
         try:
             every_interface = ipaddress.ip_address(host).is_unspecified
@@ -296,9 +296,8 @@ def classify_apply(
     lines = [f"{'video':<40} {'status':<8} {'changed':>7}  tracks per class after"]
     for r in results:
         after = ", ".join(f"{c} {n}" for c, n in sorted(r.after.items()))
-        lines.append(
-            f"{Path(r.path).name[:40]:<40} {r.status:<8} {r.changed:>7}  {after}{'  (' + r.reason + ')' if r.reason else ''}"
-        )
+        reason = f"  ({r.reason})" if r.reason else ""
+        lines.append(f"{Path(r.path).name[:40]:<40} {r.status:<8} {r.changed:>7}  {after}{reason}")
     done = sum(r.status == "done" for r in results)
     lines.append(f"{done} of {len(results)} video(s) re-classed")
     payload = [r.__dict__ for r in results]

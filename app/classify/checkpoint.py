@@ -100,7 +100,7 @@ def read_type_checkpoint(path: Path) -> TypeClassifierCheckpoint:
         raise WeightsError(
             f"{path}: classes {list(checkpoint.classes)} must be two or more of {', '.join(TRAINABLE_LABELS)}"
         )
-    if head is not None:
+    if head is not None and detector is not None:
         d = len(detector.class_names) + SIZE_FEATURES
         shapes = [a.shape for a in (head.mean, head.scale, head.weight, head.bias)]
         if shapes != [(d,), (d,), (d, len(checkpoint.classes)), (len(checkpoint.classes),)]:
@@ -115,6 +115,8 @@ def build_type_model(
     """The network of ``checkpoint`` with its weights (the CNN, or the feature detector), in eval mode;
     WeightsError when they do not fit."""
     if checkpoint.kind == "detector-features":
+        if checkpoint.detector is None:
+            raise WeightsError(f"{path}: a detector-features type classifier without its detector")
         return DetectorFeatures.from_checkpoint(checkpoint.detector, path)
     model = TypeNet(len(checkpoint.classes), checkpoint.width)
     try:

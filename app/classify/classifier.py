@@ -77,7 +77,7 @@ def video_track_crops(
     them) are never cut. Tracks keep their order in ``points``; a track none of whose crops could be read is
     left out. The size residuals are fitted to every detected point of the video.
     """
-    detected = ~points.interpolated
+    detected = ~np.asarray(points.interpolated, bool)
     usable = detected.copy()
     if track_ids is not None:
         usable &= np.isin(points.track_id, np.asarray(track_ids, np.int64))
@@ -165,7 +165,7 @@ class TypeClassifier:
 
         size: (N, 2) size residuals of the crops' boxes (:class:`TrackCrops`), used by a feature classifier
         (zeros, the typical vehicle's size, where None)."""
-        if self.head is not None:
+        if isinstance(self.model, DetectorFeatures) and self.head is not None:
             with torch_threads(self.threads):
                 features = crop_features(self.model, crops)
             size = np.zeros((len(crops), 2), np.float32) if size is None else np.asarray(size, np.float32)

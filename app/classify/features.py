@@ -22,6 +22,7 @@ Example::
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -47,7 +48,7 @@ class DetectorFeatures(nn.Module):
         self.model = model.eval()
 
     @classmethod
-    def from_checkpoint(cls, checkpoint: DetectorCheckpoint, path: str = "<detector>") -> DetectorFeatures:
+    def from_checkpoint(cls, checkpoint: DetectorCheckpoint, path: Path | str = "<detector>") -> DetectorFeatures:
         return cls(build_model_from_checkpoint(checkpoint, path))
 
     @property

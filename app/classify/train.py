@@ -16,6 +16,7 @@ Example::
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -203,14 +204,14 @@ def train_type_classifier(
     return TrainResult(checkpoint, held_keys, evaluation, tuple(losses))
 
 
-def select_tracks(crops: TrackCrops, tracks: np.ndarray) -> TrackCrops:
+def select_tracks(crops: TrackCrops, tracks: Sequence[int] | np.ndarray) -> TrackCrops:
     """The crops of some tracks (indices into ``crops.keys``), renumbered in that order."""
-    tracks = np.asarray(tracks, np.int64)
+    picked = np.asarray(tracks, np.int64)
     new_index = np.full(len(crops.keys), -1, np.int64)
-    new_index[tracks] = np.arange(len(tracks))
+    new_index[picked] = np.arange(len(picked))
     rows = np.flatnonzero(new_index[crops.track] >= 0)
     size = None if crops.size is None else crops.size[rows]
-    return TrackCrops(crops.crops[rows], new_index[crops.track[rows]], tuple(crops.keys[i] for i in tracks), size)
+    return TrackCrops(crops.crops[rows], new_index[crops.track[rows]], tuple(crops.keys[i] for i in picked), size)
 
 
 def train_feature_classifier(

@@ -90,7 +90,7 @@ def parse_checkpoint(payload, path: Path) -> DetectorCheckpoint:
     return DetectorCheckpoint(arch, names, img_size, state, dict(metadata))
 
 
-def build_model_from_checkpoint(checkpoint: DetectorCheckpoint, path: Path) -> YoloV5:
+def build_model_from_checkpoint(checkpoint: DetectorCheckpoint, path: Path | str) -> YoloV5:
     """The model with the checkpoint's weights (eval mode, not fused). WeightsError when they do not fit."""
     model = YoloV5(checkpoint.architecture, len(checkpoint.class_names))
     expected = model.state_dict()

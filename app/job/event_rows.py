@@ -27,6 +27,7 @@ def event_tables(video_id: int, recorded_at: datetime, events: VideoEvents) -> d
     (:data:`app.store.schema.EVENT_TABLES`).
     """
     c, v, m, s = events.crossings, events.visits, events.movements, events.speeds
+    assert s is not None  # VideoEvents fills in empty speeds
     speed = np.asarray(events.crossing_speed_kmh, np.float64)
     dropped = np.asarray(events.dropped_speed_kmh, np.float64)
     columns = {

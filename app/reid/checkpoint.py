@@ -25,7 +25,7 @@ from app.reid.resnet36 import ResNet36
 FORMAT = "traffic-job-embedder"
 FORMAT_VERSION = 1
 
-ARCHITECTURES: dict[str, type[ReidNet]] = {"resnet36": ResNet36, "cnn": DeepSortCNN}
+ARCHITECTURES: dict[str, type[ResNet36] | type[DeepSortCNN]] = {"resnet36": ResNet36, "cnn": DeepSortCNN}
 """Architecture name (as in ``tracker.reid``) -> network class; its constructor takes ``width`` and ``dim``."""
 
 
@@ -54,7 +54,8 @@ def checkpoint_from_model(
     if arch not in ARCHITECTURES:
         raise ValueError(f"{type(model).__name__} is not a checkpointable architecture ({', '.join(ARCHITECTURES)})")
     state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
-    return EmbedderCheckpoint(arch, model.width, model.dim, tuple(input_hw), state, metadata=dict(metadata))
+    height, width = input_hw
+    return EmbedderCheckpoint(arch, model.width, model.dim, (int(height), int(width)), state, metadata=dict(metadata))
 
 
 def save_checkpoint(checkpoint: EmbedderCheckpoint, path: Path) -> Path:
@@ -71,6 +72,11 @@ def save_checkpoint(checkpoint: EmbedderCheckpoint, path: Path) -> Path:
     return save_plain_checkpoint(payload, path)
 
 
+def _rgb(values: list[float]) -> tuple[float, float, float]:
+    red, green, blue = (float(v) for v in values)
+    return red, green, blue
+
+
 def read_checkpoint(path: Path) -> EmbedderCheckpoint:
     """Our embedder checkpoint from ``path``; WeightsError (one line, naming the file) for anything else."""
     path = Path(path)
@@ -82,8 +88,8 @@ def read_checkpoint(path: Path) -> EmbedderCheckpoint:
             dim=int(payload["dim"]),
             input_hw=(int(payload["input_hw"][0]), int(payload["input_hw"][1])),
             state_dict=dict(payload["state_dict"]),
-            mean=tuple(float(v) for v in payload["mean"]),
-            std=tuple(float(v) for v in payload["std"]),
+            mean=_rgb(payload["mean"]),
+            std=_rgb(payload["std"]),
             metadata=dict(payload.get("metadata", {})),
         )
     except (KeyError, TypeError, ValueError, IndexError) as exc:

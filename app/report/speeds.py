@@ -54,9 +54,9 @@ def speed_table(
     for r in stats:
         values = tuple(None if r[name] is None else round(float(r[name]), 1) for name in _STATS)
         records.append((r["camera_id"], r["line_id"], r["direction"], r["class"], int(r["vehicles"]), *values))
-    for (camera, line, direction), values in per_approach.items():
-        stats_all = tuple(round(v, 1) for v in speed_statistics(values))
-        records.append((camera, line, direction, ALL_CLASSES, len(values), *stats_all))
+    for (camera, line, direction), approach_speeds in per_approach.items():
+        stats_all = tuple(round(v, 1) for v in speed_statistics(approach_speeds))
+        records.append((camera, line, direction, ALL_CLASSES, len(approach_speeds), *stats_all))
     records.sort(key=lambda r: (r[0], r[1], r[2] or "", r[3] == ALL_CLASSES, class_order(r[3]), r[3] or ""))
     return ReportTable("speeds", report_queries.SPEED_COLUMNS, tuple(records), dict(params or {}))
 
