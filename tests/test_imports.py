@@ -191,11 +191,10 @@ def test_every_package_has_its_place():
 
 
 def test_the_shared_pieces_import_no_stage_and_no_wiring():
-    shared = ("app", "app.config", "app.values", "app.errors", *(f"app.{name}" for name in SHARED))
     reaching = sorted(
         f"{module} -> {target}"
         for module, targets in _graph().items()
-        if module in shared or _top(module) in SHARED
+        if module in ("app", "app.config", "app.values", "app.errors") or _top(module) in SHARED
         for target in targets
         if _stage(target) or _above_the_stages(target)
     )
