@@ -15,8 +15,7 @@ from pathlib import Path
 
 import torch
 
-from app import __version__
-from app.common.checkpoint_io import load_format_checkpoint, save_plain_checkpoint
+from app.common.checkpoint_io import format_payload, load_format_checkpoint, save_plain_checkpoint
 from app.errors import WeightsError
 from app.reid.crops import IMAGENET_MEAN, IMAGENET_STD
 from app.reid.deepsort_cnn import DeepSortCNN
@@ -26,7 +25,7 @@ from app.reid.resnet36 import ResNet36
 FORMAT = "traffic-job-embedder"
 FORMAT_VERSION = 1
 
-ARCHITECTURES: dict[str, type[ReidNet]] = {"resnet36": ResNet36, "cnn": DeepSortCNN}
+ARCHITECTURES: dict[str, type[ResNet36] | type[DeepSortCNN]] = {"resnet36": ResNet36, "cnn": DeepSortCNN}
 """Architecture name (as in ``tracker.reid``) -> network class; its constructor takes ``width`` and ``dim``."""
 
 
@@ -55,30 +54,33 @@ def checkpoint_from_model(
     if arch not in ARCHITECTURES:
         raise ValueError(f"{type(model).__name__} is not a checkpointable architecture ({', '.join(ARCHITECTURES)})")
     state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
-    return EmbedderCheckpoint(arch, model.width, model.dim, tuple(input_hw), state, metadata=dict(metadata))
+    height, width = input_hw
+    return EmbedderCheckpoint(arch, model.width, model.dim, (int(height), int(width)), state, metadata=dict(metadata))
 
 
 def save_checkpoint(checkpoint: EmbedderCheckpoint, path: Path) -> Path:
     """Write ``checkpoint`` to ``path`` atomically; returns the path."""
-    payload = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
+    fields = {
         "arch": checkpoint.arch,
         "width": int(checkpoint.width),
         "dim": int(checkpoint.dim),
         "input_hw": [int(v) for v in checkpoint.input_hw],
         "mean": [float(v) for v in checkpoint.mean],
         "std": [float(v) for v in checkpoint.std],
-        "state_dict": {k: v.detach().cpu().contiguous() for k, v in checkpoint.state_dict.items()},
-        "metadata": {"traffic_job_version": __version__, **checkpoint.metadata},
     }
+    payload = format_payload(FORMAT, FORMAT_VERSION, fields, checkpoint.state_dict, checkpoint.metadata)
     return save_plain_checkpoint(payload, path)
+
+
+def _rgb(values: list[float]) -> tuple[float, float, float]:
+    red, green, blue = (float(v) for v in values)
+    return red, green, blue
 
 
 def read_checkpoint(path: Path) -> EmbedderCheckpoint:
     """Our embedder checkpoint from ``path``; WeightsError (one line, naming the file) for anything else."""
     path = Path(path)
-    payload = load_format_checkpoint(path, FORMAT, FORMAT_VERSION, "embedder checkpoint")
+    payload = load_format_checkpoint(path, FORMAT, (FORMAT_VERSION,), "embedder checkpoint")
     try:
         checkpoint = EmbedderCheckpoint(
             arch=str(payload["arch"]),
@@ -86,8 +88,8 @@ def read_checkpoint(path: Path) -> EmbedderCheckpoint:
             dim=int(payload["dim"]),
             input_hw=(int(payload["input_hw"][0]), int(payload["input_hw"][1])),
             state_dict=dict(payload["state_dict"]),
-            mean=tuple(float(v) for v in payload["mean"]),
-            std=tuple(float(v) for v in payload["std"]),
+            mean=_rgb(payload["mean"]),
+            std=_rgb(payload["std"]),
             metadata=dict(payload.get("metadata", {})),
         )
     except (KeyError, TypeError, ValueError, IndexError) as exc:

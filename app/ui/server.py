@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 from flask import Flask, Response, abort, jsonify, render_template, request
 
-from app import CLASS_NAMES
+from app import CLASS_NAMES, TRACK_LABELS
 from app.analytics.zones import ROLES
 from app.camera_file import camera_path, load_zones, parse_camera_bytes, read_camera_bytes
 from app.camera_file.round_trip import save_edit
@@ -278,8 +278,8 @@ def create_app(config: UiConfig) -> Flask:
         video_id, track_id, label = id_value(body.get("video_id")), id_value(body.get("track_id")), body.get("label")
         if video_id is None or track_id is None:
             return bad("video_id and track_id must be non-negative integers (or strings of digits)")
-        if label not in label_store.TRACK_LABELS:
-            return bad(f"label must be one of {', '.join(label_store.TRACK_LABELS)}")
+        if label not in TRACK_LABELS:
+            return bad(f"label must be one of {', '.join(TRACK_LABELS)}")
         now = datetime.now(UTC).replace(tzinfo=None)
         with db.transaction() as connection:
             found = label_store.set_label(connection, video_id, track_id, label, config.user, now)

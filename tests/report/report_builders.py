@@ -16,8 +16,8 @@ import pyarrow as pa
 
 from app.analytics.zones import CameraZones
 from app.camera_file import parse_zones, zone_rows, zones_hash
+from app.job.event_rows import event_tables
 from app.store import Database, VideoRecord, cameras, manifest, results, video_id_for
-from app.store.arrow_tables import event_tables
 from app.values import TrackPoints, TrackSummary
 
 DAY = datetime(2024, 5, 6)
