@@ -98,7 +98,11 @@ def main(argv: list[str] | None = None) -> int:
     log.info("start: %s", " ".join(command))
     started = time.monotonic()
     child = subprocess.Popen(
-        command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, errors="replace",
+        command,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        errors="replace",
         start_new_session=True,  # signals reach the job only through us, once each
     )
 
@@ -119,9 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     if reader.is_alive():
         log.warning("processes left by the job still hold its output; not waiting for them")
     code = 128 - returncode if returncode < 0 else returncode  # killed by signal N: 128 + N, as a shell says
-    log.log(
-        logging.INFO if code == 0 else logging.WARNING, "exit %d after %.1f s", code, time.monotonic() - started
-    )
+    log.log(logging.INFO if code == 0 else logging.WARNING, "exit %d after %.1f s", code, time.monotonic() - started)
     if code != 0:  # cron mails, and the journal keeps, only what goes wrong
         print(f"traffic-job process exited {code}; see {args.log}", file=sys.stderr)
     return code

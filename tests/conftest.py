@@ -26,8 +26,8 @@ WHOLE_RUNS = (
     "ui/test_ui_browser.py",
 )
 """Modules whose tests run whole jobs in subprocesses (kills, signals, a Ray cluster, re-analysis) or drive a
-browser: about 7 of the suite's 14 serial minutes. They are marked ``slow`` with the detector training: CI runs them, the development loop
-(``pytest -m "not slow"``) does not."""
+browser: about 7 of the suite's 14 serial minutes. They are marked ``slow`` with the detector training: CI runs
+them, the development loop (``pytest -m "not slow"``) does not."""
 
 
 FIRST = "train/test_train_slow.py"

@@ -25,8 +25,8 @@ def probe():
 worker = threading.Thread(target=probe)
 worker.start()
 worker.join()
-child = subprocess.run([sys.executable, "-c", "import numpy; print(numpy._core._multiarray_umath.__cpu_features__['AVX512F'])"],
-                       capture_output=True, text=True, check=True)
+code = "import numpy; print(numpy._core._multiarray_umath.__cpu_features__['AVX512F'])"
+child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
 print(seen["thread"][0], seen["thread"][1], child.stdout.strip())
 """
 

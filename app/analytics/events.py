@@ -1,4 +1,7 @@
-"""All events of one video from its tracks and its camera's zones (SPEC 6); :mod:`app.store.arrow_tables` makes their rows."""
+"""All events of one video from its tracks and its camera's zones (SPEC 6).
+
+:mod:`app.store.arrow_tables` makes their rows.
+"""
 
 from __future__ import annotations
 

@@ -72,6 +72,24 @@ class _Columns:
     wide: dict[str, int]
 
 
+@dataclass(frozen=True)
+class _Row:
+    """One data row of a file: its spreadsheet row number and its stripped cells, one per header name."""
+
+    path: Path
+    number: int
+    names: list[str]
+    values: list[str]
+    columns: _Columns
+
+    def cell(self, field: str) -> tuple[str, str]:
+        """(header name, value) of a field of this row; an empty value is an error."""
+        i = self.columns.index[field]
+        if not self.values[i]:
+            raise _fail(self.path, self.number, self.names[i], "empty")
+        return self.names[i], self.values[i]
+
+
 def _fail(path: Path, row: int, column: str, message: str) -> InputFormatError:
     return InputFormatError(f"{path} row {row}, column {column}: {message}")
 
@@ -232,14 +250,7 @@ def read_manual_counts(
         if not any(cell.strip() for cell in cells):
             continue
         values = [cells[i].strip() if i < len(cells) else "" for i in range(len(names))]
-
-        def cell(field: str) -> tuple[str, str]:
-            """(header name, value) of a field of this row; an empty value is an error."""
-            i = columns.index[field]
-            if not values[i]:
-                raise _fail(path, row, names[i], "empty")
-            return names[i], values[i]
-
+        cell = _Row(path, row, names, values, columns).cell
         day = _day(path, row, *cell("date")) if "date" in columns.index else None
         start = _time(path, row, *cell("start"), zone, day)
         if "end" in columns.index:

@@ -1,8 +1,9 @@
 """traffic-job's own detector checkpoint: a state dict plus architecture, class names, input size and metadata.
 
 Saved with ``torch.save`` as a plain dict of tensors, strings and numbers, and read back with
-``torch.load(weights_only=True)``, so loading never runs code from the file. :func:`app.detect.weights_file.read_weights`
-also accepts official YOLOv5 v6/v7 ``.pt`` files, through the restricted importer in :mod:`app.detect.yolov5_import`.
+``torch.load(weights_only=True)``, so loading never runs code from the file.
+:func:`app.detect.weights_file.read_weights` also accepts official YOLOv5 v6/v7 ``.pt`` files, through the
+restricted importer in :mod:`app.detect.yolov5_import`.
 """
 
 from __future__ import annotations

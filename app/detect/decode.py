@@ -8,8 +8,9 @@ layout (torch's channels-last maps are strided views). Decoding all 15,120 rows 
 graph (sigmoid over 85 channels, the box equations, the permute to rows) took ONNX Runtime 24.9 ms per frame
 where the graph without it takes 22.4 ms (its profile, 2-core AVX2 CPU, batches of 8). :func:`candidate_rows`
 takes the sigmoid of the objectness channel alone and decodes the few hundred cells above the confidence
-threshold, the only rows that can become detections (confidence = objectness x class probability). :func:`decode_all` gives every row, ``(B, N, 5 + nc)``, as the reference
-YOLOv5's eval output does, for the raw-output comparisons with it.
+threshold, the only rows that can become detections (confidence = objectness x class probability).
+:func:`decode_all` gives every row, ``(B, N, 5 + nc)``, as the reference YOLOv5's eval output does, for the
+raw-output comparisons with it.
 
 Rows are ordered level, anchor, row, column within each image, as in YOLOv5's output, so NMS sees the same order
 either way; the arithmetic is float32, in YOLOv5's order of operations.

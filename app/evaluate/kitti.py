@@ -59,7 +59,7 @@ def _numbers(path: Path, rows: list[list[str]], columns: list[int]) -> np.ndarra
                 try:
                     float(r[c])
                 except ValueError:
-                    raise InputFormatError(f"{path}: row {lineno}: column {c + 1} is not a number: {r[c]!r}")
+                    raise InputFormatError(f"{path}: row {lineno}: column {c + 1} is not a number: {r[c]!r}") from None
         raise
 
 

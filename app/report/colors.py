@@ -43,4 +43,5 @@ def zone_bgr(index: int) -> tuple[int, int, int]:
 
 def class_hex(name: str | None) -> str:
     """:func:`class_rgb` as ``#rrggbb`` for matplotlib and CSS."""
-    return "#%02x%02x%02x" % class_rgb(name)
+    r, g, b = class_rgb(name)
+    return f"#{r:02x}{g:02x}{b:02x}"

@@ -196,8 +196,9 @@ def flows_report(
 
     camera: one camera id, or None for all. start, end: ISO 8601 strings or datetimes (naive UTC; a bare date
     for ``end`` includes that day), widened to whole intervals; None for the observed period. interval_min:
-    minutes (or ``"15min"``, ``"1h"``) dividing a day. only_recorded: leave out intervals without video. Raises :class:`app.errors.ConfigError` for a bad value,
-    :class:`app.errors.DatabaseError` for a missing or outdated database.
+    minutes (or ``"15min"``, ``"1h"``) dividing a day. only_recorded: leave out intervals without video. Raises
+    :class:`app.errors.ConfigError` for a bad value, :class:`app.errors.DatabaseError` for a missing or outdated
+    database.
     """
     minutes = parse_interval(interval_min)
     t0, t1 = report_period(start, end)

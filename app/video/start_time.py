@@ -112,7 +112,9 @@ def _from_filename(path: Path, inputs: InputConfig) -> tuple[str | None, datetim
     try:
         pattern = re.compile(inputs.camera_pattern)
     except re.error as exc:
-        raise ConfigError(f"inputs.camera_pattern: invalid regular expression {inputs.camera_pattern!r}: {exc}")
+        raise ConfigError(
+            f"inputs.camera_pattern: invalid regular expression {inputs.camera_pattern!r}: {exc}"
+        ) from exc
     match = pattern.search(path.stem)
     if match is None:
         return None, None

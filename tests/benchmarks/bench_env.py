@@ -1,9 +1,10 @@
 """The benchmarks' own virtualenv: the reference side (YOLOv5, BoxMOT) and traffic-job on one torch.
 
 The reference packages need torchvision, which does not import beside the project's torch 2.13, so the
-benchmarks that compare against them build ``$TRAFFIC_JOB_BENCH_VENV`` (default /tmp/traffic-job-bench-venv) once with torch 2.14.1 +
-torchvision 0.29.1 (pip takes both from this machine's disk), the ``yolov5`` and ``boxmot`` packages, and
-traffic-job itself (editable, with its dependencies), then re-run themselves there with :func:`reexec_inside`.
+benchmarks that compare against them build ``$TRAFFIC_JOB_BENCH_VENV`` (default /tmp/traffic-job-bench-venv) once
+with torch 2.14.1 + torchvision 0.29.1 (pip takes both from this machine's disk), the ``yolov5`` and ``boxmot``
+packages, and traffic-job itself (editable, with its dependencies), then re-run themselves there with
+:func:`reexec_inside`.
 """
 
 from __future__ import annotations
@@ -128,8 +129,10 @@ def cpu_banner(facts: dict | None = None) -> str:
     facts = facts or cpu_facts()
     caps = " ".join(f"{k}={v}" for k, v in facts["isa_caps"].items()) or "none"
     cpuid = "; cpuid hides AVX-512 (avx2_cpuid.so)" if facts.get("cpuid_hides_avx512") else ""
-    return (f"CPU: {facts['cpu']} ({facts['cores']} cores), flags {' '.join(facts['flags'])}; torch kernels "
-            f"{facts['torch_cpu_capability']}; ISA caps: {caps}{cpuid}; load average {' '.join(facts['loadavg'])}")  # fmt: skip
+    return (
+        f"CPU: {facts['cpu']} ({facts['cores']} cores), flags {' '.join(facts['flags'])}; torch kernels "
+        f"{facts['torch_cpu_capability']}; ISA caps: {caps}{cpuid}; load average {' '.join(facts['loadavg'])}"
+    )
 
 
 def reexec_inside(script: str, venv: Path = DEFAULT_VENV) -> None:

@@ -166,10 +166,10 @@ def run_benchmark(args) -> dict:
                 x = x1.repeat(batch, 1, 1, 1)
                 x_np = x.numpy()
                 ours = {"ours_torch": torch_backend, "ours_onnxruntime": onnx_backend, "ours_torch_bf16": bf16_backend}
-                contenders = {"reference": lambda: reference(x)}
+                contenders = {"reference": lambda reference=reference, x=x: reference(x)}
                 for name, backend in ours.items():
                     if backend is not None:
-                        contenders[name] = lambda b=backend: candidate_rows(b.maps(x_np), b.geometry, 0.25)
+                        contenders[name] = lambda b=backend, x_np=x_np: candidate_rows(b.maps(x_np), b.geometry, 0.25)
                 times = {name: [] for name in contenders}
                 with torch.inference_mode():
                     for fn in contenders.values():  # warm-up: allocator, oneDNN primitive caches, ORT arenas

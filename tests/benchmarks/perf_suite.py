@@ -72,15 +72,21 @@ def run_demo(precision: str) -> tuple[dict, str]:
     if done.returncode != 0:
         raise SystemExit(f"demo failed ({done.returncode}):\n{done.stderr[-2000:]}")
     result = json.loads(done.stdout)
-    results = {"wall_s": wall, "inside_s": result["wall_s"], "tracking": result["tracking"],
-               "detection_ap50": result["detection_ap50"], "count_error": result["count_error"],
-               "ran": next((line for line in done.stderr.splitlines() if line.startswith("detector: ")), "")}  # fmt: skip
+    results = {
+        "wall_s": wall,
+        "inside_s": result["wall_s"],
+        "tracking": result["tracking"],
+        "detection_ap50": result["detection_ap50"],
+        "count_error": result["count_error"],
+        "ran": next((line for line in done.stderr.splitlines() if line.startswith("detector: ")), ""),
+    }
     t = result["tracking"]
     ran = results["ran"].removeprefix("detector: ")
     if mlas_uncapped(cpu_facts()) and ran.startswith("onnxruntime"):
         ran += ", NOT capped: MLAS uses cpuid"
     table = (
-        "| demo | wall (new process) | inside run_demo | ran | MOTA / IDF1 / HOTA | count error |\n|---|---|---|---|---|---|\n"
+        "| demo | wall (new process) | inside run_demo | ran | MOTA / IDF1 / HOTA | count error |\n"
+        "|---|---|---|---|---|---|\n"
         f"| `traffic-job demo` (60 s clip) | {wall:.1f} s | {result['wall_s']:.1f} s | "
         f"{ran} | {t['MOTA']:.3f} / {t['IDF1']:.3f} / {t['HOTA']:.3f} | "
         f"{100 * result['count_error']:.1f} % |"

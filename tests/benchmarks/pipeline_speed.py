@@ -159,8 +159,9 @@ def run_ours_cli(tree: Path, clips: list[Clip], folder: Path, sample_fps: float 
     videos, zones = stage_night(clips, folder)
     job = folder / "job.toml"
     job.write_text(f"[detector]\nconf_threshold = {CONF}\niou_threshold = {IOU}\n")
-    args = ["process", str(videos), "--db", str(folder / "traffic.duckdb"), "--zones", str(zones), "--job", str(job),
-            "--weights", str(YOLOV5N), "--reid", reid, "--sample-fps", str(sample_fps or "native"), "--json", "--quiet"]  # fmt: skip
+    args = ["process", str(videos), "--db", str(folder / "traffic.duckdb"), "--zones", str(zones), "--job", str(job)]
+    args += ["--weights", str(YOLOV5N), "--reid", reid, "--sample-fps", str(sample_fps or "native")]
+    args += ["--json", "--quiet"]
     if reid != "none":
         args += ["--reid-weights", str(RESNET36)]
     code = "import sys; from app.cli import main; sys.argv[0] = 'traffic-job'; main()"
@@ -292,7 +293,7 @@ class Reference:
             now = time.perf_counter()
             seconds["tracker"] += now - tick
             tick = now
-            for x1, y1, x2, y2, track_id in tracks[:, :5]:
+            for _, _, _, y2, track_id in tracks[:, :5]:
                 before = last_y.get(int(track_id))
                 if before is not None and (before < line_y) != (y2 < line_y):
                     crossings += 1
@@ -414,17 +415,24 @@ def format_tables(results: dict) -> str:
             f"{' -> '.join(t['loadavg_1min'])} |"
         )
     if results.get("before_after"):
-        lines += ["", f"Ours before ({results['before_after'][0]['revision']}) and after, each `traffic-job process` "
-                  "as a new process:", "", "| pairing | sampling | before fps | after fps | speed-up |", "|---|---|---|---|---|"]  # fmt: skip
+        lines += [
+            "",
+            f"Ours before ({results['before_after'][0]['revision']}) and after, each `traffic-job process` "
+            "as a new process:",
+            "",
+            "| pairing | sampling | before fps | after fps | speed-up |",
+            "|---|---|---|---|---|",
+        ]
         for r in results["before_after"]:
             lines.append(
-                f"| {r['pairing']} | {r['sampling']} | {r['before_fps']:.1f} | {r['after_fps']:.1f} | {r['speedup']:.2f}x |"
+                f"| {r['pairing']} | {r['sampling']} | {r['before_fps']:.1f} | {r['after_fps']:.1f} | "
+                f"{r['speedup']:.2f}x |"
             )
     lines += ["", "Where the time goes (% of each side's wall time):", ""]
     lines.append("| pairing | sampling | side | " + " | ".join(STAGES) + " |")
     lines.append("|---|---|---|" + "---|" * len(STAGES))
     for t in results["rows"]:
-        for side, stages in (("ours", STAGES), ("reference", REFERENCE_STAGES)):
+        for side in ("ours", "reference"):
             wall = t[side]["wall_s"]
             seconds = dict(t[side]["seconds"])
             if side == "reference":

@@ -111,7 +111,7 @@ def micro(args) -> dict:
         row = {"embedder": name, "dim": embedder.dim}
         for n in BATCHES:
             boxes = random_boxes(rng, n, 1280, 720)
-            wall, cpu = timed(lambda: embedder.embed(frame, boxes), args.repeats)
+            wall, cpu = timed(lambda embedder=embedder, boxes=boxes: embedder.embed(frame, boxes), args.repeats)
             row |= {f"wall_ms_{n}": round(wall, 2), f"cpu_ms_{n}": round(cpu, 2)}
             row[f"cpu_ms_per_crop_{n}"] = round(cpu / n, 2)
         rows.append(row)
@@ -119,7 +119,7 @@ def micro(args) -> dict:
     cutting = {}
     for n in BATCHES:
         boxes = random_boxes(rng, n, 1920, 1080)
-        cutting[n] = round(timed(lambda: cut_crops(big, boxes, (64, 128)), args.repeats)[1], 3)
+        cutting[n] = round(timed(lambda boxes=boxes: cut_crops(big, boxes, (64, 128)), args.repeats)[1], 3)
     return {"threads": args.threads, "embedders": rows, "cut_crops_cpu_ms_1080p": cutting}
 
 
@@ -139,7 +139,7 @@ def settings(args) -> dict:
         for threads in (2, 1):
             for channels_last in (False, True):
                 embedder = TorchEmbedder(net, threads=threads, channels_last=channels_last)
-                wall, _ = timed(lambda: embedder.embed(frame, boxes), args.repeats)
+                wall, _ = timed(lambda embedder=embedder: embedder.embed(frame, boxes), args.repeats)
                 c = time.process_time()
                 for _ in range(args.repeats):
                     embedder.embed(frame, boxes)

@@ -100,9 +100,11 @@ def run(before: str, repeats: int = 5, native: int = 0) -> dict:
                     walls[side][kind].append(wall)
                     cpus[side][kind].append(cpu)
                     statuses[side] |= {(kind, v["status"]) for v in got["videos"]}
-            print(f"  repeat {repeat + 1}: " + ", ".join(
-                f"{side} skip {w['skip'][-1]:.2f} s re-analyse {w['re-analyse'][-1]:.2f} s" for side, w in walls.items())
-                + f" (load average {Path('/proc/loadavg').read_text().split()[0]})", flush=True)  # fmt: skip
+            cells = ", ".join(
+                f"{side} skip {w['skip'][-1]:.2f} s re-analyse {w['re-analyse'][-1]:.2f} s" for side, w in walls.items()
+            )
+            load = Path("/proc/loadavg").read_text().split()[0]
+            print(f"  repeat {repeat + 1}: {cells} (load average {load})", flush=True)
         same_tracks = None
         for repeat in range(native):
             for side, tree in sides.items():

@@ -29,7 +29,7 @@ def test_two_runs_at_once_store_every_video_exactly_once(archive, clean, tmp_pat
     db = tmp_path / "traffic.duckdb"
     runs = [start_cli(archive.process_args(db, "--json")) for _ in range(2)]
     outputs = [run.communicate(timeout=300) for run in runs]
-    for run, (out, err) in zip(runs, outputs):
+    for run, (_, err) in zip(runs, outputs):
         assert run.returncode == 0, err
     processed = Counter()
     for out, _ in outputs:

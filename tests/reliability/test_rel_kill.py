@@ -72,7 +72,7 @@ def test_sigkill_at_random_points_then_a_rerun_equals_a_clean_run(archive, clean
         left = total - _done(db)
         point, reached = _kill_point(rng, db, left)
         process = start_cli(archive.process_args(db))
-        assert wait_for(lambda: reached() or process.poll() is not None, timeout=120)
+        assert wait_for(lambda reached=reached, process=process: reached() or process.poll() is not None, timeout=120)
         if process.poll() is None:
             process.send_signal(signal.SIGKILL)
             killed.append(point)

@@ -24,7 +24,7 @@ def painted(seed: int, size=(90, 160)) -> Sample:
     rng = np.random.default_rng(seed)
     image = np.full((*size, 3), 60, np.uint8)
     boxes, classes = [], []
-    for k, (x0, x1) in enumerate([(10, 60), (90, 150)]):
+    for x0, x1 in [(10, 60), (90, 150)]:
         y0 = int(rng.integers(5, 40))
         c = int(rng.integers(0, 4))
         image[y0 : y0 + 40, x0:x1] = COLOURS[c]

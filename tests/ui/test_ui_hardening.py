@@ -99,8 +99,8 @@ def test_save_runs_the_cli_validation_on_the_bytes_written_size_included(client,
     the 1 MiB a camera file may have, which ``zones validate`` refuses, so the page must too (it
     is refused for its size before its out-of-frame points are looked at)."""
     points = ",".join(f"[{k}E300,{k}E300]" for k in range(1, 10))
-    line = '{"id":"l%d","points":[%s],"directions":["a","b"]}'
-    body = '{"frame_size":[640,360],"lines":[%s]}' % ",".join(line % (i, points) for i in range(200))
+    lines = ",".join(f'{{"id":"l{i}","points":[{points}],"directions":["a","b"]}}' for i in range(200))
+    body = f'{{"frame_size":[640,360],"lines":[{lines}]}}'
     assert len(body) < MAX_BYTES // 10
     response = client.post("/api/zones/big", data=body, content_type="application/json", headers=AUTH)
     assert response.status_code == 400

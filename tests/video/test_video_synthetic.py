@@ -275,7 +275,7 @@ def test_boxes_are_tight_around_the_drawn_vehicles(busy_scene: SceneFiles, gt) -
             continue
         band = np.array([x0 - 6, y0, x1 + 6, y1])
 
-        def in_band(g: int) -> np.ndarray:
+        def in_band(g: int, band: np.ndarray = band) -> np.ndarray:
             """Rows of frame g whose box (or shadow, just below it) reaches into the band."""
             return (
                 (gt.frame == g + 1)
