@@ -6,7 +6,7 @@ times are seconds; class ids index :data:`app.CLASS_NAMES` (``-1`` when unknown)
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -66,6 +66,10 @@ class Detections:
         return Detections(self.xyxy[mask_or_index], self.conf[mask_or_index], self.cls[mask_or_index])
 
 
+_NOT_GIVEN = np.zeros(0, bool)
+"""The default of :attr:`TrackPoints.interpolated`, replaced by one False per row (an identity marker, never kept)."""
+
+
 @dataclass(frozen=True)
 class TrackPoints:
     """Points of many tracks of one video, one row per (track, frame), sorted by track_id then frame.
@@ -77,7 +81,7 @@ class TrackPoints:
     conf: (M,) float32 detection confidence of the matched detection.
     cls: (M,) int64 class id of the matched detection.
     interpolated: (M,) bool True for a point the batch refinement filled into a gap (no detection matched
-    there; conf and cls are those of the detection before the gap). None at construction means all False.
+    there; conf and cls are those of the detection before the gap). Left out at construction: all False.
     """
 
     track_id: np.ndarray
@@ -86,11 +90,11 @@ class TrackPoints:
     xyxy: np.ndarray
     conf: np.ndarray
     cls: np.ndarray
-    interpolated: np.ndarray | None = None
+    interpolated: np.ndarray = field(default_factory=lambda: _NOT_GIVEN)
 
     def __post_init__(self) -> None:
         m = len(self.track_id)
-        if self.interpolated is None:
+        if self.interpolated is _NOT_GIVEN:
             object.__setattr__(self, "interpolated", np.zeros(m, bool))
         shapes = [a.shape for a in (self.frame, self.t_seconds, self.conf, self.cls, self.interpolated)]
         if any(s != (m,) for s in shapes) or self.xyxy.shape != (m, 4):

@@ -50,7 +50,8 @@ class TorchBackend:
         self.dtype = dtype
         model = model.fuse().to(device, dtype)
         model.layers[-1].float()  # the Detect head
-        self.model = model.to(memory_format=torch.channels_last) if channels_last else model
+        # Module.to takes memory_format (its docstring says so); torch's overloads of it leave the keyword out.
+        self.model = model.to(memory_format=torch.channels_last) if channels_last else model  # type: ignore[call-overload]
         self.geometry = HeadGeometry.of(model.head)
         if onednn and device.type == "cpu" and dtype == torch.float32:
             use_onednn(self.model)

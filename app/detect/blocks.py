@@ -16,6 +16,12 @@ BN_EPS = 1e-3
 BN_MOMENTUM = 0.03
 
 
+def _pair(value: tuple[int, ...]) -> tuple[int, int]:
+    """A Conv2d's (height, width) setting: torch types its attributes as tuples of any length."""
+    height, width = value
+    return height, width
+
+
 class Conv(nn.Module):
     """Conv2d (no bias, 'same' padding for odd kernels) -> BatchNorm2d -> SiLU.
 
@@ -33,9 +39,9 @@ class Conv(nn.Module):
         """Set by :func:`app.detect.onednn.use_onednn` for CPU inference: conv and SiLU in one kernel."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        fast = self.fast_forward is not None and x.device.type == "cpu" and x.dtype == torch.float32
-        if fast and not torch.jit.is_tracing():
-            return self.fast_forward(x)
+        fast = self.fast_forward
+        if fast is not None and x.device.type == "cpu" and x.dtype == torch.float32 and not torch.jit.is_tracing():
+            return fast(x)
         return self.act(self.bn(self.conv(x)))
 
     @torch.no_grad()
@@ -44,22 +50,26 @@ class Conv(nn.Module):
         if not isinstance(self.bn, nn.BatchNorm2d):
             return
         bn, conv = self.bn, self.conv
+        mean, var = bn.running_mean, bn.running_var
+        assert mean is not None and var is not None, "BatchNorm2d built with track_running_stats keeps them"
         # Same operation order as the reference implementation, so fused float32 weights agree bit for bit.
-        scale = bn.weight.div(torch.sqrt(bn.eps + bn.running_var))
-        bias = bn.bias - bn.weight.mul(bn.running_mean).div(torch.sqrt(bn.running_var + bn.eps))
+        scale = bn.weight.div(torch.sqrt(bn.eps + var))
+        bias = bn.bias - bn.weight.mul(mean).div(torch.sqrt(var + bn.eps))
         if conv.bias is not None:
             bias = bias + scale * conv.bias
+        padding = conv.padding if isinstance(conv.padding, str) else _pair(conv.padding)
         fused = nn.Conv2d(
             conv.in_channels,
             conv.out_channels,
-            conv.kernel_size,
-            conv.stride,
-            conv.padding,
-            conv.dilation,
+            _pair(conv.kernel_size),
+            _pair(conv.stride),
+            padding,
+            _pair(conv.dilation),
             conv.groups,
             bias=True,
         ).to(conv.weight.device, conv.weight.dtype)
         fused.weight.copy_(conv.weight * scale.view(-1, 1, 1, 1))
+        assert fused.bias is not None  # built with bias=True
         fused.bias.copy_(bias)
         self.conv = fused
         self.bn = nn.Identity()

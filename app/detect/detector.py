@@ -22,7 +22,7 @@ from app.common.files import file_sha256
 from app.common.stage_clock import StageClock
 from app.config import DetectorConfig
 from app.detect.classmap import ClassMap
-from app.detect.decode import candidate_rows
+from app.detect.decode import HeadGeometry, candidate_rows
 from app.detect.letterbox import InputWindow, Letterbox, Region
 from app.detect.nms import suppress
 from app.detect.onnx_backend import OnnxBackend
@@ -54,7 +54,13 @@ class Detector:
         rect: bool = True,
         runtime: Runtime | None = None,
     ) -> None:
+        if config.img_size is None:
+            raise ValueError("Detector needs config.img_size (load_detector sets the weights' own)")
+        if backend.geometry is None:
+            raise ValueError("Detector needs a backend that knows the Detect head's geometry")
         self.backend = backend
+        self.img_size: int = config.img_size
+        self.geometry: HeadGeometry = backend.geometry
         self.class_map = class_map
         self.model_sha256 = model_sha256
         self.config = config
@@ -74,12 +80,12 @@ class Detector:
         of the letterboxed input only, widened to the stride grid (:meth:`Letterbox.window`), so an object inside
         it meets the same pixels at the same scale as in the whole input; boxes come back in source pixels.
         """
-        boxes = [Letterbox.fit(im.shape[:2], self.config.img_size, STRIDE, self.rect) for im in images]
+        boxes = [Letterbox.fit(im.shape[:2], self.img_size, STRIDE, self.rect) for im in images]
         windows = [box.window(region, STRIDE) for box in boxes]
-        groups: dict[tuple, list[int]] = defaultdict(list)
+        groups: dict[InputWindow, list[int]] = defaultdict(list)
         for i, window in enumerate(windows):
             groups[window].append(i)
-        results: list[Detections | None] = [None] * len(images)
+        results: dict[int, Detections] = {}
         step = max(1, self.config.batch_size)
         for window, indices in groups.items():
             for start in range(0, len(indices), step):
@@ -89,10 +95,10 @@ class Detector:
                 with self.clock("detector"):
                     maps = self.backend(batch)
                 with self.clock("postprocess"):
-                    rows = candidate_rows(maps, self.backend.geometry, self.config.conf_threshold)
+                    rows = candidate_rows(maps, self.geometry, self.config.conf_threshold)
                     for candidates, i in zip(rows, chunk):
                         results[i] = self._postprocess(candidates, boxes[i], window)
-        return results  # type: ignore[return-value]
+        return [results[i] for i in range(len(images))]
 
     def _postprocess(self, candidates: np.ndarray, box: Letterbox, window: InputWindow) -> Detections:
         found = suppress(candidates, self.config.conf_threshold, self.config.iou_threshold, self.class_map.kept)
@@ -143,6 +149,7 @@ def load_detector(
     runtime = choose_runtime(config, device, onnx_file=weights.suffix == ".onnx")
     check_weights_file(weights)
     model_sha256 = file_sha256(weights)
+    backend: TorchBackend | OnnxBackend
     if weights.suffix == ".onnx":
         backend, names = _onnx_file_backend(weights, device)
         config = _at_trained_size(config, int(backend.metadata.get("img_size", 640)))

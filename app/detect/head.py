@@ -21,6 +21,8 @@ class Detect(nn.Module):
     anchors: ``(nl, na, 2)`` buffer of anchor (w, h) in input pixels.
     """
 
+    anchors: torch.Tensor
+
     def __init__(self, nc: int, anchors_px: list[list[float]], channels: list[int], strides: list[int]) -> None:
         super().__init__()
         self.nc = nc
@@ -33,12 +35,19 @@ class Detect(nn.Module):
         self.fast_convs: list[Callable[[torch.Tensor], torch.Tensor]] | None = None
         """Set by :func:`app.detect.onednn.use_onednn` for CPU inference (same maths as ``m``)."""
 
+    def level_convs(self) -> list[nn.Conv2d]:
+        """``m``'s 1x1 convolutions, one per pyramid level."""
+        return [conv for conv in self.m if isinstance(conv, nn.Conv2d)]
+
     def forward(self, xs: list[torch.Tensor]) -> list[torch.Tensor]:
         maps = []
-        for i, x in enumerate(xs):
-            x = x.to(self.m[i].weight.dtype)  # a bfloat16/float16 network feeds a float32 head
-            fast = self.fast_convs is not None and x.device.type == "cpu" and not torch.jit.is_tracing()
-            maps.append((self.fast_convs[i] if fast else self.m[i])(x))
+        fast_convs = self.fast_convs
+        for i, (x, conv) in enumerate(zip(xs, self.level_convs())):
+            x = x.to(conv.weight.dtype)  # a bfloat16/float16 network feeds a float32 head
+            if fast_convs is not None and x.device.type == "cpu" and not torch.jit.is_tracing():
+                maps.append(fast_convs[i](x))
+            else:
+                maps.append(conv(x))
         if not self.training:
             return maps
         return [y.view(y.shape[0], self.na, self.no, *y.shape[2:]).permute(0, 1, 3, 4, 2) for y in maps]

@@ -102,6 +102,7 @@ class YoloV5(nn.Module):
             sources = tuple(i + s if s < 0 else s for s in sources)
             c_in = [channels[s] if s >= 0 else 3 for s in sources]
             stride_in = strides[sources[0]] if sources[0] >= 0 else 1
+            module: nn.Module
             if row.block == "Detect":
                 level_strides = [int(strides[s]) for s in sources]
                 anchors = [[a * 1.0 for a in level] for level in arch.anchors]
@@ -117,23 +118,32 @@ class YoloV5(nn.Module):
 
     @property
     def head(self) -> Detect:
-        return self.layers[-1]
+        head = self.layers[-1]
+        assert isinstance(head, Detect), "the architecture table ends in its Detect row"
+        return head
 
     @property
     def name(self) -> str:
         return self.architecture.name
 
     def forward(self, images: torch.Tensor) -> list[torch.Tensor]:
-        outputs: list[torch.Tensor | None] = []
+        saved: dict[int, torch.Tensor] = {}  # the outputs later layers take (self.save), by layer index
         x = images
-        for i, (layer, source) in enumerate(zip(self.layers, self.sources)):
-            if not isinstance(source, int):
-                x = [x if s == -1 else outputs[s] for s in source]
-            elif source != -1:
-                x = outputs[source]
-            x = layer(x)
-            outputs.append(x if i in self.save else None)
-        return x
+        last = len(self.layers) - 1
+        for i in range(last):
+            x = self.layers[i](self._inputs(x, self.sources[i], saved))
+            if i in self.save:
+                saved[i] = x
+        return self.head(self._inputs(x, self.sources[last], saved))
+
+    @staticmethod
+    def _inputs(
+        x: torch.Tensor, source: int | tuple[int, ...], saved: dict[int, torch.Tensor]
+    ) -> torch.Tensor | list[torch.Tensor]:
+        """A layer's input: the previous output (-1), a saved one, or the list of them a Concat or Detect takes."""
+        if not isinstance(source, int):
+            return [x if s == -1 else saved[s] for s in source]
+        return x if source == -1 else saved[source]
 
     def fuse(self) -> YoloV5:
         """Fold every BatchNorm into its convolution (for inference; the model stays in eval mode)."""

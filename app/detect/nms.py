@@ -30,10 +30,10 @@ def nms(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float, max_keep: i
     """Greedy NMS: indices of kept boxes, best score first; a box goes when its IoU with a kept one exceeds the
     threshold. ``boxes`` (N, 4) xyxy, ``scores`` (N,). One vectorised step per kept box, at most ``max_keep``."""
     order = np.argsort(-scores, kind="stable")
-    keep = []
+    keep: list[int] = []
     while order.size and (max_keep is None or len(keep) < max_keep):
         best = order[0]
-        keep.append(best)
+        keep.append(int(best))
         rest = order[1:]
         order = rest[box_iou(boxes[best], boxes[rest])[0] <= iou_threshold]
     return np.asarray(keep, np.int64)

@@ -34,7 +34,7 @@ class OneDnnConv:
         self.padding, self.stride = list(conv.padding), list(conv.stride)
         self.dilation, self.groups = list(conv.dilation), conv.groups
         self.attr = attr
-        self.bias = conv.bias.detach()
+        self.bias = None if conv.bias is None else conv.bias.detach()
         self.weight = conv.weight.detach()
         self._packed: dict[tuple[int, ...], torch.Tensor] = {}
 
@@ -42,7 +42,8 @@ class OneDnnConv:
         if shape not in self._packed:
             if len(self._packed) >= self.max_shapes:
                 self._packed.pop(next(iter(self._packed)))
-            self._packed[shape] = torch._C._nn.mkldnn_reorder_conv2d_weight(
+            # torch's stub of this op leaves out its last argument, input_size (native_functions.yaml has it)
+            self._packed[shape] = torch._C._nn.mkldnn_reorder_conv2d_weight(  # type: ignore[call-arg]
                 self.weight.to_mkldnn(), self.padding, self.stride, self.dilation, self.groups, list(shape)
             )
         return self._packed[shape]
@@ -68,6 +69,6 @@ def use_onednn(model: nn.Module) -> int:
             block.fast_forward = OneDnnConv(block.conv, "swish")
             switched += 1
         elif isinstance(block, Detect):
-            block.fast_convs = [OneDnnConv(conv, "none") for conv in block.m]
+            block.fast_convs = [OneDnnConv(conv, "none") for conv in block.level_convs()]
             switched += len(block.m)
     return switched

@@ -80,4 +80,6 @@ class OnnxBackend:
 
     def raw(self, inputs: np.ndarray) -> np.ndarray:
         """``(B, 3, H, W)`` float32 network input -> ``(B, N, 5 + nc)`` numpy."""
+        if self.geometry is None:
+            raise ValueError("this ONNX graph carries no Detect head geometry to decode its maps with")
         return decode_all(self.maps(inputs), self.geometry)

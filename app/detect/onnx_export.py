@@ -9,8 +9,8 @@ it came from ride along as ONNX metadata, so an ``.onnx`` file is loadable on it
 
 from __future__ import annotations
 
-import io
 import json
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -33,17 +33,17 @@ def export_model_onnx(model: YoloV5, img_size: int, metadata: dict[str, str]) ->
 
     model = model.eval()
     sample = torch.zeros(1, 3, img_size, img_size)
-    buffer = io.BytesIO()
     outputs = [f"level{i}" for i in range(model.head.nl)]
     axes = {INPUT_NAME: {0: "batch", 2: "height", 3: "width"}}
     axes.update({name: {0: "batch", 2: f"{name}_height", 3: f"{name}_width"} for name in outputs})
-    with warnings.catch_warnings(), torch.no_grad():
+    with tempfile.TemporaryDirectory() as folder, warnings.catch_warnings(), torch.no_grad():
         warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation and tracer warnings
+        exported = Path(folder) / "model.onnx"
         torch.onnx.export(
-            model, (sample,), buffer, dynamo=False, opset_version=OPSET,
+            model, (sample,), exported, dynamo=False, opset_version=OPSET,
             input_names=[INPUT_NAME], output_names=outputs, dynamic_axes=axes,
         )  # fmt: skip
-    graph = onnx.load_from_string(buffer.getvalue())
+        graph = onnx.load_from_string(exported.read_bytes())
     for key, value in {**metadata, **HeadGeometry.of(model.head).to_metadata()}.items():
         entry = graph.metadata_props.add()
         entry.key, entry.value = key, value

@@ -184,8 +184,9 @@ def module_tensors(module: StandInModule, prefix: str = "") -> dict[str, torch.T
     return tensors
 
 
-def batchnorm_eps(module: StandInModule) -> set[float]:
-    """The distinct ``eps`` of every BatchNorm2d in a stand-in tree (YOLOv5 uses 1e-3 throughout)."""
+def batchnorm_eps(module: StandInModule) -> set[float | None]:
+    """The distinct ``eps`` of every BatchNorm2d in a stand-in tree (YOLOv5 uses 1e-3 throughout; None for one
+    saved without)."""
     found = {module.state.get("eps")} if module.qualname.endswith("BatchNorm2d") else set()
     for child in (module.state.get("_modules") or {}).values():
         if isinstance(child, StandInModule):

@@ -18,15 +18,15 @@ import torch
 from app import __version__
 from app.common.checkpoint_io import load_format_checkpoint, save_plain_checkpoint
 from app.errors import WeightsError
-from app.reid.crops import IMAGENET_MEAN, IMAGENET_STD
+from app.reid.crops import IMAGENET_MEAN, IMAGENET_STD, rgb_triple
 from app.reid.deepsort_cnn import DeepSortCNN
-from app.reid.network import ReidNet
+from app.reid.network import ReidNet, ReidNetClass
 from app.reid.resnet36 import ResNet36
 
 FORMAT = "traffic-job-embedder"
 FORMAT_VERSION = 1
 
-ARCHITECTURES: dict[str, type[ReidNet]] = {"resnet36": ResNet36, "cnn": DeepSortCNN}
+ARCHITECTURES: dict[str, ReidNetClass] = {"resnet36": ResNet36, "cnn": DeepSortCNN}
 """Architecture name (as in ``tracker.reid``) -> network class; its constructor takes ``width`` and ``dim``."""
 
 
@@ -55,7 +55,7 @@ def checkpoint_from_model(
     if arch not in ARCHITECTURES:
         raise ValueError(f"{type(model).__name__} is not a checkpointable architecture ({', '.join(ARCHITECTURES)})")
     state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
-    return EmbedderCheckpoint(arch, model.width, model.dim, tuple(input_hw), state, metadata=dict(metadata))
+    return EmbedderCheckpoint(arch, model.width, model.dim, (input_hw[0], input_hw[1]), state, metadata=dict(metadata))
 
 
 def save_checkpoint(checkpoint: EmbedderCheckpoint, path: Path) -> Path:
@@ -86,8 +86,8 @@ def read_checkpoint(path: Path) -> EmbedderCheckpoint:
             dim=int(payload["dim"]),
             input_hw=(int(payload["input_hw"][0]), int(payload["input_hw"][1])),
             state_dict=dict(payload["state_dict"]),
-            mean=tuple(float(v) for v in payload["mean"]),
-            std=tuple(float(v) for v in payload["std"]),
+            mean=rgb_triple(payload["mean"]),
+            std=rgb_triple(payload["std"]),
             metadata=dict(payload.get("metadata", {})),
         )
     except (KeyError, TypeError, ValueError, IndexError) as exc:

@@ -12,6 +12,8 @@ next to the network forward; ``tests/benchmarks/reid_cost.py`` repeats the compa
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import cv2
 import numpy as np
 import torch
@@ -19,6 +21,12 @@ import torch
 IMAGENET_MEAN: tuple[float, float, float] = (0.485, 0.456, 0.406)
 IMAGENET_STD: tuple[float, float, float] = (0.229, 0.224, 0.225)
 """RGB channel statistics the inputs are normalised with (our nets and OSNet alike)."""
+
+
+def rgb_triple(values: Iterable[float]) -> tuple[float, float, float]:
+    """Per-channel values (R, G, B) as three floats; ValueError unless there are exactly three."""
+    r, g, b = (float(v) for v in values)
+    return r, g, b
 
 
 def clip_boxes(xyxy: np.ndarray, image_hw: tuple[int, int]) -> np.ndarray:

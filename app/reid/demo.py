@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     torch.manual_seed(0)
     untrained = TorchEmbedder(ARCHITECTURES[args.arch](width=args.width))
-    report = {"untrained": evaluate_reid(untrained, query, gallery, MIN_FRAME_GAP)}
+    report: dict[str, object] = {"untrained": evaluate_reid(untrained, query, gallery, MIN_FRAME_GAP)}
     if OSNET.is_file():
         report["osnet_x0_25_onnx"] = evaluate_reid(OnnxEmbedder(OSNET), query, gallery, MIN_FRAME_GAP)
     config = TrainConfig(

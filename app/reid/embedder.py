@@ -22,7 +22,7 @@ from torch.nn import functional as F
 
 from app.errors import ConfigError, WeightsError
 from app.reid.checkpoint import ARCHITECTURES, load_model
-from app.reid.crops import IMAGENET_MEAN, IMAGENET_STD, crops_to_tensor, cut_crops
+from app.reid.crops import IMAGENET_MEAN, IMAGENET_STD, crops_to_tensor, cut_crops, rgb_triple
 from app.reid.network import ReidNet
 
 ONNX_FORMAT_KEY = "format"
@@ -80,7 +80,7 @@ class TorchEmbedder:
         self.model = model.to(self.device).eval()
         self.dim = int(model.dim)
         self.input_hw = (int(input_hw[0]), int(input_hw[1]))
-        self.mean, self.std = tuple(mean), tuple(std)
+        self.mean, self.std = rgb_triple(mean), rgb_triple(std)
         self.max_batch = max_batch
         self.threads = threads if self.device.type == "cpu" else None
         nhwc = self.device.type == "cpu" if channels_last is None else channels_last
@@ -137,8 +137,8 @@ class OnnxEmbedder:
         self.batch = shape[0] if isinstance(shape[0], int) and shape[0] > 0 else None
         meta = self.session.get_modelmeta().custom_metadata_map
         if meta.get(ONNX_FORMAT_KEY) == "traffic-job-embedder":
-            self.mean = tuple(json.loads(meta["mean"]))
-            self.std = tuple(json.loads(meta["std"]))
+            self.mean = rgb_triple(json.loads(meta["mean"]))
+            self.std = rgb_triple(json.loads(meta["std"]))
         else:
             self.mean, self.std = IMAGENET_MEAN, IMAGENET_STD
         out_shape = self.session.get_outputs()[0].shape

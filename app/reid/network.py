@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import torch
 from torch import nn
@@ -108,6 +109,13 @@ class ReidNet(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         pooled = self.pool(self.feature_maps(x)).flatten(1)  # (N, C)
         return F.normalize(self.dense_bn(self.dense(pooled)), dim=1)
+
+
+class ReidNetClass(Protocol):
+    """A table's network class (:class:`app.reid.resnet36.ResNet36`, :class:`app.reid.deepsort_cnn.DeepSortCNN`):
+    built from a width and a feature length, each with the paper's default."""
+
+    def __call__(self, width: int = ..., dim: int = ...) -> ReidNet: ...
 
 
 class CosineClassifier(nn.Module):

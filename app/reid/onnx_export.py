@@ -8,8 +8,8 @@ architecture, input size, normalisation and the source checkpoint's sha256 ride 
 from __future__ import annotations
 
 import hashlib
-import io
 import json
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -29,15 +29,15 @@ def export_onnx(checkpoint: Path, out: Path) -> Path:
     checkpoint, out = Path(checkpoint), Path(out)
     model, meta = load_model(checkpoint)
     sample = torch.zeros(1, 3, *meta.input_hw)
-    buffer = io.BytesIO()
-    with warnings.catch_warnings(), torch.no_grad():
+    with tempfile.TemporaryDirectory() as folder, warnings.catch_warnings(), torch.no_grad():
         warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation and tracer warnings
+        exported = Path(folder) / "model.onnx"
         torch.onnx.export(
-            model, (sample,), buffer, dynamo=False, opset_version=OPSET,
+            model, (sample,), exported, dynamo=False, opset_version=OPSET,
             input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
             dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}},
         )  # fmt: skip
-    graph = onnx.load_from_string(buffer.getvalue())
+        graph = onnx.load_from_string(exported.read_bytes())
     properties = {
         "format": "traffic-job-embedder",
         "arch": meta.arch,

@@ -113,6 +113,7 @@ def make_optimizer(model: nn.Module, hyper: Hyper, batch: int) -> torch.optim.Op
             else:
                 decayed.append(param)
     lr = hyper.base_lr
+    optimizer: torch.optim.Optimizer
     if hyper.optimizer == "SGD":
         optimizer = torch.optim.SGD(biases, lr=lr, momentum=hyper.momentum, nesterov=True)
     elif hyper.optimizer == "AdamW":
@@ -255,9 +256,12 @@ def train_detector(
         )
         m = result["mean"]
         fitness = 0.1 * m["ap50"] + 0.9 * m["ap50_95"]
+        box_loss, obj_loss, cls_loss = (float(v) for v in mean)
         record = EpochRecord(
             epoch + 1,
-            *(float(v) for v in mean),
+            box_loss,
+            obj_loss,
+            cls_loss,
             lr,
             m["precision"],
             m["recall"],
@@ -292,7 +296,7 @@ def train_detector(
 
 def _train_epoch(
     net: YoloV5,
-    ema: ModelEMA,
+    ema: ModelEMA[YoloV5],
     optimizer: torch.optim.Optimizer,
     scaler: torch.amp.GradScaler,
     loss_fn: YoloLoss,
@@ -334,7 +338,7 @@ def _train_epoch(
 def _save_state(
     out_dir: Path,
     net: YoloV5,
-    ema: ModelEMA,
+    ema: ModelEMA[YoloV5],
     optimizer: torch.optim.Optimizer,
     scaler: torch.amp.GradScaler,
     epoch: int,

@@ -9,15 +9,18 @@ from __future__ import annotations
 
 import copy
 import math
+from typing import Generic, TypeVar
 
 import torch
 from torch import nn
 
+Model = TypeVar("Model", bound=nn.Module)
 
-class ModelEMA:
+
+class ModelEMA(Generic[Model]):
     """A frozen copy of ``model`` in eval mode, moved towards it by :meth:`update` after every optimizer step."""
 
-    def __init__(self, model: nn.Module, decay: float = 0.9999, tau: float = 2000.0, updates: int = 0) -> None:
+    def __init__(self, model: Model, decay: float = 0.9999, tau: float = 2000.0, updates: int = 0) -> None:
         self.model = copy.deepcopy(model).eval()
         for p in self.model.parameters():
             p.requires_grad_(False)

@@ -49,8 +49,11 @@ class InitReport:
 def initialise_head_biases(head: Detect, levels: tuple[int, ...] | None = None) -> None:
     """Set the Detect biases to YOLOv5's priors: objectness ``log(8 / (640 / stride)^2)``, class
     ``log(0.6 / (nc - 0.99))``, so the first steps do not drown in confident false positives."""
+    convs = head.level_convs()
     for i in levels if levels is not None else range(head.nl):
-        bias = head.m[i].bias.view(head.na, -1)
+        conv_bias = convs[i].bias
+        assert conv_bias is not None, "the Detect convolutions are built with a bias"
+        bias = conv_bias.view(head.na, -1)
         bias[:, 4] += math.log(PRIOR_OBJECTS_PER_640 / (640 / head.strides[i]) ** 2)
         bias[:, 5:] += math.log(0.6 / (head.nc - 0.99)) if head.nc > 1 else 0.0
 

@@ -139,7 +139,7 @@ class YoloLoss:
 
     def __call__(self, outputs: list[torch.Tensor], targets: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         device = outputs[0].device
-        grid_shapes = [tuple(p.shape[2:4]) for p in outputs]
+        grid_shapes = [(p.shape[2], p.shape[3]) for p in outputs]
         matched = match_anchors(
             targets.to(device), self.head.anchors, self.head.strides, grid_shapes, self.gains.anchor_t
         )

@@ -74,14 +74,14 @@ def read_visdrone_annotations(path: Path) -> VisDroneBoxes:
             raise InputFormatError(f"{path}:{lineno}: negative box corner or score not 0/1 in {line!r}")
         rows.append((left, top, left + width, top + height, score, category))
     data = np.asarray(rows, np.int64).reshape(-1, 6)
-    category, score = data[:, 5], data[:, 4]
-    ignored = (category == IGNORED_REGION) | (score == 0)
-    vehicle = ~ignored & np.isin(category, list(VISDRONE_TO_VEHICLE))
+    categories, scores = data[:, 5], data[:, 4]
+    ignored = (categories == IGNORED_REGION) | (scores == 0)
+    vehicle = ~ignored & np.isin(categories, list(VISDRONE_TO_VEHICLE))
     lookup = np.full(len(VISDRONE_CATEGORIES), -1, np.int64)
     lookup[list(VISDRONE_TO_VEHICLE)] = list(VISDRONE_TO_VEHICLE.values())
     return VisDroneBoxes(
         xyxy=data[vehicle, :4].astype(np.float32),
-        cls=lookup[category[vehicle]],
+        cls=lookup[categories[vehicle]],
         ignored=data[ignored, :4].astype(np.float32),
-        dropped=np.bincount(category[~ignored & ~vehicle], minlength=len(VISDRONE_CATEGORIES)).astype(np.int64),
+        dropped=np.bincount(categories[~ignored & ~vehicle], minlength=len(VISDRONE_CATEGORIES)).astype(np.int64),
     )

@@ -99,7 +99,8 @@ def read_voc_xml(path: Path) -> VocAnnotation:
     root = _parse_xml(path)
     if root.tag != "annotation":
         raise InputFormatError(f"{path}:{root.line}: root element is <{root.tag}>, VOC has <annotation>")
-    filename = root.find("filename").text.strip() if root.find("filename") is not None else ""
+    filename_el = root.find("filename")
+    filename = filename_el.text.strip() if filename_el is not None else ""
     size = root.find("size")
     width = height = 0
     if size is not None:

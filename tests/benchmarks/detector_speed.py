@@ -123,8 +123,8 @@ def run_benchmark(args) -> dict:
     torch.set_num_threads(args.threads)
     from app.detect.backends import TorchBackend
     from app.detect.decode import candidate_rows
-    from app.detect.detector import cpu_has_bf16
     from app.detect.onnx_backend import OnnxBackend
+    from app.detect.runtime import cpu_has_bf16
 
     bf16 = cpu_has_bf16() and "ONEDNN_MAX_CPU_ISA" not in os.environ  # capped: no bfloat16 contender
     from app.detect.onnx_export import export_model_onnx

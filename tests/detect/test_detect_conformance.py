@@ -15,9 +15,10 @@ import pytest
 
 from app.common.boxes import box_iou
 from app.config import DetectorConfig
-from app.detect.detector import Detector, cpu_has_bf16, load_detector
+from app.detect.detector import Detector, load_detector
 from app.detect.letterbox import Letterbox
 from app.detect.onnx_export import export_onnx
+from app.detect.runtime import cpu_has_bf16
 
 BOX_PX_RAW, SCORE_RAW = 0.02, 1e-4
 BOX_PX_NMS, SCORE_NMS = 0.5, 1e-3

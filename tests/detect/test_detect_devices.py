@@ -9,8 +9,9 @@ import torch
 
 from app.config import DetectorConfig
 from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
-from app.detect.detector import cpu_has_bf16, load_detector
+from app.detect.detector import load_detector
 from app.detect.model import build_model
+from app.detect.runtime import cpu_has_bf16
 from app.errors import ConfigError
 
 
