@@ -5,7 +5,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -16,6 +16,9 @@ from app.analytics.speeds import TrackSpeeds, crossing_speeds, speed_series, tra
 from app.analytics.zones import CameraZones
 from app.config import AnalyticsConfig
 from app.values import TrackPoints, TrackSummary
+
+_NOT_GIVEN = np.zeros(0)
+"""The default of the speed arrays of :class:`VideoEvents`, replaced by one NaN per crossing (an identity marker)."""
 
 
 @dataclass(frozen=True)
@@ -31,16 +34,14 @@ class VideoEvents:
     crossings: LineCrossings
     visits: ZoneVisits
     movements: Movements
-    crossing_speed_kmh: np.ndarray | None = None
-    speeds: TrackSpeeds | None = None
-    dropped_speed_kmh: np.ndarray | None = None
+    crossing_speed_kmh: np.ndarray = field(default_factory=lambda: _NOT_GIVEN)
+    speeds: TrackSpeeds = field(default_factory=TrackSpeeds.empty)
+    dropped_speed_kmh: np.ndarray = field(default_factory=lambda: _NOT_GIVEN)
 
     def __post_init__(self) -> None:
-        if self.crossing_speed_kmh is None:
+        if self.crossing_speed_kmh is _NOT_GIVEN:
             object.__setattr__(self, "crossing_speed_kmh", np.full(len(self.crossings), np.nan))
-        if self.speeds is None:
-            object.__setattr__(self, "speeds", TrackSpeeds.empty())
-        if self.dropped_speed_kmh is None:
+        if self.dropped_speed_kmh is _NOT_GIVEN:
             object.__setattr__(self, "dropped_speed_kmh", np.full(len(self.crossings), np.nan))
         if len(self.crossing_speed_kmh) != len(self.crossings):
             raise ValueError(f"{len(self.crossing_speed_kmh)} crossing speeds for {len(self.crossings)} crossings")

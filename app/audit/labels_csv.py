@@ -89,9 +89,9 @@ def import_labels(db_path: Path, csv_path: Path, labelled_by: str) -> int:
     with db.transaction() as connection:
         by_path: dict[str, int] = {}
         by_name: dict[str, list[int]] = defaultdict(list)
-        for video in label_store.video_rows(connection):
-            by_path[video["path"]] = video["video_id"]
-            by_name[PurePath(video["path"]).name].append(video["video_id"])
+        for stored in label_store.video_rows(connection):
+            by_path[stored["path"]] = stored["video_id"]
+            by_name[PurePath(stored["path"]).name].append(stored["video_id"])
         seen: dict[tuple[int, int], int] = {}
         for number, video, track_id, label in labels:
             video_id = by_path.get(video)

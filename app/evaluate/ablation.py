@@ -177,7 +177,12 @@ def load_demo_embedders() -> dict[str, Embedder]:
     from app.reid.demo import DEMO_WEIGHTS
     from app.reid.embedder import load_embedder
 
-    return {kind: load_embedder(kind, path) for kind, path in DEMO_WEIGHTS.items()}
+    embedders: dict[str, Embedder] = {}
+    for kind, path in DEMO_WEIGHTS.items():
+        embedder = load_embedder(kind, path)
+        assert embedder is not None, "only tracker.reid = none loads no embedder"
+        embedders[kind] = embedder
+    return embedders
 
 
 def track_in_lockstep(

@@ -144,8 +144,9 @@ def classify_count_errors(
         tracks_of.setdefault(g, []).append(p)
         vehicles_of.setdefault(p, []).append(g)
 
-    matched_truth, matched_out = set(), set()
-    matched_pairs = set()  # (truth track, line, direction, output track)
+    matched_truth: set[int] = set()
+    matched_out: set[int] = set()
+    matched_pairs: set[tuple[int, str, str, int]] = set()  # (truth track, line, direction, output track)
     for line in lines:
         for direction in line.directions:
             t_idx = np.flatnonzero((truth.line_id == line.id) & (truth.direction == direction))

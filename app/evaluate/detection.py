@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -43,7 +44,7 @@ class GroundTruthBoxes:
         return cls(np.asarray(xyxy, np.float64).reshape(-1, 4), np.asarray(cls_ids, np.int64).reshape(-1))
 
 
-def match_image(pred: Detections, gt: GroundTruthBoxes) -> np.ndarray:
+def match_image(pred: Detections, gt: GroundTruthBoxes | Detections) -> np.ndarray:
     """(P, T) bool: whether each prediction is a true positive at each IoU threshold (COCO greedy matching)."""
     tp = np.zeros((len(pred), len(IOU_THRESHOLDS)), bool)
     if not len(pred) or not len(gt.cls):
@@ -99,7 +100,8 @@ def evaluate_detections(
     n_gt = np.bincount(
         np.concatenate([g.cls for g in ground_truth] + [np.zeros(0, np.int64)]).astype(np.int64), minlength=nc
     )[:nc]
-    per_class, curves, pr_curves = {}, {}, []
+    per_class: dict[str, dict[str, Any]] = {}  # float metrics (None without ground truth) and int counts
+    curves, pr_curves = {}, []
     for c, name in enumerate(class_names):
         mine = np.flatnonzero(pred_cls == c)
         mine = mine[np.argsort(-conf[mine], kind="stable")]

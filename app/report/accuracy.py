@@ -163,14 +163,16 @@ def accuracy_tables(
     totals = []
     for key in sorted(groups, key=lambda k: (k[0], k[1], k[2], class_order(k[3]), k[3])):
         members = groups[key]
-        summed = [sum(int(w[name]) for w, _ in members) for name in ("manual", "counted", "reviewed")]
+        n_manual, n_counted, n_reviewed = (
+            sum(int(w[name]) for w, _ in members) for name in ("manual", "counted", "reviewed")
+        )
         totals.append(
             (
                 *key,
                 len(members),
                 min(w["start_ts"] for w, _ in members),
                 max(w["end_ts"] for w, _ in members),
-                *_figures(*summed, sum(v for _, v in members)),
+                *_figures(n_manual, n_counted, n_reviewed, sum(v for _, v in members)),
             )
         )
     seen: dict[tuple[str, str, str], int] = defaultdict(int)

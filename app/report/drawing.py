@@ -39,7 +39,7 @@ def image_scale(image: np.ndarray | Sequence[int]) -> float:
     return max(0.5, max(int(v) for v in shape[:2]) / 640.0)
 
 
-def _px(point: Sequence[float]) -> tuple[int, int]:
+def _px(point: Sequence[float] | np.ndarray) -> tuple[int, int]:
     return int(round(float(point[0]))), int(round(float(point[1])))
 
 

@@ -158,6 +158,13 @@ def _trajectories_section(
     )
 
 
+def _audited(accuracy: AccuracyReport | None) -> AccuracyReport:
+    """The accuracy report of a ``flows`` or ``accuracy`` page (the kinds that read one)."""
+    if accuracy is None:
+        raise ValueError("this report kind reads no accuracy report")
+    return accuracy
+
+
 def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool) -> str:
     """A camera's audited accuracy: totals per line, direction and class (and with ``detailed`` each window and the
     confusion of reviewed crossings), or a note that it has none."""
@@ -268,7 +275,7 @@ def write_html(
         "movements": lambda: movements_report(db, camera, start, end),
         "dwell": lambda: dwell_report(db, camera, start, end),
         "speeds": lambda: speeds_report(db, camera, start, end),
-        "accuracy": lambda: accuracy.windows,
+        "accuracy": lambda: _audited(accuracy).windows,
     }[kind]()
     cameras = sorted(set(table.column("camera_id")) | {v["camera_id"] for v in videos})
     heading = title or (TITLES[kind] + (f", camera {camera}" if camera else ""))
@@ -311,10 +318,10 @@ def write_html(
                 _reviewed_note(*reviewed.get(cam, (0, 0))),
                 f"<details><summary>Flows table ({len(cam_table)} rows)</summary>{html_table(cam_table)}</details>",
                 "<h3>Audited accuracy</h3>",
-                _accuracy_section(accuracy, cam, detailed=False),
+                _accuracy_section(_audited(accuracy), cam, detailed=False),
             ]
         elif kind == "accuracy":
-            parts += ["<h3>Audited accuracy</h3>", _accuracy_section(accuracy, cam, detailed=True)]
+            parts += ["<h3>Audited accuracy</h3>", _accuracy_section(_audited(accuracy), cam, detailed=True)]
         elif kind == "movements":
             parts += [
                 "<h3>Turning movements</h3>",

@@ -153,7 +153,7 @@ def _class_histogram(ax: Axes, rows: Sequence[dict[str, Any]], value: str, bins:
     groups = [(name, values) for name, values in groups if values]
     ax.hist(
         [v for _, v in groups],
-        bins=bins,
+        bins=bins.tolist(),
         stacked=True,
         label=[n for n, _ in groups],
         color=[class_hex(n) for n, _ in groups],
@@ -187,7 +187,8 @@ def od_figure(movements: ReportTable) -> Figure:
     cameras = _cameras(movements)
     figure, axes = _panels(len(cameras), 3.6, width=7.0)
     records = movements.records()
-    for ax, camera in zip(axes, cameras or [None]):
+    panels: list[str | None] = [*cameras] or [None]
+    for ax, camera in zip(axes, panels):
         rows = [r for r in records if r["camera_id"] == camera]
         plot_od(ax, rows, f"Origin-destination matrix, camera {camera}" if camera else "Origin-destination matrix")
     return figure

@@ -94,7 +94,7 @@ def _frame_row(index: int, t_seconds: float) -> str:
 def _panel(
     lines: list[str],
     directions: dict[str, list[str]],
-    tagged: dict[str, tuple[str, ...]],
+    tagged: Mapping[str, tuple[str, ...]],
     counts: Mapping[tuple[str, str], int],
 ) -> list[str]:
     """Panel rows under the frame row: per line, each direction's tag (when its arrow is drawn), name and count."""
@@ -161,7 +161,7 @@ def render_video(
 
     out = Path(out_mp4)
     out.parent.mkdir(parents=True, exist_ok=True)
-    writer = cv2.VideoWriter(str(out), cv2.VideoWriter_fourcc(*"mp4v"), info.fps, (info.width, info.height))
+    writer = cv2.VideoWriter(str(out), cv2.VideoWriter.fourcc(*"mp4v"), info.fps, (info.width, info.height))
     if not writer.isOpened():
         raise VideoError(f"{out}: cannot write an mp4v video there")
     written, next_crossing = 0, 0

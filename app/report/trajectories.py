@@ -47,7 +47,7 @@ def trajectories_image(
         starts = ends = np.zeros(0, np.int64)
     thickness = max(1, int(round(1.2 * image_scale(image))))
     drawn = dict.fromkeys(CLASS_COLUMNS, 0)
-    for a, b in zip(starts, ends):
+    for a, b in zip(starts.tolist(), ends.tolist()):
         name = points[a]["class"] if points[a]["class"] in CLASS_COLUMNS else "unknown"
         drawn[name] += 1
         path = np.round(xy[a:b]).astype(np.int32)

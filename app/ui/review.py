@@ -105,8 +105,9 @@ def review_blueprint(db: Database, user: str, videos_dir: Path | None, token: st
         body = request.get_json(silent=True)
         if not isinstance(body, dict):
             return bad("the request body must be a JSON object")
-        ids = {k: id_value(body.get(k)) for k in ("video_id", "track_id", "frame", "first_frame", "last_frame")}
-        if any(v is None for v in ids.values()):
+        given = {k: id_value(body.get(k)) for k in ("video_id", "track_id", "frame", "first_frame", "last_frame")}
+        ids = {k: v for k, v in given.items() if v is not None}
+        if len(ids) < len(given):
             return bad("video_id, track_id, frame, first_frame and last_frame must be non-negative integers")
         line_id, decision, cls = body.get("line_id"), body.get("decision"), body.get("class")
         if not isinstance(line_id, str) or not line_id:

@@ -112,6 +112,8 @@ def _arrival_address(host: str) -> bool:
     connection the request came on: the machine's own address, which no DNS name the page is tricked into
     opening can be (the Host of such a request is that name)."""
     sock = request.environ.get("werkzeug.socket")
+    if sock is None:  # not served by werkzeug's own server (a test client)
+        return False
     try:
         wanted = ipaddress.ip_address(host[1:-1] if host.startswith("[") and host.endswith("]") else host)
         local = ipaddress.ip_address(str(sock.getsockname()[0]).split("%", 1)[0])

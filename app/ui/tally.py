@@ -118,7 +118,7 @@ def tally_blueprint(db: Database, user: str, videos_dir: Path | None, token: str
                 camera, rows = report_queries.camera_zones(connection, video["camera_id"])
             zones = zones_from_rows(video["camera_id"], (camera["width"], camera["height"]), rows) if camera else None
             line = next((z for z in zones.lines if z.id == line_id), None) if zones else None
-            if line is None:
+            if line is None or zones is None:
                 abort(404)
             scaled = zones.rescaled(*size).lines[zones.lines.index(line)]
             drawn[key] = np.round(np.asarray(scaled.points)).astype(np.int32)
@@ -170,8 +170,9 @@ def tally_blueprint(db: Database, user: str, videos_dir: Path | None, token: str
         body = request.get_json(silent=True)
         if not isinstance(body, dict):
             return bad("the request body must be a JSON object")
-        ids = {k: id_value(body.get(k)) for k in ("video_id", "start_frame", "end_frame")}
-        if any(v is None for v in ids.values()):
+        given = {k: id_value(body.get(k)) for k in ("video_id", "start_frame", "end_frame")}
+        ids = {k: v for k, v in given.items() if v is not None}
+        if len(ids) < len(given):
             return bad("video_id, start_frame and end_frame must be non-negative integers")
         video = stored_video(ids["video_id"])
         if video is None:
@@ -181,7 +182,7 @@ def tally_blueprint(db: Database, user: str, videos_dir: Path | None, token: str
         if not ids["start_frame"] < ids["end_frame"] <= video["frame_count"]:
             return bad(f"the window must satisfy start_frame < end_frame <= {video['frame_count']}")
         line_id = body.get("line_id")
-        if line_id not in video["lines"]:
+        if not isinstance(line_id, str) or line_id not in video["lines"]:
             return bad(f"line_id must be a count line of camera {video['camera_id']}: {', '.join(video['lines'])}")
         directions = body.get("directions")
         known = video["lines"][line_id]

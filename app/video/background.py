@@ -29,8 +29,7 @@ KERB_W = 10
 
 def _texture(rng: np.random.Generator, shape: tuple[int, int], sigma: float, blur: float) -> np.ndarray:
     """Smooth random grey-level variation, (H, W) float32 with standard deviation about ``sigma``."""
-    noise = rng.normal(0.0, 1.0, shape).astype(np.float32)
-    noise = cv2.GaussianBlur(noise, (0, 0), blur)
+    noise = cv2.GaussianBlur(rng.normal(0.0, 1.0, shape).astype(np.float32), (0, 0), blur)
     return noise * (sigma / max(float(noise.std()), 1e-6))
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import queue
 import threading
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from typing import TypeVar
 
 T = TypeVar("T")
@@ -30,7 +30,7 @@ class _Failure:
         self.exc = exc
 
 
-def prefetched(source: Iterator[T], depth: int, name: str = "prefetch") -> Iterator[T]:
+def prefetched(source: Iterator[T], depth: int, name: str = "prefetch") -> Generator[T, None, None]:
     """Yield the items of ``source`` in order while a daemon thread keeps up to ``depth`` of them ready.
 
     The thread starts on the first ``next``. An exception raised by ``source`` is re-raised to the consumer
@@ -68,7 +68,7 @@ def prefetched(source: Iterator[T], depth: int, name: str = "prefetch") -> Itera
 
     thread = threading.Thread(target=produce, name=name, daemon=True)
 
-    def consume() -> Iterator[T]:
+    def consume() -> Generator[T, None, None]:
         thread.start()
         try:
             while True:

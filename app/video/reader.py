@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterator
+from collections.abc import Generator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -193,7 +193,7 @@ def read_frames(
     keep_partial: bool = False,
     prefetch: int = 0,
     info: VideoInfo | None = None,
-) -> Iterator[Frame]:
+) -> Generator[Frame, None, None]:
     """Stream the frames of a video, optionally sampled to ``sample_fps``.
 
     Yields :class:`Frame` objects with the 0-based source index, ``t_seconds = index / fps`` and the BGR image
@@ -219,7 +219,7 @@ def read_frames(
     return prefetched(frames, prefetch, name=f"decode {info.path.name}") if prefetch else frames
 
 
-def _decode(info: VideoInfo, sample_fps: float | None, keep_partial: bool) -> Iterator[Frame]:
+def _decode(info: VideoInfo, sample_fps: float | None, keep_partial: bool) -> Generator[Frame, None, None]:
     capture = _open_capture(info.path)
     try:
         index = 0  # source frames consumed so far

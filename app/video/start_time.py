@@ -102,10 +102,12 @@ def _read_sidecar(path: Path) -> _Sidecar:
         text = recorded_at.strip()
         text = text[:-1] + "+00:00" if text[-1:] in ("Z", "z") else text
         try:
-            recorded_at = _to_naive_utc(datetime.fromisoformat(text))
+            start = _to_naive_utc(datetime.fromisoformat(text))
         except ValueError as exc:
             raise ConfigError(f"{path}: field 'recorded_at' is not an ISO-8601 time: {recorded_at[:40]!r}") from exc
-    return _Sidecar(camera.strip() if camera else None, recorded_at)
+    else:
+        start = None
+    return _Sidecar(camera.strip() if camera else None, start)
 
 
 def _from_filename(path: Path, inputs: InputConfig) -> tuple[str | None, datetime | None]:

@@ -156,7 +156,7 @@ def _render_video(
     """Write the video; returns the visibility (M,) of every shown row."""
     background = road_background(spec, rng)
     noise = _noise_patterns(spec, rng)
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), spec.fps, (spec.width, spec.height))
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"MJPG"), spec.fps, (spec.width, spec.height))
     if not writer.isOpened():
         raise VideoError(f"{path}: OpenCV cannot write an MJPG video here")
     rows = boxes.motion_rows
