@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 @dataclass(frozen=True)
@@ -50,7 +51,7 @@ class Detections:
         return cls(np.zeros((0, 4), np.float32), np.zeros(0, np.float32), np.zeros(0, np.int64))
 
     @classmethod
-    def from_arrays(cls, xyxy, conf, cls_ids) -> Detections:
+    def from_arrays(cls, xyxy: ArrayLike, conf: ArrayLike, cls_ids: ArrayLike) -> Detections:
         """Build from array-likes, converting to the canonical dtypes."""
         return cls(
             np.asarray(xyxy, np.float32).reshape(-1, 4),

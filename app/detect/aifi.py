@@ -13,7 +13,12 @@ from torch import nn
 
 
 def sincos_position_embedding_2d(
-    height: int, width: int, dim: int, temperature: float = 10000.0, device=None, dtype=torch.float32
+    height: int,
+    width: int,
+    dim: int,
+    temperature: float = 10000.0,
+    device: torch.device | None = None,
+    dtype: torch.dtype = torch.float32,
 ) -> torch.Tensor:
     """Fixed 2-D sin-cos position embedding, ``(height * width, dim)``, one row per token in row-major order.
 

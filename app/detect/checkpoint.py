@@ -50,7 +50,7 @@ def save_checkpoint(checkpoint: DetectorCheckpoint, path: Path) -> None:
 
 
 def checkpoint_from_model(
-    model: YoloV5, class_names: tuple[str, ...], img_size: int = 640, **metadata
+    model: YoloV5, class_names: tuple[str, ...], img_size: int = 640, **metadata: str | int | float
 ) -> DetectorCheckpoint:
     """Wrap a (not fused) model's weights, e.g. at the end of training."""
     if len(class_names) != model.nc:
@@ -62,7 +62,7 @@ MAX_IMG_SIZE = 8192
 """Largest letterbox side a checkpoint may ask for (pixels)."""
 
 
-def parse_checkpoint(payload, path: Path) -> DetectorCheckpoint:
+def parse_checkpoint(payload: object, path: Path) -> DetectorCheckpoint:
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise WeightsError(f"{path}: not a traffic-job detector checkpoint (no '{FORMAT}' format tag)")
     version = payload.get("format_version", 0)

@@ -20,9 +20,13 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.special import expit
+
+if TYPE_CHECKING:  # decoding runs without torch (the ONNX Runtime path); only HeadGeometry.of reads a module
+    from app.detect.head import Detect
 
 
 @dataclass(frozen=True)
@@ -44,7 +48,7 @@ class HeadGeometry:
         return 5 + self.nc
 
     @classmethod
-    def of(cls, head) -> HeadGeometry:
+    def of(cls, head: Detect) -> HeadGeometry:
         """The geometry of an :class:`app.detect.head.Detect` module."""
         return cls(head.anchors.detach().float().cpu().numpy(), tuple(head.strides), head.nc)
 
@@ -93,7 +97,9 @@ def _per_anchor(maps: list[np.ndarray], geometry: HeadGeometry) -> list[np.ndarr
     return [m.reshape(m.shape[0], geometry.na, geometry.no, *m.shape[2:]) for m in maps]
 
 
-def _decode(logits: np.ndarray, geometry: HeadGeometry, level: int, anchor, y, x) -> np.ndarray:
+def _decode(
+    logits: np.ndarray, geometry: HeadGeometry, level: int, anchor: np.ndarray, y: np.ndarray, x: np.ndarray
+) -> np.ndarray:
     """Rows ``(K, 5 + nc)`` of logits at cells (``anchor``, ``y``, ``x``) of ``level`` -> boxes in input pixels
     and probabilities, by YOLOv5's equations: cell offset in (-0.5, 1.5), size up to 4x the anchor."""
     rows = expit(logits.astype(np.float32, copy=False))

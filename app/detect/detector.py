@@ -226,7 +226,7 @@ class _Cpu:
 _CPU = _Cpu()
 
 
-def _onnx_file_backend(path: Path, device) -> tuple[OnnxBackend, tuple[str, ...]]:
+def _onnx_file_backend(path: Path, device: torch.device | _Cpu) -> tuple[OnnxBackend, tuple[str, ...]]:
     if not path.is_file():
         raise WeightsError(f"{path}: weights file not found")
     try:

@@ -16,6 +16,7 @@ import pickle
 import zipfile
 from collections import OrderedDict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -32,20 +33,20 @@ class StandInModule:
 
     qualname = "?"
 
-    def __init__(self, *args, **kwargs) -> None:
+    def __init__(self, *args: object, **kwargs: object) -> None:
         self.state: dict = {}
 
-    def __setstate__(self, state) -> None:
+    def __setstate__(self, state: object) -> None:
         self.state = state if isinstance(state, dict) else {}
 
 
 class Inert:
     """Replacement for harmless metadata objects (numpy scalars in ``best_fitness``): ignores all it is given."""
 
-    def __init__(self, *args, **kwargs) -> None:
+    def __init__(self, *args: object, **kwargs: object) -> None:
         pass
 
-    def __setstate__(self, state) -> None:
+    def __setstate__(self, state: object) -> None:
         pass
 
 
@@ -129,7 +130,7 @@ class RestrictedUnpickler(pickle.Unpickler):
         self.prefix = prefix
         self.storages: dict[str, torch.Tensor] = {}
 
-    def find_class(self, module: str, name: str):
+    def find_class(self, module: str, name: str) -> object:
         try:
             return _ALLOWED[(module, name)]
         except KeyError:
@@ -194,7 +195,7 @@ def batchnorm_eps(module: StandInModule) -> set[float | None]:
     return found
 
 
-def _normalise_row(row) -> Layer:
+def _normalise_row(row: list[Any]) -> Layer:
     """A yaml row ``[from, number, module, args]`` in our table's terms, for comparison with ours."""
     source, repeats, block, args = row
     block = str(block).replace("nn.", "")

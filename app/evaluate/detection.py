@@ -19,12 +19,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from app.common.boxes import EPS, box_iou
 from app.values import Detections
+
+if TYPE_CHECKING:  # matplotlib is imported only where the curves are drawn
+    from matplotlib.axes import Axes
 
 IOU_THRESHOLDS = np.linspace(0.5, 0.95, 10)
 RECALL_POINTS = np.linspace(0.0, 1.0, 101)
@@ -40,7 +44,7 @@ class GroundTruthBoxes:
     cls: np.ndarray
 
     @classmethod
-    def from_arrays(cls, xyxy, cls_ids) -> GroundTruthBoxes:
+    def from_arrays(cls, xyxy: ArrayLike, cls_ids: ArrayLike) -> GroundTruthBoxes:
         return cls(np.asarray(xyxy, np.float64).reshape(-1, 4), np.asarray(cls_ids, np.int64).reshape(-1))
 
 
@@ -173,7 +177,7 @@ def plot_pr_curves(result: dict, out_dir: Path) -> list[Path]:
     written = []
     scored = [n for n, m in result["classes"].items() if m["ap50"] is not None]
 
-    def draw(ax, names: list[str], with_mean: bool) -> None:
+    def draw(ax: Axes, names: list[str], with_mean: bool) -> None:
         for name in names:
             curve = result["curves"][name]
             ax.plot(curve["recall"], curve["precision"], label=f"{name} {result['classes'][name]['ap50']:.3f}")

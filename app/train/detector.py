@@ -28,6 +28,7 @@ import csv
 import math
 import pickle
 import time
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from itertools import islice
 from pathlib import Path
@@ -220,7 +221,12 @@ def train_detector(
     )
     loss_fn = YoloLoss(net.head, img_size, gains)
     best_path, last_path = out_dir / "best.pt", out_dir / "last.pt"
-    metadata = {"data": str(data.source), "trained_from": trained_from, "init": init, "epochs": epochs}
+    metadata: dict[str, str | int | float] = {
+        "data": str(data.source),
+        "trained_from": trained_from,
+        "init": init,
+        "epochs": epochs,
+    }
 
     for epoch in range(start_epoch, epochs):
         started = time.time()
@@ -301,7 +307,7 @@ def _train_epoch(
     scaler: torch.amp.GradScaler,
     loss_fn: YoloLoss,
     schedule: Schedule,
-    batches,
+    batches: Iterable[tuple[torch.Tensor, torch.Tensor]],
     epoch: int,
     batches_per_epoch: int,
     device: torch.device,

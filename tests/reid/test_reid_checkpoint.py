@@ -117,6 +117,14 @@ def test_wrong_architecture(small_resnet, tmp_path):
     one_line_naming(exc, unknown)
 
 
+def test_normalisation_of_other_than_three_channels(small_resnet, tmp_path):
+    checkpoint = checkpoint_from_model(small_resnet)
+    path = save_checkpoint(dataclasses.replace(checkpoint, mean=(0.5, 0.5, 0.5, 0.5)), tmp_path / "rgba.pt")
+    with pytest.raises(WeightsError, match="mangles") as exc:
+        read_checkpoint(path)
+    one_line_naming(exc, path)
+
+
 def test_build_model_rejects_shape_mismatch(small_resnet):
     checkpoint = checkpoint_from_model(small_resnet)
     wider = dataclasses.replace(checkpoint, width=8)

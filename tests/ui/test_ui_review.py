@@ -294,6 +294,7 @@ def test_a_tally_is_stored_as_manual_counts_with_zeros(review_client, review_db)
     "change, status",
     [
         ({"line_id": "nowhere"}, 400),
+        ({"line_id": ["count_line"]}, 400),  # not a string (unhashable: was a 500)
         ({"directions": ["up"]}, 400),
         ({"directions": []}, 400),
         ({"directions": ["eastbound", "eastbound"]}, 400),
