@@ -59,7 +59,7 @@ def prefetched(source: Iterator[T], depth: int, name: str = "prefetch") -> Gener
                 if not put(item):
                     return
             put(_END)
-        except Exception as exc:  # noqa: BLE001 - handed to the consumer, which re-raises it
+        except Exception as exc:  # any failure is handed to the consumer, which re-raises it
             put(_Failure(exc))
         finally:
             close = getattr(source, "close", None)

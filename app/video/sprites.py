@@ -47,8 +47,8 @@ def _paint(rng: np.random.Generator) -> Color:
     """A plausible body colour: often white, silver, grey or black, otherwise any hue."""
     if rng.random() < 0.45:
         grey = int(np.clip(rng.choice([245, 200, 150, 90, 35]) + rng.normal(0, 8), 0, 255))
-        tint = rng.integers(-6, 7, 3)
-        return tuple(int(np.clip(grey + t, 0, 255)) for t in tint)  # type: ignore[return-value]
+        b, g, r = (int(np.clip(grey + t, 0, 255)) for t in rng.integers(-6, 7, 3))
+        return b, g, r
     return _hsv(rng.uniform(0, 180), rng.uniform(110, 255), rng.uniform(90, 235))
 
 
@@ -93,7 +93,8 @@ class _Canvas:
 
 
 def _darker(color: Color, factor: float = 0.6) -> Color:
-    return tuple(int(c * factor) for c in color)  # type: ignore[return-value]
+    b, g, r = color
+    return int(b * factor), int(g * factor), int(r * factor)
 
 
 HEADLIGHT, TAILLIGHT = (200, 240, 255), (30, 30, 210)
