@@ -195,7 +195,9 @@ def test_min_conf_below_low_conf_is_refused_naming_the_key(tmp_path, setting, fi
     with pytest.raises(ConfigError) as info:
         load_job(job)
     assert str(info.value).startswith(f"{job}: {field}: ") and "low_conf must be at most min_conf" in str(info.value)
-    assert load_job(None, {"tracker": {"low_conf": 1.0, "min_conf": 0.3}}).tracker.association.low_conf == 1.0  # 1: pass off
+    assert (
+        load_job(None, {"tracker": {"low_conf": 1.0, "min_conf": 0.3}}).tracker.association.low_conf == 1.0
+    )  # 1: pass off
 
 
 def test_command_line_settings_are_typed_values_checked_by_the_job_files_rules(tmp_path, monkeypatch):

@@ -8,8 +8,9 @@ layout (torch's channels-last maps are strided views). Decoding all 15,120 rows 
 graph (sigmoid over 85 channels, the box equations, the permute to rows) took ONNX Runtime 24.9 ms per frame
 where the graph without it takes 22.4 ms (its profile, 2-core AVX2 CPU, batches of 8). :func:`candidate_rows`
 takes the sigmoid of the objectness channel alone and decodes the few hundred cells above the confidence
-threshold, the only rows that can become detections (confidence = objectness x class probability). :func:`decode_all` gives every row, ``(B, N, 5 + nc)``, as the reference
-YOLOv5's eval output does, for the raw-output comparisons with it.
+threshold, the only rows that can become detections (confidence = objectness x class probability).
+:func:`decode_all` gives every row, ``(B, N, 5 + nc)``, as the reference YOLOv5's eval output does, for the
+raw-output comparisons with it.
 
 Rows are ordered level, anchor, row, column within each image, as in YOLOv5's output, so NMS sees the same order
 either way; the arithmetic is float32, in YOLOv5's order of operations.
@@ -19,9 +20,13 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.special import expit
+
+if TYPE_CHECKING:  # decoding runs without torch (the ONNX Runtime path); only HeadGeometry.of reads a module
+    from app.detect.head import Detect
 
 
 @dataclass(frozen=True)
@@ -43,7 +48,7 @@ class HeadGeometry:
         return 5 + self.nc
 
     @classmethod
-    def of(cls, head) -> HeadGeometry:
+    def of(cls, head: Detect) -> HeadGeometry:
         """The geometry of an :class:`app.detect.head.Detect` module."""
         return cls(head.anchors.detach().float().cpu().numpy(), tuple(head.strides), head.nc)
 
@@ -92,7 +97,9 @@ def _per_anchor(maps: list[np.ndarray], geometry: HeadGeometry) -> list[np.ndarr
     return [m.reshape(m.shape[0], geometry.na, geometry.no, *m.shape[2:]) for m in maps]
 
 
-def _decode(logits: np.ndarray, geometry: HeadGeometry, level: int, anchor, y, x) -> np.ndarray:
+def _decode(
+    logits: np.ndarray, geometry: HeadGeometry, level: int, anchor: np.ndarray, y: np.ndarray, x: np.ndarray
+) -> np.ndarray:
     """Rows ``(K, 5 + nc)`` of logits at cells (``anchor``, ``y``, ``x``) of ``level`` -> boxes in input pixels
     and probabilities, by YOLOv5's equations: cell offset in (-0.5, 1.5), size up to 4x the anchor."""
     rows = expit(logits.astype(np.float32, copy=False))

@@ -16,6 +16,7 @@ import pickle
 import zipfile
 from collections import OrderedDict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -32,20 +33,20 @@ class StandInModule:
 
     qualname = "?"
 
-    def __init__(self, *args, **kwargs) -> None:
+    def __init__(self, *args: object, **kwargs: object) -> None:
         self.state: dict = {}
 
-    def __setstate__(self, state) -> None:
+    def __setstate__(self, state: object) -> None:
         self.state = state if isinstance(state, dict) else {}
 
 
 class Inert:
     """Replacement for harmless metadata objects (numpy scalars in ``best_fitness``): ignores all it is given."""
 
-    def __init__(self, *args, **kwargs) -> None:
+    def __init__(self, *args: object, **kwargs: object) -> None:
         pass
 
-    def __setstate__(self, state) -> None:
+    def __setstate__(self, state: object) -> None:
         pass
 
 
@@ -129,7 +130,7 @@ class RestrictedUnpickler(pickle.Unpickler):
         self.prefix = prefix
         self.storages: dict[str, torch.Tensor] = {}
 
-    def find_class(self, module: str, name: str):
+    def find_class(self, module: str, name: str) -> object:
         try:
             return _ALLOWED[(module, name)]
         except KeyError:
@@ -184,8 +185,9 @@ def module_tensors(module: StandInModule, prefix: str = "") -> dict[str, torch.T
     return tensors
 
 
-def batchnorm_eps(module: StandInModule) -> set[float]:
-    """The distinct ``eps`` of every BatchNorm2d in a stand-in tree (YOLOv5 uses 1e-3 throughout)."""
+def batchnorm_eps(module: StandInModule) -> set[float | None]:
+    """The distinct ``eps`` of every BatchNorm2d in a stand-in tree (YOLOv5 uses 1e-3 throughout; None for one
+    saved without)."""
     found = {module.state.get("eps")} if module.qualname.endswith("BatchNorm2d") else set()
     for child in (module.state.get("_modules") or {}).values():
         if isinstance(child, StandInModule):
@@ -193,7 +195,7 @@ def batchnorm_eps(module: StandInModule) -> set[float]:
     return found
 
 
-def _normalise_row(row) -> Layer:
+def _normalise_row(row: list[Any]) -> Layer:
     """A yaml row ``[from, number, module, args]`` in our table's terms, for comparison with ours."""
     source, repeats, block, args = row
     block = str(block).replace("nn.", "")

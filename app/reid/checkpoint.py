@@ -17,15 +17,15 @@ import torch
 
 from app.common.checkpoint_io import format_payload, load_format_checkpoint, save_plain_checkpoint
 from app.errors import WeightsError
-from app.reid.crops import IMAGENET_MEAN, IMAGENET_STD
+from app.reid.crops import IMAGENET_MEAN, IMAGENET_STD, rgb_triple
 from app.reid.deepsort_cnn import DeepSortCNN
-from app.reid.network import ReidNet
+from app.reid.network import ReidNet, ReidNetClass
 from app.reid.resnet36 import ResNet36
 
 FORMAT = "traffic-job-embedder"
 FORMAT_VERSION = 1
 
-ARCHITECTURES: dict[str, type[ResNet36] | type[DeepSortCNN]] = {"resnet36": ResNet36, "cnn": DeepSortCNN}
+ARCHITECTURES: dict[str, ReidNetClass] = {"resnet36": ResNet36, "cnn": DeepSortCNN}
 """Architecture name (as in ``tracker.reid``) -> network class; its constructor takes ``width`` and ``dim``."""
 
 
@@ -72,11 +72,6 @@ def save_checkpoint(checkpoint: EmbedderCheckpoint, path: Path) -> Path:
     return save_plain_checkpoint(payload, path)
 
 
-def _rgb(values: list[float]) -> tuple[float, float, float]:
-    red, green, blue = (float(v) for v in values)
-    return red, green, blue
-
-
 def read_checkpoint(path: Path) -> EmbedderCheckpoint:
     """Our embedder checkpoint from ``path``; WeightsError (one line, naming the file) for anything else."""
     path = Path(path)
@@ -88,8 +83,8 @@ def read_checkpoint(path: Path) -> EmbedderCheckpoint:
             dim=int(payload["dim"]),
             input_hw=(int(payload["input_hw"][0]), int(payload["input_hw"][1])),
             state_dict=dict(payload["state_dict"]),
-            mean=_rgb(payload["mean"]),
-            std=_rgb(payload["std"]),
+            mean=rgb_triple(payload["mean"]),
+            std=rgb_triple(payload["std"]),
             metadata=dict(payload.get("metadata", {})),
         )
     except (KeyError, TypeError, ValueError, IndexError) as exc:

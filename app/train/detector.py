@@ -28,6 +28,7 @@ import csv
 import math
 import pickle
 import time
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from itertools import islice
 from pathlib import Path
@@ -87,6 +88,7 @@ def make_optimizer(model: nn.Module, hyper: Hyper, batch: int) -> torch.optim.Op
             else:
                 decayed.append(param)
     lr = hyper.base_lr
+    optimizer: torch.optim.Optimizer
     if hyper.optimizer == "SGD":
         optimizer = torch.optim.SGD(biases, lr=lr, momentum=hyper.momentum, nesterov=True)
     elif hyper.optimizer == "AdamW":
@@ -193,7 +195,12 @@ def train_detector(
     )
     loss_fn = YoloLoss(net.head, img_size, gains)
     best_path, last_path = out_dir / "best.pt", out_dir / "last.pt"
-    metadata = {"data": str(data.source), "trained_from": trained_from, "init": init, "epochs": epochs}
+    metadata: dict[str, str | int | float] = {
+        "data": str(data.source),
+        "trained_from": trained_from,
+        "init": init,
+        "epochs": epochs,
+    }
 
     for epoch in range(start_epoch, epochs):
         started = time.time()
@@ -229,9 +236,12 @@ def train_detector(
         )
         m = result["mean"]
         fitness = 0.1 * m["ap50"] + 0.9 * m["ap50_95"]
+        box_loss, obj_loss, cls_loss = (float(v) for v in mean)
         record = EpochRecord(
             epoch + 1,
-            *(float(v) for v in mean),
+            box_loss,
+            obj_loss,
+            cls_loss,
             lr,
             m["precision"],
             m["recall"],
@@ -266,12 +276,12 @@ def train_detector(
 
 def _train_epoch(
     net: YoloV5,
-    ema: ModelEMA,
+    ema: ModelEMA[YoloV5],
     optimizer: torch.optim.Optimizer,
     scaler: torch.amp.GradScaler,
     loss_fn: YoloLoss,
     schedule: Schedule,
-    batches,
+    batches: Iterable[tuple[torch.Tensor, torch.Tensor]],
     epoch: int,
     batches_per_epoch: int,
     device: torch.device,
@@ -308,7 +318,7 @@ def _train_epoch(
 def _save_state(
     out_dir: Path,
     net: YoloV5,
-    ema: ModelEMA,
+    ema: ModelEMA[YoloV5],
     optimizer: torch.optim.Optimizer,
     scaler: torch.amp.GradScaler,
     epoch: int,

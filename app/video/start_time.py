@@ -102,17 +102,21 @@ def _read_sidecar(path: Path) -> _Sidecar:
         text = recorded_at.strip()
         text = text[:-1] + "+00:00" if text[-1:] in ("Z", "z") else text
         try:
-            recorded_at = _to_naive_utc(datetime.fromisoformat(text))
+            start = _to_naive_utc(datetime.fromisoformat(text))
         except ValueError as exc:
             raise ConfigError(f"{path}: field 'recorded_at' is not an ISO-8601 time: {recorded_at[:40]!r}") from exc
-    return _Sidecar(camera.strip() if camera else None, recorded_at)
+    else:
+        start = None
+    return _Sidecar(camera.strip() if camera else None, start)
 
 
 def _from_filename(path: Path, inputs: InputConfig) -> tuple[str | None, datetime | None]:
     try:
         pattern = re.compile(inputs.camera_pattern)
     except re.error as exc:
-        raise ConfigError(f"inputs.camera_pattern: invalid regular expression {inputs.camera_pattern!r}: {exc}")
+        raise ConfigError(
+            f"inputs.camera_pattern: invalid regular expression {inputs.camera_pattern!r}: {exc}"
+        ) from exc
     match = pattern.search(path.stem)
     if match is None:
         return None, None

@@ -123,8 +123,8 @@ def run_benchmark(args) -> dict:
     torch.set_num_threads(args.threads)
     from app.detect.backends import TorchBackend
     from app.detect.decode import candidate_rows
-    from app.detect.detector import cpu_has_bf16
     from app.detect.onnx_backend import OnnxBackend
+    from app.detect.runtime import cpu_has_bf16
 
     bf16 = cpu_has_bf16() and "ONEDNN_MAX_CPU_ISA" not in os.environ  # capped: no bfloat16 contender
     from app.detect.onnx_export import export_model_onnx
@@ -166,10 +166,10 @@ def run_benchmark(args) -> dict:
                 x = x1.repeat(batch, 1, 1, 1)
                 x_np = x.numpy()
                 ours = {"ours_torch": torch_backend, "ours_onnxruntime": onnx_backend, "ours_torch_bf16": bf16_backend}
-                contenders = {"reference": lambda: reference(x)}
+                contenders = {"reference": lambda reference=reference, x=x: reference(x)}
                 for name, backend in ours.items():
                     if backend is not None:
-                        contenders[name] = lambda b=backend: candidate_rows(b.maps(x_np), b.geometry, 0.25)
+                        contenders[name] = lambda b=backend, x_np=x_np: candidate_rows(b.maps(x_np), b.geometry, 0.25)
                 times = {name: [] for name in contenders}
                 with torch.inference_mode():
                     for fn in contenders.values():  # warm-up: allocator, oneDNN primitive caches, ORT arenas
