@@ -9,23 +9,29 @@ or this project's own stored tracks), call :mod:`app.reid` or :mod:`app.evaluate
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from app.cli_common import emit, reports_errors
 from app.errors import ConfigError, VideoError
 
+if TYPE_CHECKING:
+    from app.reid.dataset import CropSet
+    from app.reid.embedder import OnnxEmbedder, TorchEmbedder
+
 _PATH = click.Path(path_type=Path)
 _FILE = click.Path(exists=True, dir_okay=False, path_type=Path)
 _FOLDER = click.Path(exists=True, file_okay=False, path_type=Path)
 
 
-def _mot_option(help_text: str):
+def _mot_option(help_text: str) -> Callable[[Any], Any]:
     return click.option("--mot", "mot", type=(_FILE, _FILE), multiple=True, metavar="VIDEO GT", help=help_text)
 
 
-def _db_crops(database: Path, min_points: int, min_conf: float, per_id: int | None):
+def _db_crops(database: Path, min_points: int, min_conf: float, per_id: int | None) -> CropSet:
     """Crops of the confident, long tracks of every done video in ``database`` (source (c) of ``reid train``).
 
     Videos whose file is no longer at ``videos.path`` are skipped with a warning.
@@ -58,7 +64,7 @@ def _gather_crops(
     min_conf: float,
     per_id: int | None,
     min_visibility: float,
-):
+) -> CropSet:
     """One CropSet from every source given, identities kept apart per clip, folder and video."""
     from app.reid.dataset import CropSet, crops_from_sources
 
@@ -181,7 +187,7 @@ def reid_train(
     emit(as_json, payload, text)
 
 
-def _parse_reid(kind: str, weights: Path | None):
+def _parse_reid(kind: str, weights: Path | None) -> TorchEmbedder | OnnxEmbedder:
     """The embedder ``--reid`` names, or a one-line usage error."""
     from app.reid.embedder import load_embedder
 
@@ -190,7 +196,9 @@ def _parse_reid(kind: str, weights: Path | None):
             raise ConfigError(f"--reid {kind} needs --weights W (an embedder checkpoint)")
     elif not kind.startswith("onnx:") or kind == "onnx:":
         raise ConfigError(f"--reid: {kind!r} is not resnet36, cnn or onnx:PATH")
-    return load_embedder(kind, weights)
+    embedder = load_embedder(kind, weights)
+    assert embedder is not None, "only tracker.reid = none loads no embedder"
+    return embedder
 
 
 @reid.command("eval")

@@ -130,7 +130,9 @@ def _concatenate(parts: list[MotRows]) -> MotRows:
     )
 
 
-def write_mot(path: Path, frame, ids, xyxy, score, cls) -> None:
+def write_mot(
+    path: Path, frame: np.ndarray, ids: np.ndarray, xyxy: np.ndarray, score: np.ndarray, cls: np.ndarray
+) -> None:
     """Write rows as ``frame,id,x,y,w,h,score,class,-1,-1`` sorted by frame then id (frames 1-based)."""
     frame = np.asarray(frame, np.int64)
     ids = np.asarray(ids, np.int64)
