@@ -146,7 +146,7 @@ def saoyan(tmp: Path) -> dict:
 def demo(tmp: Path) -> dict:
     out = tmp / "demo"
     figures = json.loads(traffic_job("demo", "--out", str(out), "--json", "--quiet"))
-    for volatile in ("database", "out_dir"):
+    for volatile in ("database", "out_dir", "wall_s"):
         figures.pop(volatile, None)
     return {
         "figures": figures,
