@@ -157,10 +157,10 @@ def process(
     report = process_videos(config, list(videos), sys.argv, progress=not quiet)
     rows = [
         {
-            "video": str(o.path),
+            "video": str(o.video.path),
             "status": o.status,
             "tracks": o.tracks,
-            "frames": o.frames,
+            "frames": o.video.frames_decoded or 0,
             "wall_s": round(o.wall_s, 3),
             "error": o.error,
             "seconds": {stage: round(v, 4) for stage, v in o.seconds.items()},
@@ -419,13 +419,19 @@ def analyze(
 
     config = load_job(job_file)
     results = analyze_stored(database, zones_dir, config.analytics, camera, progress=not quiet)
-    payload = [r.__dict__ for r in results]
+    payload = [
+        {"video_id": r.video.video_id, "camera_id": r.video.camera_id, "path": str(r.video.path)}
+        | {"crossings": r.crossings, "visits": r.visits, "movements": r.movements, "skipped": r.error}
+        for r in results
+    ]
     lines = [f"{'video':<48} {'camera':<12} {'crossings':>9} {'visits':>7} {'movements':>9}"]
     for r in results:
         counts = (r.crossings, r.visits, r.movements) if r.crossings >= 0 else ("-", "-", "-")
-        lines.append(f"{Path(r.path).name[:48]:<48} {r.camera_id:<12} {counts[0]:>9} {counts[1]:>7} {counts[2]:>9}")
-        lines += [f"    skipped: {r.skipped}"] if r.skipped else []
-    skipped = sum(1 for r in results if r.skipped)
+        lines.append(
+            f"{r.video.path.name[:48]:<48} {r.video.camera_id:<12} {counts[0]:>9} {counts[1]:>7} {counts[2]:>9}"
+        )
+        lines += [f"    skipped: {r.error}"] if r.error else []
+    skipped = sum(1 for r in results if r.error)
     lines.append(f"{len(results) - skipped} video(s) reanalysed" + (f", {skipped} skipped" if skipped else ""))
     _emit(as_json, payload, "\n".join(lines))
 
@@ -640,7 +646,7 @@ def db_import_tracks(
     result = import_tracks(database, mot_file, camera, fps, when, zones_dir, AnalyticsConfig())
     click.echo(
         f"{mot_file}: {result.tracks} tracks, {result.points} points, {result.crossings} crossings "
-        f"-> {database} (video_id {result.video_id})"
+        f"-> {database} (video_id {result.video.video_id})"
     )
 
 

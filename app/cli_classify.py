@@ -268,11 +268,15 @@ def classify_apply(
     results = apply_classifier(database, classifier, videos_dir, zones_dir, config.analytics, min_confidence, camera)
     lines = [f"{'video':<40} {'status':<8} {'changed':>7}  tracks per class after"]
     for r in results:
-        after = ", ".join(f"{c} {n}" for c, n in sorted(r.after.items()))
+        after = ", ".join(f"{c} {n}" for c, n in sorted(r.classes_after.items()))
         lines.append(
-            f"{Path(r.path).name[:40]:<40} {r.status:<8} {r.changed:>7}  {after}{'  (' + r.reason + ')' if r.reason else ''}"
+            f"{r.video.path.name[:40]:<40} {r.status:<8} {r.changed:>7}  {after}{'  (' + r.error + ')' if r.error else ''}"
         )
     done = sum(r.status == "done" for r in results)
     lines.append(f"{done} of {len(results)} video(s) re-classed")
-    payload = [r.__dict__ for r in results]
+    payload = [
+        {"video_id": r.video.video_id, "path": str(r.video.path), "status": r.status, "before": r.classes_before}
+        | {"after": r.classes_after, "changed": r.changed, "reason": r.error}
+        for r in results
+    ]
     emit(as_json, payload, "\n".join(lines))

@@ -1,12 +1,19 @@
-"""Values that cross stage boundaries: small frozen dataclasses of numpy arrays.
+"""Values that cross stage boundaries: small frozen dataclasses of numpy arrays, and the one :class:`Video`.
 
 Coordinates are pixels of the source frame, boxes are ``(x1, y1, x2, y2)`` with ``x2 > x1`` and ``y2 > y1``;
 times are seconds; class ids index :data:`app.CLASS_NAMES` (``-1`` when unknown).
+
+:class:`Video` and :class:`VideoStatus` live here, below every stage, because three layers fill or read the same
+value: ``video`` (the reader's stream facts, the start time's origin), ``store`` (the ``videos`` row) and ``job``
+(which carries it from planning to landing, see :mod:`app.job.lifecycle`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from datetime import UTC, datetime
+from enum import StrEnum
+from pathlib import Path
 
 import numpy as np
 
@@ -203,3 +210,102 @@ class TrackSummary:
             n_points=n.astype(np.int64),
             mean_conf=mean_conf.astype(np.float32),
         )
+
+
+class VideoStatus(StrEnum):
+    """What became of a video. The first three are what ``videos.status`` stores (the strings users' SQL reads);
+    the last three are what a run did with a video whose stored state it left alone."""
+
+    PROCESSING = "processing"
+    """Claimed by a live process (``owner_pid``/``owner_host``); its earlier rows, if any, are still there."""
+    DONE = "done"
+    """Its rows are stored (a done video whose points ``db prune`` deleted has ``points_pruned_at`` set)."""
+    FAILED = "failed"
+    """It has an error and no rows."""
+    REANALYSED = "re-analysed"
+    """Done before; its events were recomputed from its stored tracks."""
+    SKIPPED = "skipped"
+    """Done before with the same model and config, or left as it was for a reason given with it."""
+    BUSY = "busy"
+    """Another live run is processing it."""
+
+
+def video_id_for(sha256: str) -> int:
+    """The video id of a file: its SHA-256's first 15 hex digits as an integer (< 2**60, fits BIGINT).
+
+    >>> video_id_for("00000000000000f" + "0" * 49)
+    15
+    """
+    if len(sha256) < 15:
+        raise ValueError(f"not a SHA-256 hex digest: {sha256!r}")
+    return int(sha256[:15], 16)
+
+
+STREAM_FACTS = ("fps", "frame_count", "width", "height", "fourcc", "frames_decoded")
+"""The fields of :class:`Video` that reading the file tells (the rest is known before it is opened)."""
+
+
+@dataclass(frozen=True)
+class Video:
+    """One video file, from discovery to the ``videos`` row: its identity, origin, stream facts and the hashes
+    its rows depend on. Each step of its life fills in more (``dataclasses.replace``); nothing else describes a
+    video. A stream fact is added here, in :data:`STREAM_FACTS` and in :func:`app.video.reader.probe`: the shard
+    manifest and the ``videos`` row (a column of the same name) carry it on their own.
+
+    Origin (:func:`app.video.start_time.video_origin`): ``camera_id``; ``recorded_at``, the naive UTC start of
+    the recording (frame 0; an aware time is converted); ``start_source``, where it came from (filename, sidecar,
+    mtime; unknown for a video that failed before, import for imported tracks).
+    Identity: ``sha256`` of the content, ``video_id`` (:func:`video_id_for` of it, derived when left 0; a row read
+    back without its hash gives the id alone) and ``size_bytes``.
+    Stream (:func:`app.video.reader.probe`): ``fps`` (> 0), ``frame_count`` (the container's, may be off by a
+    frame or two), ``width`` and ``height`` in pixels, ``fourcc`` (``MJPG``, ``h264``); 0 (or "") until the file
+    is probed, stored as NULL. ``frames_decoded``: frames the analysis actually decoded.
+    Processing: ``model_sha256`` and ``config_hash``, what its tracks depend on; ``analytics_hash``, what its
+    events depend on besides (camera file, analytics settings); ``owner_pid``/``owner_host``, the process that
+    claims it (None: the calling process).
+    """
+
+    path: Path
+    video_id: int = 0
+    camera_id: str = ""
+    recorded_at: datetime | None = None
+    start_source: str = ""
+    sha256: str = ""
+    size_bytes: int | None = None
+    fps: float = 0.0
+    frame_count: int = 0
+    width: int = 0
+    height: int = 0
+    fourcc: str = ""
+    frames_decoded: int | None = None
+    model_sha256: str = ""
+    config_hash: str = ""
+    analytics_hash: str = ""
+    owner_pid: int | None = None
+    owner_host: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "path", Path(self.path))
+        if not self.video_id and self.sha256:
+            object.__setattr__(self, "video_id", video_id_for(self.sha256))
+        moment = self.recorded_at
+        if moment is not None and moment.tzinfo is not None:
+            object.__setattr__(self, "recorded_at", moment.astimezone(UTC).replace(tzinfo=None))
+
+    @property
+    def duration_s(self) -> float:
+        """``frame_count / fps`` of a probed video (ValueError before it is probed)."""
+        if not self.fps:
+            raise ValueError(f"{self.path}: not probed yet, its duration is unknown")
+        return self.frame_count / self.fps
+
+    @property
+    def start(self) -> datetime:
+        """``recorded_at``, which every video past planning has (ValueError before)."""
+        if self.recorded_at is None:
+            raise ValueError(f"{self.path}: its recording start is not known yet")
+        return self.recorded_at
+
+    def with_stream(self, other: Video) -> Video:
+        """A copy with the stream facts of ``other`` (the same file probed, or a shard's video)."""
+        return replace(self, **{name: getattr(other, name) for name in STREAM_FACTS})

@@ -37,7 +37,6 @@ def test_a_video_in_windows_stores_the_rows_of_one_piece(tmp_path) -> None:
     config = load_job(job, {"detector": {"detections_dir": str(dets)}})
     parts = []
     analyse_video(
-        files.video,
         probe(files.video),
         DetectorSource(config).for_video(files.video),
         config,

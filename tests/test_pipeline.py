@@ -17,8 +17,9 @@ from app.common.files import file_sha256
 from app.common.motfile import read_mot, rows_from_points
 from app.evaluate.mot import evaluate_sequence
 from app.job.demo import count_error
-from app.store import queries, results, video_id_for
+from app.store import queries, results
 from app.store.database import Database
+from app.values import video_id_for
 from app.video.scene import SceneSpec
 from app.video.synthetic import noisy_detections, render_scene
 

@@ -24,8 +24,9 @@ from app.config import load_job
 from app.errors import ConfigError
 from app.evaluate.mot import evaluate_sequence
 from app.job.driver import process_videos
-from app.store import queries, results, video_id_for
+from app.store import queries, results
 from app.store.database import Database
+from app.values import video_id_for
 from app.video.scene import SceneSpec
 from app.video.synthetic import noisy_detections, render_scene
 

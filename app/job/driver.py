@@ -29,11 +29,12 @@ import sys
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from app import __version__
-from app.analytics.zones import zones_hash
+from app.analytics.zones import CameraZones, zones_hash
 from app.common.files import FileHashes
 from app.common.processes import owner_alive, process_token
 from app.common.progress import progress as progress_bar
@@ -44,9 +45,10 @@ from app.errors import ConfigError, DatabaseError, InputFormatError, WeightsErro
 from app.job.cameras import store_camera
 from app.job.executors import Executor, make_executor
 from app.job.interrupts import Interrupts, RunAborted
-from app.job.plan import PlannedVideo, discover_videos, distinct_files, path_key, plan_videos, video_record
+from app.job.lifecycle import VideoOutcome
+from app.job.plan import Planned, discover_videos, distinct_files, identified, path_key, plan_videos, planned_video
 from app.job.reanalysis import PointsPrunedError, reanalyse_video, video_frame_size
-from app.job.shards import Shard, delete_shard, read_shard, remove_stale_temporaries
+from app.job.shards import Shard, ShardTable, delete_shard, read_shard, remove_stale_temporaries, shard_location
 from app.job.video_pipeline import (
     DetectorSource,
     detection_region,
@@ -54,33 +56,12 @@ from app.job.video_pipeline import (
     load_embedder,
     load_type_classifier,
 )
-from app.job.worker import TaskOutcome, VideoTask, prime_worker_cache
+from app.job.worker import WorkerSettings, prime_worker_cache
 from app.store import manifest, migrate, queries, results
 from app.store.database import Database
-from app.store.manifest import VideoRecord
+from app.values import Video, VideoStatus
 
-
-@dataclass
-class VideoOutcome:
-    """What a run did with one video. ``error`` says why it failed, or who holds a busy one."""
-
-    path: Path
-    status: str  # done | re-analysed (events recomputed from stored tracks) | skipped (done before, same model
-    # and config) | busy (another run has it) | failed
-    tracks: int = 0
-    frames: int = 0
-    crossings: int = 0
-    """Line crossings of a re-analysed video (the others report tracks and frames)."""
-    wall_s: float = 0.0
-    error: str = ""
-    resumed: bool = False
-    """Done from a result shard an earlier, killed run had finished in staging (not recomputed)."""
-    seconds: dict[str, float] = field(default_factory=dict)
-    """Wall seconds per stage of a done video: the worker's (:class:`app.job.video_pipeline.VideoResult`, plus
-    ``tables``: building its Arrow tables, and ``wall``: the whole task) and ``database``: storing them."""
-
-
-DONE = ("done", "re-analysed")
+DONE = (VideoStatus.DONE, VideoStatus.REANALYSED)
 """Outcomes that leave a video's rows current."""
 
 
@@ -107,7 +88,7 @@ class RunReport:
 
     @property
     def failed(self) -> int:
-        return self.count("failed")
+        return self.count(VideoStatus.FAILED)
 
     @property
     def status(self) -> str:
@@ -155,10 +136,11 @@ def process_videos(
     if not videos:
         folders = ", ".join(map(str, paths or config.inputs.folders)) or "(no input folder)"
         raise ConfigError(f"no video matching {', '.join(config.inputs.patterns)} under {folders}")
-    planned, same_files = distinct_files(plan_videos(config, videos))
+    found, zones_of = plan_videos(config, videos)
+    planned, same_files = distinct_files(found)
     for item, kept in same_files:
-        log(f"{item.path}: the same file as {kept}, processed once under that name")
-    _note_videos_without_camera(config, planned, log)
+        log(f"{planned_video(item).path}: the same file as {kept}, processed once under that name")
+    _note_videos_without_camera(config, planned, zones_of, log)
     if config.detector.detections_dir is None:
         try:
             check_weights_file(config.detector.weights)
@@ -171,7 +153,7 @@ def process_videos(
             raise WeightsError(f"{config.source}: classifier.type_classifier: {exc}") from exc
     db = Database(config.database, lock_timeout_s=config.lock_timeout_s)
     hashes = FileHashes()
-    if _needs_models(config, planned, hashes, db):
+    if _needs_models(config, planned, zones_of, hashes, db):
         _load_models(config, log)
     staging = scale.staging or f"{Path(config.database).resolve()}.staging"
     uses_gpu = config.detector.detections_dir is None and str(config.detector.device).startswith("cuda")
@@ -184,7 +166,7 @@ def process_videos(
                 _clean_up_dead_runs(db, log)
                 remove_stale_temporaries(staging, owner_alive)
                 run_id = db.run(manifest.begin_run, argv, config.to_json(), __version__, _this_process())
-            job = _BatchRun(config, db, run_id, staging, interrupts, progress, log, hashes)
+            job = _BatchRun(config, zones_of, db, run_id, staging, interrupts, progress, log, hashes)
             outcomes: list[VideoOutcome] = []
 
             def handled(outcome: VideoOutcome) -> None:
@@ -215,7 +197,7 @@ def process_videos(
                     report.status,
                     report.count(*DONE),
                     report.failed,
-                    report.count("skipped", "busy"),
+                    report.count(VideoStatus.SKIPPED, VideoStatus.BUSY),
                 )
             finished = not stopped_early
     finally:
@@ -226,20 +208,26 @@ def process_videos(
     return report
 
 
-def _needs_models(config: JobConfig, planned: list[PlannedVideo], hashes: FileHashes, db: Database) -> bool:
+def _needs_models(
+    config: JobConfig,
+    planned: list[Planned],
+    zones_of: dict[str, CameraZones | None],
+    hashes: FileHashes,
+    db: Database,
+) -> bool:
     """Whether some planned video may have to be detected and tracked: one the database does not hold done with
     the same model and tracking settings (every one, with ``force``). Only reads: a rerun whose videos are all
     done, or only re-analysed, never loads a model (nor imports torch). The claims decide again, per video."""
     candidates: list[tuple[str, str, str]] = []
     for item in planned:
-        if item.problem:
+        if isinstance(item, VideoOutcome):
             continue  # it fails before it is claimed
         try:
             sha256 = hashes.sha256(item.path)
             model_sha256 = detector_sha256(config, item.path, hashes.sha256)
         except (OSError, InputFormatError):
             continue  # fails alone when claimed
-        region = detection_region(config, item.zones)
+        region = detection_region(config, zones_of[item.camera_id])
         fractions = region.as_tuple() if region is not None else None
         candidates.append((sha256, model_sha256, config.tracking_hash(fractions)))
     if not candidates:
@@ -252,7 +240,7 @@ def _needs_models(config: JobConfig, planned: list[PlannedVideo], hashes: FileHa
             return True  # a new or not yet migrated database: nothing in it is done
         for sha256, model_sha256, config_hash in candidates:
             known = manifest.lookup_video(connection, sha256)
-            done = known is not None and known["status"] == "done"
+            done = known is not None and known["status"] == VideoStatus.DONE
             if not (done and (known["model_sha256"], known["config_hash"]) == (model_sha256, config_hash)):
                 return True
     return False
@@ -288,15 +276,17 @@ def outcome_line(outcome: VideoOutcome) -> str:
     """How one video ended, as the one line a log without a terminal gets for it: its path, status, then frames,
     tracks and seconds (done), crossings (re-analysed) or the error (failed, busy)."""
     seconds = f"{outcome.wall_s:.1f} s" if outcome.wall_s >= 10 else f"{outcome.wall_s:.2f} s"
-    if outcome.status == "done":
+    path = outcome.video.path
+    if outcome.status == VideoStatus.DONE:
         resumed = ", from the shard a killed run left" if outcome.resumed else ""
-        return f"{outcome.path}: done, {outcome.frames} frames, {outcome.tracks} tracks, {seconds}{resumed}"
-    if outcome.status == "re-analysed":
-        return f"{outcome.path}: re-analysed (events from stored tracks), {outcome.crossings} crossings, {seconds}"
-    if outcome.status == "skipped":
-        return f"{outcome.path}: skipped (done before with the same model and config), {seconds}"
-    reason = outcome.error.removeprefix(f"{outcome.path}: ")  # errors name their file already
-    return f"{outcome.path}: {outcome.status} after {seconds}: {reason}"
+        frames = outcome.video.frames_decoded or 0
+        return f"{path}: done, {frames} frames, {outcome.tracks} tracks, {seconds}{resumed}"
+    if outcome.status == VideoStatus.REANALYSED:
+        return f"{path}: re-analysed (events from stored tracks), {outcome.crossings} crossings, {seconds}"
+    if outcome.status == VideoStatus.SKIPPED:
+        return f"{path}: skipped (done before with the same model and config), {seconds}"
+    reason = outcome.error.removeprefix(f"{path}: ")  # errors name their file already
+    return f"{path}: {outcome.status} after {seconds}: {reason}"
 
 
 def _this_process() -> tuple[int, str, str | None]:
@@ -304,14 +294,16 @@ def _this_process() -> tuple[int, str, str | None]:
     return os.getpid(), socket.gethostname(), process_token(os.getpid())
 
 
-def _note_videos_without_camera(config: JobConfig, planned: list[PlannedVideo], log: Callable[[str], None]) -> None:
+def _note_videos_without_camera(
+    config: JobConfig, planned: list[Planned], zones_of: dict[str, CameraZones | None], log: Callable[[str], None]
+) -> None:
     """Say once which videos nothing will be counted in: no camera from their name or a sidecar, so they go to
     ``input.default_camera``, which has no camera file."""
     default = config.inputs.default_camera
     lost = [
         item.path.name
         for item in planned
-        if item.origin is not None and item.origin.camera_id == default and item.zones is None
+        if isinstance(item, Video) and item.camera_id == default and zones_of[item.camera_id] is None
     ]
     if lost:
         shown = ", ".join(lost[:5]) + (f" and {len(lost) - 5} more" if len(lost) > 5 else "")
@@ -348,20 +340,15 @@ def _finish_quietly(db: Database, run_id: int, outcomes: list[VideoOutcome], int
                 "failed",
                 report.count(*DONE),
                 report.failed,
-                report.count("skipped", "busy"),
+                report.count(VideoStatus.SKIPPED, VideoStatus.BUSY),
             )
     except Exception:  # noqa: BLE001 - the original error is the one to report
         pass
 
 
-@dataclass
-class _Claimed:
-    """A video this run claimed: the task it hands to the executor, and what undoes the claim."""
-
-    task: VideoTask
-    previous: dict | None
-    """The video's row before the claim (a done result comes back if the run is interrupted)."""
-    started: float
+_Claimed = tuple[Video, dict[str, Any] | None, float]
+"""A video this run claimed, its row before the claim (a done result comes back if the run is interrupted), and
+when its handling started."""
 
 
 class _BatchRun:
@@ -371,6 +358,7 @@ class _BatchRun:
     def __init__(
         self,
         config: JobConfig,
+        zones_of: dict[str, CameraZones | None],
         db: Database,
         run_id: int,
         staging: str,
@@ -380,18 +368,20 @@ class _BatchRun:
         hashes: FileHashes | None = None,
     ) -> None:
         self.config = config
+        self.zones_of = zones_of
+        """The camera file of every camera the plan found (None: it has none)."""
         self.hashes = hashes or FileHashes()
         self.db = db
         self.run_id = run_id
+        self.settings = WorkerSettings(config, staging, progress)
         self.staging = staging
         self.interrupts = interrupts
-        self.progress = progress
         self.lines = progress and not stderr_is_terminal()
         """Progress as whole lines (stderr is no terminal): a line as each video starts and as it ends."""
         self.log = log
         self._cameras_stored: set[tuple] = set()
 
-    def run(self, planned: list[PlannedVideo], executor: Executor, handled: Callable[[VideoOutcome], None]) -> None:
+    def run(self, planned: list[Planned], executor: Executor, handled: Callable[[VideoOutcome], None]) -> None:
         """Claim videos while the executor has room, ingest each shard as it lands, until all are handled.
 
         A stop request lets the videos in flight finish; an abort (or any error) gives back their claims.
@@ -406,26 +396,26 @@ class _BatchRun:
                     if isinstance(claimed, VideoOutcome):
                         handled(_timed(claimed, started))
                         continue
-                    video_id = claimed.task.record.video_id
-                    shard = read_shard(self.staging, claimed.task.key)
-                    if shard is not None:  # finished by a run that died before ingesting it
-                        in_flight[video_id] = claimed
-                        outcome = self._ingest(claimed, shard, resumed=True)
-                        del in_flight[video_id]
+                    video = claimed[0]
+                    found = read_shard(self.staging, video)
+                    if found is not None:  # finished by a run that died before ingesting it
+                        in_flight[video.video_id] = claimed
+                        outcome = self._ingest(claimed, *found, resumed=True)
+                        del in_flight[video.video_id]
                         handled(_timed(outcome, started))
                         continue
-                    in_flight[video_id] = claimed
+                    in_flight[video.video_id] = claimed
                     self.interrupts.check()
                     if self.lines:
-                        self.log(f"{claimed.task.record.path}: started (detect and track)")
-                    executor.submit(claimed.task)
+                        self.log(f"{video.path}: started (detect and track)")
+                    executor.submit(video, self.zones_of[video.camera_id], self.settings)
                 if not in_flight:
                     return
                 for result in executor.wait_any():
-                    claimed = in_flight[result.video_id]
+                    claimed = in_flight[result.video.video_id]
                     outcome = self._finish(claimed, result)
-                    del in_flight[result.video_id]
-                    handled(_timed(outcome, claimed.started))
+                    del in_flight[result.video.video_id]
+                    handled(_timed(outcome, claimed[2]))
         except DatabaseError:
             self._release_all(in_flight, "interrupted: the database became unavailable mid-video")
             raise
@@ -437,138 +427,138 @@ class _BatchRun:
             )
             raise
 
-    def _claim(self, item: PlannedVideo) -> _Claimed | VideoOutcome:
-        path = item.path
+    def _claim(self, item: Planned) -> _Claimed | VideoOutcome:
+        planned = planned_video(item)
+        path = planned.path
         started = time.perf_counter()
         try:
             sha256 = self.hashes.sha256(path)
         except FileNotFoundError:
-            return VideoOutcome(path, "failed", error=f"{path}: vanished before it could be read")
+            return VideoOutcome(planned, VideoStatus.FAILED, error=f"{path}: vanished before it could be read")
         except OSError as exc:
             # No content hash to key it by: keyed by its path instead, until it can be read.
-            return self._fail_unclaimed(item, path_key(path), f"{path}: cannot read: {exc.strerror or exc}")
-        if item.problem:
-            return self._fail_unclaimed(item, sha256, item.problem)
+            return self._fail_unclaimed(planned, path_key(path), f"{path}: cannot read: {exc.strerror or exc}")
+        if isinstance(item, VideoOutcome):
+            return self._fail_unclaimed(planned, sha256, item.error)
         try:
             model_sha256 = detector_sha256(self.config, path, self.hashes.sha256)
         except InputFormatError as exc:
-            return self._fail_unclaimed(item, sha256, str(exc))
-        zones = item.zones
+            return self._fail_unclaimed(planned, sha256, str(exc))
+        zones = self.zones_of[planned.camera_id]
         region = detection_region(self.config, zones)
         config_hash = self.config.tracking_hash(region.as_tuple() if region is not None else None)
         analytics_hash = self.config.analytics.rows_hash(zones_hash(zones) if zones else "")
-        record = video_record(item, sha256, config_hash, model_sha256, analytics_hash=analytics_hash)
+        video = identified(planned, sha256, config_hash, model_sha256, analytics_hash)
         if not self.config.force:
-            reanalysed = self._reanalyse(item, record)
+            reanalysed = self._reanalyse(video)
             if reanalysed is not None:
                 return reanalysed
         with self.interrupts.shielded():
-            claim = self.db.run(manifest.claim_video, record, self.run_id, self.config.force, owner_alive)
-        if claim.decision == "skip":
-            return VideoOutcome(path, "skipped")
-        if claim.decision == "busy":
-            held = claim.previous or {}
+            decision, previous = self.db.run(manifest.claim_video, video, self.run_id, self.config.force, owner_alive)
+        if decision == VideoStatus.BUSY:
+            held = previous or {}
             return VideoOutcome(
-                path,
-                "busy",
+                video,
+                VideoStatus.BUSY,
                 error=f"being processed by pid {held.get('owner_pid')} on {held.get('owner_host')} "
                 f"(run {held.get('run_id')})",
             )
-        task = VideoTask(record, self.config, zones, self.staging, self.progress)
-        return _Claimed(task, claim.previous, started)
+        if decision != VideoStatus.PROCESSING:
+            return VideoOutcome(video, decision)
+        return video, previous, started
 
-    def _reanalyse(self, item: PlannedVideo, record: VideoRecord) -> VideoOutcome | None:
+    def _reanalyse(self, video: Video) -> VideoOutcome | None:
         """Recompute the events of a video whose stored tracks are current (same model and tracking hash) but
         whose camera file or analytics settings changed, from those tracks, in one transaction; never detects.
 
         None when the video needs more (or nothing): not done, other tracks, or the same analytics hash.
         """
         with self.interrupts.shielded():
-            known = self.db.run(manifest.lookup_video, record.sha256)
+            known = self.db.run(manifest.lookup_video, video.sha256)
             if not (
                 known is not None
-                and known["status"] == "done"
-                and (known["model_sha256"], known["config_hash"]) == (record.model_sha256, record.config_hash)
-                and known["analytics_hash"] != record.analytics_hash
+                and known["status"] == VideoStatus.DONE
+                and (known["model_sha256"], known["config_hash"]) == (video.model_sha256, video.config_hash)
+                and known["analytics_hash"] != video.analytics_hash
             ):
                 return None
-            zones = item.zones
-            if zones is not None and (record.camera_id, zones_hash(zones)) not in self._cameras_stored:
-                video = self.db.run(queries.stored_video, record.video_id)
-                store_camera(self.db, record.camera_id, *video_frame_size(video, zones), zones)
-                self._cameras_stored.add((record.camera_id, zones_hash(zones)))
+            zones = self.zones_of[video.camera_id]
+            if zones is not None and (video.camera_id, zones_hash(zones)) not in self._cameras_stored:
+                stored = self.db.run(queries.stored_video, video.video_id)
+                store_camera(self.db, video.camera_id, *video_frame_size(stored, zones), zones)
+                self._cameras_stored.add((video.camera_id, zones_hash(zones)))
             try:
                 events = reanalyse_video(
-                    self.db, record.video_id, zones, self.config.analytics, (record.model_sha256, record.config_hash)
+                    self.db, video.video_id, zones, self.config.analytics, (video.model_sha256, video.config_hash)
                 )
             except PointsPrunedError as exc:
-                return VideoOutcome(item.path, "skipped", error=str(exc))
+                return VideoOutcome(video, VideoStatus.SKIPPED, error=str(exc))
         if events is None:  # re-detected by another run meanwhile: claim it the usual way
             return None
-        return VideoOutcome(item.path, "re-analysed", crossings=len(events.crossings))
+        return VideoOutcome(video, VideoStatus.REANALYSED, crossings=len(events.crossings))
 
-    def _finish(self, claimed: _Claimed, result: TaskOutcome) -> VideoOutcome:
-        record = claimed.task.record
+    def _finish(self, claimed: _Claimed, result: VideoOutcome) -> VideoOutcome:
+        video = claimed[0]
         if result.disk_full:
             raise DatabaseError(result.error)  # the run stops: every other video would fail the same way
-        if result.error:
+        if result.status != VideoStatus.DONE:
             if result.trace:
-                self.log(f"{record.path}: internal error, this video fails alone:\n{result.trace}")
-            return self._fail_claimed(record, result.error)
-        shard = read_shard(self.staging, claimed.task.key)
-        if shard is None:
-            return self._fail_claimed(record, f"{record.path}: its result shard vanished from staging")
-        return self._ingest(claimed, shard)
+                self.log(f"{video.path}: internal error, this video fails alone:\n{result.trace}")
+            return self._fail_claimed(video, result.error)
+        found = read_shard(self.staging, video)
+        if found is None:
+            return self._fail_claimed(video, f"{video.path}: its result shard vanished from staging")
+        return self._ingest(claimed, *found)
 
-    def _ingest(self, claimed: _Claimed, shard: Shard, resumed: bool = False) -> VideoOutcome:
+    def _ingest(
+        self, claimed: _Claimed, shard: Shard, tables: dict[str, ShardTable], resumed: bool = False
+    ) -> VideoOutcome:
         """Store a shard's rows in one transaction, then drop the shard."""
-        record = claimed.task.record.with_stream(
-            **shard.manifest["info"], frames_decoded=shard.manifest["frames_decoded"]
-        )
-        zones = claimed.task.zones
+        video = claimed[0].with_stream(shard.video)
+        zones = self.zones_of[video.camera_id]
+        location = shard_location(self.staging, video)
         try:
             with self.interrupts.shielded():
-                camera = (record.camera_id, record.width, record.height, zones_hash(zones) if zones else None)
+                camera = (video.camera_id, video.width, video.height, zones_hash(zones) if zones else None)
                 if zones is not None and camera not in self._cameras_stored:
-                    store_camera(self.db, record.camera_id, record.width, record.height, zones)
+                    store_camera(self.db, video.camera_id, video.width, video.height, zones)
                     self._cameras_stored.add(camera)
                 stored = time.perf_counter()
-                self.db.run(results.write_video_tables, record, shard.tables, self.run_id)
-                seconds = {**shard.manifest.get("seconds", {}), "database": time.perf_counter() - stored}
+                self.db.run(results.write_video_tables, video, tables, self.run_id)
+                seconds = {**shard.seconds, "database": time.perf_counter() - stored}
         except ValueError as exc:  # a shard that does not fit the schema: recompute it next time
-            delete_shard(shard.location, self.staging)
-            return self._fail_claimed(record, f"internal error: unusable result shard: {exc}")
-        delete_shard(shard.location, self.staging)
-        tracks = shard.tables["tracks"].num_rows if "tracks" in shard.tables else 0
-        frames = record.frames_decoded or 0
-        return VideoOutcome(Path(record.path), "done", tracks=tracks, frames=frames, resumed=resumed, seconds=seconds)
+            delete_shard(location, self.staging)
+            return self._fail_claimed(video, f"internal error: unusable result shard: {exc}")
+        delete_shard(location, self.staging)
+        tracks = tables["tracks"].num_rows if "tracks" in tables else 0
+        return VideoOutcome(video, VideoStatus.DONE, tracks=tracks, resumed=resumed, seconds=seconds)
 
-    def _fail_claimed(self, record: VideoRecord, error: str) -> VideoOutcome:
+    def _fail_claimed(self, video: Video, error: str) -> VideoOutcome:
         with self.interrupts.shielded():
-            self.db.run(manifest.mark_failed, record.video_id, error, self.run_id)
-        return VideoOutcome(Path(record.path), "failed", error=error)
+            self.db.run(manifest.mark_failed, video.video_id, error, self.run_id)
+        return VideoOutcome(video, VideoStatus.FAILED, error=error)
 
-    def _fail_unclaimed(self, item: PlannedVideo, sha256: str, error: str) -> VideoOutcome:
+    def _fail_unclaimed(self, planned: Video, sha256: str, error: str) -> VideoOutcome:
         """Record a failure found before the video was claimed; a done result stays (the rerun may be wrong)."""
+        video = identified(planned, sha256, default_camera=self.config.inputs.default_camera)
         with self.interrupts.shielded():
             known = self.db.run(manifest.lookup_video, sha256)
-            if known is None or known["status"] != "done":
-                record = video_record(item, sha256, "", "", self.config.inputs.default_camera)
-                self.db.run(manifest.mark_failed_new, record, error, self.run_id)
-        return VideoOutcome(item.path, "failed", error=error)
+            if known is None or known["status"] != VideoStatus.DONE:
+                self.db.run(manifest.mark_failed_new, video, error, self.run_id)
+        return VideoOutcome(video, VideoStatus.FAILED, error=error)
 
     def _release_all(self, in_flight: dict[int, _Claimed], error: str) -> None:
-        for claimed in in_flight.values():
-            self._release(claimed.task.record, claimed.previous, error)
+        for video, previous, _ in in_flight.values():
+            self._release(video, previous, error)
 
-    def _release(self, record: VideoRecord, previous: dict | None, error: str) -> None:
+    def _release(self, video: Video, previous: dict[str, Any] | None, error: str) -> None:
         try:
             with self.interrupts.shielded():
-                self.db.run(manifest.release_video, record, previous, error, self.run_id)
+                self.db.run(manifest.release_video, video, previous, error, self.run_id)
         except DatabaseError:
             pass  # the run ends on the database's own error, the one line worth printing; the next run cleans up
         except Exception as exc:  # noqa: BLE001 - the next run's cleanup_stale finishes the job
-            self.log(f"{record.path}: could not release the claim ({exc}); the next run will clean it up")
+            self.log(f"{video.path}: could not release the claim ({exc}); the next run will clean it up")
 
 
 def _timed(outcome: VideoOutcome, started: float) -> VideoOutcome:

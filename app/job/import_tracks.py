@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import socket
-from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
@@ -22,19 +21,11 @@ from app.common.motfile import read_mot
 from app.config import AnalyticsConfig, camera_id_problem
 from app.errors import ConfigError, InputFormatError
 from app.job.cameras import store_camera
+from app.job.lifecycle import VideoOutcome
 from app.store import manifest, results
 from app.store.arrow_tables import event_tables
 from app.store.database import Database
-from app.store.manifest import VideoRecord, video_id_for
-from app.values import TrackPoints, TrackSummary
-
-
-@dataclass(frozen=True)
-class ImportedTracks:
-    video_id: int
-    tracks: int
-    points: int
-    crossings: int
+from app.values import TrackPoints, TrackSummary, Video, VideoStatus
 
 
 def points_from_mot(path: Path, fps: float) -> TrackPoints:
@@ -67,8 +58,9 @@ def import_tracks(
     zones_dir: Path | None,
     config: AnalyticsConfig,
     frame_size: tuple[int, int] | None = None,
-) -> ImportedTracks:
-    """Store the tracks of ``mot_path`` as one video of ``camera`` recorded from ``start``."""
+) -> VideoOutcome:
+    """Store the tracks of ``mot_path`` as one video of ``camera`` recorded from ``start``; the ``DONE``
+    outcome has its tracks, points and crossings."""
     problem = camera_id_problem(camera)
     if problem:  # it names the camera file read from zones_dir: never a path
         raise ConfigError(f"--camera: {camera[:60]!r} {problem}")
@@ -79,12 +71,10 @@ def import_tracks(
     db = Database(database)
     db.ensure_schema()
     sha256 = file_sha256(mot_path)
-    video_id = video_id_for(sha256)
     n_frames = int(points.frame.max(initial=-1)) + 1
-    record = VideoRecord(
-        video_id=video_id,
+    video = Video(
+        path=Path(mot_path).resolve(),
         camera_id=camera,
-        path=str(Path(mot_path).resolve()),
         sha256=sha256,
         size_bytes=Path(mot_path).stat().st_size,
         recorded_at=start,
@@ -93,8 +83,8 @@ def import_tracks(
         config_hash="imported",
         fps=fps,
         frame_count=n_frames,
-        width=width or None,
-        height=height or None,
+        width=width,
+        height=height,
         frames_decoded=n_frames,
         owner_pid=os.getpid(),
         owner_host=socket.gethostname(),
@@ -104,9 +94,9 @@ def import_tracks(
     crossings = 0
     if zones is not None:
         found = compute_events(points, summary, zones, config, n_frames / fps, frame_size=(width, height))
-        events = event_tables(video_id, record.recorded_at, found)
+        events = event_tables(video.video_id, video.start, found)
         crossings = len(found.crossings)
         store_camera(db, camera, width, height, zones)
-    db.run(results.write_video_result, record, summary, points, events, run_id)
+    db.run(results.write_video_result, video, summary, points, events, run_id)
     db.run(manifest.finish_run, run_id, "ok", 1, 0, 0)
-    return ImportedTracks(video_id, len(summary), len(points), crossings)
+    return VideoOutcome(video, VideoStatus.DONE, tracks=len(summary), points=len(points), crossings=crossings)

@@ -1,4 +1,5 @@
-"""Discovery and planning: which video files a run handles, and each one's camera, start time and zones.
+"""Discovery and planning: which video files a run handles, and each one's camera, start time and zones; then
+the identity a video is claimed under (:func:`identified`).
 
 Nothing here opens the database or a video's frames; a bad camera file stops the run (ConfigError) before
 anything is written, a bad file name or sidecar makes only its video fail.
@@ -11,15 +12,16 @@ import hashlib
 import os
 import socket
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 
 from app.analytics.zones import CameraZones, find_camera_zones
 from app.config import JobConfig, camera_id_problem
 from app.errors import ConfigError, VideoError
-from app.store.manifest import VideoRecord, video_id_for
-from app.video.start_time import VideoOrigin, video_origin
+from app.job.lifecycle import VideoOutcome
+from app.values import Video, VideoStatus, video_id_for
+from app.video.start_time import video_origin
 
 
 def discover_videos(
@@ -82,58 +84,60 @@ def _not_a_file(path: Path) -> str | None:
     return "not a regular file"
 
 
-def distinct_files(planned: list[PlannedVideo]) -> tuple[list[PlannedVideo], list[tuple[PlannedVideo, Path]]]:
+Planned = Video | VideoOutcome
+"""A discovered video with its origin (camera, start), or the ``FAILED`` outcome it has before it is opened."""
+
+
+def planned_video(item: Planned) -> Video:
+    return item.video if isinstance(item, VideoOutcome) else item
+
+
+def distinct_files(planned: list[Planned]) -> tuple[list[Planned], list[tuple[Planned, Path]]]:
     """Planned videos with one path per file: of the paths that lead to the same file (a link and its target),
     the one whose name gives the start time is kept, else the first. Returns (kept, [(dropped, kept path)])."""
-    targets = [item.path.resolve() for item in planned]
-    chosen: dict[Path, PlannedVideo] = {}
+    targets = [planned_video(item).path.resolve() for item in planned]
+    chosen: dict[Path, Planned] = {}
     for item, target in zip(planned, targets):
         held = chosen.get(target)
         if held is None or (_named(item) and not _named(held)):
             chosen[target] = item
     kept = [item for item, target in zip(planned, targets) if chosen[target] is item]
-    dropped = [(item, chosen[target].path) for item, target in zip(planned, targets) if chosen[target] is not item]
+    dropped = [
+        (item, planned_video(chosen[target]).path)
+        for item, target in zip(planned, targets)
+        if chosen[target] is not item
+    ]
     return kept, dropped
 
 
-def _named(item: PlannedVideo) -> bool:
-    return item.origin is not None and item.origin.start_source == "filename"
+def _named(item: Planned) -> bool:
+    return isinstance(item, Video) and item.start_source == "filename"
 
 
-@dataclass(frozen=True)
-class PlannedVideo:
-    """A discovered video with its camera and zones, or why it fails before it is opened."""
-
-    path: Path
-    origin: VideoOrigin | None
-    zones: CameraZones | None
-    problem: str = ""
-
-
-def plan_videos(config: JobConfig, videos: list[Path]) -> list[PlannedVideo]:
-    """Camera, start time and zones of every video, before anything is written.
+def plan_videos(config: JobConfig, videos: list[Path]) -> tuple[list[Planned], dict[str, CameraZones | None]]:
+    """Camera and start time of every video, and the zones of every camera, before anything is written.
 
     A bad camera file is the job's configuration: it raises ConfigError, so the run stops before touching the
     database. A bad sidecar or file name belongs to one video, which then fails alone.
     """
     zones_of: dict[str, CameraZones | None] = {}
-    planned = []
+    planned: list[Planned] = []
     for path in videos:
         try:
-            origin = video_origin(path, config.inputs)
+            video = video_origin(path, config.inputs)
         except (ConfigError, VideoError) as exc:
-            planned.append(PlannedVideo(path, None, None, str(exc)))
+            planned.append(VideoOutcome(Video(path), VideoStatus.FAILED, error=str(exc)))
             continue
-        if camera_id_problem(origin.camera_id):
-            problem = f"{path}: camera {origin.camera_id[:60]!r} {camera_id_problem(origin.camera_id)}"
-            planned.append(PlannedVideo(path, None, None, problem))
+        if camera_id_problem(video.camera_id):
+            problem = f"{path}: camera {video.camera_id[:60]!r} {camera_id_problem(video.camera_id)}"
+            planned.append(VideoOutcome(Video(path), VideoStatus.FAILED, error=problem))
             continue
-        if origin.camera_id not in zones_of:
-            zones_of[origin.camera_id] = (
-                find_camera_zones(config.zones_dir, origin.camera_id) if config.zones_dir else None
+        if video.camera_id not in zones_of:
+            zones_of[video.camera_id] = (
+                find_camera_zones(config.zones_dir, video.camera_id) if config.zones_dir else None
             )
-        planned.append(PlannedVideo(path, origin, zones_of[origin.camera_id]))
-    return planned
+        planned.append(video)
+    return planned, zones_of
 
 
 def path_key(path: Path) -> str:
@@ -141,34 +145,30 @@ def path_key(path: Path) -> str:
     return hashlib.sha256(b"unreadable file at " + str(path).encode()).hexdigest()
 
 
-def video_record(
-    item: PlannedVideo,
+def identified(
+    video: Video,
     sha256: str,
-    config_hash: str,
-    model_sha256: str,
-    default_camera: str = "default",
+    config_hash: str = "",
+    model_sha256: str = "",
     analytics_hash: str = "",
-) -> VideoRecord:
-    """The videos row of ``item``; a video without an origin (it failed early) gets ``default_camera``."""
+    default_camera: str = "default",
+) -> Video:
+    """``video`` with its identity (content hash, size), the hashes its rows depend on, and this process as its
+    owner: what its ``videos`` row records. A video without an origin (it failed early) gets ``default_camera``,
+    its modification time as start, and ``unknown`` as start source."""
     try:
-        stat = item.path.stat()
+        stat = video.path.stat()
         size, mtime = stat.st_size, stat.st_mtime
     except OSError:
         size, mtime = None, 0.0
-    if item.origin is not None:
-        camera_id, recorded_at, start_source = item.origin.camera_id, item.origin.recorded_at, item.origin.start_source
-    else:
-        camera_id = default_camera
+    if video.recorded_at is None:
         recorded_at = datetime.fromtimestamp(mtime, tz=UTC).replace(tzinfo=None)
-        start_source = "unknown"
-    return VideoRecord(
+        video = replace(video, camera_id=default_camera, recorded_at=recorded_at, start_source="unknown")
+    return replace(
+        video,
         video_id=video_id_for(sha256),
-        camera_id=camera_id,
-        path=str(item.path),
         sha256=sha256,
         size_bytes=size,
-        recorded_at=recorded_at,
-        start_source=start_source,
         model_sha256=model_sha256,
         config_hash=config_hash,
         analytics_hash=analytics_hash,

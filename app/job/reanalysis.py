@@ -9,8 +9,10 @@ to have the camera file's ``frame_size``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import fields
 from pathlib import Path
+from typing import Any
 
 from sqlalchemy.engine import Connection
 
@@ -20,22 +22,11 @@ from app.common.progress import progress as progress_bar
 from app.config import AnalyticsConfig
 from app.errors import TrafficJobError
 from app.job.cameras import store_camera
+from app.job.lifecycle import VideoOutcome
 from app.store import manifest, queries, results
 from app.store.arrow_tables import event_tables
 from app.store.database import Database
-
-
-@dataclass(frozen=True)
-class AnalyzedVideo:
-    video_id: int
-    camera_id: str
-    path: str
-    crossings: int
-    visits: int
-    movements: int
-    """-1 in each count when the camera has no zones file (its events were cleared) or the video was skipped."""
-    skipped: str = ""
-    """Why the video was left as it was (its track points were pruned); "" when analysed."""
+from app.values import Video, VideoStatus
 
 
 class PointsPrunedError(TrafficJobError):
@@ -48,6 +39,14 @@ def pruned_message(video: dict) -> str:
         f"{video['path']}: its track points were deleted by `db prune` on {video['points_pruned_at']:%Y-%m-%d}, so "
         "its events cannot be recomputed and stay as they were (`process --force` re-detects it)"
     )
+
+
+def video_from_row(row: Mapping[str, Any]) -> Video:
+    """The :class:`~app.values.Video` of a stored ``videos`` row (:func:`app.store.queries.stored_video`,
+    :func:`app.store.queries.done_videos`): the row's columns of its fields' names, NULL stream facts as 0."""
+    names = {field.name for field in fields(Video)}
+    values = {name: value for name, value in row.items() if name in names and value is not None}
+    return Video(**values)
 
 
 def video_frame_size(video: dict, zones: CameraZones) -> tuple[int, int]:
@@ -68,7 +67,7 @@ def reanalyse_in(
     """:func:`reanalyse_video` inside the caller's transaction (``classify apply`` writes a video's classes and
     its events in one)."""
     video = queries.stored_video(connection, video_id)
-    if video is None or video["status"] != "done":
+    if video is None or video["status"] != VideoStatus.DONE:
         return None
     if expect is not None and (video["model_sha256"], video["config_hash"]) != expect:
         return None
@@ -114,13 +113,16 @@ def analyze_stored(
     config: AnalyticsConfig,
     camera: str | None = None,
     progress: bool = True,
-) -> list[AnalyzedVideo]:
-    """Replace the events of every done video (of ``camera``, or all) with those of the current zones."""
+) -> list[VideoOutcome]:
+    """Replace the events of every done video (of ``camera``, or all) with those of the current zones.
+
+    Each outcome is ``REANALYSED`` with its crossings, visits and movements (-1 each when the camera has no
+    camera file: its events were cleared), or ``SKIPPED`` with the reason (its track points were pruned)."""
     db = Database(database)
     db.ensure_schema()
     videos = db.run(queries.done_videos, camera)
     zones_by_camera = {}
-    done: list[AnalyzedVideo] = []
+    done: list[VideoOutcome] = []
     bar = progress_bar(len(videos), "analyze", "video", progress)
     for video in videos:
         camera_id = video["camera_id"]
@@ -131,17 +133,21 @@ def analyze_stored(
                 width, height = video_frame_size(video, zones)
                 store_camera(db, camera_id, width, height, zones)
         zones = zones_by_camera[camera_id]
+        stored = video_from_row(video)
         try:
-            events = reanalyse_video(db, video["video_id"], zones, config)
+            events = reanalyse_video(db, stored.video_id, zones, config)
         except PointsPrunedError as exc:
-            done.append(AnalyzedVideo(video["video_id"], camera_id, video["path"], -1, -1, -1, str(exc)))
+            done.append(VideoOutcome(stored, VideoStatus.SKIPPED, str(exc), crossings=-1, visits=-1, movements=-1))
             continue
         counts = (
             (-1, -1, -1)
             if zones is None or events is None
             else (len(events.crossings), len(events.visits), len(events.movements))
         )
-        done.append(AnalyzedVideo(video["video_id"], camera_id, video["path"], *counts))
+        crossings, visits, movements = counts
+        done.append(
+            VideoOutcome(stored, VideoStatus.REANALYSED, crossings=crossings, visits=visits, movements=movements)
+        )
         bar.update(1)
     bar.close()
     return done

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 from app import STORED_CLASS_NAMES, UNKNOWN_CLASS
@@ -25,10 +24,12 @@ from app.analytics.zones import find_camera_zones
 from app.classify.classifier import TypeClassifier
 from app.classify.crops import resolve_video
 from app.config import AnalyticsConfig
-from app.job.reanalysis import reanalyse_in
+from app.job.lifecycle import VideoOutcome
+from app.job.reanalysis import reanalyse_in, video_from_row
 from app.store import labels as label_store
 from app.store import queries, results
 from app.store.database import Database
+from app.values import Video, VideoStatus
 
 ATTEMPTS = 3
 """Times a video is classified when its tracks keep changing under ``classify apply`` before it is skipped."""
@@ -36,27 +37,13 @@ ATTEMPTS = 3
 
 def _tracks_stamp(video: dict | None) -> tuple | None:
     """What changes whenever a video's tracks are stored anew (None: the video is gone or not done)."""
-    if video is None or video["status"] != "done":
+    if video is None or video["status"] != VideoStatus.DONE:
         return None
     return video["model_sha256"], video["config_hash"], video["run_id"], video["processed_at"]
 
 
 def _class_name(cls: int) -> str:
     return STORED_CLASS_NAMES[cls] if 0 <= cls < len(STORED_CLASS_NAMES) else UNKNOWN_CLASS
-
-
-@dataclass(frozen=True)
-class AppliedVideo:
-    """video_id, path; status ``done`` or ``skipped`` (why in ``reason``); before/after: tracks per class;
-    changed: tracks whose class changed."""
-
-    video_id: int
-    path: str
-    status: str
-    before: dict[str, int]
-    after: dict[str, int]
-    changed: int = 0
-    reason: str = ""
 
 
 def apply_classifier(
@@ -67,9 +54,12 @@ def apply_classifier(
     analytics: AnalyticsConfig,
     min_confidence: float,
     camera: str | None = None,
-    on_video: Callable[[AppliedVideo], None] = lambda video: None,
-) -> list[AppliedVideo]:
+    on_video: Callable[[VideoOutcome], None] = lambda video: None,
+) -> list[VideoOutcome]:
     """Re-class the stored tracks of every done video (of ``camera``, or all) and recompute their events.
+
+    Each outcome is ``DONE`` or ``SKIPPED`` (why in ``error``), with the tracks per class before and after and
+    how many tracks changed class.
 
     A video whose file is missing, or whose camera has no zones file (its events could not be recomputed), is
     skipped and left as it was. Where the classifier is unsure a track keeps its stored class (the detector's
@@ -95,10 +85,11 @@ def _apply_video(
     zones_dir: Path,
     analytics: AnalyticsConfig,
     min_confidence: float,
-) -> AppliedVideo:
+) -> VideoOutcome:
     """Classify one video's stored tracks and write their classes and its events in one transaction, checking
     there that the tracks classified are still the stored ones (else classify again, see the module docstring)."""
     video_id = video["video_id"]
+    stored_as = video_from_row(video)
     path = resolve_video(video["path"], video["size_bytes"], videos_dir)
     zones = find_camera_zones(zones_dir, video["camera_id"])
     for _ in range(ATTEMPTS):
@@ -109,13 +100,12 @@ def _apply_video(
             points = results.read_track_points(connection, video_id) if path is not None and zones is not None else None
         before = Counter(_class_name(int(c)) for c in stored.cls)
         if stamp is None:
-            return AppliedVideo(video_id, video["path"], "skipped", dict(before), dict(before), 0,
-                                "no longer done (being processed again)")  # fmt: skip
+            return _skipped(stored_as, before, "no longer done (being processed again)")
         reason = "video file not found" if path is None else "" if zones is not None else "camera has no zones file"
         if not reason and stored_video["points_pruned_at"] is not None:
             reason = "its track points were deleted by `db prune`"
         if reason:
-            return AppliedVideo(video_id, video["path"], "skipped", dict(before), dict(before), 0, reason)
+            return _skipped(stored_as, before, reason)
         frame_size = (video["width"], video["height"])
         cls = classifier.classify_video(path, video_id, points, stored, frame_size, min_confidence)
         changed = cls != stored.cls
@@ -126,13 +116,18 @@ def _apply_video(
             label_store.set_track_classes(connection, video_id, new_classes)
             reanalyse_in(connection, video_id, zones, analytics)
         after = Counter(_class_name(int(c)) for c in cls)
-        return AppliedVideo(video_id, video["path"], "done", dict(before), dict(after), int(changed.sum()))
-    return AppliedVideo(
-        video_id,
-        video["path"],
-        "skipped",
-        dict(before),
-        dict(before),
-        0,
-        f"its tracks changed while it was classified, {ATTEMPTS} times (re-detected by another run)",
+        return VideoOutcome(
+            stored_as,
+            VideoStatus.DONE,
+            classes_before=dict(before),
+            classes_after=dict(after),
+            changed=int(changed.sum()),
+        )
+    return _skipped(
+        stored_as, before, f"its tracks changed while it was classified, {ATTEMPTS} times (re-detected by another run)"
     )
+
+
+def _skipped(video: Video, before: Counter[str], reason: str) -> VideoOutcome:
+    """A video left as it was, with its tracks per class and why."""
+    return VideoOutcome(video, VideoStatus.SKIPPED, reason, classes_before=dict(before), classes_after=dict(before))

@@ -2,11 +2,12 @@
 
 A shard is a folder ``<sha256>-<config_hash[:16]>-<model_sha256[:16]>`` holding one Parquet file per table
 (``tracks``, ``track_points``, ``line_crossings``, ``zone_visits``, ``movements``, shaped exactly like the store's
-tables, video_id and absolute timestamps included) and ``manifest.json`` (the video's ``videos`` row facts, the
-row count of every file, timings). It is built under a temporary name and renamed into place when complete, so a
-shard that exists is whole; a worker killed mid-write leaves only a ``.tmp-`` folder that
-:func:`remove_stale_temporaries` clears. Shards never open the database: the driver alone ingests them
-(:func:`app.store.results.write_video_tables`), each in one transaction.
+tables, video_id and absolute timestamps included) and ``manifest.json``, a :class:`Shard` (the video with its
+stream facts, the row count of every file, timings), which the worker writes and the driver reads back with the
+same dataclass: a manifest with a field missing, unknown or of the wrong type is refused. It is built under a
+temporary name and renamed into place when complete, so a shard that exists is whole; a worker killed mid-write
+leaves only a ``.tmp-`` folder that :func:`remove_stale_temporaries` clears. Shards never open the database: the
+driver alone ingests them (:func:`app.store.results.write_video_tables`), each in one transaction.
 
 Neither side holds a long video whole: a :class:`ShardWriter` appends the rows of each window of tracks as a
 Parquet row group, and a shard read back gives each table as a :class:`ShardTable`, whose row groups are read
@@ -18,36 +19,116 @@ one at a time as they are ingested.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import socket
+import types
 import uuid
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import asdict, dataclass, fields, is_dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any, Union, get_args, get_origin, get_type_hints
 
 import pyarrow as pa
 import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
 from app.store.schema import EVENT_TABLES
+from app.values import Video
 
-SHARD_FORMAT = 1
+SHARD_FORMAT = 2
+"""Version of ``manifest.json``; a shard of another version is recomputed."""
 TABLE_NAMES = ("tracks", "track_points", *EVENT_TABLES)
 _TEMP_PREFIX = ".tmp-"
 
 
+def shard_name(video: Video) -> str:
+    """The folder name of ``video``'s shard: what its rows depend on, the content, the processing config (its
+    tracks' and its events' hashes) and the model."""
+    both = hashlib.sha256(f"{video.config_hash}:{video.analytics_hash}".encode()).hexdigest()
+    return f"{video.sha256}-{both[:16]}-{(video.model_sha256 or 'none')[:16]}"
+
+
+class ShardManifestError(ValueError):
+    """A ``manifest.json`` that is not a :class:`Shard` of this version."""
+
+
 @dataclass(frozen=True)
-class ShardKey:
-    """What a shard's result depends on: the video's content, the processing config and the model."""
+class Shard:
+    """A result shard's manifest: the video (with its stream facts and ``frames_decoded``), the rows of each
+    table file (name -> count), the worker's wall seconds per stage (:attr:`app.job.lifecycle.VideoOutcome.seconds`)
+    and who computed it (``host:pid``)."""
 
-    sha256: str
-    config_hash: str
-    model_sha256: str
+    video: Video
+    rows: dict[str, int]
+    seconds: dict[str, float]
+    worker: str
+    format: int = SHARD_FORMAT
 
-    @property
-    def name(self) -> str:
-        return f"{self.sha256}-{self.config_hash[:16]}-{(self.model_sha256 or 'none')[:16]}"
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), sort_keys=True, default=_encode)
+
+    @classmethod
+    def from_json(cls, text: str | bytes) -> Shard:
+        """The manifest in ``text``; :class:`ShardManifestError` names the first field missing, unknown or of the
+        wrong type (or another format version)."""
+        try:
+            data = json.loads(text)
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ShardManifestError(f"manifest is not JSON: {exc}") from exc
+        if isinstance(data, dict) and data.get("format") != SHARD_FORMAT:
+            raise ShardManifestError(f"manifest format {data.get('format')!r}, expected {SHARD_FORMAT}")
+        shard = _decode(cls, data, "manifest")
+        assert isinstance(shard, Shard)
+        return shard
+
+
+def _encode(value: object) -> str:
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, datetime):
+        return value.isoformat()
+    raise TypeError(f"{type(value).__name__} is not a manifest value")
+
+
+def _decode(kind: Any, value: Any, where: str) -> Any:
+    """``value`` (parsed JSON) as ``kind`` (a dataclass, a ``dict[str, X]``, ``X | None`` or a scalar type)."""
+    if is_dataclass(kind):
+        if not isinstance(value, dict):
+            raise ShardManifestError(f"{where}: expected an object, got {type(value).__name__}")
+        hints = get_type_hints(kind)
+        names = [f.name for f in fields(kind)]
+        missing = [name for name in names if name not in value]
+        unknown = sorted(set(value) - set(names))
+        if missing or unknown:
+            raise ShardManifestError(f"{where}: missing fields {missing}, unknown fields {unknown}")
+        return kind(**{name: _decode(hints[name], value[name], f"{where}.{name}") for name in names})
+    origin = get_origin(kind)
+    if origin in (Union, types.UnionType):
+        options = get_args(kind)
+        if value is None and type(None) in options:
+            return None
+        (kind,) = [option for option in options if option is not type(None)]
+        return _decode(kind, value, where)
+    if origin is dict:
+        key_kind, value_kind = get_args(kind)
+        if not isinstance(value, dict):
+            raise ShardManifestError(f"{where}: expected an object, got {type(value).__name__}")
+        return {
+            _decode(key_kind, k, f"{where}[{k!r}]"): _decode(value_kind, v, f"{where}[{k!r}]") for k, v in value.items()
+        }
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if kind in (Path, datetime) and isinstance(value, str):
+        try:
+            return Path(value) if kind is Path else datetime.fromisoformat(value)
+        except ValueError as exc:
+            raise ShardManifestError(f"{where}: {exc}") from exc
+    if kind in (str, int, float, bool) and type(value) is kind:
+        return value
+    raise ShardManifestError(f"{where}: expected {getattr(kind, '__name__', kind)}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -70,19 +151,6 @@ class ShardTable:
         return pq.read_table(self.path, filesystem=self.filesystem)
 
 
-@dataclass(frozen=True)
-class Shard:
-    """A finished shard as read back: its manifest and its tables (name -> :class:`ShardTable`)."""
-
-    location: str
-    manifest: dict[str, Any]
-    tables: dict[str, ShardTable]
-
-    @property
-    def rows(self) -> int:
-        return sum(t.num_rows for t in self.tables.values())
-
-
 def _filesystem(staging: str) -> tuple[pafs.FileSystem, str]:
     if "://" in str(staging):
         return pafs.FileSystem.from_uri(str(staging))
@@ -91,18 +159,18 @@ def _filesystem(staging: str) -> tuple[pafs.FileSystem, str]:
 
 class ShardWriter:
     """One video's shard, written as its rows come: :meth:`append` the tables of each window of tracks, then
-    :meth:`close` with the manifest (or :meth:`abort`).
+    :meth:`close` with the video and its timings (or :meth:`abort`).
 
     Written under a unique temporary name, then renamed at once: readers see a whole shard or none. A shard
     already there (a retried task) is replaced by the new, identical one.
     """
 
-    def __init__(self, staging: str, key: ShardKey) -> None:
-        self.key = key
+    def __init__(self, staging: str, video: Video) -> None:
+        name = shard_name(video)
         self._fs, root = _filesystem(staging)
         self._fs.create_dir(root, recursive=True)
-        self._final = f"{root}/{key.name}"
-        self._temp = f"{root}/{_TEMP_PREFIX}{key.name}-{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+        self._final = f"{root}/{name}"
+        self._temp = f"{root}/{_TEMP_PREFIX}{name}-{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
         self._fs.create_dir(self._temp, recursive=True)
         self._writers: dict[str, pq.ParquetWriter] = {}
         self._counts: dict[str, int] = {}
@@ -121,20 +189,14 @@ class ShardWriter:
             writer.write_table(table.cast(writer.schema))
             self._counts[name] += table.num_rows
 
-    def close(self, manifest: dict[str, Any]) -> str:
-        """Finish the files, write the manifest and move the shard into place; returns its location."""
+    def close(self, video: Video, seconds: dict[str, float], worker: str) -> str:
+        """Finish the files, write the manifest (``video`` with its stream facts) and move the shard into place;
+        returns its location."""
         for writer in self._writers.values():
             writer.close()
-        document = {
-            "format": SHARD_FORMAT,
-            "sha256": self.key.sha256,
-            "config_hash": self.key.config_hash,
-            "model_sha256": self.key.model_sha256,
-            "rows": self._counts,
-            **manifest,
-        }
+        shard = Shard(video, dict(self._counts), seconds, worker)
         with self._fs.open_output_stream(f"{self._temp}/manifest.json") as out:
-            out.write(json.dumps(document, sort_keys=True, default=str).encode())
+            out.write(shard.to_json().encode())
         if self._fs.get_file_info(self._final).type != pafs.FileType.NotFound:
             self._fs.delete_dir(self._final)
         self._fs.move(self._temp, self._final)
@@ -153,45 +215,54 @@ class ShardWriter:
             pass
 
 
-def write_shard(staging: str, key: ShardKey, manifest: dict[str, Any], tables: dict[str, pa.Table]) -> str:
+def write_shard(staging: str, video: Video, tables: dict[str, pa.Table], worker: str = "") -> str:
     """Write one video's tables and manifest as a shard under ``staging`` at once; returns its location."""
-    writer = ShardWriter(staging, key)
+    writer = ShardWriter(staging, video)
     writer.append(tables)
-    return writer.close(manifest)
+    return writer.close(video, {}, worker)
 
 
-def read_shard(staging: str, key: ShardKey) -> Shard | None:
-    """The finished shard of ``key`` under ``staging``, or None when there is none or it does not match.
+def read_shard(staging: str, video: Video) -> tuple[Shard, dict[str, ShardTable]] | None:
+    """The finished shard of ``video`` under ``staging`` (its manifest, and its tables by name), or None when
+    there is none or it does not match.
 
-    A shard is only used when its manifest names the same video, config and model and every Parquet file
-    holds the rows the manifest lists (by its footer: the rows themselves are read as they are ingested);
-    anything else is deleted, to be recomputed.
+    A shard is only used when its manifest is a :class:`Shard` of this format naming the same content, config,
+    camera file and model, and every Parquet file holds the rows the manifest lists (by its footer: the rows
+    themselves are read as they are ingested); anything else is deleted, to be recomputed.
     """
     fs, root = _filesystem(staging)
-    location = f"{root}/{key.name}"
+    location = shard_location(staging, video)
     if fs.get_file_info(location).type != pafs.FileType.Directory:
         return None
     try:
         with fs.open_input_stream(f"{location}/manifest.json") as source:
-            manifest = json.loads(source.read())
-        if manifest.get("format") != SHARD_FORMAT or (
-            manifest.get("sha256"),
-            manifest.get("config_hash"),
-            manifest.get("model_sha256"),
-        ) != (key.sha256, key.config_hash, key.model_sha256):
+            shard = Shard.from_json(source.read())
+        made = shard.video
+        if (made.sha256, made.config_hash, made.analytics_hash, made.model_sha256) != (
+            video.sha256,
+            video.config_hash,
+            video.analytics_hash,
+            video.model_sha256,
+        ):
             raise ValueError("the shard is of another video, config or model")
         tables = {}
-        for name, rows in manifest["rows"].items():
+        for name, rows in shard.rows.items():
             path = f"{location}/{name}.parquet"
             with fs.open_input_file(path) as source:
                 stored = pq.ParquetFile(source).metadata.num_rows
             if stored != rows:
                 raise ValueError(f"{name}: {stored} rows, manifest says {rows}")
             tables[name] = ShardTable(path, fs, rows)
-    except (OSError, ValueError, KeyError, pa.ArrowException):
+    except (OSError, ValueError, pa.ArrowException):
         delete_shard(location, staging)
         return None
-    return Shard(location, manifest, tables)
+    return shard, tables
+
+
+def shard_location(staging: str, video: Video) -> str:
+    """Where the shard of ``video`` is (or would be) under ``staging``."""
+    _, root = _filesystem(staging)
+    return f"{root}/{shard_name(video)}"
 
 
 def delete_shard(location: str, staging: str) -> None:

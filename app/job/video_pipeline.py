@@ -1,7 +1,8 @@
 """One video through the stages: decode -> detect -> track -> events, without touching the database.
 
-:func:`analyse_video` is pure in the sense of the job: a path, its probed stream facts, a detector and the
-configs in, a :class:`VideoResult` of arrays and events out; it knows nothing of the store. The worker
+:func:`analyse_video` is pure in the sense of the job: a probed video, a detector and the configs in, its tracks
+and events out to a sink as they become final, and a :class:`~app.job.lifecycle.VideoOutcome` (frames decoded,
+seconds per stage) returned; it knows nothing of the store. The worker
 (:mod:`app.job.worker`) runs it for each claimed video; :class:`DetectorSource` gives each video its detector
 (the loaded model, or the video's precomputed det file) and :func:`load_embedder` the tracker's appearance model.
 """
@@ -9,7 +10,7 @@ configs in, a :class:`VideoResult` of arrays and events out; it knows nothing of
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
@@ -24,13 +25,15 @@ from app.config import JobConfig
 from app.detect.letterbox import Region
 from app.detect.precomputed import PrecomputedDetections, find_detection_file
 from app.errors import VideoError
+from app.job.lifecycle import VideoOutcome
 from app.store.arrow_tables import stored_times
-from app.values import Detections, Frame, TrackPoints, TrackSummary
-from app.video.reader import VideoInfo, read_frames
+from app.values import Detections, Frame, TrackPoints, TrackSummary, Video, VideoStatus
+from app.video.reader import read_frames
 
 if TYPE_CHECKING:  # torch is imported only when a classifier is used; the tracker (scipy) only to track
     from app.classify.classifier import TypeClassifier
     from app.track.embedder import Embedder
+    from app.track.tracker import Tracker
 
 
 class FrameDetector(Protocol):
@@ -45,20 +48,6 @@ TrackSink = Callable[[TrackPoints, TrackSummary, "VideoEvents | None"], None]
 """Takes a part of a video's result as it becomes final: tracks (their points and summary rows) and their events."""
 
 
-@dataclass(frozen=True)
-class VideoResult:
-    """Everything one video yields: its tracks, their points and the events over the camera's zones (empty when
-    a sink took them as they came, see :func:`analyse_video`)."""
-
-    summary: TrackSummary
-    points: TrackPoints
-    events: VideoEvents | None
-    frames_processed: int
-    seconds: dict[str, float] = field(default_factory=dict)
-    """Wall seconds per stage: decode (waiting for frames), detect (= preprocess + detector + postprocess with a
-    neural detector), track (= reid + tracker), analytics."""
-
-
 def _batches(frames: Iterator[Frame], size: int) -> Iterator[list[Frame]]:
     batch: list[Frame] = []
     for frame in frames:
@@ -71,23 +60,24 @@ def _batches(frames: Iterator[Frame], size: int) -> Iterator[list[Frame]]:
 
 
 def analyse_video(
-    path: Path,
-    info: VideoInfo,
+    video: Video,
     detector: FrameDetector,
     config: JobConfig,
     zones: CameraZones | None,
+    sink: TrackSink,
     embedder: Embedder | None = None,
     progress: bool = False,
     classifier: TypeClassifier | None = None,
-    sink: TrackSink | None = None,
-) -> VideoResult:
-    """Decode, detect, track and derive events for the video at ``path`` (probed as ``info``); with a type
-    ``classifier``, each track's class is then its crops' vote where that is sure (``config.classifier``).
+) -> VideoOutcome:
+    """Decode, detect, track and derive events for ``video`` (probed: :func:`app.video.reader.probe`); with a
+    type ``classifier``, each track's class is then its crops' vote where that is sure (``config.classifier``).
 
-    With a ``sink``, the tracks go to it as the tracker hands them on (:meth:`Tracker.drain`, every
-    ``tracker.refine_window_s`` of video) with their events, and the result holds none: a long video is never
-    held whole. A classifier (which reads the whole video's crops) and ``keep_partial`` (whose end is known only
-    at the end) make that one call at the end. Raises VideoError when it cannot be read."""
+    The tracks go to ``sink`` as the tracker hands them on (:meth:`Tracker.drain`, every
+    ``tracker.refine_window_s`` of video) with their events: a long video is never held whole. A classifier
+    (which reads the whole video's crops) and ``keep_partial`` (whose end is known only at the end) make that one
+    call at the end. Returns the ``DONE`` outcome: the video with ``frames_decoded``, and the seconds per stage
+    (decode: waiting for frames, detect: preprocess + detector + postprocess with a neural detector, track: reid
+    + tracker, analytics). Raises VideoError when it cannot be read."""
     from app.track.tracker import Tracker
 
     tracker = Tracker(config.tracker, embedder)
@@ -97,20 +87,21 @@ def analyse_video(
     detector_clock = getattr(detector, "clock", None)
     detector_before = detector_clock.snapshot() if detector_clock is not None else {}
     clock = StageClock()
+    path = video.path
     frames = read_frames(
-        path, sample_fps=config.video.sample_fps, keep_partial=config.video.keep_partial, prefetch=4, info=info
+        path, sample_fps=config.video.sample_fps, keep_partial=config.video.keep_partial, prefetch=4, info=video
     )
-    expected = info.frame_count
-    if config.video.sample_fps and info.fps > config.video.sample_fps:
-        expected = int(info.frame_count * config.video.sample_fps / info.fps) + 1
-    bar = progress_bar(expected, Path(path).name, "frame", progress, leave=False)
+    expected = video.frame_count
+    if config.video.sample_fps and video.fps > config.video.sample_fps:
+        expected = int(video.frame_count * config.video.sample_fps / video.fps) + 1
+    bar = progress_bar(expected, path.name, "frame", progress, leave=False)
     n_frames = 0
     last_t = 0.0
-    streaming = sink is not None and classifier is None and not config.video.keep_partial
+    streaming = classifier is None and not config.video.keep_partial
 
     def hand_on(points: TrackPoints, summary: TrackSummary) -> None:
         with clock("analytics"):
-            events = _events(points, summary, zones, config, info, info.duration_s)
+            events = _events(points, summary, zones, config, video, video.duration_s)
         sink(points, summary, events)
 
     batches = _batches(frames, config.detector.batch_size)
@@ -139,17 +130,16 @@ def analyse_video(
     if classifier is not None:
         with clock("classify"):
             cls = classifier.classify_video(
-                path, 0, points, summary, (info.width, info.height), config.classifier.min_confidence
+                path, 0, points, summary, (video.width, video.height), config.classifier.min_confidence
             )
             summary = replace(summary, cls=cls)
     with clock("analytics"):
         # The video's end as its header gives it (frame_count / fps), so `analyze` can recompute the same events.
-        video_end_s = info.duration_s if not config.video.keep_partial else min(info.duration_s, last_t)
-        events = _events(points, summary, zones, config, info, video_end_s)
-    if sink is not None:
-        sink(points, summary, events)
-        points, summary, events = TrackPoints.empty(), TrackSummary.from_rows([]), None
-    return VideoResult(summary, points, events, n_frames, _seconds(clock, tracker, detector_clock, detector_before))
+        video_end_s = video.duration_s if not config.video.keep_partial else min(video.duration_s, last_t)
+        events = _events(points, summary, zones, config, video, video_end_s)
+    sink(points, summary, events)
+    seconds = _seconds(clock, tracker, detector_clock, detector_before)
+    return VideoOutcome(replace(video, frames_decoded=n_frames), VideoStatus.DONE, seconds=seconds)
 
 
 def _events(
@@ -157,17 +147,17 @@ def _events(
     summary: TrackSummary,
     zones: CameraZones | None,
     config: JobConfig,
-    info: VideoInfo,
+    video: Video,
     video_end_s: float,
 ) -> VideoEvents | None:
     """The events of these tracks over the camera's zones (None without a camera file)."""
     if zones is None:
         return None
-    return compute_events(points, summary, zones, config.analytics, video_end_s, frame_size=(info.width, info.height))
+    return compute_events(points, summary, zones, config.analytics, video_end_s, frame_size=(video.width, video.height))
 
 
 def _seconds(clock: StageClock, tracker: Tracker, detector_clock, detector_before: dict) -> dict[str, float]:
-    """Wall seconds per stage of one video (see :attr:`VideoResult.seconds`)."""
+    """Wall seconds per stage of one video (see :func:`analyse_video`)."""
     seconds = clock.snapshot()
     if detector_clock is not None:
         seconds.update(detector_clock.since(detector_before))

@@ -6,6 +6,5 @@ video. All SQL of traffic-job lives in this package.
 """
 
 from app.store.database import Database
-from app.store.manifest import VideoRecord, video_id_for
 
-__all__ = ["Database", "VideoRecord", "video_id_for"]
+__all__ = ["Database"]

@@ -16,8 +16,7 @@ import json
 import os
 import socket
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, replace
-from datetime import datetime
+from dataclasses import fields
 from typing import Any
 
 import sqlalchemy as sa
@@ -26,75 +25,36 @@ from sqlalchemy.engine import Connection
 
 from app.store.cameras import ensure_camera
 from app.store.schema import PER_VIDEO_TABLES, runs, videos
-from app.store.times import naive_utc, utc_now
+from app.store.times import utc_now
+from app.values import Video, VideoStatus
+
+_NULL_WHEN_0 = ("fps", "frame_count", "width", "height")
 
 
-def video_id_for(sha256: str) -> int:
-    """The video id of a file: its SHA-256's first 15 hex digits as an integer (< 2**60, fits BIGINT).
-
-    >>> video_id_for("00000000000000f" + "0" * 49)
-    15
-    """
-    if len(sha256) < 15:
-        raise ValueError(f"not a SHA-256 hex digest: {sha256!r}")
-    return int(sha256[:15], 16)
-
-
-@dataclass(frozen=True)
-class VideoRecord:
-    """What the ``videos`` table knows about a file, apart from its processing state.
-
-    ``recorded_at`` is the start of the recording (frame 0) in naive UTC; an aware value is converted.
-    ``start_source`` says where it came from (filename, sidecar, mtime). ``fps``, ``frame_count``, ``width`` and
-    ``height`` are known once the file was probed (:meth:`with_stream`); ``owner_pid``/``owner_host`` default to
-    the calling process.
-    """
-
-    video_id: int
-    camera_id: str
-    path: str
-    sha256: str
-    size_bytes: int
-    recorded_at: datetime
-    start_source: str
-    model_sha256: str = ""
-    config_hash: str = ""
-    fps: float | None = None
-    frame_count: int | None = None
-    width: int | None = None
-    height: int | None = None
-    frames_decoded: int | None = None
-    owner_pid: int | None = None
-    owner_host: str | None = None
-    analytics_hash: str = ""
-    """What the events depend on besides the tracks (camera file, analytics settings); ``config_hash`` is what
-    the tracks depend on."""
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "recorded_at", naive_utc(self.recorded_at))
-        object.__setattr__(self, "path", str(self.path))
-
-    def with_stream(self, fps: float, frame_count: int, width: int, height: int, frames_decoded: int) -> VideoRecord:
-        """A copy with the probed stream facts and how many frames were actually decoded."""
-        return replace(
-            self,
-            fps=float(fps),
-            frame_count=int(frame_count),
-            width=int(width),
-            height=int(height),
-            frames_decoded=int(frames_decoded),
-        )
+def video_row(video: Video) -> dict[str, Any]:
+    """The ``videos`` columns ``video`` fills: each column named like a :class:`~app.values.Video` field (the
+    path as text, a stream fact not probed yet (0) as NULL)."""
+    row: dict[str, Any] = {}
+    for field in fields(video):
+        if field.name in videos.c:
+            value = getattr(video, field.name)
+            if field.name == "path":
+                value = str(value)
+            elif field.name in _NULL_WHEN_0 and not value:
+                value = None
+            row[field.name] = value
+    return row
 
 
-def upsert_video(connection: Connection, video: VideoRecord, **state: Any) -> None:
+def upsert_video(connection: Connection, video: Video, **state: Any) -> None:
     """Insert or update the videos row of ``video`` with the given state columns (status, error, ...)."""
-    values = asdict(video)
+    values = video_row(video)
     values.update(state)
     statement = insert(videos).values(**values)
     # video_id and sha256 identify the file: they never change.
     changed = {name: statement.excluded[name] for name in values if name not in ("video_id", "sha256")}
     connection.execute(statement.on_conflict_do_update(index_elements=["video_id"], set_=changed))
-    ensure_camera(connection, video.camera_id, video.width, video.height)
+    ensure_camera(connection, video.camera_id, video.width or None, video.height or None)
 
 
 def delete_video_rows(connection: Connection, video_id: int) -> None:
@@ -166,7 +126,7 @@ def set_analytics_hash(connection: Connection, video_id: int, analytics_hash: st
     connection.execute(videos.update().where(videos.c.video_id == video_id).values(analytics_hash=analytics_hash))
 
 
-def _owner(video: VideoRecord) -> tuple[int, str]:
+def _owner(video: Video) -> tuple[int, str]:
     return (video.owner_pid or os.getpid(), video.owner_host or socket.gethostname())
 
 
@@ -185,12 +145,12 @@ def _claim_token(connection: Connection, run_id: int | None, pid: int, host: str
     return row.owner_started if row is not None and (row.owner_pid, row.owner_host) == (pid, host) else None
 
 
-def _take(connection: Connection, video: VideoRecord, run_id: int, owner: tuple[int, str]) -> None:
+def _take(connection: Connection, video: Video, run_id: int, owner: tuple[int, str]) -> None:
     """Make ``video`` ``processing`` for ``owner``; rows of an earlier result stay until the new one replaces them."""
     upsert_video(
         connection,
         video,
-        status="processing",
+        status=VideoStatus.PROCESSING.value,
         error=None,
         run_id=run_id,
         processed_at=None,
@@ -206,7 +166,7 @@ def mark_failed(connection: Connection, video_id: int, error: str, run_id: int) 
         videos.update()
         .where(videos.c.video_id == video_id)
         .values(
-            status="failed",
+            status=VideoStatus.FAILED.value,
             error=error,
             run_id=run_id,
             processed_at=utc_now(),
@@ -216,13 +176,13 @@ def mark_failed(connection: Connection, video_id: int, error: str, run_id: int) 
     )
 
 
-def mark_failed_new(connection: Connection, video: VideoRecord, error: str, run_id: int) -> None:
+def mark_failed_new(connection: Connection, video: Video, error: str, run_id: int) -> None:
     """Like :func:`mark_failed` for a video that may have no row yet (it failed before being claimed)."""
     delete_video_rows(connection, video.video_id)
     upsert_video(
         connection,
         video,
-        status="failed",
+        status=VideoStatus.FAILED.value,
         error=error,
         run_id=run_id,
         processed_at=utc_now(),
@@ -240,7 +200,7 @@ def cleanup_stale(connection: Connection, alive: Callable[..., bool]) -> list[in
     """
     claimed = connection.execute(
         sa.select(videos.c.video_id, videos.c.owner_pid, videos.c.owner_host, videos.c.run_id).where(
-            videos.c.status == "processing"
+            videos.c.status == VideoStatus.PROCESSING.value
         )
     ).all()
     cleaned: list[int] = []
@@ -284,23 +244,14 @@ def close_dead_runs(connection: Connection, alive: Callable[..., bool]) -> list[
     return dead
 
 
-@dataclass(frozen=True)
-class Claim:
-    """What :func:`claim_video` decided for a video.
-
-    decision: ``claimed`` (this process now owns it as ``processing``), ``skip`` (done with the same model and
-    config) or ``busy`` (a live owner is processing it). previous: the video's whole row before the claim (None
-    for a new video), which :func:`release_video` puts back when the run is stopped mid-video.
-    """
-
-    decision: str
-    previous: dict[str, Any] | None
-
-
 def claim_video(
-    connection: Connection, video: VideoRecord, run_id: int, force: bool, alive: Callable[..., bool]
-) -> Claim:
+    connection: Connection, video: Video, run_id: int, force: bool, alive: Callable[..., bool]
+) -> tuple[VideoStatus, dict[str, Any] | None]:
     """Decide and claim in one transaction, so two runs never both process a video, nor skip it on stale news.
+
+    Returns the decision and the video's whole row before the claim (None for a new video), which
+    :func:`release_video` puts back when the run is stopped mid-video. The decision: ``PROCESSING`` (this
+    process now owns it), ``SKIPPED`` (done with the same model and config) or ``BUSY`` (a live owner has it).
 
     A ``done`` video with the same ``model_sha256`` and ``config_hash`` is skipped unless ``force``. A video
     another owner holds in ``processing`` is ``busy`` while ``alive(pid, host)`` says that owner runs (``force``
@@ -311,7 +262,9 @@ def claim_video(
     """
     connection.execute(
         videos.delete().where(
-            (videos.c.path == video.path) & (videos.c.video_id != video.video_id) & (videos.c.status == "failed")
+            (videos.c.path == str(video.path))
+            & (videos.c.video_id != video.video_id)
+            & (videos.c.status == VideoStatus.FAILED.value)
         )
     )
     row = connection.execute(sa.select(videos).where(videos.c.video_id == video.video_id)).mappings().one_or_none()
@@ -319,22 +272,22 @@ def claim_video(
     owner = _owner(video)
     if previous is not None and not force:
         if (
-            previous["status"] == "done"
+            previous["status"] == VideoStatus.DONE
             and previous["model_sha256"] == video.model_sha256
             and previous["config_hash"] == video.config_hash
         ):
-            return Claim("skip", previous)
+            return VideoStatus.SKIPPED, previous
         held_by = (previous["owner_pid"], previous["owner_host"])
-        if previous["status"] == "processing" and held_by != owner and held_by[0] is not None:
+        if previous["status"] == VideoStatus.PROCESSING and held_by != owner and held_by[0] is not None:
             token = _claim_token(connection, previous["run_id"], *held_by)
             if _alive(alive, int(held_by[0]), held_by[1], token):
-                return Claim("busy", previous)
+                return VideoStatus.BUSY, previous
     _take(connection, video, run_id, owner)
-    return Claim("claimed", previous)
+    return VideoStatus.PROCESSING, previous
 
 
 def release_video(
-    connection: Connection, video: VideoRecord, previous: dict[str, Any] | None, error: str, run_id: int
+    connection: Connection, video: Video, previous: dict[str, Any] | None, error: str, run_id: int
 ) -> bool:
     """Give up a claim after an interruption; True when something changed.
 
@@ -345,9 +298,13 @@ def release_video(
     current = connection.execute(
         sa.select(videos.c.status, videos.c.owner_pid, videos.c.owner_host).where(videos.c.video_id == video.video_id)
     ).one_or_none()
-    if current is None or current.status != "processing" or (current.owner_pid, current.owner_host) != _owner(video):
+    if (
+        current is None
+        or current.status != VideoStatus.PROCESSING
+        or (current.owner_pid, current.owner_host) != _owner(video)
+    ):
         return False
-    if previous is not None and previous["status"] == "done":
+    if previous is not None and previous["status"] == VideoStatus.DONE:
         restored = {k: v for k, v in previous.items() if k not in ("video_id", "sha256")}
         connection.execute(videos.update().where(videos.c.video_id == video.video_id).values(**restored))
     else:
@@ -355,7 +312,7 @@ def release_video(
     return True
 
 
-def delete_superseded(connection: Connection, video: VideoRecord) -> list[int]:
+def delete_superseded(connection: Connection, video: Video) -> list[int]:
     """Delete the rows and videos rows of older contents of ``video``'s path (not ``processing`` ones).
 
     A path holds one recording: a file copied again after a truncated copy, or re-exported, replaces what was
@@ -364,9 +321,9 @@ def delete_superseded(connection: Connection, video: VideoRecord) -> list[int]:
     stale = (
         connection.execute(
             sa.select(videos.c.video_id).where(
-                (videos.c.path == video.path)
+                (videos.c.path == str(video.path))
                 & (videos.c.video_id != video.video_id)
-                & (videos.c.status != "processing")
+                & (videos.c.status != VideoStatus.PROCESSING.value)
             )
         )
         .scalars()

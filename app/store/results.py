@@ -20,10 +20,10 @@ from sqlalchemy.engine import Connection
 from app import STORED_CLASS_NAMES
 from app.errors import DatabaseError
 from app.store.arrow_tables import event_table, track_points_table, tracks_table
-from app.store.manifest import VideoRecord, delete_superseded, delete_video_rows, upsert_video
+from app.store.manifest import delete_superseded, delete_video_rows, upsert_video
 from app.store.schema import EVENT_TABLES, track_points, tracks, videos
 from app.store.times import utc_now
-from app.values import TrackPoints, TrackSummary
+from app.values import TrackPoints, TrackSummary, Video, VideoStatus
 
 
 def bulk_insert(connection: Connection, table: sa.Table, data: pa.Table) -> int:
@@ -54,7 +54,7 @@ def _event_tables(video_id: int, recorded_at: datetime, events: Mapping[str, pa.
 
 def write_video_result(
     connection: Connection,
-    video: VideoRecord,
+    video: Video,
     summary: TrackSummary,
     points: TrackPoints,
     events: Mapping[str, pa.Table],
@@ -71,14 +71,14 @@ def write_video_result(
 
 
 def result_tables(
-    video: VideoRecord, summary: TrackSummary, points: TrackPoints, events: Mapping[str, pa.Table]
+    video: Video, summary: TrackSummary, points: TrackPoints, events: Mapping[str, pa.Table]
 ) -> dict[str, pa.Table]:
     """A video's rows as Arrow tables shaped like the store's, by table name (what a result shard holds)."""
     tables = {
-        "tracks": tracks_table(video.video_id, video.recorded_at, summary),
-        "track_points": track_points_table(video.video_id, video.recorded_at, points),
+        "tracks": tracks_table(video.video_id, video.start, summary),
+        "track_points": track_points_table(video.video_id, video.start, points),
     }
-    tables.update(_event_tables(video.video_id, video.recorded_at, events))
+    tables.update(_event_tables(video.video_id, video.start, events))
     return tables
 
 
@@ -86,7 +86,7 @@ _TABLES_BY_NAME = {"tracks": tracks, "track_points": track_points, **EVENT_TABLE
 
 
 def write_video_tables(
-    connection: Connection, video: VideoRecord, data: Mapping[str, pa.Table | Iterable[pa.Table]], run_id: int
+    connection: Connection, video: Video, data: Mapping[str, pa.Table | Iterable[pa.Table]], run_id: int
 ) -> None:
     """Replace everything stored for ``video`` with ``data`` (table name -> Arrow table of :func:`result_tables`,
     or an iterable of such tables, e.g. the row groups of a result shard, loaded one at a time) and mark it
@@ -104,7 +104,7 @@ def write_video_tables(
     upsert_video(
         connection,
         video,
-        status="done",
+        status=VideoStatus.DONE.value,
         error=None,
         run_id=run_id,
         processed_at=utc_now(),

@@ -6,7 +6,7 @@ needs for the next frame), never converted into BGR images.
 
 Example::
 
-    info = probe(path)                       # VideoError if the file is not a usable video
+    info = probe(path)                       # a Video with its stream facts; VideoError if it is not usable
     for frame in read_frames(path, sample_fps=5.0, prefetch=8):
         ...                                  # frame.index is the source index, frame.t_seconds = index / fps
 """
@@ -16,14 +16,14 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
 
 from app.config import MAX_FPS
 from app.errors import VideoError
-from app.values import Frame
+from app.values import Frame, Video
 from app.video.prefetch import prefetched
 
 FRAME_COUNT_TOLERANCE_FRACTION = 0.001
@@ -36,24 +36,6 @@ taken as complete: 2 frames for clips up to 2000 frames, 0.1 % beyond (108 frame
 30 fps). A truncated or corrupt file stops far earlier than that and is reported.
 """
 FRAME_COUNT_TOLERANCE_MIN = 2
-
-
-@dataclass(frozen=True)
-class VideoInfo:
-    """What the container says about a video.
-
-    path: the file. fps: native frames per second (> 0). frame_count: frames according to the container
-    (> 0; may be off by a frame or two, see :data:`FRAME_COUNT_TOLERANCE_FRACTION`). width, height: frame size
-    in pixels. fourcc: the codec's four-character code (e.g. ``MJPG``, ``h264``). duration_s: frame_count / fps.
-    """
-
-    path: Path
-    fps: float
-    frame_count: int
-    width: int
-    height: int
-    fourcc: str
-    duration_s: float
 
 
 def frame_count_tolerance(frame_count: int) -> int:
@@ -144,14 +126,18 @@ MIN_NATIVE_FPS = 0.01
 """Slowest native frame rate taken (one frame per 100 s, a time-lapse camera); a header giving less is broken."""
 
 
-def probe(path: Path | str) -> VideoInfo:
-    """Open ``path`` once and read its metadata; raises :class:`VideoError` for anything unusable.
+def probe(video: Video | Path | str) -> Video:
+    """Open the file once and read its stream facts: ``video`` (or a new :class:`~app.values.Video` of the path)
+    with ``fps`` (> 0), ``frame_count`` (> 0; may be off by a frame or two, see
+    :data:`FRAME_COUNT_TOLERANCE_FRACTION`), ``width``, ``height`` and ``fourcc``. Raises :class:`VideoError` for
+    anything unusable.
 
     Unusable: missing, not a file, unreadable, 0 bytes, not a video FFmpeg can open, a frame rate that is 0,
     undefined or implausible (outside [MIN_NATIVE_FPS, MAX_FPS]), 0 frames, or 0 x 0 frames. The message is one
     line naming the file.
     """
-    path = Path(path)
+    known = video if isinstance(video, Video) else Video(Path(video))
+    path = known.path
     _check_file(path)
     capture = _open_capture(path)
     try:
@@ -172,7 +158,7 @@ def probe(path: Path | str) -> VideoInfo:
         raise VideoError(f"{path}: the container reports {frame_count} frames (empty or broken video)")
     if width <= 0 or height <= 0:
         raise VideoError(f"{path}: frame size is {width}x{height} (broken header)")
-    return VideoInfo(path, fps, frame_count, width, height, fourcc, frame_count / fps)
+    return replace(known, fps=fps, frame_count=frame_count, width=width, height=height, fourcc=fourcc)
 
 
 def sample_index(j: int, fps: float, sample_fps: float | None) -> int:
@@ -192,7 +178,7 @@ def read_frames(
     *,
     keep_partial: bool = False,
     prefetch: int = 0,
-    info: VideoInfo | None = None,
+    info: Video | None = None,
 ) -> Iterator[Frame]:
     """Stream the frames of a video, optionally sampled to ``sample_fps``.
 
@@ -219,7 +205,7 @@ def read_frames(
     return prefetched(frames, prefetch, name=f"decode {info.path.name}") if prefetch else frames
 
 
-def _decode(info: VideoInfo, sample_fps: float | None, keep_partial: bool) -> Iterator[Frame]:
+def _decode(info: Video, sample_fps: float | None, keep_partial: bool) -> Iterator[Frame]:
     capture = _open_capture(info.path)
     try:
         index = 0  # source frames consumed so far

@@ -15,8 +15,8 @@ without one (filename or sidecar) is taken as UTC already.
 
 Example::
 
-    origin = video_origin(Path("c010_20240305T064500.mp4"), InputConfig())
-    # VideoOrigin(camera_id='c010', recorded_at=datetime(2024, 3, 5, 6, 45), start_source='filename')
+    video = video_origin(Path("c010_20240305T064500.mp4"), InputConfig())
+    # Video(path=..., camera_id='c010', recorded_at=datetime(2024, 3, 5, 6, 45), start_source='filename', ...)
 """
 
 from __future__ import annotations
@@ -30,18 +30,9 @@ from typing import Literal
 
 from app.config import InputConfig
 from app.errors import ConfigError, VideoError
+from app.values import Video
 
 StartSource = Literal["filename", "sidecar", "mtime"]
-
-
-@dataclass(frozen=True)
-class VideoOrigin:
-    """camera_id: the camera the video belongs to. recorded_at: naive UTC start of the recording (frame 0).
-    start_source: where recorded_at came from, ``filename``, ``sidecar`` or ``mtime``."""
-
-    camera_id: str
-    recorded_at: datetime
-    start_source: StartSource
 
 
 @dataclass(frozen=True)
@@ -133,8 +124,9 @@ def _from_filename(path: Path, inputs: InputConfig) -> tuple[str | None, datetim
     return camera, _to_naive_utc(start)
 
 
-def video_origin(path: Path | str, inputs: InputConfig = InputConfig()) -> VideoOrigin:
-    """Camera id and recording start of the video at ``path`` (see the module docstring for the order).
+def video_origin(path: Path | str, inputs: InputConfig = InputConfig()) -> Video:
+    """The video at ``path`` with its origin: ``camera_id``, ``recorded_at`` (naive UTC) and ``start_source``
+    (``filename``, ``sidecar`` or ``mtime``), see the module docstring for the order.
 
     Raises :class:`ConfigError` for a bad sidecar or a start that does not parse with ``start_format`` (the
     message names the file and the field), :class:`VideoError` when the mtime is needed but the file is gone.
@@ -168,4 +160,4 @@ def video_origin(path: Path | str, inputs: InputConfig = InputConfig()) -> Video
             f"{path}: recording start {start.isoformat()} from the {where} is not between {EARLIEST.year} and "
             f"{LATEST.year}"
         )
-    return VideoOrigin(camera or inputs.default_camera, start, source)
+    return Video(path, camera_id=camera or inputs.default_camera, recorded_at=start, start_source=source)

@@ -119,5 +119,5 @@ def test_class_names_and_timestamps():
     names = class_names(np.array([0, 1, 2, 3, -1, 9])).to_pylist()
     assert names == ["car", "bus", "truck", "van", "unknown", "unknown"]
     aware = datetime(2024, 5, 1, 8, 30, tzinfo=timezone(timedelta(hours=2)))
-    # One rule for every timestamp of the store (as VideoRecord.recorded_at): an aware time is converted to UTC.
+    # One rule for every timestamp of the store (as Video.recorded_at): an aware time is converted to UTC.
     assert timestamps(aware, np.array([1.5])).to_pylist() == [datetime(2024, 5, 1, 6, 30, 1, 500000)]

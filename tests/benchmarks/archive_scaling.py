@@ -66,8 +66,7 @@ from app.analytics.zones import CameraZones, parse_zones  # noqa: E402
 from app.job.cameras import store_camera  # noqa: E402
 from app.store import manifest, report_queries, results  # noqa: E402
 from app.store.database import Database  # noqa: E402
-from app.store.manifest import VideoRecord, video_id_for  # noqa: E402
-from app.values import TrackPoints, TrackSummary  # noqa: E402
+from app.values import TrackPoints, TrackSummary, Video, video_id_for  # noqa: E402  # noqa: E402
 
 FPS = 10.0
 WIDTH, HEIGHT = 1920, 1080
@@ -97,7 +96,7 @@ def camera_zones(camera: str) -> CameraZones:
 
 @dataclass(frozen=True)
 class SyntheticVideo:
-    record: VideoRecord
+    record: Video
     summary: TrackSummary
     points: TrackPoints
     events: dict[str, pa.Table]
@@ -187,7 +186,7 @@ def synthetic_video(camera: str, start: datetime, vehicles_per_day: float, seed:
     })  # fmt: skip
     name = f"{camera}_{start:%Y%m%dT%H%M%S}.mp4"
     sha256 = hashlib.sha256(name.encode()).hexdigest()
-    record = VideoRecord(
+    record = Video(
         video_id=video_id_for(sha256), camera_id=camera, path=f"/archive/{camera}/{name}", sha256=sha256,
         size_bytes=600_000_000, recorded_at=start, start_source="filename", model_sha256="synthetic",
         config_hash="synthetic", fps=FPS, frame_count=frames_in_video, width=WIDTH, height=HEIGHT,

@@ -150,7 +150,7 @@ def run_ours(
         raise SystemExit(f"our run failed: {failed[0].path}: {failed[0].error}")
     with contextlib.closing(duckdb.connect(str(database), read_only=True)) as con:
         crossings = con.execute("SELECT count(*) FROM line_crossings").fetchone()[0]
-    return {"wall_s": wall, "frames": sum(o.frames for o in report.outcomes), "crossings": int(crossings),
+    return {"wall_s": wall, "frames": sum(o.video.frames_decoded or 0 for o in report.outcomes), "crossings": int(crossings),
             "seconds": report.stage_seconds(), "detector": ran}  # fmt: skip
 
 

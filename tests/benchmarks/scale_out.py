@@ -33,10 +33,10 @@ from rel_support import make_archive, snapshot  # noqa: E402
 
 from app.config import ScaleConfig, load_job  # noqa: E402
 from app.job.driver import process_videos  # noqa: E402
-from app.job.shards import ShardKey, read_shard, write_shard  # noqa: E402
-from app.store import Database, VideoRecord, manifest, results, video_id_for  # noqa: E402
+from app.job.shards import read_shard, write_shard  # noqa: E402
+from app.store import Database, manifest, results  # noqa: E402
 from app.store.results import result_tables  # noqa: E402
-from app.values import TrackPoints, TrackSummary  # noqa: E402
+from app.values import TrackPoints, TrackSummary, Video, video_id_for  # noqa: E402  # noqa: E402
 
 SESSION = ROOT / "tests" / "scale" / "scale_ray_session.py"
 
@@ -90,21 +90,21 @@ def ingest_rate(root: Path, n_points: int, n_tracks: int = 2000) -> dict:
     """Rows per second of the driver's shard ingest: read the Parquet shard, store it in one transaction."""
     rng = np.random.default_rng(0)
     sha = "ab" * 32
-    record = VideoRecord(
-        video_id_for(sha),
-        "bench",
-        "/bench.mp4",
-        sha,
-        1,
-        __import__("datetime").datetime(2026, 1, 1),
-        "filename",
-        "m" * 64,
-        "c" * 64,
-        10.0,
-        n_points,
-        1920,
-        1080,
-        n_points,
+    record = Video(
+        path=Path("/bench.mp4"),
+        video_id=video_id_for(sha),
+        camera_id="bench",
+        sha256=sha,
+        size_bytes=1,
+        recorded_at=__import__("datetime").datetime(2026, 1, 1),
+        start_source="filename",
+        model_sha256="m" * 64,
+        config_hash="c" * 64,
+        fps=10.0,
+        frame_count=n_points,
+        width=1920,
+        height=1080,
+        frames_decoded=n_points,
     )
     track_id = np.sort(rng.integers(0, n_tracks, n_points))
     points = TrackPoints(
@@ -127,19 +127,18 @@ def ingest_rate(root: Path, n_points: int, n_tracks: int = 2000) -> dict:
         mean_conf=np.ones(len(ids), np.float32),
     )
     tables = result_tables(record, summary, points, {})
-    key = ShardKey(sha, record.config_hash, record.model_sha256)
     started = time.perf_counter()
-    write_shard(str(root / "ingest-staging"), key, {"frames_decoded": n_points}, tables)
+    write_shard(str(root / "ingest-staging"), record, tables)
     write_s = time.perf_counter() - started
     db = Database(root / "ingest.duckdb")
     db.ensure_schema()
     run_id = db.run(manifest.begin_run, ["bench"], "{}", "bench")
     started = time.perf_counter()
-    shard = read_shard(str(root / "ingest-staging"), key)
+    shard, shard_tables = read_shard(str(root / "ingest-staging"), record)
     read_s = time.perf_counter() - started
-    db.run(results.write_video_tables, record, shard.tables, run_id)
+    db.run(results.write_video_tables, record, shard_tables, run_id)
     total_s = time.perf_counter() - started
-    rows = shard.rows
+    rows = sum(shard.rows.values())
     return {"rows": rows, "shard_write_s": write_s, "read_s": read_s, "ingest_s": total_s, "rows_per_s": rows / total_s}
 
 

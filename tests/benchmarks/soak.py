@@ -120,7 +120,7 @@ def main() -> None:
 
         def sample(outcome: VideoOutcome) -> None:
             if outcome.status != "done":
-                raise SystemExit(f"soak: {outcome.path} ended {outcome.status}: {outcome.error}")
+                raise SystemExit(f"soak: {outcome.video.path} ended {outcome.status}: {outcome.error}")
             samples.append(
                 {"i": len(samples), "wall_s": outcome.wall_s, "rss_mib": rss_mib(), "peak_rss_mib": peak_rss_mib()}
             )

@@ -78,7 +78,7 @@ def test_apply_racing_a_redetection_classes_the_new_tracks_not_the_old(short_sce
     with db.transaction() as connection:
         now = sorted(r[0] for r in connection.exec_driver_sql("SELECT track_id FROM tracks"))
     assert len(classifier.calls) == 2 and classifier.calls[1] == now  # classified again, from the new tracks
-    assert applied.status == "done" and applied.changed == len(now) == sum(applied.after.values())
+    assert applied.status == "done" and applied.changed == len(now) == sum(applied.classes_after.values())
     assert set(_classes(db)["tracks"]) == {"van"}
 
 
@@ -91,5 +91,5 @@ def test_apply_skips_a_video_whose_tracks_keep_changing_and_says_why(short_scene
             connection.exec_driver_sql("UPDATE videos SET processed_at = processed_at + INTERVAL 1 SECOND")
 
     [applied] = apply_classifier(db.path, AllVans(redetected), None, short_scene.zones_dir, AnalyticsConfig(), 0.7)
-    assert applied.status == "skipped" and applied.changed == 0 and "tracks changed" in applied.reason
+    assert applied.status == "skipped" and applied.changed == 0 and "tracks changed" in applied.error
     assert _classes(db) == before

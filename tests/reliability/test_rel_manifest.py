@@ -9,11 +9,11 @@ from datetime import datetime
 import numpy as np
 import pytest
 
-from app.store import Database, VideoRecord, manifest, results, video_id_for
-from app.values import TrackPoints, TrackSummary
+from app.store import Database, manifest, results
+from app.values import TrackPoints, TrackSummary, Video, video_id_for
 
 
-def _video(content: str, path: str = "/videos/c1_20240101T000000.mp4", **fields) -> VideoRecord:
+def _video(content: str, path: str = "/videos/c1_20240101T000000.mp4", **fields) -> Video:
     sha = hashlib.sha256(content.encode()).hexdigest()
     values = dict(
         video_id=video_id_for(sha),
@@ -29,7 +29,7 @@ def _video(content: str, path: str = "/videos/c1_20240101T000000.mp4", **fields)
         owner_host="here",
     )
     values.update(fields)
-    return VideoRecord(**values)
+    return Video(**values)
 
 
 def _result(n: int) -> tuple[TrackSummary, TrackPoints]:
@@ -44,7 +44,7 @@ def _result(n: int) -> tuple[TrackSummary, TrackPoints]:
     return TrackSummary.from_points(points), points
 
 
-def _rows(db: Database, video: VideoRecord) -> int:
+def _rows(db: Database, video: Video) -> int:
     with db.transaction() as c:
         return c.exec_driver_sql("SELECT count(*) FROM track_points WHERE video_id = ?", (video.video_id,)).scalar()
 
@@ -66,35 +66,35 @@ def always_alive(pid: int, host: str) -> bool:
 
 def test_done_with_same_model_and_config_is_skipped_and_a_change_is_claimed(db):
     video = _video("a")
-    assert db.run(manifest.claim_video, video, 1, False, always_alive).decision == "claimed"
+    assert db.run(manifest.claim_video, video, 1, False, always_alive)[0] == "processing"
     db.run(results.write_video_result, video, *_result(5), {}, 1)
-    assert db.run(manifest.claim_video, video, 2, False, always_alive).decision == "skip"
-    assert db.run(manifest.claim_video, video, 2, True, always_alive).decision == "claimed"  # --force
-    changed = VideoRecord(**{**video.__dict__, "config_hash": "c2"})
+    assert db.run(manifest.claim_video, video, 2, False, always_alive)[0] == "skipped"
+    assert db.run(manifest.claim_video, video, 2, True, always_alive)[0] == "processing"  # --force
+    changed = Video(**{**video.__dict__, "config_hash": "c2"})
     db.run(results.write_video_result, video, *_result(5), {}, 1)
     claim = db.run(manifest.claim_video, changed, 3, False, always_alive)
-    assert claim.decision == "claimed" and claim.previous["config_hash"] == "c"
+    assert claim[0] == "processing" and claim[1]["config_hash"] == "c"
     assert _rows(db, video) == 5  # the old result stays until the new one replaces it
 
 
 def test_another_live_owner_makes_it_busy_and_a_dead_one_is_taken_over(db):
     video = _video("a")
     db.run(manifest.claim_video, video, 1, False, always_alive)
-    other = VideoRecord(**{**video.__dict__, "owner_pid": 200})
-    assert db.run(manifest.claim_video, other, 2, False, always_alive).decision == "busy"
-    assert db.run(manifest.claim_video, other, 2, False, never_alive).decision == "claimed"
+    other = Video(**{**video.__dict__, "owner_pid": 200})
+    assert db.run(manifest.claim_video, other, 2, False, always_alive)[0] == "busy"
+    assert db.run(manifest.claim_video, other, 2, False, never_alive)[0] == "processing"
     assert db.run(manifest.lookup_video, video.sha256)["status"] == "processing"
 
 
 def test_release_puts_a_done_row_back_and_fails_a_new_one(db):
     done, new = _video("a"), _video("b", path="/videos/other.mp4")
     db.run(results.write_video_result, done, *_result(4), {}, 1)
-    claim = db.run(manifest.claim_video, VideoRecord(**{**done.__dict__, "config_hash": "c2"}), 2, False, always_alive)
-    assert db.run(manifest.release_video, done, claim.previous, "interrupted", 2)
+    claim = db.run(manifest.claim_video, Video(**{**done.__dict__, "config_hash": "c2"}), 2, False, always_alive)
+    assert db.run(manifest.release_video, done, claim[1], "interrupted", 2)
     restored = db.run(manifest.lookup_video, done.sha256)
     assert (restored["status"], restored["config_hash"]) == ("done", "c") and _rows(db, done) == 4
     claim = db.run(manifest.claim_video, new, 2, False, always_alive)
-    assert db.run(manifest.release_video, new, claim.previous, "interrupted: SIGTERM", 2)
+    assert db.run(manifest.release_video, new, claim[1], "interrupted: SIGTERM", 2)
     assert db.run(manifest.lookup_video, new.sha256)["status"] == "failed"
     assert not db.run(manifest.release_video, new, None, "twice", 2)  # not claimed any more: nothing to undo
 
@@ -103,7 +103,7 @@ def test_release_after_the_write_changes_nothing(db):
     video = _video("a")
     claim = db.run(manifest.claim_video, video, 1, False, always_alive)
     db.run(results.write_video_result, video, *_result(3), {}, 1)
-    assert not db.run(manifest.release_video, video, claim.previous, "interrupted", 1)
+    assert not db.run(manifest.release_video, video, claim[1], "interrupted", 1)
     assert db.run(manifest.lookup_video, video.sha256)["status"] == "done" and _rows(db, video) == 3
 
 

@@ -14,12 +14,13 @@ import pytest
 from rel_support import query
 
 from app.common.processes import owner_alive, process_token
-from app.store import Database, VideoRecord, manifest, video_id_for
+from app.store import Database, manifest
+from app.values import Video, video_id_for
 
 
-def _video(owner_pid: int) -> VideoRecord:
+def _video(owner_pid: int) -> Video:
     sha = hashlib.sha256(b"clip").hexdigest()
-    return VideoRecord(
+    return Video(
         video_id=video_id_for(sha),
         camera_id="c1",
         path="/videos/c1.mp4",
@@ -64,14 +65,14 @@ def test_a_claim_whose_pid_now_belongs_to_another_process_is_taken_over(db, byst
     assert owner_alive(bystander, socket.gethostname())  # by pid alone it looks alive
 
     claim = db.run(manifest.claim_video, _video(os.getpid()), old_run + 1, False, owner_alive)
-    assert claim.decision == "claimed"  # not "busy" forever
+    assert claim[0] == "processing"  # not "busy" forever
 
 
 def test_the_claims_of_a_live_owner_stay_busy(db, bystander):
     token = process_token(bystander)
     run = db.run(manifest.begin_run, ["process"], "{}", "0", (bystander, socket.gethostname(), token))
     db.run(manifest.claim_video, _video(bystander), run, False, owner_alive)
-    assert db.run(manifest.claim_video, _video(os.getpid()), run + 1, False, owner_alive).decision == "busy"
+    assert db.run(manifest.claim_video, _video(os.getpid()), run + 1, False, owner_alive)[0] == "busy"
     assert db.run(manifest.cleanup_dead_runs, owner_alive) == []
     assert query(db.path, "SELECT status FROM runs") == [("running",)]
 

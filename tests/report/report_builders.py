@@ -15,9 +15,9 @@ import numpy as np
 import pyarrow as pa
 
 from app.analytics.zones import CameraZones, parse_zones, zones_hash
-from app.store import Database, VideoRecord, cameras, manifest, results, video_id_for
+from app.store import Database, cameras, manifest, results
 from app.store.arrow_tables import event_tables
-from app.values import TrackPoints, TrackSummary
+from app.values import TrackPoints, TrackSummary, Video, video_id_for
 
 DAY = datetime(2024, 5, 6)
 START = DAY.replace(hour=7)
@@ -115,10 +115,10 @@ def video_record(
     width: int = 640,
     height: int = 360,
     sha256: str | None = None,
-) -> VideoRecord:
+) -> Video:
     """A video whose sha256 derives from ``name`` (unless given), ``seconds`` long at ``fps``."""
     sha256 = sha256 or hashlib.sha256(name.encode()).hexdigest()
-    return VideoRecord(
+    return Video(
         video_id=video_id_for(sha256),
         camera_id=camera,
         path=path or f"/videos/{name}",
@@ -283,7 +283,7 @@ def scene_result(files, fps: float) -> tuple[TrackSummary, TrackPoints]:
     return summary, points
 
 
-def store_scene(db: Database, files, spec, path: str | None = None) -> VideoRecord:
+def store_scene(db: Database, files, spec, path: str | None = None) -> Video:
     """Store a synthetic scene's ground-truth tracks and their events as a processed video; returns its record.
 
     ``path`` records the video under another path (the file moved since), to exercise the content-hash match.

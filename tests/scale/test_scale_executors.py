@@ -18,9 +18,9 @@ from app.common.files import file_sha256
 from app.config import ScaleConfig, load_job
 from app.errors import ConfigError
 from app.job.driver import process_videos
-from app.job.shards import ShardKey, read_shard, remove_stale_temporaries, write_shard
-from app.job.worker import VideoTask, run_video_task
-from app.store import video_id_for
+from app.job.shards import read_shard, remove_stale_temporaries, shard_name, write_shard
+from app.job.worker import WorkerSettings, run_video_task
+from app.values import Video, video_id_for
 
 SESSION_SCRIPT = Path(__file__).with_name("scale_ray_session.py")
 
@@ -63,45 +63,49 @@ def test_driver_killed_after_shards_landed_resumes_from_them_without_recomputing
     config = _config(scale_archive, db)
     # What the killed run left: two finished shards (computed with this config, for these files).
     from app.analytics.zones import find_camera_zones, zones_hash
-    from app.job.plan import discover_videos, plan_videos, video_record
+    from app.job.plan import discover_videos, identified, plan_videos
 
-    planned = plan_videos(config, discover_videos([scale_archive.videos], config.inputs.patterns, False))
+    planned, _ = plan_videos(config, discover_videos([scale_archive.videos], config.inputs.patterns, False))
     for item in planned[:2]:
         sha = file_sha256(item.path)
         model = file_sha256(scale_archive.detections / f"{item.path.stem}.txt")
-        zones = find_camera_zones(config.zones_dir, item.origin.camera_id)
-        record = video_record(
+        zones = find_camera_zones(config.zones_dir, item.camera_id)
+        video = identified(
             item, sha, config.tracking_hash(), model, analytics_hash=config.analytics.rows_hash(zones_hash(zones))
         )
-        assert run_video_task(VideoTask(record, config, zones, str(staging))).location
+        outcome = run_video_task(video, zones, WorkerSettings(config, str(staging)))
+        assert outcome.status == "done" and read_shard(str(staging), video) is not None
     landed = sorted(p.name for p in staging.iterdir())
     assert len(landed) == 2
 
     computed = []
 
-    def counting(task):
-        computed.append(Path(task.record.path).name)
-        return run_video_task(task)
+    def counting(video, zones, settings):
+        computed.append(video.path.name)
+        return run_video_task(video, zones, settings)
 
     monkeypatch.setattr(local_executors, "run_video_task", counting)
     report = _run(scale_archive, db, ScaleConfig(staging=str(staging)))
     assert report.exit_code == 0 and report.count("done") == 4
-    assert sorted(o.path.name for o in report.outcomes if o.resumed) == sorted(p.path.name for p in planned[:2])
+    resumed = sorted(o.video.path.name for o in report.outcomes if o.resumed)
+    assert resumed == sorted(p.path.name for p in planned[:2])
     assert sorted(computed) == sorted(p.path.name for p in planned[2:])  # the landed two were not recomputed
     assert snapshot(db) == serial
     assert not staging.exists() or not any(staging.iterdir())
 
 
 def test_a_shard_of_another_config_or_a_torn_one_is_not_used(tmp_path):
-    key = ShardKey("a" * 64, "b" * 64, "c" * 64)
+    video = Video(Path("/videos/a.mp4"), sha256="a" * 64, config_hash="b" * 64, model_sha256="c" * 64)
     table = pa.table({"video_id": [video_id_for("a" * 64)], "track_id": [1]})
-    write_shard(str(tmp_path), key, {"frames_decoded": 1}, {"tracks": table})
-    assert read_shard(str(tmp_path), key).tables["tracks"].num_rows == 1
-    assert read_shard(str(tmp_path), replace(key, config_hash="d" * 64)) is None
-    (tmp_path / key.name / "tracks.parquet").write_bytes(b"torn")
-    assert read_shard(str(tmp_path), key) is None and not (tmp_path / key.name).exists()
-    dead = tmp_path / f".tmp-{key.name}-node-7-4242-abcd1234"
-    live = tmp_path / f".tmp-{key.name}-node-7-4343-abcd1234"
+    write_shard(str(tmp_path), replace(video, frames_decoded=1), {"tracks": table})
+    assert read_shard(str(tmp_path), video)[1]["tracks"].num_rows == 1
+    assert read_shard(str(tmp_path), replace(video, config_hash="d" * 64)) is None
+    assert read_shard(str(tmp_path), replace(video, analytics_hash="e" * 64)) is None
+    name = shard_name(video)
+    (tmp_path / name / "tracks.parquet").write_bytes(b"torn")
+    assert read_shard(str(tmp_path), video) is None and not (tmp_path / name).exists()
+    dead = tmp_path / f".tmp-{name}-node-7-4242-abcd1234"
+    live = tmp_path / f".tmp-{name}-node-7-4343-abcd1234"
     dead.mkdir(), live.mkdir()
     assert remove_stale_temporaries(str(tmp_path), lambda pid, host: host != "node-7" or pid != 4242) == 1
     assert not dead.exists() and live.exists()

@@ -8,14 +8,14 @@ from datetime import datetime, timedelta
 import numpy as np
 import sqlalchemy as sa
 
-from app.store import Database, VideoRecord, video_id_for
-from app.values import TrackPoints, TrackSummary
+from app.store import Database
+from app.values import TrackPoints, TrackSummary, Video, video_id_for
 
 RECORDED_AT = datetime(2024, 5, 6, 7, 0, 0)
 
 
-def make_video(name: str = "c010_20240506T070000.mp4", camera_id: str = "c010", **fields) -> VideoRecord:
-    """A VideoRecord whose sha256 is derived from ``name``."""
+def make_video(name: str = "c010_20240506T070000.mp4", camera_id: str = "c010", **fields) -> Video:
+    """A Video whose sha256 is derived from ``name``."""
     sha256 = hashlib.sha256(name.encode()).hexdigest()
     values = dict(
         video_id=video_id_for(sha256),
@@ -35,7 +35,7 @@ def make_video(name: str = "c010_20240506T070000.mp4", camera_id: str = "c010", 
         owner_host="host-a",
     )
     values.update(fields)
-    return VideoRecord(**values)
+    return Video(**values)
 
 
 def make_result(n_tracks: int, points_per_track: int, fps: float = 10.0, seed: int = 0):

@@ -9,8 +9,9 @@ import pytest
 import sqlalchemy as sa
 from store_builders import count, make_events, make_result, make_video
 
-from app.store import Database, VideoRecord, manifest, queries, results, video_id_for
+from app.store import Database, manifest, queries, results
 from app.store.schema import runs, videos
+from app.values import Video, video_id_for
 
 
 def _video_row(db: Database, video_id: int) -> dict:
@@ -49,7 +50,7 @@ def test_lookup_follows_the_video_through_its_states(db: Database) -> None:
     video = make_video()
     run_id = db.run(manifest.begin_run, [], "{}", "0")
     assert db.run(manifest.lookup_video, video.sha256) is None
-    assert db.run(manifest.claim_video, video, run_id, False, _owners_alive).decision == "claimed"
+    assert db.run(manifest.claim_video, video, run_id, False, _owners_alive)[0] == "processing"
     assert db.run(manifest.lookup_video, video.sha256)["status"] == "processing"
     summary, points = make_result(3, 4)
     db.run(results.write_video_result, video, summary, points, {}, run_id)
@@ -66,10 +67,10 @@ def test_lookup_follows_the_video_through_its_states(db: Database) -> None:
 
 def test_a_video_claimed_by_a_live_owner_cannot_be_claimed_again(db: Database) -> None:
     video = make_video()
-    assert db.run(manifest.claim_video, video, 1, False, _owners_alive).decision == "claimed"
-    assert db.run(manifest.claim_video, video, 1, False, _owners_alive).decision == "claimed"  # the same owner again
-    other = VideoRecord(**{**video.__dict__, "owner_pid": 777})
-    assert db.run(manifest.claim_video, other, 2, False, _owners_alive).decision == "busy"
+    assert db.run(manifest.claim_video, video, 1, False, _owners_alive)[0] == "processing"
+    assert db.run(manifest.claim_video, video, 1, False, _owners_alive)[0] == "processing"  # the same owner again
+    other = Video(**{**video.__dict__, "owner_pid": 777})
+    assert db.run(manifest.claim_video, other, 2, False, _owners_alive)[0] == "busy"
     assert _video_row(db, video.video_id)["owner_pid"] == 4242
 
 
@@ -120,7 +121,15 @@ def test_cleanup_stale_fails_videos_of_dead_owners_only(db: Database) -> None:
 
 
 def test_record_helpers_and_time_zone_handling() -> None:
-    video = make_video(fps=None, frame_count=None, width=None, height=None).with_stream(25.0, 250, 1280, 720, 7)
-    assert (video.fps, video.frame_count, video.width, video.height, video.frames_decoded) == (25.0, 250, 1280, 720, 7)
+    probed = make_video(fps=25.0, frame_count=250, width=1280, height=720, fourcc="h264", frames_decoded=7)
+    video = make_video(fps=0.0, frame_count=0, width=0, height=0).with_stream(probed)
+    assert (video.fps, video.frame_count, video.width, video.height, video.fourcc, video.frames_decoded) == (
+        25.0,
+        250,
+        1280,
+        720,
+        "h264",
+        7,
+    )
     aware = make_video(recorded_at=datetime(2024, 5, 6, 9, 0, tzinfo=timezone(timedelta(hours=2))))
     assert aware.recorded_at == datetime(2024, 5, 6, 7, 0)  # naive UTC, the store's convention

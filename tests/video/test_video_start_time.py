@@ -11,7 +11,8 @@ import pytest
 
 from app.config import InputConfig
 from app.errors import ConfigError
-from app.video.start_time import VideoOrigin, video_origin
+from app.values import Video
+from app.video.start_time import video_origin
 
 MTIME = datetime(2023, 11, 2, 21, 15, 30)
 """Naive UTC modification time given to every test video."""
@@ -25,9 +26,14 @@ def _video(folder: Path, name: str) -> Path:
     return path
 
 
+def _origin(video: Video) -> tuple:
+    """What video_origin tells about a video: (camera_id, recorded_at, start_source)."""
+    return video.camera_id, video.recorded_at, video.start_source
+
+
 def test_start_and_camera_from_the_file_name(tmp_path: Path) -> None:
     path = _video(tmp_path, "c010_20240305T064500.mp4")
-    assert video_origin(path, InputConfig()) == VideoOrigin("c010", datetime(2024, 3, 5, 6, 45), "filename")
+    assert _origin(video_origin(path, InputConfig())) == ("c010", datetime(2024, 3, 5, 6, 45), "filename")
 
 
 def test_the_file_name_wins_over_a_sidecar(tmp_path: Path) -> None:
@@ -35,7 +41,7 @@ def test_the_file_name_wins_over_a_sidecar(tmp_path: Path) -> None:
     (tmp_path / "c010_20240305T064500.mp4.json").write_text(
         json.dumps({"camera": "other", "recorded_at": "2020-01-01T00:00:00"})
     )
-    assert video_origin(path) == VideoOrigin("c010", datetime(2024, 3, 5, 6, 45), "filename")
+    assert _origin(video_origin(path)) == ("c010", datetime(2024, 3, 5, 6, 45), "filename")
 
 
 def test_sidecar_gives_camera_and_start_converted_to_naive_utc(tmp_path: Path) -> None:
@@ -43,13 +49,13 @@ def test_sidecar_gives_camera_and_start_converted_to_naive_utc(tmp_path: Path) -
     (tmp_path / "north gate.mp4.json").write_text(
         json.dumps({"camera": "north_gate", "recorded_at": "2024-03-05T07:45:00+01:00"})
     )
-    assert video_origin(path) == VideoOrigin("north_gate", datetime(2024, 3, 5, 6, 45), "sidecar")
+    assert _origin(video_origin(path)) == ("north_gate", datetime(2024, 3, 5, 6, 45), "sidecar")
 
 
 def test_sidecar_named_after_the_stem_and_a_z_suffix(tmp_path: Path) -> None:
     path = _video(tmp_path, "clip.avi")
     (tmp_path / "clip.json").write_text(json.dumps({"recorded_at": "2024-03-05T06:45:00Z"}))
-    assert video_origin(path, InputConfig(default_camera="cam_x")) == VideoOrigin(
+    assert _origin(video_origin(path, InputConfig(default_camera="cam_x"))) == (
         "cam_x", datetime(2024, 3, 5, 6, 45), "sidecar"
     )
 
@@ -57,12 +63,12 @@ def test_sidecar_named_after_the_stem_and_a_z_suffix(tmp_path: Path) -> None:
 def test_sidecar_with_only_a_camera_leaves_the_start_to_mtime(tmp_path: Path) -> None:
     path = _video(tmp_path, "clip.mp4")
     (tmp_path / "clip.mp4.json").write_text(json.dumps({"camera": "east"}))
-    assert video_origin(path) == VideoOrigin("east", MTIME, "mtime")
+    assert _origin(video_origin(path)) == ("east", MTIME, "mtime")
 
 
 def test_mtime_in_utc_and_the_default_camera_when_nothing_else(tmp_path: Path) -> None:
     path = _video(tmp_path, "recording.mkv")
-    assert video_origin(path, InputConfig(default_camera="yard")) == VideoOrigin("yard", MTIME, "mtime")
+    assert _origin(video_origin(path, InputConfig(default_camera="yard"))) == ("yard", MTIME, "mtime")
 
 
 def test_camera_from_the_name_and_start_from_the_sidecar(tmp_path: Path) -> None:
@@ -71,7 +77,7 @@ def test_camera_from_the_name_and_start_from_the_sidecar(tmp_path: Path) -> None
     (tmp_path / "cam7-evening.mp4.json").write_text(
         json.dumps({"camera": "ignored", "recorded_at": "2024-06-01T18:00:00"})
     )
-    assert video_origin(path, inputs) == VideoOrigin("cam7", datetime(2024, 6, 1, 18, 0), "sidecar")
+    assert _origin(video_origin(path, inputs)) == ("cam7", datetime(2024, 6, 1, 18, 0), "sidecar")
 
 
 def test_custom_pattern_and_format(tmp_path: Path) -> None:
@@ -79,7 +85,7 @@ def test_custom_pattern_and_format(tmp_path: Path) -> None:
         camera_pattern=r"(?P<start>\d{4}-\d{2}-\d{2}_\d{2}h\d{2})_(?P<camera>\w+)$", start_format="%Y-%m-%d_%Hh%M"
     )
     path = _video(tmp_path, "2024-03-05_06h45_bridge.mp4")
-    assert video_origin(path, inputs) == VideoOrigin("bridge", datetime(2024, 3, 5, 6, 45), "filename")
+    assert _origin(video_origin(path, inputs)) == ("bridge", datetime(2024, 3, 5, 6, 45), "filename")
 
 
 @pytest.mark.parametrize(
@@ -119,4 +125,4 @@ def test_an_invalid_pattern_is_a_config_error(tmp_path: Path) -> None:
 
 def test_synthetic_clip_names_carry_camera_and_start(short_clip: Path) -> None:
     origin = video_origin(short_clip, InputConfig())
-    assert origin == VideoOrigin("synth", datetime(2024, 1, 1, 8, 0, 0), "filename")
+    assert _origin(origin) == ("synth", datetime(2024, 1, 1, 8, 0, 0), "filename")

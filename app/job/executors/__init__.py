@@ -9,8 +9,11 @@ from __future__ import annotations
 
 from typing import Protocol
 
+from app.analytics.zones import CameraZones
 from app.config import ScaleConfig
-from app.job.worker import TaskOutcome, VideoTask
+from app.job.lifecycle import VideoOutcome
+from app.job.worker import WorkerSettings
+from app.values import Video
 
 
 class Executor(Protocol):
@@ -20,11 +23,11 @@ class Executor(Protocol):
     capacity: int
     """Videos it can have in flight at once."""
 
-    def submit(self, task: VideoTask) -> None:
-        """Start computing ``task`` (returns at once, or when ``wait_any`` runs it, for the inline executor)."""
+    def submit(self, video: Video, zones: CameraZones | None, settings: WorkerSettings) -> None:
+        """Start computing ``video`` (returns at once, or when ``wait_any`` runs it, for the inline executor)."""
 
-    def wait_any(self) -> list[TaskOutcome]:
-        """Block until at least one submitted task ends; their outcomes."""
+    def wait_any(self) -> list[VideoOutcome]:
+        """Block until at least one submitted video ends; their outcomes (``DONE`` with a shard, or ``FAILED``)."""
 
     def close(self, cancel: bool = False) -> None:
         """Release workers; ``cancel`` stops the tasks still running."""

@@ -13,8 +13,13 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 
+from app.analytics.zones import CameraZones
 from app.common.processes import pid_exists
-from app.job.worker import TaskOutcome, VideoTask, run_video_task
+from app.job.lifecycle import VideoOutcome
+from app.job.worker import WorkerSettings, run_video_task
+from app.values import Video, VideoStatus
+
+_Task = tuple[Video, CameraZones | None, WorkerSettings]
 
 MAX_ATTEMPTS = 3
 """Tries of a video whose worker process died (killed, out of memory) before it fails."""
@@ -26,13 +31,13 @@ class InlineExecutor:
     capacity = 1
 
     def __init__(self) -> None:
-        self._queue: deque[VideoTask] = deque()
+        self._queue: deque[_Task] = deque()
 
-    def submit(self, task: VideoTask) -> None:
-        self._queue.append(task)
+    def submit(self, video: Video, zones: CameraZones | None, settings: WorkerSettings) -> None:
+        self._queue.append((video, zones, settings))
 
-    def wait_any(self) -> list[TaskOutcome]:
-        return [run_video_task(self._queue.popleft())]
+    def wait_any(self) -> list[VideoOutcome]:
+        return [run_video_task(*self._queue.popleft())]
 
     def close(self, cancel: bool = False) -> None:
         self._queue.clear()
@@ -85,7 +90,7 @@ class ProcessExecutor:
     def __init__(self, workers: int) -> None:
         self.capacity = workers
         self.threads = threads_per_worker(workers)
-        self._futures: dict[Future, VideoTask] = {}
+        self._futures: dict[Future, _Task] = {}
         self._attempts: dict[int, int] = {}
         self._pool = self._new_pool()
 
@@ -95,15 +100,16 @@ class ProcessExecutor:
             self.capacity, mp_context=context, initializer=_init_worker, initargs=(self.threads, os.getpid())
         )
 
-    def submit(self, task: VideoTask) -> None:
-        task = replace(task, torch_threads=self.threads, progress=False)
-        self._attempts[task.record.video_id] = self._attempts.get(task.record.video_id, 0) + 1
-        self._futures[self._pool.submit(run_video_task, task)] = task
+    def submit(self, video: Video, zones: CameraZones | None, settings: WorkerSettings) -> None:
+        settings = replace(settings, torch_threads=self.threads, progress=False)
+        self._attempts[video.video_id] = self._attempts.get(video.video_id, 0) + 1
+        self._futures[self._pool.submit(run_video_task, video, zones, settings)] = (video, zones, settings)
 
-    def wait_any(self) -> list[TaskOutcome]:
+    def wait_any(self) -> list[VideoOutcome]:
         while True:
             done, _ = wait(list(self._futures), return_when=FIRST_COMPLETED)
-            outcomes, lost = [], []
+            outcomes: list[VideoOutcome] = []
+            lost: list[_Task] = []
             for future in done:
                 task = self._futures.pop(future)
                 try:
@@ -116,12 +122,12 @@ class ProcessExecutor:
                 self._futures.clear()
                 self._pool.shutdown(wait=False, cancel_futures=True)
                 self._pool = self._new_pool()
-                for task in lost:
-                    if self._attempts[task.record.video_id] >= MAX_ATTEMPTS:
-                        error = f"{task.record.path}: its worker process died {MAX_ATTEMPTS} times"
-                        outcomes.append(TaskOutcome(task.record.video_id, error=error))
+                for video, zones, settings in lost:
+                    if self._attempts[video.video_id] >= MAX_ATTEMPTS:
+                        error = f"{video.path}: its worker process died {MAX_ATTEMPTS} times"
+                        outcomes.append(VideoOutcome(video, VideoStatus.FAILED, error=error))
                     else:
-                        self.submit(task)
+                        self.submit(video, zones, settings)
             if outcomes:
                 return outcomes
 

@@ -10,8 +10,11 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from app.analytics.zones import CameraZones
 from app.errors import ConfigError
-from app.job.worker import TaskOutcome, VideoTask, run_video_task
+from app.job.lifecycle import VideoOutcome
+from app.job.worker import WorkerSettings, run_video_task
+from app.values import Video, VideoStatus
 
 MAX_RETRIES = 3
 
@@ -49,26 +52,25 @@ class RayExecutor:
         )
         self._refs: dict = {}
 
-    def submit(self, task: VideoTask) -> None:
-        ref = self._remote.remote(replace(task, torch_threads=1, progress=False))
-        self._refs[ref] = task
+    def submit(self, video: Video, zones: CameraZones | None, settings: WorkerSettings) -> None:
+        ref = self._remote.remote(video, zones, replace(settings, torch_threads=1, progress=False))
+        self._refs[ref] = video
 
-    def wait_any(self) -> list[TaskOutcome]:
+    def wait_any(self) -> list[VideoOutcome]:
         ray = self._ray
         done, _ = ray.wait(list(self._refs), num_returns=1)
         rest = [r for r in self._refs if r not in done]
         more = ray.wait(rest, num_returns=len(rest), timeout=0)[0] if rest else []
         outcomes = []
         for ref in [*done, *more]:
-            task = self._refs.pop(ref)
+            video = self._refs.pop(ref)
             try:
                 outcomes.append(ray.get(ref))
             except ray.exceptions.RayError as exc:
                 # Retries used up (the worker kept dying), or the cluster lost the task.
                 first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-                outcomes.append(
-                    TaskOutcome(task.record.video_id, error=f"{task.record.path}: Ray task failed: {first_line}")
-                )
+                error = f"{video.path}: Ray task failed: {first_line}"
+                outcomes.append(VideoOutcome(video, VideoStatus.FAILED, error=error))
         return outcomes
 
     def close(self, cancel: bool = False) -> None:
