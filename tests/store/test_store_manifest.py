@@ -87,7 +87,7 @@ def test_mark_failed_deletes_every_row_of_the_video(db: Database) -> None:
     assert (row["status"], row["error"], row["run_id"]) == ("failed", "decode error at frame 7", 2)
     status = db.run(queries.status_summary)
     assert status["videos_by_status"] == {"done": 1, "processing": 0, "failed": 1}
-    assert status["failed"][0]["path"] == video.path
+    assert status["failed"][0]["path"] == str(video.path)
 
 
 def test_mark_failed_new_records_a_video_never_claimed(db: Database) -> None:

@@ -215,7 +215,7 @@ def test_tracks_per_class_sample_and_user_sql(db: Database) -> None:
                 "WHERE t.class = 'car' GROUP BY ALL ORDER BY v.path"
             )
         ).all()
-    assert [tuple(r) for r in rows_sql] == [(a.path, "car", 2), (b.path, "car", 1)]
+    assert [tuple(r) for r in rows_sql] == [(str(a.path), "car", 2), (str(b.path), "car", 1)]
 
 
 def test_flows_15min_groups_crossings_by_camera_line_direction_class_and_quarter(db: Database) -> None:

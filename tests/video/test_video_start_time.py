@@ -56,7 +56,9 @@ def test_sidecar_named_after_the_stem_and_a_z_suffix(tmp_path: Path) -> None:
     path = _video(tmp_path, "clip.avi")
     (tmp_path / "clip.json").write_text(json.dumps({"recorded_at": "2024-03-05T06:45:00Z"}))
     assert _origin(video_origin(path, InputConfig(default_camera="cam_x"))) == (
-        "cam_x", datetime(2024, 3, 5, 6, 45), "sidecar"
+        "cam_x",
+        datetime(2024, 3, 5, 6, 45),
+        "sidecar",
     )
 
 
