@@ -53,6 +53,7 @@ from app.job.video_pipeline import (
     DetectorSource,
     detection_region,
     detector_sha256,
+    detector_weights,
     load_embedder,
     load_type_classifier,
 )
@@ -143,7 +144,7 @@ def process_videos(
     _note_videos_without_camera(config, planned, zones_of, log)
     if config.detector.detections_dir is None:
         try:
-            check_weights_file(config.detector.weights)
+            check_weights_file(detector_weights(config))
         except WeightsError as exc:
             raise WeightsError(f"{config.source}: detector.weights: {exc}") from exc
     if config.classifier.type_classifier is not None:
@@ -240,8 +241,9 @@ def _needs_models(
             return True  # a new or not yet migrated database: nothing in it is done
         for sha256, model_sha256, config_hash in candidates:
             known = manifest.lookup_video(connection, sha256)
-            done = known is not None and known["status"] == VideoStatus.DONE
-            if not (done and (known["model_sha256"], known["config_hash"]) == (model_sha256, config_hash)):
+            if known is None or known["status"] != VideoStatus.DONE:
+                return True
+            if (known["model_sha256"], known["config_hash"]) != (model_sha256, config_hash):
                 return True
     return False
 
@@ -484,7 +486,7 @@ class _BatchRun:
                 return None
             zones = self.zones_of[video.camera_id]
             if zones is not None and (video.camera_id, zones_hash(zones)) not in self._cameras_stored:
-                stored = self.db.run(queries.stored_video, video.video_id)
+                stored = self.db.run(queries.stored_video, video.video_id) or {}
                 store_camera(self.db, video.camera_id, *video_frame_size(stored, zones), zones)
                 self._cameras_stored.add((video.camera_id, zones_hash(zones)))
             try:

@@ -54,7 +54,8 @@ def video_frame_size(video: dict, zones: CameraZones) -> tuple[int, int]:
     camera file's ``frame_size``."""
     if video.get("width") and video.get("height"):
         return int(video["width"]), int(video["height"])
-    return tuple(zones.frame_size)
+    width, height = zones.frame_size
+    return width, height
 
 
 def reanalyse_in(

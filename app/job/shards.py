@@ -95,7 +95,7 @@ def _encode(value: object) -> str:
 
 def _decode(kind: Any, value: Any, where: str) -> Any:
     """``value`` (parsed JSON) as ``kind`` (a dataclass, a ``dict[str, X]``, ``X | None`` or a scalar type)."""
-    if is_dataclass(kind):
+    if isinstance(kind, type) and is_dataclass(kind):
         if not isinstance(value, dict):
             raise ShardManifestError(f"{where}: expected an object, got {type(value).__name__}")
         hints = get_type_hints(kind)

@@ -24,7 +24,7 @@ from app.common.stage_clock import StageClock
 from app.config import JobConfig
 from app.detect.letterbox import Region
 from app.detect.precomputed import PrecomputedDetections, find_detection_file
-from app.errors import VideoError
+from app.errors import VideoError, WeightsError
 from app.job.lifecycle import VideoOutcome
 from app.store.arrow_tables import stored_times
 from app.values import Detections, Frame, TrackPoints, TrackSummary, Video, VideoStatus
@@ -172,7 +172,14 @@ def detector_sha256(config: JobConfig, video: Path, sha256: Callable[[Path], str
     ``sha256`` hashes a file (:meth:`app.common.files.FileHashes.sha256` to hash each file once per run)."""
     if config.detector.detections_dir is not None:
         return sha256(find_detection_file(config.detector.detections_dir, video))
-    return sha256(config.detector.weights)
+    return sha256(detector_weights(config))
+
+
+def detector_weights(config: JobConfig) -> Path:
+    """The detector's weights file, which a job without ``detector.detections_dir`` names (WeightsError if not)."""
+    if config.detector.weights is None:
+        raise WeightsError("no weights file set (detector.weights, --weights)")
+    return config.detector.weights
 
 
 class DetectorSource:
@@ -180,11 +187,11 @@ class DetectorSource:
 
     def __init__(self, config: JobConfig) -> None:
         self.config = config
-        self._model = None
+        self._model: _ModelFrames | None = None
         if config.detector.detections_dir is None:
             from app.detect.detector import load_detector
 
-            self._model = _ModelFrames(load_detector(config.detector.weights, config.detector_for_tracker()))
+            self._model = _ModelFrames(load_detector(detector_weights(config), config.detector_for_tracker()))
 
     @property
     def maps_van(self) -> bool | None:
@@ -205,7 +212,9 @@ class DetectorSource:
     def for_video(self, path: Path) -> FrameDetector:
         if self._model is not None:
             return self._model
-        return PrecomputedDetections(find_detection_file(self.config.detector.detections_dir, path))
+        detections_dir = self.config.detector.detections_dir
+        assert detections_dir is not None  # the model is loaded whenever there is none
+        return PrecomputedDetections(find_detection_file(detections_dir, path))
 
 
 def detection_region(config: JobConfig, zones: CameraZones | None) -> Region | None:
@@ -217,7 +226,8 @@ def detection_region(config: JobConfig, zones: CameraZones | None) -> Region | N
     shapes = [line.coords for line in zones.lines] + [np.asarray(p.points, np.float64) for p in zones.polygons]
     if not shapes:
         return None
-    return Region.around(np.concatenate(shapes), tuple(zones.frame_size), config.detector.roi_margin)
+    width, height = zones.frame_size
+    return Region.around(np.concatenate(shapes), (width, height), config.detector.roi_margin)
 
 
 class _ModelFrames:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from datetime import datetime
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -33,7 +34,7 @@ def bulk_insert(connection: Connection, table: sa.Table, data: pa.Table) -> int:
     """
     if data.num_rows == 0:
         return 0
-    raw = connection.connection.driver_connection
+    raw = _duckdb(connection)
     view = f"_traffic_job_load_{table.name}"
     raw.register(view, data)
     source = sa.table(view, *(sa.column(name) for name in data.column_names))
@@ -43,6 +44,14 @@ def bulk_insert(connection: Connection, table: sa.Table, data: pa.Table) -> int:
     # with the connection, which every transaction of Database closes.
     raw.unregister(view)
     return data.num_rows
+
+
+def _duckdb(connection: Connection) -> Any:
+    """The DuckDB connection under ``connection`` (for Arrow scans and fetches)."""
+    raw = connection.connection.driver_connection
+    if raw is None:
+        raise DatabaseError("the database connection is closed")
+    return raw
 
 
 def _event_tables(video_id: int, recorded_at: datetime, events: Mapping[str, pa.Table]) -> dict[str, pa.Table]:
@@ -112,8 +121,8 @@ def write_video_tables(
         owner_host=None,
         points_pruned_at=None,
     )
-    for table, data in tables.items():
-        for part in [data] if isinstance(data, pa.Table) else data:
+    for table, rows in tables.items():
+        for part in [rows] if isinstance(rows, pa.Table) else rows:
             _check_video_id(table.name, part, video.video_id)
             bulk_insert(connection, table, part)
 
@@ -152,8 +161,8 @@ def read_track_points(connection: Connection, video_id: int) -> TrackPoints:
     # Fetch column-wise through Arrow; a million points as Python rows would take seconds. Values stay bound
     # parameters, as everywhere in the store.
     compiled = statement.compile(dialect=connection.dialect)
-    parameters = [compiled.params[name] for name in compiled.positiontup]
-    data = connection.connection.driver_connection.sql(str(compiled), params=parameters).to_arrow_table()
+    parameters = [compiled.params[name] for name in compiled.positiontup or []]
+    data = _duckdb(connection).sql(str(compiled), params=parameters).to_arrow_table()
     column = {name: data[name].to_numpy() for name in data.column_names}
     base = np.datetime64(recorded_at, "us").astype(np.int64)
     micros = column["ts"].astype("datetime64[us]").astype(np.int64)

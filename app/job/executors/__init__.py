@@ -39,10 +39,11 @@ def make_executor(scale: ScaleConfig, uses_gpu: bool) -> Executor:
         from app.job.executors.ray_executor import RayExecutor
 
         return RayExecutor(scale.address, scale.workers, uses_gpu)
-    if (scale.workers or 1) == 1:
+    workers = scale.workers or 1
+    if workers == 1:
         from app.job.executors.local import InlineExecutor
 
         return InlineExecutor()
     from app.job.executors.local import ProcessExecutor
 
-    return ProcessExecutor(scale.workers)
+    return ProcessExecutor(workers)
