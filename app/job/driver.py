@@ -348,7 +348,7 @@ def _finish_quietly(db: Database, run_id: int, outcomes: list[VideoOutcome], int
         pass
 
 
-_Claimed = tuple[Video, dict[str, Any] | None, float]
+_InFlight = tuple[Video, dict[str, Any] | None, float]
 """A video this run claimed, its row before the claim (a done result comes back if the run is interrupted), and
 when its handling started."""
 
@@ -389,7 +389,7 @@ class _BatchRun:
         A stop request lets the videos in flight finish; an abort (or any error) gives back their claims.
         """
         pending = deque(planned)
-        in_flight: dict[int, _Claimed] = {}
+        in_flight: dict[int, _InFlight] = {}
         try:
             while True:
                 while pending and len(in_flight) < executor.capacity and not self.interrupts.stop_requested:
@@ -429,7 +429,7 @@ class _BatchRun:
             )
             raise
 
-    def _claim(self, item: Planned) -> _Claimed | VideoOutcome:
+    def _claim(self, item: Planned) -> _InFlight | VideoOutcome:
         planned = planned_video(item)
         path = planned.path
         started = time.perf_counter()
@@ -499,7 +499,7 @@ class _BatchRun:
             return None
         return VideoOutcome(video, VideoStatus.REANALYSED, crossings=len(events.crossings))
 
-    def _finish(self, claimed: _Claimed, result: VideoOutcome) -> VideoOutcome:
+    def _finish(self, claimed: _InFlight, result: VideoOutcome) -> VideoOutcome:
         video = claimed[0]
         if result.disk_full:
             raise DatabaseError(result.error)  # the run stops: every other video would fail the same way
@@ -513,7 +513,7 @@ class _BatchRun:
         return self._ingest(claimed, *found)
 
     def _ingest(
-        self, claimed: _Claimed, shard: Shard, tables: dict[str, ShardTable], resumed: bool = False
+        self, claimed: _InFlight, shard: Shard, tables: dict[str, ShardTable], resumed: bool = False
     ) -> VideoOutcome:
         """Store a shard's rows in one transaction, then drop the shard."""
         video = claimed[0].with_stream(shard.video)
@@ -549,7 +549,7 @@ class _BatchRun:
                 self.db.run(manifest.mark_failed_new, video, error, self.run_id)
         return VideoOutcome(video, VideoStatus.FAILED, error=error)
 
-    def _release_all(self, in_flight: dict[int, _Claimed], error: str) -> None:
+    def _release_all(self, in_flight: dict[int, _InFlight], error: str) -> None:
         for video, previous, _ in in_flight.values():
             self._release(video, previous, error)
 

@@ -1,9 +1,10 @@
 """The run and video manifest: which runs happened, and each video's state (processing, done, failed).
 
-A video's id is derived from its content hash, so every run, on any host, in any order, gives a file the same
-id. A video is ``processing`` while a process owns it (``owner_pid``/``owner_host``), ``done`` once its rows are
-stored (:func:`app.store.results.write_video_result`), ``failed`` with an error and no rows otherwise.
-:func:`claim_video` decides and claims in one transaction (skip, busy, or claimed), :func:`release_video`
+A video is a :class:`app.values.Video` (its row is :func:`video_row`); its id is derived from its content hash, so
+every run, on any host, in any order, gives a file the same id. Its :class:`app.values.VideoStatus` is
+``processing`` while a process owns it (``owner_pid``/``owner_host``), ``done`` once its rows are stored
+(:func:`app.store.results.write_video_result`), ``failed`` with an error and no rows otherwise.
+:func:`claim_video` decides and claims in one transaction (skipped, busy, or processing), :func:`release_video`
 undoes a claim after an interruption, and :func:`cleanup_stale` fails the claims of owners that died.
 
 Times (``started_at``, ``processed_at``, ``recorded_at``) are naive UTC, like every timestamp of the store.
