@@ -141,7 +141,7 @@ def main(spec_path: str, report_path: str) -> None:
             stop.set()
             report["scenarios"][name] = {
                 "exit_code": result.exit_code,
-                "outcomes": [[str(o.path), o.status, o.error] for o in result.outcomes],
+                "outcomes": [[str(o.video.path), o.status, o.error] for o in result.outcomes],
                 "killed": killed,
                 "wall_s": wall_s,
             }
