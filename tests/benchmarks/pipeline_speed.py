@@ -147,10 +147,11 @@ def run_ours(
     ran = next((m.removeprefix("detector: ") for m in messages if m.startswith("detector: ")), "?")
     failed = [o for o in report.outcomes if o.status != "done"]
     if failed:
-        raise SystemExit(f"our run failed: {failed[0].path}: {failed[0].error}")
+        raise SystemExit(f"our run failed: {failed[0].video.path}: {failed[0].error}")
     with contextlib.closing(duckdb.connect(str(database), read_only=True)) as con:
         crossings = con.execute("SELECT count(*) FROM line_crossings").fetchone()[0]
-    return {"wall_s": wall, "frames": sum(o.video.frames_decoded or 0 for o in report.outcomes), "crossings": int(crossings),
+    frames = sum(o.video.frames_decoded or 0 for o in report.outcomes)
+    return {"wall_s": wall, "frames": frames, "crossings": int(crossings),
             "seconds": report.stage_seconds(), "detector": ran}  # fmt: skip
 
 
