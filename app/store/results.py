@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from datetime import datetime
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -20,10 +21,10 @@ from sqlalchemy.engine import Connection
 from app import STORED_CLASS_NAMES
 from app.errors import DatabaseError
 from app.store.arrow_tables import event_table, track_points_table, tracks_table
-from app.store.manifest import VideoRecord, delete_superseded, delete_video_rows, upsert_video
+from app.store.manifest import delete_superseded, delete_video_rows, upsert_video
 from app.store.schema import EVENT_TABLES, track_points, tracks, videos
 from app.store.times import utc_now
-from app.values import TrackPoints, TrackSummary
+from app.values import TrackPoints, TrackSummary, Video, VideoStatus
 
 
 def bulk_insert(connection: Connection, table: sa.Table, data: pa.Table) -> int:
@@ -33,7 +34,7 @@ def bulk_insert(connection: Connection, table: sa.Table, data: pa.Table) -> int:
     """
     if data.num_rows == 0:
         return 0
-    raw = connection.connection.driver_connection
+    raw = _duckdb(connection)
     view = f"_traffic_job_load_{table.name}"
     raw.register(view, data)
     source = sa.table(view, *(sa.column(name) for name in data.column_names))
@@ -45,6 +46,14 @@ def bulk_insert(connection: Connection, table: sa.Table, data: pa.Table) -> int:
     return data.num_rows
 
 
+def _duckdb(connection: Connection) -> Any:
+    """The DuckDB connection under ``connection`` (for Arrow scans and fetches)."""
+    raw = connection.connection.driver_connection
+    if raw is None:
+        raise DatabaseError("the database connection is closed")
+    return raw
+
+
 def _event_tables(video_id: int, recorded_at: datetime, events: Mapping[str, pa.Table]) -> dict[str, pa.Table]:
     unknown = sorted(set(events) - set(EVENT_TABLES))
     if unknown:
@@ -54,7 +63,7 @@ def _event_tables(video_id: int, recorded_at: datetime, events: Mapping[str, pa.
 
 def write_video_result(
     connection: Connection,
-    video: VideoRecord,
+    video: Video,
     summary: TrackSummary,
     points: TrackPoints,
     events: Mapping[str, pa.Table],
@@ -71,14 +80,14 @@ def write_video_result(
 
 
 def result_tables(
-    video: VideoRecord, summary: TrackSummary, points: TrackPoints, events: Mapping[str, pa.Table]
+    video: Video, summary: TrackSummary, points: TrackPoints, events: Mapping[str, pa.Table]
 ) -> dict[str, pa.Table]:
     """A video's rows as Arrow tables shaped like the store's, by table name (what a result shard holds)."""
     tables = {
-        "tracks": tracks_table(video.video_id, video.recorded_at, summary),
-        "track_points": track_points_table(video.video_id, video.recorded_at, points),
+        "tracks": tracks_table(video.video_id, video.start, summary),
+        "track_points": track_points_table(video.video_id, video.start, points),
     }
-    tables.update(_event_tables(video.video_id, video.recorded_at, events))
+    tables.update(_event_tables(video.video_id, video.start, events))
     return tables
 
 
@@ -86,7 +95,7 @@ _TABLES_BY_NAME = {"tracks": tracks, "track_points": track_points, **EVENT_TABLE
 
 
 def write_video_tables(
-    connection: Connection, video: VideoRecord, data: Mapping[str, pa.Table | Iterable[pa.Table]], run_id: int
+    connection: Connection, video: Video, data: Mapping[str, pa.Table | Iterable[pa.Table]], run_id: int
 ) -> None:
     """Replace everything stored for ``video`` with ``data`` (table name -> Arrow table of :func:`result_tables`,
     or an iterable of such tables, e.g. the row groups of a result shard, loaded one at a time) and mark it
@@ -104,7 +113,7 @@ def write_video_tables(
     upsert_video(
         connection,
         video,
-        status="done",
+        status=VideoStatus.DONE.value,
         error=None,
         run_id=run_id,
         processed_at=utc_now(),
@@ -112,8 +121,8 @@ def write_video_tables(
         owner_host=None,
         points_pruned_at=None,
     )
-    for table, data in tables.items():
-        for part in [data] if isinstance(data, pa.Table) else data:
+    for table, rows in tables.items():
+        for part in [rows] if isinstance(rows, pa.Table) else rows:
             _check_video_id(table.name, part, video.video_id)
             bulk_insert(connection, table, part)
 
@@ -152,8 +161,8 @@ def read_track_points(connection: Connection, video_id: int) -> TrackPoints:
     # Fetch column-wise through Arrow; a million points as Python rows would take seconds. Values stay bound
     # parameters, as everywhere in the store.
     compiled = statement.compile(dialect=connection.dialect)
-    parameters = [compiled.params[name] for name in compiled.positiontup]
-    data = connection.connection.driver_connection.sql(str(compiled), params=parameters).to_arrow_table()
+    parameters = [compiled.params[name] for name in compiled.positiontup or []]
+    data = _duckdb(connection).sql(str(compiled), params=parameters).to_arrow_table()
     column = {name: data[name].to_numpy() for name in data.column_names}
     base = np.datetime64(recorded_at, "us").astype(np.int64)
     micros = column["ts"].astype("datetime64[us]").astype(np.int64)
@@ -179,7 +188,7 @@ def read_track_summary(connection: Connection, video_id: int) -> TrackSummary:
         .order_by(c.track_id)
     ).all()
 
-    def seconds(moment) -> float:
+    def seconds(moment: datetime) -> float:
         return (moment - recorded_at).total_seconds()
 
     return TrackSummary.from_rows(
