@@ -15,6 +15,19 @@ A file has a header row, then one row per interval (and line, direction, class).
     count       vehicles counted, a whole number >= 0                  }
     car,bus,... a count column per class (``total`` or ``all`` for all classes)  wide: one column per class
 
+Turning movements (origin zone -> destination zone, polygons of the camera file with the roles ``origin`` and
+``destination``) take the place of line and direction::
+
+    movement    FROM->TO, e.g. north->south (also turning_movement, turn)   } one of the three
+    from, to    the origin and the destination zone, in two columns         }
+    north->south,north->east,...  (wide) a count column per movement, with a class column or none (all classes)
+
+``from`` and ``to`` are the zones when the file names its start and end otherwise (``start``, ``end``,
+``minutes``...), else they are the interval as before; ``from_zone``/``origin`` and ``to_zone``/``destination``
+are always zones. ``movement_names`` gives a count board's names of movements (``NBL``, ``SB-T``), which say an
+approach and a turn but not the camera file's zones, as ``{name: "FROM->TO"}``; such a name is then accepted as a
+movement cell or a column. A file counts lines or movements, not both, and a movement has no direction.
+
 ``direction`` may be left out: every row is then ``all``. The delimiter may be a comma, a semicolon or a tab (read
 from the header). A row whose cells are all empty is skipped. Row numbers in messages are the spreadsheet's: the
 header is row 1.
@@ -22,6 +35,7 @@ header is row 1.
 Example::
 
     rows = read_manual_counts(Path("counts.csv"), "c010", {"main_road": ["southbound", "northbound"]})
+    turns = read_manual_counts(Path("tmc.csv"), "c010", {}, od_zones={"north": ["origin"], "south": ["destination"]})
 """
 
 from __future__ import annotations
@@ -30,16 +44,17 @@ import csv
 import io
 import math
 import re
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from datetime import UTC, date, datetime, time, timedelta, timezone, tzinfo
 from pathlib import Path
+from typing import Any
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
 from app import CLASS_NAMES, EXTRA_CLASS_NAMES
 from app.errors import ConfigError, DatabaseError, InputFormatError
 from app.store import report_queries
-from app.store.audits import ALL, ManualCount, replace_manual_counts
+from app.store.audits import ALL, ManualCount, MovementCount, replace_manual_counts, replace_movement_counts
 from app.store.database import Database
 from app.store.times import naive_utc, utc_now
 
@@ -55,8 +70,18 @@ HEADER_NAMES: dict[str, tuple[str, ...]] = {
     "direction": ("direction", "dir"),
     "class": ("class", "vehicle_class", "type"),
     "count": ("count", "vehicles", "volume"),
+    "movement": ("movement", "turning_movement", "turn"),
+    "from_zone": ("from_zone", "origin", "from"),
+    "to_zone": ("to_zone", "destination", "to"),
 }
-"""Accepted header names of each column; the first is the canonical one."""
+"""Accepted header names of each column; the first is the canonical one. ``from`` and ``to`` name the start and
+the end unless another column does (then they are the origin and destination zones)."""
+
+MOVEMENT_FIELDS: tuple[str, ...] = ("movement", "from_zone", "to_zone")
+"""Columns that make a file one of movement counts."""
+
+MOVEMENT_ARROW = "->"
+"""Between the origin and the destination zone of a movement: ``north->south``."""
 
 MINUTES_PER_DAY = 24 * 60
 
@@ -65,11 +90,38 @@ TOTAL_NAMES: tuple[str, ...] = ("all", "total")
 
 
 @dataclass(frozen=True)
+class OdZones:
+    """A camera's turning-movement zones, to check a file of movement counts against: the ids of its polygons
+    with the origin and with the destination role, and a count board's movement names (``{"NBL": "south->west"}``,
+    matched in any case)."""
+
+    origins: tuple[str, ...] = ()
+    destinations: tuple[str, ...] = ()
+    names: Mapping[str, str] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, roles: Mapping[str, Sequence[str]], names: Mapping[str, str] | None = None) -> OdZones:
+        """From ``{zone_id: roles}`` (polygons without either role are left out)."""
+        return cls(
+            tuple(z for z, r in roles.items() if "origin" in r),
+            tuple(z for z, r in roles.items() if "destination" in r),
+            {name.strip().lower(): movement for name, movement in (names or {}).items()},
+        )
+
+
+@dataclass(frozen=True)
 class _Columns:
-    """Where each column of a file is: header index by field, and the wide per-class count columns."""
+    """Where each column of a file is: header index by field, the wide per-class count columns, and the wide
+    per-movement count columns (by origin and destination zone)."""
 
     index: dict[str, int]
     wide: dict[str, int]
+    movements: dict[tuple[str, str], int] = field(default_factory=dict)
+
+    @property
+    def of_movements(self) -> bool:
+        """Whether the file counts turning movements (else count lines)."""
+        return bool(self.movements) or any(f in self.index for f in MOVEMENT_FIELDS)
 
 
 @dataclass(frozen=True)
@@ -94,32 +146,84 @@ def _fail(path: Path, row: int, column: str, message: str) -> InputFormatError:
     return InputFormatError(f"{path} row {row}, column {column}: {message}")
 
 
-def _header(path: Path, header: list[str], has_line: bool) -> _Columns:
+def _field(name: str, names: Sequence[str]) -> str | None:
+    """The field a header name stands for: ``from`` and ``to`` are the zones of a movement when another column
+    names the start, or the end, of the interval."""
+    if name == "from" and any(n != name and n in HEADER_NAMES["start"] for n in names):
+        return "from_zone"
+    if name == "to" and any(n != name and n in (*HEADER_NAMES["end"], *HEADER_NAMES["minutes"]) for n in names):
+        return "to_zone"
+    return next((f for f, aliases in HEADER_NAMES.items() if name in aliases), None)
+
+
+def _movement(path: Path, row: int, column: str, text: str, zones: OdZones) -> tuple[str, str]:
+    """The (origin, destination) zones of a movement written ``FROM->TO`` or named in ``zones.names``."""
+    written = zones.names.get(text.strip().lower(), text)
+    origin, arrow, destination = written.partition(MOVEMENT_ARROW)
+    if not arrow or not origin.strip() or not destination.strip():
+        names = f", or one of {', '.join(zones.names)} (--movement)" if zones.names else ""
+        raise _fail(
+            path,
+            row,
+            column,
+            f"{text!r} is not a movement (FROM{MOVEMENT_ARROW}TO: origin and destination "
+            f"zone ids of the camera file{names})",
+        )
+    return (
+        _choice(path, row, column, origin.strip(), zones.origins, "origin zone"),
+        _choice(path, row, column, destination.strip(), zones.destinations, "destination zone"),
+    )
+
+
+def _place(path: Path, header: list[str], target: dict[Any, int], key: object, i: int) -> None:
+    """Record that column ``i`` holds ``key``; a key two columns hold is an error."""
+    if key in target:
+        raise _fail(path, 1, header[i].strip(), f"appears twice in the header (as {header[target[key]].strip()!r})")
+    target[key] = i
+
+
+def _header(path: Path, header: list[str], has_line: bool, zones: OdZones) -> _Columns:
     names = [cell.strip().lower() for cell in header]
     index: dict[str, int] = {}
     wide: dict[str, int] = {}
+    movements: dict[tuple[str, str], int] = {}
     for i, name in enumerate(names):
-        field = next((f for f, aliases in HEADER_NAMES.items() if name in aliases), None)
-        if field is not None:
-            target, key = index, field
+        field_name = _field(name, names)
+        if field_name is not None:
+            _place(path, header, index, field_name, i)
         elif name in TOTAL_NAMES or name in COUNT_CLASSES:
-            target, key = wide, ALL if name in TOTAL_NAMES else name
-        else:
-            continue
-        if key in target:
-            raise _fail(path, 1, header[i].strip(), f"appears twice in the header (as {header[target[key]].strip()!r})")
-        target[key] = i
+            _place(path, header, wide, ALL if name in TOTAL_NAMES else name, i)
+        elif MOVEMENT_ARROW in name or name in zones.names:
+            _place(path, header, movements, _movement(path, 1, header[i].strip(), header[i].strip(), zones), i)
+    columns = _Columns(index, wide, movements)
+    if columns.of_movements:
+        _check_movement_header(path, header, has_line, columns)
+        return columns
     missing = [f for f in ("start",) if f not in index]
     if "end" not in index and "minutes" not in index:
         missing.append("end (or minutes)")
     if "line" not in index and not has_line:
         missing.append("line (or give --line)")
-    if not wide and ("class" not in index or "count" not in index):
-        missing += [
-            f"{f} (or a count column per class: {', '.join(COUNT_CLASSES)}, total)"
-            for f in ("class", "count")
-            if f not in index
-        ]
+    missing += _missing_counts(index, wide)
+    _refuse_missing(path, header, missing)
+    _check_interval(path, header, index)
+    if "line" in index and has_line:
+        raise _fail(path, 1, header[index["line"]].strip(), "the file has a line column, so --line cannot be given")
+    _check_classes(path, header, columns)
+    return columns
+
+
+def _missing_counts(index: Mapping[str, int], wide: Mapping[str, int]) -> list[str]:
+    if wide or ("class" in index and "count" in index):
+        return []
+    return [
+        f"{f} (or a count column per class: {', '.join(COUNT_CLASSES)}, total)"
+        for f in ("class", "count")
+        if f not in index
+    ]
+
+
+def _refuse_missing(path: Path, header: list[str], missing: list[str]) -> None:
     if missing:
         raise _fail(
             path,
@@ -127,19 +231,76 @@ def _header(path: Path, header: list[str], has_line: bool) -> _Columns:
             missing[0],
             f"missing from the header {','.join(h.strip() for h in header)!r} (see `traffic-job audit import --help`)",
         )
+
+
+def _check_interval(path: Path, header: list[str], index: Mapping[str, int]) -> None:
     if "end" in index and "minutes" in index:
         raise _fail(path, 1, header[index["minutes"]].strip(), "the header has both end and minutes: keep one")
-    if "line" in index and has_line:
-        raise _fail(path, 1, header[index["line"]].strip(), "the file has a line column, so --line cannot be given")
+
+
+def _check_classes(path: Path, header: list[str], columns: _Columns) -> None:
+    index, wide = columns.index, columns.wide
     if wide and ("class" in index or "count" in index):
-        field = "class" if "class" in index else "count"
+        name = "class" if "class" in index else "count"
         raise _fail(
             path,
             1,
-            header[index[field]].strip(),
-            f"the header has per-class count columns ({', '.join(wide)}) and a {field} column: use one layout",
+            header[index[name]].strip(),
+            f"the header has per-class count columns ({', '.join(wide)}) and a {name} column: use one layout",
         )
-    return _Columns(index, wide)
+
+
+def _check_movement_header(path: Path, header: list[str], has_line: bool, columns: _Columns) -> None:
+    """The header checks of a file of movement counts (``_Columns.of_movements``)."""
+    index = columns.index
+    first = (
+        header[min(columns.movements.values())].strip()
+        if columns.movements
+        else next(header[index[f]].strip() for f in MOVEMENT_FIELDS if f in index)
+    )
+    missing = [f for f in ("start",) if f not in index]
+    if "end" not in index and "minutes" not in index:
+        missing.append("end (or minutes)")
+    if not columns.movements and "movement" not in index:
+        missing += [f for f in ("from_zone", "to_zone") if f not in index]
+    if not columns.movements:
+        missing += _missing_counts(index, columns.wide)
+    _refuse_missing(path, header, missing)
+    _check_interval(path, header, index)
+    _check_classes(path, header, columns)
+    for name, why in (
+        ("line", "a file counts lines or movements, not both"),
+        ("direction", "a movement has no direction: leave the column out"),
+    ):
+        if name in index:
+            raise _fail(path, 1, header[index[name]].strip(), f"{why} (the file counts movements: column {first})")
+    if has_line:
+        raise _fail(path, 1, first, "the file counts movements, so --line cannot be given")
+    if "movement" in index and ("from_zone" in index or "to_zone" in index):
+        name = "from_zone" if "from_zone" in index else "to_zone"
+        raise _fail(
+            path,
+            1,
+            header[index[name]].strip(),
+            "the header has a movement column and from/to zone columns: use one layout",
+        )
+    if columns.movements:
+        others = [f for f in (*MOVEMENT_FIELDS, "count") if f in index]
+        if others:
+            raise _fail(
+                path,
+                1,
+                header[index[others[0]]].strip(),
+                f"the header has a count column per movement and a {others[0]} column: use one layout",
+            )
+        if columns.wide:
+            raise _fail(
+                path,
+                1,
+                header[min(columns.wide.values())].strip(),
+                "the header has count columns per movement and per class: use one of them (a class column "
+                "with a count column per movement, or movement, class and count columns)",
+            )
 
 
 def parse_timezone(text: str, option: str = "--timezone") -> tzinfo:
@@ -219,16 +380,22 @@ def read_manual_counts(
     lines: Mapping[str, Sequence[str]],
     line: str | None = None,
     zone: tzinfo = UTC,
-) -> list[ManualCount]:
-    """The manual counts of a CSV file (layouts in the module docstring), checked against the camera's lines.
+    od_zones: OdZones | None = None,
+) -> list[ManualCount | MovementCount]:
+    """The manual counts of a CSV file (layouts in the module docstring), checked against the camera's lines or
+    turning-movement zones: :class:`ManualCount` rows for a file of line counts, :class:`MovementCount` rows for
+    one of movement counts.
 
     lines: the camera's count lines, ``{line_id: [direction names]}`` (from its camera file). line: the line of
     every row, for a file without a line column. zone: the time zone of times without an offset (stored as
-    UTC). Raises :class:`InputFormatError` naming the first bad row and
-    column: a bad time, count, line, direction or class, an end not after its start, a missing column, or a row
-    repeating an earlier row's window, line, direction and class.
+    UTC). od_zones: the camera's origin and destination polygons (none: a file of movements names no known zone).
+    Raises :class:`InputFormatError` naming the first bad row and column: a bad time, count, line, direction,
+    movement, zone or class, an end not after its start, a missing column, or a row repeating an earlier row's
+    window, line (or movement), direction and class; :class:`ConfigError` for a camera without the count lines or
+    the zones the file needs.
     """
     path = Path(path)
+    zones = od_zones or OdZones()
     try:
         text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
@@ -236,14 +403,15 @@ def read_manual_counts(
     reader = csv.reader(io.StringIO(text), delimiter=_delimiter(text.partition("\n")[0]))
     header = next(reader, None)
     if header is None or not any(cell.strip() for cell in header):
-        raise InputFormatError(f"{path}: empty file (expected a header row, e.g. {','.join(HEADER_NAMES)})")
-    columns = _header(path, header, line is not None)
+        raise InputFormatError(f"{path}: empty file (expected a header row, e.g. start,end,line,direction,class,count)")
+    _check_camera(camera, lines, zones, header, line)
+    columns = _header(path, header, line is not None, zones)
     names = [cell.strip() for cell in header]
     if line is not None and line not in lines:
         raise ConfigError(
             f"--line: camera {camera!r} has no count line {line!r} (its lines: {', '.join(lines) or 'none'})"
         )
-    counts: list[ManualCount] = []
+    counts: list[ManualCount | MovementCount] = []
     seen: dict[tuple, int] = {}
     for cells in reader:
         row = reader.line_num
@@ -261,45 +429,113 @@ def read_manual_counts(
                 )
         else:
             end = start + timedelta(minutes=_minutes(path, row, *cell("minutes")))
-        line_id = line if line is not None else _choice(path, row, *cell("line"), list(lines), "line")
-        direction = ALL
-        if "direction" in columns.index:
-            direction = _choice(path, row, *cell("direction"), [*lines[line_id], ALL], f"direction of {line_id}")
-        if columns.wide:
-            found = [(cls, _count(path, row, names[i], values[i])) for cls, i in columns.wide.items()]
-        else:
-            cls = _choice(path, row, *cell("class"), [*COUNT_CLASSES, *TOTAL_NAMES], "class")
-            found = [(ALL if cls in TOTAL_NAMES else cls, _count(path, row, *cell("count")))]
-        for cls, n in found:
-            key = (line_id, direction, cls, start, end)
+        for where, cls, n, column in _row_counts(path, row, names, values, columns, cell, lines, line, zones):
+            key = (where, cls, start, end)
             if key in seen:
-                column = names[columns.wide[cls]] if columns.wide else names[columns.index["class"]]
-                raise _fail(path, row, column, f"repeats row {seen[key]} (same window, line, direction and class)")
+                raise _fail(
+                    path,
+                    row,
+                    column,
+                    f"repeats row {seen[key]} (same window, "
+                    f"{'movement' if columns.of_movements else 'line, direction'} and class)",
+                )
             seen[key] = row
-            counts.append(ManualCount(camera, line_id, direction, cls, start, end, n))
+            kind = MovementCount if columns.of_movements else ManualCount
+            counts.append(kind(camera, *where, cls, start, end, n))
     if not counts:
         raise InputFormatError(f"{path}: no rows under the header")
     return counts
 
 
+def _check_camera(
+    camera: str, lines: Mapping[str, Sequence[str]], zones: OdZones, header: list[str], line: str | None
+) -> None:
+    """A :class:`ConfigError` when the camera lacks what the file counts: count lines, or origin and destination
+    zones."""
+    names = [cell.strip().lower() for cell in header]
+    of_movements = any(_field(n, names) in MOVEMENT_FIELDS or MOVEMENT_ARROW in n or n in zones.names for n in names)
+    if of_movements and line is None and not (zones.origins and zones.destinations):
+        raise ConfigError(
+            f"--camera: camera {camera!r} has no origin and destination zones (polygons with the roles origin and "
+            "destination in its camera file) for the file's movement counts"
+        )
+    if not of_movements and not lines:
+        raise ConfigError(
+            f"--camera: camera {camera!r} has no count lines (process it with its camera file, or run "
+            "`traffic-job analyze`)"
+        )
+
+
+def _row_counts(
+    path: Path,
+    row: int,
+    names: list[str],
+    values: list[str],
+    columns: _Columns,
+    cell: Callable[[str], tuple[str, str]],
+    lines: Mapping[str, Sequence[str]],
+    line: str | None,
+    zones: OdZones,
+) -> list[tuple[tuple[str, str], str, int, str]]:
+    """The counts of one row: ``(where, class, count, column)``, ``where`` the (line, direction) or the (origin,
+    destination) counted, ``column`` the header name to blame for a repeat."""
+    if columns.movements:
+        cls = ALL
+        if "class" in columns.index:
+            cls = _class(path, row, *cell("class"))
+        return [(w, cls, _count(path, row, names[i], values[i]), names[i]) for w, i in columns.movements.items()]
+    if columns.of_movements:
+        if "movement" in columns.index:
+            where = _movement(path, row, *cell("movement"), zones)
+        else:
+            where = (
+                _choice(path, row, *cell("from_zone"), zones.origins, "origin zone"),
+                _choice(path, row, *cell("to_zone"), zones.destinations, "destination zone"),
+            )
+    else:
+        line_id = line if line is not None else _choice(path, row, *cell("line"), list(lines), "line")
+        direction = ALL
+        if "direction" in columns.index:
+            direction = _choice(path, row, *cell("direction"), [*lines[line_id], ALL], f"direction of {line_id}")
+        where = (line_id, direction)
+    if columns.wide:
+        return [(where, cls, _count(path, row, names[i], values[i]), names[i]) for cls, i in columns.wide.items()]
+    class_column = names[columns.index["class"]]
+    return [(where, _class(path, row, *cell("class")), _count(path, row, *cell("count")), class_column)]
+
+
+def _class(path: Path, row: int, column: str, text: str) -> str:
+    cls = _choice(path, row, column, text, [*COUNT_CLASSES, *TOTAL_NAMES], "class")
+    return ALL if cls in TOTAL_NAMES else cls
+
+
 @dataclass(frozen=True)
 class ImportResult:
-    """What :func:`import_manual_counts` stored: rows, their windows' span, and the source name recorded."""
+    """What :func:`import_manual_counts` stored: rows, their windows' span, the source name recorded, and whether
+    they are turning-movement counts (``manual_movement_counts``) rather than line counts (``manual_counts``)."""
 
     rows: int
     first_start: datetime | None
     last_end: datetime | None
     source: str
+    movements: bool = False
 
 
 def import_manual_counts(
-    db_path: Path, csv_path: Path, camera: str, line: str | None = None, zone: tzinfo = UTC
+    db_path: Path,
+    csv_path: Path,
+    camera: str,
+    line: str | None = None,
+    zone: tzinfo = UTC,
+    movement_names: Mapping[str, str] | None = None,
 ) -> ImportResult:
-    """Read ``csv_path`` (:func:`read_manual_counts`) and store its rows for ``camera`` in one transaction.
+    """Read ``csv_path`` (:func:`read_manual_counts`) and store its rows for ``camera`` in one transaction: line
+    counts in ``manual_counts``, movement counts in ``manual_movement_counts``.
 
-    A row with the same camera, line, direction, class and window as a stored one replaces it. A camera the
-    ``cameras`` table does not know, or without count lines in the ``zones`` table, is a :class:`ConfigError`; a
-    bad file stores nothing.
+    A row with the same camera, line (or movement), direction, class and window as a stored one replaces it. A
+    camera the ``cameras`` table does not know, or without the count lines (or origin and destination zones) in
+    the ``zones`` table that the file counts, is a :class:`ConfigError`; a bad file stores nothing.
+    movement_names: a count board's movement names, ``{"NBL": "south->west"}`` (see :class:`OdZones`).
     """
     db = Database(Path(db_path))
     if not db.path.is_file():
@@ -310,16 +546,18 @@ def import_manual_counts(
         if camera not in known:
             raise ConfigError(f"--camera: unknown camera {camera!r} (the database has {', '.join(known) or 'none'})")
         lines = {r["line_id"]: list(r["directions"] or ()) for r in report_queries.count_lines(connection, camera)}
-        if not lines:
-            raise ConfigError(
-                f"--camera: camera {camera!r} has no count lines in {db.path} (process it with its "
-                "camera file, or run `traffic-job analyze`)"
-            )
-        counts = read_manual_counts(Path(csv_path), camera, lines, line, zone)
-        replace_manual_counts(connection, counts, Path(csv_path).name, utc_now())
+        roles = {r["zone_id"]: list(r["roles"] or ()) for r in report_queries.od_zones(connection, camera)}
+        zones = OdZones.of(roles, movement_names)
+        counts = read_manual_counts(Path(csv_path), camera, lines, line, zone, zones)
+        source = Path(csv_path).name
+        line_counts = [c for c in counts if isinstance(c, ManualCount)]
+        movement_counts = [c for c in counts if isinstance(c, MovementCount)]
+        replace_manual_counts(connection, line_counts, source, utc_now())
+        replace_movement_counts(connection, movement_counts, source, utc_now())
     return ImportResult(
         len(counts),
         min((c.start_ts for c in counts), default=None),
         max((c.end_ts for c in counts), default=None),
-        Path(csv_path).name,
+        source,
+        bool(movement_counts),
     )

@@ -9,6 +9,13 @@ parameter.
 The tool's count of a window comes from the ``counted_crossings`` view (migration 0007: crossings as a person's
 review leaves them), so a crossing marked "not a vehicle" or "counted twice" no longer counts and a re-classed one
 counts in its new class.
+
+The tool's count of a turning movement comes from the ``movements`` table, as ``od_matrix_in`` (0002) counts it: a
+movement belongs to a window when its ``start_ts`` (the track's first point in its origin zone) is in it. Reviews
+are of line crossings, so they reach a movement through its track: a track a person marked "not a vehicle" at any
+of its crossings makes no movement, and one confirmed or re-classed counts in the class of its newest such review
+("counted twice" says that one crossing should not count, not that the track is no vehicle, so it leaves the
+movement as it is). As for crossings, a review applies only while the stored track still spans its frames.
 """
 
 from __future__ import annotations
@@ -22,7 +29,15 @@ import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
 from app.store.reviews import counted_crossings, current_reviews
-from app.store.schema import crossing_reviews, line_crossings, manual_counts, tracks, videos
+from app.store.schema import (
+    crossing_reviews,
+    line_crossings,
+    manual_counts,
+    manual_movement_counts,
+    movements,
+    tracks,
+    videos,
+)
 
 ALL = "all"
 """``direction`` or ``class`` of a manual count that totals over them."""
@@ -39,6 +54,21 @@ class ManualCount:
     camera_id: str
     line_id: str
     direction: str
+    cls: str
+    start_ts: datetime
+    end_ts: datetime
+    count: int
+
+
+@dataclass(frozen=True)
+class MovementCount:
+    """One manual turning-movement count: ``count`` vehicles of class ``cls`` (or ``'all'``) went from the origin
+    zone ``from_zone`` to the destination zone ``to_zone`` with their movement starting in ``[start_ts, end_ts)``
+    (naive UTC)."""
+
+    camera_id: str
+    from_zone: str
+    to_zone: str
     cls: str
     start_ts: datetime
     end_ts: datetime
@@ -88,6 +118,32 @@ def replace_manual_counts(
             manual_counts.insert(),
             [
                 {"camera_id": r.camera_id, "line_id": r.line_id, "direction": r.direction, "class": r.cls,
+                 "start_ts": r.start_ts, "end_ts": r.end_ts, "count": r.count, "source": source,
+                 "imported_at": imported_at}
+                for r in counts
+            ],
+        )  # fmt: skip
+    return len(counts)
+
+
+def replace_movement_counts(
+    connection: Connection, counts: Sequence[MovementCount], source: str, imported_at: datetime
+) -> int:
+    """Store ``counts`` (``manual_movement_counts``), each replacing any stored row with the same camera, movement,
+    class and window; returns how many were stored."""
+    m = manual_movement_counts.c
+    for row in counts:
+        connection.execute(
+            manual_movement_counts.delete().where(
+                m.camera_id == row.camera_id, m.from_zone == row.from_zone, m.to_zone == row.to_zone,
+                m["class"] == row.cls, m.start_ts == row.start_ts, m.end_ts == row.end_ts,
+            )
+        )  # fmt: skip
+    if counts:
+        connection.execute(
+            manual_movement_counts.insert(),
+            [
+                {"camera_id": r.camera_id, "from_zone": r.from_zone, "to_zone": r.to_zone, "class": r.cls,
                  "start_ts": r.start_ts, "end_ts": r.end_ts, "count": r.count, "source": source,
                  "imported_at": imported_at}
                 for r in counts
@@ -176,5 +232,85 @@ def review_confusion(
         .where(*where)
         .group_by(*key)
         .order_by(*key)
+    )  # fmt: skip
+    return [dict(row) for row in connection.execute(statement).mappings().all()]
+
+
+def counted_movements() -> sa.Subquery:
+    """The tool's movements as the reviews leave them (module docstring): ``{camera_id, from_zone, to_zone, class,
+    start_ts, reviewed}``, one row per movement still counted."""
+    r, t, mv = crossing_reviews.c, tracks.c, movements.c
+    per_track = (
+        sa.select(
+            r.video_id,
+            r.track_id,
+            sa.func.bool_or(r.decision == "not_vehicle").label("not_vehicle"),
+            sa.func.arg_max(r["class"], r.reviewed_at)
+            .filter(r.decision.in_(("confirm", "reclass")), r["class"].is_not(None))
+            .label("seen_class"),
+        )
+        .join_from(
+            crossing_reviews,
+            tracks,
+            sa.and_(
+                t.video_id == r.video_id,
+                t.track_id == r.track_id,
+                t.first_frame == r.first_frame,
+                t.last_frame == r.last_frame,
+            ),
+        )  # fmt: skip
+        .group_by(r.video_id, r.track_id)
+        .subquery("track_reviews")
+    )
+    p = per_track.c
+    return (
+        sa.select(
+            videos.c.camera_id, mv.from_zone, mv.to_zone,
+            sa.func.coalesce(p.seen_class, mv["class"]).label("class"), mv.start_ts,
+            p.video_id.is_not(None).label("reviewed"),
+        )
+        .join_from(movements, videos, videos.c.video_id == mv.video_id)
+        .outerjoin(per_track, sa.and_(p.video_id == mv.video_id, p.track_id == mv.track_id))
+        .where(sa.func.coalesce(p.not_vehicle, sa.false()).is_(sa.false()))
+        .subquery("m")
+    )  # fmt: skip
+
+
+def audited_movement_windows(
+    connection: Connection, camera: str | None = None, start: datetime | None = None, end: datetime | None = None
+) -> list[dict[str, Any]]:
+    """Every manual movement count whose window starts in [start, end), with the tool's count over the same window.
+
+    Rows ``{camera_id, from_zone, to_zone, class, start_ts, end_ts, manual, source, counted, reviewed}``:
+    ``counted`` is the number of the camera's movements (:func:`counted_movements`, reviews applied) from that
+    origin to that destination, of that class (every class, ``unknown`` included, where the manual row says
+    ``all``), starting in the window; ``reviewed`` how many of those a person has reviewed. Sorted by camera,
+    movement, window and class.
+    """
+    m = manual_movement_counts.c
+    counted = counted_movements()
+    k = counted.c
+    matches = sa.and_(
+        k.camera_id == m.camera_id,
+        k.from_zone == m.from_zone,
+        k.to_zone == m.to_zone,
+        k.start_ts >= m.start_ts,
+        k.start_ts < m.end_ts,
+        sa.or_(m["class"] == ALL, k["class"] == m["class"]),
+    )
+    where = _period(m.start_ts, start, end)
+    if camera is not None:
+        where.append(m.camera_id == sa.bindparam("camera", camera, type_=sa.String()))
+    key = (m.camera_id, m.from_zone, m.to_zone, m["class"], m.start_ts, m.end_ts, m.count, m.source)
+    statement = (
+        sa.select(
+            *key[:6], m.count.label("manual"), m.source,
+            sa.func.count(k.start_ts).label("counted"),
+            sa.func.count(k.start_ts).filter(k.reviewed).label("reviewed"),
+        )
+        .select_from(manual_movement_counts.outerjoin(counted, matches))
+        .where(*where)
+        .group_by(*key)
+        .order_by(m.camera_id, m.from_zone, m.to_zone, m.start_ts, m.end_ts, m["class"])
     )  # fmt: skip
     return [dict(row) for row in connection.execute(statement).mappings().all()]

@@ -228,6 +228,21 @@ manual_counts = sa.Table(
 )
 """Counts made by a person, to audit the tool's counts against (migration 0007)."""
 
+manual_movement_counts = sa.Table(
+    "manual_movement_counts",
+    metadata,
+    sa.Column("camera_id", sa.String(), primary_key=True),
+    sa.Column("from_zone", sa.String(), primary_key=True),  # a polygon with the origin role
+    sa.Column("to_zone", sa.String(), primary_key=True),  # a polygon with the destination role
+    sa.Column("class", sa.String(), primary_key=True),  # a class name, or 'all'
+    sa.Column("start_ts", sa.DateTime(), primary_key=True),
+    sa.Column("end_ts", sa.DateTime(), primary_key=True),
+    sa.Column("count", sa.Integer(), nullable=False),
+    sa.Column("source", sa.String(), nullable=False),  # the CSV file's name
+    sa.Column("imported_at", sa.DateTime(), nullable=False),
+)
+"""Turning-movement counts made by a person, to audit the tool's movements against (migration 0011)."""
+
 PER_VIDEO_TABLES: tuple[sa.Table, ...] = (tracks, track_points, line_crossings, zone_visits, movements, track_speeds)
 """Tables whose rows belong to one video and are replaced together."""
 
