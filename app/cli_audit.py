@@ -36,9 +36,25 @@ def audit() -> None:
     "zone",
     help="Time zone of times without an offset: Europe/Rome, +02:00 (default UTC, as the store keeps times).",
 )
+@click.option(
+    "--movement",
+    "movement_names",
+    multiple=True,
+    metavar="NAME=FROM->TO",
+    help="A count board's name of a turning movement (NBL, SB-T) and the zones it goes between, e.g. "
+    "NBL=south->west; repeat for each name the file uses.",
+)
 @reports_errors
-def audit_import(csv_file: Path, database: Path, camera: str, line: str | None, zone: str | None) -> None:
-    """Import the manual counts of CSV_FILE (a tally board's or count app's export) for CAMERA.
+def audit_import(
+    csv_file: Path,
+    database: Path,
+    camera: str,
+    line: str | None,
+    zone: str | None,
+    movement_names: tuple[str, ...],
+) -> None:
+    """Import the manual counts of CSV_FILE (a tally board's or count app's export) for CAMERA: counts at count
+    lines, or turning-movement counts.
 
     \b
     A header row, then one row per interval. Columns, by header name (any order, any case):
@@ -58,17 +74,31 @@ def audit_import(csv_file: Path, database: Path, camera: str, line: str | None, 
       start,minutes,line,direction,car,van,truck,bus
       2024-05-06T07:00,15,main_road,southbound,41,3,1,0
 
-    A row with the same camera, line, direction, class and interval as a stored one replaces it. A bad row
-    (time, count, line, direction or class, an end not after its start, a missing column) is one error naming
-    the row (the header is row 1) and the column, and nothing from the file is imported.
+    \b
+    Turning movements (origin -> destination polygons of the camera file) instead of line and direction:
+      movement    FROM->TO, e.g. north->south                 also turning_movement, turn
+      from, to    origin and destination zone (when start and end are named otherwise; also origin, destination)
+      north->south,north->east,... (wide) a count column per movement, with a class column or none (all)
+    Examples:
+      start,end,movement,class,count
+      2024-05-06T07:00,2024-05-06T07:15,north->south,car,41
+    \b
+      start,minutes,class,NBL,NBT  (with --movement NBL=south->west --movement NBT=south->north)
+      2024-05-06T07:00,15,car,12,30
+
+    A row with the same camera, line (or movement), direction, class and interval as a stored one replaces it. A
+    bad row (time, count, line, direction, movement or class, an end not after its start, a missing column) is one
+    error naming the row (the header is row 1) and the column, and nothing from the file is imported.
     """
 
-    from app.audit.manual_counts import import_manual_counts, parse_timezone
+    from app.audit.manual_counts import import_manual_counts, parse_movement_names, parse_timezone
 
     tz = parse_timezone(zone) if zone is not None else UTC
-    result = import_manual_counts(database, csv_file, camera, line, tz)
+    names = parse_movement_names(movement_names)
+    result = import_manual_counts(database, csv_file, camera, line, tz, names)
+    what = "turning-movement counts" if result.movements else "manual counts"
     click.echo(
-        f"{csv_file}: {result.rows} manual counts for camera {camera}, {result.first_start:%Y-%m-%d %H:%M} to "
+        f"{csv_file}: {result.rows} {what} for camera {camera}, {result.first_start:%Y-%m-%d %H:%M} to "
         f"{result.last_end:%Y-%m-%d %H:%M} -> {database}"
     )
 
@@ -125,7 +155,7 @@ def report_accuracy(
 ) -> None:
     """``traffic-job report accuracy``: the windows table to ``out`` (.csv) or the whole report (.html), and the
     totals and confusion on stdout (``--json``: all three tables)."""
-    from app.report.accuracy import accuracy_report, format_accuracy
+    from app.report.accuracy import accuracy_report, format_accuracy, without_empty_places
     from app.report.csv_writer import write_csv
     from app.report.html_report import write_html
 
@@ -139,5 +169,5 @@ def report_accuracy(
     if suffix == ".html":
         write_html(database, out, "accuracy", camera=camera, start=start, end=end)
     else:
-        write_csv(report.windows, out)
+        write_csv(without_empty_places(report.windows, lines=False), out)
     emit(as_json, report.to_json(), f"{format_accuracy(report)}\nwrote {out} ({len(report.windows)} windows)")

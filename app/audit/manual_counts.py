@@ -320,6 +320,21 @@ def parse_timezone(text: str, option: str = "--timezone") -> tzinfo:
         ) from None
 
 
+def parse_movement_names(items: Sequence[str], option: str = "--movement") -> dict[str, str]:
+    """A count board's movement names from ``NAME=FROM->TO`` items (``NBL=south->west``): ``{name: "FROM->TO"}``;
+    :class:`ConfigError` naming ``option`` for an item of another form or a name given twice."""
+    names: dict[str, str] = {}
+    for item in items:
+        name, equals, movement = (part.strip() for part in item.partition("="))
+        origin, arrow, destination = movement.partition(MOVEMENT_ARROW)
+        if not (equals and name and arrow and origin.strip() and destination.strip()):
+            raise ConfigError(f"{option}: {item!r} is not NAME=FROM{MOVEMENT_ARROW}TO (e.g. NBL=south->west)")
+        if name.lower() in (n.lower() for n in names):
+            raise ConfigError(f"{option}: {name!r} is given twice")
+        names[name] = movement
+    return names
+
+
 def _time(path: Path, row: int, column: str, text: str, zone: tzinfo, day: date | None = None) -> datetime:
     """A cell's time as naive UTC: an ISO 8601 date and time, or with ``day`` (a date column) also a time of day
     (``24:00`` being the midnight after ``day``)."""

@@ -1,22 +1,27 @@
 """Accuracy report: the tool's counts against a person's manual counts, window by window, and the class confusion
 of the crossings a person reviewed (``traffic-job report accuracy``).
 
-Windows (one row per manual count: camera, line, direction, class and interval)::
+Windows (one row per manual count: camera, line and direction or turning movement, class and interval)::
 
-    camera_id, line_id, direction, class, interval_start, interval_end, manual, counted, error, error_pct,
-    ratio, ratio_low, ratio_high, reviewed, video_min, source
+    camera_id, line_id, direction, from_zone, to_zone, class, interval_start, interval_end, manual, counted, error,
+    error_pct, ratio, ratio_low, ratio_high, reviewed, video_min, source
 
-``counted`` is the tool's count over the same interval, line, direction and class, from the ``counted_crossings``
-view (reviews applied; ``all`` sums over directions or classes); ``error = counted - manual`` in vehicles,
-``error_pct = 100 * error / manual``; ``ratio = counted / manual`` with ``[ratio_low, ratio_high]`` its exact
-95 % Poisson interval (:func:`ratio_interval`); ``reviewed`` how many of the counted crossings a person has
-reviewed; ``video_min`` the minutes of processed video in the interval (0: nothing was recorded, so ``counted``
-says nothing); ``source`` where the manual count came from (file name or ``tally``).
+A line count has ``line_id`` and ``direction`` (``from_zone`` and ``to_zone`` empty), a turning-movement count
+``from_zone`` and ``to_zone`` (``line_id`` and ``direction`` empty); lines come first within a camera. The CSV
+has the two movement columns only when a window counts a movement (:func:`without_empty_places`). ``counted``
+is the tool's count over the same interval, line, direction and class, from the ``counted_crossings`` view
+(reviews applied; ``all`` sums over directions or classes), or over the same interval, movement and class from the
+``movements`` table (:func:`app.store.audits.counted_movements`: movements starting in the interval, reviews
+applied through their track); ``error = counted - manual`` in vehicles, ``error_pct = 100 * error / manual``;
+``ratio = counted / manual`` with ``[ratio_low, ratio_high]`` its exact 95 % Poisson interval
+(:func:`ratio_interval`); ``reviewed`` how many of the counted crossings (or movements) a person has reviewed;
+``video_min`` the minutes of processed video in the interval (0: nothing was recorded, so ``counted`` says
+nothing); ``source`` where the manual count came from (file name or ``tally``).
 
-Totals (one row per camera, line, direction and class, over its windows) have the same figures after ``windows``,
-``first_start`` and ``last_end``. Confusion (one row per camera, class the tool counted and what the person saw:
-a class, ``not a vehicle`` or ``counted twice``): ``crossings`` and ``share`` of the reviewed crossings of that
-counted class.
+Totals (one row per camera, line and direction or movement, and class, over its windows) have the same figures
+after ``windows``, ``first_start`` and ``last_end``. Confusion (one row per camera, class the tool counted and what
+the person saw: a class, ``not a vehicle`` or ``counted twice``): ``crossings`` and ``share`` of the reviewed
+crossings of that counted class.
 """
 
 from __future__ import annotations
@@ -40,21 +45,17 @@ from app.store.database import Database
 CONFIDENCE = 0.95
 
 _FIGURES = ("manual", "counted", "error", "error_pct", "ratio", "ratio_low", "ratio_high", "reviewed", "video_min")
+_WHAT = ("camera_id", "line_id", "direction", "from_zone", "to_zone", "class")
+"""What a window counted: a line and direction, or a movement (the other two None), and a class."""
 WINDOW_COLUMNS: tuple[str, ...] = (
-    "camera_id",
-    "line_id",
-    "direction",
-    "class",
+    *_WHAT,
     "interval_start",
     "interval_end",
     *_FIGURES,
     "source",
 )
 TOTAL_COLUMNS: tuple[str, ...] = (
-    "camera_id",
-    "line_id",
-    "direction",
-    "class",
+    *_WHAT,
     "windows",
     "first_start",
     "last_end",
@@ -64,6 +65,21 @@ CONFUSION_COLUMNS: tuple[str, ...] = ("camera_id", "counted_class", "reviewed_as
 
 NOT_A_VEHICLE = "not a vehicle"
 COUNTED_TWICE = "counted twice"
+
+
+def without_empty_places(table: ReportTable, lines: bool = True) -> ReportTable:
+    """``table`` (windows or totals) without the movement columns where no row counts a movement, and (``lines``)
+    without the line columns where no row counts a line: what a page shows of one camera's audits; the CSV keeps
+    the line columns, so that a file of line audits has the columns it had before movements were audited."""
+    places = (("line_id", "direction"), ("from_zone", "to_zone")) if lines else (("from_zone", "to_zone"),)
+    empty = [
+        name for pair in places for name in pair if all(row[table.columns.index(pair[0])] is None for row in table.rows)
+    ]
+    keep = [i for i, name in enumerate(table.columns) if name not in empty]
+    return ReportTable(
+        table.kind, tuple(table.columns[i] for i in keep), tuple(tuple(r[i] for i in keep) for r in table.rows),
+        table.params,
+    )  # fmt: skip
 
 
 def ratio_interval(counted: int, manual: int, level: float = CONFIDENCE) -> tuple[float | None, float | None]:
@@ -119,49 +135,47 @@ class AccuracyReport:
                 "confusion": self.confusion.records()}  # fmt: skip
 
 
+def _what(w: Mapping[str, Any]) -> tuple[Any, ...]:
+    """The :data:`_WHAT` values of a line window or a movement window (query rows of either kind)."""
+    return (w["camera_id"], w.get("line_id"), w.get("direction"), w.get("from_zone"), w.get("to_zone"), w["class"])
+
+
+def _what_order(what: tuple[Any, ...]) -> tuple[Any, ...]:
+    """Sort key of :data:`_WHAT` values: by camera, lines before movements, then by line or movement, direction
+    and class."""
+    camera, line, direction, origin, destination, cls = what
+    return (camera, line is None, line or "", origin or "", destination or "", direction or "", class_order(cls), cls)
+
+
+def _window_order(w: Mapping[str, Any]) -> tuple[Any, ...]:
+    """Sort key of windows: by camera, lines before movements, line or movement, interval, direction and class."""
+    where, rest = _what_order(_what(w))[:5], _what_order(_what(w))[5:]
+    return (*where, w["start_ts"], w["end_ts"], *rest)
+
+
 def accuracy_tables(
     windows: Sequence[Mapping[str, Any]],
     confusion: Sequence[Mapping[str, Any]],
     spans: Mapping[str, Sequence[Span]],
     params: dict[str, Any] | None = None,
+    movement_windows: Sequence[Mapping[str, Any]] = (),
 ) -> AccuracyReport:
     """The report from query rows (pure: no database).
 
     windows: :func:`app.store.audits.audited_windows` rows. confusion: :func:`app.store.audits.review_confusion`
-    rows. spans: :func:`app.report.flows.video_spans`.
+    rows. spans: :func:`app.report.flows.video_spans`. movement_windows:
+    :func:`app.store.audits.audited_movement_windows` rows.
     """
     params = dict(params or {}, confidence=CONFIDENCE)
     rows = []
-    groups: dict[tuple[str, str, str, str], list[tuple[Mapping[str, Any], float]]] = defaultdict(list)
-    for w in sorted(
-        windows,
-        key=lambda w: (
-            w["camera_id"],
-            w["line_id"],
-            w["start_ts"],
-            w["end_ts"],
-            w["direction"],
-            class_order(w["class"]),
-            w["class"],
-        ),
-    ):
+    groups: dict[tuple[Any, ...], list[tuple[Mapping[str, Any], float]]] = defaultdict(list)
+    for w in sorted((*windows, *movement_windows), key=_window_order):
         video_min = _video_minutes(spans.get(w["camera_id"], ()), w["start_ts"], w["end_ts"])
         figures = _figures(int(w["manual"]), int(w["counted"]), int(w["reviewed"]), video_min)
-        rows.append(
-            (
-                w["camera_id"],
-                w["line_id"],
-                w["direction"],
-                w["class"],
-                w["start_ts"],
-                w["end_ts"],
-                *figures,
-                w["source"],
-            )
-        )
-        groups[(w["camera_id"], w["line_id"], w["direction"], w["class"])].append((w, video_min))
+        rows.append((*_what(w), w["start_ts"], w["end_ts"], *figures, w["source"]))
+        groups[_what(w)].append((w, video_min))
     totals = []
-    for key in sorted(groups, key=lambda k: (k[0], k[1], k[2], class_order(k[3]), k[3])):
+    for key in sorted(groups, key=_what_order):
         members = groups[key]
         n_manual, n_counted, n_reviewed = (
             sum(int(w[name]) for w, _ in members) for name in ("manual", "counted", "reviewed")
@@ -209,26 +223,28 @@ def accuracy_report(
     """
     t0, t1 = report_period(start, end)
 
-    def query(connection: Connection) -> tuple[list, list, list]:
+    def query(connection: Connection) -> tuple[list, list, list, list]:
         return (
             audits.audited_windows(connection, camera, t0, t1),
             audits.review_confusion(connection, camera, t0, t1),
             report_queries.camera_videos(connection, camera),
+            audits.audited_movement_windows(connection, camera, t0, t1),
         )
 
-    (windows, confusion, videos), params = read_report(db_path, camera, t0, t1, query)
-    return accuracy_tables(windows, confusion, video_spans(videos), params)
+    (windows, confusion, videos, movements), params = read_report(db_path, camera, t0, t1, query)
+    return accuracy_tables(windows, confusion, video_spans(videos), params, movements)
 
 
 def format_accuracy(report: AccuracyReport) -> str:
     """The totals and the confusion as text, for the terminal."""
-    lines = [f"{'camera':<10} {'line':<16} {'direction':<12} {'class':<8} {'windows':>7} {'manual':>7} "
-             f"{'counted':>7} {'error':>6} {'error%':>7}  ratio (95% interval)"]  # fmt: skip
+    lines = [f"{'camera':<10} {'line or movement':<24} {'direction':<12} {'class':<8} {'windows':>7} "
+             f"{'manual':>7} {'counted':>7} {'error':>6} {'error%':>7}  ratio (95% interval)"]  # fmt: skip
     for r in report.totals.records():
         pct = "-" if r["error_pct"] is None else f"{r['error_pct']:+.1f}"
         ratio = "-" if r["ratio"] is None else f"{r['ratio']:.3f} ({r['ratio_low']:.3f}-{r['ratio_high']:.3f})"
+        where = r["line_id"] if r["line_id"] is not None else f"{r['from_zone']}->{r['to_zone']}"
         lines.append(
-            f"{r['camera_id']:<10} {r['line_id']:<16} {r['direction']:<12} {r['class']:<8} "
+            f"{r['camera_id']:<10} {where:<24} {r['direction'] or '-':<12} {r['class']:<8} "
             f"{r['windows']:>7} {r['manual']:>7} {r['counted']:>7} {r['error']:>+6} {pct:>7}  {ratio}"
         )
     if not report.totals.rows:

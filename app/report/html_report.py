@@ -32,7 +32,7 @@ import numpy as np
 
 from app import __version__
 from app.camera_file import zones_from_rows
-from app.report.accuracy import AccuracyReport, accuracy_report
+from app.report.accuracy import AccuracyReport, accuracy_report, without_empty_places
 from app.report.dwell import dwell_report
 from app.report.flows import flows_report, video_span
 from app.report.frames import camera_backdrop
@@ -166,8 +166,8 @@ def _audited(accuracy: AccuracyReport | None) -> AccuracyReport:
 
 
 def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool) -> str:
-    """A camera's audited accuracy: totals per line, direction and class (and with ``detailed`` each window and the
-    confusion of reviewed crossings), or a note that it has none."""
+    """A camera's audited accuracy: totals per line and direction or movement, and class (and with ``detailed``
+    each window and the confusion of reviewed crossings), or a note that it has none."""
     totals = _of_camera(report.totals, camera)
     if not totals.rows:
         audits = (
@@ -175,9 +175,9 @@ def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool) -> st
             "<code>traffic-job audit import</code>, or tally them in <code>traffic-job ui</code>).</p>"
         )
     else:
-        audits = html_table(totals)
+        audits = html_table(without_empty_places(totals))
         if detailed:
-            per_window = _of_camera(report.windows, camera)
+            per_window = without_empty_places(_of_camera(report.windows, camera))
             audits += (
                 f"<details><summary>Audited windows ({len(per_window)})</summary>{html_table(per_window)}</details>"
             )
