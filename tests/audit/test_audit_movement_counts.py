@@ -160,7 +160,8 @@ MALFORMED = {
     "a movement column of an unknown zone": ("start,minutes,class,north->east\n2024-05-06T07:00,15,car,1",
                                              "row 1, column north->east"),
     "a direction column": ("start,end,movement,direction,class,count\n"
-                           "2024-05-06T07:00,2024-05-06T07:15,north->south,southbound,car,2", "row 1, column direction"),
+                           "2024-05-06T07:00,2024-05-06T07:15,north->south,southbound,car,2",
+                           "row 1, column direction"),
     "a line column": ("start,end,line,movement,class,count\n"
                       "2024-05-06T07:00,2024-05-06T07:15,main_road,north->south,car,2", "row 1, column line"),
     "movement and zone columns": ("start,end,movement,origin,class,count\n"
