@@ -1,4 +1,5 @@
-"""Manual counts from CSV, as engineers have them, into the ``manual_counts`` table (``traffic-job audit import``).
+"""Manual counts from CSV, as engineers have them, into the ``manual_counts`` table (counts at count lines) or the
+``manual_movement_counts`` table (turning-movement counts) (``traffic-job audit import``).
 
 A file has a header row, then one row per interval (and line, direction, class). Columns, by header name
 (case-insensitive; the alternatives in :data:`HEADER_NAMES` are accepted too)::
@@ -23,19 +24,20 @@ Turning movements (origin zone -> destination zone, polygons of the camera file 
     north->south,north->east,...  (wide) a count column per movement, with a class column or none (all classes)
 
 ``from`` and ``to`` are the zones when the file names its start and end otherwise (``start``, ``end``,
-``minutes``...), else they are the interval as before; ``from_zone``/``origin`` and ``to_zone``/``destination``
-are always zones. ``movement_names`` gives a count board's names of movements (``NBL``, ``SB-T``), which say an
-approach and a turn but not the camera file's zones, as ``{name: "FROM->TO"}``; such a name is then accepted as a
-movement cell or a column. A file counts lines or movements, not both, and a movement has no direction.
+``minutes``...), else they are the interval; ``from_zone``/``origin`` and ``to_zone``/``destination`` are always
+zones. :attr:`OdZones.names` holds a count board's names of movements (``NBL``, ``SB-T``), which say an approach
+and a turn but not the camera file's zones, as ``{name: "FROM->TO"}``; such a name is then accepted as a movement
+cell or a column. A file counts lines or movements, not both, and a movement has no direction.
 
-``direction`` may be left out: every row is then ``all``. The delimiter may be a comma, a semicolon or a tab (read
-from the header). A row whose cells are all empty is skipped. Row numbers in messages are the spreadsheet's: the
-header is row 1.
+In a file of line counts ``direction`` may be left out: every row is then ``all``. The delimiter may be a comma,
+a semicolon or a tab (read from the header). A row whose cells are all empty is skipped. Row numbers in messages
+are the spreadsheet's: the header is row 1.
 
 Example::
 
     rows = read_manual_counts(Path("counts.csv"), "c010", {"main_road": ["southbound", "northbound"]})
-    turns = read_manual_counts(Path("tmc.csv"), "c010", {}, od_zones={"north": ["origin"], "south": ["destination"]})
+    zones = OdZones.of({"north": ["origin"], "south": ["destination"]}, {"SBT": "north->south"})
+    turns = read_manual_counts(Path("tmc.csv"), "c010", {}, od_zones=zones)
 """
 
 from __future__ import annotations
