@@ -21,7 +21,7 @@ movement as it is). As for crossings, a review applies only while the stored tra
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from datetime import datetime
 from typing import Any
 
@@ -105,25 +105,7 @@ def replace_manual_counts(
 ) -> int:
     """Store ``counts``, each replacing any stored row with the same camera, line, direction, class and window;
     returns how many were stored."""
-    m = manual_counts.c
-    for row in counts:
-        connection.execute(
-            manual_counts.delete().where(
-                m.camera_id == row.camera_id, m.line_id == row.line_id, m.direction == row.direction,
-                m["class"] == row.cls, m.start_ts == row.start_ts, m.end_ts == row.end_ts,
-            )
-        )  # fmt: skip
-    if counts:
-        connection.execute(
-            manual_counts.insert(),
-            [
-                {"camera_id": r.camera_id, "line_id": r.line_id, "direction": r.direction, "class": r.cls,
-                 "start_ts": r.start_ts, "end_ts": r.end_ts, "count": r.count, "source": source,
-                 "imported_at": imported_at}
-                for r in counts
-            ],
-        )  # fmt: skip
-    return len(counts)
+    return _replace(connection, manual_counts, counts, source, imported_at)
 
 
 def replace_movement_counts(
@@ -131,25 +113,24 @@ def replace_movement_counts(
 ) -> int:
     """Store ``counts`` (``manual_movement_counts``), each replacing any stored row with the same camera, movement,
     class and window; returns how many were stored."""
-    m = manual_movement_counts.c
-    for row in counts:
-        connection.execute(
-            manual_movement_counts.delete().where(
-                m.camera_id == row.camera_id, m.from_zone == row.from_zone, m.to_zone == row.to_zone,
-                m["class"] == row.cls, m.start_ts == row.start_ts, m.end_ts == row.end_ts,
-            )
-        )  # fmt: skip
-    if counts:
-        connection.execute(
-            manual_movement_counts.insert(),
-            [
-                {"camera_id": r.camera_id, "from_zone": r.from_zone, "to_zone": r.to_zone, "class": r.cls,
-                 "start_ts": r.start_ts, "end_ts": r.end_ts, "count": r.count, "source": source,
-                 "imported_at": imported_at}
-                for r in counts
-            ],
-        )  # fmt: skip
-    return len(counts)
+    return _replace(connection, manual_movement_counts, counts, source, imported_at)
+
+
+def _replace(
+    connection: Connection,
+    table: sa.Table,
+    counts: Sequence[ManualCount] | Sequence[MovementCount],
+    source: str,
+    imported_at: datetime,
+) -> int:
+    """Store count rows in ``table``, whose columns are the rows' fields (``cls`` as ``class``), ``source`` and
+    ``imported_at``, each replacing the stored row of the same key (every field but ``count``)."""
+    rows = [{("class" if k == "cls" else k): v for k, v in asdict(r).items()} for r in counts]
+    for row in rows:
+        connection.execute(table.delete().where(*(table.c[k] == v for k, v in row.items() if k != "count")))
+    if rows:
+        connection.execute(table.insert(), [dict(row, source=source, imported_at=imported_at) for row in rows])
+    return len(rows)
 
 
 def _period(column: sa.ColumnElement, start: datetime | None, end: datetime | None) -> list[sa.ColumnElement[bool]]:
