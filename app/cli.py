@@ -467,9 +467,10 @@ def report(
     direction with video coverage, O-D heat map, dwell or speed histograms, or for the summary the trajectories
     over a frame of the camera) and its table. --format png plots flows or movements.
 
-    accuracy: manual counts (`traffic-job audit import`) against the tool's counts per window, line, direction
-    and class, with error, error % and an exact 95 % Poisson interval of counted / manual, and the class confusion
-    of reviewed crossings (docs/verified-counts.md). The HTML flows report shows each camera's audited accuracy.
+    accuracy: manual counts (`traffic-job audit import`) against the tool's counts per window, line and direction
+    or turning movement, and class, with error, error % and an exact 95 % Poisson interval of counted / manual, and
+    the class confusion of reviewed crossings (docs/verified-counts.md). The HTML flows report shows each camera's
+    audited accuracy.
     """
     from app import report as reports
     from app.errors import ConfigError

@@ -201,7 +201,7 @@ class DetectorConfig:
     """``full``: detect on the whole frame; ``zones``: where the camera has a zones file, only inside the bounding
     box of its lines and polygons plus ``roi_margin`` (fewer pixels through the network). Off by default: on the
     shared real clips a region around a mid-frame line (margin 0.25) found 92 % of the whole-frame boxes near
-    the line at IoU 0.5, as big vehicles are cut at its edge (README, performance). The region a video was
+    the line at IoU 0.5, as big vehicles are cut at its edge (docs/performance.md). The region a video was
     detected in is part of its tracking hash (:meth:`JobConfig.tracking_hash`), so a camera file that moves it
     re-detects instead of re-analysing (``traffic-job analyze`` does not know it: re-run ``process``)."""
     roi_margin: float = field(default=0.25, metadata={"check": _non_negative, "rows": False})

@@ -6,7 +6,7 @@
 - a CPU with bfloat16 instructions (AVX-512 BF16 or AMX): torch in bfloat16 with a float32 Detect head;
 - any other CPU (AVX2, or AVX-512 without BF16): float32 on ONNX Runtime (a dependency; an environment without
   it falls back to torch in float32), whose graph optimisations and MLAS kernels beat eager torch at float32
-  (README, issue 17 tables).
+  (docs/performance.md).
 
 An explicit backend or precision is honoured (a combination that cannot run is a ConfigError). The chosen
 :class:`Runtime` carries a one-line reason, which ``process`` prints.

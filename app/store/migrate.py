@@ -49,8 +49,8 @@ def register_duckdb() -> None:
 def migrations_dir() -> Path:
     """The folder holding ``env.py`` and ``versions/``.
 
-    Looked up, in order, at ``app/_migrations`` (where a built wheel ships it, see the README's packaging note)
-    and at ``<repo root>/migrations`` beside the ``app`` package (a source checkout or an editable install).
+    Looked up, in order, at ``app/_migrations`` (where a built wheel ships it: pyproject.toml's package-dir
+    mapping) and at ``<repo root>/migrations`` beside the ``app`` package (a source checkout or an editable install).
     """
     package = Path(app.__file__).resolve().parent
     candidates = (package / "_migrations", package.parent / "migrations")

@@ -35,9 +35,9 @@ CPU model, flags, torch kernel capability and load average first. Sections:
    below 0.5 is only usable by a low-confidence pass), 2 px jitter, and 0.5 false boxes a frame; counted on
    the scene's count lines against the scene's exact truth, ours and BoxMOT ByteTrack, each with the job's own
    confidence split (0.5 high, 0.1 low; the KITTI threshold would leave a third of these boxes usable). The row
-   ``ours counting+weak`` is the counting preset with the README's weak-detector recipe (:data:`WEAK_DETECTOR`,
-   the batch birth of :mod:`app.track.refine`, and here :data:`WEAK_MIN_CONF`); it runs on KITTI too, to show
-   what it costs there.
+   ``ours counting+weak`` is the counting preset with the weak-detector recipe of docs/tracking-and-counting.md
+   (:data:`WEAK_DETECTOR`, the batch birth of :mod:`app.track.refine`, and here :data:`WEAK_MIN_CONF`); it runs on
+   KITTI too, to show what it costs there.
 
 Count errors by cause (KITTI and synthetic, every tracker): :func:`app.evaluate.count_errors.classify_count_errors`
 matches each truth crossing to an output crossing of the same line and direction within :data:`FRAME_TOLERANCE`
@@ -103,7 +103,7 @@ WEAK_DETECTOR: dict[str, Any] = {
     "tentative_max_gap_s": 0.45,
     "link_max_distance": 2.0,
 }
-"""The README's recipe for a weak detector: the counting preset plus the batch birth (app.track.refine)."""
+"""The weak-detector recipe (docs/tracking-and-counting.md): the counting preset plus the batch birth."""
 WEAK_MIN_CONF = 0.4
 """The recipe also starts tracks from boxes at 0.4 instead of the job's 0.5 (``min_conf``). That is a choice of
 the camera's operating point, so it applies where the job's own split does (the synthetic scenes); on KITTI the
