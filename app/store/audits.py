@@ -166,22 +166,9 @@ def audited_windows(
         sa.or_(m.direction == ALL, k.direction == m.direction),
         sa.or_(m["class"] == ALL, k["class"] == m["class"]),
     )
-    where = _period(m.start_ts, start, end)
-    if camera is not None:
-        where.append(m.camera_id == sa.bindparam("camera", camera, type_=sa.String()))
-    key = (m.camera_id, m.line_id, m.direction, m["class"], m.start_ts, m.end_ts, m.count, m.source)
-    statement = (
-        sa.select(
-            *key[:6], m.count.label("manual"), m.source,
-            sa.func.count(k.ts).label("counted"),
-            sa.func.count(k.ts).filter(k.reviewed).label("reviewed"),
-        )
-        .select_from(manual_counts.outerjoin(crossings, matches))
-        .where(*where)
-        .group_by(*key)
-        .order_by(m.camera_id, m.line_id, m.start_ts, m.end_ts, m.direction, m["class"])
-    )  # fmt: skip
-    return [dict(row) for row in connection.execute(statement).mappings().all()]
+    place = (m.line_id, m.direction)
+    order = (m.camera_id, m.line_id, m.start_ts, m.end_ts, m.direction, m["class"])
+    return _audited(connection, manual_counts, crossings, matches, k.ts, place, order, camera, start, end)
 
 
 def review_confusion(
@@ -279,19 +266,40 @@ def audited_movement_windows(
         k.start_ts < m.end_ts,
         sa.or_(m["class"] == ALL, k["class"] == m["class"]),
     )
+    place = (m.from_zone, m.to_zone)
+    order = (m.camera_id, m.from_zone, m.to_zone, m.start_ts, m.end_ts, m["class"])
+    return _audited(connection, manual_movement_counts, counted, matches, k.start_ts, place, order, camera, start, end)
+
+
+def _audited(
+    connection: Connection,
+    manual: sa.Table,
+    counted: sa.Subquery,
+    matches: sa.ColumnElement[bool],
+    counted_ts: sa.ColumnElement[Any],
+    place: tuple[sa.Column[Any], ...],
+    order: tuple[sa.Column[Any], ...],
+    camera: str | None,
+    start: datetime | None,
+    end: datetime | None,
+) -> list[dict[str, Any]]:
+    """Each row of ``manual`` (a manual-count table) in the period, with how many ``counted`` rows ``matches`` it
+    (``counted_ts`` non-NULL where one does) and how many of those a person reviewed; ``place`` is what the
+    count is of (a line and direction, or a movement), between the camera and the class."""
+    m = manual.c
     where = _period(m.start_ts, start, end)
     if camera is not None:
         where.append(m.camera_id == sa.bindparam("camera", camera, type_=sa.String()))
-    key = (m.camera_id, m.from_zone, m.to_zone, m["class"], m.start_ts, m.end_ts, m.count, m.source)
+    key = (m.camera_id, *place, m["class"], m.start_ts, m.end_ts, m.count, m.source)
     statement = (
         sa.select(
-            *key[:6], m.count.label("manual"), m.source,
-            sa.func.count(k.start_ts).label("counted"),
-            sa.func.count(k.start_ts).filter(k.reviewed).label("reviewed"),
+            *key[:-2], m.count.label("manual"), m.source,
+            sa.func.count(counted_ts).label("counted"),
+            sa.func.count(counted_ts).filter(counted.c.reviewed).label("reviewed"),
         )
-        .select_from(manual_movement_counts.outerjoin(counted, matches))
+        .select_from(manual.outerjoin(counted, matches))
         .where(*where)
         .group_by(*key)
-        .order_by(m.camera_id, m.from_zone, m.to_zone, m.start_ts, m.end_ts, m["class"])
+        .order_by(*order)
     )  # fmt: skip
     return [dict(row) for row in connection.execute(statement).mappings().all()]
