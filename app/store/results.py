@@ -3,13 +3,15 @@
 :func:`write_video_result` runs inside the caller's transaction: it deletes the video's old rows from every
 per-video table, marks the video ``done`` and bulk-loads the new rows, so readers see either the previous result
 or the new one, never a mixture and never a half-written video. Bulk loads register an Arrow table on the raw
-DuckDB connection under the caller's transaction and copy it with one ``INSERT ... SELECT``.
+DuckDB connection under the caller's transaction and copy it with one ``INSERT ... SELECT`` a table, streaming
+the parts of a result shard so that memory holds one part at a time, whatever the video's length.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from datetime import datetime
+from itertools import chain
 
 import numpy as np
 import pyarrow as pa
@@ -26,23 +28,51 @@ from app.store.times import utc_now
 from app.values import TrackPoints, TrackSummary
 
 
-def bulk_insert(connection: Connection, table: sa.Table, data: pa.Table) -> int:
-    """Append ``data`` (an Arrow table with ``table``'s columns) to ``table``; returns the number of rows.
+def bulk_insert(
+    connection: Connection, table: sa.Table, data: pa.Table | Iterable[pa.Table], video_id: int | None = None
+) -> int:
+    """Append ``data`` to ``table``: an Arrow table with ``table``'s columns, or an iterable of such tables of one
+    schema (e.g. the row groups of a result shard), read one at a time. Returns the number of rows.
 
-    The Arrow table is scanned by DuckDB in place (``register``), and each column is cast to the declared type.
+    The rows are scanned by DuckDB in place, as one Arrow stream registered once, and each column is cast to the
+    declared type. One stream, not one registered table a part: a view dropped inside a transaction is kept,
+    with the Arrow table it holds, until the transaction ends, so a video's parts would all stay in memory
+    until its commit. With ``video_id``, a part holding another video's rows stops the load and raises
+    ValueError (the caller's transaction then undoes the rows already appended).
     """
-    if data.num_rows == 0:
+    parts = (part for part in ([data] if isinstance(data, pa.Table) else data) if part.num_rows)
+    first = next(parts, None)
+    if first is None:
         return 0
+    schema = first.schema
+    rest = chain([first], parts)
+    del first
+    loaded = 0
+    foreign = False
+
+    def batches() -> Iterator[pa.RecordBatch]:
+        # An exception raised here would reach the caller wrapped in DuckDB's own error: the part is left out
+        # and reported once the statement is done.
+        nonlocal loaded, foreign
+        for part in rest:
+            if video_id is not None and _holds_other_video(part, video_id):
+                foreign = True
+                return
+            loaded += part.num_rows
+            yield from part.to_batches()
+
     raw = connection.connection.driver_connection
     view = f"_traffic_job_load_{table.name}"
-    raw.register(view, data)
-    source = sa.table(view, *(sa.column(name) for name in data.column_names))
+    raw.register(view, pa.RecordBatchReader.from_batches(schema, batches()))
+    source = sa.table(view, *(sa.column(name) for name in table.columns.keys()))
     select = sa.select(*(sa.cast(source.c[column.name], column.type).label(column.name) for column in table.columns))
     connection.execute(table.insert().from_select([column.name for column in table.columns], select))
     # Not in a finally: after a failed statement DuckDB refuses even this until rollback, and the view dies
     # with the connection, which every transaction of Database closes.
     raw.unregister(view)
-    return data.num_rows
+    if foreign:
+        raise ValueError(f"{table.name} rows belong to another video than {video_id}")
+    return loaded
 
 
 def _event_tables(video_id: int, recorded_at: datetime, events: Mapping[str, pa.Table]) -> dict[str, pa.Table]:
@@ -113,14 +143,16 @@ def write_video_tables(
         points_pruned_at=None,
     )
     for table, data in tables.items():
-        for part in [data] if isinstance(data, pa.Table) else data:
-            _check_video_id(table.name, part, video.video_id)
-            bulk_insert(connection, table, part)
+        bulk_insert(connection, table, data, video.video_id)
 
 
 def _check_video_id(name: str, table: pa.Table, video_id: int) -> None:
-    if table.num_rows and pc.any(pc.not_equal(table["video_id"], video_id)).as_py():
+    if _holds_other_video(table, video_id):
         raise ValueError(f"{name} rows belong to another video than {video_id}")
+
+
+def _holds_other_video(table: pa.Table, video_id: int) -> bool:
+    return bool(table.num_rows) and bool(pc.any(pc.not_equal(table["video_id"], video_id)).as_py())
 
 
 def _recorded_at(connection: Connection, video_id: int) -> datetime:

@@ -6,6 +6,7 @@ from datetime import datetime, timedelta
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 import sqlalchemy as sa
 from store_builders import RECORDED_AT, count, make_events, make_result, make_video
@@ -84,11 +85,11 @@ def test_failure_mid_write_leaves_the_previous_result_intact(db: Database, monke
     before = _counts(db, video.video_id)
     real = results.bulk_insert
 
-    def failing(connection, table, data):
+    def failing(connection, table, data, video_id):
         if table.name == "line_crossings":  # after tracks and points went in
             assert count_in(connection, "track_points") == len(new_points)
             raise RuntimeError("disk full")
-        return real(connection, table, data)
+        return real(connection, table, data, video_id)
 
     def count_in(connection, table):
         return connection.execute(sa.text(f"SELECT count(*) FROM {table} WHERE video_id = {video.video_id}")).scalar()
@@ -269,3 +270,53 @@ def test_flows_15min_groups_crossings_by_camera_line_direction_class_and_quarter
         ("c011", "main_road", "south", "car", q1, 1),
     ]
     assert hourly == 5
+
+
+def _shard_parts(path, tables: dict[str, pa.Table], rows_per_part: int) -> dict[str, list[str]]:
+    """Write ``tables`` as Parquet files of ``rows_per_part`` rows a row group, as a result shard holds them."""
+    for name, table in tables.items():
+        pq.write_table(table, path / f"{name}.parquet", row_group_size=rows_per_part)
+    return {name: str(path / f"{name}.parquet") for name in tables}
+
+
+def _row_groups(path: str, live: list[int]):
+    """The row groups of one Parquet file, read as they are asked for; ``live`` gets the Arrow memory in use
+    each time the next one is asked for."""
+    parquet = pq.ParquetFile(path)
+    for group in range(parquet.num_row_groups):
+        live.append(pa.total_allocated_bytes())
+        yield parquet.read_row_group(group)
+
+
+def test_a_shard_lands_one_part_in_memory_at_a_time(db: Database, tmp_path) -> None:
+    video = make_video()
+    summary, points = make_result(n_tracks=400, points_per_track=250)
+    files = _shard_parts(tmp_path, results.result_tables(video, summary, points, {}), rows_per_part=5_000)
+    part_bytes = pq.ParquetFile(files["track_points"]).read_row_group(0).nbytes
+    before = pa.total_allocated_bytes()
+    live: list[int] = []
+    data = {"tracks": pq.read_table(files["tracks"]), "track_points": _row_groups(files["track_points"], live)}
+    db.run(results.write_video_tables, video, data, 1)
+    assert len(live) == 20
+    # the parts already loaded are freed while the transaction goes on, not kept until it commits
+    assert max(live) - before < 3 * part_bytes
+    with db.transaction() as c:
+        stored = pa.Table.from_pylist(
+            [dict(r) for r in c.execute(sa.select(track_points).order_by("track_id", "frame")).mappings()]
+        )
+    assert stored.num_rows == len(points)
+    assert stored["frame"].to_pylist() == pq.read_table(files["track_points"])["frame"].to_pylist()
+
+
+def test_a_part_of_another_video_leaves_the_previous_result_intact(db: Database, tmp_path) -> None:
+    video = make_video()
+    summary, points = make_result(4, 5)
+    db.run(results.write_video_result, video, summary, points, make_events(), 1)
+    before = _counts(db, video.video_id)
+    new = results.result_tables(video, *make_result(9, 9, seed=1), {})
+    foreign = new["track_points"].slice(0, 3).set_column(0, "video_id", pa.array([1, 1, 1], pa.int64()))
+    parts = [new["track_points"].slice(3), foreign]
+    with pytest.raises(ValueError, match="track_points rows belong to another video"):
+        db.run(results.write_video_tables, video, {"tracks": new["tracks"], "track_points": iter(parts)}, 2)
+    assert _counts(db, video.video_id) == before
+    assert count(db, "SELECT count(*) FROM track_points WHERE video_id = 1") == 0
