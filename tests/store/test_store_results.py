@@ -298,8 +298,9 @@ def test_a_shard_lands_one_part_in_memory_at_a_time(db: Database, tmp_path) -> N
     data = {"tracks": pq.read_table(files["tracks"]), "track_points": _row_groups(files["track_points"], live)}
     db.run(results.write_video_tables, video, data, 1)
     assert len(live) == 20
-    # the parts already loaded are freed while the transaction goes on, not kept until it commits
-    assert max(live) - before < 3 * part_bytes
+    # the parts already loaded are freed while the transaction goes on, not kept until it commits (DuckDB reads
+    # a few ahead)
+    assert max(live) - before < 6 * part_bytes
     with db.transaction() as c:
         stored = pa.Table.from_pylist(
             [dict(r) for r in c.execute(sa.select(track_points).order_by("track_id", "frame")).mappings()]
