@@ -2,9 +2,9 @@
 
 :func:`write_video_result` runs inside the caller's transaction: it deletes the video's old rows from every
 per-video table, marks the video ``done`` and bulk-loads the new rows, so readers see either the previous result
-or the new one, never a mixture and never a half-written video. Bulk loads register an Arrow table on the raw
-DuckDB connection under the caller's transaction and copy it with one ``INSERT ... SELECT`` a table, streaming
-the parts of a result shard so that memory holds one part at a time, whatever the video's length.
+or the new one, never a mixture and never a half-written video. Bulk loads register one Arrow stream a table on
+the raw DuckDB connection under the caller's transaction and copy it with one ``INSERT ... SELECT``: the parts of
+a result shard are read as DuckDB asks for them, so memory holds a few at a time, whatever the video's length.
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ def bulk_insert(
     raw = connection.connection.driver_connection
     view = f"_traffic_job_load_{table.name}"
     raw.register(view, pa.RecordBatchReader.from_batches(schema, batches()))
-    source = sa.table(view, *(sa.column(name) for name in table.columns.keys()))
+    source = sa.table(view, *(sa.column(name) for name in schema.names))
     select = sa.select(*(sa.cast(source.c[column.name], column.type).label(column.name) for column in table.columns))
     connection.execute(table.insert().from_select([column.name for column in table.columns], select))
     # Not in a finally: after a failed statement DuckDB refuses even this until rollback, and the view dies
