@@ -146,10 +146,10 @@ def process(
     report = process_videos(config, list(videos), sys.argv, progress=not quiet)
     rows: list[dict[str, Any]] = [
         {
-            "video": str(o.path),
+            "video": str(o.video.path),
             "status": o.status,
             "tracks": o.tracks,
-            "frames": o.frames,
+            "frames": o.video.frames_decoded or 0,
             "wall_s": round(o.wall_s, 3),
             "error": o.error,
             "seconds": {stage: round(v, 4) for stage, v in o.seconds.items()},
@@ -405,13 +405,19 @@ def analyze(
 
     config = job_config(job_file)
     results = analyze_stored(database, zones_dir, config.analytics, camera, progress=not quiet)
-    payload = [r.__dict__ for r in results]
+    payload = [
+        {"video_id": r.video.video_id, "camera_id": r.video.camera_id, "path": str(r.video.path)}
+        | {"crossings": r.crossings, "visits": r.visits, "movements": r.movements, "skipped": r.error}
+        for r in results
+    ]
     lines = [f"{'video':<48} {'camera':<12} {'crossings':>9} {'visits':>7} {'movements':>9}"]
     for r in results:
         counts = (r.crossings, r.visits, r.movements) if r.crossings >= 0 else ("-", "-", "-")
-        lines.append(f"{Path(r.path).name[:48]:<48} {r.camera_id:<12} {counts[0]:>9} {counts[1]:>7} {counts[2]:>9}")
-        lines += [f"    skipped: {r.skipped}"] if r.skipped else []
-    skipped = sum(1 for r in results if r.skipped)
+        lines.append(
+            f"{r.video.path.name[:48]:<48} {r.video.camera_id:<12} {counts[0]:>9} {counts[1]:>7} {counts[2]:>9}"
+        )
+        lines += [f"    skipped: {r.error}"] if r.error else []
+    skipped = sum(1 for r in results if r.error)
     lines.append(f"{len(results) - skipped} video(s) reanalysed" + (f", {skipped} skipped" if skipped else ""))
     _emit(as_json, payload, "\n".join(lines))
 
@@ -461,9 +467,10 @@ def report(
     direction with video coverage, O-D heat map, dwell or speed histograms, or for the summary the trajectories
     over a frame of the camera) and its table. --format png plots flows or movements.
 
-    accuracy: manual counts (`traffic-job audit import`) against the tool's counts per window, line, direction
-    and class, with error, error % and an exact 95 % Poisson interval of counted / manual, and the class confusion
-    of reviewed crossings (docs/verified-counts.md). The HTML flows report shows each camera's audited accuracy.
+    accuracy: manual counts (`traffic-job audit import`) against the tool's counts per window, line and direction
+    or turning movement, and class, with error, error % and an exact 95 % Poisson interval of counted / manual, and
+    the class confusion of reviewed crossings (docs/verified-counts.md). The HTML flows report shows each camera's
+    audited accuracy.
     """
     from app import report as reports
     from app.errors import ConfigError
@@ -639,7 +646,7 @@ def db_import_tracks(
     result = import_tracks(config.database, mot_file, camera, fps, when, config.zones_dir, config.analytics)
     click.echo(
         f"{mot_file}: {result.tracks} tracks, {result.points} points, {result.crossings} crossings "
-        f"-> {database or config.database} (video_id {result.video_id})"
+        f"-> {database or config.database} (video_id {result.video.video_id})"
     )
 
 

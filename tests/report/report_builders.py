@@ -17,8 +17,8 @@ import pyarrow as pa
 from app.analytics.zones import CameraZones
 from app.camera_file import parse_zones, zone_rows, zones_hash
 from app.job.event_rows import event_tables
-from app.store import Database, VideoRecord, cameras, manifest, results, video_id_for
-from app.values import TrackPoints, TrackSummary
+from app.store import Database, cameras, manifest, results
+from app.values import TrackPoints, TrackSummary, Video, video_id_for
 
 DAY = datetime(2024, 5, 6)
 START = DAY.replace(hour=7)
@@ -116,10 +116,10 @@ def video_record(
     width: int = 640,
     height: int = 360,
     sha256: str | None = None,
-) -> VideoRecord:
+) -> Video:
     """A video whose sha256 derives from ``name`` (unless given), ``seconds`` long at ``fps``."""
     sha256 = sha256 or hashlib.sha256(name.encode()).hexdigest()
-    return VideoRecord(
+    return Video(
         video_id=video_id_for(sha256),
         camera_id=camera,
         path=path or f"/videos/{name}",
@@ -284,7 +284,7 @@ def scene_result(files, fps: float) -> tuple[TrackSummary, TrackPoints]:
     return summary, points
 
 
-def store_scene(db: Database, files, spec, path: str | None = None) -> VideoRecord:
+def store_scene(db: Database, files, spec, path: str | None = None) -> Video:
     """Store a synthetic scene's ground-truth tracks and their events as a processed video; returns its record.
 
     ``path`` records the video under another path (the file moved since), to exercise the content-hash match.
