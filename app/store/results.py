@@ -33,7 +33,7 @@ def bulk_insert(
     connection: Connection, table: sa.Table, data: pa.Table | Iterable[pa.Table], video_id: int | None = None
 ) -> int:
     """Append ``data`` to ``table``: an Arrow table with ``table``'s columns, or an iterable of such tables of one
-    schema (e.g. the row groups of a result shard), read one at a time. Returns the number of rows.
+    schema (e.g. the row groups of a result shard), read as DuckDB asks for them. Returns the number of rows.
 
     The rows are scanned by DuckDB in place, as one Arrow stream registered once, and each column is cast to the
     declared type. One stream, not one registered table a part: a view dropped inside a transaction is kept,

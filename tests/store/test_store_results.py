@@ -272,7 +272,7 @@ def test_flows_15min_groups_crossings_by_camera_line_direction_class_and_quarter
     assert hourly == 5
 
 
-def _shard_parts(path, tables: dict[str, pa.Table], rows_per_part: int) -> dict[str, list[str]]:
+def _shard_parts(path, tables: dict[str, pa.Table], rows_per_part: int) -> dict[str, str]:
     """Write ``tables`` as Parquet files of ``rows_per_part`` rows a row group, as a result shard holds them."""
     for name, table in tables.items():
         pq.write_table(table, path / f"{name}.parquet", row_group_size=rows_per_part)
