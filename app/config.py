@@ -275,6 +275,11 @@ class AssociationConfig:
     low_conf: float = field(default=1.0, metadata={"check": _unit})
     """Detections from ``low_conf`` up to ``min_conf`` only continue existing tracks (ByteTrack's second pass;
     ``observation`` association); at or above ``min_conf`` turns the pass off."""
+    duplicate_iou: float = field(default=0.0, metadata={"check": _unit})
+    """Two detections of one frame whose IoU exceeds this are one vehicle, whatever their classes: the lower-scored
+    is dropped before tracking (greedy, best score first, so the vehicle keeps the best box's class). A det file made
+    with class-aware NMS can give one vehicle a car and a truck box, and the second would start a second track;
+    0 turns it off."""
     max_iou_distance: float = field(default=0.5, metadata={"check": _unit})
     low_max_iou_distance: float = field(default=0.5, metadata={"check": _unit})
     """1 - the IoU a low-confidence box needs with a track's predicted box."""

@@ -27,6 +27,7 @@ import numpy as np
 
 from app.common.stage_clock import StageClock
 from app.config import TrackerConfig
+from app.detect.nms import nms
 from app.track.appearance import Appearance
 from app.track.association import association_for
 from app.track.embedder import Embedder
@@ -151,10 +152,17 @@ class Tracker:
         return self._finished.held_points + sum(track.hits for track in self._live.tracks)
 
     def _admit(self, detections: Detections) -> Detections:
-        """Detections at or above the association's floor with a finite box of positive width and height."""
+        """Detections at or above the association's floor with a finite box of positive width and height, less the
+        duplicates of one vehicle (``duplicate_iou``: of two boxes overlapping more, whatever their classes, the
+        lower-scored), in their input order."""
         xyxy = detections.xyxy
         keep = (detections.conf >= self.association.floor) & np.isfinite(xyxy).all(axis=1)
         keep &= (xyxy[:, 2] > xyxy[:, 0]) & (xyxy[:, 3] > xyxy[:, 1])
+        duplicate_iou = self.config.association.duplicate_iou
+        if duplicate_iou > 0 and keep.sum() > 1:
+            admitted = keep.nonzero()[0]
+            keep[admitted] = False
+            keep[admitted[nms(xyxy[admitted], detections.conf[admitted], duplicate_iou)]] = True
         return detections if keep.all() else detections.select(keep)
 
     def _embed(
