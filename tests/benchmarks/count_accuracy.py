@@ -22,14 +22,16 @@ CPU model, flags, torch kernel capability and load average first. Sections:
    defaults; the error is the sum of |count - truth| over lines and directions.
 2. ``saoyan``: ``traffic-job process`` over the shared saoyan clip with the shared YOLOv5n det file
    (``--detections``) and the camera file in ``../shared/data/counts``, at native, 10 and 5 fps, against the
-   hand counts there, for both presets.
+   hand counts there, for both presets and the video2 rows below.
 3. ``video2``: the same over the shared ``vehicle_detection_haarcascades/video2.avi`` (a fixed camera over a
    divided motorway) with its YOLOv5n det file and the camera file ``tests/data/video2.yaml``, against every
    crossing of its two lines labelled by eye (``tests/data/video2_crossings.csv``, see ``tests/data/README.md``),
    per line and direction, with the error in %; and each BoxMOT tracker on the same det file sampled as the job
    samples it (the job's 0.5 / 0.1 split, as for the synthetic scenes), counted by the job's rule. The rows
-   ``start 0.3`` start tracks from boxes >= 0.3 (:data:`VIDEO2_LOW_START`). Then the frames of the labelled
-   crossings no counted crossing matched within :data:`VIDEO2_TOLERANCE_S`, and of the counted ones left over.
+   ``start 0.3`` start tracks from boxes >= 0.3 (:data:`VIDEO2_LOW_START`), the rows ``one box`` also drop the
+   second box of one vehicle before tracking (:data:`DUPLICATE_IOU`); saoyan runs the same rows of ours
+   (:data:`CLIP_VARIANTS`). Then the frames of the labelled crossings no counted crossing matched within
+   :data:`VIDEO2_TOLERANCE_S`, and of the counted ones left over.
 4. ``synthetic``: synthetic scenes (``app.video.synthetic``) at 5, 10 and 25 fps with a weak detector made from
    their ground truth: recall 0.5 (each box kept with probability 0.5), scores uniform in [0.3, 0.95] (a box
    below 0.5 is only usable by a low-confidence pass), 2 px jitter, and 0.5 false boxes a frame; counted on
@@ -37,7 +39,9 @@ CPU model, flags, torch kernel capability and load average first. Sections:
    confidence split (0.5 high, 0.1 low; the KITTI threshold would leave a third of these boxes usable). The row
    ``ours counting+weak`` is the counting preset with the README's weak-detector recipe (:data:`WEAK_DETECTOR`,
    the batch birth of :mod:`app.track.refine`, and here :data:`WEAK_MIN_CONF`); it runs on KITTI too, to show
-   what it costs there.
+   what it costs there. The row ``ours counting one box`` (KITTI and synthetic) is the counting preset with
+   :data:`DUPLICATE_IOU`; on the synthetic scenes it also runs starting tracks at 0.3 and 0.4, the video2 rows'
+   thresholds.
 
 Count errors by cause (KITTI and synthetic, every tracker): :func:`app.evaluate.count_errors.classify_count_errors`
 matches each truth crossing to an output crossing of the same line and direction within :data:`FRAME_TOLERANCE`
@@ -108,6 +112,10 @@ WEAK_MIN_CONF = 0.4
 """The recipe also starts tracks from boxes at 0.4 instead of the job's 0.5 (``min_conf``). That is a choice of
 the camera's operating point, so it applies where the job's own split does (the synthetic scenes); on KITTI the
 recipe row keeps the common 0.731 split of every tracker there."""
+DUPLICATE_IOU = 0.7
+"""The rows ``one box`` drop the lower-scored of two boxes of one frame overlapping by more than this IoU, whatever
+their classes, before tracking (``tracker.duplicate_iou``): video2's det file, made with class-aware NMS, often
+gives one vehicle a car and a truck box, and at ``start 0.3`` the second starts a second track."""
 
 
 def ours_configs(high: float = HIGH) -> dict:
@@ -121,6 +129,7 @@ def ours_configs(high: float = HIGH) -> dict:
         "ours counting (xywh)": counting,
         "ours counting (xyah)": counting.with_keys(kf="xyah"),
         "ours counting+weak": counting.with_keys(**WEAK_DETECTOR),
+        "ours counting one box": counting.with_keys(duplicate_iou=DUPLICATE_IOU),
     }
 
 
@@ -371,15 +380,15 @@ def format_kitti(title: str, table: dict) -> str:
     return "\n".join(lines)
 
 
-def process_clip(videos: Path, zones: Path, run: Path, preset: str, rate: str, min_conf: float | None = None) -> Path:
+def process_clip(videos: Path, zones: Path, run: Path, preset: str, rate: str, keys: dict[str, float]) -> Path:
     """Run ``traffic-job process`` over ``videos`` with their det files (``--detections``) and the camera files in
-    ``zones``, at ``rate`` ("native" or fps) with tracker ``preset`` (and its ``min_conf`` where given), into a new
-    database under ``run``."""
+    ``zones``, at ``rate`` ("native" or fps) with tracker ``preset`` and these ``[tracker]`` keys over it, into a
+    new database under ``run``."""
     run.mkdir()
     job = run / "job.toml"
     value = '"native"' if rate == "native" else rate
-    start = "" if min_conf is None else f"min_conf = {min_conf}\n"
-    job.write_text(f'[video]\nsample_fps = {value}\n[tracker]\npreset = "{preset}"\n{start}')
+    overrides = "".join(f"{key} = {v}\n" for key, v in keys.items())
+    job.write_text(f'[video]\nsample_fps = {value}\n[tracker]\npreset = "{preset}"\n{overrides}')
     db = run / "t.duckdb"
     subprocess.run(
         [
@@ -404,6 +413,20 @@ def process_clip(videos: Path, zones: Path, run: Path, preset: str, rate: str, m
     return db
 
 
+CLIP_VARIANTS: dict[str, tuple[str, dict[str, float]]] = {
+    "paper": ("paper", {}),
+    "counting": ("counting", {}),
+    f"counting start {VIDEO2_LOW_START}": ("counting", {"min_conf": VIDEO2_LOW_START}),
+    f"counting start {VIDEO2_LOW_START} one box": (
+        "counting",
+        {"min_conf": VIDEO2_LOW_START, "duplicate_iou": DUPLICATE_IOU},
+    ),
+    "counting start 0.4 one box": ("counting", {"min_conf": 0.4, "duplicate_iou": DUPLICATE_IOU}),
+}
+"""Our rows on the real clips (saoyan and video2): name -> (preset, ``[tracker]`` keys over it). The start
+thresholds were chosen on video2, so saoyan shows what they do elsewhere."""
+
+
 def saoyan(quick: bool) -> dict:
     import duckdb
 
@@ -418,21 +441,21 @@ def saoyan(quick: bool) -> dict:
         (videos / "saoyan_20261212T060000.mp4").symlink_to(clip / "test.mp4")
         (videos / "saoyan_20261212T060000.yolov5n.det.txt").symlink_to(clip / "test.yolov5n.det.txt")
         (zones / "saoyan.yaml").write_text((counts_dir / "saoyan.yaml").read_text())
-        for preset in ("paper", "counting"):
+        for name, (preset, keys) in CLIP_VARIANTS.items():
             row = {}
             for rate in ("native", "10", "5"):
-                db = process_clip(videos, zones, Path(tmp) / f"{preset}-{rate}", preset, rate)
+                db = process_clip(videos, zones, Path(tmp) / f"{name.replace(' ', '-')}-{rate}", preset, rate, keys)
                 con = duckdb.connect(str(db), read_only=True)
                 found = dict(
                     con.sql("SELECT line_id, count(DISTINCT track_id) FROM line_crossings GROUP BY 1").fetchall()
                 )
                 con.close()
                 row[rate] = {line: int(found.get(line, 0)) for line in truth}
-            results[preset] = row
+            results[name] = row
     lines = ["saoyan (hand counts " + ", ".join(f"{k} {v}" for k, v in truth.items()) + ")"]
-    for preset, row in results.items():
+    for name, row in results.items():
         lines.append(
-            f"  {preset:<9}" + "  ".join(f"{rate}: " + "/".join(str(v) for v in c.values()) for rate, c in row.items())
+            f"  {name:<28}" + "  ".join(f"{rate}: " + "/".join(str(v) for v in c.values()) for rate, c in row.items())
         )
     print("\n".join(lines), flush=True)
     return {"truth": truth, **results}
@@ -516,12 +539,12 @@ def video2(quick: bool) -> dict:
         (videos / "video2_20070917T120411.avi").symlink_to(VIDEO2_CLIP)
         (videos / "video2_20070917T120411.yolov5n.det.txt").symlink_to(VIDEO2_CLIP.with_suffix(".yolov5n.det.txt"))
         (zones_dir / "video2.yaml").write_text(VIDEO2_ZONES.read_text())
-        for preset, start in (("paper", None), ("counting", None), ("counting", VIDEO2_LOW_START)):
-            name = f"ours {preset}" + ("" if start is None else f" start {start}")
+        for variant, (preset, keys) in CLIP_VARIANTS.items():
+            name = f"ours {variant}"
             found[name] = {}
             for rate in VIDEO2_RATES:
                 run = Path(tmp) / f"{name.replace(' ', '-')}-{rate}"
-                db = process_clip(videos, zones_dir, run, preset, rate, start)
+                db = process_clip(videos, zones_dir, run, preset, rate, keys)
                 con = duckdb.connect(str(db), read_only=True)
                 rows = con.sql("SELECT line_id, direction, frame FROM line_crossings ORDER BY frame").fetchall()
                 con.close()
@@ -594,8 +617,11 @@ def synthetic(quick: bool) -> dict:
 
     analytics = AnalyticsConfig()
     configs = ours_configs(SYNTHETIC_HIGH)
-    trackers = {name: configs[name] for name in ("ours paper (xywh)", "ours counting (xywh)", "ours counting+weak")}
+    names = ("ours paper (xywh)", "ours counting (xywh)", "ours counting+weak", "ours counting one box")
+    trackers = {name: configs[name] for name in names}
     trackers["ours counting+weak"] = trackers["ours counting+weak"].with_keys(min_conf=WEAK_MIN_CONF)
+    for start in (VIDEO2_LOW_START, 0.4):
+        trackers[f"ours counting start {start} one box"] = configs["ours counting one box"].with_keys(min_conf=start)
     results = {}
     seeds = (1,) if quick else (1, 2)
     for fps in (5, 10, 25):

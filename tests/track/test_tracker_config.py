@@ -40,6 +40,7 @@ EVERY_KEY = {
     "association": "observation",
     "min_conf": 0.6,
     "low_conf": 0.2,
+    "duplicate_iou": 0.6,
     "max_iou_distance": 0.6,
     "low_max_iou_distance": 0.3,
     "gating_chi2_quantile": 0.9,
@@ -79,10 +80,16 @@ def test_the_tracker_table_has_the_keys_it_had_before_the_sections():
     assert set(_tracker_json(tracker_preset("counting"))) == set(EVERY_KEY)
 
 
+ADDED_SINCE = {"duplicate_iou": 0.0}
+"""Keys added after the sections, with the value both presets give them (the old behaviour)."""
+
+
 @pytest.mark.parametrize("preset, digest", [("paper", "5ca5ea6ba37fd537"), ("counting", "3002a0ba604dd3d5")])
 def test_both_presets_have_the_settings_they_had_before_the_sections(preset, digest):
     # the digests of the flat TrackerConfig's settings on the commit before the sections (run record, hashes)
-    settings = json.dumps(_tracker_json(tracker_preset(preset)), sort_keys=True).encode()
+    tracker = _tracker_json(tracker_preset(preset))
+    assert {key: tracker.pop(key) for key in ADDED_SINCE} == ADDED_SINCE
+    settings = json.dumps(tracker, sort_keys=True).encode()
     assert hashlib.sha256(settings).hexdigest()[:16] == digest
 
 
