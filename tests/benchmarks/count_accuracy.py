@@ -583,7 +583,7 @@ def format_video2(results: dict) -> str:
     keys = list(results["truth"])
     lines = [
         "video2 (labelled by eye: " + ", ".join(f"{k} {v}" for k, v in results["truth"].items()) + ")",
-        f"{'tracker':<22}{'rate':>7}" + "".join(f"{k:>36}" for k in keys),
+        f"{'tracker':<28}{'rate':>7}" + "".join(f"{k:>36}" for k in keys),
     ]
     unmatched = []
     for name, rates in results.items():
@@ -594,7 +594,7 @@ def format_video2(results: dict) -> str:
             for key in keys:  # a row has every line and direction of the truth
                 cell = row[key]
                 cells.append(f"{cell['counted']:>3d}/{cell['truth']:<3d}{100 * cell['error']:+7.1f}%")
-            lines.append(f"{name.removeprefix('ours '):<22}{rate:>7}" + "".join(f"{c:>36}" for c in cells))
+            lines.append(f"{name.removeprefix('ours '):<28}{rate:>7}" + "".join(f"{c:>36}" for c in cells))
             for key, cell in row.items():
                 if cell["missed_frames"] or cell["extra_frames"]:
                     unmatched.append(
