@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.common.boxes import box_iou
 from app.common.stage_clock import StageClock
 from app.config import TrackerConfig
 from app.detect.nms import nms
@@ -161,8 +162,10 @@ class Tracker:
         duplicate_iou = self.config.association.duplicate_iou
         if duplicate_iou > 0 and keep.sum() > 1:
             admitted = keep.nonzero()[0]
-            keep[admitted] = False
-            keep[admitted[nms(xyxy[admitted], detections.conf[admitted], duplicate_iou)]] = True
+            overlap = box_iou(xyxy[admitted], xyxy[admitted])
+            if (np.triu(overlap, 1) > duplicate_iou).any():  # most frames have no duplicate: no greedy pass
+                keep[admitted] = False
+                keep[admitted[nms(xyxy[admitted], detections.conf[admitted], duplicate_iou)]] = True
         return detections if keep.all() else detections.select(keep)
 
     def _embed(
