@@ -39,9 +39,9 @@ CPU model, flags, torch kernel capability and load average first. Sections:
    confidence split (0.5 high, 0.1 low; the KITTI threshold would leave a third of these boxes usable). The row
    ``ours counting+weak`` is the counting preset with the README's weak-detector recipe (:data:`WEAK_DETECTOR`,
    the batch birth of :mod:`app.track.refine`, and here :data:`WEAK_MIN_CONF`); it runs on KITTI too, to show
-   what it costs there. The row ``ours counting one box`` (KITTI and synthetic) is the counting preset with
-   :data:`DUPLICATE_IOU`; on the synthetic scenes it also runs starting tracks at 0.3 and 0.4, the video2 rows'
-   thresholds.
+   what it costs there. The rows ``one box`` (KITTI and synthetic) add :data:`DUPLICATE_IOU` to the counting
+   preset and to the recipe; on the synthetic scenes the first also runs starting tracks at 0.3 and 0.4, the
+   video2 rows' thresholds.
 
 Count errors by cause (KITTI and synthetic, every tracker): :func:`app.evaluate.count_errors.classify_count_errors`
 matches each truth crossing to an output crossing of the same line and direction within :data:`FRAME_TOLERANCE`
@@ -130,6 +130,7 @@ def ours_configs(high: float = HIGH) -> dict:
         "ours counting (xyah)": counting.with_keys(kf="xyah"),
         "ours counting+weak": counting.with_keys(**WEAK_DETECTOR),
         "ours counting one box": counting.with_keys(duplicate_iou=DUPLICATE_IOU),
+        "ours counting+weak one box": counting.with_keys(**WEAK_DETECTOR, duplicate_iou=DUPLICATE_IOU),
     }
 
 
@@ -422,6 +423,10 @@ CLIP_VARIANTS: dict[str, tuple[str, dict[str, float]]] = {
         {"min_conf": VIDEO2_LOW_START, "duplicate_iou": DUPLICATE_IOU},
     ),
     "counting start 0.4 one box": ("counting", {"min_conf": 0.4, "duplicate_iou": DUPLICATE_IOU}),
+    "counting+weak one box": (
+        "counting",
+        {**WEAK_DETECTOR, "min_conf": WEAK_MIN_CONF, "duplicate_iou": DUPLICATE_IOU},
+    ),
 }
 """Our rows on the real clips (saoyan and video2): name -> (preset, ``[tracker]`` keys over it). The start
 thresholds were chosen on video2, so saoyan shows what they do elsewhere."""
@@ -618,8 +623,9 @@ def synthetic(quick: bool) -> dict:
     analytics = AnalyticsConfig()
     configs = ours_configs(SYNTHETIC_HIGH)
     names = ("ours paper (xywh)", "ours counting (xywh)", "ours counting+weak", "ours counting one box")
-    trackers = {name: configs[name] for name in names}
-    trackers["ours counting+weak"] = trackers["ours counting+weak"].with_keys(min_conf=WEAK_MIN_CONF)
+    trackers = {name: configs[name] for name in (*names, "ours counting+weak one box")}
+    for name in ("ours counting+weak", "ours counting+weak one box"):
+        trackers[name] = trackers[name].with_keys(min_conf=WEAK_MIN_CONF)
     for start in (VIDEO2_LOW_START, 0.4):
         trackers[f"ours counting start {start} one box"] = configs["ours counting one box"].with_keys(min_conf=start)
     results = {}
