@@ -372,10 +372,10 @@ def kitti(quick: bool, which: str = "all") -> dict:
 
 
 def format_kitti(title: str, table: dict) -> str:
-    lines = [title, f"{'tracker':<24}{'HOTA':>7}{'MOTA':>7}{'IDF1':>7}{'IDSW':>6}{'count err':>11}{'frames/CPU-s':>13}"]
+    lines = [title, f"{'tracker':<28}{'HOTA':>7}{'MOTA':>7}{'IDF1':>7}{'IDSW':>6}{'count err':>11}{'frames/CPU-s':>13}"]
     for name, row in table.items():
         lines.append(
-            f"{name:<24}{100 * row['HOTA']:7.1f}{100 * row['MOTA']:7.1f}{100 * row['IDF1']:7.1f}"
+            f"{name:<28}{100 * row['HOTA']:7.1f}{100 * row['MOTA']:7.1f}{100 * row['IDF1']:7.1f}"
             f"{int(row['IDSW']):6d}{row['count_error']:>6d}/{row['truth']:<4d}{row['frames_per_s']:13.0f}"
         )
     return "\n".join(lines)
