@@ -275,6 +275,11 @@ class AssociationConfig:
     low_conf: float = field(default=1.0, metadata={"check": _unit})
     """Detections from ``low_conf`` up to ``min_conf`` only continue existing tracks (ByteTrack's second pass;
     ``observation`` association); at or above ``min_conf`` turns the pass off."""
+    duplicate_iou: float = field(default=0.0, metadata={"check": _unit, "unhashed_at": 0.0})
+    """Two detections of one frame whose IoU exceeds this are one vehicle, whatever their classes: the lower-scored
+    is dropped before tracking (greedy, best score first, so the vehicle keeps the best box's class). A det file made
+    with class-aware NMS can give one vehicle a car and a truck box, and the second would start a second track;
+    0 turns it off."""
     max_iou_distance: float = field(default=0.5, metadata={"check": _unit})
     low_max_iou_distance: float = field(default=0.5, metadata={"check": _unit})
     """1 - the IoU a low-confidence box needs with a track's predicted box."""
@@ -706,12 +711,20 @@ class JobConfig:
 
 
 def _row_settings(section: Any) -> dict[str, Any]:
-    """A section's settings that can change a video's rows (fields not marked ``metadata={"rows": False}``)."""
-    return {
-        key: _plain(_value_at(section, path))
-        for key, (path, spec, _) in _section_keys(type(section)).items()
-        if spec.metadata.get("rows", True)
-    }
+    """A section's settings that can change a video's rows (fields not marked ``metadata={"rows": False}``).
+
+    A setting added after videos were stored carries ``metadata={"unhashed_at": V}``, V being the value that
+    behaves as before it existed: at V it is left out, so the hashes of the stored videos still match and an
+    upgrade does not re-detect the archive; any other value enters the hash.
+    """
+    settings = {}
+    for key, (path, spec, _) in _section_keys(type(section)).items():
+        value = _value_at(section, path)
+        if spec.metadata.get("rows", True) and not (
+            "unhashed_at" in spec.metadata and value == spec.metadata["unhashed_at"]
+        ):
+            settings[key] = _plain(value)
+    return settings
 
 
 def _section_keys(cls: type) -> dict[str, tuple[tuple[str, ...], dataclasses.Field, Any]]:

@@ -40,6 +40,7 @@ EVERY_KEY = {
     "association": "observation",
     "min_conf": 0.6,
     "low_conf": 0.2,
+    "duplicate_iou": 0.6,
     "max_iou_distance": 0.6,
     "low_max_iou_distance": 0.3,
     "gating_chi2_quantile": 0.9,
@@ -79,10 +80,16 @@ def test_the_tracker_table_has_the_keys_it_had_before_the_sections():
     assert set(_tracker_json(tracker_preset("counting"))) == set(EVERY_KEY)
 
 
+ADDED_SINCE = {"duplicate_iou": 0.0}
+"""Keys added after the sections, with the value both presets give them (the old behaviour)."""
+
+
 @pytest.mark.parametrize("preset, digest", [("paper", "5ca5ea6ba37fd537"), ("counting", "3002a0ba604dd3d5")])
 def test_both_presets_have_the_settings_they_had_before_the_sections(preset, digest):
     # the digests of the flat TrackerConfig's settings on the commit before the sections (run record, hashes)
-    settings = json.dumps(_tracker_json(tracker_preset(preset)), sort_keys=True).encode()
+    tracker = _tracker_json(tracker_preset(preset))
+    assert {key: tracker.pop(key) for key in ADDED_SINCE} == ADDED_SINCE
+    settings = json.dumps(tracker, sort_keys=True).encode()
     assert hashlib.sha256(settings).hexdigest()[:16] == digest
 
 
@@ -136,3 +143,18 @@ def test_with_keys_replaces_job_file_keys_in_their_sections_and_checks_them():
     with pytest.raises(ValueError, match="tracker.n_init: 0 must be > 0"):
         TrackerConfig().with_keys(n_init=0)
     assert TrackerConfig().with_keys(reid_weights=Path("x.pt")).appearance.reid_weights == Path("x.pt")
+
+
+@pytest.mark.parametrize(
+    "preset, digest",
+    [
+        ("counting", "bfae593103fcb9dc781690d2fde5e007321021fb85b2463b0da367b0022e5836"),
+        ("paper", "4062fdca1f74cda17d28a0418f0e68ff18abc8103844db00920c7b5505d13813"),
+    ],
+)
+def test_a_setting_added_at_its_old_behaviour_leaves_the_stored_videos_current(preset, digest):
+    # the tracking hashes of the default job on d360e40, before duplicate_iou existed: an upgrade that adds a
+    # setting at its old behaviour must not re-detect the archive; the setting turned on must
+    config = load_job(None, {"tracker": {"preset": preset}})
+    assert config.tracking_hash() == digest
+    assert load_job(None, {"tracker": {"preset": preset, "duplicate_iou": 0.7}}).tracking_hash() != digest
