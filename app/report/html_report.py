@@ -151,10 +151,12 @@ def _trajectories_section(
     image = trajectories_image(backdrop, points, sizes, zones)
     n_tracks = len({(p["video_id"], p["track_id"]) for p in points})
     where = f"first frame of {source}" if source != "blank" else "blank canvas (no stored video file found)"
+    pruned = sum(v["points_pruned_at"] is not None for v in in_period)
+    gone = f" {pruned} of its {len(in_period)} videos have no track points left to draw (`db prune`)." if pruned else ""
     return (
         _img(_bgr_png(image), f"trajectories of camera {camera}")
         + f'<p class="meta">{n_tracks} tracks (a fixed sample of at most {max_tracks}) over the '
-        f"{html.escape(where)}.</p>"
+        f"{html.escape(where)}.{gone}</p>"
     )
 
 

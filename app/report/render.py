@@ -118,12 +118,17 @@ def render_video(
     zones: the camera's zones (any frame size; rescaled to the video), or None for the zones stored for the
     camera in the database (none drawn when there are none). trail_s: seconds of anchor trail behind each box.
     Raises :class:`VideoError` when the video cannot be read or the output cannot be written, and
-    :class:`DatabaseError` when the database does not know the video.
+    :class:`DatabaseError` when the database does not know the video or its track points were pruned.
     """
     path = Path(video_path)
     info = probe(path)
     db = open_database(db_path)
     video = _find_video(db, path)
+    if video["points_pruned_at"] is not None:
+        raise DatabaseError(
+            f"{path}: its track points were deleted by `db prune` on {video['points_pruned_at']:%Y-%m-%d}, and a "
+            "render draws them; its tracks, counts and reports are kept"
+        )
     video_id = int(video["video_id"])
     points = db.run(results.read_track_points, video_id)
     with db.transaction() as connection:

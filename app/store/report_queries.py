@@ -177,7 +177,7 @@ def camera_zones(connection: Connection, camera: str) -> tuple[dict[str, Any] | 
 
 def camera_videos(connection: Connection, camera: str | None = None) -> Rows:
     """Completely stored videos: ``{camera_id, video_id, path, sha256, recorded_at, fps, frame_count, width,
-    height, last_track_ts}``, oldest recording first.
+    height, points_pruned_at, last_track_ts}``, oldest recording first.
 
     ``last_track_ts`` (the end of the video's last track) stands in for the video's end when ``fps`` or
     ``frame_count`` is unknown (tracks imported from a MOT file).
@@ -195,6 +195,7 @@ def camera_videos(connection: Connection, camera: str | None = None) -> Rows:
             v.frame_count,
             v.width,
             v.height,
+            v.points_pruned_at,
             last_ts.label("last_track_ts"),
         )
         .where(v.status == "done", _camera_filter(v.camera_id, camera))
@@ -334,7 +335,8 @@ def trajectories(
 def find_video(connection: Connection, path: str | None = None, sha256: str | None = None) -> dict[str, Any] | None:
     """The stored video with this path (as recorded) or, failing that, this content hash; None when neither is known.
 
-    Returns ``{video_id, camera_id, path, sha256, status, recorded_at, fps, frame_count, width, height}``.
+    Returns ``{video_id, camera_id, path, sha256, status, recorded_at, fps, frame_count, width, height,
+    points_pruned_at}``.
     """
     v = videos.c
     columns = (
@@ -348,6 +350,7 @@ def find_video(connection: Connection, path: str | None = None, sha256: str | No
         v.frame_count,
         v.width,
         v.height,
+        v.points_pruned_at,
     )
     for column, value in ((v.path, path), (v.sha256, sha256)):
         if value is None:
