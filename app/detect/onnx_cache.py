@@ -16,6 +16,11 @@ sees half a file; a file whose bytes do not match its digest (truncated or damag
 exported again; and an exclusive lock per key (``<key>.lock``, ``flock``) makes a second process that wants
 the same graph wait for the first one's export instead of doing it twice. A cache folder that cannot be
 written (a read-only home) is no error: the graph is exported in memory, as without a cache.
+
+Bounded: each use of a graph sets its file's mtime, and each new export deletes the graphs no run has used for
+:data:`UNUSED_DAYS` days (and temporary files left by an export killed a day ago or more), so new weights or a
+torch upgrade do not leave the old graphs behind for ever. A graph deleted that a run still wanted is exported
+again.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import hashlib
 import json
 import os
 import tempfile
+import time
 from collections.abc import Callable
 from importlib import metadata
 from pathlib import Path
@@ -34,6 +40,9 @@ ENV = "TRAFFIC_JOB_CACHE_DIR"
 FORMAT = "raw-maps-1"
 """The graph's contract with :mod:`app.detect.decode` (it ends at the head's raw maps); bumped when that changes."""
 DIGEST_CHARS = 16
+UNUSED_DAYS = 30
+"""A stored graph no run has used for this long is deleted by the next export."""
+_DAY_S = 86400.0
 _GRAPH_SOURCES = (
     "architectures.py",
     "aifi.py",
@@ -92,6 +101,7 @@ def cached_graph(key: str, export: Callable[[], bytes], folder: Path | None = No
         if graph is None:
             graph = export()
             _store(folder, key, graph)
+            _prune(folder)
         return graph
 
 
@@ -113,6 +123,8 @@ def _stored(folder: Path, key: str) -> bytes | None:
         except OSError:
             continue
         if hashlib.sha256(graph).hexdigest()[:DIGEST_CHARS] == path.name.split(".")[1]:
+            with contextlib.suppress(OSError):
+                os.utime(path)  # its last use, which keeps it from :func:`_prune`
             return graph
         with contextlib.suppress(OSError):
             path.unlink()
@@ -136,3 +148,14 @@ def _store(folder: Path, key: str, graph: bytes) -> None:
     except OSError:
         with contextlib.suppress(OSError):
             os.unlink(temporary)
+
+
+def _prune(folder: Path, now: float | None = None) -> None:
+    """Delete the graphs in ``folder`` unused for :data:`UNUSED_DAYS` days and export leftovers a day old; the
+    lock files stay (empty, and another process may hold one)."""
+    now = time.time() if now is None else now
+    for pattern, age_s in (("*.onnx", UNUSED_DAYS * _DAY_S), (".*.tmp", _DAY_S)):
+        for path in folder.glob(pattern):
+            with contextlib.suppress(OSError):
+                if now - path.stat().st_mtime > age_s:
+                    path.unlink()

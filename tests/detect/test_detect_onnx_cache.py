@@ -5,6 +5,7 @@ folder that cannot be written is no error."""
 from __future__ import annotations
 
 import multiprocessing
+import os
 import time
 from pathlib import Path
 
@@ -118,3 +119,32 @@ def test_the_cache_folder_follows_xdg(monkeypatch, tmp_path):
     assert onnx_cache.cache_dir() == tmp_path / "xdg" / "traffic-job"
     monkeypatch.delenv("XDG_CACHE_HOME")
     assert onnx_cache.cache_dir() == Path.home() / ".cache" / "traffic-job"
+
+
+def _age(path: Path, days: float) -> None:
+    old = time.time() - days * 86400
+    os.utime(path, (old, old))
+
+
+def test_a_use_keeps_a_graph_and_an_export_deletes_the_ones_unused_for_a_month(tmp_path):
+    folder = tmp_path / "onnx"
+    cached_graph("a" * 64, lambda: b"graph a", folder)
+    cached_graph("b" * 64, lambda: b"graph b", folder)
+    (stale_a,) = folder.glob("a*.onnx")
+    (unused_b,) = folder.glob("b*.onnx")
+    leftover, fresh_leftover = folder / ".c.old.tmp", folder / ".c.new.tmp"
+    leftover.write_bytes(b"half")
+    fresh_leftover.write_bytes(b"half")
+    for path, days in ((stale_a, 40), (unused_b, 40), (leftover, 2)):
+        _age(path, days)
+
+    def never() -> bytes:
+        raise AssertionError("the stored graph was exported again")
+
+    assert cached_graph("a" * 64, never, folder) == b"graph a"  # used: its mtime is now
+    assert time.time() - stale_a.stat().st_mtime < 60
+    assert cached_graph("c" * 64, lambda: b"graph c", folder) == b"graph c"  # a new export prunes
+    assert stale_a.exists() and not unused_b.exists()
+    assert not leftover.exists() and fresh_leftover.exists()
+    assert (folder / f"{'b' * 64}.lock").exists()  # locks stay: another process may hold one
+    assert cached_graph("b" * 64, lambda: b"graph b again", folder) == b"graph b again"
