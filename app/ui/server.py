@@ -39,8 +39,8 @@ import numpy as np
 from flask import Flask, Response, abort, jsonify, render_template, request
 
 from app import CLASS_NAMES, TRACK_LABELS
-from app.analytics.zones import ROLES
-from app.camera_file import camera_path, load_zones, parse_camera_bytes, read_camera_bytes
+from app.analytics.zones import ROLES, CameraZones
+from app.camera_file import camera_path, load_zones
 from app.camera_file.round_trip import save_edit
 from app.classify.crops import frames_at, letterbox, pick_points, resolve_video
 from app.config import UiConfig
@@ -106,9 +106,8 @@ def _arrival_address(host: str) -> bool:
     return wanted in (local, mapped)
 
 
-def _zones_content(content: bytes, source: str) -> dict[str, Any]:
-    """What the editor shows of a camera file: its validated zones (or, for an invalid file, the error)."""
-    zones = parse_camera_bytes(content, source)
+def _zones_content(zones: CameraZones) -> dict[str, Any]:
+    """What the editor shows of a camera file's validated zones."""
     return {
         "camera": zones.camera,
         "frame_size": list(zones.frame_size),
@@ -309,7 +308,7 @@ def create_app(config: UiConfig) -> Flask:
         if not path.is_file():
             return jsonify({"name": name, "exists": False, "camera": name})
         try:
-            content = _zones_content(read_camera_bytes(path), str(path))
+            content = _zones_content(load_zones(path))
         except ConfigError as exc:
             return jsonify({"name": name, "exists": True, "invalid": str(exc)})
         return jsonify({"name": name, "exists": True, **content})
