@@ -29,5 +29,11 @@ class DatabaseError(TrafficJobError):
     """The database cannot be opened, is locked by another run, or has an unexpected schema."""
 
 
+class ClusterError(TrafficJobError):
+    """The cluster running the videos was lost mid-run. The run stops; the next run resumes from the shards."""
+
+    exit_code = 1
+
+
 class InputFormatError(TrafficJobError):
     """A detections, tracks or annotation file has a malformed line (the message names file and line)."""

@@ -42,7 +42,7 @@ from app.common.progress import progress as progress_bar
 from app.common.progress import stderr_is_terminal
 from app.config import JobConfig, check_paths
 from app.detect.weights_check import check_weights_file
-from app.errors import ConfigError, DatabaseError, InputFormatError, WeightsError
+from app.errors import ClusterError, ConfigError, DatabaseError, InputFormatError, WeightsError
 from app.job.cameras import store_camera
 from app.job.executors import Executor, make_executor
 from app.job.interrupts import Interrupts, RunAborted
@@ -421,6 +421,9 @@ class _BatchRun:
                     handled(_timed(outcome, claimed[2]))
         except DatabaseError:
             self._release_all(in_flight, "interrupted: the database became unavailable mid-video")
+            raise
+        except ClusterError as exc:
+            self._release_all(in_flight, f"interrupted: {exc}")
             raise
         except BaseException as exc:  # the second SIGINT/SIGTERM, Ctrl-C, or a bug of the driver
             signum = getattr(exc, "signum", signal.SIGINT)

@@ -7,6 +7,11 @@ on loopback only. This script starts a head there (``ray start --head --node-ip-
 scenario through :func:`app.job.driver.process_videos` with ``--executor ray``, stops the head it started (its
 own process group, never ``ray stop``, which would stop every Ray on the machine) and writes a JSON report.
 
+It never hangs: each step prints a timestamped line on stderr, and a watchdog ends the session after
+``budget_s`` seconds (spec, default 180), printing the tails of the head's and Ray's logs first, so a CI log says
+where a slow or stuck cluster stopped. The head's own output goes to a file, never to an unread pipe (a full pipe
+would block it).
+
     unshare --net -- sh -c 'ip link set lo up && exec python scale_ray_session.py SPEC.json REPORT.json'
 """
 
@@ -27,6 +32,40 @@ from dataclasses import replace
 from pathlib import Path
 
 RAY = Path(sys.executable).with_name("ray")
+STARTED = time.monotonic()
+
+
+def _say(message: str) -> None:
+    print(f"[session {time.monotonic() - STARTED:6.1f} s] {message}", file=sys.stderr, flush=True)
+
+
+def _tails(temp: Path, chars: int = 700) -> str:
+    """The ends of the head's output and of Ray's error logs and raylet log, newest session only, without the
+    raylet's periodic state dumps."""
+    logs = temp / "r" / "session_latest" / "logs"
+    files = [temp / "head.log", *sorted(logs.glob("*.err")), logs / "raylet.out", logs / "dashboard_agent.log"]
+    parts = []
+    for path in files:
+        if path.is_file():
+            lines = [line for line in path.read_text(errors="replace").splitlines() if "[state-dump]" not in line]
+            text = "\n".join(lines)[-chars:].strip()
+            if text:
+                parts.append(f"--- {path.name} ---\n{text}")
+    return "\n".join(parts)
+
+
+def _watchdog(budget_s: float, temp: Path, head: subprocess.Popen, report: dict, report_path: str) -> None:
+    time.sleep(budget_s)
+    _say(f"watchdog: the session ran past {budget_s:.0f} s; Ray's logs follow")
+    print(_tails(temp), file=sys.stderr, flush=True)
+    report["watchdog"] = True
+    Path(report_path).write_text(json.dumps(report))
+    try:
+        os.killpg(head.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    shutil.rmtree(temp, ignore_errors=True)
+    os._exit(3)
 
 
 def _free_port() -> int:
@@ -84,6 +123,8 @@ def main(spec_path: str, report_path: str) -> None:
     os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
     os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
     port = _free_port()
+    head_log = (temp / "head.log").open("wb")
+    _say("starting the Ray head")
     head = subprocess.Popen(
         [
             str(RAY),
@@ -102,11 +143,15 @@ def main(spec_path: str, report_path: str) -> None:
             str(temp / "r"),
             "--block",
         ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
+        stdout=head_log,
+        stderr=subprocess.STDOUT,
         start_new_session=True,
     )
     report: dict = {"scenarios": {}}
+    watchdog = threading.Thread(
+        target=_watchdog, args=(spec.get("budget_s", 180), temp, head, report, report_path), daemon=True
+    )
+    watchdog.start()
     try:
         import ray
 
@@ -122,6 +167,7 @@ def main(spec_path: str, report_path: str) -> None:
                 if time.monotonic() > deadline or head.poll() is not None:
                     raise
                 time.sleep(0.5)
+        _say(f"connected: {ray.cluster_resources()}")
         report["listening"] = subprocess.run(["ss", "-ltnH"], capture_output=True, text=True).stdout
         for name, scenario in spec["scenarios"].items():
             overrides = dict(spec.get("overrides") or {})
@@ -135,10 +181,12 @@ def main(spec_path: str, report_path: str) -> None:
                 threading.Thread(
                     target=_killer, args=(head.pid, killed, stop, scenario["kill_worker_after_s"]), daemon=True
                 ).start()
+            _say(f"scenario {name}: processing")
             started = time.perf_counter()
             result = process_videos(config, [Path(spec["videos"])], ["test"], progress=False)
             wall_s = time.perf_counter() - started
             stop.set()
+            _say(f"scenario {name}: exit code {result.exit_code} in {wall_s:.1f} s, killed {killed}")
             report["scenarios"][name] = {
                 "exit_code": result.exit_code,
                 "outcomes": [[str(o.video.path), o.status, o.error] for o in result.outcomes],
@@ -146,6 +194,9 @@ def main(spec_path: str, report_path: str) -> None:
                 "wall_s": wall_s,
             }
         ray.shutdown()
+    except BaseException:
+        print(_tails(temp), file=sys.stderr, flush=True)
+        raise
     finally:
         # SIGTERM to `ray start --block` alone: it stops its own processes in about two seconds. Sent to the whole
         # group at once, the children ignore it and the head waits for them for longer than any test should.
@@ -158,6 +209,8 @@ def main(spec_path: str, report_path: str) -> None:
             os.killpg(head.pid, signal.SIGKILL)  # whatever outlived the head
         except ProcessLookupError:
             pass
+        head_log.close()
+        _say("head stopped")
         Path(report_path).write_text(json.dumps(report))
         shutil.rmtree(temp, ignore_errors=True)
 

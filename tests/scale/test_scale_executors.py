@@ -16,7 +16,7 @@ from rel_support import Archive, assert_no_half_written_video, snapshot
 import app.job.executors.local as local_executors
 from app.common.files import file_sha256
 from app.config import ScaleConfig, load_job
-from app.errors import ConfigError
+from app.errors import ClusterError, ConfigError
 from app.job.driver import process_videos
 from app.job.shards import read_shard, remove_stale_temporaries, shard_name, write_shard
 from app.job.worker import WorkerSettings, run_video_task
@@ -119,6 +119,69 @@ def test_ray_executor_without_ray_is_a_one_line_install_hint(monkeypatch):
         RayExecutor(None, None, False)
 
 
+class _ClusterThatDies:
+    """Stands in for the ``ray`` module: tasks are accepted, but no task ever finishes, and after ``live_polls``
+    polls the cluster's only node is dead."""
+
+    class exceptions:  # noqa: N801 - the attribute name of the ray module
+        RayError = RuntimeError
+
+    def __init__(self, live_polls: int) -> None:
+        self.live_polls = live_polls
+        self.polls = 0
+        self.submitted: list = []
+
+    def is_initialized(self) -> bool:
+        return True
+
+    def cluster_resources(self) -> dict:
+        return {"CPU": 2}
+
+    def remote(self, function):
+        cluster = self
+
+        class Task:
+            def options(self, **_):
+                return self
+
+            def remote(self, video, *_):
+                cluster.submitted.append(video.path)
+                return object()
+
+        return Task()
+
+    def wait(self, refs, num_returns, timeout=None):
+        return [], refs
+
+    def nodes(self) -> list[dict]:
+        self.polls += 1
+        return [{"Alive": self.polls <= self.live_polls, "Resources": {"CPU": 2.0}}]
+
+    def cancel(self, ref, force=False) -> None:
+        raise AssertionError("a lost cluster's tasks are not cancelled")
+
+
+def test_a_ray_cluster_that_loses_its_last_node_stops_the_run_in_one_line_and_loses_nothing(
+    scale_archive, serial, tmp_path, monkeypatch
+):
+    """Ray keeps tasks pending for ever when no node is left; the executor stops the run instead (it hung)."""
+    from app.job.executors import ray_executor
+
+    cluster = _ClusterThatDies(live_polls=3)
+    monkeypatch.setitem(sys.modules, "ray", cluster)
+    monkeypatch.setattr(ray_executor, "POLL_S", 0.0)
+    monkeypatch.setattr(ray_executor, "LOST_AFTER_S", 0.05)
+    db = tmp_path / "lost.duckdb"
+    with pytest.raises(ClusterError, match=r"^the Ray cluster has had no live node with a CPU for 0 s$"):
+        _run(scale_archive, db, ScaleConfig(executor="ray", address="127.0.0.1:6379"))
+    assert cluster.polls > 3 and len(cluster.submitted) == 4  # it waited while the node lived
+    assert_no_half_written_video(db)
+    monkeypatch.undo()
+    again = _run(scale_archive, db)
+    assert again.exit_code == 0 and again.count("done") == 4
+    assert snapshot(db) == serial
+
+
 def test_bad_scale_settings_name_the_field(tmp_path):
     with pytest.raises(ConfigError, match="workers"):
         load_job(None, {"scale": {"workers": 0}})
@@ -161,8 +224,14 @@ def ray_runs(scale_archive: Archive, tmp_path_factory) -> dict:
     (root / "spec.json").write_text(json.dumps(spec))
     report_path = root / "report.json"
     command = f"ip link set lo up && exec {sys.executable} {SESSION_SCRIPT} {root / 'spec.json'} {report_path}"
-    done = subprocess.run(["unshare", "--net", "--", "sh", "-c", command], capture_output=True, text=True, timeout=240)
-    assert done.returncode == 0, done.stderr[-3000:]
+    # The session's own watchdog ends it after 180 s with Ray's logs on stderr; this timeout is the backstop.
+    try:
+        done = subprocess.run(
+            ["unshare", "--net", "--", "sh", "-c", command], capture_output=True, text=True, timeout=240
+        )
+    except subprocess.TimeoutExpired as exc:
+        pytest.fail(f"the Ray session hung past its watchdog; its stderr ended:\n{(exc.stderr or b'')[-6000:]!r}")
+    assert done.returncode == 0, done.stderr[-6000:]
     report = json.loads(report_path.read_text())
     report["root"] = root
     return report

@@ -4,19 +4,29 @@ Ray is imported here only, so traffic-job runs without it. A task reserves one C
 detector runs on CUDA); Ray retries it up to :data:`MAX_RETRIES` times when its worker process or node dies,
 and since a shard appears only once complete (written under a temporary name, then renamed), a retry never
 meets half a result. Models stay loaded in each worker process between tasks (:mod:`app.job.worker`).
+
+A cluster that loses its last node does not hang the run: Ray would keep the tasks pending for ever, so
+:meth:`RayExecutor.wait_any` polls, and once no live node with a CPU has been seen for :data:`LOST_AFTER_S`
+seconds it raises :class:`~app.errors.ClusterError`: the run stops, and the driver gives the claims of the videos
+in flight back for the next run (which also ingests any shard the lost tasks still wrote).
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 from app.analytics.zones import CameraZones
-from app.errors import ConfigError
+from app.errors import ClusterError, ConfigError
 from app.job.lifecycle import VideoOutcome
 from app.job.worker import WorkerSettings, run_video_task
 from app.values import Video, VideoStatus
 
 MAX_RETRIES = 3
+POLL_S = 5.0
+"""How long one ``ray.wait`` blocks before the executor looks at the cluster's nodes."""
+LOST_AFTER_S = 120.0
+"""How long the cluster may show no live node with a CPU before the run stops."""
 
 
 def import_ray():
@@ -58,7 +68,19 @@ class RayExecutor:
 
     def wait_any(self) -> list[VideoOutcome]:
         ray = self._ray
-        done, _ = ray.wait(list(self._refs), num_returns=1)
+        lost_since: float | None = None
+        while True:
+            done, _ = ray.wait(list(self._refs), num_returns=1, timeout=POLL_S)
+            if done:
+                break
+            if self._has_live_node():
+                lost_since = None
+                continue
+            now = time.monotonic()
+            lost_since = now if lost_since is None else lost_since
+            if now - lost_since >= LOST_AFTER_S:
+                self._refs.clear()  # nothing left to cancel on a cluster that is gone
+                raise ClusterError(f"the Ray cluster has had no live node with a CPU for {LOST_AFTER_S:.0f} s")
         rest = [r for r in self._refs if r not in done]
         more = ray.wait(rest, num_returns=len(rest), timeout=0)[0] if rest else []
         outcomes = []
@@ -72,6 +94,13 @@ class RayExecutor:
                 error = f"{video.path}: Ray task failed: {first_line}"
                 outcomes.append(VideoOutcome(video, VideoStatus.FAILED, error=error))
         return outcomes
+
+    def _has_live_node(self) -> bool:
+        try:
+            nodes = self._ray.nodes()
+        except Exception:  # noqa: BLE001 - an unreachable control store counts as no node
+            return False
+        return any(node.get("Alive") and node.get("Resources", {}).get("CPU", 0) > 0 for node in nodes)
 
     def close(self, cancel: bool = False) -> None:
         if cancel:
