@@ -33,6 +33,7 @@ from pathlib import Path
 
 RAY = Path(sys.executable).with_name("ray")
 STARTED = time.monotonic()
+STARTED_LINE = "This command will now block forever"
 
 
 def _say(message: str) -> None:
@@ -158,6 +159,14 @@ def main(spec_path: str, report_path: str) -> None:
         from app.config import ScaleConfig, load_job
         from app.job.driver import process_videos
 
+        # `ray start --block` says it will block once every process of the node runs; a driver that connects
+        # earlier can find the node's agents not yet listening.
+        deadline = time.monotonic() + 120
+        while STARTED_LINE not in (temp / "head.log").read_text(errors="replace"):
+            if head.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"the Ray head did not start (exit code {head.poll()})")
+            time.sleep(0.2)
+        _say("the head runs")
         deadline = time.monotonic() + 60
         while True:
             try:
