@@ -28,6 +28,11 @@ from app.store.schema import EVENT_TABLES, track_points, tracks, videos
 from app.store.times import utc_now
 from app.values import TrackPoints, TrackSummary, Video, VideoStatus
 
+LOAD_MEMORY_MIN_MB = 32
+LOAD_MEMORY_PER_THREAD_MB = 8
+"""DuckDB's memory limit while :func:`bulk_insert` loads: at least 32 MB, 8 MB a DuckDB thread (an insert pins a
+few blocks a thread; 16 MB failed with 16 threads)."""
+
 
 def bulk_insert(
     connection: Connection, table: sa.Table, data: pa.Table | Iterable[pa.Table], video_id: int | None = None
@@ -40,6 +45,11 @@ def bulk_insert(
     with the Arrow table it holds, until the transaction ends, so a video's parts would all stay in memory
     until its commit. With ``video_id``, a part holding another video's rows stops the load and raises
     ValueError (the caller's transaction then undoes the rows already appended).
+
+    The load runs under a small DuckDB ``memory_limit`` (:data:`LOAD_MEMORY_MIN_MB`, more with more threads),
+    restored after it: DuckDB keeps the blocks it has just written cached up to its limit (80 % of the RAM by
+    default), so a day-long video's points would otherwise grow the landing by about 30 bytes a point
+    (docs/long-videos.md).
     """
     parts = (part for part in ([data] if isinstance(data, pa.Table) else data) if part.num_rows)
     first = next(parts, None)
@@ -67,9 +77,12 @@ def bulk_insert(
     raw.register(view, pa.RecordBatchReader.from_batches(schema, batches()))
     source = sa.table(view, *(sa.column(name) for name in schema.names))
     select = sa.select(*(sa.cast(source.c[column.name], column.type).label(column.name) for column in table.columns))
+    memory_limit, threads = raw.execute("SELECT current_setting('memory_limit'), current_setting('threads')").fetchone()
+    raw.execute(f"SET memory_limit = '{max(LOAD_MEMORY_MIN_MB, LOAD_MEMORY_PER_THREAD_MB * int(threads))}MB'")
     connection.execute(table.insert().from_select([column.name for column in table.columns], select))
-    # Not in a finally: after a failed statement DuckDB refuses even this until rollback, and the view dies
-    # with the connection, which every transaction of Database closes.
+    # Not in a finally: after a failed statement DuckDB refuses even these until rollback; the view and the
+    # setting die with the DuckDB instance, which closes with the connection every transaction of Database closes.
+    raw.execute(f"SET memory_limit = '{memory_limit}'")
     raw.unregister(view)
     if foreign:
         raise ValueError(f"{table.name} rows belong to another video than {video_id}")
