@@ -22,16 +22,18 @@ A batch run never loses nor doubles data:
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import socket
 import sys
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from itertools import islice
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 from app import __version__
 from app.analytics.zones import CameraZones
@@ -64,6 +66,10 @@ from app.store.database import Database
 from app.values import Video, VideoStatus
 
 DONE = (VideoStatus.DONE, VideoStatus.REANALYSED)
+KNOWN_FOR_S = 5.0
+"""How old the stored state a video is skipped on may be (read ahead for many videos in one transaction)."""
+LOOK_AHEAD = 500
+"""How many videos' stored states one read fetches."""
 """Outcomes that leave a video's rows current."""
 
 
@@ -240,8 +246,9 @@ def _needs_models(
     with db.transaction() as connection:
         if migrate.current_revision(connection) != head:
             return True  # a new or not yet migrated database: nothing in it is done
+        known_by_hash = manifest.lookup_videos(connection, [sha256 for sha256, _, _ in candidates])
         for sha256, model_sha256, config_hash in candidates:
-            known = manifest.lookup_video(connection, sha256)
+            known = known_by_hash.get(sha256)
             if known is None or known["status"] != VideoStatus.DONE:
                 return True
             if (known["model_sha256"], known["config_hash"]) != (model_sha256, config_hash):
@@ -383,6 +390,9 @@ class _BatchRun:
         """Progress as whole lines (stderr is no terminal): a line as each video starts and as it ends."""
         self.log = log
         self._cameras_stored: set[tuple] = set()
+        self._known: dict[str, dict | None] = {}
+        """The stored state of the next videos, by content hash, read in one transaction at ``_known_at``."""
+        self._known_at = -math.inf
 
     def run(self, planned: list[Planned], executor: Executor, handled: Callable[[VideoOutcome], None]) -> None:
         """Claim videos while the executor has room, ingest each shard as it lands, until all are handled.
@@ -395,7 +405,7 @@ class _BatchRun:
             while True:
                 while pending and len(in_flight) < executor.capacity and not self.interrupts.stop_requested:
                     started = time.perf_counter()
-                    claimed = self._claim(pending.popleft())
+                    claimed = self._claim(pending.popleft(), pending)
                     if isinstance(claimed, VideoOutcome):
                         handled(_timed(claimed, started))
                         continue
@@ -433,7 +443,7 @@ class _BatchRun:
             )
             raise
 
-    def _claim(self, item: Planned) -> _InFlight | VideoOutcome:
+    def _claim(self, item: Planned, upcoming: Iterable[Planned] = ()) -> _InFlight | VideoOutcome:
         planned = planned_video(item)
         path = planned.path
         started = time.perf_counter()
@@ -456,7 +466,10 @@ class _BatchRun:
         analytics_hash = self.config.analytics.rows_hash(zones_hash(zones) if zones else "")
         video = identified(planned, sha256, config_hash, model_sha256, analytics_hash)
         if not self.config.force:
-            reanalysed = self._reanalyse(video)
+            known = self._stored_state(sha256, upcoming)
+            if _done_alike(known, video) and known["analytics_hash"] == video.analytics_hash:
+                return VideoOutcome(video, VideoStatus.SKIPPED)
+            reanalysed = self._reanalyse(video) if _done_alike(known, video) else None
             if reanalysed is not None:
                 return reanalysed
         with self.interrupts.shielded():
@@ -472,6 +485,23 @@ class _BatchRun:
         if decision != VideoStatus.PROCESSING:
             return VideoOutcome(video, decision)
         return video, previous, started
+
+    def _stored_state(self, sha256: str, upcoming: Iterable[Planned]) -> dict | None:
+        """The stored state of the video with this hash, at most :data:`KNOWN_FOR_S` old: read afresh, with that
+        of the next :data:`LOOK_AHEAD` videos, in one transaction. A night of a thousand unchanged files then
+        skips them in a few transactions, not two each (a DuckDB connection costs about 17 ms to open)."""
+        if sha256 not in self._known or time.monotonic() - self._known_at > KNOWN_FOR_S:
+            wanted = [sha256]
+            for item in islice(upcoming, LOOK_AHEAD - 1):
+                try:
+                    wanted.append(self.hashes.sha256(planned_video(item).path))  # hashed by _needs_models already
+                except OSError:
+                    continue  # fails alone when claimed
+            with self.interrupts.shielded():
+                found = self.db.run(manifest.lookup_videos, wanted)
+            self._known = {digest: found.get(digest) for digest in wanted}
+            self._known_at = time.monotonic()
+        return self._known[sha256]
 
     def _reanalyse(self, video: Video) -> VideoOutcome | None:
         """Recompute the events of a video whose stored tracks are current (same model and tracking hash) but
@@ -565,6 +595,15 @@ class _BatchRun:
             pass  # the run ends on the database's own error, the one line worth printing; the next run cleans up
         except Exception as exc:  # noqa: BLE001 - the next run's cleanup_stale finishes the job
             self.log(f"{video.path}: could not release the claim ({exc}); the next run will clean it up")
+
+
+def _done_alike(known: dict | None, video: Video) -> TypeGuard[dict]:
+    """Whether the stored state says ``video`` is done with its model and tracking settings."""
+    return (
+        known is not None
+        and known["status"] == VideoStatus.DONE
+        and (known["model_sha256"], known["config_hash"]) == (video.model_sha256, video.config_hash)
+    )
 
 
 def _timed(outcome: VideoOutcome, started: float) -> VideoOutcome:

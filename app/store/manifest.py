@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import os
 import socket
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import fields
 from typing import Any
 
@@ -102,24 +102,33 @@ def finish_run(connection: Connection, run_id: int, status: str, ok: int, failed
     )
 
 
+_STATE_COLUMNS = (
+    videos.c.video_id,
+    videos.c.status,
+    videos.c.model_sha256,
+    videos.c.config_hash,
+    videos.c.analytics_hash,
+    videos.c.error,
+    videos.c.processed_at,
+)
+
+
 def lookup_video(connection: Connection, sha256: str) -> dict[str, Any] | None:
     """The state of the video with this content hash, or None when it was never seen."""
-    row = (
-        connection.execute(
-            sa.select(
-                videos.c.video_id,
-                videos.c.status,
-                videos.c.model_sha256,
-                videos.c.config_hash,
-                videos.c.analytics_hash,
-                videos.c.error,
-                videos.c.processed_at,
-            ).where(videos.c.sha256 == sha256)
-        )
-        .mappings()
-        .one_or_none()
-    )
+    row = connection.execute(sa.select(*_STATE_COLUMNS).where(videos.c.sha256 == sha256)).mappings().one_or_none()
     return dict(row) if row is not None else None
+
+
+def lookup_videos(connection: Connection, sha256s: Iterable[str]) -> dict[str, dict[str, Any]]:
+    """:func:`lookup_video` of many content hashes in one go: the state of each one seen, by hash."""
+    wanted = list(dict.fromkeys(sha256s))
+    found: dict[str, dict[str, Any]] = {}
+    for start in range(0, len(wanted), 1000):
+        rows = connection.execute(
+            sa.select(videos.c.sha256, *_STATE_COLUMNS).where(videos.c.sha256.in_(wanted[start : start + 1000]))
+        ).mappings()
+        found.update((row["sha256"], {key: row[key] for key in row.keys() if key != "sha256"}) for row in rows)
+    return found
 
 
 def set_analytics_hash(connection: Connection, video_id: int, analytics_hash: str) -> None:
