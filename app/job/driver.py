@@ -531,7 +531,7 @@ class _BatchRun:
                 return VideoOutcome(video, VideoStatus.SKIPPED, error=str(exc))
         if events is None:  # re-detected by another run meanwhile: claim it the usual way
             return None
-        return VideoOutcome(video, VideoStatus.REANALYSED, crossings=len(events.crossings))
+        return VideoOutcome(video, VideoStatus.REANALYSED, crossings=events.crossings)
 
     def _finish(self, claimed: _InFlight, result: VideoOutcome) -> VideoOutcome:
         video = claimed[0]

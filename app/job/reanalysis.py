@@ -12,11 +12,12 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import fields
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
+import pyarrow as pa
 from sqlalchemy.engine import Connection
 
-from app.analytics.events import VideoEvents, compute_events
+from app.analytics.events import compute_events
 from app.analytics.zones import CameraZones
 from app.camera_file import find_camera_zones, zones_hash
 from app.common.progress import progress as progress_bar
@@ -28,6 +29,17 @@ from app.job.lifecycle import VideoOutcome
 from app.store import manifest, queries, results
 from app.store.database import Database
 from app.values import Video, VideoStatus
+
+POINTS_PER_PART = 200_000
+"""Track points a re-analysis holds at a time (whole tracks): about 12 MB, whatever the video's length."""
+
+
+class EventCounts(NamedTuple):
+    """How many events a re-analysis stored."""
+
+    crossings: int
+    visits: int
+    movements: int
 
 
 class PointsPrunedError(TrafficJobError):
@@ -65,7 +77,7 @@ def reanalyse_in(
     zones: CameraZones | None,
     config: AnalyticsConfig,
     expect: tuple[str, str] | None = None,
-) -> VideoEvents | None:
+) -> EventCounts | None:
     """:func:`reanalyse_video` inside the caller's transaction (``classify apply`` writes a video's classes and
     its events in one)."""
     video = queries.stored_video(connection, video_id)
@@ -75,21 +87,24 @@ def reanalyse_in(
         return None
     if video["points_pruned_at"] is not None:
         raise PointsPrunedError(pruned_message(video))
-    events = None
+    parts: list[dict[str, pa.Table]] = []
+    counts = EventCounts(0, 0, 0)
     if zones is not None:
         end_s = video["frame_count"] / video["fps"] if video["fps"] and video["frame_count"] else float("inf")
-        events = compute_events(
-            results.read_track_points(connection, video_id),
-            results.read_track_summary(connection, video_id),
-            zones,
-            config,
-            end_s,
-            frame_size=video_frame_size(video, zones),
-        )
-    rows = event_tables(video_id, video["recorded_at"], events) if events is not None else {}
+        summary = results.read_track_summary(connection, video_id)
+        # Every event is a function of one track's points: a part of whole tracks at a time gives the same rows.
+        for points in results.iter_track_points(connection, video_id, POINTS_PER_PART):
+            events = compute_events(points, summary, zones, config, end_s, frame_size=video_frame_size(video, zones))
+            parts.append(event_tables(video_id, video["recorded_at"], events))
+            counts = EventCounts(
+                counts.crossings + len(events.crossings),
+                counts.visits + len(events.visits),
+                counts.movements + len(events.movements),
+            )
+    rows = {name: pa.concat_tables([part[name] for part in parts]) for name in parts[0]} if parts else {}
     results.write_events(connection, video_id, rows)
     manifest.set_analytics_hash(connection, video_id, config.rows_hash(zones_hash(zones) if zones else ""))
-    return events if events is not None else VideoEvents.empty()
+    return counts
 
 
 def reanalyse_video(
@@ -98,13 +113,14 @@ def reanalyse_video(
     zones: CameraZones | None,
     config: AnalyticsConfig,
     expect: tuple[str, str] | None = None,
-) -> VideoEvents | None:
+) -> EventCounts | None:
     """Replace one stored video's events with those of ``zones`` (None: no zones, the events are cleared) and
-    record their analytics hash, all in one transaction; returns the new events.
+        record their analytics hash, all in one transaction; returns how many events were stored. The points are read
+    a part of whole tracks at a time (:data:`POINTS_PER_PART`), so memory does not grow with the video's length.
 
-    expect: ``(model_sha256, config_hash)`` the stored tracks must still have (another run may have re-detected
-    the video meanwhile); when they do not, or the video is not ``done``, nothing is written and None is returned.
-    Raises :class:`PointsPrunedError` when the video's track points were pruned (nothing is written).
+        expect: ``(model_sha256, config_hash)`` the stored tracks must still have (another run may have re-detected
+        the video meanwhile); when they do not, or the video is not ``done``, nothing is written and None is returned.
+        Raises :class:`PointsPrunedError` when the video's track points were pruned (nothing is written).
     """
     return db.run(reanalyse_in, video_id, zones, config, expect)
 
@@ -142,9 +158,7 @@ def analyze_stored(
             done.append(VideoOutcome(stored, VideoStatus.SKIPPED, str(exc), crossings=-1, visits=-1, movements=-1))
             continue
         counts = (
-            (-1, -1, -1)
-            if zones is None or events is None
-            else (len(events.crossings), len(events.visits), len(events.movements))
+            (-1, -1, -1) if zones is None or events is None else (events.crossings, events.visits, events.movements)
         )
         crossings, visits, movements = counts
         done.append(

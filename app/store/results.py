@@ -193,14 +193,18 @@ def write_events(connection: Connection, video_id: int, events: Mapping[str, pa.
             bulk_insert(connection, table, tables[name])
 
 
-def read_track_points(connection: Connection, video_id: int) -> TrackPoints:
-    """A stored video's points sorted by (track_id, frame); ``t_seconds`` counts from its ``recorded_at``."""
+def read_track_points(connection: Connection, video_id: int, track_ids: tuple[int, int] | None = None) -> TrackPoints:
+    """A stored video's points sorted by (track_id, frame); ``t_seconds`` counts from its ``recorded_at``.
+    track_ids: only the tracks with ids from the first to the second, both included."""
     recorded_at = _recorded_at(connection, video_id)
     class_id = sa.case({name: i for i, name in enumerate(STORED_CLASS_NAMES)}, value=track_points.c["class"], else_=-1)
     c = track_points.c
+    where = c.video_id == video_id
+    if track_ids is not None:
+        where = where & c.track_id.between(*track_ids)
     statement = (
         sa.select(c.track_id, c.frame, c.ts, c.x1, c.y1, c.x2, c.y2, c.conf, class_id.label("class_id"), c.interpolated)
-        .where(c.video_id == video_id)
+        .where(where)
         .order_by(c.track_id, c.frame)
     )
     # Fetch column-wise through Arrow; a million points as Python rows would take seconds. Values stay bound
@@ -220,6 +224,25 @@ def read_track_points(connection: Connection, video_id: int) -> TrackPoints:
         cls=column["class_id"].astype(np.int64),
         interpolated=column["interpolated"].astype(bool),
     )
+
+
+def iter_track_points(connection: Connection, video_id: int, points_per_part: int) -> Iterator[TrackPoints]:
+    """A stored video's points (:func:`read_track_points`) in parts of whole tracks, each of at most
+    ``points_per_part`` points unless one track alone has more: what a re-analysis holds at a time."""
+    c = track_points.c
+    counts = connection.execute(
+        sa.select(c.track_id, sa.func.count()).where(c.video_id == video_id).group_by(c.track_id).order_by(c.track_id)
+    ).all()
+    part: list[int] = []
+    held = 0
+    for track_id, n in counts:
+        if part and held + n > points_per_part:
+            yield read_track_points(connection, video_id, (part[0], part[-1]))
+            part, held = [], 0
+        part.append(track_id)
+        held += n
+    if part:
+        yield read_track_points(connection, video_id, (part[0], part[-1]))
 
 
 def read_track_summary(connection: Connection, video_id: int) -> TrackSummary:

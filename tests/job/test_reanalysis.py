@@ -202,3 +202,30 @@ def test_reanalysed_rows_equal_a_fresh_run_at_a_frame_rate_of_no_whole_microseco
     reanalysed, computed = snapshot(db, EVENTS), snapshot(fresh, EVENTS)
     assert reanalysed["line_crossings"] and reanalysed["zone_visits"]
     assert reanalysed == computed
+
+
+def test_a_reanalysis_in_parts_of_a_few_tracks_stores_what_one_pass_stores(tmp_path, archive, monkeypatch):
+    """A day-long video's points are read a part of whole tracks at a time; the events are the same rows."""
+    import app.job.reanalysis as reanalysis
+    from app.store.database import Database
+    from app.store.results import iter_track_points
+
+    db = tmp_path / "t.duckdb"
+    assert run(db, archive).exit_code == 0
+    shutil.copy(db, tmp_path / "whole.duckdb")
+    new_zones = moved_line(archive[2], tmp_path, 40.0)
+    with Database(db).transaction() as connection:
+        video_id = connection.exec_driver_sql("SELECT min(video_id) FROM videos").scalar()
+        parts = list(iter_track_points(connection, video_id, 40))
+        whole = list(iter_track_points(connection, video_id, 10**9))
+    assert len(parts) > 3 and len(whole) == 1
+    assert all(len(part) <= 40 or len(set(part.track_id)) == 1 for part in parts)  # or one track of more
+    assert np.array_equal(np.concatenate([part.track_id for part in parts]), whole[0].track_id)
+    assert not set(parts[0].track_id) & set(parts[1].track_id)  # whole tracks
+
+    monkeypatch.setattr(reanalysis, "POINTS_PER_PART", 40)
+    assert run(db, archive, new_zones).output.count("re-analysed") == 4
+    monkeypatch.undo()
+    assert run(tmp_path / "whole.duckdb", archive, new_zones).output.count("re-analysed") == 4
+    in_parts = snapshot(db, EVENTS)
+    assert in_parts["line_crossings"] and in_parts == snapshot(tmp_path / "whole.duckdb", EVENTS)
