@@ -131,11 +131,8 @@ def make_recording(work: Path, hours: float, rate: float) -> tuple[Path, Path, P
     return videos, det, zones, rows
 
 
-def run_process(work: Path, hours: float, videos: Path, det: Path, zones: Path) -> dict:
-    """One ``traffic-job process`` child on the recording; its peak RSS, wall time and stored rows."""
-    db = work / f"{hours:g}h" / "run.duckdb"
-    db.unlink(missing_ok=True)
-    command = [
+def _command(videos: Path, det: Path, zones: Path, db: Path) -> list[str]:
+    return [
         sys.executable,
         "-m",
         "app",
@@ -152,8 +149,11 @@ def run_process(work: Path, hours: float, videos: Path, det: Path, zones: Path) 
         "--quiet",
         "--json",
     ]
-    log = db.with_suffix(".log")
-    staging = Path(f"{db}.staging")
+
+
+def _child(command: list[str], log: Path, staging: Path | None = None) -> tuple[float, int, float | None, int]:
+    """Run ``command`` to its end: wall seconds, peak RSS KiB, seconds until ``staging`` held a complete shard
+    (None: never seen, or not watched) and the most RSS (KiB) sampled until then."""
     tick = time.perf_counter()
     analysis_kib, landing_s = 0, None
     with log.open("wb") as sink:
@@ -162,19 +162,37 @@ def run_process(work: Path, hours: float, videos: Path, det: Path, zones: Path) 
             pid, status, usage = os.wait4(child.pid, os.WNOHANG)
             if pid:
                 break
-            if landing_s is None:
+            if staging is not None and landing_s is None:
                 if _shard_finished(staging):  # the analysis is over, the landing in DuckDB begins
                     landing_s = time.perf_counter() - tick
                 else:
                     analysis_kib = max(analysis_kib, _rss_kib(child.pid))
             time.sleep(0.25)
-    wall_s = time.perf_counter() - tick
     if os.waitstatus_to_exitcode(status) != 0:
         raise SystemExit(f"long_video_memory: process failed: {log.read_text()[-2000:]}")
+    return time.perf_counter() - tick, usage.ru_maxrss, landing_s, analysis_kib  # Linux reports KiB
+
+
+def run_process(work: Path, hours: float, videos: Path, det: Path, zones: Path) -> dict:
+    """One ``traffic-job process`` child on the recording (its peak RSS, wall time and stored rows), then one
+    with the count line moved, which re-analyses the stored tracks (its peak RSS and wall time)."""
+    db = work / f"{hours:g}h" / "run.duckdb"
+    db.unlink(missing_ok=True)
+    wall_s, peak_kib, landing_s, analysis_kib = _child(
+        _command(videos, det, zones, db), db.with_suffix(".log"), Path(f"{db}.staging")
+    )
     with duckdb.connect(str(db), read_only=True) as connection:
         points = connection.execute("select count(*) from track_points").fetchone()[0]
         tracks = connection.execute("select count(*) from tracks").fetchone()[0]
         crossings = connection.execute("select count(*) from line_crossings").fetchone()[0]
+    moved = zones.with_name("zones-moved")
+    moved.mkdir(exist_ok=True)
+    (moved / "longday.yaml").write_text(CAMERA.replace("[[80, 0], [80, 90]]", "[[60, 0], [60, 90]]"))
+    reanalysis_s, reanalysis_kib, _, _ = _child(_command(videos, det, moved, db), db.with_suffix(".moved.log"))
+    if '"re-analysed"' not in db.with_suffix(".moved.log").read_text():
+        raise SystemExit("long_video_memory: the run with the moved line did not re-analyse the video")
+    with duckdb.connect(str(db), read_only=True) as connection:
+        recrossings = connection.execute("select count(*) from line_crossings").fetchone()[0]
     return {
         "hours": hours,
         "wall_s": round(wall_s, 1),
@@ -183,8 +201,11 @@ def run_process(work: Path, hours: float, videos: Path, det: Path, zones: Path) 
         "crossings": crossings,
         "analysis_rss_mib": round(analysis_kib / 1024, 1),
         "landing_s": round(wall_s - (landing_s or wall_s), 1),
-        "peak_rss_mib": round(usage.ru_maxrss / 1024, 1),
-    }  # Linux reports KiB
+        "peak_rss_mib": round(peak_kib / 1024, 1),
+        "reanalysis_s": round(reanalysis_s, 1),
+        "reanalysis_peak_rss_mib": round(reanalysis_kib / 1024, 1),
+        "reanalysis_crossings": recrossings,
+    }
 
 
 def _rss_kib(pid: int) -> int:
@@ -222,12 +243,13 @@ def main() -> None:
         print(json.dumps(result), flush=True)
     print(
         f"{'hours':>6} {'detections':>11} {'points':>10} {'tracks':>8} {'wall s':>8} {'landing s':>10} "
-        f"{'RSS analysing MiB':>18} {'peak RSS MiB':>13}"
+        f"{'RSS analysing MiB':>18} {'peak RSS MiB':>13} {'re-analysis s':>14} {'its peak MiB':>13}"
     )
     for r in rows:
         print(
             f"{r['hours']:>6g} {r['detections']:>11} {r['points']:>10} {r['tracks']:>8} {r['wall_s']:>8} "
-            f"{r['landing_s']:>10} {r['analysis_rss_mib']:>18} {r['peak_rss_mib']:>13}"
+            f"{r['landing_s']:>10} {r['analysis_rss_mib']:>18} {r['peak_rss_mib']:>13} {r['reanalysis_s']:>14} "
+            f"{r['reanalysis_peak_rss_mib']:>13}"
         )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
