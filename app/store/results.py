@@ -47,9 +47,9 @@ def bulk_insert(
     ValueError (the caller's transaction then undoes the rows already appended).
 
     The load runs under a small DuckDB ``memory_limit`` (:data:`LOAD_MEMORY_MIN_MB`, more with more threads),
-    restored after it: DuckDB keeps the blocks it has just written cached up to its limit (80 % of the RAM by
-    default), so a day-long video's points would otherwise grow the landing by about 30 bytes a point
-    (docs/long-videos.md).
+    reset to DuckDB's default after it: DuckDB keeps the blocks it has just written cached up to its limit (80 %
+    of the RAM by default), so a day-long video's points would otherwise grow the landing by about 30 bytes a
+    point (docs/long-videos.md).
     """
     parts = (part for part in ([data] if isinstance(data, pa.Table) else data) if part.num_rows)
     first = next(parts, None)
@@ -77,12 +77,12 @@ def bulk_insert(
     raw.register(view, pa.RecordBatchReader.from_batches(schema, batches()))
     source = sa.table(view, *(sa.column(name) for name in schema.names))
     select = sa.select(*(sa.cast(source.c[column.name], column.type).label(column.name) for column in table.columns))
-    memory_limit, threads = raw.execute("SELECT current_setting('memory_limit'), current_setting('threads')").fetchone()
+    threads = raw.execute("SELECT current_setting('threads')").fetchone()[0]
     raw.execute(f"SET memory_limit = '{max(LOAD_MEMORY_MIN_MB, LOAD_MEMORY_PER_THREAD_MB * int(threads))}MB'")
     connection.execute(table.insert().from_select([column.name for column in table.columns], select))
     # Not in a finally: after a failed statement DuckDB refuses even these until rollback; the view and the
     # setting die with the DuckDB instance, which closes with the connection every transaction of Database closes.
-    raw.execute(f"SET memory_limit = '{memory_limit}'")
+    raw.execute("RESET memory_limit")  # DuckDB's default: the store sets no other (a printed limit is rounded)
     raw.unregister(view)
     if foreign:
         raise ValueError(f"{table.name} rows belong to another video than {video_id}")

@@ -321,3 +321,30 @@ def test_a_part_of_another_video_leaves_the_previous_result_intact(db: Database,
         db.run(results.write_video_tables, video, {"tracks": new["tracks"], "track_points": iter(parts)}, 2)
     assert _counts(db, video.video_id) == before
     assert count(db, "SELECT count(*) FROM track_points WHERE video_id = 1") == 0
+
+
+def test_a_load_runs_under_a_small_duckdb_memory_limit_and_puts_the_old_one_back(db: Database) -> None:
+    """DuckDB caches the blocks a load writes up to its memory limit (80 % of the RAM): a day-long video's points
+    grew the landing by ~30 bytes each. The limit is lowered for the load only."""
+    video = make_video()
+    summary, points = make_result(40, 50)
+    tables = results.result_tables(video, summary, points, {})
+    during: list[str] = []
+
+    def parts(raw):
+        yield tables["track_points"].slice(0, 10)  # taken before the load starts
+        other = raw.duplicate()  # a second connection to the loading one's DuckDB instance, mid-load
+        during.append(other.execute("SELECT current_setting('memory_limit')").fetchone()[0])
+        other.close()
+        yield tables["track_points"].slice(10)
+
+    with db.transaction() as connection:
+        raw = connection.connection.driver_connection
+        before = connection.exec_driver_sql("SELECT current_setting('memory_limit')").scalar()
+        results.write_video_tables(connection, video, {"tracks": tables["tracks"], "track_points": parts(raw)}, 1)
+        after = connection.exec_driver_sql("SELECT current_setting('memory_limit')").scalar()
+        threads = int(connection.exec_driver_sql("SELECT current_setting('threads')").scalar())
+    limit_mb = max(results.LOAD_MEMORY_MIN_MB, results.LOAD_MEMORY_PER_THREAD_MB * threads)
+    assert limit_mb == (32 if threads <= 4 else 8 * threads)
+    assert during == [f"{limit_mb * 1e6 / 2**20:.1f} MiB"] and after == before != during[0]  # as DuckDB prints it
+    assert _counts(db, video.video_id)["track_points"] == len(points)
