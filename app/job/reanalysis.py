@@ -30,8 +30,9 @@ from app.store import manifest, queries, results
 from app.store.database import Database
 from app.values import Video, VideoStatus
 
-POINTS_PER_PART = 200_000
-"""Track points a re-analysis holds at a time (whole tracks): about 12 MB, whatever the video's length."""
+POINTS_PER_PART = 20_000
+"""Track points a re-analysis holds at a time (whole tracks), whatever the video's length: the events of a part
+take about 350 bytes a point while computed (measured: 200,000 cost 70 MiB more than 20,000 at peak)."""
 
 
 class EventCounts(NamedTuple):
