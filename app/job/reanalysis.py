@@ -30,9 +30,10 @@ from app.store import manifest, queries, results
 from app.store.database import Database
 from app.values import Video, VideoStatus
 
-POINTS_PER_PART = 20_000
-"""Track points a re-analysis holds at a time (whole tracks), whatever the video's length: the events of a part
-take about 350 bytes a point while computed (measured: 200,000 cost 70 MiB more than 20,000 at peak)."""
+POINTS_PER_PART = 50_000
+"""Track points a re-analysis holds at a time (whole tracks), whatever the video's length. The events of a part
+take about 350 bytes a point while computed; measured on a 24 h video's re-analysis (2.5 M points): peak RSS
+1,081 MiB in one piece, 266 MiB in parts of 50,000, 254 MiB in parts of 20,000, which took 13 % longer."""
 
 
 class EventCounts(NamedTuple):
