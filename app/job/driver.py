@@ -66,11 +66,11 @@ from app.store.database import Database
 from app.values import Video, VideoStatus
 
 DONE = (VideoStatus.DONE, VideoStatus.REANALYSED)
+"""Outcomes that leave a video's rows current."""
 KNOWN_FOR_S = 5.0
 """How old the stored state a video is skipped on may be (read ahead for many videos in one transaction)."""
 LOOK_AHEAD = 500
 """How many videos' stored states one read fetches."""
-"""Outcomes that leave a video's rows current."""
 
 
 @dataclass

@@ -117,12 +117,12 @@ def reanalyse_video(
     expect: tuple[str, str] | None = None,
 ) -> EventCounts | None:
     """Replace one stored video's events with those of ``zones`` (None: no zones, the events are cleared) and
-        record their analytics hash, all in one transaction; returns how many events were stored. The points are read
+    record their analytics hash, all in one transaction; returns how many events were stored. The points are read
     a part of whole tracks at a time (:data:`POINTS_PER_PART`), so memory does not grow with the video's length.
 
-        expect: ``(model_sha256, config_hash)`` the stored tracks must still have (another run may have re-detected
-        the video meanwhile); when they do not, or the video is not ``done``, nothing is written and None is returned.
-        Raises :class:`PointsPrunedError` when the video's track points were pruned (nothing is written).
+    expect: ``(model_sha256, config_hash)`` the stored tracks must still have (another run may have re-detected
+    the video meanwhile); when they do not, or the video is not ``done``, nothing is written and None is returned.
+    Raises :class:`PointsPrunedError` when the video's track points were pruned (nothing is written).
     """
     return db.run(reanalyse_in, video_id, zones, config, expect)
 
