@@ -49,9 +49,10 @@ def clean(archive: Archive, tmp_path_factory) -> CleanRun:
 
 @pytest.fixture(scope="session")
 def slow_archive(tmp_path_factory) -> Archive:
-    """Two 20-second clips: long enough to signal a run twice while it is inside a video (10 s clips, a few
-    seconds of processing each, left too little time between the two signals on a busy machine)."""
-    return make_archive(tmp_path_factory.mktemp("slow_archive"), {"cam3": 2}, duration_s=20.0, seed=50)
+    """Two 40-second clips: long enough to signal a run twice while it is inside a video. 10 s clips left too
+    little time between the two signals on a busy machine, and so did 20 s clips once in CI (about 2 s of
+    processing each: the second signal came while the video was landing, shielded, so it stayed done)."""
+    return make_archive(tmp_path_factory.mktemp("slow_archive"), {"cam3": 2}, duration_s=40.0, seed=50)
 
 
 @pytest.fixture(scope="session")
