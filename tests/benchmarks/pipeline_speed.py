@@ -357,7 +357,7 @@ def run(
                 results["rows"].append(row)
                 print(_row_line(row), flush=True)
         if before:
-            results["before_after"] = run_before_after(before, clips, samplings, Path(tmp))
+            results["before_after"] = run_before_after(before, found, samplings, Path(tmp))
     return results
 
 
