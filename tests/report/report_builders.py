@@ -102,6 +102,11 @@ MOVEMENTS: list[tuple[str, str, str]] = [
 ]
 
 
+def at(minutes: float) -> datetime:
+    """The time ``minutes`` after :data:`START`."""
+    return START + timedelta(minutes=minutes)
+
+
 def camera_zones() -> CameraZones:
     return parse_zones(ZONES, "test zones")
 

@@ -3,11 +3,8 @@ exact Poisson interval, the confusion of reviewed crossings, and the audited acc
 
 from __future__ import annotations
 
-import shutil
-from datetime import datetime, timedelta
+from datetime import datetime
 from pathlib import Path
-
-import pytest
 
 from app.report import write_html
 from app.report.accuracy import accuracy_report, format_accuracy, ratio_interval
@@ -15,26 +12,15 @@ from app.store import Database
 from app.store.audits import ManualCount, audited_windows, replace_manual_counts
 from app.store.schema import crossing_reviews
 
-from .report_builders import START
+from .report_builders import at
 
 C010 = 379997678894529555
 """video_id of camera c010's video in the builder's database (its tracks 1-3 cross main_road southbound at 07:02
 as car, 07:05 as car and 07:10 as bus, frames 1200, 3000 and 6000)."""
 
 
-@pytest.fixture
-def db(report_db: Database, tmp_path: Path) -> Database:
-    path = tmp_path / "traffic.duckdb"
-    shutil.copyfile(report_db.path, path)
-    return Database(path, lock_timeout_s=10)
-
-
-def _at(minutes: float) -> datetime:
-    return START + timedelta(minutes=minutes)
-
-
 def _manual(db: Database, *rows: tuple[str, str, str, float, float, int], camera: str = "c010") -> None:
-    counts = [ManualCount(camera, line, d, cls, _at(a), _at(b), n) for line, d, cls, a, b, n in rows]
+    counts = [ManualCount(camera, line, d, cls, at(a), at(b), n) for line, d, cls, a, b, n in rows]
     db.run(replace_manual_counts, counts, "hand.csv", datetime(2024, 6, 1))
 
 
@@ -70,20 +56,20 @@ def test_windows_compare_manual_and_counted_per_line_direction_and_class(db: Dat
     )
     report = accuracy_report(db)
     rows = _by_key(report.windows)
-    car = rows[("southbound", "car", _at(0))]
+    car = rows[("southbound", "car", at(0))]
     assert (car["manual"], car["counted"], car["error"], car["error_pct"]) == (3, 2, -1, -33.3)
     assert (car["ratio"], car["ratio_low"], car["ratio_high"]) == (0.667, *ratio_interval(2, 3))
-    assert (car["interval_end"], car["video_min"], car["reviewed"], car["source"]) == (_at(15), 15.0, 0, "hand.csv")
-    assert rows[("southbound", "all", _at(0))]["counted"] == 6
-    assert rows[("all", "all", _at(45))]["counted"] == 2
-    assert rows[("southbound", "all", _at(90))]["counted"] == 2
-    bus = rows[("northbound", "bus", _at(75))]
+    assert (car["interval_end"], car["video_min"], car["reviewed"], car["source"]) == (at(15), 15.0, 0, "hand.csv")
+    assert rows[("southbound", "all", at(0))]["counted"] == 6
+    assert rows[("all", "all", at(45))]["counted"] == 2
+    assert rows[("southbound", "all", at(90))]["counted"] == 2
+    bus = rows[("northbound", "bus", at(75))]
     assert (bus["counted"], bus["error"], bus["error_pct"], bus["ratio"], bus["ratio_low"]) == (1, 1, None, None, None)
-    late = rows[("southbound", "car", _at(110))]
+    late = rows[("southbound", "car", at(110))]
     assert (late["counted"], late["video_min"]) == (0, 10.0)
     totals = {(r["direction"], r["class"]): r for r in report.totals.records()}
     car_total = totals[("southbound", "car")]
-    assert (car_total["windows"], car_total["first_start"], car_total["last_end"]) == (2, _at(0), _at(130))
+    assert (car_total["windows"], car_total["first_start"], car_total["last_end"]) == (2, at(0), at(130))
     assert (car_total["manual"], car_total["counted"], car_total["error"], car_total["video_min"]) == (7, 2, -5, 25.0)
     assert report.confusion.rows == ()
     assert "note: 1 of 6 windows are not wholly covered by processed video" in format_accuracy(report)
@@ -96,7 +82,7 @@ def test_camera_and_period_select_the_windows(db: Database) -> None:
     only = accuracy_report(db, camera="c020").windows.records()
     assert [(r["camera_id"], r["counted"]) for r in only] == [("c020", 1)]
     later = accuracy_report(db, start="2024-05-06T07:30", end="2024-05-06T09:00").windows.records()
-    assert [(r["interval_start"], r["counted"]) for r in later] == [(_at(60), 4)]  # 08:01, 08:03, 08:07, 08:14
+    assert [(r["interval_start"], r["counted"]) for r in later] == [(at(60), 4)]  # 08:01, 08:03, 08:07, 08:14
 
 
 def test_reviews_change_counted_and_give_the_confusion(db: Database) -> None:
@@ -143,4 +129,4 @@ def test_a_window_holds_its_start_and_not_its_end(db: Database) -> None:
     _manual(db, ("main_road", "southbound", "all", 5, 10, 1), ("main_road", "southbound", "all", 10, 20, 2))
     rows = db.run(audited_windows, "c010")
     # 07:05 counts in the first, 07:10 in the second, 07:20 in neither
-    assert [(r["start_ts"], r["counted"]) for r in rows] == [(_at(5), 1), (_at(10), 1)]
+    assert [(r["start_ts"], r["counted"]) for r in rows] == [(at(5), 1), (at(10), 1)]

@@ -4,11 +4,9 @@ database (reviews applied through the track), in the windows, totals, CSV, JSON 
 from __future__ import annotations
 
 import json
-import shutil
 from datetime import datetime, timedelta
 from pathlib import Path
 
-import pytest
 from click.testing import CliRunner
 
 from app.cli import main
@@ -18,26 +16,15 @@ from app.store import Database
 from app.store.audits import ManualCount, MovementCount, replace_manual_counts, replace_movement_counts
 from app.store.schema import crossing_reviews, tracks
 
-from .report_builders import START
+from .report_builders import at
 
 C010 = 379997678894529555
 """video_id of camera c010's video in the builder's database. Its movements (tracks 200-205) start at 07:15,
 07:16, 07:17 (north->car_park, cars), 07:18, 07:19 (north->south, cars) and 07:20 (north->south, bus)."""
 
 
-@pytest.fixture
-def db(report_db: Database, tmp_path: Path) -> Database:
-    path = tmp_path / "traffic.duckdb"
-    shutil.copyfile(report_db.path, path)
-    return Database(path, lock_timeout_s=10)
-
-
-def _at(minutes: float) -> datetime:
-    return START + timedelta(minutes=minutes)
-
-
 def _manual(db: Database, *rows: tuple[str, str, str, float, float, int]) -> None:
-    counts = [MovementCount("c010", o, d, cls, _at(a), _at(b), n) for o, d, cls, a, b, n in rows]
+    counts = [MovementCount("c010", o, d, cls, at(a), at(b), n) for o, d, cls, a, b, n in rows]
     db.run(replace_movement_counts, counts, "tmc.csv", datetime(2024, 6, 1))
 
 
@@ -78,29 +65,29 @@ def test_movement_windows_compare_manual_and_counted(db: Database) -> None:
     )
     report = accuracy_report(db)
     rows = _movements(report.windows)
-    car = rows[("north", "south", "car", _at(15))]
+    car = rows[("north", "south", "car", at(15))]
     assert (car["manual"], car["counted"], car["error"], car["error_pct"]) == (3, 2, -1, -33.3)
     assert (car["ratio"], car["ratio_low"], car["ratio_high"]) == (0.667, *ratio_interval(2, 3))
     assert (car["line_id"], car["direction"], car["interval_end"], car["video_min"], car["reviewed"]) == (
-        None, None, _at(30), 15.0, 0,
+        None, None, at(30), 15.0, 0,
     )  # fmt: skip
     assert car["source"] == "tmc.csv"
-    assert rows[("north", "south", "all", _at(15))]["counted"] == 3
-    assert rows[("north", "car_park", "car", _at(0))]["counted"] == 0
-    assert rows[("north", "car_park", "car", _at(15))]["error"] == 0
-    late = rows[("north", "south", "bus", _at(125))]
+    assert rows[("north", "south", "all", at(15))]["counted"] == 3
+    assert rows[("north", "car_park", "car", at(0))]["counted"] == 0
+    assert rows[("north", "car_park", "car", at(15))]["error"] == 0
+    late = rows[("north", "south", "bus", at(125))]
     assert (late["counted"], late["video_min"]) == (0, 0.0)
     totals = {(r["from_zone"], r["to_zone"], r["class"]): r for r in report.totals.records()}
     park = totals[("north", "car_park", "car")]
     assert (park["windows"], park["manual"], park["counted"], park["first_start"], park["last_end"]) == (
-        2, 4, 3, _at(0), _at(30),
+        2, 4, 3, at(0), at(30),
     )  # fmt: skip
     text = format_accuracy(report)
     assert "north->car_park" in text and "north->south" in text
 
 
 def test_lines_come_before_movements_and_keep_their_columns(db: Database) -> None:
-    replace = [ManualCount("c010", "main_road", "southbound", "car", _at(0), _at(15), 2)]
+    replace = [ManualCount("c010", "main_road", "southbound", "car", at(0), at(15), 2)]
     db.run(replace_manual_counts, replace, "hand.csv", datetime(2024, 6, 1))
     _manual(db, ("north", "south", "car", 15, 30, 2))
     windows = accuracy_report(db).windows.records()
