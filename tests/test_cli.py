@@ -44,8 +44,11 @@ def test_process_reports_where_its_time_went(processed):
     for stage in ("decode", "detect", "tracker", "analytics", "tables", "database", "wall"):
         assert stages[stage] > 0, stage
     assert "detector" not in stages  # precomputed detections: no network ran
-    inside = sum(stages[s] for s in ("decode", "detect", "track", "analytics", "tables"))
-    assert inside <= stages["wall"] and stages["track"] == pytest.approx(stages["tracker"] + stages["reid"], abs=1e-3)
+    # the detection thread (decode, detect) overlaps the tracker's (waiting, track, analytics, tables); each fits
+    detection = stages["decode"] + stages["detect"]
+    tracking = sum(stages[s] for s in ("waiting", "track", "analytics", "tables"))
+    assert detection <= stages["wall"] and tracking <= stages["wall"]
+    assert stages["track"] == pytest.approx(stages["tracker"] + stages["reid"], abs=1e-3)
 
 
 def _run(*args: str):

@@ -28,6 +28,7 @@ from app.errors import VideoError, WeightsError
 from app.job.lifecycle import VideoOutcome
 from app.store.arrow_tables import stored_times
 from app.values import Detections, Frame, TrackPoints, TrackSummary, Video, VideoStatus
+from app.video.prefetch import prefetched
 from app.video.reader import read_frames
 
 if TYPE_CHECKING:  # torch is imported only when a classifier is used; the tracker (scipy) only to track
@@ -60,6 +61,27 @@ def _batches(frames: Iterator[Frame], size: int) -> Iterator[list[Frame]]:
         yield batch
 
 
+DETECT_AHEAD = 1
+"""Batches detected ahead of the tracker. The detector runs in its own thread (ONNX Runtime and torch release the
+GIL), so batch k + 1 is detected while the tracker and the events take batch k: about 4 % off a whole ``process``
+of the saoyan clip on 2 cores (5 alternating runs, ``tests/benchmarks/clip_speed.py --variants process``). One
+batch ahead holds ``2 x batch_size`` more frames than a serial loop; a deeper queue measured no faster."""
+
+
+def _detected(
+    batches: Iterator[list[Frame]], detector: FrameDetector, clock: StageClock
+) -> Iterator[tuple[list[Frame], list[Detections]]]:
+    """Each batch of frames with its detections (run in the detection thread: ``clock`` is that thread's)."""
+    while True:
+        with clock("decode"):  # waiting for the decoding thread
+            batch = next(batches, None)
+        if batch is None:
+            return
+        with clock("detect"):
+            detections = detector.detect_frames(batch)
+        yield batch, detections
+
+
 def analyse_video(
     video: Video,
     detector: FrameDetector,
@@ -76,9 +98,11 @@ def analyse_video(
     The tracks go to ``sink`` as the tracker hands them on (:meth:`Tracker.drain`, every
     ``tracker.refine_window_s`` of video) with their events: a long video is never held whole. A classifier
     (which reads the whole video's crops) and ``keep_partial`` (whose end is known only at the end) make that one
-    call at the end. Returns the ``DONE`` outcome: the video with ``frames_decoded``, and the seconds per stage
-    (decode: waiting for frames, detect: preprocess + detector + postprocess with a neural detector, track: reid
-    + tracker, analytics). Raises VideoError when it cannot be read."""
+    call at the end. The detector runs one batch ahead in a thread of its own (:data:`DETECT_AHEAD`). Returns the
+    ``DONE`` outcome: the video with ``frames_decoded``, and the seconds per stage (decode: the detection thread
+    waiting for frames, detect: preprocess + detector + postprocess with a neural detector, both in that thread;
+    waiting: the tracker waiting for detections; track: reid + tracker; analytics), so detect and track overlap and
+    their seconds may add up to more than the video's wall time. Raises VideoError when it cannot be read."""
     from app.track.tracker import Tracker
 
     tracker = Tracker(config.tracker, embedder)
@@ -105,25 +129,32 @@ def analyse_video(
             events = _events(points, summary, zones, config, video, video.duration_s)
         sink(points, summary, events)
 
-    batches = _batches(frames, config.detector.batch_size)
-    while True:
-        with clock("decode"):  # waiting for the prefetch thread
-            batch = next(batches, None)
-        if batch is None:
-            break
-        with clock("detect"):
-            detections = detector.detect_frames(batch)
-        with clock("track"):
-            for frame, dets in zip(batch, detections):
-                tracker.update(dets, frame.index, frame.t_seconds, frame.image)
-            if streaming:
-                points, summary = tracker.drain()
-        if streaming and len(summary):
-            hand_on(points, summary)
-        n_frames += len(batch)
-        last_t = batch[-1].t_seconds
-        bar.update(len(batch))
-    bar.close()
+    detect_clock = StageClock()  # the detection thread's own, merged into the video's seconds at the end
+    detected = prefetched(
+        _detected(_batches(frames, config.detector.batch_size), detector, detect_clock), DETECT_AHEAD, "detect"
+    )
+    try:
+        while True:
+            with clock("waiting"):  # for the detection thread
+                item = next(detected, None)
+            if item is None:
+                break
+            batch, detections = item
+            with clock("track"):
+                for frame, dets in zip(batch, detections):
+                    tracker.update(dets, frame.index, frame.t_seconds, frame.image)
+                if streaming:
+                    points, summary = tracker.drain()
+            if streaming and len(summary):
+                hand_on(points, summary)
+            n_frames += len(batch)
+            last_t = batch[-1].t_seconds
+            bar.update(len(batch))
+    finally:
+        detected.close()  # stops and joins the detection thread, also on an error or a signal
+        frames.close()  # and then the decoding thread
+        bar.close()
+    clock.seconds.update(detect_clock.seconds)
     if n_frames == 0:
         raise VideoError(f"{path}: no frame could be decoded")
     with clock("track"):

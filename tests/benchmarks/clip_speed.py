@@ -13,7 +13,8 @@ hits all of them alike; the speed-up of a variant is the median over repeats of 
 within the repeat. Ours is timed from the call to ``process_videos`` to its return (model loading, the ONNX
 graph of ``auto`` and the database included), or with ``--variants process`` as a whole new process (imports and
 start-up too: issue 29's measure, ``>= 2x`` the reference's frame loop); the reference is timed warm, after its
-model is built.
+model is built, and with ``--variants process`` also as a whole new process (``pipeline_speed.run_reference_cli``:
+torch, yolov5 and boxmot imported, the model built), for issue 29's ``>= 2.4x`` the reference as a whole process.
 ONNX Runtime does not obey the ISA caps (its MLAS kernels choose from cpuid): only ``avx2_cpuid.so`` (built from
 avx2_cpuid.c, see there; ``perf_suite.py --isa avx2`` builds and preloads it) caps it, and a capped run without
 it says that its ONNX Runtime rows are not capped.
@@ -36,13 +37,15 @@ VARIANTS = ("torch", "auto")
 def run(clip: str = CLIP, repeats: int = 3, precision: str = "auto", variants: tuple[str, ...] = VARIANTS) -> dict:
     import numpy as np
     import torch
-    from pipeline_speed import Reference, find_named_clips, run_ours, run_ours_cli
+    from pipeline_speed import Reference, find_named_clips, run_ours, run_ours_cli, run_reference_cli
 
     facts = cpu_facts()
     print(cpu_banner(facts), flush=True)
     clips = find_named_clips([clip])
     reference = Reference("bytetrack")
-    walls: dict[str, list[float]] = {name: [] for name in (*variants, "reference")}
+    whole = "process" in variants
+    sides = (*variants, "reference", *(("reference process",) if whole else ()))
+    walls: dict[str, list[float]] = {name: [] for name in sides}
     last: dict[str, dict] = {}
     loads = [Path("/proc/loadavg").read_text().split()[0]]
     with tempfile.TemporaryDirectory(prefix="clip-speed-") as tmp:
@@ -60,6 +63,8 @@ def run(clip: str = CLIP, repeats: int = 3, precision: str = "auto", variants: t
             got = reference.run_night(clips, None)
             walls["reference"].append(got["wall_s"])
             last["reference"] = got
+            if whole:  # the reference as a new process too, for the whole-process ratio
+                walls["reference process"].append(run_reference_cli(clips, None)["wall_s"])
             loads.append(Path("/proc/loadavg").read_text().split()[0])
             print(f"  repeat {repeat + 1}: " + ", ".join(f"{k} {v[-1]:.1f} s" for k, v in walls.items())
                   + f" (load average {loads[-1]})", flush=True)  # fmt: skip
@@ -77,6 +82,10 @@ def run(clip: str = CLIP, repeats: int = 3, precision: str = "auto", variants: t
             "isa_capped_for_it": capped and not (ran.startswith("onnxruntime") and mlas_uncapped(facts)),
         }  # fmt: skip
         row["speedup"] = float(np.median(row["speedups"]))
+        if backend == "process":
+            row["reference_process_walls"] = walls["reference process"]
+            row["whole_speedups"] = (np.asarray(walls["reference process"]) / np.asarray(walls[backend])).tolist()
+            row["whole_speedup"] = float(np.median(row["whole_speedups"]))
         rows.append(row)
     return {"clip": clip, "repeats": repeats, "torch": torch.__version__, "threads": torch.get_num_threads(),
             "cpu_facts": facts, "loadavg_1min": loads, "rows": rows}  # fmt: skip
@@ -90,6 +99,8 @@ def _crossings(database: Path) -> int:
 
 
 def format_table(results: dict) -> str:
+    import numpy as np
+
     facts = results["cpu_facts"]
     caps = "capped to AVX2" if facts["isa_caps"] else f"full ISA ({facts['torch_cpu_capability']})"
     caps += ", cpuid hides AVX-512" if facts.get("cpuid_hides_avx512") else ""
@@ -107,6 +118,13 @@ def format_table(results: dict) -> str:
             f"| {r['variant']} | {ran} | {r['frames']} | {r['reference_fps']:.1f} | {r['fps']:.1f} | "
             f"{r['speedup']:.2f}x | {each} | {r['crossings']} / {r['reference_crossings']} |"
         )
+    for r in results["rows"]:
+        if "whole_speedup" in r:
+            each = " ".join(f"{s:.2f}" for s in r["whole_speedups"])
+            ref, ours = np.median(r["reference_process_walls"]), np.median(r["walls"])
+            lines += ["", f"Whole processes (the reference a new process too, its imports and model build timed): "
+                      f"{r['whole_speedup']:.2f}x (median; each repeat {each}; reference {ref:.1f} s, ours "
+                      f"{ours:.1f} s)"]  # fmt: skip
     return "\n".join(lines)
 
 
@@ -119,7 +137,7 @@ def main() -> None:
     parser.add_argument("--variants", nargs="+", choices=["torch", "onnx", "auto", "process"], default=list(VARIANTS),
                         help="process: ours as a new `traffic-job process`, its start-up (imports, model, the "
                         "ONNX graph from the cache after the first repeat) timed too, against the reference's "
-                        "warm frame loop")  # fmt: skip
+                        "warm frame loop and against the reference as a new process")  # fmt: skip
     parser.add_argument("--json", type=Path, help="also write the results here")
     args = parser.parse_args()
     if any(k in os.environ for k in AVX2_CAP) and args.precision == "auto":

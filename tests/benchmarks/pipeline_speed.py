@@ -176,6 +176,23 @@ def run_ours_cli(tree: Path, clips: list[Clip], folder: Path, sample_fps: float 
     return {"wall_s": wall, "frames": frames}
 
 
+def run_reference_cli(clips: list[Clip], sample_fps: float | None) -> dict:
+    """The reference as its user runs it: a new process that imports torch, yolov5 and boxmot, builds the model
+    and runs :meth:`Reference.run_night`; ``wall_s`` is the whole process, ``loop_s`` its frame loops."""
+    names = [str(clip.source.relative_to(VIDEOS)) for clip in clips]
+    code = ("import json; from pipeline_speed import Reference, find_named_clips; "
+            f"got = Reference('bytetrack').run_night(find_named_clips({names!r}), {sample_fps!r}); "
+            "print('\\n' + json.dumps(got))")  # fmt: skip
+    env = {**LAUNCH_ENV, "PYTHONPATH": os.pathsep.join((str(Path(__file__).parent), str(ROOT)))}
+    started = time.perf_counter()
+    done = subprocess.run([sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True, text=True)
+    wall = time.perf_counter() - started
+    if done.returncode != 0:
+        raise SystemExit(f"the reference failed ({done.returncode}):\n{done.stderr[-2000:]}")
+    got = json.loads(done.stdout.strip().splitlines()[-1])
+    return {**got, "loop_s": got["wall_s"], "wall_s": wall}
+
+
 def export_tree(revision: str, folder: Path) -> Path:
     """The files of git ``revision`` under ``folder`` (git archive: the repository's state is not touched)."""
     folder.mkdir(parents=True)
