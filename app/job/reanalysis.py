@@ -44,6 +44,10 @@ class EventCounts(NamedTuple):
     movements: int
 
 
+COUNTED_TABLES = ("line_crossings", "zone_visits", "movements")
+"""The event table each field of :class:`EventCounts` counts the rows of, in field order."""
+
+
 class PointsPrunedError(TrafficJobError):
     """A video's track points were deleted by ``traffic-job db prune``: its events cannot be recomputed."""
 
@@ -90,7 +94,6 @@ def reanalyse_in(
     if video["points_pruned_at"] is not None:
         raise PointsPrunedError(pruned_message(video))
     parts: list[dict[str, pa.Table]] = []
-    counts = EventCounts(0, 0, 0)
     if zones is not None:
         end_s = video["frame_count"] / video["fps"] if video["fps"] and video["frame_count"] else float("inf")
         summary = results.read_track_summary(connection, video_id)
@@ -98,15 +101,10 @@ def reanalyse_in(
         for points in results.iter_track_points(connection, video_id, POINTS_PER_PART):
             events = compute_events(points, summary, zones, config, end_s, frame_size=video_frame_size(video, zones))
             parts.append(event_tables(video_id, video["recorded_at"], events))
-            counts = EventCounts(
-                counts.crossings + len(events.crossings),
-                counts.visits + len(events.visits),
-                counts.movements + len(events.movements),
-            )
     rows = {name: pa.concat_tables([part[name] for part in parts]) for name in parts[0]} if parts else {}
     results.write_events(connection, video_id, rows)
     manifest.set_analytics_hash(connection, video_id, config.rows_hash(zones_hash(zones) if zones else ""))
-    return counts
+    return EventCounts(*(rows[name].num_rows if name in rows else 0 for name in COUNTED_TABLES))
 
 
 def reanalyse_video(

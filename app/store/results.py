@@ -196,7 +196,12 @@ def write_events(connection: Connection, video_id: int, events: Mapping[str, pa.
 def read_track_points(connection: Connection, video_id: int, track_ids: tuple[int, int] | None = None) -> TrackPoints:
     """A stored video's points sorted by (track_id, frame); ``t_seconds`` counts from its ``recorded_at``.
     track_ids: only the tracks with ids from the first to the second, both included."""
-    recorded_at = _recorded_at(connection, video_id)
+    return _read_points(connection, video_id, _recorded_at(connection, video_id), track_ids)
+
+
+def _read_points(
+    connection: Connection, video_id: int, recorded_at: datetime, track_ids: tuple[int, int] | None
+) -> TrackPoints:
     class_id = sa.case({name: i for i, name in enumerate(STORED_CLASS_NAMES)}, value=track_points.c["class"], else_=-1)
     c = track_points.c
     where = c.video_id == video_id
@@ -233,16 +238,17 @@ def iter_track_points(connection: Connection, video_id: int, points_per_part: in
     counts = connection.execute(
         sa.select(c.track_id, sa.func.count()).where(c.video_id == video_id).group_by(c.track_id).order_by(c.track_id)
     ).all()
-    part: list[int] = []
-    held = 0
+    if not counts:
+        return
+    recorded_at = _recorded_at(connection, video_id)  # once for every part
+    first, last, held = counts[0][0], counts[0][0], 0
     for track_id, n in counts:
-        if part and held + n > points_per_part:
-            yield read_track_points(connection, video_id, (part[0], part[-1]))
-            part, held = [], 0
-        part.append(track_id)
+        if held and held + n > points_per_part:
+            yield _read_points(connection, video_id, recorded_at, (first, last))
+            first, held = track_id, 0
+        last = track_id
         held += n
-    if part:
-        yield read_track_points(connection, video_id, (part[0], part[-1]))
+    yield _read_points(connection, video_id, recorded_at, (first, last))
 
 
 def read_track_summary(connection: Connection, video_id: int) -> TrackSummary:
