@@ -1,5 +1,5 @@
 """``python -m app``: the ``traffic-job`` command line, for environments without the console script."""
 
-from app.cli import main
+from app.cli import run
 
-main(prog_name="traffic-job")
+run()

@@ -165,10 +165,9 @@ def run_ours_cli(tree: Path, clips: list[Clip], folder: Path, sample_fps: float 
     args += ["--json", "--quiet"]
     if reid != "none":
         args += ["--reid-weights", str(RESNET36)]
-    code = "import sys; from app.cli import main; sys.argv[0] = 'traffic-job'; main()"
     env = {**LAUNCH_ENV, "PYTHONPATH": str(tree)}
-    started = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", code, *args], env=env, cwd=tree, capture_output=True, text=True)
+    started = time.perf_counter()  # python -m app: what the console script runs, in any revision's tree
+    done = subprocess.run([sys.executable, "-m", "app", *args], env=env, cwd=tree, capture_output=True, text=True)
     wall = time.perf_counter() - started
     if done.returncode != 0:
         raise SystemExit(f"{tree}: process failed ({done.returncode}):\n{done.stderr[-2000:]}")
