@@ -6,7 +6,9 @@ of its crops' probabilities of that class (renormalised to sum to one), and its 
 one odd crop (half hidden, two vehicles in one box, a mislabelled frame) cannot flip a track: with three crops or
 more, one crop moves each class's median only as far as the next crop's value. Where that top probability is below
 ``min_confidence``, or the top class is ``other`` (none of the vehicle types), or the detector's class is one the
-classifier never learnt (a classifier of car and van knows nothing of buses), the detector's class is kept.
+classifier never learnt (a classifier of car and van knows nothing of buses), the detector's class is kept. One
+exception, from the size of a bus rather than from labels: a detector's "bus" whose box is smaller than a bus's can
+be at that spot of the camera (:data:`BUS_MIN_AREA_RATIO`) is decided by the vote as a car would be.
 
 Example::
 
@@ -25,7 +27,7 @@ import torch
 from app import CLASS_NAMES
 from app.classify.checkpoint import TypeClassifierCheckpoint, build_type_model, read_type_checkpoint
 from app.classify.crops import pick_points, track_crops
-from app.classify.features import DetectorFeatures, LinearHead, crop_features, size_residuals
+from app.classify.features import MIN_FIT_BOXES, DetectorFeatures, LinearHead, crop_features, size_residuals
 from app.classify.network import TypeNet
 from app.reid.crops import crops_to_tensor
 from app.reid.embedder import torch_threads
@@ -33,6 +35,14 @@ from app.values import TrackPoints, TrackSummary
 
 CROPS_PER_TRACK = 8
 """Crops cut per track, for training and for the vote."""
+
+BUS_MIN_AREA_RATIO = 2.8
+"""A bus's box covers at least this many times a car's box at the same spot. A bus is 2.5 m wide, 3 m or more high
+and 10 m or more long, a car about 1.8 m, 1.5 m and 4.5 m: seen end-on a bus's box is 1.4 times as wide and twice
+as tall as a car's, and from any other angle its length makes it larger still. The camera's typical vehicle is the
+perspective fit of :func:`app.classify.features.size_residuals`: a car wherever cars are most of the traffic.
+A van (the class includes minibuses) seen end-on is at most about 2 times a car, seen from the side at most 2.9
+(7 m long, 2.8 m high): so the longest high-roof vans seen from the side can still pass for a bus, and stay one."""
 
 
 @dataclass(frozen=True)
@@ -114,18 +124,43 @@ def median_vote(probabilities: np.ndarray, track: np.ndarray, n_tracks: int) -> 
 
 
 def decide_classes(
-    classes: tuple[str, ...], probabilities: np.ndarray, detector_cls: np.ndarray, min_confidence: float
+    classes: tuple[str, ...],
+    probabilities: np.ndarray,
+    detector_cls: np.ndarray,
+    min_confidence: float,
+    areas: np.ndarray | None = None,
 ) -> np.ndarray:
     """(K, C) track probabilities over ``classes`` and (K,) detector class ids -> (K,) class ids: the vote's class
-    where it is a vehicle type, at least ``min_confidence`` sure, and the detector's class is one of ``classes``;
-    else the detector's."""
+    where it is a vehicle type, at least ``min_confidence`` sure, and the detector's class is one of ``classes``
+    (or is a bus that is not bus-sized, see below); else the detector's.
+
+    areas: (K,) each track's log box area against the camera's typical vehicle (:func:`track_areas`), NaN where
+    unknown. Where ``classes`` has no bus, a detector's "bus" under :data:`BUS_MIN_AREA_RATIO` is decided by the
+    vote like a car (COCO calls white vans "bus"); a bus-sized one, or one of unknown size, stays a bus."""
     top = probabilities.argmax(axis=1)
     sure = probabilities.max(axis=1) >= min_confidence
     ids = np.array([CLASS_NAMES.index(c) if c in CLASS_NAMES else -1 for c in classes], np.int64)
     detector_cls = np.asarray(detector_cls, np.int64)
     covered = np.isin(detector_cls, ids[ids >= 0])
+    if areas is not None and "bus" not in classes:
+        with np.errstate(invalid="ignore"):
+            small = np.asarray(areas, np.float64) < np.log(BUS_MIN_AREA_RATIO)
+        covered |= (detector_cls == CLASS_NAMES.index("bus")) & small
     voted = ids[top]
     return np.where(sure & (voted >= 0) & covered, voted, detector_cls)
+
+
+def track_areas(crops: TrackCrops) -> np.ndarray:
+    """(len(crops.keys),) median over each track's crops of its box's log area against its video's perspective
+    fit (the sum of ``crops.size``'s log width and log height); NaN for every track without sizes."""
+    areas = np.full(len(crops.keys), np.nan)
+    if crops.size is None:
+        return areas
+    order = np.argsort(crops.track, kind="stable")
+    present, starts = np.unique(crops.track[order], return_index=True)
+    for t, rows in zip(present, np.split(order, starts[1:])):
+        areas[t] = float(np.median(crops.size[rows].sum(axis=1)))
+    return areas
 
 
 class TypeClassifier:
@@ -181,9 +216,15 @@ class TypeClassifier:
         """(len(crops.keys), C) vote of each track's crops."""
         return median_vote(self.crop_probabilities(crops.crops, crops.size), crops.track, len(crops.keys))
 
-    def decide(self, probabilities: np.ndarray, detector_cls: np.ndarray, min_confidence: float) -> np.ndarray:
+    def decide(
+        self,
+        probabilities: np.ndarray,
+        detector_cls: np.ndarray,
+        min_confidence: float,
+        areas: np.ndarray | None = None,
+    ) -> np.ndarray:
         """:func:`decide_classes` with this classifier's classes."""
-        return decide_classes(self.classes, probabilities, detector_cls, min_confidence)
+        return decide_classes(self.classes, probabilities, detector_cls, min_confidence, areas)
 
     def classify_video(
         self,
@@ -198,7 +239,10 @@ class TypeClassifier:
         ``min_confidence`` (``classifier.min_confidence``, 0.7 by default) a track keeps its class in ``summary``."""
         crops = video_track_crops(path, video_id, points, frame_size, self.input_size, margin=self.margin)
         probabilities = np.zeros((len(summary), len(self.classes)), np.float64)
+        areas = np.full(len(summary), np.nan)
         if crops.keys:
             row = np.searchsorted(summary.track_id, [track_id for _, track_id in crops.keys])
             probabilities[row] = self.track_probabilities(crops)
-        return self.decide(probabilities, summary.cls, min_confidence)
+            if (~np.asarray(points.interpolated, bool)).sum() >= MIN_FIT_BOXES:  # else sizes are unknown
+                areas[row] = track_areas(crops)
+        return self.decide(probabilities, summary.cls, min_confidence, areas)

@@ -77,17 +77,21 @@ def crop_features(extractor: DetectorFeatures, crops: np.ndarray, batch: int = 6
     return np.concatenate(out)
 
 
+MIN_FIT_BOXES = 12
+"""Boxes a video needs for its perspective fit (:func:`size_residuals`); with fewer, sizes are unknown."""
+
+
 def size_residuals(video_xyxy: np.ndarray, xyxy: np.ndarray, frame_size: tuple[int, int]) -> np.ndarray:
     """(M, 2) log width and log height of boxes ``xyxy`` (M, 4) minus the video's perspective fit at their place.
 
     video_xyxy: (K, 4) source-pixel boxes of the whole video (every detected point of every track), to which
     log w and log h are fitted as quadratics in the box's bottom-centre (x, y) as shares of ``frame_size``
     (width, height); twice refitted without the boxes more than 2.5 robust deviations off, so the fit is the
-    typical vehicle (a car) there. Zeros for a video with fewer than 12 boxes.
+    typical vehicle (a car) there. Zeros for a video with fewer than :data:`MIN_FIT_BOXES` boxes.
     """
     xyxy = np.asarray(xyxy, np.float64).reshape(-1, 4)
     fit_boxes = np.asarray(video_xyxy, np.float64).reshape(-1, 4)
-    if len(fit_boxes) < 12:
+    if len(fit_boxes) < MIN_FIT_BOXES:
         return np.zeros((len(xyxy), SIZE_FEATURES), np.float32)
 
     def design(b: np.ndarray) -> np.ndarray:
@@ -105,7 +109,7 @@ def size_residuals(video_xyxy: np.ndarray, xyxy: np.ndarray, frame_size: tuple[i
         residual = np.abs(target - a @ coef)
         spread = 1.4826 * np.median(residual[keep], axis=0)
         keep = (residual <= 2.5 * np.maximum(spread, 1e-3)).all(axis=1)
-        if keep.sum() < 12:
+        if keep.sum() < MIN_FIT_BOXES:
             break
     return (log_size(xyxy) - design(xyxy) @ coef).astype(np.float32)
 

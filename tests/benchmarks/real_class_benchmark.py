@@ -16,7 +16,9 @@ leave-one-clip-out.
    classes with at least ``--min-tracks`` of them, and never sees the clip it is scored on):
    - ``coco``: the detector's class (the track's vote over its detections);
    - ``van-from-truck``: the same with truck counted as van (``--van-from truck``);
-   - ``features``: the trained classifier's decision (:func:`decide_classes`, at ``--min-confidence``).
+   - ``features``: the trained classifier's decision (:func:`decide_classes`, at ``--min-confidence``, with each
+     track's box area against its clip's perspective fit for the bus-size rule);
+   - ``features_no_bus_size``: the same without that rule (a detector's "bus" the classifier never learnt stays).
    Per-class precision and recall, and ``heavy_false``: labelled vehicles counted in a heavy class (bus, truck,
    van) that is not their own. Issue 27's bars: van recall >= 0.7, car recall >= 0.97, heavy_false <= 1.
 5. The learning curve: the classifier fitted on at most 5, 10, 20 or all labelled tracks of each class of the
@@ -40,7 +42,13 @@ from click.testing import CliRunner
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from app import CLASS_NAMES  # noqa: E402
-from app.classify.classifier import TrackCrops, decide_classes, median_vote, video_track_crops  # noqa: E402
+from app.classify.classifier import (  # noqa: E402
+    TrackCrops,
+    decide_classes,
+    median_vote,
+    track_areas,
+    video_track_crops,
+)
 from app.classify.features import (  # noqa: E402
     FEATURE_INPUT_SIZE,
     FEATURE_MARGIN,
@@ -146,10 +154,12 @@ def loco(
     min_confidence: float,
     per_class: int | None = None,
     rng: np.random.Generator | None = None,
+    bus_size: bool = True,
 ) -> list[str]:
     """Leave-one-clip-out decisions for every labelled track; ``per_class``: at most that many training tracks of
-    each class, drawn with ``rng``."""
+    each class, drawn with ``rng``; ``bus_size``: with the bus-size rule of :func:`decide_classes`."""
     labels_a, clips_a = np.array(labels), np.array(clips)
+    areas = track_areas(crops) if bus_size else np.full(len(labels), np.nan)  # each clip has >= 12 boxes
     predicted = [""] * len(labels)
     for clip in sorted(set(clips)):
         train = np.flatnonzero(clips_a != clip)
@@ -165,7 +175,7 @@ def loco(
         test_rows = np.flatnonzero(np.isin(crops.track, test))
         vote = median_vote(head.probabilities(features[test_rows]), np.searchsorted(test, crops.track[test_rows]),
                            len(test))  # fmt: skip
-        decided = decide_classes(classes, vote, detector[test], min_confidence)
+        decided = decide_classes(classes, vote, detector[test], min_confidence, areas[test])
         for i, cls in zip(test, decided):
             predicted[i] = CLASS_NAMES[cls]
     return predicted
@@ -180,6 +190,7 @@ def run(out: Path, weights: Path, min_tracks: int, min_confidence: float, draws:
     coco = [CLASS_NAMES[c] for c in detector]
     van_from_truck = ["van" if c == "truck" else c for c in coco]
     trained = loco(features, crops, labels, clips, detector, min_tracks, min_confidence)
+    no_size_rule = loco(features, crops, labels, clips, detector, min_tracks, min_confidence, bus_size=False)
     sensitivity = {
         f"min_tracks {t}, min_confidence {c}": scores(labels, loco(features, crops, labels, clips, detector, t, c))
         for t, c in ((2, 0.5), (2, 0.7), (3, 0.5), (3, 0.7), (3, 0.9))
@@ -201,6 +212,7 @@ def run(out: Path, weights: Path, min_tracks: int, min_confidence: float, draws:
         "coco": scores(labels, coco),
         "van_from_truck": scores(labels, van_from_truck),
         "features": scores(labels, trained),
+        "features_no_bus_size": scores(labels, no_size_rule),
         "learning_curve": curve,
         "sensitivity": sensitivity,
         "settings": {"min_tracks": min_tracks, "min_confidence": min_confidence, "draws": draws},
@@ -223,11 +235,11 @@ def main_(argv: list[str] | None = None) -> None:
         print(json.dumps(result, indent=1, default=dict))
         return
     print(f"labelled tracks: {result['labelled_tracks']}  per clip: {result['per_clip']}  ({result['crops']} crops)")
-    print(f"{'method':<16}" + "".join(f"{c + ' P/R':>14}" for c in SCORED) + f"{'heavy false':>13}")
-    for method in ("coco", "van_from_truck", "features"):
+    print(f"{'method':<22}" + "".join(f"{c + ' P/R':>14}" for c in SCORED) + f"{'heavy false':>13}")
+    for method in ("coco", "van_from_truck", "features", "features_no_bus_size"):
         r = result[method]
         cells = "".join(f"{_pr(r['precision'][c], r['recall'][c]):>14}" for c in SCORED)
-        print(f"{method:<16}{cells}{r['heavy_false']:>13}")
+        print(f"{method:<22}{cells}{r['heavy_false']:>13}")
     for method in ("coco", "van_from_truck", "features"):
         print(f"{method} confusion (label->counted): {result[method]['confusion']}")
     print("the feature classifier at other settings (van recall, car recall, heavy false):")

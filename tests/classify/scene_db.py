@@ -36,11 +36,11 @@ class SceneDatabase:
     truth: dict[int, dict[int, str]]
 
 
-def coco_like_detections(gt: Path, out: Path, seed: int) -> Path:
-    """Noisy detections of the ground truth with every van called a car (COCO has no van class)."""
+def coco_like_detections(gt: Path, out: Path, seed: int, van_as: int = CAR) -> Path:
+    """Noisy detections of the ground truth with every van called a car (COCO has no van class), or ``van_as``."""
     noisy_detections(gt, out, drop=0.05, jitter_px=1.0, seed=seed)
     rows = read_mot(out)
-    write_mot(out, rows.frame, rows.ids, rows.xyxy, rows.score, np.where(rows.cls == VAN, CAR, rows.cls))
+    write_mot(out, rows.frame, rows.ids, rows.xyxy, rows.score, np.where(rows.cls == VAN, van_as, rows.cls))
     return out
 
 
@@ -71,13 +71,14 @@ def scene_database(
     database: Path | None = None,
     camera: str = "synth",
     start: datetime = DEFAULT_START,
+    van_as: int = CAR,
 ) -> SceneDatabase:
-    """Render a scene into ``out``, process it from COCO-like detections into ``database`` (default
-    ``out/traffic.duckdb``), and match its stored tracks to the ground truth."""
+    """Render a scene into ``out``, process it from COCO-like detections (vans called ``van_as``) into
+    ``database`` (default ``out/traffic.duckdb``), and match its stored tracks to the ground truth."""
     spec = SceneSpec(duration_s=duration_s, seed=seed, class_mix=class_mix, arrivals_per_min=arrivals_per_min)
     files = render_scene(spec, out / "clip", camera=camera, start=start)
     detections_dir = out / "det"
-    coco_like_detections(files.gt, detections_dir / f"{files.video.stem}.txt", seed)
+    coco_like_detections(files.gt, detections_dir / f"{files.video.stem}.txt", seed, van_as)
     zones_dir = out / "zones"
     zones_dir.mkdir(exist_ok=True)
     shutil.copy(files.zones, zones_dir / f"{camera}.yaml")

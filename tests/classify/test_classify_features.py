@@ -11,6 +11,7 @@ import pytest
 import torch
 from click.testing import CliRunner
 
+from app import CLASS_NAMES
 from app.classify.checkpoint import TypeClassifierCheckpoint, read_type_checkpoint, save_type_checkpoint
 from app.classify.classifier import TypeClassifier
 from app.classify.features import DetectorFeatures, crop_features, fit_linear_head, size_residuals
@@ -137,3 +138,35 @@ def test_train_from_a_handful_of_labels_with_features_then_apply(tiny_detector, 
     connection.close()
     true_vans = {t for tracks in scene.truth.values() for t, name in tracks.items() if name == "van"}
     assert len(vans & true_vans) >= 0.8 * len(true_vans) and len(vans - true_vans) <= 2
+
+
+def test_van_sized_bus_calls_become_vans_and_the_buses_stay_buses(tiny_detector, tmp_path):
+    """A detector that calls every van "bus" (COCO does that with white vans) and a classifier taught five cars and
+    five vans, no bus: `classify apply` turns the van-sized "buses" into vans by the vote (the bus-size rule), and
+    leaves the real buses, whose boxes are bus-sized against the scene's cars, buses."""
+    bus = CLASS_NAMES.index("bus")  # cars most of the traffic, so the perspective fit is a car's size
+    scene = scene_database(tmp_path / "scene", 40.0, 5, class_mix=(0.7, 0.1, 0.0, 0.2), van_as=bus)
+    true = {t: name for tracks in scene.truth.values() for t, name in tracks.items()}
+    assert sum(n == "bus" for n in true.values()) >= 3 and sum(n == "van" for n in true.values()) >= 8
+    keep = [(v, t) for v, tracks in scene.truth.items() for name in ("car", "van")
+            for t in [t for t, n in tracks.items() if n == name][:5]]  # fmt: skip
+    label_truth(scene)
+    connection = duckdb.connect(str(scene.database))
+    connection.execute(f"DELETE FROM track_labels WHERE (video_id, track_id) NOT IN ({', '.join(map(str, keep))})")
+    before = dict(connection.execute("SELECT track_id, class FROM tracks").fetchall())
+    connection.close()
+    assert {before[t] for t, n in true.items() if n in ("van", "bus")} == {"bus"}  # the detector's calls
+    weights, model = tmp_path / "detector.pt", tmp_path / "types.pt"
+    save_checkpoint(tiny_detector, weights)
+    result = CliRunner().invoke(main, ["classify", "train", "--db", str(scene.database), "--out", str(model),
+                                       "--features", str(weights), "--held-out", "0", "--min-tracks", "3"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    result = CliRunner().invoke(main, ["classify", "apply", "--db", str(scene.database), "--model", str(model),
+                                       "--zones", str(scene.zones_dir)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    connection = duckdb.connect(str(scene.database), read_only=True)
+    after = dict(connection.execute("SELECT track_id, class FROM tracks").fetchall())
+    connection.close()
+    vans = [t for t, n in true.items() if n == "van" and (next(iter(scene.truth)), t) not in keep]  # not taught
+    assert all(after[t] == "bus" for t, n in true.items() if n == "bus")
+    assert sum(after[t] == "van" for t in vans) >= 0.75 * len(vans)

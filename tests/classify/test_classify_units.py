@@ -12,7 +12,7 @@ import torch
 
 from app import CLASS_NAMES
 from app.classify.checkpoint import TypeClassifierCheckpoint, read_type_checkpoint, save_type_checkpoint
-from app.classify.classifier import TypeClassifier, median_vote
+from app.classify.classifier import BUS_MIN_AREA_RATIO, TrackCrops, TypeClassifier, median_vote, track_areas
 from app.classify.crops import PAD_GREY, SEEK_GAP, frames_at, letterbox, pick_points, resolve_video
 from app.classify.network import TypeNet
 from app.classify.train import evaluate_tracks, split_tracks
@@ -132,3 +132,27 @@ def test_checkpoint_round_trip_and_refusals(tmp_path):
     mismatched = save_type_checkpoint(TypeClassifierCheckpoint(("car", "van", "bus"), 32, 4, state), tmp_path / "m.pt")
     with pytest.raises(WeightsError, match="do not fit"):
         TypeClassifier.load(mismatched)
+
+
+def test_a_bus_call_on_a_box_smaller_than_a_bus_is_decided_by_the_vote():
+    # COCO calls white vans "bus": where the classifier learnt no bus, a box too small for a bus (against the
+    # camera's typical vehicle at that spot) is decided by the vote; a bus-sized one, or one of unknown size, stays
+    classifier = TypeClassifier(TypeNet(2), ("car", "van"), 32)
+    bus, truck, van = (CLASS_NAMES.index(c) for c in ("bus", "truck", "van"))
+    probabilities = np.array([[0.05, 0.95]] * 5 + [[0.4, 0.6]])
+    detector = np.array([bus, bus, bus, bus, truck, bus])
+    areas = np.log([2.0, BUS_MIN_AREA_RATIO * 1.2, np.nan, BUS_MIN_AREA_RATIO * 0.95, 1.2, 1.5])
+    decided = classifier.decide(probabilities, detector, 0.7, areas).tolist()
+    assert decided == [van, bus, bus, van, truck, bus]  # trucks have no such rule; an unsure vote keeps "bus"
+    assert classifier.decide(probabilities, detector, 0.7).tolist() == detector.tolist()  # sizes unknown
+    learnt_bus = TypeClassifier(TypeNet(3), ("car", "bus", "van"), 32)
+    sure_van = np.array([[0.0, 0.05, 0.95]] * 2)
+    assert learnt_bus.decide(sure_van, np.array([bus, bus]), 0.7, np.log([5.0, 1.5])).tolist() == [van, van]
+
+
+def test_track_areas_are_the_median_log_area_of_each_track():
+    size = np.log(np.array([[1.0, 2.0], [1.5, 2.0], [9.0, 9.0], [1.2, 1.0], [1.0, 1.0]], np.float32))
+    crops = TrackCrops(np.zeros((5, 4, 4, 3), np.uint8), np.array([0, 0, 0, 1, 1]), ((1, 7), (1, 8), (1, 9)), size)
+    assert track_areas(crops)[:2] == pytest.approx([np.log(3.0), np.log(1.2) / 2], abs=1e-6)  # 81x moves no median
+    assert np.isnan(track_areas(crops)[2])  # no crop
+    assert np.isnan(track_areas(TrackCrops(crops.crops, crops.track, crops.keys))).all()  # no sizes
