@@ -169,7 +169,7 @@ def process_videos(
     finished = False
     try:
         with Interrupts(log) as interrupts:
-            with interrupts.shielded():
+            with interrupts.shielded(), db.kept_open():  # the run's first transactions open the file once
                 db.ensure_schema()
                 _clean_up_dead_runs(db, log)
                 remove_stale_temporaries(staging, owner_alive)
@@ -405,7 +405,8 @@ class _BatchRun:
             while True:
                 while pending and len(in_flight) < executor.capacity and not self.interrupts.stop_requested:
                     started = time.perf_counter()
-                    claimed = self._claim(pending.popleft(), pending)
+                    with self.db.kept_open():  # the claim's few transactions open the file once
+                        claimed = self._claim(pending.popleft(), pending)
                     if isinstance(claimed, VideoOutcome):
                         handled(_timed(claimed, started))
                         continue
@@ -413,7 +414,8 @@ class _BatchRun:
                     found = read_shard(self.staging, video)
                     if found is not None:  # finished by a run that died before ingesting it
                         in_flight[video.video_id] = claimed
-                        outcome = self._ingest(claimed, *found, resumed=True)
+                        with self.db.kept_open():
+                            outcome = self._ingest(claimed, *found, resumed=True)
                         del in_flight[video.video_id]
                         handled(_timed(outcome, started))
                         continue
@@ -426,7 +428,8 @@ class _BatchRun:
                     return
                 for result in executor.wait_any():
                     claimed = in_flight[result.video.video_id]
-                    outcome = self._finish(claimed, result)
+                    with self.db.kept_open():
+                        outcome = self._finish(claimed, result)
                     del in_flight[result.video.video_id]
                     handled(_timed(outcome, claimed[2]))
         except DatabaseError:

@@ -5,7 +5,8 @@ it at all, not even read-only (the second one fails at connect time with "Could 
 So :class:`Database` never keeps the file open: every operation connects, runs one transaction and disconnects
 (SQLAlchemy ``NullPool``), and a connect that hits another process's lock is retried with backoff until
 ``lock_timeout_s``, then reported as :class:`app.errors.DatabaseError` naming the holder's pid. Several runs, and
-``traffic-job db status`` while a run is going, therefore share one file by taking turns.
+``traffic-job db status`` while a run is going, therefore share one file by taking turns. Only around a few short
+transactions in a row does :meth:`Database.kept_open` hold the file between them, to open it once for all.
 
 Readers (reports, ``db status``, ``render``) open the file read-only (``Database(path, read_only=True)``): they
 need no write permission on it (a read-only file or file system), and several of them may read it at once.
@@ -157,6 +158,23 @@ class Database:
                 connection.close()
         finally:
             self._lock.release()
+
+    @contextmanager
+    def kept_open(self) -> Iterator[None]:
+        """Keep the file open across the transactions inside. Each still connects, commits and disconnects, but
+        DuckDB keeps the file and its catalog loaded meanwhile, so their connects take under a millisecond instead of
+        20-40 ms each (DuckDB shares one instance among a process's connections to a file). Other processes wait for
+        the file meanwhile, as they do during a transaction, so this goes only around a few short transactions in a
+        row (a run's start, one video's claim or landing), never around detection. Does nothing where the file does
+        not exist yet (the first transaction inside creates it)."""
+        if not self.path.is_file():
+            yield
+            return
+        held = self._connect(False, time.monotonic() + self.lock_timeout_s)  # waits for the file like a transaction
+        try:
+            yield
+        finally:
+            held.close()
 
     def run(self, work: Callable[..., T], *args: Any, **kwargs: Any) -> T:
         """``work(connection, *args, **kwargs)`` in one transaction: how the app and the reports call the store's

@@ -8,6 +8,7 @@ import threading
 import time
 from pathlib import Path
 
+import duckdb
 import pytest
 
 from app.errors import DatabaseError
@@ -117,3 +118,39 @@ def test_two_processes_writing_at_once_take_turns(db: Database) -> None:
     summary = db.run(queries.status_summary)
     assert summary["videos_by_status"]["done"] == 12
     assert summary["track_points"] == 12 * 50 * 40
+
+
+OPENS = """
+import sys, duckdb
+try:
+    duckdb.connect(sys.argv[1]).close()
+    print("opened")
+except duckdb.IOException:
+    print("locked")
+"""
+
+
+def _other_process_opens(path: Path) -> str:
+    done = subprocess.run([sys.executable, "-c", OPENS, str(path)], capture_output=True, text=True, check=True)
+    return done.stdout.strip()
+
+
+def test_kept_open_holds_the_file_between_its_transactions_and_each_still_commits(db: Database) -> None:
+    """Inside kept_open the file stays open between transactions (another process finds it locked), each
+    transaction commits or rolls back alone, and on leaving the file is free again."""
+    with db.kept_open():
+        db.run(manifest.begin_run, ["first"], "{}", "test")
+        assert _other_process_opens(db.path) == "locked"  # between two transactions
+        with pytest.raises(RuntimeError), db.transaction() as connection:
+            manifest.begin_run(connection, ["second"], "{}", "test")
+            raise RuntimeError("rolled back alone")
+    assert _other_process_opens(db.path) == "opened"
+    with duckdb.connect(str(db.path), read_only=True) as connection:
+        assert connection.execute("SELECT argv FROM runs").fetchall() == [('["first"]',)]
+
+
+def test_kept_open_on_a_missing_file_creates_nothing(tmp_path: Path) -> None:
+    db = Database(tmp_path / "none.duckdb")
+    with db.kept_open():
+        assert not db.path.exists()
+    assert not db.path.exists()
