@@ -318,8 +318,9 @@ def _cli_child(args: list[str], cwd: str, out_path: str, err_path: str) -> None:
 class ForkedCli:
     """Runs ``traffic-job`` as separate processes forked from a server that imported the CLI once.
 
-    Each run is a real process with its own exit code, stdout and stderr, like the console script (which only
-    calls ``app.cli:main``), minus the second of interpreter start and imports that 50 runs would cost.
+    Each run is a real process with its own exit code, stdout and stderr, like the console script (which calls
+    ``app.cli:run``: ``main``, then a frozen heap at exit), minus the second of interpreter start and imports
+    that 50 runs would cost.
     """
 
     def __init__(self) -> None:
