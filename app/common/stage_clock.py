@@ -11,6 +11,7 @@ The detector and the tracker each keep one; :func:`app.job.video_pipeline.analys
 
 from __future__ import annotations
 
+import threading
 import time
 from collections import defaultdict
 from collections.abc import Iterator
@@ -33,10 +34,12 @@ their sums: preprocess + detector + postprocess, and reid + tracker)."""
 
 
 class StageClock:
-    """Wall seconds per stage name, accumulated over every ``with clock(stage):`` block."""
+    """Wall seconds per stage name, accumulated over every ``with clock(stage):`` block, from any thread (the
+    detector's, run in several lanes at once, sums them)."""
 
     def __init__(self) -> None:
         self.seconds: defaultdict[str, float] = defaultdict(float)
+        self._lock = threading.Lock()
 
     @contextmanager
     def __call__(self, stage: str) -> Iterator[None]:
@@ -44,10 +47,13 @@ class StageClock:
         try:
             yield
         finally:
-            self.seconds[stage] += time.perf_counter() - start
+            elapsed = time.perf_counter() - start
+            with self._lock:
+                self.seconds[stage] += elapsed
 
     def snapshot(self) -> dict[str, float]:
-        return dict(self.seconds)
+        with self._lock:
+            return dict(self.seconds)
 
     def since(self, snapshot: dict[str, float]) -> dict[str, float]:
         """Seconds per stage added after ``snapshot`` was taken."""

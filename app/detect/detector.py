@@ -73,6 +73,12 @@ class Detector:
     def class_names(self) -> tuple[str, ...]:
         return self.class_map.names
 
+    @property
+    def lanes(self) -> int:
+        """How many calls of :meth:`detect` may run at once (the backend's ``lanes``; torch's own threads are the
+        whole process's, so one with torch)."""
+        return int(getattr(self.backend, "lanes", 1))
+
     def detect(self, images: list[np.ndarray], region: Region | None = None) -> list[Detections]:
         """Detections of each ``(H, W, 3)`` uint8 BGR image (sizes may differ), class ids in ``class_names``.
 
@@ -131,6 +137,7 @@ def load_detector(
     van_from: str | None = None,
     rect: bool = True,
     channels_last: bool | None = None,
+    lanes: int = 1,
 ) -> Detector:
     """Load ``weights`` (our checkpoint, an official YOLOv5 ``.pt``, or an exported ``.onnx``) for inference.
 
@@ -140,7 +147,10 @@ def load_detector(
     ``.onnx`` file always runs on it. ``raw_classes`` keeps the model's own classes instead of
     mapping them to vehicles; ``van_from`` names the model class counted as van (default ``config.van_from``,
     and ``config.extra_classes`` keeps two-wheelers); ``rect=False`` letterboxes to
-    the full square; ``channels_last`` defaults to True on CPU. Raises WeightsError naming the file.
+    the full square; ``channels_last`` defaults to True on CPU; ``lanes``: batches the caller will detect at once
+    from that many threads (ONNX Runtime on a CPU splits its threads among them, see
+    :data:`app.detect.onnx_backend.LANES`; 1 for a caller that detects one batch at a time). Raises WeightsError
+    naming the file.
     """
     if weights is None:
         raise ConfigError("detector.weights: no weights file given")
@@ -151,10 +161,10 @@ def load_detector(
     model_sha256 = file_sha256(weights)
     backend: TorchBackend | OnnxBackend
     if weights.suffix == ".onnx":
-        backend, names = _onnx_file_backend(weights, device)
+        backend, names = _onnx_file_backend(weights, device, lanes)
         config = _at_trained_size(config, int(backend.metadata.get("img_size", 640)))
     elif runtime.backend == "onnx":
-        backend = OnnxBackend(_exported(weights, model_sha256, config.img_size), device)
+        backend = OnnxBackend(_exported(weights, model_sha256, config.img_size), device, lanes=lanes)
         names = backend.class_names
         config = _at_trained_size(config, int(backend.metadata["img_size"]))
     else:
@@ -226,11 +236,11 @@ class _Cpu:
 _CPU = _Cpu()
 
 
-def _onnx_file_backend(path: Path, device: torch.device | _Cpu) -> tuple[OnnxBackend, tuple[str, ...]]:
+def _onnx_file_backend(path: Path, device: torch.device | _Cpu, lanes: int = 1) -> tuple[OnnxBackend, tuple[str, ...]]:
     if not path.is_file():
         raise WeightsError(f"{path}: weights file not found")
     try:
-        backend = OnnxBackend(path, device)
+        backend = OnnxBackend(path, device, lanes=lanes)
         names = backend.class_names
     except KeyError:
         raise WeightsError(f"{path}: ONNX file lacks traffic-job metadata (export it with export-onnx)") from None

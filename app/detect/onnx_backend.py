@@ -34,19 +34,41 @@ def default_threads() -> int:
         return 0
 
 
+LANES = 2
+"""Batches the session runs at once on a CPU, each on its share of the threads (:attr:`OnnxBackend.lanes`).
+
+One batch on both threads of a 2-core CPU makes the two wait for each other at every layer, and for the tracker
+and the decoder, which share the cores; two batches at once on one thread each do not. Measured 2026-12-24 on the
+2-core AMD EPYC (AVX2): the graph alone 9 % faster (128 frames, 2.84-2.91 s against 3.14-3.21 s), a whole
+``process`` of the saoyan clip 0.905 of the wall (median of 10 alternating pairs, each pair faster, 0.83-0.98).
+The outputs are the same to the bit: one ONNX Runtime thread or several add each output in the same order."""
+
+
+def cpu_threads(num_threads: int | None = None) -> int:
+    """The threads the detector may use: ``num_threads``, else :func:`default_threads`, else the CPUs this process
+    may run on."""
+    return num_threads or default_threads() or len(os.sched_getaffinity(0))
+
+
 class OnnxBackend:
-    """An ONNX Runtime session on an exported graph (:mod:`app.detect.onnx_export`)."""
+    """An ONNX Runtime session on an exported graph (:mod:`app.detect.onnx_export`).
+
+    ``lanes``: how many batches the caller runs at once from as many threads (ONNX Runtime's ``run`` may be called
+    from several at once), each on ``threads // lanes`` ONNX Runtime threads; 1 with CUDA, or with fewer threads
+    than lanes. :func:`app.job.video_pipeline.analyse_video` asks for :data:`LANES`."""
 
     name = "onnxruntime"
 
-    def __init__(self, graph: bytes | Path, device: Any, num_threads: int | None = None) -> None:
+    def __init__(self, graph: bytes | Path, device: Any, num_threads: int | None = None, lanes: int = 1) -> None:
         """``device``: a ``torch.device`` or anything with its ``type`` (``cuda`` adds ONNX Runtime's CUDA provider
-        where installed); ``num_threads`` default: :func:`default_threads`."""
+        where installed); ``num_threads`` default: :func:`default_threads` (0: ONNX Runtime's own choice)."""
         import onnxruntime as ort
 
+        threads = cpu_threads(num_threads)
+        self.lanes = lanes if device.type != "cuda" and threads >= lanes else 1
         options = ort.SessionOptions()
         options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        options.intra_op_num_threads = num_threads or default_threads()
+        options.intra_op_num_threads = threads // self.lanes if self.lanes > 1 else num_threads or default_threads()
         options.inter_op_num_threads = 1
         providers = ["CPUExecutionProvider"]
         if device.type == "cuda" and "CUDAExecutionProvider" in ort.get_available_providers():

@@ -9,7 +9,9 @@ seconds per stage) returned; it knows nothing of the store. The worker
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
@@ -39,7 +41,8 @@ if TYPE_CHECKING:  # torch is imported only when a classifier is used; the track
 
 
 class FrameDetector(Protocol):
-    """What the job needs of a detector: detections for a batch of frames, and a hash of its weights."""
+    """What the job needs of a detector: detections for a batch of frames, and a hash of its weights. One that
+    may detect several batches at once from as many threads also says how many as ``lanes`` (default 1)."""
 
     model_sha256: str
 
@@ -65,21 +68,45 @@ DETECT_AHEAD = 1
 """Batches detected ahead of the tracker. The detector runs in its own thread (ONNX Runtime and torch release the
 GIL), so batch k + 1 is detected while the tracker and the events take batch k: about 4 % off a whole ``process``
 of the saoyan clip on 2 cores (5 alternating runs, ``tests/benchmarks/clip_speed.py --variants process``). One
-batch ahead holds ``2 x batch_size`` more frames than a serial loop; a deeper queue measured no faster."""
+batch ahead holds ``2 x batch_size`` more frames than a serial loop (and a detector in two lanes two more batches,
+:func:`_detected`); a deeper queue measured no faster."""
 
 
 def _detected(
     batches: Iterator[list[Frame]], detector: FrameDetector, clock: StageClock
 ) -> Iterator[tuple[list[Frame], list[Detections]]]:
-    """Each batch of frames with its detections (run in the detection thread: ``clock`` is that thread's)."""
-    while True:
-        with clock("decode"):  # waiting for the decoding thread
-            batch = next(batches, None)
-        if batch is None:
-            return
-        with clock("detect"):
-            detections = detector.detect_frames(batch)
-        yield batch, detections
+    """Each batch of frames with its detections, in order (run in the detection thread: ``clock`` is that
+    thread's). A detector with ``lanes`` > 1 (ONNX Runtime on a CPU, :data:`app.detect.onnx_backend.LANES`)
+    detects that many batches at once in threads of its own; ``detect`` is then this thread's wait for them."""
+    lanes = int(getattr(detector, "lanes", 1))
+    if lanes == 1:
+        while True:
+            with clock("decode"):  # waiting for the decoding thread
+                batch = next(batches, None)
+            if batch is None:
+                return
+            with clock("detect"):
+                detections = detector.detect_frames(batch)
+            yield batch, detections
+    with ThreadPoolExecutor(lanes, thread_name_prefix="detect lane") as lane:
+        pending: deque[tuple[list[Frame], Future[list[Detections]]]] = deque()
+        try:
+            while True:
+                with clock("decode"):
+                    batch = next(batches, None)
+                if batch is not None:
+                    pending.append((batch, lane.submit(detector.detect_frames, batch)))
+                    if len(pending) < lanes:
+                        continue
+                if not pending:
+                    return
+                done, future = pending.popleft()
+                with clock("detect"):
+                    detections = future.result()
+                yield done, detections
+        finally:  # closed early (an error, a signal): drop what has not started; the pool joins what has
+            for _, future in pending:
+                future.cancel()
 
 
 def analyse_video(
@@ -98,7 +125,8 @@ def analyse_video(
     The tracks go to ``sink`` as the tracker hands them on (:meth:`Tracker.drain`, every
     ``tracker.refine_window_s`` of video) with their events: a long video is never held whole. A classifier
     (which reads the whole video's crops) and ``keep_partial`` (whose end is known only at the end) make that one
-    call at the end. The detector runs one batch ahead in a thread of its own (:data:`DETECT_AHEAD`). Returns the
+    call at the end. The detector runs one batch ahead in a thread of its own (:data:`DETECT_AHEAD`), in as many
+    lanes as it has (``lanes``, two batches at once with ONNX Runtime on a CPU). Returns the
     ``DONE`` outcome: the video with ``frames_decoded``, and the seconds per stage (decode: the detection thread
     waiting for frames, detect: preprocess + detector + postprocess with a neural detector, both in that thread;
     waiting: the tracker waiting for detections; track: reid + tracker; analytics), so detect and track overlap and
@@ -224,8 +252,10 @@ class DetectorSource:
         self._model: _ModelFrames | None = None
         if config.detector.detections_dir is None:
             from app.detect.detector import load_detector
+            from app.detect.onnx_backend import LANES
 
-            self._model = _ModelFrames(load_detector(detector_weights(config), config.detector_for_tracker()))
+            detector = load_detector(detector_weights(config), config.detector_for_tracker(), lanes=LANES)
+            self._model = _ModelFrames(detector)
 
     @property
     def maps_van(self) -> bool | None:
@@ -273,6 +303,7 @@ class _ModelFrames:
         self.region = region
         self.model_sha256 = detector.model_sha256
         self.clock = detector.clock
+        self.lanes = detector.lanes
 
     def detect_frames(self, frames: list[Frame]) -> list[Detections]:
         return self.detector.detect([f.image for f in frames], self.region)

@@ -115,3 +115,81 @@ def test_an_error_in_the_tracker_thread_stops_the_detector_and_the_decoder(scene
         _run(scene, detector)
     assert detector.calls < 20  # stopped mid-video, not left to run through it
     assert _no_pipeline_threads()
+
+
+class TwoLanes:
+    """A frame detector that may run two batches at once (as ONNX Runtime on a CPU does), noting how many ran at
+    once and in which threads. Its answers are those a serial run recorded, looked up by each batch's first frame
+    (a det file is read in order, so it cannot itself be called from two threads); each call takes a little while
+    so that two overlap."""
+
+    lanes = 2
+
+    def __init__(self, answers: dict[int, list], model_sha256: str, fail_at: int | None = None) -> None:
+        self.answers = answers
+        self.model_sha256 = model_sha256
+        self.fail_at = fail_at
+        self.calls = 0
+        self.running = 0
+        self.most = 0
+        self.threads: set[str] = set()
+        self.guard = threading.Lock()
+
+    def detect_frames(self, frames):
+        with self.guard:
+            self.running += 1
+            self.most = max(self.most, self.running)
+            call = self.calls
+            self.calls += 1
+            self.threads.add(threading.current_thread().name)
+        try:
+            time.sleep(0.01)
+            if call == self.fail_at:
+                raise RuntimeError("detector broke")
+            return self.answers[frames[0].index]
+        finally:
+            with self.guard:
+                self.running -= 1
+
+
+class Answers(Recording):
+    """A serial frame detector that keeps its answer for each batch, by the batch's first frame."""
+
+    def __init__(self, inner) -> None:
+        super().__init__(inner)
+        self.answers: dict[int, list] = {}
+
+    def detect_frames(self, frames):
+        self.answers[frames[0].index] = super().detect_frames(frames)
+        return self.answers[frames[0].index]
+
+
+def _lanes_leave_no_thread() -> bool:
+    return _no_pipeline_threads() and not [t for t in threading.enumerate() if t.name.startswith("detect lane")]
+
+
+def test_a_detector_with_two_lanes_runs_two_batches_at_once_and_the_tracks_stay_the_same(scene) -> None:
+    files, config = scene
+    serial = Answers(DetectorSource(config).for_video(files.video))
+    _, expected = _run(scene, serial)
+    lanes = TwoLanes(serial.answers, serial.model_sha256)
+    outcome, found = _run(scene, lanes)
+    assert lanes.most == 2 and all(name.startswith("detect lane") for name in lanes.threads)
+    assert lanes.calls == serial.calls
+    assert len(found) == len(expected) == 1
+    assert found[0].track_id.tolist() == expected[0].track_id.tolist()
+    assert (
+        found[0].cls.tolist() == expected[0].cls.tolist()
+        and found[0].n_points.tolist() == expected[0].n_points.tolist()
+    )
+    assert outcome.seconds["detect"] > 0
+    assert _lanes_leave_no_thread()
+
+
+def test_an_error_in_a_lane_reaches_the_caller_and_stops_every_thread(scene) -> None:
+    files, config = scene
+    serial = Answers(DetectorSource(config).for_video(files.video))
+    _run(scene, serial)
+    with pytest.raises(RuntimeError, match="detector broke"):
+        _run(scene, TwoLanes(serial.answers, serial.model_sha256, fail_at=3))
+    assert _lanes_leave_no_thread()
