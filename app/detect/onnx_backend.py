@@ -45,9 +45,9 @@ The outputs are the same to the bit: one ONNX Runtime thread or several add each
 
 
 def cpu_threads(num_threads: int | None = None) -> int:
-    """The threads the detector may use: ``num_threads``, else :func:`default_threads`, else the CPUs this process
-    may run on."""
-    return num_threads or default_threads() or len(os.sched_getaffinity(0))
+    """The threads the detector may use: ``num_threads``, else :func:`default_threads`, else the machine's CPUs
+    (``os.cpu_count``, as the local executor counts them; ``sched_getaffinity`` exists on Linux only)."""
+    return num_threads or default_threads() or os.cpu_count() or 1
 
 
 class OnnxBackend:
