@@ -85,6 +85,9 @@ SEQUENCES = ("0000", "0002", "0003", "0004", "0005", "0007", "0009", "0011", "00
 QUICK_SEQUENCES = ("0000", "0002", "0003", "0004", "0017")
 BOXMOT = ("bytetrack", "ocsort", "botsort")
 FRAME_TOLERANCE = 3
+BORDER_PX = 5
+"""A track touches the image's border where its first or last box comes within this many pixels of a side
+(:func:`crossing_profiles`)."""
 """How many frames apart a truth and an output crossing may be and still match, at every rate."""
 
 
@@ -252,25 +255,62 @@ def per_line(crossings) -> dict[tuple[str, str], int]:
 
 
 def error_causes(truth_points, truth, points, zones, ignored_points=None) -> dict[str, int]:
-    """Missed and extra crossings by cause (:func:`app.evaluate.count_errors.classify_count_errors`, the job's
-    analytics defaults, a tolerance of :data:`FRAME_TOLERANCE` frames)."""
+    """Missed and extra crossings by cause (:func:`count_errors`, tallied)."""
+    from app.evaluate.count_errors import tally
+
+    return tally(count_errors(truth_points, truth, points, zones, ignored_points))
+
+
+def count_errors(truth_points, truth, points, zones, ignored_points=None) -> list:
+    """Every missed and extra crossing with its cause (:func:`app.evaluate.count_errors.classify_count_errors`,
+    the job's analytics defaults, a tolerance of :data:`FRAME_TOLERANCE` frames)."""
     from app.config import AnalyticsConfig
-    from app.evaluate.count_errors import classify_count_errors, tally
+    from app.evaluate.count_errors import classify_count_errors
 
     analytics = AnalyticsConfig()
-    return tally(
-        classify_count_errors(
-            truth_points,
-            truth,
-            points,
-            zones.lines,
-            zones.anchor,
-            analytics.min_crossing_distance_px,
-            analytics.entry_lookback_s,
-            FRAME_TOLERANCE,
-            ignored_points=ignored_points,
-        )
+    return classify_count_errors(
+        truth_points,
+        truth,
+        points,
+        zones.lines,
+        zones.anchor,
+        analytics.min_crossing_distance_px,
+        analytics.entry_lookback_s,
+        FRAME_TOLERANCE,
+        ignored_points=ignored_points,
     )
+
+
+def crossing_profiles(points, found, errors, width: int, height: int) -> list[tuple[str, bool, float, float]]:
+    """One (cause, touches the border, duration s, mean score) per counted crossing of ``found``: its extra cause in
+    ``errors``, ``"counted right"`` if it has none; whether its track's first or last box comes within
+    :data:`BORDER_PX` of a side of the image; the track's duration and its detections' mean score."""
+    extra = {(e.track, e.line_id, e.direction, e.frame): e.cause for e in errors if e.kind == "extra"}
+    out = []
+    for track, line, direction, frame in zip(found.track_id, found.line_id, found.direction, found.frame):
+        rows = np.flatnonzero(points.track_id == track)
+        ends = points.xyxy[rows[[0, -1]]]
+        border = bool((ends[:, :2] < BORDER_PX).any() or (ends[:, 2] > width - BORDER_PX).any()
+                      or (ends[:, 3] > height - BORDER_PX).any())  # fmt: skip
+        detected = rows[~np.asarray(points.interpolated[rows], bool)]
+        score = float(points.conf[detected].mean()) if len(detected) else 0.0
+        duration = float(points.t_seconds[rows[-1]] - points.t_seconds[rows[0]])
+        out.append((extra.get((int(track), line, direction, int(frame)), "counted right"), border, duration, score))
+    return out
+
+
+def format_profiles(title: str, profiles: dict[str, list[tuple[str, bool, float, float]]]) -> str:
+    """Per tracker, the counted crossings right and those of false tracks: how many, the share whose track touches
+    the image's border, and the median duration and mean score of their tracks."""
+    lines = [title, f"{'tracker':<28}{'crossings':>22}{'n':>5}{'at border':>11}{'duration s':>12}{'score':>7}"]
+    for name, rows in profiles.items():
+        for cause in ("counted right", "false_track"):
+            mine = [r for r in rows if r[0] == cause]
+            if mine:
+                border, duration, score = (np.array([r[k] for r in mine], np.float64) for k in (1, 2, 3))
+                lines.append(f"{name:<28}{cause:>22}{len(mine):5d}{100 * border.mean():10.0f}%"
+                             f"{np.median(duration):12.1f}{np.median(score):7.2f}")  # fmt: skip
+    return "\n".join(lines)
 
 
 def add_causes(total: dict[str, int], part: dict[str, int]) -> None:
@@ -298,6 +338,7 @@ def count_error(counts: dict, truth: dict) -> int:
 
 def kitti(quick: bool, which: str = "all") -> dict:
     from app.config import AnalyticsConfig
+    from app.evaluate.count_errors import tally
     from app.evaluate.kitti import read_kitti_labels, read_pointrcnn_detections
     from app.evaluate.mot import MotCounts, score_sequence
     from app.track.mot_tracking import detections_per_frame, points_to_rows
@@ -313,6 +354,7 @@ def kitti(quick: bool, which: str = "all") -> dict:
         counts: dict[str, list[MotCounts]] = {name: [] for name in trackers}
         errors, seconds = dict.fromkeys(trackers, 0), dict.fromkeys(trackers, 0.0)
         causes: dict[str, dict[str, int]] = {name: {} for name in trackers}
+        profiles: dict[str, list[tuple[str, bool, float, float]]] = {name: [] for name in trackers}
         truth_total, n_frames = 0, 0
         for seq in QUICK_SEQUENCES if quick else SEQUENCES:
             gt, distractors = read_kitti_labels(data / "label_02" / f"{seq}.txt")
@@ -357,17 +399,24 @@ def kitti(quick: bool, which: str = "all") -> dict:
                 counts[name].append(score_sequence(gt, points_to_rows(points), distractors=distractors))
                 found = count_lines(points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], AnalyticsConfig().entry_lookback_s)
                 errors[name] += count_error(per_line(found), truth)
-                add_causes(causes[name], error_causes(gt_points, truth_crossings, points, zones, ignored))
+                errors_found = count_errors(gt_points, truth_crossings, points, zones, ignored)
+                add_causes(causes[name], tally(errors_found))
+                profiles[name] += crossing_profiles(points, found, errors_found, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0])
         table: dict[str, dict[str, Any]] = {}
         for name in trackers:
             summary = MotCounts.combine(counts[name]).summary()
             table[name] = {k: float(summary[k]) for k in ("HOTA", "MOTA", "IDF1", "IDSW")}
             table[name].update(
-                count_error=errors[name], truth=truth_total, frames_per_s=n_frames / seconds[name], causes=causes[name]
+                count_error=errors[name],
+                truth=truth_total,
+                frames_per_s=n_frames / seconds[name],
+                causes=causes[name],
+                profiles=profiles[name],
             )
         results[f"{fps} fps"] = table
         print(format_kitti(f"KITTI at {fps} fps ({n_frames} frames)", table), flush=True)
         print(format_causes(f"KITTI at {fps} fps: count errors by cause", causes), flush=True)
+        print(format_profiles(f"KITTI at {fps} fps: the tracks of counted crossings", profiles), flush=True)
     return results
 
 
