@@ -92,20 +92,29 @@ class PrecomputedDetections:
 
     def detect_frames(self, frames: list[Frame]) -> list[Detections]:
         """Detections of each frame (by its 0-based source index), frames asked for in ascending order."""
-        out = []
-        for frame in frames:
-            wanted = frame.index + 1
-            while not self._exhausted and (len(self._frame) == 0 or self._frame[-1] <= wanted):
-                self._read_chunk()
-            lo, hi = np.searchsorted(self._frame, [wanted, wanted + 1])
-            out.append(Detections(self._xyxy[lo:hi], self._conf[lo:hi], self._cls[lo:hi]))
-            self._drop(hi)
-        return out
+        return [self.frame_detections(frame.index) for frame in frames]
+
+    def frame_detections(self, index: int) -> Detections:
+        """Detections of the frame with 0-based source index ``index``; indices asked for in ascending order (the
+        rows of the frames before it are forgotten)."""
+        wanted = index + 1
+        while not self._exhausted and (len(self._frame) == 0 or self._frame[-1] <= wanted):
+            self._read_chunk()
+        lo, hi = np.searchsorted(self._frame, [wanted, wanted + 1])
+        detections = Detections(self._xyxy[lo:hi], self._conf[lo:hi], self._cls[lo:hi])
+        self._drop(hi)
+        return detections
 
     @property
     def held_rows(self) -> int:
         """Rows of the file read and not yet served."""
         return len(self._frame)
+
+    def rows_left(self) -> bool:
+        """Whether rows of the file are left to serve (reading the next chunk when none is held)."""
+        if not len(self._frame) and not self._exhausted:
+            self._read_chunk()
+        return bool(len(self._frame))
 
     def _read_chunk(self) -> None:
         rows = next(self._chunks, None)

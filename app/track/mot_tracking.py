@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.common.motfile import MotRows, read_mot, write_mot
+from app.common.motfile import MotRows, write_mot
 from app.config import TrackerConfig
 from app.errors import ConfigError
 from app.track.tracker import Tracker
@@ -95,21 +95,36 @@ def points_to_rows(points: TrackPoints) -> MotRows:
 def track_file(det_path: Path, out_path: Path, config: TrackerConfig, fps: float) -> TrackFileResult:
     """Track every frame 1 .. max frame of ``det_path`` (frames without detections included) into ``out_path``.
 
-    fps: frame rate of the source, giving each frame its time ``(frame - 1) / fps`` seconds.
+    fps: frame rate of the source, giving each frame its time ``(frame - 1) / fps`` seconds. A file whose frames
+    never go back is read as the tracker goes, a chunk of lines at a time, as ``process --detections`` reads it;
+    any other is read and sorted whole (:class:`app.detect.precomputed.PrecomputedDetections`).
     """
+    from app.detect.precomputed import PrecomputedDetections
+
     if not fps > 0:
         raise ConfigError(f"fps: must be positive, got {fps}")
     det_path, out_path = Path(det_path), Path(out_path)
-    rows = read_mot(det_path)
-    n_frames = int(rows.frame.max(initial=0))
-    points, summary, wall_s = run_tracker(config, detections_per_frame(rows, n_frames), fps)
+    source = PrecomputedDetections(det_path)
+    tracker = Tracker(config)
+    n_frames = n_rows = 0
+    wall_s = 0.0
+    while source.rows_left():
+        detections = source.frame_detections(n_frames)
+        start = time.perf_counter()
+        tracker.update(detections, n_frames, n_frames / fps)
+        wall_s += time.perf_counter() - start
+        n_frames += 1
+        n_rows += len(detections)
+    start = time.perf_counter()
+    points, summary = tracker.finish()
+    wall_s += time.perf_counter() - start
     write_mot(out_path, points.frame + 1, points.track_id, points.xyxy, points.conf, points.cls)
     return TrackFileResult(
         sequence=sequence_name(det_path),
         det_path=det_path,
         out_path=out_path,
         frames=n_frames,
-        detections=len(rows),
+        detections=n_rows,
         tracks=len(summary),
         points=len(points),
         wall_s=wall_s,

@@ -101,3 +101,35 @@ def test_real_clip_gives_sane_tracks(shared_data, tmp_path, kf):
     assert (tracks.score >= 0.5).all()
     per_frame = np.unique(tracks.frame * 10_000 + tracks.ids).size
     assert per_frame == len(tracks)  # at most one point per track and frame
+
+
+def test_a_det_file_in_frame_order_is_read_as_the_tracker_goes(tmp_path, monkeypatch):
+    """A det file whose frames never go back is read a chunk at a time, never whole (a day's det file need not
+    fit in memory); one out of order is read and sorted first; both give the same tracks file."""
+    import app.detect.precomputed as precomputed
+
+    det = tmp_path / "clip.txt"
+    write_two_cars(det)
+    lines = det.read_text().splitlines()
+    shuffled = tmp_path / "shuffled.txt"  # frame 10's rows moved to the end, each frame's rows in their order
+    tenth = [line for line in lines if line.startswith("10,")]
+    shuffled.write_text("\n".join([line for line in lines if line not in tenth] + tenth) + "\n")
+    expected = track_file(shuffled, tmp_path / "whole.txt", TrackerConfig(), fps=25.0)
+
+    def whole_read(path):
+        raise AssertionError(f"{path} was read whole")
+
+    held = []
+    serve = precomputed.PrecomputedDetections.frame_detections
+
+    def serve_and_watch(self, index):
+        held.append(self.held_rows)
+        return serve(self, index)
+
+    monkeypatch.setattr(precomputed, "read_mot", whole_read)
+    monkeypatch.setattr(precomputed.PrecomputedDetections, "CHUNK_LINES", 10)
+    monkeypatch.setattr(precomputed.PrecomputedDetections, "frame_detections", serve_and_watch)
+    streamed = track_file(det, tmp_path / "streamed.txt", TrackerConfig(), fps=25.0)
+    assert (streamed.frames, streamed.detections, streamed.points) == (35, len(lines), expected.points)
+    assert (tmp_path / "streamed.txt").read_text() == (tmp_path / "whole.txt").read_text()
+    assert 0 < max(held) <= 10 + 2  # a chunk and the rest of one frame at most
