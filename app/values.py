@@ -217,6 +217,19 @@ class TrackSummary:
         )
 
 
+class RunStatus(StrEnum):
+    """What ``runs.status`` stores for a run (the strings users' SQL reads)."""
+
+    RUNNING = "running"
+    """Started and not finished; a run whose recorded process is gone is closed as interrupted."""
+    OK = "ok"
+    """Finished with no video failed."""
+    FAILED = "failed"
+    """Finished with a video failed, or ended on an error."""
+    INTERRUPTED = "interrupted"
+    """Stopped early by a signal, or its process died."""
+
+
 class VideoStatus(StrEnum):
     """What became of a video. The first three are what ``videos.status`` stores (the strings users' SQL reads);
     the last three are what a run did with a video whose stored state it left alone."""

@@ -63,7 +63,7 @@ from app.job.video_pipeline import (
 from app.job.worker import WorkerSettings, prime_worker_cache
 from app.store import manifest, migrate, queries, results
 from app.store.database import Database
-from app.values import Video, VideoStatus
+from app.values import RunStatus, Video, VideoStatus
 
 DONE = (VideoStatus.DONE, VideoStatus.REANALYSED)
 """Outcomes that leave a video's rows current."""
@@ -99,9 +99,11 @@ class RunReport:
         return self.count(VideoStatus.FAILED)
 
     @property
-    def status(self) -> str:
+    def status(self) -> RunStatus:
         """The run's status in the ``runs`` table: ok, failed (some video failed) or interrupted."""
-        return "interrupted" if self.interrupted_by else "failed" if self.failed else "ok"
+        if self.interrupted_by:
+            return RunStatus.INTERRUPTED
+        return RunStatus.FAILED if self.failed else RunStatus.OK
 
     @property
     def exit_code(self) -> int:
@@ -347,7 +349,7 @@ def _finish_quietly(db: Database, run_id: int, outcomes: list[VideoOutcome], int
             db.run(
                 manifest.finish_run,
                 run_id,
-                "failed",
+                RunStatus.FAILED,
                 report.count(*DONE),
                 report.failed,
                 report.count(VideoStatus.SKIPPED, VideoStatus.BUSY),

@@ -25,7 +25,7 @@ from app.job.event_rows import event_tables
 from app.job.lifecycle import VideoOutcome
 from app.store import manifest, results
 from app.store.database import Database
-from app.values import TrackPoints, TrackSummary, Video, VideoStatus
+from app.values import RunStatus, TrackPoints, TrackSummary, Video, VideoStatus
 
 
 def points_from_mot(path: Path, fps: float) -> TrackPoints:
@@ -98,5 +98,5 @@ def import_tracks(
         crossings = len(found.crossings)
         store_camera(db, camera, width, height, zones)
     db.run(results.write_video_result, video, summary, points, events, run_id)
-    db.run(manifest.finish_run, run_id, "ok", 1, 0, 0)
+    db.run(manifest.finish_run, run_id, RunStatus.OK, 1, 0, 0)
     return VideoOutcome(video, VideoStatus.DONE, tracks=len(summary), points=len(points), crossings=crossings)

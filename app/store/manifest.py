@@ -27,7 +27,7 @@ from sqlalchemy.engine import Connection
 from app.store.cameras import ensure_camera
 from app.store.schema import PER_VIDEO_TABLES, runs, videos
 from app.store.times import utc_now
-from app.values import Video, VideoStatus
+from app.values import RunStatus, Video, VideoStatus
 
 _NULL_WHEN_0 = ("fps", "frame_count", "width", "height")
 
@@ -83,7 +83,7 @@ def begin_run(
             argv=json.dumps(list(argv)),
             config_json=config_json,
             version=version,
-            status="running",
+            status=RunStatus.RUNNING,
             owner_pid=pid,
             owner_host=host,
             owner_started=token,
@@ -93,7 +93,7 @@ def begin_run(
     return int(connection.execute(statement).scalar_one())
 
 
-def finish_run(connection: Connection, run_id: int, status: str, ok: int, failed: int, skipped: int) -> None:
+def finish_run(connection: Connection, run_id: int, status: RunStatus, ok: int, failed: int, skipped: int) -> None:
     """Close a run: its final status and how many videos were done, failed and skipped."""
     connection.execute(
         runs.update()
@@ -243,13 +243,13 @@ def close_dead_runs(connection: Connection, alive: Callable[..., bool]) -> list[
     owners were (no ``owner_pid``) are left as they are. Returns the closed run ids."""
     running = connection.execute(
         sa.select(runs.c.run_id, runs.c.owner_pid, runs.c.owner_host, runs.c.owner_started).where(
-            (runs.c.status == "running") & runs.c.owner_pid.is_not(None)
+            (runs.c.status == RunStatus.RUNNING) & runs.c.owner_pid.is_not(None)
         )
     ).all()
     dead = [int(r.run_id) for r in running if not _alive(alive, int(r.owner_pid), r.owner_host, r.owner_started)]
     if dead:
         connection.execute(
-            runs.update().where(runs.c.run_id.in_(dead)).values(status="interrupted", finished_at=utc_now())
+            runs.update().where(runs.c.run_id.in_(dead)).values(status=RunStatus.INTERRUPTED, finished_at=utc_now())
         )
     return dead
 
@@ -353,5 +353,7 @@ def interrupt_runs_of(connection: Connection, video_ids: list[int]) -> None:
     if video_ids:
         owners = sa.select(videos.c.run_id).where(videos.c.video_id.in_(video_ids)).scalar_subquery()
         connection.execute(
-            runs.update().where(runs.c.run_id.in_(owners) & (runs.c.status == "running")).values(status="interrupted")
+            runs.update()
+            .where(runs.c.run_id.in_(owners) & (runs.c.status == RunStatus.RUNNING))
+            .values(status=RunStatus.INTERRUPTED)
         )
