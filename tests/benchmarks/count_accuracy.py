@@ -49,7 +49,11 @@ frames whose track overlaps the truth vehicle's (IoU >= 0.5 in a shared frame), 
 left over, missed or extra (KITTI's vans and DontCare regions are the ignored vehicles); the table lists the
 nonzero causes. The count error above nets misses against extras per line and direction, so it is at most the
 table's ``missed + extra``. The saoyan truth is a count per line, and video2's a frame per crossing, with no
-vehicles' boxes to match, so they have no table.
+vehicles' boxes to match, so they have no table. KITTI also prints the tracks behind each tracker's counted
+crossings (:func:`crossing_profiles`: counted right against ``false_track``, the share touching the image's
+border, duration, score), and the count error of every tracker under other counting rules on the same tracks
+(:data:`COUNT_RULES`, :func:`counted_under`: none of them the job's); saoyan prints the counting preset's stored
+tracks recounted under the same rules.
 
 Tracker speed is given in frames per CPU-second of the update calls (ours: and the batch refinement), the
 calling thread's CPU time, which moves far less than wall time when the shared 2-core machine is busy.
@@ -246,6 +250,113 @@ def count_lines(points, width: int, height: int, entry_lookback_s: float):
     )
 
 
+COUNT_RULES = (
+    "the job's rule",
+    "no entry rule",
+    "10 px past the line",
+    "tracks of >= 10 points",
+    "no short track inside",
+    "mean path +-0.3 s",
+    "mean path +-0.5 s",
+    "line-fit path +-0.5 s",
+)
+"""Counting rules measured on the same tracks (:func:`counted_under`): the job's, and variants that are not the
+job's, to show what each changes for every tracker alike (docs/count-errors.md)."""
+SHORT_INSIDE_S = 2.0
+"""``no short track inside``: a track that touches no border of the image (:data:`BORDER_PX`) and lasts less than
+this is not counted."""
+
+
+def counted_under(rule: str, points, summary, lines, anchor: str, size: tuple[int, int]):
+    """LineCrossings of ``points`` (with their TrackSummary ``summary``) under one of :data:`COUNT_RULES`, the job's
+    analytics defaults otherwise; size: the image's (width, height)."""
+    from app.analytics.crossings import line_crossings
+    from app.config import AnalyticsConfig
+
+    analytics = AnalyticsConfig()
+    min_px, entry_s = analytics.min_crossing_distance_px, analytics.entry_lookback_s
+    if rule == "no entry rule":
+        entry_s = 0.0
+    elif rule == "10 px past the line":
+        min_px = 10.0
+    elif rule == "tracks of >= 10 points":
+        points = points.select(np.isin(points.track_id, summary.track_id[summary.n_points >= 10]))
+    elif rule == "no short track inside":
+        points = points.select(~_short_inside(points, size))
+    elif rule.startswith(("mean path", "line-fit path")):
+        half_s = float(rule.split("+-")[1].split()[0])
+        points = _smoothed(points, half_s, straight=rule.startswith("line-fit"))
+    elif rule != "the job's rule":
+        raise ValueError(f"unknown counting rule {rule!r}")
+    return line_crossings(points, summary, lines, anchor, min_px, entry_s)  # summary: classes, looked up by track
+
+
+def _track_bounds(points) -> tuple[np.ndarray, np.ndarray]:
+    """First and one-past-last row of each track of ``points`` (sorted by track)."""
+    starts = (
+        np.flatnonzero(np.r_[True, points.track_id[1:] != points.track_id[:-1]]) if len(points) else np.zeros(0, int)
+    )
+    return starts, np.r_[starts[1:], len(points)].astype(int)
+
+
+def _short_inside(points, size: tuple[int, int]) -> np.ndarray:
+    """(M,) bool: the points of tracks whose first and last boxes stay :data:`BORDER_PX` from every side of the
+    image and that last less than :data:`SHORT_INSIDE_S`."""
+    width, height = size
+    out = np.zeros(len(points), bool)
+    for a, b in zip(*_track_bounds(points)):
+        ends = points.xyxy[[a, b - 1]]
+        border = (
+            (ends[:, :2] < BORDER_PX).any()
+            or (ends[:, 2] > width - BORDER_PX).any()
+            or (ends[:, 3] > height - BORDER_PX).any()
+        )
+        out[a:b] = not border and points.t_seconds[b - 1] - points.t_seconds[a] < SHORT_INSIDE_S
+    return out
+
+
+def _smoothed(points, half_s: float, straight: bool):
+    """``points`` with each box replaced by the mean of its track's boxes within ``half_s`` seconds (the window
+    shrinks at the track's ends), or with ``straight`` by the least-squares straight line in time through them
+    evaluated at its own time (no pull at the ends)."""
+    xy = points.xyxy.astype(np.float64)
+    out = xy.copy()
+    for a, b in zip(*_track_bounds(points)):
+        t = points.t_seconds[a:b] - points.t_seconds[a]
+        lo = np.searchsorted(t, t - half_s - 1e-9, "left")
+        hi = np.searchsorted(t, t + half_s + 1e-9, "right")
+
+        n = (hi - lo).astype(np.float64)
+        mean_x = _window_sum(xy[a:b], lo, hi) / n[:, None]
+        if not straight:
+            out[a:b] = mean_x
+            continue
+        s1, s2 = _window_sum(t, lo, hi), _window_sum(t * t, lo, hi)
+        stx = _window_sum(t[:, None] * xy[a:b], lo, hi)
+        spread = n * s2 - s1 * s1
+        slope = (n[:, None] * stx - s1[:, None] * _window_sum(xy[a:b], lo, hi)) / np.where(
+            spread > 1e-12, spread, np.inf
+        )[:, None]
+        out[a:b] = mean_x + slope * (t - s1 / n)[:, None]
+    return dataclasses.replace(points, xyxy=out.astype(np.float32))
+
+
+def _window_sum(v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Sum of rows ``lo[i]:hi[i]`` of ``v`` for each i."""
+    c = np.concatenate([np.zeros((1, *v.shape[1:])), np.cumsum(v, axis=0)])
+    return c[hi] - c[lo]
+
+
+def format_rules(title: str, errors: dict[str, dict[str, int]]) -> str:
+    """One row per counting rule, one column per tracker: the count error under that rule."""
+    names = list(errors)
+    widths = {n: max(9, len(n.removeprefix("ours ")) + 2) for n in names}
+    lines = [title, f"{'counting rule':<24}" + "".join(f"{n.removeprefix('ours '):>{widths[n]}}" for n in names)]
+    for rule in COUNT_RULES:
+        lines.append(f"{rule:<24}" + "".join(f"{errors[n][rule]:>{widths[n]}d}" for n in names))
+    return "\n".join(lines)
+
+
 def per_line(crossings) -> dict[tuple[str, str], int]:
     """Crossings per (line, direction)."""
     counts: dict[tuple[str, str], int] = {}
@@ -342,7 +453,7 @@ def kitti(quick: bool, which: str = "all") -> dict:
     from app.evaluate.kitti import read_kitti_labels, read_pointrcnn_detections
     from app.evaluate.mot import MotCounts, score_sequence
     from app.track.mot_tracking import detections_per_frame, points_to_rows
-    from app.values import TrackPoints
+    from app.values import TrackPoints, TrackSummary
 
     data = SHARED / "kitti-tracking"
     image = np.zeros((*KITTI_IMAGE_HW, 3), np.uint8)
@@ -355,6 +466,7 @@ def kitti(quick: bool, which: str = "all") -> dict:
         errors, seconds = dict.fromkeys(trackers, 0), dict.fromkeys(trackers, 0.0)
         causes: dict[str, dict[str, int]] = {name: {} for name in trackers}
         profiles: dict[str, list[tuple[str, bool, float, float]]] = {name: [] for name in trackers}
+        rule_errors = {name: dict.fromkeys(COUNT_RULES, 0) for name in trackers}
         truth_total, n_frames = 0, 0
         for seq in QUICK_SEQUENCES if quick else SEQUENCES:
             gt, distractors = read_kitti_labels(data / "label_02" / f"{seq}.txt")
@@ -402,6 +514,10 @@ def kitti(quick: bool, which: str = "all") -> dict:
                 errors_found = count_errors(gt_points, truth_crossings, points, zones, ignored)
                 add_causes(causes[name], tally(errors_found))
                 profiles[name] += crossing_profiles(points, found, errors_found, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0])
+                summary = TrackSummary.from_points(points)
+                for rule in COUNT_RULES:
+                    counted = counted_under(rule, points, summary, zones.lines, zones.anchor, KITTI_IMAGE_HW[::-1])
+                    rule_errors[name][rule] += count_error(per_line(counted), truth)
         table: dict[str, dict[str, Any]] = {}
         for name in trackers:
             summary = MotCounts.combine(counts[name]).summary()
@@ -412,11 +528,13 @@ def kitti(quick: bool, which: str = "all") -> dict:
                 frames_per_s=n_frames / seconds[name],
                 causes=causes[name],
                 profiles=profiles[name],
+                count_rules=rule_errors[name],
             )
         results[f"{fps} fps"] = table
         print(format_kitti(f"KITTI at {fps} fps ({n_frames} frames)", table), flush=True)
         print(format_causes(f"KITTI at {fps} fps: count errors by cause", causes), flush=True)
         print(format_profiles(f"KITTI at {fps} fps: the tracks of counted crossings", profiles), flush=True)
+        print(format_rules(f"KITTI at {fps} fps: count errors under other counting rules", rule_errors), flush=True)
     return results
 
 
@@ -495,6 +613,7 @@ def saoyan(quick: bool) -> dict:
         (videos / "saoyan_20261212T060000.mp4").symlink_to(clip / "test.mp4")
         (videos / "saoyan_20261212T060000.yolov5n.det.txt").symlink_to(clip / "test.yolov5n.det.txt")
         (zones / "saoyan.yaml").write_text((counts_dir / "saoyan.yaml").read_text())
+        rules: dict[str, dict[str, dict[str, int]]] = {rule: {} for rule in COUNT_RULES}
         for name, (preset, keys) in CLIP_VARIANTS.items():
             row = {}
             for rate in ("native", "10", "5"):
@@ -505,14 +624,44 @@ def saoyan(quick: bool) -> dict:
                 )
                 con.close()
                 row[rate] = {line: int(found.get(line, 0)) for line in truth}
+                if name == "counting":
+                    for rule, counted in stored_counts_under_rules(db, counts_dir / "saoyan.yaml").items():
+                        rules[rule][rate] = {line: counted.get(line, 0) for line in truth}
             results[name] = row
     lines = ["saoyan (hand counts " + ", ".join(f"{k} {v}" for k, v in truth.items()) + ")"]
     for name, row in results.items():
         lines.append(
             f"  {name:<28}" + "  ".join(f"{rate}: " + "/".join(str(v) for v in c.values()) for rate, c in row.items())
         )
+    lines.append("the counting preset's tracks under other counting rules (COUNT_RULES):")
+    for rule, row in rules.items():
+        lines.append(
+            f"  {rule:<28}" + "  ".join(f"{rate}: " + "/".join(str(v) for v in c.values()) for rate, c in row.items())
+        )
     print("\n".join(lines), flush=True)
-    return {"truth": truth, **results}
+    return {"truth": truth, **results, "counting_rules": rules}
+
+
+def stored_counts_under_rules(db: Path, camera_file: Path) -> dict[str, dict[str, int]]:
+    """Vehicles per line of the one video stored in ``db``, recounted from its stored tracks under each of
+    :data:`COUNT_RULES` with the lines of ``camera_file``."""
+    from app.camera_file import load_zones
+    from app.store import results
+    from app.store.database import Database
+    from app.store.labels import video_rows
+
+    store = Database(db)
+    (video,) = store.run(video_rows)
+    points = store.run(results.read_track_points, video["video_id"])
+    summary = store.run(results.read_track_summary, video["video_id"])
+    zones = load_zones(camera_file)
+    out = {}
+    for rule in COUNT_RULES:
+        counted = counted_under(rule, points, summary, zones.lines, zones.anchor, (video["width"], video["height"]))
+        out[rule] = {
+            str(line): len(set(counted.track_id[counted.line_id == line].tolist())) for line in set(counted.line_id)
+        }
+    return out
 
 
 def read_video2_truth() -> dict[tuple[str, str], list[int]]:

@@ -1,5 +1,6 @@
-"""``count_accuracy.py``'s profile of the tracks behind counted crossings: which touch the image's border, how long
-they last, how sure their detections are, keyed by each crossing's extra cause."""
+"""``count_accuracy.py``'s profile of the tracks behind counted crossings (which touch the image's border, how long
+they last, how sure their detections are, keyed by each crossing's extra cause), and the counting rules it
+measures beside the job's."""
 
 from __future__ import annotations
 
@@ -36,3 +37,34 @@ def test_profiles_say_which_tracks_touch_the_border_and_name_each_crossings_caus
     assert profiles[0] == ("counted right", True, pytest.approx(0.3), pytest.approx(0.9))
     # the interpolated point's score (that of the detection before its gap) is left out of the mean
     assert profiles[1] == ("false_track", False, pytest.approx(0.2), pytest.approx(0.7))
+
+
+def test_the_counting_rules_measured_beside_the_jobs():
+    """``counted_under``: the job's rule equals the job's crossings; a mean path pulls a track's ends in (a track
+    ending just past the line is no longer counted), a straight-line fit does not; a short track inside the image
+    is dropped by ``no short track inside``, one from the border is not."""
+    from app.analytics.crossings import line_crossings
+    from app.analytics.zones import CountLine
+    from app.values import TrackSummary
+    from tests.benchmarks.count_accuracy import COUNT_RULES, SHORT_INSIDE_S, counted_under
+
+    line = CountLine("a", ((200.0, 0.0), (200.0, 400.0)), ("east", "west"))
+    # track 1 (9 points) from the border, its anchor 25 px a step, ends 23 px past the line; track 2 (11 points)
+    # inside the image, 1 s long, crosses in its middle
+    first = _track(1, [BORDER_PX - 2.0 + 25 * i for i in range(9)], [0.9] * 9, [False] * 9)
+    second = _track(2, [101.0 + 20 * i for i in range(11)], [0.9] * 11, [False] * 11)
+    points = TrackPoints.concatenate([first, second])
+    summary = TrackSummary.from_points(points)
+    size = (400, 200)
+
+    def tracks(rule: str) -> list[int]:
+        return sorted(counted_under(rule, points, summary, [line], "bottom_center", size).track_id.tolist())
+
+    job = line_crossings(points, summary, [line], "bottom_center", 3.0, 0.4)
+    assert tracks("the job's rule") == sorted(job.track_id.tolist()) == [1, 2]
+    assert tracks("line-fit path +-0.5 s") == [1, 2]  # a straight path is its own fit
+    assert tracks("mean path +-0.5 s") == [2]  # track 1's mean end stops short of the line
+    assert second.t_seconds[-1] - second.t_seconds[0] < SHORT_INSIDE_S
+    assert tracks("no short track inside") == [1]
+    assert set(COUNT_RULES) >= {"the job's rule", "no entry rule", "tracks of >= 10 points", "10 px past the line"}
+    assert tracks("tracks of >= 10 points") == [2]  # track 1 has 9
