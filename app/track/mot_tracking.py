@@ -16,6 +16,7 @@ import numpy as np
 
 from app.common.motfile import MotRows, write_mot
 from app.config import TrackerConfig
+from app.detect.precomputed import PrecomputedDetections
 from app.errors import ConfigError
 from app.track.tracker import Tracker
 from app.values import Detections, TrackPoints, TrackSummary
@@ -99,8 +100,6 @@ def track_file(det_path: Path, out_path: Path, config: TrackerConfig, fps: float
     never go back is read as the tracker goes, a chunk of lines at a time, as ``process --detections`` reads it;
     any other is read and sorted whole (:class:`app.detect.precomputed.PrecomputedDetections`).
     """
-    from app.detect.precomputed import PrecomputedDetections
-
     if not fps > 0:
         raise ConfigError(f"fps: must be positive, got {fps}")
     det_path, out_path = Path(det_path), Path(out_path)
