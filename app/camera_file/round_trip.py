@@ -39,14 +39,14 @@ _POLYGON_FIELDS = ("id", "points", "roles", "classes")
 
 
 def _round_trip(text: str) -> tuple[YAML, Any]:
-    """A round-trip YAML instance set to the indentation ``text`` uses, and the tree of ``text``."""
-    _, indent, block_seq_indent = load_yaml_guess_indent(text) if text.strip() else (None, 2, 0)
-    indent, block_seq_indent = indent or 2, block_seq_indent or 0
+    """A round-trip YAML instance set to the indentation ``text`` uses, and the tree of ``text`` (parsed once: the
+    indentation is guessed from the lines while that same instance loads them)."""
     handler = YAML()
     handler.preserve_quotes = True
     handler.width = 4096
+    tree, indent, block_seq_indent = load_yaml_guess_indent(text, yaml=handler) if text.strip() else (None, 2, 0)
+    indent, block_seq_indent = indent or 2, block_seq_indent or 0
     handler.indent(mapping=max(2, indent - block_seq_indent), sequence=indent, offset=block_seq_indent)
-    tree = handler.load(text) if text.strip() else None
     return handler, tree
 
 
