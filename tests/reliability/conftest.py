@@ -49,10 +49,11 @@ def clean(archive: Archive, tmp_path_factory) -> CleanRun:
 
 @pytest.fixture(scope="session")
 def slow_archive(tmp_path_factory) -> Archive:
-    """Two 40-second clips: long enough to signal a run twice while it is inside a video. 10 s clips left too
+    """Two 120-second clips: long enough to signal a run twice while it is inside a video. 10 s clips left too
     little time between the two signals on a busy machine, and so did 20 s clips once in CI (about 2 s of
-    processing each: the second signal came while the video was landing, shielded, so it stayed done)."""
-    return make_archive(tmp_path_factory.mktemp("slow_archive"), {"cam3": 2}, duration_s=40.0, seed=50)
+    processing each: the second signal came while the video was landing, shielded, so it stayed done), and 40 s
+    clips once the job got faster (about 1.5 s each on the 2-core CI machine)."""
+    return make_archive(tmp_path_factory.mktemp("slow_archive"), {"cam3": 2}, duration_s=120.0, seed=50)
 
 
 @pytest.fixture(scope="session")
