@@ -18,6 +18,7 @@ Example::
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -115,9 +116,7 @@ def median_vote(probabilities: np.ndarray, track: np.ndarray, n_tracks: int) -> 
     """(N, C) crop probabilities and (N,) track index -> (n_tracks, C) track probabilities: per class the
     median over the track's crops, renormalised to sum to one; a track without crops gets zeros."""
     votes = np.zeros((n_tracks, probabilities.shape[1]), np.float64)
-    order = np.argsort(track, kind="stable")
-    present, starts = np.unique(track[order], return_index=True)
-    for t, rows in zip(present, np.split(order, starts[1:])):
+    for t, rows in _track_rows(track):
         median = np.median(probabilities[rows], axis=0)
         votes[t] = median / max(float(median.sum()), 1e-12)
     return votes
@@ -156,11 +155,16 @@ def track_areas(crops: TrackCrops) -> np.ndarray:
     areas = np.full(len(crops.keys), np.nan)
     if crops.size is None:
         return areas
-    order = np.argsort(crops.track, kind="stable")
-    present, starts = np.unique(crops.track[order], return_index=True)
-    for t, rows in zip(present, np.split(order, starts[1:])):
+    for t, rows in _track_rows(crops.track):
         areas[t] = float(np.median(crops.size[rows].sum(axis=1)))
     return areas
+
+
+def _track_rows(track: np.ndarray) -> Iterator[tuple[int, np.ndarray]]:
+    """(track index, its rows) for every track index present in ``track`` (N,), the rows in their order."""
+    order = np.argsort(track, kind="stable")
+    present, starts = np.unique(track[order], return_index=True)
+    yield from zip(present.tolist(), np.split(order, starts[1:]))
 
 
 class TypeClassifier:
