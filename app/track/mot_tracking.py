@@ -9,6 +9,7 @@ detection's box, score and class. There are no images here, so tracking is motio
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -67,17 +68,23 @@ def detections_per_frame(rows: MotRows, n_frames: int) -> list[Detections]:
     return [Detections(xyxy[a:b], conf[a:b], cls[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
 
 
-def run_tracker(config: TrackerConfig, frames: list[Detections], fps: float) -> tuple[TrackPoints, TrackSummary, float]:
+def run_tracker(
+    config: TrackerConfig, frames: Iterable[Detections], fps: float
+) -> tuple[TrackPoints, TrackSummary, float]:
     """Track a whole sequence of per-frame detections (item i is 0-based frame i, at ``i / fps`` seconds).
 
-    Returns the tracker's points and summary and the seconds it took.
+    Returns the tracker's points and summary and the seconds spent in the tracker (its updates and its batch
+    refinement; the time ``frames`` takes to give each item, reading a file for instance, is left out).
     """
     tracker = Tracker(config)
-    start = time.perf_counter()
+    seconds = 0.0
     for index, detections in enumerate(frames):
+        start = time.perf_counter()
         tracker.update(detections, index, index / fps)
+        seconds += time.perf_counter() - start
+    start = time.perf_counter()
     points, summary = tracker.finish()
-    return points, summary, time.perf_counter() - start
+    return points, summary, seconds + time.perf_counter() - start
 
 
 def points_to_rows(points: TrackPoints) -> MotRows:
@@ -104,19 +111,17 @@ def track_file(det_path: Path, out_path: Path, config: TrackerConfig, fps: float
         raise ConfigError(f"fps: must be positive, got {fps}")
     det_path, out_path = Path(det_path), Path(out_path)
     source = PrecomputedDetections(det_path)
-    tracker = Tracker(config)
     n_frames = n_rows = 0
-    wall_s = 0.0
-    while source.rows_left():
-        detections = source.frame_detections(n_frames)
-        start = time.perf_counter()
-        tracker.update(detections, n_frames, n_frames / fps)
-        wall_s += time.perf_counter() - start
-        n_frames += 1
-        n_rows += len(detections)
-    start = time.perf_counter()
-    points, summary = tracker.finish()
-    wall_s += time.perf_counter() - start
+
+    def frames() -> Iterator[Detections]:
+        nonlocal n_frames, n_rows
+        while source.rows_left():
+            detections = source.frame_detections(n_frames)
+            n_frames += 1
+            n_rows += len(detections)
+            yield detections
+
+    points, summary, wall_s = run_tracker(config, frames(), fps)
     write_mot(out_path, points.frame + 1, points.track_id, points.xyxy, points.conf, points.cls)
     return TrackFileResult(
         sequence=sequence_name(det_path),
