@@ -91,7 +91,7 @@ BOXMOT = ("bytetrack", "ocsort", "botsort")
 FRAME_TOLERANCE = 3
 BORDER_PX = 5
 """A track touches the image's border where its first or last box comes within this many pixels of a side
-(:func:`crossing_profiles`)."""
+(:func:`_touches_border`)."""
 """How many frames apart a truth and an output crossing may be and still match, at every rate."""
 
 
@@ -305,14 +305,16 @@ def _short_inside(points, size: tuple[int, int]) -> np.ndarray:
     width, height = size
     out = np.zeros(len(points), bool)
     for a, b in zip(*_track_bounds(points)):
-        ends = points.xyxy[[a, b - 1]]
-        border = (
-            (ends[:, :2] < BORDER_PX).any()
-            or (ends[:, 2] > width - BORDER_PX).any()
-            or (ends[:, 3] > height - BORDER_PX).any()
-        )
-        out[a:b] = not border and points.t_seconds[b - 1] - points.t_seconds[a] < SHORT_INSIDE_S
+        inside = not _touches_border(points.xyxy[[a, b - 1]], width, height)
+        out[a:b] = inside and points.t_seconds[b - 1] - points.t_seconds[a] < SHORT_INSIDE_S
     return out
+
+
+def _touches_border(ends: np.ndarray, width: int, height: int) -> bool:
+    """Whether any of the boxes ``ends`` (K, 4) comes within :data:`BORDER_PX` of the left, top, right or bottom of a
+    ``width`` x ``height`` image."""
+    near = (ends[:, :2] < BORDER_PX).any() or (ends[:, 2] > width - BORDER_PX).any()
+    return bool(near or (ends[:, 3] > height - BORDER_PX).any())
 
 
 def _smoothed(points, half_s: float, straight: bool):
@@ -325,18 +327,16 @@ def _smoothed(points, half_s: float, straight: bool):
         t = points.t_seconds[a:b] - points.t_seconds[a]
         lo = np.searchsorted(t, t - half_s - 1e-9, "left")
         hi = np.searchsorted(t, t + half_s + 1e-9, "right")
-
         n = (hi - lo).astype(np.float64)
-        mean_x = _window_sum(xy[a:b], lo, hi) / n[:, None]
+        sx = _window_sum(xy[a:b], lo, hi)
+        mean_x = sx / n[:, None]
         if not straight:
             out[a:b] = mean_x
             continue
         s1, s2 = _window_sum(t, lo, hi), _window_sum(t * t, lo, hi)
         stx = _window_sum(t[:, None] * xy[a:b], lo, hi)
         spread = n * s2 - s1 * s1
-        slope = (n[:, None] * stx - s1[:, None] * _window_sum(xy[a:b], lo, hi)) / np.where(
-            spread > 1e-12, spread, np.inf
-        )[:, None]
+        slope = (n[:, None] * stx - s1[:, None] * sx) / np.where(spread > 1e-12, spread, np.inf)[:, None]
         out[a:b] = mean_x + slope * (t - s1 / n)[:, None]
     return dataclasses.replace(points, xyxy=out.astype(np.float32))
 
@@ -400,9 +400,7 @@ def crossing_profiles(points, found, errors, width: int, height: int) -> list[tu
     out = []
     for track, line, direction, frame in zip(found.track_id, found.line_id, found.direction, found.frame):
         rows = np.flatnonzero(points.track_id == track)
-        ends = points.xyxy[rows[[0, -1]]]
-        border = bool((ends[:, :2] < BORDER_PX).any() or (ends[:, 2] > width - BORDER_PX).any()
-                      or (ends[:, 3] > height - BORDER_PX).any())  # fmt: skip
+        border = _touches_border(points.xyxy[rows[[0, -1]]], width, height)
         detected = rows[~np.asarray(points.interpolated[rows], bool)]
         score = float(points.conf[detected].mean()) if len(detected) else 0.0
         duration = float(points.t_seconds[rows[-1]] - points.t_seconds[rows[0]])
