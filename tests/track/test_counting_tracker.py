@@ -65,15 +65,17 @@ def test_confirmation_takes_the_same_time_at_every_sampling_rate(fps):
     assert confirmed_at == pytest.approx(max(lifecycle.confirm_s, (lifecycle.n_init - 1) / fps), abs=1.01 / fps)
 
 
-def _first_output_frames(config: TrackerConfig, neighbour_dx: float, neighbour_conf: float) -> dict[int, int]:
-    """At 5 fps: a vehicle moving right and a second one ``neighbour_dx`` px ahead of it (20 x 30 px boxes, apart),
+def _first_output_frames(
+    config: TrackerConfig, neighbour_dx: float, neighbour_conf: float, fps: float = 5.0
+) -> dict[int, int]:
+    """At ``fps``: a vehicle moving right and a second one ``neighbour_dx`` px ahead of it (20 x 30 px boxes, apart),
     detected at confidence 0.9 and ``neighbour_conf``; the frame each track id is first output in."""
     tracker, first = Tracker(config), {}
     for i in range(12):
         x = 50 + 4 * i
         boxes = [_box(x, 200, w=20.0), _box(x + neighbour_dx, 200, w=20.0)]
         dets = Detections.from_arrays(boxes, [0.9, neighbour_conf], [0, 0])
-        for track_id in tracker.update(dets, i, i / 5.0).track_id.tolist():
+        for track_id in tracker.update(dets, i, i / fps).track_id.tolist():
             first.setdefault(track_id, i)
     return first
 
@@ -83,6 +85,9 @@ def test_a_young_track_in_a_crowd_needs_more_hits_before_it_is_confirmed():
     assert lifecycle.crowded_n_init > lifecycle.n_init
     # 25 px apart with 30 px high boxes: each detection crowds the other, so both wait for crowded_n_init hits
     assert sorted(_first_output_frames(COUNTING, 25.0, 0.9).values()) == [lifecycle.crowded_n_init - 1] * 2
+    # at 10 fps too, where those hits take longer than confirm_s (KITTI's false tracks, docs/count-errors.md)
+    assert lifecycle.confirm_s is not None and (lifecycle.crowded_n_init - 1) / 10.0 > lifecycle.confirm_s
+    assert sorted(_first_output_frames(COUNTING, 25.0, 0.9, 10.0).values()) == [lifecycle.crowded_n_init - 1] * 2
     # 60 px apart (2 heights): not crowded, confirmed after n_init hits as before
     assert sorted(_first_output_frames(COUNTING, 60.0, 0.9).values()) == [lifecycle.n_init - 1] * 2
     # a neighbour below min_conf could start no track: it crowds nobody (it only continues tracks itself)
@@ -98,6 +103,16 @@ def test_a_two_frame_miss_does_not_split_a_track_at_5_fps():
     points, summary = _run(unrefined, frames, 5.0)
     assert summary.track_id.tolist() == [1]
     assert len(points) == len(frames) - 2
+
+
+def test_a_young_track_dies_at_a_missed_frame_at_10_fps_but_outlives_a_flicker_at_30_fps():
+    # a box missing every third frame for 3 s: at 10 fps each miss leaves it unseen 0.1 s, longer than
+    # tentative_max_gap_s, so no run of hits lasts confirm_s (a false box on KITTI, docs/count-errors.md); at 30 fps
+    # a miss is 0.033 s of flicker and the vehicle is confirmed as one track
+    assert 1 / 30 < COUNTING.lifecycle.tentative_max_gap_s < 1 / 10
+    for fps, tracks in ((10.0, []), (30.0, [1])):
+        frames = _moving(fps, 3.0, 60.0, missing=set(range(2, int(3 * fps), 3)))
+        assert _run(COUNTING, frames, fps)[1].track_id.tolist() == tracks
 
 
 def _receding(n: int) -> list[list[list[float]]]:
