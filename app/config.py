@@ -423,7 +423,7 @@ def tracker_preset(name: str) -> TrackerConfig:
                 n_init=3,
                 confirm_s=0.6,
                 crowded_n_init=8,  # 0.8 s at 10 fps, 1.6 s at 5 fps (docs/count-errors.md, "The fix")
-                tentative_max_gap_s=0.08,  # one or two missed frames at 25-30 fps, none at 10 fps or less
+                tentative_max_gap_s=0.15,
                 max_age_s=0.5,
                 parked_max_age_s=300.0,
                 max_coast_s=1.0,

@@ -57,10 +57,12 @@ from app.classify.features import (  # noqa: E402
     fit_linear_head,
 )  # fmt: skip
 from app.cli import main  # noqa: E402
+from app.common.motfile import read_mot  # noqa: E402
 from app.detect.weights_file import read_weights  # noqa: E402
 from app.store import labels as label_store  # noqa: E402
 from app.store import results  # noqa: E402
 from app.store.database import Database  # noqa: E402
+from app.values import TrackPoints  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 SHARED = ROOT.parent / "shared" / "data"
@@ -69,6 +71,8 @@ CLIPS = ("vehicle_detection_haarcascades/video1.avi", "vehicle_detection_haarcas
 LABELS = ROOT / "tests" / "data" / "real_class_labels.csv"
 SCORED = ("car", "bus", "truck", "van")
 HEAVY = ("bus", "truck", "van")
+MATCH_REACH_S = 1.0
+"""How far (seconds) a label is followed along its vehicle's det-file boxes to reach the vehicle's stored track."""
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -113,13 +117,14 @@ def matched_tracks(database: Path) -> tuple[TrackCrops, list[str], list[str], np
     for name, video in videos.items():
         points = db.run(results.read_track_points, video["video_id"])
         summary = db.run(results.read_track_summary, video["video_id"])
+        boxes = _det_boxes(Path(video["path"]))
+        reach = int(round(MATCH_REACH_S * video["fps"]))
         label_of: dict[int, str] = {}
         for row in (r for r in rows if r["video"] == name and r["class"] in SCORED):
-            at = np.flatnonzero(points.frame == int(row["frame"]))
             box = np.array([float(row[k]) for k in ("x1", "y1", "x2", "y2")])
-            overlap = _iou(box, points.xyxy[at]) if len(at) else np.zeros(0)
-            if len(at) and overlap.max() >= 0.5:
-                label_of[int(points.track_id[at[overlap.argmax()]])] = row["class"]
+            track = _labelled_track(points, boxes, int(row["frame"]), box, reach)
+            if track is not None:
+                label_of[track] = row["class"]
         frame_size = (video["width"], video["height"])
         crops = video_track_crops(Path(video["path"]), video["video_id"], points, frame_size, FEATURE_INPUT_SIZE,
                                   track_ids=np.array(sorted(label_of)), margin=FEATURE_MARGIN)  # fmt: skip
@@ -129,6 +134,37 @@ def matched_tracks(database: Path) -> tuple[TrackCrops, list[str], list[str], np
             clips.append(name)
             detector.append(int(summary.cls[np.searchsorted(summary.track_id, track_id)]))
     return TrackCrops.concatenate(parts, FEATURE_INPUT_SIZE), labels, clips, np.array(detector, np.int64)
+
+
+def _det_boxes(video: Path) -> dict[int, np.ndarray]:
+    """The reference det file's boxes of ``video`` per 0-based frame, (M, 4) x1 y1 x2 y2."""
+    source = video.resolve()  # the shared clip, beside its det file
+    rows = read_mot(source.with_name(f"{source.stem}.yolov5n.det.txt"))
+    frames = rows.frame - 1
+    return {int(f): rows.xyxy[frames == f] for f in np.unique(frames)}
+
+
+def _labelled_track(
+    points: TrackPoints, boxes: dict[int, np.ndarray], frame: int, box: np.ndarray, reach: int
+) -> int | None:
+    """The stored track of the vehicle labelled with ``box`` at ``frame``: the track whose point at that frame
+    overlaps it most (IoU >= 0.5); where no point does (the track starts or ends a few frames off, as a tracker
+    change can make it), the vehicle's det-file boxes are followed frame by frame (each the box overlapping the
+    last most, IoU >= 0.5), forward and back, for up to ``reach`` frames, and the first stored point that
+    overlaps one of them names the track."""
+    for step in (1, -1):
+        current = box
+        for offset in range(reach + 1):
+            at = np.flatnonzero(points.frame == frame + step * offset)
+            overlap = _iou(current, points.xyxy[at]) if len(at) else np.zeros(0)
+            if len(at) and overlap.max() >= 0.5:
+                return int(points.track_id[at[overlap.argmax()]])
+            nearby = boxes.get(frame + step * (offset + 1), np.zeros((0, 4)))
+            follow = _iou(current, nearby) if len(nearby) else np.zeros(0)
+            if not len(nearby) or follow.max() < 0.5:
+                break
+            current = nearby[follow.argmax()]
+    return None
 
 
 def scores(labels: list[str], predicted: list[str]) -> dict:

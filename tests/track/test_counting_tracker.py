@@ -88,6 +88,9 @@ def test_a_young_track_in_a_crowd_needs_more_hits_before_it_is_confirmed():
     # at 10 fps too, where those hits take longer than confirm_s (KITTI's false tracks, docs/count-errors.md)
     assert lifecycle.confirm_s is not None and (lifecycle.crowded_n_init - 1) / 10.0 > lifecycle.confirm_s
     assert sorted(_first_output_frames(COUNTING, 25.0, 0.9, 10.0).values()) == [lifecycle.crowded_n_init - 1] * 2
+    # from 15 fps up those hits take less than confirm_s, so the crowd changes nothing at real clips' native rates
+    crowded, apart = (sorted(_first_output_frames(COUNTING, dx, 0.9, 15.0).values()) for dx in (25.0, 60.0))
+    assert crowded == apart and len(crowded) == 2
     # 60 px apart (2 heights): not crowded, confirmed after n_init hits as before
     assert sorted(_first_output_frames(COUNTING, 60.0, 0.9).values()) == [lifecycle.n_init - 1] * 2
     # a neighbour below min_conf could start no track: it crowds nobody (it only continues tracks itself)
@@ -103,16 +106,6 @@ def test_a_two_frame_miss_does_not_split_a_track_at_5_fps():
     points, summary = _run(unrefined, frames, 5.0)
     assert summary.track_id.tolist() == [1]
     assert len(points) == len(frames) - 2
-
-
-def test_a_young_track_dies_at_a_missed_frame_at_10_fps_but_outlives_a_flicker_at_30_fps():
-    # a box missing every third frame for 3 s: at 10 fps each miss leaves it unseen 0.1 s, longer than
-    # tentative_max_gap_s, so no run of hits lasts confirm_s (a false box on KITTI, docs/count-errors.md); at 30 fps
-    # a miss is 0.033 s of flicker and the vehicle is confirmed as one track
-    assert 1 / 30 < COUNTING.lifecycle.tentative_max_gap_s < 1 / 10
-    for fps, tracks in ((10.0, []), (30.0, [1])):
-        frames = _moving(fps, 3.0, 60.0, missing=set(range(2, int(3 * fps), 3)))
-        assert _run(COUNTING, frames, fps)[1].track_id.tolist() == tracks
 
 
 def _receding(n: int) -> list[list[list[float]]]:

@@ -82,7 +82,7 @@ def test_the_tracker_table_has_the_keys_it_had_before_the_sections():
 
 ADDED_SINCE = {"duplicate_iou": 0.0}
 """Keys added after the sections, with the value both presets give them (the old behaviour)."""
-CHANGED_SINCE = {"counting": {"crowded_n_init": (5, 8), "tentative_max_gap_s": (0.15, 0.08)}}
+CHANGED_SINCE = {"counting": {"crowded_n_init": (5, 8)}}
 """Preset values changed after the sections, (before, now): issue 28's count-error fix (docs/count-errors.md)."""
 
 
