@@ -136,6 +136,7 @@ def process(
 
     from app.errors import ConfigError
     from app.job.driver import process_videos
+    from app.values import VideoStatus
 
     config = job_config(job_file)
     if force:
@@ -159,7 +160,8 @@ def process(
     ]
     lines = [f"{'video':<48} {'status':<11} {'tracks':>6} {'frames':>7} {'wall_s':>8}"]
     for r in rows:
-        counts = (r["tracks"], r["frames"]) if r["status"] == "done" else ("-", "-")  # nothing computed this run
+        done = r["status"] == VideoStatus.DONE
+        counts = (r["tracks"], r["frames"]) if done else ("-", "-")  # nothing computed this run
         lines.append(
             f"{Path(r['video']).name[:48]:<48} {r['status']:<11} {counts[0]:>6} {counts[1]:>7} {r['wall_s']:>8.2f}"
         )

@@ -17,6 +17,7 @@ from sqlalchemy.engine import Connection
 
 from app import TRACK_LABELS, TRAINABLE_LABELS
 from app.store.schema import line_crossings, track_labels, track_points, tracks, videos
+from app.values import VideoStatus
 
 LABEL_FILTERS: tuple[str, ...] = ("all", "unlabelled", "labelled")
 
@@ -79,7 +80,7 @@ def set_label(
 
 def filter_options(connection: Connection) -> dict[str, list[str]]:
     """Values the page's filters offer: ``{"cameras", "classes", "lines"}``, each sorted."""
-    done = videos.c.status == "done"
+    done = videos.c.status == VideoStatus.DONE
     cameras = connection.execute(sa.select(videos.c.camera_id).where(done).distinct()).scalars().all()
     classes = connection.execute(sa.select(tracks.c["class"]).distinct()).scalars().all()
     lines = connection.execute(sa.select(line_crossings.c.line_id).distinct()).scalars().all()
@@ -108,7 +109,7 @@ def track_cards(
     if labelled not in LABEL_FILTERS:
         raise ValueError(f"labelled {labelled!r} must be one of {', '.join(LABEL_FILTERS)}")
     joined = tracks.join(videos, videos.c.video_id == tracks.c.video_id).outerjoin(track_labels, _label_matches())
-    where = [videos.c.status == "done"]
+    where = [videos.c.status == VideoStatus.DONE]
     if camera is not None:
         where.append(videos.c.camera_id == camera)
     if cls is not None:

@@ -17,6 +17,7 @@ from sqlalchemy.engine import Connection
 
 from app.store.schema import track_points, tracks, videos
 from app.store.times import utc_now
+from app.values import VideoStatus
 
 
 @dataclass(frozen=True)
@@ -34,7 +35,7 @@ def _prunable(before: datetime) -> sa.Select:
     """Done videos not pruned yet whose every track ended before ``before`` (naive UTC)."""
     ended = sa.select(tracks.c.video_id).group_by(tracks.c.video_id).having(sa.func.max(tracks.c.last_ts) < before)
     return sa.select(videos.c.video_id).where(
-        videos.c.status == "done", videos.c.points_pruned_at.is_(None), videos.c.video_id.in_(ended)
+        videos.c.status == VideoStatus.DONE, videos.c.points_pruned_at.is_(None), videos.c.video_id.in_(ended)
     )
 
 

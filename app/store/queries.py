@@ -15,8 +15,9 @@ from sqlalchemy.engine import Connection
 from app.store.migrate import current_revision
 from app.store.reviews import counted_crossings
 from app.store.schema import runs, track_points, tracks, videos
+from app.values import VideoStatus
 
-VIDEO_STATUSES: tuple[str, ...] = ("done", "processing", "failed")
+VIDEO_STATUSES: tuple[VideoStatus, ...] = (VideoStatus.DONE, VideoStatus.PROCESSING, VideoStatus.FAILED)
 
 
 def status_summary(connection: Connection, last_runs: int = 5, max_failed: int = 20) -> dict[str, Any]:
@@ -31,7 +32,7 @@ def status_summary(connection: Connection, last_runs: int = 5, max_failed: int =
     failed = (
         connection.execute(
             sa.select(videos.c.video_id, videos.c.path, videos.c.error, videos.c.processed_at)
-            .where(videos.c.status == "failed")
+            .where(videos.c.status == VideoStatus.FAILED)
             .order_by(videos.c.processed_at.desc().nulls_last(), videos.c.path)
             .limit(max_failed)
         )
@@ -41,7 +42,7 @@ def status_summary(connection: Connection, last_runs: int = 5, max_failed: int =
     processing = (
         connection.execute(
             sa.select(videos.c.video_id, videos.c.path, videos.c.owner_pid, videos.c.owner_host, videos.c.run_id)
-            .where(videos.c.status == "processing")
+            .where(videos.c.status == VideoStatus.PROCESSING)
             .order_by(videos.c.path)
             .limit(max_failed)
         )
@@ -94,7 +95,7 @@ def done_videos(connection: Connection, camera_id: str | None = None) -> list[di
         videos.c.frame_count,
         videos.c.width,
         videos.c.height,
-    ).where(videos.c.status == "done")
+    ).where(videos.c.status == VideoStatus.DONE)
     if camera_id is not None:
         statement = statement.where(videos.c.camera_id == camera_id)
     statement = statement.order_by(videos.c.recorded_at, videos.c.video_id)

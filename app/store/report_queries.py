@@ -26,6 +26,7 @@ from sqlalchemy.engine import Connection
 
 from app.store.reviews import counted_crossings
 from app.store.schema import cameras, line_crossings, track_points, tracks, videos, zone_visits, zones
+from app.values import VideoStatus
 
 Rows = list[dict[str, Any]]
 
@@ -198,7 +199,7 @@ def camera_videos(connection: Connection, camera: str | None = None) -> Rows:
             v.points_pruned_at,
             last_ts.label("last_track_ts"),
         )
-        .where(v.status == "done", _camera_filter(v.camera_id, camera))
+        .where(v.status == VideoStatus.DONE, _camera_filter(v.camera_id, camera))
         .order_by(v.camera_id, v.recorded_at, v.video_id)
     )
     return _fetch(connection, statement)

@@ -22,6 +22,7 @@ from sqlalchemy.engine import Connection
 from app import STORED_CLASS_NAMES, TRAINABLE_LABELS
 from app.store import labels as label_store
 from app.store.schema import crossing_reviews, line_crossings, tracks, videos
+from app.values import VideoStatus
 
 DECISIONS: tuple[str, ...] = ("confirm", "reclass", "not_vehicle", "duplicate")
 """What a person can say about a counted crossing (migration 0007)."""
@@ -59,7 +60,7 @@ def review_filters(connection: Connection) -> dict[str, list[str]]:
     rows = connection.execute(
         sa.select(videos.c.camera_id, line_crossings.c.line_id, line_crossings.c["class"])
         .join_from(line_crossings, videos, videos.c.video_id == line_crossings.c.video_id)
-        .where(videos.c.status == "done")
+        .where(videos.c.status == VideoStatus.DONE)
         .distinct()
     ).all()
     return {
@@ -95,7 +96,7 @@ def crossing_cards(
         .join(tracks, sa.and_(tracks.c.video_id == c.video_id, tracks.c.track_id == c.track_id))
         .outerjoin(crossing_reviews, current_reviews())
     )
-    where = [videos.c.status == "done"]
+    where = [videos.c.status == VideoStatus.DONE]
     if camera is not None:
         where.append(videos.c.camera_id == camera)
     if line is not None:
