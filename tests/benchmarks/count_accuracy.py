@@ -89,10 +89,10 @@ SEQUENCES = ("0000", "0002", "0003", "0004", "0005", "0007", "0009", "0011", "00
 QUICK_SEQUENCES = ("0000", "0002", "0003", "0004", "0017")
 BOXMOT = ("bytetrack", "ocsort", "botsort")
 FRAME_TOLERANCE = 3
+"""How many frames apart a truth and an output crossing may be and still match, at every rate."""
 BORDER_PX = 5
 """A track touches the image's border where its first or last box comes within this many pixels of a side
 (:func:`_touches_border`)."""
-"""How many frames apart a truth and an output crossing may be and still match, at every rate."""
 
 
 VIDEO2_CLIP = SHARED / "videos" / "vehicle_detection_haarcascades" / "video2.avi"
@@ -293,9 +293,7 @@ def counted_under(rule: str, points, summary, lines, anchor: str, size: tuple[in
 
 def _track_bounds(points) -> tuple[np.ndarray, np.ndarray]:
     """First and one-past-last row of each track of ``points`` (sorted by track)."""
-    starts = (
-        np.flatnonzero(np.r_[True, points.track_id[1:] != points.track_id[:-1]]) if len(points) else np.zeros(0, int)
-    )
+    starts = np.unique(points.track_id, return_index=True)[1]
     return starts, np.r_[starts[1:], len(points)].astype(int)
 
 

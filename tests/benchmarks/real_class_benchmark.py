@@ -152,19 +152,26 @@ def _labelled_track(
     change can make it), the vehicle's det-file boxes are followed frame by frame (each the box overlapping the
     last most, IoU >= 0.5), forward and back, for up to ``reach`` frames, and the first stored point that
     overlaps one of them names the track."""
+    found = _point_track(points, frame, box)
     for step in (1, -1):
         current = box
-        for offset in range(reach + 1):
-            at = np.flatnonzero(points.frame == frame + step * offset)
-            overlap = _iou(current, points.xyxy[at]) if len(at) else np.zeros(0)
-            if len(at) and overlap.max() >= 0.5:
-                return int(points.track_id[at[overlap.argmax()]])
-            nearby = boxes.get(frame + step * (offset + 1), np.zeros((0, 4)))
+        for offset in range(1, reach + 1):
+            if found is not None:
+                return found
+            nearby = boxes.get(frame + step * offset, np.zeros((0, 4)))
             follow = _iou(current, nearby) if len(nearby) else np.zeros(0)
             if not len(nearby) or follow.max() < 0.5:
                 break
             current = nearby[follow.argmax()]
-    return None
+            found = _point_track(points, frame + step * offset, current)
+    return found
+
+
+def _point_track(points: TrackPoints, frame: int, box: np.ndarray) -> int | None:
+    """The track whose point at ``frame`` overlaps ``box`` most, if by IoU >= 0.5."""
+    at = np.flatnonzero(points.frame == frame)
+    overlap = _iou(box, points.xyxy[at]) if len(at) else np.zeros(0)
+    return int(points.track_id[at[overlap.argmax()]]) if len(at) and overlap.max() >= 0.5 else None
 
 
 def scores(labels: list[str], predicted: list[str]) -> dict:
