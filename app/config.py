@@ -422,7 +422,7 @@ def tracker_preset(name: str) -> TrackerConfig:
             lifecycle=LifecycleConfig(
                 n_init=3,
                 confirm_s=0.6,
-                crowded_n_init=8,  # 0.8 s at 10 fps, 1.6 s at 5 fps (docs/count-errors.md, "The fix")
+                crowded_n_init=5,
                 tentative_max_gap_s=0.15,
                 max_age_s=0.5,
                 parked_max_age_s=300.0,

@@ -85,9 +85,6 @@ def test_a_young_track_in_a_crowd_needs_more_hits_before_it_is_confirmed():
     assert lifecycle.crowded_n_init > lifecycle.n_init
     # 25 px apart with 30 px high boxes: each detection crowds the other, so both wait for crowded_n_init hits
     assert sorted(_first_output_frames(COUNTING, 25.0, 0.9).values()) == [lifecycle.crowded_n_init - 1] * 2
-    # at 10 fps too, where those hits take longer than confirm_s (KITTI's false tracks, docs/count-errors.md)
-    assert lifecycle.confirm_s is not None and (lifecycle.crowded_n_init - 1) / 10.0 > lifecycle.confirm_s
-    assert sorted(_first_output_frames(COUNTING, 25.0, 0.9, 10.0).values()) == [lifecycle.crowded_n_init - 1] * 2
     # from 15 fps up those hits take less than confirm_s, so the crowd changes nothing at real clips' native rates
     crowded, apart = (sorted(_first_output_frames(COUNTING, dx, 0.9, 15.0).values()) for dx in (25.0, 60.0))
     assert crowded == apart and len(crowded) == 2

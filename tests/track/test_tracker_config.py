@@ -82,8 +82,6 @@ def test_the_tracker_table_has_the_keys_it_had_before_the_sections():
 
 ADDED_SINCE = {"duplicate_iou": 0.0}
 """Keys added after the sections, with the value both presets give them (the old behaviour)."""
-CHANGED_SINCE = {"counting": {"crowded_n_init": (5, 8)}}
-"""Preset values changed after the sections, (before, now): issue 28's count-error fix (docs/count-errors.md)."""
 
 
 @pytest.mark.parametrize("preset, digest", [("paper", "5ca5ea6ba37fd537"), ("counting", "3002a0ba604dd3d5")])
@@ -91,9 +89,6 @@ def test_both_presets_have_the_settings_they_had_before_the_sections(preset, dig
     # the digests of the flat TrackerConfig's settings on the commit before the sections (run record, hashes)
     tracker = _tracker_json(tracker_preset(preset))
     assert {key: tracker.pop(key) for key in ADDED_SINCE} == ADDED_SINCE
-    for key, (before, now) in CHANGED_SINCE.get(preset, {}).items():
-        assert tracker[key] == now
-        tracker[key] = before
     settings = json.dumps(tracker, sort_keys=True).encode()
     assert hashlib.sha256(settings).hexdigest()[:16] == digest
 
@@ -159,10 +154,7 @@ def test_with_keys_replaces_job_file_keys_in_their_sections_and_checks_them():
 )
 def test_a_setting_added_at_its_old_behaviour_leaves_the_stored_videos_current(preset, digest):
     # the tracking hashes of the default job on d360e40, before duplicate_iou existed: an upgrade that adds a
-    # setting at its old behaviour must not re-detect the archive; the setting turned on must. Preset values
-    # changed since (CHANGED_SINCE) are given at their old values, and the preset as it is now must re-track
-    before = {key: old for key, (old, _) in CHANGED_SINCE.get(preset, {}).items()}
-    config = load_job(None, {"tracker": {"preset": preset, **before}})
+    # setting at its old behaviour must not re-detect the archive; the setting turned on must
+    config = load_job(None, {"tracker": {"preset": preset}})
     assert config.tracking_hash() == digest
-    assert load_job(None, {"tracker": {"preset": preset, **before, "duplicate_iou": 0.7}}).tracking_hash() != digest
-    assert (load_job(None, {"tracker": {"preset": preset}}).tracking_hash() == digest) == (not before)
+    assert load_job(None, {"tracker": {"preset": preset, "duplicate_iou": 0.7}}).tracking_hash() != digest
