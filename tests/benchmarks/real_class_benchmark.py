@@ -1,18 +1,20 @@
-"""Issue 27's class benchmark on real footage: vans, trucks and buses on the four labelled shared clips,
+"""Issue 27's class benchmark on real footage: vans, trucks and buses on the five labelled shared clips,
 leave-one-clip-out.
 
-    python tests/benchmarks/real_class_benchmark.py --out /tmp/realclass            # about 3 CPU minutes
+    python tests/benchmarks/real_class_benchmark.py --out /tmp/realclass            # about 5 CPU minutes
     python tests/benchmarks/real_class_benchmark.py --out /tmp/realclass --json
 
 1. The clips (``../shared/data/videos``: haarcascades video1.avi and video2.avi, bgslibrary video03.avi,
    saoyan test.mp4) are processed with the reference yolov5n COCO detections shipped beside them (the same
-   boxes the official weights give, without running the network here) into ``OUT/real.duckdb``.
+   boxes the official weights give, without running the network here) into ``OUT/real.duckdb``; so is CDnet's
+   highway (``../shared/data/cdnet-highway``, 1,700 JPEG frames), made once into a lossless video under ``OUT``
+   and detected there with the official weights at the det files' settings (:data:`FRAME_CLIPS`).
 2. Each row of ``tests/data/real_class_labels.csv`` (a box at a frame, labelled by eye; see docs/classifier.md)
    is matched to the stored track whose point at that frame overlaps it most (IoU >= 0.5), so the labels survive
    tracker changes. Rows labelled ``other`` (unsure, two vehicles in one box) are not scored.
 3. Every track's crops are cut once (8 per track, 128 px letterboxes with 10 % context) and their features
    computed once with the official yolov5n (``--weights``), as ``classify train --features`` does.
-4. Scored per labelled track, leave-one-clip-out (the classifier is fitted on the other three clips' labels,
+4. Scored per labelled track, leave-one-clip-out (the classifier is fitted on the other four clips' labels,
    classes with at least ``--min-tracks`` of them, and never sees the clip it is scored on):
    - ``coco``: the detector's class (the track's vote over its detections);
    - ``van-from-truck``: the same with truck counted as van (``--van-from truck``);
@@ -21,6 +23,7 @@ leave-one-clip-out.
    - ``features_no_bus_size``: the same without that rule (a detector's "bus" the classifier never learnt stays).
    Per-class precision and recall, and ``heavy_false``: labelled vehicles counted in a heavy class (bus, truck,
    van) that is not their own. Issue 27's bars: van recall >= 0.7, car recall >= 0.97, heavy_false <= 1.
+   ``issue_clips``: ``coco`` and ``features`` scored on the issue's four clips only (highway still trains).
 5. The learning curve: the classifier fitted on at most 5, 10, 20 or all labelled tracks of each class of the
    other clips (a review shows the few heavy vehicles first, so a reviewer's first labels cover every class),
    ``--draws`` random draws each, mean scores; and the classifier at a few other ``--min-tracks`` and
@@ -36,6 +39,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+import cv2
 import numpy as np
 from click.testing import CliRunner
 
@@ -58,6 +62,9 @@ from app.classify.features import (  # noqa: E402
 )  # fmt: skip
 from app.cli import main  # noqa: E402
 from app.common.motfile import read_mot  # noqa: E402
+from app.config import DetectorConfig  # noqa: E402
+from app.detect.detector import load_detector  # noqa: E402
+from app.detect.source import detect_source  # noqa: E402
 from app.detect.weights_file import read_weights  # noqa: E402
 from app.store import labels as label_store  # noqa: E402
 from app.store import results  # noqa: E402
@@ -68,6 +75,11 @@ ROOT = Path(__file__).resolve().parents[2]
 SHARED = ROOT.parent / "shared" / "data"
 CLIPS = ("vehicle_detection_haarcascades/video1.avi", "vehicle_detection_haarcascades/video2.avi",
          "bgslibrary/video03.avi", "saoyan_vehiclecounting/test.mp4")  # fmt: skip
+FRAME_CLIPS = {"highway.avi": ("cdnet-highway/highway/input", 30.0)}
+"""Labelled clips shared as image sequences without a det file: written to a lossless video (FFV1) under
+``OUT`` at the given frame rate (CDnet states none; it only scales the tracker's time settings) and detected
+there with ``--weights`` at the reference det files' settings, beside which it is named the same way."""
+REFERENCE_DETECTOR = DetectorConfig(conf_threshold=0.25, iou_threshold=0.45, img_size=640, backend="torch")
 LABELS = ROOT / "tests" / "data" / "real_class_labels.csv"
 SCORED = ("car", "bus", "truck", "van")
 HEAVY = ("bus", "truck", "van")
@@ -84,13 +96,12 @@ def _iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return inter / np.maximum(area(a) + area(b) - inter, 1e-9)
 
 
-def process(out: Path) -> Path:
+def process(out: Path, weights: Path) -> Path:
     """The clips, tracked from their reference detections, in ``out/real.duckdb``."""
     videos, dets = out / "videos", out / "dets"
     for folder in (videos, dets):
         folder.mkdir(parents=True, exist_ok=True)
-    for clip in CLIPS:
-        source = SHARED / "videos" / clip
+    for source in [SHARED / "videos" / clip for clip in CLIPS] + _frame_clips(out / "built", weights):
         for link, target in (
             (videos / source.name, source),
             (dets / f"{source.stem}.det.txt", source.with_name(f"{source.stem}.yolov5n.det.txt")),
@@ -104,6 +115,26 @@ def process(out: Path) -> Path:
     if result.exit_code != 0:
         raise SystemExit(f"process failed:\n{result.output}")
     return database
+
+
+def _frame_clips(folder: Path, weights: Path) -> list[Path]:
+    """:data:`FRAME_CLIPS` as videos in ``folder``, each with its det file beside it (made once)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    made = []
+    for name, (frames, fps) in FRAME_CLIPS.items():
+        video = folder / name
+        det_file = video.with_name(f"{video.stem}.yolov5n.det.txt")
+        if not det_file.exists():
+            images = sorted((SHARED / frames).glob("*.jpg"))
+            first = cv2.imread(str(images[0]))
+            writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"FFV1"), fps, first.shape[1::-1])
+            for image in images:
+                writer.write(cv2.imread(str(image)))
+            writer.release()
+            detected = detect_source(video, load_detector(weights, REFERENCE_DETECTOR), folder / "dets")
+            detected[0].rename(det_file)
+        made.append(video)
+    return made
 
 
 def matched_tracks(database: Path) -> tuple[TrackCrops, list[str], list[str], np.ndarray]:
@@ -226,7 +257,7 @@ def loco(
 
 def run(out: Path, weights: Path, min_tracks: int, min_confidence: float, draws: int) -> dict:
     out.mkdir(parents=True, exist_ok=True)
-    database = process(out)
+    database = process(out, weights)
     crops, labels, clips, detector = matched_tracks(database)
     extractor = DetectorFeatures.from_checkpoint(read_weights(weights))
     features = np.concatenate([crop_features(extractor, crops.crops), crops.size], axis=1)
@@ -248,6 +279,8 @@ def run(out: Path, weights: Path, min_tracks: int, min_confidence: float, draws:
             "car_recall": round(float(np.mean([r["recall"]["car"] for r in runs])), 3),
             "heavy_false": round(float(np.mean([r["heavy_false"] for r in runs])), 2),
         }
+    issue = [i for i, clip in enumerate(clips) if clip in {Path(c).name for c in CLIPS}]
+    on_issue_clips = lambda predicted: scores([labels[i] for i in issue], [predicted[i] for i in issue])  # noqa: E731
     return {
         "labelled_tracks": dict(Counter(labels)),
         "per_clip": {c: dict(Counter(label for label, k in zip(labels, clips) if k == c)) for c in sorted(set(clips))},
@@ -256,6 +289,7 @@ def run(out: Path, weights: Path, min_tracks: int, min_confidence: float, draws:
         "van_from_truck": scores(labels, van_from_truck),
         "features": scores(labels, trained),
         "features_no_bus_size": scores(labels, no_size_rule),
+        "issue_clips": {"coco": on_issue_clips(coco), "features": on_issue_clips(trained)},
         "learning_curve": curve,
         "sensitivity": sensitivity,
         "settings": {"min_tracks": min_tracks, "min_confidence": min_confidence, "draws": draws},
@@ -285,6 +319,11 @@ def main_(argv: list[str] | None = None) -> None:
         print(f"{method:<22}{cells}{r['heavy_false']:>13}")
     for method in ("coco", "van_from_truck", "features"):
         print(f"{method} confusion (label->counted): {result[method]['confusion']}")
+    for method, r in result["issue_clips"].items():
+        print(
+            f"{method} on the issue's four clips only (van recall, car recall, heavy false): "
+            f"{r['recall']['van']}, {r['recall']['car']}, {r['heavy_false']}   {r['confusion']}"
+        )
     print("the feature classifier at other settings (van recall, car recall, heavy false):")
     for name, r in result["sensitivity"].items():
         print(f"  {name}: {r['recall']['van']}, {r['recall']['car']}, {r['heavy_false']}   {r['confusion']}")
