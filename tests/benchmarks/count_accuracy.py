@@ -19,7 +19,8 @@ CPU model, flags, torch kernel capability and load average first. Sections:
    number of ground-truth tracks whose anchor (bottom centre) crosses each line per direction, counted by
    :func:`app.analytics.crossings.line_crossings` on the ground truth (plain crossings: no entry rule, the
    tracks are complete); each tracker's output is counted by the same function with the job's analytics
-   defaults; the error is the sum of |count - truth| over lines and directions.
+   defaults; the error is the sum of |count - truth| over lines and directions, and the ``neutral`` error the
+   same after taking out the crossings of tracks on vehicles the truth ignores (:func:`without_ignored`).
 2. ``saoyan``: ``traffic-job process`` over the shared saoyan clip with the shared YOLOv5n det file
    (``--detections``) and the camera file in ``../shared/data/counts``, at native, 10 and 5 fps, against the
    hand counts there, for both presets and the video2 rows below.
@@ -443,6 +444,18 @@ def count_error(counts: dict, truth: dict) -> int:
     return sum(abs(counts.get(k, 0) - truth.get(k, 0)) for k in set(counts) | set(truth))
 
 
+def without_ignored(counts: dict, errors: list) -> dict:
+    """``counts`` per (line, direction) less the crossings whose track overlaps only vehicles the truth ignores
+    (the ``ignored_vehicle`` extras of ``errors``: KITTI's vans and DontCare regions). The KITTI section's
+    ``neutral`` count error scores these as HOTA scores their boxes, neither right nor wrong; the plain count
+    error counts each as an extra crossing, though a van is a vehicle a counter should count."""
+    out = dict(counts)
+    for error in errors:
+        if error.kind == "extra" and error.cause == "ignored_vehicle":
+            out[(error.line_id, error.direction)] -= 1
+    return out
+
+
 def kitti(quick: bool, which: str = "all") -> dict:
     from app.config import AnalyticsConfig
     from app.evaluate.count_errors import tally
@@ -460,6 +473,7 @@ def kitti(quick: bool, which: str = "all") -> dict:
     for fps, step in ((10, 1), (5, 2)):
         counts: dict[str, list[MotCounts]] = {name: [] for name in trackers}
         errors, seconds = dict.fromkeys(trackers, 0), dict.fromkeys(trackers, 0.0)
+        neutral = dict.fromkeys(trackers, 0)
         causes: dict[str, dict[str, int]] = {name: {} for name in trackers}
         profiles: dict[str, list[tuple[str, bool, float, float]]] = {name: [] for name in trackers}
         rule_errors = {name: dict.fromkeys(COUNT_RULES, 0) for name in trackers}
@@ -508,6 +522,7 @@ def kitti(quick: bool, which: str = "all") -> dict:
                 found = count_lines(points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], AnalyticsConfig().entry_lookback_s)
                 errors[name] += count_error(per_line(found), truth)
                 errors_found = count_errors(gt_points, truth_crossings, points, zones, ignored)
+                neutral[name] += count_error(without_ignored(per_line(found), errors_found), truth)
                 add_causes(causes[name], tally(errors_found))
                 profiles[name] += crossing_profiles(points, found, errors_found, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0])
                 summary = TrackSummary.from_points(points)
@@ -520,6 +535,7 @@ def kitti(quick: bool, which: str = "all") -> dict:
             table[name] = {k: float(summary[k]) for k in ("HOTA", "MOTA", "IDF1", "IDSW")}
             table[name].update(
                 count_error=errors[name],
+                count_error_neutral=neutral[name],
                 truth=truth_total,
                 frames_per_s=n_frames / seconds[name],
                 causes=causes[name],
@@ -535,11 +551,13 @@ def kitti(quick: bool, which: str = "all") -> dict:
 
 
 def format_kitti(title: str, table: dict) -> str:
-    lines = [title, f"{'tracker':<28}{'HOTA':>7}{'MOTA':>7}{'IDF1':>7}{'IDSW':>6}{'count err':>11}{'frames/CPU-s':>13}"]
+    head = f"{'tracker':<28}{'HOTA':>7}{'MOTA':>7}{'IDF1':>7}{'IDSW':>6}{'count err':>11}{'neutral':>9}"
+    lines = [title, f"{head}{'frames/CPU-s':>13}"]
     for name, row in table.items():
         lines.append(
             f"{name:<28}{100 * row['HOTA']:7.1f}{100 * row['MOTA']:7.1f}{100 * row['IDF1']:7.1f}"
-            f"{int(row['IDSW']):6d}{row['count_error']:>6d}/{row['truth']:<4d}{row['frames_per_s']:13.0f}"
+            f"{int(row['IDSW']):6d}{row['count_error']:>6d}/{row['truth']:<4d}{row['count_error_neutral']:>9d}"
+            f"{row['frames_per_s']:13.0f}"
         )
     return "\n".join(lines)
 

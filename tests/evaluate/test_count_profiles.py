@@ -1,6 +1,6 @@
 """``count_accuracy.py``'s profile of the tracks behind counted crossings (which touch the image's border, how long
-they last, how sure their detections are, keyed by each crossing's extra cause), and the counting rules it
-measures beside the job's."""
+they last, how sure their detections are, keyed by each crossing's extra cause), the counting rules it measures
+beside the job's, and the KITTI count error with ignored vehicles neutral."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from app.analytics.crossings import LineCrossings
 from app.evaluate.count_errors import CountError
 from app.values import TrackPoints
-from tests.benchmarks.count_accuracy import BORDER_PX, crossing_profiles
+from tests.benchmarks.count_accuracy import BORDER_PX, count_error, crossing_profiles, without_ignored
 
 
 def _track(track_id: int, xs: list[float], conf: list[float], interpolated: list[bool]) -> TrackPoints:
@@ -68,3 +68,17 @@ def test_the_counting_rules_measured_beside_the_jobs():
     assert tracks("no short track inside") == [1]
     assert set(COUNT_RULES) >= {"the job's rule", "no entry rule", "tracks of >= 10 points", "10 px past the line"}
     assert tracks("tracks of >= 10 points") == [2]  # track 1 has 9
+
+
+def test_the_neutral_count_takes_out_only_crossings_of_ignored_vehicles():
+    counts = {("a", "east"): 3, ("a", "west"): 1, ("b", "east"): 2}
+    truth = {("a", "east"): 1, ("a", "west"): 1, ("b", "east"): 2}
+    errors = [
+        CountError("a", "east", "extra", "ignored_vehicle", -1, 4, 10),  # a van: neither right nor wrong
+        CountError("a", "east", "extra", "false_track", -1, 5, 12),  # still an extra
+        CountError("b", "east", "missed", "untracked", 3, -1, 20),  # a miss changes no count
+    ]
+    neutral = without_ignored(counts, errors)
+    assert neutral == {("a", "east"): 2, ("a", "west"): 1, ("b", "east"): 2}
+    assert count_error(counts, truth) == 2 and count_error(neutral, truth) == 1
+    assert counts[("a", "east")] == 3  # the counts given are left as they were
