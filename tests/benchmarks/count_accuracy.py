@@ -19,8 +19,9 @@ CPU model, flags, torch kernel capability and load average first. Sections:
    number of ground-truth tracks whose anchor (bottom centre) crosses each line per direction, counted by
    :func:`app.analytics.crossings.line_crossings` on the ground truth (plain crossings: no entry rule, the
    tracks are complete); each tracker's output is counted by the same function with the job's analytics
-   defaults; the error is the sum of |count - truth| over lines and directions, and the ``neutral`` error the
-   same after taking out the crossings of tracks on vehicles the truth ignores (:func:`without_ignored`).
+   defaults; the error is the sum of |count - truth| over lines and directions, and ``KITTI rules`` the same
+   without the errors KITTI's own evaluation does not score (:func:`kitti_rules_error`: boxes under 25 px high,
+   predictions inside DontCare regions or on vans).
 2. ``saoyan``: ``traffic-job process`` over the shared saoyan clip with the shared YOLOv5n det file
    (``--detections``) and the camera file in ``../shared/data/counts``, at native, 10 and 5 fps, against the
    hand counts there, for both presets and the video2 rows below.
@@ -94,6 +95,10 @@ FRAME_TOLERANCE = 3
 BORDER_PX = 5
 """A track touches the image's border where its first or last box comes within this many pixels of a side
 (:func:`_touches_border`)."""
+KITTI_MIN_HEIGHT_PX = 25.0
+"""KITTI's own evaluation ignores ground truth and predictions less high than this (:func:`kitti_rules_error`)."""
+KITTI_DONTCARE_IOA = 0.5
+"""... and predictions lying more than this share of their area inside a DontCare region."""
 
 
 VIDEO2_CLIP = SHARED / "videos" / "vehicle_detection_haarcascades" / "video2.avi"
@@ -444,16 +449,48 @@ def count_error(counts: dict, truth: dict) -> int:
     return sum(abs(counts.get(k, 0) - truth.get(k, 0)) for k in set(counts) | set(truth))
 
 
-def without_ignored(counts: dict, errors: list) -> dict:
-    """``counts`` per (line, direction) less the crossings whose track overlaps only vehicles the truth ignores
-    (the ``ignored_vehicle`` extras of ``errors``: KITTI's vans and DontCare regions). The KITTI section's
-    ``neutral`` count error scores these as HOTA scores their boxes, neither right nor wrong; the plain count
-    error counts each as an extra crossing, though a van is a vehicle a counter should count."""
-    out = dict(counts)
+def kitti_rules_error(errors: list, truth_points, points, ignored_points) -> int:
+    """The count error (sum over lines and directions of abs(count - truth)) after taking out the errors that
+    KITTI's own evaluation does not score: a missed crossing whose vehicle's box is under
+    :data:`KITTI_MIN_HEIGHT_PX` high there; an extra one whose track's box is under that height, or lies more
+    than :data:`KITTI_DONTCARE_IOA` of its area inside a DontCare region (``ignored_points`` of track id -1), or
+    that overlaps only vans (the ``ignored_vehicle`` cause). Matched crossings cancel, so per line and direction
+    the count is off by its extras less its misses; with nothing taken out this is the plain count error.
+    (KITTI also ignores truncated and heavily occluded truth boxes, which the readers here do not keep.)"""
+    dontcare = ignored_points.select(ignored_points.track_id == -1)
+    off: dict[tuple[str, str], int] = {}
     for error in errors:
-        if error.kind == "extra" and error.cause == "ignored_vehicle":
-            out[(error.line_id, error.direction)] -= 1
-    return out
+        if error.kind == "missed":
+            if _height_at(truth_points, error.truth_track, error.frame) < KITTI_MIN_HEIGHT_PX:
+                continue
+        elif error.cause == "ignored_vehicle" or _kitti_ignores_prediction(points, error, dontcare):
+            continue
+        key = (error.line_id, error.direction)
+        off[key] = off.get(key, 0) + (1 if error.kind == "extra" else -1)
+    return sum(abs(v) for v in off.values())
+
+
+def _box_at(points, track: int, frame: int) -> np.ndarray:
+    """The box of ``track`` at its point nearest ``frame``."""
+    rows = np.flatnonzero(points.track_id == track)
+    return points.xyxy[rows[np.argmin(np.abs(points.frame[rows] - frame))]]
+
+
+def _height_at(points, track: int, frame: int) -> float:
+    box = _box_at(points, track, frame)
+    return float(box[3] - box[1])
+
+
+def _kitti_ignores_prediction(points, error, dontcare) -> bool:
+    box = _box_at(points, error.track, error.frame)
+    if box[3] - box[1] < KITTI_MIN_HEIGHT_PX:
+        return True
+    regions = dontcare.xyxy[dontcare.frame == error.frame]
+    if not len(regions):
+        return False
+    low, high = np.maximum(box[:2], regions[:, :2]), np.minimum(box[2:], regions[:, 2:])
+    inside = np.prod(np.clip(high - low, 0, None), axis=1) / max(float(np.prod(box[2:] - box[:2])), 1e-9)
+    return bool(inside.max() > KITTI_DONTCARE_IOA)
 
 
 def kitti(quick: bool, which: str = "all") -> dict:
@@ -473,7 +510,7 @@ def kitti(quick: bool, which: str = "all") -> dict:
     for fps, step in ((10, 1), (5, 2)):
         counts: dict[str, list[MotCounts]] = {name: [] for name in trackers}
         errors, seconds = dict.fromkeys(trackers, 0), dict.fromkeys(trackers, 0.0)
-        neutral = dict.fromkeys(trackers, 0)
+        under_kitti_rules = dict.fromkeys(trackers, 0)
         causes: dict[str, dict[str, int]] = {name: {} for name in trackers}
         profiles: dict[str, list[tuple[str, bool, float, float]]] = {name: [] for name in trackers}
         rule_errors = {name: dict.fromkeys(COUNT_RULES, 0) for name in trackers}
@@ -522,7 +559,7 @@ def kitti(quick: bool, which: str = "all") -> dict:
                 found = count_lines(points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], AnalyticsConfig().entry_lookback_s)
                 errors[name] += count_error(per_line(found), truth)
                 errors_found = count_errors(gt_points, truth_crossings, points, zones, ignored)
-                neutral[name] += count_error(without_ignored(per_line(found), errors_found), truth)
+                under_kitti_rules[name] += kitti_rules_error(errors_found, gt_points, points, ignored)
                 add_causes(causes[name], tally(errors_found))
                 profiles[name] += crossing_profiles(points, found, errors_found, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0])
                 summary = TrackSummary.from_points(points)
@@ -535,7 +572,7 @@ def kitti(quick: bool, which: str = "all") -> dict:
             table[name] = {k: float(summary[k]) for k in ("HOTA", "MOTA", "IDF1", "IDSW")}
             table[name].update(
                 count_error=errors[name],
-                count_error_neutral=neutral[name],
+                count_error_kitti_rules=under_kitti_rules[name],
                 truth=truth_total,
                 frames_per_s=n_frames / seconds[name],
                 causes=causes[name],
@@ -551,12 +588,12 @@ def kitti(quick: bool, which: str = "all") -> dict:
 
 
 def format_kitti(title: str, table: dict) -> str:
-    head = f"{'tracker':<28}{'HOTA':>7}{'MOTA':>7}{'IDF1':>7}{'IDSW':>6}{'count err':>11}{'neutral':>9}"
+    head = f"{'tracker':<28}{'HOTA':>7}{'MOTA':>7}{'IDF1':>7}{'IDSW':>6}{'count err':>11}{'KITTI rules':>12}"
     lines = [title, f"{head}{'frames/CPU-s':>13}"]
     for name, row in table.items():
         lines.append(
             f"{name:<28}{100 * row['HOTA']:7.1f}{100 * row['MOTA']:7.1f}{100 * row['IDF1']:7.1f}"
-            f"{int(row['IDSW']):6d}{row['count_error']:>6d}/{row['truth']:<4d}{row['count_error_neutral']:>9d}"
+            f"{int(row['IDSW']):6d}{row['count_error']:>6d}/{row['truth']:<4d}{row['count_error_kitti_rules']:>12d}"
             f"{row['frames_per_s']:13.0f}"
         )
     return "\n".join(lines)

@@ -1,6 +1,6 @@
 """``count_accuracy.py``'s profile of the tracks behind counted crossings (which touch the image's border, how long
 they last, how sure their detections are, keyed by each crossing's extra cause), the counting rules it measures
-beside the job's, and the KITTI count error with ignored vehicles neutral."""
+beside the job's, and the KITTI count error without what KITTI's own evaluation ignores."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from app.analytics.crossings import LineCrossings
 from app.evaluate.count_errors import CountError
 from app.values import TrackPoints
-from tests.benchmarks.count_accuracy import BORDER_PX, count_error, crossing_profiles, without_ignored
+from tests.benchmarks.count_accuracy import BORDER_PX, count_error, crossing_profiles, kitti_rules_error
 
 
 def _track(track_id: int, xs: list[float], conf: list[float], interpolated: list[bool]) -> TrackPoints:
@@ -70,15 +70,39 @@ def test_the_counting_rules_measured_beside_the_jobs():
     assert tracks("tracks of >= 10 points") == [2]  # track 1 has 9
 
 
-def test_the_neutral_count_takes_out_only_crossings_of_ignored_vehicles():
-    counts = {("a", "east"): 3, ("a", "west"): 1, ("b", "east"): 2}
-    truth = {("a", "east"): 1, ("a", "west"): 1, ("b", "east"): 2}
+def _boxes(track_id: int, frames: list[int], height: float, x: float = 100.0) -> TrackPoints:
+    n = len(frames)
+    xyxy = np.array([[x, 100.0, x + 40.0, 100.0 + height]] * n, np.float32)
+    return TrackPoints(
+        np.full(n, track_id, np.int64), np.array(frames, np.int64), np.array(frames) / 10.0, xyxy,
+        np.ones(n, np.float32), np.zeros(n, np.int64),
+    )  # fmt: skip
+
+
+def test_kitti_rules_leave_out_what_kitti_ignores_and_nothing_else():
+    truth = TrackPoints.concatenate([_boxes(1, [10, 11], 30.0), _boxes(2, [20, 21], 20.0)])  # car 2 is 20 px high
+    points = TrackPoints.concatenate([
+        _boxes(5, [30, 31], 40.0), _boxes(6, [40, 41], 15.0), _boxes(7, [50, 51], 40.0, x=300.0),
+        _boxes(8, [60, 61], 40.0), _boxes(9, [70, 71], 40.0),
+    ])  # fmt: skip
+    dontcare = _boxes(-1, [50], 60.0, x=290.0)  # holds track 7's box at frame 50
     errors = [
-        CountError("a", "east", "extra", "ignored_vehicle", -1, 4, 10),  # a van: neither right nor wrong
-        CountError("a", "east", "extra", "false_track", -1, 5, 12),  # still an extra
-        CountError("b", "east", "missed", "untracked", 3, -1, 20),  # a miss changes no count
+        CountError("a", "east", "missed", "untracked", 1, -1, 10),  # counts
+        CountError("a", "east", "missed", "untracked", 2, -1, 20),  # under 25 px: KITTI ignores it
+        CountError("a", "east", "extra", "false_track", -1, 5, 30),  # counts, but cancels a miss of a/east
+        CountError("a", "west", "extra", "false_track", -1, 6, 40),  # under 25 px
+        CountError("a", "west", "extra", "false_track", -1, 7, 50),  # inside a DontCare region
+        CountError("b", "east", "extra", "ignored_vehicle", -1, 8, 60),  # on a van
+        CountError("b", "east", "extra", "not_in_truth", 1, 9, 70),  # counts
     ]
-    neutral = without_ignored(counts, errors)
-    assert neutral == {("a", "east"): 2, ("a", "west"): 1, ("b", "east"): 2}
-    assert count_error(counts, truth) == 2 and count_error(neutral, truth) == 1
-    assert counts[("a", "east")] == 3  # the counts given are left as they were
+    assert kitti_rules_error(errors, truth, points, dontcare) == 1  # b/east +1; a/east -1 +1 = 0
+    # with nothing to leave out it is the plain count error: per line and direction, extras less misses
+    kept = [
+        CountError("a", "east", "missed", "untracked", 1, -1, 10),
+        CountError("a", "west", "extra", "false_track", -1, 5, 30),
+        CountError("a", "west", "extra", "left_vehicle", 1, 9, 70),
+        CountError("b", "east", "extra", "fragment", 1, 8, 60),
+    ]
+    truth_counts = {("a", "east"): 2, ("a", "west"): 1, ("b", "east"): 0}
+    counts = {("a", "east"): 1, ("a", "west"): 3, ("b", "east"): 1}
+    assert kitti_rules_error(kept, truth, points, dontcare) == count_error(counts, truth_counts) == 4
