@@ -3,7 +3,9 @@
 Two kinds, both format version 2 (version 1, the CNN alone, is still read): ``cnn``, the small network trained
 from scratch on the crops (:mod:`app.classify.network`); ``detector-features``, a detector's weights (the
 COCO-trained yolov5n a user imported) with a linear head on its features (:mod:`app.classify.features`). The
-detector travels inside the file, so applying it needs nothing else.
+detector travels inside the file, so applying it needs nothing else. The head's width says which features it
+learnt: class scores, size residuals and the detector's calls, or (files saved before the calls were features)
+the first two only; both are applied as they were trained.
 
 A plain dict of tensors, strings, numbers and lists, written atomically and read with ``torch.load(weights_only
 =True)`` through :mod:`app.common.checkpoint_io`, as the detector and embedder checkpoints are, so loading never
@@ -20,7 +22,7 @@ import numpy as np
 import torch
 
 from app import TRAINABLE_LABELS
-from app.classify.features import SIZE_FEATURES, DetectorFeatures, LinearHead
+from app.classify.features import CALL_FEATURES, SIZE_FEATURES, DetectorFeatures, LinearHead
 from app.classify.network import TypeNet
 from app.common.checkpoint_io import format_payload, load_format_checkpoint, save_plain_checkpoint
 from app.detect.checkpoint import DetectorCheckpoint, checkpoint_payload, parse_checkpoint
@@ -103,9 +105,10 @@ def read_type_checkpoint(path: Path) -> TypeClassifierCheckpoint:
     if head is not None and detector is not None:
         d = len(detector.class_names) + SIZE_FEATURES
         shapes = [a.shape for a in (head.mean, head.scale, head.weight, head.bias)]
-        if shapes != [(d,), (d,), (d, len(checkpoint.classes)), (len(checkpoint.classes),)]:
-            raise WeightsError(f"{path}: type classifier head shapes {shapes} do not fit {d} features and "
-                               f"{len(checkpoint.classes)} classes")  # fmt: skip
+        c = len(checkpoint.classes)
+        if not any(shapes == [(n,), (n,), (n, c), (c,)] for n in (d, d + CALL_FEATURES)):
+            raise WeightsError(f"{path}: type classifier head shapes {shapes} do not fit {d + CALL_FEATURES} "
+                               f"features (or {d}, from before the detector's calls) and {c} classes")  # fmt: skip
     return checkpoint
 
 

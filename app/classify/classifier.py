@@ -28,7 +28,16 @@ import torch
 from app import CLASS_NAMES
 from app.classify.checkpoint import TypeClassifierCheckpoint, build_type_model, read_type_checkpoint
 from app.classify.crops import pick_points, track_crops
-from app.classify.features import MIN_FIT_BOXES, DetectorFeatures, LinearHead, crop_features, size_residuals
+from app.classify.features import (
+    CALL_FEATURES,
+    MIN_FIT_BOXES,
+    SIZE_FEATURES,
+    DetectorFeatures,
+    LinearHead,
+    crop_features,
+    detector_calls,
+    size_residuals,
+)
 from app.classify.network import TypeNet
 from app.reid.crops import crops_to_tensor
 from app.reid.embedder import torch_threads
@@ -50,24 +59,30 @@ A van (the class includes minibuses) seen end-on is at most about 2 times a car,
 class TrackCrops:
     """Crops of many tracks: crops (N, S, S, 3) uint8 BGR letterboxes, track (N,) int64 index into ``keys``,
     keys: ((video_id, track_id), ...) of the tracks, in order; size: (N, 2) float32 log width and height of each
-    crop's box against its video's perspective (:func:`app.classify.features.size_residuals`), None if unknown."""
+    crop's box against its video's perspective (:func:`app.classify.features.size_residuals`), None if unknown;
+    calls: (N, 2) float32 the detector's calls over each crop's track (:func:`app.classify.features.detector_calls`),
+    None if unknown."""
 
     crops: np.ndarray
     track: np.ndarray
     keys: tuple[tuple[int, int], ...]
     size: np.ndarray | None = None
+    calls: np.ndarray | None = None
 
     @classmethod
     def concatenate(cls, parts: list[TrackCrops], size: int) -> TrackCrops:
         if not parts:
-            return cls(np.zeros((0, size, size, 3), np.uint8), np.zeros(0, np.int64), (), np.zeros((0, 2), np.float32))
+            empty = np.zeros((0, 2), np.float32)
+            return cls(np.zeros((0, size, size, 3), np.uint8), np.zeros(0, np.int64), (), empty, empty)
         offsets = np.cumsum([0] + [len(p.keys) for p in parts[:-1]])
         sizes = None if any(p.size is None for p in parts) else np.concatenate([p.size for p in parts])
+        calls = None if any(p.calls is None for p in parts) else np.concatenate([p.calls for p in parts])
         return cls(
             np.concatenate([p.crops for p in parts]),
             np.concatenate([p.track + o for p, o in zip(parts, offsets)]),
             tuple(k for p in parts for k in p.keys),
             sizes,
+            calls,
         )
 
 
@@ -86,7 +101,8 @@ def video_track_crops(
     points: the video's track points (sorted by track, then frame); frame_size: (width, height) of the video;
     margin: context around each box (share of its size, each side). Interpolated points (no detection behind
     them) are never cut. Tracks keep their order in ``points``; a track none of whose crops could be read is
-    left out. The size residuals are fitted to every detected point of the video.
+    left out. The size residuals are fitted to every detected point of the video; the detector's calls are
+    counted over every detected point of the track.
     """
     detected = ~np.asarray(points.interpolated, bool)
     usable = detected.copy()
@@ -95,12 +111,13 @@ def video_track_crops(
     ids, starts = np.unique(points.track_id[usable], return_index=True)
     rows_all = np.flatnonzero(usable)
     bounds = np.append(starts, len(rows_all))
-    chosen, owner = [], []
+    chosen, owner, calls = [], [], []
     for i in range(len(ids)):
         rows = rows_all[bounds[i] : bounds[i + 1]]
         picked = rows[pick_points(points.xyxy[rows], points.conf[rows], per_track, frame_size)]
         chosen.append(picked)
         owner.append(np.full(len(picked), i, np.int64))
+        calls.append(detector_calls(points.cls[rows]))
     if not chosen:
         return TrackCrops.concatenate([], size)
     rows = np.concatenate(chosen)
@@ -109,7 +126,7 @@ def video_track_crops(
     present, track = np.unique(owner_kept, return_inverse=True)
     keys = tuple((int(video_id), int(ids[i])) for i in present)
     sizes = size_residuals(points.xyxy[detected], points.xyxy[rows[kept]], frame_size)
-    return TrackCrops(crops, track.astype(np.int64), keys, sizes)
+    return TrackCrops(crops, track.astype(np.int64), keys, sizes, np.array(calls, np.float32)[owner_kept])
 
 
 def median_vote(probabilities: np.ndarray, track: np.ndarray, n_tracks: int) -> np.ndarray:
@@ -160,6 +177,10 @@ def track_areas(crops: TrackCrops) -> np.ndarray:
     return areas
 
 
+def _or_zeros(values: np.ndarray | None, n: int, width: int) -> np.ndarray:
+    return np.zeros((n, width), np.float32) if values is None else np.asarray(values, np.float32)
+
+
 def _track_rows(track: np.ndarray) -> Iterator[tuple[int, np.ndarray]]:
     """(track index, its rows) for every track index present in ``track`` (N,), the rows in their order."""
     order = np.argsort(track, kind="stable")
@@ -199,16 +220,22 @@ class TypeClassifier:
         model = build_type_model(checkpoint, path)
         return cls(model, checkpoint.classes, checkpoint.input_size, head=checkpoint.head, margin=checkpoint.margin)
 
-    def crop_probabilities(self, crops: np.ndarray, size: np.ndarray | None = None, batch: int = 256) -> np.ndarray:
+    def crop_probabilities(
+        self, crops: np.ndarray, size: np.ndarray | None = None, calls: np.ndarray | None = None, batch: int = 256
+    ) -> np.ndarray:
         """(N, S, S, 3) uint8 BGR letterboxes -> (N, C) softmax probabilities in ``classes`` order.
 
-        size: (N, 2) size residuals of the crops' boxes (:class:`TrackCrops`), used by a feature classifier
-        (zeros, the typical vehicle's size, where None)."""
+        size, calls: (N, 2) size residuals of the crops' boxes and the detector's calls over their tracks
+        (:class:`TrackCrops`), used by a feature classifier (zeros where None: the typical vehicle's size, never
+        called truck or bus). A head saved before the calls were features (82 inputs for a COCO detector) gets
+        the class scores and size only."""
         if isinstance(self.model, DetectorFeatures) and self.head is not None:
             with torch_threads(self.threads):
                 features = crop_features(self.model, crops)
-            size = np.zeros((len(crops), 2), np.float32) if size is None else np.asarray(size, np.float32)
-            return self.head.probabilities(np.concatenate([features, size], axis=1)).astype(np.float32)
+            parts = [features, _or_zeros(size, len(crops), SIZE_FEATURES)]
+            if self.head.mean.shape[0] == features.shape[1] + SIZE_FEATURES + CALL_FEATURES:
+                parts.append(_or_zeros(calls, len(crops), CALL_FEATURES))
+            return self.head.probabilities(np.concatenate(parts, axis=1)).astype(np.float32)
         out = [np.zeros((0, len(self.classes)), np.float32)]
         with torch.inference_mode(), torch_threads(self.threads):
             for start in range(0, len(crops), batch):
@@ -218,7 +245,8 @@ class TypeClassifier:
 
     def track_probabilities(self, crops: TrackCrops) -> np.ndarray:
         """(len(crops.keys), C) vote of each track's crops."""
-        return median_vote(self.crop_probabilities(crops.crops, crops.size), crops.track, len(crops.keys))
+        probabilities = self.crop_probabilities(crops.crops, crops.size, crops.calls)
+        return median_vote(probabilities, crops.track, len(crops.keys))
 
     def decide(
         self,

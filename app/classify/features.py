@@ -1,8 +1,8 @@
 """Features for the type classifier that already know real vehicles: the detector's own COCO-trained class scores
 over each crop, and the box's size against the camera's perspective.
 
-Measured on the four labelled real clips, leave-one-clip-out (``tests/benchmarks/real_class_benchmark.py``,
-``docs/classifier.md``): a logistic regression on these 82 numbers per crop found more of the vans than the
+Measured on the labelled real clips, leave-one-clip-out (``tests/benchmarks/real_class_benchmark.py``,
+``docs/classifier.md``): a logistic regression on these 84 numbers per crop found more of the vans than the
 detector's backbone/neck maps pooled over the box (64 to 896 channels) did; with a handful of vans the pooled
 maps learn the labelled clips' cameras rather than the vehicles.
 
@@ -12,11 +12,15 @@ maps learn the labelled clips' cameras rather than the vehicles.
 - **Size residuals** (2): log width and log height of the box minus what the camera's perspective predicts at
   that place in the picture, from a robust quadratic fit over all the video's boxes (most of which are cars). On
   the labelled clips the vans came out 16-77 % taller than the fit, the cars at most 15-32 %, with no calibration.
+- **Detector calls** (2): the share of the crop's track's detections that the detector itself called "truck",
+  and "bus", over the whole track in the full frame (:func:`detector_calls`). COCO has no van: from frame to
+  frame it calls a van "car", "truck" or "bus", where it calls a car "car" nearly always (on the labelled clips
+  the vans' share of truck and bus calls was 0.05-1.0, 95 % of the cars' 0.07 or less).
 
 Example::
 
     extractor = DetectorFeatures.from_checkpoint(read_weights(Path("yolov5n.pt")))
-    x = crop_features(extractor, crops)                         # (N, 82) float32
+    x = crop_features(extractor, crops)                         # (N, 80) float32, then size and calls
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from app import CLASS_NAMES
 from app.detect.checkpoint import DetectorCheckpoint, build_model_from_checkpoint
 from app.detect.model import YoloV5
 from app.reid.crops import crops_to_tensor
@@ -38,6 +43,8 @@ FEATURE_MARGIN = 0.1
 """Context around the box in those crops, as a share of its size on each side."""
 SIZE_FEATURES = 2
 """Size residuals per crop: log width, log height."""
+CALL_FEATURES = 2
+"""Detector calls per crop: the share of its track's detections called truck, and bus (:func:`detector_calls`)."""
 
 
 class DetectorFeatures(nn.Module):
@@ -112,6 +119,15 @@ def size_residuals(video_xyxy: np.ndarray, xyxy: np.ndarray, frame_size: tuple[i
         if keep.sum() < MIN_FIT_BOXES:
             break
     return (log_size(xyxy) - design(xyxy) @ coef).astype(np.float32)
+
+
+def detector_calls(cls: np.ndarray) -> np.ndarray:
+    """(M,) our class ids of one track's detections -> (CALL_FEATURES,) float32: the share of them the detector
+    called truck, and the share it called bus (zeros for no detection)."""
+    cls = np.asarray(cls, np.int64)
+    if not len(cls):
+        return np.zeros(CALL_FEATURES, np.float32)
+    return np.array([np.mean(cls == CLASS_NAMES.index(name)) for name in ("truck", "bus")], np.float32)
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,15 @@ from torch.nn import functional as F
 
 from app.classify.checkpoint import TypeClassifierCheckpoint
 from app.classify.classifier import TrackCrops, TypeClassifier
-from app.classify.features import FEATURE_INPUT_SIZE, FEATURE_MARGIN, DetectorFeatures, crop_features, fit_linear_head
+from app.classify.features import (
+    CALL_FEATURES,
+    FEATURE_INPUT_SIZE,
+    FEATURE_MARGIN,
+    SIZE_FEATURES,
+    DetectorFeatures,
+    crop_features,
+    fit_linear_head,
+)
 from app.classify.network import TypeNet
 from app.config import TypeTrainConfig
 from app.detect.checkpoint import DetectorCheckpoint
@@ -193,7 +201,9 @@ def select_tracks(crops: TrackCrops, tracks: Sequence[int] | np.ndarray) -> Trac
     new_index[picked] = np.arange(len(picked))
     rows = np.flatnonzero(new_index[crops.track] >= 0)
     size = None if crops.size is None else crops.size[rows]
-    return TrackCrops(crops.crops[rows], new_index[crops.track[rows]], tuple(crops.keys[i] for i in picked), size)
+    calls = None if crops.calls is None else crops.calls[rows]
+    keys = tuple(crops.keys[i] for i in picked)
+    return TrackCrops(crops.crops[rows], new_index[crops.track[rows]], keys, size, calls)
 
 
 def train_feature_classifier(
@@ -207,15 +217,17 @@ def train_feature_classifier(
     threads: int | None = 1,
 ) -> TrainResult:
     """Fit a linear head on ``detector``'s features of the labelled tracks' crops (cut at
-    :data:`FEATURE_INPUT_SIZE` with :data:`FEATURE_MARGIN`, with their size residuals), holding ``held_out`` of
-    each class's tracks out; ``labels[i]`` is the label of ``crops.keys[i]``, one of ``classes``."""
+    :data:`FEATURE_INPUT_SIZE` with :data:`FEATURE_MARGIN`, with their size residuals and their tracks' detector
+    calls), holding ``held_out`` of each class's tracks out; ``labels[i]`` is the label of ``crops.keys[i]``, one
+    of ``classes``."""
     if len(labels) != len(crops.keys):
         raise ValueError(f"{len(labels)} labels for {len(crops.keys)} tracks")
     extractor = DetectorFeatures.from_checkpoint(detector)
     with torch_threads(threads):
         features = crop_features(extractor, crops.crops)
-    size = np.zeros((len(crops.crops), 2), np.float32) if crops.size is None else crops.size
-    features = np.concatenate([features, size], axis=1)
+    size = np.zeros((len(crops.crops), SIZE_FEATURES), np.float32) if crops.size is None else crops.size
+    calls = np.zeros((len(crops.crops), CALL_FEATURES), np.float32) if crops.calls is None else crops.calls
+    features = np.concatenate([features, size, calls], axis=1)
     track_class = np.array([classes.index(label) for label in labels], np.int64)
     held = split_tracks(track_class, held_out, seed)
     train_rows = np.flatnonzero(~held[crops.track])
@@ -224,7 +236,7 @@ def train_feature_classifier(
     metadata: dict[str, Any] = {
         "labelled_tracks": {c: int((track_class == i).sum()) for i, c in enumerate(classes)},
         "held_out_tracks": [f"{v}:{t}" for v, t in held_keys],
-        "features": f"{detector.architecture} class scores + size residuals",
+        "features": f"{detector.architecture} class scores + size residuals + detector calls",
         "l2": l2,
         "seed": seed,
     }

@@ -13,7 +13,8 @@ leave-one-clip-out.
    is matched to the stored track whose point at that frame overlaps it most (IoU >= 0.5), so the labels survive
    tracker changes. Rows labelled ``other`` (unsure, two vehicles in one box) are not scored.
 3. Every track's crops are cut once (8 per track, 128 px letterboxes with 10 % context) and their features
-   computed once with the official yolov5n (``--weights``), as ``classify train --features`` does.
+   computed once with the official yolov5n (``--weights``), with their size residuals and their tracks' detector
+   calls, as ``classify train --features`` does.
 4. Scored per labelled track, leave-one-clip-out (the classifier is fitted on the other four clips' labels,
    classes with at least ``--min-tracks`` of them, and never sees the clip it is scored on):
    - ``coco``: the detector's class (the track's vote over its detections);
@@ -260,7 +261,7 @@ def run(out: Path, weights: Path, min_tracks: int, min_confidence: float, draws:
     database = process(out, weights)
     crops, labels, clips, detector = matched_tracks(database)
     extractor = DetectorFeatures.from_checkpoint(read_weights(weights))
-    features = np.concatenate([crop_features(extractor, crops.crops), crops.size], axis=1)
+    features = np.concatenate([crop_features(extractor, crops.crops), crops.size, crops.calls], axis=1)
     coco = [CLASS_NAMES[c] for c in detector]
     van_from_truck = ["van" if c == "truck" else c for c in coco]
     trained = loco(features, crops, labels, clips, detector, min_tracks, min_confidence)

@@ -4,6 +4,7 @@ perspective, the linear head, its checkpoint, and `classify train --features` / 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import duckdb
 import numpy as np
@@ -14,7 +15,13 @@ from click.testing import CliRunner
 from app import CLASS_NAMES
 from app.classify.checkpoint import TypeClassifierCheckpoint, read_type_checkpoint, save_type_checkpoint
 from app.classify.classifier import TypeClassifier
-from app.classify.features import DetectorFeatures, crop_features, fit_linear_head, size_residuals
+from app.classify.features import (
+    DetectorFeatures,
+    crop_features,
+    detector_calls,
+    fit_linear_head,
+    size_residuals,
+)
 from app.cli import main
 from app.common.checkpoint_io import save_plain_checkpoint
 from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
@@ -59,6 +66,13 @@ def test_size_residuals_find_the_tall_vehicles_whatever_the_perspective():
     assert size_residuals(boxes[:5], boxes[:5], (600, 420)).tolist() == [[0.0, 0.0]] * 5  # too few to fit
 
 
+def test_detector_calls_are_the_share_of_a_tracks_detections_called_truck_and_bus():
+    car, bus, truck, van = (CLASS_NAMES.index(c) for c in ("car", "bus", "truck", "van"))
+    assert detector_calls(np.array([car, truck, truck, bus, car, van, car, car])).tolist() == [0.25, 0.125]
+    assert detector_calls(np.array([car] * 5)).tolist() == [0.0, 0.0]
+    assert detector_calls(np.array([], np.int64)).tolist() == [0.0, 0.0]
+
+
 def test_feature_checkpoint_round_trip_and_refusals(tiny_detector, tmp_path):
     rng = np.random.default_rng(3)
     features = rng.normal(size=(40, 5))
@@ -74,7 +88,16 @@ def test_feature_checkpoint_round_trip_and_refusals(tiny_detector, tmp_path):
     size = rng.normal(size=(3, 2)).astype(np.float32)
     extractor = DetectorFeatures.from_checkpoint(tiny_detector)
     expected = head.probabilities(np.concatenate([crop_features(extractor, crops), size], axis=1))
-    assert np.allclose(loaded.crop_probabilities(crops, size), expected, atol=1e-5)
+    assert np.allclose(loaded.crop_probabilities(crops, size), expected, atol=1e-5)  # a head from before the calls
+    calls = rng.uniform(size=(3, 2)).astype(np.float32)
+    assert np.allclose(loaded.crop_probabilities(crops, size, calls), expected, atol=1e-5)  # which it never learnt
+    wide = fit_linear_head(rng.normal(size=(40, 7)), labels, 2)  # 3 class scores, 2 size residuals, 2 calls
+    save_type_checkpoint(replace(checkpoint, head=wide), tmp_path / "calls.pt")
+    with_calls = TypeClassifier.load(tmp_path / "calls.pt")
+    features = np.concatenate([crop_features(extractor, crops), size, calls], axis=1)
+    assert np.allclose(with_calls.crop_probabilities(crops, size, calls), wide.probabilities(features), atol=1e-5)
+    never_called = np.concatenate([features[:, :5], np.zeros((3, 2))], axis=1)  # calls unknown: zeros
+    assert np.allclose(with_calls.crop_probabilities(crops, size), wide.probabilities(never_called), atol=1e-5)
 
     payload = torch.load(path, weights_only=True)
     payload["head"]["weight"] = payload["head"]["weight"][:3]

@@ -12,12 +12,20 @@ import torch
 
 from app import CLASS_NAMES
 from app.classify.checkpoint import TypeClassifierCheckpoint, read_type_checkpoint, save_type_checkpoint
-from app.classify.classifier import BUS_MIN_AREA_RATIO, TrackCrops, TypeClassifier, median_vote, track_areas
+from app.classify.classifier import (
+    BUS_MIN_AREA_RATIO,
+    TrackCrops,
+    TypeClassifier,
+    median_vote,
+    track_areas,
+    video_track_crops,
+)
 from app.classify.crops import PAD_GREY, SEEK_GAP, frames_at, letterbox, pick_points, resolve_video
 from app.classify.network import TypeNet
 from app.classify.train import evaluate_tracks, split_tracks
 from app.errors import WeightsError
 from app.reid.crops import crops_to_tensor
+from app.values import TrackPoints
 
 
 def test_letterbox_keeps_the_box_shape():
@@ -156,3 +164,23 @@ def test_track_areas_are_the_median_log_area_of_each_track():
     assert track_areas(crops)[:2] == pytest.approx([np.log(3.0), np.log(1.2) / 2], abs=1e-6)  # 81x moves no median
     assert np.isnan(track_areas(crops)[2])  # no crop
     assert np.isnan(track_areas(TrackCrops(crops.crops, crops.track, crops.keys))).all()  # no sizes
+
+
+def test_each_crop_carries_the_detector_calls_of_its_whole_track(tmp_path):
+    path = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (96, 64))
+    for _ in range(10):
+        writer.write(np.full((64, 96, 3), 128, np.uint8))
+    writer.release()
+    car, bus, truck = (CLASS_NAMES.index(c) for c in ("car", "bus", "truck"))
+    first = [car, car, car, truck, truck, car, car, car, truck, car]  # the ninth point is interpolated
+    second = [bus, car, bus, car, bus, car]
+    points = TrackPoints(
+        np.array([4] * 10 + [9] * 6), np.r_[np.arange(10), np.arange(6)], np.r_[np.arange(10), np.arange(6)] / 10,
+        np.array([[10, 10, 40, 40]] * 10 + [[50, 20, 80, 50]] * 6, np.float32), np.full(16, 0.9, np.float32),
+        np.array(first + second), np.array([False] * 8 + [True] + [False] * 7),
+    )  # fmt: skip
+    crops = video_track_crops(path, 1, points, (96, 64), 32, per_track=3)
+    assert crops.keys == ((1, 4), (1, 9)) and crops.track.tolist() == [0, 0, 0, 1, 1, 1]
+    assert crops.calls is not None
+    assert np.allclose(crops.calls[:3], [2 / 9, 0.0]) and np.allclose(crops.calls[3:], [0.0, 0.5])
