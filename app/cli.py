@@ -168,8 +168,8 @@ def process(
         if r["error"]:
             lines.append(f"    {r['error']}")
     summary = (
-        f"run {report.run_id}: {report.count('done')} done, {report.count('re-analysed')} re-analysed "
-        f"(events from stored tracks), {report.count('skipped', 'busy')} skipped, "
+        f"run {report.run_id}: {report.count(VideoStatus.DONE)} done, {report.count(VideoStatus.REANALYSED)} "
+        f"re-analysed (events from stored tracks), {report.count(VideoStatus.SKIPPED, VideoStatus.BUSY)} skipped, "
         f"{report.failed} failed -> {config.database}"
     )
     stopped_by = signal.Signals(report.interrupted_by).name if report.interrupted_by else None

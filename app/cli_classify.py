@@ -286,6 +286,7 @@ def classify_apply(
     """
     from app.classify.classifier import TypeClassifier
     from app.job.reclassify import apply_classifier
+    from app.values import VideoStatus
 
     config = job_config(job_file)
     classifier = TypeClassifier.load(model)
@@ -297,7 +298,7 @@ def classify_apply(
         after = ", ".join(f"{c} {n}" for c, n in sorted(r.classes_after.items()))
         reason = f"  ({r.error})" if r.error else ""
         lines.append(f"{r.video.path.name[:40]:<40} {r.status:<8} {r.changed:>7}  {after}{reason}")
-    done = sum(r.status == "done" for r in results)
+    done = sum(r.status == VideoStatus.DONE for r in results)
     lines.append(f"{done} of {len(results)} video(s) re-classed")
     payload = [
         {"video_id": r.video.video_id, "path": str(r.video.path), "status": r.status, "before": r.classes_before}

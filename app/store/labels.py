@@ -168,7 +168,9 @@ def track_cards(
 def track_boxes(connection: Connection, video_id: int, track_id: int) -> TrackBoxes | None:
     """The video file and points of one stored track of a done video; None when there is no such track."""
     video = connection.execute(
-        sa.select(videos.c.path, videos.c.size_bytes).where(videos.c.video_id == video_id, videos.c.status == "done")
+        sa.select(videos.c.path, videos.c.size_bytes).where(
+            videos.c.video_id == video_id, videos.c.status == VideoStatus.DONE
+        )
     ).first()
     if video is None:
         return None
@@ -201,7 +203,7 @@ def labelled_tracks(connection: Connection, labels: tuple[str, ...] = TRAINABLE_
             videos.c.camera_id,
         )
         .select_from(track_labels.join(tracks, _label_matches()).join(videos, videos.c.video_id == tracks.c.video_id))
-        .where(track_labels.c.label.in_(labels), videos.c.status == "done")
+        .where(track_labels.c.label.in_(labels), videos.c.status == VideoStatus.DONE)
         .order_by(track_labels.c.video_id, track_labels.c.track_id)
     ).mappings().all()  # fmt: skip
     return [dict(row) for row in rows]
@@ -222,7 +224,7 @@ def video_rows(connection: Connection, video_ids: list[int] | None = None) -> li
     v = videos.c
     statement = sa.select(
         v.video_id, v.camera_id, v.path, v.size_bytes, v.recorded_at, v.fps, v.frame_count, v.width, v.height
-    ).where(v.status == "done")
+    ).where(v.status == VideoStatus.DONE)
     if video_ids is not None:
         statement = statement.where(v.video_id.in_(sorted(int(i) for i in video_ids)))
     return [dict(row) for row in connection.execute(statement.order_by(v.recorded_at, v.video_id)).mappings()]
