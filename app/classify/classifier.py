@@ -35,8 +35,8 @@ from app.classify.features import (
     DetectorFeatures,
     LinearHead,
     crop_features,
-    detector_calls,
     size_residuals,
+    track_calls,
 )
 from app.classify.network import TypeNet
 from app.reid.crops import crops_to_tensor
@@ -60,7 +60,7 @@ class TrackCrops:
     """Crops of many tracks: crops (N, S, S, 3) uint8 BGR letterboxes, track (N,) int64 index into ``keys``,
     keys: ((video_id, track_id), ...) of the tracks, in order; size: (N, 2) float32 log width and height of each
     crop's box against its video's perspective (:func:`app.classify.features.size_residuals`), None if unknown;
-    calls: (N, 2) float32 the detector's calls over each crop's track (:func:`app.classify.features.detector_calls`),
+    calls: (N, 2) float32 the detector's calls over each crop's track (:func:`app.classify.features.track_calls`),
     None if unknown."""
 
     crops: np.ndarray
@@ -102,7 +102,7 @@ def video_track_crops(
     margin: context around each box (share of its size, each side). Interpolated points (no detection behind
     them) are never cut. Tracks keep their order in ``points``; a track none of whose crops could be read is
     left out. The size residuals are fitted to every detected point of the video; the detector's calls are
-    counted over every detected point of the track.
+    counted over every detected point of the track, against every track of the video.
     """
     detected = ~np.asarray(points.interpolated, bool)
     usable = detected.copy()
@@ -111,13 +111,12 @@ def video_track_crops(
     ids, starts = np.unique(points.track_id[usable], return_index=True)
     rows_all = np.flatnonzero(usable)
     bounds = np.append(starts, len(rows_all))
-    chosen, owner, calls = [], [], []
+    chosen, owner = [], []
     for i in range(len(ids)):
         rows = rows_all[bounds[i] : bounds[i + 1]]
         picked = rows[pick_points(points.xyxy[rows], points.conf[rows], per_track, frame_size)]
         chosen.append(picked)
         owner.append(np.full(len(picked), i, np.int64))
-        calls.append(detector_calls(points.cls[rows]))
     if not chosen:
         return TrackCrops.concatenate([], size)
     rows = np.concatenate(chosen)
@@ -126,7 +125,8 @@ def video_track_crops(
     present, track = np.unique(owner_kept, return_inverse=True)
     keys = tuple((int(video_id), int(ids[i])) for i in present)
     sizes = size_residuals(points.xyxy[detected], points.xyxy[rows[kept]], frame_size)
-    return TrackCrops(crops, track.astype(np.int64), keys, sizes, np.array(calls, np.float32)[owner_kept])
+    called, calls = track_calls(points.track_id[detected], points.cls[detected])
+    return TrackCrops(crops, track.astype(np.int64), keys, sizes, calls[np.searchsorted(called, ids[owner_kept])])
 
 
 def median_vote(probabilities: np.ndarray, track: np.ndarray, n_tracks: int) -> np.ndarray:

@@ -13,9 +13,10 @@ maps learn the labelled clips' cameras rather than the vehicles.
   that place in the picture, from a robust quadratic fit over all the video's boxes (most of which are cars). On
   the labelled clips the vans came out 16-77 % taller than the fit, the cars at most 15-32 %, with no calibration.
 - **Detector calls** (2): the share of the crop's track's detections that the detector itself called "truck",
-  and "bus", over the whole track in the full frame (:func:`detector_calls`). COCO has no van: from frame to
-  frame it calls a van "car", "truck" or "bus", where it calls a car "car" nearly always (on the labelled clips
-  the vans' share of truck and bus calls was 0.05-1.0, 95 % of the cars' 0.07 or less).
+  and "bus", over the whole track in the full frame, less the same shares' mean over the video's tracks
+  (:func:`track_calls`). COCO has no van: from frame to frame it calls a van "car", "truck" or "bus", where it
+  calls a car "car" nearly always (on the labelled clips the vans' share of truck and bus calls was 0.05-1.0, 95 %
+  of the cars' 0.07 or less).
 
 Example::
 
@@ -44,7 +45,9 @@ FEATURE_MARGIN = 0.1
 SIZE_FEATURES = 2
 """Size residuals per crop: log width, log height."""
 CALL_FEATURES = 2
-"""Detector calls per crop: the share of its track's detections called truck, and bus (:func:`detector_calls`)."""
+"""Detector calls per crop: the share of its track's detections called truck, and bus (:func:`track_calls`)."""
+MIN_CALL_TRACKS = 10
+"""A video with fewer tracks keeps its calls as they are, not against its typical track: too few to tell it."""
 
 
 class DetectorFeatures(nn.Module):
@@ -121,13 +124,22 @@ def size_residuals(video_xyxy: np.ndarray, xyxy: np.ndarray, frame_size: tuple[i
     return (log_size(xyxy) - design(xyxy) @ coef).astype(np.float32)
 
 
-def detector_calls(cls: np.ndarray) -> np.ndarray:
-    """(M,) our class ids of one track's detections -> (CALL_FEATURES,) float32: the share of them the detector
-    called truck, and the share it called bus (zeros for no detection)."""
+def track_calls(track_id: np.ndarray, cls: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(M,) track ids and our class ids of a video's detected points -> (T,) its tracks (ascending) and (T,
+    CALL_FEATURES) float32 their detector calls against the video's typical track: the share of each track's
+    detections the detector called truck, and bus, less those shares' mean over the video's tracks (where it has
+    :data:`MIN_CALL_TRACKS` or more), as the size residuals are against the video's typical box. A view in which
+    the detector calls cars "truck" now and then (haarcascades video1, from behind at 320 x 240: a mean truck
+    share of 0.11 over its tracks, against saoyan's 0.004) then does not make its cars look like vans."""
+    ids, track = np.unique(np.asarray(track_id, np.int64), return_inverse=True)
     cls = np.asarray(cls, np.int64)
-    if not len(cls):
-        return np.zeros(CALL_FEATURES, np.float32)
-    return np.array([np.mean(cls == CLASS_NAMES.index(name)) for name in ("truck", "bus")], np.float32)
+    total = np.bincount(track, minlength=len(ids)).clip(1)
+    calls = np.stack(
+        [np.bincount(track, cls == CLASS_NAMES.index(name), len(ids)) / total for name in ("truck", "bus")], axis=1
+    ).reshape(len(ids), CALL_FEATURES)
+    if len(ids) >= MIN_CALL_TRACKS:
+        calls = calls - calls.mean(axis=0)
+    return ids, calls.astype(np.float32)
 
 
 @dataclass(frozen=True)

@@ -16,11 +16,12 @@ from app import CLASS_NAMES
 from app.classify.checkpoint import TypeClassifierCheckpoint, read_type_checkpoint, save_type_checkpoint
 from app.classify.classifier import TypeClassifier
 from app.classify.features import (
+    MIN_CALL_TRACKS,
     DetectorFeatures,
     crop_features,
-    detector_calls,
     fit_linear_head,
     size_residuals,
+    track_calls,
 )
 from app.cli import main
 from app.common.checkpoint_io import save_plain_checkpoint
@@ -66,11 +67,21 @@ def test_size_residuals_find_the_tall_vehicles_whatever_the_perspective():
     assert size_residuals(boxes[:5], boxes[:5], (600, 420)).tolist() == [[0.0, 0.0]] * 5  # too few to fit
 
 
-def test_detector_calls_are_the_share_of_a_tracks_detections_called_truck_and_bus():
+def test_detector_calls_are_each_tracks_share_called_truck_and_bus_against_the_videos_typical_track():
     car, bus, truck, van = (CLASS_NAMES.index(c) for c in ("car", "bus", "truck", "van"))
-    assert detector_calls(np.array([car, truck, truck, bus, car, van, car, car])).tolist() == [0.25, 0.125]
-    assert detector_calls(np.array([car] * 5)).tolist() == [0.0, 0.0]
-    assert detector_calls(np.array([], np.int64)).tolist() == [0.0, 0.0]
+    track_id = np.array([7] * 8 + [3] * 5 + [9] * 2)
+    cls = np.array([car, truck, truck, bus, car, van, car, car] + [car] * 5 + [bus, truck])
+    ids, calls = track_calls(track_id, cls)
+    assert ids.tolist() == [3, 7, 9]  # under MIN_CALL_TRACKS tracks: the shares as they are
+    assert calls.tolist() == [[0.0, 0.0], [0.25, 0.125], [0.5, 0.5]]
+    # a video of MIN_CALL_TRACKS tracks, where the detector calls every car "truck" one time in ten
+    track_id = np.repeat(np.arange(MIN_CALL_TRACKS), 10)
+    cls = np.tile([truck] + [car] * 9, MIN_CALL_TRACKS)
+    cls[:10] = [truck] * 6 + [car] * 4  # track 0: a van, called "truck" 6 times in 10
+    ids, calls = track_calls(track_id, cls)
+    mean = (0.6 + 0.1 * (MIN_CALL_TRACKS - 1)) / MIN_CALL_TRACKS
+    assert np.allclose(calls[:, 0], [0.6 - mean] + [0.1 - mean] * (MIN_CALL_TRACKS - 1), atol=1e-6)
+    assert np.allclose(calls[:, 1], 0.0)
 
 
 def test_feature_checkpoint_round_trip_and_refusals(tiny_detector, tmp_path):

@@ -21,6 +21,7 @@ from app.classify.classifier import (
     video_track_crops,
 )
 from app.classify.crops import PAD_GREY, SEEK_GAP, frames_at, letterbox, pick_points, resolve_video
+from app.classify.features import MIN_CALL_TRACKS
 from app.classify.network import TypeNet
 from app.classify.train import evaluate_tracks, split_tracks
 from app.errors import WeightsError
@@ -166,12 +167,16 @@ def test_track_areas_are_the_median_log_area_of_each_track():
     assert np.isnan(track_areas(TrackCrops(crops.crops, crops.track, crops.keys))).all()  # no sizes
 
 
-def test_each_crop_carries_the_detector_calls_of_its_whole_track(tmp_path):
-    path = tmp_path / "clip.avi"
+def _grey_clip(path: Path) -> Path:
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (96, 64))
     for _ in range(10):
         writer.write(np.full((64, 96, 3), 128, np.uint8))
     writer.release()
+    return path
+
+
+def test_each_crop_carries_the_detector_calls_of_its_whole_track(tmp_path):
+    path = _grey_clip(tmp_path / "clip.avi")
     car, bus, truck = (CLASS_NAMES.index(c) for c in ("car", "bus", "truck"))
     first = [car, car, car, truck, truck, car, car, car, truck, car]  # the ninth point is interpolated
     second = [bus, car, bus, car, bus, car]
@@ -182,5 +187,23 @@ def test_each_crop_carries_the_detector_calls_of_its_whole_track(tmp_path):
     )  # fmt: skip
     crops = video_track_crops(path, 1, points, (96, 64), 32, per_track=3)
     assert crops.keys == ((1, 4), (1, 9)) and crops.track.tolist() == [0, 0, 0, 1, 1, 1]
-    assert crops.calls is not None
+    assert crops.calls is not None  # two tracks, too few to centre on the video: the shares as they are
     assert np.allclose(crops.calls[:3], [2 / 9, 0.0]) and np.allclose(crops.calls[3:], [0.0, 0.5])
+    only_second = video_track_crops(path, 1, points, (96, 64), 32, per_track=3, track_ids=np.array([9]))
+    assert only_second.calls is not None and np.allclose(only_second.calls, [0.0, 0.5])
+
+
+def test_the_calls_of_labelled_tracks_are_against_every_track_of_their_video(tmp_path):
+    path = _grey_clip(tmp_path / "clip.avi")
+    car, truck = CLASS_NAMES.index("car"), CLASS_NAMES.index("truck")
+    n = MIN_CALL_TRACKS
+    cls = np.full(3 * n, car)
+    cls[:2] = truck  # track 0 called "truck" in 2 of its 3 detections, every other track "car"
+    points = TrackPoints(
+        np.repeat(np.arange(n), 3), np.tile(np.arange(3), n), np.tile(np.arange(3), n) / 10,
+        np.tile(np.array([[10, 10, 40, 40]], np.float32), (3 * n, 1)), np.full(3 * n, 0.9, np.float32), cls,
+    )  # fmt: skip
+    crops = video_track_crops(path, 1, points, (96, 64), 32, per_track=2, track_ids=np.array([0, 5]))
+    assert crops.keys == ((1, 0), (1, 5)) and crops.calls is not None
+    mean = (2 / 3) / n
+    assert np.allclose(crops.calls, [[2 / 3 - mean, 0.0]] * 2 + [[-mean, 0.0]] * 2, atol=1e-6)
