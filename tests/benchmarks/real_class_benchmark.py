@@ -268,7 +268,7 @@ def run(out: Path, weights: Path, min_tracks: int, min_confidence: float, draws:
     no_size_rule = loco(features, crops, labels, clips, detector, min_tracks, min_confidence, bus_size=False)
     sensitivity = {
         f"min_tracks {t}, min_confidence {c}": scores(labels, loco(features, crops, labels, clips, detector, t, c))
-        for t, c in ((2, 0.5), (2, 0.7), (3, 0.5), (3, 0.7), (3, 0.9))
+        for t, c in ((2, 0.5), (2, 0.7), (3, 0.5), (3, 0.7), (3, 0.9), (5, 0.7))
     }
     curve = {}
     for per_class in (5, 10, 20, None):
