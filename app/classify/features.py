@@ -1,5 +1,5 @@
 """Features for the type classifier that already know real vehicles: the detector's own COCO-trained class scores
-over each crop, and the box's size against the camera's perspective.
+over each crop, the box's size against the camera's perspective, and the detector's own calls along the track.
 
 Measured on the labelled real clips, leave-one-clip-out (``tests/benchmarks/real_class_benchmark.py``,
 ``docs/classifier.md``): a logistic regression on these 84 numbers per crop found more of the vans than the
