@@ -35,6 +35,7 @@ from app.classify.features import (
     DetectorFeatures,
     LinearHead,
     crop_features,
+    head_inputs,
     size_residuals,
     track_calls,
 )
@@ -177,10 +178,6 @@ def track_areas(crops: TrackCrops) -> np.ndarray:
     return areas
 
 
-def _or_zeros(values: np.ndarray | None, n: int, width: int) -> np.ndarray:
-    return np.zeros((n, width), np.float32) if values is None else np.asarray(values, np.float32)
-
-
 def _track_rows(track: np.ndarray) -> Iterator[tuple[int, np.ndarray]]:
     """(track index, its rows) for every track index present in ``track`` (N,), the rows in their order."""
     order = np.argsort(track, kind="stable")
@@ -232,10 +229,8 @@ class TypeClassifier:
         if isinstance(self.model, DetectorFeatures) and self.head is not None:
             with torch_threads(self.threads):
                 features = crop_features(self.model, crops)
-            parts = [features, _or_zeros(size, len(crops), SIZE_FEATURES)]
-            if self.head.mean.shape[0] == features.shape[1] + SIZE_FEATURES + CALL_FEATURES:
-                parts.append(_or_zeros(calls, len(crops), CALL_FEATURES))
-            return self.head.probabilities(np.concatenate(parts, axis=1)).astype(np.float32)
+            with_calls = self.head.mean.shape[0] == features.shape[1] + SIZE_FEATURES + CALL_FEATURES
+            return self.head.probabilities(head_inputs(features, size, calls, with_calls)).astype(np.float32)
         out = [np.zeros((0, len(self.classes)), np.float32)]
         with torch.inference_mode(), torch_threads(self.threads):
             for start in range(0, len(crops), batch):

@@ -142,6 +142,24 @@ def track_calls(track_id: np.ndarray, cls: np.ndarray) -> tuple[np.ndarray, np.n
     return ids, calls.astype(np.float32)
 
 
+def head_inputs(
+    scores: np.ndarray, size: np.ndarray | None, calls: np.ndarray | None, with_calls: bool = True
+) -> np.ndarray:
+    """(N, nc) class scores of N crops (:func:`crop_features`), their (N, 2) size residuals and (N, 2) detector
+    calls -> the (N, nc + 4) float32 rows a :class:`LinearHead` takes; zeros where ``size`` or ``calls`` is None
+    (the typical vehicle's size, never called truck or bus). ``with_calls`` False leaves the calls out, for a head
+    saved before they were features (nc + 2 inputs)."""
+    n = len(scores)
+    parts = [np.asarray(scores, np.float32), _or_zeros(size, n, SIZE_FEATURES)]
+    if with_calls:
+        parts.append(_or_zeros(calls, n, CALL_FEATURES))
+    return np.concatenate(parts, axis=1)
+
+
+def _or_zeros(values: np.ndarray | None, n: int, width: int) -> np.ndarray:
+    return np.zeros((n, width), np.float32) if values is None else np.asarray(values, np.float32)
+
+
 @dataclass(frozen=True)
 class LinearHead:
     """A class-balanced multinomial logistic regression on standardised features: mean, scale (D,); weight

@@ -27,13 +27,12 @@ from torch.nn import functional as F
 from app.classify.checkpoint import TypeClassifierCheckpoint
 from app.classify.classifier import TrackCrops, TypeClassifier
 from app.classify.features import (
-    CALL_FEATURES,
     FEATURE_INPUT_SIZE,
     FEATURE_MARGIN,
-    SIZE_FEATURES,
     DetectorFeatures,
     crop_features,
     fit_linear_head,
+    head_inputs,
 )
 from app.classify.network import TypeNet
 from app.config import TypeTrainConfig
@@ -225,9 +224,7 @@ def train_feature_classifier(
     extractor = DetectorFeatures.from_checkpoint(detector)
     with torch_threads(threads):
         features = crop_features(extractor, crops.crops)
-    size = np.zeros((len(crops.crops), SIZE_FEATURES), np.float32) if crops.size is None else crops.size
-    calls = np.zeros((len(crops.crops), CALL_FEATURES), np.float32) if crops.calls is None else crops.calls
-    features = np.concatenate([features, size, calls], axis=1)
+    features = head_inputs(features, crops.size, crops.calls)
     track_class = np.array([classes.index(label) for label in labels], np.int64)
     held = split_tracks(track_class, held_out, seed)
     train_rows = np.flatnonzero(~held[crops.track])

@@ -60,6 +60,7 @@ from app.classify.features import (  # noqa: E402
     DetectorFeatures,
     crop_features,
     fit_linear_head,
+    head_inputs,
 )  # fmt: skip
 from app.cli import main  # noqa: E402
 from app.common.motfile import read_mot  # noqa: E402
@@ -261,7 +262,7 @@ def run(out: Path, weights: Path, min_tracks: int, min_confidence: float, draws:
     database = process(out, weights)
     crops, labels, clips, detector = matched_tracks(database)
     extractor = DetectorFeatures.from_checkpoint(read_weights(weights))
-    features = np.concatenate([crop_features(extractor, crops.crops), crops.size, crops.calls], axis=1)
+    features = head_inputs(crop_features(extractor, crops.crops), crops.size, crops.calls)
     coco = [CLASS_NAMES[c] for c in detector]
     van_from_truck = ["van" if c == "truck" else c for c in coco]
     trained = loco(features, crops, labels, clips, detector, min_tracks, min_confidence)
