@@ -63,6 +63,7 @@ from app.classify.features import (  # noqa: E402
     head_inputs,
 )  # fmt: skip
 from app.cli import main  # noqa: E402
+from app.common.boxes import box_iou  # noqa: E402
 from app.common.motfile import read_mot  # noqa: E402
 from app.config import DetectorConfig  # noqa: E402
 from app.detect.detector import load_detector  # noqa: E402
@@ -71,7 +72,8 @@ from app.detect.weights_file import read_weights  # noqa: E402
 from app.store import labels as label_store  # noqa: E402
 from app.store import results  # noqa: E402
 from app.store.database import Database  # noqa: E402
-from app.values import TrackPoints  # noqa: E402
+from app.track.mot_tracking import detections_per_frame  # noqa: E402
+from app.values import Detections, TrackPoints  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 SHARED = ROOT.parent / "shared" / "data"
@@ -87,15 +89,6 @@ SCORED = ("car", "bus", "truck", "van")
 HEAVY = ("bus", "truck", "van")
 MATCH_REACH_S = 1.0
 """How far (seconds) a label is followed along its vehicle's det-file boxes to reach the vehicle's stored track."""
-
-
-def _iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(4,) box against (M, 4) boxes."""
-    x1, y1 = np.maximum(a[0], b[:, 0]), np.maximum(a[1], b[:, 1])
-    x2, y2 = np.minimum(a[2], b[:, 2]), np.minimum(a[3], b[:, 3])
-    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
-    area = lambda r: (r[..., 2] - r[..., 0]) * (r[..., 3] - r[..., 1])  # noqa: E731
-    return inter / np.maximum(area(a) + area(b) - inter, 1e-9)
 
 
 def process(out: Path, weights: Path) -> Path:
@@ -169,16 +162,15 @@ def matched_tracks(database: Path) -> tuple[TrackCrops, list[str], list[str], np
     return TrackCrops.concatenate(parts, FEATURE_INPUT_SIZE), labels, clips, np.array(detector, np.int64)
 
 
-def _det_boxes(video: Path) -> dict[int, np.ndarray]:
-    """The reference det file's boxes of ``video`` per 0-based frame, (M, 4) x1 y1 x2 y2."""
+def _det_boxes(video: Path) -> list[Detections]:
+    """The reference det file's detections of ``video``, item i for 0-based frame i."""
     source = video.resolve()  # the shared clip, beside its det file
     rows = read_mot(source.with_name(f"{source.stem}.yolov5n.det.txt"))
-    frames = rows.frame - 1
-    return {int(f): rows.xyxy[frames == f] for f in np.unique(frames)}
+    return detections_per_frame(rows, int(rows.frame.max(initial=0)))
 
 
 def _labelled_track(
-    points: TrackPoints, boxes: dict[int, np.ndarray], frame: int, box: np.ndarray, reach: int
+    points: TrackPoints, boxes: list[Detections], frame: int, box: np.ndarray, reach: int
 ) -> int | None:
     """The stored track of the vehicle labelled with ``box`` at ``frame``: the track whose point at that frame
     overlaps it most (IoU >= 0.5); where no point does (the track starts or ends a few frames off, as a tracker
@@ -191,19 +183,20 @@ def _labelled_track(
         for offset in range(1, reach + 1):
             if found is not None:
                 return found
-            nearby = boxes.get(frame + step * offset, np.zeros((0, 4)))
-            follow = _iou(current, nearby) if len(nearby) else np.zeros(0)
+            at = frame + step * offset
+            nearby = boxes[at].xyxy if 0 <= at < len(boxes) else np.zeros((0, 4))
+            follow = box_iou(current, nearby)[0]
             if not len(nearby) or follow.max() < 0.5:
                 break
             current = nearby[follow.argmax()]
-            found = _point_track(points, frame + step * offset, current)
+            found = _point_track(points, at, current)
     return found
 
 
 def _point_track(points: TrackPoints, frame: int, box: np.ndarray) -> int | None:
     """The track whose point at ``frame`` overlaps ``box`` most, if by IoU >= 0.5."""
     at = np.flatnonzero(points.frame == frame)
-    overlap = _iou(box, points.xyxy[at]) if len(at) else np.zeros(0)
+    overlap = box_iou(box, points.xyxy[at])[0]
     return int(points.track_id[at[overlap.argmax()]]) if len(at) and overlap.max() >= 0.5 else None
 
 
