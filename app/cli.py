@@ -531,18 +531,20 @@ def zones() -> None:
 @click.argument("files", nargs=-1, required=True, type=_PATH)
 @_reports_errors
 def zones_validate(files: tuple[Path, ...]) -> None:
-    """Validate camera files; prints one line per file, the first problem of a bad one (exit 2).
+    """Validate camera files, or every ``*.yaml`` of a zones folder; prints one line per file, the first problem
+    of a bad one (exit 2).
 
     A calibrated camera also gets the calibration's reprojection error on the ground, in metres, and a warning
     (exit 0) for a horizon inside the frame and for each count line mostly outside the calibration points' area,
-    beyond the horizon, or where a pixel is over a metre of road (speeds there are unreliable).
+    beyond the horizon, or where a pixel is over a metre of road (speeds there are unreliable). A file not named
+    for its camera gets a warning too: the job finds a camera's file as ``<zones>/<camera>.yaml``.
     """
     from app.analytics.calibration import calibration_summary, calibration_warnings
     from app.camera_file import load_zones
     from app.errors import ConfigError
 
     bad = 0
-    for path in files:
+    for path in _camera_files(files):
         try:
             z = load_zones(path)
         except ConfigError as exc:
@@ -552,6 +554,12 @@ def zones_validate(files: tuple[Path, ...]) -> None:
         click.echo(
             f"{path}: ok ({len(z.lines)} lines, {len(z.polygons)} polygons, frame {z.frame_size[0]}x{z.frame_size[1]})"
         )
+        if z.camera != path.stem:
+            click.echo(
+                f"warning: {path}: its camera is {z.camera!r}, but the job finds a camera's file by its name "
+                f"({z.camera}.yaml), so no video is counted with this one",
+                err=True,
+            )
         if z.calibration is not None:
             click.echo(f"  {calibration_summary(z.calibration)}")
         lines = [(line.id, line.points) for line in z.lines]
@@ -559,6 +567,23 @@ def zones_validate(files: tuple[Path, ...]) -> None:
             click.echo(f"warning: {path}: {warning}", err=True)
     if bad:
         sys.exit(2)
+
+
+def _camera_files(paths: tuple[Path, ...]) -> list[Path]:
+    """``paths`` with each folder replaced by its ``*.yaml`` files, in name order; ConfigError for a folder with
+    none."""
+    from app.errors import ConfigError
+
+    files: list[Path] = []
+    for path in paths:
+        if not path.is_dir():
+            files.append(path)
+            continue
+        found = sorted(p for p in path.iterdir() if p.suffix == ".yaml" and p.is_file())
+        if not found:
+            raise ConfigError(f"{path}: no camera file (*.yaml) in this folder")
+        files.extend(found)
+    return files
 
 
 @zones.command("preview")

@@ -102,6 +102,11 @@ def test_zones_validate_and_preview(processed, tmp_path):
     files, zones, _, _ = processed
     ok = _run("zones", "validate", zones / "cam2.yaml")
     assert ok.exit_code == 0 and "ok" in ok.output
+    folder = _run("zones", "validate", zones)  # a zones folder: each of its camera files
+    assert folder.exit_code == 0 and f"{zones / 'cam2.yaml'}: ok" in folder.output, folder.output
+    (tmp_path / "empty").mkdir()
+    empty = _run("zones", "validate", tmp_path / "empty")
+    assert empty.exit_code == 2 and "no camera file (*.yaml) in this folder" in empty.output, empty.output
     broken = tmp_path / "bad.yaml"
     camera = yaml.safe_load((zones / "cam2.yaml").read_text())
     camera["lines"][0]["points"] = [[10, 10], [10, 10]]

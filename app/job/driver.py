@@ -309,20 +309,34 @@ def _this_process() -> tuple[int, str, str | None]:
 def _note_videos_without_camera(
     config: JobConfig, planned: list[Planned], zones_of: dict[str, CameraZones | None], log: Callable[[str], None]
 ) -> None:
-    """Say once which videos nothing will be counted in: no camera from their name or a sidecar, so they go to
-    ``input.default_camera``, which has no camera file."""
+    """Say once which videos nothing will be counted in, because their camera has no camera file.
+
+    Those that name no camera (from their name or a sidecar) go to ``input.default_camera``; those of a named
+    camera are pointed out where a zones folder is given but holds no ``<camera>.yaml`` for it, which is what a
+    camera file saved under another name looks like. Without a zones folder the job stores trajectories only, as
+    asked.
+    """
     default = config.inputs.default_camera
-    lost = [
-        item.path.name
-        for item in planned
-        if isinstance(item, Video) and item.camera_id == default and zones_of[item.camera_id] is None
-    ]
+    videos = [item for item in planned if isinstance(item, Video) and zones_of[item.camera_id] is None]
+    lost = [item.path.name for item in videos if item.camera_id == default]
     if lost:
         shown = ", ".join(lost[:5]) + (f" and {len(lost) - 5} more" if len(lost) > 5 else "")
         log(
-            f"note: {len(lost)} video(s) name no camera ({shown}): they are stored under camera {default!r}, which "
-            f"has no camera file, so nothing is counted in them. Name them like c010_20261212T060000.mp4 "
-            f'(input.camera_pattern), or put a sidecar <video>.json with {{"camera": "c010"}} beside each'
+            f"note: {len(lost)} video(s) name no camera ({shown}): they are stored under camera "
+            f"{default!r}, which has no camera file, so nothing is counted in them. Name them like "
+            f'c010_20261212T060000.mp4 (input.camera_pattern), or put a sidecar <video>.json with {{"camera": "c010"}} '
+            "beside each"
+        )
+    if config.zones_dir is None:
+        return
+    named = sorted({item.camera_id for item in videos if item.camera_id != default})
+    if named:
+        files = ", ".join(str(config.zones_dir / f"{camera}.yaml") for camera in named[:5])
+        more = f" and {len(named) - 5} more" if len(named) > 5 else ""
+        log(
+            f"note: {len(named)} camera(s) of these videos have no camera file ({files}{more}), so nothing is "
+            f"counted in their videos: the job finds a camera's file by its name (`traffic-job zones validate "
+            f"{config.zones_dir}` warns of a file named for another camera)"
         )
 
 

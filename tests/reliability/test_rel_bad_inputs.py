@@ -111,3 +111,37 @@ def test_links_keep_their_names_and_what_is_no_video_is_listed_once(archive: Arc
     assert again.returncode == 0, again.stderr
     row = next(line for line in again.stdout.splitlines() if line.startswith(link.name))
     assert row.split()[1:4] == ["skipped", "-", "-"], row  # not "0 tracks, 0 frames"
+
+
+def test_a_camera_file_saved_under_another_name_is_pointed_out(archive: Archive, tmp_path):
+    """A camera file not named for its camera is found for no video: the run says which camera has no file, and
+    `zones validate` of the folder says which file is misnamed; named right, the same video is counted."""
+    folder = Archive(tmp_path / "input")
+    for sub in (folder.videos, folder.detections, folder.zones):
+        sub.mkdir(parents=True)
+    clip = archive.clips()[0]
+    video = folder.videos / "cam1_20240101T090000.avi"
+    shutil.copy(clip, video)
+    shutil.copy(archive.detections / f"{clip.stem}.txt", folder.detections / f"{video.stem}.txt")
+    shutil.copy(archive.zones / "cam1.yaml", folder.zones / "site.yaml")
+    db = tmp_path / "traffic.duckdb"
+
+    result = run_cli(folder.process_args(db))
+    assert result.returncode == 0, result.stderr
+    notes = [line for line in result.stderr.splitlines() if line.startswith("note: ")]
+    assert notes == [
+        f"note: 1 camera(s) of these videos have no camera file ({folder.zones / 'cam1.yaml'}), so nothing is "
+        f"counted in their videos: the job finds a camera's file by its name (`traffic-job zones validate "
+        f"{folder.zones}` warns of a file named for another camera)"
+    ], result.stderr
+    assert query(db, "SELECT count(*) FROM line_crossings") == [(0,)]
+    checked = run_cli(["zones", "validate", str(folder.zones)])
+    assert checked.returncode == 0, checked.stderr
+    assert f"warning: {folder.zones / 'site.yaml'}: its camera is 'cam1', but the job finds" in checked.stderr
+
+    (folder.zones / "site.yaml").rename(folder.zones / "cam1.yaml")
+    again = run_cli(folder.process_args(db))
+    assert again.returncode == 0 and "note: " not in again.stderr, again.stderr
+    assert query(db, "SELECT count(*) FROM line_crossings")[0][0] > 0
+    checked = run_cli(["zones", "validate", str(folder.zones)])
+    assert checked.returncode == 0 and "its camera is" not in checked.stderr, checked.stderr
