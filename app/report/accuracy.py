@@ -237,16 +237,20 @@ def accuracy_report(
 
 def format_accuracy(report: AccuracyReport) -> str:
     """The totals and the confusion as text, for the terminal."""
-    lines = [f"{'camera':<10} {'line or movement':<24} {'direction':<12} {'class':<8} {'windows':>7} "
-             f"{'manual':>7} {'counted':>7} {'error':>6} {'error%':>7}  ratio (95% interval)"]  # fmt: skip
+    rows = []
     for r in report.totals.records():
         pct = "-" if r["error_pct"] is None else f"{r['error_pct']:+.1f}"
         ratio = "-" if r["ratio"] is None else f"{r['ratio']:.3f} ({r['ratio_low']:.3f}-{r['ratio_high']:.3f})"
         where = r["line_id"] if r["line_id"] is not None else f"{r['from_zone']}->{r['to_zone']}"
-        lines.append(
-            f"{r['camera_id']:<10} {where:<24} {r['direction'] or '-':<12} {r['class']:<8} "
-            f"{r['windows']:>7} {r['manual']:>7} {r['counted']:>7} {r['error']:>+6} {pct:>7}  {ratio}"
-        )
+        rows.append((r["camera_id"], where, r["direction"] or "-", r["class"], r["windows"], r["manual"],
+                     r["counted"], f"{r['error']:+d}", pct, ratio))  # fmt: skip
+    header = ("camera", "line or movement", "direction", "class", "windows", "manual", "counted", "error", "error%")
+    widths = [max([len(header[i])] + [len(str(row[i])) for row in rows]) for i in range(len(header))]
+    lines = []
+    for row in [(*header, "ratio (95% interval)"), *rows]:
+        left = " ".join(f"{row[i]!s:<{widths[i]}}" for i in range(4))
+        right = " ".join(f"{row[i]!s:>{widths[i]}}" for i in range(4, len(header)))
+        lines.append(f"{left} {right}  {row[-1]}")
     if not report.totals.rows:
         lines.append("no manual counts in this period (import some with `traffic-job audit import`)")
     short = [

@@ -130,3 +130,18 @@ def test_a_window_holds_its_start_and_not_its_end(db: Database) -> None:
     rows = db.run(audited_windows, "c010")
     # 07:05 counts in the first, 07:10 in the second, 07:20 in neither
     assert [(r["start_ts"], r["counted"]) for r in rows] == [(at(5), 1), (at(10), 1)]
+
+
+def test_the_terminal_table_keeps_its_columns_for_long_names(db: Database) -> None:
+    _manual(
+        db,
+        ("main_road", "southbound", "car", 0, 15, 3),
+        ("main_road", "southbound_toward_the_city_centre", "all", 0, 15, 12),  # longer than the column's header
+    )
+    report = accuracy_report(db)
+    table = format_accuracy(report).splitlines()[: 1 + len(report.totals)]  # the header, then a row per total
+    assert len(table) == 3 and "southbound_toward_the_city_centre" in table[2]
+    ratio = table[0].index("ratio (95% interval)")
+    assert [line.rindex("  ") + 2 for line in table] == [ratio] * 3, table
+    manual = table[0].index("manual") + len("manual")
+    assert [line[manual - 2 : manual] for line in table[1:]] == [" 3", "12"], table
