@@ -9,7 +9,7 @@ row included, is one line on stderr and exit code 2.
 from __future__ import annotations
 
 import getpass
-from datetime import UTC
+from datetime import UTC, datetime
 from pathlib import Path
 
 import click
@@ -98,8 +98,15 @@ def audit_import(
     result = import_manual_counts(database, csv_file, camera, line, tz, names)
     what = "turning-movement counts" if result.movements else "manual counts"
     click.echo(
-        f"{csv_file}: {result.rows} {what} for camera {camera}, {result.first_start:%Y-%m-%d %H:%M} to "
-        f"{result.last_end:%Y-%m-%d %H:%M} -> {database}"
+        f"{csv_file}: {result.rows} {what} for camera {camera}, {_when(result.first_start)} to "
+        f"{_when(result.last_end)} -> {database}"
+    )
+
+
+def _when(moment: datetime) -> str:
+    """A window's start or end as the import summary prints it: to the minute, or to the second where it has some."""
+    return (
+        f"{moment:%Y-%m-%d %H:%M}" if moment.second == 0 and moment.microsecond == 0 else f"{moment:%Y-%m-%d %H:%M:%S}"
     )
 
 

@@ -80,3 +80,13 @@ def test_labels_export_and_import(db: Path, tmp_path: Path) -> None:
     labels.write_text("video,track_id,class\nc010_a.mp4,2,lorry\n")
     code, out = _run("labels", "import", labels, "--db", db)
     assert code == 2 and out.startswith(f"error: {labels} row 2, column class: unknown class 'lorry'")
+
+
+def test_audit_import_says_the_seconds_of_a_window_that_has_some(tmp_path: Path) -> None:
+    db = build_database(tmp_path / "traffic.duckdb").path
+    counts = tmp_path / "short.csv"
+    counts.write_text(
+        "start,end,line,direction,class,count\n2024-05-06T07:00:00,2024-05-06T07:00:33,main_road,all,all,1\n"
+    )
+    code, out = _run("audit", "import", counts, "--db", db, "--camera", "c010")
+    assert code == 0 and "1 manual counts for camera c010, 2024-05-06 07:00 to 2024-05-06 07:00:33" in out, out
