@@ -55,6 +55,10 @@ def read_labels(path: Path) -> list[tuple[int, str, int, str]]:
     for number, cells in enumerate(rows[1:], start=2):
         if not any(cell.strip() for cell in cells):
             continue
+        past = [i for i in range(len(header), len(cells)) if cells[i].strip()]
+        if past:
+            message = f"{cells[past[0]].strip()!r} lies past the header's {len(header)} columns"
+            raise _fail(path, number, str(past[0] + 1), message)
         values = {name: cells[i].strip() if i < len(cells) else "" for name, i in where.items()}
         for name, value in values.items():
             if not value:

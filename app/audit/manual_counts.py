@@ -87,6 +87,9 @@ MOVEMENT_ARROW = "->"
 
 MINUTES_PER_DAY = 24 * 60
 
+MAX_COUNT = 10_000_000
+"""The most vehicles one row may count: more than any road carries in a day (the column is a 32-bit integer)."""
+
 TOTAL_NAMES: tuple[str, ...] = ("all", "total")
 """A class column (wide) or class value (long) that counts every class."""
 
@@ -364,8 +367,10 @@ def _day(path: Path, row: int, column: str, text: str) -> date:
 
 
 def _count(path: Path, row: int, column: str, text: str) -> int:
-    if not text.isdigit():
+    if not (text.isascii() and text.isdigit()):
         raise _fail(path, row, column, f"{text!r} is not a count (a whole number >= 0; write 0 for none)")
+    if int(text) > MAX_COUNT:
+        raise _fail(path, row, column, f"{text} is more vehicles than a count may hold (at most {MAX_COUNT:,})")
     return int(text)
 
 
@@ -434,6 +439,15 @@ def read_manual_counts(
         row = reader.line_num
         if not any(cell.strip() for cell in cells):
             continue
+        past = [i for i in range(len(names), len(cells)) if cells[i].strip()]
+        if past:
+            raise _fail(
+                path,
+                row,
+                str(past[0] + 1),
+                f"{cells[past[0]].strip()!r} lies past the header's {len(names)} columns (quote a count written "
+                'with a thousands separator, "1,041", or drop the separator)',
+            )
         values = [cells[i].strip() if i < len(cells) else "" for i in range(len(names))]
         cell = _Row(path, row, names, values, columns).cell
         day = _day(path, row, *cell("date")) if "date" in columns.index else None

@@ -65,6 +65,7 @@ BAD_ROWS = {
     "unknown class": ("/videos/c010_a.mp4,2,lorry", "row 3, column class"),
     "empty class": ("/videos/c010_a.mp4,2,", "row 3, column class"),
     "a track twice": ("c010_a.mp4,1,van", "row 3, column track_id"),
+    "a cell past the header": ("/videos/c010_a.mp4,2,car,van", "row 3, column 4"),
 }
 
 

@@ -142,6 +142,12 @@ MALFORMED = {
     "end before start": ("2024-05-06T07:15,2024-05-06T07:00,main_road,southbound,car,1", "row 3, column end"),
     "empty cell": ("2024-05-06T07:15,2024-05-06T07:30,main_road,,car,1", "row 3, column direction"),
     "repeated row": (GOOD_ROW.rpartition(",")[0] + ",5", "row 3, column class"),
+    "a cell past the header": ("2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,1,041", "row 3, column 7"),
+    "a count past 32 bits": (
+        "2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,99999999999",
+        "row 3, column count",
+    ),
+    "a superscript digit": ("2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,\u00b2", "row 3, column count"),
 }
 
 
