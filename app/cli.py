@@ -59,7 +59,8 @@ def main() -> None:
     "--detections",
     "detections_dir",
     type=_PATH,
-    help="Folder of MOTChallenge det files, one per video named after it, used instead of a detector.",
+    help="Folder of MOTChallenge det files, one per video named after it, used instead of a detector (or the det "
+    "file of a single video).",
 )
 @setting("detector.van_from", "--van-from", help="A class of the model to count as van (COCO has none), e.g. truck.")
 @setting("tracker.reid", "--reid", help="Appearance embedder of the tracker: none, cnn, resnet36 or onnx:PATH.")

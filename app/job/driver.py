@@ -151,6 +151,7 @@ def process_videos(
     for item, kept in same_files:
         log(f"{planned_video(item).path}: the same file as {kept}, processed once under that name")
     _note_videos_without_camera(config, planned, zones_of, log)
+    _check_one_det_file(config, planned)
     if config.detector.detections_dir is None:
         try:
             check_weights_file(detector_weights(config))
@@ -337,6 +338,18 @@ def _note_videos_without_camera(
             f"note: {len(named)} camera(s) of these videos have no camera file ({files}{more}), so nothing is "
             f"counted in their videos: the job finds a camera's file by its name (`traffic-job zones validate "
             f"{config.zones_dir}` warns of a file named for another camera)"
+        )
+
+
+def _check_one_det_file(config: JobConfig, planned: list[Planned]) -> None:
+    """A det file given in place of the folder of det files is one video's: ConfigError when there are more, so
+    that no video is tracked on another's detections."""
+    given = config.detector.detections_dir
+    videos = [item for item in planned if isinstance(item, Video)]
+    if given is not None and given.is_file() and len(videos) > 1:
+        raise ConfigError(
+            f"{config.source}: detector.detections_dir: {given} is one det file, but there are {len(videos)} videos "
+            "to process; give the folder of det files, each named after its video (<video stem>.txt)"
         )
 
 

@@ -145,3 +145,21 @@ def test_a_camera_file_saved_under_another_name_is_pointed_out(archive: Archive,
     assert query(db, "SELECT count(*) FROM line_crossings")[0][0] > 0
     checked = run_cli(["zones", "validate", str(folder.zones)])
     assert checked.returncode == 0 and "its camera is" not in checked.stderr, checked.stderr
+
+
+def test_one_det_file_for_several_videos_is_refused_before_anything_is_written(archive: Archive, tmp_path):
+    """``--detections`` takes a folder of det files named after their videos; one det file is one video's, and
+    given for several it would track every video on that video's boxes."""
+    one = archive.detections / f"{archive.clips()[0].stem}.txt"
+    db = tmp_path / "traffic.duckdb"
+    args = ["process", str(archive.videos), "--db", str(db), "--zones", str(archive.zones), "--detections", str(one)]
+    result = run_cli(args)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().splitlines() == [
+        f"error: <defaults>: detector.detections_dir: {one} is one det file, but there are {len(archive.clips())} "
+        "videos to process; give the folder of det files, each named after its video (<video stem>.txt)"
+    ]
+    assert not db.exists()
+    alone = run_cli(["process", str(archive.clips()[0]), *args[2:]])  # one video and its own det file
+    assert alone.returncode == 0, alone.stderr
+    assert query(db, "SELECT count(*) FROM tracks")[0][0] > 0
