@@ -50,7 +50,7 @@ from app.job.executors import Executor, make_executor
 from app.job.interrupts import Interrupts, RunAborted
 from app.job.lifecycle import VideoOutcome
 from app.job.plan import Planned, discover_videos, distinct_files, identified, path_key, plan_videos, planned_video
-from app.job.reanalysis import PointsPrunedError, reanalyse_video, video_frame_size
+from app.job.reanalysis import PointsPrunedError, kept_events_message, reanalyse_video, video_frame_size
 from app.job.shards import Shard, ShardTable, delete_shard, read_shard, remove_stale_temporaries, shard_location
 from app.job.video_pipeline import (
     DetectorSource,
@@ -297,7 +297,10 @@ def outcome_line(outcome: VideoOutcome) -> str:
     if outcome.status == VideoStatus.REANALYSED:
         return f"{path}: re-analysed (events from stored tracks), {outcome.crossings} crossings, {seconds}"
     if outcome.status == VideoStatus.SKIPPED:
-        return f"{path}: skipped (done before with the same model and config), {seconds}"
+        reason = (
+            outcome.error.removeprefix(f"{path}: ") if outcome.error else "done before with the same model and config"
+        )
+        return f"{path}: skipped ({reason}), {seconds}"
     reason = outcome.error.removeprefix(f"{path}: ")  # errors name their file already
     return f"{path}: {outcome.status} after {seconds}: {reason}"
 
@@ -551,6 +554,9 @@ class _BatchRun:
             ):
                 return None
             zones = self.zones_of[video.camera_id]
+            if zones is None and self.db.run(results.has_events, video.video_id):
+                kept = kept_events_message(video.path, video.camera_id, self.config.zones_dir)
+                return VideoOutcome(video, VideoStatus.SKIPPED, error=kept)
             if zones is not None and (video.camera_id, zones_hash(zones)) not in self._cameras_stored:
                 stored = self.db.run(queries.stored_video, video.video_id) or {}
                 store_camera(self.db, video.camera_id, *video_frame_size(stored, zones), zones)

@@ -125,6 +125,16 @@ def reanalyse_video(
     return db.run(reanalyse_in, video_id, zones, config, expect)
 
 
+def kept_events_message(path: Path | str, camera_id: str, zones_dir: Path | None) -> str:
+    """The one line saying why a video's stored events are kept: its camera has no camera file where one was
+    looked for, and replacing its counts with none would lose them without a word."""
+    where = zones_dir / f"{camera_id}.yaml" if zones_dir is not None else "(no --zones folder given)"
+    return (
+        f"{path}: no camera file for camera {camera_id!r} {where}, so its stored counts are kept as they were (a "
+        "camera file without lines and polygons clears them)"
+    )
+
+
 def analyze_stored(
     database: Path,
     zones_dir: Path,
@@ -134,8 +144,8 @@ def analyze_stored(
 ) -> list[VideoOutcome]:
     """Replace the events of every done video (of ``camera``, or all) with those of the current zones.
 
-    Each outcome is ``REANALYSED`` with its crossings, visits and movements (-1 each when the camera has no
-    camera file: its events were cleared), or ``SKIPPED`` with the reason (its track points were pruned)."""
+    Each outcome is ``REANALYSED`` with its crossings, visits and movements, or ``SKIPPED`` with the reason: its
+    track points were pruned, or its camera has no camera file in ``zones_dir`` (its events are kept)."""
     db = Database(database)
     db.ensure_schema()
     videos = db.run(queries.done_videos, camera)
@@ -152,15 +162,17 @@ def analyze_stored(
                 store_camera(db, camera_id, width, height, zones)
         zones = zones_by_camera[camera_id]
         stored = video_from_row(video)
+        if zones is None:
+            kept = kept_events_message(stored.path, camera_id, zones_dir)
+            done.append(VideoOutcome(stored, VideoStatus.SKIPPED, kept, crossings=-1, visits=-1, movements=-1))
+            bar.update(1)
+            continue
         try:
             events = reanalyse_video(db, stored.video_id, zones, config)
         except PointsPrunedError as exc:
             done.append(VideoOutcome(stored, VideoStatus.SKIPPED, str(exc), crossings=-1, visits=-1, movements=-1))
             continue
-        counts = (
-            (-1, -1, -1) if zones is None or events is None else (events.crossings, events.visits, events.movements)
-        )
-        crossings, visits, movements = counts
+        crossings, visits, movements = (-1, -1, -1) if events is None else events
         done.append(
             VideoOutcome(stored, VideoStatus.REANALYSED, crossings=crossings, visits=visits, movements=movements)
         )

@@ -193,6 +193,12 @@ def write_events(connection: Connection, video_id: int, events: Mapping[str, pa.
             bulk_insert(connection, table, tables[name])
 
 
+def has_events(connection: Connection, video_id: int) -> bool:
+    """Whether a stored video has any event row (a crossing, dwell visit or movement)."""
+    exists = [sa.exists().where(table.c.video_id == video_id) for table in EVENT_TABLES.values()]
+    return bool(connection.execute(sa.select(sa.or_(*exists))).scalar())
+
+
 def read_track_points(connection: Connection, video_id: int, track_ids: tuple[int, int] | None = None) -> TrackPoints:
     """A stored video's points sorted by (track_id, frame); ``t_seconds`` counts from its ``recorded_at``.
     track_ids: only the tracks with ids from the first to the second, both included."""

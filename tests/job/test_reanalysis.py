@@ -229,3 +229,30 @@ def test_a_reanalysis_in_parts_of_a_few_tracks_stores_what_one_pass_stores(tmp_p
     assert run(tmp_path / "whole.duckdb", archive, new_zones).output.count("re-analysed") == 4
     in_parts = snapshot(db, EVENTS)
     assert in_parts["line_crossings"] and in_parts == snapshot(tmp_path / "whole.duckdb", EVENTS)
+
+
+def test_a_camera_without_its_camera_file_keeps_its_stored_counts(tmp_path, archive):
+    """A run or an analyze given no camera file for a counted camera (no --zones, or a folder without it) keeps
+    that camera's stored events and says why, instead of replacing its counts with none; a camera file without
+    lines and polygons is how to clear them."""
+    videos, dets, zones = archive
+    db = tmp_path / "t.duckdb"
+    assert run(db, archive).exit_code == 0
+    counted = snapshot(db, EVENTS)
+    assert counted["line_crossings"]
+
+    bare = CliRunner().invoke(main, ["process", str(videos), "--db", str(db), "--detections", str(dets)])
+    assert bare.exit_code == 0 and "3 skipped" in bare.output, bare.output
+    assert "no camera file for camera 'cam1' (no --zones folder given), so its stored counts are kept" in bare.output
+    empty = tmp_path / "other_zones"
+    empty.mkdir()
+    analyzed = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(empty), "--quiet"])
+    assert analyzed.exit_code == 0 and "0 video(s) reanalysed, 3 skipped" in analyzed.output, analyzed.output
+    assert f"no camera file for camera 'cam1' {empty / 'cam1.yaml'}, so its stored counts are kept" in analyzed.output
+    assert snapshot(db, EVENTS) == counted
+
+    camera = yaml.safe_load((zones / "cam1.yaml").read_text())
+    (empty / "cam1.yaml").write_text(yaml.safe_dump({k: camera[k] for k in ("camera", "frame_size")}))
+    cleared = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(empty), "--quiet"])
+    assert cleared.exit_code == 0 and "3 video(s) reanalysed" in cleared.output, cleared.output
+    assert not any(snapshot(db, EVENTS).values())
