@@ -97,6 +97,7 @@ def audit_import(
     names = parse_movement_names(movement_names)
     result = import_manual_counts(database, csv_file, camera, line, tz, names)
     what = "turning-movement counts" if result.movements else "manual counts"
+    assert result.first_start is not None and result.last_end is not None  # a file without a row is refused
     click.echo(
         f"{csv_file}: {result.rows} {what} for camera {camera}, {_when(result.first_start)} to "
         f"{_when(result.last_end)} -> {database}"
