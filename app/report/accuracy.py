@@ -18,8 +18,9 @@ applied through their track); ``error = counted - manual`` in vehicles, ``error_
 ``video_min`` the minutes of processed video in the interval (0: nothing was recorded, so ``counted`` says
 nothing); ``source`` where the manual count came from (file name or ``tally``).
 
-Totals (one row per camera, line and direction or movement, and class, over its windows) have the same figures
-after ``windows``, ``first_start`` and ``last_end``. Confusion (one row per camera, class the tool counted and what
+Totals (one row per camera, line and direction or movement, and class, over its windows that hold some processed
+video; ``params["unrecorded_windows"]`` says how many hold none) have the same figures after ``windows``,
+``first_start`` and ``last_end``. Confusion (one row per camera, class the tool counted and what
 the person saw: a class, ``not a vehicle`` or ``counted twice``): ``crossings`` and ``share`` of the reviewed
 crossings of that counted class.
 """
@@ -175,8 +176,11 @@ def accuracy_tables(
         rows.append((*_what(w), w["start_ts"], w["end_ts"], *figures, w["source"]))
         groups[_what(w)].append((w, video_min))
     totals = []
+    params["unrecorded_windows"] = sum(v == 0 for members in groups.values() for _, v in members)
     for key in sorted(groups, key=_what_order):
-        members = groups[key]
+        members = [(w, v) for w, v in groups[key] if v > 0]  # a window without video says nothing of the count
+        if not members:
+            continue
         n_manual, n_counted, n_reviewed = (
             sum(int(w[name]) for w, _ in members) for name in ("manual", "counted", "reviewed")
         )
@@ -251,16 +255,22 @@ def format_accuracy(report: AccuracyReport) -> str:
         left = " ".join(f"{row[i]!s:<{widths[i]}}" for i in range(4))
         right = " ".join(f"{row[i]!s:>{widths[i]}}" for i in range(4, len(header)))
         lines.append(f"{left} {right}  {row[-1]}")
-    if not report.totals.rows:
+    if not report.windows.rows:
         lines.append("no manual counts in this period (import some with `traffic-job audit import`)")
     short = [
         w
         for w in report.windows.records()
-        if w["video_min"] < (w["interval_end"] - w["interval_start"]).total_seconds() / 60 - 0.01
+        if 0 < w["video_min"] < (w["interval_end"] - w["interval_start"]).total_seconds() / 60 - 0.01
     ]
+    unrecorded = report.totals.params.get("unrecorded_windows", 0)
+    if unrecorded:
+        lines.append(
+            f"note: {unrecorded} of {len(report.windows)} windows hold no processed video and are left out of the "
+            "totals (they are in the windows table, with video_min 0)"
+        )
     if short:
         lines.append(
-            f"note: {len(short)} of {len(report.windows)} windows are not wholly covered by processed video "
+            f"note: {len(short)} of {len(report.windows)} windows are only partly covered by processed video "
             "(see video_min): the tool cannot count what was not recorded"
         )
     if report.confusion.rows:

@@ -171,15 +171,22 @@ def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool) -> st
     """A camera's audited accuracy: totals per line and direction or movement, and class (and with ``detailed``
     each window and the confusion of reviewed crossings), or a note that it has none."""
     totals = _of_camera(report.totals, camera)
-    if not totals.rows:
+    windows = _of_camera(report.windows, camera)
+    if not windows.rows:
         audits = (
             '<p class="empty">No manual counts audited for this camera in this period (import them with '
             "<code>traffic-job audit import</code>, or tally them in <code>traffic-job ui</code>).</p>"
         )
     else:
-        audits = html_table(without_empty_places(totals))
+        audits = html_table(without_empty_places(totals)) if totals.rows else ""
+        unrecorded = sum(w["video_min"] == 0 for w in windows.records())
+        if unrecorded:
+            audits += (
+                f'<p class="meta">{unrecorded} audited windows of this camera hold no processed video and are left '
+                "out of these totals.</p>"
+            )
         if detailed:
-            per_window = without_empty_places(_of_camera(report.windows, camera))
+            per_window = without_empty_places(windows)
             audits += (
                 f"<details><summary>Audited windows ({len(per_window)})</summary>{html_table(per_window)}</details>"
             )

@@ -72,7 +72,27 @@ def test_windows_compare_manual_and_counted_per_line_direction_and_class(db: Dat
     assert (car_total["windows"], car_total["first_start"], car_total["last_end"]) == (2, at(0), at(130))
     assert (car_total["manual"], car_total["counted"], car_total["error"], car_total["video_min"]) == (7, 2, -5, 25.0)
     assert report.confusion.rows == ()
-    assert "note: 1 of 6 windows are not wholly covered by processed video" in format_accuracy(report)
+    assert "note: 1 of 6 windows are only partly covered by processed video" in format_accuracy(report)
+
+
+def test_a_window_without_video_is_left_out_of_the_totals(db: Database, tmp_path: Path) -> None:
+    _manual(
+        db,
+        ("main_road", "southbound", "car", 0, 15, 2),  # counted: cars at 07:02 and 07:05
+        ("main_road", "southbound", "car", 150, 165, 40),  # 09:30, after the video ended at 09:00
+        ("main_road", "northbound", "car", 150, 165, 9),  # the only window of its total
+    )
+    report = accuracy_report(db)
+    assert [(w["direction"], w["video_min"]) for w in report.windows.records()] == [
+        ("southbound", 15.0), ("northbound", 0.0), ("southbound", 0.0),
+    ]  # fmt: skip
+    totals = [(r["direction"], r["windows"], r["manual"], r["counted"], r["error"]) for r in report.totals.records()]
+    assert totals == [("southbound", 1, 2, 2, 0)]  # not 42 manual against 2 counted
+    text = format_accuracy(report)
+    assert "note: 2 of 3 windows hold no processed video and are left out of the totals" in text
+    assert "partly covered" not in text and "no manual counts" not in text
+    html = write_html(db, tmp_path / "flows.html", "flows").read_text()
+    assert "2 audited windows of this camera hold no processed video and are left out of these totals" in html
 
 
 def test_camera_and_period_select_the_windows(db: Database) -> None:
