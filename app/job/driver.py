@@ -500,15 +500,28 @@ class _BatchRun:
         config_hash = self.config.tracking_hash(region.as_tuple() if region is not None else None)
         analytics_hash = self.config.analytics.rows_hash(zones_hash(zones) if zones else "")
         video = identified(planned, sha256, config_hash, model_sha256, analytics_hash)
-        if not self.config.force:
-            known = self._stored_state(sha256, upcoming)
+        known = self._stored_state(sha256, upcoming)
+        copy_of = self._stored_copy(known, video)
+        if copy_of is not None:
+            return VideoOutcome(video, VideoStatus.SKIPPED, error=copy_of)
+        moved = _origin_changed(known, video)
+        if not self.config.force and not moved:
             if _done_alike(known, video) and known["analytics_hash"] == video.analytics_hash:
                 return VideoOutcome(video, VideoStatus.SKIPPED)
             reanalysed = self._reanalyse(video) if _done_alike(known, video) else None
             if reanalysed is not None:
                 return reanalysed
+        if moved:
+            assert known is not None
+            self.log(
+                f"{path}: stored for camera {known['camera_id']!r} from {known['recorded_at']:%Y-%m-%d %H:%M:%S}, now "
+                f"camera {video.camera_id!r} from {video.recorded_at:%Y-%m-%d %H:%M:%S} (its name or sidecar "
+                "changed): detected again, so that its rows carry the new camera and times"
+            )
         with self.interrupts.shielded():
-            decision, previous = self.db.run(manifest.claim_video, video, self.run_id, self.config.force, owner_alive)
+            decision, previous = self.db.run(
+                manifest.claim_video, video, self.run_id, self.config.force or moved, owner_alive
+            )
         if decision == VideoStatus.BUSY:
             held = previous or {}
             return VideoOutcome(
@@ -517,6 +530,8 @@ class _BatchRun:
                 error=f"being processed by pid {held.get('owner_pid')} on {held.get('owner_host')} "
                 f"(run {held.get('run_id')})",
             )
+        if decision == VideoStatus.SKIPPED:  # stored meanwhile, by this run (a copy earlier in it) or another
+            return VideoOutcome(video, decision, error=self._stored_copy(previous, video) or "")
         if decision != VideoStatus.PROCESSING:
             return VideoOutcome(video, decision)
         return video, previous, started
@@ -537,6 +552,23 @@ class _BatchRun:
             self._known = {digest: found.get(digest) for digest in wanted}
             self._known_at = time.monotonic()
         return self._known[sha256]
+
+    def _stored_copy(self, known: dict | None, video: Video) -> str | None:
+        """Why ``video`` is not stored: another file with the same content, still there, is stored already (one
+        content is one ``videos`` row, so storing it again would move that file's counts to this one's camera and
+        times, and back the next night). None when it is no copy: new, the stored file itself, or moved here."""
+        if known is None or known["status"] != VideoStatus.DONE or known["path"] == str(video.path):
+            return None
+        other = Path(known["path"])
+        try:
+            if not other.is_file() or self.hashes.sha256(other) != video.sha256:
+                return None
+        except OSError:
+            return None
+        return (
+            f"{video.path}: the same content as {other}, stored for camera {known['camera_id']!r} from "
+            f"{known['recorded_at']:%Y-%m-%d %H:%M:%S}: a content is stored once (remove or rename one of the two)"
+        )
 
     def _reanalyse(self, video: Video) -> VideoOutcome | None:
         """Recompute the events of a video whose stored tracks are current (same model and tracking hash) but
@@ -633,6 +665,17 @@ class _BatchRun:
             pass  # the run ends on the database's own error, the one line worth printing; the next run cleans up
         except Exception as exc:  # noqa: BLE001 - the next run's cleanup_stale finishes the job
             self.log(f"{video.path}: could not release the claim ({exc}); the next run will clean it up")
+
+
+def _origin_changed(known: dict | None, video: Video) -> bool:
+    """Whether a stored video now names another camera or start time (its name or sidecar was corrected): its
+    rows must be made again, since they carry both. A start time from the file's mtime, the fallback, changes
+    nothing: copying a file moves its mtime, not its recording."""
+    if known is None or known["status"] != VideoStatus.DONE:
+        return False
+    return known["camera_id"] != video.camera_id or (
+        known["recorded_at"] != video.recorded_at and video.start_source != "mtime"
+    )
 
 
 def _done_alike(known: dict | None, video: Video) -> TypeGuard[dict]:

@@ -104,6 +104,9 @@ def finish_run(connection: Connection, run_id: int, status: RunStatus, ok: int, 
 
 _STATE_COLUMNS = (
     videos.c.video_id,
+    videos.c.path,
+    videos.c.camera_id,
+    videos.c.recorded_at,
     videos.c.status,
     videos.c.model_sha256,
     videos.c.config_hash,
