@@ -607,6 +607,8 @@ def zones_preview(camera_file: Path, video: Path | None, out: Path, frame_index:
     from app.errors import ConfigError
     from app.report import grab_frame, preview_zones
 
+    if out.suffix.lower() not in (".png", ".jpg", ".jpeg"):
+        raise ConfigError(f"--out: {out} must end in .png or .jpg (the image formats a preview writes)")
     zones = load_zones(camera_file)
     frame = grab_frame(video, frame_index) if video else None
     if video and frame is None:
@@ -618,7 +620,12 @@ def zones_preview(camera_file: Path, video: Path | None, out: Path, frame_index:
 @main.command()
 @click.argument("video", type=_EXISTING)
 @click.option("--db", "database", type=_EXISTING, default=Path("traffic.duckdb"), show_default=True)
-@click.option("--zones", "zones_file", type=_EXISTING, help="Camera file to draw (default: the stored zones).")
+@click.option(
+    "--zones",
+    "zones_file",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="The video's camera file to draw (a file, zones/<camera>.yaml; default: the zones stored for it).",
+)
 @click.option("--out", type=_PATH, default=Path("annotated.mp4"), show_default=True)
 @_reports_errors
 def render(video: Path, database: Path, zones_file: Path | None, out: Path) -> None:

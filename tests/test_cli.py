@@ -115,6 +115,8 @@ def test_zones_validate_and_preview(processed, tmp_path):
     assert bad.exit_code == 2 and "lines[0].points" in bad.output
     png = tmp_path / "p.png"
     assert _run("zones", "preview", zones / "cam2.yaml", files.video, "--out", png).exit_code == 0
+    movie = _run("zones", "preview", zones / "cam2.yaml", "--out", tmp_path / "p.mp4")
+    assert movie.exit_code == 2 and "must end in .png or .jpg" in movie.output, movie.output
     assert cv2.imread(str(png)).shape == (360, 640, 3)
 
 
@@ -144,6 +146,12 @@ def test_import_tracks_then_render(processed, tmp_path):
     capture = cv2.VideoCapture(str(out))
     assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 150
     capture.release()
+    other = tmp_path / "other.yaml"  # another camera's file would draw its lines beside this camera's counts
+    other.write_text((zones / "cam2.yaml").read_text().replace("camera: cam2", "camera: cam9"))
+    refused = _run("render", files.video, "--db", db, "--zones", other, "--out", tmp_path / "b.mp4")
+    assert refused.exit_code == 2 and "'cam9' is another camera's camera file" in refused.output, refused.output
+    assert not (tmp_path / "b.mp4").exists()
+    assert _run("render", files.video, "--db", db, "--zones", zones / "cam2.yaml", "--out", out).exit_code == 0
 
 
 @pytest.mark.parametrize("module", ["app", "app.cli"])

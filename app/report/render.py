@@ -26,7 +26,7 @@ from app.analytics.points import anchor_points
 from app.analytics.zones import CameraZones
 from app.camera_file import zones_from_rows
 from app.common.files import file_sha256
-from app.errors import DatabaseError, VideoError
+from app.errors import ConfigError, DatabaseError, VideoError
 from app.report.colors import class_bgr
 from app.report.drawing import direction_tag, draw_box, draw_panel, draw_zones, image_scale, panel_size, quietest_corner
 from app.report.source import open_database
@@ -117,8 +117,9 @@ def render_video(
 
     zones: the camera's zones (any frame size; rescaled to the video), or None for the zones stored for the
     camera in the database (none drawn when there are none). trail_s: seconds of anchor trail behind each box.
-    Raises :class:`VideoError` when the video cannot be read or the output cannot be written, and
-    :class:`DatabaseError` when the database does not know the video or its track points were pruned.
+    Raises :class:`VideoError` when the video cannot be read or the output cannot be written,
+    :class:`DatabaseError` when the database does not know the video or its track points were pruned, and
+    :class:`ConfigError` for ``zones`` of another camera than the video's.
     """
     path = Path(video_path)
     info = probe(path)
@@ -128,6 +129,11 @@ def render_video(
         raise DatabaseError(
             f"{path}: its track points were deleted by `db prune` on {video['points_pruned_at']:%Y-%m-%d}, and a "
             "render draws them; its tracks, counts and reports are kept"
+        )
+    if zones is not None and zones.camera != video["camera_id"]:
+        raise ConfigError(
+            f"--zones: {zones.camera!r} is another camera's camera file; {path} is stored for camera "
+            f"{video['camera_id']!r} (leave --zones out to draw the zones stored for it)"
         )
     video_id = int(video["video_id"])
     points = db.run(results.read_track_points, video_id)
