@@ -59,6 +59,20 @@ def _is_disk_full(exc: BaseException) -> bool:
     return "no space left on device" in str(getattr(exc, "orig", exc)).lower()
 
 
+def _is_permission_error(exc: BaseException) -> bool:
+    """Whether a DuckDB or OS error says this user may not write a file the database needs (its WAL beside it)."""
+    if isinstance(exc, PermissionError):
+        return True
+    text = str(getattr(exc, "orig", exc))
+    return "Permission denied" in text or "Read-only file system" in text
+
+
+NOT_DUCKDB = "not a DuckDB database file (--db names the .duckdb file the job writes)"
+
+_IN_MEMORY_READ_ONLY = "Cannot launch in-memory database in read-only mode"
+"""DuckDB's error for a read-only open of a file it reads as no database (a CSV file)."""
+
+
 def _is_lock_error(exc: BaseException) -> bool:
     """True when DuckDB refused to open the file because another process holds it."""
     orig = getattr(exc, "orig", exc)
@@ -98,6 +112,7 @@ class Database:
             connect_args={"read_only": True} if self.read_only else {},
         )
         self._lock = _process_lock(self.path)
+        self._checked_file = False
 
     def __repr__(self) -> str:
         return f"Database({str(self.path)!r})"
@@ -114,8 +129,10 @@ class Database:
         delay = 0.02
         while True:
             try:
-                return self._engine.connect()
+                return self._checked(self._engine.connect())
             except sa.exc.DBAPIError as exc:
+                if _IN_MEMORY_READ_ONLY in str(exc.orig):
+                    raise DatabaseError(f"{self.path}: {NOT_DUCKDB}") from None
                 if not _is_lock_error(exc):
                     raise DatabaseError(f"{self.path}: cannot open the database: {exc.orig}") from exc
                 remaining = deadline - time.monotonic()
@@ -129,6 +146,27 @@ class Database:
                     ) from exc
                 time.sleep(min(delay * random.uniform(0.5, 1.0), remaining))
                 delay = min(delay * 2, 0.5)
+
+    def _checked(self, connection: Connection) -> Connection:
+        """``connection`` when it opened a database file; DatabaseError when DuckDB opened something else (it
+        reads a CSV file as an in-memory database of one table, where the error would come later, as a missing
+        table). Never opens the file itself: closing any descriptor of it would drop DuckDB's lock on it. Checked
+        on the first connection only: the file is the same for the next ones."""
+        if self._checked_file:
+            return connection
+        try:
+            where = connection.exec_driver_sql(
+                "SELECT path FROM duckdb_databases() WHERE database_name = current_database()"
+            ).scalar()
+            connection.rollback()
+        except BaseException:
+            connection.close()
+            raise
+        if where is None:
+            connection.close()
+            raise DatabaseError(f"{self.path}: {NOT_DUCKDB}")
+        self._checked_file = True
+        return connection
 
     @contextmanager
     def transaction(self, create: bool = False) -> Iterator[Connection]:
@@ -148,6 +186,11 @@ class Database:
                 with connection.begin():
                     yield connection
             except (sa.exc.DBAPIError, OSError) as exc:
+                if _is_permission_error(exc):
+                    raise DatabaseError(
+                        f"{self.path}: cannot write the database or its log beside it ({getattr(exc, 'orig', exc)}); "
+                        "this transaction was rolled back (run as a user who may write the file and its folder)"
+                    ) from None
                 if not _is_disk_full(exc):
                     raise
                 raise DatabaseError(

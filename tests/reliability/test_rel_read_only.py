@@ -58,3 +58,39 @@ def test_a_report_runs_while_another_reader_holds_the_database(clean, tmp_path):
         reader.close()
     assert result.returncode == 0 and result.wall_s < 30, result.stderr
     assert status.returncode == 0, status.stderr
+
+
+def test_a_run_that_may_not_write_beside_the_database_is_one_line_and_changes_nothing(archive, clean, tmp_path):
+    """DuckDB writes its log next to the file: in a folder the user cannot write, a run that must write (here
+    with --force) fails in one line, exit 2, and leaves the file as it was."""
+    try:
+        privileges = unprivileged(tmp_path)
+    except RuntimeError as exc:
+        pytest.skip(f"running as root, where a chmod 555 folder stays writable, and {exc}")
+    folder = tmp_path / "nightly"
+    folder.mkdir()
+    db = folder / "traffic.duckdb"
+    shutil.copy(clean.db, db)
+    before = db.read_bytes()
+    folder.chmod(0o555)
+    try:
+        result = run_cli(archive.process_args(db, "--force"), **privileges)
+    finally:
+        folder.chmod(0o755)
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and lines[-1].startswith(f"error: {db}: cannot write the database"), result.stderr
+    assert "Traceback" not in result.stderr and db.read_bytes() == before
+
+
+def test_a_file_that_is_no_duckdb_database_is_one_line(tmp_path):
+    """DuckDB opens a CSV file as a database of one table: a --db given a counts sheet by mistake is refused."""
+    sheet = tmp_path / "counts.csv"
+    sheet.write_text("start,end,line,direction,class,count\n")
+    for command in (["db", "status"], ["report", "flows", "--out", str(tmp_path / "f.csv")]):
+        result = run_cli([*command, "--db", str(sheet)])
+        assert result.returncode == 2, (command, result.stderr)
+        assert (
+            result.stderr.strip()
+            == f"error: {sheet}: not a DuckDB database file (--db names the .duckdb file the job writes)"
+        )
+    assert sheet.read_text() == "start,end,line,direction,class,count\n"
