@@ -26,7 +26,7 @@ from app.errors import TrafficJobError
 from app.job.cameras import store_camera
 from app.job.event_rows import event_tables
 from app.job.lifecycle import VideoOutcome
-from app.store import manifest, queries, results
+from app.store import manifest, queries, report_queries, results
 from app.store.database import Database
 from app.values import Video, VideoStatus
 
@@ -148,6 +148,7 @@ def analyze_stored(
     track points were pruned, or its camera has no camera file in ``zones_dir`` (its events are kept)."""
     db = Database(database)
     db.ensure_schema()
+    db.run(report_queries.check_camera, camera)
     videos = db.run(queries.done_videos, camera)
     zones_by_camera = {}
     done: list[VideoOutcome] = []

@@ -27,7 +27,7 @@ from app.config import AnalyticsConfig
 from app.job.lifecycle import VideoOutcome
 from app.job.reanalysis import reanalyse_in, video_from_row
 from app.store import labels as label_store
-from app.store import queries, results
+from app.store import queries, report_queries, results
 from app.store.database import Database
 from app.values import Video, VideoStatus
 
@@ -68,6 +68,7 @@ def apply_classifier(
     db = Database(database)
     db.ensure_schema()
     with db.transaction() as connection:
+        report_queries.check_camera(connection, camera)
         videos = [v for v in label_store.video_rows(connection) if camera is None or v["camera_id"] == camera]
     out = []
     for video in videos:

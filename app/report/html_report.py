@@ -38,7 +38,7 @@ from app.report.flows import flows_report, video_span
 from app.report.frames import camera_backdrop
 from app.report.movements import movements_report
 from app.report.plots import dwell_figure, figure_png, flows_figure, od_figure, speeds_figure
-from app.report.source import check_camera, open_database, report_period
+from app.report.source import open_database, report_period
 from app.report.speeds import speeds_report
 from app.report.summary import summary_table
 from app.report.table import REPORT_KINDS, ReportTable
@@ -271,7 +271,7 @@ def write_html(
     db = open_database(db_path)
     t0, t1 = report_period(start, end)
     with db.transaction() as connection:
-        check_camera(connection, camera)
+        report_queries.check_camera(connection, camera)
         videos = report_queries.camera_videos(connection, camera)
         dwell_times = report_queries.dwell_times(connection, camera, t0, t1) if kind == "dwell" else []
         speeds = report_queries.crossing_speeds(connection, camera, t0, t1) if kind == "speeds" else []

@@ -9,7 +9,7 @@ from typing import Any, TypeVar
 
 from sqlalchemy.engine import Connection
 
-from app.errors import ConfigError, DatabaseError
+from app.errors import DatabaseError
 from app.report.timerange import check_period, parse_time
 from app.store import report_queries
 from app.store.database import Database
@@ -38,16 +38,6 @@ def report_period(start: str | datetime | None, end: str | datetime | None) -> t
     return t0, t1
 
 
-def check_camera(connection: Connection, camera: str | None) -> None:
-    """Refuse a camera id that no camera or video row of the database has (None: every camera, always fine)."""
-    if camera is None:
-        return
-    known = report_queries.camera_ids(connection)
-    if camera not in known:
-        listed = ", ".join(known[:10]) + (", ..." if len(known) > 10 else "")
-        raise ConfigError(f"--camera: unknown camera {camera!r} (the database has {listed or 'no cameras'})")
-
-
 def read_report(
     db: str | Path | Database,
     camera: str | None,
@@ -62,7 +52,7 @@ def read_report(
     """
     database = open_database(db)
     with database.transaction() as connection:
-        check_camera(connection, camera)
+        report_queries.check_camera(connection, camera)
         result = query(connection)
     return result, {"camera": camera, "start": start, "end": end, "db": str(database.path)}
 

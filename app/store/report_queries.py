@@ -24,6 +24,7 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
+from app.errors import ConfigError
 from app.store.reviews import counted_crossings
 from app.store.schema import cameras, line_crossings, track_points, tracks, videos, zone_visits, zones
 from app.values import VideoStatus
@@ -251,6 +252,16 @@ def camera_ids(connection: Connection) -> list[str]:
     """Every camera the database knows (from ``cameras`` and ``videos``), sorted."""
     statement = sa.union(sa.select(cameras.c.camera_id), sa.select(videos.c.camera_id))
     return sorted(row[0] for row in connection.execute(statement).all())
+
+
+def check_camera(connection: Connection, camera: str | None) -> None:
+    """Refuse a camera id that no camera or video row of the database has (None: every camera, always fine)."""
+    if camera is None:
+        return
+    known = camera_ids(connection)
+    if camera not in known:
+        listed = ", ".join(known[:10]) + (", ..." if len(known) > 10 else "")
+        raise ConfigError(f"--camera: unknown camera {camera!r} (the database has {listed or 'no cameras'})")
 
 
 def speed_stats(

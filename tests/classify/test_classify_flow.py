@@ -47,6 +47,9 @@ def test_apply_reclasses_tracks_and_flows_without_redetection(trained, scene_cop
     points_before = _query(database, "SELECT count(*), sum(x1 + y2), string_agg(DISTINCT class) FROM track_points")
     videos_before = _query(database, "SELECT video_id, processed_at, run_id, config_hash FROM videos")
     assert _query(database, "SELECT count(*) FROM line_crossings WHERE class = 'van'") == [(0,)]
+    unknown = _cli("classify", "apply", "--db", database, "--model", trained.model, "--zones", scene_copy.zones_dir,
+                   "--camera", "nosuch")  # fmt: skip
+    assert unknown.exit_code == 2 and "--camera: unknown camera 'nosuch' (the database has" in unknown.output
     result = _cli("classify", "apply", "--db", database, "--model", trained.model, "--zones", scene_copy.zones_dir)
     assert result.exit_code == 0, result.output
     assert "1 of 1 video(s) re-classed" in result.output

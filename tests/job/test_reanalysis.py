@@ -248,6 +248,8 @@ def test_a_camera_without_its_camera_file_keeps_its_stored_counts(tmp_path, arch
     empty.mkdir()
     analyzed = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(empty), "--quiet"])
     assert analyzed.exit_code == 0 and "0 video(s) reanalysed, 3 skipped" in analyzed.output, analyzed.output
+    unknown = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(zones), "--camera", "cam9"])
+    assert unknown.exit_code == 2 and "--camera: unknown camera 'cam9' (the database has cam1)" in unknown.output
     assert f"no camera file for camera 'cam1' {empty / 'cam1.yaml'}, so its stored counts are kept" in analyzed.output
     assert snapshot(db, EVENTS) == counted
 
