@@ -445,7 +445,9 @@ _REPORT_FORMATS = {".csv": "csv", ".html": "html", ".png": "png"}
     help="Flow plots: vehicles per hour of recorded video, or per interval as counted.",
 )
 @click.option("--only-recorded", is_flag=True, help="Flows: leave out intervals without any video.")
-@click.option("--out", type=_PATH, required=True, help="Output file: .csv, .html or .png.")
+@click.option(
+    "--out", type=_PATH, help="Output file: .csv, .html or .png (required; report accuracy --json may leave it out)."
+)
 @click.option("--create-dirs", is_flag=True, help="Create the folder of --out if it does not exist.")
 @click.option("--json", "as_json", is_flag=True, help="accuracy: print its tables as JSON.")
 @_reports_errors
@@ -459,7 +461,7 @@ def report(
     fmt: str | None,
     per: str,
     only_recorded: bool,
-    out: Path,
+    out: Path | None,
     create_dirs: bool,
     as_json: bool,
 ) -> None:
@@ -483,6 +485,8 @@ def report(
         return report_accuracy(database, camera, start, end, out, fmt, as_json, create_dirs)
     if as_json:
         raise ConfigError(f"--json: report {kind} writes its figures to --out only (report accuracy prints them)")
+    if out is None:
+        raise click.UsageError("Missing option '--out'.")
 
     suffix = out.suffix.lower()
     if suffix not in _REPORT_FORMATS:

@@ -156,17 +156,22 @@ def report_accuracy(
     camera: str | None,
     start: str | None,
     end: str | None,
-    out: Path,
+    out: Path | None,
     fmt: str | None,
     as_json: bool,
     create_dirs: bool,
 ) -> None:
     """``traffic-job report accuracy``: the windows table to ``out`` (.csv) or the whole report (.html), and the
-    totals and confusion on stdout (``--json``: all three tables)."""
+    totals and confusion on stdout (``--json``: all three tables, with ``out`` or without it)."""
     from app.report.accuracy import accuracy_report, format_accuracy, without_empty_places
     from app.report.csv_writer import write_csv
     from app.report.html_report import write_html
 
+    if out is None:
+        if not as_json:
+            raise click.UsageError("Missing option '--out' (report accuracy without it needs --json)")
+        emit(True, accuracy_report(database, camera, start, end).to_json(), "")
+        return
     suffix = out.suffix.lower()
     if suffix not in (".csv", ".html"):
         raise ConfigError(f"--out: {out} must end in .csv or .html (report accuracy writes no plot)")

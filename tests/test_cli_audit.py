@@ -35,6 +35,7 @@ def test_audit_import_then_report_accuracy(db: Path, tmp_path: Path) -> None:
     code, out = _run("report", "accuracy", "--db", db, "--out", tmp_path / "a.csv", "--json")
     assert code == 0
     payload = json.loads(out)
+    assert _run("report", "accuracy", "--db", db, "--json") == (0, out)  # the same tables, with no file written
     windows = {(w["direction"], w["class"]): (w["manual"], w["counted"], w["error"]) for w in payload["windows"]}
     assert windows == {("southbound", "car"): (3, 2, -1), ("all", "all"): (3, 3, 0)}
     assert payload["confusion"] == [] and len(payload["totals"]) == 2
@@ -68,6 +69,10 @@ def test_report_accuracy_options_are_checked(db: Path, tmp_path: Path) -> None:
     assert code == 2 and "--format html" in out
     code, out = _run("report", "flows", "--db", db, "--out", tmp_path / "f.csv", "--json")
     assert code == 2 and "--json: report flows" in out
+    code, out = _run("report", "accuracy", "--db", db)
+    assert code == 2 and "Missing option '--out' (report accuracy without it needs --json)" in out
+    code, out = _run("report", "flows", "--db", db)
+    assert code == 2 and "Missing option '--out'." in out
 
 
 def test_labels_export_and_import(db: Path, tmp_path: Path) -> None:
