@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from app import CLASS_NAMES, EXTRA_CLASS_NAMES, STORED_CLASS_NAMES
 from app.common.files import file_sha256
 from app.common.motfile import MotRows, frames_ascending, iter_mot, read_mot
 from app.errors import InputFormatError
@@ -72,13 +73,19 @@ class PrecomputedDetections:
 
     A file whose frames never go back (as detectors write them, and the reference files are) is read as the
     video goes, a chunk of lines at a time, so memory does not grow with the video; any other file is read and
-    sorted whole first."""
+    sorted whole first. The 8th column is the class id of :data:`app.STORED_CLASS_NAMES` (0 car, 1 bus, 2 truck,
+    3 van, 4 motorcycle, 5 bicycle; -1 unknown): an id outside them (a COCO truck, 7) is an
+    :class:`InputFormatError`, since another numbering would count every vehicle in a wrong class. Of the
+    two-wheelers only those named in ``extra_classes`` are served, as the detector keeps them only when
+    ``detector.extra_classes`` names them (``track`` keeps both).
+    """
 
     CHUNK_LINES = 10_000
     """Lines read at a time from a file in frame order."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, extra_classes: tuple[str, ...] = EXTRA_CLASS_NAMES) -> None:
         self.path = path
+        self._kept = [i for i, name in enumerate(STORED_CLASS_NAMES) if name in CLASS_NAMES or name in extra_classes]
         self.model_sha256 = file_sha256(path)
         if frames_ascending(path):
             self._chunks = iter_mot(path, self.CHUNK_LINES)
@@ -121,6 +128,16 @@ class PrecomputedDetections:
         if rows is None:
             self._exhausted = True
             return
+        alien = (rows.cls < -1) | (rows.cls >= len(STORED_CLASS_NAMES))
+        if alien.any():
+            at = int(np.argmax(alien))
+            raise InputFormatError(
+                f"{self.path}: frame {rows.frame[at]}: class id {rows.cls[at]} is none of traffic-job's "
+                f"({', '.join(f'{i} {name}' for i, name in enumerate(STORED_CLASS_NAMES))}, -1 unknown); a det file "
+                "numbered otherwise (COCO: 2 car, 5 bus, 7 truck) needs its ids mapped to these"
+            )
+        if len(self._kept) < len(STORED_CLASS_NAMES):
+            rows = rows.select(np.isin(rows.cls, [-1, *self._kept]))
         self._frame = np.concatenate([self._frame, rows.frame])
         self._xyxy = np.concatenate([self._xyxy, rows.xyxy.astype(np.float32)])
         self._conf = np.concatenate([self._conf, rows.score.astype(np.float32)])

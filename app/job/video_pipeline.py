@@ -278,7 +278,8 @@ class DetectorSource:
             return self._model
         detections_dir = self.config.detector.detections_dir
         assert detections_dir is not None  # the model is loaded whenever there is none
-        return PrecomputedDetections(find_detection_file(detections_dir, path))
+        found = find_detection_file(detections_dir, path)
+        return PrecomputedDetections(found, extra_classes=self.config.detector.extra_classes)
 
 
 def detection_region(config: JobConfig, zones: CameraZones | None) -> Region | None:

@@ -83,3 +83,18 @@ def test_a_det_file_is_served_frame_by_frame_as_read_whole(tmp_path, monkeypatch
             assert np.array_equal(dets.cls, whole.cls[mine])
         held = max(held, reader.held_rows)
     assert held <= (len(lines) if shuffled else 50 + 8)  # a file in frame order: one chunk, never the file
+
+
+def test_class_ids_outside_traffic_jobs_are_refused_and_two_wheelers_kept_only_when_named(tmp_path):
+    """A det file numbered as COCO (7 truck) would count every vehicle in a wrong class: it is refused, naming the
+    frame and the id; two-wheelers (4, 5) are served only when ``extra_classes`` names them."""
+    path = tmp_path / "v.txt"
+    rows = [(1, 0), (1, 4), (2, 5), (2, -1), (3, 3)]
+    path.write_text("".join(f"{f},-1,10,10,20,20,0.9,{c},-1,-1\n" for f, c in rows))
+    served = lambda source: [source.frame_detections(i).cls.tolist() for i in range(3)]  # noqa: E731
+    assert served(PrecomputedDetections(path)) == [[0, 4], [5, -1], [3]]
+    assert served(PrecomputedDetections(path, extra_classes=("bicycle",))) == [[0], [5, -1], [3]]
+    assert served(PrecomputedDetections(path, extra_classes=())) == [[0], [-1], [3]]
+    path.write_text("1,-1,10,10,20,20,0.9,2,-1,-1\n2,-1,10,10,20,20,0.9,7,-1,-1\n")
+    with pytest.raises(InputFormatError, match=r"v.txt: frame 2: class id 7 is none of traffic-job's \(0 car, 1 bus"):
+        PrecomputedDetections(path).frame_detections(0)
