@@ -25,9 +25,11 @@ from dataclasses import asdict, dataclass
 from datetime import datetime
 from typing import Any
 
+import pyarrow as pa
 import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
+from app.store.results import bulk_insert, duckdb_connection
 from app.store.reviews import counted_crossings, current_reviews
 from app.store.schema import (
     crossing_reviews,
@@ -124,12 +126,22 @@ def _replace(
     imported_at: datetime,
 ) -> int:
     """Store count rows in ``table``, whose columns are the rows' fields (``cls`` as ``class``), ``source`` and
-    ``imported_at``, each replacing the stored row of the same key (every field but ``count``)."""
+    ``imported_at``, each replacing the stored row of the same key (every field but ``count``).
+
+    The rows go to DuckDB as one Arrow table, matched against the stored ones by one join: a DELETE a row took
+    2.5 minutes for 100,000 rows."""
     rows = [{("class" if k == "cls" else k): v for k, v in asdict(r).items()} for r in counts]
-    for row in rows:
-        connection.execute(table.delete().where(*(table.c[k] == v for k, v in row.items() if k != "count")))
-    if rows:
-        connection.execute(table.insert(), [dict(row, source=source, imported_at=imported_at) for row in rows])
+    if not rows:
+        return 0
+    new = pa.Table.from_pylist([dict(row, source=source, imported_at=imported_at) for row in rows])
+    keys = [name for name in rows[0] if name != "count"]
+    raw = duckdb_connection(connection)
+    view = f"_traffic_job_new_{table.name}"
+    raw.register(view, new)
+    given = sa.table(view, *(sa.column(name) for name in keys))
+    connection.execute(table.delete().where(sa.exists().where(*(table.c[k] == given.c[k] for k in keys))))
+    raw.unregister(view)
+    bulk_insert(connection, table, new)
     return len(rows)
 
 

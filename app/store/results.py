@@ -72,7 +72,7 @@ def bulk_insert(
             loaded += part.num_rows
             yield from part.to_batches()
 
-    raw = _duckdb(connection)
+    raw = duckdb_connection(connection)
     view = f"_traffic_job_load_{table.name}"
     raw.register(view, pa.RecordBatchReader.from_batches(schema, batches()))
     source = sa.table(view, *(sa.column(name) for name in schema.names))
@@ -89,7 +89,7 @@ def bulk_insert(
     return loaded
 
 
-def _duckdb(connection: Connection) -> Any:
+def duckdb_connection(connection: Connection) -> Any:
     """The DuckDB connection under ``connection`` (for Arrow scans and fetches)."""
     raw = connection.connection.driver_connection
     if raw is None:
@@ -222,7 +222,7 @@ def _read_points(
     # parameters, as everywhere in the store.
     compiled = statement.compile(dialect=connection.dialect)
     parameters = [compiled.params[name] for name in compiled.positiontup or []]
-    data = _duckdb(connection).sql(str(compiled), params=parameters).to_arrow_table()
+    data = duckdb_connection(connection).sql(str(compiled), params=parameters).to_arrow_table()
     column = {name: data[name].to_numpy() for name in data.column_names}
     base = np.datetime64(recorded_at, "us").astype(np.int64)
     micros = column["ts"].astype("datetime64[us]").astype(np.int64)
