@@ -351,12 +351,37 @@ def _time(path: Path, row: int, column: str, text: str, zone: tzinfo, day: date 
             moment = datetime.combine(day, of_day) + timedelta(days=int(midnight))
         else:
             moment = datetime.fromisoformat(text.replace("Z", "+00:00"))
-        return naive_utc(moment if moment.tzinfo is not None else moment.replace(tzinfo=zone))
+        if moment.tzinfo is None:
+            problem = _clock_change(moment, zone)
+            if problem:
+                raise _fail(path, row, column, f"{text!r} {problem}")
+            moment = moment.replace(tzinfo=zone)
+        return naive_utc(moment)
     except (ValueError, OverflowError):
         example = "07:00 or 2024-05-06T07:00" if day is not None else "2024-05-06T07:00"
         raise _fail(
             path, row, column, f"{text!r} is not an ISO 8601 {'time or ' if day else ''}date and time (e.g. {example})"
         ) from None
+
+
+def _clock_change(local: datetime, zone: tzinfo) -> str:
+    """Why the naive local time ``local`` names no single moment in ``zone``: skipped when the clocks went
+    forward, or met twice when they went back; "" when it names one."""
+    first, second = local.replace(tzinfo=zone, fold=0), local.replace(tzinfo=zone, fold=1)
+    if first.utcoffset() == second.utcoffset():
+        return ""
+    if first.astimezone(UTC).astimezone(zone).replace(tzinfo=None) != local:
+        return (
+            f"does not exist in {zone} (the clocks went forward over it that day): give the time with its UTC "
+            "offset, or a time zone without summer time (--timezone +01:00)"
+        )
+    offsets = " or ".join(_offset(moment) for moment in (first, second))
+    return f"happens twice in {zone} (the clocks went back that day): give it with its UTC offset, {offsets}"
+
+
+def _offset(moment: datetime) -> str:
+    """``moment`` in ISO 8601 with its UTC offset, to the minute: ``2026-10-25T02:30+02:00``."""
+    return moment.isoformat(timespec="minutes")
 
 
 def _day(path: Path, row: int, column: str, text: str) -> date:

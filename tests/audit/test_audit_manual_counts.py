@@ -3,7 +3,7 @@ naming the row and the column, and stores nothing."""
 
 from __future__ import annotations
 
-from datetime import datetime
+from datetime import datetime, timedelta
 from pathlib import Path
 
 import pytest
@@ -87,6 +87,26 @@ def test_times_without_an_offset_are_in_the_time_zone_given(tmp_path: Path) -> N
         assert [(r.start_ts, r.end_ts) for r in rows] == [(T0, T1), (T1, T2)]  # CEST is UTC+2 in May
     with pytest.raises(ConfigError, match="--timezone: 'Mars/Olympus' is not a time zone"):
         parse_timezone("Mars/Olympus")
+
+
+@pytest.mark.parametrize(
+    ("start", "words"),
+    [
+        ("2026-03-29T02:00", "'2026-03-29T02:00' does not exist in Europe/Rome (the clocks went forward"),
+        ("2026-10-25T02:45", "happens twice in Europe/Rome (the clocks went back that day): give it with its UTC "
+                             "offset, 2026-10-25T02:45+02:00 or 2026-10-25T02:45+01:00"),
+    ],
+)  # fmt: skip
+def test_a_local_time_the_clock_change_skips_or_repeats_is_refused(tmp_path: Path, start: str, words: str) -> None:
+    """Stored as UTC, such a time would be a silent guess: the skipped hour taken as the next one, the repeated
+    one as its first pass (a 02:45-03:00 window of 75 minutes)."""
+    path = _write(tmp_path, f"start,minutes,line,car\n2026-03-29T01:00,15,main_road,2\n{start},15,main_road,1\n")
+    with pytest.raises(InputFormatError) as caught:
+        read_manual_counts(path, "c010", LINES, zone=parse_timezone("Europe/Rome"))
+    assert str(caught.value).startswith(f"{path} row 3, column start: '{start}' ") and words in str(caught.value)
+    offsets = _write(tmp_path, f"start,minutes,line,car\n{start}+01:00,15,main_road,1\n", "offsets.csv")
+    (row,) = read_manual_counts(offsets, "c010", LINES, zone=parse_timezone("Europe/Rome"))
+    assert row.start_ts == datetime.fromisoformat(start) - timedelta(hours=1)  # an offset names one moment
 
 
 def test_a_date_column_takes_24_00_as_the_midnight_after(tmp_path: Path) -> None:
