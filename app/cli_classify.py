@@ -215,6 +215,8 @@ def classify_train(
             f"classes {', '.join(classes)} -> {out}"]  # fmt: skip
     if result.evaluation is not None:
         text += [f"held-out tracks ({len(result.held_out)}):", format_confusion(result.evaluation)]
+    else:
+        text += ["no track held out (--held-out 0, or too few labels per class), so no held-out score"]
     emit(as_json, payload, "\n".join(text))
 
 
@@ -229,7 +231,8 @@ def classify_eval(database: Path, model: Path, videos_dir: Path | None, all_labe
     """Per-track confusion matrix, precision and recall of the classifier on labelled tracks.
 
     By default the tracks held out when the checkpoint was trained on this database; with --all-labelled (or a
-    database the classifier never saw) every labelled track.
+    database the classifier never saw) every labelled track. A database it learnt from but held none of out is
+    refused unless --all-labelled: the score would be its training score.
     """
     from app.classify.checkpoint import read_type_checkpoint
     from app.classify.classifier import TypeClassifier
@@ -239,10 +242,18 @@ def classify_eval(database: Path, model: Path, videos_dir: Path | None, all_labe
     classifier = TypeClassifier.from_checkpoint(checkpoint, model)
     crops, labels = _labelled_crops(database, videos_dir, checkpoint.input_size, classifier.classes, checkpoint.margin)
     held = set(checkpoint.metadata.get("held_out_tracks", []))
-    if not all_labelled and held:
+    trained = set(checkpoint.metadata.get("trained_tracks", []))
+    if not all_labelled:
         rows = [i for i, (v, t) in enumerate(crops.keys) if f"{v}:{t}" in held]
+        seen = sum(f"{v}:{t}" in trained for v, t in crops.keys)
         if rows:
             crops, labels = select_tracks(crops, rows), [labels[i] for i in rows]
+        elif seen:
+            raise ConfigError(
+                f"--model: {model} held out none of this database's labelled tracks and learnt from {seen} of them, "
+                "so their score would be its training score (train with --held-out above 0 and more labels per "
+                "class, or give --all-labelled to score them anyway)"
+            )
     if not labels:
         raise ConfigError(f"--db: {database} has no labelled tracks of the classes {', '.join(classifier.classes)}")
     evaluation = evaluate_classifier(classifier, crops, labels)

@@ -86,6 +86,19 @@ class TrainResult:
     losses: tuple[float, ...]
 
 
+def split_metadata(keys: Sequence[tuple[int, int]], held: np.ndarray) -> dict[str, list[str]]:
+    """The checkpoint's record of which labelled tracks (``video_id:track_id``) it held out and which it learnt from,
+    so that ``classify eval`` never grades a classifier on its own training tracks unasked."""
+    return {
+        "held_out_tracks": [f"{v}:{t}" for v, t in _keys(keys, held)],
+        "trained_tracks": [f"{v}:{t}" for v, t in _keys(keys, ~held)],
+    }
+
+
+def _keys(keys: Sequence[tuple[int, int]], chosen: np.ndarray) -> tuple[tuple[int, int], ...]:
+    return tuple(k for k, c in zip(keys, chosen) if c)
+
+
 def split_tracks(labels: np.ndarray, held_out: float, seed: int = 0) -> np.ndarray:
     """(T,) class index per track -> (T,) bool, True for held-out tracks: ``round(held_out * n)`` of each class's
     n tracks, at least one when n >= 2 and ``held_out`` > 0, never all of them."""
@@ -175,10 +188,9 @@ def train_type_classifier(
                 total += float(loss.detach()) * len(rows)
             losses.append(total / max(len(drawn), 1))
     model.eval()
-    held_keys = tuple(k for k, h in zip(crops.keys, held) if h)
     metadata: dict[str, Any] = {
         "labelled_tracks": {c: int((track_class == i).sum()) for i, c in enumerate(classes)},
-        "held_out_tracks": [f"{v}:{t}" for v, t in held_keys],
+        **split_metadata(crops.keys, held),
         "epochs": config.epochs,
         "seed": config.seed,
     }
@@ -190,7 +202,7 @@ def train_type_classifier(
         evaluation = evaluate_classifier(classifier, subset, [labels[i] for i in np.flatnonzero(held)])
         metadata["held_out_evaluation"] = evaluation.to_json()
     checkpoint = TypeClassifierCheckpoint(tuple(classes), INPUT_SIZE, config.width, state, metadata)
-    return TrainResult(checkpoint, held_keys, evaluation, tuple(losses))
+    return TrainResult(checkpoint, _keys(crops.keys, held), evaluation, tuple(losses))
 
 
 def select_tracks(crops: TrackCrops, tracks: Sequence[int] | np.ndarray) -> TrackCrops:
@@ -229,10 +241,9 @@ def train_feature_classifier(
     held = split_tracks(track_class, held_out, seed)
     train_rows = np.flatnonzero(~held[crops.track])
     head = fit_linear_head(features[train_rows], track_class[crops.track[train_rows]], len(classes), l2)
-    held_keys = tuple(k for k, h in zip(crops.keys, held) if h)
     metadata: dict[str, Any] = {
         "labelled_tracks": {c: int((track_class == i).sum()) for i, c in enumerate(classes)},
-        "held_out_tracks": [f"{v}:{t}" for v, t in held_keys],
+        **split_metadata(crops.keys, held),
         "features": f"{detector.architecture} class scores + size residuals + detector calls",
         "l2": l2,
         "seed": seed,
@@ -246,4 +257,4 @@ def train_feature_classifier(
     checkpoint = TypeClassifierCheckpoint(
         tuple(classes), FEATURE_INPUT_SIZE, 0, {}, metadata, "detector-features", FEATURE_MARGIN, detector, head
     )
-    return TrainResult(checkpoint, held_keys, evaluation, ())
+    return TrainResult(checkpoint, _keys(crops.keys, held), evaluation, ())

@@ -158,6 +158,8 @@ def test_train_from_a_handful_of_labels_with_features_then_apply(tiny_detector, 
     assert result.exit_code == 0, result.output
     report = json.loads(result.output)
     assert report["kind"] == "detector-features" and report["tracks"] == {"car": 5, "van": 5}
+    own = CliRunner().invoke(main, ["classify", "eval", "--db", str(database), "--model", str(model)])
+    assert own.exit_code == 2 and "held out none of this database's labelled tracks and learnt from 10" in own.output
     label_truth(scene)  # every track labelled again: the truth to score the handful against
     result = CliRunner().invoke(main, ["classify", "eval", "--db", str(database), "--model", str(model),
                                        "--all-labelled", "--json"])  # fmt: skip
