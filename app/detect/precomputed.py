@@ -123,6 +123,17 @@ class PrecomputedDetections:
             self._read_chunk()
         return bool(len(self._frame))
 
+    def last_frame_after(self, index: int) -> int | None:
+        """The last (1-based) frame of the file's rows past the frame with 0-based index ``index``, None when there
+        are none; reads the rest of the file, a chunk at a time."""
+        last = None
+        while self.rows_left():
+            after = self._frame[self._frame > index + 1]
+            if len(after):
+                last = int(after.max()) if last is None else max(last, int(after.max()))
+            self._drop(len(self._frame))
+        return last
+
     def _read_chunk(self) -> None:
         rows = next(self._chunks, None)
         if rows is None:

@@ -148,7 +148,7 @@ def analyse_video(
     if config.video.sample_fps and video.fps > config.video.sample_fps:
         expected = int(video.frame_count * config.video.sample_fps / video.fps) + 1
     bar = progress_bar(expected, path.name, "frame", progress, leave=False)
-    n_frames = 0
+    n_frames = last_index = 0
     last_t = 0.0
     streaming = classifier is None and not config.video.keep_partial
 
@@ -176,7 +176,7 @@ def analyse_video(
             if streaming and len(summary):
                 hand_on(points, summary)
             n_frames += len(batch)
-            last_t = batch[-1].t_seconds
+            last_t, last_index = batch[-1].t_seconds, batch[-1].index
             bar.update(len(batch))
     finally:
         detected.close()  # stops and joins the detection thread, also on an error or a signal
@@ -185,6 +185,8 @@ def analyse_video(
     clock.seconds.update(detect_clock.seconds)
     if n_frames == 0:
         raise VideoError(f"{path}: no frame could be decoded")
+    if isinstance(detector, PrecomputedDetections) and not config.video.keep_partial:  # a cut video keeps its part
+        _check_det_file_ends(detector, path, last_index, video.fps)
     with clock("track"):
         points, summary = stored_times(*tracker.finish())  # the times the store keeps, so a re-analysis agrees
     if classifier is not None:
@@ -200,6 +202,18 @@ def analyse_video(
     sink(points, summary, events)
     seconds = _seconds(clock, tracker, detector_clock, detector_before)
     return VideoOutcome(replace(video, frames_decoded=n_frames), VideoStatus.DONE, seconds=seconds)
+
+
+def _check_det_file_ends(detections: PrecomputedDetections, path: Path, last_index: int, fps: float) -> None:
+    """VideoError when the det file holds detections over a second past the video's last frame: it is another
+    video's (or the video was cut short), and the frames it and the video share would be tracked on the wrong
+    boxes, or on none. A frame or two past the end, as a container's frame count may be off, is fine."""
+    last = detections.last_frame_after(last_index + max(1, round(fps)))
+    if last is not None:
+        raise VideoError(
+            f"{path}: its det file {detections.path} has detections up to frame {last}, but the video ends at frame "
+            f"{last_index + 1}: it is another video's det file, or the video was cut short"
+        )
 
 
 def _events(

@@ -163,3 +163,26 @@ def test_one_det_file_for_several_videos_is_refused_before_anything_is_written(a
     alone = run_cli(["process", str(archive.clips()[0]), *args[2:]])  # one video and its own det file
     assert alone.returncode == 0, alone.stderr
     assert query(db, "SELECT count(*) FROM tracks")[0][0] > 0
+
+
+def test_a_det_file_reaching_past_its_video_fails_that_video_alone(archive: Archive, tmp_path):
+    """Another video's det file (here the right one shifted 10 s on) gave "done, 0 tracks" without a word: the
+    video fails, naming the frames, and the others are done."""
+    folder = Archive(tmp_path / "input")
+    for sub in (folder.videos, folder.detections, folder.zones):
+        sub.mkdir(parents=True)
+    shutil.copy(archive.zones / "cam1.yaml", folder.zones)
+    good, shifted = archive.clips()[:2]
+    for clip in (good, shifted):
+        shutil.copy(clip, folder.videos / clip.name)
+    shutil.copy(archive.detections / f"{good.stem}.txt", folder.detections / f"{good.stem}.txt")
+    lines = (archive.detections / f"{shifted.stem}.txt").read_text().splitlines()
+    moved = [f"{int(line.split(',', 1)[0]) + 100},{line.split(',', 1)[1]}" for line in lines]
+    (folder.detections / f"{shifted.stem}.txt").write_text("\n".join(moved) + "\n")
+    db = tmp_path / "traffic.duckdb"
+    result = run_cli(folder.process_args(db))
+    assert result.returncode == 1, result.stderr
+    errors = dict(query(db, "SELECT regexp_extract(path, '[^/]+$'), error FROM videos WHERE status = 'failed'"))
+    assert list(errors) == [shifted.name]
+    assert "has detections up to frame" in errors[shifted.name] and "another video's det file" in errors[shifted.name]
+    assert query(db, "SELECT count(*) FROM videos WHERE status = 'done'") == [(1,)]
