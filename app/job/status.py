@@ -5,10 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from app.common.processes import owner_alive
 from app.config import JobConfig
 from app.job.plan import discover_videos
 from app.store import queries
 from app.store.database import Database
+from app.values import RunStatus
 
 
 def job_status(config: JobConfig, paths: list[Path], max_pending: int = 20) -> dict[str, Any]:
@@ -20,6 +22,7 @@ def job_status(config: JobConfig, paths: list[Path], max_pending: int = 20) -> d
     """
     db = Database(config.database, lock_timeout_s=config.lock_timeout_s, read_only=True)
     summary = db.run(queries.status_summary)
+    _mark_dead_owners(summary)
     folders = list(paths) or list(config.inputs.folders)
     summary["pending"] = None
     summary["pending_files"] = []
@@ -37,3 +40,20 @@ def job_status(config: JobConfig, paths: list[Path], max_pending: int = 20) -> d
         summary["pending"] = len(pending)
         summary["pending_files"] = pending[:max_pending]
     return summary
+
+
+def _mark_dead_owners(summary: dict[str, Any]) -> None:
+    """Give each running run and each video held in ``processing`` ``owner_alive``: False when the process that
+    holds it is gone (killed, the machine restarted), which the next run cleans up; True when it may still run."""
+    alive_of_run = {}
+    for run in summary["runs"]:
+        pid, host, token = run.pop("owner_pid"), run.pop("owner_host"), run.pop("owner_started")
+        running = run["status"] == RunStatus.RUNNING and pid is not None
+        run["owner_alive"] = running and owner_alive(int(pid), host or "", token)
+        alive_of_run[run["run_id"]] = run["owner_alive"]
+    for held in summary["processing"]:
+        pid = held["owner_pid"]
+        known = alive_of_run.get(held["run_id"])
+        held["owner_alive"] = (
+            known if known is not None else pid is not None and owner_alive(int(pid), held["owner_host"] or "")
+        )

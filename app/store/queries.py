@@ -60,6 +60,9 @@ def status_summary(connection: Connection, last_runs: int = 5, max_failed: int =
                 runs.c.videos_ok,
                 runs.c.videos_failed,
                 runs.c.videos_skipped,
+                runs.c.owner_pid,
+                runs.c.owner_host,
+                runs.c.owner_started,
             )
             .order_by(runs.c.run_id.desc())
             .limit(last_runs)

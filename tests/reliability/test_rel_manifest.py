@@ -4,11 +4,14 @@ through real processes; these pin each decision down)."""
 from __future__ import annotations
 
 import hashlib
+import socket
 from datetime import datetime
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 
+from app.cli import main
 from app.store import Database, manifest, results
 from app.values import TrackPoints, TrackSummary, Video, video_id_for
 
@@ -118,3 +121,18 @@ def test_new_contents_of_a_path_supersede_the_old(db):
     db.run(manifest.mark_failed_new, failed, "decoding stopped", 3)
     db.run(manifest.claim_video, complete, 4, True, always_alive)
     assert db.run(manifest.lookup_video, failed.sha256) is None  # a failure of older contents is dropped at the claim
+
+
+def test_db_status_says_which_runs_and_claims_a_dead_process_left(db):
+    """A run killed with -9 stays ``running`` and its video ``processing`` until the next run cleans up: the
+    status says their process is gone instead of reading as a run going on, and prints no ``None`` counts."""
+    host = socket.gethostname()
+    dead = 4_194_000  # above any pid this machine hands out (pid_max is at most 4,194,304)
+    run_id = db.run(manifest.begin_run, ["process"], "{}", "test", (dead, host, None))
+    video = _video("a", owner_pid=dead, owner_host=host)
+    db.run(manifest.claim_video, video, run_id, False, always_alive)
+    result = CliRunner().invoke(main, ["db", "status", "--db", str(db.path)])
+    assert result.exit_code == 0, result.output
+    assert f"pid {dead} on {host} (run {run_id}) (its process is gone: the next run takes it over)" in result.output
+    assert "running (its process is gone: the next run closes it): - ok, - failed, - skipped" in result.output
+    assert "None" not in result.output
