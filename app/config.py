@@ -925,6 +925,7 @@ def load_job(path: Path | None, overrides: Settings | None = None, defaults: Set
         config = _apply(config, overrides, "command line", Path.cwd())
         set_by.update(_keys_of(overrides, "command line"))
     _check_requirements(config, set_by)
+    _check_zones_folder(config, set_by)
     return config
 
 
@@ -965,17 +966,24 @@ def _apply_output(config: JobConfig, table: Any, source: str, base_dir: Path) ->
         values[spec.name] = value
     if "database" in values and values["database"].is_dir():
         raise ConfigError(f"{source}: output.database: {values['database']} is a folder, expected a file path")
-    if values.get("zones_dir") is not None and values["zones_dir"].is_file():
-        raise ConfigError(f"{source}: output.zones: {values['zones_dir']} is a file; give the folder of camera files")
-    if values.get("zones_dir") is not None and not values["zones_dir"].is_dir():
-        raise ConfigError(f"{source}: output.zones: folder {values['zones_dir']} does not exist")
     return dataclasses.replace(config, **values)
 
 
-def check_paths(config: JobConfig) -> None:
-    """Check that files the job will read exist, before anything is written."""
+def _check_zones_folder(config: JobConfig, set_by: dict[str, str]) -> None:
+    """``output.zones`` is a folder that exists, as whoever set it last (the job file, or ``--zones`` over it)."""
+    folder = config.zones_dir
+    where = f"{set_by.get('output.zones', config.source)}: output.zones"
+    if folder is not None and folder.is_file():
+        raise ConfigError(f"{where}: {folder} is a file; give the folder of camera files")
+    if folder is not None and not folder.is_dir():
+        raise ConfigError(f"{where}: folder {folder} does not exist")
+
+
+def check_paths(config: JobConfig, given_videos: bool = False) -> None:
+    """Check that files the job will read exist, before anything is written: not the weights when det files
+    stand in for the detector, nor ``input.folders`` when the command line names the videos (``given_videos``)."""
     det = config.detector
-    if det.weights is not None and not det.weights.is_file():
+    if det.weights is not None and det.detections_dir is None and not det.weights.is_file():
         raise ConfigError(f"{config.source}: detector.weights: file {det.weights} not found")
     if det.detections_dir is not None and not det.detections_dir.exists():
         raise ConfigError(f"{config.source}: detector.detections_dir: {det.detections_dir} not found")
@@ -987,7 +995,7 @@ def check_paths(config: JobConfig) -> None:
     classifier = config.classifier.type_classifier
     if classifier is not None and not classifier.is_file():
         raise ConfigError(f"{config.source}: classifier.type_classifier: file {classifier} not found")
-    for i, folder in enumerate(config.inputs.folders):
+    for i, folder in enumerate(() if given_videos else config.inputs.folders):
         if not folder.exists():
             raise ConfigError(f"{config.source}: input.folders[{i}]: {folder} not found")
     appearance = config.tracker.appearance

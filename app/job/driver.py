@@ -133,7 +133,12 @@ def process_videos(
     ``on_outcome`` is called after each video (for progress reports and benchmarks).
     """
     scale = config.scale
-    check_paths(config)
+    check_paths(config, given_videos=bool(paths))
+    if config.detector.detections_dir is not None and config.detector.weights is not None:
+        log(
+            f"note: detector.weights ({config.detector.weights}) is set, but the det files of "
+            f"{config.detector.detections_dir} stand in for the detector: the weights are not used"
+        )
     skipped: list[str] = []
     videos = discover_videos(
         paths or list(config.inputs.folders),

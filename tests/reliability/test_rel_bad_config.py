@@ -178,8 +178,8 @@ def _job_text(section: str | None = None, key: str | None = None, value: str | N
             fields.pop(key, None)
         else:
             fields[key] = value
-        if (section, key) == ("detector", "weights") and value == '"garbage.pt"':
-            fields.pop("detections_dir")  # precomputed detections win over weights, which are then not loaded
+        if (section, key) == ("detector", "weights") and value in ('"garbage.pt"', '"missing.pt"'):
+            fields.pop("detections_dir")  # precomputed detections win over weights, which are then not read
     return "".join(
         f"[{name}]\n" + "".join(f"{k} = {v}\n" for k, v in fields.items()) for name, fields in sections.items()
     )
@@ -302,3 +302,26 @@ def test_bad_command_line_values_exit_2_before_anything_is_written(archive, fork
         assert result.returncode == 2, (args, result.stderr)
         assert words in result.stderr, (args, result.stderr)
         assert not (root / "out").exists() and not (root / "t.duckdb").exists()
+
+
+def test_what_the_command_line_replaces_in_the_job_file_is_not_checked(archive, forked_cli, tmp_path):
+    """A job file written for the server (its folders, zones and weights not on this machine) runs here with the
+    videos, --zones and --detections given: only the paths the run reads are checked, and the weights the det
+    files stand in for are named as unused."""
+    root = _workspace(archive, tmp_path / "job")
+    job = root / "server.toml"
+    job.write_text(
+        '[input]\nfolders = ["/srv/none/videos"]\n[output]\ndatabase = "out/traffic.duckdb"\n'
+        'zones = "/srv/none/zones"\n[detector]\nweights = "/srv/none/yolov5s.pt"\n'
+    )
+    given = ["--job", str(job), "--detections", "det", "--quiet"]
+    result = forked_cli.run(["process", "videos", "--zones", "zones", *given], cwd=root, scratch=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "note: detector.weights (/srv/none/yolov5s.pt) is set, but the det files of" in result.stderr
+    assert (root / "out" / "traffic.duckdb").is_file()
+    for args, words in (
+        (["process", "--zones", "zones", *given], "input.folders[0]: /srv/none/videos not found"),
+        (["process", "videos", *given], "output.zones: folder /srv/none/zones does not exist"),
+    ):
+        refused = forked_cli.run(args, cwd=root, scratch=tmp_path)
+        assert refused.returncode == 2 and f"{job}: {words}" in refused.stderr, (args, refused.stderr)
