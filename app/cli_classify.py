@@ -192,9 +192,17 @@ def classify_train(
     counts = {c: labels.count(c) for c in TRAINABLE_LABELS}
     classes = tuple(c for c in TRAINABLE_LABELS if counts[c] >= min_tracks)
     if len(classes) < 2:
+        lower = ", or lower --min-tracks" if min_tracks > 1 else ""
         raise ConfigError(
             f"--db: labelled tracks per label {counts}: need at least two labels with {min_tracks} tracks or more "
-            "(label more in `traffic-job ui`, or lower --min-tracks)"
+            f"(label more in `traffic-job ui`{lower})"
+        )
+    left_out = [f"{c} ({counts[c]})" for c in TRAINABLE_LABELS if 0 < counts[c] < min_tracks]
+    if left_out:
+        click.echo(
+            f"note: left out, fewer than --min-tracks {min_tracks} labelled tracks: {', '.join(left_out)}; the "
+            "classifier keeps the detector's class for them",
+            err=True,
         )
     keep = [i for i, label in enumerate(labels) if label in classes]
     crops = select_tracks(crops, keep)

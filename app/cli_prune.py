@@ -16,7 +16,7 @@ from app.errors import ConfigError
 LOST = (
     "These videos can no longer be re-analysed: `analyze`, `process` after a camera-file or analytics change and "
     "`classify apply` skip them and keep their events as they are; `process --force` re-detects them while their "
-    "video files exist. Their trajectories are gone from `report render`, the ui and the summary report."
+    "video files exist. Their trajectories are gone from `traffic-job render`, the ui and the summary report."
 )
 
 

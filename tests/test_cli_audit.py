@@ -81,7 +81,7 @@ def test_labels_export_and_import(db: Path, tmp_path: Path) -> None:
     code, out = _run("labels", "import", labels, "--db", db, "--user", "ana")
     assert code == 0 and out.strip() == f"{labels}: 1 labels -> {db}"
     code, out = _run("labels", "export", "--db", db, "--out", tmp_path / "out.csv")
-    assert code == 0 and (tmp_path / "out.csv").read_text().splitlines()[1:] == ["/videos/c010_a.mp4,2,van"]
+    assert code == 0 and (tmp_path / "out.csv").read_text().splitlines()[1:] == ["/videos/c010_a.mp4,2,van,ana"]
     labels.write_text("video,track_id,class\nc010_a.mp4,2,lorry\n")
     code, out = _run("labels", "import", labels, "--db", db)
     assert code == 2 and out.startswith(f"error: {labels} row 2, column class: unknown class 'lorry'")

@@ -2,7 +2,8 @@
 
 Columns ``video,track_id,class``: ``video`` is a processed video's stored path (``videos.path``) or its file name
 (when no other processed video has that name), ``track_id`` the stored track's id, ``class`` one of
-:data:`app.TRACK_LABELS` (car, van, truck, bus, other, skip). A label is stored with the track's
+:data:`app.TRACK_LABELS` (car, van, truck, bus, other, skip); an optional ``labelled_by`` (export writes it)
+keeps who made each label, else it is the importing user. A label is stored with the track's
 extent, as the page stores it (:func:`app.store.labels.set_label`), so it stops counting if a rerun gives the id
 to another vehicle. Export writes the labels that still belong to their track, with the stored path.
 
@@ -27,14 +28,18 @@ from app.store.times import utc_now
 
 LABEL_COLUMNS: tuple[str, ...] = ("video", "track_id", "class")
 
+AUTHOR_COLUMN = "labelled_by"
+"""The optional column of who made a label."""
+
 
 def _fail(path: Path, row: int, column: str, message: str) -> InputFormatError:
     return InputFormatError(f"{path} row {row}, column {column}: {message}")
 
 
-def read_labels(path: Path) -> list[tuple[int, str, int, str]]:
-    """The rows of a labels CSV: ``(row number, video, track_id, class)``, header checked, values not yet
-    matched to the database. Raises :class:`InputFormatError` naming the row and column of the first bad cell."""
+def read_labels(path: Path) -> list[tuple[int, str, int, str, str | None]]:
+    """The rows of a labels CSV: ``(row number, video, track_id, class, labelled_by or None)``, header checked,
+    values not yet matched to the database. Raises :class:`InputFormatError` naming the row and column of the first
+    bad cell, or for a file without a row under its header."""
     path = Path(path)
     try:
         with path.open(newline="", encoding="utf-8-sig") as handle:
@@ -51,6 +56,7 @@ def read_labels(path: Path) -> list[tuple[int, str, int, str]]:
                 path, 1, name, f"{problem} the header {','.join(rows[0])!r} (expected {','.join(LABEL_COLUMNS)})"
             )
     where = {name: header.index(name) for name in LABEL_COLUMNS}
+    author = header.index(AUTHOR_COLUMN) if AUTHOR_COLUMN in header else None
     labels = []
     for number, cells in enumerate(rows[1:], start=2):
         if not any(cell.strip() for cell in cells):
@@ -73,7 +79,10 @@ def read_labels(path: Path) -> list[tuple[int, str, int, str]]:
                 "class",
                 f"unknown class {values['class']!r} (expected {', '.join(TRACK_LABELS)})",
             )
-        labels.append((number, values["video"], int(values["track_id"]), label))
+        by = cells[author].strip() if author is not None and author < len(cells) else ""
+        labels.append((number, values["video"], int(values["track_id"]), label, by or None))
+    if not labels:
+        raise InputFormatError(f"{path}: no rows under the header")
     return labels
 
 
@@ -98,7 +107,7 @@ def import_labels(db_path: Path, csv_path: Path, labelled_by: str) -> int:
             by_path[stored["path"]] = stored["video_id"]
             by_name[PurePath(stored["path"]).name].append(stored["video_id"])
         seen: dict[tuple[int, int], int] = {}
-        for number, video, track_id, label in labels:
+        for number, video, track_id, label, by in labels:
             video_id = by_path.get(video)
             if video_id is None:
                 named = by_name.get(PurePath(video).name, [])
@@ -121,24 +130,25 @@ def import_labels(db_path: Path, csv_path: Path, labelled_by: str) -> int:
                     f"track {track_id} of {video!r} is labelled in row {seen[(video_id, track_id)]} already",
                 )
             seen[(video_id, track_id)] = number
-            if not label_store.set_label(connection, video_id, track_id, label, labelled_by, when):
+            if not label_store.set_label(connection, video_id, track_id, label, by or labelled_by, when):
                 raise _fail(csv_path, number, "track_id", f"video {video!r} has no track {track_id}")
     return len(labels)
 
 
 def export_labels(db_path: Path, csv_path: Path) -> int:
-    """Write every label that still belongs to its stored track to ``csv_path`` (header ``video,track_id,class``,
-    the video as its stored path), sorted by video and track; returns how many."""
+    """Write every label that still belongs to its stored track to ``csv_path`` (header
+    ``video,track_id,class,labelled_by``, the video as its stored path), sorted by video and track; returns how
+    many."""
     db = open_database(db_path)
     with db.transaction() as connection:
         paths = {v["video_id"]: v["path"] for v in label_store.video_rows(connection)}
         rows = sorted(
-            (paths[r["video_id"]], int(r["track_id"]), r["label"])
+            (paths[r["video_id"]], int(r["track_id"]), r["label"], r["labelled_by"])
             for r in label_store.labelled_tracks(connection, TRACK_LABELS)
         )
     csv_path = Path(csv_path)
     with csv_path.open("w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
-        writer.writerow(LABEL_COLUMNS)
+        writer.writerow((*LABEL_COLUMNS, AUTHOR_COLUMN))
         writer.writerows(rows)
     return len(rows)

@@ -34,18 +34,23 @@ def test_export_then_import_gives_the_same_labels(audit_db: Database, tmp_path: 
     out = tmp_path / "labels.csv"
     assert export_labels(audit_db.path, out) == 3
     assert out.read_text().splitlines() == [
-        "video,track_id,class",
-        "/videos/c010_a.mp4,1,car",
-        "/videos/c010_a.mp4,3,van",
-        "/videos/c020_a.mp4,1,skip",
+        "video,track_id,class,labelled_by",
+        "/videos/c010_a.mp4,1,car,page",
+        "/videos/c010_a.mp4,3,van,page",
+        "/videos/c020_a.mp4,1,skip,page",
     ]
     before = _labels(audit_db)
     audit_db.run(lambda c: c.execute(track_labels.delete()))
     assert import_labels(audit_db.path, out, "ana") == 3
     after = _labels(audit_db)
-    assert {k: (v[0], *v[2:]) for k, v in after.items()} == {k: (v[0], *v[2:]) for k, v in before.items()}
-    assert {v[1] for v in after.values()} == {"ana"}
+    assert after == before  # who made them (page) travels with the labels
     assert after[(C010, 3)][2:] == (10, 29)  # the track's extent, as the page stores it
+    out.write_text("video,track_id,class\n/videos/c010_a.mp4,1,van\n")  # no labelled_by: the importing user
+    assert import_labels(audit_db.path, out, "ana") == 1
+    assert _labels(audit_db)[(C010, 1)][:2] == ("van", "ana")
+    out.write_text("video,track_id,class\n")
+    with pytest.raises(InputFormatError, match="no rows under the header"):
+        import_labels(audit_db.path, out, "ana")
 
 
 def test_a_file_name_stands_for_the_video_and_a_label_replaces_the_old_one(audit_db: Database, tmp_path: Path) -> None:

@@ -146,9 +146,11 @@ def test_train_from_a_handful_of_labels_with_features_then_apply(tiny_detector, 
     label_truth(scene)
     database = scene.database
     keep = [(v, t) for v, tracks in scene.truth.items() for name in ("car", "van")
-            for t in [t for t, n in tracks.items() if n == name][:5]]  # fmt: skip
+            for t in [t for t, n in tracks.items() if n == name][:6]]  # fmt: skip
     connection = duckdb.connect(str(database))
     connection.execute(f"DELETE FROM track_labels WHERE (video_id, track_id) NOT IN ({', '.join(map(str, keep))})")
+    connection.execute("UPDATE track_labels SET label = 'truck' WHERE video_id = ? AND track_id = ?", list(keep[5]))
+    connection.execute("DELETE FROM track_labels WHERE video_id = ? AND track_id = ?", list(keep[-1]))  # and 1 truck
     connection.close()
     weights = tmp_path / "detector.pt"
     save_checkpoint(tiny_detector, weights)
@@ -156,8 +158,9 @@ def test_train_from_a_handful_of_labels_with_features_then_apply(tiny_detector, 
     result = CliRunner().invoke(main, ["classify", "train", "--db", str(database), "--out", str(model), "--features",
                                        str(weights), "--held-out", "0", "--min-tracks", "3", "--json"])  # fmt: skip
     assert result.exit_code == 0, result.output
-    report = json.loads(result.output)
+    report = json.loads(result.stdout)
     assert report["kind"] == "detector-features" and report["tracks"] == {"car": 5, "van": 5}
+    assert "note: left out, fewer than --min-tracks 3 labelled tracks: truck (1); the classifier keeps" in result.stderr
     own = CliRunner().invoke(main, ["classify", "eval", "--db", str(database), "--model", str(model)])
     assert own.exit_code == 2 and "held out none of this database's labelled tracks and learnt from 10" in own.output
     label_truth(scene)  # every track labelled again: the truth to score the handful against
