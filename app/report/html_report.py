@@ -113,6 +113,19 @@ def _anchor(camera: str) -> str:
     return "camera-" + re.sub(r"[^A-Za-z0-9_-]", "_", camera)
 
 
+WIDENED = ("flows", "summary")
+"""Reports whose period is widened to whole intervals (the flows' buckets); the others count the period asked."""
+
+
+def _widened(params: dict[str, Any], start: datetime | None, end: datetime | None, minutes: int) -> str:
+    """`` (06:00 to 06:00:15 asked, widened to whole 15-min intervals)`` where the flows' period is not the one
+    asked (``start``, ``end``); "" where it is."""
+    asked = {"start": start, "end": end}
+    if all(asked[key] is None or asked[key] == params.get(key) for key in asked):
+        return ""
+    return f" ({_period(asked)} asked, widened to whole {minutes}-min intervals)"
+
+
 def _period(params: dict[str, Any]) -> str:
     start, end = params.get("start"), params.get("end")
     if start is None and end is None:
@@ -293,7 +306,9 @@ def write_html(
         '<html lang="en"><head><meta charset="utf-8">',
         f"<title>{html.escape(heading)}</title><style>{CSS}</style></head><body>",
         f"<h1>{html.escape(heading)}</h1>",
-        f'<p class="meta">Period: {html.escape(_period(flows.params))}; '
+        f'<p class="meta">Period: {html.escape(_period(flows.params if kind in WIDENED else table.params))}'
+        + (html.escape(_widened(flows.params, t0, t1, minutes)) if kind in WIDENED else "")
+        + "; "
         + (f"intervals of {minutes} min; " if kind != "accuracy" else "")
         + "database "
         f"{html.escape(str(db.path))}; generated {utc_now():%Y-%m-%d %H:%M} UTC by traffic-job {__version__}. "

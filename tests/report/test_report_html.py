@@ -72,3 +72,16 @@ def test_png_plots(report_db: Database, tmp_path: Path) -> None:
         assert cv2.imread(str(path)).shape[0] > 200
     with pytest.raises(ValueError, match="no PNG plot for a dwell report"):
         write_png(dwell_report(report_db.path), tmp_path / "dwell.png")
+
+
+def test_each_report_states_the_period_it_counted(report_db: Database, tmp_path: Path) -> None:
+    """Flows and the summary count whole intervals, so they say how they widened the period asked; the other
+    reports count the period asked and print it (a speeds report of 07:02-07:07 said 07:00 to 07:15)."""
+    asked = {"start": "2024-05-06T07:02", "end": "2024-05-06T07:07", "interval_min": 15}
+    period = {}
+    for kind in ("flows", "summary", "speeds", "movements", "dwell"):
+        html = write_html(report_db.path, tmp_path / f"{kind}.html", kind, camera="c010", **asked).read_text()
+        period[kind] = re.search(r"Period: ([^;]*);", html).group(1)
+    widened = "2024-05-06 07:00 to 2024-05-06 07:15 (2024-05-06 07:02 to 2024-05-06 07:07 asked, widened to whole"
+    assert period["flows"].startswith(widened) and period["summary"].startswith(widened)
+    assert {period[kind] for kind in ("speeds", "movements", "dwell")} == {"2024-05-06 07:02 to 2024-05-06 07:07"}
