@@ -40,6 +40,18 @@ def _process(videos, dets, zones, db):
     return result.output
 
 
+def _one_clip(clip, tmp_path, sidecar: dict):
+    """Folders of one copy of the clip, ``clip.avi`` with ``sidecar`` beside it, and its det file; the zones and a
+    database path."""
+    video, det, zones = clip
+    videos, dets = tmp_path / "videos", tmp_path / "dets"
+    videos.mkdir(), dets.mkdir()
+    shutil.copy(video, videos / "clip.avi")
+    shutil.copy(det, dets / "clip.txt")
+    (videos / "clip.avi.json").write_text(json.dumps(sidecar))
+    return videos, dets, zones, tmp_path / "t.duckdb"
+
+
 def _stored(db) -> tuple[list[tuple], list[tuple]]:
     with duckdb.connect(str(db), read_only=True) as con:
         videos = con.sql("SELECT regexp_extract(path, '[^/]+$'), camera_id, recorded_at FROM videos").fetchall()
@@ -77,14 +89,8 @@ def test_a_copy_under_another_name_is_named_and_never_takes_the_stored_counts(cl
 
 
 def test_a_corrected_sidecar_detects_the_video_again_under_its_camera_and_start(clip, tmp_path):
-    video, det, zones = clip
-    videos, dets = tmp_path / "videos", tmp_path / "dets"
-    videos.mkdir(), dets.mkdir()
-    shutil.copy(video, videos / "clip.avi")
-    shutil.copy(det, dets / "clip.txt")
+    videos, dets, zones, db = _one_clip(clip, tmp_path, {"camera": "cam1", "recorded_at": "2026-03-02T08:00:00"})
     sidecar = videos / "clip.avi.json"
-    sidecar.write_text(json.dumps({"camera": "cam1", "recorded_at": "2026-03-02T08:00:00"}))
-    db = tmp_path / "t.duckdb"
     _process(videos, dets, zones, db)
     ((_, first_ts, n),) = _stored(db)[1]
 
@@ -100,13 +106,7 @@ def test_a_corrected_sidecar_detects_the_video_again_under_its_camera_and_start(
 
 def test_a_new_mtime_detects_nothing_again(clip, tmp_path):
     """A start taken from the file's mtime (the fallback) is not corrected by a copy that moved the mtime."""
-    video, det, zones = clip
-    videos, dets = tmp_path / "videos", tmp_path / "dets"
-    videos.mkdir(), dets.mkdir()
-    shutil.copy(video, videos / "clip.avi")
-    shutil.copy(det, dets / "clip.txt")
-    (videos / "clip.avi.json").write_text(json.dumps({"camera": "cam1"}))
-    db = tmp_path / "t.duckdb"
+    videos, dets, zones, db = _one_clip(clip, tmp_path, {"camera": "cam1"})
     _process(videos, dets, zones, db)
     stored = _stored(db)
     moved = (videos / "clip.avi").stat().st_mtime + 86_400

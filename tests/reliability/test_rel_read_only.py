@@ -20,15 +20,22 @@ READERS = [
 ]
 
 
-def test_reports_and_db_status_read_a_database_the_user_cannot_write(clean, tmp_path):
+def _copy_for_an_unprivileged_cli(clean, tmp_path, mode: str):
+    """Popen arguments of a CLI that file modes bind, and a copy of the clean database in a folder of its own;
+    skips where modes cannot bind it (``mode``: what the test would chmod)."""
     try:
         privileges = unprivileged(tmp_path)
     except RuntimeError as exc:
-        pytest.skip(f"running as root, where a chmod 444 file stays writable, and {exc}")
+        pytest.skip(f"running as root, where a chmod {mode} stays writable, and {exc}")
     folder = tmp_path / "nightly"
     folder.mkdir()
     db = folder / "traffic.duckdb"
     shutil.copy(clean.db, db)
+    return privileges, folder, db
+
+
+def test_reports_and_db_status_read_a_database_the_user_cannot_write(clean, tmp_path):
+    privileges, folder, db = _copy_for_an_unprivileged_cli(clean, tmp_path, "444 file")
     db.chmod(0o444)
     folder.chmod(0o555)
     out = tmp_path / "out"
@@ -63,14 +70,7 @@ def test_a_report_runs_while_another_reader_holds_the_database(clean, tmp_path):
 def test_a_run_that_may_not_write_beside_the_database_is_one_line_and_changes_nothing(archive, clean, tmp_path):
     """DuckDB writes its log next to the file: in a folder the user cannot write, a run that must write (here
     with --force) fails in one line, exit 2, and leaves the file as it was."""
-    try:
-        privileges = unprivileged(tmp_path)
-    except RuntimeError as exc:
-        pytest.skip(f"running as root, where a chmod 555 folder stays writable, and {exc}")
-    folder = tmp_path / "nightly"
-    folder.mkdir()
-    db = folder / "traffic.duckdb"
-    shutil.copy(clean.db, db)
+    privileges, folder, db = _copy_for_an_unprivileged_cli(clean, tmp_path, "555 folder")
     before = db.read_bytes()
     folder.chmod(0o555)
     try:
