@@ -510,6 +510,11 @@ class _BatchRun:
         if copy_of is not None:
             return VideoOutcome(video, VideoStatus.SKIPPED, error=copy_of)
         moved = _origin_changed(known, video)
+        if not moved and known is not None and known["status"] == VideoStatus.DONE and known["path"] != str(path):
+            with self.interrupts.shielded():  # renamed or moved, its old path gone (a copy was skipped above)
+                self.db.run(manifest.set_video_path, video.video_id, str(path))
+            self.log(f"{path}: the stored video of {known['path']}, renamed or moved: its row names this path now")
+            known["path"] = str(path)
         if not self.config.force and not moved:
             if _done_alike(known, video) and known["analytics_hash"] == video.analytics_hash:
                 return VideoOutcome(video, VideoStatus.SKIPPED)

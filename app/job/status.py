@@ -18,7 +18,7 @@ def job_status(config: JobConfig, paths: list[Path], max_pending: int = 20) -> d
     or the job's ``input.folders``), the files there that are not in the database yet.
 
     A file counts as known when a videos row has its path and size; a file moved after it was processed
-    shows as pending until a run hashes it and finds it done. The file is opened read-only.
+    shows as pending until a run hashes it, finds it done and records its new path. The file is opened read-only.
     """
     db = Database(config.database, lock_timeout_s=config.lock_timeout_s, read_only=True)
     summary = db.run(queries.status_summary)

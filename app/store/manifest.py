@@ -134,6 +134,11 @@ def lookup_videos(connection: Connection, sha256s: Iterable[str]) -> dict[str, d
     return found
 
 
+def set_video_path(connection: Connection, video_id: int, path: str) -> None:
+    """Record that a stored video's file is now at ``path`` (renamed or moved, the same content)."""
+    connection.execute(videos.update().where(videos.c.video_id == video_id).values(path=path))
+
+
 def set_analytics_hash(connection: Connection, video_id: int, analytics_hash: str) -> None:
     """Record that a video's events now follow the camera file and settings of ``analytics_hash``."""
     connection.execute(videos.update().where(videos.c.video_id == video_id).values(analytics_hash=analytics_hash))

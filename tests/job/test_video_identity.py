@@ -114,3 +114,20 @@ def test_a_new_mtime_detects_nothing_again(clip, tmp_path):
     output = _process(videos, dets, zones, db)
     assert "1 skipped" in output and "detected again" not in output, output
     assert _stored(db) == stored
+
+
+def test_a_renamed_video_is_skipped_and_its_row_takes_the_new_path(clip, tmp_path):
+    """Same content, same camera and start, the old name gone: nothing to detect, but the row names the file as it
+    is now, so that `db status` no longer lists it as pending."""
+    sidecar = {"camera": "cam1", "recorded_at": "2026-03-02T08:00:00"}
+    videos, dets, zones, db = _one_clip(clip, tmp_path, sidecar)
+    _process(videos, dets, zones, db)
+    stored = _stored(db)
+    for name in ("clip.avi", "clip.avi.json"):
+        (videos / name).rename(videos / name.replace("clip", "renamed"))
+    (dets / "clip.txt").rename(dets / "renamed.txt")
+    output = _process(videos, dets, zones, db)
+    assert "1 skipped" in output and "renamed or moved: its row names this path now" in output, output
+    assert _stored(db) == ([("renamed.avi", "cam1", datetime(2026, 3, 2, 8))], stored[1])
+    status = CliRunner().invoke(main, ["db", "status", str(videos), "--db", str(db)])
+    assert "pending     0" in status.output, status.output
