@@ -160,14 +160,22 @@ def accuracy_tables(
     spans: Mapping[str, Sequence[Span]],
     params: dict[str, Any] | None = None,
     movement_windows: Sequence[Mapping[str, Any]] = (),
+    line_ids: Mapping[str, set[str]] | None = None,
 ) -> AccuracyReport:
     """The report from query rows (pure: no database).
 
     windows: :func:`app.store.audits.audited_windows` rows. confusion: :func:`app.store.audits.review_confusion`
     rows. spans: :func:`app.report.flows.video_spans`. movement_windows:
-    :func:`app.store.audits.audited_movement_windows` rows.
+    :func:`app.store.audits.audited_movement_windows` rows. line_ids: each camera's count lines as last
+    processed (:func:`app.store.report_queries.count_line_ids`); ``params["lost_lines"]`` lists the audited
+    ``camera:line`` a camera with stored lines no longer has (renamed or removed: nothing is counted there).
     """
     params = dict(params or {}, confidence=CONFIDENCE)
+    known = line_ids or {}
+    params["lost_lines"] = sorted(
+        {f"{w['camera_id']}:{w['line_id']}" for w in windows if w["camera_id"] in known
+         and w["line_id"] not in known[w["camera_id"]]}
+    )  # fmt: skip
     rows = []
     groups: dict[tuple[Any, ...], list[tuple[Mapping[str, Any], float]]] = defaultdict(list)
     for w in sorted((*windows, *movement_windows), key=_window_order):
@@ -227,16 +235,17 @@ def accuracy_report(
     """
     t0, t1 = report_period(start, end)
 
-    def query(connection: Connection) -> tuple[list, list, list, list]:
+    def query(connection: Connection) -> tuple[list, list, list, list, dict[str, set[str]]]:
         return (
             audits.audited_windows(connection, camera, t0, t1),
             audits.review_confusion(connection, camera, t0, t1),
             report_queries.camera_videos(connection, camera),
             audits.audited_movement_windows(connection, camera, t0, t1),
+            report_queries.count_line_ids(connection),
         )
 
-    (windows, confusion, videos, movements), params = read_report(db_path, camera, t0, t1, query)
-    return accuracy_tables(windows, confusion, video_spans(videos), params, movements)
+    (windows, confusion, videos, movements, lines), params = read_report(db_path, camera, t0, t1, query)
+    return accuracy_tables(windows, confusion, video_spans(videos), params, movements, lines)
 
 
 def format_accuracy(report: AccuracyReport) -> str:
@@ -262,6 +271,12 @@ def format_accuracy(report: AccuracyReport) -> str:
         for w in report.windows.records()
         if 0 < w["video_min"] < (w["interval_end"] - w["interval_start"]).total_seconds() / 60 - 0.01
     ]
+    lost = report.totals.params.get("lost_lines", [])
+    if lost:
+        lines.append(
+            f"note: manual counts of {len(lost)} line(s) the camera file no longer has ({', '.join(lost[:5])}): "
+            "renamed or removed, so the tool counts nothing there"
+        )
     unrecorded = report.totals.params.get("unrecorded_windows", 0)
     if unrecorded:
         lines.append(

@@ -192,6 +192,13 @@ def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool) -> st
         )
     else:
         audits = html_table(without_empty_places(totals)) if totals.rows else ""
+        lost = [line.partition(":")[2] for line in report.totals.params.get("lost_lines", [])
+                if line.partition(":")[0] == camera]  # fmt: skip
+        if lost:
+            audits += (
+                '<p class="meta">Manual counts of lines this camera file no longer has '
+                f"({html.escape(', '.join(lost))}): renamed or removed, so the tool counts nothing there.</p>"
+            )
         unrecorded = sum(w["video_min"] == 0 for w in windows.records())
         if unrecorded:
             audits += (

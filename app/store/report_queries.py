@@ -152,6 +152,15 @@ def od_zones(connection: Connection, camera: str | None = None) -> Rows:
     return _fetch(connection, statement)
 
 
+def count_line_ids(connection: Connection) -> dict[str, set[str]]:
+    """The count lines of each camera with stored zones (its camera file as last processed): ``{camera: {line}}``."""
+    rows = connection.execute(sa.select(zones.c.camera_id, zones.c.zone_id).where(zones.c.kind == "line")).all()
+    lines: dict[str, set[str]] = {}
+    for camera_id, zone_id in rows:
+        lines.setdefault(camera_id, set()).add(zone_id)
+    return lines
+
+
 def camera_zones(connection: Connection, camera: str) -> tuple[dict[str, Any] | None, Rows]:
     """A camera's row ``{camera_id, name, width, height}`` (None when unknown) and all its zones rows.
 

@@ -165,3 +165,12 @@ def test_the_terminal_table_keeps_its_columns_for_long_names(db: Database) -> No
     assert [line.rindex("  ") + 2 for line in table] == [ratio] * 3, table
     manual = table[0].index("manual") + len("manual")
     assert [line[manual - 2 : manual] for line in table[1:]] == [" 3", "12"], table
+
+
+def test_manual_counts_of_a_line_the_camera_file_no_longer_has_are_pointed_out(db: Database, tmp_path: Path) -> None:
+    _manual(db, ("main_road", "southbound", "car", 0, 15, 2), ("old_road", "all", "all", 0, 15, 7))
+    report = accuracy_report(db)
+    assert report.totals.params["lost_lines"] == ["c010:old_road"]
+    assert "note: manual counts of 1 line(s) the camera file no longer has (c010:old_road)" in format_accuracy(report)
+    html = write_html(db, tmp_path / "flows.html", "flows").read_text()
+    assert "Manual counts of lines this camera file no longer has (old_road)" in html
