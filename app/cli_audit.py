@@ -96,7 +96,7 @@ def audit_import(
     tz = parse_timezone(zone) if zone is not None else UTC
     names = parse_movement_names(movement_names)
     result = import_manual_counts(database, csv_file, camera, line, tz, names)
-    what = "turning-movement counts" if result.movements else "manual counts"
+    what = ("turning-movement count" if result.movements else "manual count") + ("s" if result.rows != 1 else "")
     assert result.first_start is not None and result.last_end is not None  # a file without a row is refused
     click.echo(
         f"{csv_file}: {result.rows} {what} for camera {camera}, {_when(result.first_start)} to "
@@ -135,7 +135,7 @@ def labels_import(csv_file: Path, database: Path, user: str | None) -> None:
     from app.audit.labels_csv import import_labels
 
     n = import_labels(database, csv_file, user or getpass.getuser())
-    click.echo(f"{csv_file}: {n} labels -> {database}")
+    click.echo(f"{csv_file}: {n} label{'s' if n != 1 else ''} -> {database}")
 
 
 @labels.command("export")
@@ -148,7 +148,7 @@ def labels_export(database: Path, out: Path) -> None:
 
     check_output_file(out, "--out")
     n = export_labels(database, out)
-    click.echo(f"wrote {out} ({n} labels)")
+    click.echo(f"wrote {out} ({n} label{'s' if n != 1 else ''})")
 
 
 def report_accuracy(

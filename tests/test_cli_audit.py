@@ -79,7 +79,7 @@ def test_labels_export_and_import(db: Path, tmp_path: Path) -> None:
     labels = tmp_path / "labels.csv"
     labels.write_text("video,track_id,class\nc010_a.mp4,2,van\n")
     code, out = _run("labels", "import", labels, "--db", db, "--user", "ana")
-    assert code == 0 and out.strip() == f"{labels}: 1 labels -> {db}"
+    assert code == 0 and out.strip() == f"{labels}: 1 label -> {db}"
     code, out = _run("labels", "export", "--db", db, "--out", tmp_path / "out.csv")
     assert code == 0 and (tmp_path / "out.csv").read_text().splitlines()[1:] == ["/videos/c010_a.mp4,2,van,ana"]
     labels.write_text("video,track_id,class\nc010_a.mp4,2,lorry\n")
@@ -94,4 +94,4 @@ def test_audit_import_says_the_seconds_of_a_window_that_has_some(tmp_path: Path)
         "start,end,line,direction,class,count\n2024-05-06T07:00:00,2024-05-06T07:00:33,main_road,all,all,1\n"
     )
     code, out = _run("audit", "import", counts, "--db", db, "--camera", "c010")
-    assert code == 0 and "1 manual counts for camera c010, 2024-05-06 07:00 to 2024-05-06 07:00:33" in out, out
+    assert code == 0 and "1 manual count for camera c010, 2024-05-06 07:00 to 2024-05-06 07:00:33" in out, out
