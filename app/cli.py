@@ -638,8 +638,9 @@ def zones_preview(camera_file: Path, video: Path | None, out: Path, frame_index:
     help="The video's camera file to draw (a file, zones/<camera>.yaml; default: the zones stored for it).",
 )
 @click.option("--out", type=_PATH, default=Path("annotated.mp4"), show_default=True)
+@click.option("--create-dirs", is_flag=True, help="Create the folder of --out if it does not exist.")
 @_reports_errors
-def render(video: Path, database: Path, zones_file: Path | None, out: Path) -> None:
+def render(video: Path, database: Path, zones_file: Path | None, out: Path, create_dirs: bool) -> None:
     """Write VIDEO with its stored tracks drawn: boxes, ids, classes, zones and live counts per line."""
     from app.camera_file import load_zones
     from app.errors import ConfigError
@@ -647,6 +648,7 @@ def render(video: Path, database: Path, zones_file: Path | None, out: Path) -> N
 
     if out.suffix.lower() not in (".mp4", ".avi"):
         raise ConfigError(f"--out: {out} must end in .mp4 or .avi (the video formats render writes)")
+    _check_output_file(out, "--out", create_dirs)
     result = render_video(video, database, out, zones=load_zones(zones_file) if zones_file else None)
     click.echo(f"wrote {result.path} ({result.frames} frames, {result.tracks} tracks)")
 

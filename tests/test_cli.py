@@ -152,6 +152,9 @@ def test_import_tracks_then_render(processed, tmp_path):
     assert refused.exit_code == 2 and "'cam9' is another camera's camera file" in refused.output, refused.output
     assert not (tmp_path / "b.mp4").exists()
     assert _run("render", files.video, "--db", db, "--zones", zones / "cam2.yaml", "--out", out).exit_code == 0
+    nested = tmp_path / "new" / "a.mp4"  # a missing folder, as every command with --out treats it
+    missing = _run("render", files.video, "--db", db, "--out", nested)
+    assert missing.exit_code == 2 and "give --create-dirs" in missing.output and not nested.parent.exists()
 
 
 @pytest.mark.parametrize("module", ["app", "app.cli"])
