@@ -105,9 +105,7 @@ def _from_filename(path: Path, inputs: InputConfig) -> tuple[str | None, datetim
     try:
         pattern = re.compile(inputs.camera_pattern)
     except re.error as exc:
-        raise ConfigError(
-            f"inputs.camera_pattern: invalid regular expression {inputs.camera_pattern!r}: {exc}"
-        ) from exc
+        raise ConfigError(f"input.camera_pattern: invalid regular expression {inputs.camera_pattern!r}: {exc}") from exc
     match = pattern.search(path.stem)
     if match is None:
         return None, None
@@ -122,8 +120,8 @@ def _from_filename(path: Path, inputs: InputConfig) -> tuple[str | None, datetim
         # The pattern matched, so the name is meant to carry a time: a mismatch is a configuration mistake,
         # and silently falling back to mtime would misdate every video of the run.
         raise ConfigError(
-            f"{path}: start {start_text!r} from inputs.camera_pattern does not parse with "
-            f"inputs.start_format {inputs.start_format!r}"
+            f"{path}: start {start_text!r} from input.camera_pattern does not parse with "
+            f"input.start_format {inputs.start_format!r}"
         ) from exc
     return camera, _to_naive_utc(start)
 

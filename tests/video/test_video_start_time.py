@@ -115,13 +115,13 @@ def test_a_bad_sidecar_is_a_config_error_naming_file_and_field(tmp_path: Path, c
 
 def test_a_name_that_matches_but_does_not_parse_is_a_config_error(tmp_path: Path) -> None:
     path = _video(tmp_path, "c010_20241399T000000.mp4")  # month 13
-    with pytest.raises(ConfigError, match="inputs.start_format"):
+    with pytest.raises(ConfigError, match=r"from input.camera_pattern does not parse with input.start_format"):
         video_origin(path)
 
 
 def test_an_invalid_pattern_is_a_config_error(tmp_path: Path) -> None:
     path = _video(tmp_path, "clip.mp4")
-    with pytest.raises(ConfigError, match="inputs.camera_pattern"):
+    with pytest.raises(ConfigError, match=r"^input.camera_pattern: invalid regular expression"):
         video_origin(path, InputConfig(camera_pattern="(?P<camera>"))
 
 
