@@ -297,6 +297,7 @@ def db_status(videos: tuple[Path, ...], job_file: Path | None, as_json: bool) ->
     Pending: files under VIDEOS, or under the job's input folders, that the database does not know yet.
     """
     from app.job.status import job_status
+    from app.values import RunStatus
 
     config = job_config(job_file)
     summary = job_status(config, list(videos))
@@ -309,18 +310,16 @@ def db_status(videos: tuple[Path, ...], job_file: Path | None, as_json: bool) ->
         error = failed["error"] or ""
         reason = error[len(failed["path"]) + 2 :] if error.startswith(f"{failed['path']}: ") else error
         lines.append(f"  failed: {failed['path']}: {reason}")  # errors name their file already
-    gone = " (its process is gone: the next run takes it over)"
     for held in summary["processing"]:
         lines.append(
             f"  processing: {held['path']}: pid {held['owner_pid']} on {held['owner_host']} (run {held['run_id']})"
-            + ("" if held["owner_alive"] else gone)
+            + ("" if held["owner_alive"] else " (its process is gone: the next run takes it over)")
         )
     for run in summary["runs"]:
         counts = (run[f"videos_{name}"] for name in ("ok", "failed", "skipped"))
         ok, failed, skipped = ("-" if n is None else n for n in counts)
-        dead = (
-            gone.replace("takes it over", "closes it") if run["status"] == "running" and not run["owner_alive"] else ""
-        )
+        dead_run = run["status"] == RunStatus.RUNNING and not run["owner_alive"]
+        dead = " (its process is gone: the next run closes it)" if dead_run else ""
         lines.append(
             f"  run {run['run_id']} {run['started_at']} {run['status']}{dead}: "
             f"{ok} ok, {failed} failed, {skipped} skipped"

@@ -375,13 +375,8 @@ def _clock_change(local: datetime, zone: tzinfo) -> str:
             f"does not exist in {zone} (the clocks went forward over it that day): give the time with its UTC "
             "offset, or a time zone without summer time (--timezone +01:00)"
         )
-    offsets = " or ".join(_offset(moment) for moment in (first, second))
+    offsets = " or ".join(moment.isoformat(timespec="minutes") for moment in (first, second))  # 02:30+02:00
     return f"happens twice in {zone} (the clocks went back that day): give it with its UTC offset, {offsets}"
-
-
-def _offset(moment: datetime) -> str:
-    """``moment`` in ISO 8601 with its UTC offset, to the minute: ``2026-10-25T02:30+02:00``."""
-    return moment.isoformat(timespec="minutes")
 
 
 def _day(path: Path, row: int, column: str, text: str) -> date:
