@@ -6,16 +6,17 @@ plain Python values. Time bounds are naive UTC, ``start`` inclusive and ``end`` 
 window belongs to a period when it starts inside it. Every value from the command line reaches DuckDB as a bound
 parameter.
 
-The tool's count of a window comes from the ``counted_crossings`` view (migration 0007: crossings as a person's
-review leaves them), so a crossing marked "not a vehicle" or "counted twice" no longer counts and a re-classed one
-counts in its new class.
+The tool's count of a window comes from the ``counted_crossings`` view (migrations 0007 and 0013: crossings as a
+person's reviews leave them), so a crossing marked "counted twice", or of a track marked "not a vehicle", no longer
+counts, and the crossings of a re-classed track count in its new class.
 
 The tool's count of a turning movement comes from the ``movements`` table, as ``od_matrix_in`` (0002) counts it: a
 movement belongs to a window when its ``start_ts`` (the track's first point in its origin zone) is in it. Reviews
-are of line crossings, so they reach a movement through its track: a track a person marked "not a vehicle" at any
-of its crossings makes no movement, and one confirmed or re-classed counts in the class of its newest such review
-("counted twice" says that one crossing should not count, not that the track is no vehicle, so it leaves the
-movement as it is). As for crossings, a review applies only while the stored track still spans its frames.
+are of line crossings, so they reach a movement through its track's verdict (its newest confirm, reclass or
+not_vehicle, :func:`app.store.reviews.track_verdicts`, as they reach the track's other crossings): a track whose
+verdict is "not a vehicle" makes no movement, one confirmed or re-classed counts in the verdict's class ("counted
+twice" says that one crossing should not count, not that the track is no vehicle, so it leaves the movement as it
+is). As for crossings, a review applies only while the stored track still spans its frames.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
 from app.store.results import bulk_insert, duckdb_connection
-from app.store.reviews import counted_crossings, current_reviews
+from app.store.reviews import counted_crossings, current_reviews, track_verdicts
 from app.store.schema import (
     crossing_reviews,
     line_crossings,
@@ -220,15 +221,8 @@ def counted_movements() -> sa.Subquery:
     """The tool's movements as the reviews leave them (module docstring): ``{camera_id, from_zone, to_zone, class,
     start_ts, reviewed}``, one row per movement still counted."""
     r, t, mv = crossing_reviews.c, tracks.c, movements.c
-    per_track = (
-        sa.select(
-            r.video_id,
-            r.track_id,
-            sa.func.bool_or(r.decision == "not_vehicle").label("not_vehicle"),
-            sa.func.arg_max(r["class"], r.reviewed_at)
-            .filter(r.decision.in_(("confirm", "reclass")), r["class"].is_not(None))
-            .label("seen_class"),
-        )
+    reviewed_tracks = (
+        sa.select(r.video_id, r.track_id)
         .join_from(
             crossing_reviews,
             tracks,
@@ -239,19 +233,22 @@ def counted_movements() -> sa.Subquery:
                 t.last_frame == r.last_frame,
             ),
         )  # fmt: skip
-        .group_by(r.video_id, r.track_id)
-        .subquery("track_reviews")
+        .distinct()
+        .subquery("reviewed_tracks")
     )
-    p = per_track.c
+    verdicts = track_verdicts()
+    seen, v = reviewed_tracks.c, verdicts.c
     return (
         sa.select(
             videos.c.camera_id, mv.from_zone, mv.to_zone,
-            sa.func.coalesce(p.seen_class, mv["class"]).label("class"), mv.start_ts,
-            p.video_id.is_not(None).label("reviewed"),
+            sa.case((v.decision.in_(("confirm", "reclass")) & v["class"].is_not(None), v["class"]),
+                    else_=mv["class"]).label("class"),
+            mv.start_ts, seen.video_id.is_not(None).label("reviewed"),
         )
         .join_from(movements, videos, videos.c.video_id == mv.video_id)
-        .outerjoin(per_track, sa.and_(p.video_id == mv.video_id, p.track_id == mv.track_id))
-        .where(sa.func.coalesce(p.not_vehicle, sa.false()).is_(sa.false()))
+        .outerjoin(reviewed_tracks, sa.and_(seen.video_id == mv.video_id, seen.track_id == mv.track_id))
+        .outerjoin(verdicts, sa.and_(v.video_id == mv.video_id, v.track_id == mv.track_id))
+        .where(sa.func.coalesce(v.decision, "") != "not_vehicle")
         .subquery("m")
     )  # fmt: skip
 

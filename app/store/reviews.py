@@ -3,9 +3,12 @@
 
 A review row (``crossing_reviews``, migration 0007) is keyed like its crossing by ``video_id, track_id, line_id,
 frame`` and keeps the extent its track had; it counts only while the stored track still spans those frames, so a
-rerun that reuses the track id does not inherit it. The view ``counted_crossings`` applies the reviews; the review
-grid reads ``line_crossings`` itself, so that a crossing marked ``duplicate`` or ``not_vehicle`` stays on the grid
-(and can be changed back).
+rerun that reuses the track id does not inherit it. A decision that judges the vehicle (``confirm``, ``reclass``,
+``not_vehicle``) holds for the whole track: the track's newest such decision is its verdict (:func:`track_verdicts`,
+migration 0013), and every crossing of the track counts in the verdict's class, or not at all for ``not_vehicle``.
+``duplicate`` is about its own crossing only. The view ``counted_crossings`` applies the reviews; the review grid
+reads ``line_crossings`` itself, so that a crossing marked ``duplicate`` or ``not_vehicle`` stays on the grid (and
+can be changed back).
 
 Each function takes an open connection (the caller's transaction, ``Database.transaction()``) and returns plain
 Python values; times are naive UTC datetimes, ``start`` inclusive and ``end`` exclusive.
@@ -21,7 +24,7 @@ from sqlalchemy.engine import Connection
 
 from app import STORED_CLASS_NAMES, TRAINABLE_LABELS
 from app.store import labels as label_store
-from app.store.schema import crossing_reviews, line_crossings, tracks, videos
+from app.store.schema import crossing_reviews, line_crossings, track_labels, tracks, videos
 from app.values import VideoStatus
 
 DECISIONS: tuple[str, ...] = ("confirm", "reclass", "not_vehicle", "duplicate")
@@ -50,9 +53,48 @@ def current_reviews() -> sa.ColumnElement[bool]:
     )  # fmt: skip
 
 
-def shown_class(decision: str | None, reviewed_class: str | None, counted_class: str | None) -> str | None:
-    """The class a crossing counts as: the review's for ``confirm`` or ``reclass``, else the tool's."""
-    return reviewed_class if decision in ("confirm", "reclass") and reviewed_class is not None else counted_class
+JUDGING: tuple[str, ...] = ("confirm", "reclass", "not_vehicle")
+"""Decisions about the vehicle itself, which hold for every crossing of its track (``duplicate`` does not)."""
+
+
+def track_verdicts() -> sa.Subquery:
+    """Per stored track that a person has judged: ``video_id, track_id, decision, class, reviewed_by, reviewed_at``
+    of its newest decision in :data:`JUDGING` whose review still fits the track's extent (ties broken by line and
+    frame, as the view ``counted_crossings`` does, migration 0013)."""
+    r = crossing_reviews.c
+    newest = sa.func.row_number().over(
+        partition_by=(r.video_id, r.track_id), order_by=(r.reviewed_at.desc(), r.line_id.desc(), r.frame.desc())
+    )
+    fits = sa.and_(
+        tracks.c.video_id == r.video_id, tracks.c.track_id == r.track_id,
+        tracks.c.first_frame == r.first_frame, tracks.c.last_frame == r.last_frame,
+    )  # fmt: skip
+    ranked = (
+        sa.select(r.video_id, r.track_id, r.decision, r["class"], r.reviewed_by, r.reviewed_at, newest.label("newest"))
+        .select_from(crossing_reviews.join(tracks, fits))
+        .where(r.decision.in_(JUDGING))
+        .subquery()
+    )
+    return (
+        sa.select(
+            *(ranked.c[name] for name in ("video_id", "track_id", "decision", "class", "reviewed_by", "reviewed_at"))
+        )
+        .where(ranked.c.newest == 1)
+        .subquery("verdicts")
+    )
+
+
+def counts_as(verdict: str | None, verdict_class: str | None, counted_class: str | None) -> str | None:
+    """The class a crossing counts as: its track's verdict's for ``confirm`` or ``reclass``, else the tool's."""
+    return verdict_class if verdict in ("confirm", "reclass") and verdict_class is not None else counted_class
+
+
+class ReviewChanged(Exception):
+    """A ``confirm`` sent for a class the crossing no longer counts as (decided since, in another tab)."""
+
+    def __init__(self, counts_now: str | None) -> None:
+        super().__init__(f"this crossing now counts as {counts_now or 'unknown'}: reload")
+        self.counts_now = counts_now
 
 
 def review_filters(connection: Connection) -> dict[str, list[str]]:
@@ -86,15 +128,19 @@ def crossing_cards(
     Heavy classes (:data:`HEAVY_CLASSES`) first, then by time. ``cls`` and the ordering use the class the tool
     counted (so a decision does not move a crossing between pages); ``reviewed`` is one of
     :data:`REVIEW_FILTERS`. Each card: video_id, track_id, first_frame, last_frame, camera_id, line_id, direction,
-    frame, ts, counted_class, class (as it counts now), decision (None: not reviewed), reviewed_by.
+    frame, ts, counted_class, class (as it counts now, after its track's verdict), decision and reviewed_class (the
+    decision on this crossing and the class it stored; None: not reviewed), reviewed_by, verdict (the track's,
+    :func:`track_verdicts`; None: not judged).
     """
     if reviewed not in REVIEW_FILTERS:
         raise ValueError(f"reviewed {reviewed!r} must be one of {', '.join(REVIEW_FILTERS)}")
     c, r = line_crossings.c, crossing_reviews.c
+    verdicts = track_verdicts()
     joined = (
         line_crossings.join(videos, videos.c.video_id == c.video_id)
         .join(tracks, sa.and_(tracks.c.video_id == c.video_id, tracks.c.track_id == c.track_id))
         .outerjoin(crossing_reviews, current_reviews())
+        .outerjoin(verdicts, sa.and_(verdicts.c.video_id == c.video_id, verdicts.c.track_id == c.track_id))
     )
     where = [videos.c.status == VideoStatus.DONE]
     if camera is not None:
@@ -117,7 +163,8 @@ def crossing_cards(
         sa.select(
             c.video_id, c.track_id, tracks.c.first_frame, tracks.c.last_frame, videos.c.camera_id, c.line_id,
             c.direction, c.frame, c.ts, c["class"].label("counted_class"), r.decision,
-            r["class"].label("reviewed_class"), r.reviewed_by,
+            r["class"].label("reviewed_class"), r.reviewed_by, verdicts.c.decision.label("verdict"),
+            verdicts.c["class"].label("verdict_class"),
         )
         .select_from(joined)
         .where(*where)
@@ -128,7 +175,7 @@ def crossing_cards(
     cards = []
     for row in rows:
         card = dict(row)
-        card["class"] = shown_class(card["decision"], card.pop("reviewed_class"), card["counted_class"])
+        card["class"] = counts_as(card["verdict"], card.pop("verdict_class"), card["counted_class"])
         cards.append(card)
     return int(total), cards
 
@@ -146,12 +193,18 @@ def set_review(
 
     crossing: ``(video_id, track_id, line_id, frame)`` of a stored crossing; extent: ``(first_frame,
     last_frame)`` of its track as the person saw it. ``cls`` is required for ``reclass`` (a name of
-    :data:`app.STORED_CLASS_NAMES`) and ignored otherwise: ``confirm`` keeps the class the crossing counts as now.
-    The track's label (``track_labels``, what ``classify train`` learns from) becomes the class seen for
-    ``confirm``/``reclass`` (``other`` for a class the labels do not have), ``other`` for ``not_vehicle``, and is
-    left alone for ``duplicate`` (the vehicle is real, only counted twice).
+    :data:`app.STORED_CLASS_NAMES`); for ``confirm`` it is the class the person was shown, if known: a crossing that
+    counts as another class by now (decided in another tab) raises :class:`ReviewChanged` and nothing is written.
+    ``confirm`` stores the class the crossing counts as; ``not_vehicle`` and ``duplicate`` store none.
 
-    Returns ``{decision, class}`` as stored, or None when the crossing is not stored or its track no longer spans
+    A ``confirm``, ``reclass`` or ``not_vehicle`` is the track's verdict from now on (:func:`track_verdicts`). The
+    track's label (``track_labels``, what ``classify train`` learns from) becomes the verdict's class (``other`` for
+    ``not_vehicle`` and for a class the labels do not have). ``duplicate`` leaves the label alone (the vehicle is
+    real, only counted twice there), unless it replaces this crossing's decision that set the label: the label then
+    follows the track's remaining verdict, or is removed when none is left.
+
+    Returns ``{decision, class, verdict, counts_as}`` as stored (``verdict`` and ``counts_as``: the track's verdict
+    and the class its crossings count as now), or None when the crossing is not stored or its track no longer spans
     ``extent`` (re-detected since the person saw it): nothing is written then.
     """
     if decision not in DECISIONS:
@@ -161,7 +214,7 @@ def set_review(
     video_id, track_id, line_id, frame = crossing
     c, r = line_crossings.c, crossing_reviews.c
     found = connection.execute(
-        sa.select(c["class"], tracks.c.first_frame, tracks.c.last_frame, r.decision, r["class"].label("reviewed"))
+        sa.select(c["class"], tracks.c.first_frame, tracks.c.last_frame, r.decision, r.reviewed_by, r.reviewed_at)
         .select_from(
             line_crossings.join(tracks, sa.and_(tracks.c.video_id == c.video_id, tracks.c.track_id == c.track_id))
             .outerjoin(crossing_reviews, current_reviews())
@@ -172,7 +225,11 @@ def set_review(
     if found is None or (found["first_frame"], found["last_frame"]) != tuple(extent):
         return None
     if decision == "confirm":
-        cls = shown_class(found["decision"], found["reviewed"], found["class"])
+        before = _verdict(connection, video_id, track_id)
+        now = counts_as(before["decision"], before["class"], found["class"])
+        if cls is not None and cls != now:
+            raise ReviewChanged(now)
+        cls = now
     elif decision != "reclass":
         cls = None
     key = (r.video_id == video_id) & (r.track_id == track_id) & (r.line_id == line_id) & (r.frame == frame)
@@ -184,10 +241,49 @@ def set_review(
             "reviewed_by": reviewed_by, "reviewed_at": reviewed_at,
         })
     )  # fmt: skip
-    if decision != "duplicate":
-        label = cls if cls in TRAINABLE_LABELS else "other"
-        label_store.set_label(connection, video_id, track_id, label, reviewed_by, reviewed_at)
-    return {"decision": decision, "class": cls}
+    verdict = _verdict(connection, video_id, track_id)
+    written_by_replaced = found["decision"] in JUDGING and _label_written_at(connection, video_id, track_id) == (
+        found["reviewed_by"],
+        found["reviewed_at"],
+    )
+    if decision != "duplicate" or written_by_replaced:
+        _label_from_verdict(connection, (video_id, track_id), verdict)
+    return {"decision": decision, "class": cls, "verdict": verdict["decision"],
+            "counts_as": counts_as(verdict["decision"], verdict["class"], found["class"])}  # fmt: skip
+
+
+def _verdict(connection: Connection, video_id: int, track_id: int) -> dict[str, Any]:
+    """A track's verdict (:func:`track_verdicts`) as ``{decision, class, reviewed_by, reviewed_at}``, all None when
+    the track is not judged."""
+    verdicts = track_verdicts()
+    row = connection.execute(
+        sa.select(verdicts).where(verdicts.c.video_id == video_id, verdicts.c.track_id == track_id)
+    ).mappings().first()  # fmt: skip
+    names = ("decision", "class", "reviewed_by", "reviewed_at")
+    return {name: None if row is None else row[name] for name in names}
+
+
+def _label_written_at(connection: Connection, video_id: int, track_id: int) -> tuple[str, datetime] | None:
+    """``(labelled_by, labelled_at)`` of a track's label row, None when it has none."""
+    row = connection.execute(
+        sa.select(track_labels.c.labelled_by, track_labels.c.labelled_at).where(
+            track_labels.c.video_id == video_id, track_labels.c.track_id == track_id
+        )
+    ).first()
+    return (row[0], row[1]) if row is not None else None
+
+
+def _label_from_verdict(connection: Connection, track: tuple[int, int], verdict: dict[str, Any]) -> None:
+    """Make a track's label the class of its verdict (``other`` for ``not_vehicle`` or an untrainable class), written
+    by whoever made the verdict and when, so that the label row tells which review wrote it; with no verdict left,
+    remove the label."""
+    if verdict["decision"] is None:
+        key = (track_labels.c.video_id == track[0]) & (track_labels.c.track_id == track[1])
+        connection.execute(track_labels.delete().where(key))
+        return
+    cls = verdict["class"]
+    label = cls if verdict["decision"] != "not_vehicle" and cls in TRAINABLE_LABELS else "other"
+    label_store.set_label(connection, track[0], track[1], label, verdict["reviewed_by"], verdict["reviewed_at"])
 
 
 def reviewed_share(

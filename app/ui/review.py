@@ -9,8 +9,10 @@ Routes (registered by :func:`app.ui.server.create_app`, behind its host check an
 - ``GET /api/review/crop/<video_id>/<track_id>/<frame>.jpg``: the track's box at the crossing frame, cut from the
   stored video (no path comes from the browser);
 - ``POST /api/review`` ``{video_id, track_id, line_id, frame, first_frame, last_frame, decision, class?}``: store a
-  decision; the answer comes only after the transaction committed, so what the page shows as saved is on disk. A
-  crossing whose track no longer spans ``first_frame..last_frame`` (re-detected since the page loaded) gets 409.
+  decision (``class``: the new class of a ``reclass``, the class shown for a ``confirm``); the answer comes only
+  after the transaction committed, so what the page shows as saved is on disk. A crossing whose track no longer
+  spans ``first_frame..last_frame`` (re-detected since the page loaded), or a ``confirm`` of a class the crossing no
+  longer counts as (decided in another tab), gets 409.
 """
 
 from __future__ import annotations
@@ -114,14 +116,17 @@ def review_blueprint(db: Database, user: str, videos_dir: Path | None, token: st
             return bad("line_id must be a line id")
         if decision not in review_store.DECISIONS:
             return bad(f"decision must be one of {', '.join(review_store.DECISIONS)}")
-        if decision == "reclass" and cls not in STORED_CLASS_NAMES:
+        if (decision == "reclass" or cls is not None) and cls not in STORED_CLASS_NAMES:
             return bad(f"class must be one of {', '.join(STORED_CLASS_NAMES)}")
         crossing = (ids["video_id"], ids["track_id"], line_id, ids["frame"])
         now = datetime.now(UTC).replace(tzinfo=None)
-        with db.transaction() as connection:
-            stored = review_store.set_review(
-                connection, crossing, (ids["first_frame"], ids["last_frame"]), decision, cls, user, now
-            )
+        try:
+            with db.transaction() as connection:
+                stored = review_store.set_review(
+                    connection, crossing, (ids["first_frame"], ids["last_frame"]), decision, cls, user, now
+                )
+        except review_store.ReviewChanged as changed:
+            return bad(str(changed), 409)
         if stored is None:
             return bad("this crossing or its track changed since the page loaded (re-detected?): reload", 409)
         return jsonify({"saved": True, "video_id": str(ids["video_id"]), "track_id": ids["track_id"],

@@ -146,3 +146,25 @@ def test_draw_a_line_and_save_it(served, browser, tmp_path):
     (x0, y0), (x1, y1) = drawn.points
     assert x0 < x1 and all(0 <= v <= 640 for v in (x0, x1)) and all(0 <= v <= 360 for v in (y0, y1))
     assert [line.id for line in zones.lines][:3] == ["count_line", "north_exit", "south_exit"]
+
+
+def test_the_pages_turn_past_labelled_tracks_without_skipping_any(served, browser):
+    url, _, _ = served
+    browser.get(url + "/")
+    _wait(browser, lambda d: len(d.find_elements("css selector", ".card")) == 12, "the first page of 12 tracks")
+
+    def shown() -> list[int]:
+        return [int(c.get_attribute("data-track")) for c in browser.find_elements("css selector", ".card")]
+
+    first_page = shown()
+    body = browser.find_element("tag name", "body")
+    for n in range(3):
+        body.send_keys("v")
+        _wait(browser, lambda d, n=n: f"track {first_page[n]}: van" in _status(d), f"label {n + 1}")
+    # the three labelled tracks left "unlabelled": the next page starts with the 13th track, not past it
+    body.send_keys("n")
+    _wait(browser, lambda d: shown() and shown()[0] not in first_page, "the next page")
+    assert browser.find_element("id", "page-info").text.startswith("10–")
+    body.send_keys("p")  # and back to the first page, which now starts at the 4th track
+    _wait(browser, lambda d: shown() and shown()[0] == first_page[3], "the first page again")
+    assert shown()[:9] == first_page[3:]

@@ -231,6 +231,67 @@ def test_a_review_does_not_follow_a_track_id_reused_by_a_rerun(review_client, re
     assert counted == [(False,)]
 
 
+def _two_line_track(client) -> tuple[dict, dict]:
+    """The cards of the scene's one vehicle that crosses both lines: (count_line, north_exit)."""
+    cards = _cards(client)["cards"]
+    north = next(c for c in cards if c["line_id"] == "north_exit")
+    count = next(c for c in cards if c["track_id"] == north["track_id"] and c["line_id"] == "count_line")
+    return count, north
+
+
+def _counted(database: Path, track_id: int) -> dict[str, tuple]:
+    rows = _sql(database, "SELECT line_id, class, reviewed FROM counted_crossings WHERE track_id = ?", track_id)
+    return {line: (cls, reviewed) for line, cls, reviewed in rows}
+
+
+def _label(database: Path, track_id: int) -> list[tuple]:
+    return _sql(database, "SELECT label FROM track_labels WHERE track_id = ?", track_id)
+
+
+def test_a_decision_about_the_vehicle_holds_at_every_line_it_crossed(review_client, review_db):
+    count, north = _two_line_track(review_client)
+    track, stored = count["track_id"], count["counted_class"]
+    assert stored == north["counted_class"] != "bus"
+    assert _decide(review_client, count, "reclass", "bus").get_json()["counts_as"] == "bus"
+    # the re-class at one line reaches the other: the vehicle counts as a bus at both, reviewed at one
+    assert _counted(review_db, track) == {"count_line": ("bus", True), "north_exit": ("bus", False)}
+    shown = {c["line_id"]: c for c in _cards(review_client)["cards"] if c["track_id"] == track}
+    assert shown["north_exit"]["class"] == "bus" and shown["north_exit"]["verdict"] == "reclass"
+    assert shown["north_exit"]["decision"] is None
+    # "not a vehicle" at the other line takes it out of both; the label follows the newest verdict
+    assert _decide(review_client, north, "not_vehicle").get_json()["counts_as"] == stored
+    assert _counted(review_db, track) == {} and _label(review_db, track) == [("other",)]
+    assert _sql(review_db, "SELECT count(*) FROM counted_crossings")[0][0] == 15
+    # a tab still showing "bus" confirms nothing the vehicle no longer counts as
+    refused = _decide(review_client, count, "confirm", "bus")
+    assert refused.status_code == 409 and "now counts as " + stored in refused.get_json()["error"]
+    assert _sql(review_db, "SELECT decision FROM crossing_reviews WHERE line_id = 'count_line'") == [("reclass",)]
+    # confirming what the tile shows now makes it a vehicle again, at both lines
+    assert _decide(review_client, count, "confirm", stored).status_code == 200
+    assert _counted(review_db, track) == {"count_line": (stored, True), "north_exit": (stored, True)}
+    assert _label(review_db, track) == [(stored,)]
+
+
+def test_counted_twice_after_a_verdict_gives_the_label_back(review_client, review_db):
+    count, north = _two_line_track(review_client)
+    track = count["track_id"]
+    _decide(review_client, north, "reclass", "van")
+    _decide(review_client, count, "not_vehicle")
+    assert _label(review_db, track) == [("other",)]
+    # that "not a vehicle" was a duplicate crossing after all: the label is the remaining verdict's again
+    assert _decide(review_client, count, "duplicate").get_json()["verdict"] == "reclass"
+    assert _label(review_db, track) == [("van",)]
+    assert _counted(review_db, track) == {"north_exit": ("van", True)}
+    # with no verdict left the label is removed, not left as the class of a decision taken back
+    _decide(review_client, north, "duplicate")
+    assert _label(review_db, track) == [] and _counted(review_db, track) == {}
+    # a label set on the labelling page is not touched by "counted twice"
+    _decide(review_client, north, "reclass", "truck")
+    _sql(review_db, "UPDATE track_labels SET label = 'bus', labelled_at = labelled_at + INTERVAL 1 SECOND")
+    _decide(review_client, north, "duplicate")
+    assert _label(review_db, track) == [("bus",)]
+
+
 def test_crops_show_the_track_at_its_crossing_frame(review_client):
     card = _cards(review_client)["cards"][0]
     url = f"/api/review/crop/{card['video_id']}/{card['track_id']}/{card['frame']}.jpg"

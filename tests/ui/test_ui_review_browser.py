@@ -83,6 +83,25 @@ def test_review_three_crossings_and_the_flows_change(served_review, browser, tmp
     assert "Reviewed by a person: 2 of the 16 counted crossings" in html
 
 
+def test_a_re_class_shows_on_every_tile_of_the_vehicle(served_review, browser):
+    url, database = served_review
+    browser.get(url + "/review")
+    _wait(browser, lambda d: len(d.find_elements("css selector", ".tile")) == 17, "the crossing tiles")
+
+    def tile(line: str):
+        return browser.find_element("css selector", f'.tile[data-track="{track}"][data-line="{line}"]')
+
+    track = browser.find_element("css selector", '.tile[data-line="north_exit"]').get_attribute("data-track")
+    tile("north_exit").find_element("css selector", 'button[data-action="bus"]').click()
+    _wait(browser, lambda d: _status(d).endswith("re-classed: bus"), "the re-class")
+    other = tile("count_line")
+    assert other.find_element("css selector", ".class").text == "bus"
+    assert other.find_element("css selector", ".verdict").text == "not reviewed here; the vehicle was re-classed: bus"
+    query = sa.text("SELECT line_id, class FROM counted_crossings WHERE track_id = :track ORDER BY line_id")
+    rows = Database(database).run(lambda c: c.execute(query, {"track": int(track)}).all())
+    assert [tuple(r) for r in rows] == [("count_line", "bus"), ("north_exit", "bus")]
+
+
 def test_tally_a_window_and_the_manual_counts_are_stored(served_review, browser, tmp_path):
     from selenium.webdriver.common.action_chains import ActionChains
     from selenium.webdriver.common.keys import Keys

@@ -83,9 +83,8 @@ class PagedGrid {
   }
 
   turn(step) {
-    const next = this.offset + step * this.pageSize - (step > 0 ? this.gone : 0);
-    if (next < 0 || next >= this.total - this.gone) return;
-    this.offset = next;
+    if (step > 0 ? this.offset + this.pageSize - this.gone >= this.total - this.gone : this.offset === 0) return;
+    this.offset = step > 0 ? this.offset + this.pageSize - this.gone : Math.max(0, this.offset - this.pageSize);
     this.load();
   }
 

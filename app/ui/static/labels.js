@@ -38,6 +38,7 @@ async function label(value) {
   if (!card) return;
   try {
     await postJSON("/api/labels", { video_id: card.video_id, track_id: card.track_id, label: value });
+    if (!card.label && filters[3].value === "unlabelled") grid.gone += 1;
     card.label = value;
     const badge = grid.items()[grid.focused].querySelector(".label");
     badge.textContent = value;

@@ -15,10 +15,16 @@ function query(offset, limit) {
   return `/api/review/crossings?${params}`;
 }
 
+// What the tile says: the decision on this crossing, and the track's verdict where it came from another crossing
+// (a vehicle's class, or "not a vehicle", holds for every crossing of its track; "counted twice" for its own only).
 function verdict(card) {
-  if (!card.decision) return "not reviewed";
-  const text = DECISION_TEXT[card.decision];
-  return card.decision === "confirm" || card.decision === "reclass" ? `${text}: ${card.class}` : text;
+  const judged = (decision, cls) => (decision === "not_vehicle" ? DECISION_TEXT[decision]
+    : `${DECISION_TEXT[decision]}: ${cls}`);
+  const vehicle = card.verdict ? judged(card.verdict, card.class) : null;
+  if (!card.decision) return vehicle ? `not reviewed here; the vehicle was ${vehicle}` : "not reviewed";
+  if (card.decision === "duplicate") return DECISION_TEXT.duplicate;
+  const own = judged(card.decision, card.reviewed_class);
+  return vehicle && vehicle !== own ? `${own}; since then ${vehicle}` : own;
 }
 
 function renderTile(card, index) {
@@ -54,14 +60,20 @@ async function decide(action) {
   const payload = { video_id: card.video_id, track_id: card.track_id, line_id: card.line_id, frame: card.frame,
     first_frame: card.first_frame, last_frame: card.last_frame, decision };
   if (decision === "reclass") payload.class = action;
+  else if (decision === "confirm" && card.class) payload.class = card.class;  // refused if it changed elsewhere
   const tile = grid.items()[index];
   tile.classList.add("saving");
   try {
     const saved = await postJSON("/api/review", payload);
     if (!card.decision && filters[5].value === "unreviewed") grid.gone += 1;
     card.decision = saved.decision;
-    card.class = saved.class || card.class;
-    tile.replaceWith(renderTile(card, index));
+    card.reviewed_class = saved.class;
+    grid.cards.forEach((other, i) => {  // the verdict holds for every tile of the track
+      if (other.video_id !== card.video_id || other.track_id !== card.track_id) return;
+      other.verdict = saved.verdict;
+      other.class = saved.counts_as;
+      grid.items()[i].replaceWith(renderTile(other, i));
+    });
     showStatus(`saved: track ${card.track_id} at ${card.line_id}: ${verdict(card)}`);
     grid.focus(index + 1);
   } catch (error) {
