@@ -288,6 +288,14 @@ def create_app(config: UiConfig) -> Flask:
             return bad(f"no stored track {track_id} in video {video_id}", 404)
         return jsonify({"video_id": video_id, "track_id": track_id, "label": label})
 
+    @app.get("/api/videos/missing")
+    def missing_videos() -> Response:
+        with db.transaction() as connection:
+            stored = label_store.video_rows(connection)
+        missing = [v["path"] for v in stored if resolve_video(v["path"], v["size_bytes"], config.videos_dir) is None]
+        folder = None if config.videos_dir is None else str(config.videos_dir)
+        return jsonify({"missing": len(missing), "stored": len(stored), "examples": missing[:3], "videos_dir": folder})
+
     @app.get("/api/cameras")
     def cameras() -> Response:
         names = sorted(p.stem for p in zones_dir.glob("*.yaml") if p.is_file() and camera_path_ok(p.stem))

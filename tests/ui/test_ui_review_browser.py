@@ -136,3 +136,52 @@ def test_tally_a_window_and_the_manual_counts_are_stored(served_review, browser,
     audited = {(w["direction"], w["class"]): w for w in accuracy_report(database).windows.records()}
     assert {key: w["manual"] for key, w in audited.items() if w["manual"]} == counts
     assert len(audited) == 12 and {w["source"] for w in audited.values()} == {"tally"}
+
+
+def test_a_tally_counts_only_a_window_played_and_keeps_unsaved_counts_unless_told(served_review, browser):
+    from selenium.webdriver.support import expected_conditions
+
+    url, database = served_review
+    browser.get(url + "/tally")
+    _wait(browser, lambda d: "ready" in _status(d), "the first video")
+    set_inputs = """const set = (id, value) => { const e = document.getElementById(id); e.value = value;
+                                                 e.dispatchEvent(new Event('change')); };
+                    for (const [id, value] of arguments[0]) set(id, value);"""
+    browser.execute_script(set_inputs, [["t-line", "count_line"], ["t-start", "1"], ["t-end", "3"], ["t-speed", "4"]])
+    _wait(browser, lambda d: "window 1.0–3.0 s" in _status(d), "the window")
+    body = browser.find_element("tag name", "body")
+
+    def counted() -> int:
+        cells = browser.find_elements("css selector", "#tally-counts td")
+        return sum(int(c.text) for c in cells)
+
+    body.send_keys("c")  # before play: no vehicle is crossing "now"
+    assert "press space to play" in _status(browser) and counted() == 0
+    assert browser.find_element("id", "t-save").get_attribute("disabled")
+    browser.execute_script(set_inputs, [["t-start", "40"], ["t-end", "25"]])
+    _wait(browser, lambda d: "the window must lie in" in _status(d), "the refused window")
+    body.send_keys("c")
+    assert "no window to tally" in _status(browser) and counted() == 0
+    browser.execute_script(set_inputs, [["t-start", "1"], ["t-end", "3"]])
+    _wait(browser, lambda d: "window 1.0–3.0 s" in _status(d), "the window again")
+    body.send_keys(" ")
+    body.send_keys("c")
+    body.send_keys("c")
+    _wait(browser, lambda d: "window played" in _status(d), "the end of the window")
+    assert counted() == 2 and not browser.find_element("id", "t-save").get_attribute("disabled")
+    body.send_keys(" ")  # play again would start a new tally: the page asks, and "no" keeps the counts
+    _wait(browser, expected_conditions.alert_is_present(), "the question")
+    assert "2 vehicles tallied here and not saved" in browser.switch_to.alert.text
+    browser.switch_to.alert.dismiss()
+    assert counted() == 2
+    browser.execute_script(set_inputs, [["t-start", "2"]])
+    _wait(browser, expected_conditions.alert_is_present(), "the question on a new window")
+    browser.switch_to.alert.dismiss()
+    assert counted() == 2 and browser.find_element("id", "t-start").get_attribute("value") == "1"
+    browser.find_element("id", "t-save").click()
+    _wait(browser, lambda d: _status(d).startswith("saved 2 vehicles of count_line"), "the save")
+    query = sa.text("SELECT min(start_ts), max(end_ts), sum(count) FROM manual_counts")
+    rows = Database(database).run(lambda c: c.execute(query).all())
+    assert [tuple(r) for r in rows] == [(datetime(2024, 1, 1, 8, 0, 1), datetime(2024, 1, 1, 8, 0, 3), 2)]
+    body.send_keys("r")  # saved: nothing to lose, so no question
+    _wait(browser, lambda d: "ready" in _status(d) and counted() == 0, "the window reset")

@@ -167,3 +167,21 @@ def test_malformed_zone_entries_are_refused_before_anything_is_written(client, u
     response = client.post("/api/zones/synth", json={"frame_size": [640, 360], "lines": [entry]}, headers=AUTH)
     assert response.status_code == 400 and response.get_json()["error"].startswith("lines[0]")
     assert path.read_bytes() == before
+
+
+def test_videos_not_where_the_database_says_are_pointed_out(client, ui_dirs, tmp_path):
+    from app.config import UiConfig
+    from app.ui.server import create_app
+    from tests.ui.conftest import sql
+
+    assert client.get("/api/videos/missing").get_json() == {"missing": 0, "stored": 1, "examples": [],
+                                                            "videos_dir": None}  # fmt: skip
+    stored = Path(sql(ui_dirs[0], "SELECT path FROM videos")[0][0])
+    elsewhere = tmp_path / "moved"
+    elsewhere.mkdir()
+    moved = create_app(UiConfig(ui_dirs[0], ui_dirs[1], elsewhere, "tester", token=TOKEN)).test_client()
+    assert moved.get("/api/videos/missing").get_json() == {"missing": 1, "stored": 1, "examples": [str(stored)],
+                                                           "videos_dir": str(elsewhere)}  # fmt: skip
+    (elsewhere / stored.name).symlink_to(stored)
+    assert moved.get("/api/videos/missing").get_json()["missing"] == 0
+    assert 'id="notice"' in moved.get("/").get_data(as_text=True)

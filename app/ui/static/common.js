@@ -108,3 +108,16 @@ class PagedGrid {
     });
   }
 }
+
+// Every page shows crops or frames of the stored videos: say once, above the status line, when some of those files
+// are not where the database (or --videos) says, instead of leaving broken images.
+getJSON("/api/videos/missing").then((answer) => {
+  if (!answer.missing) return;
+  const where = answer.videos_dir ? `in ${answer.videos_dir} (or have another size there)`
+    : "where the database says (moved, removed, or another size)";
+  const notice = document.getElementById("notice");
+  notice.textContent = `${answer.missing} of the ${answer.stored} stored videos are not ${where}, e.g. ` +
+    `${answer.examples.join(", ")}: their crops and frames cannot be shown. Start traffic-job ui with ` +
+    "--videos FOLDER, the folder they are in now.";
+  notice.hidden = false;
+}).catch((error) => showStatus(error.message, true));

@@ -3,8 +3,12 @@
 // store the counts of the window played (zeros for classes not pressed).
 const keyToClass = Object.fromEntries(Object.entries(PAGE_DATA.labels).map(([cls, key]) => [key, cls]));
 const $ = (id) => document.getElementById(id);
+// ready: the window is valid and its first frame was read; played: play has started in it (presses count only
+// then); dirty: counts pressed since the last save; saved: nothing played or pressed since the last save; inputs:
+// the controls' values the window was set from.
 const state = { videos: [], video: null, playing: false, shown: -1, startFrame: 0, endFrame: 0, counts: {},
-  presses: [], clock: null };
+  presses: [], ready: false, played: false, dirty: false, saved: false, inputs: {} };
+const WINDOW_INPUTS = ["t-video", "t-line", "t-directions", "t-start", "t-end"];
 
 function directions() {
   const line = state.video && state.video.lines.find((l) => l.line_id === $("t-line").value);
@@ -17,7 +21,20 @@ function resetCounts() {
   const zeros = () => Object.fromEntries(PAGE_DATA.classes.map((c) => [c, 0]));
   state.counts = Object.fromEntries(directions().map((d) => [d, zeros()]));
   state.presses = [];
+  state.dirty = false;
   renderCounts();
+}
+
+// Counts pressed and not saved go only when the person says so.
+function mayDiscard() {
+  if (!state.dirty) return true;
+  const pressed = state.presses.length;
+  return window.confirm(`Throw away the ${pressed} vehicle${pressed === 1 ? "" : "s"} tallied here and not saved?`);
+}
+
+function updateSave() {
+  $("t-save").disabled = !(state.ready && state.played && !state.playing && !state.saved &&
+    state.shown > state.startFrame);
 }
 
 function renderCounts() {
@@ -48,10 +65,17 @@ function fillDirections() {
   restart();
 }
 
-function restart() {
+async function restart() {
   pause();
+  state.ready = false;
+  state.played = false;
+  state.saved = false;
+  state.shown = -1;
+  resetCounts();
+  updateSave();
   const video = state.video;
   if (!video) { showStatus("no stored video has a count line to tally", true); return; }
+  state.inputs = Object.fromEntries(WINDOW_INPUTS.map((id) => [id, $(id).value]));
   const start = Math.max(0, Math.floor(Number($("t-start").value) * video.fps));
   const end = Math.min(video.frame_count, Math.floor(Number($("t-end").value) * video.fps));
   if (!(start < end)) {
@@ -60,11 +84,16 @@ function restart() {
   }
   state.startFrame = start;
   state.endFrame = end;
-  state.shown = -1;
-  resetCounts();
-  show(start);
-  $("t-save").disabled = true;
+  if (!(await show(start))) {
+    showStatus(`${video.name}: its frames cannot be read here (see the note above, if any)`, true);
+    return;
+  }
+  state.ready = true;
   showStatus(`${video.name}: ready, window ${(start / video.fps).toFixed(1)}–${(end / video.fps).toFixed(1)} s`);
+}
+
+function restartAsked() {
+  if (mayDiscard()) restart();
 }
 
 function show(frame) {
@@ -84,8 +113,15 @@ function updateClock() {
 
 async function play() {
   if (state.playing || !state.video) return;
-  if (state.shown >= state.endFrame - 1) restart();
+  if (state.ready && state.shown >= state.endFrame - 1) {  // played to its end: a new tally of the window
+    if (!mayDiscard()) return;
+    await restart();
+  }
+  if (!state.ready) return;
   state.playing = true;
+  state.played = true;
+  state.saved = false;
+  updateSave();
   $("t-play").textContent = "pause (space)";
   const speed = Number($("t-speed").value);
   const fromFrame = state.shown, since = performance.now();
@@ -97,28 +133,38 @@ async function play() {
     await new Promise((resolve) => setTimeout(resolve, 15));
   }
   pause();
-  $("t-save").disabled = false;
 }
 
 function pause() {
   state.playing = false;
   $("t-play").textContent = "play (space)";
+  updateSave();
 }
 
 function press(cls, second) {
   const dirs = directions();
   const direction = second && dirs.length > 1 ? dirs[1] : dirs[0];
-  if (!direction || state.shown < 0) return;
+  if (!direction) return;
+  if (!state.ready || !state.played) {
+    showStatus(state.ready ? "press space to play the window first: a press counts the vehicle crossing now"
+      : "no window to tally: check the video, line and window first", true);
+    return;
+  }
   state.counts[direction][cls] += 1;
   state.presses.push([direction, cls]);
+  state.dirty = true;
+  state.saved = false;
+  updateSave();
   $("tally-last").textContent = `+1 ${cls} ${direction} at ${(state.shown / state.video.fps).toFixed(1)} s`;
   renderCounts();
-  if (!state.playing) $("t-save").disabled = false;
 }
 
 function undo() {
   const last = state.presses.pop();
   if (!last) return;
+  state.dirty = true;
+  state.saved = false;
+  updateSave();
   state.counts[last[0]][last[1]] -= 1;
   $("tally-last").textContent = `undone: ${last[1]} ${last[0]}`;
   renderCounts();
@@ -126,37 +172,51 @@ function undo() {
 
 async function save() {
   pause();
+  if ($("t-save").disabled) return;  // nothing of a valid window played, or saved already
   const payload = { video_id: state.video.video_id, line_id: $("t-line").value, start_frame: state.startFrame,
     end_frame: state.shown + 1, directions: directions(), counts: state.counts };
   try {
     const saved = await postJSON("/api/tally", payload);
     showStatus(`saved ${saved.vehicles} vehicles of ${saved.line_id}, ${saved.start_ts} – ${saved.end_ts} UTC ` +
       `(${saved.saved} rows)`);
-    $("t-save").disabled = true;
+    state.dirty = false;
+    state.saved = true;
+    updateSave();
   } catch (error) {
     showStatus(`not saved: ${error.message}`, true);
   }
 }
 
+// The keys work wherever the focus is but in the window's number boxes (a focused drop-down included: Tab leaves
+// the focus there, and a class key must not change it).
 document.addEventListener("keydown", (event) => {
-  if (event.ctrlKey || event.metaKey || event.altKey || ["SELECT", "INPUT"].includes(event.target.tagName)) return;
+  if (event.ctrlKey || event.metaKey || event.altKey || event.target.tagName === "INPUT") return;
   const key = event.key.toLowerCase();
   if (keyToClass[key]) press(keyToClass[key], event.shiftKey);
   else if (key === " ") { if (state.playing) pause(); else play(); }
   else if (key === "z" || key === "backspace") undo();
-  else if (key === "r") restart();
+  else if (key === "r") restartAsked();
   else return;
   event.preventDefault();
 });
-$("t-video").addEventListener("change", () => { fillLines(); $("t-video").blur(); });
-$("t-line").addEventListener("change", () => { fillDirections(); $("t-line").blur(); });
-for (const id of ["t-directions", "t-start", "t-end"]) {
-  $(id).addEventListener("change", () => { restart(); $(id).blur(); });
+// A change of the window asks before it throws away unsaved counts, and is taken back when the person says no.
+const CHANGED = { "t-video": fillLines, "t-line": fillDirections, "t-directions": restart, "t-start": restart,
+  "t-end": restart };
+for (const [id, then] of Object.entries(CHANGED)) {
+  $(id).addEventListener("change", () => {
+    if (mayDiscard()) then(); else $(id).value = state.inputs[id];
+    $(id).blur();
+  });
 }
 $("t-speed").addEventListener("change", () => $("t-speed").blur());
 $("t-play").addEventListener("click", () => (state.playing ? pause() : play()));
-$("t-restart").addEventListener("click", restart);
+$("t-restart").addEventListener("click", restartAsked);
 $("t-save").addEventListener("click", save);
+window.addEventListener("beforeunload", (event) => {
+  if (!state.dirty) return;
+  event.preventDefault();
+  event.returnValue = "";  // what Chromium still needs to ask
+});
 
 getJSON("/api/tally/videos").then((answer) => {
   state.videos = answer.videos.filter((v) => v.lines.length && v.fps && v.frame_count);
