@@ -723,17 +723,30 @@ def db_import_tracks(
 def detect(source: Path, weights: Path, out: Path, job_file: Path | None) -> None:
     """Detect vehicles in a video, a folder of videos or a folder of images; write one det file each.
 
-    Lines are `frame,-1,x,y,w,h,score,class,-1,-1` (frames 1-based; classes car 0, bus 1, truck 2, van 3).
-    With --job, the job file's [detector] and [video] sample_fps settings replace the defaults shown here;
-    the options given still win.
+    Lines are `frame,-1,x,y,w,h,score,class,-1,-1` (frames 1-based; classes car 0, bus 1, truck 2, van 3). A
+    folder of images is one sequence: its frames are the images in natural name order (frame_2 before frame_10),
+    numbered 1, 2, ... by position, every image detected. In a folder of videos a video that cannot be read fails
+    alone (exit 1). With --job, the job file's [detector] and [video] sample_fps settings replace the defaults
+    shown here; the options given still win.
     """
     from app.detect.detector import load_detector
-    from app.detect.source import detect_source
+    from app.detect.source import IMAGE_SUFFIXES, detect_source
 
     config = job_config(job_file)
     detector = load_detector(weights, config.detector)
-    for path in detect_source(source, detector, out, sample_fps=config.video.sample_fps):
-        click.echo(f"wrote {path}")
+    sample_fps = config.video.sample_fps
+    if sample_fps is not None and source.is_dir() and any(p.suffix.lower() in IMAGE_SUFFIXES for p in source.iterdir()):
+        click.echo(f"note: an image folder has no frame rate: --sample-fps {sample_fps:g} does not apply, every image "
+                   "is detected", err=True)  # fmt: skip
+    failed = 0
+    for done in detect_source(source, detector, out, sample_fps=sample_fps):
+        if done.error is None:
+            click.echo(f"wrote {done.det_file}")
+        else:
+            failed += 1
+            click.echo(f"failed {done.source}: {done.error}", err=True)
+    if failed:
+        sys.exit(1)
 
 
 @main.group()

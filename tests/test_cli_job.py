@@ -8,6 +8,8 @@ from datetime import datetime
 from pathlib import Path
 
 import click
+import cv2
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -78,6 +80,30 @@ def test_detect_takes_the_job_files_detector_settings_and_sampling_rate(scene, t
     native = _job(tmp_path / "native.toml", '[video]\nsample_fps = "native"\n')
     _run("detect", files.video, "--weights", WEIGHTS, "--out", tmp_path / "native", "--job", native)
     assert _det_rows(tmp_path / "native") == plain
+
+
+def test_detect_on_a_folder_says_what_it_skipped_and_which_video_failed(scene, tmp_path):
+    files, _ = scene
+    images = tmp_path / "images"
+    images.mkdir()
+    frame = np.zeros((48, 64, 3), np.uint8)
+    for name in ("1.png", "2.png"):
+        cv2.imwrite(str(images / name), frame)
+    result = CliRunner().invoke(main, ["detect", str(images), "--weights", str(WEIGHTS), "--out",
+                                       str(tmp_path / "a"), "--sample-fps", "5"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "note: an image folder has no frame rate: --sample-fps 5 does not apply" in result.output
+    videos = tmp_path / "videos"
+    videos.mkdir()
+    (videos / "good.avi").symlink_to(files.video)
+    (videos / "broken.mp4").write_bytes(b"not a video")
+    result = CliRunner().invoke(main, ["detect", str(videos), "--weights", str(WEIGHTS), "--out", str(tmp_path / "b")])
+    assert result.exit_code == 1
+    assert (
+        f"failed {videos / 'broken.mp4'}: " in result.output
+        and f"wrote {tmp_path / 'b' / 'good.det.txt'}" in result.output
+    )
+    assert (tmp_path / "b" / "good.det.txt").stat().st_size > 0
 
 
 def test_detector_eval_takes_the_job_files_detector_settings(tmp_path):

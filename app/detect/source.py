@@ -1,12 +1,16 @@
 """``traffic-job detect``: a video file, a folder of images, or a folder of videos -> MOTChallenge det files.
 
 Each video or image sequence gets ``<out_dir>/<name>.det.txt`` with rows ``frame,-1,x,y,w,h,score,class,-1,-1``
-(frames 1-based: the source frame index + 1 for videos, the position in name order for image folders).
+(frames 1-based: the source frame index + 1 for videos, the position in natural name order for image folders,
+so ``frame_2.jpg`` comes before ``frame_10.jpg``). In a folder of videos each video is detected alone: one that
+cannot be read fails by itself, and the others are still written.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -14,7 +18,7 @@ import numpy as np
 
 from app.common.motfile import write_mot
 from app.detect.detector import Detector
-from app.errors import VideoError
+from app.errors import ConfigError, VideoError
 from app.values import Detections
 from app.video.reader import read_frames
 
@@ -22,21 +26,67 @@ IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".m4v", ".mpg", ".mpeg", ".webm")
 
 
-def detect_source(source: Path, detector: Detector, out_dir: Path, sample_fps: float | None = None) -> list[Path]:
-    """Run the detector over ``source`` and write one det file per video or image folder; returns their paths."""
+@dataclass(frozen=True)
+class Detected:
+    """One video or image folder of a ``detect`` run: the det file written, or why it failed."""
+
+    source: Path
+    det_file: Path | None
+    error: str | None = None
+
+
+def detect_source(source: Path, detector: Detector, out_dir: Path, sample_fps: float | None = None) -> list[Detected]:
+    """Run the detector over ``source`` and write one det file per video or image folder.
+
+    A single video or an image folder that cannot be read raises VideoError; in a folder of videos each video that
+    cannot be read is returned with its error and the others are still detected. ConfigError, before anything is
+    detected, for an ``out_dir`` that is a file, a folder holding both images and videos, or two videos of one
+    name (``a.avi`` and ``a.mp4`` would write one ``a.det.txt``).
+    """
     source = Path(source)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ConfigError(f"--out: {out_dir} is a file, expected the folder for the det files")
     if source.is_file():
-        return [_write(out_dir / f"{source.stem}.det.txt", detector, _video_frames(source, sample_fps))]
+        return [
+            Detected(source, _write(out_dir / f"{source.stem}.det.txt", detector, _video_frames(source, sample_fps)))
+        ]
     if not source.is_dir():
-        raise VideoError(f"{source}: no such video file or folder")
-    entries = sorted(p for p in source.iterdir() if p.is_file())
+        raise ConfigError(f"{source}: no such video file or folder")
+    entries = sorted((p for p in source.iterdir() if p.is_file()), key=natural_order)
     images = [p for p in entries if p.suffix.lower() in IMAGE_SUFFIXES]
-    if images:
-        return [_write(out_dir / f"{source.name}.det.txt", detector, _image_frames(images))]
     videos = [p for p in entries if p.suffix.lower() in VIDEO_SUFFIXES]
+    if images and videos:
+        raise ConfigError(
+            f"{source}: holds both images ({images[0].name}, ...) and videos ({videos[0].name}, ...): a folder is one "
+            "image sequence or a set of videos"
+        )
+    if images:
+        return [Detected(source, _write(out_dir / f"{source.name}.det.txt", detector, _image_frames(images)))]
     if not videos:
-        raise VideoError(f"{source}: folder holds no images ({', '.join(IMAGE_SUFFIXES)}) and no videos")
-    return [_write(out_dir / f"{v.stem}.det.txt", detector, _video_frames(v, sample_fps)) for v in videos]
+        raise ConfigError(f"{source}: folder holds no images ({', '.join(IMAGE_SUFFIXES)}) and no videos")
+    named: dict[str, Path] = {}
+    for video in videos:
+        if video.stem in named:
+            raise ConfigError(
+                f"{source}: {named[video.stem].name} and {video.name} would both write {video.stem}.det.txt: "
+                "rename one, or detect them into two --out folders"
+            )
+        named[video.stem] = video
+    done = []
+    for video in videos:
+        try:
+            done.append(
+                Detected(video, _write(out_dir / f"{video.stem}.det.txt", detector, _video_frames(video, sample_fps)))
+            )
+        except VideoError as exc:
+            done.append(Detected(video, None, str(exc)))
+    return done
+
+
+def natural_order(path: Path) -> tuple[tuple[int, int | str], ...]:
+    """Sort key of a file name with its runs of digits compared as numbers: ``2.jpg`` before ``10.jpg``."""
+    parts = re.split(r"(\d+)", path.name.lower())
+    return tuple((1, int(part)) if i % 2 else (0, part) for i, part in enumerate(parts))
 
 
 def _video_frames(path: Path, sample_fps: float | None) -> Iterator[tuple[int, np.ndarray]]:
@@ -45,10 +95,18 @@ def _video_frames(path: Path, sample_fps: float | None) -> Iterator[tuple[int, n
 
 
 def _image_frames(paths: list[Path]) -> Iterator[tuple[int, np.ndarray]]:
+    size = None
     for number, path in enumerate(paths, start=1):
         image = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if image is None:
             raise VideoError(f"{path}: not a readable image")
+        if size is None:
+            size = image.shape[:2]
+        elif image.shape[:2] != size:
+            raise VideoError(
+                f"{path}: {image.shape[1]}x{image.shape[0]} where {paths[0].name} is {size[1]}x{size[0]}: the images "
+                "of one sequence must have one size"
+            )
         yield number, image
 
 

@@ -127,7 +127,7 @@ def _frame_clips(folder: Path, weights: Path) -> list[Path]:
                 writer.write(cv2.imread(str(image)))
             writer.release()
             detected = detect_source(video, load_detector(weights, REFERENCE_DETECTOR), folder / "dets")
-            detected[0].rename(det_file)
+            detected[0].det_file.rename(det_file)
         made.append(video)
     return made
 

@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from app.common.motfile import read_mot
+from app.config import DetectorConfig
 from app.detect.source import detect_source
-from app.errors import VideoError
+from app.errors import ConfigError, VideoError
+from app.values import Detections
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +30,8 @@ def test_image_folder_gives_one_file_with_1_based_frames(detector, road, tmp_pat
     for i, image in enumerate(frames):
         cv2.imwrite(str(folder / f"{i:04d}.png"), image)
     (folder / "notes.txt").write_text("ignored")
-    [path] = detect_source(folder, detector, tmp_path / "out")
+    [done] = detect_source(folder, detector, tmp_path / "out")
+    path = done.det_file
     assert path == tmp_path / "out" / "seq01.det.txt"
     rows = read_mot(path)
     direct = detector.detect(frames)
@@ -49,16 +52,85 @@ def test_video_frames_are_numbered_by_source_index(detector, road, tmp_path):
     for _ in range(4):
         writer.write(road)
     writer.release()
-    [path] = detect_source(video, detector, tmp_path / "out", sample_fps=5.0)
+    [done] = detect_source(video, detector, tmp_path / "out", sample_fps=5.0)
+    path = done.det_file
     assert path.name == "clip.det.txt"
     rows = read_mot(path)
     assert sorted(set(rows.frame.tolist())) == [1, 3]  # source frames 0 and 2 at 5 of 10 fps
     assert (rows.cls == 0).all() and len(rows) >= 10
 
 
-def test_folder_without_media_is_an_error(detector, tmp_path):
-    with pytest.raises(VideoError, match="no images"):
-        detect_source(tmp_path, detector, tmp_path / "out")
+class _GreyLevel:
+    """A stand-in detector: one box per image, its score the image's grey level / 255 (which image it was)."""
+
+    config = DetectorConfig(batch_size=2)
+
+    def detect(self, images: list[np.ndarray]) -> list[Detections]:
+        return [Detections.from_arrays([[1, 1, 9, 9]], [image.mean() / 255], [0]) for image in images]
+
+
+def _video(path, levels: list[int]) -> None:
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
+    for level in levels:
+        writer.write(np.full((48, 64, 3), level, np.uint8))
+    writer.release()
+
+
+def test_folder_without_media_is_an_error(tmp_path):
+    with pytest.raises(ConfigError, match="no images"):
+        detect_source(tmp_path, _GreyLevel(), tmp_path / "out")
+
+
+def test_images_are_frames_in_natural_name_order(tmp_path):
+    folder = tmp_path / "seq"
+    folder.mkdir()
+    for name, level in (("frame_1.png", 10), ("frame_2.png", 20), ("frame_10.png", 100), ("frame_9.png", 90)):
+        cv2.imwrite(str(folder / name), np.full((48, 64, 3), level, np.uint8))
+    [done] = detect_source(folder, _GreyLevel(), tmp_path / "out")
+    rows = read_mot(done.det_file)
+    assert rows.frame.tolist() == [1, 2, 3, 4]
+    np.testing.assert_allclose(rows.score * 255, [10, 20, 90, 100], atol=0.5)  # 9 before 10, not after 1
+
+
+def test_an_image_of_another_size_fails_the_sequence(tmp_path):
+    folder = tmp_path / "seq"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "1.png"), np.zeros((48, 64, 3), np.uint8))
+    cv2.imwrite(str(folder / "2.png"), np.zeros((96, 128, 3), np.uint8))
+    with pytest.raises(VideoError, match="2.png: 128x96 where 1.png is 64x48"):
+        detect_source(folder, _GreyLevel(), tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_refused_before_anything_is_detected(tmp_path):
+    videos = tmp_path / "videos"
+    videos.mkdir()
+    _video(videos / "a.avi", [50])
+    _video(videos / "a.mp4", [60])
+    with pytest.raises(ConfigError, match=r"a.avi and a.mp4 would both write a.det.txt"):
+        detect_source(videos, _GreyLevel(), tmp_path / "out")
+    (videos / "a.mp4").unlink()
+    cv2.imwrite(str(videos / "still.png"), np.zeros((48, 64, 3), np.uint8))
+    with pytest.raises(ConfigError, match="both images .* and videos"):
+        detect_source(videos, _GreyLevel(), tmp_path / "out")
+    (videos / "still.png").unlink()
+    (tmp_path / "taken").write_text("")
+    with pytest.raises(ConfigError, match="is a file, expected the folder"):
+        detect_source(videos, _GreyLevel(), tmp_path / "taken")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_video_that_cannot_be_read_fails_alone(tmp_path):
+    videos = tmp_path / "videos"
+    videos.mkdir()
+    _video(videos / "a.avi", [50, 50])
+    (videos / "b.mp4").write_bytes(b"not a video")
+    _video(videos / "c.avi", [70])
+    done = detect_source(videos, _GreyLevel(), tmp_path / "out")
+    assert [d.source.name for d in done] == ["a.avi", "b.mp4", "c.avi"]
+    assert done[1].det_file is None and "b.mp4" in done[1].error
+    assert [d.det_file.name for d in (done[0], done[2])] == ["a.det.txt", "c.det.txt"]
+    assert len(read_mot(done[2].det_file)) == 1
 
 
 def test_first_frames_of_a_real_clip_match_the_reference_det_file(detector, shared_data):
