@@ -335,13 +335,18 @@ def eval_group() -> None:
 @eval_group.command("mot")
 @click.option("--gt", required=True, type=_EXISTING, help="Ground truth: <seq>/gt/gt.txt, <seq>/gt.txt or <seq>.txt.")
 @click.option("--pred", required=True, type=_EXISTING, help="Tracks: <seq>.txt (MOTChallenge).")
+@click.option(
+    "--missing-as-empty",
+    is_flag=True,
+    help="Score a sequence without a prediction file as found nothing (else refused).",
+)
 @click.option("--json", "as_json", is_flag=True)
 @_reports_errors
-def eval_mot(gt: Path, pred: Path, as_json: bool) -> None:
+def eval_mot(gt: Path, pred: Path, missing_as_empty: bool, as_json: bool) -> None:
     """MOTA, MOTP, IDF1, IDSW, Frag, MT, ML and HOTA per sequence and overall (IoU 0.5)."""
     from app.evaluate.mot import evaluate_dirs, format_table
 
-    results = evaluate_dirs(gt, pred)
+    results = evaluate_dirs(gt, pred, missing_as_empty=missing_as_empty)
     _emit(as_json, results, format_table(results))
 
 

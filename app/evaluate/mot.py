@@ -108,18 +108,28 @@ def empty_rows() -> MotRows:
     )
 
 
-def evaluate_dirs(gt_dir: Path, pred_dir: Path, iou_threshold: float = 0.5) -> dict[str, dict[str, float | int]]:
+def evaluate_dirs(
+    gt_dir: Path, pred_dir: Path, iou_threshold: float = 0.5, missing_as_empty: bool = False
+) -> dict[str, dict[str, float | int]]:
     """Metrics of every sequence of a benchmark folder and their combination under ``"COMBINED"``.
 
     gt_dir: ``<seq>/gt/gt.txt``, ``<seq>/gt.txt`` or ``<seq>.txt`` per sequence. pred_dir: ``<seq>.txt`` or
-    ``<seq>/test.txt``. A sequence without predictions scores as if the tracker output nothing; a prediction
-    for a sequence not in gt_dir is an InputFormatError naming it (most likely a wrong folder or a typo).
+    ``<seq>/test.txt``. A prediction for a sequence not in gt_dir, and a sequence of gt_dir without a prediction
+    file, are an InputFormatError naming them (most likely a wrong folder, a typo or a tracker run that failed; a
+    tracker that found nothing writes an empty file). With ``missing_as_empty`` a sequence without a file scores
+    as if the tracker output nothing.
     """
     gt_files, pred_files = gt_sequences(Path(gt_dir)), pred_sequences(Path(pred_dir))
     unknown = sorted(set(pred_files) - set(gt_files))
     if unknown:
         raise InputFormatError(
             f"predictions for sequence(s) {', '.join(unknown)} in {pred_dir} have no ground truth in {gt_dir}"
+        )
+    missing = [name for name in gt_files if name not in pred_files]
+    if missing and not missing_as_empty:
+        raise InputFormatError(
+            f"no predictions in {pred_dir} for sequence(s) {', '.join(missing)} of {gt_dir}: a tracker that found "
+            "nothing writes an empty file (or score them as empty with --missing-as-empty)"
         )
     counts: dict[str, MotCounts] = {}
     for name, gt_path in gt_files.items():

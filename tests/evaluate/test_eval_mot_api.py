@@ -70,8 +70,10 @@ def test_evaluate_dirs_mot_layout(tmp_path: Path, perfect, switching) -> None:
     write(tmp_path / "gt" / "seq-a" / "gt" / "gt.txt", perfect)
     write(tmp_path / "gt" / "seq-b" / "gt" / "gt.txt", perfect)
     (tmp_path / "gt" / "seq-a" / "img1").mkdir()
-    write(tmp_path / "pred" / "seq-a.txt", switching)  # seq-b has no predictions: all misses
-    results = evaluate_dirs(tmp_path / "gt", tmp_path / "pred")
+    write(tmp_path / "pred" / "seq-a.txt", switching)  # seq-b has no predictions: refused, or all misses if asked
+    with pytest.raises(InputFormatError, match="no predictions in .* for sequence.s. seq-b of"):
+        evaluate_dirs(tmp_path / "gt", tmp_path / "pred")
+    results = evaluate_dirs(tmp_path / "gt", tmp_path / "pred", missing_as_empty=True)
     assert list(results) == ["seq-a", "seq-b", COMBINED]
     assert results["seq-a"]["IDSW"] == 1
     assert (results["seq-b"]["CLR_TP"], results["seq-b"]["CLR_FN"], results["seq-b"]["ML"]) == (0, 4, 1)
@@ -114,3 +116,18 @@ def test_format_table(perfect, switching) -> None:
     assert len(header) == len(first) == len(last)  # aligned columns
     cells = dict(zip(header.split(), first.split()))
     assert (cells["MOTA"], cells["IDF1"], cells["IDSW"], cells["MT"]) == ("75.0", "50.0", "1", "1")
+
+
+def test_eval_mot_refuses_a_sequence_without_predictions_unless_asked(tmp_path: Path, perfect) -> None:
+    from click.testing import CliRunner
+
+    from app.cli import main
+
+    write(tmp_path / "gt" / "s1.txt", perfect)
+    write(tmp_path / "gt" / "s2.txt", perfect)
+    write(tmp_path / "pred" / "s1.txt", perfect)
+    args = ["eval", "mot", "--gt", str(tmp_path / "gt"), "--pred", str(tmp_path / "pred"), "--json"]
+    refused = CliRunner().invoke(main, args)
+    assert refused.exit_code == 2 and "for sequence(s) s2 of" in refused.output
+    scored = CliRunner().invoke(main, [*args, "--missing-as-empty"])
+    assert scored.exit_code == 0 and '"COMBINED"' in scored.output
