@@ -77,7 +77,9 @@ class PrecomputedDetections:
     3 van, 4 motorcycle, 5 bicycle; -1 unknown): an id outside them (a COCO truck, 7) is an
     :class:`InputFormatError`, since another numbering would count every vehicle in a wrong class. Of the
     two-wheelers only those named in ``extra_classes`` are served, as the detector keeps them only when
-    ``detector.extra_classes`` names them (``track`` keeps both).
+    ``detector.extra_classes`` names them (``track`` keeps both). Once :attr:`frame_size` is set (``process``
+    sets the video's), a box lying wholly outside that frame is an :class:`InputFormatError` too: no detector
+    gives one, so the file is another video's, or was made at another size.
     """
 
     CHUNK_LINES = 10_000
@@ -96,6 +98,8 @@ class PrecomputedDetections:
         self._conf = np.zeros(0, np.float32)
         self._cls = np.zeros(0, np.int64)
         self._exhausted = False
+        self.frame_size: tuple[int, int] | None = None
+        """(width, height) of the video's frames, when known: boxes must overlap it."""
 
     def detect_frames(self, frames: list[Frame]) -> list[Detections]:
         """Detections of each frame (by its 0-based source index), frames asked for in ascending order."""
@@ -147,12 +151,28 @@ class PrecomputedDetections:
                 f"({', '.join(f'{i} {name}' for i, name in enumerate(STORED_CLASS_NAMES))}, -1 unknown); a det file "
                 "numbered otherwise (COCO: 2 car, 5 bus, 7 truck) needs its ids mapped to these"
             )
+        if self.frame_size is not None:
+            self._check_inside(rows)
         if len(self._kept) < len(STORED_CLASS_NAMES):
             rows = rows.select(np.isin(rows.cls, [-1, *self._kept]))
         self._frame = np.concatenate([self._frame, rows.frame])
         self._xyxy = np.concatenate([self._xyxy, rows.xyxy.astype(np.float32)])
         self._conf = np.concatenate([self._conf, rows.score.astype(np.float32)])
         self._cls = np.concatenate([self._cls, rows.cls])
+
+    def _check_inside(self, rows: MotRows) -> None:
+        assert self.frame_size is not None
+        width, height = self.frame_size
+        x1, y1, x2, y2 = rows.xyxy.T
+        outside = (x1 >= width) | (y1 >= height) | (x2 <= 0) | (y2 <= 0)
+        if outside.any():
+            at = int(np.argmax(outside))
+            x, y, w, h = (float(v) for v in rows.xywh[at])
+            raise InputFormatError(
+                f"{self.path}: frame {rows.frame[at]}: the box x {x:g}, y {y:g}, w {w:g}, h {h:g} lies outside the "
+                f"video's {width}x{height} frame ({int(outside.sum())} of {len(rows)} boxes read so far): it is "
+                "another video's det file, or one made at another frame size"
+            )
 
     def _drop(self, k: int) -> None:
         """Forget the first ``k`` rows (frames already served)."""

@@ -134,6 +134,8 @@ def analyse_video(
     from app.track.tracker import Tracker
 
     tracker = Tracker(config.tracker, embedder)
+    if isinstance(detector, PrecomputedDetections):
+        detector.frame_size = (video.width, video.height)
     region = detection_region(config, zones)
     if region is not None and isinstance(detector, _ModelFrames):
         detector = _ModelFrames(detector.detector, region)

@@ -165,6 +165,29 @@ def test_one_det_file_for_several_videos_is_refused_before_anything_is_written(a
     assert query(db, "SELECT count(*) FROM tracks")[0][0] > 0
 
 
+def test_a_det_file_of_another_frame_size_fails_that_video_alone(archive: Archive, tmp_path):
+    """A det file made at twice the video's size (another encode of the clip) was tracked on boxes at the wrong
+    scale, half of them outside the frame, and stored as done: the video fails, naming the box, and rolls back."""
+    folder = Archive(tmp_path / "input")
+    for sub in (folder.videos, folder.detections, folder.zones):
+        sub.mkdir(parents=True)
+    shutil.copy(archive.zones / "cam1.yaml", folder.zones)
+    good, scaled = archive.clips()[:2]
+    for clip in (good, scaled):
+        shutil.copy(clip, folder.videos / clip.name)
+    shutil.copy(archive.detections / f"{good.stem}.txt", folder.detections / f"{good.stem}.txt")
+    rows = [line.split(",") for line in (archive.detections / f"{scaled.stem}.txt").read_text().splitlines()]
+    doubled = [",".join([r[0], r[1], *(f"{2 * float(v):g}" for v in r[2:6]), *r[6:]]) for r in rows]
+    (folder.detections / f"{scaled.stem}.txt").write_text("\n".join(doubled) + "\n")
+    db = tmp_path / "traffic.duckdb"
+    result = run_cli(folder.process_args(db))
+    assert result.returncode == 1, result.stderr
+    errors = dict(query(db, "SELECT regexp_extract(path, '[^/]+$'), error FROM videos WHERE status = 'failed'"))
+    assert list(errors) == [scaled.name]
+    assert "lies outside the video's" in errors[scaled.name] and "made at another frame size" in errors[scaled.name]
+    assert query(db, "SELECT count(DISTINCT video_id) FROM tracks") == [(1,)]
+
+
 def test_a_det_file_reaching_past_its_video_fails_that_video_alone(archive: Archive, tmp_path):
     """Another video's det file (here the right one shifted 10 s on) gave "done, 0 tracks" without a word: the
     video fails, naming the frames, and the others are done."""
