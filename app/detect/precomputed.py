@@ -68,6 +68,11 @@ def find_detection_file(folder: Path, video: Path) -> Path:
     return folder / mine[0]
 
 
+OUTSIDE_MARGIN = 0.05
+"""How far outside the frame (a share of its width and height) a box may lie: simulated detections, as the demo's,
+jitter a box at the edge a pixel or two past it; a det file of another frame size puts boxes far outside."""
+
+
 class PrecomputedDetections:
     """Detections of one video from its det file, served per frame (frames in the file are 1-based).
 
@@ -78,8 +83,9 @@ class PrecomputedDetections:
     :class:`InputFormatError`, since another numbering would count every vehicle in a wrong class. Of the
     two-wheelers only those named in ``extra_classes`` are served, as the detector keeps them only when
     ``detector.extra_classes`` names them (``track`` keeps both). Once :attr:`frame_size` is set (``process``
-    sets the video's), a box lying wholly outside that frame is an :class:`InputFormatError` too: no detector
-    gives one, so the file is another video's, or was made at another size.
+    sets the video's), a box lying wholly outside that frame, by more than :data:`OUTSIDE_MARGIN` of its size, is
+    an :class:`InputFormatError` too: no detector gives one, so the file is another video's, or was made at
+    another size.
     """
 
     CHUNK_LINES = 10_000
@@ -163,8 +169,9 @@ class PrecomputedDetections:
     def _check_inside(self, rows: MotRows) -> None:
         assert self.frame_size is not None
         width, height = self.frame_size
+        dx, dy = OUTSIDE_MARGIN * width, OUTSIDE_MARGIN * height
         x1, y1, x2, y2 = rows.xyxy.T
-        outside = (x1 >= width) | (y1 >= height) | (x2 <= 0) | (y2 <= 0)
+        outside = (x1 >= width + dx) | (y1 >= height + dy) | (x2 <= -dx) | (y2 <= -dy)
         if outside.any():
             at = int(np.argmax(outside))
             x, y, w, h = (float(v) for v in rows.xywh[at])
