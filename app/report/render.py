@@ -172,10 +172,14 @@ def render_video(
 
     out = Path(out_mp4)
     out.parent.mkdir(parents=True, exist_ok=True)
-    writer = cv2.VideoWriter(str(out), cv2.VideoWriter.fourcc(*"mp4v"), info.fps, (info.width, info.height))
+    # Written beside it and moved in place once whole, so that an error or a Ctrl-C leaves neither a cut video
+    # under the name asked for nor a half file beside it, and a file already there stays as it was.
+    partial = out.with_name(f".{out.stem}.partial{out.suffix}")
+    writer = cv2.VideoWriter(str(partial), cv2.VideoWriter.fourcc(*"mp4v"), info.fps, (info.width, info.height))
     if not writer.isOpened():
         raise VideoError(f"{out}: cannot write an mp4v video there")
     written, next_crossing = 0, 0
+    whole = False
     try:
         for frame in read_frames(path, keep_partial=True):
             image = frame.image
@@ -202,6 +206,11 @@ def render_video(
             )
             writer.write(image)
             written += 1
+        whole = True
     finally:
         writer.release()
+        if whole:
+            partial.replace(out)
+        else:
+            partial.unlink(missing_ok=True)
     return RenderResult(out, written, video_id, len(track_start))

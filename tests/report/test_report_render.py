@@ -52,6 +52,34 @@ def test_render_writes_every_frame_with_boxes(scene, tmp_path: Path) -> None:
     assert panel.mean() < source[-1][8:40, 8:120].astype(int).mean()  # darkened behind the text
 
 
+def test_a_render_stopped_midway_leaves_the_file_there_as_it_was(scene, tmp_path: Path, monkeypatch) -> None:
+    import app.report.render as render_module
+
+    db = Database(tmp_path / "t.duckdb")
+    db.ensure_schema()
+    store_scene(db, scene, SPEC)
+    out = tmp_path / "keep.mp4"
+    out.write_bytes(b"an earlier render")
+    real = render_module.read_frames
+
+    def interrupted(*args, **kwargs):
+        for n, frame in enumerate(real(*args, **kwargs)):
+            if n == 5:
+                raise KeyboardInterrupt
+            yield frame
+
+    monkeypatch.setattr(render_module, "read_frames", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        render_video(scene.video, db.path, out)
+    assert out.read_bytes() == b"an earlier render" and sorted(p.name for p in tmp_path.iterdir()) == [
+        "keep.mp4",
+        "t.duckdb",
+    ]
+    monkeypatch.setattr(render_module, "read_frames", real)
+    assert render_video(scene.video, db.path, out).frames == SPEC.frame_count == len(_frames(out))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.mp4", "t.duckdb"]
+
+
 def test_render_finds_a_moved_video_by_its_content(scene, tmp_path: Path) -> None:
     db = Database(tmp_path / "t.duckdb")
     db.ensure_schema()
