@@ -771,6 +771,7 @@ def detector_import(checkpoint: Path, out: Path) -> None:
     """
     from app.detect.weights_file import convert_weights
 
+    _check_output_file(out, "--out", create_dirs=True)
     converted = convert_weights(checkpoint, out)
     click.echo(f"wrote {out}: {converted.architecture}, {len(converted.class_names)} classes")
 
@@ -785,7 +786,11 @@ def detector_export_onnx(weights: Path, out: Path, img_size: int) -> None:
 
     The graph ends at the head's raw map of each pyramid level; traffic-job decodes the boxes from them."""
     from app.detect.onnx_export import export_onnx
+    from app.errors import ConfigError
 
+    if img_size < 32 or img_size % 32:
+        raise ConfigError(f"--img-size: {img_size} must be a multiple of 32 (the network's largest stride)")
+    _check_output_file(out, "--out", create_dirs=True)
     click.echo(f"wrote {export_onnx(weights, out, img_size)}")
 
 

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from app.cli_common import emit, reports_errors
+from app.cli_common import check_output_file, emit, reports_errors
 from app.errors import ConfigError, VideoError
 
 if TYPE_CHECKING:
@@ -158,6 +158,8 @@ def reid_train(
     from app.reid.dataset import query_gallery_split, split_identities
     from app.reid.train import train_reid
 
+    check_output_file(out, "--out", create_dirs=True)  # before the crops are cut and the epochs run
+
     crops = _gather_crops(mot, veri, database, min_points, min_conf, per_id, min_visibility)
     validation = None
     train = crops
@@ -252,6 +254,7 @@ def reid_export_onnx(weights: Path, out: Path) -> None:
     from app.reid.onnx_export import export_onnx
 
     meta = read_checkpoint(weights)  # one-line WeightsError for a missing or foreign file
+    check_output_file(out, "--out", create_dirs=True)
     try:
         export_onnx(weights, out)
     except ModuleNotFoundError as exc:

@@ -81,3 +81,38 @@ def test_import_tracks_refuses_a_camera_id_that_is_a_path(tmp_path: Path) -> Non
     )
     assert code == 2 and "--camera: '../evilcam' is not a valid camera id" in out and len(out.splitlines()) == 1
     assert not (tmp_path / "t.duckdb").exists()
+
+
+DEMO_WEIGHTS = Path(__file__).resolve().parents[1] / "app" / "detect" / "weights" / "demo_yolov5n_aifi.pt"
+
+
+def test_outputs_and_names_a_command_cannot_use_are_one_line_before_any_work(tmp_path: Path) -> None:
+    folder, image = tmp_path / "a_folder", tmp_path / "frame.jpg"
+    folder.mkdir()
+    cv2.imwrite(str(image), np.zeros((8, 8, 3), np.uint8))
+    (tmp_path / "a_file").write_text("")
+    cases = [
+        (("detector", "import", DEMO_WEIGHTS, "--out", folder), f"--out: {folder} is a folder, expected a file path"),
+        (("detector", "export-onnx", DEMO_WEIGHTS, "--out", folder), "is a folder, expected a file path"),
+        (("detector", "export-onnx", DEMO_WEIGHTS, "--out", tmp_path / "m.onnx", "--img-size", "100"),
+         "--img-size: 100 must be a multiple of 32"),
+        (("detector", "eval", "--weights", DEMO_WEIGHTS, "--data", image), "not a text file: expected a DATA.yaml"),
+        (("detector", "train", "--data", image, "--model", "yolov9"), "--model: unknown architecture 'yolov9'"),
+        (("detector", "train", "--data", image, "--out", tmp_path / "a_file"), "is a file, expected the folder"),
+        (("reid", "train", "--out", folder, "--mot", image, image), "is a folder, expected a file path"),
+        (("detect", image, "--weights", DEMO_WEIGHTS, "--out", tmp_path / "a_file"), "is a file, expected the folder"),
+    ]  # fmt: skip
+    for args, message in cases:
+        code, out = _run(*args)
+        assert code == 2 and message in out and len(out.strip().splitlines()) == 1, (args, out)
+    assert not (tmp_path / "m.onnx").exists() and sorted(p.name for p in folder.iterdir()) == []
+
+
+def test_a_training_run_is_not_overwritten_without_resume(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "best.pt").write_bytes(b"a finished run")
+    (tmp_path / "data.yaml").write_text("path: .\ntrain: images\nval: images\nnames: [car]\n")
+    code, out = _run("detector", "train", "--data", tmp_path / "data.yaml", "--out", run)
+    assert code == 2 and f"--out: {run} holds a run already (best.pt): --resume continues it" in out
+    assert (run / "best.pt").read_bytes() == b"a finished run"

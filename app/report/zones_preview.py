@@ -26,6 +26,7 @@ import numpy as np
 
 from app.analytics.calibration import Calibration
 from app.analytics.zones import CameraZones
+from app.errors import ConfigError
 from app.report.drawing import blank_canvas, draw_zones, image_scale, put_label
 
 GRID_M = 10.0
@@ -122,5 +123,5 @@ def preview_zones(zones: CameraZones, frame: np.ndarray | None = None, out_png: 
         out = Path(out_png)
         out.parent.mkdir(parents=True, exist_ok=True)
         if not cv2.imwrite(str(out), image):
-            raise OSError(f"{out}: could not write the PNG")
+            raise ConfigError(f"--out: {out}: the image could not be written there")
     return image

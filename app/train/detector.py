@@ -38,6 +38,7 @@ from torch import nn
 from tqdm import tqdm
 
 from app.config import AugmentConfig, DetectorConfig, Hyper, LossGains
+from app.detect.architectures import ARCHITECTURES
 from app.detect.backends import TorchBackend
 from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
 from app.detect.classmap import ClassMap
@@ -143,11 +144,21 @@ def train_detector(
     """
     if img_size % 32:
         raise ConfigError(f"train: img_size {img_size} must be a multiple of 32")
+    if model not in ARCHITECTURES:
+        raise ConfigError(f"--model: unknown architecture {model!r}; known: {', '.join(ARCHITECTURES)}")
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ConfigError(f"--out: {out_dir} is a file, expected the folder of the run")
+    done_before = [name for name in ("best.pt", "last.pt", STATE_FILE) if (out_dir / name).exists()]
+    if done_before and not resume:
+        raise ConfigError(
+            f"--out: {out_dir} holds a run already ({', '.join(done_before)}): --resume continues it, another --out "
+            "starts a new one"
+        )
     dev = resolve_device(DetectorConfig(device=device))
     data = read_data_yaml(Path(data_yaml))
     names = data.names
+    out_dir.mkdir(parents=True, exist_ok=True)
     train_set = YoloDataset(data, "train")
     torch.manual_seed(seed)
     net = build_model(model, len(names))
