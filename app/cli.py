@@ -230,7 +230,7 @@ def _stage_split(stages: dict[str, float]) -> str:
     "tracker.max_age_s",
     "--max-age-s",
     type=float,
-    help="counting: seconds a track lives unseen (0.5; parked vehicles 300).",
+    help="Seconds a track lives unseen (counting 0.5, parked vehicles 300); with paper it replaces --max-age.",
 )
 @setting(
     "tracker.refine",

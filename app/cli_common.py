@@ -113,7 +113,10 @@ def setting(key: str, *param_decls: str, **attrs: Any) -> Callable[[Callable[...
 def job_config(job_file: Path | None) -> JobConfig:
     """The running command's configuration: its defaults, then ``job_file``, then the options given (see
     :func:`setting`)."""
-    from app.config import load_job
+    from app.config import ineffective_settings, load_job
 
     given, defaults = click.get_current_context().meta.get(_SETTINGS, ({}, {}))
-    return load_job(job_file, given, defaults)
+    config = load_job(job_file, given, defaults)
+    for note in ineffective_settings(config):
+        click.echo(f"note: {note}", err=True)
+    return config

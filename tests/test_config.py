@@ -238,3 +238,20 @@ def test_every_settings_dataclass_lives_in_config():
             if isinstance(node, ast.ClassDef) and node.name.endswith("Config") and node.decorator_list:
                 elsewhere.append(f"{path.relative_to(REPO)}:{node.name}")
     assert elsewhere == []
+
+
+def test_tracker_settings_that_do_nothing_next_to_the_others_get_a_note(tmp_path):
+    from app.config import ineffective_settings, load_job
+
+    assert ineffective_settings(load_job(None)) == []
+    assert ineffective_settings(load_job(None, {"tracker": {"preset": "paper"}})) == []
+    counting = load_job(None, {"tracker": {"max_age": 5}})
+    assert ineffective_settings(counting) == [
+        "tracker.max_age (5 frames) has no effect while tracker.max_age_s is set (0.5 s, as the counting preset "
+        "sets it): give max_age_s"
+    ]
+    paper = load_job(None, {"tracker": {"preset": "paper", "low_conf": 0.2, "max_age": 12}})
+    assert ineffective_settings(paper) == [
+        "tracker.low_conf (0.2) has no effect with the paper preset: its matching cascade has no low-confidence pass"
+    ]
+    assert ineffective_settings(load_job(None, {"tracker": {"preset": "paper", "max_age": 12, "max_age_s": 1.0}}))
