@@ -576,6 +576,12 @@ def zones_validate(files: tuple[Path, ...]) -> None:
                 f"({z.camera}.yaml), so no video is counted with this one",
                 err=True,
             )
+        if not z.lines and not z.polygons:
+            click.echo(
+                f"warning: {path}: no lines and no polygons: its camera's videos are tracked, but nothing is counted "
+                "(process and analyze clear the counts stored for it)",
+                err=True,
+            )
         if z.calibration is not None:
             click.echo(f"  {calibration_summary(z.calibration)}")
         lines = [(line.id, line.points) for line in z.lines]

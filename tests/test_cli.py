@@ -113,6 +113,10 @@ def test_zones_validate_and_preview(processed, tmp_path):
     broken.write_text(yaml.safe_dump(camera))
     bad = _run("zones", "validate", broken)
     assert bad.exit_code == 2 and "lines[0].points" in bad.output
+    nothing = tmp_path / "nothing.yaml"
+    nothing.write_text("camera: nothing\nframe_size: [640, 360]\n")
+    warned = _run("zones", "validate", nothing)
+    assert warned.exit_code == 0 and "warning: " in warned.output and "nothing is counted" in warned.output
     png = tmp_path / "p.png"
     assert _run("zones", "preview", zones / "cam2.yaml", files.video, "--out", png).exit_code == 0
     movie = _run("zones", "preview", zones / "cam2.yaml", "--out", tmp_path / "p.mp4")

@@ -7,6 +7,7 @@ and the line, never silently dropped.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -100,6 +101,8 @@ def _parse_line(path: Path, lineno: int, line: str) -> list[float]:
     except ValueError as exc:
         raise InputFormatError(f"{path}:{lineno}: not a number: {exc}") from exc
     values += [-1.0] * (10 - len(values))
+    if not all(math.isfinite(v) for v in values):
+        raise InputFormatError(f"{path}:{lineno}: not a finite number: {', '.join(fields[:10])}")
     if values[0] < 1 or values[0] != int(values[0]):
         raise InputFormatError(f"{path}:{lineno}: frame must be an integer >= 1, got {fields[0]}")
     if values[4] < 0 or values[5] < 0:

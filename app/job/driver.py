@@ -71,6 +71,8 @@ KNOWN_FOR_S = 5.0
 """How old the stored state a video is skipped on may be (read ahead for many videos in one transaction)."""
 LOOK_AHEAD = 500
 """How many videos' stored states one read fetches."""
+ASPECT_TOLERANCE = 0.02
+"""How far a video's width / height may be from its camera file's frame before the job says the zones stretch."""
 
 
 @dataclass
@@ -601,8 +603,10 @@ class _BatchRun:
                 return VideoOutcome(video, VideoStatus.SKIPPED, error=kept)
             if zones is not None and (video.camera_id, zones_hash(zones)) not in self._cameras_stored:
                 stored = self.db.run(queries.stored_video, video.video_id) or {}
-                store_camera(self.db, video.camera_id, *video_frame_size(stored, zones), zones)
+                size = video_frame_size(stored, zones)
+                store_camera(self.db, video.camera_id, *size, zones)
                 self._cameras_stored.add((video.camera_id, zones_hash(zones)))
+                self._note_stretched(video, size, zones)
             try:
                 events = reanalyse_video(
                     self.db, video.video_id, zones, self.config.analytics, (video.model_sha256, video.config_hash)
@@ -626,6 +630,18 @@ class _BatchRun:
             return self._fail_claimed(video, f"{video.path}: its result shard vanished from staging")
         return self._ingest(claimed, *found)
 
+    def _note_stretched(self, video: Video, size: tuple[int | None, int | None], zones: CameraZones) -> None:
+        """Say when a camera file was drawn on a frame of another shape than the video's (``size``): its zones are
+        stretched to fit (a camera file of a 640x360 stream used for the 320x240 one), so its lines are not where
+        they were drawn."""
+        (video_w, video_h), (width, height) = size, zones.frame_size
+        if video_w and video_h and abs(video_w * height / (video_h * width) - 1) > ASPECT_TOLERANCE:
+            self.log(
+                f"note: {video.path} is {video_w}x{video_h}, but camera {video.camera_id}'s camera file was "
+                f"drawn on a {width}x{height} frame, another shape: its lines and polygons are stretched to fit (check "
+                "them with traffic-job zones preview on this video)"
+            )
+
     def _ingest(
         self, claimed: _InFlight, shard: Shard, tables: dict[str, ShardTable], resumed: bool = False
     ) -> VideoOutcome:
@@ -639,6 +655,7 @@ class _BatchRun:
                 if zones is not None and camera not in self._cameras_stored:
                     store_camera(self.db, video.camera_id, video.width, video.height, zones)
                     self._cameras_stored.add(camera)
+                    self._note_stretched(video, (video.width, video.height), zones)
                 stored = time.perf_counter()
                 self.db.run(results.write_video_tables, video, tables, self.run_id)
                 seconds = {**shard.seconds, "database": time.perf_counter() - stored}

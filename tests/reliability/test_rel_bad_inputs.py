@@ -8,6 +8,7 @@ import struct
 from pathlib import Path
 
 import pytest
+import yaml
 from rel_support import Archive, assert_no_half_written_video, query, run_cli
 
 SIDECARS = {
@@ -111,6 +112,31 @@ def test_links_keep_their_names_and_what_is_no_video_is_listed_once(archive: Arc
     assert again.returncode == 0, again.stderr
     row = next(line for line in again.stdout.splitlines() if line.startswith(link.name))
     assert row.split()[1:4] == ["skipped", "-", "-"], row  # not "0 tracks, 0 frames"
+
+
+def test_a_camera_file_drawn_on_a_frame_of_another_shape_is_pointed_out(archive: Archive, tmp_path):
+    """A camera file drawn on a frame of another shape (the 4:3 stream's file for a 16:9 video) has its zones
+    stretched to fit without a word; the run now says so, once per camera, and one of the same shape says nothing."""
+    folder = Archive(tmp_path / "input")
+    for sub in (folder.videos, folder.detections, folder.zones):
+        sub.mkdir(parents=True)
+    clips = archive.clips()[:2]
+    for clip in clips:
+        shutil.copy(clip, folder.videos / clip.name)
+        shutil.copy(archive.detections / f"{clip.stem}.txt", folder.detections / f"{clip.stem}.txt")
+    camera = yaml.safe_load((archive.zones / "cam1.yaml").read_text())
+    width, height = camera["frame_size"]
+    camera["frame_size"] = [width * 2, height * 2]  # the same shape, another size: nothing to say
+    (folder.zones / "cam1.yaml").write_text(yaml.safe_dump(camera))
+    db = tmp_path / "traffic.duckdb"
+    same_shape = run_cli(folder.process_args(db))
+    assert same_shape.returncode == 0 and "stretched" not in same_shape.stderr, same_shape.stderr
+    camera["frame_size"] = [width, height * 4 // 3]
+    (folder.zones / "cam1.yaml").write_text(yaml.safe_dump(camera))
+    result = run_cli(folder.process_args(db))
+    assert result.returncode == 0, result.stderr
+    notes = [line for line in result.stderr.splitlines() if "stretched" in line]
+    assert len(notes) == 1 and f"drawn on a {width}x{height * 4 // 3} frame, another shape" in notes[0], notes
 
 
 def test_a_camera_file_saved_under_another_name_is_pointed_out(archive: Archive, tmp_path):
