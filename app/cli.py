@@ -491,6 +491,8 @@ def report(
     """
     from app import report as reports
     from app.errors import ConfigError
+    from app.report.html_report import WIDENED, widened
+    from app.report.source import report_period
 
     if kind == "accuracy":
         return report_accuracy(database, camera, start, end, out, fmt, as_json, create_dirs)
@@ -530,6 +532,10 @@ def report(
     else:
         reports.write_csv(table, out)
     click.echo(f"wrote {out} ({len(table)} rows)")
+    if kind in WIDENED:
+        minutes = reports.parse_interval(interval)
+        if asked := widened(table.params, *report_period(start, end), minutes).strip(" ()"):
+            click.echo(f"note: the {kind} report counts whole intervals: {asked}", err=True)
     if table.params.get("dropped_speeds"):
         click.echo(
             f"note: {table.params['dropped_speeds']} crossings have no speed in it: measured faster than "

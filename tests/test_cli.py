@@ -7,7 +7,7 @@ import json
 import shutil
 import subprocess
 import sys
-from datetime import datetime
+from datetime import datetime, timedelta
 
 import cv2
 import pytest
@@ -85,6 +85,12 @@ def test_flow_report_totals_equal_the_truth_on_perfect_detections(processed, tmp
     for direction, per_class in truth.items():
         got = sum(int(r["total"]) for r in rows if r["direction"] == direction)
         assert abs(got - sum(per_class.values())) <= 1, (direction, got, per_class)
+    first = min(r["interval_start"] for r in rows)
+    inside = (datetime.fromisoformat(first) + timedelta(minutes=5)).isoformat()
+    widened = _run("report", "flows", "--db", db, "--from", inside, "--out", out)
+    assert widened.exit_code == 0 and "note: the flows report counts whole intervals: " in widened.output
+    assert "asked, widened to whole 15-min intervals" in widened.output
+    assert "note:" not in _run("report", "flows", "--db", db, "--from", first.replace(" ", "T"), "--out", out).output
 
 
 def test_report_formats_and_bad_options(processed, tmp_path):

@@ -117,7 +117,7 @@ WIDENED = ("flows", "summary")
 """Reports whose period is widened to whole intervals (the flows' buckets); the others count the period asked."""
 
 
-def _widened(params: dict[str, Any], start: datetime | None, end: datetime | None, minutes: int) -> str:
+def widened(params: dict[str, Any], start: datetime | None, end: datetime | None, minutes: int) -> str:
     """`` (06:00 to 06:00:15 asked, widened to whole 15-min intervals)`` where the flows' period is not the one
     asked (``start``, ``end``); "" where it is."""
     asked = {"start": start, "end": end}
@@ -314,7 +314,7 @@ def write_html(
         f"<title>{html.escape(heading)}</title><style>{CSS}</style></head><body>",
         f"<h1>{html.escape(heading)}</h1>",
         f'<p class="meta">Period: {html.escape(_period(flows.params if kind in WIDENED else table.params))}'
-        + (html.escape(_widened(flows.params, t0, t1, minutes)) if kind in WIDENED else "")
+        + (html.escape(widened(flows.params, t0, t1, minutes)) if kind in WIDENED else "")
         + "; "
         + (f"intervals of {minutes} min; " if kind != "accuracy" else "")
         + "database "
