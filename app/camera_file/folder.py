@@ -20,8 +20,10 @@ from app.camera_file.parse import load_zones
 from app.config import camera_id_problem
 from app.errors import ConfigError
 
-CAMERA_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
-"""File names (without ``.yaml``) the editor opens or creates: no separators, no leading dot."""
+CAMERA_NAME_MAX = 100
+CAMERA_NAME = re.compile(rf"^[A-Za-z0-9][A-Za-z0-9_.-]{{0,{CAMERA_NAME_MAX - 1}}}$")
+"""File names (without ``.yaml``) the editor opens or creates: no separators, no leading dot, at most
+:data:`CAMERA_NAME_MAX` characters."""
 
 
 def find_camera_zones(zones_dir: str | Path, camera_id: str) -> CameraZones | None:
@@ -45,6 +47,8 @@ def find_camera_zones(zones_dir: str | Path, camera_id: str) -> CameraZones | No
 def camera_path(zones_dir: Path, name: str) -> Path:
     """``zones_dir/<name>.yaml`` for a valid ``name``; ConfigError for anything that could leave the folder, and
     for a name taken by something that is not a file (a folder ``x.yaml``)."""
+    if isinstance(name, str) and len(name) > CAMERA_NAME_MAX:
+        raise ConfigError(f"camera file name {name[:20]!r}... is {len(name)} characters, at most {CAMERA_NAME_MAX}")
     if not isinstance(name, str) or not CAMERA_NAME.fullmatch(name) or ".." in name:
         raise ConfigError(f"camera file name {name!r} must be letters, digits, '_', '-' or '.' (no leading dot)")
     root = Path(zones_dir).resolve()

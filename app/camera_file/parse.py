@@ -178,6 +178,8 @@ class _Parser:
         polygon_id = self.name(entry["id"], f"{where}.id")
         pts = self.points(entry["points"], f"{where}.points", 3, "polygon")
         geometry = shapely.Polygon(pts)
+        if shapely.MultiPoint(pts).convex_hull.area <= 0:
+            self.fail(f"{where}.points", "the polygon has zero area: its points lie on one line")
         if not geometry.is_valid:
             reason = shapely.is_valid_reason(geometry)
             self.fail(f"{where}.points", f"the polygon is not valid: {reason} (is it self-intersecting?)")

@@ -95,14 +95,17 @@ def _entries(tree: CommentedMap, key: str, wanted: list[dict[str, Any]], fields:
     existing = tree.get(key) if isinstance(tree.get(key), list) else []
     by_id = {e.get("id"): e for e in existing if isinstance(e, CommentedMap)}  # the round trip's mappings
     entries = []
-    for item in wanted:
+    for index, item in enumerate(wanted):
         entry = by_id.pop(item["id"], None)  # pop: a repeated id gets a new entry, which validation then names
         if entry is None:
             entry = CommentedMap()
         for field_name in fields:
             value = item.get(field_name)
             if field_name == "points":
-                _set(entry, field_name, value, _points_node)
+                try:
+                    _set(entry, field_name, value, _points_node)
+                except ConfigError as exc:
+                    raise ConfigError(f"{key}[{index}].points: {exc}") from None
             elif field_name == "id":
                 _set(entry, field_name, value, str)
             else:
@@ -131,7 +134,10 @@ def edit_camera_text(text: str, content: dict[str, Any], camera: str | None = No
         tree["camera"] = camera or "camera"
     if not isinstance(tree, CommentedMap):
         raise ConfigError("the camera file is not a mapping at its top level; fix it by hand first")
-    _set(tree, "frame_size", content.get("frame_size"), lambda v: _flow([_number(x) for x in v]))
+    try:
+        _set(tree, "frame_size", content.get("frame_size"), lambda v: _flow([_number(x) for x in v]))
+    except ConfigError as exc:
+        raise ConfigError(f"frame_size: {exc}") from None
     anchor = content.get("anchor")
     if anchor is not None and ("anchor" in tree or anchor != "bottom_center"):
         _set(tree, "anchor", anchor, str)

@@ -32,6 +32,11 @@ def test_the_editors_file_names_cannot_leave_the_zones_folder(tmp_path, name):
         camera_path(tmp_path, name)
 
 
+def test_a_name_too_long_is_refused_as_too_long(tmp_path):
+    with pytest.raises(ConfigError, match=r"is 300 characters, at most 100"):
+        camera_path(tmp_path, "x" * 300)
+
+
 def test_a_folder_named_like_a_camera_file_is_refused_and_a_plain_name_is_inside(tmp_path):
     assert camera_path(tmp_path, "cam_1.v2") == (tmp_path / "cam_1.v2.yaml").resolve()
     (tmp_path / "taken.yaml").mkdir()

@@ -72,7 +72,11 @@ CASES = {
         "polygons[0].points",
         "Self-intersection",
     ),
-    "zero-area polygon": (edit("polygons.0.points", [[0, 0], [50, 50], [100, 100]]), "polygons[0].points", "not valid"),
+    "zero-area polygon": (
+        edit("polygons.0.points", [[0, 0], [50, 50], [100, 100]]),
+        "polygons[0].points",
+        "its points lie on one line",
+    ),
     "polygon too few points": (edit("polygons.0.points", [[0, 0], [100, 100]]), "polygons[0].points", "at least 3"),
     "polygon outside the frame": (
         edit("polygons.0.points", [[0, 0], [100, 0], [100, 1081]]),

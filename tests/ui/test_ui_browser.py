@@ -153,8 +153,8 @@ def test_the_pages_turn_past_labelled_tracks_without_skipping_any(served, browse
     browser.get(url + "/")
     _wait(browser, lambda d: len(d.find_elements("css selector", ".card")) == 12, "the first page of 12 tracks")
 
-    def shown() -> list[int]:
-        return [int(c.get_attribute("data-track")) for c in browser.find_elements("css selector", ".card")]
+    def shown() -> list[int]:  # read in one script: the grid may be redrawn between two WebDriver calls
+        return browser.execute_script("return [...document.querySelectorAll('.card')].map((c) => +c.dataset.track)")
 
     first_page = shown()
     body = browser.find_element("tag name", "body")

@@ -159,6 +159,7 @@ def test_a_new_camera_file_is_written_inside_the_zones_folder(client, ui_dirs):
         {"id": "x", "points": [[0, 0], [5, 5]], "directions": ["a", "b"], "classes": [1]},
         {"id": "x", "points": "0,0 5,5", "directions": ["a", "b"]},
         {"id": "x", "points": [[0, 0], [5, 5]]},
+        {"id": "x", "points": [[0, 0], ["x", 5]], "directions": ["a", "b"]},  # names the line: lines[0].points
     ],
 )
 def test_malformed_zone_entries_are_refused_before_anything_is_written(client, ui_dirs, entry):

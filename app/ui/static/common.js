@@ -7,22 +7,28 @@ const PAGE_DATA = {
   roles: JSON.parse(document.body.dataset.roles),
 };
 
-async function getJSON(url) {
-  const response = await fetch(url, { headers: { Accept: "application/json" } });
-  const body = await response.json();
+// The server's answer as JSON; an error's own message, or its status where the answer is no JSON (a 404 page).
+async function answerOf(response) {
+  let body;
+  try {
+    body = await response.json();
+  } catch {
+    throw new Error(`the server answered ${response.status} ${response.statusText}, not with data`);
+  }
   if (!response.ok) throw new Error(body.error || response.statusText);
   return body;
 }
 
+async function getJSON(url) {
+  return answerOf(await fetch(url, { headers: { Accept: "application/json" } }));
+}
+
 async function postJSON(url, payload) {
-  const response = await fetch(url, {
+  return answerOf(await fetch(url, {
     method: "POST",
     headers: { "Content-Type": "application/json", "X-Traffic-Job-Token": TOKEN },
     body: JSON.stringify(payload),
-  });
-  const body = await response.json();
-  if (!response.ok) throw new Error(body.error || response.statusText);
-  return body;
+  }));
 }
 
 function showStatus(text, bad = false) {

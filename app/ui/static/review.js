@@ -36,7 +36,7 @@ function renderTile(card, index) {
   meta.append(
     element("strong", { class: "class" }, card.class),
     element("span", {}, `${card.line_id} · ${card.direction || "?"}`),
-    element("span", {}, `${card.ts} · ${card.camera_id}`),
+    element("span", {}, `${card.ts} UTC · ${card.camera_id}`),
     element("span", {}, `track ${card.track_id}, counted as ${card.counted_class}`),
     element("span", { class: card.decision ? `verdict set ${card.decision}` : "verdict" }, verdict(card)),
   );

@@ -275,9 +275,14 @@ document.getElementById("draw-polygon").addEventListener("click", () => startDra
 document.getElementById("delete-zone").addEventListener("click", deleteSelected);
 document.getElementById("save").addEventListener("click", save);
 document.getElementById("camera-file").addEventListener("change", (event) => open(event.target.value));
+// The rule of app.camera_file.folder.CAMERA_NAME, checked here too: a name with a "/" would not even reach it.
+const CAMERA_NAME = /^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$/;
 document.getElementById("create-camera").addEventListener("click", () => {
   const name = document.getElementById("new-camera").value.trim();
-  if (name) open(name);
+  if (!name) return;
+  if (CAMERA_NAME.test(name) && !name.includes("..")) open(name);
+  else errors.textContent = `camera file name '${name}' must be letters, digits, '_', '-' or '.' (no leading dot), ` +
+    "at most 100 characters";
 });
 document.addEventListener("keydown", (event) => {
   const typing = ["INPUT", "SELECT"].includes(event.target.tagName);
