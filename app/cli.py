@@ -708,7 +708,10 @@ def db_import_tracks(
         except ValueError:
             raise ConfigError(f"--start: {start!r} is not an ISO 8601 date/time") from None
     config = job_config(job_file)
-    result = import_tracks(config.database, mot_file, camera, fps, when, config.zones_dir, config.analytics)
+    result = import_tracks(
+        config.database, mot_file, camera, fps, when, config.zones_dir, config.analytics,
+        log=lambda message: click.echo(message, err=True),
+    )  # fmt: skip
     click.echo(
         f"{mot_file}: {result.tracks} tracks, {result.points} points, {result.crossings} crossings "
         f"-> {database or config.database} (video_id {result.video.video_id})"

@@ -149,7 +149,13 @@ def test_import_tracks_then_render(processed, tmp_path):
         zones,
     )
     assert result.exit_code == 0, result.output
-    assert "crossings" in result.output and " 0 crossings" not in result.output
+    assert "crossings" in result.output and " 0 crossings" not in result.output and "note:" not in result.output
+    args = ["db", "import-tracks", files.gt, "--fps", "10", "--start", "2026-05-04T07:00:00", "--db", imported]
+    moved = _run(*args, "--camera", "cam7", "--zones", zones)  # the same file under another camera
+    assert moved.exit_code == 0 and "was imported before, as camera cam2 from 2026-05-04 07:00:00" in moved.output
+    assert (
+        f"camera cam7 has no camera file (no cam7.yaml in {zones})" in moved.output and " 0 crossings" in moved.output
+    )
     out = tmp_path / "a.mp4"
     rendered = _run("render", files.video, "--db", db, "--out", out)
     assert rendered.exit_code == 0, rendered.output

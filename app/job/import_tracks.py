@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import socket
+from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
 
@@ -23,7 +24,7 @@ from app.errors import ConfigError, InputFormatError
 from app.job.cameras import store_camera
 from app.job.event_rows import event_tables
 from app.job.lifecycle import VideoOutcome
-from app.store import manifest, results
+from app.store import manifest, queries, results
 from app.store.database import Database
 from app.values import RunStatus, TrackPoints, TrackSummary, Video, VideoStatus
 
@@ -58,9 +59,14 @@ def import_tracks(
     zones_dir: Path | None,
     config: AnalyticsConfig,
     frame_size: tuple[int, int] | None = None,
+    log: Callable[[str], None] = lambda message: None,
 ) -> VideoOutcome:
     """Store the tracks of ``mot_path`` as one video of ``camera`` recorded from ``start``; the ``DONE``
-    outcome has its tracks, points and crossings."""
+    outcome has its tracks, points and crossings.
+
+    ``log`` gets a note where the import is not what it may look like: the same file imported before under
+    another camera or start (its rows are replaced: a video is its content), or a camera without a camera file
+    (the tracks are stored, nothing is counted)."""
     problem = camera_id_problem(camera)
     if problem:  # it names the camera file read from zones_dir: never a path
         raise ConfigError(f"--camera: {camera[:60]!r} {problem}")
@@ -89,6 +95,15 @@ def import_tracks(
         owner_pid=os.getpid(),
         owner_host=socket.gethostname(),
     )
+    before = db.run(queries.stored_video, video.video_id)
+    if before is not None and (before["camera_id"], before["recorded_at"]) != (camera, start):
+        log(
+            f"note: {mot_path} was imported before, as camera {before['camera_id']} from {before['recorded_at']}: "
+            f"a video is its content, so those tracks and counts are replaced by these (camera {camera} from {start})"
+        )
+    if zones is None:
+        where = f"no {camera}.yaml in {zones_dir}" if zones_dir is not None else "no --zones folder"
+        log(f"note: camera {camera} has no camera file ({where}): the tracks are stored, nothing is counted")
     run_id = db.run(manifest.begin_run, ["traffic-job", "db", "import-tracks", str(mot_path)], "{}", "import")
     events = {}
     crossings = 0
