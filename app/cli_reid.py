@@ -198,6 +198,8 @@ def _parse_reid(kind: str, weights: Path | None) -> TorchEmbedder | OnnxEmbedder
             raise ConfigError(f"--reid {kind} needs --weights W (an embedder checkpoint)")
     elif not kind.startswith("onnx:") or kind == "onnx:":
         raise ConfigError(f"--reid: {kind!r} is not resnet36, cnn or onnx:PATH")
+    elif weights is not None:
+        raise ConfigError(f"--weights: {kind} carries its own weights; --weights is for --reid resnet36 or cnn")
     embedder = load_embedder(kind, weights)
     assert embedder is not None, "only tracker.reid = none loads no embedder"
     return embedder

@@ -85,6 +85,8 @@ def test_export_onnx_then_eval_the_onnx_file(trained, clip, tmp_path):
     torch_scores = json.loads(_run(reid, "eval", "--reid", "resnet36", "--weights", out, *common).output)
     assert onnx_scores["queries"] >= 5 and 0.0 <= onnx_scores["mAP"] <= 1.0 and 0.0 <= onnx_scores["rank1"] <= 1.0
     assert onnx_scores["mAP"] == pytest.approx(torch_scores["mAP"], abs=1e-3)
+    both = _run(reid, "eval", "--reid", f"onnx:{onnx_path}", "--weights", out, *common)  # which would it score?
+    assert both.exit_code == 2 and "--weights: onnx:" in both.output and "carries its own weights" in both.output
 
 
 def test_train_on_tracks_stored_in_duckdb(clip, tmp_path):
