@@ -196,6 +196,12 @@ class YoloDataset:
             where = ", ".join(map(str, self.data.splits[split]))
             raise ConfigError(f"{self.data.source}: {split}: no images found in {where}")
         self.labels = [self._labels(image) for image in self.images]
+        if not any(label_path(image).is_file() for image in self.images):
+            raise ConfigError(
+                f"{self.data.source}: {split}: none of its {len(self.images)} images has a label file (the first "
+                f"would be {label_path(self.images[0])}): a split of background images only is most likely a "
+                "labels folder in the wrong place"
+            )
 
     def _labels(self, image: Path) -> Labels:
         try:

@@ -53,6 +53,14 @@ def test_reads_data_yaml_images_and_labels(tmp_path):
     assert YoloDataset(data, "val").labels[0].cls.tolist() == [1]
 
 
+def test_a_split_without_any_label_file_is_refused(tmp_path):
+    data = make_yolo_dataset(tmp_path)
+    (tmp_path / "labels" / "val" / "c.txt").unlink()
+    with pytest.raises(ConfigError, match=r"val: none of its 1 images has a label file .*labels.val.c\.txt"):
+        YoloDataset(data, "val")
+    assert len(YoloDataset(data, "train")) == 2  # one background image beside a labelled one is fine
+
+
 def test_list_file_split_and_missing_fields(tmp_path):
     yaml_path = make_yolo_dataset(tmp_path)
     (tmp_path / "train.txt").write_text("images/train/a.png\n")
