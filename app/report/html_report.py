@@ -32,7 +32,7 @@ import numpy as np
 
 from app import __version__
 from app.camera_file import zones_from_rows
-from app.report.accuracy import AccuracyReport, accuracy_report, without_empty_places
+from app.report.accuracy import COUNTED_TWICE, NOT_A_VEHICLE, AccuracyReport, accuracy_report, without_empty_places
 from app.report.dwell import dwell_report
 from app.report.flows import flows_report, video_span
 from app.report.frames import camera_backdrop
@@ -216,7 +216,11 @@ def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool) -> st
             html_table(confusion) if confusion.rows else '<p class="empty">No reviewed crossings in this period.</p>'
         )
     elif confusion.rows:
-        audits += f'<p class="meta">{sum(confusion.column("crossings"))} counted crossings reviewed by a person.</p>'
+        seen = sum(confusion.column("crossings"))
+        gone = sum(n for n, as_ in zip(confusion.column("crossings"), confusion.column("reviewed_as"))
+                   if as_ in (NOT_A_VEHICLE, COUNTED_TWICE))  # fmt: skip
+        out = f", {gone} of them no longer counted (counted twice or not a vehicle)" if gone else ""
+        audits += f'<p class="meta">{seen} crossing{"" if seen == 1 else "s"} reviewed by a person{out}.</p>'
     return audits
 
 

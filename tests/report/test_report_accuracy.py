@@ -139,7 +139,11 @@ def test_flows_html_shows_each_cameras_audited_accuracy_or_that_none_was(db: Dat
     _review(db, 2, 3000, "duplicate", None, (5, 24))
     html = write_html(db, tmp_path / "flows.html", "flows").read_text()
     c010, c020 = html.split('id="camera-c010"')[1].split('id="camera-c020"')
-    assert "<h3>Audited accuracy</h3>" in c010 and "-66.7" in c010 and "1 counted crossings reviewed" in c010
+    assert (
+        "<h3>Audited accuracy</h3>" in c010
+        and "-66.7" in c010
+        and "1 crossing reviewed by a person, 1 of them no longer counted" in c010
+    )
     assert "No manual counts audited for this camera" in c020
     report = write_html(db, tmp_path / "accuracy.html", "accuracy").read_text()
     assert "Audited windows (1)" in report and "counted twice" in report and "hand.csv" in report

@@ -175,6 +175,7 @@ def test_decisions_are_stored_replaced_and_counted_at_once(review_client, review
     assert sum(n for d in per_video.values() for c in d.values() for n in c.values()) == 15
     html = write_html(review_db, tmp_path / "flows.html", kind="flows").read_text()
     assert "Reviewed by a person: 1 of the 15 counted crossings (7 %)" in html
+    assert "3 crossings reviewed by a person, 2 of them no longer counted (counted twice or not a vehicle)" in html
 
 
 def test_decisions_need_the_token_and_json(review_client, review_db):
