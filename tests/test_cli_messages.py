@@ -116,3 +116,12 @@ def test_a_training_run_is_not_overwritten_without_resume(tmp_path: Path) -> Non
     code, out = _run("detector", "train", "--data", tmp_path / "data.yaml", "--out", run)
     assert code == 2 and f"--out: {run} holds a run already (best.pt): --resume continues it" in out
     assert (run / "best.pt").read_bytes() == b"a finished run"
+
+
+def test_a_folder_given_as_the_database_is_named_as_a_folder(tmp_path: Path) -> None:
+    for args in (("report", "flows", "--out", tmp_path / "f.csv"), ("labels", "export", "--out", tmp_path / "l.csv")):
+        code, out = _run(*args, "--db", tmp_path)
+        assert (
+            code == 2
+            and out.strip() == f"error: {tmp_path}: is a folder; give the database file (traffic.duckdb, say) in it"
+        ), (args, out)

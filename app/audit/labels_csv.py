@@ -20,10 +20,10 @@ from collections import defaultdict
 from pathlib import Path, PurePath
 
 from app import TRACK_LABELS
-from app.errors import DatabaseError, InputFormatError
+from app.errors import InputFormatError
 from app.report.source import open_database
 from app.store import labels as label_store
-from app.store.database import Database
+from app.store.database import Database, require_database_file
 from app.store.times import utc_now
 
 LABEL_COLUMNS: tuple[str, ...] = ("video", "track_id", "class")
@@ -96,8 +96,7 @@ def import_labels(db_path: Path, csv_path: Path, labelled_by: str) -> int:
     csv_path = Path(csv_path)
     labels = read_labels(csv_path)
     db = Database(Path(db_path))
-    if not db.path.is_file():
-        raise DatabaseError(f"{db.path}: no such database (process the videos first)")
+    require_database_file(db.path, "process the videos first")
     db.ensure_schema()
     when = utc_now()
     with db.transaction() as connection:

@@ -54,10 +54,10 @@ from typing import Any
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
 from app import CLASS_NAMES, EXTRA_CLASS_NAMES
-from app.errors import ConfigError, DatabaseError, InputFormatError
+from app.errors import ConfigError, InputFormatError
 from app.store import report_queries
 from app.store.audits import ALL, ManualCount, MovementCount, replace_manual_counts, replace_movement_counts
-from app.store.database import Database
+from app.store.database import Database, require_database_file
 from app.store.times import naive_utc, utc_now
 
 COUNT_CLASSES: tuple[str, ...] = (*CLASS_NAMES, *EXTRA_CLASS_NAMES)
@@ -589,8 +589,7 @@ def import_manual_counts(
     movement_names: a count board's movement names, ``{"NBL": "south->west"}`` (see :class:`OdZones`).
     """
     db = Database(Path(db_path))
-    if not db.path.is_file():
-        raise DatabaseError(f"{db.path}: no such database (process the camera's videos first)")
+    require_database_file(db.path, "process the camera's videos first")
     db.ensure_schema()
     with db.transaction() as connection:
         known = report_queries.camera_ids(connection)

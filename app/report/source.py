@@ -9,10 +9,9 @@ from typing import Any, TypeVar
 
 from sqlalchemy.engine import Connection
 
-from app.errors import DatabaseError
 from app.report.timerange import check_period, parse_time
 from app.store import report_queries
-from app.store.database import Database
+from app.store.database import Database, require_database_file
 
 T = TypeVar("T")
 
@@ -25,8 +24,7 @@ def open_database(db: str | Path | Database) -> Database:
     ``traffic-job db upgrade`` hint of :meth:`Database.check_schema`.
     """
     database = db if isinstance(db, Database) else Database(Path(db), read_only=True)
-    if not database.path.is_file():
-        raise DatabaseError(f"{database.path}: no such database (create it with `traffic-job process` first)")
+    require_database_file(database.path, "create it with `traffic-job process` first")
     database.check_schema()
     return database
 

@@ -91,6 +91,14 @@ def _process_lock(path: Path) -> threading.RLock:
         return _PROCESS_LOCKS.setdefault(key, threading.RLock())
 
 
+def require_database_file(path: Path, hint: str) -> None:
+    """DatabaseError unless ``path`` is a file: "no such database (``hint``)", or that it is a folder."""
+    if path.is_dir():
+        raise DatabaseError(f"{path}: is a folder; give the database file (traffic.duckdb, say) in it")
+    if not path.is_file():
+        raise DatabaseError(f"{path}: no such database ({hint})")
+
+
 class Database:
     """A traffic-job DuckDB file.
 
@@ -122,8 +130,8 @@ class Database:
     def _connect(self, create: bool, deadline: float) -> Connection:
         if create and self.read_only:
             raise DatabaseError(f"{self.path}: opened read-only, cannot create or migrate it")
-        if not create and not self.path.is_file():
-            raise DatabaseError(f"{self.path}: no such database (create it with `traffic-job db upgrade --db PATH`)")
+        if not create:
+            require_database_file(self.path, "create it with `traffic-job db upgrade --db PATH`")
         if create:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         delay = 0.02
