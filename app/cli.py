@@ -333,8 +333,13 @@ def eval_group() -> None:
 
 
 @eval_group.command("mot")
-@click.option("--gt", required=True, type=_EXISTING, help="Ground truth: <seq>/gt/gt.txt, <seq>/gt.txt or <seq>.txt.")
-@click.option("--pred", required=True, type=_EXISTING, help="Tracks: <seq>.txt (MOTChallenge).")
+@click.option(
+    "--gt",
+    required=True,
+    type=_EXISTING,
+    help="Folder of ground truth, per sequence <seq>/gt/gt.txt, <seq>/gt.txt or <seq>.txt.",
+)
+@click.option("--pred", required=True, type=_EXISTING, help="Folder of tracks, per sequence <seq>.txt (MOTChallenge).")
 @click.option(
     "--missing-as-empty",
     is_flag=True,
