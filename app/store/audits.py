@@ -10,13 +10,13 @@ The tool's count of a window comes from the ``counted_crossings`` view (migratio
 person's reviews leave them), so a crossing marked "counted twice", or of a track marked "not a vehicle", no longer
 counts, and the crossings of a re-classed track count in its new class.
 
-The tool's count of a turning movement comes from the ``movements`` table, as ``od_matrix_in`` (0002) counts it: a
-movement belongs to a window when its ``start_ts`` (the track's first point in its origin zone) is in it. Reviews
-are of line crossings, so they reach a movement through its track's verdict (its newest confirm, reclass or
-not_vehicle, :func:`app.store.reviews.track_verdicts`, as they reach the track's other crossings): a track whose
-verdict is "not a vehicle" makes no movement, one confirmed or re-classed counts in the verdict's class ("counted
-twice" says that one crossing should not count, not that the track is no vehicle, so it leaves the movement as it
-is). As for crossings, a review applies only while the stored track still spans its frames.
+The tool's count of a turning movement comes from the ``movements`` table, as ``od_matrix_in`` (0002, 0013)
+counts it: a movement belongs to a window when its ``start_ts`` (the track's first point in its origin zone) is in
+it. Reviews are of line crossings, so they reach a movement through its track's verdict (its newest confirm,
+reclass or not_vehicle: the view :data:`app.store.reviews.track_verdicts`, migration 0013): a track whose verdict
+is "not a vehicle" makes no movement, one confirmed or re-classed counts in the verdict's class ("counted twice"
+says that one crossing should not count, not that the track is no vehicle, so it leaves the movement as it is). As
+for crossings, a review applies only while the stored track still spans its frames.
 """
 
 from __future__ import annotations
@@ -236,7 +236,7 @@ def counted_movements() -> sa.Subquery:
         .distinct()
         .subquery("reviewed_tracks")
     )
-    verdicts = track_verdicts()
+    verdicts = track_verdicts
     seen, v = reviewed_tracks.c, verdicts.c
     return (
         sa.select(

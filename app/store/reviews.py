@@ -4,7 +4,7 @@
 A review row (``crossing_reviews``, migration 0007) is keyed like its crossing by ``video_id, track_id, line_id,
 frame`` and keeps the extent its track had; it counts only while the stored track still spans those frames, so a
 rerun that reuses the track id does not inherit it. A decision that judges the vehicle (``confirm``, ``reclass``,
-``not_vehicle``) holds for the whole track: the track's newest such decision is its verdict (:func:`track_verdicts`,
+``not_vehicle``) holds for the whole track: the track's newest such decision is its verdict (:data:`track_verdicts`,
 migration 0013), and every crossing of the track counts in the verdict's class, or not at all for ``not_vehicle``.
 ``duplicate`` is about its own crossing only. The view ``counted_crossings`` applies the reviews; the review grid
 reads ``line_crossings`` itself, so that a crossing marked ``duplicate`` or ``not_vehicle`` stays on the grid (and
@@ -57,31 +57,14 @@ JUDGING: tuple[str, ...] = ("confirm", "reclass", "not_vehicle")
 """Decisions about the vehicle itself, which hold for every crossing of its track (``duplicate`` does not)."""
 
 
-def track_verdicts() -> sa.Subquery:
-    """Per stored track that a person has judged: ``video_id, track_id, decision, class, reviewed_by, reviewed_at``
-    of its newest decision in :data:`JUDGING` whose review still fits the track's extent (ties broken by line and
-    frame, as the view ``counted_crossings`` does, migration 0013)."""
-    r = crossing_reviews.c
-    newest = sa.func.row_number().over(
-        partition_by=(r.video_id, r.track_id), order_by=(r.reviewed_at.desc(), r.line_id.desc(), r.frame.desc())
-    )
-    fits = sa.and_(
-        tracks.c.video_id == r.video_id, tracks.c.track_id == r.track_id,
-        tracks.c.first_frame == r.first_frame, tracks.c.last_frame == r.last_frame,
-    )  # fmt: skip
-    ranked = (
-        sa.select(r.video_id, r.track_id, r.decision, r["class"], r.reviewed_by, r.reviewed_at, newest.label("newest"))
-        .select_from(crossing_reviews.join(tracks, fits))
-        .where(r.decision.in_(JUDGING))
-        .subquery()
-    )
-    return (
-        sa.select(
-            *(ranked.c[name] for name in ("video_id", "track_id", "decision", "class", "reviewed_by", "reviewed_at"))
-        )
-        .where(ranked.c.newest == 1)
-        .subquery("verdicts")
-    )
+track_verdicts = sa.table(
+    "track_verdicts",
+    *(sa.column(name) for name in ("video_id", "track_id", "decision", "class", "reviewed_by", "reviewed_at")),
+)
+"""The view ``track_verdicts`` (migration 0013): per stored track that a person has judged, the newest decision in
+:data:`JUDGING` of its reviews that still fit the track's extent (ties broken by line and frame), with its class,
+who made it and when. ``counted_crossings`` and ``od_matrix_in`` apply it to all the track's crossings and its
+movement."""
 
 
 def counts_as(verdict: str | None, verdict_class: str | None, counted_class: str | None) -> str | None:
@@ -130,12 +113,12 @@ def crossing_cards(
     :data:`REVIEW_FILTERS`. Each card: video_id, track_id, first_frame, last_frame, camera_id, line_id, direction,
     frame, ts, counted_class, class (as it counts now, after its track's verdict), decision and reviewed_class (the
     decision on this crossing and the class it stored; None: not reviewed), reviewed_by, verdict (the track's,
-    :func:`track_verdicts`; None: not judged).
+    :data:`track_verdicts`; None: not judged).
     """
     if reviewed not in REVIEW_FILTERS:
         raise ValueError(f"reviewed {reviewed!r} must be one of {', '.join(REVIEW_FILTERS)}")
     c, r = line_crossings.c, crossing_reviews.c
-    verdicts = track_verdicts()
+    verdicts = track_verdicts
     joined = (
         line_crossings.join(videos, videos.c.video_id == c.video_id)
         .join(tracks, sa.and_(tracks.c.video_id == c.video_id, tracks.c.track_id == c.track_id))
@@ -197,7 +180,7 @@ def set_review(
     counts as another class by now (decided in another tab) raises :class:`ReviewChanged` and nothing is written.
     ``confirm`` stores the class the crossing counts as; ``not_vehicle`` and ``duplicate`` store none.
 
-    A ``confirm``, ``reclass`` or ``not_vehicle`` is the track's verdict from now on (:func:`track_verdicts`). The
+    A ``confirm``, ``reclass`` or ``not_vehicle`` is the track's verdict from now on (:data:`track_verdicts`). The
     track's label (``track_labels``, what ``classify train`` learns from) becomes the verdict's class (``other`` for
     ``not_vehicle`` and for a class the labels do not have). ``duplicate`` leaves the label alone (the vehicle is
     real, only counted twice there), unless it replaces this crossing's decision that set the label: the label then
@@ -253,9 +236,9 @@ def set_review(
 
 
 def _verdict(connection: Connection, video_id: int, track_id: int) -> dict[str, Any]:
-    """A track's verdict (:func:`track_verdicts`) as ``{decision, class, reviewed_by, reviewed_at}``, all None when
+    """A track's verdict (:data:`track_verdicts`) as ``{decision, class, reviewed_by, reviewed_at}``, all None when
     the track is not judged."""
-    verdicts = track_verdicts()
+    verdicts = track_verdicts
     row = connection.execute(
         sa.select(verdicts).where(verdicts.c.video_id == video_id, verdicts.c.track_id == track_id)
     ).mappings().first()  # fmt: skip

@@ -256,5 +256,6 @@ VIEWS: tuple[str, ...] = (
     "speed_stats",
     "track_ground_points",
     "counted_crossings",
+    "track_verdicts",
 )
 """Views the migrations create (``flows(bucket)`` is a DuckDB table macro behind them)."""

@@ -273,6 +273,26 @@ def test_a_decision_about_the_vehicle_holds_at_every_line_it_crossed(review_clie
     assert _label(review_db, track) == [(stored,)]
 
 
+def test_the_o_d_matrix_follows_the_verdict_on_the_vehicle(review_client, review_db):
+    [(track, moved_as)] = _sql(review_db, "SELECT m.track_id, m.class FROM movements AS m JOIN line_crossings AS c "
+                               "USING (video_id, track_id) ORDER BY m.track_id LIMIT 1")  # fmt: skip
+    card = next(c for c in _cards(review_client)["cards"] if c["track_id"] == track)
+    new_class = "bus" if moved_as != "bus" else "truck"
+
+    def matrix() -> dict[str, int]:
+        rows = _sql(review_db, "SELECT class, sum(vehicles) FROM od_matrix GROUP BY class")
+        return {cls: int(n) for cls, n in rows}
+
+    before = matrix()
+    _decide(review_client, card, "reclass", new_class)
+    after = matrix()
+    assert after.get(new_class, 0) == before.get(new_class, 0) + 1 and after.get(moved_as, 0) == before[moved_as] - 1
+    _decide(review_client, card, "not_vehicle")
+    assert sum(matrix().values()) == sum(before.values()) - 1
+    _decide(review_client, card, "duplicate")  # counted twice at that line: the vehicle is real, its movement counts
+    assert matrix() == before
+
+
 def test_counted_twice_after_a_verdict_gives_the_label_back(review_client, review_db):
     count, north = _two_line_track(review_client)
     track = count["track_id"]
