@@ -51,9 +51,11 @@ WHERE decision IN ('confirm', 'reclass', 'not_vehicle')
 QUALIFY row_number() OVER (PARTITION BY video_id, track_id ORDER BY reviewed_at DESC, line_id DESC, frame DESC) = 1
 """
 
-VERDICT_CLASS = "CASE WHEN v.decision IN ('confirm', 'reclass') AND v.class IS NOT NULL THEN v.class ELSE {own} END"
+VERDICT_CLASS = (
+    "CASE WHEN {v}.decision IN ('confirm', 'reclass') AND {v}.class IS NOT NULL THEN {v}.class ELSE {own} END"
+)
 
-TRACK_WIDE_CROSSINGS = f"""
+COUNTED_CROSSINGS = f"""
 CREATE OR REPLACE VIEW counted_crossings AS
 {CURRENT_REVIEWS}
 SELECT c.video_id,
@@ -62,36 +64,27 @@ SELECT c.video_id,
        c.direction,
        c.frame,
        c.ts,
-       {VERDICT_CLASS.format(own="c.class")} AS class,
+       {{cls}} AS class,
        c.speed_kmh,
        r.decision IS NOT NULL AS reviewed,
        r.decision
 FROM line_crossings AS c
 LEFT JOIN current_reviews AS r
-  ON r.video_id = c.video_id AND r.track_id = c.track_id AND r.line_id = c.line_id AND r.frame = c.frame
-LEFT JOIN track_verdicts AS v ON v.video_id = c.video_id AND v.track_id = c.track_id
-WHERE (r.decision IS NULL OR r.decision <> 'duplicate') AND (v.decision IS NULL OR v.decision <> 'not_vehicle')
+  ON r.video_id = c.video_id AND r.track_id = c.track_id AND r.line_id = c.line_id AND r.frame = c.frame{{join}}
+WHERE {{where}}
 """
 
-PER_CROSSING = f"""
-CREATE OR REPLACE VIEW counted_crossings AS
-{CURRENT_REVIEWS}
-SELECT c.video_id,
-       c.track_id,
-       c.line_id,
-       c.direction,
-       c.frame,
-       c.ts,
-       CASE WHEN r.decision IN ('confirm', 'reclass') AND r.class IS NOT NULL THEN r.class ELSE c.class END
-           AS class,
-       c.speed_kmh,
-       r.decision IS NOT NULL AS reviewed,
-       r.decision
-FROM line_crossings AS c
-LEFT JOIN current_reviews AS r
-  ON r.video_id = c.video_id AND r.track_id = c.track_id AND r.line_id = c.line_id AND r.frame = c.frame
-WHERE r.decision IS NULL OR r.decision NOT IN ('not_vehicle', 'duplicate')
-"""
+TRACK_WIDE_CROSSINGS = COUNTED_CROSSINGS.format(
+    cls=VERDICT_CLASS.format(v="v", own="c.class"),
+    join="\nLEFT JOIN track_verdicts AS v ON v.video_id = c.video_id AND v.track_id = c.track_id",
+    where="(r.decision IS NULL OR r.decision <> 'duplicate') AND (v.decision IS NULL OR v.decision <> 'not_vehicle')",
+)
+PER_CROSSING = COUNTED_CROSSINGS.format(
+    cls=VERDICT_CLASS.format(v="r", own="c.class"),
+    join="",
+    where="r.decision IS NULL OR r.decision NOT IN ('not_vehicle', 'duplicate')",
+)
+"""0007's view, which a downgrade puts back."""
 
 OD_MATRIX = """
 CREATE OR REPLACE MACRO od_matrix_in(t_from, t_to) AS TABLE
@@ -112,7 +105,7 @@ def upgrade() -> None:
     op.execute(TRACK_WIDE_CROSSINGS)
     op.execute(
         OD_MATRIX.format(
-            cls=VERDICT_CLASS.format(own="m.class").replace("v.", "t."),
+            cls=VERDICT_CLASS.format(v="t", own="m.class"),
             join="\nLEFT JOIN track_verdicts AS t ON t.video_id = m.video_id AND t.track_id = m.track_id",
             where="\n  AND (t.decision IS NULL OR t.decision <> 'not_vehicle')",
         )

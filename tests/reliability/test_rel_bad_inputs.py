@@ -114,16 +114,25 @@ def test_links_keep_their_names_and_what_is_no_video_is_listed_once(archive: Arc
     assert row.split()[1:4] == ["skipped", "-", "-"], row  # not "0 tracks, 0 frames"
 
 
-def test_a_camera_file_drawn_on_a_frame_of_another_shape_is_pointed_out(archive: Archive, tmp_path):
-    """A camera file drawn on a frame of another shape (the 4:3 stream's file for a 16:9 video) has its zones
-    stretched to fit without a word; the run now says so, once per camera, and one of the same shape says nothing."""
+def _two_clips_one_det_file_to_write(archive: Archive, tmp_path):
+    """An input folder with the archive's first two clips and camera file, and the first clip's det file; returns it
+    and the second clip, whose det file the test writes."""
     folder = Archive(tmp_path / "input")
     for sub in (folder.videos, folder.detections, folder.zones):
         sub.mkdir(parents=True)
-    clips = archive.clips()[:2]
-    for clip in clips:
+    shutil.copy(archive.zones / "cam1.yaml", folder.zones)
+    good, other = archive.clips()[:2]
+    for clip in (good, other):
         shutil.copy(clip, folder.videos / clip.name)
-        shutil.copy(archive.detections / f"{clip.stem}.txt", folder.detections / f"{clip.stem}.txt")
+    shutil.copy(archive.detections / f"{good.stem}.txt", folder.detections / f"{good.stem}.txt")
+    return folder, other
+
+
+def test_a_camera_file_drawn_on_a_frame_of_another_shape_is_pointed_out(archive: Archive, tmp_path):
+    """A camera file drawn on a frame of another shape (the 4:3 stream's file for a 16:9 video) has its zones
+    stretched to fit without a word; the run now says so, once per camera, and one of the same shape says nothing."""
+    folder, other = _two_clips_one_det_file_to_write(archive, tmp_path)
+    shutil.copy(archive.detections / f"{other.stem}.txt", folder.detections / f"{other.stem}.txt")
     camera = yaml.safe_load((archive.zones / "cam1.yaml").read_text())
     width, height = camera["frame_size"]
     camera["frame_size"] = [width * 2, height * 2]  # the same shape, another size: nothing to say
@@ -191,24 +200,23 @@ def test_one_det_file_for_several_videos_is_refused_before_anything_is_written(a
     assert query(db, "SELECT count(*) FROM tracks")[0][0] > 0
 
 
-def test_a_det_file_of_another_frame_size_fails_that_video_alone(archive: Archive, tmp_path):
-    """A det file made at twice the video's size (another encode of the clip) was tracked on boxes at the wrong
-    scale, half of them outside the frame, and stored as done: the video fails, naming the box, and rolls back."""
-    folder = Archive(tmp_path / "input")
-    for sub in (folder.videos, folder.detections, folder.zones):
-        sub.mkdir(parents=True)
-    shutil.copy(archive.zones / "cam1.yaml", folder.zones)
-    good, scaled = archive.clips()[:2]
-    for clip in (good, scaled):
-        shutil.copy(clip, folder.videos / clip.name)
-    shutil.copy(archive.detections / f"{good.stem}.txt", folder.detections / f"{good.stem}.txt")
-    rows = [line.split(",") for line in (archive.detections / f"{scaled.stem}.txt").read_text().splitlines()]
-    doubled = [",".join([r[0], r[1], *(f"{2 * float(v):g}" for v in r[2:6]), *r[6:]]) for r in rows]
-    (folder.detections / f"{scaled.stem}.txt").write_text("\n".join(doubled) + "\n")
+def _process_expecting_failures(folder: Archive, tmp_path):
+    """Process ``folder`` into a new database, expecting exit 1; returns the database and ``{file name: error}`` of
+    its failed videos."""
     db = tmp_path / "traffic.duckdb"
     result = run_cli(folder.process_args(db))
     assert result.returncode == 1, result.stderr
-    errors = dict(query(db, "SELECT regexp_extract(path, '[^/]+$'), error FROM videos WHERE status = 'failed'"))
+    return db, dict(query(db, "SELECT regexp_extract(path, '[^/]+$'), error FROM videos WHERE status = 'failed'"))
+
+
+def test_a_det_file_of_another_frame_size_fails_that_video_alone(archive: Archive, tmp_path):
+    """A det file made at twice the video's size (another encode of the clip) was tracked on boxes at the wrong
+    scale, half of them outside the frame, and stored as done: the video fails, naming the box, and rolls back."""
+    folder, scaled = _two_clips_one_det_file_to_write(archive, tmp_path)
+    rows = [line.split(",") for line in (archive.detections / f"{scaled.stem}.txt").read_text().splitlines()]
+    doubled = [",".join([r[0], r[1], *(f"{2 * float(v):g}" for v in r[2:6]), *r[6:]]) for r in rows]
+    (folder.detections / f"{scaled.stem}.txt").write_text("\n".join(doubled) + "\n")
+    db, errors = _process_expecting_failures(folder, tmp_path)
     assert list(errors) == [scaled.name]
     assert "lies outside the video's" in errors[scaled.name] and "made at another frame size" in errors[scaled.name]
     assert query(db, "SELECT count(DISTINCT video_id) FROM tracks") == [(1,)]
@@ -217,21 +225,11 @@ def test_a_det_file_of_another_frame_size_fails_that_video_alone(archive: Archiv
 def test_a_det_file_reaching_past_its_video_fails_that_video_alone(archive: Archive, tmp_path):
     """Another video's det file (here the right one shifted 10 s on) gave "done, 0 tracks" without a word: the
     video fails, naming the frames, and the others are done."""
-    folder = Archive(tmp_path / "input")
-    for sub in (folder.videos, folder.detections, folder.zones):
-        sub.mkdir(parents=True)
-    shutil.copy(archive.zones / "cam1.yaml", folder.zones)
-    good, shifted = archive.clips()[:2]
-    for clip in (good, shifted):
-        shutil.copy(clip, folder.videos / clip.name)
-    shutil.copy(archive.detections / f"{good.stem}.txt", folder.detections / f"{good.stem}.txt")
+    folder, shifted = _two_clips_one_det_file_to_write(archive, tmp_path)
     lines = (archive.detections / f"{shifted.stem}.txt").read_text().splitlines()
     moved = [f"{int(line.split(',', 1)[0]) + 100},{line.split(',', 1)[1]}" for line in lines]
     (folder.detections / f"{shifted.stem}.txt").write_text("\n".join(moved) + "\n")
-    db = tmp_path / "traffic.duckdb"
-    result = run_cli(folder.process_args(db))
-    assert result.returncode == 1, result.stderr
-    errors = dict(query(db, "SELECT regexp_extract(path, '[^/]+$'), error FROM videos WHERE status = 'failed'"))
+    db, errors = _process_expecting_failures(folder, tmp_path)
     assert list(errors) == [shifted.name]
     assert "has detections up to frame" in errors[shifted.name] and "another video's det file" in errors[shifted.name]
     assert query(db, "SELECT count(*) FROM videos WHERE status = 'done'") == [(1,)]
