@@ -236,8 +236,7 @@ def counted_movements() -> sa.Subquery:
         .distinct()
         .subquery("reviewed_tracks")
     )
-    verdicts = track_verdicts
-    seen, v = reviewed_tracks.c, verdicts.c
+    seen, v = reviewed_tracks.c, track_verdicts.c
     return (
         sa.select(
             videos.c.camera_id, mv.from_zone, mv.to_zone,
@@ -247,7 +246,7 @@ def counted_movements() -> sa.Subquery:
         )
         .join_from(movements, videos, videos.c.video_id == mv.video_id)
         .outerjoin(reviewed_tracks, sa.and_(seen.video_id == mv.video_id, seen.track_id == mv.track_id))
-        .outerjoin(verdicts, sa.and_(v.video_id == mv.video_id, v.track_id == mv.track_id))
+        .outerjoin(track_verdicts, sa.and_(v.video_id == mv.video_id, v.track_id == mv.track_id))
         .where(sa.func.coalesce(v.decision, "") != "not_vehicle")
         .subquery("m")
     )  # fmt: skip

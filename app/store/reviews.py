@@ -77,7 +77,6 @@ class ReviewChanged(Exception):
 
     def __init__(self, counts_now: str | None) -> None:
         super().__init__(f"this crossing now counts as {counts_now or 'unknown'}: reload")
-        self.counts_now = counts_now
 
 
 def review_filters(connection: Connection) -> dict[str, list[str]]:
@@ -117,13 +116,12 @@ def crossing_cards(
     """
     if reviewed not in REVIEW_FILTERS:
         raise ValueError(f"reviewed {reviewed!r} must be one of {', '.join(REVIEW_FILTERS)}")
-    c, r = line_crossings.c, crossing_reviews.c
-    verdicts = track_verdicts
+    c, r, v = line_crossings.c, crossing_reviews.c, track_verdicts.c
     joined = (
         line_crossings.join(videos, videos.c.video_id == c.video_id)
         .join(tracks, sa.and_(tracks.c.video_id == c.video_id, tracks.c.track_id == c.track_id))
         .outerjoin(crossing_reviews, current_reviews())
-        .outerjoin(verdicts, sa.and_(verdicts.c.video_id == c.video_id, verdicts.c.track_id == c.track_id))
+        .outerjoin(track_verdicts, sa.and_(v.video_id == c.video_id, v.track_id == c.track_id))
     )
     where = [videos.c.status == VideoStatus.DONE]
     if camera is not None:
@@ -146,8 +144,8 @@ def crossing_cards(
         sa.select(
             c.video_id, c.track_id, tracks.c.first_frame, tracks.c.last_frame, videos.c.camera_id, c.line_id,
             c.direction, c.frame, c.ts, c["class"].label("counted_class"), r.decision,
-            r["class"].label("reviewed_class"), r.reviewed_by, verdicts.c.decision.label("verdict"),
-            verdicts.c["class"].label("verdict_class"),
+            r["class"].label("reviewed_class"), r.reviewed_by, v.decision.label("verdict"),
+            v["class"].label("verdict_class"),
         )
         .select_from(joined)
         .where(*where)
@@ -238,9 +236,9 @@ def set_review(
 def _verdict(connection: Connection, video_id: int, track_id: int) -> dict[str, Any]:
     """A track's verdict (:data:`track_verdicts`) as ``{decision, class, reviewed_by, reviewed_at}``, all None when
     the track is not judged."""
-    verdicts = track_verdicts
+    v = track_verdicts.c
     row = connection.execute(
-        sa.select(verdicts).where(verdicts.c.video_id == video_id, verdicts.c.track_id == track_id)
+        sa.select(track_verdicts).where(v.video_id == video_id, v.track_id == track_id)
     ).mappings().first()  # fmt: skip
     names = ("decision", "class", "reviewed_by", "reviewed_at")
     return {name: None if row is None else row[name] for name in names}
