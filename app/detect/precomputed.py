@@ -167,6 +167,7 @@ class PrecomputedDetections:
         self._cls = np.concatenate([self._cls, rows.cls])
 
     def _check_inside(self, rows: MotRows) -> None:
+        """InputFormatError naming the first of ``rows`` whose box lies wholly outside :attr:`frame_size`."""
         assert self.frame_size is not None
         width, height = self.frame_size
         dx, dy = OUTSIDE_MARGIN * width, OUTSIDE_MARGIN * height
