@@ -885,20 +885,20 @@ def _check_requirements(config: JobConfig, set_by: dict[str, str]) -> None:
 
 
 def ineffective_settings(config: JobConfig) -> list[str]:
-    """Notes on tracker settings that were changed from their preset's value but do nothing next to the others:
-    ``max_age`` (frames) while ``max_age_s`` is set, ``low_conf`` with the paper preset's cascade, which has no
+    """Notes on tracker settings that hold another value than their default but do nothing next to the others:
+    ``max_age`` (frames) while ``max_age_s`` is set, ``low_conf`` with the matching cascade, which has no
     low-confidence pass. Not errors: a job file may keep them for when the other setting changes."""
     lifecycle, association = config.tracker.lifecycle, config.tracker.association
     notes = []
     if lifecycle.max_age_s is not None and lifecycle.max_age != LifecycleConfig().max_age:
         notes.append(
             f"tracker.max_age ({lifecycle.max_age} frames) has no effect while tracker.max_age_s is set "
-            f"({lifecycle.max_age_s:g} s, as the counting preset sets it): give max_age_s"
+            f"({lifecycle.max_age_s:g} s): a track's unseen life is counted in seconds"
         )
     if association.strategy != "observation" and association.low_conf != AssociationConfig().low_conf:
         notes.append(
-            f"tracker.low_conf ({association.low_conf:g}) has no effect with the {config.tracker.preset} preset: "
-            "its matching cascade has no low-confidence pass"
+            f"tracker.low_conf ({association.low_conf:g}) has no effect with tracker.association = "
+            f"{association.strategy!r}: the matching cascade has no low-confidence pass"
         )
     return notes
 

@@ -247,11 +247,12 @@ def test_tracker_settings_that_do_nothing_next_to_the_others_get_a_note(tmp_path
     assert ineffective_settings(load_job(None, {"tracker": {"preset": "paper"}})) == []
     counting = load_job(None, {"tracker": {"max_age": 5}})
     assert ineffective_settings(counting) == [
-        "tracker.max_age (5 frames) has no effect while tracker.max_age_s is set (0.5 s, as the counting preset "
-        "sets it): give max_age_s"
+        "tracker.max_age (5 frames) has no effect while tracker.max_age_s is set (0.5 s): a track's unseen life "
+        "is counted in seconds"
     ]
     paper = load_job(None, {"tracker": {"preset": "paper", "low_conf": 0.2, "max_age": 12}})
     assert ineffective_settings(paper) == [
-        "tracker.low_conf (0.2) has no effect with the paper preset: its matching cascade has no low-confidence pass"
+        "tracker.low_conf (0.2) has no effect with tracker.association = 'cascade': the matching cascade has no "
+        "low-confidence pass"
     ]
     assert ineffective_settings(load_job(None, {"tracker": {"preset": "paper", "max_age": 12, "max_age_s": 1.0}}))

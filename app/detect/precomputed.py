@@ -178,8 +178,8 @@ class PrecomputedDetections:
             x, y, w, h = (float(v) for v in rows.xywh[at])
             raise InputFormatError(
                 f"{self.path}: frame {rows.frame[at]}: the box x {x:g}, y {y:g}, w {w:g}, h {h:g} lies outside the "
-                f"video's {width}x{height} frame ({int(outside.sum())} of {len(rows)} boxes read so far): it is "
-                "another video's det file, or one made at another frame size"
+                f"video's {width}x{height} frame (as do {int(outside.sum())} of the {len(rows)} boxes read with it): "
+                "it is another video's det file, or one made at another frame size"
             )
 
     def _drop(self, k: int) -> None:

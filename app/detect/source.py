@@ -83,10 +83,12 @@ def detect_source(source: Path, detector: Detector, out_dir: Path, sample_fps: f
     return done
 
 
-def natural_order(path: Path) -> tuple[tuple[int, int | str], ...]:
-    """Sort key of a file name with its runs of digits compared as numbers: ``2.jpg`` before ``10.jpg``."""
+def natural_order(path: Path) -> tuple[tuple[tuple[int, int | str], ...], str]:
+    """Sort key of a file name with its runs of digits compared as numbers: ``2.jpg`` before ``10.jpg``; names
+    equal that way (``2.jpg``, ``02.jpg``; ``A.jpg``, ``a.jpg``) in the order of the name itself, so the frame
+    numbers never depend on the order the file system lists them in."""
     parts = re.split(r"(\d+)", path.name.lower())
-    return tuple((1, int(part)) if i % 2 else (0, part) for i, part in enumerate(parts))
+    return tuple((1, int(part)) if i % 2 else (0, part) for i, part in enumerate(parts)), path.name
 
 
 def _video_frames(path: Path, sample_fps: float | None) -> Iterator[tuple[int, np.ndarray]]:

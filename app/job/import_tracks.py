@@ -96,10 +96,11 @@ def import_tracks(
         owner_host=socket.gethostname(),
     )
     before = db.run(queries.stored_video, video.video_id)
-    if before is not None and (before["camera_id"], before["recorded_at"]) != (camera, start):
+    if before is not None and (before["camera_id"], before["recorded_at"]) != (camera, video.recorded_at):
         log(
             f"note: {mot_path} was imported before, as camera {before['camera_id']} from {before['recorded_at']}: "
-            f"a video is its content, so those tracks and counts are replaced by these (camera {camera} from {start})"
+            "a video is its content, so those tracks and counts are replaced by these (camera "
+            f"{camera} from {video.recorded_at})"
         )
     if zones is None:
         where = f"no {camera}.yaml in {zones_dir}" if zones_dir is not None else "no --zones folder"

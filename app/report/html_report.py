@@ -32,7 +32,7 @@ import numpy as np
 
 from app import __version__
 from app.camera_file import zones_from_rows
-from app.report.accuracy import COUNTED_TWICE, NOT_A_VEHICLE, AccuracyReport, accuracy_report, without_empty_places
+from app.report.accuracy import AccuracyReport, accuracy_report, without_empty_places
 from app.report.dwell import dwell_report
 from app.report.flows import flows_report, video_span
 from app.report.frames import camera_backdrop
@@ -180,9 +180,10 @@ def _audited(accuracy: AccuracyReport | None) -> AccuracyReport:
     return accuracy
 
 
-def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool) -> str:
+def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool, still_counted: int = 0) -> str:
     """A camera's audited accuracy: totals per line and direction or movement, and class (and with ``detailed``
-    each window and the confusion of reviewed crossings), or a note that it has none."""
+    each window and the confusion of reviewed crossings), or a note that it has none. ``still_counted``: how many of
+    its reviewed crossings still count (the rest were counted twice, or their vehicle judged no vehicle)."""
     totals = _of_camera(report.totals, camera)
     windows = _of_camera(report.windows, camera)
     if not windows.rows:
@@ -217,9 +218,8 @@ def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool) -> st
         )
     elif confusion.rows:
         seen = sum(confusion.column("crossings"))
-        gone = sum(n for n, as_ in zip(confusion.column("crossings"), confusion.column("reviewed_as"))
-                   if as_ in (NOT_A_VEHICLE, COUNTED_TWICE))  # fmt: skip
-        out = f", {gone} of them no longer counted (counted twice or not a vehicle)" if gone else ""
+        gone = seen - still_counted
+        out = f", {gone} of them no longer counted (counted twice, or of a vehicle judged none)" if gone else ""
         audits += f'<p class="meta">{seen} crossing{"" if seen == 1 else "s"} reviewed by a person{out}.</p>'
     return audits
 
@@ -353,7 +353,7 @@ def write_html(
                 _reviewed_note(*reviewed.get(cam, (0, 0))),
                 f"<details><summary>Flows table ({len(cam_table)} rows)</summary>{html_table(cam_table)}</details>",
                 "<h3>Audited accuracy</h3>",
-                _accuracy_section(_audited(accuracy), cam, detailed=False),
+                _accuracy_section(_audited(accuracy), cam, detailed=False, still_counted=reviewed.get(cam, (0, 0))[0]),
             ]
         elif kind == "accuracy":
             parts += ["<h3>Audited accuracy</h3>", _accuracy_section(_audited(accuracy), cam, detailed=True)]

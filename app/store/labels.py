@@ -220,11 +220,13 @@ def set_track_classes(connection: Connection, video_id: int, classes: dict[int, 
 
 def video_rows(connection: Connection, video_ids: list[int] | None = None) -> list[dict[str, Any]]:
     """Done videos (all, or those of ``video_ids``), oldest recording first: ``{video_id, camera_id, path,
-    size_bytes, recorded_at, fps, frame_count, width, height}``."""
+    size_bytes, recorded_at, fps, frame_count, width, height, start_source}`` (``start_source`` ``import``: tracks
+    imported from a MOTChallenge file, with no video behind them)."""
     v = videos.c
     statement = sa.select(
-        v.video_id, v.camera_id, v.path, v.size_bytes, v.recorded_at, v.fps, v.frame_count, v.width, v.height
-    ).where(v.status == VideoStatus.DONE)
+        v.video_id, v.camera_id, v.path, v.size_bytes, v.recorded_at, v.fps, v.frame_count, v.width, v.height,
+        v.start_source,
+    ).where(v.status == VideoStatus.DONE)  # fmt: skip
     if video_ids is not None:
         statement = statement.where(v.video_id.in_(sorted(int(i) for i in video_ids)))
     return [dict(row) for row in connection.execute(statement.order_by(v.recorded_at, v.video_id)).mappings()]

@@ -73,10 +73,7 @@ def counts_as(verdict: str | None, verdict_class: str | None, counted_class: str
 
 
 class ReviewChanged(Exception):
-    """A ``confirm`` sent for a class the crossing no longer counts as (decided since, in another tab)."""
-
-    def __init__(self, counts_now: str | None) -> None:
-        super().__init__(f"this crossing now counts as {counts_now or 'unknown'}: reload")
+    """A ``confirm`` of what a page showed, when the vehicle was decided on since (in another tab)."""
 
 
 def review_filters(connection: Connection) -> dict[str, list[str]]:
@@ -169,14 +166,16 @@ def set_review(
     cls: str | None,
     reviewed_by: str,
     reviewed_at: datetime,
+    shown: tuple[str | None, str | None] | None = None,
 ) -> dict[str, Any] | None:
     """Store (or replace) a person's decision on one crossing, and make the track's label follow it.
 
     crossing: ``(video_id, track_id, line_id, frame)`` of a stored crossing; extent: ``(first_frame,
     last_frame)`` of its track as the person saw it. ``cls`` is required for ``reclass`` (a name of
-    :data:`app.STORED_CLASS_NAMES`); for ``confirm`` it is the class the person was shown, if known: a crossing that
-    counts as another class by now (decided in another tab) raises :class:`ReviewChanged` and nothing is written.
-    ``confirm`` stores the class the crossing counts as; ``not_vehicle`` and ``duplicate`` store none.
+    :data:`app.STORED_CLASS_NAMES`) and ignored otherwise: ``confirm`` stores the class the crossing counts as,
+    ``not_vehicle`` and ``duplicate`` none. ``shown``: for ``confirm``, the track's verdict and the class the page
+    showed (``(None, "car")``: not judged, counted as a car), if known; when the vehicle was decided on since (in
+    another tab: another verdict or class), :class:`ReviewChanged` is raised and nothing is written.
 
     A ``confirm``, ``reclass`` or ``not_vehicle`` is the track's verdict from now on (:data:`track_verdicts`). The
     track's label (``track_labels``, what ``classify train`` learns from) becomes the verdict's class (``other`` for
@@ -207,10 +206,10 @@ def set_review(
         return None
     if decision == "confirm":
         before = _verdict(connection, video_id, track_id)
-        now = counts_as(before["decision"], before["class"], found["class"])
-        if cls is not None and cls != now:
-            raise ReviewChanged(now)
-        cls = now
+        cls = counts_as(before["decision"], before["class"], found["class"])
+        if shown is not None and shown != (before["decision"], cls):
+            now = "not a vehicle" if before["decision"] == "not_vehicle" else (cls or "unknown")
+            raise ReviewChanged(f"the vehicle was decided on since this page showed it (it is {now} now): reload")
     elif decision != "reclass":
         cls = None
     key = (r.video_id == video_id) & (r.track_id == track_id) & (r.line_id == line_id) & (r.frame == frame)

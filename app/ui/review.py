@@ -8,11 +8,12 @@ Routes (registered by :func:`app.ui.server.create_app`, behind its host check an
   heavy classes first (``from``/``to``: ISO date-times, UTC);
 - ``GET /api/review/crop/<video_id>/<track_id>/<frame>.jpg``: the track's box at the crossing frame, cut from the
   stored video (no path comes from the browser);
-- ``POST /api/review`` ``{video_id, track_id, line_id, frame, first_frame, last_frame, decision, class?}``: store a
-  decision (``class``: the new class of a ``reclass``, the class shown for a ``confirm``); the answer comes only
-  after the transaction committed, so what the page shows as saved is on disk. A crossing whose track no longer
-  spans ``first_frame..last_frame`` (re-detected since the page loaded), or a ``confirm`` of a class the crossing no
-  longer counts as (decided in another tab), gets 409.
+- ``POST /api/review`` ``{video_id, track_id, line_id, frame, first_frame, last_frame, decision, class?,
+  shown_verdict?, shown_class?}``: store a decision (``class``: the new class of a ``reclass``; ``shown_*``: for a
+  ``confirm``, the track's verdict and the class the page showed); the answer comes only after the transaction
+  committed, so what the page shows as saved is on disk. A crossing whose track no longer spans
+  ``first_frame..last_frame`` (re-detected since the page loaded), or a ``confirm`` of a vehicle decided on since
+  the page showed it (in another tab), gets 409.
 """
 
 from __future__ import annotations
@@ -116,14 +117,20 @@ def review_blueprint(db: Database, user: str, videos_dir: Path | None, token: st
             return bad("line_id must be a line id")
         if decision not in review_store.DECISIONS:
             return bad(f"decision must be one of {', '.join(review_store.DECISIONS)}")
-        if (decision == "reclass" or cls is not None) and cls not in STORED_CLASS_NAMES:
+        if decision == "reclass" and cls not in STORED_CLASS_NAMES:
             return bad(f"class must be one of {', '.join(STORED_CLASS_NAMES)}")
+        shown = None
+        if decision == "confirm" and "shown_class" in body:
+            shown_verdict, shown_class = body.get("shown_verdict"), body.get("shown_class")
+            if not all(v is None or isinstance(v, str) for v in (shown_verdict, shown_class)):
+                return bad("shown_verdict and shown_class must be text or null")
+            shown = (shown_verdict, shown_class)
         crossing = (ids["video_id"], ids["track_id"], line_id, ids["frame"])
         now = datetime.now(UTC).replace(tzinfo=None)
         try:
             with db.transaction() as connection:
                 stored = review_store.set_review(
-                    connection, crossing, (ids["first_frame"], ids["last_frame"]), decision, cls, user, now
+                    connection, crossing, (ids["first_frame"], ids["last_frame"]), decision, cls, user, now, shown
                 )
         except review_store.ReviewChanged as changed:
             return bad(str(changed), 409)

@@ -290,8 +290,8 @@ def create_app(config: UiConfig) -> Flask:
 
     @app.get("/api/videos/missing")
     def missing_videos() -> Response:
-        with db.transaction() as connection:
-            stored = label_store.video_rows(connection)
+        with db.transaction() as connection:  # imported tracks have no video to find
+            stored = [v for v in label_store.video_rows(connection) if v["start_source"] != "import"]
         missing = [v["path"] for v in stored if resolve_video(v["path"], v["size_bytes"], config.videos_dir) is None]
         folder = None if config.videos_dir is None else str(config.videos_dir)
         return jsonify({"missing": len(missing), "stored": len(stored), "examples": missing[:3], "videos_dir": folder})

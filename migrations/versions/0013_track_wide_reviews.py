@@ -19,7 +19,8 @@ vehicle" at one line was still counted at the other, and in the O-D matrix. A tr
 - ``od_matrix_in`` (and so ``od_matrix``) counts a judged track's movement in the verdict's class, and no movement
   of a track judged not a vehicle, as the movement audit of ``report accuracy`` already did.
 
-Without reviews, and for tracks reviewed at one crossing only, every row is what it was.
+Without reviews every row is what it was. A review now also changes the track's other crossings and its movement:
+that is the point of this revision.
 """
 
 from __future__ import annotations

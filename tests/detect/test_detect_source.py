@@ -150,3 +150,14 @@ def test_first_frames_of_a_real_clip_match_the_reference_det_file(detector, shar
         np.testing.assert_array_equal(dets.cls[got], want.cls[order])
         np.testing.assert_allclose(dets.xyxy[got], want.xyxy[order], atol=0.02)
         np.testing.assert_allclose(dets.conf[got], want.score[order], atol=1e-3)
+
+
+def test_names_equal_as_numbers_keep_one_order():
+    from pathlib import Path
+
+    from app.detect.source import natural_order
+
+    names = ["frame_10.jpg", "frame_02.jpg", "frame_2.jpg", "Frame_1.jpg", "frame_1.jpg"]
+    assert [p.name for p in sorted(map(Path, names), key=natural_order)] == [
+        "Frame_1.jpg", "frame_1.jpg", "frame_02.jpg", "frame_2.jpg", "frame_10.jpg",
+    ]  # fmt: skip

@@ -175,7 +175,7 @@ def test_decisions_are_stored_replaced_and_counted_at_once(review_client, review
     assert sum(n for d in per_video.values() for c in d.values() for n in c.values()) == 15
     html = write_html(review_db, tmp_path / "flows.html", kind="flows").read_text()
     assert "Reviewed by a person: 1 of the 15 counted crossings (7 %)" in html
-    assert "3 crossings reviewed by a person, 2 of them no longer counted (counted twice or not a vehicle)" in html
+    assert "3 crossings reviewed by a person, 2 of them no longer counted (counted twice, or of a vehicle" in html
 
 
 def test_decisions_need_the_token_and_json(review_client, review_db):
@@ -263,14 +263,24 @@ def test_a_decision_about_the_vehicle_holds_at_every_line_it_crossed(review_clie
     assert _decide(review_client, north, "not_vehicle").get_json()["counts_as"] == stored
     assert _counted(review_db, track) == {} and _label(review_db, track) == [("other",)]
     assert _sql(review_db, "SELECT count(*) FROM counted_crossings")[0][0] == 15
-    # a tab still showing "bus" confirms nothing the vehicle no longer counts as
-    refused = _decide(review_client, count, "confirm", "bus")
-    assert refused.status_code == 409 and "now counts as " + stored in refused.get_json()["error"]
+    # a tab still showing the re-classed bus, or the car before any decision, confirms nothing: the vehicle was
+    # judged not a vehicle since
+    for verdict, cls in (("reclass", "bus"), (None, stored)):
+        refused = _decide(review_client, count, "confirm", shown_verdict=verdict, shown_class=cls)
+        assert refused.status_code == 409 and "(it is not a vehicle now): reload" in refused.get_json()["error"]
     assert _sql(review_db, "SELECT decision FROM crossing_reviews WHERE line_id = 'count_line'") == [("reclass",)]
     # confirming what the tile shows now makes it a vehicle again, at both lines
-    assert _decide(review_client, count, "confirm", stored).status_code == 200
+    now = _decide(review_client, count, "confirm", shown_verdict="not_vehicle", shown_class=stored)
+    assert now.status_code == 200
     assert _counted(review_db, track) == {"count_line": (stored, True), "north_exit": (stored, True)}
     assert _label(review_db, track) == [(stored,)]
+
+
+def test_right_is_stored_for_a_crossing_of_unknown_class(review_client, review_db):
+    card = _cards(review_client)["cards"][0]
+    _sql(review_db, "UPDATE line_crossings SET class = 'unknown' WHERE track_id = ?", card["track_id"])
+    saved = _decide(review_client, card, "confirm", shown_verdict=None, shown_class="unknown")
+    assert saved.status_code == 200 and saved.get_json()["class"] == "unknown"
 
 
 def test_the_o_d_matrix_follows_the_verdict_on_the_vehicle(review_client, review_db):

@@ -171,7 +171,7 @@ def test_a_tally_counts_only_a_window_played_and_keeps_unsaved_counts_unless_tol
     assert counted() == 2 and not browser.find_element("id", "t-save").get_attribute("disabled")
     body.send_keys(" ")  # play again would start a new tally: the page asks, and "no" keeps the counts
     _wait(browser, expected_conditions.alert_is_present(), "the question")
-    assert "2 vehicles tallied here and not saved" in browser.switch_to.alert.text
+    assert "Throw away the counts tallied here" in browser.switch_to.alert.text
     browser.switch_to.alert.dismiss()
     assert counted() == 2
     browser.execute_script(set_inputs, [["t-start", "2"]])

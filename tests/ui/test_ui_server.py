@@ -185,4 +185,8 @@ def test_videos_not_where_the_database_says_are_pointed_out(client, ui_dirs, tmp
                                                            "videos_dir": str(elsewhere)}  # fmt: skip
     (elsewhere / stored.name).symlink_to(stored)
     assert moved.get("/api/videos/missing").get_json()["missing"] == 0
+    (elsewhere / stored.name).unlink()
+    sql(ui_dirs[0], "UPDATE videos SET start_source = 'import'")  # imported tracks: no video to look for
+    assert moved.get("/api/videos/missing").get_json() == {"missing": 0, "stored": 0, "examples": [],
+                                                           "videos_dir": str(elsewhere)}  # fmt: skip
     assert 'id="notice"' in moved.get("/").get_data(as_text=True)

@@ -34,17 +34,18 @@ function renderCard(card, index) {
 }
 
 async function label(value) {
-  const card = grid.cards[grid.focused];
+  const index = grid.focused;  // the card labelled, wherever the focus is when the answer comes
+  const card = grid.cards[index];
   if (!card) return;
   try {
     await postJSON("/api/labels", { video_id: card.video_id, track_id: card.track_id, label: value });
     if (!card.label && filters[3].value === "unlabelled") grid.gone += 1;
     card.label = value;
-    const badge = grid.items()[grid.focused].querySelector(".label");
+    const badge = grid.items()[index].querySelector(".label");
     badge.textContent = value;
     badge.className = "label set";
     showStatus(`track ${card.track_id}: ${value}`);
-    grid.focus(grid.focused + 1);
+    grid.focus(index + 1);
   } catch (error) {
     showStatus(error.message, true);
   }

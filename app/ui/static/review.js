@@ -60,7 +60,10 @@ async function decide(action) {
   const payload = { video_id: card.video_id, track_id: card.track_id, line_id: card.line_id, frame: card.frame,
     first_frame: card.first_frame, last_frame: card.last_frame, decision };
   if (decision === "reclass") payload.class = action;
-  else if (decision === "confirm" && card.class) payload.class = card.class;  // refused if it changed elsewhere
+  if (decision === "confirm") {  // what "right" says is right: refused if the vehicle was decided on elsewhere since
+    payload.shown_verdict = card.verdict;
+    payload.shown_class = card.class;
+  }
   const tile = grid.items()[index];
   tile.classList.add("saving");
   try {

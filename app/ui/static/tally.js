@@ -27,14 +27,13 @@ function resetCounts() {
 
 // Counts pressed and not saved go only when the person says so.
 function mayDiscard() {
-  if (!state.dirty) return true;
-  const pressed = state.presses.length;
-  return window.confirm(`Throw away the ${pressed} vehicle${pressed === 1 ? "" : "s"} tallied here and not saved?`);
+  return !state.dirty || window.confirm("Throw away the counts tallied here since they were last saved?");
 }
 
+// Save stores the window played: it needs some of a valid window played (all of a window of one frame).
 function updateSave() {
-  $("t-save").disabled = !(state.ready && state.played && !state.playing && !state.saved &&
-    state.shown > state.startFrame);
+  const reached = Math.min(state.startFrame + 1, state.endFrame - 1);
+  $("t-save").disabled = !(state.ready && state.played && !state.playing && !state.saved && state.shown >= reached);
 }
 
 function renderCounts() {
