@@ -541,6 +541,12 @@ def report(
         minutes = reports.parse_interval(interval)
         if asked := widened(table.params, *report_period(start, end), minutes).strip(" ()"):
             click.echo(f"note: the {kind} report counts whole intervals: {asked}", err=True)
+    if kind == "speeds" and not len(table):
+        click.echo(
+            "note: no crossing of this period has a speed: speeds are measured only on calibrated cameras "
+            "(calibration in the camera file, docs/tracking-and-counting.md#speeds)",
+            err=True,
+        )
     if table.params.get("dropped_speeds"):
         click.echo(
             f"note: {table.params['dropped_speeds']} crossings have no speed in it: measured faster than "

@@ -91,6 +91,10 @@ def test_flow_report_totals_equal_the_truth_on_perfect_detections(processed, tmp
     assert widened.exit_code == 0 and "note: the flows report counts whole intervals: " in widened.output
     assert "asked, widened to whole 15-min intervals" in widened.output
     assert "note:" not in _run("report", "flows", "--db", db, "--from", first.replace(" ", "T"), "--out", out).output
+    speeds = _run("report", "speeds", "--db", db, "--out", tmp_path / "speeds.csv")  # cam2 is calibrated
+    assert speeds.exit_code == 0 and "note:" not in speeds.output
+    before = _run("report", "speeds", "--db", db, "--to", first.replace(" ", "T"), "--out", tmp_path / "s.csv")
+    assert before.exit_code == 0 and "note: no crossing of this period has a speed" in before.output
 
 
 def test_report_formats_and_bad_options(processed, tmp_path):
