@@ -761,22 +761,19 @@ def detect(source: Path, weights: Path, out: Path, job_file: Path | None) -> Non
     shown here; the options given still win.
     """
     from app.detect.detector import load_detector
-    from app.detect.source import IMAGE_SUFFIXES, detect_source
+    from app.detect.source import detect_source
 
     config = job_config(job_file)
     detector = load_detector(weights, config.detector)
-    sample_fps = config.video.sample_fps
-    if sample_fps is not None and source.is_dir() and any(p.suffix.lower() in IMAGE_SUFFIXES for p in source.iterdir()):
-        click.echo(f"note: an image folder has no frame rate: --sample-fps {sample_fps:g} does not apply, every image "
-                   "is detected", err=True)  # fmt: skip
-    failed = 0
-    for done in detect_source(source, detector, out, sample_fps=sample_fps):
+    results = detect_source(
+        source, detector, out, sample_fps=config.video.sample_fps, log=lambda message: click.echo(message, err=True)
+    )
+    for done in results:
         if done.error is None:
             click.echo(f"wrote {done.det_file}")
         else:
-            failed += 1
             click.echo(f"failed {done.source}: {done.error}", err=True)
-    if failed:
+    if any(done.error is not None for done in results):
         sys.exit(1)
 
 

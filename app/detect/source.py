@@ -9,7 +9,7 @@ cannot be read fails by itself, and the others are still written.
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,8 +35,17 @@ class Detected:
     error: str | None = None
 
 
-def detect_source(source: Path, detector: Detector, out_dir: Path, sample_fps: float | None = None) -> list[Detected]:
+def detect_source(
+    source: Path,
+    detector: Detector,
+    out_dir: Path,
+    sample_fps: float | None = None,
+    log: Callable[[str], None] = lambda message: None,
+) -> list[Detected]:
     """Run the detector over ``source`` and write one det file per video or image folder.
+
+    ``log`` gets a note when ``sample_fps`` cannot apply: an image folder has no frame rate, so every image is
+    detected.
 
     A single video or an image folder that cannot be read raises VideoError; in a folder of videos each video that
     cannot be read is returned with its error and the others are still detected. ConfigError, before anything is
@@ -61,6 +70,11 @@ def detect_source(source: Path, detector: Detector, out_dir: Path, sample_fps: f
             "image sequence or a set of videos"
         )
     if images:
+        if sample_fps is not None:
+            log(
+                f"note: an image folder has no frame rate: --sample-fps {sample_fps:g} does not apply, every image "
+                "is detected"
+            )
         return [Detected(source, _write(out_dir / f"{source.name}.det.txt", detector, _image_frames(images)))]
     if not videos:
         raise ConfigError(f"{source}: folder holds no images ({', '.join(IMAGE_SUFFIXES)}) and no videos")

@@ -130,10 +130,10 @@ class Database:
     def _connect(self, create: bool, deadline: float) -> Connection:
         if create and self.read_only:
             raise DatabaseError(f"{self.path}: opened read-only, cannot create or migrate it")
-        if not create:
-            require_database_file(self.path, "create it with `traffic-job db upgrade --db PATH`")
         if create:
             self.path.parent.mkdir(parents=True, exist_ok=True)
+        else:
+            require_database_file(self.path, "create it with `traffic-job db upgrade --db PATH`")
         delay = 0.02
         while True:
             try:
