@@ -603,10 +603,7 @@ class _BatchRun:
                 return VideoOutcome(video, VideoStatus.SKIPPED, error=kept)
             if zones is not None and (video.camera_id, zones_hash(zones)) not in self._cameras_stored:
                 stored = self.db.run(queries.stored_video, video.video_id) or {}
-                size = video_frame_size(stored, zones)
-                store_camera(self.db, video.camera_id, *size, zones)
-                self._cameras_stored.add((video.camera_id, zones_hash(zones)))
-                self._note_stretched(video, size, zones)
+                self._store_camera((video.camera_id, zones_hash(zones)), video, video_frame_size(stored, zones), zones)
             try:
                 events = reanalyse_video(
                     self.db, video.video_id, zones, self.config.analytics, (video.model_sha256, video.config_hash)
@@ -630,10 +627,13 @@ class _BatchRun:
             return self._fail_claimed(video, f"{video.path}: its result shard vanished from staging")
         return self._ingest(claimed, *found)
 
-    def _note_stretched(self, video: Video, size: tuple[int | None, int | None], zones: CameraZones) -> None:
-        """Say when a camera file was drawn on a frame of another shape than the video's (``size``): its zones are
-        stretched to fit (a camera file of a 640x360 stream used for the 320x240 one), so its lines are not where
-        they were drawn."""
+    def _store_camera(self, key: tuple, video: Video, size: tuple[int | None, int | None], zones: CameraZones) -> None:
+        """Store the camera's row and zones for its videos of ``size`` (width, height), remembered under ``key``
+        so that this run stores them once; and say when the camera file was drawn on a frame of another shape:
+        its zones are stretched to fit (a camera file of a 640x360 stream used for the 320x240 one), so its lines
+        are not where they were drawn."""
+        store_camera(self.db, video.camera_id, *size, zones)
+        self._cameras_stored.add(key)
         (video_w, video_h), (width, height) = size, zones.frame_size
         if video_w and video_h and abs(video_w * height / (video_h * width) - 1) > ASPECT_TOLERANCE:
             self.log(
@@ -653,9 +653,7 @@ class _BatchRun:
             with self.interrupts.shielded():
                 camera = (video.camera_id, video.width, video.height, zones_hash(zones) if zones else None)
                 if zones is not None and camera not in self._cameras_stored:
-                    store_camera(self.db, video.camera_id, video.width, video.height, zones)
-                    self._cameras_stored.add(camera)
-                    self._note_stretched(video, (video.width, video.height), zones)
+                    self._store_camera(camera, video, (video.width, video.height), zones)
                 stored = time.perf_counter()
                 self.db.run(results.write_video_tables, video, tables, self.run_id)
                 seconds = {**shard.seconds, "database": time.perf_counter() - stored}
