@@ -193,10 +193,17 @@ def process(
 
 
 def _stage_split(stages: dict[str, float]) -> str:
-    """``decode 4% · detector 71% · ...`` of the videos' wall time (worker task plus storing its results)."""
+    """``decode 4% · detector 71% · ...`` of the videos' wall time (worker task plus storing its results).
+
+    Decoding and detection run beside the tracker, and the detector in several lanes at once, so the stages'
+    seconds can add to more than the wall time; the line then says so rather than show shares past 100 %."""
     whole = stages["wall"] + stages.get("database", 0.0)
-    parts = [f"{name} {100 * stages[name] / whole:.0f}%" for name in STAGES if stages.get(name, 0.0) > 0]
-    return f"{whole:.1f} s in videos: " + " · ".join(parts)
+    used = [name for name in STAGES if stages.get(name, 0.0) > 0]
+    summed = sum(stages[name] for name in used)
+    if summed <= whole:
+        return f"{whole:.1f} s in videos: " + " · ".join(f"{name} {100 * stages[name] / whole:.0f}%" for name in used)
+    parts = " · ".join(f"{name} {stages[name]:.1f} s" for name in used)
+    return f"{whole:.1f} s in videos: {parts} (stages ran side by side: {summed:.1f} s of work in all)"
 
 
 @main.command()

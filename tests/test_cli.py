@@ -14,7 +14,7 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
-from app.cli import main
+from app.cli import _stage_split, main
 from app.video.scene import SceneSpec
 from app.video.synthetic import noisy_detections, render_scene
 
@@ -49,6 +49,18 @@ def test_process_reports_where_its_time_went(processed):
     tracking = sum(stages[s] for s in ("waiting", "track", "analytics", "tables"))
     assert detection <= stages["wall"] and tracking <= stages["wall"]
     assert stages["track"] == pytest.approx(stages["tracker"] + stages["reid"], abs=1e-3)
+
+
+def test_the_time_line_gives_shares_of_the_wall_time_or_seconds_when_stages_overlap():
+    apart = {"wall": 10.0, "database": 0.0, "decode": 1.0, "detector": 6.0, "tracker": 2.0}
+    assert _stage_split(apart) == "10.0 s in videos: decode 10% · detector 60% · tracker 20%"
+    # the detector in two lanes beside the tracker: 14 s of stage time in 10 s of wall time, no share past 100 %
+    side_by_side = {"wall": 10.0, "database": 0.0, "decode": 1.0, "detector": 11.0, "tracker": 2.0}
+    line = _stage_split(side_by_side)
+    assert line == (
+        "10.0 s in videos: decode 1.0 s · detector 11.0 s · tracker 2.0 s (stages ran side by side: 14.0 s of work "
+        "in all)"
+    )
 
 
 def _run(*args: str):
