@@ -87,16 +87,25 @@ def _set(mapping: CommentedMap, key: str, value: Any, as_node: Callable[[Any], A
 
 
 def _entries(tree: CommentedMap, key: str, wanted: list[dict[str, Any]], fields: tuple[str, ...]) -> None:
-    """Make ``tree[key]`` the list ``wanted``, reusing (and so keeping the comments of) entries with the same id."""
+    """Make ``tree[key]`` the list ``wanted``, reusing (and so keeping the comments of) entries with the same id.
+
+    An entry renamed in place (a new id where the file's entry at that position has an id the page no longer
+    sends) is the same entry under its new name, and keeps its comments too."""
     if not wanted:
         if key in tree and tree[key]:
             del tree[key]
         return
     existing = tree.get(key) if isinstance(tree.get(key), list) else []
     by_id = {e.get("id"): e for e in existing if isinstance(e, CommentedMap)}  # the round trip's mappings
+    wanted_ids = {item["id"] for item in wanted}
     entries = []
     for index, item in enumerate(wanted):
         entry = by_id.pop(item["id"], None)  # pop: a repeated id gets a new entry, which validation then names
+        if entry is None and index < len(existing):
+            in_place = existing[index]
+            old_id = in_place.get("id") if isinstance(in_place, CommentedMap) else None
+            if old_id not in wanted_ids and by_id.get(old_id) is in_place:
+                entry = by_id.pop(old_id)
         if entry is None:
             entry = CommentedMap()
         for field_name in fields:

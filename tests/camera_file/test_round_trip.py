@@ -40,6 +40,22 @@ def test_an_edit_is_written_with_the_comments_kept(tmp_path):
     assert "# a polyline" in path.read_text() and "# optional filter" in path.read_text()
 
 
+def test_a_line_renamed_in_place_keeps_its_comments(tmp_path):
+    path = tmp_path / "c010.yaml"
+    path.write_bytes(EXAMPLE.read_bytes())
+    renamed = {**ROAD, "id": "high_street", "classes": ["car", "bus", "truck", "van"]}
+    zones, saved = save_edit(path, {**content(), "lines": [renamed]}, "c010")
+    assert saved and [line.id for line in zones.lines] == ["high_street"]
+    text = path.read_text()
+    assert "id: high_street" in text and "main_road" not in text
+    assert "# a polyline" in text and "# optional filter" in text and "# names for crossing" in text
+    # a new line beside the kept one is a new entry: the kept line's comments stay on the kept line
+    exit_line = {"id": "exit", "points": [[0, 0], [100, 100]], "directions": ["in", "out"], "classes": None}
+    zones, _ = save_edit(path, {**content(exit_line), "lines": [renamed, exit_line]}, "c010")
+    assert [line.id for line in zones.lines] == ["high_street", "exit"]
+    assert path.read_text().count("# a polyline") == 1
+
+
 def test_a_new_file_is_named_for_its_camera(tmp_path):
     path = tmp_path / "cam_new.yaml"
     zones, saved = save_edit(path, {"frame_size": [640, 360], "lines": [], "polygons": []}, "cam_new")
