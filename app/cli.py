@@ -815,11 +815,12 @@ def detector_export_onnx(weights: Path, out: Path, img_size: int) -> None:
     """Export weights to ONNX (dynamic batch and input size) for the ONNX Runtime backend.
 
     The graph ends at the head's raw map of each pyramid level; traffic-job decodes the boxes from them."""
+    from app.config import img_size_problem
     from app.detect.onnx_export import export_onnx
     from app.errors import ConfigError
 
-    if img_size < 32 or img_size % 32:
-        raise ConfigError(f"--img-size: {img_size} must be a multiple of 32 (the network's largest stride)")
+    if problem := img_size_problem(img_size):
+        raise ConfigError(f"--img-size: {img_size} {problem}")
     _check_output_file(out, "--out", create_dirs=True)
     click.echo(f"wrote {export_onnx(weights, out, img_size)}")
 

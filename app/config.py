@@ -146,8 +146,12 @@ def _sample_fps(v: float | None) -> str | None:
     )
 
 
-def _img_size(v: int | None) -> str | None:
-    return None if v is None or (v >= 32 and v % 32 == 0) else "must be a positive multiple of 32"
+def img_size_problem(v: int | None) -> str | None:
+    """What is wrong with a letterbox size, or None: the one check of the job file, ``detector train`` and
+    ``detector export-onnx``."""
+    if v is None or (v >= 32 and v % 32 == 0):
+        return None
+    return "must be a positive multiple of 32 (the network's largest stride)"
 
 
 @dataclass(frozen=True)
@@ -181,7 +185,7 @@ class DetectorConfig:
     """MOTChallenge det files, one per video named after it, used instead of running a detector."""
     conf_threshold: float = field(default=0.5, metadata={"check": _unit})  # paper 5.1
     iou_threshold: float = field(default=0.45, metadata={"check": _unit})
-    img_size: int | None = field(default=None, metadata={"check": _img_size})
+    img_size: int | None = field(default=None, metadata={"check": img_size_problem})
     """Letterbox size (a multiple of 32); None uses the size the weights were trained or exported at."""
     batch_size: int = field(default=8, metadata={"check": _positive, "rows": False})
     device: str = field(default="cpu", metadata={"rows": False})

@@ -37,7 +37,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from app.config import AugmentConfig, DetectorConfig, Hyper, LossGains
+from app.config import AugmentConfig, DetectorConfig, Hyper, LossGains, img_size_problem
 from app.detect.architectures import ARCHITECTURES
 from app.detect.backends import TorchBackend
 from app.detect.checkpoint import checkpoint_from_model, save_checkpoint
@@ -142,8 +142,8 @@ def train_detector(
     last finished epoch (same model and classes; ``epochs`` may be raised). close_mosaic: train the last
     that many epochs without mosaic. max_batches: stop each epoch after that many batches (quick runs).
     """
-    if img_size % 32:
-        raise ConfigError(f"train: img_size {img_size} must be a multiple of 32")
+    if problem := img_size_problem(img_size):
+        raise ConfigError(f"--img-size: {img_size} {problem}")
     if model not in ARCHITECTURES:
         raise ConfigError(f"--model: unknown architecture {model!r}; known: {', '.join(ARCHITECTURES)}")
     out_dir = Path(out_dir)
