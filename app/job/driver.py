@@ -61,7 +61,8 @@ from app.job.video_pipeline import (
     load_type_classifier,
 )
 from app.job.worker import WorkerSettings, prime_worker_cache
-from app.store import manifest, migrate, queries, results
+from app.report.flows import overlapping_videos
+from app.store import manifest, migrate, queries, report_queries, results
 from app.store.database import Database
 from app.values import RunStatus, Video, VideoStatus
 
@@ -218,6 +219,7 @@ def process_videos(
                     report.count(VideoStatus.SKIPPED, VideoStatus.BUSY),
                 )
             finished = not stopped_early
+            _note_overlaps(db, outcomes, log)
     finally:
         # Every video handled: let the workers exit on their own, so they release their semaphores and
         # print nothing; otherwise stop them now.
@@ -310,6 +312,21 @@ def outcome_line(outcome: VideoOutcome) -> str:
         return f"{path}: skipped ({reason}), {seconds}"
     reason = outcome.error.removeprefix(f"{path}: ")  # errors name their file already
     return f"{path}: {outcome.status} after {seconds}: {reason}"
+
+
+def _note_overlaps(db: Database, outcomes: list[VideoOutcome], log: Callable[[str], None]) -> None:
+    """Say which videos stored this run share recording time with another stored video of their camera: the
+    flows count the vehicles of that time twice (two recorders under one camera id, a re-export beside its
+    original, a start time read wrongly from a name). Said by each run that stores or re-analyses one of them."""
+    stored = {o.video.video_id: o.video for o in outcomes if o.status in DONE}
+    for camera in sorted({video.camera_id for video in stored.values()}):
+        for a, b, (lo, hi) in overlapping_videos(db.run(report_queries.camera_videos, camera)):
+            if a["video_id"] in stored or b["video_id"] in stored:
+                log(
+                    f"note: {b['path']} shares {(hi - lo).total_seconds() / 60:.1f} min of recording with "
+                    f"{a['path']} (camera {camera}, from {lo:%Y-%m-%d %H:%M:%S} UTC): both are counted, so the flows "
+                    "count that time's vehicles twice; check the start times, or keep one of the two"
+                )
 
 
 def _this_process() -> tuple[int, str, str | None]:

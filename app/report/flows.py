@@ -75,6 +75,34 @@ def video_spans(videos: Sequence[Mapping[str, Any]]) -> dict[str, list[Span]]:
     return dict(spans)
 
 
+MIN_OVERLAP_S = 1.0
+"""Seconds two videos of one camera must share before :func:`overlapping_videos` names them: less is the rounding
+of a start time read from a file name."""
+
+
+def overlapping_videos(videos: Sequence[Mapping[str, Any]]) -> list[tuple[Mapping[str, Any], Mapping[str, Any], Span]]:
+    """``(earlier, later, (start, end))`` for each two stored videos of one camera whose recordings share the time
+    from start to end, :data:`MIN_OVERLAP_S` or more (:func:`video_span` of :func:`report_queries.camera_videos`
+    rows). Both are counted, so the flows count the vehicles of that time twice: two recorders under one camera
+    id, or a re-export beside its original."""
+    by_camera: dict[str, list[tuple[Span, Mapping[str, Any]]]] = defaultdict(list)
+    for video in videos:
+        span = video_span(video)
+        if span is not None:
+            by_camera[video["camera_id"]].append((span, video))
+    pairs = []
+    for spanned in by_camera.values():
+        spanned.sort(key=lambda item: (item[0][0], item[1]["video_id"]))
+        for i, ((_, end_a), a) in enumerate(spanned):
+            for (start_b, end_b), b in spanned[i + 1 :]:
+                if start_b >= end_a:
+                    break
+                shared = (start_b, min(end_a, end_b))
+                if (shared[1] - shared[0]).total_seconds() >= MIN_OVERLAP_S:
+                    pairs.append((a, b, shared))
+    return pairs
+
+
 def _approaches(lines: Sequence[Mapping[str, Any]], observed: set[tuple[str, str]]) -> list[tuple[str, str]]:
     """Both directions of each defined line in file order of directions, then the other observed ones, sorted."""
     defined: list[tuple[str, str]] = []

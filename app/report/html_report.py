@@ -34,7 +34,7 @@ from app import __version__
 from app.camera_file import zones_from_rows
 from app.report.accuracy import AccuracyReport, accuracy_report, without_empty_places
 from app.report.dwell import dwell_report
-from app.report.flows import flows_report, video_span
+from app.report.flows import flows_report, overlapping_videos, video_span
 from app.report.frames import camera_backdrop
 from app.report.movements import movements_report
 from app.report.plots import dwell_figure, figure_png, flows_figure, od_figure, speeds_figure
@@ -256,6 +256,25 @@ def _notes(kind: str, minutes: int, per: str) -> str:
     return f'<p class="meta">{text}</p>'
 
 
+def _overlap_note(videos: Sequence[dict[str, Any]], start: datetime | None, end: datetime | None) -> str:
+    """A warning naming the camera's videos whose recordings share time inside the period (their vehicles are
+    counted twice there), or "" when none do."""
+    shared = []
+    for a, b, (lo, hi) in overlapping_videos(videos):
+        if (start is None or hi > start) and (end is None or lo < end):
+            minutes = (hi - lo).total_seconds() / 60
+            shared.append(
+                f"{Path(a['path']).name} and {Path(b['path']).name} ({minutes:.1f} min from {lo:%Y-%m-%d %H:%M})"
+            )
+    if not shared:
+        return ""
+    return (
+        '<p class="meta"><strong>Videos that overlap in time:</strong> '
+        + html.escape("; ".join(shared))
+        + ". Both of each pair are counted, so the flows of that time count its vehicles twice.</p>"
+    )
+
+
 def _reviewed_note(seen: int, counted: int) -> str:
     """How many of a camera's counted crossings of the period a person has reviewed (``traffic-job ui``)."""
     return (
@@ -339,6 +358,9 @@ def write_html(
     for cam in cameras:
         cam_table = _of_camera(table, cam)
         parts.append(f'<section id="{_anchor(cam)}"><h2>Camera {html.escape(cam)}</h2>')
+        if kind in WIDENED:
+            cam_videos = [v for v in videos if v["camera_id"] == cam]
+            parts.append(_overlap_note(cam_videos, flows.params.get("start"), flows.params.get("end")))
         if kind == "summary":
             parts += [
                 "<h3>Summary</h3>",

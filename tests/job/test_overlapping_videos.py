@@ -1,0 +1,78 @@
+"""Two videos of one camera that share recording time are both counted: the run that stores the second says so,
+and the flows and summary reports warn under that camera, naming the two files."""
+
+from __future__ import annotations
+
+import shutil
+from datetime import datetime, timedelta
+
+from click.testing import CliRunner
+
+from app.cli import main
+from app.report.flows import overlapping_videos
+from app.video.scene import SceneSpec
+from app.video.synthetic import noisy_detections, render_scene
+
+START = datetime(2026, 5, 4, 7)
+
+
+def _video(path: str, start_s: float, seconds: float, camera: str = "cam2", video_id: int = 0) -> dict:
+    return {
+        "camera_id": camera,
+        "video_id": video_id,
+        "path": path,
+        "recorded_at": START + timedelta(seconds=start_s),
+        "fps": 10.0,
+        "frame_count": int(seconds * 10),
+        "last_track_ts": None,
+    }
+
+
+def test_only_videos_of_one_camera_that_share_a_second_or_more_are_paired():
+    a, b = _video("a.mp4", 0, 60, video_id=1), _video("b.mp4", 50, 60, video_id=2)
+    later = _video("c.mp4", 110.5, 60, video_id=3)  # starts 0.5 s before b ends: a start time's rounding
+    inside = _video("d.mp4", 10, 5, video_id=4)  # wholly inside a
+    other_camera = _video("e.mp4", 0, 60, camera="cam9", video_id=5)
+    pairs = overlapping_videos([later, b, a, inside, other_camera])
+    assert [(x["path"], y["path"], hi - lo) for x, y, (lo, hi) in pairs] == [
+        ("a.mp4", "d.mp4", timedelta(seconds=5)),
+        ("a.mp4", "b.mp4", timedelta(seconds=10)),
+    ]
+
+
+def test_the_run_and_the_reports_name_two_videos_that_overlap_in_time(tmp_path):
+    videos, dets, zones = tmp_path / "videos", tmp_path / "dets", tmp_path / "zones"
+    zones.mkdir()
+    names = []
+    for seed, offset_s in ((3, 0), (4, 10), (5, 30)):  # 15 s each: the first two share 5 s, the third none
+        files = render_scene(
+            SceneSpec(duration_s=15, seed=seed), videos, camera="cam2", start=START + timedelta(seconds=offset_s)
+        )
+        noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=0.0)
+        shutil.copy(files.zones, zones / "cam2.yaml")
+        names.append(files.video.name)
+    db = tmp_path / "t.duckdb"
+    args = ["process", str(videos), "--db", str(db), "--zones", str(zones), "--detections", str(dets), "--quiet"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    notes = [line for line in result.stderr.splitlines() if "shares" in line]
+    assert notes == [
+        f"note: {videos / names[1]} shares 0.1 min of recording with {videos / names[0]} (camera cam2, from "
+        "2026-05-04 07:00:10 UTC): both are counted, so the flows count that time's vehicles twice; check the "
+        "start times, or keep one of the two"
+    ]
+    again = CliRunner().invoke(main, args)
+    assert again.exit_code == 0 and "shares" not in again.stderr  # said by the run that stored them, not every run
+    for kind in ("flows", "summary"):
+        out = tmp_path / f"{kind}.html"
+        report = CliRunner().invoke(main, ["report", kind, "--db", str(db), "--out", str(out)])
+        assert report.exit_code == 0, report.output
+        page = out.read_text()
+        assert f"Videos that overlap in time:</strong> {names[0]} and {names[1]} (0.1 min from 2026-05-04 07:00)" in page
+        assert names[2] not in page.split("Videos that overlap in time")[1].split("</p>")[0]
+    for start, warned in (("07:00:30", True), ("07:15", False)):  # 07:00:30 is widened to 07:00, which holds it
+        out = tmp_path / "period.html"
+        args = ["report", "flows", "--db", str(db), "--interval", "15", "--from", f"2026-05-04T{start}"]
+        report = CliRunner().invoke(main, [*args, "--to", "2026-05-04T07:30", "--out", str(out)])
+        assert report.exit_code == 0, report.output
+        assert ("overlap in time" in out.read_text()) is warned, start
