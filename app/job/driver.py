@@ -320,7 +320,12 @@ def _note_overlaps(db: Database, outcomes: list[VideoOutcome], log: Callable[[st
     original, a start time read wrongly from a name). Said by each run that stores or re-analyses one of them."""
     stored = {o.video.video_id: o.video for o in outcomes if o.status in DONE}
     for camera in sorted({video.camera_id for video in stored.values()}):
-        for a, b, (lo, hi) in overlapping_videos(db.run(report_queries.camera_videos, camera)):
+        try:
+            videos = db.run(report_queries.camera_videos, camera)
+        except DatabaseError as exc:  # the run is recorded already: a note lost, not the run
+            log(f"note: could not check camera {camera}'s videos for overlapping recordings: {exc}")
+            continue
+        for a, b, (lo, hi) in overlapping_videos(videos):
             if a["video_id"] in stored or b["video_id"] in stored:
                 log(
                     f"note: {b['path']} shares {(hi - lo).total_seconds() / 60:.1f} min of recording with "
