@@ -139,7 +139,7 @@ def process(
     from app.job.driver import process_videos
     from app.values import VideoStatus
 
-    config = job_config(job_file)
+    config = job_config(job_file, tracks=True)
     if force:
         config = replace(config, force=True)
     if database is not None:
@@ -264,7 +264,7 @@ def track(
     """
     from app.track.mot_tracking import track_path
 
-    config = job_config(job_file)
+    config = job_config(job_file, tracks=True)
     results = track_path(detections, out, config.tracker, fps)
     width = max([8, *(len(r.sequence) for r in results)])
     lines = [f"{'sequence':<{width}} {'frames':>7} {'tracks':>7} {'frames/s':>10}"]

@@ -110,13 +110,14 @@ def setting(key: str, *param_decls: str, **attrs: Any) -> Callable[[Callable[...
     return click.option(*param_decls, callback=remember, **{"expose_value": False, **attrs})
 
 
-def job_config(job_file: Path | None) -> JobConfig:
+def job_config(job_file: Path | None, tracks: bool = False) -> JobConfig:
     """The running command's configuration: its defaults, then ``job_file``, then the options given (see
-    :func:`setting`)."""
+    :func:`setting`). ``tracks``: the command runs the tracker, so it notes tracker settings that have no effect
+    (:func:`app.config.ineffective_settings`); the other commands, which never track, do not."""
     from app.config import ineffective_settings, load_job
 
     given, defaults = click.get_current_context().meta.get(_SETTINGS, ({}, {}))
     config = load_job(job_file, given, defaults)
-    for note in ineffective_settings(config):
+    for note in ineffective_settings(config) if tracks else ():
         click.echo(f"note: {note}", err=True)
     return config

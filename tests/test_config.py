@@ -256,3 +256,22 @@ def test_tracker_settings_that_do_nothing_next_to_the_others_get_a_note(tmp_path
         "low-confidence pass"
     ]
     assert ineffective_settings(load_job(None, {"tracker": {"preset": "paper", "max_age": 12, "max_age_s": 1.0}}))
+
+
+def test_only_the_commands_that_track_note_tracker_settings_without_effect(tmp_path):
+    from click.testing import CliRunner
+
+    from app.cli import main
+
+    job = tmp_path / "job.toml"
+    job.write_text(f'[output]\ndatabase = "{tmp_path / "t.duckdb"}"\n[tracker]\nmax_age = 5\n')
+    det = tmp_path / "seq.txt"
+    det.write_text("1,-1,10,10,20,20,0.9,1\n2,-1,11,10,20,20,0.9,1\n")
+    note = "note: tracker.max_age (5 frames) has no effect while tracker.max_age_s is set"
+    tracked = CliRunner().invoke(
+        main, ["track", "--detections", str(det), "--out", str(tmp_path / "out"), "--job", str(job)]
+    )
+    assert tracked.exit_code == 0 and note in tracked.stderr, tracked.output
+    assert CliRunner().invoke(main, ["db", "upgrade", "--db", str(tmp_path / "t.duckdb")]).exit_code == 0
+    status = CliRunner().invoke(main, ["db", "status", "--job", str(job)])
+    assert status.exit_code == 0 and "note:" not in status.stderr, status.output

@@ -68,7 +68,8 @@ def test_the_run_and_the_reports_name_two_videos_that_overlap_in_time(tmp_path):
         report = CliRunner().invoke(main, ["report", kind, "--db", str(db), "--out", str(out)])
         assert report.exit_code == 0, report.output
         page = out.read_text()
-        assert f"Videos that overlap in time:</strong> {names[0]} and {names[1]} (0.1 min from 2026-05-04 07:00)" in page
+        pair = f"{names[0]} and {names[1]} (0.1 min from 2026-05-04 07:00)"
+        assert f"Videos that overlap in time:</strong> {pair}" in page
         assert names[2] not in page.split("Videos that overlap in time")[1].split("</p>")[0]
     for start, warned in (("07:00:30", True), ("07:15", False)):  # 07:00:30 is widened to 07:00, which holds it
         out = tmp_path / "period.html"
