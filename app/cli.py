@@ -313,6 +313,10 @@ def db_status(videos: tuple[Path, ...], job_file: Path | None, as_json: bool) ->
         lines.append(f"  {'pending':<11} {summary['pending']}")
     lines += [f"  {status:<11} {count}" for status, count in summary["videos_by_status"].items()]
     lines += [f"  pending: {path}" for path in summary["pending_files"]]
+    lines += [
+        f"  same file as a stored video: {copy['path']} (stored as {copy['stored_as']}, {copy['status']})"
+        for copy in summary["copies"]
+    ]
     for failed in summary["failed"]:
         error = failed["error"] or ""
         reason = error[len(failed["path"]) + 2 :] if error.startswith(f"{failed['path']}: ") else error

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from app.common.files import FileHashes
 from app.common.processes import owner_alive
 from app.config import JobConfig
 from app.job.plan import discover_videos
@@ -17,8 +18,10 @@ def job_status(config: JobConfig, paths: list[Path], max_pending: int = 20) -> d
     """What ``traffic-job db status`` shows: the database's summary and, when input folders are known (``paths``
     or the job's ``input.folders``), the files there that are not in the database yet.
 
-    A file counts as known when a videos row has its path and size; a file moved after it was processed
-    shows as pending until a run hashes it, finds it done and records its new path. The file is opened read-only.
+    A file counts as known when a videos row has its path and size. A file under another path with the size of
+    a stored video is hashed: when its content is stored (a copy, or a file moved after it was processed) it is
+    listed under ``copies`` with the stored path and that video's status, as a run would find it, not as
+    pending. Files are opened read-only.
     """
     db = Database(config.database, lock_timeout_s=config.lock_timeout_s, read_only=True)
     summary = db.run(queries.status_summary)
@@ -26,16 +29,27 @@ def job_status(config: JobConfig, paths: list[Path], max_pending: int = 20) -> d
     folders = list(paths) or list(config.inputs.folders)
     summary["pending"] = None
     summary["pending_files"] = []
+    summary["copies"] = []
     if folders:
         found = discover_videos(folders, config.inputs.patterns, config.inputs.recursive)
-        known = {(row["path"], row["size_bytes"]) for row in db.run(queries.video_files)}
+        rows = db.run(queries.video_files)
+        known = {(row["path"], row["size_bytes"]) for row in rows}
+        by_size: dict[int, dict[str, dict[str, Any]]] = {}
+        for row in rows:
+            by_size.setdefault(row["size_bytes"], {})[row["sha256"]] = row
+        hashes = FileHashes()
         pending = []
         for path in found:
             try:
                 size = path.stat().st_size
+                if (str(path), size) in known:
+                    continue
+                stored = by_size.get(size, {}).get(hashes.sha256(path)) if size in by_size else None
             except OSError:
                 continue
-            if (str(path), size) not in known:
+            if stored is not None:
+                summary["copies"].append({"path": str(path), "stored_as": stored["path"], "status": stored["status"]})
+            else:
                 pending.append(str(path))
         summary["pending"] = len(pending)
         summary["pending_files"] = pending[:max_pending]

@@ -82,8 +82,8 @@ def status_summary(connection: Connection, last_runs: int = 5, max_failed: int =
 
 
 def video_files(connection: Connection) -> list[dict[str, Any]]:
-    """Path, size and status of every known video, by path."""
-    statement = sa.select(videos.c.path, videos.c.size_bytes, videos.c.status).order_by(videos.c.path)
+    """Path, size, content hash and status of every known video, by path."""
+    statement = sa.select(videos.c.path, videos.c.size_bytes, videos.c.sha256, videos.c.status).order_by(videos.c.path)
     return [dict(row) for row in connection.execute(statement).mappings()]
 
 

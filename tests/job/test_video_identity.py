@@ -81,6 +81,10 @@ def test_a_copy_under_another_name_is_named_and_never_takes_the_stored_counts(cl
     for output in (first, _process(videos, dets, zones, db)):  # the same run that stores it, and the next
         assert said in output, output
         assert _stored(db) == stored  # the copy never moves the stored counts to its camera and time
+    status = CliRunner().invoke(main, ["db", "status", str(videos), "--db", str(db)])
+    assert "pending     0" in status.output, status.output  # a run skips the copy: it is not waiting for one
+    original = videos / "cam1_20260302T080000.avi"
+    assert f"same file as a stored video: {copy} (stored as {original}, done)" in status.output
     (videos / "cam1_20260302T080000.avi").unlink()  # one of the two removed: the other is the video now
     _process(videos, dets, zones, db)
     videos_now, flows_now = _stored(db)
