@@ -9,7 +9,9 @@ from datetime import datetime, timedelta
 from click.testing import CliRunner
 
 from app.cli import main
+from app.errors import DatabaseError
 from app.report.flows import overlapping_videos
+from app.store import report_queries
 from app.video.scene import SceneSpec
 from app.video.synthetic import noisy_detections, render_scene
 
@@ -77,3 +79,23 @@ def test_the_run_and_the_reports_name_two_videos_that_overlap_in_time(tmp_path):
         report = CliRunner().invoke(main, [*args, "--to", "2026-05-04T07:30", "--out", str(out)])
         assert report.exit_code == 0, report.output
         assert ("overlap in time" in out.read_text()) is warned, start
+
+
+def test_a_database_error_while_checking_for_overlaps_is_a_note_not_a_failed_run(tmp_path, monkeypatch):
+    videos, dets, zones = tmp_path / "videos", tmp_path / "dets", tmp_path / "zones"
+    zones.mkdir()
+    files = render_scene(SceneSpec(duration_s=5, seed=3), videos, camera="cam2", start=START)
+    noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=0.0)
+    shutil.copy(files.zones, zones / "cam2.yaml")
+
+    def unavailable(connection, camera=None):
+        raise DatabaseError("the database file went away")
+
+    monkeypatch.setattr(report_queries, "camera_videos", unavailable)
+    args = ["process", str(videos), "--db", str(tmp_path / "t.duckdb"), "--zones", str(zones), "--quiet"]
+    result = CliRunner().invoke(main, [*args, "--detections", str(dets)])
+    assert result.exit_code == 0, result.output
+    assert "note: could not check camera cam2's videos for overlapping recordings: the database file went away" in (
+        result.stderr
+    )
+    assert "1 done" in result.output
