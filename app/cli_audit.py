@@ -44,6 +44,14 @@ def audit() -> None:
     help="A count board's name of a turning movement (NBL, SB-T) and the zones it goes between, e.g. "
     "NBL=south->west; repeat for each name the file uses.",
 )
+@click.option(
+    "--ignore-column",
+    "ignore",
+    multiple=True,
+    metavar="NAME",
+    help="A column of the file to leave unread (notes, weather, an observer's name); repeat for each. Any other "
+    "column the layouts below do not name is refused, so that no count is left behind.",
+)
 @reports_errors
 def audit_import(
     csv_file: Path,
@@ -52,6 +60,7 @@ def audit_import(
     line: str | None,
     zone: str | None,
     movement_names: tuple[str, ...],
+    ignore: tuple[str, ...],
 ) -> None:
     """Import the manual counts of CSV_FILE (a tally board's or count app's export) for CAMERA: counts at count
     lines, or turning-movement counts.
@@ -67,7 +76,9 @@ def audit_import(
       class       car, bus, truck, van, motorcycle, bicycle, or all          also vehicle_class, type
       count       vehicles counted, a whole number >= 0                      also vehicles, volume
       car,van,... (wide) a count column per class, and total for all classes, instead of class and count
-    Comma, semicolon or tab separated. Examples:
+      camera      optional: must name CAMERA on every row
+    Spaces in names read as underscores (Start Time = start_time). Any other column is refused (so that no count
+    is left unread) unless --ignore-column names it. Comma, semicolon or tab separated. Examples:
       start,end,line,direction,class,count
       2024-05-06T07:00,2024-05-06T07:15,main_road,southbound,car,41
     \b
@@ -88,14 +99,15 @@ def audit_import(
 
     A row with the same camera, line (or movement), direction, class and interval as a stored one replaces it. A
     bad row (time, count, line, direction, movement or class, an end not after its start, a missing column) is one
-    error naming the row (the header is row 1) and the column, and nothing from the file is imported.
+    error naming the row (the header is row 1) and the column, and nothing from the file is imported. An end of
+    00:00 after a start on the same date is the midnight after; 24:00 is too.
     """
 
     from app.audit.manual_counts import import_manual_counts, parse_movement_names, parse_timezone
 
     tz = parse_timezone(zone) if zone is not None else UTC
     names = parse_movement_names(movement_names)
-    result = import_manual_counts(database, csv_file, camera, line, tz, names)
+    result = import_manual_counts(database, csv_file, camera, line, tz, names, ignore)
     what = ("turning-movement count" if result.movements else "manual count") + ("s" if result.rows != 1 else "")
     assert result.first_start is not None and result.last_end is not None  # a file without a row is refused
     click.echo(

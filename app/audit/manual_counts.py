@@ -64,6 +64,7 @@ COUNT_CLASSES: tuple[str, ...] = (*CLASS_NAMES, *EXTRA_CLASS_NAMES)
 """Classes a manual count can name besides ``all``."""
 
 HEADER_NAMES: dict[str, tuple[str, ...]] = {
+    "camera": ("camera", "camera_id"),
     "date": ("date", "day"),
     "start": ("start", "interval_start", "start_time", "from", "time"),
     "end": ("end", "interval_end", "end_time", "to"),
@@ -77,7 +78,8 @@ HEADER_NAMES: dict[str, tuple[str, ...]] = {
     "to_zone": ("to_zone", "destination", "to"),
 }
 """Accepted header names of each column; the first is the canonical one. ``from`` and ``to`` name the start and
-the end unless another column does (then they are the origin and destination zones)."""
+the end unless another column does (then they are the origin and destination zones). Spaces in a header name
+read as underscores (``Start Time`` is ``start_time``). A ``camera`` column must name the camera imported."""
 
 MOVEMENT_FIELDS: tuple[str, ...] = ("movement", "from_zone", "to_zone")
 """Columns that make a file one of movement counts."""
@@ -154,11 +156,17 @@ def _fail(path: Path, row: int, column: str, message: str) -> InputFormatError:
 def _field(name: str, names: Sequence[str]) -> str | None:
     """The field a header name stands for: ``from`` and ``to`` are the zones of a movement when another column
     names the start, or the end, of the interval."""
+    name, names = _underscored(name), [_underscored(n) for n in names]
     if name == "from" and any(n != name and n in HEADER_NAMES["start"] for n in names):
         return "from_zone"
     if name == "to" and any(n != name and n in (*HEADER_NAMES["end"], *HEADER_NAMES["minutes"]) for n in names):
         return "to_zone"
     return next((f for f, aliases in HEADER_NAMES.items() if name in aliases), None)
+
+
+def _underscored(name: str) -> str:
+    """A header name with its runs of spaces as one underscore: ``start time`` -> ``start_time``."""
+    return re.sub(r"\s+", "_", name.strip())
 
 
 def _movement(path: Path, row: int, column: str, text: str, zones: OdZones) -> tuple[str, str]:
@@ -187,19 +195,32 @@ def _place(path: Path, header: list[str], target: dict[Any, int], key: object, i
     target[key] = i
 
 
-def _header(path: Path, header: list[str], has_line: bool, zones: OdZones) -> _Columns:
+def _header(path: Path, header: list[str], has_line: bool, zones: OdZones, ignore: frozenset[str]) -> _Columns:
     names = [cell.strip().lower() for cell in header]
     index: dict[str, int] = {}
     wide: dict[str, int] = {}
     movements: dict[tuple[str, str], int] = {}
     for i, name in enumerate(names):
         field_name = _field(name, names)
+        if not name or name in ignore:
+            continue  # a column without a name must be empty (read_manual_counts checks its cells)
         if field_name is not None:
             _place(path, header, index, field_name, i)
         elif name in TOTAL_NAMES or name in COUNT_CLASSES:
             _place(path, header, wide, ALL if name in TOTAL_NAMES else name, i)
         elif MOVEMENT_ARROW in name or name in zones.names:
-            _place(path, header, movements, _movement(path, 1, header[i].strip(), header[i].strip(), zones), i)
+            movement = _movement(path, 1, header[i].strip(), header[i].strip(), zones)
+            if movement in movements:
+                raise _fail(
+                    path,
+                    1,
+                    header[i].strip(),
+                    f"counts the movement {MOVEMENT_ARROW.join(movement)}, as column "
+                    f"{header[movements[movement]].strip()!r} does (check the --movement names)",
+                )
+            movements[movement] = i
+        else:
+            raise _fail(path, 1, header[i].strip(), _unknown_column(header[i].strip(), zones))
     columns = _Columns(index, wide, movements)
     if columns.of_movements:
         _check_movement_header(path, header, has_line, columns)
@@ -216,6 +237,20 @@ def _header(path: Path, header: list[str], has_line: bool, zones: OdZones) -> _C
         raise _fail(path, 1, header[index["line"]].strip(), "the file has a line column, so --line cannot be given")
     _check_classes(path, header, columns)
     return columns
+
+
+def _unknown_column(name: str, zones: OdZones) -> str:
+    """Why a header name is refused: no count of the file may be left behind unread."""
+    movement = (
+        f"; a count board's movement name needs --movement {name}=FROM{MOVEMENT_ARROW}TO"
+        if zones.origins or zones.names
+        else ""
+    )
+    return (
+        f"not a column audit import reads (fields: {', '.join(f for f in HEADER_NAMES if f not in MOVEMENT_FIELDS)},"
+        f" movement, from, to; count columns: {', '.join(COUNT_CLASSES)}, total, or FROM{MOVEMENT_ARROW}TO"
+        f"{movement}). Rename it, or give --ignore-column {name!r} to import the file without it"
+    )
 
 
 def _missing_counts(index: Mapping[str, int], wide: Mapping[str, int]) -> list[str]:
@@ -263,6 +298,12 @@ def _check_movement_header(path: Path, header: list[str], has_line: bool, column
         if columns.movements
         else next(header[index[f]].strip() for f in MOVEMENT_FIELDS if f in index)
     )
+    for name, why in (
+        ("line", "a file counts lines or movements, not both"),
+        ("direction", "a movement has no direction: leave the column out"),
+    ):
+        if name in index:
+            raise _fail(path, 1, header[index[name]].strip(), f"{why} (the file counts movements: column {first})")
     missing = [f for f in ("start",) if f not in index]
     if "end" not in index and "minutes" not in index:
         missing.append("end (or minutes)")
@@ -273,12 +314,6 @@ def _check_movement_header(path: Path, header: list[str], has_line: bool, column
     _refuse_missing(path, header, missing)
     _check_interval(path, header, index)
     _check_classes(path, header, columns)
-    for name, why in (
-        ("line", "a file counts lines or movements, not both"),
-        ("direction", "a movement has no direction: leave the column out"),
-    ):
-        if name in index:
-            raise _fail(path, 1, header[index[name]].strip(), f"{why} (the file counts movements: column {first})")
     if has_line:
         raise _fail(path, 1, first, "the file counts movements, so --line cannot be given")
     if "movement" in index and ("from_zone" in index or "to_zone" in index):
@@ -345,12 +380,17 @@ def _time(path: Path, row: int, column: str, text: str, zone: tzinfo, day: date 
     (``24:00`` being the midnight after ``day``)."""
     try:
         if day is not None and re.fullmatch(r"\d{1,2}:\d{2}(:\d{2}(\.\d+)?)?", text):
-            hours, _, rest = text.partition(":")
-            midnight = int(hours) == 24 and time.fromisoformat(f"00:{rest}") == time(0)
-            of_day = time(0) if midnight else time.fromisoformat(f"{int(hours):02d}:{rest}")
-            moment = datetime.combine(day, of_day) + timedelta(days=int(midnight))
+            moment = _on_day(day, text)
         else:
-            moment = datetime.fromisoformat(text.replace("Z", "+00:00"))
+            dated = re.fullmatch(r"(\d{4}-\d{2}-\d{2})[T ](24:00(:00)?)", text)  # ISO 8601's end of a day
+            moment = (
+                _on_day(date.fromisoformat(dated[1]), dated[2])
+                if dated
+                else datetime.fromisoformat(text.replace("Z", "+00:00"))
+            )
+            midnight_after = day is not None and moment.time() == time(0) and moment.date() == day + timedelta(days=1)
+            if day is not None and moment.date() != day and not midnight_after:
+                raise _fail(path, row, column, f"{text!r} is on another day than the row's date, {day}")
         if moment.tzinfo is None:
             problem = _clock_change(moment, zone)
             if problem:
@@ -362,6 +402,14 @@ def _time(path: Path, row: int, column: str, text: str, zone: tzinfo, day: date 
         raise _fail(
             path, row, column, f"{text!r} is not an ISO 8601 {'time or ' if day else ''}date and time (e.g. {example})"
         ) from None
+
+
+def _on_day(day: date, text: str) -> datetime:
+    """A time of day (``07:00``, ``7:00:30``; ``24:00`` the midnight after) on ``day``; ValueError otherwise."""
+    hours, _, rest = text.partition(":")
+    midnight = int(hours) == 24 and time.fromisoformat(f"00:{rest}") == time(0)
+    of_day = time(0) if midnight else time.fromisoformat(f"{int(hours):02d}:{rest}")
+    return datetime.combine(day, of_day) + timedelta(days=int(midnight))
 
 
 def _clock_change(local: datetime, zone: tzinfo) -> str:
@@ -387,6 +435,7 @@ def _day(path: Path, row: int, column: str, text: str) -> date:
 
 
 def _count(path: Path, row: int, column: str, text: str) -> int:
+    text = re.sub(r"^(\d+)[.,]0+$", r"\1", text)  # 13.0: a spreadsheet's whole number
     if not (text.isascii() and text.isdigit()):
         raise _fail(path, row, column, f"{text!r} is not a count (a whole number >= 0; write 0 for none)")
     if int(text) > MAX_COUNT:
@@ -396,7 +445,7 @@ def _count(path: Path, row: int, column: str, text: str) -> int:
 
 def _minutes(path: Path, row: int, column: str, text: str) -> float:
     try:
-        minutes = float(text)
+        minutes = float(text.replace(",", ".", 1) if text.count(",") == 1 and "." not in text else text)
     except ValueError:
         minutes = math.nan
     if not 0 < minutes <= MINUTES_PER_DAY:
@@ -423,6 +472,7 @@ def read_manual_counts(
     line: str | None = None,
     zone: tzinfo = UTC,
     od_zones: OdZones | None = None,
+    ignore: Sequence[str] = (),
 ) -> list[ManualCount | MovementCount]:
     """The manual counts of a CSV file (layouts in the module docstring), checked against the camera's lines or
     turning-movement zones: :class:`ManualCount` rows for a file of line counts, :class:`MovementCount` rows for
@@ -431,10 +481,13 @@ def read_manual_counts(
     lines: the camera's count lines, ``{line_id: [direction names]}`` (from its camera file). line: the line of
     every row, for a file without a line column. zone: the time zone of times without an offset (stored as
     UTC). od_zones: the camera's origin and destination polygons (none: a file of movements names no known zone).
+    ignore: header names of columns to leave unread (any other column the layouts do not name is refused, so
+    that no count is left behind unread).
+
     Raises :class:`InputFormatError` naming the first bad row and column: a bad time, count, line, direction,
-    movement, zone or class, an end not after its start, a missing column, or a row repeating an earlier row's
-    window, line (or movement), direction and class; :class:`ConfigError` for a camera without the count lines or
-    the zones the file needs.
+    movement, zone or class, an end not after its start or more than a day after it, a column it cannot place, a
+    missing column, another camera's row, or a row repeating an earlier row's window, line (or movement),
+    direction and class; :class:`ConfigError` for a camera without the count lines or the zones the file needs.
     """
     path = Path(path)
     zones = od_zones or OdZones()
@@ -447,8 +500,10 @@ def read_manual_counts(
     if header is None or not any(cell.strip() for cell in header):
         raise InputFormatError(f"{path}: empty file (expected a header row, e.g. start,end,line,direction,class,count)")
     _check_camera(camera, lines, zones, header, line)
-    columns = _header(path, header, line is not None, zones)
+    ignored = frozenset(name.strip().lower() for name in ignore)
+    columns = _header(path, header, line is not None, zones, ignored)
     names = [cell.strip() for cell in header]
+    unnamed = [i for i, name in enumerate(names) if not name]
     if line is not None and line not in lines:
         raise ConfigError(
             f"--line: camera {camera!r} has no count line {line!r} (its lines: {', '.join(lines) or 'none'})"
@@ -469,15 +524,25 @@ def read_manual_counts(
                 'with a thousands separator, "1,041", or drop the separator)',
             )
         values = [cells[i].strip() if i < len(cells) else "" for i in range(len(names))]
+        filled = [i for i in unnamed if values[i]]
+        if filled:
+            raise _fail(path, row, str(filled[0] + 1), f"{values[filled[0]]!r} lies in a column without a header name")
         cell = _Row(path, row, names, values, columns).cell
+        if "camera" in columns.index and cell("camera")[1] != camera:
+            raise _fail(path, row, cell("camera")[0], f"{cell('camera')[1]!r} is not the camera imported, {camera!r}")
         day = _day(path, row, *cell("date")) if "date" in columns.index else None
         start = _time(path, row, *cell("start"), zone, day)
         if "end" in columns.index:
-            end = _time(path, row, *cell("end"), zone, day)
+            end_column, end_text = cell("end")
+            end = _time(path, row, end_column, end_text, zone, day)
+            if day is not None and end <= start and re.fullmatch(r"0?0:00(:00)?", end_text):
+                end = _time(path, row, end_column, "24:00", zone, day)  # a count board's 23:45-00:00: midnight after
             if end <= start:
                 raise _fail(
                     path, row, cell("end")[0], f"{end.isoformat(' ')} is not after start {start.isoformat(' ')}"
                 )
+            if end - start > timedelta(minutes=MINUTES_PER_DAY):
+                raise _fail(path, row, cell("end")[0], f"{end.isoformat(' ')} is more than a day after its start")
         else:
             end = start + timedelta(minutes=_minutes(path, row, *cell("minutes")))
         for where, cls, n, column in _row_counts(path, row, names, values, columns, cell, lines, line, zones):
@@ -505,7 +570,8 @@ def _check_camera(
     zones."""
     names = [cell.strip().lower() for cell in header]
     of_movements = any(_field(n, names) in MOVEMENT_FIELDS or MOVEMENT_ARROW in n or n in zones.names for n in names)
-    if of_movements and line is None and not (zones.origins and zones.destinations):
+    has_line_column = any(_field(n, names) == "line" for n in names)  # both: the header check names the column
+    if of_movements and line is None and not has_line_column and not (zones.origins and zones.destinations):
         raise ConfigError(
             f"--camera: camera {camera!r} has no origin and destination zones (polygons with the roles origin and "
             "destination in its camera file) for the file's movement counts"
@@ -579,6 +645,7 @@ def import_manual_counts(
     line: str | None = None,
     zone: tzinfo = UTC,
     movement_names: Mapping[str, str] | None = None,
+    ignore: Sequence[str] = (),
 ) -> ImportResult:
     """Read ``csv_path`` (:func:`read_manual_counts`) and store its rows for ``camera`` in one transaction: line
     counts in ``manual_counts``, movement counts in ``manual_movement_counts``.
@@ -586,7 +653,8 @@ def import_manual_counts(
     A row with the same camera, line (or movement), direction, class and window as a stored one replaces it. A
     camera the ``cameras`` table does not know, or without the count lines (or origin and destination zones) in
     the ``zones`` table that the file counts, is a :class:`ConfigError`; a bad file stores nothing.
-    movement_names: a count board's movement names, ``{"NBL": "south->west"}`` (see :class:`OdZones`).
+    movement_names: a count board's movement names, ``{"NBL": "south->west"}`` (see :class:`OdZones`). ignore:
+    columns left unread (:func:`read_manual_counts`).
     """
     db = Database(Path(db_path))
     require_database_file(db.path, "process the camera's videos first")
@@ -598,7 +666,7 @@ def import_manual_counts(
         lines = {r["line_id"]: list(r["directions"] or ()) for r in report_queries.count_lines(connection, camera)}
         roles = {r["zone_id"]: list(r["roles"] or ()) for r in report_queries.od_zones(connection, camera)}
         zones = OdZones.of(roles, movement_names)
-        counts = read_manual_counts(Path(csv_path), camera, lines, line, zone, zones)
+        counts = read_manual_counts(Path(csv_path), camera, lines, line, zone, zones, ignore)
         source = Path(csv_path).name
         line_counts = [c for c in counts if isinstance(c, ManualCount)]
         movement_counts = [c for c in counts if isinstance(c, MovementCount)]

@@ -236,3 +236,60 @@ def test_unknown_camera_or_line_option_is_a_config_error(audit_db: Database, tmp
     with pytest.raises(ConfigError, match="--line: camera 'c010' has no count line 'side'"):
         import_manual_counts(audit_db.path, wide, "c010", "side")
     assert _stored(audit_db) == []
+
+
+@pytest.mark.parametrize(
+    ("header", "row", "where", "words"),
+    [
+        ("start,end,line,direction,car,vans,HGV", "2024-05-06T07:00,2024-05-06T07:15,main_road,southbound,13,2,3",
+         "row 1, column vans", "not a column audit import reads"),
+        ("start,end,line,direction,car,unknown", "2024-05-06T07:00,2024-05-06T07:15,main_road,southbound,13,5",
+         "row 1, column unknown", "--ignore-column 'unknown'"),
+        ("start,end,line,direction,car,", "2024-05-06T07:00,2024-05-06T07:15,main_road,southbound,13,4",
+         "row 2, column 6", "'4' lies in a column without a header name"),
+        ("camera,start,end,line,car", "c020,2024-05-06T07:00,2024-05-06T07:15,main_road,13",
+         "row 2, column camera", "'c020' is not the camera imported, 'c010'"),
+        ("date,start,end,line,car", "2024-05-07,2024-05-06T07:00,2024-05-06T07:15,main_road,13",
+         "row 2, column start", "'2024-05-06T07:00' is on another day than the row's date, 2024-05-07"),
+        ("start,end,line,car", "2024-05-06T07:00,2024-05-09T07:00,main_road,13",
+         "row 2, column end", "2024-05-09 07:00:00 is more than a day after its start"),
+        ("start,end,to,line,direction,car", "2024-05-06T07:00,2024-05-06T07:15,x,main_road,southbound,13",
+         "row 1, column line", "a file counts lines or movements, not both"),
+    ],
+)  # fmt: skip
+def test_no_count_is_left_behind_unread(tmp_path: Path, header: str, row: str, where: str, words: str) -> None:
+    """A column the layouts do not name held counts once (vans, HGV: 5 vehicles imported as none at all): it is
+    refused, and so are cells under no header name, another camera's rows and a date the start contradicts."""
+    path = _write(tmp_path, f"{header}\n{row}\n")
+    with pytest.raises(InputFormatError) as caught:
+        read_manual_counts(path, "c010", LINES)
+    assert str(caught.value).startswith(f"{path} {where}: ") and words in str(caught.value), caught.value
+
+
+def test_columns_named_to_be_ignored_and_an_empty_unnamed_one_are_left_unread(tmp_path: Path) -> None:
+    text = (
+        "Camera,Start Time,End Time,Line,Direction,Vehicle Class,Count,Observer,\n"
+        "c010,2024-05-06T07:00,2024-05-06T07:15,main_road,southbound,car,2,Ann,\n"
+        "c010,2024-05-06T07:00,2024-05-06T07:15,main_road,southbound,bus,1.0,Ann,\n"
+        "c010,2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,0,Bob,\n"
+        "c010,2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,bus,0,Bob,\n"
+    )
+    path = _write(tmp_path, text)
+    with pytest.raises(InputFormatError, match="row 1, column Observer: not a column audit import reads"):
+        read_manual_counts(path, "c010", LINES)
+    assert set(read_manual_counts(path, "c010", LINES, ignore=["observer"])) == EXPECTED
+
+
+def test_a_count_board_end_of_00_00_is_the_midnight_after(tmp_path: Path) -> None:
+    text = (
+        "date,start,end,line,total\n2024-05-06,23:45,00:00,main_road,4\n2024-05-06,23:30,2024-05-06T24:00,main_road,9\n"
+    )
+    first, second = read_manual_counts(_write(tmp_path, text), "c010", LINES)
+    assert (first.start_ts, first.end_ts) == (datetime(2024, 5, 6, 23, 45), datetime(2024, 5, 7))
+    assert (second.start_ts, second.end_ts, second.count) == (datetime(2024, 5, 6, 23, 30), datetime(2024, 5, 7), 9)
+    in_rome = read_manual_counts(_write(tmp_path, text, "rome.csv"), "c010", LINES, zone=parse_timezone("+02:00"))
+    assert in_rome[0].end_ts == datetime(2024, 5, 6, 22)  # local midnight, stored as UTC
+    iso = _write(tmp_path, "start,end,line,total\n2024-05-06T23:45,2024-05-06T24:00,main_road,4\n", "iso.csv")
+    assert read_manual_counts(iso, "c010", LINES)[0].end_ts == datetime(2024, 5, 7)
+    semicolons = _write(tmp_path, "start;minutes;line;total\n2024-05-06T07:00;15,0;main_road;4\n", "semi.csv")
+    assert read_manual_counts(semicolons, "c010", LINES)[0].end_ts == T1  # a decimal comma

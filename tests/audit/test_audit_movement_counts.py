@@ -206,3 +206,20 @@ def test_movement_names_are_checked() -> None:
         parse_movement_names(["NBL=south->west", "nbl=south->east"])
     with pytest.raises(ConfigError, match="is not NAME=FROM->TO"):
         parse_movement_names(["NBL=south"])
+
+
+def test_a_board_name_without_its_movement_is_refused_not_dropped(audit_db: Database, tmp_path: Path) -> None:
+    """`start,minutes,class,NBT,SBT` with --movement for NBT only once imported NBT and lost SBT's vehicles."""
+    path = _write(tmp_path, "start,minutes,class,NBT,SBT\n2024-05-06T07:00,15,car,50,8\n")
+    code, out = _run(
+        "audit", "import", path, "--db", audit_db.path, "--camera", "c010", "--movement", "NBT=north->south"
+    )
+    assert code == 2 and out.startswith(f"error: {path} row 1, column SBT: not a column audit import reads"), out
+    assert "a count board's movement name needs --movement SBT=FROM->TO" in out
+    code, out = _run("audit", "import", path, "--db", audit_db.path, "--camera", "c010",
+                     "--movement", "NBT=north->south", "--movement", "SBT=north->south")  # fmt: skip
+    assert code == 2 and "row 1, column SBT: counts the movement north->south, as column 'NBT' does" in out, out
+    assert _stored(audit_db) == []
+    code, out = _run("audit", "import", path, "--db", audit_db.path, "--camera", "c010",
+                     "--movement", "NBT=north->south", "--ignore-column", "sbt")  # fmt: skip
+    assert code == 0 and "1 turning-movement count for camera c010" in out, out
