@@ -29,7 +29,9 @@ zones. :attr:`OdZones.names` holds a count board's names of movements (``NBL``, 
 and a turn but not the camera file's zones, as ``{name: "FROM->TO"}``; such a name is then accepted as a movement
 cell or a column. A file counts lines or movements, not both, and a movement has no direction.
 
-In a file of line counts ``direction`` may be left out: every row is then ``all``. The delimiter may be a comma,
+Any other column is refused (so that no count is left behind unread) unless the caller names it to ignore; a
+column without a header name must be empty. In a file of line counts ``direction`` may be left out: every row is
+then ``all``. The delimiter may be a comma,
 a semicolon or a tab (read from the header). A row whose cells are all empty is skipped. Row numbers in messages
 are the spreadsheet's: the header is row 1.
 
