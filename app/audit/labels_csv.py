@@ -1,6 +1,7 @@
 """Track labels as CSV (``traffic-job labels import|export``): the labels the labelling page writes, in and out.
 
-Columns ``video,track_id,class``: ``video`` is a processed video's stored path (``videos.path``) or its file name
+Columns ``video,track_id,class`` (comma, semicolon or tab separated, as :mod:`app.audit.manual_counts` reads):
+``video`` is a processed video's stored path (``videos.path``) or its file name
 (when no other processed video has that name), ``track_id`` the stored track's id, ``class`` one of
 :data:`app.TRACK_LABELS` (car, van, truck, bus, other, skip); an optional ``labelled_by`` (export writes it)
 keeps who made each label, else it is the importing user. A label is stored with the track's
@@ -16,10 +17,12 @@ Example::
 from __future__ import annotations
 
 import csv
+import io
 from collections import defaultdict
 from pathlib import Path, PurePath
 
 from app import TRACK_LABELS
+from app.audit.manual_counts import csv_delimiter
 from app.errors import InputFormatError
 from app.report.source import open_database
 from app.store import labels as label_store
@@ -43,7 +46,8 @@ def read_labels(path: Path) -> list[tuple[int, str, int, str, str | None]]:
     path = Path(path)
     try:
         with path.open(newline="", encoding="utf-8-sig") as handle:
-            rows = list(csv.reader(handle))
+            text = handle.read()
+        rows = list(csv.reader(io.StringIO(text), delimiter=csv_delimiter(text.partition("\n")[0])))
     except UnicodeDecodeError:
         raise InputFormatError(f"{path}: not a UTF-8 text file") from None
     if not rows:

@@ -462,7 +462,7 @@ def _choice(path: Path, row: int, column: str, text: str, allowed: Sequence[str]
     raise _fail(path, row, column, f"unknown {what} {text!r} (expected {', '.join(allowed)})")
 
 
-def _delimiter(first_line: str) -> str:
+def csv_delimiter(first_line: str) -> str:
     """The delimiter of a CSV file from its header line: the most frequent of comma, semicolon and tab."""
     return max((",", ";", "\t"), key=first_line.count)
 
@@ -497,7 +497,7 @@ def read_manual_counts(
         text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise InputFormatError(f"{path}: not a UTF-8 text file (save the sheet as CSV UTF-8)") from None
-    reader = csv.reader(io.StringIO(text), delimiter=_delimiter(text.partition("\n")[0]))
+    reader = csv.reader(io.StringIO(text), delimiter=csv_delimiter(text.partition("\n")[0]))
     header = next(reader, None)
     if header is None or not any(cell.strip() for cell in header):
         raise InputFormatError(f"{path}: empty file (expected a header row, e.g. start,end,line,direction,class,count)")

@@ -60,6 +60,9 @@ def test_a_file_name_stands_for_the_video_and_a_label_replaces_the_old_one(audit
     path.write_text("Video,Track_ID,Class\nc010_a.mp4,2,Bus\n\n")
     assert import_labels(audit_db.path, path, "ana") == 1
     assert _labels(audit_db)[(C010, 2)][:2] == ("bus", "ana")
+    path.write_text("video;track_id;class\r\nc010_a.mp4;2;van\r\n")  # a spreadsheet's semicolons
+    assert import_labels(audit_db.path, path, "ana") == 1
+    assert _labels(audit_db)[(C010, 2)][:2] == ("van", "ana")
 
 
 GOOD = "/videos/c010_a.mp4,1,car"
