@@ -320,7 +320,12 @@ def write_html(
         speeds = report_queries.crossing_speeds(connection, camera, t0, t1) if kind == "speeds" else []
         reviewed = reviews.reviewed_share(connection, camera, t0, t1) if kind == "flows" else {}
     flows = flows_report(db, camera, start, end, minutes, only_recorded=only_recorded)
-    accuracy = accuracy_report(db, camera, start, end) if kind in ("flows", "accuracy") else None
+    # beside the flows, the audits of the period the flows show (widened to whole intervals), not only of the one asked
+    accuracy = None
+    if kind == "flows":
+        accuracy = accuracy_report(db, camera, flows.params["start"], flows.params["end"])
+    elif kind == "accuracy":
+        accuracy = accuracy_report(db, camera, start, end)
     table = {
         "summary": lambda: summary_table(flows_report(db, camera, start, end, minutes)),
         "flows": lambda: flows,

@@ -149,6 +149,15 @@ def test_flows_html_shows_each_cameras_audited_accuracy_or_that_none_was(db: Dat
     assert "Audited windows (1)" in report and "counted twice" in report and "hand.csv" in report
 
 
+def test_the_flows_html_audits_the_period_it_shows_widened_to_whole_intervals(db: Database, tmp_path: Path) -> None:
+    """Asked 07:05-07:20, the flows show 07:00-07:30: the audit of 07:00-07:15 is beside them, as its flows are."""
+    _manual(db, ("main_road", "southbound", "car", 0, 15, 3))
+    html = write_html(db, tmp_path / "flows.html", "flows", "c010", at(5), at(20), 15).read_text()
+    assert "widened to whole 15-min intervals" in html
+    assert "No manual counts audited" not in html
+    assert "-33.3" in html  # 2 cars counted 07:00-07:15 (07:02, 07:05) against 3
+
+
 def test_a_window_holds_its_start_and_not_its_end(db: Database) -> None:
     _manual(db, ("main_road", "southbound", "all", 5, 10, 1), ("main_road", "southbound", "all", 10, 20, 2))
     rows = db.run(audited_windows, "c010")
