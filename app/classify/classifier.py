@@ -197,6 +197,7 @@ class TypeClassifier:
         threads: int | None = 1,
         head: LinearHead | None = None,
         margin: float = 0.0,
+        trained_tracks: frozenset[tuple[int, int]] = frozenset(),
     ) -> None:
         if (head is None) != isinstance(model, TypeNet):
             raise ValueError("a TypeNet takes no head; detector features need one")
@@ -206,6 +207,8 @@ class TypeClassifier:
         self.threads = threads
         self.head = head
         self.margin = float(margin)
+        self.trained_tracks = trained_tracks
+        """``(video_id, track_id)`` of the labelled tracks it learnt from (its checkpoint's ``trained_tracks``)."""
 
     @classmethod
     def load(cls, path: Path) -> TypeClassifier:
@@ -215,7 +218,18 @@ class TypeClassifier:
     @classmethod
     def from_checkpoint(cls, checkpoint: TypeClassifierCheckpoint, path: Path | str = "<checkpoint>") -> TypeClassifier:
         model = build_type_model(checkpoint, path)
-        return cls(model, checkpoint.classes, checkpoint.input_size, head=checkpoint.head, margin=checkpoint.margin)
+        trained = frozenset(
+            (int(video), int(track))
+            for video, _, track in (key.partition(":") for key in checkpoint.metadata.get("trained_tracks", ()))
+        )
+        return cls(
+            model,
+            checkpoint.classes,
+            checkpoint.input_size,
+            head=checkpoint.head,
+            margin=checkpoint.margin,
+            trained_tracks=trained,
+        )
 
     def crop_probabilities(
         self, crops: np.ndarray, size: np.ndarray | None = None, calls: np.ndarray | None = None, batch: int = 256

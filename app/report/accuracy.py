@@ -15,14 +15,16 @@ is the tool's count over the same interval, line, direction and class, from the 
 applied through their track); ``error = counted - manual`` in vehicles, ``error_pct = 100 * error / manual``;
 ``ratio = counted / manual`` with ``[ratio_low, ratio_high]`` its exact 95 % Poisson interval
 (:func:`ratio_interval`); ``reviewed`` how many of the counted crossings (or movements) a person has reviewed;
-``video_min`` the minutes of processed video in the interval (0: nothing was recorded, so ``counted`` says
-nothing); ``source`` where the manual count came from (file name or ``tally``).
+``video_min`` the minutes of processed video in the interval (0: nothing was recorded, so ``counted`` and the
+figures after it are empty); ``source`` where the manual count came from (file name or ``tally``).
 
 Totals (one row per camera, line and direction or movement, and class, over its windows that hold some processed
-video; ``params["unrecorded_windows"]`` says how many hold none) have the same figures after ``windows``,
-``first_start`` and ``last_end``. Confusion (one row per camera, class the tool counted and what
-the person saw: a class, ``not a vehicle`` or ``counted twice``): ``crossings`` and ``share`` of the reviewed
-crossings of that counted class.
+video; ``params["unrecorded_windows"]`` says how many hold none, ``params["partial_windows"]`` how many only
+part of their interval) have the same figures after ``windows``, ``first_start`` and ``last_end``. Confusion (one
+row per camera, class the tool counted and what the person saw: a class, ``not a vehicle`` or ``counted twice``):
+``crossings`` and ``share`` of the reviewed crossings of that counted class. A reviewed track whose class came from
+a classifier that learnt from its label (``classify apply``) is left out of it, counted per camera in
+``params["learnt_reviews"]``: its class repeats what the person said.
 """
 
 from __future__ import annotations
@@ -101,7 +103,10 @@ def ratio_interval(counted: int, manual: int, level: float = CONFIDENCE) -> tupl
 
 
 def _figures(manual: int, counted: int, reviewed: int, video_min: float) -> tuple[Any, ...]:
-    """The values of the :data:`_FIGURES` columns."""
+    """The values of the :data:`_FIGURES` columns; without any video (``video_min`` 0) the tool counted nothing
+    there, so the comparison's cells are empty rather than a miss of every vehicle."""
+    if video_min <= 0:
+        return (manual, None, None, None, None, None, None, reviewed, 0.0)
     error = counted - manual
     error_pct = round(100.0 * error / manual, 1) if manual else None
     ratio = round(counted / manual, 3) if manual else None
@@ -185,6 +190,11 @@ def accuracy_tables(
         groups[_what(w)].append((w, video_min))
     totals = []
     params["unrecorded_windows"] = sum(v == 0 for members in groups.values() for _, v in members)
+    params["partial_windows"] = sum(
+        0 < v < (w["end_ts"] - w["start_ts"]).total_seconds() / 60 - 0.01
+        for members in groups.values()
+        for w, v in members
+    )
     for key in sorted(groups, key=_what_order):
         members = [(w, v) for w, v in groups[key] if v > 0]  # a window without video says nothing of the count
         if not members:
@@ -202,8 +212,13 @@ def accuracy_tables(
             )
         )
     seen: dict[tuple[str, str, str], int] = defaultdict(int)
+    learnt: dict[str, int] = defaultdict(int)
     for row in confusion:
-        seen[(row["camera_id"], row["counted_class"], _reviewed_as(row))] += int(row["crossings"])
+        if row.get("learnt"):  # its class came from a classifier taught by this very review: no test of it
+            learnt[row["camera_id"]] += int(row["crossings"])
+        else:
+            seen[(row["camera_id"], row["counted_class"], _reviewed_as(row))] += int(row["crossings"])
+    params["learnt_reviews"] = dict(sorted(learnt.items()))
     per_class: dict[tuple[str, str], int] = defaultdict(int)
     for (camera, counted, _), n in seen.items():
         per_class[(camera, counted)] += n
@@ -248,6 +263,23 @@ def accuracy_report(
     return accuracy_tables(windows, confusion, video_spans(videos), params, movements, lines)
 
 
+def partial_note(partial: int, windows: int) -> str:
+    """Why ``partial`` of ``windows`` audited windows count fewer vehicles than were there (every format says it)."""
+    return (
+        f"{partial} of {windows} windows are only partly covered by processed video (see video_min): the tool cannot "
+        "count what was not recorded, so their counted falls short of the manual count by what the rest held"
+    )
+
+
+def learnt_note(learnt: int) -> str:
+    """Why ``learnt`` reviewed crossings are not in the confusion (every format says it)."""
+    return (
+        f"{learnt} reviewed crossing{'s are' if learnt != 1 else ' is'} left out of the class confusion: the "
+        "classifier applied (`classify apply`) learnt from their labels, so their class would score it on its own "
+        "training labels (review other crossings, or see `classify eval`)"
+    )
+
+
 def format_accuracy(report: AccuracyReport) -> str:
     """The totals and the confusion as text, for the terminal."""
     rows = []
@@ -266,11 +298,6 @@ def format_accuracy(report: AccuracyReport) -> str:
         lines.append(f"{left} {right}  {row[-1]}")
     if not report.windows.rows:
         lines.append("no manual counts in this period (import some with `traffic-job audit import`)")
-    short = [
-        w
-        for w in report.windows.records()
-        if 0 < w["video_min"] < (w["interval_end"] - w["interval_start"]).total_seconds() / 60 - 0.01
-    ]
     lost = report.totals.params.get("lost_lines", [])
     if lost:
         lines.append(
@@ -283,11 +310,12 @@ def format_accuracy(report: AccuracyReport) -> str:
             f"note: {unrecorded} of {len(report.windows)} windows hold no processed video and are left out of the "
             "totals (they are in the windows table, with video_min 0)"
         )
-    if short:
-        lines.append(
-            f"note: {len(short)} of {len(report.windows)} windows are only partly covered by processed video "
-            "(see video_min): the tool cannot count what was not recorded"
-        )
+    partial = report.totals.params.get("partial_windows", 0)
+    if partial:
+        lines.append(f"note: {partial_note(partial, len(report.windows))}")
+    learnt = sum(report.totals.params.get("learnt_reviews", {}).values())
+    if learnt:
+        lines.append(f"note: {learnt_note(learnt)}")
     if report.confusion.rows:
         lines.append("reviewed crossings: counted as -> reviewed as")
         lines += [f"  {r['camera_id']}: {r['counted_class']} -> {r['reviewed_as']}: {r['crossings']} "

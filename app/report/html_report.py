@@ -32,7 +32,7 @@ import numpy as np
 
 from app import __version__
 from app.camera_file import zones_from_rows
-from app.report.accuracy import AccuracyReport, accuracy_report, without_empty_places
+from app.report.accuracy import AccuracyReport, accuracy_report, learnt_note, partial_note, without_empty_places
 from app.report.dwell import dwell_report
 from app.report.flows import flows_report, overlapping_videos, video_span
 from app.report.frames import camera_backdrop
@@ -206,6 +206,12 @@ def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool, still
                 f'<p class="meta">{unrecorded} audited windows of this camera hold no processed video and are left '
                 "out of these totals.</p>"
             )
+        partial = sum(
+            0 < w["video_min"] < (w["interval_end"] - w["interval_start"]).total_seconds() / 60 - 0.01
+            for w in windows.records()
+        )
+        if partial:
+            audits += f'<p class="meta">{html.escape(partial_note(partial, len(windows)))}.</p>'
         if detailed:
             per_window = without_empty_places(windows)
             audits += (
@@ -221,6 +227,9 @@ def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool, still
         gone = seen - still_counted
         out = f", {gone} of them no longer counted (counted twice, or of a vehicle judged none)" if gone else ""
         audits += f'<p class="meta">{seen} crossing{"" if seen == 1 else "s"} reviewed by a person{out}.</p>'
+    learnt = report.totals.params.get("learnt_reviews", {}).get(camera, 0)
+    if learnt:
+        audits += f'<p class="meta">{html.escape(learnt_note(learnt))}.</p>'
     return audits
 
 

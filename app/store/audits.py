@@ -33,6 +33,7 @@ from sqlalchemy.engine import Connection
 from app.store.results import bulk_insert, duckdb_connection
 from app.store.reviews import counted_crossings, current_reviews, track_verdicts
 from app.store.schema import (
+    classifier_training_tracks,
     crossing_reviews,
     line_crossings,
     manual_counts,
@@ -192,22 +193,26 @@ def review_confusion(
     Only reviews that still apply count (their track still spans the frames it spanned when reviewed, as the
     ``counted_crossings`` view requires). Rows ``{camera_id, counted_class, decision, seen_class, crossings}``:
     ``counted_class`` is the crossing's class as the tool stored it, ``decision`` one of confirm, reclass,
-    not_vehicle, duplicate, ``seen_class`` the review's class (None where the review has none). Sorted.
+    not_vehicle, duplicate, ``seen_class`` the review's class (None where the review has none), ``learnt`` whether
+    the classifier ``classify apply`` gave the track's class learnt from its label (``classifier_training_tracks``:
+    its counted class then repeats what the person said). Sorted.
     """
-    r, c = crossing_reviews.c, line_crossings.c
+    r, c, learnt = crossing_reviews.c, line_crossings.c, classifier_training_tracks.c
     joined = (
         line_crossings.join(tracks, sa.and_(tracks.c.video_id == c.video_id, tracks.c.track_id == c.track_id))
         .join(crossing_reviews, current_reviews())
         .join(videos, videos.c.video_id == c.video_id)
+        .outerjoin(classifier_training_tracks, sa.and_(learnt.video_id == c.video_id, learnt.track_id == c.track_id))
     )
     where = _period(c.ts, start, end)
     if camera is not None:
         where.append(videos.c.camera_id == sa.bindparam("camera", camera, type_=sa.String()))
-    key = (videos.c.camera_id, c["class"], r.decision, r["class"])
+    was_learnt = learnt.track_id.is_not(None)
+    key = (videos.c.camera_id, c["class"], r.decision, r["class"], was_learnt)
     statement = (
         sa.select(
             videos.c.camera_id, c["class"].label("counted_class"), r.decision, r["class"].label("seen_class"),
-            sa.func.count().label("crossings"),
+            was_learnt.label("learnt"), sa.func.count().label("crossings"),
         )
         .select_from(joined)
         .where(*where)

@@ -16,7 +16,8 @@ import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
 from app import TRACK_LABELS, TRAINABLE_LABELS
-from app.store.schema import line_crossings, track_labels, track_points, tracks, videos
+from app.store.schema import classifier_training_tracks, line_crossings, track_labels, track_points, tracks, videos
+from app.store.times import utc_now
 from app.values import VideoStatus
 
 LABEL_FILTERS: tuple[str, ...] = ("all", "unlabelled", "labelled")
@@ -215,6 +216,18 @@ def set_track_classes(connection: Connection, video_id: int, classes: dict[int, 
         ids = sorted(int(t) for t, c in classes.items() if c == name)
         connection.execute(
             tracks.update().where(tracks.c.video_id == video_id, tracks.c.track_id.in_(ids)).values({"class": name})
+        )
+
+
+def set_training_tracks(connection: Connection, video_id: int, track_ids: list[int]) -> None:
+    """Record which of a video's stored tracks the classifier just applied to it learnt from (their labels were its
+    training set), replacing what an earlier apply recorded for the video (``classifier_training_tracks``)."""
+    table = classifier_training_tracks
+    connection.execute(table.delete().where(table.c.video_id == video_id))
+    if track_ids:
+        now = utc_now()
+        connection.execute(
+            table.insert(), [{"video_id": video_id, "track_id": int(t), "applied_at": now} for t in sorted(track_ids)]
         )
 
 

@@ -213,6 +213,15 @@ crossing_reviews = sa.Table(
 )
 """A person's decisions on counted crossings (``traffic-job ui``); kept across reruns, see migration 0007."""
 
+classifier_training_tracks = sa.Table(
+    "classifier_training_tracks",
+    metadata,
+    sa.Column("video_id", sa.BigInteger(), primary_key=True, autoincrement=False),
+    sa.Column("track_id", sa.BigInteger(), primary_key=True, autoincrement=False),
+    sa.Column("applied_at", sa.DateTime(), nullable=False),
+)
+"""The stored tracks whose labels the classifier ``classify apply`` last applied to their video learnt from (0014)."""
+
 manual_counts = sa.Table(
     "manual_counts",
     metadata,
@@ -243,7 +252,15 @@ manual_movement_counts = sa.Table(
 )
 """Turning-movement counts made by a person, to audit the tool's movements against (migration 0011)."""
 
-PER_VIDEO_TABLES: tuple[sa.Table, ...] = (tracks, track_points, line_crossings, zone_visits, movements, track_speeds)
+PER_VIDEO_TABLES: tuple[sa.Table, ...] = (
+    tracks,
+    track_points,
+    line_crossings,
+    zone_visits,
+    movements,
+    track_speeds,
+    classifier_training_tracks,
+)
 """Tables whose rows belong to one video and are replaced together."""
 
 EVENT_TABLES: dict[str, sa.Table] = {t.name: t for t in (line_crossings, zone_visits, movements, track_speeds)}

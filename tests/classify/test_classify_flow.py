@@ -94,3 +94,43 @@ def test_train_with_too_few_labels_is_a_one_line_error(classify_scene, tmp_path)
     result = _cli("classify", "train", "--db", empty, "--out", tmp_path / "t.pt")
     assert result.exit_code == 2
     assert result.output.count("\n") == 1 and "need at least two labels" in result.output
+
+
+def test_reviews_of_tracks_the_applied_classifier_learnt_from_leave_the_confusion(trained, scene_copy, tmp_path):
+    """A review's class is its track's label; once a classifier trained on it re-classes the track, the counted
+    class repeats the review, so the confusion would score the classifier on its own training labels."""
+    from datetime import datetime
+
+    from app.classify.checkpoint import read_type_checkpoint
+    from app.store import Database
+    from app.store.reviews import set_review
+
+    database = scene_copy.database
+    metadata = read_type_checkpoint(trained.model).metadata
+    learnt = {tuple(map(int, key.split(":"))) for key in metadata["trained_tracks"]}
+    held_out = {tuple(map(int, key.split(":"))) for key in metadata["held_out_tracks"]}
+    crossings = _query(
+        database,
+        "SELECT c.video_id, c.track_id, c.line_id, c.frame, t.first_frame, t.last_frame FROM line_crossings c "
+        "JOIN tracks t USING (video_id, track_id) ORDER BY c.track_id, c.line_id, c.frame",
+    )
+    first_learnt = next(c for c in crossings if (c[0], c[1]) in learnt)
+    first_other = next(c for c in crossings if (c[0], c[1]) in held_out or (c[0], c[1]) not in learnt)
+    result = _cli("classify", "apply", "--db", database, "--model", trained.model, "--zones", scene_copy.zones_dir)
+    assert result.exit_code == 0, result.output
+    stored = set(_query(database, "SELECT video_id, track_id FROM classifier_training_tracks"))
+    assert stored == learnt & set(_query(database, "SELECT video_id, track_id FROM tracks")) and stored
+    db = Database(database)
+    for video_id, track_id, line_id, frame, first, last in (first_learnt, first_other):
+        db.run(set_review, (video_id, track_id, line_id, frame), (first, last), "confirm", None, "ana",
+               datetime(2026, 12, 24))  # fmt: skip
+    report = _cli("report", "accuracy", "--db", database, "--out", tmp_path / "a.csv", "--json")
+    assert report.exit_code == 0, report.output
+    payload = json.loads(report.stdout)
+    assert payload["params"]["learnt_reviews"] == {"synth": 1}
+    assert sum(r["crossings"] for r in payload["confusion"]) == 1  # the other track's review only
+    text = _cli("report", "accuracy", "--db", database, "--out", tmp_path / "b.csv")
+    assert "1 reviewed crossing is left out of the class confusion: the classifier applied" in text.output
+    html = tmp_path / "a.html"
+    assert _cli("report", "accuracy", "--db", database, "--out", html).exit_code == 0
+    assert "left out of the class confusion" in html.read_text()

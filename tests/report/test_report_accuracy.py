@@ -73,6 +73,15 @@ def test_windows_compare_manual_and_counted_per_line_direction_and_class(db: Dat
     assert (car_total["manual"], car_total["counted"], car_total["error"], car_total["video_min"]) == (7, 2, -5, 25.0)
     assert report.confusion.rows == ()
     assert "note: 1 of 6 windows are only partly covered by processed video" in format_accuracy(report)
+    assert report.windows.params["partial_windows"] == 1
+
+
+def test_every_format_says_which_windows_are_only_partly_recorded(db: Database, tmp_path: Path) -> None:
+    _manual(db, ("main_road", "southbound", "car", 110, 130, 4))  # the video ends at 09:00, 10 of 20 minutes in
+    html = write_html(db, tmp_path / "accuracy.html", "accuracy").read_text()
+    assert "1 of 1 windows are only partly covered by processed video (see video_min)" in html
+    flows = write_html(db, tmp_path / "flows.html", "flows").read_text()
+    assert "1 of 1 windows are only partly covered by processed video (see video_min)" in flows
 
 
 def test_a_window_without_video_is_left_out_of_the_totals(db: Database, tmp_path: Path) -> None:
@@ -83,8 +92,9 @@ def test_a_window_without_video_is_left_out_of_the_totals(db: Database, tmp_path
         ("main_road", "northbound", "car", 150, 165, 9),  # the only window of its total
     )
     report = accuracy_report(db)
-    assert [(w["direction"], w["video_min"]) for w in report.windows.records()] == [
-        ("southbound", 15.0), ("northbound", 0.0), ("southbound", 0.0),
+    figures = [(w["direction"], w["video_min"], w["counted"], w["error"], w["ratio"]) for w in report.windows.records()]
+    assert figures == [
+        ("southbound", 15.0, 2, 0, 1.0), ("northbound", 0.0, None, None, None), ("southbound", 0.0, None, None, None),
     ]  # fmt: skip
     totals = [(r["direction"], r["windows"], r["manual"], r["counted"], r["error"]) for r in report.totals.records()]
     assert totals == [("southbound", 1, 2, 2, 0)]  # not 42 manual against 2 counted

@@ -76,7 +76,7 @@ def test_movement_windows_compare_manual_and_counted(db: Database) -> None:
     assert rows[("north", "car_park", "car", at(0))]["counted"] == 0
     assert rows[("north", "car_park", "car", at(15))]["error"] == 0
     late = rows[("north", "south", "bus", at(125))]
-    assert (late["counted"], late["video_min"]) == (0, 0.0)
+    assert (late["counted"], late["error"], late["video_min"]) == (None, None, 0.0)  # nothing recorded to count
     totals = {(r["from_zone"], r["to_zone"], r["class"]): r for r in report.totals.records()}
     park = totals[("north", "car_park", "car")]
     assert (park["windows"], park["manual"], park["counted"], park["first_start"], park["last_end"]) == (
