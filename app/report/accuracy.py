@@ -159,28 +159,51 @@ def _window_order(w: Mapping[str, Any]) -> tuple[Any, ...]:
     return (*where, w["start_ts"], w["end_ts"], *rest)
 
 
+def _lost_places(
+    windows: Sequence[Mapping[str, Any]],
+    movement_windows: Sequence[Mapping[str, Any]],
+    places: Mapping[str, Mapping[Any, set[str]]],
+) -> dict[str, list[str]]:
+    """The audited lines, directions and zones that the cameras' stored zones no longer have."""
+    lines: set[str] = set()
+    directions: set[str] = set()
+    zone_ids: set[str] = set()
+    for w in windows:
+        camera = places.get(w["camera_id"])
+        if camera is None:
+            continue
+        if w["line_id"] not in camera:
+            lines.add(f"{w['camera_id']}:{w['line_id']}")
+        elif w["direction"] != audits.ALL and w["direction"] not in camera[w["line_id"]]:
+            directions.add(f"{w['camera_id']}:{w['line_id']}:{w['direction']}")
+    for w in movement_windows:
+        if w["camera_id"] not in places:
+            continue
+        polygons = places[w["camera_id"]][None]
+        zone_ids.update(f"{w['camera_id']}:{zone}" for zone in (w["from_zone"], w["to_zone"]) if zone not in polygons)
+    return {"lost_lines": sorted(lines), "lost_directions": sorted(directions), "lost_zones": sorted(zone_ids)}
+
+
 def accuracy_tables(
     windows: Sequence[Mapping[str, Any]],
     confusion: Sequence[Mapping[str, Any]],
     spans: Mapping[str, Sequence[Span]],
     params: dict[str, Any] | None = None,
     movement_windows: Sequence[Mapping[str, Any]] = (),
-    line_ids: Mapping[str, set[str]] | None = None,
+    places: Mapping[str, Mapping[Any, set[str]]] | None = None,
 ) -> AccuracyReport:
     """The report from query rows (pure: no database).
 
     windows: :func:`app.store.audits.audited_windows` rows. confusion: :func:`app.store.audits.review_confusion`
     rows. spans: :func:`app.report.flows.video_spans`. movement_windows:
-    :func:`app.store.audits.audited_movement_windows` rows. line_ids: each camera's count lines as last
-    processed (:func:`app.store.report_queries.count_line_ids`); ``params["lost_lines"]`` lists the audited
-    ``camera:line`` a camera with stored lines no longer has (renamed or removed: nothing is counted there).
+    :func:`app.store.audits.audited_movement_windows` rows. places: what each camera can count as last processed
+    (:func:`app.store.report_queries.camera_places`). Audited places a camera with stored zones no longer has
+    (renamed or removed: nothing is counted there) are listed in ``params``: ``lost_lines`` (``camera:line``),
+    ``lost_directions`` (``camera:line:direction`` of a line still there) and ``lost_zones`` (``camera:zone``, an
+    origin or destination of an audited movement).
     """
     params = dict(params or {}, confidence=CONFIDENCE)
-    known = line_ids or {}
-    params["lost_lines"] = sorted(
-        {f"{w['camera_id']}:{w['line_id']}" for w in windows if w["camera_id"] in known
-         and w["line_id"] not in known[w["camera_id"]]}
-    )  # fmt: skip
+    params.update(_lost_places(windows, movement_windows, places or {}))
     rows = []
     groups: dict[tuple[Any, ...], list[tuple[Mapping[str, Any], float]]] = defaultdict(list)
     for w in sorted((*windows, *movement_windows), key=_window_order):
@@ -250,17 +273,34 @@ def accuracy_report(
     """
     t0, t1 = report_period(start, end)
 
-    def query(connection: Connection) -> tuple[list, list, list, list, dict[str, set[str]]]:
+    def query(connection: Connection) -> tuple[list, list, list, list, dict[str, dict[str, set[str]]]]:
         return (
             audits.audited_windows(connection, camera, t0, t1),
             audits.review_confusion(connection, camera, t0, t1),
             report_queries.camera_videos(connection, camera),
             audits.audited_movement_windows(connection, camera, t0, t1),
-            report_queries.count_line_ids(connection),
+            report_queries.camera_places(connection),
         )
 
-    (windows, confusion, videos, movements, lines), params = read_report(db_path, camera, t0, t1, query)
-    return accuracy_tables(windows, confusion, video_spans(videos), params, movements, lines)
+    (windows, confusion, videos, movements, places), params = read_report(db_path, camera, t0, t1, query)
+    return accuracy_tables(windows, confusion, video_spans(videos), params, movements, places)
+
+
+def lost_notes(params: Mapping[str, Any], camera: str | None = None) -> list[str]:
+    """Notes on the audited lines, directions and zones a camera file no longer has (of ``camera``, or all)."""
+    notes = []
+    for key, what in (("lost_lines", "line(s)"), ("lost_directions", "direction(s)"), ("lost_zones", "zone(s)")):
+        lost = [
+            place if camera is None else place.partition(":")[2]
+            for place in params.get(key, [])
+            if camera is None or place.partition(":")[0] == camera
+        ]
+        if lost:
+            notes.append(
+                f"manual counts of {len(lost)} {what} the camera file no longer has ({', '.join(lost[:5])}): renamed "
+                "or removed, so the tool counts nothing there"
+            )
+    return notes
 
 
 def partial_note(partial: int, windows: int) -> str:
@@ -298,12 +338,8 @@ def format_accuracy(report: AccuracyReport) -> str:
         lines.append(f"{left} {right}  {row[-1]}")
     if not report.windows.rows:
         lines.append("no manual counts in this period (import some with `traffic-job audit import`)")
-    lost = report.totals.params.get("lost_lines", [])
-    if lost:
-        lines.append(
-            f"note: manual counts of {len(lost)} line(s) the camera file no longer has ({', '.join(lost[:5])}): "
-            "renamed or removed, so the tool counts nothing there"
-        )
+    for note in lost_notes(report.totals.params):
+        lines.append(f"note: {note}")
     unrecorded = report.totals.params.get("unrecorded_windows", 0)
     if unrecorded:
         lines.append(

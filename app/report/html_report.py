@@ -32,7 +32,14 @@ import numpy as np
 
 from app import __version__
 from app.camera_file import zones_from_rows
-from app.report.accuracy import AccuracyReport, accuracy_report, learnt_note, partial_note, without_empty_places
+from app.report.accuracy import (
+    AccuracyReport,
+    accuracy_report,
+    learnt_note,
+    lost_notes,
+    partial_note,
+    without_empty_places,
+)
 from app.report.dwell import dwell_report
 from app.report.flows import flows_report, overlapping_videos, video_span
 from app.report.frames import camera_backdrop
@@ -193,13 +200,8 @@ def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool, still
         )
     else:
         audits = html_table(without_empty_places(totals)) if totals.rows else ""
-        lost = [line.partition(":")[2] for line in report.totals.params.get("lost_lines", [])
-                if line.partition(":")[0] == camera]  # fmt: skip
-        if lost:
-            audits += (
-                '<p class="meta">Manual counts of lines this camera file no longer has '
-                f"({html.escape(', '.join(lost))}): renamed or removed, so the tool counts nothing there.</p>"
-            )
+        for note in lost_notes(report.totals.params, camera):
+            audits += f'<p class="meta">{html.escape(note[0].upper() + note[1:])}.</p>'
         unrecorded = sum(w["video_min"] == 0 for w in windows.records())
         if unrecorded:
             audits += (

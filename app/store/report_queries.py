@@ -152,13 +152,19 @@ def od_zones(connection: Connection, camera: str | None = None) -> Rows:
     return _fetch(connection, statement)
 
 
-def count_line_ids(connection: Connection) -> dict[str, set[str]]:
-    """The count lines of each camera with stored zones (its camera file as last processed): ``{camera: {line}}``."""
-    rows = connection.execute(sa.select(zones.c.camera_id, zones.c.zone_id).where(zones.c.kind == "line")).all()
-    lines: dict[str, set[str]] = {}
-    for camera_id, zone_id in rows:
-        lines.setdefault(camera_id, set()).add(zone_id)
-    return lines
+def camera_places(connection: Connection) -> dict[str, dict[str, set[str]]]:
+    """What each camera with stored zones can count (its camera file as last processed): ``{camera: {line_id:
+    {direction}}}`` for its count lines, and under the key ``None`` the ids of its polygons (the zones of
+    movements)."""
+    rows = connection.execute(sa.select(zones.c.camera_id, zones.c.zone_id, zones.c.kind, zones.c.directions)).all()
+    places: dict[str, dict[Any, set[str]]] = {}
+    for camera_id, zone_id, kind, directions in rows:
+        camera = places.setdefault(camera_id, {None: set()})
+        if kind == "line":
+            camera[zone_id] = set(directions or ())
+        else:
+            camera[None].add(zone_id)
+    return places
 
 
 def camera_zones(connection: Connection, camera: str) -> tuple[dict[str, Any] | None, Rows]:

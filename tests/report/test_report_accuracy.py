@@ -196,4 +196,15 @@ def test_manual_counts_of_a_line_the_camera_file_no_longer_has_are_pointed_out(d
     assert report.totals.params["lost_lines"] == ["c010:old_road"]
     assert "note: manual counts of 1 line(s) the camera file no longer has (c010:old_road)" in format_accuracy(report)
     html = write_html(db, tmp_path / "flows.html", "flows").read_text()
-    assert "Manual counts of lines this camera file no longer has (old_road)" in html
+    assert "Manual counts of 1 line(s) the camera file no longer has (old_road)" in html
+
+
+def test_manual_counts_of_a_direction_the_line_no_longer_has_are_pointed_out(db: Database, tmp_path: Path) -> None:
+    """The line's directions renamed (southbound to down): its manual counts would read as 100 % missed."""
+    _manual(db, ("main_road", "down", "car", 0, 15, 2), ("main_road", "all", "all", 0, 15, 3))
+    report = accuracy_report(db)
+    assert report.totals.params["lost_directions"] == ["c010:main_road:down"] and not report.totals.params["lost_lines"]
+    text = format_accuracy(report)
+    assert "note: manual counts of 1 direction(s) the camera file no longer has (c010:main_road:down)" in text
+    html = write_html(db, tmp_path / "flows.html", "flows").read_text()
+    assert "Manual counts of 1 direction(s) the camera file no longer has (main_road:down)" in html

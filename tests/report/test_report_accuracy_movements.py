@@ -126,3 +126,11 @@ def test_csv_json_and_html_hold_the_movements(db: Database, tmp_path: Path) -> N
     c010 = html.split('id="camera-c010"')[1].split('id="camera-c020"')[0]
     box = c010.split("<h3>Audited accuracy</h3>")[1]
     assert "<th>from_zone</th>" in box and "<td>north</td>" in box and "line_id" not in box
+
+
+def test_manual_counts_of_a_zone_the_camera_file_no_longer_has_are_pointed_out(db: Database) -> None:
+    """An exit zone renamed (south to exit_zone): its movement counts would read as 100 % missed."""
+    _manual(db, ("north", "south", "car", 15, 30, 3), ("north", "exit_zone", "car", 15, 30, 2))
+    report = accuracy_report(db)
+    assert report.totals.params["lost_zones"] == ["c010:exit_zone"]
+    assert "note: manual counts of 1 zone(s) the camera file no longer has (c010:exit_zone)" in format_accuracy(report)
