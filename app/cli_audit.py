@@ -110,9 +110,13 @@ def audit_import(
     result = import_manual_counts(database, csv_file, camera, line, tz, names, ignore)
     what = ("turning-movement count" if result.movements else "manual count") + ("s" if result.rows != 1 else "")
     assert result.first_start is not None and result.last_end is not None  # a file without a row is refused
+    replaced = ""
+    if result.replaced:
+        replaced = f"; {result.replaced} of them replaced stored counts of the same windows"
+        replaced += f", {result.changed} with another count" if result.changed else ", all with the same count"
     click.echo(
         f"{csv_file}: {result.rows} {what} for camera {camera}, {_when(result.first_start)} to "
-        f"{_when(result.last_end)} -> {database}"
+        f"{_when(result.last_end)} -> {database}{replaced}"
     )
 
 

@@ -638,6 +638,10 @@ class ImportResult:
     last_end: datetime | None
     source: str
     movements: bool = False
+    replaced: int = 0
+    """Stored counts of the same camera, place, class and window that the file's rows replaced."""
+    changed: int = 0
+    """Of those, how many the file gave another count."""
 
 
 def import_manual_counts(
@@ -672,12 +676,16 @@ def import_manual_counts(
         source = Path(csv_path).name
         line_counts = [c for c in counts if isinstance(c, ManualCount)]
         movement_counts = [c for c in counts if isinstance(c, MovementCount)]
-        replace_manual_counts(connection, line_counts, source, utc_now())
-        replace_movement_counts(connection, movement_counts, source, utc_now())
+        stored = (
+            replace_manual_counts(connection, line_counts, source, utc_now()),
+            replace_movement_counts(connection, movement_counts, source, utc_now()),
+        )
     return ImportResult(
         len(counts),
         min((c.start_ts for c in counts), default=None),
         max((c.end_ts for c in counts), default=None),
         source,
         bool(movement_counts),
+        sum(s.replaced for s in stored),
+        sum(s.changed for s in stored),
     )

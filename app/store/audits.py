@@ -101,22 +101,31 @@ def save_tally(
         ManualCount(camera, line_id, direction, cls, start, end, int(vehicles))
         for (direction, cls), vehicles in sorted(counts.items())
     ]
-    return replace_manual_counts(connection, rows, TALLY_SOURCE, imported_at)
+    return replace_manual_counts(connection, rows, TALLY_SOURCE, imported_at).rows
+
+
+@dataclass(frozen=True)
+class Replaced:
+    """What a store of count rows did: ``rows`` stored, ``replaced`` of them took the place of a stored row of the
+    same key, ``changed`` of those with another count."""
+
+    rows: int
+    replaced: int = 0
+    changed: int = 0
 
 
 def replace_manual_counts(
     connection: Connection, counts: Sequence[ManualCount], source: str, imported_at: datetime
-) -> int:
-    """Store ``counts``, each replacing any stored row with the same camera, line, direction, class and window;
-    returns how many were stored."""
+) -> Replaced:
+    """Store ``counts``, each replacing any stored row with the same camera, line, direction, class and window."""
     return _replace(connection, manual_counts, counts, source, imported_at)
 
 
 def replace_movement_counts(
     connection: Connection, counts: Sequence[MovementCount], source: str, imported_at: datetime
-) -> int:
+) -> Replaced:
     """Store ``counts`` (``manual_movement_counts``), each replacing any stored row with the same camera, movement,
-    class and window; returns how many were stored."""
+    class and window."""
     return _replace(connection, manual_movement_counts, counts, source, imported_at)
 
 
@@ -126,7 +135,7 @@ def _replace(
     counts: Sequence[ManualCount] | Sequence[MovementCount],
     source: str,
     imported_at: datetime,
-) -> int:
+) -> Replaced:
     """Store count rows in ``table``, whose columns are the rows' fields (``cls`` as ``class``), ``source`` and
     ``imported_at``, each replacing the stored row of the same key (every field but ``count``).
 
@@ -134,17 +143,23 @@ def _replace(
     2.5 minutes for 100,000 rows."""
     rows = [{("class" if k == "cls" else k): v for k, v in asdict(r).items()} for r in counts]
     if not rows:
-        return 0
+        return Replaced(0)
     new = pa.Table.from_pylist([dict(row, source=source, imported_at=imported_at) for row in rows])
     keys = [name for name in rows[0] if name != "count"]
     raw = duckdb_connection(connection)
     view = f"_traffic_job_new_{table.name}"
     raw.register(view, new)
-    given = sa.table(view, *(sa.column(name) for name in keys))
-    connection.execute(table.delete().where(sa.exists().where(*(table.c[k] == given.c[k] for k in keys))))
+    given = sa.table(view, *(sa.column(name) for name in (*keys, "count")))
+    same_key = sa.and_(*(table.c[k] == given.c[k] for k in keys))
+    replaced, changed = connection.execute(
+        sa.select(sa.func.count(), sa.func.count().filter(table.c["count"] != given.c["count"])).select_from(
+            table.join(given, same_key)
+        )
+    ).one()
+    connection.execute(table.delete().where(sa.exists().where(same_key)))
     raw.unregister(view)
     bulk_insert(connection, table, new)
-    return len(rows)
+    return Replaced(len(rows), int(replaced), int(changed))
 
 
 def _period(column: sa.ColumnElement, start: datetime | None, end: datetime | None) -> list[sa.ColumnElement[bool]]:

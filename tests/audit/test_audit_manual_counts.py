@@ -139,8 +139,10 @@ def test_import_stores_the_rows_and_a_reimport_replaces_them(audit_db: Database,
     result = import_manual_counts(audit_db.path, path, "c010")
     assert (result.rows, result.first_start, result.last_end) == (4, T0, T2)
     assert {ManualCount(*row[:7]) for row in _stored(audit_db)} == EXPECTED
+    assert (result.replaced, result.changed) == (0, 0)
     fixed = _write(tmp_path, CANONICAL.replace("southbound,bus,1", "southbound,bus,3"), "fixed.csv")
-    import_manual_counts(audit_db.path, fixed, "c010")
+    again = import_manual_counts(audit_db.path, fixed, "c010")
+    assert (again.rows, again.replaced, again.changed) == (4, 4, 1)
     stored = _stored(audit_db)
     assert len(stored) == 4
     assert [(r[3], r[6], r[7]) for r in stored if r[4] == T0] == [("bus", 3, "fixed.csv"), ("car", 2, "fixed.csv")]

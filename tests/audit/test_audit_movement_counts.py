@@ -132,7 +132,13 @@ def test_board_names_through_the_command_line(audit_db: Database, tmp_path: Path
     code, out = _run("audit", "import", path, "--db", audit_db.path, "--camera", "c010",
                      "--movement", "NBT=north->south", "--movement", "nbr = north->car_park")  # fmt: skip
     assert code == 0 and "4 turning-movement counts for camera c010, 2024-05-06 07:00 to 2024-05-06 07:30" in out
+    assert "replaced" not in out
     assert {MovementCount(*row[:7]) for row in _stored(audit_db)} == EXPECTED
+    code, out = _run("audit", "import", path, "--db", audit_db.path, "--camera", "c010",
+                     "--movement", "NBT=north->south", "--movement", "nbr = north->car_park")  # fmt: skip
+    assert code == 0 and out.rstrip().endswith(
+        "; 4 of them replaced stored counts of the same windows, all with the same count"
+    ), out
     code, out = _run("audit", "import", path, "--db", audit_db.path, "--camera", "c010", "--movement", "NBT")
     assert code == 2 and out == "error: --movement: 'NBT' is not NAME=FROM->TO (e.g. NBL=south->west)\n"
 
