@@ -454,6 +454,8 @@ def analyze(
 
 
 _REPORT_FORMATS = {".csv": "csv", ".html": "html", ".png": "png"}
+_REPORT_OPTIONS_USED_BY = {"interval": ("flows", "summary"), "per": ("flows",), "only_recorded": ("flows",)}
+"""The reports each option that not every report uses applies to: given to another, it is refused, not ignored."""
 
 
 @main.command()
@@ -510,6 +512,12 @@ def report(
     from app.report.html_report import WIDENED, widened
     from app.report.source import report_period
 
+    context = click.get_current_context()
+    for name, kinds in _REPORT_OPTIONS_USED_BY.items():
+        if kind not in kinds and context.get_parameter_source(name) == click.core.ParameterSource.COMMANDLINE:
+            option = "--" + name.replace("_", "-")
+            only = f"the {' and '.join(kinds)} report{'s do' if len(kinds) > 1 else ' does'}"
+            raise ConfigError(f"{option}: report {kind} does not use it (only {only})")
     if kind == "accuracy":
         return report_accuracy(database, camera, start, end, out, fmt, as_json, create_dirs)
     if as_json:

@@ -126,3 +126,13 @@ def test_a_folder_given_as_the_database_is_named_as_a_folder(tmp_path: Path) -> 
             code == 2
             and out.strip() == f"error: {tmp_path}: is a folder; give the database file (traffic.duckdb, say) in it"
         ), (args, out)
+
+
+def test_a_report_option_the_report_does_not_use_is_refused_not_ignored(tmp_path: Path) -> None:
+    for kind, option, only in (
+        ("accuracy", ("--interval", "1h"), "only the flows and summary reports do"),
+        ("movements", ("--per", "interval"), "only the flows report does"),
+        ("summary", ("--only-recorded",), "only the flows report does"),
+    ):
+        code, out = _run("report", kind, *option, "--db", tmp_path / "t.duckdb", "--out", tmp_path / "r.csv")
+        assert code == 2 and out == f"error: {option[0]}: report {kind} does not use it ({only})\n", out
