@@ -437,6 +437,8 @@ def _day(path: Path, row: int, column: str, text: str) -> date:
 
 
 def _count(path: Path, row: int, column: str, text: str) -> int:
+    if not text:
+        raise _fail(path, row, column, "empty (write 0 for none)")
     text = re.sub(r"^(\d+)[.,]0+$", r"\1", text)  # 13.0: a spreadsheet's whole number
     if not (text.isascii() and text.isdigit()):
         raise _fail(path, row, column, f"{text!r} is not a count (a whole number >= 0; write 0 for none)")

@@ -159,6 +159,24 @@ def _window_order(w: Mapping[str, Any]) -> tuple[Any, ...]:
     return (*where, w["start_ts"], w["end_ts"], *rest)
 
 
+def _uncounted_classes(groups: Mapping[tuple[Any, ...], Sequence[tuple[Mapping[str, Any], float]]]) -> dict[str, dict]:
+    """Per camera, the classes its manual counts hold vehicles of while the tool counted none of them in the same
+    recorded windows: ``{camera: {class: manual vehicles}}`` (a detector without a van class, say)."""
+    manual: dict[tuple[str, str], int] = defaultdict(int)
+    counted: dict[tuple[str, str], int] = defaultdict(int)
+    for what, members in groups.items():
+        camera, cls = what[0], what[-1]
+        for w, video_min in members:
+            if cls != audits.ALL and video_min > 0:
+                manual[(camera, cls)] += int(w["manual"])
+                counted[(camera, cls)] += int(w["counted"])
+    uncounted: dict[str, dict] = defaultdict(dict)
+    for (camera, cls), n in sorted(manual.items()):
+        if n > 0 and counted[(camera, cls)] == 0:
+            uncounted[camera][cls] = n
+    return dict(uncounted)
+
+
 def _lost_places(
     windows: Sequence[Mapping[str, Any]],
     movement_windows: Sequence[Mapping[str, Any]],
@@ -212,6 +230,7 @@ def accuracy_tables(
         rows.append((*_what(w), w["start_ts"], w["end_ts"], *figures, w["source"]))
         groups[_what(w)].append((w, video_min))
     totals = []
+    params["uncounted_classes"] = _uncounted_classes(groups)
     params["unrecorded_windows"] = sum(v == 0 for members in groups.values() for _, v in members)
     params["partial_windows"] = sum(
         0 < v < (w["end_ts"] - w["start_ts"]).total_seconds() / 60 - 0.01
@@ -303,6 +322,23 @@ def lost_notes(params: Mapping[str, Any], camera: str | None = None) -> list[str
     return notes
 
 
+def uncounted_notes(params: Mapping[str, Any], camera: str | None = None) -> list[str]:
+    """Notes on the classes the manual counts hold that the tool never counted (of ``camera``, or all)."""
+    notes = []
+    for cam, classes in params.get("uncounted_classes", {}).items():
+        if camera is not None and cam != camera:
+            continue
+        listed = ", ".join(f"{n} {cls}" for cls, n in classes.items())
+        hint = (
+            ": COCO weights have no van class; `--van-from truck`, or a classifier trained on a few reviewed vans, "
+            "gives one (docs/classifier.md)"
+            if "van" in classes
+            else ": the detector may not know the class, or the camera file's classes filter leave it out"
+        )
+        notes.append(f"camera {cam}: the manual counts hold {listed}, and the tool counted none of them{hint}")
+    return notes
+
+
 def partial_note(partial: int, windows: int) -> str:
     """Why ``partial`` of ``windows`` audited windows count fewer vehicles than were there (every format says it)."""
     return (
@@ -349,6 +385,7 @@ def format_accuracy(report: AccuracyReport) -> str:
     partial = report.totals.params.get("partial_windows", 0)
     if partial:
         lines.append(f"note: {partial_note(partial, len(report.windows))}")
+    lines += [f"note: {note}" for note in uncounted_notes(report.totals.params)]
     learnt = sum(report.totals.params.get("learnt_reviews", {}).values())
     if learnt:
         lines.append(f"note: {learnt_note(learnt)}")

@@ -38,6 +38,7 @@ from app.report.accuracy import (
     learnt_note,
     lost_notes,
     partial_note,
+    uncounted_notes,
     without_empty_places,
 )
 from app.report.dwell import dwell_report
@@ -200,7 +201,7 @@ def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool, still
         )
     else:
         audits = html_table(without_empty_places(totals)) if totals.rows else ""
-        for note in lost_notes(report.totals.params, camera):
+        for note in [*lost_notes(report.totals.params, camera), *uncounted_notes(report.totals.params, camera)]:
             audits += f'<p class="meta">{html.escape(note[0].upper() + note[1:])}.</p>'
         unrecorded = sum(w["video_min"] == 0 for w in windows.records())
         if unrecorded:

@@ -208,3 +208,22 @@ def test_manual_counts_of_a_direction_the_line_no_longer_has_are_pointed_out(db:
     assert "note: manual counts of 1 direction(s) the camera file no longer has (c010:main_road:down)" in text
     html = write_html(db, tmp_path / "flows.html", "flows").read_text()
     assert "Manual counts of 1 direction(s) the camera file no longer has (main_road:down)" in html
+
+
+def test_a_class_the_tool_never_counted_where_the_manual_counts_have_some_is_explained(
+    db: Database, tmp_path: Path
+) -> None:
+    """Manual vans against no van counted at all read as a 100 % miss of the counter: the note says why."""
+    _manual(
+        db,
+        ("main_road", "southbound", "van", 0, 15, 3),  # the tool's only van is at 07:50
+        ("main_road", "southbound", "car", 0, 15, 2),
+        ("main_road", "southbound", "truck", 0, 15, 0),  # none counted, none there: nothing to explain
+    )
+    report = accuracy_report(db)
+    assert report.totals.params["uncounted_classes"] == {"c010": {"van": 3}}
+    assert "note: camera c010: the manual counts hold 3 van, and the tool counted none of them: COCO weights" in (
+        format_accuracy(report)
+    )
+    html = write_html(db, tmp_path / "flows.html", "flows").read_text()
+    assert "Camera c010: the manual counts hold 3 van, and the tool counted none of them" in html
