@@ -25,6 +25,9 @@ _FILE = click.Path(exists=True, dir_okay=False, path_type=Path)
 _FOLDER = click.Path(exists=True, file_okay=False, path_type=Path)
 _PATH = click.Path(path_type=Path)
 _LOOPBACK = ("127.0.0.1", "localhost", "::1")
+FEW_LABELS = 5
+"""Labelled tracks of a class under which ``classify train`` says the classifier learnt from few (the learning
+curve of docs/classifier.md starts there)."""
 
 
 def _videos_option(command):
@@ -225,6 +228,15 @@ def classify_train(
         text += [f"held-out tracks ({len(result.held_out)}):", format_confusion(result.evaluation)]
     else:
         text += ["no track held out (--held-out 0, or too few labels per class), so no held-out score"]
+    few = {c: labels.count(c) for c in classes if labels.count(c) < FEW_LABELS}
+    if few:
+        click.echo(
+            f"note: few labelled tracks: {', '.join(f'{c} {n}' for c, n in few.items())}. On the shared real clips "
+            f"{FEW_LABELS} per class still put about 4 vehicles of other classes into a heavy class, 20 about 3 "
+            "(docs/classifier.md, learning curve); a held-out score of a few tracks says little. Review more "
+            "crossings of those classes in `traffic-job ui`",
+            err=True,
+        )
     emit(as_json, payload, "\n".join(text))
 
 
@@ -319,6 +331,15 @@ def classify_apply(
         lines.append(f"{r.video.path.name[:40]:<40} {r.status:<8} {r.changed:>7}  {after}{reason}")
     done = sum(r.status == VideoStatus.DONE for r in results)
     lines.append(f"{done} of {len(results)} video(s) re-classed")
+    learnt_from = {video for video, _ in classifier.trained_tracks}
+    taught = {r.video.camera_id for r in results if r.video.video_id in learnt_from}
+    untaught = sorted({r.video.camera_id for r in results if r.status == VideoStatus.DONE} - taught)
+    if classifier.trained_tracks and untaught:
+        click.echo(
+            f"note: the classifier learnt from no label of camera(s) {', '.join(untaught)}: its classes there are "
+            "untested; review a few crossings of each (`traffic-job ui`) and see `report accuracy`",
+            err=True,
+        )
     payload = [
         {"video_id": r.video.video_id, "path": str(r.video.path), "status": r.status, "before": r.classes_before}
         | {"after": r.classes_after, "changed": r.changed, "reason": r.error}

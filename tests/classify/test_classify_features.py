@@ -161,6 +161,11 @@ def test_train_from_a_handful_of_labels_with_features_then_apply(tiny_detector, 
     report = json.loads(result.stdout)
     assert report["kind"] == "detector-features" and report["tracks"] == {"car": 5, "van": 5}
     assert "note: left out, fewer than --min-tracks 3 labelled tracks: truck (1); the classifier keeps" in result.stderr
+    assert "few labelled tracks" not in result.stderr  # five of a class is where the learning curve starts
+    args = ["classify", "train", "--db", str(database), "--out", str(tmp_path / "t.pt"), "--features", str(weights)]
+    with_truck = CliRunner().invoke(main, [*args, "--held-out", "0", "--min-tracks", "1"])
+    assert with_truck.exit_code == 0, with_truck.output
+    assert "note: few labelled tracks: truck 1. On the shared real clips 5 per class still put" in with_truck.stderr
     own = CliRunner().invoke(main, ["classify", "eval", "--db", str(database), "--model", str(model)])
     assert own.exit_code == 2 and "held out none of this database's labelled tracks and learnt from 10" in own.output
     label_truth(scene)  # every track labelled again: the truth to score the handful against
@@ -177,6 +182,16 @@ def test_train_from_a_handful_of_labels_with_features_then_apply(tiny_detector, 
     connection.close()
     true_vans = {t for tracks in scene.truth.values() for t, name in tracks.items() if name == "van"}
     assert len(vans & true_vans) >= 0.8 * len(true_vans) and len(vans - true_vans) <= 2
+    assert "learnt from no label" not in result.stderr  # its labels are of this camera
+    elsewhere = read_type_checkpoint(model)
+    elsewhere.metadata["trained_tracks"] = ["1:1", "1:2"]  # as if learnt in another database
+    save_type_checkpoint(elsewhere, tmp_path / "elsewhere.pt")
+    result = CliRunner().invoke(main, ["classify", "apply", "--db", str(database), "--model",
+                                       str(tmp_path / "elsewhere.pt"), "--zones", str(scene.zones_dir)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "note: the classifier learnt from no label of camera(s) synth: its classes there are untested" in (
+        result.stderr
+    )
 
 
 def test_van_sized_bus_calls_become_vans_and_the_buses_stay_buses(tiny_detector, tmp_path):
