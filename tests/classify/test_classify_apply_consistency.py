@@ -26,6 +26,8 @@ def short_scene(tmp_path_factory) -> SceneDatabase:
 class AllVans:
     """A classifier sure that every track is a van; ``before_answer`` runs before each answer."""
 
+    trained_tracks: frozenset[tuple[int, int]] = frozenset()  # learnt from no label of these databases
+
     def __init__(self, before_answer=lambda call: None) -> None:
         self.calls: list[list[int]] = []
         self.before_answer = before_answer
