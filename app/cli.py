@@ -451,6 +451,22 @@ def analyze(
     skipped = sum(1 for r in results if r.error)
     lines.append(f"{len(results) - skipped} video(s) reanalysed" + (f", {skipped} skipped" if skipped else ""))
     _emit(as_json, payload, "\n".join(lines))
+    _note_reviews_of_lost_lines(database, camera)
+
+
+def _note_reviews_of_lost_lines(database: Path, camera: str | None) -> None:
+    """Say which reviews a camera file edit left on lines it no longer has: their crossings are gone."""
+    from app.store import reviews
+    from app.store.database import Database
+
+    for row in Database(database, read_only=True).run(reviews.reviews_of_lost_lines, camera):
+        twice = f", {row['duplicates']} of them 'counted twice', which no longer apply" if row["duplicates"] else ""
+        click.echo(
+            f"note: camera {row['camera_id']}: {row['reviews']} review(s) of crossings of line {row['line_id']!r}, "
+            f"which its camera file no longer has{twice}; verdicts on the vehicles still hold at their other lines. "
+            "Renamed? Review the crossings of the new line again in `traffic-job ui`",
+            err=True,
+        )
 
 
 _REPORT_FORMATS = {".csv": "csv", ".html": "html", ".png": "png"}

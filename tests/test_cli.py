@@ -88,6 +88,40 @@ def test_analyze_after_a_zone_change_recomputes_only_the_events(processed, tmp_p
     assert _run("analyze", "--db", db, "--zones", zones, "--quiet").exit_code == 0
 
 
+def test_analyze_names_reviews_left_on_a_line_the_camera_file_no_longer_has(processed, tmp_path):
+    """A line renamed: its crossings get the new id, so a 'counted twice' on the old one no longer applies."""
+    import duckdb
+
+    from app.store import Database
+    from app.store.reviews import set_review
+
+    files, zones, db, _ = processed
+    copy = tmp_path / "t.duckdb"
+    shutil.copy(db, copy)
+    with duckdb.connect(str(copy), read_only=True) as connection:
+        crossings = connection.sql(
+            "SELECT c.video_id, c.track_id, c.line_id, c.frame, t.first_frame, t.last_frame FROM line_crossings c "
+            "JOIN tracks t USING (video_id, track_id) WHERE c.line_id = 'count_line' ORDER BY c.frame LIMIT 2"
+        ).fetchall()
+    for (video_id, track_id, line_id, frame, first, last), decision in zip(crossings, ("duplicate", "confirm")):
+        Database(copy).run(set_review, (video_id, track_id, line_id, frame), (first, last), decision, None, "ana",
+                           datetime(2026, 12, 24))  # fmt: skip
+    renamed = tmp_path / "zones"
+    renamed.mkdir()
+    camera = yaml.safe_load((zones / "cam2.yaml").read_text())
+    for line in camera["lines"]:
+        line["id"] = "main_line" if line["id"] == "count_line" else line["id"]
+    (renamed / "cam2.yaml").write_text(yaml.safe_dump(camera))
+    same = _run("analyze", "--db", copy, "--zones", zones, "--quiet")
+    assert same.exit_code == 0 and "note:" not in same.stderr, same.output
+    result = _run("analyze", "--db", copy, "--zones", renamed, "--quiet")
+    assert result.exit_code == 0, result.output
+    assert (
+        "note: camera cam2: 2 review(s) of crossings of line 'count_line', which its camera file no longer has, 1 of "
+        "them 'counted twice', which no longer apply; verdicts on the vehicles still hold"
+    ) in result.stderr
+
+
 def test_flow_report_totals_equal_the_truth_on_perfect_detections(processed, tmp_path):
     files, _, db, _ = processed
     out = tmp_path / "flows.csv"

@@ -24,7 +24,7 @@ from sqlalchemy.engine import Connection
 
 from app import STORED_CLASS_NAMES, TRAINABLE_LABELS
 from app.store import labels as label_store
-from app.store.schema import crossing_reviews, line_crossings, track_labels, tracks, videos
+from app.store.schema import crossing_reviews, line_crossings, track_labels, tracks, videos, zones
 from app.values import VideoStatus
 
 DECISIONS: tuple[str, ...] = ("confirm", "reclass", "not_vehicle", "duplicate")
@@ -264,6 +264,41 @@ def _label_from_verdict(connection: Connection, track: tuple[int, int], verdict:
     cls = verdict["class"]
     label = cls if verdict["decision"] != "not_vehicle" and cls in TRAINABLE_LABELS else "other"
     label_store.set_label(connection, track[0], track[1], label, verdict["reviewed_by"], verdict["reviewed_at"])
+
+
+def reviews_of_lost_lines(connection: Connection, camera: str | None = None) -> list[dict[str, Any]]:
+    """Reviews of crossings on lines their camera's file no longer has (renamed or removed since), of tracks still
+    stored as reviewed: ``{camera_id, line_id, reviews, duplicates}`` by camera and line. Those crossings are gone,
+    so a ``duplicate`` there no longer applies; a verdict on the vehicle still holds at its other lines."""
+    r, v = crossing_reviews.c, videos.c
+    line_zone = sa.exists().where(
+        zones.c.camera_id == v.camera_id, zones.c.kind == "line", zones.c.zone_id == r.line_id
+    )
+    statement = (
+        sa.select(
+            v.camera_id,
+            r.line_id,
+            sa.func.count().label("reviews"),
+            sa.func.count().filter(r.decision == "duplicate").label("duplicates"),
+        )
+        .select_from(crossing_reviews)
+        .join(videos, v.video_id == r.video_id)
+        .join(
+            tracks,
+            sa.and_(
+                tracks.c.video_id == r.video_id,
+                tracks.c.track_id == r.track_id,
+                tracks.c.first_frame == r.first_frame,
+                tracks.c.last_frame == r.last_frame,
+            ),
+        )
+        .where(~line_zone, sa.exists().where(zones.c.camera_id == v.camera_id))
+        .group_by(v.camera_id, r.line_id)
+        .order_by(v.camera_id, r.line_id)
+    )
+    if camera is not None:
+        statement = statement.where(v.camera_id == sa.bindparam("camera", camera, type_=sa.String()))
+    return [dict(row) for row in connection.execute(statement).mappings()]
 
 
 def reviewed_share(
