@@ -118,6 +118,69 @@ def audit_import(
         f"{csv_file}: {result.rows} {what} for camera {camera}, {_when(result.first_start)} to "
         f"{_when(result.last_end)} -> {database}{replaced}"
     )
+    if result.overlapping:
+        click.echo(
+            f"note: {result.overlapping} stored count(s) of the same places and classes overlap the file's windows "
+            "without being them (another interval length?): both are kept, and `report accuracy` adds them up. "
+            f"`traffic-job audit list --db {database} --camera {camera}` shows where they came from, "
+            "`audit delete` removes a source",
+            err=True,
+        )
+
+
+@audit.command("list")
+@click.option("--db", "database", type=_PATH, default=Path("traffic.duckdb"), show_default=True)
+@click.option("--camera", help="Only this camera.")
+@click.option("--json", "as_json", is_flag=True)
+@reports_errors
+def audit_list(database: Path, camera: str | None, as_json: bool) -> None:
+    """The stored manual counts, per camera and source (a file's name, or tally): rows, vehicles, the windows'
+    span and when they were imported."""
+    from app.report.source import open_database
+    from app.store import audits, report_queries
+
+    db = open_database(database)
+    with db.transaction() as connection:
+        report_queries.check_camera(connection, camera)
+        rows = audits.manual_count_sources(connection, camera)
+    lines = [f"{'camera':<12} {'kind':<8} {'source':<24} {'rows':>6} {'vehicles':>8}  windows            imported"]
+    for r in rows:
+        lines.append(
+            f"{r['camera_id']:<12} {r['kind']:<8} {r['source'][:24]:<24} {r['rows']:>6} {r['vehicles']:>8}  "
+            f"{_when(r['first_start'])} to {_when(r['last_end'])}  {r['imported_at']:%Y-%m-%d %H:%M}"
+        )
+    if not rows:
+        lines.append("no manual counts (import some with `traffic-job audit import`)")
+    emit(as_json, [dict(r, first_start=str(r["first_start"]), last_end=str(r["last_end"]),
+                        imported_at=str(r["imported_at"])) for r in rows], "\n".join(lines))  # fmt: skip
+
+
+@audit.command("delete")
+@click.option("--db", "database", type=_PATH, default=Path("traffic.duckdb"), show_default=True)
+@click.option("--camera", required=True, help="The camera whose manual counts go.")
+@click.option("--source", help="Only those of this source (as `audit list` shows it: the file's name, or tally).")
+@click.option("--from", "start", help="Only windows starting at or after this time (ISO 8601, UTC).")
+@click.option("--to", "end", help="Only windows starting before this time (ISO 8601; a bare date includes it).")
+@reports_errors
+def audit_delete(database: Path, camera: str, source: str | None, start: str | None, end: str | None) -> None:
+    """Delete a camera's manual counts (line and turning-movement), of one source or all, in one transaction: an
+    import made with the wrong --timezone, or one that duplicates another at another interval length."""
+    from app.report.source import report_period
+    from app.store import audits, report_queries
+    from app.store.database import Database, require_database_file
+
+    t0, t1 = report_period(start, end)
+    require_database_file(database, "import manual counts into it first")
+    db = Database(database)
+    db.check_schema()
+    with db.transaction() as connection:
+        report_queries.check_camera(connection, camera)
+        known = {r["source"] for r in audits.manual_count_sources(connection, camera)}
+        if source is not None and source not in known:
+            listed = ", ".join(sorted(known)) or "none"
+            raise ConfigError(f"--source: camera {camera!r} has no manual counts from {source!r} (it has: {listed})")
+        deleted = audits.delete_manual_counts(connection, camera, source, t0, t1)
+    click.echo(f"deleted {deleted} manual count(s) of camera {camera}" + (f" from {source}" if source else ""))
 
 
 def _when(moment: datetime) -> str:

@@ -58,7 +58,14 @@ from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 from app import CLASS_NAMES, EXTRA_CLASS_NAMES
 from app.errors import ConfigError, InputFormatError
 from app.store import report_queries
-from app.store.audits import ALL, ManualCount, MovementCount, replace_manual_counts, replace_movement_counts
+from app.store.audits import (
+    ALL,
+    ManualCount,
+    MovementCount,
+    overlapping_manual_counts,
+    replace_manual_counts,
+    replace_movement_counts,
+)
 from app.store.database import Database, require_database_file
 from app.store.times import naive_utc, utc_now
 
@@ -644,6 +651,9 @@ class ImportResult:
     """Stored counts of the same camera, place, class and window that the file's rows replaced."""
     changed: int = 0
     """Of those, how many the file gave another count."""
+    overlapping: int = 0
+    """Stored counts of the same camera, place and class whose window overlaps one of the file's without being it
+    (an hourly count beside quarter-hours): kept, and added up with the file's in the accuracy totals."""
 
 
 def import_manual_counts(
@@ -678,6 +688,9 @@ def import_manual_counts(
         source = Path(csv_path).name
         line_counts = [c for c in counts if isinstance(c, ManualCount)]
         movement_counts = [c for c in counts if isinstance(c, MovementCount)]
+        overlapping = overlapping_manual_counts(connection, line_counts) + overlapping_manual_counts(
+            connection, movement_counts
+        )
         stored = (
             replace_manual_counts(connection, line_counts, source, utc_now()),
             replace_movement_counts(connection, movement_counts, source, utc_now()),
@@ -690,4 +703,5 @@ def import_manual_counts(
         bool(movement_counts),
         sum(s.replaced for s in stored),
         sum(s.changed for s in stored),
+        overlapping,
     )

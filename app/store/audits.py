@@ -331,3 +331,70 @@ def _audited(
         .order_by(*order)
     )  # fmt: skip
     return [dict(row) for row in connection.execute(statement).mappings().all()]
+
+
+def manual_count_sources(connection: Connection, camera: str | None = None) -> list[dict[str, Any]]:
+    """What the stored manual counts came from: ``{camera_id, kind, source, rows, vehicles, first_start, last_end,
+    imported_at}`` per camera, kind (``line`` or ``movement``) and source, newest import last."""
+    out = []
+    for kind, table in (("line", manual_counts), ("movement", manual_movement_counts)):
+        m = table.c
+        statement = sa.select(
+            m.camera_id, sa.literal(kind).label("kind"), m.source, sa.func.count().label("rows"),
+            sa.func.sum(m["count"]).label("vehicles"), sa.func.min(m.start_ts).label("first_start"),
+            sa.func.max(m.end_ts).label("last_end"), sa.func.max(m.imported_at).label("imported_at"),
+        ).group_by(m.camera_id, m.source)  # fmt: skip
+        if camera is not None:
+            statement = statement.where(m.camera_id == sa.bindparam("camera", camera, type_=sa.String()))
+        out += [dict(row) for row in connection.execute(statement).mappings()]
+    return sorted(out, key=lambda r: (r["camera_id"], r["imported_at"], r["kind"], r["source"]))
+
+
+def delete_manual_counts(
+    connection: Connection,
+    camera: str,
+    source: str | None = None,
+    start: datetime | None = None,
+    end: datetime | None = None,
+) -> int:
+    """Delete a camera's manual counts (line and movement), of one ``source`` or all, whose window starts in
+    [start, end); returns how many rows went."""
+    deleted = 0
+    for table in (manual_counts, manual_movement_counts):
+        m = table.c
+        where = [m.camera_id == sa.bindparam("camera", camera, type_=sa.String()), *_period(m.start_ts, start, end)]
+        if source is not None:
+            where.append(m.source == sa.bindparam("source", source, type_=sa.String()))
+        deleted += int(connection.execute(sa.select(sa.func.count()).select_from(table).where(*where)).scalar_one())
+        connection.execute(table.delete().where(*where))
+    return deleted
+
+
+def overlapping_manual_counts(connection: Connection, counts: Sequence[ManualCount] | Sequence[MovementCount]) -> int:
+    """How many stored manual counts of the same camera, place and class as one of ``counts`` cover part of its
+    window without being that very window (which an import replaces): an hourly count beside quarter-hours,
+    which the accuracy totals would then add twice."""
+    if not counts:
+        return 0
+    movement = isinstance(counts[0], MovementCount)
+    table = manual_movement_counts if movement else manual_counts
+    place = ("from_zone", "to_zone") if movement else ("line_id", "direction")
+    rows = [{("class" if k == "cls" else k): v for k, v in asdict(r).items()} for r in counts]
+    new = pa.Table.from_pylist(rows)
+    raw = duckdb_connection(connection)
+    view = f"_traffic_job_overlap_{table.name}"
+    raw.register(view, new)
+    try:
+        given = sa.table(view, *(sa.column(name) for name in ("camera_id", *place, "class", "start_ts", "end_ts")))
+        m = table.c
+        same_place = [m[k] == given.c[k] for k in ("camera_id", *place, "class")]
+        overlap = sa.and_(
+            *same_place,
+            m.start_ts < given.c.end_ts,
+            given.c.start_ts < m.end_ts,
+            sa.or_(m.start_ts != given.c.start_ts, m.end_ts != given.c.end_ts),
+        )
+        stored = sa.select(m.camera_id).where(sa.exists().where(overlap)).subquery()
+        return int(connection.execute(sa.select(sa.func.count()).select_from(stored)).scalar_one())
+    finally:
+        raw.unregister(view)

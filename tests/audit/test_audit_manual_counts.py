@@ -3,6 +3,7 @@ naming the row and the column, and stores nothing."""
 
 from __future__ import annotations
 
+import json
 from datetime import datetime, timedelta
 from pathlib import Path
 
@@ -295,3 +296,37 @@ def test_a_count_board_end_of_00_00_is_the_midnight_after(tmp_path: Path) -> Non
     assert read_manual_counts(iso, "c010", LINES)[0].end_ts == datetime(2024, 5, 7)
     semicolons = _write(tmp_path, "start;minutes;line;total\n2024-05-06T07:00;15,0;main_road;4\n", "semi.csv")
     assert read_manual_counts(semicolons, "c010", LINES)[0].end_ts == T1  # a decimal comma
+
+
+def test_counts_of_another_interval_length_over_stored_ones_are_noted_and_a_source_can_be_listed_and_deleted(
+    audit_db: Database, tmp_path: Path
+) -> None:
+    from click.testing import CliRunner
+
+    from app.cli import main
+
+    def run(*args: object):
+        return CliRunner().invoke(main, [str(a) for a in args])
+
+    quarters = _write(tmp_path, CANONICAL, "quarters.csv")
+    assert run("audit", "import", quarters, "--db", audit_db.path, "--camera", "c010").exit_code == 0
+    hourly = _write(tmp_path, "start,minutes,line,direction,car\n2024-05-06T07:00,60,main_road,southbound,9\n", "h.csv")
+    result = run("audit", "import", hourly, "--db", audit_db.path, "--camera", "c010")
+    assert result.exit_code == 0, result.output
+    assert "note: 2 stored count(s) of the same places and classes overlap the file's windows" in result.stderr
+    listed = run("audit", "list", "--db", audit_db.path, "--camera", "c010", "--json")
+    assert listed.exit_code == 0, listed.output
+    sources = [(r["source"], r["kind"], r["rows"], r["vehicles"]) for r in json.loads(listed.stdout)]
+    assert sources == [("quarters.csv", "line", 4, 3), ("h.csv", "line", 1, 9)]
+    refused = run("audit", "delete", "--db", audit_db.path, "--camera", "c010", "--source", "nosuch.csv")
+    assert refused.exit_code == 2 and "has no manual counts from 'nosuch.csv' (it has: h.csv, quarters.csv)" in (
+        refused.output
+    )
+    deleted = run("audit", "delete", "--db", audit_db.path, "--camera", "c010", "--source", "h.csv")
+    assert deleted.exit_code == 0 and "deleted 1 manual count(s) of camera c010 from h.csv" in deleted.output
+    assert {ManualCount(*row[:7]) for row in _stored(audit_db)} == EXPECTED
+    again = run("audit", "import", hourly, "--db", audit_db.path, "--camera", "c010", "--line", "main_road")
+    assert again.exit_code == 2  # the file has a line column: refused, nothing stored
+    late = run("audit", "delete", "--db", audit_db.path, "--camera", "c010", "--from", "2024-05-06T07:15")
+    assert late.exit_code == 0 and "deleted 2 manual count(s)" in late.output
+    assert {r[4] for r in _stored(audit_db)} == {T0}
