@@ -197,7 +197,8 @@ def classify_train(
     if len(classes) < 2:
         lower = ", or lower --min-tracks" if min_tracks > 1 else ""
         raise ConfigError(
-            f"--db: labelled tracks per label {counts}: need at least two labels with {min_tracks} tracks or more "
+            f"--db: labelled tracks per label {counts}: need at least two labels with {min_tracks} "
+            f"track{'s' if min_tracks != 1 else ''} or more "
             f"(label more in `traffic-job ui`{lower})"
         )
     left_out = [f"{c} ({counts[c]})" for c in TRAINABLE_LABELS if 0 < counts[c] < min_tracks]
