@@ -8,6 +8,7 @@ anything is written, a bad file name or sidecar makes only its video fail.
 from __future__ import annotations
 
 import errno
+import fnmatch
 import hashlib
 import os
 import socket
@@ -33,6 +34,10 @@ def discover_videos(
 ) -> list[Path]:
     """Video files named on the command line, and those matching ``patterns`` under named folders.
 
+    A file named on the command line must match one of ``patterns`` too (by its name, in any case): ``process
+    videos/*`` would otherwise take the det files and notes beside the videos, and a decoder that opens a text
+    file as a stream of frames stores it as a video, its made-up tracks counted with the camera's.
+
     Paths are kept as found (absolute, links not resolved), because a link's own name carries the camera and
     start time (``c010_20261212T060000.mp4 -> clip.mp4``). What matches a pattern but is no file to read (a
     dangling link, a link loop, a folder named ``x.mp4``), and a path that is not valid UTF-8 (the database stores
@@ -45,6 +50,13 @@ def discover_videos(
             for pattern in patterns:
                 found.extend(path.rglob(pattern) if recursive else path.glob(pattern))
         elif path.exists():
+            if path.is_file() and not any(
+                fnmatch.fnmatch(path.name.lower(), p.rsplit("/", 1)[-1].lower()) for p in patterns
+            ):
+                if on_skip is not None:
+                    on_skip(path, f"its name matches none of input.patterns ({', '.join(patterns)}); add its "
+                            "pattern there if it is a video")  # fmt: skip
+                continue
             found.append(path)
         elif path.is_symlink():
             found.append(path)  # named on the command line: reported below as dangling

@@ -99,3 +99,23 @@ def test_a_database_error_while_checking_for_overlaps_is_a_note_not_a_failed_run
         result.stderr
     )
     assert "1 done" in result.output
+
+
+def test_a_named_file_that_matches_no_video_pattern_is_skipped_not_stored(tmp_path):
+    """`process videos/*` names the det files beside the videos: a decoder that reads a text file as frames once
+    stored one as a video, its made-up vehicles counted with the camera's."""
+    videos, zones = tmp_path / "videos", tmp_path / "zones"
+    zones.mkdir()
+    files = render_scene(SceneSpec(duration_s=5, seed=3), videos, camera="cam2", start=START)
+    det = videos / f"{files.video.stem}.det.txt"
+    noisy_detections(files.gt, det, drop=0.0, jitter_px=0.0)
+    shutil.copy(files.zones, zones / "cam2.yaml")
+    upper = files.video.with_name(files.video.stem + "_b.AVI")
+    shutil.copy(files.video, upper)
+    shutil.copy(det, videos / f"{upper.stem}.det.txt")
+    named = [str(files.video), str(det), str(upper)]
+    args = ["process", *named, "--db", str(tmp_path / "t.duckdb"), "--zones", str(zones), "--quiet"]
+    result = CliRunner().invoke(main, [*args, "--detections", str(videos)])
+    assert result.exit_code == 0, result.output
+    assert f"{det} (its name matches none of input.patterns (*.mp4, *.avi, *.mkv, *.mov)" in result.stderr
+    assert "1 done" in result.output and upper.name in result.output  # the .AVI copy is a video (of stored content)
