@@ -155,6 +155,7 @@ def process(
             "frames": o.video.frames_decoded or 0,
             "wall_s": round(o.wall_s, 3),
             "error": o.error,
+            "note": o.note,
             "seconds": {stage: round(v, 4) for stage, v in o.seconds.items()},
         }
         for o in report.outcomes
@@ -166,8 +167,8 @@ def process(
         lines.append(
             f"{Path(r['video']).name[:48]:<48} {r['status']:<11} {counts[0]:>6} {counts[1]:>7} {r['wall_s']:>8.2f}"
         )
-        if r["error"]:
-            lines.append(f"    {r['error']}")
+        if r["error"] or r["note"]:
+            lines.append(f"    {r['error'] or r['note']}")
     summary = (
         f"run {report.run_id}: {report.count(VideoStatus.DONE)} done, {report.count(VideoStatus.REANALYSED)} "
         f"re-analysed (events from stored tracks), {report.count(VideoStatus.SKIPPED, VideoStatus.BUSY)} skipped, "

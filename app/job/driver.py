@@ -302,7 +302,8 @@ def outcome_line(outcome: VideoOutcome) -> str:
     if outcome.status == VideoStatus.DONE:
         resumed = ", from the shard a killed run left" if outcome.resumed else ""
         frames = outcome.video.frames_decoded or 0
-        return f"{path}: done, {frames} frames, {outcome.tracks} tracks, {seconds}{resumed}"
+        note = f"; {outcome.note}" if outcome.note else ""
+        return f"{path}: done, {frames} frames, {outcome.tracks} tracks, {seconds}{resumed}{note}"
     if outcome.status == VideoStatus.REANALYSED:
         return f"{path}: re-analysed (events from stored tracks), {outcome.crossings} crossings, {seconds}"
     if outcome.status == VideoStatus.SKIPPED:
@@ -647,7 +648,7 @@ class _BatchRun:
         found = read_shard(self.staging, video)
         if found is None:
             return self._fail_claimed(video, f"{video.path}: its result shard vanished from staging")
-        return self._ingest(claimed, *found)
+        return self._ingest(claimed, *found, note=result.note)
 
     def _store_camera(self, key: tuple, video: Video, size: tuple[int | None, int | None], zones: CameraZones) -> None:
         """Store the camera's row and zones for its videos of ``size`` (width, height), remembered under ``key``
@@ -665,9 +666,9 @@ class _BatchRun:
             )
 
     def _ingest(
-        self, claimed: _InFlight, shard: Shard, tables: dict[str, ShardTable], resumed: bool = False
+        self, claimed: _InFlight, shard: Shard, tables: dict[str, ShardTable], resumed: bool = False, note: str = ""
     ) -> VideoOutcome:
-        """Store a shard's rows in one transaction, then drop the shard."""
+        """Store a shard's rows in one transaction, then drop the shard; ``note``: the worker's on the video."""
         video = claimed[0].with_stream(shard.video)
         zones = self.zones_of[video.camera_id]
         location = shard_location(self.staging, video)
@@ -684,7 +685,7 @@ class _BatchRun:
             return self._fail_claimed(video, f"internal error: unusable result shard: {exc}")
         delete_shard(location, self.staging)
         tracks = tables["tracks"].num_rows if "tracks" in tables else 0
-        return VideoOutcome(video, VideoStatus.DONE, tracks=tracks, resumed=resumed, seconds=seconds)
+        return VideoOutcome(video, VideoStatus.DONE, tracks=tracks, resumed=resumed, seconds=seconds, note=note)
 
     def _fail_claimed(self, video: Video, error: str) -> VideoOutcome:
         with self.interrupts.shielded():

@@ -65,6 +65,8 @@ class VideoOutcome:
     wall_s: float = 0.0
     resumed: bool = False
     """Done from a result shard an earlier, killed run had finished in staging (not recomputed)."""
+    note: str = ""
+    """What a person should know of a done video (one whose file ended early and was kept, ``keep_partial``)."""
     seconds: dict[str, float] = field(default_factory=dict)
     """Wall seconds per stage of a done video: the analysis's (decode, detect, track, analytics, ...), the
     worker's ``tables`` (building its Arrow tables) and ``wall`` (the whole task), and ``database`` (storing

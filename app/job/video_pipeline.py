@@ -31,7 +31,7 @@ from app.job.lifecycle import VideoOutcome
 from app.store.arrow_tables import stored_times
 from app.values import Detections, Frame, TrackPoints, TrackSummary, Video, VideoStatus
 from app.video.prefetch import prefetched
-from app.video.reader import read_frames
+from app.video.reader import frame_count_tolerance, read_frames
 
 if TYPE_CHECKING:  # torch is imported only when a classifier is used; the tracker (scipy) only to track
     from app.classify.classifier import TypeClassifier
@@ -197,13 +197,26 @@ def analyse_video(
                 path, 0, points, summary, (video.width, video.height), config.classifier.min_confidence
             )
             summary = replace(summary, cls=cls)
+    note = ""
+    step = video.fps / config.video.sample_fps if config.video.sample_fps and video.fps > config.video.sample_fps else 1
+    if (
+        config.video.keep_partial
+        and video.frame_count - (last_index + 1) > frame_count_tolerance(video.frame_count) + step
+    ):
+        # The file ends early and is kept: it is a video of the frames it holds, for the reports' minutes of video
+        # and for `analyze`, not of the frame count its header claims.
+        note = (
+            f"the file ends at frame {last_index + 1} of the {video.frame_count} its header gives: kept as a "
+            f"{(last_index + 1) / video.fps:.1f} s video (video.keep_partial)"
+        )
+        video = replace(video, frame_count=last_index + 1)
     with clock("analytics"):
         # The video's end as its header gives it (frame_count / fps), so `analyze` can recompute the same events.
         video_end_s = video.duration_s if not config.video.keep_partial else min(video.duration_s, last_t)
         events = _events(points, summary, zones, config, video, video_end_s)
     sink(points, summary, events)
     seconds = _seconds(clock, tracker, detector_clock, detector_before)
-    return VideoOutcome(replace(video, frames_decoded=n_frames), VideoStatus.DONE, seconds=seconds)
+    return VideoOutcome(replace(video, frames_decoded=n_frames), VideoStatus.DONE, seconds=seconds, note=note)
 
 
 def _check_det_file_ends(detections: PrecomputedDetections, path: Path, last_index: int, fps: float) -> None:

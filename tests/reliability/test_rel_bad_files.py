@@ -19,6 +19,8 @@ from rel_support import (
     unprivileged,
 )
 
+from app.video.reader import probe
+
 EXPECTED_ERRORS = {
     "zero.avi": "empty file (0 bytes)",
     "truncated.avi": "decoding stopped at frame",
@@ -108,8 +110,15 @@ def test_keep_partial_keeps_what_decoded_and_the_default_drops_it_again(archive,
     kept = run_cli(broken.process_args(db, "--job", str(job)))
     assert kept.returncode == 0, kept.stderr
     [(status, decoded, frame_count)] = query(db, "SELECT status, frames_decoded, frame_count FROM videos")
-    assert status == "done" and 0 < decoded < frame_count
+    header = probe(broken.videos / clip.name).frame_count  # what the cut file's header still claims
+    # stored as a video of the frames it holds, so its minutes of video (and `analyze`) are those it has
+    assert status == "done" and 0 < decoded <= frame_count < header
+    assert f"the file ends at frame {frame_count} of the {header} its header gives: kept as a" in kept.stdout
     assert query(db, "SELECT count(*) FROM track_points")[0][0] > 0
+    events = query(db, "SELECT line_id, track_id, frame, direction FROM line_crossings ORDER BY ALL")
+    again = run_cli(["analyze", "--db", str(db), "--zones", str(broken.zones), "--quiet"])
+    assert again.returncode == 0, again.stderr
+    assert query(db, "SELECT line_id, track_id, frame, direction FROM line_crossings ORDER BY ALL") == events
 
     # The default config differs (keep_partial is part of it): the video is redone, and now fails.
     dropped = run_cli(broken.process_args(db))
