@@ -194,7 +194,8 @@ def camera_zones(connection: Connection, camera: str) -> tuple[dict[str, Any] | 
 
 def camera_videos(connection: Connection, camera: str | None = None) -> Rows:
     """Completely stored videos: ``{camera_id, video_id, path, sha256, recorded_at, fps, frame_count, width,
-    height, points_pruned_at, last_track_ts}``, oldest recording first.
+    height, points_pruned_at, last_track_ts}``, oldest recording first. A video being processed again counts while
+    its previous result is stored (its crossings are counted meanwhile, so its minutes of video are too).
 
     ``last_track_ts`` (the end of the video's last track) stands in for the video's end when ``fps`` or
     ``frame_count`` is unknown (tracks imported from a MOT file).
@@ -215,7 +216,14 @@ def camera_videos(connection: Connection, camera: str | None = None) -> Rows:
             v.points_pruned_at,
             last_ts.label("last_track_ts"),
         )
-        .where(v.status == VideoStatus.DONE, _camera_filter(v.camera_id, camera))
+        .where(
+            sa.or_(
+                v.status == VideoStatus.DONE,
+                # being detected again, its previous result still stored and counted until the new one replaces it
+                sa.and_(v.status == VideoStatus.PROCESSING, sa.exists().where(tracks.c.video_id == v.video_id)),
+            ),
+            _camera_filter(v.camera_id, camera),
+        )
         .order_by(v.camera_id, v.recorded_at, v.video_id)
     )
     return _fetch(connection, statement)

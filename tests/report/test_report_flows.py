@@ -152,3 +152,18 @@ def test_a_missing_database_is_reported_not_created(tmp_path: Path) -> None:
     with pytest.raises(DatabaseError, match="no such database"):
         flows_report(tmp_path / "typo.duckdb")
     assert not (tmp_path / "typo.duckdb").exists()
+
+
+def test_a_video_being_detected_again_keeps_its_minutes_while_its_counts_are_still_stored(db: Database) -> None:
+    """A --force or a new model re-detects stored videos: until the new result lands, the old one is counted, so
+    its minutes of video are too (they read 0 once, so the flows said 'no video' beside counted vehicles)."""
+
+    def minutes() -> float:
+        return sum(r["video_min"] for r in flows_report(db, "c010", interval_min=60).records() if r["line_id"])
+
+    recorded = minutes()
+    assert recorded > 0
+    db.run(lambda c: c.execute(sa.text("UPDATE videos SET status = 'processing' WHERE camera_id = 'c010'")))
+    assert minutes() == recorded
+    db.run(lambda c: c.execute(sa.text("DELETE FROM tracks")))  # a new video claimed: nothing of it stored yet
+    assert minutes() == 0
