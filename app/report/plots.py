@@ -54,6 +54,18 @@ FLOW_UNITS = ("hour", "interval")
 """How flow plots scale counts: vehicles per hour of recorded video, or vehicles per interval as counted."""
 
 
+def _every_interval(rows: Sequence[dict[str, Any]], step: timedelta) -> list[dict[str, Any]]:
+    """``rows`` (sorted by interval) with a row of no video for each interval missing between the first and the
+    last."""
+    by_start = {r["interval_start"]: r for r in rows}
+    filled, start = [], rows[0]["interval_start"]
+    while start <= rows[-1]["interval_start"]:
+        filled.append(by_start.get(start) or {name: 0 for name in (*CLASS_COLUMNS, "total")} | {
+            "interval_start": start, "video_min": 0.0})  # fmt: skip
+        start += step
+    return filled
+
+
 def plot_flows(ax: Axes, records: Sequence[dict[str, Any]], title: str, interval_min: int, per: str = "hour") -> None:
     """One approach's flows per class and their total, as steps, with the video coverage of each interval.
 
@@ -69,6 +81,7 @@ def plot_flows(ax: Axes, records: Sequence[dict[str, Any]], title: str, interval
         _empty(ax, title, "no intervals")
         return
     step = timedelta(minutes=interval_min)
+    rows = _every_interval(rows, step)  # --only-recorded leaves the unrecorded out: draw them as gaps, not steps
     starts = [r["interval_start"] for r in rows]
     x = [*starts, starts[-1] + step]
     counts = np.array([[r[name] for name in (*CLASS_COLUMNS, "total")] for r in rows], np.float64)

@@ -85,3 +85,27 @@ def test_each_report_states_the_period_it_counted(report_db: Database, tmp_path:
     widened = "2024-05-06 07:00 to 2024-05-06 07:15 (2024-05-06 07:02 to 2024-05-06 07:07 asked, widened to whole"
     assert period["flows"].startswith(widened) and period["summary"].startswith(widened)
     assert {period[kind] for kind in ("speeds", "movements", "dwell")} == {"2024-05-06 07:02 to 2024-05-06 07:07"}
+
+
+def test_a_flows_plot_of_recorded_intervals_only_leaves_the_unrecorded_as_gaps() -> None:
+    """--only-recorded leaves the unrecorded intervals out of the rows; the plot drew the interval before a gap
+    on over it, as if its traffic went on."""
+    from datetime import datetime, timedelta
+
+    import numpy as np
+    from matplotlib.dates import num2date
+    from matplotlib.figure import Figure
+
+    from app.report.plots import plot_flows
+    from app.report.table import CLASS_COLUMNS
+
+    def row(minutes: int, cars: int) -> dict:
+        counts = {name: 0 for name in CLASS_COLUMNS} | {"car": cars, "total": cars}
+        return counts | {"interval_start": datetime(2024, 5, 6, 7) + timedelta(minutes=minutes), "video_min": 15.0}
+
+    ax = Figure().subplots()
+    plot_flows(ax, [row(0, 10), row(15, 20), row(45, 30)], "flows", 15, per="interval")  # 07:30 unrecorded
+    total = next(p for p in ax.patches if p.get_label() == "total")
+    values, edges = total.get_data()[:2]
+    assert [e.minute for e in num2date(edges)] == [0, 15, 30, 45, 0]
+    assert np.isnan(values[2]) and list(values[[0, 1, 3]]) == [10, 20, 30]
