@@ -19,6 +19,15 @@ EVERY_S = 60.0
 """Seconds between two progress lines of one bar without a terminal."""
 
 
+def log_line(message: str, stream: TextIO | None = None) -> None:
+    """``message`` as a line on stderr (or ``stream``). A log that can no longer be written (its pipe closed: a
+    ``| head``, a killed wrapper) loses the line, not the job: the work it reports on goes on."""
+    try:
+        print(message, file=stream or sys.stderr, flush=True)
+    except (BrokenPipeError, OSError, ValueError):  # ValueError: the stream was closed
+        pass
+
+
 def stderr_is_terminal() -> bool:
     """Whether stderr is an interactive terminal (where bars can redraw in place)."""
     try:
@@ -54,7 +63,7 @@ class LineProgress:
         now = self.clock()
         if now - self.last >= self.every_s:
             self.last = now
-            print(self.line(now), file=self.stream or sys.stderr, flush=True)
+            log_line(self.line(now), self.stream)
 
     def line(self, now: float) -> str:
         elapsed = now - self.started

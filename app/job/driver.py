@@ -26,7 +26,6 @@ import math
 import os
 import signal
 import socket
-import sys
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -40,8 +39,8 @@ from app.analytics.zones import CameraZones
 from app.camera_file import zones_hash
 from app.common.files import FileHashes
 from app.common.processes import owner_alive, process_token
+from app.common.progress import log_line, stderr_is_terminal
 from app.common.progress import progress as progress_bar
-from app.common.progress import stderr_is_terminal
 from app.config import JobConfig, check_paths
 from app.detect.weights_check import check_weights_file
 from app.errors import ClusterError, ConfigError, DatabaseError, InputFormatError, WeightsError
@@ -121,7 +120,7 @@ def process_videos(
     paths: list[Path],
     argv: list[str],
     progress: bool = True,
-    log: Callable[[str], None] = lambda msg: print(msg, file=sys.stderr),
+    log: Callable[[str], None] = log_line,
     on_outcome: Callable[[VideoOutcome], None] | None = None,
 ) -> RunReport:
     """Process every video under ``paths`` into ``config.database``; one transaction per video.
@@ -501,10 +500,10 @@ class _BatchRun:
             self._release_all(in_flight, f"interrupted: {exc}")
             raise
         except BaseException as exc:  # the second SIGINT/SIGTERM, Ctrl-C, or a bug of the driver
-            signum = getattr(exc, "signum", signal.SIGINT)
+            signum = signal.SIGINT if isinstance(exc, KeyboardInterrupt) else getattr(exc, "signum", None)
+            stopped = signal.Signals(signum).name if signum else f"{type(exc).__name__} ({exc})"
             self._release_all(
-                in_flight,
-                f"interrupted: {signal.Signals(signum).name} stopped run {self.run_id} before this video was stored",
+                in_flight, f"interrupted: {stopped} stopped run {self.run_id} before this video was stored"
             )
             raise
 

@@ -21,12 +21,13 @@ Example::
 from __future__ import annotations
 
 import signal
-import sys
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType
 from typing import Any
+
+from app.common.progress import log_line
 
 HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -50,7 +51,7 @@ class Interrupts:
     KeyboardInterrupt as usual.
     """
 
-    def __init__(self, log: Callable[[str], None] = lambda msg: print(msg, file=sys.stderr)) -> None:
+    def __init__(self, log: Callable[[str], None] = log_line) -> None:
         self.signum: int | None = None
         """The first signal received, None while none was."""
         self._log = log

@@ -1,11 +1,14 @@
-"""Two videos of one camera that share recording time are both counted: the run that stores the second says so,
-and the flows and summary reports warn under that camera, naming the two files."""
+"""What process tells of the videos it is given: two videos of one camera that share recording time (the run that
+stores the second says so, the flows and summary reports warn under that camera), a named file that is no video
+(skipped, not stored), a database error while checking (a note, not a failed run), and a failure of the driver
+itself (named on the video, not taken for a signal)."""
 
 from __future__ import annotations
 
 import shutil
 from datetime import datetime, timedelta
 
+import duckdb
 from click.testing import CliRunner
 
 from app.cli import main
@@ -119,3 +122,27 @@ def test_a_named_file_that_matches_no_video_pattern_is_skipped_not_stored(tmp_pa
     assert result.exit_code == 0, result.output
     assert f"{det} (its name matches none of input.patterns (*.mp4, *.avi, *.mkv, *.mov)" in result.stderr
     assert "1 done" in result.output and upper.name in result.output  # the .AVI copy is a video (of stored content)
+
+
+def test_a_failure_of_the_driver_itself_is_named_on_the_video_not_taken_for_a_signal(tmp_path, monkeypatch):
+    from app.job import driver
+
+    videos, dets, zones = tmp_path / "videos", tmp_path / "dets", tmp_path / "zones"
+    zones.mkdir()
+    files = render_scene(SceneSpec(duration_s=5, seed=3), videos, camera="cam2", start=START)
+    noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=0.0)
+    shutil.copy(files.zones, zones / "cam2.yaml")
+
+    def broken(self, claimed, result):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(driver._BatchRun, "_finish", broken)
+    db = tmp_path / "t.duckdb"
+    args = ["process", str(videos), "--db", str(db), "--zones", str(zones), "--detections", str(dets), "--quiet"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code != 0
+    with duckdb.connect(str(db), read_only=True) as connection:
+        [(status, error)] = connection.sql("SELECT status, error FROM videos").fetchall()
+    assert (
+        status == "failed" and error == "interrupted: RuntimeError (a bug) stopped run 1 before this video was stored"
+    )
