@@ -662,8 +662,9 @@ class LossGains:
 class JobConfig:
     """Everything one ``process`` run needs."""
 
-    source: str = "<defaults>"
-    """The job file this came from (for messages and the run record)."""
+    source: str = "command line"
+    """The job file this came from (for messages and the run record); without one, every setting that is not a
+    default came from the command line."""
     database: Path = field(default=Path("traffic.duckdb"), metadata={"output": "database"})
     zones_dir: Path | None = field(default=None, metadata={"output": "zones"})
     lock_timeout_s: float = field(default=60.0, metadata={"output": "lock_timeout_s", "check": _non_negative})

@@ -136,3 +136,16 @@ def test_a_report_option_the_report_does_not_use_is_refused_not_ignored(tmp_path
     ):
         code, out = _run("report", kind, *option, "--db", tmp_path / "t.duckdb", "--out", tmp_path / "r.csv")
         assert code == 2 and out == f"error: {option[0]}: report {kind} does not use it ({only})\n", out
+
+
+def test_a_staging_place_no_shard_can_be_written_to_is_one_line_before_the_database_is_made(tmp_path: Path) -> None:
+    (tmp_path / "a_file").write_text("")
+    (tmp_path / "videos").mkdir()
+    for staging, message in (
+        (tmp_path / "a_file", f"scale.staging: {tmp_path / 'a_file'} is a file, expected a folder"),
+        ("bogus://x", "scale.staging: 'bogus://x' cannot be opened: Unrecognized filesystem type"),
+    ):
+        code, out = _run("process", tmp_path / "videos", "--db", tmp_path / "t.duckdb", "--detections", tmp_path,
+                         "--staging", staging)  # fmt: skip
+        assert code == 2 and message in out and len(out.strip().splitlines()) == 1, out
+    assert not (tmp_path / "t.duckdb").exists()

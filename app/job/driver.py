@@ -50,7 +50,15 @@ from app.job.interrupts import Interrupts, RunAborted
 from app.job.lifecycle import VideoOutcome
 from app.job.plan import Planned, discover_videos, distinct_files, identified, path_key, plan_videos, planned_video
 from app.job.reanalysis import PointsPrunedError, kept_events_message, reanalyse_video, video_frame_size
-from app.job.shards import Shard, ShardTable, delete_shard, read_shard, remove_stale_temporaries, shard_location
+from app.job.shards import (
+    Shard,
+    ShardTable,
+    check_staging,
+    delete_shard,
+    read_shard,
+    remove_stale_temporaries,
+    shard_location,
+)
 from app.job.video_pipeline import (
     DetectorSource,
     detection_region,
@@ -136,6 +144,7 @@ def process_videos(
     """
     scale = config.scale
     check_paths(config, given_videos=bool(paths))
+    check_staging(scale.staging, config.source)
     if config.detector.detections_dir is not None and config.detector.weights is not None:
         log(
             f"note: detector.weights ({config.detector.weights}) is set, but the det files of "

@@ -35,6 +35,7 @@ import pyarrow as pa
 import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
+from app.errors import ConfigError
 from app.store.schema import EVENT_TABLES
 from app.values import Video
 
@@ -149,6 +150,21 @@ class ShardTable:
     def read(self) -> pa.Table:
         """The whole table at once."""
         return pq.read_table(self.path, filesystem=self.filesystem)
+
+
+def check_staging(staging: str | None, source: str = "scale") -> None:
+    """ConfigError, before anything is written, for a staging place no shard could be written to: a URI pyarrow
+    cannot open (an unknown scheme, a bucket it cannot reach), or a path that is a file. None: the default.
+    ``source``: where the setting came from, for the message (the job file, or the command line)."""
+    if staging is None:
+        return
+    if "://" in staging:
+        try:
+            pafs.FileSystem.from_uri(staging)
+        except (pa.ArrowException, OSError, ValueError) as exc:
+            raise ConfigError(f"{source}: scale.staging: {staging!r} cannot be opened: {exc}") from None
+    elif Path(staging).exists() and not Path(staging).is_dir():
+        raise ConfigError(f"{source}: scale.staging: {staging} is a file, expected a folder for the result shards")
 
 
 def _filesystem(staging: str) -> tuple[pafs.FileSystem, str]:

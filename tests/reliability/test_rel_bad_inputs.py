@@ -191,7 +191,7 @@ def test_one_det_file_for_several_videos_is_refused_before_anything_is_written(a
     result = run_cli(args)
     assert result.returncode == 2, result.stderr
     assert result.stderr.strip().splitlines() == [
-        f"error: <defaults>: detector.detections_dir: {one} is one det file, but there are {len(archive.clips())} "
+        f"error: command line: detector.detections_dir: {one} is one det file, but there are {len(archive.clips())} "
         "videos to process; give the folder of det files, each named after its video (<video stem>.txt)"
     ]
     assert not db.exists()
