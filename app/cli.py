@@ -281,11 +281,13 @@ def db() -> None:
 
 @db.command("upgrade")
 @click.option("--db", "database", type=_PATH, default=Path("traffic.duckdb"), show_default=True)
+@click.option("--create-dirs", is_flag=True, help="Create the folder of --db if it does not exist.")
 @_reports_errors
-def db_upgrade(database: Path) -> None:
+def db_upgrade(database: Path, create_dirs: bool) -> None:
     """Create the schema or migrate it to the newest version (Alembic)."""
     from app.store.database import Database
 
+    _check_output_file(database, "--db", create_dirs)
     store = Database(database)
     store.upgrade()
     click.echo(f"{database}: schema at revision {store.current_revision()}")

@@ -149,3 +149,15 @@ def test_a_staging_place_no_shard_can_be_written_to_is_one_line_before_the_datab
                          "--staging", staging)  # fmt: skip
         assert code == 2 and message in out and len(out.strip().splitlines()) == 1, out
     assert not (tmp_path / "t.duckdb").exists()
+
+
+def test_db_upgrade_at_a_path_in_a_missing_folder_is_refused_unless_told(tmp_path: Path) -> None:
+    typo = tmp_path / "zz" / "yy" / "t.duckdb"
+    code, out = _run("db", "upgrade", "--db", typo)
+    assert (
+        code == 2
+        and out == f"error: --db: folder {typo.parent} does not exist (check the path, or give --create-dirs)\n"
+    )
+    assert not (tmp_path / "zz").exists()
+    code, out = _run("db", "upgrade", "--db", typo, "--create-dirs")
+    assert code == 0 and typo.is_file(), out
