@@ -550,6 +550,8 @@ class _BatchRun:
             known["path"] = str(path)
         if not self.config.force and not moved:
             if _done_alike(known, video) and known["analytics_hash"] == video.analytics_hash:
+                with self.interrupts.shielded():
+                    self.db.run(manifest.forget_failures_at, video)
                 return VideoOutcome(video, VideoStatus.SKIPPED)
             reanalysed = self._reanalyse(video) if _done_alike(known, video) else None
             if reanalysed is not None:

@@ -353,6 +353,22 @@ def delete_superseded(connection: Connection, video: Video) -> list[int]:
     return [int(v) for v in stale]
 
 
+def forget_failures_at(connection: Connection, video: Video) -> int:
+    """Delete the failed rows of other contents at ``video``'s path, now that this content is found done there:
+    the truncated copy that failed last night and is whole again, say, would be listed as failed for ever.
+    Returns how many went (none: nothing is written)."""
+    stale = sa.and_(
+        videos.c.path == str(video.path),
+        videos.c.video_id != video.video_id,
+        videos.c.status == VideoStatus.FAILED.value,
+    )
+    ids = [int(v) for v in connection.execute(sa.select(videos.c.video_id).where(stale)).scalars().all()]
+    for video_id in ids:
+        delete_video_rows(connection, video_id)
+        connection.execute(videos.delete().where(videos.c.video_id == video_id))
+    return len(ids)
+
+
 def interrupt_runs_of(connection: Connection, video_ids: list[int]) -> None:
     """Mark the runs that last touched these videos ``interrupted`` if they still say ``running``.
 

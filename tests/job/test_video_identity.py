@@ -135,3 +135,20 @@ def test_a_renamed_video_is_skipped_and_its_row_takes_the_new_path(clip, tmp_pat
     assert _stored(db) == ([("renamed.avi", "cam1", datetime(2026, 3, 2, 8))], stored[1])
     status = CliRunner().invoke(main, ["db", "status", str(videos), "--db", str(db)])
     assert "pending     0" in status.output, status.output
+
+
+def test_a_failure_of_a_content_no_longer_at_its_path_is_forgotten_once_the_done_one_is_back(clip, tmp_path):
+    """Last night's truncated copy failed; tonight the whole file is back and skipped as done: its failure is no
+    longer that path's state, so `db status` stops listing it."""
+    videos, dets, zones, db = _one_clip(clip, tmp_path, {"camera": "cam1", "recorded_at": "2026-03-02T08:00:00"})
+    _process(videos, dets, zones, db)
+    whole = (videos / "clip.avi").read_bytes()
+    (videos / "clip.avi").write_bytes(whole[: len(whole) // 2])
+    args = ["process", str(videos), "--db", str(db), "--zones", str(zones), "--detections", str(dets), "--quiet"]
+    assert CliRunner().invoke(main, args).exit_code == 1
+    status = CliRunner().invoke(main, ["db", "status", "--db", str(db)])
+    assert f"failed: {videos / 'clip.avi'}: " in status.output and "failed      1" in status.output, status.output
+    (videos / "clip.avi").write_bytes(whole)
+    assert "1 skipped" in _process(videos, dets, zones, db)
+    status = CliRunner().invoke(main, ["db", "status", "--db", str(db)])
+    assert f"failed: {videos / 'clip.avi'}" not in status.output and "failed      0" in status.output, status.output
