@@ -15,8 +15,9 @@ A batch run never loses nor doubles data:
   other is processed and replaces its previous rows at once; older contents of the same path are superseded;
 - a video fails alone (unreadable, truncated, corrupt, unsupported codec, bad sidecar, no detections, or a bug),
   with its error stored and no rows; the run's exit code is then 1;
-- SIGINT/SIGTERM stop after the current video, a second one aborts it, giving back its claim (a reprocessed
-  video keeps its previous result); the run is recorded ``interrupted`` and exits 128 + signal;
+- SIGINT/SIGTERM (and SIGHUP, unless ignored) stop after the current video, a second one aborts it, giving back
+  its claim (a reprocessed video keeps its previous result); the run is recorded ``interrupted`` and exits 128 +
+  signal;
 - SIGKILL or a crash leaves at most a claim, which the next run turns into a failed row (no rows) and redoes.
 """
 
@@ -117,7 +118,7 @@ class RunReport:
 
     @property
     def exit_code(self) -> int:
-        """0 ok, 1 some video failed, 128 + signal (130 SIGINT, 143 SIGTERM) when stopped early."""
+        """0 ok, 1 some video failed, 128 + signal (130 SIGINT, 143 SIGTERM, 129 SIGHUP) when stopped early."""
         if self.interrupted_by:
             return 128 + int(self.interrupted_by)
         return 1 if self.failed else 0

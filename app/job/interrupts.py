@@ -1,6 +1,8 @@
-"""SIGINT and SIGTERM during a batch run: the first stops the run after the current video, the second aborts it.
+"""SIGINT, SIGTERM and SIGHUP during a batch run: the first stops the run after the current video, the second
+aborts it.
 
-A nightly run is stopped by Ctrl-C, ``kill``, ``systemctl stop`` or a shutdown. Stopping between videos loses
+A nightly run is stopped by Ctrl-C, ``kill``, ``systemctl stop``, a shutdown, or its terminal or ssh session
+closing (SIGHUP, left alone when the run ignores it, as under ``nohup``). Stopping between videos loses
 nothing, so the first signal only asks the run to stop once the current video is stored. A second signal aborts
 the current video: :class:`RunAborted` is raised in the main thread, the job gives up the video's claim and
 nothing of it stays behind. While a database transaction is being written the abort waits for it to end
@@ -29,7 +31,7 @@ from typing import Any
 
 from app.common.progress import log_line
 
-HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 class RunAborted(BaseException):
@@ -68,6 +70,8 @@ class Interrupts:
     def __enter__(self) -> Interrupts:
         if threading.current_thread() is threading.main_thread():
             for signum in HANDLED_SIGNALS:
+                if signum == signal.SIGHUP and signal.getsignal(signum) == signal.SIG_IGN:
+                    continue  # started under nohup: a closed terminal is no reason to stop
                 self._previous[signum] = signal.signal(signum, self._handle)
         return self
 

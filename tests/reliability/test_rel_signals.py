@@ -52,7 +52,9 @@ def _signal_inside_a_video(args: list[str], db, signum: int, twice: bool) -> tup
     return process, stderr.join()
 
 
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+@pytest.mark.parametrize(
+    "signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP], ids=["SIGTERM", "SIGINT", "SIGHUP (a closed terminal)"]
+)
 def test_first_signal_finishes_the_current_video_then_stops(slow_archive, slow_clean, tmp_path, signum):
     db = tmp_path / "traffic.duckdb"
     process, stderr = _signal_inside_a_video(slow_archive.process_args(db), db, signum, twice=False)
