@@ -106,7 +106,7 @@ def peak_note(peak: PeakHour | None, interval_min: int, n_intervals: int, video_
     if video_min < 60.0 - 1e-6:
         notes.append(f"the peak hour has only {video_min:.1f} min of video: its volume is not an hourly count")
     if peak.peak_15min is None:
-        notes.append(f"no PHF: {interval_min}-min intervals do not divide 15 min")
+        notes.append(f"no PHF: it needs the busiest 15 min, which {interval_min}-min intervals cannot give")
     elif peak.phf is None:
         notes.append("no PHF: no vehicle in the peak hour")
     return "; ".join(notes) or None

@@ -70,3 +70,4 @@ def test_thirty_minute_intervals_leave_phf_empty(report_db) -> None:
     south = rows[("main_road", "southbound")]
     assert south["peak_hour_start"] == START + timedelta(minutes=30)  # 30-min totals 4 2 6 2
     assert south["peak_hour_vehicles"] == 8 and south["phf"] is None
+    assert south["note"] == "no PHF: it needs the busiest 15 min, which 30-min intervals cannot give"
