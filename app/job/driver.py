@@ -229,6 +229,7 @@ def process_videos(
                 )
             finished = not stopped_early
             _note_overlaps(db, outcomes, log)
+            _note_other_analyses(db, outcomes, log)
     finally:
         # Every video handled: let the workers exit on their own, so they release their semaphores and
         # print nothing; otherwise stop them now.
@@ -342,6 +343,24 @@ def _note_overlaps(db: Database, outcomes: list[VideoOutcome], log: Callable[[st
                     f"{a['path']} (camera {camera}, from {lo:%Y-%m-%d %H:%M:%S} UTC): both are counted, so the flows "
                     "count that time's vehicles twice; check the start times, or keep one of the two"
                 )
+
+
+def _note_other_analyses(db: Database, outcomes: list[VideoOutcome], log: Callable[[str], None]) -> None:
+    """Say when a camera's videos handled this run now have their events from its camera file (and analytics
+    settings) as they are, while other stored videos of it, not among this run's, keep theirs from an earlier
+    one: a line renamed in one video's flows would read 0 in the others'. ``analyze`` recomputes them."""
+    current = {(o.video.camera_id, o.video.analytics_hash) for o in outcomes if o.status in DONE}
+    for camera, analytics_hash in sorted(current):
+        try:
+            others = db.run(queries.videos_analysed_otherwise, camera, analytics_hash)
+        except DatabaseError:
+            continue  # the run is recorded: a note lost, not the run (the overlap note says why already)
+        if others:
+            log(
+                f"note: camera {camera}: {len(others)} other stored video(s) ({', '.join(others[:3])}"
+                f"{', ...' if len(others) > 3 else ''}) have their events from an earlier camera file or analytics "
+                f"settings; `traffic-job analyze --camera {camera}` recomputes them from their stored tracks"
+            )
 
 
 def _this_process() -> tuple[int, str, str | None]:

@@ -105,6 +105,21 @@ def done_videos(connection: Connection, camera_id: str | None = None) -> list[di
     return [dict(row) for row in connection.execute(statement).mappings()]
 
 
+def videos_analysed_otherwise(connection: Connection, camera_id: str, analytics_hash: str) -> list[str]:
+    """Paths of a camera's done videos whose events come from another camera file or analytics settings than
+    ``analytics_hash`` (:meth:`app.config.AnalyticsConfig.rows_hash`), by path."""
+    statement = (
+        sa.select(videos.c.path)
+        .where(
+            videos.c.camera_id == camera_id,
+            videos.c.status == VideoStatus.DONE,
+            videos.c.analytics_hash != analytics_hash,
+        )
+        .order_by(videos.c.path)
+    )
+    return [str(path) for path in connection.execute(statement).scalars()]
+
+
 def stored_video(connection: Connection, video_id: int) -> dict[str, Any] | None:
     """A video's ``{video_id, camera_id, path, recorded_at, fps, frame_count, width, height, status, model_sha256,
     config_hash, analytics_hash, points_pruned_at, run_id, processed_at}``, None when unknown (what a re-analysis

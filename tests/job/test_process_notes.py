@@ -146,3 +146,29 @@ def test_a_failure_of_the_driver_itself_is_named_on_the_video_not_taken_for_a_si
     assert (
         status == "failed" and error == "interrupted: RuntimeError (a bug) stopped run 1 before this video was stored"
     )
+
+
+def test_a_run_that_reanalyses_some_videos_of_a_camera_names_the_others_left_on_the_old_camera_file(tmp_path):
+    videos, dets, zones = tmp_path / "videos", tmp_path / "dets", tmp_path / "zones"
+    zones.mkdir()
+    names = []
+    for seed, offset_s in ((3, 0), (4, 60)):
+        files = render_scene(
+            SceneSpec(duration_s=5, seed=seed), videos, camera="cam2", start=START + timedelta(seconds=offset_s)
+        )
+        noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=0.0)
+        shutil.copy(files.zones, zones / "cam2.yaml")
+        names.append(files.video)
+    db = tmp_path / "t.duckdb"
+    common = ["--db", str(db), "--zones", str(zones), "--detections", str(dets), "--quiet"]
+    assert CliRunner().invoke(main, ["process", str(videos), *common]).exit_code == 0
+    camera = (zones / "cam2.yaml").read_text()
+    (zones / "cam2.yaml").write_text(camera.replace("id: count_line", "id: main_line"))
+    result = CliRunner().invoke(main, ["process", str(names[0]), *common])
+    assert result.exit_code == 0 and "1 re-analysed" in result.output, result.output
+    assert (
+        f"note: camera cam2: 1 other stored video(s) ({names[1]}) have their events from an earlier camera file or "
+        "analytics settings; `traffic-job analyze --camera cam2` recomputes them"
+    ) in result.stderr
+    everything = CliRunner().invoke(main, ["process", str(videos), *common])
+    assert everything.exit_code == 0 and "other stored video" not in everything.stderr
