@@ -161,3 +161,10 @@ def test_db_upgrade_at_a_path_in_a_missing_folder_is_refused_unless_told(tmp_pat
     assert not (tmp_path / "zz").exists()
     code, out = _run("db", "upgrade", "--db", typo, "--create-dirs")
     assert code == 0 and typo.is_file(), out
+
+
+def test_van_from_with_det_files_is_refused_not_ignored(tmp_path: Path) -> None:
+    (tmp_path / "videos").mkdir()
+    code, out = _run("process", tmp_path / "videos", "--db", tmp_path / "t.duckdb", "--detections", tmp_path,
+                     "--van-from", "truck")  # fmt: skip
+    assert code == 2 and "command line: detector.van_from: has no effect with det files" in out, out
