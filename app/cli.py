@@ -52,7 +52,11 @@ def main() -> None:
 )
 @setting("output.zones", "--zones", "zones_dir", type=_PATH, help="Folder of zones/<camera>.yaml camera files.")
 @setting(
-    "detector.weights", "--weights", type=_PATH, expose_value=True, help="Detector weights (traffic-job checkpoint)."
+    "detector.weights",
+    "--weights",
+    type=_PATH,
+    expose_value=True,
+    help="Detector weights: ours, an official YOLOv5 .pt, or .onnx.",
 )
 @setting(
     "detector.detections_dir",
@@ -89,7 +93,12 @@ def main() -> None:
     type=float,
     help="Tracker: detections at or above this start and confirm tracks (0.5).",
 )
-@setting("video.sample_fps", "--sample-fps", type=SAMPLE_RATE, help="Frames per second to process, or 'native'.")
+@setting(
+    "video.sample_fps",
+    "--sample-fps",
+    type=SAMPLE_RATE,
+    help="Frames per second to process, or 'native' (the default without a job file).",
+)
 @click.option(
     "--force", is_flag=True, default=None, help="Reprocess videos already done with the same model and config."
 )
@@ -371,7 +380,12 @@ def eval_mot(gt: Path, pred: Path, missing_as_empty: bool, as_json: bool) -> Non
 
 @main.command()
 @click.option(
-    "--out", "out_dir", type=_PATH, default=Path("demo-out"), show_default=True, help="Output folder (replaced)."
+    "--out",
+    "out_dir",
+    type=_PATH,
+    default=Path("demo-out"),
+    show_default=True,
+    help="Output folder: a new or empty one, or an earlier demo's (replaced).",
 )
 @click.option("--duration", type=float, default=60.0, show_default=True, help="Clip length in seconds.")
 @click.option("--seed", type=int, default=None, help="Scene seed (default: one the demo models never saw).")
@@ -483,7 +497,9 @@ _REPORT_OPTIONS_USED_BY = {"interval": ("flows", "summary"), "per": ("flows",), 
 @click.option("--camera", help="Only this camera.")
 @click.option("--from", "start", help="Start (ISO 8601 date or time, UTC).")
 @click.option("--to", "end", help="End (ISO 8601; a bare date includes that whole day).")
-@click.option("--interval", default="15min", show_default=True, help="Interval for flows and summary: 15, 15min, 1h.")
+@click.option(
+    "--interval", default="15min", show_default=True, help="Interval for flows and summary: 15, 15min, 1h, 1d."
+)
 @click.option("--format", "fmt", type=click.Choice(["csv", "html", "png"]), help="Default: from the --out suffix.")
 @click.option(
     "--per",

@@ -20,11 +20,11 @@ from app.store.times import naive_utc
 MINUTES_PER_DAY = 24 * 60
 LATEST = datetime(9999, 12, 31)
 """The latest time a report period may name: a later one leaves no room to round up to whole intervals."""
-_INTERVAL = re.compile(r"^\s*(\d+)\s*(m|min|mins|minute|minutes|h|hour|hours)?\s*$", re.IGNORECASE)
+_INTERVAL = re.compile(r"^\s*(\d+)\s*(m|min|mins|minute|minutes|h|hour|hours|d|day|days)?\s*$", re.IGNORECASE)
 
 
 def parse_interval(value: int | str, option: str = "--interval") -> int:
-    """Minutes of an interval given as ``15``, ``"15"``, ``"15min"`` or ``"1h"``; it must divide a day.
+    """Minutes of an interval given as ``15``, ``"15"``, ``"15min"``, ``"1h"`` or ``"1d"``; it must divide a day.
 
     >>> parse_interval("1h")
     60
@@ -36,8 +36,11 @@ def parse_interval(value: int | str, option: str = "--interval") -> int:
     else:
         match = _INTERVAL.match(str(value))
         if match is None:
-            raise ConfigError(f"{option}: {value!r} is not an interval (write minutes, e.g. 15min, or hours, e.g. 1h)")
-        minutes = int(match.group(1)) * (60 if (match.group(2) or "m").lower().startswith("h") else 1)
+            raise ConfigError(
+                f"{option}: {value!r} is not an interval (write minutes, e.g. 15min, hours, e.g. 1h, or 1d)"
+            )
+        unit = (match.group(2) or "m").lower()[0]
+        minutes = int(match.group(1)) * {"m": 1, "h": 60, "d": MINUTES_PER_DAY}[unit]
     if minutes <= 0 or MINUTES_PER_DAY % minutes:
         raise ConfigError(
             f"{option}: {value!r} must be a positive number of minutes that divides a day (5, 10, 15, 30, 60, ...)"

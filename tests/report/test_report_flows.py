@@ -74,7 +74,7 @@ def test_csv_of_an_empty_report_still_has_its_header(report_db: Database, tmp_pa
 
 @pytest.mark.parametrize(
     ("interval", "expected"),
-    [(30, [4, 2, 6, 2]), ("30min", [4, 2, 6, 2]), ("1h", [6, 8]), (5, None)],
+    [(30, [4, 2, 6, 2]), ("30min", [4, 2, 6, 2]), ("1h", [6, 8]), ("1d", [14]), (5, None)],
 )
 def test_custom_intervals(report_db: Database, interval, expected) -> None:
     table = flows_report(report_db.path, camera="c010", interval_min=interval)
@@ -84,7 +84,7 @@ def test_custom_intervals(report_db: Database, interval, expected) -> None:
         assert series[:5] == [1, 1, 1, 0, 1]  # 07:02, 07:05, 07:10, -, 07:20
     else:
         assert series == expected
-    assert table.params["interval_min"] in (5, 30, 60)
+    assert table.params["interval_min"] in (5, 30, 60, 1440)
 
 
 def test_flows_agree_with_the_flows_view(report_db: Database) -> None:
