@@ -82,7 +82,12 @@ def main(argv: list[str] | None = None) -> int:
     args = _parse(sys.argv[1:] if argv is None else argv)
     log = _logger(args.log, args.max_bytes, args.backups)
     if args.lock is not None:
-        lock = args.lock.open("a")
+        try:
+            lock = args.lock.open("a")
+        except OSError as exc:
+            log.error("cannot open the lock file %s: %s", args.lock, exc.strerror or exc)
+            print(f"cannot open the lock file {args.lock}: {exc.strerror or exc}; see {args.log}", file=sys.stderr)
+            return 2
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -97,14 +102,19 @@ def main(argv: list[str] | None = None) -> int:
     command = [executable, "process", "--job", str(args.job), *args.extra]
     log.info("start: %s", " ".join(command))
     started = time.monotonic()
-    child = subprocess.Popen(
-        command,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        errors="replace",
-        start_new_session=True,  # signals reach the job only through us, once each
-    )
+    try:
+        child = subprocess.Popen(
+            command,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            errors="replace",
+            start_new_session=True,  # signals reach the job only through us, once each
+        )
+    except OSError as exc:  # --traffic-job names no program it can run
+        log.error("cannot start %s: %s", executable, exc.strerror or exc)
+        print(f"cannot start {executable}: {exc.strerror or exc}; see {args.log}", file=sys.stderr)
+        return 2
 
     def forward(signum: int, frame: object) -> None:
         log.warning("%s received; passing it to the job (pid %d)", signal.Signals(signum).name, child.pid)

@@ -128,3 +128,18 @@ def test_systemd_units_and_cron_line_run_the_wrapper_nightly():
     assert (minute, hour, dom, month, dow) == ("30", "1", "*", "*", "*")
     assert re.fullmatch(r"[a-z_][a-z0-9_-]*", user)
     assert any(part.endswith("jobs/run_nightly.py") for part in command)
+
+
+def test_a_wrapper_that_cannot_start_says_why_in_its_log_and_in_one_line(tmp_path):
+    job, log = tmp_path / "job.toml", tmp_path / "nightly.log"
+    job.write_text("")
+    for args, why in (
+        (("--traffic-job", str(tmp_path / "nonexistent")), f"cannot start {tmp_path / 'nonexistent'}: No such file"),
+        (
+            ("--lock", str(tmp_path / "missing" / "x.lock")),
+            f"cannot open the lock file {tmp_path / 'missing' / 'x.lock'}",
+        ),
+    ):
+        done = subprocess.run(_wrapper("--job", str(job), "--log", str(log), *args), capture_output=True, text=True)
+        assert done.returncode == 2 and why in done.stderr and "Traceback" not in done.stderr, done.stderr
+        assert len(done.stderr.strip().splitlines()) == 1 and why in log.read_text()
