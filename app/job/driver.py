@@ -230,6 +230,7 @@ def process_videos(
             finished = not stopped_early
             _note_overlaps(db, outcomes, log)
             _note_other_analyses(db, outcomes, log)
+            _note_guessed_starts(outcomes, log)
     finally:
         # Every video handled: let the workers exit on their own, so they release their semaphores and
         # print nothing; otherwise stop them now.
@@ -343,6 +344,20 @@ def _note_overlaps(db: Database, outcomes: list[VideoOutcome], log: Callable[[st
                     f"{a['path']} (camera {camera}, from {lo:%Y-%m-%d %H:%M:%S} UTC): both are counted, so the flows "
                     "count that time's vehicles twice; check the start times, or keep one of the two"
                 )
+
+
+def _note_guessed_starts(outcomes: list[VideoOutcome], log: Callable[[str], None]) -> None:
+    """Say which videos this run stored with the start time read from the file's modification time, the fallback
+    when neither the name nor a sidecar gives one: a recorder writes a file to its end, so that time is often
+    when the recording ended, and every count would land that much later."""
+    guessed = [str(o.video.path) for o in outcomes if o.status == VideoStatus.DONE and o.video.start_source == "mtime"]
+    if guessed:
+        log(
+            f"note: {len(guessed)} video(s) stored with the start time of their file's modification time "
+            f"({', '.join(guessed[:3])}{', ...' if len(guessed) > 3 else ''}), no start time being in the name or a "
+            "sidecar: that is often when the recording ended, not when it began; name the files "
+            "CAMERA_YYYYMMDDTHHMMSS or give a sidecar (docs/configuration.md) and process them again"
+        )
 
 
 def _note_other_analyses(db: Database, outcomes: list[VideoOutcome], log: Callable[[str], None]) -> None:

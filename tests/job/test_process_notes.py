@@ -172,3 +172,19 @@ def test_a_run_that_reanalyses_some_videos_of_a_camera_names_the_others_left_on_
     ) in result.stderr
     everything = CliRunner().invoke(main, ["process", str(videos), *common])
     assert everything.exit_code == 0 and "other stored video" not in everything.stderr
+
+
+def test_a_start_time_read_from_the_files_modification_time_is_pointed_out(tmp_path):
+    videos, dets = tmp_path / "videos", tmp_path / "dets"
+    files = render_scene(SceneSpec(duration_s=5, seed=3), tmp_path / "scene", camera="cam2", start=START)
+    videos.mkdir()
+    shutil.copy(files.video, videos / "clip.avi")  # no camera and time in the name, no sidecar
+    noisy_detections(files.gt, dets / "clip.txt", drop=0.0, jitter_px=0.0)
+    args = ["process", str(videos), "--db", str(tmp_path / "t.duckdb"), "--detections", str(dets), "--quiet"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    assert (
+        f"note: 1 video(s) stored with the start time of their file's modification time ({videos / 'clip.avi'})"
+    ) in result.stderr
+    again = CliRunner().invoke(main, args)
+    assert again.exit_code == 0 and "modification time" not in again.stderr  # said when stored, not every night
