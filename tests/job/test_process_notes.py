@@ -21,6 +21,22 @@ from app.video.synthetic import noisy_detections, render_scene
 START = datetime(2026, 5, 4, 7)
 
 
+def _clip(root, seed: int = 3, offset_s: float = 0.0, seconds: float = 5.0, dets=None):
+    """A synthetic clip of camera cam2 starting ``offset_s`` after START, in ``root/videos``, its det file in
+    ``dets`` (default ``root/dets``) and its camera file in ``root/zones``; returns the clip's files."""
+    (root / "zones").mkdir(exist_ok=True)
+    files = render_scene(
+        SceneSpec(duration_s=seconds, seed=seed),
+        root / "videos",
+        camera="cam2",
+        start=START + timedelta(seconds=offset_s),
+    )
+    dets = root / "dets" if dets is None else dets
+    noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=0.0)
+    shutil.copy(files.zones, root / "zones" / "cam2.yaml")
+    return files
+
+
 def _video(path: str, start_s: float, seconds: float, camera: str = "cam2", video_id: int = 0) -> dict:
     return {
         "camera_id": camera,
@@ -47,15 +63,8 @@ def test_only_videos_of_one_camera_that_share_a_second_or_more_are_paired():
 
 def test_the_run_and_the_reports_name_two_videos_that_overlap_in_time(tmp_path):
     videos, dets, zones = tmp_path / "videos", tmp_path / "dets", tmp_path / "zones"
-    zones.mkdir()
-    names = []
-    for seed, offset_s in ((3, 0), (4, 10), (5, 30)):  # 15 s each: the first two share 5 s, the third none
-        files = render_scene(
-            SceneSpec(duration_s=15, seed=seed), videos, camera="cam2", start=START + timedelta(seconds=offset_s)
-        )
-        noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=0.0)
-        shutil.copy(files.zones, zones / "cam2.yaml")
-        names.append(files.video.name)
+    # 15 s each: the first two share 5 s, the third none
+    names = [_clip(tmp_path, seed, offset_s, 15).video.name for seed, offset_s in ((3, 0), (4, 10), (5, 30))]
     db = tmp_path / "t.duckdb"
     args = ["process", str(videos), "--db", str(db), "--zones", str(zones), "--detections", str(dets), "--quiet"]
     result = CliRunner().invoke(main, args)
@@ -86,10 +95,7 @@ def test_the_run_and_the_reports_name_two_videos_that_overlap_in_time(tmp_path):
 
 def test_a_database_error_while_checking_for_overlaps_is_a_note_not_a_failed_run(tmp_path, monkeypatch):
     videos, dets, zones = tmp_path / "videos", tmp_path / "dets", tmp_path / "zones"
-    zones.mkdir()
-    files = render_scene(SceneSpec(duration_s=5, seed=3), videos, camera="cam2", start=START)
-    noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=0.0)
-    shutil.copy(files.zones, zones / "cam2.yaml")
+    _clip(tmp_path)
 
     def unavailable(connection, camera=None):
         raise DatabaseError("the database file went away")
@@ -108,11 +114,8 @@ def test_a_named_file_that_matches_no_video_pattern_is_skipped_not_stored(tmp_pa
     """`process videos/*` names the det files beside the videos: a decoder that reads a text file as frames once
     stored one as a video, its made-up vehicles counted with the camera's."""
     videos, zones = tmp_path / "videos", tmp_path / "zones"
-    zones.mkdir()
-    files = render_scene(SceneSpec(duration_s=5, seed=3), videos, camera="cam2", start=START)
-    det = videos / f"{files.video.stem}.det.txt"
-    noisy_detections(files.gt, det, drop=0.0, jitter_px=0.0)
-    shutil.copy(files.zones, zones / "cam2.yaml")
+    files = _clip(tmp_path, dets=videos)
+    det = videos / f"{files.video.stem}.txt"
     upper = files.video.with_name(files.video.stem + "_b.AVI")
     shutil.copy(files.video, upper)
     shutil.copy(det, videos / f"{upper.stem}.det.txt")
@@ -128,10 +131,7 @@ def test_a_failure_of_the_driver_itself_is_named_on_the_video_not_taken_for_a_si
     from app.job import driver
 
     videos, dets, zones = tmp_path / "videos", tmp_path / "dets", tmp_path / "zones"
-    zones.mkdir()
-    files = render_scene(SceneSpec(duration_s=5, seed=3), videos, camera="cam2", start=START)
-    noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=0.0)
-    shutil.copy(files.zones, zones / "cam2.yaml")
+    _clip(tmp_path)
 
     def broken(self, claimed, result):
         raise RuntimeError("a bug")
@@ -150,15 +150,7 @@ def test_a_failure_of_the_driver_itself_is_named_on_the_video_not_taken_for_a_si
 
 def test_a_run_that_reanalyses_some_videos_of_a_camera_names_the_others_left_on_the_old_camera_file(tmp_path):
     videos, dets, zones = tmp_path / "videos", tmp_path / "dets", tmp_path / "zones"
-    zones.mkdir()
-    names = []
-    for seed, offset_s in ((3, 0), (4, 60)):
-        files = render_scene(
-            SceneSpec(duration_s=5, seed=seed), videos, camera="cam2", start=START + timedelta(seconds=offset_s)
-        )
-        noisy_detections(files.gt, dets / f"{files.video.stem}.txt", drop=0.0, jitter_px=0.0)
-        shutil.copy(files.zones, zones / "cam2.yaml")
-        names.append(files.video)
+    names = [_clip(tmp_path, seed, offset_s).video for seed, offset_s in ((3, 0), (4, 60))]
     db = tmp_path / "t.duckdb"
     common = ["--db", str(db), "--zones", str(zones), "--detections", str(dets), "--quiet"]
     assert CliRunner().invoke(main, ["process", str(videos), *common]).exit_code == 0
