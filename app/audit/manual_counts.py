@@ -446,7 +446,7 @@ def _day(path: Path, row: int, column: str, text: str) -> date:
 def _count(path: Path, row: int, column: str, text: str) -> int:
     if not text:
         raise _fail(path, row, column, "empty (write 0 for none)")
-    text = re.sub(r"^(\d+)[.,]0+$", r"\1", text)  # 13.0: a spreadsheet's whole number
+    text = re.sub(r"^(\d+)\.0$", r"\1", text)  # 13.0: a whole number as a float ("1,000" or "2.000" stay refused)
     if not (text.isascii() and text.isdigit()):
         raise _fail(path, row, column, f"{text!r} is not a count (a whole number >= 0; write 0 for none)")
     if int(text) > MAX_COUNT:
@@ -456,7 +456,8 @@ def _count(path: Path, row: int, column: str, text: str) -> int:
 
 def _minutes(path: Path, row: int, column: str, text: str) -> float:
     try:
-        minutes = float(text.replace(",", ".", 1) if text.count(",") == 1 and "." not in text else text)
+        # 15,5 is a decimal comma; 1,440 would be a thousands separator, and is refused rather than guessed
+        minutes = float(text.replace(",", ".") if re.fullmatch(r"\d+,\d{1,2}", text) else text)
     except ValueError:
         minutes = math.nan
     if not 0 < minutes <= MINUTES_PER_DAY:

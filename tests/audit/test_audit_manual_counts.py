@@ -170,6 +170,14 @@ MALFORMED = {
         "2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,99999999999",
         "row 3, column count",
     ),
+    "a count with a thousands comma": (
+        '2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,"1,000"',
+        "row 3, column count",
+    ),
+    "a count with a thousands point": (
+        "2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,2.000",
+        "row 3, column count",
+    ),
     "a superscript digit": ("2024-05-06T07:15,2024-05-06T07:30,main_road,southbound,car,\u00b2", "row 3, column count"),
 }
 
@@ -193,6 +201,7 @@ def test_a_malformed_row_is_refused_naming_row_and_column_and_nothing_is_stored(
         ("start,minutes,line,car\n2024-05-06T07:00,0,main_road,1\n", "row 2, column minutes"),
         ("start,minutes,line,car\n2024-05-06T07:00,quarter,main_road,1\n", "row 2, column minutes"),
         ("start,minutes,line,car\n2024-05-06T07:00,1e9,main_road,1\n", "row 2, column minutes"),
+        ('start,minutes,line,car\n2024-05-06T07:00,"1,440",main_road,1\n', "row 2, column minutes"),
         ("start,minutes,line,car,van\n2024-05-06T07:00,15,main_road,1,\n", "row 2, column van"),
         ("start,minutes,line,car,van\n2024-05-06T07:00,15,main_road,1\n", "row 2, column van"),
     ],
