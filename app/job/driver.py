@@ -35,6 +35,8 @@ from itertools import islice
 from pathlib import Path
 from typing import Any, TypeGuard
 
+from sqlalchemy.engine import Connection
+
 from app import __version__
 from app.analytics.zones import CameraZones
 from app.camera_file import zones_hash
@@ -70,6 +72,7 @@ from app.job.video_pipeline import (
 )
 from app.job.worker import WorkerSettings, prime_worker_cache
 from app.report.flows import overlapping_videos
+from app.store import labels as label_store
 from app.store import manifest, migrate, queries, report_queries, results
 from app.store.database import Database
 from app.values import RunStatus, Video, VideoStatus
@@ -378,6 +381,15 @@ def _note_other_analyses(db: Database, outcomes: list[VideoOutcome], log: Callab
             )
 
 
+def _write_result(
+    connection: Connection, video: Video, tables: dict[str, ShardTable], run_id: int, learnt: list[int] | None
+) -> None:
+    """A video's result in one transaction: its rows, and with a type classifier the tracks it learnt from."""
+    results.write_video_tables(connection, video, tables, run_id)
+    if learnt is not None:
+        label_store.set_training_tracks(connection, video.video_id, learnt)
+
+
 def _this_process() -> tuple[int, str, str | None]:
     """(pid, host, process token) of this run: what its claims and its runs row record as their owner."""
     return os.getpid(), socket.gethostname(), process_token(os.getpid())
@@ -498,6 +510,10 @@ class _BatchRun:
         self._known: dict[str, dict | None] = {}
         """The stored state of the next videos, by content hash, read in one transaction at ``_known_at``."""
         self._known_at = -math.inf
+        self._failed_paths = set(db.run(queries.failed_paths))
+        """Paths with a failed row when the run began: a done content found back at one forgets that failure."""
+        self._learnt: dict[int, set[int]] | None = None
+        """The type classifier's training tracks by video (read at the first video stored with it)."""
 
     def run(self, planned: list[Planned], executor: Executor, handled: Callable[[VideoOutcome], None]) -> None:
         """Claim videos while the executor has room, ingest each shard as it lands, until all are handled.
@@ -585,8 +601,9 @@ class _BatchRun:
             known["path"] = str(path)
         if not self.config.force and not moved:
             if _done_alike(known, video) and known["analytics_hash"] == video.analytics_hash:
-                with self.interrupts.shielded():
-                    self.db.run(manifest.forget_failures_at, video)
+                if str(video.path) in self._failed_paths:  # else no write: a night of unchanged files only reads
+                    with self.interrupts.shielded():
+                        self.db.run(manifest.forget_failures_at, video)
                 return VideoOutcome(video, VideoStatus.SKIPPED)
             reanalysed = self._reanalyse(video) if _done_alike(known, video) else None
             if reanalysed is not None:
@@ -723,7 +740,8 @@ class _BatchRun:
                 if zones is not None and camera not in self._cameras_stored:
                     self._store_camera(camera, video, (video.width, video.height), zones)
                 stored = time.perf_counter()
-                self.db.run(results.write_video_tables, video, tables, self.run_id)
+                learnt = self._learnt_of(video, tables)
+                self.db.run(_write_result, video, tables, self.run_id, learnt)
                 seconds = {**shard.seconds, "database": time.perf_counter() - stored}
         except ValueError as exc:  # a shard that does not fit the schema: recompute it next time
             delete_shard(location, self.staging)
@@ -731,6 +749,24 @@ class _BatchRun:
         delete_shard(location, self.staging)
         tracks = tables["tracks"].num_rows if "tracks" in tables else 0
         return VideoOutcome(video, VideoStatus.DONE, tracks=tracks, resumed=resumed, seconds=seconds, note=note)
+
+    def _learnt_of(self, video: Video, tables: dict[str, ShardTable]) -> list[int] | None:
+        """The video's stored tracks whose labels the job's type classifier learnt from (its checkpoint's
+        ``trained_tracks``), recorded with them as ``classify apply`` records them; None without a classifier."""
+        path = self.config.classifier.type_classifier
+        if path is None:
+            return None
+        if self._learnt is None:
+            from app.classify.checkpoint import read_type_checkpoint
+
+            self._learnt = {}
+            for key in read_type_checkpoint(path).metadata.get("trained_tracks", ()):
+                video_id, _, track_id = key.partition(":")
+                self._learnt.setdefault(int(video_id), set()).add(int(track_id))
+        trained = self._learnt.get(video.video_id, set())
+        if not trained or "tracks" not in tables:
+            return []
+        return sorted(set(tables["tracks"].read().column("track_id").to_pylist()) & trained)
 
     def _fail_claimed(self, video: Video, error: str) -> VideoOutcome:
         with self.interrupts.shielded():

@@ -105,6 +105,12 @@ def done_videos(connection: Connection, camera_id: str | None = None) -> list[di
     return [dict(row) for row in connection.execute(statement).mappings()]
 
 
+def failed_paths(connection: Connection) -> list[str]:
+    """The paths of the videos rows that are failed."""
+    statement = sa.select(videos.c.path).where(videos.c.status == VideoStatus.FAILED).distinct()
+    return [str(path) for path in connection.execute(statement).scalars()]
+
+
 def videos_analysed_otherwise(connection: Connection, camera_id: str, analytics_hash: str) -> list[str]:
     """Paths of a camera's done videos whose events come from another camera file or analytics settings than
     ``analytics_hash`` (:meth:`app.config.AnalyticsConfig.rows_hash`), by path."""

@@ -8,9 +8,10 @@ Create date: 2026-12-24
 apply`` has re-classed those very tracks, their counted class is what the person said, so the class confusion of
 ``report accuracy`` would score the classifier on its own training labels (100 % right, by construction).
 ``classify apply`` now writes here, per video it re-classes, the stored tracks the classifier learnt from (its
-checkpoint's ``trained_tracks``), replacing what an earlier apply wrote for that video; the confusion leaves those
-tracks' reviews out and says how many. Rows belong to their video and go when it is processed again, as its tracks
-do. Without ``classify apply`` the table is empty and every output is what it was.
+checkpoint's ``trained_tracks``), replacing what an earlier apply wrote for that video, and ``process`` with a type
+classifier does the same for the videos it stores; the confusion leaves those tracks' reviews out and says how
+many. Rows belong to their video and go when it is processed again, as its tracks do. Without a classifier the
+table is empty and every output is what it was.
 """
 
 from __future__ import annotations

@@ -86,6 +86,14 @@ def test_process_with_the_type_classifier_stores_vans(trained, tmp_path):
     assert vans >= 0.8 * true_vans
     assert _query(database, "SELECT count(*) FROM line_crossings WHERE class = 'van'")[0][0] > 0
     assert _query(database, "SELECT count(*) FROM track_points WHERE class = 'van'") == [(0,)]  # detections kept
+    # the same video and tracker give the same track ids: those the classifier learnt from are recorded with them,
+    # as `classify apply` records them, so `report accuracy` leaves their reviews out of the confusion
+    from app.classify.checkpoint import read_type_checkpoint
+
+    learnt = {tuple(map(int, key.split(":"))) for key in read_type_checkpoint(trained.model).metadata["trained_tracks"]}
+    stored = set(_query(database, "SELECT video_id, track_id FROM tracks"))
+    recorded = set(_query(database, "SELECT video_id, track_id FROM classifier_training_tracks"))
+    assert recorded == learnt & stored and recorded
 
 
 def test_train_with_too_few_labels_is_a_one_line_error(classify_scene, tmp_path):
