@@ -488,7 +488,8 @@ def _note_reviews_of_lost_lines(database: Path, camera: str | None) -> None:
 
 _REPORT_FORMATS = {".csv": "csv", ".html": "html", ".png": "png"}
 _REPORT_OPTIONS_USED_BY = {"interval": ("flows", "summary"), "per": ("flows",), "only_recorded": ("flows",)}
-"""The reports each option that not every report uses applies to: given to another, it is refused, not ignored."""
+"""The reports each option that not every report uses applies to: given to another, a note says it has no effect
+(a script may pass the same options to every report)."""
 
 
 @main.command()
@@ -552,7 +553,7 @@ def report(
         if kind not in kinds and context.get_parameter_source(name) == click.core.ParameterSource.COMMANDLINE:
             option = "--" + name.replace("_", "-")
             only = f"the {' and '.join(kinds)} report{'s do' if len(kinds) > 1 else ' does'}"
-            raise ConfigError(f"{option}: report {kind} does not use it (only {only})")
+            click.echo(f"note: {option}: report {kind} does not use it (only {only})", err=True)
     if kind == "accuracy":
         return report_accuracy(database, camera, start, end, out, fmt, as_json, create_dirs)
     if as_json:

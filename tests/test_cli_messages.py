@@ -128,14 +128,17 @@ def test_a_folder_given_as_the_database_is_named_as_a_folder(tmp_path: Path) -> 
         ), (args, out)
 
 
-def test_a_report_option_the_report_does_not_use_is_refused_not_ignored(tmp_path: Path) -> None:
+def test_a_report_option_the_report_does_not_use_is_named_not_silently_ignored(tmp_path: Path) -> None:
     for kind, option, only in (
         ("accuracy", ("--interval", "1h"), "only the flows and summary reports do"),
         ("movements", ("--per", "interval"), "only the flows report does"),
         ("summary", ("--only-recorded",), "only the flows report does"),
     ):
-        code, out = _run("report", kind, *option, "--db", tmp_path / "t.duckdb", "--out", tmp_path / "r.csv")
-        assert code == 2 and out == f"error: {option[0]}: report {kind} does not use it ({only})\n", out
+        result = CliRunner().invoke(
+            main, ["report", kind, *option, "--db", str(tmp_path / "t.duckdb"), "--out", str(tmp_path / "r.csv")]
+        )
+        assert f"note: {option[0]}: report {kind} does not use it ({only})" in result.stderr, result.output
+        assert "no such database" in result.stderr  # and the report goes on (here, to the missing database)
 
 
 def test_a_staging_place_no_shard_can_be_written_to_is_one_line_before_the_database_is_made(tmp_path: Path) -> None:

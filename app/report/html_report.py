@@ -356,7 +356,7 @@ def write_html(
         f'<p class="meta">Period: {html.escape(_period(flows.params if kind in WIDENED else table.params))}'
         + (html.escape(widened(flows.params, t0, t1, minutes)) if kind in WIDENED else "")
         + "; "
-        + (f"intervals of {minutes} min; " if kind != "accuracy" else "")
+        + (f"intervals of {minutes} min; " if kind in WIDENED else "")
         + "database "
         f"{html.escape(str(db.path))}; generated {utc_now():%Y-%m-%d %H:%M} UTC by traffic-job {__version__}. "
         "Times are UTC.</p>",
