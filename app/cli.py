@@ -99,6 +99,13 @@ def main() -> None:
     type=SAMPLE_RATE,
     help="Frames per second to process, or 'native' (the default without a job file).",
 )
+@setting(
+    "input.patterns",
+    "--pattern",
+    multiple=True,
+    help="File-name pattern of the videos, e.g. '*.ts'; repeat for each. Folders are searched for them, and a file "
+    "named on the command line must match one (default *.mp4, *.avi, *.mkv, *.mov, or the job's [input] patterns).",
+)
 @click.option(
     "--force", is_flag=True, default=None, help="Reprocess videos already done with the same model and config."
 )

@@ -102,7 +102,7 @@ def setting(key: str, *param_decls: str, **attrs: Any) -> Callable[[Callable[...
 
     def remember(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
         given = ctx.get_parameter_source(param.name or "") in _GIVEN
-        if given or value is not None:
+        if given or value not in (None, ()):  # () is a repeatable option not given
             layers = ctx.meta.setdefault(_SETTINGS, ({}, {}))
             layers[0 if given else 1].setdefault(section, {})[name] = value
         return value

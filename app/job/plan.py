@@ -54,8 +54,8 @@ def discover_videos(
                 fnmatch.fnmatch(path.name.lower(), p.rsplit("/", 1)[-1].lower()) for p in patterns
             ):
                 if on_skip is not None:
-                    on_skip(path, f"its name matches none of input.patterns ({', '.join(patterns)}); add its "
-                            "pattern there if it is a video")  # fmt: skip
+                    on_skip(path, f"its name matches none of input.patterns ({', '.join(patterns)}); if it is a "
+                            "video, add its pattern there or give --pattern")  # fmt: skip
                 continue
             found.append(path)
         elif path.is_symlink():

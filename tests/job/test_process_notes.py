@@ -180,3 +180,15 @@ def test_a_start_time_read_from_the_files_modification_time_is_pointed_out(tmp_p
     ) in result.stderr
     again = CliRunner().invoke(main, args)
     assert again.exit_code == 0 and "modification time" not in again.stderr  # said when stored, not every night
+
+
+def test_pattern_names_another_kind_of_video_file(tmp_path):
+    files = _clip(tmp_path)
+    stream = files.video.with_suffix(".ts")
+    files.video.rename(stream)
+    (tmp_path / "dets" / f"{files.video.stem}.txt").rename(tmp_path / "dets" / f"{stream.stem}.txt")
+    args = ["process", str(stream), "--db", str(tmp_path / "t.duckdb"), "--detections", str(tmp_path / "dets")]
+    refused = CliRunner().invoke(main, [*args, "--quiet"])
+    assert refused.exit_code == 2 and "if it is a video, add its pattern there or give --pattern" in refused.stderr
+    result = CliRunner().invoke(main, [*args, "--quiet", "--pattern", "*.ts"])
+    assert result.exit_code == 0 and "1 done" in result.output, result.output
