@@ -1011,11 +1011,6 @@ def check_paths(config: JobConfig, given_videos: bool = False) -> None:
         raise ConfigError(f"{config.source}: detector.weights: file {det.weights} not found")
     if det.detections_dir is not None and not det.detections_dir.exists():
         raise ConfigError(f"{config.source}: detector.detections_dir: {det.detections_dir} not found")
-    if det.detections_dir is not None and det.van_from is not None:
-        raise ConfigError(
-            f"{config.source}: detector.van_from: has no effect with det files (detector.detections_dir), whose "
-            "classes are read as written: make them with it (`traffic-job detect --job` with [detector] van_from)"
-        )
     if det.weights is None and det.detections_dir is None:
         raise ConfigError(
             f"{config.source}: detector: neither weights nor detections_dir is set "

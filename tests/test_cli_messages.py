@@ -166,8 +166,8 @@ def test_db_upgrade_at_a_path_in_a_missing_folder_is_refused_unless_told(tmp_pat
     assert code == 0 and typo.is_file(), out
 
 
-def test_van_from_with_det_files_is_refused_not_ignored(tmp_path: Path) -> None:
+def test_van_from_with_det_files_is_named_not_silently_ignored(tmp_path: Path) -> None:
     (tmp_path / "videos").mkdir()
-    code, out = _run("process", tmp_path / "videos", "--db", tmp_path / "t.duckdb", "--detections", tmp_path,
-                     "--van-from", "truck")  # fmt: skip
-    assert code == 2 and "command line: detector.van_from: has no effect with det files" in out, out
+    result = CliRunner().invoke(main, ["process", str(tmp_path / "videos"), "--db", str(tmp_path / "t.duckdb"),
+                                       "--detections", str(tmp_path), "--van-from", "truck"])  # fmt: skip
+    assert "note: detector.van_from (truck) has no effect with det files" in result.stderr, result.output

@@ -154,6 +154,11 @@ def process_videos(
             f"note: detector.weights ({config.detector.weights}) is set, but the det files of "
             f"{config.detector.detections_dir} stand in for the detector: the weights are not used"
         )
+    if config.detector.detections_dir is not None and config.detector.van_from is not None:
+        log(
+            f"note: detector.van_from ({config.detector.van_from}) has no effect with det files, whose classes are "
+            "read as written: make them with it (`traffic-job detect --job` with [detector] van_from)"
+        )
     skipped: list[str] = []
     videos = discover_videos(
         paths or list(config.inputs.folders),
