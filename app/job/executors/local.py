@@ -49,8 +49,10 @@ def threads_per_worker(workers: int) -> int:
 
 
 def _init_worker(threads: int, driver_pid: int) -> None:
-    # Ctrl-C reaches the whole process group: the driver decides what stops, workers just die with the pool.
+    # Ctrl-C, and the SIGHUP of a closed terminal, reach the whole process group: the driver decides what stops,
+    # workers just die with the pool.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
     # Before torch is imported (by the first task that needs a model), so its OpenMP pool starts this size.
     os.environ["OMP_NUM_THREADS"] = str(threads)
     _exit_with(driver_pid)
