@@ -303,7 +303,8 @@ def db_upgrade(database: Path, create_dirs: bool) -> None:
     """Create the schema or migrate it to the newest version (Alembic)."""
     from app.store.database import Database
 
-    _check_output_file(database, "--db", create_dirs)
+    if not database.exists():  # a new file: refuse a typo's folder; an existing one is Database's to check
+        _check_output_file(database, "--db", create_dirs)
     store = Database(database)
     store.upgrade()
     click.echo(f"{database}: schema at revision {store.current_revision()}")

@@ -42,11 +42,14 @@ def job_status(config: JobConfig, paths: list[Path], max_pending: int = 20) -> d
         for path in found:
             try:
                 size = path.stat().st_size
-                if (str(path), size) in known:
-                    continue
-                stored = by_size.get(size, {}).get(hashes.sha256(path)) if size in by_size else None
             except OSError:
                 continue
+            if (str(path), size) in known:
+                continue
+            try:
+                stored = by_size.get(size, {}).get(hashes.sha256(path)) if size in by_size else None
+            except OSError:  # unreadable: a run could not skip it either, so it waits like any new file
+                stored = None
             if stored is not None:
                 summary["copies"].append({"path": str(path), "stored_as": stored["path"], "status": stored["status"]})
             else:
