@@ -386,6 +386,11 @@ def _note_other_analyses(db: Database, outcomes: list[VideoOutcome], log: Callab
             )
 
 
+def _states_and_failures(connection: Connection, sha256s: list[str]) -> tuple[dict[str, dict[str, Any]], list[str]]:
+    """The stored states of these contents and the paths with a failed row, in the one transaction."""
+    return manifest.lookup_videos(connection, sha256s), queries.failed_paths(connection)
+
+
 def _write_result(
     connection: Connection, video: Video, tables: dict[str, ShardTable], run_id: int, learnt: list[int] | None
 ) -> None:
@@ -515,8 +520,9 @@ class _BatchRun:
         self._known: dict[str, dict | None] = {}
         """The stored state of the next videos, by content hash, read in one transaction at ``_known_at``."""
         self._known_at = -math.inf
-        self._failed_paths = set(db.run(queries.failed_paths))
-        """Paths with a failed row when the run began: a done content found back at one forgets that failure."""
+        self._failed_paths: set[str] = set()
+        """Paths with a failed row, read with the stored states: a done content found back at one forgets that
+        failure."""
         self._learnt: dict[int, set[int]] | None = None
         """The type classifier's training tracks by video (read at the first video stored with it)."""
 
@@ -650,8 +656,9 @@ class _BatchRun:
                 except OSError:
                     continue  # fails alone when claimed
             with self.interrupts.shielded():
-                found = self.db.run(manifest.lookup_videos, wanted)
+                found, failed = self.db.run(_states_and_failures, wanted)
             self._known = {digest: found.get(digest) for digest in wanted}
+            self._failed_paths = set(failed)
             self._known_at = time.monotonic()
         return self._known[sha256]
 

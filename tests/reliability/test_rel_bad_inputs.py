@@ -100,7 +100,8 @@ def test_links_keep_their_names_and_what_is_no_video_is_listed_once(archive: Arc
         assert f"{folder.videos / name} ({reason})" in skipped[0]
     assert f"{folder.videos / 'clip.avi'}: the same file as {link}" in result.stderr
     notes = [line for line in result.stderr.splitlines() if line.startswith("note: ")]
-    assert len(notes) == 1 and "1 video(s) name no camera (nameless.avi)" in notes[0], result.stderr
+    assert len(notes) == 2 and "1 video(s) name no camera (nameless.avi)" in notes[0], result.stderr
+    assert "1 video(s) stored with the start time of their file's modification time" in notes[1]  # and nameless
     rows = query(
         db, "SELECT regexp_extract(path, '[^/]+$'), camera_id, recorded_at, start_source FROM videos ORDER BY 1"
     )
