@@ -564,8 +564,8 @@ class _BatchRun:
                         outcome = self._finish(claimed, result)
                     del in_flight[result.video.video_id]
                     handled(_timed(outcome, claimed[2]))
-        except DatabaseError:
-            self._release_all(in_flight, "interrupted: the database became unavailable mid-video")
+        except DatabaseError as exc:  # the database, or the staging disk (full: no video would fare better)
+            self._release_all(in_flight, f"interrupted: {exc}")
             raise
         except ClusterError as exc:
             self._release_all(in_flight, f"interrupted: {exc}")
