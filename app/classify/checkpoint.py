@@ -52,6 +52,13 @@ class TypeClassifierCheckpoint:
     detector: DetectorCheckpoint | None = None
     head: LinearHead | None = None
 
+    @property
+    def trained_tracks(self) -> frozenset[tuple[int, int]]:
+        """``(video_id, track_id)`` of the labelled tracks it learnt from (``metadata["trained_tracks"]``, written
+        ``"video_id:track_id"``; empty for a checkpoint made before it was recorded)."""
+        pairs = (key.partition(":") for key in self.metadata.get("trained_tracks", ()))
+        return frozenset((int(video), int(track)) for video, _, track in pairs)
+
 
 def save_type_checkpoint(checkpoint: TypeClassifierCheckpoint, path: Path) -> Path:
     fields = {

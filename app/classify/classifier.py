@@ -218,17 +218,13 @@ class TypeClassifier:
     @classmethod
     def from_checkpoint(cls, checkpoint: TypeClassifierCheckpoint, path: Path | str = "<checkpoint>") -> TypeClassifier:
         model = build_type_model(checkpoint, path)
-        trained = frozenset(
-            (int(video), int(track))
-            for video, _, track in (key.partition(":") for key in checkpoint.metadata.get("trained_tracks", ()))
-        )
         return cls(
             model,
             checkpoint.classes,
             checkpoint.input_size,
             head=checkpoint.head,
             margin=checkpoint.margin,
-            trained_tracks=trained,
+            trained_tracks=checkpoint.trained_tracks,
         )
 
     def crop_probabilities(

@@ -392,12 +392,17 @@ def _states_and_failures(connection: Connection, sha256s: list[str]) -> tuple[di
 
 
 def _write_result(
-    connection: Connection, video: Video, tables: dict[str, ShardTable], run_id: int, learnt: list[int] | None
+    connection: Connection,
+    video: Video,
+    tables: dict[str, ShardTable],
+    run_id: int,
+    trained: frozenset[tuple[int, int]] | None,
 ) -> None:
-    """A video's result in one transaction: its rows, and with a type classifier the tracks it learnt from."""
+    """A video's result in one transaction: its rows, and with a type classifier (``trained``: its training
+    tracks) those of its tracks it learnt from."""
     results.write_video_tables(connection, video, tables, run_id)
-    if learnt is not None:
-        label_store.set_training_tracks(connection, video.video_id, learnt)
+    if trained is not None:
+        label_store.set_training_tracks(connection, video.video_id, trained)
 
 
 def _this_process() -> tuple[int, str, str | None]:
@@ -523,8 +528,8 @@ class _BatchRun:
         self._failed_paths: set[str] = set()
         """Paths with a failed row, read with the stored states: a done content found back at one forgets that
         failure."""
-        self._learnt: dict[int, set[int]] | None = None
-        """The type classifier's training tracks by video (read at the first video stored with it)."""
+        self._trained: frozenset[tuple[int, int]] | None = None
+        """The type classifier's training tracks (read at the first video stored with it)."""
 
     def run(self, planned: list[Planned], executor: Executor, handled: Callable[[VideoOutcome], None]) -> None:
         """Claim videos while the executor has room, ingest each shard as it lands, until all are handled.
@@ -752,8 +757,7 @@ class _BatchRun:
                 if zones is not None and camera not in self._cameras_stored:
                     self._store_camera(camera, video, (video.width, video.height), zones)
                 stored = time.perf_counter()
-                learnt = self._learnt_of(video, tables)
-                self.db.run(_write_result, video, tables, self.run_id, learnt)
+                self.db.run(_write_result, video, tables, self.run_id, self._trained_tracks())
                 seconds = {**shard.seconds, "database": time.perf_counter() - stored}
         except ValueError as exc:  # a shard that does not fit the schema: recompute it next time
             delete_shard(location, self.staging)
@@ -762,23 +766,18 @@ class _BatchRun:
         tracks = tables["tracks"].num_rows if "tracks" in tables else 0
         return VideoOutcome(video, VideoStatus.DONE, tracks=tracks, resumed=resumed, seconds=seconds, note=note)
 
-    def _learnt_of(self, video: Video, tables: dict[str, ShardTable]) -> list[int] | None:
-        """The video's stored tracks whose labels the job's type classifier learnt from (its checkpoint's
-        ``trained_tracks``), recorded with them as ``classify apply`` records them; None without a classifier."""
+    def _trained_tracks(self) -> frozenset[tuple[int, int]] | None:
+        """The job's type classifier's training tracks (:attr:`TypeClassifierCheckpoint.trained_tracks`, read at
+        the first video stored with it), recorded with the tracks as ``classify apply`` records them; None without
+        a classifier."""
         path = self.config.classifier.type_classifier
         if path is None:
             return None
-        if self._learnt is None:
+        if self._trained is None:
             from app.classify.checkpoint import read_type_checkpoint
 
-            self._learnt = {}
-            for key in read_type_checkpoint(path).metadata.get("trained_tracks", ()):
-                video_id, _, track_id = key.partition(":")
-                self._learnt.setdefault(int(video_id), set()).add(int(track_id))
-        trained = self._learnt.get(video.video_id, set())
-        if not trained or "tracks" not in tables:
-            return []
-        return sorted(set(tables["tracks"].read().column("track_id").to_pylist()) & trained)
+            self._trained = read_type_checkpoint(path).trained_tracks
+        return self._trained
 
     def _fail_claimed(self, video: Video, error: str) -> VideoOutcome:
         with self.interrupts.shielded():

@@ -116,8 +116,7 @@ def _apply_video(
             if _tracks_stamp(queries.stored_video(connection, video_id)) != stamp:
                 continue  # re-detected meanwhile: these classes belong to tracks that are gone
             label_store.set_track_classes(connection, video_id, new_classes)
-            learnt = {track for video, track in classifier.trained_tracks if video == video_id}
-            label_store.set_training_tracks(connection, video_id, [t for t in stored.track_id.tolist() if t in learnt])
+            label_store.set_training_tracks(connection, video_id, classifier.trained_tracks)
             reanalyse_in(connection, video_id, zones, analytics)
         after = Counter(_class_name(int(c)) for c in cls)
         return VideoOutcome(

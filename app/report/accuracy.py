@@ -113,6 +113,11 @@ def _figures(manual: int, counted: int, reviewed: int, video_min: float) -> tupl
     return (manual, counted, error, error_pct, ratio, *ratio_interval(counted, manual), reviewed, round(video_min, 2))
 
 
+def partly_recorded(video_min: float, start: datetime, end: datetime) -> bool:
+    """Whether a window ``[start, end)`` holds some processed video but not all of it (to 0.01 min)."""
+    return 0 < video_min < (end - start).total_seconds() / 60 - 0.01
+
+
 def _video_minutes(spans: Sequence[Span], start: datetime, end: datetime) -> float:
     """Minutes of [start, end) that the spans of a camera's videos cover."""
     seconds = sum(max(0.0, (min(end, s1) - max(start, s0)).total_seconds()) for s0, s1 in spans)
@@ -233,9 +238,7 @@ def accuracy_tables(
     params["uncounted_classes"] = _uncounted_classes(groups)
     params["unrecorded_windows"] = sum(v == 0 for members in groups.values() for _, v in members)
     params["partial_windows"] = sum(
-        0 < v < (w["end_ts"] - w["start_ts"]).total_seconds() / 60 - 0.01
-        for members in groups.values()
-        for w, v in members
+        partly_recorded(v, w["start_ts"], w["end_ts"]) for members in groups.values() for w, v in members
     )
     for key in sorted(groups, key=_what_order):
         members = [(w, v) for w, v in groups[key] if v > 0]  # a window without video says nothing of the count

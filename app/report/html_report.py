@@ -38,6 +38,7 @@ from app.report.accuracy import (
     learnt_note,
     lost_notes,
     partial_note,
+    partly_recorded,
     uncounted_notes,
     without_empty_places,
 )
@@ -210,8 +211,7 @@ def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool, still
                 "out of these totals.</p>"
             )
         partial = sum(
-            0 < w["video_min"] < (w["interval_end"] - w["interval_start"]).total_seconds() / 60 - 0.01
-            for w in windows.records()
+            partly_recorded(w["video_min"], w["interval_start"], w["interval_end"]) for w in windows.records()
         )
         if partial:
             audits += f'<p class="meta">{html.escape(partial_note(partial, len(windows)))}.</p>'

@@ -63,8 +63,7 @@ def set_label(
     ).first()
     if extent is None:
         return False
-    key = (track_labels.c.video_id == video_id) & (track_labels.c.track_id == track_id)
-    connection.execute(track_labels.delete().where(key))
+    remove_label(connection, video_id, track_id)
     connection.execute(
         track_labels.insert().values(
             video_id=video_id,
@@ -77,6 +76,12 @@ def set_label(
         )
     )
     return True
+
+
+def remove_label(connection: Connection, video_id: int, track_id: int) -> None:
+    """Delete a track's label, if it has one."""
+    key = (track_labels.c.video_id == video_id) & (track_labels.c.track_id == track_id)
+    connection.execute(track_labels.delete().where(key))
 
 
 def filter_options(connection: Connection) -> dict[str, list[str]]:
@@ -219,16 +224,18 @@ def set_track_classes(connection: Connection, video_id: int, classes: dict[int, 
         )
 
 
-def set_training_tracks(connection: Connection, video_id: int, track_ids: list[int]) -> None:
-    """Record which of a video's stored tracks the classifier just applied to it learnt from (their labels were its
-    training set), replacing what an earlier apply recorded for the video (``classifier_training_tracks``)."""
+def set_training_tracks(connection: Connection, video_id: int, trained: frozenset[tuple[int, int]]) -> None:
+    """Record which of a video's stored tracks the classifier just applied to it learnt from (``trained``: the
+    ``(video_id, track_id)`` of its training labels, of any video), replacing what an earlier apply recorded for the
+    video (``classifier_training_tracks``)."""
     table = classifier_training_tracks
     connection.execute(table.delete().where(table.c.video_id == video_id))
-    if track_ids:
-        now = utc_now()
-        connection.execute(
-            table.insert(), [{"video_id": video_id, "track_id": int(t), "applied_at": now} for t in sorted(track_ids)]
+    learnt = sorted(track for video, track in trained if video == video_id)
+    if learnt:
+        stored = sa.select(tracks.c.video_id, tracks.c.track_id, sa.literal(utc_now()).label("applied_at")).where(
+            tracks.c.video_id == video_id, tracks.c.track_id.in_(learnt)
         )
+        connection.execute(table.insert().from_select(["video_id", "track_id", "applied_at"], stored))
 
 
 def video_rows(connection: Connection, video_ids: list[int] | None = None) -> list[dict[str, Any]]:

@@ -347,10 +347,15 @@ def delete_superseded(connection: Connection, video: Video) -> list[int]:
         .scalars()
         .all()
     )
-    for video_id in stale:
+    _delete_videos(connection, [int(v) for v in stale])
+    return [int(v) for v in stale]
+
+
+def _delete_videos(connection: Connection, video_ids: list[int]) -> None:
+    """Delete these videos' rows from every per-video table and their videos rows."""
+    for video_id in video_ids:
         delete_video_rows(connection, video_id)
         connection.execute(videos.delete().where(videos.c.video_id == video_id))
-    return [int(v) for v in stale]
 
 
 def forget_failures_at(connection: Connection, video: Video) -> int:
@@ -363,9 +368,7 @@ def forget_failures_at(connection: Connection, video: Video) -> int:
         videos.c.status == VideoStatus.FAILED.value,
     )
     ids = [int(v) for v in connection.execute(sa.select(videos.c.video_id).where(stale)).scalars().all()]
-    for video_id in ids:
-        delete_video_rows(connection, video_id)
-        connection.execute(videos.delete().where(videos.c.video_id == video_id))
+    _delete_videos(connection, ids)
     return len(ids)
 
 

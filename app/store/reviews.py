@@ -258,8 +258,7 @@ def _label_from_verdict(connection: Connection, track: tuple[int, int], verdict:
     by whoever made the verdict and when, so that the label row tells which review wrote it; with no verdict left,
     remove the label."""
     if verdict["decision"] is None:
-        key = (track_labels.c.video_id == track[0]) & (track_labels.c.track_id == track[1])
-        connection.execute(track_labels.delete().where(key))
+        label_store.remove_label(connection, *track)
         return
     cls = verdict["class"]
     label = cls if verdict["decision"] != "not_vehicle" and cls in TRAINABLE_LABELS else "other"
