@@ -892,8 +892,10 @@ def _check_requirements(config: JobConfig, set_by: dict[str, str]) -> None:
 def ineffective_settings(config: JobConfig) -> list[str]:
     """Notes on tracker settings that hold another value than their default but do nothing next to the others:
     ``max_age`` (frames) while ``max_age_s`` is set, ``low_conf`` with the matching cascade, which has no
-    low-confidence pass. Not errors: a job file may keep them for when the other setting changes."""
+    low-confidence pass, ``reid_weights`` while ``reid`` is ``none``. Not errors: a job file may keep them for when
+    the other setting changes."""
     lifecycle, association = config.tracker.lifecycle, config.tracker.association
+    appearance = config.tracker.appearance
     notes = []
     if lifecycle.max_age_s is not None and lifecycle.max_age != LifecycleConfig().max_age:
         notes.append(
@@ -904,6 +906,11 @@ def ineffective_settings(config: JobConfig) -> list[str]:
         notes.append(
             f"tracker.low_conf ({association.low_conf:g}) has no effect with tracker.association = "
             f"{association.strategy!r}: the matching cascade has no low-confidence pass"
+        )
+    if appearance.reid == "none" and appearance.reid_weights is not None:
+        notes.append(
+            f"tracker.reid_weights ({appearance.reid_weights}) has no effect with tracker.reid = 'none': the "
+            "tracker matches by motion only (give --reid resnet36 or cnn to use the checkpoint)"
         )
     return notes
 

@@ -256,6 +256,13 @@ def test_tracker_settings_that_do_nothing_next_to_the_others_get_a_note(tmp_path
         "low-confidence pass"
     ]
     assert ineffective_settings(load_job(None, {"tracker": {"preset": "paper", "max_age": 12, "max_age_s": 1.0}}))
+    weights = tmp_path / "embedder.pt"
+    weights.write_bytes(b"")
+    assert ineffective_settings(load_job(None, {"tracker": {"reid_weights": weights}})) == [
+        f"tracker.reid_weights ({weights}) has no effect with tracker.reid = 'none': the tracker matches by motion "
+        "only (give --reid resnet36 or cnn to use the checkpoint)"
+    ]
+    assert ineffective_settings(load_job(None, {"tracker": {"reid": "resnet36", "reid_weights": weights}})) == []
 
 
 def test_only_the_commands_that_track_note_tracker_settings_without_effect(tmp_path):
