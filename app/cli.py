@@ -202,6 +202,7 @@ def process(
         "database": str(config.database),
         "status": report.status,
         "interrupted_by": stopped_by,
+        "videos_left": report.planned - len(rows) if stopped_by else 0,
         "videos": rows,
         "stage_seconds": {stage: round(v, 4) for stage, v in stages.items()},
     }

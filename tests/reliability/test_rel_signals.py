@@ -3,6 +3,7 @@ way the run is recorded as interrupted, nothing half-written stays, and the exit
 
 from __future__ import annotations
 
+import json
 import shutil
 import signal
 import subprocess
@@ -38,7 +39,7 @@ class _Stderr:
         return self.text
 
 
-def _signal_inside_a_video(args: list[str], db, signum: int, twice: bool) -> tuple[subprocess.Popen, str]:
+def _signal_inside_a_video(args: list[str], db, signum: int, twice: bool) -> tuple[subprocess.Popen, str, str]:
     process = start_cli(args)
     stderr = _Stderr(process)
     assert wait_for(lambda: processing_rows(db) > 0 or process.poll() is not None, timeout=60)
@@ -47,9 +48,9 @@ def _signal_inside_a_video(args: list[str], db, signum: int, twice: bool) -> tup
     if twice:  # a second signal only counts once the first was handled (pending signals merge)
         assert wait_for(lambda: "stopping after the current video" in stderr.text, timeout=30)
         process.send_signal(signum)
-    process.stdout.read()
+    stdout = process.stdout.read()
     process.wait(timeout=60)
-    return process, stderr.join()
+    return process, stderr.join(), stdout
 
 
 @pytest.mark.parametrize(
@@ -57,8 +58,10 @@ def _signal_inside_a_video(args: list[str], db, signum: int, twice: bool) -> tup
 )
 def test_first_signal_finishes_the_current_video_then_stops(slow_archive, slow_clean, tmp_path, signum):
     db = tmp_path / "traffic.duckdb"
-    process, stderr = _signal_inside_a_video(slow_archive.process_args(db), db, signum, twice=False)
+    process, stderr, stdout = _signal_inside_a_video(slow_archive.process_args(db, "--json"), db, signum, twice=False)
     assert process.returncode == 128 + signum, stderr
+    summary = json.loads(stdout)
+    assert (summary["interrupted_by"], summary["videos_left"]) == (signal.Signals(signum).name, 1)
     assert f"{signal.Signals(signum).name}: stopping after the current video" in stderr
     assert query(db, "SELECT status FROM runs") == [("interrupted",)]
     statuses = dict(query(db, "SELECT video_id, status FROM videos"))
@@ -74,7 +77,7 @@ def test_first_signal_finishes_the_current_video_then_stops(slow_archive, slow_c
 
 def test_second_sigterm_aborts_the_current_video_without_residue(slow_archive, slow_clean, tmp_path):
     db = tmp_path / "traffic.duckdb"
-    process, stderr = _signal_inside_a_video(slow_archive.process_args(db), db, signal.SIGTERM, twice=True)
+    process, stderr, _ = _signal_inside_a_video(slow_archive.process_args(db), db, signal.SIGTERM, twice=True)
     assert process.returncode == 143, stderr
     assert "aborting the current video" in stderr
     assert query(db, "SELECT status FROM runs") == [("interrupted",)]
@@ -92,7 +95,7 @@ def test_aborting_a_reprocess_puts_the_previous_result_back(slow_archive, slow_c
     """--force reprocesses done videos; aborting one mid-way must not cost the result it already had."""
     db = tmp_path / "traffic.duckdb"
     shutil.copy(slow_clean.db, db)
-    process, stderr = _signal_inside_a_video(slow_archive.process_args(db, "--force"), db, signal.SIGTERM, twice=True)
+    process, stderr, _ = _signal_inside_a_video(slow_archive.process_args(db, "--force"), db, signal.SIGTERM, twice=True)
     assert process.returncode == 143, stderr
     assert query(db, "SELECT status FROM runs ORDER BY run_id") == [("ok",), ("interrupted",)]
     assert snapshot(db) == slow_clean.snapshot  # every video done, with its rows, as before the run
