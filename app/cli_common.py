@@ -68,7 +68,16 @@ def check_output_file(path: Path, option: str, create_dirs: bool = False) -> Non
     if not parent.is_dir():
         raise ConfigError(f"{option}: {parent} is not a folder")
     if path.exists() and not os.access(path, os.W_OK) or not path.exists() and not os.access(parent, os.W_OK):
-        raise ConfigError(f"{option}: {path} cannot be written (permission denied)")
+        why = "read-only file system" if on_read_only_file_system(parent) else "permission denied"
+        raise ConfigError(f"{option}: {path} cannot be written ({why})")
+
+
+def on_read_only_file_system(folder: Path) -> bool:
+    """Whether ``folder`` lies on a file system mounted read-only, where no user, root included, may write."""
+    try:
+        return bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+    except OSError:
+        return False
 
 
 class SampleRate(click.ParamType):

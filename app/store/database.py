@@ -67,6 +67,20 @@ def _is_permission_error(exc: BaseException) -> bool:
     return "Permission denied" in text or "Read-only file system" in text
 
 
+def cannot_write(path: Path, exc: BaseException) -> DatabaseError:
+    """The error for a transaction rolled back because ``path`` (or its log) may not be written, with the remedy:
+    another user, or another disk where the file system is mounted read-only (where root is refused too)."""
+    cause = getattr(exc, "orig", exc)
+    remedy = (
+        "its file system is mounted read-only: give a --db on a writable disk"
+        if "Read-only file system" in str(cause) or getattr(cause, "errno", None) == errno.EROFS
+        else "run as a user who may write the file and its folder"
+    )
+    return DatabaseError(
+        f"{path}: cannot write the database or its log beside it ({cause}); this transaction was rolled back ({remedy})"
+    )
+
+
 NOT_DUCKDB = "not a DuckDB database file (--db names the .duckdb file the job writes)"
 
 _IN_MEMORY_READ_ONLY = "Cannot launch in-memory database in read-only mode"
@@ -195,10 +209,7 @@ class Database:
                     yield connection
             except (sa.exc.DBAPIError, OSError) as exc:
                 if _is_permission_error(exc):
-                    raise DatabaseError(
-                        f"{self.path}: cannot write the database or its log beside it ({getattr(exc, 'orig', exc)}); "
-                        "this transaction was rolled back (run as a user who may write the file and its folder)"
-                    ) from None
+                    raise cannot_write(self.path, exc) from None
                 if not _is_disk_full(exc):
                     raise
                 raise DatabaseError(

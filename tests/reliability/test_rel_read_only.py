@@ -3,11 +3,14 @@ take no write lock (they run while another reader holds the file)."""
 
 from __future__ import annotations
 
+import errno
 import shutil
 
 import duckdb
 import pytest
 from rel_support import run_cli, unprivileged
+
+from app.store.database import cannot_write
 
 READERS = [
     ["report", "flows"],
@@ -94,3 +97,19 @@ def test_a_file_that_is_no_duckdb_database_is_one_line(tmp_path):
             == f"error: {sheet}: not a DuckDB database file (--db names the .duckdb file the job writes)"
         )
     assert sheet.read_text() == "start,end,line,direction,class,count\n"
+
+
+@pytest.mark.parametrize(
+    "cause",
+    [
+        OSError(errno.EROFS, "Read-only file system"),
+        duckdb.IOException('Cannot open "t.duckdb.wal": Read-only file system'),
+    ],
+    ids=["OSError", "DuckDB"],
+)
+def test_a_read_only_file_system_is_named_with_its_remedy(tmp_path, cause):
+    """Root is refused there too, so "run as a user who may write" would be the wrong remedy."""
+    error = str(cannot_write(tmp_path / "t.duckdb", cause))
+    assert "mounted read-only: give a --db on a writable disk" in error and "run as a user" not in error
+    denied = str(cannot_write(tmp_path / "t.duckdb", PermissionError(errno.EACCES, "Permission denied")))
+    assert "run as a user who may write the file and its folder" in denied

@@ -95,7 +95,9 @@ def test_aborting_a_reprocess_puts_the_previous_result_back(slow_archive, slow_c
     """--force reprocesses done videos; aborting one mid-way must not cost the result it already had."""
     db = tmp_path / "traffic.duckdb"
     shutil.copy(slow_clean.db, db)
-    process, stderr, _ = _signal_inside_a_video(slow_archive.process_args(db, "--force"), db, signal.SIGTERM, twice=True)
+    process, stderr, _ = _signal_inside_a_video(
+        slow_archive.process_args(db, "--force"), db, signal.SIGTERM, twice=True
+    )
     assert process.returncode == 143, stderr
     assert query(db, "SELECT status FROM runs ORDER BY run_id") == [("ok",), ("interrupted",)]
     assert snapshot(db) == slow_clean.snapshot  # every video done, with its rows, as before the run

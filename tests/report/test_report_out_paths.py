@@ -43,3 +43,22 @@ def test_out_naming_an_unwritable_file(report_db: Database, tmp_path: Path) -> N
     out.write_text("")
     out.chmod(0o444)
     _assert_refused(_report(report_db, out), "--out:", "cannot be written")
+
+
+def test_out_on_a_read_only_file_system_says_so(
+    report_db: Database, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Root too is refused there, and "permission denied" would send the user after the file's mode."""
+    read_only = tmp_path / "mnt"
+    read_only.mkdir()
+    real_access, real_statvfs = os.access, os.statvfs
+
+    class _ReadOnly:
+        f_flag = os.ST_RDONLY
+
+    def access(path, mode: int) -> bool:
+        return real_access(path, mode) and not (mode == os.W_OK and Path(path).is_relative_to(read_only))
+
+    monkeypatch.setattr(os, "access", access)
+    monkeypatch.setattr(os, "statvfs", lambda p: _ReadOnly() if Path(p) == read_only else real_statvfs(p))
+    _assert_refused(_report(report_db, read_only / "flows.csv"), "--out:", "cannot be written (read-only file system)")
