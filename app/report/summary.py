@@ -24,6 +24,7 @@ from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timedelta
+from decimal import ROUND_HALF_UP, Decimal
 from pathlib import Path
 from typing import Any
 
@@ -86,8 +87,14 @@ def peak_hour(totals: Sequence[int], interval_min: int) -> PeakHour | None:
         group = 15 // interval_min
         hour = totals[best_start : best_start + width]
         peak_15min = max(sum(hour[j : j + group]) for j in range(0, width, group))
-        phf = round(best / (4 * peak_15min), 3) if peak_15min else None
+        phf = _round_half_up(best / (4 * peak_15min)) if peak_15min else None
     return PeakHour(best_start, int(best), peak_15min, phf)
+
+
+def _round_half_up(value: float, places: str = "0.001") -> float:
+    """``value`` to three decimals, a half up, as traffic engineers round by hand (``round`` gives 0.8125 ->
+    0.812, half to even). A PHF is a ratio of counts, exact enough in a float for this."""
+    return float(Decimal(repr(value)).quantize(Decimal(places), ROUND_HALF_UP))
 
 
 def peak_note(peak: PeakHour | None, interval_min: int, n_intervals: int, video_min: float) -> str | None:

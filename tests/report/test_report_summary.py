@@ -25,6 +25,8 @@ from .report_builders import CROSSINGS, START
         ([1] * 3 + [3] * 3 + [1] * 6 + [0] * 6, 5, PeakHour(0, 18, 9, 0.5)),
         # 30-minute intervals: the peak hour is found, PHF cannot be
         ([10, 30, 20], 30, PeakHour(1, 50, None, None)),
+        # 65 / (4 x 20) = 0.8125 rounds half up, as by hand, not half to even (0.812)
+        ([20, 15, 15, 15], 15, PeakHour(0, 65, 20, 0.813)),
         # an empty hour has no PHF
         ([0, 0, 0, 0], 15, PeakHour(0, 0, 0, None)),
     ],
