@@ -43,8 +43,8 @@ def reports_errors(command: Callable[..., Any]) -> Callable[..., Any]:
         except TrafficJobError as exc:
             click.echo(f"error: {exc}", err=True)
             sys.exit(exc.exit_code)
-        except KeyboardInterrupt:
-            click.echo("interrupted", err=True)
+        except KeyboardInterrupt as exc:  # a command that stops part-way says in its message what it left
+            click.echo(f"interrupted: {exc}" if str(exc) else "interrupted", err=True)
             sys.exit(130)
 
     return wrapper

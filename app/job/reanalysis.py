@@ -170,6 +170,14 @@ def analyze_stored(
             continue
         try:
             events = reanalyse_video(db, stored.video_id, zones, config)
+        except KeyboardInterrupt:  # its transaction rolled back; the videos before it hold the new events
+            bar.close()
+            reanalysed = sum(1 for outcome in done if outcome.status == VideoStatus.REANALYSED)
+            raise KeyboardInterrupt(
+                f"{reanalysed} of {len(videos)} video(s) reanalysed; {stored.path.name} and the videos after it "
+                "keep their earlier events, so the counts mix two versions of the camera files: run analyze again "
+                "to finish"
+            ) from None
         except PointsPrunedError as exc:
             done.append(VideoOutcome(stored, VideoStatus.SKIPPED, str(exc), crossings=-1, visits=-1, movements=-1))
             continue

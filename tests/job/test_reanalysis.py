@@ -14,6 +14,7 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
+import app.job.reanalysis
 import app.job.video_pipeline
 import app.job.worker
 from app.cli import main
@@ -258,3 +259,31 @@ def test_a_camera_without_its_camera_file_keeps_its_stored_counts(tmp_path, arch
     cleared = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(empty), "--quiet"])
     assert cleared.exit_code == 0 and "3 video(s) reanalysed" in cleared.output, cleared.output
     assert not any(snapshot(db, EVENTS).values())
+
+
+def test_an_analyze_stopped_part_way_says_what_it_left(tmp_path, archive, monkeypatch):
+    """Ctrl-C between two videos' transactions leaves the first one's new events and the rest's old ones: the
+    one line says so, and that a second analyze finishes it."""
+    db = tmp_path / "t.duckdb"
+    assert run(db, archive).exit_code == 0
+    new_zones = moved_line(archive[2], tmp_path, 40.0)
+    real = app.job.reanalysis.reanalyse_video
+    calls = []
+
+    def stopped_at_the_second(*args, **kwargs):
+        calls.append(args)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(app.job.reanalysis, "reanalyse_video", stopped_at_the_second)
+    stopped = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(new_zones), "--quiet"])
+    assert stopped.exit_code == 130, stopped.output
+    assert stopped.stderr.startswith("interrupted: 1 of 3 video(s) reanalysed; cam1_20260302T090000"), stopped.stderr
+    assert stopped.stderr.rstrip().endswith("run analyze again to finish")
+    monkeypatch.undo()
+    finished = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(new_zones), "--quiet"])
+    assert finished.exit_code == 0, finished.output
+    fresh = tmp_path / "fresh.duckdb"
+    assert run(fresh, archive, new_zones).exit_code == 0
+    assert snapshot(db, EVENTS) == snapshot(fresh, EVENTS)
