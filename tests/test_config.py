@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -16,13 +17,28 @@ REPO = Path(__file__).resolve().parents[1]
 
 def test_shipped_nightly_job_loads():
     config = load_job(REPO / "jobs" / "nightly.toml")
-    assert config.tracker == tracker_preset("counting")  # the file spells out the counting preset
+    assert config.tracker == tracker_preset("counting")
     paper = tracker_preset("paper")
     assert paper.lifecycle.n_init == 6 and paper.association.max_iou_distance == 0.5  # paper 5.1
     assert paper.association.min_conf == 0.5
     assert config.detector.conf_threshold == 0.5
     assert config.video.sample_fps == 10.0
     assert config.zones_dir == (REPO / "zones").resolve()
+
+
+def test_the_shipped_nightly_jobs_tracker_keys_are_the_counting_presets_and_a_preset_change_takes(tmp_path):
+    """Its tracker keys are comments showing the counting preset's values: set, they would override any other
+    preset, so ``preset = "paper"`` in a copy of the file would still track with the counting settings."""
+    text = (REPO / "jobs" / "nightly.toml").read_text()
+    section = text[text.index("[tracker]") : text.index("[analytics]")]
+    shown = [line[2:].split("#")[0] for line in section.splitlines() if re.match(r"^# [a-z_]+ = ", line)]
+    assert len(shown) > 20
+    uncommented = tmp_path / "counting.toml"
+    uncommented.write_text("[tracker]\n" + "\n".join(shown) + "\n")
+    assert load_job(uncommented).tracker == tracker_preset("counting")
+    paper = tmp_path / "paper.toml"
+    paper.write_text(text.replace('preset = "counting"', 'preset = "paper"').replace("../zones", str(REPO / "zones")))
+    assert load_job(paper).tracker == tracker_preset("paper")
 
 
 def test_command_line_overrides_the_file_and_a_key_not_given_keeps_it(tmp_path):
