@@ -163,6 +163,9 @@ def process(
     if weights is not None and not weights.is_file():  # the option wins over the job file: name the option
         raise ConfigError(f"--weights: file {weights} not found")
     report = process_videos(config, list(videos), sys.argv, progress=not quiet)
+    _note_decisions_of_replaced_tracks(
+        config.database, [o.video.video_id for o in report.outcomes if o.status == VideoStatus.DONE]
+    )
     rows: list[dict[str, Any]] = [
         {
             "video": str(o.video.path),
@@ -478,6 +481,23 @@ def analyze(
     lines.append(f"{len(results) - skipped} video(s) reanalysed" + (f", {skipped} skipped" if skipped else ""))
     _emit(as_json, payload, "\n".join(lines))
     _note_reviews_of_lost_lines(database, camera)
+
+
+def _note_decisions_of_replaced_tracks(database: Path, video_ids: list[int]) -> None:
+    """Say which videos this run detected again over a person's reviews or labels: the new tracks replaced the
+    ones they were made on, so they no longer apply (a changed setting, weights or sampling rate re-detects)."""
+    from app.store import reviews
+    from app.store.database import Database
+
+    for row in Database(database, read_only=True).run(reviews.decisions_of_replaced_tracks, video_ids):
+        made = " and ".join(
+            f"{n} {what}" for n, what in ((row["reviews"], "crossing review(s)"), (row["labels"], "label(s)")) if n
+        )
+        click.echo(
+            f"note: {row['path']}: detected and tracked again, so {made} made on its earlier tracks no longer "
+            "apply (its tracks are new); review or label it again in `traffic-job ui`",
+            err=True,
+        )
 
 
 def _note_reviews_of_lost_lines(database: Path, camera: str | None) -> None:

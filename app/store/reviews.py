@@ -318,3 +318,41 @@ def reviewed_share(
     if end is not None:
         statement = statement.where(k.ts < sa.bindparam("end", end, type_=sa.DateTime()))
     return {row[0]: (int(row[2]), int(row[1])) for row in connection.execute(statement).all()}
+
+
+def decisions_of_replaced_tracks(connection: Connection, video_ids: list[int]) -> list[dict[str, Any]]:
+    """Of ``video_ids``, those holding crossing reviews or labels made on tracks they no longer store (a re-detect
+    replaced the tracks, so the ids name other vehicles or none): ``{video_id, path, reviews, labels}``, by video.
+    Such decisions are kept but no longer apply (each belongs to the track's extent when it was made)."""
+    if not video_ids:
+        return []
+
+    def stale(table: sa.Table) -> sa.Select:
+        c = table.c
+        same_track = sa.exists().where(
+            tracks.c.video_id == c.video_id,
+            tracks.c.track_id == c.track_id,
+            tracks.c.first_frame == c.first_frame,
+            tracks.c.last_frame == c.last_frame,
+        )
+        return (
+            sa.select(c.video_id, sa.func.count().label("n"))
+            .where(c.video_id.in_(sa.bindparam("ids", video_ids, expanding=True)), ~same_track)
+            .group_by(c.video_id)
+        )
+
+    reviews, labels = stale(crossing_reviews).subquery(), stale(track_labels).subquery()
+    statement = (
+        sa.select(
+            videos.c.video_id,
+            videos.c.path,
+            sa.func.coalesce(reviews.c.n, 0).label("reviews"),
+            sa.func.coalesce(labels.c.n, 0).label("labels"),
+        )
+        .select_from(videos)
+        .outerjoin(reviews, reviews.c.video_id == videos.c.video_id)
+        .outerjoin(labels, labels.c.video_id == videos.c.video_id)
+        .where(sa.or_(reviews.c.n.is_not(None), labels.c.n.is_not(None)))
+        .order_by(videos.c.path)
+    )
+    return [dict(row) for row in connection.execute(statement).mappings()]

@@ -287,3 +287,34 @@ def test_an_analyze_stopped_part_way_says_what_it_left(tmp_path, archive, monkey
     fresh = tmp_path / "fresh.duckdb"
     assert run(fresh, archive, new_zones).exit_code == 0
     assert snapshot(db, EVENTS) == snapshot(fresh, EVENTS)
+
+
+def test_a_re_detect_says_which_reviews_and_labels_it_left_behind(tmp_path, archive):
+    """Another sampling rate re-detects: the person's decisions belong to the tracks they were made on, which are
+    gone, so the run says how many no longer apply; a skip or an identical rerun (--force) says nothing."""
+    from app.store import Database, labels, reviews
+
+    db = tmp_path / "t.duckdb"
+    assert run(db, archive).exit_code == 0
+    store = Database(db)
+    with duckdb.connect(str(db), read_only=True) as con:
+        video_id, track_id, line_id, frame, first, last = con.execute(
+            "SELECT c.video_id, c.track_id, c.line_id, c.frame, t.first_frame, t.last_frame FROM line_crossings c "
+            "JOIN tracks t USING (video_id, track_id) ORDER BY ALL LIMIT 1"
+        ).fetchone()
+        path = con.execute("SELECT path FROM videos WHERE video_id = ?", [video_id]).fetchone()[0]
+    now = datetime(2026, 3, 3)
+    store.run(reviews.set_review, (video_id, track_id, line_id, frame), (first, last), "reclass", "bus", "me", now)
+    store.run(labels.set_label, video_id, track_id + 1, "van", "me", now)  # and the re-class labelled its track
+
+    rerun = run(db, archive, None, "--force")
+    assert rerun.exit_code == 0 and "no longer apply" not in rerun.stderr, rerun.stderr
+    other_rate = run(db, archive, None, "--sample-fps", "2")  # the clips are 5 fps
+    assert other_rate.exit_code == 0, other_rate.output
+    notes = [line for line in other_rate.stderr.splitlines() if "no longer apply" in line]
+    assert notes == [
+        f"note: {path}: detected and tracked again, so 1 crossing review(s) and 2 label(s) made on its earlier "
+        "tracks no longer apply (its tracks are new); review or label it again in `traffic-job ui`"
+    ]
+    skipped = run(db, archive, None, "--sample-fps", "2")
+    assert " skipped " in skipped.output and "no longer apply" not in skipped.stderr
