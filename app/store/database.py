@@ -164,7 +164,7 @@ class Database:
                     raise DatabaseError(
                         f"{self.path} is in use by another process ({holder}); gave up after "
                         f"{self.lock_timeout_s:g} s. DuckDB allows one process at a time: wait for it to finish, "
-                        "or raise the lock timeout"
+                        "or raise the wait (output.lock_timeout_s in a job file)"
                     ) from exc
                 time.sleep(min(delay * random.uniform(0.5, 1.0), remaining))
                 delay = min(delay * 2, 0.5)
