@@ -17,7 +17,10 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
+
+import numpy as np
 
 from app import STORED_CLASS_NAMES, UNKNOWN_CLASS
 from app.camera_file import find_camera_zones
@@ -29,7 +32,7 @@ from app.job.reanalysis import reanalyse_in, video_from_row
 from app.store import labels as label_store
 from app.store import queries, report_queries, results
 from app.store.database import Database
-from app.values import Video, VideoStatus
+from app.values import TrackPoints, TrackSummary, Video, VideoStatus
 
 ATTEMPTS = 3
 """Times a video is classified when its tracks keep changing under ``classify apply`` before it is skipped."""
@@ -62,8 +65,8 @@ def apply_classifier(
     how many tracks changed class.
 
     A video whose file is missing, or whose camera has no zones file (its events could not be recomputed), is
-    skipped and left as it was. Where the classifier is unsure a track keeps its stored class (the detector's
-    vote, or an earlier apply's class).
+    skipped and left as it was. Where the classifier is unsure a track gets the detector's class back (its vote
+    over the track's stored detections), whatever an earlier apply made of it.
     """
     db = Database(database)
     db.ensure_schema()
@@ -109,7 +112,8 @@ def _apply_video(
             return _skipped(stored_as, before, reason)
         assert path is not None and points is not None, "with no reason to skip, the file and its zones were found"
         frame_size = (video["width"], video["height"])
-        cls = classifier.classify_video(path, video_id, points, stored, frame_size, min_confidence)
+        detector_votes = _detector_votes(stored, points)
+        cls = classifier.classify_video(path, video_id, points, detector_votes, frame_size, min_confidence)
         changed = cls != stored.cls
         new_classes = {int(t): _class_name(int(c)) for t, c in zip(stored.track_id[changed], cls[changed])}
         with db.transaction() as connection:
@@ -129,6 +133,17 @@ def _apply_video(
     return _skipped(
         stored_as, before, f"its tracks changed while it was classified, {ATTEMPTS} times (re-detected by another run)"
     )
+
+
+def _detector_votes(stored: TrackSummary, points: TrackPoints) -> TrackSummary:
+    """``stored`` with each track's class put back to the detector's vote over its points (as the job stored it
+    before any classifier), so that where this classifier is unsure a track keeps the detector's class, not an
+    earlier apply's: a retrained model can then undo an earlier model's mistakes."""
+    votes = TrackSummary.from_points(points)
+    cls = stored.cls.copy()
+    known = np.isin(stored.track_id, votes.track_id)
+    cls[known] = votes.cls[np.searchsorted(votes.track_id, stored.track_id[known])]
+    return replace(stored, cls=cls)
 
 
 def _skipped(video: Video, before: Counter[str], reason: str) -> VideoOutcome:

@@ -3,6 +3,7 @@ from old tracks on the new tracks of a video another run re-detected meanwhile."
 
 from __future__ import annotations
 
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -95,3 +96,25 @@ def test_apply_skips_a_video_whose_tracks_keep_changing_and_says_why(short_scene
     [applied] = apply_classifier(db.path, AllVans(redetected), None, short_scene.zones_dir, AnalyticsConfig(), 0.7)
     assert applied.status == "skipped" and applied.changed == 0 and "tracks changed" in applied.error
     assert _classes(db) == before
+
+
+class Unsure:
+    """A classifier sure of nothing: every track keeps the class it is handed (the detector's vote)."""
+
+    trained_tracks: frozenset[tuple[int, int]] = frozenset()
+
+    def classify_video(self, path, video_id, points, summary, frame_size, min_confidence) -> np.ndarray:
+        return summary.cls.copy()
+
+
+def test_a_second_apply_starts_from_the_detectors_classes_not_the_first_applys(short_scene, tmp_path):
+    """A retrained model that is unsure of a track gives it the detector's class back, so it can undo what an
+    earlier model got wrong; before, the earlier apply's class stayed."""
+    db = _copy(short_scene, tmp_path)
+    before = _classes(db)
+    apply_classifier(db.path, AllVans(), None, short_scene.zones_dir, AnalyticsConfig(), 0.7)
+    assert set(_classes(db)["tracks"]) == {"van"}
+    (undone,) = apply_classifier(db.path, Unsure(), None, short_scene.zones_dir, AnalyticsConfig(), 0.7)
+    assert _classes(db) == before
+    assert "van" not in before["tracks"] and undone.changed == len(before["tracks"])
+    assert undone.classes_after == dict(Counter(before["tracks"]))
