@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app import STORED_CLASS_NAMES, UNKNOWN_CLASS
+from app import STORED_CLASS_NAMES, TRAINABLE_LABELS, UNKNOWN_CLASS
 from app.camera_file import find_camera_zones
 from app.classify.classifier import TypeClassifier
 from app.classify.crops import resolve_video
@@ -36,6 +36,10 @@ from app.values import TrackPoints, TrackSummary, Video, VideoStatus
 
 ATTEMPTS = 3
 """Times a video is classified when its tracks keep changing under ``classify apply`` before it is skipped."""
+
+
+LABELS_THAT_ARE_CLASSES = tuple(label for label in TRAINABLE_LABELS if label in STORED_CLASS_NAMES)
+"""Labels a track is counted as once a person gave them (``other`` is none of the counted classes)."""
 
 
 def _tracks_stamp(video: dict | None) -> tuple | None:
@@ -66,7 +70,8 @@ def apply_classifier(
 
     A video whose file is missing, or whose camera has no zones file (its events could not be recomputed), is
     skipped and left as it was. Where the classifier is unsure a track gets the detector's class back (its vote
-    over the track's stored detections), whatever an earlier apply made of it.
+    over the track's stored detections), whatever an earlier apply made of it. A track a person labelled car,
+    van, truck or bus gets that class.
     """
     db = Database(database)
     db.ensure_schema()
@@ -102,6 +107,7 @@ def _apply_video(
             stamp = _tracks_stamp(stored_video)
             stored = results.read_track_summary(connection, video_id)
             points = results.read_track_points(connection, video_id) if path is not None and zones is not None else None
+            labelled = label_store.labelled_tracks(connection, LABELS_THAT_ARE_CLASSES, video_id)
         before = Counter(_class_name(int(c)) for c in stored.cls)
         if stamp is None or stored_video is None:
             return _skipped(stored_as, before, "no longer done (being processed again)")
@@ -114,6 +120,8 @@ def _apply_video(
         frame_size = (video["width"], video["height"])
         detector_votes = _detector_votes(stored, points)
         cls = classifier.classify_video(path, video_id, points, detector_votes, frame_size, min_confidence)
+        for row in labelled:  # a person's word wins, on the tracks the classifier learnt from and on the others
+            cls[np.searchsorted(stored.track_id, row["track_id"])] = STORED_CLASS_NAMES.index(row["label"])
         changed = cls != stored.cls
         new_classes = {int(t): _class_name(int(c)) for t, c in zip(stored.track_id[changed], cls[changed])}
         with db.transaction() as connection:

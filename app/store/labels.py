@@ -200,16 +200,19 @@ def track_boxes(connection: Connection, video_id: int, track_id: int) -> TrackBo
     )
 
 
-def labelled_tracks(connection: Connection, labels: tuple[str, ...] = TRAINABLE_LABELS) -> list[dict[str, Any]]:
-    """Labels that still match their stored track: ``{video_id, track_id, label, labelled_by, class, camera_id}``,
-    in (video_id, track_id) order; ``class`` is the track's stored class."""
+def labelled_tracks(
+    connection: Connection, labels: tuple[str, ...] = TRAINABLE_LABELS, video_id: int | None = None
+) -> list[dict[str, Any]]:
+    """Labels that still match their stored track (of ``video_id``, or every video): ``{video_id, track_id, label,
+    labelled_by, class, camera_id}``, in (video_id, track_id) order; ``class`` is the track's stored class."""
+    of_video = sa.true() if video_id is None else track_labels.c.video_id == video_id
     rows = connection.execute(
         sa.select(
             track_labels.c.video_id, track_labels.c.track_id, track_labels.c.label, track_labels.c.labelled_by,
             tracks.c["class"], videos.c.camera_id,
         )
         .select_from(track_labels.join(tracks, _label_matches()).join(videos, videos.c.video_id == tracks.c.video_id))
-        .where(track_labels.c.label.in_(labels), videos.c.status == VideoStatus.DONE)
+        .where(track_labels.c.label.in_(labels), videos.c.status == VideoStatus.DONE, of_video)
         .order_by(track_labels.c.video_id, track_labels.c.track_id)
     ).mappings().all()  # fmt: skip
     return [dict(row) for row in rows]

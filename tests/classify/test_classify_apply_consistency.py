@@ -118,3 +118,23 @@ def test_a_second_apply_starts_from_the_detectors_classes_not_the_first_applys(s
     assert _classes(db) == before
     assert "van" not in before["tracks"] and undone.changed == len(before["tracks"])
     assert undone.classes_after == dict(Counter(before["tracks"]))
+
+
+def test_a_track_a_person_labelled_keeps_its_label_whatever_the_classifier_says(short_scene, tmp_path):
+    """The label is what the vehicle is: it counts so whether or not the classifier learnt from it (a track held
+    out of training used to be re-classed against its label); ``other`` names no counted class and is left."""
+    from datetime import datetime
+
+    from app.store import labels
+
+    db = _copy(short_scene, tmp_path)
+    with db.transaction() as connection:
+        (video_id,) = connection.exec_driver_sql("SELECT video_id FROM videos").one()
+        first, second = (r[0] for r in connection.exec_driver_sql("SELECT track_id FROM tracks ORDER BY 1 LIMIT 2"))
+    db.run(labels.set_label, video_id, first, "car", "me", datetime(2026, 3, 3))
+    db.run(labels.set_label, video_id, second, "other", "me", datetime(2026, 3, 3))
+    apply_classifier(db.path, AllVans(), None, short_scene.zones_dir, AnalyticsConfig(), 0.7)
+    with db.transaction() as connection:
+        classes = dict(connection.exec_driver_sql('SELECT track_id, "class" FROM tracks').fetchall())
+    assert classes.pop(first) == "car"
+    assert set(classes.values()) == {"van"}
