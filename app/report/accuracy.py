@@ -236,6 +236,7 @@ def accuracy_tables(
         groups[_what(w)].append((w, video_min))
     totals = []
     params["uncounted_classes"] = _uncounted_classes(groups)
+    params["overlapping_windows"] = _overlapping_windows(groups)
     params["unrecorded_windows"] = sum(v == 0 for members in groups.values() for _, v in members)
     params["partial_windows"] = sum(
         partly_recorded(v, w["start_ts"], w["end_ts"]) for members in groups.values() for w, v in members
@@ -278,6 +279,20 @@ def accuracy_tables(
         ReportTable("accuracy", TOTAL_COLUMNS, tuple(totals), params),
         ReportTable("accuracy", CONFUSION_COLUMNS, tuple(confusion_rows), params),
     )
+
+
+def _overlapping_windows(groups: Mapping[tuple[Any, ...], list[tuple[Mapping[str, Any], float]]]) -> dict[str, int]:
+    """``{camera: n}``: windows that overlap an earlier one of the same line or movement, direction and class (a
+    tally inside an imported quarter-hour, an hourly count beside its quarters), whose vehicles the totals add
+    twice, in the manual and in the counted column alike."""
+    overlapping: dict[str, int] = defaultdict(int)
+    for key, members in groups.items():
+        latest_end = None
+        for w, _ in sorted(members, key=lambda member: (member[0]["start_ts"], member[0]["end_ts"])):
+            if latest_end is not None and w["start_ts"] < latest_end:
+                overlapping[key[0]] += 1
+            latest_end = w["end_ts"] if latest_end is None else max(latest_end, w["end_ts"])
+    return dict(sorted(overlapping.items()))
 
 
 def accuracy_report(
@@ -342,6 +357,17 @@ def uncounted_notes(params: Mapping[str, Any], camera: str | None = None) -> lis
     return notes
 
 
+def overlap_notes(params: Mapping[str, Any], camera: str | None = None) -> list[str]:
+    """Notes on audited windows that overlap another of the same place and class (of ``camera``, or all)."""
+    return [
+        f"camera {cam}: {n} audited window(s) overlap another of the same line or movement, direction and class, so "
+        "the totals add the vehicles of the overlap twice, manual and counted alike (`traffic-job audit list` shows "
+        "the windows, `audit delete` removes one)"
+        for cam, n in params.get("overlapping_windows", {}).items()
+        if camera is None or cam == camera
+    ]
+
+
 def partial_note(partial: int, windows: int) -> str:
     """Why ``partial`` of ``windows`` audited windows count fewer vehicles than were there (every format says it)."""
     return (
@@ -389,6 +415,7 @@ def format_accuracy(report: AccuracyReport) -> str:
     if partial:
         lines.append(f"note: {partial_note(partial, len(report.windows))}")
     lines += [f"note: {note}" for note in uncounted_notes(report.totals.params)]
+    lines += [f"note: {note}" for note in overlap_notes(report.totals.params)]
     learnt = sum(report.totals.params.get("learnt_reviews", {}).values())
     if learnt:
         lines.append(f"note: {learnt_note(learnt)}")

@@ -37,6 +37,7 @@ from app.report.accuracy import (
     accuracy_report,
     learnt_note,
     lost_notes,
+    overlap_notes,
     partial_note,
     partly_recorded,
     uncounted_notes,
@@ -202,7 +203,8 @@ def _accuracy_section(report: AccuracyReport, camera: str, detailed: bool, still
         )
     else:
         audits = html_table(without_empty_places(totals)) if totals.rows else ""
-        for note in [*lost_notes(report.totals.params, camera), *uncounted_notes(report.totals.params, camera)]:
+        params = report.totals.params
+        for note in [*lost_notes(params, camera), *uncounted_notes(params, camera), *overlap_notes(params, camera)]:
             audits += f'<p class="meta">{html.escape(note[0].upper() + note[1:])}.</p>'
         unrecorded = sum(w["video_min"] == 0 for w in windows.records())
         if unrecorded:

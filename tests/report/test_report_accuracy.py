@@ -84,6 +84,25 @@ def test_every_format_says_which_windows_are_only_partly_recorded(db: Database, 
     assert "1 of 1 windows are only partly covered by processed video (see video_min)" in flows
 
 
+def test_every_format_says_when_windows_of_one_total_overlap(db: Database, tmp_path: Path) -> None:
+    """A tally inside an imported quarter-hour: its vehicles are in the total twice, which the report must say."""
+    _manual(
+        db,
+        ("main_road", "southbound", "car", 0, 15, 3),
+        ("main_road", "southbound", "car", 1, 6, 1),  # inside the first: the cars at 07:02 and 07:05
+        ("main_road", "southbound", "car", 15, 30, 0),  # beside it, touching: no overlap
+        ("main_road", "northbound", "car", 0, 15, 0),  # another direction: another total
+    )
+    assert accuracy_report(db, end="2024-05-06T07:01").totals.params["overlapping_windows"] == {}
+    report = accuracy_report(db)
+    total = next(r for r in report.totals.records() if r["direction"] == "southbound")
+    assert (total["windows"], total["manual"], total["counted"]) == (3, 4, 4)  # both cars twice
+    assert report.totals.params["overlapping_windows"] == {"c010": 1}
+    note = "camera c010: 1 audited window(s) overlap another of the same line or movement, direction and class"
+    assert f"note: {note}" in format_accuracy(report)
+    assert note[1:] in write_html(db, tmp_path / "accuracy.html", "accuracy").read_text()
+
+
 def test_a_window_without_video_is_left_out_of_the_totals(db: Database, tmp_path: Path) -> None:
     _manual(
         db,
