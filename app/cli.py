@@ -825,7 +825,8 @@ def db_import_tracks(
     type=click.FloatRange(0, 1),
     default=0.5,
     show_default=True,
-    help="Confidence threshold.",
+    help="Confidence threshold. 0.1 keeps the boxes that process hands the counting tracker (its low-confidence "
+    "pass), for det files that track or process --detections should track as process does.",
 )
 @setting(
     "detector.img_size", "--img-size", type=int, help="Letterbox size (multiple of 32); default: the weights' own."
