@@ -166,6 +166,8 @@ def process(
     _note_decisions_of_replaced_tracks(
         config.database, [o.video.video_id for o in report.outcomes if o.status == VideoStatus.DONE]
     )
+    if report.count(VideoStatus.REANALYSED):  # a camera file changed: it may have renamed a reviewed line
+        _note_reviews_of_lost_lines(config.database, None)
     rows: list[dict[str, Any]] = [
         {
             "video": str(o.video.path),
@@ -509,8 +511,9 @@ def _note_reviews_of_lost_lines(database: Path, camera: str | None) -> None:
         twice = f", {row['duplicates']} of them 'counted twice', which no longer apply" if row["duplicates"] else ""
         click.echo(
             f"note: camera {row['camera_id']}: {row['reviews']} review(s) of crossings of line {row['line_id']!r}, "
-            f"which its camera file no longer has{twice}; verdicts on the vehicles still hold at their other lines. "
-            "Renamed? Review the crossings of the new line again in `traffic-job ui`",
+            f"which its camera file no longer has{twice}; verdicts on the vehicles (confirmed, re-classed, not a "
+            "vehicle) still hold at every line they cross, a renamed one too, but its crossings count as not "
+            "reviewed: review them again in `traffic-job ui`",
             err=True,
         )
 

@@ -118,8 +118,17 @@ def test_analyze_names_reviews_left_on_a_line_the_camera_file_no_longer_has(proc
     assert result.exit_code == 0, result.output
     assert (
         "note: camera cam2: 2 review(s) of crossings of line 'count_line', which its camera file no longer has, 1 of "
-        "them 'counted twice', which no longer apply; verdicts on the vehicles still hold"
+        "them 'counted twice', which no longer apply; verdicts on the vehicles (confirmed, re-classed, not a "
+        "vehicle) still hold at every line they cross"
     ) in result.stderr
+    rerun = tmp_path / "rerun.duckdb"
+    shutil.copy(copy, rerun)
+    video = files.video
+    dets = video.parent.parent / "dets"
+    args = ["process", str(video), "--db", rerun, "--detections", str(dets), "--quiet"]
+    assert "note:" not in _run(*args, "--zones", zones).stderr  # re-analysed back: count_line is there again
+    processed_again = _run(*args, "--zones", renamed)  # re-analysed, as analyze does
+    assert processed_again.exit_code == 0 and "review(s) of crossings of line 'count_line'" in processed_again.stderr
 
 
 def test_flow_report_totals_equal_the_truth_on_perfect_detections(processed, tmp_path):
