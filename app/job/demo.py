@@ -231,7 +231,7 @@ def format_demo(result: DemoResult) -> str:
                 got = result.counts_found.get(line_id, {}).get(direction, {}).get(cls, 0)
                 if n or got:
                     lines.append(f"{line_id:<12} {direction:<11} {cls:<6} {n:>5} {got:>6}")
-    lines.append(f"line-count error: {100 * result.count_error:.1f} % of {_total(result.counts_true)} vehicles")
+    lines.append(f"line-count error: {100 * result.count_error:.1f} % of {_total(result.counts_true)} true crossings")
     return "\n".join(lines)
 
 

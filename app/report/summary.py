@@ -1,7 +1,7 @@
 """Summary report: totals per approach and class, the peak hour and its peak-hour factor.
 
 Layout (one row per camera, line and direction, then a row ``line_id = direction = "(all)"`` per camera summing
-its approaches)::
+its approaches: crossings, so a vehicle crossing two lines counts at both, which its note says)::
 
     camera_id, line_id, direction, car, bus, truck, van, unknown, total,
     peak_hour_start, peak_hour_end, peak_hour_vehicles, peak_15min_vehicles, phf, note
@@ -148,7 +148,11 @@ def summary_table(flows: ReportTable) -> ReportTable:
             begin = starts[peak.start_index]
             peak_values = (begin, begin + timedelta(hours=1), peak.vehicles, peak.peak_15min, peak.phf)
             in_peak = sum(coverage.get(s, 0.0) for s in starts[peak.start_index : peak.start_index + 60 // minutes])
-        rows.append((*key, *columns, *peak_values, peak_note(peak, minutes, len(starts), in_peak)))
+        note = peak_note(peak, minutes, len(starts), in_peak)
+        if key[1] == ALL and len(lines := {k[1] for k in series if k[0] == key[0] and k[1] != ALL}) > 1:
+            summed = f"crossings of {len(lines)} lines: a vehicle that crosses two of them counts at both"
+            note = summed if note is None else f"{summed}; {note}"
+        rows.append((*key, *columns, *peak_values, note))
     return ReportTable("summary", SUMMARY_COLUMNS, tuple(rows), dict(flows.params))
 
 

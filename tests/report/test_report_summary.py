@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from datetime import timedelta
 
 import pytest
 
-from app.report import summary_report
-from app.report.summary import ALL, PeakHour, peak_hour
+from app.report import flows_report, summary_report
+from app.report.summary import ALL, PeakHour, peak_hour, summary_table
 
 from .report_builders import CROSSINGS, START
 
@@ -73,3 +74,19 @@ def test_thirty_minute_intervals_leave_phf_empty(report_db) -> None:
     assert south["peak_hour_start"] == START + timedelta(minutes=30)  # 30-min totals 4 2 6 2
     assert south["peak_hour_vehicles"] == 8 and south["phf"] is None
     assert south["note"] == "no PHF: it needs the busiest 15 min, which 30-min intervals cannot give"
+
+
+def test_the_all_row_of_a_camera_with_two_lines_says_it_adds_crossings(report_db) -> None:
+    """Its total is crossings: a vehicle over both lines is in it twice, which a reader of "vehicles" would miss."""
+    flows = flows_report(report_db.path, camera="c010")
+    line = flows.columns.index("line_id")
+    second = tuple((*row[:line], "side_road", *row[line + 1 :]) for row in flows.rows)
+    rows = {
+        (r["line_id"], r["direction"]): r for r in summary_table(replace(flows, rows=flows.rows + second)).records()
+    }
+    both = rows[(ALL, ALL)]
+    assert both["total"] == 2 * len(CROSSINGS)
+    assert both["note"].startswith("crossings of 2 lines: a vehicle that crosses two of them counts at both")
+    assert "crossings of" not in (rows[("side_road", "southbound")]["note"] or "")  # one approach: vehicles
+    one_line = {(r["line_id"], r["direction"]): r for r in summary_table(flows).records()}
+    assert "crossings of" not in (one_line[(ALL, ALL)]["note"] or "")
