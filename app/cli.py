@@ -334,7 +334,11 @@ def db_status(videos: tuple[Path, ...], job_file: Path | None, as_json: bool) ->
 
     config = job_config(job_file)
     summary = job_status(config, list(videos))
-    lines = [f"{config.database}: schema revision {summary['revision']}"]
+    lines = [
+        f"{config.database}: schema revision {summary['revision']}"
+        if summary["revision"] is not None
+        else f"{config.database}: no database yet (the first `traffic-job process` creates it)"
+    ]
     if summary["pending"] is not None:
         lines.append(f"  {'pending':<11} {summary['pending']}")
     lines += [f"  {status:<11} {count}" for status, count in summary["videos_by_status"].items()]

@@ -21,12 +21,20 @@ def job_status(config: JobConfig, paths: list[Path], max_pending: int = 20) -> d
     A file counts as known when a videos row has its path and size. A file under another path with the size of
     a stored video is hashed: when its content is stored (a copy, or a file moved after it was processed) it is
     listed under ``copies`` with the stored path and that video's status, as a run would find it, not as
-    pending. Files are opened read-only.
+    pending. Files are opened read-only. Before the first run (no database file yet) every file found is pending,
+    and ``revision`` is None.
     """
+    folders = list(paths) or list(config.inputs.folders)
+    if folders and not config.database.exists():  # before the first run: every file found is pending
+        found = discover_videos(folders, config.inputs.patterns, config.inputs.recursive)
+        pending = [str(path) for path in found]
+        return {
+            "revision": None, "videos_by_status": {}, "failed": [], "processing": [], "runs": [], "tracks": 0,
+            "track_points": 0, "pending": len(pending), "pending_files": pending[:max_pending], "copies": [],
+        }  # fmt: skip
     db = Database(config.database, lock_timeout_s=config.lock_timeout_s, read_only=True)
     summary = db.run(queries.status_summary)
     _mark_dead_owners(summary)
-    folders = list(paths) or list(config.inputs.folders)
     summary["pending"] = None
     summary["pending_files"] = []
     summary["copies"] = []

@@ -63,3 +63,17 @@ def test_db_status_with_the_job_shows_pending_files(half_done):
     shown = run_cli(["db", "status", "--job", str(job)])
     assert shown.returncode == 0, shown.stderr
     assert "pending     2" in shown.stdout
+
+
+def test_db_status_before_the_first_run_lists_every_file_as_pending(half_done, tmp_path):
+    """The operator's first check of a new job: no database yet is no error when the job names its folders."""
+    folder, _, _, _ = half_done
+    new_db = tmp_path / "new" / "traffic.duckdb"
+    job = tmp_path / "first.toml"
+    job.write_text(f'[input]\nfolders = ["{folder.videos}"]\n[output]\ndatabase = "{new_db}"\n')
+    shown = run_cli(["db", "status", "--job", str(job)])
+    assert shown.returncode == 0, shown.stderr
+    assert shown.stdout.startswith(f"{new_db}: no database yet (the first `traffic-job process` creates it)")
+    assert "pending     4" in shown.stdout and not new_db.parent.exists()
+    bare = run_cli(["db", "status", "--db", str(new_db)])  # no folders to look in: nothing to say but that
+    assert bare.returncode == 2 and "no such database" in bare.stderr
