@@ -634,8 +634,9 @@ def report(
             click.echo(f"note: the {kind} report counts whole intervals: {asked}", err=True)
     if kind == "speeds" and not len(table):
         click.echo(
-            "note: no crossing of this period has a speed: speeds are measured only on calibrated cameras "
-            "(calibration in the camera file, docs/tracking-and-counting.md#speeds)",
+            "note: no crossing of this period has a speed: none was counted in it, or its cameras are not "
+            "calibrated (speeds are measured only on calibrated cameras: calibration in the camera file, "
+            "docs/tracking-and-counting.md#speeds)",
             err=True,
         )
     if table.params.get("dropped_speeds"):
