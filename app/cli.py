@@ -172,8 +172,8 @@ def process(
         {
             "video": str(o.video.path),
             "status": o.status,
-            "tracks": o.tracks,
-            "frames": o.video.frames_decoded or 0,
+            "tracks": o.tracks if o.status == VideoStatus.DONE else None,  # null: not tracked in this run
+            "frames": (o.video.frames_decoded or 0) if o.status == VideoStatus.DONE else None,
             "wall_s": round(o.wall_s, 3),
             "error": o.error,
             "note": o.note,
@@ -183,8 +183,7 @@ def process(
     ]
     lines = [f"{'video':<48} {'status':<11} {'tracks':>6} {'frames':>7} {'wall_s':>8}"]
     for r in rows:
-        done = r["status"] == VideoStatus.DONE
-        counts = (r["tracks"], r["frames"]) if done else ("-", "-")  # nothing computed this run
+        counts = ("-" if r["tracks"] is None else r["tracks"], "-" if r["frames"] is None else r["frames"])
         lines.append(
             f"{Path(r['video']).name[:48]:<48} {r['status']:<11} {counts[0]:>6} {counts[1]:>7} {r['wall_s']:>8.2f}"
         )
@@ -484,9 +483,14 @@ def analyze(
         )
         lines += [f"    skipped: {r.error}"] if r.error else []
     skipped = sum(1 for r in results if r.error)
-    lines.append(f"{len(results) - skipped} video(s) reanalysed" + (f", {skipped} skipped" if skipped else ""))
+    lines.append(f"{len(results) - skipped} video(s) re-analysed" + (f", {skipped} skipped" if skipped else ""))
     _emit(as_json, payload, "\n".join(lines))
     _note_reviews_of_lost_lines(database, camera)
+
+
+def _plural(n: int, noun: str) -> str:
+    """``1 line``, ``2 lines``, ``0 lines``."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
 def _note_decisions_of_replaced_tracks(database: Path, video_ids: list[int]) -> None:
@@ -677,7 +681,8 @@ def zones_validate(files: tuple[Path, ...]) -> None:
             click.echo(f"error: {exc}", err=True)
             continue
         click.echo(
-            f"{path}: ok ({len(z.lines)} lines, {len(z.polygons)} polygons, frame {z.frame_size[0]}x{z.frame_size[1]})"
+            f"{path}: ok ({_plural(len(z.lines), 'line')}, {_plural(len(z.polygons), 'polygon')}, "
+            f"frame {z.frame_size[0]}x{z.frame_size[1]})"
         )
         if z.camera != path.stem:
             click.echo(

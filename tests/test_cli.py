@@ -182,6 +182,13 @@ def test_zones_validate_and_preview(processed, tmp_path):
     nothing.write_text("camera: nothing\nframe_size: [640, 360]\n")
     warned = _run("zones", "validate", nothing)
     assert warned.exit_code == 0 and "warning: " in warned.output and "nothing is counted" in warned.output
+    assert f"{nothing}: ok (0 lines, 0 polygons, frame 640x360)" in warned.output
+    single = tmp_path / "single.yaml"
+    single.write_text(
+        "camera: single\nframe_size: [640, 360]\n"
+        "lines:\n  - {id: l1, points: [[0, 10], [600, 10]], directions: [a, b]}\n"
+    )
+    assert f"{single}: ok (1 line, 0 polygons, frame 640x360)" in _run("zones", "validate", single).output
     png = tmp_path / "p.png"
     assert _run("zones", "preview", zones / "cam2.yaml", files.video, "--out", png).exit_code == 0
     movie = _run("zones", "preview", zones / "cam2.yaml", "--out", tmp_path / "p.mp4")

@@ -174,7 +174,7 @@ def analyze_stored(
             bar.close()
             reanalysed = sum(1 for outcome in done if outcome.status == VideoStatus.REANALYSED)
             raise KeyboardInterrupt(
-                f"{reanalysed} of {len(videos)} video(s) reanalysed; {stored.path.name} and the videos after it "
+                f"{reanalysed} of {len(videos)} video(s) re-analysed; {stored.path.name} and the videos after it "
                 "keep their earlier events, so the counts mix two versions of the camera files: run analyze again "
                 "to finish"
             ) from None

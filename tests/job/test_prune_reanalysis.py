@@ -47,7 +47,7 @@ def test_reanalysis_skips_a_pruned_video_and_force_redetects_it(tmp_path, archiv
     assert any(after[v] != before[v] for v in before if v != first_id)  # the others did move with the line
 
     analyzed = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(new_zones), "--quiet"])
-    assert analyzed.exit_code == 0 and "2 video(s) reanalysed, 1 skipped" in analyzed.output, analyzed.output
+    assert analyzed.exit_code == 0 and "2 video(s) re-analysed, 1 skipped" in analyzed.output, analyzed.output
     assert "skipped: " in analyzed.output and "db prune" in analyzed.output
 
     forced = run(db, archive, new_zones, "--force")

@@ -248,7 +248,7 @@ def test_a_camera_without_its_camera_file_keeps_its_stored_counts(tmp_path, arch
     empty = tmp_path / "other_zones"
     empty.mkdir()
     analyzed = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(empty), "--quiet"])
-    assert analyzed.exit_code == 0 and "0 video(s) reanalysed, 3 skipped" in analyzed.output, analyzed.output
+    assert analyzed.exit_code == 0 and "0 video(s) re-analysed, 3 skipped" in analyzed.output, analyzed.output
     unknown = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(zones), "--camera", "cam9"])
     assert unknown.exit_code == 2 and "--camera: unknown camera 'cam9' (the database has cam1)" in unknown.output
     assert f"no camera file for camera 'cam1' {empty / 'cam1.yaml'}, so its stored counts are kept" in analyzed.output
@@ -257,7 +257,7 @@ def test_a_camera_without_its_camera_file_keeps_its_stored_counts(tmp_path, arch
     camera = yaml.safe_load((zones / "cam1.yaml").read_text())
     (empty / "cam1.yaml").write_text(yaml.safe_dump({k: camera[k] for k in ("camera", "frame_size")}))
     cleared = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(empty), "--quiet"])
-    assert cleared.exit_code == 0 and "3 video(s) reanalysed" in cleared.output, cleared.output
+    assert cleared.exit_code == 0 and "3 video(s) re-analysed" in cleared.output, cleared.output
     assert not any(snapshot(db, EVENTS).values())
 
 
@@ -279,7 +279,7 @@ def test_an_analyze_stopped_part_way_says_what_it_left(tmp_path, archive, monkey
     monkeypatch.setattr(app.job.reanalysis, "reanalyse_video", stopped_at_the_second)
     stopped = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(new_zones), "--quiet"])
     assert stopped.exit_code == 130, stopped.output
-    assert stopped.stderr.startswith("interrupted: 1 of 3 video(s) reanalysed; cam1_20260302T090000"), stopped.stderr
+    assert stopped.stderr.startswith("interrupted: 1 of 3 video(s) re-analysed; cam1_20260302T090000"), stopped.stderr
     assert stopped.stderr.rstrip().endswith("run analyze again to finish")
     monkeypatch.undo()
     finished = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(new_zones), "--quiet"])

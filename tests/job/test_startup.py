@@ -113,6 +113,8 @@ def test_without_a_terminal_each_video_is_a_start_and_an_end_line(clip, tmp_path
     assert lines[1].startswith(f"[1/1] {name}: done, {frames} frames, {tracks} tracks, "), lines[1]
     again = CliRunner().invoke(main, args)
     assert again.stderr.splitlines()[-1].startswith(f"[1/1] {name}: skipped (done before"), again.stderr
+    skipped = json.loads(again.stdout)["videos"][0]
+    assert (skipped["status"], skipped["tracks"], skipped["frames"]) == ("skipped", None, None)  # not 0: not tracked
 
 
 def test_line_progress_says_where_a_long_video_is_once_a_minute(capsys):
