@@ -334,6 +334,8 @@ def main() -> None:
         return
     print(f"{args.vehicles_per_day:,.0f} vehicles per camera-day, {args.cameras} cameras, {FPS:g} fps, "
           f"sizes {sizes} camera-days", flush=True)  # fmt: skip
+    if args.workdir is not None:
+        args.workdir.mkdir(parents=True, exist_ok=True)
     root = Path(tempfile.mkdtemp(prefix="archive-scaling-", dir=args.workdir))
     db = Database(root / "archive.duckdb")
     rows, landed = [], 0

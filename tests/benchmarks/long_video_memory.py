@@ -200,7 +200,7 @@ def run_process(work: Path, hours: float, videos: Path, det: Path, zones: Path) 
         "points": points,
         "crossings": crossings,
         "analysis_rss_mib": round(analysis_kib / 1024, 1),
-        "landing_s": round(wall_s - (landing_s or wall_s), 1),
+        "landing_s": None if landing_s is None else round(wall_s - landing_s, 1),  # None: no shard was seen
         "peak_rss_mib": round(peak_kib / 1024, 1),
         "reanalysis_s": round(reanalysis_s, 1),
         "reanalysis_peak_rss_mib": round(reanalysis_kib / 1024, 1),
@@ -246,11 +246,15 @@ def main() -> None:
         f"{'RSS analysing MiB':>18} {'peak RSS MiB':>13} {'re-analysis s':>14} {'its peak MiB':>13}"
     )
     for r in rows:
+        landing = "-" if r["landing_s"] is None else r["landing_s"]
         print(
             f"{r['hours']:>6g} {r['detections']:>11} {r['points']:>10} {r['tracks']:>8} {r['wall_s']:>8} "
-            f"{r['landing_s']:>10} {r['analysis_rss_mib']:>18} {r['peak_rss_mib']:>13} {r['reanalysis_s']:>14} "
+            f"{landing:>10} {r['analysis_rss_mib']:>18} {r['peak_rss_mib']:>13} {r['reanalysis_s']:>14} "
             f"{r['reanalysis_peak_rss_mib']:>13}"
         )
+    if any(r["landing_s"] is None for r in rows):
+        print("landing s '-': the job's result shard was never seen complete (landed within a 0.25 s poll), so the")
+        print("RSS while analysing is that of the whole run")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
 
