@@ -223,8 +223,11 @@ def classify_train(
         "final_loss": round(result.losses[-1], 4) if result.losses else None,
         "held_out": None if result.evaluation is None else result.evaluation.to_json(),
     }  # fmt: skip
-    text = [f"trained on {len(labels) - len(result.held_out)} tracks ({len(crops.crops)} crops in all), "
-            f"classes {', '.join(classes)} -> {out}"]  # fmt: skip
+    held = len(result.held_out)
+    text = [
+        f"trained on {len(labels) - held} tracks, {held} more held out to score it ({len(crops.crops)} crops of "
+        f"these {len(labels)} tracks), classes {', '.join(classes)} -> {out}"
+    ]
     if result.evaluation is not None:
         text += [f"held-out tracks ({len(result.held_out)}):", format_confusion(result.evaluation)]
     else:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 
 import duckdb
 from click.testing import CliRunner
@@ -28,6 +29,10 @@ def test_train_prints_the_held_out_confusion_matrix(trained):
     out = trained.train_output
     assert "held-out tracks" in out and "label \\ predicted" in out and "precision  recall" in out
     assert trained.model.is_file()
+    first = re.match(
+        r"trained on (\d+) tracks, (\d+) more held out to score it \(\d+ crops of these (\d+) tracks\)", out
+    )
+    assert first is not None and int(first[1]) + int(first[2]) == int(first[3]) and int(first[2]) > 0, out
 
 
 def test_eval_on_every_labelled_track(trained):
