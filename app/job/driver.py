@@ -427,7 +427,7 @@ def _note_videos_without_camera(
         shown = ", ".join(lost[:5]) + (f" and {len(lost) - 5} more" if len(lost) > 5 else "")
         log(
             f"note: {len(lost)} video(s) name no camera ({shown}): they are stored under camera "
-            f"{default!r}, which has no camera file, so nothing is counted in them. Name them like "
+            f"{default!r}, which has no camera file, so this run counts nothing in them. Name them like "
             f'c010_20261212T060000.mp4 (input.camera_pattern), or put a sidecar <video>.json with {{"camera": "c010"}} '
             "beside each"
         )
@@ -438,9 +438,9 @@ def _note_videos_without_camera(
         files = ", ".join(str(config.zones_dir / f"{camera}.yaml") for camera in named[:5])
         more = f" and {len(named) - 5} more" if len(named) > 5 else ""
         log(
-            f"note: {len(named)} camera(s) of these videos have no camera file ({files}{more}), so nothing is "
-            f"counted in their videos: the job finds a camera's file by its name (`traffic-job zones validate "
-            f"{config.zones_dir}` warns of a file named for another camera)"
+            f"note: {len(named)} camera(s) of these videos have no camera file ({files}{more}), so this run "
+            f"counts nothing in their videos (counts stored before are kept): the job finds a camera's file by "
+            f"its name (`traffic-job zones validate {config.zones_dir}` warns of a file named for another camera)"
         )
 
 

@@ -166,9 +166,9 @@ def test_a_camera_file_saved_under_another_name_is_pointed_out(archive: Archive,
     assert result.returncode == 0, result.stderr
     notes = [line for line in result.stderr.splitlines() if line.startswith("note: ")]
     assert notes == [
-        f"note: 1 camera(s) of these videos have no camera file ({folder.zones / 'cam1.yaml'}), so nothing is "
-        f"counted in their videos: the job finds a camera's file by its name (`traffic-job zones validate "
-        f"{folder.zones}` warns of a file named for another camera)"
+        f"note: 1 camera(s) of these videos have no camera file ({folder.zones / 'cam1.yaml'}), so this run "
+        f"counts nothing in their videos (counts stored before are kept): the job finds a camera's file by "
+        f"its name (`traffic-job zones validate {folder.zones}` warns of a file named for another camera)"
     ], result.stderr
     assert query(db, "SELECT count(*) FROM line_crossings") == [(0,)]
     checked = run_cli(["zones", "validate", str(folder.zones)])
