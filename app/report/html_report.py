@@ -77,8 +77,10 @@ details { margin: 0.5em 0 1em; } summary { cursor: pointer; color: #225; }
 def _text(value: Any) -> str:
     if value is None:
         return ""
-    if isinstance(value, datetime):
-        return value.strftime("%Y-%m-%d %H:%M") if value.second == 0 else value.isoformat(sep=" ")
+    if isinstance(value, datetime):  # to the minute where that is exact, else to the second or millisecond
+        if value.microsecond:
+            return value.isoformat(sep=" ", timespec="milliseconds")
+        return value.strftime("%Y-%m-%d %H:%M" if value.second == 0 else "%Y-%m-%d %H:%M:%S")
     if isinstance(value, float):
         return f"{value:g}"
     return str(value)

@@ -109,3 +109,15 @@ def test_a_flows_plot_of_recorded_intervals_only_leaves_the_unrecorded_as_gaps()
     values, edges = total.get_data()[:2]
     assert [e.minute for e in num2date(edges)] == [0, 15, 30, 45, 0]
     assert np.isnan(values[2]) and list(values[[0, 1, 3]]) == [10, 20, 30]
+
+
+def test_times_in_html_tables_keep_what_a_minute_would_cut() -> None:
+    """A tally window of seconds shows its seconds (it read 06:00 to 06:00), and a whole minute stays short."""
+    from datetime import datetime
+
+    from app.report.html_report import html_table
+    from app.report.table import ReportTable
+
+    times = (datetime(2026, 12, 12, 6), datetime(2026, 12, 12, 6, 0, 10), datetime(2026, 12, 12, 6, 0, 0, 550000))
+    html = html_table(ReportTable("accuracy", ("a", "b", "c"), (times,), {}))
+    assert "2026-12-12 06:00<" in html and "2026-12-12 06:00:10<" in html and "2026-12-12 06:00:00.550<" in html
