@@ -50,7 +50,7 @@ def audit() -> None:
     multiple=True,
     metavar="NAME",
     help="A column of the file to leave unread (notes, weather, an observer's name); repeat for each. Any other "
-    "column the layouts below do not name is refused, so that no count is left behind.",
+    "column the layouts above do not name is refused, so that no count is left behind.",
 )
 @reports_errors
 def audit_import(

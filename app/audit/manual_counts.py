@@ -251,7 +251,7 @@ def _header(path: Path, header: list[str], has_line: bool, zones: OdZones, ignor
 def _unknown_column(name: str, zones: OdZones) -> str:
     """Why a header name is refused: no count of the file may be left behind unread."""
     movement = (
-        f"; a count board's movement name needs --movement {name}=FROM{MOVEMENT_ARROW}TO"
+        f"; if it is a count board's movement name, give --movement {name}=FROM{MOVEMENT_ARROW}TO"
         if zones.origins or zones.names
         else ""
     )

@@ -221,7 +221,7 @@ def test_a_board_name_without_its_movement_is_refused_not_dropped(audit_db: Data
         "audit", "import", path, "--db", audit_db.path, "--camera", "c010", "--movement", "NBT=north->south"
     )
     assert code == 2 and out.startswith(f"error: {path} row 1, column SBT: not a column audit import reads"), out
-    assert "a count board's movement name needs --movement SBT=FROM->TO" in out
+    assert "if it is a count board's movement name, give --movement SBT=FROM->TO" in out
     code, out = _run("audit", "import", path, "--db", audit_db.path, "--camera", "c010",
                      "--movement", "NBT=north->south", "--movement", "SBT=north->south")  # fmt: skip
     assert code == 2 and "row 1, column SBT: counts the movement north->south, as column 'NBT' does" in out, out
