@@ -714,6 +714,30 @@ class JobConfig:
             relevant["classifier"] = _row_settings(self.classifier)
         return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()
 
+    def tracking_changes(self, stored: Mapping[str, Any]) -> list[str]:
+        """The settings of :meth:`tracking_hash` that differ from those of ``stored`` (a run's ``config_json``,
+        read), as ``section.key: old -> new``: why a video that run stored is detected again. Empty when none
+        differs (the camera file's detection region changed, or the run's settings are not known)."""
+        sections = ["video", "detector", "tracker"]
+        if self.classifier.type_classifier is not None or (stored.get("classifier") or {}).get("type_classifier"):
+            sections.append("classifier")
+        changes = []
+        for name in sections:
+            section, before = getattr(self, name), stored.get(name) or {}
+            for key, (path, spec, _) in _section_keys(type(section)).items():
+                if not spec.metadata.get("rows", True):
+                    continue
+                new = _plain(_value_at(section, path))
+                old = before.get(key, spec.metadata.get("unhashed_at", new))  # a key added since: its old behaviour
+                if old != new:
+                    changes.append(f"{name}.{key}: {_shown(old)} -> {_shown(new)}")
+        return changes
+
+
+def _shown(value: Any) -> str:
+    """A setting's value as a job file would hold it (None: unset, e.g. the native sampling rate)."""
+    return "unset" if value is None else json.dumps(value)
+
 
 def _row_settings(section: Any) -> dict[str, Any]:
     """A section's settings that can change a video's rows (fields not marked ``metadata={"rows": False}``).

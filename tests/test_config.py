@@ -298,3 +298,22 @@ def test_only_the_commands_that_track_note_tracker_settings_without_effect(tmp_p
     assert CliRunner().invoke(main, ["db", "upgrade", "--db", str(tmp_path / "t.duckdb")]).exit_code == 0
     status = CliRunner().invoke(main, ["db", "status", "--job", str(job)])
     assert status.exit_code == 0 and "note:" not in status.stderr, status.output
+
+
+def test_tracking_changes_name_what_re_detects_a_stored_video(tmp_path):
+    """Only settings of the tracking hash; a key a stored run did not know yet counts at its old behaviour."""
+    stored = json.loads(load_job(None).to_json())
+    assert load_job(None).tracking_changes(stored) == []
+    changed = load_job(None, {"video": {"sample_fps": 10.0}, "detector": {"batch_size": 2}, "tracker": {"kf": "xyah"}})
+    assert changed.tracking_changes(stored) == ["video.sample_fps: unset -> 10.0", 'tracker.kf: "xywh" -> "xyah"']
+    del stored["tracker"]["duplicate_iou"]  # a run from before the setting existed
+    assert load_job(None).tracking_changes(stored) == []
+    assert load_job(None, {"tracker": {"duplicate_iou": 0.7}}).tracking_changes(stored) == [
+        "tracker.duplicate_iou: 0.0 -> 0.7"
+    ]
+    model = tmp_path / "types.pt"
+    with_classifier = load_job(None, {"classifier": {"type_classifier": model}})
+    assert with_classifier.tracking_changes(stored) == [f'classifier.type_classifier: unset -> "{model}"']
+    assert load_job(None).tracking_changes(json.loads(with_classifier.to_json())) == [
+        f'classifier.type_classifier: "{model}" -> unset'
+    ]

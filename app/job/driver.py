@@ -631,6 +631,9 @@ class _BatchRun:
                 f"camera {video.camera_id!r} from {video.recorded_at:%Y-%m-%d %H:%M:%S} (its name or sidecar "
                 "changed): detected again, so that its rows carry the new camera and times"
             )
+        elif not self.config.force and known is not None and known["status"] == VideoStatus.DONE:
+            if not _done_alike(known, video):  # (alike: re-detected by another run meanwhile, claimed as usual)
+                self.log(f"{path}: detected again: {self._why_detected_again(known, video)}")
         with self.interrupts.shielded():
             decision, previous = self.db.run(
                 manifest.claim_video, video, self.run_id, self.config.force or moved, owner_alive
@@ -648,6 +651,19 @@ class _BatchRun:
         if decision != VideoStatus.PROCESSING:
             return VideoOutcome(video, decision)
         return video, previous, started
+
+    def _why_detected_again(self, known: dict, video: Video) -> str:
+        """Why a done video's stored tracks do not do (a long night's first question): new weights, or the
+        tracking settings that differ from those of the run that stored it."""
+        if known["model_sha256"] != video.model_sha256:
+            return "the detector's weights changed"
+        with self.interrupts.shielded():
+            stored = self.db.run(manifest.run_config, known["run_id"])
+        changes = self.config.tracking_changes(stored)
+        if not changes:
+            return "its tracking settings changed (the part of the frame detected, or settings not recorded)"
+        shown = ", ".join(changes[:4]) + (f" and {len(changes) - 4} more" if len(changes) > 4 else "")
+        return f"tracking settings differ from those it was stored with ({shown})"
 
     def _stored_state(self, sha256: str, upcoming: Iterable[Planned]) -> dict | None:
         """The stored state of the video with this hash, at most :data:`KNOWN_FOR_S` old: read afresh, with that

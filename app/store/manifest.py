@@ -113,6 +113,7 @@ _STATE_COLUMNS = (
     videos.c.analytics_hash,
     videos.c.error,
     videos.c.processed_at,
+    videos.c.run_id,
 )
 
 
@@ -132,6 +133,17 @@ def lookup_videos(connection: Connection, sha256s: Iterable[str]) -> dict[str, d
         ).mappings()
         found.update((row["sha256"], {key: row[key] for key in row.keys() if key != "sha256"}) for row in rows)
     return found
+
+
+def run_config(connection: Connection, run_id: int | None) -> dict[str, Any]:
+    """The configuration a run recorded (``runs.config_json``, read); empty when unknown."""
+    if run_id is None:
+        return {}
+    text = connection.execute(sa.select(runs.c.config_json).where(runs.c.run_id == run_id)).scalar_one_or_none()
+    try:
+        return json.loads(text) if text else {}
+    except ValueError:
+        return {}
 
 
 def set_video_path(connection: Connection, video_id: int, path: str) -> None:

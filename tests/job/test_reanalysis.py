@@ -309,8 +309,11 @@ def test_a_re_detect_says_which_reviews_and_labels_it_left_behind(tmp_path, arch
 
     rerun = run(db, archive, None, "--force")
     assert rerun.exit_code == 0 and "no longer apply" not in rerun.stderr, rerun.stderr
+    assert "detected again" not in rerun.stderr  # asked for
     other_rate = run(db, archive, None, "--sample-fps", "2")  # the clips are 5 fps
     assert other_rate.exit_code == 0, other_rate.output
+    why = "tracking settings differ from those it was stored with (video.sample_fps: unset -> 2.0)"
+    assert f"{path}: detected again: {why}" in other_rate.stderr.splitlines(), other_rate.stderr
     notes = [line for line in other_rate.stderr.splitlines() if "no longer apply" in line]
     assert notes == [
         f"note: {path}: detected and tracked again, so 1 crossing review(s) and 2 label(s) made on its earlier "
@@ -318,3 +321,6 @@ def test_a_re_detect_says_which_reviews_and_labels_it_left_behind(tmp_path, arch
     ]
     skipped = run(db, archive, None, "--sample-fps", "2")
     assert " skipped " in skipped.output and "no longer apply" not in skipped.stderr
+    tracker = run(db, archive, None, "--sample-fps", "2", "--conf", "0.6")
+    changed = "tracking settings differ from those it was stored with (tracker.min_conf: 0.5 -> 0.6)"
+    assert f"{path}: detected again: {changed}" in tracker.stderr.splitlines(), tracker.stderr
