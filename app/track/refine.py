@@ -56,6 +56,9 @@ _VELOCITY_WINDOW_S = 1.0
 """Velocity at a fragment's end (start): fitted over its points within this many seconds of it."""
 _CLASS_PENALTY = 0.5
 _MAX_HEIGHT_RATIO = 2.0
+_REVERSAL_MIN_SPEED = 0.5
+"""Box heights per second both fragments must move at for a pair heading opposite ways to be refused: a vehicle
+does not reverse across a gap, while a standing one's jitter points anywhere."""
 
 
 @dataclass(frozen=True)
@@ -269,7 +272,13 @@ def _gated_pairs(
     ratio = np.maximum(fragments.end_h[a], fragments.start_h[b]) / np.maximum(
         np.minimum(fragments.end_h[a], fragments.start_h[b]), 1.0
     )
-    ok = (miss <= max_distance) & (ratio <= _MAX_HEIGHT_RATIO)
+    floor = _REVERSAL_MIN_SPEED * np.maximum(height, 1.0)
+    reverses = (
+        (np.einsum("ij,ij->i", end_v, start_v) < 0)
+        & (np.linalg.norm(end_v, axis=1) > floor)
+        & (np.linalg.norm(start_v, axis=1) > floor)
+    )
+    ok = (miss <= max_distance) & (ratio <= _MAX_HEIGHT_RATIO) & ~reverses
     if features is not None:
         ok &= _appearance_distance(fragments, a, b, features.by_track) <= features.max_cosine_distance
     cost = miss + _CLASS_PENALTY * (fragments.end_cls[a] != fragments.start_cls[b])
