@@ -13,7 +13,7 @@ import json
 import shutil
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -47,6 +47,10 @@ class DemoResult:
     count_error: float
     """Sum over lines, directions and classes of |found - true|, divided by the true total."""
     wall_s: float
+    movements_true: dict[str, dict[str, int]] = field(default_factory=dict)
+    movements_found: dict[str, dict[str, int]] = field(default_factory=dict)
+    movement_error: float = 0.0
+    """Sum over origin-destination pairs of |found - true|, divided by the true total."""
     detection_ap50: float | None = None
     """Mean AP50 of the demo detector on every 5th frame of the clip (None when the tracker was fed noisy-gt)."""
 
@@ -59,6 +63,9 @@ class DemoResult:
             "counts_true": self.counts_true,
             "counts_found": self.counts_found,
             "count_error": self.count_error,
+            "movements_true": self.movements_true,
+            "movements_found": self.movements_found,
+            "movement_error": self.movement_error,
             "wall_s": self.wall_s,
             "detection_ap50": self.detection_ap50,
         }
@@ -72,6 +79,14 @@ def count_error(truth: dict, found: dict) -> float:
             for cls, n in by_class.items():
                 total += n
                 errors += abs(found.get(line_id, {}).get(direction, {}).get(cls, 0) - n)
+    return errors / total if total else 0.0
+
+
+def movement_error(truth: dict[str, dict[str, int]], found: dict[str, dict[str, int]]) -> float:
+    """Relative absolute error of the turning movements over every origin-destination pair either holds."""
+    pairs = {(o, d) for counts in (truth, found) for o, by_destination in counts.items() for d in by_destination}
+    errors = sum(abs(found.get(o, {}).get(d, 0) - truth.get(o, {}).get(d, 0)) for o, d in pairs)
+    total = sum(n for by_destination in truth.values() for n in by_destination.values())
     return errors / total if total else 0.0
 
 
@@ -149,8 +164,11 @@ def run_demo(
     step("scoring the stored tracks against the ground truth (MOTA, IDF1, HOTA)")
     tracking = evaluate_sequence(read_mot(scene.gt), rows_from_points(db.run(results.read_track_points, video_id)))
     step("counting line crossings in the database against the true counts")
-    truth = json.loads(scene.truth.read_text())["line_counts"]
+    scene_truth = json.loads(scene.truth.read_text())
+    truth = scene_truth["line_counts"]
     found = db.run(queries.line_counts, video_id)
+    movements_true = scene_truth["od_matrix"]
+    movements_found = db.run(queries.movement_counts, video_id)
     ap50 = None
     if detector == "model":
         step("scoring the detector on every 5th frame (AP50)")
@@ -165,6 +183,9 @@ def run_demo(
         counts_true=truth,
         counts_found=found,
         count_error=count_error(truth, found),
+        movements_true=movements_true,
+        movements_found=movements_found,
+        movement_error=movement_error(movements_true, movements_found),
         wall_s=time.perf_counter() - started,
     )
 
@@ -232,6 +253,15 @@ def format_demo(result: DemoResult) -> str:
                 if n or got:
                     lines.append(f"{line_id:<12} {direction:<11} {cls:<6} {n:>5} {got:>6}")
     lines.append(f"line-count error: {100 * result.count_error:.1f} % of {_total(result.counts_true)} true crossings")
+    pairs = sorted({(o, d) for m in (result.movements_true, result.movements_found) for o in m for d in m[o]})
+    if pairs:
+        lines.append(f"{'from':<12} {'to':<11} {'':<6} {'true':>5} {'found':>6}")
+        for origin, destination in pairs:
+            n = result.movements_true.get(origin, {}).get(destination, 0)
+            got = result.movements_found.get(origin, {}).get(destination, 0)
+            lines.append(f"{origin:<12} {destination:<11} {'':<6} {n:>5} {got:>6}")
+        true_total = sum(n for d in result.movements_true.values() for n in d.values())
+        lines.append(f"turning-movement error: {100 * result.movement_error:.1f} % of {true_total} true movements")
     return "\n".join(lines)
 
 

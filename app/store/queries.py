@@ -14,7 +14,7 @@ from sqlalchemy.engine import Connection
 
 from app.store.migrate import current_revision
 from app.store.reviews import counted_crossings
-from app.store.schema import runs, track_points, tracks, videos
+from app.store.schema import movements, runs, track_points, tracks, videos
 from app.values import VideoStatus
 
 VIDEO_STATUSES: tuple[VideoStatus, ...] = (VideoStatus.DONE, VideoStatus.PROCESSING, VideoStatus.FAILED)
@@ -169,4 +169,18 @@ def line_counts(connection: Connection, video_id: int) -> dict[str, dict[str, di
     counts: dict[str, dict[str, dict[str, int]]] = {}
     for line_id, direction, cls, n in rows:
         counts.setdefault(line_id, {}).setdefault(direction, {})[cls] = int(n)
+    return counts
+
+
+def movement_counts(connection: Connection, video_id: int) -> dict[str, dict[str, int]]:
+    """Turning movements of one video as ``{from_zone: {to_zone: vehicles}}`` (the ``movements`` table)."""
+    m = movements.c
+    rows = connection.execute(
+        sa.select(m.from_zone, m.to_zone, sa.func.count())
+        .where(m.video_id == video_id)
+        .group_by(m.from_zone, m.to_zone)
+    ).all()
+    counts: dict[str, dict[str, int]] = {}
+    for origin, destination, n in rows:
+        counts.setdefault(origin, {})[destination] = int(n)
     return counts

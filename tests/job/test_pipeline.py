@@ -16,7 +16,7 @@ from app.cli import main
 from app.common.files import file_sha256
 from app.common.motfile import read_mot, rows_from_points
 from app.evaluate.mot import evaluate_sequence
-from app.job.demo import count_error
+from app.job.demo import count_error, movement_error
 from app.store import queries, results
 from app.store.database import Database
 from app.values import video_id_for
@@ -164,6 +164,8 @@ def test_perfect_detections_give_the_exact_ground_truth_counts_movements_and_dwe
     assert {(a, b): n for a, b, n in od} == {
         (a, b): n for a, row in truth["od_matrix"].items() for b, n in row.items() if n
     }
+    movements = store.run(queries.movement_counts, video_id_for(file_sha256(files.video)))
+    assert movement_error(truth["od_matrix"], movements) == 0.0 and sum(map(len, movements.values())) == len(od)
     dwell_zones = {p["id"] for p in yaml.safe_load(files.zones.read_text())["polygons"] if "dwell" in p["roles"]}
     expected = sorted(
         (v["enter_s"], v["dwell_s"], v["truncated"]) for v in truth["zone_visits"] if v["zone"] in dwell_zones
@@ -172,3 +174,10 @@ def test_perfect_detections_give_the_exact_ground_truth_counts_movements_and_dwe
     for (enter, dwell_s, truncated), (t_enter, t_dwell, t_truncated) in zip(dwell, expected):
         assert abs(enter - t_enter) <= 0.1 + 1e-6 and abs(dwell_s - t_dwell) <= 0.1 + 1e-6
         assert truncated == t_truncated
+
+
+def test_movement_error_by_hand():
+    truth = {"west": {"east": 10, "south": 0}, "east": {"west": 5}}
+    found = {"west": {"east": 8, "west": 1}, "east": {"west": 5}}  # 2 missed, 1 false U-turn
+    assert movement_error(truth, found) == 3 / 15
+    assert movement_error({}, found) == 0.0
