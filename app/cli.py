@@ -151,7 +151,7 @@ def process(
     """
     from dataclasses import replace
 
-    from app.errors import ConfigError
+    from app.errors import ConfigError, DatabaseError
     from app.job.driver import process_videos
     from app.values import VideoStatus
 
@@ -163,11 +163,6 @@ def process(
     if weights is not None and not weights.is_file():  # the option wins over the job file: name the option
         raise ConfigError(f"--weights: file {weights} not found")
     report = process_videos(config, list(videos), sys.argv, progress=not quiet)
-    _note_decisions_of_replaced_tracks(
-        config.database, [o.video.video_id for o in report.outcomes if o.status == VideoStatus.DONE]
-    )
-    if report.count(VideoStatus.REANALYSED):  # a camera file changed: it may have renamed a reviewed line
-        _note_reviews_of_lost_lines(config.database, None)
     rows: list[dict[str, Any]] = [
         {
             "video": str(o.video.path),
@@ -211,6 +206,13 @@ def process(
         "stage_seconds": {stage: round(v, 4) for stage, v in stages.items()},
     }
     _emit(as_json, payload, "\n".join(lines))
+    redetected = [o.video.video_id for o in report.outcomes if o.status == VideoStatus.DONE]
+    try:  # after the summary: the run is done, whatever these reads meet
+        _note_decisions_of_replaced_tracks(config.database, redetected, config.lock_timeout_s)
+        if report.count(VideoStatus.REANALYSED):  # a camera file changed: it may have renamed a reviewed line
+            _note_reviews_of_lost_lines(config.database, None, config.lock_timeout_s)
+    except DatabaseError as exc:
+        click.echo(f"note: the stored reviews were not checked against this run's tracks: {exc}", err=True)
     sys.exit(report.exit_code)
 
 
@@ -493,13 +495,16 @@ def _plural(n: int, noun: str) -> str:
     return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
-def _note_decisions_of_replaced_tracks(database: Path, video_ids: list[int]) -> None:
+def _note_decisions_of_replaced_tracks(database: Path, video_ids: list[int], lock_timeout_s: float) -> None:
     """Say which videos this run detected again over a person's reviews or labels: the new tracks replaced the
     ones they were made on, so they no longer apply (a changed setting, weights or sampling rate re-detects)."""
     from app.store import reviews
     from app.store.database import Database
 
-    for row in Database(database, read_only=True).run(reviews.decisions_of_replaced_tracks, video_ids):
+    if not video_ids:
+        return
+    store = Database(database, lock_timeout_s=lock_timeout_s, read_only=True)
+    for row in store.run(reviews.decisions_of_replaced_tracks, video_ids):
         made = " and ".join(
             f"{n} {what}" for n, what in ((row["reviews"], "crossing review(s)"), (row["labels"], "label(s)")) if n
         )
@@ -510,12 +515,13 @@ def _note_decisions_of_replaced_tracks(database: Path, video_ids: list[int]) -> 
         )
 
 
-def _note_reviews_of_lost_lines(database: Path, camera: str | None) -> None:
+def _note_reviews_of_lost_lines(database: Path, camera: str | None, lock_timeout_s: float = 60.0) -> None:
     """Say which reviews a camera file edit left on lines it no longer has: their crossings are gone."""
     from app.store import reviews
     from app.store.database import Database
 
-    for row in Database(database, read_only=True).run(reviews.reviews_of_lost_lines, camera):
+    store = Database(database, lock_timeout_s=lock_timeout_s, read_only=True)
+    for row in store.run(reviews.reviews_of_lost_lines, camera):
         twice = f", {row['duplicates']} of them 'counted twice', which no longer apply" if row["duplicates"] else ""
         click.echo(
             f"note: camera {row['camera_id']}: {row['reviews']} review(s) of crossings of line {row['line_id']!r}, "

@@ -730,13 +730,15 @@ class JobConfig:
                 new = _plain(_value_at(section, path))
                 old = before.get(key, spec.metadata.get("unhashed_at", new))  # a key added since: its old behaviour
                 if old != new:
-                    changes.append(f"{name}.{key}: {_shown(old)} -> {_shown(new)}")
+                    changes.append(f"{name}.{key}: {_shown(old, key)} -> {_shown(new, key)}")
         return changes
 
 
-def _shown(value: Any) -> str:
-    """A setting's value as a job file would hold it (None: unset, e.g. the native sampling rate)."""
-    return "unset" if value is None else json.dumps(value)
+def _shown(value: Any, key: str) -> str:
+    """A setting's value as a job file would hold it (None: ``native`` for the sampling rate, else unset)."""
+    if value is None:
+        return '"native"' if key == "sample_fps" else "unset"
+    return json.dumps(value)
 
 
 def _row_settings(section: Any) -> dict[str, Any]:
@@ -916,8 +918,8 @@ def _check_requirements(config: JobConfig, set_by: dict[str, str]) -> None:
 def ineffective_settings(config: JobConfig) -> list[str]:
     """Notes on tracker settings that hold another value than their default but do nothing next to the others:
     ``max_age`` (frames) while ``max_age_s`` is set, ``low_conf`` with the matching cascade, which has no
-    low-confidence pass, ``reid_weights`` while ``reid`` is ``none``. Not errors: a job file may keep them for when
-    the other setting changes."""
+    low-confidence pass, ``reid_weights`` while ``reid`` is ``none`` or ``onnx:PATH``. Not errors: a job file may
+    keep them for when the other setting changes."""
     lifecycle, association = config.tracker.lifecycle, config.tracker.association
     appearance = config.tracker.appearance
     notes = []
@@ -931,10 +933,15 @@ def ineffective_settings(config: JobConfig) -> list[str]:
             f"tracker.low_conf ({association.low_conf:g}) has no effect with tracker.association = "
             f"{association.strategy!r}: the matching cascade has no low-confidence pass"
         )
-    if appearance.reid == "none" and appearance.reid_weights is not None:
+    if appearance.reid_weights is not None and (appearance.reid == "none" or appearance.reid.startswith("onnx:")):
+        unused = (
+            "the tracker matches by motion only (give --reid resnet36 or cnn to use the checkpoint)"
+            if appearance.reid == "none"
+            else "the embedder is the ONNX file it names"
+        )
         notes.append(
-            f"tracker.reid_weights ({appearance.reid_weights}) has no effect with tracker.reid = 'none': the "
-            "tracker matches by motion only (give --reid resnet36 or cnn to use the checkpoint)"
+            f"tracker.reid_weights ({appearance.reid_weights}) is not used with tracker.reid = {appearance.reid!r}: "
+            f"{unused}; it still enters the tracking settings, so setting or changing it re-detects stored videos"
         )
     return notes
 

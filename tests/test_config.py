@@ -275,9 +275,12 @@ def test_tracker_settings_that_do_nothing_next_to_the_others_get_a_note(tmp_path
     weights = tmp_path / "embedder.pt"
     weights.write_bytes(b"")
     assert ineffective_settings(load_job(None, {"tracker": {"reid_weights": weights}})) == [
-        f"tracker.reid_weights ({weights}) has no effect with tracker.reid = 'none': the tracker matches by motion "
-        "only (give --reid resnet36 or cnn to use the checkpoint)"
+        f"tracker.reid_weights ({weights}) is not used with tracker.reid = 'none': the tracker matches by motion "
+        "only (give --reid resnet36 or cnn to use the checkpoint); it still enters the tracking settings, so "
+        "setting or changing it re-detects stored videos"
     ]
+    onnx = load_job(None, {"tracker": {"reid": f"onnx:{weights}", "reid_weights": weights}})
+    assert "is not used with tracker.reid = 'onnx:" in ineffective_settings(onnx)[0]
     assert ineffective_settings(load_job(None, {"tracker": {"reid": "resnet36", "reid_weights": weights}})) == []
 
 
@@ -305,7 +308,7 @@ def test_tracking_changes_name_what_re_detects_a_stored_video(tmp_path):
     stored = json.loads(load_job(None).to_json())
     assert load_job(None).tracking_changes(stored) == []
     changed = load_job(None, {"video": {"sample_fps": 10.0}, "detector": {"batch_size": 2}, "tracker": {"kf": "xyah"}})
-    assert changed.tracking_changes(stored) == ["video.sample_fps: unset -> 10.0", 'tracker.kf: "xywh" -> "xyah"']
+    assert changed.tracking_changes(stored) == ['video.sample_fps: "native" -> 10.0', 'tracker.kf: "xywh" -> "xyah"']
     del stored["tracker"]["duplicate_iou"]  # a run from before the setting existed
     assert load_job(None).tracking_changes(stored) == []
     assert load_job(None, {"tracker": {"duplicate_iou": 0.7}}).tracking_changes(stored) == [

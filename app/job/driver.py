@@ -631,9 +631,6 @@ class _BatchRun:
                 f"camera {video.camera_id!r} from {video.recorded_at:%Y-%m-%d %H:%M:%S} (its name or sidecar "
                 "changed): detected again, so that its rows carry the new camera and times"
             )
-        elif not self.config.force and known is not None and known["status"] == VideoStatus.DONE:
-            if not _done_alike(known, video):  # (alike: re-detected by another run meanwhile, claimed as usual)
-                self.log(f"{path}: detected again: {self._why_detected_again(known, video)}")
         with self.interrupts.shielded():
             decision, previous = self.db.run(
                 manifest.claim_video, video, self.run_id, self.config.force or moved, owner_alive
@@ -650,13 +647,15 @@ class _BatchRun:
             return VideoOutcome(video, decision, error=self._stored_copy(previous, video) or "")
         if decision != VideoStatus.PROCESSING:
             return VideoOutcome(video, decision)
+        if not (self.config.force or moved) and previous is not None and previous["status"] == VideoStatus.DONE:
+            self.log(f"{path}: detected again: {self._why_detected_again(previous, video)}")
         return video, previous, started
 
     def _why_detected_again(self, known: dict, video: Video) -> str:
         """Why a done video's stored tracks do not do (a long night's first question): new weights, or the
         tracking settings that differ from those of the run that stored it."""
         if known["model_sha256"] != video.model_sha256:
-            return "the detector's weights changed"
+            return "its det file changed" if self.config.detector.detections_dir else "the detector's weights changed"
         with self.interrupts.shielded():
             stored = self.db.run(manifest.run_config, known["run_id"])
         changes = self.config.tracking_changes(stored)

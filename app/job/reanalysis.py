@@ -150,41 +150,49 @@ def analyze_stored(
     db.ensure_schema()
     db.run(report_queries.check_camera, camera)
     videos = db.run(queries.done_videos, camera)
-    zones_by_camera = {}
+    zones_by_camera: dict[str, CameraZones | None] = {}
     done: list[VideoOutcome] = []
     bar = progress_bar(len(videos), "analyze", "video", progress)
-    for video in videos:
-        camera_id = video["camera_id"]
-        if camera_id not in zones_by_camera:
-            zones = find_camera_zones(zones_dir, camera_id)
-            zones_by_camera[camera_id] = zones
-            if zones is not None:
-                width, height = video_frame_size(video, zones)
-                store_camera(db, camera_id, width, height, zones)
-        zones = zones_by_camera[camera_id]
-        stored = video_from_row(video)
-        if zones is None:
-            kept = kept_events_message(stored.path, camera_id, zones_dir)
-            done.append(VideoOutcome(stored, VideoStatus.SKIPPED, kept, crossings=-1, visits=-1, movements=-1))
+    try:
+        for video in videos:
+            done.append(_analyze_one(db, video, zones_dir, zones_by_camera, config))
             bar.update(1)
-            continue
-        try:
-            events = reanalyse_video(db, stored.video_id, zones, config)
-        except KeyboardInterrupt:  # its transaction rolled back; the videos before it hold the new events
-            bar.close()
-            reanalysed = sum(1 for outcome in done if outcome.status == VideoStatus.REANALYSED)
-            raise KeyboardInterrupt(
-                f"{reanalysed} of {len(videos)} video(s) re-analysed; {stored.path.name} and the videos after it "
-                "keep their earlier events, so the counts mix two versions of the camera files: run analyze again "
-                "to finish"
-            ) from None
-        except PointsPrunedError as exc:
-            done.append(VideoOutcome(stored, VideoStatus.SKIPPED, str(exc), crossings=-1, visits=-1, movements=-1))
-            continue
-        crossings, visits, movements = (-1, -1, -1) if events is None else events
-        done.append(
-            VideoOutcome(stored, VideoStatus.REANALYSED, crossings=crossings, visits=visits, movements=movements)
-        )
-        bar.update(1)
-    bar.close()
+    except KeyboardInterrupt:  # the video it was in rolled back; those before it hold their new events
+        reanalysed = sum(1 for outcome in done if outcome.status == VideoStatus.REANALYSED)
+        left = video_from_row(videos[len(done)]).path.name
+        mixed = ", so the counts mix two versions of the camera files" if reanalysed else ""
+        raise KeyboardInterrupt(
+            f"{reanalysed} of {len(videos)} video(s) re-analysed; {left} and the videos after it keep their earlier "
+            f"events{mixed}: run analyze again to finish"
+        ) from None
+    finally:
+        bar.close()
     return done
+
+
+def _analyze_one(
+    db: Database,
+    video: dict,
+    zones_dir: Path,
+    zones_by_camera: dict[str, CameraZones | None],
+    config: AnalyticsConfig,
+) -> VideoOutcome:
+    """One stored video of :func:`analyze_stored`: its events replaced in one transaction, or why not."""
+    camera_id = video["camera_id"]
+    if camera_id not in zones_by_camera:
+        zones = find_camera_zones(zones_dir, camera_id)
+        zones_by_camera[camera_id] = zones
+        if zones is not None:
+            width, height = video_frame_size(video, zones)
+            store_camera(db, camera_id, width, height, zones)
+    zones = zones_by_camera[camera_id]
+    stored = video_from_row(video)
+    if zones is None:
+        kept = kept_events_message(stored.path, camera_id, zones_dir)
+        return VideoOutcome(stored, VideoStatus.SKIPPED, kept, crossings=-1, visits=-1, movements=-1)
+    try:
+        events = reanalyse_video(db, stored.video_id, zones, config)
+    except PointsPrunedError as exc:
+        return VideoOutcome(stored, VideoStatus.SKIPPED, str(exc), crossings=-1, visits=-1, movements=-1)
+    crossings, visits, movements = (-1, -1, -1) if events is None else events
+    return VideoOutcome(stored, VideoStatus.REANALYSED, crossings=crossings, visits=visits, movements=movements)

@@ -149,7 +149,9 @@ def _detector_votes(stored: TrackSummary, points: TrackPoints) -> TrackSummary:
     earlier apply's: a retrained model can then undo an earlier model's mistakes."""
     votes = TrackSummary.from_points(points)
     cls = stored.cls.copy()
-    known = np.isin(stored.track_id, votes.track_id)
+    # a track stored unknown has the detector's class already (no classifier gives -1): left as it is, since
+    # without the refinement the tracker's own vote counts the det file's -1 rows, which this one leaves out
+    known = np.isin(stored.track_id, votes.track_id) & (stored.cls >= 0)
     cls[known] = votes.cls[np.searchsorted(votes.track_id, stored.track_id[known])]
     return replace(stored, cls=cls)
 

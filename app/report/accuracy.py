@@ -288,7 +288,8 @@ def _overlapping_windows(groups: Mapping[tuple[Any, ...], list[tuple[Mapping[str
     overlapping: dict[str, int] = defaultdict(int)
     for key, members in groups.items():
         latest_end = None
-        for w, _ in sorted(members, key=lambda member: (member[0]["start_ts"], member[0]["end_ts"])):
+        recorded = [member for member in members if member[1] > 0]  # as the totals: the others are not added
+        for w, _ in sorted(recorded, key=lambda member: (member[0]["start_ts"], member[0]["end_ts"])):
             if latest_end is not None and w["start_ts"] < latest_end:
                 overlapping[key[0]] += 1
             latest_end = w["end_ts"] if latest_end is None else max(latest_end, w["end_ts"])

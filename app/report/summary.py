@@ -91,10 +91,10 @@ def peak_hour(totals: Sequence[int], interval_min: int) -> PeakHour | None:
     return PeakHour(best_start, int(best), peak_15min, phf)
 
 
-def _round_half_up(value: float, places: str = "0.001") -> float:
+def _round_half_up(value: float) -> float:
     """``value`` to three decimals, a half up, as traffic engineers round by hand (``round`` gives 0.8125 ->
     0.812, half to even). A PHF is a ratio of counts, exact enough in a float for this."""
-    return float(Decimal(repr(value)).quantize(Decimal(places), ROUND_HALF_UP))
+    return float(Decimal(repr(value)).quantize(Decimal("0.001"), ROUND_HALF_UP))
 
 
 def peak_note(peak: PeakHour | None, interval_min: int, n_intervals: int, video_min: float) -> str | None:

@@ -141,9 +141,10 @@ def run_config(connection: Connection, run_id: int | None) -> dict[str, Any]:
         return {}
     text = connection.execute(sa.select(runs.c.config_json).where(runs.c.run_id == run_id)).scalar_one_or_none()
     try:
-        return json.loads(text) if text else {}
+        config = json.loads(text) if text else {}
     except ValueError:
         return {}
+    return config if isinstance(config, dict) else {}
 
 
 def set_video_path(connection: Connection, video_id: int, path: str) -> None:

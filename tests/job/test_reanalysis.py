@@ -280,7 +280,12 @@ def test_an_analyze_stopped_part_way_says_what_it_left(tmp_path, archive, monkey
     stopped = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(new_zones), "--quiet"])
     assert stopped.exit_code == 130, stopped.output
     assert stopped.stderr.startswith("interrupted: 1 of 3 video(s) re-analysed; cam1_20260302T090000"), stopped.stderr
-    assert stopped.stderr.rstrip().endswith("run analyze again to finish")
+    assert stopped.stderr.rstrip().endswith("run analyze again to finish") and "the counts mix" in stopped.stderr
+    calls.clear()
+    calls.append("so that the next call, the first video's, is the second")
+    first = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(new_zones), "--quiet"])
+    assert first.stderr.startswith("interrupted: 0 of 3 video(s) re-analysed; cam1_20260302T080000"), first.stderr
+    assert "the counts mix" not in first.stderr  # nothing new was written: nothing is mixed (beyond before)
     monkeypatch.undo()
     finished = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(new_zones), "--quiet"])
     assert finished.exit_code == 0, finished.output
@@ -312,7 +317,7 @@ def test_a_re_detect_says_which_reviews_and_labels_it_left_behind(tmp_path, arch
     assert "detected again" not in rerun.stderr  # asked for
     other_rate = run(db, archive, None, "--sample-fps", "2")  # the clips are 5 fps
     assert other_rate.exit_code == 0, other_rate.output
-    why = "tracking settings differ from those it was stored with (video.sample_fps: unset -> 2.0)"
+    why = 'tracking settings differ from those it was stored with (video.sample_fps: "native" -> 2.0)'
     assert f"{path}: detected again: {why}" in other_rate.stderr.splitlines(), other_rate.stderr
     notes = [line for line in other_rate.stderr.splitlines() if "no longer apply" in line]
     assert notes == [

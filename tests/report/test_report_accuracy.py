@@ -92,6 +92,8 @@ def test_every_format_says_when_windows_of_one_total_overlap(db: Database, tmp_p
         ("main_road", "southbound", "car", 1, 6, 1),  # inside the first: the cars at 07:02 and 07:05
         ("main_road", "southbound", "car", 15, 30, 0),  # beside it, touching: no overlap
         ("main_road", "northbound", "car", 0, 15, 0),  # another direction: another total
+        ("main_road", "southbound", "car", 150, 165, 5),  # after the video ended: in no total, so not added twice
+        ("main_road", "southbound", "car", 155, 160, 2),
     )
     assert accuracy_report(db, end="2024-05-06T07:01").totals.params["overlapping_windows"] == {}
     report = accuracy_report(db)
