@@ -57,8 +57,9 @@ _VELOCITY_WINDOW_S = 1.0
 _CLASS_PENALTY = 0.5
 _MAX_HEIGHT_RATIO = 2.0
 _REVERSAL_MIN_SPEED = 0.5
-"""Box heights per second both fragments must move at for a pair heading opposite ways to be refused: a vehicle
-does not reverse across a gap, while a standing one's jitter points anywhere."""
+"""Box heights per second both fragments must move at, each seen for :data:`_VELOCITY_WINDOW_S` at least, for a
+pair heading opposite ways to be refused: a vehicle does not reverse across a gap, while a standing one's jitter,
+or a short fragment's, points anywhere."""
 
 
 @dataclass(frozen=True)
@@ -273,10 +274,13 @@ def _gated_pairs(
         np.minimum(fragments.end_h[a], fragments.start_h[b]), 1.0
     )
     floor = _REVERSAL_MIN_SPEED * np.maximum(height, 1.0)
+    seen = fragments.end_t - fragments.start_t >= _VELOCITY_WINDOW_S
     reverses = (
         (np.einsum("ij,ij->i", end_v, start_v) < 0)
         & (np.linalg.norm(end_v, axis=1) > floor)
         & (np.linalg.norm(start_v, axis=1) > floor)
+        & seen[a]
+        & seen[b]
     )
     ok = (miss <= max_distance) & (ratio <= _MAX_HEIGHT_RATIO) & ~reverses
     if features is not None:

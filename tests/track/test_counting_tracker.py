@@ -239,13 +239,15 @@ def test_refinement_does_not_link_a_vehicle_to_one_going_the_other_way_where_it_
     """At a frame edge a leaving box slows as it is clipped and an entering one in the other lane grows from the
     same edge: their extrapolations meet, but a vehicle does not reverse across a gap (a false U-turn that lost
     both vehicles' movements). Standing fragments, whose jitter points anywhere, still link."""
-    leaving = [(1, f, _box(60 - 3 * f, 200)) for f in range(10)]  # 1 box height a second, to the left
-    entering = [(2, f, _box(33 + 3 * (f - 11), 220)) for f in range(11, 21)]  # back to the right, 20 px lower
+    leaving = [(1, f, _box(66 - 3 * f, 200)) for f in range(12)]  # 1 box height a second, to the left, 1.1 s
+    entering = [(2, f, _box(33 + 3 * (f - 13), 220)) for f in range(13, 25)]  # back to the right, 20 px lower
     assert link_fragments(Fragments.of(_points(leaving + entering)), max_gap_s=2.0, max_distance=1.0) == {}
-    onward = [(2, f, _box(27 - 3 * (f - 11), 220)) for f in range(11, 21)]  # the same place, going on left
+    onward = [(2, f, _box(27 - 3 * (f - 13), 220)) for f in range(13, 25)]  # the same place, going on left
     assert link_fragments(Fragments.of(_points(leaving + onward)), max_gap_s=2.0, max_distance=1.0) == {1: 2}
-    standing = [(1, f, _box(100 + (-1) ** f, 200)) for f in range(10)]
-    jittered = [(2, f, _box(100 - (-1) ** f, 202)) for f in range(12, 22)]
+    standing = [(1, f, _box(100 + (-1) ** f, 200)) for f in range(12)]
+    jittered = [(2, f, _box(100 - (-1) ** f, 202)) for f in range(14, 26)]
+    short = [(2, f, _box(33 + 3 * (f - 13), 220)) for f in range(13, 18)]  # 0.4 s: too short to trust its heading
+    assert link_fragments(Fragments.of(_points(leaving + short)), max_gap_s=2.0, max_distance=1.0) == {1: 2}
     assert link_fragments(Fragments.of(_points(standing + jittered)), max_gap_s=2.0, max_distance=1.0) == {1: 2}
 
 
