@@ -933,7 +933,8 @@ def ineffective_settings(config: JobConfig) -> list[str]:
             f"tracker.low_conf ({association.low_conf:g}) has no effect with tracker.association = "
             f"{association.strategy!r}: the matching cascade has no low-confidence pass"
         )
-    if appearance.reid_weights is not None and (appearance.reid == "none" or appearance.reid.startswith("onnx:")):
+    unused_weights = appearance.reid_weights is not None and appearance.reid_weights.is_file()  # missing: an error
+    if unused_weights and (appearance.reid == "none" or appearance.reid.startswith("onnx:")):
         unused = (
             "the tracker matches by motion only (give --reid resnet36 or cnn to use the checkpoint)"
             if appearance.reid == "none"

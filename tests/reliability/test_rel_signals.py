@@ -8,6 +8,7 @@ import shutil
 import signal
 import subprocess
 import threading
+import time
 
 import pytest
 from rel_support import (
@@ -40,10 +41,15 @@ class _Stderr:
 
 
 def _signal_inside_a_video(args: list[str], db, signum: int, twice: bool) -> tuple[subprocess.Popen, str, str]:
-    process = start_cli(args)
+    process = start_cli([arg for arg in args if arg != "--quiet"])  # its lines say where the run is
     stderr = _Stderr(process)
-    assert wait_for(lambda: processing_rows(db) > 0 or process.poll() is not None, timeout=60)
-    assert process.poll() is None, stderr.join()
+    # the first video's start line (stderr is no terminal): polling the database for its claim contended with the
+    # job for the file, and on a busy machine first saw the claim of the last video, which a signal lets finish.
+    # Then a moment more, so that the signal finds the video handed to the tracker (about 2 s of work)
+    assert wait_for(lambda: "started (detect and track)" in stderr.text or process.poll() is not None, timeout=60)
+    time.sleep(0.3)
+    assert process.poll() is None and "[1/" not in stderr.text, stderr.join()
+    assert processing_rows(db) == 1
     process.send_signal(signum)
     if twice:  # a second signal only counts once the first was handled (pending signals merge)
         assert wait_for(lambda: "stopping after the current video" in stderr.text, timeout=30)
