@@ -63,6 +63,8 @@ def _signal_inside_a_video(args: list[str], db, signum: int, twice: bool) -> tup
     "signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP], ids=["SIGTERM", "SIGINT", "SIGHUP (a closed terminal)"]
 )
 def test_first_signal_finishes_the_current_video_then_stops(slow_archive, slow_clean, tmp_path, signum):
+    if signum == signal.SIGHUP and signal.getsignal(signal.SIGHUP) == signal.SIG_IGN:
+        pytest.skip("SIGHUP is ignored here (the tests run under nohup), and so by the job, as it should be")
     db = tmp_path / "traffic.duckdb"
     process, stderr, stdout = _signal_inside_a_video(slow_archive.process_args(db, "--json"), db, signum, twice=False)
     assert process.returncode == 128 + signum, stderr
