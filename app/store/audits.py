@@ -30,6 +30,7 @@ import pyarrow as pa
 import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
+from app.store.labels import on_its_track
 from app.store.results import bulk_insert, duckdb_connection
 from app.store.reviews import counted_crossings, current_reviews, track_verdicts
 from app.store.schema import (
@@ -240,19 +241,10 @@ def review_confusion(
 def counted_movements() -> sa.Subquery:
     """The tool's movements as the reviews leave them (module docstring): ``{camera_id, from_zone, to_zone, class,
     start_ts, reviewed}``, one row per movement still counted."""
-    r, t, mv = crossing_reviews.c, tracks.c, movements.c
+    r, mv = crossing_reviews.c, movements.c
     reviewed_tracks = (
         sa.select(r.video_id, r.track_id)
-        .join_from(
-            crossing_reviews,
-            tracks,
-            sa.and_(
-                t.video_id == r.video_id,
-                t.track_id == r.track_id,
-                t.first_frame == r.first_frame,
-                t.last_frame == r.last_frame,
-            ),
-        )  # fmt: skip
+        .join_from(crossing_reviews, tracks, on_its_track(crossing_reviews))
         .distinct()
         .subquery("reviewed_tracks")
     )

@@ -40,13 +40,14 @@ class TrackBoxes:
     conf: np.ndarray
 
 
-def _label_matches() -> sa.ColumnElement[bool]:
-    """Join condition: a label and the stored track it still belongs to."""
+def on_its_track(table: sa.Table) -> sa.ColumnElement[bool]:
+    """Join condition: a person's decision (a row of ``track_labels`` or ``crossing_reviews``, which keep the
+    track's extent when it was made) and the stored track it still belongs to (a rerun may reuse the id)."""
     return sa.and_(
-        track_labels.c.video_id == tracks.c.video_id,
-        track_labels.c.track_id == tracks.c.track_id,
-        track_labels.c.first_frame == tracks.c.first_frame,
-        track_labels.c.last_frame == tracks.c.last_frame,
+        table.c.video_id == tracks.c.video_id,
+        table.c.track_id == tracks.c.track_id,
+        table.c.first_frame == tracks.c.first_frame,
+        table.c.last_frame == tracks.c.last_frame,
     )
 
 
@@ -114,7 +115,8 @@ def track_cards(
     """
     if labelled not in LABEL_FILTERS:
         raise ValueError(f"labelled {labelled!r} must be one of {', '.join(LABEL_FILTERS)}")
-    joined = tracks.join(videos, videos.c.video_id == tracks.c.video_id).outerjoin(track_labels, _label_matches())
+    joined = tracks.join(videos, videos.c.video_id == tracks.c.video_id)
+    joined = joined.outerjoin(track_labels, on_its_track(track_labels))
     where = [videos.c.status == VideoStatus.DONE]
     if camera is not None:
         where.append(videos.c.camera_id == camera)
@@ -211,7 +213,9 @@ def labelled_tracks(
             track_labels.c.video_id, track_labels.c.track_id, track_labels.c.label, track_labels.c.labelled_by,
             tracks.c["class"], videos.c.camera_id,
         )
-        .select_from(track_labels.join(tracks, _label_matches()).join(videos, videos.c.video_id == tracks.c.video_id))
+        .select_from(
+            track_labels.join(tracks, on_its_track(track_labels)).join(videos, videos.c.video_id == tracks.c.video_id)
+        )
         .where(track_labels.c.label.in_(labels), videos.c.status == VideoStatus.DONE, of_video)
         .order_by(track_labels.c.video_id, track_labels.c.track_id)
     ).mappings().all()  # fmt: skip

@@ -282,15 +282,7 @@ def reviews_of_lost_lines(connection: Connection, camera: str | None = None) -> 
         )
         .select_from(crossing_reviews)
         .join(videos, v.video_id == r.video_id)
-        .join(
-            tracks,
-            sa.and_(
-                tracks.c.video_id == r.video_id,
-                tracks.c.track_id == r.track_id,
-                tracks.c.first_frame == r.first_frame,
-                tracks.c.last_frame == r.last_frame,
-            ),
-        )
+        .join(tracks, label_store.on_its_track(crossing_reviews))
         .where(~line_zone, sa.exists().where(zones.c.camera_id == v.camera_id))
         .group_by(v.camera_id, r.line_id)
         .order_by(v.camera_id, r.line_id)
@@ -329,15 +321,12 @@ def decisions_of_replaced_tracks(connection: Connection, video_ids: list[int]) -
 
     def stale(table: sa.Table) -> sa.Select:
         c = table.c
-        same_track = sa.exists().where(
-            tracks.c.video_id == c.video_id,
-            tracks.c.track_id == c.track_id,
-            tracks.c.first_frame == c.first_frame,
-            tracks.c.last_frame == c.last_frame,
-        )
         return (
             sa.select(c.video_id, sa.func.count().label("n"))
-            .where(c.video_id.in_(sa.bindparam("ids", video_ids, expanding=True)), ~same_track)
+            .where(
+                c.video_id.in_(sa.bindparam("ids", video_ids, expanding=True)),
+                ~sa.exists().where(label_store.on_its_track(table)),
+            )
             .group_by(c.video_id)
         )
 
