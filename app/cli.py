@@ -206,9 +206,9 @@ def process(
         "stage_seconds": {stage: round(v, 4) for stage, v in stages.items()},
     }
     _emit(as_json, payload, "\n".join(lines))
-    redetected = [o.video.video_id for o in report.outcomes if o.status == VideoStatus.DONE]
+    detected = [o.video.video_id for o in report.outcomes if o.status == VideoStatus.DONE]
     try:  # after the summary: the run is done, whatever these reads meet
-        _note_decisions_of_replaced_tracks(config.database, redetected, config.lock_timeout_s)
+        _note_decisions_of_replaced_tracks(config.database, detected, config.lock_timeout_s)
         if report.count(VideoStatus.REANALYSED):  # a camera file changed: it may have renamed a reviewed line
             _note_reviews_of_lost_lines(config.database, None, config.lock_timeout_s)
     except DatabaseError as exc:
@@ -487,7 +487,7 @@ def analyze(
     skipped = sum(1 for r in results if r.error)
     lines.append(f"{len(results) - skipped} video(s) re-analysed" + (f", {skipped} skipped" if skipped else ""))
     _emit(as_json, payload, "\n".join(lines))
-    _note_reviews_of_lost_lines(database, camera)
+    _note_reviews_of_lost_lines(database, camera, config.lock_timeout_s)
 
 
 def _plural(n: int, noun: str) -> str:
@@ -515,7 +515,7 @@ def _note_decisions_of_replaced_tracks(database: Path, video_ids: list[int], loc
         )
 
 
-def _note_reviews_of_lost_lines(database: Path, camera: str | None, lock_timeout_s: float = 60.0) -> None:
+def _note_reviews_of_lost_lines(database: Path, camera: str | None, lock_timeout_s: float) -> None:
     """Say which reviews a camera file edit left on lines it no longer has: their crossings are gone."""
     from app.store import reviews
     from app.store.database import Database

@@ -25,8 +25,8 @@ def job_status(config: JobConfig, paths: list[Path], max_pending: int = 20) -> d
     and ``revision`` is None.
     """
     folders = list(paths) or list(config.inputs.folders)
+    found = discover_videos(folders, config.inputs.patterns, config.inputs.recursive) if folders else []
     if folders and not config.database.exists():  # before the first run: every file found is pending
-        found = discover_videos(folders, config.inputs.patterns, config.inputs.recursive)
         pending = [str(path) for path in found]
         return {
             "revision": None, "videos_by_status": {}, "failed": [], "processing": [], "runs": [], "tracks": 0,
@@ -39,7 +39,6 @@ def job_status(config: JobConfig, paths: list[Path], max_pending: int = 20) -> d
     summary["pending_files"] = []
     summary["copies"] = []
     if folders:
-        found = discover_videos(folders, config.inputs.patterns, config.inputs.recursive)
         rows = db.run(queries.video_files)
         known = {(row["path"], row["size_bytes"]) for row in rows}
         by_size: dict[int, dict[str, dict[str, Any]]] = {}

@@ -8,7 +8,8 @@ Linking. Fragment A can continue as fragment B when B starts after A ends, withi
 two agree across the gap: A's last box carried forward at A's final velocity and B's first box carried back at
 B's initial velocity (a fragment of one point, which has none, borrows the other's) each land within
 ``link_max_distance`` box heights of the other's box (the cost is the mean of the two misses, in box heights),
-their heights differ by at most a factor of 2, and, when appearance
+their heights differ by at most a factor of 2, they do not head opposite ways (both seen for a second and moving,
+see :data:`_REVERSAL_MIN_SPEED`: a vehicle leaving at a frame edge and another entering there), and, when appearance
 features are given, their cosine distance is at most ``max_cosine_distance``. A class disagreement adds 0.5 to
 the cost. Pairs are taken cheapest first, each end and each start at most once, so chains A -> B -> C form; a
 chain keeps the id of its first fragment. Candidates are found by a binary search over fragment start times, so
