@@ -218,6 +218,7 @@ def process_videos(
                 interrupts.check()
                 job.run(planned, executor, handled)
             except (RunAborted, KeyboardInterrupt) as exc:
+                interrupts.received()
                 interrupts.signum = interrupts.signum or getattr(exc, "signum", signal.SIGINT)
             except BaseException:
                 _finish_quietly(db, run_id, outcomes, interrupts)
@@ -564,6 +565,7 @@ class _BatchRun:
                 if not in_flight:
                     return
                 for result in executor.wait_any():
+                    self.interrupts.check()  # an abort that did not reach the main thread's code: store nothing
                     claimed = in_flight[result.video.video_id]
                     with self.db.kept_open():
                         outcome = self._finish(claimed, result)
@@ -576,6 +578,8 @@ class _BatchRun:
             self._release_all(in_flight, f"interrupted: {exc}")
             raise
         except BaseException as exc:  # the second SIGINT/SIGTERM, Ctrl-C, or a bug of the driver
+            if isinstance(exc, RunAborted):
+                self.interrupts.received()
             signum = signal.SIGINT if isinstance(exc, KeyboardInterrupt) else getattr(exc, "signum", None)
             stopped = signal.Signals(signum).name if signum else f"{type(exc).__name__} ({exc})"
             self._release_all(

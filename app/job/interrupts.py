@@ -9,6 +9,12 @@ nothing of it stays behind. While a database transaction is being written the ab
 (:meth:`Interrupts.shielded`), so the job always knows whether the video got stored; a transaction is atomic
 anyway, and a SIGKILL, which cannot be caught, is cleaned up by the next run.
 
+Python runs a signal handler wherever the main thread is, and an exception raised in a finaliser (a ``__del__``,
+a weakref callback) is printed and dropped: the video then went on and was stored, although the run had said
+"nothing of it will be stored" (seen in CI, in a weakref callback). So the abort stands until the job says it
+got it (:meth:`Interrupts.received`): one that Python reports as dropped (:data:`sys.unraisablehook`) is raised
+again a moment later, and :meth:`Interrupts.check`, which the job calls before it stores a video, raises it too.
+
 Example::
 
     with Interrupts(log) as interrupts:
@@ -22,8 +28,11 @@ Example::
 
 from __future__ import annotations
 
+import _thread
 import signal
+import sys
 import threading
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType
@@ -32,6 +41,9 @@ from typing import Any
 from app.common.progress import log_line
 
 HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+RAISE_AGAIN_AFTER_S = 0.05
+"""How long after a finaliser dropped the abort it is raised again (in whatever the main thread does then)."""
 
 
 class RunAborted(BaseException):
@@ -58,9 +70,10 @@ class Interrupts:
         """The first signal received, None while none was."""
         self._log = log
         self._aborting = False
+        self._received = False
         self._shield_depth = 0
-        self._abort_pending = False
         self._previous: dict[int, Any] = {}
+        self._previous_hook: Callable[[Any], object] | None = None
 
     @property
     def stop_requested(self) -> bool:
@@ -73,12 +86,20 @@ class Interrupts:
                 if signum == signal.SIGHUP and signal.getsignal(signum) == signal.SIG_IGN:
                     continue  # started under nohup: a closed terminal is no reason to stop
                 self._previous[signum] = signal.signal(signum, self._handle)
+            self._previous_hook, sys.unraisablehook = sys.unraisablehook, self._unraisable
         return self
 
     def __exit__(self, *exc: object) -> None:
         for signum, handler in self._previous.items():
             signal.signal(signum, handler)
         self._previous.clear()
+        if self._previous_hook is not None:
+            sys.unraisablehook, self._previous_hook = self._previous_hook, None
+
+    @property
+    def _unreceived(self) -> bool:
+        """An abort the job has not got yet: raised where nothing caught it, or held back by a shield."""
+        return self._aborting and not self._received
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         name = signal.Signals(signum).name
@@ -87,14 +108,36 @@ class Interrupts:
             self._log(f"{name}: stopping after the current video (send it again to abort the video now)")
             return
         if self._aborting:
-            self._log(f"{name}: already aborting, cleaning up the current video")
+            if self._unreceived and not self._shield_depth:
+                raise RunAborted(self.signum)  # the abort again: dropped by a finaliser (or a third signal)
+            if self._received:
+                self._log(f"{name}: already aborting, cleaning up the current video")
             return
         self._aborting = True
-        self._log(f"{name}: aborting the current video; nothing of it will be stored")
-        if self._shield_depth:
-            self._abort_pending = True
+        if self._shield_depth:  # checked when the write is over
+            self._log(
+                f"{name}: aborting the current video once the database write in progress ends "
+                "(a video it stores stays stored)"
+            )
             return
+        self._log(f"{name}: aborting the current video; nothing of it will be stored")
         raise RunAborted(self.signum)
+
+    def received(self) -> None:
+        """The job got the abort (it caught :class:`RunAborted`): it gives back its videos, and a further signal
+        only says so."""
+        self._received = True
+
+    def _unraisable(self, unraisable: Any) -> None:
+        """Python's hook for an exception it cannot raise, one from a finaliser: the abort is raised again a moment
+        later, by a thread that sends the main thread a handled signal (sent from the main thread, the handler
+        would run at once, inside this hook). Anything else goes to the hook there was before."""
+        if isinstance(unraisable.exc_value, RunAborted):
+            signum = self.signum if self.signum in self._previous else next(iter(self._previous), signal.SIGINT)
+            _thread.start_new_thread(_interrupt_main_later, (signum,))
+            return
+        assert self._previous_hook is not None
+        self._previous_hook(unraisable)
 
     @contextmanager
     def shielded(self) -> Iterator[None]:
@@ -106,7 +149,12 @@ class Interrupts:
             self._shield_depth -= 1
 
     def check(self) -> None:
-        """Raise :class:`RunAborted` if a second signal arrived during a shielded block."""
-        if self._abort_pending and not self._shield_depth:
-            self._abort_pending = False
+        """Raise :class:`RunAborted` if an abort came that the job has not got: one held back by a shielded
+        block, or one a finaliser dropped."""
+        if self._unreceived and not self._shield_depth:
             raise RunAborted(self.signum or signal.SIGINT)
+
+
+def _interrupt_main_later(signum: int) -> None:
+    time.sleep(RAISE_AGAIN_AFTER_S)
+    _thread.interrupt_main(signum)

@@ -4,9 +4,11 @@ way the run is recorded as interrupted, nothing half-written stays, and the exit
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import signal
 import subprocess
+import sys
 import threading
 import time
 
@@ -21,6 +23,11 @@ from rel_support import (
     start_cli,
     wait_for,
 )
+
+import app.job.executors.local as local_executor
+from app.config import load_job
+from app.job.driver import process_videos
+from app.job.interrupts import Interrupts, RunAborted
 
 
 class _Stderr:
@@ -109,3 +116,90 @@ def test_aborting_a_reprocess_puts_the_previous_result_back(slow_archive, slow_c
     assert process.returncode == 143, stderr
     assert query(db, "SELECT status FROM runs ORDER BY run_id") == [("ok",), ("interrupted",)]
     assert snapshot(db) == slow_clean.snapshot  # every video done, with its rows, as before the run
+
+
+class _SignalsWhenCollected:
+    """An object whose finaliser sends this process ``signum``: the signal's handler then runs inside the
+    finaliser, as it does when a signal lands while the garbage collector is at work."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+
+    def __del__(self) -> None:
+        os.kill(os.getpid(), self.signum)
+        time.sleep(0.01)  # the handler runs here, in the finaliser
+
+
+def test_an_abort_that_lands_in_a_finaliser_is_raised_again_outside_it():
+    """Python drops an exception raised in a finaliser ("Exception ignored in ..."); seen in a CI run, where the
+    second SIGTERM came while a weakref callback ran and the video it was to abort went on and was stored."""
+    with Interrupts(lambda line: None) as interrupts:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.01)
+        assert interrupts.stop_requested
+        with pytest.raises(RunAborted) as raised:
+            _SignalsWhenCollected(signal.SIGTERM)  # collected at once: its finaliser gets the second signal
+            for _ in range(100):
+                time.sleep(0.001)
+        assert raised.value.signum == signal.SIGTERM
+    assert sys.unraisablehook is not interrupts._unraisable
+
+
+def test_other_exceptions_of_finalisers_still_reach_the_usual_hook(monkeypatch):
+    seen = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda unraisable: seen.append(type(unraisable.exc_value)))
+
+    class Broken:
+        def __del__(self) -> None:
+            raise ValueError("a finaliser's own error")
+
+    with Interrupts(lambda line: None):
+        Broken()
+    assert seen == [ValueError]
+
+
+def test_a_second_signal_in_a_finaliser_during_a_video_still_aborts_it(archive, tmp_path, monkeypatch):
+    """The whole run, in this process: the two signals land in finalisers while the first video is analysed."""
+    analyse = local_executor.run_video_task
+
+    def signalled_twice(*task):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.01)
+        _SignalsWhenCollected(signal.SIGTERM)
+        return analyse(*task)
+
+    monkeypatch.setattr(local_executor, "run_video_task", signalled_twice)
+    db = tmp_path / "traffic.duckdb"
+    overrides = {
+        "output": {"database": str(db), "zones": str(archive.zones)},
+        "detector": {"detections_dir": str(archive.detections)},
+    }
+    lines: list[str] = []
+    report = process_videos(load_job(None, overrides), [archive.videos], ["test"], progress=False, log=lines.append)
+    assert report.exit_code == 143, lines
+    assert "SIGTERM: aborting the current video; nothing of it will be stored" in lines
+    rows = query(db, "SELECT status, error FROM videos")
+    assert len(rows) == 1 and rows[0][0] == "failed", rows
+    assert rows[0][1].startswith("interrupted: SIGTERM stopped run 1 before this video was stored")
+    assert_no_half_written_video(db)
+
+
+def test_an_abort_during_a_database_write_waits_for_it_and_says_so():
+    lines: list[str] = []
+    with Interrupts(lines.append) as interrupts:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.01)
+        with interrupts.shielded():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.01)
+            interrupts.check()  # still inside the write: nothing raised
+        with pytest.raises(RunAborted):
+            interrupts.check()
+        interrupts.received()
+        interrupts.check()  # got: the job is cleaning up
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.01)
+    assert lines[1:] == [
+        "SIGTERM: aborting the current video once the database write in progress ends (a video it stores stays stored)",
+        "SIGTERM: already aborting, cleaning up the current video",
+    ]
