@@ -157,4 +157,4 @@ class Interrupts:
 
 def _interrupt_main_later(signum: int) -> None:
     time.sleep(RAISE_AGAIN_AFTER_S)
-    _thread.interrupt_main(signum)
+    _thread.interrupt_main(signal.Signals(signum))
