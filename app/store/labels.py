@@ -51,6 +51,17 @@ def on_its_track(table: sa.Table) -> sa.ColumnElement[bool]:
     )
 
 
+def has_stored_result() -> sa.ColumnElement[bool]:
+    """Where-clause of the videos whose rows the reports count: done, or being detected again (``processing``)
+    with its previous result, which stays stored and counted until the new one replaces it. The review and
+    labelling pages show the same videos as the reports, also while a reprocess runs."""
+    stored = tracks.alias("stored_tracks")  # not correlated with a query that selects from tracks itself
+    return sa.or_(
+        videos.c.status == VideoStatus.DONE,
+        sa.and_(videos.c.status == VideoStatus.PROCESSING, sa.exists().where(stored.c.video_id == videos.c.video_id)),
+    )
+
+
 def set_label(
     connection: Connection, video_id: int, track_id: int, label: str, labelled_by: str, labelled_at: datetime
 ) -> bool:
@@ -87,8 +98,7 @@ def remove_label(connection: Connection, video_id: int, track_id: int) -> None:
 
 def filter_options(connection: Connection) -> dict[str, list[str]]:
     """Values the page's filters offer: ``{"cameras", "classes", "lines"}``, each sorted."""
-    done = videos.c.status == VideoStatus.DONE
-    cameras = connection.execute(sa.select(videos.c.camera_id).where(done).distinct()).scalars().all()
+    cameras = connection.execute(sa.select(videos.c.camera_id).where(has_stored_result()).distinct()).scalars().all()
     classes = connection.execute(sa.select(tracks.c["class"]).distinct()).scalars().all()
     lines = connection.execute(sa.select(line_crossings.c.line_id).distinct()).scalars().all()
     return {
@@ -107,7 +117,8 @@ def track_cards(
     offset: int = 0,
     limit: int = 24,
 ) -> tuple[int, list[dict[str, Any]]]:
-    """One page of the stored tracks of done videos, oldest first, and the number of tracks the filters match.
+    """One page of the stored tracks (of the videos :func:`has_stored_result` keeps), oldest first, and the
+    number of tracks the filters match.
 
     Filters: ``camera`` id, track ``cls`` name, ``line`` id the track crossed, ``labelled`` one of
     :data:`LABEL_FILTERS`. Each card: video_id, track_id, camera_id, class, first_ts, last_ts, n_points,
@@ -117,7 +128,7 @@ def track_cards(
         raise ValueError(f"labelled {labelled!r} must be one of {', '.join(LABEL_FILTERS)}")
     joined = tracks.join(videos, videos.c.video_id == tracks.c.video_id)
     joined = joined.outerjoin(track_labels, on_its_track(track_labels))
-    where = [videos.c.status == VideoStatus.DONE]
+    where = [has_stored_result()]
     if camera is not None:
         where.append(videos.c.camera_id == camera)
     if cls is not None:
@@ -174,11 +185,9 @@ def track_cards(
 
 
 def track_boxes(connection: Connection, video_id: int, track_id: int) -> TrackBoxes | None:
-    """The video file and points of one stored track of a done video; None when there is no such track."""
+    """The video file and points of one stored track (:func:`has_stored_result`); None when there is no such track."""
     video = connection.execute(
-        sa.select(videos.c.path, videos.c.size_bytes).where(
-            videos.c.video_id == video_id, videos.c.status == VideoStatus.DONE
-        )
+        sa.select(videos.c.path, videos.c.size_bytes).where(videos.c.video_id == video_id, has_stored_result())
     ).first()
     if video is None:
         return None
@@ -216,7 +225,7 @@ def labelled_tracks(
         .select_from(
             track_labels.join(tracks, on_its_track(track_labels)).join(videos, videos.c.video_id == tracks.c.video_id)
         )
-        .where(track_labels.c.label.in_(labels), videos.c.status == VideoStatus.DONE, of_video)
+        .where(track_labels.c.label.in_(labels), has_stored_result(), of_video)
         .order_by(track_labels.c.video_id, track_labels.c.track_id)
     ).mappings().all()  # fmt: skip
     return [dict(row) for row in rows]
@@ -246,14 +255,15 @@ def set_training_tracks(connection: Connection, video_id: int, trained: frozense
 
 
 def video_rows(connection: Connection, video_ids: list[int] | None = None) -> list[dict[str, Any]]:
-    """Done videos (all, or those of ``video_ids``), oldest recording first: ``{video_id, camera_id, path,
-    size_bytes, recorded_at, fps, frame_count, width, height, start_source}`` (``start_source`` ``import``: tracks
-    imported from a MOTChallenge file, with no video behind them)."""
+    """The videos with a stored result (:func:`has_stored_result`; all, or those of ``video_ids``), oldest
+    recording first: ``{video_id, camera_id, path, size_bytes, recorded_at, fps, frame_count, width, height,
+    start_source}`` (``start_source`` ``import``: tracks imported from a MOTChallenge file, with no video behind
+    them)."""
     v = videos.c
     statement = sa.select(
         v.video_id, v.camera_id, v.path, v.size_bytes, v.recorded_at, v.fps, v.frame_count, v.width, v.height,
         v.start_source,
-    ).where(v.status == VideoStatus.DONE)  # fmt: skip
+    ).where(has_stored_result())  # fmt: skip
     if video_ids is not None:
         statement = statement.where(v.video_id.in_(sorted(int(i) for i in video_ids)))
     return [dict(row) for row in connection.execute(statement.order_by(v.recorded_at, v.video_id)).mappings()]

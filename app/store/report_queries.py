@@ -25,9 +25,9 @@ import sqlalchemy as sa
 from sqlalchemy.engine import Connection
 
 from app.errors import ConfigError
+from app.store.labels import has_stored_result
 from app.store.reviews import counted_crossings
 from app.store.schema import cameras, line_crossings, track_points, tracks, videos, zone_visits, zones
-from app.values import VideoStatus
 
 Rows = list[dict[str, Any]]
 
@@ -217,11 +217,7 @@ def camera_videos(connection: Connection, camera: str | None = None) -> Rows:
             last_ts.label("last_track_ts"),
         )
         .where(
-            sa.or_(
-                v.status == VideoStatus.DONE,
-                # being detected again, its previous result still stored and counted until the new one replaces it
-                sa.and_(v.status == VideoStatus.PROCESSING, sa.exists().where(tracks.c.video_id == v.video_id)),
-            ),
+            has_stored_result(),
             _camera_filter(v.camera_id, camera),
         )
         .order_by(v.camera_id, v.recorded_at, v.video_id)

@@ -25,7 +25,6 @@ from sqlalchemy.engine import Connection
 from app import STORED_CLASS_NAMES, TRAINABLE_LABELS
 from app.store import labels as label_store
 from app.store.schema import crossing_reviews, line_crossings, track_labels, tracks, videos, zones
-from app.values import VideoStatus
 
 DECISIONS: tuple[str, ...] = ("confirm", "reclass", "not_vehicle", "duplicate")
 """What a person can say about a counted crossing (migration 0007)."""
@@ -77,11 +76,12 @@ class ReviewChanged(Exception):
 
 
 def review_filters(connection: Connection) -> dict[str, list[str]]:
-    """What the grid's filters offer, from the crossings of done videos: ``{"cameras", "lines", "classes"}``."""
+    """What the grid's filters offer, from the stored crossings (:func:`~app.store.labels.has_stored_result`):
+    ``{"cameras", "lines", "classes"}``."""
     rows = connection.execute(
         sa.select(videos.c.camera_id, line_crossings.c.line_id, line_crossings.c["class"])
         .join_from(line_crossings, videos, videos.c.video_id == line_crossings.c.video_id)
-        .where(videos.c.status == VideoStatus.DONE)
+        .where(label_store.has_stored_result())
         .distinct()
     ).all()
     return {
@@ -102,7 +102,8 @@ def crossing_cards(
     offset: int = 0,
     limit: int = 24,
 ) -> tuple[int, list[dict[str, Any]]]:
-    """One page of the line crossings of done videos and the number the filters match.
+    """One page of the stored line crossings (:func:`~app.store.labels.has_stored_result`) and the number the
+    filters match.
 
     Heavy classes (:data:`HEAVY_CLASSES`) first, then by time. ``cls`` and the ordering use the class the tool
     counted (so a decision does not move a crossing between pages); ``reviewed`` is one of
@@ -120,7 +121,7 @@ def crossing_cards(
         .outerjoin(crossing_reviews, current_reviews())
         .outerjoin(track_verdicts, sa.and_(v.video_id == c.video_id, v.track_id == c.track_id))
     )
-    where = [videos.c.status == VideoStatus.DONE]
+    where = [label_store.has_stored_result()]
     if camera is not None:
         where.append(videos.c.camera_id == camera)
     if line is not None:
