@@ -3,7 +3,8 @@
 Routes (registered by :func:`app.ui.server.create_app`, behind its host check and token):
 
 - ``GET /tally``: the page;
-- ``GET /api/tally/videos``: stored videos (:func:`app.store.labels.has_stored_result`) with their camera's count lines and directions;
+- ``GET /api/tally/videos``: stored videos (:func:`app.store.labels.has_stored_result`) with their camera's count
+  lines and directions;
 - ``GET /api/tally/frame/<video_id>/<frame>.jpg?line=<line_id>``: one frame of a stored video with the count line
   drawn on it (no path comes from the browser);
 - ``POST /api/tally`` ``{video_id, line_id, start_frame, end_frame, directions, counts: {direction: {class: n}}}``:
