@@ -655,6 +655,11 @@ def report(
             "[analytics] max_speed_kmh (see line_crossings.dropped_speed_kmh)",
             err=True,
         )
+    if kind == "speeds":
+        from app.report.speeds import speed_warning_lines
+
+        for line in speed_warning_lines(table.params):
+            click.echo(f"warning: {line}", err=True)
 
 
 @main.group()

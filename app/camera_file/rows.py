@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import shapely
 
+from app.analytics.calibration import calibration_warnings
 from app.analytics.points import ANCHORS
 from app.analytics.zones import CameraZones, CountLine, Polygon
 
@@ -60,7 +61,8 @@ def calibration_row(camera_zones: CameraZones) -> dict[str, Any] | None:
     """The ``calibrations`` row of a calibrated camera (None without calibration), in the pixels of its
     ``frame_size``: frame_width, frame_height, anchor_fx, anchor_fy (the anchor as fractions of the box),
     homography (9 floats row by row, pixels -> metres), n_points, rms_error_m, max_error_m, origin_lat,
-    origin_lon (None unless the points were WGS84)."""
+    origin_lon (None unless the points were WGS84), speed_warnings (what ``zones validate`` warns of its speeds,
+    :func:`app.analytics.calibration.calibration_warnings`)."""
     calibration = camera_zones.calibration
     if calibration is None:
         return None
@@ -78,6 +80,9 @@ def calibration_row(camera_zones: CameraZones) -> dict[str, Any] | None:
         "max_error_m": float(residuals.max()),
         "origin_lat": origin[0],
         "origin_lon": origin[1],
+        "speed_warnings": calibration_warnings(
+            calibration, camera_zones.frame_size, [(line.id, line.points) for line in camera_zones.lines]
+        ),
     }
 
 

@@ -49,7 +49,7 @@ from app.report.frames import camera_backdrop
 from app.report.movements import movements_report
 from app.report.plots import dwell_figure, figure_png, flows_figure, od_figure, speeds_figure
 from app.report.source import open_database, report_period
-from app.report.speeds import speeds_report
+from app.report.speeds import speed_warning_lines, speeds_report
 from app.report.summary import summary_table
 from app.report.table import REPORT_KINDS, ReportTable
 from app.report.timerange import parse_interval
@@ -371,6 +371,8 @@ def write_html(
             f'<p class="meta">{table.params["dropped_speeds"]} crossings have no speed: measured faster than '
             "[analytics] max_speed_kmh (line_crossings.dropped_speed_kmh holds what was measured).</p>"
         )
+    if kind == "speeds":
+        parts.extend(f'<p class="meta">Warning: {html.escape(line)}.</p>' for line in speed_warning_lines(table.params))
     if not cameras:
         parts.append(f'<p class="empty">No data{" for camera " + html.escape(camera) if camera else ""}.</p>')
     if len(cameras) > 1:

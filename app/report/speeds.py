@@ -12,7 +12,9 @@ the ``(all)`` rows are computed the same way from the crossings. The 85th percen
 setting and checking speed limits. Only crossings with a speed count (a camera without a ``calibration:`` block
 has none), in the period when they happened. Crossings whose measured speed exceeded ``[analytics]
 max_speed_kmh`` have none either; the table's ``params["dropped_speeds"]`` says how many of them the period holds
-(``traffic-job report speeds`` prints it).
+(``traffic-job report speeds`` prints it). ``params["speed_warnings"]`` holds, for each camera of the table, what
+``zones validate`` warns of its speeds (count lines outside the calibrated area or near the horizon), as stored
+with its calibration; the command line and the HTML report print them beside the numbers.
 """
 
 from __future__ import annotations
@@ -63,13 +65,14 @@ def speed_table(
 
 def _speed_rows(
     connection: Connection, camera: str | None, start: datetime | None, end: datetime | None
-) -> tuple[report_queries.Rows, report_queries.Rows, int]:
+) -> tuple[report_queries.Rows, report_queries.Rows, int, dict[str, list[str] | None]]:
     """What the speeds report reads, in one transaction: the class rows, every crossing's speed (for the
-    ``(all)`` rows) and how many speeds were dropped."""
+    ``(all)`` rows), how many speeds were dropped, and the cameras' calibration warnings."""
     return (
         report_queries.speed_stats(connection, camera, start, end),
         report_queries.crossing_speeds(connection, camera, start, end),
         report_queries.dropped_speeds(connection, camera, start, end),
+        report_queries.speed_warnings(connection, camera),
     )
 
 
@@ -80,5 +83,21 @@ def speeds_report(
     end: str | datetime | None = None,
 ) -> ReportTable:
     """Speed statistics per approach and class (see the module docstring); arguments as for :func:`flows_report`."""
-    (stats, speeds, dropped), params = read_period_report(db_path, camera, start, end, _speed_rows)
-    return speed_table(stats, speeds, {**params, "dropped_speeds": dropped})
+    (stats, speeds, dropped, warnings), params = read_period_report(db_path, camera, start, end, _speed_rows)
+    shown = {row["camera_id"] for row in stats}
+    warned = {cam: lines for cam, lines in warnings.items() if cam in shown and lines != []}
+    return speed_table(stats, speeds, {**params, "dropped_speeds": dropped, "speed_warnings": warned})
+
+
+def speed_warning_lines(params: Mapping[str, Any]) -> list[str]:
+    """The calibration warnings of a speeds table's cameras (``params["speed_warnings"]``), a sentence each."""
+    out = []
+    for cam, warnings in params.get("speed_warnings", {}).items():
+        if warnings is None:
+            out.append(
+                f"camera {cam}: its calibration was stored before speed warnings were (revision 0015): "
+                "`traffic-job zones validate` on its camera file says whether its lines measure well; the next "
+                "process or analyze of the camera stores them"
+            )
+        out.extend(f"camera {cam}: {warning}" for warning in warnings or ())
+    return out

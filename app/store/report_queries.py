@@ -27,7 +27,7 @@ from sqlalchemy.engine import Connection
 from app.errors import ConfigError
 from app.store.labels import has_stored_result
 from app.store.reviews import counted_crossings
-from app.store.schema import cameras, line_crossings, track_points, tracks, videos, zone_visits, zones
+from app.store.schema import calibrations, cameras, line_crossings, track_points, tracks, videos, zone_visits, zones
 
 Rows = list[dict[str, Any]]
 
@@ -309,6 +309,20 @@ def crossing_speeds(
         .order_by(videos.c.camera_id, c.line_id, c.direction, c.speed_kmh)
     )
     return _fetch(connection, statement)
+
+
+def speed_warnings(connection: Connection, camera: str | None = None) -> dict[str, list[str] | None]:
+    """What ``zones validate`` warns of each calibrated camera's speeds (``calibrations.speed_warnings``), by
+    camera: a list (empty: none), or None for a calibration stored before revision 0015."""
+    statement = (
+        sa.select(calibrations.c.camera_id, calibrations.c.speed_warnings)
+        .where(_camera_filter(calibrations.c.camera_id, camera))
+        .order_by(calibrations.c.camera_id)
+    )
+    return {
+        row.camera_id: None if row.speed_warnings is None else list(row.speed_warnings)
+        for row in connection.execute(statement)
+    }
 
 
 def dropped_speeds(

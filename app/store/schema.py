@@ -181,6 +181,8 @@ calibrations = sa.Table(
     sa.Column("origin_lat", sa.Double()),
     sa.Column("origin_lon", sa.Double()),
     sa.Column("updated_at", sa.DateTime()),
+    # where its speeds are unreliable, as `zones validate` says it (migration 0015); NULL: stored before that
+    sa.Column("speed_warnings", sa.ARRAY(sa.String())),
 )
 """A camera's image-to-ground mapping from its camera file's ``calibration:`` block (migration 0004)."""
 
