@@ -453,7 +453,8 @@ class AnalyticsConfig:
     min_crossing_distance_px: float = field(default=3.0, metadata={"check": _non_negative})
     entry_lookback_s: float = field(default=0.4, metadata={"check": _non_negative})
     """A track first seen just past a count line counts when its start, carried back this many seconds along its
-    initial velocity, lies across the line (:mod:`app.analytics.crossings`); 0 turns it off (before 0.2)."""
+    initial velocity, lies across the line (:mod:`app.analytics.crossings`), and one first seen past an origin zone
+    takes it as its origin (:mod:`app.analytics.movements`); 0 turns both off (before 0.2)."""
     dwell_dropout_s: float = field(default=2.0, metadata={"check": _non_negative})
     speed_window_s: float = field(default=1.0, metadata={"check": _positive})
     """Seconds of track a speed is smoothed over (app.analytics.speeds), calibrated cameras only."""

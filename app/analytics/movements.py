@@ -8,6 +8,14 @@ track left that zone in between (a U-turn: out of an approach and back into it);
 with both roles, such as one parked in a car park, makes no movement. A track that touches no origin or no
 destination makes none either. ``start_t`` is the time of the first origin point, ``end_t`` of the last
 destination point.
+
+Entering past the origin (``entry_lookback_s`` > 0, the entry rule of :mod:`app.analytics.crossings` applied to
+origin zones). A vehicle hidden by another as it comes out of an approach is first tracked just past the approach's
+zone: it came from there all the same. A track whose first point is in no origin zone, that starts at least
+``entry_lookback_s`` into the video and has a second point within its first second takes as its origin the first
+origin zone its start passes through when carried back along its initial velocity by ``entry_lookback_s`` (tested
+at :data:`LOOKBACK_SAMPLES` points of that step, the earliest first); ``start_t`` is then its first point's time. A
+track that starts with the video is not carried back (the vehicle may have been in view all along).
 """
 
 from __future__ import annotations
@@ -18,7 +26,11 @@ import numpy as np
 
 from app.analytics.points import TrackClasses, anchor_points, class_mask, point_track_classes
 from app.analytics.zones import Polygon
+from app.common.trajectories import end_velocities
 from app.values import TrackPoints
+
+LOOKBACK_SAMPLES = 8
+"""Points of the carried-back step of a track's start at which the origin zones are tested."""
 
 
 @dataclass(frozen=True)
@@ -50,10 +62,12 @@ def movements(
     track_cls: TrackClasses,
     polygons: list[Polygon] | tuple[Polygon, ...],
     anchor: str = "bottom_center",
+    entry_lookback_s: float = 0.0,
 ) -> Movements:
     """Each track's movement from its first origin zone to its last destination zone (rule in the module docstring).
 
-    track_cls: each track's class, the class a polygon's ``classes`` filter applies to.
+    track_cls: each track's class, the class a polygon's ``classes`` filter applies to. entry_lookback_s: how far
+    back a track's start is carried to find the origin it came from unseen (0: not at all).
     """
     xy = anchor_points(points.xyxy, anchor)
     cls = point_track_classes(points, track_cls)
@@ -65,6 +79,14 @@ def movements(
     origins = [p.id for p in polygons if "origin" in p.roles]
     destinations = [p.id for p in polygons if "destination" in p.roles]
     o_track, o_point, o_zone = _extreme_point(points.track_id, [inside[z] for z in origins], first=True)
+    if entry_lookback_s > 0 and origins:
+        in_origin = np.logical_or.reduce([inside[z] for z in origins])
+        behind = _origins_behind(
+            points, xy, cls, [p for p in polygons if "origin" in p.roles], in_origin, entry_lookback_s
+        )
+        kept = ~np.isin(o_track, behind[0])  # an origin entered later comes after the one it came from
+        order = np.argsort(np.r_[o_track[kept], behind[0]], kind="stable")
+        o_track, o_point, o_zone = (np.r_[a[kept], b][order] for a, b in zip((o_track, o_point, o_zone), behind))
     d_track, d_point, d_zone = _extreme_point(points.track_id, [inside[z] for z in destinations], first=False)
     track, oi, di = np.intersect1d(o_track, d_track, assume_unique=True, return_indices=True)
     o_point, o_zone, d_point, d_zone = o_point[oi], o_zone[oi], d_point[di], d_zone[di]
@@ -86,6 +108,37 @@ def movements(
         points.t_seconds[d_point[ok]],
         cls[o_point[ok]],
     )
+
+
+def _origins_behind(
+    points: TrackPoints,
+    xy: np.ndarray,
+    cls: np.ndarray,
+    origins: list[Polygon],
+    in_origin: np.ndarray,
+    lookback_s: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The origin zone each track that starts outside every origin came from unseen (module docstring): track ids
+    (T,), the index of each one's first point (T,) and of its zone in ``origins`` (T,), for the tracks that have one.
+
+    xy: (M, 2) anchors of ``points``; cls: (M,) each point's track class, for the zones' class filters; in_origin:
+    (M,) whether each point is inside an origin zone (of its class).
+    """
+    if len(points) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64)
+    first = np.flatnonzero(np.r_[True, points.track_id[1:] != points.track_id[:-1]])
+    last = np.r_[first[1:] - 1, len(points) - 1].astype(np.int64)
+    velocity, measured = end_velocities(points.t_seconds, xy, first, last, 1.0, at_start=True)
+    chosen = measured & (points.t_seconds[first] >= lookback_s) & ~in_origin[first]
+    start, step = first[chosen], -velocity[chosen] * lookback_s
+    zone = np.full(len(start), -1, np.int64)
+    for k in range(LOOKBACK_SAMPLES, 0, -1):  # the earliest point of the step first
+        at = xy[start] + step * (k / LOOKBACK_SAMPLES)
+        for z, polygon in enumerate(origins):  # the first in the camera file where zones overlap
+            hit = (zone < 0) & class_mask(cls[start], polygon.class_ids) & polygon.contains(at)
+            zone[hit] = z
+    found = zone >= 0
+    return points.track_id[start[found]], start[found], zone[found]
 
 
 def _extreme_point(

@@ -105,3 +105,27 @@ def test_class_filter_on_zones():
     points = track_points({1: path(W, C, E), 2: path(W, C, E)})
     found = movements(points, {1: 2, 2: 0}, [WEST, trucks_out], "bottom_center")
     assert found.track_id.tolist() == [1]
+
+
+def test_a_vehicle_first_tracked_just_past_its_origin_came_from_it():
+    """The entry rule of line crossings, for origins: a car hidden by a truck as it comes out of the west approach
+    is first tracked 20 px past the approach's zone (the demo lost 1 of its 17 east-west movements so)."""
+    tracks = {
+        1: path((120, 500), C, E),  # first seen past the west zone, at 420 px/s: 0.4 s back it was in it
+        2: path((120, 500), C, E),  # the same, but in view from the video's start: not carried back
+        3: np.linspace((120, 500), (129, 500), 20),  # 5 px/s, pulling away beside the zone: it stays out of it
+        4: path((120, 500), C),  # came from the west, lost in the junction: still no destination
+        5: path((350, 500), C, E),  # first seen 250 px past the zone: 0.4 s back is 170 px, not in it
+    }
+    t0 = {1: 3.0, 2: 0.0, 3: 3.0, 4: 3.0, 5: 3.0}
+    points = track_points(tracks, t0=t0)
+    assert len(movements(points, {}, ZONES, "bottom_center")) == 0  # the rule off
+    found = movements(points, {}, ZONES, "bottom_center", entry_lookback_s=0.4)
+    assert dict(zip(found.track_id.tolist(), zip(found.from_zone.tolist(), found.to_zone.tolist()))) == {
+        1: ("west", "east")
+    }
+    assert found.start_t.tolist() == [pytest.approx(3.0)]  # its first point's time
+    late = track_points(TRACKS, t0=dict.fromkeys(TRACKS, 3.0))  # none of them came from a zone unseen
+    before, after = (movements(late, {}, ZONES, "bottom_center", entry_lookback_s=s) for s in (0.0, 0.4))
+    assert len(after) == 7 and after.track_id.tolist() == before.track_id.tolist()
+    assert after.from_zone.tolist() == before.from_zone.tolist() and after.to_zone.tolist() == before.to_zone.tolist()
