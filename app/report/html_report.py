@@ -334,12 +334,14 @@ def write_html(
         videos = report_queries.camera_videos(connection, camera)
         dwell_times = report_queries.dwell_times(connection, camera, t0, t1) if kind == "dwell" else []
         speeds = report_queries.crossing_speeds(connection, camera, t0, t1) if kind == "speeds" else []
-        reviewed = reviews.reviewed_share(connection, camera, t0, t1) if kind == "flows" else {}
     flows = flows_report(db, camera, start, end, minutes, only_recorded=only_recorded)
-    # beside the flows, the audits of the period the flows show (widened to whole intervals), not only of the one asked
-    accuracy = None
+    # beside the flows, the reviews and audits of the period the flows show (widened to whole intervals), not only of
+    # the one asked
+    accuracy, reviewed = None, {}
     if kind == "flows":
         accuracy = accuracy_report(db, camera, flows.params["start"], flows.params["end"])
+        with db.transaction() as connection:
+            reviewed = reviews.reviewed_share(connection, camera, flows.params["start"], flows.params["end"])
     elif kind == "accuracy":
         accuracy = accuracy_report(db, camera, start, end)
     table = {

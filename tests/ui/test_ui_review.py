@@ -176,6 +176,12 @@ def test_decisions_are_stored_replaced_and_counted_at_once(review_client, review
     html = write_html(review_db, tmp_path / "flows.html", kind="flows").read_text()
     assert "Reviewed by a person: 1 of the 15 counted crossings (7 %)" in html
     assert "3 crossings reviewed by a person, 2 of them no longer counted (counted twice, or of a vehicle" in html
+    # a period inside one interval is widened to it: the notes count the widened period, as the table beside them
+    (first,) = _sql(review_db, "SELECT min(ts) FROM line_crossings")[0]
+    inside = {"start": first + timedelta(seconds=1), "end": first + timedelta(seconds=2)}
+    html = write_html(review_db, tmp_path / "inside.html", kind="flows", **inside).read_text()
+    assert "Reviewed by a person: 1 of the 15 counted crossings (7 %)" in html
+    assert "3 crossings reviewed by a person, 2 of them no longer counted" in html
 
 
 def test_decisions_need_the_token_and_json(review_client, review_db):
