@@ -6,7 +6,7 @@ import pytest
 import sqlalchemy as sa
 
 from app.report import dwell_report, movements_report
-from app.store import Database
+from app.store import Database, report_queries
 
 
 def test_dwell_statistics_leave_truncated_visits_out(report_db: Database) -> None:
@@ -69,3 +69,40 @@ def test_od_view_and_period(report_db: Database) -> None:
     # movements start at 07:15, 07:16, ... 07:20: before 07:18 only the first three (north -> car_park)
     early = movements_report(report_db.path, camera="c010", end="2024-05-06T07:18")
     assert sum(early.column("total")) == 3
+
+
+def test_dwell_times_follow_the_verdicts_on_their_vehicles(db: Database, tmp_path) -> None:
+    """A vehicle re-classed by a person waits in its new class, one judged not a vehicle has no visit, as its
+    crossings and its movement already did (the dwell table disagreed with the flows of the same vehicles)."""
+    before = {r["class"]: r for r in dwell_report(db.path, camera="c010").records()}
+    assert (before["car"]["visits"], before["bus"]["visits"]) == (4, 1)
+    with db.transaction() as c:
+        video_id = c.execute(sa.text("SELECT video_id FROM videos WHERE path LIKE '%c010_a.mp4'")).scalar_one()
+        for track_id, decision, cls in ((100, "not_vehicle", None), (101, "reclass", "bus")):  # cars of 10 and 20 s
+            c.execute(
+                sa.text(
+                    "INSERT INTO tracks (video_id, track_id, class, first_frame, last_frame) "
+                    "VALUES (:v, :t, 'car', 0, 9)"
+                ),
+                {"v": video_id, "t": track_id},
+            )
+            c.execute(
+                sa.text(
+                    "INSERT INTO crossing_reviews VALUES "
+                    "(:v, :t, 'main_road', 5, 0, 9, :d, :c, 'ana', TIMESTAMP '2024-05-07 09:00')"
+                ),
+                {"v": video_id, "t": track_id, "d": decision, "c": cls},
+            )
+    after = {r["class"]: r for r in dwell_report(db.path, camera="c010").records()}
+    assert (after["car"]["visits"], after["car"]["mean_dwell_s"]) == (2, 35.0)  # 30 and 40 s are left
+    assert (after["bus"]["visits"], after["bus"]["mean_dwell_s"]) == (2, 40.0)  # 60 s and the re-classed 20 s
+    with db.transaction() as c:
+        view = dict(c.execute(sa.text("SELECT class, visits FROM dwell_stats WHERE zone_id = 'car_park'")).all())
+        times = report_queries.dwell_times(c, "c010")
+    assert view == {"car": 2, "bus": 2}
+    assert sorted((r["class"], r["dwell_s"]) for r in times) == [
+        ("bus", 20.0),
+        ("bus", 60.0),
+        ("car", 30.0),
+        ("car", 40.0),
+    ]
