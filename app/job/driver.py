@@ -781,6 +781,10 @@ class _BatchRun:
         except ValueError as exc:  # a shard that does not fit the schema: recompute it next time
             delete_shard(location, self.staging)
             return self._fail_claimed(video, f"internal error: unusable result shard: {exc}")
+        except FileNotFoundError:  # landed and dropped by another run of the same content meanwhile (--force)
+            return self._fail_claimed(
+                video, f"{video.path}: its result shard vanished from staging while it was stored"
+            )
         delete_shard(location, self.staging)
         tracks = tables["tracks"].num_rows if "tracks" in tables else 0
         return VideoOutcome(video, VideoStatus.DONE, tracks=tracks, resumed=resumed, seconds=seconds, note=note)
@@ -799,9 +803,19 @@ class _BatchRun:
         return self._trained
 
     def _fail_claimed(self, video: Video, error: str) -> VideoOutcome:
+        """Fail a video this run claimed; if another run took the claim over or stored the video meanwhile, its
+        state stands and the video is skipped here, saying so."""
         with self.interrupts.shielded():
-            self.db.run(manifest.mark_failed, video.video_id, error, self.run_id)
-        return VideoOutcome(video, VideoStatus.FAILED, error=error)
+            other = self.db.run(manifest.fail_claim, video.video_id, error, self.run_id)
+        if other is None:
+            return VideoOutcome(video, VideoStatus.FAILED, error=error)
+        state = "stored" if other["status"] == VideoStatus.DONE else str(other["status"])
+        return VideoOutcome(
+            video,
+            VideoStatus.SKIPPED,
+            error=f"{video.path}: {state} by run {other['run_id']} meanwhile (a --force run takes over the videos of a "
+            f"run going at the same time); this run left it as it is: {error}",
+        )
 
     def _fail_unclaimed(self, planned: Video, sha256: str, error: str) -> VideoOutcome:
         """Record a failure found before the video was claimed; a done result stays (the rerun may be wrong)."""

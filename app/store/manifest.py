@@ -207,6 +207,20 @@ def mark_failed(connection: Connection, video_id: int, error: str, run_id: int) 
     )
 
 
+def fail_claim(connection: Connection, video_id: int, error: str, run_id: int) -> dict[str, Any] | None:
+    """:func:`mark_failed` for a video that run ``run_id`` claimed, if the claim is still its own: then None.
+
+    Another run may have taken the claim over (``process --force`` takes over a live claim) or stored the video
+    meanwhile (two runs of one content share its result shard, and the first to land it deletes it): its rows
+    are that run's, so nothing is touched and the video's current state is returned (``status``, ``run_id``, ...).
+    """
+    row = connection.execute(sa.select(*_STATE_COLUMNS).where(videos.c.video_id == video_id)).mappings().one_or_none()
+    if row is not None and (row["status"] != VideoStatus.PROCESSING or row["run_id"] != run_id):
+        return dict(row)
+    mark_failed(connection, video_id, error, run_id)
+    return None
+
+
 def mark_failed_new(connection: Connection, video: Video, error: str, run_id: int) -> None:
     """Like :func:`mark_failed` for a video that may have no row yet (it failed before being claimed)."""
     delete_video_rows(connection, video.video_id)

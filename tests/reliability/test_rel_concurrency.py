@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 from collections import Counter
+from dataclasses import replace
 
 import duckdb
 from rel_support import (
@@ -23,6 +24,11 @@ from rel_support import (
     snapshot,
     start_cli,
 )
+
+import app.job.executors.local as local_executor
+from app.config import load_job
+from app.job.driver import process_videos
+from app.job.shards import delete_shard, shard_location
 
 
 def test_two_runs_at_once_store_every_video_exactly_once(archive, clean, tmp_path):
@@ -112,3 +118,41 @@ def test_a_run_that_cannot_get_the_file_gives_up_with_a_clear_line_and_changes_n
     assert lines[0].startswith(f"error: {db} is in use by another process (pid {holder.pid}); gave up after 1 s")
     assert snapshot(db) == before
     assert_no_half_written_video(db)
+
+
+def test_a_video_another_run_landed_meanwhile_is_skipped_not_failed(archive, clean, tmp_path, monkeypatch):
+    """Two `process --force` runs at once share a video's result shard (it is named by content and settings); the
+    first to land it deletes it, and the other found it gone and failed the video, deleting the rows just stored.
+    Here the first video's shard goes, and its row becomes the other run's stored result, as the task ends."""
+    db = tmp_path / "traffic.duckdb"
+    shutil.copy(clean.db, db)
+    analyse = local_executor.run_video_task
+    landed: list[int] = []
+
+    def landed_by_another_run(video, zones, settings):
+        outcome = analyse(video, zones, settings)
+        if not landed:
+            landed.append(video.video_id)
+            delete_shard(shard_location(settings.staging, video), settings.staging)
+            with duckdb.connect(str(db)) as connection:
+                connection.execute(
+                    "UPDATE videos SET status = 'done', run_id = 99, owner_pid = NULL WHERE video_id = ?",
+                    [video.video_id],
+                )
+        return outcome
+
+    monkeypatch.setattr(local_executor, "run_video_task", landed_by_another_run)
+    overrides = {
+        "output": {"database": str(db), "zones": str(archive.zones)},
+        "detector": {"detections_dir": str(archive.detections)},
+    }
+    config = replace(load_job(None, overrides), force=True)
+    report = process_videos(config, [archive.videos], ["test"], progress=False, log=lambda m: None)
+    (outcome,) = [o for o in report.outcomes if o.video.video_id == landed[0]]
+    assert outcome.status == "skipped" and "stored by run 99 meanwhile" in outcome.error, outcome
+    assert report.failed == 0 and report.exit_code == 0
+    after = snapshot(db)  # every video's rows, that one's kept (its videos row names the other run)
+    assert {k: v for k, v in after.items() if k != "videos"} == {
+        k: v for k, v in clean.snapshot.items() if k != "videos"
+    }
+    assert query(db, "SELECT DISTINCT status FROM videos") == [("done",)]

@@ -102,6 +102,25 @@ def test_release_puts_a_done_row_back_and_fails_a_new_one(db):
     assert not db.run(manifest.release_video, new, None, "twice", 2)  # not claimed any more: nothing to undo
 
 
+def test_a_run_whose_claim_was_taken_over_fails_nothing(db):
+    """Two ``--force`` runs of one archive: B takes over A's claim (a live one: --force does), and A, whose result
+    shard B then replaced or landed, must not fail the video and delete the rows (a stored video was lost so)."""
+    video = _video("a")
+    db.run(results.write_video_result, video, *_result(4), {}, 1)
+    db.run(manifest.claim_video, video, 2, True, always_alive)  # run 2, --force
+    other = Video(**{**video.__dict__, "owner_pid": 200})
+    db.run(manifest.claim_video, other, 3, True, always_alive)  # run 3, --force, takes it over
+    state = db.run(manifest.fail_claim, video.video_id, "its result shard vanished from staging", 2)
+    assert (state["status"], state["run_id"]) == ("processing", 3)
+    assert _rows(db, video) == 4  # the previous result, still there for run 3 to replace
+    db.run(results.write_video_result, other, *_result(5), {}, 3)
+    assert db.run(manifest.fail_claim, video.video_id, "unusable shard", 2)["status"] == "done"
+    assert _rows(db, video) == 5
+    claim = db.run(manifest.claim_video, video, 4, True, always_alive)  # a claim still its own fails as before
+    assert claim[0] == "processing" and db.run(manifest.fail_claim, video.video_id, "broken", 4) is None
+    assert db.run(manifest.lookup_video, video.sha256)["status"] == "failed" and _rows(db, video) == 0
+
+
 def test_release_after_the_write_changes_nothing(db):
     video = _video("a")
     claim = db.run(manifest.claim_video, video, 1, False, always_alive)
