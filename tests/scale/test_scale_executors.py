@@ -6,6 +6,8 @@ import json
 import shutil
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 from pathlib import Path
 
@@ -18,6 +20,8 @@ from app.common.files import file_sha256
 from app.config import ScaleConfig, load_job
 from app.errors import ClusterError, ConfigError
 from app.job.driver import process_videos
+from app.job.executors.local import ProcessExecutor
+from app.job.lifecycle import VideoOutcome
 from app.job.shards import read_shard, remove_stale_temporaries, shard_name, write_shard
 from app.job.worker import WorkerSettings, run_video_task
 from app.values import Video, video_id_for
@@ -257,3 +261,28 @@ def test_ray_worker_killed_mid_video_is_retried_and_nothing_is_lost(ray_runs, se
     db = ray_runs["root"] / "killed.duckdb"
     assert_no_half_written_video(db)
     assert snapshot(db) == serial
+
+
+class _BrokenPool:
+    """A process pool one of whose workers died after the last wait: it refuses new work, as concurrent.futures'
+    does."""
+
+    def submit(self, *task):
+        raise BrokenProcessPool("A child process terminated abruptly, the process pool is not usable anymore")
+
+    def shutdown(self, wait=True, cancel_futures=False):
+        pass
+
+
+def test_a_pool_that_broke_between_two_videos_is_rebuilt_and_runs_the_next(monkeypatch, tmp_path):
+    """A worker killed (the OOM killer) while the driver stored another video: the next submit met the broken
+    pool and the whole run ended in a BrokenProcessPool traceback, instead of rebuilding it as wait_any does."""
+    executor = ProcessExecutor(2)
+    executor.close(cancel=True)
+    executor._pool = _BrokenPool()
+    monkeypatch.setattr(executor, "_new_pool", lambda: ThreadPoolExecutor(2))  # in this process: the fake task runs
+    monkeypatch.setattr(local_executors, "run_video_task", lambda video, zones, settings: VideoOutcome(video, "done"))
+    video = Video(Path("/videos/a.mp4"), sha256="a" * 64, video_id=video_id_for("a" * 64))
+    executor.submit(video, None, WorkerSettings(load_job(None, {}), str(tmp_path)))
+    assert [(o.video.video_id, o.status) for o in executor.wait_any()] == [(video.video_id, "done")]
+    executor.close()

@@ -105,7 +105,12 @@ class ProcessExecutor:
     def submit(self, video: Video, zones: CameraZones | None, settings: WorkerSettings) -> None:
         settings = replace(settings, torch_threads=self.threads, progress=False)
         self._attempts[video.video_id] = self._attempts.get(video.video_id, 0) + 1
-        self._futures[self._pool.submit(run_video_task, video, zones, settings)] = (video, zones, settings)
+        try:
+            future = self._pool.submit(run_video_task, video, zones, settings)
+        except BrokenProcessPool as exc:  # a worker died since the last wait_any: that one rebuilds the pool
+            future = Future()
+            future.set_exception(exc)
+        self._futures[future] = (video, zones, settings)
 
     def wait_any(self) -> list[VideoOutcome]:
         while True:
