@@ -145,11 +145,13 @@ def analyze_stored(
     """Replace the events of every done video (of ``camera``, or all) with those of the current zones.
 
     Each outcome is ``REANALYSED`` with its crossings, visits and movements, or ``SKIPPED`` with the reason: its
-    track points were pruned, or its camera has no camera file in ``zones_dir`` (its events are kept)."""
+    track points were pruned, its camera has no camera file in ``zones_dir`` (its events are kept), or a run is
+    detecting it again (then, last, one for each video a run holds: that run stores its events)."""
     db = Database(database)
     db.ensure_schema()
     db.run(report_queries.check_camera, camera)
     videos = db.run(queries.done_videos, camera)
+    held = db.run(queries.videos_in_progress, camera)
     zones_by_camera: dict[str, CameraZones | None] = {}
     done: list[VideoOutcome] = []
     bar = progress_bar(len(videos), "analyze", "video", progress)
@@ -167,7 +169,17 @@ def analyze_stored(
         ) from None
     finally:
         bar.close()
-    return done
+    return done + [_held(video_from_row(row), row) for row in held]
+
+
+def _held(video: Video, row: Mapping[str, Any]) -> VideoOutcome:
+    """A video a run holds (``row``: its ``videos`` row): skipped, saying which run stores its events."""
+    owner = f" (pid {row['owner_pid']} on {row['owner_host']})" if row.get("owner_pid") else ""
+    why = (
+        f"being processed by run {row.get('run_id')}{owner}, which stores its events with the camera files it read "
+        "when it started: run analyze again once it is done"
+    )
+    return VideoOutcome(video, VideoStatus.SKIPPED, why, crossings=-1, visits=-1, movements=-1)
 
 
 def _analyze_one(
@@ -194,5 +206,8 @@ def _analyze_one(
         events = reanalyse_video(db, stored.video_id, zones, config)
     except PointsPrunedError as exc:
         return VideoOutcome(stored, VideoStatus.SKIPPED, str(exc), crossings=-1, visits=-1, movements=-1)
-    crossings, visits, movements = (-1, -1, -1) if events is None else events
+    if events is None:  # claimed by a run since the list was read: it stores new tracks and events
+        now = db.run(queries.stored_video, stored.video_id)
+        return _held(stored, now or {})
+    crossings, visits, movements = events
     return VideoOutcome(stored, VideoStatus.REANALYSED, crossings=crossings, visits=visits, movements=movements)

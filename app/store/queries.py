@@ -105,6 +105,18 @@ def done_videos(connection: Connection, camera_id: str | None = None) -> list[di
     return [dict(row) for row in connection.execute(statement).mappings()]
 
 
+def videos_in_progress(connection: Connection, camera_id: str | None = None) -> list[dict[str, Any]]:
+    """Videos a run holds (``processing``): ``{video_id, camera_id, path, run_id, owner_pid, owner_host}``, by path
+    (what ``traffic-job analyze`` cannot recompute while that run goes)."""
+    v = videos.c
+    statement = sa.select(v.video_id, v.camera_id, v.path, v.run_id, v.owner_pid, v.owner_host).where(
+        v.status == VideoStatus.PROCESSING
+    )
+    if camera_id is not None:
+        statement = statement.where(v.camera_id == camera_id)
+    return [dict(row) for row in connection.execute(statement.order_by(v.path)).mappings()]
+
+
 def failed_paths(connection: Connection) -> list[str]:
     """The paths of the videos rows that are failed."""
     statement = sa.select(videos.c.path).where(videos.c.status == VideoStatus.FAILED).distinct()

@@ -329,3 +329,36 @@ def test_a_re_detect_says_which_reviews_and_labels_it_left_behind(tmp_path, arch
     tracker = run(db, archive, None, "--sample-fps", "2", "--conf", "0.6")
     changed = "tracking settings differ from those it was stored with (tracker.min_conf: 0.5 -> 0.6)"
     assert f"{path}: detected again: {changed}" in tracker.stderr.splitlines(), tracker.stderr
+
+
+def test_analyze_names_the_videos_a_running_process_holds(tmp_path, archive, monkeypatch):
+    """A video a run is detecting again keeps the events of the camera files that run read; analyze left it out
+    without a word ("2 video(s) re-analysed"), and one claimed between its list and its transaction was
+    reported re-analysed with no counts."""
+    db = tmp_path / "t.duckdb"
+    assert run(db, archive).exit_code == 0
+    with duckdb.connect(str(db)) as con:
+        held = con.execute("SELECT video_id FROM videos ORDER BY path LIMIT 1").fetchall()[0][0]
+        con.execute(
+            "UPDATE videos SET status = 'processing', owner_pid = 4242, owner_host = 'nightly' WHERE video_id = ?",
+            [held],
+        )
+    new_zones = moved_line(archive[2], tmp_path, 40.0)
+    real = app.job.reanalysis.reanalyse_video
+
+    def claimed_meanwhile(db_, video_id, *args, **kwargs):
+        if video_id != held and not claimed:
+            claimed.append(video_id)
+            with duckdb.connect(str(db)) as con:
+                con.execute("UPDATE videos SET status = 'processing', run_id = 7 WHERE video_id = ?", [video_id])
+        return real(db_, video_id, *args, **kwargs)
+
+    claimed: list[int] = []
+    monkeypatch.setattr(app.job.reanalysis, "reanalyse_video", claimed_meanwhile)
+    result = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(new_zones), "--quiet"])
+    assert result.exit_code == 0, result.output
+    assert "1 video(s) re-analysed, 2 skipped" in result.output, result.output
+    assert "skipped: being processed by run 1 (pid 4242 on nightly), which stores its events with the camera" in (
+        result.output
+    )
+    assert "skipped: being processed by run 7" in result.output
