@@ -221,7 +221,7 @@ def process_videos(
                 interrupts.received()
                 interrupts.signum = interrupts.signum or getattr(exc, "signum", signal.SIGINT)
             except BaseException:
-                _finish_quietly(db, run_id, outcomes, interrupts)
+                _finish_quietly(db, run_id, outcomes, job.released_failed, interrupts)
                 raise
             finally:
                 bar.close()
@@ -233,7 +233,7 @@ def process_videos(
                     run_id,
                     report.status,
                     report.count(*DONE),
-                    report.failed,
+                    report.failed + job.released_failed,  # an aborted video is failed too
                     report.count(VideoStatus.SKIPPED, VideoStatus.BUSY),
                 )
             finished = not stopped_early
@@ -472,8 +472,11 @@ def _clean_up_dead_runs(db: Database, log: Callable[[str], None]) -> None:
         log(f"cleaned up {len(cleaned)} video(s) left half-processed by a dead run")
 
 
-def _finish_quietly(db: Database, run_id: int, outcomes: list[VideoOutcome], interrupts: Interrupts) -> None:
-    """Record a run that ends on an error as failed, if the database still lets us (the error is raised anyway)."""
+def _finish_quietly(
+    db: Database, run_id: int, outcomes: list[VideoOutcome], released_failed: int, interrupts: Interrupts
+) -> None:
+    """Record a run that ends on an error as failed, if the database still lets us (the error is raised anyway);
+    ``released_failed``: the videos it had in flight that its end left failed (they have no outcome)."""
     report = RunReport(run_id, outcomes)
     try:
         with interrupts.shielded():
@@ -482,7 +485,7 @@ def _finish_quietly(db: Database, run_id: int, outcomes: list[VideoOutcome], int
                 run_id,
                 RunStatus.FAILED,
                 report.count(*DONE),
-                report.failed,
+                report.failed + released_failed,
                 report.count(VideoStatus.SKIPPED, VideoStatus.BUSY),
             )
     except Exception:  # noqa: BLE001 - the original error is the one to report
@@ -531,6 +534,8 @@ class _BatchRun:
         failure."""
         self._trained: frozenset[tuple[int, int]] | None = None
         """The type classifier's training tracks (read at the first video stored with it)."""
+        self.released_failed = 0
+        """Videos in flight that the run's end left failed (new ones; a done one gets its result back)."""
 
     def run(self, planned: list[Planned], executor: Executor, handled: Callable[[VideoOutcome], None]) -> None:
         """Claim videos while the executor has room, ingest each shard as it lands, until all are handled.
@@ -572,10 +577,10 @@ class _BatchRun:
                     del in_flight[result.video.video_id]
                     handled(_timed(outcome, claimed[2]))
         except DatabaseError as exc:  # the database, or the staging disk (full: no video would fare better)
-            self._release_all(in_flight, f"interrupted: {exc}")
+            self._release_all(in_flight, f"interrupted: run {self.run_id} stopped on: {exc}")
             raise
         except ClusterError as exc:
-            self._release_all(in_flight, f"interrupted: {exc}")
+            self._release_all(in_flight, f"interrupted: run {self.run_id} stopped on: {exc}")
             raise
         except BaseException as exc:  # the second SIGINT/SIGTERM, Ctrl-C, or a bug of the driver
             if isinstance(exc, RunAborted):
@@ -833,7 +838,9 @@ class _BatchRun:
     def _release(self, video: Video, previous: dict[str, Any] | None, error: str) -> None:
         try:
             with self.interrupts.shielded():
-                self.db.run(manifest.release_video, video, previous, error, self.run_id)
+                changed = self.db.run(manifest.release_video, video, previous, error, self.run_id)
+            if changed and (previous is None or previous["status"] != VideoStatus.DONE):
+                self.released_failed += 1
         except DatabaseError:
             pass  # the run ends on the database's own error, the one line worth printing; the next run cleans up
         except Exception as exc:  # noqa: BLE001 - the next run's cleanup_stale finishes the job

@@ -53,3 +53,5 @@ def test_a_full_staging_disk_is_named_on_the_video_it_stopped(archive, tiny_disk
     assert full.returncode == 2 and "no space left on device for the result shard" in full.stderr, full.stderr
     errors = [error for (error,) in query(db, "SELECT error FROM videos WHERE error IS NOT NULL")]
     assert errors and all("no space left on device for the result shard" in error for error in errors), errors
+    assert all(error.startswith("interrupted: run 1 stopped on: ") for error in errors), errors  # not its own error
+    assert query(db, "SELECT status, videos_ok, videos_failed FROM runs") == [("failed", 0, len(errors))]

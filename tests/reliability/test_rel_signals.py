@@ -95,7 +95,7 @@ def test_second_sigterm_aborts_the_current_video_without_residue(slow_archive, s
     process, stderr, _ = _signal_inside_a_video(slow_archive.process_args(db), db, signal.SIGTERM, twice=True)
     assert process.returncode == 143, stderr
     assert "aborting the current video" in stderr
-    assert query(db, "SELECT status FROM runs") == [("interrupted",)]
+    assert query(db, "SELECT status, videos_failed FROM runs") == [("interrupted", 1)]
     rows = query(db, "SELECT status, error FROM videos")
     assert len(rows) == 1 and rows[0][0] == "failed"
     assert rows[0][1].startswith("interrupted: SIGTERM stopped run 1 before this video was stored")
