@@ -64,18 +64,20 @@ def _is_permission_error(exc: BaseException) -> bool:
     if isinstance(exc, PermissionError):
         return True
     text = str(getattr(exc, "orig", exc))
-    return "Permission denied" in text or "Read-only file system" in text
+    # EPERM: a file made immutable (chattr +i), which root may not write either
+    return any(words in text for words in ("Permission denied", "Read-only file system", "Operation not permitted"))
 
 
 def cannot_write(path: Path, exc: BaseException) -> DatabaseError:
     """The error for a transaction rolled back because ``path`` (or its log) may not be written, with the remedy:
     another user, or another disk where the file system is mounted read-only (where root is refused too)."""
     cause = getattr(exc, "orig", exc)
-    remedy = (
-        "its file system is mounted read-only: give a --db on a writable disk"
-        if "Read-only file system" in str(cause) or getattr(cause, "errno", None) == errno.EROFS
-        else "run as a user who may write the file and its folder"
-    )
+    if "Read-only file system" in str(cause) or getattr(cause, "errno", None) == errno.EROFS:
+        remedy = "its file system is mounted read-only: give a --db on a writable disk"
+    elif "Operation not permitted" in str(cause) or getattr(cause, "errno", None) == errno.EPERM:
+        remedy = "the file is marked immutable or append-only, for root too: see lsattr, lift it with chattr"
+    else:
+        remedy = "run as a user who may write the file and its folder"
     return DatabaseError(
         f"{path}: cannot write the database or its log beside it ({cause}); this transaction was rolled back ({remedy})"
     )
@@ -155,6 +157,8 @@ class Database:
             except sa.exc.DBAPIError as exc:
                 if _IN_MEMORY_READ_ONLY in str(exc.orig):
                     raise DatabaseError(f"{self.path}: {NOT_DUCKDB}") from None
+                if _is_permission_error(exc):
+                    raise cannot_write(self.path, exc) from None
                 if not _is_lock_error(exc):
                     raise DatabaseError(f"{self.path}: cannot open the database: {exc.orig}") from exc
                 remaining = deadline - time.monotonic()

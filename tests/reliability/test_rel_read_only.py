@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import errno
 import shutil
+import subprocess
 
 import duckdb
 import pytest
@@ -113,3 +114,20 @@ def test_a_read_only_file_system_is_named_with_its_remedy(tmp_path, cause):
     assert "mounted read-only: give a --db on a writable disk" in error and "run as a user" not in error
     denied = str(cannot_write(tmp_path / "t.duckdb", PermissionError(errno.EACCES, "Permission denied")))
     assert "run as a user who may write the file and its folder" in denied
+
+
+def test_an_immutable_database_is_one_line_naming_chattr(clean, tmp_path):
+    """`chattr +i` refuses root too; the writers that open the file (analyze, prune, audit import) printed DuckDB's
+    raw "cannot open the database: IO Error ... Operation not permitted"."""
+    db = tmp_path / "traffic.duckdb"
+    shutil.copy(clean.db, db)
+    made = subprocess.run(["chattr", "+i", str(db)], capture_output=True, text=True)
+    if made.returncode != 0:
+        pytest.skip(f"cannot mark a file immutable here: {made.stderr.strip()[:80] or 'chattr failed'}")
+    try:
+        result = run_cli(["analyze", "--db", str(db), "--zones", str(tmp_path), "--quiet"])
+    finally:
+        subprocess.run(["chattr", "-i", str(db)], check=True)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot write the database" in lines[0] and "see lsattr, lift it with chattr" in lines[0]
