@@ -60,6 +60,7 @@ from app.job.shards import (
     delete_shard,
     read_shard,
     remove_stale_temporaries,
+    shard_exists,
     shard_location,
 )
 from app.job.video_pipeline import (
@@ -217,10 +218,12 @@ def process_videos(
             try:
                 interrupts.check()
                 job.run(planned, executor, handled)
+                interrupts.received()  # every video handled: nothing is left to abort
             except (RunAborted, KeyboardInterrupt) as exc:
                 interrupts.received()
                 interrupts.signum = interrupts.signum or getattr(exc, "signum", signal.SIGINT)
             except BaseException:
+                interrupts.received()
                 _finish_quietly(db, run_id, outcomes, job.released_failed, interrupts)
                 raise
             finally:
@@ -775,18 +778,23 @@ class _BatchRun:
         video = claimed[0].with_stream(shard.video)
         zones = self.zones_of[video.camera_id]
         location = shard_location(self.staging, video)
+        trained = self._trained_tracks()
+        self.interrupts.check()  # an abort a finaliser dropped while the shard was read: store nothing
         try:
             with self.interrupts.shielded():
                 camera = (video.camera_id, video.width, video.height, zones_hash(zones) if zones else None)
                 if zones is not None and camera not in self._cameras_stored:
                     self._store_camera(camera, video, (video.width, video.height), zones)
                 stored = time.perf_counter()
-                self.db.run(_write_result, video, tables, self.run_id, self._trained_tracks())
+                self.db.run(_write_result, video, tables, self.run_id, trained)
                 seconds = {**shard.seconds, "database": time.perf_counter() - stored}
         except ValueError as exc:  # a shard that does not fit the schema: recompute it next time
             delete_shard(location, self.staging)
             return self._fail_claimed(video, f"internal error: unusable result shard: {exc}")
-        except FileNotFoundError:  # landed and dropped by another run of the same content meanwhile (--force)
+        except OSError:
+            if shard_exists(self.staging, video):
+                raise
+            # landed and dropped by another run of the same content meanwhile (--force)
             return self._fail_claimed(
                 video, f"{video.path}: its result shard vanished from staging while it was stored"
             )
@@ -814,12 +822,13 @@ class _BatchRun:
             other = self.db.run(manifest.fail_claim, video.video_id, error, self.run_id)
         if other is None:
             return VideoOutcome(video, VideoStatus.FAILED, error=error)
-        state = "stored" if other["status"] == VideoStatus.DONE else str(other["status"])
+        state = {VideoStatus.DONE: "stored", VideoStatus.PROCESSING: "taken over", VideoStatus.FAILED: "failed"}
+        happened = f"{state.get(other['status'], other['status'])} by run {other['run_id']}" if other else "removed"
         return VideoOutcome(
             video,
             VideoStatus.SKIPPED,
-            error=f"{video.path}: {state} by run {other['run_id']} meanwhile (a --force run takes over the videos of a "
-            f"run going at the same time); this run left it as it is: {error}",
+            error=f"{video.path}: {happened} meanwhile (a --force run takes over the videos of a run going at the "
+            f"same time); this run left it as it is: {error}",
         )
 
     def _fail_unclaimed(self, planned: Video, sha256: str, error: str) -> VideoOutcome:

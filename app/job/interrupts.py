@@ -32,7 +32,6 @@ import _thread
 import signal
 import sys
 import threading
-import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType
@@ -71,9 +70,14 @@ class Interrupts:
         self._log = log
         self._aborting = False
         self._received = False
+        self._dropped = False
+        """A finaliser dropped the abort: the next call of the handler (sent by :meth:`_raise_again`) raises it."""
         self._shield_depth = 0
         self._previous: dict[int, Any] = {}
         self._previous_hook: Callable[[Any], object] | None = None
+        self._lock = threading.Lock()
+        self._done = threading.Event()
+        """Set once the abort needs no raising again: the job got it, or the block is left."""
 
     @property
     def stop_requested(self) -> bool:
@@ -90,28 +94,32 @@ class Interrupts:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        for signum, handler in self._previous.items():
-            signal.signal(signum, handler)
-        self._previous.clear()
-        if self._previous_hook is not None:
-            sys.unraisablehook, self._previous_hook = self._previous_hook, None
+        with self._lock:  # no abort is raised again once the handlers are gone
+            self._done.set()
+            for signum, handler in self._previous.items():
+                signal.signal(signum, handler)
+            self._previous.clear()
+            if self._previous_hook is not None:
+                sys.unraisablehook, self._previous_hook = self._previous_hook, None
 
     @property
     def _unreceived(self) -> bool:
-        """An abort the job has not got yet: raised where nothing caught it, or held back by a shield."""
+        """An abort the job has not got yet: dropped by a finaliser, or held back by a shield."""
         return self._aborting and not self._received
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         name = signal.Signals(signum).name
+        if self._dropped:  # the abort a finaliser dropped, sent again (or a signal that came first)
+            self._dropped = False
+            if self._unreceived and not self._shield_depth:
+                raise RunAborted(self.signum or signum)
+            return  # held by a shield, then raised by check(), or the job got it meanwhile
         if self.signum is None:
             self.signum = signum
             self._log(f"{name}: stopping after the current video (send it again to abort the video now)")
             return
         if self._aborting:
-            if self._unreceived and not self._shield_depth:
-                raise RunAborted(self.signum)  # the abort again: dropped by a finaliser (or a third signal)
-            if self._received:
-                self._log(f"{name}: already aborting, cleaning up the current video")
+            self._log(f"{name}: already aborting, cleaning up the current video")
             return
         self._aborting = True
         if self._shield_depth:  # checked when the write is over
@@ -124,20 +132,31 @@ class Interrupts:
         raise RunAborted(self.signum)
 
     def received(self) -> None:
-        """The job got the abort (it caught :class:`RunAborted`): it gives back its videos, and a further signal
-        only says so."""
+        """The job got the abort (it caught :class:`RunAborted`), or has nothing left to abort: nothing raises it
+        again, and a further signal only says so."""
         self._received = True
+        self._done.set()
 
     def _unraisable(self, unraisable: Any) -> None:
         """Python's hook for an exception it cannot raise, one from a finaliser: the abort is raised again a moment
-        later, by a thread that sends the main thread a handled signal (sent from the main thread, the handler
-        would run at once, inside this hook). Anything else goes to the hook there was before."""
+        later (:meth:`_raise_again`). Anything else goes to the hook there was before."""
         if isinstance(unraisable.exc_value, RunAborted):
-            signum = self.signum if self.signum in self._previous else next(iter(self._previous), signal.SIGINT)
-            _thread.start_new_thread(_interrupt_main_later, (signum,))
+            self._dropped = True
+            # not threading.Thread: its start() waits, and the handler would run here, inside this hook
+            _thread.start_new_thread(self._raise_again, ())
             return
         assert self._previous_hook is not None
         self._previous_hook(unraisable)
+
+    def _raise_again(self) -> None:
+        """After :data:`RAISE_AGAIN_AFTER_S`, have the main thread call the handler (sent from the main thread, it
+        would run at once, in the finaliser's hook), unless the job got the abort or the handlers are gone."""
+        if self._done.wait(RAISE_AGAIN_AFTER_S):
+            return
+        with self._lock:
+            if self._dropped and self._unreceived and self._previous and not self._done.is_set():
+                signum = self.signum if self.signum in self._previous else next(iter(self._previous))
+                _thread.interrupt_main(signal.Signals(signum))
 
     @contextmanager
     def shielded(self) -> Iterator[None]:
@@ -153,8 +172,3 @@ class Interrupts:
         block, or one a finaliser dropped."""
         if self._unreceived and not self._shield_depth:
             raise RunAborted(self.signum or signal.SIGINT)
-
-
-def _interrupt_main_later(signum: int) -> None:
-    time.sleep(RAISE_AGAIN_AFTER_S)
-    _thread.interrupt_main(signal.Signals(signum))

@@ -20,6 +20,7 @@ from sqlalchemy.engine import Connection
 from app.analytics.events import compute_events
 from app.analytics.zones import CameraZones
 from app.camera_file import find_camera_zones, zones_hash
+from app.common.processes import owner_alive
 from app.common.progress import progress as progress_bar
 from app.config import AnalyticsConfig
 from app.errors import TrafficJobError
@@ -150,8 +151,7 @@ def analyze_stored(
     db = Database(database)
     db.ensure_schema()
     db.run(report_queries.check_camera, camera)
-    videos = db.run(queries.done_videos, camera)
-    held = db.run(queries.videos_in_progress, camera)
+    videos, held = db.run(lambda c: (queries.done_videos(c, camera), queries.videos_in_progress(c, camera)))
     zones_by_camera: dict[str, CameraZones | None] = {}
     done: list[VideoOutcome] = []
     bar = progress_bar(len(videos), "analyze", "video", progress)
@@ -173,12 +173,20 @@ def analyze_stored(
 
 
 def _held(video: Video, row: Mapping[str, Any]) -> VideoOutcome:
-    """A video a run holds (``row``: its ``videos`` row): skipped, saying which run stores its events."""
-    owner = f" (pid {row['owner_pid']} on {row['owner_host']})" if row.get("owner_pid") else ""
-    why = (
-        f"being processed by run {row.get('run_id')}{owner}, which stores its events with the camera files it read "
-        "when it started: run analyze again once it is done"
-    )
+    """A video a run holds (``row``: its ``videos`` row): skipped, saying which run stores its events, or that
+    the run which claimed it died (the next ``process`` detects it again)."""
+    pid, host = row.get("owner_pid"), row.get("owner_host")
+    if pid is not None and not owner_alive(int(pid), str(host or "")):
+        why = (
+            f"claimed by run {row.get('run_id')} (pid {pid} on {host}), which ended without storing it: the next "
+            "process detects it again"
+        )
+    else:
+        owner = f" (pid {pid} on {host})" if pid is not None else ""
+        why = (
+            f"being processed by run {row.get('run_id')}{owner}, which stores its events with the camera files it "
+            "read when it started: run analyze again once it is done"
+        )
     return VideoOutcome(video, VideoStatus.SKIPPED, why, crossings=-1, visits=-1, movements=-1)
 
 

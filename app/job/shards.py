@@ -275,6 +275,12 @@ def read_shard(staging: str, video: Video) -> tuple[Shard, dict[str, ShardTable]
     return shard, tables
 
 
+def shard_exists(staging: str, video: Video) -> bool:
+    """Whether ``video``'s shard folder is under ``staging`` (any file system :func:`read_shard` reads)."""
+    fs, _ = _filesystem(staging)
+    return fs.get_file_info(shard_location(staging, video)).type == pafs.FileType.Directory
+
+
 def shard_location(staging: str, video: Video) -> str:
     """Where the shard of ``video`` is (or would be) under ``staging``."""
     _, root = _filesystem(staging)

@@ -157,6 +157,10 @@ class Database:
             except sa.exc.DBAPIError as exc:
                 if _IN_MEMORY_READ_ONLY in str(exc.orig):
                     raise DatabaseError(f"{self.path}: {NOT_DUCKDB}") from None
+                if _is_permission_error(exc) and self.read_only:
+                    raise DatabaseError(
+                        f"{self.path}: cannot read the database ({exc.orig}): run as a user who may read the file"
+                    ) from None
                 if _is_permission_error(exc):
                     raise cannot_write(self.path, exc) from None
                 if not _is_lock_error(exc):

@@ -212,10 +212,13 @@ def fail_claim(connection: Connection, video_id: int, error: str, run_id: int) -
 
     Another run may have taken the claim over (``process --force`` takes over a live claim) or stored the video
     meanwhile (two runs of one content share its result shard, and the first to land it deletes it): its rows
-    are that run's, so nothing is touched and the video's current state is returned (``status``, ``run_id``, ...).
+    are that run's, so nothing is touched and the video's current state is returned (``status``, ``run_id``, ...;
+    empty when its row is gone).
     """
     row = connection.execute(sa.select(*_STATE_COLUMNS).where(videos.c.video_id == video_id)).mappings().one_or_none()
-    if row is not None and (row["status"] != VideoStatus.PROCESSING or row["run_id"] != run_id):
+    if row is None:
+        return {}  # removed meanwhile: a newer file at its path replaced it (delete_superseded)
+    if row["status"] != VideoStatus.PROCESSING or row["run_id"] != run_id:
         return dict(row)
     mark_failed(connection, video_id, error, run_id)
     return None

@@ -26,8 +26,8 @@ from sqlalchemy.engine import Connection
 
 from app.errors import ConfigError
 from app.store.labels import has_stored_result
-from app.store.reviews import counted_crossings, track_verdicts
-from app.store.schema import calibrations, cameras, line_crossings, track_points, tracks, videos, zone_visits, zones
+from app.store.reviews import counted_crossings, counted_visits
+from app.store.schema import calibrations, cameras, line_crossings, track_points, tracks, videos, zones
 
 Rows = list[dict[str, Any]]
 
@@ -241,23 +241,16 @@ def dwell_times(
     connection: Connection, camera: str | None = None, start: datetime | None = None, end: datetime | None = None
 ) -> Rows:
     """Every completed visit's ``{camera_id, zone_id, class, dwell_s}`` (visits entered in [start, end)), as the
-    reviews leave them (``dwell_stats_in``, revision 0016): in the class of its track's verdict, none of a track
-    judged not a vehicle."""
-    z, v = zone_visits.c, track_verdicts.c
-    cls = sa.case((v.decision.in_(("confirm", "reclass")) & v["class"].is_not(None), v["class"]), else_=z["class"])
+    reviews leave them (``counted_visits``, the visits ``dwell_stats_in`` reads)."""
+    z = counted_visits.c
     statement = (
-        sa.select(videos.c.camera_id, z.zone_id, cls.label("class"), z.dwell_s)
-        .select_from(
-            zone_visits.join(videos, z.video_id == videos.c.video_id).outerjoin(
-                track_verdicts, sa.and_(v.video_id == z.video_id, v.track_id == z.track_id)
-            )
-        )
+        sa.select(videos.c.camera_id, z.zone_id, z["class"], z.dwell_s)
+        .join_from(counted_visits, videos, z.video_id == videos.c.video_id)
         .where(
             _camera_filter(videos.c.camera_id, camera),
             sa.func.coalesce(z.truncated, sa.false()) == sa.false(),
             z.dwell_s.is_not(None),
             _period_filter(start, end, z.enter_ts),
-            sa.or_(v.decision.is_(None), v.decision != "not_vehicle"),
         )
         .order_by(videos.c.camera_id, z.zone_id, z.dwell_s)
     )

@@ -42,6 +42,13 @@ counted_crossings = sa.table(
 )  # fmt: skip
 """The view ``counted_crossings`` (migration 0007): ``line_crossings`` as the reviews leave them."""
 
+counted_visits = sa.table(
+    "counted_visits",
+    *(sa.column(name) for name in ("video_id", "track_id", "zone_id", "enter_ts", "exit_ts", "dwell_s", "truncated",
+                                   "class")),
+)  # fmt: skip
+"""The view ``counted_visits`` (migration 0016): ``zone_visits`` as the verdicts on their vehicles leave them."""
+
 
 def current_reviews() -> sa.ColumnElement[bool]:
     """Join condition: a review, the crossing it is about, and the stored track it still belongs to."""

@@ -5,6 +5,8 @@ van note and two-wheeler classes."""
 from __future__ import annotations
 
 import shutil
+import socket
+import subprocess
 from datetime import datetime
 from pathlib import Path
 
@@ -362,3 +364,14 @@ def test_analyze_names_the_videos_a_running_process_holds(tmp_path, archive, mon
         result.output
     )
     assert "skipped: being processed by run 7" in result.output
+    monkeypatch.undo()
+    dead = subprocess.Popen(["true"])  # a pid that no longer runs
+    dead.wait()
+    with duckdb.connect(str(db)) as con:
+        con.execute(
+            "UPDATE videos SET owner_pid = ?, owner_host = ? WHERE video_id = ?", [dead.pid, socket.gethostname(), held]
+        )
+    again = CliRunner().invoke(main, ["analyze", "--db", str(db), "--zones", str(new_zones), "--quiet"])
+    assert f"skipped: claimed by run 1 (pid {dead.pid} on {socket.gethostname()}), which ended without storing it" in (
+        again.output
+    )

@@ -25,6 +25,7 @@ from rel_support import (
     start_cli,
 )
 
+import app.job.driver as driver
 import app.job.executors.local as local_executor
 from app.config import load_job
 from app.job.driver import process_videos
@@ -142,12 +143,7 @@ def test_a_video_another_run_landed_meanwhile_is_skipped_not_failed(archive, cle
         return outcome
 
     monkeypatch.setattr(local_executor, "run_video_task", landed_by_another_run)
-    overrides = {
-        "output": {"database": str(db), "zones": str(archive.zones)},
-        "detector": {"detections_dir": str(archive.detections)},
-    }
-    config = replace(load_job(None, overrides), force=True)
-    report = process_videos(config, [archive.videos], ["test"], progress=False, log=lambda m: None)
+    report = process_videos(_forced(archive, db), [archive.videos], ["test"], progress=False, log=lambda m: None)
     (outcome,) = [o for o in report.outcomes if o.video.video_id == landed[0]]
     assert outcome.status == "skipped" and "stored by run 99 meanwhile" in outcome.error, outcome
     assert report.failed == 0 and report.exit_code == 0
@@ -156,3 +152,38 @@ def test_a_video_another_run_landed_meanwhile_is_skipped_not_failed(archive, cle
         k: v for k, v in clean.snapshot.items() if k != "videos"
     }
     assert query(db, "SELECT DISTINCT status FROM videos") == [("done",)]
+
+
+def test_a_shard_that_vanishes_while_it_is_stored_fails_its_video_alone(archive, clean, tmp_path, monkeypatch):
+    """The shard's files gone after the driver read its manifest (another run landed and dropped it, or a
+    clean-up): one video fails with that reason, in one line, the run goes on (it was a traceback)."""
+    db = tmp_path / "traffic.duckdb"
+    shutil.copy(clean.db, db)
+    read, gone = driver.read_shard, []
+
+    def read_then_gone(staging, video):
+        found = read(staging, video)
+        if found is not None and not gone:
+            gone.append(video.video_id)
+            delete_shard(shard_location(staging, video), staging)
+        return found
+
+    monkeypatch.setattr(driver, "read_shard", read_then_gone)
+    report = process_videos(_forced(archive, db), [archive.videos], ["test"], progress=False, log=lambda m: None)
+    (outcome,) = [o for o in report.outcomes if o.video.video_id == gone[0]]
+    assert outcome.status == "failed" and outcome.error.endswith(
+        "its result shard vanished from staging while it was stored"
+    )
+    assert report.count("done") == len(report.outcomes) - 1 and report.exit_code == 1
+    assert query(db, "SELECT status, count(*) FROM videos GROUP BY ALL ORDER BY ALL") == [
+        ("done", len(report.outcomes) - 1),
+        ("failed", 1),
+    ]
+
+
+def _forced(archive, db):
+    overrides = {
+        "output": {"database": str(db), "zones": str(archive.zones)},
+        "detector": {"detections_dir": str(archive.detections)},
+    }
+    return replace(load_job(None, overrides), force=True)

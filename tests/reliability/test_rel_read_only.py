@@ -9,9 +9,11 @@ import subprocess
 
 import duckdb
 import pytest
+import sqlalchemy
 from rel_support import run_cli, unprivileged
 
-from app.store.database import cannot_write
+from app.errors import DatabaseError
+from app.store.database import Database, cannot_write
 
 READERS = [
     ["report", "flows"],
@@ -131,3 +133,20 @@ def test_an_immutable_database_is_one_line_naming_chattr(clean, tmp_path):
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "cannot write the database" in lines[0] and "see lsattr, lift it with chattr" in lines[0]
+
+
+def test_a_reader_refused_the_file_is_told_to_read_it_not_to_write_it(clean, tmp_path, monkeypatch):
+    """A report by a user who may not read the database said "cannot write ... this transaction was rolled back"."""
+    db = Database(clean.db, read_only=True)
+    refused = sqlalchemy.exc.DBAPIError(
+        "connect", None, duckdb.IOException(f'Cannot open file "{clean.db}": Permission denied')
+    )
+
+    def connect():
+        raise refused
+
+    monkeypatch.setattr(db._engine, "connect", connect)
+    with pytest.raises(DatabaseError) as raised:
+        db.run(lambda connection: None)
+    assert str(raised.value).startswith(f"{clean.db}: cannot read the database (")
+    assert str(raised.value).endswith("run as a user who may read the file") and "write" not in str(raised.value)

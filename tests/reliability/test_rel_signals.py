@@ -24,6 +24,7 @@ from rel_support import (
     wait_for,
 )
 
+import app.job.driver as driver
 import app.job.executors.local as local_executor
 from app.config import load_job
 from app.job.driver import process_videos
@@ -133,6 +134,7 @@ class _SignalsWhenCollected:
 def test_an_abort_that_lands_in_a_finaliser_is_raised_again_outside_it():
     """Python drops an exception raised in a finaliser ("Exception ignored in ..."); seen in a CI run, where the
     second SIGTERM came while a weakref callback ran and the video it was to abort went on and was stored."""
+    hook = sys.unraisablehook
     with Interrupts(lambda line: None) as interrupts:
         os.kill(os.getpid(), signal.SIGTERM)
         time.sleep(0.01)
@@ -142,7 +144,51 @@ def test_an_abort_that_lands_in_a_finaliser_is_raised_again_outside_it():
             for _ in range(100):
                 time.sleep(0.001)
         assert raised.value.signum == signal.SIGTERM
-    assert sys.unraisablehook is not interrupts._unraisable
+    assert sys.unraisablehook is hook
+
+
+def test_an_abort_the_job_got_is_not_raised_again_later():
+    """The abort raised again after a finaliser dropped it is sent by a thread a moment later: once the job has
+    it (or the block is left) that thread must send nothing, or a later 'already aborting' line, or under the
+    default SIGINT handler a KeyboardInterrupt, would land in the clean-up."""
+    lines: list[str] = []
+    with Interrupts(lines.append) as interrupts:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.01)
+        _SignalsWhenCollected(signal.SIGINT)  # dropped: raised again in RAISE_AGAIN_AFTER_S
+        interrupts.received()  # the job caught it at a check() first
+    for _ in range(200):  # past RAISE_AGAIN_AFTER_S, with the default SIGINT handler back
+        time.sleep(0.001)
+    assert lines[1:] == ["SIGINT: aborting the current video; nothing of it will be stored"]
+
+
+def test_an_abort_dropped_while_the_shard_is_read_stores_nothing(archive, tmp_path, monkeypatch):
+    """The check before the shard's transaction: an abort a finaliser dropped while the driver read the shard came
+    back inside the (shielded) write, and the video was stored."""
+    analyse, read = local_executor.run_video_task, driver.read_shard
+
+    def first_signal(*task):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.01)
+        return analyse(*task)
+
+    def read_then_second_signal(staging, video):
+        found = read(staging, video)
+        if found is not None:
+            _SignalsWhenCollected(signal.SIGTERM)
+        return found
+
+    monkeypatch.setattr(local_executor, "run_video_task", first_signal)
+    monkeypatch.setattr(driver, "read_shard", read_then_second_signal)
+    db = tmp_path / "traffic.duckdb"
+    overrides = {
+        "output": {"database": str(db), "zones": str(archive.zones)},
+        "detector": {"detections_dir": str(archive.detections)},
+    }
+    report = process_videos(load_job(None, overrides), [archive.videos], ["test"], progress=False, log=lambda m: None)
+    assert report.exit_code == 143
+    assert query(db, "SELECT status FROM videos") == [("failed",)]
+    assert query(db, "SELECT status, videos_ok, videos_failed FROM runs") == [("interrupted", 0, 1)]
 
 
 def test_other_exceptions_of_finalisers_still_reach_the_usual_hook(monkeypatch):

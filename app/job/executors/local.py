@@ -104,12 +104,14 @@ class ProcessExecutor:
 
     def submit(self, video: Video, zones: CameraZones | None, settings: WorkerSettings) -> None:
         settings = replace(settings, torch_threads=self.threads, progress=False)
-        self._attempts[video.video_id] = self._attempts.get(video.video_id, 0) + 1
+        tries = self._attempts.get(video.video_id, 0)
         try:
             future = self._pool.submit(run_video_task, video, zones, settings)
-        except BrokenProcessPool as exc:  # a worker died since the last wait_any: that one rebuilds the pool
+            tries += 1
+        except BrokenProcessPool as exc:  # a worker died since the last wait_any, which rebuilds the pool: no try
             future = Future()
             future.set_exception(exc)
+        self._attempts[video.video_id] = tries
         self._futures[future] = (video, zones, settings)
 
     def wait_any(self) -> list[VideoOutcome]:
