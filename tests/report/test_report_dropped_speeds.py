@@ -18,6 +18,16 @@ from app.store import cameras
 from .report_builders import ZONES, build_database
 
 
+def _speeds_cli(db, tmp_path: Path) -> tuple[str, str]:
+    """``report speeds`` to a CSV and to an HTML file: what the first printed, and the HTML page."""
+    printed = []
+    for name in ("s.csv", "s.html"):
+        result = CliRunner().invoke(main, ["report", "speeds", "--db", str(db.path), "--out", str(tmp_path / name)])
+        assert result.exit_code == 0, result.output
+        printed.append(result.output)
+    return printed[0], (tmp_path / "s.html").read_text()
+
+
 def test_speeds_report_says_how_many_impossible_speeds_were_dropped(tmp_path: Path) -> None:
     db = build_database(tmp_path / "traffic.duckdb")
     before = {(r["direction"], r["class"]): r["vehicles"] for r in speeds_report(db.path, camera="c010").records()}
@@ -34,12 +44,9 @@ def test_speeds_report_says_how_many_impossible_speeds_were_dropped(tmp_path: Pa
     after = {(r["direction"], r["class"]): r["vehicles"] for r in table.records()}
     assert after[("southbound", "(all)")] == before[("southbound", "(all)")] - 2
     assert max(r["max_speed_kmh"] for r in table.records()) < 1000
-    result = CliRunner().invoke(main, ["report", "speeds", "--db", str(db.path), "--out", str(tmp_path / "s.csv")])
-    assert result.exit_code == 0, result.output
-    assert "note: 2 crossings have no speed in it: measured faster than [analytics] max_speed_kmh" in result.output
-    html = CliRunner().invoke(main, ["report", "speeds", "--db", str(db.path), "--out", str(tmp_path / "s.html")])
-    assert html.exit_code == 0, html.output
-    assert "2 crossings have no speed: measured faster than" in (tmp_path / "s.html").read_text()
+    printed, page = _speeds_cli(db, tmp_path)
+    assert "note: 2 crossings have no speed in it: measured faster than [analytics] max_speed_kmh" in printed
+    assert "2 crossings have no speed: measured faster than" in page
     flows = CliRunner().invoke(main, ["report", "flows", "--db", str(db.path), "--out", str(tmp_path / "f.csv")])
     assert flows.exit_code == 0 and "note:" not in flows.output
 
@@ -79,12 +86,9 @@ def test_speeds_report_warns_where_zones_validate_does(tmp_path: Path) -> None:
             "so its speeds are extrapolated"
         ]
     }
-    result = CliRunner().invoke(main, ["report", "speeds", "--db", str(db.path), "--out", str(tmp_path / "s.csv")])
-    assert result.exit_code == 0, result.output
-    assert "warning: camera c010: lines[0] (main_road): 77% of it lies outside the calibrated area" in result.output
-    html = CliRunner().invoke(main, ["report", "speeds", "--db", str(db.path), "--out", str(tmp_path / "s.html")])
-    assert html.exit_code == 0, html.output
-    assert "Warning: camera c010: lines[0] (main_road): 77% of it lies outside" in (tmp_path / "s.html").read_text()
+    printed, page = _speeds_cli(db, tmp_path)
+    assert "warning: camera c010: lines[0] (main_road): 77% of it lies outside the calibrated area" in printed
+    assert "Warning: camera c010: lines[0] (main_road): 77% of it lies outside" in page
 
     _calibrate(db, [[0, 100], [640, 100], [640, 300], [0, 300]])  # around the whole line: nothing to warn of
     assert speeds_report(db.path, camera="c010").params["speed_warnings"] == {}
