@@ -323,7 +323,7 @@ def outcome_line(outcome: VideoOutcome) -> str:
     seconds = f"{outcome.wall_s:.1f} s" if outcome.wall_s >= 10 else f"{outcome.wall_s:.2f} s"
     path = outcome.video.path
     if outcome.status == VideoStatus.DONE:
-        resumed = ", from the shard a killed run left" if outcome.resumed else ""
+        resumed = ", from the shard an earlier or concurrent run left" if outcome.resumed else ""
         frames = outcome.video.frames_decoded or 0
         note = f"; {outcome.note}" if outcome.note else ""
         return f"{path}: done, {frames} frames, {outcome.tracks} tracks, {seconds}{resumed}{note}"

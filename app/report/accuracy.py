@@ -41,7 +41,7 @@ from sqlalchemy.engine import Connection
 
 from app.report.flows import Span, video_spans
 from app.report.source import read_report, report_period
-from app.report.table import ReportTable, class_order
+from app.report.table import ReportTable, class_order, shown_minutes
 from app.store import audits, report_queries
 from app.store.database import Database
 
@@ -110,7 +110,16 @@ def _figures(manual: int, counted: int, reviewed: int, video_min: float) -> tupl
     error = counted - manual
     error_pct = round(100.0 * error / manual, 1) if manual else None
     ratio = round(counted / manual, 3) if manual else None
-    return (manual, counted, error, error_pct, ratio, *ratio_interval(counted, manual), reviewed, round(video_min, 2))
+    return (
+        manual,
+        counted,
+        error,
+        error_pct,
+        ratio,
+        *ratio_interval(counted, manual),
+        reviewed,
+        shown_minutes(video_min),
+    )
 
 
 def partly_recorded(video_min: float, start: datetime, end: datetime) -> bool:

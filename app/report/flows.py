@@ -29,7 +29,7 @@ from sqlalchemy.engine import Connection
 
 from app.errors import ConfigError
 from app.report.source import read_report, report_period
-from app.report.table import CLASS_COLUMNS, ReportTable, class_counts
+from app.report.table import CLASS_COLUMNS, ReportTable, class_counts, shown_minutes
 from app.report.timerange import ceil_to_interval, floor_to_interval, interval_starts, parse_interval
 from app.store import report_queries
 from app.store.database import Database
@@ -204,7 +204,7 @@ def flow_table(
                         bucket,
                         bucket + step,
                         *class_counts(per_class),
-                        round(covered.get(bucket, 0.0), 2),
+                        shown_minutes(covered.get(bucket, 0.0)),
                     )
                 )
     return ReportTable(

@@ -62,6 +62,12 @@ def class_order(name: str | None) -> int:
     return CLASS_COLUMNS.index(name) if name in CLASS_COLUMNS else len(CLASS_COLUMNS)
 
 
+def shown_minutes(minutes: float) -> float:
+    """Minutes of video as the reports show them (``video_min``): two decimals, and never 0.0 where there is some
+    video, which reads as "no recording" (0.2 s at the end of an interval holding a crossing showed 0.0)."""
+    return max(round(minutes, 2), 0.01) if minutes > 0 else 0.0
+
+
 def class_counts(per_class: dict[str, int]) -> tuple[int, ...]:
     """Counts in :data:`CLASS_COLUMNS` order followed by their total; any other class name counts as unknown."""
     known = {name: int(per_class.get(name, 0)) for name in CLASS_NAMES}

@@ -138,3 +138,20 @@ def test_format_follows_the_suffix(report_db: Database, tmp_path: Path) -> None:
     result = CliRunner().invoke(main, ["report", "speeds", "--db", str(report_db.path), "--out", str(out)])
     assert result.exit_code == 0, result.output
     assert out.read_text().startswith("<!DOCTYPE html>") and "<h3>Speeds</h3>" in out.read_text()
+
+
+def test_an_interval_with_a_moment_of_video_does_not_read_as_unrecorded() -> None:
+    """0.2 s of video at an interval's end, with a crossing in it: video_min showed 0.0 ("no recording") beside
+    the vehicle, and the plots drew the interval as one without video."""
+    start = datetime(2024, 5, 6, 7, 0)
+    counts = [
+        {"camera_id": "c", "line_id": "l", "direction": "east", "class": "car", "interval_start": start, "vehicles": 1}
+    ]
+    lines = [{"camera_id": "c", "line_id": "l", "directions": ["east"]}]
+    moment = {"c": [(start + timedelta(minutes=14, seconds=59.8), start + timedelta(minutes=15))]}
+    (row,) = flow_table(counts, lines, moment, 15).records()
+    assert (row["total"], row["video_min"]) == (1, 0.01)
+    assert [
+        r["video_min"]
+        for r in flow_table([], lines, {"c": []}, 15, start=start, end=start + timedelta(minutes=15)).records()
+    ] == [0.0]
