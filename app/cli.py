@@ -343,6 +343,12 @@ def db_status(videos: tuple[Path, ...], job_file: Path | None, as_json: bool) ->
     if summary["pending"] is not None:
         lines.append(f"  {'pending':<11} {summary['pending']}")
     lines += [f"  {status:<11} {count}" for status, count in summary["videos_by_status"].items()]
+    if summary["pruned"]:
+        has = "has its" if summary["pruned"] == 1 else "have their"
+        lines.append(
+            f"  of the done, {summary['pruned']} {has} track points pruned (`db prune`): their events are kept, but "
+            "analyze and a camera-file change can no longer recompute them"
+        )
     lines += [f"  pending: {path}" for path in summary["pending_files"]]
     lines += [
         f"  same file as a stored video: {copy['path']} (stored as {copy['stored_as']}, {copy['status']})"

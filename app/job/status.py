@@ -30,7 +30,8 @@ def job_status(config: JobConfig, paths: list[Path], max_pending: int = 20) -> d
         pending = [str(path) for path in found]
         return {
             "revision": None, "videos_by_status": {}, "failed": [], "processing": [], "runs": [], "tracks": 0,
-            "track_points": 0, "pending": len(pending), "pending_files": pending[:max_pending], "copies": [],
+            "track_points": 0, "pruned": 0, "pending": len(pending), "pending_files": pending[:max_pending],
+            "copies": [],
         }  # fmt: skip
     db = Database(config.database, lock_timeout_s=config.lock_timeout_s, read_only=True)
     summary = db.run(queries.status_summary)

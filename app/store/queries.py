@@ -26,7 +26,8 @@ def status_summary(connection: Connection, last_runs: int = 5, max_failed: int =
     Returns ``{"revision", "videos_by_status": {status: count}, "failed": [{video_id, path, error,
     processed_at}], "processing": [{video_id, path, owner_pid, owner_host, run_id}], "runs": [{run_id,
     started_at, finished_at, status, version, videos_ok, videos_failed, videos_skipped}], "tracks",
-    "track_points"}``; newest failures and runs first.
+    "track_points", "pruned"}`` (``pruned``: done videos whose track points were pruned, so ``analyze`` can no
+    longer recompute their events); newest failures and runs first.
     """
     counts = dict(connection.execute(sa.select(videos.c.status, sa.func.count()).group_by(videos.c.status)).all())
     failed = (
@@ -78,6 +79,11 @@ def status_summary(connection: Connection, last_runs: int = 5, max_failed: int =
         "runs": [dict(row) for row in last],
         "tracks": connection.execute(sa.select(sa.func.count()).select_from(tracks)).scalar_one(),
         "track_points": connection.execute(sa.select(sa.func.count()).select_from(track_points)).scalar_one(),
+        "pruned": connection.execute(
+            sa.select(sa.func.count()).where(
+                videos.c.status == VideoStatus.DONE, videos.c.points_pruned_at.is_not(None)
+            )
+        ).scalar_one(),
     }
 
 

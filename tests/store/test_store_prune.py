@@ -96,6 +96,8 @@ def test_db_prune_command(db: Database) -> None:
     out = CliRunner().invoke(main, ["db", "prune", "--points-before", "2024-06-01", "--db", str(db.path)])
     assert out.exit_code == 0 and "deleted 30 track points of 1 video(s)" in out.output, out.output
     assert "can no longer be re-analysed" in out.output
+    status = CliRunner().invoke(main, ["db", "status", "--db", str(db.path)])
+    assert "of the done, 1 has its track points pruned (`db prune`): their events are kept" in status.output
     bad = CliRunner().invoke(main, ["db", "prune", "--points-before", "June", "--db", str(db.path)])
     assert bad.exit_code == 2 and bad.output.strip().splitlines() == [
         "error: --points-before: 'June' is not an ISO 8601 date or date/time"
