@@ -494,6 +494,22 @@ def analyze(
     lines.append(f"{len(results) - skipped} video(s) re-analysed" + (f", {skipped} skipped" if skipped else ""))
     _emit(as_json, payload, "\n".join(lines))
     _note_reviews_of_lost_lines(database, camera, config.lock_timeout_s)
+    _note_kept_crossings_of_gone_lines(database, camera, config.lock_timeout_s)
+
+
+def _note_kept_crossings_of_gone_lines(database: Path, camera: str | None, lock_timeout_s: float) -> None:
+    """Say which lines a camera file edit left counted only by pruned videos, whose events no analyze can move."""
+    from app.store import queries
+    from app.store.database import Database
+
+    store = Database(database, lock_timeout_s=lock_timeout_s, read_only=True)
+    for row in store.run(queries.kept_crossings_of_gone_lines, camera):
+        click.echo(
+            f"note: camera {row['camera_id']}: {row['crossings']} crossing(s) of {row['videos']} pruned video(s) stay "
+            f"on line {row['line_id']!r}, which its camera file no longer has (their points are gone, so they cannot "
+            "be recomputed): the reports list that line beside the camera file's",
+            err=True,
+        )
 
 
 def _plural(n: int, noun: str) -> str:

@@ -14,7 +14,7 @@ from sqlalchemy.engine import Connection
 
 from app.store.migrate import current_revision
 from app.store.reviews import counted_crossings
-from app.store.schema import movements, runs, track_points, tracks, videos
+from app.store.schema import line_crossings, movements, runs, track_points, tracks, videos, zones
 from app.values import VideoStatus
 
 VIDEO_STATUSES: tuple[VideoStatus, ...] = (VideoStatus.DONE, VideoStatus.PROCESSING, VideoStatus.FAILED)
@@ -121,6 +121,29 @@ def videos_in_progress(connection: Connection, camera_id: str | None = None) -> 
     if camera_id is not None:
         statement = statement.where(v.camera_id == camera_id)
     return [dict(row) for row in connection.execute(statement.order_by(v.path)).mappings()]
+
+
+def kept_crossings_of_gone_lines(connection: Connection, camera_id: str | None = None) -> list[dict[str, Any]]:
+    """Crossings of pruned videos on lines their camera no longer has (``zones``): ``{camera_id, line_id, videos,
+    crossings}``, by camera and line. Their points were pruned, so no re-analysis could move them to the camera
+    file's new lines, and the reports list both."""
+    c, v, z = line_crossings.c, videos.c, zones.c
+    current = sa.select(z.zone_id).where(z.camera_id == v.camera_id, z.kind == "line", z.zone_id == c.line_id)
+    statement = (
+        sa.select(
+            v.camera_id,
+            c.line_id,
+            sa.func.count(sa.distinct(c.video_id)).label("videos"),
+            sa.func.count().label("crossings"),
+        )
+        .join_from(line_crossings, videos, v.video_id == c.video_id)
+        .where(v.status == VideoStatus.DONE, v.points_pruned_at.is_not(None), ~sa.exists(current))
+        .group_by(v.camera_id, c.line_id)
+        .order_by(v.camera_id, c.line_id)
+    )
+    if camera_id is not None:
+        statement = statement.where(v.camera_id == camera_id)
+    return [dict(row) for row in connection.execute(statement).mappings()]
 
 
 def failed_paths(connection: Connection) -> list[str]:

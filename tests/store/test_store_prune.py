@@ -89,6 +89,25 @@ def test_pruned_video_refuses_reanalysis_and_a_new_result_clears_the_mark(db: Da
     assert reanalyse_video(db, old, zones, AnalyticsConfig()) is not None
 
 
+def test_analyze_names_a_renamed_line_that_only_pruned_videos_still_count(db: Database, tmp_path: Path) -> None:
+    """A pruned video keeps its crossings of line main_road, which a camera-file edit renamed: analyze cannot move
+    them, and the reports then list both lines, the new one empty; it said only "skipped" per video."""
+    _archive(db)
+    db.run(prune_points, CUTOFF)
+    zones = tmp_path / "zones"
+    zones.mkdir()
+    (zones / "c010.yaml").write_text(
+        "camera: c010\nframe_size: [1920, 1080]\nlines:\n"
+        "  - {id: renamed, points: [[0, 500], [1920, 500]], directions: [a, b]}\n"
+    )
+    out = CliRunner().invoke(main, ["analyze", "--db", str(db.path), "--zones", str(zones), "--quiet"])
+    assert out.exit_code == 0, out.output
+    assert (
+        "note: camera c010: 2 crossing(s) of 1 pruned video(s) stay on line 'main_road', which its camera file no "
+        "longer has" in out.output
+    )
+
+
 def test_db_prune_command(db: Database) -> None:
     _archive(db)
     dry = CliRunner().invoke(main, ["db", "prune", "--points-before", "2024-06-01", "--db", str(db.path), "--dry-run"])
