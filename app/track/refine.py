@@ -57,6 +57,8 @@ _VELOCITY_WINDOW_S = 1.0
 """Velocity at a fragment's end (start): fitted over its points within this many seconds of it."""
 _CLASS_PENALTY = 0.5
 _MAX_HEIGHT_RATIO = 2.0
+_MIDDLE_MAX_S = 1.0
+"""A fragment inside another's gap is absorbed into their chain (:func:`_absorb_middle_fragments`) when shorter."""
 _REVERSAL_MIN_SPEED = 0.5
 """Box heights per second both fragments must move at, each seen for :data:`_VELOCITY_WINDOW_S` at least, for a
 pair heading opposite ways to be refused: a vehicle does not reverse across a gap, while a standing one's jitter,
@@ -234,13 +236,49 @@ def link_fragments(
     """Which fragment continues which: ``{track_id of A: track_id of B}`` (see the module doc)."""
     a, b, ok, cost = _gated_pairs(fragments, max_gap_s, max_distance, features)
     successor: dict[int, int] = {}
-    taken: set[int] = set()
+    taken: dict[int, int] = {}
     for k in np.flatnonzero(ok)[np.argsort(cost[ok], kind="stable")].tolist():
         ta, tb = int(fragments.track_id[a[k]]), int(fragments.track_id[b[k]])
         if ta not in successor and tb not in taken:
             successor[ta] = tb
-            taken.add(tb)
+            taken[tb] = ta
+    _absorb_middle_fragments(fragments, a, b, ok, cost, successor, taken, max_distance)
     return successor
+
+
+def _absorb_middle_fragments(
+    fragments: Fragments,
+    a: np.ndarray,
+    b: np.ndarray,
+    ok: np.ndarray,
+    cost: np.ndarray,
+    successor: dict[int, int],
+    taken: dict[int, int],
+    max_distance: float,
+) -> None:
+    """Chain A -> B -> C where A was left without a successor because B, a short fragment inside A's gap to C,
+    took C first (cheaper), and B lies along the straight path from A's end to C's start: one vehicle, hidden twice,
+    whose middle piece was too short or too hidden to give a velocity A's extrapolation meets."""
+    row = {int(t): i for i, t in enumerate(fragments.track_id.tolist())}
+    for k in np.flatnonzero(ok)[np.argsort(cost[ok], kind="stable")].tolist():
+        ta, tc = int(fragments.track_id[a[k]]), int(fragments.track_id[b[k]])
+        tb = taken.get(tc)
+        if ta in successor or tb is None or tb == ta or tb in taken:
+            continue
+        ia, ib, ic = a[k], row[tb], b[k]
+        inside = fragments.end_t[ia] < fragments.start_t[ib] and fragments.end_t[ib] < fragments.start_t[ic]
+        if not inside or fragments.end_t[ib] - fragments.start_t[ib] >= _MIDDLE_MAX_S:
+            continue
+        span = fragments.start_t[ic] - fragments.end_t[ia]
+        height = max((fragments.end_h[ia] + fragments.start_h[ic]) / 2.0, 1.0)
+        on_path = True
+        for t, xy in ((fragments.start_t[ib], fragments.start_xy[ib]), (fragments.end_t[ib], fragments.end_xy[ib])):
+            w = (t - fragments.end_t[ia]) / span
+            expected = (1.0 - w) * fragments.end_xy[ia] + w * fragments.start_xy[ic]
+            on_path &= bool(np.linalg.norm(xy - expected) <= max_distance * height)
+        if on_path:
+            successor[ta] = tb
+            taken[tb] = ta
 
 
 def _gated_pairs(
