@@ -77,7 +77,9 @@ def compute_events(
         points, summary, zones.lines, zones.anchor, config.min_crossing_distance_px, config.entry_lookback_s
     )
     visits = zone_visits(points, summary, zones.polygons, zones.anchor, config.dwell_dropout_s, video_end_s)
-    moves = movements(points, summary, zones.polygons, zones.anchor, config.entry_lookback_s)
+    moves = movements(
+        points, summary, zones.polygons, zones.anchor, config.entry_lookback_s, config.min_crossing_distance_px
+    )
     if zones.calibration is None:
         return VideoEvents(crossings, visits, moves)
     series = speed_series(points, zones.calibration, zones.frame_size, zones.anchor, config.speed_window_s)

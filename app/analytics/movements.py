@@ -4,7 +4,8 @@ Rule. A track's origin is the first polygon with the ``origin`` role its anchor 
 overlapping at that point: the first in the camera file). Its destination is the last polygon with the
 ``destination`` role it is inside (latest point, same tie rule). The track makes a movement when its last
 destination point comes after its first origin point. Origin and destination may be the same zone only when the
-track left that zone in between (a U-turn: out of an approach and back into it); a vehicle that never leaves a zone
+track left that zone in between, by more than ``min_outside_px`` (a U-turn: out of an approach and back into it; a
+pixel of box jitter across the zone's edge is no U-turn); a vehicle that never leaves a zone
 with both roles, such as one parked in a car park, makes no movement. A track that touches no origin or no
 destination makes none either. ``start_t`` is the time of the first origin point, ``end_t`` of the last
 destination point.
@@ -23,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 from app.analytics.points import TrackClasses, anchor_points, class_mask, point_track_classes
 from app.analytics.zones import Polygon
@@ -63,11 +65,13 @@ def movements(
     polygons: list[Polygon] | tuple[Polygon, ...],
     anchor: str = "bottom_center",
     entry_lookback_s: float = 0.0,
+    min_outside_px: float = 0.0,
 ) -> Movements:
     """Each track's movement from its first origin zone to its last destination zone (rule in the module docstring).
 
     track_cls: each track's class, the class a polygon's ``classes`` filter applies to. entry_lookback_s: how far
-    back a track's start is carried to find the origin it came from unseen (0: not at all).
+    back a track's start is carried to find the origin it came from unseen (0: not at all). min_outside_px: how far
+    outside a zone a point must be for the track to have left it, for a U-turn (``min_crossing_distance_px``).
     """
     xy = anchor_points(points.xyxy, anchor)
     cls = point_track_classes(points, track_cls)
@@ -95,10 +99,14 @@ def movements(
 
     ok = d_point > o_point
     same = ok & (from_zone == to_zone)
+    by_id = {p.id: p for p in polygons}
     for zone_id in set(from_zone[same]):
         rows = np.flatnonzero(same & (from_zone == zone_id))
-        outside_so_far = np.cumsum(~inside[zone_id])
-        left = outside_so_far[d_point[rows]] > outside_so_far[o_point[rows]]  # an outside point in between
+        away = ~inside[zone_id]
+        out = np.flatnonzero(away)  # outside by a pixel of jitter is not out: the line rule's hold
+        away[out] = shapely.distance(by_id[zone_id].geometry, shapely.points(xy[out])) > min_outside_px
+        outside_so_far = np.cumsum(away)
+        left = outside_so_far[d_point[rows]] > outside_so_far[o_point[rows]]  # a point clearly outside in between
         ok[rows] = left
     return Movements(
         track[ok],

@@ -129,3 +129,14 @@ def test_a_vehicle_first_tracked_just_past_its_origin_came_from_it():
     before, after = (movements(late, {}, ZONES, "bottom_center", entry_lookback_s=s) for s in (0.0, 0.4))
     assert len(after) == 7 and after.track_id.tolist() == before.track_id.tolist()
     assert after.from_zone.tolist() == before.from_zone.tolist() and after.to_zone.tolist() == before.to_zone.tolist()
+
+
+def test_a_pixel_of_jitter_across_an_approachs_edge_is_no_u_turn():
+    """A bus queued at the west zone's edge: one anchor a pixel outside, the next back in, then it drives off into
+    the junction. That counted west -> west; a U-turn needs the track clearly out of the zone (the line rule's 3 px
+    hold), as track 4 of the junction is."""
+    x = [40, 60, 90, 99, 101, 99, 102, 140, 200, 260]  # west spans x 0-100
+    queued = {1: np.array([(v, 500) for v in x], float), 4: TRACKS[4]}
+    found = movements(track_points(queued), {}, ZONES, "bottom_center", min_outside_px=3.0)
+    assert dict(zip(found.track_id.tolist(), found.from_zone.tolist())) == {4: "north"}
+    assert movements(track_points(queued), {}, ZONES, "bottom_center").track_id.tolist() == [1, 4]  # no hold

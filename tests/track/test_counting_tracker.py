@@ -360,3 +360,40 @@ def test_the_heading_angle_is_0_ahead_half_beside_and_1_behind():
         tracker.tracks, Detections.from_arrays([ahead, beside, behind], [0.9] * 3, [0] * 3)
     )
     assert angle.round(3).tolist() == [[0.0, 0.5, 1.0]]
+
+
+def _fragments(rows: list[dict]) -> Fragments:
+    """Fragments given end by end: each row's track_id, start/end time, centre and velocity (height 30 px)."""
+    n = len(rows)
+    vector = lambda key: np.array([r[key] for r in rows], np.float64)  # noqa: E731
+    return Fragments(
+        track_id=np.array([r["id"] for r in rows], np.int64),
+        first=np.arange(n) * 10,
+        last=np.arange(n) * 10 + 5,
+        start_t=vector("t0"),
+        end_t=vector("t1"),
+        start_xy=vector("xy0"),
+        end_xy=vector("xy1"),
+        start_v=vector("v0"),
+        end_v=vector("v1"),
+        start_h=np.full(n, 30.0),
+        end_h=np.full(n, 30.0),
+        start_cls=np.zeros(n, np.int64),
+        end_cls=np.zeros(n, np.int64),
+    )
+
+
+def test_a_short_fragment_in_the_gap_that_took_the_continuation_joins_the_chain():
+    """The demo's car hidden twice: A (seen before the first occlusion), a short half-hidden piece B between the
+    two, and C after. B -> C is the cheapest link and takes C; A -> B misses (B's first boxes were partial, its
+    start velocity points back), so A was left without a successor and the vehicle's origin on A: B lies on the
+    straight path from A's end to C's start, so the chain is A -> B -> C."""
+    a = {"id": 1, "t0": 0.0, "t1": 1.0, "xy0": (20, 200), "xy1": (100, 200), "v0": (80, 0), "v1": (80, 0)}
+    b = {"id": 2, "t0": 1.5, "t1": 2.0, "xy0": (150, 200), "xy1": (200, 200), "v0": (-100, 0), "v1": (100, 0)}
+    c = {"id": 3, "t0": 3.0, "t1": 4.0, "xy0": (300, 200), "xy1": (400, 200), "v0": (100, 0), "v1": (100, 0)}
+    assert link_fragments(_fragments([a, b, c]), max_gap_s=3.0, max_distance=1.0) == {1: 2, 2: 3}
+    # 1.2 box heights beside A's path, heading for C: another vehicle's piece, which C continues
+    aside = {**b, "xy0": (150, 235), "xy1": (200, 235), "v1": (100, -35)}
+    assert link_fragments(_fragments([a, aside, c]), max_gap_s=3.0, max_distance=1.0) == {2: 3}
+    long = {**b, "t0": 1.05, "t1": 2.2, "xy0": (110, 200), "xy1": (220, 200)}  # 1.15 s: a fragment in its own right
+    assert link_fragments(_fragments([a, long, c]), max_gap_s=3.0, max_distance=1.0) == {2: 3}
