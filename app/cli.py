@@ -702,6 +702,7 @@ def zones_validate(files: tuple[Path, ...]) -> None:
     for its camera gets a warning too: the job finds a camera's file as ``<zones>/<camera>.yaml``.
     """
     from app.analytics.calibration import calibration_summary, calibration_warnings
+    from app.analytics.zones import border_line_warnings
     from app.camera_file import load_zones
     from app.errors import ConfigError
 
@@ -732,7 +733,7 @@ def zones_validate(files: tuple[Path, ...]) -> None:
         if z.calibration is not None:
             click.echo(f"  {calibration_summary(z.calibration)}")
         lines = [(line.id, line.points) for line in z.lines]
-        for warning in calibration_warnings(z.calibration, z.frame_size, lines):
+        for warning in [*border_line_warnings(z), *calibration_warnings(z.calibration, z.frame_size, lines)]:
             click.echo(f"warning: {path}: {warning}", err=True)
     if bad:
         sys.exit(2)

@@ -169,6 +169,15 @@ def test_zones_validate_and_preview(processed, tmp_path):
     assert ok.exit_code == 0 and "ok" in ok.output
     folder = _run("zones", "validate", zones)  # a zones folder: each of its camera files
     assert folder.exit_code == 0 and f"{zones / 'cam2.yaml'}: ok" in folder.output, folder.output
+    on_edge = tmp_path / "edge.yaml"
+    camera = yaml.safe_load((zones / "cam2.yaml").read_text())
+    width, height = camera["frame_size"]
+    camera["lines"][0]["points"] = [[0, 20], [0, height - 20]]  # on the left edge: leaving boxes never cross it
+    on_edge.write_text(yaml.safe_dump(camera))
+    edge = _run("zones", "validate", on_edge)
+    assert edge.exit_code == 0 and f"warning: {on_edge}: lines[0] (" in edge.output, edge.output
+    assert "lies on the frame's left edge, where a box is clipped" in edge.output
+    assert "lies on the frame's" not in ok.output
     (tmp_path / "empty").mkdir()
     empty = _run("zones", "validate", tmp_path / "empty")
     assert empty.exit_code == 2 and "no camera file (*.yaml) in this folder" in empty.output, empty.output

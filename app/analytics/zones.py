@@ -121,3 +121,30 @@ class CameraZones:
 
     def polygons_with_role(self, role: str) -> tuple[Polygon, ...]:
         return tuple(p for p in self.polygons if role in p.roles)
+
+
+BORDER_PX = 3.0
+"""A count line whose vertices all lie this close to one edge of the frame lies on it (``min_crossing_distance_px``'s
+default: a clipped box's anchor never gets that far past a line on the border)."""
+
+
+def border_line_warnings(zones: CameraZones) -> list[str]:
+    """One line per count line lying on an edge of the frame (:data:`BORDER_PX`): a box clipped by the edge never
+    gets past it, so vehicles leaving there are not counted, and those entering only by the entry rule."""
+    width, height = zones.frame_size
+    out = []
+    for i, line in enumerate(zones.lines):
+        x, y = line.coords[:, 0], line.coords[:, 1]
+        edges = {
+            "left": (x <= BORDER_PX).all(),
+            "right": (x >= width - BORDER_PX).all(),
+            "top": (y <= BORDER_PX).all(),
+            "bottom": (y >= height - BORDER_PX).all(),
+        }
+        for edge in (name for name, on in edges.items() if on):
+            out.append(
+                f"lines[{i}] ({line.id}): lies on the frame's {edge} edge, where a box is clipped and its anchor never "
+                "gets past the line: vehicles leaving there are not counted, and those entering only by the entry "
+                "rule (draw it a vehicle's length inside the frame)"
+            )
+    return out
