@@ -127,13 +127,8 @@ def _with_entry_points(points: TrackPoints, anchor: str, lookback_s: float) -> t
     """``points`` with a virtual first point before each track that starts ``lookback_s`` or more into the video
     and has a second point within its first second: its first box moved back along its initial velocity by
     ``lookback_s`` (same frame, time ``t0 - lookback_s``). Returns the points and (M',) bool marking the virtual."""
-    starts = np.flatnonzero(np.r_[True, points.track_id[1:] != points.track_id[:-1]])
-    ends = track_last_index(points.track_id)[starts]
-    xy = anchor_points(points.xyxy, anchor)
-    velocity, measured = end_velocities(points.t_seconds, xy, starts, ends, 1.0, at_start=True)
-    chosen = measured & (points.t_seconds[starts] >= lookback_s)
-    s = starts[chosen]
-    shift = np.tile(-velocity[chosen] * lookback_s, 2).astype(np.float32)
+    s, step = entry_steps(points, anchor_points(points.xyxy, anchor), lookback_s)
+    shift = np.tile(step, 2).astype(np.float32)
     extra = TrackPoints(
         track_id=points.track_id[s],
         frame=points.frame[s],
@@ -146,6 +141,20 @@ def _with_entry_points(points: TrackPoints, anchor: str, lookback_s: float) -> t
     is_virtual = np.r_[np.ones(len(extra), bool), np.zeros(len(points), bool)]
     order = np.lexsort((np.r_[extra.frame, points.frame], np.r_[extra.track_id, points.track_id]))
     return TrackPoints.concatenate([extra, points]), is_virtual[order]
+
+
+def entry_steps(points: TrackPoints, xy: np.ndarray, lookback_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The entry rule's carried-back starts (module docstring; :mod:`app.analytics.movements` uses them for origin
+    zones): the index of the first point of each track that starts ``lookback_s`` or more into the video and has a
+    second point within its first second, (S,), and the step back from that point along the track's initial
+    velocity over ``lookback_s``, (S, 2) pixels. xy: (M, 2) anchors of ``points``."""
+    if len(points) == 0:
+        return np.zeros(0, np.int64), np.zeros((0, 2))
+    starts = np.flatnonzero(np.r_[True, points.track_id[1:] != points.track_id[:-1]])
+    ends = track_last_index(points.track_id)[starts]
+    velocity, measured = end_velocities(points.t_seconds, xy, starts, ends, 1.0, at_start=True)
+    chosen = measured & (points.t_seconds[starts] >= lookback_s)
+    return starts[chosen], -velocity[chosen] * lookback_s
 
 
 def _drop_repeated_entries(

@@ -26,9 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from app.analytics.crossings import entry_steps
 from app.analytics.points import TrackClasses, anchor_points, class_mask, point_track_classes
 from app.analytics.zones import Polygon
-from app.common.trajectories import end_velocities
 from app.values import TrackPoints
 
 LOOKBACK_SAMPLES = 8
@@ -132,13 +132,9 @@ def _origins_behind(
     xy: (M, 2) anchors of ``points``; cls: (M,) each point's track class, for the zones' class filters; in_origin:
     (M,) whether each point is inside an origin zone (of its class).
     """
-    if len(points) == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64)
-    first = np.flatnonzero(np.r_[True, points.track_id[1:] != points.track_id[:-1]])
-    last = np.r_[first[1:] - 1, len(points) - 1].astype(np.int64)
-    velocity, measured = end_velocities(points.t_seconds, xy, first, last, 1.0, at_start=True)
-    chosen = measured & (points.t_seconds[first] >= lookback_s) & ~in_origin[first]
-    start, step = first[chosen], -velocity[chosen] * lookback_s
+    start, step = entry_steps(points, xy, lookback_s)
+    outside = ~in_origin[start]
+    start, step = start[outside], step[outside]
     zone = np.full(len(start), -1, np.int64)
     for k in range(LOOKBACK_SAMPLES, 0, -1):  # the earliest point of the step first
         at = xy[start] + step * (k / LOOKBACK_SAMPLES)
