@@ -238,37 +238,33 @@ def link_fragments(
 ) -> dict[int, int]:
     """Which fragment continues which: ``{track_id of A: track_id of B}`` (see the module doc)."""
     a, b, ok, cost = _gated_pairs(fragments, max_gap_s, max_distance, features)
-    successor: dict[int, int] = {}
+    pairs = [(int(a[k]), int(b[k])) for k in np.flatnonzero(ok)[np.argsort(cost[ok], kind="stable")]]
+    successor: dict[int, int] = {}  # by fragment row
     taken: dict[int, int] = {}
-    for k in np.flatnonzero(ok)[np.argsort(cost[ok], kind="stable")].tolist():
-        ta, tb = int(fragments.track_id[a[k]]), int(fragments.track_id[b[k]])
-        if ta not in successor and tb not in taken:
-            successor[ta] = tb
-            taken[tb] = ta
-    _absorb_middle_fragments(fragments, a, b, ok, cost, successor, taken, max_distance)
-    return successor
+    for ia, ib in pairs:
+        if ia not in successor and ib not in taken:
+            successor[ia] = ib
+            taken[ib] = ia
+    _absorb_middle_fragments(fragments, pairs, successor, taken, max_distance)
+    ids = fragments.track_id
+    return {int(ids[ia]): int(ids[ib]) for ia, ib in successor.items()}
 
 
 def _absorb_middle_fragments(
     fragments: Fragments,
-    a: np.ndarray,
-    b: np.ndarray,
-    ok: np.ndarray,
-    cost: np.ndarray,
+    pairs: list[tuple[int, int]],
     successor: dict[int, int],
     taken: dict[int, int],
     max_distance: float,
 ) -> None:
     """Chain A -> B -> C where A was left without a successor because B, a short fragment inside A's gap to C,
     took C first (cheaper), and B lies along the straight path from A's end to C's start: one vehicle, hidden twice,
-    whose middle piece was too short or too hidden to give a velocity A's extrapolation meets."""
-    row = {int(t): i for i, t in enumerate(fragments.track_id.tolist())}
-    for k in np.flatnonzero(ok)[np.argsort(cost[ok], kind="stable")].tolist():
-        ta, tc = int(fragments.track_id[a[k]]), int(fragments.track_id[b[k]])
-        tb = taken.get(tc)
-        if ta in successor or tb is None or tb == ta or tb in taken:
+    whose middle piece was too short or too hidden to give a velocity A's extrapolation meets. pairs: the gated
+    (A, C) rows, cheapest first; successor, taken: the links made so far, by row, both ways."""
+    for ia, ic in pairs:
+        ib = taken.get(ic)
+        if ia in successor or ib is None or ib == ia or ib in taken:
             continue
-        ia, ib, ic = a[k], row[tb], b[k]
         inside = fragments.end_t[ia] < fragments.start_t[ib] and fragments.end_t[ib] < fragments.start_t[ic]
         if not inside or fragments.end_t[ib] - fragments.start_t[ib] >= _MIDDLE_MAX_S:
             continue
@@ -280,8 +276,8 @@ def _absorb_middle_fragments(
             expected = (1.0 - w) * fragments.end_xy[ia] + w * fragments.start_xy[ic]
             on_path &= bool(np.linalg.norm(xy - expected) <= max_distance * height)
         if on_path:
-            successor[ta] = tb
-            taken[tb] = ta
+            successor[ia] = ib
+            taken[ib] = ia
 
 
 def _gated_pairs(
