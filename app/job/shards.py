@@ -246,10 +246,10 @@ def read_shard(staging: str, video: Video) -> tuple[Shard, dict[str, ShardTable]
     camera file and model, and every Parquet file holds the rows the manifest lists (by its footer: the rows
     themselves are read as they are ingested); anything else is deleted, to be recomputed.
     """
-    fs, root = _filesystem(staging)
-    location = shard_location(staging, video)
-    if fs.get_file_info(location).type != pafs.FileType.Directory:
+    if not shard_exists(staging, video):
         return None
+    fs, _ = _filesystem(staging)
+    location = shard_location(staging, video)
     try:
         with fs.open_input_stream(f"{location}/manifest.json") as source:
             shard = Shard.from_json(source.read())

@@ -24,7 +24,7 @@ def status_summary(connection: Connection, last_runs: int = 5, max_failed: int =
     """The state of a database, as ``traffic-job db status`` shows it.
 
     Returns ``{"revision", "videos_by_status": {status: count}, "failed": [{video_id, path, error,
-    processed_at}], "processing": [{video_id, path, owner_pid, owner_host, run_id}], "runs": [{run_id,
+    processed_at}], "processing": [:func:`videos_in_progress` rows], "runs": [{run_id,
     started_at, finished_at, status, version, videos_ok, videos_failed, videos_skipped}], "tracks",
     "track_points", "pruned"}`` (``pruned``: done videos whose track points were pruned, so ``analyze`` can no
     longer recompute their events); newest failures and runs first.
@@ -35,16 +35,6 @@ def status_summary(connection: Connection, last_runs: int = 5, max_failed: int =
             sa.select(videos.c.video_id, videos.c.path, videos.c.error, videos.c.processed_at)
             .where(videos.c.status == VideoStatus.FAILED)
             .order_by(videos.c.processed_at.desc().nulls_last(), videos.c.path)
-            .limit(max_failed)
-        )
-        .mappings()
-        .all()
-    )
-    processing = (
-        connection.execute(
-            sa.select(videos.c.video_id, videos.c.path, videos.c.owner_pid, videos.c.owner_host, videos.c.run_id)
-            .where(videos.c.status == VideoStatus.PROCESSING)
-            .order_by(videos.c.path)
             .limit(max_failed)
         )
         .mappings()
@@ -75,7 +65,7 @@ def status_summary(connection: Connection, last_runs: int = 5, max_failed: int =
         "revision": current_revision(connection),
         "videos_by_status": {status: int(counts.get(status, 0)) for status in VIDEO_STATUSES},
         "failed": [dict(row) for row in failed],
-        "processing": [dict(row) for row in processing],
+        "processing": videos_in_progress(connection, limit=max_failed),
         "runs": [dict(row) for row in last],
         "tracks": connection.execute(sa.select(sa.func.count()).select_from(tracks)).scalar_one(),
         "track_points": connection.execute(sa.select(sa.func.count()).select_from(track_points)).scalar_one(),
@@ -111,16 +101,19 @@ def done_videos(connection: Connection, camera_id: str | None = None) -> list[di
     return [dict(row) for row in connection.execute(statement).mappings()]
 
 
-def videos_in_progress(connection: Connection, camera_id: str | None = None) -> list[dict[str, Any]]:
-    """Videos a run holds (``processing``): ``{video_id, camera_id, path, run_id, owner_pid, owner_host}``, by path
-    (what ``traffic-job analyze`` cannot recompute while that run goes)."""
+def videos_in_progress(
+    connection: Connection, camera_id: str | None = None, limit: int | None = None
+) -> list[dict[str, Any]]:
+    """Videos a run holds (``processing``): ``{video_id, camera_id, path, run_id, owner_pid, owner_host}``, by path,
+    the first ``limit`` (all: None). What ``db status`` lists and ``traffic-job analyze`` cannot recompute while
+    that run goes."""
     v = videos.c
     statement = sa.select(v.video_id, v.camera_id, v.path, v.run_id, v.owner_pid, v.owner_host).where(
         v.status == VideoStatus.PROCESSING
     )
     if camera_id is not None:
         statement = statement.where(v.camera_id == camera_id)
-    return [dict(row) for row in connection.execute(statement.order_by(v.path)).mappings()]
+    return [dict(row) for row in connection.execute(statement.order_by(v.path).limit(limit)).mappings()]
 
 
 def kept_crossings_of_gone_lines(connection: Connection, camera_id: str | None = None) -> list[dict[str, Any]]:
