@@ -185,3 +185,19 @@ def test_a_tally_counts_only_a_window_played_and_keeps_unsaved_counts_unless_tol
     assert [tuple(r) for r in rows] == [(datetime(2024, 1, 1, 8, 0, 1), datetime(2024, 1, 1, 8, 0, 3), 2)]
     body.send_keys("r")  # saved: nothing to lose, so no question
     _wait(browser, lambda d: "ready" in _status(d) and counted() == 0, "the window reset")
+
+
+def test_a_video_being_detected_again_keeps_its_crossings_on_the_page(served_review, browser, tmp_path):
+    """A reprocess keeps a video's rows, counted by the reports, until the new ones land; the grid showed done
+    videos only, so a night's `process --force` emptied it for as long as it ran."""
+    url, database = served_review
+    db = Database(database)
+    tiles_before = db.run(lambda c: c.execute(sa.text("SELECT count(*) FROM line_crossings")).scalar_one())
+    db.run(lambda c: c.execute(sa.text("UPDATE videos SET status = 'processing', owner_pid = 1, owner_host = 'x'")))
+    browser.get(url + "/review")
+    _wait(browser, lambda d: len(d.find_elements("css selector", ".tile")) >= min(tiles_before, 12), "the tiles")
+    _wait(browser, lambda d: d.execute_script(
+        "return [...document.querySelectorAll('.tile img')].slice(0, 12).every(i => i.complete && i.naturalWidth > 0)"
+    ), "the crops")  # fmt: skip
+    _screenshot(browser, tmp_path, "ui-review-reprocess.png")
+    assert _totals(db) == {"car": 14, "van": 1, "bus": 1, "truck": 1}  # the reports count it all the while
