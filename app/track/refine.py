@@ -13,10 +13,11 @@ see :data:`_REVERSAL_MIN_SPEED`: a vehicle leaving at a frame edge and another e
 features are given, their cosine distance is at most ``max_cosine_distance``. A class disagreement adds 0.5 to
 the cost. Pairs are taken cheapest first, each end and each start at most once, so chains A -> B -> C form; a
 chain keeps the id of its first fragment. A fragment left without a successor because a short one inside its gap
-(seen under :data:`_MIDDLE_MAX_S`, on the straight path to the continuation) took that continuation first is
-chained through the short one (:func:`_absorb_middle_fragments`: a vehicle hidden twice, whose middle piece was too
-partial to give a velocity the first one's extrapolation meets). Candidates are found by a binary search over
-fragment start times, so the work is linear in the number of fragments times the fragments starting within one gap.
+(seen under :data:`_MIDDLE_MAX_S`, on the straight path to the continuation; no batch-birth candidate) took that
+continuation first is chained through the short one (:func:`_absorb_middle_fragments`: a vehicle hidden twice, whose
+middle piece was too partial to give a velocity the first one's extrapolation meets). Candidates are found by a
+binary search over fragment start times, so the work is linear in the number of fragments times the fragments
+starting within one gap.
 
 Batch birth (``rescue_min_hits`` > 0). A weak detector finds a vehicle in scattered frames, never often enough
 in a row to confirm a track online, so the tracker hands its unconfirmed tracks over as candidate fragments
@@ -265,6 +266,8 @@ def _absorb_middle_fragments(
         ib = taken.get(ic)
         if ia in successor or ib is None or ib == ia or ib in taken:
             continue
+        if min(fragments.track_id[ia], fragments.track_id[ib], fragments.track_id[ic]) < 0:
+            continue  # a batch-birth candidate: scattered hits, whose pieces need no second chance
         inside = fragments.end_t[ia] < fragments.start_t[ib] and fragments.end_t[ib] < fragments.start_t[ic]
         if not inside or fragments.end_t[ib] - fragments.start_t[ib] >= _MIDDLE_MAX_S:
             continue

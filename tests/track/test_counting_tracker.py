@@ -397,3 +397,5 @@ def test_a_short_fragment_in_the_gap_that_took_the_continuation_joins_the_chain(
     assert link_fragments(_fragments([a, aside, c]), max_gap_s=3.0, max_distance=1.0) == {2: 3}
     long = {**b, "t0": 1.05, "t1": 2.2, "xy0": (110, 200), "xy1": (220, 200)}  # 1.15 s: a fragment in its own right
     assert link_fragments(_fragments([a, long, c]), max_gap_s=3.0, max_distance=1.0) == {2: 3}
+    candidate = {**b, "id": -2}  # a batch-birth candidate (scattered hits of a weak detector): no second chance
+    assert link_fragments(_fragments([a, candidate, c]), max_gap_s=3.0, max_distance=1.0) == {-2: 3}
