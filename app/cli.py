@@ -18,7 +18,7 @@ import click
 from app import __version__
 from app.cli_audit import audit, labels, report_accuracy
 from app.cli_classify import classify, ui
-from app.cli_common import SAMPLE_RATE, job_config, setting
+from app.cli_common import SAMPLE_RATE, TRACKER_PRESETS, job_config, setting
 from app.cli_common import check_output_file as _check_output_file
 from app.cli_common import emit as _emit
 from app.cli_common import reports_errors as _reports_errors
@@ -84,8 +84,9 @@ def main() -> None:
 @setting(
     "tracker.preset",
     "--preset",
-    type=click.Choice(["counting", "paper"]),
-    help="Tracker preset: counting (default: built for batch counting at any rate) or paper (DeepSORT, paper 5.1).",
+    type=click.Choice(TRACKER_PRESETS),
+    help="Tracker preset: counting (default: built for batch counting at any rate), moving (counting for a camera "
+    "that moves: a dashcam, a drone) or paper (DeepSORT, paper 5.1).",
 )
 @setting(
     "tracker.min_conf",
@@ -238,8 +239,9 @@ def _stage_split(stages: dict[str, float]) -> str:
 @setting(
     "tracker.preset",
     "--preset",
-    type=click.Choice(["counting", "paper"]),
-    help="Tracker preset, as process: counting (default) or paper (DeepSORT exactly as in paper 5.1).",
+    type=click.Choice(TRACKER_PRESETS),
+    help="Tracker preset, as process: counting (default), moving (a camera that moves) or paper (DeepSORT exactly "
+    "as in paper 5.1).",
 )
 @setting(
     "tracker.min_conf",

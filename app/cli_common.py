@@ -101,6 +101,10 @@ class SampleRate(click.ParamType):
 
 SAMPLE_RATE = SampleRate()
 
+TRACKER_PRESETS = ("counting", "moving", "paper")
+"""``--preset``'s choices: :data:`app.config.TRACKER_PRESETS`, spelt out so that ``--help`` does not import the
+configuration (a test holds the two equal)."""
+
 
 def setting(key: str, *param_decls: str, **attrs: Any) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """A click option that sets the job setting ``key`` (``"section.name"`` as a job file spells it, e.g.

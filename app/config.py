@@ -372,6 +372,10 @@ class RefinementConfig:
         return self.enabled and self.rescue_min_hits > 0
 
 
+TRACKER_PRESETS = ("counting", "moving", "paper")
+"""The names ``[tracker] preset`` (``--preset``) takes: :func:`tracker_preset`."""
+
+
 @dataclass(frozen=True)
 class TrackerConfig:
     """DeepSORT parameters (paper section 4, defaults from 5.1), one section per concern of the tracker.
@@ -382,7 +386,7 @@ class TrackerConfig:
     """
 
     preset: str = field(
-        default="paper", metadata={"check": _one_of("paper", "counting"), "preset": lambda name: tracker_preset(name)}
+        default="paper", metadata={"check": _one_of(*TRACKER_PRESETS), "preset": lambda name: tracker_preset(name)}
     )
     """Which preset the other fields started from (:func:`tracker_preset`); ``[tracker] preset = ...`` in a job
     file (``--preset``) starts from that preset, and the section's other keys then override it."""
@@ -411,12 +415,17 @@ class TrackerConfig:
 
 
 def tracker_preset(name: str) -> TrackerConfig:
-    """The tracker settings of a preset.
+    """The tracker settings of a preset (one of :data:`TRACKER_PRESETS`).
 
     ``paper``: DeepSORT exactly as in paper 5.1 (detection confidence 0.5, max IoU distance 0.5, ``n_init`` 6,
     matching cascade, ``max_age`` 30 frames); ``TrackerConfig()`` is this preset. ``counting``: the tracker
     built for batch counting at any sampling rate (lifecycle in seconds, observation-centric association with a
     low-confidence pass, batch refinement); its values were chosen by ``tests/benchmarks/count_accuracy.py``.
+    ``moving``: ``counting`` for a camera that moves (a dashcam, a drone): the whole scene slides through the
+    image, so a false box on the background crosses count lines as a vehicle does, where on a fixed camera it stays
+    put. A young track must be seen in every sampled frame (``tentative_max_gap_s`` 0.08 s) for a second
+    (``confirm_s`` 1.0), and for 9 hits when crowded. Chosen leave-one-sequence-out on KITTI's line counts
+    (docs/count-errors.md); on fixed cameras it loses real short tracks, so it is not their preset.
     """
     if name == "paper":
         return TrackerConfig()
@@ -444,6 +453,15 @@ def tracker_preset(name: str) -> TrackerConfig:
                 direction_weight=0.3,
             ),
             refinement=RefinementConfig(enabled=True, interpolate_max_gap_s=0.0),
+        )
+    if name == "moving":
+        counting = tracker_preset("counting")
+        return dataclasses.replace(
+            counting,
+            preset="moving",
+            lifecycle=dataclasses.replace(
+                counting.lifecycle, confirm_s=1.0, crowded_n_init=9, tentative_max_gap_s=0.08
+            ),
         )
     raise ValueError(f"unknown tracker preset {name!r}")
 

@@ -45,6 +45,9 @@ CPU model, flags, torch kernel capability and load average first. Sections:
    the counting preset and to the recipe; on the synthetic scenes the first also runs starting tracks at 0.3 and
    0.4, the video2 rows' thresholds.
 
+The rows ``ours moving`` (``moving`` on the real clips) are the preset for a camera that moves, run in every
+section: KITTI's camera moves, the other sections' cameras do not, and there the rows show what it costs.
+
 Count errors by cause (KITTI and synthetic, every tracker): :func:`app.evaluate.count_errors.classify_count_errors`
 matches each truth crossing to an output crossing of the same line and direction within :data:`FRAME_TOLERANCE`
 frames whose track overlaps the truth vehicle's (IoU >= 0.5 in a shared frame), and names the cause of each one
@@ -144,6 +147,7 @@ def ours_configs(high: float = HIGH) -> dict:
         "ours counting+weak": counting.with_keys(**WEAK_DETECTOR),
         "ours counting one box": counting.with_keys(duplicate_iou=DUPLICATE_IOU),
         "ours counting+weak one box": counting.with_keys(**WEAK_DETECTOR, duplicate_iou=DUPLICATE_IOU),
+        "ours moving": tracker_preset("moving").with_keys(min_conf=high, low_conf=LOW),
     }
 
 
@@ -635,6 +639,7 @@ def process_clip(videos: Path, zones: Path, run: Path, preset: str, rate: str, k
 CLIP_VARIANTS: dict[str, tuple[str, dict[str, float]]] = {
     "paper": ("paper", {}),
     "counting": ("counting", {}),
+    "moving": ("moving", {}),
     f"counting start {VIDEO2_LOW_START}": ("counting", {"min_conf": VIDEO2_LOW_START}),
     f"counting start {VIDEO2_LOW_START} one box": (
         "counting",
@@ -871,7 +876,7 @@ def synthetic(quick: bool) -> dict:
 
     analytics = AnalyticsConfig()
     configs = ours_configs(SYNTHETIC_HIGH)
-    names = ("ours paper (xywh)", "ours counting (xywh)", "ours counting+weak", "ours counting one box")
+    names = ("ours paper (xywh)", "ours counting (xywh)", "ours counting+weak", "ours counting one box", "ours moving")
     trackers = {name: configs[name] for name in (*names, "ours counting+weak one box")}
     for name in ("ours counting+weak", "ours counting+weak one box"):
         trackers[name] = trackers[name].with_keys(min_conf=WEAK_MIN_CONF)
