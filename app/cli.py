@@ -67,6 +67,13 @@ def main() -> None:
     "file of a single video).",
 )
 @setting("detector.van_from", "--van-from", help="A class of the model to count as van (COCO has none), e.g. truck.")
+@setting(
+    "detector.own_size",
+    "--own-size",
+    is_flag=True,
+    default=None,
+    help="Also detect a frame smaller than the letterbox at its own size (a low-resolution camera).",
+)
 @setting("tracker.reid", "--reid", help="Appearance embedder of the tracker: none, cnn, resnet36 or onnx:PATH.")
 @setting("tracker.reid_weights", "--reid-weights", type=_PATH, help="Embedder checkpoint for --reid cnn|resnet36.")
 @setting(
@@ -879,6 +886,14 @@ def db_import_tracks(
 )
 @setting(
     "detector.img_size", "--img-size", type=int, help="Letterbox size (multiple of 32); default: the weights' own."
+)
+@setting(
+    "detector.own_size",
+    "--own-size",
+    is_flag=True,
+    default=None,
+    help="Also detect a frame smaller than the letterbox at its own size, both sizes' boxes through one NMS (for a "
+    "low-resolution camera; [detector] own_size).",
 )
 @setting("detector.backend", "--backend", type=click.Choice(["torch", "onnx"]), default="torch", show_default=True)
 @setting("detector.device", "--device", default="cpu", show_default=True, help="cpu or cuda[:N].")

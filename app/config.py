@@ -187,6 +187,11 @@ class DetectorConfig:
     iou_threshold: float = field(default=0.45, metadata={"check": _unit})
     img_size: int | None = field(default=None, metadata={"check": img_size_problem})
     """Letterbox size (a multiple of 32); None uses the size the weights were trained or exported at."""
+    own_size: bool = field(default=False, metadata={"unhashed_at": False})
+    """Also run the network on each frame at the video's own size (its longer side rounded up to a multiple of 32)
+    where that is smaller than ``img_size``, and put both sizes' boxes through one NMS: for a low-resolution
+    camera, whose vehicles the enlarged picture may score low (video2, 320 x 240: docs/count-errors.md). Costs
+    the extra network pass (a quarter of the pixels for 320 against 640)."""
     batch_size: int = field(default=8, metadata={"check": _positive, "rows": False})
     device: str = field(default="cpu", metadata={"rows": False})
     backend: str = field(default="auto", metadata={"check": _one_of("auto", "torch", "onnx"), "rows": False})

@@ -85,13 +85,34 @@ class Detector:
         ``region`` (fractions of each image, :class:`app.detect.letterbox.Region`): run the network on that part
         of the letterboxed input only, widened to the stride grid (:meth:`Letterbox.window`), so an object inside
         it meets the same pixels at the same scale as in the whole input; boxes come back in source pixels.
+        With ``own_size`` an image smaller than ``img_size`` is also run at its own size (:func:`own_size`), and
+        the rows of both sizes go through one NMS, in source pixels.
         """
-        boxes = [Letterbox.fit(im.shape[:2], self.img_size, STRIDE, self.rect) for im in images]
+        found = self._candidates(images, [self.img_size] * len(images), region)
+        sizes = [own_size(im.shape[:2]) for im in images]
+        smaller = [i for i, size in enumerate(sizes) if self.config.own_size and size < self.img_size]
+        again = self._candidates([images[i] for i in smaller], [sizes[i] for i in smaller], region)
+        extra = dict(zip(smaller, again))
+        results = []
+        with self.clock("postprocess"):
+            for i, (candidates, box, window) in enumerate(found):
+                if i in extra:
+                    results.append(self._merged([(candidates, box, window), extra[i]], images[i].shape[:2]))
+                else:
+                    results.append(self._postprocess(candidates, box, window))
+        return results
+
+    def _candidates(
+        self, images: list[np.ndarray], sizes: list[int], region: Region | None
+    ) -> list[tuple[np.ndarray, Letterbox, InputWindow]]:
+        """Per image: its decoded rows above the confidence threshold (window pixels) at its letterbox size, that
+        letterbox and the window of it the network ran on; images of one input shape run as batches."""
+        boxes = [Letterbox.fit(im.shape[:2], size, STRIDE, self.rect) for im, size in zip(images, sizes)]
         windows = [box.window(region, STRIDE) for box in boxes]
         groups: dict[InputWindow, list[int]] = defaultdict(list)
         for i, window in enumerate(windows):
             groups[window].append(i)
-        results: dict[int, Detections] = {}
+        results: dict[int, tuple[np.ndarray, Letterbox, InputWindow]] = {}
         step = max(1, self.config.batch_size)
         for window, indices in groups.items():
             for start in range(0, len(indices), step):
@@ -103,7 +124,7 @@ class Detector:
                 with self.clock("postprocess"):
                     rows = candidate_rows(maps, self.geometry, self.config.conf_threshold)
                     for candidates, i in zip(rows, chunk):
-                        results[i] = self._postprocess(candidates, boxes[i], window)
+                        results[i] = (candidates, boxes[i], window)
         return [results[i] for i in range(len(images))]
 
     def _postprocess(self, candidates: np.ndarray, box: Letterbox, window: InputWindow) -> Detections:
@@ -111,9 +132,30 @@ class Detector:
         xyxy = box.boxes_to_source(window.to_input(found.xyxy))
         return Detections.from_arrays(xyxy, found.conf, self._to_output[found.cls])
 
+    def _merged(self, sizes: list[tuple[np.ndarray, Letterbox, InputWindow]], shape: tuple[int, int]) -> Detections:
+        """One image's rows of several letterbox sizes, each moved to source pixels, through one NMS."""
+        rows = []
+        for candidates, box, window in sizes:
+            moved = candidates.copy()
+            moved[:, 0] = (moved[:, 0] + window.left - box.pad_left) / box.ratio
+            moved[:, 1] = (moved[:, 1] + window.top - box.pad_top) / box.ratio
+            moved[:, 2:4] /= box.ratio
+            rows.append(moved)
+        found = suppress(
+            np.concatenate(rows), self.config.conf_threshold, self.config.iou_threshold, self.class_map.kept
+        )
+        h, w = shape
+        xyxy = np.clip(found.xyxy, 0, [w, h, w, h]).astype(np.float32)
+        return Detections.from_arrays(xyxy, found.conf, self._to_output[found.cls])
+
     def raw(self, inputs: np.ndarray) -> np.ndarray:
         """The raw Detect output ``(B, N, 5 + nc)`` for a ``(B, 3, H, W)`` float32 network input (RGB in [0, 1])."""
         return self.backend.raw(inputs)
+
+
+def own_size(shape: tuple[int, int]) -> int:
+    """The letterbox size of an ``(H, W)`` image at its own scale: its longer side rounded up to the stride."""
+    return int(np.ceil(max(shape) / STRIDE)) * STRIDE
 
 
 def resolve_device(config: DetectorConfig) -> torch.device:

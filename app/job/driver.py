@@ -160,6 +160,11 @@ def process_videos(
             f"note: detector.van_from ({config.detector.van_from}) has no effect with det files, whose classes are "
             "read as written: make them with it (`traffic-job detect --job` with [detector] van_from)"
         )
+    if config.detector.detections_dir is not None and config.detector.own_size:
+        log(
+            "note: detector.own_size has no effect with det files, whose boxes are read as written: make them with "
+            "it (`traffic-job detect --own-size`)"
+        )
     skipped: list[str] = []
     videos = discover_videos(
         paths or list(config.inputs.folders),

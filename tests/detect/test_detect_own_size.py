@@ -1,0 +1,130 @@
+"""``detector.own_size``: a frame smaller than the letterbox is also detected at its own size, and the boxes of both
+sizes go through one NMS in source pixels (issue 28: video2's 320 x 240 camera, docs/count-errors.md)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.special import logit
+
+from app.config import DetectorConfig, load_job
+from app.detect.classmap import ClassMap
+from app.detect.decode import HeadGeometry
+from app.detect.detector import Detector, own_size
+
+STRIDE = 20
+ANCHOR = (20.0, 10.0)
+
+
+class _Reports:
+    """A backend that reports, for each input width, cars at given places of its input: (cx, cy, w, h,
+    objectness) in input pixels, on one level of stride 20 with one 20 x 10 anchor (the decoding inverted)."""
+
+    name = "stub"
+    geometry = HeadGeometry(np.array([[ANCHOR]], np.float32), (STRIDE,), 2)
+
+    def __init__(self, by_width: dict[int, list[tuple[float, float, float, float, float]]]) -> None:
+        self.by_width = by_width
+        self.shapes: list[tuple[int, ...]] = []
+
+    def __call__(self, batch: np.ndarray) -> list[np.ndarray]:
+        self.shapes.append(batch.shape)
+        height, width = batch.shape[1:3]
+        logits = np.full((len(batch), 7, -(-height // STRIDE), -(-width // STRIDE)), -20.0, np.float32)
+        for cx, cy, w, h, objectness in self.by_width[width]:
+            gx, gy = int(cx // STRIDE), int(cy // STRIDE)
+            offset = [((c / STRIDE - g) + 0.5) / 2 for c, g in ((cx, gx), (cy, gy))]
+            size = [np.sqrt(s / a) / 2 for s, a in ((w, ANCHOR[0]), (h, ANCHOR[1]))]
+            logits[:, :, gy, gx] = [*logit(offset + size), logit(objectness), logit(0.95), logit(0.01)]
+        return [logits]
+
+
+def _detector(backend: _Reports, own: bool) -> Detector:
+    config = DetectorConfig(img_size=640, conf_threshold=0.25, own_size=own)
+    return Detector(backend, ClassMap.identity(("car", "bus")), "sha", config)
+
+
+def test_own_size_is_the_longer_side_on_the_stride_grid():
+    assert (own_size((240, 320)), own_size((176, 320)), own_size((288, 352)), own_size((360, 640))) == (
+        320,
+        320,
+        352,
+        640,
+    )
+
+
+def test_a_small_frame_is_also_detected_at_its_own_size_and_both_sizes_share_one_nms():
+    frame = np.zeros((240, 320, 3), np.uint8)
+    # at 640 (ratio 2, 640 x 480): a weak box of the car at (50, 50) 20 x 10 in the frame; at its own size (ratio 1,
+    # 320 x 256, 8 px padding on top) the same car scored higher, and a second car the enlarged frame missed
+    backend = _Reports({640: [(100.0, 100.0, 40.0, 20.0, 0.5)], 320: [(50.0, 58.0, 20.0, 10.0, 0.9)]})
+    backend.by_width[320].append((200.0, 108.0, 20.0, 10.0, 0.9))
+    found = _detector(backend, own=True).detect([frame])[0]
+    assert [shape[1:3] for shape in backend.shapes] == [(480, 640), (256, 320)]
+    np.testing.assert_allclose(found.xyxy, [[40, 45, 60, 55], [190, 95, 210, 105]], atol=1e-3)
+    np.testing.assert_allclose(found.conf, [0.9 * 0.95] * 2, rtol=1e-5)  # the weak duplicate went in the NMS
+    off = _detector(_Reports(backend.by_width), own=False).detect([frame])[0]
+    np.testing.assert_allclose(off.xyxy, [[40, 45, 60, 55]], atol=1e-3)
+    np.testing.assert_allclose(off.conf, [0.5 * 0.95], rtol=1e-5)
+
+
+def test_a_frame_at_or_over_the_letterbox_size_runs_once_as_without_it():
+    frame = np.zeros((360, 640, 3), np.uint8)
+    boxes = {640: [(100.0, 100.0, 40.0, 20.0, 0.9)]}
+    on, off = _Reports(boxes), _Reports(boxes)
+    with_it, without = _detector(on, own=True).detect([frame])[0], _detector(off, own=False).detect([frame])[0]
+    assert on.shapes == off.shapes == [(1, 384, 640, 3)]
+    np.testing.assert_array_equal(with_it.xyxy, without.xyxy)
+    np.testing.assert_array_equal(with_it.conf, without.conf)
+
+
+def test_own_size_enters_the_tracking_hash_only_when_on():
+    base = load_job(None)
+    assert load_job(None, {"detector": {"own_size": False}}).tracking_hash() == base.tracking_hash()
+    assert load_job(None, {"detector": {"own_size": True}}).tracking_hash() != base.tracking_hash()
+    assert load_job(None, {"detector": {"own_size": True}}).tracking_changes(
+        {"detector": {}, "tracker": {}, "video": {}}
+    ) == ["detector.own_size: false -> true"]
+
+
+@pytest.mark.parametrize("value", ["yes", 1])
+def test_own_size_takes_true_or_false_only(tmp_path, value):
+    from app.errors import ConfigError
+
+    job = tmp_path / "job.toml"
+    job.write_text(f"[detector]\nown_size = {value!r}\n".replace("'", '"'))
+    with pytest.raises(ConfigError, match="detector.own_size: expected true or false"):
+        load_job(job)
+
+
+def test_the_own_size_option_of_detect_sets_the_setting(tmp_path, monkeypatch):
+    import click
+    from click.testing import CliRunner
+
+    from app.cli import main
+
+    seen = []
+
+    def load_detector(weights, config, **options):
+        seen.append(config.own_size)
+        raise click.exceptions.Exit(0)
+
+    monkeypatch.setattr("app.detect.detector.load_detector", load_detector)
+    weights, video = tmp_path / "w.pt", tmp_path / "cam.avi"
+    weights.write_bytes(b"not read")
+    video.write_bytes(b"not read")
+    for extra in ([], ["--own-size"]):
+        CliRunner().invoke(main, ["detect", str(video), "--weights", str(weights), "--out", str(tmp_path), *extra])
+    assert seen == [False, True]
+
+
+def test_own_size_with_det_files_is_named_not_silently_ignored(tmp_path):
+    from click.testing import CliRunner
+
+    from app.cli import main
+
+    (tmp_path / "videos").mkdir()
+    args = ["process", str(tmp_path / "videos"), "--db", str(tmp_path / "t.duckdb"), "--detections", str(tmp_path)]
+    result = CliRunner().invoke(main, [*args, "--own-size"])
+    assert "note: detector.own_size has no effect with det files" in result.stderr, result.output
+    assert "note: detector.own_size" not in CliRunner().invoke(main, args).stderr
