@@ -1,6 +1,6 @@
 """Counting accuracy: our tracker presets against BoxMOT's ByteTrack, OC-SORT and BoT-SORT on the same inputs.
 
-    python tests/benchmarks/count_accuracy.py [--only kitti saoyan video2 synthetic] [--quick] [--json out.json]
+    python tests/benchmarks/count_accuracy.py [--only kitti saoyan video2 synthetic lowres] [--quick] [--json out.json]
 
 (It re-runs itself in the benchmarks' virtualenv, see ``bench_env.py``, where BoxMOT is installed.) Prints the
 CPU model, flags, torch kernel capability and load average first. Sections:
@@ -44,6 +44,13 @@ CPU model, flags, torch kernel capability and load average first. Sections:
    KITTI too, to show what it costs there. The rows ``one box`` (KITTI and synthetic) add :data:`DUPLICATE_IOU` to
    the counting preset and to the recipe; on the synthetic scenes the first also runs starting tracks at 0.3 and
    0.4, the video2 rows' thresholds.
+
+5. ``lowres``: ``traffic-job process`` itself, detecting with the official yolov5n (:data:`LOWRES_WEIGHTS`, float32)
+   instead of reading det files, on the two 320 x 240 clips with count truth: video2 (above) and CDnet's highway
+   sequence (``../shared/data/cdnet-highway``, written as a 30 fps video; the camera file
+   ``tests/data/highway.yaml``, the truth ``tests/data/highway_crossings.csv`` from CDnet's hand-labelled masks,
+   see ``tests/data/README.md``), each without and with ``detector.own_size`` (the frame also detected at its own
+   size), for the counting preset and the weak-detector recipe with one box, at native, 10 and 5 fps.
 
 The rows ``ours moving`` (``moving`` on the real clips) are the preset for a camera that moves, run in every
 section: KITTI's camera moves, the other sections' cameras do not, and there the rows show what it costs.
@@ -114,6 +121,20 @@ VIDEO2_TOLERANCE_S = 0.4
 VIDEO2_LOW_START = 0.3
 """video2's det file scores many vehicles near the right line 0.25-0.5, below the job's 0.5 that starts a track:
 the rows ``start 0.3`` start tracks from boxes >= 0.3 (ours ``min_conf``, BoxMOT's high threshold)."""
+
+
+LOWRES_WEIGHTS = SHARED / "weights" / "yolov5n-coco" / "yolov5n.pt"
+"""The detector of the ``lowres`` section: the official YOLOv5n COCO weights (the det files' model)."""
+HIGHWAY_FRAMES = SHARED / "cdnet-highway" / "highway" / "input"
+HIGHWAY_ZONES = ROOT / "tests" / "data" / "highway.yaml"
+HIGHWAY_TRUTH = ROOT / "tests" / "data" / "highway_crossings.csv"
+HIGHWAY_FPS = 30.0
+"""CDnet states no frame rate for the highway sequence; 30 fps, as the class benchmark writes it."""
+HIGHWAY_FIRST_SCORED = 469
+"""0-based frame of ``in000470.jpg``, the first of CDnet's temporal ROI, the part with hand-labelled masks: the
+truth (tests/data/README.md) starts there, and crossings counted before it are not scored."""
+LOWRES_VARIANTS = ("counting", "counting+weak one box")
+"""Our rows of the ``lowres`` section (:data:`CLIP_VARIANTS`): the preset, and the weak-detector recipe with one box."""
 
 
 WEAK_DETECTOR: dict[str, Any] = {
@@ -603,33 +624,32 @@ def format_kitti(title: str, table: dict) -> str:
     return "\n".join(lines)
 
 
-def process_clip(videos: Path, zones: Path, run: Path, preset: str, rate: str, keys: dict[str, float]) -> Path:
+def process_clip(
+    videos: Path,
+    zones: Path,
+    run: Path,
+    preset: str,
+    rate: str,
+    keys: dict[str, float],
+    own_size: bool | None = None,
+) -> Path:
     """Run ``traffic-job process`` over ``videos`` with their det files (``--detections``) and the camera files in
     ``zones``, at ``rate`` ("native" or fps) with tracker ``preset`` and these ``[tracker]`` keys over it, into a
-    new database under ``run``."""
+    new database under ``run``. With ``own_size`` given, the detector runs instead: the official yolov5n
+    (:data:`LOWRES_WEIGHTS`) in float32, with ``detector.own_size`` as given."""
     run.mkdir()
     job = run / "job.toml"
     value = '"native"' if rate == "native" else rate
     overrides = "".join(f"{key} = {v}\n" for key, v in keys.items())
-    job.write_text(f'[video]\nsample_fps = {value}\n[tracker]\npreset = "{preset}"\n{overrides}')
+    detector, section = ["--detections", str(videos)], ""
+    if own_size is not None:
+        detector = ["--weights", str(LOWRES_WEIGHTS)]
+        section = f'[detector]\nprecision = "float32"\nown_size = {str(own_size).lower()}\n'
+    job.write_text(f'[video]\nsample_fps = {value}\n{section}[tracker]\npreset = "{preset}"\n{overrides}')
     db = run / "t.duckdb"
     subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "app",
-            "process",
-            str(videos),
-            "--job",
-            str(job),
-            "--db",
-            str(db),
-            "--zones",
-            str(zones),
-            "--detections",
-            str(videos),
-            "--quiet",
-        ],
+        [sys.executable, "-m", "app", "process", str(videos), "--job", str(job), "--db", str(db)]
+        + ["--zones", str(zones), *detector, "--quiet"],
         check=True,
         cwd=ROOT,
     )
@@ -720,10 +740,11 @@ def stored_counts_under_rules(db: Path, camera_file: Path) -> dict[str, dict[str
     return out
 
 
-def read_video2_truth() -> dict[tuple[str, str], list[int]]:
-    """The crossings of video2 labelled by eye (:data:`VIDEO2_TRUTH`): their source frames per (line, direction)."""
+def read_video2_truth(path: Path = VIDEO2_TRUTH) -> dict[tuple[str, str], list[int]]:
+    """The crossings of video2 labelled by eye (:data:`VIDEO2_TRUTH`), or of another clip in that layout: their
+    source frames per (line, direction)."""
     truth: dict[tuple[str, str], list[int]] = {}
-    with VIDEO2_TRUTH.open(newline="") as file:
+    with path.open(newline="") as file:
         for row in csv.DictReader(file):
             truth.setdefault((row["line"], row["direction"]), []).append(int(row["frame"]))
     return {key: sorted(frames) for key, frames in truth.items()}
@@ -815,11 +836,19 @@ def video2(quick: bool) -> dict:
         for tracker in BOXMOT:
             name = tracker + ("" if high == SYNTHETIC_HIGH else f" start {high}")
             found[name] = {rate: video2_boxmot(tracker, rate, zones, high) for rate in VIDEO2_RATES}
+    results = scored_crossings(truth, found, VIDEO2_TOLERANCE_S * VIDEO2_FPS)
+    print(format_video2(results), flush=True)
+    return results
+
+
+def scored_crossings(truth: dict[tuple[str, str], list[int]], found: dict, tolerance: float) -> dict:
+    """``found`` (name -> rate -> (line, direction) -> counted frames) against ``truth``: per name, rate and line
+    and direction the counts, the error and the frames left unmatched within ``tolerance`` frames; ``truth``
+    holds the true counts."""
     results: dict = {"truth": {f"{line} {direction}": len(f) for (line, direction), f in truth.items()}}
     for name, rates in found.items():
         results[name] = {}
         for rate, per_key in rates.items():
-            tolerance = VIDEO2_TOLERANCE_S * VIDEO2_FPS
             row = {}
             for key in sorted(set(truth) | set(per_key)):
                 true, counted = truth.get(key, []), per_key.get(key, [])
@@ -832,16 +861,15 @@ def video2(quick: bool) -> dict:
                     "extra_frames": extra,
                 }
             results[name][rate] = row
-    print(format_video2(results), flush=True)
     return results
 
 
-def format_video2(results: dict) -> str:
+def format_video2(results: dict, title: str = "video2 (labelled by eye: ") -> str:
     """Counted / truth and the error in % per line and direction, one row per tracker and rate; then the frames
     of the crossings left unmatched (missed, extra)."""
     keys = list(results["truth"])
     lines = [
-        "video2 (labelled by eye: " + ", ".join(f"{k} {v}" for k, v in results["truth"].items()) + ")",
+        title + ", ".join(f"{k} {v}" for k, v in results["truth"].items()) + ")",
         f"{'tracker':<28}{'rate':>7}" + "".join(f"{k:>36}" for k in keys),
     ]
     unmatched = []
@@ -861,7 +889,62 @@ def format_video2(results: dict) -> str:
                         f" extra {cell['extra_frames']}"
                     )
     tolerance = f"{VIDEO2_TOLERANCE_S:g} s"
-    return "\n".join([*lines, f"video2 crossings unmatched within {tolerance} (source frames):", *unmatched])
+    return "\n".join([*lines, f"crossings unmatched within {tolerance} (source frames):", *unmatched])
+
+
+def lowres(quick: bool) -> dict:
+    """Ours on the two 320 x 240 clips with count truth, video2 and CDnet's highway, detected by ``process``
+    itself with the official yolov5n (its 640 letterbox enlarges them), without and with ``detector.own_size``
+    (:data:`LOWRES_VARIANTS`, at native, 10 and 5 fps). ``quick``: video2 only."""
+    import duckdb
+
+    clips = {"video2": (VIDEO2_CLIP, VIDEO2_ZONES, VIDEO2_TRUTH, VIDEO2_FPS, 0)}
+    if not quick:
+        clips["highway"] = (None, HIGHWAY_ZONES, HIGHWAY_TRUTH, HIGHWAY_FPS, HIGHWAY_FIRST_SCORED)
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for clip, (video, zones_file, truth_file, fps, first) in clips.items():
+            videos, zones_dir = Path(tmp) / clip / "videos", Path(tmp) / clip / "zones"
+            videos.mkdir(parents=True)
+            zones_dir.mkdir()
+            (zones_dir / zones_file.name).write_text(zones_file.read_text())
+            name = videos / f"{zones_file.stem}_20120101T000000.avi"
+            if video is None:
+                images_to_video(sorted(HIGHWAY_FRAMES.glob("*.jpg")), name, fps)
+            else:
+                name.symlink_to(video)
+            found: dict[str, dict[str, dict[tuple[str, str], list[int]]]] = {}
+            for variant in LOWRES_VARIANTS:
+                preset, keys = CLIP_VARIANTS[variant]
+                for own in (False, True):
+                    row = found.setdefault(f"ours {variant}{' own size' if own else ''}", {})
+                    for rate in VIDEO2_RATES:
+                        run = Path(tmp) / clip / f"{variant.replace(' ', '-')}-{own}-{rate}"
+                        db = process_clip(videos, zones_dir, run, preset, rate, keys, own_size=own)
+                        con = duckdb.connect(str(db), read_only=True)
+                        rows = con.sql("SELECT line_id, direction, frame FROM line_crossings ORDER BY frame")
+                        per_key: dict[tuple[str, str], list[int]] = {}
+                        for line, direction, frame in rows.fetchall():
+                            if frame >= first:
+                                per_key.setdefault((line, direction), []).append(int(frame))
+                        con.close()
+                        row[rate] = per_key
+            results[clip] = scored_crossings(read_video2_truth(truth_file), found, VIDEO2_TOLERANCE_S * fps)
+            print(format_video2(results[clip], f"{clip} with the detector (truth: "), flush=True)
+    return results
+
+
+def images_to_video(images: list[Path], video: Path, fps: float) -> None:
+    """Write an image sequence as a lossless video (FFV1), for ``process``, which reads videos."""
+    import cv2
+
+    height, width = cv2.imread(str(images[0])).shape[:2]
+    out = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"FFV1"), fps, (width, height))
+    try:
+        for image in images:
+            out.write(cv2.imread(str(image)))
+    finally:
+        out.release()
 
 
 def synthetic(quick: bool) -> dict:
@@ -981,7 +1064,7 @@ def weak_detections(frames, rng: np.random.Generator, size: tuple[int, int]):
     return out
 
 
-SECTIONS = {"kitti": kitti, "saoyan": saoyan, "video2": video2, "synthetic": synthetic}
+SECTIONS = {"kitti": kitti, "saoyan": saoyan, "video2": video2, "synthetic": synthetic, "lowres": lowres}
 
 
 def main() -> int:
