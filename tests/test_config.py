@@ -36,9 +36,12 @@ def test_the_shipped_nightly_jobs_tracker_keys_are_the_counting_presets_and_a_pr
     uncommented = tmp_path / "counting.toml"
     uncommented.write_text("[tracker]\n" + "\n".join(shown) + "\n")
     assert load_job(uncommented).tracker == tracker_preset("counting")
-    paper = tmp_path / "paper.toml"
-    paper.write_text(text.replace('preset = "counting"', 'preset = "paper"').replace("../zones", str(REPO / "zones")))
-    assert load_job(paper).tracker == tracker_preset("paper")
+    for preset in ("paper", "moving"):
+        other = tmp_path / f"{preset}.toml"
+        other.write_text(
+            text.replace('preset = "counting"', f'preset = "{preset}"').replace("../zones", str(REPO / "zones"))
+        )
+        assert load_job(other).tracker == tracker_preset(preset)
 
 
 def test_command_line_overrides_the_file_and_a_key_not_given_keeps_it(tmp_path):
