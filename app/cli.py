@@ -69,8 +69,7 @@ def main() -> None:
 @setting("detector.van_from", "--van-from", help="A class of the model to count as van (COCO has none), e.g. truck.")
 @setting(
     "detector.own_size",
-    "--own-size",
-    is_flag=True,
+    "--own-size/--no-own-size",
     default=None,
     help="Also detect a frame smaller than the letterbox at its own size (a low-resolution camera).",
 )
@@ -889,8 +888,7 @@ def db_import_tracks(
 )
 @setting(
     "detector.own_size",
-    "--own-size",
-    is_flag=True,
+    "--own-size/--no-own-size",
     default=None,
     help="Also detect a frame smaller than the letterbox at its own size, both sizes' boxes through one NMS (for a "
     "low-resolution camera; [detector] own_size).",

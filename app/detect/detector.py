@@ -24,7 +24,7 @@ from app.config import DetectorConfig
 from app.detect.classmap import ClassMap
 from app.detect.decode import HeadGeometry, candidate_rows
 from app.detect.letterbox import InputWindow, Letterbox, Region
-from app.detect.nms import suppress
+from app.detect.nms import Boxes, merge_sizes, suppress
 from app.detect.onnx_backend import OnnxBackend
 from app.detect.runtime import Runtime, choose_runtime
 from app.detect.weights_check import check_weights_file
@@ -85,8 +85,8 @@ class Detector:
         ``region`` (fractions of each image, :class:`app.detect.letterbox.Region`): run the network on that part
         of the letterboxed input only, widened to the stride grid (:meth:`Letterbox.window`), so an object inside
         it meets the same pixels at the same scale as in the whole input; boxes come back in source pixels.
-        With ``own_size`` an image smaller than ``img_size`` is also run at its own size (:func:`own_size`), and
-        the rows of both sizes go through one NMS, in source pixels.
+        With ``own_size`` an image smaller than ``img_size`` is also run at its own size (:func:`own_size`): each
+        size's boxes after its own NMS, then one box of a vehicle both sizes found (:func:`app.detect.nms.merge_sizes`).
         """
         found = self._candidates(images, [self.img_size] * len(images), region)
         sizes = [own_size(im.shape[:2]) for im in images]
@@ -97,7 +97,7 @@ class Detector:
         with self.clock("postprocess"):
             for i, (candidates, box, window) in enumerate(found):
                 if i in extra:
-                    results.append(self._merged([(candidates, box, window), extra[i]], images[i].shape[:2]))
+                    results.append(self._merged([(candidates, box, window), extra[i]]))
                 else:
                     results.append(self._postprocess(candidates, box, window))
         return results
@@ -128,25 +128,19 @@ class Detector:
         return [results[i] for i in range(len(images))]
 
     def _postprocess(self, candidates: np.ndarray, box: Letterbox, window: InputWindow) -> Detections:
-        found = suppress(candidates, self.config.conf_threshold, self.config.iou_threshold, self.class_map.kept)
-        xyxy = box.boxes_to_source(window.to_input(found.xyxy))
-        return Detections.from_arrays(xyxy, found.conf, self._to_output[found.cls])
+        found = self._source_boxes(candidates, box, window)
+        return Detections.from_arrays(found.xyxy, found.conf, self._to_output[found.cls])
 
-    def _merged(self, sizes: list[tuple[np.ndarray, Letterbox, InputWindow]], shape: tuple[int, int]) -> Detections:
-        """One image's rows of several letterbox sizes, each moved to source pixels, through one NMS."""
-        rows = []
-        for candidates, box, window in sizes:
-            moved = candidates.copy()
-            moved[:, 0] = (moved[:, 0] + window.left - box.pad_left) / box.ratio
-            moved[:, 1] = (moved[:, 1] + window.top - box.pad_top) / box.ratio
-            moved[:, 2:4] /= box.ratio
-            rows.append(moved)
-        found = suppress(
-            np.concatenate(rows), self.config.conf_threshold, self.config.iou_threshold, self.class_map.kept
-        )
-        h, w = shape
-        xyxy = np.clip(found.xyxy, 0, [w, h, w, h]).astype(np.float32)
-        return Detections.from_arrays(xyxy, found.conf, self._to_output[found.cls])
+    def _source_boxes(self, candidates: np.ndarray, box: Letterbox, window: InputWindow) -> Boxes:
+        """One image's boxes at one letterbox size after NMS, in source pixels."""
+        found = suppress(candidates, self.config.conf_threshold, self.config.iou_threshold, self.class_map.kept)
+        return Boxes(box.boxes_to_source(window.to_input(found.xyxy)), found.conf, found.cls)
+
+    def _merged(self, sizes: list[tuple[np.ndarray, Letterbox, InputWindow]]) -> Detections:
+        """One image's boxes at several letterbox sizes, each size's after its NMS, as one set
+        (:func:`app.detect.nms.merge_sizes`)."""
+        found = merge_sizes([self._source_boxes(*size) for size in sizes], self.config.iou_threshold)
+        return Detections.from_arrays(found.xyxy, found.conf, self._to_output[found.cls])
 
     def raw(self, inputs: np.ndarray) -> np.ndarray:
         """The raw Detect output ``(B, N, 5 + nc)`` for a ``(B, 3, H, W)`` float32 network input (RGB in [0, 1])."""
@@ -154,7 +148,8 @@ class Detector:
 
 
 def own_size(shape: tuple[int, int]) -> int:
-    """The letterbox size of an ``(H, W)`` image at its own scale: its longer side rounded up to the stride."""
+    """The letterbox size of an ``(H, W)`` image at about its own scale: its longer side rounded up to the stride
+    (320 x 240 runs at scale 1, 330 x 250 is enlarged 1.07 times)."""
     return int(np.ceil(max(shape) / STRIDE)) * STRIDE
 
 

@@ -75,3 +75,22 @@ def suppress(
     xyxy = xywh_to_xyxy(candidates[:, :4])
     kept = nms(xyxy + cls[:, None].astype(xyxy.dtype) * MAX_WH, class_conf, iou_threshold, max_det)
     return Boxes(xyxy[kept], class_conf[kept], cls[kept].astype(np.int64))
+
+
+def merge_sizes(parts: list[Boxes], iou_threshold: float) -> Boxes:
+    """One image's boxes found at several letterbox sizes (each part after its own NMS, all in source pixels) as one
+    set, best first: a box goes when it overlaps a kept box of another part by more than ``iou_threshold``, whatever
+    their classes, since one vehicle seen at two sizes is one vehicle (within a part the NMS has run already)."""
+    xyxy = np.concatenate([part.xyxy for part in parts]).astype(np.float32)
+    conf = np.concatenate([part.conf for part in parts])
+    cls = np.concatenate([part.cls for part in parts]).astype(np.int64)
+    size = np.concatenate([np.full(len(part.conf), i) for i, part in enumerate(parts)])
+    order = np.argsort(-conf, kind="stable")
+    keep: list[int] = []
+    while order.size:
+        best = order[0]
+        keep.append(int(best))
+        rest = order[1:]
+        order = rest[(box_iou(xyxy[best], xyxy[rest])[0] <= iou_threshold) | (size[rest] == size[best])]
+    kept = np.asarray(keep, np.int64)
+    return Boxes(xyxy[kept], conf[kept], cls[kept])

@@ -11,31 +11,34 @@ from app.config import DetectorConfig, load_job
 from app.detect.classmap import ClassMap
 from app.detect.decode import HeadGeometry
 from app.detect.detector import Detector, own_size
+from app.detect.letterbox import Region
 
 STRIDE = 20
 ANCHOR = (20.0, 10.0)
 
 
 class _Reports:
-    """A backend that reports, for each input width, cars at given places of its input: (cx, cy, w, h,
-    objectness) in input pixels, on one level of stride 20 with one 20 x 10 anchor (the decoding inverted)."""
+    """A backend that reports, for each input shape (height, width), vehicles at given places of its input: (cx, cy,
+    w, h, objectness, class) in input pixels (class 0 car, 1 bus), on one level of stride 20 with one 20 x 10
+    anchor (the decoding inverted)."""
 
     name = "stub"
     geometry = HeadGeometry(np.array([[ANCHOR]], np.float32), (STRIDE,), 2)
 
-    def __init__(self, by_width: dict[int, list[tuple[float, float, float, float, float]]]) -> None:
-        self.by_width = by_width
+    def __init__(self, by_shape: dict[tuple[int, int], list[tuple[float, float, float, float, float, int]]]) -> None:
+        self.by_shape = by_shape
         self.shapes: list[tuple[int, ...]] = []
 
     def __call__(self, batch: np.ndarray) -> list[np.ndarray]:
         self.shapes.append(batch.shape)
         height, width = batch.shape[1:3]
         logits = np.full((len(batch), 7, -(-height // STRIDE), -(-width // STRIDE)), -20.0, np.float32)
-        for cx, cy, w, h, objectness in self.by_width[width]:
+        for cx, cy, w, h, objectness, cls in self.by_shape.get((height, width), []):
             gx, gy = int(cx // STRIDE), int(cy // STRIDE)
             offset = [((c / STRIDE - g) + 0.5) / 2 for c, g in ((cx, gx), (cy, gy))]
             size = [np.sqrt(s / a) / 2 for s, a in ((w, ANCHOR[0]), (h, ANCHOR[1]))]
-            logits[:, :, gy, gx] = [*logit(offset + size), logit(objectness), logit(0.95), logit(0.01)]
+            classes = [0.95, 0.01] if cls == 0 else [0.01, 0.95]
+            logits[:, :, gy, gx] = [*logit(offset + size), logit(objectness), *logit(classes)]
         return [logits]
 
 
@@ -53,29 +56,51 @@ def test_own_size_is_the_longer_side_on_the_stride_grid():
     )
 
 
-def test_a_small_frame_is_also_detected_at_its_own_size_and_both_sizes_share_one_nms():
+def test_a_small_frame_is_also_detected_at_its_own_size_and_a_vehicle_both_sizes_found_is_one_box():
     frame = np.zeros((240, 320, 3), np.uint8)
     # at 640 (ratio 2, 640 x 480): a weak box of the car at (50, 50) 20 x 10 in the frame; at its own size (ratio 1,
     # 320 x 256, 8 px padding on top) the same car scored higher, and a second car the enlarged frame missed
-    backend = _Reports({640: [(100.0, 100.0, 40.0, 20.0, 0.5)], 320: [(50.0, 58.0, 20.0, 10.0, 0.9)]})
-    backend.by_width[320].append((200.0, 108.0, 20.0, 10.0, 0.9))
+    shapes = {(480, 640): [(100.0, 100.0, 40.0, 20.0, 0.5, 0)], (256, 320): [(50.0, 58.0, 20.0, 10.0, 0.9, 0)]}
+    shapes[(256, 320)].append((200.0, 108.0, 20.0, 10.0, 0.9, 0))
+    backend = _Reports(shapes)
     found = _detector(backend, own=True).detect([frame])[0]
     assert [shape[1:3] for shape in backend.shapes] == [(480, 640), (256, 320)]
     np.testing.assert_allclose(found.xyxy, [[40, 45, 60, 55], [190, 95, 210, 105]], atol=1e-3)
-    np.testing.assert_allclose(found.conf, [0.9 * 0.95] * 2, rtol=1e-5)  # the weak duplicate went in the NMS
-    off = _detector(_Reports(backend.by_width), own=False).detect([frame])[0]
+    np.testing.assert_allclose(found.conf, [0.9 * 0.95] * 2, rtol=1e-5)  # the weak duplicate went
+    off = _detector(_Reports(shapes), own=False).detect([frame])[0]
     np.testing.assert_allclose(off.xyxy, [[40, 45, 60, 55]], atol=1e-3)
     np.testing.assert_allclose(off.conf, [0.5 * 0.95], rtol=1e-5)
+    # the two sizes calling the vehicle a car and a bus: still one vehicle, the better-scored box
+    shapes[(480, 640)] = [(100.0, 100.0, 40.0, 20.0, 0.5, 1)]
+    found = _detector(_Reports(shapes), own=True).detect([frame])[0]
+    assert found.cls.tolist() == [0, 0] and len(found.xyxy) == 2
+
+
+def test_the_own_size_pass_maps_padding_windows_and_the_frame_edge_back_to_the_frame():
+    # a portrait 240 x 320 (W x H) frame: at its own size 256 x 320 of input, 8 px padding on the left
+    portrait = np.zeros((320, 240, 3), np.uint8)
+    backend = _Reports({(320, 256): [(28.0, 50.0, 20.0, 10.0, 0.9, 0), (12.0, 100.0, 20.0, 10.0, 0.9, 0)]})
+    found = _detector(backend, own=True).detect([portrait])[0]
+    assert [shape[1:3] for shape in backend.shapes] == [(640, 480), (320, 256)]
+    # (28, 50) is (20, 50) in the frame; (12, 100) is (4, 100), its box cut at the frame's left edge
+    np.testing.assert_allclose(found.xyxy, [[10, 45, 30, 55], [0, 95, 14, 105]], atol=1e-3)
+    # the right half of a 320 x 240 frame: at its own size the window starts at column 160 of the input
+    region = Region(0.5, 0.0, 1.0, 1.0)
+    backend = _Reports({(256, 160): [(20.0, 58.0, 20.0, 10.0, 0.9, 0)]})
+    found = _detector(backend, own=True).detect([np.zeros((240, 320, 3), np.uint8)], region)[0]
+    assert [shape[1:3] for shape in backend.shapes] == [(480, 320), (256, 160)]
+    np.testing.assert_allclose(found.xyxy, [[170, 45, 190, 55]], atol=1e-3)
 
 
 def test_a_frame_at_or_over_the_letterbox_size_runs_once_as_without_it():
     frame = np.zeros((360, 640, 3), np.uint8)
-    boxes = {640: [(100.0, 100.0, 40.0, 20.0, 0.9)]}
+    boxes = {(384, 640): [(100.0, 100.0, 40.0, 20.0, 0.9, 0)]}
     on, off = _Reports(boxes), _Reports(boxes)
     with_it, without = _detector(on, own=True).detect([frame])[0], _detector(off, own=False).detect([frame])[0]
     assert on.shapes == off.shapes == [(1, 384, 640, 3)]
     np.testing.assert_array_equal(with_it.xyxy, without.xyxy)
     np.testing.assert_array_equal(with_it.conf, without.conf)
+    assert len(with_it.xyxy) == 1
 
 
 def test_own_size_enters_the_tracking_hash_only_when_on():
@@ -113,9 +138,11 @@ def test_the_own_size_option_of_detect_sets_the_setting(tmp_path, monkeypatch):
     weights, video = tmp_path / "w.pt", tmp_path / "cam.avi"
     weights.write_bytes(b"not read")
     video.write_bytes(b"not read")
-    for extra in ([], ["--own-size"]):
+    on = tmp_path / "on.toml"
+    on.write_text("[detector]\nown_size = true\n")
+    for extra in ([], ["--own-size"], ["--job", str(on)], ["--job", str(on), "--no-own-size"]):
         CliRunner().invoke(main, ["detect", str(video), "--weights", str(weights), "--out", str(tmp_path), *extra])
-    assert seen == [False, True]
+    assert seen == [False, True, True, False]
 
 
 def test_own_size_with_det_files_is_named_not_silently_ignored(tmp_path):

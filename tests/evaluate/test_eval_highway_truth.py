@@ -48,18 +48,40 @@ def test_truth_lies_in_the_labelled_frames_and_fits_the_sequence(sequence: Path)
     assert all(FIRST_SCORED <= int(row["frame"]) < last for row in read_truth())
 
 
-def test_each_crossing_is_a_vehicle_of_the_masks_reaching_the_line_then(sequence: Path) -> None:
-    """At each truth frame (+-2) a moving-object region of CDnet's mask (value 255) touches the line's row inside
-    the line, absent from that stretch of the row 8 frames earlier: a vehicle's front arriving, not one passing."""
+def _line_rows(sequence: Path) -> np.ndarray:
+    """(frames, line length) bool: the moving-object pixels (mask value 255) of the line's row inside the line, for
+    every frame CDnet labelled, the first at index 0 (frame :data:`FIRST_SCORED`)."""
     (line,) = load_zones(DATA / "highway.yaml").lines
-    (x0, y), (x1, _) = line.points
+    (x0, y), (x1, _) = (tuple(int(v) for v in point) for point in line.points)
+    masks = sorted((sequence / "groundtruth").glob("gt*.png"))[FIRST_SCORED:]
+    rows = [cv2.imread(str(mask), cv2.IMREAD_GRAYSCALE)[y, x0:x1] == 255 for mask in masks]
+    return np.array(rows)
 
-    def on_row(frame: int) -> np.ndarray:
-        mask = cv2.imread(str(sequence / "groundtruth" / f"gt{frame + 1:06d}.png"), cv2.IMREAD_GRAYSCALE)
-        return np.flatnonzero(mask[int(y), int(x0) : int(x1)] == 255)
 
+def test_each_crossing_is_a_vehicle_of_the_masks_reaching_the_line_then(sequence: Path) -> None:
+    """At each truth frame (+-2) a moving-object region of CDnet's mask touches the line's row, absent from that
+    stretch of the row 8 frames earlier: a vehicle's front arriving, not one passing."""
+    rows = _line_rows(sequence)
     for row in read_truth():
-        frame = int(row["frame"])
-        arrived = [set(on_row(f).tolist()) for f in range(frame - 2, frame + 3)]
-        before = set(on_row(frame - 8).tolist())
-        assert any(len(now - before) >= 15 for now in arrived), row
+        at = int(row["frame"]) - FIRST_SCORED
+        assert 8 <= at < len(rows) - 2, row
+        before = rows[at - 8]
+        assert any((rows[f] & ~before).sum() >= 15 for f in range(at - 2, at + 3)), row
+
+
+def test_every_vehicle_the_masks_put_on_the_line_is_in_the_truth(sequence: Path) -> None:
+    """Each region of the line's row over time (a vehicle on the line, or two of one lane close behind each other)
+    holds a truth crossing, and each crossing lies in one: no vehicle left out."""
+    rows = _line_rows(sequence)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(rows.astype(np.uint8), connectivity=8)
+    frames = [int(row["frame"]) - FIRST_SCORED for row in read_truth()]
+    regions = [
+        (stats[i, cv2.CC_STAT_TOP], stats[i, cv2.CC_STAT_TOP] + stats[i, cv2.CC_STAT_HEIGHT])
+        for i in range(1, count)
+        if stats[i, cv2.CC_STAT_AREA] >= 20
+    ]
+    assert len(regions) == 22
+    for start, end in regions:
+        assert any(start <= f < end for f in frames), (start + FIRST_SCORED, end + FIRST_SCORED)
+    for f in frames:
+        assert any(start <= f < end for start, end in regions), f + FIRST_SCORED

@@ -72,4 +72,6 @@ def test_track_and_process_take_the_moving_preset(tmp_path):
         assert result.exit_code == 0, result.output
         ids[preset] = {line.split(",")[1] for line in (out / "seq.txt").read_text().splitlines()}
     assert len(ids["counting"]) == 2 and len(ids["moving"]) == 1
-    assert "moving" in CliRunner().invoke(main, ["process", "--help"]).output
+    for command in ("process", "track"):
+        (option,) = [param for param in main.commands[command].params if param.name == "preset"]
+        assert tuple(option.type.choices) == TRACKER_PRESETS, command
