@@ -890,7 +890,7 @@ def db_import_tracks(
     "detector.own_size",
     "--own-size/--no-own-size",
     default=None,
-    help="Also detect a frame smaller than the letterbox at its own size, both sizes' boxes through one NMS (for a "
+    help="Also detect a frame smaller than the letterbox at its own size, one box per vehicle from either size (for a "
     "low-resolution camera; [detector] own_size).",
 )
 @setting("detector.backend", "--backend", type=click.Choice(["torch", "onnx"]), default="torch", show_default=True)

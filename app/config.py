@@ -189,9 +189,10 @@ class DetectorConfig:
     """Letterbox size (a multiple of 32); None uses the size the weights were trained or exported at."""
     own_size: bool = field(default=False, metadata={"unhashed_at": False})
     """Also run the network on each frame at the video's own size (its longer side rounded up to a multiple of 32)
-    where that is smaller than ``img_size``, and put both sizes' boxes through one NMS: for a low-resolution
+    where that is smaller than ``img_size``, and keep one box of a vehicle both sizes found: for a low-resolution
     camera, whose vehicles the enlarged picture may score low (video2, 320 x 240: docs/count-errors.md). Costs
-    the extra network pass (a quarter of the pixels for 320 against 640)."""
+    the extra network pass (a quarter of the pixels for 320 against 640). In the tracking hash when true, for
+    every video, also those it leaves unchanged (frames at or over ``img_size``)."""
     batch_size: int = field(default=8, metadata={"check": _positive, "rows": False})
     device: str = field(default="cpu", metadata={"rows": False})
     backend: str = field(default="auto", metadata={"check": _one_of("auto", "torch", "onnx"), "rows": False})
@@ -429,8 +430,9 @@ def tracker_preset(name: str) -> TrackerConfig:
     ``moving``: ``counting`` for a camera that moves (a dashcam, a drone): the whole scene slides through the
     image, so a false box on the background crosses count lines as a vehicle does, where on a fixed camera it stays
     put. A young track must be seen in every sampled frame (``tentative_max_gap_s`` 0.08 s) for a second
-    (``confirm_s`` 1.0), and for 9 hits when crowded. Chosen leave-one-sequence-out on KITTI's line counts
-    (docs/count-errors.md); on fixed cameras it loses real short tracks, so it is not their preset.
+    (``confirm_s`` 1.0), and for 9 hits when crowded (more than a second's under 9 fps). Chosen
+    leave-one-sequence-out on KITTI's line counts (docs/count-errors.md); on fixed cameras it loses real short
+    tracks, so it is not their preset.
     """
     if name == "paper":
         return TrackerConfig()

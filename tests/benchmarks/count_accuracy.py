@@ -53,7 +53,7 @@ CPU model, flags, torch kernel capability and load average first. Sections:
    size), for the counting preset and the weak-detector recipe with one box, at native, 10 and 5 fps.
 
 The rows ``ours moving`` (``moving`` on the real clips) are the preset for a camera that moves, run in every
-section: KITTI's camera moves, the other sections' cameras do not, and there the rows show what it costs.
+section but ``lowres``: KITTI's camera moves, the other sections' cameras do not, and there the rows show what it costs.
 
 Count errors by cause (KITTI and synthetic, every tracker): :func:`app.evaluate.count_errors.classify_count_errors`
 matches each truth crossing to an output crossing of the same line and direction within :data:`FRAME_TOLERANCE`
@@ -1071,7 +1071,9 @@ def main() -> int:
     reexec_inside(__file__)
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--only", nargs="+", choices=list(SECTIONS), default=list(SECTIONS))
-    parser.add_argument("--quick", action="store_true", help="5 KITTI sequences, one 30 s synthetic scene per rate")
+    parser.add_argument(
+        "--quick", action="store_true", help="5 KITTI sequences, one 30 s synthetic scene per rate, lowres: video2 only"
+    )
     parser.add_argument("--json", type=Path, help="write the results here")
     parser.add_argument("--trackers", choices=("all", "ours", "boxmot"), default="all", help="KITTI rows to run")
     args = parser.parse_args()

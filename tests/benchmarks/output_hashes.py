@@ -6,13 +6,14 @@ Runs only the command line (no internal API), so the same script scores the code
 
 - ``kitti``: the 10 KITTI tracking sequences' PointRCNN detections (``../shared/data/kitti-tracking``), written as
   MOTChallenge det files (score as a probability, boxes >= 0.1), tracked by ``traffic-job track`` at 10 fps with
-  each preset (``--conf 0.731``, counting ``--low-conf 0.1``); the hash of every output track file.
+  each preset (``--conf 0.731``, counting and moving ``--low-conf 0.1``); the hash of every output track file.
 - ``saoyan``: ``traffic-job process`` over the shared saoyan clip with its YOLOv5n det file and the shared camera
   file, at native, 10 and 5 fps, both presets; the counts per line and the hash of the stored ``line_crossings``
   and ``track_points`` (ordered, every column but the video id).
 - ``demo``: ``traffic-job demo --json --quiet``; its printed figures and the hash of its stored tracks.
 - ``clip``: ``traffic-job process`` with the official YOLOv5n COCO weights (imported by ``detector import``) on
-  ``vehicle_detection_haarcascades/video1.avi`` at native rate, detector included; the hash of the stored tracks.
+  ``vehicle_detection_haarcascades/video1.avi`` at native rate, detector included; the hash of the stored tracks,
+  and under ``own_size`` the same with ``--own-size`` (video1 is 320 x 240).
 
 Prints one JSON object; two runs agree exactly where the outputs did not change.
 """
@@ -78,9 +79,9 @@ def kitti(tmp: Path) -> dict:
     for seq in SEQUENCES:
         pointrcnn_as_mot(SHARED / "kitti-tracking" / "det_pointrcnn_car" / f"{seq}.txt", dets / f"{seq}.txt")
     result = {}
-    for preset in ("paper", "counting"):
+    for preset in ("paper", "counting", "moving"):
         out = tmp / f"kitti-{preset}"
-        extra = ["--low-conf", "0.1"] if preset == "counting" else []
+        extra = ["--low-conf", "0.1"] if preset != "paper" else []
         traffic_job(
             "track",
             "--detections",
@@ -164,9 +165,13 @@ def clip(tmp: Path) -> dict:
         SHARED / "videos" / "vehicle_detection_haarcascades" / "video1.avi"
     )
     (tmp / "clip.toml").write_text(f'[video]\nsample_fps = "native"\n[detector]\nweights = "{weights}"\n')
-    db = tmp / "clip.duckdb"
-    traffic_job("process", str(videos), "--job", str(tmp / "clip.toml"), "--db", str(db), "--quiet")
-    return {"tracks": table_hash(db, "tracks"), "track_points": table_hash(db, "track_points")}
+    result = {}
+    for name, extra in (("", []), ("own_size", ["--own-size"])):
+        db = tmp / f"clip{name}.duckdb"
+        traffic_job("process", str(videos), "--job", str(tmp / "clip.toml"), "--db", str(db), "--quiet", *extra)
+        hashes = {"tracks": table_hash(db, "tracks"), "track_points": table_hash(db, "track_points")}
+        result.update(hashes if not name else {name: hashes})
+    return result
 
 
 SECTIONS = {"kitti": kitti, "saoyan": saoyan, "demo": demo, "clip": clip}

@@ -1,6 +1,6 @@
 # Camera file for the CDnet 2012 baseline/highway sequence in ../shared/data/cdnet-highway (a fixed camera over a
 # two-lane road, 1700 JPEG frames of 320x240, no frame rate stated), written as one video: see
-# tests/benchmarks/count_accuracy.py (--only highway), which names it highway_20120101T000000.avi at 30 fps. The
+# tests/benchmarks/count_accuracy.py (--only lowres), which names it highway_20120101T000000.avi at 30 fps. The
 # truth is highway_crossings.csv, taken from CDnet's hand-labelled masks (see README.md).
 camera: highway
 frame_size: [320, 240]
