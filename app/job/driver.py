@@ -195,8 +195,7 @@ def process_videos(
             raise WeightsError(f"{config.source}: classifier.type_classifier: {exc}") from exc
     db = Database(config.database, lock_timeout_s=config.lock_timeout_s)
     hashes = FileHashes()
-    if _needs_models(config, planned, zones_of, hashes, db):
-        _load_models(config, log)
+    letterbox = _load_models(config, log) if _needs_models(config, planned, zones_of, hashes, db) else None
     staging = scale.staging or f"{Path(config.database).resolve()}.staging"
     uses_gpu = config.detector.detections_dir is None and str(config.detector.device).startswith("cuda")
     executor = make_executor(scale, uses_gpu)
@@ -208,7 +207,7 @@ def process_videos(
                 _clean_up_dead_runs(db, log)
                 remove_stale_temporaries(staging, owner_alive)
                 run_id = db.run(manifest.begin_run, argv, config.to_json(), __version__, _this_process())
-            job = _BatchRun(config, zones_of, db, run_id, staging, interrupts, progress, log, hashes)
+            job = _BatchRun(config, zones_of, db, run_id, staging, interrupts, progress, log, hashes, letterbox)
             outcomes: list[VideoOutcome] = []
 
             def handled(outcome: VideoOutcome) -> None:
@@ -296,10 +295,10 @@ def _needs_models(
     return False
 
 
-def _load_models(config: JobConfig, log: Callable[[str], None]) -> None:
+def _load_models(config: JobConfig, log: Callable[[str], None]) -> int | None:
     """Load the detector, embedder and type classifier once, before the database is written, so bad weights are a
     configuration error (exit 2); the inline executor's tasks then use these very models (prime_worker_cache),
-    other workers load their own."""
+    other workers load their own. Returns the detector's letterbox size (None with det files)."""
     try:
         source = DetectorSource(config)
     except WeightsError as exc:
@@ -320,6 +319,7 @@ def _load_models(config: JobConfig, log: Callable[[str], None]) -> None:
     except WeightsError as exc:
         raise WeightsError(f"{config.source}: classifier.type_classifier: {exc}") from exc
     prime_worker_cache(config, source, embedder, classifier)
+    return source.img_size
 
 
 def outcome_line(outcome: VideoOutcome) -> str:
@@ -520,6 +520,7 @@ class _BatchRun:
         progress: bool,
         log: Callable[[str], None],
         hashes: FileHashes | None = None,
+        letterbox: int | None = None,
     ) -> None:
         self.config = config
         self.zones_of = zones_of
@@ -534,6 +535,8 @@ class _BatchRun:
         """Progress as whole lines (stderr is no terminal): a line as each video starts and as it ends."""
         self.log = log
         self._cameras_stored: set[tuple] = set()
+        self.letterbox = letterbox
+        """The detector's letterbox size, when this run loaded it (None: det files, or nothing to detect)."""
         self._known: dict[str, dict | None] = {}
         """The stored state of the next videos, by content hash, read in one transaction at ``_known_at``."""
         self._known_at = -math.inf
@@ -775,6 +778,16 @@ class _BatchRun:
                 f"drawn on a {width}x{height} frame, another shape: its lines and polygons are stretched to fit (check "
                 "them with traffic-job zones preview on this video)"
             )
+        if self.letterbox and video_w and video_h and not self.config.detector.own_size:
+            from app.detect.detector import own_size
+
+            if own_size((video_h, video_w)) < self.letterbox:
+                self.log(
+                    f"note: camera {video.camera_id}'s videos are {video_w}x{video_h}, which the detector enlarges to "
+                    f"its {self.letterbox} px letterbox: [detector] own_size = true (--own-size) also detects each "
+                    "frame at its own size, which on a 320x240 camera counted vehicles the enlarged frame scored "
+                    "too low (docs/count-errors.md)"
+                )
 
     def _ingest(
         self, claimed: _InFlight, shard: Shard, tables: dict[str, ShardTable], resumed: bool = False, note: str = ""

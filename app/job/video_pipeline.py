@@ -292,6 +292,11 @@ class DetectorSource:
         return None if self._model is None else self._model.detector.class_map.maps_van
 
     @property
+    def img_size(self) -> int | None:
+        """The loaded model's letterbox size; None with precomputed detections."""
+        return None if self._model is None else self._model.detector.img_size
+
+    @property
     def model_sha256(self) -> str:
         """The loaded model's weights hash; "" with precomputed detections (each det file has its own)."""
         return self._model.model_sha256 if self._model is not None else ""

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import shutil
 from datetime import datetime, timedelta
+from pathlib import Path
 
 import duckdb
 from click.testing import CliRunner
@@ -192,3 +193,26 @@ def test_pattern_names_another_kind_of_video_file(tmp_path):
     assert refused.exit_code == 2 and "if it is a video, add its pattern there or give --pattern" in refused.stderr
     result = CliRunner().invoke(main, [*args, "--quiet", "--pattern", "*.ts"])
     assert result.exit_code == 0 and "1 done" in result.output, result.output
+
+
+def test_a_camera_under_the_letterbox_is_pointed_to_own_size_once(tmp_path):
+    """The demo weights' letterbox is 256: a 160x96 camera is enlarged to it, a 320x180 one is not."""
+    weights = Path(__file__).resolve().parents[2] / "app" / "detect" / "weights" / "demo_yolov5n_aifi.pt"
+    (tmp_path / "zones").mkdir()
+    for camera, (width, height) in (("small", (160, 96)), ("big", (320, 180))):
+        for seed in (1, 2):
+            start = START + timedelta(seconds=10 * seed)
+            spec = SceneSpec(width=width, height=height, duration_s=2.0, seed=seed)
+            files = render_scene(spec, tmp_path / "videos", camera=camera, start=start)
+        shutil.copy(files.zones, tmp_path / "zones" / f"{camera}.yaml")
+    args = ["process", str(tmp_path / "videos"), "--zones", str(tmp_path / "zones"), "--weights", str(weights)]
+    result = CliRunner().invoke(main, [*args, "--db", str(tmp_path / "a.duckdb"), "--quiet"])
+    assert result.exit_code == 0, result.output
+    notes = [line for line in result.stderr.splitlines() if "own_size" in line]
+    assert notes == [
+        "note: camera small's videos are 160x96, which the detector enlarges to its 256 px letterbox: [detector] "
+        "own_size = true (--own-size) also detects each frame at its own size, which on a 320x240 camera counted "
+        "vehicles the enlarged frame scored too low (docs/count-errors.md)"
+    ]
+    with_it = CliRunner().invoke(main, [*args, "--db", str(tmp_path / "b.duckdb"), "--quiet", "--own-size"])
+    assert with_it.exit_code == 0 and "own_size = true" not in with_it.stderr, with_it.output
