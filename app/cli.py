@@ -71,7 +71,8 @@ def main() -> None:
     "detector.own_size",
     "--own-size/--no-own-size",
     default=None,
-    help="Also detect a frame smaller than the letterbox at its own size (a low-resolution camera).",
+    help="Also detect a frame smaller than the letterbox at its own size, one box per vehicle across the two sizes "
+    "(a low-resolution camera; [detector] own_size).",
 )
 @setting("tracker.reid", "--reid", help="Appearance embedder of the tracker: none, cnn, resnet36 or onnx:PATH.")
 @setting("tracker.reid_weights", "--reid-weights", type=_PATH, help="Embedder checkpoint for --reid cnn|resnet36.")
@@ -890,8 +891,8 @@ def db_import_tracks(
     "detector.own_size",
     "--own-size/--no-own-size",
     default=None,
-    help="Also detect a frame smaller than the letterbox at its own size, one box per vehicle from either size (for a "
-    "low-resolution camera; [detector] own_size).",
+    help="Also detect a frame smaller than the letterbox at its own size, one box per vehicle across the two sizes "
+    "(a low-resolution camera; [detector] own_size).",
 )
 @setting("detector.backend", "--backend", type=click.Choice(["torch", "onnx"]), default="torch", show_default=True)
 @setting("detector.device", "--device", default="cpu", show_default=True, help="cpu or cuda[:N].")

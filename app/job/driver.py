@@ -537,6 +537,8 @@ class _BatchRun:
         self._cameras_stored: set[tuple] = set()
         self.letterbox = letterbox
         """The detector's letterbox size, when this run loaded it (None: det files, or nothing to detect)."""
+        self._enlarged_cameras: set[str] = set()
+        """Cameras this run named as enlarged by the letterbox (said once a camera, whatever its frame sizes)."""
         self._known: dict[str, dict | None] = {}
         """The stored state of the next videos, by content hash, read in one transaction at ``_known_at``."""
         self._known_at = -math.inf
@@ -768,7 +770,8 @@ class _BatchRun:
         """Store the camera's row and zones for its videos of ``size`` (width, height), remembered under ``key``
         so that this run stores them once; and say when the camera file was drawn on a frame of another shape:
         its zones are stretched to fit (a camera file of a 640x360 stream used for the 320x240 one), so its lines
-        are not where they were drawn."""
+        are not where they were drawn; and, once a camera, when the detector enlarges its frames to the letterbox
+        while ``detector.own_size`` is off."""
         store_camera(self.db, video.camera_id, *size, zones)
         self._cameras_stored.add(key)
         (video_w, video_h), (width, height) = size, zones.frame_size
@@ -778,15 +781,18 @@ class _BatchRun:
                 f"drawn on a {width}x{height} frame, another shape: its lines and polygons are stretched to fit (check "
                 "them with traffic-job zones preview on this video)"
             )
-        if self.letterbox and video_w and video_h and not self.config.detector.own_size:
+        if self.config.detector.own_size or video.camera_id in self._enlarged_cameras:
+            return
+        if self.letterbox is not None and video_w and video_h:
             from app.detect.detector import own_size
 
             if own_size((video_h, video_w)) < self.letterbox:
+                self._enlarged_cameras.add(video.camera_id)
                 self.log(
-                    f"note: camera {video.camera_id}'s videos are {video_w}x{video_h}, which the detector enlarges to "
-                    f"its {self.letterbox} px letterbox: [detector] own_size = true (--own-size) also detects each "
-                    "frame at its own size, which on a 320x240 camera counted vehicles the enlarged frame scored "
-                    "too low (docs/count-errors.md)"
+                    f"note: camera {video.camera_id}'s {video_w}x{video_h} videos are enlarged to the detector's "
+                    f"{self.letterbox} px letterbox: [detector] own_size = true (--own-size) also detects each frame "
+                    "at its own size, which on a 320x240 camera counted vehicles the enlarged frame scored too low "
+                    "(docs/count-errors.md; it is job-wide, and re-detects every stored video once)"
                 )
 
     def _ingest(

@@ -1,5 +1,5 @@
-"""``detector.own_size``: a frame smaller than the letterbox is also detected at its own size, and the boxes of both
-sizes go through one NMS in source pixels (issue 28: video2's 320 x 240 camera, docs/count-errors.md)."""
+"""``detector.own_size``: a frame smaller than the letterbox is also detected at its own size, and a vehicle both sizes
+found keeps one box, the better (issue 28: video2's 320 x 240 camera, docs/count-errors.md)."""
 
 from __future__ import annotations
 
@@ -74,6 +74,21 @@ def test_a_small_frame_is_also_detected_at_its_own_size_and_a_vehicle_both_sizes
     shapes[(480, 640)] = [(100.0, 100.0, 40.0, 20.0, 0.5, 1)]
     found = _detector(_Reports(shapes), own=True).detect([frame])[0]
     assert found.cls.tolist() == [0, 0] and len(found.xyxy) == 2
+    # the letterbox's box the better one: the own size's goes, and the other car of the own size stays
+    shapes[(480, 640)] = [(100.0, 100.0, 40.0, 20.0, 0.95, 1)]
+    found = _detector(_Reports(shapes), own=True).detect([frame])[0]
+    np.testing.assert_allclose(found.xyxy, [[40, 45, 60, 55], [190, 95, 210, 105]], atol=1e-3)
+    assert found.cls.tolist() == [1, 0]
+
+
+def test_within_one_size_the_nms_stays_per_class():
+    """A car and a bus box of one place at the same size both stay, as without own_size (``tracker.duplicate_iou``
+    is what drops such pairs); only a box of the other size is merged away."""
+    frame = np.zeros((240, 320, 3), np.uint8)
+    both = [(50.0, 58.0, 40.0, 20.0, 0.9, 0), (62.0, 58.0, 40.0, 20.0, 0.8, 1)]  # IoU 0.54, two cells of the grid
+    found = _detector(_Reports({(256, 320): both}), own=True).detect([frame])[0]
+    assert found.cls.tolist() == [0, 1]
+    np.testing.assert_allclose(found.xyxy, [[30, 40, 70, 60], [42, 40, 82, 60]], atol=1e-3)
 
 
 def test_the_own_size_pass_maps_padding_windows_and_the_frame_edge_back_to_the_frame():

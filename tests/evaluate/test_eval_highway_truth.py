@@ -16,6 +16,8 @@ from app.camera_file import load_zones
 DATA = Path(__file__).resolve().parents[1] / "data"
 FIRST_SCORED = 469
 """0-based frame of in000470.jpg, the first frame CDnet's masks label (its temporalROI.txt)."""
+HIDDEN = 1633
+"""The white SUV whose mask touches the car's before it through that car's roof sign (tests/data/README.md)."""
 
 
 def read_truth() -> list[dict[str, str]]:
@@ -69,19 +71,20 @@ def test_each_crossing_is_a_vehicle_of_the_masks_reaching_the_line_then(sequence
         assert any((rows[f] & ~before).sum() >= 15 for f in range(at - 2, at + 3)), row
 
 
-def test_every_vehicle_the_masks_put_on_the_line_is_in_the_truth(sequence: Path) -> None:
-    """Each region of the line's row over time (a vehicle on the line, or two of one lane close behind each other)
-    holds a truth crossing, and each crossing lies in one: no vehicle left out."""
+def test_the_truth_is_the_masks_arrivals_on_the_line_and_one_hidden_vehicle(sequence: Path) -> None:
+    """The method of tests/data/README.md, again: each region of the line's row over time is a vehicle on the line
+    (value 255, at least 20 pixels), and its crossing is the first frame at which it covers half its widest extent
+    on the row. Those frames are the truth, all but the SUV at 1633, hidden in the region of the car before it."""
     rows = _line_rows(sequence)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(rows.astype(np.uint8), connectivity=8)
-    frames = [int(row["frame"]) - FIRST_SCORED for row in read_truth()]
-    regions = [
-        (stats[i, cv2.CC_STAT_TOP], stats[i, cv2.CC_STAT_TOP] + stats[i, cv2.CC_STAT_HEIGHT])
-        for i in range(1, count)
-        if stats[i, cv2.CC_STAT_AREA] >= 20
-    ]
-    assert len(regions) == 22
-    for start, end in regions:
-        assert any(start <= f < end for f in frames), (start + FIRST_SCORED, end + FIRST_SCORED)
-    for f in frames:
-        assert any(start <= f < end for start, end in regions), f + FIRST_SCORED
+    arrivals, spans = [], []
+    for i in range(1, count):
+        if stats[i, cv2.CC_STAT_AREA] < 20:
+            continue
+        widths = (labels == i).sum(axis=1)
+        arrivals.append(int(np.flatnonzero(widths >= 0.5 * widths.max())[0]) + FIRST_SCORED)
+        top = stats[i, cv2.CC_STAT_TOP] + FIRST_SCORED
+        spans.append((top, top + stats[i, cv2.CC_STAT_HEIGHT]))
+    frames = [int(row["frame"]) for row in read_truth()]
+    assert sorted(arrivals) == [f for f in frames if f != HIDDEN]
+    assert any(start <= HIDDEN < end and arrival < HIDDEN - 10 for arrival, (start, end) in zip(arrivals, spans))

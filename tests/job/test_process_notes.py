@@ -196,11 +196,12 @@ def test_pattern_names_another_kind_of_video_file(tmp_path):
 
 
 def test_a_camera_under_the_letterbox_is_pointed_to_own_size_once(tmp_path):
-    """The demo weights' letterbox is 256: a 160x96 camera is enlarged to it, a 320x180 one is not."""
+    """The demo weights' letterbox is 256: a camera of 160x96 and 192x108 videos is enlarged to it (one note for the
+    camera), a 320x180 one is not."""
     weights = Path(__file__).resolve().parents[2] / "app" / "detect" / "weights" / "demo_yolov5n_aifi.pt"
     (tmp_path / "zones").mkdir()
-    for camera, (width, height) in (("small", (160, 96)), ("big", (320, 180))):
-        for seed in (1, 2):
+    for camera, sizes in (("small", ((160, 96), (192, 108))), ("big", ((320, 180), (320, 180)))):
+        for seed, (width, height) in enumerate(sizes, 1):  # the small camera's two sizes: one note
             start = START + timedelta(seconds=10 * seed)
             spec = SceneSpec(width=width, height=height, duration_s=2.0, seed=seed)
             files = render_scene(spec, tmp_path / "videos", camera=camera, start=start)
@@ -210,9 +211,9 @@ def test_a_camera_under_the_letterbox_is_pointed_to_own_size_once(tmp_path):
     assert result.exit_code == 0, result.output
     notes = [line for line in result.stderr.splitlines() if "own_size" in line]
     assert notes == [
-        "note: camera small's videos are 160x96, which the detector enlarges to its 256 px letterbox: [detector] "
-        "own_size = true (--own-size) also detects each frame at its own size, which on a 320x240 camera counted "
-        "vehicles the enlarged frame scored too low (docs/count-errors.md)"
+        "note: camera small's 160x96 videos are enlarged to the detector's 256 px letterbox: [detector] own_size = "
+        "true (--own-size) also detects each frame at its own size, which on a 320x240 camera counted vehicles the "
+        "enlarged frame scored too low (docs/count-errors.md; it is job-wide, and re-detects every stored video once)"
     ]
     with_it = CliRunner().invoke(main, [*args, "--db", str(tmp_path / "b.duckdb"), "--quiet", "--own-size"])
     assert with_it.exit_code == 0 and "own_size = true" not in with_it.stderr, with_it.output
