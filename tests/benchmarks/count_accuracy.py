@@ -1,6 +1,6 @@
 """Counting accuracy: our tracker presets against BoxMOT's ByteTrack, OC-SORT and BoT-SORT on the same inputs.
 
-    python tests/benchmarks/count_accuracy.py [--only kitti saoyan video2 synthetic lowres] [--quick] [--json out.json]
+    python tests/benchmarks/count_accuracy.py [--only kitti saoyan video2 synthetic lowres moving] [--quick] [--json F]
 
 (It re-runs itself in the benchmarks' virtualenv, see ``bench_env.py``, where BoxMOT is installed.) Prints the
 CPU model, flags, torch kernel capability and load average first. Sections:
@@ -51,6 +51,9 @@ CPU model, flags, torch kernel capability and load average first. Sections:
    ``tests/data/highway.yaml``, the truth ``tests/data/highway_crossings.csv`` from CDnet's hand-labelled masks,
    see ``tests/data/README.md``), each without and with ``detector.own_size`` (the frame also detected at its own
    size), for the counting preset and the weak-detector recipe with one box, at native, 10 and 5 fps.
+
+6. ``moving``: how the ``moving`` preset was chosen: each setting of :data:`MOVING_GRID` over the counting preset,
+   leave-one-sequence-out on KITTI's count errors (about 10 minutes).
 
 The rows ``ours moving`` (``moving`` on the real clips) are the preset for a camera that moves, run in every
 section but ``lowres``: KITTI's camera moves, the other sections' cameras do not, and there the rows show what it costs.
@@ -521,12 +524,10 @@ def _kitti_ignores_prediction(points, error, dontcare) -> bool:
 def kitti(quick: bool, which: str = "all") -> dict:
     from app.config import AnalyticsConfig
     from app.evaluate.count_errors import tally
-    from app.evaluate.kitti import read_kitti_labels, read_pointrcnn_detections
     from app.evaluate.mot import MotCounts, score_sequence
-    from app.track.mot_tracking import detections_per_frame, points_to_rows
-    from app.values import TrackPoints, TrackSummary
+    from app.track.mot_tracking import points_to_rows
+    from app.values import TrackSummary
 
-    data = SHARED / "kitti-tracking"
     image = np.zeros((*KITTI_IMAGE_HW, 3), np.uint8)
     zones = kitti_lines(KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0])
     configs = ours_configs()
@@ -541,39 +542,10 @@ def kitti(quick: bool, which: str = "all") -> dict:
         rule_errors = {name: dict.fromkeys(COUNT_RULES, 0) for name in trackers}
         truth_total, n_frames = 0, 0
         for seq in QUICK_SEQUENCES if quick else SEQUENCES:
-            gt, distractors = read_kitti_labels(data / "label_02" / f"{seq}.txt")
-            dets = read_pointrcnn_detections(data / "det_pointrcnn_car" / f"{seq}.txt")
-            gt, distractors, dets = subsample(gt, step), subsample(distractors, step), subsample(dets, step)
-            n = int(max(gt.frame.max(initial=0), dets.frame.max(initial=0)))
-            n_frames += n
-            frames = detections_per_frame(dets, n)
-            frames = [
-                d.select((d.conf >= LOW) & (d.xyxy[:, 2] > d.xyxy[:, 0]) & (d.xyxy[:, 3] > d.xyxy[:, 1]))
-                for d in frames
-            ]
-            gt_points = TrackPoints(
-                gt.ids,
-                gt.frame - 1,
-                (gt.frame - 1) / fps,
-                np.concatenate([gt.xywh[:, :2], gt.xywh[:, :2] + gt.xywh[:, 2:]], 1).astype(np.float32),
-                np.ones(len(gt), np.float32),
-                np.zeros(len(gt), np.int64),
-            )
-            order = np.lexsort((gt_points.frame, gt_points.track_id))
-            gt_points = gt_points.select(order)
-            truth_crossings = count_lines(gt_points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], 0.0)  # complete: plain
+            gt, distractors, frames, gt_points, truth_crossings, ignored = kitti_sequence(seq, step)
+            n_frames += len(frames)
             truth = per_line(truth_crossings)
             truth_total += sum(truth.values())
-            ignored = TrackPoints(
-                distractors.ids,
-                distractors.frame - 1,
-                (distractors.frame - 1) / fps,
-                np.concatenate([distractors.xywh[:, :2], distractors.xywh[:, :2] + distractors.xywh[:, 2:]], 1).astype(
-                    np.float32
-                ),
-                np.ones(len(distractors), np.float32),
-                np.zeros(len(distractors), np.int64),
-            )
             for name in trackers:
                 if name in BOXMOT:
                     points, secs = run_boxmot(name, frames, fps, image)
@@ -610,6 +582,88 @@ def kitti(quick: bool, which: str = "all") -> dict:
         print(format_profiles(f"KITTI at {fps} fps: the tracks of counted crossings", profiles), flush=True)
         print(format_rules(f"KITTI at {fps} fps: count errors under other counting rules", rule_errors), flush=True)
     return results
+
+
+def kitti_sequence(seq: str, step: int) -> tuple:
+    """One KITTI sequence at every ``step``-th frame (10 / step fps): its labels and distractors (MotRows), the
+    detections per frame given to every tracker (>= :data:`LOW`, non-empty boxes), the labelled tracks as
+    TrackPoints with their plain line crossings (the count truth), and the distractors as TrackPoints."""
+    from app.evaluate.kitti import read_kitti_labels, read_pointrcnn_detections
+    from app.track.mot_tracking import detections_per_frame
+    from app.values import TrackPoints
+
+    data, fps = SHARED / "kitti-tracking", 10 / step
+    gt, distractors = read_kitti_labels(data / "label_02" / f"{seq}.txt")
+    dets = read_pointrcnn_detections(data / "det_pointrcnn_car" / f"{seq}.txt")
+    gt, distractors, dets = subsample(gt, step), subsample(distractors, step), subsample(dets, step)
+    n = int(max(gt.frame.max(initial=0), dets.frame.max(initial=0)))
+    frames = [
+        d.select((d.conf >= LOW) & (d.xyxy[:, 2] > d.xyxy[:, 0]) & (d.xyxy[:, 3] > d.xyxy[:, 1]))
+        for d in detections_per_frame(dets, n)
+    ]
+
+    def as_points(rows: Any) -> TrackPoints:
+        xyxy = np.concatenate([rows.xywh[:, :2], rows.xywh[:, :2] + rows.xywh[:, 2:]], 1).astype(np.float32)
+        ones = np.ones(len(rows), np.float32)
+        return TrackPoints(rows.ids, rows.frame - 1, (rows.frame - 1) / fps, xyxy, ones, np.zeros(len(rows), np.int64))
+
+    gt_points = as_points(gt)
+    gt_points = gt_points.select(np.lexsort((gt_points.frame, gt_points.track_id)))
+    truth_crossings = count_lines(gt_points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], 0.0)  # complete tracks: plain
+    return gt, distractors, frames, gt_points, truth_crossings, as_points(distractors)
+
+
+MOVING_GRID = {
+    "crowded_n_init": (5, 6, 7, 8, 9, 10),
+    "tentative_max_gap_s": (0.08, 0.15),
+    "max_iou_distance": (0.5, 0.6, 0.7),
+    "confirm_s": (0.6, 0.8, 1.0),
+}
+"""The settings of the counting preset's birth the ``moving`` preset was chosen from (``--only moving``)."""
+
+
+def moving(quick: bool) -> dict:
+    """How the ``moving`` preset was chosen: every setting of :data:`MOVING_GRID` over the counting preset, scored by
+    KITTI's count error per sequence at 10 and 5 fps; then leave-one-sequence-out, each sequence scored with the
+    setting that has the fewest errors (10 plus 5 fps) on the others. ``quick``: two values per key."""
+    import itertools
+
+    from app.config import AnalyticsConfig, tracker_preset
+
+    grid = {key: values[-2:] for key, values in MOVING_GRID.items()} if quick else MOVING_GRID
+    settings = [dict(zip(grid, values)) for values in itertools.product(*grid.values())]
+    base = tracker_preset("counting").with_keys(min_conf=HIGH, low_conf=LOW)
+    errors = np.zeros((len(settings), len(SEQUENCES), 2), np.int64)
+    for j, seq in enumerate(SEQUENCES):
+        for k, step in enumerate((1, 2)):
+            _, _, frames, _, truth_crossings, _ = kitti_sequence(seq, step)
+            truth = per_line(truth_crossings)
+            for i, keys in enumerate(settings):
+                points, _ = run_ours(base.with_keys(**keys), frames, 10 / step)
+                found = count_lines(points, KITTI_IMAGE_HW[1], KITTI_IMAGE_HW[0], AnalyticsConfig().entry_lookback_s)
+                errors[i, j, k] = count_error(per_line(found), truth)
+        print(f"  sequence {seq}: {len(settings)} settings scored", flush=True)
+    preset = tracker_preset("moving").with_keys(min_conf=HIGH, low_conf=LOW)
+    held_out, folds = np.zeros(2, np.int64), []
+    lines = ["moving preset, leave-one-sequence-out over the KITTI count errors (10 / 5 fps):"]
+    for j, seq in enumerate(SEQUENCES):
+        others = errors[:, [o for o in range(len(SEQUENCES)) if o != j], :].sum(axis=(1, 2))
+        best = int(np.argmin(others))
+        held_out += errors[best, j]
+        is_preset = base.with_keys(**settings[best]) == preset
+        folds.append({"sequence": seq, "setting": settings[best], "errors": errors[best, j].tolist()})
+        lines.append(
+            f"  held out {seq}: {errors[best, j, 0]} / {errors[best, j, 1]} with {settings[best]}"
+            + (" (the moving preset)" if is_preset else "")
+        )
+    lines.append(f"  held-out total: {held_out[0]} / {held_out[1]}")
+    print("\n".join(lines), flush=True)
+    return {
+        "settings": settings,
+        "errors_10_5": errors.sum(axis=1).tolist(),
+        "held_out": held_out.tolist(),
+        "folds": folds,
+    }
 
 
 def format_kitti(title: str, table: dict) -> str:
@@ -1064,7 +1118,14 @@ def weak_detections(frames, rng: np.random.Generator, size: tuple[int, int]):
     return out
 
 
-SECTIONS = {"kitti": kitti, "saoyan": saoyan, "video2": video2, "synthetic": synthetic, "lowres": lowres}
+SECTIONS = {
+    "kitti": kitti,
+    "saoyan": saoyan,
+    "video2": video2,
+    "synthetic": synthetic,
+    "lowres": lowres,
+    "moving": moving,
+}
 
 
 def main() -> int:
