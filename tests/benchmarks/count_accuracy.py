@@ -650,7 +650,8 @@ def moving(quick: bool) -> dict:
         others = errors[:, [o for o in range(len(SEQUENCES)) if o != j], :].sum(axis=(1, 2))
         best = int(np.argmin(others))
         held_out += errors[best, j]
-        is_preset = base.with_keys(**settings[best]) == preset
+        chosen = base.with_keys(**settings[best])
+        is_preset = (chosen.lifecycle, chosen.association) == (preset.lifecycle, preset.association)
         folds.append({"sequence": seq, "setting": settings[best], "errors": errors[best, j].tolist()})
         lines.append(
             f"  held out {seq}: {errors[best, j, 0]} / {errors[best, j, 1]} with {settings[best]}"
