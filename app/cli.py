@@ -30,6 +30,16 @@ _PATH = click.Path(path_type=Path)
 _EXISTING = click.Path(exists=True, path_type=Path)
 
 
+_OWN_SIZE = setting(
+    "detector.own_size",
+    "--own-size/--no-own-size",
+    default=None,
+    help="Also detect a frame smaller than the letterbox at its own size, one box per vehicle across the two sizes "
+    "(a low-resolution camera; [detector] own_size).",
+)
+"""``--own-size`` of ``process`` and ``detect``."""
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="traffic-job")
 def main() -> None:
@@ -67,13 +77,7 @@ def main() -> None:
     "file of a single video).",
 )
 @setting("detector.van_from", "--van-from", help="A class of the model to count as van (COCO has none), e.g. truck.")
-@setting(
-    "detector.own_size",
-    "--own-size/--no-own-size",
-    default=None,
-    help="Also detect a frame smaller than the letterbox at its own size, one box per vehicle across the two sizes "
-    "(a low-resolution camera; [detector] own_size).",
-)
+@_OWN_SIZE
 @setting("tracker.reid", "--reid", help="Appearance embedder of the tracker: none, cnn, resnet36 or onnx:PATH.")
 @setting("tracker.reid_weights", "--reid-weights", type=_PATH, help="Embedder checkpoint for --reid cnn|resnet36.")
 @setting(
@@ -887,13 +891,7 @@ def db_import_tracks(
 @setting(
     "detector.img_size", "--img-size", type=int, help="Letterbox size (multiple of 32); default: the weights' own."
 )
-@setting(
-    "detector.own_size",
-    "--own-size/--no-own-size",
-    default=None,
-    help="Also detect a frame smaller than the letterbox at its own size, one box per vehicle across the two sizes "
-    "(a low-resolution camera; [detector] own_size).",
-)
+@_OWN_SIZE
 @setting("detector.backend", "--backend", type=click.Choice(["torch", "onnx"]), default="torch", show_default=True)
 @setting("detector.device", "--device", default="cpu", show_default=True, help="cpu or cuda[:N].")
 @setting("video.sample_fps", "--sample-fps", type=SAMPLE_RATE, help="Frames per second to detect, or 'native'.")
