@@ -89,10 +89,12 @@ class Detector:
         size's boxes after its own NMS, then one box of a vehicle both sizes found (:func:`app.detect.nms.merge_sizes`).
         """
         found = self._candidates(images, [self.img_size] * len(images), region)
-        sizes = [own_size(im.shape[:2]) for im in images]
-        smaller = [i for i, size in enumerate(sizes) if self.config.own_size and size < self.img_size]
-        again = self._candidates([images[i] for i in smaller], [sizes[i] for i in smaller], region)
-        extra = dict(zip(smaller, again))
+        extra = {}
+        if self.config.own_size:
+            sizes = {i: own_size(im.shape[:2]) for i, im in enumerate(images)}
+            smaller = [i for i, size in sizes.items() if size < self.img_size]
+            again = self._candidates([images[i] for i in smaller], [sizes[i] for i in smaller], region)
+            extra = dict(zip(smaller, again))
         results = []
         with self.clock("postprocess"):
             for i, (candidates, box, window) in enumerate(found):

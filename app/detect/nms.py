@@ -26,16 +26,26 @@ class Boxes:
     cls: np.ndarray
 
 
-def nms(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float, max_keep: int | None = None) -> np.ndarray:
+def nms(
+    boxes: np.ndarray,
+    scores: np.ndarray,
+    iou_threshold: float,
+    max_keep: int | None = None,
+    groups: np.ndarray | None = None,
+) -> np.ndarray:
     """Greedy NMS: indices of kept boxes, best score first; a box goes when its IoU with a kept one exceeds the
-    threshold. ``boxes`` (N, 4) xyxy, ``scores`` (N,). One vectorised step per kept box, at most ``max_keep``."""
+    threshold. ``boxes`` (N, 4) xyxy, ``scores`` (N,). One vectorised step per kept box, at most ``max_keep``.
+    ``groups`` (N,): a kept box suppresses only boxes of other groups (None: every box)."""
     order = np.argsort(-scores, kind="stable")
     keep: list[int] = []
     while order.size and (max_keep is None or len(keep) < max_keep):
         best = order[0]
         keep.append(int(best))
         rest = order[1:]
-        order = rest[box_iou(boxes[best], boxes[rest])[0] <= iou_threshold]
+        spared = box_iou(boxes[best], boxes[rest])[0] <= iou_threshold
+        if groups is not None:
+            spared |= groups[rest] == groups[best]
+        order = rest[spared]
     return np.asarray(keep, np.int64)
 
 
@@ -85,12 +95,5 @@ def merge_sizes(parts: list[Boxes], iou_threshold: float) -> Boxes:
     conf = np.concatenate([part.conf for part in parts])
     cls = np.concatenate([part.cls for part in parts]).astype(np.int64)
     size = np.concatenate([np.full(len(part.conf), i) for i, part in enumerate(parts)])
-    order = np.argsort(-conf, kind="stable")
-    keep: list[int] = []
-    while order.size:
-        best = order[0]
-        keep.append(int(best))
-        rest = order[1:]
-        order = rest[(box_iou(xyxy[best], xyxy[rest])[0] <= iou_threshold) | (size[rest] == size[best])]
-    kept = np.asarray(keep, np.int64)
+    kept = nms(xyxy, conf, iou_threshold, groups=size)
     return Boxes(xyxy[kept], conf[kept], cls[kept])
