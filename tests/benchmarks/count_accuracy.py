@@ -860,7 +860,6 @@ def video2(quick: bool) -> dict:
     """Ours (``traffic-job process``: both presets, and the counting preset starting tracks at
     :data:`VIDEO2_LOW_START`) and each BoxMOT tracker (the job's split, and starting at :data:`VIDEO2_LOW_START`)
     on video2's det file at native, 10 and 5 fps, against the crossings labelled by eye, per line and direction."""
-    import duckdb
 
     from app.camera_file import load_zones
 
@@ -880,20 +879,29 @@ def video2(quick: bool) -> dict:
             for rate in VIDEO2_RATES:
                 run = Path(tmp) / f"{name.replace(' ', '-')}-{rate}"
                 db = process_clip(videos, zones_dir, run, preset, rate, keys)
-                con = duckdb.connect(str(db), read_only=True)
-                rows = con.sql("SELECT line_id, direction, frame FROM line_crossings ORDER BY frame").fetchall()
-                con.close()
-                per_key: dict[tuple[str, str], list[int]] = {}
-                for line, direction, frame in rows:
-                    per_key.setdefault((line, direction), []).append(int(frame))
-                found[name][rate] = per_key
+                found[name][rate] = stored_crossing_frames(db)
     for high in (SYNTHETIC_HIGH, VIDEO2_LOW_START):
         for tracker in BOXMOT:
             name = tracker + ("" if high == SYNTHETIC_HIGH else f" start {high}")
             found[name] = {rate: video2_boxmot(tracker, rate, zones, high) for rate in VIDEO2_RATES}
     results = scored_crossings(truth, found, VIDEO2_TOLERANCE_S * VIDEO2_FPS)
-    print(format_video2(results), flush=True)
+    print(format_crossings(results), flush=True)
     return results
+
+
+def stored_crossing_frames(db: Path, first: int = 0) -> dict[tuple[str, str], list[int]]:
+    """The source frames of the crossings stored in ``db`` (from frame ``first`` on), per (line, direction), in
+    order."""
+    import duckdb
+
+    con = duckdb.connect(str(db), read_only=True)
+    rows = con.sql("SELECT line_id, direction, frame FROM line_crossings ORDER BY frame").fetchall()
+    con.close()
+    per_key: dict[tuple[str, str], list[int]] = {}
+    for line, direction, frame in rows:
+        if frame >= first:
+            per_key.setdefault((line, direction), []).append(int(frame))
+    return per_key
 
 
 def scored_crossings(truth: dict[tuple[str, str], list[int]], found: dict, tolerance: float) -> dict:
@@ -919,7 +927,7 @@ def scored_crossings(truth: dict[tuple[str, str], list[int]], found: dict, toler
     return results
 
 
-def format_video2(results: dict, title: str = "video2 (labelled by eye: ") -> str:
+def format_crossings(results: dict, title: str = "video2 (labelled by eye: ") -> str:
     """Counted / truth and the error in % per line and direction, one row per tracker and rate; then the frames
     of the crossings left unmatched (missed, extra)."""
     keys = list(results["truth"])
@@ -951,7 +959,6 @@ def lowres(quick: bool) -> dict:
     """Ours on the two 320 x 240 clips with count truth, video2 and CDnet's highway, detected by ``process``
     itself with the official yolov5n (its 640 letterbox enlarges them), without and with ``detector.own_size``
     (:data:`LOWRES_VARIANTS`, at native, 10 and 5 fps). ``quick``: video2 only."""
-    import duckdb
 
     clips = {"video2": (VIDEO2_CLIP, VIDEO2_ZONES, VIDEO2_TRUTH, VIDEO2_FPS, 0)}
     if not quick:
@@ -976,16 +983,9 @@ def lowres(quick: bool) -> dict:
                     for rate in VIDEO2_RATES:
                         run = Path(tmp) / clip / f"{variant.replace(' ', '-')}-{own}-{rate}"
                         db = process_clip(videos, zones_dir, run, preset, rate, keys, own_size=own)
-                        con = duckdb.connect(str(db), read_only=True)
-                        rows = con.sql("SELECT line_id, direction, frame FROM line_crossings ORDER BY frame")
-                        per_key: dict[tuple[str, str], list[int]] = {}
-                        for line, direction, frame in rows.fetchall():
-                            if frame >= first:
-                                per_key.setdefault((line, direction), []).append(int(frame))
-                        con.close()
-                        row[rate] = per_key
+                        row[rate] = stored_crossing_frames(db, first)
             results[clip] = scored_crossings(read_video2_truth(truth_file), found, VIDEO2_TOLERANCE_S * fps)
-            print(format_video2(results[clip], f"{clip} with the detector (truth: "), flush=True)
+            print(format_crossings(results[clip], f"{clip} with the detector (truth: "), flush=True)
     return results
 
 
